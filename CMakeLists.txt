@@ -1,0 +1,56 @@
+# unveil: headless volume rendering server with the obstruction-free fish-eye lens.
+cmake_minimum_required(VERSION 3.25)
+project(unveil LANGUAGES CXX VERSION 0.1.0)
+
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE RelWithDebInfo CACHE STRING "Build type" FORCE)
+endif()
+
+option(UNVEIL_WITH_CUDA "Build the CUDA backend when nvcc is found" ON)
+option(UNVEIL_WERROR "Treat compiler warnings as errors" OFF)
+if(NOT DEFINED CMAKE_CUDA_ARCHITECTURES)
+  set(CMAKE_CUDA_ARCHITECTURES 90)
+endif()
+
+set(UNVEIL_HAVE_CUDA OFF)
+if(UNVEIL_WITH_CUDA)
+  include(CheckLanguage)
+  check_language(CUDA)
+  if(CMAKE_CUDA_COMPILER)
+    enable_language(CUDA)
+    find_package(CUDAToolkit REQUIRED)
+    set(CMAKE_CUDA_STANDARD 20)
+    set(CMAKE_CUDA_STANDARD_REQUIRED ON)
+    set(UNVEIL_HAVE_CUDA ON)
+  endif()
+endif()
+message(STATUS "unveil: CUDA backend ${UNVEIL_HAVE_CUDA}")
+
+# Warnings for our own C++ code; CUDA gets them through the host compiler.
+add_library(unveil_warnings INTERFACE)
+target_compile_options(unveil_warnings INTERFACE
+  $<$<COMPILE_LANGUAGE:CXX>:-Wall -Wextra -Wpedantic -Wshadow -Wconversion -Wno-sign-conversion>
+  $<$<AND:$<COMPILE_LANGUAGE:CXX>,$<BOOL:${UNVEIL_WERROR}>>:-Werror>)
+
+find_package(Threads REQUIRED)
+find_package(ZLIB REQUIRED)
+find_package(PNG REQUIRED)
+find_package(libjpeg-turbo REQUIRED)
+find_package(nlohmann_json 3.10 REQUIRED)
+list(APPEND CMAKE_MODULE_PATH /usr/lib/x86_64-linux-gnu/cmake/OpenVDB)
+find_package(OpenVDB REQUIRED)
+find_package(Boost 1.74 REQUIRED COMPONENTS system)
+find_package(spdlog REQUIRED)
+
+enable_testing()
+
+add_subdirectory(render)
+add_subdirectory(protocol)
+add_subdirectory(app)
+add_subdirectory(server)
+add_subdirectory(tests)
+add_subdirectory(bench)

@@ -1,0 +1,25 @@
+# The render library: core (header-only, host/device), volumes and loaders, CPU backend, images, demo data.
+file(GLOB UNVEIL_RENDER_SOURCES CONFIGURE_DEPENDS
+  ${CMAKE_CURRENT_SOURCE_DIR}/*.cpp
+  ${CMAKE_CURRENT_SOURCE_DIR}/io/*.cpp
+  ${CMAKE_CURRENT_SOURCE_DIR}/cpu/*.cpp
+  ${CMAKE_CURRENT_SOURCE_DIR}/image/*.cpp
+  ${CMAKE_CURRENT_SOURCE_DIR}/demo/*.cpp
+  ${CMAKE_CURRENT_SOURCE_DIR}/lens/*.cpp)
+add_library(unveil_render STATIC ${UNVEIL_RENDER_SOURCES})
+target_include_directories(unveil_render PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(unveil_render
+  PUBLIC Threads::Threads
+  PRIVATE unveil_warnings ZLIB::ZLIB PNG::PNG libjpeg-turbo::turbojpeg OpenVDB::openvdb nlohmann_json::nlohmann_json)
+
+if(UNVEIL_HAVE_CUDA)
+  file(GLOB UNVEIL_CUDA_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/cuda/*.cu ${CMAKE_CURRENT_SOURCE_DIR}/cuda/*.cpp)
+  if(UNVEIL_CUDA_SOURCES)
+    add_library(unveil_render_cuda STATIC ${UNVEIL_CUDA_SOURCES})
+    target_include_directories(unveil_render_cuda PUBLIC ${PROJECT_SOURCE_DIR})
+    set_target_properties(unveil_render_cuda PROPERTIES CUDA_SEPARABLE_COMPILATION OFF CUDA_RUNTIME_LIBRARY Static)
+    target_compile_options(unveil_render_cuda PRIVATE $<$<COMPILE_LANGUAGE:CUDA>:--use_fast_math -lineinfo --expt-relaxed-constexpr>)
+    target_link_libraries(unveil_render_cuda PUBLIC unveil_render CUDA::cudart_static)
+    target_compile_definitions(unveil_render_cuda PUBLIC UNVEIL_HAVE_CUDA=1)
+  endif()
+endif()

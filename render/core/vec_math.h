@@ -1,0 +1,94 @@
+// Small vector and scalar math shared by the CPU and CUDA backends.
+#pragma once
+
+#include <cmath>
+
+#include "render/core/host_device.h"
+
+namespace unveil {
+
+constexpr float kPi = 3.14159265358979323846f;
+
+struct Vec2f {
+  float x = 0.f, y = 0.f;
+};
+
+struct Vec3f {
+  float x = 0.f, y = 0.f, z = 0.f;
+};
+
+struct Vec4f {
+  float x = 0.f, y = 0.f, z = 0.f, w = 0.f;
+};
+
+struct Vec3i {
+  int x = 0, y = 0, z = 0;
+};
+
+UNVEIL_HD Vec3f make3(float x, float y, float z) { return Vec3f{x, y, z}; }
+UNVEIL_HD Vec3f operator+(Vec3f a, Vec3f b) { return {a.x + b.x, a.y + b.y, a.z + b.z}; }
+UNVEIL_HD Vec3f operator-(Vec3f a, Vec3f b) { return {a.x - b.x, a.y - b.y, a.z - b.z}; }
+UNVEIL_HD Vec3f operator-(Vec3f a) { return {-a.x, -a.y, -a.z}; }
+UNVEIL_HD Vec3f operator*(Vec3f a, float s) { return {a.x * s, a.y * s, a.z * s}; }
+UNVEIL_HD Vec3f operator*(float s, Vec3f a) { return {a.x * s, a.y * s, a.z * s}; }
+UNVEIL_HD Vec3f operator*(Vec3f a, Vec3f b) { return {a.x * b.x, a.y * b.y, a.z * b.z}; }
+UNVEIL_HD Vec3f operator/(Vec3f a, Vec3f b) { return {a.x / b.x, a.y / b.y, a.z / b.z}; }
+UNVEIL_HD Vec3f operator/(Vec3f a, float s) { return {a.x / s, a.y / s, a.z / s}; }
+UNVEIL_HD Vec3f& operator+=(Vec3f& a, Vec3f b) {
+  a.x += b.x;
+  a.y += b.y;
+  a.z += b.z;
+  return a;
+}
+UNVEIL_HD float dot(Vec3f a, Vec3f b) { return a.x * b.x + a.y * b.y + a.z * b.z; }
+UNVEIL_HD Vec3f cross(Vec3f a, Vec3f b) {
+  return {a.y * b.z - a.z * b.y, a.z * b.x - a.x * b.z, a.x * b.y - a.y * b.x};
+}
+UNVEIL_HD float length(Vec3f a) { return sqrtf(dot(a, a)); }
+UNVEIL_HD Vec3f normalize(Vec3f a) {
+  const float len = length(a);
+  return len > 0.f ? a * (1.f / len) : Vec3f{0.f, 0.f, 0.f};
+}
+UNVEIL_HD Vec3f minVec(Vec3f a, Vec3f b) { return {fminf(a.x, b.x), fminf(a.y, b.y), fminf(a.z, b.z)}; }
+UNVEIL_HD Vec3f maxVec(Vec3f a, Vec3f b) { return {fmaxf(a.x, b.x), fmaxf(a.y, b.y), fmaxf(a.z, b.z)}; }
+UNVEIL_HD float minComponent(Vec3f a) { return fminf(a.x, fminf(a.y, a.z)); }
+UNVEIL_HD float maxComponent(Vec3f a) { return fmaxf(a.x, fmaxf(a.y, a.z)); }
+
+UNVEIL_HD Vec2f operator-(Vec2f a, Vec2f b) { return {a.x - b.x, a.y - b.y}; }
+UNVEIL_HD Vec2f operator*(Vec2f a, float s) { return {a.x * s, a.y * s}; }
+UNVEIL_HD float length(Vec2f a) { return sqrtf(a.x * a.x + a.y * a.y); }
+
+UNVEIL_HD float clampf(float v, float lo, float hi) { return fminf(fmaxf(v, lo), hi); }
+UNVEIL_HD float lerpf(float a, float b, float t) { return a + (b - a) * t; }
+UNVEIL_HD float smoothstepf(float edge0, float edge1, float x) {
+  const float t = clampf((x - edge0) / (edge1 - edge0), 0.f, 1.f);
+  return t * t * (3.f - 2.f * t);
+}
+UNVEIL_HD float radiansFromDegrees(float degrees) { return degrees * (kPi / 180.f); }
+UNVEIL_HD float degreesFromRadians(float radians) { return radians * (180.f / kPi); }
+
+// Rotates v about the unit axis k by angle (Rodrigues).
+UNVEIL_HD Vec3f rotateAbout(Vec3f v, Vec3f k, float angleRadians) {
+  const float c = cosf(angleRadians), s = sinf(angleRadians);
+  return v * c + cross(k, v) * s + k * (dot(k, v) * (1.f - c));
+}
+
+// Entry and exit distances of the line origin + t * dir through the box [lo, hi]; empty when tNear > tFar.
+struct SlabHit {
+  float tNear;
+  float tFar;
+};
+UNVEIL_HD SlabHit intersectBox(Vec3f origin, Vec3f dir, Vec3f lo, Vec3f hi) {
+  // Division by a zero component yields +-inf, which the min/max below handle; 0 * inf cases are avoided by
+  // nudging zero components, since a ray exactly on a slab plane is measure-zero.
+  const float kTiny = 1e-20f;
+  const Vec3f safe{fabsf(dir.x) < kTiny ? kTiny : dir.x, fabsf(dir.y) < kTiny ? kTiny : dir.y,
+                   fabsf(dir.z) < kTiny ? kTiny : dir.z};
+  const Vec3f inv{1.f / safe.x, 1.f / safe.y, 1.f / safe.z};
+  const Vec3f t0 = (lo - origin) * inv;
+  const Vec3f t1 = (hi - origin) * inv;
+  const Vec3f tMin = minVec(t0, t1), tMax = maxVec(t0, t1);
+  return {maxComponent(tMin), minComponent(tMax)};
+}
+
+}  // namespace unveil

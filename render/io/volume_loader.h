@@ -1,0 +1,48 @@
+// Loading volumes from files: one entry point that picks the format, and one function per format.
+#pragma once
+
+#include <filesystem>
+#include <functional>
+#include <string>
+#include <vector>
+
+#include "render/volume.h"
+
+namespace unveil {
+
+struct LoadOptions {
+  VolumeLimits limits;
+  // Largest ratio of decoded to compressed bytes accepted from a gzip/zlib stream (guards against bombs, together
+  // with limits.maxBytes, which bounds the decoded size absolutely).
+  static constexpr double kDefaultMaxExpansionRatio = 1100.0;
+  double maxExpansionRatio = kDefaultMaxExpansionRatio;
+  // Largest header (NRRD, sidecar JSON, MetaImage) read before the data; longer headers are rejected.
+  static constexpr std::size_t kDefaultMaxHeaderBytes = 1 << 20;
+  std::size_t maxHeaderBytes = kDefaultMaxHeaderBytes;
+  // OpenVDB: the grid to read (empty: the first float grid).
+  std::string gridName;
+};
+
+// A format the loader knows: its name, whether a path looks like it, and how to read it.
+struct VolumeFormat {
+  std::string name;
+  std::function<bool(const std::filesystem::path&)> matches;
+  std::function<Volume(const std::filesystem::path&, const LoadOptions&)> load;
+};
+
+// Every registered format, in the order they are tried. Further formats are added here.
+const std::vector<VolumeFormat>& volumeFormats();
+
+// The format that would load `path`, or nullptr.
+const VolumeFormat* findVolumeFormat(const std::filesystem::path& path);
+
+// Loads any supported file; throws VolumeError with the file name and the reason.
+Volume loadVolume(const std::filesystem::path& path, const LoadOptions& options = {});
+
+Volume loadNrrd(const std::filesystem::path& path, const LoadOptions& options = {});
+// `path` is the raw data file or its `.json` sidecar (see README: dims, type, spacing, endian, byteOffset).
+Volume loadRawWithSidecar(const std::filesystem::path& path, const LoadOptions& options = {});
+// Resamples the active bounding box of a float grid into a dense float32 volume.
+Volume loadOpenVdb(const std::filesystem::path& path, const LoadOptions& options = {});
+
+}  // namespace unveil

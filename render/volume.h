@@ -1,0 +1,98 @@
+// Dense scalar volumes on the host: voxel type, geometry in millimetres, value range, provenance.
+#pragma once
+
+#include <cstddef>
+#include <cstdint>
+#include <span>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+#include "render/core/vec_math.h"
+
+namespace unveil {
+
+enum class VoxelType { kUint8, kUint16, kFloat32 };
+
+const char* voxelTypeName(VoxelType type);
+std::size_t voxelTypeBytes(VoxelType type);
+
+// Every limit a volume must respect, whatever file it comes from.
+struct VolumeLimits {
+  static constexpr int kDefaultMaxDimension = 8192;
+  static constexpr std::uint64_t kDefaultMaxBytes = 8ull << 30;
+  int maxDimension = kDefaultMaxDimension;     // per axis
+  std::uint64_t maxBytes = kDefaultMaxBytes;   // decoded voxel data
+};
+
+// Raised for every malformed, hostile or oversized input; the message names the file and the problem.
+class VolumeError : public std::runtime_error {
+ public:
+  using std::runtime_error::runtime_error;
+};
+
+// Where a volume came from, reported by the server.
+struct VolumeProvenance {
+  std::string format;        // "nrrd", "raw", "openvdb", "demo", ...
+  std::string source;        // file or folder path, or a generator description
+  std::string originalType;  // the file's voxel type before conversion, e.g. "int16"
+};
+
+class Volume {
+ public:
+  Volume() = default;
+  // Allocates zeroed voxels after checking dims and size against the limits.
+  Volume(VoxelType type, Vec3i dims, Vec3f spacingMm, const VolumeLimits& limits = {});
+
+  VoxelType type() const { return type_; }
+  Vec3i dims() const { return dims_; }
+  Vec3f spacingMm() const { return spacingMm_; }
+  void setSpacingMm(Vec3f spacingMm);
+  Vec3f extentMm() const;  // dims * spacing: the world box is [0, extent]
+  std::uint64_t voxelCount() const;
+  std::uint64_t memoryBytes() const { return data_.size(); }
+
+  // Raw values (in the voxel type's own units) that map to normalised 0 and 1 in transfer functions.
+  float valueMin() const { return valueMin_; }
+  float valueMax() const { return valueMax_; }
+  void setValueRange(float lo, float hi);
+  // Scans the voxels and sets the range to their min and max (a constant volume gets [v, v + 1]).
+  void computeValueRange();
+
+  std::span<std::byte> bytes() { return data_; }
+  std::span<const std::byte> bytes() const { return data_; }
+  template <typename T>
+  T* voxels() {
+    return reinterpret_cast<T*>(data_.data());
+  }
+  template <typename T>
+  const T* voxels() const {
+    return reinterpret_cast<const T*>(data_.data());
+  }
+  std::uint64_t index(int x, int y, int z) const {
+    return (static_cast<std::uint64_t>(z) * dims_.y + y) * dims_.x + x;
+  }
+  float rawAt(int x, int y, int z) const;
+  void setRaw(int x, int y, int z, float value);
+  // (raw - valueMin) / (valueMax - valueMin), not clamped.
+  float normalizedAt(int x, int y, int z) const;
+
+  std::string name;
+  VolumeProvenance provenance;
+
+ private:
+  VoxelType type_ = VoxelType::kUint8;
+  Vec3i dims_{};
+  Vec3f spacingMm_{1.f, 1.f, 1.f};
+  float valueMin_ = 0.f;
+  float valueMax_ = 1.f;
+  std::vector<std::byte> data_;
+};
+
+// Checks dims and byte size against limits before anything is allocated; throws VolumeError naming `what`.
+std::uint64_t checkedVolumeBytes(VoxelType type, Vec3i dims, const VolumeLimits& limits, const std::string& what);
+
+// Value histogram over the normalised range [0, 1], for transfer-function editors.
+std::vector<std::uint64_t> volumeHistogram(const Volume& volume, int binCount);
+
+}  // namespace unveil
