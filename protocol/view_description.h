@@ -16,17 +16,23 @@ struct CameraDescription {
   Vec3 center{0, 0, 0};
   Vec3 up{0, 0, 1};
   double fovYDegrees = 40.0;  // (0, 170)
+
+  bool operator==(const CameraDescription&) const = default;
 };
 
 struct ControlPoint {
   double value = 0.0;                  // normalised volume value in [0, 1]
   std::array<double, 4> rgba{0, 0, 0, 0};  // each in [0, 1]; alpha is opacity per voxel-length step
+
+  bool operator==(const ControlPoint&) const = default;
 };
 
 // Either a named preset or explicit control points (sorted by value on parse).
 struct TransferFunctionDescription {
   std::string preset;  // "baggage", "ct-bone", "grayscale"; empty when points are given
   std::vector<ControlPoint> points;
+
+  bool operator==(const TransferFunctionDescription&) const = default;
 };
 
 struct ShadingDescription {
@@ -35,12 +41,19 @@ struct ShadingDescription {
   double diffuse = 0.7;
   double specular = 0.3;
   double shininess = 32.0;
+
+  bool operator==(const ShadingDescription&) const = default;
 };
 
 // A number, or "auto" (resolved by the renderer).
 struct AutoOr {
   bool isAuto = true;
   double value = 0.0;
+
+  // The value of an "auto" setting is not part of it (the wire form has none), so it must not break equality.
+  bool operator==(const AutoOr& other) const {
+    return isAuto == other.isAuto && (isAuto || value == other.value);
+  }
 };
 
 struct LensDescription {
@@ -58,6 +71,8 @@ struct LensDescription {
   std::vector<Vec3> path;      // waypoints, at most kMaxLensWaypoints
   std::optional<TransferFunctionDescription> focusTransferFunction;
   std::optional<ShadingDescription> focusShading;
+
+  bool operator==(const LensDescription&) const = default;
 };
 
 struct ViewDescription {
@@ -69,6 +84,8 @@ struct ViewDescription {
   double stepVoxels = 0.5;  // sample distance in voxels of the smallest spacing
   std::array<double, 3> background{0, 0, 0};
   std::optional<LensDescription> lens;
+
+  bool operator==(const ViewDescription&) const = default;
 };
 
 }  // namespace unveil::protocol
