@@ -1,1 +1,7 @@
-# app: filled in as the part is built.
+# The command-line tool and the glue between protocol descriptions and the renderer.
+add_library(unveil_app STATIC view_bridge.cpp volume_source.cpp cli_args.cpp render_commands.cpp)
+target_include_directories(unveil_app PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(unveil_app PUBLIC unveil_render unveil_protocol PRIVATE unveil_warnings)
+
+add_executable(unveil main.cpp)
+target_link_libraries(unveil PRIVATE unveil_app unveil_warnings)

@@ -1,0 +1,9 @@
+// The unveil subcommands; each returns the process exit code.
+#pragma once
+
+namespace unveil {
+
+int runRenderCommand(int argc, char** argv);
+int runPickCommand(int argc, char** argv);
+
+}  // namespace unveil

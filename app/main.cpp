@@ -1,0 +1,29 @@
+// The unveil command-line tool: dispatches to its subcommands.
+#include <cstdio>
+#include <string>
+
+#include "app/commands.h"
+
+namespace {
+constexpr const char* kUsage = R"(usage: unveil COMMAND [options]
+
+commands:
+  render   render one frame of a volume to PNG or JPEG
+  pick     print what a double-click at a pixel selects, and the lens it would open
+  help     this text
+
+`unveil COMMAND --help` documents each command.
+)";
+}  // namespace
+
+int main(int argc, char** argv) {
+  const std::string command = argc > 1 ? argv[1] : "help";
+  if (command == "render") return unveil::runRenderCommand(argc, argv);
+  if (command == "pick") return unveil::runPickCommand(argc, argv);
+  if (command == "help" || command == "--help" || command == "-h") {
+    std::fputs(kUsage, stdout);
+    return 0;
+  }
+  std::fprintf(stderr, "unveil: unknown command '%s'\n\n%s", command.c_str(), kUsage);
+  return 2;
+}

@@ -1,0 +1,46 @@
+// Transfer-function lookup and shading parameters as seen by the per-pixel code.
+#pragma once
+
+#include "render/core/vec_math.h"
+
+namespace unveil {
+
+// A baked lookup table over the normalised value range [0, 1]: rgb colour and opacity per reference step
+// (one voxel of the smallest spacing). Plain view of memory owned by the host or the device.
+struct TransferFunctionView {
+  const Vec4f* entries = nullptr;
+  int size = 0;
+};
+
+constexpr int kTransferFunctionLutSize = 1024;
+
+UNVEIL_HD Vec4f lookupTransferFunction(const TransferFunctionView& tf, float value) {
+  const float x = clampf(value, 0.f, 1.f) * static_cast<float>(tf.size - 1);
+  const int i0 = static_cast<int>(x);
+  const int i1 = i0 + 1 < tf.size ? i0 + 1 : i0;
+  const float t = x - static_cast<float>(i0);
+  const Vec4f a = tf.entries[i0], b = tf.entries[i1];
+  return {lerpf(a.x, b.x, t), lerpf(a.y, b.y, t), lerpf(a.z, b.z, t), lerpf(a.w, b.w, t)};
+}
+
+// Blinn-Phong with a head light: the light sits at the eye, so L = V and H = V.
+struct ShadingParams {
+  int enabled = 1;
+  float ambient = 0.25f;
+  float diffuse = 0.7f;
+  float specular = 0.3f;
+  float shininess = 32.f;
+};
+
+// Colour of a sample with normal-ish gradient g (unnormalised) seen along -viewDir; two-sided, since CT
+// boundaries have no preferred orientation.
+UNVEIL_HD Vec3f shadeSample(const ShadingParams& s, Vec3f rgb, Vec3f gradient, Vec3f viewDir) {
+  const float gLen = length(gradient);
+  if (gLen < 1e-6f) return rgb * (s.ambient + s.diffuse);
+  const float nDotV = fabsf(dot(gradient, viewDir)) / gLen;
+  const float spec = s.specular * powf(nDotV, s.shininess);
+  const float lit = s.ambient + s.diffuse * nDotV;
+  return {rgb.x * lit + spec, rgb.y * lit + spec, rgb.z * lit + spec};
+}
+
+}  // namespace unveil

@@ -1,0 +1,64 @@
+// Turning a RenderView into what the per-pixel code consumes: baked tables, skip flags, the lens frame.
+#pragma once
+
+#include <optional>
+#include <stdexcept>
+#include <vector>
+
+#include "render/core/ray_march.h"
+#include "render/render_view.h"
+#include "render/skip_grid.h"
+#include "render/volume.h"
+
+namespace unveil {
+
+// A bad view (nothing to pick under the lens centre, a degenerate camera); the message says which.
+class FrameError : public std::runtime_error {
+ public:
+  using std::runtime_error::runtime_error;
+};
+
+// A lens with every automatic value resolved to a number, so it can be replayed explicitly.
+struct ResolvedLens {
+  LensSettings settings;       // target, standoffMm and fovDegrees are all set
+  float alpha0Degrees = 0.f;   // the angle the lens disk subtends in the original view
+  float radiusPx = 0.f;        // after clamping to [8, min(w, h) / 2]
+};
+
+// RenderParams plus the host memory its views point into. Movable (vectors keep their buffers), not copyable.
+struct PreparedFrame {
+  RenderParams params;
+  std::vector<Vec4f> lut;
+  std::vector<Vec4f> focusLut;
+  std::vector<std::uint8_t> occupied;
+  std::vector<std::uint8_t> focusOccupied;
+  std::optional<ResolvedLens> lens;
+
+  PreparedFrame() = default;
+  PreparedFrame(PreparedFrame&&) = default;
+  PreparedFrame& operator=(PreparedFrame&&) = default;
+  PreparedFrame(const PreparedFrame&) = delete;
+  PreparedFrame& operator=(const PreparedFrame&) = delete;
+};
+
+// Resolves the lens (picking its target, auto standoff and field of view) and bakes the frame.
+// `ranges` may be null: then empty-space skipping is off. Throws FrameError.
+PreparedFrame prepareFrame(const Volume& volume, const BrickRanges* ranges, const RenderView& view);
+
+// Resolves only the lens of `view` (which must have one).
+ResolvedLens resolveLens(const Volume& volume, const RenderView& view);
+
+struct PickResult {
+  bool hit = false;
+  Vec3f point;
+};
+// The first point where opacity reaches the pick threshold on the ray through (px, py) as displayed by `frame`.
+PickResult pickAt(const Volume& volume, const PreparedFrame& frame, Vec2f px);
+
+// Lens frame for a resolved lens under a camera (with the animation's easing applied to progress).
+LensFrame makeLensFrame(const ResolvedLens& lens, const CameraFrame& camera);
+
+// The angle in degrees that a disk of radiusPx subtends for this camera.
+float lensDiskAngleDegrees(const CameraFrame& camera, float radiusPx);
+
+}  // namespace unveil

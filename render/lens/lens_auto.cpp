@@ -1,0 +1,173 @@
+// Automatic standoff and field of view for the lens (the paper's future work, as fixed in docs/lens.md).
+#include "render/lens/lens_auto.h"
+
+#include <algorithm>
+#include <cmath>
+#include <deque>
+
+#include "render/core/transfer_function.h"
+#include "render/cpu/cpu_sampler.h"
+
+namespace unveil {
+
+namespace {
+float opacityAt(const std::vector<Vec4f>& lut, float normalizedValue) {
+  const TransferFunctionView view{lut.data(), static_cast<int>(lut.size())};
+  return lookupTransferFunction(view, normalizedValue).w;
+}
+
+Vec3i voxelOf(const Volume& volume, Vec3f mm) {
+  const Vec3f s = volume.spacingMm();
+  return {static_cast<int>(std::floor(mm.x / s.x)), static_cast<int>(std::floor(mm.y / s.y)),
+          static_cast<int>(std::floor(mm.z / s.z))};
+}
+
+bool inVolume(const Volume& volume, Vec3i v) {
+  const Vec3i d = volume.dims();
+  return v.x >= 0 && v.y >= 0 && v.z >= 0 && v.x < d.x && v.y < d.y && v.z < d.z;
+}
+}  // namespace
+
+bool regionContainsVoxel(const TargetRegion& r, int x, int y, int z) {
+  const int lx = x - r.origin.x, ly = y - r.origin.y, lz = z - r.origin.z;
+  if (lx < 0 || ly < 0 || lz < 0 || lx >= r.size.x || ly >= r.size.y || lz >= r.size.z) return false;
+  return r.inside[(static_cast<std::size_t>(lz) * r.size.y + ly) * r.size.x + lx] != 0;
+}
+
+TargetRegion growTargetRegion(const Volume& volume, const std::vector<Vec4f>& lut, Vec3f targetMm, Vec3f axis) {
+  TargetRegion region;
+  const float voxelMm = minComponent(volume.spacingMm());
+  // The pick point lies where opacity accumulated to the threshold, often on the surface: the seed is the first
+  // voxel at or just behind it that belongs to visible material.
+  Vec3i seed{-1, -1, -1};
+  for (int i = 0; i <= 6 && seed.x < 0; ++i) {
+    const Vec3i v = voxelOf(volume, targetMm + axis * (static_cast<float>(i) * 0.5f * voxelMm));
+    if (inVolume(volume, v) && opacityAt(lut, volume.normalizedAt(v.x, v.y, v.z)) > LensAutoLimits::kRegionOpacity) {
+      seed = v;
+    }
+  }
+  if (seed.x < 0) return region;
+  const int h = LensAutoLimits::kRegionHalfExtentVoxels;
+  const Vec3i d = volume.dims();
+  region.origin = {std::max(seed.x - h, 0), std::max(seed.y - h, 0), std::max(seed.z - h, 0)};
+  const Vec3i end{std::min(seed.x + h + 1, d.x), std::min(seed.y + h + 1, d.y), std::min(seed.z + h + 1, d.z)};
+  region.size = {end.x - region.origin.x, end.y - region.origin.y, end.z - region.origin.z};
+  std::vector<std::uint8_t> grown(static_cast<std::size_t>(region.size.x) * region.size.y * region.size.z, 0);
+  auto local = [&](Vec3i v) {
+    return (static_cast<std::size_t>(v.z - region.origin.z) * region.size.y + (v.y - region.origin.y)) * region.size.x +
+           (v.x - region.origin.x);
+  };
+  const float seedValue = volume.normalizedAt(seed.x, seed.y, seed.z);
+  Vec3i lo = seed, hi = seed;
+  std::deque<Vec3i> queue{seed};
+  grown[local(seed)] = 1;
+  const Vec3i kSteps[6] = {{1, 0, 0}, {-1, 0, 0}, {0, 1, 0}, {0, -1, 0}, {0, 0, 1}, {0, 0, -1}};
+  while (!queue.empty()) {
+    const Vec3i v = queue.front();
+    queue.pop_front();
+    lo = {std::min(lo.x, v.x), std::min(lo.y, v.y), std::min(lo.z, v.z)};
+    hi = {std::max(hi.x, v.x), std::max(hi.y, v.y), std::max(hi.z, v.z)};
+    for (const Vec3i& step : kSteps) {
+      const Vec3i n{v.x + step.x, v.y + step.y, v.z + step.z};
+      if (n.x < region.origin.x || n.y < region.origin.y || n.z < region.origin.z || n.x >= end.x || n.y >= end.y ||
+          n.z >= end.z) {
+        if (inVolume(volume, n)) region.truncated = true;
+        continue;
+      }
+      if (grown[local(n)]) continue;
+      const float value = volume.normalizedAt(n.x, n.y, n.z);
+      if (std::fabs(value - seedValue) > LensAutoLimits::kRegionValueTolerance) continue;
+      if (opacityAt(lut, value) <= LensAutoLimits::kRegionOpacity) continue;
+      grown[local(n)] = 1;
+      queue.push_back(n);
+    }
+  }
+  region.empty = false;
+  const Vec3f s = volume.spacingMm();
+  region.boundsMinMm = Vec3f{static_cast<float>(lo.x), static_cast<float>(lo.y), static_cast<float>(lo.z)} * s;
+  region.boundsMaxMm =
+      Vec3f{static_cast<float>(hi.x + 1), static_cast<float>(hi.y + 1), static_cast<float>(hi.z + 1)} * s;
+  // Dilate by one voxel: trilinear samples just outside the object still see its material.
+  region.inside.assign(grown.size(), 0);
+  for (int z = 0; z < region.size.z; ++z)
+    for (int y = 0; y < region.size.y; ++y)
+      for (int x = 0; x < region.size.x; ++x) {
+        if (!grown[(static_cast<std::size_t>(z) * region.size.y + y) * region.size.x + x]) continue;
+        for (int dz = -1; dz <= 1; ++dz)
+          for (int dy = -1; dy <= 1; ++dy)
+            for (int dx = -1; dx <= 1; ++dx) {
+              const int nx = x + dx, ny = y + dy, nz = z + dz;
+              if (nx < 0 || ny < 0 || nz < 0 || nx >= region.size.x || ny >= region.size.y || nz >= region.size.z)
+                continue;
+              region.inside[(static_cast<std::size_t>(nz) * region.size.y + ny) * region.size.x + nx] = 1;
+            }
+      }
+  return region;
+}
+
+float autoStandoffMm(const Volume& volume, const std::vector<Vec4f>& lut, const TargetRegion& region, Vec3f targetMm,
+                     Vec3f axis, float halfFovRadians, float minMm, float maxMm, float fallbackMm) {
+  if (!(maxMm > minMm)) return fallbackMm;
+  const float voxelMm = minComponent(volume.spacingMm());
+  const float tanHalf =
+      std::tan(std::min(halfFovRadians, radiansFromDegrees(LensAutoLimits::kMaxConeHalfAngleDegrees)));
+  // Any axis perpendicular to the lens axis spans the rings.
+  const Vec3f helper = std::fabs(axis.z) < 0.9f ? Vec3f{0, 0, 1} : Vec3f{1, 0, 0};
+  const Vec3f e1 = normalize(cross(axis, helper));
+  const Vec3f e2 = cross(axis, e1);
+  const Vec3f box = volume.extentMm();
+  constexpr int kRings = 3;
+
+  return withCpuSampler(volume, [&](const auto& sampler) {
+    auto blocked = [&](Vec3f p) {
+      if (p.x < 0 || p.y < 0 || p.z < 0 || p.x >= box.x || p.y >= box.y || p.z >= box.z) return false;
+      const Vec3f voxel = p / volume.spacingMm();
+      if (opacityAt(lut, sampler.sample(voxel)) <= LensAutoLimits::kOccluderOpacity) return false;
+      const Vec3i v{static_cast<int>(voxel.x), static_cast<int>(voxel.y), static_cast<int>(voxel.z)};
+      return !regionContainsVoxel(region, v.x, v.y, v.z);
+    };
+    auto coneClear = [&](float standoff) {
+      const Vec3f apex = targetMm - axis * standoff;
+      // Cut at the target's front: the last voxel and a half before the target belong to its surface.
+      const float cut = standoff - 1.5f * voxelMm;
+      for (float t = 0.5f * voxelMm; t < cut; t += voxelMm) {
+        const Vec3f c = apex + axis * t;
+        if (blocked(c)) return false;
+        const float radius = t * tanHalf;
+        for (int ring = 1; ring <= kRings; ++ring) {
+          const float rr = radius * static_cast<float>(ring) / kRings;
+          const int n = std::clamp(static_cast<int>(std::ceil(2.f * kPi * rr / voxelMm)), 6, 64);
+          for (int j = 0; j < n; ++j) {
+            const float phi = 2.f * kPi * static_cast<float>(j) / static_cast<float>(n);
+            if (blocked(c + e1 * (rr * std::cos(phi)) + e2 * (rr * std::sin(phi)))) return false;
+          }
+        }
+      }
+      return true;
+    };
+    if (!coneClear(minMm)) return fallbackMm;
+    if (coneClear(maxMm)) return maxMm;
+    // Cones with a farther apex contain the nearer ones, so clearness is monotone: bisect.
+    float lo = minMm, hi = maxMm;
+    for (int i = 0; i < 14 && hi - lo > 0.25f * voxelMm; ++i) {
+      const float mid = 0.5f * (lo + hi);
+      (coneClear(mid) ? lo : hi) = mid;
+    }
+    return lo;
+  });
+}
+
+float autoFovDegrees(const TargetRegion& region, Vec3f pStop, Vec3f axis, float minDegrees, float fallbackDegrees) {
+  if (region.empty || region.truncated) return std::max(fallbackDegrees, minDegrees);
+  const Vec3f center = (region.boundsMinMm + region.boundsMaxMm) * 0.5f;
+  const float radius = 0.5f * length(region.boundsMaxMm - region.boundsMinMm);
+  const Vec3f toCenter = center - pStop;
+  const float dist = length(toCenter);
+  if (dist <= radius) return 180.f;
+  const float offAxis = std::acos(std::clamp(dot(normalize(toCenter), axis), -1.f, 1.f));
+  const float halfAngle = offAxis + std::asin(std::min(radius / dist, 1.f));
+  const float fov = degreesFromRadians(2.f * halfAngle) * LensAutoLimits::kAutoFovMargin;
+  return std::clamp(fov, minDegrees, 180.f);
+}
+
+}  // namespace unveil

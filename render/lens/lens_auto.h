@@ -1,0 +1,42 @@
+// Automatic lens values: the picked object's region, the standoff whose fish-eye cone is clear, the fov that frames it.
+#pragma once
+
+#include <cstdint>
+#include <vector>
+
+#include "render/core/vec_math.h"
+#include "render/volume.h"
+
+namespace unveil {
+
+struct LensAutoLimits {
+  static constexpr int kRegionHalfExtentVoxels = 48;   // region growing stays within this box around the seed
+  static constexpr float kRegionOpacity = 0.02f;       // voxels above this opacity can belong to the object
+  static constexpr float kRegionValueTolerance = 0.12f;  // ... if their normalised value is this close to the seed's
+  static constexpr float kOccluderOpacity = 0.02f;     // cone samples above this opacity block the view
+  static constexpr float kAutoFovMargin = 1.15f;       // frame the object with some room around it
+  static constexpr float kMaxConeHalfAngleDegrees = 85.f;
+};
+
+// The connected voxels of the picked object (same material as the seed), inside a bounded box.
+struct TargetRegion {
+  Vec3i origin;  // voxel index of the mask's first element
+  Vec3i size;
+  std::vector<std::uint8_t> inside;  // dilated by one voxel
+  bool truncated = false;            // the object reaches the box: its extent is unknown
+  bool empty = true;
+  Vec3f boundsMinMm, boundsMaxMm;    // of the undilated voxels
+};
+
+TargetRegion growTargetRegion(const Volume& volume, const std::vector<Vec4f>& lut, Vec3f targetMm, Vec3f axis);
+bool regionContainsVoxel(const TargetRegion& region, int x, int y, int z);
+
+// Largest standoff in [minMm, maxMm] whose cone (apex target - standoff * axis, half-angle halfFov) up to the
+// target's front holds no occluder outside the region; fallbackMm when even the smallest is blocked.
+float autoStandoffMm(const Volume& volume, const std::vector<Vec4f>& lut, const TargetRegion& region, Vec3f targetMm,
+                     Vec3f axis, float halfFovRadians, float minMm, float maxMm, float fallbackMm);
+
+// Field of view (degrees) under which the region's bounding sphere fills the fish-eye from pStop.
+float autoFovDegrees(const TargetRegion& region, Vec3f pStop, Vec3f axis, float minDegrees, float fallbackDegrees);
+
+}  // namespace unveil

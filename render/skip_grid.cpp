@@ -1,0 +1,68 @@
+// Brick value ranges and their classification for empty-space skipping.
+#include "render/skip_grid.h"
+
+#include <algorithm>
+#include <limits>
+
+#include "render/transfer_function.h"
+
+namespace unveil {
+
+namespace {
+template <typename T>
+void brickRangesTyped(const Volume& volume, BrickRanges& out) {
+  const T* data = volume.voxels<T>();
+  const Vec3i d = volume.dims();
+  const int b = out.brickVoxels;
+  const float scale = 1.f / (volume.valueMax() - volume.valueMin());
+  const float offset = -volume.valueMin() * scale;
+  constexpr int kBorder = 2;
+  for (int bz = 0; bz < out.bricks.z; ++bz)
+    for (int by = 0; by < out.bricks.y; ++by)
+      for (int bx = 0; bx < out.bricks.x; ++bx) {
+        float lo = std::numeric_limits<float>::infinity(), hi = -lo;
+        const int x0 = std::max(bx * b - kBorder, 0), x1 = std::min((bx + 1) * b + kBorder, d.x);
+        const int y0 = std::max(by * b - kBorder, 0), y1 = std::min((by + 1) * b + kBorder, d.y);
+        const int z0 = std::max(bz * b - kBorder, 0), z1 = std::min((bz + 1) * b + kBorder, d.z);
+        for (int z = z0; z < z1; ++z)
+          for (int y = y0; y < y1; ++y) {
+            const T* row = data + (static_cast<std::int64_t>(z) * d.y + y) * d.x;
+            for (int x = x0; x < x1; ++x) {
+              const float v = static_cast<float>(row[x]);
+              lo = std::min(lo, v);
+              hi = std::max(hi, v);
+            }
+          }
+        const std::size_t i = (static_cast<std::size_t>(bz) * out.bricks.y + by) * out.bricks.x + bx;
+        out.minValue[i] = lo * scale + offset;
+        out.maxValue[i] = hi * scale + offset;
+      }
+}
+}  // namespace
+
+BrickRanges computeBrickRanges(const Volume& volume, int brickVoxels) {
+  BrickRanges r;
+  r.brickVoxels = brickVoxels;
+  const Vec3i d = volume.dims();
+  r.bricks = {(d.x + brickVoxels - 1) / brickVoxels, (d.y + brickVoxels - 1) / brickVoxels,
+              (d.z + brickVoxels - 1) / brickVoxels};
+  const std::size_t n = static_cast<std::size_t>(r.bricks.x) * r.bricks.y * r.bricks.z;
+  r.minValue.resize(n);
+  r.maxValue.resize(n);
+  switch (volume.type()) {
+    case VoxelType::kUint8: brickRangesTyped<std::uint8_t>(volume, r); break;
+    case VoxelType::kUint16: brickRangesTyped<std::uint16_t>(volume, r); break;
+    case VoxelType::kFloat32: brickRangesTyped<float>(volume, r); break;
+  }
+  return r;
+}
+
+std::vector<std::uint8_t> classifyBricks(const BrickRanges& ranges, const std::vector<Vec4f>& lut) {
+  std::vector<std::uint8_t> occupied(ranges.minValue.size());
+  for (std::size_t i = 0; i < occupied.size(); ++i) {
+    occupied[i] = maxOpacityInRange(lut, ranges.minValue[i], ranges.maxValue[i]) > 0.f ? 1 : 0;
+  }
+  return occupied;
+}
+
+}  // namespace unveil

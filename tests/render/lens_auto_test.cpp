@@ -1,0 +1,139 @@
+// Picking (straight and through the lens) and the automatic lens values: standoff and field of view.
+#include <gtest/gtest.h>
+
+#include <cmath>
+
+#include "render/lens/lens_auto.h"
+#include "render_test_util.h"
+
+namespace unveil {
+namespace {
+
+using test::constantTransferFunction;
+using test::frontView;
+using test::makeFieldVolume;
+
+TEST(Pick, FindsWhereOpacityReachesTheThreshold) {
+  const Volume volume = makeFieldVolume(32, [](Vec3f) { return 0.5f; });
+  RenderView view = frontView(32.f, 80.f);
+  view.transferFunction = constantTransferFunction(Vec4f{1, 1, 1, 0.05f});
+  view.stepVoxels = 0.25f;
+  const PreparedFrame frame = prepareFrame(volume, nullptr, view);
+  const PickResult hit = pickAt(volume, frame, {48.f, 48.f});
+  ASSERT_TRUE(hit.hit);
+  const float expectedDepth = std::log(0.5f) / std::log(0.95f);  // from the front face y = 0
+  EXPECT_NEAR(hit.point.y, expectedDepth, 0.3f);
+  EXPECT_NEAR(hit.point.x, 16.f, 0.3f);
+  EXPECT_FALSE(pickAt(volume, frame, {0.5f, 0.5f}).hit) << "the corner ray misses the box";
+}
+
+TEST(Pick, ThroughTheLensFollowsTheBentRay) {
+  // The far half of a shell around the centre: seen through the lens, a pick lands on the fish-eye ray from pStop.
+  const Volume volume = makeFieldVolume(48, [](Vec3f p) {
+    const float r = length(p - Vec3f{24, 24, 24});
+    return r > 14.f && r < 17.f && p.y > 24.f ? 1.f : 0.f;
+  });
+  RenderView view = frontView(48.f, 140.f, 128, 128, 30.f);
+  view.transferFunction = test::stepTransferFunction(0.5f, Vec4f{1, 1, 1, 1});
+  LensSettings lens;
+  lens.centerPx = {64, 64};
+  lens.radiusPx = 50.f;
+  lens.target = Vec3f{24, 24, 24};
+  lens.standoffMm = 4.f;
+  lens.fovDegrees = 90.f;
+  view.lens = lens;
+  const PreparedFrame frame = prepareFrame(volume, nullptr, view);
+  const float r = 0.4f;
+  const PickResult hit = pickAt(volume, frame, {64.f + r * 50.f, 64.f});
+  ASSERT_TRUE(hit.hit);
+  const Vec3f pStop{24, 20, 24};
+  const float angle = std::acos(dot(normalize(hit.point - pStop), Vec3f{0, 1, 0}));
+  EXPECT_NEAR(degreesFromRadians(angle), r * 90.f / 2.f, 1.5f);
+  EXPECT_GT(hit.point.x, 24.f) << "offset to the right on screen is to +x";
+  EXPECT_GT(hit.point.y, 24.f) << "the far shell, behind the target";
+}
+
+TEST(LensResolve, PicksTheTargetAtTheLensCentreWhenNoneIsGiven) {
+  const Volume volume = makeFieldVolume(32, [](Vec3f p) { return p.y > 20.f ? 1.f : 0.f; });
+  RenderView view = frontView(32.f, 80.f);
+  view.transferFunction = test::stepTransferFunction(0.5f, Vec4f{1, 1, 1, 1});
+  LensSettings lens;
+  lens.centerPx = {48, 48};
+  lens.standoffMm = 5.f;
+  view.lens = lens;
+  const ResolvedLens resolved = resolveLens(volume, view);
+  ASSERT_TRUE(resolved.settings.target.has_value());
+  EXPECT_NEAR(resolved.settings.target->y, 20.f, 0.6f);
+  EXPECT_FLOAT_EQ(*resolved.settings.standoffMm, 5.f);
+  // Nothing under the centre: a clear error, not a lens aimed at nothing.
+  view.lens->centerPx = {1, 1};
+  EXPECT_THROW(resolveLens(volume, view), FrameError);
+}
+
+TEST(LensResolve, RadiusIsClampedAndTheDiskAngleComputed) {
+  const Volume volume = makeFieldVolume(16, [](Vec3f) { return 1.f; });
+  RenderView view = frontView(16.f, 50.f, 100, 80, 30.f);
+  LensSettings lens;
+  lens.centerPx = {50, 40};
+  lens.target = Vec3f{8, 8, 8};
+  lens.standoffMm = 2.f;
+  lens.radiusPx = 500.f;
+  view.lens = lens;
+  ResolvedLens resolved = resolveLens(volume, view);
+  EXPECT_FLOAT_EQ(resolved.radiusPx, 40.f);
+  const float focal = 40.f / std::tan(radiansFromDegrees(15.f));
+  EXPECT_NEAR(resolved.alpha0Degrees, degreesFromRadians(2.f * std::atan(40.f / focal)), 1e-3f);
+  view.lens->radiusPx = 1.f;
+  EXPECT_FLOAT_EQ(resolveLens(volume, view).radiusPx, 8.f);
+}
+
+// Target wall at y = 30; an occluding plate at y in [18, 20] with a hole of radius 4 on the axis.
+Volume wallBehindHole(bool withOccluder) {
+  return makeFieldVolume(48, [withOccluder](Vec3f p) {
+    if (p.y > 30.f && p.y < 34.f) return 0.9f;
+    const float rHole = std::sqrt((p.x - 24) * (p.x - 24) + (p.z - 24) * (p.z - 24));
+    if (withOccluder && p.y > 18.f && p.y < 20.f && rHole > 4.f) return 0.5f;
+    return 0.f;
+  });
+}
+
+TEST(LensAuto, StandoffKeepsTheFishEyeConeClearOfOccluders) {
+  RenderView view = frontView(48.f, 140.f, 128, 128, 30.f);
+  view.transferFunction = test::stepTransferFunction(0.3f, Vec4f{1, 1, 1, 1});
+  LensSettings lens;
+  lens.centerPx = {64, 64};
+  lens.radiusPx = 40.f;
+  lens.fovDegrees = 90.f;
+  view.lens = lens;  // standoff auto, target picked through the hole
+  const ResolvedLens blocked = resolveLens(wallBehindHole(true), view);
+  EXPECT_NEAR(blocked.settings.target->y, 30.f, 0.6f);
+  // The cone (half-angle 45 deg) from apex y = 30 - d reaches radius d - 10 at the occluder's back face: it
+  // must stay inside the hole, so d < 14; the nearer the better up to that bound.
+  EXPECT_GT(*blocked.settings.standoffMm, 9.f);
+  EXPECT_LT(*blocked.settings.standoffMm, 15.5f);
+  const ResolvedLens open = resolveLens(wallBehindHole(false), view);
+  EXPECT_GT(*open.settings.standoffMm, 25.f) << "nothing in front: as far back as the box allows";
+}
+
+TEST(LensAuto, FieldOfViewFramesThePickedObject) {
+  const Volume volume = makeFieldVolume(48, [](Vec3f p) { return length(p - Vec3f{24, 24, 24}) < 5.f ? 0.9f : 0.f; });
+  RenderView view = frontView(48.f, 140.f, 128, 128, 30.f);
+  view.transferFunction = test::stepTransferFunction(0.3f, Vec4f{1, 1, 1, 1});
+  LensSettings lens;
+  lens.centerPx = {64, 64};
+  lens.radiusPx = 30.f;
+  lens.standoffMm = 10.f;
+  lens.fovDegrees.reset();
+  view.lens = lens;
+  const ResolvedLens resolved = resolveLens(volume, view);
+  // Object: voxels with centres inside radius 5 -> bounding box about 10 mm wide, centre (24, 24, 24).
+  const float pStopY = resolved.settings.target->y - 10.f;
+  const float dist = 24.f - pStopY;
+  const float radius = 0.5f * std::sqrt(3.f) * 10.f;
+  const float expected = 2.f * degreesFromRadians(std::asin(radius / dist)) * LensAutoLimits::kAutoFovMargin;
+  EXPECT_NEAR(*resolved.settings.fovDegrees, std::min(expected, 180.f), 4.f);
+  EXPECT_GE(*resolved.settings.fovDegrees, resolved.alpha0Degrees);
+}
+
+}  // namespace
+}  // namespace unveil
