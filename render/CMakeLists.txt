@@ -1,4 +1,5 @@
-# The render library: core (header-only, host/device), volumes and loaders, CPU backend, images, demo data.
+# The render library: core (header-only, host/device), volumes and loaders, CPU backend, images, demo data,
+# and the CUDA backend when nvcc is available.
 file(GLOB UNVEIL_RENDER_SOURCES CONFIGURE_DEPENDS
   ${CMAKE_CURRENT_SOURCE_DIR}/*.cpp
   ${CMAKE_CURRENT_SOURCE_DIR}/io/*.cpp
@@ -6,20 +7,19 @@ file(GLOB UNVEIL_RENDER_SOURCES CONFIGURE_DEPENDS
   ${CMAKE_CURRENT_SOURCE_DIR}/image/*.cpp
   ${CMAKE_CURRENT_SOURCE_DIR}/demo/*.cpp
   ${CMAKE_CURRENT_SOURCE_DIR}/lens/*.cpp)
+if(UNVEIL_HAVE_CUDA)
+  file(GLOB UNVEIL_CUDA_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/cuda/*.cu ${CMAKE_CURRENT_SOURCE_DIR}/cuda/*.cpp)
+  list(APPEND UNVEIL_RENDER_SOURCES ${UNVEIL_CUDA_SOURCES})
+endif()
 add_library(unveil_render STATIC ${UNVEIL_RENDER_SOURCES})
 target_include_directories(unveil_render PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(unveil_render
   PUBLIC Threads::Threads
   PRIVATE unveil_warnings ZLIB::ZLIB PNG::PNG libjpeg-turbo::turbojpeg OpenVDB::openvdb nlohmann_json::nlohmann_json)
-
 if(UNVEIL_HAVE_CUDA)
-  file(GLOB UNVEIL_CUDA_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/cuda/*.cu ${CMAKE_CURRENT_SOURCE_DIR}/cuda/*.cpp)
-  if(UNVEIL_CUDA_SOURCES)
-    add_library(unveil_render_cuda STATIC ${UNVEIL_CUDA_SOURCES})
-    target_include_directories(unveil_render_cuda PUBLIC ${PROJECT_SOURCE_DIR})
-    set_target_properties(unveil_render_cuda PROPERTIES CUDA_SEPARABLE_COMPILATION OFF CUDA_RUNTIME_LIBRARY Static)
-    target_compile_options(unveil_render_cuda PRIVATE $<$<COMPILE_LANGUAGE:CUDA>:--use_fast_math -lineinfo --expt-relaxed-constexpr>)
-    target_link_libraries(unveil_render_cuda PUBLIC unveil_render CUDA::cudart_static)
-    target_compile_definitions(unveil_render_cuda PUBLIC UNVEIL_HAVE_CUDA=1)
-  endif()
+  target_compile_definitions(unveil_render PUBLIC UNVEIL_HAVE_CUDA=1)
+  set_target_properties(unveil_render PROPERTIES CUDA_RUNTIME_LIBRARY Static)
+  target_compile_options(unveil_render PRIVATE
+    $<$<COMPILE_LANGUAGE:CUDA>:--use_fast_math -lineinfo --expt-relaxed-constexpr -Xptxas=-v>)
+  target_link_libraries(unveil_render PUBLIC CUDA::cudart_static ${CMAKE_DL_LIBS})
 endif()

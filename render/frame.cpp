@@ -14,6 +14,8 @@ namespace {
 
 constexpr float kDefaultStandoffFraction = 0.02f;  // of the box diagonal, when no clear cone exists
 constexpr float kMaxStandoffFractionOfEyeDistance = 0.9f;
+constexpr float kAutoFovSearchMinDegrees = 40.f;
+constexpr float kAutoFovSearchStepDegrees = 10.f;
 
 std::string str(Vec2f v) { return "(" + std::to_string(v.x) + ", " + std::to_string(v.y) + ")"; }
 
@@ -88,6 +90,11 @@ LensFrame makeLensFrame(const ResolvedLens& resolved, const CameraFrame& camera)
     lens.legPoint[waypoints + 1] = lens.pStop;
     for (int i = 1; i <= waypoints; ++i) lens.legDir[i] = normalize(lens.legPoint[i + 1] - lens.legPoint[i]);
   }
+  lens.legStartS[0] = 0.f;
+  lens.legStartS[1] = 0.f;
+  for (int i = 1; i < lens.legCount; ++i) {
+    lens.legStartS[i + 1] = lens.legStartS[i] + dot(lens.legPoint[i + 1] - lens.legPoint[i], lens.legDir[i]);
+  }
   lens.useFocusTransferFunction = s.focusTransferFunction ? 1 : 0;
   lens.useFocusShading = s.focusShading ? 1 : 0;
   return lens;
@@ -142,9 +149,22 @@ ResolvedLens resolveLens(const Volume& volume, const RenderView& view) {
                           std::min(fallbackStandoff, std::max(maxMm, voxelMm)));
   };
   float standoff = autoStandoff ? standoffFor(fov) : *s.standoffMm;
-  if (autoFov) {
+  if (autoFov && !autoStandoff) {
     fov = autoFovDegrees(region, target - axis * standoff, axis, resolved.alpha0Degrees, 120.f);
-    if (autoStandoff) standoff = standoffFor(fov);
+  } else if (autoFov) {
+    // Both automatic: a narrower fan allows a farther standoff, which in turn needs a narrower fan to frame the
+    // object. Take the narrowest candidate that frames the object from its own standoff.
+    // When none does (an object large for the clear space in front of it), keep the default fan.
+    for (float candidate = std::max(resolved.alpha0Degrees, kAutoFovSearchMinDegrees); candidate <= 180.f;
+         candidate += kAutoFovSearchStepDegrees) {
+      const float candidateStandoff = standoffFor(candidate);
+      const float needed = autoFovDegrees(region, target - axis * candidateStandoff, axis, resolved.alpha0Degrees, 120.f);
+      if (needed <= candidate) {
+        fov = candidate;
+        standoff = candidateStandoff;
+        break;
+      }
+    }
   }
   s.standoffMm = standoff;
   s.fovDegrees = fov;

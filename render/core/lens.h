@@ -35,6 +35,9 @@ struct LensFrame {
   int legCount = 1;
   Vec3f legPoint[kMaxLensLegs + 1];
   Vec3f legDir[kMaxLensLegs];
+  // Distance along the centre line from the end of leg 0 to the start of leg i (legStartS[1] = 0); index
+  // legCount gives the start of the fish-eye segment.
+  float legStartS[kMaxLensLegs + 1];
   int useFocusTransferFunction = 0;
   int useFocusShading = 0;
 };
@@ -60,10 +63,19 @@ struct RaySegment {
   float sEnd;
 };
 
+// A ray's path, held compactly so that device code keeps it in registers: segments are derived on demand
+// (pathSegment) rather than stored, since a lens path has up to kMaxRaySegments of them.
 struct RayPath {
-  int count = 0;
+  int count = 0;       // number of segments
   int insideLens = 0;  // the pixel lies inside the lens disk (r < 1): focus transfer function applies
-  RaySegment segment[kMaxRaySegments];
+  Vec3f pNear;         // start of the original ray, s = 0
+  Vec3f d;             // direction of the original ray
+  float w = 0.f;       // blend weight; 0 for a straight ray
+  float sStraightEnd = 0.f;  // straight rays: where the ray leaves the box
+  Vec2f u;             // lens offset of the pixel
+  Vec3f c0;            // projection of pNear onto the first centre-line leg
+  float len0 = 0.f;    // length of that first leg for this ray
+  Vec3f offset;        // (pNear - c0) * (1 - a): kept along the whole centre line
 };
 
 // The fish-eye direction for lens offset u: fishAxis turned by r * alpha / 2 towards the offset's direction.
@@ -74,42 +86,58 @@ UNVEIL_HD Vec3f fishEyeDirection(const LensFrame& lens, Vec2f u) {
   return lens.fishAxis * cosf(theta) + e * sinf(theta);
 }
 
-// Builds the path of the ray (pNear, d) for the pixel at lens offset u with blend weight w > 0:
-// p(s) = p0(s) + w * (p1(s) - p0(s)), piecewise linear with the breakpoints of p1.
-UNVEIL_HD void buildLensPath(const LensFrame& lens, Vec3f pNear, Vec3f d, Vec2f u, float w, RayPath& path) {
-  const float a = lens.attraction;
+UNVEIL_HD void makeStraightPath(Vec3f pNear, Vec3f d, float sEnd, RayPath& path) {
+  path.count = 1;
+  path.pNear = pNear;
+  path.d = d;
+  path.w = 0.f;
+  path.sStraightEnd = sEnd;
+}
+
+// The path of the ray (pNear, d) for the pixel at lens offset u with blend weight w > 0:
+// p(s) = p0(s) + w * (p1(s) - p0(s)), piecewise linear with the breakpoints of p1 (legCount legs + the fan).
+UNVEIL_HD void makeLensPath(const LensFrame& lens, Vec3f pNear, Vec3f d, Vec2f u, float w, RayPath& path) {
+  path.count = lens.legCount + 1;
+  path.pNear = pNear;
+  path.d = d;
+  path.w = w;
+  path.u = u;
   // Leg 0 starts at the projection of pNear onto the first centre-line leg; the offset from it is kept,
   // scaled by (1 - a), along the whole centre line.
-  const Vec3f firstDir = lens.legDir[0];
-  const Vec3f legEnd0 = lens.legPoint[1];
-  float len0 = dot(legEnd0 - pNear, firstDir);
+  float len0 = dot(lens.legPoint[1] - pNear, lens.legDir[0]);
   if (len0 < 0.f) len0 = 0.f;
-  const Vec3f c0 = legEnd0 - firstDir * len0;
-  const Vec3f offset = (pNear - c0) * (1.f - a);
+  path.len0 = len0;
+  path.c0 = lens.legPoint[1] - lens.legDir[0] * len0;
+  path.offset = (pNear - path.c0) * (1.f - lens.attraction);
+}
 
-  path.count = 0;
-  float s = 0.f;
-  for (int leg = 0; leg < lens.legCount; ++leg) {
-    const Vec3f start = leg == 0 ? c0 : lens.legPoint[leg];
-    const Vec3f dir = lens.legDir[leg];
-    const float legLength = leg == 0 ? len0 : dot(lens.legPoint[leg + 1] - start, dir);
-    // p1(s') = start + offset + (s' - s) * dir on [s, s + legLength)
-    const Vec3f p1Origin = start + offset - dir * s;
-    RaySegment& seg = path.segment[path.count++];
-    seg.origin = pNear + (p1Origin - pNear) * w;
-    seg.velocity = d + (dir - d) * w;
-    seg.sBegin = s;
-    seg.sEnd = s + legLength;
-    s += legLength;
+// Segment i of a path (i < path.count).
+UNVEIL_HD RaySegment pathSegment(const LensFrame& lens, const RayPath& path, int i) {
+  RaySegment seg;
+  if (path.w == 0.f) {
+    seg.origin = path.pNear;
+    seg.velocity = path.d;
+    seg.sBegin = 0.f;
+    seg.sEnd = path.sStraightEnd;
+    return seg;
   }
-  // Fish-eye fan from the end of the centre line (pStop plus the kept offset).
-  const Vec3f dFish = fishEyeDirection(lens, u);
-  const Vec3f p1Origin = lens.pStop + offset - dFish * s;
-  RaySegment& seg = path.segment[path.count++];
-  seg.origin = pNear + (p1Origin - pNear) * w;
-  seg.velocity = d + (dFish - d) * w;
-  seg.sBegin = s;
-  seg.sEnd = 3.0e38f;
+  Vec3f start, dir;
+  if (i < lens.legCount) {
+    start = i == 0 ? path.c0 : lens.legPoint[i];
+    dir = lens.legDir[i];
+    seg.sBegin = i == 0 ? 0.f : path.len0 + lens.legStartS[i];
+    seg.sEnd = i == 0 ? path.len0 : path.len0 + lens.legStartS[i + 1];
+  } else {
+    start = lens.pStop;
+    dir = fishEyeDirection(lens, path.u);
+    seg.sBegin = path.len0 + lens.legStartS[lens.legCount];
+    seg.sEnd = 3.0e38f;
+  }
+  // p1(s) = start + offset + (s - sBegin) * dir, blended with p0(s) = pNear + s * d.
+  const Vec3f p1Origin = start + path.offset - dir * seg.sBegin;
+  seg.origin = path.pNear + (p1Origin - path.pNear) * path.w;
+  seg.velocity = path.d + (dir - path.d) * path.w;
+  return seg;
 }
 
 }  // namespace unveil

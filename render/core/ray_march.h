@@ -63,7 +63,7 @@ UNVEIL_HD bool computeRayPath(const RenderParams& p, float px, float py, RayPath
         const float t = planeDist > 0.f ? planeDist / dot(d, p.camera.forward) : 0.f;
         pNear = p.camera.eye + d * t;
       }
-      buildLensPath(p.lens, pNear, d, u, w, path);
+      makeLensPath(p.lens, pNear, d, u, w, path);
       return true;
     }
   }
@@ -71,11 +71,7 @@ UNVEIL_HD bool computeRayPath(const RenderParams& p, float px, float py, RayPath
     path.count = 0;
     return false;
   }
-  path.count = 1;
-  path.segment[0].origin = p.camera.eye + d * tEnter;
-  path.segment[0].velocity = d;
-  path.segment[0].sBegin = 0.f;
-  path.segment[0].sEnd = hit.tFar - tEnter;
+  makeStraightPath(p.camera.eye + d * tEnter, d, hit.tFar - tEnter, path);
   return true;
 }
 
@@ -128,7 +124,7 @@ UNVEIL_HD MarchResult marchPath(const RenderParams& p, const Sampler& sampler, c
   const float kMaxOpacity = 0.999999f;
 
   for (int i = 0; i < path.count; ++i) {
-    const RaySegment& seg = path.segment[i];
+    const RaySegment seg = pathSegment(p.lens, path, i);
     const SlabHit box = intersectBox(seg.origin, seg.velocity, Vec3f{0.f, 0.f, 0.f}, p.boxMax);
     const float sLo = fmaxf(seg.sBegin, box.tNear);
     const float sHi = fminf(seg.sEnd, box.tFar);

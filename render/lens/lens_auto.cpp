@@ -87,6 +87,30 @@ TargetRegion growTargetRegion(const Volume& volume, const std::vector<Vec4f>& lu
   region.boundsMinMm = Vec3f{static_cast<float>(lo.x), static_cast<float>(lo.y), static_cast<float>(lo.z)} * s;
   region.boundsMaxMm =
       Vec3f{static_cast<float>(hi.x + 1), static_cast<float>(hi.y + 1), static_cast<float>(hi.z + 1)} * s;
+  // Bounding sphere about the centroid: tighter than the box's for tilted plates.
+  double sum[3] = {0, 0, 0};
+  std::size_t count = 0;
+  for (int z = 0; z < region.size.z; ++z)
+    for (int y = 0; y < region.size.y; ++y)
+      for (int x = 0; x < region.size.x; ++x) {
+        if (!grown[(static_cast<std::size_t>(z) * region.size.y + y) * region.size.x + x]) continue;
+        sum[0] += x + region.origin.x + 0.5;
+        sum[1] += y + region.origin.y + 0.5;
+        sum[2] += z + region.origin.z + 0.5;
+        ++count;
+      }
+  region.centerMm = Vec3f{static_cast<float>(sum[0] / static_cast<double>(count)),
+                          static_cast<float>(sum[1] / static_cast<double>(count)),
+                          static_cast<float>(sum[2] / static_cast<double>(count))} * s;
+  const float halfVoxelDiagonal = 0.5f * length(s);
+  for (int z = 0; z < region.size.z; ++z)
+    for (int y = 0; y < region.size.y; ++y)
+      for (int x = 0; x < region.size.x; ++x) {
+        if (!grown[(static_cast<std::size_t>(z) * region.size.y + y) * region.size.x + x]) continue;
+        const Vec3f c = Vec3f{static_cast<float>(x + region.origin.x) + 0.5f, static_cast<float>(y + region.origin.y) + 0.5f,
+                              static_cast<float>(z + region.origin.z) + 0.5f} * s;
+        region.radiusMm = std::max(region.radiusMm, length(c - region.centerMm) + halfVoxelDiagonal);
+      }
   // Dilate by one voxel: trilinear samples just outside the object still see its material.
   region.inside.assign(grown.size(), 0);
   for (int z = 0; z < region.size.z; ++z)
@@ -159,8 +183,8 @@ float autoStandoffMm(const Volume& volume, const std::vector<Vec4f>& lut, const 
 
 float autoFovDegrees(const TargetRegion& region, Vec3f pStop, Vec3f axis, float minDegrees, float fallbackDegrees) {
   if (region.empty || region.truncated) return std::max(fallbackDegrees, minDegrees);
-  const Vec3f center = (region.boundsMinMm + region.boundsMaxMm) * 0.5f;
-  const float radius = 0.5f * length(region.boundsMaxMm - region.boundsMinMm);
+  const Vec3f center = region.centerMm;
+  const float radius = region.radiusMm;
   const Vec3f toCenter = center - pStop;
   const float dist = length(toCenter);
   if (dist <= radius) return 180.f;

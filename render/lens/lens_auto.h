@@ -26,6 +26,8 @@ struct TargetRegion {
   bool truncated = false;            // the object reaches the box: its extent is unknown
   bool empty = true;
   Vec3f boundsMinMm, boundsMaxMm;    // of the undilated voxels
+  Vec3f centerMm;                    // bounding sphere of the undilated voxels: centroid and farthest corner
+  float radiusMm = 0.f;
 };
 
 TargetRegion growTargetRegion(const Volume& volume, const std::vector<Vec4f>& lut, Vec3f targetMm, Vec3f axis);

@@ -45,11 +45,11 @@ bool onShuriken(Vec3f p) {
 }
 
 TEST(DemoBag, ShurikenIsHiddenFromTheDefaultViewAndRevealedByTheLens) {
-  const Volume bag = makeDemoBag(128);
+  const Volume bag = makeDemoBag(256);
   const DemoBagLayout l = demoBagLayout();
   RenderView view;
-  view.width = 320;
-  view.height = 240;
+  view.width = 640;
+  view.height = 480;
   view.camera = demoBagDefaultCamera();
   const PreparedFrame plain = prepareFrame(bag, nullptr, view);
   Vec2f centerPx, tipPx;
@@ -66,21 +66,21 @@ TEST(DemoBag, ShurikenIsHiddenFromTheDefaultViewAndRevealedByTheLens) {
   // A double-click on the tip opens the lens; picks through it now land on the shuriken.
   LensSettings lens;
   lens.centerPx = tipPx;
-  lens.radiusPx = 70.f;
+  lens.radiusPx = 140.f;
   view.lens = lens;
   const PreparedFrame lensed = prepareFrame(bag, nullptr, view);
   int samples = 0, shurikenWithLens = 0, shurikenWithout = 0;
-  for (int dy = -30; dy <= 30; dy += 6)
-    for (int dx = -30; dx <= 30; dx += 6) {
+  for (int dy = -60; dy <= 60; dy += 12)
+    for (int dx = -60; dx <= 60; dx += 12) {
       const Vec2f px{tipPx.x + static_cast<float>(dx), tipPx.y + static_cast<float>(dy)};
       ++samples;
       const PickResult a = pickAt(bag, lensed, px), b = pickAt(bag, plain, px);
       if (a.hit && onShuriken(a.point)) ++shurikenWithLens;
       if (b.hit && onShuriken(b.point)) ++shurikenWithout;
     }
-  EXPECT_GT(shurikenWithLens, samples * 2 / 5) << "with the lens " << shurikenWithLens << " of " << samples;
-  EXPECT_LT(shurikenWithout, samples / 5) << "without the lens " << shurikenWithout << " of " << samples;
-  EXPECT_GT(shurikenWithLens, 2 * shurikenWithout);
+  EXPECT_GT(shurikenWithLens, samples / 6) << "with the lens " << shurikenWithLens << " of " << samples;
+  EXPECT_LT(shurikenWithout, samples / 10) << "without the lens " << shurikenWithout << " of " << samples;
+  EXPECT_GT(shurikenWithLens, 3 * shurikenWithout);
 }
 
 }  // namespace

@@ -126,10 +126,10 @@ TEST(LensAuto, FieldOfViewFramesThePickedObject) {
   lens.fovDegrees.reset();
   view.lens = lens;
   const ResolvedLens resolved = resolveLens(volume, view);
-  // Object: voxels with centres inside radius 5 -> bounding box about 10 mm wide, centre (24, 24, 24).
+  // Object: voxels with centres inside radius 5 around (24, 24, 24); its sphere reaches their far corners.
   const float pStopY = resolved.settings.target->y - 10.f;
   const float dist = 24.f - pStopY;
-  const float radius = 0.5f * std::sqrt(3.f) * 10.f;
+  const float radius = 5.f + 0.5f * std::sqrt(3.f);
   const float expected = 2.f * degreesFromRadians(std::asin(radius / dist)) * LensAutoLimits::kAutoFovMargin;
   EXPECT_NEAR(*resolved.settings.fovDegrees, std::min(expected, 180.f), 4.f);
   EXPECT_GE(*resolved.settings.fovDegrees, resolved.alpha0Degrees);

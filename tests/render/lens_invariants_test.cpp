@@ -82,23 +82,24 @@ TEST(LensInvariants, ZeroProgressIsTheRenderWithoutALens) {
   EXPECT_NE(renderCpu(bag, view).pixels, plain.pixels);
 }
 
-// Invariant 3: with a = 1 an opaque occluder off the axis, in front of the target, does not appear in the
-// central part of the lens; the target does.
+// Invariant 3: with a = 1 an opaque occluder placed off the axis, in front of the target, does not appear in the
+// central part of the lens; the target does. Checked by comparing with the same scene without the occluder.
 TEST(LensInvariants, FullAttractionRemovesOffAxisOccluders) {
-  // Target: green sphere at the centre. Occluder: a red plate between it and the eye, with a small hole on the
-  // axis. (The occluder is the denser one, so the target's edges never interpolate through its colour band.)
-  const Volume volume = makeFieldVolume(48, [](Vec3f p) {
-    if (length(p - Vec3f{24, 24, 24}) < 6.f) return 0.5f;
-    const float rHole = std::sqrt((p.x - 24) * (p.x - 24) + (p.z - 24) * (p.z - 24));
-    if (p.y > 10.f && p.y < 13.f && rHole > 3.f) return 0.9f;
-    return 0.f;
-  });
+  // Target: a sphere at the centre. Occluder: a plate between it and the eye, with a small hole on the axis.
+  auto scene = [](bool withOccluder) {
+    return makeFieldVolume(48, [withOccluder](Vec3f p) {
+      if (length(p - Vec3f{24, 24, 24}) < 6.f) return 0.9f;
+      const float rHole = std::sqrt((p.x - 24) * (p.x - 24) + (p.z - 24) * (p.z - 24));
+      if (withOccluder && p.y > 10.f && p.y < 13.f && rHole > 3.f) return 0.9f;
+      return 0.f;
+    });
+  };
+  const Volume full = scene(true), targetOnly = scene(false);
   RenderView view = frontView(48.f, 140.f, 128, 128, 30.f);
-  view.transferFunction = {{{0.f, Vec4f{0, 0, 0, 0}}, {0.4f, Vec4f{0, 0, 0, 0}}, {0.45f, Vec4f{0, 1, 0, 1}},
-                            {0.6f, Vec4f{0, 1, 0, 1}}, {0.65f, Vec4f{0, 0, 0, 0}}, {0.8f, Vec4f{0, 0, 0, 0}},
-                            {0.85f, Vec4f{1, 0, 0, 1}}, {1.f, Vec4f{1, 0, 0, 1}}}};
+  view.transferFunction = test::stepTransferFunction(0.4f, Vec4f{1, 0.8f, 0.5f, 1});
+  view.shading.enabled = 1;
   view.stepVoxels = 0.25f;
-  const ImageRgba8 plain = renderCpu(volume, view);
+  const ImageRgba8 plainFull = renderCpu(full, view), plainTarget = renderCpu(targetOnly, view);
   LensSettings lens;
   lens.centerPx = {64, 64};
   lens.radiusPx = 40.f;
@@ -107,17 +108,17 @@ TEST(LensInvariants, FullAttractionRemovesOffAxisOccluders) {
   lens.fovDegrees = 60.f;
   lens.attraction = 1.f;
   view.lens = lens;
-  const ImageRgba8 lensed = renderCpu(volume, view);
-  int occludedBefore = 0, checked = 0;
+  const ImageRgba8 lensedFull = renderCpu(full, view), lensedTarget = renderCpu(targetOnly, view);
+  int differedBefore = 0, checked = 0;
   for (int y = 0; y < 128; ++y)
     for (int x = 0; x < 128; ++x) {
       if (lensRadiusOf(lens, x, y) >= 0.7f) continue;
       ++checked;
-      if (plain.at(x, y)[0] > 128) ++occludedBefore;
-      ASSERT_LT(lensed.at(x, y)[0], 8) << "occluder visible at " << x << "," << y;
-      ASSERT_GT(lensed.at(x, y)[1], 128) << "target missing at " << x << "," << y;
+      if (test::maxChannelDiff(plainFull, plainTarget, x, y) > 16) ++differedBefore;
+      ASSERT_LE(test::maxChannelDiff(lensedFull, lensedTarget, x, y), 1) << "occluder visible at " << x << "," << y;
+      ASSERT_GT(lensedFull.at(x, y)[0], 20) << "target missing at " << x << "," << y;
     }
-  EXPECT_GT(occludedBefore, checked * 3 / 4) << "without the lens the occluder must hide most of the target";
+  EXPECT_GT(differedBefore, checked * 3 / 4) << "without the lens the occluder must hide most of the target";
 }
 
 // Invariant 4: with a = 1 a small bright voxel at angle phi from the axis, seen from pStop, appears at lens
@@ -176,11 +177,12 @@ TEST(LensInvariants, OpacityCorrectionOnBentPaths) {
   const Volume volume = makeFieldVolume(40, [](Vec3f) { return 0.5f; });
   RenderView view = frontView(40.f, 120.f, 128, 128, 30.f);
   view.transferFunction = constantTransferFunction(Vec4f{1, 1, 1, alpha});
+  view.stepVoxels = 0.1f;
   LensSettings lens;
   lens.centerPx = {64, 64};
   lens.radiusPx = 50.f;
   lens.target = Vec3f{20, 20, 20};
-  lens.standoffMm = 8.f;
+  lens.standoffMm = 16.f;
   lens.fovDegrees = 180.f;
   lens.attraction = 0.6f;
   lens.falloff = kFalloffQuadratic;
@@ -194,7 +196,7 @@ TEST(LensInvariants, OpacityCorrectionOnBentPaths) {
     ASSERT_TRUE(computeRayPath(frame.params, x + 0.5f, y + 0.5f, path));
     float covered = 0.f, travelled = 0.f;
     for (int i = 0; i < path.count; ++i) {
-      const RaySegment& s = path.segment[i];
+      const RaySegment s = pathSegment(frame.params.lens, path, i);
       const SlabHit h = intersectBox(s.origin, s.velocity, Vec3f{0, 0, 0}, frame.params.boxMax);
       const float lo = std::max(s.sBegin, h.tNear), hi = std::min(s.sEnd, h.tFar);
       if (hi > lo) {
@@ -204,7 +206,7 @@ TEST(LensInvariants, OpacityCorrectionOnBentPaths) {
     }
     const float expected = 1.f - std::pow(1.f - alpha, covered);
     const float uncorrected = 1.f - std::pow(1.f - alpha, travelled);
-    const float tolerance = std::log(1.f / (1.f - alpha)) * 0.5f * 2.f * (1.f - expected) + 1.5f / 255.f;
+    const float tolerance = std::log(1.f / (1.f - alpha)) * view.stepVoxels * (1.f - expected) + 1.5f / 255.f;
     EXPECT_NEAR(img.at(x, y)[0] / 255.f, expected, tolerance) << "r = " << r;
     if (std::fabs(uncorrected - expected) > 2.f * tolerance) ++detectable;
   }
