@@ -47,7 +47,8 @@ std::unique_ptr<RenderBackend> makeCpuBackend(int threadCount = 0);
 // True when this build has the CUDA backend and a device is present.
 bool cudaBackendAvailable();
 int cudaDeviceCount();
-// Throws BackendError when CUDA is not built in or the device cannot be used.
-std::unique_ptr<RenderBackend> makeCudaBackend(int device = 0);
+// Throws BackendError when CUDA is not built in or the device cannot be used. volumeBudgetBytes bounds the GPU
+// memory that resident volumes may take (0: whatever the card has free, less a reserve).
+std::unique_ptr<RenderBackend> makeCudaBackend(int device = 0, std::uint64_t volumeBudgetBytes = 0);
 
 }  // namespace unveil

@@ -80,13 +80,15 @@ struct MarchResult {
   float alpha = 0.f;  // accumulated opacity
   int hit = 0;        // pick: the pick threshold was reached
   Vec3f hitPoint;     // pick: world position where it was reached
-  std::uint32_t samples = 0;  // volume samples taken, gradients excluded
+  std::uint32_t samples = 0;    // volume samples taken along the path
+  std::uint32_t gradients = 0;  // gradient evaluations (six fetches each with central differences)
 };
 
 enum class MarchMode { kRender, kPick };
 
+// Central differences, one voxel each way; a sampler may supply its own gradient() (e.g. a precomputed volume).
 template <class Sampler>
-UNVEIL_HD Vec3f sampleGradient(const Sampler& sampler, Vec3f v, Vec3f spacingMm) {
+UNVEIL_HD Vec3f centralDifferenceGradient(const Sampler& sampler, Vec3f v, Vec3f spacingMm) {
   const float gx = sampler.sample(Vec3f{v.x + 1.f, v.y, v.z}) - sampler.sample(Vec3f{v.x - 1.f, v.y, v.z});
   const float gy = sampler.sample(Vec3f{v.x, v.y + 1.f, v.z}) - sampler.sample(Vec3f{v.x, v.y - 1.f, v.z});
   const float gz = sampler.sample(Vec3f{v.x, v.y, v.z + 1.f}) - sampler.sample(Vec3f{v.x, v.y, v.z - 1.f});
@@ -152,7 +154,10 @@ UNVEIL_HD MarchResult marchPath(const RenderParams& p, const Sampler& sampler, c
         const float weight = (1.f - result.alpha) * alpha;
         if (kMode == MarchMode::kRender) {
           Vec3f rgb{rgba.x, rgba.y, rgba.z};
-          if (shading.enabled) rgb = shadeSample(shading, rgb, sampleGradient(sampler, voxel, p.spacingMm), viewDir);
+          if (shading.enabled) {
+            ++result.gradients;
+            rgb = shadeSample(shading, rgb, sampler.gradient(voxel, p.spacingMm), viewDir);
+          }
           result.color += rgb * weight;
         }
         result.alpha += weight;
@@ -169,14 +174,17 @@ UNVEIL_HD MarchResult marchPath(const RenderParams& p, const Sampler& sampler, c
 }
 
 // Final colour of pixel (x, y): composited samples over the background.
+// `samples` and `gradients` (may be null) receive the work done, for the benchmarks.
 template <class Sampler>
-UNVEIL_HD Vec4f renderPixel(const RenderParams& p, const Sampler& sampler, int x, int y, std::uint32_t* samples) {
+UNVEIL_HD Vec4f renderPixel(const RenderParams& p, const Sampler& sampler, int x, int y, std::uint32_t* samples,
+                            std::uint32_t* gradients = nullptr) {
   RayPath path;
   MarchResult m;
   if (computeRayPath(p, static_cast<float>(x) + 0.5f, static_cast<float>(y) + 0.5f, path)) {
     m = marchPath<MarchMode::kRender>(p, sampler, path);
   }
   if (samples) *samples = m.samples;
+  if (gradients) *gradients = m.gradients;
   const float t = 1.f - m.alpha;
   return Vec4f{m.color.x + p.background.x * t, m.color.y + p.background.y * t, m.color.z + p.background.z * t, 1.f};
 }

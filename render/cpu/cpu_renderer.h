@@ -12,7 +12,9 @@ namespace unveil {
 
 struct RenderStats {
   double renderMs = 0.0;
-  std::uint64_t samples = 0;  // volume samples taken (gradient fetches excluded)
+  std::uint64_t samples = 0;    // volume samples taken
+  std::uint64_t gradients = 0;  // gradient evaluations (each six more fetches with central differences)
+  std::uint64_t fetches() const { return samples + 6 * gradients; }
 };
 
 class CpuRenderer {

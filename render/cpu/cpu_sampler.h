@@ -6,6 +6,7 @@
 #include <cmath>
 #include <cstdint>
 
+#include "render/core/ray_march.h"
 #include "render/core/vec_math.h"
 #include "render/volume.h"
 
@@ -39,6 +40,8 @@ struct CpuSampler {
     const float c1 = c10 + (c11 - c10) * ty;
     return (c0 + (c1 - c0) * tz) * scale + offset;
   }
+
+  Vec3f gradient(Vec3f v, Vec3f spacingMm) const { return centralDifferenceGradient(*this, v, spacingMm); }
 };
 
 template <typename T>

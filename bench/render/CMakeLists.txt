@@ -1,0 +1,3 @@
+# unveil_render_bench: frames per second and samples per second of a backend over a grid of variants.
+add_executable(unveil_render_bench render_bench.cpp)
+target_link_libraries(unveil_render_bench PRIVATE unveil_app unveil_render unveil_warnings nlohmann_json::nlohmann_json)

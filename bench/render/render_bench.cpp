@@ -1,0 +1,146 @@
+// Renderer benchmark: median frame time, fps and samples/s per variant (lens, shading, skipping), one JSON line
+// each, plus the card's trilinear fetch ceiling on CUDA. Variants are compared as ratios within one run.
+#include <algorithm>
+#include <chrono>
+#include <cstdio>
+#include <cstring>
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "app/volume_source.h"
+#include "render/backend.h"
+#include "render/demo/demo_bag.h"
+#if defined(UNVEIL_HAVE_CUDA)
+#include "render/cuda/cuda_benchmarks.h"
+#endif
+
+using namespace unveil;
+
+namespace {
+
+struct Options {
+  std::string backend = "cpu";
+  std::string volume = "demo:256";
+  std::vector<std::pair<int, int>> sizes{{1280, 720}};
+  int frames = 10;
+  int gpu = 0;
+  std::string lens = "both";      // off | on | both
+  std::string shading = "both";
+  std::string skipping = "both";
+};
+
+std::vector<bool> choices(const std::string& v) {
+  if (v == "on") return {true};
+  if (v == "off") return {false};
+  return {false, true};
+}
+
+double median(std::vector<double> v) {
+  std::sort(v.begin(), v.end());
+  return v[v.size() / 2];
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  Options o;
+  for (int i = 1; i + 1 < argc; i += 2) {
+    const std::string k = argv[i], v = argv[i + 1];
+    if (k == "--backend") o.backend = v;
+    else if (k == "--volume") o.volume = v;
+    else if (k == "--frames") o.frames = std::max(1, std::stoi(v));
+    else if (k == "--gpu") o.gpu = std::stoi(v);
+    else if (k == "--lens") o.lens = v;
+    else if (k == "--shading") o.shading = v;
+    else if (k == "--skipping") o.skipping = v;
+    else if (k == "--sizes") {
+      o.sizes.clear();
+      std::size_t pos = 0;
+      while (pos < v.size()) {
+        const std::size_t comma = v.find(',', pos);
+        const std::string item = v.substr(pos, comma == std::string::npos ? std::string::npos : comma - pos);
+        const std::size_t x = item.find('x');
+        o.sizes.emplace_back(std::stoi(item.substr(0, x)), std::stoi(item.substr(x + 1)));
+        pos = comma == std::string::npos ? v.size() : comma + 1;
+      }
+    } else {
+      std::fprintf(stderr, "unknown option %s\n", k.c_str());
+      return 2;
+    }
+  }
+  const auto loadStart = std::chrono::steady_clock::now();
+  LoadedVolume volume("bench", openVolumeSource(o.volume));
+  const double loadMs = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - loadStart).count();
+  std::unique_ptr<RenderBackend> backend = o.backend == "cuda" ? makeCudaBackend(o.gpu) : makeCpuBackend();
+  backend->addVolume(volume);
+  const Vec3i d = volume.volume.dims();
+  std::printf("%s\n", nlohmann::json{{"kind", "setup"}, {"backend", backend->name()}, {"volume", o.volume},
+                                     {"dims", {d.x, d.y, d.z}}, {"type", voxelTypeName(volume.volume.type())},
+                                     {"loadMs", loadMs}, {"residentBytes", backend->residentBytes(volume)}}
+                          .dump()
+                          .c_str());
+  double ceiling = 0.0;
+#if defined(UNVEIL_HAVE_CUDA)
+  if (o.backend == "cuda") {
+    const TextureFetchRate rate = measureTextureFetchRate(volume, o.gpu, 1920, 1080, 512);
+    ceiling = rate.fetchesPerSecond;
+    std::printf("%s\n", nlohmann::json{{"kind", "textureCeiling"}, {"fetchesPerSecond", rate.fetchesPerSecond},
+                                       {"msPerLaunch", rate.milliseconds}}
+                            .dump()
+                            .c_str());
+  }
+#endif
+  const CameraSettings camera = volume.volume.provenance.format == "demo"
+                                    ? demoBagDefaultCamera()
+                                    : CameraSettings{volume.volume.extentMm() * 0.5f +
+                                                         normalize(Vec3f{0.4f, -1.f, 0.5f}) * (1.9f * length(volume.volume.extentMm())),
+                                                     volume.volume.extentMm() * 0.5f, Vec3f{0, 0, 1}, 40.f};
+  for (const auto& [w, h] : o.sizes) {
+    for (bool lens : choices(o.lens))
+      for (bool shading : choices(o.shading))
+        for (bool skipping : choices(o.skipping)) {
+          RenderView view;
+          view.width = w;
+          view.height = h;
+          view.camera = camera;
+          view.shading.enabled = shading ? 1 : 0;
+          view.emptySpaceSkipping = skipping;
+          if (lens) {
+            // The demo bag's lens: on the visible tip of the shuriken, radius a quarter of the height.
+            LensSettings l;
+            const CameraFrame cam = makeCameraFrame(camera.eye, camera.center, camera.up, camera.fovYDegrees, w, h);
+            const Vec3f target = volume.volume.provenance.format == "demo" ? demoBagLayout().visibleTip
+                                                                            : volume.volume.extentMm() * 0.5f;
+            projectToScreen(cam, target, l.centerPx);
+            l.radiusPx = 0.25f * static_cast<float>(h);
+            l.target = target;
+            view.lens = l;
+          }
+          const PreparedFrame frame = prepareFrame(volume.volume, &volume.ranges, view);
+          ImageRgba8 image;
+          for (int i = 0; i < 2; ++i) backend->render(volume, frame, image);  // warm-up
+          std::vector<double> ms;
+          RenderStats last;
+          const auto wallStart = std::chrono::steady_clock::now();
+          for (int i = 0; i < o.frames; ++i) {
+            last = backend->render(volume, frame, image);
+            ms.push_back(last.renderMs);
+          }
+          const double wallMs =
+              std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - wallStart).count() / o.frames;
+          const double med = median(ms);
+          nlohmann::json j{{"kind", "frame"}, {"backend", backend->name()}, {"width", w}, {"height", h},
+                           {"lens", lens}, {"shading", shading}, {"skipping", skipping}, {"medianMs", med},
+                           {"wallMsPerFrame", wallMs}, {"fps", 1000.0 / med}, {"samples", last.samples},
+                           {"gradients", last.gradients}, {"fetches", last.fetches()},
+                           {"gsamplesPerSecond", static_cast<double>(last.samples) / (med * 1e6)},
+                           {"gfetchesPerSecond", static_cast<double>(last.fetches()) / (med * 1e6)}};
+          if (ceiling > 0) j["fractionOfCeiling"] = static_cast<double>(last.fetches()) / (med * 1e-3) / ceiling;
+          std::printf("%s\n", j.dump().c_str());
+          std::fflush(stdout);
+        }
+  }
+  return 0;
+}

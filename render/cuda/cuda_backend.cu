@@ -1,0 +1,354 @@
+// The CUDA backend: volumes resident as 3-D textures, the per-pixel core run as one kernel per frame.
+#include <cuda_runtime.h>
+
+#include <cstring>
+#include <map>
+#include <mutex>
+#include <vector>
+
+#include "render/backend.h"
+#include "render/core/ray_march.h"
+#include "render/cuda/cuda_benchmarks.h"
+#include "render/cuda/cuda_check.h"
+#include "render/cuda/cuda_sampler.h"
+
+namespace unveil {
+
+namespace {
+
+constexpr int kBlockX = 16;
+constexpr int kBlockY = 8;
+// Memory kept free on the card when admitting a volume, for frame buffers and other sessions' work.
+constexpr std::uint64_t kDeviceReserveBytes = 256ull << 20;
+
+__device__ __forceinline__ unsigned char toByte(float v) {
+  return static_cast<unsigned char>(__float2int_rn(fminf(fmaxf(v, 0.f), 1.f) * 255.f));
+}
+
+__global__ void renderKernel(const __grid_constant__ RenderParams params, CudaTextureSampler sampler, uchar4* out,
+                             unsigned long long* counters) {
+  const int x = static_cast<int>(blockIdx.x * blockDim.x + threadIdx.x);
+  const int y = static_cast<int>(blockIdx.y * blockDim.y + threadIdx.y);
+  std::uint32_t samples = 0, gradients = 0;
+  if (x < params.camera.width && y < params.camera.height) {
+    const Vec4f c = renderPixel(params, sampler, x, y, &samples, &gradients);
+    out[static_cast<std::size_t>(y) * params.camera.width + x] = make_uchar4(toByte(c.x), toByte(c.y), toByte(c.z), toByte(c.w));
+  }
+  // One atomic per warp and counter keeps the bookkeeping off the critical path.
+  const unsigned warpSamples = __reduce_add_sync(0xffffffffu, samples);
+  const unsigned warpGradients = __reduce_add_sync(0xffffffffu, gradients);
+  if ((threadIdx.x + threadIdx.y * blockDim.x) % 32 == 0) {
+    if (warpSamples) atomicAdd(&counters[0], warpSamples);
+    if (warpGradients) atomicAdd(&counters[1], warpGradients);
+  }
+}
+
+__global__ void fetchKernel(cudaTextureObject_t texture, Vec3f dims, int width, int height, int steps, float* sink) {
+  const int x = static_cast<int>(blockIdx.x * blockDim.x + threadIdx.x);
+  const int y = static_cast<int>(blockIdx.y * blockDim.y + threadIdx.y);
+  if (x >= width || y >= height) return;
+  // Rays along z through a grid spanning the volume, as coherent as primary rays.
+  const float px = (static_cast<float>(x) + 0.5f) / static_cast<float>(width) * dims.x;
+  const float py = (static_cast<float>(y) + 0.5f) / static_cast<float>(height) * dims.y;
+  const float dz = dims.z / static_cast<float>(steps);
+  float acc = 0.f;
+  for (int i = 0; i < steps; ++i) acc += tex3D<float>(texture, px + 0.37f * i * 0.01f, py, (static_cast<float>(i) + 0.5f) * dz);
+  if (acc == -1.f) sink[0] = acc;  // keeps the loads alive without writing
+}
+
+struct DeviceVolume {
+  cudaArray_t array = nullptr;
+  cudaTextureObject_t texture = 0;
+  std::uint64_t bytes = 0;
+  float fetchScale = 1.f;  // integer textures read as raw / typeMax
+};
+
+cudaChannelFormatDesc channelFor(VoxelType type) {
+  switch (type) {
+    case VoxelType::kUint8: return cudaCreateChannelDesc<unsigned char>();
+    case VoxelType::kUint16: return cudaCreateChannelDesc<unsigned short>();
+    case VoxelType::kFloat32: break;
+  }
+  return cudaCreateChannelDesc<float>();
+}
+
+DeviceVolume uploadVolume(const Volume& volume, std::uint64_t budgetLeft) {
+  const Vec3i d = volume.dims();
+  const std::uint64_t bytes = volume.memoryBytes();
+  std::size_t freeBytes = 0, totalBytes = 0;
+  UNVEIL_CUDA_CHECK(cudaMemGetInfo(&freeBytes, &totalBytes));
+  if (bytes > budgetLeft) {
+    throw BackendError("volume '" + volume.name + "' needs " + std::to_string((bytes + (1 << 20) - 1) >> 20) +
+                       " MiB on the GPU, the volume budget has " + std::to_string(budgetLeft >> 20) +
+                       " MiB left; unload a volume first");
+  }
+  if (bytes + kDeviceReserveBytes > freeBytes) {
+    throw BackendError("volume '" + volume.name + "' needs " + std::to_string(bytes >> 20) + " MiB on the GPU, " +
+                       std::to_string(freeBytes >> 20) + " MiB are free (keeping " +
+                       std::to_string(kDeviceReserveBytes >> 20) + " MiB in reserve); unload a volume first");
+  }
+  DeviceVolume dv;
+  dv.bytes = bytes;
+  const cudaChannelFormatDesc channel = channelFor(volume.type());
+  const cudaExtent extent = make_cudaExtent(static_cast<std::size_t>(d.x), static_cast<std::size_t>(d.y),
+                                            static_cast<std::size_t>(d.z));
+  UNVEIL_CUDA_CHECK(cudaMalloc3DArray(&dv.array, &channel, extent));
+  try {
+    cudaMemcpy3DParms copy{};
+    copy.srcPtr = make_cudaPitchedPtr(const_cast<std::byte*>(volume.bytes().data()),
+                                      static_cast<std::size_t>(d.x) * voxelTypeBytes(volume.type()),
+                                      static_cast<std::size_t>(d.x), static_cast<std::size_t>(d.y));
+    copy.dstArray = dv.array;
+    copy.extent = extent;
+    copy.kind = cudaMemcpyHostToDevice;
+    UNVEIL_CUDA_CHECK(cudaMemcpy3D(&copy));
+    cudaResourceDesc resource{};
+    resource.resType = cudaResourceTypeArray;
+    resource.res.array.array = dv.array;
+    cudaTextureDesc tex{};
+    tex.addressMode[0] = tex.addressMode[1] = tex.addressMode[2] = cudaAddressModeClamp;
+    tex.filterMode = cudaFilterModeLinear;
+    tex.normalizedCoords = 0;
+    tex.readMode = volume.type() == VoxelType::kFloat32 ? cudaReadModeElementType : cudaReadModeNormalizedFloat;
+    UNVEIL_CUDA_CHECK(cudaCreateTextureObject(&dv.texture, &resource, &tex, nullptr));
+  } catch (...) {
+    cudaFreeArray(dv.array);
+    throw;
+  }
+  dv.fetchScale = volume.type() == VoxelType::kUint8 ? 255.f : volume.type() == VoxelType::kUint16 ? 65535.f : 1.f;
+  return dv;
+}
+
+void releaseVolume(DeviceVolume& dv) {
+  if (dv.texture) cudaDestroyTextureObject(dv.texture);
+  if (dv.array) cudaFreeArray(dv.array);
+  dv = DeviceVolume{};
+}
+
+// A device buffer that grows on demand and is reused across frames.
+template <typename T>
+class DeviceBuffer {
+ public:
+  ~DeviceBuffer() { cudaFree(ptr_); }
+  T* ensure(std::size_t count) {
+    if (count > capacity_) {
+      cudaFree(ptr_);
+      ptr_ = nullptr;
+      capacity_ = 0;
+      UNVEIL_CUDA_CHECK(cudaMalloc(&ptr_, count * sizeof(T)));
+      capacity_ = count;
+    }
+    return ptr_;
+  }
+  T* get() const { return ptr_; }
+
+ private:
+  T* ptr_ = nullptr;
+  std::size_t capacity_ = 0;
+};
+
+// A host vector mirrored on the device, re-uploaded only when its content changes.
+template <typename T>
+class MirroredTable {
+ public:
+  const T* sync(const std::vector<T>& host, cudaStream_t stream) {
+    if (host.empty()) return nullptr;
+    if (host.size() != last_.size() || std::memcmp(host.data(), last_.data(), host.size() * sizeof(T)) != 0) {
+      T* d = device_.ensure(host.size());
+      UNVEIL_CUDA_CHECK(cudaMemcpyAsync(d, host.data(), host.size() * sizeof(T), cudaMemcpyHostToDevice, stream));
+      // The copy reads host memory asynchronously: keep it stable until the stream has consumed it.
+      UNVEIL_CUDA_CHECK(cudaStreamSynchronize(stream));
+      last_ = host;
+    }
+    return device_.get();
+  }
+
+ private:
+  DeviceBuffer<T> device_;
+  std::vector<T> last_;
+};
+
+class CudaBackend final : public RenderBackend {
+ public:
+  CudaBackend(int device, std::uint64_t budgetBytes) : device_(device), budgetBytes_(budgetBytes) {
+    int count = 0;
+    UNVEIL_CUDA_CHECK(cudaGetDeviceCount(&count));
+    if (device < 0 || device >= count) {
+      throw BackendError("GPU " + std::to_string(device) + " does not exist (" + std::to_string(count) + " found)");
+    }
+    UNVEIL_CUDA_CHECK(cudaSetDevice(device_));
+    UNVEIL_CUDA_CHECK(cudaStreamCreateWithFlags(&stream_, cudaStreamNonBlocking));
+    UNVEIL_CUDA_CHECK(cudaEventCreate(&start_));
+    UNVEIL_CUDA_CHECK(cudaEventCreate(&stop_));
+    UNVEIL_CUDA_CHECK(cudaMalloc(&sampleCount_, 2 * sizeof(unsigned long long)));
+  }
+
+  ~CudaBackend() override {
+    cudaSetDevice(device_);
+    for (auto& [key, dv] : volumes_) releaseVolume(dv);
+    cudaFree(sampleCount_);
+    if (pinned_) cudaFreeHost(pinned_);
+    cudaEventDestroy(start_);
+    cudaEventDestroy(stop_);
+    cudaStreamDestroy(stream_);
+  }
+
+  std::string name() const override { return "cuda:" + std::to_string(device_); }
+
+  void addVolume(const LoadedVolume& volume) override {
+    std::lock_guard lock(volumesMutex_);
+    if (volumes_.count(&volume)) return;
+    UNVEIL_CUDA_CHECK(cudaSetDevice(device_));
+    volumes_[&volume] = uploadVolume(volume.volume, budgetLeft());
+  }
+
+  void removeVolume(const LoadedVolume& volume) override {
+    std::lock_guard lock(volumesMutex_);
+    const auto it = volumes_.find(&volume);
+    if (it == volumes_.end()) return;
+    UNVEIL_CUDA_CHECK(cudaSetDevice(device_));
+    releaseVolume(it->second);
+    volumes_.erase(it);
+  }
+
+  std::uint64_t residentBytes(const LoadedVolume& volume) const override {
+    std::lock_guard lock(volumesMutex_);
+    const auto it = volumes_.find(&volume);
+    return it == volumes_.end() ? 0 : it->second.bytes;
+  }
+
+  RenderStats render(const LoadedVolume& volume, const PreparedFrame& frame, ImageRgba8& out) override {
+    UNVEIL_CUDA_CHECK(cudaSetDevice(device_));
+    DeviceVolume dv;
+    {
+      std::lock_guard lock(volumesMutex_);
+      auto it = volumes_.find(&volume);
+      if (it == volumes_.end()) it = volumes_.emplace(&volume, uploadVolume(volume.volume, budgetLeft())).first;
+      dv = it->second;
+    }
+    RenderParams params = frame.params;
+    params.transferFunction.entries = lut_.sync(frame.lut, stream_);
+    params.focusTransferFunction.entries =
+        frame.focusLut.empty() ? params.transferFunction.entries : focusLut_.sync(frame.focusLut, stream_);
+    if (params.skip.enabled) params.skip.occupied = occupied_.sync(frame.occupied, stream_);
+    if (params.focusSkip.enabled) {
+      params.focusSkip.occupied =
+          frame.focusOccupied.empty() ? params.skip.occupied : focusOccupied_.sync(frame.focusOccupied, stream_);
+    }
+    const Volume& v = volume.volume;
+    CudaTextureSampler sampler;
+    sampler.texture = dv.texture;
+    const float range = v.valueMax() - v.valueMin();
+    sampler.scale = dv.fetchScale / range;
+    sampler.offset = -v.valueMin() / range;
+
+    const int w = params.camera.width, h = params.camera.height;
+    const std::size_t pixels = static_cast<std::size_t>(w) * h;
+    uchar4* dOut = output_.ensure(pixels);
+    if (pixels > pinnedPixels_) {
+      if (pinned_) UNVEIL_CUDA_CHECK(cudaFreeHost(pinned_));
+      pinned_ = nullptr;
+      pinnedPixels_ = 0;
+      UNVEIL_CUDA_CHECK(cudaMallocHost(&pinned_, pixels * sizeof(uchar4)));
+      pinnedPixels_ = pixels;
+    }
+    UNVEIL_CUDA_CHECK(cudaMemsetAsync(sampleCount_, 0, 2 * sizeof(unsigned long long), stream_));
+    const dim3 block(kBlockX, kBlockY);
+    const dim3 grid(static_cast<unsigned>((w + kBlockX - 1) / kBlockX), static_cast<unsigned>((h + kBlockY - 1) / kBlockY));
+    UNVEIL_CUDA_CHECK(cudaEventRecord(start_, stream_));
+    renderKernel<<<grid, block, 0, stream_>>>(params, sampler, dOut, sampleCount_);
+    UNVEIL_CUDA_CHECK(cudaGetLastError());
+    UNVEIL_CUDA_CHECK(cudaEventRecord(stop_, stream_));
+    UNVEIL_CUDA_CHECK(cudaMemcpyAsync(pinned_, dOut, pixels * sizeof(uchar4), cudaMemcpyDeviceToHost, stream_));
+    unsigned long long counts[2] = {0, 0};
+    UNVEIL_CUDA_CHECK(cudaMemcpyAsync(counts, sampleCount_, sizeof(counts), cudaMemcpyDeviceToHost, stream_));
+    UNVEIL_CUDA_CHECK(cudaStreamSynchronize(stream_));
+    float kernelMs = 0.f;
+    UNVEIL_CUDA_CHECK(cudaEventElapsedTime(&kernelMs, start_, stop_));
+    if (out.width != w || out.height != h) out = ImageRgba8(w, h);
+    std::memcpy(out.pixels.data(), pinned_, pixels * sizeof(uchar4));
+    RenderStats stats;
+    stats.renderMs = kernelMs;
+    stats.samples = counts[0];
+    stats.gradients = counts[1];
+    return stats;
+  }
+
+  cudaTextureObject_t textureOf(const LoadedVolume& volume) {
+    addVolume(volume);
+    std::lock_guard lock(volumesMutex_);
+    return volumes_.at(&volume).texture;
+  }
+
+ private:
+  // Call with volumesMutex_ held.
+  std::uint64_t budgetLeft() const {
+    if (budgetBytes_ == 0) return ~0ull;
+    std::uint64_t used = 0;
+    for (const auto& [key, dv] : volumes_) used += dv.bytes;
+    return used >= budgetBytes_ ? 0 : budgetBytes_ - used;
+  }
+
+  int device_;
+  std::uint64_t budgetBytes_;
+  cudaStream_t stream_ = nullptr;
+  cudaEvent_t start_ = nullptr, stop_ = nullptr;
+  unsigned long long* sampleCount_ = nullptr;
+  mutable std::mutex volumesMutex_;
+  std::map<const LoadedVolume*, DeviceVolume> volumes_;
+  MirroredTable<Vec4f> lut_, focusLut_;
+  MirroredTable<std::uint8_t> occupied_, focusOccupied_;
+  DeviceBuffer<uchar4> output_;
+  uchar4* pinned_ = nullptr;
+  std::size_t pinnedPixels_ = 0;
+};
+
+}  // namespace
+
+int cudaDeviceCount() {
+  int count = 0;
+  if (cudaGetDeviceCount(&count) != cudaSuccess) {
+    cudaGetLastError();  // clear the sticky "no device" status
+    return 0;
+  }
+  return count;
+}
+
+bool cudaBackendAvailable() { return cudaDeviceCount() > 0; }
+
+std::unique_ptr<RenderBackend> makeCudaBackend(int device, std::uint64_t volumeBudgetBytes) {
+  return std::make_unique<CudaBackend>(device, volumeBudgetBytes);
+}
+
+TextureFetchRate measureTextureFetchRate(const LoadedVolume& volume, int device, int width, int height, int stepsPerRay) {
+  CudaBackend backend(device, 0);
+  const cudaTextureObject_t texture = backend.textureOf(volume);
+  float* sink = nullptr;
+  UNVEIL_CUDA_CHECK(cudaMalloc(&sink, sizeof(float)));
+  const Vec3i d = volume.volume.dims();
+  const Vec3f dims{static_cast<float>(d.x), static_cast<float>(d.y), static_cast<float>(d.z)};
+  const dim3 block(kBlockX, kBlockY);
+  const dim3 grid(static_cast<unsigned>((width + kBlockX - 1) / kBlockX), static_cast<unsigned>((height + kBlockY - 1) / kBlockY));
+  cudaEvent_t a, b;
+  UNVEIL_CUDA_CHECK(cudaEventCreate(&a));
+  UNVEIL_CUDA_CHECK(cudaEventCreate(&b));
+  for (int i = 0; i < 3; ++i) fetchKernel<<<grid, block>>>(texture, dims, width, height, stepsPerRay, sink);
+  UNVEIL_CUDA_CHECK(cudaGetLastError());
+  constexpr int kRepeats = 20;
+  UNVEIL_CUDA_CHECK(cudaEventRecord(a));
+  for (int i = 0; i < kRepeats; ++i) fetchKernel<<<grid, block>>>(texture, dims, width, height, stepsPerRay, sink);
+  UNVEIL_CUDA_CHECK(cudaEventRecord(b));
+  UNVEIL_CUDA_CHECK(cudaEventSynchronize(b));
+  float ms = 0.f;
+  UNVEIL_CUDA_CHECK(cudaEventElapsedTime(&ms, a, b));
+  cudaEventDestroy(a);
+  cudaEventDestroy(b);
+  cudaFree(sink);
+  TextureFetchRate r;
+  r.fetches = static_cast<double>(width) * height * stepsPerRay * kRepeats;
+  r.milliseconds = ms / kRepeats;
+  r.fetchesPerSecond = r.fetches / (ms * 1e-3);
+  return r;
+}
+
+}  // namespace unveil

@@ -1,0 +1,26 @@
+// Volume sampling on the GPU: hardware trilinear filtering of a 3-D texture, normalised like CpuSampler.
+#pragma once
+
+#include <cuda_runtime.h>
+
+#include "render/core/ray_march.h"
+#include "render/core/vec_math.h"
+
+namespace unveil {
+
+struct CudaTextureSampler {
+  cudaTextureObject_t texture = 0;
+  float scale = 1.f;   // normalised = fetched * scale + offset (fetched is raw / typeMax for integer textures)
+  float offset = 0.f;
+
+  UNVEIL_HD float sample(Vec3f v) const {
+#if defined(__CUDA_ARCH__)
+    return tex3D<float>(texture, v.x, v.y, v.z) * scale + offset;
+#else
+    return 0.f * v.x;  // device only; the host never instantiates a CUDA sampler's path
+#endif
+  }
+  UNVEIL_HD Vec3f gradient(Vec3f v, Vec3f spacingMm) const { return centralDifferenceGradient(*this, v, spacingMm); }
+};
+
+}  // namespace unveil

@@ -1,0 +1,2 @@
+# GPU tests: CUDA against the CPU reference; they skip themselves when no device is present.
+unveil_add_test(unveil_gpu_tests SOURCES gpu_parity_test.cpp LIBS unveil_render LABELS gpu)
