@@ -14,7 +14,7 @@
 #include "protocol/errors.h"
 #include "protocol/json_guard.h"
 #include "protocol/view_json.h"
-#include "render/cpu/cpu_renderer.h"
+#include "render/backend.h"
 #include "render/frame.h"
 #include "render/image/image.h"
 #include "render/skip_grid.h"
@@ -33,6 +33,8 @@ Renders one frame of a volume and writes it as PNG or JPEG.
                     Without it, a default view of the volume at 800x600.
   --out FILE        output image; the extension chooses PNG or JPEG
   --quality N       JPEG quality 1..100 (default 85)
+  --backend B       auto (CUDA when a device is present), cpu or cuda (default auto)
+  --gpu N           the CUDA device to use (default 0)
   --threads N       CPU threads (default: all)
   --no-skip         turn empty-space skipping off (the image must not change)
   --stats           print render statistics as JSON on stdout
@@ -116,27 +118,35 @@ int runRenderCommand(int argc, char** argv) {
     return 0;
   }
   return guarded(kRenderHelp, [&] {
-    const CliArgs args(argc, argv, 2, {{"--volume", 1}, {"--view", 1}, {"--out", 1}, {"--quality", 1}, {"--threads", 1}},
+    const CliArgs args(argc, argv, 2,
+                       {{"--volume", 1}, {"--view", 1}, {"--out", 1}, {"--quality", 1}, {"--threads", 1},
+                        {"--backend", 1}, {"--gpu", 1}},
                        {"--no-skip", "--stats"});
     const std::string out = args.require("--out");
     JpegSettings jpeg;
     jpeg.quality = args.getInt("--quality", JpegSettings::kDefaultQuality, 1, 100);
     const int threads = args.getInt("--threads", 0, 0, 1024);
-    const Volume volume = openVolumeSource(args.require("--volume"));
-    RenderView view = toRender(loadView(args, volume));
+    const std::string backendName = args.get("--backend").value_or("auto");
+    if (backendName != "auto" && backendName != "cpu" && backendName != "cuda") {
+      throw UsageError("--backend must be auto, cpu or cuda");
+    }
+    const int gpu = args.getInt("--gpu", 0, 0, 63);
+    const LoadedVolume volume("volume", openVolumeSource(args.require("--volume")));
+    RenderView view = toRender(loadView(args, volume.volume));
     view.emptySpaceSkipping = !args.has("--no-skip");
-    const BrickRanges ranges = computeBrickRanges(volume);
     const auto prepStart = std::chrono::steady_clock::now();
-    const PreparedFrame frame = prepareFrame(volume, &ranges, view);
+    const PreparedFrame frame = prepareFrame(volume.volume, &volume.ranges, view);
     const double prepareMs =
         std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - prepStart).count();
-    CpuRenderer renderer(threads);
+    const bool useCuda = backendName == "cuda" || (backendName == "auto" && cudaBackendAvailable());
+    const std::unique_ptr<RenderBackend> backend = useCuda ? makeCudaBackend(gpu) : makeCpuBackend(threads);
     ImageRgba8 image;
-    const RenderStats stats = renderer.render(volume, frame, image);
+    const RenderStats stats = backend->render(volume, frame, image);
     writeImageFile(out, image, jpeg);
     if (args.has("--stats")) {
-      nlohmann::json j{{"width", image.width},   {"height", image.height},         {"prepareMs", prepareMs},
-                       {"renderMs", stats.renderMs}, {"samples", stats.samples}, {"threads", renderer.threadCount()}};
+      nlohmann::json j{{"width", image.width},      {"height", image.height},   {"backend", backend->name()},
+                       {"prepareMs", prepareMs},     {"renderMs", stats.renderMs}, {"samples", stats.samples},
+                       {"gradients", stats.gradients}};
       if (frame.lens) j["lens"] = protocol::toJson(toProtocol(frame.lens->settings));
       std::printf("%s\n", j.dump().c_str());
     }
