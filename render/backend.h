@@ -47,8 +47,13 @@ std::unique_ptr<RenderBackend> makeCpuBackend(int threadCount = 0);
 // True when this build has the CUDA backend and a device is present.
 bool cudaBackendAvailable();
 int cudaDeviceCount();
+// How shading gets its normals on the GPU: central differences (six fetches, no memory) or a precomputed
+// normal volume (one fetch, four bytes per voxel). bench/RESULTS.md has the comparison.
+enum class GradientMode { kCentralDifferences, kPrecomputed };
+
 // Throws BackendError when CUDA is not built in or the device cannot be used. volumeBudgetBytes bounds the GPU
 // memory that resident volumes may take (0: whatever the card has free, less a reserve).
-std::unique_ptr<RenderBackend> makeCudaBackend(int device = 0, std::uint64_t volumeBudgetBytes = 0);
+std::unique_ptr<RenderBackend> makeCudaBackend(int device = 0, std::uint64_t volumeBudgetBytes = 0,
+                                               GradientMode gradients = GradientMode::kCentralDifferences);
 
 }  // namespace unveil

@@ -29,6 +29,7 @@ struct Options {
   std::string lens = "both";      // off | on | both
   std::string shading = "both";
   std::string skipping = "both";
+  std::string gradients = "central";  // central | precomputed
 };
 
 std::vector<bool> choices(const std::string& v) {
@@ -55,6 +56,7 @@ int main(int argc, char** argv) {
     else if (k == "--lens") o.lens = v;
     else if (k == "--shading") o.shading = v;
     else if (k == "--skipping") o.skipping = v;
+    else if (k == "--gradients") o.gradients = v;
     else if (k == "--sizes") {
       o.sizes.clear();
       std::size_t pos = 0;
@@ -73,7 +75,9 @@ int main(int argc, char** argv) {
   const auto loadStart = std::chrono::steady_clock::now();
   LoadedVolume volume("bench", openVolumeSource(o.volume));
   const double loadMs = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - loadStart).count();
-  std::unique_ptr<RenderBackend> backend = o.backend == "cuda" ? makeCudaBackend(o.gpu) : makeCpuBackend();
+  const GradientMode gradients =
+      o.gradients == "precomputed" ? GradientMode::kPrecomputed : GradientMode::kCentralDifferences;
+  std::unique_ptr<RenderBackend> backend = o.backend == "cuda" ? makeCudaBackend(o.gpu, 0, gradients) : makeCpuBackend();
   backend->addVolume(volume);
   const Vec3i d = volume.volume.dims();
   std::printf("%s\n", nlohmann::json{{"kind", "setup"}, {"backend", backend->name()}, {"volume", o.volume},
@@ -131,7 +135,8 @@ int main(int argc, char** argv) {
           const double wallMs =
               std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - wallStart).count() / o.frames;
           const double med = median(ms);
-          nlohmann::json j{{"kind", "frame"}, {"backend", backend->name()}, {"width", w}, {"height", h},
+          nlohmann::json j{{"kind", "frame"}, {"backend", backend->name()}, {"gradientMode", o.gradients},
+                           {"width", w}, {"height", h},
                            {"lens", lens}, {"shading", shading}, {"skipping", skipping}, {"medianMs", med},
                            {"wallMsPerFrame", wallMs}, {"fps", 1000.0 / med}, {"samples", last.samples},
                            {"gradients", last.gradients}, {"fetches", last.fetches()},

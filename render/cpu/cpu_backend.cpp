@@ -25,7 +25,7 @@ std::unique_ptr<RenderBackend> makeCpuBackend(int threadCount) { return std::mak
 #if !defined(UNVEIL_HAVE_CUDA)
 bool cudaBackendAvailable() { return false; }
 int cudaDeviceCount() { return 0; }
-std::unique_ptr<RenderBackend> makeCudaBackend(int, std::uint64_t) {
+std::unique_ptr<RenderBackend> makeCudaBackend(int, std::uint64_t, GradientMode) {
   throw BackendError("this build of unveil has no CUDA backend (built without nvcc)");
 }
 #endif

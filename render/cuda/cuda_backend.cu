@@ -1,6 +1,7 @@
 // The CUDA backend: volumes resident as 3-D textures, the per-pixel core run as one kernel per frame.
 #include <cuda_runtime.h>
 
+#include <algorithm>
 #include <cstring>
 #include <map>
 #include <mutex>
@@ -25,7 +26,8 @@ __device__ __forceinline__ unsigned char toByte(float v) {
   return static_cast<unsigned char>(__float2int_rn(fminf(fmaxf(v, 0.f), 1.f) * 255.f));
 }
 
-__global__ void renderKernel(const __grid_constant__ RenderParams params, CudaTextureSampler sampler, uchar4* out,
+template <class Sampler>
+__global__ void renderKernel(const __grid_constant__ RenderParams params, Sampler sampler, uchar4* out,
                              unsigned long long* counters) {
   const int x = static_cast<int>(blockIdx.x * blockDim.x + threadIdx.x);
   const int y = static_cast<int>(blockIdx.y * blockDim.y + threadIdx.y);
@@ -59,6 +61,8 @@ __global__ void fetchKernel(cudaTextureObject_t texture, Vec3f dims, int width, 
 struct DeviceVolume {
   cudaArray_t array = nullptr;
   cudaTextureObject_t texture = 0;
+  cudaArray_t gradientArray = nullptr;  // only with GradientMode::kPrecomputed
+  cudaTextureObject_t gradientTexture = 0;
   std::uint64_t bytes = 0;
   float fetchScale = 1.f;  // integer textures read as raw / typeMax
 };
@@ -119,7 +123,51 @@ DeviceVolume uploadVolume(const Volume& volume, std::uint64_t budgetLeft) {
   return dv;
 }
 
+// Unit normals from central differences of the normalised values, as signed 8-bit per component.
+void uploadGradients(const Volume& volume, DeviceVolume& dv) {
+  const Vec3i d = volume.dims();
+  std::vector<char4> normals(static_cast<std::size_t>(volume.voxelCount()));
+  const Vec3f s = volume.spacingMm();
+  auto at = [&](int x, int y, int z) {
+    return volume.normalizedAt(std::clamp(x, 0, d.x - 1), std::clamp(y, 0, d.y - 1), std::clamp(z, 0, d.z - 1));
+  };
+  for (int z = 0; z < d.z; ++z)
+    for (int y = 0; y < d.y; ++y)
+      for (int x = 0; x < d.x; ++x) {
+        Vec3f g{(at(x + 1, y, z) - at(x - 1, y, z)) / s.x, (at(x, y + 1, z) - at(x, y - 1, z)) / s.y,
+                (at(x, y, z + 1) - at(x, y, z - 1)) / s.z};
+        const float len = length(g);
+        g = len > 1e-6f ? g / len : Vec3f{0, 0, 0};
+        normals[volume.index(x, y, z)] =
+            make_char4(static_cast<signed char>(lrintf(g.x * 127.f)), static_cast<signed char>(lrintf(g.y * 127.f)),
+                       static_cast<signed char>(lrintf(g.z * 127.f)), 0);
+      }
+  const cudaChannelFormatDesc channel = cudaCreateChannelDesc<char4>();
+  const cudaExtent extent = make_cudaExtent(static_cast<std::size_t>(d.x), static_cast<std::size_t>(d.y),
+                                            static_cast<std::size_t>(d.z));
+  UNVEIL_CUDA_CHECK(cudaMalloc3DArray(&dv.gradientArray, &channel, extent));
+  cudaMemcpy3DParms copy{};
+  copy.srcPtr = make_cudaPitchedPtr(normals.data(), static_cast<std::size_t>(d.x) * sizeof(char4),
+                                    static_cast<std::size_t>(d.x), static_cast<std::size_t>(d.y));
+  copy.dstArray = dv.gradientArray;
+  copy.extent = extent;
+  copy.kind = cudaMemcpyHostToDevice;
+  UNVEIL_CUDA_CHECK(cudaMemcpy3D(&copy));
+  cudaResourceDesc resource{};
+  resource.resType = cudaResourceTypeArray;
+  resource.res.array.array = dv.gradientArray;
+  cudaTextureDesc tex{};
+  tex.addressMode[0] = tex.addressMode[1] = tex.addressMode[2] = cudaAddressModeClamp;
+  tex.filterMode = cudaFilterModeLinear;
+  tex.normalizedCoords = 0;
+  tex.readMode = cudaReadModeNormalizedFloat;
+  UNVEIL_CUDA_CHECK(cudaCreateTextureObject(&dv.gradientTexture, &resource, &tex, nullptr));
+  dv.bytes += volume.voxelCount() * sizeof(char4);
+}
+
 void releaseVolume(DeviceVolume& dv) {
+  if (dv.gradientTexture) cudaDestroyTextureObject(dv.gradientTexture);
+  if (dv.gradientArray) cudaFreeArray(dv.gradientArray);
   if (dv.texture) cudaDestroyTextureObject(dv.texture);
   if (dv.array) cudaFreeArray(dv.array);
   dv = DeviceVolume{};
@@ -170,7 +218,8 @@ class MirroredTable {
 
 class CudaBackend final : public RenderBackend {
  public:
-  CudaBackend(int device, std::uint64_t budgetBytes) : device_(device), budgetBytes_(budgetBytes) {
+  CudaBackend(int device, std::uint64_t budgetBytes, GradientMode gradients)
+      : device_(device), budgetBytes_(budgetBytes), gradientMode_(gradients) {
     int count = 0;
     UNVEIL_CUDA_CHECK(cudaGetDeviceCount(&count));
     if (device < 0 || device >= count) {
@@ -199,7 +248,7 @@ class CudaBackend final : public RenderBackend {
     std::lock_guard lock(volumesMutex_);
     if (volumes_.count(&volume)) return;
     UNVEIL_CUDA_CHECK(cudaSetDevice(device_));
-    volumes_[&volume] = uploadVolume(volume.volume, budgetLeft());
+    volumes_[&volume] = upload(volume.volume);
   }
 
   void removeVolume(const LoadedVolume& volume) override {
@@ -223,7 +272,7 @@ class CudaBackend final : public RenderBackend {
     {
       std::lock_guard lock(volumesMutex_);
       auto it = volumes_.find(&volume);
-      if (it == volumes_.end()) it = volumes_.emplace(&volume, uploadVolume(volume.volume, budgetLeft())).first;
+      if (it == volumes_.end()) it = volumes_.emplace(&volume, upload(volume.volume)).first;
       dv = it->second;
     }
     RenderParams params = frame.params;
@@ -256,7 +305,12 @@ class CudaBackend final : public RenderBackend {
     const dim3 block(kBlockX, kBlockY);
     const dim3 grid(static_cast<unsigned>((w + kBlockX - 1) / kBlockX), static_cast<unsigned>((h + kBlockY - 1) / kBlockY));
     UNVEIL_CUDA_CHECK(cudaEventRecord(start_, stream_));
-    renderKernel<<<grid, block, 0, stream_>>>(params, sampler, dOut, sampleCount_);
+    if (dv.gradientTexture) {
+      renderKernel<<<grid, block, 0, stream_>>>(params, CudaPrecomputedGradientSampler{sampler, dv.gradientTexture},
+                                                dOut, sampleCount_);
+    } else {
+      renderKernel<<<grid, block, 0, stream_>>>(params, sampler, dOut, sampleCount_);
+    }
     UNVEIL_CUDA_CHECK(cudaGetLastError());
     UNVEIL_CUDA_CHECK(cudaEventRecord(stop_, stream_));
     UNVEIL_CUDA_CHECK(cudaMemcpyAsync(pinned_, dOut, pixels * sizeof(uchar4), cudaMemcpyDeviceToHost, stream_));
@@ -282,6 +336,23 @@ class CudaBackend final : public RenderBackend {
 
  private:
   // Call with volumesMutex_ held.
+  DeviceVolume upload(const Volume& volume) {
+    const std::uint64_t gradientBytes =
+        gradientMode_ == GradientMode::kPrecomputed ? volume.voxelCount() * sizeof(char4) : 0;
+    const std::uint64_t left = budgetLeft();
+    DeviceVolume dv = uploadVolume(volume, left > gradientBytes ? left - gradientBytes : 0);
+    if (gradientMode_ == GradientMode::kPrecomputed) {
+      try {
+        uploadGradients(volume, dv);
+      } catch (...) {
+        releaseVolume(dv);
+        throw;
+      }
+    }
+    return dv;
+  }
+
+  // Call with volumesMutex_ held.
   std::uint64_t budgetLeft() const {
     if (budgetBytes_ == 0) return ~0ull;
     std::uint64_t used = 0;
@@ -291,6 +362,7 @@ class CudaBackend final : public RenderBackend {
 
   int device_;
   std::uint64_t budgetBytes_;
+  GradientMode gradientMode_;
   cudaStream_t stream_ = nullptr;
   cudaEvent_t start_ = nullptr, stop_ = nullptr;
   unsigned long long* sampleCount_ = nullptr;
@@ -316,12 +388,12 @@ int cudaDeviceCount() {
 
 bool cudaBackendAvailable() { return cudaDeviceCount() > 0; }
 
-std::unique_ptr<RenderBackend> makeCudaBackend(int device, std::uint64_t volumeBudgetBytes) {
-  return std::make_unique<CudaBackend>(device, volumeBudgetBytes);
+std::unique_ptr<RenderBackend> makeCudaBackend(int device, std::uint64_t volumeBudgetBytes, GradientMode gradients) {
+  return std::make_unique<CudaBackend>(device, volumeBudgetBytes, gradients);
 }
 
 TextureFetchRate measureTextureFetchRate(const LoadedVolume& volume, int device, int width, int height, int stepsPerRay) {
-  CudaBackend backend(device, 0);
+  CudaBackend backend(device, 0, GradientMode::kCentralDifferences);
   const cudaTextureObject_t texture = backend.textureOf(volume);
   float* sink = nullptr;
   UNVEIL_CUDA_CHECK(cudaMalloc(&sink, sizeof(float)));

@@ -23,4 +23,21 @@ struct CudaTextureSampler {
   UNVEIL_HD Vec3f gradient(Vec3f v, Vec3f spacingMm) const { return centralDifferenceGradient(*this, v, spacingMm); }
 };
 
+// The same volume with gradients read from a precomputed texture of unit normals (signed 8-bit, one fetch
+// instead of six); compared with central differences by the benchmark.
+struct CudaPrecomputedGradientSampler {
+  CudaTextureSampler values;
+  cudaTextureObject_t gradients = 0;
+
+  UNVEIL_HD float sample(Vec3f v) const { return values.sample(v); }
+  UNVEIL_HD Vec3f gradient(Vec3f v, Vec3f) const {
+#if defined(__CUDA_ARCH__)
+    const float4 g = tex3D<float4>(gradients, v.x, v.y, v.z);
+    return Vec3f{g.x, g.y, g.z};
+#else
+    return v * 0.f;
+#endif
+  }
+};
+
 }  // namespace unveil

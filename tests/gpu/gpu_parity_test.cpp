@@ -111,6 +111,13 @@ TEST_F(GpuParity, DemoBagWithAndWithoutLens) {
     }
 }
 
+TEST_F(GpuParity, PrecomputedGradientsShadeLikeCentralDifferences) {
+  const LoadedVolume bag("demo", makeDemoBag(192));
+  cuda_ = makeCudaBackend(0, 0, GradientMode::kPrecomputed);
+  RenderView view = demoView(true);
+  expectParity("demo-precomputed-gradients", bag, view);
+}
+
 TEST_F(GpuParity, RealComputedTomography) {
   const auto path = dataDir() / "ct/vtk-js-datasets/tooth.nrrd";
   if (!std::filesystem::exists(path)) GTEST_SKIP() << path << " not present";
