@@ -45,8 +45,20 @@ double median(std::vector<double> v) {
 
 }  // namespace
 
+constexpr const char* kUsage = R"(usage: unveil_render_bench [--backend cpu|cuda] [--gpu N] [--volume demo:256|FILE]
+       [--sizes 1280x720,1920x1080] [--frames N] [--lens on|off|both] [--shading on|off|both]
+       [--skipping on|off|both] [--gradients central|precomputed]
+Prints one JSON line per variant: median ms per frame, fps, samples and fetches per second.
+)";
+
 int main(int argc, char** argv) {
   Options o;
+  for (int i = 1; i < argc; ++i) {
+    if (std::strcmp(argv[i], "--help") == 0 || std::strcmp(argv[i], "-h") == 0 || (i + 1 == argc)) {
+      std::fputs(kUsage, i + 1 == argc && std::strcmp(argv[i], "--help") != 0 ? stderr : stdout);
+      return std::strcmp(argv[i], "--help") == 0 || std::strcmp(argv[i], "-h") == 0 ? 0 : 2;
+    }
+  }
   for (int i = 1; i + 1 < argc; i += 2) {
     const std::string k = argv[i], v = argv[i + 1];
     if (k == "--backend") o.backend = v;
