@@ -54,10 +54,14 @@ Prints one JSON line per variant: median ms per frame, fps, samples and fetches 
 int main(int argc, char** argv) {
   Options o;
   for (int i = 1; i < argc; ++i) {
-    if (std::strcmp(argv[i], "--help") == 0 || std::strcmp(argv[i], "-h") == 0 || (i + 1 == argc)) {
-      std::fputs(kUsage, i + 1 == argc && std::strcmp(argv[i], "--help") != 0 ? stderr : stdout);
-      return std::strcmp(argv[i], "--help") == 0 || std::strcmp(argv[i], "-h") == 0 ? 0 : 2;
+    if (std::strcmp(argv[i], "--help") == 0 || std::strcmp(argv[i], "-h") == 0) {
+      std::fputs(kUsage, stdout);
+      return 0;
     }
+  }
+  if ((argc - 1) % 2 != 0) {
+    std::fputs(kUsage, stderr);
+    return 2;
   }
   for (int i = 1; i + 1 < argc; i += 2) {
     const std::string k = argv[i], v = argv[i + 1];
