@@ -3,5 +3,7 @@ add_library(unveil_app STATIC view_bridge.cpp volume_source.cpp cli_args.cpp ren
 target_include_directories(unveil_app PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(unveil_app PUBLIC unveil_render unveil_protocol PRIVATE unveil_warnings)
 
-add_executable(unveil main.cpp)
-target_link_libraries(unveil PRIVATE unveil_app unveil_warnings)
+# serve_command.cpp sits in the executable, not in unveil_app, because the server library links unveil_app.
+add_executable(unveil main.cpp serve_command.cpp)
+target_compile_definitions(unveil PRIVATE UNVEIL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+target_link_libraries(unveil PRIVATE unveil_app unveil_server unveil_warnings)

@@ -10,6 +10,7 @@ constexpr const char* kUsage = R"(usage: unveil COMMAND [options]
 commands:
   render   render one frame of a volume to PNG or JPEG
   pick     print what a double-click at a pixel selects, and the lens it would open
+  serve    run the HTTP + WebSocket server
   help     this text
 
 `unveil COMMAND --help` documents each command.
@@ -20,6 +21,7 @@ int main(int argc, char** argv) {
   const std::string command = argc > 1 ? argv[1] : "help";
   if (command == "render") return unveil::runRenderCommand(argc, argv);
   if (command == "pick") return unveil::runPickCommand(argc, argv);
+  if (command == "serve") return unveil::runServeCommand(argc, argv);
   if (command == "help" || command == "--help" || command == "-h") {
     std::fputs(kUsage, stdout);
     return 0;

@@ -1,1 +1,31 @@
-# server: filled in as the part is built.
+# The server: HTTP + WebSocket listener, REST routing, sessions, and the render service behind them.
+
+# Asio and Beast compiled once here instead of in every translation unit that includes them (build time on small
+# machines); everything that uses them links unveil_net.
+add_library(unveil_net STATIC net_impl.cpp)
+target_compile_definitions(unveil_net PUBLIC BOOST_ASIO_SEPARATE_COMPILATION BOOST_BEAST_SEPARATE_COMPILATION
+  BOOST_ASIO_NO_DEPRECATED)
+target_link_libraries(unveil_net PUBLIC Boost::headers Boost::system Threads::Threads)
+
+add_library(unveil_server STATIC
+  logging.cpp
+  metrics.cpp
+  volume_registry.cpp
+  render_service.cpp
+  session_controller.cpp
+  camera_moves.cpp
+  server_services.cpp
+  static_files.cpp
+  router.cpp
+  openapi.cpp
+  session_hub.cpp
+  websocket_session.cpp
+  http_session.cpp
+  listener.cpp
+  server.cpp)
+target_include_directories(unveil_server PUBLIC ${PROJECT_SOURCE_DIR})
+target_compile_definitions(unveil_server PRIVATE UNVEIL_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+  UNVEIL_VERSION="${PROJECT_VERSION}")
+target_link_libraries(unveil_server
+  PUBLIC unveil_app unveil_render unveil_protocol unveil_net spdlog::spdlog nlohmann_json::nlohmann_json
+  PRIVATE unveil_warnings)

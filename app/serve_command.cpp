@@ -1,0 +1,121 @@
+// `unveil serve`: the HTTP + WebSocket server, until SIGINT or SIGTERM.
+#include <pthread.h>
+#include <signal.h>
+
+#include <cstdio>
+#include <filesystem>
+
+#include <spdlog/spdlog.h>
+
+#include "app/cli_args.h"
+#include "app/commands.h"
+#include "server/logging.h"
+#include "server/server.h"
+
+namespace unveil {
+
+namespace {
+
+constexpr const char* kServeHelp = R"(usage: unveil serve [options]
+
+Serves the REST API (/api/v1/...), WebSocket sessions (/api/v1/session) and the web client on one port.
+See protocol/PROTOCOL.md.
+
+  --bind ADDR          address to listen on (default 127.0.0.1)
+  --port N             port (default 8080; 0 picks a free one, printed at start)
+  --io-threads N       threads for network I/O (default 2); they never render
+  --backend NAME       auto | cpu | cuda (default auto: CUDA when a device is present)
+  --gpu N              CUDA device (default 0)
+  --cpu-threads N      threads of the CPU backend (default: all cores)
+  --demo-size N        edge of the built-in demo bag "demo-bag" in voxels (default 256; 0: no demo)
+  --data-dir DIR       load every volume file found here; REST may load more from it
+  --web-dir DIR        static files of the web client (default: the source tree's web/, else ./web)
+  --log-format F       text | json (one JSON object per line)
+  --log-level L        trace | debug | info | warn | error (default info)
+  --max-sessions N     open WebSocket sessions (default 64)
+  --max-upload-mb N    largest volume upload (default 512)
+  --write-stall-ms N   close a client whose write does not complete in this time (default 10000)
+  --idle-timeout-s N   close a session that sends nothing, not even pongs (default 60)
+)";
+
+std::filesystem::path defaultWebDir() {
+  std::error_code error;
+  const std::filesystem::path source = std::filesystem::path(UNVEIL_SOURCE_DIR) / "web";
+  if (std::filesystem::is_directory(source, error)) return source;
+  return "web";
+}
+
+}  // namespace
+
+int runServeCommand(int argc, char** argv) {
+  for (int i = 2; i < argc; ++i) {
+    const std::string a = argv[i];
+    if (a == "--help" || a == "-h") {
+      std::fputs(kServeHelp, stdout);
+      return 0;
+    }
+  }
+  server::ServerConfig config;
+  try {
+    const CliArgs args(argc, argv, 2,
+                       {{"--bind", 1}, {"--port", 1}, {"--io-threads", 1}, {"--backend", 1}, {"--gpu", 1},
+                        {"--cpu-threads", 1}, {"--demo-size", 1}, {"--data-dir", 1}, {"--web-dir", 1},
+                        {"--log-format", 1}, {"--log-level", 1}, {"--max-sessions", 1}, {"--max-upload-mb", 1},
+                        {"--write-stall-ms", 1}, {"--idle-timeout-s", 1}},
+                       {});
+    config.bindAddress = args.get("--bind").value_or(config.bindAddress);
+    config.port = static_cast<std::uint16_t>(args.getInt("--port", server::ServerConfig::kDefaultPort, 0, 65535));
+    config.ioThreads = args.getInt("--io-threads", config.ioThreads, 1, 256);
+    config.backend = args.get("--backend").value_or("auto");
+    if (config.backend != "auto" && config.backend != "cpu" && config.backend != "cuda") {
+      throw UsageError("--backend must be auto, cpu or cuda");
+    }
+    config.gpu = args.getInt("--gpu", 0, 0, 255);
+    config.cpuThreads = args.getInt("--cpu-threads", 0, 0, 1024);
+    const int demoSize = args.getInt("--demo-size", server::ServerConfig::kDefaultDemoSize, 0, 1024);
+    if (demoSize != 0 && demoSize < 16) throw UsageError("--demo-size must be 0 or in [16, 1024]");
+    config.demoSize = demoSize;
+    if (const auto dir = args.get("--data-dir")) config.dataDir = *dir;
+    config.webDir = args.get("--web-dir").has_value() ? std::filesystem::path(*args.get("--web-dir")) : defaultWebDir();
+    const std::string logFormat = args.get("--log-format").value_or("text");
+    if (logFormat != "text" && logFormat != "json") throw UsageError("--log-format must be text or json");
+    const std::string logLevel = args.get("--log-level").value_or("info");
+    server::setupLogging(logFormat == "json" ? server::LogFormat::kJson : server::LogFormat::kText, logLevel);
+    config.limits.maxSessions = args.getInt("--max-sessions", config.limits.maxSessions, 1, 100000);
+    config.limits.maxUploadBytes =
+        static_cast<std::uint64_t>(args.getInt("--max-upload-mb", 512, 1, 1 << 20)) << 20;
+    config.limits.writeStallTimeout = std::chrono::milliseconds(
+        args.getInt("--write-stall-ms", static_cast<int>(config.limits.writeStallTimeout.count()), 10, 3'600'000));
+    config.limits.idleTimeout =
+        std::chrono::seconds(args.getInt("--idle-timeout-s", 60, 1, 86'400));
+  } catch (const UsageError& e) {
+    std::fprintf(stderr, "unveil: %s\n\n%s", e.what(), kServeHelp);
+    return 2;
+  }
+
+  // Signals are taken by this thread alone (sigwait below): every thread the server starts inherits the mask.
+  sigset_t stopSignals;
+  sigemptyset(&stopSignals);
+  sigaddset(&stopSignals, SIGINT);
+  sigaddset(&stopSignals, SIGTERM);
+  pthread_sigmask(SIG_BLOCK, &stopSignals, nullptr);
+  signal(SIGPIPE, SIG_IGN);
+
+  try {
+    server::Server server(config);
+    server.start();
+    std::printf("unveil: serving %s\n", server.url().c_str());
+    std::fflush(stdout);
+    int signalNumber = 0;
+    sigwait(&stopSignals, &signalNumber);
+    spdlog::info("received {}", signalNumber == SIGINT ? "SIGINT" : "SIGTERM");
+    server.stop();
+  } catch (const std::exception& e) {
+    spdlog::error("{}", e.what());
+    std::fprintf(stderr, "unveil: %s\n", e.what());
+    return 1;
+  }
+  return 0;
+}
+
+}  // namespace unveil

@@ -1,0 +1,61 @@
+// What the REST router needs from the rest of the server; an interface so that routing stays a pure function.
+#pragma once
+
+#include <cstdint>
+#include <optional>
+#include <stdexcept>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "protocol/errors.h"
+#include "protocol/rest_messages.h"
+#include "server/server_limits.h"
+
+namespace unveil::server {
+
+// A failure with its HTTP status; the body is the protocol's error object.
+class ApiError : public std::runtime_error {
+ public:
+  ApiError(int status, std::string_view code, const std::string& message, std::string field = {})
+      : std::runtime_error(message), status_(status), error_(code, message, std::move(field)) {}
+  ApiError(int status, protocol::ProtocolError error)
+      : std::runtime_error(error.what()), status_(status), error_(std::move(error)) {}
+  int status() const { return status_; }
+  const protocol::ProtocolError& error() const { return error_; }
+
+ private:
+  int status_;
+  protocol::ProtocolError error_;
+};
+
+struct RenderedImage {
+  std::vector<std::uint8_t> bytes;
+  protocol::ImageFormat format = protocol::ImageFormat::kJpeg;
+  int width = 0;
+  int height = 0;
+  double renderMs = 0.0;
+  double encodeMs = 0.0;
+};
+
+// Every call may throw ApiError; the JSON results are the response bodies PROTOCOL.md section 4 documents.
+class ApiServices {
+ public:
+  virtual ~ApiServices() = default;
+  virtual const ServerLimits& limits() const = 0;
+  virtual nlohmann::json health() = 0;
+  virtual nlohmann::json listVolumes() = 0;
+  virtual nlohmann::json volumeDetails(const std::string& id) = 0;
+  virtual nlohmann::json loadVolume(const protocol::VolumeLoadRequest& request) = 0;
+  // format: a name of the upload format table ("nrrd", "vdb", ...); the bytes are the file's content.
+  virtual nlohmann::json uploadVolume(std::string_view bytes, const std::string& format,
+                                      const std::optional<std::string>& id) = 0;
+  virtual void deleteVolume(const std::string& id) = 0;
+  virtual RenderedImage render(const protocol::RenderRequest& request) = 0;
+  virtual nlohmann::json pick(const protocol::PickRequest& request) = 0;
+  virtual std::string metricsText() = 0;
+};
+
+}  // namespace unveil::server

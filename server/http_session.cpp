@@ -1,0 +1,200 @@
+// HTTP connection handling: limits and deadlines, 100-continue for uploads, off-thread heavy requests, upgrades.
+#include "server/http_session.h"
+
+#include <boost/asio/dispatch.hpp>
+#include <boost/asio/post.hpp>
+#include <boost/beast/http/read.hpp>
+#include <boost/beast/http/write.hpp>
+#include <boost/beast/websocket/rfc6455.hpp>
+#include <spdlog/spdlog.h>
+
+#include "protocol/session_messages.h"
+#include "server/websocket_session.h"
+
+namespace unveil::server {
+
+namespace net = boost::asio;
+namespace beast = boost::beast;
+namespace ec = protocol::error_code;
+
+namespace {
+
+constexpr std::chrono::seconds kLingerTime{2};
+constexpr std::size_t kDrainChunkBytes = 64 * 1024;
+constexpr std::uint64_t kMaxLingerBytes = 64ull << 20;
+
+std::string_view pathOf(const HttpRequest& request) {
+  const std::string_view target(request.target().data(), request.target().size());
+  return target.substr(0, target.find('?'));
+}
+
+bool isUpload(const HttpRequest& request) {
+  if (request.method() != http::verb::post || pathOf(request) != "/api/v1/volumes") return false;
+  const auto it = request.find(http::field::content_type);
+  if (it == request.end()) return false;
+  return std::string_view(it->value().data(), it->value().size()).starts_with("application/octet-stream");
+}
+
+}  // namespace
+
+HttpSession::HttpSession(net::ip::tcp::socket&& socket, ServerContext& context)
+    : context_(context), stream_(std::move(socket)) {}
+
+void HttpSession::run() {
+  net::dispatch(stream_.get_executor(), beast::bind_front_handler(&HttpSession::doRead, shared_from_this()));
+}
+
+void HttpSession::doRead() {
+  parser_.emplace();
+  parser_->header_limit(static_cast<std::uint32_t>(context_.limits.maxHttpHeaderBytes));
+  parser_->body_limit(context_.limits.protocol.maxRestBodyBytes);
+  stream_.expires_after(context_.limits.httpRequestTimeout);
+  http::async_read_header(stream_, buffer_, *parser_,
+                          beast::bind_front_handler(&HttpSession::onHeader, shared_from_this()));
+}
+
+void HttpSession::onHeader(beast::error_code e, std::size_t) {
+  if (e == http::error::end_of_stream || e == beast::error::timeout || e == net::error::operation_aborted ||
+      e == net::error::connection_reset) {
+    doClose();
+    return;
+  }
+  if (e == http::error::header_limit) {
+    sendErrorAndClose(431, ec::kTooLarge,
+                      "request headers exceed " + std::to_string(context_.limits.maxHttpHeaderBytes) + " bytes");
+    return;
+  }
+  if (e) {
+    sendErrorAndClose(400, ec::kInvalidField, "malformed HTTP request: " + e.message());
+    return;
+  }
+  const HttpRequest& request = parser_->get();
+  if (beast::websocket::is_upgrade(request)) {
+    upgrade();
+    return;
+  }
+  if (isUpload(request)) {
+    parser_->body_limit(context_.limits.maxUploadBytes);
+    stream_.expires_after(context_.limits.uploadTimeout);
+  }
+  const auto expect = request.find(http::field::expect);
+  if (!parser_->is_done() && expect != request.end() &&
+      beast::iequals(expect->value(), "100-continue")) {
+    // Clients that ask (curl does for large bodies) wait for this before sending the body.
+    continue_ = std::make_shared<http::response<http::empty_body>>(http::status::continue_, request.version());
+    http::async_write(stream_, *continue_, [self = shared_from_this()](beast::error_code we, std::size_t) {
+      self->continue_.reset();
+      if (we) return self->doClose();
+      self->readBody();
+    });
+    return;
+  }
+  readBody();
+}
+
+void HttpSession::readBody() {
+  if (parser_->is_done()) {
+    onRequest();
+    return;
+  }
+  http::async_read(stream_, buffer_, *parser_, beast::bind_front_handler(&HttpSession::onBody, shared_from_this()));
+}
+
+void HttpSession::onBody(beast::error_code e, std::size_t) {
+  if (e == http::error::body_limit) {
+    const bool upload = isUpload(parser_->get());
+    const std::uint64_t limit = upload ? context_.limits.maxUploadBytes : context_.limits.protocol.maxRestBodyBytes;
+    sendErrorAndClose(413, ec::kTooLarge, "request body exceeds " + std::to_string(limit) + " bytes");
+    return;
+  }
+  if (e) {
+    doClose();
+    return;
+  }
+  onRequest();
+}
+
+void HttpSession::upgrade() {
+  if (pathOf(parser_->get()) != kSessionPath) {
+    sendErrorAndClose(404, ec::kNotFound, "WebSocket sessions live at " + std::string(kSessionPath));
+    return;
+  }
+  if (!context_.sessions.tryReserve()) {
+    context_.metrics.sessionsRejected++;
+    sendErrorAndClose(503, ec::kBusy,
+                      "the server has " + std::to_string(context_.limits.maxSessions) + " sessions open already");
+    return;
+  }
+  stream_.expires_never();
+  std::make_shared<WebSocketSession>(stream_.release_socket(), context_)->run(parser_->release());
+}
+
+void HttpSession::onRequest() {
+  HttpRequest request = parser_->release();
+  stream_.expires_never();
+  if (!Router::isHeavy(request)) {
+    send(context_.router.handle(request));
+    return;
+  }
+  if (context_.restQueued.fetch_add(1) >= context_.maxRestQueued) {
+    context_.restQueued.fetch_sub(1);
+    HttpResponse res = errorResponse(503, ec::kBusy, "too many REST requests waiting; retry shortly",
+                                     request.version(), request.keep_alive());
+    res.set(http::field::retry_after, "1");
+    send(std::move(res));
+    return;
+  }
+  net::post(context_.restPool, [self = shared_from_this(), request = std::move(request)]() mutable {
+    HttpResponse response = self->context_.router.handle(request);
+    self->context_.restQueued.fetch_sub(1);
+    net::post(self->stream_.get_executor(),
+              [self, response = std::move(response)]() mutable { self->send(std::move(response)); });
+  });
+}
+
+void HttpSession::send(HttpResponse response) {
+  context_.metrics.httpRequests++;
+  if (response.result_int() >= 400) context_.metrics.httpErrors++;
+  const bool close = response.need_eof();
+  response_ = std::make_shared<HttpResponse>(std::move(response));
+  stream_.expires_after(context_.limits.writeStallTimeout);
+  http::async_write(stream_, *response_, beast::bind_front_handler(&HttpSession::onWrite, shared_from_this(), close));
+}
+
+void HttpSession::onWrite(bool close, beast::error_code e, std::size_t) {
+  response_.reset();
+  if (e || close) {
+    doClose();
+    return;
+  }
+  doRead();
+}
+
+void HttpSession::sendErrorAndClose(unsigned status, std::string_view code, const std::string& message) {
+  const unsigned version = parser_ && parser_->is_header_done() ? parser_->get().version() : 11;
+  // The client may still be sending (a body over the limit); closing with unread data would reset the
+  // connection and could destroy the answer before the client reads it, so the rest is read and dropped.
+  linger_ = true;
+  send(errorResponse(status, code, message, version, false));
+}
+
+void HttpSession::doClose() {
+  beast::error_code ignored;
+  stream_.socket().shutdown(net::ip::tcp::socket::shutdown_send, ignored);
+  if (!linger_) return;
+  linger_ = false;
+  lingerBytes_ = 0;
+  stream_.expires_after(kLingerTime);
+  drain();
+}
+
+void HttpSession::drain() {
+  drainBuffer_.resize(kDrainChunkBytes);
+  stream_.async_read_some(net::buffer(drainBuffer_), [self = shared_from_this()](beast::error_code e, std::size_t n) {
+    self->lingerBytes_ += n;
+    if (e || self->lingerBytes_ > kMaxLingerBytes) return;
+    self->drain();
+  });
+}
+
+}  // namespace unveil::server

@@ -1,0 +1,103 @@
+// Prometheus text for the server's metrics (names prefixed unveil_, times in seconds as the convention wants).
+#include "server/metrics.h"
+
+#include <cstdio>
+
+namespace unveil::server {
+
+namespace {
+
+std::string number(double v) {
+  char text[64];
+  std::snprintf(text, sizeof text, "%.9g", v);
+  return text;
+}
+
+void counter(std::string& out, const char* name, const char* help, std::uint64_t value) {
+  out += std::string("# HELP ") + name + " " + help + "\n# TYPE " + name + " counter\n" + name + " " +
+         std::to_string(value) + "\n";
+}
+
+void gauge(std::string& out, const char* name, const char* help, std::uint64_t value) {
+  out += std::string("# HELP ") + name + " " + help + "\n# TYPE " + name + " gauge\n" + name + " " +
+         std::to_string(value) + "\n";
+}
+
+void atomicMax(std::atomic<std::uint64_t>& target, std::uint64_t value) {
+  std::uint64_t seen = target.load();
+  while (value > seen && !target.compare_exchange_weak(seen, value)) {
+  }
+}
+
+}  // namespace
+
+void MsHistogram::observe(double ms) {
+  std::size_t bucket = 0;
+  while (bucket < kBoundsMs.size() && ms > kBoundsMs[bucket]) ++bucket;
+  const std::lock_guard lock(mutex_);
+  ++counts_[bucket];
+  sumMs_ += ms;
+  ++count_;
+}
+
+void MsHistogram::write(std::string& out, const std::string& name, const std::string& help) const {
+  const std::lock_guard lock(mutex_);
+  out += "# HELP " + name + " " + help + "\n# TYPE " + name + " histogram\n";
+  std::uint64_t cumulative = 0;
+  for (std::size_t i = 0; i < kBoundsMs.size(); ++i) {
+    cumulative += counts_[i];
+    out += name + "_bucket{le=\"" + number(kBoundsMs[i] / 1000.0) + "\"} " + std::to_string(cumulative) + "\n";
+  }
+  cumulative += counts_[kBoundsMs.size()];
+  out += name + "_bucket{le=\"+Inf\"} " + std::to_string(cumulative) + "\n";
+  out += name + "_sum " + number(sumMs_ / 1000.0) + "\n";
+  out += name + "_count " + std::to_string(count_) + "\n";
+}
+
+void Metrics::notePending(std::uint64_t frames, std::uint64_t bytes) {
+  atomicMax(maxPendingFrames, frames);
+  atomicMax(maxQueuedBytes, bytes);
+}
+
+std::string prometheusText(const Metrics& m, const MetricsGauges& g) {
+  std::string out;
+  out += "# HELP unveil_info Server build and backend.\n# TYPE unveil_info gauge\nunveil_info{backend=\"" + g.backend +
+         "\"} 1\n";
+  out += "# HELP unveil_frames_rendered_total Frames rendered, by origin.\n"
+         "# TYPE unveil_frames_rendered_total counter\n";
+  out += "unveil_frames_rendered_total{source=\"session\"} " + std::to_string(m.sessionFrames.load()) + "\n";
+  out += "unveil_frames_rendered_total{source=\"rest\"} " + std::to_string(m.restFrames.load()) + "\n";
+  counter(out, "unveil_frames_dropped_total", "Session frames replaced by a newer one before they were sent.",
+          m.droppedFrames.load());
+  counter(out, "unveil_commands_total", "Session commands received.", m.commands.load());
+  counter(out, "unveil_command_errors_total", "Session commands answered with an error.", m.commandErrors.load());
+  counter(out, "unveil_http_requests_total", "HTTP requests answered.", m.httpRequests.load());
+  counter(out, "unveil_http_errors_total", "HTTP requests answered with a 4xx or 5xx status.", m.httpErrors.load());
+  counter(out, "unveil_sessions_opened_total", "WebSocket sessions accepted.", m.sessionsOpened.load());
+  counter(out, "unveil_sessions_rejected_total", "WebSocket upgrades refused at the session limit.",
+          m.sessionsRejected.load());
+  counter(out, "unveil_write_stall_closes_total", "Sessions closed because a write did not complete in time.",
+          m.writeStallCloses.load());
+  counter(out, "unveil_rate_limit_closes_total", "Sessions closed for sending too many commands.",
+          m.rateLimitCloses.load());
+  counter(out, "unveil_oversize_closes_total", "Sessions closed for an oversized message.", m.oversizeCloses.load());
+  counter(out, "unveil_accept_errors_total", "Failed accepts (for example out of file descriptors).",
+          m.acceptErrors.load());
+  counter(out, "unveil_session_bytes_sent_total", "Bytes written to sessions.", m.bytesSent.load());
+  gauge(out, "unveil_sessions", "Open WebSocket sessions.", g.sessions);
+  gauge(out, "unveil_volumes", "Registered volumes.", g.volumes);
+  gauge(out, "unveil_volume_host_bytes", "Host memory of the registered volumes.", g.hostVolumeBytes);
+  gauge(out, "unveil_volume_resident_bytes", "Backend (device) memory of the registered volumes.", g.residentBytes);
+  gauge(out, "unveil_render_queue_depth", "Clients waiting for a render worker.", g.renderQueueDepth);
+  gauge(out, "unveil_session_max_pending_frames", "Most frames ever waiting behind one session's write.",
+        m.maxPendingFrames.load());
+  gauge(out, "unveil_session_max_queued_bytes", "Most bytes ever waiting behind one session's write.",
+        m.maxQueuedBytes.load());
+  m.renderMs.write(out, "unveil_render_seconds", "Time to render one frame.");
+  m.encodeMs.write(out, "unveil_encode_seconds", "Time to encode one frame.");
+  m.commandToFrameMs.write(out, "unveil_command_to_frame_seconds",
+                           "From a command's arrival to the end of the render that first shows it.");
+  return out;
+}
+
+}  // namespace unveil::server

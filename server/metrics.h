@@ -1,0 +1,65 @@
+// Server counters and timing histograms, written in the Prometheus text exposition format.
+#pragma once
+
+#include <array>
+#include <atomic>
+#include <cstdint>
+#include <mutex>
+#include <string>
+
+namespace unveil::server {
+
+// A fixed-bucket histogram of milliseconds; thread-safe.
+class MsHistogram {
+ public:
+  static constexpr std::array<double, 13> kBoundsMs{1, 2, 5, 10, 20, 50, 100, 200, 500, 1000, 2000, 5000, 10000};
+  void observe(double ms);
+  // Appends the _bucket, _sum and _count lines of `name`.
+  void write(std::string& out, const std::string& name, const std::string& help) const;
+
+ private:
+  mutable std::mutex mutex_;
+  std::array<std::uint64_t, kBoundsMs.size() + 1> counts_{};
+  double sumMs_ = 0.0;
+  std::uint64_t count_ = 0;
+};
+
+struct Metrics {
+  std::atomic<std::uint64_t> sessionFrames{0};
+  std::atomic<std::uint64_t> restFrames{0};
+  std::atomic<std::uint64_t> droppedFrames{0};
+  std::atomic<std::uint64_t> commands{0};
+  std::atomic<std::uint64_t> commandErrors{0};
+  std::atomic<std::uint64_t> httpRequests{0};
+  std::atomic<std::uint64_t> httpErrors{0};       // 4xx and 5xx answers
+  std::atomic<std::uint64_t> sessionsOpened{0};
+  std::atomic<std::uint64_t> sessionsRejected{0};  // over maxSessions
+  std::atomic<std::uint64_t> writeStallCloses{0};
+  std::atomic<std::uint64_t> rateLimitCloses{0};
+  std::atomic<std::uint64_t> oversizeCloses{0};
+  std::atomic<std::uint64_t> acceptErrors{0};
+  std::atomic<std::uint64_t> bytesSent{0};
+  // The largest number of frames ever waiting for one session's socket (the in-flight write excluded): the
+  // "newest wins" slot keeps it at most 1.
+  std::atomic<std::uint64_t> maxPendingFrames{0};
+  std::atomic<std::uint64_t> maxQueuedBytes{0};
+  MsHistogram renderMs;
+  MsHistogram encodeMs;
+  MsHistogram commandToFrameMs;
+
+  void notePending(std::uint64_t frames, std::uint64_t bytes);
+};
+
+// Gauges sampled when the text is written.
+struct MetricsGauges {
+  std::uint64_t sessions = 0;
+  std::uint64_t volumes = 0;
+  std::uint64_t residentBytes = 0;
+  std::uint64_t hostVolumeBytes = 0;
+  std::uint64_t renderQueueDepth = 0;
+  std::string backend;
+};
+
+std::string prometheusText(const Metrics& metrics, const MetricsGauges& gauges);
+
+}  // namespace unveil::server

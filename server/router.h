@@ -1,0 +1,54 @@
+// REST routing as a pure function: a request in, a response out, through the ApiServices interface. No sockets.
+#pragma once
+
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "protocol/errors.h"
+#include "server/api_services.h"
+#include "server/http_types.h"
+#include "server/static_files.h"
+
+namespace unveil::server {
+
+inline constexpr std::string_view kApiPrefix = "/api/v1";
+inline constexpr std::string_view kSessionPath = "/api/v1/session";
+
+struct RouteSpec {
+  std::string_view method;  // "GET", "POST", "DELETE"
+  std::string_view path;    // OpenAPI form: "/api/v1/volumes/{id}"
+  bool heavy;               // may render, pick or load: run off the I/O threads
+};
+
+// Every route the router serves, in the order of PROTOCOL.md section 4.
+const std::vector<RouteSpec>& apiRoutes();
+
+class Router {
+ public:
+  Router(ApiServices& services, const StaticFiles& files) : services_(services), files_(files) {}
+
+  HttpResponse handle(const HttpRequest& request) const;
+  // Whether handling may take long; the transport runs such requests on a separate pool.
+  static bool isHeavy(const HttpRequest& request);
+
+ private:
+  HttpResponse handleApi(const HttpRequest& request, std::string_view path, std::string_view query) const;
+  HttpResponse handleStatic(const HttpRequest& request) const;
+
+  ApiServices& services_;
+  const StaticFiles& files_;
+};
+
+// The protocol's error body with the given status; used by the transport too (413, 431, 503 before routing).
+HttpResponse errorResponse(unsigned status, const protocol::ProtocolError& error, unsigned version, bool keepAlive);
+HttpResponse errorResponse(unsigned status, std::string_view code, const std::string& message, unsigned version,
+                           bool keepAlive);
+HttpResponse jsonResponse(unsigned status, const nlohmann::json& body, unsigned version, bool keepAlive);
+
+// Value of ?name= in a query string, percent-decoded; empty optional when absent.
+std::optional<std::string> queryParameter(std::string_view query, std::string_view name);
+
+}  // namespace unveil::server

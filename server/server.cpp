@@ -1,0 +1,134 @@
+// Server assembly and orderly shutdown.
+#include "server/server.h"
+
+#include <chrono>
+#include <stdexcept>
+
+#include <boost/asio/io_context.hpp>
+#include <boost/asio/ip/address.hpp>
+#include <boost/asio/thread_pool.hpp>
+#include <spdlog/spdlog.h>
+
+#include "render/backend.h"
+#include "render/demo/demo_bag.h"
+#include "server/listener.h"
+#include "server/render_service.h"
+#include "server/router.h"
+#include "server/server_context.h"
+#include "server/server_services.h"
+#include "server/static_files.h"
+
+namespace unveil::server {
+
+namespace net = boost::asio;
+
+namespace {
+constexpr std::chrono::seconds kSessionCloseGrace{3};
+constexpr int kRestQueuePerWorker = 4;
+}  // namespace
+
+struct Server::Io {
+  Io(int ioThreads, int restThreads) : ioc(ioThreads), restPool(static_cast<std::size_t>(restThreads)) {}
+  net::io_context ioc;
+  net::thread_pool restPool;
+  std::unique_ptr<ServerContext> context;
+  std::shared_ptr<Listener> listener;
+  std::vector<std::thread> threads;
+};
+
+std::vector<std::unique_ptr<RenderBackend>> makeBackends(const std::string& name, int gpu, int cpuThreads) {
+  std::vector<std::unique_ptr<RenderBackend>> backends;
+  if (name == "cuda" || (name == "auto" && cudaBackendAvailable())) {
+    backends.push_back(makeCudaBackend(gpu));
+  } else if (name == "cpu" || name == "auto") {
+    backends.push_back(makeCpuBackend(cpuThreads));
+  } else {
+    throw std::invalid_argument("unknown backend '" + name + "' (auto, cpu or cuda)");
+  }
+  return backends;
+}
+
+Server::Server(ServerConfig config) : config_(std::move(config)) {}
+
+Server::~Server() { stop(); }
+
+std::string Server::url() const {
+  const bool v6 = config_.bindAddress.find(':') != std::string::npos;
+  return "http://" + (v6 ? "[" + config_.bindAddress + "]" : config_.bindAddress) + ":" + std::to_string(port_) + "/";
+}
+
+void Server::start() {
+  if (started_) return;
+  started_ = true;
+  const ServerLimits& limits = config_.limits;
+  sessions_ = std::make_unique<SessionHub>(static_cast<std::size_t>(std::max(0, limits.maxSessions)));
+  render_ = std::make_unique<RenderService>(makeBackends(config_.backend, config_.gpu, config_.cpuThreads));
+  spdlog::info("render backend: {}", render_->backendName());
+  services_ = std::make_unique<ServerServices>(limits, config_.dataDir, volumes_, *render_, metrics_, *sessions_);
+  if (config_.demoSize > 0) {
+    Volume demo = makeDemoBag(config_.demoSize);
+    if (demo.name.empty()) demo.name = "demo bag";
+    services_->registerVolume("demo-bag", std::move(demo), false);
+  }
+  if (!config_.dataDir.empty()) {
+    const int added = services_->loadDirectory(config_.dataDir);
+    spdlog::info("data directory {}: {} volume(s)", config_.dataDir.string(), added);
+  }
+  files_ = std::make_unique<StaticFiles>(config_.webDir);
+  if (files_->root().empty()) {
+    spdlog::info("no web directory; serving a placeholder page at /");
+  } else {
+    spdlog::info("web directory: {}", files_->root().string());
+  }
+  router_ = std::make_unique<Router>(*services_, *files_);
+
+  const int restThreads = std::max(1, limits.maxConcurrentRestRequests);
+  io_ = std::make_unique<Io>(std::max(1, config_.ioThreads), restThreads);
+  io_->context = std::unique_ptr<ServerContext>(new ServerContext{limits, config_.timing, volumes_, *render_, metrics_,
+                                                                  *sessions_, *services_, *router_, io_->restPool});
+  io_->context->maxRestQueued = restThreads * kRestQueuePerWorker;
+
+  const net::ip::tcp::endpoint endpoint(net::ip::make_address(config_.bindAddress), config_.port);
+  io_->listener = std::make_shared<Listener>(io_->ioc, endpoint, *io_->context);
+  port_ = io_->listener->localEndpoint().port();
+  io_->listener->run();
+  for (int i = 0; i < std::max(1, config_.ioThreads); ++i) {
+    io_->threads.emplace_back([this] {
+      // A handler that throws is a bug; the thread logs it and goes on serving.
+      while (true) {
+        try {
+          io_->ioc.run();
+          return;
+        } catch (const std::exception& e) {
+          spdlog::error("I/O thread: unhandled exception: {}", e.what());
+        }
+      }
+    });
+  }
+  spdlog::info("listening on {}", url());
+}
+
+void Server::stop() {
+  if (!started_ || stopped_) return;
+  stopped_ = true;
+  spdlog::info("shutting down");
+  if (io_) {
+    io_->listener->stop();
+    sessions_->forEach([](HubMember& member) { member.shutdown(); });
+    // Sessions close with a going-away frame; those whose client does not answer are cut off by the deadline.
+    const auto deadline = std::chrono::steady_clock::now() + kSessionCloseGrace;
+    while (sessions_->size() > 0 && std::chrono::steady_clock::now() < deadline) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(5));
+    }
+    io_->restPool.join();
+  }
+  if (render_) render_->stop();
+  if (io_) {
+    io_->ioc.stop();
+    for (auto& thread : io_->threads) thread.join();
+    io_->threads.clear();
+  }
+  spdlog::info("stopped");
+}
+
+}  // namespace unveil::server

@@ -1,0 +1,378 @@
+// REST services: volume listing and loading (confined to the data directory), one-off renders and picks that
+// take their turn on the render workers, health and metrics.
+#include "server/server_services.h"
+
+#include <unistd.h>
+
+#include <algorithm>
+#include <cerrno>
+#include <cstdio>
+#include <cstring>
+
+#include <spdlog/spdlog.h>
+
+#include "app/view_bridge.h"
+#include "protocol/json_guard.h"
+#include "protocol/session_messages.h"
+#include "protocol/view_json.h"
+#include "render/frame.h"
+#include "render/io/volume_loader.h"
+
+namespace unveil::server {
+
+namespace fs = std::filesystem;
+namespace ec = protocol::error_code;
+using nlohmann::json;
+
+namespace {
+
+constexpr int kMaxScanDepth = 4;
+constexpr int kMaxScanFiles = 10'000;
+
+std::string lowercaseExtension(const fs::path& p) {
+  std::string ext = p.extension().string();
+  std::transform(ext.begin(), ext.end(), ext.begin(), [](unsigned char c) { return static_cast<char>(std::tolower(c)); });
+  return ext;
+}
+
+// A raw file and its JSON sidecar both look like the raw format; the volume is loaded once, from the raw file.
+bool isSidecarOfRaw(const fs::path& p) {
+  if (lowercaseExtension(p) != ".json") return false;
+  std::error_code error;
+  fs::path stem = p;
+  stem.replace_extension();
+  if (lowercaseExtension(stem) == ".raw" && fs::is_regular_file(stem, error)) return true;
+  fs::path raw = p;
+  raw.replace_extension(".raw");
+  return fs::is_regular_file(raw, error);
+}
+
+json vec3(Vec3f v) { return json::array({v.x, v.y, v.z}); }
+json vec3i(Vec3i v) { return json::array({v.x, v.y, v.z}); }
+
+// Deletes the upload's temporary file whatever happens to the load.
+class TempFile {
+ public:
+  TempFile(std::string_view bytes, std::string_view extension) {
+    std::string pattern = (fs::temp_directory_path() / "unveil-upload-XXXXXX").string() + std::string(extension);
+    const int fd = mkstemps(pattern.data(), static_cast<int>(extension.size()));
+    if (fd < 0) throw ApiError(500, ec::kInternal, std::string("cannot create a temporary file: ") + std::strerror(errno));
+    path_ = pattern;
+    std::size_t written = 0;
+    while (written < bytes.size()) {
+      const ssize_t n = ::write(fd, bytes.data() + written, bytes.size() - written);
+      if (n < 0 && errno == EINTR) continue;
+      if (n <= 0) {
+        ::close(fd);
+        throw ApiError(500, ec::kInternal, std::string("cannot write the upload: ") + std::strerror(errno));
+      }
+      written += static_cast<std::size_t>(n);
+    }
+    ::close(fd);
+  }
+  ~TempFile() {
+    std::error_code error;
+    fs::remove(path_, error);
+  }
+  TempFile(const TempFile&) = delete;
+  TempFile& operator=(const TempFile&) = delete;
+  const fs::path& path() const { return path_; }
+
+ private:
+  fs::path path_;
+};
+
+}  // namespace
+
+const std::vector<UploadFormat>& uploadFormats() {
+  static const std::vector<UploadFormat> formats{
+      {"nrrd", ".nrrd"}, {"vdb", ".vdb"}, {"openvdb", ".vdb"}, {"vti", ".vti"},
+      {"mha", ".mha"},   {"nii", ".nii"}, {"nii.gz", ".nii.gz"}};
+  return formats;
+}
+
+class ServerServices::BusyGuard {
+ public:
+  explicit BusyGuard(ServerServices& services) : services_(services) {
+    if (services_.restInFlight_.fetch_add(1) >= services_.limits_.maxConcurrentRestRequests) {
+      services_.restInFlight_.fetch_sub(1);
+      throw ApiError(503, ec::kBusy,
+                     "the server is rendering " + std::to_string(services_.limits_.maxConcurrentRestRequests) +
+                         " REST requests already; retry shortly");
+    }
+  }
+  ~BusyGuard() { services_.restInFlight_.fetch_sub(1); }
+  BusyGuard(const BusyGuard&) = delete;
+  BusyGuard& operator=(const BusyGuard&) = delete;
+
+ private:
+  ServerServices& services_;
+};
+
+ServerServices::ServerServices(ServerLimits limits, fs::path dataDir, VolumeRegistry& volumes, RenderService& render,
+                               Metrics& metrics, SessionHub& sessions)
+    : limits_(limits), dataDir_(std::move(dataDir)), volumes_(volumes), render_(render), metrics_(metrics),
+      sessions_(sessions) {}
+
+json volumeSummaryJson(const VolumeRecord& record) {
+  const Volume& v = record.loaded.volume;
+  return json{{"id", record.id},
+              {"name", v.name},
+              {"dims", vec3i(v.dims())},
+              {"dtype", voxelTypeName(v.type())},
+              {"memoryBytes", v.memoryBytes()},
+              {"format", v.provenance.format}};
+}
+
+json volumeDetailsJson(const VolumeRecord& record) {
+  const Volume& v = record.loaded.volume;
+  json out = volumeSummaryJson(record);
+  out.erase("format");
+  out["spacingMm"] = vec3(v.spacingMm());
+  out["extentMm"] = vec3(v.extentMm());
+  out["valueRange"] = json::array({v.valueMin(), v.valueMax()});
+  out["histogram"] = json{{"bins", record.histogram.size()}, {"range", json::array({0, 1})}, {"counts", record.histogram}};
+  out["residentBytes"] = record.residentBytes.load();
+  out["provenance"] = json{
+      {"format", v.provenance.format}, {"source", v.provenance.source}, {"originalType", v.provenance.originalType}};
+  return out;
+}
+
+json ServerServices::health() {
+  return json{{"status", "ok"},
+              {"version", UNVEIL_VERSION},
+              {"backend", render_.backendName()},
+              {"volumes", volumes_.size()},
+              {"sessions", sessions_.size()},
+              {"jpegEncoder", "turbojpeg"}};
+}
+
+json ServerServices::listVolumes() {
+  json list = json::array();
+  for (const auto& record : volumes_.list()) list.push_back(volumeSummaryJson(*record));
+  return json{{"volumes", std::move(list)}};
+}
+
+VolumeHandle ServerServices::requireVolume(const std::string& id) const {
+  VolumeHandle record = volumes_.find(id);
+  if (!record) throw ApiError(404, ec::kUnknownVolume, "no volume " + protocol::quoteForMessage(id), "volume");
+  return record;
+}
+
+json ServerServices::volumeDetails(const std::string& id) { return volumeDetailsJson(*requireVolume(id)); }
+
+std::shared_ptr<VolumeRecord> ServerServices::registerVolume(const std::string& preferredId, Volume volume,
+                                                             bool uniqueSuffix) {
+  std::shared_ptr<VolumeRecord> record;
+  try {
+    record = volumes_.add(preferredId, std::move(volume), uniqueSuffix);
+  } catch (const std::invalid_argument& e) {
+    throw ApiError(409, ec::kInvalidField, e.what(), "id");
+  }
+  try {
+    render_.addVolume(record->loaded);
+    record->residentBytes = render_.residentBytes(record->loaded);
+  } catch (const BackendError& e) {
+    volumes_.remove(record->id);
+    throw ApiError(507, ec::kBusy, std::string("the render backend cannot hold the volume: ") + e.what());
+  }
+  spdlog::info("volume {} registered: {}x{}x{} {} from {} ({})", record->id, record->loaded.volume.dims().x,
+               record->loaded.volume.dims().y, record->loaded.volume.dims().z,
+               voxelTypeName(record->loaded.volume.type()), record->loaded.volume.provenance.source,
+               record->loaded.volume.provenance.format);
+  return record;
+}
+
+int ServerServices::loadDirectory(const fs::path& dir) {
+  std::error_code error;
+  fs::recursive_directory_iterator it(dir, fs::directory_options::skip_permission_denied, error);
+  if (error) {
+    spdlog::warn("data directory {}: {}", dir.string(), error.message());
+    return 0;
+  }
+  std::vector<fs::path> candidates;
+  int seen = 0;
+  for (const fs::recursive_directory_iterator end; it != end; it.increment(error)) {
+    if (error) {
+      spdlog::warn("data directory {}: {}", dir.string(), error.message());
+      break;
+    }
+    if (it.depth() >= kMaxScanDepth) it.disable_recursion_pending();
+    if (++seen > kMaxScanFiles) {
+      spdlog::warn("data directory {}: more than {} entries, the rest is ignored", dir.string(), kMaxScanFiles);
+      break;
+    }
+    if (!it->is_regular_file(error)) continue;
+    const fs::path& p = it->path();
+    if (findVolumeFormat(p) == nullptr || isSidecarOfRaw(p)) continue;
+    candidates.push_back(p);
+  }
+  std::sort(candidates.begin(), candidates.end());
+  int added = 0;
+  for (const fs::path& p : candidates) {
+    try {
+      Volume volume = unveil::loadVolume(p);
+      if (volume.name.empty()) volume.name = p.filename().string();
+      registerVolume(protocol::volumeIdFromName(p.stem().string()), std::move(volume), true);
+      ++added;
+    } catch (const std::exception& e) {
+      spdlog::warn("skipping {}: {}", p.string(), e.what());
+    }
+  }
+  return added;
+}
+
+fs::path ServerServices::resolveDataPath(const std::string& relative) const {
+  if (dataDir_.empty()) throw ApiError(403, ec::kForbidden, "this server has no data directory", "path");
+  const fs::path rel(relative);
+  if (rel.is_absolute() || rel.has_root_name() || rel.has_root_directory()) {
+    throw ApiError(403, ec::kForbidden, "path must be relative to the data directory", "path");
+  }
+  std::error_code error;
+  const fs::path root = fs::canonical(dataDir_, error);
+  if (error) throw ApiError(503, ec::kInternal, "the data directory is not available: " + error.message());
+  // weakly_canonical follows symbolic links too, so a link pointing outside is refused like "..".
+  const fs::path full = fs::weakly_canonical(root / rel, error);
+  if (error) throw ApiError(404, ec::kNotFound, "no such file in the data directory", "path");
+  const auto [rootEnd, fullPos] = std::mismatch(root.begin(), root.end(), full.begin(), full.end());
+  if (rootEnd != root.end()) throw ApiError(403, ec::kForbidden, "path leaves the data directory", "path");
+  if (!fs::exists(full, error)) throw ApiError(404, ec::kNotFound, "no such file in the data directory", "path");
+  if (!fs::is_regular_file(full, error)) throw ApiError(400, ec::kInvalidField, "path is not a regular file", "path");
+  return full;
+}
+
+json ServerServices::loadVolume(const protocol::VolumeLoadRequest& request) {
+  const fs::path path = resolveDataPath(request.path);
+  if (findVolumeFormat(path) == nullptr) {
+    throw ApiError(415, ec::kUnsupportedMediaType, "not a volume format this server reads", "path");
+  }
+  BusyGuard guard(*this);
+  Volume volume;
+  try {
+    volume = unveil::loadVolume(path);
+  } catch (const std::exception& e) {
+    throw ApiError(400, ec::kInvalidVolume, e.what(), "path");
+  }
+  if (volume.name.empty()) volume.name = path.filename().string();
+  const std::string id = request.id.value_or(protocol::volumeIdFromName(path.stem().string()));
+  return volumeDetailsJson(*registerVolume(id, std::move(volume), !request.id.has_value()));
+}
+
+json ServerServices::uploadVolume(std::string_view bytes, const std::string& format,
+                                  const std::optional<std::string>& id) {
+  const auto& formats = uploadFormats();
+  const auto it = std::find_if(formats.begin(), formats.end(), [&](const UploadFormat& u) { return u.name == format; });
+  if (it == formats.end()) {
+    std::string names;
+    for (const auto& u : formats) names += (names.empty() ? "" : ", ") + std::string(u.name);
+    throw ApiError(415, ec::kUnsupportedMediaType, "unknown upload format " + protocol::quoteForMessage(format) +
+                                                       "; valid: " + names, "format");
+  }
+  if (bytes.size() > limits_.maxUploadBytes) {
+    throw ApiError(413, ec::kTooLarge, "upload exceeds " + std::to_string(limits_.maxUploadBytes) + " bytes");
+  }
+  BusyGuard guard(*this);
+  const TempFile file(bytes, it->extension);
+  if (findVolumeFormat(file.path()) == nullptr) {
+    throw ApiError(415, ec::kUnsupportedMediaType, "this server has no loader for " + std::string(it->name), "format");
+  }
+  Volume volume;
+  try {
+    volume = unveil::loadVolume(file.path());
+  } catch (const std::exception& e) {
+    // The message names the temporary file, which means nothing to the client.
+    std::string message = e.what();
+    const std::string tempName = file.path().string();
+    for (std::size_t at; (at = message.find(tempName)) != std::string::npos;) message.replace(at, tempName.size(), "upload");
+    throw ApiError(400, ec::kInvalidVolume, message);
+  }
+  volume.provenance.source = "upload";
+  if (volume.name.empty()) volume.name = id.value_or("upload");
+  return volumeDetailsJson(*registerVolume(id.value_or("upload"), std::move(volume), !id.has_value()));
+}
+
+void ServerServices::deleteVolume(const std::string& id) {
+  const auto record = volumes_.remove(id);
+  if (!record) throw ApiError(404, ec::kUnknownVolume, "no volume " + protocol::quoteForMessage(id), "volume");
+  render_.removeVolume(record->loaded);
+  sessions_.forEach([&](HubMember& member) { member.volumeRemoved(id); });
+  spdlog::info("volume {} deleted", id);
+}
+
+RenderedImage ServerServices::render(const protocol::RenderRequest& request) {
+  BusyGuard guard(*this);
+  const VolumeHandle volume = requireVolume(request.volume);
+  const RenderView view = toRender(request.view);
+  EncodedImage image;
+  try {
+    image = render_.runNow([&](WorkerContext& context) {
+      if (volume->removed) throw ApiError(404, ec::kUnknownVolume, "the volume was deleted", "volume");
+      const PreparedFrame frame = prepareFrame(volume->loaded.volume, &volume->loaded.ranges, view);
+      return renderAndEncode(context, volume->loaded, frame, request.format, request.jpegQuality);
+    });
+  } catch (const FrameError& e) {
+    throw ApiError(400, ec::kRenderFailed, e.what());
+  } catch (const BackendError& e) {
+    throw ApiError(500, ec::kRenderFailed, e.what());
+  } catch (const ImageError& e) {
+    throw ApiError(500, ec::kRenderFailed, e.what());
+  } catch (const std::future_error&) {
+    throw ApiError(503, ec::kBusy, "the server is shutting down");
+  }
+  metrics_.restFrames++;
+  metrics_.renderMs.observe(image.renderMs);
+  metrics_.encodeMs.observe(image.encodeMs);
+  RenderedImage out;
+  out.bytes = std::move(image.bytes);
+  out.format = request.format;
+  out.width = image.width;
+  out.height = image.height;
+  out.renderMs = image.renderMs;
+  out.encodeMs = image.encodeMs;
+  return out;
+}
+
+json ServerServices::pick(const protocol::PickRequest& request) {
+  BusyGuard guard(*this);
+  const VolumeHandle volume = requireVolume(request.volume);
+  const RenderView view = toRender(request.view);
+  const Vec2f px{static_cast<float>(request.px[0]), static_cast<float>(request.px[1])};
+  try {
+    return render_.runNow([&](WorkerContext&) {
+      const Volume& v = volume->loaded.volume;
+      const PreparedFrame frame = prepareFrame(v, nullptr, view);
+      const PickResult pick = pickAt(v, frame, px);
+      json out{{"hit", pick.hit}};
+      if (pick.hit) {
+        out["point"] = json::array({pick.point.x, pick.point.y, pick.point.z});
+        RenderView opened = view;
+        LensSettings lens = view.lens ? *view.lens : LensSettings{};
+        lens.centerPx = px;
+        lens.target = pick.point;
+        opened.lens = lens;
+        out["lens"] = protocol::toJson(toProtocol(resolveLens(v, opened).settings));
+      }
+      return out;
+    });
+  } catch (const FrameError& e) {
+    throw ApiError(400, ec::kRenderFailed, e.what());
+  } catch (const std::future_error&) {
+    throw ApiError(503, ec::kBusy, "the server is shutting down");
+  }
+}
+
+std::string ServerServices::metricsText() {
+  MetricsGauges gauges;
+  gauges.sessions = sessions_.size();
+  const auto list = volumes_.list();
+  gauges.volumes = list.size();
+  for (const auto& record : list) {
+    gauges.residentBytes += record->residentBytes.load();
+    gauges.hostVolumeBytes += record->loaded.volume.memoryBytes();
+  }
+  gauges.renderQueueDepth = render_.queueDepth();
+  gauges.backend = render_.backendName();
+  return prometheusText(metrics_, gauges);
+}
+
+}  // namespace unveil::server

@@ -1,0 +1,65 @@
+// The REST services over the real volume registry, render service, metrics and sessions.
+#pragma once
+
+#include <atomic>
+#include <filesystem>
+#include <string>
+
+#include "server/api_services.h"
+#include "server/metrics.h"
+#include "server/render_service.h"
+#include "server/session_hub.h"
+#include "server/volume_registry.h"
+
+namespace unveil::server {
+
+// Upload formats: the name in ?format= and the file extension the loaders recognise it by.
+struct UploadFormat {
+  std::string_view name;
+  std::string_view extension;
+};
+const std::vector<UploadFormat>& uploadFormats();
+
+class ServerServices final : public ApiServices {
+ public:
+  // dataDir may be empty (then loading by path is refused).
+  ServerServices(ServerLimits limits, std::filesystem::path dataDir, VolumeRegistry& volumes, RenderService& render,
+                 Metrics& metrics, SessionHub& sessions);
+
+  const ServerLimits& limits() const override { return limits_; }
+  nlohmann::json health() override;
+  nlohmann::json listVolumes() override;
+  nlohmann::json volumeDetails(const std::string& id) override;
+  nlohmann::json loadVolume(const protocol::VolumeLoadRequest& request) override;
+  nlohmann::json uploadVolume(std::string_view bytes, const std::string& format,
+                              const std::optional<std::string>& id) override;
+  void deleteVolume(const std::string& id) override;
+  RenderedImage render(const protocol::RenderRequest& request) override;
+  nlohmann::json pick(const protocol::PickRequest& request) override;
+  std::string metricsText() override;
+
+  // Registers a volume with the registry and every backend (startup, data directory scan, REST loads).
+  // Throws ApiError (409 for a taken id with uniqueSuffix off, 507 when a backend cannot hold it).
+  std::shared_ptr<VolumeRecord> registerVolume(const std::string& preferredId, Volume volume, bool uniqueSuffix);
+  // Loads every volume file under dir (a bad file is logged and skipped). Returns how many were added.
+  int loadDirectory(const std::filesystem::path& dir);
+
+ private:
+  // Counts a render or pick for the busy limit; 503 beyond it.
+  class BusyGuard;
+  VolumeHandle requireVolume(const std::string& id) const;
+  std::filesystem::path resolveDataPath(const std::string& relative) const;
+
+  ServerLimits limits_;
+  std::filesystem::path dataDir_;
+  VolumeRegistry& volumes_;
+  RenderService& render_;
+  Metrics& metrics_;
+  SessionHub& sessions_;
+  std::atomic<int> restInFlight_{0};
+};
+
+nlohmann::json volumeSummaryJson(const VolumeRecord& record);
+nlohmann::json volumeDetailsJson(const VolumeRecord& record);
+
+}  // namespace unveil::server

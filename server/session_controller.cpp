@@ -1,0 +1,436 @@
+// Applying session commands to the view state, the lens animation, and the choice of the next frame.
+#include "server/session_controller.h"
+
+#include <algorithm>
+#include <cmath>
+
+#include "app/view_bridge.h"
+#include "render/core/camera.h"
+#include "render/frame.h"
+#include "server/camera_moves.h"
+
+namespace unveil::server {
+
+namespace {
+
+namespace ec = protocol::error_code;
+
+template <class... Ts>
+struct Overloaded : Ts... {
+  using Ts::operator()...;
+};
+template <class... Ts>
+Overloaded(Ts...) -> Overloaded<Ts...>;
+
+float f(double v) { return static_cast<float>(v); }
+
+CameraSettings cameraOf(const protocol::CameraDescription& c) {
+  const auto v = [](const protocol::Vec3& a) { return Vec3f{f(a[0]), f(a[1]), f(a[2])}; };
+  return CameraSettings{v(c.eye), v(c.center), v(c.up), f(c.fovYDegrees)};
+}
+
+float wrapDegrees(float degrees) {
+  float d = std::fmod(degrees + 180.f, 360.f);
+  if (d < 0.f) d += 360.f;
+  return d - 180.f;
+}
+
+}  // namespace
+
+float SessionController::Animation::at(Clock::time_point now) const {
+  const double total = std::chrono::duration<double>(duration).count();
+  const double t = total <= 0.0 ? 1.0 : std::clamp(std::chrono::duration<double>(now - start).count() / total, 0.0, 1.0);
+  return from + (to - from) * static_cast<float>(t);
+}
+
+SessionController::SessionController(VolumeLookup lookup, protocol::ProtocolLimits limits, SessionTiming timing)
+    : lookup_(std::move(lookup)), limits_(limits), timing_(timing) {}
+
+void SessionController::enqueue(protocol::SessionCommand command, Clock::time_point arrivedAt) {
+  const std::lock_guard lock(queueMutex_);
+  queue_.push_back({std::move(command), arrivedAt});
+}
+
+void SessionController::volumeRemoved(const std::string& id) {
+  const std::lock_guard lock(queueMutex_);
+  removedVolumes_.push_back(id);
+}
+
+bool SessionController::hasQueuedInput() const {
+  const std::lock_guard lock(queueMutex_);
+  return !queue_.empty() || !removedVolumes_.empty();
+}
+
+void SessionController::requireOpen() const {
+  if (!volume_) throw protocol::ProtocolError(ec::kNotOpen, "no volume is open; send \"open\" first");
+}
+
+SessionController::LensState& SessionController::requireLens() {
+  requireOpen();
+  if (!lens_ || lens_->closing) {
+    throw protocol::ProtocolError(ec::kNoLens, "no lens is open; double-click (lens.select) on an object first");
+  }
+  return *lens_;
+}
+
+RenderView SessionController::fullView(bool withLens) const {
+  RenderView v = toRender(view_);
+  if (withLens && lens_) {
+    v.lens = lens_->settings;
+    v.lens->progress = progress_;
+  }
+  return v;
+}
+
+void SessionController::clampLensRadius() {
+  if (!lens_) return;
+  const float maxRadius = 0.5f * static_cast<float>(std::min(view_.width, view_.height));
+  lens_->settings.radiusPx = std::clamp(lens_->settings.radiusPx, LensSettings::kMinRadiusPx, maxRadius);
+}
+
+// The automatic standoff (always) and field of view (when chosen) depend on the camera, the target, the
+// rotation and the transfer function; they are resolved again whenever one of those changed.
+void SessionController::resolveLensNow() {
+  lensNeedsResolve_ = false;
+  if (!lens_ || !volume_) return;
+  RenderView v = fullView(false);
+  LensSettings request = lens_->settings;
+  request.standoffMm.reset();
+  if (lens_->fovAuto) request.fovDegrees.reset();
+  request.progress = 1.f;
+  v.lens = request;
+  const ResolvedLens resolved = resolveLens(volume_->loaded.volume, v);
+  const float progress = lens_->settings.progress;
+  lens_->settings = resolved.settings;
+  lens_->settings.progress = progress;
+}
+
+// Keeps the lens on its object when the camera moves: its centre goes where the target now projects.
+void SessionController::followTarget() {
+  if (!lens_ || !lens_->settings.target) return;
+  const CameraSettings camera = cameraOf(view_.camera);
+  const CameraFrame frame =
+      makeCameraFrame(camera.eye, camera.center, camera.up, camera.fovYDegrees, view_.width, view_.height);
+  Vec2f px;
+  if (projectToScreen(frame, *lens_->settings.target, px)) {
+    const float limit = f(limits_.maxScreenCoordinate);
+    lens_->settings.centerPx = {std::clamp(px.x, -limit, limit), std::clamp(px.y, -limit, limit)};
+  }
+}
+
+void SessionController::applyCamera(const protocol::CameraCommand& c) {
+  const CameraSettings current = cameraOf(view_.camera);
+  CameraSettings next = current;
+  switch (c.kind) {
+    case protocol::CameraCommand::Kind::kOrbit:
+      next = orbitCamera(current, f(c.orbitDegrees[0]), f(c.orbitDegrees[1]));
+      break;
+    case protocol::CameraCommand::Kind::kPan:
+      next = panCamera(current, f(c.panPx[0]), f(c.panPx[1]), view_.height);
+      break;
+    case protocol::CameraCommand::Kind::kZoom:
+      next = zoomCamera(current, f(c.zoomFactor));
+      break;
+    case protocol::CameraCommand::Kind::kSet:
+      view_.camera = c.camera;
+      return;
+  }
+  view_.camera = toProtocol(next);
+}
+
+void SessionController::applyLensSelect(std::uint64_t id, const protocol::LensSelectCommand& c,
+                                        Clock::time_point now, StepOutput& out) {
+  requireOpen();
+  if (lensNeedsResolve_) resolveLensNow();
+  const Volume& volume = volume_->loaded.volume;
+  const PreparedFrame frame = prepareFrame(volume, &volume_->loaded.ranges, fullView(true));
+  const Vec2f px{f(c.px[0]), f(c.px[1])};
+  const PickResult pick = pickAt(volume, frame, px);
+  protocol::PickedMessage picked;
+  picked.id = id;
+  picked.hit = pick.hit;
+  if (pick.hit) {
+    // A new lens keeps the user's choices (radius, attraction, field of view mode, falloff) but not the
+    // steering that belonged to the previous target.
+    LensState lens;
+    if (lens_) {
+      lens.settings = lens_->settings;
+      lens.fovAuto = lens_->fovAuto;
+    }
+    lens.settings.centerPx = px;
+    lens.settings.target = pick.point;
+    lens.settings.yawDegrees = 0.f;
+    lens.settings.pitchDegrees = 0.f;
+    lens.settings.path.clear();
+    lens.closing = false;
+    lens_ = lens;
+    clampLensRadius();
+    resolveLensNow();
+    progress_ = 0.f;
+    animation_ = Animation{true, 0.f, 1.f, now, timing_.lensOpenDuration};
+    nextAnimationFrameAt_ = now;
+    picked.point = {pick.point.x, pick.point.y, pick.point.z};
+    LensSettings shown = lens_->settings;
+    shown.progress = 1.f;
+    picked.lens = toProtocol(shown);
+  }
+  out.replies.push_back(protocol::toJson(picked).dump());
+}
+
+void SessionController::apply(const protocol::SessionCommand& command, Clock::time_point now, StepOutput& out) {
+  using namespace protocol;
+  std::visit(
+      Overloaded{
+          [&](const OpenCommand& c) {
+            VolumeHandle handle = lookup_(c.volume);
+            if (!handle) throw ProtocolError(ec::kUnknownVolume, "no volume " + c.volume + " on this server", "volume");
+            volume_ = std::move(handle);
+            view_ = defaultViewDescription(volume_->loaded.volume, c.width, c.height);
+            lens_.reset();
+            animation_ = {};
+            progress_ = 1.f;
+          },
+          [&](const CameraCommand& c) {
+            requireOpen();
+            applyCamera(c);
+            followTarget();
+            lensNeedsResolve_ = lens_.has_value();
+          },
+          [&](const TransferFunctionCommand& c) {
+            requireOpen();
+            view_.transferFunction = c.transferFunction;
+            lensNeedsResolve_ = lens_.has_value();
+          },
+          [&](const ShadingCommand& c) {
+            requireOpen();
+            view_.shading = c.shading;
+          },
+          [&](const LensSelectCommand& c) { applyLensSelect(command.id, c, now, out); },
+          [&](const LensRadiusCommand& c) {
+            LensState& lens = requireLens();
+            lens.settings.radiusPx = c.radiusPx ? f(*c.radiusPx) : lens.settings.radiusPx + f(c.deltaPx.value_or(0.0));
+            clampLensRadius();
+            lensNeedsResolve_ = true;
+          },
+          [&](const LensAttractionCommand& c) {
+            LensState& lens = requireLens();
+            const float value = c.value ? f(*c.value) : lens.settings.attraction + f(c.delta.value_or(0.0));
+            lens.settings.attraction = std::clamp(value, 0.f, 1.f);
+          },
+          [&](const LensFovCommand& c) {
+            LensState& lens = requireLens();
+            if (c.degrees && c.degrees->isAuto) {
+              lens.fovAuto = true;
+            } else {
+              const float current = lens.settings.fovDegrees.value_or(120.f);
+              lens.fovAuto = false;
+              lens.settings.fovDegrees =
+                  std::clamp(c.degrees ? f(c.degrees->value) : current + f(c.delta.value_or(0.0)), 1.f, 180.f);
+            }
+            lensNeedsResolve_ = true;
+          },
+          [&](const LensRotateCommand& c) {
+            LensState& lens = requireLens();
+            lens.settings.yawDegrees = wrapDegrees(lens.settings.yawDegrees + f(c.dYawDegrees));
+            lens.settings.pitchDegrees = std::clamp(lens.settings.pitchDegrees + f(c.dPitchDegrees), -89.f, 89.f);
+            lensNeedsResolve_ = true;
+          },
+          [&](const LensFocusCommand& c) {
+            LensState& lens = requireLens();
+            const Vec3f target = lens.settings.target.value_or(Vec3f{});
+            const Vec3f moved = moveFocalPoint(cameraOf(view_.camera), view_.height, target, f(c.dxPx), f(c.dyPx),
+                                               f(c.dDepthMm));
+            const float limit = f(limits_.maxWorldCoordinate);
+            lens.settings.target = Vec3f{std::clamp(moved.x, -limit, limit), std::clamp(moved.y, -limit, limit),
+                                         std::clamp(moved.z, -limit, limit)};
+            lensNeedsResolve_ = true;
+          },
+          [&](const LensPathCommand& c) {
+            LensState& lens = requireLens();
+            lens.settings.path.clear();
+            for (const auto& p : c.waypoints) lens.settings.path.push_back(Vec3f{f(p[0]), f(p[1]), f(p[2])});
+          },
+          [&](const LensFocusTransferFunctionCommand& c) {
+            LensState& lens = requireLens();
+            if (c.transferFunction) {
+              lens.settings.focusTransferFunction = toRender(*c.transferFunction);
+            } else {
+              lens.settings.focusTransferFunction.reset();
+            }
+          },
+          [&](const LensCloseCommand&) {
+            requireLens().closing = true;
+            const double fraction = std::clamp(static_cast<double>(progress_), 0.0, 1.0);
+            const auto duration = std::chrono::duration_cast<Clock::duration>(timing_.lensCloseDuration * fraction);
+            animation_ = Animation{true, progress_, 0.f, now, duration};
+            nextAnimationFrameAt_ = now;
+          },
+          [&](const ResizeCommand& c) {
+            requireOpen();
+            if (lens_) {
+              const float sx = static_cast<float>(c.width) / static_cast<float>(view_.width);
+              const float sy = static_cast<float>(c.height) / static_cast<float>(view_.height);
+              lens_->settings.centerPx = {lens_->settings.centerPx.x * sx, lens_->settings.centerPx.y * sy};
+            }
+            view_.width = c.width;
+            view_.height = c.height;
+            clampLensRadius();
+            lensNeedsResolve_ = lens_.has_value();
+          },
+          [&](const QualityCommand& c) {
+            if (c.interactiveJpegQuality) quality_.interactiveJpegQuality = *c.interactiveJpegQuality;
+            if (c.interactiveScale) quality_.interactiveScale = *c.interactiveScale;
+            if (c.stillJpegQuality) quality_.stillJpegQuality = *c.stillJpegQuality;
+          },
+      },
+      command.body);
+}
+
+void SessionController::dropVolume(StepOutput& out) {
+  const protocol::ProtocolError error(ec::kVolumeRemoved,
+                                      "volume " + volume_->id + " was deleted from the server; open another one",
+                                      "volume");
+  out.replies.push_back(protocol::errorMessageJson(error, std::nullopt).dump());
+  volume_.reset();
+  lens_.reset();
+  animation_ = {};
+  dirty_ = false;
+  stillPending_ = false;
+  sendState_ = false;
+}
+
+std::string SessionController::stateJson() const {
+  protocol::StateMessage state;
+  state.id = lastCommandId_;
+  state.volume = volume_ ? volume_->id : std::string();
+  state.view = view_;
+  if (lens_ && !lens_->closing) {
+    LensSettings shown = lens_->settings;
+    shown.progress = 1.f;
+    state.view.lens = toProtocol(shown);
+    state.lensFovAuto = lens_->fovAuto;
+  }
+  state.lensAnimating = animation_.active;
+  state.quality = quality_;
+  return protocol::toJson(state).dump();
+}
+
+FramePlan SessionController::plan(bool interactive, Clock::time_point now) {
+  FramePlan p;
+  p.volume = volume_;
+  p.view = fullView(true);
+  const double scale = interactive ? quality_.interactiveScale : 1.0;
+  const int width = std::max(limits_.minImageWidth, static_cast<int>(std::lround(view_.width * scale)));
+  const int height = std::max(limits_.minImageHeight, static_cast<int>(std::lround(view_.height * scale)));
+  if (p.view.lens) {
+    const float sx = static_cast<float>(width) / static_cast<float>(view_.width);
+    const float sy = static_cast<float>(height) / static_cast<float>(view_.height);
+    p.view.lens->centerPx = {p.view.lens->centerPx.x * sx, p.view.lens->centerPx.y * sy};
+    p.view.lens->radiusPx = std::max(LensSettings::kMinRadiusPx, p.view.lens->radiusPx * 0.5f * (sx + sy));
+  }
+  p.view.width = width;
+  p.view.height = height;
+  p.jpegQuality = interactive ? quality_.interactiveJpegQuality : quality_.stillJpegQuality;
+  using H = protocol::FrameHeader;
+  p.flags = static_cast<std::uint16_t>((interactive ? H::kInteractive : H::kStill) |
+                                       (animation_.active ? H::kLensAnimating : 0) | (lens_ ? H::kLensOpen : 0));
+  p.frameId = ++frameId_;
+  p.lastCommandId = lastCommandId_;
+  p.viewWidth = view_.width;
+  p.viewHeight = view_.height;
+  p.oldestInputAt = oldestUnshownInput_;
+  oldestUnshownInput_.reset();
+  (void)now;
+  return p;
+}
+
+StepOutput SessionController::step(Clock::time_point now) {
+  StepOutput out;
+  std::vector<Queued> queued;
+  std::vector<std::string> removed;
+  {
+    const std::lock_guard lock(queueMutex_);
+    queued.swap(queue_);
+    removed.swap(removedVolumes_);
+  }
+  for (const std::string& id : removed) {
+    if (volume_ && volume_->id == id) dropVolume(out);
+  }
+  if (volume_ && volume_->removed) dropVolume(out);
+
+  bool applied = false;
+  for (const Queued& q : queued) {
+    try {
+      apply(q.command, now, out);
+      lastCommandId_ = q.command.id;
+      applied = true;
+      if (!oldestUnshownInput_) oldestUnshownInput_ = q.arrivedAt;
+    } catch (const protocol::ProtocolError& e) {
+      out.replies.push_back(protocol::errorMessageJson(e, q.command.id).dump());
+      ++out.commandErrors;
+    } catch (const std::exception& e) {
+      // FrameError from picking or lens resolution: the view cannot do what was asked, the session goes on.
+      const protocol::ProtocolError error(ec::kRenderFailed, e.what());
+      out.replies.push_back(protocol::errorMessageJson(error, q.command.id).dump());
+      ++out.commandErrors;
+    }
+  }
+  if (lensNeedsResolve_) {
+    try {
+      resolveLensNow();
+    } catch (const std::exception& e) {
+      out.replies.push_back(
+          protocol::errorMessageJson(protocol::ProtocolError(ec::kRenderFailed, e.what()), lastCommandId_).dump());
+    }
+  }
+  if (applied) {
+    dirty_ = true;
+    sendState_ = true;
+    lastActivity_ = now;
+  }
+
+  bool animationFrame = false;
+  if (animation_.active) {
+    const bool finished = animation_.doneAt(now);
+    if (finished || now >= nextAnimationFrameAt_) {
+      progress_ = animation_.at(now);
+      animationFrame = true;
+      if (finished) {
+        animation_.active = false;
+        progress_ = animation_.to;
+        if (lens_ && lens_->closing) lens_.reset();
+        sendState_ = true;
+      }
+    }
+  }
+
+  if (sendState_ && volume_) {
+    out.state = stateJson();
+    sendState_ = false;
+  }
+  if (!volume_) return out;
+
+  if (dirty_ || animationFrame) {
+    out.frame = plan(true, now);
+    dirty_ = false;
+    stillPending_ = true;
+    lastActivity_ = now;
+    if (animation_.active) {
+      nextAnimationFrameAt_ = now + std::chrono::duration_cast<Clock::duration>(
+                                        std::chrono::duration<double>(1.0 / timing_.maxAnimationFps));
+    }
+  } else if (stillPending_ && !animation_.active && now >= lastActivity_ + timing_.stillDelay) {
+    out.frame = plan(false, now);
+    stillPending_ = false;
+  }
+
+  if (animation_.active) {
+    out.wakeAt = std::min(nextAnimationFrameAt_, animation_.start + animation_.duration);
+    if (*out.wakeAt < now) out.wakeAt = now;
+  } else if (stillPending_) {
+    out.wakeAt = lastActivity_ + timing_.stillDelay;
+  }
+  return out;
+}
+
+}  // namespace unveil::server

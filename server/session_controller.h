@@ -1,0 +1,124 @@
+// A session's view state and pacing, without sockets: commands in, replies and frame plans out.
+// The transport queues commands from its I/O thread; a render worker calls step(), which applies every queued
+// command at once (coalescing), advances the lens animation and decides whether a frame is due and at what quality.
+#pragma once
+
+#include <chrono>
+#include <cstdint>
+#include <functional>
+#include <mutex>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "protocol/session_messages.h"
+#include "protocol/view_description.h"
+#include "render/render_view.h"
+#include "server/server_limits.h"
+#include "server/volume_registry.h"
+
+namespace unveil::server {
+
+using Clock = std::chrono::steady_clock;
+
+// A frame the worker is to render now.
+struct FramePlan {
+  VolumeHandle volume;
+  RenderView view;  // at the size to render (reduced while interacting)
+  int jpegQuality = 0;
+  std::uint16_t flags = 0;  // protocol::FrameHeader::Flags
+  std::uint64_t frameId = 0;
+  std::uint64_t lastCommandId = 0;
+  int viewWidth = 0;
+  int viewHeight = 0;
+  std::optional<Clock::time_point> oldestInputAt;  // the earliest command this frame is the first to show
+};
+
+struct StepOutput {
+  std::vector<std::string> replies;  // text messages, in order
+  std::optional<std::string> state;  // the state reply; a newer one may replace it while it waits to be sent
+  std::optional<FramePlan> frame;
+  std::optional<Clock::time_point> wakeAt;  // call step() again then (animation frame, or the still frame)
+  std::uint64_t commandErrors = 0;
+};
+
+class SessionController {
+ public:
+  using VolumeLookup = std::function<VolumeHandle(const std::string&)>;
+
+  SessionController(VolumeLookup lookup, protocol::ProtocolLimits limits, SessionTiming timing);
+
+  // Thread-safe; cheap. The command is applied at the next step().
+  void enqueue(protocol::SessionCommand command, Clock::time_point arrivedAt);
+  void volumeRemoved(const std::string& id);
+  bool hasQueuedInput() const;
+
+  // Not thread-safe with itself (the render service never runs a client twice at once).
+  StepOutput step(Clock::time_point now);
+
+  // For tests and stats; call only between steps.
+  bool isOpen() const { return volume_ != nullptr; }
+  bool lensOpen() const { return lens_.has_value(); }
+  bool animating() const { return animation_.active; }
+  float lensProgress() const { return progress_; }
+
+ private:
+  struct Queued {
+    protocol::SessionCommand command;
+    Clock::time_point arrivedAt;
+  };
+  struct LensState {
+    LensSettings settings;  // target, standoffMm and fovDegrees resolved
+    bool fovAuto = false;
+    bool closing = false;
+  };
+  struct Animation {
+    bool active = false;
+    float from = 0.f;
+    float to = 1.f;
+    Clock::time_point start;
+    Clock::duration duration{};
+    float at(Clock::time_point now) const;
+    bool doneAt(Clock::time_point now) const { return now - start >= duration; }
+  };
+
+  void apply(const protocol::SessionCommand& command, Clock::time_point now, StepOutput& out);
+  void applyCamera(const protocol::CameraCommand& command);
+  void applyLensSelect(std::uint64_t id, const protocol::LensSelectCommand& command, Clock::time_point now,
+                       StepOutput& out);
+  LensState& requireLens();
+  void requireOpen() const;
+  void resolveLensNow();
+  void followTarget();
+  void clampLensRadius();
+  void dropVolume(StepOutput& out);
+  RenderView fullView(bool withLens) const;
+  FramePlan plan(bool interactive, Clock::time_point now);
+  std::string stateJson() const;
+
+  VolumeLookup lookup_;
+  protocol::ProtocolLimits limits_;
+  SessionTiming timing_;
+
+  mutable std::mutex queueMutex_;
+  std::vector<Queued> queue_;
+  std::vector<std::string> removedVolumes_;
+
+  VolumeHandle volume_;
+  protocol::ViewDescription view_;  // everything but the lens
+  std::optional<LensState> lens_;
+  bool lensNeedsResolve_ = false;
+  float progress_ = 1.f;
+  Animation animation_;
+  protocol::QualitySettings quality_;
+  bool dirty_ = false;
+  bool stillPending_ = false;
+  bool sendState_ = false;
+  std::uint64_t lastCommandId_ = 0;
+  std::uint64_t frameId_ = 0;
+  Clock::time_point lastActivity_{};
+  Clock::time_point nextAnimationFrameAt_{};
+  std::optional<Clock::time_point> oldestUnshownInput_;
+};
+
+}  // namespace unveil::server

@@ -1,0 +1,41 @@
+// The open sessions, weakly held: counted against the session limit, told about deleted volumes and shutdown.
+#pragma once
+
+#include <cstddef>
+#include <functional>
+#include <memory>
+#include <mutex>
+#include <string>
+#include <vector>
+
+namespace unveil::server {
+
+class HubMember {
+ public:
+  virtual ~HubMember() = default;
+  // Both may be called from any thread; members hand the work to their own executor.
+  virtual void volumeRemoved(const std::string& volumeId) = 0;
+  virtual void shutdown() = 0;
+};
+
+class SessionHub {
+ public:
+  explicit SessionHub(std::size_t maxSessions) : maxSessions_(maxSessions) {}
+  // Takes a slot before the session exists (the upgrade is refused with 503 when none is left).
+  bool tryReserve();
+  // A reserved slot gets its session; release() gives the slot back (and forgets the member, if attached).
+  void attach(const std::shared_ptr<HubMember>& member);
+  void release(const HubMember* member);
+  // Reserved slots, attached or not.
+  std::size_t size() const;
+  void forEach(const std::function<void(HubMember&)>& fn);
+
+ private:
+  mutable std::mutex mutex_;
+  std::size_t maxSessions_;
+  std::vector<std::weak_ptr<HubMember>> members_;
+  std::vector<const HubMember*> keys_;
+  std::size_t reserved_ = 0;
+};
+
+}  // namespace unveil::server

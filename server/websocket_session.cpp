@@ -1,0 +1,451 @@
+// The WebSocket transport of a session: reads (always one pending, so Beast's idle timeout can fire), the write
+// queue with its stall deadline, and the hand-over of work to the render service and of results back.
+#include "server/websocket_session.h"
+
+#include <algorithm>
+#include <cstring>
+
+#include <boost/asio/dispatch.hpp>
+#include <boost/asio/post.hpp>
+#include <boost/beast/core/buffers_to_string.hpp>
+#include <boost/beast/websocket.hpp>
+#include <spdlog/spdlog.h>
+
+#include "protocol/json_guard.h"
+#include "protocol/session_messages.h"
+#include "render/frame.h"
+
+namespace unveil::server {
+
+namespace net = boost::asio;
+namespace beast = boost::beast;
+namespace websocket = beast::websocket;
+namespace ec = protocol::error_code;
+
+namespace {
+
+// Reading in chunks lets the session notice an oversized message early and close with its own reason.
+constexpr std::size_t kReadChunkBytes = 16 * 1024;
+// Close reasons are limited to 123 bytes by RFC 6455.
+constexpr std::size_t kMaxCloseReasonBytes = 123;
+
+std::atomic<std::uint64_t> nextSessionId{1};
+
+bool isQuietClose(const beast::error_code& e) {
+  return e == websocket::error::closed || e == net::error::operation_aborted || e == net::error::eof ||
+         e == net::error::connection_reset || e == beast::error::timeout || e == net::error::broken_pipe;
+}
+
+}  // namespace
+
+WebSocketSession::WebSocketSession(net::ip::tcp::socket&& socket, ServerContext& context)
+    : context_(context),
+      ws_(std::move(socket)),
+      strand_(ws_.get_executor()),
+      wakeTimer_(strand_),
+      statsTimer_(strand_),
+      stallTimer_(strand_),
+      controller_([&volumes = context.volumes](const std::string& id) { return volumes.find(id); },
+                  context.limits.protocol, context.timing),
+      sessionId_(nextSessionId++) {}
+
+WebSocketSession::~WebSocketSession() {
+  if (hubSlotHeld_) context_.sessions.release(this);
+}
+
+void WebSocketSession::run(HttpRequest request) {
+  const ServerLimits& limits = context_.limits;
+  beast::get_lowest_layer(ws_).expires_never();
+  if (limits.socketSendBufferBytes > 0) {
+    beast::error_code ignored;
+    beast::get_lowest_layer(ws_).socket().set_option(net::socket_base::send_buffer_size(limits.socketSendBufferBytes),
+                                                     ignored);
+  }
+  websocket::stream_base::timeout timeouts;
+  timeouts.handshake_timeout = limits.handshakeTimeout;
+  timeouts.idle_timeout = limits.idleTimeout;
+  timeouts.keep_alive_pings = true;
+  ws_.set_option(timeouts);
+  websocket::permessage_deflate deflate;
+  deflate.server_enable = false;
+  deflate.client_enable = false;
+  ws_.set_option(deflate);
+  ws_.set_option(websocket::stream_base::decorator(
+      [](websocket::response_type& res) { res.set(http::field::server, "unveil/" UNVEIL_VERSION); }));
+  // A backstop only: onRead closes with a reason well before this.
+  ws_.read_message_max(limits.protocol.maxCommandBytes + 2 * kReadChunkBytes);
+  ws_.auto_fragment(false);
+  context_.sessions.attach(shared_from_this());
+  ws_.async_accept(request, beast::bind_front_handler(&WebSocketSession::onAccept, shared_from_this()));
+}
+
+void WebSocketSession::onAccept(beast::error_code e) {
+  if (e) {
+    spdlog::info("session {}: handshake failed: {}", sessionId_, e.message());
+    finish(e);
+    return;
+  }
+  accepted_ = true;
+  context_.metrics.sessionsOpened++;
+  beast::error_code ignored;
+  const auto remote = beast::get_lowest_layer(ws_).socket().remote_endpoint(ignored);
+  spdlog::info("session {}: opened from {}:{}", sessionId_, remote.address().to_string(), remote.port());
+  tokensAt_ = Clock::now();
+  commandTokens_ = context_.limits.maxCommandsPerSecond;
+
+  protocol::HelloMessage hello;
+  hello.server = "unveil " UNVEIL_VERSION;
+  hello.maxCommandBytes = context_.limits.protocol.maxCommandBytes;
+  hello.maxCommandsPerSecond = context_.limits.maxCommandsPerSecond;
+  hello.maxWidth = context_.limits.protocol.maxImageWidth;
+  hello.maxHeight = context_.limits.protocol.maxImageHeight;
+  for (const auto& volume : context_.volumes.list()) hello.volumes.push_back(volume->id);
+  queueText(protocol::toJson(hello).dump());
+  doWrite();
+  armStats();
+  doRead();
+}
+
+void WebSocketSession::doRead() {
+  ws_.async_read_some(readBuffer_.prepare(kReadChunkBytes),
+                      beast::bind_front_handler(&WebSocketSession::onRead, shared_from_this()));
+}
+
+void WebSocketSession::onRead(beast::error_code e, std::size_t bytes) {
+  if (e) {
+    finish(e);
+    return;
+  }
+  if (closeRequested_) {
+    // Draining until the close handshake ends; nothing more is acted upon.
+    readBuffer_.clear();
+    doRead();
+    return;
+  }
+  readBuffer_.commit(bytes);
+  messageBytes_ += bytes;
+  const std::size_t limit = context_.limits.protocol.maxCommandBytes;
+  if (messageBytes_ > limit) {
+    context_.metrics.oversizeCloses++;
+    spdlog::info("session {}: message over {} bytes, closing", sessionId_, limit);
+    readBuffer_.clear();
+    requestClose(websocket::close_code::too_big, "message exceeds the limit of " + std::to_string(limit) + " bytes");
+    doRead();
+    return;
+  }
+  if (ws_.is_message_done()) {
+    const bool text = ws_.got_text();
+    std::string message = beast::buffers_to_string(readBuffer_.data());
+    readBuffer_.clear();
+    messageBytes_ = 0;
+    if (text) {
+      handleText(std::move(message));
+    } else {
+      context_.metrics.commandErrors++;
+      queueText(protocol::errorMessageJson(
+                    protocol::ProtocolError(ec::kUnsupportedMessage,
+                                            "binary messages are not commands; send JSON text messages"),
+                    std::nullopt)
+                    .dump());
+      doWrite();
+    }
+  }
+  doRead();
+}
+
+bool WebSocketSession::takeCommandToken(Clock::time_point now) {
+  const double rate = context_.limits.maxCommandsPerSecond;
+  const double elapsed = std::chrono::duration<double>(now - tokensAt_).count();
+  tokensAt_ = now;
+  commandTokens_ = std::min(rate, commandTokens_ + elapsed * rate);
+  if (commandTokens_ < 1.0) return false;
+  commandTokens_ -= 1.0;
+  return true;
+}
+
+void WebSocketSession::handleText(std::string text) {
+  const auto now = Clock::now();
+  ++commandsReceived_;
+  context_.metrics.commands++;
+  if (!takeCommandToken(now)) {
+    context_.metrics.rateLimitCloses++;
+    const std::string reason =
+        "more than " + std::to_string(context_.limits.maxCommandsPerSecond) + " commands per second";
+    spdlog::info("session {}: {}, closing", sessionId_, reason);
+    queueText(protocol::errorMessageJson(protocol::ProtocolError(ec::kRateLimited, reason), std::nullopt).dump());
+    requestClose(websocket::close_code::policy_error, reason);
+    return;
+  }
+  const protocol::ProtocolLimits& limits = context_.limits.protocol;
+  nlohmann::json json;
+  try {
+    json = protocol::parseJsonLimited(text, limits, limits.maxCommandBytes);
+  } catch (const protocol::ProtocolError& error) {
+    context_.metrics.commandErrors++;
+    queueText(protocol::errorMessageJson(error, std::nullopt).dump());
+    doWrite();
+    return;
+  }
+  try {
+    controller_.enqueue(protocol::parseSessionCommand(json, limits), now);
+  } catch (const protocol::ProtocolError& error) {
+    context_.metrics.commandErrors++;
+    queueText(protocol::errorMessageJson(error, protocol::peekCommandId(json)).dump());
+    doWrite();
+    return;
+  }
+  requestRender();
+}
+
+void WebSocketSession::queueText(std::string text) {
+  if (texts_.size() >= context_.limits.maxQueuedTextMessages) {
+    // Replies pile up only when the client stops reading; it gets no more of them.
+    abort("too many replies waiting for a client that does not read");
+    return;
+  }
+  texts_.push_back(std::move(text));
+}
+
+void WebSocketSession::requestRender() {
+  if (closed_ || closeRequested_) return;
+  if (pendingFrame_) {
+    // Newest wins: the next step runs once the waiting frame is on its way, and shows the state of then.
+    renderWanted_ = true;
+    return;
+  }
+  renderWanted_ = false;
+  context_.render.schedule(shared_from_this());
+}
+
+void WebSocketSession::runOnWorker(WorkerContext& worker) {
+  if (closed_) return;
+  StepOutput step = controller_.step(Clock::now());
+  std::shared_ptr<const std::vector<std::uint8_t>> frame;
+  double renderMs = 0.0;
+  if (step.frame) {
+    const FramePlan& plan = *step.frame;
+    try {
+      const PreparedFrame prepared = prepareFrame(plan.volume->loaded.volume, &plan.volume->loaded.ranges, plan.view);
+      EncodedImage image = renderAndEncode(worker, plan.volume->loaded, prepared, protocol::ImageFormat::kJpeg,
+                                           plan.jpegQuality);
+      protocol::FrameHeader header;
+      header.flags = plan.flags;
+      header.frameId = plan.frameId;
+      header.lastCommandId = plan.lastCommandId;
+      header.imageWidth = static_cast<std::uint16_t>(image.width);
+      header.imageHeight = static_cast<std::uint16_t>(image.height);
+      header.viewWidth = static_cast<std::uint16_t>(plan.viewWidth);
+      header.viewHeight = static_cast<std::uint16_t>(plan.viewHeight);
+      header.renderMs = static_cast<float>(image.renderMs);
+      header.encodeMs = static_cast<float>(image.encodeMs);
+      header.jpegQuality = static_cast<std::uint16_t>(plan.jpegQuality);
+      header.payloadBytes = static_cast<std::uint32_t>(image.bytes.size());
+      const auto headerBytes = protocol::encodeFrameHeader(header);
+      auto message = std::make_shared<std::vector<std::uint8_t>>(headerBytes.size() + image.bytes.size());
+      std::memcpy(message->data(), headerBytes.data(), headerBytes.size());
+      if (!image.bytes.empty()) std::memcpy(message->data() + headerBytes.size(), image.bytes.data(), image.bytes.size());
+      frame = std::move(message);
+      renderMs = image.renderMs;
+      context_.metrics.sessionFrames++;
+      context_.metrics.renderMs.observe(image.renderMs);
+      context_.metrics.encodeMs.observe(image.encodeMs);
+      if (plan.oldestInputAt) {
+        context_.metrics.commandToFrameMs.observe(
+            std::chrono::duration<double, std::milli>(Clock::now() - *plan.oldestInputAt).count());
+      }
+    } catch (const std::exception& e) {
+      step.replies.push_back(
+          protocol::errorMessageJson(protocol::ProtocolError(ec::kRenderFailed, e.what()), plan.lastCommandId).dump());
+      ++step.commandErrors;
+    }
+  }
+  context_.metrics.commandErrors += step.commandErrors;
+  net::post(strand_, [self = shared_from_this(), replies = std::move(step.replies), state = std::move(step.state),
+                      frame = std::move(frame), wakeAt = step.wakeAt, renderMs]() mutable {
+    self->deliver(std::move(replies), std::move(state), std::move(frame), wakeAt, renderMs);
+  });
+}
+
+void WebSocketSession::deliver(std::vector<std::string> replies, std::optional<std::string> state,
+                               std::shared_ptr<const std::vector<std::uint8_t>> frame,
+                               std::optional<Clock::time_point> wakeAt, double renderMs) {
+  if (closed_ || closeRequested_) return;
+  for (auto& reply : replies) queueText(std::move(reply));
+  if (state) pendingState_ = std::move(state);
+  if (frame) {
+    ++framesRendered_;
+    renderMsSum_ += renderMs;
+    if (pendingFrame_) {
+      ++framesDropped_;
+      context_.metrics.droppedFrames++;
+    }
+    pendingFrame_ = std::move(frame);
+  }
+  context_.metrics.notePending(pendingFrame_ ? 1 : 0, queuedBytes());
+  if (wakeAt) armWake(*wakeAt);
+  doWrite();
+}
+
+std::uint64_t WebSocketSession::queuedBytes() const {
+  std::uint64_t bytes = pendingFrame_ ? pendingFrame_->size() : 0;
+  for (const auto& text : texts_) bytes += text.size();
+  if (pendingState_) bytes += pendingState_->size();
+  return bytes;
+}
+
+void WebSocketSession::doWrite() {
+  if (writing_ || closed_ || !accepted_) return;
+  bool wasFrame = false;
+  if (!texts_.empty()) {
+    inFlight_ = {nullptr, std::move(texts_.front())};
+    texts_.pop_front();
+  } else if (pendingState_ && !closeRequested_) {
+    inFlight_ = {nullptr, std::move(*pendingState_)};
+    pendingState_.reset();
+  } else if (pendingFrame_ && !closeRequested_) {
+    inFlight_ = {std::move(pendingFrame_), {}};
+    pendingFrame_.reset();
+    wasFrame = true;
+  } else if (closeRequested_ && !closeStarted_) {
+    closeStarted_ = true;
+    writing_ = true;
+    stallTimer_.expires_after(context_.limits.writeStallTimeout);
+    stallTimer_.async_wait([self = shared_from_this()](beast::error_code e) {
+      if (!e) self->abort("the close handshake did not complete in time");
+    });
+    ws_.async_close(closeReason_, [self = shared_from_this()](beast::error_code e) {
+      self->writing_ = false;
+      self->stallTimer_.cancel();
+      if (e) self->finish(e);
+    });
+    return;
+  } else {
+    return;
+  }
+  writing_ = true;
+  stallTimer_.expires_after(context_.limits.writeStallTimeout);
+  stallTimer_.async_wait([self = shared_from_this()](beast::error_code e) {
+    if (!e) {
+      self->context_.metrics.writeStallCloses++;
+      self->abort("a write did not complete within the write-stall timeout");
+    }
+  });
+  auto handler = [self = shared_from_this(), wasFrame](beast::error_code e, std::size_t bytes) {
+    self->onWrite(e, bytes, wasFrame);
+  };
+  if (wasFrame) {
+    ws_.binary(true);
+    ws_.async_write(net::buffer(*inFlight_.frame), std::move(handler));
+  } else {
+    ws_.text(true);
+    ws_.async_write(net::buffer(inFlight_.text), std::move(handler));
+  }
+  // The slot is free again: a step that was held back may run now.
+  if (wasFrame && renderWanted_) requestRender();
+}
+
+void WebSocketSession::onWrite(beast::error_code e, std::size_t bytes, bool wasFrame) {
+  writing_ = false;
+  stallTimer_.cancel();
+  inFlight_ = {};
+  if (e) {
+    finish(e);
+    return;
+  }
+  context_.metrics.bytesSent += bytes;
+  if (wasFrame) ++framesSent_;
+  doWrite();
+}
+
+void WebSocketSession::requestClose(websocket::close_code code, const std::string& reason) {
+  if (closeRequested_ || closed_) return;
+  closeRequested_ = true;
+  closeReason_ = websocket::close_reason(code, reason.substr(0, kMaxCloseReasonBytes));
+  pendingFrame_.reset();
+  pendingState_.reset();
+  wakeTimer_.cancel();
+  doWrite();
+}
+
+void WebSocketSession::armWake(Clock::time_point at) {
+  if (wakeAt_ && *wakeAt_ <= at && *wakeAt_ > Clock::now()) return;  // an earlier wake is already set
+  wakeAt_ = at;
+  wakeTimer_.expires_at(at);
+  wakeTimer_.async_wait([self = shared_from_this()](beast::error_code e) {
+    if (e) return;
+    self->wakeAt_.reset();
+    self->requestRender();
+  });
+}
+
+void WebSocketSession::armStats() {
+  statsTimer_.expires_after(context_.timing.statsInterval);
+  statsTimer_.async_wait([self = shared_from_this()](beast::error_code e) {
+    if (e || self->closed_ || self->closeRequested_) return;
+    // Quiet sessions send nothing.
+    if (self->framesSent_ != self->statsFrames_ || self->commandsReceived_ != self->statsCommands_) {
+      const double seconds = std::chrono::duration<double>(self->context_.timing.statsInterval).count();
+      protocol::StatsMessage stats;
+      stats.fps = static_cast<double>(self->framesSent_ - self->statsFrames_) / seconds;
+      stats.frames = self->framesSent_;
+      stats.dropped = self->framesDropped_;
+      stats.commands = self->commandsReceived_;
+      stats.renderMsAverage =
+          self->framesRendered_ ? self->renderMsSum_ / static_cast<double>(self->framesRendered_) : 0.0;
+      self->statsFrames_ = self->framesSent_;
+      self->statsCommands_ = self->commandsReceived_;
+      // Stats are the first thing to give up for a client that falls behind.
+      if (self->texts_.size() < self->context_.limits.maxQueuedTextMessages / 2) {
+        self->queueText(protocol::toJson(stats).dump());
+        self->doWrite();
+      }
+    }
+    self->armStats();
+  });
+}
+
+void WebSocketSession::volumeRemoved(const std::string& volumeId) {
+  controller_.volumeRemoved(volumeId);
+  net::post(strand_, [self = shared_from_this()] {
+    // The removal must reach the controller even while a frame waits; the next step handles it.
+    if (self->pendingFrame_) {
+      self->renderWanted_ = true;
+    } else {
+      self->requestRender();
+    }
+  });
+}
+
+void WebSocketSession::shutdown() {
+  net::post(strand_, [self = shared_from_this()] {
+    if (!self->accepted_) {
+      self->abort("server shutting down");
+      return;
+    }
+    self->requestClose(websocket::close_code::going_away, "server shutting down");
+  });
+}
+
+void WebSocketSession::abort(const char* why) {
+  if (closed_) return;
+  spdlog::info("session {}: closing the connection: {}", sessionId_, why);
+  beast::get_lowest_layer(ws_).close();
+}
+
+void WebSocketSession::finish(beast::error_code e) {
+  if (closed_.exchange(true)) return;
+  wakeTimer_.cancel();
+  statsTimer_.cancel();
+  stallTimer_.cancel();
+  if (e && !isQuietClose(e)) spdlog::info("session {}: {}", sessionId_, e.message());
+  spdlog::info("session {}: closed ({} frames, {} dropped, {} commands)", sessionId_, framesSent_, framesDropped_,
+               commandsReceived_);
+  if (hubSlotHeld_) {
+    hubSlotHeld_ = false;
+    context_.sessions.release(this);
+  }
+  beast::error_code ignored;
+  beast::get_lowest_layer(ws_).socket().close(ignored);
+}
+
+}  // namespace unveil::server

@@ -1,0 +1,106 @@
+// One WebSocket session: reads commands, hands them to its SessionController, and writes replies and frames with
+// one write in flight and one pending frame slot (a newer frame replaces a waiting one).
+#pragma once
+
+#include <atomic>
+#include <chrono>
+#include <cstdint>
+#include <deque>
+#include <memory>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include <boost/asio/steady_timer.hpp>
+#include <boost/asio/any_io_executor.hpp>
+#include <boost/beast/core/flat_buffer.hpp>
+#include <boost/beast/core/tcp_stream.hpp>
+#include <boost/beast/websocket/stream.hpp>
+
+#include "server/http_types.h"
+#include "server/render_service.h"
+#include "server/server_context.h"
+#include "server/session_controller.h"
+#include "server/session_hub.h"
+
+namespace unveil::server {
+
+class WebSocketSession final : public RenderClient,
+                               public HubMember,
+                               public std::enable_shared_from_this<WebSocketSession> {
+ public:
+  // The caller reserved a slot in the hub; the session gives it back when it ends.
+  WebSocketSession(boost::asio::ip::tcp::socket&& socket, ServerContext& context);
+  ~WebSocketSession() override;
+
+  // Answers the upgrade request and starts reading.
+  void run(HttpRequest request);
+
+  void volumeRemoved(const std::string& volumeId) override;
+  void shutdown() override;
+  void runOnWorker(WorkerContext& context) override;
+
+ private:
+  struct Outgoing {
+    std::shared_ptr<const std::vector<std::uint8_t>> frame;  // binary, or
+    std::string text;
+  };
+
+  void onAccept(boost::beast::error_code ec);
+  void doRead();
+  void onRead(boost::beast::error_code ec, std::size_t bytes);
+  void handleText(std::string text);
+  bool takeCommandToken(Clock::time_point now);
+  void queueText(std::string text);
+  void requestRender();
+  void deliver(std::vector<std::string> replies, std::optional<std::string> state,
+               std::shared_ptr<const std::vector<std::uint8_t>> frame, std::optional<Clock::time_point> wakeAt,
+               double renderMs);
+  void doWrite();
+  void onWrite(boost::beast::error_code ec, std::size_t bytes, bool wasFrame);
+  void requestClose(boost::beast::websocket::close_code code, const std::string& reason);
+  void armWake(Clock::time_point at);
+  void armStats();
+  void abort(const char* why);
+  void finish(boost::beast::error_code ec);
+  std::uint64_t queuedBytes() const;
+
+  ServerContext& context_;
+  boost::beast::websocket::stream<boost::beast::tcp_stream> ws_;
+  // The socket's strand (accepted sockets get one each); timers and posts use it too.
+  boost::asio::any_io_executor strand_;
+  boost::asio::steady_timer wakeTimer_;
+  boost::asio::steady_timer statsTimer_;
+  boost::asio::steady_timer stallTimer_;
+  SessionController controller_;
+  std::uint64_t sessionId_;
+
+  boost::beast::flat_buffer readBuffer_;
+  std::size_t messageBytes_ = 0;
+  double commandTokens_ = 0.0;
+  Clock::time_point tokensAt_{};
+
+  std::deque<std::string> texts_;
+  std::optional<std::string> pendingState_;
+  std::shared_ptr<const std::vector<std::uint8_t>> pendingFrame_;
+  Outgoing inFlight_;
+  bool writing_ = false;
+  bool renderWanted_ = false;
+  bool closeRequested_ = false;
+  bool closeStarted_ = false;
+  boost::beast::websocket::close_reason closeReason_;
+  std::optional<Clock::time_point> wakeAt_;
+
+  std::atomic<bool> closed_{false};
+  bool hubSlotHeld_ = true;
+  bool accepted_ = false;
+  std::uint64_t framesSent_ = 0;
+  std::uint64_t framesDropped_ = 0;
+  std::uint64_t commandsReceived_ = 0;
+  std::uint64_t statsFrames_ = 0;
+  std::uint64_t statsCommands_ = 0;
+  double renderMsSum_ = 0.0;
+  std::uint64_t framesRendered_ = 0;
+};
+
+}  // namespace unveil::server
