@@ -15,7 +15,8 @@ using test::makeFieldVolume;
 using test::renderCpu;
 
 float lensRadiusOf(const LensSettings& lens, int x, int y) {
-  const float dx = static_cast<float>(x) + 0.5f - lens.centerPx.x, dy = static_cast<float>(y) + 0.5f - lens.centerPx.y;
+  const float dx = static_cast<float>(x) + 0.5f - lens.centerPx.x;
+  const float dy = static_cast<float>(y) + 0.5f - lens.centerPx.y;
   return std::sqrt(dx * dx + dy * dy) / lens.radiusPx;
 }
 
@@ -152,8 +153,9 @@ TEST(LensInvariants, FishEyeIsEquidistant) {
       for (int x = 0; x < 128; ++x) {
         const float r = lensRadiusOf(lens, x, y);
         if (r >= 0.8f) continue;
-        const bool isRight = (x + 0.5f - 64.f) > std::fabs(y + 0.5f - 64.f);
-        const bool isUp = (64.f - (y + 0.5f)) > std::fabs(x + 0.5f - 64.f);
+        const float fx = static_cast<float>(x) + 0.5f - 64.f, fy = static_cast<float>(y) + 0.5f - 64.f;
+        const bool isRight = fx > std::fabs(fy);
+        const bool isUp = -fy > std::fabs(fx);
         if ((right && !isRight) || (!right && !isUp)) continue;
         const double w = img.at(x, y)[0];
         sx += w * (x + 0.5);
@@ -193,7 +195,7 @@ TEST(LensInvariants, OpacityCorrectionOnBentPaths) {
   for (float r : {0.f, 0.3f, 0.5f, 0.7f, 0.85f, 0.95f}) {
     const int x = static_cast<int>(64.f + r * 50.f), y = 64;
     RayPath path;
-    ASSERT_TRUE(computeRayPath(frame.params, x + 0.5f, y + 0.5f, path));
+    ASSERT_TRUE(computeRayPath(frame.params, static_cast<float>(x) + 0.5f, static_cast<float>(y) + 0.5f, path));
     float covered = 0.f, travelled = 0.f;
     for (int i = 0; i < path.count; ++i) {
       const RaySegment s = pathSegment(frame.params.lens, path, i);
@@ -257,6 +259,78 @@ TEST(LensInvariants, NoSeamAtTheLensBorder) {
   EXPECT_GT(pairs, 200);
   EXPECT_GT(plainMax, 0);
   EXPECT_LE(borderMax, plainMax + 1) << "a seam at the border (plain neighbours differ by at most " << plainMax << ")";
+}
+
+}  // namespace
+}  // namespace unveil
+
+namespace unveil {
+namespace {
+
+// The lens may carry its own transfer function: it applies inside the lens disk only.
+TEST(LensFocus, FocusTransferFunctionAppliesInsideTheLensOnly) {
+  const Volume volume = makeFieldVolume(32, [](Vec3f) { return 0.5f; });
+  RenderView view = frontView(32.f, 80.f, 96, 96, 30.f);
+  view.transferFunction = constantTransferFunction(Vec4f{1, 1, 1, 0.05f});
+  LensSettings lens;
+  lens.centerPx = {48, 48};
+  lens.radiusPx = 20.f;
+  lens.target = Vec3f{16, 16, 16};
+  lens.standoffMm = 5.f;
+  lens.focusTransferFunction = constantTransferFunction(Vec4f{1, 0, 0, 0.05f});
+  view.lens = lens;
+  const ImageRgba8 img = renderCpu(volume, view);
+  int inside = 0, outside = 0;
+  for (int y = 0; y < 96; ++y)
+    for (int x = 0; x < 96; ++x) {
+      const float r = lensRadiusOf(lens, x, y);
+      const std::uint8_t* p = img.at(x, y);
+      if (r < 1.f) {
+        ++inside;
+        ASSERT_GT(p[0], 20) << x << "," << y;
+        ASSERT_EQ(p[1], 0) << x << "," << y;
+      } else if (p[0] > 20) {
+        ++outside;
+        ASSERT_EQ(p[0], p[1]) << "outside the lens the global grey applies, at " << x << "," << y;
+      }
+    }
+  EXPECT_GT(inside, 1000);
+  EXPECT_GT(outside, 1000);
+}
+
+// A polyline path replaces the straight axis: the centre ray runs through the waypoints to the stop point.
+TEST(LensPath, CentreRayFollowsTheWaypoints) {
+  const Volume volume = makeFieldVolume(32, [](Vec3f) { return 0.f; });
+  RenderView view = frontView(32.f, 80.f, 96, 96, 30.f);
+  LensSettings lens;
+  lens.centerPx = {48, 48};
+  lens.radiusPx = 30.f;
+  lens.target = Vec3f{16, 20, 16};
+  lens.standoffMm = 4.f;
+  const Vec3f w1{10, 6, 18}, w2{14, 12, 12};
+  lens.path = {w1, w2};
+  view.lens = lens;
+  const PreparedFrame frame = prepareFrame(volume, nullptr, view);
+  RayPath path;
+  ASSERT_TRUE(computeRayPath(frame.params, 48.f, 48.f, path));  // u = 0: the lens centre, w = 1
+  ASSERT_EQ(path.count, 4);  // three legs (eye side -> w1 -> w2 -> pStop) and the fan
+  auto endOf = [&](int i) {
+    const RaySegment s = pathSegment(frame.params.lens, path, i);
+    return s.origin + s.velocity * s.sEnd;
+  };
+  EXPECT_NEAR(length(endOf(0) - w1), 0.f, 1e-3f);
+  EXPECT_NEAR(length(endOf(1) - w2), 0.f, 1e-3f);
+  const Vec3f pStop = *lens.target - normalize(*lens.target - w2) * 4.f;
+  EXPECT_NEAR(length(endOf(2) - pStop), 0.f, 1e-3f);
+  // The fan starts where the last leg ends and looks along the last leg.
+  const RaySegment fan = pathSegment(frame.params.lens, path, 3);
+  EXPECT_NEAR(length(fan.origin + fan.velocity * fan.sBegin - pStop), 0.f, 1e-3f);
+  EXPECT_NEAR(dot(normalize(fan.velocity), normalize(*lens.target - w2)), 1.f, 1e-4f);
+  // Consecutive segments meet: the path is continuous.
+  for (int i = 0; i + 1 < path.count; ++i) {
+    const RaySegment a = pathSegment(frame.params.lens, path, i), b = pathSegment(frame.params.lens, path, i + 1);
+    EXPECT_NEAR(length((a.origin + a.velocity * a.sEnd) - (b.origin + b.velocity * b.sBegin)), 0.f, 1e-3f) << i;
+  }
 }
 
 }  // namespace
