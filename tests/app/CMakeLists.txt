@@ -1,0 +1,2 @@
+# Command-line tool tests: `unveil render` and `unveil pick` end to end, through their entry points.
+unveil_add_test(unveil_cli_tests SOURCES cli_test.cpp LIBS unveil_app)
