@@ -1,0 +1,371 @@
+// OpenVDB reader: checks the file layout, reads one float or double grid and resamples it into a dense volume.
+#include <openvdb/io/Archive.h>
+#include <openvdb/io/GridDescriptor.h>
+#include <openvdb/io/io.h>
+#include <openvdb/openvdb.h>
+#include <openvdb/tools/Dense.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdint>
+#include <cstring>
+#include <fstream>
+#include <mutex>
+#include <new>
+#include <string>
+#include <vector>
+
+#include "render/io/io_common.h"
+#include "render/io/volume_loader.h"
+
+namespace unveil {
+
+namespace {
+
+using detail::throwVolumeError;
+
+constexpr std::int64_t kVdbMagic = 0x56444220;
+// Oldest layout this checker understands: UUID as text, no per-file compression flags.
+constexpr std::uint32_t kOldestCheckedVersion = 220;
+constexpr std::uint32_t kVersionGridInstancing = 216;
+constexpr std::uint32_t kVersionGridCompression = 222;
+constexpr std::uint32_t kMaxStringBytes = 1 << 20;
+constexpr std::uint32_t kMaxGrids = 1 << 16;
+
+// OpenVDB reads without checking for the end of the stream, so a truncated file would load silently as garbage.
+// This walks the file's own table of contents (header, metadata, grid descriptors with their byte ranges) and
+// refuses any entry that points past the end of the file before OpenVDB sees it, with a message saying where.
+class LayoutChecker {
+ public:
+  LayoutChecker(const std::filesystem::path& path, std::uint64_t size)
+      : path_(path), size_(size), in_(detail::openBinaryFile(path)) {}
+
+  void check() {
+    if (size_ < 8 || readI64(size_) != kVdbMagic) throwVolumeError(path_, "not an OpenVDB file (bad magic number)");
+    const std::uint32_t version = readU32(size_);
+    if (version < kOldestCheckedVersion) {
+      throwVolumeError(path_, "OpenVDB file format version " + std::to_string(version) +
+                                  " is older than the supported " + std::to_string(kOldestCheckedVersion));
+    }
+    readU32(size_);  // library major version
+    readU32(size_);  // library minor version
+    const bool hasGridOffsets = readBytes(1, size_)[0] != 0;
+    if (!hasGridOffsets) throwVolumeError(path_, "OpenVDB stream files without grid offsets are not supported");
+    readBytes(36, size_);  // UUID
+    skipMetaMap(size_);
+    const std::uint32_t gridCount = readU32(size_);
+    if (gridCount > kMaxGrids) throwVolumeError(path_, "OpenVDB file claims " + std::to_string(gridCount) + " grids");
+    for (std::uint32_t i = 0; i < gridCount; ++i) {
+      const std::string name = readString(size_);
+      readString(size_);  // grid type
+      if (version >= kVersionGridInstancing) readString(size_);  // instance parent
+      const std::int64_t gridPos = readI64(size_), blockPos = readI64(size_), endPos = readI64(size_);
+      const auto here = static_cast<std::int64_t>(position_);
+      if (gridPos < here || blockPos < gridPos || endPos < blockPos ||
+          static_cast<std::uint64_t>(endPos) > size_) {
+        throwVolumeError(path_, "OpenVDB file is truncated or corrupt: grid '" + printable(name) +
+                                    "' spans bytes " + std::to_string(gridPos) + ".." + std::to_string(endPos) +
+                                    " of a " + std::to_string(size_) + "-byte file");
+      }
+      // The grid's own metadata sits between its start and its data blocks.
+      seek(static_cast<std::uint64_t>(gridPos));
+      const auto gridEnd = static_cast<std::uint64_t>(blockPos);
+      if (version >= kVersionGridCompression) readU32(gridEnd);
+      skipMetaMap(gridEnd);
+      seek(static_cast<std::uint64_t>(endPos));
+    }
+  }
+
+ private:
+  static std::string printable(const std::string& s) {
+    std::string out;
+    for (char c : s.substr(0, 64)) out += (c >= 32 && c < 127) ? c : '?';
+    return out;
+  }
+
+  [[noreturn]] void truncated() { throwVolumeError(path_, "OpenVDB file is truncated or corrupt (header)"); }
+
+  std::vector<char> readBytes(std::uint64_t count, std::uint64_t bound) {
+    if (count > bound || position_ > bound - count) truncated();
+    std::vector<char> bytes(static_cast<std::size_t>(count));
+    in_.read(bytes.data(), static_cast<std::streamsize>(count));
+    if (static_cast<std::uint64_t>(in_.gcount()) != count) truncated();
+    position_ += count;
+    return bytes;
+  }
+  std::uint32_t readU32(std::uint64_t bound) {
+    const auto bytes = readBytes(4, bound);
+    std::uint32_t v;
+    std::memcpy(&v, bytes.data(), 4);
+    return v;
+  }
+  std::int64_t readI64(std::uint64_t bound) {
+    const auto bytes = readBytes(8, bound);
+    std::int64_t v;
+    std::memcpy(&v, bytes.data(), 8);
+    return v;
+  }
+  std::string readString(std::uint64_t bound) {
+    const std::uint32_t length = readU32(bound);
+    if (length > kMaxStringBytes) truncated();
+    const auto bytes = readBytes(length, bound);
+    return std::string(bytes.begin(), bytes.end());
+  }
+  void skip(std::uint64_t count, std::uint64_t bound) {
+    if (count > bound || position_ > bound - count) truncated();
+    seek(position_ + count);
+  }
+  void seek(std::uint64_t offset) {
+    in_.seekg(static_cast<std::streamoff>(offset));
+    if (!in_) truncated();
+    position_ = offset;
+  }
+  void skipMetaMap(std::uint64_t bound) {
+    const std::uint32_t count = readU32(bound);
+    for (std::uint32_t i = 0; i < count; ++i) {
+      readString(bound);  // name
+      readString(bound);  // type name
+      skip(readU32(bound), bound);
+    }
+  }
+
+  const std::filesystem::path& path_;
+  std::uint64_t size_;
+  std::ifstream in_;
+  std::uint64_t position_ = 0;
+};
+
+void initializeOpenVdb() {
+  static std::once_flag once;
+  std::call_once(once, [] { openvdb::initialize(); });
+}
+
+std::string describeGrid(const openvdb::GridBase& grid, const std::string& name) {
+  const std::string valueType = grid.valueType();
+  std::string kind;
+  if (valueType.rfind("ptdataidx", 0) == 0) {
+    kind = "point data grid";
+  } else if (valueType.rfind("ptidx", 0) == 0) {
+    kind = "point index grid";
+  } else if (valueType.rfind("vec", 0) == 0) {
+    kind = valueType + " vector grid";
+  } else {
+    kind = valueType + " grid";
+  }
+  return "'" + name + "' (" + kind + ", " + grid.type() + ")";
+}
+
+bool isScalarFloatGrid(const openvdb::GridBase& grid) {
+  return grid.isType<openvdb::FloatGrid>() || grid.isType<openvdb::DoubleGrid>();
+}
+
+template <typename GridT>
+void copyGrid(const openvdb::GridBase::Ptr& base, const openvdb::CoordBBox& bbox, Volume& volume) {
+  const auto grid = openvdb::gridPtrCast<GridT>(base);
+  openvdb::tools::Dense<float, openvdb::tools::LayoutXYZ> dense(bbox, volume.voxels<float>());
+  openvdb::tools::copyToDense(*grid, dense);
+}
+
+// Reads one grid through OpenVDB's archive machinery, but from a stream of ours that throws on any read past the
+// end of the file: OpenVDB itself keeps going on a failed stream, and a damaged count then spins for a long time.
+class GridReader : public openvdb::io::Archive {
+ public:
+  struct Entry {
+    std::string name;
+    openvdb::GridBase::Ptr grid;  // empty grid of the stored type
+    openvdb::io::GridDescriptor descriptor;
+  };
+
+  explicit GridReader(std::istream& in) : in_(in) {
+    readHeader(in_);
+    setFormatVersion(in_);
+    setLibraryVersion(in_);
+    setDataCompression(in_);
+    openvdb::MetaMap fileMetadata;
+    fileMetadata.readMeta(in_);
+    const std::int32_t count = readGridCount(in_);
+    for (std::int32_t i = 0; i < count; ++i) {
+      Entry entry;
+      entry.grid = entry.descriptor.read(in_);
+      entry.name = entry.descriptor.gridName();
+      entries_.push_back(std::move(entry));
+      entries_.back().descriptor.seekToEnd(in_);
+    }
+  }
+
+  const std::vector<Entry>& entries() const { return entries_; }
+
+  // The grid's own metadata (class, saved bounding box and sizes) without its tree.
+  openvdb::MetaMap readMetadata(const Entry& entry) {
+    entry.descriptor.seekToGrid(in_);
+    if (openvdb::io::getFormatVersion(in_) >= kVersionGridCompression) readGridCompression(in_);
+    openvdb::MetaMap metadata;
+    metadata.readMeta(in_);
+    return metadata;
+  }
+
+  openvdb::GridBase::Ptr readFull(const Entry& entry) {
+    entry.descriptor.seekToGrid(in_);
+    readGrid(entry.grid, entry.descriptor, in_);
+    return entry.grid;
+  }
+
+  openvdb::io::Archive::Ptr copy() const override { return nullptr; }
+
+ private:
+  std::istream& in_;
+  std::vector<Entry> entries_;
+};
+
+Volume readVdb(const std::filesystem::path& path, const LoadOptions& options) {
+  std::ifstream in = detail::openBinaryFile(path);
+  in.exceptions(std::ios::badbit | std::ios::failbit | std::ios::eofbit);
+  GridReader reader(in);
+  const auto& entries = reader.entries();
+  if (entries.empty()) throwVolumeError(path, "OpenVDB file holds no grids");
+
+  const GridReader::Entry* chosen = nullptr;
+  std::string names;
+  for (const auto& entry : entries) {
+    const bool wanted = options.gridName.empty() ? isScalarFloatGrid(*entry.grid) : entry.name == options.gridName;
+    if (wanted) {
+      chosen = &entry;
+      break;
+    }
+    names += (names.empty() ? "" : ", ") + describeGrid(*entry.grid, entry.name);
+  }
+  if (!chosen && !options.gridName.empty()) {
+    throwVolumeError(path, "no grid named '" + options.gridName + "' (the file has " + names + ")");
+  }
+  if (!chosen) throwVolumeError(path, "no float or double grid to load; the file has " + names);
+  const std::string gridName = chosen->name;
+  if (!isScalarFloatGrid(*chosen->grid)) {
+    throwVolumeError(path, "grid " + describeGrid(*chosen->grid, gridName) +
+                               " cannot be loaded: only float and double grids can");
+  }
+  if (chosen->descriptor.isInstance()) {
+    throwVolumeError(path, "grid '" + gridName + "' is an instance of '" + chosen->descriptor.instanceParentName() +
+                               "'; instanced grids are not supported");
+  }
+
+  // Refuse oversized grids from their saved statistics before reading the tree.
+  const openvdb::MetaMap metadata = reader.readMetadata(*chosen);
+  const auto bboxMin = metadata.getMetadata<openvdb::Vec3IMetadata>(openvdb::GridBase::META_FILE_BBOX_MIN);
+  const auto bboxMax = metadata.getMetadata<openvdb::Vec3IMetadata>(openvdb::GridBase::META_FILE_BBOX_MAX);
+  const auto voxelCount = metadata.getMetadata<openvdb::Int64Metadata>(openvdb::GridBase::META_FILE_VOXEL_COUNT);
+  if (bboxMin && bboxMax) {
+    for (int axis = 0; axis < 3; ++axis) {
+      const std::int64_t extent = static_cast<std::int64_t>(bboxMax->value()[axis]) - bboxMin->value()[axis] + 1;
+      if (extent > options.limits.maxDimension) {
+        throwVolumeError(path, "grid '" + gridName + "' spans " + std::to_string(extent) + " voxels on axis " +
+                                   std::to_string(axis) + ", more than the limit of " +
+                                   std::to_string(options.limits.maxDimension));
+      }
+    }
+  }
+  if (const auto memBytes = metadata.getMetadata<openvdb::Int64Metadata>(openvdb::GridBase::META_FILE_MEM_BYTES);
+      memBytes && memBytes->value() > 0 && static_cast<std::uint64_t>(memBytes->value()) > options.limits.maxBytes) {
+    throwVolumeError(path, "grid '" + gridName + "' needs " + std::to_string(memBytes->value()) +
+                               " bytes in memory, more than the limit of " + std::to_string(options.limits.maxBytes));
+  }
+
+  const openvdb::GridBase::Ptr grid = reader.readFull(*chosen);
+  if (!grid || !isScalarFloatGrid(*grid)) throwVolumeError(path, "cannot read grid '" + gridName + "'");
+  if (!grid->transform().isLinear()) {
+    throwVolumeError(path, "grid '" + gridName + "' has a non-linear (frustum) transform, which is not supported");
+  }
+
+  const openvdb::CoordBBox bbox = grid->evalActiveVoxelBoundingBox();
+  if (bbox.empty()) throwVolumeError(path, "grid '" + gridName + "' has no active voxels");
+  // A damaged tree can claim voxels far outside what was saved; the statistics written with the grid catch that
+  // before a dense copy of the damage is allocated.
+  if (bboxMin && bboxMax) {
+    const openvdb::CoordBBox saved(openvdb::Coord(bboxMin->value()), openvdb::Coord(bboxMax->value()));
+    if (!saved.isInside(bbox)) {
+      throwVolumeError(path, "grid '" + gridName + "' is corrupt: its active voxels reach outside the bounding box "
+                             "recorded in the file");
+    }
+  }
+  if (voxelCount && voxelCount->value() >= 0 &&
+      grid->activeVoxelCount() != static_cast<openvdb::Index64>(voxelCount->value())) {
+    throwVolumeError(path, "grid '" + gridName + "' is corrupt: it has " + std::to_string(grid->activeVoxelCount()) +
+                               " active voxels, the file records " + std::to_string(voxelCount->value()));
+  }
+  const openvdb::Coord extent = bbox.dim();
+  for (int axis = 0; axis < 3; ++axis) {
+    if (extent[axis] < 1 || extent[axis] > options.limits.maxDimension) {
+      throwVolumeError(path, "grid '" + gridName + "' spans " + std::to_string(extent[axis]) + " voxels on axis " +
+                                 std::to_string(axis) + ", more than the limit of " +
+                                 std::to_string(options.limits.maxDimension));
+    }
+  }
+  const Vec3i dims{extent[0], extent[1], extent[2]};
+  checkedVolumeBytes(VoxelType::kFloat32, dims, options.limits, path.string());
+
+  const openvdb::Vec3d voxelSize = grid->voxelSize();
+  Vec3f spacing{};
+  float* spacingOut[3] = {&spacing.x, &spacing.y, &spacing.z};
+  for (int axis = 0; axis < 3; ++axis) {
+    const double size = voxelSize[axis];
+    if (!(size > 0.0) || !std::isfinite(size) || size > 1e6) {
+      throwVolumeError(path, "grid '" + gridName + "' has an unusable voxel size " + std::to_string(size));
+    }
+    *spacingOut[axis] = static_cast<float>(size);
+  }
+
+  Volume volume(VoxelType::kFloat32, dims, spacing, options.limits);
+  const bool isDouble = grid->isType<openvdb::DoubleGrid>();
+  double background = 0.0;
+  if (isDouble) {
+    copyGrid<openvdb::DoubleGrid>(grid, bbox, volume);
+    background = openvdb::gridPtrCast<openvdb::DoubleGrid>(grid)->background();
+  } else {
+    copyGrid<openvdb::FloatGrid>(grid, bbox, volume);
+    background = openvdb::gridPtrCast<openvdb::FloatGrid>(grid)->background();
+  }
+
+  volume.name = gridName;
+  volume.provenance.format = "openvdb";
+  volume.provenance.source = path.string();
+  volume.provenance.originalType = isDouble ? "float64" : "float32";
+
+  if (grid->getGridClass() == openvdb::GRID_LEVEL_SET) {
+    // Signed distance (negative inside) becomes a density: 1 deep inside, falling to 0 at the surface and
+    // staying 0 outside. The narrow-band width (the background) sets the ramp.
+    float band = static_cast<float>(std::fabs(background));
+    if (!(band > 0.f) || !std::isfinite(band)) band = 3.f * std::min({spacing.x, spacing.y, spacing.z});
+    float* v = volume.voxels<float>();
+    const std::uint64_t n = volume.voxelCount();
+    for (std::uint64_t i = 0; i < n; ++i) {
+      const float d = std::isfinite(v[i]) ? v[i] : band;
+      v[i] = std::clamp(-d / band, 0.f, 1.f);
+    }
+    volume.setValueRange(0.f, 1.f);
+  } else {
+    volume.computeValueRange();
+  }
+  return volume;
+}
+
+}  // namespace
+
+Volume loadOpenVdb(const std::filesystem::path& path, const LoadOptions& options) {
+  const std::uint64_t size = detail::regularFileSize(path);
+  LayoutChecker(path, size).check();
+  initializeOpenVdb();
+  try {
+    return readVdb(path, options);
+  } catch (const VolumeError&) {
+    throw;
+  } catch (const openvdb::Exception& e) {
+    throwVolumeError(path, std::string("OpenVDB cannot read the file: ") + e.what());
+  } catch (const std::ios_base::failure&) {
+    throwVolumeError(path, "OpenVDB file is truncated or corrupt (a read went past the end of the file)");
+  } catch (const std::bad_alloc&) {
+    throwVolumeError(path, "OpenVDB ran out of memory reading the file (corrupt sizes?)");
+  } catch (const std::exception& e) {
+    throwVolumeError(path, std::string("OpenVDB cannot read the file: ") + e.what());
+  }
+}
+
+}  // namespace unveil

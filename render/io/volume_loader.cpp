@@ -1,0 +1,93 @@
+// The format registry: picks a loader by file name (and, for sidecars, by a peek at the content).
+#include "render/io/volume_loader.h"
+
+#include <exception>
+#include <new>
+#include <system_error>
+
+#include "render/io/io_common.h"
+
+namespace unveil {
+
+namespace {
+
+bool isRegularFile(const std::filesystem::path& path) {
+  std::error_code ec;
+  return std::filesystem::is_regular_file(path, ec);
+}
+
+bool looksLikeNrrd(const std::filesystem::path& path) {
+  const std::string ext = detail::lowercaseExtension(path);
+  return ext == ".nrrd" || ext == ".nhdr";
+}
+
+bool looksLikeRaw(const std::filesystem::path& path) {
+  const std::string ext = detail::lowercaseExtension(path);
+  if (ext == ".raw") {
+    std::filesystem::path sidecar = path;
+    sidecar += ".json";
+    return isRegularFile(sidecar) || isRegularFile(std::filesystem::path(path).replace_extension(".json"));
+  }
+  if (ext == ".json") {
+    // Other JSON files (transfer functions, scenes) may sit beside volumes: only a sidecar names "dims".
+    try {
+      const std::string text = detail::readSmallTextFile(path, LoadOptions::kDefaultMaxHeaderBytes, "sidecar");
+      return text.find("\"dims\"") != std::string::npos;
+    } catch (const VolumeError&) {
+      return false;
+    }
+  }
+  return false;
+}
+
+bool looksLikeVdb(const std::filesystem::path& path) { return detail::lowercaseExtension(path) == ".vdb"; }
+
+std::string supportedList() {
+  std::string list;
+  for (const auto& format : volumeFormats()) list += (list.empty() ? "" : ", ") + format.name;
+  return list;
+}
+
+}  // namespace
+
+const std::vector<VolumeFormat>& volumeFormats() {
+  static const std::vector<VolumeFormat> kFormats = {
+      {"nrrd", looksLikeNrrd, loadNrrd},
+      {"raw", looksLikeRaw, loadRawWithSidecar},
+      {"openvdb", looksLikeVdb, loadOpenVdb},
+  };
+  return kFormats;
+}
+
+const VolumeFormat* findVolumeFormat(const std::filesystem::path& path) {
+  for (const auto& format : volumeFormats()) {
+    try {
+      if (format.matches(path)) return &format;
+    } catch (const std::exception&) {
+      // A probe that cannot even look at the file simply does not match.
+    }
+  }
+  return nullptr;
+}
+
+Volume loadVolume(const std::filesystem::path& path, const LoadOptions& options) {
+  std::error_code ec;
+  if (!std::filesystem::exists(path, ec)) detail::throwVolumeError(path, "file not found");
+  const VolumeFormat* format = findVolumeFormat(path);
+  if (!format) {
+    detail::throwVolumeError(path, "unsupported format (known formats: " + supportedList() +
+                                       "; a .raw file needs a .json sidecar beside it)");
+  }
+  if (!(options.maxExpansionRatio > 0.0)) detail::throwVolumeError(path, "maxExpansionRatio must be positive");
+  try {
+    return format->load(path, options);
+  } catch (const VolumeError&) {
+    throw;
+  } catch (const std::bad_alloc&) {
+    detail::throwVolumeError(path, "out of memory while loading");
+  } catch (const std::exception& e) {
+    detail::throwVolumeError(path, std::string("cannot load: ") + e.what());
+  }
+}
+
+}  // namespace unveil
