@@ -21,7 +21,14 @@ int main(int argc, char** argv) {
   const std::string command = argc > 1 ? argv[1] : "help";
   if (command == "render") return unveil::runRenderCommand(argc, argv);
   if (command == "pick") return unveil::runPickCommand(argc, argv);
+#if defined(UNVEIL_HAVE_SERVER)
   if (command == "serve") return unveil::runServeCommand(argc, argv);
+#else
+  if (command == "serve") {
+    std::fputs("unveil: this build has no server (configured with -DUNVEIL_BUILD_SERVER=OFF)\n", stderr);
+    return 2;
+  }
+#endif
   if (command == "help" || command == "--help" || command == "-h") {
     std::fputs(kUsage, stdout);
     return 0;

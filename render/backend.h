@@ -4,6 +4,7 @@
 #include <cstdint>
 #include <memory>
 #include <string>
+#include <vector>
 
 #include "render/cpu/cpu_renderer.h"
 #include "render/frame.h"
@@ -29,6 +30,16 @@ class BackendError : public std::runtime_error {
   using std::runtime_error::runtime_error;
 };
 
+// A rendered frame as JPEG bytes on the host, with where the time went.
+struct EncodedFrame {
+  std::vector<std::uint8_t> jpeg;
+  int width = 0;
+  int height = 0;
+  RenderStats stats;
+  double encodeMs = 0.0;
+  std::string encoder;  // "turbojpeg" or "nvjpeg"
+};
+
 class RenderBackend {
  public:
   virtual ~RenderBackend() = default;
@@ -40,6 +51,13 @@ class RenderBackend {
   virtual std::uint64_t residentBytes(const LoadedVolume& volume) const = 0;
   // Renders a frame prepared for the volume into `out`. One call at a time per backend instance.
   virtual RenderStats render(const LoadedVolume& volume, const PreparedFrame& frame, ImageRgba8& out) = 0;
+  // Renders and encodes to JPEG. The base version renders into `scratch` and encodes with `cpuEncoder`
+  // (TurboJPEG); the CUDA backend encodes on the card with nvJPEG when it can, so only the bitstream crosses PCIe.
+  virtual EncodedFrame renderJpeg(const LoadedVolume& volume, const PreparedFrame& frame, const JpegSettings& settings,
+                                  JpegEncoder& cpuEncoder, ImageRgba8& scratch);
+  // The encoder renderJpeg uses, and why it is not the GPU's when it is not (empty otherwise).
+  virtual std::string jpegEncoderName() const { return "turbojpeg"; }
+  virtual std::string jpegFallbackReason() const { return "the CPU backend encodes with TurboJPEG"; }
 };
 
 std::unique_ptr<RenderBackend> makeCpuBackend(int threadCount = 0);

@@ -30,6 +30,8 @@ struct Options {
   std::string shading = "both";
   std::string skipping = "both";
   std::string gradients = "central";  // central | precomputed
+  bool jpeg = false;                  // also time render + JPEG encode + bytes on the host
+  int jpegQuality = 85;
 };
 
 std::vector<bool> choices(const std::string& v) {
@@ -47,7 +49,7 @@ double median(std::vector<double> v) {
 
 constexpr const char* kUsage = R"(usage: unveil_render_bench [--backend cpu|cuda] [--gpu N] [--volume demo:256|FILE]
        [--sizes 1280x720,1920x1080] [--frames N] [--lens on|off|both] [--shading on|off|both]
-       [--skipping on|off|both] [--gradients central|precomputed]
+       [--skipping on|off|both] [--gradients central|precomputed] [--jpeg on|off] [--jpeg-quality Q]
 Prints one JSON line per variant: median ms per frame, fps, samples and fetches per second.
 )";
 
@@ -73,6 +75,8 @@ int main(int argc, char** argv) {
     else if (k == "--shading") o.shading = v;
     else if (k == "--skipping") o.skipping = v;
     else if (k == "--gradients") o.gradients = v;
+    else if (k == "--jpeg") o.jpeg = v == "on";
+    else if (k == "--jpeg-quality") o.jpegQuality = std::stoi(v);
     else if (k == "--sizes") {
       o.sizes.clear();
       std::size_t pos = 0;
@@ -159,6 +163,23 @@ int main(int argc, char** argv) {
                            {"gsamplesPerSecond", static_cast<double>(last.samples) / (med * 1e6)},
                            {"gfetchesPerSecond", static_cast<double>(last.fetches()) / (med * 1e6)}};
           if (ceiling > 0) j["fractionOfCeiling"] = static_cast<double>(last.fetches()) / (med * 1e-3) / ceiling;
+          if (o.jpeg) {
+            JpegEncoder cpuEncoder;
+            JpegSettings settings;
+            settings.quality = o.jpegQuality;
+            ImageRgba8 scratch;
+            backend->renderJpeg(volume, frame, settings, cpuEncoder, scratch);  // warm-up (encoder set-up)
+            std::vector<double> endToEnd, encode;
+            EncodedFrame encoded;
+            for (int i = 0; i < o.frames; ++i) {
+              const auto t0 = std::chrono::steady_clock::now();
+              encoded = backend->renderJpeg(volume, frame, settings, cpuEncoder, scratch);
+              endToEnd.push_back(std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count());
+              encode.push_back(encoded.encodeMs);
+            }
+            j["jpeg"] = {{"encoder", encoded.encoder}, {"quality", o.jpegQuality}, {"bytes", encoded.jpeg.size()},
+                         {"encodeMedianMs", median(encode)}, {"endToEndMedianMs", median(endToEnd)}};
+          }
           std::printf("%s\n", j.dump().c_str());
           std::fflush(stdout);
         }

@@ -1,7 +1,22 @@
 // The CPU implementation of RenderBackend; CUDA entry points report absence when the build has no CUDA.
 #include "render/backend.h"
 
+#include <chrono>
+
 namespace unveil {
+
+EncodedFrame RenderBackend::renderJpeg(const LoadedVolume& volume, const PreparedFrame& frame,
+                                       const JpegSettings& settings, JpegEncoder& cpuEncoder, ImageRgba8& scratch) {
+  EncodedFrame out;
+  out.stats = render(volume, frame, scratch);
+  const auto start = std::chrono::steady_clock::now();
+  out.jpeg = cpuEncoder.encode(scratch, settings);
+  out.encodeMs = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count();
+  out.width = scratch.width;
+  out.height = scratch.height;
+  out.encoder = "turbojpeg";
+  return out;
+}
 
 namespace {
 class CpuBackend final : public RenderBackend {

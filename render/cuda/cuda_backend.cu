@@ -12,6 +12,7 @@
 #include "render/cuda/cuda_benchmarks.h"
 #include "render/cuda/cuda_check.h"
 #include "render/cuda/cuda_sampler.h"
+#include "render/cuda/nvjpeg_api.h"
 
 namespace unveil {
 
@@ -43,6 +44,18 @@ __global__ void renderKernel(const __grid_constant__ RenderParams params, Sample
     if (warpSamples) atomicAdd(&counters[0], warpSamples);
     if (warpGradients) atomicAdd(&counters[1], warpGradients);
   }
+}
+
+// nvJPEG takes interleaved RGB: drop the alpha byte on the device.
+__global__ void packRgbKernel(const uchar4* rgba, unsigned char* rgb, int width, int height) {
+  const int x = static_cast<int>(blockIdx.x * blockDim.x + threadIdx.x);
+  const int y = static_cast<int>(blockIdx.y * blockDim.y + threadIdx.y);
+  if (x >= width || y >= height) return;
+  const std::size_t i = static_cast<std::size_t>(y) * width + x;
+  const uchar4 p = rgba[i];
+  rgb[3 * i] = p.x;
+  rgb[3 * i + 1] = p.y;
+  rgb[3 * i + 2] = p.z;
 }
 
 __global__ void fetchKernel(cudaTextureObject_t texture, Vec3f dims, int width, int height, int steps, float* sink) {
@@ -195,6 +208,27 @@ class DeviceBuffer {
   std::size_t capacity_ = 0;
 };
 
+// Page-locked host memory that grows on demand, for asynchronous copies off the device.
+template <typename T>
+class PinnedBuffer {
+ public:
+  ~PinnedBuffer() { cudaFreeHost(ptr_); }
+  T* ensure(std::size_t count) {
+    if (count > capacity_) {
+      cudaFreeHost(ptr_);
+      ptr_ = nullptr;
+      capacity_ = 0;
+      UNVEIL_CUDA_CHECK(cudaMallocHost(&ptr_, count * sizeof(T)));
+      capacity_ = count;
+    }
+    return ptr_;
+  }
+
+ private:
+  T* ptr_ = nullptr;
+  std::size_t capacity_ = 0;
+};
+
 // A host vector mirrored on the device, re-uploaded only when its content changes.
 template <typename T>
 class MirroredTable {
@@ -229,6 +263,7 @@ class CudaBackend final : public RenderBackend {
     UNVEIL_CUDA_CHECK(cudaStreamCreateWithFlags(&stream_, cudaStreamNonBlocking));
     UNVEIL_CUDA_CHECK(cudaEventCreate(&start_));
     UNVEIL_CUDA_CHECK(cudaEventCreate(&stop_));
+    UNVEIL_CUDA_CHECK(cudaEventCreate(&encoded_));
     UNVEIL_CUDA_CHECK(cudaMalloc(&sampleCount_, 2 * sizeof(unsigned long long)));
   }
 
@@ -236,7 +271,12 @@ class CudaBackend final : public RenderBackend {
     cudaSetDevice(device_);
     for (auto& [key, dv] : volumes_) releaseVolume(dv);
     cudaFree(sampleCount_);
-    if (pinned_) cudaFreeHost(pinned_);
+    if (jpegApi_) {
+      jpegApi_->encoderParamsDestroy(jpegParams_);
+      jpegApi_->encoderStateDestroy(jpegState_);
+      jpegApi_->destroy(jpegHandle_);
+    }
+    cudaEventDestroy(encoded_);
     cudaEventDestroy(start_);
     cudaEventDestroy(stop_);
     cudaStreamDestroy(stream_);
@@ -267,6 +307,71 @@ class CudaBackend final : public RenderBackend {
   }
 
   RenderStats render(const LoadedVolume& volume, const PreparedFrame& frame, ImageRgba8& out) override {
+    const int w = frame.params.camera.width, h = frame.params.camera.height;
+    const std::size_t pixels = static_cast<std::size_t>(w) * h;
+    uchar4* dOut = launchFrame(volume, frame);
+    uchar4* host = pinned_.ensure(pixels);
+    UNVEIL_CUDA_CHECK(cudaMemcpyAsync(host, dOut, pixels * sizeof(uchar4), cudaMemcpyDeviceToHost, stream_));
+    const RenderStats stats = finishFrame();
+    if (out.width != w || out.height != h) out = ImageRgba8(w, h);
+    std::memcpy(out.pixels.data(), host, pixels * sizeof(uchar4));
+    return stats;
+  }
+
+  EncodedFrame renderJpeg(const LoadedVolume& volume, const PreparedFrame& frame, const JpegSettings& settings,
+                          JpegEncoder& fallback, ImageRgba8& scratch) override {
+    if (!gpuJpegReady()) return RenderBackend::renderJpeg(volume, frame, settings, fallback, scratch);
+    const int w = frame.params.camera.width, h = frame.params.camera.height;
+    const std::size_t pixels = static_cast<std::size_t>(w) * h;
+    uchar4* dOut = launchFrame(volume, frame);
+    unsigned char* dRgb = rgb_.ensure(pixels * 3);
+    const dim3 block(kBlockX, kBlockY);
+    const dim3 grid(static_cast<unsigned>((w + kBlockX - 1) / kBlockX), static_cast<unsigned>((h + kBlockY - 1) / kBlockY));
+    packRgbKernel<<<grid, block, 0, stream_>>>(dOut, dRgb, w, h);
+    UNVEIL_CUDA_CHECK(cudaGetLastError());
+    const nvjpeg::Stream stream = reinterpret_cast<nvjpeg::Stream>(stream_);
+    const nvjpeg::Api& api = *jpegApi_;
+    checkJpeg(api.encoderParamsSetQuality(jpegParams_, std::clamp(settings.quality, 1, 100), stream), "SetQuality");
+    const nvjpeg::ChromaSubsampling css = settings.subsampling == ChromaSubsampling::k444   ? nvjpeg::kCss444
+                                          : settings.subsampling == ChromaSubsampling::k422 ? nvjpeg::kCss422
+                                                                                            : nvjpeg::kCss420;
+    checkJpeg(api.encoderParamsSetSamplingFactors(jpegParams_, css, stream), "SetSamplingFactors");
+    nvjpeg::Image image{};
+    image.channel[0] = dRgb;
+    image.pitch[0] = static_cast<std::size_t>(w) * 3;
+    checkJpeg(api.encodeImage(jpegHandle_, jpegState_, jpegParams_, &image, nvjpeg::kInputRgbi, w, h, stream),
+              "EncodeImage");
+    UNVEIL_CUDA_CHECK(cudaEventRecord(encoded_, stream_));
+    std::size_t length = 0;
+    checkJpeg(api.encodeRetrieveBitstream(jpegHandle_, jpegState_, nullptr, &length, stream), "RetrieveBitstream");
+    unsigned char* host = jpegHost_.ensure(length);
+    checkJpeg(api.encodeRetrieveBitstream(jpegHandle_, jpegState_, host, &length, stream), "RetrieveBitstream");
+    EncodedFrame out;
+    out.stats = finishFrame();
+    float encodeMs = 0.f;
+    UNVEIL_CUDA_CHECK(cudaEventElapsedTime(&encodeMs, stop_, encoded_));
+    out.encodeMs = encodeMs;
+    out.width = w;
+    out.height = h;
+    out.jpeg.assign(host, host + length);
+    out.encoder = "nvjpeg";
+    return out;
+  }
+
+  std::string jpegEncoderName() const override {
+    return const_cast<CudaBackend*>(this)->gpuJpegReady() ? "nvjpeg" : "turbojpeg";
+  }
+  std::string jpegFallbackReason() const override { return jpegWhy_; }
+
+  cudaTextureObject_t textureOf(const LoadedVolume& volume) {
+    addVolume(volume);
+    std::lock_guard lock(volumesMutex_);
+    return volumes_.at(&volume).texture;
+  }
+
+ private:
+  // Queues the frame's kernel on the stream; the RGBA result lands in the returned device buffer.
+  uchar4* launchFrame(const LoadedVolume& volume, const PreparedFrame& frame) {
     UNVEIL_CUDA_CHECK(cudaSetDevice(device_));
     DeviceVolume dv;
     {
@@ -292,15 +397,7 @@ class CudaBackend final : public RenderBackend {
     sampler.offset = -v.valueMin() / range;
 
     const int w = params.camera.width, h = params.camera.height;
-    const std::size_t pixels = static_cast<std::size_t>(w) * h;
-    uchar4* dOut = output_.ensure(pixels);
-    if (pixels > pinnedPixels_) {
-      if (pinned_) UNVEIL_CUDA_CHECK(cudaFreeHost(pinned_));
-      pinned_ = nullptr;
-      pinnedPixels_ = 0;
-      UNVEIL_CUDA_CHECK(cudaMallocHost(&pinned_, pixels * sizeof(uchar4)));
-      pinnedPixels_ = pixels;
-    }
+    uchar4* dOut = output_.ensure(static_cast<std::size_t>(w) * h);
     UNVEIL_CUDA_CHECK(cudaMemsetAsync(sampleCount_, 0, 2 * sizeof(unsigned long long), stream_));
     const dim3 block(kBlockX, kBlockY);
     const dim3 grid(static_cast<unsigned>((w + kBlockX - 1) / kBlockX), static_cast<unsigned>((h + kBlockY - 1) / kBlockY));
@@ -313,14 +410,16 @@ class CudaBackend final : public RenderBackend {
     }
     UNVEIL_CUDA_CHECK(cudaGetLastError());
     UNVEIL_CUDA_CHECK(cudaEventRecord(stop_, stream_));
-    UNVEIL_CUDA_CHECK(cudaMemcpyAsync(pinned_, dOut, pixels * sizeof(uchar4), cudaMemcpyDeviceToHost, stream_));
-    unsigned long long counts[2] = {0, 0};
-    UNVEIL_CUDA_CHECK(cudaMemcpyAsync(counts, sampleCount_, sizeof(counts), cudaMemcpyDeviceToHost, stream_));
+    return dOut;
+  }
+
+  // Waits for the stream and reports the kernel's time and work.
+  RenderStats finishFrame() {
+    unsigned long long* counts = counts_.ensure(2);
+    UNVEIL_CUDA_CHECK(cudaMemcpyAsync(counts, sampleCount_, 2 * sizeof(unsigned long long), cudaMemcpyDeviceToHost, stream_));
     UNVEIL_CUDA_CHECK(cudaStreamSynchronize(stream_));
     float kernelMs = 0.f;
     UNVEIL_CUDA_CHECK(cudaEventElapsedTime(&kernelMs, start_, stop_));
-    if (out.width != w || out.height != h) out = ImageRgba8(w, h);
-    std::memcpy(out.pixels.data(), pinned_, pixels * sizeof(uchar4));
     RenderStats stats;
     stats.renderMs = kernelMs;
     stats.samples = counts[0];
@@ -328,13 +427,34 @@ class CudaBackend final : public RenderBackend {
     return stats;
   }
 
-  cudaTextureObject_t textureOf(const LoadedVolume& volume) {
-    addVolume(volume);
-    std::lock_guard lock(volumesMutex_);
-    return volumes_.at(&volume).texture;
+  // nvJPEG on first use; a failure to load or initialise is recorded once and the CPU encoder used instead.
+  bool gpuJpegReady() {
+    if (jpegTried_) return jpegApi_ != nullptr;
+    jpegTried_ = true;
+    const char* why = nullptr;
+    const nvjpeg::Api* api = nvjpeg::loadApi(&why);
+    if (!api) {
+      jpegWhy_ = why;
+      return false;
+    }
+    UNVEIL_CUDA_CHECK(cudaSetDevice(device_));
+    const nvjpeg::Stream stream = reinterpret_cast<nvjpeg::Stream>(stream_);
+    if (api->createSimple(&jpegHandle_) != nvjpeg::kStatusSuccess ||
+        api->encoderStateCreate(jpegHandle_, &jpegState_, stream) != nvjpeg::kStatusSuccess ||
+        api->encoderParamsCreate(jpegHandle_, &jpegParams_, stream) != nvjpeg::kStatusSuccess) {
+      jpegWhy_ = "nvJPEG loaded but could not create its encoder";
+      return false;
+    }
+    jpegApi_ = api;
+    return true;
   }
 
- private:
+  static void checkJpeg(nvjpeg::Status status, const char* call) {
+    if (status != nvjpeg::kStatusSuccess) {
+      throw BackendError(std::string("nvjpeg") + call + " failed with status " + std::to_string(status));
+    }
+  }
+
   // Call with volumesMutex_ held.
   DeviceVolume upload(const Volume& volume) {
     const std::uint64_t gradientBytes =
@@ -371,8 +491,17 @@ class CudaBackend final : public RenderBackend {
   MirroredTable<Vec4f> lut_, focusLut_;
   MirroredTable<std::uint8_t> occupied_, focusOccupied_;
   DeviceBuffer<uchar4> output_;
-  uchar4* pinned_ = nullptr;
-  std::size_t pinnedPixels_ = 0;
+  DeviceBuffer<unsigned char> rgb_;
+  PinnedBuffer<uchar4> pinned_;
+  PinnedBuffer<unsigned char> jpegHost_;
+  PinnedBuffer<unsigned long long> counts_;
+  cudaEvent_t encoded_ = nullptr;
+  bool jpegTried_ = false;
+  const nvjpeg::Api* jpegApi_ = nullptr;
+  nvjpeg::Handle jpegHandle_ = nullptr;
+  nvjpeg::EncoderState jpegState_ = nullptr;
+  nvjpeg::EncoderParams jpegParams_ = nullptr;
+  std::string jpegWhy_;
 };
 
 }  // namespace

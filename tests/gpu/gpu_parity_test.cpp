@@ -184,3 +184,44 @@ TEST_F(GpuParity, VolumeBeyondTheBudgetIsRefusedCleanly) {
 
 }  // namespace
 }  // namespace unveil
+
+namespace unveil {
+namespace {
+
+// JPEG from the card: decodes to the right size, close to the rendered frame, and close to TurboJPEG's.
+constexpr double kMinJpegPsnrDb = 32.0;
+constexpr double kMaxEncoderPsnrGapDb = 3.0;
+
+TEST(GpuJpeg, EncodesOnTheCardUnlessDisabled) {
+  if (!cudaBackendAvailable()) GTEST_SKIP() << "no CUDA device";
+  auto cuda = makeCudaBackend(0);
+  const char* env = std::getenv("UNVEIL_NVJPEG_LIBRARY");
+  const bool disabled = env && std::string(env) == "none";
+  const LoadedVolume bag("demo", makeDemoBag(128));
+  RenderView view = demoView(false);
+  view.width = 1280;
+  view.height = 720;
+  const PreparedFrame frame = prepareFrame(bag.volume, &bag.ranges, view);
+  JpegEncoder cpuEncoder;
+  ImageRgba8 scratch, reference;
+  cuda->render(bag, frame, reference);
+  for (int quality : {85, 95}) {
+    JpegSettings settings;
+    settings.quality = quality;
+    const EncodedFrame gpu = cuda->renderJpeg(bag, frame, settings, cpuEncoder, scratch);
+    EXPECT_EQ(gpu.encoder, disabled ? "turbojpeg" : "nvjpeg") << cuda->jpegFallbackReason();
+    EXPECT_EQ(cuda->jpegEncoderName(), gpu.encoder);
+    const ImageRgba8 decoded = decodeJpeg(gpu.jpeg);
+    ASSERT_EQ(decoded.width, 1280);
+    ASSERT_EQ(decoded.height, 720);
+    const double psnr = psnrRgb(decoded, reference);
+    const double cpuPsnr = psnrRgb(decodeJpeg(cpuEncoder.encode(reference, settings)), reference);
+    std::printf("quality %d: %s %zu bytes, PSNR %.2f dB (TurboJPEG %.2f dB), encode %.3f ms\n", quality,
+                gpu.encoder.c_str(), gpu.jpeg.size(), psnr, cpuPsnr, gpu.encodeMs);
+    EXPECT_GT(psnr, kMinJpegPsnrDb);
+    EXPECT_LT(std::fabs(psnr - cpuPsnr), kMaxEncoderPsnrGapDb);
+  }
+}
+
+}  // namespace
+}  // namespace unveil
