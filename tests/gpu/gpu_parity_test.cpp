@@ -19,6 +19,10 @@ namespace {
 constexpr int kMaxChannelDifference = 48;
 constexpr int kVisibleDifference = 8;
 constexpr double kMaxShareVisiblyDifferent = 0.02;
+// Precomputed normals are another estimator (8-bit, interpolated normals rather than differences of the
+// interpolated field): shading at surfaces moves by more, so they get their own bounds.
+constexpr int kPrecomputedMaxChannelDifference = 96;
+constexpr double kPrecomputedMaxShareVisiblyDifferent = 0.04;
 
 std::filesystem::path dataDir() {
   if (const char* env = std::getenv("UNVEIL_SHARED_DATA_DIR")) return env;
@@ -65,16 +69,18 @@ class GpuParity : public ::testing::Test {
     cpu_ = makeCpuBackend();
   }
 
-  void expectParity(const std::string& name, const LoadedVolume& volume, const RenderView& view) {
+  void expectParity(const std::string& name, const LoadedVolume& volume, const RenderView& view,
+                    int maxChannelDifference = kMaxChannelDifference,
+                    double maxShareVisiblyDifferent = kMaxShareVisiblyDifferent) {
     const PreparedFrame frame = prepareFrame(volume.volume, &volume.ranges, view);
     ImageRgba8 a, b;
     cpu_->render(volume, frame, a);
     cuda_->render(volume, frame, b);
     const Comparison c = compare(a, b);
-    const bool ok = c.maxDiff <= kMaxChannelDifference && c.shareVisible <= kMaxShareVisiblyDifferent;
+    const bool ok = c.maxDiff <= maxChannelDifference && c.shareVisible <= maxShareVisiblyDifferent;
     if (!ok) writeOnFailure(name, a, b);
-    EXPECT_LE(c.maxDiff, kMaxChannelDifference) << name;
-    EXPECT_LE(c.shareVisible, kMaxShareVisiblyDifferent) << name;
+    EXPECT_LE(c.maxDiff, maxChannelDifference) << name;
+    EXPECT_LE(c.shareVisible, maxShareVisiblyDifferent) << name;
     std::printf("%s: max channel difference %d, %.4f%% of pixels above %d\n", name.c_str(), c.maxDiff,
                 100.0 * c.shareVisible, kVisibleDifference);
   }
@@ -115,7 +121,8 @@ TEST_F(GpuParity, PrecomputedGradientsShadeLikeCentralDifferences) {
   const LoadedVolume bag("demo", makeDemoBag(192));
   cuda_ = makeCudaBackend(0, 0, GradientMode::kPrecomputed);
   RenderView view = demoView(true);
-  expectParity("demo-precomputed-gradients", bag, view);
+  expectParity("demo-precomputed-gradients", bag, view, kPrecomputedMaxChannelDifference,
+               kPrecomputedMaxShareVisiblyDifferent);
 }
 
 TEST_F(GpuParity, RealComputedTomography) {
