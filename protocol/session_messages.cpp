@@ -296,7 +296,7 @@ std::optional<std::uint64_t> peekCommandId(const json& j) {
   return it->get<std::uint64_t>();
 }
 
-SessionCommand parseSessionCommand(std::string_view text, const ProtocolLimits& limits) {
+SessionCommand parseSessionCommandText(std::string_view text, const ProtocolLimits& limits) {
   return parseSessionCommand(parseJsonLimited(text, limits, limits.maxCommandBytes), limits);
 }
 

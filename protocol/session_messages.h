@@ -167,7 +167,7 @@ inline constexpr double kMaxZoomFactor = 100.0;
 inline constexpr std::size_t kMaxVolumeIdBytes = 128;
 
 // Parses one text message (size and depth limits first, with limits.maxCommandBytes). Throws ProtocolError.
-SessionCommand parseSessionCommand(std::string_view text, const ProtocolLimits& limits);
+SessionCommand parseSessionCommandText(std::string_view text, const ProtocolLimits& limits);
 SessionCommand parseSessionCommand(const nlohmann::json& json, const ProtocolLimits& limits);
 // The command's "id" when the message has a valid one, so that an error reply can still name the command.
 std::optional<std::uint64_t> peekCommandId(const nlohmann::json& json);

@@ -1,6 +1,8 @@
 // HTTP connection handling: limits and deadlines, 100-continue for uploads, off-thread heavy requests, upgrades.
 #include "server/http_session.h"
 
+#include <algorithm>
+
 #include <boost/asio/dispatch.hpp>
 #include <boost/asio/post.hpp>
 #include <boost/beast/http/read.hpp>
@@ -47,7 +49,9 @@ void HttpSession::run() {
 void HttpSession::doRead() {
   parser_.emplace();
   parser_->header_limit(static_cast<std::uint32_t>(context_.limits.maxHttpHeaderBytes));
-  parser_->body_limit(context_.limits.protocol.maxRestBodyBytes);
+  // Beast checks a Content-Length against the limit while parsing the header, before the route is known: the
+  // largest limit applies there, and the route's own limit once the header is in (onHeader).
+  parser_->body_limit(std::max<std::uint64_t>(context_.limits.maxUploadBytes, context_.limits.protocol.maxRestBodyBytes));
   stream_.expires_after(context_.limits.httpRequestTimeout);
   http::async_read_header(stream_, buffer_, *parser_,
                           beast::bind_front_handler(&HttpSession::onHeader, shared_from_this()));
@@ -57,6 +61,10 @@ void HttpSession::onHeader(beast::error_code e, std::size_t) {
   if (e == http::error::end_of_stream || e == beast::error::timeout || e == net::error::operation_aborted ||
       e == net::error::connection_reset) {
     doClose();
+    return;
+  }
+  if (e == http::error::body_limit) {
+    sendErrorAndClose(413, ec::kTooLarge, "request body exceeds the largest accepted size");
     return;
   }
   if (e == http::error::header_limit) {
@@ -73,10 +81,14 @@ void HttpSession::onHeader(beast::error_code e, std::size_t) {
     upgrade();
     return;
   }
-  if (isUpload(request)) {
-    parser_->body_limit(context_.limits.maxUploadBytes);
-    stream_.expires_after(context_.limits.uploadTimeout);
+  const bool upload = isUpload(request);
+  const std::uint64_t limit = upload ? context_.limits.maxUploadBytes : context_.limits.protocol.maxRestBodyBytes;
+  if (parser_->content_length() && *parser_->content_length() > limit) {
+    sendErrorAndClose(413, ec::kTooLarge, "request body exceeds " + std::to_string(limit) + " bytes");
+    return;
   }
+  parser_->body_limit(limit);
+  if (upload) stream_.expires_after(context_.limits.uploadTimeout);
   const auto expect = request.find(http::field::expect);
   if (!parser_->is_done() && expect != request.end() &&
       beast::iequals(expect->value(), "100-continue")) {

@@ -1,0 +1,198 @@
+// Session command parsing (one rejection per rule, naming the field), round trips, replies and the frame header.
+#include "protocol/session_messages.h"
+
+#include <gtest/gtest.h>
+
+#include <optional>
+#include <string>
+
+#include "protocol/json_guard.h"
+
+namespace unveil::protocol {
+namespace {
+
+using nlohmann::json;
+
+SessionCommand parse(const std::string& text) { return parseSessionCommandText(text, ProtocolLimits{}); }
+
+std::optional<ProtocolError> commandError(const std::string& text) {
+  try {
+    parse(text);
+  } catch (const ProtocolError& e) {
+    return e;
+  }
+  return std::nullopt;
+}
+
+void expectRejected(const std::string& text, std::string_view code, const std::string& field) {
+  const auto error = commandError(text);
+  ASSERT_TRUE(error.has_value()) << "accepted: " << text;
+  EXPECT_EQ(error->code(), code) << error->what();
+  EXPECT_EQ(error->field(), field) << error->what();
+}
+
+TEST(SessionMessages, ParsesEveryCommandType) {
+  const std::vector<std::string> examples{
+      R"({"type": "open", "id": 1, "volume": "demo-bag", "width": 800, "height": 600})",
+      R"({"type": "camera", "id": 2, "orbit": [5, -2]})",
+      R"({"type": "camera", "id": 3, "pan": [10, 4]})",
+      R"({"type": "camera", "id": 4, "zoom": 1.1})",
+      R"({"type": "camera", "id": 5, "eye": [0, -500, 0], "center": [0, 0, 0], "up": [0, 0, 1], "fovYDegrees": 35})",
+      R"({"type": "transferFunction", "id": 6, "preset": "ct-bone"})",
+      R"({"type": "shading", "id": 7, "enabled": false})",
+      R"({"type": "lens.select", "id": 8, "px": [400, 300]})",
+      R"({"type": "lens.radius", "id": 9, "deltaPx": -10})",
+      R"({"type": "lens.attraction", "id": 10, "value": 0.5})",
+      R"({"type": "lens.fov", "id": 11, "degrees": "auto"})",
+      R"({"type": "lens.rotate", "id": 12, "dYawDegrees": 5, "dPitchDegrees": -5})",
+      R"({"type": "lens.focus", "id": 13, "dxPx": 2, "dyPx": 0, "dDepthMm": 5})",
+      R"({"type": "lens.path", "id": 14, "waypoints": [[1, 2, 3]]})",
+      R"({"type": "lens.focusTransferFunction", "id": 15, "transferFunction": {"preset": "grayscale"}})",
+      R"({"type": "lens.close", "id": 16})",
+      R"({"type": "resize", "id": 17, "width": 1024, "height": 768})",
+      R"({"type": "quality", "id": 18, "interactive": {"jpegQuality": 50, "scale": 0.5}, "still": {"jpegQuality": 95}})",
+  };
+  std::set<std::string_view> seen;
+  for (const auto& text : examples) {
+    SCOPED_TRACE(text);
+    const SessionCommand command = parse(text);
+    seen.insert(commandTypeName(command.body));
+    // The writer's form reads back as the same command.
+    EXPECT_EQ(parseSessionCommand(toJson(command), ProtocolLimits{}), command);
+  }
+  EXPECT_EQ(seen.size(), commandTypeNames().size());
+}
+
+TEST(SessionMessages, CommandFieldsAreRead) {
+  const auto open = std::get<OpenCommand>(parse(R"({"type":"open","id":7,"volume":"v","width":64,"height":32})").body);
+  EXPECT_EQ(open.volume, "v");
+  EXPECT_EQ(open.width, 64);
+  EXPECT_EQ(open.height, 32);
+  const auto command = parse(R"({"type":"lens.fov","id":9007199254740991,"delta":-5})");
+  EXPECT_EQ(command.id, 9007199254740991ull);
+  EXPECT_EQ(std::get<LensFovCommand>(command.body).delta, -5.0);
+  const auto camera = std::get<CameraCommand>(parse(R"({"type":"camera","id":1,"zoom":2})").body);
+  EXPECT_EQ(camera.kind, CameraCommand::Kind::kZoom);
+  EXPECT_EQ(camera.zoomFactor, 2.0);
+}
+
+TEST(SessionMessages, RejectsWithFieldPaths) {
+  expectRejected(R"({"id": 1})", error_code::kMissingField, "type");
+  expectRejected(R"({"type": "open", "volume": "v", "width": 64, "height": 64})", error_code::kMissingField, "id");
+  expectRejected(R"({"type": "open", "id": -1})", error_code::kOutOfRange, "id");
+  expectRejected(R"({"type": "open", "id": 1.5})", error_code::kWrongType, "id");
+  expectRejected(R"({"type": "fly", "id": 1})", error_code::kUnknownType, "type");
+  expectRejected(R"({"type": 3, "id": 1})", error_code::kWrongType, "type");
+  expectRejected(R"({"type": "open", "id": 1, "volume": "v", "width": 8, "height": 64})", error_code::kOutOfRange,
+                 "width");
+  expectRejected(R"({"type": "open", "id": 1, "volume": "", "width": 64, "height": 64})", error_code::kOutOfRange,
+                 "volume");
+  expectRejected(R"({"type": "open", "id": 1, "volume": "v", "width": 64, "height": 64, "x": 1})",
+                 error_code::kUnknownField, "x");
+  expectRejected(R"({"type": "camera", "id": 1})", error_code::kMissingField, "orbit");
+  expectRejected(R"({"type": "camera", "id": 1, "orbit": [1, 2], "zoom": 2})", error_code::kInvalidField, "zoom");
+  expectRejected(R"({"type": "camera", "id": 1, "orbit": [1, 2], "center": [0, 0, 0]})", error_code::kInvalidField,
+                 "center");
+  expectRejected(R"({"type": "camera", "id": 1, "orbit": [1]})", error_code::kWrongType, "orbit");
+  expectRejected(R"({"type": "camera", "id": 1, "orbit": [1, "a"]})", error_code::kWrongType, "orbit[1]");
+  expectRejected(R"({"type": "camera", "id": 1, "zoom": 0})", error_code::kOutOfRange, "zoom");
+  expectRejected(R"({"type": "camera", "id": 1, "eye": [0, 0, 0], "center": [0, 0, 0]})", error_code::kInvalidField,
+                 "center");
+  expectRejected(R"({"type": "camera", "id": 1, "center": [0, 0, 0]})", error_code::kMissingField, "eye");
+  expectRejected(R"({"type": "transferFunction", "id": 1, "preset": "bones"})", error_code::kInvalidField, "preset");
+  expectRejected(R"({"type": "shading", "id": 1, "ambient": 11})", error_code::kOutOfRange, "ambient");
+  expectRejected(R"({"type": "lens.select", "id": 1})", error_code::kMissingField, "px");
+  expectRejected(R"({"type": "lens.select", "id": 1, "px": [1e7, 0]})", error_code::kOutOfRange, "px[0]");
+  expectRejected(R"({"type": "lens.radius", "id": 1})", error_code::kMissingField, "radiusPx");
+  expectRejected(R"({"type": "lens.radius", "id": 1, "radiusPx": 100, "deltaPx": 5})", error_code::kInvalidField,
+                 "deltaPx");
+  expectRejected(R"({"type": "lens.radius", "id": 1, "radiusPx": 4})", error_code::kOutOfRange, "radiusPx");
+  expectRejected(R"({"type": "lens.attraction", "id": 1, "value": 1.5})", error_code::kOutOfRange, "value");
+  expectRejected(R"({"type": "lens.fov", "id": 1, "degrees": "wide"})", error_code::kInvalidField, "degrees");
+  expectRejected(R"({"type": "lens.fov", "id": 1, "degrees": 0})", error_code::kOutOfRange, "degrees");
+  expectRejected(R"({"type": "lens.rotate", "id": 1})", error_code::kMissingField, "dYawDegrees");
+  expectRejected(R"({"type": "lens.focus", "id": 1})", error_code::kMissingField, "dxPx");
+  expectRejected(R"({"type": "lens.path", "id": 1, "waypoints": [[0,0,0],[0,0,0],[0,0,0],[0,0,0],[0,0,0],[0,0,0],[0,0,0],[0,0,0],[0,0,0]]})",
+                 error_code::kOutOfRange, "waypoints");
+  expectRejected(R"({"type": "lens.path", "id": 1, "waypoints": [[0, 0]]})", error_code::kWrongType, "waypoints[0]");
+  expectRejected(R"({"type": "lens.focusTransferFunction", "id": 1, "transferFunction": {}})",
+                 error_code::kInvalidField, "transferFunction");
+  expectRejected(R"({"type": "lens.close", "id": 1, "now": true})", error_code::kUnknownField, "now");
+  expectRejected(R"({"type": "quality", "id": 1})", error_code::kMissingField, "interactive");
+  expectRejected(R"({"type": "quality", "id": 1, "interactive": {"scale": 0.1}})", error_code::kOutOfRange,
+                 "interactive.scale");
+  expectRejected(R"({"type": "quality", "id": 1, "still": {"jpegQuality": 101}})", error_code::kOutOfRange,
+                 "still.jpegQuality");
+  expectRejected(R"([1, 2])", error_code::kWrongType, "");
+}
+
+TEST(SessionMessages, GuardsRawText) {
+  const ProtocolLimits limits;
+  EXPECT_EQ(commandError(std::string(5000, '[') + std::string(5000, ']'))->code(), error_code::kTooDeep);
+  EXPECT_EQ(commandError(std::string(limits.maxCommandBytes + 1, ' '))->code(), error_code::kTooLarge);
+  EXPECT_EQ(commandError(R"({"type": "lens.close", "id": 1, "id": 2})")->code(), error_code::kInvalidJson);
+  EXPECT_EQ(commandError("{not json")->code(), error_code::kInvalidJson);
+}
+
+TEST(SessionMessages, PeekIdNamesTheCommandInErrors) {
+  EXPECT_EQ(peekCommandId(json::parse(R"({"type": "x", "id": 12})")), 12u);
+  EXPECT_FALSE(peekCommandId(json::parse(R"({"type": "x", "id": "12"})")).has_value());
+  EXPECT_FALSE(peekCommandId(json::parse(R"([12])")).has_value());
+}
+
+TEST(SessionMessages, RepliesValidate) {
+  const ProtocolLimits limits;
+  HelloMessage hello{"unveil", 65536, 200, 7680, 4320, {"demo-bag"}};
+  EXPECT_EQ(validateReply(toJson(hello), limits), "hello");
+  StateMessage state;
+  state.id = 3;
+  state.volume = "demo-bag";
+  state.view.camera.eye = {0, -500, 0};
+  state.view.lens = LensDescription{};
+  EXPECT_EQ(validateReply(toJson(state), limits), "state");
+  PickedMessage picked;
+  picked.id = 4;
+  EXPECT_EQ(validateReply(toJson(picked), limits), "picked");
+  picked.hit = true;
+  picked.lens = LensDescription{};
+  EXPECT_EQ(validateReply(toJson(picked), limits), "picked");
+  EXPECT_EQ(validateReply(toJson(StatsMessage{}), limits), "stats");
+  const json error = errorMessageJson(ProtocolError(error_code::kOutOfRange, "too big", "width"), 5);
+  EXPECT_EQ(validateReply(error, limits), "error");
+  EXPECT_EQ(error["error"]["field"], "width");
+  EXPECT_TRUE(errorMessageJson(ProtocolError(error_code::kTooDeep, "deep"), std::nullopt)["id"].is_null());
+  EXPECT_THROW(validateReply(json{{"type", "nope"}}, limits), ProtocolError);
+}
+
+TEST(FrameHeader, RoundTripsLittleEndian) {
+  FrameHeader h;
+  h.flags = FrameHeader::kInteractive | FrameHeader::kLensOpen;
+  h.frameId = 0x0102030405060708ull;
+  h.lastCommandId = 42;
+  h.imageWidth = 320;
+  h.imageHeight = 240;
+  h.viewWidth = 640;
+  h.viewHeight = 480;
+  h.renderMs = 12.5f;
+  h.encodeMs = 1.25f;
+  h.jpegQuality = 60;
+  h.payloadBytes = 3;
+  const auto bytes = encodeFrameHeader(h);
+  EXPECT_EQ(bytes[0], 'U');
+  EXPECT_EQ(bytes[1], 'V');
+  EXPECT_EQ(bytes[2], 'F');
+  EXPECT_EQ(bytes[3], '1');
+  EXPECT_EQ(bytes[4], 48);
+  EXPECT_EQ(bytes[8], 0x08);  // frame id, least significant byte first
+  EXPECT_EQ(bytes[16], 42);
+  std::vector<std::uint8_t> message(bytes.begin(), bytes.end());
+  message.insert(message.end(), {1, 2, 3});
+  EXPECT_EQ(decodeFrameHeader(message), h);
+  message.pop_back();
+  EXPECT_THROW(decodeFrameHeader(message), ProtocolError);
+  message[0] = 'X';
+  EXPECT_THROW(decodeFrameHeader(message), ProtocolError);
+}
+
+}  // namespace
+}  // namespace unveil::protocol
