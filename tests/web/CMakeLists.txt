@@ -1,0 +1,20 @@
+# End-to-end tests of the web client (label web): headless Chromium against `unveil serve`; skipped without them.
+if(NOT UNVEIL_BUILD_SERVER)
+  return()
+endif()
+
+find_program(UNVEIL_NODE_EXECUTABLE NAMES node nodejs)
+if(UNVEIL_NODE_EXECUTABLE)
+  add_test(NAME web_client_e2e
+           COMMAND ${UNVEIL_NODE_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/run_tests.mjs
+           WORKING_DIRECTORY ${CMAKE_CURRENT_SOURCE_DIR})
+else()
+  add_test(NAME web_client_e2e COMMAND ${CMAKE_COMMAND} -E echo "skipped: node is not installed")
+endif()
+# Two processors: the browser and the server's render workers should not fight with other tests for the cores.
+set_tests_properties(web_client_e2e PROPERTIES
+  LABELS web
+  SKIP_RETURN_CODE 77
+  TIMEOUT 240
+  PROCESSORS 2
+  ENVIRONMENT "UNVEIL_BINARY=$<TARGET_FILE:unveil>;UNVEIL_WEB_DIR=${PROJECT_SOURCE_DIR}/web;UNVEIL_WEB_ARTIFACTS=${UNVEIL_TEST_OUTPUT_DIR}/web")
