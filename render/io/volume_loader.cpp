@@ -42,6 +42,13 @@ bool looksLikeRaw(const std::filesystem::path& path) {
 
 bool looksLikeVdb(const std::filesystem::path& path) { return detail::lowercaseExtension(path) == ".vdb"; }
 
+bool looksLikeVti(const std::filesystem::path& path) { return detail::lowercaseExtension(path) == ".vti"; }
+
+bool looksLikeMetaImage(const std::filesystem::path& path) {
+  const std::string ext = detail::lowercaseExtension(path);
+  return ext == ".mhd" || ext == ".mha";
+}
+
 std::string supportedList() {
   std::string list;
   for (const auto& format : volumeFormats()) list += (list.empty() ? "" : ", ") + format.name;
@@ -55,6 +62,8 @@ const std::vector<VolumeFormat>& volumeFormats() {
       {"nrrd", looksLikeNrrd, loadNrrd},
       {"raw", looksLikeRaw, loadRawWithSidecar},
       {"openvdb", looksLikeVdb, loadOpenVdb},
+      {"vti", looksLikeVti, loadVti},
+      {"metaimage", looksLikeMetaImage, loadMetaImage},
   };
   return kFormats;
 }

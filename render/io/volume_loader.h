@@ -44,5 +44,9 @@ Volume loadNrrd(const std::filesystem::path& path, const LoadOptions& options = 
 Volume loadRawWithSidecar(const std::filesystem::path& path, const LoadOptions& options = {});
 // Resamples the active bounding box of a float grid into a dense float32 volume.
 Volume loadOpenVdb(const std::filesystem::path& path, const LoadOptions& options = {});
+// VTK XML ImageData: one scalar point-data array, appended raw or inline base64, optionally zlib-compressed.
+Volume loadVti(const std::filesystem::path& path, const LoadOptions& options = {});
+// MetaImage: a `.mhd` header with its data file beside it, or a single `.mha`; raw or zlib data.
+Volume loadMetaImage(const std::filesystem::path& path, const LoadOptions& options = {});
 
 }  // namespace unveil

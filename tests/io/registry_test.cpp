@@ -28,7 +28,7 @@ TEST(VolumeRegistry, ListsTheBuiltInFormats) {
     EXPECT_TRUE(format.matches);
     EXPECT_TRUE(format.load);
   }
-  EXPECT_EQ(names, (std::vector<std::string>{"nrrd", "raw", "openvdb"}));
+  EXPECT_EQ(names, (std::vector<std::string>{"nrrd", "raw", "openvdb", "vti", "metaimage"}));
 }
 
 TEST(VolumeRegistry, MatchesByExtensionAndSidecar) {
@@ -46,13 +46,16 @@ TEST(VolumeRegistry, MatchesByExtensionAndSidecar) {
   writeText(dir / "tf.json", R"({"points": [[0, 0], [1, 1]]})");
   EXPECT_EQ(formatOf(dir / "tf.json"), "");  // JSON, but not a sidecar
   EXPECT_EQ(formatOf(dir / "b.xyz"), "");
-  EXPECT_EQ(formatOf(sharedData("ct/vtk-js-datasets/engine.vti")), "");
+  EXPECT_EQ(formatOf(sharedData("ct/vtk-js-datasets/engine.vti")), "vti");
+  EXPECT_EQ(formatOf(dir / "CT.MHD"), "metaimage");
+  EXPECT_EQ(formatOf(dir / "ct.mha"), "metaimage");
 }
 
 TEST(VolumeRegistry, LoadVolumeDispatches) {
   ScratchDir dir;
   EXPECT_EQ(loadVolume(sharedData("ct/vtk-js-datasets/tooth.nrrd")).provenance.format, "nrrd");
   EXPECT_EQ(loadVolume(sharedData("vdb/cortex/sphere.vdb")).provenance.format, "openvdb");
+  EXPECT_EQ(loadVolume(sharedData("ct/vtk-js-datasets/aneurism.vti")).provenance.format, "vti");
   writeBytes(dir / "a.raw", std::vector<std::uint8_t>(8, 4));
   writeText(dir / "a.raw.json", R"({"dims": [2, 2, 2], "type": "uint8"})");
   const Volume raw = loadVolume(dir / "a.raw.json");
