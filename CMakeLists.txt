@@ -55,6 +55,7 @@ endif()
 enable_testing()
 
 add_subdirectory(render)
+add_subdirectory(vector)
 add_subdirectory(protocol)
 add_subdirectory(app)
 if(UNVEIL_BUILD_SERVER)

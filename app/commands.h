@@ -6,5 +6,6 @@ namespace unveil {
 int runRenderCommand(int argc, char** argv);
 int runPickCommand(int argc, char** argv);
 int runServeCommand(int argc, char** argv);
+int runRasterizeCommand(int argc, char** argv);
 
 }  // namespace unveil

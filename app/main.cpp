@@ -11,6 +11,7 @@ commands:
   render   render one frame of a volume to PNG or JPEG
   pick     print what a double-click at a pixel selects, and the lens it would open
   serve    run the HTTP + WebSocket server
+  rasterize  turn trajectory files into a density volume (NRRD)
   help     this text
 
 `unveil COMMAND --help` documents each command.
@@ -21,6 +22,7 @@ int main(int argc, char** argv) {
   const std::string command = argc > 1 ? argv[1] : "help";
   if (command == "render") return unveil::runRenderCommand(argc, argv);
   if (command == "pick") return unveil::runPickCommand(argc, argv);
+  if (command == "rasterize") return unveil::runRasterizeCommand(argc, argv);
 #if defined(UNVEIL_HAVE_SERVER)
   if (command == "serve") return unveil::runServeCommand(argc, argv);
 #else
