@@ -68,30 +68,40 @@ void checkLines(const std::vector<Polyline>& lines) {
 }
 
 // Trilinear deposit: mass-conserving, and keeps the sub-voxel position that nearest-voxel binning would lose.
+// Threads own slabs of z (a sample touches z0 and z0 + 1), so no two threads add to the same voxel.
 void binSamples(const std::vector<Sample>& samples, Vec3i dims, float* grid, const RasterOptions& options) {
   const std::uint64_t nx = static_cast<std::uint64_t>(dims.x), nxy = nx * static_cast<std::uint64_t>(dims.y);
-  std::size_t done = 0;
-  for (const Sample& s : samples) {
-    const float fx0 = std::floor(s.x), fy0 = std::floor(s.y), fz0 = std::floor(s.z);
-    const int x0 = static_cast<int>(fx0), y0 = static_cast<int>(fy0), z0 = static_cast<int>(fz0);
-    const float fx = s.x - fx0, fy = s.y - fy0, fz = s.z - fz0;
-    const float wx[2] = {1.f - fx, fx}, wy[2] = {1.f - fy, fy}, wz[2] = {1.f - fz, fz};
-    for (int dz = 0; dz < 2; ++dz) {
-      const int z = z0 + dz;
-      if (z < 0 || z >= dims.z) continue;
-      for (int dy = 0; dy < 2; ++dy) {
-        const int y = y0 + dy;
-        if (y < 0 || y >= dims.y) continue;
-        for (int dx = 0; dx < 2; ++dx) {
-          const int x = x0 + dx;
-          if (x < 0 || x >= dims.x) continue;
-          grid[static_cast<std::uint64_t>(z) * nxy + static_cast<std::uint64_t>(y) * nx + static_cast<std::uint64_t>(x)] +=
-              s.weight * wx[dx] * wy[dy] * wz[dz];
+  parallelRanges(dims.z, threadCount(options), [&](int zBegin, int zEnd) {
+    std::size_t done = 0;
+    for (const Sample& s : samples) {
+      ++done;
+      const float fz0 = std::floor(s.z);
+      const int z0 = static_cast<int>(fz0);
+      if (z0 + 1 < zBegin || z0 >= zEnd) continue;
+      const float fx0 = std::floor(s.x), fy0 = std::floor(s.y);
+      const int x0 = static_cast<int>(fx0), y0 = static_cast<int>(fy0);
+      const float fx = s.x - fx0, fy = s.y - fy0, fz = s.z - fz0;
+      const float wx[2] = {1.f - fx, fx}, wy[2] = {1.f - fy, fy}, wz[2] = {1.f - fz, fz};
+      for (int dz = 0; dz < 2; ++dz) {
+        const int z = z0 + dz;
+        if (z < zBegin || z >= zEnd || z < 0 || z >= dims.z) continue;
+        for (int dy = 0; dy < 2; ++dy) {
+          const int y = y0 + dy;
+          if (y < 0 || y >= dims.y) continue;
+          float* row = grid + static_cast<std::uint64_t>(z) * nxy + static_cast<std::uint64_t>(y) * nx;
+          const float w = s.weight * wy[dy] * wz[dz];
+          for (int dx = 0; dx < 2; ++dx) {
+            const int x = x0 + dx;
+            if (x < 0 || x >= dims.x) continue;
+            row[x] += w * wx[dx];
+          }
         }
       }
+      if (zBegin == 0 && (done & 0xFFFFF) == 0) {
+        report(options, "accumulate", static_cast<double>(done) / static_cast<double>(samples.size()));
+      }
     }
-    if ((++done & 0xFFFFF) == 0) report(options, "accumulate", static_cast<double>(done) / static_cast<double>(samples.size()));
-  }
+  });
   report(options, "accumulate", 1.0);
 }
 
@@ -271,6 +281,10 @@ std::vector<Sample> resamplePolylines(const std::vector<Polyline>& lines, const 
                                       const RasterOptions& options) {
   const double maxStep = options.radiusVoxels / 2;
   std::vector<Sample> samples;
+  std::size_t inputPoints = 0;
+  for (const Polyline& line : lines) inputPoints += line.points.size();
+  samples.reserve(inputPoints);  // exact when the input is already dense enough
+  std::vector<double> pieceAfter;
   const auto toVoxel = [&](const PointMm& p) {
     return std::array<double, 3>{(p.x - geometry.originMm[0]) / geometry.spacingMm[0] - 0.5,
                                  (p.y - geometry.originMm[1]) / geometry.spacingMm[1] - 0.5,
@@ -285,7 +299,7 @@ std::vector<Sample> resamplePolylines(const std::vector<Polyline>& lines, const 
     };
     // pieceAfter[j]: length (mm) of the piece that starts at sample j; a sample's length weight is half the
     // pieces on either side (trapezoid rule), so the weights of a track sum to its length.
-    std::vector<double> pieceAfter;
+    pieceAfter.clear();
     for (std::size_t i = 0; i + 1 < line.points.size(); ++i) {
       const PointMm& a = line.points[i];
       const PointMm& b = line.points[i + 1];

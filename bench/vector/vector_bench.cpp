@@ -1,0 +1,74 @@
+// Rasterisation benchmark: synthetic random-walk tracks, wall time per (points, grid, method), as Markdown rows.
+#include <algorithm>
+#include <chrono>
+#include <cstdio>
+#include <cstdlib>
+#include <random>
+#include <string>
+#include <vector>
+
+#include "vector/rasterizer.h"
+
+namespace {
+
+using unveil::vector::Polyline;
+
+// Tracks of 1000 points each in a 1 m box; steps of about 1 mm keep consecutive points within R/2 voxels even on
+// a 512^3 grid, so resampling adds few samples and the point count is what is measured.
+std::vector<Polyline> syntheticTracks(std::uint64_t points) {
+  constexpr std::uint64_t kPointsPerTrack = 1000;
+  std::mt19937_64 rng(42);
+  std::uniform_real_distribution<double> start(100.0, 900.0);
+  std::normal_distribution<double> step(0.0, 0.6);
+  std::vector<Polyline> lines;
+  for (std::uint64_t done = 0; done < points; done += kPointsPerTrack) {
+    Polyline line;
+    line.id = std::to_string(lines.size());
+    unveil::vector::PointMm p{start(rng), start(rng), start(rng)};
+    const std::uint64_t n = std::min(kPointsPerTrack, points - done);
+    line.points.reserve(n);
+    for (std::uint64_t k = 0; k < n; ++k) {
+      line.points.push_back(p);
+      p.x += step(rng);
+      p.y += step(rng);
+      p.z += step(rng);
+    }
+    lines.push_back(std::move(line));
+  }
+  // Corner points fix the box to the same 1 m cube for every point count.
+  lines.push_back({"box", {{0, 0, 0}, {1000, 1000, 1000}}});
+  return lines;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  // usage: unveil_vector_bench POINTS GRID METHOD [RADIUS]   (METHOD: splat, separable or auto)
+  if (argc < 4) {
+    std::fprintf(stderr, "usage: %s POINTS GRID splat|separable|auto [RADIUS]\n", argv[0]);
+    return 2;
+  }
+  const auto points = static_cast<std::uint64_t>(std::strtod(argv[1], nullptr));
+  const int grid = std::atoi(argv[2]);
+  const std::string method = argv[3];
+  unveil::vector::RasterOptions options;
+  options.grid = {grid, grid, grid};
+  options.radiusVoxels = argc > 4 ? std::strtod(argv[4], nullptr) : 3.0;
+  options.method = method == "splat"       ? unveil::vector::RasterMethod::kSplat
+                   : method == "separable" ? unveil::vector::RasterMethod::kSeparable
+                                           : unveil::vector::RasterMethod::kAuto;
+  const std::vector<Polyline> lines = syntheticTracks(points);
+  const auto t0 = std::chrono::steady_clock::now();
+  // Stage completion times on stderr, to see where the time goes.
+  options.progress = [&](const std::string& stage, double fraction) {
+    if (fraction < 1.0) return;
+    std::fprintf(stderr, "  %-12s done at %.2f s\n", stage.c_str(),
+                 std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
+  };
+  const auto result = unveil::vector::rasterize(lines, options);
+  const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  std::printf("| %.0e | %d^3 | %.1f | %s | %llu | %.2f |\n", static_cast<double>(points), grid, options.radiusVoxels,
+              unveil::vector::rasterMethodName(result.methodUsed), static_cast<unsigned long long>(result.sampleCount),
+              seconds);
+  return 0;
+}
