@@ -1,6 +1,14 @@
 // The REST API over real sockets on 127.0.0.1 (ephemeral port): images, limits enforced by the transport,
 // session admission and shutdown.
+#include <arpa/inet.h>
+#include <netinet/in.h>
+#include <sys/resource.h>
+#include <sys/socket.h>
+#include <unistd.h>
+
 #include <gtest/gtest.h>
+
+#include <filesystem>
 
 #include "render/image/image.h"
 #include "server/server.h"
@@ -118,6 +126,40 @@ TEST_F(RestIntegrationTest, ShutdownClosesSessionsWithGoingAway) {
   ASSERT_TRUE(client.waitClosed(5s));
   EXPECT_EQ(client.closeCode(), 1001);
   EXPECT_EQ(client.closeReason(), "server shutting down");
+}
+
+// Out of file descriptors, the accept loop logs, backs off and carries on once descriptors are free again.
+TEST_F(RestIntegrationTest, AcceptLoopSurvivesRunningOutOfDescriptors) {
+  start();
+  rlimit original{};
+  ASSERT_EQ(getrlimit(RLIMIT_NOFILE, &original), 0);
+  std::size_t open = 0;
+  for (const auto& entry : std::filesystem::directory_iterator("/proc/self/fd")) {
+    (void)entry;
+    ++open;
+  }
+  rlimit tight = original;
+  tight.rlim_cur = open + 12;
+  ASSERT_EQ(setrlimit(RLIMIT_NOFILE, &tight), 0);
+  // Connections the kernel completes but the server cannot accept: each accepted one costs a descriptor too.
+  std::vector<int> clients;
+  sockaddr_in address{};
+  address.sin_family = AF_INET;
+  address.sin_port = htons(port_);
+  address.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  for (int i = 0; i < 64; ++i) {
+    const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
+    if (fd < 0) break;
+    clients.push_back(fd);
+    if (::connect(fd, reinterpret_cast<const sockaddr*>(&address), sizeof address) != 0) break;
+  }
+  const bool sawErrors = testing::waitUntil([&] { return server_->metrics().acceptErrors.load() > 0; }, 5s);
+  for (const int fd : clients) ::close(fd);
+  ASSERT_EQ(setrlimit(RLIMIT_NOFILE, &original), 0);
+  EXPECT_TRUE(sawErrors) << "the descriptor limit was never reached";
+  // Served again once descriptors are back (the backoff is at most a second).
+  const auto res = httpRequest(port_, "GET", "/api/v1/health");
+  EXPECT_EQ(res.status, 200u);
 }
 
 }  // namespace

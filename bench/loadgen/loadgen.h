@@ -1,0 +1,48 @@
+// The load generator's settings and results, shared by its session and REST drivers.
+#pragma once
+
+#include <chrono>
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+namespace unveil::loadgen {
+
+struct Settings {
+  static constexpr int kMaxClients = 256;
+  static constexpr int kMaxDurationSeconds = 600;
+  static constexpr double kMaxRateHz = 200.0;
+  std::string mode = "session";  // "session" or "rest"
+  std::string host = "127.0.0.1";
+  std::uint16_t port = 8080;
+  int clients = 1;               // sessions, or concurrent REST callers
+  double durationSeconds = 10.0;
+  double rateHz = 30.0;          // commands per second per session
+  int width = 640;
+  int height = 480;
+  std::string volume = "demo-bag";
+  int threads = 2;               // client I/O threads
+};
+
+// What one client saw.
+struct ClientResult {
+  std::uint64_t frames = 0;
+  std::uint64_t stillFrames = 0;
+  std::uint64_t bytes = 0;
+  std::uint64_t commands = 0;
+  std::uint64_t errors = 0;            // error replies, failed requests, broken connections
+  std::vector<double> latenciesMs;     // command (or request) to the frame that first shows it
+  double activeSeconds = 0.0;
+  std::string failure;                 // why the client stopped early, if it did
+};
+
+std::vector<ClientResult> runSessions(const Settings& settings);
+std::vector<ClientResult> runRest(const Settings& settings);
+
+// Percentile (0..100) by nearest rank; 0 for no samples.
+double percentile(std::vector<double> values, double p);
+nlohmann::json summarize(const Settings& settings, const std::vector<ClientResult>& results, double wallSeconds);
+
+}  // namespace unveil::loadgen

@@ -1,0 +1,138 @@
+// unveil_loadgen: measures a running unveil server (loopback only) with concurrent sessions or REST renders and
+// prints and writes frames per second, command-to-frame latency percentiles, bytes per second and errors.
+#include <chrono>
+#include <cstdio>
+#include <cstdlib>
+#include <fstream>
+#include <iostream>
+#include <map>
+#include <stdexcept>
+#include <string>
+
+#include <boost/asio/io_context.hpp>
+#include <boost/asio/ip/tcp.hpp>
+
+#include "bench/loadgen/loadgen.h"
+
+namespace {
+
+constexpr const char* kUsage = R"(usage: unveil_loadgen [options]
+
+Drives a running `unveil serve` on this machine and reports what clients see.
+
+  --mode session|rest   WebSocket sessions (default) or concurrent POST /api/v1/render callers
+  --host HOST           server address; must be a loopback address (default 127.0.0.1)
+  --port N              server port (default 8080)
+  --clients N           sessions or REST callers, 1..256 (default 1)
+  --duration S          seconds of load, 1..600 (default 10)
+  --rate HZ             commands per second per session, 1..200 (default 30)
+  --width W --height H  image size (default 640 x 480)
+  --volume ID           volume to open (default demo-bag)
+  --threads N           client I/O threads (default 2)
+  --out FILE            also write the results as JSON to FILE
+)";
+
+double number(const std::string& name, const std::string& text, double lo, double hi) {
+  char* end = nullptr;
+  const double v = std::strtod(text.c_str(), &end);
+  if (text.empty() || *end != '\0' || !(v >= lo && v <= hi)) {
+    throw std::invalid_argument(name + " must be a number in [" + std::to_string(lo) + ", " + std::to_string(hi) + "]");
+  }
+  return v;
+}
+
+void requireLoopback(const std::string& host, std::uint16_t port) {
+  boost::asio::io_context ioc;
+  boost::asio::ip::tcp::resolver resolver(ioc);
+  const auto endpoints = resolver.resolve(host, std::to_string(port));
+  for (const auto& entry : endpoints) {
+    if (!entry.endpoint().address().is_loopback()) {
+      throw std::invalid_argument("--host " + host + " is not a loopback address; the load generator only targets "
+                                  "this machine");
+    }
+  }
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  using unveil::loadgen::Settings;
+  Settings settings;
+  std::string out;
+  try {
+    for (int i = 1; i < argc; ++i) {
+      const std::string arg = argv[i];
+      if (arg == "--help" || arg == "-h") {
+        std::fputs(kUsage, stdout);
+        return 0;
+      }
+      if (i + 1 >= argc) throw std::invalid_argument(arg + " needs a value");
+      const std::string value = argv[++i];
+      if (arg == "--mode") {
+        if (value != "session" && value != "rest") throw std::invalid_argument("--mode must be session or rest");
+        settings.mode = value;
+      } else if (arg == "--host") {
+        settings.host = value;
+      } else if (arg == "--port") {
+        settings.port = static_cast<std::uint16_t>(number(arg, value, 1, 65535));
+      } else if (arg == "--clients") {
+        settings.clients = static_cast<int>(number(arg, value, 1, Settings::kMaxClients));
+      } else if (arg == "--duration") {
+        settings.durationSeconds = number(arg, value, 1, Settings::kMaxDurationSeconds);
+      } else if (arg == "--rate") {
+        settings.rateHz = number(arg, value, 1, Settings::kMaxRateHz);
+      } else if (arg == "--width") {
+        settings.width = static_cast<int>(number(arg, value, 16, 7680));
+      } else if (arg == "--height") {
+        settings.height = static_cast<int>(number(arg, value, 16, 4320));
+      } else if (arg == "--volume") {
+        settings.volume = value;
+      } else if (arg == "--threads") {
+        settings.threads = static_cast<int>(number(arg, value, 1, 64));
+      } else if (arg == "--out") {
+        out = value;
+      } else {
+        throw std::invalid_argument("unknown option " + arg);
+      }
+    }
+    requireLoopback(settings.host, settings.port);
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "unveil_loadgen: %s\n\n%s", e.what(), kUsage);
+    return 2;
+  }
+
+  try {
+    const auto start = std::chrono::steady_clock::now();
+    const auto results = settings.mode == "rest" ? unveil::loadgen::runRest(settings)
+                                                 : unveil::loadgen::runSessions(settings);
+    const double wall = std::min(std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count(),
+                                 settings.durationSeconds);
+    const nlohmann::json summary = unveil::loadgen::summarize(settings, results, wall);
+    const auto& total = summary["total"];
+    const auto& latency = summary["latencyMs"];
+    std::printf("mode %s, %d client(s), %dx%d, %.1f s%s\n", settings.mode.c_str(), settings.clients, settings.width,
+                settings.height, wall,
+                settings.mode == "session" ? (", " + std::to_string(static_cast<int>(settings.rateHz)) + " commands/s each").c_str() : "");
+    std::printf("  frames/s total %.2f, per client %.2f (%llu frames, %llu still)\n", total["framesPerSecond"].get<double>(),
+                total["framesPerSecondPerClient"].get<double>(), total["frames"].get<unsigned long long>(),
+                total["stillFrames"].get<unsigned long long>());
+    std::printf("  %s latency ms: p50 %.1f  p95 %.1f  p99 %.1f  (%zu samples)\n",
+                settings.mode == "session" ? "command-to-frame" : "request", latency["p50"].get<double>(),
+                latency["p95"].get<double>(), latency["p99"].get<double>(), latency["samples"].get<std::size_t>());
+    std::printf("  %.1f KiB/s, %llu commands, %llu errors\n", total["bytesPerSecond"].get<double>() / 1024.0,
+                total["commands"].get<unsigned long long>(), total["errors"].get<unsigned long long>());
+    for (const auto& client : summary["perClient"]) {
+      if (!client["failure"].get<std::string>().empty()) {
+        std::printf("  client failed: %s\n", client["failure"].get<std::string>().c_str());
+      }
+    }
+    if (!out.empty()) {
+      std::ofstream file(out);
+      file << summary.dump(2) << "\n";
+    }
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "unveil_loadgen: %s\n", e.what());
+    return 1;
+  }
+  return 0;
+}

@@ -1,0 +1,268 @@
+// Session load: each client opens a volume, then orbits the camera and drives the lens at a fixed command rate,
+// matching frames to commands through the frame header's last-command id.
+#include <algorithm>
+#include <atomic>
+#include <deque>
+#include <functional>
+#include <cmath>
+#include <map>
+#include <memory>
+#include <thread>
+
+#include <boost/asio/connect.hpp>
+#include <boost/asio/io_context.hpp>
+#include <boost/asio/ip/tcp.hpp>
+#include <boost/asio/steady_timer.hpp>
+#include <boost/asio/strand.hpp>
+#include <boost/beast/core.hpp>
+#include <boost/beast/websocket.hpp>
+
+#include "bench/loadgen/loadgen.h"
+#include "protocol/session_messages.h"
+
+namespace unveil::loadgen {
+
+namespace net = boost::asio;
+namespace beast = boost::beast;
+namespace websocket = beast::websocket;
+using tcp = net::ip::tcp;
+using Clock = std::chrono::steady_clock;
+using nlohmann::json;
+
+namespace {
+
+// Where the demo bag's battery shows in its default view (fractions of the image): a lens.select there hits.
+constexpr double kTargetX = 0.66;
+constexpr double kTargetY = 0.533;
+// A script cycle: select a target, steer the lens while orbiting, close it, orbit on.
+constexpr int kCycleTicks = 90;
+constexpr std::size_t kMaxQueuedCommands = 16;
+
+class LoadSession : public std::enable_shared_from_this<LoadSession> {
+ public:
+  LoadSession(net::io_context& ioc, const Settings& settings, Clock::time_point endAt, std::atomic<int>& doneCount)
+      : settings_(settings), ws_(net::make_strand(ioc)), timer_(ws_.get_executor()), endAt_(endAt),
+        doneCount_(doneCount) {}
+
+  void start(const tcp::resolver::results_type& endpoints) {
+    startedAt_ = Clock::now();
+    beast::get_lowest_layer(ws_).expires_after(std::chrono::seconds(10));
+    beast::get_lowest_layer(ws_).async_connect(endpoints, [self = shared_from_this()](beast::error_code e,
+                                                                                      const tcp::endpoint&) {
+      if (e) return self->fail("connect: " + e.message());
+      beast::get_lowest_layer(self->ws_).expires_never();
+      self->ws_.set_option(websocket::stream_base::timeout::suggested(beast::role_type::client));
+      self->ws_.read_message_max(64u << 20);
+      self->ws_.async_handshake(self->settings_.host, "/api/v1/session", [self](beast::error_code he) {
+        if (he) return self->fail("handshake: " + he.message());
+        self->doRead();
+      });
+    });
+  }
+
+  ClientResult result;
+
+ private:
+  void fail(const std::string& why) {
+    if (done_) return;
+    if (result.failure.empty()) result.failure = why;
+    ++result.errors;
+    finish();
+  }
+
+  void finish() {
+    if (done_) return;
+    done_ = true;
+    timer_.cancel();
+    ++doneCount_;
+    result.activeSeconds = std::chrono::duration<double>(Clock::now() - startedAt_).count();
+  }
+
+  void doRead() {
+    ws_.async_read(buffer_, [self = shared_from_this()](beast::error_code e, std::size_t bytes) {
+      self->onRead(e, bytes);
+    });
+  }
+
+  void onRead(beast::error_code e, std::size_t bytes) {
+    if (e) {
+      if (closing_ && (e == websocket::error::closed || e == net::error::operation_aborted)) return finish();
+      return fail("read: " + e.message());
+    }
+    const auto now = Clock::now();
+    if (ws_.got_binary()) {
+      onFrame(now, bytes);
+    } else {
+      onText(beast::buffers_to_string(buffer_.data()));
+    }
+    buffer_.consume(buffer_.size());
+    doRead();
+  }
+
+  void onFrame(Clock::time_point now, std::size_t bytes) {
+    const auto data = buffer_.data();
+    protocol::FrameHeader header;
+    try {
+      header = protocol::decodeFrameHeader(
+          std::span(static_cast<const std::uint8_t*>(data.data()), data.size()));
+    } catch (const std::exception& ex) {
+      return fail(std::string("bad frame: ") + ex.what());
+    }
+    if (closing_) return;
+    ++result.frames;
+    result.bytes += bytes;
+    if (header.flags & protocol::FrameHeader::kStill) ++result.stillFrames;
+    // Every command up to the frame's last-command id is shown by it for the first time.
+    for (auto it = sentAt_.begin(); it != sentAt_.end() && it->first <= header.lastCommandId;) {
+      result.latenciesMs.push_back(std::chrono::duration<double, std::milli>(now - it->second).count());
+      it = sentAt_.erase(it);
+    }
+    if (!started_) {
+      started_ = true;
+      tick();
+    }
+  }
+
+  void onText(const std::string& text) {
+    json j;
+    try {
+      j = json::parse(text);
+    } catch (const std::exception&) {
+      return fail("bad reply");
+    }
+    const std::string type = j.value("type", "");
+    if (type == "hello") {
+      send(json{{"type", "open"}, {"id", nextId_++}, {"volume", settings_.volume}, {"width", settings_.width},
+                {"height", settings_.height}});
+    } else if (type == "state") {
+      lensOpen_ = j["lens"]["open"].get<bool>();
+    } else if (type == "picked") {
+      lensOpen_ = j["hit"].get<bool>();
+    } else if (type == "error") {
+      ++result.errors;
+      // A command that failed never shows in a frame.
+      if (j["id"].is_number_unsigned()) sentAt_.erase(j["id"].get<std::uint64_t>());
+    }
+  }
+
+  json nextCommand() {
+    const int t = tick_++ % kCycleTicks;
+    const std::uint64_t id = nextId_++;
+    const double sign = (t / 10) % 2 == 0 ? 1.0 : -1.0;
+    if (t == 0) {
+      return json{{"type", "lens.select"}, {"id", id},
+                  {"px", {std::round(settings_.width * kTargetX), std::round(settings_.height * kTargetY)}}};
+    }
+    if (t == 60 && lensOpen_) return json{{"type", "lens.close"}, {"id", id}};
+    if (lensOpen_ && t < 60) {
+      if (t % 5 == 0) return json{{"type", "lens.radius"}, {"id", id}, {"deltaPx", 3.0 * sign}};
+      if (t % 7 == 0) return json{{"type", "lens.focus"}, {"id", id}, {"dxPx", 0}, {"dyPx", 0}, {"dDepthMm", 2.0 * sign}};
+      if (t % 11 == 0) return json{{"type", "lens.rotate"}, {"id", id}, {"dYawDegrees", 2.0 * sign}};
+    }
+    return json{{"type", "camera"}, {"id", id}, {"orbit", {1.5, 0.25 * sign}}};
+  }
+
+  void tick() {
+    if (done_) return;
+    const auto now = Clock::now();
+    if (now >= endAt_) {
+      closing_ = true;
+      timer_.cancel();
+      return closeWhenIdle();
+    }
+    if (queue_.size() < kMaxQueuedCommands) {
+      const json command = nextCommand();
+      sentAt_[command["id"].get<std::uint64_t>()] = now;
+      ++result.commands;
+      send(command);
+    }
+    nextTickAt_ = (nextTickAt_ == Clock::time_point{} ? now : nextTickAt_) +
+                  std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(1.0 / settings_.rateHz));
+    timer_.expires_at(nextTickAt_);
+    timer_.async_wait([self = shared_from_this()](beast::error_code e) {
+      if (!e) self->tick();
+    });
+  }
+
+  void send(const json& command) {
+    queue_.push_back(command.dump());
+    doWrite();
+  }
+
+  void doWrite() {
+    if (writing_ || queue_.empty() || done_) return;
+    writing_ = true;
+    ws_.text(true);
+    ws_.async_write(net::buffer(queue_.front()), [self = shared_from_this()](beast::error_code e, std::size_t) {
+      self->writing_ = false;
+      self->queue_.pop_front();
+      if (e) return self->fail("write: " + e.message());
+      if (self->closing_) return self->closeWhenIdle();
+      self->doWrite();
+    });
+  }
+
+  void closeWhenIdle() {
+    if (writing_ || closeSent_) return;
+    closeSent_ = true;
+    ws_.async_close(websocket::close_code::normal, [self = shared_from_this()](beast::error_code) { self->finish(); });
+  }
+
+  const Settings& settings_;
+  websocket::stream<beast::tcp_stream> ws_;
+  net::steady_timer timer_;
+  Clock::time_point endAt_;
+  Clock::time_point startedAt_;
+  Clock::time_point nextTickAt_{};
+  std::atomic<int>& doneCount_;
+  beast::flat_buffer buffer_;
+  std::deque<std::string> queue_;
+  std::map<std::uint64_t, Clock::time_point> sentAt_;
+  std::uint64_t nextId_ = 1;
+  int tick_ = 0;
+  bool writing_ = false;
+  bool started_ = false;
+  bool lensOpen_ = false;
+  bool closing_ = false;
+  bool closeSent_ = false;
+  bool done_ = false;
+};
+
+}  // namespace
+
+std::vector<ClientResult> runSessions(const Settings& settings) {
+  net::io_context ioc;
+  tcp::resolver resolver(ioc);
+  const auto endpoints = resolver.resolve(settings.host, std::to_string(settings.port));
+  const auto endAt = Clock::now() + std::chrono::duration_cast<Clock::duration>(
+                                        std::chrono::duration<double>(settings.durationSeconds));
+  std::atomic<int> doneCount{0};
+  std::vector<std::shared_ptr<LoadSession>> sessions;
+  for (int i = 0; i < settings.clients; ++i) {
+    sessions.push_back(std::make_shared<LoadSession>(ioc, settings, endAt, doneCount));
+    sessions.back()->start(endpoints);
+  }
+  // The run is bounded: whatever is still open ten seconds after the end is abandoned.
+  net::steady_timer guard(ioc);
+  std::function<void()> watch = [&] {
+    guard.expires_after(std::chrono::milliseconds(100));
+    guard.async_wait([&](beast::error_code e) {
+      if (e) return;
+      if (doneCount.load() == settings.clients || Clock::now() > endAt + std::chrono::seconds(10)) {
+        ioc.stop();
+        return;
+      }
+      watch();
+    });
+  };
+  watch();
+  std::vector<std::thread> threads;
+  for (int i = 1; i < settings.threads; ++i) threads.emplace_back([&ioc] { ioc.run(); });
+  ioc.run();
+  for (auto& t : threads) t.join();
+  std::vector<ClientResult> results;
+  for (auto& s : sessions) results.push_back(s->result);
+  return results;
+}
+
+}  // namespace unveil::loadgen

@@ -1,0 +1,64 @@
+// Turning per-client observations into the figures the load generator prints and writes.
+#include <algorithm>
+#include <cmath>
+
+#include "bench/loadgen/loadgen.h"
+
+namespace unveil::loadgen {
+
+using nlohmann::json;
+
+double percentile(std::vector<double> values, double p) {
+  if (values.empty()) return 0.0;
+  std::sort(values.begin(), values.end());
+  const double rank = std::ceil(p / 100.0 * static_cast<double>(values.size()));
+  const std::size_t index = static_cast<std::size_t>(std::clamp(rank, 1.0, static_cast<double>(values.size()))) - 1;
+  return values[index];
+}
+
+json summarize(const Settings& settings, const std::vector<ClientResult>& results, double wallSeconds) {
+  json perClient = json::array();
+  std::vector<double> latencies;
+  std::uint64_t frames = 0, bytes = 0, errors = 0, commands = 0, still = 0;
+  for (const ClientResult& r : results) {
+    const double seconds = r.activeSeconds > 0 ? r.activeSeconds : wallSeconds;
+    perClient.push_back(json{{"frames", r.frames},
+                             {"framesPerSecond", seconds > 0 ? static_cast<double>(r.frames) / seconds : 0.0},
+                             {"stillFrames", r.stillFrames},
+                             {"bytes", r.bytes},
+                             {"commands", r.commands},
+                             {"errors", r.errors},
+                             {"latencyP50Ms", percentile(r.latenciesMs, 50)},
+                             {"failure", r.failure}});
+    latencies.insert(latencies.end(), r.latenciesMs.begin(), r.latenciesMs.end());
+    frames += r.frames;
+    bytes += r.bytes;
+    errors += r.errors;
+    commands += r.commands;
+    still += r.stillFrames;
+  }
+  const double n = static_cast<double>(std::max<std::size_t>(1, results.size()));
+  return json{{"mode", settings.mode},
+              {"clients", settings.clients},
+              {"durationSeconds", wallSeconds},
+              {"width", settings.width},
+              {"height", settings.height},
+              {"rateHz", settings.mode == "session" ? json(settings.rateHz) : json(nullptr)},
+              {"volume", settings.volume},
+              {"total",
+               {{"frames", frames},
+                {"framesPerSecond", static_cast<double>(frames) / wallSeconds},
+                {"framesPerSecondPerClient", static_cast<double>(frames) / wallSeconds / n},
+                {"stillFrames", still},
+                {"bytesPerSecond", static_cast<double>(bytes) / wallSeconds},
+                {"commands", commands},
+                {"errors", errors}}},
+              {"latencyMs",
+               {{"p50", percentile(latencies, 50)},
+                {"p95", percentile(latencies, 95)},
+                {"p99", percentile(latencies, 99)},
+                {"samples", latencies.size()}}},
+              {"perClient", perClient}};
+}
+
+}  // namespace unveil::loadgen

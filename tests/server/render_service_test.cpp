@@ -1,0 +1,129 @@
+// The render service's fairness: clients take turns, a client that always has work cannot starve the others, and
+// scheduling a running client gives it exactly one more turn.
+#include "server/render_service.h"
+
+#include <gtest/gtest.h>
+
+#include <condition_variable>
+#include <mutex>
+#include <string>
+#include <vector>
+
+#include "server/server.h"
+
+namespace unveil::server {
+namespace {
+
+struct Log {
+  std::mutex mutex;
+  std::condition_variable changed;
+  std::vector<std::string> runs;
+
+  void add(const std::string& name) {
+    const std::lock_guard lock(mutex);
+    runs.push_back(name);
+    changed.notify_all();
+  }
+  bool waitFor(std::size_t count) {
+    std::unique_lock lock(mutex);
+    return changed.wait_for(lock, std::chrono::seconds(10), [&] { return runs.size() >= count; });
+  }
+};
+
+// Runs `turns` times, asking for another turn each time (a session whose user never stops).
+class GreedyClient final : public RenderClient, public std::enable_shared_from_this<GreedyClient> {
+ public:
+  GreedyClient(std::string name, RenderService& service, Log& log, int turns)
+      : name_(std::move(name)), service_(service), log_(log), turns_(turns) {}
+  void runOnWorker(WorkerContext&) override {
+    log_.add(name_);
+    if (--turns_ > 0) service_.schedule(shared_from_this());
+  }
+
+ private:
+  std::string name_;
+  RenderService& service_;
+  Log& log_;
+  int turns_;
+};
+
+// Holds the single worker until released, so that the clients queue up in a known order.
+class GateClient final : public RenderClient {
+ public:
+  void runOnWorker(WorkerContext&) override {
+    std::unique_lock lock(mutex_);
+    entered_ = true;
+    changed_.notify_all();
+    changed_.wait(lock, [&] { return open_; });
+  }
+  void waitEntered() {
+    std::unique_lock lock(mutex_);
+    changed_.wait(lock, [&] { return entered_; });
+  }
+  void open() {
+    const std::lock_guard lock(mutex_);
+    open_ = true;
+    changed_.notify_all();
+  }
+
+ private:
+  std::mutex mutex_;
+  std::condition_variable changed_;
+  bool entered_ = false;
+  bool open_ = false;
+};
+
+TEST(RenderService, BusyClientDoesNotStarveOthers) {
+  RenderService service(makeBackends("cpu", 0, 1));
+  Log log;
+  auto gate = std::make_shared<GateClient>();
+  service.schedule(gate);
+  gate->waitEntered();
+  auto greedy = std::make_shared<GreedyClient>("A", service, log, 50);
+  auto b = std::make_shared<GreedyClient>("B", service, log, 3);
+  auto c = std::make_shared<GreedyClient>("C", service, log, 3);
+  service.schedule(greedy);
+  service.schedule(b);
+  service.schedule(c);
+  gate->open();
+  ASSERT_TRUE(log.waitFor(56));
+  // Round robin: B and C each run once between two turns of A while they have work.
+  const std::vector<std::string> expected{"A", "B", "C", "A", "B", "C", "A", "B", "C", "A", "A"};
+  const std::lock_guard lock(log.mutex);
+  EXPECT_EQ(std::vector<std::string>(log.runs.begin(), log.runs.begin() + 11), expected);
+}
+
+TEST(RenderService, RescheduleWhileRunningGivesOneMoreTurn) {
+  RenderService service(makeBackends("cpu", 0, 1));
+  Log log;
+  struct Client final : RenderClient, std::enable_shared_from_this<Client> {
+    RenderService* service;
+    Log* log;
+    int runs = 0;
+    void runOnWorker(WorkerContext&) override {
+      if (runs++ == 0) {
+        for (int i = 0; i < 5; ++i) service->schedule(shared_from_this());
+      }
+      log->add("X");
+    }
+  };
+  auto client = std::make_shared<Client>();
+  client->service = &service;
+  client->log = &log;
+  service.schedule(client);
+  service.schedule(client);  // already queued: no second entry
+  ASSERT_TRUE(log.waitFor(2));
+  // A last one-shot job runs after anything the client might still have had queued.
+  service.runNow([](WorkerContext&) {});
+  const std::lock_guard lock(log.mutex);
+  EXPECT_EQ(log.runs.size(), 2u);
+}
+
+TEST(RenderService, RunNowReturnsValuesAndExceptions) {
+  RenderService service(makeBackends("cpu", 0, 1));
+  EXPECT_EQ(service.runNow([](WorkerContext& context) { return context.backend.name(); }), "cpu");
+  EXPECT_THROW(service.runNow([](WorkerContext&) -> int { throw std::runtime_error("no"); }), std::runtime_error);
+}
+
+}  // namespace
+}  // namespace unveil::server
