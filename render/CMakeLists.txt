@@ -12,6 +12,9 @@ if(UNVEIL_HAVE_CUDA)
   list(APPEND UNVEIL_RENDER_SOURCES ${UNVEIL_CUDA_SOURCES})
 endif()
 add_library(unveil_render STATIC ${UNVEIL_RENDER_SOURCES})
+# GDCM reads DICOM series (io/dicom_loader.cpp).
+find_package(GDCM REQUIRED)
+target_link_libraries(unveil_render PRIVATE gdcmMSFF)
 target_include_directories(unveil_render PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(unveil_render
   PUBLIC Threads::Threads

@@ -49,6 +49,20 @@ bool looksLikeMetaImage(const std::filesystem::path& path) {
   return ext == ".mhd" || ext == ".mha";
 }
 
+bool looksLikeDicomSeries(const std::filesystem::path& path) {
+  std::error_code ec;
+  if (detail::lowercaseExtension(path) == ".dcm") return isRegularFile(path);
+  if (!std::filesystem::is_directory(path, ec)) return false;
+  // A folder is a series when it holds .dcm files; only the first entries are looked at, to keep probes cheap.
+  constexpr int kProbeEntries = 256;
+  int seen = 0;
+  for (std::filesystem::directory_iterator it(path, ec), end; !ec && it != end && seen < kProbeEntries;
+       it.increment(ec), ++seen) {
+    if (detail::lowercaseExtension(it->path()) == ".dcm") return true;
+  }
+  return false;
+}
+
 std::string supportedList() {
   std::string list;
   for (const auto& format : volumeFormats()) list += (list.empty() ? "" : ", ") + format.name;
@@ -64,6 +78,7 @@ const std::vector<VolumeFormat>& volumeFormats() {
       {"openvdb", looksLikeVdb, loadOpenVdb},
       {"vti", looksLikeVti, loadVti},
       {"metaimage", looksLikeMetaImage, loadMetaImage},
+      {"dicom", looksLikeDicomSeries, loadDicomSeries},
   };
   return kFormats;
 }

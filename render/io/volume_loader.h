@@ -48,5 +48,8 @@ Volume loadOpenVdb(const std::filesystem::path& path, const LoadOptions& options
 Volume loadVti(const std::filesystem::path& path, const LoadOptions& options = {});
 // MetaImage: a `.mhd` header with its data file beside it, or a single `.mha`; raw or zlib data.
 Volume loadMetaImage(const std::filesystem::path& path, const LoadOptions& options = {});
+// DICOM series: `path` is a folder of single-frame slices (or one slice in it); sorted by position along the
+// slice normal, rescaled to float32 (Hounsfield units for CT).
+Volume loadDicomSeries(const std::filesystem::path& path, const LoadOptions& options = {});
 
 }  // namespace unveil

@@ -28,7 +28,7 @@ TEST(VolumeRegistry, ListsTheBuiltInFormats) {
     EXPECT_TRUE(format.matches);
     EXPECT_TRUE(format.load);
   }
-  EXPECT_EQ(names, (std::vector<std::string>{"nrrd", "raw", "openvdb", "vti", "metaimage"}));
+  EXPECT_EQ(names, (std::vector<std::string>{"nrrd", "raw", "openvdb", "vti", "metaimage", "dicom"}));
 }
 
 TEST(VolumeRegistry, MatchesByExtensionAndSidecar) {
@@ -49,6 +49,9 @@ TEST(VolumeRegistry, MatchesByExtensionAndSidecar) {
   EXPECT_EQ(formatOf(sharedData("ct/vtk-js-datasets/engine.vti")), "vti");
   EXPECT_EQ(formatOf(dir / "CT.MHD"), "metaimage");
   EXPECT_EQ(formatOf(dir / "ct.mha"), "metaimage");
+  EXPECT_EQ(formatOf(sharedData("ct/lung_ct_cptac-lscc_C3N-00247")), "dicom");
+  EXPECT_EQ(formatOf(sharedData("ct/lung_ct_cptac-lscc_C3N-00247/000042.dcm")), "dicom");
+  EXPECT_EQ(formatOf(sharedData("ct/vtk-js-datasets")), "");
 }
 
 TEST(VolumeRegistry, LoadVolumeDispatches) {

@@ -1,0 +1,164 @@
+// DICOM series loader: the lung CT series (order, geometry, Hounsfield values) and broken copies of it.
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdint>
+#include <cstring>
+#include <map>
+#include <string>
+#include <vector>
+
+#include "render/io/volume_loader.h"
+#include "tests/io/io_test_util.h"
+
+namespace unveil {
+namespace {
+
+using test::expectVolumeError;
+using test::ScratchDir;
+using test::sharedData;
+
+const std::filesystem::path& lungFolder() {
+  static const std::filesystem::path kFolder = sharedData("ct/lung_ct_cptac-lscc_C3N-00247");
+  return kFolder;
+}
+
+// The z of ImagePositionPatient (0020,0032), found in the explicit VR little endian bytes without a DICOM library.
+double positionZ(const std::vector<std::uint8_t>& bytes) {
+  const std::uint8_t tag[] = {0x20, 0x00, 0x32, 0x00, 'D', 'S'};
+  const auto it = std::search(bytes.begin(), bytes.end(), std::begin(tag), std::end(tag));
+  EXPECT_NE(it, bytes.end());
+  const std::size_t at = static_cast<std::size_t>(it - bytes.begin());
+  const std::size_t length = bytes[at + 6] | (static_cast<std::size_t>(bytes[at + 7]) << 8);
+  const std::string value(bytes.begin() + static_cast<std::ptrdiff_t>(at + 8),
+                          bytes.begin() + static_cast<std::ptrdiff_t>(at + 8 + length));
+  return std::stod(value.substr(value.rfind('\\') + 1));
+}
+
+// The 512x512 uint16 pixels of (7FE0,0010) OW, located by hand.
+std::vector<std::uint16_t> pixelsOf(const std::vector<std::uint8_t>& bytes) {
+  const std::uint8_t tag[] = {0xe0, 0x7f, 0x10, 0x00, 'O', 'W'};
+  const auto it = std::find_end(bytes.begin(), bytes.end(), std::begin(tag), std::end(tag));
+  EXPECT_NE(it, bytes.end());
+  const std::size_t at = static_cast<std::size_t>(it - bytes.begin()) + 12;
+  std::vector<std::uint16_t> pixels(512 * 512);
+  EXPECT_EQ(bytes.size() - at, pixels.size() * 2);
+  std::memcpy(pixels.data(), bytes.data() + at, pixels.size() * 2);
+  return pixels;
+}
+
+// Files of the series by z position.
+std::map<double, std::filesystem::path> filesByPosition() {
+  std::map<double, std::filesystem::path> files;
+  for (const auto& entry : std::filesystem::directory_iterator(lungFolder())) {
+    files[positionZ(test::readBytes(entry.path()))] = entry.path();
+  }
+  return files;
+}
+
+TEST(DicomLoader, ReadsTheLungSeriesInPositionOrder) {
+  const Volume volume = loadVolume(lungFolder());
+  EXPECT_EQ(volume.type(), VoxelType::kFloat32);
+  ASSERT_EQ(volume.dims().x, 512);
+  ASSERT_EQ(volume.dims().y, 512);
+  ASSERT_EQ(volume.dims().z, 99);
+  EXPECT_NEAR(volume.spacingMm().x, 0.564453125f, 1e-6f);
+  EXPECT_NEAR(volume.spacingMm().y, 0.564453125f, 1e-6f);
+  EXPECT_NEAR(volume.spacingMm().z, 3.0f, 1e-4f);
+  EXPECT_EQ(volume.provenance.format, "dicom");
+  EXPECT_EQ(volume.provenance.originalType, "uint16");
+  EXPECT_EQ(volume.provenance.source, lungFolder().string());
+  // Chest CT in Hounsfield units: air near -1024, bone and contrast up to a few thousand.
+  EXPECT_GE(volume.valueMin(), -1100.f);
+  EXPECT_LE(volume.valueMin(), -900.f);
+  EXPECT_GE(volume.valueMax(), 1000.f);
+  EXPECT_LE(volume.valueMax(), 3100.f);
+
+  const auto files = filesByPosition();
+  ASSERT_EQ(files.size(), 99u);
+  // The names are not in slice order: 000000.dcm is not the lowest slice, so order by name would be wrong.
+  EXPECT_NE(files.begin()->second.filename(), "000000.dcm");
+  int k = 0;
+  for (const auto& [z, file] : files) {
+    if (k == 0 || k == 40 || k == 98) {
+      const auto pixels = pixelsOf(test::readBytes(file));
+      for (std::size_t i = 0; i < pixels.size(); i += 4099) {
+        const int x = static_cast<int>(i % 512), y = static_cast<int>(i / 512);
+        // RescaleSlope 1, RescaleIntercept -1024 in every file of this series.
+        ASSERT_EQ(volume.rawAt(x, y, k), static_cast<float>(pixels[i]) - 1024.f) << file << " voxel " << i;
+      }
+    }
+    ++k;
+  }
+}
+
+// Copies the `count` lowest slices, leaving out those listed, into `dir`.
+void copySlices(const ScratchDir& dir, std::size_t count, const std::vector<std::size_t>& skip = {}) {
+  std::size_t k = 0;
+  for (const auto& [z, file] : filesByPosition()) {
+    if (k >= count) break;
+    if (std::find(skip.begin(), skip.end(), k) == skip.end()) {
+      std::filesystem::copy_file(file, dir / file.filename().string());
+    }
+    ++k;
+  }
+}
+
+TEST(DicomLoader, ReadsASubsetAndFindsTheFolderFormat) {
+  ScratchDir dir;
+  copySlices(dir, 6);
+  EXPECT_EQ(findVolumeFormat(dir.path())->name, "dicom");
+  const Volume volume = loadVolume(dir.path());
+  EXPECT_EQ(volume.dims().z, 6);
+  EXPECT_NEAR(volume.spacingMm().z, 3.0f, 1e-4f);
+}
+
+TEST(DicomLoader, RejectsAMissingSliceNamingTheGap) {
+  ScratchDir dir;
+  copySlices(dir, 10, {5});
+  const auto files = filesByPosition();
+  auto it = files.begin();
+  std::advance(it, 4);
+  const std::string before = it->second.filename().string();
+  std::advance(it, 2);
+  const std::string after = it->second.filename().string();
+  expectVolumeError([&] { loadVolume(dir.path()); }, {"uneven slice gap", "6.000 mm", before, after});
+}
+
+TEST(DicomLoader, RejectsANonDicomFileAndATruncatedSlice) {
+  {
+    ScratchDir dir;
+    copySlices(dir, 4);
+    test::writeText(dir / "zz_notes.dcm", "this is not DICOM");
+    expectVolumeError([&] { loadVolume(dir.path()); }, {"zz_notes.dcm", "not a readable DICOM"});
+  }
+  {
+    ScratchDir dir;
+    copySlices(dir, 4);
+    const auto victim = std::filesystem::directory_iterator(dir.path())->path();
+    auto bytes = test::readBytes(victim);
+    bytes.resize(bytes.size() / 2);
+    test::writeBytes(victim, bytes);
+    expectVolumeError([&] { loadVolume(dir.path()); }, {victim.filename().string(), "truncated"});
+    // Cut by only a few bytes: still caught.
+    bytes = test::readBytes(lungFolder() / victim.filename());
+    bytes.resize(bytes.size() - 100);
+    test::writeBytes(victim, bytes);
+    expectVolumeError([&] { loadVolume(dir.path()); }, {victim.filename().string(), "truncated"});
+  }
+  {
+    ScratchDir dir;
+    copySlices(dir, 3);
+    const auto files = filesByPosition();
+    std::filesystem::copy_file(files.begin()->second, dir / "duplicate.dcm");
+    expectVolumeError([&] { loadVolume(dir.path()); }, {"duplicated slice position", "duplicate.dcm"});
+  }
+  {
+    ScratchDir dir;
+    expectVolumeError([&] { loadDicomSeries(dir.path()); }, {"no DICOM files"});
+  }
+}
+
+}  // namespace
+}  // namespace unveil
