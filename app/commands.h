@@ -7,5 +7,6 @@ int runRenderCommand(int argc, char** argv);
 int runPickCommand(int argc, char** argv);
 int runServeCommand(int argc, char** argv);
 int runRasterizeCommand(int argc, char** argv);
+int runStreamlinesCommand(int argc, char** argv);
 
 }  // namespace unveil

@@ -8,11 +8,12 @@ namespace {
 constexpr const char* kUsage = R"(usage: unveil COMMAND [options]
 
 commands:
-  render   render one frame of a volume to PNG or JPEG
-  pick     print what a double-click at a pixel selects, and the lens it would open
-  serve    run the HTTP + WebSocket server
-  rasterize  turn trajectory files into a density volume (NRRD)
-  help     this text
+  render       render one frame of a volume to PNG or JPEG
+  pick         print what a double-click at a pixel selects, and the lens it would open
+  serve        run the HTTP + WebSocket server
+  rasterize    turn trajectory or streamline files into a density volume (NRRD)
+  streamlines  trace streamlines through a VTK vector field, as CSV for rasterize
+  help         this text
 
 `unveil COMMAND --help` documents each command.
 )";
@@ -23,6 +24,7 @@ int main(int argc, char** argv) {
   if (command == "render") return unveil::runRenderCommand(argc, argv);
   if (command == "pick") return unveil::runPickCommand(argc, argv);
   if (command == "rasterize") return unveil::runRasterizeCommand(argc, argv);
+  if (command == "streamlines") return unveil::runStreamlinesCommand(argc, argv);
 #if defined(UNVEIL_HAVE_SERVER)
   if (command == "serve") return unveil::runServeCommand(argc, argv);
 #else
