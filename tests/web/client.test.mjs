@@ -5,19 +5,19 @@ import { after, before, describe, test } from "node:test";
 
 import { launchBrowser } from "./support/browser.mjs";
 import { startProxy } from "./support/dropping_proxy.mjs";
-import { artifactPath, missingPrerequisite } from "./support/environment.mjs";
+import { artifactPath, browserName, missingPrerequisite } from "./support/environment.mjs";
 import {
-  clientState, framePixels, lastCommandId, meanBrightness, meanDifference, openClient, screenshot, settle,
-  stageOrigin, waitForStill,
+  clientState, framePixels, meanBrightness, meanDifference, openClient, screenshot, settle, stageOrigin,
+  stateAfterInput,
 } from "./support/page_tools.mjs";
-import { shurikenPixel } from "./support/shuriken.mjs";
+import { isOnShuriken, shurikenPixel } from "./support/shuriken.mjs";
 import { startServer } from "./support/unveil_server.mjs";
 
-const VIEWPORT = { width: 800, height: 500 };
+const VIEWPORT = { width: 720, height: 460 };
 const skipReason = missingPrerequisite();
 if (skipReason) console.log(`skipped: ${skipReason}`);
 
-describe("web client", { skip: skipReason ?? false, timeout: 150000 }, () => {
+describe(`web client in ${browserName}`, { skip: skipReason ?? false, timeout: 150000 }, () => {
   let server;
   let browser;
   const openPages = [];
@@ -39,14 +39,16 @@ describe("web client", { skip: skipReason ?? false, timeout: 150000 }, () => {
     return client;
   }
 
-  // Double-clicks on the shuriken and waits until the lens has finished opening.
-  async function openLensOnShuriken(page) {
+  // Double-clicks on the shuriken and waits until the lens has opened (and, with `still`, its still frame).
+  async function openLensOnShuriken(page, { still = true } = {}) {
     const state = await clientState(page);
     const target = await shurikenPixel(server.url, state);
     const origin = await stageOrigin(page);
-    await page.mouse.dblclick(origin.x + target.px[0], origin.y + target.px[1]);
-    await page.waitForFunction(() => window.unveil.state?.view.lens, null, { timeout: 10000 });
-    await settle(page);
+    // The pointer at whole pixel x means the pixel's centre, x + 0.5 (browsers round pointer positions).
+    await page.mouse.dblclick(origin.x + target.px[0] - 0.5, origin.y + target.px[1] - 0.5);
+    await page.waitForFunction(() => window.unveil.state?.view.lens && !window.unveil.state.lens.animating, null,
+                               { timeout: 15000 });
+    if (still) await settle(page);
     return target;
   }
 
@@ -68,10 +70,10 @@ describe("web client", { skip: skipReason ?? false, timeout: 150000 }, () => {
     await screenshot(page, "01-loaded.png");
 
     // The session follows the window's size.
-    await page.setViewportSize({ width: 720, height: 440 });
-    await page.waitForFunction(() => window.unveil.state?.view.height === 440, null, { timeout: 10000 });
+    await page.setViewportSize({ width: 640, height: 400 });
+    await page.waitForFunction(() => window.unveil.state?.view.height === 400, null, { timeout: 10000 });
     const resized = await settle(page);
-    assert.equal(resized.viewHeight, 440);
+    assert.equal(resized.viewHeight, 400);
     assert.equal(resized.viewWidth, Math.round((await stageOrigin(page)).width));
     await screenshot(page, "02-resized.png");
     await page.setViewportSize(VIEWPORT);
@@ -102,16 +104,14 @@ describe("web client", { skip: skipReason ?? false, timeout: 150000 }, () => {
     await page.mouse.move(origin.x + 340, origin.y + 320, { steps: 5 });
     await page.mouse.up();
     await page.keyboard.up("Control");
-    await settle(page);
-    assert.notDeepEqual((await clientState(page)).view.camera.center, centreBefore, "the camera panned");
+    assert.notDeepEqual((await stateAfterInput(page)).view.camera.center, centreBefore, "the camera panned");
 
     // The wheel outside a lens zooms.
     const distance = (c) => Math.hypot(...c.eye.map((e, i) => e - c.center[i]));
     const before2 = distance((await clientState(page)).view.camera);
     await page.mouse.move(origin.x + 100, origin.y + 100);
     await page.mouse.wheel(0, -200);
-    await settle(page);
-    assert.ok(distance((await clientState(page)).view.camera) < before2 - 1, "the wheel zoomed in");
+    assert.ok(distance((await stateAfterInput(page)).view.camera) < before2 - 1, "the wheel zoomed in");
     assert.deepEqual(problems, []);
   });
 
@@ -124,6 +124,7 @@ describe("web client", { skip: skipReason ?? false, timeout: 150000 }, () => {
     assert.ok(lens, "the state has a lens");
     assert.ok(Math.hypot(lens.centerPx[0] - target.px[0], lens.centerPx[1] - target.px[1]) < 1, "centred on the click");
     assert.ok(Math.hypot(...lens.target.map((c, i) => c - target.point[i])) < 1, "its target is the picked point");
+    assert.ok(isOnShuriken(lens.target), "the target is on the shuriken");
     const after = await framePixels(page);
     const [cx, cy] = lens.centerPx;
     const r = lens.radiusPx;
@@ -141,28 +142,53 @@ describe("web client", { skip: skipReason ?? false, timeout: 150000 }, () => {
     });
     assert.ok(Math.abs(outline.cx - cx) < 0.5 && Math.abs(outline.cy - cy) < 0.5 && Math.abs(outline.r - r) < 0.5);
     await screenshot(page, "04-lens-open.png");
+
+    // A separate transfer function inside the lens: the inside changes again, the outside does not.
+    await page.click("#tf-tab-focus");
+    await page.check("#focus-tf-enabled");
+    await page.selectOption("#tf-panel-focus select", "grayscale");
+    // The server writes the lens's function back as points: grayscale is a ramp to half-opaque white.
+    await page.waitForFunction(() => {
+      const points = window.unveil.state.view.lens?.focusTransferFunction?.points;
+      return points?.length === 2 && points[1].rgba.join() === "1,1,1,0.5";
+    }, null, { timeout: 10000 });
+    await settle(page);
+    const focused = await framePixels(page);
+    const focusInside = meanDifference(after, focused, (x, y) => Math.hypot(x + 0.5 - cx, y + 0.5 - cy) < 0.8 * r);
+    const focusOutside = meanDifference(after, focused, (x, y) => Math.hypot(x + 0.5 - cx, y + 0.5 - cy) > r + 32);
+    assert.ok(focusInside.mean > 3, `the focus function changed the inside (${focusInside.mean.toFixed(2)})`);
+    assert.ok(focusOutside.mean < 0.5, `and not the outside (${focusOutside.mean.toFixed(3)})`);
+    await screenshot(page, "05-lens-focus-tf.png");
     assert.deepEqual(problems, []);
   });
 
   test("lens bindings: wheel inside for the radius, Shift and Alt wheels, right drag, keys, Esc closes", async () => {
     const { page, problems } = await open();
-    await openLensOnShuriken(page);
+    await openLensOnShuriken(page, { still: false });
     const origin = await stageOrigin(page);
     let lens = (await clientState(page)).view.lens;
     const radius0 = lens.radiusPx;
     const at = (p) => [origin.x + p[0], origin.y + p[1]];
 
-    // The wheel inside the lens: the outline grows at once, the state follows.
-    await page.mouse.move(...at(lens.centerPx));
-    await page.mouse.wheel(0, -300);
-    const outlineRadius = await page.evaluate(() => Number(document.getElementById("lens-outline").getAttribute("r")));
-    assert.ok(outlineRadius > radius0, `the outline grew before the server answered (${outlineRadius} > ${radius0})`);
-    await page.waitForFunction((r) => window.unveil.state.view.lens.radiusPx > r, radius0, { timeout: 10000 });
-    await settle(page);
-    lens = (await clientState(page)).view.lens;
-    assert.ok(Math.abs(lens.radiusPx - outlineRadius) < 0.5, "the outline and the state agree");
+    // The wheel inside the lens: the outline grows in the same task as the event, before any reply can arrive.
+    const [x, y] = at(lens.centerPx);
+    const grown = await page.evaluate(([clientX, clientY]) => {
+      const outline = document.getElementById("lens-outline");
+      const before = Number(outline.getAttribute("r"));
+      document.getElementById("stage").dispatchEvent(new WheelEvent("wheel", {
+        deltaY: -100, clientX, clientY, bubbles: true, cancelable: true }));
+      return { before, after: Number(outline.getAttribute("r")) };
+    }, [x, y]);
+    assert.equal(grown.before, radius0);
+    assert.equal(grown.after, radius0 + 12, "the outline grew at once, by one notch of 12 px");
+    await page.mouse.move(x, y);
+    await page.mouse.wheel(0, -200);
+    await page.waitForFunction((r) => window.unveil.state.view.lens.radiusPx >= r + 36, radius0, { timeout: 10000 });
+    lens = (await stateAfterInput(page)).view.lens;
     assert.equal(lens.radiusPx, radius0 + 36, "three notches of 12 px");
-    await screenshot(page, "05-lens-radius.png");
+    const outlineRadius = await page.evaluate(() => Number(document.getElementById("lens-outline").getAttribute("r")));
+    assert.ok(Math.abs(lens.radiusPx - outlineRadius) < 0.5, "the outline and the state agree");
+    await screenshot(page, "06-lens-radius.png");
 
     // Shift + wheel: attraction; Alt + wheel: field of view.
     await page.keyboard.down("Shift");
@@ -191,8 +217,8 @@ describe("web client", { skip: skipReason ?? false, timeout: 150000 }, () => {
       const now = window.unveil.state.view.lens.target;
       return now.some((c, i) => Math.abs(c - t[i]) > 1);
     }, target0, { timeout: 10000 });
-    await settle(page);
-    await screenshot(page, "06-lens-steered.png");
+    await stateAfterInput(page);
+    await screenshot(page, "07-lens-steered.png");
 
     // The panel mirrors the state.
     const sliders = await page.evaluate(() => ({
@@ -208,9 +234,8 @@ describe("web client", { skip: skipReason ?? false, timeout: 150000 }, () => {
     assert.equal(await page.evaluate(() => document.getElementById("lens-overlay").dataset.lens), "none");
     await page.waitForFunction(() => !window.unveil.state.view.lens && !window.unveil.state.lens.animating, null,
                                { timeout: 10000 });
-    const closed = await settle(page);
-    assert.equal(closed.lensOpen, false);
-    await screenshot(page, "07-lens-closed.png");
+    await page.waitForFunction(() => !window.unveil.lastFrame.lensOpen, null, { timeout: 10000 });
+    await screenshot(page, "08-lens-closed.png");
     assert.deepEqual(problems, []);
   });
 
@@ -223,7 +248,7 @@ describe("web client", { skip: skipReason ?? false, timeout: 150000 }, () => {
     await settle(page);
     const grey = await framePixels(page);
     assert.ok(meanDifference(before, grey).mean > 3, "the preset changed the image");
-    await screenshot(page, "08-tf-grayscale.png");
+    await screenshot(page, "09-tf-grayscale.png");
 
     // Drag the upper control point of the grayscale ramp down: the image gets darker and more transparent.
     const canvas = await page.locator("#tf-panel-context canvas").boundingBox();
@@ -241,7 +266,7 @@ describe("web client", { skip: skipReason ?? false, timeout: 150000 }, () => {
     const edited = await framePixels(page);
     const change = meanDifference(grey, edited);
     assert.ok(change.mean > 3, `the edited function changed the image (${change.mean.toFixed(2)})`);
-    await screenshot(page, "09-tf-edited.png");
+    await screenshot(page, "10-tf-edited.png");
     assert.deepEqual(problems, []);
   });
 
@@ -250,20 +275,19 @@ describe("web client", { skip: skipReason ?? false, timeout: 150000 }, () => {
     try {
       const { page, problems } = await open(proxy.url);
       const origin = await stageOrigin(page);
-      await openLensOnShuriken(page);
+      await openLensOnShuriken(page, { still: false });
       // An orbit with the lens open: the lens follows its target.
       await page.mouse.move(origin.x + 100, origin.y + 300);
       await page.mouse.down();
       await page.mouse.move(origin.x + 115, origin.y + 303, { steps: 3 });
       await page.mouse.up();
       await page.selectOption("#tf-panel-context select", "ct-bone");
-      await settle(page);
-      const saved = await clientState(page);
+      const saved = await stateAfterInput(page);
       assert.ok(saved.view.lens);
 
       assert.ok(proxy.dropAll() >= 1, "the proxy had the session's connection");
       await page.waitForFunction(() => !window.unveil.connected, null, { timeout: 5000 });
-      await screenshot(page, "10-connection-dropped.png");
+      await screenshot(page, "11-connection-dropped.png");
       await page.waitForFunction(() => window.unveil.connected && window.unveil.connections >= 2, null,
                                  { timeout: 15000 });
       await page.waitForFunction(() => window.unveil.state?.view.lens && !window.unveil.restoring, null,
@@ -277,8 +301,9 @@ describe("web client", { skip: skipReason ?? false, timeout: 150000 }, () => {
       assert.ok(Math.hypot(a.centerPx[0] - b.centerPx[0], a.centerPx[1] - b.centerPx[1]) < 1, "the lens is in place");
       assert.equal(a.radiusPx, b.radiusPx);
       assert.ok(Math.hypot(...a.target.map((c, i) => c - b.target[i])) < 1, "on the same target");
-      await screenshot(page, "11-reconnected.png");
-      assert.deepEqual(problems.filter((p) => !/WebSocket|ERR_CONNECTION/.test(p)), []);
+      await screenshot(page, "12-reconnected.png");
+      // The browsers report the cut connection in the console; nothing else may go wrong.
+      assert.deepEqual(problems.filter((p) => !/WebSocket|ERR_CONNECTION|ws:\/\//.test(p)), []);
     } finally {
       await proxy.close();
     }
@@ -291,7 +316,7 @@ describe("web client", { skip: skipReason ?? false, timeout: 150000 }, () => {
     await page.waitForFunction(() => document.getElementById("help-dialog").open);
     const rows = await page.locator("#help-dialog tbody tr").count();
     assert.ok(rows >= 14, "every binding is listed");
-    await screenshot(page, "12-help.png");
+    await screenshot(page, "13-help.png");
     await page.keyboard.press("Escape");
     await page.waitForFunction(() => !document.getElementById("help-dialog").open);
 
@@ -317,8 +342,16 @@ describe("web client", { skip: skipReason ?? false, timeout: 150000 }, () => {
     assert.equal(ring.id, "help-button");
     assert.ok(ring.outline !== "none" && ring.width >= 2, `focus ring: ${JSON.stringify(ring)}`);
 
+    if (browserName === "firefox") {
+      // Playwright does not report downloads from Firefox over WebDriver BiDi: check that the file was offered.
+      await page.click("#screenshot-button");
+      await page.waitForFunction(() => /^Saved unveil-demo-bag-.*\.png/.test(
+        document.getElementById("stage-message").textContent), null, { timeout: 20000 });
+      assert.deepEqual(problems, []);
+      return;
+    }
     const [download] = await Promise.all([page.waitForEvent("download"), page.click("#screenshot-button")]);
-    const file = artifactPath("13-screenshot-download.png");
+    const file = artifactPath("14-screenshot-download.png");
     await download.saveAs(file);
     const png = readFileSync(file);
     assert.equal(png.subarray(1, 4).toString(), "PNG");

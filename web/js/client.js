@@ -186,6 +186,7 @@ export class UnveilClient {
     element.dataset.state = status;
     element.textContent = status === "open" ? "Connected" : status === "connecting" ? "Connecting…" :
       `Reconnecting: ${detail}`;
+    element.title = element.textContent;
     this.stage.dataset.connected = status === "open" ? "true" : "false";
     if (status === "connecting") this.flash("Connecting to the server…", 0);
     else if (status === "reconnecting") this.flash("Connection lost: reconnecting…", 0);

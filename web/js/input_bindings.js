@@ -9,7 +9,10 @@ const FOV_DEGREES_PER_NOTCH = 5;
 const FOCUS_STEP_PX = 8;
 const FOCUS_STEP_MM = 6;
 const FAST_STEP_FACTOR = 5;
-const DOUBLE_TAP_MS = 350;
+// Double clicks and double taps are recognised here, from pointer events, the same way in every browser.
+const DOUBLE_CLICK_MS = 450;
+const CLICK_MAX_MS = 350;
+const CLICK_SLOP_PX = 5;
 const DOUBLE_TAP_SLOP_PX = 24;
 
 // Wheel distance in notches, whatever unit the browser reports it in (pixels, lines or pages).
@@ -49,7 +52,7 @@ export class InputBindings {
     this.touches = new Map(); // pointerId -> { x, y }
     this.pinch = null;
     this.lastTap = null;
-    this.lastPointerType = "mouse";
+    this.hadPinch = false; // a two-finger gesture is not a tap, even when a finger lifts without moving
 
     stage.addEventListener("pointerdown", (e) => this.onPointerDown(e));
     stage.addEventListener("pointermove", (e) => this.onPointerMove(e));
@@ -57,7 +60,7 @@ export class InputBindings {
     stage.addEventListener("pointercancel", (e) => this.onPointerUp(e));
     stage.addEventListener("lostpointercapture", (e) => this.onPointerUp(e));
     stage.addEventListener("wheel", (e) => this.onWheel(e), { passive: false });
-    stage.addEventListener("dblclick", (e) => this.onDoubleClick(e));
+    stage.addEventListener("dblclick", (e) => e.preventDefault());
     stage.addEventListener("contextmenu", (e) => e.preventDefault());
     // The middle button would start the browser's autoscroll.
     stage.addEventListener("mousedown", (e) => {
@@ -68,7 +71,6 @@ export class InputBindings {
   }
 
   onPointerDown(event) {
-    this.lastPointerType = event.pointerType;
     this.stage.focus({ preventScroll: true, focusVisible: false });
     if (event.pointerType === "touch") {
       this.onTouchDown(event);
@@ -81,7 +83,8 @@ export class InputBindings {
     else if (event.button === 2) mode = "rotate";
     if (!mode) return;
     event.preventDefault();
-    this.drag = { mode, pointerId: event.pointerId, x: event.clientX, y: event.clientY };
+    this.drag = { mode, pointerId: event.pointerId, x: event.clientX, y: event.clientY, startX: event.clientX,
+                  startY: event.clientY, at: performance.now() };
     this.stage.setPointerCapture(event.pointerId);
     this.stage.classList.add("dragging");
   }
@@ -109,10 +112,27 @@ export class InputBindings {
       this.onTouchUp(event);
       return;
     }
-    if (!this.drag || this.drag.pointerId !== event.pointerId) return;
+    const drag = this.drag;
+    if (!drag || drag.pointerId !== event.pointerId) return;
     this.drag = null;
     this.stage.classList.remove("dragging");
     if (this.stage.hasPointerCapture(event.pointerId)) this.stage.releasePointerCapture(event.pointerId);
+    const isClick = event.type === "pointerup" && drag.mode === "orbit" && performance.now() - drag.at < CLICK_MAX_MS &&
+      Math.hypot(event.clientX - drag.startX, event.clientY - drag.startY) < CLICK_SLOP_PX;
+    if (isClick) this.noteTap(event, CLICK_SLOP_PX * 2);
+    else this.lastTap = null;
+  }
+
+  // A second click or tap soon after the first, near it, opens the lens there.
+  noteTap(event, slopPx) {
+    const now = performance.now();
+    const last = this.lastTap;
+    if (last && now - last.at < DOUBLE_CLICK_MS && Math.hypot(event.clientX - last.x, event.clientY - last.y) < slopPx) {
+      this.lastTap = null;
+      this.actions.selectLens(this.actions.toSessionPx(event.clientX, event.clientY));
+    } else {
+      this.lastTap = { at: now, x: event.clientX, y: event.clientY };
+    }
   }
 
   onWheel(event) {
@@ -128,13 +148,6 @@ export class InputBindings {
       if (this.actions.isInsideLens(px)) this.actions.changeRadius(-notches * RADIUS_PX_PER_NOTCH);
       else this.actions.zoom(Math.pow(ZOOM_PER_NOTCH, -notches));
     }
-  }
-
-  onDoubleClick(event) {
-    // Touch double-taps are handled by the pointer logic; the browser may also synthesise a dblclick.
-    if (this.lastPointerType === "touch") return;
-    event.preventDefault();
-    this.actions.selectLens(this.actions.toSessionPx(event.clientX, event.clientY));
   }
 
   onKeyDown(event) {
@@ -173,7 +186,10 @@ export class InputBindings {
     this.stage.setPointerCapture(event.pointerId);
     this.touches.set(event.pointerId, { x: event.clientX, y: event.clientY, startX: event.clientX,
                                         startY: event.clientY, at: performance.now() });
-    if (this.touches.size === 2) this.pinch = this.pinchGeometry();
+    if (this.touches.size === 2) {
+      this.pinch = this.pinchGeometry();
+      this.hadPinch = true;
+    }
   }
 
   pinchGeometry() {
@@ -209,16 +225,13 @@ export class InputBindings {
     if (!touch) return;
     this.touches.delete(event.pointerId);
     if (this.touches.size < 2) this.pinch = null;
-    const now = performance.now();
     const moved = Math.hypot(event.clientX - touch.startX, event.clientY - touch.startY);
-    const isTap = event.type === "pointerup" && moved < DOUBLE_TAP_SLOP_PX / 2 && now - touch.at < 300;
-    if (!isTap || this.touches.size > 0) return;
-    const last = this.lastTap;
-    if (last && now - last.at < DOUBLE_TAP_MS && Math.hypot(event.clientX - last.x, event.clientY - last.y) < DOUBLE_TAP_SLOP_PX) {
-      this.lastTap = null;
-      this.actions.selectLens(this.actions.toSessionPx(event.clientX, event.clientY));
-    } else {
-      this.lastTap = { at: now, x: event.clientX, y: event.clientY };
+    const isTap = event.type === "pointerup" && moved < DOUBLE_TAP_SLOP_PX / 2 && performance.now() - touch.at < CLICK_MAX_MS;
+    if (!isTap || this.touches.size > 0 || this.hadPinch) {
+      if (this.touches.size === 0) this.hadPinch = false;
+      if (!isTap) this.lastTap = null;
+      return;
     }
+    this.noteTap(event, DOUBLE_TAP_SLOP_PX);
   }
 }

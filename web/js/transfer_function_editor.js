@@ -1,5 +1,5 @@
 // Editor of one transfer function: presets, and control points dragged over the volume's histogram.
-import { PRESET_NAMES, pointsOf, presetPoints, sampleAt } from "./transfer_function_presets.js";
+import { PRESET_NAMES, pointsOf, presetNameOf, presetPoints, sampleAt } from "./transfer_function_presets.js";
 
 const HIT_RADIUS_PX = 9;
 const MIN_VALUE_GAP = 0.002;
@@ -105,7 +105,7 @@ export class TransferFunctionEditor {
   setFunction(transferFunction) {
     if (this.dragging) return;
     this.points = pointsOf(transferFunction);
-    this.presetName = transferFunction?.preset ?? "custom";
+    this.presetName = transferFunction?.preset ?? presetNameOf(this.points) ?? "custom";
     this.selected = clamp(this.selected, 0, this.points.length - 1);
     this.syncControls();
     this.draw();

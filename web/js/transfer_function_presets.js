@@ -22,6 +22,16 @@ export function presetPoints(name) {
   return points ? points.map((p) => ({ value: p.value, rgba: [...p.rgba] })) : null;
 }
 
+// The preset whose points these are (within float rounding), or null: the server may write a preset back as points.
+export function presetNameOf(points) {
+  const close = (a, b) => Math.abs(a - b) < 1e-5;
+  for (const [name, preset] of Object.entries(PRESETS)) {
+    if (preset.length === points.length && preset.every((p, i) =>
+      close(p.value, points[i].value) && p.rgba.every((c, k) => close(c, points[i].rgba[k])))) return name;
+  }
+  return null;
+}
+
 // A transfer function of the protocol ({preset} or {points}) as editable points.
 export function pointsOf(transferFunction) {
   if (!transferFunction) return presetPoints("baggage");

@@ -1,8 +1,9 @@
-// Launches the system's headless Chromium through playwright-core (never a downloaded browser), fresh profile.
+// Launches the system's headless Chromium (or Firefox, over WebDriver BiDi) through playwright-core, never a
+// downloaded browser, each time with a fresh profile.
 import { mkdtempSync, rmSync } from "node:fs";
 import { tmpdir } from "node:os";
 import { join } from "node:path";
-import { chromiumPath } from "./environment.mjs";
+import { browserName, browserPath } from "./environment.mjs";
 
 const CHROMIUM_ARGS = [
   "--headless",
@@ -16,15 +17,12 @@ const CHROMIUM_ARGS = [
 ];
 
 export async function launchBrowser({ width = 960, height = 600 } = {}) {
-  const { chromium } = await import("playwright-core");
-  const profileDir = mkdtempSync(join(tmpdir(), "unveil-chromium-"));
-  const context = await chromium.launchPersistentContext(profileDir, {
-    executablePath: chromiumPath,
-    headless: true,
-    args: CHROMIUM_ARGS,
-    viewport: { width, height },
-    acceptDownloads: true,
-  });
+  const { chromium, firefox } = await import("playwright-core");
+  const profileDir = mkdtempSync(join(tmpdir(), `unveil-${browserName}-`));
+  const options = { executablePath: browserPath, headless: true, viewport: { width, height }, acceptDownloads: true };
+  const context = browserName === "firefox"
+    ? await firefox.launchPersistentContext(profileDir, { ...options, channel: "moz-firefox" })
+    : await chromium.launchPersistentContext(profileDir, { ...options, args: CHROMIUM_ARGS });
   return {
     context,
     async close() {

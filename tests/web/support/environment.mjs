@@ -6,18 +6,27 @@ import { fileURLToPath } from "node:url";
 export const testsDir = resolve(dirname(fileURLToPath(import.meta.url)), "..");
 export const sourceDir = resolve(testsDir, "..", "..");
 
-export const chromiumPath = process.env.UNVEIL_CHROMIUM ?? "/usr/bin/chromium";
+// The browser under test: chromium (the default, and CI's), or firefox where it is installed.
+export const browserPaths = {
+  chromium: process.env.UNVEIL_CHROMIUM ?? "/usr/bin/chromium",
+  firefox: process.env.UNVEIL_FIREFOX ?? "/usr/bin/firefox-esr",
+};
+export const browserName = process.env.UNVEIL_WEB_BROWSER ?? "chromium";
+export const browserPath = browserPaths[browserName];
 export const unveilBinary = process.env.UNVEIL_BINARY ?? join(sourceDir, "build", "app", "unveil");
 export const webDir = process.env.UNVEIL_WEB_DIR ?? join(sourceDir, "web");
-export const artifactsDir = process.env.UNVEIL_WEB_ARTIFACTS ?? join(sourceDir, "build", "test-artifacts", "web");
+const artifactsRoot = process.env.UNVEIL_WEB_ARTIFACTS ?? join(sourceDir, "build", "test-artifacts", "web");
+export const artifactsDir = browserName === "chromium" ? artifactsRoot : join(artifactsRoot, browserName);
 
-// Why the tests cannot run here, or null when everything they need is present.
-export function missingPrerequisite() {
-  if (!existsSync(chromiumPath)) return `chromium not found at ${chromiumPath} (apt-get install chromium)`;
+// What the tests lack to run here in `browser`, or null when everything they need is present.
+export function missingPrerequisite(browser = browserName) {
+  const path = browserPaths[browser];
+  if (!path) return `a browser named chromium or firefox, not "${browser}"`;
+  if (!existsSync(path)) return `${browser} at ${path} (apt-get install ${browser === "firefox" ? "firefox-esr" : browser})`;
   if (!existsSync(join(testsDir, "node_modules", "playwright-core"))) {
-    return `playwright-core not installed in ${testsDir} (run npm ci there)`;
+    return `playwright-core in ${testsDir}/node_modules (run npm ci there)`;
   }
-  if (!existsSync(unveilBinary)) return `unveil binary not found at ${unveilBinary} (set UNVEIL_BINARY)`;
+  if (!existsSync(unveilBinary)) return `the unveil binary at ${unveilBinary} (or set UNVEIL_BINARY)`;
   return null;
 }
 

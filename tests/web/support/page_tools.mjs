@@ -31,6 +31,15 @@ export async function waitForStill(page, commandId, { timeoutMs = 20000 } = {}) 
 export const lastCommandId = (page) => page.evaluate(() => window.unveil.lastCommandId);
 export const clientState = (page) => page.evaluate(() => window.unveil.state);
 
+// Waits for the batched inputs to go out, then for the state that has applied them all.
+export async function stateAfterInput(page, { timeoutMs = 15000 } = {}) {
+  await page.waitForTimeout(40);
+  const id = await lastCommandId(page);
+  await page.waitForFunction((i) => window.unveil.state?.id >= i && !window.unveil.restoring, id,
+                             { timeout: timeoutMs, polling: 50 });
+  return clientState(page);
+}
+
 // Waits for the batched inputs to go out, then for the still frame that shows them.
 export async function settle(page, options) {
   await page.waitForTimeout(60);

@@ -42,7 +42,8 @@ async function pick(serverUrl, volume, view, px) {
   return response.json();
 }
 
-const onShuriken = (result) => result.hit && distance(result.point, SHURIKEN_CENTER) <= SHURIKEN_RADIUS_MM + 5;
+export const isOnShuriken = (point) => distance(point, SHURIKEN_CENTER) <= SHURIKEN_RADIUS_MM + 5;
+const onShuriken = (result) => result.hit && isOnShuriken(result.point);
 const SEARCH_RADIUS_PX = 48;
 const SEARCH_STEP_PX = 2;
 
