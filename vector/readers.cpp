@@ -145,9 +145,15 @@ std::vector<GeoTrack> aircraftFromJson(const std::filesystem::path& path, const 
   for (std::size_t i = 0; i < records.size(); ++i) {
     const nlohmann::json& r = records[i];
     if (!r.is_object()) failRecord(path, i, "is not an object");
+    // One aircraft flies many flights (e.g. savan: one icao24, 17 callsigns): without a flight_id, a track is one
+    // (icao24, callsign) pair, so separate flights are not joined by a straight line.
     std::string id = idField(r, "flight_id");
-    if (id.empty()) id = idField(r, "icao24");
-    if (id.empty()) failRecord(path, i, "has neither 'flight_id' nor 'icao24'");
+    if (id.empty()) {
+      id = idField(r, "icao24");
+      if (id.empty()) failRecord(path, i, "has neither 'flight_id' nor 'icao24'");
+      const std::string callsign = idField(r, "callsign");
+      if (!callsign.empty()) id += "/" + callsign;
+    }
     const auto lat = numberField(path, i, r, "latitude");
     const auto lon = numberField(path, i, r, "longitude");
     const auto alt = numberField(path, i, r, "altitude");

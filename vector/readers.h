@@ -40,8 +40,8 @@ struct GeoTrack {
 // Mixing geographic and millimetre input is an error.
 PolylineSet readTracks(const std::vector<std::filesystem::path>& paths, const ReadOptions& options = {});
 
-// Pandas JSON dump (records list or column dict), gzip or plain; altitude in feet. Tracks: by flight_id, else icao24,
-// in timestamp order. Records with a null latitude, longitude or altitude are skipped and counted.
+// Pandas JSON dump (records list or column dict), gzip or plain; altitude in feet. Tracks: by flight_id, else by
+// icao24 + callsign, in timestamp order. Records with a null latitude, longitude or altitude are skipped and counted.
 std::vector<GeoTrack> readAircraftJson(const std::filesystem::path& path, const ReadOptions& options,
                                        std::size_t* skipped = nullptr);
 // GeoJSON: FeatureCollection, Feature or bare geometry; LineString and MultiLineString ([lon, lat, alt m?]).

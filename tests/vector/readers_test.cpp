@@ -62,7 +62,7 @@ TEST(Readers, BelevingsvluchtHasTheExpectedTracksAndPoints) {
   for (const auto& r : records) {
     if (r["latitude"].is_null() || r["longitude"].is_null() || r["altitude"].is_null()) continue;
     ++positioned;
-    ids.insert(r["icao24"].get<std::string>());
+    ids.insert(r["icao24"].get<std::string>() + "/" + (r["callsign"].is_string() ? r["callsign"].get<std::string>() : ""));
   }
   const PolylineSet set = readTracks({path});
   std::size_t points = 0;
@@ -81,6 +81,19 @@ TEST(Readers, BelevingsvluchtHasTheExpectedTracksAndPoints) {
   }
 }
 
+TEST(Readers, OneAircraftWithSeveralCallsignsGivesOneTrackPerFlight) {
+  const auto path = kSamples / "collections/savan.json.gz";
+  const nlohmann::json records = gunzipJson(path);
+  std::set<std::string> flights;
+  for (const auto& r : records) {
+    if (r["latitude"].is_null() || r["longitude"].is_null() || r["altitude"].is_null()) continue;
+    flights.insert(r["icao24"].get<std::string>() + "/" + r["callsign"].get<std::string>());
+  }
+  const auto tracks = readAircraftJson(path, {});
+  EXPECT_EQ(tracks.size(), flights.size());
+  EXPECT_GT(tracks.size(), 1u);
+}
+
 TEST(Readers, ColumnOrientedDumpMatchesItsRowCount) {
   const auto path = kSamples / "calibration/nice.json.gz";
   const nlohmann::json columns = gunzipJson(path);
@@ -92,7 +105,8 @@ TEST(Readers, ColumnOrientedDumpMatchesItsRowCount) {
     rows.insert(index);
     if (lat.is_null() || columns["longitude"][index].is_null() || columns["altitude"][index].is_null()) continue;
     ++positioned;
-    ids.insert(columns["icao24"][index].get<std::string>());
+    const auto& callsign = columns["callsign"][index];
+    ids.insert(columns["icao24"][index].get<std::string>() + "/" + (callsign.is_string() ? callsign.get<std::string>() : ""));
   }
   std::size_t skipped = 0;
   const auto tracks = readAircraftJson(path, {}, &skipped);
