@@ -82,16 +82,19 @@ TEST(Readers, BelevingsvluchtHasTheExpectedTracksAndPoints) {
 }
 
 TEST(Readers, OneAircraftWithSeveralCallsignsGivesOneTrackPerFlight) {
-  const auto path = kSamples / "collections/savan.json.gz";
-  const nlohmann::json records = gunzipJson(path);
-  std::set<std::string> flights;
-  for (const auto& r : records) {
-    if (r["latitude"].is_null() || r["longitude"].is_null() || r["altitude"].is_null()) continue;
-    flights.insert(r["icao24"].get<std::string>() + "/" + r["callsign"].get<std::string>());
-  }
-  const auto tracks = readAircraftJson(path, {});
-  EXPECT_EQ(tracks.size(), flights.size());
-  EXPECT_GT(tracks.size(), 1u);
+  // As in collections/savan.json.gz: one icao24, a new callsign per flight.
+  const auto path = writeFile("two_flights.json", R"([
+    {"icao24": "39b415", "callsign": "SAVAN17", "timestamp": 0, "latitude": 43.0, "longitude": 6.0, "altitude": 1000},
+    {"icao24": "39b415", "callsign": "SAVAN18", "timestamp": 9000, "latitude": 44.0, "longitude": 6.0, "altitude": 1000},
+    {"icao24": "39b415", "callsign": "SAVAN17", "timestamp": 1, "latitude": 43.1, "longitude": 6.0, "altitude": null},
+    {"icao24": "39b415", "callsign": "SAVAN17", "timestamp": 2, "latitude": 43.2, "longitude": 6.0, "altitude": 1100}])");
+  std::size_t skipped = 0;
+  const auto tracks = readAircraftJson(path, {}, &skipped);
+  ASSERT_EQ(tracks.size(), 2u);
+  EXPECT_EQ(tracks[0].id, "39b415/SAVAN17");
+  EXPECT_EQ(tracks[0].points.size(), 2u);
+  EXPECT_EQ(tracks[1].points.size(), 1u);
+  EXPECT_EQ(skipped, 1u);
 }
 
 TEST(Readers, ColumnOrientedDumpMatchesItsRowCount) {
