@@ -13,7 +13,8 @@ import {
 import { isOnShuriken, shurikenPixel } from "./support/shuriken.mjs";
 import { startServer } from "./support/unveil_server.mjs";
 
-const VIEWPORT = { width: 720, height: 460 };
+// Small, so that the CPU backend renders quickly; the panels leave the view 360 x 420 pixels.
+const VIEWPORT = { width: 640, height: 420 };
 const skipReason = missingPrerequisite();
 if (skipReason) console.log(`skipped: ${skipReason}`);
 
@@ -70,10 +71,10 @@ describe(`web client in ${browserName}`, { skip: skipReason ?? false, timeout: 1
     await screenshot(page, "01-loaded.png");
 
     // The session follows the window's size.
-    await page.setViewportSize({ width: 640, height: 400 });
-    await page.waitForFunction(() => window.unveil.state?.view.height === 400, null, { timeout: 10000 });
+    await page.setViewportSize({ width: 600, height: 380 });
+    await page.waitForFunction(() => window.unveil.state?.view.height === 380, null, { timeout: 10000 });
     const resized = await settle(page);
-    assert.equal(resized.viewHeight, 400);
+    assert.equal(resized.viewHeight, 380);
     assert.equal(resized.viewWidth, Math.round((await stageOrigin(page)).width));
     await screenshot(page, "02-resized.png");
     await page.setViewportSize(VIEWPORT);
@@ -99,9 +100,9 @@ describe(`web client in ${browserName}`, { skip: skipReason ?? false, timeout: 1
     // Ctrl + left drag pans: eye and centre move together.
     const centreBefore = (await clientState(page)).view.camera.center;
     await page.keyboard.down("Control");
-    await page.mouse.move(origin.x + 300, origin.y + 300);
+    await page.mouse.move(origin.x + 150, origin.y + 200);
     await page.mouse.down();
-    await page.mouse.move(origin.x + 340, origin.y + 320, { steps: 5 });
+    await page.mouse.move(origin.x + 190, origin.y + 220, { steps: 5 });
     await page.mouse.up();
     await page.keyboard.up("Control");
     assert.notDeepEqual((await stateAfterInput(page)).view.camera.center, centreBefore, "the camera panned");
@@ -239,6 +240,46 @@ describe(`web client in ${browserName}`, { skip: skipReason ?? false, timeout: 1
     assert.deepEqual(problems, []);
   });
 
+  test("touch: one finger orbits, two fingers pinch, a double tap opens the lens", {
+    skip: browserName !== "chromium" && "touches are sent through the Chrome DevTools Protocol",
+  }, async () => {
+    const { page, problems } = await open();
+    const cdp = await page.context().newCDPSession(page);
+    await cdp.send("Emulation.setTouchEmulationEnabled", { enabled: true, maxTouchPoints: 5 });
+    const touch = (type, points) => cdp.send("Input.dispatchTouchEvent", {
+      type, touchPoints: points.map(([x, y], id) => ({ x, y, id })) });
+    const origin = await stageOrigin(page);
+    const at = (x, y) => [origin.x + x, origin.y + y];
+
+    const eye0 = (await clientState(page)).view.camera.eye;
+    await touch("touchStart", [at(150, 200)]);
+    for (let i = 1; i <= 6; i++) await touch("touchMove", [at(150 + i * 6, 200)]);
+    await touch("touchEnd", []);
+    const orbited = (await stateAfterInput(page)).view.camera;
+    assert.notDeepEqual(orbited.eye, eye0, "one finger orbits");
+
+    const distance = (c) => Math.hypot(...c.eye.map((e, i) => e - c.center[i]));
+    await touch("touchStart", [at(150, 200), at(250, 200)]);
+    for (let i = 1; i <= 6; i++) await touch("touchMove", [at(150 - i * 8, 200 + i), at(250 + i * 8, 200 + i)]);
+    await touch("touchEnd", []);
+    const pinched = (await stateAfterInput(page)).view.camera;
+    assert.ok(distance(pinched) < distance(orbited) * 0.8, "spreading two fingers zooms in");
+    assert.notDeepEqual(pinched.center, orbited.center, "moving both fingers pans");
+    await settle(page);
+
+    const target = await shurikenPixel(server.url, await clientState(page)).catch(() => null);
+    const [x, y] = target ? target.px : [origin.width / 2, origin.height / 2];
+    for (let tap = 0; tap < 2; tap++) {
+      await touch("touchStart", [at(x, y)]);
+      await touch("touchEnd", []);
+    }
+    const placed = await (await page.waitForFunction(() => window.unveil.lens?.centerPx, null, { timeout: 5000 }))
+      .jsonValue();
+    assert.ok(Math.hypot(placed[0] - x, placed[1] - y) < 2, "the double tap placed the lens under the finger");
+    await screenshot(page, "09-touch.png");
+    assert.deepEqual(problems, []);
+  });
+
   test("the transfer-function editor changes the image", async () => {
     const { page, problems } = await open();
     const before = await framePixels(page);
@@ -248,7 +289,7 @@ describe(`web client in ${browserName}`, { skip: skipReason ?? false, timeout: 1
     await settle(page);
     const grey = await framePixels(page);
     assert.ok(meanDifference(before, grey).mean > 3, "the preset changed the image");
-    await screenshot(page, "09-tf-grayscale.png");
+    await screenshot(page, "10-tf-grayscale.png");
 
     // Drag the upper control point of the grayscale ramp down: the image gets darker and more transparent.
     const canvas = await page.locator("#tf-panel-context canvas").boundingBox();
@@ -266,7 +307,7 @@ describe(`web client in ${browserName}`, { skip: skipReason ?? false, timeout: 1
     const edited = await framePixels(page);
     const change = meanDifference(grey, edited);
     assert.ok(change.mean > 3, `the edited function changed the image (${change.mean.toFixed(2)})`);
-    await screenshot(page, "10-tf-edited.png");
+    await screenshot(page, "11-tf-edited.png");
     assert.deepEqual(problems, []);
   });
 
@@ -287,7 +328,7 @@ describe(`web client in ${browserName}`, { skip: skipReason ?? false, timeout: 1
 
       assert.ok(proxy.dropAll() >= 1, "the proxy had the session's connection");
       await page.waitForFunction(() => !window.unveil.connected, null, { timeout: 5000 });
-      await screenshot(page, "11-connection-dropped.png");
+      await screenshot(page, "12-connection-dropped.png");
       await page.waitForFunction(() => window.unveil.connected && window.unveil.connections >= 2, null,
                                  { timeout: 15000 });
       await page.waitForFunction(() => window.unveil.state?.view.lens && !window.unveil.restoring, null,
@@ -301,7 +342,7 @@ describe(`web client in ${browserName}`, { skip: skipReason ?? false, timeout: 1
       assert.ok(Math.hypot(a.centerPx[0] - b.centerPx[0], a.centerPx[1] - b.centerPx[1]) < 1, "the lens is in place");
       assert.equal(a.radiusPx, b.radiusPx);
       assert.ok(Math.hypot(...a.target.map((c, i) => c - b.target[i])) < 1, "on the same target");
-      await screenshot(page, "12-reconnected.png");
+      await screenshot(page, "13-reconnected.png");
       // The browsers report the cut connection in the console; nothing else may go wrong.
       assert.deepEqual(problems.filter((p) => !/WebSocket|ERR_CONNECTION|ws:\/\//.test(p)), []);
     } finally {
@@ -316,7 +357,7 @@ describe(`web client in ${browserName}`, { skip: skipReason ?? false, timeout: 1
     await page.waitForFunction(() => document.getElementById("help-dialog").open);
     const rows = await page.locator("#help-dialog tbody tr").count();
     assert.ok(rows >= 14, "every binding is listed");
-    await screenshot(page, "13-help.png");
+    await screenshot(page, "14-help.png");
     await page.keyboard.press("Escape");
     await page.waitForFunction(() => !document.getElementById("help-dialog").open);
 
@@ -351,7 +392,7 @@ describe(`web client in ${browserName}`, { skip: skipReason ?? false, timeout: 1
       return;
     }
     const [download] = await Promise.all([page.waitForEvent("download"), page.click("#screenshot-button")]);
-    const file = artifactPath("14-screenshot-download.png");
+    const file = artifactPath("15-screenshot-download.png");
     await download.saveAs(file);
     const png = readFileSync(file);
     assert.equal(png.subarray(1, 4).toString(), "PNG");

@@ -256,17 +256,13 @@ export class UnveilClient {
     const latency = this.connection.latencyUpTo(header.lastCommandId);
     this.figures.frameDrawn(header, latency, this.frameView.framesSkipped);
     this.overlay.setViewSize(header.viewWidth, header.viewHeight);
-    if (!header.lensOpen && this.lens?.mode === "closing") {
-      this.lens = null;
-      this.drawLens();
-    }
     if (this.stage.dataset.frames !== "yes") {
       this.stage.dataset.frames = "yes";
       if (this.connection.isOpen && !this.restore) this.flash("");
     }
   }
 
-  // ---- The lens outline ----
+  // ---- The lens outline: { centerPx, radiusPx, mode: "open" | "pending" (picking) }, or null ----
 
   lensFromState(state) {
     const lens = state.view.lens;
@@ -294,12 +290,12 @@ export class UnveilClient {
   }
 
   drawLens() {
-    this.overlay.show(this.lens && this.lens.mode !== "closing" ? this.lens : null);
+    this.overlay.show(this.lens);
   }
 
   isInsideLens([x, y]) {
     const lens = this.lens;
-    if (!lens || lens.mode === "closing") return false;
+    if (!lens) return false;
     return Math.hypot(x - lens.centerPx[0], y - lens.centerPx[1]) < lens.radiusPx;
   }
 

@@ -17,7 +17,7 @@ export class LensOverlay {
     this.svg.setAttribute("preserveAspectRatio", "none");
   }
 
-  // lens: { centerPx: [x, y], radiusPx, mode: "open" | "pending" | "closing" } or null to hide.
+  // lens: { centerPx: [x, y], radiusPx, mode: "open" | "pending" } or null to hide.
   show(lens) {
     if (!lens) {
       this.outline.setAttribute("r", "0");
@@ -30,7 +30,6 @@ export class LensOverlay {
     this.outline.setAttribute("cy", y.toFixed(2));
     this.outline.setAttribute("r", Math.max(0, lens.radiusPx).toFixed(2));
     this.outline.classList.toggle("pending", lens.mode === "pending");
-    this.outline.classList.toggle("closing", lens.mode === "closing");
     this.centerDot.setAttribute("cx", x.toFixed(2));
     this.centerDot.setAttribute("cy", y.toFixed(2));
     this.centerDot.setAttribute("r", lens.mode === "open" ? "2" : "0");
