@@ -63,6 +63,12 @@ bool looksLikeDicomSeries(const std::filesystem::path& path) {
   return false;
 }
 
+bool looksLikeNifti(const std::filesystem::path& path) {
+  const std::string ext = detail::lowercaseExtension(path);
+  if (ext == ".nii") return true;
+  return ext == ".gz" && detail::lowercaseExtension(path.stem()) == ".nii";
+}
+
 std::string supportedList() {
   std::string list;
   for (const auto& format : volumeFormats()) list += (list.empty() ? "" : ", ") + format.name;
@@ -79,6 +85,7 @@ const std::vector<VolumeFormat>& volumeFormats() {
       {"vti", looksLikeVti, loadVti},
       {"metaimage", looksLikeMetaImage, loadMetaImage},
       {"dicom", looksLikeDicomSeries, loadDicomSeries},
+      {"nifti", looksLikeNifti, loadNifti},
   };
   return kFormats;
 }

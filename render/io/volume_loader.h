@@ -51,5 +51,7 @@ Volume loadMetaImage(const std::filesystem::path& path, const LoadOptions& optio
 // DICOM series: `path` is a folder of single-frame slices (or one slice in it); sorted by position along the
 // slice normal, rescaled to float32 (Hounsfield units for CT).
 Volume loadDicomSeries(const std::filesystem::path& path, const LoadOptions& options = {});
+// NIfTI-1 single files (.nii, .nii.gz), either byte order; scl_slope/scl_inter scaling gives float32.
+Volume loadNifti(const std::filesystem::path& path, const LoadOptions& options = {});
 
 }  // namespace unveil

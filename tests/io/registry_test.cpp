@@ -28,7 +28,7 @@ TEST(VolumeRegistry, ListsTheBuiltInFormats) {
     EXPECT_TRUE(format.matches);
     EXPECT_TRUE(format.load);
   }
-  EXPECT_EQ(names, (std::vector<std::string>{"nrrd", "raw", "openvdb", "vti", "metaimage", "dicom"}));
+  EXPECT_EQ(names, (std::vector<std::string>{"nrrd", "raw", "openvdb", "vti", "metaimage", "dicom", "nifti"}));
 }
 
 TEST(VolumeRegistry, MatchesByExtensionAndSidecar) {
@@ -52,6 +52,9 @@ TEST(VolumeRegistry, MatchesByExtensionAndSidecar) {
   EXPECT_EQ(formatOf(sharedData("ct/lung_ct_cptac-lscc_C3N-00247")), "dicom");
   EXPECT_EQ(formatOf(sharedData("ct/lung_ct_cptac-lscc_C3N-00247/000042.dcm")), "dicom");
   EXPECT_EQ(formatOf(sharedData("ct/vtk-js-datasets")), "");
+  EXPECT_EQ(formatOf(dir / "brain.nii"), "nifti");
+  EXPECT_EQ(formatOf(dir / "brain.NII.GZ"), "nifti");
+  EXPECT_EQ(formatOf(dir / "brain.tar.gz"), "");
 }
 
 TEST(VolumeRegistry, LoadVolumeDispatches) {
