@@ -3,6 +3,7 @@
 
 #include <chrono>
 #include <cstdint>
+#include <map>
 #include <string>
 #include <vector>
 
@@ -33,6 +34,7 @@ struct ClientResult {
   std::uint64_t bytes = 0;
   std::uint64_t commands = 0;
   std::uint64_t errors = 0;            // error replies, failed requests, broken connections
+  std::map<std::string, std::uint64_t> errorCodes;  // error replies by code, HTTP failures by status
   std::vector<double> latenciesMs;     // command (or request) to the frame that first shows it
   double activeSeconds = 0.0;
   std::string failure;                 // why the client stopped early, if it did

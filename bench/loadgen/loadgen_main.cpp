@@ -105,8 +105,9 @@ int main(int argc, char** argv) {
     const auto start = std::chrono::steady_clock::now();
     const auto results = settings.mode == "rest" ? unveil::loadgen::runRest(settings)
                                                  : unveil::loadgen::runSessions(settings);
-    const double wall = std::min(std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count(),
-                                 settings.durationSeconds);
+    // Sessions stop counting at the end of the run; REST calls under way then are waited for and counted.
+    const double elapsed = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    const double wall = settings.mode == "rest" ? elapsed : std::min(elapsed, settings.durationSeconds);
     const nlohmann::json summary = unveil::loadgen::summarize(settings, results, wall);
     const auto& total = summary["total"];
     const auto& latency = summary["latencyMs"];
@@ -121,6 +122,9 @@ int main(int argc, char** argv) {
                 latency["p95"].get<double>(), latency["p99"].get<double>(), latency["samples"].get<std::size_t>());
     std::printf("  %.1f KiB/s, %llu commands, %llu errors\n", total["bytesPerSecond"].get<double>() / 1024.0,
                 total["commands"].get<unsigned long long>(), total["errors"].get<unsigned long long>());
+    for (const auto& [code, count] : total["errorCodes"].items()) {
+      std::printf("    %s: %llu\n", code.c_str(), count.get<unsigned long long>());
+    }
     for (const auto& client : summary["perClient"]) {
       if (!client["failure"].get<std::string>().empty()) {
         std::printf("  client failed: %s\n", client["failure"].get<std::string>().c_str());

@@ -83,6 +83,7 @@ class RestCaller {
         ++result.commands;
         if (res.result_int() != 200) {
           ++result.errors;
+          ++result.errorCodes["http " + std::to_string(res.result_int())];
           if (res.need_eof()) connect();
           continue;
         }

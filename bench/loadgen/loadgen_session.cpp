@@ -37,6 +37,8 @@ constexpr double kTargetY = 0.533;
 // A script cycle: select a target, steer the lens while orbiting, close it, orbit on.
 constexpr int kCycleTicks = 90;
 constexpr std::size_t kMaxQueuedCommands = 16;
+constexpr double kSwingDegrees = 20.0;
+constexpr double kPi = 3.14159265358979323846;
 
 class LoadSession : public std::enable_shared_from_this<LoadSession> {
  public:
@@ -131,15 +133,15 @@ class LoadSession : public std::enable_shared_from_this<LoadSession> {
       return fail("bad reply");
     }
     const std::string type = j.value("type", "");
+    // Replies are in order, so a newer reply always wins; a lens command is only sent after `picked` opened it.
     if (type == "hello") {
       send(json{{"type", "open"}, {"id", nextId_++}, {"volume", settings_.volume}, {"width", settings_.width},
                 {"height", settings_.height}});
-    } else if (type == "state") {
-      lensOpen_ = j["lens"]["open"].get<bool>();
     } else if (type == "picked") {
       lensOpen_ = j["hit"].get<bool>();
     } else if (type == "error") {
       ++result.errors;
+      ++result.errorCodes[j["error"].value("code", "?")];
       // A command that failed never shows in a frame.
       if (j["id"].is_number_unsigned()) sentAt_.erase(j["id"].get<std::uint64_t>());
     }
@@ -150,16 +152,25 @@ class LoadSession : public std::enable_shared_from_this<LoadSession> {
     const std::uint64_t id = nextId_++;
     const double sign = (t / 10) % 2 == 0 ? 1.0 : -1.0;
     if (t == 0) {
+      // Wait for `picked` before steering: the lens may not open if the pick misses.
+      lensOpen_ = false;
       return json{{"type", "lens.select"}, {"id", id},
                   {"px", {std::round(settings_.width * kTargetX), std::round(settings_.height * kTargetY)}}};
     }
-    if (t == 60 && lensOpen_) return json{{"type", "lens.close"}, {"id", id}};
+    if (t == 60 && lensOpen_) {
+      lensOpen_ = false;
+      return json{{"type", "lens.close"}, {"id", id}};
+    }
     if (lensOpen_ && t < 60) {
       if (t % 5 == 0) return json{{"type", "lens.radius"}, {"id", id}, {"deltaPx", 3.0 * sign}};
       if (t % 7 == 0) return json{{"type", "lens.focus"}, {"id", id}, {"dxPx", 0}, {"dyPx", 0}, {"dDepthMm", 2.0 * sign}};
       if (t % 11 == 0) return json{{"type", "lens.rotate"}, {"id", id}, {"dYawDegrees", 2.0 * sign}};
     }
-    return json{{"type", "camera"}, {"id", id}, {"orbit", {1.5, 0.25 * sign}}};
+    // The camera swings to and fro and is back where it started when the next cycle selects the target again.
+    const double wanted = kSwingDegrees * std::sin(2.0 * kPi * (t + 1) / kCycleTicks);
+    const double step = wanted - yawDegrees_;
+    yawDegrees_ = wanted;
+    return json{{"type", "camera"}, {"id", id}, {"orbit", {step, 0.0}}};
   }
 
   void tick() {
@@ -220,6 +231,7 @@ class LoadSession : public std::enable_shared_from_this<LoadSession> {
   std::map<std::uint64_t, Clock::time_point> sentAt_;
   std::uint64_t nextId_ = 1;
   int tick_ = 0;
+  double yawDegrees_ = 0.0;
   bool writing_ = false;
   bool started_ = false;
   bool lensOpen_ = false;

@@ -20,6 +20,7 @@ json summarize(const Settings& settings, const std::vector<ClientResult>& result
   json perClient = json::array();
   std::vector<double> latencies;
   std::uint64_t frames = 0, bytes = 0, errors = 0, commands = 0, still = 0;
+  json errorCodes = json::object();
   for (const ClientResult& r : results) {
     const double seconds = r.activeSeconds > 0 ? r.activeSeconds : wallSeconds;
     perClient.push_back(json{{"frames", r.frames},
@@ -36,6 +37,7 @@ json summarize(const Settings& settings, const std::vector<ClientResult>& result
     errors += r.errors;
     commands += r.commands;
     still += r.stillFrames;
+    for (const auto& [code, count] : r.errorCodes) errorCodes[code] = errorCodes.value(code, 0ull) + count;
   }
   const double n = static_cast<double>(std::max<std::size_t>(1, results.size()));
   return json{{"mode", settings.mode},
@@ -52,7 +54,8 @@ json summarize(const Settings& settings, const std::vector<ClientResult>& result
                 {"stillFrames", still},
                 {"bytesPerSecond", static_cast<double>(bytes) / wallSeconds},
                 {"commands", commands},
-                {"errors", errors}}},
+                {"errors", errors},
+                {"errorCodes", errorCodes}}},
               {"latencyMs",
                {{"p50", percentile(latencies, 50)},
                 {"p95", percentile(latencies, 95)},
