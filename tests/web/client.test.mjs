@@ -105,7 +105,15 @@ describe(`web client in ${browserName}`, { skip: skipReason ?? false, timeout: 1
     await page.mouse.move(origin.x + 190, origin.y + 220, { steps: 5 });
     await page.mouse.up();
     await page.keyboard.up("Control");
-    assert.notDeepEqual((await stateAfterInput(page)).view.camera.center, centreBefore, "the camera panned");
+    const panned = (await stateAfterInput(page)).view.camera.center;
+    assert.notDeepEqual(panned, centreBefore, "the camera panned");
+
+    // So does a middle drag.
+    await page.mouse.move(origin.x + 150, origin.y + 200);
+    await page.mouse.down({ button: "middle" });
+    await page.mouse.move(origin.x + 120, origin.y + 190, { steps: 4 });
+    await page.mouse.up({ button: "middle" });
+    assert.notDeepEqual((await stateAfterInput(page)).view.camera.center, panned, "a middle drag pans");
 
     // The wheel outside a lens zooms.
     const distance = (c) => Math.hypot(...c.eye.map((e, i) => e - c.center[i]));
@@ -230,7 +238,15 @@ describe(`web client in ${browserName}`, { skip: skipReason ?? false, timeout: 1
     assert.equal(sliders.radius, Math.round(steered.radiusPx));
     assert.ok(Math.abs(sliders.attraction - steered.attraction) < 0.011);
 
+    // Every lens setting has a control of its own, usable from the keyboard.
+    await page.locator("#lens-attraction").focus();
+    await page.keyboard.press("Home");
+    await page.waitForFunction(() => window.unveil.state.view.lens.attraction === 0, null, { timeout: 10000 });
+    await page.locator("#lens-fov-auto").check();
+    await page.waitForFunction(() => window.unveil.state.lens.fovAuto, null, { timeout: 10000 });
+
     // Esc closes the lens: the outline goes at once, the state follows.
+    await page.locator("#stage").focus();
     await page.keyboard.press("Escape");
     assert.equal(await page.evaluate(() => document.getElementById("lens-overlay").dataset.lens), "none");
     await page.waitForFunction(() => !window.unveil.state.view.lens && !window.unveil.state.lens.animating, null,
@@ -360,6 +376,10 @@ describe(`web client in ${browserName}`, { skip: skipReason ?? false, timeout: 1
     await screenshot(page, "14-help.png");
     await page.keyboard.press("Escape");
     await page.waitForFunction(() => !document.getElementById("help-dialog").open);
+
+    // The shading toggle.
+    await page.locator("#shading-enabled").uncheck();
+    await page.waitForFunction(() => window.unveil.state.view.shading.enabled === false, null, { timeout: 10000 });
 
     const unlabelled = await page.evaluate(() => {
       const missing = [];

@@ -51,7 +51,6 @@ export class UnveilClient {
     const wsUrl = `${location.protocol === "https:" ? "wss:" : "ws:"}//${location.host}/api/v1/session`;
     this.connection = new SessionConnection(wsUrl, {
       onStatus: (status, detail) => this.showConnection(status, detail),
-      onOpen: () => {},
       onMessage: (message) => this.onMessage(message),
       onFrame: (buffer) => this.frameView.submit(buffer),
       onClose: () => this.onConnectionLost(),
