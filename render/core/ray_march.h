@@ -128,8 +128,8 @@ UNVEIL_HD MarchResult marchPath(const RenderParams& p, const Sampler& sampler, c
   for (int i = 0; i < path.count; ++i) {
     const RaySegment seg = pathSegment(p.lens, path, i);
     const SlabHit box = intersectBox(seg.origin, seg.velocity, Vec3f{0.f, 0.f, 0.f}, p.boxMax);
-    const float sLo = fmaxf(seg.sBegin, box.tNear);
-    const float sHi = fminf(seg.sEnd, box.tFar);
+    const float sLo = maxf(seg.sBegin, box.tNear);
+    const float sHi = minf(seg.sEnd, box.tFar);
     if (!(sLo < sHi)) continue;
     const float speed = length(seg.velocity);
     if (!(speed > 1e-6f)) continue;
@@ -150,7 +150,7 @@ UNVEIL_HD MarchResult marchPath(const RenderParams& p, const Sampler& sampler, c
       const float value = sampler.sample(voxel);
       const Vec4f rgba = lookupTransferFunction(tf, value);
       if (rgba.w > 0.f) {
-        const float alpha = 1.f - exp2f(log2f(1.f - fminf(rgba.w, kMaxOpacity)) * lengthRatio);
+        const float alpha = 1.f - exp2f(log2f(1.f - minf(rgba.w, kMaxOpacity)) * lengthRatio);
         const float weight = (1.f - result.alpha) * alpha;
         if (kMode == MarchMode::kRender) {
           Vec3f rgb{rgba.x, rgba.y, rgba.z};

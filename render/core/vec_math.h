@@ -25,6 +25,23 @@ struct Vec3i {
   int x = 0, y = 0, z = 0;
 };
 
+// fminf and fmaxf (a NaN operand loses to the other one). On the host they are written out, since g++ at
+// baseline x86-64 calls the library for them, which costs the CPU ray marcher a call and its spills per sample.
+UNVEIL_HD float minf(float a, float b) {
+#if defined(__CUDA_ARCH__)
+  return fminf(a, b);
+#else
+  return a < b ? a : (b == b ? b : a);
+#endif
+}
+UNVEIL_HD float maxf(float a, float b) {
+#if defined(__CUDA_ARCH__)
+  return fmaxf(a, b);
+#else
+  return a > b ? a : (b == b ? b : a);
+#endif
+}
+
 UNVEIL_HD Vec3f make3(float x, float y, float z) { return Vec3f{x, y, z}; }
 UNVEIL_HD Vec3f operator+(Vec3f a, Vec3f b) { return {a.x + b.x, a.y + b.y, a.z + b.z}; }
 UNVEIL_HD Vec3f operator-(Vec3f a, Vec3f b) { return {a.x - b.x, a.y - b.y, a.z - b.z}; }
@@ -49,16 +66,16 @@ UNVEIL_HD Vec3f normalize(Vec3f a) {
   const float len = length(a);
   return len > 0.f ? a * (1.f / len) : Vec3f{0.f, 0.f, 0.f};
 }
-UNVEIL_HD Vec3f minVec(Vec3f a, Vec3f b) { return {fminf(a.x, b.x), fminf(a.y, b.y), fminf(a.z, b.z)}; }
-UNVEIL_HD Vec3f maxVec(Vec3f a, Vec3f b) { return {fmaxf(a.x, b.x), fmaxf(a.y, b.y), fmaxf(a.z, b.z)}; }
-UNVEIL_HD float minComponent(Vec3f a) { return fminf(a.x, fminf(a.y, a.z)); }
-UNVEIL_HD float maxComponent(Vec3f a) { return fmaxf(a.x, fmaxf(a.y, a.z)); }
+UNVEIL_HD Vec3f minVec(Vec3f a, Vec3f b) { return {minf(a.x, b.x), minf(a.y, b.y), minf(a.z, b.z)}; }
+UNVEIL_HD Vec3f maxVec(Vec3f a, Vec3f b) { return {maxf(a.x, b.x), maxf(a.y, b.y), maxf(a.z, b.z)}; }
+UNVEIL_HD float minComponent(Vec3f a) { return minf(a.x, minf(a.y, a.z)); }
+UNVEIL_HD float maxComponent(Vec3f a) { return maxf(a.x, maxf(a.y, a.z)); }
 
 UNVEIL_HD Vec2f operator-(Vec2f a, Vec2f b) { return {a.x - b.x, a.y - b.y}; }
 UNVEIL_HD Vec2f operator*(Vec2f a, float s) { return {a.x * s, a.y * s}; }
 UNVEIL_HD float length(Vec2f a) { return sqrtf(a.x * a.x + a.y * a.y); }
 
-UNVEIL_HD float clampf(float v, float lo, float hi) { return fminf(fmaxf(v, lo), hi); }
+UNVEIL_HD float clampf(float v, float lo, float hi) { return minf(maxf(v, lo), hi); }
 UNVEIL_HD float lerpf(float a, float b, float t) { return a + (b - a) * t; }
 UNVEIL_HD float smoothstepf(float edge0, float edge1, float x) {
   const float t = clampf((x - edge0) / (edge1 - edge0), 0.f, 1.f);

@@ -19,29 +19,67 @@ struct CpuSampler {
   float scale = 1.f;   // normalised = raw * scale + offset
   float offset = 0.f;
 
+  // The interpolated value at voxel coordinate v, normalised.
   float sample(Vec3f v) const {
     const float x = v.x - 0.5f, y = v.y - 0.5f, z = v.z - 0.5f;
     const float fx0 = std::floor(x), fy0 = std::floor(y), fz0 = std::floor(z);
     const float tx = x - fx0, ty = y - fy0, tz = z - fz0;
-    const int x0 = std::clamp(static_cast<int>(fx0), 0, nx - 1), x1 = std::clamp(static_cast<int>(fx0) + 1, 0, nx - 1);
-    const int y0 = std::clamp(static_cast<int>(fy0), 0, ny - 1), y1 = std::clamp(static_cast<int>(fy0) + 1, 0, ny - 1);
-    const int z0 = std::clamp(static_cast<int>(fz0), 0, nz - 1), z1 = std::clamp(static_cast<int>(fz0) + 1, 0, nz - 1);
-    const std::int64_t sx = 1, sy = nx, sz = static_cast<std::int64_t>(nx) * ny;
-    const T* p00 = data + z0 * sz + y0 * sy;
-    const T* p01 = data + z0 * sz + y1 * sy;
-    const T* p10 = data + z1 * sz + y0 * sy;
-    const T* p11 = data + z1 * sz + y1 * sy;
-    auto at = [](const T* row, int i) { return static_cast<float>(row[i]); };
-    const float c00 = at(p00, x0 * sx) + (at(p00, x1 * sx) - at(p00, x0 * sx)) * tx;
-    const float c01 = at(p01, x0 * sx) + (at(p01, x1 * sx) - at(p01, x0 * sx)) * tx;
-    const float c10 = at(p10, x0 * sx) + (at(p10, x1 * sx) - at(p10, x0 * sx)) * tx;
-    const float c11 = at(p11, x0 * sx) + (at(p11, x1 * sx) - at(p11, x0 * sx)) * tx;
-    const float c0 = c00 + (c01 - c00) * ty;
-    const float c1 = c10 + (c11 - c10) * ty;
-    return (c0 + (c1 - c0) * tz) * scale + offset;
+    const int ix = static_cast<int>(fx0), iy = static_cast<int>(fy0), iz = static_cast<int>(fz0);
+    const std::int64_t sy = nx, sz = static_cast<std::int64_t>(nx) * ny;
+    if (inside(ix, nx, 0, 1) && inside(iy, ny, 0, 1) && inside(iz, nz, 0, 1)) {
+      // Away from the faces all eight neighbours exist: one base pointer and fixed offsets.
+      const T* p = data + iz * sz + iy * sy + ix;
+      return blend(p, p + sy, p + sz, p + sz + sy, 0, 1, tx, ty, tz) * scale + offset;
+    }
+    const int x0 = std::clamp(ix, 0, nx - 1), x1 = std::clamp(ix + 1, 0, nx - 1);
+    const int y0 = std::clamp(iy, 0, ny - 1), y1 = std::clamp(iy + 1, 0, ny - 1);
+    const int z0 = std::clamp(iz, 0, nz - 1), z1 = std::clamp(iz + 1, 0, nz - 1);
+    return blend(data + z0 * sz + y0 * sy, data + z0 * sz + y1 * sy, data + z1 * sz + y0 * sy,
+                 data + z1 * sz + y1 * sy, x0, x1, tx, ty, tz) *
+               scale +
+           offset;
   }
 
-  Vec3f gradient(Vec3f v, Vec3f spacingMm) const { return centralDifferenceGradient(*this, v, spacingMm); }
+  // Central differences of the interpolated field, one voxel each way (centralDifferenceGradient). A shift by
+  // a whole voxel keeps the interpolation weights, so away from the faces the six samples share one set of
+  // weights and 32 voxels instead of six separate lookups of eight.
+  Vec3f gradient(Vec3f v, Vec3f spacingMm) const {
+    const float x = v.x - 0.5f, y = v.y - 0.5f, z = v.z - 0.5f;
+    const float fx0 = std::floor(x), fy0 = std::floor(y), fz0 = std::floor(z);
+    const int ix = static_cast<int>(fx0), iy = static_cast<int>(fy0), iz = static_cast<int>(fz0);
+    if (!(inside(ix, nx, 1, 2) && inside(iy, ny, 1, 2) && inside(iz, nz, 1, 2))) {
+      return centralDifferenceGradient(*this, v, spacingMm);
+    }
+    const float tx = x - fx0, ty = y - fy0, tz = z - fz0;
+    const std::int64_t sy = nx, sz = static_cast<std::int64_t>(nx) * ny;
+    const T* p = data + iz * sz + iy * sy + ix;  // voxel (ix, iy, iz)
+    const float gx = blend(p, p + sy, p + sz, p + sz + sy, 1, 2, tx, ty, tz) -
+                     blend(p, p + sy, p + sz, p + sz + sy, -1, 0, tx, ty, tz);
+    const float gy = blend(p + sy, p + 2 * sy, p + sz + sy, p + sz + 2 * sy, 0, 1, tx, ty, tz) -
+                     blend(p - sy, p, p + sz - sy, p + sz, 0, 1, tx, ty, tz);
+    const float gz = blend(p + sz, p + sz + sy, p + 2 * sz, p + 2 * sz + sy, 0, 1, tx, ty, tz) -
+                     blend(p - sz, p - sz + sy, p, p + sy, 0, 1, tx, ty, tz);
+    return Vec3f{gx * scale / spacingMm.x, gy * scale / spacingMm.y, gz * scale / spacingMm.z};
+  }
+
+ private:
+  // i - lo .. i + hi are all valid indices below n.
+  static bool inside(int i, int n, int lo, int hi) {
+    return static_cast<unsigned>(i - lo) < static_cast<unsigned>(n - lo - hi);
+  }
+
+  // Trilinear blend of the rows p00 (y0, z0), p01 (y1, z0), p10 (y0, z1), p11 (y1, z1) at columns x0, x1.
+  static float blend(const T* p00, const T* p01, const T* p10, const T* p11, std::int64_t x0, std::int64_t x1,
+                     float tx, float ty, float tz) {
+    auto at = [](const T* row, std::int64_t i) { return static_cast<float>(row[i]); };
+    const float c00 = at(p00, x0) + (at(p00, x1) - at(p00, x0)) * tx;
+    const float c01 = at(p01, x0) + (at(p01, x1) - at(p01, x0)) * tx;
+    const float c10 = at(p10, x0) + (at(p10, x1) - at(p10, x0)) * tx;
+    const float c11 = at(p11, x0) + (at(p11, x1) - at(p11, x0)) * tx;
+    const float c0 = c00 + (c01 - c00) * ty;
+    const float c1 = c10 + (c11 - c10) * ty;
+    return c0 + (c1 - c0) * tz;
+  }
 };
 
 template <typename T>

@@ -1,0 +1,226 @@
+# VTK's CPU ray caster (vtkFixedPointVolumeRayCastMapper) on the demo bag with unveil's default view: median ms per frame.
+"""Renders the raw volume written by unveil_export_raw with VTK's fixed-point CPU ray caster, using the same
+camera, image size, sample distance, transfer function ("baggage" preset) and Blinn-Phong head light as
+unveil's render benchmark, and prints one JSON line per shading variant.
+
+Run it with Debian's python3 (python3-vtk9) under a virtual X server: VTK draws the mapper's image through
+OpenGL even though the ray casting itself runs on the CPU.
+
+    xvfb-run -a /usr/bin/python3 bench/vtk/vtk_compare.py --volume /tmp/bag --frames 5
+
+--write-view FILE writes the same camera as an unveil view description, for `unveil render --view FILE`.
+"""
+
+import argparse
+import json
+import math
+import statistics
+import sys
+import time
+
+import vtk
+
+# unveil's "baggage" preset (render/transfer_function.cpp): normalised value, r, g, b, opacity per voxel step.
+BAGGAGE = [
+    (0.00, 0.00, 0.00, 0.00, 0.000),
+    (0.08, 0.00, 0.00, 0.00, 0.000),
+    (0.12, 0.95, 0.55, 0.15, 0.010),
+    (0.30, 1.00, 0.60, 0.10, 0.030),
+    (0.40, 0.90, 0.70, 0.20, 0.040),
+    (0.46, 0.35, 0.95, 0.35, 0.550),
+    (0.62, 0.30, 1.00, 0.40, 0.650),
+    (0.72, 0.25, 0.60, 1.00, 0.800),
+    (1.00, 0.20, 0.45, 1.00, 0.950),
+]
+
+# unveil's default shading (render/core/transfer_function.h).
+AMBIENT, DIFFUSE, SPECULAR, SHININESS = 0.25, 0.7, 0.3, 32.0
+
+# demoBagDefaultCamera() in render/demo/demo_bag.cpp.
+CENTER = (300.0, 300.0, 290.0)
+VIEW_DIRECTION = (0.3, -1.0, 0.55)
+EYE_DISTANCE_MM = 1150.0
+UP = (0.0, 0.0, 1.0)
+FOV_Y_DEGREES = 40.0
+STEP_VOXELS = 0.5
+
+
+def default_eye():
+    norm = math.sqrt(sum(c * c for c in VIEW_DIRECTION))
+    return tuple(c + d / norm * EYE_DISTANCE_MM for c, d in zip(CENTER, VIEW_DIRECTION))
+
+
+def write_unveil_view(path, width, height, shading):
+    view = {
+        "width": width,
+        "height": height,
+        "camera": {"eye": list(default_eye()), "center": list(CENTER), "up": list(UP), "fovYDegrees": FOV_Y_DEGREES},
+        "transferFunction": {"preset": "baggage"},
+        "shading": {"enabled": shading, "ambient": AMBIENT, "diffuse": DIFFUSE, "specular": SPECULAR,
+                    "shininess": SHININESS},
+        "stepVoxels": STEP_VOXELS,
+        "background": [0, 0, 0],
+    }
+    with open(path, "w") as f:
+        json.dump(view, f, indent=2)
+        f.write("\n")
+
+
+def load_volume(prefix):
+    """Reads PREFIX.raw (uint16, x fastest) described by PREFIX.json; voxel centres sit at (i + 0.5) * spacing
+    in unveil's world, so the VTK origin is half a voxel."""
+    with open(prefix + ".json") as f:
+        header = json.load(f)
+    if header["type"] != "uint16":
+        sys.exit("only uint16 volumes are supported, got " + header["type"])
+    nx, ny, nz = header["dims"]
+    spacing = header["spacingMm"]
+    reader = vtk.vtkImageReader2()
+    reader.SetFileName(prefix + ".raw")
+    reader.SetFileDimensionality(3)
+    reader.SetDataScalarTypeToUnsignedShort()
+    reader.SetDataByteOrderToLittleEndian()
+    reader.SetNumberOfScalarComponents(1)
+    reader.SetFileLowerLeft(True)  # rows in file order: no vertical flip
+    reader.SetDataExtent(0, nx - 1, 0, ny - 1, 0, nz - 1)
+    reader.SetDataSpacing(*spacing)
+    reader.SetDataOrigin(*(0.5 * s for s in spacing))
+    reader.Update()
+    return reader, header
+
+
+def make_property(header, shading):
+    lo, hi = header["valueRange"]
+    color = vtk.vtkColorTransferFunction()
+    opacity = vtk.vtkPiecewiseFunction()
+    for value, r, g, b, a in BAGGAGE:
+        raw = lo + value * (hi - lo)
+        color.AddRGBPoint(raw, r, g, b)
+        opacity.AddPoint(raw, a)
+    prop = vtk.vtkVolumeProperty()
+    prop.SetColor(color)
+    prop.SetScalarOpacity(opacity)
+    # unveil's opacity is per step of one voxel (the smallest spacing); VTK's is per ScalarOpacityUnitDistance.
+    prop.SetScalarOpacityUnitDistance(min(header["spacingMm"]))
+    prop.SetInterpolationTypeToLinear()
+    prop.SetShade(shading)
+    prop.SetAmbient(AMBIENT)
+    prop.SetDiffuse(DIFFUSE)
+    prop.SetSpecular(SPECULAR)
+    prop.SetSpecularPower(SHININESS)
+    return prop
+
+
+def make_scene(reader, header, shading, width, height, threads):
+    step_mm = STEP_VOXELS * min(header["spacingMm"])
+    mapper = vtk.vtkFixedPointVolumeRayCastMapper()
+    mapper.SetInputConnection(reader.GetOutputPort())
+    mapper.SetBlendModeToComposite()
+    mapper.AutoAdjustSampleDistancesOff()
+    mapper.LockSampleDistanceToInputSpacingOff()
+    mapper.SetSampleDistance(step_mm)
+    mapper.SetInteractiveSampleDistance(step_mm)
+    mapper.SetImageSampleDistance(1.0)
+    mapper.SetMinimumImageSampleDistance(1.0)
+    mapper.SetMaximumImageSampleDistance(1.0)
+    if threads:
+        mapper.SetNumberOfThreads(threads)
+
+    volume = vtk.vtkVolume()
+    volume.SetMapper(mapper)
+    volume.SetProperty(make_property(header, shading))
+
+    renderer = vtk.vtkRenderer()
+    renderer.SetBackground(0, 0, 0)
+    renderer.AddVolume(volume)
+    # The default head light: at the camera, white, intensity 1, like unveil's.
+    renderer.SetTwoSidedLighting(True)
+    camera = renderer.GetActiveCamera()
+    camera.SetPosition(*default_eye())
+    camera.SetFocalPoint(*CENTER)
+    camera.SetViewUp(*UP)
+    camera.SetViewAngle(FOV_Y_DEGREES)
+    renderer.ResetCameraClippingRange()
+
+    window = vtk.vtkRenderWindow()
+    window.SetSize(width, height)
+    window.SetMultiSamples(0)
+    window.AddRenderer(renderer)
+    return window, renderer, mapper
+
+
+def save_png(window, path):
+    grab = vtk.vtkWindowToImageFilter()
+    grab.SetInput(window)
+    grab.ReadFrontBufferOff()
+    grab.Update()
+    writer = vtk.vtkPNGWriter()
+    writer.SetFileName(path)
+    writer.SetInputConnection(grab.GetOutputPort())
+    writer.Write()
+
+
+def bench(reader, header, shading, args):
+    window, renderer, mapper = make_scene(reader, header, shading, args.width, args.height, args.threads)
+    camera = renderer.GetActiveCamera()
+    start = time.perf_counter()
+    window.Render()  # first frame: builds VTK's tables (and its gradient volume when shading)
+    first_ms = (time.perf_counter() - start) * 1e3
+    window.Render()  # warm-up
+    if args.png:
+        save_png(window, args.png.replace("SHADING", "shaded" if shading else "unshaded"))
+    wall, cpu, mapper_ms = [], [], []
+    for i in range(args.frames):
+        # A 0.01 degree turn back and forth makes every frame a new view, so each one casts all its rays.
+        camera.Azimuth(0.01 if i % 2 == 0 else -0.01)
+        renderer.ResetCameraClippingRange()
+        start, start_cpu = time.perf_counter(), time.process_time()
+        window.Render()
+        wall.append((time.perf_counter() - start) * 1e3)
+        cpu.append((time.process_time() - start_cpu) * 1e3)  # all threads of this process
+        mapper_ms.append(mapper.GetTimeToDraw() * 1e3)
+    median = statistics.median(wall)
+    return {
+        "kind": "frame",
+        "renderer": "vtkFixedPointVolumeRayCastMapper",
+        "vtk": vtk.vtkVersion.GetVTKVersion(),
+        "width": args.width,
+        "height": args.height,
+        "shading": shading,
+        "threads": mapper.GetNumberOfThreads(),
+        "sampleDistanceMm": mapper.GetSampleDistance(),
+        "firstFrameMs": first_ms,
+        "medianMs": median,
+        "minMs": min(wall),
+        "mapperMedianMs": statistics.median(mapper_ms),
+        "cpuMsPerFrame": statistics.median(cpu),
+        "fps": 1e3 / median,
+        "framesMs": wall,
+    }
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--volume", help="prefix of PREFIX.raw and PREFIX.json from unveil_export_raw")
+    parser.add_argument("--frames", type=int, default=5)
+    parser.add_argument("--width", type=int, default=1280)
+    parser.add_argument("--height", type=int, default=720)
+    parser.add_argument("--shading", choices=["on", "off", "both"], default="both")
+    parser.add_argument("--threads", type=int, default=0, help="ray casting threads (0: VTK's default, all cores)")
+    parser.add_argument("--png", help="save the warm-up frame; SHADING in the name becomes shaded/unshaded")
+    parser.add_argument("--write-view", help="write the camera as an unveil view description and exit")
+    parser.add_argument("--view-shading", choices=["on", "off"], default="on", help="shading in --write-view")
+    args = parser.parse_args()
+
+    if args.write_view:
+        write_unveil_view(args.write_view, args.width, args.height, args.view_shading == "on")
+        return
+    if not args.volume:
+        parser.error("--volume is required")
+    reader, header = load_volume(args.volume)
+    for shading in {"on": [True], "off": [False], "both": [False, True]}[args.shading]:
+        print(json.dumps(bench(reader, header, shading, args)), flush=True)
+
+
+if __name__ == "__main__":
+    main()
