@@ -62,7 +62,7 @@ void Metrics::notePending(std::uint64_t frames, std::uint64_t bytes) {
 std::string prometheusText(const Metrics& m, const MetricsGauges& g) {
   std::string out;
   out += "# HELP unveil_info Server build and backend.\n# TYPE unveil_info gauge\nunveil_info{backend=\"" + g.backend +
-         "\"} 1\n";
+         "\",jpeg_encoder=\"" + g.jpegEncoder + "\"} 1\n";
   out += "# HELP unveil_frames_rendered_total Frames rendered, by origin.\n"
          "# TYPE unveil_frames_rendered_total counter\n";
   out += "unveil_frames_rendered_total{source=\"session\"} " + std::to_string(m.sessionFrames.load()) + "\n";

@@ -58,6 +58,7 @@ struct MetricsGauges {
   std::uint64_t hostVolumeBytes = 0;
   std::uint64_t renderQueueDepth = 0;
   std::string backend;
+  std::string jpegEncoder;
 };
 
 std::string prometheusText(const Metrics& metrics, const MetricsGauges& gauges);

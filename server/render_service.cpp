@@ -11,18 +11,24 @@ namespace unveil::server {
 EncodedImage renderAndEncode(WorkerContext& context, const LoadedVolume& volume, const PreparedFrame& frame,
                              protocol::ImageFormat format, int jpegQuality) {
   EncodedImage out;
+  if (format != protocol::ImageFormat::kPng) {
+    // The backend's JPEG path: on the GPU the frame is encoded there (nvJPEG) and only the bitstream comes back.
+    JpegSettings settings;
+    settings.quality = jpegQuality;
+    EncodedFrame encoded = context.backend.renderJpeg(volume, frame, settings, context.jpeg, context.image);
+    out.bytes = std::move(encoded.jpeg);
+    out.width = encoded.width;
+    out.height = encoded.height;
+    out.renderMs = encoded.stats.renderMs;
+    out.encodeMs = encoded.encodeMs;
+    return out;
+  }
   const RenderStats stats = context.backend.render(volume, frame, context.image);
   out.renderMs = stats.renderMs;
   out.width = context.image.width;
   out.height = context.image.height;
   const auto start = std::chrono::steady_clock::now();
-  if (format == protocol::ImageFormat::kPng) {
-    out.bytes = encodePng(context.image);
-  } else {
-    JpegSettings settings;
-    settings.quality = jpegQuality;
-    out.bytes = context.jpeg.encode(context.image, settings);
-  }
+  out.bytes = encodePng(context.image);
   out.encodeMs = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count();
   return out;
 }
@@ -133,6 +139,12 @@ std::uint64_t RenderService::residentBytes(const LoadedVolume& volume) {
     total += worker->backend->residentBytes(volume);
   }
   return total;
+}
+
+std::string RenderService::jpegEncoderName() const {
+  std::string name;
+  for (const auto& worker : workers_) name += (name.empty() ? "" : ",") + worker->backend->jpegEncoderName();
+  return name;
 }
 
 std::string RenderService::backendName() const {

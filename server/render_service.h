@@ -73,6 +73,8 @@ class RenderService {
   // Waits for the backends to be free: call it after addVolume, not per request.
   std::uint64_t residentBytes(const LoadedVolume& volume);
   std::string backendName() const;
+  // The JPEG encoder of each worker's backend ("nvjpeg" or "turbojpeg"), comma-separated like backendName.
+  std::string jpegEncoderName() const;
   std::size_t queueDepth() const;
   std::size_t workerCount() const { return workers_.size(); }
   // Stops the workers after their current client; waiting clients are dropped.

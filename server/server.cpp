@@ -64,6 +64,12 @@ void Server::start() {
   sessions_ = std::make_unique<SessionHub>(static_cast<std::size_t>(std::max(0, limits.maxSessions)));
   render_ = std::make_unique<RenderService>(makeBackends(config_.backend, config_.gpu, config_.cpuThreads));
   spdlog::info("render backend: {}", render_->backendName());
+  const std::string encoder = render_->jpegEncoderName();
+  if (encoder.find("turbojpeg") != std::string::npos && render_->backendName().find("cuda") != std::string::npos) {
+    spdlog::warn("JPEG encoder: {} (nvJPEG unavailable; frames are encoded on the CPU)", encoder);
+  } else {
+    spdlog::info("JPEG encoder: {}", encoder);
+  }
   services_ = std::make_unique<ServerServices>(limits, config_.dataDir, volumes_, *render_, metrics_, *sessions_);
   if (config_.demoSize > 0) {
     Volume demo = makeDemoBag(config_.demoSize);

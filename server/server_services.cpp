@@ -144,7 +144,7 @@ json ServerServices::health() {
               {"backend", render_.backendName()},
               {"volumes", volumes_.size()},
               {"sessions", sessions_.size()},
-              {"jpegEncoder", "turbojpeg"}};
+              {"jpegEncoder", render_.jpegEncoderName()}};
 }
 
 json ServerServices::listVolumes() {
@@ -372,6 +372,7 @@ std::string ServerServices::metricsText() {
   }
   gauges.renderQueueDepth = render_.queueDepth();
   gauges.backend = render_.backendName();
+  gauges.jpegEncoder = render_.jpegEncoderName();
   return prometheusText(metrics_, gauges);
 }
 
