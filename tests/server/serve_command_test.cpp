@@ -1,0 +1,154 @@
+// `unveil serve` as a process: the serving line with the ephemeral port, JSON logs, and a clean exit on SIGTERM
+// with open sessions closed as going away.
+#include <fcntl.h>
+#include <poll.h>
+#include <signal.h>
+#include <spawn.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <gtest/gtest.h>
+
+#include <chrono>
+#include <regex>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include "server_test_util.h"
+#include "test_client.h"
+
+extern char** environ;
+
+namespace unveil::server {
+namespace {
+
+using namespace std::chrono_literals;
+
+class ServeProcess {
+ public:
+  explicit ServeProcess(std::vector<std::string> args) {
+    int out[2];
+    int err[2];
+    if (pipe(out) != 0 || pipe(err) != 0) throw std::runtime_error("pipe");
+    posix_spawn_file_actions_t actions;
+    posix_spawn_file_actions_init(&actions);
+    posix_spawn_file_actions_adddup2(&actions, out[1], 1);
+    posix_spawn_file_actions_adddup2(&actions, err[1], 2);
+    posix_spawn_file_actions_addclose(&actions, out[0]);
+    posix_spawn_file_actions_addclose(&actions, err[0]);
+    args.insert(args.begin(), {UNVEIL_EXECUTABLE, "serve"});
+    std::vector<char*> argv;
+    for (auto& a : args) argv.push_back(a.data());
+    argv.push_back(nullptr);
+    if (posix_spawn(&pid_, UNVEIL_EXECUTABLE, &actions, nullptr, argv.data(), environ) != 0) {
+      throw std::runtime_error("cannot start " UNVEIL_EXECUTABLE);
+    }
+    posix_spawn_file_actions_destroy(&actions);
+    close(out[1]);
+    close(err[1]);
+    out_ = out[0];
+    err_ = err[0];
+  }
+  ~ServeProcess() {
+    if (pid_ > 0 && !exited_) {
+      kill(pid_, SIGKILL);
+      waitpid(pid_, nullptr, 0);
+    }
+    close(out_);
+    close(err_);
+  }
+
+  // Reads stdout until a whole line arrives or the timeout passes.
+  std::string readLine(std::chrono::milliseconds timeout) {
+    const auto deadline = std::chrono::steady_clock::now() + timeout;
+    while (stdout_.find('\n') == std::string::npos) {
+      const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(deadline - std::chrono::steady_clock::now());
+      if (left.count() <= 0) return {};
+      pollfd p{out_, POLLIN, 0};
+      if (poll(&p, 1, static_cast<int>(left.count())) <= 0) continue;
+      char buffer[4096];
+      const ssize_t n = read(out_, buffer, sizeof buffer);
+      if (n <= 0) return {};
+      stdout_.append(buffer, static_cast<std::size_t>(n));
+    }
+    const std::string line = stdout_.substr(0, stdout_.find('\n'));
+    stdout_.erase(0, line.size() + 1);
+    return line;
+  }
+
+  // Sends the signal and waits for the exit; the exit status, or -1 on timeout.
+  int stop(int signal, std::chrono::milliseconds timeout) {
+    kill(pid_, signal);
+    int status = 0;
+    const bool done = testing::waitUntil([&] { return waitpid(pid_, &status, WNOHANG) == pid_; }, timeout);
+    if (!done) return -1;
+    exited_ = true;
+    return WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
+  }
+
+  std::string stderrText() {
+    std::string text;
+    char buffer[4096];
+    fcntl(err_, F_SETFL, O_NONBLOCK);
+    for (ssize_t n; (n = read(err_, buffer, sizeof buffer)) > 0;) text.append(buffer, static_cast<std::size_t>(n));
+    return text;
+  }
+
+ private:
+  pid_t pid_ = -1;
+  int out_ = -1;
+  int err_ = -1;
+  bool exited_ = false;
+  std::string stdout_;
+};
+
+std::uint16_t portOf(const std::string& line) {
+  std::smatch match;
+  const std::regex serving(R"(^unveil: serving http://127\.0\.0\.1:(\d+)/$)");
+  if (!std::regex_match(line, match, serving)) return 0;
+  return static_cast<std::uint16_t>(std::stoi(match[1]));
+}
+
+TEST(ServeCommand, ServesOnAnEphemeralPortAndStopsOnSigterm) {
+  testing::TempDir web("serve-web");
+  ServeProcess serve({"--port", "0", "--demo-size", "16", "--web-dir", web.path().string(), "--log-format", "json"});
+  const std::string line = serve.readLine(20s);
+  const std::uint16_t port = portOf(line);
+  ASSERT_NE(port, 0) << "unexpected first line: " << line;
+
+  const auto health = testing::httpRequest(port, "GET", "/api/v1/health");
+  EXPECT_EQ(health.status, 200u);
+  EXPECT_EQ(nlohmann::json::parse(health.body)["volumes"], 1);
+  EXPECT_EQ(testing::httpRequest(port, "GET", "/").contentType, "text/html; charset=utf-8");
+
+  testing::WsClient session(port);
+  ASSERT_TRUE(session.nextOfType("hello", 5s));
+  EXPECT_EQ(serve.stop(SIGTERM, 15s), 0);
+  ASSERT_TRUE(session.waitClosed(5s));
+  EXPECT_EQ(session.closeCode(), 1001);
+
+  // One JSON object per log line.
+  std::istringstream log(serve.stderrText());
+  int lines = 0;
+  for (std::string entry; std::getline(log, entry);) {
+    ++lines;
+    const auto j = nlohmann::json::parse(entry);
+    EXPECT_TRUE(j.contains("time") && j.contains("level") && j.contains("message")) << entry;
+  }
+  EXPECT_GE(lines, 3);
+}
+
+TEST(ServeCommand, SigintAlsoStopsCleanly) {
+  ServeProcess serve({"--port", "0", "--demo-size", "16"});
+  ASSERT_NE(portOf(serve.readLine(20s)), 0);
+  EXPECT_EQ(serve.stop(SIGINT, 15s), 0);
+}
+
+TEST(ServeCommand, RejectsBadOptions) {
+  ServeProcess serve({"--backend", "quantum"});
+  EXPECT_EQ(serve.stop(0, 10s), 2);
+}
+
+}  // namespace
+}  // namespace unveil::server
