@@ -119,7 +119,8 @@ void Server::stop() {
   stopped_ = true;
   spdlog::info("shutting down");
   if (io_) {
-    io_->listener->stop();
+    // A start that failed (the port was taken) leaves no listener.
+    if (io_->listener) io_->listener->stop();
     sessions_->forEach([](HubMember& member) { member.shutdown(); });
     // Sessions close with a going-away frame; those whose client does not answer are cut off by the deadline.
     const auto deadline = std::chrono::steady_clock::now() + kSessionCloseGrace;

@@ -128,6 +128,15 @@ TEST_F(RestIntegrationTest, ShutdownClosesSessionsWithGoingAway) {
   EXPECT_EQ(client.closeReason(), "server shutting down");
 }
 
+TEST_F(RestIntegrationTest, TakenPortFailsToStartWithoutHarm) {
+  start();
+  ServerConfig config = testing::smallServerConfig();
+  config.port = port_;
+  Server second(config);
+  EXPECT_THROW(second.start(), std::exception);
+  EXPECT_EQ(httpRequest(port_, "GET", "/api/v1/health").status, 200u);
+}
+
 // Out of file descriptors, the accept loop logs, backs off and carries on once descriptors are free again.
 TEST_F(RestIntegrationTest, AcceptLoopSurvivesRunningOutOfDescriptors) {
   start();
