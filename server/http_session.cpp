@@ -10,6 +10,7 @@
 #include <boost/beast/websocket/rfc6455.hpp>
 #include <spdlog/spdlog.h>
 
+#include "protocol/json_guard.h"
 #include "protocol/session_messages.h"
 #include "server/websocket_session.h"
 
@@ -143,6 +144,8 @@ void HttpSession::upgrade() {
 
 void HttpSession::onRequest() {
   HttpRequest request = parser_->release();
+  requestLine_ = std::string(request.method_string()) + " " + std::string(request.target());
+  requestStart_ = std::chrono::steady_clock::now();
   stream_.expires_never();
   if (!Router::isHeavy(request)) {
     send(context_.router.handle(request));
@@ -167,6 +170,11 @@ void HttpSession::onRequest() {
 void HttpSession::send(HttpResponse response) {
   context_.metrics.httpRequests++;
   if (response.result_int() >= 400) context_.metrics.httpErrors++;
+  if (!requestLine_.empty()) {
+    spdlog::debug("{} -> {} ({:.1f} ms)", protocol::quoteForMessage(requestLine_), response.result_int(),
+                  std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - requestStart_).count());
+    requestLine_.clear();
+  }
   const bool close = response.need_eof();
   response_ = std::make_shared<HttpResponse>(std::move(response));
   stream_.expires_after(context_.limits.writeStallTimeout);

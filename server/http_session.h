@@ -2,7 +2,9 @@
 // (heavy ones on the REST pool), and hands WebSocket upgrades of /api/v1/session to a WebSocketSession.
 #pragma once
 
+#include <chrono>
 #include <memory>
+#include <string>
 #include <optional>
 #include <vector>
 
@@ -43,6 +45,8 @@ class HttpSession final : public std::enable_shared_from_this<HttpSession> {
   bool linger_ = false;
   std::uint64_t lingerBytes_ = 0;
   std::vector<char> drainBuffer_;
+  std::string requestLine_;  // for the access log
+  std::chrono::steady_clock::time_point requestStart_;
 };
 
 }  // namespace unveil::server

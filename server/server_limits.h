@@ -53,6 +53,9 @@ struct SessionTiming {
   std::chrono::milliseconds lensOpenDuration{800};
   std::chrono::milliseconds lensCloseDuration{400};
   double maxAnimationFps = 60.0;
+  // While input continues, the lens's automatic standoff and field of view are searched again at most this often
+  // (the search runs on the CPU, on the render worker); the still frame always gets fresh values.
+  std::chrono::milliseconds lensResolveInterval{250};
   // Stats replies, sent only while a session is active.
   std::chrono::milliseconds statsInterval{1000};
 };

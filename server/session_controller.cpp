@@ -90,8 +90,9 @@ void SessionController::clampLensRadius() {
 
 // The automatic standoff (always) and field of view (when chosen) depend on the camera, the target, the
 // rotation and the transfer function; they are resolved again whenever one of those changed.
-void SessionController::resolveLensNow() {
+void SessionController::resolveLensNow(Clock::time_point now) {
   lensNeedsResolve_ = false;
+  lastResolveAt_ = now;
   if (!lens_ || !volume_) return;
   RenderView v = fullView(false);
   LensSettings request = lens_->settings;
@@ -141,7 +142,7 @@ void SessionController::applyCamera(const protocol::CameraCommand& c) {
 void SessionController::applyLensSelect(std::uint64_t id, const protocol::LensSelectCommand& c,
                                         Clock::time_point now, StepOutput& out) {
   requireOpen();
-  if (lensNeedsResolve_) resolveLensNow();
+  if (lensNeedsResolve_) resolveLensNow(now);
   const Volume& volume = volume_->loaded.volume;
   const PreparedFrame frame = prepareFrame(volume, &volume_->loaded.ranges, fullView(true));
   const Vec2f px{f(c.px[0]), f(c.px[1])};
@@ -165,7 +166,7 @@ void SessionController::applyLensSelect(std::uint64_t id, const protocol::LensSe
     lens.closing = false;
     lens_ = lens;
     clampLensRadius();
-    resolveLensNow();
+    resolveLensNow(now);
     progress_ = 0.f;
     animation_ = Animation{true, 0.f, 1.f, now, timing_.lensOpenDuration};
     nextAnimationFrameAt_ = now;
@@ -375,14 +376,6 @@ StepOutput SessionController::step(Clock::time_point now) {
       ++out.commandErrors;
     }
   }
-  if (lensNeedsResolve_) {
-    try {
-      resolveLensNow();
-    } catch (const std::exception& e) {
-      out.replies.push_back(
-          protocol::errorMessageJson(protocol::ProtocolError(ec::kRenderFailed, e.what()), lastCommandId_).dump());
-    }
-  }
   if (applied) {
     dirty_ = true;
     sendState_ = true;
@@ -404,13 +397,35 @@ StepOutput SessionController::step(Clock::time_point now) {
     }
   }
 
-  if (sendState_ && volume_) {
+  if (!volume_) return out;
+  enum class FrameKind { kNone, kInteractive, kStill };
+  FrameKind kind = FrameKind::kNone;
+  if (dirty_ || animationFrame) {
+    kind = FrameKind::kInteractive;
+  } else if (stillPending_ && !animation_.active && now >= lastActivity_ + timing_.stillDelay) {
+    kind = FrameKind::kStill;
+  }
+
+  // The automatic standoff and field of view cost a search on the CPU. While the user moves the camera or steers
+  // the lens they are refreshed at most every lensResolveInterval (frames in between keep the last values), and
+  // always before the still frame, so that the settled image is exact.
+  if (lensNeedsResolve_ && kind != FrameKind::kNone &&
+      (kind == FrameKind::kStill || now - lastResolveAt_ >= timing_.lensResolveInterval)) {
+    try {
+      resolveLensNow(now);
+      sendState_ = true;
+    } catch (const std::exception& e) {
+      lensNeedsResolve_ = false;
+      out.replies.push_back(
+          protocol::errorMessageJson(protocol::ProtocolError(ec::kRenderFailed, e.what()), lastCommandId_).dump());
+    }
+  }
+  if (sendState_) {
     out.state = stateJson();
     sendState_ = false;
   }
-  if (!volume_) return out;
 
-  if (dirty_ || animationFrame) {
+  if (kind == FrameKind::kInteractive) {
     out.frame = plan(true, now);
     dirty_ = false;
     stillPending_ = true;
@@ -419,7 +434,7 @@ StepOutput SessionController::step(Clock::time_point now) {
       nextAnimationFrameAt_ = now + std::chrono::duration_cast<Clock::duration>(
                                         std::chrono::duration<double>(1.0 / timing_.maxAnimationFps));
     }
-  } else if (stillPending_ && !animation_.active && now >= lastActivity_ + timing_.stillDelay) {
+  } else if (kind == FrameKind::kStill) {
     out.frame = plan(false, now);
     stillPending_ = false;
   }

@@ -88,7 +88,7 @@ class SessionController {
                        StepOutput& out);
   LensState& requireLens();
   void requireOpen() const;
-  void resolveLensNow();
+  void resolveLensNow(Clock::time_point now);
   void followTarget();
   void clampLensRadius();
   void dropVolume(StepOutput& out);
@@ -117,6 +117,7 @@ class SessionController {
   std::uint64_t lastCommandId_ = 0;
   std::uint64_t frameId_ = 0;
   Clock::time_point lastActivity_{};
+  Clock::time_point lastResolveAt_{};
   Clock::time_point nextAnimationFrameAt_{};
   std::optional<Clock::time_point> oldestUnshownInput_;
 };

@@ -198,6 +198,7 @@ void WebSocketSession::handleText(std::string text) {
 }
 
 void WebSocketSession::queueText(std::string text) {
+  if (aborted_) return;
   if (texts_.size() >= context_.limits.maxQueuedTextMessages) {
     // Replies pile up only when the client stops reading; it gets no more of them.
     abort("too many replies waiting for a client that does not read");
@@ -427,7 +428,8 @@ void WebSocketSession::shutdown() {
 }
 
 void WebSocketSession::abort(const char* why) {
-  if (closed_) return;
+  if (closed_ || aborted_) return;
+  aborted_ = true;
   spdlog::info("session {}: closing the connection: {}", sessionId_, why);
   beast::get_lowest_layer(ws_).close();
 }

@@ -94,6 +94,7 @@ class WebSocketSession final : public RenderClient,
   std::atomic<bool> closed_{false};
   bool hubSlotHeld_ = true;
   bool accepted_ = false;
+  bool aborted_ = false;
   std::uint64_t framesSent_ = 0;
   std::uint64_t framesDropped_ = 0;
   std::uint64_t commandsReceived_ = 0;

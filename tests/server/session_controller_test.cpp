@@ -240,6 +240,31 @@ TEST_F(SessionControllerTest, LensAdjustmentsAndClose) {
   EXPECT_EQ(replies(step())[0]["error"]["code"], "no_lens");
 }
 
+TEST_F(SessionControllerTest, LensValuesAreRefreshedAtMostEveryIntervalAndBeforeTheStillFrame) {
+  openDemo();
+  send(R"({"type": "lens.select", "id": 2, "px": [63, 38]})");
+  step();
+  settle();
+  // The first move after a while resolves at once; a second one right after it keeps those values.
+  send(R"({"type": "camera", "id": 3, "orbit": [8, 0]})");
+  ASSERT_TRUE(step().frame.has_value());
+  send(R"({"type": "camera", "id": 4, "orbit": [8, 0]})");
+  const StepOutput moved = step();
+  ASSERT_TRUE(moved.frame.has_value());
+  const json before = json::parse(*moved.state)["view"]["lens"];
+  // Settling re-resolves before the still frame and reports the result.
+  StepOutput out;
+  do {
+    out = step(timing().stillDelay);
+  } while (!out.frame);
+  EXPECT_TRUE(out.frame->flags & FrameHeader::kStill);
+  ASSERT_TRUE(out.state.has_value()) << "the refreshed lens was not reported";
+  const json after = json::parse(*out.state)["view"]["lens"];
+  EXPECT_EQ(after["target"], before["target"]);
+  EXPECT_TRUE(after["standoff"].is_number());
+  EXPECT_FALSE(step(1s).frame.has_value());
+}
+
 TEST_F(SessionControllerTest, QualitySettingsApply) {
   openDemo(200, 100);
   send(R"({"type": "quality", "id": 2, "interactive": {"jpegQuality": 30, "scale": 0.25}, "still": {"jpegQuality": 99}})");
