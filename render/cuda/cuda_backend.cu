@@ -186,17 +186,31 @@ void releaseVolume(DeviceVolume& dv) {
   dv = DeviceVolume{};
 }
 
-// A device buffer that grows on demand and is reused across frames.
-template <typename T>
-class DeviceBuffer {
+// Device or page-locked host memory that grows on demand and is reused across frames.
+struct DeviceMemory {
+  static cudaError_t allocate(void** p, std::size_t bytes) { return cudaMalloc(p, bytes); }
+  static void release(void* p) { cudaFree(p); }
+};
+struct PinnedHostMemory {
+  static cudaError_t allocate(void** p, std::size_t bytes) { return cudaMallocHost(p, bytes); }
+  static void release(void* p) { cudaFreeHost(p); }
+};
+
+template <typename T, typename Memory>
+class GrowingBuffer {
  public:
-  ~DeviceBuffer() { cudaFree(ptr_); }
+  GrowingBuffer() = default;
+  GrowingBuffer(const GrowingBuffer&) = delete;
+  GrowingBuffer& operator=(const GrowingBuffer&) = delete;
+  ~GrowingBuffer() { Memory::release(ptr_); }
   T* ensure(std::size_t count) {
     if (count > capacity_) {
-      cudaFree(ptr_);
+      Memory::release(ptr_);
       ptr_ = nullptr;
       capacity_ = 0;
-      UNVEIL_CUDA_CHECK(cudaMalloc(&ptr_, count * sizeof(T)));
+      void* p = nullptr;
+      UNVEIL_CUDA_CHECK(Memory::allocate(&p, count * sizeof(T)));
+      ptr_ = static_cast<T*>(p);
       capacity_ = count;
     }
     return ptr_;
@@ -208,26 +222,10 @@ class DeviceBuffer {
   std::size_t capacity_ = 0;
 };
 
-// Page-locked host memory that grows on demand, for asynchronous copies off the device.
 template <typename T>
-class PinnedBuffer {
- public:
-  ~PinnedBuffer() { cudaFreeHost(ptr_); }
-  T* ensure(std::size_t count) {
-    if (count > capacity_) {
-      cudaFreeHost(ptr_);
-      ptr_ = nullptr;
-      capacity_ = 0;
-      UNVEIL_CUDA_CHECK(cudaMallocHost(&ptr_, count * sizeof(T)));
-      capacity_ = count;
-    }
-    return ptr_;
-  }
-
- private:
-  T* ptr_ = nullptr;
-  std::size_t capacity_ = 0;
-};
+using DeviceBuffer = GrowingBuffer<T, DeviceMemory>;
+template <typename T>
+using PinnedBuffer = GrowingBuffer<T, PinnedHostMemory>;
 
 // A host vector mirrored on the device, re-uploaded only when its content changes.
 template <typename T>
