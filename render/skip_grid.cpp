@@ -2,6 +2,7 @@
 #include "render/skip_grid.h"
 
 #include <algorithm>
+#include <cmath>
 #include <limits>
 
 #include "render/transfer_function.h"
@@ -58,9 +59,19 @@ BrickRanges computeBrickRanges(const Volume& volume, int brickVoxels) {
 }
 
 std::vector<std::uint8_t> classifyBricks(const BrickRanges& ranges, const std::vector<Vec4f>& lut) {
+  // A brick is occupied when any table entry its value range touches has opacity. Counting the visible entries
+  // up to each index answers that in constant time per brick (a 512^3 volume has 262144 bricks, classified
+  // again on every transfer-function change), with the same index rounding as maxOpacityInRange.
   std::vector<std::uint8_t> occupied(ranges.minValue.size());
+  if (lut.empty()) return occupied;
+  std::vector<std::uint32_t> visibleUpTo(lut.size() + 1, 0);
+  for (std::size_t i = 0; i < lut.size(); ++i) visibleUpTo[i + 1] = visibleUpTo[i] + (lut[i].w > 0.f ? 1u : 0u);
+  const float n = static_cast<float>(lut.size() - 1);
+  const long last = static_cast<long>(lut.size() - 1);
   for (std::size_t i = 0; i < occupied.size(); ++i) {
-    occupied[i] = maxOpacityInRange(lut, ranges.minValue[i], ranges.maxValue[i]) > 0.f ? 1 : 0;
+    const long i0 = std::clamp(static_cast<long>(std::floor(std::clamp(ranges.minValue[i], 0.f, 1.f) * n)), 0l, last);
+    const long i1 = std::clamp(static_cast<long>(std::ceil(std::clamp(ranges.maxValue[i], 0.f, 1.f) * n)), 0l, last);
+    occupied[i] = i1 >= i0 && visibleUpTo[static_cast<std::size_t>(i1) + 1] > visibleUpTo[static_cast<std::size_t>(i0)] ? 1 : 0;
   }
   return occupied;
 }

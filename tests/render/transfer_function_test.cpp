@@ -1,8 +1,10 @@
 // Transfer functions: baking control points, presets, range queries used by empty-space skipping.
 #include <gtest/gtest.h>
 
+#include <random>
 #include <stdexcept>
 
+#include "render/skip_grid.h"
 #include "render/transfer_function.h"
 
 namespace unveil {
@@ -55,6 +57,38 @@ TEST(TransferFunction, MaxOpacityInRangeSeesInteriorPeaks) {
   EXPECT_NEAR(maxOpacityInRange(lut, 0.3f, 0.8f), 0.7f, 0.02f);
   EXPECT_FLOAT_EQ(maxOpacityInRange(lut, 0.6f, 0.9f), 0.f);
   EXPECT_FLOAT_EQ(maxOpacityInRange(lut, 0.0f, 0.0f), 0.f);
+}
+
+TEST(TransferFunction, BrickClassificationAgreesWithTheRangeQuery) {
+  // Narrow opacity spikes and gaps, and ranges that straddle them, end on them or fall outside [0, 1].
+  const auto lut = bakeTransferFunction({{{0.f, Vec4f{0, 0, 0, 0}},
+                                          {0.30f, Vec4f{0, 0, 0, 0}},
+                                          {0.301f, Vec4f{1, 0, 0, 0.5f}},
+                                          {0.302f, Vec4f{0, 0, 0, 0}},
+                                          {0.7f, Vec4f{0, 0, 0, 0}},
+                                          {0.9f, Vec4f{0, 1, 0, 0.9f}}}},
+                                        4096);
+  std::mt19937 random(7);
+  std::uniform_real_distribution<float> value(-0.1f, 1.1f);
+  BrickRanges ranges;
+  for (int i = 0; i < 20000; ++i) {
+    const float a = value(random), b = value(random);
+    ranges.minValue.push_back(std::min(a, b));
+    ranges.maxValue.push_back(std::max(a, b));
+  }
+  ranges.minValue.push_back(0.31f);  // just past the spike
+  ranges.maxValue.push_back(0.69f);
+  const auto occupied = classifyBricks(ranges, lut);
+  ASSERT_EQ(occupied.size(), ranges.minValue.size());
+  int visible = 0;
+  for (std::size_t i = 0; i < occupied.size(); ++i) {
+    const bool expected = maxOpacityInRange(lut, ranges.minValue[i], ranges.maxValue[i]) > 0.f;
+    ASSERT_EQ(occupied[i] != 0, expected) << "brick " << i << " [" << ranges.minValue[i] << ", " << ranges.maxValue[i] << "]";
+    visible += expected ? 1 : 0;
+  }
+  EXPECT_EQ(occupied.back(), 0);
+  EXPECT_GT(visible, 1000);
+  EXPECT_LT(visible, 19000);
 }
 
 }  // namespace
