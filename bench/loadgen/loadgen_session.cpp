@@ -31,9 +31,12 @@ using nlohmann::json;
 
 namespace {
 
-// Where the demo bag's battery shows in its default view (fractions of the image): a lens.select there hits.
+// Where the demo bag's battery shows in its default view, as fractions of a 4:3 image: a lens.select there hits.
+// The camera's field of view is vertical, so on wider images the horizontal offset from the centre scales with
+// the height (targetPx below).
 constexpr double kTargetX = 0.66;
 constexpr double kTargetY = 0.533;
+constexpr double kTargetAspect = 4.0 / 3.0;
 // A script cycle: select a target, steer the lens while orbiting, close it, orbit on.
 constexpr int kCycleTicks = 90;
 constexpr std::size_t kMaxQueuedCommands = 16;
@@ -155,7 +158,8 @@ class LoadSession : public std::enable_shared_from_this<LoadSession> {
       // Wait for `picked` before steering: the lens may not open if the pick misses.
       lensOpen_ = false;
       return json{{"type", "lens.select"}, {"id", id},
-                  {"px", {std::round(settings_.width * kTargetX), std::round(settings_.height * kTargetY)}}};
+                  {"px", {std::round(0.5 * settings_.width + (kTargetX - 0.5) * kTargetAspect * settings_.height),
+                           std::round(settings_.height * kTargetY)}}};
     }
     if (t == 60 && lensOpen_) {
       lensOpen_ = false;
