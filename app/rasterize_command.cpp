@@ -28,7 +28,10 @@ Turns polylines into a density volume (Gaussian tubes around every track) and wr
   --out FILE          output NRRD
   --grid XxYxZ        voxels per axis (default 500x500x500)
   --radius R          Gaussian kernel radius in voxels, sigma = R/3 (default 3)
-  --method M          auto, splat or separable (default auto: the cheaper by a cost estimate)
+  --method M          auto, splat, separable or fft (default auto: on the CPU the cheapest by a cost
+                      estimate, FFT only if it fits --max-gib; on the GPU the faster device path)
+  --device D          auto, cpu or cuda (default auto: the GPU when the build has CUDA and a device is
+                      present; splatting runs on the CPU only)
   --weight W          point, length or track (default length)
   --normalize N       log or linear (default linear)
   --type T            float32 or uint16 (default float32)
@@ -45,7 +48,7 @@ Turns polylines into a density volume (Gaussian tubes around every track) and wr
 const std::map<std::string, int> kValued = {
     {"--out", 1},      {"--grid", 1}, {"--radius", 1},         {"--method", 1},   {"--weight", 1},
     {"--normalize", 1}, {"--type", 1}, {"--altitude-scale", 1}, {"--encoding", 1}, {"--threads", 1},
-    {"--max-gib", 1}, {"--unit", 1}};
+    {"--max-gib", 1}, {"--unit", 1}, {"--device", 1}};
 const std::vector<std::string> kFlags = {"--quiet"};
 
 Vec3i parseGrid(const std::string& text) {
@@ -117,8 +120,18 @@ int runRasterizeCommand(int argc, char** argv) {
     options.method = pick<vector::RasterMethod>(args, "--method",
                                                 {{"auto", vector::RasterMethod::kAuto},
                                                  {"splat", vector::RasterMethod::kSplat},
-                                                 {"separable", vector::RasterMethod::kSeparable}},
+                                                 {"separable", vector::RasterMethod::kSeparable},
+                                                 {"fft", vector::RasterMethod::kFft}},
                                                 vector::RasterMethod::kAuto);
+    options.device = pick<vector::RasterDevice>(args, "--device",
+                                                {{"auto", vector::RasterDevice::kAuto},
+                                                 {"cpu", vector::RasterDevice::kCpu},
+                                                 {"cuda", vector::RasterDevice::kCuda}},
+                                                vector::RasterDevice::kAuto);
+    // With --device auto, an explicit splat keeps to the CPU rather than failing on the GPU.
+    if (options.device == vector::RasterDevice::kAuto && options.method == vector::RasterMethod::kSplat) {
+      options.device = vector::RasterDevice::kCpu;
+    }
     options.weight = pick<vector::RasterWeight>(args, "--weight",
                                                 {{"point", vector::RasterWeight::kPoint},
                                                  {"length", vector::RasterWeight::kLength},
@@ -168,6 +181,7 @@ int runRasterizeCommand(int argc, char** argv) {
     writeOptions.keyValues = {
         {"unveil_projection", set.projection.describe()},
         {"unveil_method", vector::rasterMethodName(result.methodUsed)},
+        {"unveil_device", vector::rasterDeviceName(result.deviceUsed)},
         {"unveil_radius_voxels", std::to_string(options.radiusVoxels)},
         {"unveil_sigma_voxels", std::to_string(options.radiusVoxels / vector::kSigmaPerRadius)},
         {"unveil_tracks", std::to_string(set.lines.size())},
@@ -179,8 +193,9 @@ int runRasterizeCommand(int argc, char** argv) {
         {"unveil_unit", args.get("--unit").value_or("mm")}};
     vector::writeNrrd(out, result.volume, writeOptions);
     if (!quiet) {
-      std::fprintf(stderr, "rasterize: wrote %s (%s, %d x %d x %d) in %.2f s\n", out.string().c_str(),
-                   vector::rasterMethodName(result.methodUsed), result.geometry.dims.x, result.geometry.dims.y,
+      std::fprintf(stderr, "rasterize: wrote %s (%s on %s, %d x %d x %d) in %.2f s\n", out.string().c_str(),
+                   vector::rasterMethodName(result.methodUsed), vector::rasterDeviceName(result.deviceUsed),
+                   result.geometry.dims.x, result.geometry.dims.y,
                    result.geometry.dims.z, elapsedS());
     }
     return 0;

@@ -1,4 +1,4 @@
-// Rasterisation of polylines: resampling, trilinear binning + separable Gaussian passes, or direct splatting.
+// Rasterisation of polylines: resampling, then direct splatting or trilinear binning + Gaussian (separable or FFT).
 #include "vector/rasterizer.h"
 
 #include <algorithm>
@@ -8,31 +8,18 @@
 #include <sstream>
 #include <thread>
 
+#include "vector/density_normalize.h"
+#include "vector/fft_convolve.h"
+#include "vector/parallel.h"
+#if defined(UNVEIL_HAVE_CUDA)
+#include "vector/cuda/gpu_rasterizer.h"
+#endif
+
 namespace unveil::vector {
 
 namespace {
 
-int threadCount(const RasterOptions& options) {
-  if (options.threads > 0) return options.threads;
-  return std::max(1, static_cast<int>(std::thread::hardware_concurrency()));
-}
-
-// Runs body(begin, end) over [0, count) split into one contiguous range per thread.
-template <typename Body>
-void parallelRanges(int count, int threads, Body body) {
-  threads = std::max(1, std::min(threads, count));
-  if (threads == 1) {
-    body(0, count);
-    return;
-  }
-  std::vector<std::thread> pool;
-  for (int t = 0; t < threads; ++t) {
-    const int begin = static_cast<int>(static_cast<long long>(count) * t / threads);
-    const int end = static_cast<int>(static_cast<long long>(count) * (t + 1) / threads);
-    pool.emplace_back([=] { body(begin, end); });
-  }
-  for (auto& thread : pool) thread.join();
-}
+int threadCount(const RasterOptions& options) { return workerCount(options.threads); }
 
 void report(const RasterOptions& options, const std::string& stage, double fraction) {
   if (options.progress) options.progress(stage, fraction);
@@ -52,6 +39,18 @@ void checkOptions(const RasterOptions& options) {
   }
 }
 
+RasterDevice resolveDevice(RasterDevice requested) {
+  if (requested == RasterDevice::kCpu) return RasterDevice::kCpu;
+#if defined(UNVEIL_HAVE_CUDA)
+  std::string why;
+  if (cuda::deviceAvailable(&why)) return RasterDevice::kCuda;
+  if (requested == RasterDevice::kCuda) throw RasterError("--device cuda: " + why);
+#else
+  if (requested == RasterDevice::kCuda) throw RasterError("--device cuda: this build has no CUDA (nvcc was not found)");
+#endif
+  return RasterDevice::kCpu;
+}
+
 void checkLines(const std::vector<Polyline>& lines) {
   if (lines.empty()) throw RasterError("no polylines to rasterise");
   for (std::size_t i = 0; i < lines.size(); ++i) {
@@ -65,44 +64,6 @@ void checkLines(const std::vector<Polyline>& lines) {
       }
     }
   }
-}
-
-// Trilinear deposit: mass-conserving, and keeps the sub-voxel position that nearest-voxel binning would lose.
-// Threads own slabs of z (a sample touches z0 and z0 + 1), so no two threads add to the same voxel.
-void binSamples(const std::vector<Sample>& samples, Vec3i dims, float* grid, const RasterOptions& options) {
-  const std::uint64_t nx = static_cast<std::uint64_t>(dims.x), nxy = nx * static_cast<std::uint64_t>(dims.y);
-  parallelRanges(dims.z, threadCount(options), [&](int zBegin, int zEnd) {
-    std::size_t done = 0;
-    for (const Sample& s : samples) {
-      ++done;
-      const float fz0 = std::floor(s.z);
-      const int z0 = static_cast<int>(fz0);
-      if (z0 + 1 < zBegin || z0 >= zEnd) continue;
-      const float fx0 = std::floor(s.x), fy0 = std::floor(s.y);
-      const int x0 = static_cast<int>(fx0), y0 = static_cast<int>(fy0);
-      const float fx = s.x - fx0, fy = s.y - fy0, fz = s.z - fz0;
-      const float wx[2] = {1.f - fx, fx}, wy[2] = {1.f - fy, fy}, wz[2] = {1.f - fz, fz};
-      for (int dz = 0; dz < 2; ++dz) {
-        const int z = z0 + dz;
-        if (z < zBegin || z >= zEnd || z < 0 || z >= dims.z) continue;
-        for (int dy = 0; dy < 2; ++dy) {
-          const int y = y0 + dy;
-          if (y < 0 || y >= dims.y) continue;
-          float* row = grid + static_cast<std::uint64_t>(z) * nxy + static_cast<std::uint64_t>(y) * nx;
-          const float w = s.weight * wy[dy] * wz[dz];
-          for (int dx = 0; dx < 2; ++dx) {
-            const int x = x0 + dx;
-            if (x < 0 || x >= dims.x) continue;
-            row[x] += w * wx[dx];
-          }
-        }
-      }
-      if (zBegin == 0 && (done & 0xFFFFF) == 0) {
-        report(options, "accumulate", static_cast<double>(done) / static_cast<double>(samples.size()));
-      }
-    }
-  });
-  report(options, "accumulate", 1.0);
 }
 
 // 1-D convolution of n values spaced `stride` apart (zero outside), through a scratch copy of the line.
@@ -197,11 +158,59 @@ void splatSamples(const std::vector<Sample>& samples, Vec3i dims, float* grid, c
 
 }  // namespace
 
+// Keeps the sub-voxel position that nearest-voxel binning would lose. Threads own slabs of z (a sample touches z0
+// and z0 + 1), so no two threads add to the same voxel.
+void binSamples(const std::vector<Sample>& samples, Vec3i dims, std::uint64_t rowPitch, std::uint64_t slicePitch,
+                float* grid, const RasterOptions& options) {
+  parallelRanges(dims.z, threadCount(options), [&](int zBegin, int zEnd) {
+    std::size_t done = 0;
+    for (const Sample& s : samples) {
+      ++done;
+      const float fz0 = std::floor(s.z);
+      const int z0 = static_cast<int>(fz0);
+      if (z0 + 1 < zBegin || z0 >= zEnd) continue;
+      const float fx0 = std::floor(s.x), fy0 = std::floor(s.y);
+      const int x0 = static_cast<int>(fx0), y0 = static_cast<int>(fy0);
+      const float fx = s.x - fx0, fy = s.y - fy0, fz = s.z - fz0;
+      const float wx[2] = {1.f - fx, fx}, wy[2] = {1.f - fy, fy}, wz[2] = {1.f - fz, fz};
+      for (int dz = 0; dz < 2; ++dz) {
+        const int z = z0 + dz;
+        if (z < zBegin || z >= zEnd || z < 0 || z >= dims.z) continue;
+        for (int dy = 0; dy < 2; ++dy) {
+          const int y = y0 + dy;
+          if (y < 0 || y >= dims.y) continue;
+          float* row = grid + static_cast<std::uint64_t>(z) * slicePitch + static_cast<std::uint64_t>(y) * rowPitch;
+          const float w = s.weight * wy[dy] * wz[dz];
+          for (int dx = 0; dx < 2; ++dx) {
+            const int x = x0 + dx;
+            if (x < 0 || x >= dims.x) continue;
+            row[x] += w * wx[dx];
+          }
+        }
+      }
+      if (zBegin == 0 && (done & 0xFFFFF) == 0) {
+        report(options, "accumulate", static_cast<double>(done) / static_cast<double>(samples.size()));
+      }
+    }
+  });
+  report(options, "accumulate", 1.0);
+}
+
 const char* rasterMethodName(RasterMethod method) {
   switch (method) {
     case RasterMethod::kAuto: return "auto";
     case RasterMethod::kSplat: return "splat";
     case RasterMethod::kSeparable: return "separable";
+    case RasterMethod::kFft: return "fft";
+  }
+  return "?";
+}
+
+const char* rasterDeviceName(RasterDevice device) {
+  switch (device) {
+    case RasterDevice::kAuto: return "auto";
+    case RasterDevice::kCpu: return "cpu";
+    case RasterDevice::kCuda: return "cuda";
   }
   return "?";
 }
@@ -234,12 +243,20 @@ std::vector<float> gaussianTaps(double radiusVoxels, double shift) {
   return taps;
 }
 
-RasterMethod chooseMethod(std::uint64_t samples, Vec3i grid, double radiusVoxels) {
+RasterMethod chooseMethod(std::uint64_t samples, Vec3i grid, double radiusVoxels, const VolumeLimits& limits) {
   const double width = 2 * std::floor(radiusVoxels) + 1;
   const double splatCost = static_cast<double>(samples) * width * width * width;
   // Binning costs 8 scattered adds per sample; each convolution pass touches every voxel `width` times.
   const double voxels = static_cast<double>(grid.x) * grid.y * grid.z;
-  const double separableCost = static_cast<double>(samples) * 8 + voxels * width * 3;
+  const double binCost = static_cast<double>(samples) * 8;
+  const double separableCost = binCost + voxels * width * 3;
+  // Two transforms of the padded grid, in the same units (calibrated against the separable passes, see
+  // bench/RESULTS.md); independent of the radius, so it wins for wide kernels.
+  const FftLayout layout = fftLayout(grid, radiusVoxels);
+  const double padded = static_cast<double>(layout.padded.x) * layout.padded.y * layout.padded.z;
+  const double fftCost = binCost + padded * std::log2(std::max(padded, 2.0)) * kFftCostPerVoxelLog2;
+  const bool fftFits = fftWorkBytes(grid, radiusVoxels) <= limits.maxBytes;
+  if (fftFits && fftCost < separableCost && fftCost < splatCost) return RasterMethod::kFft;
   return splatCost < separableCost ? RasterMethod::kSplat : RasterMethod::kSeparable;
 }
 
@@ -360,52 +377,63 @@ RasterResult rasterize(const std::vector<Polyline>& lines, const GridGeometry& g
                         "] mm: project large geographic input in a coarser unit (metres)");
     }
   }
+  const RasterDevice device = resolveDevice(options.device);
+  if (device == RasterDevice::kCuda && options.method == RasterMethod::kSplat) {
+    throw RasterError("splatting runs on the CPU only: use --device cpu, or --method separable|fft|auto on cuda");
+  }
+  if (options.method == RasterMethod::kFft) checkFftMemory(geometry.dims, options.radiusVoxels, options.limits);
   const std::vector<Sample> samples = resamplePolylines(lines, geometry, options);
   RasterResult result;
   result.geometry = geometry;
   result.sampleCount = samples.size();
+  result.deviceUsed = device;
   for (const Sample& s : samples) result.totalMass += s.weight;
-  result.methodUsed = options.method == RasterMethod::kAuto
-                          ? chooseMethod(samples.size(), geometry.dims, options.radiusVoxels)
-                          : options.method;
+  const Vec3f spacing{static_cast<float>(geometry.spacingMm[0]), static_cast<float>(geometry.spacingMm[1]),
+                      static_cast<float>(geometry.spacingMm[2])};
+  const int mode = options.normalize == RasterNormalize::kNone ? 0 : options.normalize == RasterNormalize::kLinear ? 1 : 2;
 
-  Volume density(VoxelType::kFloat32, geometry.dims,
-                 Vec3f{static_cast<float>(geometry.spacingMm[0]), static_cast<float>(geometry.spacingMm[1]),
-                       static_cast<float>(geometry.spacingMm[2])},
-                 options.limits);
-  float* grid = density.voxels<float>();
-  if (result.methodUsed == RasterMethod::kSplat) {
-    splatSamples(samples, geometry.dims, grid, options);
-  } else {
-    binSamples(samples, geometry.dims, grid, options);
-    separableConvolve(grid, geometry.dims, options);
+#if defined(UNVEIL_HAVE_CUDA)
+  if (device == RasterDevice::kCuda) {
+    result.methodUsed = options.method == RasterMethod::kAuto ? cuda::kDeviceDefaultMethod : options.method;
+    if (result.methodUsed == RasterMethod::kFft) checkFftMemory(geometry.dims, options.radiusVoxels, options.limits);
+    cuda::DeviceDensity out = cuda::rasterizeOnDevice(samples, geometry.dims, spacing, options, result.methodUsed);
+    result.volume = std::move(out.volume);
+    result.rawMax = out.rawMax;
   }
-  const std::uint64_t n = density.voxelCount();
-  float maxValue = 0;
-  for (std::uint64_t i = 0; i < n; ++i) maxValue = std::max(maxValue, grid[i]);
-  result.rawMax = maxValue;
-
-  const double floorValue = kLogFloorFraction * maxValue;
-  const auto normalise = [&](float v) -> float {
-    if (maxValue <= 0) return 0.f;
-    v = std::max(v, 0.f);  // float rounding in the passes can leave tiny negatives
-    if (options.normalize == RasterNormalize::kLinear) return v / maxValue;
-    return static_cast<float>(std::log1p(v / floorValue) / std::log1p(maxValue / floorValue));
-  };
-  if (options.type == VoxelType::kFloat32) {
-    if (options.normalize != RasterNormalize::kNone) {
-      for (std::uint64_t i = 0; i < n; ++i) grid[i] = normalise(grid[i]);
-      density.setValueRange(0.f, 1.f);
+#endif
+  if (device == RasterDevice::kCpu) {
+    result.methodUsed = options.method == RasterMethod::kAuto
+                            ? chooseMethod(samples.size(), geometry.dims, options.radiusVoxels, options.limits)
+                            : options.method;
+    Volume density(VoxelType::kFloat32, geometry.dims, spacing, options.limits);
+    float* grid = density.voxels<float>();
+    if (result.methodUsed == RasterMethod::kSplat) {
+      splatSamples(samples, geometry.dims, grid, options);
+    } else if (result.methodUsed == RasterMethod::kFft) {
+      fftConvolveSamples(samples, geometry.dims, grid, options);
     } else {
-      density.setValueRange(0.f, maxValue > 0 ? maxValue : 1.f);
+      binSamples(samples, geometry.dims, static_cast<std::uint64_t>(geometry.dims.x),
+                 static_cast<std::uint64_t>(geometry.dims.x) * static_cast<std::uint64_t>(geometry.dims.y), grid, options);
+      separableConvolve(grid, geometry.dims, options);
     }
-    result.volume = std::move(density);
-  } else {
-    Volume out(VoxelType::kUint16, geometry.dims, density.spacingMm(), options.limits);
-    auto* dst = out.voxels<std::uint16_t>();
-    for (std::uint64_t i = 0; i < n; ++i) dst[i] = static_cast<std::uint16_t>(std::lround(normalise(grid[i]) * 65535.f));
-    out.setValueRange(0.f, 65535.f);
-    result.volume = std::move(out);
+    const std::uint64_t n = density.voxelCount();
+    float maxValue = 0;
+    for (std::uint64_t i = 0; i < n; ++i) maxValue = std::max(maxValue, grid[i]);
+    result.rawMax = maxValue;
+    const float floorValue = static_cast<float>(kLogFloorFraction) * maxValue;
+    if (options.type == VoxelType::kFloat32) {
+      for (std::uint64_t i = 0; i < n; ++i) grid[i] = normalizedDensity(grid[i], maxValue, mode, floorValue);
+      density.setValueRange(0.f, mode != 0 ? 1.f : (maxValue > 0 ? maxValue : 1.f));
+      result.volume = std::move(density);
+    } else {
+      Volume out(VoxelType::kUint16, geometry.dims, density.spacingMm(), options.limits);
+      auto* dst = out.voxels<std::uint16_t>();
+      for (std::uint64_t i = 0; i < n; ++i) {
+        dst[i] = static_cast<std::uint16_t>(std::lround(normalizedDensity(grid[i], maxValue, mode, floorValue) * 65535.f));
+      }
+      out.setValueRange(0.f, 65535.f);
+      result.volume = std::move(out);
+    }
   }
   result.volume.name = "density";
   result.volume.provenance.format = "rasterized";

@@ -1,4 +1,4 @@
-// Polylines -> density volume: resampling, accumulation and a 3-D Gaussian, by splatting or by separable convolution.
+// Polylines -> density volume: resampling, accumulation and a 3-D Gaussian, by splatting, separable passes or FFT.
 #pragma once
 
 #include <cstdint>
@@ -11,7 +11,9 @@
 
 namespace unveil::vector {
 
-enum class RasterMethod { kAuto, kSplat, kSeparable };
+enum class RasterMethod { kAuto, kSplat, kSeparable, kFft };
+// kAuto: the GPU when the build has CUDA and a device is present, else the CPU.
+enum class RasterDevice { kAuto, kCpu, kCuda };
 // kPoint: every resampled sample adds 1. kLength: a sample adds the polyline length (mm) it stands for, so a
 // track's mass is its length. kTrack: length weights scaled so that every track adds 1 in total.
 enum class RasterWeight { kPoint, kLength, kTrack };
@@ -19,19 +21,25 @@ enum class RasterWeight { kPoint, kLength, kTrack };
 // kLog: log(1 + v / floor) / log(1 + max / floor), floor = kLogFloorFraction * max, which keeps faint tracks visible.
 enum class RasterNormalize { kNone, kLinear, kLog };
 
-// Splat and separable results differ because binning deposits a point trilinearly onto its 8 neighbours before the
+// Splat and the binned paths (separable, FFT) differ because binning deposits a point trilinearly onto its 8 neighbours before the
 // convolution; relative to the volume's maximum they agree within this bound (tests/vector checks it).
 inline constexpr double kMethodAgreementTolerance = 0.08;
+// FFT and separable passes bin identically and apply the same truncated kernel: they differ by float rounding
+// of the transforms only, relative to the maximum.
+inline constexpr double kFftRoundingTolerance = 1e-4;
 inline constexpr double kLogFloorFraction = 1e-3;
 // Volume refuses voxels larger than a kilometre (in its millimetre units).
 inline constexpr double kMaxVoxelSpacingMm = 1e6;
 // sigma = radius / kSigmaPerRadius: the truncated tail beyond R holds about 0.3 % of a 1-D Gaussian.
 inline constexpr double kSigmaPerRadius = 3.0;
+// FFT cost per padded voxel and per log2(voxels), in units of one separable tap; measured on the CPU.
+inline constexpr double kFftCostPerVoxelLog2 = 1.5;
 
 struct RasterOptions {
   Vec3i grid{500, 500, 500};
   double radiusVoxels = 3.0;
   RasterMethod method = RasterMethod::kAuto;
+  RasterDevice device = RasterDevice::kCpu;
   RasterWeight weight = RasterWeight::kLength;
   RasterNormalize normalize = RasterNormalize::kLinear;
   VoxelType type = VoxelType::kFloat32;  // kFloat32 or kUint16
@@ -52,6 +60,7 @@ struct RasterResult {
   Volume volume;
   GridGeometry geometry;
   RasterMethod methodUsed = RasterMethod::kAuto;
+  RasterDevice deviceUsed = RasterDevice::kCpu;
   std::uint64_t sampleCount = 0;  // after resampling
   double rawMax = 0;              // density maximum before normalisation
   double totalMass = 0;           // sum of all sample weights
@@ -77,13 +86,20 @@ std::vector<Sample> resamplePolylines(const std::vector<Polyline>& lines, const 
 // The normalised 1-D kernel, taps -floor(R) .. floor(R), sampled at offset `shift` (in voxels) from the centre.
 std::vector<float> gaussianTaps(double radiusVoxels, double shift = 0.0);
 
-// Which path kAuto picks for this many samples on this grid.
-RasterMethod chooseMethod(std::uint64_t samples, Vec3i grid, double radiusVoxels);
+// Which path kAuto picks on the CPU for this many samples on this grid; FFT only where its padded grid and the
+// output fit in limits.maxBytes.
+RasterMethod chooseMethod(std::uint64_t samples, Vec3i grid, double radiusVoxels, const VolumeLimits& limits = {});
+
+// Trilinear deposit (mass-conserving) into a grid of dims whose rows lie rowPitch floats apart and slices
+// slicePitch floats apart (the FFT path bins straight into its padded buffer).
+void binSamples(const std::vector<Sample>& samples, Vec3i dims, std::uint64_t rowPitch, std::uint64_t slicePitch,
+                float* grid, const RasterOptions& options);
 
 RasterResult rasterize(const std::vector<Polyline>& lines, const RasterOptions& options);
 // Same, on a grid the caller placed.
 RasterResult rasterize(const std::vector<Polyline>& lines, const GridGeometry& geometry, const RasterOptions& options);
 
 const char* rasterMethodName(RasterMethod method);
+const char* rasterDeviceName(RasterDevice device);
 
 }  // namespace unveil::vector

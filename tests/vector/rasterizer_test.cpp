@@ -1,10 +1,11 @@
-// Rasteriser tests: analytic tube profile, splat/separable agreement, resampling rule, mass, errors.
+// Rasteriser tests: analytic tube profile, splat/separable/FFT agreement, resampling rule, mass, memory, errors.
 #include <gtest/gtest.h>
 
 #include <cmath>
 #include <numbers>
 #include <random>
 
+#include "vector/fft_convolve.h"
 #include "vector/rasterizer.h"
 
 namespace unveil::vector {
@@ -88,6 +89,76 @@ TEST(Rasterizer, SplatAndSeparableAgreeOnRandomPolylines) {
   }
 }
 
+double worstDifference(const Volume& a, const Volume& b) {
+  double worst = 0;
+  for (std::uint64_t i = 0; i < a.voxelCount(); ++i) {
+    worst = std::max(worst, std::abs(double(a.voxels<float>()[i]) - b.voxels<float>()[i]));
+  }
+  return worst;
+}
+
+TEST(Rasterizer, FftAgreesWithSplatAndWithSeparable) {
+  // Odd, unequal axes: the padded transform sizes differ per axis and from the grid.
+  for (const double radius : {3.0, 5.0, 8.5}) {
+    const auto lines = randomPolylines(13, 40, 0, 100);
+    RasterOptions options;
+    options.grid = {47, 40, 35};
+    options.radiusVoxels = radius;
+    options.normalize = RasterNormalize::kLinear;
+    options.method = RasterMethod::kSplat;
+    const RasterResult splat = rasterize(lines, options);
+    options.method = RasterMethod::kSeparable;
+    const RasterResult separable = rasterize(lines, options);
+    options.method = RasterMethod::kFft;
+    const RasterResult fft = rasterize(lines, options);
+    ASSERT_EQ(fft.methodUsed, RasterMethod::kFft);
+    const double vsSplat = worstDifference(fft.volume, splat.volume);
+    const double vsSeparable = worstDifference(fft.volume, separable.volume);
+    EXPECT_LE(vsSplat, kMethodAgreementTolerance) << "radius " << radius;
+    // Same binning, same truncated kernel: only float rounding of the transforms separates them.
+    EXPECT_LE(vsSeparable, kFftRoundingTolerance) << "radius " << radius;
+    std::printf("radius %.1f: max |fft - splat| = %.4f, |fft - separable| = %.2e of the maximum\n", radius, vsSplat,
+                vsSeparable);
+  }
+}
+
+TEST(Rasterizer, FftSizesAndKernelSpectrum) {
+  EXPECT_EQ(fftFriendlySize(503), 504);
+  EXPECT_EQ(fftFriendlySize(129), 135);
+  EXPECT_EQ(fftFriendlySize(1), 1);
+  const FftLayout layout = fftLayout({500, 128, 33}, 3.0);
+  EXPECT_EQ(layout.padded.x, 504);
+  EXPECT_EQ(layout.padded.y, 135);
+  EXPECT_EQ(layout.padded.z, 36);
+  EXPECT_EQ(layout.complexX, 253);
+  // The taps sum to one, so the spectrum is one at zero frequency and falls off towards Nyquist.
+  const std::vector<float> spectrum = tapSpectrum(gaussianTaps(3.0), 64, 33);
+  EXPECT_NEAR(spectrum[0], 1.f, 1e-6);
+  for (std::size_t k = 1; k < spectrum.size(); ++k) EXPECT_LT(spectrum[k], spectrum[k - 1] + 1e-6f);
+}
+
+TEST(Rasterizer, FftRefusesGridsOverTheMemoryLimit) {
+  const auto lines = randomPolylines(17, 5, 0, 50);
+  RasterOptions options;
+  options.grid = {64, 64, 64};
+  options.method = RasterMethod::kFft;
+  // The output grid fits (1 MiB), the transform buffer beside it does not.
+  options.limits.maxBytes = 2ull << 20;
+  ASSERT_GT(fftWorkBytes(options.grid, options.radiusVoxels), options.limits.maxBytes);
+  try {
+    rasterize(lines, options);
+    FAIL() << "expected a RasterError";
+  } catch (const RasterError& e) {
+    EXPECT_NE(std::string(e.what()).find("FFT"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("--max-gib"), std::string::npos) << e.what();
+  }
+  // kAuto never picks a path that does not fit.
+  EXPECT_EQ(chooseMethod(1'000'000, {256, 256, 256}, 20.0), RasterMethod::kFft);
+  VolumeLimits small;
+  small.maxBytes = 100ull << 20;
+  EXPECT_NE(chooseMethod(1'000'000, {256, 256, 256}, 20.0, small), RasterMethod::kFft);
+}
+
 TEST(Rasterizer, ResamplingKeepsSamplesCloserThanHalfTheRadius) {
   const auto lines = randomPolylines(11, 20, -50, 50);
   RasterOptions options;
@@ -120,7 +191,7 @@ TEST(Rasterizer, ConvolutionConservesMass) {
   RasterOptions options;
   options.grid = {40, 36, 32};
   options.normalize = RasterNormalize::kNone;
-  for (const RasterMethod method : {RasterMethod::kSplat, RasterMethod::kSeparable}) {
+  for (const RasterMethod method : {RasterMethod::kSplat, RasterMethod::kSeparable, RasterMethod::kFft}) {
     options.method = method;
     options.weight = RasterWeight::kLength;
     RasterResult r = rasterize(lines, options);
