@@ -3,6 +3,9 @@ add_library(unveil_app STATIC view_bridge.cpp volume_source.cpp cli_args.cpp ren
   streamlines_command.cpp)
 target_include_directories(unveil_app PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(unveil_app PUBLIC unveil_render unveil_protocol unveil_vector PRIVATE unveil_warnings)
+# The scenarios find the shared data beside the source tree by default.
+target_sources(unveil_app PRIVATE scenarios.cpp scenario_command.cpp)
+target_compile_definitions(unveil_app PRIVATE UNVEIL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 
 # serve_command.cpp sits in the executable, not in unveil_app, because the server library links unveil_app.
 if(UNVEIL_BUILD_SERVER)

@@ -8,5 +8,6 @@ int runPickCommand(int argc, char** argv);
 int runServeCommand(int argc, char** argv);
 int runRasterizeCommand(int argc, char** argv);
 int runStreamlinesCommand(int argc, char** argv);
+int runScenarioCommand(int argc, char** argv);
 
 }  // namespace unveil

@@ -13,6 +13,7 @@ commands:
   serve        run the HTTP + WebSocket server
   rasterize    turn trajectory or streamline files into a density volume (NRRD)
   streamlines  trace streamlines through a VTK vector field, as CSV for rasterize
+  scenario     build a ready scenario volume (baggage, streamlines, aircraft) into a cache folder
   help         this text
 
 `unveil COMMAND --help` documents each command.
@@ -25,6 +26,7 @@ int main(int argc, char** argv) {
   if (command == "pick") return unveil::runPickCommand(argc, argv);
   if (command == "rasterize") return unveil::runRasterizeCommand(argc, argv);
   if (command == "streamlines") return unveil::runStreamlinesCommand(argc, argv);
+  if (command == "scenario") return unveil::runScenarioCommand(argc, argv);
 #if defined(UNVEIL_HAVE_SERVER)
   if (command == "serve") return unveil::runServeCommand(argc, argv);
 #else

@@ -9,6 +9,9 @@
 
 #include "app/cli_args.h"
 #include "app/commands.h"
+#include "app/scenarios.h"
+#include "render/io/volume_loader.h"
+#include "server/server_services.h"
 #include "server/logging.h"
 #include "server/server.h"
 
@@ -29,6 +32,9 @@ See protocol/PROTOCOL.md.
   --cpu-threads N      threads of the CPU backend (default: all cores)
   --demo-size N        edge of the built-in demo bag "demo-bag" in voxels (default 256; 0: no demo)
   --data-dir DIR       load every volume file found here; REST may load more from it
+  --scenario NAME      serve a scenario volume (baggage, streamlines, aircraft) under id NAME, built on the
+                       first start and then loaded from the cache; repeatable (see unveil scenario --help)
+  --scenario-cache DIR where scenario volumes are kept (default ~/.cache/unveil/scenarios)
   --web-dir DIR        static files of the web client (default: the source tree's web/, else ./web)
   --log-format F       text | json (one JSON object per line)
   --log-level L        trace | debug | info | warn | error (default info)
@@ -56,12 +62,14 @@ int runServeCommand(int argc, char** argv) {
     }
   }
   server::ServerConfig config;
+  std::vector<ScenarioVolume> scenarios;
   try {
     const CliArgs args(argc, argv, 2,
                        {{"--bind", 1}, {"--port", 1}, {"--io-threads", 1}, {"--backend", 1}, {"--gpu", 1},
                         {"--cpu-threads", 1}, {"--demo-size", 1}, {"--data-dir", 1}, {"--web-dir", 1},
                         {"--log-format", 1}, {"--log-level", 1}, {"--max-sessions", 1}, {"--max-upload-mb", 1},
-                        {"--write-stall-ms", 1}, {"--idle-timeout-s", 1}},
+                        {"--write-stall-ms", 1}, {"--idle-timeout-s", 1}, {"--scenario", 1},
+                        {"--scenario-cache", 1}},
                        {});
     config.bindAddress = args.get("--bind").value_or(config.bindAddress);
     config.port = static_cast<std::uint16_t>(args.getInt("--port", server::ServerConfig::kDefaultPort, 0, 65535));
@@ -88,8 +96,17 @@ int runServeCommand(int argc, char** argv) {
         args.getInt("--write-stall-ms", static_cast<int>(config.limits.writeStallTimeout.count()), 10, 3'600'000));
     config.limits.idleTimeout =
         std::chrono::seconds(args.getInt("--idle-timeout-s", 60, 1, 86'400));
+    // Built (or found in the cache) before the port is bound, so a bad name fails without serving anything.
+    ScenarioOptions scenarioOptions;
+    scenarioOptions.cacheDir = args.get("--scenario-cache").value_or(defaultScenarioCacheDir().string());
+    scenarioOptions.dataDir = defaultScenarioDataDir();
+    scenarioOptions.log = [](const std::string& line) { spdlog::info("scenario: {}", line); };
+    for (const std::string& name : args.all("--scenario")) scenarios.push_back(prepareScenario(name, scenarioOptions));
   } catch (const UsageError& e) {
     std::fprintf(stderr, "unveil: %s\n\n%s", e.what(), kServeHelp);
+    return 2;
+  } catch (const ScenarioError& e) {
+    std::fprintf(stderr, "unveil: --scenario: %s\n", e.what());
     return 2;
   }
 
@@ -104,6 +121,12 @@ int runServeCommand(int argc, char** argv) {
   try {
     server::Server server(config);
     server.start();
+    for (const ScenarioVolume& scenario : scenarios) {
+      Volume volume = loadVolume(scenario.volumePath);
+      volume.name = scenario.name;
+      server.services().registerVolume(scenario.name, std::move(volume), false);
+      spdlog::info("scenario {}: {} ({})", scenario.name, scenario.volumePath.string(), scenario.note);
+    }
     std::printf("unveil: serving %s\n", server.url().c_str());
     std::fflush(stdout);
     int signalNumber = 0;
