@@ -35,6 +35,7 @@ See protocol/PROTOCOL.md.
   --scenario NAME      serve a scenario volume (baggage, streamlines, aircraft) under id NAME, built on the
                        first start and then loaded from the cache; repeatable (see unveil scenario --help)
   --scenario-cache DIR where scenario volumes are kept (default ~/.cache/unveil/scenarios)
+  --scenario-grid N    voxels per axis of scenario volumes (default: each scenario's own size)
   --web-dir DIR        static files of the web client (default: the source tree's web/, else ./web)
   --log-format F       text | json (one JSON object per line)
   --log-level L        trace | debug | info | warn | error (default info)
@@ -69,7 +70,7 @@ int runServeCommand(int argc, char** argv) {
                         {"--cpu-threads", 1}, {"--demo-size", 1}, {"--data-dir", 1}, {"--web-dir", 1},
                         {"--log-format", 1}, {"--log-level", 1}, {"--max-sessions", 1}, {"--max-upload-mb", 1},
                         {"--write-stall-ms", 1}, {"--idle-timeout-s", 1}, {"--scenario", 1},
-                        {"--scenario-cache", 1}},
+                        {"--scenario-cache", 1}, {"--scenario-grid", 1}},
                        {});
     config.bindAddress = args.get("--bind").value_or(config.bindAddress);
     config.port = static_cast<std::uint16_t>(args.getInt("--port", server::ServerConfig::kDefaultPort, 0, 65535));
@@ -100,6 +101,7 @@ int runServeCommand(int argc, char** argv) {
     ScenarioOptions scenarioOptions;
     scenarioOptions.cacheDir = args.get("--scenario-cache").value_or(defaultScenarioCacheDir().string());
     scenarioOptions.dataDir = defaultScenarioDataDir();
+    scenarioOptions.gridEdge = args.getInt("--scenario-grid", 0, kMinScenarioGridEdge, kMaxScenarioGridEdge);
     scenarioOptions.log = [](const std::string& line) { spdlog::info("scenario: {}", line); };
     for (const std::string& name : args.all("--scenario")) scenarios.push_back(prepareScenario(name, scenarioOptions));
   } catch (const UsageError& e) {

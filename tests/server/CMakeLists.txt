@@ -10,3 +10,8 @@ unveil_add_test(unveil_server_integration_tests
 # The serve command test starts the real executable.
 target_compile_definitions(unveil_server_integration_tests PRIVATE UNVEIL_EXECUTABLE="$<TARGET_FILE:unveil>")
 add_dependencies(unveil_server_integration_tests unveil)
+# serve --scenario: starts the real executable too.
+unveil_add_test(unveil_scenario_serve_tests SOURCES scenario_serve_test.cpp test_client.cpp server_test_util.cpp
+  LIBS unveil_server)
+target_compile_definitions(unveil_scenario_serve_tests PRIVATE UNVEIL_EXECUTABLE="$<TARGET_FILE:unveil>")
+add_dependencies(unveil_scenario_serve_tests unveil)
