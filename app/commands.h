@@ -9,5 +9,7 @@ int runServeCommand(int argc, char** argv);
 int runRasterizeCommand(int argc, char** argv);
 int runStreamlinesCommand(int argc, char** argv);
 int runScenarioCommand(int argc, char** argv);
+int runPackCommand(int argc, char** argv);
+int runHealthCommand(int argc, char** argv);
 
 }  // namespace unveil

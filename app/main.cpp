@@ -14,6 +14,8 @@ commands:
   rasterize    turn trajectory or streamline files into a density volume (NRRD)
   streamlines  trace streamlines through a VTK vector field, as CSV for rasterize
   scenario     build a ready scenario volume (baggage, streamlines, aircraft) into a cache folder
+  pack         build a luggage volume from scanned items, clutter and a hidden threat (NRRD)
+  health       ask a running server for /api/v1/health (exit 0 when it is ok)
   help         this text
 
 `unveil COMMAND --help` documents each command.
@@ -27,6 +29,8 @@ int main(int argc, char** argv) {
   if (command == "rasterize") return unveil::runRasterizeCommand(argc, argv);
   if (command == "streamlines") return unveil::runStreamlinesCommand(argc, argv);
   if (command == "scenario") return unveil::runScenarioCommand(argc, argv);
+  if (command == "pack") return unveil::runPackCommand(argc, argv);
+  if (command == "health") return unveil::runHealthCommand(argc, argv);
 #if defined(UNVEIL_HAVE_SERVER)
   if (command == "serve") return unveil::runServeCommand(argc, argv);
 #else
