@@ -1,0 +1,21 @@
+#!/bin/sh
+# Container entry: `unveil serve` takes its settings from UNVEIL_* variables; any other command runs as given.
+# Flags written after `serve` come last and so win over the variables (the last of a repeated option counts).
+set -eu
+unveil=/opt/unveil/bin/unveil
+[ "${1:-}" = unveil ] && shift
+if [ "${1:-}" != serve ]; then
+  exec "$unveil" "$@"
+fi
+shift
+# VARIABLE-SUFFIX:flag for every serve option; an empty or unset variable adds nothing.
+for pair in BIND:--bind PORT:--port IO_THREADS:--io-threads BACKEND:--backend GPUS:--gpus \
+  WORKERS_PER_GPU:--workers-per-gpu CPU_THREADS:--cpu-threads DEMO_SIZE:--demo-size DATA_DIR:--data-dir \
+  WEB_DIR:--web-dir LOG_FORMAT:--log-format LOG_LEVEL:--log-level MAX_SESSIONS:--max-sessions \
+  MAX_UPLOAD_MB:--max-upload-mb WRITE_STALL_MS:--write-stall-ms IDLE_TIMEOUT_S:--idle-timeout-s; do
+  eval "value=\${UNVEIL_${pair%%:*}:-}"
+  if [ -n "$value" ]; then
+    set -- "${pair#*:}" "$value" "$@"
+  fi
+done
+exec "$unveil" serve "$@"
