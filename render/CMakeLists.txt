@@ -1,11 +1,12 @@
-# The render library: core (header-only, host/device), volumes and loaders, CPU backend, images, demo data,
-# and the CUDA backend when nvcc is available.
+# The render library: core (header-only, host/device), volumes and loaders, CPU backend, images, demo data, the
+# bag packer, and the CUDA backend when nvcc is available.
 file(GLOB UNVEIL_RENDER_SOURCES CONFIGURE_DEPENDS
   ${CMAKE_CURRENT_SOURCE_DIR}/*.cpp
   ${CMAKE_CURRENT_SOURCE_DIR}/io/*.cpp
   ${CMAKE_CURRENT_SOURCE_DIR}/cpu/*.cpp
   ${CMAKE_CURRENT_SOURCE_DIR}/image/*.cpp
   ${CMAKE_CURRENT_SOURCE_DIR}/demo/*.cpp
+  ${CMAKE_CURRENT_SOURCE_DIR}/pack/*.cpp
   ${CMAKE_CURRENT_SOURCE_DIR}/lens/*.cpp)
 if(UNVEIL_HAVE_CUDA)
   file(GLOB UNVEIL_CUDA_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/cuda/*.cu ${CMAKE_CURRENT_SOURCE_DIR}/cuda/*.cpp)

@@ -36,6 +36,7 @@ struct VolumeProvenance {
   std::string format;        // "nrrd", "raw", "openvdb", "demo", ...
   std::string source;        // file or folder path, or a generator description
   std::string originalType;  // the file's voxel type before conversion, e.g. "int16"
+  std::string file;          // the path relative to the server's data directory, when loaded from there
 };
 
 class Volume {
