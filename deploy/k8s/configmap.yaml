@@ -1,0 +1,22 @@
+# Server settings: each UNVEIL_* key is the `unveil serve` flag of the same name (docker/entrypoint.sh).
+apiVersion: v1
+kind: ConfigMap
+metadata:
+  name: unveil-settings
+  namespace: unveil
+  labels:
+    app.kubernetes.io/name: unveil
+data:
+  UNVEIL_BIND: "0.0.0.0"
+  UNVEIL_PORT: "8080"
+  UNVEIL_BACKEND: "auto"
+  # One GPU per pod (the Deployment's nvidia.com/gpu limit): "all" is that one device.
+  UNVEIL_GPUS: "all"
+  UNVEIL_DATA_DIR: "/data"
+  UNVEIL_DEMO_SIZE: "256"
+  UNVEIL_MAX_SESSIONS: "32"
+  # Keep in step with the Ingress's proxy-body-size and the /tmp volume's size.
+  UNVEIL_MAX_UPLOAD_MB: "512"
+  UNVEIL_IDLE_TIMEOUT_S: "60"
+  UNVEIL_LOG_FORMAT: "json"
+  UNVEIL_LOG_LEVEL: "info"
