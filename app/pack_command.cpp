@@ -1,0 +1,95 @@
+// `unveil pack`: a packing description (JSON) -> a luggage volume of real scanned items, written as NRRD.
+#include <chrono>
+#include <cstdio>
+#include <filesystem>
+#include <optional>
+#include <string>
+
+#include "app/cli_args.h"
+#include "app/commands.h"
+#include "render/pack/bag_packer.h"
+#include "vector/nrrd_writer.h"
+
+namespace unveil {
+
+namespace {
+
+constexpr const char* kPackHelp = R"(usage: unveil pack PACKING.json --out BAG.nrrd [--data-root DIR] [--encoding raw|gzip] [--quiet]
+
+Builds a luggage volume: scanned items (any format `unveil render` reads) placed into a suitcase with clutter,
+plus the demo bag's threat, a ceramic shuriken hidden among mugs of the same density. The output is uint16 in the
+demo bag's density scale (the baggage transfer-function preset fits it), and its header records which item came
+from which file. docs/packing.md documents the description.
+
+  PACKING.json     the packing description
+  --out FILE       output NRRD
+  --data-root DIR  resolves relative item files (default: the description's "dataRoot", relative to its folder,
+                   else its folder)
+  --encoding E     raw or gzip (default gzip)
+  --quiet          no summary on stderr
+)";
+
+}  // namespace
+
+int runPackCommand(int argc, char** argv) {
+  std::optional<std::filesystem::path> specPath;
+  std::vector<char*> optionArgv{argv[0], argv[1]};
+  for (int i = 2; i < argc; ++i) {
+    const std::string a = argv[i];
+    if (a == "--help" || a == "-h") {
+      std::fputs(kPackHelp, stdout);
+      return 0;
+    }
+  }
+  try {
+    for (int i = 2; i < argc; ++i) {
+      const std::string a = argv[i];
+      if (a == "--out" || a == "--data-root" || a == "--encoding") {
+        optionArgv.push_back(argv[i]);
+        if (i + 1 < argc) optionArgv.push_back(argv[++i]);
+      } else if (a.rfind("--", 0) == 0) {
+        optionArgv.push_back(argv[i]);
+      } else if (specPath) {
+        throw UsageError("one packing description only (got '" + specPath->string() + "' and '" + a + "')");
+      } else {
+        specPath = a;
+      }
+    }
+    const CliArgs args(static_cast<int>(optionArgv.size()), optionArgv.data(), 2,
+                       {{"--out", 1}, {"--data-root", 1}, {"--encoding", 1}}, {"--quiet"});
+    if (!specPath) throw UsageError("no PACKING.json given");
+    const std::filesystem::path out = args.require("--out");
+    const std::string encoding = args.get("--encoding").value_or("gzip");
+    if (encoding != "raw" && encoding != "gzip") throw UsageError("--encoding must be raw or gzip");
+    std::optional<std::filesystem::path> dataRoot;
+    if (const auto root = args.get("--data-root")) dataRoot = *root;
+
+    const auto start = std::chrono::steady_clock::now();
+    const PackSpec spec = loadPackSpec(*specPath, dataRoot);
+    const PackedBag bag = packBag(spec);
+    vector::NrrdWriteOptions options;
+    options.gzip = encoding == "gzip";
+    options.keyValues = bag.keyValues;
+    vector::writeNrrd(out, bag.volume, options);
+    if (!args.has("--quiet")) {
+      const Vec3i d = bag.volume.dims();
+      std::fprintf(stderr, "pack: %zu items, %d x %d x %d voxels, wrote %s in %.2f s\n", bag.items.size(), d.x, d.y,
+                   d.z, out.string().c_str(),
+                   std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count());
+      for (const PlacedItem& item : bag.items) {
+        std::fprintf(stderr, "  %s: %s (%s), box [%.0f, %.0f, %.0f] - [%.0f, %.0f, %.0f] mm\n", item.name.c_str(),
+                     item.file.c_str(), item.format.c_str(), item.boxMinMm.x, item.boxMinMm.y, item.boxMinMm.z,
+                     item.boxMaxMm.x, item.boxMaxMm.y, item.boxMaxMm.z);
+      }
+    }
+    return 0;
+  } catch (const UsageError& e) {
+    std::fprintf(stderr, "unveil: %s\n\n%s", e.what(), kPackHelp);
+    return 2;
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "unveil: %s\n", e.what());
+    return 1;
+  }
+}
+
+}  // namespace unveil
