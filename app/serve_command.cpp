@@ -28,7 +28,11 @@ See protocol/PROTOCOL.md.
   --port N             port (default 8080; 0 picks a free one, printed at start)
   --io-threads N       threads for network I/O (default 2); they never render
   --backend NAME       auto | cpu | cuda (default auto: CUDA when a device is present)
-  --gpu N              CUDA device (default 0)
+  --gpus LIST          CUDA devices: all, or indices such as 0,1 (default all); each volume is made resident
+                       on every listed GPU it fits on, each session placed on the one with the fewest sessions
+  --gpu N              the same as --gpus N
+  --workers-per-gpu N  render workers per GPU, each with its own CUDA stream, sharing the GPU's volumes
+                       (default 4; more keep the card busy while others do their CPU-side work)
   --cpu-threads N      threads of the CPU backend (default: all cores)
   --demo-size N        edge of the built-in demo bag "demo-bag" in voxels (default 256; 0: no demo)
   --data-dir DIR       load every volume file found here; REST may load more from it
@@ -66,7 +70,8 @@ int runServeCommand(int argc, char** argv) {
   std::vector<ScenarioVolume> scenarios;
   try {
     const CliArgs args(argc, argv, 2,
-                       {{"--bind", 1}, {"--port", 1}, {"--io-threads", 1}, {"--backend", 1}, {"--gpu", 1},
+                       {{"--bind", 1}, {"--port", 1}, {"--io-threads", 1}, {"--backend", 1}, {"--gpu", 1}, {"--gpus", 1},
+                        {"--workers-per-gpu", 1},
                         {"--cpu-threads", 1}, {"--demo-size", 1}, {"--data-dir", 1}, {"--web-dir", 1},
                         {"--log-format", 1}, {"--log-level", 1}, {"--max-sessions", 1}, {"--max-upload-mb", 1},
                         {"--write-stall-ms", 1}, {"--idle-timeout-s", 1}, {"--scenario", 1},
@@ -75,12 +80,17 @@ int runServeCommand(int argc, char** argv) {
     config.bindAddress = args.get("--bind").value_or(config.bindAddress);
     config.port = static_cast<std::uint16_t>(args.getInt("--port", server::ServerConfig::kDefaultPort, 0, 65535));
     config.ioThreads = args.getInt("--io-threads", config.ioThreads, 1, 256);
-    config.backend = args.get("--backend").value_or("auto");
-    if (config.backend != "auto" && config.backend != "cpu" && config.backend != "cuda") {
+    server::BackendSelection& backends = config.backends;
+    backends.backend = args.get("--backend").value_or("auto");
+    if (backends.backend != "auto" && backends.backend != "cpu" && backends.backend != "cuda") {
       throw UsageError("--backend must be auto, cpu or cuda");
     }
-    config.gpu = args.getInt("--gpu", 0, 0, 255);
-    config.cpuThreads = args.getInt("--cpu-threads", 0, 0, 1024);
+    if (args.get("--gpu") && args.get("--gpus")) throw UsageError("give --gpus or --gpu, not both");
+    if (args.get("--gpu")) backends.gpus = std::to_string(args.getInt("--gpu", 0, 0, 255));
+    if (args.get("--gpus")) backends.gpus = *args.get("--gpus");
+    backends.workersPerGpu = args.getInt("--workers-per-gpu", server::BackendSelection::kDefaultWorkersPerGpu, 1,
+                                         server::BackendSelection::kMaxWorkersPerGpu);
+    backends.cpuThreads = args.getInt("--cpu-threads", 0, 0, 1024);
     const int demoSize = args.getInt("--demo-size", server::ServerConfig::kDefaultDemoSize, 0, 1024);
     if (demoSize != 0 && demoSize < 16) throw UsageError("--demo-size must be 0 or in [16, 1024]");
     config.demoSize = demoSize;

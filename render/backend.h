@@ -49,6 +49,11 @@ class RenderBackend {
   virtual void removeVolume(const LoadedVolume& volume) = 0;
   // Bytes the backend holds for the volume beyond the host copy (GPU memory); 0 on the CPU.
   virtual std::uint64_t residentBytes(const LoadedVolume& volume) const = 0;
+  // Backends that name the same memory domain ("cuda:0") share their resident volumes: adding a volume to one
+  // makes it resident for all, and its bytes count once.
+  virtual std::string memoryDomain() const { return name(); }
+  // The device's free memory (for placing sessions on the least loaded card); 0 when not applicable.
+  virtual std::uint64_t freeDeviceBytes() const { return 0; }
   // Renders a frame prepared for the volume into `out`. One call at a time per backend instance.
   virtual RenderStats render(const LoadedVolume& volume, const PreparedFrame& frame, ImageRgba8& out) = 0;
   // Renders and encodes to JPEG. The base version renders into `scratch` and encodes with `cpuEncoder`
@@ -73,5 +78,11 @@ enum class GradientMode { kCentralDifferences, kPrecomputed };
 // memory that resident volumes may take (0: whatever the card has free, less a reserve).
 std::unique_ptr<RenderBackend> makeCudaBackend(int device = 0, std::uint64_t volumeBudgetBytes = 0,
                                                GradientMode gradients = GradientMode::kCentralDifferences);
+// `contexts` render contexts on one device, each with its own stream, buffers and JPEG encoder, sharing one set of
+// resident volumes (and one volume budget), so that several workers can keep the card busy between their
+// CPU-side steps.
+std::vector<std::unique_ptr<RenderBackend>> makeCudaBackends(int device, int contexts,
+                                                             std::uint64_t volumeBudgetBytes = 0,
+                                                             GradientMode gradients = GradientMode::kCentralDifferences);
 
 }  // namespace unveil

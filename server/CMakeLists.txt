@@ -15,6 +15,7 @@ add_library(unveil_server STATIC
   session_controller.cpp
   camera_moves.cpp
   server_services.cpp
+  backend_selection.cpp
   static_files.cpp
   router.cpp
   openapi.cpp

@@ -93,6 +93,18 @@ std::string prometheusText(const Metrics& m, const MetricsGauges& g) {
         m.maxPendingFrames.load());
   gauge(out, "unveil_session_max_queued_bytes", "Most bytes ever waiting behind one session's write.",
         m.maxQueuedBytes.load());
+  const auto perDevice = [&](const char* name, const char* help, auto value) {
+    out += std::string("# HELP ") + name + " " + help + "\n# TYPE " + name + " gauge\n";
+    for (const auto& d : g.devices) out += std::string(name) + "{device=\"" + d.name + "\"} " + std::to_string(value(d)) + "\n";
+  };
+  using Device = MetricsGauges::Device;
+  perDevice("unveil_device_workers", "Render workers of the device.", [](const Device& d) { return d.workers; });
+  perDevice("unveil_device_sessions", "Sessions placed on the device.", [](const Device& d) { return d.sessions; });
+  perDevice("unveil_device_volumes", "Volumes resident on the device.", [](const Device& d) { return d.volumes; });
+  perDevice("unveil_device_resident_bytes", "Device memory held by resident volumes.",
+            [](const Device& d) { return d.residentBytes; });
+  perDevice("unveil_device_free_bytes", "Free device memory (0 for the CPU backend).",
+            [](const Device& d) { return d.freeBytes; });
   m.renderMs.write(out, "unveil_render_seconds", "Time to render one frame.");
   m.encodeMs.write(out, "unveil_encode_seconds", "Time to encode one frame.");
   m.commandToFrameMs.write(out, "unveil_command_to_frame_seconds",

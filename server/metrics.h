@@ -6,6 +6,7 @@
 #include <cstdint>
 #include <mutex>
 #include <string>
+#include <vector>
 
 namespace unveil::server {
 
@@ -59,6 +60,16 @@ struct MetricsGauges {
   std::uint64_t renderQueueDepth = 0;
   std::string backend;
   std::string jpegEncoder;
+  // One per device group (a GPU, or the CPU backend).
+  struct Device {
+    std::string name;  // "cuda:0", "cpu"
+    std::uint64_t workers = 0;
+    std::uint64_t sessions = 0;
+    std::uint64_t volumes = 0;
+    std::uint64_t residentBytes = 0;
+    std::uint64_t freeBytes = 0;
+  };
+  std::vector<Device> devices;
 };
 
 std::string prometheusText(const Metrics& metrics, const MetricsGauges& gauges);

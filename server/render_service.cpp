@@ -1,7 +1,9 @@
 // Worker threads and the fair ready queue of the render service.
 #include "server/render_service.h"
 
+#include <algorithm>
 #include <chrono>
+#include <optional>
 #include <future>
 
 #include <spdlog/spdlog.h>
@@ -33,10 +35,30 @@ EncodedImage renderAndEncode(WorkerContext& context, const LoadedVolume& volume,
   return out;
 }
 
+int chooseDeviceGroup(const std::vector<DeviceGroupStatus>& groups, const std::vector<bool>& holdsVolume) {
+  int best = RenderClient::kAnyGroup;
+  for (std::size_t i = 0; i < groups.size() && i < holdsVolume.size(); ++i) {
+    if (!holdsVolume[i]) continue;
+    if (best == RenderClient::kAnyGroup) {
+      best = static_cast<int>(i);
+      continue;
+    }
+    const DeviceGroupStatus& a = groups[i];
+    const DeviceGroupStatus& b = groups[static_cast<std::size_t>(best)];
+    if (a.sessions < b.sessions || (a.sessions == b.sessions && a.freeBytes > b.freeBytes)) best = static_cast<int>(i);
+  }
+  return best;
+}
+
 RenderService::RenderService(std::vector<std::unique_ptr<RenderBackend>> backends) {
   for (auto& backend : backends) {
     auto worker = std::make_unique<Worker>();
+    const std::string domain = backend->memoryDomain();
     worker->backend = std::move(backend);
+    auto group = std::find_if(groups_.begin(), groups_.end(), [&](const Group& g) { return g.domain == domain; });
+    if (group == groups_.end()) group = groups_.insert(groups_.end(), Group{domain, {}, 0});
+    worker->group = static_cast<int>(group - groups_.begin());
+    group->workers.push_back(worker.get());
     workers_.push_back(std::move(worker));
   }
   for (std::size_t i = 0; i < workers_.size(); ++i) {
@@ -77,19 +99,95 @@ void RenderService::schedule(std::shared_ptr<RenderClient> client) {
         return;
     }
   }
-  wake_.notify_one();
+  // With one group any worker may take it; with several, only some may, and notify_one could wake the wrong one.
+  if (groups_.size() == 1) {
+    wake_.notify_one();
+  } else {
+    wake_.notify_all();
+  }
+}
+
+int RenderService::bindSession(RenderClient& client, const LoadedVolume& volume) {
+  const std::lock_guard lock(mutex_);
+  const std::vector<bool> holders = holdersLocked(volume);
+  if (client.group_ != RenderClient::kAnyGroup && static_cast<std::size_t>(client.group_) < holders.size() &&
+      holders[static_cast<std::size_t>(client.group_)] && client.countedAsSession_) {
+    return client.group_;
+  }
+  if (client.countedAsSession_ && client.group_ != RenderClient::kAnyGroup) {
+    --groups_[static_cast<std::size_t>(client.group_)].sessions;
+  }
+  const int group = chooseDeviceGroup(groupStatusLocked(), holders);
+  if (group == RenderClient::kAnyGroup) {
+    client.countedAsSession_ = false;
+    client.group_ = RenderClient::kAnyGroup;
+    throw BackendError("volume '" + volume.id + "' is resident on no GPU of this server");
+  }
+  client.group_ = group;
+  client.countedAsSession_ = true;
+  ++groups_[static_cast<std::size_t>(group)].sessions;
+  return group;
+}
+
+void RenderService::releaseSession(RenderClient& client) {
+  const std::lock_guard lock(mutex_);
+  if (client.countedAsSession_ && client.group_ != RenderClient::kAnyGroup) {
+    --groups_[static_cast<std::size_t>(client.group_)].sessions;
+  }
+  client.countedAsSession_ = false;
+}
+
+std::vector<bool> RenderService::holdersLocked(const LoadedVolume& volume) const {
+  const auto it = residentOn_.find(&volume);
+  return it == residentOn_.end() ? std::vector<bool>(groups_.size(), false) : it->second;
+}
+
+std::vector<DeviceGroupStatus> RenderService::groupStatusLocked() const {
+  std::vector<DeviceGroupStatus> out;
+  for (const Group& g : groups_) {
+    DeviceGroupStatus status;
+    status.name = g.domain;
+    status.workers = g.workers.size();
+    status.sessions = g.sessions;
+    status.freeBytes = g.workers.front()->backend->freeDeviceBytes();
+    out.push_back(status);
+  }
+  for (const auto& [volume, holders] : residentOn_) {
+    for (std::size_t i = 0; i < holders.size(); ++i) {
+      if (!holders[i]) continue;
+      ++out[i].volumes;
+      out[i].residentBytes += groups_[i].workers.front()->backend->residentBytes(*volume);
+    }
+  }
+  return out;
+}
+
+std::vector<DeviceGroupStatus> RenderService::groupStatus() const {
+  const std::lock_guard lock(mutex_);
+  return groupStatusLocked();
+}
+
+std::shared_ptr<RenderClient> RenderService::takeClientFor(int group) {
+  for (auto it = ready_.begin(); it != ready_.end(); ++it) {
+    if ((*it)->group_ == RenderClient::kAnyGroup || (*it)->group_ == group) {
+      std::shared_ptr<RenderClient> client = std::move(*it);
+      ready_.erase(it);
+      return client;
+    }
+  }
+  return nullptr;
 }
 
 void RenderService::workerLoop(Worker& worker, int index) {
   JpegEncoder jpeg;
   ImageRgba8 image;
-  WorkerContext context{*worker.backend, jpeg, image, index};
+  WorkerContext context{*worker.backend, jpeg, image, index, worker.group};
   std::unique_lock lock(mutex_);
   while (true) {
-    wake_.wait(lock, [this] { return stopping_ || !ready_.empty(); });
+    std::shared_ptr<RenderClient> client;
+    // Every worker is woken on new work, and the ones whose group it is not for go back to sleep.
+    wake_.wait(lock, [&] { return stopping_ || (client = takeClientFor(worker.group)) != nullptr; });
     if (stopping_) return;
-    std::shared_ptr<RenderClient> client = std::move(ready_.front());
-    ready_.pop_front();
     client->state_ = RenderClient::State::kRunning;
     lock.unlock();
     try {
@@ -103,6 +201,7 @@ void RenderService::workerLoop(Worker& worker, int index) {
     if (client->state_ == RenderClient::State::kRunningAgain && !stopping_) {
       client->state_ = RenderClient::State::kQueued;
       ready_.push_back(std::move(client));
+      wake_.notify_all();
     } else {
       client->state_ = RenderClient::State::kIdle;
     }
@@ -110,46 +209,63 @@ void RenderService::workerLoop(Worker& worker, int index) {
 }
 
 void RenderService::addVolume(const LoadedVolume& volume) {
-  std::size_t done = 0;
-  try {
-    for (; done < workers_.size(); ++done) {
-      const std::lock_guard lock(workers_[done]->backendMutex);
-      workers_[done]->backend->addVolume(volume);
+  std::vector<bool> holders(groups_.size(), false);
+  std::optional<BackendError> firstError;
+  bool any = false;
+  for (std::size_t i = 0; i < groups_.size(); ++i) {
+    Worker& owner = *groups_[i].workers.front();
+    try {
+      const std::lock_guard lock(owner.backendMutex);
+      owner.backend->addVolume(volume);
+      holders[i] = true;
+      any = true;
+    } catch (const BackendError& e) {
+      if (!firstError) firstError = e;
+      if (groups_.size() > 1) spdlog::warn("volume {} does not fit on {}: {}", volume.id, groups_[i].domain, e.what());
     }
-  } catch (...) {
-    for (std::size_t i = 0; i < done; ++i) {
-      const std::lock_guard lock(workers_[i]->backendMutex);
-      workers_[i]->backend->removeVolume(volume);
-    }
-    throw;
   }
+  if (!any) throw *firstError;
+  const std::lock_guard lock(mutex_);
+  residentOn_[&volume] = std::move(holders);
 }
 
 void RenderService::removeVolume(const LoadedVolume& volume) {
-  for (auto& worker : workers_) {
-    const std::lock_guard lock(worker->backendMutex);
-    worker->backend->removeVolume(volume);
+  std::vector<bool> holders;
+  {
+    const std::lock_guard lock(mutex_);
+    holders = holdersLocked(volume);
+    residentOn_.erase(&volume);
+  }
+  for (std::size_t i = 0; i < groups_.size(); ++i) {
+    if (!holders[i]) continue;
+    Worker& owner = *groups_[i].workers.front();
+    const std::lock_guard lock(owner.backendMutex);
+    owner.backend->removeVolume(volume);
   }
 }
 
 std::uint64_t RenderService::residentBytes(const LoadedVolume& volume) {
+  std::vector<bool> holders;
+  {
+    const std::lock_guard lock(mutex_);
+    holders = holdersLocked(volume);
+  }
   std::uint64_t total = 0;
-  for (auto& worker : workers_) {
-    const std::lock_guard lock(worker->backendMutex);
-    total += worker->backend->residentBytes(volume);
+  for (std::size_t i = 0; i < groups_.size(); ++i) {
+    if (holders[i]) total += groups_[i].workers.front()->backend->residentBytes(volume);
   }
   return total;
 }
 
 std::string RenderService::jpegEncoderName() const {
   std::string name;
-  for (const auto& worker : workers_) name += (name.empty() ? "" : ",") + worker->backend->jpegEncoderName();
+  for (const Group& g : groups_) name += (name.empty() ? "" : ",") + g.workers.front()->backend->jpegEncoderName();
   return name;
 }
 
 std::string RenderService::backendName() const {
   std::string name;
-  for (const auto& worker : workers_) name += (name.empty() ? "" : ",") + worker->backend->name();
+  for (const Group& g : groups_) name += (name.empty() ? "" : ",") + g.workers.front()->backend->name();
   return name;
 }
 

@@ -1,5 +1,7 @@
 // The render service: one worker thread per backend, shared round-robin by the clients (sessions, REST calls)
-// that have work. Workers never touch sockets; clients hand results back to their own executors.
+// that have work. Backends of one memory domain (the render contexts of one GPU) form a device group that shares
+// its resident volumes; a client bound to a group runs only on that group's workers. Workers never touch sockets;
+// clients hand results back to their own executors.
 #pragma once
 
 #include <condition_variable>
@@ -7,6 +9,7 @@
 #include <deque>
 #include <exception>
 #include <future>
+#include <map>
 #include <memory>
 #include <mutex>
 #include <string>
@@ -26,6 +29,7 @@ struct WorkerContext {
   JpegEncoder& jpeg;
   ImageRgba8& image;  // reused between frames to avoid reallocating
   int workerIndex = 0;
+  int groupIndex = 0;  // the device group of the worker
 };
 
 struct EncodedImage {
@@ -42,6 +46,7 @@ EncodedImage renderAndEncode(WorkerContext& context, const LoadedVolume& volume,
 
 class RenderClient {
  public:
+  static constexpr int kAnyGroup = -1;
   virtual ~RenderClient() = default;
   // Does the client's pending work (typically: one frame). Runs on a worker, never on two at once.
   virtual void runOnWorker(WorkerContext& context) = 0;
@@ -49,8 +54,25 @@ class RenderClient {
  private:
   friend class RenderService;
   enum class State { kIdle, kQueued, kRunning, kRunningAgain };
-  State state_ = State::kIdle;  // guarded by the service's mutex
+  // Guarded by the service's mutex.
+  State state_ = State::kIdle;
+  int group_ = kAnyGroup;
+  bool countedAsSession_ = false;
 };
+
+// What one device group holds and serves, for /metrics and placement.
+struct DeviceGroupStatus {
+  std::string name;  // the memory domain: "cuda:0", "cpu"
+  std::size_t workers = 0;
+  std::size_t sessions = 0;  // sessions bound to the group
+  std::size_t volumes = 0;
+  std::uint64_t residentBytes = 0;
+  std::uint64_t freeBytes = 0;  // the device's free memory; 0 where not applicable
+};
+
+// Where a new session goes: among the groups holding its volume, the one with the fewest sessions, then the most
+// free memory, then the lowest index. Returns RenderClient::kAnyGroup when no group holds the volume.
+int chooseDeviceGroup(const std::vector<DeviceGroupStatus>& groups, const std::vector<bool>& holdsVolume);
 
 class RenderService {
  public:
@@ -63,20 +85,29 @@ class RenderService {
   // after it finishes (at the back again, so that every waiting client runs first).
   void schedule(std::shared_ptr<RenderClient> client);
 
-  // Runs fn on a worker in turn with everyone else and waits for it; exceptions come back to the caller.
+  // Runs fn on a worker in turn with everyone else and waits for it; exceptions come back to the caller. With a
+  // volume, on a worker of a group that holds it (the least loaded).
   template <typename Fn>
-  auto runNow(Fn fn) -> std::invoke_result_t<Fn, WorkerContext&>;
+  auto runNow(Fn fn, const LoadedVolume* volume = nullptr) -> std::invoke_result_t<Fn, WorkerContext&>;
 
-  // On every backend; throws BackendError (after undoing what was done) when one cannot take the volume.
+  // Binds a session to the least loaded group holding the volume, unless its group holds it already; returns the
+  // group. Throws BackendError when no group holds the volume.
+  int bindSession(RenderClient& client, const LoadedVolume& volume);
+  // The session ended: its group serves one session less.
+  void releaseSession(RenderClient& client);
+
+  // On every device group where it fits; throws BackendError when it fits on none (the first group's reason).
   void addVolume(const LoadedVolume& volume);
   void removeVolume(const LoadedVolume& volume);
-  // Waits for the backends to be free: call it after addVolume, not per request.
+  // Summed over the groups holding the volume.
   std::uint64_t residentBytes(const LoadedVolume& volume);
+  std::vector<DeviceGroupStatus> groupStatus() const;
+  // The groups' names ("cuda:0,cuda:1"), and the JPEG encoder of each ("nvjpeg" or "turbojpeg") in the same order.
   std::string backendName() const;
-  // The JPEG encoder of each worker's backend ("nvjpeg" or "turbojpeg"), comma-separated like backendName.
   std::string jpegEncoderName() const;
   std::size_t queueDepth() const;
   std::size_t workerCount() const { return workers_.size(); }
+  std::size_t groupCount() const { return groups_.size(); }
   // Stops the workers after their current client; waiting clients are dropped.
   void stop();
 
@@ -85,11 +116,24 @@ class RenderService {
     std::unique_ptr<RenderBackend> backend;
     std::mutex backendMutex;  // backends take one call at a time
     std::thread thread;
+    int group = 0;
+  };
+  struct Group {
+    std::string domain;
+    std::vector<Worker*> workers;  // workers[0] adds and removes the group's volumes
+    std::size_t sessions = 0;      // guarded by mutex_
   };
 
   void workerLoop(Worker& worker, int index);
+  // Call with mutex_ held.
+  std::shared_ptr<RenderClient> takeClientFor(int group);
+  std::vector<DeviceGroupStatus> groupStatusLocked() const;
+  std::vector<bool> holdersLocked(const LoadedVolume& volume) const;
 
   std::vector<std::unique_ptr<Worker>> workers_;
+  std::vector<Group> groups_;
+  // For each resident volume, which groups hold it. Guarded by mutex_.
+  std::map<const LoadedVolume*, std::vector<bool>> residentOn_;
   mutable std::mutex mutex_;
   std::condition_variable wake_;
   std::deque<std::shared_ptr<RenderClient>> ready_;
@@ -122,9 +166,13 @@ class OneShotClient final : public RenderClient {
 }  // namespace detail
 
 template <typename Fn>
-auto RenderService::runNow(Fn fn) -> std::invoke_result_t<Fn, WorkerContext&> {
+auto RenderService::runNow(Fn fn, const LoadedVolume* volume) -> std::invoke_result_t<Fn, WorkerContext&> {
   using Result = std::invoke_result_t<Fn, WorkerContext&>;
   auto client = std::make_shared<detail::OneShotClient<Fn, Result>>(std::move(fn));
+  if (volume) {
+    const std::lock_guard lock(mutex_);
+    client->group_ = chooseDeviceGroup(groupStatusLocked(), holdersLocked(*volume));
+  }
   auto future = client->future();
   schedule(client);
   return future.get();

@@ -11,6 +11,7 @@
 
 #include "render/backend.h"
 #include "render/demo/demo_bag.h"
+#include "server/backend_selection.h"
 #include "server/listener.h"
 #include "server/render_service.h"
 #include "server/router.h"
@@ -36,18 +37,6 @@ struct Server::Io {
   std::vector<std::thread> threads;
 };
 
-std::vector<std::unique_ptr<RenderBackend>> makeBackends(const std::string& name, int gpu, int cpuThreads) {
-  std::vector<std::unique_ptr<RenderBackend>> backends;
-  if (name == "cuda" || (name == "auto" && cudaBackendAvailable())) {
-    backends.push_back(makeCudaBackend(gpu));
-  } else if (name == "cpu" || name == "auto") {
-    backends.push_back(makeCpuBackend(cpuThreads));
-  } else {
-    throw std::invalid_argument("unknown backend '" + name + "' (auto, cpu or cuda)");
-  }
-  return backends;
-}
-
 Server::Server(ServerConfig config) : config_(std::move(config)) {}
 
 Server::~Server() { stop(); }
@@ -62,7 +51,7 @@ void Server::start() {
   started_ = true;
   const ServerLimits& limits = config_.limits;
   sessions_ = std::make_unique<SessionHub>(static_cast<std::size_t>(std::max(0, limits.maxSessions)));
-  render_ = std::make_unique<RenderService>(makeBackends(config_.backend, config_.gpu, config_.cpuThreads));
+  render_ = std::make_unique<RenderService>(makeBackends(config_.backends));
   spdlog::info("render backend: {}", render_->backendName());
   const std::string encoder = render_->jpegEncoderName();
   if (encoder.find("turbojpeg") != std::string::npos && render_->backendName().find("cuda") != std::string::npos) {

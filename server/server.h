@@ -21,10 +21,6 @@ class StaticFiles;
 class Listener;
 struct ServerContext;
 
-// Chooses and creates the backends: "cpu", "cuda" (device `gpu`), or "auto" (CUDA when available). Throws
-// BackendError when "cuda" is asked for and cannot be had, std::invalid_argument for an unknown name.
-std::vector<std::unique_ptr<RenderBackend>> makeBackends(const std::string& name, int gpu, int cpuThreads);
-
 class Server {
  public:
   explicit Server(ServerConfig config);

@@ -5,6 +5,7 @@
 #include <filesystem>
 #include <string>
 
+#include "server/backend_selection.h"
 #include "server/server_limits.h"
 
 namespace unveil::server {
@@ -15,9 +16,7 @@ struct ServerConfig {
   std::string bindAddress = "127.0.0.1";
   std::uint16_t port = kDefaultPort;  // 0: an ephemeral port, see Server::port()
   int ioThreads = 2;
-  std::string backend = "auto";       // "auto", "cpu" or "cuda"
-  int gpu = 0;
-  int cpuThreads = 0;                 // 0: one per core
+  BackendSelection backends;
   int demoSize = kDefaultDemoSize;    // 0: no demo volume
   std::filesystem::path dataDir;      // empty: none
   std::filesystem::path webDir;       // empty: none (a placeholder page is served at /)

@@ -116,12 +116,14 @@ ServerServices::ServerServices(ServerLimits limits, fs::path dataDir, VolumeRegi
 
 json volumeSummaryJson(const VolumeRecord& record) {
   const Volume& v = record.loaded.volume;
-  return json{{"id", record.id},
-              {"name", v.name},
-              {"dims", vec3i(v.dims())},
-              {"dtype", voxelTypeName(v.type())},
-              {"memoryBytes", v.memoryBytes()},
-              {"format", v.provenance.format}};
+  json out{{"id", record.id},
+           {"name", v.name},
+           {"dims", vec3i(v.dims())},
+           {"dtype", voxelTypeName(v.type())},
+           {"memoryBytes", v.memoryBytes()},
+           {"format", v.provenance.format}};
+  if (!v.provenance.file.empty()) out["file"] = v.provenance.file;
+  return out;
 }
 
 json volumeDetailsJson(const VolumeRecord& record) {
@@ -133,8 +135,13 @@ json volumeDetailsJson(const VolumeRecord& record) {
   out["valueRange"] = json::array({v.valueMin(), v.valueMax()});
   out["histogram"] = json{{"bins", record.histogram.size()}, {"range", json::array({0, 1})}, {"counts", record.histogram}};
   out["residentBytes"] = record.residentBytes.load();
-  out["provenance"] = json{
-      {"format", v.provenance.format}, {"source", v.provenance.source}, {"originalType", v.provenance.originalType}};
+  out.erase("file");
+  out["provenance"] = json{{"format", v.provenance.format},
+                           {"source", v.provenance.source},
+                           {"originalType", v.provenance.originalType},
+                           {"dims", vec3i(v.dims())},
+                           {"spacingMm", vec3(v.spacingMm())}};
+  if (!v.provenance.file.empty()) out["provenance"]["file"] = v.provenance.file;
   return out;
 }
 
@@ -144,7 +151,17 @@ json ServerServices::health() {
               {"backend", render_.backendName()},
               {"volumes", volumes_.size()},
               {"sessions", sessions_.size()},
-              {"jpegEncoder", render_.jpegEncoderName()}};
+              {"jpegEncoder", render_.jpegEncoderName()},
+              {"devices", devices()}};
+}
+
+json ServerServices::devices() {
+  json out = json::array();
+  for (const DeviceGroupStatus& g : render_.groupStatus()) {
+    out.push_back(json{{"name", g.name}, {"workers", g.workers}, {"sessions", g.sessions}, {"volumes", g.volumes},
+                       {"residentBytes", g.residentBytes}, {"freeBytes", g.freeBytes}});
+  }
+  return out;
 }
 
 json ServerServices::listVolumes() {
@@ -204,15 +221,19 @@ int ServerServices::loadDirectory(const fs::path& dir) {
     }
     if (!it->is_regular_file(error)) continue;
     const fs::path& p = it->path();
-    if (findVolumeFormat(p) == nullptr || isSidecarOfRaw(p)) continue;
-    candidates.push_back(p);
+    const VolumeFormat* format = findVolumeFormat(p);
+    if (format == nullptr || isSidecarOfRaw(p)) continue;
+    // The slices of a DICOM series make one volume: its folder.
+    candidates.push_back(format->name == "dicom" ? p.parent_path() : p);
   }
   std::sort(candidates.begin(), candidates.end());
+  candidates.erase(std::unique(candidates.begin(), candidates.end()), candidates.end());
   int added = 0;
   for (const fs::path& p : candidates) {
     try {
       Volume volume = unveil::loadVolume(p);
       if (volume.name.empty()) volume.name = p.filename().string();
+      volume.provenance.file = p.lexically_relative(dir).generic_string();
       registerVolume(protocol::volumeIdFromName(p.stem().string()), std::move(volume), true);
       ++added;
     } catch (const std::exception& e) {
@@ -254,6 +275,8 @@ json ServerServices::loadVolume(const protocol::VolumeLoadRequest& request) {
     throw ApiError(400, ec::kInvalidVolume, e.what(), "path");
   }
   if (volume.name.empty()) volume.name = path.filename().string();
+  std::error_code error;
+  volume.provenance.file = path.lexically_relative(fs::canonical(dataDir_, error)).generic_string();
   const std::string id = request.id.value_or(protocol::volumeIdFromName(path.stem().string()));
   return volumeDetailsJson(*registerVolume(id, std::move(volume), !request.id.has_value()));
 }
@@ -309,7 +332,7 @@ RenderedImage ServerServices::render(const protocol::RenderRequest& request) {
       if (volume->removed) throw ApiError(404, ec::kUnknownVolume, "the volume was deleted", "volume");
       const PreparedFrame frame = prepareFrame(volume->loaded.volume, &volume->loaded.ranges, view);
       return renderAndEncode(context, volume->loaded, frame, request.format, request.jpegQuality);
-    });
+    }, &volume->loaded);
   } catch (const FrameError& e) {
     throw ApiError(400, ec::kRenderFailed, e.what());
   } catch (const BackendError& e) {
@@ -373,6 +396,10 @@ std::string ServerServices::metricsText() {
   gauges.renderQueueDepth = render_.queueDepth();
   gauges.backend = render_.backendName();
   gauges.jpegEncoder = render_.jpegEncoderName();
+  for (const DeviceGroupStatus& group : render_.groupStatus()) {
+    gauges.devices.push_back({group.name, group.workers, group.sessions, group.volumes, group.residentBytes,
+                              group.freeBytes});
+  }
   return prometheusText(metrics_, gauges);
 }
 

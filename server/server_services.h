@@ -28,6 +28,8 @@ class ServerServices final : public ApiServices {
 
   const ServerLimits& limits() const override { return limits_; }
   nlohmann::json health() override;
+  // Each device group (a GPU, or the CPU): workers, sessions, resident volumes and memory.
+  nlohmann::json devices();
   nlohmann::json listVolumes() override;
   nlohmann::json volumeDetails(const std::string& id) override;
   nlohmann::json loadVolume(const protocol::VolumeLoadRequest& request) override;

@@ -50,6 +50,7 @@ WebSocketSession::WebSocketSession(net::ip::tcp::socket&& socket, ServerContext&
       sessionId_(nextSessionId++) {}
 
 WebSocketSession::~WebSocketSession() {
+  context_.render.releaseSession(*this);
   if (hubSlotHeld_) context_.sessions.release(this);
 }
 
@@ -221,6 +222,32 @@ void WebSocketSession::requestRender() {
 void WebSocketSession::runOnWorker(WorkerContext& worker) {
   if (closed_) return;
   StepOutput step = controller_.step(Clock::now());
+  if (deferredPlan_) {
+    // A frame planned on another group's worker; a newer plan replaces it but keeps its oldest input.
+    if (!step.frame) {
+      step.frame = std::move(deferredPlan_);
+    } else if (deferredPlan_->oldestInputAt &&
+               (!step.frame->oldestInputAt || *deferredPlan_->oldestInputAt < *step.frame->oldestInputAt)) {
+      step.frame->oldestInputAt = deferredPlan_->oldestInputAt;
+    }
+    deferredPlan_.reset();
+  }
+  if (step.frame) {
+    // The session renders on the GPU that holds its volume (chosen when it opens one, least loaded first).
+    try {
+      if (context_.render.bindSession(*this, step.frame->volume->loaded) != worker.groupIndex) {
+        deferredPlan_ = std::move(step.frame);
+        step.frame.reset();
+        context_.render.schedule(shared_from_this());
+      }
+    } catch (const BackendError& e) {
+      step.replies.push_back(protocol::errorMessageJson(protocol::ProtocolError(ec::kRenderFailed, e.what()),
+                                                        step.frame->lastCommandId)
+                                 .dump());
+      ++step.commandErrors;
+      step.frame.reset();
+    }
+  }
   std::shared_ptr<const std::vector<std::uint8_t>> frame;
   double renderMs = 0.0;
   if (step.frame) {
@@ -436,6 +463,7 @@ void WebSocketSession::abort(const char* why) {
 
 void WebSocketSession::finish(beast::error_code e) {
   if (closed_.exchange(true)) return;
+  context_.render.releaseSession(*this);
   wakeTimer_.cancel();
   statsTimer_.cancel();
   stallTimer_.cancel();

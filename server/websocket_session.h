@@ -74,6 +74,7 @@ class WebSocketSession final : public RenderClient,
   boost::asio::steady_timer stallTimer_;
   SessionController controller_;
   std::uint64_t sessionId_;
+  std::optional<FramePlan> deferredPlan_;  // touched only on workers, one at a time
 
   boost::beast::flat_buffer readBuffer_;
   std::size_t messageBytes_ = 0;

@@ -43,6 +43,9 @@ int cudaDeviceCount() { return 0; }
 std::unique_ptr<RenderBackend> makeCudaBackend(int, std::uint64_t, GradientMode) {
   throw BackendError("this build of unveil has no CUDA backend (built without nvcc)");
 }
+std::vector<std::unique_ptr<RenderBackend>> makeCudaBackends(int, int, std::uint64_t, GradientMode) {
+  throw BackendError("this build of unveil has no CUDA backend (built without nvcc)");
+}
 #endif
 
 }  // namespace unveil

@@ -4,6 +4,7 @@
 #include <algorithm>
 #include <cstring>
 #include <map>
+#include <memory>
 #include <mutex>
 #include <vector>
 
@@ -248,14 +249,91 @@ class MirroredTable {
   std::vector<T> last_;
 };
 
+// The volumes resident on one device, shared by its render contexts. A frame holds its volume's entry until the
+// frame is done, so a volume removed meanwhile is freed only after the frames that read it.
+class DeviceVolumeStore {
+ public:
+  DeviceVolumeStore(int device, std::uint64_t budgetBytes, GradientMode gradients)
+      : device_(device), budgetBytes_(budgetBytes), gradientMode_(gradients) {}
+  DeviceVolumeStore(const DeviceVolumeStore&) = delete;
+  DeviceVolumeStore& operator=(const DeviceVolumeStore&) = delete;
+
+  // The volume's textures, uploaded first when it is not resident yet.
+  std::shared_ptr<const DeviceVolume> acquire(const LoadedVolume& volume) {
+    std::lock_guard lock(mutex_);
+    const auto it = volumes_.find(&volume);
+    if (it != volumes_.end()) return it->second;
+    UNVEIL_CUDA_CHECK(cudaSetDevice(device_));
+    const int device = device_;
+    std::shared_ptr<DeviceVolume> entry(new DeviceVolume(upload(volume.volume)), [device](DeviceVolume* dv) {
+      cudaSetDevice(device);
+      releaseVolume(*dv);
+      delete dv;
+    });
+    volumes_.emplace(&volume, entry);
+    return entry;
+  }
+
+  void remove(const LoadedVolume& volume) {
+    std::shared_ptr<DeviceVolume> entry;
+    {
+      std::lock_guard lock(mutex_);
+      const auto it = volumes_.find(&volume);
+      if (it == volumes_.end()) return;
+      entry = std::move(it->second);
+      volumes_.erase(it);
+    }
+    // Freed here, outside the lock, unless a frame in flight still holds it: then when that frame ends.
+  }
+
+  std::uint64_t residentBytes(const LoadedVolume& volume) const {
+    std::lock_guard lock(mutex_);
+    const auto it = volumes_.find(&volume);
+    return it == volumes_.end() ? 0 : it->second->bytes;
+  }
+
+  int device() const { return device_; }
+
+ private:
+  // Call with mutex_ held.
+  DeviceVolume upload(const Volume& volume) {
+    const std::uint64_t gradientBytes =
+        gradientMode_ == GradientMode::kPrecomputed ? volume.voxelCount() * sizeof(char4) : 0;
+    const std::uint64_t left = budgetLeft();
+    DeviceVolume dv = uploadVolume(volume, left > gradientBytes ? left - gradientBytes : 0);
+    if (gradientMode_ == GradientMode::kPrecomputed) {
+      try {
+        uploadGradients(volume, dv);
+      } catch (...) {
+        releaseVolume(dv);
+        throw;
+      }
+    }
+    return dv;
+  }
+
+  // Call with mutex_ held.
+  std::uint64_t budgetLeft() const {
+    if (budgetBytes_ == 0) return ~0ull;
+    std::uint64_t used = 0;
+    for (const auto& [key, dv] : volumes_) used += dv->bytes;
+    return used >= budgetBytes_ ? 0 : budgetBytes_ - used;
+  }
+
+  int device_;
+  std::uint64_t budgetBytes_;
+  GradientMode gradientMode_;
+  mutable std::mutex mutex_;
+  std::map<const LoadedVolume*, std::shared_ptr<DeviceVolume>> volumes_;
+};
+
 class CudaBackend final : public RenderBackend {
  public:
-  CudaBackend(int device, std::uint64_t budgetBytes, GradientMode gradients)
-      : device_(device), budgetBytes_(budgetBytes), gradientMode_(gradients) {
+  explicit CudaBackend(std::shared_ptr<DeviceVolumeStore> store) : store_(std::move(store)), device_(store_->device()) {
     int count = 0;
     UNVEIL_CUDA_CHECK(cudaGetDeviceCount(&count));
-    if (device < 0 || device >= count) {
-      throw BackendError("GPU " + std::to_string(device) + " does not exist (" + std::to_string(count) + " found)");
+    if (device_ < 0 || device_ >= count) {
+      throw BackendError("GPU " + std::to_string(device_) + " does not exist (" + std::to_string(count) + " found)");
     }
     UNVEIL_CUDA_CHECK(cudaSetDevice(device_));
     UNVEIL_CUDA_CHECK(cudaStreamCreateWithFlags(&stream_, cudaStreamNonBlocking));
@@ -267,7 +345,6 @@ class CudaBackend final : public RenderBackend {
 
   ~CudaBackend() override {
     cudaSetDevice(device_);
-    for (auto& [key, dv] : volumes_) releaseVolume(dv);
     cudaFree(sampleCount_);
     if (jpegApi_) {
       jpegApi_->encoderParamsDestroy(jpegParams_);
@@ -282,27 +359,17 @@ class CudaBackend final : public RenderBackend {
 
   std::string name() const override { return "cuda:" + std::to_string(device_); }
 
-  void addVolume(const LoadedVolume& volume) override {
-    std::lock_guard lock(volumesMutex_);
-    if (volumes_.count(&volume)) return;
-    UNVEIL_CUDA_CHECK(cudaSetDevice(device_));
-    volumes_[&volume] = upload(volume.volume);
+  std::string memoryDomain() const override { return name(); }
+
+  std::uint64_t freeDeviceBytes() const override {
+    std::size_t freeBytes = 0, totalBytes = 0;
+    if (cudaSetDevice(device_) != cudaSuccess || cudaMemGetInfo(&freeBytes, &totalBytes) != cudaSuccess) return 0;
+    return freeBytes;
   }
 
-  void removeVolume(const LoadedVolume& volume) override {
-    std::lock_guard lock(volumesMutex_);
-    const auto it = volumes_.find(&volume);
-    if (it == volumes_.end()) return;
-    UNVEIL_CUDA_CHECK(cudaSetDevice(device_));
-    releaseVolume(it->second);
-    volumes_.erase(it);
-  }
-
-  std::uint64_t residentBytes(const LoadedVolume& volume) const override {
-    std::lock_guard lock(volumesMutex_);
-    const auto it = volumes_.find(&volume);
-    return it == volumes_.end() ? 0 : it->second.bytes;
-  }
+  void addVolume(const LoadedVolume& volume) override { store_->acquire(volume); }
+  void removeVolume(const LoadedVolume& volume) override { store_->remove(volume); }
+  std::uint64_t residentBytes(const LoadedVolume& volume) const override { return store_->residentBytes(volume); }
 
   RenderStats render(const LoadedVolume& volume, const PreparedFrame& frame, ImageRgba8& out) override {
     const int w = frame.params.camera.width, h = frame.params.camera.height;
@@ -361,23 +428,15 @@ class CudaBackend final : public RenderBackend {
   }
   std::string jpegFallbackReason() const override { return jpegWhy_; }
 
-  cudaTextureObject_t textureOf(const LoadedVolume& volume) {
-    addVolume(volume);
-    std::lock_guard lock(volumesMutex_);
-    return volumes_.at(&volume).texture;
-  }
+  // Valid while the volume stays resident.
+  cudaTextureObject_t textureOf(const LoadedVolume& volume) { return store_->acquire(volume)->texture; }
 
  private:
   // Queues the frame's kernel on the stream; the RGBA result lands in the returned device buffer.
   uchar4* launchFrame(const LoadedVolume& volume, const PreparedFrame& frame) {
     UNVEIL_CUDA_CHECK(cudaSetDevice(device_));
-    DeviceVolume dv;
-    {
-      std::lock_guard lock(volumesMutex_);
-      auto it = volumes_.find(&volume);
-      if (it == volumes_.end()) it = volumes_.emplace(&volume, upload(volume.volume)).first;
-      dv = it->second;
-    }
+    inFlight_ = store_->acquire(volume);
+    const DeviceVolume& dv = *inFlight_;
     RenderParams params = frame.params;
     params.transferFunction.entries = lut_.sync(frame.lut, stream_);
     params.focusTransferFunction.entries =
@@ -416,6 +475,7 @@ class CudaBackend final : public RenderBackend {
     unsigned long long* counts = counts_.ensure(2);
     UNVEIL_CUDA_CHECK(cudaMemcpyAsync(counts, sampleCount_, 2 * sizeof(unsigned long long), cudaMemcpyDeviceToHost, stream_));
     UNVEIL_CUDA_CHECK(cudaStreamSynchronize(stream_));
+    inFlight_.reset();
     float kernelMs = 0.f;
     UNVEIL_CUDA_CHECK(cudaEventElapsedTime(&kernelMs, start_, stop_));
     RenderStats stats;
@@ -453,39 +513,12 @@ class CudaBackend final : public RenderBackend {
     }
   }
 
-  // Call with volumesMutex_ held.
-  DeviceVolume upload(const Volume& volume) {
-    const std::uint64_t gradientBytes =
-        gradientMode_ == GradientMode::kPrecomputed ? volume.voxelCount() * sizeof(char4) : 0;
-    const std::uint64_t left = budgetLeft();
-    DeviceVolume dv = uploadVolume(volume, left > gradientBytes ? left - gradientBytes : 0);
-    if (gradientMode_ == GradientMode::kPrecomputed) {
-      try {
-        uploadGradients(volume, dv);
-      } catch (...) {
-        releaseVolume(dv);
-        throw;
-      }
-    }
-    return dv;
-  }
-
-  // Call with volumesMutex_ held.
-  std::uint64_t budgetLeft() const {
-    if (budgetBytes_ == 0) return ~0ull;
-    std::uint64_t used = 0;
-    for (const auto& [key, dv] : volumes_) used += dv.bytes;
-    return used >= budgetBytes_ ? 0 : budgetBytes_ - used;
-  }
-
+  std::shared_ptr<DeviceVolumeStore> store_;
   int device_;
-  std::uint64_t budgetBytes_;
-  GradientMode gradientMode_;
+  std::shared_ptr<const DeviceVolume> inFlight_;  // the volume of the frame on the stream
   cudaStream_t stream_ = nullptr;
   cudaEvent_t start_ = nullptr, stop_ = nullptr;
   unsigned long long* sampleCount_ = nullptr;
-  mutable std::mutex volumesMutex_;
-  std::map<const LoadedVolume*, DeviceVolume> volumes_;
   MirroredTable<Vec4f> lut_, focusLut_;
   MirroredTable<std::uint8_t> occupied_, focusOccupied_;
   DeviceBuffer<uchar4> output_;
@@ -516,11 +549,20 @@ int cudaDeviceCount() {
 bool cudaBackendAvailable() { return cudaDeviceCount() > 0; }
 
 std::unique_ptr<RenderBackend> makeCudaBackend(int device, std::uint64_t volumeBudgetBytes, GradientMode gradients) {
-  return std::make_unique<CudaBackend>(device, volumeBudgetBytes, gradients);
+  return std::make_unique<CudaBackend>(std::make_shared<DeviceVolumeStore>(device, volumeBudgetBytes, gradients));
+}
+
+std::vector<std::unique_ptr<RenderBackend>> makeCudaBackends(int device, int contexts, std::uint64_t volumeBudgetBytes,
+                                                             GradientMode gradients) {
+  if (contexts < 1) throw BackendError("a GPU needs at least one render context");
+  const auto store = std::make_shared<DeviceVolumeStore>(device, volumeBudgetBytes, gradients);
+  std::vector<std::unique_ptr<RenderBackend>> backends;
+  for (int i = 0; i < contexts; ++i) backends.push_back(std::make_unique<CudaBackend>(store));
+  return backends;
 }
 
 TextureFetchRate measureTextureFetchRate(const LoadedVolume& volume, int device, int width, int height, int stepsPerRay) {
-  CudaBackend backend(device, 0, GradientMode::kCentralDifferences);
+  CudaBackend backend(std::make_shared<DeviceVolumeStore>(device, 0, GradientMode::kCentralDifferences));
   const cudaTextureObject_t texture = backend.textureOf(volume);
   float* sink = nullptr;
   UNVEIL_CUDA_CHECK(cudaMalloc(&sink, sizeof(float)));

@@ -40,7 +40,7 @@ TEST(OpenApi, EveryDocumentedOperationIsRouted) {
   std::set<std::pair<std::string, std::string>> routed;
   for (const RouteSpec& route : apiRoutes()) routed.insert({lower(route.method), std::string(route.path)});
   testing::TempDir web("openapi-web");
-  RenderService render(makeBackends("cpu", 0, 1));
+  RenderService render(makeBackends({.backend = "cpu", .cpuThreads = 1}));
   VolumeRegistry volumes;
   Metrics metrics;
   SessionHub hub(4);
@@ -67,7 +67,7 @@ TEST(OpenApi, EveryDocumentedOperationIsRouted) {
 
 TEST(OpenApi, ServedByTheRouter) {
   testing::TempDir web("openapi-served");
-  RenderService render(makeBackends("cpu", 0, 1));
+  RenderService render(makeBackends({.backend = "cpu", .cpuThreads = 1}));
   VolumeRegistry volumes;
   Metrics metrics;
   SessionHub hub(4);

@@ -74,7 +74,7 @@ class GateClient final : public RenderClient {
 };
 
 TEST(RenderService, BusyClientDoesNotStarveOthers) {
-  RenderService service(makeBackends("cpu", 0, 1));
+  RenderService service(makeBackends({.backend = "cpu", .cpuThreads = 1}));
   Log log;
   auto gate = std::make_shared<GateClient>();
   service.schedule(gate);
@@ -94,7 +94,7 @@ TEST(RenderService, BusyClientDoesNotStarveOthers) {
 }
 
 TEST(RenderService, RescheduleWhileRunningGivesOneMoreTurn) {
-  RenderService service(makeBackends("cpu", 0, 1));
+  RenderService service(makeBackends({.backend = "cpu", .cpuThreads = 1}));
   Log log;
   struct Client final : RenderClient, std::enable_shared_from_this<Client> {
     RenderService* service;
@@ -120,7 +120,7 @@ TEST(RenderService, RescheduleWhileRunningGivesOneMoreTurn) {
 }
 
 TEST(RenderService, RunNowReturnsValuesAndExceptions) {
-  RenderService service(makeBackends("cpu", 0, 1));
+  RenderService service(makeBackends({.backend = "cpu", .cpuThreads = 1}));
   EXPECT_EQ(service.runNow([](WorkerContext& context) { return context.backend.name(); }), "cpu");
   EXPECT_THROW(service.runNow([](WorkerContext&) -> int { throw std::runtime_error("no"); }), std::runtime_error);
 }

@@ -26,7 +26,7 @@ class RouterTest : public ::testing::Test {
   RouterTest()
       : data_("router-data"),
         web_("router-web"),
-        render_(makeBackends("cpu", 0, 2)),
+        render_(makeBackends({.backend = "cpu", .cpuThreads = 2})),
         hub_(8),
         services_(limits(), data_.path(), volumes_, render_, metrics_, hub_),
         files_(web_.path()),

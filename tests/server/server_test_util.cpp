@@ -11,7 +11,7 @@ ServerConfig smallServerConfig() {
   ServerConfig config;
   config.port = 0;
   config.ioThreads = 2;
-  config.cpuThreads = 2;
+  config.backends.cpuThreads = 2;
   config.demoSize = 48;
   config.limits.maxConcurrentRestRequests = 4;
   config.limits.handshakeTimeout = std::chrono::seconds(5);
