@@ -17,6 +17,16 @@ constexpr float kMaxStandoffFractionOfEyeDistance = 0.9f;
 constexpr float kAutoFovSearchMinDegrees = 40.f;
 constexpr float kAutoFovSearchStepDegrees = 10.f;
 
+// Rewrites the table's opacity, given per referenceStepMm, as opacity per step of stepMm: 1 - (1 - a)^ratio.
+// Rays outside the lens (and every unbent segment) advance by exactly one step of material per sample, so the
+// marcher then uses the table as it is, with no power per sample; it corrects only segments of other speeds.
+void correctOpacityForStep(std::vector<Vec4f>& lut, float stepRatio) {
+  for (Vec4f& e : lut) {
+    const double a = std::min(static_cast<double>(e.w), static_cast<double>(kMaxSampleOpacity));
+    e.w = a > 0.0 ? static_cast<float>(1.0 - std::pow(1.0 - a, static_cast<double>(stepRatio))) : 0.f;
+  }
+}
+
 std::string str(Vec2f v) { return "(" + std::to_string(v.x) + ", " + std::to_string(v.y) + ")"; }
 
 CameraFrame cameraFrameFor(const RenderView& view) {
@@ -187,14 +197,16 @@ PreparedFrame prepareFrame(const Volume& volume, const BrickRanges* ranges, cons
   p.shading = view.shading;
   p.focusShading = view.shading;
 
+  // The tables' opacity is corrected for the step here; a zero stays zero, so the skip flags are the same.
+  const float stepRatio = p.stepMm / p.referenceStepMm;
+  p.referenceStepMm = p.stepMm;
   f.lut = bakeTransferFunction(view.transferFunction);
+  const bool skipping = ranges != nullptr && view.emptySpaceSkipping;
+  if (skipping) f.occupied = skipTable(*ranges, f.lut);
+  correctOpacityForStep(f.lut, stepRatio);
   p.transferFunction = {f.lut.data(), static_cast<int>(f.lut.size())};
   p.focusTransferFunction = p.transferFunction;
-  const bool skipping = ranges != nullptr && view.emptySpaceSkipping;
-  if (skipping) {
-    f.occupied = classifyBricks(*ranges, f.lut);
-    p.skip = {f.occupied.data(), ranges->bricks, static_cast<float>(ranges->brickVoxels), 1};
-  }
+  if (skipping) p.skip = {f.occupied.data(), ranges->bricks, static_cast<float>(ranges->brickVoxels), 1};
   p.focusSkip = p.skip;
 
   if (view.lens) {
@@ -203,11 +215,12 @@ PreparedFrame prepareFrame(const Volume& volume, const BrickRanges* ranges, cons
     const LensSettings& s = f.lens->settings;
     if (s.focusTransferFunction) {
       f.focusLut = bakeTransferFunction(*s.focusTransferFunction);
-      p.focusTransferFunction = {f.focusLut.data(), static_cast<int>(f.focusLut.size())};
       if (skipping) {
-        f.focusOccupied = classifyBricks(*ranges, f.focusLut);
+        f.focusOccupied = skipTable(*ranges, f.focusLut);
         p.focusSkip = {f.focusOccupied.data(), ranges->bricks, static_cast<float>(ranges->brickVoxels), 1};
       }
+      correctOpacityForStep(f.focusLut, stepRatio);
+      p.focusTransferFunction = {f.focusLut.data(), static_cast<int>(f.focusLut.size())};
     }
     if (s.focusShading) p.focusShading = *s.focusShading;
   }

@@ -30,7 +30,7 @@ struct PreparedFrame {
   RenderParams params;
   std::vector<Vec4f> lut;
   std::vector<Vec4f> focusLut;
-  std::vector<std::uint8_t> occupied;
+  std::vector<std::uint8_t> occupied;       // skipTable: brick flags, then empty radii
   std::vector<std::uint8_t> focusOccupied;
   std::optional<ResolvedLens> lens;
 

@@ -4,6 +4,7 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <stdexcept>
 
 #include "render/transfer_function.h"
 
@@ -74,6 +75,48 @@ std::vector<std::uint8_t> classifyBricks(const BrickRanges& ranges, const std::v
     occupied[i] = i1 >= i0 && visibleUpTo[static_cast<std::size_t>(i1) + 1] > visibleUpTo[static_cast<std::size_t>(i0)] ? 1 : 0;
   }
   return occupied;
+}
+
+std::vector<std::uint8_t> emptyRadii(const std::vector<std::uint8_t>& occupied, Vec3i bricks) {
+  // Two raster passes over the 26-neighbourhood (each taking the half already visited) give the exact chessboard
+  // distance: distance = 1 + the smallest distance among the neighbours, 0 on occupied bricks.
+  const std::size_t n = static_cast<std::size_t>(bricks.x) * bricks.y * bricks.z;
+  if (occupied.size() != n) throw std::invalid_argument("emptyRadii: flag count does not match the brick grid");
+  std::vector<std::uint8_t> radius(n);
+  for (std::size_t i = 0; i < n; ++i) radius[i] = occupied[i] != 0 ? 0 : static_cast<std::uint8_t>(kMaxEmptyRadius);
+  auto at = [&](int x, int y, int z) -> std::uint8_t& {
+    return radius[(static_cast<std::size_t>(z) * bricks.y + y) * bricks.x + x];
+  };
+  auto relax = [&](int x, int y, int z, int sign) {
+    std::uint8_t& r = at(x, y, z);
+    if (r == 0) return;
+    int best = r;
+    // The 13 neighbours that come before (sign -1) or after (sign +1) in raster order.
+    for (int dz = -1; dz <= 1; ++dz)
+      for (int dy = -1; dy <= 1; ++dy)
+        for (int dx = -1; dx <= 1; ++dx) {
+          const int order = dz != 0 ? dz : (dy != 0 ? dy : dx);
+          if (order != sign) continue;
+          const int nx = x + dx, ny = y + dy, nz = z + dz;
+          if (nx < 0 || ny < 0 || nz < 0 || nx >= bricks.x || ny >= bricks.y || nz >= bricks.z) continue;
+          best = std::min(best, at(nx, ny, nz) + 1);
+        }
+    r = static_cast<std::uint8_t>(best);
+  };
+  for (int z = 0; z < bricks.z; ++z)
+    for (int y = 0; y < bricks.y; ++y)
+      for (int x = 0; x < bricks.x; ++x) relax(x, y, z, -1);
+  for (int z = bricks.z - 1; z >= 0; --z)
+    for (int y = bricks.y - 1; y >= 0; --y)
+      for (int x = bricks.x - 1; x >= 0; --x) relax(x, y, z, 1);
+  return radius;
+}
+
+std::vector<std::uint8_t> skipTable(const BrickRanges& ranges, const std::vector<Vec4f>& lut) {
+  std::vector<std::uint8_t> table = classifyBricks(ranges, lut);
+  const std::vector<std::uint8_t> radius = emptyRadii(table, ranges.bricks);
+  table.insert(table.end(), radius.begin(), radius.end());
+  return table;
 }
 
 }  // namespace unveil

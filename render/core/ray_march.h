@@ -11,10 +11,12 @@
 
 namespace unveil {
 
-// Coarse occupancy of the volume under one transfer function: a brick is 0 when no sample whose trilinear or
-// gradient footprint touches it can have opacity. Plain view of host or device memory.
+// Coarse occupancy of the volume under one transfer function: a brick is empty when no sample whose trilinear or
+// gradient footprint touches it can have opacity. Plain view of host or device memory: bricks.x * bricks.y *
+// bricks.z flags (x fastest, nonzero = occupied), then as many empty radii: 0 for an occupied brick, else r when
+// every brick within Chebyshev distance r - 1 is empty, so that a ray leaves that block of bricks in one jump.
 struct SkipGridView {
-  const std::uint8_t* occupied = nullptr;  // bricks.x * bricks.y * bricks.z flags, x fastest
+  const std::uint8_t* occupied = nullptr;
   Vec3i bricks;
   float brickVoxels = 8.f;
   int enabled = 0;
@@ -26,7 +28,7 @@ struct RenderParams {
   Vec3f spacingMm;
   Vec3f voxelFromWorld;  // 1 / spacing
   float stepMm = 0.5f;   // distance in s between samples
-  float referenceStepMm = 1.f;  // transfer-function opacity is defined per this length
+  float referenceStepMm = 1.f;  // transfer-function opacity is defined per this length (prepareFrame: stepMm)
   float opacityThreshold = 0.99f;  // early ray termination
   float pickThreshold = 0.5f;
   Vec3f boundsCenter;    // bounding sphere of the box, for lens rays that miss it
@@ -75,6 +77,11 @@ UNVEIL_HD bool computeRayPath(const RenderParams& p, float px, float py, RayPath
   return true;
 }
 
+// Opacity of one sample is capped below 1 so that the opacity correction's logarithm stays finite.
+constexpr float kMaxSampleOpacity = 0.999999f;
+// Segments whose material per step is within this ratio of the table's step use the table's opacity as it is.
+constexpr float kStepRatioTolerance = 1e-5f;
+
 struct MarchResult {
   Vec3f color;        // premultiplied
   float alpha = 0.f;  // accumulated opacity
@@ -95,25 +102,52 @@ UNVEIL_HD Vec3f centralDifferenceGradient(const Sampler& sampler, Vec3f v, Vec3f
   return Vec3f{gx / spacingMm.x, gy / spacingMm.y, gz / spacingMm.z};
 }
 
-UNVEIL_HD bool brickOccupied(const SkipGridView& g, Vec3f voxel) {
-  const int bx = static_cast<int>(voxel.x / g.brickVoxels);
-  const int by = static_cast<int>(voxel.y / g.brickVoxels);
-  const int bz = static_cast<int>(voxel.z / g.brickVoxels);
-  if (bx < 0 || by < 0 || bz < 0 || bx >= g.bricks.x || by >= g.bricks.y || bz >= g.bricks.z) return true;
-  return g.occupied[(static_cast<std::int64_t>(bz) * g.bricks.y + by) * g.bricks.x + bx] != 0;
+// A segment's line in brick coordinates (voxel / brickVoxels), for walking it brick by brick.
+struct BrickLine {
+  Vec3f origin;
+  Vec3f velocity;
+  Vec3f inverseVelocity;  // 1 / velocity, zero components nudged as in intersectBox
+};
+
+UNVEIL_HD BrickLine makeBrickLine(const RenderParams& p, const SkipGridView& g, const RaySegment& seg) {
+  const float toBrick = 1.f / g.brickVoxels;
+  BrickLine line;
+  line.origin = seg.origin * p.voxelFromWorld * toBrick;
+  line.velocity = seg.velocity * p.voxelFromWorld * toBrick;
+  const float kTiny = 1e-20f;
+  const Vec3f v = line.velocity;
+  line.inverseVelocity = Vec3f{1.f / (fabsf(v.x) < kTiny ? kTiny : v.x), 1.f / (fabsf(v.y) < kTiny ? kTiny : v.y),
+                               1.f / (fabsf(v.z) < kTiny ? kTiny : v.z)};
+  return line;
 }
 
-// Largest s at which the segment line is still inside the brick holding `voxel`.
-UNVEIL_HD float brickExit(const RenderParams& p, const SkipGridView& g, const RaySegment& seg, Vec3f voxel) {
-  const float b = g.brickVoxels;
-  const Vec3f lo{floorf(voxel.x / b) * b * p.spacingMm.x, floorf(voxel.y / b) * b * p.spacingMm.y,
-                 floorf(voxel.z / b) * b * p.spacingMm.z};
-  const Vec3f hi = lo + Vec3f{b * p.spacingMm.x, b * p.spacingMm.y, b * p.spacingMm.z};
-  return intersectBox(seg.origin, seg.velocity, lo, hi).tFar;
+// The brick's empty radius: 0 when it may hold visible samples (bricks outside the grid count as such, the
+// sampler clamps there).
+UNVEIL_HD int brickEmptyRadius(const SkipGridView& g, int bx, int by, int bz) {
+  if (bx < 0 || by < 0 || bz < 0 || bx >= g.bricks.x || by >= g.bricks.y || bz >= g.bricks.z) return 0;
+  const std::int64_t count = static_cast<std::int64_t>(g.bricks.x) * g.bricks.y * g.bricks.z;
+  return g.occupied[count + (static_cast<std::int64_t>(bz) * g.bricks.y + by) * g.bricks.x + bx];
+}
+
+// Where the line leaves the block of bricks within Chebyshev distance r - 1 of brick (bx, by, bz), r >= 1.
+UNVEIL_HD float blockExit(const BrickLine& line, int bx, int by, int bz, int r) {
+  const int ahead = r, behind = 1 - r;  // the block's faces in either direction, from the brick's lower corner
+  const Vec3f v = line.velocity;
+  const float fx = static_cast<float>(bx + (v.x > 0.f ? ahead : behind));
+  const float fy = static_cast<float>(by + (v.y > 0.f ? ahead : behind));
+  const float fz = static_cast<float>(bz + (v.z > 0.f ? ahead : behind));
+  const float ex = (fx - line.origin.x) * line.inverseVelocity.x;
+  const float ey = (fy - line.origin.y) * line.inverseVelocity.y;
+  const float ez = (fz - line.origin.z) * line.inverseVelocity.z;
+  return minf(ex, minf(ey, ez));
 }
 
 // Marches every segment of `path` on one global grid of s (samples at (k + 0.5) * step), so that splitting
-// a straight ray into segments never moves a sample.
+// a straight ray into segments never moves a sample. With skipping, the brick of a sample is looked up once per
+// run of samples: the empty block around an empty brick is left in one jump, and the samples of an occupied
+// brick are taken up to its exit without further lookups. Which brick a sample right on a brick face counts to
+// may differ from a lookup of its own; that changes nothing, since an empty brick's value range covers two voxels
+// beyond its faces.
 template <MarchMode kMode, class Sampler>
 UNVEIL_HD MarchResult marchPath(const RenderParams& p, const Sampler& sampler, const RayPath& path) {
   MarchResult result;
@@ -123,7 +157,6 @@ UNVEIL_HD MarchResult marchPath(const RenderParams& p, const Sampler& sampler, c
   const ShadingParams& shading = path.insideLens && p.lens.useFocusShading ? p.focusShading : p.shading;
   const float threshold = kMode == MarchMode::kPick ? p.pickThreshold : p.opacityThreshold;
   const float step = p.stepMm;
-  const float kMaxOpacity = 0.999999f;
 
   for (int i = 0; i < path.count; ++i) {
     const RaySegment seg = pathSegment(p.lens, path, i);
@@ -133,41 +166,58 @@ UNVEIL_HD MarchResult marchPath(const RenderParams& p, const Sampler& sampler, c
     if (!(sLo < sHi)) continue;
     const float speed = length(seg.velocity);
     if (!(speed > 1e-6f)) continue;
-    // Opacity correction: each step covers speed * step of material, not step.
+    // Opacity correction: each step covers speed * step of material, not referenceStepMm. Straight segments
+    // (speed 1) with a table already corrected for the step need none.
     const float lengthRatio = speed * step / p.referenceStepMm;
+    const bool correctOpacity = fabsf(lengthRatio - 1.f) > kStepRatioTolerance;
     const Vec3f viewDir = seg.velocity * (-1.f / speed);
+    BrickLine line;
+    if (skip.enabled) line = makeBrickLine(p, skip, seg);
+    const float toBrick = 1.f / skip.brickVoxels;
     float k = ceilf(sLo / step - 0.5f);
     for (float s = (k + 0.5f) * step; s < sHi; s = (k + 0.5f) * step) {
-      const Vec3f pos = seg.origin + seg.velocity * s;
-      const Vec3f voxel = pos * p.voxelFromWorld;
-      if (skip.enabled && !brickOccupied(skip, voxel)) {
-        const float sExit = brickExit(p, skip, seg, voxel);
-        const float kNext = ceilf(sExit / step - 0.5f);
-        k = kNext > k ? kNext : k + 1.f;
-        continue;
+      float sRunEnd = sHi;  // the samples of this run, from s up to here, need no lookup
+      if (skip.enabled) {
+        const Vec3f voxel = (seg.origin + seg.velocity * s) * p.voxelFromWorld;
+        const int bx = floorToInt(voxel.x * toBrick), by = floorToInt(voxel.y * toBrick),
+                  bz = floorToInt(voxel.z * toBrick);
+        const int radius = brickEmptyRadius(skip, bx, by, bz);
+        const float sExit = blockExit(line, bx, by, bz, radius > 0 ? radius : 1);
+        if (radius > 0) {
+          const float kNext = ceilf(sExit / step - 0.5f);
+          k = kNext > k ? kNext : k + 1.f;
+          continue;
+        }
+        sRunEnd = minf(sExit, sHi);
       }
-      ++result.samples;
-      const float value = sampler.sample(voxel);
-      const Vec4f rgba = lookupTransferFunction(tf, value);
-      if (rgba.w > 0.f) {
-        const float alpha = 1.f - exp2f(log2f(1.f - minf(rgba.w, kMaxOpacity)) * lengthRatio);
-        const float weight = (1.f - result.alpha) * alpha;
-        if (kMode == MarchMode::kRender) {
-          Vec3f rgb{rgba.x, rgba.y, rgba.z};
-          if (shading.enabled) {
-            ++result.gradients;
-            rgb = shadeSample(shading, rgb, sampler.gradient(voxel, p.spacingMm), viewDir);
+      do {
+        const Vec3f pos = seg.origin + seg.velocity * s;
+        const Vec3f voxel = pos * p.voxelFromWorld;
+        ++result.samples;
+        const float value = sampler.sample(voxel);
+        const Vec4f rgba = lookupTransferFunction(tf, value);
+        if (rgba.w > 0.f) {
+          const float alpha =
+              correctOpacity ? 1.f - exp2f(log2f(1.f - minf(rgba.w, kMaxSampleOpacity)) * lengthRatio) : rgba.w;
+          const float weight = (1.f - result.alpha) * alpha;
+          if (kMode == MarchMode::kRender) {
+            Vec3f rgb{rgba.x, rgba.y, rgba.z};
+            if (shading.enabled) {
+              ++result.gradients;
+              rgb = shadeSample(shading, rgb, sampler.gradient(voxel, p.spacingMm), viewDir);
+            }
+            result.color += rgb * weight;
           }
-          result.color += rgb * weight;
+          result.alpha += weight;
+          if (result.alpha >= threshold) {
+            result.hit = 1;
+            result.hitPoint = pos;
+            return result;
+          }
         }
-        result.alpha += weight;
-        if (result.alpha >= threshold) {
-          result.hit = 1;
-          result.hitPoint = pos;
-          return result;
-        }
-      }
-      k += 1.f;
+        k += 1.f;
+        s = (k + 0.5f) * step;
+      } while (s < sRunEnd);
     }
   }
   return result;

@@ -42,6 +42,17 @@ UNVEIL_HD float maxf(float a, float b) {
 #endif
 }
 
+// floorf as an int, for values well inside the int range (voxel and brick coordinates). g++ at baseline x86-64
+// (no SSE4.1 round instruction) expands floorf into a long sequence; a truncation and one correction suffice.
+UNVEIL_HD int floorToInt(float x) {
+#if defined(__CUDA_ARCH__)
+  return static_cast<int>(floorf(x));
+#else
+  const int i = static_cast<int>(x);
+  return x < static_cast<float>(i) ? i - 1 : i;
+#endif
+}
+
 UNVEIL_HD Vec3f make3(float x, float y, float z) { return Vec3f{x, y, z}; }
 UNVEIL_HD Vec3f operator+(Vec3f a, Vec3f b) { return {a.x + b.x, a.y + b.y, a.z + b.z}; }
 UNVEIL_HD Vec3f operator-(Vec3f a, Vec3f b) { return {a.x - b.x, a.y - b.y, a.z - b.z}; }

@@ -22,9 +22,8 @@ struct CpuSampler {
   // The interpolated value at voxel coordinate v, normalised.
   float sample(Vec3f v) const {
     const float x = v.x - 0.5f, y = v.y - 0.5f, z = v.z - 0.5f;
-    const float fx0 = std::floor(x), fy0 = std::floor(y), fz0 = std::floor(z);
-    const float tx = x - fx0, ty = y - fy0, tz = z - fz0;
-    const int ix = static_cast<int>(fx0), iy = static_cast<int>(fy0), iz = static_cast<int>(fz0);
+    const int ix = floorToInt(x), iy = floorToInt(y), iz = floorToInt(z);
+    const float tx = x - static_cast<float>(ix), ty = y - static_cast<float>(iy), tz = z - static_cast<float>(iz);
     const std::int64_t sy = nx, sz = static_cast<std::int64_t>(nx) * ny;
     if (inside(ix, nx, 0, 1) && inside(iy, ny, 0, 1) && inside(iz, nz, 0, 1)) {
       // Away from the faces all eight neighbours exist: one base pointer and fixed offsets.
@@ -45,12 +44,11 @@ struct CpuSampler {
   // weights and 32 voxels instead of six separate lookups of eight.
   Vec3f gradient(Vec3f v, Vec3f spacingMm) const {
     const float x = v.x - 0.5f, y = v.y - 0.5f, z = v.z - 0.5f;
-    const float fx0 = std::floor(x), fy0 = std::floor(y), fz0 = std::floor(z);
-    const int ix = static_cast<int>(fx0), iy = static_cast<int>(fy0), iz = static_cast<int>(fz0);
+    const int ix = floorToInt(x), iy = floorToInt(y), iz = floorToInt(z);
     if (!(inside(ix, nx, 1, 2) && inside(iy, ny, 1, 2) && inside(iz, nz, 1, 2))) {
       return centralDifferenceGradient(*this, v, spacingMm);
     }
-    const float tx = x - fx0, ty = y - fy0, tz = z - fz0;
+    const float tx = x - static_cast<float>(ix), ty = y - static_cast<float>(iy), tz = z - static_cast<float>(iz);
     const std::int64_t sy = nx, sz = static_cast<std::int64_t>(nx) * ny;
     const T* p = data + iz * sz + iy * sy + ix;  // voxel (ix, iy, iz)
     const float gx = blend(p, p + sy, p + sz, p + sz + sy, 1, 2, tx, ty, tz) -

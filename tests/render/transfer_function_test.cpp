@@ -1,6 +1,8 @@
-// Transfer functions: baking control points, presets, range queries used by empty-space skipping.
+// Transfer functions: baking control points, presets, range queries and brick tables used by empty-space skipping.
 #include <gtest/gtest.h>
 
+#include <algorithm>
+#include <cstdlib>
 #include <random>
 #include <stdexcept>
 
@@ -89,6 +91,46 @@ TEST(TransferFunction, BrickClassificationAgreesWithTheRangeQuery) {
   EXPECT_EQ(occupied.back(), 0);
   EXPECT_GT(visible, 1000);
   EXPECT_LT(visible, 19000);
+}
+
+TEST(SkipGrid, EmptyRadiusIsTheChessboardDistanceToTheNearestOccupiedBrick) {
+  const Vec3i bricks{13, 9, 7};
+  const int n = bricks.x * bricks.y * bricks.z;
+  std::mt19937 random(11);
+  std::vector<std::uint8_t> occupied(static_cast<std::size_t>(n), 0);
+  for (int i = 0; i < 6; ++i) occupied[random() % static_cast<unsigned>(n)] = 1;
+  const auto radius = emptyRadii(occupied, bricks);
+  ASSERT_EQ(radius.size(), occupied.size());
+  auto coords = [&](int i) { return Vec3i{i % bricks.x, (i / bricks.x) % bricks.y, i / (bricks.x * bricks.y)}; };
+  int largest = 0;
+  for (int i = 0; i < n; ++i) {
+    int expected = kMaxEmptyRadius;
+    for (int j = 0; j < n; ++j) {
+      if (occupied[static_cast<std::size_t>(j)] == 0) continue;
+      const Vec3i a = coords(i), b = coords(j);
+      expected = std::min(expected, std::max({std::abs(a.x - b.x), std::abs(a.y - b.y), std::abs(a.z - b.z)}));
+    }
+    ASSERT_EQ(radius[static_cast<std::size_t>(i)], expected) << "brick " << i;
+    largest = std::max(largest, expected);
+  }
+  EXPECT_GT(largest, 2);  // the grid has room for jumps over several bricks
+}
+
+TEST(SkipGrid, EmptyRadiusWithoutOccupiedBricksIsTheCapAndSizesMustMatch) {
+  const Vec3i bricks{4, 3, 2};
+  const auto radius = emptyRadii(std::vector<std::uint8_t>(24, 0), bricks);
+  for (const std::uint8_t r : radius) EXPECT_EQ(r, kMaxEmptyRadius);
+  EXPECT_THROW(emptyRadii(std::vector<std::uint8_t>(23, 0), bricks), std::invalid_argument);
+}
+
+TEST(SkipGrid, TableHoldsTheFlagsThenTheRadii) {
+  BrickRanges ranges;
+  ranges.bricks = {3, 1, 1};
+  ranges.minValue = {0.f, 0.9f, 0.f};
+  ranges.maxValue = {0.1f, 1.f, 0.1f};
+  const auto lut = bakeTransferFunction({{{0.f, Vec4f{0, 0, 0, 0}}, {0.5f, Vec4f{0, 0, 0, 0}}, {1.f, Vec4f{1, 1, 1, 1}}}});
+  const auto table = skipTable(ranges, lut);
+  EXPECT_EQ(table, (std::vector<std::uint8_t>{0, 1, 0, 1, 0, 1}));
 }
 
 }  // namespace
