@@ -1,5 +1,8 @@
 // `unveil scenario NAME`: builds (or finds cached) one of the ready scenario volumes and prints where it is.
+#include <cmath>
 #include <cstdio>
+#include <filesystem>
+#include <fstream>
 #include <string>
 
 #include <nlohmann/json.hpp>
@@ -7,6 +10,7 @@
 #include "app/cli_args.h"
 #include "app/commands.h"
 #include "app/scenarios.h"
+#include "render/io/volume_loader.h"
 
 namespace unveil {
 
@@ -29,8 +33,70 @@ Builds a scenario volume as NRRD, or reuses the one already in DIR, and prints i
                  ../shared/data beside the source tree)
   --device D     auto, cpu or cuda: where the density is rasterised (default auto)
   --rebuild      build again even when DIR holds the volume
+  --view FILE    also write a view description (800x600) that looks at the target through the lens; the
+                 same view without "lens" goes to FILE with "-plain" before the extension
   --quiet        no progress on stderr
 )";
+
+// Density volumes: faint streaks for single tracks, brighter for bundles, opaque red only near the maximum,
+// where the hidden feature lies. The bag keeps its own preset.
+nlohmann::json densityTransferFunction() {
+  return {{"points",
+           {{{"value", 0.0}, {"rgba", {0.0, 0.0, 0.0, 0.0}}},
+            {{"value", 0.3}, {"rgba", {0.15, 0.3, 0.8, 0.0}}},
+            {{"value", 0.55}, {"rgba", {0.2, 0.5, 1.0, 0.03}}},
+            {{"value", 0.8}, {"rgba", {0.6, 0.9, 1.0, 0.12}}},
+            {{"value", 0.9}, {"rgba", {1.0, 0.8, 0.3, 0.5}}},
+            {{"value", 1.0}, {"rgba", {1.0, 0.15, 0.1, 1.0}}}}}};
+}
+
+// Inside the lens: the single tracks fade out, the feature near the maximum stays.
+nlohmann::json focusTransferFunction() {
+  return {{"points",
+           {{{"value", 0.0}, {"rgba", {0.0, 0.0, 0.0, 0.0}}},
+            {{"value", 0.7}, {"rgba", {0.2, 0.5, 1.0, 0.0}}},
+            {{"value", 0.85}, {"rgba", {0.6, 0.9, 1.0, 0.05}}},
+            {{"value", 0.92}, {"rgba", {1.0, 0.8, 0.3, 0.6}}},
+            {{"value", 1.0}, {"rgba", {1.0, 0.15, 0.1, 1.0}}}}}};
+}
+
+constexpr double kLensFovDegrees = 90.0;
+constexpr double kStandoffPerFeatureRadius = 3.0;
+
+// The camera looks at the target from outside the box (south-east and above), far enough to see all of it, so
+// that whatever lies between the eye and the target hides it; the lens opens at the image centre on the target.
+void writeViews(const std::filesystem::path& path, const ScenarioVolume& scenario) {
+  const Volume volume = loadVolume(scenario.volumePath);
+  const Vec3f extent = volume.extentMm();
+  const double diagonal = std::sqrt(double(extent.x) * extent.x + double(extent.y) * extent.y + double(extent.z) * extent.z);
+  const double dir[3] = {0.55, -0.7, 0.45};
+  const double norm = std::sqrt(dir[0] * dir[0] + dir[1] * dir[1] + dir[2] * dir[2]);
+  const double* t = scenario.targetMm;
+  const double distance = 1.3 * diagonal;
+  const nlohmann::json target{t[0], t[1], t[2]};
+  nlohmann::json view{
+      {"width", 800},
+      {"height", 600},
+      {"camera",
+       {{"eye", {t[0] + distance * dir[0] / norm, t[1] + distance * dir[1] / norm, t[2] + distance * dir[2] / norm}},
+        {"center", target},
+        {"up", {0, 0, 1}},
+        {"fovYDegrees", 40}}},
+      {"transferFunction", scenario.name == "baggage" ? nlohmann::json{{"preset", "baggage"}} : densityTransferFunction()},
+      {"shading", {{"enabled", true}}},
+      {"stepVoxels", 0.5}};
+  std::filesystem::path plain = path;
+  plain.replace_filename(path.stem().string() + "-plain" + path.extension().string());
+  std::ofstream(plain) << view.dump(1) << "\n";
+  // The target lies inside the occluding tracks, so no standoff clears the cone: the rays stop converging a few
+  // feature radii in front of it, and inside the lens only the densest values stay visible.
+  view["lens"] = {{"centerPx", {400, 300}}, {"radiusPx", 170}, {"target", target}, {"attraction", 1.0},
+                  {"fovDegrees", kLensFovDegrees}, {"standoff", kStandoffPerFeatureRadius * scenario.featureRadiusMm},
+                  {"falloff", "smooth"}, {"innerRadius", 0.8}};
+  if (scenario.name != "baggage") view["lens"]["focusTransferFunction"] = focusTransferFunction();
+  std::ofstream(path) << view.dump(1) << "\n";
+  if (!std::ofstream(path, std::ios::app)) throw std::runtime_error("cannot write " + path.string());
+}
 
 }  // namespace
 
@@ -45,7 +111,7 @@ int runScenarioCommand(int argc, char** argv) {
   try {
     if (argc < 3 || std::string(argv[2]).rfind("--", 0) == 0) throw UsageError("the first argument must be NAME");
     const std::string name = argv[2];
-    const CliArgs args(argc, argv, 3, {{"--out", 1}, {"--grid", 1}, {"--data", 1}, {"--device", 1}},
+    const CliArgs args(argc, argv, 3, {{"--out", 1}, {"--grid", 1}, {"--data", 1}, {"--device", 1}, {"--view", 1}},
                        {"--rebuild", "--quiet"});
     ScenarioOptions options;
     options.cacheDir = args.get("--out").value_or(defaultScenarioCacheDir().string());
@@ -61,10 +127,12 @@ int runScenarioCommand(int argc, char** argv) {
       options.log = [](const std::string& line) { std::fprintf(stderr, "scenario: %s\n", line.c_str()); };
     }
     const ScenarioVolume v = prepareScenario(name, options);
+    if (const auto view = args.get("--view")) writeViews(*view, v);
     const nlohmann::json out{{"scenario", v.name},
                              {"volume", v.volumePath.string()},
                              {"cached", v.fromCache},
                              {"targetMm", {v.targetMm[0], v.targetMm[1], v.targetMm[2]}},
+                             {"featureRadiusMm", v.featureRadiusMm},
                              {"target", v.note}};
     std::printf("%s\n", out.dump(2).c_str());
     return 0;

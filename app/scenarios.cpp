@@ -28,11 +28,13 @@ namespace {
 // down (each adds its length again, so the knot is denser than any bundle of streamlines), and how far from the
 // field's border (in grid points) the whirl may lie.
 constexpr double kKnotRadiusFraction = 0.035;
-constexpr int kKnotCopies = 6;
+constexpr int kKnotCopies = 100;
 constexpr int kKnotPoints = 400;
 constexpr int kWhirlBorderPoints = 6;
 constexpr double kWhirlMinSpeedFraction = 0.2;
 constexpr const char* kStreamlineField = "flow/vtk-data/carotid.vtk";
+// A seed at every grid point: about 4700 streamlines fill the vessels.
+constexpr int kStreamlineSeedStride = 1;
 
 // Aircraft: the samples span the globe, but about nine tenths of their records lie in western and central Europe;
 // a world-wide 500^3 grid would make voxels of 40 km, so the volume covers this box and drops points outside it.
@@ -149,6 +151,7 @@ void buildBaggage(const ScenarioOptions& options, int edge, ScenarioVolume& out)
   out.targetMm[0] = layout.shurikenCenter.x;
   out.targetMm[1] = layout.shurikenCenter.y;
   out.targetMm[2] = layout.shurikenCenter.z;
+  out.featureRadiusMm = layout.shurikenRadiusMm;
   out.note = "the ceramic shuriken behind the mugs";
   vector::NrrdWriteOptions w;
   w.keyValues = {{"unveil_scenario", "baggage"}, {"unveil_target", out.note}};
@@ -160,7 +163,9 @@ void buildStreamlines(const ScenarioOptions& options, int edge, ScenarioVolume& 
   if (!fs::exists(fieldPath)) throw ScenarioError("streamlines: the vector field " + fieldPath.string() + " is missing");
   say(options, "streamlines: tracing through " + fieldPath.string());
   const vector::VectorField field = vector::loadVtkVectorField(fieldPath);
-  std::vector<vector::Polyline> lines = vector::traceStreamlines(field, vector::StreamlineOptions{});
+  vector::StreamlineOptions trace;
+  trace.seedStride = kStreamlineSeedStride;
+  std::vector<vector::Polyline> lines = vector::traceStreamlines(field, trace);
   const vector::PointMm whirl = findWhirl(field);
   double extent = 0;
   for (int a = 0; a < 3; ++a) extent = std::max(extent, (field.dims[a] - 1) * field.spacingMm[a]);
@@ -171,6 +176,7 @@ void buildStreamlines(const ScenarioOptions& options, int edge, ScenarioVolume& 
                    fixed(whirl.z, 2) + ")");
   const vector::RasterResult r = vector::rasterize(lines, rasterOptions(options, edge));
   setTarget(out, whirl, r.geometry);
+  out.featureRadiusMm = knotRadius;
   out.note = "a trefoil knot of " + std::to_string(kKnotCopies) + " dense copies inside the strongest whirl";
   writeVolume(out.volumePath, r.volume, nrrdOptions(r, "streamlines", out.note));
 }
@@ -245,9 +251,11 @@ void buildAircraft(const ScenarioOptions& options, int edge, ScenarioVolume& out
                            (r.geometry.originMm[1] * 2 + r.geometry.dims.y * r.geometry.spacingMm[1]) / 2,
                            (r.geometry.originMm[2] * 2 + r.geometry.dims.z * r.geometry.spacingMm[2]) / 2};
     setTarget(out, centre, r.geometry);
+    out.featureRadiusMm = r.geometry.dims.x * r.geometry.spacingMm[0] / 10;
   } else {
     const vector::TrackTurning& loop = loops.front();
     setTarget(out, loop.centreMm, r.geometry);
+    out.featureRadiusMm = loop.extentMm / 2;
     out.note = "track " + set.lines[loop.index].id + ": " + fixed(std::abs(loop.netTurnDegrees) / 360.0, 1) +
                " full turns over " + fixed(loop.extentMm / 1000, 1) + " km";
   }
@@ -310,6 +318,7 @@ ScenarioVolume prepareScenario(const std::string& name, const ScenarioOptions& o
       const nlohmann::json info = nlohmann::json::parse(in);
       for (int a = 0; a < 3; ++a) out.targetMm[a] = info.at("targetMm").at(static_cast<std::size_t>(a)).get<double>();
       out.note = info.at("note").get<std::string>();
+      out.featureRadiusMm = info.at("featureRadiusMm").get<double>();
       out.fromCache = true;
       say(options, name + ": cached " + out.volumePath.string());
       return out;
@@ -327,7 +336,7 @@ ScenarioVolume prepareScenario(const std::string& name, const ScenarioOptions& o
     throw ScenarioError(name + ": " + e.what());
   }
   nlohmann::json info{{"scenario", name}, {"grid", edge}, {"targetMm", {out.targetMm[0], out.targetMm[1], out.targetMm[2]}},
-                      {"note", out.note}};
+                      {"featureRadiusMm", out.featureRadiusMm}, {"note", out.note}};
   std::ofstream(infoPath) << info.dump(2) << "\n";
   say(options, name + ": wrote " + out.volumePath.string());
   return out;

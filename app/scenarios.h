@@ -31,6 +31,7 @@ struct ScenarioVolume {
   bool fromCache = false;
   // The feature the scenario hides (the knot, the looping flight), in the volume's world millimetres.
   double targetMm[3] = {0, 0, 0};
+  double featureRadiusMm = 0;  // its size, for framing it in a view
   std::string note;  // what the target is
 };
 
