@@ -32,13 +32,28 @@ struct ShadingParams {
   float shininess = 32.f;
 };
 
+// Exponents up to this are integers taken by repeated squaring instead of powf.
+constexpr float kMaxSquaringExponent = 1024.f;
+
+// x^e for x in [0, 1]. Shininess is nearly always an integer: a few multiplications then, where the host
+// otherwise calls the library for every shaded sample.
+UNVEIL_HD float shininessPower(float x, float e) {
+  if (!(e >= 0.f && e <= kMaxSquaringExponent) || static_cast<float>(static_cast<int>(e)) != e) return powf(x, e);
+  float result = 1.f;
+  for (int n = static_cast<int>(e); n > 0; n >>= 1) {
+    if (n & 1) result *= x;
+    x *= x;
+  }
+  return result;
+}
+
 // Colour of a sample with normal-ish gradient g (unnormalised) seen along -viewDir; two-sided, since CT
 // boundaries have no preferred orientation.
 UNVEIL_HD Vec3f shadeSample(const ShadingParams& s, Vec3f rgb, Vec3f gradient, Vec3f viewDir) {
   const float gLen = length(gradient);
   if (gLen < 1e-6f) return rgb * (s.ambient + s.diffuse);
   const float nDotV = fabsf(dot(gradient, viewDir)) / gLen;
-  const float spec = s.specular * powf(nDotV, s.shininess);
+  const float spec = s.specular * shininessPower(nDotV, s.shininess);
   const float lit = s.ambient + s.diffuse * nDotV;
   return {rgb.x * lit + spec, rgb.y * lit + spec, rgb.z * lit + spec};
 }

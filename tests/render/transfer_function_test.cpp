@@ -2,6 +2,7 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <cmath>
 #include <cstdlib>
 #include <random>
 #include <stdexcept>
@@ -91,6 +92,15 @@ TEST(TransferFunction, BrickClassificationAgreesWithTheRangeQuery) {
   EXPECT_EQ(occupied.back(), 0);
   EXPECT_GT(visible, 1000);
   EXPECT_LT(visible, 19000);
+}
+
+TEST(Shading, ShininessPowerMatchesPowfForIntegerAndOtherExponents) {
+  for (const float e : {0.f, 1.f, 2.f, 7.f, 32.f, 100.f, 1024.f, 2.5f, 2000.f}) {
+    for (const float x : {0.f, 0.01f, 0.3f, 0.5f, 0.9f, 0.999f, 1.f}) {
+      const float expected = std::pow(x, e);
+      EXPECT_NEAR(shininessPower(x, e), expected, 1e-5f * expected + 1e-30f) << x << "^" << e;
+    }
+  }
 }
 
 TEST(SkipGrid, EmptyRadiusIsTheChessboardDistanceToTheNearestOccupiedBrick) {
