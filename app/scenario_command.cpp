@@ -40,7 +40,7 @@ Builds a scenario volume as NRRD, or reuses the one already in DIR, and prints i
 
 // Density volumes: faint streaks for single tracks, brighter for bundles, opaque red only near the maximum,
 // where the hidden feature lies. The bag keeps its own preset.
-nlohmann::json densityTransferFunction() {
+nlohmann::json streamlineTransferFunction() {
   return {{"points",
            {{{"value", 0.0}, {"rgba", {0.0, 0.0, 0.0, 0.0}}},
             {{"value", 0.3}, {"rgba", {0.15, 0.3, 0.8, 0.0}}},
@@ -48,6 +48,19 @@ nlohmann::json densityTransferFunction() {
             {{"value", 0.8}, {"rgba", {0.6, 0.9, 1.0, 0.12}}},
             {{"value", 0.9}, {"rgba", {1.0, 0.8, 0.3, 0.5}}},
             {{"value", 1.0}, {"rgba", {1.0, 0.15, 0.1, 1.0}}}}}};
+}
+
+// Air traffic is sparse: half of the occupied voxels lie below 0.05 and nine tenths below 0.35 of the log
+// scale, the looping flight's orbits near 0.9; the ramp starts lower than for streamlines.
+nlohmann::json trafficTransferFunction() {
+  return {{"points",
+           {{{"value", 0.0}, {"rgba", {0.0, 0.0, 0.0, 0.0}}},
+            {{"value", 0.05}, {"rgba", {0.2, 0.4, 1.0, 0.0}}},
+            {{"value", 0.2}, {"rgba", {0.3, 0.5, 1.0, 0.03}}},
+            {{"value", 0.5}, {"rgba", {0.5, 0.9, 1.0, 0.1}}},
+            {{"value", 0.75}, {"rgba", {1.0, 0.9, 0.4, 0.3}}},
+            {{"value", 0.88}, {"rgba", {1.0, 0.3, 0.1, 0.9}}},
+            {{"value", 1.0}, {"rgba", {1.0, 0.1, 0.1, 1.0}}}}}};
 }
 
 // Inside the lens: the single tracks fade out, the feature near the maximum stays.
@@ -61,7 +74,10 @@ nlohmann::json focusTransferFunction() {
 }
 
 constexpr double kLensFovDegrees = 90.0;
+constexpr double kDistancePerDiagonal = 1.3;
+constexpr double kTrafficDistancePerDiagonal = 0.6;
 constexpr double kStandoffPerFeatureRadius = 3.0;
+constexpr double kTrafficStandoffPerFeatureRadius = 8.0;
 
 // The camera looks at the target from outside the box (south-east and above), far enough to see all of it, so
 // that whatever lies between the eye and the target hides it; the lens opens at the image centre on the target.
@@ -72,7 +88,9 @@ void writeViews(const std::filesystem::path& path, const ScenarioVolume& scenari
   const double dir[3] = {0.55, -0.7, 0.45};
   const double norm = std::sqrt(dir[0] * dir[0] + dir[1] * dir[1] + dir[2] * dir[2]);
   const double* t = scenario.targetMm;
-  const double distance = 1.3 * diagonal;
+  // The traffic fills a small part of its box (Europe's air routes are thin next to the map): come closer.
+  const bool traffic = scenario.name == "aircraft";
+  const double distance = (traffic ? kTrafficDistancePerDiagonal : kDistancePerDiagonal) * diagonal;
   const nlohmann::json target{t[0], t[1], t[2]};
   nlohmann::json view{
       {"width", 800},
@@ -82,7 +100,9 @@ void writeViews(const std::filesystem::path& path, const ScenarioVolume& scenari
         {"center", target},
         {"up", {0, 0, 1}},
         {"fovYDegrees", 40}}},
-      {"transferFunction", scenario.name == "baggage" ? nlohmann::json{{"preset", "baggage"}} : densityTransferFunction()},
+      {"transferFunction", scenario.name == "baggage" ? nlohmann::json{{"preset", "baggage"}}
+                           : traffic                ? trafficTransferFunction()
+                                                    : streamlineTransferFunction()},
       {"shading", {{"enabled", true}}},
       {"stepVoxels", 0.5}};
   std::filesystem::path plain = path;
@@ -91,9 +111,13 @@ void writeViews(const std::filesystem::path& path, const ScenarioVolume& scenari
   // The target lies inside the occluding tracks, so no standoff clears the cone: the rays stop converging a few
   // feature radii in front of it, and inside the lens only the densest values stay visible.
   view["lens"] = {{"centerPx", {400, 300}}, {"radiusPx", 170}, {"target", target}, {"attraction", 1.0},
-                  {"fovDegrees", kLensFovDegrees}, {"standoff", kStandoffPerFeatureRadius * scenario.featureRadiusMm},
+                  {"fovDegrees", kLensFovDegrees},
+                  {"standoff", (traffic ? kTrafficStandoffPerFeatureRadius : kStandoffPerFeatureRadius) *
+                                   scenario.featureRadiusMm},
                   {"falloff", "smooth"}, {"innerRadius", 0.8}};
-  if (scenario.name != "baggage") view["lens"]["focusTransferFunction"] = focusTransferFunction();
+  // Streamlines: inside the lens only the knot. Traffic: the orbits are a few voxels wide, so the lens keeps
+  // the routes around them for context.
+  if (scenario.name == "streamlines") view["lens"]["focusTransferFunction"] = focusTransferFunction();
   std::ofstream(path) << view.dump(1) << "\n";
   if (!std::ofstream(path, std::ios::app)) throw std::runtime_error("cannot write " + path.string());
 }

@@ -47,6 +47,9 @@ constexpr double kAircraftUnitPerMetre = 1.0;
 constexpr double kLoopMinStepM = 300.0;
 constexpr double kLoopMinNetTurnDegrees = 720.0;
 constexpr double kLoopMinExtentM = 8000.0;
+// The view aims at the looping track's fullest cell of this size (where it circles), framed by a few voxels at least.
+constexpr double kLoopSpotCellM = 20000.0;
+constexpr double kMinFeatureRadiusVoxels = 4.0;
 constexpr const char* kTrafficFolder = "trajectories/traffic_samples";
 
 void say(const ScenarioOptions& options, const std::string& line) {
@@ -254,10 +257,12 @@ void buildAircraft(const ScenarioOptions& options, int edge, ScenarioVolume& out
     out.featureRadiusMm = r.geometry.dims.x * r.geometry.spacingMm[0] / 10;
   } else {
     const vector::TrackTurning& loop = loops.front();
-    setTarget(out, loop.centreMm, r.geometry);
-    out.featureRadiusMm = loop.extentMm / 2;
-    out.note = "track " + set.lines[loop.index].id + ": " + fixed(std::abs(loop.netTurnDegrees) / 360.0, 1) +
-               " full turns over " + fixed(loop.extentMm / 1000, 1) + " km";
+    const vector::TrackSpot spot = vector::densestSpot(set.lines[loop.index], kLoopSpotCellM);
+    setTarget(out, spot.centreMm, r.geometry);
+    out.featureRadiusMm = std::max(spot.radiusMm, kMinFeatureRadiusVoxels * r.geometry.spacingMm[0]);
+    out.note = "track " + set.lines[loop.index].id + ": " + fixed(std::abs(loop.netTurnDegrees) / 360.0, 0) +
+               " full turns over " + fixed(loop.extentMm / 1000, 0) + " km; aimed at where it circles most (" +
+               std::to_string(spot.points) + " positions within " + fixed(spot.radiusMm / 1000, 1) + " km rms)";
   }
   say(options, "aircraft: target " + out.note);
   vector::NrrdWriteOptions w = nrrdOptions(r, "aircraft", out.note);

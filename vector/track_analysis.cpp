@@ -4,6 +4,8 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <map>
+#include <utility>
 #include <numbers>
 
 namespace unveil::vector {
@@ -50,6 +52,36 @@ TrackTurning measureTurning(const Polyline& line, double minStepMm) {
     anchor = p;
   }
   return t;
+}
+
+TrackSpot densestSpot(const Polyline& line, double cellMm) {
+  std::map<std::pair<long long, long long>, std::vector<std::size_t>> cells;
+  for (std::size_t i = 0; i < line.points.size(); ++i) {
+    const PointMm& p = line.points[i];
+    cells[{static_cast<long long>(std::floor(p.x / cellMm)), static_cast<long long>(std::floor(p.y / cellMm))}].push_back(i);
+  }
+  TrackSpot spot;
+  const std::vector<std::size_t>* best = nullptr;
+  for (const auto& [cell, members] : cells) {
+    if (!best || members.size() > best->size()) best = &members;
+  }
+  if (!best) return spot;
+  for (const std::size_t i : *best) {
+    spot.centreMm.x += line.points[i].x;
+    spot.centreMm.y += line.points[i].y;
+    spot.centreMm.z += line.points[i].z;
+  }
+  const double n = static_cast<double>(best->size());
+  spot.centreMm = {spot.centreMm.x / n, spot.centreMm.y / n, spot.centreMm.z / n};
+  double sum = 0;
+  for (const std::size_t i : *best) {
+    const PointMm& p = line.points[i];
+    sum += (p.x - spot.centreMm.x) * (p.x - spot.centreMm.x) + (p.y - spot.centreMm.y) * (p.y - spot.centreMm.y) +
+           (p.z - spot.centreMm.z) * (p.z - spot.centreMm.z);
+  }
+  spot.radiusMm = std::sqrt(sum / n);
+  spot.points = best->size();
+  return spot;
 }
 
 std::vector<TrackTurning> findLoopingTracks(const std::vector<Polyline>& lines, double minStepMm,

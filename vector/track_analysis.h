@@ -20,6 +20,15 @@ struct TrackTurning {
 // would otherwise add turns); a change over 150 degrees in one step is a data jump, not a turn, and is skipped.
 TrackTurning measureTurning(const Polyline& line, double minStepMm);
 
+// Where a track dwells longest: its points binned into square cells of cellMm (x, y); the fullest cell's mean
+// position, and the RMS distance of its points from there. For a looping track, the loops.
+struct TrackSpot {
+  PointMm centreMm;
+  double radiusMm = 0;
+  std::size_t points = 0;
+};
+TrackSpot densestSpot(const Polyline& line, double cellMm);
+
 // Tracks whose |net turning| reaches minNetTurnDegrees and whose extent reaches minExtentMm, most turning first.
 std::vector<TrackTurning> findLoopingTracks(const std::vector<Polyline>& lines, double minStepMm,
                                             double minNetTurnDegrees, double minExtentMm);
