@@ -10,7 +10,9 @@
 
 namespace unveil::vector::cuda {
 
-// What kAuto means on the device: the faster of the two on an H100 at 500^3, R = 3 (bench/RESULTS.md).
+// What kAuto means on the device. For R = 3 the separable passes read and write the grid three times (7 taps
+// each, from cache), cuFFT runs two transforms over a larger padded grid: separable is expected to be faster.
+// Not yet measured on a device: bench/gpu/vector_session.sh times both (see bench/RESULTS.md).
 inline constexpr RasterMethod kDeviceDefaultMethod = RasterMethod::kSeparable;
 
 // True when a CUDA device answers; otherwise why says what the runtime reported.
