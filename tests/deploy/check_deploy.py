@@ -3,14 +3,17 @@
 
 usage: check_deploy.py REPO_ROOT [--kustomized FILE] [--self-test]
 
-Reads deploy/k8s/*.yaml (or the output of `kubectl kustomize`), docker/compose.yaml, docker/Dockerfile and
-docker/entrypoint.sh. --self-test breaks one thing at a time in a copy of the manifests and expects each break to
+Reads deploy/k8s/*.yaml (or the output of `kubectl kustomize`), docker/compose.yaml, docker/Dockerfile,
+docker/entrypoint.sh, and from the sources the server's routes (server/router.cpp) and serve options
+(app/serve_command.cpp). --self-test breaks one thing at a time in a copy of the files and expects each break to
 be reported, so that a check which can never fail does not pass unnoticed.
 """
 import copy
 import pathlib
 import re
+import shutil
 import sys
+import tempfile
 
 import yaml
 
@@ -46,6 +49,28 @@ def entrypoint_variables(repo):
     """UNVEIL_* variable -> serve flag, from the entry point's table."""
     text = (repo / "docker/entrypoint.sh").read_text()
     return {"UNVEIL_" + name: flag for name, flag in re.findall(r"\b([A-Z][A-Z_]*):(--[a-z-]+)", text)}
+
+
+def serve_options(repo):
+    """The options `unveil serve` accepts, from the CliArgs table in app/serve_command.cpp."""
+    text = (repo / "app/serve_command.cpp").read_text()
+    table = text[text.index("const CliArgs args("):]
+    table = table[:table.index(";")]
+    return set(re.findall(r'\{"(--[a-z-]+)", \d+\}', table))
+
+
+# Serve options that need no variable of their own.
+ALIASES = {"--gpu"}  # the same as --gpus N
+
+
+def check_entrypoint(repo, checker):
+    flags = set(entrypoint_variables(repo).values())
+    options = serve_options(repo)
+    checker.expect(len(options) > 5, "no option table found in app/serve_command.cpp")
+    for flag in sorted(flags - options):
+        checker.expect(False, f"docker/entrypoint.sh maps a variable to {flag}, which `unveil serve` does not accept")
+    for option in sorted(options - flags - ALIASES):
+        checker.expect(False, f"`unveil serve {option}` has no UNVEIL_* variable in docker/entrypoint.sh")
 
 
 def dockerfile_facts(repo):
@@ -294,10 +319,23 @@ def self_test(repo, k8s_docs, compose, facts):
         print(f"{what}: {'; '.join(failures) if failures else 'NOT REPORTED'}")
         if not failures:
             missed.append(what)
+    # The entry point's table against serve's options: rename one flag in a copy of the two files.
+    with tempfile.TemporaryDirectory() as scratch:
+        copy_root = pathlib.Path(scratch)
+        for name in ("docker/entrypoint.sh", "app/serve_command.cpp"):
+            (copy_root / name).parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy(repo / name, copy_root / name)
+        entry = copy_root / "docker/entrypoint.sh"
+        entry.write_text(entry.read_text().replace(":--max-sessions", ":--max-session"))
+        checker = Checker()
+        check_entrypoint(copy_root, checker)
+        print(f"entry point flag renamed: {'; '.join(checker.failures) or 'NOT REPORTED'}")
+        if len(checker.failures) != 2:
+            missed.append("entry point flag renamed")
     if missed:
         print("breaks that passed unreported: " + ", ".join(missed))
         return 1
-    print(f"{len(BREAKS)} breaks, each reported")
+    print(f"{len(BREAKS) + 1} breaks, each reported")
     return 0
 
 
@@ -315,6 +353,7 @@ def main(argv):
     failures = check_all(repo, k8s_docs, compose, facts)
     checker = Checker()
     check_kustomization(repo, checker)
+    check_entrypoint(repo, checker)
     failures += checker.failures
     for failure in failures:
         print("FAIL: " + failure)
