@@ -92,27 +92,46 @@ size=$($sudo podman image inspect "$image" --format '{{.Size}}')
 say "base $((base_done - start)) s, image build $((done_at - base_done)) s, $image is $((size / 1000000)) MB"
 
 if [ "$check" = 1 ]; then
+  # Asks the server for its health through the command prefix given (inside the image), then from the host.
+  probe() {
+    for _ in $(seq 1 90); do
+      if "$@" unveil health --timeout-ms 1000 >/dev/null 2>&1; then
+        say "health (unveil health in the image): $("$@" unveil health)"
+        if command -v curl >/dev/null; then
+          say "health (curl from the host): $(curl -fsS "http://127.0.0.1:$check_port/api/v1/health")"
+        fi
+        return 0
+      fi
+      sleep 1
+    done
+    return 1
+  }
+  env_args=(UNVEIL_BIND=127.0.0.1 UNVEIL_PORT="$check_port" UNVEIL_DEMO_SIZE=64 UNVEIL_BACKEND=cpu)
   name=unveil-check-$$
-  say "podman run $image on 127.0.0.1:$check_port"
-  $sudo podman run -d --rm --name "$name" --network=host -e UNVEIL_BIND=127.0.0.1 -e UNVEIL_PORT="$check_port" \
-    -e UNVEIL_DEMO_SIZE=64 "$image" >/dev/null
-  ok=1
-  for _ in $(seq 1 60); do
-    if $sudo podman exec "$name" unveil health --timeout-ms 1000 >/dev/null 2>&1; then
-      ok=0
-      break
-    fi
-    sleep 1
-  done
-  if [ "$ok" = 0 ]; then
-    say "health inside the container: $($sudo podman exec "$name" unveil health)"
-    if command -v curl >/dev/null; then
-      say "health from the host: $(curl -fsS "http://127.0.0.1:$check_port/api/v1/health")"
-    fi
-  else
-    say "the server did not become healthy; its log:"
-    $sudo podman logs "$name" | tail -20
+  say "podman run $image (read-only, host network) on 127.0.0.1:$check_port"
+  if $sudo podman run -d --rm --name "$name" --network=host --read-only --tmpfs /tmp \
+    "${env_args[@]/#/--env=}" "$image" >/dev/null; then
+    ok=1
+    probe $sudo podman exec "$name" && ok=0
+    [ "$ok" = 0 ] || { say "not healthy; its log:"; $sudo podman logs "$name" | tail -20; }
+    $sudo podman stop -t 5 "$name" >/dev/null || true
+    exit "$ok"
   fi
-  $sudo podman stop -t 5 "$name" >/dev/null || true
+  # Where containers cannot start (a sandbox that refuses their resource limits), run the image's own files:
+  # its file system, mounted read-only, as the root of a chroot, as the image's user, through its entry point.
+  say "podman run failed: running the image's file system in a chroot instead"
+  root=$($sudo podman image mount "$image")
+  env_format='{{range .Config.Env}}{{println .}}{{end}}'
+  mapfile -t image_env < <($sudo podman image inspect "$image" --format "$env_format" | grep -v '^$')
+  in_root=(env -i "${image_env[@]}" "${env_args[@]}" "$(command -v chroot)" --userspec=10001:10001)
+  in_image() { $sudo "${in_root[@]}" "$root" "$@"; }
+  (exec $sudo "${in_root[@]}" "$root" /opt/unveil/bin/unveil-entrypoint unveil serve > "/tmp/$name.log" 2>&1) &
+  server=$!
+  ok=1
+  probe in_image && ok=0
+  [ "$ok" = 0 ] || { say "not healthy; its log:"; tail -20 "/tmp/$name.log"; }
+  $sudo kill "$server" 2>/dev/null || true
+  wait "$server" 2>/dev/null || true
+  $sudo podman image unmount "$image" >/dev/null || true
   exit "$ok"
 fi
