@@ -1,10 +1,11 @@
 #!/usr/bin/env bash
 # Builds the image without Docker or a registry: a Debian 12 base made with debootstrap, then podman (chroot).
 #
-#   docker/build-local.sh [--head] [--check]
+#   docker/build-local.sh [--head] [--check | --check-only]
 #
-#   --head    build the committed tree (git archive HEAD) instead of the working tree
-#   --check   afterwards run the image on the host network and ask it for /api/v1/health
+#   --head        build the committed tree (git archive HEAD) instead of the working tree
+#   --check       afterwards run the image on the host network and ask it for /api/v1/health
+#   --check-only  the check alone, on the image built before
 #
 # Settings (environment): UNVEIL_IMAGE (default localhost/unveil:cpu), UNVEIL_BASE_DIR (the debootstrap folder,
 # kept for the next run; default /var/tmp/unveil-debian-bookworm), UNVEIL_DEBIAN_MIRROR, UNVEIL_BUILD_JOBS (default
@@ -16,11 +17,13 @@ repo=$PWD
 
 use_head=0
 check=0
+build=1
 for arg in "$@"; do
   case "$arg" in
     --head) use_head=1 ;;
     --check) check=1 ;;
-    -h | --help) sed -n '2,13p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
+    --check-only) check=1 build=0 ;;
+    -h | --help) sed -n '2,14p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
     *) echo "build-local.sh: unknown option '$arg'" >&2; exit 2 ;;
   esac
 done
@@ -46,50 +49,52 @@ if [ "${#missing[@]}" -gt 0 ]; then
   $sudo env DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends "${missing[@]}"
 fi
 
-start=$(date +%s)
-# The base: made once, then reused from the folder (and from podman's store when the image is already there).
-if [ ! -d "$base_dir" ]; then
-  say "debootstrap --variant=minbase bookworm $base_dir"
-  $sudo rm -rf "$base_dir.partial"
-  $sudo debootstrap --variant=minbase bookworm "$base_dir.partial" "$mirror"
-  # The updates and security suites too, so that the image gets the fixes CI's Debian 12 has.
-  security=${mirror%/debian}/debian-security
-  printf 'deb %s bookworm main\ndeb %s bookworm-updates main\ndeb %s bookworm-security main\n' \
-    "$mirror" "$mirror" "$security" | $sudo tee "$base_dir.partial/etc/apt/sources.list" >/dev/null
-  $sudo rm -rf "$base_dir.partial/var/cache/apt/archives/"*.deb
-  $sudo mv "$base_dir.partial" "$base_dir"
-fi
-if ! $sudo podman image exists "$base_image"; then
-  say "podman import $base_dir as $base_image"
-  $sudo tar -C "$base_dir" -c . | $sudo podman import - "$base_image" >/dev/null
-fi
-base_done=$(date +%s)
+if [ "$build" = 1 ]; then
+  start=$(date +%s)
+  # The base: made once, then reused from the folder (and from podman's store when the image is already there).
+  if [ ! -d "$base_dir" ]; then
+    say "debootstrap --variant=minbase bookworm $base_dir"
+    $sudo rm -rf "$base_dir.partial"
+    $sudo debootstrap --variant=minbase bookworm "$base_dir.partial" "$mirror"
+    # The updates and security suites too, so that the image gets the fixes CI's Debian 12 has.
+    security=${mirror%/debian}/debian-security
+    printf 'deb %s bookworm main\ndeb %s bookworm-updates main\ndeb %s bookworm-security main\n' \
+      "$mirror" "$mirror" "$security" | $sudo tee "$base_dir.partial/etc/apt/sources.list" >/dev/null
+    $sudo rm -rf "$base_dir.partial/var/cache/apt/archives/"*.deb
+    $sudo mv "$base_dir.partial" "$base_dir"
+  fi
+  if ! $sudo podman image exists "$base_image"; then
+    say "podman import $base_dir as $base_image"
+    $sudo tar -C "$base_dir" -c . | $sudo podman import - "$base_image" >/dev/null
+  fi
+  base_done=$(date +%s)
 
-context=$repo
-if [ "$use_head" = 1 ]; then
-  context=$(mktemp -d /var/tmp/unveil-context.XXXXXX)
-  trap '$sudo rm -rf "$context"' EXIT
-  git -C "$repo" archive HEAD | tar -x -C "$context"
-  say "building the committed tree $(git -C "$repo" rev-parse --short HEAD)"
-fi
+  context=$repo
+  if [ "$use_head" = 1 ]; then
+    context=$(mktemp -d /var/tmp/unveil-context.XXXXXX)
+    trap '$sudo rm -rf "$context"' EXIT
+    git -C "$repo" archive HEAD | tar -x -C "$context"
+    say "building the committed tree $(git -C "$repo" rev-parse --short HEAD)"
+  fi
 
-test_args=()
-if [ -d "$test_data" ]; then
-  test_args=(-v "$(cd "$test_data" && pwd):/src/shared/data:ro")
-else
-  say "no test data at $test_data: the image builds without running the tests"
-  test_args=(--build-arg RUN_TESTS=0)
-fi
+  test_args=()
+  if [ -d "$test_data" ]; then
+    test_args=(-v "$(cd "$test_data" && pwd):/src/shared/data:ro")
+  else
+    say "no test data at $test_data: the image builds without running the tests"
+    test_args=(--build-arg RUN_TESTS=0)
+  fi
 
-# docker format: the OCI format has no HEALTHCHECK. chroot isolation: no container runtime needed for RUN steps.
-say "podman build $image"
-$sudo podman build --isolation=chroot --format docker --pull=never \
-  --build-arg BASE_BUILD="$base_image" --build-arg BASE_RUNTIME="$base_image" \
-  --build-arg WITH_CUDA=off --build-arg BUILD_JOBS="$jobs" \
-  "${test_args[@]}" -f "$context/docker/Dockerfile" -t "$image" "$context"
-done_at=$(date +%s)
-size=$($sudo podman image inspect "$image" --format '{{.Size}}')
-say "base $((base_done - start)) s, image build $((done_at - base_done)) s, $image is $((size / 1000000)) MB"
+  # docker format: the OCI format has no HEALTHCHECK. chroot isolation: no container runtime needed for RUN steps.
+  say "podman build $image"
+  $sudo podman build --isolation=chroot --format docker --pull=never \
+    --build-arg BASE_BUILD="$base_image" --build-arg BASE_RUNTIME="$base_image" \
+    --build-arg WITH_CUDA=off --build-arg BUILD_JOBS="$jobs" \
+    "${test_args[@]}" -f "$context/docker/Dockerfile" -t "$image" "$context"
+  done_at=$(date +%s)
+  size=$($sudo podman image inspect "$image" --format '{{.Size}}')
+  say "base $((base_done - start)) s, image build $((done_at - base_done)) s, $image is $((size / 1000000)) MB"
+fi
 
 if [ "$check" = 1 ]; then
   # Asks the server for its health through the command prefix given (inside the image), then from the host.
