@@ -83,7 +83,8 @@ json build() {
                                 {"dims", vec3Schema()},
                                 {"dtype", {{"type", "string"}}},
                                 {"memoryBytes", {{"type", "integer"}}},
-                                {"format", {{"type", "string"}}}}}};
+                                {"format", {{"type", "string"}}},
+                                {"file", {{"type", "string"}}}}}};
   schemas["VolumeDetails"] = {
       {"type", "object"},
       {"properties",
@@ -105,7 +106,12 @@ json build() {
         {"provenance",
          {{"type", "object"},
           {"properties",
-           {{"format", {{"type", "string"}}}, {"source", {{"type", "string"}}}, {"originalType", {{"type", "string"}}}}}}}}}};
+           {{"format", {{"type", "string"}}},
+            {"source", {{"type", "string"}}},
+            {"originalType", {{"type", "string"}}},
+            {"file", {{"type", "string"}}},
+            {"dims", vec3Schema()},
+            {"spacingMm", vec3Schema()}}}}}}}};
   schemas["VolumeLoadRequest"] = {{"type", "object"},
                                   {"required", {"path"}},
                                   {"properties", {{"path", {{"type", "string"}}}, {"id", {{"type", "string"}}}}}};
