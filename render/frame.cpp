@@ -27,6 +27,25 @@ void correctOpacityForStep(std::vector<Vec4f>& lut, float stepRatio) {
   }
 }
 
+// The table as the marcher sees it. visibleFrom: lookupTransferFunction interpolates entries i and i + 1 at
+// x = value * (size - 1) with i = floor(x), so its opacity is 0 while x <= first - 1, first being the first entry
+// with opacity; x grows with value, so the largest value whose x stays there bounds the clear values.
+TransferFunctionView tableView(const std::vector<Vec4f>& lut) {
+  TransferFunctionView view{lut.data(), static_cast<int>(lut.size())};
+  const auto visible = std::find_if(lut.begin(), lut.end(), [](const Vec4f& e) { return e.w > 0.f; });
+  if (visible == lut.begin() || lut.size() < 2) return view;
+  if (visible == lut.end()) {
+    view.visibleFrom = INFINITY;
+    return view;
+  }
+  const float limit = static_cast<float>(visible - lut.begin() - 1);
+  const float n = static_cast<float>(lut.size() - 1);
+  float v = limit / n;
+  while (v > 0.f && v * n > limit) v = std::nextafter(v, 0.f);
+  view.visibleFrom = v;
+  return view;
+}
+
 std::string str(Vec2f v) { return "(" + std::to_string(v.x) + ", " + std::to_string(v.y) + ")"; }
 
 CameraFrame cameraFrameFor(const RenderView& view) {
@@ -204,7 +223,7 @@ PreparedFrame prepareFrame(const Volume& volume, const BrickRanges* ranges, cons
   const bool skipping = ranges != nullptr && view.emptySpaceSkipping;
   if (skipping) f.occupied = skipTable(*ranges, f.lut);
   correctOpacityForStep(f.lut, stepRatio);
-  p.transferFunction = {f.lut.data(), static_cast<int>(f.lut.size())};
+  p.transferFunction = tableView(f.lut);
   p.focusTransferFunction = p.transferFunction;
   if (skipping) p.skip = {f.occupied.data(), ranges->bricks, static_cast<float>(ranges->brickVoxels), 1};
   p.focusSkip = p.skip;
@@ -220,7 +239,7 @@ PreparedFrame prepareFrame(const Volume& volume, const BrickRanges* ranges, cons
         p.focusSkip = {f.focusOccupied.data(), ranges->bricks, static_cast<float>(ranges->brickVoxels), 1};
       }
       correctOpacityForStep(f.focusLut, stepRatio);
-      p.focusTransferFunction = {f.focusLut.data(), static_cast<int>(f.focusLut.size())};
+      p.focusTransferFunction = tableView(f.focusLut);
     }
     if (s.focusShading) p.focusShading = *s.focusShading;
   }

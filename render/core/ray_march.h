@@ -195,7 +195,8 @@ UNVEIL_HD MarchResult marchPath(const RenderParams& p, const Sampler& sampler, c
         const Vec3f voxel = pos * p.voxelFromWorld;
         ++result.samples;
         const float value = sampler.sample(voxel);
-        const Vec4f rgba = lookupTransferFunction(tf, value);
+        // Most samples that skipping cannot avoid are clear space next to an object: no table lookup for them.
+        const Vec4f rgba = value < tf.visibleFrom ? Vec4f{} : lookupTransferFunction(tf, value);
         if (rgba.w > 0.f) {
           const float alpha =
               correctOpacity ? 1.f - exp2f(log2f(1.f - minf(rgba.w, kMaxSampleOpacity)) * lengthRatio) : rgba.w;

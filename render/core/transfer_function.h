@@ -10,6 +10,7 @@ namespace unveil {
 struct TransferFunctionView {
   const Vec4f* entries = nullptr;
   int size = 0;
+  float visibleFrom = -INFINITY;  // every value below this has no opacity (lookupTransferFunction gives w = 0)
 };
 
 constexpr int kTransferFunctionLutSize = 1024;

@@ -2,6 +2,7 @@
 // transmittance at any step size, an opaque transfer function stops at the first sample.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 
 #include "render/demo/demo_bag.h"
@@ -23,6 +24,37 @@ float pathLengthInBox(const Volume& volume, const RenderView& view, int x, int y
   const Vec3f d = rayDirection(f.params.camera, static_cast<float>(x) + 0.5f, static_cast<float>(y) + 0.5f);
   const SlabHit h = intersectBox(f.params.camera.eye, d, Vec3f{0, 0, 0}, f.params.boxMax);
   return h.tFar > h.tNear ? h.tFar - std::max(h.tNear, 0.f) : 0.f;
+}
+
+TEST(AnalyticRender, ValuesBelowTheClearBoundHaveNoOpacity) {
+  // The marcher skips the table lookup below visibleFrom: that must never hide a visible value, and the bound
+  // must lie within one table entry of the first visible one.
+  const Volume volume = makeFieldVolume(8, [](Vec3f) { return 0.f; });
+  for (const float firstVisible : {0.f, 0.08f, 0.3001f, 0.999f}) {
+    RenderView view = frontView(8.f, 30.f);
+    view.transferFunction = {{{0.f, Vec4f{1, 1, 1, 0}}, {firstVisible, Vec4f{1, 1, 1, 0}},
+                              {std::min(firstVisible + 0.01f, 1.f), Vec4f{1, 1, 1, 0.5f}}, {1.f, Vec4f{1, 1, 1, 0.5f}}}};
+    const PreparedFrame f = prepareFrame(volume, nullptr, view);
+    const TransferFunctionView& tf = f.params.transferFunction;
+    const float step = 1.f / static_cast<float>(tf.size - 1);
+    EXPECT_GT(tf.visibleFrom, firstVisible - 2.f * step) << firstVisible;
+    float v = tf.visibleFrom;
+    for (int i = 0; i < 1000; ++i) {  // the floats right below the bound
+      v = std::nextafter(v, -1.f);
+      ASSERT_EQ(lookupTransferFunction(tf, v).w, 0.f) << firstVisible << " at " << v;
+    }
+    for (int i = 1; i <= 1000; ++i) {  // and further down, over three table entries
+      const float below = tf.visibleFrom - 3.f * step * static_cast<float>(i) / 1000.f;
+      ASSERT_EQ(lookupTransferFunction(tf, below).w, 0.f) << firstVisible << " at " << below;
+    }
+    EXPECT_EQ(lookupTransferFunction(tf, -1.f).w, 0.f);
+  }
+  RenderView clear = frontView(8.f, 30.f);
+  clear.transferFunction = {{{0.f, Vec4f{1, 1, 1, 0}}, {1.f, Vec4f{1, 1, 1, 0}}}};
+  EXPECT_EQ(prepareFrame(volume, nullptr, clear).params.transferFunction.visibleFrom, INFINITY);
+  RenderView fromZero = frontView(8.f, 30.f);
+  fromZero.transferFunction = {{{0.f, Vec4f{1, 1, 1, 0.2f}}, {1.f, Vec4f{1, 1, 1, 0.2f}}}};
+  EXPECT_EQ(prepareFrame(volume, nullptr, fromZero).params.transferFunction.visibleFrom, -INFINITY);
 }
 
 TEST(AnalyticRender, EmptyVolumeGivesTheBackgroundExactly) {
