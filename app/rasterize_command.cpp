@@ -39,6 +39,7 @@ Turns polylines into a density volume (Gaussian tubes around every track) and wr
   --unit U            mm, m or km: the unit of projected geographic coordinates, written to the volume as
                       its millimetres (default mm; a voxel may span at most 1e6 units, so regional data
                       needs m)
+  --max-gap-s S       aircraft dumps: a silence longer than S seconds splits a track (default 900; 0: never)
   --encoding E        raw or gzip (default raw)
   --threads N         worker threads (default: all)
   --max-gib G         memory limit for the density grid in GiB (default 8)
@@ -48,7 +49,7 @@ Turns polylines into a density volume (Gaussian tubes around every track) and wr
 const std::map<std::string, int> kValued = {
     {"--out", 1},      {"--grid", 1}, {"--radius", 1},         {"--method", 1},   {"--weight", 1},
     {"--normalize", 1}, {"--type", 1}, {"--altitude-scale", 1}, {"--encoding", 1}, {"--threads", 1},
-    {"--max-gib", 1}, {"--unit", 1}, {"--device", 1}};
+    {"--max-gib", 1}, {"--unit", 1}, {"--device", 1}, {"--max-gap-s", 1}};
 const std::vector<std::string> kFlags = {"--quiet"};
 
 Vec3i parseGrid(const std::string& text) {
@@ -153,6 +154,10 @@ int runRasterizeCommand(int argc, char** argv) {
     if (const auto k = args.get("--altitude-scale")) {
       readOptions.altitudeScale = args.toDouble("--altitude-scale", *k);
       if (readOptions.altitudeScale <= 0) throw UsageError("--altitude-scale must be positive");
+    }
+    if (const auto gap = args.get("--max-gap-s")) {
+      readOptions.maxTimeGapS = args.toDouble("--max-gap-s", *gap);
+      if (readOptions.maxTimeGapS < 0) throw UsageError("--max-gap-s must be 0 or positive");
     }
     readOptions.mmPerMetre = pick<double>(args, "--unit", {{"mm", 1000.0}, {"m", 1.0}, {"km", 0.001}}, 1000.0);
     const bool quiet = args.has("--quiet");

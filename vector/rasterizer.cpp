@@ -243,18 +243,17 @@ std::vector<float> gaussianTaps(double radiusVoxels, double shift) {
   return taps;
 }
 
-RasterMethod chooseMethod(std::uint64_t samples, Vec3i grid, double radiusVoxels, const VolumeLimits& limits) {
+RasterMethod chooseMethod(std::uint64_t samples, Vec3i grid, double radiusVoxels, const VolumeLimits& limits,
+                          const RasterCostModel& model) {
   const double width = 2 * std::floor(radiusVoxels) + 1;
-  const double splatCost = static_cast<double>(samples) * width * width * width;
-  // Binning costs 8 scattered adds per sample; each convolution pass touches every voxel `width` times.
+  const double n = static_cast<double>(samples);
+  const double splatCost = n * width * width * width * model.splatPerTapNs;
   const double voxels = static_cast<double>(grid.x) * grid.y * grid.z;
-  const double binCost = static_cast<double>(samples) * 8;
-  const double separableCost = binCost + voxels * width * 3;
-  // Two transforms of the padded grid, in the same units (calibrated against the separable passes, see
-  // bench/RESULTS.md); independent of the radius, so it wins for wide kernels.
+  const double binCost = n * model.binPerSampleNs;
+  const double separableCost = binCost + voxels * 3 * (model.separablePassPerVoxelNs + width * model.separableTapPerVoxelNs);
   const FftLayout layout = fftLayout(grid, radiusVoxels);
   const double padded = static_cast<double>(layout.padded.x) * layout.padded.y * layout.padded.z;
-  const double fftCost = binCost + padded * std::log2(std::max(padded, 2.0)) * kFftCostPerVoxelLog2;
+  const double fftCost = binCost + padded * std::log2(std::max(padded, 2.0)) * model.fftPerVoxelLog2Ns;
   const bool fftFits = fftWorkBytes(grid, radiusVoxels) <= limits.maxBytes;
   if (fftFits && fftCost < separableCost && fftCost < splatCost) return RasterMethod::kFft;
   return splatCost < separableCost ? RasterMethod::kSplat : RasterMethod::kSeparable;

@@ -32,8 +32,17 @@ inline constexpr double kLogFloorFraction = 1e-3;
 inline constexpr double kMaxVoxelSpacingMm = 1e6;
 // sigma = radius / kSigmaPerRadius: the truncated tail beyond R holds about 0.3 % of a 1-D Gaussian.
 inline constexpr double kSigmaPerRadius = 3.0;
-// FFT cost per padded voxel and per log2(voxels), in units of one separable tap; measured on the CPU.
-inline constexpr double kFftCostPerVoxelLog2 = 1.5;
+// The automatic choice's cost model: nanoseconds per unit of work on the CPU, fitted to the benchmark
+// (bench/RESULTS.md, 2026-12-13). The separable passes are bound by memory more than by taps, so the FFT (whose
+// cost does not grow with the radius) wins only for radii above about 27 voxels; a parameter, so that another
+// machine's measurements can replace it.
+struct RasterCostModel {
+  double splatPerTapNs = 2.5;              // one of (2 floor(R) + 1)^3 scattered adds per sample
+  double binPerSampleNs = 40.0;            // eight trilinear adds
+  double separablePassPerVoxelNs = 8.0;    // one pass's memory traffic
+  double separableTapPerVoxelNs = 0.3;     // one tap of one pass
+  double fftPerVoxelLog2Ns = 2.5;          // both transforms, per padded voxel and log2(padded voxels)
+};
 
 struct RasterOptions {
   Vec3i grid{500, 500, 500};
@@ -88,7 +97,8 @@ std::vector<float> gaussianTaps(double radiusVoxels, double shift = 0.0);
 
 // Which path kAuto picks on the CPU for this many samples on this grid; FFT only where its padded grid and the
 // output fit in limits.maxBytes.
-RasterMethod chooseMethod(std::uint64_t samples, Vec3i grid, double radiusVoxels, const VolumeLimits& limits = {});
+RasterMethod chooseMethod(std::uint64_t samples, Vec3i grid, double radiusVoxels, const VolumeLimits& limits = {},
+                          const RasterCostModel& model = {});
 
 // Trilinear deposit (mass-conserving) into a grid of dims whose rows lie rowPitch floats apart and slices
 // slicePitch floats apart (the FFT path bins straight into its padded buffer).

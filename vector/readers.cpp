@@ -131,7 +131,8 @@ nlohmann::json columnsToRecords(const std::filesystem::path& path, const nlohman
 
 bool looksLikeGeoJson(const nlohmann::json& doc) { return doc.is_object() && doc.contains("type") && doc["type"].is_string(); }
 
-std::vector<GeoTrack> aircraftFromJson(const std::filesystem::path& path, const nlohmann::json& doc, std::size_t* skipped) {
+std::vector<GeoTrack> aircraftFromJson(const std::filesystem::path& path, const nlohmann::json& doc, double maxGapS,
+                                       std::size_t* skipped) {
   const nlohmann::json records = doc.is_object() ? columnsToRecords(path, doc) : doc;
   if (!records.is_array()) fail(path, "expected a list of records or a column-oriented object");
   struct Stamped {
@@ -173,7 +174,17 @@ std::vector<GeoTrack> aircraftFromJson(const std::filesystem::path& path, const 
     auto& points = byId[id];
     std::stable_sort(points.begin(), points.end(), [](const Stamped& a, const Stamped& b) { return a.t < b.t; });
     GeoTrack track{id, {}};
-    for (const Stamped& s : points) track.points.push_back(s.p);
+    int piece = 0;
+    for (std::size_t k = 0; k < points.size(); ++k) {
+      if (k > 0 && maxGapS > 0) {
+        const double scale = std::abs(points[k].t) > kMillisecondTimestamps ? 1e-3 : 1.0;
+        if ((points[k].t - points[k - 1].t) * scale > maxGapS) {
+          tracks.push_back(std::move(track));
+          track = GeoTrack{id + "#" + std::to_string(++piece), {}};
+        }
+      }
+      track.points.push_back(points[k].p);
+    }
     tracks.push_back(std::move(track));
   }
   if (tracks.empty()) fail(path, "no record has a position");
@@ -353,7 +364,7 @@ std::string readTextFile(const std::filesystem::path& path, const ReadOptions& o
 }
 
 std::vector<GeoTrack> readAircraftJson(const std::filesystem::path& path, const ReadOptions& options, std::size_t* skipped) {
-  return aircraftFromJson(path, parseJson(path, readTextFile(path, options), options), skipped);
+  return aircraftFromJson(path, parseJson(path, readTextFile(path, options), options), options.maxTimeGapS, skipped);
 }
 
 std::vector<GeoTrack> readGeoJson(const std::filesystem::path& path, const ReadOptions& options) {
@@ -408,7 +419,8 @@ PolylineSet readTracks(const std::vector<std::filesystem::path>& paths, const Re
     } else if (endsWith(name, ".json") || endsWith(name, ".json.gz") || endsWith(name, ".geojson") ||
                endsWith(name, ".geojson.gz")) {
       const nlohmann::json doc = parseJson(path, readTextFile(path, options), options);
-      auto tracks = looksLikeGeoJson(doc) ? geoJsonFromDoc(path, doc) : aircraftFromJson(path, doc, &skipped);
+      auto tracks = looksLikeGeoJson(doc) ? geoJsonFromDoc(path, doc)
+                                          : aircraftFromJson(path, doc, options.maxTimeGapS, &skipped);
       for (auto& t : tracks) geo.push_back(std::move(t));
     } else {
       fail(path, "unknown track format (expected .csv, .json, .json.gz or .geojson)");

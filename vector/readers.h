@@ -16,6 +16,9 @@ class TrackReadError : public std::runtime_error {
   using std::runtime_error::runtime_error;
 };
 
+// Epoch seconds stay below this until the year 5138; pandas writes milliseconds, which exceed it.
+inline constexpr double kMillisecondTimestamps = 1e11;
+
 struct ReadOptions {
   double altitudeScale = 1.0;  // multiplies altitudes (in metres) before projection, to exaggerate relief
   double mmPerMetre = 1000.0;  // output unit of projected coordinates
@@ -25,6 +28,10 @@ struct ReadOptions {
   double maxExpansionRatio = kDefaultMaxExpansionRatio;  // decoded / compressed, for gzip input
   static constexpr int kDefaultMaxJsonDepth = 64;
   int maxJsonDepth = kDefaultMaxJsonDepth;
+  // Aircraft dumps: a silence longer than this ends a track and starts the next (the same aircraft on another
+  // flight or day would otherwise be joined by a straight line); 0 never splits.
+  static constexpr double kDefaultMaxTimeGapS = 900.0;
+  double maxTimeGapS = kDefaultMaxTimeGapS;
 };
 
 // Geographic track before projection: degrees and metres.

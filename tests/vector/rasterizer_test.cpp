@@ -152,11 +152,17 @@ TEST(Rasterizer, FftRefusesGridsOverTheMemoryLimit) {
     EXPECT_NE(std::string(e.what()).find("FFT"), std::string::npos) << e.what();
     EXPECT_NE(std::string(e.what()).find("--max-gib"), std::string::npos) << e.what();
   }
-  // kAuto never picks a path that does not fit.
-  EXPECT_EQ(chooseMethod(1'000'000, {256, 256, 256}, 20.0), RasterMethod::kFft);
+  // kAuto never picks a path that does not fit: with a model where transforms are cheap, the FFT wins a wide
+  // kernel until the memory limit excludes it.
+  RasterCostModel cheapFft;
+  cheapFft.fftPerVoxelLog2Ns = 0.1;
+  EXPECT_EQ(chooseMethod(1'000'000, {256, 256, 256}, 20.0, {}, cheapFft), RasterMethod::kFft);
   VolumeLimits small;
   small.maxBytes = 100ull << 20;
-  EXPECT_NE(chooseMethod(1'000'000, {256, 256, 256}, 20.0, small), RasterMethod::kFft);
+  EXPECT_EQ(chooseMethod(1'000'000, {256, 256, 256}, 20.0, small, cheapFft), RasterMethod::kSeparable);
+  // The measured CPU model: the passes stay cheaper than FFTW for R = 12 (as measured), FFTW wins at R = 40.
+  EXPECT_EQ(chooseMethod(1'000'000, {256, 256, 256}, 12.0), RasterMethod::kSeparable);
+  EXPECT_EQ(chooseMethod(1'000'000, {512, 512, 512}, 40.0), RasterMethod::kFft);
 }
 
 TEST(Rasterizer, ResamplingKeepsSamplesCloserThanHalfTheRadius) {

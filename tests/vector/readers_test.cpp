@@ -97,6 +97,31 @@ TEST(Readers, OneAircraftWithSeveralCallsignsGivesOneTrackPerFlight) {
   EXPECT_EQ(skipped, 1u);
 }
 
+TEST(Readers, TimeGapsSplitATrack) {
+  // One flight id, millisecond timestamps: 20 minutes of silence between the second and third positions.
+  const auto path = writeFile("gap.json", R"([
+    {"flight_id": "F1", "timestamp": 1598686020000, "latitude": 45.0, "longitude": 6.0, "altitude": 3000},
+    {"flight_id": "F1", "timestamp": 1598686080000, "latitude": 45.1, "longitude": 6.0, "altitude": 3000},
+    {"flight_id": "F1", "timestamp": 1598687280000, "latitude": 45.9, "longitude": 6.5, "altitude": 3000},
+    {"flight_id": "F1", "timestamp": 1598687340000, "latitude": 46.0, "longitude": 6.5, "altitude": 3000}])");
+  ReadOptions options;
+  const auto split = readAircraftJson(path, options);
+  ASSERT_EQ(split.size(), 2u);
+  EXPECT_EQ(split[0].id, "F1");
+  EXPECT_EQ(split[1].id, "F1#1");
+  EXPECT_EQ(split[0].points.size(), 2u);
+  EXPECT_DOUBLE_EQ(split[1].points.front().latDeg, 45.9);
+  // A longer allowance, or none, keeps the flight whole; seconds work like milliseconds.
+  options.maxTimeGapS = 1800;
+  EXPECT_EQ(readAircraftJson(path, options).size(), 1u);
+  options.maxTimeGapS = 0;
+  EXPECT_EQ(readAircraftJson(path, options).size(), 1u);
+  const auto seconds = writeFile("gap_seconds.json", R"([
+    {"flight_id": "F2", "timestamp": 1000, "latitude": 45.0, "longitude": 6.0, "altitude": 3000},
+    {"flight_id": "F2", "timestamp": 2000, "latitude": 45.1, "longitude": 6.0, "altitude": 3000}])");
+  EXPECT_EQ(readAircraftJson(seconds, {}).size(), 2u);
+}
+
 TEST(Readers, ColumnOrientedDumpMatchesItsRowCount) {
   const auto path = kSamples / "calibration/nice.json.gz";
   const nlohmann::json columns = gunzipJson(path);
