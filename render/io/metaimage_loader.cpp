@@ -11,6 +11,7 @@
 #include <vector>
 
 #include "render/io/gzip_reader.h"
+#include "render/io/header_text.h"
 #include "render/io/io_common.h"
 #include "render/io/volume_loader.h"
 
@@ -18,33 +19,11 @@ namespace unveil {
 
 namespace {
 
+using detail::lowercase;
 using detail::SampleType;
+using detail::splitWords;
 using detail::throwVolumeError;
-
-std::string_view trim(std::string_view s) {
-  const auto space = [](char c) { return c == ' ' || c == '\t' || c == '\r' || c == '\n'; };
-  while (!s.empty() && space(s.front())) s.remove_prefix(1);
-  while (!s.empty() && space(s.back())) s.remove_suffix(1);
-  return s;
-}
-
-std::string lowercase(std::string_view s) {
-  std::string out(s);
-  std::transform(out.begin(), out.end(), out.begin(), [](unsigned char c) { return static_cast<char>(std::tolower(c)); });
-  return out;
-}
-
-std::vector<std::string_view> splitWords(std::string_view s) {
-  std::vector<std::string_view> words;
-  std::size_t i = 0;
-  while (i < s.size()) {
-    while (i < s.size() && (s[i] == ' ' || s[i] == '\t')) ++i;
-    const std::size_t start = i;
-    while (i < s.size() && s[i] != ' ' && s[i] != '\t') ++i;
-    if (i > start) words.push_back(s.substr(start, i - start));
-  }
-  return words;
-}
+using detail::trim;
 
 template <typename T>
 std::vector<T> parseNumbers(const std::filesystem::path& path, const std::string& key, std::string_view value) {

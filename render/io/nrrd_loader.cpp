@@ -11,6 +11,7 @@
 #include <vector>
 
 #include "render/io/gzip_reader.h"
+#include "render/io/header_text.h"
 #include "render/io/io_common.h"
 #include "render/io/volume_loader.h"
 
@@ -18,8 +19,11 @@ namespace unveil {
 
 namespace {
 
+using detail::lowercase;
 using detail::SampleType;
+using detail::splitWords;
 using detail::throwVolumeError;
+using detail::trim;
 
 // More data files than this is not a volume anyone writes by hand; refusing it bounds the name list.
 constexpr std::int64_t kMaxDataFiles = 1 << 20;
@@ -48,25 +52,6 @@ struct NrrdHeader {
   std::uint64_t dataOffset = 0;  // attached data start
 };
 
-std::string_view trim(std::string_view s) {
-  const auto notSpace = [](char c) { return c != ' ' && c != '\t' && c != '\r' && c != '\n'; };
-  while (!s.empty() && !notSpace(s.front())) s.remove_prefix(1);
-  while (!s.empty() && !notSpace(s.back())) s.remove_suffix(1);
-  return s;
-}
-
-std::vector<std::string_view> splitWords(std::string_view s) {
-  std::vector<std::string_view> words;
-  std::size_t i = 0;
-  while (i < s.size()) {
-    while (i < s.size() && (s[i] == ' ' || s[i] == '\t')) ++i;
-    const std::size_t start = i;
-    while (i < s.size() && s[i] != ' ' && s[i] != '\t') ++i;
-    if (i > start) words.push_back(s.substr(start, i - start));
-  }
-  return words;
-}
-
 // A header line quoted in an error: short and printable.
 std::string quoteLine(std::string_view line) {
   std::string out;
@@ -90,8 +75,7 @@ std::optional<double> parseDouble(std::string_view s) {
 }
 
 std::optional<SampleType> parseNrrdType(std::string_view text) {
-  std::string t(text);
-  std::transform(t.begin(), t.end(), t.begin(), [](unsigned char c) { return static_cast<char>(std::tolower(c)); });
+  const std::string t = lowercase(text);
   static const std::pair<const char*, SampleType> kNames[] = {
       {"signed char", SampleType::kInt8},         {"int8", SampleType::kInt8},
       {"int8_t", SampleType::kInt8},              {"uchar", SampleType::kUint8},
@@ -350,10 +334,7 @@ NrrdHeader parseHeader(const std::filesystem::path& path, const LoadOptions& opt
         header.sizes.push_back(*size);
       }
     } else if (key == "encoding") {
-      std::string encoding(value);
-      std::transform(encoding.begin(), encoding.end(), encoding.begin(),
-                     [](unsigned char c) { return static_cast<char>(std::tolower(c)); });
-      header.encoding = encoding;
+      header.encoding = lowercase(value);
     } else if (key == "endian") {
       if (value == "little") {
         header.bigEndian = false;
