@@ -12,6 +12,8 @@ data:
   UNVEIL_BACKEND: "auto"
   # One GPU per pod (the Deployment's nvidia.com/gpu limit): "all" is that one device.
   UNVEIL_GPUS: "all"
+  # Render workers sharing that GPU's volumes, each with its own CUDA stream.
+  UNVEIL_WORKERS_PER_GPU: "4"
   UNVEIL_DATA_DIR: "/data"
   UNVEIL_DEMO_SIZE: "256"
   UNVEIL_MAX_SESSIONS: "32"
