@@ -38,7 +38,7 @@ for config in $configs; do
     util=$(awk '{s+=$1; n++} END {if (n) printf "%.0f", s/n}' "$out/util-$tag-$n.txt")
     echo "== $tag, $n session(s), mean GPU utilisation ${util}%"
     summary "$out/load-$tag-$n.json"
-    python3 -c "import urllib.request,sys; open(sys.argv[1],'w').write(urllib.request.urlopen('http://127.0.0.1:$port/metrics').read().decode())" "$out/metrics-$tag-$n.txt"
+    python3 -c "import urllib.request,sys; open(sys.argv[1],'w').write(urllib.request.urlopen('http://127.0.0.1:$port/api/v1/metrics').read().decode())" "$out/metrics-$tag-$n.txt"
   done
   grep -iE "jpeg|backend|error" "$out/serve-$tag.log" | head -4
   kill -TERM $server; wait $server 2>/dev/null
