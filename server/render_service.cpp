@@ -70,12 +70,15 @@ RenderService::RenderService(std::vector<std::unique_ptr<RenderBackend>> backend
 RenderService::~RenderService() { stop(); }
 
 void RenderService::stop() {
+  std::deque<std::shared_ptr<RenderClient>> dropped;
   {
     const std::lock_guard lock(mutex_);
     stopping_ = true;
     for (auto& client : ready_) client->state_ = RenderClient::State::kIdle;
-    ready_.clear();
+    dropped.swap(ready_);
   }
+  // Outside the lock: the last reference to a client may go here, and its destructor may call back.
+  dropped.clear();
   wake_.notify_all();
   for (auto& worker : workers_) {
     if (worker->thread.joinable()) worker->thread.join();
@@ -110,6 +113,10 @@ void RenderService::schedule(std::shared_ptr<RenderClient> client) {
 int RenderService::bindSession(RenderClient& client, const LoadedVolume& volume) {
   const std::lock_guard lock(mutex_);
   const std::vector<bool> holders = holdersLocked(volume);
+  if (client.sessionEnded_) {
+    // A frame planned just before the session closed: render it where it can be, without counting it.
+    return chooseDeviceGroup(groupStatusLocked(), holders);
+  }
   if (client.group_ != RenderClient::kAnyGroup && static_cast<std::size_t>(client.group_) < holders.size() &&
       holders[static_cast<std::size_t>(client.group_)] && client.countedAsSession_) {
     return client.group_;
@@ -135,6 +142,7 @@ void RenderService::releaseSession(RenderClient& client) {
     --groups_[static_cast<std::size_t>(client.group_)].sessions;
   }
   client.countedAsSession_ = false;
+  client.sessionEnded_ = true;
 }
 
 std::vector<bool> RenderService::holdersLocked(const LoadedVolume& volume) const {
@@ -187,7 +195,10 @@ void RenderService::workerLoop(Worker& worker, int index) {
     std::shared_ptr<RenderClient> client;
     // Every worker is woken on new work, and the ones whose group it is not for go back to sleep.
     wake_.wait(lock, [&] { return stopping_ || (client = takeClientFor(worker.group)) != nullptr; });
-    if (stopping_) return;
+    if (stopping_) {
+      lock.unlock();  // a taken client is dropped outside the lock
+      return;
+    }
     client->state_ = RenderClient::State::kRunning;
     lock.unlock();
     try {
@@ -204,6 +215,10 @@ void RenderService::workerLoop(Worker& worker, int index) {
       wake_.notify_all();
     } else {
       client->state_ = RenderClient::State::kIdle;
+      // The last reference may be this one: let it go outside the lock, its destructor may call back.
+      lock.unlock();
+      client.reset();
+      lock.lock();
     }
   }
 }

@@ -58,6 +58,7 @@ class RenderClient {
   State state_ = State::kIdle;
   int group_ = kAnyGroup;
   bool countedAsSession_ = false;
+  bool sessionEnded_ = false;  // after releaseSession: never counted again
 };
 
 // What one device group holds and serves, for /metrics and placement.
@@ -93,7 +94,8 @@ class RenderService {
   // Binds a session to the least loaded group holding the volume, unless its group holds it already; returns the
   // group. Throws BackendError when no group holds the volume.
   int bindSession(RenderClient& client, const LoadedVolume& volume);
-  // The session ended: its group serves one session less.
+  // The session ended: its group serves one session less. Call it when the session closes, not from a
+  // destructor (the last reference to a client may drop inside the service).
   void releaseSession(RenderClient& client);
 
   // On every device group where it fits; throws BackendError when it fits on none (the first group's reason).

@@ -50,7 +50,6 @@ WebSocketSession::WebSocketSession(net::ip::tcp::socket&& socket, ServerContext&
       sessionId_(nextSessionId++) {}
 
 WebSocketSession::~WebSocketSession() {
-  context_.render.releaseSession(*this);
   if (hubSlotHeld_) context_.sessions.release(this);
 }
 
