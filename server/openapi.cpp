@@ -122,7 +122,18 @@ json build() {
                          {"backend", {{"type", "string"}}},
                          {"volumes", {{"type", "integer"}}},
                          {"sessions", {{"type", "integer"}}},
-                         {"jpegEncoder", {{"type", "string"}}}}}};
+                         {"jpegEncoder", {{"type", "string"}}},
+                         {"devices",
+                          {{"type", "array"},
+                           {"items",
+                            {{"type", "object"},
+                             {"properties",
+                              {{"name", {{"type", "string"}}},
+                               {"workers", {{"type", "integer"}}},
+                               {"sessions", {{"type", "integer"}}},
+                               {"volumes", {{"type", "integer"}}},
+                               {"residentBytes", {{"type", "integer"}}},
+                               {"freeBytes", {{"type", "integer"}}}}}}}}}}}};
 
   json paths;
   paths["/api/v1/health"]["get"] = {{"summary", "Server status"},

@@ -88,6 +88,11 @@ TEST_F(RouterTest, Health) {
   EXPECT_EQ(j["volumes"], 1);
   EXPECT_EQ(j["sessions"], 0);
   EXPECT_EQ(j["jpegEncoder"], "turbojpeg");
+  ASSERT_EQ(j["devices"].size(), 1u);
+  EXPECT_EQ(j["devices"][0]["name"], "cpu");
+  EXPECT_EQ(j["devices"][0]["workers"], 1);
+  EXPECT_EQ(j["devices"][0]["volumes"], 1);
+  EXPECT_EQ(j["devices"][0]["sessions"], 0);
 }
 
 TEST_F(RouterTest, ListsAndDescribesVolumes) {
