@@ -341,6 +341,9 @@ class CudaBackend final : public RenderBackend {
     UNVEIL_CUDA_CHECK(cudaEventCreate(&stop_));
     UNVEIL_CUDA_CHECK(cudaEventCreate(&encoded_));
     UNVEIL_CUDA_CHECK(cudaMalloc(&sampleCount_, 2 * sizeof(unsigned long long)));
+    // nvJPEG's set-up takes tens of milliseconds per context: pay it here, not in the first frame of a session
+    // (on the GPU machine, lazy set-up on each of four workers put 285 ms into a fresh server's p99 latency).
+    gpuJpegReady();
   }
 
   ~CudaBackend() override {

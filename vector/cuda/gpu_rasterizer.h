@@ -10,9 +10,9 @@
 
 namespace unveil::vector::cuda {
 
-// What kAuto means on the device. For R = 3 the separable passes read and write the grid three times (7 taps
-// each, from cache), cuFFT runs two transforms over a larger padded grid: separable is expected to be faster.
-// Not yet measured on a device: bench/gpu/vector_session.sh times both (see bench/RESULTS.md).
+// What kAuto means on the device. Measured on an H100 (bench/RESULTS.md), the separable passes and cuFFT cost the
+// same within a few per cent up to 10^7 points, 512^3 and R = 12 (the card's part is ~10 ms of ~1 s; resampling
+// and the upload dominate): separable, which needs no padded grid or plan.
 inline constexpr RasterMethod kDeviceDefaultMethod = RasterMethod::kSeparable;
 
 // True when a CUDA device answers; otherwise why says what the runtime reported.
