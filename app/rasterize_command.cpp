@@ -24,6 +24,7 @@ Turns polylines into a density volume (Gaussian tubes around every track) and wr
   INPUT               .json/.json.gz aircraft dumps (pandas records or columns; altitude in ft),
                       .csv with header id,t,x,y,z (mm) or id,t,lat,lon,alt (deg, m),
                       .geojson/.json GeoJSON LineString / MultiLineString ([lon, lat, alt m])
+                      .vtk VTK legacy PolyData LINES (ASCII or BINARY; coordinates in mm)
                       Geographic input is projected (local equirectangular around the data's centre).
   --out FILE          output NRRD
   --grid XxYxZ        voxels per axis (default 500x500x500)

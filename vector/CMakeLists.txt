@@ -4,7 +4,7 @@ find_package(PkgConfig REQUIRED)
 pkg_check_modules(FFTW3F REQUIRED IMPORTED_TARGET fftw3f)
 find_library(FFTW3F_THREADS_LIBRARY NAMES fftw3f_threads REQUIRED)
 
-set(UNVEIL_VECTOR_SOURCES rasterizer.cpp fft_convolve.cpp readers.cpp nrrd_writer.cpp streamlines.cpp
+set(UNVEIL_VECTOR_SOURCES rasterizer.cpp fft_convolve.cpp readers.cpp vtk_polydata.cpp nrrd_writer.cpp streamlines.cpp
   track_analysis.cpp)
 if(UNVEIL_HAVE_CUDA)
   list(APPEND UNVEIL_VECTOR_SOURCES cuda/gpu_rasterizer.cu)

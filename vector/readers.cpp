@@ -1,6 +1,8 @@
 // Track readers: bounded gzip inflation, guarded JSON parsing, CSV by header, and the local projection.
 #include "vector/readers.h"
 
+#include "vector/vtk_polydata.h"
+
 #include <algorithm>
 #include <charconv>
 #include <cmath>
@@ -422,8 +424,10 @@ PolylineSet readTracks(const std::vector<std::filesystem::path>& paths, const Re
       auto tracks = looksLikeGeoJson(doc) ? geoJsonFromDoc(path, doc)
                                           : aircraftFromJson(path, doc, options.maxTimeGapS, &skipped);
       for (auto& t : tracks) geo.push_back(std::move(t));
+    } else if (endsWith(name, ".vtk")) {
+      for (auto& l : readVtkPolyDataLines(path, readTextFile(path, options))) metric.push_back(std::move(l));
     } else {
-      fail(path, "unknown track format (expected .csv, .json, .json.gz or .geojson)");
+      fail(path, "unknown track format (expected .csv, .json, .json.gz, .geojson or .vtk)");
     }
   }
   if (!geo.empty() && !metric.empty()) {

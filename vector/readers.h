@@ -1,4 +1,4 @@
-// Readers of polylines: aircraft trajectory dumps (.json.gz), CSV tracks and GeoJSON line strings.
+// Readers of polylines: aircraft trajectory dumps (.json.gz), CSV tracks, GeoJSON line strings and VTK PolyData lines.
 #pragma once
 
 #include <cstddef>
