@@ -50,7 +50,8 @@ class RenderBackend {
   // Bytes the backend holds for the volume beyond the host copy (GPU memory); 0 on the CPU.
   virtual std::uint64_t residentBytes(const LoadedVolume& volume) const = 0;
   // Backends that name the same memory domain ("cuda:0") share their resident volumes: adding a volume to one
-  // makes it resident for all, and its bytes count once.
+  // makes it resident for all, and its bytes count once. residentBytes and freeDeviceBytes may be called while
+  // another thread renders on the backend.
   virtual std::string memoryDomain() const { return name(); }
   // The device's free memory (for placing sessions on the least loaded card); 0 when not applicable.
   virtual std::uint64_t freeDeviceBytes() const { return 0; }

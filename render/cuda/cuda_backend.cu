@@ -362,8 +362,6 @@ class CudaBackend final : public RenderBackend {
 
   std::string name() const override { return "cuda:" + std::to_string(device_); }
 
-  std::string memoryDomain() const override { return name(); }
-
   std::uint64_t freeDeviceBytes() const override {
     std::size_t freeBytes = 0, totalBytes = 0;
     if (cudaSetDevice(device_) != cudaSuccess || cudaMemGetInfo(&freeBytes, &totalBytes) != cudaSuccess) return 0;

@@ -69,6 +69,14 @@ TEST(Rasterizer, StraightLineGivesAnalyticGaussianTube) {
   }
 }
 
+double worstDifference(const Volume& a, const Volume& b) {
+  double worst = 0;
+  for (std::uint64_t i = 0; i < a.voxelCount(); ++i) {
+    worst = std::max(worst, std::abs(double(a.voxels<float>()[i]) - b.voxels<float>()[i]));
+  }
+  return worst;
+}
+
 TEST(Rasterizer, SplatAndSeparableAgreeOnRandomPolylines) {
   for (const double radius : {3.0, 5.0}) {
     const auto lines = randomPolylines(7, 40, 0, 100);
@@ -80,21 +88,10 @@ TEST(Rasterizer, SplatAndSeparableAgreeOnRandomPolylines) {
     const RasterResult splat = rasterize(lines, options);
     options.method = RasterMethod::kSeparable;
     const RasterResult separable = rasterize(lines, options);
-    double worst = 0;
-    for (std::uint64_t i = 0; i < splat.volume.voxelCount(); ++i) {
-      worst = std::max(worst, std::abs(double(splat.volume.voxels<float>()[i]) - separable.volume.voxels<float>()[i]));
-    }
+    const double worst = worstDifference(splat.volume, separable.volume);
     EXPECT_LE(worst, kMethodAgreementTolerance) << "radius " << radius;
     std::printf("radius %.0f: max |splat - separable| = %.4f of the maximum\n", radius, worst);
   }
-}
-
-double worstDifference(const Volume& a, const Volume& b) {
-  double worst = 0;
-  for (std::uint64_t i = 0; i < a.voxelCount(); ++i) {
-    worst = std::max(worst, std::abs(double(a.voxels<float>()[i]) - b.voxels<float>()[i]));
-  }
-  return worst;
 }
 
 TEST(Rasterizer, FftAgreesWithSplatAndWithSeparable) {
