@@ -1,5 +1,6 @@
 // REST load: concurrent callers of POST /api/v1/render on keep-alive connections, each orbiting its own camera.
 #include <cmath>
+#include <numbers>
 #include <thread>
 
 #include <boost/asio/connect.hpp>
@@ -21,7 +22,8 @@ using nlohmann::json;
 
 namespace {
 
-constexpr double kPi = 3.14159265358979323846;
+// A REST answer larger than this is an error on the server side, not an image to wait for.
+constexpr std::uint64_t kMaxResponseBytes = 256ull << 20;
 
 struct Box {
   double x = 600, y = 600, z = 600;
@@ -58,7 +60,7 @@ class RestCaller {
       const double distance = 1.9 * std::sqrt(box.x * box.x + box.y * box.y + box.z * box.z);
       double angle = index * 0.5;
       while (Clock::now() < endAt) {
-        angle += 1.5 * kPi / 180.0;
+        angle += 1.5 * std::numbers::pi / 180.0;
         const json body{{"volume", settings_.volume},
                         {"width", settings_.width},
                         {"height", settings_.height},
@@ -77,7 +79,7 @@ class RestCaller {
         http::write(stream_, req);
         beast::flat_buffer buffer;
         http::response_parser<http::string_body> parser;
-        parser.body_limit(256u << 20);
+        parser.body_limit(kMaxResponseBytes);
         http::read(stream_, buffer, parser);
         const auto& res = parser.get();
         ++result.commands;

@@ -7,6 +7,7 @@
 #include <cmath>
 #include <map>
 #include <memory>
+#include <numbers>
 #include <thread>
 
 #include <boost/asio/connect.hpp>
@@ -41,7 +42,6 @@ constexpr double kTargetAspect = 4.0 / 3.0;
 constexpr int kCycleTicks = 90;
 constexpr std::size_t kMaxQueuedCommands = 16;
 constexpr double kSwingDegrees = 20.0;
-constexpr double kPi = 3.14159265358979323846;
 
 class LoadSession : public std::enable_shared_from_this<LoadSession> {
  public:
@@ -171,7 +171,7 @@ class LoadSession : public std::enable_shared_from_this<LoadSession> {
       if (t % 11 == 0) return json{{"type", "lens.rotate"}, {"id", id}, {"dYawDegrees", 2.0 * sign}};
     }
     // The camera swings to and fro and is back where it started when the next cycle selects the target again.
-    const double wanted = kSwingDegrees * std::sin(2.0 * kPi * (t + 1) / kCycleTicks);
+    const double wanted = kSwingDegrees * std::sin(2.0 * std::numbers::pi * (t + 1) / kCycleTicks);
     const double step = wanted - yawDegrees_;
     yawDegrees_ = wanted;
     return json{{"type", "camera"}, {"id", id}, {"orbit", {step, 0.0}}};
