@@ -3,12 +3,15 @@
 
 #include <cstdint>
 #include <memory>
+#include <mutex>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "render/cpu/cpu_renderer.h"
 #include "render/frame.h"
 #include "render/image/image.h"
+#include "render/normal_volume.h"
 #include "render/skip_grid.h"
 #include "render/volume.h"
 
@@ -22,6 +25,48 @@ struct LoadedVolume {
   std::string id;
   Volume volume;
   BrickRanges ranges;
+
+  // The CPU's tables, built on first use (only where the CPU renders the volume) and thread-safe.
+  // Cell maxima: one byte per voxel.
+  const CellMaxima& cellMaxima() const {
+    std::call_once(cellsOnce_, [this] { cells_ = computeCellMaxima(volume); });
+    return cells_;
+  }
+  // Clear-cell distances for one clearCellLevel: one byte per voxel each, the last kClearDistanceCacheSize
+  // levels kept (a transfer-function edit that keeps the first visible value keeps its level).
+  static constexpr std::size_t kClearDistanceCacheSize = 3;
+  std::shared_ptr<const std::vector<std::uint8_t>> clearDistances(int clearLevel) const {
+    const CellMaxima& cells = cellMaxima();
+    {
+      std::lock_guard lock(distancesMutex_);
+      for (auto it = distances_.begin(); it != distances_.end(); ++it) {
+        if (it->first != clearLevel) continue;
+        auto table = it->second;
+        distances_.erase(it);
+        distances_.insert(distances_.begin(), {clearLevel, table});
+        return table;
+      }
+    }
+    // Computed outside the lock; two renderers that miss together both compute it, and both results are equal.
+    auto table = std::make_shared<const std::vector<std::uint8_t>>(clearCellDistances(cells, clearLevel));
+    std::lock_guard lock(distancesMutex_);
+    distances_.insert(distances_.begin(), {clearLevel, table});
+    if (distances_.size() > kClearDistanceCacheSize) distances_.pop_back();
+    return table;
+  }
+  // Unit normals, where the CPU shades with precomputed normals: four bytes per voxel.
+  const std::vector<PackedNormal>& unitNormals() const {
+    std::call_once(normalsOnce_, [this] { normals_ = computeUnitNormals(volume); });
+    return normals_;
+  }
+
+ private:
+  mutable std::once_flag cellsOnce_;
+  mutable CellMaxima cells_;
+  mutable std::mutex distancesMutex_;
+  mutable std::vector<std::pair<int, std::shared_ptr<const std::vector<std::uint8_t>>>> distances_;
+  mutable std::once_flag normalsOnce_;
+  mutable std::vector<PackedNormal> normals_;
 };
 
 // Raised when a backend cannot take a volume or run a frame (out of device memory, a failed CUDA call).
@@ -66,14 +111,18 @@ class RenderBackend {
   virtual std::string jpegFallbackReason() const { return "the CPU backend encodes with TurboJPEG"; }
 };
 
-std::unique_ptr<RenderBackend> makeCpuBackend(int threadCount = 0);
+// How shading gets its normals: central differences (six fetches, no memory) or a precomputed normal volume
+// (one interpolated read, four bytes per voxel). bench/RESULTS.md has the comparisons.
+enum class GradientMode { kCentralDifferences, kPrecomputed };
+
+// The CPU shades with precomputed normals by default: central differences cost it several times more per
+// shaded sample, where the GPU's texture units make them cheap.
+std::unique_ptr<RenderBackend> makeCpuBackend(int threadCount = 0,
+                                              GradientMode gradients = GradientMode::kPrecomputed);
 
 // True when this build has the CUDA backend and a device is present.
 bool cudaBackendAvailable();
 int cudaDeviceCount();
-// How shading gets its normals on the GPU: central differences (six fetches, no memory) or a precomputed
-// normal volume (one fetch, four bytes per voxel). bench/RESULTS.md has the comparison.
-enum class GradientMode { kCentralDifferences, kPrecomputed };
 
 // Throws BackendError when CUDA is not built in or the device cannot be used. volumeBudgetBytes bounds the GPU
 // memory that resident volumes may take (0: whatever the card has free, less a reserve).

@@ -32,4 +32,26 @@ std::vector<std::uint8_t> emptyRadii(const std::vector<std::uint8_t>& occupied, 
 // What SkipGridView::occupied points to: the flags followed by the empty radii.
 std::vector<std::uint8_t> skipTable(const BrickRanges& ranges, const std::vector<Vec4f>& lut);
 
+// The finest level of skipping, for the CPU. Per trilinear cell (the eight voxels from (x, y, z) to
+// (x + 1, y + 1, z + 1), clamped at the far faces): an upper bound of its normalised values on a scale of
+// kCellLevels. Indexed like the voxels, so that a sample's cell index is its voxel index. Computed once per
+// volume (one byte per voxel): a transfer function enters only through clearCellLevel(visibleFrom), one of 257
+// values that stays the same while colours and opacities above the first visible value are edited.
+constexpr int kCellLevels = 255;
+struct CellMaxima {
+  Vec3i dims;
+  std::vector<std::uint8_t> levels;
+};
+
+CellMaxima computeCellMaxima(const Volume& volume);
+
+// The level below which a cell holds only values under visibleFrom (0: no cell is clear).
+int clearCellLevel(float visibleFrom);
+
+// Per cell, the Chebyshev distance in cells to the nearest cell at or above clearLevel (0 for such a cell; cells
+// outside the grid do not count), at most kMaxClearDistance: every sample less than that distance (minus one
+// cell) away in each axis is clear (SkipGridView::cellDistance).
+constexpr int kMaxClearDistance = 255;
+std::vector<std::uint8_t> clearCellDistances(const CellMaxima& cells, int clearLevel);
+
 }  // namespace unveil

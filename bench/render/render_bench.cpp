@@ -29,7 +29,7 @@ struct Options {
   std::string lens = "both";      // off | on | both
   std::string shading = "both";
   std::string skipping = "both";
-  std::string gradients = "central";  // central | precomputed
+  std::string gradients;              // central | precomputed; empty: the backend's default
   bool jpeg = false;                  // also time render + JPEG encode + bytes on the host
   int jpegQuality = 85;
 };
@@ -95,9 +95,12 @@ int main(int argc, char** argv) {
   const auto loadStart = std::chrono::steady_clock::now();
   LoadedVolume volume("bench", openVolumeSource(o.volume));
   const double loadMs = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - loadStart).count();
+  // Each backend's default: central differences on the GPU, precomputed normals on the CPU (backend.h).
+  if (o.gradients.empty()) o.gradients = o.backend == "cuda" ? "central" : "precomputed";
   const GradientMode gradients =
       o.gradients == "precomputed" ? GradientMode::kPrecomputed : GradientMode::kCentralDifferences;
-  std::unique_ptr<RenderBackend> backend = o.backend == "cuda" ? makeCudaBackend(o.gpu, 0, gradients) : makeCpuBackend();
+  std::unique_ptr<RenderBackend> backend =
+      o.backend == "cuda" ? makeCudaBackend(o.gpu, 0, gradients) : makeCpuBackend(0, gradients);
   backend->addVolume(volume);
   const Vec3i d = volume.volume.dims();
   std::printf("%s\n", nlohmann::json{{"kind", "setup"}, {"backend", backend->name()}, {"volume", o.volume},

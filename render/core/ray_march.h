@@ -20,6 +20,9 @@ struct SkipGridView {
   Vec3i bricks;
   float brickVoxels = 8.f;
   int enabled = 0;
+  // Finer, where the sampler reads it (the CPU): clearCellDistances per voxel for this transfer function. When
+  // set, it replaces the bricks.
+  const std::uint8_t* cellDistance = nullptr;
 };
 
 struct RenderParams {
@@ -157,6 +160,8 @@ UNVEIL_HD MarchResult marchPath(const RenderParams& p, const Sampler& sampler, c
   const ShadingParams& shading = path.insideLens && p.lens.useFocusShading ? p.focusShading : p.shading;
   const float threshold = kMode == MarchMode::kPick ? p.pickThreshold : p.opacityThreshold;
   const float step = p.stepMm;
+  const std::uint8_t* cellDistance = skip.enabled ? skip.cellDistance : nullptr;
+  const bool walkBricks = skip.enabled && cellDistance == nullptr;
 
   for (int i = 0; i < path.count; ++i) {
     const RaySegment seg = pathSegment(p.lens, path, i);
@@ -172,12 +177,17 @@ UNVEIL_HD MarchResult marchPath(const RenderParams& p, const Sampler& sampler, c
     const bool correctOpacity = fabsf(lengthRatio - 1.f) > kStepRatioTolerance;
     const Vec3f viewDir = seg.velocity * (-1.f / speed);
     BrickLine line;
-    if (skip.enabled) line = makeBrickLine(p, skip, seg);
+    if (walkBricks) line = makeBrickLine(p, skip, seg);
+    const Vec3f voxelVelocity = seg.velocity * p.voxelFromWorld;
+    // Slightly fewer than exact, so that rounding never carries a jump past the clear cells.
+    constexpr float kJumpSafety = 0.999f;
+    const float slotsPerVoxel = kJumpSafety / (step * maxf(fabsf(voxelVelocity.x),
+                                                           maxf(fabsf(voxelVelocity.y), fabsf(voxelVelocity.z))));
     const float toBrick = 1.f / skip.brickVoxels;
     float k = ceilf(sLo / step - 0.5f);
     for (float s = (k + 0.5f) * step; s < sHi; s = (k + 0.5f) * step) {
       float sRunEnd = sHi;  // the samples of this run, from s up to here, need no lookup
-      if (skip.enabled) {
+      if (walkBricks) {
         const Vec3f voxel = (seg.origin + seg.velocity * s) * p.voxelFromWorld;
         const int bx = floorToInt(voxel.x * toBrick), by = floorToInt(voxel.y * toBrick),
                   bz = floorToInt(voxel.z * toBrick);
@@ -193,8 +203,17 @@ UNVEIL_HD MarchResult marchPath(const RenderParams& p, const Sampler& sampler, c
       do {
         const Vec3f pos = seg.origin + seg.velocity * s;
         const Vec3f voxel = pos * p.voxelFromWorld;
+        float value;
+        // A sampler that knows the sample to be clear skips the fetch (clear values add nothing), and at a
+        // distance d from anything visible the samples up to d - 1 voxels on, in the axis the line moves fastest.
+        const int clearDistance = sampler.sampleOrClearDistance(voxel, cellDistance, value);
+        if (clearDistance > 0) {
+          const int ahead = static_cast<int>(static_cast<float>(clearDistance - 1) * slotsPerVoxel);  // >= 0
+          k += ahead > 1 ? static_cast<float>(ahead) : 1.f;
+          s = (k + 0.5f) * step;
+          continue;
+        }
         ++result.samples;
-        const float value = sampler.sample(voxel);
         // Most samples that skipping cannot avoid are clear space next to an object: no table lookup for them.
         const Vec4f rgba = value < tf.visibleFrom ? Vec4f{} : lookupTransferFunction(tf, value);
         if (rgba.w > 0.f) {

@@ -21,21 +21,40 @@ EncodedFrame RenderBackend::renderJpeg(const LoadedVolume& volume, const Prepare
 namespace {
 class CpuBackend final : public RenderBackend {
  public:
-  explicit CpuBackend(int threads) : renderer_(threads) {}
+  CpuBackend(int threads, GradientMode gradients) : renderer_(threads), gradients_(gradients) {}
   std::string name() const override { return "cpu"; }
   void addVolume(const LoadedVolume&) override {}
   void removeVolume(const LoadedVolume&) override {}
   std::uint64_t residentBytes(const LoadedVolume&) const override { return 0; }
   RenderStats render(const LoadedVolume& volume, const PreparedFrame& frame, ImageRgba8& out) override {
-    return renderer_.render(volume.volume, frame, out);
+    CpuVolumeTables tables;
+    std::shared_ptr<const std::vector<std::uint8_t>> distances, focusDistances;
+    const RenderParams& p = frame.params;
+    if (p.skip.enabled) {
+      distances = volume.clearDistances(p.transferFunction.clearCellLevel);
+      tables.clearDistances = distances.get();
+      if (p.focusTransferFunction.clearCellLevel != p.transferFunction.clearCellLevel) {
+        focusDistances = volume.clearDistances(p.focusTransferFunction.clearCellLevel);
+        tables.focusClearDistances = focusDistances.get();
+      }
+    }
+    if (gradients_ == GradientMode::kPrecomputed && frameShades(frame.params)) tables.normals = &volume.unitNormals();
+    return renderer_.render(volume.volume, frame, out, tables);
   }
 
  private:
+  static bool frameShades(const RenderParams& p) {
+    return p.shading.enabled != 0 || (p.lens.enabled != 0 && p.lens.useFocusShading != 0 && p.focusShading.enabled != 0);
+  }
+
   CpuRenderer renderer_;
+  GradientMode gradients_;
 };
 }  // namespace
 
-std::unique_ptr<RenderBackend> makeCpuBackend(int threadCount) { return std::make_unique<CpuBackend>(threadCount); }
+std::unique_ptr<RenderBackend> makeCpuBackend(int threadCount, GradientMode gradients) {
+  return std::make_unique<CpuBackend>(threadCount, gradients);
+}
 
 #if !defined(UNVEIL_HAVE_CUDA)
 bool cudaBackendAvailable() { return false; }

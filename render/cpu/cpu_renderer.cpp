@@ -5,6 +5,7 @@
 #include <atomic>
 #include <chrono>
 #include <cmath>
+#include <stdexcept>
 
 #include "render/core/ray_march.h"
 #include "render/cpu/cpu_sampler.h"
@@ -12,35 +13,88 @@
 namespace unveil {
 
 namespace {
-std::uint8_t toByte(float v) { return static_cast<std::uint8_t>(std::lround(std::clamp(v, 0.f, 1.f) * 255.f)); }
+// Rounds to nearest like lround for the clamped, non-negative value, without a library call per channel.
+std::uint8_t toByte(float v) { return static_cast<std::uint8_t>(std::clamp(v, 0.f, 1.f) * 255.f + 0.5f); }
+
+struct TileWork {
+  std::uint64_t samples = 0;
+  std::uint64_t gradients = 0;
+};
+
+template <class Sampler>
+TileWork renderTile(const RenderParams& params, const Sampler& sampler, int x0, int y0, int x1, int y1,
+                    ImageRgba8& out) {
+  TileWork work;
+  for (int y = y0; y < y1; ++y) {
+    for (int x = x0; x < x1; ++x) {
+      std::uint32_t n = 0, g = 0;
+      const Vec4f c = renderPixel(params, sampler, x, y, &n, &g);
+      work.samples += n;
+      work.gradients += g;
+      std::uint8_t* px = out.at(x, y);
+      px[0] = toByte(c.x);
+      px[1] = toByte(c.y);
+      px[2] = toByte(c.z);
+      px[3] = toByte(c.w);
+    }
+  }
+  return work;
+}
+
+template <class Sampler>
+using TileFunction = TileWork (*)(const RenderParams&, const Sampler&, int, int, int, int, ImageRgba8&);
+
+#if defined(__x86_64__) && defined(__GNUC__)
+// The same tile with every call inlined and compiled for x86-64-v3 (AVX2, FMA, SSE4.1 rounding), chosen at run
+// time. Functions left out of line stay generic, so a machine without these instructions never runs them.
+template <class Sampler>
+__attribute__((target("arch=x86-64-v3"), flatten)) TileWork renderTileX86V3(const RenderParams& params,
+                                                                             const Sampler& sampler, int x0, int y0,
+                                                                             int x1, int y1, ImageRgba8& out) {
+  return renderTile(params, sampler, x0, y0, x1, y1, out);
+}
+#endif
+
+template <class Sampler>
+TileFunction<Sampler> tileFunctionFor(CpuCodePath path) {
+#if defined(__x86_64__) && defined(__GNUC__)
+  if (path == CpuCodePath::kBest && __builtin_cpu_supports("x86-64-v3")) return &renderTileX86V3<Sampler>;
+#endif
+  (void)path;
+  return &renderTile<Sampler>;
+}
 }  // namespace
 
-RenderStats CpuRenderer::render(const Volume& volume, const PreparedFrame& frame, ImageRgba8& out) {
+RenderStats CpuRenderer::render(const Volume& volume, const PreparedFrame& frame, ImageRgba8& out,
+                                const CpuVolumeTables& tables) {
+  for (const auto* table : {tables.clearDistances, tables.focusClearDistances}) {
+    if (table != nullptr && table->size() != volume.voxelCount()) {
+      throw std::invalid_argument("CpuRenderer: the cell distances belong to a volume of another size");
+    }
+  }
+  if (tables.normals != nullptr && tables.normals->size() != volume.voxelCount()) {
+    throw std::invalid_argument("CpuRenderer: the normals belong to a volume of another size");
+  }
   const auto start = std::chrono::steady_clock::now();
-  const RenderParams& params = frame.params;
+  RenderParams params = frame.params;
+  if (params.skip.enabled && tables.clearDistances != nullptr) {
+    params.skip.cellDistance = tables.clearDistances->data();
+    const auto* focus = tables.focusClearDistances != nullptr ? tables.focusClearDistances : tables.clearDistances;
+    if (params.focusSkip.enabled) params.focusSkip.cellDistance = focus->data();
+  }
   const int w = params.camera.width, h = params.camera.height;
   if (out.width != w || out.height != h) out = ImageRgba8(w, h);
   const int tilesX = (w + kTilePx - 1) / kTilePx, tilesY = (h + kTilePx - 1) / kTilePx;
   std::atomic<std::uint64_t> samples{0}, gradients{0};
-  withCpuSampler(volume, [&](const auto& sampler) {
+  withCpuSampler(volume, [&](auto sampler) {
+    if (tables.normals != nullptr) sampler.normals = tables.normals->data();
+    const auto renderTileHere = tileFunctionFor<decltype(sampler)>(path_);
     pool_.parallelFor(tilesX * tilesY, [&](int tile) {
       const int x0 = (tile % tilesX) * kTilePx, y0 = (tile / tilesX) * kTilePx;
-      std::uint64_t tileSamples = 0, tileGradients = 0;
-      for (int y = y0; y < std::min(y0 + kTilePx, h); ++y) {
-        for (int x = x0; x < std::min(x0 + kTilePx, w); ++x) {
-          std::uint32_t n = 0, g = 0;
-          const Vec4f c = renderPixel(params, sampler, x, y, &n, &g);
-          tileSamples += n;
-          tileGradients += g;
-          std::uint8_t* px = out.at(x, y);
-          px[0] = toByte(c.x);
-          px[1] = toByte(c.y);
-          px[2] = toByte(c.z);
-          px[3] = toByte(c.w);
-        }
-      }
-      samples.fetch_add(tileSamples, std::memory_order_relaxed);
-      gradients.fetch_add(tileGradients, std::memory_order_relaxed);
+      const TileWork work =
+          renderTileHere(params, sampler, x0, y0, std::min(x0 + kTilePx, w), std::min(y0 + kTilePx, h), out);
+      samples.fetch_add(work.samples, std::memory_order_relaxed);
+      gradients.fetch_add(work.gradients, std::memory_order_relaxed);
     });
   });
   RenderStats stats;

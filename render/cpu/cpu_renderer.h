@@ -2,10 +2,13 @@
 #pragma once
 
 #include <cstdint>
+#include <vector>
 
 #include "render/cpu/thread_pool.h"
 #include "render/frame.h"
 #include "render/image/image.h"
+#include "render/normal_volume.h"
+#include "render/skip_grid.h"
 #include "render/volume.h"
 
 namespace unveil {
@@ -17,17 +20,35 @@ struct RenderStats {
   std::uint64_t fetches() const { return samples + 6 * gradients; }
 };
 
+// What the CPU renderer may use of a volume beyond its voxels (null: not used).
+struct CpuVolumeTables {
+  // clearCellDistances for the frame's transfer function and the lens's (null: the frame's), used when the frame
+  // skips empty space: clear cells are passed without fetching them; the image is the same either way.
+  const std::vector<std::uint8_t>* clearDistances = nullptr;
+  const std::vector<std::uint8_t>* focusClearDistances = nullptr;
+  // computeUnitNormals: shading reads interpolated normals instead of taking central differences.
+  const std::vector<PackedNormal>* normals = nullptr;
+};
+
+// Which compiled form of the per-pixel code runs: the best this processor supports (on x86-64 with AVX2 and
+// FMA, a copy built for x86-64-v3), or the portable one every machine runs. Both give the same images up to
+// rounding; tests compare them.
+enum class CpuCodePath { kBest, kPortable };
+
 class CpuRenderer {
  public:
   static constexpr int kTilePx = 16;
-  explicit CpuRenderer(int threadCount = 0) : pool_(threadCount) {}
+  explicit CpuRenderer(int threadCount = 0, CpuCodePath path = CpuCodePath::kBest)
+      : pool_(threadCount), path_(path) {}
 
   int threadCount() const { return pool_.threadCount(); }
   // Renders `frame` (prepared for `volume`) into `out`, resized to the frame's camera size. Deterministic.
-  RenderStats render(const Volume& volume, const PreparedFrame& frame, ImageRgba8& out);
+  RenderStats render(const Volume& volume, const PreparedFrame& frame, ImageRgba8& out,
+                     const CpuVolumeTables& tables = {});
 
  private:
   ThreadPool pool_;
+  CpuCodePath path_;
 };
 
 }  // namespace unveil

@@ -5,9 +5,15 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
+#include <cstring>
+#if defined(__SSE2__)
+#include <emmintrin.h>
+#endif
 
 #include "render/core/ray_march.h"
 #include "render/core/vec_math.h"
+#include "render/normal_volume.h"
+#include "render/skip_grid.h"
 #include "render/volume.h"
 
 namespace unveil {
@@ -18,6 +24,8 @@ struct CpuSampler {
   int nx = 0, ny = 0, nz = 0;
   float scale = 1.f;   // normalised = raw * scale + offset
   float offset = 0.f;
+  // computeUnitNormals of the volume, or null: gradients by central differences.
+  const PackedNormal* normals = nullptr;
 
   // The interpolated value at voxel coordinate v, normalised.
   float sample(Vec3f v) const {
@@ -39,10 +47,30 @@ struct CpuSampler {
            offset;
   }
 
+  // Fetches the value at v and returns 0, unless `distances` (clearCellDistances, may be null) shows its cell
+  // clear: then it returns that cell's distance d >= 1, reading no voxel; every sample less than d - 1 voxels
+  // away in each axis is clear too. Most samples inside occupied bricks are clear space next to an object.
+  int sampleOrClearDistance(Vec3f v, const std::uint8_t* distances, float& value) const {
+    const float x = v.x - 0.5f, y = v.y - 0.5f, z = v.z - 0.5f;
+    const int ix = floorToInt(x), iy = floorToInt(y), iz = floorToInt(z);
+    if (!(inside(ix, nx, 0, 1) && inside(iy, ny, 0, 1) && inside(iz, nz, 0, 1))) {
+      value = sample(v);
+      return 0;
+    }
+    const std::int64_t sy = nx, sz = static_cast<std::int64_t>(nx) * ny;
+    const std::int64_t i = iz * sz + iy * sy + ix;
+    if (distances != nullptr && distances[i] != 0) return distances[i];
+    const float tx = x - static_cast<float>(ix), ty = y - static_cast<float>(iy), tz = z - static_cast<float>(iz);
+    const T* p = data + i;
+    value = blend(p, p + sy, p + sz, p + sz + sy, 0, 1, tx, ty, tz) * scale + offset;
+    return 0;
+  }
+
   // Central differences of the interpolated field, one voxel each way (centralDifferenceGradient). A shift by
   // a whole voxel keeps the interpolation weights, so away from the faces the six samples share one set of
   // weights and 32 voxels instead of six separate lookups of eight.
   Vec3f gradient(Vec3f v, Vec3f spacingMm) const {
+    if (normals != nullptr) return interpolatedNormal(v);
     const float x = v.x - 0.5f, y = v.y - 0.5f, z = v.z - 0.5f;
     const int ix = floorToInt(x), iy = floorToInt(y), iz = floorToInt(z);
     if (!(inside(ix, nx, 1, 2) && inside(iy, ny, 1, 2) && inside(iz, nz, 1, 2))) {
@@ -60,7 +88,49 @@ struct CpuSampler {
     return Vec3f{gx * scale / spacingMm.x, gy * scale / spacingMm.y, gz * scale / spacingMm.z};
   }
 
+  // The precomputed unit normals, trilinearly interpolated like the values (clamped to the edge), as the GPU's
+  // normal texture gives them: not unit length between voxels, which shading does not need.
+  Vec3f interpolatedNormal(Vec3f v) const {
+    const float x = v.x - 0.5f, y = v.y - 0.5f, z = v.z - 0.5f;
+    const int ix = floorToInt(x), iy = floorToInt(y), iz = floorToInt(z);
+    const float tx = x - static_cast<float>(ix), ty = y - static_cast<float>(iy), tz = z - static_cast<float>(iz);
+    const std::int64_t x0 = std::clamp(ix, 0, nx - 1), x1 = std::clamp(ix + 1, 0, nx - 1);
+    const std::int64_t y0 = std::clamp(iy, 0, ny - 1) * nx, y1 = std::clamp(iy + 1, 0, ny - 1) * nx;
+    const std::int64_t sz = static_cast<std::int64_t>(nx) * ny;
+    const std::int64_t z0 = std::clamp(iz, 0, nz - 1) * sz, z1 = std::clamp(iz + 1, 0, nz - 1) * sz;
+#if defined(__SSE2__)
+    const __m128 wx = _mm_set1_ps(tx), wy = _mm_set1_ps(ty), wz = _mm_set1_ps(tz);
+    auto lerp4 = [](__m128 a, __m128 b, __m128 t) { return _mm_add_ps(a, _mm_mul_ps(_mm_sub_ps(b, a), t)); };
+    auto row = [&](std::int64_t yz) { return lerp4(unpack(normals + yz + x0), unpack(normals + yz + x1), wx); };
+    const __m128 c0 = lerp4(row(z0 + y0), row(z0 + y1), wy);
+    const __m128 c1 = lerp4(row(z1 + y0), row(z1 + y1), wy);
+    alignas(16) float n[4];
+    _mm_store_ps(n, _mm_mul_ps(lerp4(c0, c1, wz), _mm_set1_ps(1.f / kNormalScale)));
+    return Vec3f{n[0], n[1], n[2]};
+#else
+    auto row = [&](std::int64_t yz) {
+      const PackedNormal a = normals[yz + x0], b = normals[yz + x1];
+      return Vec3f{lerpf(a.x, b.x, tx), lerpf(a.y, b.y, tx), lerpf(a.z, b.z, tx)};
+    };
+    auto lerp3 = [](Vec3f a, Vec3f b, float t) { return a + (b - a) * t; };
+    return lerp3(lerp3(row(z0 + y0), row(z0 + y1), ty), lerp3(row(z1 + y0), row(z1 + y1), ty), tz) *
+           (1.f / kNormalScale);
+#endif
+  }
+
  private:
+#if defined(__SSE2__)
+  // One packed normal as four floats: the bytes sign-extended to 32 bits.
+  static __m128 unpack(const PackedNormal* n) {
+    std::int32_t word;
+    std::memcpy(&word, n, sizeof word);
+    __m128i v = _mm_cvtsi32_si128(word);
+    v = _mm_unpacklo_epi8(v, v);
+    v = _mm_unpacklo_epi16(v, v);
+    return _mm_cvtepi32_ps(_mm_srai_epi32(v, 24));
+  }
+#endif
+
   // i - lo .. i + hi are all valid indices below n.
   static bool inside(int i, int n, int lo, int hi) {
     return static_cast<unsigned>(i - lo) < static_cast<unsigned>(n - lo - hi);

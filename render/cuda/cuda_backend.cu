@@ -14,6 +14,7 @@
 #include "render/cuda/cuda_check.h"
 #include "render/cuda/cuda_sampler.h"
 #include "render/cuda/nvjpeg_api.h"
+#include "render/normal_volume.h"
 
 namespace unveil {
 
@@ -139,29 +140,15 @@ DeviceVolume uploadVolume(const Volume& volume, std::uint64_t budgetLeft) {
 
 // Unit normals from central differences of the normalised values, as signed 8-bit per component.
 void uploadGradients(const Volume& volume, DeviceVolume& dv) {
+  static_assert(sizeof(PackedNormal) == sizeof(char4), "a packed normal is uploaded as one char4");
   const Vec3i d = volume.dims();
-  std::vector<char4> normals(static_cast<std::size_t>(volume.voxelCount()));
-  const Vec3f s = volume.spacingMm();
-  auto at = [&](int x, int y, int z) {
-    return volume.normalizedAt(std::clamp(x, 0, d.x - 1), std::clamp(y, 0, d.y - 1), std::clamp(z, 0, d.z - 1));
-  };
-  for (int z = 0; z < d.z; ++z)
-    for (int y = 0; y < d.y; ++y)
-      for (int x = 0; x < d.x; ++x) {
-        Vec3f g{(at(x + 1, y, z) - at(x - 1, y, z)) / s.x, (at(x, y + 1, z) - at(x, y - 1, z)) / s.y,
-                (at(x, y, z + 1) - at(x, y, z - 1)) / s.z};
-        const float len = length(g);
-        g = len > 1e-6f ? g / len : Vec3f{0, 0, 0};
-        normals[volume.index(x, y, z)] =
-            make_char4(static_cast<signed char>(lrintf(g.x * 127.f)), static_cast<signed char>(lrintf(g.y * 127.f)),
-                       static_cast<signed char>(lrintf(g.z * 127.f)), 0);
-      }
+  const std::vector<PackedNormal> normals = computeUnitNormals(volume);
   const cudaChannelFormatDesc channel = cudaCreateChannelDesc<char4>();
   const cudaExtent extent = make_cudaExtent(static_cast<std::size_t>(d.x), static_cast<std::size_t>(d.y),
                                             static_cast<std::size_t>(d.z));
   UNVEIL_CUDA_CHECK(cudaMalloc3DArray(&dv.gradientArray, &channel, extent));
   cudaMemcpy3DParms copy{};
-  copy.srcPtr = make_cudaPitchedPtr(normals.data(), static_cast<std::size_t>(d.x) * sizeof(char4),
+  copy.srcPtr = make_cudaPitchedPtr(const_cast<PackedNormal*>(normals.data()), static_cast<std::size_t>(d.x) * sizeof(char4),
                                     static_cast<std::size_t>(d.x), static_cast<std::size_t>(d.y));
   copy.dstArray = dv.gradientArray;
   copy.extent = extent;

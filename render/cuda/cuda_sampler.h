@@ -20,6 +20,11 @@ struct CudaTextureSampler {
     return 0.f * v.x;  // device only; the host never instantiates a CUDA sampler's path
 #endif
   }
+  // No cell distances on the GPU: every sample is fetched (CpuSampler::sampleOrClearDistance).
+  UNVEIL_HD int sampleOrClearDistance(Vec3f v, const std::uint8_t*, float& value) const {
+    value = sample(v);
+    return 0;
+  }
   UNVEIL_HD Vec3f gradient(Vec3f v, Vec3f spacingMm) const { return centralDifferenceGradient(*this, v, spacingMm); }
 };
 
@@ -30,6 +35,9 @@ struct CudaPrecomputedGradientSampler {
   cudaTextureObject_t gradients = 0;
 
   UNVEIL_HD float sample(Vec3f v) const { return values.sample(v); }
+  UNVEIL_HD int sampleOrClearDistance(Vec3f v, const std::uint8_t* distances, float& value) const {
+    return values.sampleOrClearDistance(v, distances, value);
+  }
   UNVEIL_HD Vec3f gradient(Vec3f v, Vec3f) const {
 #if defined(__CUDA_ARCH__)
     const float4 g = tex3D<float4>(gradients, v.x, v.y, v.z);

@@ -51,8 +51,12 @@ inline ImageRgba8 renderCpu(const Volume& volume, const RenderView& view, bool s
   RenderView v = view;
   v.emptySpaceSkipping = skipping;
   const PreparedFrame frame = prepareFrame(volume, &ranges, v);
+  const std::vector<std::uint8_t> distances =
+      clearCellDistances(computeCellMaxima(volume), frame.params.transferFunction.clearCellLevel);
+  CpuVolumeTables tables;
+  tables.clearDistances = &distances;
   ImageRgba8 image;
-  renderer.render(volume, frame, image);
+  renderer.render(volume, frame, image, tables);
   return image;
 }
 
