@@ -178,6 +178,8 @@ UNVEIL_HD MarchResult marchPath(const RenderParams& p, const Sampler& sampler, c
     const Vec3f viewDir = seg.velocity * (-1.f / speed);
     BrickLine line;
     if (walkBricks) line = makeBrickLine(p, skip, seg);
+    // Samples in voxel coordinates: one multiply-add per axis and sample.
+    const Vec3f voxelOrigin = seg.origin * p.voxelFromWorld;
     const Vec3f voxelVelocity = seg.velocity * p.voxelFromWorld;
     // Slightly fewer than exact, so that rounding never carries a jump past the clear cells.
     constexpr float kJumpSafety = 0.999f;
@@ -201,8 +203,7 @@ UNVEIL_HD MarchResult marchPath(const RenderParams& p, const Sampler& sampler, c
         sRunEnd = minf(sExit, sHi);
       }
       do {
-        const Vec3f pos = seg.origin + seg.velocity * s;
-        const Vec3f voxel = pos * p.voxelFromWorld;
+        const Vec3f voxel = voxelOrigin + voxelVelocity * s;
         float value;
         // A sampler that knows the sample to be clear skips the fetch (clear values add nothing), and at a
         // distance d from anything visible the samples up to d - 1 voxels on, in the axis the line moves fastest.
@@ -231,7 +232,7 @@ UNVEIL_HD MarchResult marchPath(const RenderParams& p, const Sampler& sampler, c
           result.alpha += weight;
           if (result.alpha >= threshold) {
             result.hit = 1;
-            result.hitPoint = pos;
+            result.hitPoint = seg.origin + seg.velocity * s;
             return result;
           }
         }

@@ -41,10 +41,17 @@ constexpr float kMaxSquaringExponent = 1024.f;
 // otherwise calls the library for every shaded sample.
 UNVEIL_HD float shininessPower(float x, float e) {
   if (!(e >= 0.f && e <= kMaxSquaringExponent) || static_cast<float>(static_cast<int>(e)) != e) return powf(x, e);
-  float result = 1.f;
-  for (int n = static_cast<int>(e); n > 0; n >>= 1) {
-    if (n & 1) result *= x;
+  int n = static_cast<int>(e);
+  if (n == 0) return 1.f;
+  // The factors of two first, without the bit test: the usual exponents (8, 16, 32, 64) are powers of two.
+  while ((n & 1) == 0) {
     x *= x;
+    n >>= 1;
+  }
+  float result = x;
+  for (n >>= 1; n > 0; n >>= 1) {
+    x *= x;
+    if (n & 1) result *= x;
   }
   return result;
 }

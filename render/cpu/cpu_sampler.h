@@ -51,8 +51,11 @@ struct CpuSampler {
   // clear: then it returns that cell's distance d >= 1, reading no voxel; every sample less than d - 1 voxels
   // away in each axis is clear too. Most samples inside occupied bricks are clear space next to an object.
   int sampleOrClearDistance(Vec3f v, const std::uint8_t* distances, float& value) const {
-    const float x = v.x - 0.5f, y = v.y - 0.5f, z = v.z - 0.5f;
-    const int ix = floorToInt(x), iy = floorToInt(y), iz = floorToInt(z);
+    // floor(v - 0.5) by truncation of v + 0.5: a floor wherever that is positive, and for the rest a negative
+    // index, which leaves the interior. Rounding of v + 0.5 may move a sample on a cell face into the next cell,
+    // which shares that face.
+    const int ix = static_cast<int>(v.x + 0.5f) - 1, iy = static_cast<int>(v.y + 0.5f) - 1,
+              iz = static_cast<int>(v.z + 0.5f) - 1;
     if (!(inside(ix, nx, 0, 1) && inside(iy, ny, 0, 1) && inside(iz, nz, 0, 1))) {
       value = sample(v);
       return 0;
@@ -60,6 +63,7 @@ struct CpuSampler {
     const std::int64_t sy = nx, sz = static_cast<std::int64_t>(nx) * ny;
     const std::int64_t i = iz * sz + iy * sy + ix;
     if (distances != nullptr && distances[i] != 0) return distances[i];
+    const float x = v.x - 0.5f, y = v.y - 0.5f, z = v.z - 0.5f;
     const float tx = x - static_cast<float>(ix), ty = y - static_cast<float>(iy), tz = z - static_cast<float>(iz);
     const T* p = data + i;
     value = blend(p, p + sy, p + sz, p + sz + sy, 0, 1, tx, ty, tz) * scale + offset;
@@ -91,34 +95,61 @@ struct CpuSampler {
   // The precomputed unit normals, trilinearly interpolated like the values (clamped to the edge), as the GPU's
   // normal texture gives them: not unit length between voxels, which shading does not need.
   Vec3f interpolatedNormal(Vec3f v) const {
+    const int fx = static_cast<int>(v.x + 0.5f) - 1, fy = static_cast<int>(v.y + 0.5f) - 1,
+              fz = static_cast<int>(v.z + 0.5f) - 1;  // floor(v - 0.5) inside, as in sampleOrClearDistance
+    const std::int64_t sy = nx, sz = static_cast<std::int64_t>(nx) * ny;
     const float x = v.x - 0.5f, y = v.y - 0.5f, z = v.z - 0.5f;
+    if (inside(fx, nx, 0, 1) && inside(fy, ny, 0, 1) && inside(fz, nz, 0, 1)) {
+      const PackedNormal* p = normals + fz * sz + fy * sy + fx;
+      return blendNormals(p, p + sy, p + sz, p + sz + sy, 0, 1, x - static_cast<float>(fx),
+                          y - static_cast<float>(fy), z - static_cast<float>(fz));
+    }
     const int ix = floorToInt(x), iy = floorToInt(y), iz = floorToInt(z);
-    const float tx = x - static_cast<float>(ix), ty = y - static_cast<float>(iy), tz = z - static_cast<float>(iz);
     const std::int64_t x0 = std::clamp(ix, 0, nx - 1), x1 = std::clamp(ix + 1, 0, nx - 1);
-    const std::int64_t y0 = std::clamp(iy, 0, ny - 1) * nx, y1 = std::clamp(iy + 1, 0, ny - 1) * nx;
-    const std::int64_t sz = static_cast<std::int64_t>(nx) * ny;
+    const std::int64_t y0 = std::clamp(iy, 0, ny - 1) * sy, y1 = std::clamp(iy + 1, 0, ny - 1) * sy;
     const std::int64_t z0 = std::clamp(iz, 0, nz - 1) * sz, z1 = std::clamp(iz + 1, 0, nz - 1) * sz;
+    return blendNormals(normals + z0 + y0, normals + z0 + y1, normals + z1 + y0, normals + z1 + y1, x0, x1,
+                        x - static_cast<float>(ix), y - static_cast<float>(iy), z - static_cast<float>(iz));
+  }
+
+ private:
+  // Trilinear blend of normals, rows as in blend(), scaled back to unit components.
+  static Vec3f blendNormals(const PackedNormal* p00, const PackedNormal* p01, const PackedNormal* p10,
+                            const PackedNormal* p11, std::int64_t x0, std::int64_t x1, float tx, float ty, float tz) {
 #if defined(__SSE2__)
     const __m128 wx = _mm_set1_ps(tx), wy = _mm_set1_ps(ty), wz = _mm_set1_ps(tz);
     auto lerp4 = [](__m128 a, __m128 b, __m128 t) { return _mm_add_ps(a, _mm_mul_ps(_mm_sub_ps(b, a), t)); };
-    auto row = [&](std::int64_t yz) { return lerp4(unpack(normals + yz + x0), unpack(normals + yz + x1), wx); };
-    const __m128 c0 = lerp4(row(z0 + y0), row(z0 + y1), wy);
-    const __m128 c1 = lerp4(row(z1 + y0), row(z1 + y1), wy);
+    // Adjacent columns (the interior) come in one 8-byte read.
+    auto row = [&](const PackedNormal* r) {
+      __m128 a, b;
+      if (x1 == x0 + 1) {
+        std::int64_t pair;
+        std::memcpy(&pair, r + x0, sizeof pair);
+        const __m128i bytes = _mm_cvtsi64_si128(pair);
+        const __m128i doubled = _mm_unpacklo_epi8(bytes, bytes);
+        a = _mm_cvtepi32_ps(_mm_srai_epi32(_mm_unpacklo_epi16(doubled, doubled), 24));
+        b = _mm_cvtepi32_ps(_mm_srai_epi32(_mm_unpackhi_epi16(doubled, doubled), 24));
+      } else {
+        a = unpack(r + x0);
+        b = unpack(r + x1);
+      }
+      return lerp4(a, b, wx);
+    };
+    const __m128 c0 = lerp4(row(p00), row(p01), wy);
+    const __m128 c1 = lerp4(row(p10), row(p11), wy);
     alignas(16) float n[4];
     _mm_store_ps(n, _mm_mul_ps(lerp4(c0, c1, wz), _mm_set1_ps(1.f / kNormalScale)));
     return Vec3f{n[0], n[1], n[2]};
 #else
-    auto row = [&](std::int64_t yz) {
-      const PackedNormal a = normals[yz + x0], b = normals[yz + x1];
+    auto row = [&](const PackedNormal* r) {
+      const PackedNormal a = r[x0], b = r[x1];
       return Vec3f{lerpf(a.x, b.x, tx), lerpf(a.y, b.y, tx), lerpf(a.z, b.z, tx)};
     };
     auto lerp3 = [](Vec3f a, Vec3f b, float t) { return a + (b - a) * t; };
-    return lerp3(lerp3(row(z0 + y0), row(z0 + y1), ty), lerp3(row(z1 + y0), row(z1 + y1), ty), tz) *
-           (1.f / kNormalScale);
+    return lerp3(lerp3(row(p00), row(p01), ty), lerp3(row(p10), row(p11), ty), tz) * (1.f / kNormalScale);
 #endif
   }
 
- private:
 #if defined(__SSE2__)
   // One packed normal as four floats: the bytes sign-extended to 32 bits.
   static __m128 unpack(const PackedNormal* n) {

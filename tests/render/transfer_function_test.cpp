@@ -95,7 +95,7 @@ TEST(TransferFunction, BrickClassificationAgreesWithTheRangeQuery) {
 }
 
 TEST(Shading, ShininessPowerMatchesPowfForIntegerAndOtherExponents) {
-  for (const float e : {0.f, 1.f, 2.f, 7.f, 32.f, 100.f, 1024.f, 2.5f, 2000.f}) {
+  for (const float e : {0.f, 1.f, 2.f, 3.f, 7.f, 12.f, 32.f, 96.f, 100.f, 1023.f, 1024.f, 2.5f, 2000.f}) {
     for (const float x : {0.f, 0.01f, 0.3f, 0.5f, 0.9f, 0.999f, 1.f}) {
       const float expected = std::pow(x, e);
       EXPECT_NEAR(shininessPower(x, e), expected, 1e-5f * expected + 1e-30f) << x << "^" << e;
