@@ -3,6 +3,10 @@
 
 #include "render/core/vec_math.h"
 
+#if !UNVEIL_DEVICE_CODE && defined(__SSE2__)
+#include <xmmintrin.h>
+#endif
+
 namespace unveil {
 
 // A baked lookup table over the normalised value range [0, 1]: rgb colour and opacity per reference step
@@ -21,8 +25,16 @@ UNVEIL_HD Vec4f lookupTransferFunction(const TransferFunctionView& tf, float val
   const int i0 = static_cast<int>(x);
   const int i1 = i0 + 1 < tf.size ? i0 + 1 : i0;
   const float t = x - static_cast<float>(i0);
+#if !UNVEIL_DEVICE_CODE && defined(__SSE2__)
+  // One four-lane blend on the host, where the compiler otherwise moves the entries a float at a time.
+  const __m128 a = _mm_loadu_ps(&tf.entries[i0].x), b = _mm_loadu_ps(&tf.entries[i1].x);
+  Vec4f result;
+  _mm_storeu_ps(&result.x, _mm_add_ps(a, _mm_mul_ps(_mm_sub_ps(b, a), _mm_set1_ps(t))));
+  return result;
+#else
   const Vec4f a = tf.entries[i0], b = tf.entries[i1];
   return {lerpf(a.x, b.x, t), lerpf(a.y, b.y, t), lerpf(a.z, b.z, t), lerpf(a.w, b.w, t)};
+#endif
 }
 
 // Blinn-Phong with a head light: the light sits at the eye, so L = V and H = V.
