@@ -66,7 +66,8 @@ class GpuParity : public ::testing::Test {
   void SetUp() override {
     if (!cudaBackendAvailable()) GTEST_SKIP() << "no CUDA device";
     cuda_ = makeCudaBackend(0);
-    cpu_ = makeCpuBackend();
+    // The GPU's default gradients; the CPU backend's own default is precomputed normals.
+    cpu_ = makeCpuBackend(0, GradientMode::kCentralDifferences);
   }
 
   void expectParity(const std::string& name, const LoadedVolume& volume, const RenderView& view,
@@ -123,6 +124,9 @@ TEST_F(GpuParity, PrecomputedGradientsShadeLikeCentralDifferences) {
   RenderView view = demoView(true);
   expectParity("demo-precomputed-gradients", bag, view, kPrecomputedMaxChannelDifference,
                kPrecomputedMaxShareVisiblyDifferent);
+  // Against the CPU with the same normals, the images agree as closely as with central differences on both.
+  cpu_ = makeCpuBackend(0, GradientMode::kPrecomputed);
+  expectParity("demo-precomputed-gradients-both", bag, view);
 }
 
 TEST_F(GpuParity, RealComputedTomography) {
