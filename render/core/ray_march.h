@@ -105,20 +105,21 @@ UNVEIL_HD Vec3f centralDifferenceGradient(const Sampler& sampler, Vec3f v, Vec3f
   return Vec3f{gx / spacingMm.x, gy / spacingMm.y, gz / spacingMm.z};
 }
 
-// A segment's line in brick coordinates (voxel / brickVoxels), for walking it brick by brick.
+// A segment's line in voxel coordinates, for walking it brick by brick.
 struct BrickLine {
   Vec3f origin;
   Vec3f velocity;
   Vec3f inverseVelocity;  // 1 / velocity, zero components nudged as in intersectBox
+  float brickVoxels = 8.f;
 };
 
-UNVEIL_HD BrickLine makeBrickLine(const RenderParams& p, const SkipGridView& g, const RaySegment& seg) {
-  const float toBrick = 1.f / g.brickVoxels;
+UNVEIL_HD BrickLine makeBrickLine(const SkipGridView& g, Vec3f voxelOrigin, Vec3f voxelVelocity) {
   BrickLine line;
-  line.origin = seg.origin * p.voxelFromWorld * toBrick;
-  line.velocity = seg.velocity * p.voxelFromWorld * toBrick;
+  line.origin = voxelOrigin;
+  line.velocity = voxelVelocity;
+  line.brickVoxels = g.brickVoxels;
   const float kTiny = 1e-20f;
-  const Vec3f v = line.velocity;
+  const Vec3f v = voxelVelocity;
   line.inverseVelocity = Vec3f{1.f / (fabsf(v.x) < kTiny ? kTiny : v.x), 1.f / (fabsf(v.y) < kTiny ? kTiny : v.y),
                                1.f / (fabsf(v.z) < kTiny ? kTiny : v.z)};
   return line;
@@ -136,9 +137,9 @@ UNVEIL_HD int brickEmptyRadius(const SkipGridView& g, int bx, int by, int bz) {
 UNVEIL_HD float blockExit(const BrickLine& line, int bx, int by, int bz, int r) {
   const int ahead = r, behind = 1 - r;  // the block's faces in either direction, from the brick's lower corner
   const Vec3f v = line.velocity;
-  const float fx = static_cast<float>(bx + (v.x > 0.f ? ahead : behind));
-  const float fy = static_cast<float>(by + (v.y > 0.f ? ahead : behind));
-  const float fz = static_cast<float>(bz + (v.z > 0.f ? ahead : behind));
+  const float fx = static_cast<float>(bx + (v.x > 0.f ? ahead : behind)) * line.brickVoxels;
+  const float fy = static_cast<float>(by + (v.y > 0.f ? ahead : behind)) * line.brickVoxels;
+  const float fz = static_cast<float>(bz + (v.z > 0.f ? ahead : behind)) * line.brickVoxels;
   const float ex = (fx - line.origin.x) * line.inverseVelocity.x;
   const float ey = (fy - line.origin.y) * line.inverseVelocity.y;
   const float ez = (fz - line.origin.z) * line.inverseVelocity.z;
@@ -176,11 +177,11 @@ UNVEIL_HD MarchResult marchPath(const RenderParams& p, const Sampler& sampler, c
     const float lengthRatio = speed * step / p.referenceStepMm;
     const bool correctOpacity = fabsf(lengthRatio - 1.f) > kStepRatioTolerance;
     const Vec3f viewDir = seg.velocity * (-1.f / speed);
-    BrickLine line;
-    if (walkBricks) line = makeBrickLine(p, skip, seg);
     // Samples in voxel coordinates: one multiply-add per axis and sample.
     const Vec3f voxelOrigin = seg.origin * p.voxelFromWorld;
     const Vec3f voxelVelocity = seg.velocity * p.voxelFromWorld;
+    BrickLine line;
+    if (walkBricks) line = makeBrickLine(skip, voxelOrigin, voxelVelocity);
     // Slightly fewer than exact, so that rounding never carries a jump past the clear cells.
     constexpr float kJumpSafety = 0.999f;
     const float slotsPerVoxel = kJumpSafety / (step * maxf(fabsf(voxelVelocity.x),
@@ -190,17 +191,18 @@ UNVEIL_HD MarchResult marchPath(const RenderParams& p, const Sampler& sampler, c
     for (float s = (k + 0.5f) * step; s < sHi; s = (k + 0.5f) * step) {
       float sRunEnd = sHi;  // the samples of this run, from s up to here, need no lookup
       if (walkBricks) {
-        const Vec3f voxel = (seg.origin + seg.velocity * s) * p.voxelFromWorld;
+        const Vec3f voxel = voxelOrigin + voxelVelocity * s;
         const int bx = floorToInt(voxel.x * toBrick), by = floorToInt(voxel.y * toBrick),
                   bz = floorToInt(voxel.z * toBrick);
         const int radius = brickEmptyRadius(skip, bx, by, bz);
-        const float sExit = blockExit(line, bx, by, bz, radius > 0 ? radius : 1);
         if (radius > 0) {
-          const float kNext = ceilf(sExit / step - 0.5f);
+          const float kNext = ceilf(blockExit(line, bx, by, bz, radius) / step - 0.5f);
           k = kNext > k ? kNext : k + 1.f;
           continue;
         }
-        sRunEnd = minf(sExit, sHi);
+        // Runs of samples between lookups suit the CPU; on the GPU the threads of a warp then wait for each
+        // other's runs, and one lookup per sample keeps them in step.
+        sRunEnd = Sampler::kLooksUpEverySample ? s : minf(blockExit(line, bx, by, bz, 1), sHi);
       }
       do {
         const Vec3f voxel = voxelOrigin + voxelVelocity * s;
@@ -232,7 +234,7 @@ UNVEIL_HD MarchResult marchPath(const RenderParams& p, const Sampler& sampler, c
           result.alpha += weight;
           if (result.alpha >= threshold) {
             result.hit = 1;
-            result.hitPoint = seg.origin + seg.velocity * s;
+            result.hitPoint = voxel * p.spacingMm;
             return result;
           }
         }

@@ -20,6 +20,7 @@ namespace unveil {
 
 template <typename T>
 struct CpuSampler {
+  static constexpr bool kLooksUpEverySample = false;  // marchPath: runs of samples between brick lookups
   const T* data = nullptr;
   int nx = 0, ny = 0, nz = 0;
   float scale = 1.f;   // normalised = raw * scale + offset

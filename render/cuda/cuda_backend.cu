@@ -29,8 +29,14 @@ __device__ __forceinline__ unsigned char toByte(float v) {
   return static_cast<unsigned char>(__float2int_rn(fminf(fmaxf(v, 0.f), 1.f) * 255.f));
 }
 
+// Blocks resident per SM that the register budget must allow: six blocks of 128 threads hold 80 registers each.
+// The texture-fetch latency of the march loop hides behind the other warps, so occupancy is worth more than
+// the few registers the compiler would otherwise use.
+constexpr int kMinBlocksPerSm = 6;
+
 template <class Sampler>
-__global__ void renderKernel(const __grid_constant__ RenderParams params, Sampler sampler, uchar4* out,
+__global__ void __launch_bounds__(kBlockX * kBlockY, kMinBlocksPerSm)
+    renderKernel(const __grid_constant__ RenderParams params, Sampler sampler, uchar4* out,
                              unsigned long long* counters) {
   const int x = static_cast<int>(blockIdx.x * blockDim.x + threadIdx.x);
   const int y = static_cast<int>(blockIdx.y * blockDim.y + threadIdx.y);

@@ -9,6 +9,7 @@
 namespace unveil {
 
 struct CudaTextureSampler {
+  static constexpr bool kLooksUpEverySample = true;  // marchPath: a brick lookup per sample keeps warps in step
   cudaTextureObject_t texture = 0;
   float scale = 1.f;   // normalised = fetched * scale + offset (fetched is raw / typeMax for integer textures)
   float offset = 0.f;
@@ -31,6 +32,7 @@ struct CudaTextureSampler {
 // The same volume with gradients read from a precomputed texture of unit normals (signed 8-bit, one fetch
 // instead of six); compared with central differences by the benchmark.
 struct CudaPrecomputedGradientSampler {
+  static constexpr bool kLooksUpEverySample = true;
   CudaTextureSampler values;
   cudaTextureObject_t gradients = 0;
 
