@@ -12,6 +12,7 @@
 
 #include "protocol/errors.h"
 #include "protocol/json_guard.h"
+#include "protocol/session_fields.h"
 
 namespace unveil::protocol {
 namespace {
@@ -22,44 +23,17 @@ using nlohmann::json;
 // meaningless, even in the float arithmetic of the GPU backend.
 constexpr double kMinUpSine = 1e-6;
 
-struct Range {
-  double lo;
-  double hi;
-  bool loOpen = false;
-  bool hiOpen = false;
-
-  bool contains(double v) const {
-    return (loOpen ? v > lo : v >= lo) && (hiOpen ? v < hi : v <= hi);
-  }
-};
-
-std::string formatBound(double v) {
-  std::ostringstream out;
-  out << v;
-  return out.str();
-}
-
-std::string describe(const Range& range) {
-  return (range.loOpen ? "(" : "[") + formatBound(range.lo) + ", " + formatBound(range.hi) +
-         (range.hiOpen ? ")" : "]");
-}
-
-// Shortest text that reads back as the same double, so the client sees exactly the value it sent.
-std::string describeValue(double v) { return json(v).dump(); }
-
-std::string child(const std::string& path, std::string_view key) {
-  return path.empty() ? std::string(key) : path + "." + std::string(key);
-}
-
-std::string element(const std::string& path, std::size_t index) {
-  return path + "[" + std::to_string(index) + "]";
-}
-
-// Keys are echoed into the error's field; a client-chosen key must not make it huge or unprintable.
-std::string keyForPath(std::string_view key) {
-  const std::string quoted = quoteForMessage(key);
-  return quoted.substr(1, quoted.size() - 2);
-}
+// The shared strict readers; only the wording for the whole document is this parser's own.
+using fields::child;
+using fields::element;
+using fields::expectObject;
+using fields::find;
+using fields::Range;
+using fields::readBool;
+using fields::readInteger;
+using fields::readNumber;
+using fields::readNumbers;
+using fields::require;
 
 template <typename Names>
 std::string joinNames(const Names& names) {
@@ -75,87 +49,6 @@ std::string joinNames(const Names& names) {
 
 [[noreturn]] void fail(std::string_view code, const std::string& field, const std::string& problem) {
   throw ProtocolError(code, (field.empty() ? std::string("the view description") : field) + " " + problem, field);
-}
-
-void expectObject(const json& j, const std::string& path, std::initializer_list<std::string_view> allowed) {
-  if (!j.is_object()) {
-    fail(error_code::kWrongType, path, std::string("must be an object, got ") + j.type_name());
-  }
-  for (const auto& item : j.items()) {
-    if (std::find(allowed.begin(), allowed.end(), item.key()) == allowed.end()) {
-      fail(error_code::kUnknownField, child(path, keyForPath(item.key())),
-           "is not a known field; allowed here: " + joinNames(allowed));
-    }
-  }
-}
-
-const json* find(const json& object, const char* key) {
-  const auto it = object.find(key);
-  return it == object.end() ? nullptr : &*it;
-}
-
-const json& require(const json& object, const std::string& path, const char* key) {
-  const json* value = find(object, key);
-  if (value == nullptr) {
-    fail(error_code::kMissingField, child(path, key), "is required");
-  }
-  return *value;
-}
-
-double readNumber(const json& j, const std::string& path, const Range& range) {
-  if (!j.is_number()) {
-    fail(error_code::kWrongType, path, std::string("must be a number, got ") + j.type_name());
-  }
-  const double v = j.get<double>();
-  // Literals like 1e400 parse to infinity.
-  if (!std::isfinite(v)) {
-    fail(error_code::kOutOfRange, path, "must be a finite number in " + describe(range));
-  }
-  if (!range.contains(v)) {
-    fail(error_code::kOutOfRange, path, "must be in " + describe(range) + ", got " + describeValue(v));
-  }
-  return v;
-}
-
-int readInteger(const json& j, const std::string& path, int lo, int hi) {
-  const std::string rangeText = "[" + std::to_string(lo) + ", " + std::to_string(hi) + "]";
-  if (!j.is_number_integer()) {
-    const std::string got = j.is_number() ? describeValue(j.get<double>()) : std::string(j.type_name());
-    fail(error_code::kWrongType, path, "must be an integer in " + rangeText + ", got " + got);
-  }
-  bool inRange = false;
-  if (j.is_number_unsigned()) {
-    const auto v = j.get<std::uint64_t>();
-    inRange = hi >= 0 && v <= static_cast<std::uint64_t>(hi) && static_cast<std::int64_t>(v) >= lo;
-  } else {
-    const auto v = j.get<std::int64_t>();
-    inRange = v >= lo && v <= hi;
-  }
-  if (!inRange) {
-    fail(error_code::kOutOfRange, path, "must be in " + rangeText + ", got " + j.dump());
-  }
-  return static_cast<int>(j.get<std::int64_t>());
-}
-
-bool readBool(const json& j, const std::string& path) {
-  if (!j.is_boolean()) {
-    fail(error_code::kWrongType, path, std::string("must be a boolean, got ") + j.type_name());
-  }
-  return j.get<bool>();
-}
-
-template <std::size_t N>
-std::array<double, N> readNumbers(const json& j, const std::string& path, const Range& range) {
-  if (!j.is_array() || j.size() != N) {
-    const std::string got =
-        j.is_array() ? "an array of " + std::to_string(j.size()) : std::string(j.type_name());
-    fail(error_code::kWrongType, path, "must be an array of " + std::to_string(N) + " numbers, got " + got);
-  }
-  std::array<double, N> result{};
-  for (std::size_t i = 0; i < N; ++i) {
-    result[i] = readNumber(j[i], element(path, i), range);
-  }
-  return result;
 }
 
 template <std::size_t N>
@@ -176,14 +69,14 @@ AutoOr readAutoOr(const json& j, const std::string& path, const Range& range) {
   if (j.is_string()) {
     if (j.get_ref<const std::string&>() != "auto") {
       fail(error_code::kInvalidField, path,
-           "must be a number in " + describe(range) + " or \"auto\", got " +
+           "must be a number in " + range.describe() + " or \"auto\", got " +
                quoteForMessage(j.get_ref<const std::string&>()));
     }
     return AutoOr{true, 0.0};
   }
   if (!j.is_number()) {
     fail(error_code::kWrongType, path,
-         "must be a number in " + describe(range) + " or \"auto\", got " + std::string(j.type_name()));
+         "must be a number in " + range.describe() + " or \"auto\", got " + std::string(j.type_name()));
   }
   return AutoOr{false, readNumber(j, path, range)};
 }
@@ -384,6 +277,9 @@ LensDescription parseLensDescription(const json& j, const ProtocolLimits& limits
 
 ViewDescription parseViewDescription(const json& j, const ProtocolLimits& limits) {
   const std::string root;
+  if (!j.is_object()) {
+    fail(error_code::kWrongType, root, std::string("must be an object, got ") + j.type_name());
+  }
   expectObject(j, root,
                {"width", "height", "camera", "transferFunction", "shading", "stepVoxels", "background", "lens"});
   ViewDescription view;
