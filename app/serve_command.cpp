@@ -32,7 +32,7 @@ See protocol/PROTOCOL.md.
                        on every listed GPU it fits on, each session placed on the one with the fewest sessions
   --gpu N              the same as --gpus N
   --workers-per-gpu N  render workers per GPU, each with its own CUDA stream, sharing the GPU's volumes
-                       (default 4; more keep the card busy while others do their CPU-side work)
+                       (default 8; more keep the card busy while others do their CPU-side work)
   --cpu-threads N      threads of the CPU backend (default: all cores)
   --demo-size N        edge of the built-in demo bag "demo-bag" in voxels (default 256; 0: no demo)
   --data-dir DIR       load every volume file found here; REST may load more from it

@@ -10,7 +10,7 @@
 namespace unveil::server {
 
 struct BackendSelection {
-  static constexpr int kDefaultWorkersPerGpu = 4;
+  static constexpr int kDefaultWorkersPerGpu = 8;  // bench/RESULTS.md: 8 against 4 and 1 on an H200
   static constexpr int kMaxWorkersPerGpu = 32;
   std::string backend = "auto";  // "auto" (CUDA when a device is present), "cpu" or "cuda"
   std::string gpus = "all";      // "all", or device indices "0,2"

@@ -13,7 +13,7 @@ data:
   # One GPU per pod (the Deployment's nvidia.com/gpu limit): "all" is that one device.
   UNVEIL_GPUS: "all"
   # Render workers sharing that GPU's volumes, each with its own CUDA stream.
-  UNVEIL_WORKERS_PER_GPU: "4"
+  UNVEIL_WORKERS_PER_GPU: "8"
   UNVEIL_DATA_DIR: "/data"
   UNVEIL_DEMO_SIZE: "256"
   UNVEIL_MAX_SESSIONS: "32"
