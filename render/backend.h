@@ -12,6 +12,7 @@
 #include "render/frame.h"
 #include "render/image/image.h"
 #include "render/normal_volume.h"
+#include "render/recent_values.h"
 #include "render/skip_grid.h"
 #include "render/volume.h"
 
@@ -37,22 +38,7 @@ struct LoadedVolume {
   static constexpr std::size_t kClearDistanceCacheSize = 3;
   std::shared_ptr<const std::vector<std::uint8_t>> clearDistances(int clearLevel) const {
     const CellMaxima& cells = cellMaxima();
-    {
-      std::lock_guard lock(distancesMutex_);
-      for (auto it = distances_.begin(); it != distances_.end(); ++it) {
-        if (it->first != clearLevel) continue;
-        auto table = it->second;
-        distances_.erase(it);
-        distances_.insert(distances_.begin(), {clearLevel, table});
-        return table;
-      }
-    }
-    // Computed outside the lock; two renderers that miss together both compute it, and both results are equal.
-    auto table = std::make_shared<const std::vector<std::uint8_t>>(clearCellDistances(cells, clearLevel));
-    std::lock_guard lock(distancesMutex_);
-    distances_.insert(distances_.begin(), {clearLevel, table});
-    if (distances_.size() > kClearDistanceCacheSize) distances_.pop_back();
-    return table;
+    return distances_.get(clearLevel, [&] { return clearCellDistances(cells, clearLevel); });
   }
   // Unit normals, where the CPU shades with precomputed normals: four bytes per voxel.
   const std::vector<PackedNormal>& unitNormals() const {
@@ -63,8 +49,7 @@ struct LoadedVolume {
  private:
   mutable std::once_flag cellsOnce_;
   mutable CellMaxima cells_;
-  mutable std::mutex distancesMutex_;
-  mutable std::vector<std::pair<int, std::shared_ptr<const std::vector<std::uint8_t>>>> distances_;
+  mutable RecentValues<int, std::vector<std::uint8_t>> distances_{kClearDistanceCacheSize};
   mutable std::once_flag normalsOnce_;
   mutable std::vector<PackedNormal> normals_;
 };

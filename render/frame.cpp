@@ -227,7 +227,7 @@ PreparedFrame prepareFrame(const Volume& volume, const BrickRanges* ranges, cons
   correctOpacityForStep(f.lut, stepRatio);
   p.transferFunction = tableView(f.lut);
   p.focusTransferFunction = p.transferFunction;
-  if (skipping) p.skip = {f.occupied.data(), ranges->bricks, static_cast<float>(ranges->brickVoxels), 1};
+  if (skipping) p.skip = {f.occupied->data(), ranges->bricks, static_cast<float>(ranges->brickVoxels), 1};
   p.focusSkip = p.skip;
 
   if (view.lens) {
@@ -238,7 +238,7 @@ PreparedFrame prepareFrame(const Volume& volume, const BrickRanges* ranges, cons
       f.focusLut = bakeTransferFunction(*s.focusTransferFunction);
       if (skipping) {
         f.focusOccupied = skipTable(*ranges, f.focusLut);
-        p.focusSkip = {f.focusOccupied.data(), ranges->bricks, static_cast<float>(ranges->brickVoxels), 1};
+        p.focusSkip = {f.focusOccupied->data(), ranges->bricks, static_cast<float>(ranges->brickVoxels), 1};
       }
       correctOpacityForStep(f.focusLut, stepRatio);
       p.focusTransferFunction = tableView(f.focusLut);

@@ -1,6 +1,7 @@
 // Turning a RenderView into what the per-pixel code consumes: baked tables, skip flags, the lens frame.
 #pragma once
 
+#include <memory>
 #include <optional>
 #include <stdexcept>
 #include <vector>
@@ -30,8 +31,8 @@ struct PreparedFrame {
   RenderParams params;
   std::vector<Vec4f> lut;
   std::vector<Vec4f> focusLut;
-  std::vector<std::uint8_t> occupied;       // skipTable: brick flags, then empty radii
-  std::vector<std::uint8_t> focusOccupied;
+  std::shared_ptr<const std::vector<std::uint8_t>> occupied;       // skipTable: brick flags, then empty radii
+  std::shared_ptr<const std::vector<std::uint8_t>> focusOccupied;  // null: the lens uses the frame's
   std::optional<ResolvedLens> lens;
 
   PreparedFrame() = default;

@@ -257,11 +257,15 @@ int clearCellLevel(float visibleFrom) {
   return v >= kCellLevels ? kCellLevels : static_cast<int>(std::ceil(v));
 }
 
-std::vector<std::uint8_t> skipTable(const BrickRanges& ranges, const std::vector<Vec4f>& lut) {
-  std::vector<std::uint8_t> table = classifyBricks(ranges, lut);
-  const std::vector<std::uint8_t> radius = emptyRadii(table, ranges.bricks);
-  table.insert(table.end(), radius.begin(), radius.end());
-  return table;
+std::shared_ptr<const std::vector<std::uint8_t>> skipTable(const BrickRanges& ranges, const std::vector<Vec4f>& lut) {
+  VisibleEntries visible(lut.size());
+  for (std::size_t i = 0; i < lut.size(); ++i) visible[i] = lut[i].w > 0.f;
+  return ranges.skipTables->get(visible, [&] {
+    std::vector<std::uint8_t> table = classifyBricks(ranges, lut);
+    const std::vector<std::uint8_t> radius = emptyRadii(table, ranges.bricks);
+    table.insert(table.end(), radius.begin(), radius.end());
+    return table;
+  });
 }
 
 }  // namespace unveil

@@ -2,21 +2,31 @@
 #pragma once
 
 #include <cstdint>
+#include <memory>
 #include <vector>
 
 #include "render/core/ray_march.h"
+#include "render/recent_values.h"
 #include "render/volume.h"
 
 namespace unveil {
 
+// A skip table depends on the transfer function only through which of its table entries have opacity.
+using VisibleEntries = std::vector<bool>;
+// Skip tables kept per volume: a session's frames share one while its transfer function keeps its visible entries.
+constexpr std::size_t kSkipTableCacheSize = 4;
+
 // Normalised min/max per brick, over the brick and the voxels that trilinear and gradient reads from inside it
-// can touch (two voxels beyond each face). Computed once per volume.
+// can touch (two voxels beyond each face). Computed once per volume and not changed after; copies share
+// `skipTables`, the tables skipTable built from these ranges.
 struct BrickRanges {
   static constexpr int kDefaultBrickVoxels = 8;
   int brickVoxels = kDefaultBrickVoxels;
   Vec3i bricks;
   std::vector<float> minValue;
   std::vector<float> maxValue;
+  std::shared_ptr<RecentValues<VisibleEntries, std::vector<std::uint8_t>>> skipTables =
+      std::make_shared<RecentValues<VisibleEntries, std::vector<std::uint8_t>>>(kSkipTableCacheSize);
 };
 
 BrickRanges computeBrickRanges(const Volume& volume, int brickVoxels = BrickRanges::kDefaultBrickVoxels);
@@ -29,8 +39,9 @@ std::vector<std::uint8_t> classifyBricks(const BrickRanges& ranges, const std::v
 constexpr int kMaxEmptyRadius = 255;
 std::vector<std::uint8_t> emptyRadii(const std::vector<std::uint8_t>& occupied, Vec3i bricks);
 
-// What SkipGridView::occupied points to: the flags followed by the empty radii.
-std::vector<std::uint8_t> skipTable(const BrickRanges& ranges, const std::vector<Vec4f>& lut);
+// What SkipGridView::occupied points to: the flags followed by the empty radii. Built once per pattern of visible
+// entries (BrickRanges::skipTables), not per frame: a 512^3 volume's table takes about 18 ms.
+std::shared_ptr<const std::vector<std::uint8_t>> skipTable(const BrickRanges& ranges, const std::vector<Vec4f>& lut);
 
 // The finest level of skipping, for the CPU. Per trilinear cell (the eight voxels from (x, y, z) to
 // (x + 1, y + 1, z + 1), clamped at the far faces): an upper bound of its normalised values on a scale of

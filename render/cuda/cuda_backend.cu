@@ -435,10 +435,10 @@ class CudaBackend final : public RenderBackend {
     params.transferFunction.entries = lut_.sync(frame.lut, stream_);
     params.focusTransferFunction.entries =
         frame.focusLut.empty() ? params.transferFunction.entries : focusLut_.sync(frame.focusLut, stream_);
-    if (params.skip.enabled) params.skip.occupied = occupied_.sync(frame.occupied, stream_);
+    if (params.skip.enabled) params.skip.occupied = occupied_.sync(*frame.occupied, stream_);
     if (params.focusSkip.enabled) {
       params.focusSkip.occupied =
-          frame.focusOccupied.empty() ? params.skip.occupied : focusOccupied_.sync(frame.focusOccupied, stream_);
+          frame.focusOccupied == nullptr ? params.skip.occupied : focusOccupied_.sync(*frame.focusOccupied, stream_);
     }
     const Volume& v = volume.volume;
     CudaTextureSampler sampler;

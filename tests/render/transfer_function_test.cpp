@@ -140,7 +140,33 @@ TEST(SkipGrid, TableHoldsTheFlagsThenTheRadii) {
   ranges.maxValue = {0.1f, 1.f, 0.1f};
   const auto lut = bakeTransferFunction({{{0.f, Vec4f{0, 0, 0, 0}}, {0.5f, Vec4f{0, 0, 0, 0}}, {1.f, Vec4f{1, 1, 1, 1}}}});
   const auto table = skipTable(ranges, lut);
-  EXPECT_EQ(table, (std::vector<std::uint8_t>{0, 1, 0, 1, 0, 1}));
+  EXPECT_EQ(*table, (std::vector<std::uint8_t>{0, 1, 0, 1, 0, 1}));
+}
+
+TEST(SkipGrid, TablesAreBuiltOncePerPatternOfVisibleEntries) {
+  BrickRanges ranges;
+  ranges.bricks = {3, 1, 1};
+  ranges.minValue = {0.f, 0.9f, 0.4f};
+  ranges.maxValue = {0.1f, 1.f, 0.6f};
+  const auto high = bakeTransferFunction({{{0.f, Vec4f{0, 0, 0, 0}}, {0.8f, Vec4f{0, 0, 0, 0}}, {1.f, Vec4f{1, 1, 1, 1}}}});
+  // Other colours and opacities over the same visible entries: the same table, not a new one.
+  auto recoloured = high;
+  for (Vec4f& e : recoloured) {
+    if (e.w > 0.f) e = Vec4f{0.2f, 0.4f, 0.6f, e.w * 0.5f};
+  }
+  const auto first = skipTable(ranges, high);
+  EXPECT_EQ(skipTable(ranges, recoloured), first);
+  // A lower threshold makes the middle brick visible: a table of its own.
+  const auto low = bakeTransferFunction({{{0.f, Vec4f{0, 0, 0, 0}}, {0.3f, Vec4f{0, 0, 0, 0}}, {1.f, Vec4f{1, 1, 1, 1}}}});
+  const auto other = skipTable(ranges, low);
+  EXPECT_NE(other, first);
+  EXPECT_EQ(std::vector<std::uint8_t>(other->begin(), other->begin() + 3), (std::vector<std::uint8_t>{0, 1, 1}));
+  EXPECT_EQ(std::vector<std::uint8_t>(first->begin(), first->begin() + 3), (std::vector<std::uint8_t>{0, 1, 0}));
+  // Both stay cached, and equal what a fresh set of ranges builds.
+  EXPECT_EQ(skipTable(ranges, high), first);
+  BrickRanges fresh = ranges;
+  fresh.skipTables = std::make_shared<RecentValues<VisibleEntries, std::vector<std::uint8_t>>>(kSkipTableCacheSize);
+  EXPECT_EQ(*skipTable(fresh, low), *other);
 }
 
 }  // namespace
