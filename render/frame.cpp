@@ -36,7 +36,6 @@ TransferFunctionView tableView(const std::vector<Vec4f>& lut) {
   if (visible == lut.begin() || lut.size() < 2) return view;
   if (visible == lut.end()) {
     view.visibleFrom = INFINITY;
-    view.clearCellLevel = clearCellLevel(INFINITY);
     return view;
   }
   const float limit = static_cast<float>(visible - lut.begin() - 1);
@@ -44,7 +43,6 @@ TransferFunctionView tableView(const std::vector<Vec4f>& lut) {
   float v = limit / n;
   while (v > 0.f && v * n > limit) v = std::nextafter(v, 0.f);
   view.visibleFrom = v;
-  view.clearCellLevel = clearCellLevel(v);
   return view;
 }
 

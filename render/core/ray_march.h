@@ -108,22 +108,9 @@ UNVEIL_HD Vec3f centralDifferenceGradient(const Sampler& sampler, Vec3f v, Vec3f
 // A segment's line in voxel coordinates, for walking it brick by brick.
 struct BrickLine {
   Vec3f origin;
-  Vec3f velocity;
-  Vec3f inverseVelocity;  // 1 / velocity, zero components nudged as in intersectBox
+  Vec3f inverseVelocity;  // nudgedReciprocal of the velocity: its signs are the directions of travel
   float brickVoxels = 8.f;
 };
-
-UNVEIL_HD BrickLine makeBrickLine(const SkipGridView& g, Vec3f voxelOrigin, Vec3f voxelVelocity) {
-  BrickLine line;
-  line.origin = voxelOrigin;
-  line.velocity = voxelVelocity;
-  line.brickVoxels = g.brickVoxels;
-  const float kTiny = 1e-20f;
-  const Vec3f v = voxelVelocity;
-  line.inverseVelocity = Vec3f{1.f / (fabsf(v.x) < kTiny ? kTiny : v.x), 1.f / (fabsf(v.y) < kTiny ? kTiny : v.y),
-                               1.f / (fabsf(v.z) < kTiny ? kTiny : v.z)};
-  return line;
-}
 
 // The brick's empty radius: 0 when it may hold visible samples (bricks outside the grid count as such, the
 // sampler clamps there).
@@ -136,14 +123,11 @@ UNVEIL_HD int brickEmptyRadius(const SkipGridView& g, int bx, int by, int bz) {
 // Where the line leaves the block of bricks within Chebyshev distance r - 1 of brick (bx, by, bz), r >= 1.
 UNVEIL_HD float blockExit(const BrickLine& line, int bx, int by, int bz, int r) {
   const int ahead = r, behind = 1 - r;  // the block's faces in either direction, from the brick's lower corner
-  const Vec3f v = line.velocity;
-  const float fx = static_cast<float>(bx + (v.x > 0.f ? ahead : behind)) * line.brickVoxels;
-  const float fy = static_cast<float>(by + (v.y > 0.f ? ahead : behind)) * line.brickVoxels;
-  const float fz = static_cast<float>(bz + (v.z > 0.f ? ahead : behind)) * line.brickVoxels;
-  const float ex = (fx - line.origin.x) * line.inverseVelocity.x;
-  const float ey = (fy - line.origin.y) * line.inverseVelocity.y;
-  const float ez = (fz - line.origin.z) * line.inverseVelocity.z;
-  return minf(ex, minf(ey, ez));
+  const Vec3f inv = line.inverseVelocity;
+  const float fx = static_cast<float>(bx + (inv.x > 0.f ? ahead : behind)) * line.brickVoxels;
+  const float fy = static_cast<float>(by + (inv.y > 0.f ? ahead : behind)) * line.brickVoxels;
+  const float fz = static_cast<float>(bz + (inv.z > 0.f ? ahead : behind)) * line.brickVoxels;
+  return minf((fx - line.origin.x) * inv.x, minf((fy - line.origin.y) * inv.y, (fz - line.origin.z) * inv.z));
 }
 
 // Marches every segment of `path` on one global grid of s (samples at (k + 0.5) * step), so that splitting
@@ -180,8 +164,8 @@ UNVEIL_HD MarchResult marchPath(const RenderParams& p, const Sampler& sampler, c
     // Samples in voxel coordinates: one multiply-add per axis and sample.
     const Vec3f voxelOrigin = seg.origin * p.voxelFromWorld;
     const Vec3f voxelVelocity = seg.velocity * p.voxelFromWorld;
-    BrickLine line;
-    if (walkBricks) line = makeBrickLine(skip, voxelOrigin, voxelVelocity);
+    const BrickLine line = walkBricks ? BrickLine{voxelOrigin, nudgedReciprocal(voxelVelocity), skip.brickVoxels}
+                                      : BrickLine{};
     // Slightly fewer than exact, so that rounding never carries a jump past the clear cells.
     constexpr float kJumpSafety = 0.999f;
     const float slotsPerVoxel = kJumpSafety / (step * maxf(fabsf(voxelVelocity.x),

@@ -15,7 +15,6 @@ struct TransferFunctionView {
   const Vec4f* entries = nullptr;
   int size = 0;
   float visibleFrom = -INFINITY;  // every value below this has no opacity (lookupTransferFunction gives w = 0)
-  int clearCellLevel = 0;         // cells whose 8-bit maximum is below this are clear (CellMaxima); 0: none
 };
 
 constexpr int kTransferFunctionLutSize = 1024;

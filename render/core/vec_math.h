@@ -106,13 +106,16 @@ struct SlabHit {
   float tNear;
   float tFar;
 };
-UNVEIL_HD SlabHit intersectBox(Vec3f origin, Vec3f dir, Vec3f lo, Vec3f hi) {
-  // Division by a zero component yields +-inf, which the min/max below handle; 0 * inf cases are avoided by
-  // nudging zero components, since a ray exactly on a slab plane is measure-zero.
+// 1 / d per component, zero components nudged to a tiny positive value: a huge finite reciprocal instead of inf,
+// so that products with zero stay finite (a line exactly on a slab plane is measure-zero).
+UNVEIL_HD Vec3f nudgedReciprocal(Vec3f d) {
   const float kTiny = 1e-20f;
-  const Vec3f safe{fabsf(dir.x) < kTiny ? kTiny : dir.x, fabsf(dir.y) < kTiny ? kTiny : dir.y,
-                   fabsf(dir.z) < kTiny ? kTiny : dir.z};
-  const Vec3f inv{1.f / safe.x, 1.f / safe.y, 1.f / safe.z};
+  return Vec3f{1.f / (fabsf(d.x) < kTiny ? kTiny : d.x), 1.f / (fabsf(d.y) < kTiny ? kTiny : d.y),
+               1.f / (fabsf(d.z) < kTiny ? kTiny : d.z)};
+}
+
+UNVEIL_HD SlabHit intersectBox(Vec3f origin, Vec3f dir, Vec3f lo, Vec3f hi) {
+  const Vec3f inv = nudgedReciprocal(dir);
   const Vec3f t0 = (lo - origin) * inv;
   const Vec3f t1 = (hi - origin) * inv;
   const Vec3f tMin = minVec(t0, t1), tMax = maxVec(t0, t1);

@@ -31,10 +31,12 @@ class CpuBackend final : public RenderBackend {
     std::shared_ptr<const std::vector<std::uint8_t>> distances, focusDistances;
     const RenderParams& p = frame.params;
     if (p.skip.enabled) {
-      distances = volume.clearDistances(p.transferFunction.clearCellLevel);
+      const int level = clearCellLevel(p.transferFunction.visibleFrom);
+      const int focusLevel = clearCellLevel(p.focusTransferFunction.visibleFrom);
+      distances = volume.clearDistances(level);
       tables.clearDistances = distances.get();
-      if (p.focusTransferFunction.clearCellLevel != p.transferFunction.clearCellLevel) {
-        focusDistances = volume.clearDistances(p.focusTransferFunction.clearCellLevel);
+      if (focusLevel != level) {
+        focusDistances = volume.clearDistances(focusLevel);
         tables.focusClearDistances = focusDistances.get();
       }
     }

@@ -35,9 +35,7 @@ struct CpuSampler {
     const float tx = x - static_cast<float>(ix), ty = y - static_cast<float>(iy), tz = z - static_cast<float>(iz);
     const std::int64_t sy = nx, sz = static_cast<std::int64_t>(nx) * ny;
     if (inside(ix, nx, 0, 1) && inside(iy, ny, 0, 1) && inside(iz, nz, 0, 1)) {
-      // Away from the faces all eight neighbours exist: one base pointer and fixed offsets.
-      const T* p = data + iz * sz + iy * sy + ix;
-      return blend(p, p + sy, p + sz, p + sz + sy, 0, 1, tx, ty, tz) * scale + offset;
+      return interiorValue(iz * sz + iy * sy + ix, tx, ty, tz);
     }
     const int x0 = std::clamp(ix, 0, nx - 1), x1 = std::clamp(ix + 1, 0, nx - 1);
     const int y0 = std::clamp(iy, 0, ny - 1), y1 = std::clamp(iy + 1, 0, ny - 1);
@@ -52,22 +50,15 @@ struct CpuSampler {
   // clear: then it returns that cell's distance d >= 1, reading no voxel; every sample less than d - 1 voxels
   // away in each axis is clear too. Most samples inside occupied bricks are clear space next to an object.
   int sampleOrClearDistance(Vec3f v, const std::uint8_t* distances, float& value) const {
-    // floor(v - 0.5) by truncation of v + 0.5: a floor wherever that is positive, and for the rest a negative
-    // index, which leaves the interior. Rounding of v + 0.5 may move a sample on a cell face into the next cell,
-    // which shares that face.
-    const int ix = static_cast<int>(v.x + 0.5f) - 1, iy = static_cast<int>(v.y + 0.5f) - 1,
-              iz = static_cast<int>(v.z + 0.5f) - 1;
-    if (!(inside(ix, nx, 0, 1) && inside(iy, ny, 0, 1) && inside(iz, nz, 0, 1))) {
+    int ix, iy, iz;
+    if (!interiorCell(v, ix, iy, iz)) {
       value = sample(v);
       return 0;
     }
-    const std::int64_t sy = nx, sz = static_cast<std::int64_t>(nx) * ny;
-    const std::int64_t i = iz * sz + iy * sy + ix;
+    const std::int64_t i = iz * (static_cast<std::int64_t>(nx) * ny) + static_cast<std::int64_t>(iy) * nx + ix;
     if (distances != nullptr && distances[i] != 0) return distances[i];
-    const float x = v.x - 0.5f, y = v.y - 0.5f, z = v.z - 0.5f;
-    const float tx = x - static_cast<float>(ix), ty = y - static_cast<float>(iy), tz = z - static_cast<float>(iz);
-    const T* p = data + i;
-    value = blend(p, p + sy, p + sz, p + sz + sy, 0, 1, tx, ty, tz) * scale + offset;
+    value = interiorValue(i, v.x - 0.5f - static_cast<float>(ix), v.y - 0.5f - static_cast<float>(iy),
+                          v.z - 0.5f - static_cast<float>(iz));
     return 0;
   }
 
@@ -96,11 +87,10 @@ struct CpuSampler {
   // The precomputed unit normals, trilinearly interpolated like the values (clamped to the edge), as the GPU's
   // normal texture gives them: not unit length between voxels, which shading does not need.
   Vec3f interpolatedNormal(Vec3f v) const {
-    const int fx = static_cast<int>(v.x + 0.5f) - 1, fy = static_cast<int>(v.y + 0.5f) - 1,
-              fz = static_cast<int>(v.z + 0.5f) - 1;  // floor(v - 0.5) inside, as in sampleOrClearDistance
     const std::int64_t sy = nx, sz = static_cast<std::int64_t>(nx) * ny;
     const float x = v.x - 0.5f, y = v.y - 0.5f, z = v.z - 0.5f;
-    if (inside(fx, nx, 0, 1) && inside(fy, ny, 0, 1) && inside(fz, nz, 0, 1)) {
+    int fx, fy, fz;
+    if (interiorCell(v, fx, fy, fz)) {
       const PackedNormal* p = normals + fz * sz + fy * sy + fx;
       return blendNormals(p, p + sy, p + sz, p + sz + sy, 0, 1, x - static_cast<float>(fx),
                           y - static_cast<float>(fy), z - static_cast<float>(fz));
@@ -114,6 +104,23 @@ struct CpuSampler {
   }
 
  private:
+  // The cell of v, floor(v - 0.5) per axis, when all eight of its voxels exist. By truncation of v + 0.5: a floor
+  // wherever that is positive, and for the rest a negative index, which is not interior. Rounding of v + 0.5 may
+  // move a sample on a cell face into the next cell, which shares that face.
+  bool interiorCell(Vec3f v, int& ix, int& iy, int& iz) const {
+    ix = static_cast<int>(v.x + 0.5f) - 1;
+    iy = static_cast<int>(v.y + 0.5f) - 1;
+    iz = static_cast<int>(v.z + 0.5f) - 1;
+    return inside(ix, nx, 0, 1) && inside(iy, ny, 0, 1) && inside(iz, nz, 0, 1);
+  }
+
+  // The normalised value in the interior cell whose first voxel has index i: one base pointer, fixed offsets.
+  float interiorValue(std::int64_t i, float tx, float ty, float tz) const {
+    const std::int64_t sy = nx, sz = static_cast<std::int64_t>(nx) * ny;
+    const T* p = data + i;
+    return blend(p, p + sy, p + sz, p + sz + sy, 0, 1, tx, ty, tz) * scale + offset;
+  }
+
   // Trilinear blend of normals, rows as in blend(), scaled back to unit components.
   static Vec3f blendNormals(const PackedNormal* p00, const PackedNormal* p01, const PackedNormal* p10,
                             const PackedNormal* p11, std::int64_t x0, std::int64_t x1, float tx, float ty, float tz) {

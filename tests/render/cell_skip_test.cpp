@@ -166,10 +166,10 @@ TEST(CellSkipping, ClearCellsChangeNoPixelAndSaveFetches) {
     const RenderStats s0 = renderer.render(bag.volume, prepareFrame(bag.volume, &bag.ranges, view), full);
     view.emptySpaceSkipping = true;
     const PreparedFrame frame = prepareFrame(bag.volume, &bag.ranges, view);
-    const auto distances = bag.clearDistances(frame.params.transferFunction.clearCellLevel);
-    const auto focusDistances = bag.clearDistances(frame.params.focusTransferFunction.clearCellLevel);
+    const auto distances = bag.clearDistances(clearCellLevel(frame.params.transferFunction.visibleFrom));
+    const auto focusDistances = bag.clearDistances(clearCellLevel(frame.params.focusTransferFunction.visibleFrom));
     if (variant == 2) {
-      ASSERT_NE(frame.params.focusTransferFunction.clearCellLevel, frame.params.transferFunction.clearCellLevel);
+      ASSERT_NE(clearCellLevel(frame.params.focusTransferFunction.visibleFrom), clearCellLevel(frame.params.transferFunction.visibleFrom));
     }
     CpuVolumeTables tables;
     tables.clearDistances = distances.get();

@@ -52,7 +52,7 @@ inline ImageRgba8 renderCpu(const Volume& volume, const RenderView& view, bool s
   v.emptySpaceSkipping = skipping;
   const PreparedFrame frame = prepareFrame(volume, &ranges, v);
   const std::vector<std::uint8_t> distances =
-      clearCellDistances(computeCellMaxima(volume), frame.params.transferFunction.clearCellLevel);
+      clearCellDistances(computeCellMaxima(volume), clearCellLevel(frame.params.transferFunction.visibleFrom));
   CpuVolumeTables tables;
   tables.clearDistances = &distances;
   ImageRgba8 image;
