@@ -1,8 +1,10 @@
 // `unveil scenario NAME`: builds (or finds cached) one of the ready scenario volumes and prints where it is.
+#include <array>
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <initializer_list>
 #include <string>
 
 #include <nlohmann/json.hpp>
@@ -38,39 +40,43 @@ Builds a scenario volume as NRRD, or reuses the one already in DIR, and prints i
   --quiet        no progress on stderr
 )";
 
+// A transfer function's JSON form from rows of {value, r, g, b, opacity}.
+nlohmann::json pointsTransferFunction(std::initializer_list<std::array<double, 5>> rows) {
+  nlohmann::json points = nlohmann::json::array();
+  for (const auto& r : rows) points.push_back({{"value", r[0]}, {"rgba", {r[1], r[2], r[3], r[4]}}});
+  return {{"points", points}};
+}
+
 // Density volumes: faint streaks for single tracks, brighter for bundles, opaque red only near the maximum,
 // where the hidden feature lies. The bag keeps its own preset.
 nlohmann::json streamlineTransferFunction() {
-  return {{"points",
-           {{{"value", 0.0}, {"rgba", {0.0, 0.0, 0.0, 0.0}}},
-            {{"value", 0.3}, {"rgba", {0.15, 0.3, 0.8, 0.0}}},
-            {{"value", 0.55}, {"rgba", {0.2, 0.5, 1.0, 0.03}}},
-            {{"value", 0.8}, {"rgba", {0.6, 0.9, 1.0, 0.12}}},
-            {{"value", 0.9}, {"rgba", {1.0, 0.8, 0.3, 0.5}}},
-            {{"value", 1.0}, {"rgba", {1.0, 0.15, 0.1, 1.0}}}}}};
+  return pointsTransferFunction({{0.0, 0.0, 0.0, 0.0, 0.0},
+                                 {0.3, 0.15, 0.3, 0.8, 0.0},
+                                 {0.55, 0.2, 0.5, 1.0, 0.03},
+                                 {0.8, 0.6, 0.9, 1.0, 0.12},
+                                 {0.9, 1.0, 0.8, 0.3, 0.5},
+                                 {1.0, 1.0, 0.15, 0.1, 1.0}});
 }
 
 // Air traffic is sparse: half of the occupied voxels lie below 0.05 and nine tenths below 0.35 of the log
 // scale, the looping flight's orbits near 0.9; the ramp starts lower than for streamlines.
 nlohmann::json trafficTransferFunction() {
-  return {{"points",
-           {{{"value", 0.0}, {"rgba", {0.0, 0.0, 0.0, 0.0}}},
-            {{"value", 0.05}, {"rgba", {0.2, 0.4, 1.0, 0.0}}},
-            {{"value", 0.2}, {"rgba", {0.3, 0.5, 1.0, 0.03}}},
-            {{"value", 0.5}, {"rgba", {0.5, 0.9, 1.0, 0.1}}},
-            {{"value", 0.75}, {"rgba", {1.0, 0.9, 0.4, 0.3}}},
-            {{"value", 0.88}, {"rgba", {1.0, 0.3, 0.1, 0.9}}},
-            {{"value", 1.0}, {"rgba", {1.0, 0.1, 0.1, 1.0}}}}}};
+  return pointsTransferFunction({{0.0, 0.0, 0.0, 0.0, 0.0},
+                                 {0.05, 0.2, 0.4, 1.0, 0.0},
+                                 {0.2, 0.3, 0.5, 1.0, 0.03},
+                                 {0.5, 0.5, 0.9, 1.0, 0.1},
+                                 {0.75, 1.0, 0.9, 0.4, 0.3},
+                                 {0.88, 1.0, 0.3, 0.1, 0.9},
+                                 {1.0, 1.0, 0.1, 0.1, 1.0}});
 }
 
 // Inside the lens: the single tracks fade out, the feature near the maximum stays.
 nlohmann::json focusTransferFunction() {
-  return {{"points",
-           {{{"value", 0.0}, {"rgba", {0.0, 0.0, 0.0, 0.0}}},
-            {{"value", 0.7}, {"rgba", {0.2, 0.5, 1.0, 0.0}}},
-            {{"value", 0.85}, {"rgba", {0.6, 0.9, 1.0, 0.05}}},
-            {{"value", 0.92}, {"rgba", {1.0, 0.8, 0.3, 0.6}}},
-            {{"value", 1.0}, {"rgba", {1.0, 0.15, 0.1, 1.0}}}}}};
+  return pointsTransferFunction({{0.0, 0.0, 0.0, 0.0, 0.0},
+                                 {0.7, 0.2, 0.5, 1.0, 0.0},
+                                 {0.85, 0.6, 0.9, 1.0, 0.05},
+                                 {0.92, 1.0, 0.8, 0.3, 0.6},
+                                 {1.0, 1.0, 0.15, 0.1, 1.0}});
 }
 
 constexpr double kLensFovDegrees = 90.0;
