@@ -31,14 +31,11 @@ class CpuBackend final : public RenderBackend {
     std::shared_ptr<const std::vector<std::uint8_t>> distances, focusDistances;
     const RenderParams& p = frame.params;
     if (p.skip.enabled) {
-      const int level = clearCellLevel(p.transferFunction.visibleFrom);
-      const int focusLevel = clearCellLevel(p.focusTransferFunction.visibleFrom);
-      distances = volume.clearDistances(level);
+      // A lens without a transfer function of its own has the frame's level, and so the same cached table.
+      distances = volume.clearDistances(clearCellLevel(p.transferFunction.visibleFrom));
+      focusDistances = volume.clearDistances(clearCellLevel(p.focusTransferFunction.visibleFrom));
       tables.clearDistances = distances.get();
-      if (focusLevel != level) {
-        focusDistances = volume.clearDistances(focusLevel);
-        tables.focusClearDistances = focusDistances.get();
-      }
+      tables.focusClearDistances = focusDistances.get();
     }
     if (gradients_ == GradientMode::kPrecomputed && frameShades(frame.params)) tables.normals = &volume.unitNormals();
     return renderer_.render(volume.volume, frame, out, tables);
