@@ -209,6 +209,11 @@ TEST(CellSkipping, TablesOfAnotherVolumeAreRefused) {
 }
 
 TEST(CpuCodePaths, PortableAndBestGiveTheSameImageUpToRounding) {
+#if defined(__x86_64__) && defined(__GNUC__)
+  if (!__builtin_cpu_supports("x86-64-v3")) GTEST_SKIP() << "this processor runs the portable code only";
+#else
+  GTEST_SKIP() << "only x86-64 builds have a second code path";
+#endif
   const LoadedVolume bag("bag", makeDemoBag(64));
   CpuRenderer best(0, CpuCodePath::kBest), portable(0, CpuCodePath::kPortable);
   for (bool shading : {false, true}) {
