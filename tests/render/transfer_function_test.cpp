@@ -6,6 +6,7 @@
 #include <cstdlib>
 #include <random>
 #include <stdexcept>
+#include <utility>
 
 #include "render/skip_grid.h"
 #include "render/transfer_function.h"
@@ -133,22 +134,29 @@ TEST(SkipGrid, EmptyRadiusWithoutOccupiedBricksIsTheCapAndSizesMustMatch) {
   EXPECT_THROW(emptyRadii(std::vector<std::uint8_t>(23, 0), bricks), std::invalid_argument);
 }
 
-TEST(SkipGrid, TableHoldsTheFlagsThenTheRadii) {
+// A row of three bricks with the given value ranges.
+BrickRanges threeBricks(std::vector<float> minValue, std::vector<float> maxValue) {
   BrickRanges ranges;
   ranges.bricks = {3, 1, 1};
-  ranges.minValue = {0.f, 0.9f, 0.f};
-  ranges.maxValue = {0.1f, 1.f, 0.1f};
-  const auto lut = bakeTransferFunction({{{0.f, Vec4f{0, 0, 0, 0}}, {0.5f, Vec4f{0, 0, 0, 0}}, {1.f, Vec4f{1, 1, 1, 1}}}});
-  const auto table = skipTable(ranges, lut);
+  ranges.minValue = std::move(minValue);
+  ranges.maxValue = std::move(maxValue);
+  return ranges;
+}
+
+// Clear below `threshold`, white and opaque at the top.
+std::vector<Vec4f> rampFrom(float threshold) {
+  return bakeTransferFunction({{{0.f, Vec4f{0, 0, 0, 0}}, {threshold, Vec4f{0, 0, 0, 0}}, {1.f, Vec4f{1, 1, 1, 1}}}});
+}
+
+TEST(SkipGrid, TableHoldsTheFlagsThenTheRadii) {
+  const BrickRanges ranges = threeBricks({0.f, 0.9f, 0.f}, {0.1f, 1.f, 0.1f});
+  const auto table = skipTable(ranges, rampFrom(0.5f));
   EXPECT_EQ(*table, (std::vector<std::uint8_t>{0, 1, 0, 1, 0, 1}));
 }
 
 TEST(SkipGrid, TablesAreBuiltOncePerPatternOfVisibleEntries) {
-  BrickRanges ranges;
-  ranges.bricks = {3, 1, 1};
-  ranges.minValue = {0.f, 0.9f, 0.4f};
-  ranges.maxValue = {0.1f, 1.f, 0.6f};
-  const auto high = bakeTransferFunction({{{0.f, Vec4f{0, 0, 0, 0}}, {0.8f, Vec4f{0, 0, 0, 0}}, {1.f, Vec4f{1, 1, 1, 1}}}});
+  const BrickRanges ranges = threeBricks({0.f, 0.9f, 0.4f}, {0.1f, 1.f, 0.6f});
+  const auto high = rampFrom(0.8f);
   // Other colours and opacities over the same visible entries: the same table, not a new one.
   auto recoloured = high;
   for (Vec4f& e : recoloured) {
@@ -157,7 +165,7 @@ TEST(SkipGrid, TablesAreBuiltOncePerPatternOfVisibleEntries) {
   const auto first = skipTable(ranges, high);
   EXPECT_EQ(skipTable(ranges, recoloured), first);
   // A lower threshold makes the middle brick visible: a table of its own.
-  const auto low = bakeTransferFunction({{{0.f, Vec4f{0, 0, 0, 0}}, {0.3f, Vec4f{0, 0, 0, 0}}, {1.f, Vec4f{1, 1, 1, 1}}}});
+  const auto low = rampFrom(0.3f);
   const auto other = skipTable(ranges, low);
   EXPECT_NE(other, first);
   EXPECT_EQ(std::vector<std::uint8_t>(other->begin(), other->begin() + 3), (std::vector<std::uint8_t>{0, 1, 1}));
