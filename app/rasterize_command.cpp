@@ -8,7 +8,7 @@
 
 #include "app/cli_args.h"
 #include "app/commands.h"
-#include "render/volume.h"
+#include "render/volume/volume.h"
 #include "vector/nrrd_writer.h"
 #include "vector/rasterizer.h"
 #include "vector/readers.h"

@@ -17,7 +17,7 @@
 #include "render/backend.h"
 #include "render/frame.h"
 #include "render/image/image.h"
-#include "render/skip_grid.h"
+#include "render/volume/skip_grid.h"
 
 namespace unveil {
 

@@ -12,7 +12,7 @@
 #include <nlohmann/json.hpp>
 
 #include "render/demo/demo_bag.h"
-#include "render/volume.h"
+#include "render/volume/volume.h"
 #include "vector/nrrd_writer.h"
 #include "vector/readers.h"
 #include "vector/streamlines.h"

@@ -3,7 +3,7 @@
 
 #include "protocol/view_description.h"
 #include "render/frame.h"
-#include "render/render_view.h"
+#include "render/view/render_view.h"
 
 namespace unveil {
 

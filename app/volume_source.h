@@ -4,7 +4,7 @@
 #include <string>
 
 #include "render/io/volume_loader.h"
-#include "render/volume.h"
+#include "render/volume/volume.h"
 
 namespace unveil {
 

@@ -8,51 +8,11 @@
 #include <utility>
 #include <vector>
 
-#include "render/cpu/cpu_renderer.h"
 #include "render/frame.h"
 #include "render/image/image.h"
-#include "render/normal_volume.h"
-#include "render/recent_values.h"
-#include "render/skip_grid.h"
-#include "render/volume.h"
+#include "render/volume/loaded_volume.h"
 
 namespace unveil {
-
-// A volume with what every backend derives from it once. Immutable once built; shared between sessions.
-struct LoadedVolume {
-  LoadedVolume(std::string volumeId, Volume v) : id(std::move(volumeId)), volume(std::move(v)) {
-    ranges = computeBrickRanges(volume);
-  }
-  std::string id;
-  Volume volume;
-  BrickRanges ranges;
-
-  // The CPU's tables, built on first use (only where the CPU renders the volume) and thread-safe.
-  // Cell maxima: one byte per voxel.
-  const CellMaxima& cellMaxima() const {
-    std::call_once(cellsOnce_, [this] { cells_ = computeCellMaxima(volume); });
-    return cells_;
-  }
-  // Clear-cell distances for one clearCellLevel: one byte per voxel each, the last kClearDistanceCacheSize
-  // levels kept (a transfer-function edit that keeps the first visible value keeps its level).
-  static constexpr std::size_t kClearDistanceCacheSize = 3;
-  std::shared_ptr<const std::vector<std::uint8_t>> clearDistances(int clearLevel) const {
-    const CellMaxima& cells = cellMaxima();
-    return distances_.get(clearLevel, [&] { return clearCellDistances(cells, clearLevel); });
-  }
-  // Unit normals, where the CPU shades with precomputed normals: four bytes per voxel.
-  const std::vector<PackedNormal>& unitNormals() const {
-    std::call_once(normalsOnce_, [this] { normals_ = computeUnitNormals(volume); });
-    return normals_;
-  }
-
- private:
-  mutable std::once_flag cellsOnce_;
-  mutable CellMaxima cells_;
-  mutable RecentValues<int, std::vector<std::uint8_t>> distances_{kClearDistanceCacheSize};
-  mutable std::once_flag normalsOnce_;
-  mutable std::vector<PackedNormal> normals_;
-};
 
 // Raised when a backend cannot take a volume or run a frame (out of device memory, a failed CUDA call).
 class BackendError : public std::runtime_error {
@@ -60,14 +20,23 @@ class BackendError : public std::runtime_error {
   using std::runtime_error::runtime_error;
 };
 
-// A rendered frame as JPEG bytes on the host, with where the time went.
-struct EncodedFrame {
-  std::vector<std::uint8_t> jpeg;
+struct RenderStats {
+  double renderMs = 0.0;
+  std::uint64_t samples = 0;    // volume samples taken
+  std::uint64_t gradients = 0;  // gradient evaluations (each six more fetches with central differences)
+  std::uint64_t fetches() const { return samples + 6 * gradients; }
+};
+
+// A rendered frame as encoded bytes on the host, with where the time went. The one image result: sessions,
+// REST renders and the command line all pass this on as it is.
+struct EncodedImage {
+  std::vector<std::uint8_t> bytes;
+  ImageFormat format = ImageFormat::kJpeg;
   int width = 0;
   int height = 0;
   RenderStats stats;
   double encodeMs = 0.0;
-  std::string encoder;  // "turbojpeg" or "nvjpeg"
+  std::string encoder;  // "turbojpeg", "nvjpeg" or "png"
 };
 
 class RenderBackend {
@@ -89,12 +58,18 @@ class RenderBackend {
   virtual RenderStats render(const LoadedVolume& volume, const PreparedFrame& frame, ImageRgba8& out) = 0;
   // Renders and encodes to JPEG. The base version renders into `scratch` and encodes with `cpuEncoder`
   // (TurboJPEG); the CUDA backend encodes on the card with nvJPEG when it can, so only the bitstream crosses PCIe.
-  virtual EncodedFrame renderJpeg(const LoadedVolume& volume, const PreparedFrame& frame, const JpegSettings& settings,
+  virtual EncodedImage renderJpeg(const LoadedVolume& volume, const PreparedFrame& frame, const JpegSettings& settings,
                                   JpegEncoder& cpuEncoder, ImageRgba8& scratch);
   // The encoder renderJpeg uses, and why it is not the GPU's when it is not (empty otherwise).
   virtual std::string jpegEncoderName() const { return "turbojpeg"; }
   virtual std::string jpegFallbackReason() const { return "the CPU backend encodes with TurboJPEG"; }
 };
+
+// Renders and encodes in the format asked for: JPEG through the backend's renderJpeg, PNG by rendering into
+// `scratch` and encoding on the host.
+EncodedImage renderEncoded(RenderBackend& backend, const LoadedVolume& volume, const PreparedFrame& frame,
+                           ImageFormat format, const JpegSettings& settings, JpegEncoder& cpuEncoder,
+                           ImageRgba8& scratch);
 
 // How shading gets its normals: central differences (six fetches, no memory) or a precomputed normal volume
 // (one interpolated read, four bytes per voxel). bench/RESULTS.md has the comparisons.

@@ -5,7 +5,7 @@
 #include <cmath>
 #include <string>
 
-#include "render/cpu/cpu_sampler.h"
+#include "render/volume/host_sampler.h"
 #include "render/lens/lens_auto.h"
 
 namespace unveil {
@@ -131,7 +131,7 @@ LensFrame makeLensFrame(const ResolvedLens& resolved, const CameraFrame& camera)
 
 PickResult pickAt(const Volume& volume, const PreparedFrame& frame, Vec2f px) {
   const MarchResult m =
-      withCpuSampler(volume, [&](const auto& sampler) { return pickPoint(frame.params, sampler, px.x, px.y); });
+      withHostSampler(volume, [&](const auto& sampler) { return pickPoint(frame.params, sampler, px.x, px.y); });
   return PickResult{m.hit != 0, m.hitPoint};
 }
 

@@ -7,9 +7,9 @@
 #include <vector>
 
 #include "render/core/ray_march.h"
-#include "render/render_view.h"
-#include "render/skip_grid.h"
-#include "render/volume.h"
+#include "render/view/render_view.h"
+#include "render/volume/skip_grid.h"
+#include "render/volume/volume.h"
 
 namespace unveil {
 

@@ -12,6 +12,7 @@
 
 #include "protocol/errors.h"
 #include "protocol/rest_messages.h"
+#include "render/backend.h"
 #include "server/server_limits.h"
 
 namespace unveil::server {
@@ -31,15 +32,6 @@ class ApiError : public std::runtime_error {
   protocol::ProtocolError error_;
 };
 
-struct RenderedImage {
-  std::vector<std::uint8_t> bytes;
-  protocol::ImageFormat format = protocol::ImageFormat::kJpeg;
-  int width = 0;
-  int height = 0;
-  double renderMs = 0.0;
-  double encodeMs = 0.0;
-};
-
 // Every call may throw ApiError; the JSON results are the response bodies PROTOCOL.md section 4 documents.
 class ApiServices {
  public:
@@ -53,7 +45,7 @@ class ApiServices {
   virtual nlohmann::json uploadVolume(std::string_view bytes, const std::string& format,
                                       const std::optional<std::string>& id) = 0;
   virtual void deleteVolume(const std::string& id) = 0;
-  virtual RenderedImage render(const protocol::RenderRequest& request) = 0;
+  virtual EncodedImage render(const protocol::RenderRequest& request) = 0;
   virtual nlohmann::json pick(const protocol::PickRequest& request) = 0;
   virtual std::string metricsText() = 0;
 };

@@ -2,7 +2,7 @@
 #pragma once
 
 #include "render/frame.h"
-#include "render/render_view.h"
+#include "render/view/render_view.h"
 
 namespace unveil::server {
 

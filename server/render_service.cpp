@@ -11,28 +11,10 @@
 namespace unveil::server {
 
 EncodedImage renderAndEncode(WorkerContext& context, const LoadedVolume& volume, const PreparedFrame& frame,
-                             protocol::ImageFormat format, int jpegQuality) {
-  EncodedImage out;
-  if (format != protocol::ImageFormat::kPng) {
-    // The backend's JPEG path: on the GPU the frame is encoded there (nvJPEG) and only the bitstream comes back.
-    JpegSettings settings;
-    settings.quality = jpegQuality;
-    EncodedFrame encoded = context.backend.renderJpeg(volume, frame, settings, context.jpeg, context.image);
-    out.bytes = std::move(encoded.jpeg);
-    out.width = encoded.width;
-    out.height = encoded.height;
-    out.renderMs = encoded.stats.renderMs;
-    out.encodeMs = encoded.encodeMs;
-    return out;
-  }
-  const RenderStats stats = context.backend.render(volume, frame, context.image);
-  out.renderMs = stats.renderMs;
-  out.width = context.image.width;
-  out.height = context.image.height;
-  const auto start = std::chrono::steady_clock::now();
-  out.bytes = encodePng(context.image);
-  out.encodeMs = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count();
-  return out;
+                             ImageFormat format, int jpegQuality) {
+  JpegSettings settings;
+  settings.quality = jpegQuality;
+  return renderEncoded(context.backend, volume, frame, format, settings, context.jpeg, context.image);
 }
 
 int chooseDeviceGroup(const std::vector<DeviceGroupStatus>& groups, const std::vector<bool>& holdsVolume) {

@@ -32,17 +32,9 @@ struct WorkerContext {
   int groupIndex = 0;  // the device group of the worker
 };
 
-struct EncodedImage {
-  std::vector<std::uint8_t> bytes;
-  int width = 0;
-  int height = 0;
-  double renderMs = 0.0;
-  double encodeMs = 0.0;
-};
-
 // Renders a prepared frame and encodes it with the worker's encoder.
 EncodedImage renderAndEncode(WorkerContext& context, const LoadedVolume& volume, const PreparedFrame& frame,
-                             protocol::ImageFormat format, int jpegQuality);
+                             ImageFormat format, int jpegQuality);
 
 class RenderClient {
  public:

@@ -236,11 +236,11 @@ HttpResponse Router::handleApi(const HttpRequest& request, std::string_view path
   if (routePath == "/api/v1/render") {
     requireJson(request);
     const auto body = protocol::parseRenderRequest(protocol::parseJsonLimited(request.body(), limits), limits);
-    const RenderedImage image = services_.render(body);
+    const EncodedImage image = services_.render(body);
     HttpResponse res{http::status::ok, version};
-    res.set(http::field::content_type, std::string(protocol::imageFormatContentType(image.format)));
+    res.set(http::field::content_type, std::string(protocol::imageFormatContentType(body.format)));
     res.set(http::field::cache_control, "no-store");
-    res.set("X-Render-Ms", formatMs(image.renderMs));
+    res.set("X-Render-Ms", formatMs(image.stats.renderMs));
     res.set("X-Encode-Ms", formatMs(image.encodeMs));
     res.keep_alive(keepAlive);
     res.body().assign(image.bytes.begin(), image.bytes.end());

@@ -322,7 +322,7 @@ void ServerServices::deleteVolume(const std::string& id) {
   spdlog::info("volume {} deleted", id);
 }
 
-RenderedImage ServerServices::render(const protocol::RenderRequest& request) {
+EncodedImage ServerServices::render(const protocol::RenderRequest& request) {
   BusyGuard guard(*this);
   const VolumeHandle volume = requireVolume(request.volume);
   const RenderView view = toRender(request.view);
@@ -331,7 +331,8 @@ RenderedImage ServerServices::render(const protocol::RenderRequest& request) {
     image = render_.runNow([&](WorkerContext& context) {
       if (volume->removed) throw ApiError(404, ec::kUnknownVolume, "the volume was deleted", "volume");
       const PreparedFrame frame = prepareFrame(volume->loaded.volume, &volume->loaded.ranges, view);
-      return renderAndEncode(context, volume->loaded, frame, request.format, request.jpegQuality);
+      const ImageFormat format = request.format == protocol::ImageFormat::kPng ? ImageFormat::kPng : ImageFormat::kJpeg;
+      return renderAndEncode(context, volume->loaded, frame, format, request.jpegQuality);
     }, &volume->loaded);
   } catch (const FrameError& e) {
     throw ApiError(400, ec::kRenderFailed, e.what());
@@ -343,16 +344,9 @@ RenderedImage ServerServices::render(const protocol::RenderRequest& request) {
     throw ApiError(503, ec::kBusy, "the server is shutting down");
   }
   metrics_.restFrames++;
-  metrics_.renderMs.observe(image.renderMs);
+  metrics_.renderMs.observe(image.stats.renderMs);
   metrics_.encodeMs.observe(image.encodeMs);
-  RenderedImage out;
-  out.bytes = std::move(image.bytes);
-  out.format = request.format;
-  out.width = image.width;
-  out.height = image.height;
-  out.renderMs = image.renderMs;
-  out.encodeMs = image.encodeMs;
-  return out;
+  return image;
 }
 
 json ServerServices::pick(const protocol::PickRequest& request) {

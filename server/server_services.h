@@ -36,7 +36,7 @@ class ServerServices final : public ApiServices {
   nlohmann::json uploadVolume(std::string_view bytes, const std::string& format,
                               const std::optional<std::string>& id) override;
   void deleteVolume(const std::string& id) override;
-  RenderedImage render(const protocol::RenderRequest& request) override;
+  EncodedImage render(const protocol::RenderRequest& request) override;
   nlohmann::json pick(const protocol::PickRequest& request) override;
   std::string metricsText() override;
 

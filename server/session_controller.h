@@ -13,7 +13,7 @@
 
 #include "protocol/session_messages.h"
 #include "protocol/view_description.h"
-#include "render/render_view.h"
+#include "render/view/render_view.h"
 #include "server/server_limits.h"
 #include "server/volume_registry.h"
 

@@ -253,7 +253,7 @@ void WebSocketSession::runOnWorker(WorkerContext& worker) {
     const FramePlan& plan = *step.frame;
     try {
       const PreparedFrame prepared = prepareFrame(plan.volume->loaded.volume, &plan.volume->loaded.ranges, plan.view);
-      EncodedImage image = renderAndEncode(worker, plan.volume->loaded, prepared, protocol::ImageFormat::kJpeg,
+      EncodedImage image = renderAndEncode(worker, plan.volume->loaded, prepared, ImageFormat::kJpeg,
                                            plan.jpegQuality);
       protocol::FrameHeader header;
       header.flags = plan.flags;
@@ -263,7 +263,7 @@ void WebSocketSession::runOnWorker(WorkerContext& worker) {
       header.imageHeight = static_cast<std::uint16_t>(image.height);
       header.viewWidth = static_cast<std::uint16_t>(plan.viewWidth);
       header.viewHeight = static_cast<std::uint16_t>(plan.viewHeight);
-      header.renderMs = static_cast<float>(image.renderMs);
+      header.renderMs = static_cast<float>(image.stats.renderMs);
       header.encodeMs = static_cast<float>(image.encodeMs);
       header.jpegQuality = static_cast<std::uint16_t>(plan.jpegQuality);
       header.payloadBytes = static_cast<std::uint32_t>(image.bytes.size());
@@ -272,9 +272,9 @@ void WebSocketSession::runOnWorker(WorkerContext& worker) {
       std::memcpy(message->data(), headerBytes.data(), headerBytes.size());
       if (!image.bytes.empty()) std::memcpy(message->data() + headerBytes.size(), image.bytes.data(), image.bytes.size());
       frame = std::move(message);
-      renderMs = image.renderMs;
+      renderMs = image.stats.renderMs;
       context_.metrics.sessionFrames++;
-      context_.metrics.renderMs.observe(image.renderMs);
+      context_.metrics.renderMs.observe(image.stats.renderMs);
       context_.metrics.encodeMs.observe(image.encodeMs);
       if (plan.oldestInputAt) {
         context_.metrics.commandToFrameMs.observe(

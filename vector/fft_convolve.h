@@ -4,7 +4,7 @@
 #include <cstdint>
 #include <vector>
 
-#include "render/volume.h"
+#include "render/volume/volume.h"
 #include "vector/rasterizer.h"
 
 namespace unveil::vector {

@@ -6,7 +6,7 @@
 #include <utility>
 #include <vector>
 
-#include "render/volume.h"
+#include "render/volume/volume.h"
 
 namespace unveil::vector {
 

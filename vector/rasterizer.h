@@ -6,7 +6,7 @@
 #include <string>
 #include <vector>
 
-#include "render/volume.h"
+#include "render/volume/volume.h"
 #include "vector/polyline.h"
 
 namespace unveil::vector {

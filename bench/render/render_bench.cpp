@@ -173,14 +173,14 @@ int main(int argc, char** argv) {
             ImageRgba8 scratch;
             backend->renderJpeg(volume, frame, settings, cpuEncoder, scratch);  // warm-up (encoder set-up)
             std::vector<double> endToEnd, encode;
-            EncodedFrame encoded;
+            EncodedImage encoded;
             for (int i = 0; i < o.frames; ++i) {
               const auto t0 = std::chrono::steady_clock::now();
               encoded = backend->renderJpeg(volume, frame, settings, cpuEncoder, scratch);
               endToEnd.push_back(std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count());
               encode.push_back(encoded.encodeMs);
             }
-            j["jpeg"] = {{"encoder", encoded.encoder}, {"quality", o.jpegQuality}, {"bytes", encoded.jpeg.size()},
+            j["jpeg"] = {{"encoder", encoded.encoder}, {"quality", o.jpegQuality}, {"bytes", encoded.bytes.size()},
                          {"encodeMedianMs", median(encode)}, {"endToEndMedianMs", median(endToEnd)}};
           }
           std::printf("%s\n", j.dump().c_str());

@@ -15,7 +15,8 @@ constexpr int kMaxRaySegments = kMaxLensLegs + 1;
 
 enum LensFalloff : int { kFalloffSmooth = 0, kFalloffQuadratic = 1 };
 
-// Everything the per-pixel code needs about the lens for one frame; built on the host by prepareLens.
+// Everything the per-pixel code needs about the lens for one frame; built on the host by makeLensFrame
+// (render/frame.h).
 struct LensFrame {
   int enabled = 0;
   Vec2f centerPx;

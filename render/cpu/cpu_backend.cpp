@@ -1,22 +1,9 @@
-// The CPU implementation of RenderBackend; CUDA entry points report absence when the build has no CUDA.
+// The CPU implementation of RenderBackend.
 #include "render/backend.h"
 
-#include <chrono>
+#include "render/cpu/cpu_renderer.h"
 
 namespace unveil {
-
-EncodedFrame RenderBackend::renderJpeg(const LoadedVolume& volume, const PreparedFrame& frame,
-                                       const JpegSettings& settings, JpegEncoder& cpuEncoder, ImageRgba8& scratch) {
-  EncodedFrame out;
-  out.stats = render(volume, frame, scratch);
-  const auto start = std::chrono::steady_clock::now();
-  out.jpeg = cpuEncoder.encode(scratch, settings);
-  out.encodeMs = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count();
-  out.width = scratch.width;
-  out.height = scratch.height;
-  out.encoder = "turbojpeg";
-  return out;
-}
 
 namespace {
 class CpuBackend final : public RenderBackend {
@@ -54,16 +41,5 @@ class CpuBackend final : public RenderBackend {
 std::unique_ptr<RenderBackend> makeCpuBackend(int threadCount, GradientMode gradients) {
   return std::make_unique<CpuBackend>(threadCount, gradients);
 }
-
-#if !defined(UNVEIL_HAVE_CUDA)
-bool cudaBackendAvailable() { return false; }
-int cudaDeviceCount() { return 0; }
-std::unique_ptr<RenderBackend> makeCudaBackend(int, std::uint64_t, GradientMode) {
-  throw BackendError("this build of unveil has no CUDA backend (built without nvcc)");
-}
-std::vector<std::unique_ptr<RenderBackend>> makeCudaBackends(int, int, std::uint64_t, GradientMode) {
-  throw BackendError("this build of unveil has no CUDA backend (built without nvcc)");
-}
-#endif
 
 }  // namespace unveil

@@ -8,7 +8,7 @@
 #include <stdexcept>
 
 #include "render/core/ray_march.h"
-#include "render/cpu/cpu_sampler.h"
+#include "render/volume/host_sampler.h"
 
 namespace unveil {
 
@@ -86,7 +86,7 @@ RenderStats CpuRenderer::render(const Volume& volume, const PreparedFrame& frame
   if (out.width != w || out.height != h) out = ImageRgba8(w, h);
   const int tilesX = (w + kTilePx - 1) / kTilePx, tilesY = (h + kTilePx - 1) / kTilePx;
   std::atomic<std::uint64_t> samples{0}, gradients{0};
-  withCpuSampler(volume, [&](auto sampler) {
+  withHostSampler(volume, [&](auto sampler) {
     if (tables.normals != nullptr) sampler.normals = tables.normals->data();
     const auto renderTileHere = tileFunctionFor<decltype(sampler)>(path_);
     pool_.parallelFor(tilesX * tilesY, [&](int tile) {

@@ -4,21 +4,15 @@
 #include <cstdint>
 #include <vector>
 
+#include "render/backend.h"
 #include "render/cpu/thread_pool.h"
 #include "render/frame.h"
 #include "render/image/image.h"
-#include "render/normal_volume.h"
-#include "render/skip_grid.h"
-#include "render/volume.h"
+#include "render/volume/normal_volume.h"
+#include "render/volume/skip_grid.h"
+#include "render/volume/volume.h"
 
 namespace unveil {
-
-struct RenderStats {
-  double renderMs = 0.0;
-  std::uint64_t samples = 0;    // volume samples taken
-  std::uint64_t gradients = 0;  // gradient evaluations (each six more fetches with central differences)
-  std::uint64_t fetches() const { return samples + 6 * gradients; }
-};
 
 // What the CPU renderer may use of a volume beyond its voxels (null: not used).
 struct CpuVolumeTables {

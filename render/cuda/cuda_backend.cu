@@ -14,7 +14,7 @@
 #include "render/cuda/cuda_check.h"
 #include "render/cuda/cuda_sampler.h"
 #include "render/cuda/nvjpeg_api.h"
-#include "render/normal_volume.h"
+#include "render/volume/normal_volume.h"
 
 namespace unveil {
 
@@ -377,7 +377,7 @@ class CudaBackend final : public RenderBackend {
     return stats;
   }
 
-  EncodedFrame renderJpeg(const LoadedVolume& volume, const PreparedFrame& frame, const JpegSettings& settings,
+  EncodedImage renderJpeg(const LoadedVolume& volume, const PreparedFrame& frame, const JpegSettings& settings,
                           JpegEncoder& fallback, ImageRgba8& scratch) override {
     if (!gpuJpegReady()) return RenderBackend::renderJpeg(volume, frame, settings, fallback, scratch);
     const int w = frame.params.camera.width, h = frame.params.camera.height;
@@ -405,14 +405,14 @@ class CudaBackend final : public RenderBackend {
     checkJpeg(api.encodeRetrieveBitstream(jpegHandle_, jpegState_, nullptr, &length, stream), "RetrieveBitstream");
     unsigned char* host = jpegHost_.ensure(length);
     checkJpeg(api.encodeRetrieveBitstream(jpegHandle_, jpegState_, host, &length, stream), "RetrieveBitstream");
-    EncodedFrame out;
+    EncodedImage out;
     out.stats = finishFrame();
     float encodeMs = 0.f;
     UNVEIL_CUDA_CHECK(cudaEventElapsedTime(&encodeMs, stop_, encoded_));
     out.encodeMs = encodeMs;
     out.width = w;
     out.height = h;
-    out.jpeg.assign(host, host + length);
+    out.bytes.assign(host, host + length);
     out.encoder = "nvjpeg";
     return out;
   }

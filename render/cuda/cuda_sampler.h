@@ -1,4 +1,4 @@
-// Volume sampling on the GPU: hardware trilinear filtering of a 3-D texture, normalised like CpuSampler.
+// Volume sampling on the GPU: hardware trilinear filtering of a 3-D texture, normalised like HostSampler.
 #pragma once
 
 #include <cuda_runtime.h>
@@ -21,7 +21,7 @@ struct CudaTextureSampler {
     return 0.f * v.x;  // device only; the host never instantiates a CUDA sampler's path
 #endif
   }
-  // No cell distances on the GPU: every sample is fetched (CpuSampler::sampleOrClearDistance).
+  // No cell distances on the GPU: every sample is fetched (HostSampler::sampleOrClearDistance).
   UNVEIL_HD int sampleOrClearDistance(Vec3f v, const std::uint8_t*, float& value) const {
     value = sample(v);
     return 0;

@@ -7,7 +7,7 @@
 #include <cstdint>
 
 #include "render/core/vec_math.h"
-#include "render/volume.h"
+#include "render/volume/volume.h"
 
 namespace unveil {
 

@@ -3,8 +3,8 @@
 #pragma once
 
 #include "render/core/vec_math.h"
-#include "render/render_view.h"
-#include "render/volume.h"
+#include "render/view/render_view.h"
+#include "render/volume/volume.h"
 
 namespace unveil {
 

@@ -26,6 +26,8 @@ class ImageError : public std::runtime_error {
   using std::runtime_error::runtime_error;
 };
 
+enum class ImageFormat { kJpeg, kPng };
+
 enum class ChromaSubsampling { k444, k422, k420 };
 
 struct JpegSettings {

@@ -7,7 +7,7 @@
 #include <fstream>
 #include <string>
 
-#include "render/volume.h"
+#include "render/volume/volume.h"
 
 namespace unveil::detail {
 

@@ -6,7 +6,7 @@
 #include <deque>
 
 #include "render/core/transfer_function.h"
-#include "render/cpu/cpu_sampler.h"
+#include "render/volume/host_sampler.h"
 
 namespace unveil {
 
@@ -142,7 +142,7 @@ float autoStandoffMm(const Volume& volume, const std::vector<Vec4f>& lut, const 
   const Vec3f box = volume.extentMm();
   constexpr int kRings = 3;
 
-  return withCpuSampler(volume, [&](const auto& sampler) {
+  return withHostSampler(volume, [&](const auto& sampler) {
     auto blocked = [&](Vec3f p) {
       if (p.x < 0 || p.y < 0 || p.z < 0 || p.x >= box.x || p.y >= box.y || p.z >= box.z) return false;
       const Vec3f voxel = p / volume.spacingMm();

@@ -5,7 +5,7 @@
 #include <vector>
 
 #include "render/core/vec_math.h"
-#include "render/volume.h"
+#include "render/volume/volume.h"
 
 namespace unveil {
 

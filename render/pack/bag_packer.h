@@ -8,7 +8,7 @@
 
 #include "render/io/volume_loader.h"
 #include "render/pack/pack_spec.h"
-#include "render/volume.h"
+#include "render/volume/volume.h"
 
 namespace unveil {
 

@@ -219,16 +219,16 @@ TEST(GpuJpeg, EncodesOnTheCardUnlessDisabled) {
   for (int quality : {85, 95}) {
     JpegSettings settings;
     settings.quality = quality;
-    const EncodedFrame gpu = cuda->renderJpeg(bag, frame, settings, cpuEncoder, scratch);
+    const EncodedImage gpu = cuda->renderJpeg(bag, frame, settings, cpuEncoder, scratch);
     EXPECT_EQ(gpu.encoder, disabled ? "turbojpeg" : "nvjpeg") << cuda->jpegFallbackReason();
     EXPECT_EQ(cuda->jpegEncoderName(), gpu.encoder);
-    const ImageRgba8 decoded = decodeJpeg(gpu.jpeg);
+    const ImageRgba8 decoded = decodeJpeg(gpu.bytes);
     ASSERT_EQ(decoded.width, 1280);
     ASSERT_EQ(decoded.height, 720);
     const double psnr = psnrRgb(decoded, reference);
     const double cpuPsnr = psnrRgb(decodeJpeg(cpuEncoder.encode(reference, settings)), reference);
     std::printf("quality %d: %s %zu bytes, PSNR %.2f dB (TurboJPEG %.2f dB), encode %.3f ms\n", quality,
-                gpu.encoder.c_str(), gpu.jpeg.size(), psnr, cpuPsnr, gpu.encodeMs);
+                gpu.encoder.c_str(), gpu.bytes.size(), psnr, cpuPsnr, gpu.encodeMs);
     EXPECT_GT(psnr, kMinJpegPsnrDb);
     EXPECT_LT(std::fabs(psnr - cpuPsnr), kMaxEncoderPsnrGapDb);
   }

@@ -15,7 +15,7 @@
 #include <string>
 #include <vector>
 
-#include "render/volume.h"
+#include "render/volume/volume.h"
 
 namespace unveil::test {
 

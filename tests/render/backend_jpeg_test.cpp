@@ -19,11 +19,11 @@ TEST(BackendJpeg, CpuBackendFallsBackToTurboJpeg) {
   ImageRgba8 scratch;
   JpegSettings settings;
   settings.quality = 90;
-  const EncodedFrame out = cpu->renderJpeg(bag, frame, settings, encoder, scratch);
+  const EncodedImage out = cpu->renderJpeg(bag, frame, settings, encoder, scratch);
   EXPECT_EQ(out.encoder, "turbojpeg");
   EXPECT_EQ(cpu->jpegEncoderName(), "turbojpeg");
   EXPECT_FALSE(cpu->jpegFallbackReason().empty());
-  const ImageRgba8 decoded = decodeJpeg(out.jpeg);
+  const ImageRgba8 decoded = decodeJpeg(out.bytes);
   EXPECT_EQ(decoded.width, 160);
   EXPECT_EQ(decoded.height, 120);
   EXPECT_GT(psnrRgb(decoded, scratch), 30.0);

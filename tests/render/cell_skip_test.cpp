@@ -9,11 +9,11 @@
 #include <stdexcept>
 
 #include "render/backend.h"
-#include "render/cpu/cpu_sampler.h"
+#include "render/volume/host_sampler.h"
 #include "render/demo/demo_bag.h"
-#include "render/normal_volume.h"
-#include "render/skip_grid.h"
-#include "render/transfer_function.h"
+#include "render/volume/normal_volume.h"
+#include "render/volume/skip_grid.h"
+#include "render/view/transfer_function_points.h"
 #include "tests/render/render_test_util.h"
 
 namespace unveil {
@@ -255,7 +255,7 @@ TEST(UnitNormals, FollowTheGradientAndVanishOnFlatData) {
 TEST(UnitNormals, TheSamplerInterpolatesThemLikeTheValues) {
   const Volume v = randomVolume(VoxelType::kUint16, Vec3i{6, 5, 7}, 13);
   const auto normals = computeUnitNormals(v);
-  CpuSampler<std::uint16_t> sampler = makeCpuSampler<std::uint16_t>(v);
+  HostSampler<std::uint16_t> sampler = makeHostSampler<std::uint16_t>(v);
   sampler.normals = normals.data();
   auto unpacked = [&](int x, int y, int z) {
     const PackedNormal& n = normals[v.index(std::clamp(x, 0, 5), std::clamp(y, 0, 4), std::clamp(z, 0, 6))];

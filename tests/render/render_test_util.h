@@ -8,7 +8,7 @@
 #include "render/cpu/cpu_renderer.h"
 #include "render/frame.h"
 #include "render/image/image.h"
-#include "render/volume.h"
+#include "render/volume/volume.h"
 
 namespace unveil::test {
 

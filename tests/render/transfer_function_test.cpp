@@ -8,8 +8,8 @@
 #include <stdexcept>
 #include <utility>
 
-#include "render/skip_grid.h"
-#include "render/transfer_function.h"
+#include "render/volume/skip_grid.h"
+#include "render/view/transfer_function_points.h"
 
 namespace unveil {
 namespace {

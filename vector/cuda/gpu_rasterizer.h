@@ -5,7 +5,7 @@
 #include <string>
 #include <vector>
 
-#include "render/volume.h"
+#include "render/volume/volume.h"
 #include "vector/rasterizer.h"
 
 namespace unveil::vector::cuda {

@@ -6,8 +6,8 @@
 #include <vector>
 
 #include "render/core/ray_march.h"
-#include "render/recent_values.h"
-#include "render/volume.h"
+#include "render/volume/recent_values.h"
+#include "render/volume/volume.h"
 
 namespace unveil {
 

@@ -1,5 +1,5 @@
 // Unit normals from central differences of the normalised values.
-#include "render/normal_volume.h"
+#include "render/volume/normal_volume.h"
 
 #include <algorithm>
 #include <cmath>

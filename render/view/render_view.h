@@ -7,7 +7,7 @@
 #include "render/core/lens.h"
 #include "render/core/transfer_function.h"
 #include "render/core/vec_math.h"
-#include "render/transfer_function.h"
+#include "render/view/transfer_function_points.h"
 
 namespace unveil {
 

@@ -1,5 +1,5 @@
 // Dense volume storage, limits and value-range bookkeeping.
-#include "render/volume.h"
+#include "render/volume/volume.h"
 
 #include <algorithm>
 #include <cmath>

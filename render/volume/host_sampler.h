@@ -1,5 +1,6 @@
-// Trilinear volume sampling on the CPU with the conventions of a CUDA 3-D texture (unnormalised coordinates,
-// texel centres at i + 0.5, clamp to edge), so both backends sample the same function.
+// Trilinear sampling of a host volume with the conventions of a CUDA 3-D texture (unnormalised coordinates,
+// texel centres at i + 0.5, clamp to edge), so that the CPU backend, picking and the lens's searches on the host
+// sample the same function as the GPU.
 #pragma once
 
 #include <algorithm>
@@ -12,14 +13,14 @@
 
 #include "render/core/ray_march.h"
 #include "render/core/vec_math.h"
-#include "render/normal_volume.h"
-#include "render/skip_grid.h"
-#include "render/volume.h"
+#include "render/volume/normal_volume.h"
+#include "render/volume/skip_grid.h"
+#include "render/volume/volume.h"
 
 namespace unveil {
 
 template <typename T>
-struct CpuSampler {
+struct HostSampler {
   static constexpr bool kLooksUpEverySample = false;  // marchPath: runs of samples between brick lookups
   const T* data = nullptr;
   int nx = 0, ny = 0, nz = 0;
@@ -190,8 +191,8 @@ struct CpuSampler {
 };
 
 template <typename T>
-CpuSampler<T> makeCpuSampler(const Volume& volume) {
-  CpuSampler<T> s;
+HostSampler<T> makeHostSampler(const Volume& volume) {
+  HostSampler<T> s;
   s.data = volume.voxels<T>();
   s.nx = volume.dims().x;
   s.ny = volume.dims().y;
@@ -203,13 +204,13 @@ CpuSampler<T> makeCpuSampler(const Volume& volume) {
 
 // Calls fn(sampler) with the sampler matching the volume's voxel type.
 template <typename Fn>
-decltype(auto) withCpuSampler(const Volume& volume, Fn&& fn) {
+decltype(auto) withHostSampler(const Volume& volume, Fn&& fn) {
   switch (volume.type()) {
-    case VoxelType::kUint8: return fn(makeCpuSampler<std::uint8_t>(volume));
-    case VoxelType::kUint16: return fn(makeCpuSampler<std::uint16_t>(volume));
+    case VoxelType::kUint8: return fn(makeHostSampler<std::uint8_t>(volume));
+    case VoxelType::kUint16: return fn(makeHostSampler<std::uint16_t>(volume));
     case VoxelType::kFloat32: break;
   }
-  return fn(makeCpuSampler<float>(volume));
+  return fn(makeHostSampler<float>(volume));
 }
 
 }  // namespace unveil

@@ -1,5 +1,5 @@
 // Brick value ranges and their classification for empty-space skipping.
-#include "render/skip_grid.h"
+#include "render/volume/skip_grid.h"
 
 #include <algorithm>
 #include <cmath>
@@ -7,7 +7,7 @@
 #include <stdexcept>
 #include <type_traits>
 
-#include "render/transfer_function.h"
+#include "render/view/transfer_function_points.h"
 
 namespace unveil {
 

@@ -1,5 +1,5 @@
 // Transfer-function presets and baking.
-#include "render/transfer_function.h"
+#include "render/view/transfer_function_points.h"
 
 #include <algorithm>
 #include <cmath>

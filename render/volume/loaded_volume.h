@@ -1,0 +1,54 @@
+// A volume with what every backend derives from it once: brick ranges, and the CPU's tables on first use.
+#pragma once
+
+#include <cstdint>
+#include <memory>
+#include <mutex>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include "render/volume/normal_volume.h"
+#include "render/volume/recent_values.h"
+#include "render/volume/skip_grid.h"
+#include "render/volume/volume.h"
+
+namespace unveil {
+
+// A volume with what every backend derives from it once. Immutable once built; shared between sessions.
+struct LoadedVolume {
+  LoadedVolume(std::string volumeId, Volume v) : id(std::move(volumeId)), volume(std::move(v)) {
+    ranges = computeBrickRanges(volume);
+  }
+  std::string id;
+  Volume volume;
+  BrickRanges ranges;
+
+  // The CPU's tables, built on first use (only where the CPU renders the volume) and thread-safe.
+  // Cell maxima: one byte per voxel.
+  const CellMaxima& cellMaxima() const {
+    std::call_once(cellsOnce_, [this] { cells_ = computeCellMaxima(volume); });
+    return cells_;
+  }
+  // Clear-cell distances for one clearCellLevel: one byte per voxel each, the last kClearDistanceCacheSize
+  // levels kept (a transfer-function edit that keeps the first visible value keeps its level).
+  static constexpr std::size_t kClearDistanceCacheSize = 3;
+  std::shared_ptr<const std::vector<std::uint8_t>> clearDistances(int clearLevel) const {
+    const CellMaxima& cells = cellMaxima();
+    return distances_.get(clearLevel, [&] { return clearCellDistances(cells, clearLevel); });
+  }
+  // Unit normals, where the CPU shades with precomputed normals: four bytes per voxel.
+  const std::vector<PackedNormal>& unitNormals() const {
+    std::call_once(normalsOnce_, [this] { normals_ = computeUnitNormals(volume); });
+    return normals_;
+  }
+
+ private:
+  mutable std::once_flag cellsOnce_;
+  mutable CellMaxima cells_;
+  mutable RecentValues<int, std::vector<std::uint8_t>> distances_{kClearDistanceCacheSize};
+  mutable std::once_flag normalsOnce_;
+  mutable std::vector<PackedNormal> normals_;
+};
+
+}  // namespace unveil
