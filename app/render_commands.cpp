@@ -9,7 +9,6 @@
 
 #include "app/cli_args.h"
 #include "app/commands.h"
-#include "app/view_bridge.h"
 #include "app/volume_source.h"
 #include "protocol/errors.h"
 #include "protocol/json_guard.h"
@@ -17,7 +16,9 @@
 #include "render/backend.h"
 #include "render/frame.h"
 #include "render/image/image.h"
-#include "render/volume/skip_grid.h"
+#include "session/frame_pipeline.h"
+#include "session/lens_select.h"
+#include "session/view_conversion.h"
 
 namespace unveil {
 
@@ -77,13 +78,13 @@ std::string readText(const std::string& path, std::size_t maxBytes) {
   return s;
 }
 
-protocol::ViewDescription loadView(const CliArgs& args, const Volume& volume) {
+RenderView loadView(const CliArgs& args, const Volume& volume) {
   const auto path = args.get("--view");
-  if (!path) return defaultViewDescription(volume, 800, 600);
+  if (!path) return session::defaultView(volume, 800, 600);
   const protocol::ProtocolLimits limits;
   try {
-    return protocol::parseViewDescription(protocol::parseJsonLimited(readText(*path, limits.maxRestBodyBytes), limits),
-                                          limits);
+    return session::toRender(protocol::parseViewDescription(
+        protocol::parseJsonLimited(readText(*path, limits.maxRestBodyBytes), limits), limits));
   } catch (const protocol::ProtocolError& e) {
     throw UsageError(*path + ": " + (e.field().empty() ? "" : e.field() + ": ") + e.what());
   }
@@ -132,22 +133,25 @@ int runRenderCommand(int argc, char** argv) {
     }
     const int gpu = args.getInt("--gpu", 0, 0, 63);
     const LoadedVolume volume("volume", openVolumeSource(args.require("--volume")));
-    RenderView view = toRender(loadView(args, volume.volume));
+    RenderView view = loadView(args, volume.volume);
     view.emptySpaceSkipping = !args.has("--no-skip");
+    // The lens is resolved once, here, so that --stats can report its values and the time it took.
     const auto prepStart = std::chrono::steady_clock::now();
-    const PreparedFrame frame = prepareFrame(volume.volume, &volume.ranges, view);
+    if (view.lens) view.lens = resolveLens(volume.volume, view).settings;
     const double prepareMs =
         std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - prepStart).count();
     const bool useCuda = backendName == "cuda" || (backendName == "auto" && cudaBackendAvailable());
     const std::unique_ptr<RenderBackend> backend = useCuda ? makeCudaBackend(gpu) : makeCpuBackend(threads);
-    ImageRgba8 image;
-    const RenderStats stats = backend->render(volume, frame, image);
-    writeImageFile(out, image, jpeg);
+    JpegEncoder encoder;
+    ImageRgba8 scratch;
+    session::FrameTools tools{*backend, encoder, scratch};
+    const EncodedImage image = session::renderFrame(tools, volume, view, imageFormatForPath(out), jpeg.quality);
+    writeFileBytes(out, image.bytes);
     if (args.has("--stats")) {
-      nlohmann::json j{{"width", image.width},      {"height", image.height},   {"backend", backend->name()},
-                       {"prepareMs", prepareMs},     {"renderMs", stats.renderMs}, {"samples", stats.samples},
-                       {"gradients", stats.gradients}};
-      if (frame.lens) j["lens"] = protocol::toJson(toProtocol(frame.lens->settings));
+      nlohmann::json j{{"width", image.width},      {"height", image.height},         {"backend", backend->name()},
+                       {"prepareMs", prepareMs},     {"renderMs", image.stats.renderMs}, {"samples", image.stats.samples},
+                       {"gradients", image.stats.gradients}};
+      if (view.lens) j["lens"] = protocol::toJson(session::toProtocol(*view.lens));
       std::printf("%s\n", j.dump().c_str());
     }
     return 0;
@@ -165,18 +169,13 @@ int runPickCommand(int argc, char** argv) {
     const Vec2f px{static_cast<float>(args.toDouble("--px", args.all("--px")[0])),
                    static_cast<float>(args.toDouble("--px", args.all("--px")[1]))};
     const Volume volume = openVolumeSource(args.require("--volume"));
-    const RenderView view = toRender(loadView(args, volume));
-    const PreparedFrame frame = prepareFrame(volume, nullptr, view);
-    const PickResult pick = pickAt(volume, frame, px);
-    nlohmann::json j{{"hit", pick.hit}};
-    if (pick.hit) {
-      j["point"] = {pick.point.x, pick.point.y, pick.point.z};
-      RenderView opened = view;
-      LensSettings lens = view.lens ? *view.lens : LensSettings{};
-      lens.centerPx = px;
-      lens.target = pick.point;
-      opened.lens = lens;
-      j["lens"] = protocol::toJson(toProtocol(resolveLens(volume, opened).settings));
+    const RenderView view = loadView(args, volume);
+    const session::LensSelection selection =
+        session::selectLens(volume, nullptr, view, px, view.lens ? *view.lens : LensSettings{});
+    nlohmann::json j{{"hit", selection.hit}};
+    if (selection.hit) {
+      j["point"] = session::toProtocol(selection.point);
+      j["lens"] = protocol::toJson(session::toProtocol(selection.lens->settings));
     }
     std::printf("%s\n", j.dump().c_str());
     return 0;

@@ -11,7 +11,7 @@
 #include "app/commands.h"
 #include "app/scenarios.h"
 #include "render/io/volume_loader.h"
-#include "server/server_services.h"
+#include "session/services.h"
 #include "server/logging.h"
 #include "server/server.h"
 
@@ -80,7 +80,7 @@ int runServeCommand(int argc, char** argv) {
     config.bindAddress = args.get("--bind").value_or(config.bindAddress);
     config.port = static_cast<std::uint16_t>(args.getInt("--port", server::ServerConfig::kDefaultPort, 0, 65535));
     config.ioThreads = args.getInt("--io-threads", config.ioThreads, 1, 256);
-    server::BackendSelection& backends = config.backends;
+    session::BackendSelection& backends = config.backends;
     backends.backend = args.get("--backend").value_or("auto");
     if (backends.backend != "auto" && backends.backend != "cpu" && backends.backend != "cuda") {
       throw UsageError("--backend must be auto, cpu or cuda");
@@ -88,8 +88,8 @@ int runServeCommand(int argc, char** argv) {
     if (args.get("--gpu") && args.get("--gpus")) throw UsageError("give --gpus or --gpu, not both");
     if (args.get("--gpu")) backends.gpus = std::to_string(args.getInt("--gpu", 0, 0, 255));
     if (args.get("--gpus")) backends.gpus = *args.get("--gpus");
-    backends.workersPerGpu = args.getInt("--workers-per-gpu", server::BackendSelection::kDefaultWorkersPerGpu, 1,
-                                         server::BackendSelection::kMaxWorkersPerGpu);
+    backends.workersPerGpu = args.getInt("--workers-per-gpu", session::BackendSelection::kDefaultWorkersPerGpu, 1,
+                                         session::BackendSelection::kMaxWorkersPerGpu);
     backends.cpuThreads = args.getInt("--cpu-threads", 0, 0, 1024);
     const int demoSize = args.getInt("--demo-size", server::ServerConfig::kDefaultDemoSize, 0, 1024);
     if (demoSize != 0 && demoSize < 16) throw UsageError("--demo-size must be 0 or in [16, 1024]");

@@ -384,7 +384,11 @@ json toJson(const StateMessage& m) {
               {"id", m.id},
               {"volume", m.volume},
               {"view", protocol::toJson(m.view)},
-              {"lens", {{"open", m.view.lens.has_value()}, {"animating", m.lensAnimating}, {"fovAuto", m.lensFovAuto}}},
+              {"lens",
+               {{"open", m.view.lens.has_value()},
+                {"animating", m.lensAnimating},
+                {"fovAuto", m.lensFovAuto},
+                {"radiusRangePx", m.lensRadiusRangePx}}},
               {"quality",
                {{"interactive", {{"jpegQuality", m.quality.interactiveJpegQuality}, {"scale", m.quality.interactiveScale}}},
                 {"still", {{"jpegQuality", m.quality.stillJpegQuality}}}}}};
@@ -430,7 +434,7 @@ std::string validateReply(const json& j, const ProtocolLimits& limits) {
     requireKeys(j, {{"id", vt::number_unsigned}, {"volume", vt::string}, {"view", vt::object},
                     {"lens", vt::object}, {"quality", vt::object}});
     parseViewDescription(j["view"], limits);
-    expectObject(j["lens"], "lens", {"open", "animating", "fovAuto"});
+    expectObject(j["lens"], "lens", {"open", "animating", "fovAuto", "radiusRangePx"});
     expectObject(j["quality"], "quality", {"interactive", "still"});
   } else if (type == "picked") {
     expectObject(j, kRoot, {"type", "id", "hit", "point", "lens"});

@@ -192,6 +192,8 @@ struct StateMessage {
   ViewDescription view;  // the lens, when open, with every automatic value resolved
   bool lensAnimating = false;
   bool lensFovAuto = false;
+  // The radii a lens may take at the session's size (the server clamps lens.radius to it; clients draw within it).
+  std::array<double, 2> lensRadiusRangePx{0, 0};
   QualitySettings quality;
 };
 

@@ -59,10 +59,7 @@ CameraFrame cameraFrameFor(const RenderView& view) {
   return makeCameraFrame(c.eye, c.center, c.up, c.fovYDegrees, view.width, view.height);
 }
 
-float clampedRadiusPx(const LensSettings& lens, const CameraFrame& camera) {
-  const float maxRadius = 0.5f * static_cast<float>(std::min(camera.width, camera.height));
-  return std::clamp(lens.radiusPx, LensSettings::kMinRadiusPx, std::max(maxRadius, LensSettings::kMinRadiusPx));
-}
+std::atomic<std::uint64_t> resolveCount{0};
 
 // The direction the fish-eye looks along: towards the target (or along the last waypoint leg), turned by the
 // local rotation (positive yaw to the right, positive pitch upwards).
@@ -77,7 +74,31 @@ Vec3f lensAxis(const LensSettings& lens, Vec3f target, const CameraFrame& camera
   return normalize(rotateAbout(yawed, rightYawed, pitch));
 }
 
+// The radius clamp and the angle the disk subtends: what the renderer needs beyond the lens's own values.
+ResolvedLens completeLens(const LensSettings& lens, const CameraFrame& camera) {
+  if (lens.path.size() > static_cast<std::size_t>(kMaxLensWaypoints)) {
+    throw FrameError("lens.path: at most " + std::to_string(kMaxLensWaypoints) + " waypoints");
+  }
+  ResolvedLens resolved;
+  resolved.settings = lens;
+  resolved.radiusPx = clampLensRadiusPx(lens.radiusPx, camera.width, camera.height);
+  resolved.settings.radiusPx = resolved.radiusPx;
+  resolved.alpha0Degrees = lensDiskAngleDegrees(camera, resolved.radiusPx);
+  return resolved;
+}
+
 }  // namespace
+
+float clampLensRadiusPx(float radiusPx, int widthPx, int heightPx) {
+  const float maxRadius = 0.5f * static_cast<float>(std::min(widthPx, heightPx));
+  return std::clamp(radiusPx, LensSettings::kMinRadiusPx, std::max(maxRadius, LensSettings::kMinRadiusPx));
+}
+
+bool lensIsExplicit(const LensSettings& lens) {
+  return lens.target.has_value() && lens.standoffMm.has_value() && lens.fovDegrees.has_value();
+}
+
+std::uint64_t lensResolveCount() { return resolveCount.load(); }
 
 float lensDiskAngleDegrees(const CameraFrame& camera, float radiusPx) {
   return degreesFromRadians(2.f * std::atan(radiusPx / focalLengthPx(camera)));
@@ -135,18 +156,14 @@ PickResult pickAt(const Volume& volume, const PreparedFrame& frame, Vec2f px) {
   return PickResult{m.hit != 0, m.hitPoint};
 }
 
-ResolvedLens resolveLens(const Volume& volume, const RenderView& view) {
-  if (!view.lens) throw FrameError("the view has no lens");
-  const CameraFrame camera = cameraFrameFor(view);
-  ResolvedLens resolved;
-  resolved.settings = *view.lens;
+namespace {
+
+// resolveLens with the frame's camera and its transfer function already baked (not corrected for the step).
+ResolvedLens resolveLensWith(const Volume& volume, const RenderView& view, const CameraFrame& camera,
+                             const std::vector<Vec4f>& lut) {
+  ++resolveCount;
+  ResolvedLens resolved = completeLens(*view.lens, camera);
   LensSettings& s = resolved.settings;
-  if (s.path.size() > static_cast<std::size_t>(kMaxLensWaypoints)) {
-    throw FrameError("lens.path: at most " + std::to_string(kMaxLensWaypoints) + " waypoints");
-  }
-  resolved.radiusPx = clampedRadiusPx(s, camera);
-  s.radiusPx = resolved.radiusPx;
-  resolved.alpha0Degrees = lensDiskAngleDegrees(camera, resolved.radiusPx);
 
   if (!s.target) {
     RenderView plain = view;
@@ -159,7 +176,6 @@ ResolvedLens resolveLens(const Volume& volume, const RenderView& view) {
   }
   const Vec3f target = *s.target;
   const Vec3f axis = lensAxis(s, target, camera);
-  const std::vector<Vec4f> lut = bakeTransferFunction(view.transferFunction);
   const Vec3f box = volume.extentMm();
   const float voxelMm = minComponent(volume.spacingMm());
   const float fallbackStandoff = kDefaultStandoffFraction * length(box);
@@ -200,6 +216,13 @@ ResolvedLens resolveLens(const Volume& volume, const RenderView& view) {
   return resolved;
 }
 
+}  // namespace
+
+ResolvedLens resolveLens(const Volume& volume, const RenderView& view) {
+  if (!view.lens) throw FrameError("the view has no lens");
+  return resolveLensWith(volume, view, cameraFrameFor(view), bakeTransferFunction(view.transferFunction));
+}
+
 PreparedFrame prepareFrame(const Volume& volume, const BrickRanges* ranges, const RenderView& view) {
   PreparedFrame f;
   RenderParams& p = f.params;
@@ -220,6 +243,10 @@ PreparedFrame prepareFrame(const Volume& volume, const BrickRanges* ranges, cons
   const float stepRatio = p.stepMm / p.referenceStepMm;
   p.referenceStepMm = p.stepMm;
   f.lut = bakeTransferFunction(view.transferFunction);
+  if (view.lens) {
+    f.lens = lensIsExplicit(*view.lens) ? completeLens(*view.lens, p.camera)
+                                        : resolveLensWith(volume, view, p.camera, f.lut);
+  }
   const bool skipping = ranges != nullptr && view.emptySpaceSkipping;
   if (skipping) f.occupied = skipTable(*ranges, f.lut);
   correctOpacityForStep(f.lut, stepRatio);
@@ -228,8 +255,7 @@ PreparedFrame prepareFrame(const Volume& volume, const BrickRanges* ranges, cons
   if (skipping) p.skip = {f.occupied->data(), ranges->bricks, static_cast<float>(ranges->brickVoxels), 1};
   p.focusSkip = p.skip;
 
-  if (view.lens) {
-    f.lens = resolveLens(volume, view);
+  if (f.lens) {
     p.lens = makeLensFrame(*f.lens, p.camera);
     const LensSettings& s = f.lens->settings;
     if (s.focusTransferFunction) {

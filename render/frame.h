@@ -1,6 +1,8 @@
 // Turning a RenderView into what the per-pixel code consumes: baked tables, skip flags, the lens frame.
 #pragma once
 
+#include <atomic>
+#include <cstdint>
 #include <memory>
 #include <optional>
 #include <stdexcept>
@@ -23,7 +25,7 @@ class FrameError : public std::runtime_error {
 struct ResolvedLens {
   LensSettings settings;       // target, standoffMm and fovDegrees are all set
   float alpha0Degrees = 0.f;   // the angle the lens disk subtends in the original view
-  float radiusPx = 0.f;        // after clamping to [8, min(w, h) / 2]
+  float radiusPx = 0.f;        // after clampLensRadiusPx
 };
 
 // RenderParams plus the host memory its views point into. Movable (vectors keep their buffers), not copyable.
@@ -42,12 +44,23 @@ struct PreparedFrame {
   PreparedFrame& operator=(const PreparedFrame&) = delete;
 };
 
-// Resolves the lens (picking its target, auto standoff and field of view) and bakes the frame.
-// `ranges` may be null: then empty-space skipping is off. Throws FrameError.
+// Bakes the frame. A lens whose target, standoff and field of view are all given is taken as it is; one with an
+// automatic value is resolved first (resolveLens). `ranges` may be null: then empty-space skipping is off.
+// Throws FrameError.
 PreparedFrame prepareFrame(const Volume& volume, const BrickRanges* ranges, const RenderView& view);
 
-// Resolves only the lens of `view` (which must have one).
+// Resolves the lens of `view` (which must have one): picks its target when it has none and searches the
+// automatic standoff and field of view. The search reads the volume (milliseconds on the CPU); callers that
+// render many frames of one lens resolve it once and render with the result.
 ResolvedLens resolveLens(const Volume& volume, const RenderView& view);
+// How many times resolveLens has run in this process (for tests that check a lens is resolved once).
+std::uint64_t lensResolveCount();
+
+// True when every automatic value of the lens (target, standoff, field of view) is given.
+bool lensIsExplicit(const LensSettings& lens);
+
+// The one clamp of a lens radius: [kMinRadiusPx, min(width, height) / 2].
+float clampLensRadiusPx(float radiusPx, int widthPx, int heightPx);
 
 struct PickResult {
   bool hit = false;

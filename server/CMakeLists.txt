@@ -1,4 +1,5 @@
-# The server: HTTP + WebSocket listener, REST routing, sessions, and the render service behind them.
+# The server: the HTTP + WebSocket transport (listener, HTTP and WebSocket sessions, routing, limits) over the
+# session library.
 
 # Asio and Beast compiled once here instead of in every translation unit that includes them (build time on small
 # machines); everything that uses them links unveil_net.
@@ -9,17 +10,10 @@ target_link_libraries(unveil_net PUBLIC Boost::headers Boost::system Threads::Th
 
 add_library(unveil_server STATIC
   logging.cpp
-  metrics.cpp
-  volume_registry.cpp
-  render_service.cpp
-  session_controller.cpp
-  camera_moves.cpp
-  server_services.cpp
-  backend_selection.cpp
   static_files.cpp
   router.cpp
+  routes.cpp
   openapi.cpp
-  session_hub.cpp
   websocket_session.cpp
   http_session.cpp
   listener.cpp
@@ -28,5 +22,5 @@ target_include_directories(unveil_server PUBLIC ${PROJECT_SOURCE_DIR})
 target_compile_definitions(unveil_server PRIVATE UNVEIL_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
   UNVEIL_VERSION="${PROJECT_VERSION}")
 target_link_libraries(unveil_server
-  PUBLIC unveil_app unveil_render unveil_protocol unveil_net spdlog::spdlog nlohmann_json::nlohmann_json
+  PUBLIC unveil_session unveil_protocol unveil_net spdlog::spdlog nlohmann_json::nlohmann_json
   PRIVATE unveil_warnings)

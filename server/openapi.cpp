@@ -1,22 +1,27 @@
-// The OpenAPI document, written by hand next to the router so both change together (see the router test).
+// The OpenAPI document: the schemas of the bodies, and one operation per entry of the route table.
 #include "server/openapi.h"
+
+#include <algorithm>
+#include <string>
+
+#include "server/router.h"
 
 namespace unveil::server {
 
 using nlohmann::json;
 
-namespace {
+namespace openapi {
 
-json ref(const char* name) { return json{{"$ref", std::string("#/components/schemas/") + name}}; }
-
-json jsonContent(const json& schema) { return json{{"application/json", {{"schema", schema}}}}; }
-
-json errorResponse(const char* description) {
-  return json{{"description", description}, {"content", jsonContent(ref("Error"))}};
-}
+json ref(const char* schemaName) { return json{{"$ref", std::string("#/components/schemas/") + schemaName}}; }
 
 json jsonOk(const char* description, const json& schema) {
-  return json{{"description", description}, {"content", jsonContent(schema)}};
+  return json{{"description", description}, {"content", {{"application/json", {{"schema", schema}}}}}};
+}
+
+json errorResponse(const char* description) { return jsonOk(description, ref("Error")); }
+
+json jsonBody(const json& schema) {
+  return json{{"required", true}, {"content", {{"application/json", {{"schema", schema}}}}}};
 }
 
 json idParameter() {
@@ -30,6 +35,12 @@ json vec3Schema() {
   return json{{"type", "array"}, {"items", {{"type", "number"}}}, {"minItems", 3}, {"maxItems", 3}};
 }
 
+}  // namespace openapi
+
+namespace {
+
+using namespace openapi;
+
 json build() {
   json schemas;
   schemas["Error"] = {
@@ -42,7 +53,7 @@ json build() {
           {"properties",
            {{"code", {{"type", "string"}}},
             {"message", {{"type", "string"}}},
-            {"field", {{"type", {"string", "null"}}, {"nullable", true}}}}}}}}}};
+            {"field", {{"type", "string"}, {"nullable", true}}}}}}}}}};
   schemas["ViewDescription"] = {
       {"type", "object"},
       {"description", "PROTOCOL.md section 3; unknown keys are rejected."},
@@ -136,77 +147,12 @@ json build() {
                                {"freeBytes", {{"type", "integer"}}}}}}}}}}}};
 
   json paths;
-  paths["/api/v1/health"]["get"] = {{"summary", "Server status"},
-                                     {"responses", {{"200", jsonOk("Status", ref("Health"))}}}};
-  paths["/api/v1/volumes"]["get"] = {
-      {"summary", "List volumes"},
-      {"responses",
-       {{"200", jsonOk("Volumes", {{"type", "object"},
-                                   {"properties", {{"volumes", {{"type", "array"}, {"items", ref("VolumeSummary")}}}}}})}}}};
-  paths["/api/v1/volumes"]["post"] = {
-      {"summary", "Load a volume from the data directory (JSON) or from an uploaded file (binary, ?format=)"},
-      {"parameters",
-       json::array({json{{"name", "format"}, {"in", "query"}, {"required", false}, {"schema", {{"type", "string"}}}},
-                    json{{"name", "id"}, {"in", "query"}, {"required", false}, {"schema", {{"type", "string"}}}}})},
-      {"requestBody",
-       {{"required", true},
-        {"content",
-         {{"application/json", {{"schema", ref("VolumeLoadRequest")}}},
-          {"application/octet-stream", {{"schema", {{"type", "string"}, {"format", "binary"}}}}}}}}},
-      {"responses",
-       {{"201", jsonOk("The volume, registered", ref("VolumeDetails"))},
-        {"400", errorResponse("Invalid request or a file that does not load")},
-        {"403", errorResponse("Path outside the data directory")},
-        {"404", errorResponse("No such file")},
-        {"409", errorResponse("The id is taken")},
-        {"413", errorResponse("Body too large")},
-        {"415", errorResponse("Unsupported content type or volume format")},
-        {"503", errorResponse("Busy")}}}};
-  paths["/api/v1/volumes/{id}"]["get"] = {
-      {"summary", "Volume details with histogram"},
-      {"parameters", idParameter()},
-      {"responses", {{"200", jsonOk("Details", ref("VolumeDetails"))}, {"404", errorResponse("Unknown volume")}}}};
-  paths["/api/v1/volumes/{id}"]["delete"] = {
-      {"summary", "Delete a volume; sessions showing it receive an error"},
-      {"parameters", idParameter()},
-      {"responses", {{"204", {{"description", "Deleted"}}}, {"404", errorResponse("Unknown volume")}}}};
-  paths["/api/v1/render"]["post"] = {
-      {"summary", "Render one frame"},
-      {"requestBody", {{"required", true}, {"content", jsonContent(ref("RenderRequest"))}}},
-      {"responses",
-       {{"200",
-         {{"description", "The image; X-Render-Ms and X-Encode-Ms give the times"},
-          {"headers",
-           {{"X-Render-Ms", {{"schema", {{"type", "number"}}}}}, {"X-Encode-Ms", {{"schema", {{"type", "number"}}}}}}},
-          {"content",
-           {{"image/jpeg", {{"schema", {{"type", "string"}, {"format", "binary"}}}}},
-            {"image/png", {{"schema", {{"type", "string"}, {"format", "binary"}}}}}}}}},
-        {"400", errorResponse("Invalid view description")},
-        {"404", errorResponse("Unknown volume")},
-        {"413", errorResponse("Body too large")},
-        {"415", errorResponse("Not JSON")},
-        {"503", errorResponse("Busy")}}}};
-  paths["/api/v1/pick"]["post"] = {
-      {"summary", "What a double-click at a pixel selects, and the lens it would open"},
-      {"requestBody", {{"required", true}, {"content", jsonContent(ref("PickRequest"))}}},
-      {"responses",
-       {{"200", jsonOk("Pick result", ref("PickResult"))},
-        {"400", errorResponse("Invalid request")},
-        {"404", errorResponse("Unknown volume")},
-        {"415", errorResponse("Not JSON")},
-        {"503", errorResponse("Busy")}}}};
-  paths["/api/v1/metrics"]["get"] = {
-      {"summary", "Prometheus metrics"},
-      {"responses",
-       {{"200", {{"description", "Text exposition format"}, {"content", {{"text/plain", {{"schema", {{"type", "string"}}}}}}}}}}}};
-  paths["/api/v1/openapi.json"]["get"] = {
-      {"summary", "This document"}, {"responses", {{"200", jsonOk("OpenAPI 3 document", {{"type", "object"}})}}}};
-  paths["/api/v1/session"]["get"] = {
-      {"summary", "WebSocket session (PROTOCOL.md section 5); needs Upgrade: websocket"},
-      {"responses",
-       {{"101", {{"description", "Switching protocols"}}},
-        {"426", errorResponse("Not an upgrade request")},
-        {"503", errorResponse("Session limit reached")}}}};
+  for (const Route& route : apiRoutes()) {
+    std::string method(route.method);
+    std::transform(method.begin(), method.end(), method.begin(),
+                   [](unsigned char c) { return static_cast<char>(std::tolower(c)); });
+    paths[std::string(route.path)][method] = route.describe();
+  }
 
   return json{{"openapi", "3.0.3"},
               {"info",

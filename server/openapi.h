@@ -1,11 +1,26 @@
-// The OpenAPI 3 description of the REST API, served at /api/v1/openapi.json.
+// The OpenAPI 3.0 description of the REST API, served at /api/v1/openapi.json: the schemas, and the operations of
+// the route table (server/router.h) with the builders the routes describe themselves with.
 #pragma once
 
 #include <nlohmann/json.hpp>
 
 namespace unveil::server {
 
-// Built once; a test checks that its paths and methods are exactly the router's.
+// Built once from apiRoutes(); a test validates it with an OpenAPI validator.
 const nlohmann::json& openApiDocument();
+
+namespace openapi {
+// {"$ref": "#/components/schemas/NAME"}
+nlohmann::json ref(const char* schemaName);
+// A response with a JSON body of `schema`.
+nlohmann::json jsonOk(const char* description, const nlohmann::json& schema);
+// A response with the protocol's error body.
+nlohmann::json errorResponse(const char* description);
+// A required JSON request body of `schema`.
+nlohmann::json jsonBody(const nlohmann::json& schema);
+// The {id} path parameter of the volume routes.
+nlohmann::json idParameter();
+nlohmann::json vec3Schema();
+}  // namespace openapi
 
 }  // namespace unveil::server

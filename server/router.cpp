@@ -1,22 +1,19 @@
-// Route table, request validation (method, content type, body) and the mapping of errors to statuses.
+// Matching a request against the route table, the static files, and the mapping of errors to statuses.
 #include "server/router.h"
 
 #include <algorithm>
 #include <cstdio>
 
 #include "protocol/json_guard.h"
-#include "protocol/rest_messages.h"
 #include "protocol/session_messages.h"
-#include "server/openapi.h"
 
 namespace unveil::server {
 
 namespace ec = protocol::error_code;
 using nlohmann::json;
+using session::ApiError;
 
 namespace {
-
-const std::string kJson = "application/json";
 
 std::vector<std::string_view> segments(std::string_view path) {
   std::vector<std::string_view> out;
@@ -48,53 +45,13 @@ bool matches(std::string_view pattern, std::string_view path, std::string& param
   return true;
 }
 
-std::string lowercase(std::string_view s) {
-  std::string out(s);
-  std::transform(out.begin(), out.end(), out.begin(), [](unsigned char c) { return static_cast<char>(std::tolower(c)); });
-  return out;
-}
-
-// The media type without parameters ("application/json; charset=utf-8" -> "application/json").
-std::string mediaType(const HttpRequest& request) {
-  const auto it = request.find(http::field::content_type);
-  if (it == request.end()) return {};
-  std::string_view value(it->value().data(), it->value().size());
-  value = value.substr(0, value.find(';'));
-  while (!value.empty() && value.back() == ' ') value.remove_suffix(1);
-  while (!value.empty() && value.front() == ' ') value.remove_prefix(1);
-  return lowercase(value);
-}
-
-void requireJson(const HttpRequest& request) {
-  if (mediaType(request) != kJson) {
-    throw ApiError(415, ec::kUnsupportedMediaType, "the body must be application/json");
-  }
-}
-
 unsigned statusFor(const protocol::ProtocolError& e) {
   if (e.code() == ec::kTooLarge) return 413;
   if (e.code() == ec::kUnknownVolume) return 404;
   return 400;
 }
 
-std::string formatMs(double ms) {
-  char text[32];
-  std::snprintf(text, sizeof text, "%.3f", ms);
-  return text;
-}
-
 }  // namespace
-
-const std::vector<RouteSpec>& apiRoutes() {
-  static const std::vector<RouteSpec> routes{
-      {"GET", "/api/v1/health", false},      {"GET", "/api/v1/volumes", false},
-      {"POST", "/api/v1/volumes", true},     {"GET", "/api/v1/volumes/{id}", false},
-      {"DELETE", "/api/v1/volumes/{id}", true}, {"POST", "/api/v1/render", true},
-      {"POST", "/api/v1/pick", true},        {"GET", "/api/v1/metrics", false},
-      {"GET", "/api/v1/openapi.json", false}, {"GET", "/api/v1/session", false},
-  };
-  return routes;
-}
 
 std::optional<std::string> queryParameter(std::string_view query, std::string_view name) {
   std::size_t start = 0;
@@ -115,7 +72,7 @@ std::optional<std::string> queryParameter(std::string_view query, std::string_vi
 
 HttpResponse jsonResponse(unsigned status, const json& body, unsigned version, bool keepAlive) {
   HttpResponse res{static_cast<http::status>(status), version};
-  res.set(http::field::content_type, kJson);
+  res.set(http::field::content_type, std::string(kJsonContentType));
   res.set(http::field::cache_control, "no-store");
   res.keep_alive(keepAlive);
   res.body() = body.dump(-1, ' ', false, json::error_handler_t::replace);
@@ -137,7 +94,7 @@ bool Router::isHeavy(const HttpRequest& request) {
   const std::string_view path = target.substr(0, target.find('?'));
   const std::string method(request.method_string());
   std::string param;
-  for (const RouteSpec& route : apiRoutes()) {
+  for (const Route& route : apiRoutes()) {
     if (route.method == method && matches(route.path, path, param)) return route.heavy;
   }
   return false;
@@ -165,12 +122,10 @@ HttpResponse Router::handle(const HttpRequest& request) const {
 
 HttpResponse Router::handleApi(const HttpRequest& request, std::string_view path, std::string_view query) const {
   const std::string method(request.method_string());
-  const unsigned version = request.version();
-  const bool keepAlive = request.keep_alive();
   std::string param;
-  const RouteSpec* route = nullptr;
+  const Route* route = nullptr;
   std::string allowed;
-  for (const RouteSpec& candidate : apiRoutes()) {
+  for (const Route& candidate : apiRoutes()) {
     if (!matches(candidate.path, path, param)) continue;
     allowed += (allowed.empty() ? "" : ", ") + std::string(candidate.method);
     if (candidate.method == method) route = &candidate;
@@ -181,78 +136,12 @@ HttpResponse Router::handleApi(const HttpRequest& request, std::string_view path
   if (route == nullptr) {
     HttpResponse res = errorResponse(405, ec::kMethodNotAllowed,
                                      method + " is not allowed on " + std::string(path) + "; allowed: " + allowed,
-                                     version, keepAlive);
+                                     request.version(), request.keep_alive());
     res.set(http::field::allow, allowed);
     return res;
   }
   matches(route->path, path, param);
-  const protocol::ProtocolLimits& limits = services_.limits().protocol;
-  const std::string_view routePath = route->path;
-
-  if (routePath == "/api/v1/health") return jsonResponse(200, services_.health(), version, keepAlive);
-  if (routePath == "/api/v1/openapi.json") return jsonResponse(200, openApiDocument(), version, keepAlive);
-  if (routePath == "/api/v1/metrics") {
-    HttpResponse res{http::status::ok, version};
-    res.set(http::field::content_type, "text/plain; version=0.0.4; charset=utf-8");
-    res.keep_alive(keepAlive);
-    res.body() = services_.metricsText();
-    res.prepare_payload();
-    return res;
-  }
-  if (routePath == "/api/v1/session") {
-    HttpResponse res = errorResponse(426, ec::kInvalidField,
-                                     "this is the WebSocket session endpoint; send an Upgrade: websocket request",
-                                     version, keepAlive);
-    res.set(http::field::upgrade, "websocket");
-    return res;
-  }
-  if (routePath == "/api/v1/volumes") {
-    if (method == "GET") return jsonResponse(200, services_.listVolumes(), version, keepAlive);
-    const std::string type = mediaType(request);
-    if (type == kJson) {
-      const auto body = protocol::parseVolumeLoadRequest(protocol::parseJsonLimited(request.body(), limits), limits);
-      return jsonResponse(201, services_.loadVolume(body), version, keepAlive);
-    }
-    if (type != "application/octet-stream") {
-      throw ApiError(415, ec::kUnsupportedMediaType,
-                     "POST /api/v1/volumes takes application/json ({\"path\": ...}) or application/octet-stream "
-                     "(the file, with ?format=)");
-    }
-    const auto format = queryParameter(query, "format");
-    if (!format || format->empty()) throw ApiError(400, ec::kMissingField, "an upload needs ?format=", "format");
-    const auto id = queryParameter(query, "id");
-    if (id && !protocol::isValidVolumeId(*id)) {
-      throw ApiError(400, ec::kInvalidField, "id must be 1 to 64 of A-Z a-z 0-9 . _ - (not starting with '.')", "id");
-    }
-    return jsonResponse(201, services_.uploadVolume(request.body(), *format, id), version, keepAlive);
-  }
-  if (routePath == "/api/v1/volumes/{id}") {
-    if (method == "GET") return jsonResponse(200, services_.volumeDetails(param), version, keepAlive);
-    services_.deleteVolume(param);
-    HttpResponse res{http::status::no_content, version};
-    res.keep_alive(keepAlive);
-    return res;
-  }
-  if (routePath == "/api/v1/render") {
-    requireJson(request);
-    const auto body = protocol::parseRenderRequest(protocol::parseJsonLimited(request.body(), limits), limits);
-    const EncodedImage image = services_.render(body);
-    HttpResponse res{http::status::ok, version};
-    res.set(http::field::content_type, std::string(protocol::imageFormatContentType(body.format)));
-    res.set(http::field::cache_control, "no-store");
-    res.set("X-Render-Ms", formatMs(image.stats.renderMs));
-    res.set("X-Encode-Ms", formatMs(image.encodeMs));
-    res.keep_alive(keepAlive);
-    res.body().assign(image.bytes.begin(), image.bytes.end());
-    res.prepare_payload();
-    return res;
-  }
-  if (routePath == "/api/v1/pick") {
-    requireJson(request);
-    const auto body = protocol::parsePickRequest(protocol::parseJsonLimited(request.body(), limits), limits);
-    return jsonResponse(200, services_.pick(body), version, keepAlive);
-  }
-  throw ApiError(500, ec::kInternal, "route without a handler: " + std::string(routePath));
+  return route->handle(RouteCall{request, query, param, services_});
 }
 
 HttpResponse Router::handleStatic(const HttpRequest& request) const {

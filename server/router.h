@@ -1,6 +1,7 @@
 // REST routing as a pure function: a request in, a response out, through the ApiServices interface. No sockets.
 #pragma once
 
+#include <optional>
 #include <string>
 #include <string_view>
 #include <vector>
@@ -8,27 +9,41 @@
 #include <nlohmann/json.hpp>
 
 #include "protocol/errors.h"
-#include "server/api_services.h"
 #include "server/http_types.h"
 #include "server/static_files.h"
+#include "session/api_services.h"
 
 namespace unveil::server {
 
 inline constexpr std::string_view kApiPrefix = "/api/v1";
 inline constexpr std::string_view kSessionPath = "/api/v1/session";
+inline constexpr std::string_view kJsonContentType = "application/json";
 
-struct RouteSpec {
+// What a route's handler is given: the request, its query string, the {id} segment of the path (percent-decoded;
+// empty for routes without one) and the services behind the API.
+struct RouteCall {
+  const HttpRequest& request;
+  std::string_view query;
+  const std::string& param;
+  session::ApiServices& services;
+};
+
+// One REST route. The table of them (apiRoutes) is the only list of routes: the router dispatches from it and the
+// OpenAPI document is generated from it, so a route cannot be served undocumented or documented unserved.
+struct Route {
   std::string_view method;  // "GET", "POST", "DELETE"
   std::string_view path;    // OpenAPI form: "/api/v1/volumes/{id}"
   bool heavy;               // may render, pick or load: run off the I/O threads
+  HttpResponse (*handle)(const RouteCall& call);
+  nlohmann::json (*describe)();  // the OpenAPI operation object (summary, parameters, body, responses)
 };
 
-// Every route the router serves, in the order of PROTOCOL.md section 4.
-const std::vector<RouteSpec>& apiRoutes();
+// Every route, in the order of PROTOCOL.md section 4.
+const std::vector<Route>& apiRoutes();
 
 class Router {
  public:
-  Router(ApiServices& services, const StaticFiles& files) : services_(services), files_(files) {}
+  Router(session::ApiServices& services, const StaticFiles& files) : services_(services), files_(files) {}
 
   HttpResponse handle(const HttpRequest& request) const;
   // Whether handling may take long; the transport runs such requests on a separate pool.
@@ -38,7 +53,7 @@ class Router {
   HttpResponse handleApi(const HttpRequest& request, std::string_view path, std::string_view query) const;
   HttpResponse handleStatic(const HttpRequest& request) const;
 
-  ApiServices& services_;
+  session::ApiServices& services_;
   const StaticFiles& files_;
 };
 

@@ -11,13 +11,13 @@
 
 #include "render/backend.h"
 #include "render/demo/demo_bag.h"
-#include "server/backend_selection.h"
 #include "server/listener.h"
-#include "server/render_service.h"
 #include "server/router.h"
 #include "server/server_context.h"
-#include "server/server_services.h"
 #include "server/static_files.h"
+#include "session/backend_selection.h"
+#include "session/render_service.h"
+#include "session/services.h"
 
 namespace unveil::server {
 
@@ -50,8 +50,8 @@ void Server::start() {
   if (started_) return;
   started_ = true;
   const ServerLimits& limits = config_.limits;
-  sessions_ = std::make_unique<SessionHub>(static_cast<std::size_t>(std::max(0, limits.maxSessions)));
-  render_ = std::make_unique<RenderService>(makeBackends(config_.backends));
+  sessions_ = std::make_unique<session::SessionHub>(static_cast<std::size_t>(std::max(0, limits.maxSessions)));
+  render_ = std::make_unique<session::RenderService>(session::makeBackends(config_.backends));
   spdlog::info("render backend: {}", render_->backendName());
   const std::string encoder = render_->jpegEncoderName();
   if (encoder.find("turbojpeg") != std::string::npos && render_->backendName().find("cuda") != std::string::npos) {
@@ -59,7 +59,7 @@ void Server::start() {
   } else {
     spdlog::info("JPEG encoder: {}", encoder);
   }
-  services_ = std::make_unique<ServerServices>(limits, config_.dataDir, volumes_, *render_, metrics_, *sessions_);
+  services_ = std::make_unique<session::Services>(limits, config_.dataDir, volumes_, *render_, metrics_, *sessions_);
   if (config_.demoSize > 0) {
     Volume demo = makeDemoBag(config_.demoSize);
     if (demo.name.empty()) demo.name = "demo bag";
@@ -110,7 +110,7 @@ void Server::stop() {
   if (io_) {
     // A start that failed (the port was taken) leaves no listener.
     if (io_->listener) io_->listener->stop();
-    sessions_->forEach([](HubMember& member) { member.shutdown(); });
+    sessions_->forEach([](session::HubMember& member) { member.shutdown(); });
     // Sessions close with a going-away frame; those whose client does not answer are cut off by the deadline.
     const auto deadline = std::chrono::steady_clock::now() + kSessionCloseGrace;
     while (sessions_->size() > 0 && std::chrono::steady_clock::now() < deadline) {

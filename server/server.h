@@ -7,15 +7,18 @@
 #include <thread>
 #include <vector>
 
-#include "server/metrics.h"
 #include "server/server_config.h"
-#include "server/session_hub.h"
-#include "server/volume_registry.h"
+#include "session/metrics.h"
+#include "session/session_hub.h"
+#include "session/volume_registry.h"
+
+namespace unveil::session {
+class RenderService;
+class Services;
+}  // namespace unveil::session
 
 namespace unveil::server {
 
-class RenderService;
-class ServerServices;
 class Router;
 class StaticFiles;
 class Listener;
@@ -38,21 +41,21 @@ class Server {
   std::uint16_t port() const { return port_; }
   std::string url() const;
   const ServerConfig& config() const { return config_; }
-  Metrics& metrics() { return metrics_; }
-  VolumeRegistry& volumes() { return volumes_; }
-  SessionHub& sessions() { return *sessions_; }
-  ServerServices& services() { return *services_; }
-  RenderService& renderService() { return *render_; }
+  session::Metrics& metrics() { return metrics_; }
+  session::VolumeRegistry& volumes() { return volumes_; }
+  session::SessionHub& sessions() { return *sessions_; }
+  session::Services& services() { return *services_; }
+  session::RenderService& renderService() { return *render_; }
 
  private:
   struct Io;
 
   ServerConfig config_;
-  Metrics metrics_;
-  VolumeRegistry volumes_;
-  std::unique_ptr<SessionHub> sessions_;
-  std::unique_ptr<RenderService> render_;
-  std::unique_ptr<ServerServices> services_;
+  session::Metrics metrics_;
+  session::VolumeRegistry volumes_;
+  std::unique_ptr<session::SessionHub> sessions_;
+  std::unique_ptr<session::RenderService> render_;
+  std::unique_ptr<session::Services> services_;
   std::unique_ptr<StaticFiles> files_;
   std::unique_ptr<Router> router_;
   std::unique_ptr<Io> io_;

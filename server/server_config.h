@@ -5,8 +5,8 @@
 #include <filesystem>
 #include <string>
 
-#include "server/backend_selection.h"
 #include "server/server_limits.h"
+#include "session/backend_selection.h"
 
 namespace unveil::server {
 
@@ -16,12 +16,12 @@ struct ServerConfig {
   std::string bindAddress = "127.0.0.1";
   std::uint16_t port = kDefaultPort;  // 0: an ephemeral port, see Server::port()
   int ioThreads = 2;
-  BackendSelection backends;
+  session::BackendSelection backends;
   int demoSize = kDefaultDemoSize;    // 0: no demo volume
   std::filesystem::path dataDir;      // empty: none
   std::filesystem::path webDir;       // empty: none (a placeholder page is served at /)
   ServerLimits limits;
-  SessionTiming timing;
+  session::SessionTiming timing;
 };
 
 }  // namespace unveil::server

@@ -5,24 +5,24 @@
 
 #include <boost/asio/thread_pool.hpp>
 
-#include "server/metrics.h"
-#include "server/render_service.h"
 #include "server/router.h"
 #include "server/server_limits.h"
-#include "server/server_services.h"
-#include "server/session_hub.h"
-#include "server/volume_registry.h"
+#include "session/metrics.h"
+#include "session/render_service.h"
+#include "session/services.h"
+#include "session/session_hub.h"
+#include "session/volume_registry.h"
 
 namespace unveil::server {
 
 struct ServerContext {
   const ServerLimits& limits;
-  const SessionTiming& timing;
-  VolumeRegistry& volumes;
-  RenderService& render;
-  Metrics& metrics;
-  SessionHub& sessions;
-  ServerServices& services;
+  const session::SessionTiming& timing;
+  session::VolumeRegistry& volumes;
+  session::RenderService& render;
+  session::Metrics& metrics;
+  session::SessionHub& sessions;
+  session::Services& services;
   const Router& router;
   // Runs REST requests that render, pick or load, so that I/O threads never wait on them.
   boost::asio::thread_pool& restPool;

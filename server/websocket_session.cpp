@@ -13,7 +13,6 @@
 
 #include "protocol/json_guard.h"
 #include "protocol/session_messages.h"
-#include "render/frame.h"
 
 namespace unveil::server {
 
@@ -45,8 +44,7 @@ WebSocketSession::WebSocketSession(net::ip::tcp::socket&& socket, ServerContext&
       wakeTimer_(strand_),
       statsTimer_(strand_),
       stallTimer_(strand_),
-      controller_([&volumes = context.volumes](const std::string& id) { return volumes.find(id); },
-                  context.limits.protocol, context.timing),
+      runner_(context.volumes, context.render, context.metrics, context.limits.protocol, context.timing),
       sessionId_(nextSessionId++) {}
 
 WebSocketSession::~WebSocketSession() {
@@ -90,7 +88,7 @@ void WebSocketSession::onAccept(beast::error_code e) {
   beast::error_code ignored;
   const auto remote = beast::get_lowest_layer(ws_).socket().remote_endpoint(ignored);
   spdlog::info("session {}: opened from {}:{}", sessionId_, remote.address().to_string(), remote.port());
-  tokensAt_ = Clock::now();
+  tokensAt_ = session::Clock::now();
   commandTokens_ = context_.limits.maxCommandsPerSecond;
 
   protocol::HelloMessage hello;
@@ -153,7 +151,7 @@ void WebSocketSession::onRead(beast::error_code e, std::size_t bytes) {
   doRead();
 }
 
-bool WebSocketSession::takeCommandToken(Clock::time_point now) {
+bool WebSocketSession::takeCommandToken(session::Clock::time_point now) {
   const double rate = context_.limits.maxCommandsPerSecond;
   const double elapsed = std::chrono::duration<double>(now - tokensAt_).count();
   tokensAt_ = now;
@@ -164,7 +162,7 @@ bool WebSocketSession::takeCommandToken(Clock::time_point now) {
 }
 
 void WebSocketSession::handleText(std::string text) {
-  const auto now = Clock::now();
+  const auto now = session::Clock::now();
   ++commandsReceived_;
   context_.metrics.commands++;
   if (!takeCommandToken(now)) {
@@ -187,7 +185,7 @@ void WebSocketSession::handleText(std::string text) {
     return;
   }
   try {
-    controller_.enqueue(protocol::parseSessionCommand(json, limits), now);
+    runner_.controller().enqueue(protocol::parseSessionCommand(json, limits), now);
   } catch (const protocol::ProtocolError& error) {
     context_.metrics.commandErrors++;
     queueText(protocol::errorMessageJson(error, protocol::peekCommandId(json)).dump());
@@ -218,98 +216,30 @@ void WebSocketSession::requestRender() {
   context_.render.schedule(shared_from_this());
 }
 
-void WebSocketSession::runOnWorker(WorkerContext& worker) {
+void WebSocketSession::runOnWorker(session::WorkerContext& worker) {
   if (closed_) return;
-  StepOutput step = controller_.step(Clock::now());
-  if (deferredPlan_) {
-    // A frame planned on another group's worker; a newer plan replaces it but keeps its oldest input.
-    if (!step.frame) {
-      step.frame = std::move(deferredPlan_);
-    } else if (deferredPlan_->oldestInputAt &&
-               (!step.frame->oldestInputAt || *deferredPlan_->oldestInputAt < *step.frame->oldestInputAt)) {
-      step.frame->oldestInputAt = deferredPlan_->oldestInputAt;
-    }
-    deferredPlan_.reset();
-  }
-  if (step.frame) {
-    // The session renders on the GPU that holds its volume (chosen when it opens one, least loaded first).
-    try {
-      if (context_.render.bindSession(*this, step.frame->volume->loaded) != worker.groupIndex) {
-        deferredPlan_ = std::move(step.frame);
-        step.frame.reset();
-        context_.render.schedule(shared_from_this());
-      }
-    } catch (const BackendError& e) {
-      step.replies.push_back(protocol::errorMessageJson(protocol::ProtocolError(ec::kRenderFailed, e.what()),
-                                                        step.frame->lastCommandId)
-                                 .dump());
-      ++step.commandErrors;
-      step.frame.reset();
-    }
-  }
-  std::shared_ptr<const std::vector<std::uint8_t>> frame;
-  double renderMs = 0.0;
-  if (step.frame) {
-    const FramePlan& plan = *step.frame;
-    try {
-      const PreparedFrame prepared = prepareFrame(plan.volume->loaded.volume, &plan.volume->loaded.ranges, plan.view);
-      EncodedImage image = renderAndEncode(worker, plan.volume->loaded, prepared, ImageFormat::kJpeg,
-                                           plan.jpegQuality);
-      protocol::FrameHeader header;
-      header.flags = plan.flags;
-      header.frameId = plan.frameId;
-      header.lastCommandId = plan.lastCommandId;
-      header.imageWidth = static_cast<std::uint16_t>(image.width);
-      header.imageHeight = static_cast<std::uint16_t>(image.height);
-      header.viewWidth = static_cast<std::uint16_t>(plan.viewWidth);
-      header.viewHeight = static_cast<std::uint16_t>(plan.viewHeight);
-      header.renderMs = static_cast<float>(image.stats.renderMs);
-      header.encodeMs = static_cast<float>(image.encodeMs);
-      header.jpegQuality = static_cast<std::uint16_t>(plan.jpegQuality);
-      header.payloadBytes = static_cast<std::uint32_t>(image.bytes.size());
-      const auto headerBytes = protocol::encodeFrameHeader(header);
-      auto message = std::make_shared<std::vector<std::uint8_t>>(headerBytes.size() + image.bytes.size());
-      std::memcpy(message->data(), headerBytes.data(), headerBytes.size());
-      if (!image.bytes.empty()) std::memcpy(message->data() + headerBytes.size(), image.bytes.data(), image.bytes.size());
-      frame = std::move(message);
-      renderMs = image.stats.renderMs;
-      context_.metrics.sessionFrames++;
-      context_.metrics.renderMs.observe(image.stats.renderMs);
-      context_.metrics.encodeMs.observe(image.encodeMs);
-      if (plan.oldestInputAt) {
-        context_.metrics.commandToFrameMs.observe(
-            std::chrono::duration<double, std::milli>(Clock::now() - *plan.oldestInputAt).count());
-      }
-    } catch (const std::exception& e) {
-      step.replies.push_back(
-          protocol::errorMessageJson(protocol::ProtocolError(ec::kRenderFailed, e.what()), plan.lastCommandId).dump());
-      ++step.commandErrors;
-    }
-  }
-  context_.metrics.commandErrors += step.commandErrors;
-  net::post(strand_, [self = shared_from_this(), replies = std::move(step.replies), state = std::move(step.state),
-                      frame = std::move(frame), wakeAt = step.wakeAt, renderMs]() mutable {
-    self->deliver(std::move(replies), std::move(state), std::move(frame), wakeAt, renderMs);
+  session::SessionDelivery delivery = runner_.runOnWorker(worker, *this);
+  if (delivery.runAgain) context_.render.schedule(shared_from_this());
+  net::post(strand_, [self = shared_from_this(), delivery = std::move(delivery)]() mutable {
+    self->deliver(std::move(delivery));
   });
 }
 
-void WebSocketSession::deliver(std::vector<std::string> replies, std::optional<std::string> state,
-                               std::shared_ptr<const std::vector<std::uint8_t>> frame,
-                               std::optional<Clock::time_point> wakeAt, double renderMs) {
+void WebSocketSession::deliver(session::SessionDelivery delivery) {
   if (closed_ || closeRequested_) return;
-  for (auto& reply : replies) queueText(std::move(reply));
-  if (state) pendingState_ = std::move(state);
-  if (frame) {
+  for (auto& reply : delivery.replies) queueText(std::move(reply));
+  if (delivery.state) pendingState_ = std::move(delivery.state);
+  if (delivery.frame) {
     ++framesRendered_;
-    renderMsSum_ += renderMs;
+    renderMsSum_ += delivery.renderMs;
     if (pendingFrame_) {
       ++framesDropped_;
       context_.metrics.droppedFrames++;
     }
-    pendingFrame_ = std::move(frame);
+    pendingFrame_ = std::move(delivery.frame);
   }
   context_.metrics.notePending(pendingFrame_ ? 1 : 0, queuedBytes());
-  if (wakeAt) armWake(*wakeAt);
+  if (delivery.wakeAt) armWake(*delivery.wakeAt);
   doWrite();
 }
 
@@ -394,8 +324,8 @@ void WebSocketSession::requestClose(websocket::close_code code, const std::strin
   doWrite();
 }
 
-void WebSocketSession::armWake(Clock::time_point at) {
-  if (wakeAt_ && *wakeAt_ <= at && *wakeAt_ > Clock::now()) return;  // an earlier wake is already set
+void WebSocketSession::armWake(session::Clock::time_point at) {
+  if (wakeAt_ && *wakeAt_ <= at && *wakeAt_ > session::Clock::now()) return;  // an earlier wake is already set
   wakeAt_ = at;
   wakeTimer_.expires_at(at);
   wakeTimer_.async_wait([self = shared_from_this()](beast::error_code e) {
@@ -432,7 +362,7 @@ void WebSocketSession::armStats() {
 }
 
 void WebSocketSession::volumeRemoved(const std::string& volumeId) {
-  controller_.volumeRemoved(volumeId);
+  runner_.controller().volumeRemoved(volumeId);
   net::post(strand_, [self = shared_from_this()] {
     // The removal must reach the controller even while a frame waits; the next step handles it.
     if (self->pendingFrame_) {

@@ -1,5 +1,5 @@
-// One WebSocket session: reads commands, hands them to its SessionController, and writes replies and frames with
-// one write in flight and one pending frame slot (a newer frame replaces a waiting one).
+// One WebSocket session's transport: reads commands into its SessionRunner (session/), and writes replies and
+// frames with one write in flight and one pending frame slot (a newer frame replaces a waiting one).
 #pragma once
 
 #include <atomic>
@@ -18,15 +18,15 @@
 #include <boost/beast/websocket/stream.hpp>
 
 #include "server/http_types.h"
-#include "server/render_service.h"
 #include "server/server_context.h"
-#include "server/session_controller.h"
-#include "server/session_hub.h"
+#include "session/render_service.h"
+#include "session/session_hub.h"
+#include "session/session_runner.h"
 
 namespace unveil::server {
 
-class WebSocketSession final : public RenderClient,
-                               public HubMember,
+class WebSocketSession final : public session::RenderClient,
+                               public session::HubMember,
                                public std::enable_shared_from_this<WebSocketSession> {
  public:
   // The caller reserved a slot in the hub; the session gives it back when it ends.
@@ -38,7 +38,7 @@ class WebSocketSession final : public RenderClient,
 
   void volumeRemoved(const std::string& volumeId) override;
   void shutdown() override;
-  void runOnWorker(WorkerContext& context) override;
+  void runOnWorker(session::WorkerContext& context) override;
 
  private:
   struct Outgoing {
@@ -50,16 +50,14 @@ class WebSocketSession final : public RenderClient,
   void doRead();
   void onRead(boost::beast::error_code ec, std::size_t bytes);
   void handleText(std::string text);
-  bool takeCommandToken(Clock::time_point now);
+  bool takeCommandToken(session::Clock::time_point now);
   void queueText(std::string text);
   void requestRender();
-  void deliver(std::vector<std::string> replies, std::optional<std::string> state,
-               std::shared_ptr<const std::vector<std::uint8_t>> frame, std::optional<Clock::time_point> wakeAt,
-               double renderMs);
+  void deliver(session::SessionDelivery delivery);
   void doWrite();
   void onWrite(boost::beast::error_code ec, std::size_t bytes, bool wasFrame);
   void requestClose(boost::beast::websocket::close_code code, const std::string& reason);
-  void armWake(Clock::time_point at);
+  void armWake(session::Clock::time_point at);
   void armStats();
   void abort(const char* why);
   void finish(boost::beast::error_code ec);
@@ -72,14 +70,13 @@ class WebSocketSession final : public RenderClient,
   boost::asio::steady_timer wakeTimer_;
   boost::asio::steady_timer statsTimer_;
   boost::asio::steady_timer stallTimer_;
-  SessionController controller_;
+  session::SessionRunner runner_;
   std::uint64_t sessionId_;
-  std::optional<FramePlan> deferredPlan_;  // touched only on workers, one at a time
 
   boost::beast::flat_buffer readBuffer_;
   std::size_t messageBytes_ = 0;
   double commandTokens_ = 0.0;
-  Clock::time_point tokensAt_{};
+  session::Clock::time_point tokensAt_{};
 
   std::deque<std::string> texts_;
   std::optional<std::string> pendingState_;
@@ -90,7 +87,7 @@ class WebSocketSession final : public RenderClient,
   bool closeRequested_ = false;
   bool closeStarted_ = false;
   boost::beast::websocket::close_reason closeReason_;
-  std::optional<Clock::time_point> wakeAt_;
+  std::optional<session::Clock::time_point> wakeAt_;
 
   std::atomic<bool> closed_{false};
   bool hubSlotHeld_ = true;

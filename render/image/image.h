@@ -62,8 +62,12 @@ ImageRgba8 decodeJpeg(std::span<const std::uint8_t> bytes, std::uint64_t maxPixe
 std::vector<std::uint8_t> encodePng(const ImageRgba8& image);
 ImageRgba8 decodePng(std::span<const std::uint8_t> bytes, std::uint64_t maxPixels = kDefaultMaxDecodePixels);
 
-// Writes PNG or JPEG by the file's extension (.png, .jpg, .jpeg).
+// The format a file's extension names (.png, .jpg, .jpeg); throws ImageError for any other.
+ImageFormat imageFormatForPath(const std::filesystem::path& path);
+// Writes PNG or JPEG by the file's extension.
 void writeImageFile(const std::filesystem::path& path, const ImageRgba8& image, const JpegSettings& jpeg = {});
+// Writes already encoded bytes; throws ImageError when the file cannot be written.
+void writeFileBytes(const std::filesystem::path& path, std::span<const std::uint8_t> bytes);
 ImageRgba8 readImageFile(const std::filesystem::path& path);
 
 // Peak signal-to-noise ratio over RGB in dB (infinity for identical images); sizes must match.

@@ -26,20 +26,28 @@ std::string lowercaseExtension(const std::filesystem::path& path) {
 
 }  // namespace
 
-void writeImageFile(const std::filesystem::path& path, const ImageRgba8& image, const JpegSettings& jpeg) {
+ImageFormat imageFormatForPath(const std::filesystem::path& path) {
   const std::string ext = lowercaseExtension(path);
+  if (ext == ".png") return ImageFormat::kPng;
+  if (ext == ".jpg" || ext == ".jpeg") return ImageFormat::kJpeg;
+  throw ImageError(path.string() + ": unsupported image extension '" + ext + "' (use .png, .jpg or .jpeg)");
+}
+
+void writeImageFile(const std::filesystem::path& path, const ImageRgba8& image, const JpegSettings& jpeg) {
   std::vector<std::uint8_t> bytes;
-  if (ext == ".png") {
+  if (imageFormatForPath(path) == ImageFormat::kPng) {
     bytes = encodePng(image);
-  } else if (ext == ".jpg" || ext == ".jpeg") {
+  } else {
     if (image.pixels.size() != static_cast<std::size_t>(std::max(image.width, 0)) * std::max(image.height, 0) * 4) {
       throw ImageError(path.string() + ": pixel buffer does not match the image size");
     }
     JpegEncoder encoder;
     bytes = encoder.encode(image, jpeg);
-  } else {
-    throw ImageError(path.string() + ": unsupported image extension '" + ext + "' (use .png, .jpg or .jpeg)");
   }
+  writeFileBytes(path, bytes);
+}
+
+void writeFileBytes(const std::filesystem::path& path, std::span<const std::uint8_t> bytes) {
   std::ofstream out(path, std::ios::binary | std::ios::trunc);
   if (!out) throw ImageError(path.string() + ": cannot open for writing");
   out.write(reinterpret_cast<const char*>(bytes.data()), static_cast<std::streamsize>(bytes.size()));

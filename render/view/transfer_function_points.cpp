@@ -7,34 +7,41 @@
 
 namespace unveil {
 
-namespace {
-TransferFunctionPoint pt(float v, float r, float g, float b, float a) { return {v, Vec4f{r, g, b, a}}; }
-}  // namespace
-
 const std::vector<std::string>& transferFunctionPresetNames() {
   static const std::vector<std::string> names{"baggage", "ct-bone", "grayscale"};
   return names;
 }
 
-TransferFunction transferFunctionPreset(std::string_view name) {
+namespace {
+TransferFunctionPoint pt(float v, float r, float g, float b, float a) { return {v, Vec4f{r, g, b, a}}; }
+
+std::vector<TransferFunctionPoint> presetPoints(std::string_view name) {
   if (name == "baggage") {
     // The screening palette by density: organic orange, inorganic green, metal blue. Air and the lightest
     // fabric stay clear so that the contents show through the clutter.
-    return {{pt(0.00f, 0, 0, 0, 0), pt(0.08f, 0, 0, 0, 0), pt(0.12f, 0.95f, 0.55f, 0.15f, 0.010f),
-             pt(0.30f, 1.00f, 0.60f, 0.10f, 0.030f), pt(0.40f, 0.90f, 0.70f, 0.20f, 0.040f),
-             pt(0.46f, 0.35f, 0.95f, 0.35f, 0.55f), pt(0.62f, 0.30f, 1.00f, 0.40f, 0.65f),
-             pt(0.72f, 0.25f, 0.60f, 1.00f, 0.80f), pt(1.00f, 0.20f, 0.45f, 1.00f, 0.95f)}};
+    return {pt(0.00f, 0, 0, 0, 0), pt(0.08f, 0, 0, 0, 0), pt(0.12f, 0.95f, 0.55f, 0.15f, 0.010f),
+            pt(0.30f, 1.00f, 0.60f, 0.10f, 0.030f), pt(0.40f, 0.90f, 0.70f, 0.20f, 0.040f),
+            pt(0.46f, 0.35f, 0.95f, 0.35f, 0.55f), pt(0.62f, 0.30f, 1.00f, 0.40f, 0.65f),
+            pt(0.72f, 0.25f, 0.60f, 1.00f, 0.80f), pt(1.00f, 0.20f, 0.45f, 1.00f, 0.95f)};
   }
   if (name == "ct-bone") {
-    return {{pt(0.00f, 0, 0, 0, 0), pt(0.30f, 0.55f, 0.25f, 0.15f, 0.0f), pt(0.40f, 0.85f, 0.45f, 0.35f, 0.02f),
-             pt(0.55f, 0.95f, 0.85f, 0.70f, 0.25f), pt(1.00f, 1.00f, 1.00f, 0.95f, 0.80f)}};
+    return {pt(0.00f, 0, 0, 0, 0), pt(0.30f, 0.55f, 0.25f, 0.15f, 0.0f), pt(0.40f, 0.85f, 0.45f, 0.35f, 0.02f),
+            pt(0.55f, 0.95f, 0.85f, 0.70f, 0.25f), pt(1.00f, 1.00f, 1.00f, 0.95f, 0.80f)};
   }
   if (name == "grayscale") {
-    return {{pt(0.0f, 0, 0, 0, 0), pt(1.0f, 1, 1, 1, 0.5f)}};
+    return {pt(0.0f, 0, 0, 0, 0), pt(1.0f, 1, 1, 1, 0.5f)};
   }
   std::string valid;
   for (const auto& n : transferFunctionPresetNames()) valid += (valid.empty() ? "" : ", ") + n;
   throw std::invalid_argument("unknown transfer function preset '" + std::string(name) + "' (valid: " + valid + ")");
+}
+}  // namespace
+
+TransferFunction transferFunctionPreset(std::string_view name) {
+  TransferFunction tf;
+  tf.points = presetPoints(name);
+  tf.preset = name;
+  return tf;
 }
 
 std::vector<Vec4f> bakeTransferFunction(const TransferFunction& tf, int size) {

@@ -4,7 +4,7 @@
 usage: check_deploy.py REPO_ROOT [--kustomized FILE] [--self-test]
 
 Reads deploy/k8s/*.yaml (or the output of `kubectl kustomize`), docker/compose.yaml, docker/Dockerfile,
-docker/entrypoint.sh, and from the sources the server's routes (server/router.cpp) and serve options
+docker/entrypoint.sh, and from the sources the server's routes (server/routes.cpp) and serve options
 (app/serve_command.cpp). --self-test breaks one thing at a time in a copy of the files and expects each break to
 be reported, so that a check which can never fail does not pass unnoticed.
 """
@@ -85,7 +85,7 @@ def dockerfile_facts(repo):
 
 
 def server_routes(repo):
-    text = (repo / "server/router.cpp").read_text()
+    text = (repo / "server/routes.cpp").read_text()
     return set(re.findall(r'"(/api/v1/[a-z./{}]*)"', text))
 
 
@@ -117,7 +117,7 @@ def check_k8s(docs, repo, checker):
     variables = entrypoint_variables(repo)
     routes = server_routes(repo)
     checker.expect(HEALTH_PATH in routes and METRICS_PATH in routes,
-                   f"server/router.cpp no longer routes {HEALTH_PATH} and {METRICS_PATH}")
+                   f"server/routes.cpp no longer routes {HEALTH_PATH} and {METRICS_PATH}")
 
     namespaces = {d["metadata"].get("namespace") for d in docs if d.get("kind") != "Namespace"}
     checker.expect(len(namespaces) == 1 and None not in namespaces, f"objects in several namespaces: {namespaces}")

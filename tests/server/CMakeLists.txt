@@ -1,7 +1,7 @@
-# Server tests: protocol messages, session logic and routing without sockets, then the real server on loopback.
+# Server tests: protocol messages and routing without sockets, then the real server on loopback.
 unveil_add_test(unveil_server_unit_tests
-  SOURCES session_messages_test.cpp rest_messages_test.cpp protocol_doc_server_test.cpp session_controller_test.cpp
-          router_test.cpp openapi_test.cpp static_files_test.cpp render_service_test.cpp device_groups_test.cpp server_test_util.cpp
+  SOURCES session_messages_test.cpp rest_messages_test.cpp protocol_doc_server_test.cpp
+          router_test.cpp openapi_test.cpp static_files_test.cpp server_test_util.cpp
   LIBS unveil_server)
 unveil_add_test(unveil_server_integration_tests
   SOURCES rest_integration_test.cpp session_integration_test.cpp serve_command_test.cpp test_client.cpp

@@ -10,8 +10,8 @@
 #include <sstream>
 
 #include "protocol/rest_messages.h"
-#include "server/backend_selection.h"
-#include "server/server_services.h"
+#include "session/backend_selection.h"
+#include "session/services.h"
 #include "server_test_util.h"
 
 namespace unveil::server {
@@ -56,7 +56,7 @@ class DataDirTest : public ::testing::Test {
  protected:
   DataDirTest()
       : data_("data-dir"),
-        render_(makeBackends({.backend = "cpu", .cpuThreads = 2})),
+        render_(session::makeBackends({.backend = "cpu", .cpuThreads = 2})),
         hub_(4),
         services_(ServerLimits{}, data_.path(), volumes_, render_, metrics_, hub_) {}
 
@@ -88,11 +88,11 @@ class DataDirTest : public ::testing::Test {
   }
 
   TempDir data_;
-  Metrics metrics_;
-  VolumeRegistry volumes_;
-  RenderService render_;
-  SessionHub hub_;
-  ServerServices services_;
+  session::Metrics metrics_;
+  session::VolumeRegistry volumes_;
+  session::RenderService render_;
+  session::SessionHub hub_;
+  session::Services services_;
 };
 
 struct Expected {
@@ -159,7 +159,7 @@ TEST_F(DataDirTest, LoadsByPathInsideTheDirectoryOnly) {
     try {
       services_.loadVolume(r);
       ADD_FAILURE() << path << " was loaded";
-    } catch (const ApiError& e) {
+    } catch (const session::ApiError& e) {
       EXPECT_EQ(e.status(), 403) << path << ": " << e.what();
     }
   };

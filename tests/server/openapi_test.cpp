@@ -8,7 +8,7 @@
 #include "render/demo/demo_bag.h"
 #include "server/router.h"
 #include "server/server.h"
-#include "server/server_services.h"
+#include "session/services.h"
 #include "server_test_util.h"
 
 namespace unveil::server {
@@ -29,7 +29,7 @@ TEST(OpenApi, IsOpenApi3) {
 
 TEST(OpenApi, ListsEveryRoute) {
   const auto& paths = openApiDocument()["paths"];
-  for (const RouteSpec& route : apiRoutes()) {
+  for (const Route& route : apiRoutes()) {
     const std::string path(route.path);
     ASSERT_TRUE(paths.contains(path)) << path;
     EXPECT_TRUE(paths[path].contains(lower(route.method))) << route.method << " " << path;
@@ -38,13 +38,13 @@ TEST(OpenApi, ListsEveryRoute) {
 
 TEST(OpenApi, EveryDocumentedOperationIsRouted) {
   std::set<std::pair<std::string, std::string>> routed;
-  for (const RouteSpec& route : apiRoutes()) routed.insert({lower(route.method), std::string(route.path)});
+  for (const Route& route : apiRoutes()) routed.insert({lower(route.method), std::string(route.path)});
   testing::TempDir web("openapi-web");
-  RenderService render(makeBackends({.backend = "cpu", .cpuThreads = 1}));
-  VolumeRegistry volumes;
-  Metrics metrics;
-  SessionHub hub(4);
-  ServerServices services(ServerLimits{}, {}, volumes, render, metrics, hub);
+  session::RenderService render(session::makeBackends({.backend = "cpu", .cpuThreads = 1}));
+  session::VolumeRegistry volumes;
+  session::Metrics metrics;
+  session::SessionHub hub(4);
+  session::Services services(ServerLimits{}, {}, volumes, render, metrics, hub);
   const StaticFiles files(web.path());
   const Router router(services, files);
   for (const auto& [path, operations] : openApiDocument()["paths"].items()) {
@@ -67,11 +67,11 @@ TEST(OpenApi, EveryDocumentedOperationIsRouted) {
 
 TEST(OpenApi, ServedByTheRouter) {
   testing::TempDir web("openapi-served");
-  RenderService render(makeBackends({.backend = "cpu", .cpuThreads = 1}));
-  VolumeRegistry volumes;
-  Metrics metrics;
-  SessionHub hub(4);
-  ServerServices services(ServerLimits{}, {}, volumes, render, metrics, hub);
+  session::RenderService render(session::makeBackends({.backend = "cpu", .cpuThreads = 1}));
+  session::VolumeRegistry volumes;
+  session::Metrics metrics;
+  session::SessionHub hub(4);
+  session::Services services(ServerLimits{}, {}, volumes, render, metrics, hub);
   const StaticFiles files(web.path());
   const Router router(services, files);
   const HttpResponse res = router.handle(HttpRequest{http::verb::get, "/api/v1/openapi.json", 11});

@@ -10,7 +10,7 @@
 #include "render/demo/demo_bag.h"
 #include "render/image/image.h"
 #include "server/server.h"
-#include "server/server_services.h"
+#include "session/services.h"
 #include "server_test_util.h"
 
 namespace unveil::server {
@@ -26,7 +26,7 @@ class RouterTest : public ::testing::Test {
   RouterTest()
       : data_("router-data"),
         web_("router-web"),
-        render_(makeBackends({.backend = "cpu", .cpuThreads = 2})),
+        render_(session::makeBackends({.backend = "cpu", .cpuThreads = 2})),
         hub_(8),
         services_(limits(), data_.path(), volumes_, render_, metrics_, hub_),
         files_(web_.path()),
@@ -70,11 +70,11 @@ class RouterTest : public ::testing::Test {
 
   TempDir data_;
   TempDir web_;
-  Metrics metrics_;
-  VolumeRegistry volumes_;
-  RenderService render_;
-  SessionHub hub_;
-  ServerServices services_;
+  session::Metrics metrics_;
+  session::VolumeRegistry volumes_;
+  session::RenderService render_;
+  session::SessionHub hub_;
+  session::Services services_;
   StaticFiles files_;
   Router router_;
 };
@@ -224,7 +224,7 @@ TEST_F(RouterTest, UploadsAndDeletes) {
 TEST_F(RouterTest, BusyAnswers503) {
   ServerLimits tight = limits();
   tight.maxConcurrentRestRequests = 0;
-  ServerServices busy(tight, data_.path(), volumes_, render_, metrics_, hub_);
+  session::Services busy(tight, data_.path(), volumes_, render_, metrics_, hub_);
   const Router router(busy, files_);
   HttpRequest req{http::verb::post, "/api/v1/render", 11};
   req.set(http::field::content_type, "application/json");

@@ -18,3 +18,16 @@ set_tests_properties(web_client_e2e PROPERTIES
   TIMEOUT 240
   PROCESSORS 2
   ENVIRONMENT "UNVEIL_BINARY=$<TARGET_FILE:unveil>;UNVEIL_WEB_DIR=${PROJECT_SOURCE_DIR}/web;UNVEIL_WEB_ARTIFACTS=${UNVEIL_TEST_OUTPUT_DIR}/web")
+
+# The served OpenAPI document passes a real OpenAPI validator (@apidevtools/swagger-parser), as client generators
+# need; no browser involved.
+if(UNVEIL_NODE_EXECUTABLE)
+  add_test(NAME openapi_document_validates
+           COMMAND ${UNVEIL_NODE_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/validate_openapi.mjs
+           WORKING_DIRECTORY ${CMAKE_CURRENT_SOURCE_DIR})
+  set_tests_properties(openapi_document_validates PROPERTIES
+    LABELS cpu
+    SKIP_RETURN_CODE 77
+    TIMEOUT 120
+    ENVIRONMENT "UNVEIL_BINARY=$<TARGET_FILE:unveil>;UNVEIL_WEB_DIR=${PROJECT_SOURCE_DIR}/web")
+endif()

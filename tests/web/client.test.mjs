@@ -156,11 +156,9 @@ describe(`web client in ${browserName}`, { skip: skipReason ?? false, timeout: 1
     await page.click("#tf-tab-focus");
     await page.check("#focus-tf-enabled");
     await page.selectOption("#tf-panel-focus select", "grayscale");
-    // The server writes the lens's function back as points: grayscale is a ramp to half-opaque white.
-    await page.waitForFunction(() => {
-      const points = window.unveil.state.view.lens?.focusTransferFunction?.points;
-      return points?.length === 2 && points[1].rgba.join() === "1,1,1,0.5";
-    }, null, { timeout: 10000 });
+    // The server keeps the lens's function as the preset it was chosen as, like the view's own.
+    await page.waitForFunction(
+      () => window.unveil.state.view.lens?.focusTransferFunction?.preset === "grayscale", null, { timeout: 10000 });
     await settle(page);
     const focused = await framePixels(page);
     const focusInside = meanDifference(after, focused, (x, y) => Math.hypot(x + 0.5 - cx, y + 0.5 - cy) < 0.8 * r);

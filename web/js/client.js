@@ -268,8 +268,9 @@ export class UnveilClient {
     return { centerPx: lens.centerPx, radiusPx: lens.radiusPx, mode: "open" };
   }
 
-  maxLensRadius() {
-    return Math.max(MIN_LENS_RADIUS_PX, Math.min(this.sessionSize.width, this.sessionSize.height) / 2);
+  // The server's clamp, as its last state gave it; before the first state only the smallest radius is known.
+  lensRadiusRange() {
+    return this.state?.lens?.radiusRangePx ?? [MIN_LENS_RADIUS_PX, Infinity];
   }
 
   // The server's lens, except where a local change is newer than the state (so the outline never jumps back).
@@ -303,7 +304,7 @@ export class UnveilClient {
   selectLens(px) {
     if (!this.connection.isOpen) return;
     const radiusPx = clamp(this.lens?.radiusPx ?? this.state?.view.lens?.radiusPx ?? DEFAULT_LENS_RADIUS_PX,
-                           MIN_LENS_RADIUS_PX, this.maxLensRadius());
+                           ...this.lensRadiusRange());
     this.lens = { centerPx: px, radiusPx, mode: "pending" };
     this.drawLens();
     this.pendingSelectId = this.batcher.send("lens.select", { px }) ?? 0;
@@ -318,14 +319,14 @@ export class UnveilClient {
 
   changeRadius(deltaPx) {
     if (!this.lens) return;
-    this.lens.radiusPx = clamp(this.lens.radiusPx + deltaPx, MIN_LENS_RADIUS_PX, this.maxLensRadius());
+    this.lens.radiusPx = clamp(this.lens.radiusPx + deltaPx, ...this.lensRadiusRange());
     this.drawLens();
     this.batcher.add("lens.radius", { deltaPx });
   }
 
   setRadius(radiusPx) {
     if (!this.lens) return;
-    this.lens.radiusPx = clamp(radiusPx, MIN_LENS_RADIUS_PX, this.maxLensRadius());
+    this.lens.radiusPx = clamp(radiusPx, ...this.lensRadiusRange());
     this.drawLens();
     this.batcher.add("lens.radius", { radiusPx: this.lens.radiusPx });
   }

@@ -12,7 +12,7 @@
 
 #include "render/backend.h"
 
-namespace unveil::server {
+namespace unveil::session {
 
 struct VolumeRecord {
   static constexpr int kHistogramBins = 256;
@@ -46,4 +46,4 @@ class VolumeRegistry {
   std::map<std::string, std::shared_ptr<VolumeRecord>> volumes_;
 };
 
-}  // namespace unveil::server
+}  // namespace unveil::session

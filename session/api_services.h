@@ -13,9 +13,9 @@
 #include "protocol/errors.h"
 #include "protocol/rest_messages.h"
 #include "render/backend.h"
-#include "server/server_limits.h"
+#include "session/service_limits.h"
 
-namespace unveil::server {
+namespace unveil::session {
 
 // A failure with its HTTP status; the body is the protocol's error object.
 class ApiError : public std::runtime_error {
@@ -36,7 +36,7 @@ class ApiError : public std::runtime_error {
 class ApiServices {
  public:
   virtual ~ApiServices() = default;
-  virtual const ServerLimits& limits() const = 0;
+  virtual const ServiceLimits& limits() const = 0;
   virtual nlohmann::json health() = 0;
   virtual nlohmann::json listVolumes() = 0;
   virtual nlohmann::json volumeDetails(const std::string& id) = 0;
@@ -50,4 +50,4 @@ class ApiServices {
   virtual std::string metricsText() = 0;
 };
 
-}  // namespace unveil::server
+}  // namespace unveil::session

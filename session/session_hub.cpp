@@ -1,9 +1,9 @@
 // Session bookkeeping behind a mutex; callbacks run outside it so that members may remove themselves.
-#include "server/session_hub.h"
+#include "session/session_hub.h"
 
 #include <algorithm>
 
-namespace unveil::server {
+namespace unveil::session {
 
 bool SessionHub::tryReserve() {
   const std::lock_guard lock(mutex_);
@@ -44,4 +44,4 @@ void SessionHub::forEach(const std::function<void(HubMember&)>& fn) {
   for (const auto& member : alive) fn(*member);
 }
 
-}  // namespace unveil::server
+}  // namespace unveil::session

@@ -7,7 +7,7 @@
 
 #include "render/backend.h"
 
-namespace unveil::server {
+namespace unveil::session {
 
 struct BackendSelection {
   static constexpr int kDefaultWorkersPerGpu = 8;  // bench/RESULTS.md: 8 against 4 and 1 on an H200
@@ -26,4 +26,4 @@ std::vector<int> parseGpuList(const std::string& text, int deviceCount);
 // BackendError when "cuda" is asked for and cannot be had, std::invalid_argument for bad settings.
 std::vector<std::unique_ptr<RenderBackend>> makeBackends(const BackendSelection& selection);
 
-}  // namespace unveil::server
+}  // namespace unveil::session

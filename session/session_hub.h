@@ -8,7 +8,7 @@
 #include <string>
 #include <vector>
 
-namespace unveil::server {
+namespace unveil::session {
 
 class HubMember {
  public:
@@ -38,4 +38,4 @@ class SessionHub {
   std::size_t reserved_ = 0;
 };
 
-}  // namespace unveil::server
+}  // namespace unveil::session

@@ -1,9 +1,9 @@
 // Prometheus text for the server's metrics (names prefixed unveil_, times in seconds as the convention wants).
-#include "server/metrics.h"
+#include "session/metrics.h"
 
 #include <cstdio>
 
-namespace unveil::server {
+namespace unveil::session {
 
 namespace {
 
@@ -112,4 +112,4 @@ std::string prometheusText(const Metrics& m, const MetricsGauges& g) {
   return out;
 }
 
-}  // namespace unveil::server
+}  // namespace unveil::session

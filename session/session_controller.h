@@ -12,19 +12,19 @@
 #include <vector>
 
 #include "protocol/session_messages.h"
-#include "protocol/view_description.h"
+#include "render/frame.h"
 #include "render/view/render_view.h"
-#include "server/server_limits.h"
-#include "server/volume_registry.h"
+#include "session/service_limits.h"
+#include "session/volume_registry.h"
 
-namespace unveil::server {
+namespace unveil::session {
 
 using Clock = std::chrono::steady_clock;
 
 // A frame the worker is to render now.
 struct FramePlan {
   VolumeHandle volume;
-  RenderView view;  // at the size to render (reduced while interacting)
+  RenderView view;  // at the size to render (reduced while interacting); its lens, if any, fully resolved
   int jpegQuality = 0;
   std::uint16_t flags = 0;  // protocol::FrameHeader::Flags
   std::uint64_t frameId = 0;
@@ -68,7 +68,7 @@ class SessionController {
     Clock::time_point arrivedAt;
   };
   struct LensState {
-    LensSettings settings;  // target, standoffMm and fovDegrees resolved
+    LensSettings settings;  // target, standoffMm and fovDegrees resolved (lensIsExplicit)
     bool fovAuto = false;
     bool closing = false;
   };
@@ -91,6 +91,8 @@ class SessionController {
   void resolveLensNow(Clock::time_point now);
   void followTarget();
   void clampLensRadius();
+  // The lens as a new pick would keep it: the user's choices, with the automatic values automatic again.
+  LensSettings lensChoices() const;
   void dropVolume(StepOutput& out);
   RenderView fullView(bool withLens) const;
   FramePlan plan(bool interactive, Clock::time_point now);
@@ -105,7 +107,7 @@ class SessionController {
   std::vector<std::string> removedVolumes_;
 
   VolumeHandle volume_;
-  protocol::ViewDescription view_;  // everything but the lens
+  RenderView view_;  // everything but the lens, in the renderer's form; converted only when a state is written
   std::optional<LensState> lens_;
   bool lensNeedsResolve_ = false;
   float progress_ = 1.f;
@@ -122,4 +124,4 @@ class SessionController {
   std::optional<Clock::time_point> oldestUnshownInput_;
 };
 
-}  // namespace unveil::server
+}  // namespace unveil::session

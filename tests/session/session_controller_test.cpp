@@ -1,14 +1,13 @@
 // Session logic without sockets or a renderer: coalescing, adaptive quality, the lens animation and its pacing,
 // errors that leave the session usable, and volume removal.
-#include "server/session_controller.h"
+#include "session/session_controller.h"
 
 #include <gtest/gtest.h>
 
 #include "protocol/json_guard.h"
 #include "render/demo/demo_bag.h"
-#include "server_test_util.h"
 
-namespace unveil::server {
+namespace unveil::session {
 namespace {
 
 using namespace std::chrono_literals;
@@ -297,4 +296,4 @@ TEST_F(SessionControllerTest, VolumeRemovalEndsRendering) {
 }
 
 }  // namespace
-}  // namespace unveil::server
+}  // namespace unveil::session

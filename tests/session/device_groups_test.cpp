@@ -10,10 +10,10 @@
 #include <vector>
 
 #include "render/demo/demo_bag.h"
-#include "server/backend_selection.h"
-#include "server/render_service.h"
+#include "session/backend_selection.h"
+#include "session/render_service.h"
 
-namespace unveil::server {
+namespace unveil::session {
 namespace {
 
 // A device that holds at most `capacity` volumes and renders nothing.
@@ -165,4 +165,4 @@ TEST(DeviceGroups, BoundClientsRunOnlyOnTheirDevice) {
 }
 
 }  // namespace
-}  // namespace unveil::server
+}  // namespace unveil::session

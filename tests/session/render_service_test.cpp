@@ -1,6 +1,6 @@
 // The render service's fairness: clients take turns, a client that always has work cannot starve the others, and
 // scheduling a running client gives it exactly one more turn.
-#include "server/render_service.h"
+#include "session/render_service.h"
 
 #include <gtest/gtest.h>
 
@@ -9,9 +9,9 @@
 #include <string>
 #include <vector>
 
-#include "server/server.h"
+#include "session/backend_selection.h"
 
-namespace unveil::server {
+namespace unveil::session {
 namespace {
 
 struct Log {
@@ -126,4 +126,4 @@ TEST(RenderService, RunNowReturnsValuesAndExceptions) {
 }
 
 }  // namespace
-}  // namespace unveil::server
+}  // namespace unveil::session

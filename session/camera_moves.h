@@ -4,7 +4,7 @@
 #include "render/frame.h"
 #include "render/view/render_view.h"
 
-namespace unveil::server {
+namespace unveil::session {
 
 // Turns the eye around the centre: yaw about the camera's up hint, pitch about its right axis. Pitch stops a
 // degree short of the up hint so that the camera frame stays defined.
@@ -17,4 +17,4 @@ CameraSettings zoomCamera(const CameraSettings& camera, float factor);
 Vec3f moveFocalPoint(const CameraSettings& camera, int heightPx, Vec3f point, float dxPx, float dyPx,
                      float dDepthMm);
 
-}  // namespace unveil::server
+}  // namespace unveil::session

@@ -1,9 +1,9 @@
 // Volume records: brick ranges and the histogram are derived once here, at registration.
-#include "server/volume_registry.h"
+#include "session/volume_registry.h"
 
 #include <stdexcept>
 
-namespace unveil::server {
+namespace unveil::session {
 
 VolumeRecord::VolumeRecord(std::string volumeId, Volume volume)
     : id(volumeId), loaded(std::move(volumeId), std::move(volume)) {
@@ -67,4 +67,4 @@ std::uint64_t VolumeRegistry::hostBytes() const {
   return total;
 }
 
-}  // namespace unveil::server
+}  // namespace unveil::session

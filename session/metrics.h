@@ -8,7 +8,7 @@
 #include <string>
 #include <vector>
 
-namespace unveil::server {
+namespace unveil::session {
 
 // A fixed-bucket histogram of milliseconds; thread-safe.
 class MsHistogram {
@@ -74,4 +74,4 @@ struct MetricsGauges {
 
 std::string prometheusText(const Metrics& metrics, const MetricsGauges& gauges);
 
-}  // namespace unveil::server
+}  // namespace unveil::session

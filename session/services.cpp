@@ -1,6 +1,6 @@
 // REST services: volume listing and loading (confined to the data directory), one-off renders and picks that
 // take their turn on the render workers, health and metrics.
-#include "server/server_services.h"
+#include "session/services.h"
 
 #include <unistd.h>
 
@@ -11,14 +11,15 @@
 
 #include <spdlog/spdlog.h>
 
-#include "app/view_bridge.h"
 #include "protocol/json_guard.h"
 #include "protocol/session_messages.h"
 #include "protocol/view_json.h"
 #include "render/frame.h"
 #include "render/io/volume_loader.h"
+#include "session/lens_select.h"
+#include "session/view_conversion.h"
 
-namespace unveil::server {
+namespace unveil::session {
 
 namespace fs = std::filesystem;
 namespace ec = protocol::error_code;
@@ -91,9 +92,9 @@ const std::vector<UploadFormat>& uploadFormats() {
   return formats;
 }
 
-class ServerServices::BusyGuard {
+class Services::BusyGuard {
  public:
-  explicit BusyGuard(ServerServices& services) : services_(services) {
+  explicit BusyGuard(Services& services) : services_(services) {
     if (services_.restInFlight_.fetch_add(1) >= services_.limits_.maxConcurrentRestRequests) {
       services_.restInFlight_.fetch_sub(1);
       throw ApiError(503, ec::kBusy,
@@ -106,10 +107,10 @@ class ServerServices::BusyGuard {
   BusyGuard& operator=(const BusyGuard&) = delete;
 
  private:
-  ServerServices& services_;
+  Services& services_;
 };
 
-ServerServices::ServerServices(ServerLimits limits, fs::path dataDir, VolumeRegistry& volumes, RenderService& render,
+Services::Services(ServiceLimits limits, fs::path dataDir, VolumeRegistry& volumes, RenderService& render,
                                Metrics& metrics, SessionHub& sessions)
     : limits_(limits), dataDir_(std::move(dataDir)), volumes_(volumes), render_(render), metrics_(metrics),
       sessions_(sessions) {}
@@ -145,7 +146,7 @@ json volumeDetailsJson(const VolumeRecord& record) {
   return out;
 }
 
-json ServerServices::health() {
+json Services::health() {
   return json{{"status", "ok"},
               {"version", UNVEIL_VERSION},
               {"backend", render_.backendName()},
@@ -155,7 +156,7 @@ json ServerServices::health() {
               {"devices", devices()}};
 }
 
-json ServerServices::devices() {
+json Services::devices() {
   json out = json::array();
   for (const DeviceGroupStatus& g : render_.groupStatus()) {
     out.push_back(json{{"name", g.name}, {"workers", g.workers}, {"sessions", g.sessions}, {"volumes", g.volumes},
@@ -164,21 +165,21 @@ json ServerServices::devices() {
   return out;
 }
 
-json ServerServices::listVolumes() {
+json Services::listVolumes() {
   json list = json::array();
   for (const auto& record : volumes_.list()) list.push_back(volumeSummaryJson(*record));
   return json{{"volumes", std::move(list)}};
 }
 
-VolumeHandle ServerServices::requireVolume(const std::string& id) const {
+VolumeHandle Services::requireVolume(const std::string& id) const {
   VolumeHandle record = volumes_.find(id);
   if (!record) throw ApiError(404, ec::kUnknownVolume, "no volume " + protocol::quoteForMessage(id), "volume");
   return record;
 }
 
-json ServerServices::volumeDetails(const std::string& id) { return volumeDetailsJson(*requireVolume(id)); }
+json Services::volumeDetails(const std::string& id) { return volumeDetailsJson(*requireVolume(id)); }
 
-std::shared_ptr<VolumeRecord> ServerServices::registerVolume(const std::string& preferredId, Volume volume,
+std::shared_ptr<VolumeRecord> Services::registerVolume(const std::string& preferredId, Volume volume,
                                                              bool uniqueSuffix) {
   std::shared_ptr<VolumeRecord> record;
   try {
@@ -200,7 +201,7 @@ std::shared_ptr<VolumeRecord> ServerServices::registerVolume(const std::string& 
   return record;
 }
 
-int ServerServices::loadDirectory(const fs::path& dir) {
+int Services::loadDirectory(const fs::path& dir) {
   std::error_code error;
   fs::recursive_directory_iterator it(dir, fs::directory_options::skip_permission_denied, error);
   if (error) {
@@ -243,7 +244,7 @@ int ServerServices::loadDirectory(const fs::path& dir) {
   return added;
 }
 
-fs::path ServerServices::resolveDataPath(const std::string& relative) const {
+fs::path Services::resolveDataPath(const std::string& relative) const {
   if (dataDir_.empty()) throw ApiError(403, ec::kForbidden, "this server has no data directory", "path");
   const fs::path rel(relative);
   if (rel.is_absolute() || rel.has_root_name() || rel.has_root_directory()) {
@@ -262,7 +263,7 @@ fs::path ServerServices::resolveDataPath(const std::string& relative) const {
   return full;
 }
 
-json ServerServices::loadVolume(const protocol::VolumeLoadRequest& request) {
+json Services::loadVolume(const protocol::VolumeLoadRequest& request) {
   const fs::path path = resolveDataPath(request.path);
   if (findVolumeFormat(path) == nullptr) {
     throw ApiError(415, ec::kUnsupportedMediaType, "not a volume format this server reads", "path");
@@ -281,7 +282,7 @@ json ServerServices::loadVolume(const protocol::VolumeLoadRequest& request) {
   return volumeDetailsJson(*registerVolume(id, std::move(volume), !request.id.has_value()));
 }
 
-json ServerServices::uploadVolume(std::string_view bytes, const std::string& format,
+json Services::uploadVolume(std::string_view bytes, const std::string& format,
                                   const std::optional<std::string>& id) {
   const auto& formats = uploadFormats();
   const auto it = std::find_if(formats.begin(), formats.end(), [&](const UploadFormat& u) { return u.name == format; });
@@ -314,7 +315,7 @@ json ServerServices::uploadVolume(std::string_view bytes, const std::string& for
   return volumeDetailsJson(*registerVolume(id.value_or("upload"), std::move(volume), !id.has_value()));
 }
 
-void ServerServices::deleteVolume(const std::string& id) {
+void Services::deleteVolume(const std::string& id) {
   const auto record = volumes_.remove(id);
   if (!record) throw ApiError(404, ec::kUnknownVolume, "no volume " + protocol::quoteForMessage(id), "volume");
   render_.removeVolume(record->loaded);
@@ -322,7 +323,7 @@ void ServerServices::deleteVolume(const std::string& id) {
   spdlog::info("volume {} deleted", id);
 }
 
-EncodedImage ServerServices::render(const protocol::RenderRequest& request) {
+EncodedImage Services::render(const protocol::RenderRequest& request) {
   BusyGuard guard(*this);
   const VolumeHandle volume = requireVolume(request.volume);
   const RenderView view = toRender(request.view);
@@ -330,9 +331,7 @@ EncodedImage ServerServices::render(const protocol::RenderRequest& request) {
   try {
     image = render_.runNow([&](WorkerContext& context) {
       if (volume->removed) throw ApiError(404, ec::kUnknownVolume, "the volume was deleted", "volume");
-      const PreparedFrame frame = prepareFrame(volume->loaded.volume, &volume->loaded.ranges, view);
-      const ImageFormat format = request.format == protocol::ImageFormat::kPng ? ImageFormat::kPng : ImageFormat::kJpeg;
-      return renderAndEncode(context, volume->loaded, frame, format, request.jpegQuality);
+      return renderFrame(context, volume->loaded, view, toRender(request.format), request.jpegQuality);
     }, &volume->loaded);
   } catch (const FrameError& e) {
     throw ApiError(400, ec::kRenderFailed, e.what());
@@ -349,28 +348,22 @@ EncodedImage ServerServices::render(const protocol::RenderRequest& request) {
   return image;
 }
 
-json ServerServices::pick(const protocol::PickRequest& request) {
+json Services::pick(const protocol::PickRequest& request) {
   BusyGuard guard(*this);
   const VolumeHandle volume = requireVolume(request.volume);
   const RenderView view = toRender(request.view);
   const Vec2f px{static_cast<float>(request.px[0]), static_cast<float>(request.px[1])};
   try {
-    return render_.runNow([&](WorkerContext&) {
-      const Volume& v = volume->loaded.volume;
-      const PreparedFrame frame = prepareFrame(v, nullptr, view);
-      const PickResult pick = pickAt(v, frame, px);
-      json out{{"hit", pick.hit}};
-      if (pick.hit) {
-        out["point"] = json::array({pick.point.x, pick.point.y, pick.point.z});
-        RenderView opened = view;
-        LensSettings lens = view.lens ? *view.lens : LensSettings{};
-        lens.centerPx = px;
-        lens.target = pick.point;
-        opened.lens = lens;
-        out["lens"] = protocol::toJson(toProtocol(resolveLens(v, opened).settings));
-      }
-      return out;
+    const LensSelection selection = render_.runNow([&](WorkerContext&) {
+      return selectLens(volume->loaded.volume, &volume->loaded.ranges, view, px,
+                        view.lens ? *view.lens : LensSettings{});
     });
+    json out{{"hit", selection.hit}};
+    if (selection.hit) {
+      out["point"] = toProtocol(selection.point);
+      out["lens"] = protocol::toJson(toProtocol(selection.lens->settings));
+    }
+    return out;
   } catch (const FrameError& e) {
     throw ApiError(400, ec::kRenderFailed, e.what());
   } catch (const std::future_error&) {
@@ -378,7 +371,7 @@ json ServerServices::pick(const protocol::PickRequest& request) {
   }
 }
 
-std::string ServerServices::metricsText() {
+std::string Services::metricsText() {
   MetricsGauges gauges;
   gauges.sessions = sessions_.size();
   const auto list = volumes_.list();
@@ -397,4 +390,4 @@ std::string ServerServices::metricsText() {
   return prometheusText(metrics_, gauges);
 }
 
-}  // namespace unveil::server
+}  // namespace unveil::session

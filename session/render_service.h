@@ -17,24 +17,18 @@
 #include <type_traits>
 #include <vector>
 
-#include "protocol/rest_messages.h"
 #include "render/backend.h"
 #include "render/image/image.h"
+#include "session/frame_pipeline.h"
 
-namespace unveil::server {
+namespace unveil::session {
 
-// What a client's work may use on the worker that runs it. Valid only during the call.
-struct WorkerContext {
-  RenderBackend& backend;
-  JpegEncoder& jpeg;
-  ImageRgba8& image;  // reused between frames to avoid reallocating
+// What a client's work may use on the worker that runs it: the worker's frame tools, and where it runs. Valid
+// only during the call.
+struct WorkerContext : FrameTools {
   int workerIndex = 0;
   int groupIndex = 0;  // the device group of the worker
 };
-
-// Renders a prepared frame and encodes it with the worker's encoder.
-EncodedImage renderAndEncode(WorkerContext& context, const LoadedVolume& volume, const PreparedFrame& frame,
-                             ImageFormat format, int jpegQuality);
 
 class RenderClient {
  public:
@@ -172,4 +166,4 @@ auto RenderService::runNow(Fn fn, const LoadedVolume* volume) -> std::invoke_res
   return future.get();
 }
 
-}  // namespace unveil::server
+}  // namespace unveil::session

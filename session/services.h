@@ -5,13 +5,13 @@
 #include <filesystem>
 #include <string>
 
-#include "server/api_services.h"
-#include "server/metrics.h"
-#include "server/render_service.h"
-#include "server/session_hub.h"
-#include "server/volume_registry.h"
+#include "session/api_services.h"
+#include "session/metrics.h"
+#include "session/render_service.h"
+#include "session/session_hub.h"
+#include "session/volume_registry.h"
 
-namespace unveil::server {
+namespace unveil::session {
 
 // Upload formats: the name in ?format= and the file extension the loaders recognise it by.
 struct UploadFormat {
@@ -20,13 +20,13 @@ struct UploadFormat {
 };
 const std::vector<UploadFormat>& uploadFormats();
 
-class ServerServices final : public ApiServices {
+class Services final : public ApiServices {
  public:
   // dataDir may be empty (then loading by path is refused).
-  ServerServices(ServerLimits limits, std::filesystem::path dataDir, VolumeRegistry& volumes, RenderService& render,
+  Services(ServiceLimits limits, std::filesystem::path dataDir, VolumeRegistry& volumes, RenderService& render,
                  Metrics& metrics, SessionHub& sessions);
 
-  const ServerLimits& limits() const override { return limits_; }
+  const ServiceLimits& limits() const override { return limits_; }
   nlohmann::json health() override;
   // Each device group (a GPU, or the CPU): workers, sessions, resident volumes and memory.
   nlohmann::json devices();
@@ -52,7 +52,7 @@ class ServerServices final : public ApiServices {
   VolumeHandle requireVolume(const std::string& id) const;
   std::filesystem::path resolveDataPath(const std::string& relative) const;
 
-  ServerLimits limits_;
+  ServiceLimits limits_;
   std::filesystem::path dataDir_;
   VolumeRegistry& volumes_;
   RenderService& render_;
@@ -64,4 +64,4 @@ class ServerServices final : public ApiServices {
 nlohmann::json volumeSummaryJson(const VolumeRecord& record);
 nlohmann::json volumeDetailsJson(const VolumeRecord& record);
 
-}  // namespace unveil::server
+}  // namespace unveil::session

@@ -1,15 +1,15 @@
 // Applying session commands to the view state, the lens animation, and the choice of the next frame.
-#include "server/session_controller.h"
+#include "session/session_controller.h"
 
 #include <algorithm>
 #include <cmath>
 
-#include "app/view_bridge.h"
 #include "render/core/camera.h"
-#include "render/frame.h"
-#include "server/camera_moves.h"
+#include "session/camera_moves.h"
+#include "session/lens_select.h"
+#include "session/view_conversion.h"
 
-namespace unveil::server {
+namespace unveil::session {
 
 namespace {
 
@@ -22,12 +22,7 @@ struct Overloaded : Ts... {
 template <class... Ts>
 Overloaded(Ts...) -> Overloaded<Ts...>;
 
-float f(double v) { return static_cast<float>(v); }
-
-CameraSettings cameraOf(const protocol::CameraDescription& c) {
-  const auto v = [](const protocol::Vec3& a) { return Vec3f{f(a[0]), f(a[1]), f(a[2])}; };
-  return CameraSettings{v(c.eye), v(c.center), v(c.up), f(c.fovYDegrees)};
-}
+float f(double v) { return toRender(v); }
 
 float wrapDegrees(float degrees) {
   float d = std::fmod(degrees + 180.f, 360.f);
@@ -74,7 +69,7 @@ SessionController::LensState& SessionController::requireLens() {
 }
 
 RenderView SessionController::fullView(bool withLens) const {
-  RenderView v = toRender(view_);
+  RenderView v = view_;
   if (withLens && lens_) {
     v.lens = lens_->settings;
     v.lens->progress = progress_;
@@ -84,8 +79,14 @@ RenderView SessionController::fullView(bool withLens) const {
 
 void SessionController::clampLensRadius() {
   if (!lens_) return;
-  const float maxRadius = 0.5f * static_cast<float>(std::min(view_.width, view_.height));
-  lens_->settings.radiusPx = std::clamp(lens_->settings.radiusPx, LensSettings::kMinRadiusPx, maxRadius);
+  lens_->settings.radiusPx = clampLensRadiusPx(lens_->settings.radiusPx, view_.width, view_.height);
+}
+
+LensSettings SessionController::lensChoices() const {
+  LensSettings choices = lens_ ? lens_->settings : LensSettings{};
+  choices.standoffMm.reset();
+  if (lens_ && lens_->fovAuto) choices.fovDegrees.reset();
+  return choices;
 }
 
 // The automatic standoff (always) and field of view (when chosen) depend on the camera, the target, the
@@ -95,21 +96,15 @@ void SessionController::resolveLensNow(Clock::time_point now) {
   lastResolveAt_ = now;
   if (!lens_ || !volume_) return;
   RenderView v = fullView(false);
-  LensSettings request = lens_->settings;
-  request.standoffMm.reset();
-  if (lens_->fovAuto) request.fovDegrees.reset();
-  request.progress = 1.f;
-  v.lens = request;
-  const ResolvedLens resolved = resolveLens(volume_->loaded.volume, v);
-  const float progress = lens_->settings.progress;
-  lens_->settings = resolved.settings;
-  lens_->settings.progress = progress;
+  v.lens = lensChoices();
+  v.lens->progress = 1.f;
+  lens_->settings = resolveLens(volume_->loaded.volume, v).settings;
 }
 
 // Keeps the lens on its object when the camera moves: its centre goes where the target now projects.
 void SessionController::followTarget() {
   if (!lens_ || !lens_->settings.target) return;
-  const CameraSettings camera = cameraOf(view_.camera);
+  const CameraSettings& camera = view_.camera;
   const CameraFrame frame =
       makeCameraFrame(camera.eye, camera.center, camera.up, camera.fovYDegrees, view_.width, view_.height);
   Vec2f px;
@@ -120,60 +115,42 @@ void SessionController::followTarget() {
 }
 
 void SessionController::applyCamera(const protocol::CameraCommand& c) {
-  const CameraSettings current = cameraOf(view_.camera);
-  CameraSettings next = current;
+  CameraSettings& camera = view_.camera;
   switch (c.kind) {
     case protocol::CameraCommand::Kind::kOrbit:
-      next = orbitCamera(current, f(c.orbitDegrees[0]), f(c.orbitDegrees[1]));
+      camera = orbitCamera(camera, f(c.orbitDegrees[0]), f(c.orbitDegrees[1]));
       break;
     case protocol::CameraCommand::Kind::kPan:
-      next = panCamera(current, f(c.panPx[0]), f(c.panPx[1]), view_.height);
+      camera = panCamera(camera, f(c.panPx[0]), f(c.panPx[1]), view_.height);
       break;
     case protocol::CameraCommand::Kind::kZoom:
-      next = zoomCamera(current, f(c.zoomFactor));
+      camera = zoomCamera(camera, f(c.zoomFactor));
       break;
     case protocol::CameraCommand::Kind::kSet:
-      view_.camera = c.camera;
-      return;
+      camera = toRender(c.camera);
+      break;
   }
-  view_.camera = toProtocol(next);
 }
 
 void SessionController::applyLensSelect(std::uint64_t id, const protocol::LensSelectCommand& c,
                                         Clock::time_point now, StepOutput& out) {
   requireOpen();
   if (lensNeedsResolve_) resolveLensNow(now);
-  const Volume& volume = volume_->loaded.volume;
-  const PreparedFrame frame = prepareFrame(volume, &volume_->loaded.ranges, fullView(true));
-  const Vec2f px{f(c.px[0]), f(c.px[1])};
-  const PickResult pick = pickAt(volume, frame, px);
+  const LensSelection selection = selectLens(volume_->loaded.volume, &volume_->loaded.ranges, fullView(true),
+                                             Vec2f{f(c.px[0]), f(c.px[1])}, lensChoices());
   protocol::PickedMessage picked;
   picked.id = id;
-  picked.hit = pick.hit;
-  if (pick.hit) {
-    // A new lens keeps the user's choices (radius, attraction, field of view mode, falloff) but not the
-    // steering that belonged to the previous target.
-    LensState lens;
-    if (lens_) {
-      lens.settings = lens_->settings;
-      lens.fovAuto = lens_->fovAuto;
-    }
-    lens.settings.centerPx = px;
-    lens.settings.target = pick.point;
-    lens.settings.yawDegrees = 0.f;
-    lens.settings.pitchDegrees = 0.f;
-    lens.settings.path.clear();
-    lens.closing = false;
-    lens_ = lens;
-    clampLensRadius();
-    resolveLensNow(now);
+  picked.hit = selection.hit;
+  if (selection.hit) {
+    const bool fovAuto = lens_ && lens_->fovAuto;
+    lens_ = LensState{selection.lens->settings, fovAuto, false};
+    lastResolveAt_ = now;
+    lensNeedsResolve_ = false;
     progress_ = 0.f;
     animation_ = Animation{true, 0.f, 1.f, now, timing_.lensOpenDuration};
     nextAnimationFrameAt_ = now;
-    picked.point = {pick.point.x, pick.point.y, pick.point.z};
-    LensSettings shown = lens_->settings;
-    shown.progress = 1.f;
-    picked.lens = toProtocol(shown);
+    picked.point = toProtocol(selection.point);
+    picked.lens = toProtocol(selection.lens->settings);
   }
   out.replies.push_back(protocol::toJson(picked).dump());
 }
@@ -186,7 +163,7 @@ void SessionController::apply(const protocol::SessionCommand& command, Clock::ti
             VolumeHandle handle = lookup_(c.volume);
             if (!handle) throw ProtocolError(ec::kUnknownVolume, "no volume " + c.volume + " on this server", "volume");
             volume_ = std::move(handle);
-            view_ = defaultViewDescription(volume_->loaded.volume, c.width, c.height);
+            view_ = defaultView(volume_->loaded.volume, c.width, c.height);
             lens_.reset();
             animation_ = {};
             progress_ = 1.f;
@@ -199,12 +176,12 @@ void SessionController::apply(const protocol::SessionCommand& command, Clock::ti
           },
           [&](const TransferFunctionCommand& c) {
             requireOpen();
-            view_.transferFunction = c.transferFunction;
+            view_.transferFunction = toRender(c.transferFunction);
             lensNeedsResolve_ = lens_.has_value();
           },
           [&](const ShadingCommand& c) {
             requireOpen();
-            view_.shading = c.shading;
+            view_.shading = toRender(c.shading);
           },
           [&](const LensSelectCommand& c) { applyLensSelect(command.id, c, now, out); },
           [&](const LensRadiusCommand& c) {
@@ -239,8 +216,8 @@ void SessionController::apply(const protocol::SessionCommand& command, Clock::ti
           [&](const LensFocusCommand& c) {
             LensState& lens = requireLens();
             const Vec3f target = lens.settings.target.value_or(Vec3f{});
-            const Vec3f moved = moveFocalPoint(cameraOf(view_.camera), view_.height, target, f(c.dxPx), f(c.dyPx),
-                                               f(c.dDepthMm));
+            const Vec3f moved =
+                moveFocalPoint(view_.camera, view_.height, target, f(c.dxPx), f(c.dyPx), f(c.dDepthMm));
             const float limit = f(limits_.maxWorldCoordinate);
             lens.settings.target = Vec3f{std::clamp(moved.x, -limit, limit), std::clamp(moved.y, -limit, limit),
                                          std::clamp(moved.z, -limit, limit)};
@@ -249,7 +226,7 @@ void SessionController::apply(const protocol::SessionCommand& command, Clock::ti
           [&](const LensPathCommand& c) {
             LensState& lens = requireLens();
             lens.settings.path.clear();
-            for (const auto& p : c.waypoints) lens.settings.path.push_back(Vec3f{f(p[0]), f(p[1]), f(p[2])});
+            for (const auto& p : c.waypoints) lens.settings.path.push_back(toRender(p));
           },
           [&](const LensFocusTransferFunctionCommand& c) {
             LensState& lens = requireLens();
@@ -304,7 +281,8 @@ std::string SessionController::stateJson() const {
   protocol::StateMessage state;
   state.id = lastCommandId_;
   state.volume = volume_ ? volume_->id : std::string();
-  state.view = view_;
+  state.view = toProtocol(view_);
+  state.view.lens.reset();
   if (lens_ && !lens_->closing) {
     LensSettings shown = lens_->settings;
     shown.progress = 1.f;
@@ -312,6 +290,8 @@ std::string SessionController::stateJson() const {
     state.lensFovAuto = lens_->fovAuto;
   }
   state.lensAnimating = animation_.active;
+  state.lensRadiusRangePx = {clampLensRadiusPx(0.f, view_.width, view_.height),
+                             clampLensRadiusPx(INFINITY, view_.width, view_.height)};
   state.quality = quality_;
   return protocol::toJson(state).dump();
 }
@@ -327,7 +307,8 @@ FramePlan SessionController::plan(bool interactive, Clock::time_point now) {
     const float sx = static_cast<float>(width) / static_cast<float>(view_.width);
     const float sy = static_cast<float>(height) / static_cast<float>(view_.height);
     p.view.lens->centerPx = {p.view.lens->centerPx.x * sx, p.view.lens->centerPx.y * sy};
-    p.view.lens->radiusPx = std::max(LensSettings::kMinRadiusPx, p.view.lens->radiusPx * 0.5f * (sx + sy));
+    // prepareFrame clamps the scaled radius to the reduced image.
+    p.view.lens->radiusPx *= 0.5f * (sx + sy);
   }
   p.view.width = width;
   p.view.height = height;
@@ -448,4 +429,4 @@ StepOutput SessionController::step(Clock::time_point now) {
   return out;
 }
 
-}  // namespace unveil::server
+}  // namespace unveil::session

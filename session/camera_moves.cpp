@@ -1,12 +1,12 @@
 // Camera arithmetic for sessions; the frame's axes come from the renderer's own camera construction.
-#include "server/camera_moves.h"
+#include "session/camera_moves.h"
 
 #include <algorithm>
 #include <cmath>
 
 #include "render/core/camera.h"
 
-namespace unveil::server {
+namespace unveil::session {
 
 namespace {
 constexpr float kPoleMarginDegrees = 1.f;
@@ -68,4 +68,4 @@ Vec3f moveFocalPoint(const CameraSettings& camera, int heightPx, Vec3f point, fl
   return moved;
 }
 
-}  // namespace unveil::server
+}  // namespace unveil::session

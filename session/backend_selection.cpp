@@ -1,11 +1,11 @@
 // Backend creation from the server's settings, and the --gpus list.
-#include "server/backend_selection.h"
+#include "session/backend_selection.h"
 
 #include <algorithm>
 #include <charconv>
 #include <stdexcept>
 
-namespace unveil::server {
+namespace unveil::session {
 
 std::vector<int> parseGpuList(const std::string& text, int deviceCount) {
   std::vector<int> gpus;
@@ -61,4 +61,4 @@ std::vector<std::unique_ptr<RenderBackend>> makeBackends(const BackendSelection&
   return backends;
 }
 
-}  // namespace unveil::server
+}  // namespace unveil::session

@@ -1,5 +1,5 @@
 // Worker threads and the fair ready queue of the render service.
-#include "server/render_service.h"
+#include "session/render_service.h"
 
 #include <algorithm>
 #include <chrono>
@@ -8,14 +8,7 @@
 
 #include <spdlog/spdlog.h>
 
-namespace unveil::server {
-
-EncodedImage renderAndEncode(WorkerContext& context, const LoadedVolume& volume, const PreparedFrame& frame,
-                             ImageFormat format, int jpegQuality) {
-  JpegSettings settings;
-  settings.quality = jpegQuality;
-  return renderEncoded(context.backend, volume, frame, format, settings, context.jpeg, context.image);
-}
+namespace unveil::session {
 
 int chooseDeviceGroup(const std::vector<DeviceGroupStatus>& groups, const std::vector<bool>& holdsVolume) {
   int best = RenderClient::kAnyGroup;
@@ -171,7 +164,7 @@ std::shared_ptr<RenderClient> RenderService::takeClientFor(int group) {
 void RenderService::workerLoop(Worker& worker, int index) {
   JpegEncoder jpeg;
   ImageRgba8 image;
-  WorkerContext context{*worker.backend, jpeg, image, index, worker.group};
+  WorkerContext context{{*worker.backend, jpeg, image}, index, worker.group};
   std::unique_lock lock(mutex_);
   while (true) {
     std::shared_ptr<RenderClient> client;
@@ -271,4 +264,4 @@ std::size_t RenderService::queueDepth() const {
   return ready_.size();
 }
 
-}  // namespace unveil::server
+}  // namespace unveil::session

@@ -1,0 +1,21 @@
+# The session library: everything between the wire protocol and the renderer that needs no socket and no command
+# line (view state and camera moves, the frame pipeline, picking a lens, the render workers, volumes, the REST
+# services). The server's transport and the command-line tool both build on it.
+add_library(unveil_session STATIC
+  view_conversion.cpp
+  camera_moves.cpp
+  lens_select.cpp
+  session_controller.cpp
+  frame_pipeline.cpp
+  render_service.cpp
+  session_runner.cpp
+  volume_registry.cpp
+  backend_selection.cpp
+  session_hub.cpp
+  metrics.cpp
+  services.cpp)
+target_include_directories(unveil_session PUBLIC ${PROJECT_SOURCE_DIR})
+target_compile_definitions(unveil_session PRIVATE UNVEIL_VERSION="${PROJECT_VERSION}")
+target_link_libraries(unveil_session
+  PUBLIC unveil_render unveil_protocol spdlog::spdlog nlohmann_json::nlohmann_json Threads::Threads
+  PRIVATE unveil_warnings)

@@ -1,0 +1,40 @@
+// The frame pipeline: preparation, the backend's render and encode, and the session frame header.
+#include "session/frame_pipeline.h"
+
+#include <cstring>
+
+#include "protocol/session_messages.h"
+#include "render/frame.h"
+
+namespace unveil::session {
+
+EncodedImage renderFrame(FrameTools& tools, const LoadedVolume& volume, const RenderView& view, ImageFormat format,
+                         int jpegQuality) {
+  const PreparedFrame frame = prepareFrame(volume.volume, &volume.ranges, view);
+  JpegSettings settings;
+  settings.quality = jpegQuality;
+  return renderEncoded(tools.backend, volume, frame, format, settings, tools.jpeg, tools.scratch);
+}
+
+SessionFrame renderSessionFrame(FrameTools& tools, const FramePlan& plan) {
+  const EncodedImage image = renderFrame(tools, plan.volume->loaded, plan.view, ImageFormat::kJpeg, plan.jpegQuality);
+  protocol::FrameHeader header;
+  header.flags = plan.flags;
+  header.frameId = plan.frameId;
+  header.lastCommandId = plan.lastCommandId;
+  header.imageWidth = static_cast<std::uint16_t>(image.width);
+  header.imageHeight = static_cast<std::uint16_t>(image.height);
+  header.viewWidth = static_cast<std::uint16_t>(plan.viewWidth);
+  header.viewHeight = static_cast<std::uint16_t>(plan.viewHeight);
+  header.renderMs = static_cast<float>(image.stats.renderMs);
+  header.encodeMs = static_cast<float>(image.encodeMs);
+  header.jpegQuality = static_cast<std::uint16_t>(plan.jpegQuality);
+  header.payloadBytes = static_cast<std::uint32_t>(image.bytes.size());
+  const auto headerBytes = protocol::encodeFrameHeader(header);
+  auto message = std::make_shared<std::vector<std::uint8_t>>(headerBytes.size() + image.bytes.size());
+  std::memcpy(message->data(), headerBytes.data(), headerBytes.size());
+  if (!image.bytes.empty()) std::memcpy(message->data() + headerBytes.size(), image.bytes.data(), image.bytes.size());
+  return SessionFrame{std::move(message), image.stats.renderMs, image.encodeMs};
+}
+
+}  // namespace unveil::session

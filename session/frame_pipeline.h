@@ -1,0 +1,40 @@
+// One frame from a view to encoded bytes (prepare -> render -> encode), and a session's frame behind its header:
+// the one path that WebSocket sessions, REST renders and `unveil render` share.
+#pragma once
+
+#include <cstdint>
+#include <memory>
+#include <vector>
+
+#include "render/backend.h"
+#include "render/image/image.h"
+#include "render/view/render_view.h"
+#include "render/volume/loaded_volume.h"
+#include "session/session_controller.h"
+
+namespace unveil::session {
+
+// What rendering a frame uses: a backend and, for the host-side encoders, a JPEG encoder and a scratch image
+// reused between frames. Each render worker owns one; so does the command line.
+struct FrameTools {
+  RenderBackend& backend;
+  JpegEncoder& jpeg;
+  ImageRgba8& scratch;
+};
+
+// Prepares `view` for the volume (a lens with automatic values is resolved here; a resolved one is taken as it
+// is), renders it and encodes it. Throws FrameError for a view that cannot be rendered, BackendError and
+// ImageError for failures of the backend or the encoder.
+EncodedImage renderFrame(FrameTools& tools, const LoadedVolume& volume, const RenderView& view, ImageFormat format,
+                         int jpegQuality);
+
+// A session's frame as it goes on the socket: the binary frame header (PROTOCOL.md section 5) and the JPEG.
+struct SessionFrame {
+  std::shared_ptr<const std::vector<std::uint8_t>> message;
+  double renderMs = 0.0;
+  double encodeMs = 0.0;
+};
+
+SessionFrame renderSessionFrame(FrameTools& tools, const FramePlan& plan);
+
+}  // namespace unveil::session

@@ -1,0 +1,46 @@
+// A live session's work on a render worker, without sockets: one step of its controller, its placement on the GPU
+// that holds its volume, and the frame rendered behind its header. The transport only moves what comes out.
+#pragma once
+
+#include <cstdint>
+#include <memory>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "session/metrics.h"
+#include "session/render_service.h"
+#include "session/session_controller.h"
+
+namespace unveil::session {
+
+// What one turn on a worker produced, for the transport to send in this order: replies, the state, the frame.
+struct SessionDelivery {
+  std::vector<std::string> replies;
+  std::optional<std::string> state;
+  std::shared_ptr<const std::vector<std::uint8_t>> frame;  // header + JPEG, or null
+  std::optional<Clock::time_point> wakeAt;                 // schedule the session again then
+  bool runAgain = false;  // the frame waits for a worker of another device group: schedule the session now
+  double renderMs = 0.0;
+};
+
+class SessionRunner {
+ public:
+  SessionRunner(VolumeRegistry& volumes, RenderService& render, Metrics& metrics, protocol::ProtocolLimits limits,
+                SessionTiming timing);
+
+  // Thread-safe, as SessionController::enqueue.
+  SessionController& controller() { return controller_; }
+
+  // Runs on a worker (never on two at once for one session); `client` is the render client the session is
+  // scheduled as, so that the render service can place it.
+  SessionDelivery runOnWorker(WorkerContext& worker, RenderClient& client);
+
+ private:
+  RenderService& render_;
+  Metrics& metrics_;
+  SessionController controller_;
+  std::optional<FramePlan> deferredPlan_;  // touched only on workers, one at a time
+};
+
+}  // namespace unveil::session

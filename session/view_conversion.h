@@ -1,0 +1,34 @@
+// The one place where the wire's descriptions (protocol/) become the renderer's settings (render/) and back.
+#pragma once
+
+#include "protocol/rest_messages.h"
+#include "protocol/view_description.h"
+#include "render/image/image.h"
+#include "render/view/render_view.h"
+#include "render/volume/volume.h"
+
+namespace unveil::session {
+
+TransferFunction toRender(const protocol::TransferFunctionDescription& tf);
+ShadingParams toRender(const protocol::ShadingDescription& shading);
+CameraSettings toRender(const protocol::CameraDescription& camera);
+LensSettings toRender(const protocol::LensDescription& lens);
+RenderView toRender(const protocol::ViewDescription& view);
+ImageFormat toRender(protocol::ImageFormat format);
+
+protocol::TransferFunctionDescription toProtocol(const TransferFunction& tf);
+protocol::ShadingDescription toProtocol(const ShadingParams& shading);
+protocol::CameraDescription toProtocol(const CameraSettings& camera);
+protocol::LensDescription toProtocol(const LensSettings& lens);
+// The lens is converted too when the view has one.
+protocol::ViewDescription toProtocol(const RenderView& view);
+
+// The wire's doubles as the renderer's floats.
+inline float toRender(double v) { return static_cast<float>(v); }
+Vec3f toRender(const protocol::Vec3& v);
+protocol::Vec3 toProtocol(Vec3f v);
+
+// A view that frames the whole volume (the demo bag gets its own default camera).
+RenderView defaultView(const Volume& volume, int width, int height);
+
+}  // namespace unveil::session

@@ -1,0 +1,5 @@
+# Session library tests without sockets: the controller's view state and pacing, the frame pipeline, picking a lens,
+# the render workers and device groups.
+unveil_add_test(unveil_session_tests
+  SOURCES session_controller_test.cpp frame_pipeline_test.cpp render_service_test.cpp device_groups_test.cpp
+  LIBS unveil_session)
