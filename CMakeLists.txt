@@ -50,6 +50,7 @@ find_package(OpenVDB REQUIRED)
 find_package(spdlog REQUIRED)
 if(UNVEIL_BUILD_SERVER)
   find_package(Boost 1.74 REQUIRED COMPONENTS system)
+  find_package(OpenSSL REQUIRED)
 endif()
 
 enable_testing()

@@ -47,7 +47,81 @@ See protocol/PROTOCOL.md.
   --max-upload-mb N    largest volume upload (default 512)
   --write-stall-ms N   close a client whose write does not complete in this time (default 10000)
   --idle-timeout-s N   close a session that sends nothing, not even pongs (default 60)
+
+Access (docs in the README's deployment section):
+  --auth MODE          none | tokens | proxy. Bound to anything but loopback the server refuses to start
+                       without tokens or proxy, unless told --auth none explicitly
+  --tokens-file FILE   --auth tokens: API tokens with their Argon2id hashes (unveil token new writes entries);
+                       REST takes Authorization: Bearer TOKEN, the browser POST /api/v1/login's cookie
+  --trusted-proxy LIST --auth proxy: addresses or networks (10.0.0.0/8,::1) whose user header is believed
+  --user-header NAME   --auth proxy: the header with the user name (default X-Forwarded-User)
+  --role-header NAME   --auth proxy: the header with the role (default X-Forwarded-Role; absent: screener)
+  --login-hours N      how long a browser login lasts (default 12)
+  --public-host LIST   host names the server answers to (IP addresses and localhost always); other Host
+                       headers are refused, against DNS rebinding
+  --allowed-origin LIST origins besides the server's own that may open sessions and change state
+  --cors-origin LIST   origins granted CORS on the REST API (default: none, CORS off)
+  --tls-cert FILE      serve HTTPS and WSS with this PEM certificate chain...
+  --tls-key FILE       ...and this PEM private key
 )";
+
+std::vector<std::string> commaList(const std::string& text) {
+  std::vector<std::string> out;
+  std::size_t start = 0;
+  while (start <= text.size()) {
+    const std::size_t end = std::min(text.find(',', start), text.size());
+    if (end > start) out.push_back(text.substr(start, end - start));
+    start = end + 1;
+  }
+  return out;
+}
+
+void readAccessOptions(const CliArgs& args, server::ServerConfig& config) {
+  server::AccessConfig& access = config.access;
+  if (const auto mode = args.get("--auth")) {
+    access.modeExplicit = true;
+    if (*mode == "none") {
+      access.mode = server::AuthMode::kNone;
+    } else if (*mode == "tokens") {
+      access.mode = server::AuthMode::kTokens;
+    } else if (*mode == "proxy") {
+      access.mode = server::AuthMode::kProxy;
+    } else {
+      throw UsageError("--auth must be none, tokens or proxy");
+    }
+  }
+  if (const auto file = args.get("--tokens-file")) {
+    if (access.mode != server::AuthMode::kTokens) throw UsageError("--tokens-file goes with --auth tokens");
+    access.tokensFile = *file;
+  }
+  if (access.mode == server::AuthMode::kTokens && access.tokensFile.empty()) {
+    throw UsageError("--auth tokens needs --tokens-file");
+  }
+  for (const char* option : {"--trusted-proxy", "--user-header", "--role-header"}) {
+    if (args.get(option) && access.mode != server::AuthMode::kProxy) {
+      throw UsageError(std::string(option) + " goes with --auth proxy");
+    }
+  }
+  try {
+    for (const auto& entry : commaList(args.get("--trusted-proxy").value_or(""))) {
+      access.trustedProxies.push_back(server::parseNetwork(entry));
+    }
+  } catch (const std::invalid_argument& e) {
+    throw UsageError(std::string("--trusted-proxy: ") + e.what());
+  }
+  if (access.mode == server::AuthMode::kProxy && access.trustedProxies.empty()) {
+    throw UsageError("--auth proxy needs --trusted-proxy");
+  }
+  access.userHeader = args.get("--user-header").value_or(access.userHeader);
+  access.roleHeader = args.get("--role-header").value_or(access.roleHeader);
+  access.loginLifetime = std::chrono::hours(args.getInt("--login-hours", 12, 1, 24 * 30));
+  access.publicHosts = commaList(args.get("--public-host").value_or(""));
+  access.allowedOrigins = commaList(args.get("--allowed-origin").value_or(""));
+  access.corsOrigins = commaList(args.get("--cors-origin").value_or(""));
+  config.tlsCertificate = args.get("--tls-cert").value_or("");
+  config.tlsKey = args.get("--tls-key").value_or("");
+  if (config.tlsCertificate.empty() != config.tlsKey.empty()) throw UsageError("give --tls-cert and --tls-key together");
+}
 
 std::filesystem::path defaultWebDir() {
   std::error_code error;
@@ -75,7 +149,10 @@ int runServeCommand(int argc, char** argv) {
                         {"--cpu-threads", 1}, {"--demo-size", 1}, {"--data-dir", 1}, {"--web-dir", 1},
                         {"--log-format", 1}, {"--log-level", 1}, {"--max-sessions", 1}, {"--max-upload-mb", 1},
                         {"--write-stall-ms", 1}, {"--idle-timeout-s", 1}, {"--scenario", 1},
-                        {"--scenario-cache", 1}, {"--scenario-grid", 1}},
+                        {"--scenario-cache", 1}, {"--scenario-grid", 1}, {"--auth", 1}, {"--tokens-file", 1},
+                        {"--trusted-proxy", 1}, {"--user-header", 1}, {"--role-header", 1}, {"--login-hours", 1},
+                        {"--public-host", 1}, {"--allowed-origin", 1}, {"--cors-origin", 1}, {"--tls-cert", 1},
+                        {"--tls-key", 1}},
                        {});
     config.bindAddress = args.get("--bind").value_or(config.bindAddress);
     config.port = static_cast<std::uint16_t>(args.getInt("--port", server::ServerConfig::kDefaultPort, 0, 65535));
@@ -107,6 +184,7 @@ int runServeCommand(int argc, char** argv) {
         args.getInt("--write-stall-ms", static_cast<int>(config.limits.writeStallTimeout.count()), 10, 3'600'000));
     config.limits.idleTimeout =
         std::chrono::seconds(args.getInt("--idle-timeout-s", 60, 1, 86'400));
+    readAccessOptions(args, config);
     // Built (or found in the cache) before the port is bound, so a bad name fails without serving anything.
     ScenarioOptions scenarioOptions;
     scenarioOptions.cacheDir = args.get("--scenario-cache").value_or(defaultScenarioCacheDir().string());

@@ -39,6 +39,13 @@ services:
       UNVEIL_MAX_SESSIONS: ${UNVEIL_MAX_SESSIONS:-64}
       UNVEIL_MAX_UPLOAD_MB: ${UNVEIL_MAX_UPLOAD_MB:-512}
       UNVEIL_IDLE_TIMEOUT_S: ${UNVEIL_IDLE_TIMEOUT_S:-60}
+      # Published on loopback by default, so open; with UNVEIL_PUBLISH on another address set tokens:
+      # UNVEIL_AUTH=tokens and UNVEIL_TOKENS_FILE (a file in the data folder, say), and UNVEIL_PUBLIC_HOST.
+      UNVEIL_AUTH: ${UNVEIL_AUTH:-none}
+      UNVEIL_TOKENS_FILE: ${UNVEIL_TOKENS_FILE:-}
+      UNVEIL_PUBLIC_HOST: ${UNVEIL_PUBLIC_HOST:-}
+      UNVEIL_TLS_CERT: ${UNVEIL_TLS_CERT:-}
+      UNVEIL_TLS_KEY: ${UNVEIL_TLS_KEY:-}
       UNVEIL_LOG_FORMAT: ${UNVEIL_LOG_FORMAT:-json}
       UNVEIL_LOG_LEVEL: ${UNVEIL_LOG_LEVEL:-info}
     deploy:

@@ -32,7 +32,8 @@ inline constexpr std::string_view kBusy = "busy";                       // the s
 inline constexpr std::string_view kNotFound = "not_found";              // REST: no such route or resource
 inline constexpr std::string_view kMethodNotAllowed = "method_not_allowed";
 inline constexpr std::string_view kUnsupportedMediaType = "unsupported_media_type";
-inline constexpr std::string_view kForbidden = "forbidden";             // a path outside the data directory
+inline constexpr std::string_view kForbidden = "forbidden";             // not allowed: a path, a role, an origin
+inline constexpr std::string_view kUnauthenticated = "unauthenticated"; // REST: no or a bad credential
 inline constexpr std::string_view kInvalidVolume = "invalid_volume";    // a volume file that does not load
 inline constexpr std::string_view kInternal = "internal_error";
 }  // namespace error_code

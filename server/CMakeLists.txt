@@ -6,10 +6,11 @@
 add_library(unveil_net STATIC net_impl.cpp)
 target_compile_definitions(unveil_net PUBLIC BOOST_ASIO_SEPARATE_COMPILATION BOOST_BEAST_SEPARATE_COMPILATION
   BOOST_ASIO_NO_DEPRECATED)
-target_link_libraries(unveil_net PUBLIC Boost::headers Boost::system Threads::Threads)
+target_link_libraries(unveil_net PUBLIC Boost::headers Boost::system OpenSSL::SSL OpenSSL::Crypto Threads::Threads)
 
 add_library(unveil_server STATIC
   logging.cpp
+  access_guard.cpp
   static_files.cpp
   router.cpp
   routes.cpp

@@ -1,4 +1,5 @@
-// HTTP connection handling: limits and deadlines, 100-continue for uploads, off-thread heavy requests, upgrades.
+// HTTP connection handling: TLS handshake, limits and deadlines, 100-continue for uploads, Host/Origin screening and
+// caller identification, off-thread heavy requests, upgrades.
 #include "server/http_session.h"
 
 #include <algorithm>
@@ -7,6 +8,7 @@
 #include <boost/asio/post.hpp>
 #include <boost/beast/http/read.hpp>
 #include <boost/beast/http/write.hpp>
+#include <boost/beast/ssl.hpp>
 #include <boost/beast/websocket/rfc6455.hpp>
 #include <spdlog/spdlog.h>
 
@@ -40,27 +42,57 @@ bool isUpload(const HttpRequest& request) {
 
 }  // namespace
 
-HttpSession::HttpSession(net::ip::tcp::socket&& socket, ServerContext& context)
-    : context_(context), stream_(std::move(socket)) {}
+template <class Stream>
+HttpSession<Stream>::HttpSession(Stream&& stream, ServerContext& context)
+    : context_(context), stream_(std::move(stream)) {}
 
-void HttpSession::run() {
-  net::dispatch(stream_.get_executor(), beast::bind_front_handler(&HttpSession::doRead, shared_from_this()));
+template <class Stream>
+net::ip::address HttpSession<Stream>::peerAddress() {
+  beast::error_code ignored;
+  return beast::get_lowest_layer(stream_).socket().remote_endpoint(ignored).address();
 }
 
-void HttpSession::doRead() {
+template <class Stream>
+void HttpSession<Stream>::run() {
+  net::dispatch(stream_.get_executor(), [self = this->shared_from_this()] {
+    if constexpr (kTls) {
+      beast::get_lowest_layer(self->stream_).expires_after(self->context_.limits.handshakeTimeout);
+      self->stream_.async_handshake(net::ssl::stream_base::server,
+                                    beast::bind_front_handler(&HttpSession::onHandshake, self));
+    } else {
+      self->doRead();
+    }
+  });
+}
+
+template <class Stream>
+void HttpSession<Stream>::onHandshake(beast::error_code e) {
+  if (e) {
+    // Clients that speak plain HTTP to the TLS port end here; there is nobody to answer in their language.
+    spdlog::debug("TLS handshake failed: {}", e.message());
+    beast::error_code ignored;
+    beast::get_lowest_layer(stream_).socket().close(ignored);
+    return;
+  }
+  doRead();
+}
+
+template <class Stream>
+void HttpSession<Stream>::doRead() {
   parser_.emplace();
   parser_->header_limit(static_cast<std::uint32_t>(context_.limits.maxHttpHeaderBytes));
   // Beast checks a Content-Length against the limit while parsing the header, before the route is known: the
   // largest limit applies there, and the route's own limit once the header is in (onHeader).
   parser_->body_limit(std::max<std::uint64_t>(context_.limits.maxUploadBytes, context_.limits.protocol.maxRestBodyBytes));
-  stream_.expires_after(context_.limits.httpRequestTimeout);
+  beast::get_lowest_layer(stream_).expires_after(context_.limits.httpRequestTimeout);
   http::async_read_header(stream_, buffer_, *parser_,
-                          beast::bind_front_handler(&HttpSession::onHeader, shared_from_this()));
+                          beast::bind_front_handler(&HttpSession::onHeader, this->shared_from_this()));
 }
 
-void HttpSession::onHeader(beast::error_code e, std::size_t) {
+template <class Stream>
+void HttpSession<Stream>::onHeader(beast::error_code e, std::size_t) {
   if (e == http::error::end_of_stream || e == beast::error::timeout || e == net::error::operation_aborted ||
-      e == net::error::connection_reset) {
+      e == net::error::connection_reset || e == net::ssl::error::stream_truncated) {
     doClose();
     return;
   }
@@ -78,8 +110,16 @@ void HttpSession::onHeader(beast::error_code e, std::size_t) {
     return;
   }
   const HttpRequest& request = parser_->get();
+  // Host and Origin before anything is read or done for the request: a page of another site or a rebound DNS
+  // name gets nothing from this server, its body included.
+  if (auto refusal = context_.access.screen(request)) {
+    linger_ = true;
+    refusal->keep_alive(false);
+    send(std::move(*refusal));
+    return;
+  }
   if (beast::websocket::is_upgrade(request)) {
-    upgrade();
+    onRequest();
     return;
   }
   const bool upload = isUpload(request);
@@ -89,13 +129,12 @@ void HttpSession::onHeader(beast::error_code e, std::size_t) {
     return;
   }
   parser_->body_limit(limit);
-  if (upload) stream_.expires_after(context_.limits.uploadTimeout);
+  if (upload) beast::get_lowest_layer(stream_).expires_after(context_.limits.uploadTimeout);
   const auto expect = request.find(http::field::expect);
-  if (!parser_->is_done() && expect != request.end() &&
-      beast::iequals(expect->value(), "100-continue")) {
+  if (!parser_->is_done() && expect != request.end() && beast::iequals(expect->value(), "100-continue")) {
     // Clients that ask (curl does for large bodies) wait for this before sending the body.
     continue_ = std::make_shared<http::response<http::empty_body>>(http::status::continue_, request.version());
-    http::async_write(stream_, *continue_, [self = shared_from_this()](beast::error_code we, std::size_t) {
+    http::async_write(stream_, *continue_, [self = this->shared_from_this()](beast::error_code we, std::size_t) {
       self->continue_.reset();
       if (we) return self->doClose();
       self->readBody();
@@ -105,15 +144,18 @@ void HttpSession::onHeader(beast::error_code e, std::size_t) {
   readBody();
 }
 
-void HttpSession::readBody() {
+template <class Stream>
+void HttpSession<Stream>::readBody() {
   if (parser_->is_done()) {
     onRequest();
     return;
   }
-  http::async_read(stream_, buffer_, *parser_, beast::bind_front_handler(&HttpSession::onBody, shared_from_this()));
+  http::async_read(stream_, buffer_, *parser_,
+                   beast::bind_front_handler(&HttpSession::onBody, this->shared_from_this()));
 }
 
-void HttpSession::onBody(beast::error_code e, std::size_t) {
+template <class Stream>
+void HttpSession<Stream>::onBody(beast::error_code e, std::size_t) {
   if (e == http::error::body_limit) {
     const bool upload = isUpload(parser_->get());
     const std::uint64_t limit = upload ? context_.limits.maxUploadBytes : context_.limits.protocol.maxRestBodyBytes;
@@ -127,9 +169,19 @@ void HttpSession::onBody(beast::error_code e, std::size_t) {
   onRequest();
 }
 
-void HttpSession::upgrade() {
-  if (pathOf(parser_->get()) != kSessionPath) {
+template <class Stream>
+void HttpSession<Stream>::upgrade(HttpRequest request, Caller caller) {
+  if (pathOf(request) != kSessionPath) {
     sendErrorAndClose(404, ec::kNotFound, "WebSocket sessions live at " + std::string(kSessionPath));
+    return;
+  }
+  if (!caller.identity) {
+    HttpResponse res = errorResponse(401, ec::kUnauthenticated,
+                                     "sign in first: a Bearer token, the login cookie, or the proxy's user header",
+                                     request.version(), false);
+    res.set(http::field::www_authenticate, "Bearer realm=\"unveil\"");
+    linger_ = true;
+    send(std::move(res));
     return;
   }
   if (!context_.sessions.tryReserve()) {
@@ -138,17 +190,35 @@ void HttpSession::upgrade() {
                       "the server has " + std::to_string(context_.limits.maxSessions) + " sessions open already");
     return;
   }
-  stream_.expires_never();
-  std::make_shared<WebSocketSession>(stream_.release_socket(), context_)->run(parser_->release());
+  beast::get_lowest_layer(stream_).expires_never();
+  std::make_shared<WebSocketSession<Stream>>(std::move(stream_), context_, std::move(*caller.identity))
+      ->run(std::move(request));
 }
 
-void HttpSession::onRequest() {
+template <class Stream>
+void HttpSession<Stream>::onRequest() {
   HttpRequest request = parser_->release();
-  requestLine_ = std::string(request.method_string()) + " " + std::string(request.target());
+  requestLine_ = std::string(request.method_string()) + " " + std::string(pathOf(request));
   requestStart_ = std::chrono::steady_clock::now();
-  stream_.expires_never();
-  if (!Router::isHeavy(request)) {
-    send(context_.router.handle(request));
+  beast::get_lowest_layer(stream_).expires_never();
+  if (auto preflight = context_.access.preflight(request)) {
+    send(std::move(*preflight));
+    return;
+  }
+  const bool isUpgrade = beast::websocket::is_upgrade(request);
+  const net::ip::address peer = peerAddress();
+  const bool slow = context_.access.identifyIsSlow(request);
+  if (!slow && (isUpgrade || !Router::isHeavy(request))) {
+    AccessGuard::Identified who = context_.access.identify(request, peer);
+    if (who.refusal) {
+      send(std::move(*who.refusal));
+    } else if (isUpgrade) {
+      upgrade(std::move(request), std::move(who.caller));
+    } else {
+      HttpResponse response = context_.router.handle(request, who.caller);
+      context_.access.decorate(request, response);
+      send(std::move(response));
+    }
     return;
   }
   if (context_.restQueued.fetch_add(1) >= context_.maxRestQueued) {
@@ -159,15 +229,29 @@ void HttpSession::onRequest() {
     send(std::move(res));
     return;
   }
-  net::post(context_.restPool, [self = shared_from_this(), request = std::move(request)]() mutable {
-    HttpResponse response = self->context_.router.handle(request);
+  net::post(context_.restPool, [self = this->shared_from_this(), request = std::move(request), peer, isUpgrade]() mutable {
+    AccessGuard::Identified who = self->context_.access.identify(request, peer);
+    std::optional<HttpResponse> response;
+    if (who.refusal) {
+      response = std::move(who.refusal);
+    } else if (!isUpgrade) {
+      response = self->context_.router.handle(request, who.caller);
+      self->context_.access.decorate(request, *response);
+    }
     self->context_.restQueued.fetch_sub(1);
-    net::post(self->stream_.get_executor(),
-              [self, response = std::move(response)]() mutable { self->send(std::move(response)); });
+    net::post(self->stream_.get_executor(), [self, request = std::move(request), response = std::move(response),
+                                             caller = std::move(who.caller)]() mutable {
+      if (response) {
+        self->send(std::move(*response));
+      } else {
+        self->upgrade(std::move(request), std::move(caller));
+      }
+    });
   });
 }
 
-void HttpSession::send(HttpResponse response) {
+template <class Stream>
+void HttpSession<Stream>::send(HttpResponse response) {
   context_.metrics.httpRequests++;
   if (response.result_int() >= 400) context_.metrics.httpErrors++;
   if (!requestLine_.empty()) {
@@ -177,11 +261,13 @@ void HttpSession::send(HttpResponse response) {
   }
   const bool close = response.need_eof();
   response_ = std::make_shared<HttpResponse>(std::move(response));
-  stream_.expires_after(context_.limits.writeStallTimeout);
-  http::async_write(stream_, *response_, beast::bind_front_handler(&HttpSession::onWrite, shared_from_this(), close));
+  beast::get_lowest_layer(stream_).expires_after(context_.limits.writeStallTimeout);
+  http::async_write(stream_, *response_,
+                    beast::bind_front_handler(&HttpSession::onWrite, this->shared_from_this(), close));
 }
 
-void HttpSession::onWrite(bool close, beast::error_code e, std::size_t) {
+template <class Stream>
+void HttpSession<Stream>::onWrite(bool close, beast::error_code e, std::size_t) {
   response_.reset();
   if (e || close) {
     doClose();
@@ -190,7 +276,8 @@ void HttpSession::onWrite(bool close, beast::error_code e, std::size_t) {
   doRead();
 }
 
-void HttpSession::sendErrorAndClose(unsigned status, std::string_view code, const std::string& message) {
+template <class Stream>
+void HttpSession<Stream>::sendErrorAndClose(unsigned status, std::string_view code, const std::string& message) {
   const unsigned version = parser_ && parser_->is_header_done() ? parser_->get().version() : 11;
   // The client may still be sending (a body over the limit); closing with unread data would reset the
   // connection and could destroy the answer before the client reads it, so the rest is read and dropped.
@@ -198,23 +285,48 @@ void HttpSession::sendErrorAndClose(unsigned status, std::string_view code, cons
   send(errorResponse(status, code, message, version, false));
 }
 
-void HttpSession::doClose() {
-  beast::error_code ignored;
-  stream_.socket().shutdown(net::ip::tcp::socket::shutdown_send, ignored);
-  if (!linger_) return;
-  linger_ = false;
-  lingerBytes_ = 0;
-  stream_.expires_after(kLingerTime);
-  drain();
+template <class Stream>
+void HttpSession<Stream>::doClose() {
+  if constexpr (kTls) {
+    // close_notify first, within the linger time; the TCP half-close and the drain follow.
+    beast::get_lowest_layer(stream_).expires_after(kLingerTime);
+    stream_.async_shutdown([self = this->shared_from_this()](beast::error_code) {
+      beast::error_code ignored;
+      beast::get_lowest_layer(self->stream_).socket().shutdown(net::ip::tcp::socket::shutdown_both, ignored);
+      beast::get_lowest_layer(self->stream_).socket().close(ignored);
+    });
+    return;
+  } else {
+    beast::error_code ignored;
+    stream_.socket().shutdown(net::ip::tcp::socket::shutdown_send, ignored);
+    if (!linger_) return;
+    linger_ = false;
+    lingerBytes_ = 0;
+    stream_.expires_after(kLingerTime);
+    drain();
+  }
 }
 
-void HttpSession::drain() {
+template <class Stream>
+void HttpSession<Stream>::drain() {
   drainBuffer_.resize(kDrainChunkBytes);
-  stream_.async_read_some(net::buffer(drainBuffer_), [self = shared_from_this()](beast::error_code e, std::size_t n) {
-    self->lingerBytes_ += n;
-    if (e || self->lingerBytes_ > kMaxLingerBytes) return;
-    self->drain();
-  });
+  stream_.async_read_some(net::buffer(drainBuffer_),
+                          [self = this->shared_from_this()](beast::error_code e, std::size_t n) {
+                            self->lingerBytes_ += n;
+                            if (e || self->lingerBytes_ > kMaxLingerBytes) return;
+                            self->drain();
+                          });
+}
+
+template class HttpSession<PlainStream>;
+template class HttpSession<TlsStream>;
+
+void startHttpSession(net::ip::tcp::socket&& socket, ServerContext& context, net::ssl::context* tls) {
+  if (tls != nullptr) {
+    std::make_shared<HttpSession<TlsStream>>(TlsStream(std::move(socket), *tls), context)->run();
+  } else {
+    std::make_shared<HttpSession<PlainStream>>(PlainStream(std::move(socket)), context)->run();
+  }
 }
 
 }  // namespace unveil::server

@@ -1,43 +1,54 @@
-// One HTTP/1.1 connection: reads requests with header, body and time limits, answers them through the router
-// (heavy ones on the REST pool), and hands WebSocket upgrades of /api/v1/session to a WebSocketSession.
+// One HTTP/1.1 connection, plain or TLS: reads requests with header, body and time limits, screens Host and Origin,
+// identifies the caller, answers through the router (heavy requests and first token checks on the REST pool), and
+// hands WebSocket upgrades of /api/v1/session to a WebSocketSession.
 #pragma once
 
 #include <chrono>
 #include <memory>
-#include <string>
 #include <optional>
+#include <string>
 #include <vector>
 
+#include <boost/asio/ssl/context.hpp>
 #include <boost/beast/core/flat_buffer.hpp>
 #include <boost/beast/core/tcp_stream.hpp>
 #include <boost/beast/http/empty_body.hpp>
 #include <boost/beast/http/parser.hpp>
+#include <boost/beast/ssl/ssl_stream.hpp>
 
 #include "server/http_types.h"
 #include "server/server_context.h"
 
 namespace unveil::server {
 
-class HttpSession final : public std::enable_shared_from_this<HttpSession> {
+using PlainStream = boost::beast::tcp_stream;
+using TlsStream = boost::beast::ssl_stream<boost::beast::tcp_stream>;
+
+template <class Stream>
+class HttpSession final : public std::enable_shared_from_this<HttpSession<Stream>> {
  public:
-  HttpSession(boost::asio::ip::tcp::socket&& socket, ServerContext& context);
+  static constexpr bool kTls = std::is_same_v<Stream, TlsStream>;
+
+  HttpSession(Stream&& stream, ServerContext& context);
   void run();
 
  private:
+  void onHandshake(boost::beast::error_code ec);
   void doRead();
   void onHeader(boost::beast::error_code ec, std::size_t bytes);
   void readBody();
   void onBody(boost::beast::error_code ec, std::size_t bytes);
   void onRequest();
-  void upgrade();
+  void upgrade(HttpRequest request, Caller caller);
   void send(HttpResponse response);
   void onWrite(bool close, boost::beast::error_code ec, std::size_t bytes);
   void sendErrorAndClose(unsigned status, std::string_view code, const std::string& message);
   void doClose();
   void drain();
+  boost::asio::ip::address peerAddress();
 
   ServerContext& context_;
-  boost::beast::tcp_stream stream_;
+  Stream stream_;
   boost::beast::flat_buffer buffer_;
   std::optional<http::request_parser<http::string_body>> parser_;
   std::shared_ptr<HttpResponse> response_;
@@ -45,8 +56,12 @@ class HttpSession final : public std::enable_shared_from_this<HttpSession> {
   bool linger_ = false;
   std::uint64_t lingerBytes_ = 0;
   std::vector<char> drainBuffer_;
-  std::string requestLine_;  // for the access log
+  std::string requestLine_;  // for the access log: the method and the path, never headers or the query
   std::chrono::steady_clock::time_point requestStart_;
 };
+
+// Starts a connection on an accepted socket: TLS when the context is given, plain otherwise.
+void startHttpSession(boost::asio::ip::tcp::socket&& socket, ServerContext& context,
+                      boost::asio::ssl::context* tls);
 
 }  // namespace unveil::server

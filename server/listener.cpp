@@ -72,7 +72,7 @@ void Listener::onAccept(boost::beast::error_code e, tcp::socket socket) {
   backoff_ = std::chrono::milliseconds{0};
   boost::system::error_code ignored;
   socket.set_option(tcp::no_delay(true), ignored);
-  std::make_shared<HttpSession>(std::move(socket), context_)->run();
+  startHttpSession(std::move(socket), context_, context_.tls);
   doAccept();
 }
 

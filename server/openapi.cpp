@@ -146,12 +146,34 @@ json build() {
                                {"residentBytes", {{"type", "integer"}}},
                                {"freeBytes", {{"type", "integer"}}}}}}}}}}}};
 
+  schemas["Identity"] = {{"type", "object"},
+                         {"required", {"user", "role"}},
+                         {"properties",
+                          {{"user", {{"type", "string"}}},
+                           {"role", {{"type", "string"}, {"enum", {"screener", "supervisor", "automation", "admin"}}}},
+                           {"auth", {{"type", "string"}, {"enum", {"none", "tokens", "proxy"}}}}}}};
+
+  // Access comes from the route table: open routes need no credential; the others name their roles and may
+  // answer 401 and 403.
   json paths;
   for (const Route& route : apiRoutes()) {
     std::string method(route.method);
     std::transform(method.begin(), method.end(), method.begin(),
                    [](unsigned char c) { return static_cast<char>(std::tolower(c)); });
-    paths[std::string(route.path)][method] = route.describe();
+    json operation = route.describe();
+    if (route.open) {
+      operation["security"] = json::array();
+    } else {
+      json roles = json::array();
+      for (const session::Role role : {session::Role::kScreener, session::Role::kSupervisor,
+                                       session::Role::kAutomation, session::Role::kAdmin}) {
+        if (route.roles & session::roleBit(role)) roles.push_back(session::roleName(role));
+      }
+      operation["x-unveil-roles"] = roles;
+      operation["responses"]["401"] = openapi::errorResponse("Not signed in");
+      operation["responses"]["403"] = openapi::errorResponse("The caller's role may not do this, or the Origin or Host is refused");
+    }
+    paths[std::string(route.path)][method] = operation;
   }
 
   return json{{"openapi", "3.0.3"},
@@ -160,7 +182,13 @@ json build() {
                 {"version", "1"},
                 {"description", "Volume rendering with an obstruction-free lens. See PROTOCOL.md."}}},
               {"paths", paths},
-              {"components", {{"schemas", schemas}}}};
+              {"security", json::array({json{{"bearerToken", json::array()}}, json{{"sessionCookie", json::array()}}})},
+              {"components",
+               {{"schemas", schemas},
+                {"securitySchemes",
+                 {{"bearerToken", {{"type", "http"}, {"scheme", "bearer"}, {"description", "An API token from the tokens file"}}},
+                  {"sessionCookie", {{"type", "apiKey"}, {"in", "cookie"}, {"name", "unveil_session"},
+                                     {"description", "Set by POST /api/v1/login"}}}}}}}};
 }
 
 }  // namespace

@@ -100,14 +100,14 @@ bool Router::isHeavy(const HttpRequest& request) {
   return false;
 }
 
-HttpResponse Router::handle(const HttpRequest& request) const {
+HttpResponse Router::handle(const HttpRequest& request, const Caller& caller) const {
   const std::string_view target(request.target().data(), request.target().size());
   const std::size_t queryAt = target.find('?');
   const std::string_view path = target.substr(0, queryAt);
   const std::string_view query = queryAt == std::string_view::npos ? std::string_view() : target.substr(queryAt + 1);
   const bool keepAlive = request.keep_alive();
   try {
-    if (path == kApiPrefix || path.starts_with(std::string(kApiPrefix) + "/")) return handleApi(request, path, query);
+    if (path == kApiPrefix || path.starts_with(std::string(kApiPrefix) + "/")) return handleApi(request, path, query, caller);
     return handleStatic(request);
   } catch (const ApiError& e) {
     HttpResponse res = errorResponse(static_cast<unsigned>(e.status()), e.error(), request.version(), keepAlive);
@@ -120,7 +120,8 @@ HttpResponse Router::handle(const HttpRequest& request) const {
   }
 }
 
-HttpResponse Router::handleApi(const HttpRequest& request, std::string_view path, std::string_view query) const {
+HttpResponse Router::handleApi(const HttpRequest& request, std::string_view path, std::string_view query,
+                               const Caller& caller) const {
   const std::string method(request.method_string());
   std::string param;
   const Route* route = nullptr;
@@ -141,7 +142,21 @@ HttpResponse Router::handleApi(const HttpRequest& request, std::string_view path
     return res;
   }
   matches(route->path, path, param);
-  return route->handle(RouteCall{request, query, param, services_});
+  if (!route->open) {
+    if (!caller.identity) {
+      HttpResponse res = errorResponse(401, ec::kUnauthenticated,
+                                       "sign in first: a Bearer token, the login cookie, or the proxy's user header",
+                                       request.version(), request.keep_alive());
+      res.set(http::field::www_authenticate, "Bearer realm=\"unveil\"");
+      return res;
+    }
+    if ((route->roles & session::roleBit(caller.identity->role)) == 0) {
+      throw ApiError(403, ec::kForbidden,
+                     std::string(session::roleName(caller.identity->role)) + " " + caller.identity->user +
+                         " may not " + method + " " + std::string(route->path));
+    }
+  }
+  return route->handle(RouteCall{request, query, param, caller, services_, access_});
 }
 
 HttpResponse Router::handleStatic(const HttpRequest& request) const {

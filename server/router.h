@@ -9,8 +9,10 @@
 #include <nlohmann/json.hpp>
 
 #include "protocol/errors.h"
+#include "server/access_guard.h"
 #include "server/http_types.h"
 #include "server/static_files.h"
+#include "session/access.h"
 #include "session/api_services.h"
 
 namespace unveil::server {
@@ -20,12 +22,14 @@ inline constexpr std::string_view kSessionPath = "/api/v1/session";
 inline constexpr std::string_view kJsonContentType = "application/json";
 
 // What a route's handler is given: the request, its query string, the {id} segment of the path (percent-decoded;
-// empty for routes without one) and the services behind the API.
+// empty for routes without one), who is calling, the services behind the API and the access guard (for logins).
 struct RouteCall {
   const HttpRequest& request;
   std::string_view query;
   const std::string& param;
+  const Caller& caller;
   session::ApiServices& services;
+  AccessGuard& access;
 };
 
 // One REST route. The table of them (apiRoutes) is the only list of routes: the router dispatches from it and the
@@ -34,6 +38,8 @@ struct Route {
   std::string_view method;  // "GET", "POST", "DELETE"
   std::string_view path;    // OpenAPI form: "/api/v1/volumes/{id}"
   bool heavy;               // may render, pick or load: run off the I/O threads
+  bool open;                // answered without signing in
+  session::RoleSet roles;   // otherwise: the roles that may call it (others get 403, callers not signed in 401)
   HttpResponse (*handle)(const RouteCall& call);
   nlohmann::json (*describe)();  // the OpenAPI operation object (summary, parameters, body, responses)
 };
@@ -43,18 +49,22 @@ const std::vector<Route>& apiRoutes();
 
 class Router {
  public:
-  Router(session::ApiServices& services, const StaticFiles& files) : services_(services), files_(files) {}
+  Router(session::ApiServices& services, const StaticFiles& files, AccessGuard& access)
+      : services_(services), files_(files), access_(access) {}
 
-  HttpResponse handle(const HttpRequest& request) const;
+  // The answer to a request from `caller`, whose identity the access guard established.
+  HttpResponse handle(const HttpRequest& request, const Caller& caller) const;
   // Whether handling may take long; the transport runs such requests on a separate pool.
   static bool isHeavy(const HttpRequest& request);
 
  private:
-  HttpResponse handleApi(const HttpRequest& request, std::string_view path, std::string_view query) const;
+  HttpResponse handleApi(const HttpRequest& request, std::string_view path, std::string_view query,
+                         const Caller& caller) const;
   HttpResponse handleStatic(const HttpRequest& request) const;
 
   session::ApiServices& services_;
   const StaticFiles& files_;
+  AccessGuard& access_;
 };
 
 // The protocol's error body with the given status; used by the transport too (413, 431, 503 before routing).

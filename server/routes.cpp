@@ -123,6 +123,20 @@ HttpResponse getMetrics(const RouteCall& call) {
 
 HttpResponse getOpenApi(const RouteCall& call) { return ok(call, openApiDocument()); }
 
+HttpResponse postLogin(const RouteCall& call) {
+  requireJson(call.request);
+  return call.access.login(call.request, call.caller);
+}
+
+HttpResponse postLogout(const RouteCall& call) { return call.access.logout(call.request); }
+
+HttpResponse getWhoami(const RouteCall& call) {
+  const session::Identity& identity = *call.caller.identity;
+  return ok(call, json{{"user", identity.user},
+                       {"role", session::roleName(identity.role)},
+                       {"auth", authModeName(call.access.config().mode)}});
+}
+
 HttpResponse getSession(const RouteCall& call) {
   HttpResponse res = errorResponse(426, ec::kInvalidField,
                                    "this is the WebSocket session endpoint; send an Upgrade: websocket request",
@@ -221,6 +235,27 @@ json describeOpenApi() {
   return {{"summary", "This document"}, {"responses", {{"200", jsonOk("OpenAPI 3 document", {{"type", "object"}})}}}};
 }
 
+json describeLogin() {
+  return {{"summary", "Sign in with an API token: sets the HttpOnly, SameSite=Strict session cookie"},
+          {"requestBody",
+           jsonBody({{"type", "object"}, {"required", {"token"}}, {"properties", {{"token", {{"type", "string"}}}}}})},
+          {"responses",
+           {{"200", jsonOk("Signed in; Set-Cookie carries the session", ref("Identity"))},
+            {"400", errorResponse("Not a token body, or the server does not sign in with tokens")},
+            {"401", errorResponse("The token is not valid")},
+            {"429", errorResponse("Too many failed attempts from this address")}}}};
+}
+
+json describeLogout() {
+  return {{"summary", "Sign out: forgets the session cookie"},
+          {"responses", {{"204", {{"description", "Signed out"}}}}}};
+}
+
+json describeWhoami() {
+  return {{"summary", "Who the caller is, and how this server signs callers in"},
+          {"responses", {{"200", jsonOk("The caller", ref("Identity"))}, {"401", errorResponse("Not signed in")}}}};
+}
+
 json describeSession() {
   return {{"summary", "WebSocket session (PROTOCOL.md section 5); needs Upgrade: websocket"},
           {"responses",
@@ -229,20 +264,30 @@ json describeSession() {
             {"503", errorResponse("Session limit reached")}}}};
 }
 
+using session::Role;
+using session::roleBit;
+constexpr session::RoleSet kAny = session::kAnyRole;
+constexpr session::RoleSet kAdmin = roleBit(Role::kAdmin);
+constexpr session::RoleSet kOperators = roleBit(Role::kSupervisor) | roleBit(Role::kAutomation) | roleBit(Role::kAdmin);
+
 }  // namespace
 
 const std::vector<Route>& apiRoutes() {
+  // method, path, heavy, open, roles, handler, description
   static const std::vector<Route> routes{
-      {"GET", "/api/v1/health", false, getHealth, describeHealth},
-      {"GET", "/api/v1/volumes", false, getVolumes, describeVolumes},
-      {"POST", "/api/v1/volumes", true, postVolumes, describeLoadVolume},
-      {"GET", "/api/v1/volumes/{id}", false, getVolume, describeVolume},
-      {"DELETE", "/api/v1/volumes/{id}", true, deleteVolume, describeDeleteVolume},
-      {"POST", "/api/v1/render", true, postRender, describeRender},
-      {"POST", "/api/v1/pick", true, postPick, describePick},
-      {"GET", "/api/v1/metrics", false, getMetrics, describeMetrics},
-      {"GET", "/api/v1/openapi.json", false, getOpenApi, describeOpenApi},
-      {"GET", "/api/v1/session", false, getSession, describeSession},
+      {"GET", "/api/v1/health", false, true, kAny, getHealth, describeHealth},
+      {"POST", "/api/v1/login", false, true, kAny, postLogin, describeLogin},
+      {"POST", "/api/v1/logout", false, true, kAny, postLogout, describeLogout},
+      {"GET", "/api/v1/whoami", false, false, kAny, getWhoami, describeWhoami},
+      {"GET", "/api/v1/volumes", false, false, kAny, getVolumes, describeVolumes},
+      {"POST", "/api/v1/volumes", true, false, kAdmin, postVolumes, describeLoadVolume},
+      {"GET", "/api/v1/volumes/{id}", false, false, kAny, getVolume, describeVolume},
+      {"DELETE", "/api/v1/volumes/{id}", true, false, kAdmin, deleteVolume, describeDeleteVolume},
+      {"POST", "/api/v1/render", true, false, kAny, postRender, describeRender},
+      {"POST", "/api/v1/pick", true, false, kAny, postPick, describePick},
+      {"GET", "/api/v1/metrics", false, false, kOperators, getMetrics, describeMetrics},
+      {"GET", "/api/v1/openapi.json", false, true, kAny, getOpenApi, describeOpenApi},
+      {"GET", "/api/v1/session", false, false, kAny, getSession, describeSession},
   };
   return routes;
 }

@@ -6,6 +6,7 @@
 
 #include <boost/asio/io_context.hpp>
 #include <boost/asio/ip/address.hpp>
+#include <boost/asio/ssl/context.hpp>
 #include <boost/asio/thread_pool.hpp>
 #include <spdlog/spdlog.h>
 
@@ -43,13 +44,51 @@ Server::~Server() { stop(); }
 
 std::string Server::url() const {
   const bool v6 = config_.bindAddress.find(':') != std::string::npos;
-  return "http://" + (v6 ? "[" + config_.bindAddress + "]" : config_.bindAddress) + ":" + std::to_string(port_) + "/";
+  return std::string(tls_ ? "https://" : "http://") + (v6 ? "[" + config_.bindAddress + "]" : config_.bindAddress) +
+         ":" + std::to_string(port_) + "/";
 }
+
+namespace {
+
+// A server reachable from other machines must know who calls it, unless told explicitly that anyone may.
+void requireAuthenticationOffLoopback(const ServerConfig& config) {
+  const net::ip::address bind = net::ip::make_address(config.bindAddress);
+  if (bind.is_loopback() || config.access.mode != AuthMode::kNone || config.access.modeExplicit) return;
+  throw std::runtime_error("refusing to serve on " + config.bindAddress +
+                           " without authentication: give --auth tokens (with --tokens-file) or --auth proxy (with "
+                           "--trusted-proxy), or --auth none to let anyone who reaches the port in");
+}
+
+std::unique_ptr<net::ssl::context> makeTlsContext(const ServerConfig& config) {
+  if (config.tlsCertificate.empty() && config.tlsKey.empty()) return nullptr;
+  if (config.tlsCertificate.empty() || config.tlsKey.empty()) {
+    throw std::runtime_error("TLS needs both --tls-cert and --tls-key");
+  }
+  auto tls = std::make_unique<net::ssl::context>(net::ssl::context::tls_server);
+  tls->set_options(net::ssl::context::default_workarounds | net::ssl::context::no_sslv2 |
+                   net::ssl::context::no_sslv3 | net::ssl::context::no_tlsv1 | net::ssl::context::no_tlsv1_1 |
+                   net::ssl::context::single_dh_use);
+  try {
+    tls->use_certificate_chain_file(config.tlsCertificate.string());
+    tls->use_private_key_file(config.tlsKey.string(), net::ssl::context::pem);
+  } catch (const boost::system::system_error& e) {
+    throw std::runtime_error("TLS: cannot use " + config.tlsCertificate.string() + " and " + config.tlsKey.string() +
+                             ": " + e.code().message());
+  }
+  return tls;
+}
+
+}  // namespace
 
 void Server::start() {
   if (started_) return;
   started_ = true;
   const ServerLimits& limits = config_.limits;
+  requireAuthenticationOffLoopback(config_);
+  tlsContext_ = makeTlsContext(config_);
+  tls_ = tlsContext_ != nullptr;
+  access_ = std::make_unique<AccessGuard>(config_.access, tls_);
+  spdlog::info("authentication: {}{}", authModeName(config_.access.mode), tls_ ? "; TLS on" : "");
   sessions_ = std::make_unique<session::SessionHub>(static_cast<std::size_t>(std::max(0, limits.maxSessions)));
   render_ = std::make_unique<session::RenderService>(session::makeBackends(config_.backends));
   spdlog::info("render backend: {}", render_->backendName());
@@ -75,12 +114,13 @@ void Server::start() {
   } else {
     spdlog::info("web directory: {}", files_->root().string());
   }
-  router_ = std::make_unique<Router>(*services_, *files_);
+  router_ = std::make_unique<Router>(*services_, *files_, *access_);
 
   const int restThreads = std::max(1, limits.maxConcurrentRestRequests);
   io_ = std::make_unique<Io>(std::max(1, config_.ioThreads), restThreads);
   io_->context = std::unique_ptr<ServerContext>(new ServerContext{limits, config_.timing, volumes_, *render_, metrics_,
-                                                                  *sessions_, *services_, *router_, io_->restPool});
+                                                                  *sessions_, *services_, *router_, *access_,
+                                                                  tlsContext_.get(), io_->restPool});
   io_->context->maxRestQueued = restThreads * kRestQueuePerWorker;
 
   const net::ip::tcp::endpoint endpoint(net::ip::make_address(config_.bindAddress), config_.port);

@@ -7,6 +7,8 @@
 #include <thread>
 #include <vector>
 
+#include <boost/asio/ssl/context.hpp>
+
 #include "server/server_config.h"
 #include "session/metrics.h"
 #include "session/session_hub.h"
@@ -20,6 +22,7 @@ class Services;
 namespace unveil::server {
 
 class Router;
+class AccessGuard;
 class StaticFiles;
 class Listener;
 struct ServerContext;
@@ -58,6 +61,9 @@ class Server {
   std::unique_ptr<session::Services> services_;
   std::unique_ptr<StaticFiles> files_;
   std::unique_ptr<Router> router_;
+  std::unique_ptr<AccessGuard> access_;
+  std::unique_ptr<boost::asio::ssl::context> tlsContext_;
+  bool tls_ = false;
   std::unique_ptr<Io> io_;
   std::uint16_t port_ = 0;
   bool started_ = false;

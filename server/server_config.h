@@ -5,6 +5,7 @@
 #include <filesystem>
 #include <string>
 
+#include "server/access_guard.h"
 #include "server/server_limits.h"
 #include "session/backend_selection.h"
 
@@ -21,6 +22,11 @@ struct ServerConfig {
   std::filesystem::path dataDir;      // empty: none
   std::filesystem::path webDir;       // empty: none (a placeholder page is served at /)
   ServerLimits limits;
+  // Who may call, from which Hosts and Origins (server/access_guard.h).
+  AccessConfig access;
+  // HTTPS and WSS on the same port when both are given (PEM files).
+  std::filesystem::path tlsCertificate;
+  std::filesystem::path tlsKey;
   session::SessionTiming timing;
 };
 

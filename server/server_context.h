@@ -3,8 +3,10 @@
 
 #include <atomic>
 
+#include <boost/asio/ssl/context.hpp>
 #include <boost/asio/thread_pool.hpp>
 
+#include "server/access_guard.h"
 #include "server/router.h"
 #include "server/server_limits.h"
 #include "session/metrics.h"
@@ -24,6 +26,9 @@ struct ServerContext {
   session::SessionHub& sessions;
   session::Services& services;
   const Router& router;
+  AccessGuard& access;
+  // TLS for every connection when set (--tls-cert, --tls-key).
+  boost::asio::ssl::context* tls = nullptr;
   // Runs REST requests that render, pick or load, so that I/O threads never wait on them.
   boost::asio::thread_pool& restPool;
   // REST requests handed to restPool and not answered yet; bounded so that a flood gets 503, not a queue.

@@ -8,7 +8,9 @@
 #include <boost/asio/dispatch.hpp>
 #include <boost/asio/post.hpp>
 #include <boost/beast/core/buffers_to_string.hpp>
+#include <boost/beast/ssl.hpp>
 #include <boost/beast/websocket.hpp>
+#include <boost/beast/websocket/ssl.hpp>
 #include <spdlog/spdlog.h>
 
 #include "protocol/json_guard.h"
@@ -37,9 +39,11 @@ bool isQuietClose(const beast::error_code& e) {
 
 }  // namespace
 
-WebSocketSession::WebSocketSession(net::ip::tcp::socket&& socket, ServerContext& context)
+template <class Stream>
+WebSocketSession<Stream>::WebSocketSession(Stream&& stream, ServerContext& context, session::Identity identity)
     : context_(context),
-      ws_(std::move(socket)),
+      ws_(std::move(stream)),
+      identity_(std::move(identity)),
       strand_(ws_.get_executor()),
       wakeTimer_(strand_),
       statsTimer_(strand_),
@@ -47,11 +51,13 @@ WebSocketSession::WebSocketSession(net::ip::tcp::socket&& socket, ServerContext&
       runner_(context.volumes, context.render, context.metrics, context.limits.protocol, context.timing),
       sessionId_(nextSessionId++) {}
 
-WebSocketSession::~WebSocketSession() {
+template <class Stream>
+WebSocketSession<Stream>::~WebSocketSession() {
   if (hubSlotHeld_) context_.sessions.release(this);
 }
 
-void WebSocketSession::run(HttpRequest request) {
+template <class Stream>
+void WebSocketSession<Stream>::run(HttpRequest request) {
   const ServerLimits& limits = context_.limits;
   beast::get_lowest_layer(ws_).expires_never();
   if (limits.socketSendBufferBytes > 0) {
@@ -73,11 +79,12 @@ void WebSocketSession::run(HttpRequest request) {
   // A backstop only: onRead closes with a reason well before this.
   ws_.read_message_max(limits.protocol.maxCommandBytes + 2 * kReadChunkBytes);
   ws_.auto_fragment(false);
-  context_.sessions.attach(shared_from_this());
-  ws_.async_accept(request, beast::bind_front_handler(&WebSocketSession::onAccept, shared_from_this()));
+  context_.sessions.attach(this->shared_from_this());
+  ws_.async_accept(request, beast::bind_front_handler(&WebSocketSession<Stream>::onAccept, this->shared_from_this()));
 }
 
-void WebSocketSession::onAccept(beast::error_code e) {
+template <class Stream>
+void WebSocketSession<Stream>::onAccept(beast::error_code e) {
   if (e) {
     spdlog::info("session {}: handshake failed: {}", sessionId_, e.message());
     finish(e);
@@ -87,7 +94,8 @@ void WebSocketSession::onAccept(beast::error_code e) {
   context_.metrics.sessionsOpened++;
   beast::error_code ignored;
   const auto remote = beast::get_lowest_layer(ws_).socket().remote_endpoint(ignored);
-  spdlog::info("session {}: opened from {}:{}", sessionId_, remote.address().to_string(), remote.port());
+  spdlog::info("session {}: opened by {} ({}) from {}:{}", sessionId_, identity_.user, session::roleName(identity_.role),
+               remote.address().to_string(), remote.port());
   tokensAt_ = session::Clock::now();
   commandTokens_ = context_.limits.maxCommandsPerSecond;
 
@@ -104,12 +112,14 @@ void WebSocketSession::onAccept(beast::error_code e) {
   doRead();
 }
 
-void WebSocketSession::doRead() {
+template <class Stream>
+void WebSocketSession<Stream>::doRead() {
   ws_.async_read_some(readBuffer_.prepare(kReadChunkBytes),
-                      beast::bind_front_handler(&WebSocketSession::onRead, shared_from_this()));
+                      beast::bind_front_handler(&WebSocketSession<Stream>::onRead, this->shared_from_this()));
 }
 
-void WebSocketSession::onRead(beast::error_code e, std::size_t bytes) {
+template <class Stream>
+void WebSocketSession<Stream>::onRead(beast::error_code e, std::size_t bytes) {
   if (e) {
     finish(e);
     return;
@@ -151,7 +161,8 @@ void WebSocketSession::onRead(beast::error_code e, std::size_t bytes) {
   doRead();
 }
 
-bool WebSocketSession::takeCommandToken(session::Clock::time_point now) {
+template <class Stream>
+bool WebSocketSession<Stream>::takeCommandToken(session::Clock::time_point now) {
   const double rate = context_.limits.maxCommandsPerSecond;
   const double elapsed = std::chrono::duration<double>(now - tokensAt_).count();
   tokensAt_ = now;
@@ -161,7 +172,8 @@ bool WebSocketSession::takeCommandToken(session::Clock::time_point now) {
   return true;
 }
 
-void WebSocketSession::handleText(std::string text) {
+template <class Stream>
+void WebSocketSession<Stream>::handleText(std::string text) {
   const auto now = session::Clock::now();
   ++commandsReceived_;
   context_.metrics.commands++;
@@ -195,7 +207,8 @@ void WebSocketSession::handleText(std::string text) {
   requestRender();
 }
 
-void WebSocketSession::queueText(std::string text) {
+template <class Stream>
+void WebSocketSession<Stream>::queueText(std::string text) {
   if (aborted_) return;
   if (texts_.size() >= context_.limits.maxQueuedTextMessages) {
     // Replies pile up only when the client stops reading; it gets no more of them.
@@ -205,7 +218,8 @@ void WebSocketSession::queueText(std::string text) {
   texts_.push_back(std::move(text));
 }
 
-void WebSocketSession::requestRender() {
+template <class Stream>
+void WebSocketSession<Stream>::requestRender() {
   if (closed_ || closeRequested_) return;
   if (pendingFrame_) {
     // Newest wins: the next step runs once the waiting frame is on its way, and shows the state of then.
@@ -213,19 +227,21 @@ void WebSocketSession::requestRender() {
     return;
   }
   renderWanted_ = false;
-  context_.render.schedule(shared_from_this());
+  context_.render.schedule(this->shared_from_this());
 }
 
-void WebSocketSession::runOnWorker(session::WorkerContext& worker) {
+template <class Stream>
+void WebSocketSession<Stream>::runOnWorker(session::WorkerContext& worker) {
   if (closed_) return;
   session::SessionDelivery delivery = runner_.runOnWorker(worker, *this);
-  if (delivery.runAgain) context_.render.schedule(shared_from_this());
-  net::post(strand_, [self = shared_from_this(), delivery = std::move(delivery)]() mutable {
+  if (delivery.runAgain) context_.render.schedule(this->shared_from_this());
+  net::post(strand_, [self = this->shared_from_this(), delivery = std::move(delivery)]() mutable {
     self->deliver(std::move(delivery));
   });
 }
 
-void WebSocketSession::deliver(session::SessionDelivery delivery) {
+template <class Stream>
+void WebSocketSession<Stream>::deliver(session::SessionDelivery delivery) {
   if (closed_ || closeRequested_) return;
   for (auto& reply : delivery.replies) queueText(std::move(reply));
   if (delivery.state) pendingState_ = std::move(delivery.state);
@@ -243,14 +259,16 @@ void WebSocketSession::deliver(session::SessionDelivery delivery) {
   doWrite();
 }
 
-std::uint64_t WebSocketSession::queuedBytes() const {
+template <class Stream>
+std::uint64_t WebSocketSession<Stream>::queuedBytes() const {
   std::uint64_t bytes = pendingFrame_ ? pendingFrame_->size() : 0;
   for (const auto& text : texts_) bytes += text.size();
   if (pendingState_) bytes += pendingState_->size();
   return bytes;
 }
 
-void WebSocketSession::doWrite() {
+template <class Stream>
+void WebSocketSession<Stream>::doWrite() {
   if (writing_ || closed_ || !accepted_) return;
   bool wasFrame = false;
   if (!texts_.empty()) {
@@ -267,10 +285,10 @@ void WebSocketSession::doWrite() {
     closeStarted_ = true;
     writing_ = true;
     stallTimer_.expires_after(context_.limits.writeStallTimeout);
-    stallTimer_.async_wait([self = shared_from_this()](beast::error_code e) {
+    stallTimer_.async_wait([self = this->shared_from_this()](beast::error_code e) {
       if (!e) self->abort("the close handshake did not complete in time");
     });
-    ws_.async_close(closeReason_, [self = shared_from_this()](beast::error_code e) {
+    ws_.async_close(closeReason_, [self = this->shared_from_this()](beast::error_code e) {
       self->writing_ = false;
       self->stallTimer_.cancel();
       if (e) self->finish(e);
@@ -281,13 +299,13 @@ void WebSocketSession::doWrite() {
   }
   writing_ = true;
   stallTimer_.expires_after(context_.limits.writeStallTimeout);
-  stallTimer_.async_wait([self = shared_from_this()](beast::error_code e) {
+  stallTimer_.async_wait([self = this->shared_from_this()](beast::error_code e) {
     if (!e) {
       self->context_.metrics.writeStallCloses++;
       self->abort("a write did not complete within the write-stall timeout");
     }
   });
-  auto handler = [self = shared_from_this(), wasFrame](beast::error_code e, std::size_t bytes) {
+  auto handler = [self = this->shared_from_this(), wasFrame](beast::error_code e, std::size_t bytes) {
     self->onWrite(e, bytes, wasFrame);
   };
   if (wasFrame) {
@@ -301,7 +319,8 @@ void WebSocketSession::doWrite() {
   if (wasFrame && renderWanted_) requestRender();
 }
 
-void WebSocketSession::onWrite(beast::error_code e, std::size_t bytes, bool wasFrame) {
+template <class Stream>
+void WebSocketSession<Stream>::onWrite(beast::error_code e, std::size_t bytes, bool wasFrame) {
   writing_ = false;
   stallTimer_.cancel();
   inFlight_ = {};
@@ -314,7 +333,8 @@ void WebSocketSession::onWrite(beast::error_code e, std::size_t bytes, bool wasF
   doWrite();
 }
 
-void WebSocketSession::requestClose(websocket::close_code code, const std::string& reason) {
+template <class Stream>
+void WebSocketSession<Stream>::requestClose(websocket::close_code code, const std::string& reason) {
   if (closeRequested_ || closed_) return;
   closeRequested_ = true;
   closeReason_ = websocket::close_reason(code, reason.substr(0, kMaxCloseReasonBytes));
@@ -324,20 +344,22 @@ void WebSocketSession::requestClose(websocket::close_code code, const std::strin
   doWrite();
 }
 
-void WebSocketSession::armWake(session::Clock::time_point at) {
+template <class Stream>
+void WebSocketSession<Stream>::armWake(session::Clock::time_point at) {
   if (wakeAt_ && *wakeAt_ <= at && *wakeAt_ > session::Clock::now()) return;  // an earlier wake is already set
   wakeAt_ = at;
   wakeTimer_.expires_at(at);
-  wakeTimer_.async_wait([self = shared_from_this()](beast::error_code e) {
+  wakeTimer_.async_wait([self = this->shared_from_this()](beast::error_code e) {
     if (e) return;
     self->wakeAt_.reset();
     self->requestRender();
   });
 }
 
-void WebSocketSession::armStats() {
+template <class Stream>
+void WebSocketSession<Stream>::armStats() {
   statsTimer_.expires_after(context_.timing.statsInterval);
-  statsTimer_.async_wait([self = shared_from_this()](beast::error_code e) {
+  statsTimer_.async_wait([self = this->shared_from_this()](beast::error_code e) {
     if (e || self->closed_ || self->closeRequested_) return;
     // Quiet sessions send nothing.
     if (self->framesSent_ != self->statsFrames_ || self->commandsReceived_ != self->statsCommands_) {
@@ -361,9 +383,10 @@ void WebSocketSession::armStats() {
   });
 }
 
-void WebSocketSession::volumeRemoved(const std::string& volumeId) {
+template <class Stream>
+void WebSocketSession<Stream>::volumeRemoved(const std::string& volumeId) {
   runner_.controller().volumeRemoved(volumeId);
-  net::post(strand_, [self = shared_from_this()] {
+  net::post(strand_, [self = this->shared_from_this()] {
     // The removal must reach the controller even while a frame waits; the next step handles it.
     if (self->pendingFrame_) {
       self->renderWanted_ = true;
@@ -373,8 +396,9 @@ void WebSocketSession::volumeRemoved(const std::string& volumeId) {
   });
 }
 
-void WebSocketSession::shutdown() {
-  net::post(strand_, [self = shared_from_this()] {
+template <class Stream>
+void WebSocketSession<Stream>::shutdown() {
+  net::post(strand_, [self = this->shared_from_this()] {
     if (!self->accepted_) {
       self->abort("server shutting down");
       return;
@@ -383,14 +407,16 @@ void WebSocketSession::shutdown() {
   });
 }
 
-void WebSocketSession::abort(const char* why) {
+template <class Stream>
+void WebSocketSession<Stream>::abort(const char* why) {
   if (closed_ || aborted_) return;
   aborted_ = true;
   spdlog::info("session {}: closing the connection: {}", sessionId_, why);
   beast::get_lowest_layer(ws_).close();
 }
 
-void WebSocketSession::finish(beast::error_code e) {
+template <class Stream>
+void WebSocketSession<Stream>::finish(beast::error_code e) {
   if (closed_.exchange(true)) return;
   context_.render.releaseSession(*this);
   wakeTimer_.cancel();
@@ -406,5 +432,8 @@ void WebSocketSession::finish(beast::error_code e) {
   beast::error_code ignored;
   beast::get_lowest_layer(ws_).socket().close(ignored);
 }
+
+template class WebSocketSession<boost::beast::tcp_stream>;
+template class WebSocketSession<boost::beast::ssl_stream<boost::beast::tcp_stream>>;
 
 }  // namespace unveil::server

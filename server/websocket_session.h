@@ -15,22 +15,26 @@
 #include <boost/asio/any_io_executor.hpp>
 #include <boost/beast/core/flat_buffer.hpp>
 #include <boost/beast/core/tcp_stream.hpp>
+#include <boost/beast/ssl/ssl_stream.hpp>
 #include <boost/beast/websocket/stream.hpp>
 
 #include "server/http_types.h"
 #include "server/server_context.h"
+#include "session/access.h"
 #include "session/render_service.h"
 #include "session/session_hub.h"
 #include "session/session_runner.h"
 
 namespace unveil::server {
 
+// Stream: boost::beast::tcp_stream, or an ssl_stream over one.
+template <class Stream>
 class WebSocketSession final : public session::RenderClient,
                                public session::HubMember,
-                               public std::enable_shared_from_this<WebSocketSession> {
+                               public std::enable_shared_from_this<WebSocketSession<Stream>> {
  public:
-  // The caller reserved a slot in the hub; the session gives it back when it ends.
-  WebSocketSession(boost::asio::ip::tcp::socket&& socket, ServerContext& context);
+  // The caller reserved a slot in the hub; the session gives it back when it ends. `identity` is who opened it.
+  WebSocketSession(Stream&& stream, ServerContext& context, session::Identity identity);
   ~WebSocketSession() override;
 
   // Answers the upgrade request and starts reading.
@@ -64,7 +68,8 @@ class WebSocketSession final : public session::RenderClient,
   std::uint64_t queuedBytes() const;
 
   ServerContext& context_;
-  boost::beast::websocket::stream<boost::beast::tcp_stream> ws_;
+  boost::beast::websocket::stream<Stream> ws_;
+  session::Identity identity_;
   // The socket's strand (accepted sockets get one each); timers and posts use it too.
   boost::asio::any_io_executor strand_;
   boost::asio::steady_timer wakeTimer_;

@@ -1,6 +1,10 @@
 # The session library: everything between the wire protocol and the renderer that needs no socket and no command
 # line (view state and camera moves, the frame pipeline, picking a lens, the render workers, volumes, the REST
 # services). The server's transport and the command-line tool both build on it.
+# libsodium: Argon2id for the API tokens (access.cpp).
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(sodium REQUIRED IMPORTED_TARGET libsodium)
+
 add_library(unveil_session STATIC
   view_conversion.cpp
   camera_moves.cpp
@@ -13,9 +17,10 @@ add_library(unveil_session STATIC
   backend_selection.cpp
   session_hub.cpp
   metrics.cpp
+  access.cpp
   services.cpp)
 target_include_directories(unveil_session PUBLIC ${PROJECT_SOURCE_DIR})
 target_compile_definitions(unveil_session PRIVATE UNVEIL_VERSION="${PROJECT_VERSION}")
 target_link_libraries(unveil_session
   PUBLIC unveil_render unveil_protocol spdlog::spdlog nlohmann_json::nlohmann_json Threads::Threads
-  PRIVATE unveil_warnings)
+  PRIVATE unveil_warnings PkgConfig::sodium)

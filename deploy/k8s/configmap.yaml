@@ -20,5 +20,12 @@ data:
   # Keep in step with the Ingress's proxy-body-size and the /tmp volume's size.
   UNVEIL_MAX_UPLOAD_MB: "512"
   UNVEIL_IDLE_TIMEOUT_S: "60"
+  # Behind the Ingress: the user comes from the header the authenticating proxy sets, believed only from the
+  # cluster's pod network (adjust to the Ingress controller's addresses); Host must be the public name.
+  UNVEIL_AUTH: "proxy"
+  UNVEIL_TRUSTED_PROXY: "10.0.0.0/8"
+  UNVEIL_USER_HEADER: "X-Forwarded-User"
+  UNVEIL_ROLE_HEADER: "X-Forwarded-Role"
+  UNVEIL_PUBLIC_HOST: "unveil.example.org"
   UNVEIL_LOG_FORMAT: "json"
   UNVEIL_LOG_LEVEL: "info"

@@ -4,8 +4,8 @@ unveil_add_test(unveil_server_unit_tests
           router_test.cpp openapi_test.cpp static_files_test.cpp server_test_util.cpp
   LIBS unveil_server)
 unveil_add_test(unveil_server_integration_tests
-  SOURCES rest_integration_test.cpp session_integration_test.cpp serve_command_test.cpp test_client.cpp
-          server_test_util.cpp
+  SOURCES rest_integration_test.cpp session_integration_test.cpp serve_command_test.cpp access_integration_test.cpp
+          tls_test.cpp test_client.cpp server_test_util.cpp
   LIBS unveil_server)
 # The serve command test starts the real executable.
 target_compile_definitions(unveil_server_integration_tests PRIVATE UNVEIL_EXECUTABLE="$<TARGET_FILE:unveil>")

@@ -46,7 +46,9 @@ TEST(OpenApi, EveryDocumentedOperationIsRouted) {
   session::SessionHub hub(4);
   session::Services services(ServerLimits{}, {}, volumes, render, metrics, hub);
   const StaticFiles files(web.path());
-  const Router router(services, files);
+  AccessGuard access(AccessConfig{}, false);
+  const Router router(services, files, access);
+  const Caller caller{session::anonymousIdentity(), "127.0.0.1"};
   for (const auto& [path, operations] : openApiDocument()["paths"].items()) {
     for (const auto& [method, operation] : operations.items()) {
       EXPECT_TRUE(routed.count({method, path})) << method << " " << path;
@@ -55,7 +57,7 @@ TEST(OpenApi, EveryDocumentedOperationIsRouted) {
       if (const auto at = target.find("{id}"); at != std::string::npos) target.replace(at, 4, "no-such-volume");
       HttpRequest req{http::string_to_verb(std::string(method == "get" ? "GET" : method == "post" ? "POST" : "DELETE")),
                       target, 11};
-      const HttpResponse res = router.handle(req);
+      const HttpResponse res = router.handle(req, caller);
       EXPECT_NE(res.result_int(), 405) << method << " " << path;
       if (res.result_int() == 404) {
         EXPECT_EQ(nlohmann::json::parse(res.body())["error"]["code"], "unknown_volume") << method << " " << path;
@@ -73,8 +75,10 @@ TEST(OpenApi, ServedByTheRouter) {
   session::SessionHub hub(4);
   session::Services services(ServerLimits{}, {}, volumes, render, metrics, hub);
   const StaticFiles files(web.path());
-  const Router router(services, files);
-  const HttpResponse res = router.handle(HttpRequest{http::verb::get, "/api/v1/openapi.json", 11});
+  AccessGuard access(AccessConfig{}, false);
+  const Router router(services, files, access);
+  const Caller caller{session::anonymousIdentity(), "127.0.0.1"};
+  const HttpResponse res = router.handle(HttpRequest{http::verb::get, "/api/v1/openapi.json", 11}, caller);
   ASSERT_EQ(res.result_int(), 200);
   EXPECT_EQ(nlohmann::json::parse(res.body()), openApiDocument());
 }

@@ -30,7 +30,8 @@ class RouterTest : public ::testing::Test {
         hub_(8),
         services_(limits(), data_.path(), volumes_, render_, metrics_, hub_),
         files_(web_.path()),
-        router_(services_, files_) {
+        access_(AccessConfig{}, false),
+        router_(services_, files_, access_) {
     services_.registerVolume("demo-bag", makeDemoBag(48), false);
     testing::writeFile(data_.path() / "ramp.nrrd", testing::makeNrrdBytes(8));
     testing::writeFile(data_.path() / "notes.txt", "not a volume");
@@ -52,7 +53,7 @@ class RouterTest : public ::testing::Test {
       req.body() = body;
       req.prepare_payload();
     }
-    return router_.handle(req);
+    return router_.handle(req, caller_);
   }
 
   static json body(const HttpResponse& res) { return json::parse(res.body()); }
@@ -76,7 +77,9 @@ class RouterTest : public ::testing::Test {
   session::SessionHub hub_;
   session::Services services_;
   StaticFiles files_;
+  AccessGuard access_;
   Router router_;
+  Caller caller_{session::anonymousIdentity(), "127.0.0.1"};
 };
 
 TEST_F(RouterTest, Health) {
@@ -225,12 +228,12 @@ TEST_F(RouterTest, BusyAnswers503) {
   ServerLimits tight = limits();
   tight.maxConcurrentRestRequests = 0;
   session::Services busy(tight, data_.path(), volumes_, render_, metrics_, hub_);
-  const Router router(busy, files_);
+  const Router router(busy, files_, access_);
   HttpRequest req{http::verb::post, "/api/v1/render", 11};
   req.set(http::field::content_type, "application/json");
   req.body() = R"({"volume": "demo-bag", )" + std::string(kView) + "}";
   req.prepare_payload();
-  const HttpResponse res = router.handle(req);
+  const HttpResponse res = router.handle(req, caller_);
   expectError(res, 503, "busy");
   EXPECT_EQ(res[http::field::retry_after], "1");
 }

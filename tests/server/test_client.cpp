@@ -127,12 +127,24 @@ WsClient::WsClient(std::uint16_t port, Options options) : impl_(std::make_shared
   socket.open(tcp::v4());
   if (options.receiveBufferBytes > 0) socket.set_option(net::socket_base::receive_buffer_size(options.receiveBufferBytes));
   socket.connect(tcp::endpoint(net::ip::make_address("127.0.0.1"), port));
-  impl_->ws.set_option(websocket::stream_base::decorator(
-      [](websocket::request_type& req) { req.set(http::field::user_agent, "unveil-test"); }));
+  impl_->ws.set_option(websocket::stream_base::decorator([headers = options.headers](websocket::request_type& req) {
+    req.set(http::field::user_agent, "unveil-test");
+    for (const auto& [key, value] : headers) req.set(key, value);
+  }));
   impl_->ws.read_message_max(64u << 20);
-  impl_->ws.handshake("127.0.0.1", options.target);
+  impl_->ws.handshake(options.host, options.target);
   impl_->doRead();
   impl_->thread = std::thread([impl = impl_] { impl->ioc.run(); });
+}
+
+unsigned WsClient::upgradeStatus(std::uint16_t port, const Options& options) {
+  std::vector<std::pair<std::string, std::string>> headers{{"Host", options.host},
+                                                           {"Connection", "Upgrade"},
+                                                           {"Upgrade", "websocket"},
+                                                           {"Sec-WebSocket-Version", "13"},
+                                                           {"Sec-WebSocket-Key", "dGhlIHNhbXBsZSBub25jZQ=="}};
+  headers.insert(headers.end(), options.headers.begin(), options.headers.end());
+  return httpRequest(port, "GET", options.target, {}, {}, headers).status;
 }
 
 WsClient::~WsClient() {

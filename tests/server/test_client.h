@@ -45,7 +45,11 @@ class WsClient {
   struct Options {
     std::string target = "/api/v1/session";
     int receiveBufferBytes = 0;  // SO_RCVBUF before connecting; 0: default
+    std::string host = "127.0.0.1";                            // the Host header
+    std::vector<std::pair<std::string, std::string>> headers;  // Origin, Cookie, Authorization...
   };
+  // The status the server answers an upgrade with (101 when it accepts), without keeping the session.
+  static unsigned upgradeStatus(std::uint16_t port, const Options& options);
   // Connects and completes the handshake; throws on failure.
   explicit WsClient(std::uint16_t port);
   WsClient(std::uint16_t port, Options options);

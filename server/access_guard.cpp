@@ -1,0 +1,333 @@
+// Host, Origin and CORS checks, and identifying callers by token, login cookie or trusted proxy header.
+#include "server/access_guard.h"
+
+#include <algorithm>
+#include <stdexcept>
+
+#include <nlohmann/json.hpp>
+
+#include "protocol/json_guard.h"
+#include "protocol/session_messages.h"
+#include "server/router.h"
+
+namespace unveil::server {
+
+namespace ec = protocol::error_code;
+namespace ip = boost::asio::ip;
+
+namespace {
+
+constexpr std::size_t kMaxLoginBodyBytes = 4096;
+constexpr const char* kCorsMaxAgeSeconds = "600";
+
+std::string lowercase(std::string_view s) {
+  std::string out(s);
+  std::transform(out.begin(), out.end(), out.begin(), [](unsigned char c) { return static_cast<char>(std::tolower(c)); });
+  return out;
+}
+
+std::string_view header(const HttpRequest& request, http::field field) {
+  const auto it = request.find(field);
+  return it == request.end() ? std::string_view() : std::string_view(it->value().data(), it->value().size());
+}
+
+std::string_view header(const HttpRequest& request, std::string_view name) {
+  const auto it = request.find(boost::beast::string_view(name.data(), name.size()));
+  return it == request.end() ? std::string_view() : std::string_view(it->value().data(), it->value().size());
+}
+
+// "host:port", "[v6]:port", "host" -> the host part, lowercased.
+std::string hostName(std::string_view host) {
+  if (host.starts_with('[')) {
+    const std::size_t close = host.find(']');
+    return close == std::string_view::npos ? std::string() : lowercase(host.substr(1, close - 1));
+  }
+  const std::size_t colon = host.find(':');
+  return lowercase(host.substr(0, colon));
+}
+
+bool equalsIgnoringCase(std::string_view a, std::string_view b) {
+  return a.size() == b.size() && std::equal(a.begin(), a.end(), b.begin(), [](char x, char y) {
+           return std::tolower(static_cast<unsigned char>(x)) == std::tolower(static_cast<unsigned char>(y));
+         });
+}
+
+bool isStateChanging(http::verb method) {
+  return method == http::verb::post || method == http::verb::put || method == http::verb::delete_ ||
+         method == http::verb::patch;
+}
+
+HttpResponse refuse(unsigned status, std::string_view code, const std::string& message, const HttpRequest& request) {
+  HttpResponse res = errorResponse(status, code, message, request.version(), request.keep_alive());
+  if (status == 401) res.set(http::field::www_authenticate, "Bearer realm=\"unveil\"");
+  return res;
+}
+
+bool contains(const std::vector<std::string>& list, std::string_view value) {
+  return std::find(list.begin(), list.end(), value) != list.end();
+}
+
+}  // namespace
+
+std::string_view authModeName(AuthMode mode) {
+  switch (mode) {
+    case AuthMode::kNone: return "none";
+    case AuthMode::kTokens: return "tokens";
+    case AuthMode::kProxy: return "proxy";
+  }
+  return "none";
+}
+
+bool Network::contains(const ip::address& peer) const {
+  ip::address a = address;
+  ip::address b = peer;
+  // An IPv4 peer on a dual-stack socket arrives as ::ffff:a.b.c.d.
+  if (b.is_v6() && b.to_v6().is_v4_mapped()) b = ip::make_address_v4(ip::v4_mapped, b.to_v6());
+  if (a.is_v4() != b.is_v4()) return false;
+  const auto bytesOf = [](const ip::address& x) {
+    std::vector<unsigned char> out;
+    if (x.is_v4()) {
+      const auto v = x.to_v4().to_bytes();
+      out.assign(v.begin(), v.end());
+    } else {
+      const auto v = x.to_v6().to_bytes();
+      out.assign(v.begin(), v.end());
+    }
+    return out;
+  };
+  const auto x = bytesOf(a), y = bytesOf(b);
+  int bits = prefixBits;
+  for (std::size_t i = 0; i < x.size() && bits > 0; ++i, bits -= 8) {
+    const unsigned mask = bits >= 8 ? 0xffu : (0xffu << (8 - bits)) & 0xffu;
+    if ((x[i] & mask) != (y[i] & mask)) return false;
+  }
+  return true;
+}
+
+Network parseNetwork(std::string_view text) {
+  const std::size_t slash = text.find('/');
+  boost::system::error_code error;
+  const ip::address address = ip::make_address(std::string(text.substr(0, slash)), error);
+  if (error) throw std::invalid_argument("'" + std::string(text) + "' is not an IP address or network");
+  const int maxBits = address.is_v4() ? 32 : 128;
+  int bits = maxBits;
+  if (slash != std::string_view::npos) {
+    const std::string prefix(text.substr(slash + 1));
+    if (prefix.empty() || prefix.size() > 3 || !std::all_of(prefix.begin(), prefix.end(), ::isdigit) ||
+        std::stoi(prefix) > maxBits) {
+      throw std::invalid_argument("'" + std::string(text) + "' has a bad prefix length");
+    }
+    bits = std::stoi(prefix);
+  }
+  return Network{address, bits};
+}
+
+bool hostAllowed(std::string_view host, const AccessConfig& config) {
+  const std::string name = hostName(host);
+  if (name.empty()) return false;
+  boost::system::error_code error;
+  ip::make_address(name, error);
+  if (!error) return true;
+  if (name == "localhost") return true;
+  return std::any_of(config.publicHosts.begin(), config.publicHosts.end(),
+                     [&](const std::string& h) { return lowercase(h) == name; });
+}
+
+bool originAllowed(std::string_view origin, std::string_view host, bool tls, const AccessConfig& config) {
+  const std::string own = std::string(tls ? "https://" : "http://") + lowercase(host);
+  if (lowercase(origin) == own) return true;
+  return contains(config.allowedOrigins, origin) || contains(config.corsOrigins, origin);
+}
+
+AccessGuard::AccessGuard(AccessConfig config, bool tls)
+    : config_(std::move(config)),
+      tls_(tls),
+      logins_(config_.loginLifetime),
+      failures_(config_.maxAuthFailures, config_.authFailureWindow) {
+  if (config_.mode == AuthMode::kTokens) {
+    if (config_.tokensFile.empty()) throw session::AccessError("--auth tokens needs --tokens-file");
+    tokens_ = session::TokenStore::load(config_.tokensFile);
+  }
+  if (config_.mode == AuthMode::kProxy && config_.trustedProxies.empty()) {
+    throw session::AccessError("--auth proxy needs --trusted-proxy: the addresses whose user header counts");
+  }
+  if (config_.mode == AuthMode::kProxy && config_.userHeader.empty()) {
+    throw session::AccessError("--auth proxy needs a --user-header name");
+  }
+}
+
+std::optional<HttpResponse> AccessGuard::screen(const HttpRequest& request) const {
+  const std::string_view host = header(request, http::field::host);
+  if (!hostAllowed(host, config_)) {
+    return refuse(403, ec::kForbidden,
+                  "Host " + protocol::quoteForMessage(host) + " is not a name of this server (see --public-host)",
+                  request);
+  }
+  const bool upgrade = equalsIgnoringCase(header(request, http::field::upgrade), "websocket");
+  const std::string_view origin = header(request, http::field::origin);
+  // Browsers send Origin with every WebSocket upgrade and every cross-origin POST; clients that are no browser
+  // send none, and no web page can make a browser omit it.
+  if ((upgrade || isStateChanging(request.method())) && !origin.empty() &&
+      !originAllowed(origin, host, tls_, config_)) {
+    return refuse(403, ec::kForbidden,
+                  "Origin " + protocol::quoteForMessage(origin) + " may not use this server (see --allowed-origin)",
+                  request);
+  }
+  return std::nullopt;
+}
+
+std::optional<HttpResponse> AccessGuard::preflight(const HttpRequest& request) const {
+  if (request.method() != http::verb::options) return std::nullopt;
+  const std::string_view origin = header(request, http::field::origin);
+  if (origin.empty() || !contains(config_.corsOrigins, origin)) return std::nullopt;
+  HttpResponse res{http::status::no_content, request.version()};
+  res.set(http::field::access_control_allow_origin, std::string(origin));
+  res.set(http::field::vary, "Origin");
+  res.set(http::field::access_control_allow_methods, "GET, POST, DELETE");
+  res.set(http::field::access_control_allow_headers, "Authorization, Content-Type");
+  res.set(http::field::access_control_max_age, kCorsMaxAgeSeconds);
+  res.keep_alive(request.keep_alive());
+  return res;
+}
+
+void AccessGuard::decorate(const HttpRequest& request, HttpResponse& response) const {
+  const std::string_view origin = header(request, http::field::origin);
+  if (origin.empty() || !contains(config_.corsOrigins, origin)) return;
+  response.set(http::field::access_control_allow_origin, std::string(origin));
+  response.set(http::field::vary, "Origin");
+}
+
+std::optional<std::string> AccessGuard::cookieValue(const HttpRequest& request) const {
+  for (auto it = request.find(http::field::cookie); it != request.end() && it->name() == http::field::cookie; ++it) {
+    std::string_view value(it->value().data(), it->value().size());
+    while (!value.empty()) {
+      const std::size_t end = std::min(value.find(';'), value.size());
+      std::string_view pair = value.substr(0, end);
+      while (!pair.empty() && pair.front() == ' ') pair.remove_prefix(1);
+      const std::size_t eq = pair.find('=');
+      if (eq != std::string_view::npos && pair.substr(0, eq) == AccessConfig::kSessionCookie) {
+        return std::string(pair.substr(eq + 1));
+      }
+      value.remove_prefix(std::min(end + 1, value.size()));
+    }
+  }
+  return std::nullopt;
+}
+
+namespace {
+std::string_view bearerToken(const HttpRequest& request) {
+  const std::string_view value = header(request, http::field::authorization);
+  constexpr std::string_view kScheme = "Bearer ";
+  if (value.size() <= kScheme.size() || !equalsIgnoringCase(value.substr(0, kScheme.size()), kScheme)) return {};
+  return value.substr(kScheme.size());
+}
+}  // namespace
+
+bool AccessGuard::identifyIsSlow(const HttpRequest& request) const {
+  if (config_.mode != AuthMode::kTokens) return false;
+  const std::string_view token = bearerToken(request);
+  return !token.empty() && !tokens_.known(token);
+}
+
+AccessGuard::Identified AccessGuard::identify(const HttpRequest& request, const ip::address& peer) {
+  Identified out;
+  out.caller.address = peer.to_string();
+  const auto now = session::FailureLimiter::Clock::now();
+  switch (config_.mode) {
+    case AuthMode::kNone:
+      out.caller.identity = session::anonymousIdentity();
+      return out;
+    case AuthMode::kProxy: {
+      const bool trusted = std::any_of(config_.trustedProxies.begin(), config_.trustedProxies.end(),
+                                       [&](const Network& n) { return n.contains(peer); });
+      const std::string_view user = header(request, config_.userHeader);
+      if (!trusted || user.empty()) return out;
+      if (!session::isValidUserName(user)) {
+        out.refusal = refuse(401, ec::kUnauthenticated, "the proxy's user header does not hold a valid user name",
+                             request);
+        return out;
+      }
+      session::Role role = session::Role::kScreener;
+      if (!config_.roleHeader.empty()) {
+        const std::string_view roleText = header(request, config_.roleHeader);
+        if (!roleText.empty()) {
+          const auto parsed = session::parseRole(roleText);
+          if (!parsed) {
+            out.refusal = refuse(401, ec::kUnauthenticated,
+                                 "the proxy's role header must be screener, supervisor, automation or admin", request);
+            return out;
+          }
+          role = *parsed;
+        }
+      }
+      out.caller.identity = session::Identity{std::string(user), role};
+      return out;
+    }
+    case AuthMode::kTokens: {
+      const std::string_view token = bearerToken(request);
+      if (!token.empty()) {
+        // Only presenting a token is limited: open routes (the orchestrator's health probe) stay reachable.
+        if (failures_.blocked(out.caller.address, now)) {
+          out.refusal = refuse(429, ec::kRateLimited,
+                               "too many failed sign-in attempts from this address; wait a minute", request);
+          out.refusal->set(http::field::retry_after, std::to_string(config_.authFailureWindow.count()));
+          return out;
+        }
+        out.caller.identity = tokens_.verify(token);
+        if (!out.caller.identity) {
+          failures_.fail(out.caller.address, now);
+          out.refusal = refuse(401, ec::kUnauthenticated, "the Bearer token is not valid", request);
+        }
+        return out;
+      }
+      if (const auto cookie = cookieValue(request)) out.caller.identity = logins_.find(*cookie, now);
+      return out;
+    }
+  }
+  return out;
+}
+
+std::string AccessGuard::sessionCookie(const std::string& value, std::chrono::seconds maxAge) const {
+  return std::string(AccessConfig::kSessionCookie) + "=" + value + "; Path=/; HttpOnly; SameSite=Strict; Max-Age=" +
+         std::to_string(maxAge.count()) + (tls_ ? "; Secure" : "");
+}
+
+HttpResponse AccessGuard::login(const HttpRequest& request, const Caller& caller) {
+  if (config_.mode != AuthMode::kTokens) {
+    throw session::ApiError(400, ec::kInvalidField,
+                            "this server signs callers in by " + std::string(authModeName(config_.mode)) +
+                                ", not with tokens");
+  }
+  const auto now = session::FailureLimiter::Clock::now();
+  if (failures_.blocked(caller.address, now)) {
+    HttpResponse res = refuse(429, ec::kRateLimited, "too many failed sign-in attempts from this address", request);
+    res.set(http::field::retry_after, std::to_string(config_.authFailureWindow.count()));
+    return res;
+  }
+  protocol::ProtocolLimits limits;
+  const nlohmann::json body = protocol::parseJsonLimited(request.body(), limits, kMaxLoginBodyBytes);
+  if (!body.is_object() || body.size() != 1 || !body.contains("token") || !body["token"].is_string()) {
+    throw session::ApiError(400, ec::kInvalidField, "the body must be {\"token\": \"unveil_...\"}", "token");
+  }
+  const auto identity = tokens_.verify(body["token"].get<std::string>());
+  if (!identity) {
+    failures_.fail(caller.address, now);
+    return refuse(401, ec::kUnauthenticated, "the token is not valid", request);
+  }
+  failures_.succeed(caller.address);
+  const std::string id = logins_.create(*identity, session::LoginSessions::Clock::now());
+  HttpResponse res = jsonResponse(200, nlohmann::json{{"user", identity->user}, {"role", session::roleName(identity->role)}},
+                                  request.version(), request.keep_alive());
+  res.set(http::field::set_cookie, sessionCookie(id, logins_.lifetime()));
+  return res;
+}
+
+HttpResponse AccessGuard::logout(const HttpRequest& request) {
+  if (const auto cookie = cookieValue(request)) logins_.remove(*cookie);
+  HttpResponse res{http::status::no_content, request.version()};
+  res.keep_alive(request.keep_alive());
+  res.set(http::field::set_cookie, sessionCookie("", std::chrono::seconds(0)));
+  return res;
+}
+
+}  // namespace unveil::server

@@ -1,0 +1,252 @@
+// Roles, the tokens file, Argon2id verification (libsodium), login ids and the failure limiter.
+#include "session/access.h"
+
+#include <sodium.h>
+
+#include <algorithm>
+#include <array>
+#include <cstring>
+#include <fstream>
+#include <iterator>
+
+#include <nlohmann/json.hpp>
+
+namespace unveil::session {
+
+namespace {
+
+constexpr std::size_t kTokenIdBytes = 9;
+constexpr std::size_t kTokenSecretBytes = 32;
+constexpr std::size_t kLoginIdBytes = 32;
+
+void requireSodium() {
+  if (sodium_init() < 0) throw AccessError("libsodium could not be initialised");
+}
+
+std::string base64Url(const unsigned char* bytes, std::size_t n) {
+  std::string out(sodium_base64_ENCODED_LEN(n, sodium_base64_VARIANT_URLSAFE_NO_PADDING), '\0');
+  sodium_bin2base64(out.data(), out.size(), bytes, n, sodium_base64_VARIANT_URLSAFE_NO_PADDING);
+  out.resize(std::strlen(out.c_str()));
+  return out;
+}
+
+std::string randomBase64Url(std::size_t n) {
+  requireSodium();
+  std::vector<unsigned char> bytes(n);
+  randombytes_buf(bytes.data(), bytes.size());
+  return base64Url(bytes.data(), bytes.size());
+}
+
+bool isBase64UrlChar(char c) {
+  return (c >= 'A' && c <= 'Z') || (c >= 'a' && c <= 'z') || (c >= '0' && c <= '9') || c == '-' || c == '_';
+}
+
+}  // namespace
+
+std::string_view roleName(Role role) {
+  switch (role) {
+    case Role::kScreener: return "screener";
+    case Role::kSupervisor: return "supervisor";
+    case Role::kAutomation: return "automation";
+    case Role::kAdmin: return "admin";
+  }
+  return "screener";
+}
+
+std::optional<Role> parseRole(std::string_view name) {
+  for (const Role role : {Role::kScreener, Role::kSupervisor, Role::kAutomation, Role::kAdmin}) {
+    if (roleName(role) == name) return role;
+  }
+  return std::nullopt;
+}
+
+Identity anonymousIdentity() { return Identity{"anonymous", Role::kAdmin}; }
+
+bool isValidUserName(std::string_view name) {
+  if (name.empty() || name.size() > kMaxUserNameBytes) return false;
+  return std::all_of(name.begin(), name.end(), [](char c) {
+    return (c >= 'A' && c <= 'Z') || (c >= 'a' && c <= 'z') || (c >= '0' && c <= '9') || c == '.' || c == '_' ||
+           c == '@' || c == '-';
+  });
+}
+
+std::string sha256Hex(std::string_view bytes) {
+  requireSodium();
+  std::array<unsigned char, crypto_hash_sha256_BYTES> digest{};
+  crypto_hash_sha256(digest.data(), reinterpret_cast<const unsigned char*>(bytes.data()), bytes.size());
+  std::string hex(digest.size() * 2 + 1, '\0');
+  sodium_bin2hex(hex.data(), hex.size(), digest.data(), digest.size());
+  hex.pop_back();
+  return hex;
+}
+
+std::string newToken() {
+  return std::string(TokenStore::kTokenPrefix) + randomBase64Url(kTokenIdBytes) + "." +
+         randomBase64Url(kTokenSecretBytes);
+}
+
+std::string tokenId(std::string_view token) {
+  if (token.size() > TokenStore::kMaxTokenBytes || !token.starts_with(TokenStore::kTokenPrefix)) return {};
+  const std::string_view rest = token.substr(TokenStore::kTokenPrefix.size());
+  const std::size_t dot = rest.find('.');
+  if (dot == std::string_view::npos || dot == 0 || dot + 1 == rest.size()) return {};
+  const std::string_view id = rest.substr(0, dot);
+  const std::string_view secret = rest.substr(dot + 1);
+  if (!std::all_of(id.begin(), id.end(), isBase64UrlChar) || !std::all_of(secret.begin(), secret.end(), isBase64UrlChar)) {
+    return {};
+  }
+  return std::string(id);
+}
+
+std::string hashToken(std::string_view token) {
+  requireSodium();
+  std::array<char, crypto_pwhash_STRBYTES> out{};
+  if (crypto_pwhash_str_alg(out.data(), token.data(), token.size(), crypto_pwhash_OPSLIMIT_INTERACTIVE,
+                            crypto_pwhash_MEMLIMIT_INTERACTIVE, crypto_pwhash_ALG_ARGON2ID13) != 0) {
+    throw AccessError("Argon2id hashing failed (out of memory)");
+  }
+  return std::string(out.data());
+}
+
+TokenStore TokenStore::fromJson(std::string_view text, const std::string& what) {
+  if (text.size() > kMaxFileBytes) throw AccessError(what + ": larger than " + std::to_string(kMaxFileBytes) + " bytes");
+  nlohmann::json j;
+  try {
+    j = nlohmann::json::parse(text);
+  } catch (const nlohmann::json::exception& e) {
+    throw AccessError(what + ": not JSON: " + e.what());
+  }
+  if (!j.is_object() || !j.contains("tokens") || !j["tokens"].is_array() || j.size() != 1) {
+    throw AccessError(what + ": expected {\"tokens\": [...]}");
+  }
+  if (j["tokens"].size() > kMaxTokens) throw AccessError(what + ": more than " + std::to_string(kMaxTokens) + " tokens");
+  TokenStore store;
+  std::size_t index = 0;
+  for (const auto& entry : j["tokens"]) {
+    const std::string where = what + ": tokens[" + std::to_string(index++) + "]";
+    if (!entry.is_object()) throw AccessError(where + ": not an object");
+    for (const auto& [key, value] : entry.items()) {
+      if (key != "id" && key != "user" && key != "role" && key != "hash" && key != "note") {
+        throw AccessError(where + ": unknown field '" + key + "' (allowed: id, user, role, hash, note)");
+      }
+      if (!value.is_string()) throw AccessError(where + "." + key + ": must be a string");
+    }
+    for (const char* key : {"id", "user", "role", "hash"}) {
+      if (!entry.contains(key)) throw AccessError(where + ": missing '" + key + "'");
+    }
+    const std::string id = entry["id"].get<std::string>();
+    const std::string user = entry["user"].get<std::string>();
+    const std::string hash = entry["hash"].get<std::string>();
+    if (id.empty() || id.size() > 64 || !std::all_of(id.begin(), id.end(), isBase64UrlChar)) {
+      throw AccessError(where + ".id: 1 to 64 URL-safe base64 characters");
+    }
+    if (!isValidUserName(user)) throw AccessError(where + ".user: 1 to 64 of A-Z a-z 0-9 . _ @ -");
+    const auto role = parseRole(entry["role"].get<std::string>());
+    if (!role) throw AccessError(where + ".role: one of screener, supervisor, automation, admin");
+    if (!hash.starts_with("$argon2id$") || hash.size() >= crypto_pwhash_STRBYTES) {
+      throw AccessError(where + ".hash: an Argon2id string ($argon2id$...), as `unveil token new` writes");
+    }
+    if (!store.entries_.emplace(id, Entry{Identity{user, *role}, hash}).second) {
+      throw AccessError(where + ".id: '" + id + "' appears twice");
+    }
+  }
+  return store;
+}
+
+TokenStore TokenStore::load(const std::filesystem::path& file) {
+  std::ifstream in(file, std::ios::binary);
+  if (!in) throw AccessError(file.string() + ": cannot open the tokens file");
+  std::string text;
+  text.resize(kMaxFileBytes + 1);
+  in.read(text.data(), static_cast<std::streamsize>(text.size()));
+  text.resize(static_cast<std::size_t>(in.gcount()));
+  return fromJson(text, file.string());
+}
+
+std::optional<Identity> TokenStore::verify(std::string_view token) const {
+  const std::string id = tokenId(token);
+  if (id.empty()) return std::nullopt;
+  const auto entry = entries_.find(id);
+  if (entry == entries_.end()) return std::nullopt;
+  const std::string digest = sha256Hex(token);
+  {
+    const std::lock_guard lock(cacheMutex_);
+    if (const auto it = verified_.find(digest); it != verified_.end()) return it->second;
+  }
+  {
+    const std::lock_guard lock(verifyMutex_);
+    if (crypto_pwhash_str_verify(entry->second.hash.c_str(), token.data(), token.size()) != 0) return std::nullopt;
+  }
+  const std::lock_guard lock(cacheMutex_);
+  verified_[digest] = entry->second.identity;
+  return entry->second.identity;
+}
+
+bool TokenStore::known(std::string_view token) const {
+  if (tokenId(token).empty()) return true;  // refused at once, without a hash
+  const std::string digest = sha256Hex(token);
+  const std::lock_guard lock(cacheMutex_);
+  return verified_.count(digest) > 0;
+}
+
+std::string LoginSessions::create(const Identity& identity, Clock::time_point now) {
+  std::string id = randomBase64Url(kLoginIdBytes);
+  const std::lock_guard lock(mutex_);
+  for (auto it = logins_.begin(); it != logins_.end();) it = it->second.expires <= now ? logins_.erase(it) : std::next(it);
+  while (logins_.size() >= maxLogins_ && !logins_.empty()) {
+    const auto oldest = std::min_element(logins_.begin(), logins_.end(), [](const auto& a, const auto& b) {
+      return a.second.expires < b.second.expires;
+    });
+    logins_.erase(oldest);
+  }
+  logins_[id] = Login{identity, now + lifetime_};
+  return id;
+}
+
+std::optional<Identity> LoginSessions::find(std::string_view id, Clock::time_point now) {
+  const std::lock_guard lock(mutex_);
+  const auto it = logins_.find(id);
+  if (it == logins_.end()) return std::nullopt;
+  if (it->second.expires <= now) {
+    logins_.erase(it);
+    return std::nullopt;
+  }
+  return it->second.identity;
+}
+
+void LoginSessions::remove(std::string_view id) {
+  const std::lock_guard lock(mutex_);
+  if (const auto it = logins_.find(id); it != logins_.end()) logins_.erase(it);
+}
+
+bool FailureLimiter::blocked(const std::string& client, Clock::time_point now) {
+  const std::lock_guard lock(mutex_);
+  const auto it = records_.find(client);
+  if (it == records_.end()) return false;
+  if (now - it->second.windowStart >= window_) {
+    records_.erase(it);
+    return false;
+  }
+  return it->second.failures >= maxFailures_;
+}
+
+void FailureLimiter::fail(const std::string& client, Clock::time_point now) {
+  const std::lock_guard lock(mutex_);
+  if (records_.size() >= kMaxClients) {
+    for (auto it = records_.begin(); it != records_.end();) {
+      it = now - it->second.windowStart >= window_ ? records_.erase(it) : std::next(it);
+    }
+    // Still full: the attempts come from too many addresses to track; the oldest are forgotten.
+    if (records_.size() >= kMaxClients) records_.erase(records_.begin());
+  }
+  Record& record = records_[client];
+  if (record.failures == 0 || now - record.windowStart >= window_) record = Record{0, now};
+  ++record.failures;
+}
+
+void FailureLimiter::succeed(const std::string& client) {
+  const std::lock_guard lock(mutex_);
+  records_.erase(client);
+}
+
+}  // namespace unveil::session

@@ -1,0 +1,324 @@
+// Who may use a real server on loopback: Host names (DNS rebinding), Origins of WebSocket upgrades and state-changing
+// requests, CORS, API tokens with roles, the login cookie, a trusted proxy's user header, the refusal to serve openly
+// off loopback, and credentials kept out of the logs.
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+
+#include <spdlog/sinks/ostream_sink.h>
+#include <spdlog/spdlog.h>
+
+#include "server/server.h"
+#include "server_test_util.h"
+#include "session/access.h"
+#include "test_client.h"
+
+namespace unveil::server {
+namespace {
+
+using namespace std::chrono_literals;
+using nlohmann::json;
+using testing::httpRequest;
+using testing::WsClient;
+using Headers = std::vector<std::pair<std::string, std::string>>;
+
+const char* kRenderBody =
+    R"({"volume": "demo-bag", "width": 32, "height": 24, "camera": {"eye": [300, -900, 300], "center": [300, 300, 300]}})";
+
+class AccessTest : public ::testing::Test {
+ protected:
+  void start(ServerConfig config) {
+    server_ = std::make_unique<Server>(std::move(config));
+    server_->start();
+  }
+  std::uint16_t port() const { return server_->port(); }
+  std::string own() const { return "http://127.0.0.1:" + std::to_string(port()); }
+
+  std::unique_ptr<Server> server_;
+};
+
+TEST_F(AccessTest, HostNamesOtherThanTheServersAreRefused) {
+  ServerConfig config = testing::smallServerConfig();
+  config.access.publicHosts = {"scans.example.org"};
+  start(config);
+  // A rebound DNS name reaches the loopback port with its own Host: nothing is answered for it.
+  const auto rebound = httpRequest(port(), "GET", "/api/v1/volumes", {}, {}, {{"Host", "attacker.example:8080"}});
+  EXPECT_EQ(rebound.status, 403u) << rebound.body;
+  EXPECT_EQ(json::parse(rebound.body)["error"]["code"], "forbidden");
+  EXPECT_EQ(httpRequest(port(), "GET", "/", {}, {}, {{"Host", "attacker.example"}}).status, 403u);
+  for (const std::string host : {"127.0.0.1:" + std::to_string(port()), std::string("localhost"), std::string("[::1]:9"),
+                                 std::string("scans.example.org"), std::string("SCANS.example.org:443")}) {
+    EXPECT_EQ(httpRequest(port(), "GET", "/api/v1/volumes", {}, {}, {{"Host", host}}).status, 200u) << host;
+  }
+  EXPECT_EQ(httpRequest(port(), "GET", "/api/v1/volumes", {}, {}, {{"Host", ""}}).status, 403u);
+}
+
+TEST_F(AccessTest, SessionsFromOtherOriginsAreRefused) {
+  start(testing::smallServerConfig());
+  WsClient::Options foreign;
+  foreign.headers = {{"Origin", "https://evil.example"}};
+  EXPECT_EQ(WsClient::upgradeStatus(port(), foreign), 403u);
+  WsClient::Options nullOrigin;
+  nullOrigin.headers = {{"Origin", "null"}};
+  EXPECT_EQ(WsClient::upgradeStatus(port(), nullOrigin), 403u);
+  WsClient::Options ownOrigin;
+  ownOrigin.host = "127.0.0.1:" + std::to_string(port());
+  ownOrigin.headers = {{"Origin", own()}};
+  EXPECT_EQ(WsClient::upgradeStatus(port(), ownOrigin), 101u);
+  // A client that is no browser sends no Origin.
+  EXPECT_EQ(WsClient::upgradeStatus(port(), WsClient::Options{}), 101u);
+  WsClient client(port(), ownOrigin);
+  EXPECT_TRUE(client.nextOfType("hello", 5s));
+}
+
+TEST_F(AccessTest, StateChangingRequestsFromOtherOriginsAreRefused) {
+  ServerConfig config = testing::smallServerConfig();
+  config.access.allowedOrigins = {"https://console.example.org"};
+  start(config);
+  const auto foreign = httpRequest(port(), "POST", "/api/v1/render", kRenderBody, "application/json",
+                                   {{"Origin", "https://evil.example"}});
+  EXPECT_EQ(foreign.status, 403u) << foreign.body;
+  EXPECT_EQ(httpRequest(port(), "DELETE", "/api/v1/volumes/demo-bag", {}, {}, {{"Origin", "https://evil.example"}}).status,
+            403u);
+  EXPECT_EQ(httpRequest(port(), "GET", "/api/v1/volumes/demo-bag", {}, {}, {{"Origin", "https://evil.example"}}).status,
+            200u)
+      << "reads are not state changes (and CORS keeps their answers from other pages)";
+  EXPECT_EQ(httpRequest(port(), "POST", "/api/v1/render", kRenderBody, "application/json",
+                        {{"Origin", "https://console.example.org"}})
+                .status,
+            200u);
+  EXPECT_EQ(httpRequest(port(), "POST", "/api/v1/render", kRenderBody, "application/json",
+                        {{"Host", "127.0.0.1:" + std::to_string(port())}, {"Origin", own()}})
+                .status,
+            200u);
+}
+
+TEST_F(AccessTest, CorsIsOffUnlessAnOriginIsGranted) {
+  ServerConfig config = testing::smallServerConfig();
+  config.access.corsOrigins = {"https://viewer.example.org"};
+  start(config);
+  const Headers preflight = {{"Origin", "https://viewer.example.org"}, {"Access-Control-Request-Method", "POST"}};
+  const auto granted = httpRequest(port(), "OPTIONS", "/api/v1/render", {}, {}, preflight);
+  EXPECT_EQ(granted.status, 204u);
+  EXPECT_EQ(granted.header("Access-Control-Allow-Origin"), "https://viewer.example.org");
+  EXPECT_NE(granted.header("Access-Control-Allow-Headers").find("Authorization"), std::string::npos);
+  const auto other = httpRequest(port(), "OPTIONS", "/api/v1/render", {}, {},
+                                 {{"Origin", "https://evil.example"}, {"Access-Control-Request-Method", "POST"}});
+  EXPECT_NE(other.status, 204u);
+  EXPECT_TRUE(other.header("Access-Control-Allow-Origin").empty());
+  const auto read = httpRequest(port(), "GET", "/api/v1/volumes", {}, {}, {{"Origin", "https://viewer.example.org"}});
+  EXPECT_EQ(read.header("Access-Control-Allow-Origin"), "https://viewer.example.org");
+  const auto plain = httpRequest(port(), "GET", "/api/v1/volumes", {}, {}, {{"Origin", "https://evil.example"}});
+  EXPECT_TRUE(plain.header("Access-Control-Allow-Origin").empty());
+}
+
+TEST_F(AccessTest, RefusesToServeOpenlyOffLoopbackUnlessToldSo) {
+  ServerConfig config = testing::smallServerConfig();
+  config.bindAddress = "0.0.0.0";
+  Server refused(config);
+  try {
+    refused.start();
+    ADD_FAILURE() << "served on 0.0.0.0 without authentication";
+  } catch (const std::exception& e) {
+    EXPECT_NE(std::string(e.what()).find("--auth"), std::string::npos) << e.what();
+  }
+  config.access.modeExplicit = true;  // --auth none
+  Server open(config);
+  EXPECT_NO_THROW(open.start());
+}
+
+class TokenAccessTest : public AccessTest {
+ protected:
+  void SetUp() override {
+    dir_ = std::make_unique<testing::TempDir>("tokens");
+    screener_ = session::newToken();
+    admin_ = session::newToken();
+    const auto entry = [](const std::string& token, const std::string& user, const std::string& role) {
+      return json{{"id", session::tokenId(token)}, {"user", user}, {"role", role}, {"hash", session::hashToken(token)}};
+    };
+    testing::writeFile(dir_->path() / "tokens.json",
+                       json{{"tokens", {entry(screener_, "sam", "screener"), entry(admin_, "ada", "admin")}}}.dump());
+    ServerConfig config = testing::smallServerConfig();
+    config.access.mode = AuthMode::kTokens;
+    config.access.tokensFile = dir_->path() / "tokens.json";
+    config.access.maxAuthFailures = 3;
+    start(config);
+  }
+  static Headers bearer(const std::string& token) { return {{"Authorization", "Bearer " + token}}; }
+
+  std::unique_ptr<testing::TempDir> dir_;
+  std::string screener_;
+  std::string admin_;
+};
+
+TEST_F(TokenAccessTest, EveryRouteButTheOpenOnesNeedsAToken) {
+  EXPECT_EQ(httpRequest(port(), "GET", "/api/v1/health").status, 200u);
+  EXPECT_EQ(httpRequest(port(), "GET", "/api/v1/openapi.json").status, 200u);
+  const auto anonymous = httpRequest(port(), "GET", "/api/v1/volumes");
+  EXPECT_EQ(anonymous.status, 401u);
+  EXPECT_EQ(json::parse(anonymous.body)["error"]["code"], "unauthenticated");
+  EXPECT_NE(anonymous.header("WWW-Authenticate").find("Bearer"), std::string::npos);
+  EXPECT_EQ(httpRequest(port(), "POST", "/api/v1/render", kRenderBody).status, 401u);
+  EXPECT_EQ(WsClient::upgradeStatus(port(), WsClient::Options{}), 401u);
+  EXPECT_EQ(httpRequest(port(), "GET", "/api/v1/volumes", {}, {}, bearer(screener_)).status, 200u);
+  EXPECT_EQ(httpRequest(port(), "POST", "/api/v1/render", kRenderBody, "application/json", bearer(screener_)).status,
+            200u);
+  const auto me = httpRequest(port(), "GET", "/api/v1/whoami", {}, {}, bearer(admin_));
+  ASSERT_EQ(me.status, 200u);
+  EXPECT_EQ(json::parse(me.body), (json{{"user", "ada"}, {"role", "admin"}, {"auth", "tokens"}}));
+  WsClient::Options withToken;
+  withToken.headers = bearer(screener_);
+  WsClient client(port(), withToken);
+  EXPECT_TRUE(client.nextOfType("hello", 5s));
+}
+
+TEST_F(TokenAccessTest, UploadsAndDeletesNeedAdmin) {
+  const std::string nrrd = testing::makeNrrdBytes(8);
+  const auto byScreener = httpRequest(port(), "POST", "/api/v1/volumes?format=nrrd", nrrd, "application/octet-stream",
+                                      bearer(screener_));
+  EXPECT_EQ(byScreener.status, 403u) << byScreener.body;
+  EXPECT_EQ(json::parse(byScreener.body)["error"]["code"], "forbidden");
+  EXPECT_EQ(httpRequest(port(), "DELETE", "/api/v1/volumes/demo-bag", {}, {}, bearer(screener_)).status, 403u);
+  EXPECT_EQ(httpRequest(port(), "GET", "/api/v1/metrics", {}, {}, bearer(screener_)).status, 403u);
+  const auto byAdmin = httpRequest(port(), "POST", "/api/v1/volumes?format=nrrd&id=ramp", nrrd,
+                                   "application/octet-stream", bearer(admin_));
+  EXPECT_EQ(byAdmin.status, 201u) << byAdmin.body;
+  EXPECT_EQ(httpRequest(port(), "DELETE", "/api/v1/volumes/ramp", {}, {}, bearer(admin_)).status, 204u);
+}
+
+TEST_F(TokenAccessTest, BadTokensAreRefusedAndGuessingIsSlowedDown) {
+  std::string forged = screener_;
+  forged.back() = forged.back() == 'A' ? 'B' : 'A';
+  for (int i = 0; i < 3; ++i) {
+    const auto bad = httpRequest(port(), "GET", "/api/v1/volumes", {}, {}, bearer(forged));
+    EXPECT_EQ(bad.status, 401u) << bad.body;
+  }
+  const auto blocked = httpRequest(port(), "GET", "/api/v1/volumes", {}, {}, bearer(screener_));
+  EXPECT_EQ(blocked.status, 429u) << "this address failed too often, even a good token waits";
+  EXPECT_FALSE(blocked.header("Retry-After").empty());
+  EXPECT_EQ(httpRequest(port(), "GET", "/api/v1/health").status, 200u);
+}
+
+TEST_F(TokenAccessTest, BrowsersSignInWithAStrictHttpOnlyCookie) {
+  const auto login =
+      httpRequest(port(), "POST", "/api/v1/login", json{{"token", screener_}}.dump(), "application/json");
+  ASSERT_EQ(login.status, 200u) << login.body;
+  EXPECT_EQ(json::parse(login.body)["user"], "sam");
+  const std::string cookie = login.header("Set-Cookie");
+  EXPECT_NE(cookie.find("HttpOnly"), std::string::npos) << cookie;
+  EXPECT_NE(cookie.find("SameSite=Strict"), std::string::npos) << cookie;
+  EXPECT_EQ(cookie.find(screener_), std::string::npos) << "the cookie is not the token";
+  const std::string pair = cookie.substr(0, cookie.find(';'));
+  EXPECT_EQ(httpRequest(port(), "GET", "/api/v1/whoami", {}, {}, {{"Cookie", "theme=dark; " + pair}}).status, 200u);
+  WsClient::Options withCookie;
+  withCookie.headers = {{"Cookie", pair}};
+  EXPECT_EQ(WsClient::upgradeStatus(port(), withCookie), 101u);
+  const auto logout = httpRequest(port(), "POST", "/api/v1/logout", {}, "application/json", {{"Cookie", pair}});
+  EXPECT_EQ(logout.status, 204u);
+  EXPECT_NE(logout.header("Set-Cookie").find("Max-Age=0"), std::string::npos);
+  EXPECT_EQ(httpRequest(port(), "GET", "/api/v1/whoami", {}, {}, {{"Cookie", pair}}).status, 401u);
+  EXPECT_EQ(WsClient::upgradeStatus(port(), withCookie), 401u);
+  EXPECT_EQ(httpRequest(port(), "POST", "/api/v1/login", R"({"token": "unveil_x.y"})", "application/json").status,
+            401u);
+  EXPECT_EQ(httpRequest(port(), "POST", "/api/v1/login", R"({"token": 5})", "application/json").status, 400u);
+  // A login form on another site cannot sign a browser in here.
+  EXPECT_EQ(httpRequest(port(), "POST", "/api/v1/login", json{{"token", screener_}}.dump(), "application/json",
+                        {{"Origin", "https://evil.example"}})
+                .status,
+            403u);
+}
+
+TEST(AccessLogs, TokensAndCookiesNeverReachTheLog) {
+  std::ostringstream captured;
+  auto sink = std::make_shared<spdlog::sinks::ostream_sink_mt>(captured);
+  const auto previous = spdlog::default_logger();
+  auto logger = std::make_shared<spdlog::logger>("capture", sink);
+  logger->set_level(spdlog::level::trace);
+  spdlog::set_default_logger(logger);
+  testing::TempDir dir("token-logs");
+  const std::string token = session::newToken();
+  testing::writeFile(dir.path() / "tokens.json",
+                     json{{"tokens", {{{"id", session::tokenId(token)}, {"user", "ada"}, {"role", "admin"},
+                                       {"hash", session::hashToken(token)}}}}}
+                         .dump());
+  {
+    ServerConfig config = testing::smallServerConfig();
+    config.access.mode = AuthMode::kTokens;
+    config.access.tokensFile = dir.path() / "tokens.json";
+    Server server(config);
+    server.start();
+    const Headers bearer = {{"Authorization", "Bearer " + token}};
+    EXPECT_EQ(httpRequest(server.port(), "GET", "/api/v1/volumes?token=" + token, {}, {}, bearer).status, 200u);
+    const auto login = httpRequest(server.port(), "POST", "/api/v1/login", json{{"token", token}}.dump());
+    ASSERT_EQ(login.status, 200u);
+    const std::string cookie = login.header("Set-Cookie").substr(0, login.header("Set-Cookie").find(';'));
+    WsClient::Options options;
+    options.headers = {{"Cookie", cookie}};
+    {
+      WsClient client(server.port(), options);
+      EXPECT_TRUE(client.nextOfType("hello", 5s));
+    }
+    httpRequest(server.port(), "GET", "/api/v1/whoami", {}, {}, {{"Authorization", "Bearer unveil_bad.guess"}});
+    const std::string value = cookie.substr(cookie.find('=') + 1);
+    server.stop();
+    spdlog::set_default_logger(previous);
+    const std::string log = captured.str();
+    EXPECT_FALSE(log.empty());
+    EXPECT_NE(log.find("GET"), std::string::npos) << "requests are logged at debug";
+    EXPECT_EQ(log.find(token), std::string::npos) << log;
+    EXPECT_EQ(log.find(value), std::string::npos) << log;
+    EXPECT_EQ(log.find("unveil_bad.guess"), std::string::npos) << log;
+  }
+}
+
+class ProxyAccessTest : public AccessTest {};
+
+TEST_F(ProxyAccessTest, TheUserHeaderCountsOnlyFromTrustedProxies) {
+  ServerConfig config = testing::smallServerConfig();
+  config.access.mode = AuthMode::kProxy;
+  config.access.trustedProxies = {parseNetwork("127.0.0.0/8")};
+  start(config);
+  const auto me = httpRequest(port(), "GET", "/api/v1/whoami", {}, {},
+                              {{"X-Forwarded-User", "sue"}, {"X-Forwarded-Role", "supervisor"}});
+  ASSERT_EQ(me.status, 200u) << me.body;
+  EXPECT_EQ(json::parse(me.body)["user"], "sue");
+  EXPECT_EQ(json::parse(me.body)["role"], "supervisor");
+  EXPECT_EQ(json::parse(httpRequest(port(), "GET", "/api/v1/whoami", {}, {}, {{"X-Forwarded-User", "sam"}}).body)["role"],
+            "screener");
+  EXPECT_EQ(httpRequest(port(), "GET", "/api/v1/whoami").status, 401u);
+  EXPECT_EQ(httpRequest(port(), "GET", "/api/v1/whoami", {}, {},
+                        {{"X-Forwarded-User", "sue"}, {"X-Forwarded-Role", "root"}})
+                .status,
+            401u);
+  EXPECT_EQ(httpRequest(port(), "GET", "/api/v1/whoami", {}, {}, {{"X-Forwarded-User", "bad user"}}).status, 401u);
+}
+
+TEST_F(ProxyAccessTest, AnUntrustedPeerCannotClaimAUser) {
+  ServerConfig config = testing::smallServerConfig();
+  config.access.mode = AuthMode::kProxy;
+  config.access.trustedProxies = {parseNetwork("10.9.8.7"), parseNetwork("fd00::/8")};
+  start(config);
+  const auto claimed = httpRequest(port(), "GET", "/api/v1/volumes", {}, {},
+                                   {{"X-Forwarded-User", "admin"}, {"X-Forwarded-Role", "admin"}});
+  EXPECT_EQ(claimed.status, 401u) << claimed.body;
+}
+
+TEST(AccessNetworks, PrefixesMatchAddresses) {
+  namespace ip = boost::asio::ip;
+  EXPECT_TRUE(parseNetwork("10.0.0.0/8").contains(ip::make_address("10.200.3.4")));
+  EXPECT_FALSE(parseNetwork("10.0.0.0/8").contains(ip::make_address("11.0.0.1")));
+  EXPECT_TRUE(parseNetwork("192.168.1.7").contains(ip::make_address("192.168.1.7")));
+  EXPECT_FALSE(parseNetwork("192.168.1.7").contains(ip::make_address("192.168.1.8")));
+  EXPECT_TRUE(parseNetwork("127.0.0.1").contains(ip::make_address("::ffff:127.0.0.1")));
+  EXPECT_TRUE(parseNetwork("fd00::/8").contains(ip::make_address("fd12::1")));
+  EXPECT_FALSE(parseNetwork("fd00::/8").contains(ip::make_address("10.0.0.1")));
+  EXPECT_TRUE(parseNetwork("0.0.0.0/0").contains(ip::make_address("8.8.8.8")));
+  for (const char* bad : {"", "10.0.0.0/33", "10.0.0.0/x", "host.example", "::/129", "1.2.3.4/"}) {
+    EXPECT_THROW(parseNetwork(bad), std::invalid_argument) << bad;
+  }
+}
+
+}  // namespace
+}  // namespace unveil::server
