@@ -12,33 +12,59 @@ double msSince(std::chrono::steady_clock::time_point start) {
 }
 }  // namespace
 
-EncodedImage RenderBackend::renderJpeg(const LoadedVolume& volume, const PreparedFrame& frame,
-                                       const JpegSettings& settings, JpegEncoder& cpuEncoder, ImageRgba8& scratch) {
+const RenderControl& RenderControl::none() {
+  static const RenderControl never;
+  return never;
+}
+
+namespace {
+const char* stopWords(RenderStop reason) {
+  switch (reason) {
+    case RenderStop::kCancelled: return "render cancelled";
+    case RenderStop::kDeadline: return "render stopped at its deadline";
+    case RenderStop::kNone: break;
+  }
+  return "render stopped";
+}
+}  // namespace
+
+RenderCancelled::RenderCancelled(RenderStop reason, const RenderStats& done)
+    : std::runtime_error(std::string(stopWords(reason)) + " after " + std::to_string(done.pixels) + " pixels"),
+      reason_(reason),
+      done_(done) {}
+
+EncodedImage encodeOnHost(const ImageRgba8& image, ImageFormat format, const JpegSettings& settings,
+                          JpegEncoder& cpuEncoder, const RenderStats& stats) {
   EncodedImage out;
-  out.stats = render(volume, frame, scratch);
+  out.format = format;
+  out.stats = stats;
   const auto start = std::chrono::steady_clock::now();
-  out.bytes = cpuEncoder.encode(scratch, settings);
+  if (format == ImageFormat::kJpeg) {
+    out.bytes = cpuEncoder.encode(image, settings);
+    out.encoder = "turbojpeg";
+  } else {
+    out.bytes = encodePng(image);
+    out.encoder = "png";
+  }
   out.encodeMs = msSince(start);
-  out.width = scratch.width;
-  out.height = scratch.height;
-  out.encoder = "turbojpeg";
+  out.width = image.width;
+  out.height = image.height;
   return out;
+}
+
+EncodedImage RenderBackend::renderJpegFrame(const LoadedVolume& volume, const PreparedFrame& frame,
+                                            const JpegSettings& settings, JpegEncoder& cpuEncoder,
+                                            ImageRgba8& scratch, const RenderControl& control) {
+  const RenderStats stats = render(volume, frame, scratch, control);
+  return encodeOnHost(scratch, ImageFormat::kJpeg, settings, cpuEncoder, stats);
 }
 
 EncodedImage renderEncoded(RenderBackend& backend, const LoadedVolume& volume, const PreparedFrame& frame,
                            ImageFormat format, const JpegSettings& settings, JpegEncoder& cpuEncoder,
-                           ImageRgba8& scratch) {
-  if (format == ImageFormat::kJpeg) return backend.renderJpeg(volume, frame, settings, cpuEncoder, scratch);
-  EncodedImage out;
-  out.format = ImageFormat::kPng;
-  out.stats = backend.render(volume, frame, scratch);
-  const auto start = std::chrono::steady_clock::now();
-  out.bytes = encodePng(scratch);
-  out.encodeMs = msSince(start);
-  out.width = scratch.width;
-  out.height = scratch.height;
-  out.encoder = "png";
-  return out;
+                           ImageRgba8& scratch, const RenderControl& control) {
+  if (format == ImageFormat::kJpeg) return backend.renderJpeg(volume, frame, settings, cpuEncoder, scratch, control);
+  const RenderStats stats = backend.render(volume, frame, scratch, control);
+  return encodeOnHost(scratch, format, settings, cpuEncoder, stats);
 }
 
 #if !defined(UNVEIL_HAVE_CUDA)

@@ -1,9 +1,12 @@
 // Backend-neutral rendering: volumes registered once, frames rendered by the CPU or the CUDA backend.
 #pragma once
 
+#include <atomic>
+#include <chrono>
 #include <cstdint>
 #include <memory>
 #include <mutex>
+#include <optional>
 #include <string>
 #include <utility>
 #include <vector>
@@ -24,7 +27,51 @@ struct RenderStats {
   double renderMs = 0.0;
   std::uint64_t samples = 0;    // volume samples taken
   std::uint64_t gradients = 0;  // gradient evaluations (each six more fetches with central differences)
+  std::uint64_t pixels = 0;     // pixels rendered (fewer than the band's when the render was stopped)
   std::uint64_t fetches() const { return samples + 6 * gradients; }
+  // The work of several bands of one frame, added up.
+  RenderStats& operator+=(const RenderStats& other) {
+    renderMs += other.renderMs;
+    samples += other.samples;
+    gradients += other.gradients;
+    pixels += other.pixels;
+    return *this;
+  }
+};
+
+// Why a render stopped before its end.
+enum class RenderStop { kNone, kCancelled, kDeadline };
+
+// What a caller may do to a render in flight: cancel it from any thread, or give it a deadline beforehand. The
+// backends look at it before each piece of work (CPU: each tile; CUDA: each launch of a slice of rows), so a
+// render stops within a tile's or a slice's time of being told; a piece begun runs to its end.
+struct RenderControl {
+  std::atomic<bool> cancelRequested{false};  // set from any thread
+  std::optional<std::chrono::steady_clock::time_point> deadline;  // set before the render starts
+
+  void cancel() { cancelRequested.store(true, std::memory_order_relaxed); }
+  // kCancelled once cancelled, else kDeadline once the deadline has passed, else kNone.
+  RenderStop stopReason() const {
+    if (cancelRequested.load(std::memory_order_relaxed)) return RenderStop::kCancelled;
+    if (deadline && std::chrono::steady_clock::now() >= *deadline) return RenderStop::kDeadline;
+    return RenderStop::kNone;
+  }
+  // A control that never stops a render: what callers that pass none get.
+  static const RenderControl& none();
+};
+
+// Thrown by a render that its RenderControl stopped: the image is incomplete (rows already rendered hold their
+// final values, the others are unspecified). done() is the work it did until then. The backend is ready for the
+// next frame.
+class RenderCancelled : public std::runtime_error {
+ public:
+  RenderCancelled(RenderStop reason, const RenderStats& done);
+  RenderStop reason() const { return reason_; }
+  const RenderStats& done() const { return done_; }
+
+ private:
+  RenderStop reason_;
+  RenderStats done_;
 };
 
 // A rendered frame as encoded bytes on the host, with where the time went. The one image result: sessions,
@@ -54,22 +101,46 @@ class RenderBackend {
   virtual std::string memoryDomain() const { return name(); }
   // The device's free memory (for placing sessions on the least loaded card); 0 when not applicable.
   virtual std::uint64_t freeDeviceBytes() const { return 0; }
-  // Renders a frame prepared for the volume into `out`. One call at a time per backend instance.
-  virtual RenderStats render(const LoadedVolume& volume, const PreparedFrame& frame, ImageRgba8& out) = 0;
-  // Renders and encodes to JPEG. The base version renders into `scratch` and encodes with `cpuEncoder`
-  // (TurboJPEG); the CUDA backend encodes on the card with nvJPEG when it can, so only the bitstream crosses PCIe.
-  virtual EncodedImage renderJpeg(const LoadedVolume& volume, const PreparedFrame& frame, const JpegSettings& settings,
-                                  JpegEncoder& cpuEncoder, ImageRgba8& scratch);
+  // Renders the rows `rows` of a frame prepared for the volume into the same rows of `out`, which is first resized
+  // to the frame's size when it has another; its other rows are left as they are. Every row comes out bit for bit
+  // as in a render of the whole frame, so that a frame may be rendered band by band into one image (the stats of
+  // the bands add up to the whole frame's). Throws std::invalid_argument for rows outside the frame, and
+  // RenderCancelled when `control` stops the render. One call at a time per backend instance.
+  virtual RenderStats renderRows(const LoadedVolume& volume, const PreparedFrame& frame, RowBand rows,
+                                 ImageRgba8& out, const RenderControl& control) = 0;
+  // The whole frame into `out`.
+  RenderStats render(const LoadedVolume& volume, const PreparedFrame& frame, ImageRgba8& out,
+                     const RenderControl& control = RenderControl::none()) {
+    return renderRows(volume, frame, RowBand{}, out, control);
+  }
+  // Renders the whole frame and encodes it to JPEG (renderJpegFrame). Throws RenderCancelled as renderRows does.
+  EncodedImage renderJpeg(const LoadedVolume& volume, const PreparedFrame& frame, const JpegSettings& settings,
+                          JpegEncoder& cpuEncoder, ImageRgba8& scratch,
+                          const RenderControl& control = RenderControl::none()) {
+    return renderJpegFrame(volume, frame, settings, cpuEncoder, scratch, control);
+  }
   // The encoder renderJpeg uses, and why it is not the GPU's when it is not (empty otherwise).
   virtual std::string jpegEncoderName() const { return "turbojpeg"; }
   virtual std::string jpegFallbackReason() const { return "the CPU backend encodes with TurboJPEG"; }
+
+ protected:
+  // renderJpeg's work. The base version renders into `scratch` and encodes with `cpuEncoder` (TurboJPEG); the CUDA
+  // backend encodes on the card with nvJPEG when it can, so only the bitstream crosses PCIe.
+  virtual EncodedImage renderJpegFrame(const LoadedVolume& volume, const PreparedFrame& frame,
+                                       const JpegSettings& settings, JpegEncoder& cpuEncoder, ImageRgba8& scratch,
+                                       const RenderControl& control);
 };
 
 // Renders and encodes in the format asked for: JPEG through the backend's renderJpeg, PNG by rendering into
 // `scratch` and encoding on the host.
 EncodedImage renderEncoded(RenderBackend& backend, const LoadedVolume& volume, const PreparedFrame& frame,
                            ImageFormat format, const JpegSettings& settings, JpegEncoder& cpuEncoder,
-                           ImageRgba8& scratch);
+                           ImageRgba8& scratch, const RenderControl& control = RenderControl::none());
+
+// Encodes an image rendered on the host (for instance band by band with renderRows) as JPEG with `cpuEncoder` or
+// as PNG, with the render's stats: the encoding step of renderEncoded on its own.
+EncodedImage encodeOnHost(const ImageRgba8& image, ImageFormat format, const JpegSettings& settings,
+                          JpegEncoder& cpuEncoder, const RenderStats& stats);
 
 // How shading gets its normals: central differences (six fetches, no memory) or a precomputed normal volume
 // (one interpolated read, four bytes per voxel). bench/RESULTS.md has the comparisons.

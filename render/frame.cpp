@@ -48,9 +48,39 @@ TransferFunctionView tableView(const std::vector<Vec4f>& lut) {
 
 std::string str(Vec2f v) { return "(" + std::to_string(v.x) + ", " + std::to_string(v.y) + ")"; }
 
+// NaN and infinities would pass the range checks below unnoticed (every comparison with NaN is false).
+void requireFinite(float v, const char* what) {
+  if (!std::isfinite(v)) throw FrameError(std::string(what) + " is not a finite number");
+}
+void requireFinite(Vec3f v, const char* what) {
+  if (!std::isfinite(v.x) || !std::isfinite(v.y) || !std::isfinite(v.z)) {
+    throw FrameError(std::string(what) + " is not a finite point");
+  }
+}
+void requireFinite(Vec2f v, const char* what) {
+  if (!std::isfinite(v.x) || !std::isfinite(v.y)) throw FrameError(std::string(what) + " is not a finite point");
+}
+
+void requireFiniteLens(const LensSettings& s) {
+  requireFinite(s.centerPx, "lens.centerPx");
+  requireFinite(s.radiusPx, "lens.radiusPx");
+  if (s.target) requireFinite(*s.target, "lens.target");
+  requireFinite(s.attraction, "lens.attraction");
+  if (s.fovDegrees) requireFinite(*s.fovDegrees, "lens.fovDegrees");
+  requireFinite(s.yawDegrees, "lens.yawDegrees");
+  requireFinite(s.pitchDegrees, "lens.pitchDegrees");
+  if (s.standoffMm) requireFinite(*s.standoffMm, "lens.standoffMm");
+  requireFinite(s.innerRadius, "lens.innerRadius");
+  requireFinite(s.progress, "lens.progress");
+  for (const Vec3f& waypoint : s.path) requireFinite(waypoint, "lens.path waypoint");
+}
+
 CameraFrame cameraFrameFor(const RenderView& view) {
   const CameraSettings& c = view.camera;
   if (view.width < 1 || view.height < 1) throw FrameError("image size must be positive");
+  requireFinite(c.eye, "camera.eye");
+  requireFinite(c.center, "camera.center");
+  requireFinite(c.up, "camera.up");
   if (length(c.center - c.eye) <= 0.f) throw FrameError("camera: eye and center coincide");
   if (length(cross(normalize(c.center - c.eye), normalize(c.up))) < 1e-4f) {
     throw FrameError("camera: up is parallel to the viewing direction");
@@ -121,12 +151,36 @@ LensFrame makeLensFrame(const ResolvedLens& resolved, const CameraFrame& camera)
   }
   lens.legStartS[0] = 0.f;
   lens.legStartS[1] = 0.f;
+  lens.legLengthMm[0] = 0.f;  // leg 0's length depends on the ray (RayPath::len0)
   for (int i = 1; i < lens.legCount; ++i) {
     lens.legStartS[i + 1] = lens.legStartS[i] + dot(lens.legPoint[i + 1] - lens.legPoint[i], lens.legDir[i]);
+    const Vec3f a = lens.legPoint[i], b = lens.legPoint[i + 1], dir = lens.legDir[i];
+    lens.legLengthMm[i] = static_cast<float>((double(b.x) - a.x) * dir.x + (double(b.y) - a.y) * dir.y +
+                                             (double(b.z) - a.z) * dir.z);
   }
   lens.useFocusTransferFunction = s.focusTransferFunction ? 1 : 0;
   lens.useFocusShading = s.focusShading ? 1 : 0;
   return lens;
+}
+
+RowBand RowBand::within(int height) const {
+  const RowBand band{y0, y1 == kToLastRow ? height : y1};
+  if (!(0 <= band.y0 && band.y0 <= band.y1 && band.y1 <= height)) {
+    throw std::invalid_argument("rows [" + std::to_string(y0) + ", " + std::to_string(y1) +
+                                ") do not lie in a frame of " + std::to_string(height) + " rows");
+  }
+  return band;
+}
+
+bool lensNeedsLocalSegments(const LensFrame& lens, Vec3f boundsCenter, float boundsRadius) {
+  // From the volume to the start of the centre line, then along it (in double: the far values are the point).
+  auto distance = [](Vec3f a, Vec3f b) {
+    const double dx = double(a.x) - b.x, dy = double(a.y) - b.y, dz = double(a.z) - b.z;
+    return std::sqrt(dx * dx + dy * dy + dz * dz);
+  };
+  double reach = distance(lens.legPoint[1], boundsCenter) + distance(lens.pStop, boundsCenter);
+  for (int i = 1; i < lens.legCount && i < kMaxLensLegs; ++i) reach += std::fabs(double(lens.legLengthMm[i]));
+  return !(reach <= double(kLocalLensSegmentsRadii) * boundsRadius);
 }
 
 PickResult pickAt(const Volume& volume, const PreparedFrame& frame, Vec2f px) {
@@ -138,6 +192,7 @@ PickResult pickAt(const Volume& volume, const PreparedFrame& frame, Vec2f px) {
 ResolvedLens resolveLens(const Volume& volume, const RenderView& view) {
   if (!view.lens) throw FrameError("the view has no lens");
   const CameraFrame camera = cameraFrameFor(view);
+  requireFiniteLens(*view.lens);
   ResolvedLens resolved;
   resolved.settings = *view.lens;
   LensSettings& s = resolved.settings;
@@ -172,8 +227,10 @@ ResolvedLens resolveLens(const Volume& volume, const RenderView& view) {
   auto standoffFor = [&](float fovDegrees) {
     const SlabHit back = intersectBox(target, -axis, Vec3f{0, 0, 0}, box);
     const float toBoxBorder = std::max(back.tFar, 0.f);
-    const float maxMm =
-        std::min(toBoxBorder, kMaxStandoffFractionOfEyeDistance * length(target - camera.eye));
+    // A target outside the box (given explicitly) can be far from it along the axis: the cone search never
+    // looks farther than the box's diagonal, which bounds its work by the box.
+    const float maxMm = std::min({toBoxBorder, kMaxStandoffFractionOfEyeDistance * length(target - camera.eye),
+                                  length(box)});
     return autoStandoffMm(volume, lut, region, target, axis, 0.5f * radiansFromDegrees(fovDegrees), voxelMm, maxMm,
                           std::min(fallbackStandoff, std::max(maxMm, voxelMm)));
   };
@@ -208,7 +265,9 @@ PreparedFrame prepareFrame(const Volume& volume, const BrickRanges* ranges, cons
   p.spacingMm = volume.spacingMm();
   p.voxelFromWorld = Vec3f{1.f, 1.f, 1.f} / p.spacingMm;
   p.referenceStepMm = minComponent(p.spacingMm);
-  if (!(view.stepVoxels > 0.f)) throw FrameError("stepVoxels must be positive");
+  if (!(view.stepVoxels >= kMinStepVoxels)) {
+    throw FrameError("stepVoxels must be at least " + std::to_string(kMinStepVoxels));
+  }
   p.stepMm = view.stepVoxels * p.referenceStepMm;
   p.boundsCenter = p.boxMax * 0.5f;
   p.boundsRadius = 0.5f * length(p.boxMax);
@@ -231,6 +290,7 @@ PreparedFrame prepareFrame(const Volume& volume, const BrickRanges* ranges, cons
   if (view.lens) {
     f.lens = resolveLens(volume, view);
     p.lens = makeLensFrame(*f.lens, p.camera);
+    p.lens.localSegments = lensNeedsLocalSegments(p.lens, p.boundsCenter, p.boundsRadius) ? 1 : 0;
     const LensSettings& s = f.lens->settings;
     if (s.focusTransferFunction) {
       f.focusLut = bakeTransferFunction(*s.focusTransferFunction);

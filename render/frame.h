@@ -1,6 +1,7 @@
 // Turning a RenderView into what the per-pixel code consumes: baked tables, skip flags, the lens frame.
 #pragma once
 
+#include <limits>
 #include <memory>
 #include <optional>
 #include <stdexcept>
@@ -13,7 +14,16 @@
 
 namespace unveil {
 
-// A bad view (nothing to pick under the lens centre, a degenerate camera); the message says which.
+// The smallest step prepareFrame accepts, in voxels of the smallest spacing (the protocol's floor is higher): at
+// it, every segment through a volume of equal spacings within VolumeLimits fits kMaxSegmentSlots.
+constexpr float kMinStepVoxels = 1.f / 64.f;
+// A lens whose centre line, counted from the volume's centre, is longer than this many bounding radii of the
+// volume is marched with localSegments (LensFrame): below it, positions measured from the start of a ray keep a
+// precision far under a voxel; above it (waypoints or a stop point kilometres away) they would not.
+constexpr float kLocalLensSegmentsRadii = 1024.f;
+
+// A bad view (nothing to pick under the lens centre, a degenerate camera, a value that is not a finite number);
+// the message says which.
 class FrameError : public std::runtime_error {
  public:
   using std::runtime_error::runtime_error;
@@ -49,6 +59,20 @@ PreparedFrame prepareFrame(const Volume& volume, const BrickRanges* ranges, cons
 // Resolves only the lens of `view` (which must have one).
 ResolvedLens resolveLens(const Volume& volume, const RenderView& view);
 
+// Rows [y0, y1) of a frame: what a band render covers (RenderBackend::renderRows). The default is every row,
+// whatever the frame's height.
+struct RowBand {
+  static constexpr int kToLastRow = std::numeric_limits<int>::max();
+  int y0 = 0;
+  int y1 = kToLastRow;
+
+  int rows() const { return y1 - y0; }
+  // The band in a frame of `height` rows (kToLastRow becomes height); throws std::invalid_argument unless
+  // 0 <= y0 <= y1 <= height.
+  RowBand within(int height) const;
+  friend bool operator==(const RowBand&, const RowBand&) = default;
+};
+
 struct PickResult {
   bool hit = false;
   Vec3f point;
@@ -58,6 +82,10 @@ PickResult pickAt(const Volume& volume, const PreparedFrame& frame, Vec2f px);
 
 // Lens frame for a resolved lens under a camera (with the animation's easing applied to progress).
 LensFrame makeLensFrame(const ResolvedLens& lens, const CameraFrame& camera);
+
+// Whether the lens's centre line reaches farther than kLocalLensSegmentsRadii from the volume's bounding sphere
+// (centre, radius): then prepareFrame sets LensFrame::localSegments.
+bool lensNeedsLocalSegments(const LensFrame& lens, Vec3f boundsCenter, float boundsRadius);
 
 // The angle in degrees that a disk of radiusPx subtends for this camera.
 float lensDiskAngleDegrees(const CameraFrame& camera, float radiusPx);

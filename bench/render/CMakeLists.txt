@@ -1,3 +1,6 @@
 # unveil_render_bench: frames per second and samples per second of a backend over a grid of variants.
 add_executable(unveil_render_bench render_bench.cpp)
 target_link_libraries(unveil_render_bench PRIVATE unveil_app unveil_render unveil_warnings nlohmann_json::nlohmann_json)
+# unveil_march_cost: one view on the CPU backend, for callgrind instruction counts and bit-for-bit image comparisons.
+add_executable(unveil_march_cost march_cost.cpp)
+target_link_libraries(unveil_march_cost PRIVATE unveil_render unveil_warnings)

@@ -39,6 +39,13 @@ struct LensFrame {
   // Distance along the centre line from the end of leg 0 to the start of leg i (legStartS[1] = 0); index
   // legCount gives the start of the fish-eye segment.
   float legStartS[kMaxLensLegs + 1];
+  // Length of leg i > 0 (legStartS[i + 1] - legStartS[i], taken in double so that it keeps its precision when the
+  // centre line runs far away).
+  float legLengthMm[kMaxLensLegs];
+  // Set by prepareFrame when the centre line is so long that positions measured from the ray's start would lose
+  // float precision (waypoints or a stop point far outside the volume): each segment is then given from its own
+  // start, with its own grid of samples (pathSegment).
+  int localSegments = 0;
   int useFocusTransferFunction = 0;
   int useFocusShading = 0;
 };
@@ -98,7 +105,8 @@ UNVEIL_HD void makeStraightPath(Vec3f pNear, Vec3f d, float sEnd, RayPath& path)
 // The path of the ray (pNear, d) for the pixel at lens offset u with blend weight w > 0:
 // p(s) = p0(s) + w * (p1(s) - p0(s)), piecewise linear with the breakpoints of p1 (legCount legs + the fan).
 UNVEIL_HD void makeLensPath(const LensFrame& lens, Vec3f pNear, Vec3f d, Vec2f u, float w, RayPath& path) {
-  path.count = lens.legCount + 1;
+  // The arrays hold kMaxLensLegs legs: a frame that claims more is cut there rather than read past them.
+  path.count = (lens.legCount < kMaxLensLegs ? lens.legCount : kMaxLensLegs) + 1;
   path.pNear = pNear;
   path.d = d;
   path.w = w;
@@ -112,6 +120,9 @@ UNVEIL_HD void makeLensPath(const LensFrame& lens, Vec3f pNear, Vec3f d, Vec2f u
   path.offset = (pNear - path.c0) * (1.f - lens.attraction);
 }
 
+// The fish-eye segment has no end of its own; the volume's box ends it.
+constexpr float kFishEyeSegmentEnd = 3.0e38f;
+
 // Segment i of a path (i < path.count).
 UNVEIL_HD RaySegment pathSegment(const LensFrame& lens, const RayPath& path, int i) {
   RaySegment seg;
@@ -123,7 +134,8 @@ UNVEIL_HD RaySegment pathSegment(const LensFrame& lens, const RayPath& path, int
     return seg;
   }
   Vec3f start, dir;
-  if (i < lens.legCount) {
+  const int legCount = lens.legCount < kMaxLensLegs ? lens.legCount : kMaxLensLegs;
+  if (i < legCount) {
     start = i == 0 ? path.c0 : lens.legPoint[i];
     dir = lens.legDir[i];
     seg.sBegin = i == 0 ? 0.f : path.len0 + lens.legStartS[i];
@@ -131,13 +143,23 @@ UNVEIL_HD RaySegment pathSegment(const LensFrame& lens, const RayPath& path, int
   } else {
     start = lens.pStop;
     dir = fishEyeDirection(lens, path.u);
-    seg.sBegin = path.len0 + lens.legStartS[lens.legCount];
-    seg.sEnd = 3.0e38f;
+    seg.sBegin = path.len0 + lens.legStartS[legCount];
+    seg.sEnd = kFishEyeSegmentEnd;
+  }
+  seg.velocity = path.d + (dir - path.d) * path.w;
+  if (lens.localSegments) {
+    // The segment from its own start, s in [0, its length): at s of 1e7 mm and more, origin - s * velocity would
+    // cancel away the position's every digit. The blend is written so that w = 1 gives the centre line's own
+    // point exactly, whatever the size of p0 there.
+    const Vec3f p0Start = path.pNear + path.d * seg.sBegin;
+    seg.origin = p0Start * (1.f - path.w) + (start + path.offset) * path.w;
+    seg.sEnd = i == 0 ? path.len0 : i < legCount ? lens.legLengthMm[i] : kFishEyeSegmentEnd;
+    seg.sBegin = 0.f;
+    return seg;
   }
   // p1(s) = start + offset + (s - sBegin) * dir, blended with p0(s) = pNear + s * d.
   const Vec3f p1Origin = start + path.offset - dir * seg.sBegin;
   seg.origin = path.pNear + (p1Origin - path.pNear) * path.w;
-  seg.velocity = path.d + (dir - path.d) * path.w;
   return seg;
 }
 

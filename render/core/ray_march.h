@@ -85,6 +85,44 @@ constexpr float kMaxSampleOpacity = 0.999999f;
 // Segments whose material per step is within this ratio of the table's step use the table's opacity as it is.
 constexpr float kStepRatioTolerance = 1e-5f;
 
+// Why every march ends. Samples sit in slots k of a grid, s = (k + 0.5) * step, and k is a float holding an
+// integer: every iteration of marchPath's loops raises k by at least one, and below 2^24 that always changes k.
+// A segment's slots are kept below 2^23 (the two limits below), so each segment ends after at most
+// kMaxSegmentSlots + 2 iterations, whatever its coordinates (NaN ends it at once: comparisons with NaN are false).
+// Within the box the bound is far lower, maxSamplesPerRay: a straight line crosses the box in at most its
+// diagonal, and a segment's samples are never closer in the world than kMinSegmentSpeed steps.
+//
+// A segment moving slower than this (mm of world per unit of s; straight rays move at 1) is marched with a longer
+// step in s, so that its samples are at least kMinSegmentSpeed steps apart in the world: still closer than a
+// straight ray's, with the opacity corrected for the length they cover. Without it, a bent ray that nearly turns
+// back (its blend of two almost opposite directions) would take 1 / speed times the samples of a straight one.
+// Lens segments this slow need a path that reverses by more than about 150 degrees.
+constexpr float kMinSegmentSpeed = 0.25f;
+// The most slots one segment is marched over (2^22): more than any segment inside the box needs, for every volume
+// of equal spacings within VolumeLimits at steps of at least kMinStepVoxels (render/frame.h).
+constexpr float kMaxSegmentSlots = 4194304.f;
+// A segment that meets the box farther than this many slots along its own parameter (2^20) is re-based at the
+// box: its origin moved there and its grid started afresh, so that k and the positions stay small. Only paths that
+// come from far outside the volume meet it (a stop point kilometres away); nearer ones keep their grid.
+constexpr float kMaxSegmentStartSlot = 1048576.f;
+// Segments slower than this are not marched: they do not move. Every path is a blend of unit directions with
+// weights in [0, 1], so none is faster than 1; kMaxMarchedSpeed leaves room for rounding and stops infinities.
+constexpr float kMinMarchedSpeed = 1e-6f;
+constexpr float kMaxMarchedSpeed = 2.f;
+// Segments whose origin lies farther out than this (sum of the absolute coordinates, mm), or is not a number, are
+// not marched either: positions there have no precision left, and the check keeps NaN and infinities out of the
+// sampler's integer conversions. Frames built by prepareFrame stay below 1e10 (coordinates up to 1e9).
+constexpr float kMaxMarchedOriginMm = 1e15f;
+
+// The most samples (and loop iterations) any ray of a frame with these parameters takes: every segment crosses the
+// box once, in at most its diagonal, at world steps of at least kMinSegmentSpeed * stepMm, plus a slot of
+// rounding at either end. estimateRenderWork (render/work_estimate.h) gives a much tighter bound per frame.
+UNVEIL_HD float maxSamplesPerRay(const RenderParams& p) {
+  const int segments = p.lens.enabled ? kMaxRaySegments : 1;
+  const float perSegment = length(p.boxMax) / (p.stepMm * kMinSegmentSpeed) + 2.f;
+  return static_cast<float>(segments) * minf(perSegment, kMaxSegmentSlots + 2.f);
+}
+
 struct MarchResult {
   Vec3f color;        // premultiplied
   float alpha = 0.f;  // accumulated opacity
@@ -131,7 +169,8 @@ UNVEIL_HD float blockExit(const BrickLine& line, int bx, int by, int bz, int r) 
 }
 
 // Marches every segment of `path` on one global grid of s (samples at (k + 0.5) * step), so that splitting
-// a straight ray into segments never moves a sample. With skipping, the brick of a sample is looked up once per
+// a straight ray into segments never moves a sample; only segments slower than kMinSegmentSpeed, re-based ones
+// and those of a frame with localSegments have grids of their own. With skipping, the brick of a sample is looked up once per
 // run of samples: the empty block around an empty brick is left in one jump, and the samples of an occupied
 // brick are taken up to its exit without further lookups. Which brick a sample right on a brick face counts to
 // may differ from a lookup of its own; that changes nothing, since an empty brick's value range covers two voxels
@@ -144,18 +183,32 @@ UNVEIL_HD MarchResult marchPath(const RenderParams& p, const Sampler& sampler, c
   const SkipGridView& skip = path.insideLens && p.lens.useFocusTransferFunction ? p.focusSkip : p.skip;
   const ShadingParams& shading = path.insideLens && p.lens.useFocusShading ? p.focusShading : p.shading;
   const float threshold = kMode == MarchMode::kPick ? p.pickThreshold : p.opacityThreshold;
-  const float step = p.stepMm;
+  const float frameStep = p.stepMm;
   const std::uint8_t* cellDistance = skip.enabled ? skip.cellDistance : nullptr;
   const bool walkBricks = skip.enabled && cellDistance == nullptr;
 
   for (int i = 0; i < path.count; ++i) {
-    const RaySegment seg = pathSegment(p.lens, path, i);
-    const SlabHit box = intersectBox(seg.origin, seg.velocity, Vec3f{0.f, 0.f, 0.f}, p.boxMax);
-    const float sLo = maxf(seg.sBegin, box.tNear);
-    const float sHi = minf(seg.sEnd, box.tFar);
-    if (!(sLo < sHi)) continue;
+    RaySegment seg = pathSegment(p.lens, path, i);
     const float speed = length(seg.velocity);
-    if (!(speed > 1e-6f)) continue;
+    const float originSize = fabsf(seg.origin.x) + fabsf(seg.origin.y) + fabsf(seg.origin.z);  // NaN stays NaN
+    if (!(speed > kMinMarchedSpeed && speed <= kMaxMarchedSpeed && originSize < kMaxMarchedOriginMm)) continue;
+    SlabHit box = intersectBox(seg.origin, seg.velocity, Vec3f{0.f, 0.f, 0.f}, p.boxMax);
+    float sLo = maxf(seg.sBegin, box.tNear);
+    float sHi = minf(seg.sEnd, box.tFar);
+    if (!(sLo < sHi)) continue;
+    // The step in s: the frame's, or longer for a slow segment (kMinSegmentSpeed). Exactly the frame's otherwise.
+    const float step = speed < kMinSegmentSpeed ? frameStep * (kMinSegmentSpeed / speed) : frameStep;
+    if (sLo > kMaxSegmentStartSlot * step) {
+      // Far along the segment's parameter: move its origin to where it meets the box and march from there.
+      seg.origin = seg.origin + seg.velocity * sLo;
+      const float shift = sLo;
+      box = intersectBox(seg.origin, seg.velocity, Vec3f{0.f, 0.f, 0.f}, p.boxMax);
+      sLo = maxf(seg.sBegin - shift, box.tNear);
+      sHi = minf(seg.sEnd - shift, box.tFar);
+      // Rounding of the far origin can leave the entry far still: such a segment is not marched.
+      if (!(sLo < sHi) || sLo > kMaxSegmentStartSlot * step) continue;
+    }
+    sHi = minf(sHi, sLo + kMaxSegmentSlots * step);
     // Opacity correction: each step covers speed * step of material, not referenceStepMm. Straight segments
     // (speed 1) with a table already corrected for the step need none.
     const float lengthRatio = speed * step / p.referenceStepMm;
@@ -195,7 +248,9 @@ UNVEIL_HD MarchResult marchPath(const RenderParams& p, const Sampler& sampler, c
         // distance d from anything visible the samples up to d - 1 voxels on, in the axis the line moves fastest.
         const int clearDistance = sampler.sampleOrClearDistance(voxel, cellDistance, value);
         if (clearDistance > 0) {
-          const int ahead = static_cast<int>(static_cast<float>(clearDistance - 1) * slotsPerVoxel);  // >= 0
+          // >= 0, and capped so that the conversion to int stays defined for the slowest lines.
+          const int ahead =
+              static_cast<int>(minf(static_cast<float>(clearDistance - 1) * slotsPerVoxel, kMaxSegmentSlots));
           k += ahead > 1 ? static_cast<float>(ahead) : 1.f;
           s = (k + 0.5f) * step;
           continue;

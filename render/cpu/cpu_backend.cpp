@@ -13,7 +13,8 @@ class CpuBackend final : public RenderBackend {
   void addVolume(const LoadedVolume&) override {}
   void removeVolume(const LoadedVolume&) override {}
   std::uint64_t residentBytes(const LoadedVolume&) const override { return 0; }
-  RenderStats render(const LoadedVolume& volume, const PreparedFrame& frame, ImageRgba8& out) override {
+  RenderStats renderRows(const LoadedVolume& volume, const PreparedFrame& frame, RowBand rows, ImageRgba8& out,
+                         const RenderControl& control) override {
     CpuVolumeTables tables;
     std::shared_ptr<const std::vector<std::uint8_t>> distances, focusDistances;
     const RenderParams& p = frame.params;
@@ -25,7 +26,7 @@ class CpuBackend final : public RenderBackend {
       tables.focusClearDistances = focusDistances.get();
     }
     if (gradients_ == GradientMode::kPrecomputed && frameShades(frame.params)) tables.normals = &volume.unitNormals();
-    return renderer_.render(volume.volume, frame, out, tables);
+    return renderer_.render(volume.volume, frame, out, tables, rows, control);
   }
 
  private:

@@ -66,7 +66,7 @@ TileFunction<Sampler> tileFunctionFor(CpuCodePath path) {
 }  // namespace
 
 RenderStats CpuRenderer::render(const Volume& volume, const PreparedFrame& frame, ImageRgba8& out,
-                                const CpuVolumeTables& tables) {
+                                const CpuVolumeTables& tables, RowBand rows, const RenderControl& control) {
   for (const auto* table : {tables.clearDistances, tables.focusClearDistances}) {
     if (table != nullptr && table->size() != volume.voxelCount()) {
       throw std::invalid_argument("CpuRenderer: the cell distances belong to a volume of another size");
@@ -83,24 +83,41 @@ RenderStats CpuRenderer::render(const Volume& volume, const PreparedFrame& frame
     if (params.focusSkip.enabled) params.focusSkip.cellDistance = focus->data();
   }
   const int w = params.camera.width, h = params.camera.height;
+  const RowBand band = rows.within(h);
   if (out.width != w || out.height != h) out = ImageRgba8(w, h);
-  const int tilesX = (w + kTilePx - 1) / kTilePx, tilesY = (h + kTilePx - 1) / kTilePx;
-  std::atomic<std::uint64_t> samples{0}, gradients{0};
+  // The frame's own grid of tiles, cut to the band: the tiles of a band are those of the whole frame there.
+  const int tilesX = (w + kTilePx - 1) / kTilePx;
+  const int tileRow0 = band.y0 / kTilePx, tileRowEnd = (band.y1 + kTilePx - 1) / kTilePx;
+  const int tileCount = band.rows() > 0 ? tilesX * (tileRowEnd - tileRow0) : 0;
+  std::atomic<std::uint64_t> samples{0}, gradients{0}, pixels{0};
+  std::atomic<int> stop{static_cast<int>(RenderStop::kNone)};
   withHostSampler(volume, [&](auto sampler) {
     if (tables.normals != nullptr) sampler.normals = tables.normals->data();
     const auto renderTileHere = tileFunctionFor<decltype(sampler)>(path_);
-    pool_.parallelFor(tilesX * tilesY, [&](int tile) {
-      const int x0 = (tile % tilesX) * kTilePx, y0 = (tile / tilesX) * kTilePx;
-      const TileWork work =
-          renderTileHere(params, sampler, x0, y0, std::min(x0 + kTilePx, w), std::min(y0 + kTilePx, h), out);
+    pool_.parallelFor(tileCount, [&](int tile) {
+      // Once told to stop, the remaining tiles return at once.
+      if (stop.load(std::memory_order_relaxed) != static_cast<int>(RenderStop::kNone)) return;
+      if (const RenderStop reason = control.stopReason(); reason != RenderStop::kNone) {
+        stop.store(static_cast<int>(reason), std::memory_order_relaxed);
+        return;
+      }
+      const int x0 = (tile % tilesX) * kTilePx;
+      const int y0 = std::max((tileRow0 + tile / tilesX) * kTilePx, band.y0);
+      const int x1 = std::min(x0 + kTilePx, w), y1 = std::min((tileRow0 + tile / tilesX + 1) * kTilePx, band.y1);
+      const TileWork work = renderTileHere(params, sampler, x0, y0, x1, y1, out);
       samples.fetch_add(work.samples, std::memory_order_relaxed);
       gradients.fetch_add(work.gradients, std::memory_order_relaxed);
+      pixels.fetch_add(static_cast<std::uint64_t>(x1 - x0) * (y1 - y0), std::memory_order_relaxed);
     });
   });
   RenderStats stats;
   stats.samples = samples.load();
   stats.gradients = gradients.load();
+  stats.pixels = pixels.load();
   stats.renderMs = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count();
+  if (const auto reason = static_cast<RenderStop>(stop.load()); reason != RenderStop::kNone) {
+    throw RenderCancelled(reason, stats);
+  }
   return stats;
 }
 

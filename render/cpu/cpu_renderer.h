@@ -36,9 +36,13 @@ class CpuRenderer {
       : pool_(threadCount), path_(path) {}
 
   int threadCount() const { return pool_.threadCount(); }
-  // Renders `frame` (prepared for `volume`) into `out`, resized to the frame's camera size. Deterministic.
+  // Renders the rows `rows` of `frame` (prepared for `volume`) into the same rows of `out`, resized to the frame's
+  // camera size when it has another size. Deterministic, and each pixel the same whatever the band. Looks at
+  // `control` before each tile and throws RenderCancelled (render/backend.h) once it says to stop, after the
+  // tiles begun have finished; std::invalid_argument for rows outside the frame.
   RenderStats render(const Volume& volume, const PreparedFrame& frame, ImageRgba8& out,
-                     const CpuVolumeTables& tables = {});
+                     const CpuVolumeTables& tables = {}, RowBand rows = {},
+                     const RenderControl& control = RenderControl::none());
 
  private:
   ThreadPool pool_;

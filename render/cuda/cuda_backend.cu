@@ -15,6 +15,7 @@
 #include "render/cuda/cuda_sampler.h"
 #include "render/cuda/nvjpeg_api.h"
 #include "render/volume/normal_volume.h"
+#include "render/work_estimate.h"
 
 namespace unveil {
 
@@ -24,6 +25,15 @@ constexpr int kBlockX = 16;
 constexpr int kBlockY = 8;
 // Memory kept free on the card when admitting a volume, for frame buffers and other sessions' work.
 constexpr std::uint64_t kDeviceReserveBytes = 256ull << 20;
+// A frame is launched in slices of rows whose work bound (estimateRenderWork) is at most this, and the render's
+// RenderControl is looked at between launches. At the H100's rate without skipping (about 250 G samples/s,
+// bench/RESULTS.md) a slice at its bound takes some 17 ms, and the bound is several times the real work, so a
+// slice is a few milliseconds: a 1080p frame at the default step is one slice, an 8K frame at the finest step
+// some hundred.
+constexpr std::uint64_t kSliceSampleBound = 1ull << 32;
+// Slices queued on the stream at once: the next is queued while the host waits for the one before, so that
+// checking between launches leaves the card no gap.
+constexpr int kSlicesInFlight = 2;
 
 __device__ __forceinline__ unsigned char toByte(float v) {
   return static_cast<unsigned char>(__float2int_rn(fminf(fmaxf(v, 0.f), 1.f) * 255.f));
@@ -34,14 +44,15 @@ __device__ __forceinline__ unsigned char toByte(float v) {
 // the few registers the compiler would otherwise use.
 constexpr int kMinBlocksPerSm = 6;
 
+// Renders the rows [rowBegin, rowEnd) of the frame (one slice), each pixel as in a launch over the whole frame.
 template <class Sampler>
 __global__ void __launch_bounds__(kBlockX * kBlockY, kMinBlocksPerSm)
     renderKernel(const __grid_constant__ RenderParams params, Sampler sampler, uchar4* out,
-                             unsigned long long* counters) {
+                             unsigned long long* counters, int rowBegin, int rowEnd) {
   const int x = static_cast<int>(blockIdx.x * blockDim.x + threadIdx.x);
-  const int y = static_cast<int>(blockIdx.y * blockDim.y + threadIdx.y);
+  const int y = static_cast<int>(blockIdx.y * blockDim.y + threadIdx.y) + rowBegin;
   std::uint32_t samples = 0, gradients = 0;
-  if (x < params.camera.width && y < params.camera.height) {
+  if (x < params.camera.width && y < rowEnd) {
     const Vec4f c = renderPixel(params, sampler, x, y, &samples, &gradients);
     out[static_cast<std::size_t>(y) * params.camera.width + x] = make_uchar4(toByte(c.x), toByte(c.y), toByte(c.z), toByte(c.w));
   }
@@ -333,6 +344,7 @@ class CudaBackend final : public RenderBackend {
     UNVEIL_CUDA_CHECK(cudaEventCreate(&start_));
     UNVEIL_CUDA_CHECK(cudaEventCreate(&stop_));
     UNVEIL_CUDA_CHECK(cudaEventCreate(&encoded_));
+    for (cudaEvent_t& e : sliceDone_) UNVEIL_CUDA_CHECK(cudaEventCreateWithFlags(&e, cudaEventDisableTiming));
     UNVEIL_CUDA_CHECK(cudaMalloc(&sampleCount_, 2 * sizeof(unsigned long long)));
     // nvJPEG's set-up takes tens of milliseconds per context: pay it here, not in the first frame of a session
     // (on the GPU machine, lazy set-up on each of four workers put 285 ms into a fresh server's p99 latency).
@@ -347,6 +359,7 @@ class CudaBackend final : public RenderBackend {
       jpegApi_->encoderStateDestroy(jpegState_);
       jpegApi_->destroy(jpegHandle_);
     }
+    for (cudaEvent_t e : sliceDone_) cudaEventDestroy(e);
     cudaEventDestroy(encoded_);
     cudaEventDestroy(start_);
     cudaEventDestroy(stop_);
@@ -365,24 +378,37 @@ class CudaBackend final : public RenderBackend {
   void removeVolume(const LoadedVolume& volume) override { store_->remove(volume); }
   std::uint64_t residentBytes(const LoadedVolume& volume) const override { return store_->residentBytes(volume); }
 
-  RenderStats render(const LoadedVolume& volume, const PreparedFrame& frame, ImageRgba8& out) override {
+  RenderStats renderRows(const LoadedVolume& volume, const PreparedFrame& frame, RowBand rows, ImageRgba8& out,
+                         const RenderControl& control) override {
     const int w = frame.params.camera.width, h = frame.params.camera.height;
-    const std::size_t pixels = static_cast<std::size_t>(w) * h;
-    uchar4* dOut = launchFrame(volume, frame);
-    uchar4* host = pinned_.ensure(pixels);
-    UNVEIL_CUDA_CHECK(cudaMemcpyAsync(host, dOut, pixels * sizeof(uchar4), cudaMemcpyDeviceToHost, stream_));
+    const RowBand band = rows.within(h);
+    const std::size_t pixels = static_cast<std::size_t>(w) * band.rows();
+    uchar4* dOut = launchFrame(volume, frame, band, control);
+    uchar4* host = pinned_.ensure(std::max<std::size_t>(pixels, 1));
+    const std::size_t first = static_cast<std::size_t>(w) * band.y0;
+    UNVEIL_CUDA_CHECK(
+        cudaMemcpyAsync(host, dOut + first, pixels * sizeof(uchar4), cudaMemcpyDeviceToHost, stream_));
     const RenderStats stats = finishFrame();
     if (out.width != w || out.height != h) out = ImageRgba8(w, h);
-    std::memcpy(out.pixels.data(), host, pixels * sizeof(uchar4));
+    std::memcpy(out.pixels.data() + first * sizeof(uchar4), host, pixels * sizeof(uchar4));
     return stats;
   }
 
-  EncodedImage renderJpeg(const LoadedVolume& volume, const PreparedFrame& frame, const JpegSettings& settings,
-                          JpegEncoder& fallback, ImageRgba8& scratch) override {
-    if (!gpuJpegReady()) return RenderBackend::renderJpeg(volume, frame, settings, fallback, scratch);
+  std::string jpegEncoderName() const override {
+    return const_cast<CudaBackend*>(this)->gpuJpegReady() ? "nvjpeg" : "turbojpeg";
+  }
+  std::string jpegFallbackReason() const override { return jpegWhy_; }
+
+  // Valid while the volume stays resident.
+  cudaTextureObject_t textureOf(const LoadedVolume& volume) { return store_->acquire(volume)->texture; }
+
+ protected:
+  EncodedImage renderJpegFrame(const LoadedVolume& volume, const PreparedFrame& frame, const JpegSettings& settings,
+                               JpegEncoder& fallback, ImageRgba8& scratch, const RenderControl& control) override {
+    if (!gpuJpegReady()) return RenderBackend::renderJpegFrame(volume, frame, settings, fallback, scratch, control);
     const int w = frame.params.camera.width, h = frame.params.camera.height;
     const std::size_t pixels = static_cast<std::size_t>(w) * h;
-    uchar4* dOut = launchFrame(volume, frame);
+    uchar4* dOut = launchFrame(volume, frame, RowBand{0, h}, control);
     unsigned char* dRgb = rgb_.ensure(pixels * 3);
     const dim3 block(kBlockX, kBlockY);
     const dim3 grid(static_cast<unsigned>((w + kBlockX - 1) / kBlockX), static_cast<unsigned>((h + kBlockY - 1) / kBlockY));
@@ -417,17 +443,13 @@ class CudaBackend final : public RenderBackend {
     return out;
   }
 
-  std::string jpegEncoderName() const override {
-    return const_cast<CudaBackend*>(this)->gpuJpegReady() ? "nvjpeg" : "turbojpeg";
-  }
-  std::string jpegFallbackReason() const override { return jpegWhy_; }
-
-  // Valid while the volume stays resident.
-  cudaTextureObject_t textureOf(const LoadedVolume& volume) { return store_->acquire(volume)->texture; }
-
  private:
-  // Queues the frame's kernel on the stream; the RGBA result lands in the returned device buffer.
-  uchar4* launchFrame(const LoadedVolume& volume, const PreparedFrame& frame) {
+  // Launches the rows `band` of the frame in slices, looking at `control` before each launch; the RGBA result
+  // lands in the returned device buffer (the frame's size, the band's rows written). The last slices may still be
+  // running on the stream at return. When the control stops the render, waits for the slices launched and throws
+  // RenderCancelled with their work.
+  uchar4* launchFrame(const LoadedVolume& volume, const PreparedFrame& frame, RowBand band,
+                      const RenderControl& control) {
     UNVEIL_CUDA_CHECK(cudaSetDevice(device_));
     inFlight_ = store_->acquire(volume);
     const DeviceVolume& dv = *inFlight_;
@@ -451,15 +473,31 @@ class CudaBackend final : public RenderBackend {
     uchar4* dOut = output_.ensure(static_cast<std::size_t>(w) * h);
     UNVEIL_CUDA_CHECK(cudaMemsetAsync(sampleCount_, 0, 2 * sizeof(unsigned long long), stream_));
     const dim3 block(kBlockX, kBlockY);
-    const dim3 grid(static_cast<unsigned>((w + kBlockX - 1) / kBlockX), static_cast<unsigned>((h + kBlockY - 1) / kBlockY));
+    auto launch = [&](RowBand slice) {
+      const dim3 grid(static_cast<unsigned>((w + kBlockX - 1) / kBlockX),
+                      static_cast<unsigned>((slice.rows() + kBlockY - 1) / kBlockY));
+      if (dv.gradientTexture) {
+        renderKernel<<<grid, block, 0, stream_>>>(params, CudaPrecomputedGradientSampler{sampler, dv.gradientTexture},
+                                                  dOut, sampleCount_, slice.y0, slice.y1);
+      } else {
+        renderKernel<<<grid, block, 0, stream_>>>(params, sampler, dOut, sampleCount_, slice.y0, slice.y1);
+      }
+      UNVEIL_CUDA_CHECK(cudaGetLastError());
+    };
+    const std::vector<RowBand> slices =
+        band.rows() > 0 ? splitRowsByWork(frame, v, band, kSliceSampleBound, kBlockY) : std::vector<RowBand>{};
+    framePixels_ = 0;
     UNVEIL_CUDA_CHECK(cudaEventRecord(start_, stream_));
-    if (dv.gradientTexture) {
-      renderKernel<<<grid, block, 0, stream_>>>(params, CudaPrecomputedGradientSampler{sampler, dv.gradientTexture},
-                                                dOut, sampleCount_);
-    } else {
-      renderKernel<<<grid, block, 0, stream_>>>(params, sampler, dOut, sampleCount_);
+    for (std::size_t i = 0; i < slices.size(); ++i) {
+      if (i >= kSlicesInFlight) UNVEIL_CUDA_CHECK(cudaEventSynchronize(sliceDone_[i % kSlicesInFlight]));
+      if (const RenderStop reason = control.stopReason(); reason != RenderStop::kNone) {
+        UNVEIL_CUDA_CHECK(cudaEventRecord(stop_, stream_));
+        throw RenderCancelled(reason, finishFrame());
+      }
+      launch(slices[i]);
+      UNVEIL_CUDA_CHECK(cudaEventRecord(sliceDone_[i % kSlicesInFlight], stream_));
+      framePixels_ += static_cast<std::uint64_t>(w) * slices[i].rows();
     }
-    UNVEIL_CUDA_CHECK(cudaGetLastError());
     UNVEIL_CUDA_CHECK(cudaEventRecord(stop_, stream_));
     return dOut;
   }
@@ -476,6 +514,7 @@ class CudaBackend final : public RenderBackend {
     stats.renderMs = kernelMs;
     stats.samples = counts[0];
     stats.gradients = counts[1];
+    stats.pixels = framePixels_;
     return stats;
   }
 
@@ -512,6 +551,8 @@ class CudaBackend final : public RenderBackend {
   std::shared_ptr<const DeviceVolume> inFlight_;  // the volume of the frame on the stream
   cudaStream_t stream_ = nullptr;
   cudaEvent_t start_ = nullptr, stop_ = nullptr;
+  cudaEvent_t sliceDone_[kSlicesInFlight] = {};
+  std::uint64_t framePixels_ = 0;  // pixels of the slices launched for the frame on the stream
   unsigned long long* sampleCount_ = nullptr;
   MirroredTable<Vec4f> lut_, focusLut_;
   MirroredTable<std::uint8_t> occupied_, focusOccupied_;

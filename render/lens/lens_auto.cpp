@@ -16,10 +16,17 @@ float opacityAt(const std::vector<Vec4f>& lut, float normalizedValue) {
   return lookupTransferFunction(view, normalizedValue).w;
 }
 
+// The voxel holding a point, or (-1, -1, -1) for a point outside the volume: a far or non-finite point would not
+// fit an int (and converting it would be undefined).
 Vec3i voxelOf(const Volume& volume, Vec3f mm) {
   const Vec3f s = volume.spacingMm();
-  return {static_cast<int>(std::floor(mm.x / s.x)), static_cast<int>(std::floor(mm.y / s.y)),
-          static_cast<int>(std::floor(mm.z / s.z))};
+  const Vec3i d = volume.dims();
+  const float x = std::floor(mm.x / s.x), y = std::floor(mm.y / s.y), z = std::floor(mm.z / s.z);
+  if (!(x >= 0.f && y >= 0.f && z >= 0.f && x < static_cast<float>(d.x) && y < static_cast<float>(d.y) &&
+        z < static_cast<float>(d.z))) {
+    return {-1, -1, -1};
+  }
+  return {static_cast<int>(x), static_cast<int>(y), static_cast<int>(z)};
 }
 
 bool inVolume(const Volume& volume, Vec3i v) {
@@ -131,6 +138,10 @@ TargetRegion growTargetRegion(const Volume& volume, const std::vector<Vec4f>& lu
 
 float autoStandoffMm(const Volume& volume, const std::vector<Vec4f>& lut, const TargetRegion& region, Vec3f targetMm,
                      Vec3f axis, float halfFovRadians, float minMm, float maxMm, float fallbackMm) {
+  const Vec3f box = volume.extentMm();
+  // No standoff beyond the box's diagonal: that cone would start outside the volume. It also bounds the walk along
+  // the cone below by the box (maxConeSteps), however far away the target is.
+  maxMm = std::min(maxMm, length(box));
   if (!(maxMm > minMm)) return fallbackMm;
   const float voxelMm = minComponent(volume.spacingMm());
   const float tanHalf =
@@ -139,8 +150,8 @@ float autoStandoffMm(const Volume& volume, const std::vector<Vec4f>& lut, const 
   const Vec3f helper = std::fabs(axis.z) < 0.9f ? Vec3f{0, 0, 1} : Vec3f{1, 0, 0};
   const Vec3f e1 = normalize(cross(axis, helper));
   const Vec3f e2 = cross(axis, e1);
-  const Vec3f box = volume.extentMm();
   constexpr int kRings = 3;
+  const int maxConeSteps = static_cast<int>(std::ceil(length(box) / voxelMm)) + 1;
 
   return withHostSampler(volume, [&](const auto& sampler) {
     auto blocked = [&](Vec3f p) {
@@ -154,13 +165,15 @@ float autoStandoffMm(const Volume& volume, const std::vector<Vec4f>& lut, const 
       const Vec3f apex = targetMm - axis * standoff;
       // Cut at the target's front: the last voxel and a half before the target belong to its surface.
       const float cut = standoff - 1.5f * voxelMm;
-      for (float t = 0.5f * voxelMm; t < cut; t += voxelMm) {
+      // t advances by a voxel from half a voxel, below the box's diagonal: at most maxConeSteps steps.
+      int steps = 0;
+      for (float t = 0.5f * voxelMm; t < cut && steps < maxConeSteps; t += voxelMm, ++steps) {
         const Vec3f c = apex + axis * t;
         if (blocked(c)) return false;
         const float radius = t * tanHalf;
         for (int ring = 1; ring <= kRings; ++ring) {
           const float rr = radius * static_cast<float>(ring) / kRings;
-          const int n = std::clamp(static_cast<int>(std::ceil(2.f * kPi * rr / voxelMm)), 6, 64);
+          const int n = static_cast<int>(std::clamp(std::ceil(2.f * kPi * rr / voxelMm), 6.f, 64.f));
           for (int j = 0; j < n; ++j) {
             const float phi = 2.f * kPi * static_cast<float>(j) / static_cast<float>(n);
             if (blocked(c + e1 * (rr * std::cos(phi)) + e2 * (rr * std::sin(phi)))) return false;

@@ -32,7 +32,10 @@ class FakeDeviceBackend final : public RenderBackend {
     return resident_.count(&volume) ? volume.volume.memoryBytes() : 0;
   }
   std::uint64_t freeDeviceBytes() const override { return freeBytes_; }
-  RenderStats render(const LoadedVolume&, const PreparedFrame&, ImageRgba8&) override { return {}; }
+  RenderStats renderRows(const LoadedVolume&, const PreparedFrame&, RowBand, ImageRgba8&,
+                         const RenderControl&) override {
+    return {};
+  }
 
  private:
   std::string domain_;
