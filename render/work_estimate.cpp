@@ -136,17 +136,29 @@ class FrameBounds {
     slots = std::min(straightCap_, (chord + lengthMargin_) / step_ + kRoundingSlotsPerSegment);
     if (eyeInside_) return {0, width - 1};
     // The rays that meet the polygon are those between its outermost points as seen from the eye, when all of it
-    // lies in front of the eye; otherwise any ray of the row may.
+    // lies in front of the eye; none when all of it lies behind (every camera ray points forward); otherwise any
+    // ray of the row may.
     double lo = std::numeric_limits<double>::infinity(), hi = -lo;
     const double pxPerNdc = 0.5 * width / (c.aspect * c.tanHalfFovY);
+    int behind = 0, beside = 0;
     for (int i = 0; i < count; ++i) {
       const V3 v = points[i] - eye_;
       const double depth = dot(v, forward_);
-      if (!(depth > kRelativeMargin * norm(v))) return {0, width - 1};
+      const double margin = kRelativeMargin * norm(v);
+      if (depth < -margin) {
+        ++behind;
+        continue;
+      }
+      if (!(depth > margin)) {
+        ++beside;
+        continue;
+      }
       const double px = 0.5 * width + dot(v, right_) / depth * pxPerNdc;
       lo = std::min(lo, px);
       hi = std::max(hi, px);
     }
+    if (behind == count) return {};
+    if (behind > 0 || beside > 0) return {0, width - 1};
     return pixelsBetween(lo - kPixelMargin, hi + kPixelMargin, width);
   }
 
