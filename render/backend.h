@@ -155,6 +155,15 @@ std::unique_ptr<RenderBackend> makeCpuBackend(int threadCount = 0,
 bool cudaBackendAvailable();
 int cudaDeviceCount();
 
+// The CUDA backend launches a frame in slices of rows whose work bound (estimateRenderWork) is at most this, and
+// looks at the render's RenderControl between launches. At the H100's rate without skipping (about 250 G
+// samples/s, bench/RESULTS.md) a slice at its bound takes some 17 ms, and the bound is several times the real work,
+// so a slice takes a few milliseconds: a 1080p frame of the 512^3 demo bag at the default step is one slice (its
+// bound is 1.2e9 to 1.8e9 samples, with the lens), the same bag in 8K at the finest step (0.05 voxels) some sixty.
+// A frame whose quickSampleBound is within it is launched at once, without the pass over its rows that cutting
+// it takes (a fraction of a millisecond on the host at 1080p).
+constexpr std::uint64_t kCudaSliceSampleBound = 1ull << 32;
+
 // Throws BackendError when CUDA is not built in or the device cannot be used. volumeBudgetBytes bounds the GPU
 // memory that resident volumes may take (0: whatever the card has free, less a reserve).
 std::unique_ptr<RenderBackend> makeCudaBackend(int device = 0, std::uint64_t volumeBudgetBytes = 0,

@@ -79,6 +79,41 @@ class FrameBounds {
     if (lens_) lensSlots_ = lensRaySlots();
   }
 
+  // The pixels of the box's outline on screen (its corners' bounding rectangle, or all when a corner is not in
+  // front of the eye) with the longest straight chord, plus every pixel whose centre may lie in the lens disk
+  // (they lie within its radius grown by half a pixel's diagonal) with a lens ray's bound.
+  double quick() const {
+    const double pixels = static_cast<double>(p_.camera.width) * p_.camera.height;
+    double samples = outlinePixels() * straightCap_;
+    if (lens_) {
+      const double reach = p_.lens.radiusPx + kLensPixelMargin + 0.7072;
+      samples += std::min(pixels, kPi * reach * reach) * lensSlots_;
+    }
+    return samples;
+  }
+
+  double outlinePixels() const {
+    const CameraFrame& c = p_.camera;
+    const double all = static_cast<double>(c.width) * c.height;
+    if (far_ || eyeInside_) return all;
+    double xLo = std::numeric_limits<double>::infinity(), xHi = -xLo, yLo = xLo, yHi = -xLo;
+    const double pxPerNdcX = 0.5 * c.width / (c.aspect * c.tanHalfFovY), pxPerNdcY = 0.5 * c.height / c.tanHalfFovY;
+    for (const V3& corner : corners_) {
+      const V3 v = corner - eye_;
+      const double depth = dot(v, forward_);
+      if (!(depth > kRelativeMargin * norm(v))) return all;
+      const double x = 0.5 * c.width + dot(v, right_) / depth * pxPerNdcX;
+      const double y = 0.5 * c.height - dot(v, up_) / depth * pxPerNdcY;
+      xLo = std::min(xLo, x);
+      xHi = std::max(xHi, x);
+      yLo = std::min(yLo, y);
+      yHi = std::max(yHi, y);
+    }
+    const Interval columns = pixelsBetween(xLo - kPixelMargin, xHi + kPixelMargin, c.width);
+    const Interval rows = pixelsBetween(yLo - kPixelMargin, yHi + kPixelMargin, c.height);
+    return static_cast<double>(columns.count()) * rows.count();
+  }
+
   struct Row {
     double samples = 0;
     int rays = 0;
@@ -127,6 +162,15 @@ class FrameBounds {
       }
     }
     if (count == 0) return {};
+    // A corner on the plane is found once for itself and once for each of its edges: keep one of each point
+    // (a plane cuts a box in six points at most), so that the distances below stay few.
+    int unique = 0;
+    for (int i = 0; i < count; ++i) {
+      bool seen = false;
+      for (int j = 0; j < unique && !seen; ++j) seen = norm(points[i] - points[j]) <= lengthMargin_;
+      if (!seen) points[unique++] = points[i];
+    }
+    count = unique;
     double diameter = 0, farthest = 0;
     for (int i = 0; i < count; ++i) {
       farthest = std::max(farthest, norm(points[i] - eye_));
@@ -231,6 +275,11 @@ std::uint64_t roundUp(double samples) {
 }
 
 }  // namespace
+
+std::uint64_t quickSampleBound(const PreparedFrame& frame, const Volume& volume) {
+  requireSameBox(frame, volume);
+  return roundUp(FrameBounds(frame, volume).quick());
+}
 
 std::vector<std::uint64_t> rowSampleBounds(const PreparedFrame& frame, const Volume& volume, RowBand rows) {
   requireSameBox(frame, volume);

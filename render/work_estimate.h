@@ -32,6 +32,11 @@ struct RenderWork {
 // far from the volume (kFarEyeRadii) counts every pixel with the box's diagonal, since rounding there moves rays.
 RenderWork estimateRenderWork(const PreparedFrame& frame, const Volume& volume, RowBand rows = {});
 
+// A looser bound of the samples of the whole frame, in a handful of operations (no pass over the rows): every
+// pixel counted as meeting the box with the longest chord, every pixel of the lens disk's square as a lens ray.
+// At least estimateRenderWork(frame, volume).samples; for deciding at once that a frame is small.
+std::uint64_t quickSampleBound(const PreparedFrame& frame, const Volume& volume);
+
 // The bound per image row of `rows` (element i for row rows.y0 + i); they add up to estimateRenderWork's samples.
 std::vector<std::uint64_t> rowSampleBounds(const PreparedFrame& frame, const Volume& volume, RowBand rows = {});
 

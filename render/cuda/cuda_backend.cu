@@ -25,12 +25,6 @@ constexpr int kBlockX = 16;
 constexpr int kBlockY = 8;
 // Memory kept free on the card when admitting a volume, for frame buffers and other sessions' work.
 constexpr std::uint64_t kDeviceReserveBytes = 256ull << 20;
-// A frame is launched in slices of rows whose work bound (estimateRenderWork) is at most this, and the render's
-// RenderControl is looked at between launches. At the H100's rate without skipping (about 250 G samples/s,
-// bench/RESULTS.md) a slice at its bound takes some 17 ms, and the bound is several times the real work, so a
-// slice is a few milliseconds: a 1080p frame at the default step is one slice, an 8K frame at the finest step
-// some hundred.
-constexpr std::uint64_t kSliceSampleBound = 1ull << 32;
 // Slices queued on the stream at once: the next is queued while the host waits for the one before, so that
 // checking between launches leaves the card no gap.
 constexpr int kSlicesInFlight = 2;
@@ -484,8 +478,13 @@ class CudaBackend final : public RenderBackend {
       }
       UNVEIL_CUDA_CHECK(cudaGetLastError());
     };
-    const std::vector<RowBand> slices =
-        band.rows() > 0 ? splitRowsByWork(frame, v, band, kSliceSampleBound, kBlockY) : std::vector<RowBand>{};
+    // Most frames fit one slice, which the quick bound tells without a pass over the rows.
+    std::vector<RowBand> slices;
+    if (band.rows() > 0) {
+      slices = quickSampleBound(frame, v) <= kCudaSliceSampleBound
+                   ? std::vector<RowBand>{band}
+                   : splitRowsByWork(frame, v, band, kCudaSliceSampleBound, kBlockY);
+    }
     framePixels_ = 0;
     UNVEIL_CUDA_CHECK(cudaEventRecord(start_, stream_));
     for (std::size_t i = 0; i < slices.size(); ++i) {

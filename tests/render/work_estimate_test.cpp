@@ -123,6 +123,7 @@ TEST(WorkEstimate, BoundsTheSamplesOfVariedViews) {
         const RenderWork work = estimateRenderWork(frame, bag().volume);
         const std::string name = c.name + (skipping ? " skipping" : "") + (shading ? " shading" : "");
         EXPECT_LE(stats.samples, work.samples) << name;
+        EXPECT_GE(quickSampleBound(frame, bag().volume), work.samples) << name;
         EXPECT_LE(work.rays, static_cast<std::uint64_t>(view.width) * view.height) << name;
         const double ratio = static_cast<double>(work.samples) / std::max<double>(1.0, static_cast<double>(stats.samples));
         std::printf("%-28s bound %10llu  samples %10llu  ratio %6.2f\n", name.c_str(),

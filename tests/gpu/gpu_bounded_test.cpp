@@ -1,0 +1,248 @@
+// The CUDA backend's side of bounded rendering: the frames that once looped end (under a watchdog), the work bound
+// holds for its sample counts, band renders and slices give the whole frame's pixels bit for bit, and a render
+// stops between slices when cancelled or at its deadline, leaving the backend ready for the next frame.
+#include <gtest/gtest.h>
+
+#include <chrono>
+#include <cstring>
+#include <thread>
+
+#include "render/backend.h"
+#include "render/demo/demo_bag.h"
+#include "render/work_estimate.h"
+#include "tests/common/bounded_frames.h"
+#include "tests/common/watchdog.h"
+
+namespace unveil {
+namespace {
+
+using test::finishesInTime;
+
+class GpuBounded : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    if (!cudaBackendAvailable()) GTEST_SKIP() << "no CUDA device";
+    cuda_ = makeCudaBackend(0);
+  }
+
+  static const LoadedVolume& bag() {
+    static const LoadedVolume volume("demo", makeDemoBag(test::kBoundedBagSize));
+    return volume;
+  }
+
+  std::unique_ptr<RenderBackend> cuda_;
+};
+
+RenderView lensView(int w, int h) {
+  RenderView view;
+  view.width = w;
+  view.height = h;
+  view.camera = demoBagDefaultCamera();
+  const CameraFrame cam = makeCameraFrame(view.camera.eye, view.camera.center, view.camera.up,
+                                          view.camera.fovYDegrees, w, h);
+  LensSettings lens;
+  projectToScreen(cam, demoBagLayout().visibleTip, lens.centerPx);
+  lens.radiusPx = 0.3f * static_cast<float>(h);
+  lens.target = demoBagLayout().visibleTip;
+  lens.standoffMm = 40.f;
+  view.lens = lens;
+  return view;
+}
+
+// A frame of many slices: 8K, the finest step the protocol allows, nothing skipped or terminated early.
+RenderView heavyView() {
+  RenderView view = lensView(7680, 4320);
+  view.transferFunction = {{{0.f, Vec4f{0.8f, 0.7f, 0.6f, 0.0005f}}, {1.f, Vec4f{0.8f, 0.7f, 0.6f, 0.0005f}}}};
+  view.emptySpaceSkipping = false;
+  view.shading.enabled = 1;
+  view.stepVoxels = 0.05f;
+  return view;
+}
+
+void expectRowsEqual(const ImageRgba8& a, const ImageRgba8& b, int y0, int y1, const std::string& what) {
+  ASSERT_EQ(a.width, b.width);
+  ASSERT_EQ(a.height, b.height);
+  for (int y = y0; y < y1; ++y) {
+    ASSERT_EQ(std::memcmp(a.at(0, y), b.at(0, y), static_cast<std::size_t>(a.width) * 4), 0) << what << ", row " << y;
+  }
+}
+
+TEST_F(GpuBounded, FramesFarOutsideTheVolumeEnd) {
+  for (const test::BoundedFrame& c : test::boundedFrames()) {
+    for (bool skipping : {true, false}) {
+      RenderView view = c.view;
+      view.emptySpaceSkipping = skipping;
+      const std::string what = c.name + (skipping ? " (skipping)" : "");
+      const PreparedFrame frame =
+          finishesInTime("preparing " + what, [&] { return prepareFrame(bag().volume, &bag().ranges, view); });
+      ImageRgba8 image;
+      const RenderStats stats = finishesInTime("rendering " + what, [&] { return cuda_->render(bag(), frame, image); });
+      EXPECT_EQ(stats.pixels, static_cast<std::uint64_t>(view.width) * view.height) << what;
+      EXPECT_LE(stats.samples, estimateRenderWork(frame, bag().volume).samples) << what;
+    }
+  }
+}
+
+TEST_F(GpuBounded, TheReportedRenderShowsTheLensInterior) {
+  const PreparedFrame frame = prepareFrame(bag().volume, &bag().ranges, test::boundedFrames().front().view);
+  ImageRgba8 image;
+  finishesInTime("rendering", [&] { return cuda_->render(bag(), frame, image); });
+  const std::uint8_t* centre = image.at(32, 32);
+  EXPECT_GT(centre[0] + centre[1] + centre[2], 0);
+}
+
+TEST_F(GpuBounded, TheWorkBoundHoldsForTheCardsCounts) {
+  // The card fetches every sample (no cell distances), so its counts are the CPU's without them: closer to the
+  // bound, never above it.
+  for (bool lens : {false, true})
+    for (bool skipping : {false, true})
+      for (float step : {0.25f, 0.5f, 1.5f}) {
+        RenderView view = lensView(640, 480);
+        if (!lens) view.lens.reset();
+        view.emptySpaceSkipping = skipping;
+        view.stepVoxels = step;
+        const PreparedFrame frame = prepareFrame(bag().volume, &bag().ranges, view);
+        ImageRgba8 image;
+        const RenderStats stats = cuda_->render(bag(), frame, image);
+        const RenderWork work = estimateRenderWork(frame, bag().volume);
+        EXPECT_LE(stats.samples, work.samples) << lens << skipping << step;
+        std::printf("lens %d skipping %d step %.2f: bound %llu, samples %llu (%.2fx)\n", lens, skipping, step,
+                    static_cast<unsigned long long>(work.samples), static_cast<unsigned long long>(stats.samples),
+                    static_cast<double>(work.samples) / static_cast<double>(std::max<std::uint64_t>(stats.samples, 1)));
+      }
+}
+
+TEST_F(GpuBounded, BandsGiveTheWholeFramesRows) {
+  for (bool skipping : {true, false}) {
+    RenderView view = lensView(333, 203);
+    view.emptySpaceSkipping = skipping;
+    const PreparedFrame frame = prepareFrame(bag().volume, &bag().ranges, view);
+    ImageRgba8 whole;
+    const RenderStats wholeStats = cuda_->render(bag(), frame, whole);
+    const int cuts[] = {0, 1, 9, 9, 64, 100, 131, 202, 203};
+    ImageRgba8 banded(333, 203);
+    RenderStats sum;
+    for (std::size_t i = 0; i + 1 < std::size(cuts); ++i) {
+      sum += cuda_->renderRows(bag(), frame, RowBand{cuts[i], cuts[i + 1]}, banded, RenderControl::none());
+    }
+    expectRowsEqual(whole, banded, 0, 203, skipping ? "skipping" : "no skipping");
+    EXPECT_EQ(sum.samples, wholeStats.samples);
+    EXPECT_EQ(sum.gradients, wholeStats.gradients);
+    EXPECT_EQ(sum.pixels, wholeStats.pixels);
+  }
+  // A band leaves the other rows alone.
+  const PreparedFrame frame = prepareFrame(bag().volume, &bag().ranges, lensView(64, 48));
+  ImageRgba8 image(64, 48);
+  std::fill(image.pixels.begin(), image.pixels.end(), std::uint8_t{77});
+  cuda_->renderRows(bag(), frame, RowBand{10, 20}, image, RenderControl::none());
+  for (int x = 0; x < 64; ++x) ASSERT_EQ(image.at(x, 9)[1], 77);
+  for (int x = 0; x < 64; ++x) ASSERT_EQ(image.at(x, 20)[1], 77);
+  EXPECT_THROW(cuda_->renderRows(bag(), frame, RowBand{0, 49}, image, RenderControl::none()), std::invalid_argument);
+}
+
+// The whole frame goes out in many slices; bands of other boundaries (one slice each) give the same pixels, so
+// where the slices fall changes nothing.
+TEST_F(GpuBounded, SlicingChangesNoPixel) {
+  RenderView view = heavyView();
+  view.width = 1920;
+  view.height = 1080;
+  view.lens->radiusPx = 300.f;
+  const PreparedFrame frame = prepareFrame(bag().volume, &bag().ranges, view);
+  const std::size_t slices =
+      splitRowsByWork(frame, bag().volume, RowBand{}, kCudaSliceSampleBound, 8).size();
+  ASSERT_GT(slices, 2u) << "the frame should need several slices";
+  ImageRgba8 whole, banded(1920, 1080);
+  const RenderStats wholeStats = finishesInTime("the sliced frame", [&] { return cuda_->render(bag(), frame, whole); });
+  RenderStats sum;
+  for (int y = 0; y < 1080; y += 37) {
+    sum += cuda_->renderRows(bag(), frame, RowBand{y, std::min(y + 37, 1080)}, banded, RenderControl::none());
+  }
+  expectRowsEqual(whole, banded, 0, 1080, "sliced against banded");
+  EXPECT_EQ(sum.samples, wholeStats.samples);
+  std::printf("%zu slices: %.2f ms whole, %.2f ms in bands of 37 rows\n", slices, wholeStats.renderMs, sum.renderMs);
+}
+
+TEST_F(GpuBounded, ACancelledRenderLaunchesNothing) {
+  const PreparedFrame frame = prepareFrame(bag().volume, &bag().ranges, lensView(320, 240));
+  RenderControl control;
+  control.cancel();
+  ImageRgba8 image;
+  try {
+    cuda_->render(bag(), frame, image, control);
+    ADD_FAILURE() << "a cancelled render returned";
+  } catch (const RenderCancelled& e) {
+    EXPECT_EQ(e.reason(), RenderStop::kCancelled);
+    EXPECT_EQ(e.done().pixels, 0u);
+    EXPECT_EQ(e.done().samples, 0u);
+  }
+  JpegEncoder encoder;
+  EXPECT_THROW(cuda_->renderJpeg(bag(), frame, JpegSettings{}, encoder, image, control), RenderCancelled);
+  RenderControl late;
+  late.deadline = std::chrono::steady_clock::now() - std::chrono::milliseconds(1);
+  try {
+    cuda_->render(bag(), frame, image, late);
+    ADD_FAILURE() << "a render past its deadline returned";
+  } catch (const RenderCancelled& e) {
+    EXPECT_EQ(e.reason(), RenderStop::kDeadline);
+  }
+}
+
+TEST_F(GpuBounded, ADeadlineStopsAHeavyFrameBetweenSlices) {
+  const PreparedFrame frame = prepareFrame(bag().volume, &bag().ranges, heavyView());
+  ASSERT_GT(splitRowsByWork(frame, bag().volume, RowBand{}, kCudaSliceSampleBound, 8).size(), 10u);
+  RenderControl control;
+  control.deadline = std::chrono::steady_clock::now() + std::chrono::milliseconds(3);
+  ImageRgba8 image;
+  const RenderStop stopped = finishesInTime("a heavy render with a deadline", [&] {
+    try {
+      cuda_->render(bag(), frame, image, control);
+    } catch (const RenderCancelled& e) {
+      EXPECT_LT(e.done().pixels, 7680ull * 4320ull / 2);
+      return e.reason();
+    }
+    return RenderStop::kNone;
+  });
+  EXPECT_EQ(stopped, RenderStop::kDeadline);
+}
+
+TEST_F(GpuBounded, ACancelFromAnotherThreadStopsItAndTheNextFrameIsWhole) {
+  const PreparedFrame heavy = prepareFrame(bag().volume, &bag().ranges, heavyView());
+  for (bool jpeg : {false, true}) {
+    RenderControl control;
+    std::thread canceller([&] {
+      std::this_thread::sleep_for(std::chrono::milliseconds(3));
+      control.cancel();
+    });
+    ImageRgba8 image;
+    JpegEncoder encoder;
+    const RenderStop stopped = finishesInTime("a cancelled heavy render", [&] {
+      try {
+        if (jpeg) {
+          cuda_->renderJpeg(bag(), heavy, JpegSettings{}, encoder, image, control);
+        } else {
+          cuda_->render(bag(), heavy, image, control);
+        }
+      } catch (const RenderCancelled& e) {
+        EXPECT_LT(e.done().pixels, 7680ull * 4320ull / 2);
+        return e.reason();
+      }
+      return RenderStop::kNone;
+    });
+    canceller.join();
+    EXPECT_EQ(stopped, RenderStop::kCancelled) << (jpeg ? "jpeg" : "rgba");
+  }
+  // The backend renders the next frame as a fresh one does.
+  const PreparedFrame next = prepareFrame(bag().volume, &bag().ranges, lensView(640, 480));
+  ImageRgba8 image, fresh;
+  const RenderStats stats = cuda_->render(bag(), next, image);
+  const RenderStats freshStats = makeCudaBackend(0)->render(bag(), next, fresh);
+  EXPECT_EQ(image.pixels, fresh.pixels);
+  EXPECT_EQ(stats.samples, freshStats.samples);
+  JpegEncoder encoder;
+  ImageRgba8 scratch;
+  const EncodedImage encoded = cuda_->renderJpeg(bag(), next, JpegSettings{}, encoder, scratch);
+  EXPECT_EQ(decodeJpeg(encoded.bytes).width, 640);
+}
+
+}  // namespace
+}  // namespace unveil
