@@ -111,7 +111,8 @@ constexpr float kMinMarchedSpeed = 1e-6f;
 constexpr float kMaxMarchedSpeed = 2.f;
 // Segments whose origin lies farther out than this (sum of the absolute coordinates, mm), or is not a number, are
 // not marched either: positions there have no precision left, and the check keeps NaN and infinities out of the
-// sampler's integer conversions. Frames built by prepareFrame stay below 1e10 (coordinates up to 1e9).
+// sampler's integer conversions. Frames built by prepareFrame stay far below it (coordinates up to 1e9 mm, at
+// most eight waypoints).
 constexpr float kMaxMarchedOriginMm = 1e15f;
 
 // The most samples (and loop iterations) any ray of a frame with these parameters takes: every segment crosses the
@@ -170,9 +171,9 @@ UNVEIL_HD float blockExit(const BrickLine& line, int bx, int by, int bz, int r) 
 
 // Marches every segment of `path` on one global grid of s (samples at (k + 0.5) * step), so that splitting
 // a straight ray into segments never moves a sample; only segments slower than kMinSegmentSpeed, re-based ones
-// and those of a frame with localSegments have grids of their own. With skipping, the brick of a sample is looked up once per
-// run of samples: the empty block around an empty brick is left in one jump, and the samples of an occupied
-// brick are taken up to its exit without further lookups. Which brick a sample right on a brick face counts to
+// and those of a frame with localSegments have grids of their own. With skipping, the brick of a sample is looked
+// up once per run of samples: the empty block around an empty brick is left in one jump, and the samples of an
+// occupied brick are taken up to its exit without further lookups. Which brick a sample right on a brick face counts to
 // may differ from a lookup of its own; that changes nothing, since an empty brick's value range covers two voxels
 // beyond its faces.
 template <MarchMode kMode, class Sampler>
@@ -219,10 +220,14 @@ UNVEIL_HD MarchResult marchPath(const RenderParams& p, const Sampler& sampler, c
     const Vec3f voxelVelocity = seg.velocity * p.voxelFromWorld;
     const BrickLine line = walkBricks ? BrickLine{voxelOrigin, nudgedReciprocal(voxelVelocity), skip.brickVoxels}
                                       : BrickLine{};
-    // Slightly fewer than exact, so that rounding never carries a jump past the clear cells.
+    // Slightly fewer than exact, so that rounding never carries a jump past the clear cells. Capped so that a jump
+    // (at most 254 of them, clear distances being bytes) stays within kMaxSegmentSlots and its conversion to int
+    // defined, whatever the line's speed; only lines slower than any the marcher takes meet the cap.
     constexpr float kJumpSafety = 0.999f;
-    const float slotsPerVoxel = kJumpSafety / (step * maxf(fabsf(voxelVelocity.x),
-                                                           maxf(fabsf(voxelVelocity.y), fabsf(voxelVelocity.z))));
+    constexpr float kMaxSlotsPerVoxel = kMaxSegmentSlots / 255.f;
+    const float slotsPerVoxel =
+        minf(kJumpSafety / (step * maxf(fabsf(voxelVelocity.x), maxf(fabsf(voxelVelocity.y), fabsf(voxelVelocity.z)))),
+             kMaxSlotsPerVoxel);
     const float toBrick = 1.f / skip.brickVoxels;
     float k = ceilf(sLo / step - 0.5f);
     for (float s = (k + 0.5f) * step; s < sHi; s = (k + 0.5f) * step) {
@@ -248,9 +253,7 @@ UNVEIL_HD MarchResult marchPath(const RenderParams& p, const Sampler& sampler, c
         // distance d from anything visible the samples up to d - 1 voxels on, in the axis the line moves fastest.
         const int clearDistance = sampler.sampleOrClearDistance(voxel, cellDistance, value);
         if (clearDistance > 0) {
-          // >= 0, and capped so that the conversion to int stays defined for the slowest lines.
-          const int ahead =
-              static_cast<int>(minf(static_cast<float>(clearDistance - 1) * slotsPerVoxel, kMaxSegmentSlots));
+          const int ahead = static_cast<int>(static_cast<float>(clearDistance - 1) * slotsPerVoxel);  // >= 0
           k += ahead > 1 ? static_cast<float>(ahead) : 1.f;
           s = (k + 0.5f) * step;
           continue;

@@ -144,20 +144,20 @@ TEST_F(GpuBounded, BandsGiveTheWholeFramesRows) {
 // where the slices fall changes nothing.
 TEST_F(GpuBounded, SlicingChangesNoPixel) {
   RenderView view = heavyView();
-  view.width = 1920;
-  view.height = 1080;
-  view.lens->radiusPx = 300.f;
+  view.width = 3840;
+  view.height = 2160;
+  view.lens->radiusPx = 600.f;
   const PreparedFrame frame = prepareFrame(bag().volume, &bag().ranges, view);
   const std::size_t slices =
       splitRowsByWork(frame, bag().volume, RowBand{}, kCudaSliceSampleBound, 8).size();
   ASSERT_GT(slices, 2u) << "the frame should need several slices";
-  ImageRgba8 whole, banded(1920, 1080);
+  ImageRgba8 whole, banded(3840, 2160);
   const RenderStats wholeStats = finishesInTime("the sliced frame", [&] { return cuda_->render(bag(), frame, whole); });
   RenderStats sum;
-  for (int y = 0; y < 1080; y += 37) {
-    sum += cuda_->renderRows(bag(), frame, RowBand{y, std::min(y + 37, 1080)}, banded, RenderControl::none());
+  for (int y = 0; y < 2160; y += 37) {
+    sum += cuda_->renderRows(bag(), frame, RowBand{y, std::min(y + 37, 2160)}, banded, RenderControl::none());
   }
-  expectRowsEqual(whole, banded, 0, 1080, "sliced against banded");
+  expectRowsEqual(whole, banded, 0, 2160, "sliced against banded");
   EXPECT_EQ(sum.samples, wholeStats.samples);
   std::printf("%zu slices: %.2f ms whole, %.2f ms in bands of 37 rows\n", slices, wholeStats.renderMs, sum.renderMs);
 }

@@ -56,7 +56,8 @@ TEST_P(BoundedMarch, EndsWithinTheBounds) {
     EXPECT_EQ(stats.pixels, static_cast<std::uint64_t>(view.width) * view.height) << what;
     const RenderWork work = estimateRenderWork(frame, bag().volume);
     EXPECT_LE(stats.samples, work.samples) << what;
-    const std::uint32_t most = finishesInTime("counting " + what, [&] { return mostSamplesOfAPixel(bag().volume, frame); });
+    const std::uint32_t most =
+        finishesInTime("counting " + what, [&] { return mostSamplesOfAPixel(bag().volume, frame); });
     EXPECT_LE(static_cast<float>(most), maxSamplesPerRay(frame.params)) << what;
     // Picking walks the same paths.
     const Vec2f centre{0.5f * static_cast<float>(view.width), 0.5f * static_cast<float>(view.height)};
@@ -73,7 +74,8 @@ TEST(BoundedMarchReport, FarWaypointsRenderTheLensInterior) {
   const RenderView view = test::boundedFrames().front().view;
   ASSERT_EQ(view.lens->path.size(), 2u);
   const auto cpu = makeCpuBackend(0);
-  const PreparedFrame frame = finishesInTime("preparing", [&] { return prepareFrame(bag().volume, &bag().ranges, view); });
+  const PreparedFrame frame =
+      finishesInTime("preparing", [&] { return prepareFrame(bag().volume, &bag().ranges, view); });
   EXPECT_EQ(frame.params.lens.localSegments, 1);
   ImageRgba8 image;
   finishesInTime("rendering", [&] { return cpu->render(bag(), frame, image); });

@@ -73,7 +73,8 @@ std::vector<View> variedViews() {
   views.push_back({"lens-turned-wide", v});
   v = base;
   v.lens = lensAt(tip, 40.f);
-  v.lens->path = {demoBagLayout().visibleTip + Vec3f{0, -150, 60}, demoBagLayout().occludingMugCenter + Vec3f{60, -60, 0}};
+  v.lens->path = {demoBagLayout().visibleTip + Vec3f{0, -150, 60},
+                  demoBagLayout().occludingMugCenter + Vec3f{60, -60, 0}};
   views.push_back({"lens-path", v});
   v.lens->progress = 0.3f;
   views.push_back({"lens-opening", v});
@@ -125,7 +126,8 @@ TEST(WorkEstimate, BoundsTheSamplesOfVariedViews) {
         EXPECT_LE(stats.samples, work.samples) << name;
         EXPECT_GE(quickSampleBound(frame, bag().volume), work.samples) << name;
         EXPECT_LE(work.rays, static_cast<std::uint64_t>(view.width) * view.height) << name;
-        const double ratio = static_cast<double>(work.samples) / std::max<double>(1.0, static_cast<double>(stats.samples));
+        const double ratio =
+            static_cast<double>(work.samples) / std::max<double>(1.0, static_cast<double>(stats.samples));
         std::printf("%-28s bound %10llu  samples %10llu  ratio %6.2f\n", name.c_str(),
                     static_cast<unsigned long long>(work.samples), static_cast<unsigned long long>(stats.samples),
                     ratio);
