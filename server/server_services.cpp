@@ -221,6 +221,10 @@ int ServerServices::loadDirectory(const fs::path& dir) {
     }
     if (!it->is_regular_file(error)) continue;
     const fs::path& p = it->path();
+    if (it->is_symlink(error) && !isWithinConfinement(p, dir)) {
+      spdlog::warn("skipping {}: a symbolic link out of the data directory", p.string());
+      continue;
+    }
     const VolumeFormat* format = findVolumeFormat(p);
     if (format == nullptr || isSidecarOfRaw(p)) continue;
     // The slices of a DICOM series make one volume: its folder.
@@ -229,9 +233,11 @@ int ServerServices::loadDirectory(const fs::path& dir) {
   std::sort(candidates.begin(), candidates.end());
   candidates.erase(std::unique(candidates.begin(), candidates.end()), candidates.end());
   int added = 0;
+  LoadOptions options;
+  options.confineTo = dir;  // detached data files and series slices too
   for (const fs::path& p : candidates) {
     try {
-      Volume volume = unveil::loadVolume(p);
+      Volume volume = unveil::loadVolume(p, options);
       if (volume.name.empty()) volume.name = p.filename().string();
       volume.provenance.file = p.lexically_relative(dir).generic_string();
       registerVolume(protocol::volumeIdFromName(p.stem().string()), std::move(volume), true);
@@ -268,9 +274,11 @@ json ServerServices::loadVolume(const protocol::VolumeLoadRequest& request) {
     throw ApiError(415, ec::kUnsupportedMediaType, "not a volume format this server reads", "path");
   }
   BusyGuard guard(*this);
+  LoadOptions options;
+  options.confineTo = dataDir_;  // its data files too, not only the path resolveDataPath checked
   Volume volume;
   try {
-    volume = unveil::loadVolume(path);
+    volume = unveil::loadVolume(path, options);
   } catch (const std::exception& e) {
     throw ApiError(400, ec::kInvalidVolume, e.what(), "path");
   }
@@ -299,9 +307,11 @@ json ServerServices::uploadVolume(std::string_view bytes, const std::string& for
   if (findVolumeFormat(file.path()) == nullptr) {
     throw ApiError(415, ec::kUnsupportedMediaType, "this server has no loader for " + std::string(it->name), "format");
   }
+  LoadOptions options;
+  options.confineTo = file.path();  // the upload is one file: a header naming a data file is refused
   Volume volume;
   try {
-    volume = unveil::loadVolume(file.path());
+    volume = unveil::loadVolume(file.path(), options);
   } catch (const std::exception& e) {
     // The message names the temporary file, which means nothing to the client.
     std::string message = e.what();

@@ -47,6 +47,7 @@ struct SliceInfo {
   double spacingX = 1, spacingY = 1;
   double slope = 1, intercept = 0;
   double distance = 0;  // position along the slice normal
+  std::uint64_t fileBytes = 0;
 };
 
 std::string fileName(const std::filesystem::path& path) { return path.filename().string(); }
@@ -63,6 +64,7 @@ bool hasDicomExtension(const std::filesystem::path& path) { return detail::lower
 std::vector<std::filesystem::path> sliceFiles(const std::filesystem::path& folder, int maxSlices) {
   std::vector<std::filesystem::path> dcm, other;
   std::error_code ec;
+  if (!std::filesystem::is_directory(folder, ec)) throwVolumeError(folder, "not a folder of DICOM slices");
   std::filesystem::directory_iterator it(folder, ec);
   if (ec) throwVolumeError(folder, "cannot list the folder: " + ec.message());
   for (const auto& entry : it) {
@@ -94,12 +96,27 @@ std::optional<SampleType> sampleTypeOf(const gdcm::PixelFormat& format) {
 
 // Reads one file; `pixels` receives the stored values when it is non-null (checked against the expected size).
 SliceInfo readSlice(const std::filesystem::path& path, const LoadOptions& options, std::vector<char>* pixels) {
+  detail::InputFile input = detail::openInput(path, options);
+  const std::uint64_t fileSize = input.size();
+  // GDCM reads the whole file, pixels included, into memory: the file must be no larger than the largest slice
+  // the limits allow (32-bit samples) plus a header, and fit the memory budget.
+  const auto maxSide = static_cast<std::uint64_t>(std::max(options.limits.maxDimension, 1));
+  const std::uint64_t maxFileBytes = maxSide * maxSide * 4 + options.maxHeaderBytes;
+  if (fileSize > maxFileBytes) {
+    throwVolumeError(path, "is " + std::to_string(fileSize) + " bytes, more than one slice within the limits can take (" +
+                               std::to_string(maxFileBytes) + ")");
+  }
+  if (options.memoryBudgetBytes && fileSize > *options.memoryBudgetBytes) {
+    throwVolumeError(path, "is " + std::to_string(fileSize) + " bytes, more than the " +
+                               std::to_string(*options.memoryBudgetBytes) + " bytes of memory left for volumes");
+  }
   gdcm::ImageReader reader;
-  reader.SetFileName(path.string().c_str());
+  reader.SetStream(input.stream());
   if (!reader.Read()) throwVolumeError(path, "not a readable DICOM image (missing, damaged or truncated)");
   const gdcm::Image& image = reader.GetImage();
   SliceInfo slice;
   slice.path = path;
+  slice.fileBytes = fileSize;
   if (image.GetNumberOfDimensions() == 3 && image.GetDimension(2) != 1) {
     throwVolumeError(path, "multi-frame images are not supported (one slice per file)");
   }
@@ -133,7 +150,6 @@ SliceInfo readSlice(const std::filesystem::path& path, const LoadOptions& option
   // GDCM accepts a file cut inside its pixel data (it keeps what is there), so the stored length is checked
   // here, in the first pass already: native pixel data must hold the whole slice.
   if (const gdcm::ByteValue* stored = image.GetDataElement().GetByteValue()) {
-    const std::uint64_t fileSize = detail::regularFileSize(path);
     // The lengths the file's elements claim must fit in the file (GDCM itself reads a cut file without complaint).
     std::uint64_t claimed = 0;
     if (!image.GetTransferSyntax().IsEncapsulated()) {
@@ -178,6 +194,8 @@ Volume loadDicomSeries(const std::filesystem::path& path, const LoadOptions& opt
   std::error_code ec;
   const std::filesystem::path folder = std::filesystem::is_directory(path, ec) ? path : path.parent_path();
   gdcm::Trace::WarningOff();
+  // The folder itself must lie inside the confinement; each slice is checked again as it is opened.
+  detail::checkConfined(folder, options);
   const auto files = sliceFiles(folder, options.limits.maxDimension);
 
   // Pass 1: geometry of every slice, so the whole series is checked before the volume is allocated.
@@ -252,11 +270,15 @@ Volume loadDicomSeries(const std::filesystem::path& path, const LoadOptions& opt
   }
 
   const Vec3i dims{static_cast<int>(first.columns), static_cast<int>(first.rows), static_cast<int>(slices.size())};
-  checkedVolumeBytes(VoxelType::kFloat32, dims, options.limits, folder.string());
-  Volume volume(VoxelType::kFloat32, dims,
-                Vec3f{static_cast<float>(first.spacingX), static_cast<float>(first.spacingY),
-                      static_cast<float>(sliceSpacing)},
-                options.limits);
+  // Beside the volume: GDCM's copy of one slice file and the slice's decoded pixels.
+  std::uint64_t largestFile = 0;
+  for (const auto& s : slices) largestFile = std::max(largestFile, s.fileBytes);
+  const std::uint64_t sliceBytes =
+      static_cast<std::uint64_t>(first.columns) * first.rows * detail::sampleTypeBytes(first.type);
+  Volume volume = detail::allocateVolume(folder, VoxelType::kFloat32, dims,
+                                         Vec3f{static_cast<float>(first.spacingX), static_cast<float>(first.spacingY),
+                                               static_cast<float>(sliceSpacing)},
+                                         options, largestFile + sliceBytes);
 
   // Pass 2: pixels, slice by slice, rescaled to float32 (Hounsfield units for CT).
   const std::size_t perSlice = static_cast<std::size_t>(first.columns) * first.rows;

@@ -23,6 +23,20 @@ std::string formatRatio(double ratio) {
 }
 }  // namespace
 
+void checkExpansion(const std::filesystem::path& path, std::uint64_t compressedBytes, std::uint64_t expectedBytes,
+                    double maxExpansionRatio, const char* what) {
+  if (expectedBytes > 0 && compressedBytes == 0) {
+    throwVolumeError(path, std::string(what) + " data is missing (no bytes after the header)");
+  }
+  const double ratio =
+      static_cast<double>(expectedBytes) / static_cast<double>(std::max<std::uint64_t>(compressedBytes, 1));
+  if (!(ratio <= maxExpansionRatio)) {
+    throwVolumeError(path, std::string(what) + " data would expand " + std::to_string(compressedBytes) + " bytes to " +
+                               std::to_string(expectedBytes) + " (ratio " + formatRatio(ratio) +
+                               "), more than the allowed expansion ratio of " + formatRatio(maxExpansionRatio));
+  }
+}
+
 struct GzipByteReader::Stream {
   z_stream z{};
 };
@@ -30,13 +44,7 @@ struct GzipByteReader::Stream {
 GzipByteReader::GzipByteReader(std::istream& in, std::filesystem::path path, std::uint64_t compressedBytes,
                                std::uint64_t expectedBytes, double maxExpansionRatio)
     : in_(in), path_(std::move(path)), compressedLeft_(compressedBytes), expected_(expectedBytes) {
-  if (expected_ > 0 && compressedBytes == 0) throwVolumeError(path_, "gzip data is missing (no bytes after the header)");
-  const double ratio = static_cast<double>(expected_) / static_cast<double>(std::max<std::uint64_t>(compressedBytes, 1));
-  if (!(ratio <= maxExpansionRatio)) {
-    throwVolumeError(path_, "gzip data would expand " + std::to_string(compressedBytes) + " bytes to " +
-                                std::to_string(expected_) + " (ratio " + formatRatio(ratio) +
-                                "), more than the allowed expansion ratio of " + formatRatio(maxExpansionRatio));
-  }
+  checkExpansion(path_, compressedBytes, expectedBytes, maxExpansionRatio);
   stream_ = std::make_unique<Stream>();
   // 15 + 32: the largest window, with gzip or zlib framing recognised from the header.
   if (inflateInit2(&stream_->z, 15 + 32) != Z_OK) {

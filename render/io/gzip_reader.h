@@ -12,6 +12,12 @@
 
 namespace unveil::detail {
 
+// Refuses a compressed stream of `compressedBytes` that claims to decode to `expectedBytes` when that is more than
+// maxExpansionRatio times its size (or when bytes are expected from nothing). Loaders call it before they allocate;
+// GzipByteReader calls it again before inflating.
+void checkExpansion(const std::filesystem::path& path, std::uint64_t compressedBytes, std::uint64_t expectedBytes,
+                    double maxExpansionRatio, const char* what = "gzip");
+
 // Inflates the next `compressedBytes` bytes of `in` (gzip or zlib framing, detected from the header).
 // Exactly `expectedBytes` decoded bytes must come out: fewer is "truncated", more is rejected as soon as the first
 // extra byte appears, so a bomb costs at most one small scratch buffer. Before inflating anything, the claimed

@@ -1,11 +1,19 @@
-// Shared loader helpers: errors naming the file, safe paths, chunked sample conversion with byte swapping.
+// Shared loader helpers: errors naming the file, confined opening over descriptors, the size checks before
+// allocation, chunked sample conversion with byte swapping.
 #include "render/io/io_common.h"
+
+#include <fcntl.h>
+#include <sys/stat.h>
+#include <unistd.h>
 
 #include <algorithm>
 #include <array>
 #include <bit>
 #include <cctype>
+#include <cerrno>
 #include <cstring>
+#include <optional>
+#include <streambuf>
 #include <system_error>
 #include <utility>
 #include <vector>
@@ -16,20 +24,250 @@ void throwVolumeError(const std::filesystem::path& path, const std::string& prob
   throw VolumeError(path.string() + ": " + problem);
 }
 
-std::uint64_t regularFileSize(const std::filesystem::path& path) {
+namespace {
+
+// A read-only stream buffer over a file descriptor it owns: buffered reads, large reads straight into the
+// caller's memory, seeks through lseek.
+class DescriptorStreamBuf final : public std::streambuf {
+ public:
+  explicit DescriptorStreamBuf(int fd) : fd_(fd), buffer_(kBufferBytes) {}
+  ~DescriptorStreamBuf() override { ::close(fd_); }
+  DescriptorStreamBuf(const DescriptorStreamBuf&) = delete;
+  DescriptorStreamBuf& operator=(const DescriptorStreamBuf&) = delete;
+
+ protected:
+  int_type underflow() override {
+    if (gptr() < egptr()) return traits_type::to_int_type(*gptr());
+    const std::size_t got = readSome(buffer_.data(), buffer_.size());
+    setg(buffer_.data(), buffer_.data(), buffer_.data() + got);
+    if (got == 0) return traits_type::eof();
+    return traits_type::to_int_type(*gptr());
+  }
+
+  std::streamsize xsgetn(char* dst, std::streamsize count) override {
+    std::streamsize done = 0;
+    while (done < count) {
+      const std::streamsize buffered = egptr() - gptr();
+      if (buffered > 0) {
+        const std::streamsize n = std::min(buffered, count - done);
+        std::memcpy(dst + done, gptr(), static_cast<std::size_t>(n));
+        gbump(static_cast<int>(n));
+        done += n;
+        continue;
+      }
+      const auto left = static_cast<std::size_t>(count - done);
+      if (left >= buffer_.size()) {
+        // Large reads skip the buffer; the buffer is left empty at the new position.
+        const std::size_t got = readSome(dst + done, left);
+        setg(buffer_.data(), buffer_.data(), buffer_.data());
+        if (got == 0) break;
+        done += static_cast<std::streamsize>(got);
+      } else if (traits_type::eq_int_type(underflow(), traits_type::eof())) {
+        break;
+      }
+    }
+    return done;
+  }
+
+  pos_type seekoff(off_type offset, std::ios_base::seekdir dir, std::ios_base::openmode which) override {
+    if (!(which & std::ios_base::in)) return pos_type(off_type(-1));
+    off_type target = offset;
+    if (dir == std::ios_base::cur) {
+      target = current() + offset;
+    } else if (dir == std::ios_base::end) {
+      struct stat info {};
+      if (::fstat(fd_, &info) != 0) return pos_type(off_type(-1));
+      target = static_cast<off_type>(info.st_size) + offset;
+    }
+    return seekpos(pos_type(target), which);
+  }
+
+  pos_type seekpos(pos_type position, std::ios_base::openmode which) override {
+    const off_type target = position;
+    if (!(which & std::ios_base::in) || target < 0) return pos_type(off_type(-1));
+    const off_type bufferStart = filePosition_ - (egptr() - eback());
+    if (eback() != nullptr && target >= bufferStart && target <= filePosition_) {
+      setg(eback(), eback() + (target - bufferStart), egptr());
+      return position;
+    }
+    if (::lseek(fd_, static_cast<off_t>(target), SEEK_SET) < 0) return pos_type(off_type(-1));
+    filePosition_ = target;
+    setg(buffer_.data(), buffer_.data(), buffer_.data());
+    return position;
+  }
+
+ private:
+  static constexpr std::size_t kBufferBytes = 64 * 1024;
+
+  off_type current() const { return filePosition_ - (egptr() - gptr()); }
+
+  std::size_t readSome(char* dst, std::size_t count) {
+    for (;;) {
+      const ssize_t n = ::read(fd_, dst, count);
+      if (n >= 0) {
+        filePosition_ += n;
+        return static_cast<std::size_t>(n);
+      }
+      if (errno != EINTR) return 0;
+    }
+  }
+
+  int fd_;
+  std::vector<char> buffer_;
+  off_type filePosition_ = 0;  // the descriptor's offset: the file position just past the buffered bytes
+};
+
+// The canonical form of options.confineTo, and whether it is a folder (else a single file).
+struct Confinement {
+  std::filesystem::path root;
+  bool folder = false;
+};
+
+std::optional<Confinement> confinementOf(const std::filesystem::path& path, const LoadOptions& options) {
+  if (options.confineTo.empty()) return std::nullopt;
   std::error_code ec;
-  const auto status = std::filesystem::status(path, ec);
-  if (ec || !std::filesystem::exists(status)) throwVolumeError(path, "file not found");
-  if (!std::filesystem::is_regular_file(status)) throwVolumeError(path, "not a regular file");
-  const std::uintmax_t size = std::filesystem::file_size(path, ec);
-  if (ec) throwVolumeError(path, "cannot read the file size: " + ec.message());
-  return static_cast<std::uint64_t>(size);
+  Confinement confinement;
+  confinement.root = std::filesystem::canonical(options.confineTo, ec);
+  if (ec) throwVolumeError(path, "the place this load is confined to (" + options.confineTo.string() + ") is missing");
+  confinement.folder = std::filesystem::is_directory(confinement.root, ec);
+  return confinement;
 }
 
-std::ifstream openBinaryFile(const std::filesystem::path& path) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) throwVolumeError(path, "cannot open the file for reading");
-  return in;
+bool isInside(const std::filesystem::path& real, const Confinement& confinement) {
+  if (!confinement.folder) return real == confinement.root;
+  const auto [rootEnd, realPos] =
+      std::mismatch(confinement.root.begin(), confinement.root.end(), real.begin(), real.end());
+  return rootEnd == confinement.root.end();
+}
+
+[[noreturn]] void throwOutside(const std::filesystem::path& path, const Confinement& confinement) {
+  if (!confinement.folder) {
+    throwVolumeError(path, "refused: this load may read only the one file it was given");
+  }
+  throwVolumeError(path, "refused: it lies outside the folder this load is confined to (through '..' or a "
+                         "symbolic link)");
+}
+
+// The path of the file an open descriptor refers to, every link resolved.
+std::filesystem::path realPathOf(int fd, const std::filesystem::path& path) {
+  std::error_code ec;
+  const std::filesystem::path link = "/proc/self/fd/" + std::to_string(fd);
+  std::filesystem::path real = std::filesystem::read_symlink(link, ec);
+  if (!ec && real.is_absolute()) return real;
+  // Without /proc: the canonical name, accepted only when it still names the opened file.
+  real = std::filesystem::canonical(path, ec);
+  struct stat byName {}, byDescriptor {};
+  if (ec || ::stat(real.c_str(), &byName) != 0 || ::fstat(fd, &byDescriptor) != 0 ||
+      byName.st_dev != byDescriptor.st_dev || byName.st_ino != byDescriptor.st_ino) {
+    throwVolumeError(path, "cannot tell where the opened file lies (it changed while being opened)");
+  }
+  return real;
+}
+
+}  // namespace
+
+struct InputFile::Impl {
+  std::filesystem::path path;
+  std::uint64_t size = 0;
+  DescriptorStreamBuf buffer;
+  std::istream stream;
+
+  Impl(std::filesystem::path p, std::uint64_t bytes, int fd)
+      : path(std::move(p)), size(bytes), buffer(fd), stream(&buffer) {}
+};
+
+InputFile::InputFile(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}
+InputFile::InputFile(InputFile&&) noexcept = default;
+InputFile& InputFile::operator=(InputFile&&) noexcept = default;
+InputFile::~InputFile() = default;
+const std::filesystem::path& InputFile::path() const { return impl_->path; }
+std::uint64_t InputFile::size() const { return impl_->size; }
+std::istream& InputFile::stream() { return impl_->stream; }
+
+InputFile openInput(const std::filesystem::path& path, const LoadOptions& options) {
+  const auto confinement = confinementOf(path, options);
+  // O_NONBLOCK: opening a FIFO must not wait for a writer; the descriptor is refused below anyway.
+  const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC | O_NOCTTY | O_NONBLOCK);
+  if (fd < 0) {
+    const int error = errno;
+    if (error == ENOENT || error == ENOTDIR) throwVolumeError(path, "file not found");
+    throwVolumeError(path, std::string("cannot open the file for reading: ") + std::strerror(error));
+  }
+  struct stat info {};
+  if (::fstat(fd, &info) != 0 || !S_ISREG(info.st_mode)) {
+    ::close(fd);
+    throwVolumeError(path, "not a regular file");
+  }
+  if (confinement) {
+    std::filesystem::path real;
+    try {
+      real = realPathOf(fd, path);
+    } catch (...) {
+      ::close(fd);
+      throw;
+    }
+    if (!isInside(real, *confinement)) {
+      ::close(fd);
+      throwOutside(path, *confinement);
+    }
+  }
+  const int flags = ::fcntl(fd, F_GETFL);
+  if (flags >= 0) ::fcntl(fd, F_SETFL, flags & ~O_NONBLOCK);
+  auto impl = std::make_unique<InputFile::Impl>(path, static_cast<std::uint64_t>(info.st_size), fd);
+  return InputFile(std::move(impl));
+}
+
+InputFile openCompanion(const std::filesystem::path& from, const std::string& name, const LoadOptions& options,
+                        const char* what) {
+  const std::filesystem::path relative(name);
+  if (!isContainedRelativePath(relative)) {
+    throwVolumeError(from, std::string(what) + " '" + name + "' escapes the header's folder (absolute path or '..')");
+  }
+  if (const auto confinement = confinementOf(from, options); confinement && !confinement->folder) {
+    throwVolumeError(from, std::string(what) + " '" + name + "' is refused: this load may read only the one file " +
+                               "it was given (an uploaded volume must hold its data itself)");
+  }
+  const std::filesystem::path path = from.parent_path() / relative;
+  try {
+    return openInput(path, options);
+  } catch (const VolumeError& e) {
+    throwVolumeError(from, std::string(what) + " '" + name + "': " + e.what());
+  }
+}
+
+void checkConfined(const std::filesystem::path& path, const LoadOptions& options) {
+  const auto confinement = confinementOf(path, options);
+  if (!confinement) return;
+  std::error_code ec;
+  const std::filesystem::path real = std::filesystem::weakly_canonical(path, ec);
+  if (ec || !isInside(real, *confinement)) throwOutside(path, *confinement);
+}
+
+std::uint64_t checkedLoadBytes(const std::filesystem::path& path, VoxelType type, Vec3i dims,
+                               const LoadOptions& options, std::uint64_t workingBytes) {
+  const std::uint64_t bytes = checkedVolumeBytes(type, dims, options.limits, path.string());
+  if (options.memoryBudgetBytes) {
+    const std::uint64_t budget = *options.memoryBudgetBytes;
+    if (bytes > budget || workingBytes > budget - bytes) {
+      throwVolumeError(path, "needs " + std::to_string(bytes) + " bytes for a " + std::to_string(dims.x) + "x" +
+                                 std::to_string(dims.y) + "x" + std::to_string(dims.z) + " " + voxelTypeName(type) +
+                                 " volume" +
+                                 (workingBytes > 0 ? " and " + std::to_string(workingBytes) + " to read it" : "") +
+                                 ", more than the " + std::to_string(budget) +
+                                 " bytes of memory left for volumes");
+    }
+  }
+  return bytes;
+}
+
+Volume allocateVolume(const std::filesystem::path& path, VoxelType type, Vec3i dims, Vec3f spacingMm,
+                      const LoadOptions& options, std::uint64_t workingBytes) {
+  const std::uint64_t bytes = checkedLoadBytes(path, type, dims, options, workingBytes);
+  if (options.reserveMemory && !options.reserveMemory(bytes + workingBytes)) {
+    throwVolumeError(path, "needs " + std::to_string(bytes + workingBytes) +
+                               " bytes of memory, which the server cannot give it now");
+  }
+  return Volume(type, dims, spacingMm, options.limits);
 }
 
 std::string lowercaseExtension(const std::filesystem::path& path) {
@@ -180,16 +418,17 @@ void readSamplesInto(ByteReader& reader, SampleType type, bool bigEndian, Volume
   }
 }
 
-std::string readSmallTextFile(const std::filesystem::path& path, std::size_t maxBytes, const char* what) {
-  const std::uint64_t size = regularFileSize(path);
+std::string readSmallTextFile(InputFile& file, std::size_t maxBytes, const char* what) {
+  const std::uint64_t size = file.size();
   if (size > maxBytes) {
-    throwVolumeError(path, std::string(what) + " is " + std::to_string(size) + " bytes, more than the limit of " +
-                               std::to_string(maxBytes) + " bytes");
+    throwVolumeError(file.path(), std::string(what) + " is " + std::to_string(size) + " bytes, more than the limit of " +
+                                      std::to_string(maxBytes) + " bytes");
   }
-  std::ifstream in = openBinaryFile(path);
   std::string text(static_cast<std::size_t>(size), '\0');
-  in.read(text.data(), static_cast<std::streamsize>(size));
-  if (static_cast<std::uint64_t>(in.gcount()) != size) throwVolumeError(path, std::string("cannot read the ") + what);
+  file.stream().read(text.data(), static_cast<std::streamsize>(size));
+  if (static_cast<std::uint64_t>(file.stream().gcount()) != size) {
+    throwVolumeError(file.path(), std::string("cannot read the ") + what);
+  }
   return text;
 }
 

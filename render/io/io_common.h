@@ -1,22 +1,65 @@
-// Private helpers shared by the volume loaders: errors naming the file, file sizes, bounded sample conversion.
+// Private helpers shared by the volume loaders: errors naming the file, confined opening, size checks before
+// allocation, bounded sample conversion.
 #pragma once
 
 #include <cstddef>
 #include <cstdint>
 #include <filesystem>
-#include <fstream>
+#include <istream>
+#include <memory>
 #include <string>
 
+#include "render/io/volume_loader.h"
 #include "render/volume/volume.h"
 
 namespace unveil::detail {
 
 [[noreturn]] void throwVolumeError(const std::filesystem::path& path, const std::string& problem);
 
-// Size of a regular file; throws VolumeError when it is missing or not a regular file.
-std::uint64_t regularFileSize(const std::filesystem::path& path);
-// Opens a file for binary reading; throws VolumeError when that fails.
-std::ifstream openBinaryFile(const std::filesystem::path& path);
+// A regular file opened for reading: its size when it was opened and a stream over its descriptor (reads and
+// seeks go to that one file, whatever happens to its name afterwards).
+class InputFile {
+ public:
+  InputFile(InputFile&&) noexcept;
+  InputFile& operator=(InputFile&&) noexcept;
+  ~InputFile();
+
+  const std::filesystem::path& path() const;
+  std::uint64_t size() const;
+  std::istream& stream();
+
+ private:
+  friend InputFile openInput(const std::filesystem::path& path, const LoadOptions& options);
+  struct Impl;
+  explicit InputFile(std::unique_ptr<Impl> impl);
+  std::unique_ptr<Impl> impl_;
+};
+
+// Opens `path` for reading. It must be a regular file (a FIFO or device is refused without blocking) and, when
+// options.confineTo is set, the file actually opened (every symbolic link resolved, checked on the open
+// descriptor, so a link swapped in meanwhile changes nothing) must lie inside that folder, or be that very file.
+// Throws VolumeError naming `path`.
+InputFile openInput(const std::filesystem::path& path, const LoadOptions& options);
+
+// Opens the second file that `from` names (a detached data file, a sidecar; `what` says which, for messages):
+// `name` must be a relative path without ".." (resolved against from's folder), the load must not be confined to
+// a single file (an upload is that one file: its detached data are refused), and the result must pass openInput's
+// confinement check. Errors name `from` and `name`.
+InputFile openCompanion(const std::filesystem::path& from, const std::string& name, const LoadOptions& options,
+                        const char* what);
+
+// Refuses `path` (a folder of slices, or a file before it is probed) when it resolves outside options.confineTo.
+void checkConfined(const std::filesystem::path& path, const LoadOptions& options);
+
+// The size checks before a volume is allocated: dims and bytes within options.limits, the volume plus
+// `workingBytes` (the loader's own buffers that live beside it) within options.memoryBudgetBytes. Returns the
+// volume's bytes. Cheap and side-effect free: loaders call it as soon as the header gives the size.
+std::uint64_t checkedLoadBytes(const std::filesystem::path& path, VoxelType type, Vec3i dims,
+                               const LoadOptions& options, std::uint64_t workingBytes = 0);
+// The one place loaders allocate their volume: checkedLoadBytes again, then options.reserveMemory's consent, then
+// the zeroed voxels.
+Volume allocateVolume(const std::filesystem::path& path, VoxelType type, Vec3i dims, Vec3f spacingMm,
+                      const LoadOptions& options, std::uint64_t workingBytes = 0);
 
 // Lowercased extension including the dot (".nrrd"), or "" when there is none.
 std::string lowercaseExtension(const std::filesystem::path& path);
@@ -62,6 +105,6 @@ void readSamplesInto(ByteReader& reader, SampleType type, bool bigEndian, Volume
                      std::uint64_t count);
 
 // Reads the whole (small) file as text; throws when it is larger than maxBytes.
-std::string readSmallTextFile(const std::filesystem::path& path, std::size_t maxBytes, const char* what);
+std::string readSmallTextFile(InputFile& file, std::size_t maxBytes, const char* what);
 
 }  // namespace unveil::detail

@@ -63,41 +63,46 @@ std::optional<SampleType> parseElementType(std::string_view name) {
 }  // namespace
 
 Volume loadMetaImage(const std::filesystem::path& path, const LoadOptions& options) {
-  const std::uint64_t fileSize = detail::regularFileSize(path);
+  detail::InputFile headerFile = detail::openInput(path, options);
+  const std::uint64_t fileSize = headerFile.size();
+  // "Key = Value" lines up to and including ElementDataFile, which must be the last field. Read in steps, so that
+  // the data after a LOCAL header cost no header-sized buffer.
+  const std::size_t limit = static_cast<std::size_t>(std::min<std::uint64_t>(fileSize, options.maxHeaderBytes));
   std::string text;
-  {
-    std::ifstream in = detail::openBinaryFile(path);
-    text.resize(static_cast<std::size_t>(std::min<std::uint64_t>(fileSize, options.maxHeaderBytes)));
-    in.read(text.data(), static_cast<std::streamsize>(text.size()));
-    text.resize(static_cast<std::size_t>(in.gcount()));
-  }
-
-  // "Key = Value" lines up to and including ElementDataFile, which must be the last field.
   std::map<std::string, std::string> fields;  // lowercased key -> value
   std::optional<std::uint64_t> dataOffset;
-  std::size_t pos = 0;
-  int lineNumber = 0;
-  while (pos < text.size()) {
-    const std::size_t newline = text.find('\n', pos);
-    if (newline == std::string::npos && text.size() < fileSize) break;  // the line goes past what was read
-    const std::size_t end = newline == std::string::npos ? text.size() : newline;
-    const std::string_view line = trim(std::string_view(text).substr(pos, end - pos));
-    pos = newline == std::string::npos ? text.size() : newline + 1;
-    ++lineNumber;
-    if (line.empty() || line.front() == '#') continue;
-    const std::size_t eq = line.find('=');
-    if (eq == std::string_view::npos) {
-      if (lineNumber == 1) throwVolumeError(path, "not a MetaImage header (the first line is not 'Key = Value')");
-      throwVolumeError(path, "header line " + std::to_string(lineNumber) + " is not 'Key = Value'");
-    }
-    const std::string key(trim(line.substr(0, eq)));
-    const std::string lower = lowercase(key);
-    if (!fields.emplace(lower, std::string(trim(line.substr(eq + 1)))).second) {
-      throwVolumeError(path, "field '" + key + "' appears twice");
-    }
-    if (lower == "elementdatafile") {
-      dataOffset = pos;
-      break;
+  std::istream& headerStream = headerFile.stream();
+  while (!dataOffset && text.size() < limit) {
+    const std::size_t old = text.size();
+    text.resize(old + std::min<std::size_t>(64 * 1024, limit - old));
+    headerStream.read(text.data() + old, static_cast<std::streamsize>(text.size() - old));
+    text.resize(old + static_cast<std::size_t>(headerStream.gcount()));
+    if (text.size() == old) break;
+    fields.clear();
+    std::size_t pos = 0;
+    int lineNumber = 0;
+    while (pos < text.size()) {
+      const std::size_t newline = text.find('\n', pos);
+      if (newline == std::string::npos && text.size() < fileSize) break;  // the line goes past what was read
+      const std::size_t end = newline == std::string::npos ? text.size() : newline;
+      const std::string_view line = trim(std::string_view(text).substr(pos, end - pos));
+      pos = newline == std::string::npos ? text.size() : newline + 1;
+      ++lineNumber;
+      if (line.empty() || line.front() == '#') continue;
+      const std::size_t eq = line.find('=');
+      if (eq == std::string_view::npos) {
+        if (lineNumber == 1) throwVolumeError(path, "not a MetaImage header (the first line is not 'Key = Value')");
+        throwVolumeError(path, "header line " + std::to_string(lineNumber) + " is not 'Key = Value'");
+      }
+      const std::string key(trim(line.substr(0, eq)));
+      const std::string lower = lowercase(key);
+      if (!fields.emplace(lower, std::string(trim(line.substr(eq + 1)))).second) {
+        throwVolumeError(path, "field '" + key + "' appears twice");
+      }
+      if (lower == "elementdatafile") {
+        dataOffset = pos;
+        break;
+      }
     }
   }
   if (!dataOffset) {
@@ -171,31 +176,33 @@ Volume loadMetaImage(const std::filesystem::path& path, const LoadOptions& optio
   }
 
   const VoxelType voxelType = detail::voxelTypeFor(*type);
-  const std::uint64_t voxels =
-      checkedVolumeBytes(voxelType, dims, options.limits, path.string()) / voxelTypeBytes(voxelType);
+  const std::uint64_t voxels = detail::checkedLoadBytes(path, voxelType, dims, options) / voxelTypeBytes(voxelType);
   const std::uint64_t dataBytes = voxels * detail::sampleTypeBytes(*type);
 
   // Where the data are.
   const std::string& dataFile = *field("elementdatafile");
-  std::filesystem::path dataPath = path;
   std::uint64_t start = *dataOffset;
+  bool local = true;
   if (lowercase(dataFile) != "local") {
     const auto words = splitWords(dataFile);
     if (words.size() != 1 || lowercase(dataFile) == "list" || dataFile.find('%') != std::string::npos) {
       throwVolumeError(path, "ElementDataFile '" + dataFile + "': file lists and patterns are not supported");
     }
-    const std::filesystem::path relative(dataFile);
-    if (!detail::isContainedRelativePath(relative)) {
+    if (!detail::isContainedRelativePath(std::filesystem::path(dataFile))) {
       throwVolumeError(path, "ElementDataFile '" + dataFile + "' must be a file name beside the header");
     }
-    dataPath = path.parent_path() / relative;
+    local = false;
     start = 0;
   }
-  const std::uint64_t dataFileSize = detail::regularFileSize(dataPath);
+  detail::InputFile dataFileInput =
+      local ? std::move(headerFile) : detail::openCompanion(path, dataFile, options, "ElementDataFile");
+  const std::filesystem::path& dataPath = dataFileInput.path();
+  const std::uint64_t dataFileSize = dataFileInput.size();
   if (start > dataFileSize) throwVolumeError(dataPath, "data is truncated: the file ends inside the header");
   std::uint64_t available = dataFileSize - start;
 
-  std::ifstream in = detail::openBinaryFile(dataPath);
+  std::istream& in = dataFileInput.stream();
+  in.clear();
   Volume volume;
   if (compressed) {
     std::uint64_t compressedBytes = available;
@@ -211,7 +218,7 @@ Volume loadMetaImage(const std::filesystem::path& path, const LoadOptions& optio
     in.seekg(static_cast<std::streamoff>(start));
     // Constructing the reader checks the claimed expansion before the volume is allocated.
     detail::GzipByteReader reader(in, dataPath, compressedBytes, dataBytes, options.maxExpansionRatio);
-    volume = Volume(voxelType, dims, spacing, options.limits);
+    volume = detail::allocateVolume(path, voxelType, dims, spacing, options);
     detail::readSamplesInto(reader, *type, bigEndian, volume, 0, voxels);
     reader.finish();
   } else {
@@ -221,11 +228,11 @@ Volume loadMetaImage(const std::filesystem::path& path, const LoadOptions& optio
       throwVolumeError(dataPath, "data is truncated: " + std::to_string(dataBytes) + " bytes needed after byte " +
                                      std::to_string(start + skip) + ", the file has " + std::to_string(dataFileSize));
     }
-    if (available - skip > dataBytes && dataPath != path) {
+    if (available - skip > dataBytes && !local) {
       throwVolumeError(dataPath, "the data file has " + std::to_string(available - skip - dataBytes) +
                                      " bytes more than the header describes");
     }
-    volume = Volume(voxelType, dims, spacing, options.limits);
+    volume = detail::allocateVolume(path, voxelType, dims, spacing, options);
     in.seekg(static_cast<std::streamoff>(start + skip));
     detail::FileByteReader reader(in, dataPath, dataBytes);
     detail::readSamplesInto(reader, *type, bigEndian, volume, 0, voxels);

@@ -56,11 +56,12 @@ bool isGzipName(const std::filesystem::path& path) { return detail::lowercaseExt
 }  // namespace
 
 Volume loadNifti(const std::filesystem::path& path, const LoadOptions& options) {
-  const std::uint64_t fileSize = detail::regularFileSize(path);
+  detail::InputFile file = detail::openInput(path, options);
+  const std::uint64_t fileSize = file.size();
   const bool gzip = isGzipName(path);
   RawHeader header;
   {
-    std::ifstream in = detail::openBinaryFile(path);
+    std::istream& in = file.stream();
     if (gzip) {
       detail::GzipByteReader reader(in, path, fileSize, kHeaderBytes, options.maxExpansionRatio);
       reader.read(reinterpret_cast<std::byte*>(header.bytes), kHeaderBytes);
@@ -120,16 +121,18 @@ Volume loadNifti(const std::filesystem::path& path, const LoadOptions& options) 
   const bool scaled = slope != 0.f && !(slope == 1.f && intercept == 0.f);
 
   const VoxelType voxelType = scaled ? VoxelType::kFloat32 : detail::voxelTypeFor(*type);
-  const std::uint64_t voxels =
-      checkedVolumeBytes(voxelType, dims, options.limits, path.string()) / voxelTypeBytes(voxelType);
+  const std::uint64_t voxels = detail::checkedLoadBytes(path, voxelType, dims, options) / voxelTypeBytes(voxelType);
   const std::uint64_t dataBytes = voxels * detail::sampleTypeBytes(*type);
 
   const bool bigEndian = (std::endian::native == std::endian::big) != header.swap;
-  std::ifstream in = detail::openBinaryFile(path);
+  std::istream& in = file.stream();
+  in.clear();
+  in.seekg(0);
   Volume volume;
   if (gzip) {
+    // Constructing the reader checks the claimed expansion before the volume is allocated.
     detail::GzipByteReader reader(in, path, fileSize, voxOffset + dataBytes, options.maxExpansionRatio);
-    volume = Volume(voxelType, dims, spacing, options.limits);
+    volume = detail::allocateVolume(path, voxelType, dims, spacing, options);
     reader.skip(voxOffset);
     detail::readSamplesInto(reader, *type, bigEndian, volume, 0, voxels);
     reader.finish();
@@ -138,7 +141,7 @@ Volume loadNifti(const std::filesystem::path& path, const LoadOptions& options) 
       throwVolumeError(path, "data is truncated: " + std::to_string(dataBytes) + " bytes needed after byte " +
                                  std::to_string(voxOffset) + ", the file has " + std::to_string(fileSize));
     }
-    volume = Volume(voxelType, dims, spacing, options.limits);
+    volume = detail::allocateVolume(path, voxelType, dims, spacing, options);
     in.seekg(static_cast<std::streamoff>(voxOffset));
     detail::FileByteReader reader(in, path, dataBytes);
     detail::readSamplesInto(reader, *type, bigEndian, volume, 0, voxels);

@@ -238,9 +238,10 @@ std::string expandPattern(const std::filesystem::path& path, const std::string& 
   return out;
 }
 
-NrrdHeader parseHeader(const std::filesystem::path& path, const LoadOptions& options) {
-  const std::uint64_t fileSize = detail::regularFileSize(path);
-  std::ifstream in = detail::openBinaryFile(path);
+NrrdHeader parseHeader(detail::InputFile& file, const LoadOptions& options) {
+  const std::filesystem::path& path = file.path();
+  const std::uint64_t fileSize = file.size();
+  std::istream& in = file.stream();
   // Read in small steps until a blank line shows up, so a large attached file costs only its header.
   const std::size_t limit = options.maxHeaderBytes;
   std::string text;
@@ -369,15 +370,17 @@ NrrdHeader parseHeader(const std::filesystem::path& path, const LoadOptions& opt
   return header;
 }
 
+// A data file as the header names it (attached: the header's own file).
 struct DataSource {
-  std::filesystem::path path;
+  std::string name;
   bool attached = false;
 };
 
 }  // namespace
 
 Volume loadNrrd(const std::filesystem::path& path, const LoadOptions& options) {
-  const NrrdHeader header = parseHeader(path, options);
+  detail::InputFile headerFile = detail::openInput(path, options);
+  const NrrdHeader header = parseHeader(headerFile, options);
   if (!header.dimension) throwVolumeError(path, "missing required field 'dimension'");
   if (header.sizes.empty()) throwVolumeError(path, "missing required field 'sizes'");
   if (!header.type) throwVolumeError(path, "missing required field 'type'");
@@ -409,7 +412,7 @@ Volume loadNrrd(const std::filesystem::path& path, const LoadOptions& options) {
                    static_cast<int>(header.sizes[firstAxis + 2])};
   const SampleType sampleType = *header.type;
   const VoxelType voxelType = detail::voxelTypeFor(sampleType);
-  checkedVolumeBytes(voxelType, dims, options.limits, path.string());
+  detail::checkedLoadBytes(path, voxelType, dims, options);
 
   const std::string& encoding = *header.encoding;
   const bool gzip = encoding == "gzip" || encoding == "gz";
@@ -453,17 +456,15 @@ Volume loadNrrd(const std::filesystem::path& path, const LoadOptions& options) {
   const std::uint64_t totalSamples = static_cast<std::uint64_t>(dims.x) * static_cast<std::uint64_t>(dims.y) *
                                      static_cast<std::uint64_t>(dims.z);
   std::vector<DataSource> sources;
-  const std::filesystem::path folder = path.parent_path();
   const auto addDetached = [&](const std::string& name) {
-    const std::filesystem::path relative(name);
-    if (!detail::isContainedRelativePath(relative)) {
+    if (!detail::isContainedRelativePath(std::filesystem::path(name))) {
       throwVolumeError(path, "data file '" + name + "' escapes the header's folder (absolute path or '..')");
     }
-    sources.push_back({folder / relative, false});
+    sources.push_back({name, false});
   };
   const DataFileSpec& data = header.data;
   switch (data.form) {
-    case DataFileSpec::Form::kAttached: sources.push_back({path, true}); break;
+    case DataFileSpec::Form::kAttached: sources.push_back({std::string(), true}); break;
     case DataFileSpec::Form::kSingle: addDetached(data.single); break;
     case DataFileSpec::Form::kList:
       if (data.list.empty()) throwVolumeError(path, "'data file: LIST' is not followed by any file name");
@@ -508,49 +509,70 @@ Volume loadNrrd(const std::filesystem::path& path, const LoadOptions& options) {
                                " samples the sizes call for");
   }
   const std::uint64_t perFileBytes = perFile * sampleBytes;
+  const std::uint64_t byteSkip = header.byteSkip > 0 ? static_cast<std::uint64_t>(header.byteSkip) : 0;
+  const std::uint64_t lineSkip = static_cast<std::uint64_t>(header.lineSkip);
 
-  // Cheap checks on every raw source before the volume is allocated.
-  if (!gzip && header.lineSkip == 0) {
-    for (const auto& source : sources) {
-      const std::uint64_t size = detail::regularFileSize(source.path);
-      const std::uint64_t start = source.attached ? header.dataOffset : 0;
-      const std::uint64_t skip = header.byteSkip > 0 ? static_cast<std::uint64_t>(header.byteSkip) : 0;
+  const auto open = [&](const DataSource& source) {
+    return source.attached ? std::move(headerFile) : detail::openCompanion(path, source.name, options, "data file");
+  };
+  // Every data file is opened and sized before the volume is allocated: a file that cannot hold what the header
+  // declares (raw data too short, gzip data that would have to expand beyond the ratio) costs nothing.
+  for (const auto& source : sources) {
+    if (source.attached) {
+      // The header's own file stays open for the data.
+      const std::uint64_t size = headerFile.size();
+      const std::uint64_t start = header.dataOffset;
       const std::uint64_t available = size >= start ? size - start : 0;
-      if (available < skip || available - skip < perFileBytes) {
-        throwVolumeError(source.path, "data is truncated: " + std::to_string(perFileBytes) + " bytes needed after byte " +
-                                          std::to_string(start + skip) + ", the file has " + std::to_string(size));
+      if (gzip) {
+        // Each skipped line takes at least its line end.
+        detail::checkExpansion(path, available > lineSkip ? available - lineSkip : 0, byteSkip + perFileBytes,
+                               options.maxExpansionRatio);
+      } else if (available < lineSkip || available - lineSkip < byteSkip ||
+                 available - lineSkip - byteSkip < perFileBytes) {
+        throwVolumeError(path, "data is truncated: " + std::to_string(perFileBytes) + " bytes needed after byte " +
+                                   std::to_string(start + byteSkip) + ", the file has " + std::to_string(size));
       }
+      continue;
+    }
+    detail::InputFile file = detail::openCompanion(path, source.name, options, "data file");
+    const std::uint64_t size = file.size();
+    if (gzip) {
+      detail::checkExpansion(file.path(), size > lineSkip ? size - lineSkip : 0, byteSkip + perFileBytes,
+                             options.maxExpansionRatio);
+    } else if (size < lineSkip || size - lineSkip < byteSkip || size - lineSkip - byteSkip < perFileBytes) {
+      throwVolumeError(file.path(), "data is truncated: " + std::to_string(perFileBytes) + " bytes needed after byte " +
+                                        std::to_string(byteSkip) + ", the file has " + std::to_string(size));
     }
   }
 
-  Volume volume(voxelType, dims, spacing, options.limits);
+  Volume volume = detail::allocateVolume(path, voxelType, dims, spacing, options);
   for (std::uint64_t k = 0; k < fileCount; ++k) {
     const DataSource& source = sources[k];
-    const std::uint64_t size = detail::regularFileSize(source.path);
-    std::ifstream in = detail::openBinaryFile(source.path);
+    detail::InputFile file = open(source);
+    const std::uint64_t size = file.size();
+    std::istream& in = file.stream();
     std::uint64_t position = source.attached ? header.dataOffset : 0;
+    in.clear();  // the header's read may have stopped at the end of the file
     in.seekg(static_cast<std::streamoff>(position));
     for (std::int64_t line = 0; line < header.lineSkip; ++line) {
       in.ignore(std::numeric_limits<std::streamsize>::max(), '\n');
-      if (in.eof() || !in) throwVolumeError(source.path, "'line skip: " + std::to_string(header.lineSkip) + "' goes past the end of the file");
+      if (in.eof() || !in) throwVolumeError(file.path(), "'line skip: " + std::to_string(header.lineSkip) + "' goes past the end of the file");
     }
     position = static_cast<std::uint64_t>(in.tellg());
     const std::uint64_t available = size > position ? size - position : 0;
     if (gzip) {
-      detail::GzipByteReader reader(in, source.path, available,
-                                    static_cast<std::uint64_t>(header.byteSkip) + perFileBytes,
-                                    options.maxExpansionRatio);
-      reader.skip(static_cast<std::uint64_t>(header.byteSkip));
+      detail::GzipByteReader reader(in, file.path(), available, byteSkip + perFileBytes, options.maxExpansionRatio);
+      reader.skip(byteSkip);
       detail::readSamplesInto(reader, sampleType, bigEndian, volume, k * perFile, perFile);
       reader.finish();
     } else {
-      std::uint64_t skip = header.byteSkip > 0 ? static_cast<std::uint64_t>(header.byteSkip) : 0;
+      std::uint64_t skip = byteSkip;
       if (header.byteSkip == -1) {
         // -1: the data are the last bytes of the file, whatever comes before them.
-        if (available < perFileBytes) throwVolumeError(source.path, "data is truncated (byte skip -1)");
+        if (available < perFileBytes) throwVolumeError(file.path(), "data is truncated (byte skip -1)");
         skip = available - perFileBytes;
       }
-      detail::FileByteReader reader(in, source.path, available);
+      detail::FileByteReader reader(in, file.path(), available);
       reader.skip(skip);
       detail::readSamplesInto(reader, sampleType, bigEndian, volume, k * perFile, perFile);
     }

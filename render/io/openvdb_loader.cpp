@@ -37,8 +37,7 @@ constexpr std::uint32_t kMaxGrids = 1 << 16;
 // refuses any entry that points past the end of the file before OpenVDB sees it, with a message saying where.
 class LayoutChecker {
  public:
-  LayoutChecker(const std::filesystem::path& path, std::uint64_t size)
-      : path_(path), size_(size), in_(detail::openBinaryFile(path)) {}
+  explicit LayoutChecker(detail::InputFile& file) : path_(file.path()), size_(file.size()), in_(file.stream()) {}
 
   void check() {
     if (size_ < 8 || readI64(size_) != kVdbMagic) throwVolumeError(path_, "not an OpenVDB file (bad magic number)");
@@ -131,7 +130,7 @@ class LayoutChecker {
 
   const std::filesystem::path& path_;
   std::uint64_t size_;
-  std::ifstream in_;
+  std::istream& in_;
   std::uint64_t position_ = 0;
 };
 
@@ -217,8 +216,11 @@ class GridReader : public openvdb::io::Archive {
   std::vector<Entry> entries_;
 };
 
-Volume readVdb(const std::filesystem::path& path, const LoadOptions& options) {
-  std::ifstream in = detail::openBinaryFile(path);
+Volume readVdb(detail::InputFile& file, const LoadOptions& options) {
+  const std::filesystem::path& path = file.path();
+  std::istream& in = file.stream();
+  in.clear();
+  in.seekg(0);
   in.exceptions(std::ios::badbit | std::ios::failbit | std::ios::eofbit);
   GridReader reader(in);
   const auto& entries = reader.entries();
@@ -263,10 +265,23 @@ Volume readVdb(const std::filesystem::path& path, const LoadOptions& options) {
       }
     }
   }
-  if (const auto memBytes = metadata.getMetadata<openvdb::Int64Metadata>(openvdb::GridBase::META_FILE_MEM_BYTES);
-      memBytes && memBytes->value() > 0 && static_cast<std::uint64_t>(memBytes->value()) > options.limits.maxBytes) {
-    throwVolumeError(path, "grid '" + gridName + "' needs " + std::to_string(memBytes->value()) +
+  const auto memBytesMeta = metadata.getMetadata<openvdb::Int64Metadata>(openvdb::GridBase::META_FILE_MEM_BYTES);
+  const std::uint64_t treeBytes =
+      memBytesMeta && memBytesMeta->value() > 0 ? static_cast<std::uint64_t>(memBytesMeta->value()) : 0;
+  if (treeBytes > options.limits.maxBytes) {
+    throwVolumeError(path, "grid '" + gridName + "' needs " + std::to_string(treeBytes) +
                                " bytes in memory, more than the limit of " + std::to_string(options.limits.maxBytes));
+  }
+  if (bboxMin && bboxMax) {
+    // The dense copy of the saved box, beside the tree it is copied from, must fit before the tree is read.
+    std::int64_t saved[3];
+    for (int axis = 0; axis < 3; ++axis) {
+      saved[axis] = static_cast<std::int64_t>(bboxMax->value()[axis]) - bboxMin->value()[axis] + 1;
+    }
+    if (saved[0] >= 1 && saved[1] >= 1 && saved[2] >= 1) {
+      const Vec3i savedDims{static_cast<int>(saved[0]), static_cast<int>(saved[1]), static_cast<int>(saved[2])};
+      detail::checkedLoadBytes(path, VoxelType::kFloat32, savedDims, options, treeBytes);
+    }
   }
 
   const openvdb::GridBase::Ptr grid = reader.readFull(*chosen);
@@ -291,16 +306,18 @@ Volume readVdb(const std::filesystem::path& path, const LoadOptions& options) {
     throwVolumeError(path, "grid '" + gridName + "' is corrupt: it has " + std::to_string(grid->activeVoxelCount()) +
                                " active voxels, the file records " + std::to_string(voxelCount->value()));
   }
-  const openvdb::Coord extent = bbox.dim();
+  // In 64 bits: a damaged tree's box may span more than int32 (Coord::dim would overflow).
+  std::int64_t extent[3];
   for (int axis = 0; axis < 3; ++axis) {
+    extent[axis] = static_cast<std::int64_t>(bbox.max()[axis]) - bbox.min()[axis] + 1;
     if (extent[axis] < 1 || extent[axis] > options.limits.maxDimension) {
       throwVolumeError(path, "grid '" + gridName + "' spans " + std::to_string(extent[axis]) + " voxels on axis " +
                                  std::to_string(axis) + ", more than the limit of " +
                                  std::to_string(options.limits.maxDimension));
     }
   }
-  const Vec3i dims{extent[0], extent[1], extent[2]};
-  checkedVolumeBytes(VoxelType::kFloat32, dims, options.limits, path.string());
+  const Vec3i dims{static_cast<int>(extent[0]), static_cast<int>(extent[1]), static_cast<int>(extent[2])};
+  detail::checkedLoadBytes(path, VoxelType::kFloat32, dims, options);
 
   const openvdb::Vec3d voxelSize = grid->voxelSize();
   Vec3f spacing{};
@@ -313,7 +330,7 @@ Volume readVdb(const std::filesystem::path& path, const LoadOptions& options) {
     *spacingOut[axis] = static_cast<float>(size);
   }
 
-  Volume volume(VoxelType::kFloat32, dims, spacing, options.limits);
+  Volume volume = detail::allocateVolume(path, VoxelType::kFloat32, dims, spacing, options, grid->memUsage());
   const bool isDouble = grid->isType<openvdb::DoubleGrid>();
   double background = 0.0;
   if (isDouble) {
@@ -350,11 +367,11 @@ Volume readVdb(const std::filesystem::path& path, const LoadOptions& options) {
 }  // namespace
 
 Volume loadOpenVdb(const std::filesystem::path& path, const LoadOptions& options) {
-  const std::uint64_t size = detail::regularFileSize(path);
-  LayoutChecker(path, size).check();
+  detail::InputFile file = detail::openInput(path, options);
+  LayoutChecker(file).check();
   initializeOpenVdb();
   try {
-    return readVdb(path, options);
+    return readVdb(file, options);
   } catch (const VolumeError&) {
     throw;
   } catch (const openvdb::Exception& e) {

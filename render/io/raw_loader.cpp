@@ -125,8 +125,9 @@ struct Sidecar {
   std::optional<std::pair<float, float>> valueRange;
 };
 
-Sidecar parseSidecar(const std::filesystem::path& path, const LoadOptions& options) {
-  const std::string text = detail::readSmallTextFile(path, options.maxHeaderBytes, "sidecar");
+Sidecar parseSidecar(detail::InputFile& file, const LoadOptions& options) {
+  const std::filesystem::path& path = file.path();
+  const std::string text = detail::readSmallTextFile(file, options.maxHeaderBytes, "sidecar");
   checkNesting(path, text);
   nlohmann::json root;
   try {
@@ -202,14 +203,21 @@ Sidecar parseSidecar(const std::filesystem::path& path, const LoadOptions& optio
 
 Volume loadRawWithSidecar(const std::filesystem::path& path, const LoadOptions& options) {
   const RawPaths paths = resolvePaths(path);
-  const Sidecar sidecar = parseSidecar(paths.sidecar, options);
+  // The file named is opened as it is; the other one must sit beside it, inside the confinement.
+  const bool givenSidecar = paths.sidecar == path;
+  detail::InputFile given = detail::openInput(path, options);
+  detail::InputFile other = detail::openCompanion(path, (givenSidecar ? paths.data : paths.sidecar).filename().string(),
+                                                  options, givenSidecar ? "raw data file" : "sidecar");
+  detail::InputFile& sidecarFile = givenSidecar ? given : other;
+  detail::InputFile& dataFile = givenSidecar ? other : given;
+  const Sidecar sidecar = parseSidecar(sidecarFile, options);
   const VoxelType voxelType = detail::voxelTypeFor(sidecar.type);
-  checkedVolumeBytes(voxelType, sidecar.dims, options.limits, paths.sidecar.string());
+  detail::checkedLoadBytes(paths.sidecar, voxelType, sidecar.dims, options);
 
   const std::uint64_t count = static_cast<std::uint64_t>(sidecar.dims.x) * static_cast<std::uint64_t>(sidecar.dims.y) *
                               static_cast<std::uint64_t>(sidecar.dims.z);
   const std::uint64_t dataBytes = count * detail::sampleTypeBytes(sidecar.type);
-  const std::uint64_t fileSize = detail::regularFileSize(paths.data);
+  const std::uint64_t fileSize = dataFile.size();
   if (sidecar.byteOffset > fileSize || fileSize - sidecar.byteOffset < dataBytes) {
     throwVolumeError(paths.data, "data is truncated: the sidecar calls for " + std::to_string(dataBytes) +
                                      " bytes after offset " + std::to_string(sidecar.byteOffset) + ", the file has " +
@@ -221,9 +229,8 @@ Volume loadRawWithSidecar(const std::filesystem::path& path, const LoadOptions& 
                                      " the sidecar calls for");
   }
 
-  Volume volume(voxelType, sidecar.dims, sidecar.spacing, options.limits);
-  std::ifstream in = detail::openBinaryFile(paths.data);
-  detail::FileByteReader reader(in, paths.data, fileSize);
+  Volume volume = detail::allocateVolume(paths.sidecar, voxelType, sidecar.dims, sidecar.spacing, options);
+  detail::FileByteReader reader(dataFile.stream(), paths.data, fileSize);
   reader.skip(sidecar.byteOffset);
   detail::readSamplesInto(reader, sidecar.type, sidecar.bigEndian, volume, 0, count);
 

@@ -31,7 +31,8 @@ bool looksLikeRaw(const std::filesystem::path& path) {
   if (ext == ".json") {
     // Other JSON files (transfer functions, scenes) may sit beside volumes: only a sidecar names "dims".
     try {
-      const std::string text = detail::readSmallTextFile(path, LoadOptions::kDefaultMaxHeaderBytes, "sidecar");
+      detail::InputFile file = detail::openInput(path, LoadOptions{});
+      const std::string text = detail::readSmallTextFile(file, LoadOptions::kDefaultMaxHeaderBytes, "sidecar");
       return text.find("\"dims\"") != std::string::npos;
     } catch (const VolumeError&) {
       return false;
@@ -101,9 +102,22 @@ const VolumeFormat* findVolumeFormat(const std::filesystem::path& path) {
   return nullptr;
 }
 
+bool isWithinConfinement(const std::filesystem::path& path, const std::filesystem::path& root) {
+  LoadOptions options;
+  options.confineTo = root;
+  try {
+    detail::checkConfined(path, options);
+    return true;
+  } catch (const VolumeError&) {
+    return false;
+  }
+}
+
 Volume loadVolume(const std::filesystem::path& path, const LoadOptions& options) {
   std::error_code ec;
   if (!std::filesystem::exists(path, ec)) detail::throwVolumeError(path, "file not found");
+  // Before any probe reads the file: nothing outside the confinement is looked into.
+  detail::checkConfined(path, options);
   const VolumeFormat* format = findVolumeFormat(path);
   if (!format) {
     detail::throwVolumeError(path, "unsupported format (known formats: " + supportedList() +

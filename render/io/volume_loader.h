@@ -1,8 +1,10 @@
 // Loading volumes from files: one entry point that picks the format, and one function per format.
 #pragma once
 
+#include <cstdint>
 #include <filesystem>
 #include <functional>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -21,6 +23,19 @@ struct LoadOptions {
   std::size_t maxHeaderBytes = kDefaultMaxHeaderBytes;
   // OpenVDB: the grid to read (empty: the first float grid).
   std::string gridName;
+  // Where the load may read (README, "Confinement"). Empty: wherever the process may (command-line tools). A
+  // folder (the server's data directory): the named file and every file it points to (detached data, a sidecar,
+  // a series' slices) must lie inside it, and no symbolic link may lead out of it. A regular file (an upload):
+  // that file alone, so a header that names a data file is refused.
+  std::filesystem::path confineTo;
+  // Memory this load may take (the server: what is left of its volume memory): the volume, plus the loader's
+  // buffers that live beside it, must fit, or the load is refused before anything is allocated. Unset: only
+  // limits.maxBytes bounds it.
+  std::optional<std::uint64_t> memoryBudgetBytes;
+  // Asked once, after every check of the file and just before the volume is allocated, with the bytes about to
+  // be taken (the same sum memoryBudgetBytes is compared with); false refuses the load. Lets a caller reserve
+  // them against concurrent loads (it releases them itself when the load ends).
+  std::function<bool(std::uint64_t bytes)> reserveMemory;
 };
 
 // A format the loader knows: its name, whether a path looks like it, and how to read it.
@@ -35,6 +50,10 @@ const std::vector<VolumeFormat>& volumeFormats();
 
 // The format that would load `path`, or nullptr.
 const VolumeFormat* findVolumeFormat(const std::filesystem::path& path);
+
+// Whether `path`, every symbolic link resolved, lies inside the folder `root` or is the file `root` (the test
+// LoadOptions::confineTo applies; for listings such as the server's scan of its data directory).
+bool isWithinConfinement(const std::filesystem::path& path, const std::filesystem::path& root);
 
 // Loads any supported file; throws VolumeError with the file name and the reason.
 Volume loadVolume(const std::filesystem::path& path, const LoadOptions& options = {});

@@ -319,12 +319,27 @@ class ZlibBlockReader final : public detail::ByteReader {
   std::unique_ptr<detail::GzipByteReader> current_;
 };
 
-std::string readPrefix(const std::filesystem::path& path, std::uint64_t bytes) {
-  std::ifstream in = detail::openBinaryFile(path);
+std::string readPrefix(detail::InputFile& file, std::uint64_t bytes) {
+  std::istream& in = file.stream();
+  in.clear();
+  in.seekg(0);
   std::string text(static_cast<std::size_t>(bytes), '\0');
   in.read(text.data(), static_cast<std::streamsize>(bytes));
   text.resize(static_cast<std::size_t>(in.gcount()));
   return text;
+}
+
+// The most base64 text an inline array of `dataBytes` decoded bytes can take: its block header and data, each a
+// padded base64 run, compressed data a little larger than raw at worst, and as much white space again.
+std::uint64_t maxInlineTextBytes(std::uint64_t dataBytes, bool zlib, std::size_t headerWidth) {
+  std::uint64_t decoded = dataBytes + headerWidth;
+  if (zlib) {
+    // zlib adds at most a few bytes per 16 KiB stored block, plus its header and trailer, per VTK block;
+    // blocks are at least a byte each.
+    const std::uint64_t blocks = std::min<std::uint64_t>(kMaxBlocks, std::max<std::uint64_t>(dataBytes, 1));
+    decoded = dataBytes + dataBytes / 1024 + blocks * (16 + headerWidth) + 3 * headerWidth;
+  }
+  return 2 * (4 * (decoded / 3 + 2)) + 4096;
 }
 
 VtiHeader parseVtiHeader(const std::filesystem::path& path, std::string_view text, bool wholeFile) {
@@ -432,20 +447,12 @@ VtiHeader parseVtiHeader(const std::filesystem::path& path, std::string_view tex
 }  // namespace
 
 Volume loadVti(const std::filesystem::path& path, const LoadOptions& options) {
-  const std::uint64_t fileSize = detail::regularFileSize(path);
-  // The XML before appended data is at most maxHeaderBytes; a file without appended data holds its voxels as
-  // base64 text, so it may be read whole, as long as that text could decode to a volume within the limits.
-  std::string text = readPrefix(path, std::min<std::uint64_t>(fileSize, options.maxHeaderBytes));
-  bool wholeFile = text.size() == fileSize;
-  if (!wholeFile && text.find("<AppendedData") == std::string::npos) {
-    const std::uint64_t inlineLimit = options.limits.maxBytes / 3 * 4 + options.maxHeaderBytes;
-    if (fileSize > inlineLimit) {
-      throwVolumeError(path, "no <AppendedData> within the first " + std::to_string(options.maxHeaderBytes) +
-                                 " bytes, and the file is too large for inline data");
-    }
-    text = readPrefix(path, fileSize);
-    wholeFile = true;
-  }
+  detail::InputFile file = detail::openInput(path, options);
+  const std::uint64_t fileSize = file.size();
+  // The XML before the data is at most maxHeaderBytes. Inline (base64) data may go on past it: it is read once
+  // the header has said how large the array is, and only as far as that size allows.
+  std::string text = readPrefix(file, std::min<std::uint64_t>(fileSize, options.maxHeaderBytes));
+  const bool wholeFile = text.size() == fileSize;
   if (text.compare(0, 5, "<?xml") != 0 && text.find("<VTKFile") == std::string::npos) {
     throwVolumeError(path, "not a VTK XML file (no <VTKFile> element)");
   }
@@ -492,16 +499,20 @@ Volume loadVti(const std::filesystem::path& path, const LoadOptions& options) {
                                " components; only scalar (1-component) arrays are supported");
   }
   const VoxelType voxelType = detail::voxelTypeFor(*type);
-  const std::uint64_t voxels = checkedVolumeBytes(voxelType, dims, options.limits, path.string()) /
-                               voxelTypeBytes(voxelType);
+  const std::uint64_t voxels = detail::checkedLoadBytes(path, voxelType, dims, options) / voxelTypeBytes(voxelType);
   const std::uint64_t dataBytes = voxels * detail::sampleTypeBytes(*type);
 
   // Where the array's bytes are: a stream over the decoded inline text, or the file itself.
   const std::string format = arrayAttr("format");
-  std::unique_ptr<std::istream> owned;
+  std::unique_ptr<std::istream> decodedStream;
+  std::uint64_t workingBytes = 0;  // the decoded inline text, which lives beside the volume
   std::uint64_t start = 0, available = 0;
   if (format == "appended") {
-    if (!header.appended) throwVolumeError(path, "array '" + arrayName + "' is appended but there is no <AppendedData>");
+    if (!header.appended) {
+      throwVolumeError(path, "array '" + arrayName + "' is appended but there is no <AppendedData>" +
+                                 (wholeFile ? "" : " within the first " + std::to_string(options.maxHeaderBytes) +
+                                                       " bytes"));
+    }
     if (header.appendedEncoding != "raw") {
       throwVolumeError(path, "<AppendedData> encoding '" + header.appendedEncoding + "' is not supported (only raw)");
     }
@@ -516,19 +527,48 @@ Volume loadVti(const std::filesystem::path& path, const LoadOptions& options) {
     }
     start = header.appendedStart + offset;
     available = fileSize - start;
-    owned = std::make_unique<std::ifstream>(detail::openBinaryFile(path));
   } else if (format == "binary") {
-    std::string decoded =
-        decodeBase64(path, std::string_view(text).substr(header.inlineStart, header.inlineEnd - header.inlineStart));
+    std::string encoded = text.substr(header.inlineStart, header.inlineEnd - header.inlineStart);
+    if (header.inlineEnd == text.size() && !wholeFile) {
+      // The text goes on past the header limit: read on up to the closing tag, as far as the array's size allows.
+      const std::uint64_t cap = maxInlineTextBytes(dataBytes, header.zlib, header.headerUInt64 ? 8 : 4);
+      detail::checkedLoadBytes(path, voxelType, dims, options, std::min(cap, fileSize) / 4 * 7);
+      std::istream& in = file.stream();
+      in.clear();
+      in.seekg(static_cast<std::streamoff>(text.size()));
+      std::vector<char> chunk(64 * 1024);
+      bool closed = false;
+      while (!closed) {
+        in.read(chunk.data(), static_cast<std::streamsize>(chunk.size()));
+        const auto got = static_cast<std::size_t>(in.gcount());
+        if (got == 0) break;
+        const auto* close = static_cast<const char*>(std::memchr(chunk.data(), '<', got));
+        const std::size_t take = close ? static_cast<std::size_t>(close - chunk.data()) : got;
+        if (encoded.size() + take > cap) {
+          throwVolumeError(path, "the inline data of array '" + arrayName + "' run on past the " +
+                                     std::to_string(cap) + " bytes of text its " + std::to_string(dataBytes) +
+                                     " bytes could take");
+        }
+        encoded.append(chunk.data(), take);
+        closed = close != nullptr;
+      }
+      if (!closed) throwVolumeError(path, "<DataArray> is not closed");
+    }
     text.clear();
     text.shrink_to_fit();
+    std::string decoded = decodeBase64(path, encoded);
+    encoded.clear();
+    encoded.shrink_to_fit();
+    workingBytes = decoded.size();
+    detail::checkedLoadBytes(path, voxelType, dims, options, workingBytes);
     available = decoded.size();
-    owned = std::make_unique<std::istringstream>(std::move(decoded));
+    decodedStream = std::make_unique<std::istringstream>(std::move(decoded));
   } else {
     throwVolumeError(path, "array '" + arrayName + "' has format '" + format +
                                "'; only 'appended' (raw) and 'binary' are supported");
   }
-  std::istream& in = *owned;
+  std::istream& in = decodedStream ? *decodedStream : file.stream();
+  in.clear();
   in.seekg(static_cast<std::streamoff>(start));
   if (!in) throwVolumeError(path, "cannot seek to the array data");
 
@@ -565,7 +605,7 @@ Volume loadVti(const std::filesystem::path& path, const LoadOptions& options) {
                                  std::to_string(dataBytes) + ", more than the allowed expansion ratio");
     }
     const std::uint64_t dataStart = static_cast<std::uint64_t>(in.tellg());
-    volume = Volume(voxelType, dims, spacing, options.limits);
+    volume = detail::allocateVolume(path, voxelType, dims, spacing, options, workingBytes);
     ZlibBlockReader reader(in, path, dataStart, std::move(sizes), blockSize, lastBlockSize, options.maxExpansionRatio);
     detail::readSamplesInto(reader, *type, header.bigEndian, volume, 0, voxels);
     reader.finish();
@@ -579,7 +619,7 @@ Volume loadVti(const std::filesystem::path& path, const LoadOptions& options) {
     if (available < dataBytes) {
       throwVolumeError(path, "data is truncated: " + std::to_string(dataBytes - available) + " bytes missing");
     }
-    volume = Volume(voxelType, dims, spacing, options.limits);
+    volume = detail::allocateVolume(path, voxelType, dims, spacing, options, workingBytes);
     detail::FileByteReader reader(in, path, available);
     detail::readSamplesInto(reader, *type, header.bigEndian, volume, 0, voxels);
   }

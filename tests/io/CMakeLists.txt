@@ -1,6 +1,7 @@
 # Loader and image codec tests: real files from shared/data, hostile files made by the tests themselves.
 unveil_add_test(unveil_io_tests
   SOURCES nrrd_test.cpp raw_test.cpp openvdb_test.cpp registry_test.cpp vti_test.cpp metaimage_test.cpp dicom_test.cpp nifti_test.cpp
+          confinement_test.cpp sizes_test.cpp allocation_probe.cpp
   LIBS unveil_render ZLIB::ZLIB OpenVDB::openvdb)
 unveil_add_test(unveil_image_tests
   SOURCES image_test.cpp

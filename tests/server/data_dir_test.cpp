@@ -170,5 +170,31 @@ TEST_F(DataDirTest, LoadsByPathInsideTheDirectoryOnly) {
   expectForbidden("link.nrrd");
 }
 
+TEST_F(DataDirTest, TheScanFollowsNoLinkOutOfTheDirectory) {
+  TempDir outside("data-dir-scan-outside");
+  testing::writeFile(outside.path() / "secret.nrrd", testing::makeNrrdBytes(4));
+  testing::writeFile(outside.path() / "secret.raw", std::string(8, '\x2a'));
+  fs::create_directories(outside.path() / "series");
+  fs::copy_file(shared("ct/lung_ct_cptac-lscc_C3N-00247/000075.dcm"), outside.path() / "series" / "000075.dcm");
+  const fs::path& d = data_.path();
+  // A volume linked in, a header whose data file is linked in, a folder of slices linked in, and one slice of
+  // the real series replaced by a link.
+  fs::create_symlink(outside.path() / "secret.nrrd", d / "linked.nrrd");
+  testing::writeFile(d / "detached.nhdr",
+                     "NRRD0004\ntype: uchar\ndimension: 3\nsizes: 2 2 2\nencoding: raw\ndata file: detached.raw\n");
+  fs::create_symlink(outside.path() / "secret.raw", d / "detached.raw");
+  fs::create_directory_symlink(outside.path() / "series", d / "linked-series");
+  fs::remove(d / "lung" / "000096.dcm");
+  fs::create_symlink(shared("ct/lung_ct_cptac-lscc_C3N-00247/000096.dcm"), d / "lung" / "000096.dcm");
+
+  // The seven real volumes but the lung series, whose slice leads out: six.
+  EXPECT_EQ(services_.loadDirectory(d), 6);
+  const json list = services_.listVolumes()["volumes"];
+  for (const json& summary : list) {
+    const std::string id = summary["id"];
+    EXPECT_TRUE(id != "linked" && id != "detached" && id != "linked-series" && id != "lung") << id;
+  }
+}
+
 }  // namespace
 }  // namespace unveil::server

@@ -3,6 +3,7 @@
 #include "server/router.h"
 
 #include <gtest/gtest.h>
+#include <unistd.h>
 
 #include <filesystem>
 
@@ -219,6 +220,23 @@ TEST_F(RouterTest, UploadsAndDeletes) {
   // The demo may be deleted too.
   EXPECT_EQ(request(http::verb::delete_, "/api/v1/volumes/demo-bag").result_int(), 204);
   EXPECT_EQ(body(request(http::verb::get, "/api/v1/health"))["volumes"], 0);
+}
+
+TEST_F(RouterTest, AnUploadCannotReadFilesBesideIt) {
+  // The upload is written to the temporary folder: a header naming a data file there must not read it.
+  const std::string name = "unveil-test-secret-" + std::to_string(::getpid()) + ".raw";
+  const std::filesystem::path secret = std::filesystem::temp_directory_path() / name;
+  testing::writeFile(secret, std::string("\x07\x2a\x63\xc8\x0d\xfa\x01\x4d", 8));
+  const HttpResponse res = request(http::verb::post, "/api/v1/volumes?format=nrrd",
+                                   "NRRD0004\ntype: uchar\ndimension: 3\nsizes: 2 2 2\nencoding: raw\ndata file: " +
+                                       name + "\n",
+                                   "application/octet-stream");
+  std::filesystem::remove(secret);
+  expectError(res, 400, "invalid_volume");
+  EXPECT_NE(body(res)["error"]["message"].get<std::string>().find("refused"), std::string::npos) << res.body();
+  EXPECT_EQ(body(res)["error"]["message"].get<std::string>().find(std::filesystem::temp_directory_path().string()),
+            std::string::npos)
+      << "the message names the server's temporary folder: " << res.body();
 }
 
 TEST_F(RouterTest, BusyAnswers503) {
