@@ -9,6 +9,7 @@
 #include <nlohmann/json.hpp>
 
 #include "protocol/errors.h"
+#include "protocol/session_messages.h"
 
 namespace unveil::fuzz {
 
@@ -53,11 +54,13 @@ inline bool isValidUtf8(std::string_view text) {
 // (WebSocket text messages and JSON bodies are UTF-8), a body that serialises without replacement.
 inline void checkErrorReply(const protocol::ProtocolError& error, std::string_view input) {
   namespace code = protocol::error_code;
-  const std::string& c = error.code();
-  if (c != code::kInvalidJson && c != code::kTooLarge && c != code::kTooDeep && c != code::kUnknownField &&
-      c != code::kMissingField && c != code::kWrongType && c != code::kOutOfRange && c != code::kInvalidField) {
-    invariantBroken();
-  }
+  // The codes PROTOCOL.md section 2 lists for parsers, and the one a session command of unknown type gets.
+  static const std::string_view kCodes[] = {code::kInvalidJson,  code::kTooLarge,   code::kTooDeep,
+                                           code::kUnknownField, code::kMissingField, code::kWrongType,
+                                           code::kOutOfRange,   code::kInvalidField, code::kUnknownType};
+  bool known = false;
+  for (const std::string_view c : kCodes) known = known || error.code() == c;
+  if (!known) invariantBroken();
   if (!isValidUtf8(input)) return;
   try {
     const std::string body = protocol::toJson(error).dump();

@@ -134,9 +134,69 @@ class LayoutChecker {
   std::uint64_t position_ = 0;
 };
 
+// The root level of a tree's topology, read so that nothing leaks when the file fails inside it: OpenVDB's own
+// RootNode::readTopology attaches each child of the root only after the child's topology has been read, so a
+// damaged file leaks that child and everything read below it (found by fuzzing: every refused upload cost memory).
+// Here each child is attached first and then read; the tree owns whatever was read when an error comes.
+template <typename RootT>
+void readRootTopology(RootT& root, std::istream& is, bool fromHalf) {
+  using ChildT = typename RootT::ChildNodeType;
+  using ValueT = typename RootT::ValueType;
+  if (openvdb::io::getFormatVersion(is) < openvdb::OPENVDB_FILE_VERSION_ROOTNODE_MAP) {
+    root.readTopology(is, fromHalf);  // formats older than the checker accepts
+    return;
+  }
+  ValueT background{};
+  is.read(reinterpret_cast<char*>(&background), sizeof background);
+  root.setBackground(background, false);
+  openvdb::io::setGridBackgroundValuePtr(is, &root.background());
+  openvdb::Index numTiles = 0, numChildren = 0;
+  is.read(reinterpret_cast<char*>(&numTiles), sizeof numTiles);
+  is.read(reinterpret_cast<char*>(&numChildren), sizeof numChildren);
+  for (openvdb::Index n = 0; n < numTiles; ++n) {
+    std::int32_t origin[3];
+    ValueT value{};
+    unsigned char active = 0;  // a byte, not a bool: any value the file holds is defined
+    is.read(reinterpret_cast<char*>(origin), sizeof origin);
+    is.read(reinterpret_cast<char*>(&value), sizeof value);
+    is.read(reinterpret_cast<char*>(&active), 1);
+    root.addTile(openvdb::Coord(origin), value, active != 0);
+  }
+  for (openvdb::Index n = 0; n < numChildren; ++n) {
+    std::int32_t origin[3];
+    is.read(reinterpret_cast<char*>(origin), sizeof origin);
+    auto* child = new ChildT(openvdb::PartialCreate(), openvdb::Coord(origin), background);
+    root.addChild(child);  // owned by the tree from here on
+    child->readTopology(is, fromHalf);
+  }
+}
+
+// A grid type that reads its root level with readRootTopology, registered in place of OpenVDB's float and double
+// grids (same type name, same behaviour otherwise).
+template <typename BaseGrid>
+class OwningTopologyGrid final : public BaseGrid {
+ public:
+  static openvdb::GridBase::Ptr factory() { return std::make_shared<OwningTopologyGrid>(); }
+  // Replaces the registered factory of BaseGrid's type with this one.
+  static void install() {
+    openvdb::GridBase::unregisterGrid(BaseGrid::gridType());
+    openvdb::GridBase::registerGrid(BaseGrid::gridType(), factory);
+  }
+  void readTopology(std::istream& is) override {
+    std::int32_t bufferCount = 0;  // TreeBase's field: always 1 in files of this age
+    is.read(reinterpret_cast<char*>(&bufferCount), sizeof bufferCount);
+    this->tree().clearAllAccessors();
+    readRootTopology(this->tree().root(), is, this->saveFloatAsHalf());
+  }
+};
+
 void initializeOpenVdb() {
   static std::once_flag once;
-  std::call_once(once, [] { openvdb::initialize(); });
+  std::call_once(once, [] {
+    openvdb::initialize();
+    OwningTopologyGrid<openvdb::FloatGrid>::install();
+    OwningTopologyGrid<openvdb::DoubleGrid>::install();
+  });
 }
 
 std::string describeGrid(const openvdb::GridBase& grid, const std::string& name) {

@@ -135,7 +135,18 @@ void Volume::computeValueRange() {
     case VoxelType::kFloat32: scanRange(voxels<float>(), n, lo, hi); break;
   }
   if (!std::isfinite(lo) || !std::isfinite(hi)) lo = hi = 0.f;
-  if (!(hi > lo)) hi = lo + 1.f;
+  if (!(hi > lo)) {
+    // A constant volume: a range one unit wide, or one float step where a unit is lost in the value's precision
+    // (an empty range would divide by zero wherever values are normalised).
+    hi = lo + 1.f;
+    if (!(hi > lo) || !std::isfinite(hi)) {
+      hi = std::nextafter(lo, std::numeric_limits<float>::infinity());
+      if (!std::isfinite(hi)) {
+        hi = lo;
+        lo = std::nextafter(hi, -std::numeric_limits<float>::infinity());
+      }
+    }
+  }
   valueMin_ = lo;
   valueMax_ = hi;
 }
@@ -143,14 +154,17 @@ void Volume::computeValueRange() {
 std::vector<std::uint64_t> volumeHistogram(const Volume& volume, int binCount) {
   std::vector<std::uint64_t> bins(static_cast<std::size_t>(std::max(binCount, 1)), 0);
   const Vec3i d = volume.dims();
-  const float scale = static_cast<float>(bins.size()) / (volume.valueMax() - volume.valueMin());
-  const long last = static_cast<long>(bins.size()) - 1;
+  // In double: the range of float values may exceed the float range (from -3e38 to 3e38), and a bin must come
+  // from a finite number before it becomes an integer.
+  const double lo = volume.valueMin();
+  const double scale = static_cast<double>(bins.size()) / (static_cast<double>(volume.valueMax()) - lo);
+  const double last = static_cast<double>(bins.size() - 1);
   for (int z = 0; z < d.z; ++z)
     for (int y = 0; y < d.y; ++y)
       for (int x = 0; x < d.x; ++x) {
         const float v = volume.rawAt(x, y, z);
         if (!std::isfinite(v)) continue;
-        const long b = std::clamp(static_cast<long>((v - volume.valueMin()) * scale), 0l, last);
+        const double b = std::clamp((static_cast<double>(v) - lo) * scale, 0.0, last);
         ++bins[static_cast<std::size_t>(b)];
       }
   return bins;

@@ -10,6 +10,7 @@
 #include <vector>
 
 #include "render/io/volume_loader.h"
+#include "tests/io/allocation_probe.h"
 #include "tests/io/io_test_util.h"
 
 namespace unveil {
@@ -158,6 +159,38 @@ TEST(DicomLoader, RejectsANonDicomFileAndATruncatedSlice) {
     ScratchDir dir;
     expectVolumeError([&] { loadDicomSeries(dir.path()); }, {"no DICOM files"});
   }
+}
+
+// GDCM allocates an element's declared length before it reads the value: found by fuzzing, a 4 KB slice whose
+// pixel data claimed 1.3 GB cost 1.3 GB. The loader walks the element lengths first and refuses the file.
+TEST(DicomLoader, RefusesElementLengthsBeyondTheFileBeforeGdcmAllocatesThem) {
+  ScratchDir dir;
+  auto bytes = test::readBytes(lungFolder() / "000075.dcm");
+  const std::uint8_t pixelTag[] = {0xe0, 0x7f, 0x10, 0x00, 'O', 'W', 0, 0};
+  const auto at = static_cast<std::size_t>(
+      std::find_end(bytes.begin(), bytes.end(), std::begin(pixelTag), std::end(pixelTag)) - bytes.begin());
+  ASSERT_LT(at, bytes.size());
+  const std::uint32_t claimed = 0x4e000000;  // 1.3 GB
+  std::memcpy(bytes.data() + at + 8, &claimed, 4);
+  bytes.resize(at + 12 + 4096);
+  test::writeBytes(dir / "huge.dcm", bytes);
+  {
+    test::LargestAllocation largest;
+    expectVolumeError([&] { loadVolume(dir.path()); }, {"huge.dcm", "claims 1308622848 bytes", "truncated"});
+    EXPECT_LT(largest.bytes(), 8u << 20);
+  }
+  // A sequence item that claims more than its sequence holds.
+  bytes = test::readBytes(lungFolder() / "000075.dcm");
+  std::vector<std::uint8_t> sequence = {0x08, 0x00, 0x15, 0x11, 'S', 'Q', 0, 0, 16, 0, 0, 0,  // (0008,1115) 16 bytes
+                                        0xfe, 0xff, 0x00, 0xe0, 0xff, 0xff, 0xff, 0x0f,          // item: 268 MB
+                                        0, 0, 0, 0, 0, 0, 0, 0};
+  const std::uint8_t studyDate[] = {0x08, 0x00, 0x20, 0x00, 'D', 'A'};
+  const auto date = static_cast<std::size_t>(
+      std::search(bytes.begin(), bytes.end(), std::begin(studyDate), std::end(studyDate)) - bytes.begin());
+  ASSERT_LT(date, bytes.size());
+  bytes.insert(bytes.begin() + static_cast<std::ptrdiff_t>(date), sequence.begin(), sequence.end());
+  test::writeBytes(dir / "huge.dcm", bytes);
+  expectVolumeError([&] { loadVolume(dir.path()); }, {"huge.dcm", "container has 8 left"});
 }
 
 }  // namespace

@@ -189,5 +189,45 @@ TEST(NiftiLoader, RejectsMalformedFiles) {
   expectVolumeError([&] { loadVolume(dir / "bomb.nii.gz"); }, {"more than the expected"});
 }
 
+// Found by fuzzing: scaling that makes every voxel the same large value (7.9e28) left an empty value range, since
+// v + 1 == v in float; the histogram then divided by zero. A constant volume now always gets a non-empty range.
+TEST(NiftiLoader, ConstantLargeValuesStillGetARange) {
+  ScratchDir dir;
+  NiftiSpec spec;
+  spec.slope = 0.68f;
+  spec.intercept = 7.9e28f;
+  std::vector<std::uint8_t> samples(4 * 3 * 2 * 2);
+  for (std::size_t i = 0; i < samples.size(); ++i) samples[i] = static_cast<std::uint8_t>(i % 7);
+  writeBytes(dir / "constant.nii", buildNifti(spec, samples, 2));
+  const Volume volume = loadVolume(dir / "constant.nii");
+  EXPECT_EQ(volume.rawAt(0, 0, 0), 7.9e28f);
+  EXPECT_GT(volume.valueMax(), volume.valueMin());
+  const auto bins = volumeHistogram(volume, 64);
+  std::uint64_t counted = 0;
+  for (const auto n : bins) counted += n;
+  EXPECT_EQ(counted, volume.voxelCount());
+  EXPECT_EQ(bins.front(), volume.voxelCount());
+}
+
+// Values spanning nearly the whole float range: the histogram's arithmetic must not overflow to a NaN bin (the
+// sanitizer build turns the old float arithmetic's NaN-to-integer conversion into a failure).
+TEST(NiftiLoader, HistogramOfTheWholeFloatRange) {
+  ScratchDir dir;
+  NiftiSpec spec;
+  spec.datatype = 16;
+  spec.bitpix = 32;
+  const float values[] = {-3.3e38f, 3.3e38f, 0.f, 1.f};
+  std::vector<std::uint8_t> samples(4 * 3 * 2 * 4, 0);
+  for (std::size_t i = 0; i < 24; ++i) std::memcpy(samples.data() + 4 * i, &values[i % 4], 4);
+  writeBytes(dir / "wide.nii", buildNifti(spec, samples, 4));
+  const Volume volume = loadVolume(dir / "wide.nii");
+  EXPECT_EQ(volume.valueMin(), -3.3e38f);
+  EXPECT_EQ(volume.valueMax(), 3.3e38f);
+  const auto bins = volumeHistogram(volume, 16);
+  EXPECT_EQ(bins.front(), 6u);
+  EXPECT_EQ(bins.back(), 6u);
+  EXPECT_EQ(bins[8], 12u);
+}
+
 }  // namespace
 }  // namespace unveil

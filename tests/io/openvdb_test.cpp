@@ -11,6 +11,7 @@
 #include <vector>
 
 #include "render/io/volume_loader.h"
+#include "tests/io/allocation_probe.h"
 #include "tests/io/io_test_util.h"
 
 namespace unveil {
@@ -234,6 +235,31 @@ TEST(OpenVdbLoader, StopsQuicklyOnDamagedTopology) {
   const auto start = std::chrono::steady_clock::now();
   expectVolumeError([&] { loadOpenVdb(dir / "damaged.vdb"); }, {"damaged.vdb", "truncated or corrupt"});
   EXPECT_LT(std::chrono::steady_clock::now() - start, std::chrono::seconds(10));
+}
+
+// Damage inside the tree topology used to leak the root's child being read (OpenVDB attaches it only after reading
+// it): 338 KB per refused file, found by the fuzzer on a clipped smoke grid with one byte changed.
+TEST(OpenVdbLoader, DamagedTopologyLeaksNothing) {
+  ScratchDir dir;
+  const auto seed = readBytes(std::filesystem::path(UNVEIL_SOURCE_DIR) / "fuzz/corpus/openvdb/smoke-clip-mask.vdb");
+  ASSERT_EQ(seed.size(), 11266u);
+  auto fuzzed = seed;
+  fuzzed[1699] = 64;  // a child mask word of the first internal node: a child the file does not hold
+  writeBytes(dir / "fuzzed.vdb", fuzzed);
+  auto smoke = readBytes(sharedData("vdb/cortex/smoke.vdb"));
+  const std::pair<std::size_t, std::uint8_t> damage[] = {{812, 0xFB}, {1138, 0xC6}, {2443, 0x55}, {2469, 0x66}, {2911, 0xCD}};
+  for (const auto& [offset, value] : damage) smoke[offset] = value;
+  writeBytes(dir / "damaged.vdb", smoke);
+  for (const char* name : {"fuzzed.vdb", "damaged.vdb"}) {
+    SCOPED_TRACE(name);
+    expectVolumeError([&] { loadOpenVdb(dir / name); }, {name});  // first load: OpenVDB's one-time set-up
+    test::AllocationProbe probe;
+    expectVolumeError([&] { loadOpenVdb(dir / name); }, {name});
+    EXPECT_EQ(probe.liveBytes(), 0) << "bytes still held after a refused load";
+  }
+  // The undamaged clip loads, through the same reader.
+  writeBytes(dir / "seed.vdb", seed);
+  EXPECT_EQ(loadOpenVdb(dir / "seed.vdb").dims().x, 4);
 }
 
 }  // namespace
