@@ -25,8 +25,9 @@ using detail::splitWords;
 using detail::throwVolumeError;
 using detail::trim;
 
-// More data files than this is not a volume anyone writes by hand; refusing it bounds the name list.
-constexpr std::int64_t kMaxDataFiles = 1 << 20;
+// More data files than this (one per slice of the largest volume, eight times over) is not a volume anyone
+// writes; refusing it bounds the name list that a short pattern line would otherwise expand to.
+constexpr std::int64_t kMaxDataFiles = 1 << 16;
 
 struct DataFileSpec {
   enum class Form { kAttached, kSingle, kPattern, kList } form = Form::kAttached;

@@ -31,6 +31,9 @@ constexpr std::uint32_t kVersionGridInstancing = 216;
 constexpr std::uint32_t kVersionGridCompression = 222;
 constexpr std::uint32_t kMaxStringBytes = 1 << 20;
 constexpr std::uint32_t kMaxGrids = 1 << 16;
+// A tree node in memory over the bytes it takes in the file, at most: an internal node of 32^3 or 16^3 entries is
+// about 34 times its two masks, a leaf (its buffer included) about 35 times its value mask; rounded up.
+constexpr std::uint64_t kMaxTreeBytesPerFileByte = 40;
 
 // OpenVDB reads without checking for the end of the stream, so a truncated file would load silently as garbage.
 // This walks the file's own table of contents (header, metadata, grid descriptors with their byte ranges) and
@@ -342,6 +345,18 @@ Volume readVdb(detail::InputFile& file, const LoadOptions& options) {
       const Vec3i savedDims{static_cast<int>(saved[0]), static_cast<int>(saved[1]), static_cast<int>(saved[2])};
       detail::checkedLoadBytes(path, VoxelType::kFloat32, savedDims, options, treeBytes);
     }
+  }
+  // The tree read from the file's own structure, whatever its metadata claim: every node costs at least its masks
+  // in the file, and no node takes more than kMaxTreeBytesPerFileByte times that in memory, so the grid's byte
+  // range bounds the tree before it is read.
+  const auto gridBytes =
+      static_cast<std::uint64_t>(chosen->descriptor.getEndPos() - chosen->descriptor.getGridPos());
+  const std::uint64_t maxTreeBytes = gridBytes * kMaxTreeBytesPerFileByte;
+  if (options.memoryBudgetBytes && maxTreeBytes > *options.memoryBudgetBytes) {
+    throwVolumeError(path, "grid '" + gridName + "' may take up to " + std::to_string(maxTreeBytes) +
+                               " bytes in memory as it is read (" + std::to_string(gridBytes) +
+                               " bytes in the file), more than the " + std::to_string(*options.memoryBudgetBytes) +
+                               " bytes of memory left for volumes");
   }
 
   const openvdb::GridBase::Ptr grid = reader.readFull(*chosen);

@@ -195,6 +195,19 @@ TEST(LoadSizes, TheMemoryBudgetRefusesBeforeAllocatingAndTheHookSeesEveryLoad) {
   }
 }
 
+TEST(LoadSizes, AnOpenVdbTreeIsBoundedByItsBytesBeforeItIsRead) {
+  // Metadata can lie; the file's own size cannot: the tree of a grid is bounded by 40 times its bytes.
+  const fs::path sphere = sharedData("vdb/cortex/sphere.vdb");
+  const Volume volume = loadVolume(sphere);
+  const std::uint64_t bound = 40 * fs::file_size(sphere);
+  ASSERT_LT(volume.memoryBytes() * 2, bound);
+  LoadOptions options;
+  options.memoryBudgetBytes = bound / 2;  // the dense volume fits, the tree's worst case does not
+  expectRefusedBeforeAllocating([&] { loadVolume(sphere, options); }, {"may take up to", "memory left for volumes"});
+  options.memoryBudgetBytes = bound + volume.memoryBytes();
+  EXPECT_EQ(loadVolume(sphere, options).memoryBytes(), volume.memoryBytes());
+}
+
 TEST(LoadSizes, GzipFormatsCheckTheRatioBeforeAllocating) {
   ScratchDir dir;
   const auto stream = test::gzipZeros(1 << 20);
