@@ -384,6 +384,12 @@ SliceInfo readSlice(const std::filesystem::path& path, const LoadOptions& option
       throwVolumeError(path, "pixel data is truncated: the elements need " + std::to_string(claimed) +
                                  " bytes, the file has " + std::to_string(fileSize));
     }
+  } else if (static_cast<double>(expected) > options.maxExpansionRatio * static_cast<double>(fileSize)) {
+    // Compressed pixel data are decoded in the second pass, after the volume is allocated: a slice that would
+    // have to expand beyond the ratio is refused now.
+    throwVolumeError(path, "compressed pixel data of " + std::to_string(fileSize) + " bytes cannot hold a " +
+                               std::to_string(slice.columns) + "x" + std::to_string(slice.rows) +
+                               " slice within the allowed expansion ratio");
   }
   if (pixels) {
     if (image.GetBufferLength() != expected) {
