@@ -31,14 +31,16 @@ constexpr std::uint32_t kVersionGridInstancing = 216;
 constexpr std::uint32_t kVersionGridCompression = 222;
 constexpr std::uint32_t kMaxStringBytes = 1 << 20;
 constexpr std::uint32_t kMaxGrids = 1 << 16;
+// A tree node in memory over the bytes it takes in the file, at most: an internal node of 32^3 or 16^3 entries is
+// about 34 times its two masks, a leaf (its buffer included) about 35 times its value mask; rounded up.
+constexpr std::uint64_t kMaxTreeBytesPerFileByte = 40;
 
 // OpenVDB reads without checking for the end of the stream, so a truncated file would load silently as garbage.
 // This walks the file's own table of contents (header, metadata, grid descriptors with their byte ranges) and
 // refuses any entry that points past the end of the file before OpenVDB sees it, with a message saying where.
 class LayoutChecker {
  public:
-  LayoutChecker(const std::filesystem::path& path, std::uint64_t size)
-      : path_(path), size_(size), in_(detail::openBinaryFile(path)) {}
+  explicit LayoutChecker(detail::InputFile& file) : path_(file.path()), size_(file.size()), in_(file.stream()) {}
 
   void check() {
     if (size_ < 8 || readI64(size_) != kVdbMagic) throwVolumeError(path_, "not an OpenVDB file (bad magic number)");
@@ -131,13 +133,73 @@ class LayoutChecker {
 
   const std::filesystem::path& path_;
   std::uint64_t size_;
-  std::ifstream in_;
+  std::istream& in_;
   std::uint64_t position_ = 0;
+};
+
+// The root level of a tree's topology, read so that nothing leaks when the file fails inside it: OpenVDB's own
+// RootNode::readTopology attaches each child of the root only after the child's topology has been read, so a
+// damaged file leaks that child and everything read below it (found by fuzzing: every refused upload cost memory).
+// Here each child is attached first and then read; the tree owns whatever was read when an error comes.
+template <typename RootT>
+void readRootTopology(RootT& root, std::istream& is, bool fromHalf) {
+  using ChildT = typename RootT::ChildNodeType;
+  using ValueT = typename RootT::ValueType;
+  if (openvdb::io::getFormatVersion(is) < openvdb::OPENVDB_FILE_VERSION_ROOTNODE_MAP) {
+    root.readTopology(is, fromHalf);  // formats older than the checker accepts
+    return;
+  }
+  ValueT background{};
+  is.read(reinterpret_cast<char*>(&background), sizeof background);
+  root.setBackground(background, false);
+  openvdb::io::setGridBackgroundValuePtr(is, &root.background());
+  openvdb::Index numTiles = 0, numChildren = 0;
+  is.read(reinterpret_cast<char*>(&numTiles), sizeof numTiles);
+  is.read(reinterpret_cast<char*>(&numChildren), sizeof numChildren);
+  for (openvdb::Index n = 0; n < numTiles; ++n) {
+    std::int32_t origin[3];
+    ValueT value{};
+    unsigned char active = 0;  // a byte, not a bool: any value the file holds is defined
+    is.read(reinterpret_cast<char*>(origin), sizeof origin);
+    is.read(reinterpret_cast<char*>(&value), sizeof value);
+    is.read(reinterpret_cast<char*>(&active), 1);
+    root.addTile(openvdb::Coord(origin), value, active != 0);
+  }
+  for (openvdb::Index n = 0; n < numChildren; ++n) {
+    std::int32_t origin[3];
+    is.read(reinterpret_cast<char*>(origin), sizeof origin);
+    auto* child = new ChildT(openvdb::PartialCreate(), openvdb::Coord(origin), background);
+    root.addChild(child);  // owned by the tree from here on
+    child->readTopology(is, fromHalf);
+  }
+}
+
+// A grid type that reads its root level with readRootTopology, registered in place of OpenVDB's float and double
+// grids (same type name, same behaviour otherwise).
+template <typename BaseGrid>
+class OwningTopologyGrid final : public BaseGrid {
+ public:
+  static openvdb::GridBase::Ptr factory() { return std::make_shared<OwningTopologyGrid>(); }
+  // Replaces the registered factory of BaseGrid's type with this one.
+  static void install() {
+    openvdb::GridBase::unregisterGrid(BaseGrid::gridType());
+    openvdb::GridBase::registerGrid(BaseGrid::gridType(), factory);
+  }
+  void readTopology(std::istream& is) override {
+    std::int32_t bufferCount = 0;  // TreeBase's field: always 1 in files of this age
+    is.read(reinterpret_cast<char*>(&bufferCount), sizeof bufferCount);
+    this->tree().clearAllAccessors();
+    readRootTopology(this->tree().root(), is, this->saveFloatAsHalf());
+  }
 };
 
 void initializeOpenVdb() {
   static std::once_flag once;
-  std::call_once(once, [] { openvdb::initialize(); });
+  std::call_once(once, [] {
+    openvdb::initialize();
+    OwningTopologyGrid<openvdb::FloatGrid>::install();
+    OwningTopologyGrid<openvdb::DoubleGrid>::install();
+  });
 }
 
 std::string describeGrid(const openvdb::GridBase& grid, const std::string& name) {
@@ -217,8 +279,11 @@ class GridReader : public openvdb::io::Archive {
   std::vector<Entry> entries_;
 };
 
-Volume readVdb(const std::filesystem::path& path, const LoadOptions& options) {
-  std::ifstream in = detail::openBinaryFile(path);
+Volume readVdb(detail::InputFile& file, const LoadOptions& options) {
+  const std::filesystem::path& path = file.path();
+  std::istream& in = file.stream();
+  in.clear();
+  in.seekg(0);
   in.exceptions(std::ios::badbit | std::ios::failbit | std::ios::eofbit);
   GridReader reader(in);
   const auto& entries = reader.entries();
@@ -263,10 +328,35 @@ Volume readVdb(const std::filesystem::path& path, const LoadOptions& options) {
       }
     }
   }
-  if (const auto memBytes = metadata.getMetadata<openvdb::Int64Metadata>(openvdb::GridBase::META_FILE_MEM_BYTES);
-      memBytes && memBytes->value() > 0 && static_cast<std::uint64_t>(memBytes->value()) > options.limits.maxBytes) {
-    throwVolumeError(path, "grid '" + gridName + "' needs " + std::to_string(memBytes->value()) +
+  const auto memBytesMeta = metadata.getMetadata<openvdb::Int64Metadata>(openvdb::GridBase::META_FILE_MEM_BYTES);
+  const std::uint64_t treeBytes =
+      memBytesMeta && memBytesMeta->value() > 0 ? static_cast<std::uint64_t>(memBytesMeta->value()) : 0;
+  if (treeBytes > options.limits.maxBytes) {
+    throwVolumeError(path, "grid '" + gridName + "' needs " + std::to_string(treeBytes) +
                                " bytes in memory, more than the limit of " + std::to_string(options.limits.maxBytes));
+  }
+  if (bboxMin && bboxMax) {
+    // The dense copy of the saved box, beside the tree it is copied from, must fit before the tree is read.
+    std::int64_t saved[3];
+    for (int axis = 0; axis < 3; ++axis) {
+      saved[axis] = static_cast<std::int64_t>(bboxMax->value()[axis]) - bboxMin->value()[axis] + 1;
+    }
+    if (saved[0] >= 1 && saved[1] >= 1 && saved[2] >= 1) {
+      const Vec3i savedDims{static_cast<int>(saved[0]), static_cast<int>(saved[1]), static_cast<int>(saved[2])};
+      detail::checkedLoadBytes(path, VoxelType::kFloat32, savedDims, options, treeBytes);
+    }
+  }
+  // The tree read from the file's own structure, whatever its metadata claim: every node costs at least its masks
+  // in the file, and no node takes more than kMaxTreeBytesPerFileByte times that in memory, so the grid's byte
+  // range bounds the tree before it is read.
+  const auto gridBytes =
+      static_cast<std::uint64_t>(chosen->descriptor.getEndPos() - chosen->descriptor.getGridPos());
+  const std::uint64_t maxTreeBytes = gridBytes * kMaxTreeBytesPerFileByte;
+  if (options.memoryBudgetBytes && maxTreeBytes > *options.memoryBudgetBytes) {
+    throwVolumeError(path, "grid '" + gridName + "' may take up to " + std::to_string(maxTreeBytes) +
+                               " bytes in memory as it is read (" + std::to_string(gridBytes) +
+                               " bytes in the file), more than the " + std::to_string(*options.memoryBudgetBytes) +
+                               " bytes of memory left for volumes");
   }
 
   const openvdb::GridBase::Ptr grid = reader.readFull(*chosen);
@@ -291,16 +381,18 @@ Volume readVdb(const std::filesystem::path& path, const LoadOptions& options) {
     throwVolumeError(path, "grid '" + gridName + "' is corrupt: it has " + std::to_string(grid->activeVoxelCount()) +
                                " active voxels, the file records " + std::to_string(voxelCount->value()));
   }
-  const openvdb::Coord extent = bbox.dim();
+  // In 64 bits: a damaged tree's box may span more than int32 (Coord::dim would overflow).
+  std::int64_t extent[3];
   for (int axis = 0; axis < 3; ++axis) {
+    extent[axis] = static_cast<std::int64_t>(bbox.max()[axis]) - bbox.min()[axis] + 1;
     if (extent[axis] < 1 || extent[axis] > options.limits.maxDimension) {
       throwVolumeError(path, "grid '" + gridName + "' spans " + std::to_string(extent[axis]) + " voxels on axis " +
                                  std::to_string(axis) + ", more than the limit of " +
                                  std::to_string(options.limits.maxDimension));
     }
   }
-  const Vec3i dims{extent[0], extent[1], extent[2]};
-  checkedVolumeBytes(VoxelType::kFloat32, dims, options.limits, path.string());
+  const Vec3i dims{static_cast<int>(extent[0]), static_cast<int>(extent[1]), static_cast<int>(extent[2])};
+  detail::checkedLoadBytes(path, VoxelType::kFloat32, dims, options);
 
   const openvdb::Vec3d voxelSize = grid->voxelSize();
   Vec3f spacing{};
@@ -313,7 +405,7 @@ Volume readVdb(const std::filesystem::path& path, const LoadOptions& options) {
     *spacingOut[axis] = static_cast<float>(size);
   }
 
-  Volume volume(VoxelType::kFloat32, dims, spacing, options.limits);
+  Volume volume = detail::allocateVolume(path, VoxelType::kFloat32, dims, spacing, options, grid->memUsage());
   const bool isDouble = grid->isType<openvdb::DoubleGrid>();
   double background = 0.0;
   if (isDouble) {
@@ -350,11 +442,11 @@ Volume readVdb(const std::filesystem::path& path, const LoadOptions& options) {
 }  // namespace
 
 Volume loadOpenVdb(const std::filesystem::path& path, const LoadOptions& options) {
-  const std::uint64_t size = detail::regularFileSize(path);
-  LayoutChecker(path, size).check();
+  detail::InputFile file = detail::openInput(path, options);
+  LayoutChecker(file).check();
   initializeOpenVdb();
   try {
-    return readVdb(path, options);
+    return readVdb(file, options);
   } catch (const VolumeError&) {
     throw;
   } catch (const openvdb::Exception& e) {
