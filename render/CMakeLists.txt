@@ -15,6 +15,8 @@ if(UNVEIL_HAVE_CUDA)
   list(APPEND UNVEIL_RENDER_SOURCES ${UNVEIL_CUDA_SOURCES})
 endif()
 add_library(unveil_render STATIC ${UNVEIL_RENDER_SOURCES})
+# The lens path grid classifies voxel values as the device does: no fused multiply-adds on the host either.
+set_source_files_properties(${CMAKE_CURRENT_SOURCE_DIR}/lens/lens_path_grid.cpp PROPERTIES COMPILE_OPTIONS -ffp-contract=off)
 # GDCM reads DICOM series (io/dicom_loader.cpp).
 find_package(GDCM REQUIRED)
 target_link_libraries(unveil_render PRIVATE gdcmMSFF)

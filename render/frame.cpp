@@ -102,7 +102,11 @@ LensFrame makeLensFrame(const ResolvedLens& resolved, const CameraFrame& camera)
   const Vec3f target = *s.target;
   lens.pTarget = target;
   lens.fishAxis = lensAxis(s, target, camera);
-  lens.pStop = target - lens.fishAxis * s.standoffMm.value_or(0.f);
+  // With waypoints the stop point stays on the last leg, so that the centre line never runs back towards the
+  // eye (a path faded in keeps the standoff chosen for the one before).
+  float standoff = s.standoffMm.value_or(0.f);
+  if (!s.path.empty()) standoff = std::min(standoff, kMaxStandoffFractionOfEyeDistance * length(target - s.path.back()));
+  lens.pStop = target - lens.fishAxis * standoff;
   lens.fishRight = normalize(camera.right - lens.fishAxis * dot(camera.right, lens.fishAxis));
   if (length(lens.fishRight) == 0.f) lens.fishRight = normalize(cross(lens.fishAxis, camera.up));
   lens.fishUp = cross(lens.fishRight, lens.fishAxis);
@@ -144,6 +148,12 @@ ResolvedLens resolveLens(const Volume& volume, const RenderView& view) {
   if (s.path.size() > static_cast<std::size_t>(kMaxLensWaypoints)) {
     throw FrameError("lens.path: at most " + std::to_string(kMaxLensWaypoints) + " waypoints");
   }
+  for (std::size_t i = 0; i < s.path.size(); ++i) {
+    const Vec3f w = s.path[i];
+    if (!std::isfinite(w.x) || !std::isfinite(w.y) || !std::isfinite(w.z)) {
+      throw FrameError("lens.path: waypoint " + std::to_string(i) + " is not finite");
+    }
+  }
   resolved.radiusPx = clampedRadiusPx(s, camera);
   s.radiusPx = resolved.radiusPx;
   resolved.alpha0Degrees = lensDiskAngleDegrees(camera, resolved.radiusPx);
@@ -172,8 +182,9 @@ ResolvedLens resolveLens(const Volume& volume, const RenderView& view) {
   auto standoffFor = [&](float fovDegrees) {
     const SlabHit back = intersectBox(target, -axis, Vec3f{0, 0, 0}, box);
     const float toBoxBorder = std::max(back.tFar, 0.f);
-    const float maxMm =
-        std::min(toBoxBorder, kMaxStandoffFractionOfEyeDistance * length(target - camera.eye));
+    // The stop point lies on the last leg of the centre line: the one from the eye, or from the last waypoint.
+    const Vec3f legStart = s.path.empty() ? camera.eye : s.path.back();
+    const float maxMm = std::min(toBoxBorder, kMaxStandoffFractionOfEyeDistance * length(target - legStart));
     return autoStandoffMm(volume, lut, region, target, axis, 0.5f * radiansFromDegrees(fovDegrees), voxelMm, maxMm,
                           std::min(fallbackStandoff, std::max(maxMm, voxelMm)));
   };
