@@ -32,7 +32,7 @@ constexpr float kPathWallOpacity = 0.3f;
 constexpr int kPathMultiplierOne = 16;
 constexpr std::uint16_t kPathWallMultiplier = 0;
 // Cost units per voxel of length (of the smallest spacing) in clear space.
-constexpr int kPathCostPerVoxel = 32;
+constexpr int kPathCostPerVoxel = 64;
 constexpr std::uint32_t kPathUnreached = 0xffffffffu;
 
 // The 26 moves to the neighbours of a cell; move m is offset (m' % 3 - 1, m' / 3 % 3 - 1, m' / 9 - 1) with m'
@@ -92,8 +92,10 @@ UNVEIL_HD std::uint8_t classifyPathCell(const PathClassifier& c, float rawMin, f
   const float n = static_cast<float>(c.lutSize - 1);
   const float lo = clampf(normalizedExactly(rawMin, c.scale, c.offset), 0.f, 1.f) * n;
   const float hi = clampf(normalizedExactly(rawMax, c.scale, c.offset), 0.f, 1.f) * n;
-  int i0 = static_cast<int>(floorf(lo));
-  int i1 = static_cast<int>(ceilf(hi));
+  // Both are in [0, n]: truncation is the floor, and one more where it cut something off the ceiling.
+  int i0 = static_cast<int>(lo);
+  int i1 = static_cast<int>(hi);
+  if (static_cast<float>(i1) < hi) ++i1;
   i0 = i0 < 0 ? 0 : (i0 > c.lutSize - 1 ? c.lutSize - 1 : i0);
   i1 = i1 < i0 ? i0 : (i1 > c.lutSize - 1 ? c.lutSize - 1 : i1);
   return rangeMaxLevel(c.levelTable, c.lutSize, i0, i1);
@@ -139,8 +141,8 @@ UNVEIL_HD std::uint32_t pathMoveCost(std::uint32_t length, std::uint16_t multipl
 
 // Saturating addition: an unreached cell stays unreached.
 UNVEIL_HD std::uint32_t pathCostAdd(std::uint32_t a, std::uint32_t b) {
-  const std::uint64_t s = static_cast<std::uint64_t>(a) + b;
-  return s >= kPathUnreached ? kPathUnreached - 1u : static_cast<std::uint32_t>(s);
+  const std::uint32_t s = a + b;
+  return s < a || s == kPathUnreached ? kPathUnreached - 1u : s;
 }
 
 }  // namespace unveil

@@ -282,6 +282,7 @@ GapOrbitResult measureGapOrbit(const GapScene& scene, const GapOrbitSettings& se
   for (float yaw : settings.yawDegrees) angles.push_back({yaw, 0.f});
   for (float pitch : settings.pitchDegrees) angles.push_back({0.f, pitch});
   std::vector<Vec3f> lastFree;
+  const BrickRanges ranges = computeBrickRanges(scene.withTarget);
   for (const auto& [yaw, pitch] : angles) {
     GapOrbitStep step;
     step.yawDegrees = yaw;
@@ -293,7 +294,7 @@ GapOrbitResult measureGapOrbit(const GapScene& scene, const GapOrbitSettings& se
     request.gap = result.gap;
     request.lastFreePath = lastFree;
     const auto start = std::chrono::steady_clock::now();
-    const LensPath path = chooseLensPath(scene.withTarget, scene.transferFunction, request, solver);
+    const LensPath path = chooseLensPath(scene.withTarget, &ranges, scene.transferFunction, request, solver);
     step.chooseMs = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count();
     if (path.kind != LensPathKind::kNoFreePath) lastFree = path.waypoints;
     step.kind = path.kind;

@@ -82,8 +82,7 @@ const char* lensPathKindName(LensPathKind kind) {
   return "unknown";
 }
 
-float centreLineOpacity(const Volume& volume, const std::vector<Vec4f>& lut, const TargetRegion& region, Vec3f eyeMm,
-                        const std::vector<Vec3f>& waypoints, Vec3f targetMm) {
+float centreLineOpacity(const LensPathProbe& probe, Vec3f eyeMm, const std::vector<Vec3f>& waypoints, Vec3f targetMm) {
   std::vector<Vec3f> points;
   points.reserve(waypoints.size() + 2);
   points.push_back(eyeMm);
@@ -91,36 +90,11 @@ float centreLineOpacity(const Volume& volume, const std::vector<Vec4f>& lut, con
   points.push_back(targetMm);
   for (const Vec3f& p : points)
     if (!finite(p)) throw LensPathError("lens path: a waypoint is not finite");
-  const float voxelMm = minComponent(volume.spacingMm());
-  const float stepMm = LensPathLimits::kSampleStepVoxels * voxelMm;
-  const Vec3f extent = volume.extentMm();
-  const Vec3f toVoxel = Vec3f{1, 1, 1} / volume.spacingMm();
-  // Opacity in the table is per voxel of the smallest spacing; each sample stands for stepMm of it.
-  const float stepRatio = LensPathLimits::kSampleStepVoxels;
-  return withHostSampler(volume, [&](const auto& sampler) {
-    float gathered = 0.f;
-    for (std::size_t i = 0; i + 1 < points.size(); ++i) {
-      const Vec3f a = points[i], b = points[i + 1];
-      const float legMm = length(b - a);
-      if (!(legMm > 0.f)) continue;
-      const Vec3f dir = (b - a) / legMm;
-      const SlabHit hit = intersectBox(a, dir, Vec3f{0, 0, 0}, extent);
-      const float t0 = std::max(hit.tNear, 0.f), t1 = std::min(hit.tFar, legMm);
-      if (!(t0 < t1)) continue;
-      // The count of samples is fixed up front, so the loop ends whatever the rounding of t.
-      const int samples = static_cast<int>(std::ceil((t1 - t0) / stepMm));
-      for (int k = 0; k < samples; ++k) {
-        const Vec3f p = a + dir * (t0 + (static_cast<float>(k) + 0.5f) * stepMm);
-        if (!insideBox(p, extent) || inRegion(region, volume, p)) continue;
-        const float alpha = std::min(opacityOf(lut, sampler.sample(p * toVoxel)), kMaxSampleOpacity);
-        if (!(alpha > 0.f)) continue;
-        const float stepAlpha = 1.f - std::pow(1.f - alpha, stepRatio);
-        gathered += (1.f - gathered) * stepAlpha;
-        if (gathered >= kMaxSampleOpacity) return gathered;
-      }
-    }
-    return gathered;
-  });
+  float gathered = 0.f;
+  for (std::size_t i = 0; i + 1 < points.size() && gathered < kMaxSampleOpacity; ++i) {
+    gathered = traceSegment(probe, points[i], points[i + 1], gathered, false, kMaxSampleOpacity).opacity;
+  }
+  return gathered;
 }
 
 LensGap findLensGap(const Volume& volume, const TransferFunction& transferFunction, Vec3f eyeMm, Vec3f targetMm) {
@@ -201,28 +175,32 @@ LensPathGridSolver cpuLensPathGridSolver(const Volume& volume) {
   return [&volume](const LensPathGridProblem& problem) { return solveLensPathGridCpu(volume, problem); };
 }
 
-LensPath searchLensPath(const Volume& volume, const std::vector<Vec4f>& lut, const TargetRegion& region, Vec3f eyeMm,
-                        Vec3f targetMm, const LensPathGridSolver& solver) {
+namespace {
+
+// One search on one grid (searchLensPath): kSearched, or kNoFreePath; stats add up over tries.
+LensPath searchOnGrid(const LensPathProbe& probe, Vec3f eyeMm, Vec3f targetMm, const LensPathGridSolver& solver,
+                      float widen, LensPathSearchStats& stats) {
   using L = LensPathLimits;
   const Clock::time_point start = Clock::now();
   LensPath result;
   result.kind = LensPathKind::kNoFreePath;
   result.opacity = 1.f;
-  const LensPathGridProblem problem = makeLensPathGridProblem(volume, lut, region, eyeMm, targetMm);
-  const LensPathGridField field = solver ? solver(problem) : solveLensPathGridCpu(volume, problem);
+  const LensPathGridProblem problem = makeLensPathGridProblem(probe, eyeMm, targetMm, widen);
+  const LensPathGridField field = solver ? solver(problem) : solveLensPathGridCpu(*probe.volume, problem);
   if (field.levels.size() != problem.cellCount() || field.multipliers.size() != problem.cellCount() ||
       field.costs.size() != problem.cellCount()) {
     throw LensPathError("lens path: the grid solver returned a field of the wrong size");
   }
-  LensPathSearchStats& stats = result.search;
   stats.ran = true;
   stats.cellVoxels = problem.grid.cellVoxels;
-  stats.cells = problem.cellCount();
-  stats.work = field.work;
-  stats.gridMs = msSince(start);
+  stats.cells += problem.cellCount();
+  stats.work += field.work;
+  stats.gridMs += msSince(start);
+  const Clock::time_point afterGrid = Clock::now();
+  auto finish = [&] { stats.totalMs += msSince(afterGrid); };
   const std::vector<std::uint32_t> cells = tracePathCells(problem, field);
   if (cells.size() < 2) {
-    stats.totalMs = msSince(start);
+    finish();
     return result;
   }
 
@@ -240,7 +218,7 @@ LensPath searchLensPath(const Volume& volume, const std::vector<Vec4f>& lut, con
   const double bend = L::kBendPenaltyVoxels * kPathCostPerVoxel;
   constexpr double kBlocked = std::numeric_limits<double>::infinity();
   auto legCost = [&](Vec3f a, Vec3f b) {
-    const GridLeg leg = gridLeg(problem, field, a, b);
+    const GridLeg leg = gridLeg(probe, problem, field, a, b);
     return leg.open && leg.opticalDepth <= depthLimit ? leg.cost : kBlocked;
   };
   // Leg costs between vertices, from the eye (index n) and to the target (index n + 1), computed on demand.
@@ -281,7 +259,7 @@ LensPath searchLensPath(const Volume& volume, const std::vector<Vec4f>& lut, con
       }
     }
   if (bestTotal == kBlocked) {
-    stats.totalMs = msSince(start);
+    finish();
     return result;
   }
   std::vector<Vec3f> waypoints(static_cast<std::size_t>(bestK));
@@ -318,8 +296,8 @@ LensPath searchLensPath(const Volume& volume, const std::vector<Vec4f>& lut, con
     }
   }
   // The grid bounds the opacity from above; the samples themselves decide.
-  const float opacity = centreLineOpacity(volume, lut, region, eyeMm, waypoints, targetMm);
-  stats.totalMs = msSince(start);
+  const float opacity = centreLineOpacity(probe, eyeMm, waypoints, targetMm);
+  finish();
   if (opacity > L::kMaxFreeOpacity) return result;
   result.kind = LensPathKind::kSearched;
   result.waypoints = std::move(waypoints);
@@ -327,33 +305,47 @@ LensPath searchLensPath(const Volume& volume, const std::vector<Vec4f>& lut, con
   return result;
 }
 
-LensPath chooseLensPath(const Volume& volume, const TransferFunction& transferFunction, const LensPathRequest& request,
-                        const LensPathGridSolver& solver) {
+}  // namespace
+
+LensPath searchLensPath(const LensPathProbe& probe, Vec3f eyeMm, Vec3f targetMm, const LensPathGridSolver& solver) {
+  LensPathSearchStats stats;
+  LensPath result;
+  for (float widen : {1.f, LensPathGridLimits::kRetryWiden}) {
+    result = searchOnGrid(probe, eyeMm, targetMm, solver, widen, stats);
+    if (result.kind == LensPathKind::kSearched) break;
+  }
+  stats.totalMs += stats.gridMs;
+  result.search = stats;
+  return result;
+}
+
+LensPath chooseLensPath(const Volume& volume, const BrickRanges* ranges, const TransferFunction& transferFunction,
+                        const LensPathRequest& request, const LensPathGridSolver& solver) {
   using L = LensPathLimits;
   checkPositions(volume, request.eyeMm, request.targetMm);
   if (request.userPath.size() > static_cast<std::size_t>(kMaxLensWaypoints)) {
     throw LensPathError("lens path: at most " + std::to_string(kMaxLensWaypoints) + " waypoints");
   }
-  const std::vector<Vec4f> lut = bakeTransferFunction(transferFunction);
   const float voxelMm = minComponent(volume.spacingMm());
   const bool useGap = gapServes(request.gap, request.targetMm, voxelMm);
   const Vec3f axisHint = useGap ? request.gap.axis : normalize(request.targetMm - request.eyeMm);
-  const TargetRegion region = growTargetRegion(volume, lut, request.targetMm, axisHint);
+  const LensPathProbe probe =
+      makeLensPathProbe(volume, ranges, bakeTransferFunction(transferFunction), request.targetMm, axisHint);
   LensPath result;
   if (!request.userPath.empty()) {
     result.kind = LensPathKind::kUser;
     result.waypoints = request.userPath;
-    result.opacity = centreLineOpacity(volume, lut, region, request.eyeMm, request.userPath, request.targetMm);
+    result.opacity = centreLineOpacity(probe, request.eyeMm, request.userPath, request.targetMm);
     return result;
   }
-  result.opacity = centreLineOpacity(volume, lut, region, request.eyeMm, {}, request.targetMm);
+  result.opacity = centreLineOpacity(probe, request.eyeMm, {}, request.targetMm);
   if (result.opacity <= L::kMaxFreeOpacity) return result;  // kStraight
   if (useGap) {
     // The passage's mouth first: from there the leg to the target runs down the axis of the opening, through
     // every layer the axis passed; then the narrowest point itself.
     float bestOpacity = std::numeric_limits<float>::infinity();
     for (const Vec3f& waypoint : {request.gap.mouthMm, request.gap.narrowestMm}) {
-      const float opacity = centreLineOpacity(volume, lut, region, request.eyeMm, {waypoint}, request.targetMm);
+      const float opacity = centreLineOpacity(probe, request.eyeMm, {waypoint}, request.targetMm);
       if (opacity <= L::kMaxFreeOpacity && opacity < bestOpacity) {
         bestOpacity = opacity;
         result.kind = LensPathKind::kThroughGap;
@@ -363,11 +355,20 @@ LensPath chooseLensPath(const Volume& volume, const TransferFunction& transferFu
     }
     if (result.kind == LensPathKind::kThroughGap) return result;
   }
-  LensPath searched = searchLensPath(volume, lut, region, request.eyeMm, request.targetMm, solver);
+  LensPath searched = searchLensPath(probe, request.eyeMm, request.targetMm, solver);
   if (searched.kind == LensPathKind::kSearched) return searched;
   searched.waypoints = request.lastFreePath;
-  searched.opacity = centreLineOpacity(volume, lut, region, request.eyeMm, searched.waypoints, request.targetMm);
+  searched.opacity = centreLineOpacity(probe, request.eyeMm, searched.waypoints, request.targetMm);
   return searched;
+}
+
+LensPath chooseLensPath(const LoadedVolume& volume, const TransferFunction& transferFunction,
+                        const LensPathRequest& request, const LensPathGridSolver& solver) {
+  return chooseLensPath(volume.volume, &volume.ranges, transferFunction, request, solver);
+}
+
+LensGap findLensGap(const LoadedVolume& volume, const TransferFunction& transferFunction, Vec3f eyeMm, Vec3f targetMm) {
+  return findLensGap(volume.volume, transferFunction, eyeMm, targetMm);
 }
 
 std::vector<Vec3f> blendLensPaths(Vec3f eyeMm, Vec3f targetMm, const std::vector<Vec3f>& from,

@@ -11,6 +11,7 @@
 #include "render/lens/lens_auto.h"
 #include "render/lens/lens_path_grid.h"
 #include "render/view/transfer_function_points.h"
+#include "render/volume/loaded_volume.h"
 #include "render/volume/volume.h"
 
 namespace unveil {
@@ -59,6 +60,7 @@ struct LensGap {
 
 // The gap memory of a lens opened on `targetMm` seen from `eyeMm`. Throws LensPathError for hostile positions.
 LensGap findLensGap(const Volume& volume, const TransferFunction& transferFunction, Vec3f eyeMm, Vec3f targetMm);
+LensGap findLensGap(const LoadedVolume& volume, const TransferFunction& transferFunction, Vec3f eyeMm, Vec3f targetMm);
 
 struct LensPathRequest {
   Vec3f eyeMm;
@@ -90,21 +92,21 @@ using LensPathGridSolver = std::function<LensPathGridField(const LensPathGridPro
 LensPathGridSolver cpuLensPathGridSolver(const Volume& volume);
 
 // The centre line for the lens now: the user's path; else the straight axis while it is free; else eye -> kept
-// gap -> target; else a searched path; else kNoFreePath with request.lastFreePath. Throws LensPathError for
-// hostile positions (not finite, the target outside the volume, the eye on the target). An empty solver means
-// the CPU's.
-LensPath chooseLensPath(const Volume& volume, const TransferFunction& transferFunction, const LensPathRequest& request,
-                        const LensPathGridSolver& solver = {});
+// gap -> target; else a searched path; else kNoFreePath with request.lastFreePath. `ranges` (may be null) lets
+// the line traces skip empty bricks. Throws LensPathError for hostile positions (not finite, the target outside
+// the volume, the eye on the target). An empty solver means the CPU's.
+LensPath chooseLensPath(const Volume& volume, const BrickRanges* ranges, const TransferFunction& transferFunction,
+                        const LensPathRequest& request, const LensPathGridSolver& solver = {});
+LensPath chooseLensPath(const LoadedVolume& volume, const TransferFunction& transferFunction,
+                        const LensPathRequest& request, const LensPathGridSolver& solver = {});
 
 // The search alone: grid, cheapest cell path, waypoints by a shortest path with a bend penalty over the cell
 // path's vertices, smoothing. kSearched, or kNoFreePath with no waypoints.
-LensPath searchLensPath(const Volume& volume, const std::vector<Vec4f>& lut, const TargetRegion& region, Vec3f eyeMm,
-                        Vec3f targetMm, const LensPathGridSolver& solver);
+LensPath searchLensPath(const LensPathProbe& probe, Vec3f eyeMm, Vec3f targetMm, const LensPathGridSolver& solver);
 
 // Opacity gathered along eye -> waypoints -> target, from where it enters the volume until the target, the
 // target's own region left out, sampled as the renderer samples.
-float centreLineOpacity(const Volume& volume, const std::vector<Vec4f>& lut, const TargetRegion& region, Vec3f eyeMm,
-                        const std::vector<Vec3f>& waypoints, Vec3f targetMm);
+float centreLineOpacity(const LensPathProbe& probe, Vec3f eyeMm, const std::vector<Vec3f>& waypoints, Vec3f targetMm);
 
 // The waypoints in between two paths, at t in [0, 1] (eased here; t <= 0 gives `from`, t >= 1 `to`). Both paths are
 // read as polylines eye -> waypoints -> target and sampled at the union of their corners' positions (as shares of

@@ -4,12 +4,14 @@
 #include "render/lens/lens_path_grid.h"
 
 #include <algorithm>
-#include <bit>
 #include <cmath>
+#include <cstring>
 #include <limits>
 #include <string>
+#include <type_traits>
 
 #include "render/core/transfer_function.h"
+#include "render/volume/host_sampler.h"
 
 namespace unveil {
 
@@ -41,124 +43,170 @@ AxisCells axisCells(float lo, float hi, int c) {
   return a;
 }
 
-// Min and max of raw voxel values over every cell's window, by separable passes: along x, then y, then z.
+// Every cell's level from the smallest and largest raw value in its window, one layer of cells at a time (so
+// the working set stays a few rows): per voxel row the minima and maxima of the cells' x windows, folded into the
+// layer's cells whose y window holds the row.
 template <typename T>
-void cellRawRanges(const Volume& volume, const PathGrid& g, std::vector<float>& cellMin, std::vector<float>& cellMax) {
+void classifyCells(const Volume& volume, const LensPathGridProblem& p, std::vector<std::uint8_t>& levels) {
   const T* data = volume.voxels<T>();
+  const PathGrid& g = p.grid;
   const Vec3i d = volume.dims();
   const int c = g.cellVoxels;
-  const int wx = c * g.cells.x + 1, wy = c * g.cells.y + 1, wz = c * g.cells.z + 1;
-  auto clampedAxis = [](int first, int count, int n) {
-    std::vector<int> v(static_cast<std::size_t>(count));
-    for (int k = 0; k < count; ++k) v[static_cast<std::size_t>(k)] = std::clamp(first + k, 0, n - 1);
-    return v;
-  };
-  const std::vector<int> ix = clampedAxis(g.firstVoxel.x, wx, d.x), iy = clampedAxis(g.firstVoxel.y, wy, d.y),
-                         iz = clampedAxis(g.firstVoxel.z, wz, d.z);
-  const std::size_t cx = static_cast<std::size_t>(g.cells.x), cy = static_cast<std::size_t>(g.cells.y);
+  const int cx = g.cells.x, cy = g.cells.y;
+  const int wx = c * cx + 1, wy = c * cy + 1;
+  std::vector<int> ix(static_cast<std::size_t>(wx)), iy(static_cast<std::size_t>(wy));
+  for (int k = 0; k < wx; ++k) ix[static_cast<std::size_t>(k)] = std::clamp(g.firstVoxel.x + k, 0, d.x - 1);
+  for (int k = 0; k < wy; ++k) iy[static_cast<std::size_t>(k)] = std::clamp(g.firstVoxel.y + k, 0, d.y - 1);
   constexpr float kInf = std::numeric_limits<float>::infinity();
-  // Along x: cells.x values per voxel row.
-  std::vector<float> xMin(cx * wy * wz), xMax(cx * wy * wz);
-  for (int z = 0; z < wz; ++z)
-    for (int y = 0; y < wy; ++y) {
-      const T* row = data + (static_cast<std::int64_t>(iz[static_cast<std::size_t>(z)]) * d.y + iy[static_cast<std::size_t>(y)]) * d.x;
-      const std::size_t out = (static_cast<std::size_t>(z) * wy + y) * cx;
-      for (std::size_t i = 0; i < cx; ++i) {
-        float lo = kInf, hi = -kInf;
-        for (int k = 0; k <= c; ++k) {
-          const float v = static_cast<float>(row[ix[i * c + k]]);
-          if (v != v) {  // NaN: nothing is known of this cell
-            lo = -kInf;
-            hi = kInf;
-          } else {
+  std::vector<float> layerMin(static_cast<std::size_t>(cx) * cy), layerMax(layerMin.size());
+  std::vector<float> rowMin(static_cast<std::size_t>(cx)), rowMax(rowMin.size());
+  const PathClassifier classifier = p.classifier();
+  const bool interiorX = g.firstVoxel.x >= 0 && g.firstVoxel.x + c * cx <= d.x - 1;
+  for (int cz = 0; cz < g.cells.z; ++cz) {
+    std::fill(layerMin.begin(), layerMin.end(), kInf);
+    std::fill(layerMax.begin(), layerMax.end(), -kInf);
+    for (int k = 0; k <= c; ++k) {
+      const int z = std::clamp(g.firstVoxel.z + c * cz + k, 0, d.z - 1);
+      for (int y = 0; y < wy; ++y) {
+        const T* row = data + (static_cast<std::int64_t>(z) * d.y + iy[static_cast<std::size_t>(y)]) * d.x;
+        if (interiorX && c == 1) {
+          // The common case, cells of one voxel inside the volume: windows are neighbouring pairs.
+          const T* r = row + g.firstVoxel.x;
+          for (int i = 0; i < cx; ++i) {
+            float a = static_cast<float>(r[i]), b = static_cast<float>(r[i + 1]);
+            if constexpr (std::is_floating_point_v<T>) {
+              if (a != a || b != b) {
+                rowMin[static_cast<std::size_t>(i)] = -kInf;
+                rowMax[static_cast<std::size_t>(i)] = kInf;
+                continue;
+              }
+            }
+            rowMin[static_cast<std::size_t>(i)] = std::min(a, b);
+            rowMax[static_cast<std::size_t>(i)] = std::max(a, b);
+          }
+        } else
+        for (int i = 0; i < cx; ++i) {
+          float lo = kInf, hi = -kInf;
+          const int* window = ix.data() + static_cast<std::size_t>(i * c);
+          for (int j = 0; j <= c; ++j) {
+            const float v = static_cast<float>(row[window[j]]);  // clamped like the sampler
+            if constexpr (std::is_floating_point_v<T>) {
+              if (v != v) {  // NaN: nothing is known of this cell
+                lo = -kInf;
+                hi = kInf;
+                break;
+              }
+            }
             lo = std::min(lo, v);
             hi = std::max(hi, v);
           }
+          rowMin[static_cast<std::size_t>(i)] = lo;
+          rowMax[static_cast<std::size_t>(i)] = hi;
         }
-        xMin[out + i] = lo;
-        xMax[out + i] = hi;
-      }
-    }
-  // Along y.
-  std::vector<float> yMin(cx * cy * wz), yMax(cx * cy * wz);
-  for (int z = 0; z < wz; ++z)
-    for (std::size_t j = 0; j < cy; ++j) {
-      const std::size_t out = (static_cast<std::size_t>(z) * cy + j) * cx;
-      for (std::size_t i = 0; i < cx; ++i) {
-        float lo = kInf, hi = -kInf;
-        for (int k = 0; k <= c; ++k) {
-          const std::size_t in = (static_cast<std::size_t>(z) * wy + j * c + k) * cx + i;
-          lo = std::min(lo, xMin[in]);
-          hi = std::max(hi, xMax[in]);
+        // Row y lies in the y windows of cells y / c and, on a window boundary, y / c - 1.
+        for (int j = std::max(0, (y - 1) / c); j <= std::min(cy - 1, y / c); ++j) {
+          float* mn = layerMin.data() + static_cast<std::size_t>(j) * cx;
+          float* mx = layerMax.data() + static_cast<std::size_t>(j) * cx;
+          for (int i = 0; i < cx; ++i) {
+            mn[i] = std::min(mn[i], rowMin[static_cast<std::size_t>(i)]);
+            mx[i] = std::max(mx[i], rowMax[static_cast<std::size_t>(i)]);
+          }
         }
-        yMin[out + i] = lo;
-        yMax[out + i] = hi;
       }
     }
-  // Along z.
-  const std::size_t plane = cx * cy;
-  cellMin.assign(plane * g.cells.z, 0.f);
-  cellMax.assign(plane * g.cells.z, 0.f);
-  for (int z = 0; z < g.cells.z; ++z)
-    for (std::size_t p = 0; p < plane; ++p) {
-      float lo = kInf, hi = -kInf;
-      for (int k = 0; k <= c; ++k) {
-        const std::size_t in = (static_cast<std::size_t>(z) * c + k) * plane + p;
-        lo = std::min(lo, yMin[in]);
-        hi = std::max(hi, yMax[in]);
-      }
-      cellMin[static_cast<std::size_t>(z) * plane + p] = lo;
-      cellMax[static_cast<std::size_t>(z) * plane + p] = hi;
-    }
+    std::uint8_t* out = levels.data() + pathCellIndex(g, 0, 0, cz);
+    for (std::size_t i = 0; i < layerMin.size(); ++i) out[i] = classifyPathCell(classifier, layerMin[i], layerMax[i]);
+  }
 }
-
-// A monotone priority queue of 32-bit keys: every key pushed is at least the last one popped, as in a best-first
-// search with a consistent estimate. Buckets by the highest bit in which a key differs from the last popped key.
-class RadixHeap {
- public:
-  bool empty() const { return size_ == 0; }
-  void push(std::uint32_t key, std::uint32_t value) {
-    buckets_[bucketOf(key)].push_back({key, value});
-    ++size_;
-  }
-  // Call only when not empty.
-  std::pair<std::uint32_t, std::uint32_t> pop() {
-    if (buckets_[0].empty()) {
-      int i = 1;
-      while (buckets_[i].empty()) ++i;  // size_ > 0: some bucket holds an entry
-      std::uint32_t least = std::numeric_limits<std::uint32_t>::max();
-      for (const auto& e : buckets_[i]) least = std::min(least, e.first);
-      last_ = least;
-      std::vector<std::pair<std::uint32_t, std::uint32_t>> moved;
-      moved.swap(buckets_[i]);
-      for (const auto& e : moved) buckets_[bucketOf(e.first)].push_back(e);
-      moved.clear();
-      buckets_[i].swap(moved);  // keep the capacity
-    }
-    const auto e = buckets_[0].back();
-    buckets_[0].pop_back();
-    --size_;
-    return e;
-  }
-  std::uint32_t lastKey() const { return last_; }
-
- private:
-  int bucketOf(std::uint32_t key) const { return key == last_ ? 0 : 32 - std::countl_zero(key ^ last_); }
-  std::vector<std::pair<std::uint32_t, std::uint32_t>> buckets_[33];
-  std::uint32_t last_ = 0;
-  std::size_t size_ = 0;
-};
 
 }  // namespace
 
-LensPathGridProblem makeLensPathGridProblem(const Volume& volume, const std::vector<Vec4f>& lut,
-                                            const TargetRegion& region, Vec3f eyeMm, Vec3f targetMm) {
+LensPathProbe makeLensPathProbe(const Volume& volume, const BrickRanges* ranges, const std::vector<Vec4f>& lut,
+                                Vec3f targetMm, Vec3f axis) {
+  LensPathProbe probe;
+  probe.volume = &volume;
+  probe.lut = lut;
+  probe.region = growTargetRegion(volume, lut, targetMm, axis);
+  if (ranges != nullptr && ranges->minValue.size() == std::size_t(ranges->bricks.x) * ranges->bricks.y * ranges->bricks.z) {
+    probe.skip = skipTable(*ranges, lut);
+    probe.bricks = ranges->bricks;
+    probe.brickVoxels = ranges->brickVoxels;
+  }
+  return probe;
+}
+
+SegmentTrace traceSegment(const LensPathProbe& probe, Vec3f fromMm, Vec3f toMm, float gathered, bool stopAtWall,
+                          float stopAbove) {
+  SegmentTrace trace;
+  trace.opacity = gathered;
+  const Volume& volume = *probe.volume;
+  const float lengthTotal = length(toMm - fromMm);
+  if (!(lengthTotal > 0.f)) return trace;
+  const Vec3f dir = (toMm - fromMm) / lengthTotal;
+  const Vec3f extent = volume.extentMm();
+  const SlabHit hit = intersectBox(fromMm, dir, Vec3f{0, 0, 0}, extent);
+  const float t0 = std::max(hit.tNear, 0.f), t1 = std::min(hit.tFar, lengthTotal);
+  if (!(t0 < t1)) return trace;
+  const Vec3f spacing = volume.spacingMm();
+  const Vec3f toVoxel = Vec3f{1, 1, 1} / spacing;
+  const float stepMm = kTraceStepVoxels * minComponent(spacing);
+  const TransferFunctionView table{probe.lut.data(), static_cast<int>(probe.lut.size())};
+  const std::uint8_t* empty = probe.skip ? probe.skip->data() : nullptr;
+  const float toBrick = 1.f / static_cast<float>(probe.brickVoxels);
+  const Vec3f voxelDir = dir * toVoxel;
+  const Vec3f inverse = nudgedReciprocal(voxelDir);
+  // Samples at t0 + (k + 0.5) * step, their count fixed up front: the loop ends whatever the rounding.
+  const std::int64_t count = static_cast<std::int64_t>(std::ceil((t1 - t0) / stepMm));
+  withHostSampler(volume, [&](const auto& sampler) {
+    for (std::int64_t k = 0; k < count;) {
+      const float t = t0 + (static_cast<float>(k) + 0.5f) * stepMm;
+      const Vec3f v = (fromMm + dir * t) * toVoxel;
+      if (empty != nullptr) {
+        const int bx = floorToInt(v.x * toBrick), by = floorToInt(v.y * toBrick), bz = floorToInt(v.z * toBrick);
+        if (bx >= 0 && by >= 0 && bz >= 0 && bx < probe.bricks.x && by < probe.bricks.y && bz < probe.bricks.z &&
+            empty[(std::size_t(bz) * probe.bricks.y + by) * probe.bricks.x + bx] == 0) {
+          // No sample in this brick has opacity: go on from its exit.
+          const float b = static_cast<float>(probe.brickVoxels);
+          const float ex = (static_cast<float>(inverse.x > 0.f ? bx + 1 : bx) * b - v.x) * inverse.x;
+          const float ey = (static_cast<float>(inverse.y > 0.f ? by + 1 : by) * b - v.y) * inverse.y;
+          const float ez = (static_cast<float>(inverse.z > 0.f ? bz + 1 : bz) * b - v.z) * inverse.z;
+          const float exit = t + std::max(0.f, std::min(ex, std::min(ey, ez)));
+          const auto next = static_cast<std::int64_t>(std::ceil((exit - t0) / stepMm - 0.5f));
+          k = std::max(k + 1, next);
+          continue;
+        }
+      }
+      ++k;
+      if (!probe.region.empty &&
+          regionContainsVoxel(probe.region, floorToInt(v.x), floorToInt(v.y), floorToInt(v.z))) {
+        continue;
+      }
+      const float alpha = std::min(lookupTransferFunction(table, sampler.sample(v)).w, kMaxSampleOpacity);
+      if (alpha >= kPathWallOpacity && !trace.wall) {
+        trace.wall = true;
+        trace.wallAtMm = t;
+        if (stopAtWall) return;
+      }
+      if (!(alpha > 0.f)) continue;
+      const float stepAlpha = 1.f - std::pow(1.f - alpha, kTraceStepVoxels);
+      trace.opacity += (1.f - trace.opacity) * stepAlpha;
+      trace.opticalDepth += -std::log(1.0 - double(stepAlpha));
+      if (trace.opacity > stopAbove) return;
+    }
+  });
+  return trace;
+}
+
+LensPathGridProblem makeLensPathGridProblem(const LensPathProbe& probe, Vec3f eyeMm, Vec3f targetMm, float widen) {
   if (!finite(eyeMm) || !finite(targetMm)) throw LensPathError("lens path: the eye and the target must be finite");
+  const std::vector<Vec4f>& lut = probe.lut;
   if (lut.size() < 2 || lut.size() > (1u << (kPathLevelTableRows - 1))) {
     throw LensPathError("lens path: the transfer function table needs 2 to " +
                         std::to_string(1 << (kPathLevelTableRows - 1)) + " entries");
   }
   using Limits = LensPathGridLimits;
+  const Volume& volume = *probe.volume;
+  const TargetRegion& region = probe.region;
   LensPathGridProblem p;
   const Vec3f spacing = volume.spacingMm();
   const Vec3i dims = volume.dims();
@@ -166,20 +214,21 @@ LensPathGridProblem makeLensPathGridProblem(const Volume& volume, const std::vec
   p.spacingMm = spacing;
   p.voxelMm = minComponent(spacing);
 
-  // The stretch of the eye's line inside the volume, from where it enters to the target.
-  Vec3f entryMm = eyeMm;
-  const bool eyeInside = eyeMm.x >= 0.f && eyeMm.y >= 0.f && eyeMm.z >= 0.f && eyeMm.x <= extent.x &&
-                         eyeMm.y <= extent.y && eyeMm.z <= extent.z;
-  if (!eyeInside) {
-    const Vec3f dir = normalize(targetMm - eyeMm);
-    const SlabHit hit = intersectBox(eyeMm, dir, Vec3f{0, 0, 0}, extent);
-    entryMm = hit.tNear <= hit.tFar && hit.tFar > 0.f ? eyeMm + dir * std::max(hit.tNear, 0.f) : targetMm;
-  }
-  const float reachVoxels = static_cast<float>(lengthMm(entryMm - targetMm)) / p.voxelMm;
-  const float marginMm = std::max(static_cast<float>(Limits::kMinMarginVoxels), Limits::kMarginFraction * reachVoxels) * p.voxelMm;
-  const Vec3f loMm = maxVec(minVec(entryMm, targetMm) - Vec3f{marginMm, marginMm, marginMm}, Vec3f{0, 0, 0});
-  const Vec3f hiMm = minVec(maxVec(entryMm, targetMm) + Vec3f{marginMm, marginMm, marginMm}, extent);
-  Vec3f lo = loMm / spacing, hi = hiMm / spacing;  // voxel coordinates
+  // Along the axis: where it enters the volume, and the first wall on it before the target.
+  const Vec3f axis = normalize(targetMm - eyeMm);
+  const float distance = length(targetMm - eyeMm);
+  const SlabHit hit = intersectBox(eyeMm, axis, Vec3f{0, 0, 0}, extent);
+  const float entry = std::clamp(hit.tNear, 0.f, distance);
+  const SegmentTrace onAxis = traceSegment(probe, eyeMm, targetMm, 0.f, true, 2.f);
+  const float blockedAt = onAxis.wall ? std::max(onAxis.wallAtMm, entry) : entry;
+  const float depthVoxels = (distance - blockedAt) / p.voxelMm;
+  if (!(widen >= 1.f && widen <= Limits::kMaxWiden)) throw LensPathError("lens path: the grid's widening is out of range");
+  const float marginMm =
+      widen * std::max(static_cast<float>(Limits::kMinMarginVoxels), Limits::kMarginFraction * depthVoxels) * p.voxelMm;
+  const Vec3f frontMm = eyeMm + axis * std::max(entry, blockedAt - marginMm);
+  const Vec3f loMm = maxVec(minVec(frontMm, targetMm) - Vec3f{marginMm, marginMm, marginMm}, Vec3f{0, 0, 0});
+  const Vec3f hiMm = minVec(maxVec(frontMm, targetMm) + Vec3f{marginMm, marginMm, marginMm}, extent);
+  const Vec3f lo = loMm / spacing, hi = hiMm / spacing;  // voxel coordinates
 
   int c = 1;
   AxisCells ax, ay, az;
@@ -190,24 +239,23 @@ LensPathGridProblem makeLensPathGridProblem(const Volume& volume, const std::vec
     const std::uint64_t n = std::uint64_t(ax.count) * std::uint64_t(ay.count) * std::uint64_t(az.count);
     if (n <= Limits::kMaxCells || c == Limits::kMaxCellVoxels) break;
   }
-  // Too large even at the coarsest cells: keep the block around the target that fits, its front as close to
-  // the entry as it allows.
+  // Too large even at the coarsest cells: keep the block that fits, centred between the target and the front,
+  // the target inside it.
   const std::uint64_t total = std::uint64_t(ax.count) * std::uint64_t(ay.count) * std::uint64_t(az.count);
   if (total > Limits::kMaxCells) {
     const int side = static_cast<int>(std::cbrt(static_cast<double>(Limits::kMaxCells)));
-    auto crop = [&](AxisCells& a, float targetV, float entryV) {
+    auto crop = [&](AxisCells& a, float targetV, float frontV) {
       if (a.count <= side) return;
-      const float mid = 0.5f * (targetV + entryV);
-      const float halfSpan = 0.5f * static_cast<float>(side * c);
-      float start = std::clamp(mid - halfSpan, targetV - 2.f * halfSpan + static_cast<float>(c), targetV - static_cast<float>(c));
-      start = std::max(start, static_cast<float>(a.first));
+      const float span = static_cast<float>(side * c);
+      const float wanted = 0.5f * (targetV + frontV) - 0.5f * span;
+      const float start = std::clamp(wanted, targetV + static_cast<float>(c) - span, targetV - static_cast<float>(c));
       a.first = static_cast<int>(std::floor(start));
       a.count = side;
     };
-    const Vec3f targetV = targetMm / spacing, entryV = entryMm / spacing;
-    crop(ax, targetV.x, entryV.x);
-    crop(ay, targetV.y, entryV.y);
-    crop(az, targetV.z, entryV.z);
+    const Vec3f targetV = targetMm / spacing, frontV = frontMm / spacing;
+    crop(ax, targetV.x, frontV.x);
+    crop(ay, targetV.y, frontV.y);
+    crop(az, targetV.z, frontV.z);
   }
   p.grid.firstVoxel = {ax.first, ay.first, az.first};
   p.grid.cells = {ax.count, ay.count, az.count};
@@ -251,13 +299,12 @@ LensPathGridProblem makeLensPathGridProblem(const Volume& volume, const std::vec
   // The target's cells: every cell whose window holds a voxel of the (dilated) region.
   const std::uint32_t n = p.cellCount();
   std::vector<std::uint8_t> isTarget(n, 0);
+  // Windows [first + c i, first + c (i + 1)] that hold voxel `voxel`: i from ceil(rel / c) - 1 to floor(rel / c).
   auto cellRange = [&](int voxel, int first, int count, int& i0, int& i1) {
-    // Windows [first + c i, first + c (i + 1)] that contain the voxel.
     const int rel = voxel - first;
-    i1 = rel >= 0 ? rel / c : -1;
-    i0 = rel - c >= 0 ? (rel - 1) / c : 0;  // ceil((rel - c) / c) for rel >= c
-    if (rel < c) i0 = 0;
-    i1 = std::min(i1, count - 1);
+    if (rel < 0) return false;
+    i0 = std::max(0, (rel + c - 1) / c - 1);
+    i1 = std::min(rel / c, count - 1);
     return i0 <= i1;
   };
   if (!region.empty) {
@@ -277,52 +324,66 @@ LensPathGridProblem makeLensPathGridProblem(const Volume& volume, const std::vec
         }
   }
   // The goal: the cell of the target point, passable whatever its material.
-  const Vec3f targetV = targetMm / spacing;
   auto cellAxis = [&](float v, int first, int count) {
     return std::clamp(static_cast<int>(std::floor((v - 0.5f - static_cast<float>(first)) / static_cast<float>(c))), 0,
                       count - 1);
   };
+  const Vec3f targetV = targetMm / spacing;
   p.goalCell = pathCellIndex(p.grid, cellAxis(targetV.x, ax.first, ax.count), cellAxis(targetV.y, ay.first, ay.count),
                              cellAxis(targetV.z, az.first, az.count));
   isTarget[p.goalCell] = 1;
   for (std::uint32_t i = 0; i < n; ++i)
     if (isTarget[i]) p.targetCells.push_back(i);
 
-  // Seeds: cells on the faces of the volume that face the eye (the leg from the eye to them runs outside the
-  // volume), or the eye's own cell when it is inside.
+  // Seeds: the eye's own cell when it is inside the grid; else cells of the grid's faces towards the eye (an
+  // even spread of at most kMaxSeedLines) whose line to the eye meets no wall and gathers little. A seed costs
+  // its line's length plus the line's material as a cell of it would cost.
+  const float unitsPerMm = kPathCostPerVoxel / p.voxelMm;
+  const Vec3f gridLo = (Vec3f{static_cast<float>(ax.first), static_cast<float>(ay.first), static_cast<float>(az.first)} +
+                        Vec3f{0.5f, 0.5f, 0.5f}) * spacing;
+  const Vec3f gridHi = (Vec3f{static_cast<float>(ax.first + c * ax.count), static_cast<float>(ay.first + c * ay.count),
+                              static_cast<float>(az.first + c * az.count)} + Vec3f{0.5f, 0.5f, 0.5f}) * spacing;
+  const bool eyeInGrid = eyeMm.x >= gridLo.x && eyeMm.y >= gridLo.y && eyeMm.z >= gridLo.z && eyeMm.x < gridHi.x &&
+                         eyeMm.y < gridHi.y && eyeMm.z < gridHi.z;
   std::vector<std::uint32_t> seedCost(n, kPathUnreached);
-  auto addSeed = [&](int x, int y, int z) {
+  auto trySeed = [&](int x, int y, int z) {
     const std::uint32_t cell = pathCellIndex(p.grid, x, y, z);
-    const double units = lengthMm(pathCellCenterMm(p, cell) - eyeMm) / p.voxelMm * kPathCostPerVoxel;
-    const double capped = std::min(units, double(kPathUnreached / 4));
-    seedCost[cell] = std::min(seedCost[cell], static_cast<std::uint32_t>(std::ceil(capped)));
+    if (seedCost[cell] != kPathUnreached) return;
+    const Vec3f center = pathCellCenterMm(p, cell);
+    const SegmentTrace line = traceSegment(probe, eyeMm, center, 0.f, true, Limits::kMaxSeedOpacity);
+    if (line.wall || line.opacity > Limits::kMaxSeedOpacity) return;
+    const double units = unitsPerMm * lengthMm(center - eyeMm) +
+                         kPathCostPerVoxel * Limits::kOpacityCostPerDepth * line.opticalDepth;
+    seedCost[cell] = static_cast<std::uint32_t>(std::ceil(std::min(units, double(kPathUnreached / 4))));
   };
-  if (eyeInside) {
+  if (eyeInGrid) {
     const Vec3f eyeV = eyeMm / spacing;
-    addSeed(cellAxis(eyeV.x, ax.first, ax.count), cellAxis(eyeV.y, ay.first, ay.count),
-            cellAxis(eyeV.z, az.first, az.count));
+    trySeed(cellAxis(eyeV.x, ax.first, ax.count), cellAxis(eyeV.y, ay.first, ay.count), cellAxis(eyeV.z, az.first, az.count));
   } else {
-    const Vec3f eyeV = eyeMm / spacing;
     const Vec3i cells = p.grid.cells;
-    const int firstV[3] = {ax.first, ay.first, az.first};
-    const int counts[3] = {ax.count, ay.count, az.count};
-    const float eyeA[3] = {eyeV.x, eyeV.y, eyeV.z};
-    const int dimA[3] = {dims.x, dims.y, dims.z};
-    for (int axis = 0; axis < 3; ++axis) {
-      // The first cell's points start at first + 0.5 voxels, the last one's end at first + c * count + 0.5.
-      const bool lowFace = eyeA[axis] < 0.f && firstV[axis] <= -1;
-      const bool highFace = eyeA[axis] > static_cast<float>(dimA[axis]) &&
-                            firstV[axis] + c * counts[axis] + 1 > dimA[axis];
-      for (int side = 0; side < 2; ++side) {
-        if (side == 0 ? !lowFace : !highFace) continue;
-        const int layer = side == 0 ? 0 : counts[axis] - 1;
-        for (int b = 0; b < (axis == 2 ? cells.y : cells.z); ++b)
-          for (int a = 0; a < (axis == 0 ? cells.y : cells.x); ++a) {
-            if (axis == 0) addSeed(layer, a, b);
-            if (axis == 1) addSeed(a, layer, b);
-            if (axis == 2) addSeed(a, b, layer);
-          }
+    const float eyeA[3] = {eyeMm.x, eyeMm.y, eyeMm.z};
+    const float loA[3] = {gridLo.x, gridLo.y, gridLo.z}, hiA[3] = {gridHi.x, gridHi.y, gridHi.z};
+    const int counts[3] = {cells.x, cells.y, cells.z};
+    std::int64_t faceCells = 0;
+    for (int axisIndex = 0; axisIndex < 3; ++axisIndex) {
+      if (eyeA[axisIndex] < loA[axisIndex] || eyeA[axisIndex] >= hiA[axisIndex]) {
+        faceCells += std::int64_t(counts[(axisIndex + 1) % 3]) * counts[(axisIndex + 2) % 3];
       }
+    }
+    const int stride = std::max(1, static_cast<int>(std::ceil(std::sqrt(double(faceCells) / Limits::kMaxSeedLines))));
+    for (int axisIndex = 0; axisIndex < 3; ++axisIndex) {
+      const bool low = eyeA[axisIndex] < loA[axisIndex], high = eyeA[axisIndex] >= hiA[axisIndex];
+      if (!low && !high) continue;
+      const int layer = low ? 0 : counts[axisIndex] - 1;
+      const int ua = (axisIndex + 1) % 3, va = (axisIndex + 2) % 3;
+      for (int v = stride / 2; v < counts[va]; v += stride)
+        for (int u = stride / 2; u < counts[ua]; u += stride) {
+          int at[3];
+          at[axisIndex] = layer;
+          at[ua] = u;
+          at[va] = v;
+          trySeed(at[0], at[1], at[2]);
+        }
     }
   }
   for (std::uint32_t i = 0; i < n; ++i)
@@ -352,48 +413,66 @@ bool pathCellAtMm(const LensPathGridProblem& p, Vec3f pointMm, std::uint32_t& ce
 
 void classifyLensPathGridCpu(const Volume& volume, const LensPathGridProblem& p, LensPathGridField& f) {
   const std::uint32_t n = p.cellCount();
-  std::vector<float> cellMin, cellMax;
-  switch (volume.type()) {
-    case VoxelType::kUint8: cellRawRanges<std::uint8_t>(volume, p.grid, cellMin, cellMax); break;
-    case VoxelType::kUint16: cellRawRanges<std::uint16_t>(volume, p.grid, cellMin, cellMax); break;
-    case VoxelType::kFloat32: cellRawRanges<float>(volume, p.grid, cellMin, cellMax); break;
-  }
-  const PathClassifier classifier = p.classifier();
   f.levels.resize(n);
-  for (std::uint32_t i = 0; i < n; ++i) f.levels[i] = classifyPathCell(classifier, cellMin[i], cellMax[i]);
+  switch (volume.type()) {
+    case VoxelType::kUint8: classifyCells<std::uint8_t>(volume, p, f.levels); break;
+    case VoxelType::kUint16: classifyCells<std::uint16_t>(volume, p, f.levels); break;
+    case VoxelType::kFloat32: classifyCells<float>(volume, p, f.levels); break;
+  }
   for (std::uint32_t i : p.targetCells) f.levels[i] = kPathLevelTarget;
 
-  // Chebyshev distance to the nearest wall, up to kClearanceCells: grow the walls one cell at a time.
-  constexpr int kFar = LensPathGridLimits::kClearanceCells + 1;
-  std::vector<std::uint8_t> distance(n), mask(n), grown(n);
-  for (std::uint32_t i = 0; i < n; ++i) distance[i] = f.levels[i] == kPathLevelWall ? 0 : kFar;
+  // Walls grown by one cell at a time (the 26-neighbourhood as three passes of three-cell maxima, one per axis,
+  // eight cells to a word): grown[k] marks the cells within Chebyshev distance k + 1 of a wall.
+  constexpr int kCap = LensPathGridLimits::kClearanceCells;
   const Vec3i cells = p.grid.cells;
-  const std::size_t sx = 1, sy = static_cast<std::size_t>(cells.x), sz = sy * static_cast<std::size_t>(cells.y);
-  for (int step = 1; step < kFar; ++step) {
-    for (std::uint32_t i = 0; i < n; ++i) mask[i] = distance[i] < step ? 1 : 0;
-    // Dilation by the 26-neighbourhood, one axis at a time.
-    const std::size_t strides[3] = {sx, sy, sz};
-    const int lengths[3] = {cells.x, cells.y, cells.z};
-    for (int axis = 0; axis < 3; ++axis) {
-      const std::size_t stride = strides[axis];
-      for (std::uint32_t i = 0; i < n; ++i) {
-        const int along = static_cast<int>((i / stride) % static_cast<std::size_t>(lengths[axis]));
-        std::uint8_t v = mask[i];
-        if (along > 0) v |= mask[i - stride];
-        if (along + 1 < lengths[axis]) v |= mask[i + stride];
-        grown[i] = v;
+  const std::size_t nx = std::size_t(cells.x), ny = std::size_t(cells.y), nz = std::size_t(cells.z);
+  // out = in | in one stride either way, within blocks of stride * count cells.
+  auto pass = [n](const std::vector<std::uint8_t>& in, std::vector<std::uint8_t>& out, std::size_t stride,
+                  std::size_t count) {
+    const std::size_t block = stride * count;
+    for (std::size_t b = 0; b < n; b += block) {
+      const std::uint8_t* src = in.data() + b;
+      std::uint8_t* dst = out.data() + b;
+      if (count == 1) {
+        std::copy(src, src + block, dst);
+        continue;
       }
-      mask.swap(grown);
+      for (std::size_t i = 0; i < stride; ++i) dst[i] = src[i] | src[i + stride];
+      for (std::size_t i = block - stride; i < block; ++i) dst[i] = src[i] | src[i - stride];
+      std::size_t i = stride;
+      for (; i + 8 <= block - stride; i += 8) {
+        std::uint64_t here, before, after;
+        std::memcpy(&here, src + i, 8);
+        std::memcpy(&before, src + i - stride, 8);
+        std::memcpy(&after, src + i + stride, 8);
+        here |= before | after;
+        std::memcpy(dst + i, &here, 8);
+      }
+      for (; i < block - stride; ++i) dst[i] = src[i] | src[i - stride] | src[i + stride];
     }
-    for (std::uint32_t i = 0; i < n; ++i)
-      if (mask[i] && distance[i] > step) distance[i] = static_cast<std::uint8_t>(step);
+  };
+  std::vector<std::uint8_t> walls(n), scratch(n);
+  for (std::uint32_t i = 0; i < n; ++i) walls[i] = f.levels[i] == kPathLevelWall ? 1 : 0;
+  std::vector<std::vector<std::uint8_t>> grown(kCap, std::vector<std::uint8_t>(n));
+  for (int k = 0; k < kCap; ++k) {
+    const std::vector<std::uint8_t>& from = k == 0 ? walls : grown[static_cast<std::size_t>(k - 1)];
+    std::vector<std::uint8_t>& to = grown[static_cast<std::size_t>(k)];
+    pass(from, scratch, 1, nx);
+    pass(scratch, to, nx, ny);
+    pass(to, scratch, nx * ny, nz);
+    to.swap(scratch);
   }
   f.multipliers.resize(n);
   for (std::uint32_t i = 0; i < n; ++i) {
     const std::uint8_t level = f.levels[i];
     std::uint16_t m = p.levelMultiplier[level];
-    if (level != kPathLevelWall && level != kPathLevelTarget && distance[i] < kFar) {
-      m = static_cast<std::uint16_t>(m + p.clearanceMultiplier[distance[i]]);
+    if (level != kPathLevelWall && level != kPathLevelTarget) {
+      for (int k = 0; k < kCap; ++k) {
+        if (grown[static_cast<std::size_t>(k)][i]) {
+          m = static_cast<std::uint16_t>(m + p.clearanceMultiplier[static_cast<std::size_t>(k + 1)]);
+          break;
+        }
+      }
     }
     f.multipliers[i] = m;
   }
@@ -403,57 +482,143 @@ LensPathGridField solveLensPathGridCpu(const Volume& volume, const LensPathGridP
   LensPathGridField f;
   classifyLensPathGridCpu(volume, p, f);
   const std::uint32_t n = p.cellCount();
-  f.costs.assign(n, kPathUnreached);
   const PathGrid& g = p.grid;
-  // Estimate of the remaining cost: 0.9 of the straight-line length to the goal's centre. The 10 % slack keeps
-  // it consistent (never more than a move's cost of change per move) despite rounding.
+  // The search runs on copies framed by a border of walls, so that its inner loop needs no bounds checks.
+  const int px = g.cells.x + 2, py = g.cells.y + 2, pz = g.cells.z + 2;
+  const std::int64_t rowStride = px, planeStride = std::int64_t(px) * py;
+  auto padded = [&](int x, int y, int z) { return (std::int64_t(z + 1) * py + (y + 1)) * px + (x + 1); };
+  std::vector<std::uint16_t> multiplier(std::size_t(planeStride) * pz, kPathWallMultiplier);
+  std::vector<std::uint32_t> cost(multiplier.size(), kPathUnreached);
+  for (int z = 0; z < g.cells.z; ++z)
+    for (int y = 0; y < g.cells.y; ++y) {
+      const std::uint16_t* from = f.multipliers.data() + pathCellIndex(g, 0, y, z);
+      std::copy(from, from + g.cells.x, multiplier.begin() + padded(0, y, z));
+    }
+  // Per move: the index step to the neighbour, and the steps to the other cells of the box the move spans
+  // (pathMoveClear's cells, a and b aside).
+  std::int64_t step[kPathMoves];
+  std::int64_t corners[kPathMoves][6];
+  int cornerCount[kPathMoves];
+  for (int m = 0; m < kPathMoves; ++m) {
+    const Vec3i o = pathMoveOffset(m);
+    step[m] = o.z * planeStride + o.y * rowStride + o.x;
+    cornerCount[m] = 0;
+    for (int sz = 0; sz <= (o.z != 0); ++sz)
+      for (int sy = 0; sy <= (o.y != 0); ++sy)
+        for (int sx = 0; sx <= (o.x != 0); ++sx) {
+          const bool atA = sx == 0 && sy == 0 && sz == 0;
+          const bool atB = sx == (o.x != 0) && sy == (o.y != 0) && sz == (o.z != 0);
+          if (atA || atB) continue;
+          corners[m][cornerCount[m]++] = sz * o.z * planeStride + sy * o.y * rowStride + sx * o.x;
+        }
+  }
+  // Estimate of the remaining cost: the straight-line length to the goal's centre, shrunk by two cost units
+  // per voxel so that after rounding down it still never drops by more than a move costs (consistency).
   const Vec3i goal = pathCellOf(g, p.goalCell);
+  const double shrink = 1.0 - 2.0 / kPathCostPerVoxel;
   auto axisSquares = [&](int count, int goalAt, float spacingAxis) {
-    std::vector<double> sq(static_cast<std::size_t>(count));
-    const double unit = g.cellVoxels * double(spacingAxis) / p.voxelMm * kPathCostPerVoxel;
-    for (int i = 0; i < count; ++i) sq[static_cast<std::size_t>(i)] = ((i - goalAt) * unit) * ((i - goalAt) * unit);
+    std::vector<double> sq(static_cast<std::size_t>(count) + 2);
+    const double unit = g.cellVoxels * double(spacingAxis) / p.voxelMm * kPathCostPerVoxel * shrink;
+    for (int i = -1; i <= count; ++i) sq[static_cast<std::size_t>(i + 1)] = ((i - goalAt) * unit) * ((i - goalAt) * unit);
     return sq;
   };
   const std::vector<double> hx = axisSquares(g.cells.x, goal.x, p.spacingMm.x),
                             hy = axisSquares(g.cells.y, goal.y, p.spacingMm.y),
                             hz = axisSquares(g.cells.z, goal.z, p.spacingMm.z);
-  auto estimate = [&](int x, int y, int z) {
-    return static_cast<std::uint32_t>(0.9 * std::sqrt(hx[static_cast<std::size_t>(x)] + hy[static_cast<std::size_t>(y)] +
-                                                      hz[static_cast<std::size_t>(z)]));
+  // Per padded cell, computed once: the search looks each up on every push and pop.
+  std::vector<std::uint32_t> estimate(cost.size(), 0);
+  for (int z = 0; z < pz; ++z)
+    for (int y = 0; y < py; ++y) {
+      const double yz = hy[std::size_t(y)] + hz[std::size_t(z)];
+      std::uint32_t* row = estimate.data() + std::size_t(z) * planeStride + std::size_t(y) * rowStride;
+      for (int x = 0; x < px; ++x) row[x] = static_cast<std::uint32_t>(std::sqrt(hx[std::size_t(x)] + yz));
+    }
+  // A bucket per key over a window of keys: a consistent estimate never pushes a key below the one being
+  // expanded nor more than twice a move's cost (plus one) above it, so the window spans that much. Seeds join
+  // once their keys come within the window.
+  std::uint16_t maxMultiplier = kPathMultiplierOne;
+  for (std::uint16_t m : f.multipliers) maxMultiplier = std::max(maxMultiplier, m);
+  std::uint32_t maxMoveCost = 0;
+  for (std::uint32_t length : p.moveLength) maxMoveCost = std::max(maxMoveCost, pathMoveCost(length, maxMultiplier));
+  const std::uint32_t span = 2 * maxMoveCost + 2;
+  // The buckets as lists threaded through one pool of entries (popped entries are reused).
+  constexpr std::uint32_t kNone = 0xffffffffu;
+  std::vector<std::uint32_t> head(span, kNone), entryCell, entryNext;
+  entryCell.reserve(std::size_t(n) / 4);
+  entryNext.reserve(std::size_t(n) / 4);
+  std::uint32_t freeEntry = kNone;
+  auto push = [&](std::uint32_t key, std::uint32_t cell) {
+    std::uint32_t e = freeEntry;
+    if (e != kNone) {
+      freeEntry = entryNext[e];
+      entryCell[e] = cell;
+    } else {
+      e = static_cast<std::uint32_t>(entryCell.size());
+      entryCell.push_back(cell);
+      entryNext.push_back(kNone);
+    }
+    std::uint32_t& h = head[key % span];
+    entryNext[e] = h;
+    h = e;
   };
-  auto multiplierAt = [&](int x, int y, int z) -> std::uint16_t {
-    return pathCellInside(g, x, y, z) ? f.multipliers[pathCellIndex(g, x, y, z)] : kPathWallMultiplier;
-  };
-  RadixHeap open;
+  std::vector<std::pair<std::uint32_t, std::uint32_t>> seedKeys;  // (key, padded cell), by key
   for (const PathSeed& s : p.seeds) {
-    if (f.multipliers[s.cell] == kPathWallMultiplier || s.cost >= f.costs[s.cell]) continue;
-    f.costs[s.cell] = s.cost;
     const Vec3i c = pathCellOf(g, s.cell);
-    open.push(pathCostAdd(s.cost, estimate(c.x, c.y, c.z)), s.cell);
+    const std::int64_t i = padded(c.x, c.y, c.z);
+    if (multiplier[std::size_t(i)] == kPathWallMultiplier || s.cost >= cost[std::size_t(i)]) continue;
+    cost[std::size_t(i)] = s.cost;
+    seedKeys.push_back({pathCostAdd(s.cost, estimate[std::size_t(i)]), static_cast<std::uint32_t>(i)});
   }
+  std::sort(seedKeys.begin(), seedKeys.end());
+  const std::int64_t goalIndex = padded(goal.x, goal.y, goal.z);
+  std::size_t queued = 0, nextSeed = 0;
+  std::uint32_t current = seedKeys.empty() ? 0 : seedKeys.front().first;
   // Settle every cell whose estimate through it does not exceed the goal's cost, ties included, so that every
-  // cell on any cheapest path has its exact cost (the tracing and the GPU's field agree then).
-  while (!open.empty()) {
-    const auto [key, cell] = open.pop();
-    if (key > f.costs[p.goalCell]) break;
-    const Vec3i a = pathCellOf(g, cell);
-    const std::uint32_t cost = f.costs[cell];
-    if (key != pathCostAdd(cost, estimate(a.x, a.y, a.z))) continue;  // a stale entry
+  // cell on any cheapest path has its exact cost (the tracing and the GPU's field agree then). Keys only grow
+  // and each pushed entry is popped once: the loop ends.
+  for (;;) {
+    for (; nextSeed < seedKeys.size() && seedKeys[nextSeed].first - current < span; ++nextSeed, ++queued) {
+      push(seedKeys[nextSeed].first, seedKeys[nextSeed].second);
+    }
+    if (queued == 0) {
+      if (nextSeed == seedKeys.size()) break;
+      current = seedKeys[nextSeed].first;
+      continue;
+    }
+    while (head[current % span] == kNone) ++current;  // every queued key lies in [current, current + span)
+    if (current > cost[std::size_t(goalIndex)]) break;
+    std::uint32_t& h = head[current % span];
+    const std::uint32_t e = h;
+    h = entryNext[e];
+    entryNext[e] = freeEntry;
+    freeEntry = e;
+    --queued;
+    const std::int64_t a = entryCell[e];
+    const std::uint32_t costA = cost[std::size_t(a)];
+    if (current != pathCostAdd(costA, estimate[std::size_t(a)])) continue;  // a stale entry
     ++f.work;
     for (int m = 0; m < kPathMoves; ++m) {
-      const Vec3i o = pathMoveOffset(m);
-      const int bx = a.x + o.x, by = a.y + o.y, bz = a.z + o.z;
-      if (!pathCellInside(g, bx, by, bz)) continue;
-      const std::uint32_t b = pathCellIndex(g, bx, by, bz);
-      const std::uint16_t mb = f.multipliers[b];
-      if (mb == kPathWallMultiplier) continue;
-      const std::uint32_t next = pathCostAdd(cost, pathMoveCost(p.moveLength[static_cast<std::size_t>(m)], mb));
-      if (next >= f.costs[b]) continue;
-      if (!pathMoveClear(multiplierAt, a, o)) continue;
-      f.costs[b] = next;
-      open.push(pathCostAdd(next, estimate(bx, by, bz)), b);
+      const std::int64_t b = a + step[m];
+      const std::uint16_t mb = multiplier[std::size_t(b)];
+      const std::uint32_t costB = cost[std::size_t(b)];
+      // Walls, and neighbours no dearer than this cell (most of them, settled already), cannot improve.
+      if (mb == kPathWallMultiplier || costB <= costA) continue;
+      const std::uint32_t next = pathCostAdd(costA, pathMoveCost(p.moveLength[static_cast<std::size_t>(m)], mb));
+      if (next >= costB) continue;
+      bool clear = true;
+      for (int k = 0; k < cornerCount[m] && clear; ++k) clear = multiplier[std::size_t(a + corners[m][k])] != kPathWallMultiplier;
+      if (!clear) continue;
+      cost[std::size_t(b)] = next;
+      push(pathCostAdd(next, estimate[std::size_t(b)]), static_cast<std::uint32_t>(b));
+      ++queued;
     }
   }
+  f.costs.resize(n);
+  for (int z = 0; z < g.cells.z; ++z)
+    for (int y = 0; y < g.cells.y; ++y) {
+      const auto from = cost.begin() + padded(0, y, z);
+      std::copy(from, from + g.cells.x, f.costs.begin() + pathCellIndex(g, 0, y, z));
+    }
   f.goalCost = f.costs[p.goalCell];
   return f;
 }
@@ -499,7 +664,8 @@ std::vector<std::uint32_t> tracePathCells(const LensPathGridProblem& p, const Le
   throw LensPathError("lens path: tracing the cost field did not reach a seed");
 }
 
-GridLeg gridLeg(const LensPathGridProblem& p, const LensPathGridField& f, Vec3f fromMm, Vec3f toMm) {
+GridLeg gridLeg(const LensPathProbe& probe, const LensPathGridProblem& p, const LensPathGridField& f, Vec3f fromMm,
+                Vec3f toMm) {
   GridLeg leg;
   const Vec3f delta = toMm - fromMm;
   const double lengthTotal = lengthMm(delta);
@@ -509,28 +675,46 @@ GridLeg gridLeg(const LensPathGridProblem& p, const LensPathGridField& f, Vec3f 
     return leg;
   }
   const Vec3f dir = delta * static_cast<float>(1.0 / lengthTotal);
-  const Vec3f extent = Vec3f{static_cast<float>(p.grid.volumeDims.x), static_cast<float>(p.grid.volumeDims.y),
-                             static_cast<float>(p.grid.volumeDims.z)} * p.spacingMm;
-  const SlabHit hit = intersectBox(fromMm, dir, Vec3f{0, 0, 0}, extent);
-  const double t0 = std::clamp(double(hit.tNear), 0.0, lengthTotal), t1 = std::clamp(double(hit.tFar), 0.0, lengthTotal);
-  const bool crosses = hit.tNear <= hit.tFar && t1 > t0;
-  const double inside = crosses ? t1 - t0 : 0.0;
-  leg.cost = (lengthTotal - inside) * unitsPerMm;  // outside the volume: clear
-  if (inside > 0.0) {
-    // Half a cell per step, samples at the steps' middles.
-    const double stepMm = 0.5 * p.grid.cellVoxels * p.voxelMm;
-    const int steps = std::max(1, static_cast<int>(std::ceil(inside / stepMm)));
-    const double step = inside / steps;
-    const double stepVoxels = step / p.voxelMm;
-    for (int i = 0; i < steps; ++i) {
-      const double t = t0 + (i + 0.5) * step;
-      std::uint32_t cell;
-      if (!pathCellAtMm(p, fromMm + dir * static_cast<float>(t), cell)) return leg;  // inside the volume, unknown
-      const std::uint16_t m = f.multipliers[cell];
-      if (m == kPathWallMultiplier) return leg;
-      leg.cost += step * unitsPerMm * m / kPathMultiplierOne;
-      leg.opticalDepth += stepVoxels * p.levelOpticalDepth[f.levels[cell]];
-    }
+  const PathGrid& g = p.grid;
+  const float c = static_cast<float>(g.cellVoxels);
+  const Vec3f gridLo = (Vec3f{static_cast<float>(g.firstVoxel.x), static_cast<float>(g.firstVoxel.y),
+                              static_cast<float>(g.firstVoxel.z)} + Vec3f{0.5f, 0.5f, 0.5f}) * p.spacingMm;
+  const Vec3f gridHi = (Vec3f{static_cast<float>(g.firstVoxel.x) + c * static_cast<float>(g.cells.x),
+                              static_cast<float>(g.firstVoxel.y) + c * static_cast<float>(g.cells.y),
+                              static_cast<float>(g.firstVoxel.z) + c * static_cast<float>(g.cells.z)} +
+                        Vec3f{0.5f, 0.5f, 0.5f}) * p.spacingMm;
+  const SlabHit hit = intersectBox(fromMm, dir, gridLo, gridHi);
+  const double g0 = std::clamp(double(hit.tNear), 0.0, lengthTotal), g1 = std::clamp(double(hit.tFar), 0.0, lengthTotal);
+  const bool crosses = hit.tNear <= hit.tFar && g1 > g0;
+  // Outside the grid: the probe's samples.
+  auto outside = [&](double t0, double t1) {
+    if (!(t1 > t0)) return true;
+    const SegmentTrace trace = traceSegment(probe, fromMm + dir * static_cast<float>(t0), fromMm + dir * static_cast<float>(t1),
+                                            0.f, true, 1.f);
+    if (trace.wall) return false;
+    leg.cost += (t1 - t0) * unitsPerMm + kPathCostPerVoxel * LensPathGridLimits::kOpacityCostPerDepth * trace.opticalDepth;
+    leg.opticalDepth += trace.opticalDepth;
+    return true;
+  };
+  if (!crosses) {
+    leg.open = outside(0.0, lengthTotal);
+    return leg;
+  }
+  if (!outside(0.0, g0) || !outside(g1, lengthTotal)) return leg;
+  // Inside: half a cell per step, samples at the steps' middles.
+  const double inside = g1 - g0;
+  const double stepMm = 0.5 * g.cellVoxels * p.voxelMm;
+  const int steps = std::max(1, static_cast<int>(std::ceil(inside / stepMm)));
+  const double step = inside / steps;
+  const double stepVoxels = step / p.voxelMm;
+  for (int i = 0; i < steps; ++i) {
+    const double t = g0 + (i + 0.5) * step;
+    std::uint32_t cell;
+    if (!pathCellAtMm(p, fromMm + dir * static_cast<float>(t), cell)) return leg;
+    const std::uint16_t m = f.multipliers[cell];
+    if (m == kPathWallMultiplier) return leg;
+    leg.cost += step * unitsPerMm * m / kPathMultiplierOne;
+    leg.opticalDepth += stepVoxels * p.levelOpticalDepth[f.levels[cell]];
   }
   leg.open = true;
   return leg;

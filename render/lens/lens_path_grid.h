@@ -4,12 +4,14 @@
 
 #include <array>
 #include <cstdint>
+#include <memory>
 #include <stdexcept>
 #include <vector>
 
 #include "render/core/path_grid.h"
 #include "render/core/vec_math.h"
 #include "render/lens/lens_auto.h"
+#include "render/volume/skip_grid.h"
 #include "render/volume/volume.h"
 
 namespace unveil {
@@ -28,14 +30,47 @@ struct LensPathGridLimits {
   // this share of their distance, and by at least kMinMarginVoxels.
   static constexpr float kMarginFraction = 0.5f;
   static constexpr int kMinMarginVoxels = 12;
+  // A search that finds nothing is tried once more on a grid this much wider (kMaxWiden at most).
+  static constexpr float kRetryWiden = 2.f;
+  static constexpr float kMaxWiden = 8.f;
   // Cells this close to a wall (Chebyshev distance in cells) cost more, so that paths keep to the middle of a gap.
   static constexpr int kClearanceCells = 3;
   // Extra cost of a voxel's length per unit of optical depth per voxel: how far a path goes round faint material.
   static constexpr float kOpacityCostPerDepth = 24.f;
   static constexpr float kTargetCostFactor = 4.f;  // cells of the target itself: the path's last steps only
+  // Seeds: at most this many cells of the grid's faces towards the eye are tried (evenly spread), each by a line
+  // traced to the eye; a seed's line may gather at most kMaxSeedOpacity.
+  static constexpr int kMaxSeedLines = 1024;
+  static constexpr float kMaxSeedOpacity = 0.5f;
 };
 
-// A cell where a path may start, and the cost of the leg from the eye to its centre (outside the volume).
+// What the host knows of the volume under one transfer function, for tracing straight lines through it: the
+// baked table, the lens's target region (left out of every trace) and, when given, which bricks are empty.
+struct LensPathProbe {
+  const Volume* volume = nullptr;
+  std::vector<Vec4f> lut;
+  TargetRegion region;
+  std::shared_ptr<const std::vector<std::uint8_t>> skip;  // skipTable(ranges, lut), or null: no skipping
+  Vec3i bricks;
+  int brickVoxels = 8;
+};
+LensPathProbe makeLensPathProbe(const Volume& volume, const BrickRanges* ranges, const std::vector<Vec4f>& lut,
+                                Vec3f targetMm, Vec3f axis);
+
+// What a straight segment crosses, sampled every kTraceStepVoxels as the renderer samples, the target's region
+// left out and empty bricks skipped.
+struct SegmentTrace {
+  bool wall = false;        // a sample at or above kPathWallOpacity
+  float wallAtMm = 0.f;     // distance from the start to the first such sample
+  float opacity = 0.f;      // gathered front to back (onto `gathered` passed in)
+  double opticalDepth = 0.0;  // sum of -ln(1 - opacity per sample)
+};
+constexpr float kTraceStepVoxels = 0.5f;
+// Stops at the first wall sample when stopAtWall, and once the gathered opacity exceeds stopAbove.
+SegmentTrace traceSegment(const LensPathProbe& probe, Vec3f fromMm, Vec3f toMm, float gathered = 0.f,
+                          bool stopAtWall = false, float stopAbove = 1.f);
+
+// A cell where a path may start, and the cost of the leg from the eye to its centre.
 struct PathSeed {
   std::uint32_t cell = 0;
   std::uint32_t cost = 0;
@@ -65,10 +100,13 @@ struct LensPathGridProblem {
   }
 };
 
-// The grid for a path from the eye to `targetMm` under the baked transfer function `lut`, with the lens's target
-// region (growTargetRegion) passable. Throws LensPathError for positions that are not finite.
-LensPathGridProblem makeLensPathGridProblem(const Volume& volume, const std::vector<Vec4f>& lut,
-                                            const TargetRegion& region, Vec3f eyeMm, Vec3f targetMm);
+// The grid for a path from the eye to `targetMm`, the probe's target region passable. It spans the target and
+// the axis back to a margin before the first wall the axis meets (to where it enters the volume when it meets
+// none), widened by the margin on every side (the margin: kMarginFraction of the depth from that wall to the
+// target, at least kMinMarginVoxels); its seeds are the cells of its faces towards the eye that the eye
+// sees. `widen` scales the margin (a search that finds nothing tries again wider). Throws LensPathError for
+// positions that are not finite.
+LensPathGridProblem makeLensPathGridProblem(const LensPathProbe& probe, Vec3f eyeMm, Vec3f targetMm, float widen = 1.f);
 
 // A solved grid: per cell its level, multiplier and the cost of the cheapest path from the eye. Exact (equal on
 // every backend) for every cell a cheapest path to the goal may use; elsewhere an upper bound or kPathUnreached.
@@ -95,14 +133,14 @@ Vec3f pathCellCenterMm(const LensPathGridProblem& problem, std::uint32_t cell);
 // The cell holding a world point, or false outside the grid.
 bool pathCellAtMm(const LensPathGridProblem& problem, Vec3f pointMm, std::uint32_t& cell);
 
-// A straight leg judged on the solved grid: its cost (in cost units, walls excluded) and an upper bound of the
-// optical depth of its material (the target's cells count as clear). Parts outside the volume are clear; parts
-// inside the volume but outside the grid are unknown, and block.
+// A straight leg judged on the solved grid where it crosses the grid (an upper bound of its material, the
+// target's cells counted as clear) and by the probe's samples elsewhere: its cost in cost units and optical depth.
 struct GridLeg {
   bool open = false;
   double cost = 0.0;
   double opticalDepth = 0.0;
 };
-GridLeg gridLeg(const LensPathGridProblem& problem, const LensPathGridField& field, Vec3f fromMm, Vec3f toMm);
+GridLeg gridLeg(const LensPathProbe& probe, const LensPathGridProblem& problem, const LensPathGridField& field,
+                Vec3f fromMm, Vec3f toMm);
 
 }  // namespace unveil
