@@ -25,6 +25,14 @@ EncodedImage RenderBackend::renderJpeg(const LoadedVolume& volume, const Prepare
   return out;
 }
 
+LensPathGridField RenderBackend::solveLensPathGrid(const LoadedVolume& volume, const LensPathGridProblem& problem) {
+  return solveLensPathGridCpu(volume.volume, problem);
+}
+
+LensPathGridSolver lensPathGridSolverOn(RenderBackend& backend, const LoadedVolume& volume) {
+  return [&backend, &volume](const LensPathGridProblem& problem) { return backend.solveLensPathGrid(volume, problem); };
+}
+
 EncodedImage renderEncoded(RenderBackend& backend, const LoadedVolume& volume, const PreparedFrame& frame,
                            ImageFormat format, const JpegSettings& settings, JpegEncoder& cpuEncoder,
                            ImageRgba8& scratch) {

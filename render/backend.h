@@ -10,6 +10,7 @@
 
 #include "render/frame.h"
 #include "render/image/image.h"
+#include "render/lens/lens_path.h"
 #include "render/volume/loaded_volume.h"
 
 namespace unveil {
@@ -63,7 +64,14 @@ class RenderBackend {
   // The encoder renderJpeg uses, and why it is not the GPU's when it is not (empty otherwise).
   virtual std::string jpegEncoderName() const { return "turbojpeg"; }
   virtual std::string jpegFallbackReason() const { return "the CPU backend encodes with TurboJPEG"; }
+  // Solves the lens path search's grid (render/lens/lens_path_grid.h) where the volume is resident: on the host
+  // here (solveLensPathGridCpu), on the card in the CUDA backend; both give the same field on every cell a
+  // cheapest path may use. One call at a time per backend instance, and not during a render on the same one.
+  virtual LensPathGridField solveLensPathGrid(const LoadedVolume& volume, const LensPathGridProblem& problem);
 };
+
+// A solver for chooseLensPath that runs on `backend` for `volume` (both must outlive it).
+LensPathGridSolver lensPathGridSolverOn(RenderBackend& backend, const LoadedVolume& volume);
 
 // Renders and encodes in the format asked for: JPEG through the backend's renderJpeg, PNG by rendering into
 // `scratch` and encoding on the host.

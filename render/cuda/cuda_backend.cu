@@ -13,6 +13,7 @@
 #include "render/cuda/cuda_benchmarks.h"
 #include "render/cuda/cuda_check.h"
 #include "render/cuda/cuda_sampler.h"
+#include "render/cuda/lens_path_cuda.h"
 #include "render/cuda/nvjpeg_api.h"
 #include "render/volume/normal_volume.h"
 
@@ -82,6 +83,7 @@ __global__ void fetchKernel(cudaTextureObject_t texture, Vec3f dims, int width, 
 struct DeviceVolume {
   cudaArray_t array = nullptr;
   cudaTextureObject_t texture = 0;
+  cudaTextureObject_t pointTexture = 0;  // the raw voxels, unfiltered: what the lens path search classifies
   cudaArray_t gradientArray = nullptr;  // only with GradientMode::kPrecomputed
   cudaTextureObject_t gradientTexture = 0;
   std::uint64_t bytes = 0;
@@ -136,7 +138,12 @@ DeviceVolume uploadVolume(const Volume& volume, std::uint64_t budgetLeft) {
     tex.normalizedCoords = 0;
     tex.readMode = volume.type() == VoxelType::kFloat32 ? cudaReadModeElementType : cudaReadModeNormalizedFloat;
     UNVEIL_CUDA_CHECK(cudaCreateTextureObject(&dv.texture, &resource, &tex, nullptr));
+    cudaTextureDesc point = tex;
+    point.filterMode = cudaFilterModePoint;
+    point.readMode = cudaReadModeElementType;
+    UNVEIL_CUDA_CHECK(cudaCreateTextureObject(&dv.pointTexture, &resource, &point, nullptr));
   } catch (...) {
+    if (dv.texture) cudaDestroyTextureObject(dv.texture);
     cudaFreeArray(dv.array);
     throw;
   }
@@ -175,6 +182,7 @@ void uploadGradients(const Volume& volume, DeviceVolume& dv) {
 void releaseVolume(DeviceVolume& dv) {
   if (dv.gradientTexture) cudaDestroyTextureObject(dv.gradientTexture);
   if (dv.gradientArray) cudaFreeArray(dv.gradientArray);
+  if (dv.pointTexture) cudaDestroyTextureObject(dv.pointTexture);
   if (dv.texture) cudaDestroyTextureObject(dv.texture);
   if (dv.array) cudaFreeArray(dv.array);
   dv = DeviceVolume{};
@@ -425,6 +433,15 @@ class CudaBackend final : public RenderBackend {
   // Valid while the volume stays resident.
   cudaTextureObject_t textureOf(const LoadedVolume& volume) { return store_->acquire(volume)->texture; }
 
+  LensPathGridField solveLensPathGrid(const LoadedVolume& volume, const LensPathGridProblem& problem) override {
+    UNVEIL_CUDA_CHECK(cudaSetDevice(device_));
+    const std::shared_ptr<const DeviceVolume> dv = store_->acquire(volume);  // held until the solve is done
+    if (!lensPath_) lensPath_ = std::make_unique<CudaLensPathSolver>(device_, stream_);
+    const CudaPathVolume v{static_cast<std::uint64_t>(dv->pointTexture), volume.volume.type(), volume.volume.dims()};
+    return lensPath_->solve(v, problem);
+  }
+  CudaPathTiming lastLensPathTiming() const { return lensPath_ ? lensPath_->lastTiming() : CudaPathTiming{}; }
+
  private:
   // Queues the frame's kernel on the stream; the RGBA result lands in the returned device buffer.
   uchar4* launchFrame(const LoadedVolume& volume, const PreparedFrame& frame) {
@@ -527,6 +544,7 @@ class CudaBackend final : public RenderBackend {
   nvjpeg::EncoderState jpegState_ = nullptr;
   nvjpeg::EncoderParams jpegParams_ = nullptr;
   std::string jpegWhy_;
+  std::unique_ptr<CudaLensPathSolver> lensPath_;
 };
 
 }  // namespace
@@ -584,6 +602,18 @@ TextureFetchRate measureTextureFetchRate(const LoadedVolume& volume, int device,
   r.milliseconds = ms / kRepeats;
   r.fetchesPerSecond = r.fetches / (ms * 1e-3);
   return r;
+}
+
+std::vector<CudaPathTiming> timeLensPathGrid(const LoadedVolume& volume, int device, const LensPathGridProblem& problem,
+                                             int repeats, LensPathGridField& field) {
+  CudaBackend backend(std::make_shared<DeviceVolumeStore>(device, 0, GradientMode::kCentralDifferences));
+  backend.addVolume(volume);
+  std::vector<CudaPathTiming> timings;
+  for (int i = 0; i < repeats; ++i) {
+    field = backend.solveLensPathGrid(volume, problem);
+    timings.push_back(backend.lastLensPathTiming());
+  }
+  return timings;
 }
 
 }  // namespace unveil

@@ -46,6 +46,23 @@ TargetRegion growTargetRegion(const Volume& volume, const std::vector<Vec4f>& lu
       seed = v;
     }
   }
+  // A thin object seen askew may leave every voxel on that walk empty while their interpolation is not: then
+  // the voxel of the walk's neighbourhoods (nearest the pick first) that holds the most opaque material.
+  for (int i = 0; i <= 6 && seed.x < 0; ++i) {
+    const Vec3i v = voxelOf(volume, targetMm + axis * (static_cast<float>(i) * 0.5f * voxelMm));
+    float best = LensAutoLimits::kRegionOpacity;
+    for (int dz = -1; dz <= 1; ++dz)
+      for (int dy = -1; dy <= 1; ++dy)
+        for (int dx = -1; dx <= 1; ++dx) {
+          const Vec3i n{v.x + dx, v.y + dy, v.z + dz};
+          if (!inVolume(volume, n)) continue;
+          const float opacity = opacityAt(lut, volume.normalizedAt(n.x, n.y, n.z));
+          if (opacity > best) {
+            best = opacity;
+            seed = n;
+          }
+        }
+  }
   if (seed.x < 0) return region;
   const int h = LensAutoLimits::kRegionHalfExtentVoxels;
   const Vec3i d = volume.dims();

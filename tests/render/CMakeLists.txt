@@ -1,5 +1,6 @@
-# Renderer tests: camera, transfer functions, analytic renders, the lens invariants, picking, the demo bag.
+# Renderer tests: camera, transfer functions, analytic renders, the lens invariants, picking, the lens path, the
+# demo bag.
 unveil_add_test(unveil_render_tests
   SOURCES camera_test.cpp transfer_function_test.cpp analytic_render_test.cpp lens_invariants_test.cpp
-          lens_auto_test.cpp demo_bag_test.cpp golden_test.cpp backend_jpeg_test.cpp cell_skip_test.cpp
+          lens_auto_test.cpp lens_path_test.cpp demo_bag_test.cpp golden_test.cpp backend_jpeg_test.cpp cell_skip_test.cpp
   LIBS unveil_render)
