@@ -48,13 +48,13 @@ UNVEIL_HD Vec3i pathMoveOffset(int move) {
 // the baked transfer function): row k holds the maximum of 2^k consecutive entries.
 constexpr int kPathLevelTableRows = 11;  // 2^10 = kTransferFunctionLutSize entries
 
+// floor(log2(v)) for v >= 1.
 UNVEIL_HD int floorLog2(unsigned v) {
-  int k = 0;
-  while (v > 1u) {
-    v >>= 1u;
-    ++k;
-  }
-  return k;
+#if defined(__CUDA_ARCH__)
+  return 31 - __clz(v);
+#else
+  return 31 - __builtin_clz(v);
+#endif
 }
 
 // The largest level among entries [i0, i1] (i0 <= i1 < size) of a range-maximum table of `size` entries per row.

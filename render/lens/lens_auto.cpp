@@ -77,6 +77,7 @@ TargetRegion growTargetRegion(const Volume& volume, const std::vector<Vec4f>& lu
   const float seedValue = volume.normalizedAt(seed.x, seed.y, seed.z);
   Vec3i lo = seed, hi = seed;
   std::deque<Vec3i> queue{seed};
+  std::vector<Vec3i> members{seed};  // every grown voxel once, so that the sums below need not scan the box
   grown[local(seed)] = 1;
   const Vec3i kSteps[6] = {{1, 0, 0}, {-1, 0, 0}, {0, 1, 0}, {0, -1, 0}, {0, 0, 1}, {0, 0, -1}};
   while (!queue.empty()) {
@@ -97,6 +98,7 @@ TargetRegion growTargetRegion(const Volume& volume, const std::vector<Vec4f>& lu
       if (opacityAt(lut, value) <= LensAutoLimits::kRegionOpacity) continue;
       grown[local(n)] = 1;
       queue.push_back(n);
+      members.push_back(n);
     }
   }
   region.empty = false;
@@ -104,45 +106,34 @@ TargetRegion growTargetRegion(const Volume& volume, const std::vector<Vec4f>& lu
   region.boundsMinMm = Vec3f{static_cast<float>(lo.x), static_cast<float>(lo.y), static_cast<float>(lo.z)} * s;
   region.boundsMaxMm =
       Vec3f{static_cast<float>(hi.x + 1), static_cast<float>(hi.y + 1), static_cast<float>(hi.z + 1)} * s;
-  // Bounding sphere about the centroid: tighter than the box's for tilted plates.
+  // Bounding sphere about the centroid: tighter than the box's for tilted plates. The sums are of multiples of
+  // one half, exact in double, so their order does not matter.
   double sum[3] = {0, 0, 0};
-  std::size_t count = 0;
-  for (int z = 0; z < region.size.z; ++z)
-    for (int y = 0; y < region.size.y; ++y)
-      for (int x = 0; x < region.size.x; ++x) {
-        if (!grown[(static_cast<std::size_t>(z) * region.size.y + y) * region.size.x + x]) continue;
-        sum[0] += x + region.origin.x + 0.5;
-        sum[1] += y + region.origin.y + 0.5;
-        sum[2] += z + region.origin.z + 0.5;
-        ++count;
-      }
-  region.centerMm = Vec3f{static_cast<float>(sum[0] / static_cast<double>(count)),
-                          static_cast<float>(sum[1] / static_cast<double>(count)),
-                          static_cast<float>(sum[2] / static_cast<double>(count))} * s;
+  for (const Vec3i& v : members) {
+    sum[0] += v.x + 0.5;
+    sum[1] += v.y + 0.5;
+    sum[2] += v.z + 0.5;
+  }
+  const double count = static_cast<double>(members.size());
+  region.centerMm = Vec3f{static_cast<float>(sum[0] / count), static_cast<float>(sum[1] / count),
+                          static_cast<float>(sum[2] / count)} * s;
   const float halfVoxelDiagonal = 0.5f * length(s);
-  for (int z = 0; z < region.size.z; ++z)
-    for (int y = 0; y < region.size.y; ++y)
-      for (int x = 0; x < region.size.x; ++x) {
-        if (!grown[(static_cast<std::size_t>(z) * region.size.y + y) * region.size.x + x]) continue;
-        const Vec3f c = Vec3f{static_cast<float>(x + region.origin.x) + 0.5f, static_cast<float>(y + region.origin.y) + 0.5f,
-                              static_cast<float>(z + region.origin.z) + 0.5f} * s;
-        region.radiusMm = std::max(region.radiusMm, length(c - region.centerMm) + halfVoxelDiagonal);
-      }
+  for (const Vec3i& v : members) {
+    const Vec3f c = Vec3f{static_cast<float>(v.x) + 0.5f, static_cast<float>(v.y) + 0.5f, static_cast<float>(v.z) + 0.5f} * s;
+    region.radiusMm = std::max(region.radiusMm, length(c - region.centerMm) + halfVoxelDiagonal);
+  }
   // Dilate by one voxel: trilinear samples just outside the object still see its material.
   region.inside.assign(grown.size(), 0);
-  for (int z = 0; z < region.size.z; ++z)
-    for (int y = 0; y < region.size.y; ++y)
-      for (int x = 0; x < region.size.x; ++x) {
-        if (!grown[(static_cast<std::size_t>(z) * region.size.y + y) * region.size.x + x]) continue;
-        for (int dz = -1; dz <= 1; ++dz)
-          for (int dy = -1; dy <= 1; ++dy)
-            for (int dx = -1; dx <= 1; ++dx) {
-              const int nx = x + dx, ny = y + dy, nz = z + dz;
-              if (nx < 0 || ny < 0 || nz < 0 || nx >= region.size.x || ny >= region.size.y || nz >= region.size.z)
-                continue;
-              region.inside[(static_cast<std::size_t>(nz) * region.size.y + ny) * region.size.x + nx] = 1;
-            }
-      }
+  for (const Vec3i& v : members) {
+    const int x = v.x - region.origin.x, y = v.y - region.origin.y, z = v.z - region.origin.z;
+    for (int dz = -1; dz <= 1; ++dz)
+      for (int dy = -1; dy <= 1; ++dy)
+        for (int dx = -1; dx <= 1; ++dx) {
+          const int nx = x + dx, ny = y + dy, nz = z + dz;
+          if (nx < 0 || ny < 0 || nz < 0 || nx >= region.size.x || ny >= region.size.y || nz >= region.size.z) continue;
+          region.inside[(static_cast<std::size_t>(nz) * region.size.y + ny) * region.size.x + nx] = 1;
+        }
+  }
   return region;
 }
 

@@ -29,7 +29,7 @@ struct LensPathLimits {
   // A centre line is free while the opacity it gathers before the target stays below the pick threshold: a pick
   // along it would still land on the target.
   static constexpr float kMaxFreeOpacity = 0.5f;
-  static constexpr int kMaxAutoWaypoints = 3;          // of kMaxLensWaypoints
+  static constexpr int kMaxAutoWaypoints = 4;          // of kMaxLensWaypoints
   static constexpr float kBendPenaltyVoxels = 12.f;    // each waypoint costs as much as this much more length
   static constexpr int kMaxCandidateVertices = 48;     // of the grid path, where waypoints may go
   static constexpr int kSmoothingRounds = 4;

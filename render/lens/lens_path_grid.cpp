@@ -46,6 +46,135 @@ AxisCells axisCells(float lo, float hi, int c) {
 // Every cell's level from the smallest and largest raw value in its window, one layer of cells at a time (so
 // the working set stays a few rows): per voxel row the minima and maxima of the cells' x windows, folded into the
 // layer's cells whose y window holds the row.
+// Cell by cell, for small cells. With brick flags, only the cells whose windows meet an occupied brick read their
+// voxels; the rest are clear (no sample in them can have opacity).
+template <typename T>
+void classifyCellsDirect(const Volume& volume, const LensPathGridProblem& p, std::vector<std::uint8_t>& levels) {
+  const T* data = volume.voxels<T>();
+  const PathGrid& g = p.grid;
+  const Vec3i d = volume.dims();
+  const int c = g.cellVoxels;
+  const std::uint32_t n = p.cellCount();
+  std::vector<std::uint8_t> touched;
+  if (p.occupiedBricks) {
+    touched.assign(n, 0);
+    const int b = p.brickVoxels;
+    // Cells along one axis whose window [first + c i, first + c i + c], clamped to [0, n - 1], meets voxels
+    // [lo, hi] of `voxels`: first + c i <= hi and first + c i + c >= lo, and every cell once the clamp reaches that
+    // voxel.
+    auto floorDiv = [](int a, int q) { return a >= 0 ? a / q : -((-a + q - 1) / q); };
+    auto cellsMeeting = [&](int lo, int hi, int first, int count, int voxels, int& i0, int& i1) {
+      i0 = lo == 0 ? 0 : -floorDiv(-(lo - first - c), c);
+      i1 = hi == voxels - 1 ? count - 1 : floorDiv(hi - first, c);
+      i0 = std::max(i0, 0);
+      i1 = std::min(i1, count - 1);
+      return i0 <= i1;
+    };
+    const Vec3i lastVoxel{std::min(d.x - 1, g.firstVoxel.x + c * g.cells.x), std::min(d.y - 1, g.firstVoxel.y + c * g.cells.y),
+                          std::min(d.z - 1, g.firstVoxel.z + c * g.cells.z)};
+    const Vec3i firstVoxel{std::max(0, g.firstVoxel.x), std::max(0, g.firstVoxel.y), std::max(0, g.firstVoxel.z)};
+    for (int bz = firstVoxel.z / b; bz <= lastVoxel.z / b; ++bz)
+      for (int by = firstVoxel.y / b; by <= lastVoxel.y / b; ++by)
+        for (int bx = firstVoxel.x / b; bx <= lastVoxel.x / b; ++bx) {
+          if (!(*p.occupiedBricks)[(std::size_t(bz) * p.bricks.y + by) * p.bricks.x + bx]) continue;
+          int x0, x1, y0, y1, z0, z1;
+          if (!cellsMeeting(bx * b, std::min(bx * b + b - 1, d.x - 1), g.firstVoxel.x, g.cells.x, d.x, x0, x1) ||
+              !cellsMeeting(by * b, std::min(by * b + b - 1, d.y - 1), g.firstVoxel.y, g.cells.y, d.y, y0, y1) ||
+              !cellsMeeting(bz * b, std::min(bz * b + b - 1, d.z - 1), g.firstVoxel.z, g.cells.z, d.z, z0, z1)) {
+            continue;
+          }
+          for (int z = z0; z <= z1; ++z)
+            for (int y = y0; y <= y1; ++y) {
+              std::uint8_t* row = touched.data() + pathCellIndex(g, 0, y, z);
+              std::fill(row + x0, row + x1 + 1, std::uint8_t{1});
+            }
+        }
+  }
+  const PathClassifier classifier = p.classifier();
+  constexpr float kInf = std::numeric_limits<float>::infinity();
+  if (c == 1) {
+    // One-voxel cells: windows are pairs of neighbours per axis. Per voxel row the minima and maxima of the
+    // x pairs, then of two rows of two planes; rows of cells that meet no occupied brick are clear outright.
+    const int cx = g.cells.x;
+    std::vector<int> ix(static_cast<std::size_t>(cx) + 1);
+    for (int k = 0; k <= cx; ++k) ix[static_cast<std::size_t>(k)] = std::clamp(g.firstVoxel.x + k, 0, d.x - 1);
+    std::vector<float> pairMin(4 * static_cast<std::size_t>(cx)), pairMax(pairMin.size());
+    for (int cz = 0; cz < g.cells.z; ++cz) {
+      const int zs[2] = {std::clamp(g.firstVoxel.z + cz, 0, d.z - 1), std::clamp(g.firstVoxel.z + cz + 1, 0, d.z - 1)};
+      for (int cy = 0; cy < g.cells.y; ++cy) {
+        std::uint8_t* out = levels.data() + pathCellIndex(g, 0, cy, cz);
+        if (!touched.empty()) {
+          const std::uint8_t* t = touched.data() + pathCellIndex(g, 0, cy, cz);
+          if (std::find(t, t + cx, std::uint8_t{1}) == t + cx) {
+            std::fill(out, out + cx, std::uint8_t{0});
+            continue;
+          }
+        }
+        const int ys[2] = {std::clamp(g.firstVoxel.y + cy, 0, d.y - 1), std::clamp(g.firstVoxel.y + cy + 1, 0, d.y - 1)};
+        for (int r = 0; r < 4; ++r) {
+          const T* row = data + (static_cast<std::int64_t>(zs[r / 2]) * d.y + ys[r % 2]) * d.x;
+          float* mn = pairMin.data() + static_cast<std::size_t>(r) * cx;
+          float* mx = pairMax.data() + static_cast<std::size_t>(r) * cx;
+          for (int k = 0; k < cx; ++k) {
+            const float a = static_cast<float>(row[ix[static_cast<std::size_t>(k)]]);
+            const float b = static_cast<float>(row[ix[static_cast<std::size_t>(k) + 1]]);
+            if constexpr (std::is_floating_point_v<T>) {
+              if (a != a || b != b) {
+                mn[k] = -kInf;
+                mx[k] = kInf;
+                continue;
+              }
+            }
+            mn[k] = std::min(a, b);
+            mx[k] = std::max(a, b);
+          }
+        }
+        for (int k = 0; k < cx; ++k) {
+          const float lo = std::min(std::min(pairMin[std::size_t(k)], pairMin[std::size_t(cx + k)]),
+                                    std::min(pairMin[std::size_t(2 * cx + k)], pairMin[std::size_t(3 * cx + k)]));
+          const float hi = std::max(std::max(pairMax[std::size_t(k)], pairMax[std::size_t(cx + k)]),
+                                    std::max(pairMax[std::size_t(2 * cx + k)], pairMax[std::size_t(3 * cx + k)]));
+          out[k] = classifyPathCell(classifier, lo, hi);
+        }
+      }
+    }
+    return;
+  }
+  std::uint32_t i = 0;
+  for (int cz = 0; cz < g.cells.z; ++cz) {
+    const int z0 = std::clamp(g.firstVoxel.z + c * cz, 0, d.z - 1), z1 = std::clamp(g.firstVoxel.z + c * cz + c, 0, d.z - 1);
+    for (int cy = 0; cy < g.cells.y; ++cy) {
+      const int y0 = std::clamp(g.firstVoxel.y + c * cy, 0, d.y - 1), y1 = std::clamp(g.firstVoxel.y + c * cy + c, 0, d.y - 1);
+      for (int cx = 0; cx < g.cells.x; ++cx, ++i) {
+        if (!touched.empty() && !touched[i]) {
+          levels[i] = 0;
+          continue;
+        }
+        const int x0 = std::clamp(g.firstVoxel.x + c * cx, 0, d.x - 1), x1 = std::clamp(g.firstVoxel.x + c * cx + c, 0, d.x - 1);
+        float lo = kInf, hi = -kInf;
+        bool unknown = false;
+        for (int z = z0; z <= z1; ++z)
+          for (int y = y0; y <= y1; ++y) {
+            const T* row = data + (static_cast<std::int64_t>(z) * d.y + y) * d.x;
+            for (int x = x0; x <= x1; ++x) {
+              const float v = static_cast<float>(row[x]);
+              if constexpr (std::is_floating_point_v<T>) {
+                if (v != v) unknown = true;
+              }
+              lo = std::min(lo, v);
+              hi = std::max(hi, v);
+            }
+          }
+        if (unknown) {
+          lo = -kInf;
+          hi = kInf;
+        }
+        levels[i] = classifyPathCell(classifier, lo, hi);
+      }
+    }
+  }
+}
+
 template <typename T>
 void classifyCells(const Volume& volume, const LensPathGridProblem& p, std::vector<std::uint8_t>& levels) {
   const T* data = volume.voxels<T>();
@@ -128,7 +257,22 @@ LensPathProbe makeLensPathProbe(const Volume& volume, const BrickRanges* ranges,
   probe.lut = lut;
   probe.region = growTargetRegion(volume, lut, targetMm, axis);
   if (ranges != nullptr && ranges->minValue.size() == std::size_t(ranges->bricks.x) * ranges->bricks.y * ranges->bricks.z) {
-    probe.skip = skipTable(*ranges, lut);
+    std::vector<std::uint32_t> visibleUpTo(lut.size() + 1, 0);
+    for (std::size_t i = 0; i < lut.size(); ++i) visibleUpTo[i + 1] = visibleUpTo[i] + (lut[i].w > 0.f ? 1u : 0u);
+    const float n = static_cast<float>(lut.size() - 1);
+    const long last = static_cast<long>(lut.size() - 1);
+    auto flags = std::make_shared<std::vector<std::uint8_t>>(ranges->minValue.size());
+    for (std::size_t i = 0; i < flags->size(); ++i) {
+      const float lo = ranges->minValue[i], hi = ranges->maxValue[i];
+      if (!(lo == lo) || !(hi == hi)) {
+        (*flags)[i] = 1;
+        continue;
+      }
+      const long i0 = std::clamp(static_cast<long>(std::floor(std::clamp(lo, 0.f, 1.f) * n)) - 1, 0l, last);
+      const long i1 = std::clamp(static_cast<long>(std::ceil(std::clamp(hi, 0.f, 1.f) * n)) + 1, 0l, last);
+      (*flags)[i] = visibleUpTo[static_cast<std::size_t>(i1) + 1] > visibleUpTo[static_cast<std::size_t>(i0)] ? 1 : 0;
+    }
+    probe.occupied = std::move(flags);
     probe.bricks = ranges->bricks;
     probe.brickVoxels = ranges->brickVoxels;
   }
@@ -151,7 +295,7 @@ SegmentTrace traceSegment(const LensPathProbe& probe, Vec3f fromMm, Vec3f toMm, 
   const Vec3f toVoxel = Vec3f{1, 1, 1} / spacing;
   const float stepMm = kTraceStepVoxels * minComponent(spacing);
   const TransferFunctionView table{probe.lut.data(), static_cast<int>(probe.lut.size())};
-  const std::uint8_t* empty = probe.skip ? probe.skip->data() : nullptr;
+  const std::uint8_t* occupied = probe.occupied ? probe.occupied->data() : nullptr;
   const float toBrick = 1.f / static_cast<float>(probe.brickVoxels);
   const Vec3f voxelDir = dir * toVoxel;
   const Vec3f inverse = nudgedReciprocal(voxelDir);
@@ -161,10 +305,10 @@ SegmentTrace traceSegment(const LensPathProbe& probe, Vec3f fromMm, Vec3f toMm, 
     for (std::int64_t k = 0; k < count;) {
       const float t = t0 + (static_cast<float>(k) + 0.5f) * stepMm;
       const Vec3f v = (fromMm + dir * t) * toVoxel;
-      if (empty != nullptr) {
+      if (occupied != nullptr) {
         const int bx = floorToInt(v.x * toBrick), by = floorToInt(v.y * toBrick), bz = floorToInt(v.z * toBrick);
         if (bx >= 0 && by >= 0 && bz >= 0 && bx < probe.bricks.x && by < probe.bricks.y && bz < probe.bricks.z &&
-            empty[(std::size_t(bz) * probe.bricks.y + by) * probe.bricks.x + bx] == 0) {
+            occupied[(std::size_t(bz) * probe.bricks.y + by) * probe.bricks.x + bx] == 0) {
           // No sample in this brick has opacity: go on from its exit.
           const float b = static_cast<float>(probe.brickVoxels);
           const float ex = (static_cast<float>(inverse.x > 0.f ? bx + 1 : bx) * b - v.x) * inverse.x;
@@ -335,9 +479,11 @@ LensPathGridProblem makeLensPathGridProblem(const LensPathProbe& probe, Vec3f ey
   for (std::uint32_t i = 0; i < n; ++i)
     if (isTarget[i]) p.targetCells.push_back(i);
 
-  // Seeds: the eye's own cell when it is inside the grid; else cells of the grid's faces towards the eye (an
-  // even spread of at most kMaxSeedLines) whose line to the eye meets no wall and gathers little. A seed costs
-  // its line's length plus the line's material as a cell of it would cost.
+  // Seeds: the eye's own cell when it is inside the grid; else the layer of cells across the axis a little
+  // before its first wall (an even spread of at most kMaxSeedLines), those whose line to the eye meets no wall
+  // and gathers little. A seed costs its line's length plus the line's material as a cell of it would cost.
+  // Seeding there rather than on the grid's faces keeps the search out of the free space in front, which every
+  // path would cross alike.
   const float unitsPerMm = kPathCostPerVoxel / p.voxelMm;
   const Vec3f gridLo = (Vec3f{static_cast<float>(ax.first), static_cast<float>(ay.first), static_cast<float>(az.first)} +
                         Vec3f{0.5f, 0.5f, 0.5f}) * spacing;
@@ -346,8 +492,7 @@ LensPathGridProblem makeLensPathGridProblem(const LensPathProbe& probe, Vec3f ey
   const bool eyeInGrid = eyeMm.x >= gridLo.x && eyeMm.y >= gridLo.y && eyeMm.z >= gridLo.z && eyeMm.x < gridHi.x &&
                          eyeMm.y < gridHi.y && eyeMm.z < gridHi.z;
   std::vector<std::uint32_t> seedCost(n, kPathUnreached);
-  auto trySeed = [&](int x, int y, int z) {
-    const std::uint32_t cell = pathCellIndex(p.grid, x, y, z);
+  auto trySeed = [&](std::uint32_t cell) {
     if (seedCost[cell] != kPathUnreached) return;
     const Vec3f center = pathCellCenterMm(p, cell);
     const SegmentTrace line = traceSegment(probe, eyeMm, center, 0.f, true, Limits::kMaxSeedOpacity);
@@ -358,36 +503,27 @@ LensPathGridProblem makeLensPathGridProblem(const LensPathProbe& probe, Vec3f ey
   };
   if (eyeInGrid) {
     const Vec3f eyeV = eyeMm / spacing;
-    trySeed(cellAxis(eyeV.x, ax.first, ax.count), cellAxis(eyeV.y, ay.first, ay.count), cellAxis(eyeV.z, az.first, az.count));
+    trySeed(pathCellIndex(p.grid, cellAxis(eyeV.x, ax.first, ax.count), cellAxis(eyeV.y, ay.first, ay.count),
+                          cellAxis(eyeV.z, az.first, az.count)));
   } else {
-    const Vec3i cells = p.grid.cells;
-    const float eyeA[3] = {eyeMm.x, eyeMm.y, eyeMm.z};
-    const float loA[3] = {gridLo.x, gridLo.y, gridLo.z}, hiA[3] = {gridHi.x, gridHi.y, gridHi.z};
-    const int counts[3] = {cells.x, cells.y, cells.z};
-    std::int64_t faceCells = 0;
-    for (int axisIndex = 0; axisIndex < 3; ++axisIndex) {
-      if (eyeA[axisIndex] < loA[axisIndex] || eyeA[axisIndex] >= hiA[axisIndex]) {
-        faceCells += std::int64_t(counts[(axisIndex + 1) % 3]) * counts[(axisIndex + 2) % 3];
-      }
+    const float seedDepth = std::max(entry, blockedAt - widen * Limits::kSeedMarginVoxels * p.voxelMm);
+    // Half a cell's extent along the axis: the layer is one cell thick and has no holes.
+    const float half = 0.5f * static_cast<float>(c) *
+                       (std::fabs(axis.x) * spacing.x + std::fabs(axis.y) * spacing.y + std::fabs(axis.z) * spacing.z);
+    std::vector<std::uint32_t> layer;
+    for (std::uint32_t cell = 0; cell < n; ++cell) {
+      if (std::fabs(dot(pathCellCenterMm(p, cell) - eyeMm, axis) - seedDepth) <= half) layer.push_back(cell);
     }
-    const int stride = std::max(1, static_cast<int>(std::ceil(std::sqrt(double(faceCells) / Limits::kMaxSeedLines))));
-    for (int axisIndex = 0; axisIndex < 3; ++axisIndex) {
-      const bool low = eyeA[axisIndex] < loA[axisIndex], high = eyeA[axisIndex] >= hiA[axisIndex];
-      if (!low && !high) continue;
-      const int layer = low ? 0 : counts[axisIndex] - 1;
-      const int ua = (axisIndex + 1) % 3, va = (axisIndex + 2) % 3;
-      for (int v = stride / 2; v < counts[va]; v += stride)
-        for (int u = stride / 2; u < counts[ua]; u += stride) {
-          int at[3];
-          at[axisIndex] = layer;
-          at[ua] = u;
-          at[va] = v;
-          trySeed(at[0], at[1], at[2]);
-        }
-    }
+    const std::size_t stride = (layer.size() + Limits::kMaxSeedLines - 1) / Limits::kMaxSeedLines;
+    for (std::size_t k = stride / 2; k < layer.size(); k += std::max<std::size_t>(stride, 1)) trySeed(layer[k]);
   }
   for (std::uint32_t i = 0; i < n; ++i)
     if (seedCost[i] != kPathUnreached) p.seeds.push_back({i, seedCost[i]});
+  if (probe.occupied && volume.type() != VoxelType::kFloat32) {
+    p.occupiedBricks = probe.occupied;
+    p.bricks = probe.bricks;
+    p.brickVoxels = probe.brickVoxels;
+  }
   return p;
 }
 
@@ -414,10 +550,19 @@ bool pathCellAtMm(const LensPathGridProblem& p, Vec3f pointMm, std::uint32_t& ce
 void classifyLensPathGridCpu(const Volume& volume, const LensPathGridProblem& p, LensPathGridField& f) {
   const std::uint32_t n = p.cellCount();
   f.levels.resize(n);
+  // Small cells one by one (most are clear where bricks say so), larger ones by layers of shared rows.
+  constexpr int kDirectCellVoxels = 2;
+  const bool direct = p.grid.cellVoxels <= kDirectCellVoxels;
   switch (volume.type()) {
-    case VoxelType::kUint8: classifyCells<std::uint8_t>(volume, p, f.levels); break;
-    case VoxelType::kUint16: classifyCells<std::uint16_t>(volume, p, f.levels); break;
-    case VoxelType::kFloat32: classifyCells<float>(volume, p, f.levels); break;
+    case VoxelType::kUint8:
+      direct ? classifyCellsDirect<std::uint8_t>(volume, p, f.levels) : classifyCells<std::uint8_t>(volume, p, f.levels);
+      break;
+    case VoxelType::kUint16:
+      direct ? classifyCellsDirect<std::uint16_t>(volume, p, f.levels) : classifyCells<std::uint16_t>(volume, p, f.levels);
+      break;
+    case VoxelType::kFloat32:
+      direct ? classifyCellsDirect<float>(volume, p, f.levels) : classifyCells<float>(volume, p, f.levels);
+      break;
   }
   for (std::uint32_t i : p.targetCells) f.levels[i] = kPathLevelTarget;
 
@@ -525,14 +670,17 @@ LensPathGridField solveLensPathGridCpu(const Volume& volume, const LensPathGridP
   const std::vector<double> hx = axisSquares(g.cells.x, goal.x, p.spacingMm.x),
                             hy = axisSquares(g.cells.y, goal.y, p.spacingMm.y),
                             hz = axisSquares(g.cells.z, goal.z, p.spacingMm.z);
-  // Per padded cell, computed once: the search looks each up on every push and pop.
-  std::vector<std::uint32_t> estimate(cost.size(), 0);
-  for (int z = 0; z < pz; ++z)
-    for (int y = 0; y < py; ++y) {
-      const double yz = hy[std::size_t(y)] + hz[std::size_t(z)];
-      std::uint32_t* row = estimate.data() + std::size_t(z) * planeStride + std::size_t(y) * rowStride;
-      for (int x = 0; x < px; ++x) row[x] = static_cast<std::uint32_t>(std::sqrt(hx[std::size_t(x)] + yz));
+  // Per padded cell, computed when first needed (most cells never are) and kept: the search looks each up on
+  // every push and pop. Stored plus one, so that zero means not yet.
+  std::vector<std::uint32_t> estimateStore(cost.size(), 0);
+  auto estimateOf = [&](std::int64_t i) {
+    std::uint32_t& e = estimateStore[std::size_t(i)];
+    if (e == 0) {
+      const std::int64_t x = i % px, y = (i / px) % py, z = i / planeStride;
+      e = 1u + static_cast<std::uint32_t>(std::sqrt(hx[std::size_t(x)] + hy[std::size_t(y)] + hz[std::size_t(z)]));
     }
+    return e - 1u;
+  };
   // A bucket per key over a window of keys: a consistent estimate never pushes a key below the one being
   // expanded nor more than twice a move's cost (plus one) above it, so the window spans that much. Seeds join
   // once their keys come within the window.
@@ -567,7 +715,7 @@ LensPathGridField solveLensPathGridCpu(const Volume& volume, const LensPathGridP
     const std::int64_t i = padded(c.x, c.y, c.z);
     if (multiplier[std::size_t(i)] == kPathWallMultiplier || s.cost >= cost[std::size_t(i)]) continue;
     cost[std::size_t(i)] = s.cost;
-    seedKeys.push_back({pathCostAdd(s.cost, estimate[std::size_t(i)]), static_cast<std::uint32_t>(i)});
+    seedKeys.push_back({pathCostAdd(s.cost, estimateOf(i)), static_cast<std::uint32_t>(i)});
   }
   std::sort(seedKeys.begin(), seedKeys.end());
   const std::int64_t goalIndex = padded(goal.x, goal.y, goal.z);
@@ -595,7 +743,7 @@ LensPathGridField solveLensPathGridCpu(const Volume& volume, const LensPathGridP
     --queued;
     const std::int64_t a = entryCell[e];
     const std::uint32_t costA = cost[std::size_t(a)];
-    if (current != pathCostAdd(costA, estimate[std::size_t(a)])) continue;  // a stale entry
+    if (current != pathCostAdd(costA, estimateOf(a))) continue;  // a stale entry
     ++f.work;
     for (int m = 0; m < kPathMoves; ++m) {
       const std::int64_t b = a + step[m];
@@ -609,7 +757,7 @@ LensPathGridField solveLensPathGridCpu(const Volume& volume, const LensPathGridP
       for (int k = 0; k < cornerCount[m] && clear; ++k) clear = multiplier[std::size_t(a + corners[m][k])] != kPathWallMultiplier;
       if (!clear) continue;
       cost[std::size_t(b)] = next;
-      push(pathCostAdd(next, estimate[std::size_t(b)]), static_cast<std::uint32_t>(b));
+      push(pathCostAdd(next, estimateOf(b)), static_cast<std::uint32_t>(b));
       ++queued;
     }
   }

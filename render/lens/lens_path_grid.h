@@ -24,7 +24,7 @@ class LensPathError : public std::runtime_error {
 
 struct LensPathGridLimits {
   // Cells of one search: the grid takes the finest cell size (1, 2, 4 or 8 voxels) that keeps within this.
-  static constexpr std::uint32_t kMaxCells = 1u << 19;
+  static constexpr std::uint32_t kMaxCells = 1u << 18;
   static constexpr int kMaxCellVoxels = 8;
   // The grid spans the target and the point where the eye's line enters the volume, widened on every side by
   // this share of their distance, and by at least kMinMarginVoxels.
@@ -38,10 +38,12 @@ struct LensPathGridLimits {
   // Extra cost of a voxel's length per unit of optical depth per voxel: how far a path goes round faint material.
   static constexpr float kOpacityCostPerDepth = 24.f;
   static constexpr float kTargetCostFactor = 4.f;  // cells of the target itself: the path's last steps only
-  // Seeds: at most this many cells of the grid's faces towards the eye are tried (evenly spread), each by a line
-  // traced to the eye; a seed's line may gather at most kMaxSeedOpacity.
+  // Seeds: at most this many cells of a layer across the axis are tried (evenly spread), each by a line traced
+  // to the eye; a seed's line may gather at most kMaxSeedOpacity.
   static constexpr int kMaxSeedLines = 1024;
   static constexpr float kMaxSeedOpacity = 0.5f;
+  // The seeds' layer lies this far before the first wall on the axis (times the widening).
+  static constexpr float kSeedMarginVoxels = 4.f;
 };
 
 // What the host knows of the volume under one transfer function, for tracing straight lines through it: the
@@ -50,7 +52,9 @@ struct LensPathProbe {
   const Volume* volume = nullptr;
   std::vector<Vec4f> lut;
   TargetRegion region;
-  std::shared_ptr<const std::vector<std::uint8_t>> skip;  // skipTable(ranges, lut), or null: no skipping
+  // Per brick, nonzero where a sample may have opacity: the brick's value range widened by one table entry each
+  // way (so that rounding of the range never hides one). Null: nothing is skipped.
+  std::shared_ptr<const std::vector<std::uint8_t>> occupied;
   Vec3i bricks;
   int brickVoxels = 8;
 };
@@ -92,6 +96,11 @@ struct LensPathGridProblem {
   std::uint32_t goalCell = 0;                           // holds the target point
   Vec3f spacingMm;
   float voxelMm = 1.f;                                  // the smallest spacing
+  // For the host only, and only for integer voxels (no NaN to hide): the probe's brick flags, so that cells in
+  // bricks where no sample has opacity are known clear without reading their voxels. Null: read them all.
+  std::shared_ptr<const std::vector<std::uint8_t>> occupiedBricks;
+  Vec3i bricks;
+  int brickVoxels = 8;
 
   PathClassifier classifier() const { return PathClassifier{rawScale, rawOffset, lutSize, levelTable.data()}; }
   std::uint32_t cellCount() const {
@@ -103,9 +112,9 @@ struct LensPathGridProblem {
 // The grid for a path from the eye to `targetMm`, the probe's target region passable. It spans the target and
 // the axis back to a margin before the first wall the axis meets (to where it enters the volume when it meets
 // none), widened by the margin on every side (the margin: kMarginFraction of the depth from that wall to the
-// target, at least kMinMarginVoxels); its seeds are the cells of its faces towards the eye that the eye
-// sees. `widen` scales the margin (a search that finds nothing tries again wider). Throws LensPathError for
-// positions that are not finite.
+// target, at least kMinMarginVoxels); its seeds are cells of the layer across the axis kSeedMarginVoxels before
+// that wall that the eye sees. `widen` scales the margins (a search that finds nothing tries again wider).
+// Throws LensPathError for positions that are not finite.
 LensPathGridProblem makeLensPathGridProblem(const LensPathProbe& probe, Vec3f eyeMm, Vec3f targetMm, float widen = 1.f);
 
 // A solved grid: per cell its level, multiplier and the cost of the cheapest path from the eye. Exact (equal on

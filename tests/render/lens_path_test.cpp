@@ -303,9 +303,10 @@ TEST(LensPathGrid, SeedsFaceTheEyeAndSeeIt) {
   ASSERT_FALSE(problem.seeds.empty());
   EXPECT_LE(problem.seeds.size(), static_cast<std::size_t>(LensPathGridLimits::kMaxSeedLines));
   for (const PathSeed& s : problem.seeds) {
-    const Vec3i c = pathCellOf(problem.grid, s.cell);
-    EXPECT_EQ(c.y, 0) << "the eye looks along +y: seeds lie on the grid's low-y face";
     const Vec3f center = pathCellCenterMm(problem, s.cell);
+    // The eye looks along +y: the seeds' layer lies across it, a little before the plate.
+    EXPECT_LT(center.y, 18.f);
+    EXPECT_GT(center.y, 18.f - LensPathGridLimits::kSeedMarginVoxels - 2.f);
     EXPECT_FALSE(traceSegment(probe, kEye, center, 0.f, true).wall);
     EXPECT_GE(s.cost, static_cast<std::uint32_t>(length(center - kEye) / problem.voxelMm * kPathCostPerVoxel));
   }
