@@ -166,13 +166,22 @@ float autoStandoffMm(const Volume& volume, const std::vector<Vec4f>& lut, const 
         const Vec3f c = apex + axis * t;
         if (blocked(c)) return false;
         const float radius = t * tanHalf;
-        for (int ring = 1; ring <= kRings; ++ring) {
-          const float rr = radius * static_cast<float>(ring) / kRings;
+        auto ringClear = [&](float rr) {
           const int n = std::clamp(static_cast<int>(std::ceil(2.f * kPi * rr / voxelMm)), 6, 64);
           for (int j = 0; j < n; ++j) {
             const float phi = 2.f * kPi * static_cast<float>(j) / static_cast<float>(n);
             if (blocked(c + e1 * (rr * std::cos(phi)) + e2 * (rr * std::sin(phi)))) return false;
           }
+          return true;
+        };
+        const float innerSpacing = LensAutoLimits::kConeInnerRingSpacingVoxels * voxelMm;
+        for (int ring = 1; ring <= LensAutoLimits::kConeInnerRings; ++ring) {
+          const float rr = innerSpacing * static_cast<float>(ring);
+          if (rr >= radius / kRings) break;  // from here the thirds are as dense
+          if (!ringClear(rr)) return false;
+        }
+        for (int ring = 1; ring <= kRings; ++ring) {
+          if (!ringClear(radius * static_cast<float>(ring) / kRings)) return false;
         }
       }
       return true;

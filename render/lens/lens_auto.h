@@ -16,6 +16,11 @@ struct LensAutoLimits {
   static constexpr float kOccluderOpacity = 0.02f;     // cone samples above this opacity block the view
   static constexpr float kAutoFovMargin = 1.15f;       // frame the object with some room around it
   static constexpr float kMaxConeHalfAngleDegrees = 85.f;
+  // The cone is sampled on three rings at thirds of its radius and, near its axis where the target is seen, on
+  // rings this many voxels apart, this many of them: a small occluder close to the axis of a wide cone would slip
+  // between the thirds.
+  static constexpr float kConeInnerRingSpacingVoxels = 2.f;
+  static constexpr int kConeInnerRings = 8;
 };
 
 // The connected voxels of the picked object (same material as the seed), inside a bounded box.
