@@ -34,7 +34,8 @@ constexpr const char* kUsage = R"(usage: unveil_lens_bench table [--size N] [--i
 table:  visible share per orbit step (automatic path / straight axis) for every scene kind, 1-3 layers and
         three views; defaults 96 voxels, 192 px images, a lens of 54 px.
 search: the search's cost on the CPU (wall clock and this thread's CPU time, medians) on gap scenes, two
-        offset holes and the demo bag at 1920x1080.
+        offset holes and the demo bag at 1920x1080, 20 degrees of yaw after the pick, the kept gap ignored; and
+        chooseLensPath's with the gap kept (what a session pays per camera change).
 gpu:    the same grids solved on the card: its time per solve and whether the fields equal the CPU's.
 images: before/after pictures (at the pick, then 15 degrees of yaw: straight axis, automatic path).
 )";
@@ -120,6 +121,7 @@ struct SearchCase {
   TransferFunction transferFunction;
   Vec3f eyeMm;
   Vec3f targetMm;
+  LensGap gap;  // kept at the pick, where there was one: chooseLensPath then takes it instead of searching
 };
 
 Volume twoHoles(int n) {
@@ -171,11 +173,11 @@ SearchCases searchCases() {
     out.volumes.push_back(std::make_unique<LoadedVolume>(gapSceneKindName(kind), scene.withTarget));
     out.cases.push_back({std::string(gapSceneKindName(kind)) + "-128-layers" + std::to_string(layers),
                          out.volumes.back().get(), scene.transferFunction, orbitAboutCenter(scene.camera, 20.f, 0.f).eye,
-                         opened.targetMm});
+                         opened.targetMm, opened.gap});
   }
   out.volumes.push_back(std::make_unique<LoadedVolume>("two-holes", twoHoles(128)));
   out.cases.push_back({"two-offset-holes-128", out.volumes.back().get(), opaque(), Vec3f{64, -300, 64},
-                       Vec3f{64, 0.66f * 128.f - 13.5f, 64}});
+                       Vec3f{64, 0.66f * 128.f - 13.5f, 64}, {}});
   // The demo bag at 1920x1080: a pick on the shuriken's visible tip, then 20 degrees of yaw.
   out.volumes.push_back(std::make_unique<LoadedVolume>("demo", makeDemoBag(256)));
   RenderView view;
@@ -188,7 +190,8 @@ SearchCases searchCases() {
   view.lens = lens;
   const Vec3f target = *resolveLens(out.volumes.back()->volume, view).settings.target;
   out.cases.push_back({"demo-bag-256-1080p", out.volumes.back().get(), view.transferFunction,
-                       orbitAboutCenter(view.camera, 20.f, 0.f).eye, target});
+                       orbitAboutCenter(view.camera, 20.f, 0.f).eye, target,
+                       findLensGap(*out.volumes.back(), view.transferFunction, view.camera.eye, target)});
   return out;
 }
 
@@ -200,11 +203,12 @@ LensPathProbe probeFor(const SearchCase& c) {
 int search(int argc, char** argv) {
   const int repeats = std::max(1, argInt(argc, argv, "--repeats", 5));
   SearchCases cases = searchCases();
-  std::printf("| case | result | waypoints | cells (cell voxels) | settled | probe ms | search ms (wall) | search ms (CPU) | chooseLensPath ms (CPU) |\n");
-  std::printf("|---|---|---|---|---|---|---|---|---|\n");
+  std::printf("| case | search result | waypoints | cells (cell voxels) | settled | probe ms (CPU) | search ms (wall) | search ms (CPU) | chooseLensPath | chooseLensPath ms (CPU) |\n");
+  std::printf("|---|---|---|---|---|---|---|---|---|---|\n");
   for (const SearchCase& c : cases.cases) {
     std::vector<double> wall, cpu, probeCpu, chooseCpu;
     LensPath last;
+    LensPathKind chosen = LensPathKind::kStraight;
     for (int r = 0; r < repeats; ++r) {
       double c0 = cpuMs();
       const LensPathProbe probe = probeFor(c);
@@ -217,14 +221,15 @@ int search(int argc, char** argv) {
       LensPathRequest request;
       request.eyeMm = c.eyeMm;
       request.targetMm = c.targetMm;
+      request.gap = c.gap;
       c0 = cpuMs();
-      chooseLensPath(*c.volume, c.transferFunction, request);
+      chosen = chooseLensPath(*c.volume, c.transferFunction, request).kind;
       chooseCpu.push_back(cpuMs() - c0);
     }
-    std::printf("| %s | %s | %zu | %u (%d) | %llu | %.2f | %.2f | %.2f | %.2f |\n", c.name.c_str(), lensPathKindName(last.kind),
-                last.waypoints.size(), last.search.cells, last.search.cellVoxels,
+    std::printf("| %s | %s | %zu | %u (%d) | %llu | %.2f | %.2f | %.2f | %s | %.2f |\n", c.name.c_str(),
+                lensPathKindName(last.kind), last.waypoints.size(), last.search.cells, last.search.cellVoxels,
                 static_cast<unsigned long long>(last.search.work), median(probeCpu), median(wall), median(cpu),
-                median(chooseCpu));
+                lensPathKindName(chosen), median(chooseCpu));
     std::fflush(stdout);
   }
   return 0;

@@ -178,6 +178,23 @@ TEST(LensPathChoice, ASearchThreadsTwoHolesOnOppositeSides) {
   EXPECT_LT(std::hypot(at.x - back.x, at.z - back.z), back.radius);
 }
 
+TEST(LensPathChoice, AFarEyeAndAnEyeInsideTheVolumeAreHandled) {
+  const Hole hole{34, 24, 3.5f};
+  const Volume v = platesScene({{18.f, hole}});
+  // An eye kilometres away: the lines are clipped to the volume, the search ends as from nearby.
+  const LensPath far = chooseLensPath(v, nullptr, opaqueAbove(0.4f), requestFrom(Vec3f{24, -1e6f, 24}, kTarget));
+  ASSERT_EQ(far.kind, LensPathKind::kSearched);
+  Vec3f at;
+  ASSERT_TRUE(crossing(Vec3f{24, -1e6f, 24}, far.waypoints, kTarget, 19.5f, at));
+  EXPECT_LT(std::hypot(at.x - hole.x, at.z - hole.z), hole.radius);
+  // An eye inside the volume, in front of the plate: its own cell seeds the search.
+  const Vec3f inside{20, 6, 24};
+  const LensPath near = chooseLensPath(v, nullptr, opaqueAbove(0.4f), requestFrom(inside, kTarget));
+  ASSERT_EQ(near.kind, LensPathKind::kSearched);
+  ASSERT_TRUE(crossing(inside, near.waypoints, kTarget, 19.5f, at));
+  EXPECT_LT(std::hypot(at.x - hole.x, at.z - hole.z), hole.radius);
+}
+
 TEST(LensPathChoice, NoFreePathKeepsTheLastFreeOne) {
   // The target sealed in a box.
   const Volume v = makeFieldVolume(48, [](Vec3f p) {
@@ -435,6 +452,39 @@ TEST(LensInvariantsOnAutoPaths, OutsideTheLensAndAtZeroProgressNothingChanges) {
   RenderView zero = o.view;
   zero.lens->progress = 0.f;
   EXPECT_EQ(renderCpu(o.scene.withTarget, zero).pixels, plain.pixels);
+}
+
+// Invariant 1 on a searched path: outside the lens nothing changes.
+TEST(LensInvariantsOnAutoPaths, OutsideASearchedLensNothingChanges) {
+  const Volume v = platesScene({{18.f, Hole{34, 24, 3.5f}}});
+  RenderView view = test::frontView(48.f, 144.f, 128, 128, 30.f);
+  view.transferFunction = opaqueAbove(0.4f);
+  view.shading.enabled = 1;
+  const LensPath path = chooseLensPath(v, nullptr, view.transferFunction, requestFrom(view.camera.eye, kTarget));
+  ASSERT_EQ(path.kind, LensPathKind::kSearched);
+  LensSettings lens;
+  const CameraFrame camera = makeCameraFrame(view.camera.eye, view.camera.center, view.camera.up, view.camera.fovYDegrees,
+                                             view.width, view.height);
+  ASSERT_TRUE(projectToScreen(camera, kTarget, lens.centerPx));
+  lens.radiusPx = 36.f;
+  lens.target = kTarget;
+  lens.path = path.waypoints;
+  view.lens = lens;
+  view.lens = resolveLens(v, view).settings;
+  RenderView plainView = view;
+  plainView.lens.reset();
+  const ImageRgba8 plain = renderCpu(v, plainView), lensed = renderCpu(v, view);
+  int outside = 0;
+  for (int y = 0; y < plain.height; ++y)
+    for (int x = 0; x < plain.width; ++x) {
+      if (lensRadiusOf(*view.lens, x, y) < 1.f) continue;
+      ++outside;
+      ASSERT_EQ(test::maxChannelDiff(plain, lensed, x, y), 0) << x << "," << y;
+    }
+  EXPECT_GT(outside, 8000);
+  // Inside, the lens shows the target, which the plate hides without it: the centre pixel differs.
+  const int cx = static_cast<int>(lens.centerPx.x), cy = static_cast<int>(lens.centerPx.y);
+  EXPECT_GT(test::maxChannelDiff(plain, lensed, cx, cy), 8);
 }
 
 // Invariant 6 with a bent centre line: no seam at the border for a smooth volume.
