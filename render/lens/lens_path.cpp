@@ -277,7 +277,7 @@ LensPath searchOnGrid(const LensPathProbe& probe, Vec3f eyeMm, Vec3f targetMm, c
       if (!(len2 > 0.f)) continue;
       const float t = std::clamp(dot(waypoints[i] - prev, along) / len2, 0.f, 1.f);
       const Vec3f straight = prev + along * t;
-      for (float share : {1.f, 0.5f, 0.25f}) {
+      for (float share : L::kSmoothingShares) {
         const Vec3f moved = waypoints[i] + (straight - waypoints[i]) * share;
         if (open(prev, moved) && open(moved, next)) {
           waypoints[i] = moved;

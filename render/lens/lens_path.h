@@ -33,6 +33,8 @@ struct LensPathLimits {
   static constexpr float kBendPenaltyVoxels = 12.f;    // each waypoint costs as much as this much more length
   static constexpr int kMaxCandidateVertices = 48;     // of the grid path, where waypoints may go
   static constexpr int kSmoothingRounds = 4;
+  // How far a waypoint tries to move towards the line between its neighbours, in turn, in one round.
+  static constexpr float kSmoothingShares[3] = {1.f, 0.5f, 0.25f};
   static constexpr float kStraightBendDegrees = 1.f;  // smoothed bends below this are dropped
   static constexpr float kSampleStepVoxels = 0.5f;     // samples along a centre line when checking it
   // Gap memory: the free cross-section is probed in this many directions out to this radius, once per voxel of

@@ -17,6 +17,13 @@ namespace unveil {
 
 namespace {
 
+// Multipliers stay well inside 16 bits, so that sums with the clearance's never wrap.
+constexpr int kMaxMultiplier = 60000;
+// A move whose length is a whole number of units in exact arithmetic keeps that number despite rounding.
+constexpr double kLengthRoundingSlack = 1e-9;
+// Steps of a leg judged on the grid, in cells.
+constexpr double kLegStepCells = 0.5;
+
 bool finite(Vec3f v) { return std::isfinite(v.x) && std::isfinite(v.y) && std::isfinite(v.z); }
 
 double lengthMm(Vec3f a) { return std::sqrt(double(a.x) * a.x + double(a.y) * a.y + double(a.z) * a.z); }
@@ -427,7 +434,8 @@ LensPathGridProblem makeLensPathGridProblem(const LensPathProbe& probe, Vec3f ey
     const double depth = -std::log(1.0 - levelOpacityBound(q));
     p.levelOpticalDepth[static_cast<std::size_t>(q)] = depth;
     const double m = kPathMultiplierOne * (1.0 + Limits::kOpacityCostPerDepth * depth);
-    p.levelMultiplier[static_cast<std::size_t>(q)] = static_cast<std::uint16_t>(std::min(std::lround(m), 60000l));
+    p.levelMultiplier[static_cast<std::size_t>(q)] =
+        static_cast<std::uint16_t>(std::min(std::lround(m), static_cast<long>(kMaxMultiplier)));
   }
   p.levelMultiplier[kPathLevelTarget] = static_cast<std::uint16_t>(std::lround(kPathMultiplierOne * Limits::kTargetCostFactor));
   p.levelMultiplier[kPathLevelWall] = kPathWallMultiplier;
@@ -437,7 +445,7 @@ LensPathGridProblem makeLensPathGridProblem(const LensPathProbe& probe, Vec3f ey
     const Vec3i o = pathMoveOffset(m);
     const double dx = o.x * double(spacing.x), dy = o.y * double(spacing.y), dz = o.z * double(spacing.z);
     const double units = c * std::sqrt(dx * dx + dy * dy + dz * dz) / p.voxelMm * kPathCostPerVoxel;
-    p.moveLength[static_cast<std::size_t>(m)] = static_cast<std::uint32_t>(std::ceil(units - 1e-9));
+    p.moveLength[static_cast<std::size_t>(m)] = static_cast<std::uint32_t>(std::ceil(units - kLengthRoundingSlack));
   }
 
   // The target's cells: every cell whose window holds a voxel of the (dilated) region.
@@ -849,9 +857,9 @@ GridLeg gridLeg(const LensPathProbe& probe, const LensPathGridProblem& p, const 
     return leg;
   }
   if (!outside(0.0, g0) || !outside(g1, lengthTotal)) return leg;
-  // Inside: half a cell per step, samples at the steps' middles.
+  // Inside: half a cell per step (no cell is passed unseen), samples at the steps' middles.
   const double inside = g1 - g0;
-  const double stepMm = 0.5 * g.cellVoxels * p.voxelMm;
+  const double stepMm = kLegStepCells * g.cellVoxels * p.voxelMm;
   const int steps = std::max(1, static_cast<int>(std::ceil(inside / stepMm)));
   const double step = inside / steps;
   const double stepVoxels = step / p.voxelMm;
