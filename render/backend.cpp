@@ -59,6 +59,14 @@ EncodedImage RenderBackend::renderJpegFrame(const LoadedVolume& volume, const Pr
   return encodeOnHost(scratch, ImageFormat::kJpeg, settings, cpuEncoder, stats);
 }
 
+LensPathGridField RenderBackend::solveLensPathGrid(const LoadedVolume& volume, const LensPathGridProblem& problem) {
+  return solveLensPathGridCpu(volume.volume, problem);
+}
+
+LensPathGridSolver lensPathGridSolverOn(RenderBackend& backend, const LoadedVolume& volume) {
+  return [&backend, &volume](const LensPathGridProblem& problem) { return backend.solveLensPathGrid(volume, problem); };
+}
+
 EncodedImage renderEncoded(RenderBackend& backend, const LoadedVolume& volume, const PreparedFrame& frame,
                            ImageFormat format, const JpegSettings& settings, JpegEncoder& cpuEncoder,
                            ImageRgba8& scratch, const RenderControl& control) {

@@ -53,6 +53,23 @@ TargetRegion growTargetRegion(const Volume& volume, const std::vector<Vec4f>& lu
       seed = v;
     }
   }
+  // A thin object seen askew may leave every voxel on that walk empty while their interpolation is not: then
+  // the voxel of the walk's neighbourhoods (nearest the pick first) that holds the most opaque material.
+  for (int i = 0; i <= 6 && seed.x < 0; ++i) {
+    const Vec3i v = voxelOf(volume, targetMm + axis * (static_cast<float>(i) * 0.5f * voxelMm));
+    float best = LensAutoLimits::kRegionOpacity;
+    for (int dz = -1; dz <= 1; ++dz)
+      for (int dy = -1; dy <= 1; ++dy)
+        for (int dx = -1; dx <= 1; ++dx) {
+          const Vec3i n{v.x + dx, v.y + dy, v.z + dz};
+          if (!inVolume(volume, n)) continue;
+          const float opacity = opacityAt(lut, volume.normalizedAt(n.x, n.y, n.z));
+          if (opacity > best) {
+            best = opacity;
+            seed = n;
+          }
+        }
+  }
   if (seed.x < 0) return region;
   const int h = LensAutoLimits::kRegionHalfExtentVoxels;
   const Vec3i d = volume.dims();
@@ -67,6 +84,7 @@ TargetRegion growTargetRegion(const Volume& volume, const std::vector<Vec4f>& lu
   const float seedValue = volume.normalizedAt(seed.x, seed.y, seed.z);
   Vec3i lo = seed, hi = seed;
   std::deque<Vec3i> queue{seed};
+  std::vector<Vec3i> members{seed};  // every grown voxel once, so that the sums below need not scan the box
   grown[local(seed)] = 1;
   const Vec3i kSteps[6] = {{1, 0, 0}, {-1, 0, 0}, {0, 1, 0}, {0, -1, 0}, {0, 0, 1}, {0, 0, -1}};
   while (!queue.empty()) {
@@ -87,6 +105,7 @@ TargetRegion growTargetRegion(const Volume& volume, const std::vector<Vec4f>& lu
       if (opacityAt(lut, value) <= LensAutoLimits::kRegionOpacity) continue;
       grown[local(n)] = 1;
       queue.push_back(n);
+      members.push_back(n);
     }
   }
   region.empty = false;
@@ -94,45 +113,34 @@ TargetRegion growTargetRegion(const Volume& volume, const std::vector<Vec4f>& lu
   region.boundsMinMm = Vec3f{static_cast<float>(lo.x), static_cast<float>(lo.y), static_cast<float>(lo.z)} * s;
   region.boundsMaxMm =
       Vec3f{static_cast<float>(hi.x + 1), static_cast<float>(hi.y + 1), static_cast<float>(hi.z + 1)} * s;
-  // Bounding sphere about the centroid: tighter than the box's for tilted plates.
+  // Bounding sphere about the centroid: tighter than the box's for tilted plates. The sums are of multiples of
+  // one half, exact in double, so their order does not matter.
   double sum[3] = {0, 0, 0};
-  std::size_t count = 0;
-  for (int z = 0; z < region.size.z; ++z)
-    for (int y = 0; y < region.size.y; ++y)
-      for (int x = 0; x < region.size.x; ++x) {
-        if (!grown[(static_cast<std::size_t>(z) * region.size.y + y) * region.size.x + x]) continue;
-        sum[0] += x + region.origin.x + 0.5;
-        sum[1] += y + region.origin.y + 0.5;
-        sum[2] += z + region.origin.z + 0.5;
-        ++count;
-      }
-  region.centerMm = Vec3f{static_cast<float>(sum[0] / static_cast<double>(count)),
-                          static_cast<float>(sum[1] / static_cast<double>(count)),
-                          static_cast<float>(sum[2] / static_cast<double>(count))} * s;
+  for (const Vec3i& v : members) {
+    sum[0] += v.x + 0.5;
+    sum[1] += v.y + 0.5;
+    sum[2] += v.z + 0.5;
+  }
+  const double count = static_cast<double>(members.size());
+  region.centerMm = Vec3f{static_cast<float>(sum[0] / count), static_cast<float>(sum[1] / count),
+                          static_cast<float>(sum[2] / count)} * s;
   const float halfVoxelDiagonal = 0.5f * length(s);
-  for (int z = 0; z < region.size.z; ++z)
-    for (int y = 0; y < region.size.y; ++y)
-      for (int x = 0; x < region.size.x; ++x) {
-        if (!grown[(static_cast<std::size_t>(z) * region.size.y + y) * region.size.x + x]) continue;
-        const Vec3f c = Vec3f{static_cast<float>(x + region.origin.x) + 0.5f, static_cast<float>(y + region.origin.y) + 0.5f,
-                              static_cast<float>(z + region.origin.z) + 0.5f} * s;
-        region.radiusMm = std::max(region.radiusMm, length(c - region.centerMm) + halfVoxelDiagonal);
-      }
+  for (const Vec3i& v : members) {
+    const Vec3f c = Vec3f{static_cast<float>(v.x) + 0.5f, static_cast<float>(v.y) + 0.5f, static_cast<float>(v.z) + 0.5f} * s;
+    region.radiusMm = std::max(region.radiusMm, length(c - region.centerMm) + halfVoxelDiagonal);
+  }
   // Dilate by one voxel: trilinear samples just outside the object still see its material.
   region.inside.assign(grown.size(), 0);
-  for (int z = 0; z < region.size.z; ++z)
-    for (int y = 0; y < region.size.y; ++y)
-      for (int x = 0; x < region.size.x; ++x) {
-        if (!grown[(static_cast<std::size_t>(z) * region.size.y + y) * region.size.x + x]) continue;
-        for (int dz = -1; dz <= 1; ++dz)
-          for (int dy = -1; dy <= 1; ++dy)
-            for (int dx = -1; dx <= 1; ++dx) {
-              const int nx = x + dx, ny = y + dy, nz = z + dz;
-              if (nx < 0 || ny < 0 || nz < 0 || nx >= region.size.x || ny >= region.size.y || nz >= region.size.z)
-                continue;
-              region.inside[(static_cast<std::size_t>(nz) * region.size.y + ny) * region.size.x + nx] = 1;
-            }
-      }
+  for (const Vec3i& v : members) {
+    const int x = v.x - region.origin.x, y = v.y - region.origin.y, z = v.z - region.origin.z;
+    for (int dz = -1; dz <= 1; ++dz)
+      for (int dy = -1; dy <= 1; ++dy)
+        for (int dx = -1; dx <= 1; ++dx) {
+          const int nx = x + dx, ny = y + dy, nz = z + dz;
+          if (nx < 0 || ny < 0 || nz < 0 || nx >= region.size.x || ny >= region.size.y || nz >= region.size.z) continue;
+          region.inside[(static_cast<std::size_t>(nz) * region.size.y + ny) * region.size.x + nx] = 1;
+        }
+  }
   return region;
 }
 
@@ -171,13 +179,23 @@ float autoStandoffMm(const Volume& volume, const std::vector<Vec4f>& lut, const 
         const Vec3f c = apex + axis * t;
         if (blocked(c)) return false;
         const float radius = t * tanHalf;
-        for (int ring = 1; ring <= kRings; ++ring) {
-          const float rr = radius * static_cast<float>(ring) / kRings;
+        auto ringClear = [&](float rr) {
+          // Clamped as a float: a huge radius must not overflow the conversion.
           const int n = static_cast<int>(std::clamp(std::ceil(2.f * kPi * rr / voxelMm), 6.f, 64.f));
           for (int j = 0; j < n; ++j) {
             const float phi = 2.f * kPi * static_cast<float>(j) / static_cast<float>(n);
             if (blocked(c + e1 * (rr * std::cos(phi)) + e2 * (rr * std::sin(phi)))) return false;
           }
+          return true;
+        };
+        const float innerSpacing = LensAutoLimits::kConeInnerRingSpacingVoxels * voxelMm;
+        for (int ring = 1; ring <= LensAutoLimits::kConeInnerRings; ++ring) {
+          const float rr = innerSpacing * static_cast<float>(ring);
+          if (rr >= radius / kRings) break;  // from here the thirds are as dense
+          if (!ringClear(rr)) return false;
+        }
+        for (int ring = 1; ring <= kRings; ++ring) {
+          if (!ringClear(radius * static_cast<float>(ring) / kRings)) return false;
         }
       }
       return true;
