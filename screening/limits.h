@@ -1,0 +1,54 @@
+// Every bound the screening store puts on what callers hand it; docs/screening-store.md lists them.
+#pragma once
+
+#include <cstddef>
+#include <cstdint>
+
+namespace unveil::screening {
+
+// User names come from the server's authentication; a login name or an e-mail address fits.
+inline constexpr std::size_t kMaxUserBytes = 128;
+// Stored bag files live under the server's state folder; PATH_MAX on Linux.
+inline constexpr std::size_t kMaxFilePathBytes = 4096;
+// A loader name such as "nrrd", "dicom", "nifti".
+inline constexpr std::size_t kMaxFormatBytes = 32;
+inline constexpr std::size_t kMaxScannerBytes = 128;
+// IATA flight designators are at most 8 characters; room for a date suffix or a local code.
+inline constexpr std::size_t kMaxFlightBytes = 32;
+// The free part of a bag's metadata, as compact JSON text; it travels in the bag.added audit record too.
+inline constexpr std::size_t kMaxMetadataExtraBytes = 8 * 1024;
+// Nesting depth of any JSON handed to the store (metadata, audit payloads); the outermost value is depth 1.
+inline constexpr int kMaxJsonDepth = 16;
+// A loader's error message, kept with a rejected bag.
+inline constexpr std::size_t kMaxRejectReasonBytes = 2048;
+
+// A screener marks the few objects that make a bag suspect; more than this is not a screening decision.
+inline constexpr std::size_t kMaxMarksPerDecision = 32;
+inline constexpr std::size_t kMaxMarkNoteBytes = 500;
+// Marks are world points in millimetres; a luggage tunnel is under two metres wide, so ten metres either side of the
+// origin holds every real bag while keeping absurd numbers out.
+inline constexpr double kMaxMarkCoordinateMm = 10'000.0;
+
+// appendAudit's payload as compact JSON text. The store's own records are bounded by the input limits above.
+inline constexpr std::size_t kMaxAuditPayloadBytes = 16 * 1024;
+inline constexpr std::size_t kMaxAuditActionBytes = 64;
+
+// Leases: shorter than a second cannot be renewed in time over a network; longer than an hour keeps a bag from the
+// queue too long when a screener walks away.
+inline constexpr std::int64_t kMinLeaseMs = 1000;
+inline constexpr std::int64_t kMaxLeaseMs = 60 * 60 * 1000;
+// The lease token: random bytes, written as lowercase hex.
+inline constexpr std::size_t kLeaseTokenBytes = 16;
+
+// Listings return at most this many rows a page; callers page on with the returned cursor.
+inline constexpr int kMaxPageLimit = 1000;
+inline constexpr int kDefaultPageLimit = 100;
+// A bag's history lists at most this many audit records (renewals dominate a long session).
+inline constexpr int kMaxHistoryAuditRecords = 1000;
+// Expired leases returned to the queue in one transaction; the rest go in the next sweep or claim.
+inline constexpr int kMaxLeasesSweptPerCall = 256;
+
+// Times are UTC milliseconds since 1970; the year 9999 bounds them so that every time prints as ISO 8601.
+inline constexpr std::int64_t kMaxTimeMs = 253'402'300'799'999;
+
+}  // namespace unveil::screening

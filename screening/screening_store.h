@@ -1,0 +1,92 @@
+// The screening store: bags, leases, decisions and the chained audit trail behind remote screening.
+#pragma once
+
+#include <cstdint>
+#include <optional>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include "screening/types.h"
+
+namespace unveil::screening {
+
+// How a store is opened (both backends).
+struct StoreOptions {
+  static constexpr int kDefaultPoolSize = 4;
+  static constexpr int kMaxPoolSize = 64;
+  static constexpr int kDefaultBusyTimeoutMs = 10'000;
+
+  // SQLite: create a missing file (and its folder); PostgreSQL: create the schema in an empty database.
+  bool createIfMissing = true;
+  // Apply the migrations an older store lacks; when false such a store is refused (kSchemaTooOld).
+  bool migrate = true;
+  // Migrate no further than this version (0: the latest). For tests of upgrades only: the operations expect the
+  // latest schema.
+  int schemaVersionLimit = 0;
+  // PostgreSQL: connections kept open; SQLite: reading connections beside the one writer.
+  int poolSize = kDefaultPoolSize;
+  // How long to wait for a lock held by another process (SQLite) or for a free pooled connection (PostgreSQL).
+  int busyTimeoutMs = kDefaultBusyTimeoutMs;
+};
+
+// Every method may be called from any thread at any time; each state change is one transaction together with its
+// audit record. Times are passed in by the caller (the server's clock), so that tests and replays control them.
+// Errors are StoreError with a code (types.h) and a message fit for the user.
+class ScreeningStore {
+ public:
+  virtual ~ScreeningStore() = default;
+
+  // "sqlite:/path/screening.db" or "postgresql: host=... port=... dbname=... user=..." (never a password).
+  virtual std::string describe() const = 0;
+  virtual int schemaVersion() const = 0;
+
+  // --- Bags
+  // A new bag, queued at level 1. Audit: bag.added.
+  virtual Bag addBag(const NewBag& bag, const Actor& actor, TimeMs nowMs) = 0;
+  // A bag the loader could not read, kept with the loader's reason and never queued. Audit: bag.added, bag.rejected.
+  virtual Bag addRejectedBag(const NewBag& bag, std::string_view reason, const Actor& actor, TimeMs nowMs) = 0;
+  // Rejects a queued or assigned bag (the loader failed on it later); system and supervisor only. Audit: bag.rejected.
+  virtual Bag rejectBag(BagId id, std::string_view reason, const Actor& actor, TimeMs nowMs) = 0;
+  virtual std::optional<Bag> getBag(BagId id) = 0;
+  virtual std::optional<Bag> findBagByPath(std::string_view filePath) = 0;
+  virtual BagPage listBags(const BagFilter& filter) = 0;
+
+  // --- Assignment
+  // The bag the user holds at this level (resumed, same lease), else the oldest queued bag of the level that the
+  // user did not decide at level 1 (four eyes), leased for leaseMs; nullopt when there is none. Returns expired
+  // leases to the queue first. Audit: lease.expired for each, bag.assigned.
+  virtual std::optional<Claim> claimNext(const Actor& actor, int level, std::int64_t leaseMs, TimeMs nowMs) = 0;
+  // Extends the holder's lease to nowMs + leaseMs. Audit: lease.renewed.
+  virtual Lease renewLease(BagId id, const Actor& actor, std::string_view leaseToken, std::int64_t leaseMs,
+                           TimeMs nowMs) = 0;
+  // Gives the bag back to its queue, in its old place. Audit: lease.released.
+  virtual void release(BagId id, const Actor& actor, std::string_view leaseToken, TimeMs nowMs) = 0;
+  // Returns bags whose lease ended at or before nowMs to their queue (at most kMaxLeasesSweptPerCall a call);
+  // returns how many. Audit: lease.expired for each (user and role: the former holder's).
+  virtual int sweepExpiredLeases(TimeMs nowMs) = 0;
+
+  // --- Decisions
+  // The holder's verdict: clear (no marks) or suspect (1 to kMaxMarksPerDecision marks). A level-1 suspect sends the
+  // bag to the level-2 queue; every other decision is final. Audit: bag.decided (with the marks).
+  virtual DecisionOutcome decide(BagId id, const Actor& actor, std::string_view leaseToken, Verdict verdict,
+                                 const std::vector<Mark>& marks, TimeMs nowMs) = 0;
+
+  // --- Supervisor queries
+  virtual QueueCounts queueCounts() = 0;
+  // Every assigned bag, longest held first.
+  virtual std::vector<Holding> listHoldings() = 0;
+  virtual DecisionPage listDecisions(const DecisionFilter& filter) = 0;
+  virtual std::optional<BagHistory> bagHistory(BagId id) = 0;
+  // Decisions in [fromMs, toMs) per user and level, by user then level.
+  virtual std::vector<ScreenerFigures> screenerFigures(TimeMs fromMs, TimeMs toMs) = 0;
+
+  // --- Audit trail
+  // Any other action (session commands, still frames with their pixel hash, logins).
+  virtual AuditRecord appendAudit(const AuditEntry& entry, TimeMs nowMs) = 0;
+  virtual std::vector<AuditRecord> listAudit(const AuditFilter& filter) = 0;
+  // Checks the whole chain against its stored head; memory stays bounded whatever the length.
+  virtual AuditVerification verifyAudit() = 0;
+};
+
+}  // namespace unveil::screening

@@ -1,0 +1,283 @@
+// The screening store's data model: bags, leases, decisions with marks, audit records, filters and typed errors.
+#pragma once
+
+#include <array>
+#include <cstdint>
+#include <optional>
+#include <stdexcept>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "screening/limits.h"
+
+namespace unveil::screening {
+
+// UTC milliseconds since 1970-01-01.
+using TimeMs = std::int64_t;
+using BagId = std::int64_t;
+using DecisionId = std::int64_t;
+
+enum class BagSource { kInbox, kUpload };
+// queued: waiting at its level; assigned: leased to one screener; decided: final verdict given; rejected: the loader
+// could not read it (never retried).
+enum class BagStatus { kQueued, kAssigned, kDecided, kRejected };
+// screener: level 1; level2: level-2 screener (levels 1 and 2); supervisor: levels 1 and 2, and may reject bags;
+// system: the server itself (loader, sweeps), never screens.
+enum class Role { kScreener, kLevel2, kSupervisor, kSystem };
+enum class Verdict { kClear, kSuspect };
+enum class MarkLabel { kKnife, kGun, kIed, kLiquid, kOther };
+
+// The names below are the stored and wire spellings ("inbox", "queued", "level2", "suspect", "ied", ...).
+std::string_view toString(BagSource source);
+std::string_view toString(BagStatus status);
+std::string_view toString(Role role);
+std::string_view toString(Verdict verdict);
+std::string_view toString(MarkLabel label);
+std::optional<BagSource> parseBagSource(std::string_view text);
+std::optional<BagStatus> parseBagStatus(std::string_view text);
+std::optional<Role> parseRole(std::string_view text);
+std::optional<Verdict> parseVerdict(std::string_view text);
+std::optional<MarkLabel> parseMarkLabel(std::string_view text);
+
+// Which roles may screen which level: level 1 any screening role, level 2 level2 and supervisor.
+bool mayScreenLevel(Role role, int level);
+
+// Who acts: every operation names one, and its audit record keeps it.
+struct Actor {
+  std::string user;
+  Role role = Role::kScreener;
+};
+
+struct BagMetadata {
+  std::optional<std::string> scanner;
+  std::optional<std::string> flight;
+  std::optional<TimeMs> scanTimeMs;
+  // null, or a JSON object of at most kMaxMetadataExtraBytes as compact text.
+  nlohmann::json extra;
+};
+
+struct NewBag {
+  BagSource source = BagSource::kInbox;
+  // Where the server stored the scan; unique in the store (a second bag with the same path is refused).
+  std::string filePath;
+  std::string format;
+  BagMetadata metadata;
+};
+
+// Present while a bag is assigned.
+struct BagHolder {
+  std::string user;
+  Role role = Role::kScreener;
+  TimeMs assignedMs = 0;
+  TimeMs leaseExpiresMs = 0;
+};
+
+struct Bag {
+  BagId id = 0;
+  TimeMs createdMs = 0;
+  BagSource source = BagSource::kInbox;
+  std::string filePath;
+  std::string format;
+  BagMetadata metadata;
+  BagStatus status = BagStatus::kQueued;
+  int level = 1;
+  // When the bag entered the queue of its current level; a bag given back keeps its place.
+  TimeMs queuedMs = 0;
+  std::optional<std::string> rejectReason;
+  std::optional<BagHolder> holder;
+  std::optional<Verdict> finalVerdict;
+  std::optional<TimeMs> decidedMs;
+};
+
+// A lease on one bag: the token proves that the caller is the holder (it never appears in the audit trail).
+struct Lease {
+  BagId bagId = 0;
+  std::string token;
+  TimeMs expiresMs = 0;
+};
+
+struct Claim {
+  Bag bag;
+  Lease lease;
+  // True when the user already held this bag and claimNext handed the same lease back.
+  bool resumed = false;
+};
+
+struct Mark {
+  std::array<double, 3> pointMm{0, 0, 0};
+  std::optional<MarkLabel> label;
+  std::optional<std::string> note;
+};
+
+struct Decision {
+  DecisionId id = 0;
+  BagId bagId = 0;
+  int level = 1;
+  std::string user;
+  Role role = Role::kScreener;
+  Verdict verdict = Verdict::kClear;
+  TimeMs assignedMs = 0;
+  TimeMs decidedMs = 0;
+  // Time on the bag: from its assignment to the decision.
+  std::int64_t durationMs = 0;
+  std::vector<Mark> marks;
+};
+
+struct DecisionOutcome {
+  Decision decision;
+  // The bag after the decision: queued at level 2 after a level-1 suspect, else decided.
+  Bag bag;
+};
+
+// What the store keeps of one audit record. role is text so that records read back exactly as they were hashed.
+struct AuditRecord {
+  std::int64_t seq = 0;
+  TimeMs timeMs = 0;
+  std::string user;
+  std::string role;
+  std::optional<BagId> bagId;
+  std::string action;
+  // Compact JSON text, exactly as hashed (docs/screening-store.md, "Audit trail").
+  std::string payload;
+  std::string prevHash;
+  std::string hash;
+};
+
+// An audit record to append; the store assigns seq, time and hashes.
+struct AuditEntry {
+  Actor actor;
+  std::optional<BagId> bagId;
+  // Dotted lower-case words ("session.opened", "frame.still"); the store's own action names are refused.
+  std::string action;
+  // A JSON object (null counts as {}), at most kMaxAuditPayloadBytes as compact text.
+  nlohmann::json payload;
+};
+
+struct AuditVerification {
+  bool ok = false;
+  std::int64_t records = 0;
+  // The chain's head as stored: the last record's seq and hash (0 and 64 zeros for an empty trail).
+  std::int64_t headSeq = 0;
+  std::string headHash;
+  // The first bad record (or, for a missing tail, the first missing one) and why.
+  std::optional<std::int64_t> badSeq;
+  std::string reason;
+};
+
+struct LevelCounts {
+  std::int64_t queued = 0;
+  std::int64_t assigned = 0;
+  // queuedMs of the bag waiting longest at this level.
+  std::optional<TimeMs> oldestQueuedMs;
+};
+
+struct QueueCounts {
+  LevelCounts level1;
+  LevelCounts level2;
+  std::int64_t decidedClear = 0;
+  std::int64_t decidedSuspect = 0;
+  std::int64_t rejected = 0;
+};
+
+// One bag held by one screener.
+struct Holding {
+  BagId bagId = 0;
+  int level = 1;
+  BagHolder holder;
+};
+
+// Filters: absent fields do not filter. Times are [fromMs, toMs). Pages go by increasing id (or seq): pass the
+// previous page's next cursor as afterId / afterSeq.
+struct BagFilter {
+  std::optional<BagStatus> status;
+  std::optional<int> level;
+  std::optional<BagId> afterId;
+  int limit = kDefaultPageLimit;
+};
+
+struct BagPage {
+  std::vector<Bag> bags;
+  std::optional<BagId> nextAfterId;
+};
+
+struct DecisionFilter {
+  std::optional<BagId> bagId;
+  std::optional<std::string> user;
+  std::optional<int> level;
+  std::optional<Verdict> verdict;
+  // On the decision time.
+  std::optional<TimeMs> fromMs;
+  std::optional<TimeMs> toMs;
+  std::optional<DecisionId> afterId;
+  int limit = kDefaultPageLimit;
+};
+
+struct DecisionPage {
+  std::vector<Decision> decisions;
+  std::optional<DecisionId> nextAfterId;
+};
+
+struct AuditFilter {
+  std::optional<BagId> bagId;
+  std::optional<std::string> user;
+  std::optional<TimeMs> fromMs;
+  std::optional<TimeMs> toMs;
+  std::optional<std::int64_t> afterSeq;
+  int limit = kDefaultPageLimit;
+};
+
+struct BagHistory {
+  Bag bag;
+  std::vector<Decision> decisions;
+  // The bag's audit records in order, at most kMaxHistoryAuditRecords.
+  std::vector<AuditRecord> audit;
+  bool auditTruncated = false;
+};
+
+// Per screener and level over a time range: what per-screener figures are built from.
+struct ScreenerFigures {
+  std::string user;
+  int level = 1;
+  std::int64_t decisions = 0;
+  std::int64_t clear = 0;
+  std::int64_t suspect = 0;
+  std::int64_t totalDurationMs = 0;
+  std::int64_t maxDurationMs = 0;
+};
+
+enum class StoreErrorCode {
+  kInvalidInput,    // a field out of its limits or malformed (the message names it)
+  kInvalidMark,     // a mark that is not finite, out of range, badly labelled, or too many of them
+  kUnknownBag,      // no bag with that id
+  kDuplicateBag,    // a bag with that file path exists
+  kLeaseLost,       // the caller does not hold the bag's lease (wrong token, given back, reassigned)
+  kLeaseExpired,    // the caller's lease ran out before the operation
+  kAlreadyDecided,  // the bag has its final verdict
+  kBagRejected,     // the bag was rejected by the loader
+  kNotPermitted,    // the role may not do this (screen that level, reject bags, decide a bag twice)
+  kAlreadyHolding,  // the user holds a bag of another level; decide or release it first
+  kStoreMissing,    // no store where asked, and creating one was not allowed
+  kNotAStore,       // the file or database is something else
+  kStoreCorrupt,    // truncated or damaged
+  kSchemaTooNew,    // written by a newer unveil
+  kSchemaTooOld,    // needs a migration that this opening did not allow
+  kUnavailable,     // the database cannot be reached (or the commit's outcome is unknown)
+  kBackend,         // any other database error
+};
+
+// Stable snake_case names for the wire protocol ("lease_lost", ...).
+std::string_view toString(StoreErrorCode code);
+
+class StoreError : public std::runtime_error {
+ public:
+  StoreError(StoreErrorCode code, const std::string& message) : std::runtime_error(message), code_(code) {}
+  StoreErrorCode code() const noexcept { return code_; }
+
+ private:
+  StoreErrorCode code_;
+};
+
+}  // namespace unveil::screening
