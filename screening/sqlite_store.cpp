@@ -348,7 +348,9 @@ class SqliteBackend final : public detail::SqlBackend {
         refuse(StoreErrorCode::kBackend, path, "cannot switch the store to WAL mode");
       }
     } catch (const SqlError& e) {
-      if (e.kind() == SqlErrorKind::kCorrupt) refuse(StoreErrorCode::kStoreCorrupt, path, e.what());
+      if (e.kind() == SqlErrorKind::kCorrupt) {
+        refuse(StoreErrorCode::kStoreCorrupt, path, std::string("the store is damaged: ") + e.what());
+      }
       refuse(StoreErrorCode::kBackend, path, e.what());
     }
   }
