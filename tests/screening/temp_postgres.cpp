@@ -34,6 +34,8 @@ constexpr const char* kSuperuser = "unveil";
 constexpr auto kStartTimeout = std::chrono::seconds(60);
 constexpr auto kStopTimeout = std::chrono::seconds(30);
 constexpr std::size_t kLogTailBytes = 2000;
+// Names the initdb options below: a template made with other options gets another name.
+constexpr const char* kTemplateTag = "trust-utf8-c-v1";
 
 std::string logTail(const fs::path& file) {
   std::ifstream in(file, std::ios::binary);
@@ -75,6 +77,43 @@ void writeAll(int fd, const std::string& text) {
   }
 }
 
+bool initdb(const std::string& binDir, const fs::path& data, const fs::path& log) {
+  const int status = waitFor(spawn({binDir + "/initdb", "-D", data.string(), "-U", kSuperuser, "-A", "trust", "-E",
+                                    "UTF8", "--no-locale", "-N"},
+                                   log));
+  return WIFEXITED(status) && WEXITSTATUS(status) == 0;
+}
+
+// A cluster folder this user made and nobody else can change.
+bool trustedCluster(const fs::path& dir) {
+  struct stat st {};
+  return lstat(dir.c_str(), &st) == 0 && S_ISDIR(st.st_mode) && st.st_uid == geteuid() && (st.st_mode & 077) == 0 &&
+         fs::exists(dir / "PG_VERSION");
+}
+
+// initdb takes seconds, copying its result a fraction of one: the first server of a version initialises a template
+// in /tmp (made under a temporary name, then renamed, so that parallel tests never see half of one) and every server
+// copies it. Returns false when there is no usable template, and the caller runs initdb itself.
+bool copyTemplate(const std::string& binDir, const fs::path& data, const fs::path& log) {
+  const std::string version = fs::path(binDir).parent_path().filename().string();
+  const fs::path templ = "/tmp/unveil-pg-template-" + version + "-" + std::to_string(geteuid()) + "-" + kTemplateTag;
+  std::error_code ec;
+  if (!trustedCluster(templ)) {
+    const fs::path fresh = templ.string() + ".new-" + std::to_string(getpid());
+    fs::remove_all(fresh, ec);
+    if (!initdb(binDir, fresh, log)) {
+      fs::remove_all(fresh, ec);
+      return false;
+    }
+    if (rename(fresh.c_str(), templ.c_str()) != 0) fs::remove_all(fresh, ec);  // another test's template won
+  }
+  if (!trustedCluster(templ)) return false;
+  fs::copy(templ, data, fs::copy_options::recursive, ec);
+  if (ec) return false;
+  fs::permissions(data, fs::perms::owner_all, ec);
+  return !ec && fs::exists(data / "PG_VERSION");
+}
+
 // The guardian's life; never returns.
 [[noreturn]] void guard(const std::string& binDir, const fs::path& folder, bool durable, int control, int status) {
   setpgid(0, 0);
@@ -96,10 +135,11 @@ void writeAll(int fd, const std::string& text) {
   }
   const fs::path data = folder / "data";
   const fs::path initLog = folder / "initdb.log";
-  const int initStatus = waitFor(spawn({binDir + "/initdb", "-D", data.string(), "-U", kSuperuser, "-A", "trust",
-                                        "-E", "UTF8", "--no-locale", "-N"},
-                                       initLog));
-  if (!WIFEXITED(initStatus) || WEXITSTATUS(initStatus) != 0) fail("initdb failed:\n" + logTail(initLog));
+  if (!copyTemplate(binDir, data, initLog)) {
+    std::error_code ec;
+    fs::remove_all(data, ec);
+    if (!initdb(binDir, data, initLog)) fail("initdb failed:\n" + logTail(initLog));
+  }
   const fs::path serverLog = folder / "postgres.log";
   std::vector<std::string> args{binDir + "/postgres", "-D", data.string(), "-k", folder.string(), "-p",
                                 std::to_string(kPort), "-c", "listen_addresses=", "-c", "max_connections=200"};
