@@ -14,6 +14,7 @@
 
 #include "screening/migrations.h"
 #include "screening/sql_backend.h"
+#include "screening/validation.h"
 
 namespace unveil::screening {
 
@@ -190,10 +191,7 @@ void backOff(int attempt) {
 class PgBackend final : public detail::SqlBackend {
  public:
   PgBackend(const std::string& conninfo, const StoreOptions& options) : conninfo_(conninfo), options_(options) {
-    if (options.poolSize < 1 || options.poolSize > StoreOptions::kMaxPoolSize) {
-      throw StoreError(StoreErrorCode::kInvalidInput,
-                       "poolSize must be in [1, " + std::to_string(StoreOptions::kMaxPoolSize) + "]");
-    }
+    detail::checkStoreOptions(options);
     std::unique_ptr<PgConnection> first;
     try {
       first = std::make_unique<PgConnection>(conninfo_);

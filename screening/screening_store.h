@@ -16,6 +16,7 @@ struct StoreOptions {
   static constexpr int kDefaultPoolSize = 4;
   static constexpr int kMaxPoolSize = 64;
   static constexpr int kDefaultBusyTimeoutMs = 10'000;
+  static constexpr int kMaxBusyTimeoutMs = 600'000;
 
   // SQLite: create a missing file (and its folder); PostgreSQL: create the schema in an empty database.
   bool createIfMissing = true;

@@ -185,6 +185,8 @@ class Dialect {
   const char* lockRow() const { return postgres_ ? " FOR NO KEY UPDATE" : ""; }
   const char* lockRowSkipLocked() const { return postgres_ ? " FOR NO KEY UPDATE SKIP LOCKED" : ""; }
   const char* lockHead() const { return postgres_ ? " FOR UPDATE" : ""; }
+  // WITH x AS (INSERT ...) UPDATE ...: PostgreSQL only.
+  bool dataModifyingCte() const { return postgres_; }
   // Claims of one user run one at a time across servers, so a user never ends up holding two bags.
   void lockUser(SqlTx& tx, const std::string& user) const {
     if (postgres_) tx.query("SELECT pg_advisory_xact_lock(74205, hashtext($1))", {user});
@@ -204,6 +206,8 @@ std::vector<AuditRecord> appendChained(SqlTx& tx, const Dialect& dialect, const 
   if (head.empty()) corrupt("the audit head row is missing");
   std::int64_t seq = head[0].getInt(0);
   std::string prev = head[0].getText(1);
+  std::string sql = "INSERT INTO audit (seq, time_ms, user_name, role, bag_id, action, payload, prev_hash, hash) VALUES ";
+  SqlParams params;
   for (const PendingAudit& e : entries) {
     AuditRecord r;
     r.seq = ++seq;
@@ -215,14 +219,25 @@ std::vector<AuditRecord> appendChained(SqlTx& tx, const Dialect& dialect, const 
     r.payload = e.payload;
     r.prevHash = prev;
     r.hash = auditRecordHash(r);
-    tx.execute("INSERT INTO audit (seq, time_ms, user_name, role, bag_id, action, payload, prev_hash, hash) "
-               "VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9)",
-               {r.seq, r.timeMs, r.user, r.role, detail::sqlOptional(r.bagId), r.action, r.payload, r.prevHash,
-                r.hash});
+    const std::size_t base = params.size();
+    sql += base == 0 ? "(" : ", (";
+    for (std::size_t k = 1; k <= 9; ++k) sql += (k == 1 ? "$" : ", $") + std::to_string(base + k);
+    sql += ")";
+    params.insert(params.end(), {r.seq, r.timeMs, r.user, r.role, detail::sqlOptional(r.bagId), r.action, r.payload,
+                                 r.prevHash, r.hash});
     prev = r.hash;
     records.push_back(std::move(r));
   }
-  tx.execute("UPDATE audit_head SET last_seq = $1, last_hash = $2 WHERE id = 1", {seq, prev});
+  const std::string moveHead = "UPDATE audit_head SET last_seq = $" + std::to_string(params.size() + 1) +
+                           ", last_hash = $" + std::to_string(params.size() + 2) + " WHERE id = 1";
+  params.insert(params.end(), {seq, prev});
+  if (dialect.dataModifyingCte()) {
+    // One round trip for the records and the head, while the head's lock is held.
+    tx.execute("WITH appended AS (" + sql + ") " + moveHead, params);
+  } else {
+    tx.execute(sql, params);
+    tx.execute(moveHead, params);
+  }
   return records;
 }
 
@@ -437,13 +452,13 @@ Bag SqlScreeningStore::rejectBag(BagId id, std::string_view reason, const Actor&
     if (bag.status == BagStatus::kRejected) {
       throw StoreError(StoreErrorCode::kBagRejected, "bag " + std::to_string(id) + " is already rejected");
     }
-    tx.execute(std::string("UPDATE bags SET status = 'rejected', reject_reason = $2, ") + kClearHolder +
-                   " WHERE id = $1",
-               {id, std::string(reason)});
+    result = rowToBag(tx.query(std::string("UPDATE bags SET status = 'rejected', reject_reason = $2, ") +
+                                   kClearHolder + " WHERE id = $1 RETURNING " + kBagColumns,
+                               {id, std::string(reason)})
+                          .at(0));
     nlohmann::json payload{{"reason", reason}, {"previousStatus", toString(bag.status)}, {"level", bag.level}};
     if (bag.holder) payload["holder"] = bag.holder->user;
     appendChained(tx, dialect, {pending(actor, id, kActionBagRejected, payload, nowMs)});
-    result = *selectBag(tx, id, "");
   });
   return result;
 }
@@ -534,13 +549,14 @@ std::optional<Claim> SqlScreeningStore::claimNext(const Actor& actor, int level,
       const BagId id = candidates[0].getInt(0);
       const std::string token = newLeaseToken();
       const TimeMs expiresMs = nowMs + leaseMs;
-      const auto changed = tx.execute(
-          "UPDATE bags SET status = 'assigned', holder = $2, holder_role = $3, lease_token = $4, assigned_ms = $5, "
-          "lease_expires_ms = $6 WHERE id = $1 AND status = 'queued'",
+      const auto assigned = tx.query(
+          std::string("UPDATE bags SET status = 'assigned', holder = $2, holder_role = $3, lease_token = $4, "
+                      "assigned_ms = $5, lease_expires_ms = $6 WHERE id = $1 AND status = 'queued' RETURNING ") +
+              kBagColumns,
           {id, actor.user, std::string(toString(actor.role)), token, nowMs, expiresMs});
-      if (changed != 1) throw SqlError(SqlErrorKind::kRetryable, "the chosen bag changed under the claim");
+      if (assigned.size() != 1) throw SqlError(SqlErrorKind::kRetryable, "the chosen bag changed under the claim");
       audit.push_back(pending(actor, id, kActionBagAssigned, {{"level", level}, {"leaseExpiresMs", expiresMs}}, nowMs));
-      claim = Claim{*selectBag(tx, id, ""), {id, token, expiresMs}, false};
+      claim = Claim{rowToBag(assigned[0]), {id, token, expiresMs}, false};
     }
     appendChained(tx, dialect, audit);
   });
@@ -651,15 +667,13 @@ DecisionOutcome SqlScreeningStore::decide(BagId id, const Actor& actor, std::str
       tx.execute(sql, params);
     }
     const bool toLevel2 = bag.level == 1 && verdict == Verdict::kSuspect;
-    if (toLevel2) {
-      tx.execute(std::string("UPDATE bags SET status = 'queued', level = 2, queued_ms = $2, ") + kClearHolder +
-                     " WHERE id = $1",
-                 {id, nowMs});
-    } else {
-      tx.execute(std::string("UPDATE bags SET status = 'decided', final_verdict = $2, decided_ms = $3, ") +
-                     kClearHolder + " WHERE id = $1",
-                 {id, std::string(toString(verdict)), nowMs});
-    }
+    const auto after =
+        toLevel2 ? tx.query(std::string("UPDATE bags SET status = 'queued', level = 2, queued_ms = $2, ") +
+                                kClearHolder + " WHERE id = $1 RETURNING " + kBagColumns,
+                            {id, nowMs})
+                 : tx.query(std::string("UPDATE bags SET status = 'decided', final_verdict = $2, decided_ms = $3, ") +
+                                kClearHolder + " WHERE id = $1 RETURNING " + kBagColumns,
+                            {id, std::string(toString(verdict)), nowMs});
     appendChained(tx, dialect,
                   {pending(actor, id, kActionBagDecided,
                            {{"decisionId", d.id},
@@ -669,7 +683,7 @@ DecisionOutcome SqlScreeningStore::decide(BagId id, const Actor& actor, std::str
                             {"marks", marksJson},
                             {"next", toLevel2 ? "level2" : "final"}},
                            nowMs)});
-    outcome = {d, *selectBag(tx, id, "")};
+    outcome = {d, rowToBag(after.at(0))};
   });
   return outcome;
 }

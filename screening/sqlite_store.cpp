@@ -16,6 +16,7 @@
 
 #include "screening/migrations.h"
 #include "screening/sql_backend.h"
+#include "screening/validation.h"
 
 namespace unveil::screening {
 
@@ -324,10 +325,7 @@ void createStore(const fs::path& path, const StoreOptions& options) {
 class SqliteBackend final : public detail::SqlBackend {
  public:
   SqliteBackend(const fs::path& path, const StoreOptions& options) : path_(path), options_(options) {
-    if (options.poolSize < 1 || options.poolSize > StoreOptions::kMaxPoolSize) {
-      throw StoreError(StoreErrorCode::kInvalidInput,
-                       "poolSize must be in [1, " + std::to_string(StoreOptions::kMaxPoolSize) + "]");
-    }
+    detail::checkStoreOptions(options);
     if (!fs::exists(path)) {
       if (sizeOrZero(withSuffix(path, "-wal")) > 0) {
         refuse(StoreErrorCode::kStoreCorrupt, path,
@@ -337,6 +335,7 @@ class SqliteBackend final : public detail::SqlBackend {
       if (!options.createIfMissing) refuse(StoreErrorCode::kStoreMissing, path, "there is no screening store here");
       createStore(path, options);
     }
+    if (fs::is_directory(path)) refuse(StoreErrorCode::kNotAStore, path, "this is a folder, not a store file");
     checkFileHeader(path);
     try {
       writer_ = std::make_unique<SqliteConnection>(path, SQLITE_OPEN_READWRITE, options.busyTimeoutMs);

@@ -115,6 +115,15 @@ void checkTime(TimeMs timeMs, std::string_view field) {
   }
 }
 
+void checkStoreOptions(const StoreOptions& options) {
+  if (options.poolSize < 1 || options.poolSize > StoreOptions::kMaxPoolSize) {
+    invalid("poolSize must be in [1, " + std::to_string(StoreOptions::kMaxPoolSize) + "]");
+  }
+  if (options.busyTimeoutMs < 0 || options.busyTimeoutMs > StoreOptions::kMaxBusyTimeoutMs) {
+    invalid("busyTimeoutMs must be in [0, " + std::to_string(StoreOptions::kMaxBusyTimeoutMs) + "]");
+  }
+}
+
 void checkActor(const Actor& actor) {
   checkText(actor.user, "user", kMaxUserBytes, TextKind::kName);
   if (!parseRole(toString(actor.role))) invalid("role is not one of screener, level2, supervisor, system");

@@ -9,6 +9,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include "screening/screening_store.h"
 #include "screening/types.h"
 
 namespace unveil::screening::detail {
@@ -26,6 +27,7 @@ void checkText(std::string_view value, std::string_view field, std::size_t maxBy
                bool allowEmpty = false);
 
 void checkTime(TimeMs timeMs, std::string_view field);
+void checkStoreOptions(const StoreOptions& options);
 void checkActor(const Actor& actor);
 void checkLevel(int level);
 void checkLeaseMs(std::int64_t leaseMs);

@@ -12,3 +12,10 @@ unveil_add_test(unveil_screening_tests
   SOURCES audit_chain_test.cpp store_test_util.cpp store_bags_test.cpp store_lease_test.cpp store_decision_test.cpp
           store_audit_test.cpp store_open_test.cpp store_concurrency_test.cpp store_crash_test.cpp
   LIBS unveil_screening unveil_temp_postgres SQLite::SQLite3)
+
+# The audit commands through the built executable.
+unveil_add_test(unveil_audit_command_tests
+  SOURCES audit_command_test.cpp store_test_util.cpp
+  LIBS unveil_screening unveil_temp_postgres SQLite::SQLite3)
+target_compile_definitions(unveil_audit_command_tests PRIVATE UNVEIL_EXECUTABLE="$<TARGET_FILE:unveil>")
+add_dependencies(unveil_audit_command_tests unveil)

@@ -56,6 +56,15 @@ TEST_P(AuditStoreTest, EveryStateChangeLeavesOneRecordInOrder) {
   for (const auto& r : records) EXPECT_EQ(r.payload.find("token"), std::string::npos) << r.payload;
 }
 
+// The example of docs/screening-store.md, whose hash was computed outside unveil from the documented form.
+TEST_P(AuditStoreTest, TheFirstRecordIsTheDocumentedExample) {
+  store_->addBag(newBag("a.nrrd"), systemActor(), 1'765'000'000'000);
+  const auto record = store_->listAudit({}).at(0);
+  EXPECT_EQ(record.payload,
+            R"({"filePath":"/var/lib/unveil/bags/a.nrrd","format":"nrrd","metadata":{},"source":"inbox"})");
+  EXPECT_EQ(record.hash, "7bf8df3be134e9232cdfce6237af4c25ff200c4df9a9e9a105d51e943b52ddc8");
+}
+
 TEST_P(AuditStoreTest, OtherActionsAreAppendedWithinTheirLimits) {
   const Bag a = store_->addBag(newBag("a.nrrd"), systemActor(), kT0);
   const AuditRecord r =
