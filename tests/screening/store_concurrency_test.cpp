@@ -1,8 +1,10 @@
 // Many screeners at once: 32 threads on one store (both backends), and two store instances ("two servers") on one
-// PostgreSQL database. Every bag is decided exactly once per level, none is lost, the chain verifies.
+// PostgreSQL database. Every bag is decided exactly once per level, none is lost, the chain verifies. And a
+// PostgreSQL server that drops the store's sessions.
 #include <unistd.h>
 
 #include <atomic>
+#include <cstdlib>
 #include <chrono>
 #include <map>
 #include <mutex>
@@ -181,6 +183,54 @@ TEST(TwoServersTest, TwoStoresOnOnePostgresNeverShareABag) {
   PostgresStore serverB(conninfo, options);
   const auto bags = addBags(serverA);
   runScreeners({{&serverA, 12, 4, "a-"}, {&serverB, 12, 4, "b-"}}, serverB, bags);
+}
+
+// The database server ends every session of the store (a restart, a failover, an administrator): the next
+// operations reconnect and go on, and nothing is written twice.
+TEST(PostgresConnectionTest, TheStoreReconnectsAfterTheServerDropsItsSessions) {
+  const std::string database = "dropped_" + std::to_string(::getpid());
+  std::string conninfo;
+  try {
+    conninfo = sharedPostgres().createDatabase(database);
+  } catch (const std::exception& e) {
+    GTEST_FAIL() << "the PostgreSQL tests need a PostgreSQL server: " << e.what();
+  }
+  StoreOptions options;
+  options.poolSize = 3;
+  PostgresStore store(conninfo, options);
+  store.addBag(newBag("before.nrrd"), systemActor(), kT0);
+  EXPECT_TRUE(store.getBag(1));
+  const std::string dropAll = "SELECT pg_terminate_backend(pid) FROM pg_stat_activity WHERE datname = '" + database +
+                              "' AND pid <> pg_backend_pid()";
+  sharedPostgres().exec("postgres", dropAll);
+  const Bag after = store.addBag(newBag("after.nrrd"), systemActor(), kT0 + 1);
+  EXPECT_EQ(store.getBag(after.id)->filePath, after.filePath);
+  sharedPostgres().exec("postgres", dropAll);
+  const auto claim = store.claimNext(screener("alice"), 1, kLeaseMs, kT0 + 2);
+  ASSERT_TRUE(claim);
+  sharedPostgres().exec("postgres", dropAll);
+  store.decide(claim->bag.id, screener("alice"), claim->lease.token, Verdict::kClear, {}, kT0 + 3);
+  const auto v = store.verifyAudit();
+  EXPECT_TRUE(v.ok) << v.reason;
+  EXPECT_EQ(v.records, 4);
+  EXPECT_EQ(store.listBags({}).bags.size(), 2u);
+}
+
+TEST(TempPostgresTest, MissingServerBinariesAreNamed) {
+  const char* saved = std::getenv("UNVEIL_PG_BIN");
+  const std::string keep = saved ? saved : "";
+  setenv("UNVEIL_PG_BIN", "/nonexistent/postgresql/bin", 1);
+  try {
+    unveil::testing::TempPostgres server;
+    ADD_FAILURE() << "a server started without binaries";
+  } catch (const std::runtime_error& e) {
+    EXPECT_NE(std::string(e.what()).find("install Debian's postgresql package"), std::string::npos) << e.what();
+  }
+  if (saved) {
+    setenv("UNVEIL_PG_BIN", keep.c_str(), 1);
+  } else {
+    unsetenv("UNVEIL_PG_BIN");
+  }
 }
 
 }  // namespace
