@@ -6,6 +6,11 @@
 
 #include <algorithm>
 #include <charconv>
+#include <condition_variable>
+#include <deque>
+#include <exception>
+#include <mutex>
+#include <set>
 
 #include <nlohmann/json.hpp>
 
@@ -29,6 +34,9 @@ namespace {
 constexpr int kMaxHoldingsListed = 10'000;
 // verifyAudit reads the chain in pages of this many records.
 constexpr int kVerifyPageRecords = 1000;
+// appendAudit calls that arrive while a commit is under way join the next one, up to this many: each commit costs
+// a disk sync, so appends from many sessions share it instead of queueing for one each.
+constexpr std::size_t kMaxAppendsPerCommit = 64;
 
 // Column order of every bag query; rowToBag and leaseTokenOf read by these positions.
 constexpr const char* kBagColumns =
@@ -370,7 +378,22 @@ void runRead(detail::SqlBackend& backend, Body&& body) {
 
 }  // namespace
 
-SqlScreeningStore::SqlScreeningStore(std::unique_ptr<detail::SqlBackend> backend) : backend_(std::move(backend)) {}
+struct SqlScreeningStore::AppendRequest {
+  PendingAudit record;
+  std::optional<AuditRecord> written;
+  std::exception_ptr error;
+  bool done = false;
+};
+
+struct SqlScreeningStore::AppendQueue {
+  std::mutex mutex;
+  std::condition_variable finished;
+  std::deque<AppendRequest*> waiting;
+  bool committing = false;
+};
+
+SqlScreeningStore::SqlScreeningStore(std::unique_ptr<detail::SqlBackend> backend)
+    : backend_(std::move(backend)), appendQueue_(std::make_unique<AppendQueue>()) {}
 SqlScreeningStore::~SqlScreeningStore() = default;
 
 std::string SqlScreeningStore::describe() const { return backend_->describe(); }
@@ -823,17 +846,79 @@ AuditRecord SqlScreeningStore::appendAudit(const AuditEntry& entry, TimeMs nowMs
     throw StoreError(StoreErrorCode::kNotPermitted,
                      "the action " + entry.action + " is written by the store itself, with its state change");
   }
-  PendingAudit record{nowMs, entry.actor.user, std::string(toString(entry.actor.role)), entry.bagId, entry.action,
-                      detail::compactJsonObject(entry.payload, "payload", kMaxAuditPayloadBytes, true)};
-  const Dialect dialect(backend_->dialect());
-  AuditRecord written;
-  runWrite(*backend_, [&](SqlTx& tx) {
-    if (entry.bagId && tx.query("SELECT 1 FROM bags WHERE id = $1", {*entry.bagId}).empty()) {
-      throw StoreError(StoreErrorCode::kUnknownBag, "there is no bag " + std::to_string(*entry.bagId));
+  AppendRequest request{{nowMs, entry.actor.user, std::string(toString(entry.actor.role)), entry.bagId, entry.action,
+                         detail::compactJsonObject(entry.payload, "payload", kMaxAuditPayloadBytes, true)},
+                        std::nullopt, nullptr, false};
+  // The first caller to find no commit under way commits everything waiting (its own request among them, in
+  // arrival order); the others wait for the outcome of theirs.
+  AppendQueue& q = *appendQueue_;
+  std::unique_lock lock(q.mutex);
+  q.waiting.push_back(&request);
+  while (!request.done) {
+    if (q.committing) {
+      q.finished.wait(lock);
+      continue;
     }
-    written = appendChained(tx, dialect, {record}).at(0);
-  });
-  return written;
+    q.committing = true;
+    std::vector<AppendRequest*> batch;
+    while (!q.waiting.empty() && batch.size() < kMaxAppendsPerCommit) {
+      batch.push_back(q.waiting.front());
+      q.waiting.pop_front();
+    }
+    lock.unlock();
+    appendBatch(batch);
+    lock.lock();
+    for (AppendRequest* r : batch) r->done = true;
+    q.committing = false;
+    q.finished.notify_all();
+  }
+  if (request.error) std::rethrow_exception(request.error);
+  return *request.written;
+}
+
+// One transaction for the batch; a request naming an unknown bag fails alone, a failed commit fails them all.
+void SqlScreeningStore::appendBatch(const std::vector<AppendRequest*>& batch) {
+  const Dialect dialect(backend_->dialect());
+  std::vector<std::optional<AuditRecord>> written;
+  std::set<BagId> known;
+  try {
+    runWrite(*backend_, [&](SqlTx& tx) {
+      std::string in;
+      SqlParams ids;
+      for (const AppendRequest* r : batch) {
+        if (!r->record.bagId) continue;
+        ids.push_back(*r->record.bagId);
+        in += (in.empty() ? "$" : ", $") + std::to_string(ids.size());
+      }
+      known.clear();
+      if (!ids.empty()) {
+        for (const SqlRow& row : tx.query("SELECT id FROM bags WHERE id IN (" + in + ")", ids)) {
+          known.insert(row.getInt(0));
+        }
+      }
+      std::vector<PendingAudit> records;
+      for (const AppendRequest* r : batch) {
+        if (!r->record.bagId || known.count(*r->record.bagId)) records.push_back(r->record);
+      }
+      const std::vector<AuditRecord> chained = appendChained(tx, dialect, records);
+      written.assign(batch.size(), std::nullopt);
+      std::size_t k = 0;
+      for (std::size_t i = 0; i < batch.size(); ++i) {
+        if (!batch[i]->record.bagId || known.count(*batch[i]->record.bagId)) written[i] = chained.at(k++);
+      }
+    });
+  } catch (...) {
+    for (AppendRequest* r : batch) r->error = std::current_exception();
+    return;
+  }
+  for (std::size_t i = 0; i < batch.size(); ++i) {
+    if (written[i]) {
+      batch[i]->written = std::move(written[i]);
+    } else {
+      batch[i]->error = std::make_exception_ptr(
+          StoreError(StoreErrorCode::kUnknownBag, "there is no bag " + std::to_string(*batch[i]->record.bagId)));
+    }
+  }
 }
 
 std::vector<AuditRecord> SqlScreeningStore::listAudit(const AuditFilter& filter) {

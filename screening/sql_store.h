@@ -52,8 +52,13 @@ class SqlScreeningStore : public ScreeningStore {
  private:
   Bag insertBag(const NewBag& bag, const std::optional<std::string>& rejectReason, const Actor& actor,
                 TimeMs nowMs);
+  struct AppendRequest;
+  struct AppendQueue;
+  void appendBatch(const std::vector<AppendRequest*>& batch);
 
   std::unique_ptr<detail::SqlBackend> backend_;
+  // appendAudit calls waiting together share one transaction (group commit).
+  std::unique_ptr<AppendQueue> appendQueue_;
 };
 
 }  // namespace unveil::screening

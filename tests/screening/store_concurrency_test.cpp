@@ -170,6 +170,56 @@ TEST_P(ConcurrentStoreTest, ThirtyTwoScreenersDecideEveryBagExactlyOnce) {
   runScreeners({{store_.get(), 24, 8, ""}}, *store_, bags);
 }
 
+// Appends from many threads share commits; each caller still gets its own record, or its own error.
+TEST_P(ConcurrentStoreTest, ConcurrentAppendsEachGetTheirOwnRecord) {
+  StoreOptions options;
+  options.poolSize = 8;
+  reopen(options);
+  const Bag bag = store_->addBag(newBag("frames.nrrd"), systemActor(), kT0);
+  constexpr int kThreads = 16;
+  constexpr int kAppendsEach = 40;
+  std::vector<std::vector<AuditRecord>> written(kThreads);
+  std::atomic<int> unknownRefused{0};
+  std::atomic<int> otherErrors{0};
+  std::vector<std::thread> threads;
+  for (int t = 0; t < kThreads; ++t) {
+    threads.emplace_back([&, t] {
+      const Actor actor{"viewer-" + std::to_string(t), Role::kScreener};
+      for (int i = 0; i < kAppendsEach; ++i) {
+        // Every tenth names a bag that does not exist: it fails alone, whatever it shares a commit with.
+        const std::optional<BagId> target = i % 10 == 9 ? std::optional<BagId>(bag.id + 1000) : bag.id;
+        try {
+          written[t].push_back(
+              store_->appendAudit({actor, target, "frame.still", {{"thread", t}, {"i", i}}}, kT0 + i));
+        } catch (const StoreError& e) {
+          (e.code() == StoreErrorCode::kUnknownBag ? unknownRefused : otherErrors)++;
+        }
+      }
+    });
+  }
+  for (auto& th : threads) th.join();
+  EXPECT_EQ(otherErrors.load(), 0);
+  EXPECT_EQ(unknownRefused.load(), kThreads * kAppendsEach / 10);
+  std::set<std::int64_t> seqs;
+  for (int t = 0; t < kThreads; ++t) {
+    ASSERT_EQ(written[t].size(), static_cast<std::size_t>(kAppendsEach - kAppendsEach / 10));
+    for (std::size_t k = 0; k < written[t].size(); ++k) {
+      const auto payload = nlohmann::json::parse(written[t][k].payload);
+      EXPECT_EQ(payload.at("thread"), t);
+      EXPECT_EQ(written[t][k].user, "viewer-" + std::to_string(t));
+      EXPECT_TRUE(seqs.insert(written[t][k].seq).second) << "seq " << written[t][k].seq << " handed out twice";
+      if (k > 0) {
+        EXPECT_GT(written[t][k].seq, written[t][k - 1].seq) << "one thread's records stay in its order";
+      }
+    }
+  }
+  const AuditVerification v = store_->verifyAudit();
+  EXPECT_TRUE(v.ok) << v.reason;
+  EXPECT_EQ(v.records, 1 + static_cast<std::int64_t>(seqs.size()));
+  EXPECT_EQ(*seqs.begin(), 2);
+  EXPECT_EQ(*seqs.rbegin(), v.headSeq);
+}
+
 TEST(TwoServersTest, TwoStoresOnOnePostgresNeverShareABag) {
   std::string conninfo;
   try {
