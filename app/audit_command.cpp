@@ -62,8 +62,9 @@ bool expect(const std::string& text, std::size_t& pos, char c) {
 }
 
 screening::TimeMs parseTime(const std::string& option, const std::string& text) {
-  const UsageError bad(option + ": '" + text +
-                       "' is not a UTC time (2026-12-14, 2026-12-14T09:30:00Z, 2026-12-14T09:30:00.250Z or milliseconds)");
+  const UsageError bad(
+      option + ": '" + text +
+      "' is not a UTC time (2026-12-14, 2026-12-14T09:30:00Z, 2026-12-14T09:30:00.250Z or milliseconds)");
   if (!text.empty() && text.find_first_not_of("0123456789") == std::string::npos) {
     std::int64_t ms = 0;
     const auto [end, ec] = std::from_chars(text.data(), text.data() + text.size(), ms);
@@ -124,9 +125,8 @@ int runVerify(const CliArgs& args) {
   const auto store = openFromArgs(args);
   const screening::AuditVerification v = store->verifyAudit();
   if (v.ok) {
-    std::printf("audit chain verified: %lld records, head seq %lld, hash %s (%s)\n",
-                static_cast<long long>(v.records), static_cast<long long>(v.headSeq), v.headHash.c_str(),
-                store->describe().c_str());
+    std::printf("audit chain verified: %lld records, head seq %lld, hash %s (%s)\n", static_cast<long long>(v.records),
+                static_cast<long long>(v.headSeq), v.headHash.c_str(), store->describe().c_str());
     return 0;
   }
   std::printf("audit chain BROKEN at record %lld: %s\n", static_cast<long long>(v.badSeq.value_or(0)),
@@ -200,10 +200,10 @@ int runAuditCommand(int argc, char** argv) {
       return runVerify(CliArgs(argc, argv, 3, {{"--state-dir", 1}, {"--store", 1}}, {}));
     }
     if (sub == "export") {
-      return runExport(CliArgs(argc, argv, 3,
-                               {{"--state-dir", 1}, {"--store", 1}, {"--bag", 1}, {"--user", 1}, {"--from", 1},
-                                {"--to", 1}, {"--out", 1}},
-                               {}));
+      return runExport(CliArgs(
+          argc, argv, 3,
+          {{"--state-dir", 1}, {"--store", 1}, {"--bag", 1}, {"--user", 1}, {"--from", 1}, {"--to", 1}, {"--out", 1}},
+          {}));
     }
     throw UsageError(sub.empty() ? "audit needs a subcommand: verify or export"
                                  : "unknown audit subcommand '" + sub + "' (verify or export)");

@@ -6,9 +6,8 @@
 #include <array>
 #include <cstdio>
 #include <ctime>
-#include <stdexcept>
-
 #include <nlohmann/json.hpp>
+#include <stdexcept>
 
 namespace unveil::screening {
 

@@ -68,7 +68,8 @@ class PgConnection {
       conn_ = nullptr;
       throw SqlError(SqlErrorKind::kConnectionLost, "cannot connect to PostgreSQL: " + message);
     }
-    PQsetNoticeProcessor(conn_, [](void*, const char*) {}, nullptr);
+    PQsetNoticeProcessor(
+        conn_, [](void*, const char*) {}, nullptr);
   }
   ~PgConnection() { PQfinish(conn_); }
   PgConnection(const PgConnection&) = delete;
@@ -117,8 +118,8 @@ class PgConnection {
         if (PQgetisnull(result.get(), r, c)) {
           row.emplace_back(std::monostate{});
         } else {
-          row.emplace_back(std::string(PQgetvalue(result.get(), r, c),
-                                       static_cast<std::size_t>(PQgetlength(result.get(), r, c))));
+          row.emplace_back(
+              std::string(PQgetvalue(result.get(), r, c), static_cast<std::size_t>(PQgetlength(result.get(), r, c))));
         }
       }
       rows.emplace_back(std::move(row));
@@ -151,8 +152,8 @@ class PgConnection {
     std::string statement(sql);
     constexpr std::size_t kShownSqlBytes = 80;
     if (statement.size() > kShownSqlBytes) statement = statement.substr(0, kShownSqlBytes) + "...";
-    throw SqlError(kind, "PostgreSQL" + (code.empty() ? std::string() : " " + code) + ": " + message + " (in: " +
-                             statement + ")");
+    throw SqlError(
+        kind, "PostgreSQL" + (code.empty() ? std::string() : " " + code) + ": " + message + " (in: " + statement + ")");
   }
 
   PGconn* conn_ = nullptr;
@@ -208,9 +209,9 @@ class PgBackend final : public detail::SqlBackend {
       setUpSchema(*first);
     } catch (const SqlError& e) {
       first->rollbackQuietly();
-      throw StoreError(e.kind() == SqlErrorKind::kConnectionLost ? StoreErrorCode::kUnavailable
-                                                                 : StoreErrorCode::kBackend,
-                       describe_ + ": " + e.what());
+      throw StoreError(
+          e.kind() == SqlErrorKind::kConnectionLost ? StoreErrorCode::kUnavailable : StoreErrorCode::kBackend,
+          describe_ + ": " + e.what());
     } catch (...) {
       first->rollbackQuietly();
       throw;
@@ -288,14 +289,13 @@ class PgBackend final : public detail::SqlBackend {
                            ", newer than this unveil's " + std::to_string(latest) +
                            ": open it with the unveil release that wrote it or a later one");
     }
-    const int target = options_.schemaVersionLimit > 0 && options_.schemaVersionLimit < latest
-                           ? options_.schemaVersionLimit
-                           : latest;
+    const int target =
+        options_.schemaVersionLimit > 0 && options_.schemaVersionLimit < latest ? options_.schemaVersionLimit : latest;
     if (version_ < target && !options_.migrate) {
-      throw StoreError(StoreErrorCode::kSchemaTooOld,
-                       describe_ + ": the store has schema version " + std::to_string(version_) +
-                           "; this unveil needs " + std::to_string(target) +
-                           " (the server migrates it when it opens the store)");
+      throw StoreError(StoreErrorCode::kSchemaTooOld, describe_ + ": the store has schema version " +
+                                                          std::to_string(version_) + "; this unveil needs " +
+                                                          std::to_string(target) +
+                                                          " (the server migrates it when it opens the store)");
     }
     for (const detail::Migration& m : detail::postgresMigrations()) {
       if (m.version <= version_ || m.version > target) continue;
@@ -315,8 +315,8 @@ class PgBackend final : public detail::SqlBackend {
     const bool ready = available_.wait_for(lock, std::chrono::milliseconds(options_.busyTimeoutMs),
                                            [&] { return !idle_.empty() || open_ < options_.poolSize; });
     if (!ready) {
-      throw StoreError(StoreErrorCode::kUnavailable, "no free PostgreSQL connection within " +
-                                                         std::to_string(options_.busyTimeoutMs) + " ms");
+      throw StoreError(StoreErrorCode::kUnavailable,
+                       "no free PostgreSQL connection within " + std::to_string(options_.busyTimeoutMs) + " ms");
     }
     if (!idle_.empty()) {
       auto c = std::move(idle_.back());

@@ -42,9 +42,9 @@ class SqlRow {
 enum class SqlErrorKind {
   kOther,
   kUniqueViolation,
-  kRetryable,                // serialisation failure or deadlock: run the transaction again
-  kConnectionLost,           // before the commit: safe to run again on a fresh connection
-  kConnectionLostInCommit,   // the commit's outcome is unknown
+  kRetryable,               // serialisation failure or deadlock: run the transaction again
+  kConnectionLost,          // before the commit: safe to run again on a fresh connection
+  kConnectionLostInCommit,  // the commit's outcome is unknown
   kCorrupt,
 };
 

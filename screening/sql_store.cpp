@@ -10,9 +10,8 @@
 #include <deque>
 #include <exception>
 #include <mutex>
-#include <set>
-
 #include <nlohmann/json.hpp>
+#include <set>
 
 #include "screening/audit_chain.h"
 #include "screening/limits.h"
@@ -38,7 +37,7 @@ constexpr int kVerifyPageRecords = 1000;
 // a disk sync, so appends from many sessions share it instead of queueing for one each.
 constexpr std::size_t kMaxAppendsPerCommit = 64;
 
-// Column order of every bag query; rowToBag and leaseTokenOf read by these positions.
+// Column order of every bag query; rowToBag and kLeaseTokenColumn go by these positions.
 constexpr const char* kBagColumns =
     "id, created_ms, source, file_path, format, scanner, flight, scan_time_ms, extra_json, status, level, queued_ms, "
     "reject_reason, holder, holder_role, lease_token, assigned_ms, lease_expires_ms, final_verdict, decided_ms";
@@ -72,6 +71,8 @@ Bag rowToBag(const SqlRow& row) {
   bag.metadata.flight = row.getOptionalText(6);
   bag.metadata.scanTimeMs = row.getOptionalInt(7);
   if (const auto extra = row.getOptionalText(8)) {
+    // The store wrote at most kMaxMetadataExtraBytes; anything longer was not written by it.
+    if (extra->size() > kMaxMetadataExtraBytes) corrupt("metadata of bag " + std::to_string(bag.id) + " too long");
     bag.metadata.extra = nlohmann::json::parse(*extra, nullptr, false);
     if (bag.metadata.extra.is_discarded()) corrupt("metadata of bag " + std::to_string(bag.id));
   }
@@ -157,8 +158,8 @@ struct PendingAudit {
 
 PendingAudit pending(const Actor& actor, std::optional<BagId> bagId, std::string_view action,
                      const nlohmann::json& payload, TimeMs nowMs) {
-  return {nowMs, actor.user, std::string(toString(actor.role)), bagId, std::string(action),
-          payload.dump(-1, ' ', false, nlohmann::json::error_handler_t::strict)};
+  return {nowMs, actor.user,          std::string(toString(actor.role)),
+          bagId, std::string(action), payload.dump(-1, ' ', false, nlohmann::json::error_handler_t::strict)};
 }
 
 // WHERE clauses built from the filters that are set; '?' in a condition becomes the next $N.
@@ -209,12 +210,13 @@ class Dialect {
 std::vector<AuditRecord> appendChained(SqlTx& tx, const Dialect& dialect, const std::vector<PendingAudit>& entries) {
   std::vector<AuditRecord> records;
   if (entries.empty()) return records;
-  const auto head = tx.query(std::string("SELECT last_seq, last_hash FROM audit_head WHERE id = 1") +
-                             dialect.lockHead());
+  const auto head =
+      tx.query(std::string("SELECT last_seq, last_hash FROM audit_head WHERE id = 1") + dialect.lockHead());
   if (head.empty()) corrupt("the audit head row is missing");
   std::int64_t seq = head[0].getInt(0);
   std::string prev = head[0].getText(1);
-  std::string sql = "INSERT INTO audit (seq, time_ms, user_name, role, bag_id, action, payload, prev_hash, hash) VALUES ";
+  std::string sql =
+      "INSERT INTO audit (seq, time_ms, user_name, role, bag_id, action, payload, prev_hash, hash) VALUES ";
   SqlParams params;
   for (const PendingAudit& e : entries) {
     AuditRecord r;
@@ -237,7 +239,7 @@ std::vector<AuditRecord> appendChained(SqlTx& tx, const Dialect& dialect, const 
     records.push_back(std::move(r));
   }
   const std::string moveHead = "UPDATE audit_head SET last_seq = $" + std::to_string(params.size() + 1) +
-                           ", last_hash = $" + std::to_string(params.size() + 2) + " WHERE id = 1";
+                               ", last_hash = $" + std::to_string(params.size() + 2) + " WHERE id = 1";
   params.insert(params.end(), {seq, prev});
   if (dialect.dataModifyingCte()) {
     // One round trip for the records and the head, while the head's lock is held.
@@ -296,18 +298,18 @@ void requireHolder(const Bag& bag, const std::string& storedToken, const Actor& 
 // Returns expired leases to their queue (at most kMaxLeasesSweptPerCall); rows other transactions hold are left
 // to them.
 int expireLeases(SqlTx& tx, const Dialect& dialect, TimeMs nowMs, std::vector<PendingAudit>& audit) {
-  const auto rows = tx.query(std::string("SELECT ") + kBagColumns +
-                                 " FROM bags WHERE status = 'assigned' AND lease_expires_ms <= $1 ORDER BY id LIMIT $2" +
-                                 dialect.lockRowSkipLocked(),
-                             {nowMs, std::int64_t{kMaxLeasesSweptPerCall}});
+  const auto rows =
+      tx.query(std::string("SELECT ") + kBagColumns +
+                   " FROM bags WHERE status = 'assigned' AND lease_expires_ms <= $1 ORDER BY id LIMIT $2" +
+                   dialect.lockRowSkipLocked(),
+               {nowMs, std::int64_t{kMaxLeasesSweptPerCall}});
   for (const SqlRow& row : rows) {
     const Bag bag = rowToBag(row);
     tx.execute(std::string("UPDATE bags SET status = 'queued', ") + kClearHolder + " WHERE id = $1", {bag.id});
-    audit.push_back(pending({bag.holder->user, bag.holder->role}, bag.id, kActionLeaseExpired,
-                            {{"level", bag.level},
-                             {"assignedMs", bag.holder->assignedMs},
-                             {"leaseExpiresMs", bag.holder->leaseExpiresMs}},
-                            nowMs));
+    audit.push_back(pending(
+        {bag.holder->user, bag.holder->role}, bag.id, kActionLeaseExpired,
+        {{"level", bag.level}, {"assignedMs", bag.holder->assignedMs}, {"leaseExpiresMs", bag.holder->leaseExpiresMs}},
+        nowMs));
   }
   return static_cast<int>(rows.size());
 }
@@ -322,9 +324,10 @@ std::vector<Decision> selectDecisions(SqlTx& tx, const std::string& sql, const S
     ids.push_back(d.id);
     in += (in.empty() ? "$" : ", $") + std::to_string(ids.size());
   }
-  const auto marks = tx.query("SELECT decision_id, idx, x_mm, y_mm, z_mm, label, note FROM marks WHERE decision_id IN (" +
-                                  in + ") ORDER BY decision_id, idx",
-                              ids);
+  const auto marks =
+      tx.query("SELECT decision_id, idx, x_mm, y_mm, z_mm, label, note FROM marks WHERE decision_id IN (" + in +
+                   ") ORDER BY decision_id, idx",
+               ids);
   std::size_t k = 0;
   for (Decision& d : decisions) {
     for (; k < marks.size() && marks[k].getInt(0) == d.id; ++k) {
@@ -405,18 +408,16 @@ Bag SqlScreeningStore::insertBag(const NewBag& nb, const std::optional<std::stri
   detail::checkTime(nowMs, "time");
   detail::checkNewBag(nb);
   if (rejectReason) detail::checkText(*rejectReason, "reason", kMaxRejectReasonBytes, detail::TextKind::kFreeText);
-  const std::string extra = detail::compactJsonObject(nb.metadata.extra, "metadata.extra", kMaxMetadataExtraBytes,
-                                                      false);
+  const std::string extra =
+      detail::compactJsonObject(nb.metadata.extra, "metadata.extra", kMaxMetadataExtraBytes, false);
   const Dialect dialect(backend_->dialect());
   nlohmann::json metadata = nlohmann::json::object();
   if (nb.metadata.scanner) metadata["scanner"] = *nb.metadata.scanner;
   if (nb.metadata.flight) metadata["flight"] = *nb.metadata.flight;
   if (nb.metadata.scanTimeMs) metadata["scanTimeMs"] = *nb.metadata.scanTimeMs;
   if (!extra.empty()) metadata["extra"] = nb.metadata.extra;
-  const nlohmann::json addedPayload{{"source", toString(nb.source)},
-                                    {"filePath", nb.filePath},
-                                    {"format", nb.format},
-                                    {"metadata", metadata}};
+  const nlohmann::json addedPayload{
+      {"source", toString(nb.source)}, {"filePath", nb.filePath}, {"format", nb.format}, {"metadata", metadata}};
   Bag result;
   const auto duplicate = [&] {
     return StoreError(StoreErrorCode::kDuplicateBag,
@@ -475,8 +476,8 @@ Bag SqlScreeningStore::rejectBag(BagId id, std::string_view reason, const Actor&
     if (bag.status == BagStatus::kRejected) {
       throw StoreError(StoreErrorCode::kBagRejected, "bag " + std::to_string(id) + " is already rejected");
     }
-    result = rowToBag(tx.query(std::string("UPDATE bags SET status = 'rejected', reject_reason = $2, ") +
-                                   kClearHolder + " WHERE id = $1 RETURNING " + kBagColumns,
+    result = rowToBag(tx.query(std::string("UPDATE bags SET status = 'rejected', reject_reason = $2, ") + kClearHolder +
+                                   " WHERE id = $1 RETURNING " + kBagColumns,
                                {id, std::string(reason)})
                           .at(0));
     nlohmann::json payload{{"reason", reason}, {"previousStatus", toString(bag.status)}, {"level", bag.level}};
@@ -514,9 +515,9 @@ BagPage SqlScreeningStore::listBags(const BagFilter& filter) {
   BagPage page;
   runRead(*backend_, [&](SqlTx& tx) {
     page.bags.clear();
-    for (const SqlRow& row : tx.query(std::string("SELECT ") + kBagColumns + " FROM bags" + where.sql() +
-                                          " ORDER BY id LIMIT " + limit,
-                                      where.params())) {
+    for (const SqlRow& row :
+         tx.query(std::string("SELECT ") + kBagColumns + " FROM bags" + where.sql() + " ORDER BY id LIMIT " + limit,
+                  where.params())) {
       page.bags.push_back(rowToBag(row));
     }
   });
@@ -562,12 +563,12 @@ std::optional<Claim> SqlScreeningStore::claimNext(const Actor& actor, int level,
                               nowMs));
     }
     expireLeases(tx, dialect, nowMs, audit);
-    const auto candidates = tx.query(
-        std::string("SELECT id FROM bags WHERE status = 'queued' AND level = $1 AND NOT EXISTS "
-                    "(SELECT 1 FROM decisions d WHERE d.bag_id = bags.id AND d.user_name = $2) "
-                    "ORDER BY queued_ms, id LIMIT 1") +
-            dialect.lockRowSkipLocked(),
-        {std::int64_t{level}, actor.user});
+    const auto candidates =
+        tx.query(std::string("SELECT id FROM bags WHERE status = 'queued' AND level = $1 AND NOT EXISTS "
+                             "(SELECT 1 FROM decisions d WHERE d.bag_id = bags.id AND d.user_name = $2) "
+                             "ORDER BY queued_ms, id LIMIT 1") +
+                     dialect.lockRowSkipLocked(),
+                 {std::int64_t{level}, actor.user});
     if (!candidates.empty()) {
       const BagId id = candidates[0].getInt(0);
       const std::string token = newLeaseToken();
@@ -598,9 +599,9 @@ Lease SqlScreeningStore::renewLease(BagId id, const Actor& actor, std::string_vi
     requireHolder(bag, token, actor, leaseToken, nowMs);
     const TimeMs expiresMs = nowMs + leaseMs;
     tx.execute("UPDATE bags SET lease_expires_ms = $2 WHERE id = $1", {id, expiresMs});
-    appendChained(tx, dialect,
-                  {pending(actor, id, kActionLeaseRenewed, {{"level", bag.level}, {"leaseExpiresMs", expiresMs}},
-                           nowMs)});
+    appendChained(
+        tx, dialect,
+        {pending(actor, id, kActionLeaseRenewed, {{"level", bag.level}, {"leaseExpiresMs", expiresMs}}, nowMs)});
     lease = {id, token, expiresMs};
   });
   return lease;
@@ -645,12 +646,11 @@ DecisionOutcome SqlScreeningStore::decide(BagId id, const Actor& actor, std::str
     const auto [bag, token] = lockBag(tx, dialect, id);
     if (bag.level == 2 && (!bag.holder || bag.holder->user != actor.user)) {
       // The level-1 screener coming back to a bag they sent on.
-      const auto mine = tx.query("SELECT verdict FROM decisions WHERE bag_id = $1 AND user_name = $2",
-                                 {id, actor.user});
+      const auto mine =
+          tx.query("SELECT verdict FROM decisions WHERE bag_id = $1 AND user_name = $2", {id, actor.user});
       if (!mine.empty()) {
-        throw StoreError(StoreErrorCode::kAlreadyDecided, "you decided bag " + std::to_string(id) +
-                                                              " at level 1 (" + mine[0].getText(0) +
-                                                              "); it went on to level 2");
+        throw StoreError(StoreErrorCode::kAlreadyDecided, "you decided bag " + std::to_string(id) + " at level 1 (" +
+                                                              mine[0].getText(0) + "); it went on to level 2");
       }
     }
     requireHolder(bag, token, actor, leaseToken, nowMs);
@@ -668,10 +668,11 @@ DecisionOutcome SqlScreeningStore::decide(BagId id, const Actor& actor, std::str
     d.decidedMs = nowMs;
     d.durationMs = std::max<std::int64_t>(0, nowMs - d.assignedMs);
     d.marks = marks;
-    d.id = tx.query("INSERT INTO decisions (bag_id, level, user_name, role, verdict, assigned_ms, decided_ms, "
-                    "duration_ms) VALUES ($1, $2, $3, $4, $5, $6, $7, $8) RETURNING id",
-                    {id, std::int64_t{d.level}, d.user, std::string(toString(d.role)),
-                     std::string(toString(verdict)), d.assignedMs, d.decidedMs, d.durationMs})
+    d.id = tx.query(
+                 "INSERT INTO decisions (bag_id, level, user_name, role, verdict, assigned_ms, decided_ms, "
+                 "duration_ms) VALUES ($1, $2, $3, $4, $5, $6, $7, $8) RETURNING id",
+                 {id, std::int64_t{d.level}, d.user, std::string(toString(d.role)), std::string(toString(verdict)),
+                  d.assignedMs, d.decidedMs, d.durationMs})
                .at(0)
                .getInt(0);
     if (!marks.empty()) {
@@ -683,9 +684,9 @@ DecisionOutcome SqlScreeningStore::decide(BagId id, const Actor& actor, std::str
         for (std::size_t k = 1; k <= 7; ++k) sql += (k == 1 ? "$" : ", $") + std::to_string(base + k);
         sql += ")";
         const Mark& m = marks[i];
-        params.insert(params.end(), {d.id, static_cast<std::int64_t>(i), m.pointMm[0], m.pointMm[1], m.pointMm[2],
-                                     m.label ? SqlValue{std::string(toString(*m.label))} : SqlValue{},
-                                     detail::sqlOptional(m.note)});
+        params.insert(params.end(),
+                      {d.id, static_cast<std::int64_t>(i), m.pointMm[0], m.pointMm[1], m.pointMm[2],
+                       m.label ? SqlValue{std::string(toString(*m.label))} : SqlValue{}, detail::sqlOptional(m.note)});
       }
       tx.execute(sql, params);
     }
@@ -795,9 +796,9 @@ std::optional<BagHistory> SqlScreeningStore::bagHistory(BagId id) {
     h.bag = *bag;
     h.decisions = selectDecisions(
         tx, std::string("SELECT ") + kDecisionColumns + " FROM decisions WHERE bag_id = $1 ORDER BY id", {id});
-    for (const SqlRow& row : tx.query(std::string("SELECT ") + kAuditColumns +
-                                          " FROM audit WHERE bag_id = $1 ORDER BY seq LIMIT $2",
-                                      {id, std::int64_t{kMaxHistoryAuditRecords + 1}})) {
+    for (const SqlRow& row :
+         tx.query(std::string("SELECT ") + kAuditColumns + " FROM audit WHERE bag_id = $1 ORDER BY seq LIMIT $2",
+                  {id, std::int64_t{kMaxHistoryAuditRecords + 1}})) {
       h.audit.push_back(rowToAudit(row));
     }
     if (h.audit.size() > static_cast<std::size_t>(kMaxHistoryAuditRecords)) {
@@ -815,11 +816,11 @@ std::vector<ScreenerFigures> SqlScreeningStore::screenerFigures(TimeMs fromMs, T
   std::vector<ScreenerFigures> figures;
   runRead(*backend_, [&](SqlTx& tx) {
     figures.clear();
-    for (const SqlRow& row : tx.query(
-             "SELECT user_name, level, COUNT(*), SUM(CASE WHEN verdict = 'clear' THEN 1 ELSE 0 END), "
-             "SUM(CASE WHEN verdict = 'suspect' THEN 1 ELSE 0 END), SUM(duration_ms), MAX(duration_ms) "
-             "FROM decisions WHERE decided_ms >= $1 AND decided_ms < $2 GROUP BY user_name, level",
-             {fromMs, toMs})) {
+    for (const SqlRow& row :
+         tx.query("SELECT user_name, level, COUNT(*), SUM(CASE WHEN verdict = 'clear' THEN 1 ELSE 0 END), "
+                  "SUM(CASE WHEN verdict = 'suspect' THEN 1 ELSE 0 END), SUM(duration_ms), MAX(duration_ms) "
+                  "FROM decisions WHERE decided_ms >= $1 AND decided_ms < $2 GROUP BY user_name, level",
+                  {fromMs, toMs})) {
       ScreenerFigures f;
       f.user = row.getText(0);
       f.level = static_cast<int>(row.getInt(1));
@@ -848,7 +849,9 @@ AuditRecord SqlScreeningStore::appendAudit(const AuditEntry& entry, TimeMs nowMs
   }
   AppendRequest request{{nowMs, entry.actor.user, std::string(toString(entry.actor.role)), entry.bagId, entry.action,
                          detail::compactJsonObject(entry.payload, "payload", kMaxAuditPayloadBytes, true)},
-                        std::nullopt, nullptr, false};
+                        std::nullopt,
+                        nullptr,
+                        false};
   // The first caller to find no commit under way commits everything waiting (its own request among them, in
   // arrival order); the others wait for the outcome of theirs.
   AppendQueue& q = *appendQueue_;
@@ -936,9 +939,9 @@ std::vector<AuditRecord> SqlScreeningStore::listAudit(const AuditFilter& filter)
   std::vector<AuditRecord> records;
   runRead(*backend_, [&](SqlTx& tx) {
     records.clear();
-    for (const SqlRow& row : tx.query(std::string("SELECT ") + kAuditColumns + " FROM audit" + where.sql() +
-                                          " ORDER BY seq LIMIT " + limit,
-                                      where.params())) {
+    for (const SqlRow& row :
+         tx.query(std::string("SELECT ") + kAuditColumns + " FROM audit" + where.sql() + " ORDER BY seq LIMIT " + limit,
+                  where.params())) {
       records.push_back(rowToAudit(row));
     }
   });
@@ -968,9 +971,9 @@ AuditVerification SqlScreeningStore::verifyAudit() {
     std::vector<AuditRecord> page;
     runRead(*backend_, [&](SqlTx& tx) {
       page.clear();
-      for (const SqlRow& row : tx.query(std::string("SELECT ") + kAuditColumns +
-                                            " FROM audit WHERE seq >= $1 ORDER BY seq LIMIT $2",
-                                        {expected, std::int64_t{kVerifyPageRecords}})) {
+      for (const SqlRow& row :
+           tx.query(std::string("SELECT ") + kAuditColumns + " FROM audit WHERE seq >= $1 ORDER BY seq LIMIT $2",
+                    {expected, std::int64_t{kVerifyPageRecords}})) {
         page.push_back(rowToAudit(row));
       }
     });
@@ -986,8 +989,9 @@ AuditVerification SqlScreeningStore::verifyAudit() {
       }
       const std::string hash = auditRecordHash(r);
       if (hash != r.hash) {
-        return fail(r.seq, "record " + std::to_string(r.seq) + " was changed after it was written: its content hashes to " +
-                               hash + ", its stored hash is " + r.hash);
+        return fail(r.seq, "record " + std::to_string(r.seq) +
+                               " was changed after it was written: its content hashes to " + hash +
+                               ", its stored hash is " + r.hash);
       }
       prev = r.hash;
       ++expected;

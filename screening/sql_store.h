@@ -50,8 +50,7 @@ class SqlScreeningStore : public ScreeningStore {
   explicit SqlScreeningStore(std::unique_ptr<detail::SqlBackend> backend);
 
  private:
-  Bag insertBag(const NewBag& bag, const std::optional<std::string>& rejectReason, const Actor& actor,
-                TimeMs nowMs);
+  Bag insertBag(const NewBag& bag, const std::optional<std::string>& rejectReason, const Actor& actor, TimeMs nowMs);
   struct AppendRequest;
   struct AppendQueue;
   void appendBatch(const std::vector<AppendRequest*>& batch);

@@ -165,8 +165,8 @@ class SqliteConnection {
       statements_.clear();
     }
     sqlite3_stmt* stmt = nullptr;
-    const int rc = sqlite3_prepare_v3(db_, key.c_str(), static_cast<int>(key.size()), SQLITE_PREPARE_PERSISTENT,
-                                      &stmt, nullptr);
+    const int rc =
+        sqlite3_prepare_v3(db_, key.c_str(), static_cast<int>(key.size()), SQLITE_PREPARE_PERSISTENT, &stmt, nullptr);
     if (rc != SQLITE_OK) throw sqliteError(db_, rc, path_);
     statements_.emplace(std::move(key), stmt);
     return stmt;
@@ -231,16 +231,16 @@ void checkFileHeader(const fs::path& path) {
   std::uint32_t pageSize = (std::uint32_t{header[16]} << 8) | header[17];
   if (pageSize == 1) pageSize = 65536;
   if (pageSize < 512 || pageSize > 65536 || (pageSize & (pageSize - 1)) != 0) {
-    refuse(StoreErrorCode::kStoreCorrupt, path, "the store is damaged: its header gives a page size of " +
-                                                    std::to_string(pageSize));
+    refuse(StoreErrorCode::kStoreCorrupt, path,
+           "the store is damaged: its header gives a page size of " + std::to_string(pageSize));
   }
   // With a write-ahead log present, the log holds newer pages and SQLite's recovery decides; without one the file
   // must be complete.
   if (sizeOrZero(withSuffix(path, "-wal")) > 0) return;
   if (size % pageSize != 0) {
-    refuse(StoreErrorCode::kStoreCorrupt, path, "the store is truncated: " + std::to_string(size) +
-                                                    " bytes is not a whole number of " + std::to_string(pageSize) +
-                                                    "-byte pages");
+    refuse(StoreErrorCode::kStoreCorrupt, path,
+           "the store is truncated: " + std::to_string(size) + " bytes is not a whole number of " +
+               std::to_string(pageSize) + "-byte pages");
   }
   const std::uint32_t changeCounter = bigEndian32(&header[24]);
   const std::uint32_t pageCount = bigEndian32(&header[28]);
@@ -414,9 +414,9 @@ class SqliteBackend final : public detail::SqlBackend {
     version_ = readSchemaVersion(c);
     const int latest = detail::latestSchemaVersion();
     if (version_ > latest) {
-      refuse(StoreErrorCode::kSchemaTooNew,
-             path_, "the store has schema version " + std::to_string(version_) + ", newer than this unveil's " +
-                        std::to_string(latest) + ": open it with the unveil release that wrote it or a later one");
+      refuse(StoreErrorCode::kSchemaTooNew, path_,
+             "the store has schema version " + std::to_string(version_) + ", newer than this unveil's " +
+                 std::to_string(latest) + ": open it with the unveil release that wrote it or a later one");
     }
     const int target = targetVersion(options_);
     if (version_ < target) {

@@ -91,8 +91,7 @@ std::string quoteForMessage(std::string_view text) {
   return out;
 }
 
-void checkText(std::string_view value, std::string_view field, std::size_t maxBytes, TextKind kind,
-               bool allowEmpty) {
+void checkText(std::string_view value, std::string_view field, std::size_t maxBytes, TextKind kind, bool allowEmpty) {
   const std::string name(field);
   if (value.empty() && !allowEmpty) invalid(name + " is empty");
   if (value.size() > maxBytes) {

@@ -1,9 +1,9 @@
 // The audit record's canonical form byte for byte as documented, SHA-256 against a published vector, the export line.
+#include "screening/audit_chain.h"
+
 #include <gtest/gtest.h>
 
 #include <nlohmann/json.hpp>
-
-#include "screening/audit_chain.h"
 
 namespace unveil::screening {
 namespace {

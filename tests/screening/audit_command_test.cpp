@@ -1,19 +1,17 @@
 // `unveil audit verify` and `unveil audit export` through the built executable, on SQLite and PostgreSQL stores.
 #include <gtest/gtest.h>
-
 #include <poll.h>
-#include <sqlite3.h>
 #include <spawn.h>
+#include <sqlite3.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
 #include <filesystem>
 #include <fstream>
+#include <nlohmann/json.hpp>
 #include <sstream>
 #include <string>
 #include <vector>
-
-#include <nlohmann/json.hpp>
 
 #include "screening/audit_chain.h"
 #include "screening/sqlite_store.h"
@@ -43,7 +41,8 @@ Ran runUnveil(std::vector<std::string> args, const std::vector<std::string>& ext
   for (char** e = environ; *e; ++e) {
     const std::string entry = *e;
     bool replaced = false;
-    for (const auto& x : extraEnv) replaced = replaced || entry.substr(0, entry.find('=') + 1) == x.substr(0, x.find('=') + 1);
+    for (const auto& x : extraEnv)
+      replaced = replaced || entry.substr(0, entry.find('=') + 1) == x.substr(0, x.find('=') + 1);
     if (!replaced) envText.push_back(entry);
   }
   for (const auto& x : extraEnv) {
@@ -125,7 +124,10 @@ class AuditCommandTest : public ::testing::Test {
 };
 
 TEST_F(AuditCommandTest, VerifyAnswersZeroForAnIntactChainAndNamesTheFirstBadRecord) {
-  { SqliteStore store(stateDir_ / kSqliteStoreFileName); fill(store); }
+  {
+    SqliteStore store(stateDir_ / kSqliteStoreFileName);
+    fill(store);
+  }
   const Ran ok = runUnveil({"verify", "--state-dir", stateDir_.string()});
   EXPECT_EQ(ok.exitCode, 0) << ok.out << ok.err;
   EXPECT_NE(ok.out.find("verified: 10 records, head seq 10"), std::string::npos) << ok.out;
@@ -144,7 +146,10 @@ TEST_F(AuditCommandTest, VerifyAnswersZeroForAnIntactChainAndNamesTheFirstBadRec
 }
 
 TEST_F(AuditCommandTest, ExportWritesTheFilteredRecordsAsJsonLines) {
-  { SqliteStore store(stateDir_ / kSqliteStoreFileName); fill(store); }
+  {
+    SqliteStore store(stateDir_ / kSqliteStoreFileName);
+    fill(store);
+  }
   const fs::path all = folder_ / "all.jsonl";
   const Ran ran = runUnveil({"export", "--state-dir", stateDir_.string(), "--out", all.string()});
   ASSERT_EQ(ran.exitCode, 0) << ran.err;
@@ -189,7 +194,10 @@ TEST_F(AuditCommandTest, ExportWritesTheFilteredRecordsAsJsonLines) {
 
 TEST_F(AuditCommandTest, ADefaultStateFolderAndAMissingStore) {
   const fs::path home = folder_ / "home";
-  { SqliteStore store(home / ".local" / "state" / "unveil" / kSqliteStoreFileName); fill(store); }
+  {
+    SqliteStore store(home / ".local" / "state" / "unveil" / kSqliteStoreFileName);
+    fill(store);
+  }
   const Ran ok = runUnveil({"verify"}, {"HOME=" + home.string(), "XDG_STATE_HOME="});
   EXPECT_EQ(ok.exitCode, 0) << ok.out << ok.err;
   const Ran missing = runUnveil({"verify", "--state-dir", (folder_ / "nothing").string()});
@@ -203,7 +211,10 @@ TEST_F(AuditCommandTest, ADefaultStateFolderAndAMissingStore) {
 }
 
 TEST_F(AuditCommandTest, BadOptionsExitTwo) {
-  { SqliteStore store(stateDir_ / kSqliteStoreFileName); fill(store); }
+  {
+    SqliteStore store(stateDir_ / kSqliteStoreFileName);
+    fill(store);
+  }
   const std::string dir = stateDir_.string();
   for (const auto& args : std::vector<std::vector<std::string>>{
            {},

@@ -22,8 +22,8 @@ void screenSomeBags(ScreeningStore& store) {
   const auto second = store.claimNext(screener("bob"), 1, 1'000, kT0 + 40);
   store.claimNext(screener("carol"), 1, kLeaseMs, kT0 + 2'000);  // bob's lease expired: carol gets a
   const auto third = store.claimNext(screener("bob"), 1, kLeaseMs, kT0 + 2'001);
-  store.decide(third->bag.id, screener("bob"), third->lease.token, Verdict::kSuspect,
-               {mark(1, 2, 3, MarkLabel::kGun)}, kT0 + 3'000);
+  store.decide(third->bag.id, screener("bob"), third->lease.token, Verdict::kSuspect, {mark(1, 2, 3, MarkLabel::kGun)},
+               kT0 + 3'000);
   store.appendAudit({screener("bob"), a.id, "frame.still", {{"pixelSha256", std::string(64, 'a')}}}, kT0 + 3'001);
   (void)second;
 }
@@ -33,11 +33,11 @@ TEST_P(AuditStoreTest, EveryStateChangeLeavesOneRecordInOrder) {
   const auto records = store_->listAudit({});
   std::vector<std::string> actions;
   for (const auto& r : records) actions.push_back(r.action + ":" + r.user);
-  EXPECT_EQ(actions, (std::vector<std::string>{"bag.added:loader", "bag.added:loader", "bag.added:loader",
-                                               "bag.rejected:loader", "bag.assigned:alice", "lease.renewed:alice",
-                                               "lease.released:alice", "bag.assigned:bob", "lease.expired:bob",
-                                               "bag.assigned:carol", "bag.assigned:bob", "bag.decided:bob",
-                                               "frame.still:bob"}));
+  EXPECT_EQ(actions,
+            (std::vector<std::string>{"bag.added:loader", "bag.added:loader", "bag.added:loader", "bag.rejected:loader",
+                                      "bag.assigned:alice", "lease.renewed:alice", "lease.released:alice",
+                                      "bag.assigned:bob", "lease.expired:bob", "bag.assigned:carol", "bag.assigned:bob",
+                                      "bag.decided:bob", "frame.still:bob"}));
   std::string prev(kGenesisHash);
   for (std::size_t i = 0; i < records.size(); ++i) {
     EXPECT_EQ(records[i].seq, static_cast<std::int64_t>(i + 1));
@@ -77,30 +77,49 @@ TEST_P(AuditStoreTest, OtherActionsAreAppendedWithinTheirLimits) {
   EXPECT_EQ(store_->appendAudit({screener("alice"), a.id, "frame.still", nullptr}, kT0 + 6).payload, "{}");
 
   for (const std::string reserved : {"bag.decided", "bag.assigned", "lease.expired", "bag.added"}) {
-    expectStoreError(StoreErrorCode::kNotPermitted,
-                     [&] { store_->appendAudit({screener("alice"), a.id, reserved, {}}, kT0 + 7); }, "store itself");
+    expectStoreError(
+        StoreErrorCode::kNotPermitted,
+        [&] {
+          store_->appendAudit({screener("alice"), a.id, reserved, {}}, kT0 + 7);
+        },
+        "store itself");
   }
-  for (const std::string& bad : std::vector<std::string>{"", "Frame", "frame.", ".frame", "frame..still", "frame still", "9lives",
-                                "frame-still", std::string(kMaxAuditActionBytes + 1, 'a')}) {
+  for (const std::string& bad :
+       std::vector<std::string>{"", "Frame", "frame.", ".frame", "frame..still", "frame still", "9lives", "frame-still",
+                                std::string(kMaxAuditActionBytes + 1, 'a')}) {
     SCOPED_TRACE(bad);
-    expectStoreError(StoreErrorCode::kInvalidInput,
-                     [&] { store_->appendAudit({screener("alice"), std::nullopt, bad, {}}, kT0 + 7); }, "action");
+    expectStoreError(
+        StoreErrorCode::kInvalidInput,
+        [&] {
+          store_->appendAudit({screener("alice"), std::nullopt, bad, {}}, kT0 + 7);
+        },
+        "action");
   }
-  expectStoreError(StoreErrorCode::kUnknownBag,
-                   [&] { store_->appendAudit({screener("alice"), a.id + 1, "frame.still", {}}, kT0 + 7); });
-  expectStoreError(StoreErrorCode::kInvalidInput, [&] {
-    store_->appendAudit({screener("alice"), std::nullopt, "frame.still",
-                         {{"blob", std::string(kMaxAuditPayloadBytes, 'x')}}},
-                        kT0 + 7);
-  }, "payload");
-  expectStoreError(StoreErrorCode::kInvalidInput, [&] {
-    store_->appendAudit({screener("alice"), std::nullopt, "frame.still", nlohmann::json::array({1})}, kT0 + 7);
-  }, "object");
+  expectStoreError(StoreErrorCode::kUnknownBag, [&] {
+    store_->appendAudit({screener("alice"), a.id + 1, "frame.still", {}}, kT0 + 7);
+  });
+  expectStoreError(
+      StoreErrorCode::kInvalidInput,
+      [&] {
+        store_->appendAudit(
+            {screener("alice"), std::nullopt, "frame.still", {{"blob", std::string(kMaxAuditPayloadBytes, 'x')}}},
+            kT0 + 7);
+      },
+      "payload");
+  expectStoreError(
+      StoreErrorCode::kInvalidInput,
+      [&] {
+        store_->appendAudit({screener("alice"), std::nullopt, "frame.still", nlohmann::json::array({1})}, kT0 + 7);
+      },
+      "object");
   nlohmann::json deep = 0;
   for (int i = 0; i < 100; ++i) deep = {{"d", deep}};
-  expectStoreError(StoreErrorCode::kInvalidInput,
-                   [&] { store_->appendAudit({screener("alice"), std::nullopt, "frame.still", deep}, kT0 + 7); },
-                   "deeper");
+  expectStoreError(
+      StoreErrorCode::kInvalidInput,
+      [&] {
+        store_->appendAudit({screener("alice"), std::nullopt, "frame.still", deep}, kT0 + 7);
+      },
+      "deeper");
   EXPECT_EQ(auditCount(*store_), 3);
   EXPECT_TRUE(store_->verifyAudit().ok);
 }
@@ -131,7 +150,8 @@ TEST_P(AuditStoreTest, ListingFiltersByBagUserTimeAndSequence) {
   EXPECT_EQ(page[1].seq, 12);
   AuditFilter badUser;
   badUser.user = std::string(1000, 'u');
-  expectStoreError(StoreErrorCode::kInvalidInput, [&] { store_->listAudit(badUser); }, "user");
+  expectStoreError(
+      StoreErrorCode::kInvalidInput, [&] { store_->listAudit(badUser); }, "user");
 }
 
 // The export carries, per line, everything the documented canonical form needs; rebuilding it by hand from the

@@ -53,8 +53,8 @@ TEST_P(BagStoreTest, AddsABagQueuedAtLevelOneWithItsMetadata) {
 
 TEST_P(BagStoreTest, RefusesASecondBagWithTheSamePath) {
   store_->addBag(newBag("a.nrrd"), systemActor(), kT0);
-  expectStoreError(StoreErrorCode::kDuplicateBag, [&] { store_->addBag(newBag("a.nrrd"), systemActor(), kT0 + 1); },
-                   "a.nrrd");
+  expectStoreError(
+      StoreErrorCode::kDuplicateBag, [&] { store_->addBag(newBag("a.nrrd"), systemActor(), kT0 + 1); }, "a.nrrd");
   EXPECT_EQ(store_->listBags({}).bags.size(), 1u);
   EXPECT_EQ(auditCount(*store_), 1);
 }
@@ -82,7 +82,8 @@ TEST_P(BagStoreTest, RefusesHostileBagFieldsAndStoresNothing) {
   });
   add("extra not an object", "metadata.extra", [](NewBag& b) { b.metadata.extra = nlohmann::json::array({1, 2}); });
   add("extra bad UTF-8", "metadata.extra", [](NewBag& b) { b.metadata.extra = {{"k", std::string("\xff\xfe")}}; });
-  add("long scanner", "metadata.scanner", [](NewBag& b) { b.metadata.scanner = std::string(kMaxScannerBytes + 1, 's'); });
+  add("long scanner", "metadata.scanner",
+      [](NewBag& b) { b.metadata.scanner = std::string(kMaxScannerBytes + 1, 's'); });
   add("flight with a line feed", "metadata.flight", [](NewBag& b) { b.metadata.flight = "LH\n1234"; });
   add("negative scan time", "metadata.scanTimeMs", [](NewBag& b) { b.metadata.scanTimeMs = -5; });
   add("empty path", "filePath", [](NewBag& b) { b.filePath.clear(); });
@@ -95,15 +96,23 @@ TEST_P(BagStoreTest, RefusesHostileBagFieldsAndStoresNothing) {
   add("unknown source", "source", [](NewBag& b) { b.source = static_cast<BagSource>(9); });
   for (const Case& c : cases) {
     SCOPED_TRACE(c.what);
-    expectStoreError(StoreErrorCode::kInvalidInput, [&] { store_->addBag(c.bag, systemActor(), kT0); }, c.field);
+    expectStoreError(
+        StoreErrorCode::kInvalidInput, [&] { store_->addBag(c.bag, systemActor(), kT0); }, c.field);
   }
-  expectStoreError(StoreErrorCode::kInvalidInput, [&] { store_->addBag(newBag("t.nrrd"), systemActor(), -1); },
-                   "time");
-  expectStoreError(StoreErrorCode::kInvalidInput,
-                   [&] { store_->addBag(newBag("t.nrrd"), {std::string(kMaxUserBytes + 1, 'u'), Role::kSystem}, kT0); },
-                   "user");
-  expectStoreError(StoreErrorCode::kInvalidInput, [&] { store_->addBag(newBag("t.nrrd"), {"", Role::kSystem}, kT0); },
-                   "user");
+  expectStoreError(
+      StoreErrorCode::kInvalidInput, [&] { store_->addBag(newBag("t.nrrd"), systemActor(), -1); }, "time");
+  expectStoreError(
+      StoreErrorCode::kInvalidInput,
+      [&] {
+        store_->addBag(newBag("t.nrrd"), {std::string(kMaxUserBytes + 1, 'u'), Role::kSystem}, kT0);
+      },
+      "user");
+  expectStoreError(
+      StoreErrorCode::kInvalidInput,
+      [&] {
+        store_->addBag(newBag("t.nrrd"), {"", Role::kSystem}, kT0);
+      },
+      "user");
   EXPECT_TRUE(store_->listBags({}).bags.empty());
   EXPECT_EQ(auditCount(*store_), 0);
   // The limits themselves are allowed.
@@ -114,7 +123,8 @@ TEST_P(BagStoreTest, RefusesHostileBagFieldsAndStoresNothing) {
 }
 
 TEST_P(BagStoreTest, ARejectedBagKeepsTheLoadersReasonAndIsNeverQueued) {
-  const Bag bad = store_->addRejectedBag(newBag("broken.nrrd"), "NRRD header: unknown type 'int128'", systemActor(), kT0);
+  const Bag bad =
+      store_->addRejectedBag(newBag("broken.nrrd"), "NRRD header: unknown type 'int128'", systemActor(), kT0);
   EXPECT_EQ(bad.status, BagStatus::kRejected);
   EXPECT_EQ(bad.rejectReason, "NRRD header: unknown type 'int128'");
   EXPECT_FALSE(store_->claimNext(screener("alice"), 1, kLeaseMs, kT0 + 1));
@@ -122,12 +132,15 @@ TEST_P(BagStoreTest, ARejectedBagKeepsTheLoadersReasonAndIsNeverQueued) {
   EXPECT_EQ(store_->queueCounts().rejected, 1);
   EXPECT_EQ(store_->queueCounts().level1.queued, 0);
   EXPECT_EQ(auditActions(*store_), (std::vector<std::string>{"bag.added", "bag.rejected"}));
-  expectStoreError(StoreErrorCode::kInvalidInput,
-                   [&] { store_->addRejectedBag(newBag("b2.nrrd"), std::string(kMaxRejectReasonBytes + 1, 'r'),
-                                                systemActor(), kT0); },
-                   "reason");
-  expectStoreError(StoreErrorCode::kInvalidInput,
-                   [&] { store_->addRejectedBag(newBag("b2.nrrd"), "", systemActor(), kT0); }, "reason");
+  expectStoreError(
+      StoreErrorCode::kInvalidInput,
+      [&] {
+        store_->addRejectedBag(newBag("b2.nrrd"), std::string(kMaxRejectReasonBytes + 1, 'r'), systemActor(), kT0);
+      },
+      "reason");
+  expectStoreError(
+      StoreErrorCode::kInvalidInput, [&] { store_->addRejectedBag(newBag("b2.nrrd"), "", systemActor(), kT0); },
+      "reason");
 }
 
 TEST_P(BagStoreTest, RejectingTakesAQueuedOrAssignedBagOutForGood) {
@@ -138,8 +151,9 @@ TEST_P(BagStoreTest, RejectingTakesAQueuedOrAssignedBagOutForGood) {
   ASSERT_TRUE(claimQ);
   store_->release(claimQ->bag.id, screener("alice"), claimQ->lease.token, kT0 + 11);
 
-  expectStoreError(StoreErrorCode::kNotPermitted,
-                   [&] { store_->rejectBag(queued.id, "unreadable", screener("alice"), kT0 + 20); }, "reject");
+  expectStoreError(
+      StoreErrorCode::kNotPermitted, [&] { store_->rejectBag(queued.id, "unreadable", screener("alice"), kT0 + 20); },
+      "reject");
   const Bag r1 = store_->rejectBag(queued.id, "unreadable", supervisor("sue"), kT0 + 20);
   EXPECT_EQ(r1.status, BagStatus::kRejected);
   EXPECT_EQ(r1.rejectReason, "unreadable");
@@ -150,17 +164,21 @@ TEST_P(BagStoreTest, RejectingTakesAQueuedOrAssignedBagOutForGood) {
   const Bag r2 = store_->rejectBag(held.id, "volume has zero slices", systemActor(), kT0 + 31);
   EXPECT_EQ(r2.status, BagStatus::kRejected);
   EXPECT_FALSE(r2.holder);
-  expectStoreError(StoreErrorCode::kBagRejected,
-                   [&] { store_->decide(held.id, screener("bob"), claim->lease.token, Verdict::kClear, {}, kT0 + 32); },
-                   "zero slices");
+  expectStoreError(
+      StoreErrorCode::kBagRejected,
+      [&] { store_->decide(held.id, screener("bob"), claim->lease.token, Verdict::kClear, {}, kT0 + 32); },
+      "zero slices");
 
   const auto claimD = store_->claimNext(screener("bob"), 1, kLeaseMs, kT0 + 40);
   ASSERT_TRUE(claimD);
   EXPECT_EQ(claimD->bag.id, done.id);
   store_->decide(done.id, screener("bob"), claimD->lease.token, Verdict::kClear, {}, kT0 + 41);
-  expectStoreError(StoreErrorCode::kAlreadyDecided, [&] { store_->rejectBag(done.id, "late", systemActor(), kT0 + 50); });
-  expectStoreError(StoreErrorCode::kBagRejected, [&] { store_->rejectBag(queued.id, "again", systemActor(), kT0 + 50); });
-  expectStoreError(StoreErrorCode::kUnknownBag, [&] { store_->rejectBag(9999, "who", systemActor(), kT0 + 50); }, "9999");
+  expectStoreError(StoreErrorCode::kAlreadyDecided,
+                   [&] { store_->rejectBag(done.id, "late", systemActor(), kT0 + 50); });
+  expectStoreError(StoreErrorCode::kBagRejected,
+                   [&] { store_->rejectBag(queued.id, "again", systemActor(), kT0 + 50); });
+  expectStoreError(
+      StoreErrorCode::kUnknownBag, [&] { store_->rejectBag(9999, "who", systemActor(), kT0 + 50); }, "9999");
   const auto history = store_->bagHistory(held.id);
   ASSERT_TRUE(history);
   const auto payload = nlohmann::json::parse(history->audit.back().payload);
@@ -171,7 +189,8 @@ TEST_P(BagStoreTest, RejectingTakesAQueuedOrAssignedBagOutForGood) {
 
 TEST_P(BagStoreTest, ListsBagsByStatusAndLevelInPages) {
   std::vector<BagId> ids;
-  for (int i = 0; i < 5; ++i) ids.push_back(store_->addBag(newBag(std::to_string(i) + ".nrrd"), systemActor(), kT0 + i).id);
+  for (int i = 0; i < 5; ++i)
+    ids.push_back(store_->addBag(newBag(std::to_string(i) + ".nrrd"), systemActor(), kT0 + i).id);
   const auto claim = store_->claimNext(screener("alice"), 1, kLeaseMs, kT0 + 10);
   store_->decide(claim->bag.id, screener("alice"), claim->lease.token, Verdict::kSuspect, {mark(1, 2, 3)}, kT0 + 11);
 
@@ -198,11 +217,13 @@ TEST_P(BagStoreTest, ListsBagsByStatusAndLevelInPages) {
   for (const int bad : {0, -1, kMaxPageLimit + 1}) {
     BagFilter f;
     f.limit = bad;
-    expectStoreError(StoreErrorCode::kInvalidInput, [&] { store_->listBags(f); }, "limit");
+    expectStoreError(
+        StoreErrorCode::kInvalidInput, [&] { store_->listBags(f); }, "limit");
   }
   BagFilter badLevel;
   badLevel.level = 3;
-  expectStoreError(StoreErrorCode::kInvalidInput, [&] { store_->listBags(badLevel); }, "level");
+  expectStoreError(
+      StoreErrorCode::kInvalidInput, [&] { store_->listBags(badLevel); }, "level");
 }
 
 }  // namespace

@@ -4,8 +4,8 @@
 #include <unistd.h>
 
 #include <atomic>
-#include <cstdlib>
 #include <chrono>
+#include <cstdlib>
 #include <map>
 #include <mutex>
 #include <set>
@@ -98,8 +98,8 @@ void runScreeners(const std::vector<Crew>& crews, ScreeningStore& check, const s
   for (const Crew& c : crews) {
     for (int i = 0; i < c.level1 + c.level2; ++i, ++k) {
       const bool first = i < c.level1;
-      const Actor actor{c.prefix + (first ? "screener-" : "level2-") + std::to_string(i), first ? Role::kScreener
-                                                                                                : Role::kLevel2};
+      const Actor actor{c.prefix + (first ? "screener-" : "level2-") + std::to_string(i),
+                        first ? Role::kScreener : Role::kLevel2};
       threads.emplace_back([&, actor, first, k, store = c.store] {
         screen(*store, actor, first ? 1 : 2, level1Active, tallies[k]);
         if (first) --level1Active;
@@ -189,8 +189,7 @@ TEST_P(ConcurrentStoreTest, ConcurrentAppendsEachGetTheirOwnRecord) {
         // Every tenth names a bag that does not exist: it fails alone, whatever it shares a commit with.
         const std::optional<BagId> target = i % 10 == 9 ? std::optional<BagId>(bag.id + 1000) : bag.id;
         try {
-          written[t].push_back(
-              store_->appendAudit({actor, target, "frame.still", {{"thread", t}, {"i", i}}}, kT0 + i));
+          written[t].push_back(store_->appendAudit({actor, target, "frame.still", {{"thread", t}, {"i", i}}}, kT0 + i));
         } catch (const StoreError& e) {
           (e.code() == StoreErrorCode::kUnknownBag ? unknownRefused : otherErrors)++;
         }

@@ -44,8 +44,7 @@ void report(int fd, const std::string& line) {
       std::vector<Mark> marks;
       if (verdict == Verdict::kSuspect) marks.push_back(mark(i, 2.5, -3, MarkLabel::kLiquid));
       const auto out = store->decide(claim->bag.id, screener("worker"), claim->lease.token, verdict, marks, t);
-      const auto record =
-          store->appendAudit({screener("worker"), bag.id, "frame.still", {{"frame", i}}}, t);
+      const auto record = store->appendAudit({screener("worker"), bag.id, "frame.still", {{"frame", i}}}, t);
       report(fd, "decided " + std::to_string(bag.id) + " " + std::to_string(out.decision.id) + " " +
                      std::to_string(record.seq));
     }

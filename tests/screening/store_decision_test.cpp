@@ -15,7 +15,8 @@ UNVEIL_STORE_SUITE(DecisionStoreTest);
 TEST_P(DecisionStoreTest, ClearAtLevelOneIsFinalAndTimed) {
   const Bag a = store_->addBag(newBag("a.nrrd"), systemActor(), kT0);
   const auto claim = store_->claimNext(screener("alice"), 1, kLeaseMs, kT0 + 1'000);
-  const DecisionOutcome out = store_->decide(a.id, screener("alice"), claim->lease.token, Verdict::kClear, {}, kT0 + 8'500);
+  const DecisionOutcome out =
+      store_->decide(a.id, screener("alice"), claim->lease.token, Verdict::kClear, {}, kT0 + 8'500);
   EXPECT_EQ(out.decision.durationMs, 7'500);
   EXPECT_EQ(out.decision.assignedMs, kT0 + 1'000);
   EXPECT_EQ(out.decision.decidedMs, kT0 + 8'500);
@@ -31,9 +32,10 @@ TEST_P(DecisionStoreTest, ClearAtLevelOneIsFinalAndTimed) {
   EXPECT_EQ(payload.at("next"), "final");
   EXPECT_EQ(payload.at("durationMs"), 7'500);
   EXPECT_EQ(payload.at("decisionId"), out.decision.id);
-  expectStoreError(StoreErrorCode::kAlreadyDecided,
-                   [&] { store_->decide(a.id, screener("alice"), claim->lease.token, Verdict::kClear, {}, kT0 + 9'000); },
-                   "already decided");
+  expectStoreError(
+      StoreErrorCode::kAlreadyDecided,
+      [&] { store_->decide(a.id, screener("alice"), claim->lease.token, Verdict::kClear, {}, kT0 + 9'000); },
+      "already decided");
   EXPECT_EQ(store_->listDecisions({}).decisions.size(), 1u);
 }
 
@@ -75,22 +77,23 @@ TEST_P(DecisionStoreTest, SuspectAtLevelOneGoesToLevelTwoWhichDecidesFinally) {
   EXPECT_EQ(decisions[1].user, "sue");
   EXPECT_EQ(decisions[1].role, Role::kSupervisor);
   ASSERT_EQ(decisions[1].marks.size(), 1u);
-  expectStoreError(StoreErrorCode::kAlreadyDecided,
-                   [&] { store_->decide(a.id, screener("alice"), claim->lease.token, Verdict::kClear, {}, kT0 + 200); },
-                   "level 1");
+  expectStoreError(
+      StoreErrorCode::kAlreadyDecided,
+      [&] { store_->decide(a.id, screener("alice"), claim->lease.token, Verdict::kClear, {}, kT0 + 200); }, "level 1");
 }
 
 TEST_P(DecisionStoreTest, LevelTwoNeverGoesBackToTheLevelOneScreener) {
   const Bag a = store_->addBag(newBag("a.nrrd"), systemActor(), kT0);
   const auto claim = store_->claimNext(level2("dave"), 1, kLeaseMs, kT0 + 1);
-  store_->decide(a.id, level2("dave"), claim->lease.token, Verdict::kSuspect, {mark(1, 2, 3, MarkLabel::kIed)}, kT0 + 2);
+  store_->decide(a.id, level2("dave"), claim->lease.token, Verdict::kSuspect, {mark(1, 2, 3, MarkLabel::kIed)},
+                 kT0 + 2);
   EXPECT_FALSE(store_->claimNext(level2("dave"), 2, kLeaseMs, kT0 + 3));
   const auto erin = store_->claimNext(level2("erin"), 2, kLeaseMs, kT0 + 4);
   ASSERT_TRUE(erin);
   EXPECT_EQ(erin->bag.id, a.id);
-  expectStoreError(StoreErrorCode::kAlreadyDecided,
-                   [&] { store_->decide(a.id, level2("dave"), claim->lease.token, Verdict::kClear, {}, kT0 + 5); },
-                   "level 1");
+  expectStoreError(
+      StoreErrorCode::kAlreadyDecided,
+      [&] { store_->decide(a.id, level2("dave"), claim->lease.token, Verdict::kClear, {}, kT0 + 5); }, "level 1");
   store_->decide(a.id, level2("erin"), erin->lease.token, Verdict::kClear, {}, kT0 + 6);
   EXPECT_EQ(store_->getBag(a.id)->finalVerdict, Verdict::kClear);
 }
@@ -99,18 +102,21 @@ TEST_P(DecisionStoreTest, OnlyTheHolderDecidesAndOnlyWhileTheLeaseLasts) {
   const Bag a = store_->addBag(newBag("a.nrrd"), systemActor(), kT0);
   const auto claim = store_->claimNext(screener("alice"), 1, 5'000, kT0);
   const auto before = auditCount(*store_);
-  expectStoreError(StoreErrorCode::kLeaseLost,
-                   [&] { store_->decide(a.id, screener("bob"), claim->lease.token, Verdict::kClear, {}, kT0 + 1); },
-                   "another screener");
-  expectStoreError(StoreErrorCode::kLeaseLost,
-                   [&] { store_->decide(a.id, screener("alice"), "not-the-token", Verdict::kClear, {}, kT0 + 1); },
-                   "token");
-  expectStoreError(StoreErrorCode::kLeaseExpired,
-                   [&] { store_->decide(a.id, screener("alice"), claim->lease.token, Verdict::kClear, {}, kT0 + 5'000); },
-                   "expired");
-  expectStoreError(StoreErrorCode::kUnknownBag,
-                   [&] { store_->decide(a.id + 7, screener("alice"), claim->lease.token, Verdict::kClear, {}, kT0 + 1); },
-                   std::to_string(a.id + 7));
+  expectStoreError(
+      StoreErrorCode::kLeaseLost,
+      [&] { store_->decide(a.id, screener("bob"), claim->lease.token, Verdict::kClear, {}, kT0 + 1); },
+      "another screener");
+  expectStoreError(
+      StoreErrorCode::kLeaseLost,
+      [&] { store_->decide(a.id, screener("alice"), "not-the-token", Verdict::kClear, {}, kT0 + 1); }, "token");
+  expectStoreError(
+      StoreErrorCode::kLeaseExpired,
+      [&] { store_->decide(a.id, screener("alice"), claim->lease.token, Verdict::kClear, {}, kT0 + 5'000); },
+      "expired");
+  expectStoreError(
+      StoreErrorCode::kUnknownBag,
+      [&] { store_->decide(a.id + 7, screener("alice"), claim->lease.token, Verdict::kClear, {}, kT0 + 1); },
+      std::to_string(a.id + 7));
   expectStoreError(StoreErrorCode::kUnknownBag,
                    [&] { store_->decide(-1, screener("alice"), claim->lease.token, Verdict::kClear, {}, kT0 + 1); });
   EXPECT_EQ(auditCount(*store_), before);
@@ -118,9 +124,9 @@ TEST_P(DecisionStoreTest, OnlyTheHolderDecidesAndOnlyWhileTheLeaseLasts) {
   EXPECT_EQ(store_->getBag(a.id)->status, BagStatus::kAssigned);
   // An unassigned bag has no holder at all.
   const Bag b = store_->addBag(newBag("b.nrrd"), systemActor(), kT0 + 10);
-  expectStoreError(StoreErrorCode::kLeaseLost,
-                   [&] { store_->decide(b.id, screener("alice"), claim->lease.token, Verdict::kClear, {}, kT0 + 11); },
-                   "queue");
+  expectStoreError(
+      StoreErrorCode::kLeaseLost,
+      [&] { store_->decide(b.id, screener("alice"), claim->lease.token, Verdict::kClear, {}, kT0 + 11); }, "queue");
 }
 
 TEST_P(DecisionStoreTest, HostileMarksAreRefusedAndChangeNothing) {
@@ -142,7 +148,10 @@ TEST_P(DecisionStoreTest, HostileMarksAreRefusedAndChangeNothing) {
       {"too far", Verdict::kSuspect, {mark(0, 0, kMaxMarkCoordinateMm + 0.5)}, "outside"},
       {"too far negative", Verdict::kSuspect, {mark(-1e300, 0, 0)}, "outside"},
       {"unknown label", Verdict::kSuspect, {mark(1, 1, 1, static_cast<MarkLabel>(17))}, "label"},
-      {"long note", Verdict::kSuspect, {mark(1, 1, 1, MarkLabel::kGun, std::string(kMaxMarkNoteBytes + 1, 'n'))}, "note"},
+      {"long note",
+       Verdict::kSuspect,
+       {mark(1, 1, 1, MarkLabel::kGun, std::string(kMaxMarkNoteBytes + 1, 'n'))},
+       "note"},
       {"note not UTF-8", Verdict::kSuspect, {mark(1, 1, 1, MarkLabel::kGun, std::string("\xc3\x28"))}, "UTF-8"},
       {"note with NUL", Verdict::kSuspect, {mark(1, 1, 1, MarkLabel::kGun, std::string("a\0b", 3))}, "control"},
       {"suspect without marks", Verdict::kSuspect, {}, "at least one"},
@@ -152,9 +161,9 @@ TEST_P(DecisionStoreTest, HostileMarksAreRefusedAndChangeNothing) {
   };
   for (const Case& c : cases) {
     SCOPED_TRACE(c.what);
-    expectStoreError(StoreErrorCode::kInvalidMark,
-                     [&] { store_->decide(a.id, screener("alice"), claim->lease.token, c.verdict, c.marks, kT0 + 1); },
-                     c.message);
+    expectStoreError(
+        StoreErrorCode::kInvalidMark,
+        [&] { store_->decide(a.id, screener("alice"), claim->lease.token, c.verdict, c.marks, kT0 + 1); }, c.message);
   }
   expectStoreError(StoreErrorCode::kInvalidInput, [&] {
     store_->decide(a.id, screener("alice"), claim->lease.token, static_cast<Verdict>(5), {}, kT0 + 1);
@@ -163,9 +172,8 @@ TEST_P(DecisionStoreTest, HostileMarksAreRefusedAndChangeNothing) {
   EXPECT_TRUE(store_->listDecisions({}).decisions.empty());
   EXPECT_EQ(store_->getBag(a.id)->status, BagStatus::kAssigned);
   // The lease is intact and the limits themselves are allowed.
-  std::vector<Mark> most(kMaxMarksPerDecision,
-                         mark(kMaxMarkCoordinateMm, -kMaxMarkCoordinateMm, 0, MarkLabel::kLiquid,
-                              std::string(kMaxMarkNoteBytes, 'n')));
+  std::vector<Mark> most(kMaxMarksPerDecision, mark(kMaxMarkCoordinateMm, -kMaxMarkCoordinateMm, 0, MarkLabel::kLiquid,
+                                                    std::string(kMaxMarkNoteBytes, 'n')));
   const auto out = store_->decide(a.id, screener("alice"), claim->lease.token, Verdict::kSuspect, most, kT0 + 2);
   EXPECT_EQ(out.decision.marks.size(), kMaxMarksPerDecision);
   DecisionFilter f;
@@ -185,10 +193,10 @@ TEST_P(DecisionStoreTest, SupervisorQueriesSeeQueuesHoldingsDecisionsAndFigures)
     return store_->decide(c->bag.id, who, c->lease.token, v, marks, at + tookMs).decision;
   };
   const TimeMs t = kT0 + 100'000;
-  decideNext(screener("alice"), 1, Verdict::kClear, t, 4'000);        // ids[0]
-  decideNext(screener("alice"), 1, Verdict::kSuspect, t + 10'000, 9'000);  // ids[1] -> level 2
-  decideNext(screener("bob"), 1, Verdict::kSuspect, t + 20'000, 2'000);    // ids[2] -> level 2
-  decideNext(supervisor("sue"), 2, Verdict::kClear, t + 30'000, 30'000);   // ids[1] final clear
+  decideNext(screener("alice"), 1, Verdict::kClear, t, 4'000);                      // ids[0]
+  decideNext(screener("alice"), 1, Verdict::kSuspect, t + 10'000, 9'000);           // ids[1] -> level 2
+  decideNext(screener("bob"), 1, Verdict::kSuspect, t + 20'000, 2'000);             // ids[2] -> level 2
+  decideNext(supervisor("sue"), 2, Verdict::kClear, t + 30'000, 30'000);            // ids[1] final clear
   const auto held = store_->claimNext(screener("carol"), 1, kLeaseMs, t + 70'000);  // ids[3] held
 
   const QueueCounts counts = store_->queueCounts();
@@ -242,8 +250,8 @@ TEST_P(DecisionStoreTest, SupervisorQueriesSeeQueuesHoldingsDecisionsAndFigures)
   ASSERT_EQ(history->decisions.size(), 2u);
   std::vector<std::string> actions;
   for (const auto& r : history->audit) actions.push_back(r.action);
-  EXPECT_EQ(actions, (std::vector<std::string>{"bag.added", "bag.assigned", "bag.decided", "bag.assigned",
-                                               "bag.decided"}));
+  EXPECT_EQ(actions,
+            (std::vector<std::string>{"bag.added", "bag.assigned", "bag.decided", "bag.assigned", "bag.decided"}));
   EXPECT_FALSE(history->auditTruncated);
   EXPECT_FALSE(store_->bagHistory(9999));
 

@@ -50,25 +50,35 @@ TEST_P(LeaseStoreTest, ClaimingAgainHandsTheHolderTheSameLease) {
   EXPECT_EQ(again->lease.expiresMs, first->lease.expiresMs);
   EXPECT_EQ(auditActions(*store_), (std::vector<std::string>{"bag.added", "bag.added", "bag.assigned"}));
   // Holding a level-1 bag, the user gets no level-2 bag until it is decided or given back.
-  expectStoreError(StoreErrorCode::kAlreadyHolding,
-                   [&] { store_->claimNext({"alice", Role::kSupervisor}, 2, kLeaseMs, kT0 + 30); }, "level 1");
+  expectStoreError(
+      StoreErrorCode::kAlreadyHolding,
+      [&] {
+        store_->claimNext({"alice", Role::kSupervisor}, 2, kLeaseMs, kT0 + 30);
+      },
+      "level 1");
 }
 
 TEST_P(LeaseStoreTest, RefusesRolesLevelsAndLeasesOutOfBounds) {
   store_->addBag(newBag("a.nrrd"), systemActor(), kT0);
-  expectStoreError(StoreErrorCode::kNotPermitted, [&] { store_->claimNext(screener("alice"), 2, kLeaseMs, kT0); },
-                   "level 2");
-  expectStoreError(StoreErrorCode::kNotPermitted, [&] { store_->claimNext(systemActor(), 1, kLeaseMs, kT0); },
-                   "system");
-  expectStoreError(StoreErrorCode::kInvalidInput, [&] { store_->claimNext(screener("alice"), 3, kLeaseMs, kT0); },
-                   "level");
-  expectStoreError(StoreErrorCode::kInvalidInput, [&] { store_->claimNext(screener("alice"), 1, 10, kT0); }, "lease");
-  expectStoreError(StoreErrorCode::kInvalidInput,
-                   [&] { store_->claimNext(screener("alice"), 1, kMaxLeaseMs + 1, kT0); }, "lease");
-  expectStoreError(StoreErrorCode::kInvalidInput,
-                   [&] { store_->claimNext({"alice", static_cast<Role>(42)}, 1, kLeaseMs, kT0); }, "role");
-  expectStoreError(StoreErrorCode::kInvalidInput,
-                   [&] { store_->claimNext(screener("alice"), 1, kLeaseMs, kMaxTimeMs + 1); }, "time");
+  expectStoreError(
+      StoreErrorCode::kNotPermitted, [&] { store_->claimNext(screener("alice"), 2, kLeaseMs, kT0); }, "level 2");
+  expectStoreError(
+      StoreErrorCode::kNotPermitted, [&] { store_->claimNext(systemActor(), 1, kLeaseMs, kT0); }, "system");
+  expectStoreError(
+      StoreErrorCode::kInvalidInput, [&] { store_->claimNext(screener("alice"), 3, kLeaseMs, kT0); }, "level");
+  expectStoreError(
+      StoreErrorCode::kInvalidInput, [&] { store_->claimNext(screener("alice"), 1, 10, kT0); }, "lease");
+  expectStoreError(
+      StoreErrorCode::kInvalidInput, [&] { store_->claimNext(screener("alice"), 1, kMaxLeaseMs + 1, kT0); }, "lease");
+  expectStoreError(
+      StoreErrorCode::kInvalidInput,
+      [&] {
+        store_->claimNext({"alice", static_cast<Role>(42)}, 1, kLeaseMs, kT0);
+      },
+      "role");
+  expectStoreError(
+      StoreErrorCode::kInvalidInput, [&] { store_->claimNext(screener("alice"), 1, kLeaseMs, kMaxTimeMs + 1); },
+      "time");
   EXPECT_EQ(store_->queueCounts().level1.queued, 1);
 }
 
@@ -83,19 +93,22 @@ TEST_P(LeaseStoreTest, RenewingMovesTheExpiryOnlyForTheHolder) {
   EXPECT_EQ(store_->getBag(id)->holder->leaseExpiresMs, renewed.expiresMs);
   EXPECT_EQ(auditActions(*store_).back(), kActionLeaseRenewed);
 
-  expectStoreError(StoreErrorCode::kLeaseLost,
-                   [&] { store_->renewLease(id, screener("alice"), "00112233445566778899aabbccddeeff", kLeaseMs, kT0 + 60'000); },
-                   "token");
-  expectStoreError(StoreErrorCode::kLeaseLost,
-                   [&] { store_->renewLease(id, screener("mallory"), claim->lease.token, kLeaseMs, kT0 + 60'000); },
-                   "another screener");
-  expectStoreError(StoreErrorCode::kLeaseLost,
-                   [&] { store_->renewLease(id, screener("alice"), std::string(1 << 20, 'f'), kLeaseMs, kT0 + 60'000); });
+  expectStoreError(
+      StoreErrorCode::kLeaseLost,
+      [&] { store_->renewLease(id, screener("alice"), "00112233445566778899aabbccddeeff", kLeaseMs, kT0 + 60'000); },
+      "token");
+  expectStoreError(
+      StoreErrorCode::kLeaseLost,
+      [&] { store_->renewLease(id, screener("mallory"), claim->lease.token, kLeaseMs, kT0 + 60'000); },
+      "another screener");
+  expectStoreError(StoreErrorCode::kLeaseLost, [&] {
+    store_->renewLease(id, screener("alice"), std::string(1 << 20, 'f'), kLeaseMs, kT0 + 60'000);
+  });
   expectStoreError(StoreErrorCode::kLeaseLost,
                    [&] { store_->renewLease(id, screener("alice"), "", kLeaseMs, kT0 + 60'000); });
-  expectStoreError(StoreErrorCode::kLeaseExpired,
-                   [&] { store_->renewLease(id, screener("alice"), claim->lease.token, kLeaseMs, renewed.expiresMs); },
-                   "expired");
+  expectStoreError(
+      StoreErrorCode::kLeaseExpired,
+      [&] { store_->renewLease(id, screener("alice"), claim->lease.token, kLeaseMs, renewed.expiresMs); }, "expired");
   expectStoreError(StoreErrorCode::kUnknownBag,
                    [&] { store_->renewLease(id + 100, screener("alice"), claim->lease.token, kLeaseMs, kT0); });
   EXPECT_EQ(store_->getBag(id)->holder->leaseExpiresMs, renewed.expiresMs);
@@ -113,8 +126,9 @@ TEST_P(LeaseStoreTest, ReleasingPutsTheBagBackInItsOldPlace) {
   EXPECT_EQ(back.status, BagStatus::kQueued);
   EXPECT_EQ(back.queuedMs, kT0);
   EXPECT_FALSE(back.holder);
-  expectStoreError(StoreErrorCode::kLeaseLost,
-                   [&] { store_->release(a.id, screener("alice"), claim->lease.token, kT0 + 13); }, "queue");
+  expectStoreError(
+      StoreErrorCode::kLeaseLost, [&] { store_->release(a.id, screener("alice"), claim->lease.token, kT0 + 13); },
+      "queue");
   const auto next = store_->claimNext(screener("bob"), 1, kLeaseMs, kT0 + 20);
   EXPECT_EQ(next->bag.id, a.id);
   EXPECT_NE(next->lease.token, claim->lease.token);
@@ -134,9 +148,10 @@ TEST_P(LeaseStoreTest, AnExpiredLeaseReturnsTheBagToTheNextClaim) {
   const auto bob = store_->claimNext(screener("bob"), 1, kLeaseMs, kT0 + 5'010);
   ASSERT_TRUE(bob);
   EXPECT_EQ(bob->bag.id, a.id);
-  expectStoreError(StoreErrorCode::kLeaseLost,
-                   [&] { store_->decide(a.id, screener("alice"), alice->lease.token, Verdict::kClear, {}, kT0 + 5'011); },
-                   "another screener");
+  expectStoreError(
+      StoreErrorCode::kLeaseLost,
+      [&] { store_->decide(a.id, screener("alice"), alice->lease.token, Verdict::kClear, {}, kT0 + 5'011); },
+      "another screener");
   const auto records = store_->listAudit({});
   ASSERT_EQ(records.size(), 4u);
   EXPECT_EQ(records[2].action, kActionLeaseExpired);
@@ -176,9 +191,9 @@ TEST_P(LeaseStoreTest, AScreenerWhoseLeaseRanOutGetsAFreshLease) {
   EXPECT_EQ(second->bag.id, a.id);
   EXPECT_FALSE(second->resumed);
   EXPECT_NE(second->lease.token, first->lease.token);
-  expectStoreError(StoreErrorCode::kLeaseLost,
-                   [&] { store_->renewLease(a.id, screener("alice"), first->lease.token, kLeaseMs, kT0 + 6'001); },
-                   "token");
+  expectStoreError(
+      StoreErrorCode::kLeaseLost,
+      [&] { store_->renewLease(a.id, screener("alice"), first->lease.token, kLeaseMs, kT0 + 6'001); }, "token");
   EXPECT_EQ(auditActions(*store_),
             (std::vector<std::string>{"bag.added", "bag.assigned", "lease.expired", "bag.assigned"}));
 }

@@ -54,7 +54,8 @@ TEST_P(OpenStoreTest, AnOlderStoreIsMigratedKeepingItsData) {
 
   StoreOptions noMigration;
   noMigration.migrate = false;
-  expectStoreError(StoreErrorCode::kSchemaTooOld, [&] { openStore(noMigration); }, "schema version 1");
+  expectStoreError(
+      StoreErrorCode::kSchemaTooOld, [&] { openStore(noMigration); }, "schema version 1");
 
   reopen();
   EXPECT_EQ(store_->schemaVersion(), detail::latestSchemaVersion());
@@ -68,7 +69,8 @@ TEST_P(OpenStoreTest, AnOlderStoreIsMigratedKeepingItsData) {
 TEST_P(OpenStoreTest, AStoreFromANewerUnveilIsRefused) {
   store_.reset();
   rawSql("INSERT INTO schema_version (version, applied_ms, description) VALUES (99, 0, 'from the future')");
-  expectStoreError(StoreErrorCode::kSchemaTooNew, [&] { openStore(); }, "99");
+  expectStoreError(
+      StoreErrorCode::kSchemaTooNew, [&] { openStore(); }, "99");
 }
 
 TEST_P(OpenStoreTest, AMissingStoreIsCreatedOnlyWhenAllowed) {
@@ -78,15 +80,15 @@ TEST_P(OpenStoreTest, AMissingStoreIsCreatedOnlyWhenAllowed) {
   EXPECT_NO_THROW(openStore(noCreate));  // it exists now
   if (postgres()) {
     const std::string empty = sharedPostgres().createDatabase(database_ + "_empty");
-    expectStoreError(StoreErrorCode::kStoreMissing, [&] { ::unveil::screening::openStore(empty, noCreate); },
-                     "no screening store");
+    expectStoreError(
+        StoreErrorCode::kStoreMissing, [&] { ::unveil::screening::openStore(empty, noCreate); }, "no screening store");
     // Nothing was created: a normal open now creates the schema.
     EXPECT_EQ(::unveil::screening::openStore(empty)->schemaVersion(), detail::latestSchemaVersion());
   } else {
     const fs::path elsewhere = folder_ / "sub" / "dir" / "screening.db";
-    expectStoreError(StoreErrorCode::kStoreMissing,
-                     [&] { ::unveil::screening::openStore("sqlite:" + elsewhere.string(), noCreate); },
-                     "no screening store");
+    expectStoreError(
+        StoreErrorCode::kStoreMissing,
+        [&] { ::unveil::screening::openStore("sqlite:" + elsewhere.string(), noCreate); }, "no screening store");
     EXPECT_FALSE(fs::exists(elsewhere));
     EXPECT_FALSE(fs::exists(elsewhere.parent_path()));
     EXPECT_EQ(::unveil::screening::openStore("sqlite:" + elsewhere.string())->schemaVersion(),
@@ -101,8 +103,9 @@ TEST_P(OpenStoreTest, AForeignDatabaseIsRefusedAndLeftAlone) {
     const std::string name = database_ + "_foreign";
     sharedPostgres().createDatabase(name);
     sharedPostgres().exec(name, "CREATE TABLE invoices (id INT); INSERT INTO invoices VALUES (1)");
-    expectStoreError(StoreErrorCode::kNotAStore,
-                     [&] { ::unveil::screening::openStore(sharedPostgres().conninfo(name)); }, "not a screening store");
+    expectStoreError(
+        StoreErrorCode::kNotAStore, [&] { ::unveil::screening::openStore(sharedPostgres().conninfo(name)); },
+        "not a screening store");
     EXPECT_NO_THROW(sharedPostgres().exec(name, "SELECT id FROM invoices"));
     EXPECT_THROW(sharedPostgres().exec(name, "SELECT 1 FROM schema_version"), std::runtime_error);
   } else {
@@ -112,7 +115,8 @@ TEST_P(OpenStoreTest, AForeignDatabaseIsRefusedAndLeftAlone) {
     sqlite3_exec(db, "CREATE TABLE invoices (id INT)", nullptr, nullptr, nullptr);
     sqlite3_close(db);
     const auto size = fs::file_size(other);
-    expectStoreError(StoreErrorCode::kNotAStore, [&] { SqliteStore s(other); }, "another application");
+    expectStoreError(
+        StoreErrorCode::kNotAStore, [&] { SqliteStore s(other); }, "another application");
     EXPECT_EQ(fs::file_size(other), size);
   }
 }
@@ -152,7 +156,8 @@ class SqliteFileTest : public ::testing::Test {
     }
   }
   std::string refusal(StoreErrorCode code, const std::string& contains) {
-    return expectStoreError(code, [&] { SqliteStore s(path_); }, contains);
+    return expectStoreError(
+        code, [&] { SqliteStore s(path_); }, contains);
   }
 
   fs::path folder_;
@@ -232,13 +237,15 @@ TEST(StoreSpec, NamesItsBackend) {
   EXPECT_EQ(storeKindOf("postgres://db/screening?sslmode=require"), StoreKind::kPostgres);
   EXPECT_EQ(storeKindOf("host=db dbname=screening"), StoreKind::kPostgres);
   for (const std::string bad : {"", "sqlite:", "mysql://db", "/var/lib/unveil/screening.db", "password"}) {
-    const std::string message = expectStoreError(StoreErrorCode::kInvalidInput, [&] { storeKindOf(bad); }, "sqlite:PATH");
+    const std::string message = expectStoreError(
+        StoreErrorCode::kInvalidInput, [&] { storeKindOf(bad); }, "sqlite:PATH");
     if (bad.size() > std::string("sqlite:").size()) {
       EXPECT_EQ(message.find(bad), std::string::npos) << "the spec is not repeated";
     }
   }
-  expectStoreError(StoreErrorCode::kUnavailable,
-                   [&] { openStore("host=/nonexistent-folder port=1 dbname=x connect_timeout=2"); }, "connect");
+  expectStoreError(
+      StoreErrorCode::kUnavailable, [&] { openStore("host=/nonexistent-folder port=1 dbname=x connect_timeout=2"); },
+      "connect");
 }
 
 TEST(StoreSpec, TheDefaultStateFolderFollowsXdgThenHome) {
@@ -253,7 +260,8 @@ TEST(StoreSpec, TheDefaultStateFolderFollowsXdgThenHome) {
   EXPECT_EQ(defaultStateDir(), fs::path("/home/screener/.local/state/unveil"));
   EXPECT_EQ(sqliteSpecForStateDir("/srv/x"), "sqlite:/srv/x/screening.db");
   unsetenv("HOME");
-  expectStoreError(StoreErrorCode::kInvalidInput, [] { defaultStateDir(); }, "HOME");
+  expectStoreError(
+      StoreErrorCode::kInvalidInput, [] { defaultStateDir(); }, "HOME");
   if (savedState) setenv("XDG_STATE_HOME", state.c_str(), 1);
   if (savedHome) setenv("HOME", home.c_str(), 1);
 }

@@ -101,12 +101,14 @@ void StoreTest::rawSql(const std::string& sql) const {
 
 void StoreTest::removeAppendOnlyGuards() const {
   if (postgres()) {
-    rawSql("ALTER TABLE audit DISABLE TRIGGER USER; ALTER TABLE audit_head DISABLE TRIGGER USER; "
-           "ALTER TABLE decisions DISABLE TRIGGER USER; ALTER TABLE marks DISABLE TRIGGER USER;");
+    rawSql(
+        "ALTER TABLE audit DISABLE TRIGGER USER; ALTER TABLE audit_head DISABLE TRIGGER USER; "
+        "ALTER TABLE decisions DISABLE TRIGGER USER; ALTER TABLE marks DISABLE TRIGGER USER;");
   } else {
-    rawSql("DROP TRIGGER audit_no_update; DROP TRIGGER audit_no_delete; DROP TRIGGER audit_head_no_delete; "
-           "DROP TRIGGER decisions_no_update; DROP TRIGGER decisions_no_delete; DROP TRIGGER marks_no_update; "
-           "DROP TRIGGER marks_no_delete;");
+    rawSql(
+        "DROP TRIGGER audit_no_update; DROP TRIGGER audit_no_delete; DROP TRIGGER audit_head_no_delete; "
+        "DROP TRIGGER decisions_no_update; DROP TRIGGER decisions_no_delete; DROP TRIGGER marks_no_update; "
+        "DROP TRIGGER marks_no_delete;");
   }
 }
 

@@ -43,10 +43,10 @@ class StoreTest : public ::testing::TestWithParam<Backend> {
   std::unique_ptr<ScreeningStore> store_;
 };
 
-#define UNVEIL_STORE_SUITE(Suite)                                                                                 \
-  INSTANTIATE_TEST_SUITE_P(Backends, Suite,                                                                       \
-                           ::testing::Values(::unveil::screening::testing::Backend::kSqlite,                      \
-                                             ::unveil::screening::testing::Backend::kPostgres),                   \
+#define UNVEIL_STORE_SUITE(Suite)                                                               \
+  INSTANTIATE_TEST_SUITE_P(Backends, Suite,                                                     \
+                           ::testing::Values(::unveil::screening::testing::Backend::kSqlite,    \
+                                             ::unveil::screening::testing::Backend::kPostgres), \
                            ::unveil::screening::testing::backendName)
 
 // 2025-12-06T05:46:40Z: the tests' clock starts here and moves only as they say.

@@ -78,9 +78,9 @@ void writeAll(int fd, const std::string& text) {
 }
 
 bool initdb(const std::string& binDir, const fs::path& data, const fs::path& log) {
-  const int status = waitFor(spawn({binDir + "/initdb", "-D", data.string(), "-U", kSuperuser, "-A", "trust", "-E",
-                                    "UTF8", "--no-locale", "-N"},
-                                   log));
+  const int status = waitFor(spawn(
+      {binDir + "/initdb", "-D", data.string(), "-U", kSuperuser, "-A", "trust", "-E", "UTF8", "--no-locale", "-N"},
+      log));
   return WIFEXITED(status) && WEXITSTATUS(status) == 0;
 }
 
@@ -141,7 +141,7 @@ bool copyTemplate(const std::string& binDir, const fs::path& data, const fs::pat
     if (!initdb(binDir, data, initLog)) fail("initdb failed:\n" + logTail(initLog));
   }
   const fs::path serverLog = folder / "postgres.log";
-  std::vector<std::string> args{binDir + "/postgres", "-D", data.string(), "-k", folder.string(), "-p",
+  std::vector<std::string> args{binDir + "/postgres",  "-D", data.string(),       "-k", folder.string(),      "-p",
                                 std::to_string(kPort), "-c", "listen_addresses=", "-c", "max_connections=200"};
   if (!durable) {
     for (const char* setting : {"fsync=off", "synchronous_commit=off", "full_page_writes=off"}) {
@@ -149,8 +149,8 @@ bool copyTemplate(const std::string& binDir, const fs::path& data, const fs::pat
     }
   }
   const pid_t server = spawn(args, serverLog);
-  const std::string ping = "host=" + folder.string() + " port=" + std::to_string(kPort) + " dbname=postgres user=" +
-                           kSuperuser + " connect_timeout=2";
+  const std::string ping = "host=" + folder.string() + " port=" + std::to_string(kPort) +
+                           " dbname=postgres user=" + kSuperuser + " connect_timeout=2";
   const auto deadline = std::chrono::steady_clock::now() + kStartTimeout;
   for (;;) {
     if (PQping(ping.c_str()) == PQPING_OK) break;
@@ -289,7 +289,8 @@ void TempPostgres::exec(const std::string& database, const std::string& sql) con
     PQfinish(conn);
     throw std::runtime_error("connecting to the test server: " + message);
   }
-  PQsetNoticeProcessor(conn, [](void*, const char*) {}, nullptr);
+  PQsetNoticeProcessor(
+      conn, [](void*, const char*) {}, nullptr);
   PGresult* result = PQexec(conn, sql.c_str());
   const ExecStatusType st = PQresultStatus(result);
   const std::string message = PQresultErrorMessage(result);
