@@ -32,8 +32,10 @@ constexpr int kMaxTxAttempts = 10;
 constexpr int kConnectTimeoutSeconds = 10;
 // The oldest server with everything the schema uses (identity columns, EXECUTE FUNCTION in triggers).
 constexpr int kMinServerVersion = 110000;
-// Advisory-lock keys (class, object): migrations, and per-user claims (object: hashtext(user)).
-constexpr const char* kMigrationLock = "SELECT pg_advisory_xact_lock(74205, 0)";
+// Waits between attempts: 2^attempt ms (at most 2^kMaxBackOffShift) plus up to kBackOffJitterMs, so that
+// transactions that collided do not collide again in step.
+constexpr int kMaxBackOffShift = 6;
+constexpr unsigned kBackOffJitterMs = 8;
 
 constexpr const char* kSchemaVersionTable =
     "CREATE TABLE schema_version (version INTEGER PRIMARY KEY, applied_ms BIGINT NOT NULL, description TEXT NOT NULL)";
@@ -184,8 +186,8 @@ std::string describeConnection(PGconn* conn) {
 
 void backOff(int attempt) {
   thread_local std::minstd_rand random(static_cast<unsigned>(std::hash<std::thread::id>{}(std::this_thread::get_id())));
-  const int capped = attempt < 6 ? attempt : 6;
-  const int ms = (1 << capped) + static_cast<int>(random() % 8);
+  const int shift = attempt < kMaxBackOffShift ? attempt : kMaxBackOffShift;
+  const int ms = (1 << shift) + static_cast<int>(random() % kBackOffJitterMs);
   std::this_thread::sleep_for(std::chrono::milliseconds(ms));
 }
 
@@ -267,7 +269,7 @@ class PgBackend final : public detail::SqlBackend {
 
   void setUpSchema(PgConnection& c) {
     c.exec("BEGIN");
-    c.run(kMigrationLock, {}, nullptr);
+    c.run("SELECT pg_advisory_xact_lock($1, 0)", {std::int64_t{detail::kPostgresLockClass}}, nullptr);
     const auto count = [&](const char* sql) { return c.run(sql, {}, nullptr).at(0).getInt(0); };
     if (count("SELECT COUNT(*) FROM information_schema.tables WHERE table_schema = current_schema() "
               "AND table_name = 'schema_version'") == 0) {

@@ -83,7 +83,8 @@ class ScreeningStore {
   virtual std::vector<ScreenerFigures> screenerFigures(TimeMs fromMs, TimeMs toMs) = 0;
 
   // --- Audit trail
-  // Any other action (session commands, still frames with their pixel hash, logins).
+  // Any other action (session commands, still frames with their pixel hash, logins). Calls from several threads
+  // share commits (the SQL stores batch them), each still answered with its own record or error.
   virtual AuditRecord appendAudit(const AuditEntry& entry, TimeMs nowMs) = 0;
   virtual std::vector<AuditRecord> listAudit(const AuditFilter& filter) = 0;
   // Checks the whole chain against its stored head; memory stays bounded whatever the length.

@@ -67,6 +67,10 @@ class SqlTx {
 
 enum class SqlDialect { kSqlite, kPostgres };
 
+// PostgreSQL advisory locks of the store are (kPostgresLockClass, object): object 0 serialises migrations, and
+// hashtext(user) one user's claims.
+inline constexpr int kPostgresLockClass = 74205;
+
 class SqlBackend {
  public:
   virtual ~SqlBackend() = default;

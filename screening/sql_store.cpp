@@ -198,7 +198,9 @@ class Dialect {
   bool dataModifyingCte() const { return postgres_; }
   // Claims of one user run one at a time across servers, so a user never ends up holding two bags.
   void lockUser(SqlTx& tx, const std::string& user) const {
-    if (postgres_) tx.query("SELECT pg_advisory_xact_lock(74205, hashtext($1))", {user});
+    if (postgres_) {
+      tx.query("SELECT pg_advisory_xact_lock($1, hashtext($2))", {std::int64_t{detail::kPostgresLockClass}, user});
+    }
   }
 
  private:

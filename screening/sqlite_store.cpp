@@ -35,6 +35,9 @@ constexpr std::size_t kMaxCachedStatements = 128;
 // A rollback after a failure must not fail in turn; a transient conflict is tried again this often.
 constexpr int kMaxWriteAttempts = 5;
 constexpr std::size_t kSqliteHeaderBytes = 100;
+// The largest text SQLite will hold for the store: far beyond the store's own limits (a few KiB a cell), so only
+// a damaged or hostile file reaches it.
+constexpr int kMaxCellBytes = 16 * 1024 * 1024;
 
 constexpr const char* kSchemaVersionTable =
     "CREATE TABLE schema_version (version INTEGER PRIMARY KEY, applied_ms INTEGER NOT NULL, "
@@ -70,8 +73,7 @@ class SqliteConnection {
     }
     sqlite3_extended_result_codes(db_, 1);
     sqlite3_busy_timeout(db_, busyTimeoutMs);
-    // Cells far beyond the store's own limits can only come from a damaged or hostile file.
-    sqlite3_limit(db_, SQLITE_LIMIT_LENGTH, 16 * 1024 * 1024);
+    sqlite3_limit(db_, SQLITE_LIMIT_LENGTH, kMaxCellBytes);
   }
   ~SqliteConnection() {
     for (auto& [sql, stmt] : statements_) sqlite3_finalize(stmt);
