@@ -1,4 +1,4 @@
-// The fixture that runs each store test against SQLite and against a real PostgreSQL server, and small helpers.
+// The fixture that runs each store test against SQLite and against a real PostgreSQL server, and the small functions the tests share.
 #pragma once
 
 #include <gtest/gtest.h>

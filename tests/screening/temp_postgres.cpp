@@ -267,7 +267,7 @@ TempPostgres::TempPostgres(Options options) {
     waitFor(guardian_);
     guardian_ = -1;
     throw std::runtime_error("cannot start a PostgreSQL server from " + binDir_ + ": " +
-                             (answer.empty() ? "its helper process ended without a word" : answer));
+                             (answer.empty() ? "its guardian process ended without a word" : answer));
   }
 }
 
