@@ -1,4 +1,4 @@
-// The fixture that runs each store test against SQLite and against a real PostgreSQL server, and the small functions the tests share.
+// The two-backend fixture of the store tests (SQLite and a real PostgreSQL server) and the functions they share.
 #pragma once
 
 #include <gtest/gtest.h>
