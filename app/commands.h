@@ -12,5 +12,6 @@ int runScenarioCommand(int argc, char** argv);
 int runPackCommand(int argc, char** argv);
 int runHealthCommand(int argc, char** argv);
 int runTokenCommand(int argc, char** argv);
+int runAuditCommand(int argc, char** argv);
 
 }  // namespace unveil

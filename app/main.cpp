@@ -17,6 +17,7 @@ commands:
   pack         build a luggage volume from scanned items, clutter and a hidden threat (NRRD)
   health       ask a running server for /api/v1/health (exit 0 when it is ok)
   token        make API tokens for `serve --auth tokens`, list who holds them
+  audit        verify the screening store's audit chain, or export its records as JSON lines
   help         this text
 
 `unveil COMMAND --help` documents each command.
@@ -33,6 +34,7 @@ int main(int argc, char** argv) {
   if (command == "pack") return unveil::runPackCommand(argc, argv);
   if (command == "health") return unveil::runHealthCommand(argc, argv);
   if (command == "token") return unveil::runTokenCommand(argc, argv);
+  if (command == "audit") return unveil::runAuditCommand(argc, argv);
 #if defined(UNVEIL_HAVE_SERVER)
   if (command == "serve") return unveil::runServeCommand(argc, argv);
 #else
