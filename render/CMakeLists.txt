@@ -1,5 +1,5 @@
 # The render library: core (header-only, host/device), volumes and loaders, CPU backend, images, demo data, the
-# bag packer, and the CUDA backend when nvcc is available.
+# bag packer, threat image projection, and the CUDA backend when nvcc is available.
 file(GLOB UNVEIL_RENDER_SOURCES CONFIGURE_DEPENDS
   ${CMAKE_CURRENT_SOURCE_DIR}/*.cpp
   ${CMAKE_CURRENT_SOURCE_DIR}/io/*.cpp
@@ -9,9 +9,11 @@ file(GLOB UNVEIL_RENDER_SOURCES CONFIGURE_DEPENDS
   ${CMAKE_CURRENT_SOURCE_DIR}/image/*.cpp
   ${CMAKE_CURRENT_SOURCE_DIR}/demo/*.cpp
   ${CMAKE_CURRENT_SOURCE_DIR}/pack/*.cpp
-  ${CMAKE_CURRENT_SOURCE_DIR}/lens/*.cpp)
+  ${CMAKE_CURRENT_SOURCE_DIR}/lens/*.cpp
+  ${CMAKE_CURRENT_SOURCE_DIR}/tip/*.cpp)
 if(UNVEIL_HAVE_CUDA)
-  file(GLOB UNVEIL_CUDA_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/cuda/*.cu ${CMAKE_CURRENT_SOURCE_DIR}/cuda/*.cpp)
+  file(GLOB UNVEIL_CUDA_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/cuda/*.cu ${CMAKE_CURRENT_SOURCE_DIR}/cuda/*.cpp
+    ${CMAKE_CURRENT_SOURCE_DIR}/tip/*.cu)
   list(APPEND UNVEIL_RENDER_SOURCES ${UNVEIL_CUDA_SOURCES})
 endif()
 add_library(unveil_render STATIC ${UNVEIL_RENDER_SOURCES})

@@ -40,7 +40,7 @@ Volume makeDemoBag(int size) {
   const float voxelMm = DemoBagLayout::kExtentMm / static_cast<float>(size);
   Volume volume(VoxelType::kUint16, Vec3i{size, size, size}, Vec3f{voxelMm, voxelMm, voxelMm});
   volume.name = "demo-bag";
-  volume.provenance = {"demo", "built-in suitcase generator, " + std::to_string(size) + "^3", "uint16", ""};
+  volume.provenance = {"demo", "built-in suitcase generator, " + std::to_string(size) + "^3", "uint16", "", {}};
   BagWriter w(volume);
   const DemoBagLayout l = demoBagLayout();
   using M = DemoMaterials;

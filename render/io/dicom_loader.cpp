@@ -18,6 +18,7 @@
 #include <optional>
 #include <string>
 #include <system_error>
+#include <utility>
 #include <vector>
 
 #include "render/io/io_common.h"
@@ -47,9 +48,24 @@ struct SliceInfo {
   double spacingX = 1, spacingY = 1;
   double slope = 1, intercept = 0;
   double distance = 0;  // position along the slice normal
+  // The attributes that say what the values mean, for the provenance (the material calibration reads them).
+  std::vector<std::pair<std::string, std::string>> metadata;
 };
 
 std::string fileName(const std::filesystem::path& path) { return path.filename().string(); }
+
+// A short string attribute of the data set, trimmed of DICOM's padding; empty when absent or not short text.
+std::string stringAttribute(const gdcm::DataSet& dataSet, std::uint16_t group, std::uint16_t element) {
+  constexpr std::size_t kMaxAttributeBytes = 256;
+  const gdcm::Tag tag(group, element);
+  if (!dataSet.FindDataElement(tag)) return {};
+  const gdcm::ByteValue* value = dataSet.GetDataElement(tag).GetByteValue();
+  if (!value || value->GetLength() > kMaxAttributeBytes) return {};
+  std::string text(value->GetPointer(), value->GetLength());
+  while (!text.empty() && (text.back() == ' ' || text.back() == '\0')) text.pop_back();
+  const std::size_t start = text.find_first_not_of(' ');
+  return start == std::string::npos ? std::string() : text.substr(start);
+}
 
 std::string formatMm(double v) {
   char text[32];
@@ -124,6 +140,22 @@ SliceInfo readSlice(const std::filesystem::path& path, const LoadOptions& option
   slice.spacingY = spacing[1];
   slice.slope = image.GetSlope();
   slice.intercept = image.GetIntercept();
+  {
+    const gdcm::DataSet& dataSet = reader.GetFile().GetDataSet();
+    const struct {
+      const char* key;
+      std::uint16_t group, element;
+    } kAttributes[] = {{"SOPClassUID", 0x0008, 0x0016}, {"SOPInstanceUID", 0x0008, 0x0018},
+                       {"Modality", 0x0008, 0x0060}, {"RescaleType", 0x0028, 0x1054}};
+    for (const auto& a : kAttributes) {
+      const std::string value = stringAttribute(dataSet, a.group, a.element);
+      if (!value.empty()) slice.metadata.emplace_back(a.key, value);
+    }
+    slice.metadata.emplace_back("RescaleSlope", std::to_string(slice.slope));
+    slice.metadata.emplace_back("RescaleIntercept", std::to_string(slice.intercept));
+    slice.metadata.emplace_back("BitsStored", std::to_string(format.GetBitsStored()));
+    slice.metadata.emplace_back("PixelRepresentation", std::to_string(format.GetPixelRepresentation()));
+  }
   for (const double v : {slice.spacingX, slice.spacingY, slice.slope, slice.intercept}) {
     if (!std::isfinite(v)) throwVolumeError(path, "non-finite pixel spacing or rescale values");
   }
@@ -291,6 +323,7 @@ Volume loadDicomSeries(const std::filesystem::path& path, const LoadOptions& opt
   volume.provenance.format = "dicom";
   volume.provenance.source = folder.string();
   volume.provenance.originalType = detail::sampleTypeName(first.type);
+  volume.provenance.metadata = first.metadata;
   volume.computeValueRange();
   return volume;
 }

@@ -8,6 +8,7 @@
 #include <set>
 #include <string>
 #include <string_view>
+#include <utility>
 #include <vector>
 
 #include "render/io/gzip_reader.h"
@@ -50,6 +51,7 @@ struct NrrdHeader {
   std::int64_t lineSkip = 0;
   DataFileSpec data;
   std::uint64_t dataOffset = 0;  // attached data start
+  std::vector<std::pair<std::string, std::string>> keyValues;  // "key:=value" lines, in order
 };
 
 // A header line quoted in an error: short and printable.
@@ -301,7 +303,13 @@ NrrdHeader parseHeader(const std::filesystem::path& path, const LoadOptions& opt
     if (line.empty() || line.front() == '#') continue;
     const std::size_t colon = line.find(": ");
     const std::size_t pairMark = line.find(":=");
-    if (pairMark != std::string_view::npos && (colon == std::string_view::npos || pairMark < colon)) continue;
+    if (pairMark != std::string_view::npos && (colon == std::string_view::npos || pairMark < colon)) {
+      // Key/values do not change the voxels; they are kept for whoever reads the provenance (the material
+      // calibration reads the packer's). The header's size limit bounds them.
+      header.keyValues.emplace_back(std::string(trim(line.substr(0, pairMark))),
+                                    std::string(trim(line.substr(pairMark + 2))));
+      continue;
+    }
     if (colon == std::string_view::npos) {
       // A field with an empty description ends in ":" alone.
       if (line.back() != ':') {
@@ -377,7 +385,7 @@ struct DataSource {
 }  // namespace
 
 Volume loadNrrd(const std::filesystem::path& path, const LoadOptions& options) {
-  const NrrdHeader header = parseHeader(path, options);
+  NrrdHeader header = parseHeader(path, options);
   if (!header.dimension) throwVolumeError(path, "missing required field 'dimension'");
   if (header.sizes.empty()) throwVolumeError(path, "missing required field 'sizes'");
   if (!header.type) throwVolumeError(path, "missing required field 'type'");
@@ -560,6 +568,7 @@ Volume loadNrrd(const std::filesystem::path& path, const LoadOptions& options) {
   volume.provenance.format = "nrrd";
   volume.provenance.source = path.string();
   volume.provenance.originalType = detail::sampleTypeName(sampleType);
+  volume.provenance.metadata = std::move(header.keyValues);
   volume.computeValueRange();
   return volume;
 }

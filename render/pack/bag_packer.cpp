@@ -237,7 +237,7 @@ PackedBag packBag(const PackSpec& spec, const LoadOptions& loadOptions) {
     throw PackError(std::string("grid: ") + e.what());
   }
   bag.volume.name = spec.specFile.empty() ? "packed-bag" : spec.specFile.stem().string();
-  bag.volume.provenance = {"pack", spec.specFile.empty() ? "packing description" : spec.specFile.string(), "uint16", ""};
+  bag.volume.provenance = {"pack", spec.specFile.empty() ? "packing description" : spec.specFile.string(), "uint16", "", {}};
   BagWriter w(bag.volume);
   const PackSuitcase& s = spec.suitcase;
   const Vec3f wall{s.wallMm, s.wallMm, s.wallMm};
@@ -246,7 +246,12 @@ PackedBag packBag(const PackSpec& spec, const LoadOptions& loadOptions) {
   auto& kv = bag.keyValues;
   kv.emplace_back("unveil_pack_description", spec.specFile.filename().string());
   kv.emplace_back("unveil_pack_seed", std::to_string(spec.seed));
-  kv.emplace_back("unveil_pack_suitcase", text(s.minMm) + " - " + text(s.maxMm) + " mm, wall " + number(s.wallMm) + " mm");
+  // The value scale, so that a reader can tell which value each named material has (render/tip/ calibrates
+  // projected threats with it): "scale=60000; air=0; fabric=0.18; ...".
+  std::string materials = "scale=" + number(kBagValueScale) + "; air=0";
+  for (const auto& [name, density] : namedMaterials()) materials += "; " + name + "=" + number(density);
+  kv.emplace_back(std::string(kPackMaterialsKey), materials);
+  kv.emplace_back(std::string(kPackSuitcaseKey), text(s.minMm) + " - " + text(s.maxMm) + " mm, wall " + number(s.wallMm) + " mm");
 
   for (std::size_t i = 0; i < spec.items.size(); ++i) {
     const PackItem& item = spec.items[i];
@@ -311,6 +316,7 @@ PackedBag packBag(const PackSpec& spec, const LoadOptions& loadOptions) {
                                               std::to_string(t.mugCentersMm.size()) + " mugs of the same density");
   }
   bag.volume.setValueRange(0.f, kBagValueScale);
+  bag.volume.provenance.metadata = bag.keyValues;
   return bag;
 }
 

@@ -3,6 +3,7 @@
 #pragma once
 
 #include <string>
+#include <string_view>
 #include <utility>
 #include <vector>
 
@@ -11,6 +12,11 @@
 #include "render/volume/volume.h"
 
 namespace unveil {
+
+// The NRRD key under which a packed bag records its value scale and named materials.
+inline constexpr std::string_view kPackMaterialsKey = "unveil_pack_materials";
+// The key that records the suitcase's outer box and wall: "[x, y, z] - [x, y, z] mm, wall W mm".
+inline constexpr std::string_view kPackSuitcaseKey = "unveil_pack_suitcase";
 
 // Where an item ended up: its box in the bag (mm) and what it was read from.
 struct PlacedItem {

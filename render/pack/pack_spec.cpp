@@ -263,13 +263,18 @@ PackThreat readThreat(Fields& f, const PackSuitcase& bag) {
 
 }  // namespace
 
-std::optional<float> namedMaterial(const std::string& name) {
-  static const std::map<std::string, float> kMaterials = {
+const std::vector<std::pair<std::string, float>>& namedMaterials() {
+  static const std::vector<std::pair<std::string, float>> kMaterials = {
       {"fabric", 0.18f}, {"liquid", 0.28f}, {"plastic", 0.33f}, {"paper", 0.38f},
       {"glass", 0.50f},  {"ceramic", 0.55f}, {"battery", 0.80f}, {"metal", 0.92f}};
-  const auto it = kMaterials.find(name);
-  if (it == kMaterials.end()) return std::nullopt;
-  return it->second;
+  return kMaterials;
+}
+
+std::optional<float> namedMaterial(const std::string& name) {
+  for (const auto& [materialName, density] : namedMaterials()) {
+    if (materialName == name) return density;
+  }
+  return std::nullopt;
 }
 
 PackSpec parsePackSpec(const std::string& jsonText, const fs::path& baseDir,

@@ -8,6 +8,7 @@
 #include <optional>
 #include <stdexcept>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "render/core/vec_math.h"
@@ -133,7 +134,8 @@ PackSpec loadPackSpec(const std::filesystem::path& file,
                       const std::optional<std::filesystem::path>& dataRootOverride = std::nullopt,
                       const PackLimits& limits = {});
 
-// The material names a description may use instead of numbers, and their normalised densities.
+// The material names a description may use instead of numbers, and their normalised densities, densest last.
+const std::vector<std::pair<std::string, float>>& namedMaterials();
 std::optional<float> namedMaterial(const std::string& name);
 
 }  // namespace unveil

@@ -25,6 +25,13 @@ std::size_t voxelTypeBytes(VoxelType type) {
   return 1;
 }
 
+const std::string* VolumeProvenance::metadataValue(std::string_view key) const {
+  for (const auto& [k, v] : metadata) {
+    if (k == key) return &v;
+  }
+  return nullptr;
+}
+
 std::uint64_t checkedVolumeBytes(VoxelType type, Vec3i dims, const VolumeLimits& limits, const std::string& what) {
   const int d[3] = {dims.x, dims.y, dims.z};
   for (int axis = 0; axis < 3; ++axis) {

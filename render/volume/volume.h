@@ -6,6 +6,8 @@
 #include <span>
 #include <stdexcept>
 #include <string>
+#include <string_view>
+#include <utility>
 #include <vector>
 
 #include "render/core/vec_math.h"
@@ -37,6 +39,14 @@ struct VolumeProvenance {
   std::string source;        // file or folder path, or a generator description
   std::string originalType;  // the file's voxel type before conversion, e.g. "int16"
   std::string file;          // the path relative to the server's data directory, when loaded from there
+  // What the file says about its values beyond the voxels, for the material calibration (render/tip/): NRRD
+  // "key:=value" pairs (the packer's record), and for DICOM and DICOS the attributes that fix the value scale
+  // (Modality, RescaleType, RescaleSlope, RescaleIntercept, BitsStored, PixelRepresentation, SOPClassUID...).
+  // Bounded by the loaders' header limits.
+  std::vector<std::pair<std::string, std::string>> metadata;
+
+  // The first value stored under `key`, or nullptr.
+  const std::string* metadataValue(std::string_view key) const;
 };
 
 class Volume {

@@ -1,0 +1,101 @@
+// Threat image projection: choosing a plausible place for a threat in a bag (inside the suitcase, resting on its
+// contents, partly hidden behind items of its own density from the view), without touching the bag itself.
+#pragma once
+
+#include <cstdint>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "render/core/vec_math.h"
+#include "render/tip/material_calibration.h"
+#include "render/tip/threat_model.h"
+#include "render/tip/threat_raster.h"
+#include "render/volume/volume.h"
+
+namespace unveil {
+
+struct ProjectionOptions {
+  // Orientations drawn per projection and starting places per orientation: the candidates scored.
+  static constexpr int kDefaultOrientations = 16;
+  static constexpr int kDefaultSeedsPerOrientation = 24;
+  static constexpr int kMaxCandidates = 4096;
+  int orientations = kDefaultOrientations;
+  int seedsPerOrientation = kDefaultSeedsPerOrientation;
+  // Unit vector from the bag towards the viewer whose view the threat should hide from: by default the demo bag's
+  // and the packed bags' default view (examples/packs/real-items-default.json looks the same way).
+  Vec3f towardsViewer = normalize(Vec3f{0.3f, -1.f, 0.55f});
+  // The suitcase's inside (mm). Empty: a packed bag's recorded suitcase, else the part of the grid enclosed by
+  // its contents along all three axes.
+  std::optional<Vec3f> interiorMinMm, interiorMaxMm;
+  // Share of the threat's voxels that must stay clear of anything opaque from the view, so that a part of it shows
+  // (the screener's pick lands there); and the largest share of its voxels that may overlap solid items.
+  static constexpr float kMinVisibleShare = 0.10f;
+  static constexpr float kMaxSolidOverlapShare = 0.01f;
+  // Share of the voxels around the threat that must hold something: it rests on or leans against the contents.
+  static constexpr float kMinContactShare = 0.02f;
+  // At most this many of the threat's voxels are followed towards the viewer to score a candidate.
+  static constexpr int kMaxScoreRays = 2048;
+  // At most this many voxels test a candidate while it settles (the full set decides at the end).
+  static constexpr int kMaxSettleSamples = 1024;
+};
+
+// A threat placed in a bag: a small box of threat values and coverage aligned with the bag's grid, where it goes,
+// and what the placement measured. The bag is not modified; compositeThreat (tip_composite.h) applies it.
+struct Projection {
+  // A mark within the bounding sphere grown by this much counts as a hit.
+  static constexpr float kHitMarginMm = 20.f;
+
+  std::string threatName;
+  // The bag it was made for (compositing checks them).
+  Vec3i bagDims;
+  Vec3f bagSpacingMm;
+  VoxelType bagType = VoxelType::kUint16;
+  // The box in the bag's voxel indices, inside the grid; per box voxel (x fastest) the threat's value in the bag's
+  // scale and its coverage (0..255).
+  Vec3i originVoxel;
+  Vec3i sizeVoxels;
+  std::vector<float> values;
+  std::vector<std::uint8_t> coverage;
+
+  ThreatPose pose;
+  // World bounding sphere of the threat's solid voxels (mm): for scoring marks and for opening the lens on it.
+  Vec3f sphereCenterMm;
+  float sphereRadiusMm = 0.f;
+
+  Material primary = Material::kSteel;
+  float primaryValue = 0.f;  // in the bag's scale
+  std::string calibrationSource;
+  Vec3f towardsViewer;
+  std::uint32_t seed = 0;
+  // Of the threat's voxels (followed towards the viewer through the bag without the threat): the share behind an
+  // item of its own density, the share behind anything opaque, and the share of the voxels around it that are
+  // occupied.
+  float hiddenShare = 0.f;
+  float occludedShare = 0.f;
+  float contactShare = 0.f;
+  int candidatesTried = 0;
+  int candidatesValid = 0;
+
+  std::uint64_t voxelCount() const {
+    return static_cast<std::uint64_t>(sizeVoxels.x) * static_cast<std::uint64_t>(sizeVoxels.y) *
+           static_cast<std::uint64_t>(sizeVoxels.z);
+  }
+};
+
+// Chooses a place and an orientation for `threat` in `bag`, deterministically for a seed. Throws TipError when no
+// candidate is valid (the bag is too full or too small for the threat).
+Projection projectThreat(const Volume& bag, const MaterialCalibration& calibration, const ThreatModel& threat,
+                         std::uint32_t seed, const ProjectionOptions& options = {});
+
+// The same threat at a given pose (no search): for tests and for replaying a projection.
+Projection projectThreatAt(const Volume& bag, const MaterialCalibration& calibration, const ThreatModel& threat,
+                           const ThreatPose& pose);
+
+// True when the mark lies within the threat's bounding sphere grown by kHitMarginMm.
+bool isHit(const Projection& projection, Vec3f markMm);
+
+// A packed bag's suitcase inside (its recorded outer box less the wall), or nullopt.
+bool packedSuitcaseInterior(const Volume& bag, Vec3f& minMm, Vec3f& maxMm);
+
+}  // namespace unveil

@@ -1,0 +1,161 @@
+// Placement: a projected threat lies inside the suitcase, overlaps no solid item, touches the contents, prefers the
+// far side of an item of its own density from the viewer, is the same for the same seed, never changes the bag,
+// and is refused where there is no room.
+#include <gtest/gtest.h>
+
+#include <cmath>
+
+#include "render/pack/bag_packer.h"
+#include "render/tip/projection.h"
+#include "render/tip/tip_composite.h"
+#include "tests/tip/tip_test_util.h"
+
+namespace unveil {
+namespace {
+
+MaterialCalibration calibrationOf(const Volume& v) { return *calibrationFromProvenance(v); }
+
+float at(const Volume& v, int x, int y, int z) { return v.rawAt(x, y, z); }
+
+// Every voxel the projection covers by half or more: inside the interior box, and over no solid item.
+void expectPlausible(const Volume& bag, const Projection& p, Vec3f interiorLo, Vec3f interiorHi) {
+  const MaterialCalibration c = calibrationOf(bag);
+  const Vec3f s = bag.spacingMm();
+  std::size_t solid = 0, overlapping = 0;
+  for (int z = 0; z < p.sizeVoxels.z; ++z)
+    for (int y = 0; y < p.sizeVoxels.y; ++y)
+      for (int x = 0; x < p.sizeVoxels.x; ++x) {
+        const std::size_t i = (static_cast<std::size_t>(z) * p.sizeVoxels.y + y) * p.sizeVoxels.x + x;
+        if (p.coverage[i] < 128) continue;
+        ++solid;
+        const int gx = p.originVoxel.x + x, gy = p.originVoxel.y + y, gz = p.originVoxel.z + z;
+        const Vec3f centre{(static_cast<float>(gx) + 0.5f) * s.x, (static_cast<float>(gy) + 0.5f) * s.y,
+                           (static_cast<float>(gz) + 0.5f) * s.z};
+        ASSERT_GE(centre.x, interiorLo.x);
+        ASSERT_GE(centre.y, interiorLo.y);
+        ASSERT_GE(centre.z, interiorLo.z);
+        ASSERT_LE(centre.x, interiorHi.x);
+        ASSERT_LE(centre.y, interiorHi.y);
+        ASSERT_LE(centre.z, interiorHi.z);
+        if (at(bag, gx, gy, gz) >= c.solidThreshold()) ++overlapping;
+        // The sphere holds every solid voxel.
+        ASSERT_LE(length(centre - p.sphereCenterMm), p.sphereRadiusMm + 1e-3f);
+      }
+  EXPECT_GT(solid, 0u);
+  EXPECT_LE(static_cast<double>(overlapping), ProjectionOptions::kMaxSolidOverlapShare * static_cast<double>(solid) + 1.0);
+  EXPECT_GE(p.contactShare, ProjectionOptions::kMinContactShare);
+}
+
+TEST(Projection, LiesInsideTheSuitcaseOnItsContentsWithoutOverlap) {
+  // 384 mm across at 3 mm voxels: room for the 328 mm knife.
+  Volume bag = test::shelfBag(128, 3.f, false);
+  bag.provenance.metadata.push_back({std::string(kPackSuitcaseKey), "[2, 2, 2] - [382, 382, 382] mm, wall 3 mm"});
+  const std::uint64_t before = test::volumeHash(bag);
+  const Projection p = projectThreat(bag, calibrationOf(bag), *findThreat("kitchen-knife"), 7);
+  EXPECT_EQ(test::volumeHash(bag), before);  // the bag itself is never modified
+  expectPlausible(bag, p, {5, 5, 5}, {379, 379, 379});
+  EXPECT_EQ(p.threatName, "kitchen-knife");
+  EXPECT_EQ(p.primary, Material::kSteel);
+  EXPECT_FLOAT_EQ(p.primaryValue, 0.92f * kBagValueScale);
+  EXPECT_GT(p.candidatesValid, 0);
+  // Dropped onto the clothes: its lowest solid voxel sits just above the fabric's top (z = 96 mm), or among them.
+  int lowest = 1 << 30;
+  for (int z = 0; z < p.sizeVoxels.z && lowest == 1 << 30; ++z)
+    for (int i = 0; i < p.sizeVoxels.x * p.sizeVoxels.y; ++i) {
+      if (p.coverage[static_cast<std::size_t>(z) * p.sizeVoxels.x * p.sizeVoxels.y + i] >= 128) {
+        lowest = p.originVoxel.z + z;
+        break;
+      }
+    }
+  EXPECT_LE((static_cast<float>(lowest) + 0.5f) * 3.f, 96.f + 4.5f);
+}
+
+TEST(Projection, WithoutARecordedSuitcaseTheContentsEncloseIt) {
+  const Volume bag = test::shelfBag(80, 2.f, false);
+  const Projection p = projectThreat(bag, calibrationOf(bag), *findThreat("shuriken"), 3);
+  // The shell's inner faces (5 mm) bound the enclosed region.
+  expectPlausible(bag, p, {5, 5, 5}, {155, 155, 155});
+}
+
+TEST(Projection, PrefersHidingBehindItsOwnDensity) {
+  // A ceramic screen stands across the bag; the viewer looks from -y and above. The ceramic shuriken should end up
+  // behind it (larger y), mostly hidden by it, with a part still clear of it.
+  const Volume bag = test::shelfBag(100, 2.f, true);
+  const MaterialCalibration c = calibrationOf(bag);
+  const Projection p = projectThreat(bag, c, *findThreat("shuriken"), 11);
+  EXPECT_GT(p.sphereCenterMm.y, 0.35f * 200.f + 10.f);
+  EXPECT_GT(p.hiddenShare, 0.3f);
+  EXPECT_GE(1.f - p.occludedShare, ProjectionOptions::kMinVisibleShare);
+  // The same threat placed in front of the screen, by hand, hides nothing behind it.
+  ThreatPose front;
+  front.centerMm = {100, 40, 70};
+  const Projection exposed = projectThreatAt(bag, c, *findThreat("shuriken"), front);
+  EXPECT_LT(exposed.hiddenShare, 0.05f);
+}
+
+TEST(Projection, TheSameSeedGivesTheSameProjection) {
+  const Volume bag = test::shelfBag(110, 3.f, true);
+  const MaterialCalibration c = calibrationOf(bag);
+  const Projection a = projectThreat(bag, c, *findThreat("ceramic-knife"), 5);
+  const Projection b = projectThreat(bag, c, *findThreat("ceramic-knife"), 5);
+  EXPECT_EQ(a.originVoxel.x, b.originVoxel.x);
+  EXPECT_EQ(a.originVoxel.y, b.originVoxel.y);
+  EXPECT_EQ(a.originVoxel.z, b.originVoxel.z);
+  EXPECT_EQ(a.values, b.values);
+  EXPECT_EQ(a.coverage, b.coverage);
+  const Projection other = projectThreat(bag, c, *findThreat("ceramic-knife"), 6);
+  EXPECT_FALSE(other.coverage == a.coverage && other.originVoxel.x == a.originVoxel.x &&
+               other.originVoxel.y == a.originVoxel.y && other.originVoxel.z == a.originVoxel.z);
+}
+
+TEST(Projection, AFullBagIsRefused) {
+  Volume bag = test::packScaleVolume({40, 40, 40}, 2.f);
+  BagWriter w(bag);
+  paintBox(w, {0, 0, 0}, {80, 80, 80}, DemoMaterials::kPaper);
+  try {
+    projectThreat(bag, calibrationOf(bag), *findThreat("handgun"), 1);
+    FAIL() << "expected a TipError";
+  } catch (const TipError& e) {
+    EXPECT_NE(std::string(e.what()).find("found no place for 'handgun'"), std::string::npos) << e.what();
+  }
+  // And a threat larger than the bag.
+  const Volume tiny = test::shelfBag(20, 2.f, false);
+  EXPECT_THROW(projectThreat(tiny, calibrationOf(tiny), *findThreat("bottle"), 1), TipError);
+}
+
+TEST(Projection, HitsCountWithinTheSphereAndTwentyMillimetres) {
+  const Volume bag = test::shelfBag(80, 2.f, false);
+  const Projection p = projectThreat(bag, calibrationOf(bag), *findThreat("shuriken"), 2);
+  const Vec3f c = p.sphereCenterMm;
+  EXPECT_TRUE(isHit(p, c));
+  EXPECT_TRUE(isHit(p, c + Vec3f{p.sphereRadiusMm + 19.f, 0, 0}));
+  EXPECT_FALSE(isHit(p, c + Vec3f{0, 0, p.sphereRadiusMm + 21.f}));
+}
+
+TEST(Projection, ThreatValuesAreTheBagsOwnForEachMaterial) {
+  const Volume bag = test::shelfBag(80, 2.f, false);
+  const MaterialCalibration c = calibrationOf(bag);
+  const Projection p = projectThreat(bag, c, *findThreat("shuriken"), 4);
+  // Fully covered shuriken voxels hold exactly the bag's ceramic.
+  std::size_t full = 0;
+  for (std::size_t i = 0; i < p.values.size(); ++i) {
+    if (p.coverage[i] == 255) {
+      ++full;
+      ASSERT_FLOAT_EQ(p.values[i], 0.55f * kBagValueScale);
+    }
+  }
+  EXPECT_GT(full, 100u);
+  // Composited, those voxels read the bag's ceramic value.
+  const Volume composite = compositeThreat(bag, p);
+  for (int z = 0; z < p.sizeVoxels.z; ++z)
+    for (int y = 0; y < p.sizeVoxels.y; ++y)
+      for (int x = 0; x < p.sizeVoxels.x; ++x) {
+        const std::size_t i = (static_cast<std::size_t>(z) * p.sizeVoxels.y + y) * p.sizeVoxels.x + x;
+        if (p.coverage[i] == 255) {
+          ASSERT_EQ(composite.rawAt(p.originVoxel.x + x, p.originVoxel.y + y, p.originVoxel.z + z), 33000.f);
+        }
+      }
+}
+
+}  // namespace
+}  // namespace unveil
