@@ -1,6 +1,6 @@
 # The command-line tool and the glue between protocol descriptions and the renderer.
 add_library(unveil_app STATIC view_bridge.cpp volume_source.cpp cli_args.cpp render_commands.cpp rasterize_command.cpp
-  streamlines_command.cpp health_command.cpp pack_command.cpp)
+  streamlines_command.cpp health_command.cpp pack_command.cpp tip_command.cpp)
 target_include_directories(unveil_app PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(unveil_app PUBLIC unveil_render unveil_protocol unveil_vector PRIVATE unveil_warnings)
 # The scenarios find the shared data beside the source tree by default.

@@ -11,5 +11,6 @@ int runStreamlinesCommand(int argc, char** argv);
 int runScenarioCommand(int argc, char** argv);
 int runPackCommand(int argc, char** argv);
 int runHealthCommand(int argc, char** argv);
+int runTipCommand(int argc, char** argv);
 
 }  // namespace unveil

@@ -15,6 +15,7 @@ commands:
   streamlines  trace streamlines through a VTK vector field, as CSV for rasterize
   scenario     build a ready scenario volume (baggage, streamlines, aircraft) into a cache folder
   pack         build a luggage volume from scanned items, clutter and a hidden threat (NRRD)
+  tip          threat image projection: the threat library, pictures, a threat projected into a bag
   health       ask a running server for /api/v1/health (exit 0 when it is ok)
   help         this text
 
@@ -30,6 +31,7 @@ int main(int argc, char** argv) {
   if (command == "streamlines") return unveil::runStreamlinesCommand(argc, argv);
   if (command == "scenario") return unveil::runScenarioCommand(argc, argv);
   if (command == "pack") return unveil::runPackCommand(argc, argv);
+  if (command == "tip") return unveil::runTipCommand(argc, argv);
   if (command == "health") return unveil::runHealthCommand(argc, argv);
 #if defined(UNVEIL_HAVE_SERVER)
   if (command == "serve") return unveil::runServeCommand(argc, argv);

@@ -5,6 +5,7 @@
 #include <new>
 #include <system_error>
 
+#include "render/io/dicos.h"
 #include "render/io/io_common.h"
 
 namespace unveil {
@@ -84,6 +85,8 @@ const std::vector<VolumeFormat>& volumeFormats() {
       {"openvdb", looksLikeVdb, loadOpenVdb},
       {"vti", looksLikeVti, loadVti},
       {"metaimage", looksLikeMetaImage, loadMetaImage},
+      // Before DICOM: DICOS files may carry the .dcm extension too; the probe reads their SOP Class UID.
+      {"dicos", looksLikeDicos, loadDicos},
       {"dicom", looksLikeDicomSeries, loadDicomSeries},
       {"nifti", looksLikeNifti, loadNifti},
   };

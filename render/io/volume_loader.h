@@ -51,6 +51,9 @@ Volume loadMetaImage(const std::filesystem::path& path, const LoadOptions& optio
 // DICOM series: `path` is a folder of single-frame slices (or one slice in it); sorted by position along the
 // slice normal, rescaled to float32 (Hounsfield units for CT).
 Volume loadDicomSeries(const std::filesystem::path& path, const LoadOptions& options = {});
+// DICOS CT images (NEMA IIC 1): one multi-frame file, or a folder of single- or multi-frame files; frames placed
+// by the functional groups' or per-file positions, rescaled to float32 (Hounsfield units). See render/io/dicos.h.
+Volume loadDicos(const std::filesystem::path& path, const LoadOptions& options = {});
 // NIfTI-1 single files (.nii, .nii.gz), either byte order; scl_slope/scl_inter scaling gives float32.
 Volume loadNifti(const std::filesystem::path& path, const LoadOptions& options = {});
 

@@ -1,7 +1,10 @@
-# Loader and image codec tests: real files from shared/data, hostile files made by the tests themselves.
+# Loader and image codec tests: real files from shared/data, hostile files made by the tests themselves (DICOS
+# files with GDCM).
+find_package(GDCM REQUIRED)
 unveil_add_test(unveil_io_tests
   SOURCES nrrd_test.cpp raw_test.cpp openvdb_test.cpp registry_test.cpp vti_test.cpp metaimage_test.cpp dicom_test.cpp nifti_test.cpp
-  LIBS unveil_render ZLIB::ZLIB OpenVDB::openvdb)
+          dicos_test.cpp
+  LIBS unveil_render ZLIB::ZLIB OpenVDB::openvdb gdcmMSFF)
 unveil_add_test(unveil_image_tests
   SOURCES image_test.cpp
   LIBS unveil_render ZLIB::ZLIB)

@@ -28,7 +28,7 @@ TEST(VolumeRegistry, ListsTheBuiltInFormats) {
     EXPECT_TRUE(format.matches);
     EXPECT_TRUE(format.load);
   }
-  EXPECT_EQ(names, (std::vector<std::string>{"nrrd", "raw", "openvdb", "vti", "metaimage", "dicom", "nifti"}));
+  EXPECT_EQ(names, (std::vector<std::string>{"nrrd", "raw", "openvdb", "vti", "metaimage", "dicos", "dicom", "nifti"}));
 }
 
 TEST(VolumeRegistry, MatchesByExtensionAndSidecar) {

@@ -1,5 +1,5 @@
 # Threat image projection: materials and calibrations, the threat library and its rasteriser, placement,
-# compositing on the CPU, and the DICOS reader and the threat detection reports.
+# compositing on the CPU (the DICOS reader and reports are tested in tests/io/dicos_test.cpp).
 unveil_add_test(unveil_tip_tests
   SOURCES materials_test.cpp threat_model_test.cpp projection_test.cpp composite_test.cpp
   LIBS unveil_render unveil_vector ZLIB::ZLIB)

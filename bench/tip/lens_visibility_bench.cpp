@@ -1,0 +1,296 @@
+// Threat image projection against the lens: bags packed from real scans (variants of the shipped packing), a
+// threat projected into each behind items of its own density, and the share of the threat visible without the
+// lens and inside the lens after a pick on its visible part (default lens settings). Prints a Markdown table.
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <optional>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "app/view_bridge.h"
+#include "protocol/json_guard.h"
+#include "protocol/view_json.h"
+#include "render/backend.h"
+#include "render/frame.h"
+#include "render/image/image.h"
+#include "render/pack/bag_packer.h"
+#include "render/tip/projection.h"
+#include "render/tip/tip_composite.h"
+
+using namespace unveil;
+
+namespace {
+
+// A pixel whose largest channel difference exceeds this shows something else (JPEG-free PNG renders, so noise is
+// nil; this only ignores the faintest blending).
+constexpr int kDifferentLevels = 8;
+// Candidate pixels tried for the pick, nearest the visible part's centre first.
+constexpr int kMaxPickTries = 64;
+// Items move by at most this much (mm) between variants, within what keeps them inside the suitcase.
+constexpr float kMaxItemShiftMm = 25.f;
+constexpr float kMaxThreatGroupShiftMm = 12.f;
+
+struct Options {
+  std::filesystem::path spec = UNVEIL_SOURCE_DIR "/examples/packs/real-items-bag.json";
+  std::filesystem::path view = UNVEIL_SOURCE_DIR "/examples/packs/real-items-default.json";
+  int bags = 20;
+  int firstBag = 0;
+  std::vector<std::string> threats{"ceramic-knife", "shuriken", "handgun", "kitchen-knife", "pipe-bomb", "bottle"};
+  std::filesystem::path images;  // where to write the first bag's pictures (empty: none)
+  int threads = 0;
+};
+
+std::string readFile(const std::filesystem::path& p) {
+  std::ifstream in(p, std::ios::binary);
+  if (!in) throw std::runtime_error("cannot read " + p.string());
+  std::ostringstream s;
+  s << in.rdbuf();
+  return s.str();
+}
+
+class Random {
+ public:
+  explicit Random(std::uint64_t seed) : state_(seed * 0x9e3779b97f4a7c15ull + 1) {}
+  float uniform(float lo, float hi) {
+    std::uint64_t z = (state_ += 0x9e3779b97f4a7c15ull);
+    z = (z ^ (z >> 30)) * 0xbf58476d1ce4e5b9ull;
+    z = (z ^ (z >> 27)) * 0x94d049bb133111ebull;
+    z ^= z >> 31;
+    return lo + (hi - lo) * static_cast<float>(z >> 40) / 16777216.f;
+  }
+
+ private:
+  std::uint64_t state_;
+};
+
+// Variant k of the packing: another seed (folds, scattered items), every item moved within the room its box has
+// in the suitcase, the mugs and their shuriken moved together.
+nlohmann::json variant(const nlohmann::json& base, const std::vector<PlacedItem>& boxes, Vec3f lo, Vec3f hi, int k) {
+  nlohmann::json j = base;
+  Random random(static_cast<std::uint64_t>(k) + 1);
+  j["seed"] = base.value("seed", 1) + k;
+  for (std::size_t i = 0; i < boxes.size(); ++i) {
+    auto& c = j["items"][i]["centerMm"];
+    const float room[3][2] = {{lo.x - boxes[i].boxMinMm.x, hi.x - boxes[i].boxMaxMm.x},
+                              {lo.y - boxes[i].boxMinMm.y, hi.y - boxes[i].boxMaxMm.y},
+                              {lo.z - boxes[i].boxMinMm.z, hi.z - boxes[i].boxMaxMm.z}};
+    for (int a = 0; a < 2; ++a) {  // x and y; items keep their height
+      const float minShift = std::max(-kMaxItemShiftMm, room[a][0] + 0.5f), maxShift = std::min(kMaxItemShiftMm, room[a][1] - 0.5f);
+      if (maxShift > minShift) c[a] = c[a].get<float>() + random.uniform(minShift, maxShift);
+    }
+  }
+  if (j.contains("threat")) {
+    const float dx = random.uniform(-kMaxThreatGroupShiftMm, kMaxThreatGroupShiftMm);
+    const float dy = random.uniform(-kMaxThreatGroupShiftMm, kMaxThreatGroupShiftMm);
+    auto& t = j["threat"];
+    t["centerMm"][0] = t["centerMm"][0].get<float>() + dx;
+    t["centerMm"][1] = t["centerMm"][1].get<float>() + dy;
+    for (auto& mug : t["mugs"]) {
+      mug["centerMm"][0] = mug["centerMm"][0].get<float>() + dx;
+      mug["centerMm"][1] = mug["centerMm"][1].get<float>() + dy;
+    }
+  }
+  return j;
+}
+
+int channelDifference(const ImageRgba8& a, const ImageRgba8& b, std::size_t pixel) {
+  int d = 0;
+  for (int k = 0; k < 3; ++k) d = std::max(d, std::abs(int(a.pixels[4 * pixel + k]) - int(b.pixels[4 * pixel + k])));
+  return d;
+}
+
+bool showsSomething(const ImageRgba8& alone, std::size_t pixel, Vec3f background) {
+  int d = 0;
+  const float bg[3] = {background.x, background.y, background.z};
+  for (int k = 0; k < 3; ++k) d = std::max(d, std::abs(int(alone.pixels[4 * pixel + k]) - int(std::lround(bg[k] * 255.f))));
+  return d > kDifferentLevels;
+}
+
+struct Share {
+  std::size_t visible = 0, shows = 0;
+  double share() const { return shows ? static_cast<double>(visible) / static_cast<double>(shows) : 0.0; }
+};
+
+// Of the pixels where the threat alone shows (inside `disk` when given), those where the bag with and without it
+// differ.
+Share visibleShare(const ImageRgba8& with, const ImageRgba8& without, const ImageRgba8& alone, Vec3f background,
+                   std::optional<std::pair<Vec2f, float>> disk) {
+  Share s;
+  for (int y = 0; y < with.height; ++y)
+    for (int x = 0; x < with.width; ++x) {
+      if (disk) {
+        const float dx = static_cast<float>(x) + 0.5f - disk->first.x, dy = static_cast<float>(y) + 0.5f - disk->first.y;
+        if (dx * dx + dy * dy >= disk->second * disk->second) continue;
+      }
+      const std::size_t i = static_cast<std::size_t>(y) * static_cast<std::size_t>(with.width) + static_cast<std::size_t>(x);
+      if (!showsSomething(alone, i, background)) continue;
+      ++s.shows;
+      if (channelDifference(with, without, i) > kDifferentLevels) ++s.visible;
+    }
+  return s;
+}
+
+ImageRgba8 render(RenderBackend& backend, const LoadedVolume& volume, const RenderView& view) {
+  const PreparedFrame frame = prepareFrame(volume.volume, &volume.ranges, view);
+  ImageRgba8 image;
+  backend.render(volume, frame, image);
+  return image;
+}
+
+double msSince(std::chrono::steady_clock::time_point t) {
+  return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t).count();
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  Options o;
+  for (int i = 1; i < argc; ++i) {
+    const std::string a = argv[i];
+    auto next = [&]() -> std::string {
+      if (i + 1 >= argc) throw std::runtime_error(a + " needs a value");
+      return argv[++i];
+    };
+    if (a == "--spec") o.spec = next();
+    else if (a == "--view") o.view = next();
+    else if (a == "--bags") o.bags = std::stoi(next());
+    else if (a == "--first") o.firstBag = std::stoi(next());
+    else if (a == "--images") o.images = next();
+    else if (a == "--threads") o.threads = std::stoi(next());
+    else if (a == "--threats") {
+      o.threats.clear();
+      std::stringstream list(next());
+      for (std::string t; std::getline(list, t, ',');) o.threats.push_back(t);
+    } else {
+      std::fprintf(stderr, "usage: unveil_tip_lens_bench [--spec PACKING.json] [--view VIEW.json] [--bags N] [--first K]\n"
+                           "       [--threats a,b,...] [--images DIR] [--threads N]\n");
+      return 2;
+    }
+  }
+  const protocol::ProtocolLimits limits;
+  const RenderView view = toRender(protocol::parseViewDescription(protocol::parseJsonLimited(readFile(o.view), limits), limits));
+  const nlohmann::json base = nlohmann::json::parse(readFile(o.spec));
+  const std::filesystem::path baseDir = o.spec.parent_path();
+  const auto backend = makeCpuBackend(o.threads);
+
+  // The items' boxes in the shipped packing, to know how far each may move.
+  const PackSpec baseSpec = parsePackSpec(base.dump(), baseDir);
+  const PackedBag basePacked = packBag(baseSpec);
+  const Vec3f wall{baseSpec.suitcase.wallMm, baseSpec.suitcase.wallMm, baseSpec.suitcase.wallMm};
+  const Vec3f inLo = baseSpec.suitcase.minMm + wall, inHi = baseSpec.suitcase.maxMm - wall;
+  ProjectionOptions projectionOptions;
+  projectionOptions.towardsViewer = normalize(view.camera.eye - view.camera.center);
+
+  std::printf("| bag | seed | threat | hidden behind own density (placement) | visible, no lens | visible in lens | "
+              "pick px | standoff mm | fov deg | ms project / composite |\n");
+  std::printf("|---|---|---|---|---|---|---|---|---|---|\n");
+  int reached = 0, measured = 0;
+  for (int k = o.firstBag; k < o.firstBag + o.bags; ++k) {
+    const nlohmann::json j = variant(base, basePacked.items, inLo, inHi, k);
+    const PackedBag bag = packBag(parsePackSpec(j.dump(), baseDir));
+    const MaterialCalibration calibration = calibrationFor(bag.volume);
+    const std::string threatName = o.threats[static_cast<std::size_t>(k) % o.threats.size()];
+    const ThreatModel* threat = findThreat(threatName);
+    if (!threat) throw std::runtime_error("unknown threat " + threatName);
+    auto t0 = std::chrono::steady_clock::now();
+    const Projection p = projectThreat(bag.volume, calibration, *threat, static_cast<std::uint32_t>(k + 1), projectionOptions);
+    const double projectMs = msSince(t0);
+    t0 = std::chrono::steady_clock::now();
+    Volume composite = compositeThreat(bag.volume, p, o.threads);
+    const double compositeMs = msSince(t0);
+    Volume empty(bag.volume.type(), bag.volume.dims(), bag.volume.spacingMm());
+    empty.setValueRange(bag.volume.valueMin(), bag.volume.valueMax());
+    Volume alone = compositeThreat(empty, p, o.threads);
+    const LoadedVolume withoutV("bag", Volume(bag.volume)), withV("composite", std::move(composite)), aloneV("alone", std::move(alone));
+
+    const ImageRgba8 without = render(*backend, withoutV, view), with = render(*backend, withV, view),
+                     aloneImage = render(*backend, aloneV, view);
+    const Share plain = visibleShare(with, without, aloneImage, view.background, std::nullopt);
+
+    // The pick: a pixel of the threat's visible part, nearest the centre of that part, whose pick lands on it.
+    std::vector<std::pair<float, Vec2f>> candidates;
+    double cx = 0, cy = 0;
+    std::size_t n = 0;
+    for (int y = 0; y < with.height; ++y)
+      for (int x = 0; x < with.width; ++x) {
+        const std::size_t i = static_cast<std::size_t>(y) * static_cast<std::size_t>(with.width) + static_cast<std::size_t>(x);
+        if (showsSomething(aloneImage, i, view.background) && channelDifference(with, without, i) > kDifferentLevels) {
+          candidates.push_back({0.f, Vec2f{static_cast<float>(x) + 0.5f, static_cast<float>(y) + 0.5f}});
+          cx += x + 0.5, cy += y + 0.5, ++n;
+        }
+      }
+    std::string row;
+    char line[512];
+    if (n == 0) {
+      std::snprintf(line, sizeof line, "| %d | %u | %s | %.2f | %.2f | no visible part to pick | | | | %.0f / %.0f |\n", k,
+                    base.value("seed", 1u) + static_cast<unsigned>(k), threatName.c_str(), p.hiddenShare, plain.share(),
+                    projectMs, compositeMs);
+      std::fputs(line, stdout);
+      ++measured;
+      continue;
+    }
+    cx /= static_cast<double>(n), cy /= static_cast<double>(n);
+    for (auto& c : candidates) {
+      const float dx = c.second.x - static_cast<float>(cx), dy = c.second.y - static_cast<float>(cy);
+      c.first = dx * dx + dy * dy;
+    }
+    std::sort(candidates.begin(), candidates.end(), [](const auto& a, const auto& b) { return a.first < b.first; });
+    const PreparedFrame plainFrame = prepareFrame(withV.volume, nullptr, view);
+    std::optional<PickResult> pick;
+    Vec2f px;
+    for (int t = 0; t < kMaxPickTries && t < static_cast<int>(candidates.size()); ++t) {
+      const PickResult r = pickAt(withV.volume, plainFrame, candidates[static_cast<std::size_t>(t)].second);
+      if (r.hit && length(r.point - p.sphereCenterMm) <= p.sphereRadiusMm) {
+        pick = r;
+        px = candidates[static_cast<std::size_t>(t)].second;
+        break;
+      }
+    }
+    if (!pick) {
+      std::snprintf(line, sizeof line, "| %d | %u | %s | %.2f | %.2f | no pick landed on the threat | | | | %.0f / %.0f |\n", k,
+                    base.value("seed", 1u) + static_cast<unsigned>(k), threatName.c_str(), p.hiddenShare, plain.share(),
+                    projectMs, compositeMs);
+      std::fputs(line, stdout);
+      ++measured;
+      continue;
+    }
+    // Default lens settings at the pick, resolved on what the screener sees, then replayed on all three volumes.
+    RenderView lensView = view;
+    LensSettings lens;
+    lens.centerPx = px;
+    lens.target = pick->point;
+    lensView.lens = lens;
+    const ResolvedLens resolved = resolveLens(withV.volume, lensView);
+    lensView.lens = resolved.settings;
+    const ImageRgba8 lensWithout = render(*backend, withoutV, lensView), lensWith = render(*backend, withV, lensView),
+                     lensAlone = render(*backend, aloneV, lensView);
+    const Share inLens = visibleShare(lensWith, lensWithout, lensAlone, view.background, std::pair{px, resolved.radiusPx});
+    ++measured;
+    if (inLens.share() >= 0.85) ++reached;
+    std::snprintf(line, sizeof line, "| %d | %u | %s | %.2f | %.2f (%zu of %zu px) | %.2f (%zu of %zu px) | (%.0f, %.0f) | %.0f | %.0f | %.0f / %.0f |\n",
+                  k, base.value("seed", 1u) + static_cast<unsigned>(k), threatName.c_str(), p.hiddenShare, plain.share(),
+                  plain.visible, plain.shows, inLens.share(), inLens.visible, inLens.shows, px.x, px.y,
+                  *resolved.settings.standoffMm, *resolved.settings.fovDegrees, projectMs, compositeMs);
+    std::fputs(line, stdout);
+    std::fflush(stdout);
+    if (!o.images.empty() && k == o.firstBag) {
+      std::filesystem::create_directories(o.images);
+      writeImageFile(o.images / "bag.png", without);
+      writeImageFile(o.images / "bag-threat.png", with);
+      writeImageFile(o.images / "threat-alone.png", aloneImage);
+      writeImageFile(o.images / "bag-threat-lens.png", lensWith);
+      writeImageFile(o.images / "bag-lens.png", lensWithout);
+      writeImageFile(o.images / "threat-alone-lens.png", lensAlone);
+    }
+  }
+  std::printf("\n%d of %d bags reach a visible share of at least 0.85 inside the lens.\n", reached, measured);
+  return 0;
+}
