@@ -2,6 +2,7 @@
 // box) and, where a GPU is present, the device phases and a bit-for-bit comparison with the CPU result.
 #include <algorithm>
 #include <chrono>
+#include <ctime>
 #include <cstdio>
 #include <cstring>
 #include <string>
@@ -21,6 +22,13 @@ namespace {
 
 double msSince(std::chrono::steady_clock::time_point t) {
   return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t).count();
+}
+
+// CPU time of the whole process (every thread), ms: on a shared machine a fairer measure than the wall clock.
+double processCpuMs() {
+  timespec t{};
+  clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &t);
+  return static_cast<double>(t.tv_sec) * 1e3 + static_cast<double>(t.tv_nsec) * 1e-6;
 }
 
 double median(std::vector<double> v) {
@@ -65,22 +73,42 @@ int main(int argc, char** argv) {
   const double buildMs = msSince(start);
   const MaterialCalibration calibration = packScaleCalibration("pack", kBagValueScale, namedMaterials());
   start = std::chrono::steady_clock::now();
+  const double projectCpu0 = processCpuMs();
   const Projection p = projectThreat(bag, calibration, *model, 1);
-  const double projectMs = msSince(start);
-  std::printf("bag %d^3 uint16 (%.0f MiB, built in %.0f ms); %s projected in %.0f ms, box %dx%dx%d voxels\n", size,
-              static_cast<double>(bag.memoryBytes()) / (1 << 20), buildMs, threat.c_str(), projectMs, p.sizeVoxels.x,
-              p.sizeVoxels.y, p.sizeVoxels.z);
-  std::vector<double> cpu;
+  const double projectMs = msSince(start), projectCpuMs = processCpuMs() - projectCpu0;
+  std::printf("bag %d^3 uint16 (%.0f MiB, built in %.0f ms); %s projected in %.0f ms (%.0f ms CPU time), box %dx%dx%d voxels\n",
+              size, static_cast<double>(bag.memoryBytes()) / (1 << 20), buildMs, threat.c_str(), projectMs, projectCpuMs,
+              p.sizeVoxels.x, p.sizeVoxels.y, p.sizeVoxels.z);
+  // The floor: one plain copy of the bag (allocation, page faults and memcpy on one thread).
+  std::vector<double> plain;
+  for (int r = 0; r < runs; ++r) {
+    start = std::chrono::steady_clock::now();
+    const Volume copy = bag;
+    plain.push_back(msSince(start));
+  }
+  std::printf("plain copy of the bag (Volume copy constructor): median %.1f ms\n", median(plain));
+  std::vector<double> cpu, cpuTime;
   Volume reference;
   for (int r = 0; r < runs; ++r) {
     start = std::chrono::steady_clock::now();
+    const double cpu0 = processCpuMs();
     Volume out = compositeThreat(bag, p, threads);
+    cpuTime.push_back(processCpuMs() - cpu0);
     cpu.push_back(msSince(start));
     if (r == 0) reference = std::move(out);
   }
-  std::printf("CPU compositeThreat (%d threads): median %.1f ms, min %.1f, max %.1f over %d runs\n",
+  std::printf("CPU compositeThreat (%d threads): median %.1f ms wall (min %.1f, max %.1f) and %.1f ms CPU time over %d runs\n",
               threads > 0 ? threads : static_cast<int>(std::thread::hardware_concurrency()), median(cpu),
-              *std::min_element(cpu.begin(), cpu.end()), *std::max_element(cpu.begin(), cpu.end()), runs);
+              *std::min_element(cpu.begin(), cpu.end()), *std::max_element(cpu.begin(), cpu.end()), median(cpuTime), runs);
+  // In place, into a volume the caller owns already (a bag just loaded for a session): the threat's box alone.
+  std::vector<double> inPlace;
+  Volume target = bag;
+  for (int r = 0; r < runs; ++r) {
+    start = std::chrono::steady_clock::now();
+    compositeThreatInPlace(target, p, threads);
+    inPlace.push_back(msSince(start));
+  }
+  std::printf("CPU compositeThreatInPlace (the box only): median %.2f ms\n", median(inPlace));
   if (!tipCudaAvailable()) {
     std::printf("GPU: none present\n");
     return 0;

@@ -3,8 +3,11 @@
 #include "render/tip/projection.h"
 
 #include <algorithm>
+#include <atomic>
 #include <cmath>
 #include <cstdio>
+#include <exception>
+#include <thread>
 
 #include "render/pack/bag_packer.h"
 
@@ -400,13 +403,41 @@ Projection projectThreat(const Volume& bag, const MaterialCalibration& calibrati
     Vec3i t;
     Score score;
   } best;
-  std::vector<Orientation> orientations;
-  int tried = 0, valid = 0;
+  // The orientations are drawn first and rasterised in parallel (the bulk of the work for large threats at fine
+  // voxels); the candidates are then tried in a fixed order, so the result does not depend on the thread count.
+  std::vector<ThreatPose> poses;
   for (int k = 0; k < options.orientations; ++k) {
     ThreatPose pose = uniformRotation(random.uniform(), random.uniform(), random.uniform());
     pose.centerMm = voxelCenter(middle, spacing);
-    orientations.push_back(makeOrientation(threat, pose, spacing, calibration));
-    const Orientation& o = orientations.back();
+    poses.push_back(pose);
+  }
+  std::vector<Orientation> orientations(poses.size());
+  {
+    const int threads = std::max(1, std::min(options.threads > 0 ? options.threads
+                                                                  : static_cast<int>(std::thread::hardware_concurrency()),
+                                             options.orientations));
+    std::atomic<int> next{0};
+    std::vector<std::exception_ptr> errors(static_cast<std::size_t>(threads));
+    auto work = [&](int worker) {
+      try {
+        for (int k = next++; k < options.orientations; k = next++) {
+          orientations[static_cast<std::size_t>(k)] = makeOrientation(threat, poses[static_cast<std::size_t>(k)], spacing, calibration);
+        }
+      } catch (...) {
+        errors[static_cast<std::size_t>(worker)] = std::current_exception();
+      }
+    };
+    std::vector<std::thread> workers;
+    for (int t = 1; t < threads; ++t) workers.emplace_back(work, t);
+    work(0);
+    for (auto& w : workers) w.join();
+    for (const auto& e : errors) {
+      if (e) std::rethrow_exception(e);
+    }
+  }
+  int tried = 0, valid = 0;
+  for (int k = 0; k < options.orientations; ++k) {
+    const Orientation& o = orientations[static_cast<std::size_t>(k)];
     if (o.solid.empty()) continue;
     for (int s = 0; s < options.seedsPerOrientation; ++s) {
       ++tried;

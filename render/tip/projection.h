@@ -22,6 +22,8 @@ struct ProjectionOptions {
   static constexpr int kMaxCandidates = 4096;
   int orientations = kDefaultOrientations;
   int seedsPerOrientation = kDefaultSeedsPerOrientation;
+  // Threads rasterising the orientations (0: one per hardware thread); the result is the same for any count.
+  int threads = 0;
   // Unit vector from the bag towards the viewer whose view the threat should hide from: by default the demo bag's
   // and the packed bags' default view (examples/packs/real-items-default.json looks the same way).
   Vec3f towardsViewer = normalize(Vec3f{0.3f, -1.f, 0.55f});

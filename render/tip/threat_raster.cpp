@@ -20,6 +20,9 @@ ThreatPose uniformRotation(float u1, float u2, float u3) {
 
 namespace {
 
+// Edge of the blocks of voxels that one distance evaluation may settle at once.
+constexpr int kRasterBlock = 4;
+
 // Grid indices whose voxel centres lie in [lo, hi] along one axis.
 void indexRange(float lo, float hi, float spacing, int& first, int& last) {
   first = static_cast<int>(std::ceil(lo / spacing - 0.5f));
@@ -81,25 +84,49 @@ RasterizedThreat rasterizeThreat(const ThreatModel& model, const ThreatPose& pos
     f[2] = std::max(f[2], first[2]), l[2] = std::min(l[2], last[2]);
     const bool cut = p.material == Material::kAir;
     const float value = calibration.value(p.material);
-    for (int z = f[2]; z <= l[2]; ++z)
-      for (int y = f[1]; y <= l[1]; ++y)
-        for (int x = f[0]; x <= l[0]; ++x) {
-          const Vec3f world{(static_cast<float>(x) + 0.5f) * spacingMm.x, (static_cast<float>(y) + 0.5f) * spacingMm.y,
-                            (static_cast<float>(z) + 0.5f) * spacingMm.z};
-          const float d = shapeDistance(p.shape, pose.toLocal(world));
-          const float cp = clampf(0.5f - d / edgeMm, 0.f, 1.f);
-          if (cp <= 0.f) continue;
-          const std::uint64_t i = out.index(x - first[0], y - first[1], z - first[2]);
-          float& c = out.coverage[i];
-          if (cut) {
-            c *= 1.f - cp;
-            continue;
-          }
-          // This part over what is there: it takes its share cp, the rest keeps the share it had.
-          const float under = c * (1.f - cp);
-          const float total = under + cp;
-          out.values[i] = (out.values[i] * under + value * cp) / total;
-          c = total;
+    auto apply = [&](int x, int y, int z, float cp) {
+      const std::uint64_t i = out.index(x - first[0], y - first[1], z - first[2]);
+      float& c = out.coverage[i];
+      if (cut) {
+        c *= 1.f - cp;
+        return;
+      }
+      // This part over what is there: it takes its share cp, the rest keeps the share it had.
+      const float under = c * (1.f - cp);
+      const float total = under + cp;
+      out.values[i] = (out.values[i] * under + value * cp) / total;
+      c = total;
+    };
+    auto centre = [&](float x, float y, float z) {
+      return Vec3f{(x + 0.5f) * spacingMm.x, (y + 0.5f) * spacingMm.y, (z + 0.5f) * spacingMm.z};
+    };
+    // Blocks of voxels: the shapes' distances change by at most the distance moved, so one evaluation at a block's
+    // centre settles the whole block when it lies clear of the surface's smoothed edge (empty or fully covered).
+    for (int bz = f[2]; bz <= l[2]; bz += kRasterBlock)
+      for (int by = f[1]; by <= l[1]; by += kRasterBlock)
+        for (int bx = f[0]; bx <= l[0]; bx += kRasterBlock) {
+          const int ex = std::min(bx + kRasterBlock - 1, l[0]), ey = std::min(by + kRasterBlock - 1, l[1]),
+                    ez = std::min(bz + kRasterBlock - 1, l[2]);
+          const Vec3f mid = centre(0.5f * static_cast<float>(bx + ex), 0.5f * static_cast<float>(by + ey),
+                                   0.5f * static_cast<float>(bz + ez));
+          const Vec3f half{0.5f * static_cast<float>(ex - bx) * spacingMm.x, 0.5f * static_cast<float>(ey - by) * spacingMm.y,
+                           0.5f * static_cast<float>(ez - bz) * spacingMm.z};
+          const float reach = length(half);
+          const float d = shapeDistance(p.shape, pose.toLocal(mid));
+          if (d - reach >= 0.5f * edgeMm) continue;  // every voxel's coverage is 0
+          const bool full = d + reach <= -0.5f * edgeMm;  // every voxel's coverage is 1
+          for (int z = bz; z <= ez; ++z)
+            for (int y = by; y <= ey; ++y)
+              for (int x = bx; x <= ex; ++x) {
+                if (full) {
+                  apply(x, y, z, 1.f);
+                  continue;
+                }
+                const float dv = shapeDistance(p.shape, pose.toLocal(centre(static_cast<float>(x), static_cast<float>(y),
+                                                                            static_cast<float>(z))));
+                const float cp = clampf(0.5f - dv / edgeMm, 0.f, 1.f);
+                if (cp > 0.f) apply(x, y, z, cp);
+              }
         }
   }
 
