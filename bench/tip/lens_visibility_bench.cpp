@@ -33,10 +33,12 @@ namespace {
 // nil; this only ignores the faintest blending).
 constexpr int kDifferentLevels = 8;
 // Candidate pixels tried for the pick, nearest the visible part's centre first.
-constexpr int kMaxPickTries = 64;
+constexpr int kMaxPickTries = 4096;
 // Items move by at most this much (mm) between variants, within what keeps them inside the suitcase.
 constexpr float kMaxItemShiftMm = 25.f;
 constexpr float kMaxThreatGroupShiftMm = 12.f;
+// A projection counts as hidden behind its own density from this share of its voxels on.
+constexpr float kMinHiddenShare = 0.3f;
 
 struct Options {
   std::filesystem::path spec = UNVEIL_SOURCE_DIR "/examples/packs/real-items-bag.json";
@@ -46,7 +48,15 @@ struct Options {
   std::vector<std::string> threats{"ceramic-knife", "shuriken", "handgun", "kitchen-knife", "pipe-bomb", "bottle"};
   std::filesystem::path images;  // where to write the first bag's pictures (empty: none)
   int threads = 0;
+  // Lens settings other than the defaults, and the placement's minimum gap to its occluders (mm).
+  std::optional<std::optional<float>> lensFov, lensStandoff;  // outer empty: default; inner empty: auto
+  float minGapMm = 0.f;
 };
+
+std::optional<float> numberOrAuto(const std::string& text) {
+  if (text == "auto") return std::nullopt;
+  return std::stof(text);
+}
 
 std::string readFile(const std::filesystem::path& p) {
   std::ifstream in(p, std::ios::binary);
@@ -138,6 +148,69 @@ Share visibleShare(const ImageRgba8& with, const ImageRgba8& without, const Imag
   return s;
 }
 
+// From `from` towards `to`, the distance (mm) to the first item of the given value (two samples in a row inside the
+// band, half a voxel apart): the room between a picked threat and the item of its density in front of it.
+std::optional<float> gapToSameDensity(const Volume& bag, Vec3f from, Vec3f to, float value, float tolerance) {
+  const Vec3f s = bag.spacingMm();
+  const float step = 0.5f * std::min(s.x, std::min(s.y, s.z));
+  const Vec3f d = normalize(to - from);
+  const Vec3i n = bag.dims();
+  int run = 0;
+  float start = 0.f;
+  for (float t = step; t < length(to - from); t += step) {
+    const Vec3f p = from + d * t;
+    const int x = static_cast<int>(p.x / s.x), y = static_cast<int>(p.y / s.y), z = static_cast<int>(p.z / s.z);
+    if (p.x < 0 || p.y < 0 || p.z < 0 || x >= n.x || y >= n.y || z >= n.z) break;
+    if (std::fabs(bag.rawAt(x, y, z) - value) <= tolerance) {
+      if (run++ == 0) start = t;
+      if (run >= 2) return start;
+    } else {
+      run = 0;
+    }
+  }
+  return std::nullopt;
+}
+
+// Over the threat's voxels that an item of its own density hides from the viewer (a sample of them): the median
+// distance from the voxel to that item, mm. The room the lens has between occluder and threat.
+std::optional<float> medianOccluderGapMm(const Volume& bag, const Projection& p, float tolerance) {
+  constexpr std::size_t kMaxSamples = 1500;
+  std::vector<float> gaps;
+  const Vec3f s = bag.spacingMm();
+  const std::size_t total = p.coverage.size();
+  const std::size_t stride = std::max<std::size_t>(1, total / (kMaxSamples * 8));
+  for (std::size_t i = 0; i < total && gaps.size() < kMaxSamples; i += stride) {
+    if (p.coverage[i] < 128) continue;
+    const int x = static_cast<int>(i % static_cast<std::size_t>(p.sizeVoxels.x));
+    const int y = static_cast<int>((i / static_cast<std::size_t>(p.sizeVoxels.x)) % static_cast<std::size_t>(p.sizeVoxels.y));
+    const int z = static_cast<int>(i / (static_cast<std::size_t>(p.sizeVoxels.x) * static_cast<std::size_t>(p.sizeVoxels.y)));
+    const Vec3f from{(static_cast<float>(p.originVoxel.x + x) + 0.5f) * s.x, (static_cast<float>(p.originVoxel.y + y) + 0.5f) * s.y,
+                     (static_cast<float>(p.originVoxel.z + z) + 0.5f) * s.z};
+    if (const auto g = gapToSameDensity(bag, from, from + p.towardsViewer * 2000.f, p.primaryValue, tolerance)) gaps.push_back(*g);
+  }
+  if (gaps.empty()) return std::nullopt;
+  std::nth_element(gaps.begin(), gaps.begin() + static_cast<std::ptrdiff_t>(gaps.size() / 2), gaps.end());
+  return gaps[gaps.size() / 2];
+}
+
+// True when the threat covers a voxel within one voxel of the point: a pick that landed on the threat itself, not on
+// an item beside it.
+bool onThreat(const Projection& p, Vec3f pointMm) {
+  const Vec3f s = p.bagSpacingMm;
+  const int cx = static_cast<int>(std::floor(pointMm.x / s.x)) - p.originVoxel.x,
+            cy = static_cast<int>(std::floor(pointMm.y / s.y)) - p.originVoxel.y,
+            cz = static_cast<int>(std::floor(pointMm.z / s.z)) - p.originVoxel.z;
+  for (int z = cz - 1; z <= cz + 1; ++z)
+    for (int y = cy - 1; y <= cy + 1; ++y)
+      for (int x = cx - 1; x <= cx + 1; ++x) {
+        if (x < 0 || y < 0 || z < 0 || x >= p.sizeVoxels.x || y >= p.sizeVoxels.y || z >= p.sizeVoxels.z) continue;
+        const std::size_t i = (static_cast<std::size_t>(z) * static_cast<std::size_t>(p.sizeVoxels.y) + static_cast<std::size_t>(y)) *
+                                  static_cast<std::size_t>(p.sizeVoxels.x) + static_cast<std::size_t>(x);
+        if (p.coverage[i] > 0) return true;
+      }
+  return false;
+}
+
 ImageRgba8 render(RenderBackend& backend, const LoadedVolume& volume, const RenderView& view) {
   const PreparedFrame frame = prepareFrame(volume.volume, &volume.ranges, view);
   ImageRgba8 image;
@@ -165,13 +238,17 @@ int main(int argc, char** argv) {
     else if (a == "--first") o.firstBag = std::stoi(next());
     else if (a == "--images") o.images = next();
     else if (a == "--threads") o.threads = std::stoi(next());
+    else if (a == "--lens-fov") o.lensFov = numberOrAuto(next());
+    else if (a == "--lens-standoff") o.lensStandoff = numberOrAuto(next());
+    else if (a == "--min-gap") o.minGapMm = std::stof(next());
     else if (a == "--threats") {
       o.threats.clear();
       std::stringstream list(next());
       for (std::string t; std::getline(list, t, ',');) o.threats.push_back(t);
     } else {
       std::fprintf(stderr, "usage: unveil_tip_lens_bench [--spec PACKING.json] [--view VIEW.json] [--bags N] [--first K]\n"
-                           "       [--threats a,b,...] [--images DIR] [--threads N]\n");
+                           "       [--threats a,b,...] [--images DIR] [--threads N] [--lens-fov DEG|auto]\n"
+                           "       [--lens-standoff MM|auto] [--min-gap MM]\n");
       return 2;
     }
   }
@@ -188,22 +265,49 @@ int main(int argc, char** argv) {
   const Vec3f inLo = baseSpec.suitcase.minMm + wall, inHi = baseSpec.suitcase.maxMm - wall;
   ProjectionOptions projectionOptions;
   projectionOptions.towardsViewer = normalize(view.camera.eye - view.camera.center);
+  projectionOptions.minOccluderGapMm = o.minGapMm;
 
   std::printf("| bag | seed | threat | hidden behind own density (placement) | visible, no lens | visible in lens | "
-              "pick px | standoff mm | fov deg | ms project / composite |\n");
-  std::printf("|---|---|---|---|---|---|---|---|---|---|\n");
+              "pick px | standoff mm | fov deg | median gap, hidden part to its occluder, mm | fan radius at target / threat radius, mm | "
+              "ms project / composite |\n");
+  std::printf("|---|---|---|---|---|---|---|---|---|---|---|---|\n");
+  std::vector<std::string> notes;
   int reached = 0, measured = 0;
   for (int k = o.firstBag; k < o.firstBag + o.bags; ++k) {
     const nlohmann::json j = variant(base, basePacked.items, inLo, inHi, k);
     const PackedBag bag = packBag(parsePackSpec(j.dump(), baseDir));
     const MaterialCalibration calibration = calibrationFor(bag.volume);
-    const std::string threatName = o.threats[static_cast<std::size_t>(k) % o.threats.size()];
-    const ThreatModel* threat = findThreat(threatName);
-    if (!threat) throw std::runtime_error("unknown threat " + threatName);
+    // The threat: the first of the list (starting at the bag's turn) whose projection hides behind items of its
+    // own density; a bag holds few items of some densities (thin metal parts, no liquids), so not every threat can.
+    std::optional<Projection> chosen;
+    std::string tried;
+    double projectMs = 0.0;
+    for (std::size_t t = 0; t < o.threats.size(); ++t) {
+      const std::string& name = o.threats[(static_cast<std::size_t>(k) + t) % o.threats.size()];
+      const ThreatModel* threat = findThreat(name);
+      if (!threat) throw std::runtime_error("unknown threat " + name);
+      auto t0 = std::chrono::steady_clock::now();
+      try {
+        Projection candidate = projectThreat(bag.volume, calibration, *threat, static_cast<std::uint32_t>(k + 1), projectionOptions);
+        projectMs += msSince(t0);
+        char note[96];
+        std::snprintf(note, sizeof note, "%s%s %.2f", tried.empty() ? "" : ", ", name.c_str(), candidate.hiddenShare);
+        tried += note;
+        if (!chosen || candidate.hiddenShare > chosen->hiddenShare) chosen = std::move(candidate);
+        if (chosen->hiddenShare >= kMinHiddenShare) break;
+      } catch (const TipError&) {
+        projectMs += msSince(t0);
+        tried += (tried.empty() ? "" : ", ") + name + " no place";
+      }
+    }
+    if (!chosen) {
+      std::printf("| %d | %u | none (%s) | | | | | | | | | |\n", k, base.value("seed", 1u) + static_cast<unsigned>(k), tried.c_str());
+      continue;
+    }
+    const Projection& p = *chosen;
+    const std::string threatName = p.threatName;
+    notes.push_back("bag " + std::to_string(k) + ": " + tried);
     auto t0 = std::chrono::steady_clock::now();
-    const Projection p = projectThreat(bag.volume, calibration, *threat, static_cast<std::uint32_t>(k + 1), projectionOptions);
-    const double projectMs = msSince(t0);
-    t0 = std::chrono::steady_clock::now();
     Volume composite = compositeThreat(bag.volume, p, o.threads);
     const double compositeMs = msSince(t0);
     Volume empty(bag.volume.type(), bag.volume.dims(), bag.volume.spacingMm());
@@ -215,7 +319,8 @@ int main(int argc, char** argv) {
                      aloneImage = render(*backend, aloneV, view);
     const Share plain = visibleShare(with, without, aloneImage, view.background, std::nullopt);
 
-    // The pick: a pixel of the threat's visible part, nearest the centre of that part, whose pick lands on it.
+    // The pick: a pixel of the threat's visible part, nearest the centre of that part, whose pick lands on the threat
+    // itself (within a voxel of it), not on an item in front that it only tints.
     std::vector<std::pair<float, Vec2f>> candidates;
     double cx = 0, cy = 0;
     std::size_t n = 0;
@@ -228,9 +333,9 @@ int main(int argc, char** argv) {
         }
       }
     std::string row;
-    char line[512];
+    char line[768];
     if (n == 0) {
-      std::snprintf(line, sizeof line, "| %d | %u | %s | %.2f | %.2f | no visible part to pick | | | | %.0f / %.0f |\n", k,
+      std::snprintf(line, sizeof line, "| %d | %u | %s | %.2f | %.2f | no visible part to pick | | | | | | %.0f / %.0f |\n", k,
                     base.value("seed", 1u) + static_cast<unsigned>(k), threatName.c_str(), p.hiddenShare, plain.share(),
                     projectMs, compositeMs);
       std::fputs(line, stdout);
@@ -248,14 +353,14 @@ int main(int argc, char** argv) {
     Vec2f px;
     for (int t = 0; t < kMaxPickTries && t < static_cast<int>(candidates.size()); ++t) {
       const PickResult r = pickAt(withV.volume, plainFrame, candidates[static_cast<std::size_t>(t)].second);
-      if (r.hit && length(r.point - p.sphereCenterMm) <= p.sphereRadiusMm) {
+      if (r.hit && onThreat(p, r.point)) {
         pick = r;
         px = candidates[static_cast<std::size_t>(t)].second;
         break;
       }
     }
     if (!pick) {
-      std::snprintf(line, sizeof line, "| %d | %u | %s | %.2f | %.2f | no pick landed on the threat | | | | %.0f / %.0f |\n", k,
+      std::snprintf(line, sizeof line, "| %d | %u | %s | %.2f | %.2f | no pick landed on the threat | | | | | | %.0f / %.0f |\n", k,
                     base.value("seed", 1u) + static_cast<unsigned>(k), threatName.c_str(), p.hiddenShare, plain.share(),
                     projectMs, compositeMs);
       std::fputs(line, stdout);
@@ -267,6 +372,8 @@ int main(int argc, char** argv) {
     LensSettings lens;
     lens.centerPx = px;
     lens.target = pick->point;
+    if (o.lensFov) lens.fovDegrees = *o.lensFov;
+    if (o.lensStandoff) lens.standoffMm = *o.lensStandoff;
     lensView.lens = lens;
     const ResolvedLens resolved = resolveLens(withV.volume, lensView);
     lensView.lens = resolved.settings;
@@ -275,10 +382,15 @@ int main(int argc, char** argv) {
     const Share inLens = visibleShare(lensWith, lensWithout, lensAlone, view.background, std::pair{px, resolved.radiusPx});
     ++measured;
     if (inLens.share() >= 0.85) ++reached;
-    std::snprintf(line, sizeof line, "| %d | %u | %s | %.2f | %.2f (%zu of %zu px) | %.2f (%zu of %zu px) | (%.0f, %.0f) | %.0f | %.0f | %.0f / %.0f |\n",
+    const auto gap = medianOccluderGapMm(withoutV.volume, p, calibration.sameDensityTolerance());
+    const float fan = *resolved.settings.standoffMm * std::tan(radiansFromDegrees(0.5f * std::min(*resolved.settings.fovDegrees, 179.f)));
+    char gapText[32] = "none";
+    if (gap) std::snprintf(gapText, sizeof gapText, "%.0f", *gap);
+    std::snprintf(line, sizeof line, "| %d | %u | %s | %.2f | %.2f (%zu of %zu px) | %.2f (%zu of %zu px) | (%.0f, %.0f) | %.0f | %.0f | %s | %.0f / %.0f | %.0f / %.0f |\n",
                   k, base.value("seed", 1u) + static_cast<unsigned>(k), threatName.c_str(), p.hiddenShare, plain.share(),
                   plain.visible, plain.shows, inLens.share(), inLens.visible, inLens.shows, px.x, px.y,
-                  *resolved.settings.standoffMm, *resolved.settings.fovDegrees, projectMs, compositeMs);
+                  *resolved.settings.standoffMm, *resolved.settings.fovDegrees, gapText, fan, p.sphereRadiusMm, projectMs,
+                  compositeMs);
     std::fputs(line, stdout);
     std::fflush(stdout);
     if (!o.images.empty() && k == o.firstBag) {
@@ -291,6 +403,9 @@ int main(int argc, char** argv) {
       writeImageFile(o.images / "threat-alone-lens.png", lensAlone);
     }
   }
-  std::printf("\n%d of %d bags reach a visible share of at least 0.85 inside the lens.\n", reached, measured);
+  std::printf("\n%d of %d bags reach a visible share of at least 0.85 inside the lens.\n\nThreats tried per bag "
+              "(share hidden behind their own density; the first above %.2f is used, else the best):\n\n",
+              reached, measured, kMinHiddenShare);
+  for (const std::string& note : notes) std::printf("- %s\n", note.c_str());
   return 0;
 }

@@ -196,7 +196,8 @@ class Placer {
  public:
   Placer(const Volume& bag, const MaterialCalibration& calibration, const ThreatModel& threat,
          const ProjectionOptions& options)
-      : bag_(bag), reader_(bag), interior_(bag, calibration, options), primaryValue_(calibration.value(threat.primary)),
+      : bag_(bag), reader_(bag), options_(options), interior_(bag, calibration, options),
+        primaryValue_(calibration.value(threat.primary)),
         tolerance_(calibration.sameDensityTolerance()), solid_(calibration.solidThreshold()),
         occupied_(calibration.occupiedThreshold()), opaque_(calibration.opaqueThreshold()) {
     // The view direction in voxel units, scaled to steps of half the smallest voxel.
@@ -204,6 +205,7 @@ class Placer {
     const float minSpacing = std::min(s.x, std::min(s.y, s.z));
     const Vec3f v = normalize(options.towardsViewer);
     step_ = Vec3f{v.x / s.x, v.y / s.y, v.z / s.z} * (0.5f * minSpacing);
+    stepMm_ = 0.5f * minSpacing;
   }
 
   const Interior& interior() const { return interior_; }
@@ -255,22 +257,30 @@ class Placer {
     for (const Vec3i& v : o.rays) {
       Vec3f p{static_cast<float>(base.x + v.x) + 0.5f, static_cast<float>(base.y + v.y) + 0.5f,
               static_cast<float>(base.z + v.z) + 0.5f};
-      bool same = false, opaque = false;
+      bool same = false, decided = false, opaque = false;
       int run = 0;
+      float runStartMm = 0.f, travelledMm = 0.f;
       for (;;) {
         p += step_;
+        travelledMm += stepMm_;
         if (p.x < 0.f || p.y < 0.f || p.z < 0.f || p.x >= static_cast<float>(d.x) || p.y >= static_cast<float>(d.y) ||
             p.z >= static_cast<float>(d.z)) {
           break;
         }
         const float value = reader_.at(static_cast<int>(p.x), static_cast<int>(p.y), static_cast<int>(p.z));
         if (std::fabs(value - primaryValue_) <= tolerance_) {
-          if (++run >= kSameDensityRunSamples) same = true;
+          if (run++ == 0) runStartMm = travelledMm;
+          // The first item of its own density on the way to the viewer decides: it hides the voxel when it stands
+          // at least the minimum gap in front of it.
+          if (run >= kSameDensityRunSamples && !decided) {
+            decided = true;
+            same = runStartMm >= options_.minOccluderGapMm;
+          }
         } else {
           run = 0;
         }
         if (value >= opaque_) opaque = true;
-        if (same && opaque) break;
+        if (decided && opaque) break;
       }
       hidden += same ? 1 : 0;
       occluded += (same || opaque) ? 1 : 0;
@@ -306,9 +316,11 @@ class Placer {
  private:
   const Volume& bag_;
   BagReader reader_;
+  const ProjectionOptions& options_;
   Interior interior_;
   float primaryValue_, tolerance_, solid_, occupied_, opaque_;
   Vec3f step_;
+  float stepMm_ = 1.f;
 };
 
 Vec3f voxelCenter(Vec3i v, Vec3f spacing) {

@@ -30,6 +30,10 @@ struct ProjectionOptions {
   // The suitcase's inside (mm). Empty: a packed bag's recorded suitcase, else the part of the grid enclosed by
   // its contents along all three axes.
   std::optional<Vec3f> interiorMinMm, interiorMaxMm;
+  // A voxel counts as hidden behind its own density when the first item of that density on the way to the viewer
+  // stands at least this far in front of it (0: any, touching included). A gap leaves the lens room: its rays
+  // converge in front of the occluder's far side only where there is space between occluder and threat.
+  float minOccluderGapMm = 0.f;
   // Share of the threat's voxels that must stay clear of anything opaque from the view, so that a part of it shows
   // (the screener's pick lands there); and the largest share of its voxels that may overlap solid items.
   static constexpr float kMinVisibleShare = 0.10f;
