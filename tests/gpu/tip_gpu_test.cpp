@@ -7,6 +7,7 @@
 
 #include "render/demo/bag_painter.h"
 #include "render/demo/demo_bag.h"
+#include "render/pack/pack_spec.h"
 #include "render/tip/projection.h"
 #include "render/tip/tip_composite.h"
 #include "render/tip/tip_composite_cuda.h"

@@ -3,3 +3,4 @@
 unveil_add_test(unveil_tip_tests
   SOURCES materials_test.cpp threat_model_test.cpp projection_test.cpp composite_test.cpp
   LIBS unveil_render unveil_vector ZLIB::ZLIB)
+unveil_add_test(unveil_tip_cli_tests SOURCES tip_command_test.cpp LIBS unveil_app unveil_vector)
