@@ -211,6 +211,23 @@ bool onThreat(const Projection& p, Vec3f pointMm) {
   return false;
 }
 
+// Of the threat's pixels that do not show in the real composite (inside the disk), those that would show were the
+// threat painted in a value of its own (the marker composite): seen but the colour of what lies behind it
+// (camouflage), as against hidden behind something (occlusion).
+std::size_t camouflaged(const ImageRgba8& with, const ImageRgba8& marked, const ImageRgba8& without, const ImageRgba8& alone,
+                        Vec3f background, Vec2f centre, float radius) {
+  std::size_t n = 0;
+  for (int y = 0; y < with.height; ++y)
+    for (int x = 0; x < with.width; ++x) {
+      const float dx = static_cast<float>(x) + 0.5f - centre.x, dy = static_cast<float>(y) + 0.5f - centre.y;
+      if (dx * dx + dy * dy >= radius * radius) continue;
+      const std::size_t i = static_cast<std::size_t>(y) * static_cast<std::size_t>(with.width) + static_cast<std::size_t>(x);
+      if (!showsSomething(alone, i, background) || channelDifference(with, without, i) > kDifferentLevels) continue;
+      if (channelDifference(marked, without, i) > kDifferentLevels) ++n;
+    }
+  return n;
+}
+
 ImageRgba8 render(RenderBackend& backend, const LoadedVolume& volume, const RenderView& view) {
   const PreparedFrame frame = prepareFrame(volume.volume, &volume.ranges, view);
   ImageRgba8 image;
@@ -269,8 +286,8 @@ int main(int argc, char** argv) {
 
   std::printf("| bag | seed | threat | hidden behind own density (placement) | visible, no lens | visible in lens | "
               "pick px | standoff mm | fov deg | median gap, hidden part to its occluder, mm | fan radius at target / threat radius, mm | "
-              "ms project / composite |\n");
-  std::printf("|---|---|---|---|---|---|---|---|---|---|---|---|\n");
+              "unseen in lens: occluded / same colour as behind | ms project / composite |\n");
+  std::printf("|---|---|---|---|---|---|---|---|---|---|---|---|---|\n");
   std::vector<std::string> notes;
   int reached = 0, measured = 0;
   for (int k = o.firstBag; k < o.firstBag + o.bags; ++k) {
@@ -301,7 +318,7 @@ int main(int argc, char** argv) {
       }
     }
     if (!chosen) {
-      std::printf("| %d | %u | none (%s) | | | | | | | | | |\n", k, base.value("seed", 1u) + static_cast<unsigned>(k), tried.c_str());
+      std::printf("| %d | %u | none (%s) | | | | | | | | | | |\n", k, base.value("seed", 1u) + static_cast<unsigned>(k), tried.c_str());
       continue;
     }
     const Projection& p = *chosen;
@@ -335,7 +352,7 @@ int main(int argc, char** argv) {
     std::string row;
     char line[768];
     if (n == 0) {
-      std::snprintf(line, sizeof line, "| %d | %u | %s | %.2f | %.2f | no visible part to pick | | | | | | %.0f / %.0f |\n", k,
+      std::snprintf(line, sizeof line, "| %d | %u | %s | %.2f | %.2f | no visible part to pick | | | | | | | %.0f / %.0f |\n", k,
                     base.value("seed", 1u) + static_cast<unsigned>(k), threatName.c_str(), p.hiddenShare, plain.share(),
                     projectMs, compositeMs);
       std::fputs(line, stdout);
@@ -360,7 +377,7 @@ int main(int argc, char** argv) {
       }
     }
     if (!pick) {
-      std::snprintf(line, sizeof line, "| %d | %u | %s | %.2f | %.2f | no pick landed on the threat | | | | | | %.0f / %.0f |\n", k,
+      std::snprintf(line, sizeof line, "| %d | %u | %s | %.2f | %.2f | no pick landed on the threat | | | | | | | %.0f / %.0f |\n", k,
                     base.value("seed", 1u) + static_cast<unsigned>(k), threatName.c_str(), p.hiddenShare, plain.share(),
                     projectMs, compositeMs);
       std::fputs(line, stdout);
@@ -380,17 +397,26 @@ int main(int argc, char** argv) {
     const ImageRgba8 lensWithout = render(*backend, withoutV, lensView), lensWith = render(*backend, withV, lensView),
                      lensAlone = render(*backend, aloneV, lensView);
     const Share inLens = visibleShare(lensWith, lensWithout, lensAlone, view.background, std::pair{px, resolved.radiusPx});
+    // The same threat in the bag's densest value, to tell camouflage from occlusion among its unseen pixels.
+    Projection marker = p;
+    std::fill(marker.values.begin(), marker.values.end(), calibration.ceilingValue());
+    const LoadedVolume markedV("marked", compositeThreat(bag.volume, marker, o.threads));
+    const ImageRgba8 lensMarked = render(*backend, markedV, lensView);
+    const std::size_t unseen = inLens.shows - inLens.visible;
+    const std::size_t camo = camouflaged(lensWith, lensMarked, lensWithout, lensAlone, view.background, px, resolved.radiusPx);
     ++measured;
     if (inLens.share() >= 0.85) ++reached;
     const auto gap = medianOccluderGapMm(withoutV.volume, p, calibration.sameDensityTolerance());
     const float fan = *resolved.settings.standoffMm * std::tan(radiansFromDegrees(0.5f * std::min(*resolved.settings.fovDegrees, 179.f)));
     char gapText[32] = "none";
     if (gap) std::snprintf(gapText, sizeof gapText, "%.0f", *gap);
-    std::snprintf(line, sizeof line, "| %d | %u | %s | %.2f | %.2f (%zu of %zu px) | %.2f (%zu of %zu px) | (%.0f, %.0f) | %.0f | %.0f | %s | %.0f / %.0f | %.0f / %.0f |\n",
+    const double unseenShare = inLens.shows ? static_cast<double>(unseen) / static_cast<double>(inLens.shows) : 0.0;
+    const double camoShare = inLens.shows ? static_cast<double>(camo) / static_cast<double>(inLens.shows) : 0.0;
+    std::snprintf(line, sizeof line, "| %d | %u | %s | %.2f | %.2f (%zu of %zu px) | %.2f (%zu of %zu px) | (%.0f, %.0f) | %.0f | %.0f | %s | %.0f / %.0f | %.2f / %.2f | %.0f / %.0f |\n",
                   k, base.value("seed", 1u) + static_cast<unsigned>(k), threatName.c_str(), p.hiddenShare, plain.share(),
                   plain.visible, plain.shows, inLens.share(), inLens.visible, inLens.shows, px.x, px.y,
-                  *resolved.settings.standoffMm, *resolved.settings.fovDegrees, gapText, fan, p.sphereRadiusMm, projectMs,
-                  compositeMs);
+                  *resolved.settings.standoffMm, *resolved.settings.fovDegrees, gapText, fan, p.sphereRadiusMm,
+                  unseenShare - camoShare, camoShare, projectMs, compositeMs);
     std::fputs(line, stdout);
     std::fflush(stdout);
     if (!o.images.empty() && k == o.firstBag) {
@@ -401,6 +427,7 @@ int main(int argc, char** argv) {
       writeImageFile(o.images / "bag-threat-lens.png", lensWith);
       writeImageFile(o.images / "bag-lens.png", lensWithout);
       writeImageFile(o.images / "threat-alone-lens.png", lensAlone);
+      writeImageFile(o.images / "bag-marked-lens.png", lensMarked);
     }
   }
   std::printf("\n%d of %d bags reach a visible share of at least 0.85 inside the lens.\n\nThreats tried per bag "
