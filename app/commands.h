@@ -13,5 +13,6 @@ int runPackCommand(int argc, char** argv);
 int runHealthCommand(int argc, char** argv);
 int runTokenCommand(int argc, char** argv);
 int runAuditCommand(int argc, char** argv);
+int runTipCommand(int argc, char** argv);
 
 }  // namespace unveil

@@ -15,6 +15,7 @@ commands:
   streamlines  trace streamlines through a VTK vector field, as CSV for rasterize
   scenario     build a ready scenario volume (baggage, streamlines, aircraft) into a cache folder
   pack         build a luggage volume from scanned items, clutter and a hidden threat (NRRD)
+  tip          threat image projection: the threat library, pictures, a threat projected into a bag
   health       ask a running server for /api/v1/health (exit 0 when it is ok)
   token        make API tokens for `serve --auth tokens`, list who holds them
   audit        verify the screening store's audit chain, or export its records as JSON lines
@@ -32,6 +33,7 @@ int main(int argc, char** argv) {
   if (command == "streamlines") return unveil::runStreamlinesCommand(argc, argv);
   if (command == "scenario") return unveil::runScenarioCommand(argc, argv);
   if (command == "pack") return unveil::runPackCommand(argc, argv);
+  if (command == "tip") return unveil::runTipCommand(argc, argv);
   if (command == "health") return unveil::runHealthCommand(argc, argv);
   if (command == "token") return unveil::runTokenCommand(argc, argv);
   if (command == "audit") return unveil::runAuditCommand(argc, argv);
