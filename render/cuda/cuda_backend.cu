@@ -445,6 +445,7 @@ class CudaBackend final : public RenderBackend {
     return out;
   }
 
+ public:
   LensPathGridField solveLensPathGrid(const LoadedVolume& volume, const LensPathGridProblem& problem) override {
     UNVEIL_CUDA_CHECK(cudaSetDevice(device_));
     const std::shared_ptr<const DeviceVolume> dv = store_->acquire(volume);  // held until the solve is done

@@ -77,7 +77,9 @@ struct ThreatDetectionReport {
 
 // Reads a TDR's threats into the scan's world millimetres. Throws VolumeError for files that are not TDRs, are
 // malformed or oversized, or whose regions lie outside the scan.
-ThreatDetectionReport readThreatDetectionReport(const std::filesystem::path& path, const DicosScanGeometry& scan);
+// `options` confines the read as for volumes (LoadOptions::confineTo).
+ThreatDetectionReport readThreatDetectionReport(const std::filesystem::path& path, const DicosScanGeometry& scan,
+                                                const LoadOptions& options = {});
 // The reports beside a scan: every TDR in the scan's folder (or the folder given) that references its SOP
 // Instance UID, or references none.
 std::vector<std::filesystem::path> findThreatDetectionReports(const std::filesystem::path& folder,

@@ -23,6 +23,7 @@
 
 #include "render/io/dicom_elements.h"
 #include "render/io/dicos.h"
+#include "render/io/dicom_length_check.h"
 #include "render/io/io_common.h"
 #include "render/io/volume_loader.h"
 
@@ -127,12 +128,16 @@ std::uint32_t requireUnsignedShort(const gdcm::DataSet& ds, const gdcm::Tag& tag
 // own size before anything is allocated.
 FileInfo readFrames(const std::filesystem::path& path, std::size_t fileIndex, const LoadOptions& options,
                     std::vector<Frame>& frames, bool allowOtherSop) {
-  const std::uint64_t fileSize = detail::regularFileSize(path);
+  detail::InputFile input = detail::openInput(path, options);
+  const std::uint64_t fileSize = input.size();
   if (fileSize > options.limits.maxBytes + DicosLimits::kMetadataAllowanceBytes) {
     throwVolumeError(path, "file of " + std::to_string(fileSize) + " bytes exceeds the size limit");
   }
+  detail::checkDicomElementLengths(input.stream(), fileSize, path);
+  input.stream().clear();
+  input.stream().seekg(0);
   gdcm::Reader reader;
-  reader.SetFileName(path.string().c_str());
+  reader.SetStream(input.stream());
   if (!reader.ReadUpToTag(kPixelData, std::set<gdcm::Tag>{})) {
     throwVolumeError(path, "not a readable DICOS file (missing, damaged or truncated)");
   }
@@ -424,8 +429,12 @@ Volume loadDicos(const std::filesystem::path& path, const LoadOptions& options) 
   for (const FileInfo& info : files) {
     // GDCM's image reader does not know the DICOS classes, so the pixel data go through an image built here from
     // the attributes already checked; it decodes any transfer syntax GDCM has a codec for.
+    detail::InputFile input = detail::openInput(info.path, options);
+    detail::checkDicomElementLengths(input.stream(), input.size(), info.path);
+    input.stream().clear();
+    input.stream().seekg(0);
     gdcm::Reader reader;
-    reader.SetFileName(info.path.string().c_str());
+    reader.SetStream(input.stream());
     if (!reader.Read()) throwVolumeError(info.path, "cannot read the pixel data (damaged or truncated)");
     const gdcm::DataSet& ds = reader.GetFile().GetDataSet();
     if (!ds.FindDataElement(kPixelData)) throwVolumeError(info.path, "no Pixel Data");
@@ -440,7 +449,7 @@ Volume loadDicos(const std::filesystem::path& path, const LoadOptions& options) 
                                                   : ds.GetLength<gdcm::ExplicitDataElement>();
       const std::uint64_t claimed = static_cast<std::uint64_t>(file.GetHeader().GetFullLength()) + static_cast<std::uint64_t>(length);
       const gdcm::ByteValue* stored = pixelData.GetByteValue();
-      if (!stored || stored->GetLength() < expected || claimed > detail::regularFileSize(info.path)) {
+      if (!stored || stored->GetLength() < expected || claimed > input.size()) {
         throwVolumeError(info.path, "pixel data is truncated: " + std::to_string(info.frames) + " frames need " +
                                         std::to_string(expected) + " bytes");
       }

@@ -17,6 +17,7 @@
 
 #include "render/io/dicom_elements.h"
 #include "render/io/dicos.h"
+#include "render/io/dicom_length_check.h"
 #include "render/io/io_common.h"
 
 namespace unveil {
@@ -109,16 +110,21 @@ DicosScanGeometry dicosScanGeometry(const Volume& scan) {
   return g;
 }
 
-ThreatDetectionReport readThreatDetectionReport(const std::filesystem::path& path, const DicosScanGeometry& scan) {
+ThreatDetectionReport readThreatDetectionReport(const std::filesystem::path& path, const DicosScanGeometry& scan,
+                                                const LoadOptions& options) {
   gdcm::Trace::WarningOff();
-  const std::uint64_t size = detail::regularFileSize(path);
+  detail::InputFile input = detail::openInput(path, options);
+  const std::uint64_t size = input.size();
   if (size > DicosLimits::kMaxReportBytes) {
     throwVolumeError(path, "report of " + std::to_string(size) + " bytes exceeds the limit of " +
                                std::to_string(DicosLimits::kMaxReportBytes));
   }
   if (scan.framesPermuted) throwVolumeError(path, "the scan's frames were reordered: the report's frame indices cannot be mapped");
+  detail::checkDicomElementLengths(input.stream(), size, path);
+  input.stream().clear();
+  input.stream().seekg(0);
   gdcm::Reader reader;
-  reader.SetFileName(path.string().c_str());
+  reader.SetStream(input.stream());
   if (!reader.Read()) throwVolumeError(path, "not a readable DICOS file (missing, damaged or truncated)");
   const gdcm::DataSet& ds = reader.GetFile().GetDataSet();
   if (reader.GetFile().GetHeader().GetDataSetTransferSyntax().GetSwapCode() == gdcm::SwapCode::BigEndian) {
