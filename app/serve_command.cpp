@@ -48,6 +48,19 @@ See protocol/PROTOCOL.md.
   --write-stall-ms N   close a client whose write does not complete in this time (default 10000)
   --idle-timeout-s N   close a session that sends nothing, not even pongs (default 60)
 
+Bounded work (PROTOCOL.md section 6 lists what a client gets beyond each):
+  --max-sessions-per-client N  sessions one user (or address, unsigned) may hold open (default 16)
+  --max-rest-per-client N      REST renders, picks and loads one address may have waiting or running (default 4)
+  --max-render-msamples N      work bound of one REST render, millions of samples (default 68719, 2^36)
+  --max-frame-msamples N       work bound of one session frame, millions of samples (default 17179, 2^34)
+  --rest-band-msamples N       REST renders are cut into bands of this work, each one worker turn after any
+                               waiting session frame (default 67, 2^26)
+  --render-deadline-s N        a REST render still running after this is stopped: 503 (default 120)
+  --frame-deadline-s N         a session frame still running after this is stopped (default 30)
+  --stuck-worker-s N           /api/v1/health answers 503 while a worker is in one turn longer (default 180)
+  --max-volume-memory SIZE     host memory for all volumes and loads together, bytes with an optional K, M, G
+                               or T suffix (default 60 % of the machine's memory); a load beyond: 507
+
 Access (docs in the README's deployment section):
   --auth MODE          none | tokens | proxy. Bound to anything but loopback the server refuses to start
                        without tokens or proxy, unless told --auth none explicitly
@@ -74,6 +87,46 @@ std::vector<std::string> commaList(const std::string& text) {
     start = end + 1;
   }
   return out;
+}
+
+// "512M", "8G", "1073741824": bytes, with an optional binary suffix.
+std::uint64_t parseByteSize(const std::string& name, const std::string& text) {
+  std::size_t digits = 0;
+  while (digits < text.size() && text[digits] >= '0' && text[digits] <= '9') ++digits;
+  const std::string suffix = text.substr(digits);
+  int shift = 0;
+  if (suffix == "K" || suffix == "k") shift = 10;
+  else if (suffix == "M" || suffix == "m") shift = 20;
+  else if (suffix == "G" || suffix == "g") shift = 30;
+  else if (suffix == "T" || suffix == "t") shift = 40;
+  else if (!suffix.empty()) throw UsageError(name + " takes bytes with an optional K, M, G or T suffix");
+  if (digits == 0 || digits > 15) throw UsageError(name + " takes bytes with an optional K, M, G or T suffix");
+  const std::uint64_t value = std::stoull(text.substr(0, digits));
+  if (value == 0 || value > (std::uint64_t{1} << (60 - shift))) throw UsageError(name + " is out of range");
+  return value << shift;
+}
+
+void readWorkOptions(const CliArgs& args, server::ServerLimits& limits) {
+  constexpr int kMillion = 1'000'000;
+  auto msamples = [&](const char* name, std::uint64_t fallback) {
+    const int m = args.getInt(name, static_cast<int>(fallback / kMillion), 1, 1'000'000'000);
+    return static_cast<std::uint64_t>(m) * kMillion;
+  };
+  auto seconds = [&](const char* name, std::chrono::milliseconds fallback) {
+    return std::chrono::milliseconds(
+        std::int64_t{1000} * args.getInt(name, static_cast<int>(fallback.count() / 1000), 1, 86'400));
+  };
+  limits.maxSessionsPerClient = args.getInt("--max-sessions-per-client", limits.maxSessionsPerClient, 1, 100000);
+  limits.maxRestQueuedPerClient = args.getInt("--max-rest-per-client", limits.maxRestQueuedPerClient, 1, 100000);
+  limits.restRender.maxSamples = msamples("--max-render-msamples", limits.restRender.maxSamples);
+  limits.sessionFrame.maxSamples = msamples("--max-frame-msamples", limits.sessionFrame.maxSamples);
+  limits.restBandSamples = msamples("--rest-band-msamples", limits.restBandSamples);
+  limits.restRender.deadline = seconds("--render-deadline-s", limits.restRender.deadline);
+  limits.sessionFrame.deadline = seconds("--frame-deadline-s", limits.sessionFrame.deadline);
+  limits.stuckWorkerAfter = seconds("--stuck-worker-s", limits.stuckWorkerAfter);
+  if (const auto size = args.get("--max-volume-memory")) {
+    limits.maxVolumeMemoryBytes = parseByteSize("--max-volume-memory", *size);
+  }
 }
 
 void readAccessOptions(const CliArgs& args, server::ServerConfig& config) {
@@ -152,7 +205,10 @@ int runServeCommand(int argc, char** argv) {
                         {"--scenario-cache", 1}, {"--scenario-grid", 1}, {"--auth", 1}, {"--tokens-file", 1},
                         {"--trusted-proxy", 1}, {"--user-header", 1}, {"--role-header", 1}, {"--login-hours", 1},
                         {"--public-host", 1}, {"--allowed-origin", 1}, {"--cors-origin", 1}, {"--tls-cert", 1},
-                        {"--tls-key", 1}},
+                        {"--tls-key", 1}, {"--max-sessions-per-client", 1}, {"--max-rest-per-client", 1},
+                        {"--max-render-msamples", 1}, {"--max-frame-msamples", 1}, {"--rest-band-msamples", 1},
+                        {"--render-deadline-s", 1}, {"--frame-deadline-s", 1}, {"--stuck-worker-s", 1},
+                        {"--max-volume-memory", 1}},
                        {});
     config.bindAddress = args.get("--bind").value_or(config.bindAddress);
     config.port = static_cast<std::uint16_t>(args.getInt("--port", server::ServerConfig::kDefaultPort, 0, 65535));
@@ -184,6 +240,7 @@ int runServeCommand(int argc, char** argv) {
         args.getInt("--write-stall-ms", static_cast<int>(config.limits.writeStallTimeout.count()), 10, 3'600'000));
     config.limits.idleTimeout =
         std::chrono::seconds(args.getInt("--idle-timeout-s", 60, 1, 86'400));
+    readWorkOptions(args, config.limits);
     readAccessOptions(args, config);
     // Built (or found in the cache) before the port is bound, so a bad name fails without serving anything.
     ScenarioOptions scenarioOptions;

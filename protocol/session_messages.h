@@ -35,6 +35,9 @@ inline constexpr std::string_view kUnsupportedMediaType = "unsupported_media_typ
 inline constexpr std::string_view kForbidden = "forbidden";             // not allowed: a path, a role, an origin
 inline constexpr std::string_view kUnauthenticated = "unauthenticated"; // REST: no or a bad credential
 inline constexpr std::string_view kInvalidVolume = "invalid_volume";    // a volume file that does not load
+inline constexpr std::string_view kTooMuchWork = "too_much_work";      // a frame beyond the render work budget
+inline constexpr std::string_view kDeadlineExceeded = "deadline_exceeded";  // a render stopped at its deadline
+inline constexpr std::string_view kCancelled = "cancelled";            // REST: the client went before the answer
 inline constexpr std::string_view kInternal = "internal_error";
 }  // namespace error_code
 

@@ -7,6 +7,7 @@
 #include <cstdint>
 #include <filesystem>
 #include <memory>
+#include <functional>
 #include <optional>
 #include <string>
 #include <string_view>
@@ -58,6 +59,8 @@ struct AccessConfig {
 struct Caller {
   std::optional<session::Identity> identity;  // empty: not signed in
   std::string address;                        // the peer's address (the proxy's, behind one)
+  // True once the connection the request came on has been closed by the peer (null: not known).
+  std::function<bool()> clientGone;
 };
 
 class AccessGuard {

@@ -2,6 +2,8 @@
 // caller identification, off-thread heavy requests, upgrades.
 #include "server/http_session.h"
 
+#include <poll.h>
+
 #include <algorithm>
 
 #include <boost/asio/dispatch.hpp>
@@ -23,6 +25,13 @@ namespace beast = boost::beast;
 namespace ec = protocol::error_code;
 
 namespace {
+
+// Whether the peer of a connected socket has shut down its side (or the connection failed), without reading:
+// a client that gave up on a long request.
+bool peerHasClosed(int fd) {
+  pollfd p{fd, static_cast<short>(POLLRDHUP), 0};
+  return ::poll(&p, 1, 0) > 0 && (p.revents & (POLLRDHUP | POLLHUP | POLLERR)) != 0;
+}
 
 constexpr std::chrono::seconds kLingerTime{2};
 constexpr std::size_t kDrainChunkBytes = 64 * 1024;
@@ -184,6 +193,12 @@ void HttpSession<Stream>::upgrade(HttpRequest request, Caller caller) {
     send(std::move(res));
     return;
   }
+  session::ClientQuota::Ticket share = context_.sessionQuota->tryTake(session::clientKey(&*caller.identity, caller.address));
+  if (!share) {
+    sendErrorAndClose(429, ec::kRateLimited,
+                      "this client has " + std::to_string(context_.sessionQuota->perClient()) + " sessions open already");
+    return;
+  }
   if (!context_.sessions.tryReserve()) {
     context_.metrics.sessionsRejected++;
     sendErrorAndClose(503, ec::kBusy,
@@ -191,7 +206,7 @@ void HttpSession<Stream>::upgrade(HttpRequest request, Caller caller) {
     return;
   }
   beast::get_lowest_layer(stream_).expires_never();
-  std::make_shared<WebSocketSession<Stream>>(std::move(stream_), context_, std::move(*caller.identity))
+  std::make_shared<WebSocketSession<Stream>>(std::move(stream_), context_, std::move(*caller.identity), std::move(share))
       ->run(std::move(request));
 }
 
@@ -221,6 +236,16 @@ void HttpSession<Stream>::onRequest() {
     }
     return;
   }
+  session::ClientQuota::Ticket share = context_.restQuota->tryTake(session::clientKey(nullptr, peer.to_string()));
+  if (!share) {
+    HttpResponse res = errorResponse(429, ec::kRateLimited,
+                                     "this client has " + std::to_string(context_.restQuota->perClient()) +
+                                         " REST requests waiting or running already; retry when one is answered",
+                                     request.version(), request.keep_alive());
+    res.set(http::field::retry_after, "1");
+    send(std::move(res));
+    return;
+  }
   if (context_.restQueued.fetch_add(1) >= context_.maxRestQueued) {
     context_.restQueued.fetch_sub(1);
     HttpResponse res = errorResponse(503, ec::kBusy, "too many REST requests waiting; retry shortly",
@@ -229,8 +254,13 @@ void HttpSession<Stream>::onRequest() {
     send(std::move(res));
     return;
   }
-  net::post(context_.restPool, [self = this->shared_from_this(), request = std::move(request), peer, isUpgrade]() mutable {
+  net::post(context_.restPool, [self = this->shared_from_this(), request = std::move(request), peer, isUpgrade,
+                                share = std::make_shared<session::ClientQuota::Ticket>(std::move(share))]() mutable {
     AccessGuard::Identified who = self->context_.access.identify(request, peer);
+    // Nothing else uses the socket while the request is handled, and the session (self) keeps it open.
+    who.caller.clientGone = [fd = beast::get_lowest_layer(self->stream_).socket().native_handle()] {
+      return peerHasClosed(fd);
+    };
     std::optional<HttpResponse> response;
     if (who.refusal) {
       response = std::move(who.refusal);

@@ -128,7 +128,12 @@ json build() {
                                   {"properties", {{"path", {{"type", "string"}}}, {"id", {{"type", "string"}}}}}};
   schemas["Health"] = {{"type", "object"},
                        {"properties",
-                        {{"status", {{"type", "string"}}},
+                        {{"status", {{"type", "string"}, {"enum", {"ok", "unhealthy"}}}},
+                         {"reason", {{"type", "string"}}},
+                         {"longestRenderTurnMs", {{"type", "integer"}}},
+                         {"volumeMemory",
+                          {{"type", "object"},
+                           {"properties", {{"usedBytes", {{"type", "integer"}}}, {"capacityBytes", {{"type", "integer"}}}}}}},
                          {"version", {{"type", "string"}}},
                          {"backend", {{"type", "string"}}},
                          {"volumes", {{"type", "integer"}}},

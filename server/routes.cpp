@@ -57,7 +57,11 @@ HttpResponse ok(const RouteCall& call, const json& body, unsigned status = 200) 
 
 // ---- handlers ----
 
-HttpResponse getHealth(const RouteCall& call) { return ok(call, call.services.health()); }
+// 503 when the server is not healthy (a stuck render worker), so that an orchestrator's probe restarts it.
+HttpResponse getHealth(const RouteCall& call) {
+  const json health = call.services.health();
+  return ok(call, health, health.value("status", "") == "ok" ? 200 : 503);
+}
 
 HttpResponse getVolumes(const RouteCall& call) { return ok(call, call.services.listVolumes()); }
 
@@ -94,7 +98,7 @@ HttpResponse deleteVolume(const RouteCall& call) {
 HttpResponse postRender(const RouteCall& call) {
   requireJson(call.request);
   const auto body = protocol::parseRenderRequest(parseBody(call), call.services.limits().protocol);
-  const EncodedImage image = call.services.render(body);
+  const EncodedImage image = call.services.render(body, session::CallContext{call.caller.clientGone});
   HttpResponse res{http::status::ok, call.request.version()};
   res.set(http::field::content_type, std::string(protocol::imageFormatContentType(body.format)));
   res.set(http::field::cache_control, "no-store");
@@ -109,7 +113,7 @@ HttpResponse postRender(const RouteCall& call) {
 HttpResponse postPick(const RouteCall& call) {
   requireJson(call.request);
   const auto body = protocol::parsePickRequest(parseBody(call), call.services.limits().protocol);
-  return ok(call, call.services.pick(body));
+  return ok(call, call.services.pick(body, session::CallContext{call.caller.clientGone}));
 }
 
 HttpResponse getMetrics(const RouteCall& call) {
@@ -150,7 +154,10 @@ HttpResponse getSession(const RouteCall& call) {
 using namespace openapi;
 
 json describeHealth() {
-  return {{"summary", "Server status"}, {"responses", {{"200", jsonOk("Status", ref("Health"))}}}};
+  return {{"summary", "Server status"},
+          {"responses",
+           {{"200", jsonOk("Healthy", ref("Health"))},
+            {"503", jsonOk("Unhealthy: a render worker is stuck (status \"unhealthy\", with a reason)", ref("Health"))}}}};
 }
 
 json describeVolumes() {
@@ -210,7 +217,8 @@ json describeRender() {
             {"404", errorResponse("Unknown volume")},
             {"413", errorResponse("Body too large")},
             {"415", errorResponse("Not JSON")},
-            {"503", errorResponse("Busy")}}}};
+            {"422", errorResponse("too_much_work: the view's work bound exceeds the render budget")},
+            {"503", errorResponse("busy (queue full, with Retry-After) or deadline_exceeded")}}}};
 }
 
 json describePick() {

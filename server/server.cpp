@@ -122,6 +122,8 @@ void Server::start() {
                                                                   *sessions_, *services_, *router_, *access_,
                                                                   tlsContext_.get(), io_->restPool});
   io_->context->maxRestQueued = restThreads * kRestQueuePerWorker;
+  io_->context->sessionQuota = std::make_unique<session::ClientQuota>(limits.maxSessionsPerClient);
+  io_->context->restQuota = std::make_unique<session::ClientQuota>(limits.maxRestQueuedPerClient);
 
   const net::ip::tcp::endpoint endpoint(net::ip::make_address(config_.bindAddress), config_.port);
   io_->listener = std::make_shared<Listener>(io_->ioc, endpoint, *io_->context);

@@ -2,6 +2,7 @@
 #pragma once
 
 #include <atomic>
+#include <memory>
 
 #include <boost/asio/ssl/context.hpp>
 #include <boost/asio/thread_pool.hpp>
@@ -9,6 +10,7 @@
 #include "server/access_guard.h"
 #include "server/router.h"
 #include "server/server_limits.h"
+#include "session/client_quota.h"
 #include "session/metrics.h"
 #include "session/render_service.h"
 #include "session/services.h"
@@ -34,6 +36,9 @@ struct ServerContext {
   // REST requests handed to restPool and not answered yet; bounded so that a flood gets 503, not a queue.
   std::atomic<int> restQueued{0};
   int maxRestQueued = 0;
+  // Per-client shares of the sessions and of the REST queue (limits.maxSessionsPerClient, maxRestQueuedPerClient).
+  std::unique_ptr<session::ClientQuota> sessionQuota;
+  std::unique_ptr<session::ClientQuota> restQuota;
 };
 
 }  // namespace unveil::server

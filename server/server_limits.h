@@ -20,6 +20,10 @@ struct ServerLimits : session::ServiceLimits {
   std::size_t maxHttpHeaderBytes = kDefaultMaxHttpHeaderBytes;
   // Open WebSocket sessions; an upgrade beyond it is answered 503.
   int maxSessions = kDefaultMaxSessions;
+  // Of them, for one client (a signed-in user, else an address); beyond it: 429.
+  int maxSessionsPerClient = 16;
+  // REST requests that render, pick or load waiting or running for one client; beyond it: 429 with Retry-After.
+  int maxRestQueuedPerClient = 4;
   // Commands one session may send per second (far above what a person produces); beyond it: error, then close.
   int maxCommandsPerSecond = kDefaultMaxCommandsPerSecond;
   // Text replies waiting for a client that does not read; beyond it the session is closed.

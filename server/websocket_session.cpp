@@ -40,15 +40,18 @@ bool isQuietClose(const beast::error_code& e) {
 }  // namespace
 
 template <class Stream>
-WebSocketSession<Stream>::WebSocketSession(Stream&& stream, ServerContext& context, session::Identity identity)
+WebSocketSession<Stream>::WebSocketSession(Stream&& stream, ServerContext& context, session::Identity identity,
+                                           session::ClientQuota::Ticket clientShare)
     : context_(context),
       ws_(std::move(stream)),
       identity_(std::move(identity)),
+      clientShare_(std::move(clientShare)),
       strand_(ws_.get_executor()),
       wakeTimer_(strand_),
       statsTimer_(strand_),
       stallTimer_(strand_),
-      runner_(context.volumes, context.render, context.metrics, context.limits.protocol, context.timing),
+      runner_(context.volumes, context.render, context.metrics, context.limits.protocol, context.timing,
+              context.limits.sessionFrame),
       sessionId_(nextSessionId++) {}
 
 template <class Stream>

@@ -20,6 +20,7 @@
 
 #include "server/http_types.h"
 #include "server/server_context.h"
+#include "session/client_quota.h"
 #include "session/access.h"
 #include "session/render_service.h"
 #include "session/session_hub.h"
@@ -33,8 +34,10 @@ class WebSocketSession final : public session::RenderClient,
                                public session::HubMember,
                                public std::enable_shared_from_this<WebSocketSession<Stream>> {
  public:
-  // The caller reserved a slot in the hub; the session gives it back when it ends. `identity` is who opened it.
-  WebSocketSession(Stream&& stream, ServerContext& context, session::Identity identity);
+  // The caller reserved a slot in the hub; the session gives it back when it ends. `identity` is who opened it;
+  // `clientShare` its client's share of the sessions, held as long as the session lives.
+  WebSocketSession(Stream&& stream, ServerContext& context, session::Identity identity,
+                   session::ClientQuota::Ticket clientShare);
   ~WebSocketSession() override;
 
   // Answers the upgrade request and starts reading.
@@ -70,6 +73,7 @@ class WebSocketSession final : public session::RenderClient,
   ServerContext& context_;
   boost::beast::websocket::stream<Stream> ws_;
   session::Identity identity_;
+  session::ClientQuota::Ticket clientShare_;
   // The socket's strand (accepted sockets get one each); timers and posts use it too.
   boost::asio::any_io_executor strand_;
   boost::asio::steady_timer wakeTimer_;

@@ -12,6 +12,8 @@ add_library(unveil_session STATIC
   session_controller.cpp
   frame_pipeline.cpp
   render_service.cpp
+  client_quota.cpp
+  volume_memory.cpp
   session_runner.cpp
   volume_registry.cpp
   backend_selection.cpp

@@ -2,6 +2,7 @@
 #pragma once
 
 #include <cstdint>
+#include <functional>
 #include <optional>
 #include <stdexcept>
 #include <string>
@@ -32,6 +33,12 @@ class ApiError : public std::runtime_error {
   protocol::ProtocolError error_;
 };
 
+// What a REST call's work may learn of its caller while it runs.
+struct CallContext {
+  // True once the client has closed its connection: work for it is stopped (checked between render bands).
+  std::function<bool()> clientGone;
+};
+
 // Every call may throw ApiError; the JSON results are the response bodies PROTOCOL.md section 4 documents.
 class ApiServices {
  public:
@@ -45,8 +52,8 @@ class ApiServices {
   virtual nlohmann::json uploadVolume(std::string_view bytes, const std::string& format,
                                       const std::optional<std::string>& id) = 0;
   virtual void deleteVolume(const std::string& id) = 0;
-  virtual EncodedImage render(const protocol::RenderRequest& request) = 0;
-  virtual nlohmann::json pick(const protocol::PickRequest& request) = 0;
+  virtual EncodedImage render(const protocol::RenderRequest& request, const CallContext& call) = 0;
+  virtual nlohmann::json pick(const protocol::PickRequest& request, const CallContext& call) = 0;
   virtual std::string metricsText() = 0;
 };
 

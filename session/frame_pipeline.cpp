@@ -1,23 +1,37 @@
 // The frame pipeline: preparation, the backend's render and encode, and the session frame header.
 #include "session/frame_pipeline.h"
 
+#include <chrono>
 #include <cstring>
+#include <string>
 
 #include "protocol/session_messages.h"
 #include "render/frame.h"
+#include "render/work_estimate.h"
 
 namespace unveil::session {
 
 EncodedImage renderFrame(FrameTools& tools, const LoadedVolume& volume, const RenderView& view, ImageFormat format,
-                         int jpegQuality) {
+                         int jpegQuality, const FrameBudget& budget) {
   const PreparedFrame frame = prepareFrame(volume.volume, &volume.ranges, view);
+  // The quick bound settles most frames without the pass over the rows.
+  if (budget.maxSamples != 0 && quickSampleBound(frame, volume.volume) > budget.maxSamples) {
+    const std::uint64_t samples = estimateRenderWork(frame, volume.volume).samples;
+    if (samples > budget.maxSamples) {
+      throw FrameWorkError("the frame would take up to " + std::to_string(samples) + " samples, more than the " +
+                           std::to_string(budget.maxSamples) + " a frame may take: make the view smaller, or the step larger");
+    }
+  }
+  RenderControl control;
+  if (budget.deadline.count() > 0) control.deadline = std::chrono::steady_clock::now() + budget.deadline;
   JpegSettings settings;
   settings.quality = jpegQuality;
-  return renderEncoded(tools.backend, volume, frame, format, settings, tools.jpeg, tools.scratch);
+  return renderEncoded(tools.backend, volume, frame, format, settings, tools.jpeg, tools.scratch, control);
 }
 
-SessionFrame renderSessionFrame(FrameTools& tools, const FramePlan& plan) {
-  const EncodedImage image = renderFrame(tools, plan.volume->loaded, plan.view, ImageFormat::kJpeg, plan.jpegQuality);
+SessionFrame renderSessionFrame(FrameTools& tools, const FramePlan& plan, const FrameBudget& budget) {
+  const EncodedImage image =
+      renderFrame(tools, plan.volume->loaded, plan.view, ImageFormat::kJpeg, plan.jpegQuality, budget);
   protocol::FrameHeader header;
   header.flags = plan.flags;
   header.frameId = plan.frameId;

@@ -4,12 +4,14 @@
 
 #include <cstdint>
 #include <memory>
+#include <stdexcept>
 #include <vector>
 
 #include "render/backend.h"
 #include "render/image/image.h"
 #include "render/view/render_view.h"
 #include "render/volume/loaded_volume.h"
+#include "session/service_limits.h"
 #include "session/session_controller.h"
 
 namespace unveil::session {
@@ -22,11 +24,18 @@ struct FrameTools {
   ImageRgba8& scratch;
 };
 
+// A frame refused before it started: its work bound (render/work_estimate.h) exceeds the budget's maxSamples.
+class FrameWorkError : public std::runtime_error {
+ public:
+  using std::runtime_error::runtime_error;
+};
+
 // Prepares `view` for the volume (a lens with automatic values is resolved here; a resolved one is taken as it
 // is), renders it and encodes it. Throws FrameError for a view that cannot be rendered, BackendError and
-// ImageError for failures of the backend or the encoder.
+// ImageError for failures of the backend or the encoder, FrameWorkError for a frame beyond the budget's work and
+// RenderCancelled for one stopped at the budget's deadline.
 EncodedImage renderFrame(FrameTools& tools, const LoadedVolume& volume, const RenderView& view, ImageFormat format,
-                         int jpegQuality);
+                         int jpegQuality, const FrameBudget& budget = {});
 
 // A session's frame as it goes on the socket: the binary frame header (PROTOCOL.md section 5) and the JPEG.
 struct SessionFrame {
@@ -35,6 +44,6 @@ struct SessionFrame {
   double encodeMs = 0.0;
 };
 
-SessionFrame renderSessionFrame(FrameTools& tools, const FramePlan& plan);
+SessionFrame renderSessionFrame(FrameTools& tools, const FramePlan& plan, const FrameBudget& budget = {});
 
 }  // namespace unveil::session

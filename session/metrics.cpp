@@ -69,6 +69,12 @@ std::string prometheusText(const Metrics& m, const MetricsGauges& g) {
   out += "unveil_frames_rendered_total{source=\"rest\"} " + std::to_string(m.restFrames.load()) + "\n";
   counter(out, "unveil_frames_dropped_total", "Session frames replaced by a newer one before they were sent.",
           m.droppedFrames.load());
+  counter(out, "unveil_rest_bands_total", "Bands that large REST renders were cut into, each one worker turn.",
+          m.restBands.load());
+  counter(out, "unveil_renders_stopped_total", "Renders stopped at their deadline or because their client went.",
+          m.rendersStopped.load());
+  counter(out, "unveil_renders_refused_total", "Renders refused before they started: beyond the work budget.",
+          m.rendersRefused.load());
   counter(out, "unveil_commands_total", "Session commands received.", m.commands.load());
   counter(out, "unveil_command_errors_total", "Session commands answered with an error.", m.commandErrors.load());
   counter(out, "unveil_http_requests_total", "HTTP requests answered.", m.httpRequests.load());

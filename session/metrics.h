@@ -28,6 +28,9 @@ class MsHistogram {
 struct Metrics {
   std::atomic<std::uint64_t> sessionFrames{0};
   std::atomic<std::uint64_t> restFrames{0};
+  std::atomic<std::uint64_t> restBands{0};        // bands of REST renders cut for fairness
+  std::atomic<std::uint64_t> rendersStopped{0};   // stopped at a deadline or because the client went
+  std::atomic<std::uint64_t> rendersRefused{0};   // beyond the work budget
   std::atomic<std::uint64_t> droppedFrames{0};
   std::atomic<std::uint64_t> commands{0};
   std::atomic<std::uint64_t> commandErrors{0};

@@ -49,8 +49,11 @@ void RenderService::stop() {
   {
     const std::lock_guard lock(mutex_);
     stopping_ = true;
-    for (auto& client : ready_) client->state_ = RenderClient::State::kIdle;
-    dropped.swap(ready_);
+    for (auto& queue : ready_) {
+      for (auto& client : queue) client->state_ = RenderClient::State::kIdle;
+      for (auto& client : queue) dropped.push_back(std::move(client));
+      queue.clear();
+    }
   }
   // Outside the lock: the last reference to a client may go here, and its destructor may call back.
   dropped.clear();
@@ -67,7 +70,7 @@ void RenderService::schedule(std::shared_ptr<RenderClient> client) {
     switch (client->state_) {
       case RenderClient::State::kIdle:
         client->state_ = RenderClient::State::kQueued;
-        ready_.push_back(std::move(client));
+        ready_[static_cast<int>(client->priority_)].push_back(std::move(client));
         break;
       case RenderClient::State::kRunning:
         client->state_ = RenderClient::State::kRunningAgain;
@@ -151,11 +154,13 @@ std::vector<DeviceGroupStatus> RenderService::groupStatus() const {
 }
 
 std::shared_ptr<RenderClient> RenderService::takeClientFor(int group) {
-  for (auto it = ready_.begin(); it != ready_.end(); ++it) {
-    if ((*it)->group_ == RenderClient::kAnyGroup || (*it)->group_ == group) {
-      std::shared_ptr<RenderClient> client = std::move(*it);
-      ready_.erase(it);
-      return client;
+  for (auto& queue : ready_) {
+    for (auto it = queue.begin(); it != queue.end(); ++it) {
+      if ((*it)->group_ == RenderClient::kAnyGroup || (*it)->group_ == group) {
+        std::shared_ptr<RenderClient> client = std::move(*it);
+        queue.erase(it);
+        return client;
+      }
     }
   }
   return nullptr;
@@ -175,6 +180,7 @@ void RenderService::workerLoop(Worker& worker, int index) {
       return;
     }
     client->state_ = RenderClient::State::kRunning;
+    worker.busySince = std::chrono::steady_clock::now();
     lock.unlock();
     try {
       const std::lock_guard backendLock(worker.backendMutex);
@@ -184,9 +190,10 @@ void RenderService::workerLoop(Worker& worker, int index) {
       spdlog::error("render worker {}: unhandled error: {}", index, e.what());
     }
     lock.lock();
+    worker.busySince.reset();
     if (client->state_ == RenderClient::State::kRunningAgain && !stopping_) {
       client->state_ = RenderClient::State::kQueued;
-      ready_.push_back(std::move(client));
+      ready_[static_cast<int>(client->priority_)].push_back(std::move(client));
       wake_.notify_all();
     } else {
       client->state_ = RenderClient::State::kIdle;
@@ -261,7 +268,19 @@ std::string RenderService::backendName() const {
 
 std::size_t RenderService::queueDepth() const {
   const std::lock_guard lock(mutex_);
-  return ready_.size();
+  return ready_[0].size() + ready_[1].size();
+}
+
+std::chrono::milliseconds RenderService::longestBusy() const {
+  const auto now = std::chrono::steady_clock::now();
+  std::chrono::milliseconds longest{0};
+  const std::lock_guard lock(mutex_);
+  for (const auto& worker : workers_) {
+    if (worker->busySince) {
+      longest = std::max(longest, std::chrono::duration_cast<std::chrono::milliseconds>(now - *worker->busySince));
+    }
+  }
+  return longest;
 }
 
 }  // namespace unveil::session

@@ -10,6 +10,8 @@
 #include <exception>
 #include <future>
 #include <map>
+#include <optional>
+#include <chrono>
 #include <memory>
 #include <mutex>
 #include <string>
@@ -30,10 +32,16 @@ struct WorkerContext : FrameTools {
   int groupIndex = 0;  // the device group of the worker
 };
 
+// Interactive work (session frames) is taken before bulk work (REST renders and picks) whenever both wait; among
+// one priority, clients take turns in the order they became ready.
+enum class RenderPriority { kInteractive, kBulk };
+
 class RenderClient {
  public:
   static constexpr int kAnyGroup = -1;
+  explicit RenderClient(RenderPriority priority = RenderPriority::kInteractive) : priority_(priority) {}
   virtual ~RenderClient() = default;
+  RenderPriority priority() const { return priority_; }
   // Does the client's pending work (typically: one frame). Runs on a worker, never on two at once.
   virtual void runOnWorker(WorkerContext& context) = 0;
 
@@ -42,6 +50,7 @@ class RenderClient {
   enum class State { kIdle, kQueued, kRunning, kRunningAgain };
   // Guarded by the service's mutex.
   State state_ = State::kIdle;
+  RenderPriority priority_;
   int group_ = kAnyGroup;
   bool countedAsSession_ = false;
   bool sessionEnded_ = false;  // after releaseSession: never counted again
@@ -75,7 +84,8 @@ class RenderService {
   // Runs fn on a worker in turn with everyone else and waits for it; exceptions come back to the caller. With a
   // volume, on a worker of a group that holds it (the least loaded).
   template <typename Fn>
-  auto runNow(Fn fn, const LoadedVolume* volume = nullptr) -> std::invoke_result_t<Fn, WorkerContext&>;
+  auto runNow(Fn fn, const LoadedVolume* volume = nullptr, RenderPriority priority = RenderPriority::kBulk)
+      -> std::invoke_result_t<Fn, WorkerContext&>;
 
   // Binds a session to the least loaded group holding the volume, unless its group holds it already; returns the
   // group. Throws BackendError when no group holds the volume.
@@ -94,6 +104,9 @@ class RenderService {
   std::string backendName() const;
   std::string jpegEncoderName() const;
   std::size_t queueDepth() const;
+  // The longest time any worker has spent in its current client, zero when all are idle: a worker busy far
+  // beyond the longest bounded turn (a REST band, a session frame within its deadline) is stuck.
+  std::chrono::milliseconds longestBusy() const;
   std::size_t workerCount() const { return workers_.size(); }
   std::size_t groupCount() const { return groups_.size(); }
   // Stops the workers after their current client; waiting clients are dropped.
@@ -105,6 +118,7 @@ class RenderService {
     std::mutex backendMutex;  // backends take one call at a time
     std::thread thread;
     int group = 0;
+    std::optional<std::chrono::steady_clock::time_point> busySince;  // guarded by the service's mutex_
   };
   struct Group {
     std::string domain;
@@ -124,7 +138,8 @@ class RenderService {
   std::map<const LoadedVolume*, std::vector<bool>> residentOn_;
   mutable std::mutex mutex_;
   std::condition_variable wake_;
-  std::deque<std::shared_ptr<RenderClient>> ready_;
+  // Ready clients by priority: ready_[0] interactive, ready_[1] bulk.
+  std::deque<std::shared_ptr<RenderClient>> ready_[2];
   bool stopping_ = false;
 };
 
@@ -132,7 +147,7 @@ namespace detail {
 template <typename Fn, typename Result>
 class OneShotClient final : public RenderClient {
  public:
-  explicit OneShotClient(Fn fn) : fn_(std::move(fn)) {}
+  OneShotClient(Fn fn, RenderPriority priority) : RenderClient(priority), fn_(std::move(fn)) {}
   void runOnWorker(WorkerContext& context) override {
     try {
       if constexpr (std::is_void_v<Result>) {
@@ -154,9 +169,10 @@ class OneShotClient final : public RenderClient {
 }  // namespace detail
 
 template <typename Fn>
-auto RenderService::runNow(Fn fn, const LoadedVolume* volume) -> std::invoke_result_t<Fn, WorkerContext&> {
+auto RenderService::runNow(Fn fn, const LoadedVolume* volume, RenderPriority priority)
+    -> std::invoke_result_t<Fn, WorkerContext&> {
   using Result = std::invoke_result_t<Fn, WorkerContext&>;
-  auto client = std::make_shared<detail::OneShotClient<Fn, Result>>(std::move(fn));
+  auto client = std::make_shared<detail::OneShotClient<Fn, Result>>(std::move(fn), priority);
   if (volume) {
     const std::lock_guard lock(mutex_);
     client->group_ = chooseDeviceGroup(groupStatusLocked(), holdersLocked(*volume));

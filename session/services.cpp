@@ -16,6 +16,7 @@
 #include "protocol/view_json.h"
 #include "render/frame.h"
 #include "render/io/volume_loader.h"
+#include "render/work_estimate.h"
 #include "session/lens_select.h"
 #include "session/view_conversion.h"
 
@@ -113,7 +114,27 @@ class Services::BusyGuard {
 Services::Services(ServiceLimits limits, fs::path dataDir, VolumeRegistry& volumes, RenderService& render,
                                Metrics& metrics, SessionHub& sessions)
     : limits_(limits), dataDir_(std::move(dataDir)), volumes_(volumes), render_(render), metrics_(metrics),
-      sessions_(sessions) {}
+      sessions_(sessions),
+      memory_(limits.maxVolumeMemoryBytes != 0 ? limits.maxVolumeMemoryBytes
+                                               : defaultVolumeMemoryBytes(ServiceLimits::kDefaultVolumeMemoryShare)) {}
+
+LoadOptions Services::loadOptions(const fs::path& confineTo, std::shared_ptr<VolumeMemory::Reservation>& reservation) {
+  LoadOptions options;
+  options.confineTo = confineTo;
+  options.memoryBudgetBytes = memory_.availableBytes();
+  options.reserveMemory = [this, &reservation](std::uint64_t bytes) {
+    reservation = memory_.tryReserve(bytes);
+    return reservation != nullptr;
+  };
+  return options;
+}
+
+void Services::throwLoadError(const std::exception& e, const std::string& message, std::string field) {
+  if (dynamic_cast<const VolumeMemoryError*>(&e) != nullptr) {
+    throw ApiError(507, ec::kBusy, message + " (--max-volume-memory)", std::move(field));
+  }
+  throw ApiError(400, ec::kInvalidVolume, message, std::move(field));
+}
 
 json volumeSummaryJson(const VolumeRecord& record) {
   const Volume& v = record.loaded.volume;
@@ -147,13 +168,22 @@ json volumeDetailsJson(const VolumeRecord& record) {
 }
 
 json Services::health() {
-  return json{{"status", "ok"},
+  const std::chrono::milliseconds busy = render_.longestBusy();
+  const bool stuck = limits_.stuckWorkerAfter.count() > 0 && busy > limits_.stuckWorkerAfter;
+  json out{{"status", stuck ? "unhealthy" : "ok"},
+              {"longestRenderTurnMs", busy.count()},
+              {"volumeMemory", json{{"usedBytes", memory_.usedBytes()}, {"capacityBytes", memory_.capacityBytes()}}},
               {"version", UNVEIL_VERSION},
               {"backend", render_.backendName()},
               {"volumes", volumes_.size()},
               {"sessions", sessions_.size()},
               {"jpegEncoder", render_.jpegEncoderName()},
               {"devices", devices()}};
+  if (stuck) {
+    out["reason"] = "a render worker has been in one turn for " + std::to_string(busy.count()) + " ms, more than " +
+                    std::to_string(limits_.stuckWorkerAfter.count()) + " ms: restart the server";
+  }
+  return out;
 }
 
 json Services::devices() {
@@ -180,10 +210,20 @@ VolumeHandle Services::requireVolume(const std::string& id) const {
 json Services::volumeDetails(const std::string& id) { return volumeDetailsJson(*requireVolume(id)); }
 
 std::shared_ptr<VolumeRecord> Services::registerVolume(const std::string& preferredId, Volume volume,
-                                                             bool uniqueSuffix) {
+                                                       bool uniqueSuffix,
+                                                       std::shared_ptr<VolumeMemory::Reservation> memory) {
+  if (!memory) {
+    memory = memory_.tryReserve(volume.memoryBytes());
+    if (!memory) {
+      throw ApiError(507, ec::kBusy, "the volume needs " + std::to_string(volume.memoryBytes()) + " bytes, more than the " +
+                                         std::to_string(memory_.availableBytes()) +
+                                         " bytes of memory left for volumes (--max-volume-memory)");
+    }
+  }
   std::shared_ptr<VolumeRecord> record;
   try {
     record = volumes_.add(preferredId, std::move(volume), uniqueSuffix);
+    record->memory = std::move(memory);
   } catch (const std::invalid_argument& e) {
     throw ApiError(409, ec::kInvalidField, e.what(), "id");
   }
@@ -234,14 +274,14 @@ int Services::loadDirectory(const fs::path& dir) {
   std::sort(candidates.begin(), candidates.end());
   candidates.erase(std::unique(candidates.begin(), candidates.end()), candidates.end());
   int added = 0;
-  LoadOptions options;
-  options.confineTo = dir;  // detached data files and series slices too
   for (const fs::path& p : candidates) {
     try {
-      Volume volume = unveil::loadVolume(p, options);
+      std::shared_ptr<VolumeMemory::Reservation> reservation;
+      // Confined to the directory: detached data files and series slices too.
+      Volume volume = unveil::loadVolume(p, loadOptions(dir, reservation));
       if (volume.name.empty()) volume.name = p.filename().string();
       volume.provenance.file = p.lexically_relative(dir).generic_string();
-      registerVolume(protocol::volumeIdFromName(p.stem().string()), std::move(volume), true);
+      registerVolume(protocol::volumeIdFromName(p.stem().string()), std::move(volume), true, std::move(reservation));
       ++added;
     } catch (const std::exception& e) {
       spdlog::warn("skipping {}: {}", p.string(), e.what());
@@ -275,19 +315,19 @@ json Services::loadVolume(const protocol::VolumeLoadRequest& request) {
     throw ApiError(415, ec::kUnsupportedMediaType, "not a volume format this server reads", "path");
   }
   BusyGuard guard(*this);
-  LoadOptions options;
-  options.confineTo = dataDir_;  // its data files too, not only the path resolveDataPath checked
+  std::shared_ptr<VolumeMemory::Reservation> reservation;
   Volume volume;
   try {
-    volume = unveil::loadVolume(path, options);
+    // Confined to the data directory: its data files too, not only the path resolveDataPath checked.
+    volume = unveil::loadVolume(path, loadOptions(dataDir_, reservation));
   } catch (const std::exception& e) {
-    throw ApiError(400, ec::kInvalidVolume, e.what(), "path");
+    throwLoadError(e, e.what(), "path");
   }
   if (volume.name.empty()) volume.name = path.filename().string();
   std::error_code error;
   volume.provenance.file = path.lexically_relative(fs::canonical(dataDir_, error)).generic_string();
   const std::string id = request.id.value_or(protocol::volumeIdFromName(path.stem().string()));
-  return volumeDetailsJson(*registerVolume(id, std::move(volume), !request.id.has_value()));
+  return volumeDetailsJson(*registerVolume(id, std::move(volume), !request.id.has_value(), std::move(reservation)));
 }
 
 json Services::uploadVolume(std::string_view bytes, const std::string& format,
@@ -308,21 +348,22 @@ json Services::uploadVolume(std::string_view bytes, const std::string& format,
   if (findVolumeFormat(file.path()) == nullptr) {
     throw ApiError(415, ec::kUnsupportedMediaType, "this server has no loader for " + std::string(it->name), "format");
   }
-  LoadOptions options;
-  options.confineTo = file.path();  // the upload is one file: a header naming a data file is refused
+  std::shared_ptr<VolumeMemory::Reservation> reservation;
   Volume volume;
   try {
-    volume = unveil::loadVolume(file.path(), options);
+    // The upload is one file: a header naming a data file is refused.
+    volume = unveil::loadVolume(file.path(), loadOptions(file.path(), reservation));
   } catch (const std::exception& e) {
     // The message names the temporary file, which means nothing to the client.
     std::string message = e.what();
     const std::string tempName = file.path().string();
     for (std::size_t at; (at = message.find(tempName)) != std::string::npos;) message.replace(at, tempName.size(), "upload");
-    throw ApiError(400, ec::kInvalidVolume, message);
+    throwLoadError(e, message, "");
   }
   volume.provenance.source = "upload";
   if (volume.name.empty()) volume.name = id.value_or("upload");
-  return volumeDetailsJson(*registerVolume(id.value_or("upload"), std::move(volume), !id.has_value()));
+  return volumeDetailsJson(
+      *registerVolume(id.value_or("upload"), std::move(volume), !id.has_value(), std::move(reservation)));
 }
 
 void Services::deleteVolume(const std::string& id) {
@@ -333,16 +374,76 @@ void Services::deleteVolume(const std::string& id) {
   spdlog::info("volume {} deleted", id);
 }
 
-EncodedImage Services::render(const protocol::RenderRequest& request) {
+EncodedImage Services::render(const protocol::RenderRequest& request, const CallContext& call) {
   BusyGuard guard(*this);
   const VolumeHandle volume = requireVolume(request.volume);
   const RenderView view = toRender(request.view);
+  const FrameBudget& budget = limits_.restRender;
+  RenderControl control;
+  if (budget.deadline.count() > 0) control.deadline = std::chrono::steady_clock::now() + budget.deadline;
+  // Stops the render between bands, and inside a band at its next tile or launch slice.
+  auto checkCaller = [&] {
+    if (call.clientGone && call.clientGone()) control.cancel();
+    switch (control.stopReason()) {
+      case RenderStop::kNone: return;
+      case RenderStop::kCancelled:
+        metrics_.rendersStopped++;
+        throw ApiError(499, ec::kCancelled, "the client closed the connection");
+      case RenderStop::kDeadline:
+        metrics_.rendersStopped++;
+        throw ApiError(503, ec::kDeadlineExceeded, "the render passed its deadline of " +
+                                                       std::to_string(budget.deadline.count()) + " ms");
+    }
+  };
+  auto onWorker = [&](auto fn) {
+    checkCaller();
+    return render_.runNow([&](WorkerContext& context) {
+      if (volume->removed) throw ApiError(404, ec::kUnknownVolume, "the volume was deleted", "volume");
+      return fn(context);
+    }, &volume->loaded, RenderPriority::kBulk);
+  };
   EncodedImage image;
   try {
-    image = render_.runNow([&](WorkerContext& context) {
-      if (volume->removed) throw ApiError(404, ec::kUnknownVolume, "the volume was deleted", "volume");
-      return renderFrame(context, volume->loaded, view, toRender(request.format), request.jpegQuality);
-    }, &volume->loaded);
+    struct Plan {
+      PreparedFrame frame;
+      std::vector<RowBand> bands;
+    };
+    // Preparing resolves an automatic lens (a bounded search): a turn of its own.
+    const Plan plan = onWorker([&](WorkerContext&) {
+      Plan p{prepareFrame(volume->loaded.volume, &volume->loaded.ranges, view), {}};
+      const RenderWork work = estimateRenderWork(p.frame, volume->loaded.volume);
+      if (budget.maxSamples != 0 && work.samples > budget.maxSamples) {
+        metrics_.rendersRefused++;
+        throw ApiError(422, ec::kTooMuchWork,
+                       "the render would take up to " + std::to_string(work.samples) + " samples, more than the " +
+                           std::to_string(budget.maxSamples) + " a render may take: make it smaller, or the step larger");
+      }
+      p.bands = splitRowsByWork(p.frame, volume->loaded.volume, RowBand{}, std::max<std::uint64_t>(limits_.restBandSamples, 1));
+      return p;
+    });
+    JpegSettings settings;
+    settings.quality = request.jpegQuality;
+    if (plan.bands.size() <= 1) {
+      image = onWorker([&](WorkerContext& context) {
+        return renderEncoded(context.backend, volume->loaded, plan.frame, toRender(request.format), settings,
+                             context.jpeg, context.scratch, control);
+      });
+    } else {
+      ImageRgba8 pixels(plan.frame.params.camera.width, plan.frame.params.camera.height);
+      RenderStats stats;
+      for (const RowBand& band : plan.bands) {
+        stats += onWorker([&](WorkerContext& context) {
+          return context.backend.renderRows(volume->loaded, plan.frame, band, pixels, control);
+        });
+        metrics_.restBands++;
+      }
+      checkCaller();
+      JpegEncoder encoder;
+      image = encodeOnHost(pixels, toRender(request.format), settings, encoder, stats);
+    }
+  } catch (const RenderCancelled&) {
+    checkCaller();
+    throw ApiError(503, ec::kBusy, "the render was stopped");
   } catch (const FrameError& e) {
     throw ApiError(400, ec::kRenderFailed, e.what());
   } catch (const BackendError& e) {
@@ -358,11 +459,12 @@ EncodedImage Services::render(const protocol::RenderRequest& request) {
   return image;
 }
 
-json Services::pick(const protocol::PickRequest& request) {
+json Services::pick(const protocol::PickRequest& request, const CallContext& call) {
   BusyGuard guard(*this);
   const VolumeHandle volume = requireVolume(request.volume);
   const RenderView view = toRender(request.view);
   const Vec2f px{static_cast<float>(request.px[0]), static_cast<float>(request.px[1])};
+  if (call.clientGone && call.clientGone()) throw ApiError(499, ec::kCancelled, "the client closed the connection");
   try {
     const LensSelection selection = render_.runNow([&](WorkerContext&) {
       return selectLens(volume->loaded.volume, &volume->loaded.ranges, view, px,

@@ -36,13 +36,20 @@ class Services final : public ApiServices {
   nlohmann::json uploadVolume(std::string_view bytes, const std::string& format,
                               const std::optional<std::string>& id) override;
   void deleteVolume(const std::string& id) override;
-  EncodedImage render(const protocol::RenderRequest& request) override;
-  nlohmann::json pick(const protocol::PickRequest& request) override;
+  // Prepared on a worker, refused beyond limits().restRender.maxSamples, then rendered band by band (bands of at
+  // most limits().restBandSamples, each a bulk turn on a worker, so that waiting session frames go first) and
+  // encoded on the calling thread; stopped at its deadline or when the client goes.
+  EncodedImage render(const protocol::RenderRequest& request, const CallContext& call) override;
+  nlohmann::json pick(const protocol::PickRequest& request, const CallContext& call) override;
   std::string metricsText() override;
 
   // Registers a volume with the registry and every backend (startup, data directory scan, REST loads).
   // Throws ApiError (409 for a taken id with uniqueSuffix off, 507 when a backend cannot hold it).
-  std::shared_ptr<VolumeRecord> registerVolume(const std::string& preferredId, Volume volume, bool uniqueSuffix);
+  // `memory` is the load's reservation (from loadOptions); without one the volume's bytes are reserved here, and a
+  // volume beyond what is left of the budget is refused (507).
+  std::shared_ptr<VolumeRecord> registerVolume(const std::string& preferredId, Volume volume, bool uniqueSuffix,
+                                               std::shared_ptr<VolumeMemory::Reservation> memory = nullptr);
+  const VolumeMemory& volumeMemory() const { return memory_; }
   // Loads every volume file under dir (a bad file is logged and skipped). Returns how many were added.
   int loadDirectory(const std::filesystem::path& dir);
 
@@ -50,6 +57,12 @@ class Services final : public ApiServices {
   // Counts a render or pick for the busy limit; 503 beyond it.
   class BusyGuard;
   VolumeHandle requireVolume(const std::string& id) const;
+  // Options for a load confined to `confineTo` within what is left of the memory budget; the load's reservation
+  // lands in `reservation`.
+  LoadOptions loadOptions(const std::filesystem::path& confineTo,
+                          std::shared_ptr<VolumeMemory::Reservation>& reservation);
+  // A load that failed, as the API's error: 507 when the memory budget refused it, else 400 invalid_volume.
+  [[noreturn]] static void throwLoadError(const std::exception& e, const std::string& message, std::string field);
   std::filesystem::path resolveDataPath(const std::string& relative) const;
 
   ServiceLimits limits_;
@@ -58,6 +71,7 @@ class Services final : public ApiServices {
   RenderService& render_;
   Metrics& metrics_;
   SessionHub& sessions_;
+  VolumeMemory memory_;
   std::atomic<int> restInFlight_{0};
 };
 

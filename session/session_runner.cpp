@@ -9,9 +9,10 @@ namespace unveil::session {
 namespace ec = protocol::error_code;
 
 SessionRunner::SessionRunner(VolumeRegistry& volumes, RenderService& render, Metrics& metrics,
-                             protocol::ProtocolLimits limits, SessionTiming timing)
+                             protocol::ProtocolLimits limits, SessionTiming timing, FrameBudget frameBudget)
     : render_(render),
       metrics_(metrics),
+      frameBudget_(frameBudget),
       controller_([&volumes](const std::string& id) { return volumes.find(id); }, limits, timing) {}
 
 SessionDelivery SessionRunner::runOnWorker(WorkerContext& worker, RenderClient& client) {
@@ -46,7 +47,7 @@ SessionDelivery SessionRunner::runOnWorker(WorkerContext& worker, RenderClient& 
   if (step.frame) {
     const FramePlan& plan = *step.frame;
     try {
-      SessionFrame frame = renderSessionFrame(worker, plan);
+      SessionFrame frame = renderSessionFrame(worker, plan, frameBudget_);
       out.frame = std::move(frame.message);
       out.renderMs = frame.renderMs;
       metrics_.sessionFrames++;
@@ -56,6 +57,18 @@ SessionDelivery SessionRunner::runOnWorker(WorkerContext& worker, RenderClient& 
         metrics_.commandToFrameMs.observe(
             std::chrono::duration<double, std::milli>(Clock::now() - *plan.oldestInputAt).count());
       }
+    } catch (const FrameWorkError& e) {
+      metrics_.rendersRefused++;
+      step.replies.push_back(
+          protocol::errorMessageJson(protocol::ProtocolError(ec::kTooMuchWork, e.what()), plan.lastCommandId).dump());
+      ++step.commandErrors;
+    } catch (const RenderCancelled&) {
+      metrics_.rendersStopped++;
+      const std::string message = "the frame passed its deadline of " + std::to_string(frameBudget_.deadline.count()) +
+                                  " ms: make the view smaller, or the step larger";
+      step.replies.push_back(
+          protocol::errorMessageJson(protocol::ProtocolError(ec::kDeadlineExceeded, message), plan.lastCommandId).dump());
+      ++step.commandErrors;
     } catch (const std::exception& e) {
       step.replies.push_back(
           protocol::errorMessageJson(protocol::ProtocolError(ec::kRenderFailed, e.what()), plan.lastCommandId).dump());

@@ -10,6 +10,7 @@
 
 #include "session/metrics.h"
 #include "session/render_service.h"
+#include "session/service_limits.h"
 #include "session/session_controller.h"
 
 namespace unveil::session {
@@ -26,8 +27,10 @@ struct SessionDelivery {
 
 class SessionRunner {
  public:
+  // `frameBudget` bounds each frame (ServiceLimits::sessionFrame): a frame beyond its work is answered with a
+  // too_much_work error, one past its deadline with deadline_exceeded.
   SessionRunner(VolumeRegistry& volumes, RenderService& render, Metrics& metrics, protocol::ProtocolLimits limits,
-                SessionTiming timing);
+                SessionTiming timing, FrameBudget frameBudget = {});
 
   // Thread-safe, as SessionController::enqueue.
   SessionController& controller() { return controller_; }
@@ -39,6 +42,7 @@ class SessionRunner {
  private:
   RenderService& render_;
   Metrics& metrics_;
+  FrameBudget frameBudget_;
   SessionController controller_;
   std::optional<FramePlan> deferredPlan_;  // touched only on workers, one at a time
 };

@@ -11,6 +11,7 @@
 #include <vector>
 
 #include "render/backend.h"
+#include "session/volume_memory.h"
 
 namespace unveil::session {
 
@@ -25,6 +26,8 @@ struct VolumeRecord {
   std::atomic<bool> removed{false};
   // Backend memory, measured once the backends took the volume.
   std::atomic<std::uint64_t> residentBytes{0};
+  // Its share of the host memory budget, given back when the record is freed.
+  std::shared_ptr<VolumeMemory::Reservation> memory;
 };
 
 using VolumeHandle = std::shared_ptr<const VolumeRecord>;

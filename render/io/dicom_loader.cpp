@@ -125,7 +125,7 @@ SliceInfo readSlice(const std::filesystem::path& path, const LoadOptions& option
                                std::to_string(maxFileBytes) + ")");
   }
   if (options.memoryBudgetBytes && fileSize > *options.memoryBudgetBytes) {
-    throwVolumeError(path, "is " + std::to_string(fileSize) + " bytes, more than the " +
+    detail::throwVolumeMemoryError(path, "is " + std::to_string(fileSize) + " bytes, more than the " +
                                std::to_string(*options.memoryBudgetBytes) + " bytes of memory left for volumes");
   }
   detail::checkDicomElementLengths(input.stream(), fileSize, path);

@@ -24,6 +24,10 @@ void throwVolumeError(const std::filesystem::path& path, const std::string& prob
   throw VolumeError(path.string() + ": " + problem);
 }
 
+void throwVolumeMemoryError(const std::filesystem::path& path, const std::string& problem) {
+  throw VolumeMemoryError(path.string() + ": " + problem);
+}
+
 namespace {
 
 // A read-only stream buffer over a file descriptor it owns: buffered reads, large reads straight into the
@@ -249,7 +253,7 @@ std::uint64_t checkedLoadBytes(const std::filesystem::path& path, VoxelType type
   if (options.memoryBudgetBytes) {
     const std::uint64_t budget = *options.memoryBudgetBytes;
     if (bytes > budget || workingBytes > budget - bytes) {
-      throwVolumeError(path, "needs " + std::to_string(bytes) + " bytes for a " + std::to_string(dims.x) + "x" +
+      throwVolumeMemoryError(path, "needs " + std::to_string(bytes) + " bytes for a " + std::to_string(dims.x) + "x" +
                                  std::to_string(dims.y) + "x" + std::to_string(dims.z) + " " + voxelTypeName(type) +
                                  " volume" +
                                  (workingBytes > 0 ? " and " + std::to_string(workingBytes) + " to read it" : "") +
@@ -264,7 +268,7 @@ Volume allocateVolume(const std::filesystem::path& path, VoxelType type, Vec3i d
                       const LoadOptions& options, std::uint64_t workingBytes) {
   const std::uint64_t bytes = checkedLoadBytes(path, type, dims, options, workingBytes);
   if (options.reserveMemory && !options.reserveMemory(bytes + workingBytes)) {
-    throwVolumeError(path, "needs " + std::to_string(bytes + workingBytes) +
+    throwVolumeMemoryError(path, "needs " + std::to_string(bytes + workingBytes) +
                                " bytes of memory, which the server cannot give it now");
   }
   return Volume(type, dims, spacingMm, options.limits);

@@ -15,6 +15,8 @@
 namespace unveil::detail {
 
 [[noreturn]] void throwVolumeError(const std::filesystem::path& path, const std::string& problem);
+// The same as a VolumeMemoryError: the memory budget refused the load.
+[[noreturn]] void throwVolumeMemoryError(const std::filesystem::path& path, const std::string& problem);
 
 // A regular file opened for reading: its size when it was opened and a stream over its descriptor (reads and
 // seeks go to that one file, whatever happens to its name afterwards).

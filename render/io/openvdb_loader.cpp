@@ -353,7 +353,7 @@ Volume readVdb(detail::InputFile& file, const LoadOptions& options) {
       static_cast<std::uint64_t>(chosen->descriptor.getEndPos() - chosen->descriptor.getGridPos());
   const std::uint64_t maxTreeBytes = gridBytes * kMaxTreeBytesPerFileByte;
   if (options.memoryBudgetBytes && maxTreeBytes > *options.memoryBudgetBytes) {
-    throwVolumeError(path, "grid '" + gridName + "' may take up to " + std::to_string(maxTreeBytes) +
+    detail::throwVolumeMemoryError(path, "grid '" + gridName + "' may take up to " + std::to_string(maxTreeBytes) +
                                " bytes in memory as it is read (" + std::to_string(gridBytes) +
                                " bytes in the file), more than the " + std::to_string(*options.memoryBudgetBytes) +
                                " bytes of memory left for volumes");

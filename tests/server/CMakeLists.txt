@@ -5,7 +5,7 @@ unveil_add_test(unveil_server_unit_tests
   LIBS unveil_server)
 unveil_add_test(unveil_server_integration_tests
   SOURCES rest_integration_test.cpp session_integration_test.cpp serve_command_test.cpp access_integration_test.cpp
-          tls_test.cpp test_client.cpp server_test_util.cpp
+          tls_test.cpp bounded_work_test.cpp test_client.cpp server_test_util.cpp
   LIBS unveil_server)
 # The serve command test starts the real executable.
 target_compile_definitions(unveil_server_integration_tests PRIVATE UNVEIL_EXECUTABLE="$<TARGET_FILE:unveil>")

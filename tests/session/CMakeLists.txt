@@ -2,5 +2,5 @@
 # the render workers and device groups.
 unveil_add_test(unveil_session_tests
   SOURCES session_controller_test.cpp frame_pipeline_test.cpp render_service_test.cpp device_groups_test.cpp
-          access_test.cpp
+          access_test.cpp client_quota_test.cpp
   LIBS unveil_session)

@@ -7,6 +7,7 @@
 #include <condition_variable>
 #include <mutex>
 #include <string>
+#include <thread>
 #include <vector>
 
 #include "session/backend_selection.h"
@@ -33,8 +34,9 @@ struct Log {
 // Runs `turns` times, asking for another turn each time (a session whose user never stops).
 class GreedyClient final : public RenderClient, public std::enable_shared_from_this<GreedyClient> {
  public:
-  GreedyClient(std::string name, RenderService& service, Log& log, int turns)
-      : name_(std::move(name)), service_(service), log_(log), turns_(turns) {}
+  GreedyClient(std::string name, RenderService& service, Log& log, int turns,
+               RenderPriority priority = RenderPriority::kInteractive)
+      : RenderClient(priority), name_(std::move(name)), service_(service), log_(log), turns_(turns) {}
   void runOnWorker(WorkerContext&) override {
     log_.add(name_);
     if (--turns_ > 0) service_.schedule(shared_from_this());
@@ -91,6 +93,39 @@ TEST(RenderService, BusyClientDoesNotStarveOthers) {
   const std::vector<std::string> expected{"A", "B", "C", "A", "B", "C", "A", "B", "C", "A", "A"};
   const std::lock_guard lock(log.mutex);
   EXPECT_EQ(std::vector<std::string>(log.runs.begin(), log.runs.begin() + 11), expected);
+}
+
+TEST(RenderService, InteractiveWorkGoesBeforeBulkWork) {
+  RenderService service(makeBackends({.backend = "cpu", .cpuThreads = 1}));
+  Log log;
+  auto gate = std::make_shared<GateClient>();
+  service.schedule(gate);
+  gate->waitEntered();
+  // The REST bands queue first, the session frames after them: the session still goes first.
+  auto rest = std::make_shared<GreedyClient>("R", service, log, 3, RenderPriority::kBulk);
+  auto other = std::make_shared<GreedyClient>("Q", service, log, 2, RenderPriority::kBulk);
+  auto session = std::make_shared<GreedyClient>("S", service, log, 2);
+  service.schedule(rest);
+  service.schedule(other);
+  service.schedule(session);
+  gate->open();
+  ASSERT_TRUE(log.waitFor(7));
+  const std::vector<std::string> expected{"S", "S", "R", "Q", "R", "Q", "R"};
+  const std::lock_guard lock(log.mutex);
+  EXPECT_EQ(log.runs, expected);
+}
+
+TEST(RenderService, LongestBusyIsTheCurrentTurnsAge) {
+  RenderService service(makeBackends({.backend = "cpu", .cpuThreads = 1}));
+  EXPECT_EQ(service.longestBusy().count(), 0);
+  auto gate = std::make_shared<GateClient>();
+  service.schedule(gate);
+  gate->waitEntered();
+  std::this_thread::sleep_for(std::chrono::milliseconds(30));
+  EXPECT_GE(service.longestBusy().count(), 30);
+  gate->open();
+  service.runNow([](WorkerContext&) {});  // after the gate's turn
+  EXPECT_LT(service.longestBusy().count(), 30);
 }
 
 TEST(RenderService, RescheduleWhileRunningGivesOneMoreTurn) {
