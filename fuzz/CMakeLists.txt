@@ -29,6 +29,22 @@ unveil_fuzz_library(unveil_fuzz_vector
   SOURCES ${PROJECT_SOURCE_DIR}/vector/readers.cpp ${PROJECT_SOURCE_DIR}/vector/vtk_polydata.cpp
   LIBS unveil_fuzz_protocol ZLIB::ZLIB)
 
+# The HTTP request path: Beast (compiled once here, as the server does), the access guard, the router.
+find_package(Boost 1.74 REQUIRED COMPONENTS system)
+find_package(OpenSSL REQUIRED)
+find_package(spdlog REQUIRED)
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(sodium REQUIRED IMPORTED_TARGET libsodium)
+unveil_fuzz_library(unveil_fuzz_http
+  SOURCES ${PROJECT_SOURCE_DIR}/server/net_impl.cpp ${PROJECT_SOURCE_DIR}/server/access_guard.cpp
+          ${PROJECT_SOURCE_DIR}/server/router.cpp ${PROJECT_SOURCE_DIR}/server/routes.cpp
+          ${PROJECT_SOURCE_DIR}/server/openapi.cpp ${PROJECT_SOURCE_DIR}/server/static_files.cpp
+          ${PROJECT_SOURCE_DIR}/session/access.cpp
+  LIBS unveil_fuzz_protocol Boost::headers Boost::system OpenSSL::SSL OpenSSL::Crypto spdlog::spdlog PkgConfig::sodium
+       Threads::Threads)
+target_compile_definitions(unveil_fuzz_http PUBLIC BOOST_ASIO_SEPARATE_COMPILATION BOOST_BEAST_SEPARATE_COMPILATION
+  BOOST_ASIO_NO_DEPRECATED)
+
 # Every target, for `cmake --build build-fuzz --target unveil_fuzzers`.
 add_custom_target(unveil_fuzzers)
 
@@ -72,6 +88,7 @@ unveil_add_fuzzer(session_command SOURCES session_command_fuzzer.cpp LIBS unveil
 unveil_add_fuzzer(rest_messages SOURCES rest_messages_fuzzer.cpp LIBS unveil_fuzz_protocol)
 unveil_add_fuzzer(json_guard SOURCES json_guard_fuzzer.cpp LIBS unveil_fuzz_protocol)
 unveil_add_fuzzer(frame_header SOURCES frame_header_fuzzer.cpp LIBS unveil_fuzz_protocol)
+unveil_add_fuzzer(http_request SOURCES http_request_fuzzer.cpp LIBS unveil_fuzz_http)
 
 # The OpenVDB seeds, written from the real grids (see fuzz/corpus/README.md).
 add_executable(unveil_fuzz_vdb_seeds make_vdb_seeds.cpp)

@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
-# Builds the libFuzzer targets (clang, in build-fuzz/) when needed, then runs one target, or each in turn, for SECONDS.
+# Builds the libFuzzer targets (clang, in build-fuzz/) when needed, then runs one target, or all of them (one per
+# core at a time, UNVEIL_FUZZ_JOBS), each for SECONDS.
 # Usage: scripts/fuzz.sh TARGET|all SECONDS [more libFuzzer flags]
 #   UNVEIL_FUZZ_FRESH=1   start from the committed seeds alone (fuzz/corpus/TARGET) in a throw-away folder (CI);
 #                         otherwise new inputs accumulate in build-fuzz/corpus/TARGET across runs (campaigns)
@@ -30,27 +31,46 @@ else
   targets=$target
 fi
 
-mkdir -p "$build_dir/artifacts"
-failed=""
-for t in $targets; do
-  seeds="fuzz/corpus/$t"
+mkdir -p "$build_dir/artifacts" "$build_dir/logs"
+# Targets run side by side, UNVEIL_FUZZ_JOBS at a time (default: one per core), each for the full SECONDS.
+jobs=${UNVEIL_FUZZ_JOBS:-$(nproc)}
+run_one() {
+  local t=$1 work
+  shift
+  local seeds="fuzz/corpus/$t"
   if [ "${UNVEIL_FUZZ_FRESH:-0}" = 1 ]; then
     work=$(mktemp -d "${TMPDIR:-/tmp}/unveil-fuzz-corpus-XXXXXX")
   else
     work="$build_dir/corpus/$t"
     mkdir -p "$work"
   fi
-  flags=(-max_total_time="$seconds" -timeout=10 -rss_limit_mb=2048 -malloc_limit_mb=512 -print_final_stats=1
-         -artifact_prefix="$build_dir/artifacts/$t-")
+  local flags=(-max_total_time="$seconds" -timeout=10 -rss_limit_mb=2048 -malloc_limit_mb=512 -print_final_stats=1
+               -artifact_prefix="$build_dir/artifacts/$t-")
   [ -f "fuzz/dict/$t.dict" ] && flags+=(-dict="fuzz/dict/$t.dict")
   [ -n "${UNVEIL_FUZZ_SEED:-}" ] && flags+=(-seed="$UNVEIL_FUZZ_SEED")
-  echo "== fuzz_$t for ${seconds}s (corpus $work, seeds $seeds)"
-  if ! "$build_dir/fuzz/fuzz_$t" "${flags[@]}" "$@" "$work" "$seeds"; then
+  local status=0
+  "$build_dir/fuzz/fuzz_$t" "${flags[@]}" "$@" "$work" "$seeds" > "$build_dir/logs/$t.log" 2>&1 || status=$?
+  [ "${UNVEIL_FUZZ_FRESH:-0}" = 1 ] && rm -rf "$work"
+  return $status
+}
+failed=""
+for t in $targets; do
+  while [ "$(jobs -rp | wc -l)" -ge "$jobs" ]; do sleep 0.5; done
+  rm -f "$build_dir/logs/$t.status"
+  ( status=0; run_one "$t" "$@" || status=$?; echo "$status" > "$build_dir/logs/$t.status" ) &
+done
+wait
+for t in $targets; do
+  if [ "$(cat "$build_dir/logs/$t.status" 2>/dev/null || echo 1)" = 0 ]; then
+    runs=$(grep -o 'stat::number_of_executed_units: *[0-9]*' "$build_dir/logs/$t.log" | grep -o '[0-9]*$' || echo '?')
+    echo "== fuzz_$t for ${seconds}s: ok, $runs runs"
+  else
+    echo "== fuzz_$t for ${seconds}s: FAILED; the end of its log:"
+    tail -n 60 "$build_dir/logs/$t.log"
     failed="$failed $t"
   fi
-  [ "${UNVEIL_FUZZ_FRESH:-0}" = 1 ] && rm -rf "$work"
 done
 if [ -n "$failed" ]; then
-  echo "fuzzing found problems in:$failed (inputs in $build_dir/artifacts/)" >&2
+  echo "fuzzing found problems in:$failed (inputs in $build_dir/artifacts/, logs in $build_dir/logs/)" >&2
   exit 1
 fi
