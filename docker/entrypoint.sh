@@ -16,7 +16,11 @@ for pair in BIND:--bind PORT:--port IO_THREADS:--io-threads BACKEND:--backend GP
   SCENARIO:--scenario SCENARIO_CACHE:--scenario-cache SCENARIO_GRID:--scenario-grid AUTH:--auth \
   TOKENS_FILE:--tokens-file TRUSTED_PROXY:--trusted-proxy USER_HEADER:--user-header ROLE_HEADER:--role-header \
   LOGIN_HOURS:--login-hours PUBLIC_HOST:--public-host ALLOWED_ORIGIN:--allowed-origin CORS_ORIGIN:--cors-origin \
-  TLS_CERT:--tls-cert TLS_KEY:--tls-key; do
+  TLS_CERT:--tls-cert TLS_KEY:--tls-key MAX_SESSIONS_PER_CLIENT:--max-sessions-per-client \
+  MAX_REST_PER_CLIENT:--max-rest-per-client MAX_RENDER_MSAMPLES:--max-render-msamples \
+  MAX_FRAME_MSAMPLES:--max-frame-msamples REST_BAND_MSAMPLES:--rest-band-msamples \
+  RENDER_DEADLINE_S:--render-deadline-s FRAME_DEADLINE_S:--frame-deadline-s STUCK_WORKER_S:--stuck-worker-s \
+  MAX_VOLUME_MEMORY:--max-volume-memory; do
   eval "value=\${UNVEIL_${pair%%:*}:-}"
   if [ -n "$value" ]; then
     set -- "${pair#*:}" "$value" "$@"

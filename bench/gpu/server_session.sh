@@ -26,7 +26,7 @@ for config in $configs; do
   workers=${config##*:}
   tag="$enc-w$workers"
   env $([ "$enc" = turbojpeg ] && echo UNVEIL_NVJPEG_LIBRARY=none) bash "$gpu/run" unveil serve --backend cuda \
-    --workers-per-gpu "$workers" --io-threads 4 --port $port --demo-size "$demo" > "$out/serve-$tag.log" 2>&1 &
+    --workers-per-gpu "$workers" --io-threads 4 --port $port --demo-size "$demo" --max-sessions-per-client 64 > "$out/serve-$tag.log" 2>&1 &
   server=$!
   for _ in $(seq 1 600); do grep -q "serving" "$out/serve-$tag.log" && break; sleep 0.1; done
   for n in 1 32; do
