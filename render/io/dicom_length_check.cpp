@@ -16,8 +16,8 @@ namespace {
 // reaches past its container or the end of the file, and nesting deeper than kMaxNesting, before GDCM sees it.
 class ElementLengthCheck {
  public:
-  ElementLengthCheck(std::istream& in, std::uint64_t size, const std::filesystem::path& path)
-      : in_(in), size_(size), path_(path) {}
+  ElementLengthCheck(std::istream& in, std::uint64_t size, const std::filesystem::path& path, const char* kind)
+      : in_(in), size_(size), path_(path), kind_(kind) {}
 
   void run() {
     if (size_ < 132) damaged("shorter than the DICOM preamble");
@@ -68,7 +68,7 @@ class ElementLengthCheck {
   };
 
   [[noreturn]] void damaged(const std::string& what) {
-    throwVolumeError(path_, "not a readable DICOM image (damaged or truncated): " + what);
+    throwVolumeError(path_, std::string("not a readable ") + kind_ + " (damaged or truncated): " + what);
   }
 
   void seek(std::uint64_t offset) {
@@ -225,13 +225,15 @@ class ElementLengthCheck {
   std::istream& in_;
   std::uint64_t size_;
   const std::filesystem::path& path_;
+  const char* kind_;
   std::uint64_t position_ = 0;
 };
 
 }  // namespace
 
-void checkDicomElementLengths(std::istream& in, std::uint64_t size, const std::filesystem::path& path) {
-  ElementLengthCheck(in, size, path).run();
+void checkDicomElementLengths(std::istream& in, std::uint64_t size, const std::filesystem::path& path,
+                              const char* kind) {
+  ElementLengthCheck(in, size, path, kind).run();
 }
 
 }  // namespace unveil::detail

@@ -12,7 +12,8 @@ namespace unveil::detail {
 // syntax, into sequences, items and encapsulated fragments) and throws VolumeError naming `path` for any length
 // that reaches past its container or the end of the file, nesting deeper than a few levels, a missing DICM
 // marker or the deflated transfer syntax. `size` is the opened file's size; the stream is left at an unspecified
-// position (clear and seek it before reading again).
-void checkDicomElementLengths(std::istream& in, std::uint64_t size, const std::filesystem::path& path);
+// position (clear and seek it before reading again). `kind` names the file in messages ("not a readable KIND").
+void checkDicomElementLengths(std::istream& in, std::uint64_t size, const std::filesystem::path& path,
+                              const char* kind = "DICOM image");
 
 }  // namespace unveil::detail

@@ -133,7 +133,7 @@ FileInfo readFrames(const std::filesystem::path& path, std::size_t fileIndex, co
   if (fileSize > options.limits.maxBytes + DicosLimits::kMetadataAllowanceBytes) {
     throwVolumeError(path, "file of " + std::to_string(fileSize) + " bytes exceeds the size limit");
   }
-  detail::checkDicomElementLengths(input.stream(), fileSize, path);
+  detail::checkDicomElementLengths(input.stream(), fileSize, path, "DICOS file");
   input.stream().clear();
   input.stream().seekg(0);
   gdcm::Reader reader;
@@ -430,7 +430,7 @@ Volume loadDicos(const std::filesystem::path& path, const LoadOptions& options) 
     // GDCM's image reader does not know the DICOS classes, so the pixel data go through an image built here from
     // the attributes already checked; it decodes any transfer syntax GDCM has a codec for.
     detail::InputFile input = detail::openInput(info.path, options);
-    detail::checkDicomElementLengths(input.stream(), input.size(), info.path);
+    detail::checkDicomElementLengths(input.stream(), input.size(), info.path, "DICOS file");
     input.stream().clear();
     input.stream().seekg(0);
     gdcm::Reader reader;

@@ -120,7 +120,7 @@ ThreatDetectionReport readThreatDetectionReport(const std::filesystem::path& pat
                                std::to_string(DicosLimits::kMaxReportBytes));
   }
   if (scan.framesPermuted) throwVolumeError(path, "the scan's frames were reordered: the report's frame indices cannot be mapped");
-  detail::checkDicomElementLengths(input.stream(), size, path);
+  detail::checkDicomElementLengths(input.stream(), size, path, "DICOS file");
   input.stream().clear();
   input.stream().seekg(0);
   gdcm::Reader reader;
