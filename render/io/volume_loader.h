@@ -12,6 +12,13 @@
 
 namespace unveil {
 
+// A load refused because the memory it needs is not left (LoadOptions::memoryBudgetBytes, reserveMemory): the
+// file may be fine, the server is full.
+class VolumeMemoryError : public VolumeError {
+ public:
+  using VolumeError::VolumeError;
+};
+
 struct LoadOptions {
   VolumeLimits limits;
   // Largest ratio of decoded to compressed bytes accepted from a gzip/zlib stream (guards against bombs, together

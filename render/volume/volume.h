@@ -33,13 +33,6 @@ class VolumeError : public std::runtime_error {
   using std::runtime_error::runtime_error;
 };
 
-// A load refused because the memory it needs is not left (LoadOptions::memoryBudgetBytes, reserveMemory): the
-// file may be fine, the server is full.
-class VolumeMemoryError : public VolumeError {
- public:
-  using VolumeError::VolumeError;
-};
-
 // Where a volume came from, reported by the server.
 struct VolumeProvenance {
   std::string format;        // "nrrd", "raw", "openvdb", "demo", ...
