@@ -1,0 +1,61 @@
+#!/usr/bin/env bash
+# Runs on the GPU machine from the repository root (bundle in .gpu/, made by bench/gpu/prepare_all.sh): every GPU
+# test, the lens path solve on the card, threat compositing, the renderer at 1080p and 8K (one launch against
+# launch slices), then the server: a session's frame rate alone and beside four 8K REST renders. Logs to $OUT.
+# PART=tests|bench|server runs one part (default all).
+set -uo pipefail
+gpu=${GPU_DIR:-.gpu}
+part=${PART:-all}
+export LD_LIBRARY_PATH=/usr/local/cuda/lib64${LD_LIBRARY_PATH:+:$LD_LIBRARY_PATH}
+out=${OUT:-/tmp/unveil-gpu-out}
+mkdir -p "$out"
+export UNVEIL_SHARED_DATA_DIR=$PWD/$gpu/data
+nvidia-smi --query-gpu=name,memory.total,clocks.max.sm,driver_version --format=csv,noheader | tee "$out/card.txt"
+start=$SECONDS
+stamp() { echo "== $1 at $((SECONDS - start)) s"; }
+if [ "$part" = all ] || [ "$part" = tests ]; then
+  for t in unveil_gpu_tests unveil_tip_gpu_tests unveil_vector_gpu_tests; do
+    stamp "$t"
+    timeout 240 bash "$gpu/run" "$t" > "$out/$t.log" 2>&1
+    grep -E "^\[  (PASSED|FAILED|SKIPPED) |tests ran" "$out/$t.log"
+    grep -E "FAILED|Failure" "$out/$t.log" | head -20
+  done
+fi
+if [ "$part" = all ] || [ "$part" = bench ]; then
+  stamp "lens path on the card"
+  timeout 120 bash "$gpu/run" unveil_lens_bench gpu --repeats 7 > "$out/lens-gpu.txt" 2>&1; tail -25 "$out/lens-gpu.txt"
+  stamp "compositing"
+  timeout 120 bash "$gpu/run" unveil_tip_composite_bench --runs 7 > "$out/composite.txt" 2>&1; tail -12 "$out/composite.txt"
+  stamp "renderer"
+  timeout 180 bash "$gpu/run" unveil_render_bench --backend cuda --volume demo:512 --sizes 1920x1080,1280x720,7680x4320 \
+    --frames 10 --lens both --shading on --skipping on --jpeg on > "$out/render512.jsonl" 2> "$out/render512.err"
+  python3 - "$out/render512.jsonl" <<'PY'
+import json, sys
+for line in open(sys.argv[1]):
+    r = json.loads(line)
+    if r.get("kind") != "frame":
+        continue
+    print(f'{r["width"]}x{r["height"]}', "lens" if r["lens"] else "-", f'{r["medianMs"]:.3f} ms kernel median',
+          f'wall {r.get("wallMsPerFrame", 0):.3f} ms', json.dumps(r.get("jpeg", "")))
+PY
+fi
+if [ "$part" = all ] || [ "$part" = server ]; then
+  stamp "fairness"
+  mkdir -p "$out/fair"
+  # The scripts call BUILD/app/unveil and BUILD/bench/loadgen/unveil_loadgen: a tree of links to the bundle.
+  bin=$(mktemp -d)
+  mkdir -p "$bin/app" "$bin/bench/loadgen"
+  printf '#!/usr/bin/env bash\nexec bash %s/%s/run unveil "$@"\n' "$PWD" "$gpu" > "$bin/app/unveil"
+  printf '#!/usr/bin/env bash\nexec bash %s/%s/run unveil_loadgen "$@"\n' "$PWD" "$gpu" > "$bin/bench/loadgen/unveil_loadgen"
+  chmod +x "$bin/app/unveil" "$bin/bench/loadgen/unveil_loadgen"
+  timeout 200 bash bench/loadgen/run_fairness.sh "$bin" "$out/fair" cuda 512 20 > "$out/fairness.txt" 2>&1
+  cat "$out/fairness.txt"
+  if [ -n "${SOAK_SECONDS:-}" ]; then
+    stamp "soak"
+    mkdir -p "$out/soak"
+    timeout $((SOAK_SECONDS + 120)) bash bench/loadgen/run_soak.sh "$bin" "$out/soak" cuda "${SOAK_SESSIONS:-64}" \
+      "$SOAK_SECONDS" 512 > "$out/soak.txt" 2>&1
+    tail -40 "$out/soak.txt"
+  fi
+fi
+stamp "done"

@@ -1,0 +1,28 @@
+#!/usr/bin/env bash
+# Bundles every GPU test and benchmark of an existing CUDA build (BUILD_DIR, default build; sm_90 is the
+# project's default architecture) into .gpu/, stripped of debug information so that the bundle stays small, with
+# the test data the run reads; then call the device tool with carry [".gpu"] and: bash bench/gpu/all_session.sh
+# usage: bench/gpu/prepare_all.sh [BUILD_DIR]
+set -euo pipefail
+cd "$(git rev-parse --show-toplevel)"
+build=${1:-build}
+dir=${GPU_DIR:-.gpu}
+programs=(tests/gpu/unveil_gpu_tests tests/gpu/unveil_tip_gpu_tests tests/gpu/unveil_vector_gpu_tests
+          bench/render/unveil_render_bench bench/lens/unveil_lens_bench bench/tip/unveil_tip_composite_bench
+          app/unveil bench/loadgen/unveil_loadgen)
+stripped=$(mktemp -d)
+for p in "${programs[@]}"; do
+  cp "$build/$p" "$stripped/"
+  strip --strip-debug "$stripped/$(basename "$p")"
+done
+../shared/tools/device-bundle -o "$dir" "$stripped"/*
+rm -rf "$stripped"
+# cuFFT (about 280 MB) is part of the toolkit on the GPU machine: loaded from there (LD_LIBRARY_PATH).
+stage=$(mktemp -d)
+tar -C "$stage" -xzf "$dir/bundle.tar.gz"
+rm -f "$stage"/lib/libcufft*
+tar -C "$stage" -czf "$dir/bundle.tar.gz" bin lib
+rm -rf "$stage"
+du -h "$dir/bundle.tar.gz"
+mkdir -p "$dir/data/ct/vtk-js-datasets"
+cp ../shared/data/ct/vtk-js-datasets/tooth.nrrd "$dir/data/ct/vtk-js-datasets/"
