@@ -5,6 +5,7 @@
 #include <filesystem>
 #include <string>
 
+#include "render/io/volume_loader.h"
 #include "session/api_services.h"
 #include "session/metrics.h"
 #include "session/render_service.h"
