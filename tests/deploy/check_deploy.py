@@ -326,7 +326,7 @@ def self_test(repo, k8s_docs, compose, facts):
             (copy_root / name).parent.mkdir(parents=True, exist_ok=True)
             shutil.copy(repo / name, copy_root / name)
         entry = copy_root / "docker/entrypoint.sh"
-        entry.write_text(entry.read_text().replace(":--max-sessions", ":--max-session"))
+        entry.write_text(entry.read_text().replace(":--max-sessions ", ":--max-session "))
         checker = Checker()
         check_entrypoint(copy_root, checker)
         print(f"entry point flag renamed: {'; '.join(checker.failures) or 'NOT REPORTED'}")

@@ -88,7 +88,7 @@ TEST(BoundedWorkTest, RenderBeyondTheWorkBudgetIsRefusedBeforeItStarts) {
   EXPECT_EQ(errorCode(big), "too_much_work");
   EXPECT_EQ(bench.metrics_.rendersRefused.load(), 1u);
   EXPECT_EQ(bench.metrics_.restFrames.load(), 0u);  // nothing was rendered
-  const HttpResponse small = bench.post("/api/v1/render", renderBody(16, 12));
+  const HttpResponse small = bench.post("/api/v1/render", renderBody(16, 16));
   EXPECT_EQ(small.result_int(), 200) << small.body();
 }
 
