@@ -14,5 +14,6 @@ int runHealthCommand(int argc, char** argv);
 int runTokenCommand(int argc, char** argv);
 int runAuditCommand(int argc, char** argv);
 int runTipCommand(int argc, char** argv);
+int runDecodeCommand(int argc, char** argv);
 
 }  // namespace unveil

@@ -48,6 +48,14 @@ See protocol/PROTOCOL.md.
   --write-stall-ms N   close a client whose write does not complete in this time (default 10000)
   --idle-timeout-s N   close a session that sends nothing, not even pongs (default 60)
 
+Decoding (uploads, REST loads and the data directory; see render/io/README.md):
+  --decode-in-process  decode volume files in the server itself (debugging); by default each file is decoded
+                       by a child process (unveil decode) under the limits below, without network, reading its
+                       input only; a crash, hang or limit hit there is an invalid_volume error
+  --decode-timeout-s N wall-clock time a decode may take before its process is killed (default 180)
+  --decode-cpu-s N     CPU time of a decode (RLIMIT_CPU, default 120)
+  --decode-margin-mb N address space of a decode beyond the volume's memory (RLIMIT_AS, default 1024)
+
 Access (docs in the README's deployment section):
   --auth MODE          none | tokens | proxy. Bound to anything but loopback the server refuses to start
                        without tokens or proxy, unless told --auth none explicitly
@@ -152,8 +160,9 @@ int runServeCommand(int argc, char** argv) {
                         {"--scenario-cache", 1}, {"--scenario-grid", 1}, {"--auth", 1}, {"--tokens-file", 1},
                         {"--trusted-proxy", 1}, {"--user-header", 1}, {"--role-header", 1}, {"--login-hours", 1},
                         {"--public-host", 1}, {"--allowed-origin", 1}, {"--cors-origin", 1}, {"--tls-cert", 1},
-                        {"--tls-key", 1}},
-                       {});
+                        {"--tls-key", 1}, {"--decode-timeout-s", 1}, {"--decode-cpu-s", 1},
+                        {"--decode-margin-mb", 1}},
+                       {"--decode-in-process"});
     config.bindAddress = args.get("--bind").value_or(config.bindAddress);
     config.port = static_cast<std::uint16_t>(args.getInt("--port", server::ServerConfig::kDefaultPort, 0, 65535));
     config.ioThreads = args.getInt("--io-threads", config.ioThreads, 1, 256);
@@ -185,6 +194,18 @@ int runServeCommand(int argc, char** argv) {
     config.limits.idleTimeout =
         std::chrono::seconds(args.getInt("--idle-timeout-s", 60, 1, 86'400));
     readAccessOptions(args, config);
+    DecodeSettings& decode = config.limits.decode;
+    decode.inProcess = args.has("--decode-in-process");
+    decode.deadline = std::chrono::seconds(args.getInt(
+        "--decode-timeout-s",
+        static_cast<int>(std::chrono::duration_cast<std::chrono::seconds>(DecodeSettings::kDefaultDeadline).count()), 1,
+        86'400));
+    decode.cpuSeconds = args.getInt("--decode-cpu-s", DecodeSettings::kDefaultCpuSeconds, 1, 86'400);
+    decode.addressSpaceMarginBytes =
+        static_cast<std::uint64_t>(args.getInt("--decode-margin-mb",
+                                               static_cast<int>(DecodeSettings::kDefaultAddressSpaceMarginBytes >> 20),
+                                               64, 1 << 20))
+        << 20;
     // Built (or found in the cache) before the port is bound, so a bad name fails without serving anything.
     ScenarioOptions scenarioOptions;
     scenarioOptions.cacheDir = args.get("--scenario-cache").value_or(defaultScenarioCacheDir().string());

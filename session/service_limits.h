@@ -5,6 +5,7 @@
 #include <cstdint>
 
 #include "protocol/limits.h"
+#include "render/io/decode_process.h"
 
 namespace unveil::session {
 
@@ -18,6 +19,9 @@ struct ServiceLimits {
   std::uint64_t maxUploadBytes = kDefaultMaxUploadBytes;
   // REST requests that render, pick or load at once; beyond it: 503.
   int maxConcurrentRestRequests = kDefaultMaxConcurrentRestRequests;
+  // How uploads, REST loads and the data directory scan decode their files: in a child process (`unveil decode`)
+  // under an address space, CPU time and wall-clock limit, or (debugging) in the server itself.
+  DecodeSettings decode;
 };
 
 // How sessions pace their frames.

@@ -1,4 +1,4 @@
-// REST services: volume listing and loading (confined to the data directory), one-off renders and picks that
+// REST services: volume listing and loading (confined to the data directory, decoded in a child process), one-off renders and picks that
 // take their turn on the render workers, health and metrics.
 #include "session/services.h"
 
@@ -15,6 +15,7 @@
 #include "protocol/session_messages.h"
 #include "protocol/view_json.h"
 #include "render/frame.h"
+#include "render/io/decode_process.h"
 #include "render/io/volume_loader.h"
 #include "session/lens_select.h"
 #include "session/view_conversion.h"
@@ -238,7 +239,7 @@ int Services::loadDirectory(const fs::path& dir) {
   options.confineTo = dir;  // detached data files and series slices too
   for (const fs::path& p : candidates) {
     try {
-      Volume volume = unveil::loadVolume(p, options);
+      Volume volume = decodeVolume(p, options, limits_.decode);
       if (volume.name.empty()) volume.name = p.filename().string();
       volume.provenance.file = p.lexically_relative(dir).generic_string();
       registerVolume(protocol::volumeIdFromName(p.stem().string()), std::move(volume), true);
@@ -279,7 +280,7 @@ json Services::loadVolume(const protocol::VolumeLoadRequest& request) {
   options.confineTo = dataDir_;  // its data files too, not only the path resolveDataPath checked
   Volume volume;
   try {
-    volume = unveil::loadVolume(path, options);
+    volume = decodeVolume(path, options, limits_.decode);
   } catch (const std::exception& e) {
     throw ApiError(400, ec::kInvalidVolume, e.what(), "path");
   }
@@ -312,7 +313,7 @@ json Services::uploadVolume(std::string_view bytes, const std::string& format,
   options.confineTo = file.path();  // the upload is one file: a header naming a data file is refused
   Volume volume;
   try {
-    volume = unveil::loadVolume(file.path(), options);
+    volume = decodeVolume(file.path(), options, limits_.decode);
   } catch (const std::exception& e) {
     // The message names the temporary file, which means nothing to the client.
     std::string message = e.what();

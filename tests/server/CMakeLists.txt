@@ -7,13 +7,14 @@ unveil_add_test(unveil_server_integration_tests
   SOURCES rest_integration_test.cpp session_integration_test.cpp serve_command_test.cpp access_integration_test.cpp
           tls_test.cpp test_client.cpp server_test_util.cpp
   LIBS unveil_server)
-# The serve command test starts the real executable.
-target_compile_definitions(unveil_server_integration_tests PRIVATE UNVEIL_EXECUTABLE="$<TARGET_FILE:unveil>")
-add_dependencies(unveil_server_integration_tests unveil)
 # serve --scenario: starts the real executable too.
 unveil_add_test(unveil_scenario_serve_tests SOURCES scenario_serve_test.cpp test_client.cpp server_test_util.cpp
   LIBS unveil_server)
-target_compile_definitions(unveil_scenario_serve_tests PRIVATE UNVEIL_EXECUTABLE="$<TARGET_FILE:unveil>")
-add_dependencies(unveil_scenario_serve_tests unveil)
 # The data directory: every format loaded at start, listed with its provenance (real pieces of shared/data).
 unveil_add_test(unveil_server_data_tests SOURCES data_dir_test.cpp server_test_util.cpp LIBS unveil_server)
+# Every server test decodes volume files with the real `unveil decode` (server_test_util.cpp).
+foreach(target unveil_server_unit_tests unveil_server_integration_tests unveil_scenario_serve_tests
+        unveil_server_data_tests)
+  target_compile_definitions(${target} PRIVATE UNVEIL_EXECUTABLE="$<TARGET_FILE:unveil>")
+  add_dependencies(${target} unveil)
+endforeach()

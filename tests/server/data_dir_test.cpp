@@ -58,7 +58,7 @@ class DataDirTest : public ::testing::Test {
       : data_("data-dir"),
         render_(session::makeBackends({.backend = "cpu", .cpuThreads = 2})),
         hub_(4),
-        services_(ServerLimits{}, data_.path(), volumes_, render_, metrics_, hub_) {}
+        services_(testing::testLimits(), data_.path(), volumes_, render_, metrics_, hub_) {}
 
   void SetUp() override {
     if (!fs::exists(shared("ct/headsq_quarter/quarter.40")) ||

@@ -41,7 +41,7 @@ class RouterTest : public ::testing::Test {
   }
 
   static ServerLimits limits() {
-    ServerLimits l;
+    ServerLimits l = testing::testLimits();
     l.maxConcurrentRestRequests = 2;
     return l;
   }

@@ -7,8 +7,15 @@
 
 namespace unveil::server::testing {
 
+ServerLimits testLimits() {
+  ServerLimits limits;
+  limits.decode.executable = UNVEIL_EXECUTABLE;
+  return limits;
+}
+
 ServerConfig smallServerConfig() {
   ServerConfig config;
+  config.limits = testLimits();
   config.port = 0;
   config.ioThreads = 2;
   config.backends.cpuThreads = 2;

@@ -10,6 +10,9 @@
 
 namespace unveil::server::testing {
 
+// Volume files are decoded by the built `unveil decode` (the test executable cannot play it).
+ServerLimits testLimits();
+
 // Demo of 48^3 voxels, ephemeral port, two I/O threads, short timeouts; fast on a 2-core machine.
 ServerConfig smallServerConfig();
 
