@@ -1,3 +1,12 @@
 # unveil_load_peak_rss: the peak memory of loading hostile volume files, each in a process of its own.
 add_executable(unveil_load_peak_rss load_peak_rss.cpp)
 target_link_libraries(unveil_load_peak_rss PRIVATE unveil_render ZLIB::ZLIB unveil_warnings)
+# unveil_decode_bench: a 512^3 load in the process and through `unveil decode`, alternating, with their ratio.
+add_executable(unveil_decode_bench decode_process_bench.cpp)
+target_link_libraries(unveil_decode_bench PRIVATE unveil_render unveil_vector unveil_warnings)
+if(TARGET unveil)
+  target_compile_definitions(unveil_decode_bench PRIVATE UNVEIL_EXECUTABLE="$<TARGET_FILE:unveil>")
+  add_dependencies(unveil_decode_bench unveil)
+else()
+  target_compile_definitions(unveil_decode_bench PRIVATE UNVEIL_EXECUTABLE="unveil")
+endif()

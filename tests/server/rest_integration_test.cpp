@@ -90,6 +90,29 @@ TEST_F(RestIntegrationTest, UploadOverTheLimitGets413) {
   EXPECT_EQ(ok.status, 201u) << ok.body;
 }
 
+// Uploads are decoded by `unveil decode`: a decode past its deadline is killed and answered invalid_volume with
+// the reason, the server goes on serving, and the next upload decodes.
+TEST_F(RestIntegrationTest, UploadWhoseDecoderOverstaysIsInvalidVolumeAndTheServerGoesOn) {
+  ServerConfig config = testing::smallServerConfig();
+  config.limits.decode.deadline = 1ms;
+  start(config);
+  const auto slow = httpRequest(port_, "POST", "/api/v1/volumes?format=nrrd", testing::makeNrrdBytes(16),
+                                "application/octet-stream");
+  EXPECT_EQ(slow.status, 400u) << slow.body;
+  const json error = json::parse(slow.body)["error"];
+  EXPECT_EQ(error["code"], "invalid_volume");
+  EXPECT_NE(error["message"].get<std::string>().find("did not finish within 1 ms"), std::string::npos) << slow.body;
+  EXPECT_EQ(error["message"].get<std::string>().find("unveil-upload"), std::string::npos) << "names the temp file";
+  EXPECT_EQ(httpRequest(port_, "GET", "/api/v1/health").status, 200u);
+  server_->stop();
+  config.limits.decode.deadline = DecodeSettings::kDefaultDeadline;
+  start(config);
+  const auto ok = httpRequest(port_, "POST", "/api/v1/volumes?format=nrrd&id=small", testing::makeNrrdBytes(16),
+                              "application/octet-stream");
+  ASSERT_EQ(ok.status, 201u) << ok.body;
+  EXPECT_EQ(json::parse(ok.body)["dims"], json::array({16, 16, 16}));
+}
+
 TEST_F(RestIntegrationTest, LoadsTheDataDirectoryAtStartSkippingBadFiles) {
   testing::TempDir data("rest-data");
   testing::writeFile(data.path() / "good.nrrd", testing::makeNrrdBytes(8));
