@@ -19,6 +19,7 @@
 
 #include <algorithm>
 #include <array>
+#include <atomic>
 #include <cerrno>
 #include <cmath>
 #include <cstring>
@@ -550,6 +551,16 @@ void restrictFiles(const fs::path& input, const fs::path& confineTo) {
   ::close(ruleset);
 }
 
+// Set by the new-handler when an allocation fails: the loader reports "out of memory" in its own words, and the
+// reply adds that the address space limit is the cause.
+std::atomic<bool> allocationFailed{false};
+
+void noteAllocationFailure() {
+  allocationFailed = true;
+  std::set_new_handler(nullptr);
+  throw std::bad_alloc();
+}
+
 std::uint64_t parseUnsigned(const std::string& name, const std::string& text) {
   std::size_t used = 0;
   const unsigned long long value = std::stoull(text, &used);
@@ -643,6 +654,7 @@ int runDecodeChild(const DecodeChildRequest& request) {
   }
   leaveNetwork();
   restrictFiles(request.input, request.options.confineTo);
+  std::set_new_handler(noteAllocationFailure);
   try {
     const Volume volume = loadVolume(request.input, request.options);
     const std::span<const std::byte> bytes = volume.bytes();
@@ -681,7 +693,11 @@ int runDecodeChild(const DecodeChildRequest& request) {
   } catch (const std::bad_alloc&) {
     replyOutOfMemory(reply, request.input);
   } catch (const std::exception& e) {
-    if (!replyError(reply, e.what())) return kExitNoReply;
+    std::string message = e.what();
+    if (allocationFailed && request.addressSpaceBytes > 0) {
+      message += " (the decoder's address space is limited to " + std::to_string(request.addressSpaceBytes) + " bytes)";
+    }
+    if (!replyError(reply, std::move(message))) return kExitNoReply;
   }
   return 0;
 }
