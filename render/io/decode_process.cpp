@@ -378,8 +378,24 @@ Volume decodeInChildProcess(const fs::path& path, const LoadOptions& options, co
   posix_spawnattr_setsigmask(&attributes, &none);
   posix_spawnattr_setsigdefault(&attributes, &defaults);
   posix_spawnattr_setflags(&attributes, POSIX_SPAWN_SETPGROUP | POSIX_SPAWN_SETSIGMASK | POSIX_SPAWN_SETSIGDEF);
+  // The server's environment, with glibc's malloc told to back large blocks with transparent huge pages: the
+  // child's volume is touched once and handed back, and on a virtual machine each 4 KiB page fault is dear.
+  std::vector<std::string> environment;
+  std::string tunables = "GLIBC_TUNABLES=glibc.malloc.hugetlb=1";
+  for (char** e = environ; e != nullptr && *e != nullptr; ++e) {
+    const std::string_view entry(*e);
+    if (entry.rfind("GLIBC_TUNABLES=", 0) == 0) {
+      tunables = std::string(entry) + ":glibc.malloc.hugetlb=1";
+    } else {
+      environment.emplace_back(entry);
+    }
+  }
+  environment.push_back(tunables);
+  std::vector<char*> envp;
+  for (auto& e : environment) envp.push_back(e.data());
+  envp.push_back(nullptr);
   pid_t pid = -1;
-  const int spawnError = ::posix_spawn(&pid, argv[0], &actions, &attributes, argv.data(), environ);
+  const int spawnError = ::posix_spawn(&pid, argv[0], &actions, &attributes, argv.data(), envp.data());
   posix_spawn_file_actions_destroy(&actions);
   posix_spawnattr_destroy(&attributes);
   if (spawnError != 0) {
