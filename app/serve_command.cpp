@@ -61,6 +61,14 @@ Bounded work (PROTOCOL.md section 6 lists what a client gets beyond each):
   --max-volume-memory SIZE     host memory for all volumes and loads together, bytes with an optional K, M, G
                                or T suffix (default 60 % of the machine's memory); a load beyond: 507
 
+Decoding (uploads, REST loads and the data directory; see render/io/README.md):
+  --decode-in-process  decode volume files in the server itself (debugging); by default each file is decoded
+                       by a child process (unveil decode) under the limits below, without network, reading its
+                       input only; a crash, hang or limit hit there is an invalid_volume error
+  --decode-timeout-s N wall-clock time a decode may take before its process is killed (default 180)
+  --decode-cpu-s N     CPU time of a decode (RLIMIT_CPU, default 120)
+  --decode-margin-mb N address space of a decode beyond the volume's memory (RLIMIT_AS, default 1024)
+
 Access (docs in the README's deployment section):
   --auth MODE          none | tokens | proxy. Bound to anything but loopback the server refuses to start
                        without tokens or proxy, unless told --auth none explicitly
@@ -208,8 +216,9 @@ int runServeCommand(int argc, char** argv) {
                         {"--tls-key", 1}, {"--max-sessions-per-client", 1}, {"--max-rest-per-client", 1},
                         {"--max-render-msamples", 1}, {"--max-frame-msamples", 1}, {"--rest-band-msamples", 1},
                         {"--render-deadline-s", 1}, {"--frame-deadline-s", 1}, {"--stuck-worker-s", 1},
-                        {"--max-volume-memory", 1}},
-                       {});
+                        {"--max-volume-memory", 1}, {"--decode-timeout-s", 1}, {"--decode-cpu-s", 1},
+                        {"--decode-margin-mb", 1}},
+                       {"--decode-in-process"});
     config.bindAddress = args.get("--bind").value_or(config.bindAddress);
     config.port = static_cast<std::uint16_t>(args.getInt("--port", server::ServerConfig::kDefaultPort, 0, 65535));
     config.ioThreads = args.getInt("--io-threads", config.ioThreads, 1, 256);
@@ -242,6 +251,18 @@ int runServeCommand(int argc, char** argv) {
         std::chrono::seconds(args.getInt("--idle-timeout-s", 60, 1, 86'400));
     readWorkOptions(args, config.limits);
     readAccessOptions(args, config);
+    DecodeSettings& decode = config.limits.decode;
+    decode.inProcess = args.has("--decode-in-process");
+    decode.deadline = std::chrono::seconds(args.getInt(
+        "--decode-timeout-s",
+        static_cast<int>(std::chrono::duration_cast<std::chrono::seconds>(DecodeSettings::kDefaultDeadline).count()), 1,
+        86'400));
+    decode.cpuSeconds = args.getInt("--decode-cpu-s", DecodeSettings::kDefaultCpuSeconds, 1, 86'400);
+    decode.addressSpaceMarginBytes =
+        static_cast<std::uint64_t>(args.getInt("--decode-margin-mb",
+                                               static_cast<int>(DecodeSettings::kDefaultAddressSpaceMarginBytes >> 20),
+                                               64, 1 << 20))
+        << 20;
     // Built (or found in the cache) before the port is bound, so a bad name fails without serving anything.
     ScenarioOptions scenarioOptions;
     scenarioOptions.cacheDir = args.get("--scenario-cache").value_or(defaultScenarioCacheDir().string());

@@ -5,6 +5,7 @@
 #include <cstdint>
 
 #include "protocol/limits.h"
+#include "render/io/decode_process.h"
 
 namespace unveil::session {
 
@@ -48,6 +49,9 @@ struct ServiceLimits {
   // Host memory for all volumes and loads in progress together; a load beyond what is left is refused before it
   // allocates (507). 0: kDefaultVolumeMemoryShare of the machine's physical memory.
   std::uint64_t maxVolumeMemoryBytes = 0;
+  // How uploads, REST loads and the data directory scan decode their files: in a child process (`unveil decode`)
+  // under an address space, CPU time and wall-clock limit, or (debugging) in the server itself.
+  DecodeSettings decode;
 };
 
 // How sessions pace their frames.

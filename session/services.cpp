@@ -1,4 +1,4 @@
-// REST services: volume listing and loading (confined to the data directory), one-off renders and picks that
+// REST services: volume listing and loading (confined to the data directory, decoded in a child process), one-off renders and picks that
 // take their turn on the render workers, health and metrics.
 #include "session/services.h"
 
@@ -15,6 +15,7 @@
 #include "protocol/session_messages.h"
 #include "protocol/view_json.h"
 #include "render/frame.h"
+#include "render/io/decode_process.h"
 #include "render/io/volume_loader.h"
 #include "render/work_estimate.h"
 #include "session/lens_select.h"
@@ -278,7 +279,7 @@ int Services::loadDirectory(const fs::path& dir) {
     try {
       std::shared_ptr<VolumeMemory::Reservation> reservation;
       // Confined to the directory: detached data files and series slices too.
-      Volume volume = unveil::loadVolume(p, loadOptions(dir, reservation));
+      Volume volume = decodeVolume(p, loadOptions(dir, reservation), limits_.decode);
       if (volume.name.empty()) volume.name = p.filename().string();
       volume.provenance.file = p.lexically_relative(dir).generic_string();
       registerVolume(protocol::volumeIdFromName(p.stem().string()), std::move(volume), true, std::move(reservation));
@@ -319,7 +320,7 @@ json Services::loadVolume(const protocol::VolumeLoadRequest& request) {
   Volume volume;
   try {
     // Confined to the data directory: its data files too, not only the path resolveDataPath checked.
-    volume = unveil::loadVolume(path, loadOptions(dataDir_, reservation));
+    volume = decodeVolume(path, loadOptions(dataDir_, reservation), limits_.decode);
   } catch (const std::exception& e) {
     throwLoadError(e, e.what(), "path");
   }
@@ -352,7 +353,7 @@ json Services::uploadVolume(std::string_view bytes, const std::string& format,
   Volume volume;
   try {
     // The upload is one file: a header naming a data file is refused.
-    volume = unveil::loadVolume(file.path(), loadOptions(file.path(), reservation));
+    volume = decodeVolume(file.path(), loadOptions(file.path(), reservation), limits_.decode);
   } catch (const std::exception& e) {
     // The message names the temporary file, which means nothing to the client.
     std::string message = e.what();

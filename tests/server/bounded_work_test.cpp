@@ -37,11 +37,12 @@ std::string renderBody(int width, int height, const std::string& extra = {}) {
 class Bench {
  public:
   explicit Bench(ServerLimits limits)
-      : data_("bounded-data"),
+      : limits_(withDecoder(limits)),
+        data_("bounded-data"),
         web_("bounded-web"),
         render_(session::makeBackends({.backend = "cpu", .cpuThreads = 2})),
         hub_(8),
-        services_(limits, data_.path(), volumes_, render_, metrics_, hub_),
+        services_(limits_, data_.path(), volumes_, render_, metrics_, hub_),
         files_(web_.path()),
         access_(AccessConfig{}, false),
         router_(services_, files_, access_) {
@@ -60,6 +61,13 @@ class Bench {
     return router_.handle(req, caller_);
   }
 
+  // Loads are decoded by the unveil executable's decode command.
+  static ServerLimits withDecoder(ServerLimits limits) {
+    limits.decode.executable = UNVEIL_EXECUTABLE;
+    return limits;
+  }
+
+  ServerLimits limits_;
   TempDir data_;
   TempDir web_;
   session::Metrics metrics_;
