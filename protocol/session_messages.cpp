@@ -145,19 +145,8 @@ LensFocusCommand parseLensFocus(const json& j, const ProtocolLimits& limits) {
 
 LensPathCommand parseLensPath(const json& j, const ProtocolLimits& limits) {
   expectObject(j, kRoot, {"type", "id", "waypoints"});
-  const json& waypoints = require(j, kRoot, "waypoints");
-  if (!waypoints.is_array()) {
-    fail(error_code::kWrongType, "waypoints", std::string("must be an array, got ") + waypoints.type_name());
-  }
-  if (waypoints.size() > kMaxLensWaypoints) {
-    fail(error_code::kOutOfRange, "waypoints",
-         "must have at most " + std::to_string(kMaxLensWaypoints) + " waypoints, got " +
-             std::to_string(waypoints.size()));
-  }
   LensPathCommand c;
-  for (std::size_t i = 0; i < waypoints.size(); ++i) {
-    c.waypoints.push_back(readNumbers<3>(waypoints[i], element("waypoints", i), worldRange(limits)));
-  }
+  c.path = parseLensPathChoice(require(j, kRoot, "waypoints"), limits, "waypoints");
   return c;
 }
 
@@ -213,7 +202,7 @@ struct CommandWriter {
   json operator()(const LensFocusCommand& c) const {
     return {{"dxPx", c.dxPx}, {"dyPx", c.dyPx}, {"dDepthMm", c.dDepthMm}};
   }
-  json operator()(const LensPathCommand& c) const { return {{"waypoints", c.waypoints}}; }
+  json operator()(const LensPathCommand& c) const { return {{"waypoints", protocol::toJson(c.path)}}; }
   json operator()(const LensFocusTransferFunctionCommand& c) const {
     return c.transferFunction ? json{{"transferFunction", protocol::toJson(*c.transferFunction)}} : json::object();
   }
@@ -380,15 +369,16 @@ json toJson(const HelloMessage& m) {
 }
 
 json toJson(const StateMessage& m) {
+  json lens{{"open", m.view.lens.has_value()},
+            {"animating", m.lensAnimating},
+            {"fovAuto", m.lensFovAuto},
+            {"radiusRangePx", m.lensRadiusRangePx}};
+  if (m.lensPath) lens["path"] = json{{"kind", m.lensPath->kind}, {"waypoints", m.lensPath->waypoints}};
   return json{{"type", "state"},
               {"id", m.id},
               {"volume", m.volume},
               {"view", protocol::toJson(m.view)},
-              {"lens",
-               {{"open", m.view.lens.has_value()},
-                {"animating", m.lensAnimating},
-                {"fovAuto", m.lensFovAuto},
-                {"radiusRangePx", m.lensRadiusRangePx}}},
+              {"lens", std::move(lens)},
               {"quality",
                {{"interactive", {{"jpegQuality", m.quality.interactiveJpegQuality}, {"scale", m.quality.interactiveScale}}},
                 {"still", {{"jpegQuality", m.quality.stillJpegQuality}}}}}};
@@ -434,7 +424,18 @@ std::string validateReply(const json& j, const ProtocolLimits& limits) {
     requireKeys(j, {{"id", vt::number_unsigned}, {"volume", vt::string}, {"view", vt::object},
                     {"lens", vt::object}, {"quality", vt::object}});
     parseViewDescription(j["view"], limits);
-    expectObject(j["lens"], "lens", {"open", "animating", "fovAuto", "radiusRangePx"});
+    expectObject(j["lens"], "lens", {"open", "animating", "fovAuto", "radiusRangePx", "path"});
+    if (const json* path = find(j["lens"], "path")) {
+      expectObject(*path, "lens.path", {"kind", "waypoints"});
+      const json& kind = require(*path, "lens.path", "kind");
+      if (!kind.is_string() || std::find(kLensPathKinds.begin(), kLensPathKinds.end(),
+                                         kind.get_ref<const std::string&>()) == kLensPathKinds.end()) {
+        fail(error_code::kInvalidField, "lens.path.kind", "must be one of the lens path kinds");
+      }
+      const LensPathChoice waypoints =
+          parseLensPathChoice(require(*path, "lens.path", "waypoints"), limits, "lens.path.waypoints");
+      if (waypoints.isAuto) fail(error_code::kWrongType, "lens.path.waypoints", "must be an array");
+    }
     expectObject(j["quality"], "quality", {"interactive", "still"});
   } else if (type == "picked") {
     expectObject(j, kRoot, {"type", "id", "hit", "point", "lens"});

@@ -108,7 +108,7 @@ struct LensFocusCommand {
 };
 
 struct LensPathCommand {
-  std::vector<Vec3> waypoints;  // empty: the straight axis
+  LensPathChoice path;  // the "waypoints" field: "auto", or the user's waypoints ([]: the straight axis)
   bool operator==(const LensPathCommand&) const = default;
 };
 
@@ -187,6 +187,15 @@ struct HelloMessage {
   std::vector<std::string> volumes;
 };
 
+// The centre line an open lens uses, as a state reports it.
+inline constexpr std::array<std::string_view, 5> kLensPathKinds{"straight", "through-gap", "searched", "user",
+                                                               "no-free-path"};
+struct LensPathState {
+  std::string kind = "straight";  // one of kLensPathKinds
+  std::vector<Vec3> waypoints;    // mm, world; for "no-free-path" the last free path, which stays in use
+  bool operator==(const LensPathState&) const = default;
+};
+
 struct StateMessage {
   std::uint64_t id = 0;  // the last command applied
   std::string volume;
@@ -195,6 +204,7 @@ struct StateMessage {
   bool lensFovAuto = false;
   // The radii a lens may take at the session's size (the server clamps lens.radius to it; clients draw within it).
   std::array<double, 2> lensRadiusRangePx{0, 0};
+  std::optional<LensPathState> lensPath;  // while a lens is open
   QualitySettings quality;
 };
 

@@ -56,6 +56,15 @@ struct AutoOr {
   }
 };
 
+// A lens's centre line as the user gives it: "auto" (a session chooses it: straight while free, else through the
+// gap kept when the lens opened, else searched) or the user's own waypoints, [] being the straight axis.
+struct LensPathChoice {
+  bool isAuto = true;
+  std::vector<Vec3> waypoints;  // empty when isAuto; at most kMaxLensWaypoints
+
+  bool operator==(const LensPathChoice&) const = default;
+};
+
 struct LensDescription {
   std::array<double, 2> centerPx{0, 0};
   double radiusPx = 120.0;
@@ -68,7 +77,7 @@ struct LensDescription {
   std::string falloff = "smooth";  // "smooth" | "quadratic"
   double innerRadius = 0.8;    // [0, 1), smooth falloff only
   double progress = 1.0;       // [0, 1]
-  std::vector<Vec3> path;      // waypoints, at most kMaxLensWaypoints
+  LensPathChoice path;         // "auto" or waypoints
   std::optional<TransferFunctionDescription> focusTransferFunction;
   std::optional<ShadingDescription> focusShading;
 

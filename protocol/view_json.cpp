@@ -214,6 +214,31 @@ ShadingDescription parseShadingDescription(const json& j, const ProtocolLimits& 
   return shading;
 }
 
+LensPathChoice parseLensPathChoice(const json& j, const ProtocolLimits& limits, const std::string& path) {
+  LensPathChoice choice;
+  if (j.is_string()) {
+    if (j.get_ref<const std::string&>() != "auto") {
+      fail(error_code::kInvalidField, path,
+           "must be \"auto\" or an array of waypoints, got " + quoteForMessage(j.get_ref<const std::string&>()));
+    }
+    return choice;
+  }
+  if (!j.is_array()) {
+    fail(error_code::kWrongType, path, std::string("must be \"auto\" or an array, got ") + j.type_name());
+  }
+  if (j.size() > kMaxLensWaypoints) {
+    fail(error_code::kOutOfRange, path,
+         "must have at most " + std::to_string(kMaxLensWaypoints) + " waypoints, got " + std::to_string(j.size()));
+  }
+  choice.isAuto = false;
+  for (std::size_t i = 0; i < j.size(); ++i) {
+    choice.waypoints.push_back(readNumbers<3>(j[i], element(path, i), worldRange(limits)));
+  }
+  return choice;
+}
+
+json toJson(const LensPathChoice& path) { return path.isAuto ? json("auto") : json(path.waypoints); }
+
 LensDescription parseLensDescription(const json& j, const ProtocolLimits& limits, const std::string& path) {
   expectObject(j, path,
                {"centerPx", "radiusPx", "target", "attraction", "fovDegrees", "yawDegrees", "pitchDegrees",
@@ -252,20 +277,7 @@ LensDescription parseLensDescription(const json& j, const ProtocolLimits& limits
   if (const json* v = find(j, "progress")) {
     lens.progress = readNumber(*v, child(path, "progress"), Range{0, 1});
   }
-  if (const json* v = find(j, "path")) {
-    const std::string waypointsPath = child(path, "path");
-    if (!v->is_array()) {
-      fail(error_code::kWrongType, waypointsPath, std::string("must be an array, got ") + v->type_name());
-    }
-    if (v->size() > kMaxLensWaypoints) {
-      fail(error_code::kOutOfRange, waypointsPath,
-           "must have at most " + std::to_string(kMaxLensWaypoints) + " waypoints, got " +
-               std::to_string(v->size()));
-    }
-    for (std::size_t i = 0; i < v->size(); ++i) {
-      lens.path.push_back(readNumbers<3>((*v)[i], element(waypointsPath, i), worldRange(limits)));
-    }
-  }
+  if (const json* v = find(j, "path")) lens.path = parseLensPathChoice(*v, limits, child(path, "path"));
   if (const json* v = find(j, "focusTransferFunction")) {
     lens.focusTransferFunction = parseTransferFunctionDescription(*v, limits, child(path, "focusTransferFunction"));
   }
@@ -345,9 +357,7 @@ json toJson(const LensDescription& lens) {
   if (lens.target) {
     out["target"] = *lens.target;
   }
-  if (!lens.path.empty()) {
-    out["path"] = lens.path;
-  }
+  out["path"] = toJson(lens.path);
   if (lens.focusTransferFunction) {
     out["focusTransferFunction"] = toJson(*lens.focusTransferFunction);
   }

@@ -26,6 +26,8 @@ TransferFunctionDescription parseTransferFunctionDescription(const nlohmann::jso
                                                              const std::string& path = "transferFunction");
 ShadingDescription parseShadingDescription(const nlohmann::json& json, const ProtocolLimits& limits,
                                            const std::string& path = "shading");
+// "auto" or an array of at most kMaxLensWaypoints waypoints (lens.path, and the lens.path command's waypoints).
+LensPathChoice parseLensPathChoice(const nlohmann::json& json, const ProtocolLimits& limits, const std::string& path);
 LensDescription parseLensDescription(const nlohmann::json& json, const ProtocolLimits& limits,
                                      const std::string& path = "lens");
 
@@ -36,5 +38,6 @@ nlohmann::json toJson(const CameraDescription& camera);
 nlohmann::json toJson(const TransferFunctionDescription& transferFunction);
 nlohmann::json toJson(const ShadingDescription& shading);
 nlohmann::json toJson(const LensDescription& lens);
+nlohmann::json toJson(const LensPathChoice& path);
 
 }  // namespace unveil::protocol

@@ -30,6 +30,10 @@ struct SessionTiming {
   // While input continues, the lens's automatic standoff and field of view are searched again at most this often
   // (the search runs on the CPU, on the render worker); the still frame always gets fresh values.
   std::chrono::milliseconds lensResolveInterval{250};
+  // While input continues, an open lens's automatic path is searched over the volume's occupancy at most this
+  // often (frames in between keep the last path; the cheap checks, straight axis and kept gap, run on every
+  // frame); the still frame may always search. docs/lens.md gives the search's cost.
+  std::chrono::milliseconds lensPathSearchInterval{100};
   // Stats replies, sent only while a session is active.
   std::chrono::milliseconds statsInterval{1000};
 };

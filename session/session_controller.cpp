@@ -24,6 +24,11 @@ Overloaded(Ts...) -> Overloaded<Ts...>;
 
 float f(double v) { return toRender(v); }
 
+bool samePath(const std::vector<Vec3f>& a, const std::vector<Vec3f>& b) {
+  return std::equal(a.begin(), a.end(), b.begin(), b.end(),
+                    [](Vec3f p, Vec3f q) { return p.x == q.x && p.y == q.y && p.z == q.z; });
+}
+
 float wrapDegrees(float degrees) {
   float d = std::fmod(degrees + 180.f, 360.f);
   if (d < 0.f) d += 360.f;
@@ -114,6 +119,91 @@ void SessionController::followTarget() {
   }
 }
 
+std::optional<LensPathKind> SessionController::lensPathKind() const {
+  if (!lens_ || lens_->closing) return std::nullopt;
+  return lens_->path.kind;
+}
+
+void SessionController::rememberGap() {
+  if (!lens_ || !volume_ || !lens_->settings.target) return;
+  try {
+    lens_->path.gap = findLensGap(volume_->loaded, view_.transferFunction, view_.camera.eye, *lens_->settings.target);
+  } catch (const LensPathError&) {
+    lens_->path.gap = LensGap{};  // a target outside the volume keeps no gap; the choice then reports the error
+  }
+}
+
+bool SessionController::lensPathFading() const {
+  return lens_ && !lens_->closing && lens_->path.fade.progress < 1.f;
+}
+
+void SessionController::setLensPathGoal(LensPathKind kind, const std::vector<Vec3f>& waypoints,
+                                        Clock::time_point now) {
+  LensPathMemory& path = lens_->path;
+  const bool moved = !samePath(waypoints, path.goal);
+  const bool changed = kind != path.kind || moved;
+  path.kind = kind;
+  if (kind != LensPathKind::kNoFreePath) path.lastFree = waypoints;
+  if (moved) {
+    path.goal = waypoints;
+    path.fade.retarget(view_.camera.eye, *lens_->settings.target, waypoints);
+    path.fadeAdvancedAt = now;
+    nextFadeFrameAt_ = now;
+    lensNeedsResolve_ = true;  // the standoff lies on the last leg, which the new path may turn
+  }
+  if (changed) sendState_ = true;
+}
+
+void SessionController::chooseLensPathNow(Clock::time_point now, bool allowSearch,
+                                          const LensPathSolverFor& solverFor) {
+  lensPathNeedsChoice_ = false;
+  if (!lens_ || lens_->closing || !volume_ || !lens_->settings.target) return;
+  LensPathMemory& memory = lens_->path;
+  if (memory.userChose) {
+    setLensPathGoal(LensPathKind::kUser, memory.userPath, now);
+    return;
+  }
+  LensPathRequest request;
+  request.eyeMm = view_.camera.eye;
+  request.targetMm = *lens_->settings.target;
+  request.gap = memory.gap;
+  request.lastFreePath = memory.lastFree;
+  request.allowSearch = allowSearch;
+  LensPathGridSolver solver;
+  if (allowSearch && solverFor) {
+    try {
+      solver = solverFor(*volume_);
+    } catch (const std::exception&) {
+      solver = {};  // no placement yet (or none possible): the search runs on the CPU
+    }
+  }
+  const LensPath path = chooseLensPath(volume_->loaded, view_.transferFunction, request, solver);
+  if (path.search.ran) {
+    ++lensPathSearches_;
+    lastLensPathSearchAt_ = now;
+  }
+  if (path.searchDeferred) {
+    // Neither the straight axis nor the gap is free and the last search was too recent: keep the path in use
+    // and search on a later frame (at the latest before the still frame).
+    lensPathNeedsChoice_ = true;
+    return;
+  }
+  setLensPathGoal(path.kind, path.waypoints, now);
+}
+
+void SessionController::advanceLensPathFade(Clock::time_point now) {
+  if (!lens_ || !lens_->settings.target) return;
+  LensPathMemory& memory = lens_->path;
+  if (memory.fade.progress < 1.f) {
+    const double seconds = std::chrono::duration<double>(now - memory.fadeAdvancedAt).count();
+    memory.fade.progress =
+        std::min(1.f, memory.fade.progress + static_cast<float>(seconds / LensPathLimits::kFadeSeconds));
+    if (memory.fade.progress >= 1.f) lensNeedsResolve_ = true;  // the still frame's standoff for the final path
+  }
+  memory.fadeAdvancedAt = now;
+  lens_->settings.path = memory.fade.shown(view_.camera.eye, *lens_->settings.target);
+}
+
 void SessionController::applyCamera(const protocol::CameraCommand& c) {
   CameraSettings& camera = view_.camera;
   switch (c.kind) {
@@ -143,7 +233,9 @@ void SessionController::applyLensSelect(std::uint64_t id, const protocol::LensSe
   picked.hit = selection.hit;
   if (selection.hit) {
     const bool fovAuto = lens_ && lens_->fovAuto;
-    lens_ = LensState{selection.lens->settings, fovAuto, false};
+    lens_ = LensState{selection.lens->settings, fovAuto, false, {}};
+    rememberGap();
+    lensPathNeedsChoice_ = false;  // the pick's axis: straight, and free up to the target
     lastResolveAt_ = now;
     lensNeedsResolve_ = false;
     progress_ = 0.f;
@@ -173,11 +265,13 @@ void SessionController::apply(const protocol::SessionCommand& command, Clock::ti
             applyCamera(c);
             followTarget();
             lensNeedsResolve_ = lens_.has_value();
+            lensPathNeedsChoice_ = lens_.has_value();
           },
           [&](const TransferFunctionCommand& c) {
             requireOpen();
             view_.transferFunction = toRender(c.transferFunction);
             lensNeedsResolve_ = lens_.has_value();
+            lensPathNeedsChoice_ = lens_.has_value();
           },
           [&](const ShadingCommand& c) {
             requireOpen();
@@ -221,12 +315,26 @@ void SessionController::apply(const protocol::SessionCommand& command, Clock::ti
             const float limit = f(limits_.maxWorldCoordinate);
             lens.settings.target = Vec3f{std::clamp(moved.x, -limit, limit), std::clamp(moved.y, -limit, limit),
                                          std::clamp(moved.z, -limit, limit)};
+            // An explicit target: its own gap, seen from here.
+            rememberGap();
             lensNeedsResolve_ = true;
+            lensPathNeedsChoice_ = true;
           },
           [&](const LensPathCommand& c) {
             LensState& lens = requireLens();
-            lens.settings.path.clear();
-            for (const auto& p : c.waypoints) lens.settings.path.push_back(toRender(p));
+            lens.path.userChose = !c.path.isAuto;
+            lens.path.userPath.clear();
+            for (const auto& p : c.path.waypoints) lens.path.userPath.push_back(toRender(p));
+            if (lens.path.userChose) {
+              // The user's own path shows at once, as given.
+              lens.path.kind = LensPathKind::kUser;
+              lens.path.goal = lens.path.userPath;
+              lens.path.fade = LensPathFade{lens.path.userPath, lens.path.userPath, 1.f};
+              lens.settings.path = lens.path.userPath;
+              lensNeedsResolve_ = true;
+            } else {
+              lensPathNeedsChoice_ = true;
+            }
           },
           [&](const LensFocusTransferFunctionCommand& c) {
             LensState& lens = requireLens();
@@ -287,6 +395,13 @@ std::string SessionController::stateJson() const {
     LensSettings shown = lens_->settings;
     shown.progress = 1.f;
     state.view.lens = toProtocol(shown);
+    // The user's choice ("auto" or their waypoints); the path in use is lensPath.
+    state.view.lens->path = protocol::LensPathChoice{};
+    if (lens_->path.userChose) {
+      state.view.lens->path.isAuto = false;
+      for (const Vec3f& p : lens_->path.userPath) state.view.lens->path.waypoints.push_back(toProtocol(p));
+    }
+    state.lensPath = toProtocol(lens_->path.kind, lens_->path.goal);
     state.lensFovAuto = lens_->fovAuto;
   }
   state.lensAnimating = animation_.active;
@@ -326,7 +441,7 @@ FramePlan SessionController::plan(bool interactive, Clock::time_point now) {
   return p;
 }
 
-StepOutput SessionController::step(Clock::time_point now) {
+StepOutput SessionController::step(Clock::time_point now, const LensPathSolverFor& solverFor) {
   StepOutput out;
   std::vector<Queued> queued;
   std::vector<std::string> removed;
@@ -379,13 +494,31 @@ StepOutput SessionController::step(Clock::time_point now) {
   }
 
   if (!volume_) return out;
+  // A fade between two paths renders frames of its own, at the animation's rate.
+  const bool fadeFrame = lensPathFading() && now >= nextFadeFrameAt_;
   enum class FrameKind { kNone, kInteractive, kStill };
   FrameKind kind = FrameKind::kNone;
-  if (dirty_ || animationFrame) {
+  if (dirty_ || animationFrame || fadeFrame) {
     kind = FrameKind::kInteractive;
-  } else if (stillPending_ && !animation_.active && now >= lastActivity_ + timing_.stillDelay) {
+  } else if (stillPending_ && !animation_.active && !lensPathFading() && now >= lastActivity_ + timing_.stillDelay) {
     kind = FrameKind::kStill;
   }
+
+  // The automatic path follows the camera, the target and the transfer function on every frame; its grid search
+  // runs at most every lensPathSearchInterval while input continues (the frames in between keep the last path),
+  // and may always run before the still frame.
+  if (lensPathNeedsChoice_ && kind != FrameKind::kNone) {
+    const bool allowSearch = kind == FrameKind::kStill || !lastLensPathSearchAt_ ||
+                             now - *lastLensPathSearchAt_ >= timing_.lensPathSearchInterval;
+    try {
+      chooseLensPathNow(now, allowSearch, solverFor);
+    } catch (const std::exception& e) {
+      lensPathNeedsChoice_ = false;
+      out.replies.push_back(
+          protocol::errorMessageJson(protocol::ProtocolError(ec::kRenderFailed, e.what()), lastCommandId_).dump());
+    }
+  }
+  if (kind != FrameKind::kNone && lens_ && !lens_->closing) advanceLensPathFade(now);
 
   // The automatic standoff and field of view cost a search on the CPU. While the user moves the camera or steers
   // the lens they are refreshed at most every lensResolveInterval (frames in between keep the last values), and
@@ -406,15 +539,15 @@ StepOutput SessionController::step(Clock::time_point now) {
     sendState_ = false;
   }
 
+  const auto animationFrameTime =
+      std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(1.0 / timing_.maxAnimationFps));
   if (kind == FrameKind::kInteractive) {
     out.frame = plan(true, now);
     dirty_ = false;
     stillPending_ = true;
     lastActivity_ = now;
-    if (animation_.active) {
-      nextAnimationFrameAt_ = now + std::chrono::duration_cast<Clock::duration>(
-                                        std::chrono::duration<double>(1.0 / timing_.maxAnimationFps));
-    }
+    if (animation_.active) nextAnimationFrameAt_ = now + animationFrameTime;
+    if (lensPathFading()) nextFadeFrameAt_ = now + animationFrameTime;
   } else if (kind == FrameKind::kStill) {
     out.frame = plan(false, now);
     stillPending_ = false;
@@ -422,10 +555,11 @@ StepOutput SessionController::step(Clock::time_point now) {
 
   if (animation_.active) {
     out.wakeAt = std::min(nextAnimationFrameAt_, animation_.start + animation_.duration);
-    if (*out.wakeAt < now) out.wakeAt = now;
   } else if (stillPending_) {
     out.wakeAt = lastActivity_ + timing_.stillDelay;
   }
+  if (lensPathFading()) out.wakeAt = out.wakeAt ? std::min(*out.wakeAt, nextFadeFrameAt_) : nextFadeFrameAt_;
+  if (out.wakeAt && *out.wakeAt < now) out.wakeAt = now;
   return out;
 }
 

@@ -13,6 +13,7 @@
 
 #include "protocol/session_messages.h"
 #include "render/frame.h"
+#include "render/lens/lens_path.h"
 #include "render/view/render_view.h"
 #include "session/service_limits.h"
 #include "session/volume_registry.h"
@@ -45,6 +46,9 @@ struct StepOutput {
 class SessionController {
  public:
   using VolumeLookup = std::function<VolumeHandle(const std::string&)>;
+  // The solver of the lens path search for a volume: the backend's where the volume is resident (on the card for
+  // CUDA); an empty solver means the CPU's.
+  using LensPathSolverFor = std::function<LensPathGridSolver(const VolumeRecord&)>;
 
   SessionController(VolumeLookup lookup, protocol::ProtocolLimits limits, SessionTiming timing);
 
@@ -53,24 +57,41 @@ class SessionController {
   void volumeRemoved(const std::string& id);
   bool hasQueuedInput() const;
 
-  // Not thread-safe with itself (the render service never runs a client twice at once).
-  StepOutput step(Clock::time_point now);
+  // Not thread-safe with itself (the render service never runs a client twice at once). `solverFor` is called
+  // only when a lens path search may run, during the call.
+  StepOutput step(Clock::time_point now, const LensPathSolverFor& solverFor = {});
 
   // For tests and stats; call only between steps.
   bool isOpen() const { return volume_ != nullptr; }
   bool lensOpen() const { return lens_.has_value(); }
   bool animating() const { return animation_.active; }
   float lensProgress() const { return progress_; }
+  // The open lens's path: what it uses (the fade's goal), and how many grid searches have run for it.
+  std::optional<LensPathKind> lensPathKind() const;
+  std::uint64_t lensPathSearches() const { return lensPathSearches_; }
 
  private:
   struct Queued {
     protocol::SessionCommand command;
     Clock::time_point arrivedAt;
   };
+  // The lens's centre line: the user's choice, the gap kept when the lens opened (or its target was moved), the
+  // path chosen last and the fade towards it. The path shown goes in LensState::settings.path.
+  struct LensPathMemory {
+    bool userChose = false;        // the user's waypoints ([] included) win over the automatic path
+    std::vector<Vec3f> userPath;
+    LensGap gap;
+    LensPathKind kind = LensPathKind::kStraight;
+    std::vector<Vec3f> goal;       // waypoints of the path in use, which the fade reaches
+    std::vector<Vec3f> lastFree;   // of the last free choice; kept when nothing is free
+    LensPathFade fade;
+    Clock::time_point fadeAdvancedAt{};
+  };
   struct LensState {
     LensSettings settings;  // target, standoffMm and fovDegrees resolved (lensIsExplicit)
     bool fovAuto = false;
     bool closing = false;
+    LensPathMemory path;
   };
   struct Animation {
     bool active = false;
@@ -89,6 +110,13 @@ class SessionController {
   LensState& requireLens();
   void requireOpen() const;
   void resolveLensNow(Clock::time_point now);
+  // Gap memory for the lens's target seen from the current eye (on opening and when the target moves).
+  void rememberGap();
+  // The automatic path for the current eye, target and transfer function; the grid search only when allowed.
+  void chooseLensPathNow(Clock::time_point now, bool allowSearch, const LensPathSolverFor& solverFor);
+  void setLensPathGoal(LensPathKind kind, const std::vector<Vec3f>& waypoints, Clock::time_point now);
+  bool lensPathFading() const;
+  void advanceLensPathFade(Clock::time_point now);
   void followTarget();
   void clampLensRadius();
   // The lens as a new pick would keep it: the user's choices, with the automatic values automatic again.
@@ -110,6 +138,10 @@ class SessionController {
   RenderView view_;  // everything but the lens, in the renderer's form; converted only when a state is written
   std::optional<LensState> lens_;
   bool lensNeedsResolve_ = false;
+  bool lensPathNeedsChoice_ = false;
+  std::optional<Clock::time_point> lastLensPathSearchAt_;
+  std::uint64_t lensPathSearches_ = 0;
+  Clock::time_point nextFadeFrameAt_{};
   float progress_ = 1.f;
   Animation animation_;
   protocol::QualitySettings quality_;

@@ -15,7 +15,13 @@ SessionRunner::SessionRunner(VolumeRegistry& volumes, RenderService& render, Met
       controller_([&volumes](const std::string& id) { return volumes.find(id); }, limits, timing) {}
 
 SessionDelivery SessionRunner::runOnWorker(WorkerContext& worker, RenderClient& client) {
-  StepOutput step = controller_.step(Clock::now());
+  // The lens path search runs where the session's volume is resident: on this worker's backend when the session
+  // is bound to this worker's device group (the card, for CUDA), else on the CPU.
+  const SessionController::LensPathSolverFor solverFor = [&](const VolumeRecord& volume) -> LensPathGridSolver {
+    if (render_.bindSession(client, volume.loaded) != worker.groupIndex) return {};
+    return lensPathGridSolverOn(worker.backend, volume.loaded);
+  };
+  StepOutput step = controller_.step(Clock::now(), solverFor);
   SessionDelivery out;
   if (deferredPlan_) {
     // A frame planned on another group's worker; a newer plan replaces it but keeps its oldest input.

@@ -74,7 +74,8 @@ LensSettings toRender(const protocol::LensDescription& l) {
   out.falloff = l.falloff == "quadratic" ? kFalloffQuadratic : kFalloffSmooth;
   out.innerRadius = f(l.innerRadius);
   out.progress = f(l.progress);
-  for (const auto& p : l.path) out.path.push_back(toRender(p));
+  // "auto" renders the straight axis here: choosing a path needs the gap memory only a session keeps.
+  for (const auto& p : l.path.waypoints) out.path.push_back(toRender(p));
   if (l.focusTransferFunction) out.focusTransferFunction = toRender(*l.focusTransferFunction);
   if (l.focusShading) out.focusShading = toRender(*l.focusShading);
   return out;
@@ -93,7 +94,9 @@ protocol::LensDescription toProtocol(const LensSettings& l) {
   out.falloff = l.falloff == kFalloffQuadratic ? "quadratic" : "smooth";
   out.innerRadius = l.innerRadius;
   out.progress = l.progress;
-  for (const auto& p : l.path) out.path.push_back(toProtocol(p));
+  // The renderer's lens has its waypoints or none; none is written as "auto" (a session writes the user's choice).
+  out.path.isAuto = l.path.empty();
+  for (const auto& p : l.path) out.path.waypoints.push_back(toProtocol(p));
   if (l.focusTransferFunction) out.focusTransferFunction = toProtocol(*l.focusTransferFunction);
   if (l.focusShading) out.focusShading = toProtocol(*l.focusShading);
   return out;
@@ -143,6 +146,13 @@ RenderView defaultView(const Volume& volume, int width, int height) {
   v.camera = CameraSettings{center + normalize(Vec3f{0.4f, -1.f, 0.5f}) * distance, center, Vec3f{0, 0, 1}, 40.f};
   v.transferFunction = transferFunctionPreset("ct-bone");
   return v;
+}
+
+protocol::LensPathState toProtocol(LensPathKind kind, const std::vector<Vec3f>& waypoints) {
+  protocol::LensPathState out;
+  out.kind = lensPathKindName(kind);
+  for (const Vec3f& p : waypoints) out.waypoints.push_back(toProtocol(p));
+  return out;
 }
 
 }  // namespace unveil::session

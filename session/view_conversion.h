@@ -2,8 +2,10 @@
 #pragma once
 
 #include "protocol/rest_messages.h"
+#include "protocol/session_messages.h"
 #include "protocol/view_description.h"
 #include "render/image/image.h"
+#include "render/lens/lens_path.h"
 #include "render/view/render_view.h"
 #include "render/volume/volume.h"
 
@@ -20,6 +22,8 @@ protocol::TransferFunctionDescription toProtocol(const TransferFunction& tf);
 protocol::ShadingDescription toProtocol(const ShadingParams& shading);
 protocol::CameraDescription toProtocol(const CameraSettings& camera);
 protocol::LensDescription toProtocol(const LensSettings& lens);
+// The path a session's lens uses, as its state reports it.
+protocol::LensPathState toProtocol(LensPathKind kind, const std::vector<Vec3f>& waypoints);
 // The lens is converted too when the view has one.
 protocol::ViewDescription toProtocol(const RenderView& view);
 

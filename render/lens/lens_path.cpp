@@ -355,6 +355,12 @@ LensPath chooseLensPath(const Volume& volume, const BrickRanges* ranges, const T
     }
     if (result.kind == LensPathKind::kThroughGap) return result;
   }
+  if (!request.allowSearch) {
+    result.kind = LensPathKind::kNoFreePath;
+    result.searchDeferred = true;
+    result.waypoints = request.lastFreePath;
+    return result;
+  }
   LensPath searched = searchLensPath(probe, request.eyeMm, request.targetMm, solver);
   if (searched.kind == LensPathKind::kSearched) return searched;
   searched.waypoints = request.lastFreePath;

@@ -70,6 +70,9 @@ struct LensPathRequest {
   LensGap gap;                      // findLensGap at opening; ignored when it belongs to another target
   std::vector<Vec3f> userPath;      // the user's lens.path: wins when not empty
   std::vector<Vec3f> lastFreePath;  // waypoints of the last free choice, kept when nothing is free now
+  // False: when neither the straight axis nor the kept gap is free, the search is not run; the answer is then
+  // kNoFreePath with lastFreePath and searchDeferred set (a session searches at most every so often).
+  bool allowSearch = true;
 };
 
 struct LensPathSearchStats {
@@ -86,6 +89,7 @@ struct LensPath {
   std::vector<Vec3f> waypoints;  // for LensSettings::path; empty for the straight axis
   float opacity = 0.f;           // gathered before the target along the centre line
   LensPathSearchStats search;
+  bool searchDeferred = false;   // a search was needed but not allowed (LensPathRequest::allowSearch)
 };
 
 // Solves a grid problem where the volume is resident: solveLensPathGridCpu, or a backend's own

@@ -155,7 +155,7 @@ TEST(ProtocolDocument, EveryWrittenKeyIsDocumented) {
   view.shading = ShadingDescription{};
   LensDescription lens;
   lens.target = Vec3{1, 2, 3};
-  lens.path = {Vec3{0, 0, 0}};
+  lens.path = LensPathChoice{false, {Vec3{0, 0, 0}}};
   lens.focusTransferFunction = TransferFunctionDescription{"", {ControlPoint{}}};
   lens.focusShading = ShadingDescription{};
   view.lens = lens;

@@ -95,7 +95,8 @@ TEST(ViewJson, LensDefaultsNeedOnlyTheCentre) {
   EXPECT_EQ(lens.falloff, "smooth");
   EXPECT_EQ(lens.innerRadius, 0.8);
   EXPECT_EQ(lens.progress, 1.0);
-  EXPECT_TRUE(lens.path.empty());
+  EXPECT_TRUE(lens.path.isAuto) << "the automatic path is the default";
+  EXPECT_TRUE(lens.path.waypoints.empty());
   EXPECT_FALSE(lens.focusTransferFunction.has_value());
   EXPECT_FALSE(lens.focusShading.has_value());
 }
@@ -127,8 +128,9 @@ TEST(ViewJson, FullDescriptionIsReadFieldByField) {
   EXPECT_EQ(lens.falloff, "quadratic");
   EXPECT_EQ(lens.innerRadius, 0.6);
   EXPECT_EQ(lens.progress, 0.5);
-  ASSERT_EQ(lens.path.size(), 2u);
-  EXPECT_EQ(lens.path[1], (Vec3{120, 125, 61}));
+  EXPECT_FALSE(lens.path.isAuto);
+  ASSERT_EQ(lens.path.waypoints.size(), 2u);
+  EXPECT_EQ(lens.path.waypoints[1], (Vec3{120, 125, 61}));
   ASSERT_TRUE(lens.focusTransferFunction.has_value());
   EXPECT_EQ(lens.focusTransferFunction->preset, "ct-bone");
   ASSERT_TRUE(lens.focusShading.has_value());
@@ -228,9 +230,10 @@ TEST(ViewJson, RandomDescriptionsRoundTripThroughText) {
       lens.falloff = chance(0.5) ? "smooth" : "quadratic";
       lens.innerRadius = uniform(0, 1);
       lens.progress = uniform(0, 1);
-      const std::size_t waypoints = rng() % (kMaxLensWaypoints + 1);
+      lens.path.isAuto = chance(0.3);
+      const std::size_t waypoints = lens.path.isAuto ? 0 : rng() % (kMaxLensWaypoints + 1);
       for (std::size_t i = 0; i < waypoints; ++i) {
-        lens.path.push_back(vec3());
+        lens.path.waypoints.push_back(vec3());
       }
       if (chance(0.5)) {
         lens.focusTransferFunction = transferFunction();
@@ -281,7 +284,7 @@ TEST(ViewJson, EightWaypointsAndMaximumControlPointsAreAccepted) {
   }
   j["transferFunction"]["points"] = points;
   const ViewDescription view = parseViewDescription(j, ProtocolLimits{});
-  EXPECT_EQ(view.lens->path.size(), kMaxLensWaypoints);
+  EXPECT_EQ(view.lens->path.waypoints.size(), kMaxLensWaypoints);
   EXPECT_EQ(view.transferFunction.points.size(), ProtocolLimits::kDefaultMaxTransferFunctionPoints);
 
   j["lens"]["path"].push_back({1, 2, 3});
@@ -434,7 +437,8 @@ INSTANTIATE_TEST_SUITE_P(
         RejectionCase{"InnerRadiusNegative", "/lens/innerRadius", -0.1, "out_of_range", "lens.innerRadius",
                       "[0, 1)"},
         RejectionCase{"ProgressAbove", "/lens/progress", 1.5, "out_of_range", "lens.progress", "[0, 1]"},
-        RejectionCase{"PathNotArray", "/lens/path", "none", "wrong_type", "lens.path", "array"},
+        RejectionCase{"PathNotArray", "/lens/path", 3, "wrong_type", "lens.path", "array"},
+        RejectionCase{"PathOtherWord", "/lens/path", "none", "invalid_field", "lens.path", "auto"},
         RejectionCase{"WaypointTwoComponents", "/lens/path/1", json{1, 2}, "wrong_type", "lens.path[1]",
                       "3 numbers"},
         RejectionCase{"WaypointNaN", "/lens/path/0/2", kNaN, "out_of_range", "lens.path[0][2]", "finite"},

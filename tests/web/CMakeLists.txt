@@ -3,6 +3,10 @@ if(NOT UNVEIL_BUILD_SERVER)
   return()
 endif()
 
+# The lens path test's volumes: a gap scene and its occluders alone, written by the test itself.
+add_executable(unveil_gap_scene_writer gap_scene_writer.cpp)
+target_link_libraries(unveil_gap_scene_writer PRIVATE unveil_render unveil_vector nlohmann_json::nlohmann_json)
+
 find_program(UNVEIL_NODE_EXECUTABLE NAMES node nodejs)
 if(UNVEIL_NODE_EXECUTABLE)
   add_test(NAME web_client_e2e
@@ -17,7 +21,7 @@ set_tests_properties(web_client_e2e PROPERTIES
   SKIP_RETURN_CODE 77
   TIMEOUT 240
   PROCESSORS 2
-  ENVIRONMENT "UNVEIL_BINARY=$<TARGET_FILE:unveil>;UNVEIL_WEB_DIR=${PROJECT_SOURCE_DIR}/web;UNVEIL_WEB_ARTIFACTS=${UNVEIL_TEST_OUTPUT_DIR}/web")
+  ENVIRONMENT "UNVEIL_BINARY=$<TARGET_FILE:unveil>;UNVEIL_GAP_SCENE_WRITER=$<TARGET_FILE:unveil_gap_scene_writer>;UNVEIL_WEB_DIR=${PROJECT_SOURCE_DIR}/web;UNVEIL_WEB_ARTIFACTS=${UNVEIL_TEST_OUTPUT_DIR}/web")
 
 # The served OpenAPI document passes a real OpenAPI validator (@apidevtools/swagger-parser), as client generators
 # need; no browser involved.

@@ -132,7 +132,7 @@ export class UnveilClient {
     this.sessionSize = { width: state.view.width, height: state.view.height };
     this.overlay.setViewSize(state.view.width, state.view.height);
     this.updateLensFromState(state);
-    this.lensPanel.show(state.view.lens ?? null, state.view, state.lens.fovAuto);
+    this.lensPanel.show(state.view.lens ?? null, state.view, state.lens.fovAuto, state.lens.path ?? null);
     this.showTransferFunctions(state);
     this.showRendering(state);
     this.stage.dataset.lens = state.view.lens ? "open" : "none";
@@ -232,7 +232,7 @@ export class UnveilClient {
         this.batcher.send("lens.focus", step);
       }
     }
-    if (lens.path?.length) this.batcher.send("lens.path", { waypoints: lens.path });
+    if (Array.isArray(lens.path)) this.batcher.send("lens.path", { waypoints: lens.path });
     if (lens.focusTransferFunction) {
       this.batcher.send("lens.focusTransferFunction", { transferFunction: lens.focusTransferFunction });
     }

@@ -11,6 +11,14 @@ const FOCUS_BUTTON_STEPS = {
 const USER_HOLD_MS = 600;
 
 const byId = (id) => document.getElementById(id);
+// How the panel names the path kinds of the state's lens.path (PROTOCOL.md 5.3).
+const PATH_KIND_LABELS = {
+  straight: "straight axis",
+  "through-gap": "through the gap",
+  searched: "searched",
+  user: "your path",
+  "no-free-path": "no free path",
+};
 const format3 = (v) => v.map((c) => c.toFixed(1)).join(", ");
 
 export class LensPanel {
@@ -37,6 +45,7 @@ export class LensPanel {
     };
     this.fovAuto = byId("lens-fov-auto");
     this.status = byId("lens-status");
+    this.pathWarning = byId("lens-path-warning");
     this.closeButton = byId("lens-close");
     this.focusButtons = [...document.querySelectorAll("[data-focus-move]")];
 
@@ -94,8 +103,9 @@ export class LensPanel {
     this.outputs[name].value = this.formatValue(name, value);
   }
 
-  // lens: the state's lens (or null), with `fovAuto`; view: the state's view (for the radius range).
-  show(lens, view, fovAuto = false) {
+  // lens: the state's lens (or null), with `fovAuto`; view: the state's view (for the radius range); path: the
+  // state's lens.path (the path in use), when the server sends one.
+  show(lens, view, fovAuto = false, path = null) {
     const open = Boolean(lens);
     for (const slider of Object.values(this.sliders)) slider.disabled = !open;
     this.fovAuto.disabled = !open;
@@ -107,6 +117,8 @@ export class LensPanel {
       this.status.textContent = "No lens. Double-click an object, or open one at the centre.";
       for (const id of ["lens-center-value", "lens-target-value", "lens-standoff-value", "lens-falloff-value",
                         "lens-inner-value", "lens-path-value"]) set(id, "—");
+      byId("lens-path-value").dataset.kind = "";
+      this.pathWarning.hidden = true;
       return;
     }
     this.status.textContent = "Lens open.";
@@ -123,6 +135,17 @@ export class LensPanel {
     set("lens-standoff-value", typeof lens.standoff === "number" ? lens.standoff.toFixed(1) : String(lens.standoff));
     set("lens-falloff-value", lens.falloff);
     set("lens-inner-value", lens.innerRadius.toFixed(2));
-    set("lens-path-value", lens.path?.length ? `${lens.path.length} waypoints` : "straight axis");
+    const kind = path?.kind ?? (Array.isArray(lens.path) && lens.path.length ? "user" : "straight");
+    const waypoints = path?.waypoints ?? (Array.isArray(lens.path) ? lens.path : []);
+    const label = PATH_KIND_LABELS[kind] ?? kind;
+    const pathValue = byId("lens-path-value");
+    pathValue.textContent = waypoints.length ? `${label} (${waypoints.length} waypoint${waypoints.length > 1 ? "s" : ""})`
+                                             : label;
+    pathValue.dataset.kind = kind;
+    // Nothing free reaches the target: the lens keeps its last free path and shows what blocks it.
+    this.pathWarning.hidden = kind !== "no-free-path";
+    this.pathWarning.textContent = kind === "no-free-path"
+      ? "No free path reaches the target from here; the lens keeps its last free path and shows what is in front."
+      : "";
   }
 }

@@ -14,6 +14,9 @@ export const browserPaths = {
 export const browserName = process.env.UNVEIL_WEB_BROWSER ?? "chromium";
 export const browserPath = browserPaths[browserName];
 export const unveilBinary = process.env.UNVEIL_BINARY ?? join(sourceDir, "build", "app", "unveil");
+// Writes the lens path test's gap scene (tests/web/gap_scene_writer.cpp).
+export const gapSceneWriter = process.env.UNVEIL_GAP_SCENE_WRITER ??
+  join(sourceDir, "build", "tests", "web", "unveil_gap_scene_writer");
 export const webDir = process.env.UNVEIL_WEB_DIR ?? join(sourceDir, "web");
 const artifactsRoot = process.env.UNVEIL_WEB_ARTIFACTS ?? join(sourceDir, "build", "test-artifacts", "web");
 export const artifactsDir = browserName === "chromium" ? artifactsRoot : join(artifactsRoot, browserName);
