@@ -177,7 +177,14 @@ void SessionController::chooseLensPathNow(Clock::time_point now, bool allowSearc
       solver = {};  // no placement yet (or none possible): the search runs on the CPU
     }
   }
-  const LensPath path = chooseLensPath(volume_->loaded, view_.transferFunction, request, solver);
+  LensPath path;
+  try {
+    path = chooseLensPath(volume_->loaded, view_.transferFunction, request, solver);
+  } catch (const LensPathError&) {
+    // A target the user moved outside the volume (or onto the eye): nothing to go round, the straight axis.
+    setLensPathGoal(LensPathKind::kStraight, {}, now);
+    return;
+  }
   if (path.search.ran) {
     ++lensPathSearches_;
     lastLensPathSearchAt_ = now;
@@ -553,12 +560,10 @@ StepOutput SessionController::step(Clock::time_point now, const LensPathSolverFo
     stillPending_ = false;
   }
 
-  if (animation_.active) {
-    out.wakeAt = std::min(nextAnimationFrameAt_, animation_.start + animation_.duration);
-  } else if (stillPending_) {
-    out.wakeAt = lastActivity_ + timing_.stillDelay;
-  }
+  // The still frame waits for the lens animation and for a path's fade.
+  if (animation_.active) out.wakeAt = std::min(nextAnimationFrameAt_, animation_.start + animation_.duration);
   if (lensPathFading()) out.wakeAt = out.wakeAt ? std::min(*out.wakeAt, nextFadeFrameAt_) : nextFadeFrameAt_;
+  if (!out.wakeAt && stillPending_) out.wakeAt = lastActivity_ + timing_.stillDelay;
   if (out.wakeAt && *out.wakeAt < now) out.wakeAt = now;
   return out;
 }
