@@ -46,7 +46,8 @@ class LensPathSession {
                     protocol::ProtocolLimits{}, timing) {}
 
   void send(const json& command) {
-    controller_.enqueue(protocol::parseSessionCommand(command, protocol::ProtocolLimits{}), now_);
+    // As a client sends it: text (the parser reads integers as JSON text gives them).
+    controller_.enqueue(protocol::parseSessionCommandText(command.dump(), protocol::ProtocolLimits{}), now_);
   }
   std::uint64_t nextId() { return ++id_; }
 
@@ -249,7 +250,7 @@ TEST_F(GapSceneSession, HostileLensPathCommandsAreRefused) {
   const protocol::ProtocolLimits limits;
   auto codeOf = [&](const json& command) -> std::string {
     try {
-      protocol::parseSessionCommand(command, limits);
+      protocol::parseSessionCommandText(command.dump(), limits);
     } catch (const protocol::ProtocolError& e) {
       return e.code();
     }
@@ -280,7 +281,7 @@ std::shared_ptr<VolumeRecord> sealedScene() {
   for (int z = 0; z < n; ++z)
     for (int y = 0; y < n; ++y)
       for (int x = 0; x < n; ++x) {
-        const Vec3f p{x + 0.5f, y + 0.5f, z + 0.5f};
+        const Vec3f p{static_cast<float>(x) + 0.5f, static_cast<float>(y) + 0.5f, static_cast<float>(z) + 0.5f};
         const Vec3f d = p - kSphereCenter;
         const float box = std::max({std::fabs(d.x), std::fabs(d.y), std::fabs(d.z)});
         float value = 0.f;
@@ -294,7 +295,9 @@ std::shared_ptr<VolumeRecord> sealedScene() {
 
 TransferFunction opaqueFrom(float threshold) {
   const Vec4f rgba{1.f, 0.8f, 0.5f, 0.9f};
-  return {{{0.f, Vec4f{0, 0, 0, 0}}, {threshold - 1e-3f, Vec4f{0, 0, 0, 0}}, {threshold, rgba}, {1.f, rgba}}};
+  TransferFunction tf;
+  tf.points = {{0.f, Vec4f{0, 0, 0, 0}}, {threshold - 1e-3f, Vec4f{0, 0, 0, 0}}, {threshold, rgba}, {1.f, rgba}};
+  return tf;
 }
 
 const CameraSettings kSealedCamera{Vec3f{24, -120, 24}, Vec3f{24, 24, 24}, Vec3f{0, 0, 1}, 30.f};
