@@ -47,6 +47,8 @@ TEST(SessionMessages, ParsesEveryCommandType) {
       R"({"type": "lens.rotate", "id": 12, "dYawDegrees": 5, "dPitchDegrees": -5})",
       R"({"type": "lens.focus", "id": 13, "dxPx": 2, "dyPx": 0, "dDepthMm": 5})",
       R"({"type": "lens.path", "id": 14, "waypoints": [[1, 2, 3]]})",
+      R"({"type": "lens.path", "id": 14, "waypoints": "auto"})",
+      R"({"type": "lens.path", "id": 14, "waypoints": []})",
       R"({"type": "lens.focusTransferFunction", "id": 15, "transferFunction": {"preset": "grayscale"}})",
       R"({"type": "lens.close", "id": 16})",
       R"({"type": "resize", "id": 17, "width": 1024, "height": 768})",
@@ -115,6 +117,8 @@ TEST(SessionMessages, RejectsWithFieldPaths) {
   expectRejected(R"({"type": "lens.path", "id": 1, "waypoints": [[0,0,0],[0,0,0],[0,0,0],[0,0,0],[0,0,0],[0,0,0],[0,0,0],[0,0,0],[0,0,0]]})",
                  error_code::kOutOfRange, "waypoints");
   expectRejected(R"({"type": "lens.path", "id": 1, "waypoints": [[0, 0]]})", error_code::kWrongType, "waypoints[0]");
+  expectRejected(R"({"type": "lens.path", "id": 1, "waypoints": "straight"})", error_code::kInvalidField, "waypoints");
+  expectRejected(R"({"type": "lens.path", "id": 1, "waypoints": {"auto": true}})", error_code::kWrongType, "waypoints");
   expectRejected(R"({"type": "lens.focusTransferFunction", "id": 1, "transferFunction": {}})",
                  error_code::kInvalidField, "transferFunction");
   expectRejected(R"({"type": "lens.close", "id": 1, "now": true})", error_code::kUnknownField, "now");
@@ -150,6 +154,18 @@ TEST(SessionMessages, RepliesValidate) {
   state.view.camera.eye = {0, -500, 0};
   state.view.lens = LensDescription{};
   EXPECT_EQ(validateReply(toJson(state), limits), "state");
+  // The path in use: its kind and waypoints; a kind the protocol does not name, or "auto" for waypoints, is refused.
+  state.lensPath = LensPathState{"through-gap", {Vec3{1, 2, 3}}};
+  const json withPath = toJson(state);
+  EXPECT_EQ(withPath["lens"]["path"]["kind"], "through-gap");
+  EXPECT_EQ(withPath["lens"]["path"]["waypoints"], json::parse("[[1, 2, 3]]"));
+  EXPECT_EQ(validateReply(withPath, limits), "state");
+  json badKind = withPath;
+  badKind["lens"]["path"]["kind"] = "curved";
+  EXPECT_THROW(validateReply(badKind, limits), ProtocolError);
+  json autoWaypoints = withPath;
+  autoWaypoints["lens"]["path"]["waypoints"] = "auto";
+  EXPECT_THROW(validateReply(autoWaypoints, limits), ProtocolError);
   PickedMessage picked;
   picked.id = 4;
   EXPECT_EQ(validateReply(toJson(picked), limits), "picked");

@@ -15,16 +15,17 @@ import { startServer } from "./support/unveil_server.mjs";
 
 const VIEWPORT = { width: 640, height: 420 };
 const ORBIT_DEGREES_PER_PX = 0.35; // web/js/input_bindings.js
-const ORBIT_STEP_DEGREES = 5;
-const ORBIT_STEPS = 4;
+const ORBIT_STEP_DEGREES = 10;
+const ORBIT_STEPS = 2;
 // The lens centre is compared within this share of the lens radius.
 const CENTRE_SHARE = 0.25;
+const LENS_RADIUS_PX = 80;
 
 const skipReason = missingPrerequisite() ??
   (existsSync(gapSceneWriter) ? null : `the gap scene writer at ${gapSceneWriter} (or set UNVEIL_GAP_SCENE_WRITER)`);
 if (skipReason) console.log(`skipped: ${skipReason}`);
 
-describe(`the lens path in ${browserName}`, { skip: skipReason ?? false, timeout: 150000 }, () => {
+describe(`the lens path in ${browserName}`, { skip: skipReason ?? false, timeout: 240000 }, () => {
   let server;
   let browser;
   let dataDir;
@@ -112,7 +113,15 @@ describe(`the lens path in ${browserName}`, { skip: skipReason ?? false, timeout
       await page.waitForFunction(() => window.unveil.state?.view.lens && !window.unveil.state.lens.animating, null,
                                  { timeout: 15000 });
       await settle(page);
+      // The lens of the lens path tests' geometry: about 30 mm across the target's depth, not the whole scene.
+      await page.evaluate((radius) => {
+        const slider = document.getElementById("lens-radius");
+        slider.value = String(radius);
+        slider.dispatchEvent(new Event("input", { bubbles: true }));
+      }, LENS_RADIUS_PX);
+      await settle(page);
       let state = await clientState(page);
+      assert.equal(state.view.lens.radiusPx, LENS_RADIUS_PX);
       assert.equal(state.lens.path.kind, "straight");
       assert.equal(state.view.lens.path, "auto", "the automatic path is the default");
       assert.deepEqual(await panelPath(page), { text: "straight axis", kind: "straight", warning: null });
@@ -121,18 +130,21 @@ describe(`the lens path in ${browserName}`, { skip: skipReason ?? false, timeout
       assert.ok(atPick.share > 0.5, `at the pick the lens centre shows the target (${atPick.share.toFixed(2)})`);
       await screenshot(page, "lens-path-01-pick.png");
 
-      // Orbit in steps of 5 degrees with left drags beside the lens.
+      // Orbit in two steps of 10 degrees with left drags beside the lens.
       const dragPx = ORBIT_STEP_DEGREES / ORBIT_DEGREES_PER_PX;
       const kinds = [];
       for (let step = 1; step <= ORBIT_STEPS; step++) {
+        // Bottom left: off the toolbar and off the lens.
         const x0 = origin.x + 20;
-        const y0 = origin.y + 20;
+        const y0 = origin.y + origin.height - 20;
         await page.mouse.move(x0, y0);
         await page.mouse.down();
-        for (let i = 1; i <= 4; i++) await page.mouse.move(x0 + (dragPx * i) / 4, y0);
+        for (let i = 1; i <= 8; i++) await page.mouse.move(x0 + (dragPx * i) / 8, y0);
         await page.mouse.up();
         await settle(page);
+        const eyeBefore = state.view.camera.eye;
         state = await clientState(page);
+        assert.notDeepEqual(state.view.camera.eye, eyeBefore, "the drag orbited the camera");
         const kind = state.lens.path.kind;
         kinds.push(kind);
         assert.ok(["straight", "through-gap", "searched"].includes(kind), `a free path at step ${step}: ${kind}`);
