@@ -20,7 +20,8 @@ for pair in BIND:--bind PORT:--port IO_THREADS:--io-threads BACKEND:--backend GP
   MAX_REST_PER_CLIENT:--max-rest-per-client MAX_RENDER_MSAMPLES:--max-render-msamples \
   MAX_FRAME_MSAMPLES:--max-frame-msamples REST_BAND_MSAMPLES:--rest-band-msamples \
   RENDER_DEADLINE_S:--render-deadline-s FRAME_DEADLINE_S:--frame-deadline-s STUCK_WORKER_S:--stuck-worker-s \
-  MAX_VOLUME_MEMORY:--max-volume-memory; do
+  MAX_VOLUME_MEMORY:--max-volume-memory DECODE_TIMEOUT_S:--decode-timeout-s DECODE_CPU_S:--decode-cpu-s \
+  DECODE_MARGIN_MB:--decode-margin-mb; do
   eval "value=\${UNVEIL_${pair%%:*}:-}"
   if [ -n "$value" ]; then
     set -- "${pair#*:}" "$value" "$@"
