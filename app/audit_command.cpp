@@ -13,6 +13,7 @@
 
 #include "app/cli_args.h"
 #include "app/commands.h"
+#include "app/store_args.h"
 #include "screening/audit_chain.h"
 #include "screening/store_factory.h"
 
@@ -43,86 +44,17 @@ The store is opened as it is: never created, never migrated. Exit status: 0 when
 is written), 1 when it does not or the store cannot be read, 2 on bad options.
 )";
 
-bool readNumber(const std::string& text, std::size_t& pos, std::size_t digits, int& value) {
-  if (pos + digits > text.size()) return false;
-  value = 0;
-  for (std::size_t i = 0; i < digits; ++i) {
-    const char c = text[pos + i];
-    if (!std::isdigit(static_cast<unsigned char>(c))) return false;
-    value = value * 10 + (c - '0');
-  }
-  pos += digits;
-  return true;
-}
-
-bool expect(const std::string& text, std::size_t& pos, char c) {
-  if (pos >= text.size() || text[pos] != c) return false;
-  ++pos;
-  return true;
-}
-
 screening::TimeMs parseTime(const std::string& option, const std::string& text) {
-  const UsageError bad(
-      option + ": '" + text +
-      "' is not a UTC time (2026-12-14, 2026-12-14T09:30:00Z, 2026-12-14T09:30:00.250Z or milliseconds)");
-  if (!text.empty() && text.find_first_not_of("0123456789") == std::string::npos) {
-    std::int64_t ms = 0;
-    const auto [end, ec] = std::from_chars(text.data(), text.data() + text.size(), ms);
-    if (ec != std::errc() || end != text.data() + text.size() || ms > screening::kMaxTimeMs) throw bad;
-    return ms;
+  const auto ms = screening::parseUtcMs(text);
+  if (!ms) {
+    throw UsageError(option + ": '" + text +
+                     "' is not a UTC time (2026-12-14, 2026-12-14T09:30:00Z, 2026-12-14T09:30:00.250Z or milliseconds)");
   }
-  std::size_t pos = 0;
-  int year = 0, month = 0, day = 0, hour = 0, minute = 0, second = 0, milli = 0;
-  if (!readNumber(text, pos, 4, year) || !expect(text, pos, '-') || !readNumber(text, pos, 2, month) ||
-      !expect(text, pos, '-') || !readNumber(text, pos, 2, day)) {
-    throw bad;
-  }
-  if (pos < text.size()) {
-    if (!expect(text, pos, 'T') || !readNumber(text, pos, 2, hour) || !expect(text, pos, ':') ||
-        !readNumber(text, pos, 2, minute) || !expect(text, pos, ':') || !readNumber(text, pos, 2, second)) {
-      throw bad;
-    }
-    if (pos < text.size() && text[pos] == '.') {
-      ++pos;
-      if (!readNumber(text, pos, 3, milli)) throw bad;
-    }
-    if (!expect(text, pos, 'Z') || pos != text.size()) throw bad;
-  }
-  static constexpr int kDaysInMonth[] = {31, 29, 31, 30, 31, 30, 31, 31, 30, 31, 30, 31};
-  const bool leap = (year % 4 == 0 && year % 100 != 0) || year % 400 == 0;
-  if (year < 1970 || month < 1 || month > 12 || day < 1 || day > kDaysInMonth[month - 1] ||
-      (month == 2 && day == 29 && !leap) || hour > 23 || minute > 59 || second > 59) {
-    throw bad;
-  }
-  std::tm tm{};
-  tm.tm_year = year - 1900;
-  tm.tm_mon = month - 1;
-  tm.tm_mday = day;
-  tm.tm_hour = hour;
-  tm.tm_min = minute;
-  tm.tm_sec = second;
-  return static_cast<screening::TimeMs>(timegm(&tm)) * 1000 + milli;
-}
-
-std::unique_ptr<screening::ScreeningStore> openFromArgs(const CliArgs& args) {
-  if (args.has("--state-dir") && args.has("--store")) throw UsageError("give --state-dir or --store, not both");
-  std::string spec;
-  if (const auto store = args.get("--store")) {
-    spec = *store;
-  } else {
-    const std::filesystem::path dir =
-        args.get("--state-dir") ? std::filesystem::path(*args.get("--state-dir")) : screening::defaultStateDir();
-    spec = screening::sqliteSpecForStateDir(dir);
-  }
-  screening::StoreOptions options;
-  options.createIfMissing = false;
-  options.migrate = false;
-  options.poolSize = 1;
-  return screening::openStore(spec, options);
+  return *ms;
 }
 
 int runVerify(const CliArgs& args) {
-  const auto store = openFromArgs(args);
+  const auto store = openStoreFromArgs(args);
   const screening::AuditVerification v = store->verifyAudit();
   if (v.ok) {
     std::printf("audit chain verified: %lld records, head seq %lld, hash %s (%s)\n", static_cast<long long>(v.records),
@@ -158,7 +90,7 @@ int runExport(const CliArgs& args) {
   if (const auto from = args.get("--from")) filter.fromMs = parseTime("--from", *from);
   if (const auto to = args.get("--to")) filter.toMs = parseTime("--to", *to);
   const std::string out = args.require("--out");
-  const auto store = openFromArgs(args);
+  const auto store = openStoreFromArgs(args);
   std::int64_t count = 0;
   if (out == "-") {
     count = screening::exportAuditJsonLines(*store, filter, std::cout);

@@ -13,6 +13,7 @@ int runPackCommand(int argc, char** argv);
 int runHealthCommand(int argc, char** argv);
 int runTokenCommand(int argc, char** argv);
 int runAuditCommand(int argc, char** argv);
+int runReplayCommand(int argc, char** argv);
 int runTipCommand(int argc, char** argv);
 
 }  // namespace unveil

@@ -19,6 +19,7 @@ commands:
   health       ask a running server for /api/v1/health (exit 0 when it is ok)
   token        make API tokens for `serve --auth tokens`, list who holds them
   audit        verify the screening store's audit chain, or export its records as JSON lines
+  replay       render a bag's recorded still frames again and compare their pixel hashes
   help         this text
 
 `unveil COMMAND --help` documents each command.
@@ -37,6 +38,7 @@ int main(int argc, char** argv) {
   if (command == "health") return unveil::runHealthCommand(argc, argv);
   if (command == "token") return unveil::runTokenCommand(argc, argv);
   if (command == "audit") return unveil::runAuditCommand(argc, argv);
+  if (command == "replay") return unveil::runReplayCommand(argc, argv);
 #if defined(UNVEIL_HAVE_SERVER)
   if (command == "serve") return unveil::runServeCommand(argc, argv);
 #else

@@ -11,6 +11,7 @@
 #include "app/commands.h"
 #include "app/scenarios.h"
 #include "render/io/volume_loader.h"
+#include "screening/store_factory.h"
 #include "session/services.h"
 #include "server/logging.h"
 #include "server/server.h"
@@ -47,6 +48,16 @@ See protocol/PROTOCOL.md.
   --max-upload-mb N    largest volume upload (default 512)
   --write-stall-ms N   close a client whose write does not complete in this time (default 10000)
   --idle-timeout-s N   close a session that sends nothing, not even pongs (default 60)
+
+Screening (README "Screening", docs/screening-store.md):
+  --state-dir DIR      the server's state: the store DIR/screening.db and uploaded scans in DIR/bags (default
+                       $XDG_STATE_HOME/unveil, else ~/.local/state/unveil)
+  --store SPEC         the store instead: sqlite:PATH, a postgresql:// URL or a libpq conninfo (several servers
+                       on one PostgreSQL share the queue; give them one shared --state-dir for uploads)
+  --inbox DIR          take every scan that appears in DIR once it stops growing (names starting with '.' are
+                       left alone); a scan that does not load is kept as a rejected bag, never retried
+  --lease-s N          how long a screener holds a bag without renewing it (default 120)
+  --max-resident-bags N bags whose volume stays loaded at once (default 8); decided bags leave at once
 
 Access (docs in the README's deployment section):
   --auth MODE          none | tokens | proxy. Bound to anything but loopback the server refuses to start
@@ -123,6 +134,26 @@ void readAccessOptions(const CliArgs& args, server::ServerConfig& config) {
   if (config.tlsCertificate.empty() != config.tlsKey.empty()) throw UsageError("give --tls-cert and --tls-key together");
 }
 
+void readScreeningOptions(const CliArgs& args, server::ServerConfig& config) {
+  session::ScreeningSettings& screening = config.screening;
+  std::filesystem::path stateDir;
+  try {
+    stateDir = args.get("--state-dir") ? std::filesystem::path(*args.get("--state-dir")) : screening::defaultStateDir();
+  } catch (const screening::StoreError& e) {
+    throw UsageError(std::string("--state-dir: ") + e.what());
+  }
+  screening.storeSpec = args.get("--store").value_or(screening::sqliteSpecForStateDir(stateDir));
+  screening.uploadDir = stateDir / "bags";
+  if (const auto inbox = args.get("--inbox")) {
+    std::error_code error;
+    if (!std::filesystem::is_directory(*inbox, error)) throw UsageError("--inbox " + *inbox + " is not a folder");
+    screening.inboxDir = *inbox;
+  }
+  screening.leaseMs = std::int64_t{1000} * args.getInt("--lease-s", static_cast<int>(session::ScreeningSettings::kDefaultLeaseMs / 1000), 1, 3600);
+  screening.maxResidentBags = args.getInt("--max-resident-bags", session::ScreeningSettings::kDefaultMaxResidentBags, 1,
+                                          session::ScreeningSettings::kMaxResidentBags);
+}
+
 std::filesystem::path defaultWebDir() {
   std::error_code error;
   const std::filesystem::path source = std::filesystem::path(UNVEIL_SOURCE_DIR) / "web";
@@ -152,7 +183,8 @@ int runServeCommand(int argc, char** argv) {
                         {"--scenario-cache", 1}, {"--scenario-grid", 1}, {"--auth", 1}, {"--tokens-file", 1},
                         {"--trusted-proxy", 1}, {"--user-header", 1}, {"--role-header", 1}, {"--login-hours", 1},
                         {"--public-host", 1}, {"--allowed-origin", 1}, {"--cors-origin", 1}, {"--tls-cert", 1},
-                        {"--tls-key", 1}},
+                        {"--tls-key", 1}, {"--state-dir", 1}, {"--store", 1}, {"--inbox", 1}, {"--lease-s", 1},
+                        {"--max-resident-bags", 1}},
                        {});
     config.bindAddress = args.get("--bind").value_or(config.bindAddress);
     config.port = static_cast<std::uint16_t>(args.getInt("--port", server::ServerConfig::kDefaultPort, 0, 65535));
@@ -185,6 +217,7 @@ int runServeCommand(int argc, char** argv) {
     config.limits.idleTimeout =
         std::chrono::seconds(args.getInt("--idle-timeout-s", 60, 1, 86'400));
     readAccessOptions(args, config);
+    readScreeningOptions(args, config);
     // Built (or found in the cache) before the port is bound, so a bad name fails without serving anything.
     ScenarioOptions scenarioOptions;
     scenarioOptions.cacheDir = args.get("--scenario-cache").value_or(defaultScenarioCacheDir().string());
@@ -223,6 +256,12 @@ int runServeCommand(int argc, char** argv) {
     sigwait(&stopSignals, &signalNumber);
     spdlog::info("received {}", signalNumber == SIGINT ? "SIGINT" : "SIGTERM");
     server.stop();
+  } catch (const screening::StoreError& e) {
+    // Never recreated or repaired here: the operator decides what happens to a store that does not open.
+    spdlog::error("screening store: {}", e.what());
+    std::fprintf(stderr, "unveil: cannot open the screening store (%s): %s\n",
+                 std::string(screening::toString(e.code())).c_str(), e.what());
+    return 1;
   } catch (const std::exception& e) {
     spdlog::error("{}", e.what());
     std::fprintf(stderr, "unveil: %s\n", e.what());

@@ -16,7 +16,8 @@ for pair in BIND:--bind PORT:--port IO_THREADS:--io-threads BACKEND:--backend GP
   SCENARIO:--scenario SCENARIO_CACHE:--scenario-cache SCENARIO_GRID:--scenario-grid AUTH:--auth \
   TOKENS_FILE:--tokens-file TRUSTED_PROXY:--trusted-proxy USER_HEADER:--user-header ROLE_HEADER:--role-header \
   LOGIN_HOURS:--login-hours PUBLIC_HOST:--public-host ALLOWED_ORIGIN:--allowed-origin CORS_ORIGIN:--cors-origin \
-  TLS_CERT:--tls-cert TLS_KEY:--tls-key; do
+  TLS_CERT:--tls-cert TLS_KEY:--tls-key STATE_DIR:--state-dir STORE:--store INBOX:--inbox LEASE_S:--lease-s \
+  MAX_RESIDENT_BAGS:--max-resident-bags; do
   eval "value=\${UNVEIL_${pair%%:*}:-}"
   if [ -n "$value" ]; then
     set -- "${pair#*:}" "$value" "$@"

@@ -2,6 +2,7 @@
 #pragma once
 
 #include <cstdint>
+#include <optional>
 #include <ostream>
 #include <string>
 #include <string_view>
@@ -44,5 +45,8 @@ std::int64_t exportAuditJsonLines(ScreeningStore& store, AuditFilter filter, std
 
 // "2026-12-14T09:30:00.125Z".
 std::string formatUtcMs(TimeMs timeMs);
+// The UTC times people type: "2026-12-14", "2026-12-14T09:30:00Z", "2026-12-14T09:30:00.250Z", or milliseconds since
+// 1970; nullopt for anything else (or beyond kMaxTimeMs).
+std::optional<TimeMs> parseUtcMs(std::string_view text);
 
 }  // namespace unveil::screening

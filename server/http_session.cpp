@@ -34,7 +34,8 @@ std::string_view pathOf(const HttpRequest& request) {
 }
 
 bool isUpload(const HttpRequest& request) {
-  if (request.method() != http::verb::post || pathOf(request) != "/api/v1/volumes") return false;
+  if (request.method() != http::verb::post) return false;
+  if (pathOf(request) != "/api/v1/volumes" && pathOf(request) != "/api/v1/bags") return false;
   const auto it = request.find(http::field::content_type);
   if (it == request.end()) return false;
   return std::string_view(it->value().data(), it->value().size()).starts_with("application/octet-stream");

@@ -153,6 +153,78 @@ json build() {
                            {"role", {{"type", "string"}, {"enum", {"screener", "supervisor", "automation", "admin"}}}},
                            {"auth", {{"type", "string"}, {"enum", {"none", "tokens", "proxy"}}}}}}};
 
+  // Screening (PROTOCOL.md section 6).
+  const json integer{{"type", "integer"}};
+  const json text{{"type", "string"}};
+  const json nullableInteger{{"type", "integer"}, {"nullable", true}};
+  schemas["Mark"] = {{"type", "object"},
+                     {"required", {"pointMm"}},
+                     {"properties",
+                      {{"pointMm", vec3Schema()},
+                       {"label", {{"type", "string"}, {"enum", {"knife", "gun", "ied", "liquid", "other"}}}},
+                       {"note", {{"type", "string"}, {"maxLength", 500}}}}}};
+  schemas["Bag"] = {{"type", "object"},
+                    {"required", {"id", "status", "level"}},
+                    {"properties",
+                     {{"id", integer},
+                      {"createdMs", integer},
+                      {"source", {{"type", "string"}, {"enum", {"inbox", "upload"}}}},
+                      {"fileName", text},
+                      {"format", text},
+                      {"metadata",
+                       {{"type", "object"},
+                        {"properties",
+                         {{"scanner", text}, {"flight", text}, {"scanTimeMs", integer}, {"extra", {{"type", "object"}}}}}}},
+                      {"status", {{"type", "string"}, {"enum", {"queued", "assigned", "decided", "rejected"}}}},
+                      {"level", integer},
+                      {"queuedMs", integer},
+                      {"rejectReason", text},
+                      {"holder",
+                       {{"type", "object"},
+                        {"properties",
+                         {{"user", text}, {"role", text}, {"assignedMs", integer}, {"leaseExpiresMs", integer}}}}},
+                      {"finalVerdict", {{"type", "string"}, {"enum", {"clear", "suspect"}}}},
+                      {"decidedMs", integer}}}};
+  schemas["Decision"] = {{"type", "object"},
+                         {"properties",
+                          {{"id", integer},
+                           {"bag", integer},
+                           {"level", integer},
+                           {"user", text},
+                           {"role", text},
+                           {"verdict", {{"type", "string"}, {"enum", {"clear", "suspect"}}}},
+                           {"assignedMs", integer},
+                           {"decidedMs", integer},
+                           {"durationMs", integer},
+                           {"marks", {{"type", "array"}, {"items", ref("Mark")}}}}}};
+  schemas["DecisionRequest"] = {{"type", "object"},
+                                {"required", {"leaseToken", "verdict"}},
+                                {"properties",
+                                 {{"leaseToken", text},
+                                  {"verdict", {{"type", "string"}, {"enum", {"clear", "suspect"}}}},
+                                  {"marks", {{"type", "array"}, {"maxItems", 32}, {"items", ref("Mark")}}}}}};
+  const json levelCounts{{"type", "object"},
+                         {"properties", {{"queued", integer}, {"assigned", integer}, {"oldestQueuedMs", nullableInteger}}}};
+  schemas["QueueCounts"] = {{"type", "object"},
+                            {"properties",
+                             {{"level1", levelCounts},
+                              {"level2", levelCounts},
+                              {"decidedClear", integer},
+                              {"decidedSuspect", integer},
+                              {"rejected", integer}}}};
+  schemas["AuditRecord"] = {{"type", "object"},
+                            {"properties",
+                             {{"seq", integer},
+                              {"timeMs", integer},
+                              {"time", text},
+                              {"user", text},
+                              {"role", text},
+                              {"bag", nullableInteger},
+                              {"action", text},
+                              {"payload", {{"type", "object"}}},
+                              {"prevHash", text},
+                              {"hash", text}}}};
+
   // Access comes from the route table: open routes need no credential; the others name their roles and may
   // answer 401 and 403.
   json paths;

@@ -156,7 +156,7 @@ HttpResponse Router::handleApi(const HttpRequest& request, std::string_view path
                          " may not " + method + " " + std::string(route->path));
     }
   }
-  return route->handle(RouteCall{request, query, param, caller, services_, access_});
+  return route->handle(RouteCall{request, query, param, caller, services_, access_, screening_});
 }
 
 HttpResponse Router::handleStatic(const HttpRequest& request) const {

@@ -15,6 +15,10 @@
 #include "session/access.h"
 #include "session/api_services.h"
 
+namespace unveil::session {
+class ScreeningService;
+}  // namespace unveil::session
+
 namespace unveil::server {
 
 inline constexpr std::string_view kApiPrefix = "/api/v1";
@@ -30,6 +34,8 @@ struct RouteCall {
   const Caller& caller;
   session::ApiServices& services;
   AccessGuard& access;
+  // Null when the server runs without a screening store: the screening routes answer 404.
+  session::ScreeningService* screening;
 };
 
 // One REST route. The table of them (apiRoutes) is the only list of routes: the router dispatches from it and the
@@ -49,8 +55,9 @@ const std::vector<Route>& apiRoutes();
 
 class Router {
  public:
-  Router(session::ApiServices& services, const StaticFiles& files, AccessGuard& access)
-      : services_(services), files_(files), access_(access) {}
+  Router(session::ApiServices& services, const StaticFiles& files, AccessGuard& access,
+         session::ScreeningService* screening = nullptr)
+      : services_(services), files_(files), access_(access), screening_(screening) {}
 
   // The answer to a request from `caller`, whose identity the access guard established.
   HttpResponse handle(const HttpRequest& request, const Caller& caller) const;
@@ -65,6 +72,7 @@ class Router {
   session::ApiServices& services_;
   const StaticFiles& files_;
   AccessGuard& access_;
+  session::ScreeningService* screening_;
 };
 
 // The protocol's error body with the given status; used by the transport too (413, 431, 503 before routing).

@@ -1,13 +1,21 @@
 // The route table: each REST route with its handler (body and content-type checks, the call into the services,
 // the response) and its OpenAPI operation.
 #include <algorithm>
+#include <charconv>
+#include <chrono>
+#include <cstdint>
 #include <cstdio>
 
 #include "protocol/json_guard.h"
 #include "protocol/rest_messages.h"
+#include "protocol/screening_messages.h"
 #include "protocol/session_messages.h"
+#include "screening/audit_chain.h"
+#include "screening/limits.h"
 #include "server/openapi.h"
 #include "server/router.h"
+#include "session/screening_service.h"
+#include "protocol/session_fields.h"
 
 namespace unveil::server {
 
@@ -145,6 +153,129 @@ HttpResponse getSession(const RouteCall& call) {
   return res;
 }
 
+// ---- screening ----
+
+session::ScreeningService& screening(const RouteCall& call) {
+  if (call.screening == nullptr) {
+    throw ApiError(404, ec::kNotFound, "this server does not screen bags (it runs without a screening store)");
+  }
+  return *call.screening;
+}
+
+// A positive decimal integer of at most `hi` from the path or the query.
+std::int64_t readId(std::string_view text, std::string_view field, std::int64_t hi) {
+  std::int64_t value = 0;
+  const auto [end, error] = std::from_chars(text.data(), text.data() + text.size(), value);
+  if (text.empty() || error != std::errc() || end != text.data() + text.size() || value < 1 || value > hi) {
+    throw ApiError(400, ec::kOutOfRange,
+                   std::string(field) + " must be an integer in [1, " + std::to_string(hi) + "]", std::string(field));
+  }
+  return value;
+}
+
+std::optional<std::int64_t> integerQuery(const RouteCall& call, std::string_view name, std::int64_t hi) {
+  const auto text = queryParameter(call.query, name);
+  if (!text) return std::nullopt;
+  return readId(*text, name, hi);
+}
+
+std::optional<screening::TimeMs> timeQuery(const RouteCall& call, std::string_view name) {
+  const auto text = queryParameter(call.query, name);
+  if (!text) return std::nullopt;
+  const auto ms = screening::parseUtcMs(*text);
+  if (!ms) {
+    throw ApiError(400, ec::kInvalidField,
+                   std::string(name) + " must be a UTC time (2026-12-14, 2026-12-14T09:30:00Z, " +
+                       "2026-12-14T09:30:00.250Z) or milliseconds since 1970",
+                   std::string(name));
+  }
+  return ms;
+}
+
+int limitQuery(const RouteCall& call) {
+  return static_cast<int>(integerQuery(call, "limit", screening::kMaxPageLimit).value_or(screening::kDefaultPageLimit));
+}
+
+// An optional JSON body: empty means {}.
+json optionalBody(const RouteCall& call) {
+  if (call.request.body().empty()) return json(nullptr);
+  requireJson(call.request);
+  return parseBody(call);
+}
+
+HttpResponse postBags(const RouteCall& call) {
+  if (mediaType(call.request) != "application/octet-stream") {
+    throw ApiError(415, ec::kUnsupportedMediaType,
+                   "POST /api/v1/bags takes the scan as application/octet-stream, with ?format=");
+  }
+  const auto format = queryParameter(call.query, "format");
+  if (!format || format->empty()) throw ApiError(400, ec::kMissingField, "an upload needs ?format=", "format");
+  screening::BagMetadata metadata;
+  metadata.scanner = queryParameter(call.query, "scanner");
+  metadata.flight = queryParameter(call.query, "flight");
+  metadata.scanTimeMs = timeQuery(call, "scanTime");
+  return ok(call, screening(call).uploadBag(call.request.body(), *format, metadata, *call.caller.identity), 201);
+}
+
+HttpResponse getBags(const RouteCall& call) {
+  std::optional<screening::BagStatus> status;
+  if (const auto text = queryParameter(call.query, "status")) {
+    status = screening::parseBagStatus(*text);
+    if (!status) {
+      throw ApiError(400, ec::kInvalidField, "status must be queued, assigned, decided or rejected", "status");
+    }
+  }
+  return ok(call, screening(call).queueSummary(status, integerQuery(call, "after", INT64_MAX), limitQuery(call)));
+}
+
+HttpResponse postBagsNext(const RouteCall& call) {
+  const auto request = protocol::parseNextBagRequest(optionalBody(call));
+  return ok(call, screening(call).nextBag(*call.caller.identity, request));
+}
+
+HttpResponse getBag(const RouteCall& call) {
+  return ok(call, screening(call).bagHistory(readId(call.param, "id", INT64_MAX)));
+}
+
+HttpResponse postDecision(const RouteCall& call) {
+  requireJson(call.request);
+  const screening::BagId id = readId(call.param, "id", INT64_MAX);
+  const auto request = protocol::parseDecisionRequest(parseBody(call), true);
+  return ok(call, screening(call).decide(id, *call.caller.identity, request));
+}
+
+HttpResponse postLease(const RouteCall& call) {
+  requireJson(call.request);
+  const screening::BagId id = readId(call.param, "id", INT64_MAX);
+  const json body = parseBody(call);
+  protocol::fields::expectObject(body, "", {"leaseToken"});
+  const std::string token =
+      protocol::fields::readString(protocol::fields::require(body, "", "leaseToken"), "leaseToken",
+                                   protocol::kMaxLeaseTokenBytes);
+  return ok(call, screening(call).renewLease(id, *call.caller.identity, token));
+}
+
+HttpResponse getAudit(const RouteCall& call) {
+  screening::AuditFilter filter;
+  filter.bagId = integerQuery(call, "bag", INT64_MAX);
+  filter.user = queryParameter(call.query, "user");
+  filter.fromMs = timeQuery(call, "from");
+  filter.toMs = timeQuery(call, "to");
+  filter.afterSeq = integerQuery(call, "after", INT64_MAX);
+  filter.limit = limitQuery(call);
+  return ok(call, screening(call).audit(filter));
+}
+
+HttpResponse getScreeners(const RouteCall& call) {
+  constexpr screening::TimeMs kDayMs = 24 * 3600 * 1000;
+  const screening::TimeMs now = std::chrono::duration_cast<std::chrono::milliseconds>(
+                                    std::chrono::system_clock::now().time_since_epoch())
+                                    .count();
+  const screening::TimeMs to = timeQuery(call, "to").value_or(now + 1);
+  const screening::TimeMs from = timeQuery(call, "from").value_or(to - kDayMs);
+  return ok(call, screening(call).screeners(from, to));
+}
+
 // ---- OpenAPI operations ----
 
 using namespace openapi;
@@ -264,11 +395,159 @@ json describeSession() {
             {"503", errorResponse("Session limit reached")}}}};
 }
 
+json queryDescription(const char* name, const json& schema, const char* description) {
+  return json{{"name", name}, {"in", "query"}, {"required", false}, {"schema", schema}, {"description", description}};
+}
+
+json bagIdParameter() {
+  return json::array({json{{"name", "id"}, {"in", "path"}, {"required", true}, {"schema", {{"type", "integer"}, {"minimum", 1}}}}});
+}
+
+const json kScreeningErrors{{"409", errorResponse("The lease is lost or expired, the bag is decided or rejected")},
+                            {"503", errorResponse("The store cannot be reached, or no room for another resident bag")}};
+
+json describePostBags() {
+  return {{"summary", "Add a bag: the scan's bytes, loaded once; a scan that does not load is kept as rejected"},
+          {"parameters",
+           json::array({queryDescription("format", {{"type", "string"}}, "upload format: nrrd, vdb, vti, mha, nii, nii.gz"),
+                        queryDescription("scanner", {{"type", "string"}}, "the scanner's name"),
+                        queryDescription("flight", {{"type", "string"}}, "the flight"),
+                        queryDescription("scanTime", {{"type", "string"}}, "time of the scan, UTC ISO 8601 or ms")})},
+          {"requestBody",
+           {{"required", true},
+            {"content", {{"application/octet-stream", {{"schema", {{"type", "string"}, {"format", "binary"}}}}}}}}},
+          {"responses",
+           {{"201", jsonOk("The bag, queued at level 1", ref("Bag"))},
+            {"400", errorResponse("The scan does not load (kept as a rejected bag) or bad metadata")},
+            {"413", errorResponse("Body too large")},
+            {"415", errorResponse("Not application/octet-stream, or an unknown format")}}}};
+}
+
+json describeGetBags() {
+  return {{"summary", "Queue summary: counts per level, and a page of bags"},
+          {"parameters",
+           json::array({queryDescription("status", {{"type", "string"}, {"enum", {"queued", "assigned", "decided", "rejected"}}},
+                                       "only bags of this status"),
+                        queryDescription("after", {{"type", "integer"}}, "page on after this bag id"),
+                        queryDescription("limit", {{"type", "integer"}, {"minimum", 1}, {"maximum", 1000}}, "bags a page")})},
+          {"responses",
+           {{"200", jsonOk("Queues and bags",
+                           {{"type", "object"},
+                            {"properties",
+                             {{"queues", ref("QueueCounts")},
+                              {"bags", {{"type", "array"}, {"items", ref("Bag")}}},
+                              {"nextAfter", {{"type", "integer"}, {"nullable", true}}}}}})},
+            {"400", errorResponse("Bad filter")}}}};
+}
+
+json describeNextBag() {
+  json responses{{"200", jsonOk("The bag with its volume id and lease, or bag null when the queue is empty",
+                                {{"type", "object"},
+                                 {"properties",
+                                  {{"bag", ref("Bag")},
+                                   {"volume", {{"type", "string"}}},
+                                   {"lease",
+                                    {{"type", "object"},
+                                     {"properties", {{"token", {{"type", "string"}}}, {"expiresMs", {{"type", "integer"}}}}}}},
+                                   {"resumed", {{"type", "boolean"}}},
+                                   {"queues", ref("QueueCounts")}}}})},
+                 {"400", errorResponse("Bad body")}};
+  responses.update(kScreeningErrors);
+  return {{"summary", "Take the next bag of a level (or the one the caller holds): a lease for --lease-s"},
+          {"requestBody",
+           {{"required", false},
+            {"content",
+             {{"application/json",
+               {{"schema", {{"type", "object"}, {"properties", {{"level", {{"type", "integer"}, {"enum", {1, 2}}}}}}}}}}}}}},
+          {"responses", responses}};
+}
+
+json describeGetBag() {
+  return {{"summary", "A bag's history: the bag, its decisions with marks, its audit records"},
+          {"parameters", bagIdParameter()},
+          {"responses",
+           {{"200", jsonOk("History",
+                           {{"type", "object"},
+                            {"properties",
+                             {{"bag", ref("Bag")},
+                              {"decisions", {{"type", "array"}, {"items", ref("Decision")}}},
+                              {"audit", {{"type", "array"}, {"items", ref("AuditRecord")}}},
+                              {"auditTruncated", {{"type", "boolean"}}}}}})},
+            {"404", errorResponse("Unknown bag")}}}};
+}
+
+json describeDecision() {
+  json responses{{"200", jsonOk("The decision and the bag after it",
+                                {{"type", "object"},
+                                 {"properties", {{"decision", ref("Decision")}, {"bag", ref("Bag")}}}})},
+                 {"400", errorResponse("Bad verdict or marks")},
+                 {"404", errorResponse("Unknown bag")}};
+  responses.update(kScreeningErrors);
+  return {{"summary", "Decide the bag the caller holds: clear, or suspect with 1 to 32 marks"},
+          {"parameters", bagIdParameter()},
+          {"requestBody", jsonBody(ref("DecisionRequest"))},
+          {"responses", responses}};
+}
+
+json describeLease() {
+  json responses{{"200", jsonOk("The new expiry",
+                                {{"type", "object"},
+                                 {"properties", {{"bag", {{"type", "integer"}}}, {"expiresMs", {{"type", "integer"}}}}}})},
+                 {"400", errorResponse("Bad body")},
+                 {"404", errorResponse("Unknown bag")}};
+  responses.update(kScreeningErrors);
+  return {{"summary", "Renew the caller's lease on the bag by --lease-s"},
+          {"parameters", bagIdParameter()},
+          {"requestBody",
+           jsonBody({{"type", "object"}, {"required", {"leaseToken"}}, {"properties", {{"leaseToken", {{"type", "string"}}}}}})},
+          {"responses", responses}};
+}
+
+json describeAudit() {
+  return {{"summary", "The audit trail, filtered by bag, user and time [from, to), by increasing seq"},
+          {"parameters",
+           json::array({queryDescription("bag", {{"type", "integer"}}, "only records of this bag"),
+                        queryDescription("user", {{"type", "string"}}, "only records of this user"),
+                        queryDescription("from", {{"type", "string"}}, "at or after this UTC time (ISO 8601 or ms)"),
+                        queryDescription("to", {{"type", "string"}}, "before this UTC time"),
+                        queryDescription("after", {{"type", "integer"}}, "page on after this seq"),
+                        queryDescription("limit", {{"type", "integer"}, {"minimum", 1}, {"maximum", 1000}}, "records a page")})},
+          {"responses",
+           {{"200", jsonOk("Records",
+                           {{"type", "object"},
+                            {"properties",
+                             {{"records", {{"type", "array"}, {"items", ref("AuditRecord")}}},
+                              {"nextAfter", {{"type", "integer"}, {"nullable", true}}}}}})},
+            {"400", errorResponse("Bad filter")}}}};
+}
+
+json describeScreeners() {
+  return {{"summary", "Supervisor view: who holds which bag, decisions and figures per screener in [from, to)"},
+          {"parameters",
+           json::array({queryDescription("from", {{"type", "string"}}, "default: a day before to"),
+                        queryDescription("to", {{"type", "string"}}, "default: now")})},
+          {"responses",
+           {{"200", jsonOk("Screeners",
+                           {{"type", "object"},
+                            {"properties",
+                             {{"holdings", {{"type", "array"}, {"items", {{"type", "object"}}}}},
+                              {"figures", {{"type", "array"}, {"items", {{"type", "object"}}}}},
+                              {"decisions", {{"type", "array"}, {"items", ref("Decision")}}},
+                              {"queues", ref("QueueCounts")},
+                              {"fromMs", {{"type", "integer"}}},
+                              {"toMs", {{"type", "integer"}}}}}})},
+            {"400", errorResponse("Bad time")}}}};
+}
+
 using session::Role;
 using session::roleBit;
 constexpr session::RoleSet kAny = session::kAnyRole;
 constexpr session::RoleSet kAdmin = roleBit(Role::kAdmin);
 constexpr session::RoleSet kOperators = roleBit(Role::kSupervisor) | roleBit(Role::kAutomation) | roleBit(Role::kAdmin);
+// Who screens bags, who supervises, who adds them (session/screening_service.h maps these to the store's roles).
+constexpr session::RoleSet kScreening = roleBit(Role::kScreener) | roleBit(Role::kSupervisor) | roleBit(Role::kAdmin);
+constexpr session::RoleSet kSupervising = roleBit(Role::kSupervisor) | roleBit(Role::kAdmin);
+constexpr session::RoleSet kIntake = roleBit(Role::kAutomation) | roleBit(Role::kSupervisor) | roleBit(Role::kAdmin);
 
 }  // namespace
 
@@ -288,6 +567,14 @@ const std::vector<Route>& apiRoutes() {
       {"GET", "/api/v1/metrics", false, false, kOperators, getMetrics, describeMetrics},
       {"GET", "/api/v1/openapi.json", false, true, kAny, getOpenApi, describeOpenApi},
       {"GET", "/api/v1/session", false, false, kAny, getSession, describeSession},
+      {"POST", "/api/v1/bags", true, false, kIntake, postBags, describePostBags},
+      {"GET", "/api/v1/bags", false, false, kAny, getBags, describeGetBags},
+      {"POST", "/api/v1/bags/next", true, false, kScreening, postBagsNext, describeNextBag},
+      {"GET", "/api/v1/bags/{id}", false, false, kSupervising, getBag, describeGetBag},
+      {"POST", "/api/v1/bags/{id}/decision", false, false, kScreening, postDecision, describeDecision},
+      {"POST", "/api/v1/bags/{id}/lease", false, false, kScreening, postLease, describeLease},
+      {"GET", "/api/v1/audit", false, false, kSupervising, getAudit, describeAudit},
+      {"GET", "/api/v1/screeners", false, false, kSupervising, getScreeners, describeScreeners},
   };
   return routes;
 }

@@ -18,6 +18,7 @@
 #include "server/static_files.h"
 #include "session/backend_selection.h"
 #include "session/render_service.h"
+#include "session/screening_service.h"
 #include "session/services.h"
 
 namespace unveil::server {
@@ -114,7 +115,12 @@ void Server::start() {
   } else {
     spdlog::info("web directory: {}", files_->root().string());
   }
-  router_ = std::make_unique<Router>(*services_, *files_, *access_);
+  if (!config_.screening.storeSpec.empty()) {
+    // A store that is corrupt, another application's or too new stops the start here, with the store's message.
+    screening_ = std::make_unique<session::ScreeningService>(config_.screening, *services_);
+    screening_->start();
+  }
+  router_ = std::make_unique<Router>(*services_, *files_, *access_, screening_.get());
 
   const int restThreads = std::max(1, limits.maxConcurrentRestRequests);
   io_ = std::make_unique<Io>(std::max(1, config_.ioThreads), restThreads);
@@ -122,6 +128,7 @@ void Server::start() {
                                                                   *sessions_, *services_, *router_, *access_,
                                                                   tlsContext_.get(), io_->restPool});
   io_->context->maxRestQueued = restThreads * kRestQueuePerWorker;
+  io_->context->screening = screening_.get();
 
   const net::ip::tcp::endpoint endpoint(net::ip::make_address(config_.bindAddress), config_.port);
   io_->listener = std::make_shared<Listener>(io_->ioc, endpoint, *io_->context);
@@ -158,6 +165,7 @@ void Server::stop() {
     }
     io_->restPool.join();
   }
+  if (screening_) screening_->stop();
   if (render_) render_->stop();
   if (io_) {
     io_->ioc.stop();

@@ -16,6 +16,7 @@
 
 namespace unveil::session {
 class RenderService;
+class ScreeningService;
 class Services;
 }  // namespace unveil::session
 
@@ -49,6 +50,8 @@ class Server {
   session::SessionHub& sessions() { return *sessions_; }
   session::Services& services() { return *services_; }
   session::RenderService& renderService() { return *render_; }
+  // Null without a screening store.
+  session::ScreeningService* screening() { return screening_.get(); }
 
  private:
   struct Io;
@@ -59,6 +62,7 @@ class Server {
   std::unique_ptr<session::SessionHub> sessions_;
   std::unique_ptr<session::RenderService> render_;
   std::unique_ptr<session::Services> services_;
+  std::unique_ptr<session::ScreeningService> screening_;
   std::unique_ptr<StaticFiles> files_;
   std::unique_ptr<Router> router_;
   std::unique_ptr<AccessGuard> access_;

@@ -8,6 +8,7 @@
 #include "server/access_guard.h"
 #include "server/server_limits.h"
 #include "session/backend_selection.h"
+#include "session/screening_service.h"
 
 namespace unveil::server {
 
@@ -28,6 +29,8 @@ struct ServerConfig {
   std::filesystem::path tlsCertificate;
   std::filesystem::path tlsKey;
   session::SessionTiming timing;
+  // Remote screening: on when screening.storeSpec is set (unveil serve always sets it: --state-dir or --store).
+  session::ScreeningSettings screening;
 };
 
 }  // namespace unveil::server

@@ -11,6 +11,7 @@
 #include "server/server_limits.h"
 #include "session/metrics.h"
 #include "session/render_service.h"
+#include "session/screening_service.h"
 #include "session/services.h"
 #include "session/session_hub.h"
 #include "session/volume_registry.h"
@@ -34,6 +35,8 @@ struct ServerContext {
   // REST requests handed to restPool and not answered yet; bounded so that a flood gets 503, not a queue.
   std::atomic<int> restQueued{0};
   int maxRestQueued = 0;
+  // Remote screening; null without a store.
+  session::ScreeningService* screening = nullptr;
 };
 
 }  // namespace unveil::server

@@ -14,7 +14,9 @@
 #include <spdlog/spdlog.h>
 
 #include "protocol/json_guard.h"
+#include "protocol/screening_messages.h"
 #include "protocol/session_messages.h"
+#include "session/screening_service.h"
 
 namespace unveil::server {
 
@@ -197,6 +199,10 @@ void WebSocketSession<Stream>::handleText(std::string text) {
     return;
   }
   try {
+    if (auto bagCommand = protocol::parseBagCommand(json)) {
+      handleBagCommand(std::move(*bagCommand));
+      return;
+    }
     runner_.controller().enqueue(protocol::parseSessionCommand(json, limits), now);
   } catch (const protocol::ProtocolError& error) {
     context_.metrics.commandErrors++;
@@ -205,6 +211,64 @@ void WebSocketSession<Stream>::handleText(std::string text) {
     return;
   }
   requestRender();
+}
+
+template <class Stream>
+void WebSocketSession<Stream>::handleBagCommand(protocol::BagCommand command) {
+  const auto fail = [this, &command](std::string_view code, const std::string& message) {
+    context_.metrics.commandErrors++;
+    queueText(protocol::errorMessageJson(protocol::ProtocolError(code, message), command.id).dump());
+    doWrite();
+  };
+  session::ScreeningService* screening = context_.screening;
+  if (screening == nullptr) return fail(ec::kNotFound, "this server does not screen bags (no screening store)");
+  // One at a time per session, so that a decision never overtakes the claim it belongs to.
+  if (bagCommandRunning_) return fail(ec::kBusy, "the previous bag command is still running");
+  auto* decide = std::get_if<protocol::DecisionRequest>(&command.body);
+  if (decide != nullptr) {
+    if (!heldBag_) return fail("lease_lost", "this session holds no bag; take one with bag.next");
+    decide->leaseToken = heldBag_->token;
+  }
+  if (context_.restQueued.fetch_add(1) >= context_.maxRestQueued) {
+    context_.restQueued.fetch_sub(1);
+    return fail(ec::kBusy, "too many requests waiting; retry shortly");
+  }
+  bagCommandRunning_ = true;
+  const std::int64_t bagId = heldBag_ ? heldBag_->id : 0;
+  net::post(context_.restPool, [self = this->shared_from_this(), screening, command = std::move(command), bagId]() {
+    nlohmann::json reply;
+    std::optional<HeldBag> held;
+    bool released = false;
+    try {
+      if (const auto* next = std::get_if<protocol::NextBagRequest>(&command.body)) {
+        nlohmann::json out = screening->nextBag(self->identity_, *next);
+        if (!out["bag"].is_null()) held = HeldBag{out["bag"]["id"].template get<std::int64_t>(), out["lease"]["token"]};
+        reply = nlohmann::json{{"type", "bag"}, {"id", command.id}, {"bag", out["bag"]}, {"queues", out["queues"]}};
+        if (held) {
+          reply["volume"] = out["volume"];
+          reply["leaseExpiresMs"] = out["lease"]["expiresMs"];
+          reply["resumed"] = out["resumed"];
+        }
+      } else {
+        nlohmann::json out = screening->decide(bagId, self->identity_, std::get<protocol::DecisionRequest>(command.body));
+        reply = nlohmann::json{{"type", "decided"}, {"id", command.id}, {"decision", out["decision"]}, {"bag", out["bag"]}};
+        released = true;
+      }
+    } catch (const session::ApiError& e) {
+      reply = protocol::errorMessageJson(e.error(), command.id);
+    } catch (const std::exception& e) {
+      reply = protocol::errorMessageJson(protocol::ProtocolError(ec::kInternal, e.what()), command.id);
+    }
+    self->context_.restQueued.fetch_sub(1);
+    net::post(self->strand_, [self, reply = std::move(reply), held = std::move(held), released]() mutable {
+      self->bagCommandRunning_ = false;
+      if (held) self->heldBag_ = std::move(held);
+      if (released) self->heldBag_.reset();
+      if (reply["type"] == "error") self->context_.metrics.commandErrors++;
+      self->queueText(reply.dump(-1, ' ', false, nlohmann::json::error_handler_t::replace));
+      self->doWrite();
+    });
+  });
 }
 
 template <class Stream>
@@ -242,6 +306,12 @@ void WebSocketSession<Stream>::runOnWorker(session::WorkerContext& worker) {
 
 template <class Stream>
 void WebSocketSession<Stream>::deliver(session::SessionDelivery delivery) {
+  // Records of a session on a bag go to the audit writer even when the client has gone.
+  if (context_.screening != nullptr) {
+    for (auto& note : delivery.audit) {
+      context_.screening->recordLater(identity_, note.bag, std::move(note.action), std::move(note.payload));
+    }
+  }
   if (closed_ || closeRequested_) return;
   for (auto& reply : delivery.replies) queueText(std::move(reply));
   if (delivery.state) pendingState_ = std::move(delivery.state);

@@ -18,6 +18,7 @@
 #include <boost/beast/ssl/ssl_stream.hpp>
 #include <boost/beast/websocket/stream.hpp>
 
+#include "protocol/screening_messages.h"
 #include "server/http_types.h"
 #include "server/server_context.h"
 #include "session/access.h"
@@ -54,6 +55,8 @@ class WebSocketSession final : public session::RenderClient,
   void doRead();
   void onRead(boost::beast::error_code ec, std::size_t bytes);
   void handleText(std::string text);
+  // bag.next and bag.decide: the store's work runs on the REST pool, the reply comes back on the strand.
+  void handleBagCommand(protocol::BagCommand command);
   bool takeCommandToken(session::Clock::time_point now);
   void queueText(std::string text);
   void requestRender();
@@ -105,6 +108,13 @@ class WebSocketSession final : public session::RenderClient,
   std::uint64_t statsCommands_ = 0;
   double renderMsSum_ = 0.0;
   std::uint64_t framesRendered_ = 0;
+  // The bag this session took with bag.next, and its lease (touched on the strand only).
+  struct HeldBag {
+    std::int64_t id = 0;
+    std::string token;
+  };
+  std::optional<HeldBag> heldBag_;
+  bool bagCommandRunning_ = false;
 };
 
 }  // namespace unveil::server

@@ -18,9 +18,10 @@ add_library(unveil_session STATIC
   session_hub.cpp
   metrics.cpp
   access.cpp
-  services.cpp)
+  services.cpp
+  screening_service.cpp)
 target_include_directories(unveil_session PUBLIC ${PROJECT_SOURCE_DIR})
 target_compile_definitions(unveil_session PRIVATE UNVEIL_VERSION="${PROJECT_VERSION}")
 target_link_libraries(unveil_session
-  PUBLIC unveil_render unveil_protocol spdlog::spdlog nlohmann_json::nlohmann_json Threads::Threads
+  PUBLIC unveil_render unveil_protocol unveil_screening spdlog::spdlog nlohmann_json::nlohmann_json Threads::Threads
   PRIVATE unveil_warnings PkgConfig::sodium)

@@ -5,6 +5,7 @@
 
 #include "protocol/session_messages.h"
 #include "render/frame.h"
+#include "session/access.h"
 
 namespace unveil::session {
 
@@ -16,8 +17,24 @@ EncodedImage renderFrame(FrameTools& tools, const LoadedVolume& volume, const Re
   return renderEncoded(tools.backend, volume, frame, format, settings, tools.jpeg, tools.scratch);
 }
 
+std::string pixelsSha256(const ImageRgba8& image) {
+  return sha256Hex(std::string_view(reinterpret_cast<const char*>(image.pixels.data()), image.pixels.size()));
+}
+
 SessionFrame renderSessionFrame(FrameTools& tools, const FramePlan& plan) {
-  const EncodedImage image = renderFrame(tools, plan.volume->loaded, plan.view, ImageFormat::kJpeg, plan.jpegQuality);
+  EncodedImage image;
+  std::string pixelSha256;
+  if (plan.hashPixels) {
+    const LoadedVolume& volume = plan.volume->loaded;
+    const PreparedFrame frame = prepareFrame(volume.volume, &volume.ranges, plan.view);
+    const RenderStats stats = tools.backend.render(volume, frame, tools.scratch);
+    pixelSha256 = pixelsSha256(tools.scratch);
+    JpegSettings settings;
+    settings.quality = plan.jpegQuality;
+    image = encodeOnHost(tools.scratch, ImageFormat::kJpeg, settings, tools.jpeg, stats);
+  } else {
+    image = renderFrame(tools, plan.volume->loaded, plan.view, ImageFormat::kJpeg, plan.jpegQuality);
+  }
   protocol::FrameHeader header;
   header.flags = plan.flags;
   header.frameId = plan.frameId;
@@ -34,7 +51,7 @@ SessionFrame renderSessionFrame(FrameTools& tools, const FramePlan& plan) {
   auto message = std::make_shared<std::vector<std::uint8_t>>(headerBytes.size() + image.bytes.size());
   std::memcpy(message->data(), headerBytes.data(), headerBytes.size());
   if (!image.bytes.empty()) std::memcpy(message->data() + headerBytes.size(), image.bytes.data(), image.bytes.size());
-  return SessionFrame{std::move(message), image.stats.renderMs, image.encodeMs};
+  return SessionFrame{std::move(message), image.stats.renderMs, image.encodeMs, std::move(pixelSha256)};
 }
 
 }  // namespace unveil::session

@@ -4,6 +4,7 @@
 
 #include <cstdint>
 #include <memory>
+#include <string>
 #include <vector>
 
 #include "render/backend.h"
@@ -28,13 +29,20 @@ struct FrameTools {
 EncodedImage renderFrame(FrameTools& tools, const LoadedVolume& volume, const RenderView& view, ImageFormat format,
                          int jpegQuality);
 
+// Lowercase hex SHA-256 of an image's RGBA bytes, row by row: the pixel hash of the audit trail and of replays.
+std::string pixelsSha256(const ImageRgba8& image);
+
 // A session's frame as it goes on the socket: the binary frame header (PROTOCOL.md section 5) and the JPEG.
 struct SessionFrame {
   std::shared_ptr<const std::vector<std::uint8_t>> message;
   double renderMs = 0.0;
   double encodeMs = 0.0;
+  // Lowercase hex SHA-256 of the RGBA pixels, when the plan asked for it (hashPixels).
+  std::string pixelSha256;
 };
 
+// Frames whose pixels are hashed are rendered on the host side of the backend and encoded there, so that the
+// hash covers exactly the pixels the JPEG was made from.
 SessionFrame renderSessionFrame(FrameTools& tools, const FramePlan& plan);
 
 }  // namespace unveil::session

@@ -36,18 +36,6 @@ std::string lowercaseExtension(const fs::path& p) {
   return ext;
 }
 
-// A raw file and its JSON sidecar both look like the raw format; the volume is loaded once, from the raw file.
-bool isSidecarOfRaw(const fs::path& p) {
-  if (lowercaseExtension(p) != ".json") return false;
-  std::error_code error;
-  fs::path stem = p;
-  stem.replace_extension();
-  if (lowercaseExtension(stem) == ".raw" && fs::is_regular_file(stem, error)) return true;
-  fs::path raw = p;
-  raw.replace_extension(".raw");
-  return fs::is_regular_file(raw, error);
-}
-
 json vec3(Vec3f v) { return json::array({v.x, v.y, v.z}); }
 json vec3i(Vec3i v) { return json::array({v.x, v.y, v.z}); }
 
@@ -84,6 +72,17 @@ class TempFile {
 };
 
 }  // namespace
+
+bool isSidecarOfRaw(const fs::path& p) {
+  if (lowercaseExtension(p) != ".json") return false;
+  std::error_code error;
+  fs::path stem = p;
+  stem.replace_extension();
+  if (lowercaseExtension(stem) == ".raw" && fs::is_regular_file(stem, error)) return true;
+  fs::path raw = p;
+  raw.replace_extension(".raw");
+  return fs::is_regular_file(raw, error);
+}
 
 const std::vector<UploadFormat>& uploadFormats() {
   static const std::vector<UploadFormat> formats{

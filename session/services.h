@@ -19,6 +19,8 @@ struct UploadFormat {
   std::string_view extension;
 };
 const std::vector<UploadFormat>& uploadFormats();
+// A raw file and its JSON sidecar both look like the raw format; listings take the raw file and skip the sidecar.
+bool isSidecarOfRaw(const std::filesystem::path& path);
 
 class Services final : public ApiServices {
  public:
@@ -45,6 +47,7 @@ class Services final : public ApiServices {
   std::shared_ptr<VolumeRecord> registerVolume(const std::string& preferredId, Volume volume, bool uniqueSuffix);
   // Loads every volume file under dir (a bad file is logged and skipped). Returns how many were added.
   int loadDirectory(const std::filesystem::path& dir);
+  VolumeRegistry& volumes() { return volumes_; }
 
  private:
   // Counts a render or pick for the busy limit; 503 beyond it.

@@ -346,6 +346,7 @@ StepOutput SessionController::step(Clock::time_point now) {
       apply(q.command, now, out);
       lastCommandId_ = q.command.id;
       applied = true;
+      out.applied.push_back(q.command);
       if (!oldestUnshownInput_) oldestUnshownInput_ = q.arrivedAt;
     } catch (const protocol::ProtocolError& e) {
       out.replies.push_back(protocol::errorMessageJson(e, q.command.id).dump());

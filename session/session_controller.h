@@ -32,6 +32,8 @@ struct FramePlan {
   int viewWidth = 0;
   int viewHeight = 0;
   std::optional<Clock::time_point> oldestInputAt;  // the earliest command this frame is the first to show
+  // Also hash the frame's pixels (SHA-256 of the RGBA bytes before encoding), for the audit trail of a bag.
+  bool hashPixels = false;
 };
 
 struct StepOutput {
@@ -40,6 +42,8 @@ struct StepOutput {
   std::optional<FramePlan> frame;
   std::optional<Clock::time_point> wakeAt;  // call step() again then (animation frame, or the still frame)
   std::uint64_t commandErrors = 0;
+  // The commands applied in this step, in order (those refused are not), for the audit trail of a bag.
+  std::vector<protocol::SessionCommand> applied;
 };
 
 class SessionController {

@@ -2,11 +2,39 @@
 #include "session/session_runner.h"
 
 #include "protocol/session_messages.h"
+#include "protocol/view_json.h"
 #include "session/frame_pipeline.h"
+#include "session/screening_service.h"
+#include "session/view_conversion.h"
 
 namespace unveil::session {
 
 namespace ec = protocol::error_code;
+using nlohmann::json;
+
+namespace {
+
+// A session.command record stays well inside the store's payload bound; a burst of coalesced commands beyond it
+// keeps its count and its last command.
+constexpr std::size_t kMaxCommandRecordBytes = 12 * 1024;
+
+std::optional<SessionAuditNote> commandNote(const StepOutput& step) {
+  if (step.applied.empty() || !step.state) return std::nullopt;
+  const json state = json::parse(*step.state, nullptr, false);
+  if (!state.is_object() || !state.contains("volume") || !state["volume"].is_string()) return std::nullopt;
+  const auto bag = bagIdOfVolume(state["volume"].get<std::string>());
+  if (!bag) return std::nullopt;
+  json commands = json::array();
+  for (const auto& command : step.applied) commands.push_back(protocol::toJson(command));
+  json payload{{"commands", commands}, {"lastCommandId", state["id"]}, {"view", state["view"]}};
+  if (payload.dump().size() > kMaxCommandRecordBytes) {
+    payload["commands"] = json::array({commands.back()});
+    payload["coalesced"] = step.applied.size();
+  }
+  return SessionAuditNote{*bag, "session.command", std::move(payload)};
+}
+
+}  // namespace
 
 SessionRunner::SessionRunner(VolumeRegistry& volumes, RenderService& render, Metrics& metrics,
                              protocol::ProtocolLimits limits, SessionTiming timing)
@@ -43,10 +71,23 @@ SessionDelivery SessionRunner::runOnWorker(WorkerContext& worker, RenderClient& 
       step.frame.reset();
     }
   }
+  if (auto note = commandNote(step)) out.audit.push_back(std::move(*note));
   if (step.frame) {
-    const FramePlan& plan = *step.frame;
+    FramePlan& plan = *step.frame;
+    const auto bag = bagIdOfVolume(plan.volume->id);
+    plan.hashPixels = bag.has_value() && (plan.flags & protocol::FrameHeader::kStill) != 0;
     try {
       SessionFrame frame = renderSessionFrame(worker, plan);
+      if (plan.hashPixels) {
+        out.audit.push_back(SessionAuditNote{*bag, "frame.still",
+                                             json{{"frameId", plan.frameId},
+                                                  {"lastCommandId", plan.lastCommandId},
+                                                  {"width", plan.view.width},
+                                                  {"height", plan.view.height},
+                                                  {"jpegQuality", plan.jpegQuality},
+                                                  {"view", protocol::toJson(toProtocol(plan.view))},
+                                                  {"pixelSha256", frame.pixelSha256}}});
+      }
       out.frame = std::move(frame.message);
       out.renderMs = frame.renderMs;
       metrics_.sessionFrames++;

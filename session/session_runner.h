@@ -8,11 +8,21 @@
 #include <string>
 #include <vector>
 
+#include <nlohmann/json.hpp>
+
 #include "session/metrics.h"
 #include "session/render_service.h"
 #include "session/session_controller.h"
 
 namespace unveil::session {
+
+// An audit record a session on a bag produced (session/screening_service.h records it): the commands applied and
+// the view after them ("session.command"), or a still frame's view and pixel hash ("frame.still").
+struct SessionAuditNote {
+  std::int64_t bag = 0;
+  std::string action;
+  nlohmann::json payload;
+};
 
 // What one turn on a worker produced, for the transport to send in this order: replies, the state, the frame.
 struct SessionDelivery {
@@ -22,6 +32,7 @@ struct SessionDelivery {
   std::optional<Clock::time_point> wakeAt;                 // schedule the session again then
   bool runAgain = false;  // the frame waits for a worker of another device group: schedule the session now
   double renderMs = 0.0;
+  std::vector<SessionAuditNote> audit;
 };
 
 class SessionRunner {

@@ -19,7 +19,9 @@ function(unveil_add_test name)
   if(NOT labels)
     set(labels cpu)
   endif()
-  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES LABELS "${labels}")
+  # Servers started by tests keep their screening store under the test artefacts, never in the user's home.
+  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES LABELS "${labels}"
+    ENVIRONMENT "XDG_STATE_HOME=${UNVEIL_TEST_OUTPUT_DIR}/state")
 endfunction()
 
 file(GLOB UNVEIL_TEST_DIRS LIST_DIRECTORIES true CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*)

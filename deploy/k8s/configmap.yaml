@@ -27,5 +27,9 @@ data:
   UNVEIL_USER_HEADER: "X-Forwarded-User"
   UNVEIL_ROLE_HEADER: "X-Forwarded-Role"
   UNVEIL_PUBLIC_HOST: "unveil.example.org"
+  # The screening state: the root filesystem is read-only, so the pod's scratch volume holds it. Several pods
+  # share one queue only through PostgreSQL: set UNVEIL_STORE to its conninfo (the password in a Secret's
+  # PGPASSWORD, never here) and mount one shared volume for uploaded scans at the state folder.
+  UNVEIL_STATE_DIR: "/tmp/unveil-state"
   UNVEIL_LOG_FORMAT: "json"
   UNVEIL_LOG_LEVEL: "info"

@@ -17,3 +17,14 @@ target_compile_definitions(unveil_scenario_serve_tests PRIVATE UNVEIL_EXECUTABLE
 add_dependencies(unveil_scenario_serve_tests unveil)
 # The data directory: every format loaded at start, listed with its provenance (real pieces of shared/data).
 unveil_add_test(unveil_server_data_tests SOURCES data_dir_test.cpp server_test_util.cpp LIBS unveil_server)
+# Screening through the server: in-process with SQLite and PostgreSQL (started by the test), then `unveil serve`
+# as a process (kill -9, a damaged store).
+unveil_add_test(unveil_screening_server_tests
+  SOURCES screening_integration_test.cpp test_client.cpp server_test_util.cpp
+  LIBS unveil_server unveil_temp_postgres)
+target_compile_definitions(unveil_screening_server_tests PRIVATE UNVEIL_EXECUTABLE="$<TARGET_FILE:unveil>")
+add_dependencies(unveil_screening_server_tests unveil)
+unveil_add_test(unveil_screening_serve_tests SOURCES screening_serve_test.cpp test_client.cpp server_test_util.cpp
+  LIBS unveil_server)
+target_compile_definitions(unveil_screening_serve_tests PRIVATE UNVEIL_EXECUTABLE="$<TARGET_FILE:unveil>")
+add_dependencies(unveil_screening_serve_tests unveil)

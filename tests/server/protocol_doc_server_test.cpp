@@ -12,6 +12,7 @@
 #include "protocol/errors.h"
 #include "protocol/json_guard.h"
 #include "protocol/rest_messages.h"
+#include "protocol/screening_messages.h"
 #include "protocol/session_messages.h"
 
 namespace unveil::protocol {
@@ -224,6 +225,34 @@ TEST(ProtocolDocumentServer, FrameHeaderExampleMatchesTheEncoder) {
   const auto expected = encodeFrameHeader(h);
   EXPECT_EQ(bytes, std::vector<std::uint8_t>(expected.begin(), expected.end()));
   EXPECT_EQ(decodeFrameHeader(bytes), h);
+}
+
+// Section 6: the bag commands and the decision body parse with the server's parsers and write back the same.
+TEST(ProtocolDocumentServer, ScreeningExamplesParse) {
+  int bagCommands = 0;
+  int decisions = 0;
+  for (const Example& e : examples()) {
+    if (!inSection(e, "Screening") || e.invalid) continue;
+    SCOPED_TRACE("PROTOCOL.md line " + std::to_string(e.line));
+    const ProtocolLimits limits;
+    const json j = parseJsonLimited(e.text, limits);
+    try {
+      if (j.contains("type") && (j["type"] == "bag.next" || j["type"] == "bag.decide")) {
+        const auto command = parseBagCommand(j);
+        ASSERT_TRUE(command.has_value());
+        EXPECT_EQ(parseBagCommand(toJson(*command)), command);
+        ++bagCommands;
+      } else if (j.contains("leaseToken")) {
+        const DecisionRequest request = parseDecisionRequest(j, true);
+        EXPECT_EQ(request.verdict, ScreeningVerdict::kSuspect);
+        ++decisions;
+      }
+    } catch (const ProtocolError& error) {
+      ADD_FAILURE() << error.code() << " at " << error.field() << ": " << error.what() << "\n" << e.text;
+    }
+  }
+  EXPECT_EQ(bagCommands, 2);
+  EXPECT_GE(decisions, 1);
 }
 
 }  // namespace

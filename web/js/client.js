@@ -2,6 +2,7 @@
 import { listVolumes, renderView, volumeDetails } from "./api.js";
 import { CommandBatcher } from "./command_batcher.js";
 import { SessionConnection } from "./connection.js";
+import { ScreenerMode } from "./screening.js";
 import { FrameView } from "./frame_view.js";
 import { InputBindings } from "./input_bindings.js";
 import { LensOverlay } from "./lens_overlay.js";
@@ -73,12 +74,14 @@ export class UnveilClient {
     this.setupVolumePicker();
     this.setupToolbar();
     new ResizeObserver(() => this.onStageResized()).observe(this.stage);
+    this.screener = new URLSearchParams(location.search).get("mode") === "screener" ? new ScreenerMode(this) : null;
     this.connection.connect();
   }
 
   // ---- Session messages ----
 
   onMessage(message) {
+    if (this.screener?.onMessage(message)) return;
     switch (message.type) {
       case "hello":
         this.onHello(message);
@@ -102,6 +105,15 @@ export class UnveilClient {
 
   onHello(hello) {
     this.hello = hello;
+    if (this.screener) {
+      // The screener's view shows the bag the queue hands out, nothing else.
+      this.refreshVolumeList();
+      this.sessionSize = this.measureStage();
+      this.batcher.clear();
+      this.flash("");
+      this.screener.onHello();
+      return;
+    }
     const available = hello.volumes ?? [];
     if (available.length === 0) {
       this.flash("The server has no volumes to show.", 0);
@@ -136,6 +148,18 @@ export class UnveilClient {
     this.showTransferFunctions(state);
     this.showRendering(state);
     this.stage.dataset.lens = state.view.lens ? "open" : "none";
+    this.screener?.drawMarks();
+  }
+
+  // Screener mode: the session shows the bag's volume (again after a reconnection).
+  openBagVolume(id) {
+    this.volumeId = id;
+    this.savedState = null;
+    this.lens = null;
+    this.drawLens();
+    this.batcher.clear();
+    this.batcher.send("open", { volume: id, ...this.sessionSize });
+    this.showVolumeDetails();
   }
 
   onPicked(picked) {
@@ -359,6 +383,12 @@ export class UnveilClient {
       moveFocalPoint: (dx, dy, dDepth) =>
         this.hasLens() && this.batcher.add("lens.focus", { dxPx: dx, dyPx: dy, dDepthMm: dDepth }),
       selectLens: (px) => this.selectLens(px),
+      // Shift + double-click in screener mode: a mark instead of a lens.
+      placeMark: (px) => {
+        if (!this.screener) return false;
+        this.screener.placeMark(px);
+        return true;
+      },
       closeLens: () => this.closeLens(),
       toggleHelp: () => this.toggleHelp(),
       isHelpOpen: () => byId("help-dialog").open,
@@ -662,6 +692,7 @@ export class UnveilClient {
         const { jpeg, ...header } = h;
         return header;
       },
+      get screener() { return client.screener?.inspection() ?? null; },
       get figures() {
         return { fps: client.figures.framesPerSecond, latencyMs: client.figures.latencyMs };
       },

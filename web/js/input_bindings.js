@@ -129,7 +129,9 @@ export class InputBindings {
     const last = this.lastTap;
     if (last && now - last.at < DOUBLE_CLICK_MS && Math.hypot(event.clientX - last.x, event.clientY - last.y) < slopPx) {
       this.lastTap = null;
-      this.actions.selectLens(this.actions.toSessionPx(event.clientX, event.clientY));
+      const px = this.actions.toSessionPx(event.clientX, event.clientY);
+      if (event.shiftKey && this.actions.placeMark?.(px)) return;
+      this.actions.selectLens(px);
     } else {
       this.lastTap = { at: now, x: event.clientX, y: event.clientY };
     }

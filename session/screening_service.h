@@ -1,0 +1,170 @@
+// Remote screening in the server: the store, intake from an inbox folder and uploads, handing out bags with their
+// volumes made resident, decisions, and the supervisor's queries, as the REST routes and sessions call them.
+#pragma once
+
+#include <chrono>
+#include <condition_variable>
+#include <cstdint>
+#include <deque>
+#include <filesystem>
+#include <map>
+#include <memory>
+#include <mutex>
+#include <optional>
+#include <string>
+#include <string_view>
+#include <thread>
+
+#include <nlohmann/json.hpp>
+
+#include "protocol/screening_messages.h"
+#include "screening/screening_store.h"
+#include "session/access.h"
+
+namespace unveil::session {
+
+class Services;
+
+// The one mapping from the server's roles (access.h) to the store's: a screener screens level 1; a supervisor and
+// an administrator (the anonymous user without authentication is one) screen levels 1 and 2 and may reject bags;
+// automation (scanners, the loader) adds bags and never screens. The store's level2 role is not given by any
+// identity of the server.
+screening::Role storeRole(Role role);
+screening::Actor storeActor(const Identity& identity);
+
+// The volume id a bag's scan is registered under ("bag-17"), and back.
+std::optional<screening::BagId> bagIdOfVolume(std::string_view volumeId);
+
+struct ScreeningSettings {
+  static constexpr std::int64_t kDefaultLeaseMs = 120'000;
+  static constexpr int kDefaultMaxResidentBags = 8;
+  static constexpr int kMaxResidentBags = 1024;
+  static constexpr std::chrono::milliseconds kDefaultInboxPoll{500};
+  static constexpr int kDefaultInboxStableScans = 2;
+  static constexpr std::size_t kMaxInboxEntriesPerScan = 10'000;
+  static constexpr std::chrono::milliseconds kDefaultSweepInterval{1000};
+  // Bags whose scan no longer loads (the file went away) are rejected and the next one taken, this many a claim.
+  static constexpr int kMaxLoadAttemptsPerClaim = 8;
+  // Session records waiting for the audit writer; beyond it the sessions producing them wait.
+  static constexpr std::size_t kMaxPendingAuditRecords = 4096;
+
+  // openStore's spec: "sqlite:PATH", a postgresql:// URL or a libpq conninfo.
+  std::string storeSpec;
+  // Where uploaded scans are kept (STATE_DIR/bags); created when missing.
+  std::filesystem::path uploadDir;
+  // The inbox folder watched for scans; empty: none.
+  std::filesystem::path inboxDir;
+  // How long a screener holds a bag without renewing (--lease-s).
+  std::int64_t leaseMs = kDefaultLeaseMs;
+  // Bags whose volume stays loaded at once (--max-resident-bags); a decided bag leaves at once, the others when a
+  // new bag needs the room.
+  int maxResidentBags = kDefaultMaxResidentBags;
+  // The inbox is listed this often; a file is taken once its size and time are unchanged for inboxStableScans
+  // listings in a row (it has stopped growing).
+  std::chrono::milliseconds inboxPoll = kDefaultInboxPoll;
+  int inboxStableScans = kDefaultInboxStableScans;
+  // Expired leases go back to the queue this often even when nobody claims.
+  std::chrono::milliseconds sweepInterval = kDefaultSweepInterval;
+  screening::StoreOptions storeOptions;
+};
+
+class ScreeningService {
+ public:
+  // Opens the store (throws screening::StoreError with a message fit for the operator: a corrupt store is refused,
+  // never recreated) and creates the upload folder.
+  ScreeningService(ScreeningSettings settings, Services& services);
+  ~ScreeningService();
+  ScreeningService(const ScreeningService&) = delete;
+  ScreeningService& operator=(const ScreeningService&) = delete;
+
+  // The watcher thread: inbox listings and lease sweeps. stop() joins it; the destructor calls stop().
+  void start();
+  void stop();
+
+  screening::ScreeningStore& store() { return *store_; }
+  const ScreeningSettings& settings() const { return settings_; }
+  static std::string volumeIdFor(screening::BagId id);
+  std::size_t residentBags() const;
+
+  // One listing of the inbox: files that stopped growing are loaded once and queued, or kept as rejected with
+  // the loader's reason. Returns how many bags it added (queued or rejected).
+  int scanInbox();
+
+  // Every call below throws ApiError (the store's errors with their HTTP status, PROTOCOL.md section 6).
+  // POST /api/v1/bags: the scan's bytes, its upload format name, and its metadata.
+  nlohmann::json uploadBag(std::string_view bytes, const std::string& format, const screening::BagMetadata& metadata,
+                           const Identity& caller);
+  // GET /api/v1/bags: the counts per queue, and a page of bags (optionally of one status).
+  nlohmann::json queueSummary(std::optional<screening::BagStatus> status, std::optional<screening::BagId> afterId,
+                              int limit);
+  // POST /api/v1/bags/next: the caller's bag (held already, or the next of the level), its volume resident, and
+  // the lease; {"bag": null} when the queue is empty.
+  nlohmann::json nextBag(const Identity& caller, const protocol::NextBagRequest& request);
+  // POST /api/v1/bags/{id}/decision. The token is the lease's (REST) or the session's.
+  nlohmann::json decide(screening::BagId id, const Identity& caller, const protocol::DecisionRequest& request);
+  // POST /api/v1/bags/{id}/lease: the lease extended by the lease time.
+  nlohmann::json renewLease(screening::BagId id, const Identity& caller, const std::string& token);
+  // GET /api/v1/audit.
+  nlohmann::json audit(const screening::AuditFilter& filter);
+  // GET /api/v1/screeners: who holds which bag, and each screener's decisions in [fromMs, toMs).
+  nlohmann::json screeners(screening::TimeMs fromMs, screening::TimeMs toMs);
+  // GET /api/v1/bags/{id}: the bag, its decisions with marks, its audit records.
+  nlohmann::json bagHistory(screening::BagId id);
+
+  // A record of the caller's own (a session command and the view after it, a still frame's pixel hash).
+  void appendAudit(const Identity& caller, std::optional<screening::BagId> bag, const std::string& action,
+                   nlohmann::json payload);
+  // The same, written in order by the service's audit writer, so that render workers and I/O threads never wait
+  // for a commit; blocks only while kMaxPendingAuditRecords wait already. A record the store refuses is logged.
+  void recordLater(const Identity& caller, screening::BagId bag, std::string action, nlohmann::json payload);
+  // Returns once every record handed to recordLater before the call is written (or refused).
+  void flushAudit();
+
+ private:
+  struct InboxFile {
+    std::uintmax_t size = 0;
+    std::filesystem::file_time_type time;
+    int stableScans = 0;
+  };
+
+  void run();
+  void intake(const std::filesystem::path& path);
+  // Loads the bag's scan and registers its volume (evicting bags nobody holds beyond maxResidentBags).
+  void makeResident(const screening::Bag& bag);
+  void unload(screening::BagId id);
+  std::filesystem::path confinementFor(const screening::Bag& bag) const;
+
+  ScreeningSettings settings_;
+  Services& services_;
+  std::unique_ptr<screening::ScreeningStore> store_;
+  std::filesystem::path inboxRoot_;  // canonical
+
+  mutable std::mutex residentMutex_;
+  std::deque<screening::BagId> resident_;  // oldest loaded first
+
+  std::mutex inboxMutex_;  // one listing at a time
+  std::map<std::string, InboxFile> inboxSeen_;
+  std::map<std::string, bool> inboxTaken_;  // files already in the store, while they stay in the inbox
+
+  struct PendingRecord {
+    Identity caller;
+    screening::BagId bag = 0;
+    std::string action;
+    nlohmann::json payload;
+  };
+  void writeAudit();
+  std::mutex auditMutex_;
+  std::condition_variable auditChanged_;
+  std::deque<PendingRecord> auditQueue_;
+  std::uint64_t auditQueued_ = 0;
+  std::uint64_t auditWritten_ = 0;
+  bool auditStopping_ = false;
+  std::thread auditThread_;
+
+  std::mutex runMutex_;
+  std::condition_variable wake_;
+  bool stopping_ = false;
+  std::thread thread_;
+};
+
+}  // namespace unveil::session

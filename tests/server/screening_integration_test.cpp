@@ -1,0 +1,440 @@
+// Screening through a real server on loopback with a real SQLite store (and PostgreSQL for the concurrent
+// screeners): intake from an inbox folder, the REST flow with roles, and 32 screeners taking bags at once.
+#include <gtest/gtest.h>
+
+#include <sys/wait.h>
+
+#include <atomic>
+#include <cstdlib>
+#include <fstream>
+#include <filesystem>
+#include <map>
+#include <mutex>
+#include <set>
+#include <thread>
+
+#include "screening/audit_chain.h"
+#include "server/server.h"
+#include "server_test_util.h"
+#include "session/screening_service.h"
+#include "test_client.h"
+#include "tests/screening/temp_postgres.h"
+
+namespace unveil::server {
+namespace {
+
+using namespace std::chrono_literals;
+using nlohmann::json;
+using testing::httpRequest;
+using Headers = std::vector<std::pair<std::string, std::string>>;
+namespace fs = std::filesystem;
+
+Headers as(const std::string& user, const std::string& role) {
+  return {{"X-Forwarded-User", user}, {"X-Forwarded-Role", role}};
+}
+
+// A NRRD header that promises more bytes than the file holds: the loader refuses it.
+const std::string kBrokenNrrd = "NRRD0004\ntype: uint8\ndimension: 3\nsizes: 64 64 64\nencoding: raw\n\nshort";
+
+class ScreeningTest : public ::testing::Test {
+ protected:
+  ScreeningTest() : dir_("screening") {}
+
+  ServerConfig config(const std::string& storeSpec = {}) {
+    ServerConfig c = testing::smallServerConfig();
+    c.demoSize = 0;
+    c.access.mode = AuthMode::kProxy;
+    c.access.trustedProxies = {parseNetwork("127.0.0.0/8")};
+    c.screening.storeSpec = storeSpec.empty() ? "sqlite:" + (dir_.path() / "state" / "screening.db").string() : storeSpec;
+    c.screening.uploadDir = dir_.path() / "state" / "bags";
+    // The tests drive the inbox listings themselves (scanInbox), so the watcher thread only lists once at start.
+    c.screening.inboxPoll = std::chrono::hours(1);
+    c.screening.sweepInterval = std::chrono::hours(1);
+    return c;
+  }
+  void start(ServerConfig c) {
+    server_ = std::make_unique<Server>(std::move(c));
+    server_->start();
+  }
+  session::ScreeningService& screening() { return *server_->screening(); }
+  std::uint16_t port() const { return server_->port(); }
+  json call(const std::string& method, const std::string& target, const Headers& who, const std::string& body = {},
+            unsigned expected = 200, const std::string& type = "application/json") {
+    const auto result = httpRequest(port(), method, target, body, type, who);
+    EXPECT_EQ(result.status, expected) << method << " " << target << ": " << result.body;
+    return result.body.empty() ? json() : json::parse(result.body);
+  }
+  std::int64_t countAudit(const std::string& action) {
+    std::int64_t n = 0;
+    screening::AuditFilter filter;
+    filter.limit = screening::kMaxPageLimit;
+    for (const auto& record : screening().store().listAudit(filter)) n += record.action == action ? 1 : 0;
+    return n;
+  }
+
+  testing::TempDir dir_;
+  std::unique_ptr<Server> server_;
+};
+
+TEST_F(ScreeningTest, InboxQueuesAGoodScanAndRejectsABrokenOneOnceWithTheLoadersReason) {
+  const fs::path inbox = dir_.path() / "inbox";
+  fs::create_directories(inbox);
+  ServerConfig c = config();
+  c.screening.inboxDir = inbox;
+  start(c);
+  testing::writeFile(inbox / "good.nrrd", testing::makeNrrdBytes(8));
+  testing::writeFile(inbox / "broken.nrrd", kBrokenNrrd);
+  testing::writeFile(inbox / ".partial.nrrd", testing::makeNrrdBytes(8));  // still being written under a dot name
+  testing::writeFile(inbox / "notes.txt", "not a scan");
+  // The first listing sees the files; only a file unchanged on the next listing has stopped growing.
+  EXPECT_EQ(screening().scanInbox(), 0);
+  EXPECT_EQ(screening().scanInbox(), 2);
+
+  const json summary = call("GET", "/api/v1/bags", as("sam", "screener"));
+  EXPECT_EQ(summary["queues"]["level1"]["queued"], 1);
+  EXPECT_EQ(summary["queues"]["rejected"], 1);
+  const json rejected = call("GET", "/api/v1/bags?status=rejected", as("sam", "screener"));
+  ASSERT_EQ(rejected["bags"].size(), 1u);
+  EXPECT_EQ(rejected["bags"][0]["fileName"], "broken.nrrd");
+  EXPECT_EQ(rejected["bags"][0]["source"], "inbox");
+  const std::string reason = rejected["bags"][0]["rejectReason"];
+  EXPECT_FALSE(reason.empty());
+  // The loader's own words, not a generic refusal.
+  EXPECT_NE(reason.find("bytes"), std::string::npos) << reason;
+
+  // Never retried: later listings add nothing, and the trail holds one rejection.
+  for (int i = 0; i < 5; ++i) EXPECT_EQ(screening().scanInbox(), 0);
+  EXPECT_EQ(countAudit("bag.rejected"), 1);
+  EXPECT_EQ(countAudit("bag.added"), 2);
+
+  // A restarted server (same store) does not take the files again either.
+  server_.reset();
+  start(c);
+  EXPECT_EQ(screening().scanInbox(), 0);
+  EXPECT_EQ(screening().scanInbox(), 0);
+  EXPECT_EQ(countAudit("bag.added"), 2);
+
+  // A file that keeps growing is not taken until it stops.
+  testing::writeFile(inbox / "late.nrrd", testing::makeNrrdBytes(4));
+  EXPECT_EQ(screening().scanInbox(), 0);
+  testing::writeFile(inbox / "late.nrrd", testing::makeNrrdBytes(8));
+  EXPECT_EQ(screening().scanInbox(), 0);
+  EXPECT_EQ(screening().scanInbox(), 1);
+  EXPECT_EQ(call("GET", "/api/v1/bags", as("sam", "screener"))["queues"]["level1"]["queued"], 2);
+}
+
+TEST_F(ScreeningTest, RestFlowWithRoles) {
+  start(config());
+  const Headers scanner = as("scanner-3", "automation");
+  const Headers sam = as("sam", "screener");
+  const Headers sue = as("sue", "supervisor");
+
+  // Intake: automation uploads; a screener may not.
+  const json bag = call("POST", "/api/v1/bags?format=nrrd&scanner=CT-3&flight=LH123&scanTime=2026-12-14T09:30:00Z",
+                        scanner, testing::makeNrrdBytes(16), 201, "application/octet-stream");
+  const std::int64_t id = bag["id"];
+  EXPECT_EQ(bag["status"], "queued");
+  EXPECT_EQ(bag["metadata"]["scanner"], "CT-3");
+  EXPECT_EQ(bag["metadata"]["flight"], "LH123");
+  EXPECT_EQ(bag["metadata"]["scanTimeMs"], 1'797'240'600'000);
+  call("POST", "/api/v1/bags?format=nrrd", sam, testing::makeNrrdBytes(8), 403, "application/octet-stream");
+  const json broken = call("POST", "/api/v1/bags?format=nrrd", scanner, kBrokenNrrd, 400, "application/octet-stream");
+  EXPECT_EQ(broken["error"]["code"], "invalid_volume");
+  EXPECT_EQ(call("GET", "/api/v1/bags", sam)["queues"]["rejected"], 1);
+  call("POST", "/api/v1/bags?format=exe", scanner, "MZ", 415, "application/octet-stream");
+  call("POST", "/api/v1/bags?format=nrrd&scanTime=yesterday", scanner, testing::makeNrrdBytes(8), 400,
+       "application/octet-stream");
+
+  // Supervisors only: the audit trail, the screeners and a bag's history.
+  const json refused = call("GET", "/api/v1/audit", sam, {}, 403);
+  EXPECT_EQ(refused["error"]["code"], "forbidden");
+  call("GET", "/api/v1/screeners", sam, {}, 403);
+  call("GET", "/api/v1/bags/" + std::to_string(id), sam, {}, 403);
+  call("POST", "/api/v1/bags/next", scanner, {}, 403);
+
+  // The screener takes the bag: its volume is resident under the id the answer names.
+  const json next = call("POST", "/api/v1/bags/next", sam);
+  ASSERT_EQ(next["bag"]["id"], id);
+  const std::string volume = next["volume"];
+  const std::string token = next["lease"]["token"];
+  EXPECT_EQ(next["bag"]["status"], "assigned");
+  EXPECT_EQ(call("GET", "/api/v1/volumes/" + volume, sam)["dims"], json::array({16, 16, 16}));
+  // Asking again hands back the same bag and lease.
+  const json again = call("POST", "/api/v1/bags/next", sam);
+  EXPECT_EQ(again["bag"]["id"], id);
+  EXPECT_EQ(again["resumed"], true);
+  const json holders = call("GET", "/api/v1/screeners", sue);
+  ASSERT_EQ(holders["holdings"].size(), 1u);
+  EXPECT_EQ(holders["holdings"][0]["user"], "sam");
+  EXPECT_EQ(holders["holdings"][0]["bag"], id);
+
+  // Hostile decisions: each refused with its reason, and nothing decided.
+  const std::string path = "/api/v1/bags/" + std::to_string(id) + "/decision";
+  const auto reject = [&](const json& body, unsigned status, const std::string& code) {
+    const json answer = call("POST", path, sam, body.dump(), status);
+    EXPECT_EQ(answer["error"]["code"], code) << body.dump();
+  };
+  reject({{"leaseToken", token}, {"verdict", "suspect"}}, 400, "missing_field");
+  reject({{"leaseToken", token}, {"verdict", "clear"}, {"marks", {{{"pointMm", {1, 2, 3}}}}}}, 400, "invalid_field");
+  reject({{"leaseToken", token}, {"verdict", "suspect"}, {"marks", {{{"pointMm", {1, 2, 3}}, {"label", "bomb"}}}}}, 400,
+         "invalid_field");
+  reject({{"leaseToken", token}, {"verdict", "suspect"}, {"marks", {{{"pointMm", {1e9, 2, 3}}}}}}, 400, "out_of_range");
+  reject({{"leaseToken", token}, {"verdict", "maybe"}}, 400, "invalid_field");
+  reject({{"leaseToken", "0123456789abcdef0123456789abcdef"}, {"verdict", "clear"}}, 409, "lease_lost");
+  json many = json::array();
+  for (int i = 0; i < 33; ++i) many.push_back({{"pointMm", {i, 0, 0}}});
+  reject({{"leaseToken", token}, {"verdict", "suspect"}, {"marks", many}}, 400, "out_of_range");
+  call("POST", "/api/v1/bags/abc/decision", sam, json{{"leaseToken", token}, {"verdict", "clear"}}.dump(), 400);
+  call("POST", "/api/v1/bags/999999/decision", sam, json{{"leaseToken", token}, {"verdict", "clear"}}.dump(), 404);
+
+  // Suspect, with marks: the bag goes to level 2 and leaves memory.
+  const json marks = json::array({{{"pointMm", {10.5, -20, 30}}, {"label", "knife"}, {"note", "blade by the laptop"}},
+                                  {{"pointMm", {0, 0, 0}}}});
+  const json decided = call("POST", path, sam, json{{"leaseToken", token}, {"verdict", "suspect"}, {"marks", marks}}.dump());
+  EXPECT_EQ(decided["decision"]["verdict"], "suspect");
+  EXPECT_EQ(decided["decision"]["user"], "sam");
+  EXPECT_EQ(decided["decision"]["marks"].size(), 2u);
+  EXPECT_EQ(decided["decision"]["marks"][0]["label"], "knife");
+  EXPECT_EQ(decided["bag"]["level"], 2);
+  EXPECT_EQ(decided["bag"]["status"], "queued");
+  call("GET", "/api/v1/volumes/" + volume, sam, {}, 404);
+  call("POST", path, sam, json{{"leaseToken", token}, {"verdict", "clear"}}.dump(), 409);
+
+  // Level 2: not for a screener; a supervisor decides it for good.
+  call("POST", "/api/v1/bags/next", sam, R"({"level": 2})", 403);
+  EXPECT_EQ(call("POST", "/api/v1/bags/next", sam)["bag"], nullptr);
+  const json second = call("POST", "/api/v1/bags/next", sue, R"({"level": 2})");
+  ASSERT_EQ(second["bag"]["id"], id);
+  const json final = call("POST", path, sue,
+                          json{{"leaseToken", second["lease"]["token"]}, {"verdict", "clear"}}.dump());
+  EXPECT_EQ(final["bag"]["status"], "decided");
+  EXPECT_EQ(final["bag"]["finalVerdict"], "clear");
+
+  // The supervisor's views: the trail filtered by bag and by user, the history with both decisions.
+  const json trail = call("GET", "/api/v1/audit?bag=" + std::to_string(id), sue);
+  std::vector<std::string> actions;
+  for (const auto& r : trail["records"]) actions.push_back(r["action"]);
+  EXPECT_EQ(actions, (std::vector<std::string>{"bag.added", "bag.assigned", "bag.decided", "bag.assigned", "bag.decided"}));
+  EXPECT_EQ(trail["records"][2]["payload"]["marks"][0]["label"], "knife");
+  for (const auto& r : call("GET", "/api/v1/audit?user=sue", sue)["records"]) EXPECT_EQ(r["user"], "sue");
+  EXPECT_EQ(call("GET", "/api/v1/audit?from=2999-01-01", sue)["records"].size(), 0u);
+  call("GET", "/api/v1/audit?from=soon", sue, {}, 400);
+  call("GET", "/api/v1/audit?limit=100000", sue, {}, 400);
+  const json history = call("GET", "/api/v1/bags/" + std::to_string(id), sue);
+  EXPECT_EQ(history["decisions"].size(), 2u);
+  const json figures = call("GET", "/api/v1/screeners", sue);
+  EXPECT_EQ(figures["decisions"].size(), 2u);
+  EXPECT_TRUE(screening().store().verifyAudit().ok);
+}
+
+TEST_F(ScreeningTest, ResidentBagsAreBounded) {
+  ServerConfig c = config();
+  c.screening.maxResidentBags = 2;
+  start(c);
+  for (int i = 0; i < 3; ++i) {
+    call("POST", "/api/v1/bags?format=nrrd", as("scanner", "automation"), testing::makeNrrdBytes(8), 201,
+         "application/octet-stream");
+  }
+  EXPECT_FALSE(call("POST", "/api/v1/bags/next", as("a", "screener"))["bag"].is_null());
+  EXPECT_FALSE(call("POST", "/api/v1/bags/next", as("b", "screener"))["bag"].is_null());
+  // Both resident bags are held: a third screener waits, and the bag stays in the queue.
+  const json busy = call("POST", "/api/v1/bags/next", as("c", "screener"), {}, 503);
+  EXPECT_EQ(busy["error"]["code"], "busy");
+  EXPECT_EQ(call("GET", "/api/v1/bags", as("c", "screener"))["queues"]["level1"]["queued"], 1);
+  EXPECT_EQ(screening().residentBags(), 2u);
+}
+
+// The next still frame (interactive ones skipped), or none in time.
+std::optional<testing::WsMessage> nextStill(testing::WsClient& client) {
+  for (int i = 0; i < 200; ++i) {
+    auto frame = client.nextFrame(20s);
+    if (!frame) return std::nullopt;
+    if (frame->header().flags & protocol::FrameHeader::kStill) return frame;
+  }
+  return std::nullopt;
+}
+
+int runUnveil(const std::vector<std::string>& args) {
+  std::string command = UNVEIL_EXECUTABLE;
+  for (const auto& a : args) command += " '" + a + "'";
+  const int status = std::system(command.c_str());
+  return WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+}
+
+TEST_F(ScreeningTest, SessionCommandsTakeAndDecideBagsAndEveryStillFrameReplaysToItsRecordedHash) {
+  ServerConfig c = config();
+  c.backends.backend = "cpu";
+  start(c);
+  const json bag = call("POST", "/api/v1/bags?format=nrrd", as("scanner", "automation"), testing::makeNrrdBytes(24), 201,
+                        "application/octet-stream");
+  const std::int64_t id = bag["id"];
+  testing::WsClient::Options options;
+  options.headers = as("sam", "screener");
+  testing::WsClient client(port(), options);
+
+  // Hostile bag commands: each an error naming the command, the session goes on.
+  client.send(R"({"type": "bag.decide", "id": 1, "verdict": "clear"})");
+  auto error = client.nextOfType("error", 10s);
+  ASSERT_TRUE(error);
+  EXPECT_EQ((*error)["error"]["code"], "lease_lost");
+  EXPECT_EQ((*error)["id"], 1);
+  client.send(R"({"type": "bag.fly", "id": 2})");
+  error = client.nextOfType("error", 10s);
+  ASSERT_TRUE(error);
+  EXPECT_EQ((*error)["error"]["code"], "unknown_type");
+  client.send(R"({"type": "bag.next", "id": 3, "level": 7})");
+  error = client.nextOfType("error", 10s);
+  ASSERT_TRUE(error);
+  EXPECT_EQ((*error)["error"]["code"], "out_of_range");
+  EXPECT_EQ((*error)["error"]["field"], "level");
+
+  client.send(R"({"type": "bag.next", "id": 4})");
+  const auto taken = client.nextOfType("bag", 20s);
+  ASSERT_TRUE(taken);
+  EXPECT_EQ((*taken)["id"], 4);
+  ASSERT_EQ((*taken)["bag"]["id"], id);
+  const std::string volume = (*taken)["volume"];
+  EXPECT_FALSE(taken->contains("lease")) << "the session keeps its lease token to itself";
+
+  client.send(json{{"type", "open"}, {"id", 5}, {"volume", volume}, {"width", 64}, {"height", 48}}.dump());
+  ASSERT_TRUE(nextStill(client));
+  client.send(R"({"type": "camera", "id": 6, "orbit": [25, 10]})");
+  ASSERT_TRUE(nextStill(client));
+  client.send(R"({"type": "lens.select", "id": 7, "px": [32, 24]})");
+  ASSERT_TRUE(nextStill(client));
+
+  client.send(R"({"type": "bag.decide", "id": 8, "verdict": "suspect",
+                  "marks": [{"pointMm": [24, 24, 24], "label": "gun", "note": "grip"}]})");
+  const auto decided = client.nextOfType("decided", 20s);
+  ASSERT_TRUE(decided);
+  EXPECT_EQ((*decided)["decision"]["verdict"], "suspect");
+  EXPECT_EQ((*decided)["decision"]["marks"][0]["label"], "gun");
+  EXPECT_EQ((*decided)["bag"]["level"], 2);
+  client.send(R"({"type": "bag.decide", "id": 9, "verdict": "clear"})");
+  error = client.nextOfType("error", 10s);
+  ASSERT_TRUE(error);
+  EXPECT_EQ((*error)["error"]["code"], "lease_lost");
+
+  // The trail: the commands with the view after them, and each still frame's pixel hash.
+  screening().flushAudit();
+  screening::AuditFilter filter;
+  filter.bagId = id;
+  filter.limit = screening::kMaxPageLimit;
+  int commands = 0;
+  int stills = 0;
+  for (const auto& record : screening().store().listAudit(filter)) {
+    const json payload = json::parse(record.payload);
+    if (record.action == "session.command") {
+      ++commands;
+      EXPECT_EQ(record.user, "sam");
+      EXPECT_TRUE(payload["view"].contains("camera")) << record.payload;
+      EXPECT_FALSE(payload["commands"].empty());
+    }
+    if (record.action == "frame.still") {
+      ++stills;
+      EXPECT_EQ(payload["pixelSha256"].get<std::string>().size(), 64u);
+    }
+  }
+  EXPECT_GE(commands, 3);
+  EXPECT_GE(stills, 3);
+  EXPECT_TRUE(screening().store().verifyAudit().ok);
+
+  // Replayed on the CPU backend from the trail alone, each still frame has the recorded pixels.
+  const std::string spec = "sqlite:" + (dir_.path() / "state" / "screening.db").string();
+  const fs::path out = dir_.path() / "replay";
+  EXPECT_EQ(runUnveil({"replay", "--store", spec, "--bag", std::to_string(id), "--user", "sam", "--out", out.string()}), 0);
+  std::ifstream lines(out / "replay.jsonl");
+  int replayed = 0;
+  for (std::string line; std::getline(lines, line);) {
+    const json entry = json::parse(line);
+    EXPECT_TRUE(entry["match"].get<bool>()) << line;
+    EXPECT_TRUE(fs::exists(out / entry["file"].get<std::string>()));
+    ++replayed;
+  }
+  EXPECT_EQ(replayed, stills);
+  // Another user's frames: none.
+  EXPECT_EQ(runUnveil({"replay", "--store", spec, "--bag", std::to_string(id), "--user", "eve", "--out",
+                       (dir_.path() / "replay-eve").string()}),
+            1);
+}
+
+// 32 screeners on one store: every bag handed out once, none lost, the chain intact.
+void runConcurrentScreeners(ScreeningTest& test, std::uint16_t port, session::ScreeningService& service) {
+  constexpr int kScreeners = 32;
+  constexpr int kBags = 96;
+  for (int i = 0; i < kBags; ++i) {
+    const auto r = httpRequest(port, "POST", "/api/v1/bags?format=nrrd", testing::makeNrrdBytes(4),
+                               "application/octet-stream", as("scanner", "automation"));
+    ASSERT_EQ(r.status, 201u) << r.body;
+  }
+  std::mutex mutex;
+  std::map<std::int64_t, std::string> decidedBy;
+  std::vector<std::string> failures;
+  std::vector<std::thread> threads;
+  for (int s = 0; s < kScreeners; ++s) {
+    threads.emplace_back([&, s] {
+      const Headers who = as("screener" + std::to_string(s), "screener");
+      for (;;) {
+        const auto next = httpRequest(port, "POST", "/api/v1/bags/next", {}, "application/json", who);
+        // A full request queue answers 503 with Retry-After, as to any client: try again.
+        if (next.status == 503) {
+          std::this_thread::sleep_for(5ms);
+          continue;
+        }
+        if (next.status != 200) {
+          std::lock_guard lock(mutex);
+          failures.push_back("next: " + next.body);
+          return;
+        }
+        const json body = json::parse(next.body);
+        if (body["bag"].is_null()) return;
+        const std::int64_t id = body["bag"]["id"];
+        const auto decided = httpRequest(port, "POST", "/api/v1/bags/" + std::to_string(id) + "/decision",
+                                         json{{"leaseToken", body["lease"]["token"]}, {"verdict", "clear"}}.dump(),
+                                         "application/json", who);
+        std::lock_guard lock(mutex);
+        if (decided.status != 200) {
+          failures.push_back("decide " + std::to_string(id) + ": " + decided.body);
+          return;
+        }
+        if (!decidedBy.emplace(id, who[0].second).second) failures.push_back("bag " + std::to_string(id) + " twice");
+      }
+    });
+  }
+  for (auto& t : threads) t.join();
+  EXPECT_TRUE(failures.empty()) << failures.front();
+  EXPECT_EQ(decidedBy.size(), static_cast<std::size_t>(kBags));
+  const auto counts = service.store().queueCounts();
+  EXPECT_EQ(counts.decidedClear, kBags);
+  EXPECT_EQ(counts.level1.queued + counts.level1.assigned, 0);
+  EXPECT_EQ(service.residentBags(), 0u);
+  EXPECT_TRUE(service.store().verifyAudit().ok);
+  (void)test;
+}
+
+TEST_F(ScreeningTest, ThirtyTwoScreenersNeverGetOneBagTwiceOnSqlite) {
+  ServerConfig c = config();
+  c.screening.maxResidentBags = 64;
+  c.limits.maxConcurrentRestRequests = 8;
+  start(c);
+  runConcurrentScreeners(*this, port(), screening());
+}
+
+TEST_F(ScreeningTest, ThirtyTwoScreenersNeverGetOneBagTwiceOnPostgres) {
+  std::unique_ptr<unveil::testing::TempPostgres> postgres;
+  std::string spec;
+  try {
+    postgres = std::make_unique<unveil::testing::TempPostgres>();
+    spec = postgres->createDatabase("screening_rest");
+  } catch (const std::exception& e) {
+    GTEST_FAIL() << "this test needs a PostgreSQL server: " << e.what();
+  }
+  ServerConfig c = config(spec);
+  c.screening.maxResidentBags = 64;
+  start(c);
+  runConcurrentScreeners(*this, port(), screening());
+  server_.reset();
+}
+
+}  // namespace
+}  // namespace unveil::server

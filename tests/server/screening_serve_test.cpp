@@ -1,0 +1,263 @@
+// `unveil serve` with its screening store as a process: kill -9 while screeners work loses no decision and no
+// audit record, held bags return to the queue after their lease, the chain verifies; a damaged store is refused.
+#include <fcntl.h>
+#include <poll.h>
+#include <signal.h>
+#include <spawn.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <gtest/gtest.h>
+
+#include <atomic>
+#include <fstream>
+#include <mutex>
+#include <regex>
+#include <thread>
+
+#include "screening/store_factory.h"
+#include "server_test_util.h"
+#include "test_client.h"
+
+extern char** environ;
+
+namespace unveil::server {
+namespace {
+
+using namespace std::chrono_literals;
+using nlohmann::json;
+using testing::httpRequest;
+using Headers = std::vector<std::pair<std::string, std::string>>;
+namespace fs = std::filesystem;
+
+Headers as(const std::string& user, const std::string& role) {
+  return {{"X-Forwarded-User", user}, {"X-Forwarded-Role", role}};
+}
+
+// A child process of the unveil executable with its standard output and error collected.
+class Child {
+ public:
+  explicit Child(std::vector<std::string> args) {
+    int out[2];
+    if (pipe(out) != 0) throw std::runtime_error("pipe");
+    posix_spawn_file_actions_t actions;
+    posix_spawn_file_actions_init(&actions);
+    posix_spawn_file_actions_adddup2(&actions, out[1], 1);
+    posix_spawn_file_actions_adddup2(&actions, out[1], 2);
+    posix_spawn_file_actions_addclose(&actions, out[0]);
+    args.insert(args.begin(), UNVEIL_EXECUTABLE);
+    std::vector<char*> argv;
+    for (auto& a : args) argv.push_back(a.data());
+    argv.push_back(nullptr);
+    if (posix_spawn(&pid_, UNVEIL_EXECUTABLE, &actions, nullptr, argv.data(), environ) != 0) {
+      throw std::runtime_error("cannot start " UNVEIL_EXECUTABLE);
+    }
+    posix_spawn_file_actions_destroy(&actions);
+    close(out[1]);
+    fd_ = out[0];
+  }
+  ~Child() {
+    if (!exited_) {
+      kill(pid_, SIGKILL);
+      waitpid(pid_, nullptr, 0);
+    }
+    close(fd_);
+  }
+  // Reads output until the pattern matches it (its first group returned) or the output ends or the time passes.
+  std::optional<std::string> waitFor(const std::regex& pattern, std::chrono::milliseconds timeout) {
+    const auto deadline = std::chrono::steady_clock::now() + timeout;
+    for (;;) {
+      std::smatch match;
+      if (std::regex_search(output_, match, pattern)) return match.size() > 1 ? match[1].str() : match[0].str();
+      const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(deadline - std::chrono::steady_clock::now());
+      if (left.count() <= 0 || !readSome(static_cast<int>(left.count()))) return std::nullopt;
+    }
+  }
+  // The exit status (or 128 + signal), reading the output to its end.
+  int wait() {
+    while (readSome(60'000)) {
+    }
+    int status = 0;
+    waitpid(pid_, &status, 0);
+    exited_ = true;
+    return WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
+  }
+  void signal(int number) { kill(pid_, number); }
+  const std::string& output() const { return output_; }
+
+ private:
+  bool readSome(int timeoutMs) {
+    pollfd p{fd_, POLLIN, 0};
+    if (poll(&p, 1, timeoutMs) <= 0) return false;
+    char buffer[4096];
+    const ssize_t n = read(fd_, buffer, sizeof buffer);
+    if (n <= 0) return false;
+    output_.append(buffer, static_cast<std::size_t>(n));
+    return true;
+  }
+
+  pid_t pid_ = -1;
+  int fd_ = -1;
+  bool exited_ = false;
+  std::string output_;
+};
+
+std::vector<std::string> serveArgs(const fs::path& state, const fs::path& inbox) {
+  return {"serve", "--port", "0", "--backend", "cpu", "--cpu-threads", "2", "--demo-size", "0", "--log-level", "warn",
+          "--state-dir", state.string(), "--inbox", inbox.string(), "--lease-s", "2", "--auth", "proxy",
+          "--trusted-proxy", "127.0.0.1"};
+}
+
+std::uint16_t servingPort(Child& child) {
+  const auto port = child.waitFor(std::regex(R"(unveil: serving http://127\.0\.0\.1:(\d+)/)"), 60s);
+  if (!port) throw std::runtime_error("the server did not start:\n" + child.output());
+  return static_cast<std::uint16_t>(std::stoi(*port));
+}
+
+json getJson(std::uint16_t port, const std::string& target, const Headers& who) {
+  const auto r = httpRequest(port, "GET", target, {}, "application/json", who);
+  if (r.status != 200) throw std::runtime_error(target + ": " + std::to_string(r.status) + " " + r.body);
+  return json::parse(r.body);
+}
+
+TEST(ScreeningServeTest, KillNineWhileScreenersWorkLosesNothing) {
+  constexpr int kBags = 40;
+  constexpr int kWorkers = 4;
+  constexpr int kDecisionsBeforeKill = 12;
+  testing::TempDir dir("screening-kill");
+  const fs::path state = dir.path() / "state";
+  const fs::path inbox = dir.path() / "inbox";
+  fs::create_directories(inbox);
+  for (int i = 0; i < kBags; ++i) testing::writeFile(inbox / ("bag" + std::to_string(i) + ".nrrd"), testing::makeNrrdBytes(8));
+
+  struct Reported {
+    std::int64_t bag;
+    std::int64_t decision;
+  };
+  std::mutex mutex;
+  std::vector<Reported> reported;
+  std::int64_t heldBag = 0;
+  {
+    Child server(serveArgs(state, inbox));
+    const std::uint16_t port = servingPort(server);
+    ASSERT_TRUE(testing::waitUntil(
+        [&] { return getJson(port, "/api/v1/bags", as("w", "screener"))["queues"]["level1"]["queued"] == kBags; }, 60s))
+        << server.output();
+    std::atomic<bool> stop{false};
+    std::vector<std::thread> workers;
+    for (int w = 0; w < kWorkers; ++w) {
+      workers.emplace_back([&, w] {
+        const Headers who = as("worker" + std::to_string(w), "screener");
+        try {
+          while (!stop) {
+            const auto next = httpRequest(port, "POST", "/api/v1/bags/next", {}, "application/json", who);
+            if (next.status != 200) continue;
+            const json body = json::parse(next.body);
+            if (body["bag"].is_null()) return;
+            const std::int64_t id = body["bag"]["id"];
+            const json decision{{"leaseToken", body["lease"]["token"]},
+                                {"verdict", w % 2 == 0 ? "clear" : "suspect"},
+                                {"marks", w % 2 == 0 ? json::array() : json::array({{{"pointMm", {1, 2, 3}}}})}};
+            const auto decided = httpRequest(port, "POST", "/api/v1/bags/" + std::to_string(id) + "/decision",
+                                             decision.dump(), "application/json", who);
+            if (decided.status != 200) continue;
+            std::lock_guard lock(mutex);
+            reported.push_back({id, json::parse(decided.body)["decision"]["id"]});
+          }
+        } catch (const std::exception&) {
+          // The server is gone: what it answered before is what the test checks.
+        }
+      });
+    }
+    testing::waitUntil([&] {
+      std::lock_guard lock(mutex);
+      return reported.size() >= static_cast<std::size_t>(kDecisionsBeforeKill);
+    }, 120s);
+    // One screener takes a bag and vanishes with it, as the server dies.
+    const auto held = httpRequest(port, "POST", "/api/v1/bags/next", {}, "application/json", as("vanishing", "screener"));
+    ASSERT_EQ(held.status, 200u) << held.body;
+    heldBag = json::parse(held.body)["bag"]["id"];
+    server.signal(SIGKILL);
+    EXPECT_EQ(server.wait(), 128 + SIGKILL);
+    stop = true;
+    for (auto& t : workers) t.join();
+  }
+  ASSERT_GE(reported.size(), static_cast<std::size_t>(kDecisionsBeforeKill));
+
+  Child server(serveArgs(state, inbox));
+  const std::uint16_t port = servingPort(server);
+  const Headers sue = as("sue", "supervisor");
+  // Every decision the server answered is there, with its bag.decided record.
+  for (const Reported& r : reported) {
+    const json history = getJson(port, "/api/v1/bags/" + std::to_string(r.bag), sue);
+    bool found = false;
+    for (const auto& d : history["decisions"]) found = found || d["id"] == r.decision;
+    EXPECT_TRUE(found) << "decision " << r.decision << " of bag " << r.bag << " lost";
+    bool recorded = false;
+    for (const auto& a : history["audit"]) {
+      recorded = recorded || (a["action"] == "bag.decided" && a["payload"]["decisionId"] == r.decision);
+    }
+    EXPECT_TRUE(recorded) << "the audit record of decision " << r.decision << " lost";
+  }
+  // The bags held at the kill go back to the queue once their lease (2 s) has passed.
+  EXPECT_TRUE(testing::waitUntil(
+      [&] {
+        const json q = getJson(port, "/api/v1/bags", sue)["queues"];
+        return q["level1"]["assigned"] == 0 && q["level2"]["assigned"] == 0;
+      },
+      30s));
+  EXPECT_EQ(getJson(port, "/api/v1/bags/" + std::to_string(heldBag), sue)["bag"]["status"], "queued");
+  // No bag lost: queued, decided or at level 2, the inbox files were not taken twice.
+  const json q = getJson(port, "/api/v1/bags", sue)["queues"];
+  const std::int64_t level2 = q["level2"]["queued"];
+  EXPECT_EQ(q["level1"]["queued"].get<std::int64_t>() + level2 + q["decidedClear"].get<std::int64_t>() +
+                q["decidedSuspect"].get<std::int64_t>(),
+            kBags);
+  server.signal(SIGTERM);
+  EXPECT_EQ(server.wait(), 0) << server.output();
+
+  Child verify({"audit", "verify", "--state-dir", state.string()});
+  EXPECT_EQ(verify.wait(), 0) << verify.output();
+}
+
+TEST(ScreeningServeTest, ADamagedStoreIsRefusedAtStartAndLeftAlone) {
+  testing::TempDir dir("screening-corrupt");
+  const fs::path state = dir.path() / "state";
+  const fs::path inbox = dir.path() / "inbox";
+  fs::create_directories(inbox);
+  const fs::path file = state / "screening.db";
+  {
+    auto store = screening::openStore("sqlite:" + file.string());
+    for (int i = 0; i < 50; ++i) {
+      screening::NewBag bag;
+      bag.filePath = "/scans/" + std::to_string(i) + ".nrrd";
+      bag.format = "nrrd";
+      store->addBag(bag, {"loader", screening::Role::kSystem}, 1'765'000'000'000 + i);
+    }
+  }
+  const auto size = fs::file_size(file);
+  ASSERT_GT(size, 8192u);
+  const auto readAll = [&] {
+    std::ifstream in(file, std::ios::binary);
+    return std::string(std::istreambuf_iterator<char>(in), {});
+  };
+  struct Damage {
+    std::string name;
+    std::string bytes;
+    std::string code;
+  };
+  const std::string whole = readAll();
+  for (const Damage& damage : {Damage{"truncated", whole.substr(0, whole.size() / 2 + 100), "store_corrupt"},
+                               Damage{"not a database", "these are not the bytes of a store\n", "not_a_store"}}) {
+    testing::writeFile(file, damage.bytes);
+    Child server(serveArgs(state, inbox));
+    EXPECT_EQ(server.wait(), 1) << damage.name << ": " << server.output();
+    EXPECT_NE(server.output().find("cannot open the screening store (" + damage.code + ")"), std::string::npos)
+        << damage.name << ": " << server.output();
+    EXPECT_EQ(server.output().find("unveil: serving"), std::string::npos);
+    EXPECT_EQ(readAll(), damage.bytes) << damage.name << ": the store was changed";
+  }
+}
+
+}  // namespace
+}  // namespace unveil::server

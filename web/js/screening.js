@@ -1,0 +1,220 @@
+// Screener mode (?mode=screener): the queue, the current bag and its timer, marks placed with shift + double-click
+// and drawn at their projected position, C to clear, S to mark suspect; the next bag opens by itself.
+import { cameraFrame, projectToScreen } from "./vec3.js";
+
+const API_ROOT = "/api/v1";
+const EMPTY_QUEUE_RETRY_MS = 2000;
+const SVG_NS = "http://www.w3.org/2000/svg";
+
+function byId(id) {
+  return document.getElementById(id);
+}
+
+function formatDuration(ms) {
+  const seconds = Math.max(0, Math.floor(ms / 1000));
+  return `${Math.floor(seconds / 60)}:${String(seconds % 60).padStart(2, "0")}`;
+}
+
+export class ScreenerMode {
+  // client: the UnveilClient, whose session carries the bag commands and whose view shows the bag.
+  constructor(client) {
+    this.client = client;
+    this.bag = null; // the bag held: the "bag" reply's bag
+    this.volume = null;
+    this.marks = []; // { pointMm, label }
+    this.decisions = 0;
+    this.pendingId = 0; // the id of the bag command waiting for its reply
+    this.retryTimer = 0;
+    this.panel = byId("screening-panel");
+    this.panel.hidden = false;
+    document.body.classList.add("screener-mode");
+    this.svg = byId("mark-overlay");
+    this.labelSelect = byId("mark-label");
+    byId("bag-clear").addEventListener("click", () => this.decide("clear"));
+    byId("bag-suspect").addEventListener("click", () => this.decide("suspect"));
+    byId("marks-reset").addEventListener("click", () => this.setMarks([]));
+    document.addEventListener("keydown", (event) => this.onKeyDown(event));
+    setInterval(() => this.showTimer(), 1000);
+    this.show();
+  }
+
+  // The session is (re)connected: ask for a bag (the one held comes back with the same lease).
+  onHello() {
+    this.requestNext();
+  }
+
+  // Replies of the bag commands; returns whether the message was one.
+  onMessage(message) {
+    if (message.type === "bag") {
+      this.onBag(message);
+      return true;
+    }
+    if (message.type === "decided") {
+      this.onDecided(message);
+      return true;
+    }
+    // The decided bag's volume leaves the server; the next bag is on its way.
+    if (message.type === "error" && message.error?.code === "volume_removed") return true;
+    if (message.type === "error" && message.id === this.pendingId && this.pendingId !== 0) {
+      this.pendingId = 0;
+      this.client.flash(`Screening: ${message.error.message}`, 6000);
+      if (!this.bag) this.retryLater();
+      return true;
+    }
+    return false;
+  }
+
+  requestNext() {
+    clearTimeout(this.retryTimer);
+    if (!this.client.connection.isOpen) return;
+    this.pendingId = this.client.connection.send("bag.next", {}) ?? 0;
+  }
+
+  retryLater() {
+    clearTimeout(this.retryTimer);
+    this.retryTimer = setTimeout(() => this.requestNext(), EMPTY_QUEUE_RETRY_MS);
+  }
+
+  onBag(message) {
+    this.pendingId = 0;
+    this.queues = message.queues;
+    if (!message.bag) {
+      this.bag = null;
+      this.volume = null;
+      this.setMarks([]);
+      this.show();
+      this.retryLater();
+      return;
+    }
+    const changed = !this.bag || this.bag.id !== message.bag.id;
+    this.bag = message.bag;
+    this.volume = message.volume;
+    if (changed) this.setMarks([]);
+    this.client.openBagVolume(message.volume);
+    this.show();
+  }
+
+  onDecided(message) {
+    this.pendingId = 0;
+    this.decisions++;
+    const verdict = message.decision.verdict;
+    this.client.flash(`Bag ${message.decision.bag}: ${verdict}${verdict === "suspect" ? " (to level 2)" : ""}.`);
+    this.bag = null;
+    this.volume = null;
+    this.setMarks([]);
+    this.show();
+    // The next bag opens by itself.
+    this.requestNext();
+  }
+
+  decide(verdict) {
+    if (!this.bag || this.pendingId) return;
+    if (verdict === "suspect" && this.marks.length === 0) {
+      this.client.flash("Place a mark first: shift + double-click on the threat.", 4000);
+      return;
+    }
+    const fields = { verdict };
+    if (verdict === "suspect") fields.marks = this.marks.map((m) => (m.label ? { pointMm: m.pointMm, label: m.label } : { pointMm: m.pointMm }));
+    this.pendingId = this.client.connection.send("bag.decide", fields) ?? 0;
+  }
+
+  onKeyDown(event) {
+    if (event.defaultPrevented || event.ctrlKey || event.metaKey || event.altKey) return;
+    const target = event.target;
+    if (target instanceof HTMLInputElement || target instanceof HTMLTextAreaElement || target instanceof HTMLSelectElement) return;
+    const key = event.key.toLowerCase();
+    if (key === "c") {
+      event.preventDefault();
+      this.decide("clear");
+    } else if (key === "s") {
+      event.preventDefault();
+      this.decide("suspect");
+    }
+  }
+
+  // Shift + double-click at session pixel px: the world point there (the server's pick) becomes a mark.
+  async placeMark(px) {
+    const state = this.client.state;
+    if (!this.bag || !state || state.volume !== this.volume) return;
+    try {
+      const response = await fetch(`${API_ROOT}/pick`, {
+        method: "POST",
+        headers: { "Content-Type": "application/json" },
+        body: JSON.stringify({ ...state.view, volume: state.volume, px }),
+      });
+      const body = await response.json();
+      if (!response.ok) throw new Error(body?.error?.message ?? response.statusText);
+      if (!body.hit) {
+        this.client.flash("Nothing there to mark.", 3000);
+        return;
+      }
+      const label = this.labelSelect.value || null;
+      this.setMarks([...this.marks, { pointMm: body.point, label }]);
+    } catch (error) {
+      this.client.flash(`Mark not placed: ${error.message}`, 5000);
+    }
+  }
+
+  setMarks(marks) {
+    this.marks = marks;
+    this.drawMarks();
+    this.show();
+  }
+
+  // The marks at their projection for the newest state's camera: they follow every camera move.
+  drawMarks() {
+    const state = this.client.state;
+    this.svg.replaceChildren();
+    if (!state) return;
+    const { width, height } = state.view;
+    this.svg.setAttribute("viewBox", `0 0 ${width} ${height}`);
+    this.svg.setAttribute("preserveAspectRatio", "none");
+    const frame = cameraFrame(state.view.camera, width, height);
+    this.marks.forEach((mark, index) => {
+      const px = projectToScreen(frame, mark.pointMm);
+      if (!px) return;
+      const group = document.createElementNS(SVG_NS, "g");
+      group.setAttribute("class", "mark");
+      group.dataset.index = String(index);
+      group.dataset.px = `${px[0].toFixed(1)},${px[1].toFixed(1)}`;
+      const ring = document.createElementNS(SVG_NS, "circle");
+      ring.setAttribute("cx", px[0].toFixed(2));
+      ring.setAttribute("cy", px[1].toFixed(2));
+      ring.setAttribute("r", "9");
+      const text = document.createElementNS(SVG_NS, "text");
+      text.setAttribute("x", (px[0] + 12).toFixed(2));
+      text.setAttribute("y", (px[1] + 4).toFixed(2));
+      text.textContent = `${index + 1}${mark.label ? " " + mark.label : ""}`;
+      group.append(ring, text);
+      this.svg.append(group);
+    });
+  }
+
+  showTimer() {
+    const timer = byId("bag-timer");
+    timer.textContent = this.bag?.holder ? formatDuration(Date.now() - this.bag.holder.assignedMs) : "–";
+  }
+
+  show() {
+    const queued = this.queues ? this.queues.level1.queued : null;
+    byId("queue-length").textContent = queued === null ? "–" : String(queued);
+    byId("current-bag").textContent = this.bag ? `#${this.bag.id} ${this.bag.fileName}` : "none (waiting for the queue)";
+    byId("mark-count").textContent = String(this.marks.length);
+    byId("decision-count").textContent = String(this.decisions);
+    byId("bag-clear").disabled = !this.bag;
+    byId("bag-suspect").disabled = !this.bag;
+    this.panel.dataset.bag = this.bag ? String(this.bag.id) : "";
+    this.showTimer();
+  }
+
+  inspection() {
+    const mode = this;
+    return {
+      get bag() { return mode.bag; },
+      get volume() { return mode.volume; },
+      get marks() { return mode.marks.map((m) => ({ ...m })); },
+      get decisions() { return mode.decisions; },
+      get queues() { return mode.queues; },
+    };
+  }
+}
