@@ -1,0 +1,129 @@
+// End to end screening in Chromium: a scan put in the inbox is queued, the screener page takes it, a mark placed
+// with shift + double-click follows the camera, S decides it suspect, and the supervisor page shows the decision.
+import assert from "node:assert/strict";
+import { spawnSync } from "node:child_process";
+import { mkdirSync, rmSync, writeFileSync } from "node:fs";
+import { join } from "node:path";
+import { after, before, describe, test } from "node:test";
+
+import { launchBrowser } from "./support/browser.mjs";
+import { artifactPath, browserName, missingPrerequisite, unveilBinary } from "./support/environment.mjs";
+import { screenshot, settle, stageOrigin } from "./support/page_tools.mjs";
+import { startServer } from "./support/unveil_server.mjs";
+
+const VIEWPORT = { width: 720, height: 420 };
+const skipReason = missingPrerequisite();
+
+// A 32^3 uint8 scan: empty, with a dense block in the middle that a pick at the centre of the default view hits.
+function blockScan() {
+  const n = 32;
+  const header = `NRRD0004\ntype: uint8\ndimension: 3\nsizes: ${n} ${n} ${n}\nspacings: 4 4 4\nencoding: raw\n\n`;
+  const data = Buffer.alloc(n * n * n);
+  for (let z = 10; z < 22; z++) {
+    for (let y = 10; y < 22; y++) {
+      for (let x = 10; x < 22; x++) data[(z * n + y) * n + x] = 220;
+    }
+  }
+  return Buffer.concat([Buffer.from(header), data]);
+}
+
+describe(`screening in ${browserName}`, { skip: skipReason ?? false, timeout: 150000 }, () => {
+  let server;
+  let browser;
+  let stateDir;
+  let inbox;
+
+  before(async () => {
+    const root = artifactPath("screening");
+    rmSync(root, { recursive: true, force: true });
+    stateDir = join(root, "state");
+    inbox = join(root, "inbox");
+    mkdirSync(inbox, { recursive: true });
+    server = await startServer({ demoSize: 0, extraArgs: ["--state-dir", stateDir, "--inbox", inbox] });
+    browser = await launchBrowser(VIEWPORT);
+  });
+
+  after(async () => {
+    await browser?.close();
+    await server?.stop();
+  });
+
+  test("inbox to decision: the screener marks and decides, the supervisor sees it", async () => {
+    // A scan written under a dot name and renamed into place, as the inbox asks.
+    writeFileSync(join(inbox, ".bag-0001.nrrd"), blockScan());
+    spawnSync("mv", [join(inbox, ".bag-0001.nrrd"), join(inbox, "bag-0001.nrrd")]);
+
+    const page = await browser.context.newPage();
+    const problems = [];
+    page.on("pageerror", (error) => problems.push(`page error: ${error.message}`));
+    await page.goto(`${server.url}/?mode=screener`);
+    // The queue hands the bag to the screener and its volume opens by itself.
+    await page.waitForFunction(() => window.unveil?.screener?.bag, null, { timeout: 30000, polling: 100 });
+    const bag = await page.evaluate(() => window.unveil.screener.bag);
+    assert.equal(bag.fileName, "bag-0001.nrrd");
+    assert.equal(bag.status, "assigned");
+    await page.waitForFunction((volume) => window.unveil.state?.volume === volume, `bag-${bag.id}`, { timeout: 20000 });
+    await settle(page);
+    assert.match(await page.locator("#current-bag").textContent(), /bag-0001\.nrrd/);
+
+    // Shift + double-click on the block: a mark, drawn where it was placed.
+    await page.selectOption("#mark-label", "knife");
+    const origin = await stageOrigin(page);
+    const size = await page.evaluate(() => window.unveil.sessionSize);
+    const click = { x: origin.x + origin.width / 2, y: origin.y + origin.height / 2 };
+    await page.keyboard.down("Shift");
+    await page.mouse.dblclick(click.x, click.y);
+    await page.keyboard.up("Shift");
+    await page.waitForFunction(() => window.unveil.screener.marks.length === 1, null, { timeout: 15000 });
+    assert.equal(await page.evaluate(() => window.unveil.state.view.lens ?? null), null, "a shift + double-click opens no lens");
+    const mark = (await page.evaluate(() => window.unveil.screener.marks))[0];
+    assert.equal(mark.label, "knife");
+    const drawnAt = async () => (await page.locator("#mark-overlay .mark").getAttribute("data-px")).split(",").map(Number);
+    const first = await drawnAt();
+    // The mark lies on the block's surface, seen along the ray through the click: it projects back onto it.
+    const sessionClick = [(size.width * (click.x - origin.x)) / origin.width, (size.height * (click.y - origin.y)) / origin.height];
+    assert.ok(Math.hypot(first[0] - sessionClick[0], first[1] - sessionClick[1]) < 3, `mark drawn at ${first}, clicked ${sessionClick}`);
+    await screenshot(page, "screening-01-mark.png");
+
+    // An orbit moves the camera: the mark follows the point, not the screen.
+    await page.mouse.move(click.x - 60, click.y);
+    await page.mouse.down();
+    await page.mouse.move(click.x + 20, click.y + 10, { steps: 6 });
+    await page.mouse.up();
+    await settle(page);
+    const moved = await drawnAt();
+    assert.ok(Math.hypot(moved[0] - first[0], moved[1] - first[1]) > 2, `the mark stayed at ${moved} after the orbit`);
+    await screenshot(page, "screening-02-orbited.png");
+
+    // S: suspect with the mark; the bag goes to level 2 and the screener waits for the next one.
+    await page.locator("#stage").focus();
+    await page.keyboard.press("s");
+    await page.waitForFunction(() => window.unveil.screener.decisions === 1, null, { timeout: 15000 });
+    assert.equal(await page.evaluate(() => window.unveil.screener.bag), null);
+
+    // The supervisor page: the queues, the decision with its mark, the audit trail.
+    const supervisor = await browser.context.newPage();
+    supervisor.on("pageerror", (error) => problems.push(`supervisor page error: ${error.message}`));
+    await supervisor.goto(`${server.url}/supervisor.html`);
+    await supervisor.waitForSelector("#decisions-table tbody tr[data-verdict='suspect']", { timeout: 15000 });
+    const decision = await supervisor.locator("#decisions-table tbody tr[data-verdict='suspect']").first().textContent();
+    assert.match(decision, new RegExp(`#${bag.id}`));
+    assert.match(decision, /knife at \(/);
+    assert.equal(await supervisor.locator("#queues-table tbody tr[data-level='2'] td").nth(1).textContent(), "1");
+    await supervisor.waitForSelector("#audit-table tbody tr[data-action='bag.decided']", { timeout: 15000 });
+    assert.ok(await supervisor.locator("#audit-table tbody tr[data-action='frame.still']").count() > 0,
+              "the screener's still frames are in the trail");
+    await screenshot(supervisor, "screening-03-supervisor.png");
+    assert.deepEqual(problems, []);
+
+    await page.close();
+    await supervisor.close();
+    await server.stop();
+    server = null;
+    const verify = spawnSync(unveilBinary, ["audit", "verify", "--state-dir", stateDir], { encoding: "utf8" });
+    assert.equal(verify.status, 0, verify.stdout + verify.stderr);
+    const replayed = spawnSync(unveilBinary, ["replay", "--state-dir", stateDir, "--bag", String(bag.id), "--out",
+                                              artifactPath("screening-replay")], { encoding: "utf8" });
+    assert.equal(replayed.status, 0, replayed.stdout + replayed.stderr);
+  });
+});
