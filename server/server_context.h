@@ -13,6 +13,7 @@
 #include "session/client_quota.h"
 #include "session/metrics.h"
 #include "session/render_service.h"
+#include "session/screening_service.h"
 #include "session/services.h"
 #include "session/session_hub.h"
 #include "session/volume_registry.h"
@@ -39,6 +40,8 @@ struct ServerContext {
   // Per-client shares of the sessions and of the REST queue (limits.maxSessionsPerClient, maxRestQueuedPerClient).
   std::unique_ptr<session::ClientQuota> sessionQuota;
   std::unique_ptr<session::ClientQuota> restQuota;
+  // Remote screening; null without a store.
+  session::ScreeningService* screening = nullptr;
 };
 
 }  // namespace unveil::server

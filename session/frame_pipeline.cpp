@@ -8,13 +8,15 @@
 #include "protocol/session_messages.h"
 #include "render/frame.h"
 #include "render/work_estimate.h"
+#include "session/access.h"
 
 namespace unveil::session {
 
-EncodedImage renderFrame(FrameTools& tools, const LoadedVolume& volume, const RenderView& view, ImageFormat format,
-                         int jpegQuality, const FrameBudget& budget) {
-  const PreparedFrame frame = prepareFrame(volume.volume, &volume.ranges, view);
-  // The quick bound settles most frames without the pass over the rows.
+namespace {
+
+// The frame's control under `budget`: refused (FrameWorkError) when its work bound exceeds maxSamples, stopped at
+// the deadline. The quick bound settles most frames without the pass over the rows.
+RenderControl checkedControl(const PreparedFrame& frame, const LoadedVolume& volume, const FrameBudget& budget) {
   if (budget.maxSamples != 0 && quickSampleBound(frame, volume.volume) > budget.maxSamples) {
     const std::uint64_t samples = estimateRenderWork(frame, volume.volume).samples;
     if (samples > budget.maxSamples) {
@@ -24,14 +26,39 @@ EncodedImage renderFrame(FrameTools& tools, const LoadedVolume& volume, const Re
   }
   RenderControl control;
   if (budget.deadline.count() > 0) control.deadline = std::chrono::steady_clock::now() + budget.deadline;
+  return control;
+}
+
+}  // namespace
+
+EncodedImage renderFrame(FrameTools& tools, const LoadedVolume& volume, const RenderView& view, ImageFormat format,
+                         int jpegQuality, const FrameBudget& budget) {
+  const PreparedFrame frame = prepareFrame(volume.volume, &volume.ranges, view);
+  const RenderControl control = checkedControl(frame, volume, budget);
   JpegSettings settings;
   settings.quality = jpegQuality;
   return renderEncoded(tools.backend, volume, frame, format, settings, tools.jpeg, tools.scratch, control);
 }
 
+std::string pixelsSha256(const ImageRgba8& image) {
+  return sha256Hex(std::string_view(reinterpret_cast<const char*>(image.pixels.data()), image.pixels.size()));
+}
+
 SessionFrame renderSessionFrame(FrameTools& tools, const FramePlan& plan, const FrameBudget& budget) {
-  const EncodedImage image =
-      renderFrame(tools, plan.volume->loaded, plan.view, ImageFormat::kJpeg, plan.jpegQuality, budget);
+  EncodedImage image;
+  std::string pixelSha256;
+  if (plan.hashPixels) {
+    const LoadedVolume& volume = plan.volume->loaded;
+    const PreparedFrame frame = prepareFrame(volume.volume, &volume.ranges, plan.view);
+    const RenderControl control = checkedControl(frame, volume, budget);
+    const RenderStats stats = tools.backend.render(volume, frame, tools.scratch, control);
+    pixelSha256 = pixelsSha256(tools.scratch);
+    JpegSettings settings;
+    settings.quality = plan.jpegQuality;
+    image = encodeOnHost(tools.scratch, ImageFormat::kJpeg, settings, tools.jpeg, stats);
+  } else {
+    image = renderFrame(tools, plan.volume->loaded, plan.view, ImageFormat::kJpeg, plan.jpegQuality, budget);
+  }
   protocol::FrameHeader header;
   header.flags = plan.flags;
   header.frameId = plan.frameId;
@@ -48,7 +75,7 @@ SessionFrame renderSessionFrame(FrameTools& tools, const FramePlan& plan, const 
   auto message = std::make_shared<std::vector<std::uint8_t>>(headerBytes.size() + image.bytes.size());
   std::memcpy(message->data(), headerBytes.data(), headerBytes.size());
   if (!image.bytes.empty()) std::memcpy(message->data() + headerBytes.size(), image.bytes.data(), image.bytes.size());
-  return SessionFrame{std::move(message), image.stats.renderMs, image.encodeMs};
+  return SessionFrame{std::move(message), image.stats.renderMs, image.encodeMs, std::move(pixelSha256)};
 }
 
 }  // namespace unveil::session
