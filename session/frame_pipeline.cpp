@@ -14,9 +14,11 @@ namespace unveil::session {
 
 namespace {
 
-// The frame's control under `budget`: refused (FrameWorkError) when its work bound exceeds maxSamples, stopped at
-// the deadline. The quick bound settles most frames without the pass over the rows.
-RenderControl checkedControl(const PreparedFrame& frame, const LoadedVolume& volume, const FrameBudget& budget) {
+// Applies `budget` to a frame about to be rendered: refused (FrameWorkError) when its work bound exceeds
+// maxSamples, else `control` stops it at the deadline. The quick bound settles most frames without the pass over
+// the rows.
+void applyBudget(const PreparedFrame& frame, const LoadedVolume& volume, const FrameBudget& budget,
+                 RenderControl& control) {
   if (budget.maxSamples != 0 && quickSampleBound(frame, volume.volume) > budget.maxSamples) {
     const std::uint64_t samples = estimateRenderWork(frame, volume.volume).samples;
     if (samples > budget.maxSamples) {
@@ -24,9 +26,7 @@ RenderControl checkedControl(const PreparedFrame& frame, const LoadedVolume& vol
                            std::to_string(budget.maxSamples) + " a frame may take: make the view smaller, or the step larger");
     }
   }
-  RenderControl control;
   if (budget.deadline.count() > 0) control.deadline = std::chrono::steady_clock::now() + budget.deadline;
-  return control;
 }
 
 }  // namespace
@@ -34,7 +34,8 @@ RenderControl checkedControl(const PreparedFrame& frame, const LoadedVolume& vol
 EncodedImage renderFrame(FrameTools& tools, const LoadedVolume& volume, const RenderView& view, ImageFormat format,
                          int jpegQuality, const FrameBudget& budget) {
   const PreparedFrame frame = prepareFrame(volume.volume, &volume.ranges, view);
-  const RenderControl control = checkedControl(frame, volume, budget);
+  RenderControl control;
+  applyBudget(frame, volume, budget, control);
   JpegSettings settings;
   settings.quality = jpegQuality;
   return renderEncoded(tools.backend, volume, frame, format, settings, tools.jpeg, tools.scratch, control);
@@ -50,7 +51,8 @@ SessionFrame renderSessionFrame(FrameTools& tools, const FramePlan& plan, const 
   if (plan.hashPixels) {
     const LoadedVolume& volume = plan.volume->loaded;
     const PreparedFrame frame = prepareFrame(volume.volume, &volume.ranges, plan.view);
-    const RenderControl control = checkedControl(frame, volume, budget);
+    RenderControl control;
+    applyBudget(frame, volume, budget, control);
     const RenderStats stats = tools.backend.render(volume, frame, tools.scratch, control);
     pixelSha256 = pixelsSha256(tools.scratch);
     JpegSettings settings;
