@@ -157,7 +157,8 @@ HttpResponse getSession(const RouteCall& call) {
 
 session::ScreeningService& screening(const RouteCall& call) {
   if (call.screening == nullptr) {
-    throw ApiError(404, ec::kNotFound, "this server does not screen bags (it runs without a screening store)");
+    // Only servers embedded without a store (tests, tools) lack it: unveil serve always opens one.
+    throw ApiError(503, "store_unavailable", "this server runs without a screening store");
   }
   return *call.screening;
 }

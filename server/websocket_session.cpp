@@ -221,7 +221,7 @@ void WebSocketSession<Stream>::handleBagCommand(protocol::BagCommand command) {
     doWrite();
   };
   session::ScreeningService* screening = context_.screening;
-  if (screening == nullptr) return fail(ec::kNotFound, "this server does not screen bags (no screening store)");
+  if (screening == nullptr) return fail("store_unavailable", "this server runs without a screening store");
   // One at a time per session, so that a decision never overtakes the claim it belongs to.
   if (bagCommandRunning_) return fail(ec::kBusy, "the previous bag command is still running");
   auto* decide = std::get_if<protocol::DecisionRequest>(&command.body);
