@@ -164,6 +164,29 @@ TEST(LensPathChoice, ASearchFindsAHoleOffTheAxis) {
   for (std::size_t i = 0; i < path.waypoints.size(); ++i) EXPECT_EQ(length(unskipped.waypoints[i] - path.waypoints[i]), 0.f);
 }
 
+// A session between searches: no search runs, the last free path is kept and the answer says the search waits.
+TEST(LensPathChoice, ASearchNotAllowedIsDeferredWithTheLastFreePath) {
+  const Volume v = platesScene({{18.f, Hole{34, 24, 3.5f}}});
+  LensPathRequest request = requestFrom(kEye, kTarget);
+  request.lastFreePath = {Vec3f{30, 10, 24}};
+  request.allowSearch = false;
+  const LensPath deferred = chooseLensPath(v, nullptr, opaqueAbove(0.4f), request);
+  EXPECT_TRUE(deferred.searchDeferred);
+  EXPECT_FALSE(deferred.search.ran);
+  EXPECT_EQ(deferred.kind, LensPathKind::kNoFreePath);
+  ASSERT_EQ(deferred.waypoints.size(), 1u);
+  EXPECT_EQ(deferred.waypoints[0].x, 30.f);
+  // Where the straight axis is free nothing waits: the answer is the straight axis.
+  const Volume open = platesScene({});
+  const LensPath straight = chooseLensPath(open, nullptr, opaqueAbove(0.4f), request);
+  EXPECT_FALSE(straight.searchDeferred);
+  EXPECT_EQ(straight.kind, LensPathKind::kStraight);
+  request.allowSearch = true;
+  const LensPath searched = chooseLensPath(v, nullptr, opaqueAbove(0.4f), request);
+  EXPECT_FALSE(searched.searchDeferred);
+  EXPECT_EQ(searched.kind, LensPathKind::kSearched);
+}
+
 TEST(LensPathChoice, ASearchThreadsTwoHolesOnOppositeSides) {
   const Hole front{36, 24, 3.5f}, back{13, 24, 3.5f};
   const Volume v = platesScene({{8.f, front}, {20.f, back}});

@@ -1,5 +1,5 @@
 # Session library tests without sockets: the controller's view state and pacing, the frame pipeline, picking a lens,
-# the render workers and device groups.
+# the render workers and device groups, the lens's automatic path as a session orbits.
 unveil_add_test(unveil_session_tests
   SOURCES session_controller_test.cpp frame_pipeline_test.cpp render_service_test.cpp device_groups_test.cpp
           lens_path_session_test.cpp
