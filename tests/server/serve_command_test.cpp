@@ -145,6 +145,24 @@ TEST(ServeCommand, SigintAlsoStopsCleanly) {
   EXPECT_EQ(serve.stop(SIGINT, 15s), 0);
 }
 
+// The data directory is decoded by the serving executable itself run as `unveil decode` (/proc/self/exe), or,
+// with --decode-in-process, in the server.
+TEST(ServeCommand, DecodesTheDataDirectoryInAChildOrInProcess) {
+  testing::TempDir data("serve-data");
+  testing::writeFile(data.path() / "small.nrrd", testing::makeNrrdBytes(8));
+  for (const bool inProcess : {false, true}) {
+    std::vector<std::string> args{"--port", "0", "--demo-size", "0", "--data-dir", data.path().string()};
+    if (inProcess) args.push_back("--decode-in-process");
+    ServeProcess serve(args);
+    const std::uint16_t port = portOf(serve.readLine(20s));
+    ASSERT_NE(port, 0) << serve.stderrText();
+    const auto list = nlohmann::json::parse(testing::httpRequest(port, "GET", "/api/v1/volumes").body);
+    ASSERT_EQ(list["volumes"].size(), 1u) << list.dump() << serve.stderrText();
+    EXPECT_EQ(list["volumes"][0]["dims"], nlohmann::json::array({8, 8, 8}));
+    EXPECT_EQ(serve.stop(SIGTERM, 15s), 0);
+  }
+}
+
 TEST(ServeCommand, RejectsBadOptions) {
   ServeProcess serve({"--backend", "quantum"});
   EXPECT_EQ(serve.stop(0, 10s), 2);
