@@ -20,6 +20,7 @@ commands:
   token        make API tokens for `serve --auth tokens`, list who holds them
   audit        verify the screening store's audit chain, or export its records as JSON lines
   decode       load one volume file under resource limits for the server (serve starts it)
+  replay       render a bag's recorded still frames again and compare their pixel hashes
   help         this text
 
 `unveil COMMAND --help` documents each command.
@@ -39,6 +40,7 @@ int main(int argc, char** argv) {
   if (command == "token") return unveil::runTokenCommand(argc, argv);
   if (command == "audit") return unveil::runAuditCommand(argc, argv);
   if (command == "decode") return unveil::runDecodeCommand(argc, argv);
+  if (command == "replay") return unveil::runReplayCommand(argc, argv);
 #if defined(UNVEIL_HAVE_SERVER)
   if (command == "serve") return unveil::runServeCommand(argc, argv);
 #else

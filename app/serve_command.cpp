@@ -11,6 +11,7 @@
 #include "app/commands.h"
 #include "app/scenarios.h"
 #include "render/io/volume_loader.h"
+#include "screening/store_factory.h"
 #include "session/services.h"
 #include "server/logging.h"
 #include "server/server.h"
@@ -48,6 +49,19 @@ See protocol/PROTOCOL.md.
   --write-stall-ms N   close a client whose write does not complete in this time (default 10000)
   --idle-timeout-s N   close a session that sends nothing, not even pongs (default 60)
 
+Bounded work (PROTOCOL.md section 6 lists what a client gets beyond each):
+  --max-sessions-per-client N  sessions one user (or address, unsigned) may hold open (default 16)
+  --max-rest-per-client N      REST renders, picks and loads one address may have waiting or running (default 4)
+  --max-render-msamples N      work bound of one REST render, millions of samples (default 68719, 2^36)
+  --max-frame-msamples N       work bound of one session frame, millions of samples (default 17179, 2^34)
+  --rest-band-msamples N       REST renders are cut into bands of this work, each one worker turn after any
+                               waiting session frame (default 67, 2^26)
+  --render-deadline-s N        a REST render still running after this is stopped: 503 (default 120)
+  --frame-deadline-s N         a session frame still running after this is stopped (default 30)
+  --stuck-worker-s N           /api/v1/health answers 503 while a worker is in one turn longer (default 180)
+  --max-volume-memory SIZE     host memory for all volumes and loads together, bytes with an optional K, M, G
+                               or T suffix (default 60 % of the machine's memory); a load beyond: 507
+
 Decoding (uploads, REST loads and the data directory; see render/io/README.md):
   --decode-in-process  decode volume files in the server itself (debugging); by default each file is decoded
                        by a child process (unveil decode) under the limits below, without network, reading its
@@ -55,6 +69,16 @@ Decoding (uploads, REST loads and the data directory; see render/io/README.md):
   --decode-timeout-s N wall-clock time a decode may take before its process is killed (default 180)
   --decode-cpu-s N     CPU time of a decode (RLIMIT_CPU, default 120)
   --decode-margin-mb N address space of a decode beyond the volume's memory (RLIMIT_AS, default 1024)
+
+Screening (README "Screening", docs/screening-store.md):
+  --state-dir DIR      the server's state: the store DIR/screening.db and uploaded scans in DIR/bags (default
+                       $XDG_STATE_HOME/unveil, else ~/.local/state/unveil)
+  --store SPEC         the store instead: sqlite:PATH, a postgresql:// URL or a libpq conninfo (several servers
+                       on one PostgreSQL share the queue; give them one shared --state-dir for uploads)
+  --inbox DIR          take every scan that appears in DIR once it stops growing (names starting with '.' are
+                       left alone); a scan that does not load is kept as a rejected bag, never retried
+  --lease-s N          how long a screener holds a bag without renewing it (default 120)
+  --max-resident-bags N bags whose volume stays loaded at once (default 8); decided bags leave at once
 
 Access (docs in the README's deployment section):
   --auth MODE          none | tokens | proxy. Bound to anything but loopback the server refuses to start
@@ -82,6 +106,46 @@ std::vector<std::string> commaList(const std::string& text) {
     start = end + 1;
   }
   return out;
+}
+
+// "512M", "8G", "1073741824": bytes, with an optional binary suffix.
+std::uint64_t parseByteSize(const std::string& name, const std::string& text) {
+  std::size_t digits = 0;
+  while (digits < text.size() && text[digits] >= '0' && text[digits] <= '9') ++digits;
+  const std::string suffix = text.substr(digits);
+  int shift = 0;
+  if (suffix == "K" || suffix == "k") shift = 10;
+  else if (suffix == "M" || suffix == "m") shift = 20;
+  else if (suffix == "G" || suffix == "g") shift = 30;
+  else if (suffix == "T" || suffix == "t") shift = 40;
+  else if (!suffix.empty()) throw UsageError(name + " takes bytes with an optional K, M, G or T suffix");
+  if (digits == 0 || digits > 15) throw UsageError(name + " takes bytes with an optional K, M, G or T suffix");
+  const std::uint64_t value = std::stoull(text.substr(0, digits));
+  if (value == 0 || value > (std::uint64_t{1} << (60 - shift))) throw UsageError(name + " is out of range");
+  return value << shift;
+}
+
+void readWorkOptions(const CliArgs& args, server::ServerLimits& limits) {
+  constexpr int kMillion = 1'000'000;
+  auto msamples = [&](const char* name, std::uint64_t fallback) {
+    const int m = args.getInt(name, static_cast<int>(fallback / kMillion), 1, 1'000'000'000);
+    return static_cast<std::uint64_t>(m) * kMillion;
+  };
+  auto seconds = [&](const char* name, std::chrono::milliseconds fallback) {
+    return std::chrono::milliseconds(
+        std::int64_t{1000} * args.getInt(name, static_cast<int>(fallback.count() / 1000), 1, 86'400));
+  };
+  limits.maxSessionsPerClient = args.getInt("--max-sessions-per-client", limits.maxSessionsPerClient, 1, 100000);
+  limits.maxRestQueuedPerClient = args.getInt("--max-rest-per-client", limits.maxRestQueuedPerClient, 1, 100000);
+  limits.restRender.maxSamples = msamples("--max-render-msamples", limits.restRender.maxSamples);
+  limits.sessionFrame.maxSamples = msamples("--max-frame-msamples", limits.sessionFrame.maxSamples);
+  limits.restBandSamples = msamples("--rest-band-msamples", limits.restBandSamples);
+  limits.restRender.deadline = seconds("--render-deadline-s", limits.restRender.deadline);
+  limits.sessionFrame.deadline = seconds("--frame-deadline-s", limits.sessionFrame.deadline);
+  limits.stuckWorkerAfter = seconds("--stuck-worker-s", limits.stuckWorkerAfter);
+  if (const auto size = args.get("--max-volume-memory")) {
+    limits.maxVolumeMemoryBytes = parseByteSize("--max-volume-memory", *size);
+  }
 }
 
 void readAccessOptions(const CliArgs& args, server::ServerConfig& config) {
@@ -131,6 +195,26 @@ void readAccessOptions(const CliArgs& args, server::ServerConfig& config) {
   if (config.tlsCertificate.empty() != config.tlsKey.empty()) throw UsageError("give --tls-cert and --tls-key together");
 }
 
+void readScreeningOptions(const CliArgs& args, server::ServerConfig& config) {
+  session::ScreeningSettings& screening = config.screening;
+  std::filesystem::path stateDir;
+  try {
+    stateDir = args.get("--state-dir") ? std::filesystem::path(*args.get("--state-dir")) : screening::defaultStateDir();
+  } catch (const screening::StoreError& e) {
+    throw UsageError(std::string("--state-dir: ") + e.what());
+  }
+  screening.storeSpec = args.get("--store").value_or(screening::sqliteSpecForStateDir(stateDir));
+  screening.uploadDir = stateDir / "bags";
+  if (const auto inbox = args.get("--inbox")) {
+    std::error_code error;
+    if (!std::filesystem::is_directory(*inbox, error)) throw UsageError("--inbox " + *inbox + " is not a folder");
+    screening.inboxDir = *inbox;
+  }
+  screening.leaseMs = std::int64_t{1000} * args.getInt("--lease-s", static_cast<int>(session::ScreeningSettings::kDefaultLeaseMs / 1000), 1, 3600);
+  screening.maxResidentBags = args.getInt("--max-resident-bags", session::ScreeningSettings::kDefaultMaxResidentBags, 1,
+                                          session::ScreeningSettings::kMaxResidentBags);
+}
+
 std::filesystem::path defaultWebDir() {
   std::error_code error;
   const std::filesystem::path source = std::filesystem::path(UNVEIL_SOURCE_DIR) / "web";
@@ -160,8 +244,12 @@ int runServeCommand(int argc, char** argv) {
                         {"--scenario-cache", 1}, {"--scenario-grid", 1}, {"--auth", 1}, {"--tokens-file", 1},
                         {"--trusted-proxy", 1}, {"--user-header", 1}, {"--role-header", 1}, {"--login-hours", 1},
                         {"--public-host", 1}, {"--allowed-origin", 1}, {"--cors-origin", 1}, {"--tls-cert", 1},
-                        {"--tls-key", 1}, {"--decode-timeout-s", 1}, {"--decode-cpu-s", 1},
-                        {"--decode-margin-mb", 1}},
+                        {"--tls-key", 1}, {"--max-sessions-per-client", 1}, {"--max-rest-per-client", 1},
+                        {"--max-render-msamples", 1}, {"--max-frame-msamples", 1}, {"--rest-band-msamples", 1},
+                        {"--render-deadline-s", 1}, {"--frame-deadline-s", 1}, {"--stuck-worker-s", 1},
+                        {"--max-volume-memory", 1}, {"--decode-timeout-s", 1}, {"--decode-cpu-s", 1},
+                        {"--decode-margin-mb", 1}, {"--state-dir", 1}, {"--store", 1}, {"--inbox", 1},
+                        {"--lease-s", 1}, {"--max-resident-bags", 1}},
                        {"--decode-in-process"});
     config.bindAddress = args.get("--bind").value_or(config.bindAddress);
     config.port = static_cast<std::uint16_t>(args.getInt("--port", server::ServerConfig::kDefaultPort, 0, 65535));
@@ -193,6 +281,7 @@ int runServeCommand(int argc, char** argv) {
         args.getInt("--write-stall-ms", static_cast<int>(config.limits.writeStallTimeout.count()), 10, 3'600'000));
     config.limits.idleTimeout =
         std::chrono::seconds(args.getInt("--idle-timeout-s", 60, 1, 86'400));
+    readWorkOptions(args, config.limits);
     readAccessOptions(args, config);
     DecodeSettings& decode = config.limits.decode;
     decode.inProcess = args.has("--decode-in-process");
@@ -206,6 +295,7 @@ int runServeCommand(int argc, char** argv) {
                                                static_cast<int>(DecodeSettings::kDefaultAddressSpaceMarginBytes >> 20),
                                                64, 1 << 20))
         << 20;
+    readScreeningOptions(args, config);
     // Built (or found in the cache) before the port is bound, so a bad name fails without serving anything.
     ScenarioOptions scenarioOptions;
     scenarioOptions.cacheDir = args.get("--scenario-cache").value_or(defaultScenarioCacheDir().string());
@@ -244,6 +334,12 @@ int runServeCommand(int argc, char** argv) {
     sigwait(&stopSignals, &signalNumber);
     spdlog::info("received {}", signalNumber == SIGINT ? "SIGINT" : "SIGTERM");
     server.stop();
+  } catch (const screening::StoreError& e) {
+    // Never recreated or repaired here: the operator decides what happens to a store that does not open.
+    spdlog::error("screening store: {}", e.what());
+    std::fprintf(stderr, "unveil: cannot open the screening store (%s): %s\n",
+                 std::string(screening::toString(e.code())).c_str(), e.what());
+    return 1;
   } catch (const std::exception& e) {
     spdlog::error("{}", e.what());
     std::fprintf(stderr, "unveil: %s\n", e.what());

@@ -35,6 +35,9 @@ inline constexpr std::string_view kUnsupportedMediaType = "unsupported_media_typ
 inline constexpr std::string_view kForbidden = "forbidden";             // not allowed: a path, a role, an origin
 inline constexpr std::string_view kUnauthenticated = "unauthenticated"; // REST: no or a bad credential
 inline constexpr std::string_view kInvalidVolume = "invalid_volume";    // a volume file that does not load
+inline constexpr std::string_view kTooMuchWork = "too_much_work";      // a frame beyond the render work budget
+inline constexpr std::string_view kDeadlineExceeded = "deadline_exceeded";  // a render stopped at its deadline
+inline constexpr std::string_view kCancelled = "cancelled";            // REST: the client went before the answer
 inline constexpr std::string_view kInternal = "internal_error";
 }  // namespace error_code
 
@@ -108,7 +111,7 @@ struct LensFocusCommand {
 };
 
 struct LensPathCommand {
-  std::vector<Vec3> waypoints;  // empty: the straight axis
+  LensPathChoice path;  // the "waypoints" field: "auto", or the user's waypoints ([]: the straight axis)
   bool operator==(const LensPathCommand&) const = default;
 };
 
@@ -187,6 +190,15 @@ struct HelloMessage {
   std::vector<std::string> volumes;
 };
 
+// The centre line an open lens uses, as a state reports it.
+inline constexpr std::array<std::string_view, 5> kLensPathKinds{"straight", "through-gap", "searched", "user",
+                                                               "no-free-path"};
+struct LensPathState {
+  std::string kind = "straight";  // one of kLensPathKinds
+  std::vector<Vec3> waypoints;    // mm, world; for "no-free-path" the last free path, which stays in use
+  bool operator==(const LensPathState&) const = default;
+};
+
 struct StateMessage {
   std::uint64_t id = 0;  // the last command applied
   std::string volume;
@@ -195,6 +207,7 @@ struct StateMessage {
   bool lensFovAuto = false;
   // The radii a lens may take at the session's size (the server clamps lens.radius to it; clients draw within it).
   std::array<double, 2> lensRadiusRangePx{0, 0};
+  std::optional<LensPathState> lensPath;  // while a lens is open
   QualitySettings quality;
 };
 

@@ -2,6 +2,7 @@
 #pragma once
 
 #include <atomic>
+#include <memory>
 
 #include <boost/asio/ssl/context.hpp>
 #include <boost/asio/thread_pool.hpp>
@@ -9,8 +10,10 @@
 #include "server/access_guard.h"
 #include "server/router.h"
 #include "server/server_limits.h"
+#include "session/client_quota.h"
 #include "session/metrics.h"
 #include "session/render_service.h"
+#include "session/screening_service.h"
 #include "session/services.h"
 #include "session/session_hub.h"
 #include "session/volume_registry.h"
@@ -34,6 +37,11 @@ struct ServerContext {
   // REST requests handed to restPool and not answered yet; bounded so that a flood gets 503, not a queue.
   std::atomic<int> restQueued{0};
   int maxRestQueued = 0;
+  // Per-client shares of the sessions and of the REST queue (limits.maxSessionsPerClient, maxRestQueuedPerClient).
+  std::unique_ptr<session::ClientQuota> sessionQuota;
+  std::unique_ptr<session::ClientQuota> restQuota;
+  // Remote screening; null without a store.
+  session::ScreeningService* screening = nullptr;
 };
 
 }  // namespace unveil::server

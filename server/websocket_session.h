@@ -18,8 +18,10 @@
 #include <boost/beast/ssl/ssl_stream.hpp>
 #include <boost/beast/websocket/stream.hpp>
 
+#include "protocol/screening_messages.h"
 #include "server/http_types.h"
 #include "server/server_context.h"
+#include "session/client_quota.h"
 #include "session/access.h"
 #include "session/render_service.h"
 #include "session/session_hub.h"
@@ -33,8 +35,10 @@ class WebSocketSession final : public session::RenderClient,
                                public session::HubMember,
                                public std::enable_shared_from_this<WebSocketSession<Stream>> {
  public:
-  // The caller reserved a slot in the hub; the session gives it back when it ends. `identity` is who opened it.
-  WebSocketSession(Stream&& stream, ServerContext& context, session::Identity identity);
+  // The caller reserved a slot in the hub; the session gives it back when it ends. `identity` is who opened it;
+  // `clientShare` its client's share of the sessions, held as long as the session lives.
+  WebSocketSession(Stream&& stream, ServerContext& context, session::Identity identity,
+                   session::ClientQuota::Ticket clientShare);
   ~WebSocketSession() override;
 
   // Answers the upgrade request and starts reading.
@@ -54,6 +58,8 @@ class WebSocketSession final : public session::RenderClient,
   void doRead();
   void onRead(boost::beast::error_code ec, std::size_t bytes);
   void handleText(std::string text);
+  // bag.next and bag.decide: the store's work runs on the REST pool, the reply comes back on the strand.
+  void handleBagCommand(protocol::BagCommand command);
   bool takeCommandToken(session::Clock::time_point now);
   void queueText(std::string text);
   void requestRender();
@@ -70,6 +76,7 @@ class WebSocketSession final : public session::RenderClient,
   ServerContext& context_;
   boost::beast::websocket::stream<Stream> ws_;
   session::Identity identity_;
+  session::ClientQuota::Ticket clientShare_;
   // The socket's strand (accepted sockets get one each); timers and posts use it too.
   boost::asio::any_io_executor strand_;
   boost::asio::steady_timer wakeTimer_;
@@ -105,6 +112,13 @@ class WebSocketSession final : public session::RenderClient,
   std::uint64_t statsCommands_ = 0;
   double renderMsSum_ = 0.0;
   std::uint64_t framesRendered_ = 0;
+  // The bag this session took with bag.next, and its lease (touched on the strand only).
+  struct HeldBag {
+    std::int64_t id = 0;
+    std::string token;
+  };
+  std::optional<HeldBag> heldBag_;
+  bool bagCommandRunning_ = false;
 };
 
 }  // namespace unveil::server

@@ -8,11 +8,22 @@
 #include <string>
 #include <vector>
 
+#include <nlohmann/json.hpp>
+
 #include "session/metrics.h"
 #include "session/render_service.h"
+#include "session/service_limits.h"
 #include "session/session_controller.h"
 
 namespace unveil::session {
+
+// An audit record a session on a bag produced (session/screening_service.h records it): the commands applied and
+// the view after them ("session.command"), or a still frame's view and pixel hash ("frame.still").
+struct SessionAuditNote {
+  std::int64_t bag = 0;
+  std::string action;
+  nlohmann::json payload;
+};
 
 // What one turn on a worker produced, for the transport to send in this order: replies, the state, the frame.
 struct SessionDelivery {
@@ -22,12 +33,15 @@ struct SessionDelivery {
   std::optional<Clock::time_point> wakeAt;                 // schedule the session again then
   bool runAgain = false;  // the frame waits for a worker of another device group: schedule the session now
   double renderMs = 0.0;
+  std::vector<SessionAuditNote> audit;
 };
 
 class SessionRunner {
  public:
+  // `frameBudget` bounds each frame (ServiceLimits::sessionFrame): a frame beyond its work is answered with a
+  // too_much_work error, one past its deadline with deadline_exceeded.
   SessionRunner(VolumeRegistry& volumes, RenderService& render, Metrics& metrics, protocol::ProtocolLimits limits,
-                SessionTiming timing);
+                SessionTiming timing, FrameBudget frameBudget = {});
 
   // Thread-safe, as SessionController::enqueue.
   SessionController& controller() { return controller_; }
@@ -39,6 +53,7 @@ class SessionRunner {
  private:
   RenderService& render_;
   Metrics& metrics_;
+  FrameBudget frameBudget_;
   SessionController controller_;
   std::optional<FramePlan> deferredPlan_;  // touched only on workers, one at a time
 };

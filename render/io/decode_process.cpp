@@ -57,6 +57,7 @@ constexpr bool kSanitizerReservesAddressSpace = false;
 constexpr char kReplyMagic[8] = {'U', 'N', 'V', 'D', 'E', 'C', '0', '1'};
 constexpr std::uint32_t kStatusOk = 0;
 constexpr std::uint32_t kStatusError = 1;
+constexpr std::uint32_t kStatusMemoryError = 2;  // the load's memory budget refused it (VolumeMemoryError)
 // An error message longer than this is cut; a longer one in a reply is refused.
 constexpr std::size_t kMaxErrorBytes = 16 * 1024;
 // Metadata pairs a reply may carry (the loaders keep far fewer: header limits bound them).
@@ -217,10 +218,11 @@ Volume readReply(const fs::path& path, const LoadOptions& options, const std::st
     const auto magic = in.get<std::array<char, sizeof kReplyMagic>>();
     if (std::memcmp(magic.data(), kReplyMagic, sizeof kReplyMagic) != 0) throw std::runtime_error("no magic");
     status = in.get<std::uint32_t>();
-    if (status == kStatusError) {
+    if (status == kStatusError || status == kStatusMemoryError) {
       std::string message = in.getString(kMaxErrorBytes);
       if (!in.atEnd()) throw std::runtime_error("bytes after the error");
       // The child's message names the input as the loader does; it is passed on as it is.
+      if (status == kStatusMemoryError) throw VolumeMemoryError(message);
       throw VolumeError(message);
     }
     if (status != kStatusOk) throw std::runtime_error("status " + std::to_string(status));
@@ -290,6 +292,7 @@ Volume readReply(const fs::path& path, const LoadOptions& options, const std::st
     std::string message = e.what();
     // A spacing or range that a loader could not have produced is the decoder's fault; memory refusals are not.
     if (message.rfind(path.string(), 0) != 0) message = path.string() + ": the decoder's reply is refused: " + message;
+    if (dynamic_cast<const VolumeMemoryError*>(&e) != nullptr) throw VolumeMemoryError(message);
     throw VolumeError(message);
   }
   // Read, not mapped: the memory file cannot shrink under a mapping here and fault the server.
@@ -498,11 +501,11 @@ void replyOutOfMemory(int fd, const fs::path& input) {
   if (!writeAll(fd, head, sizeof head) || !writeAll(fd, message, size)) ::_exit(kExitNoReply);
 }
 
-bool replyError(int fd, std::string message) {
+bool replyError(int fd, std::string message, std::uint32_t status = kStatusError) {
   if (message.size() > kMaxErrorBytes) message.resize(kMaxErrorBytes);
   ReplyWriter out;
   out.putMagic();
-  out.put(kStatusError);
+  out.put(status);
   out.putString(message);
   return writeAll(fd, out.bytes().data(), out.bytes().size());
 }
@@ -708,6 +711,8 @@ int runDecodeChild(const DecodeChildRequest& request) {
     return writeAll(reply, out.bytes().data(), out.bytes().size()) ? 0 : kExitNoReply;
   } catch (const std::bad_alloc&) {
     replyOutOfMemory(reply, request.input);
+  } catch (const VolumeMemoryError& e) {
+    if (!replyError(reply, e.what(), kStatusMemoryError)) return kExitNoReply;
   } catch (const std::exception& e) {
     std::string message = e.what();
     if (allocationFailed && request.addressSpaceBytes > 0) {
