@@ -51,7 +51,8 @@ See protocol/PROTOCOL.md.
 
 Bounded work (PROTOCOL.md section 6 lists what a client gets beyond each):
   --max-sessions-per-client N  sessions one user (or address, unsigned) may hold open (default 16)
-  --max-rest-per-client N      REST renders, picks and loads one address may have waiting or running (default 4)
+  --max-rest-per-client N      REST renders, picks and loads one user (or address) may have waiting or running
+                               (default 4)
   --max-render-msamples N      work bound of one REST render, millions of samples (default 68719, 2^36)
   --max-frame-msamples N       work bound of one session frame, millions of samples (default 17179, 2^34)
   --rest-band-msamples N       REST renders are cut into bands of this work, each one worker turn after any

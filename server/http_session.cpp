@@ -237,7 +237,18 @@ void HttpSession<Stream>::onRequest() {
     }
     return;
   }
-  session::ClientQuota::Ticket share = context_.restQuota->tryTake(session::clientKey(nullptr, peer.to_string()));
+  // Counted for the signed-in user where that is known without a slow check (behind a proxy every user comes from
+  // one address), else for the address.
+  std::optional<AccessGuard::Identified> early;
+  if (!slow && !isUpgrade) {
+    early = context_.access.identify(request, peer);
+    if (early->refusal) {
+      send(std::move(*early->refusal));
+      return;
+    }
+  }
+  const session::Identity* identity = early && early->caller.identity ? &*early->caller.identity : nullptr;
+  session::ClientQuota::Ticket share = context_.restQuota->tryTake(session::clientKey(identity, peer.to_string()));
   if (!share) {
     HttpResponse res = errorResponse(429, ec::kRateLimited,
                                      "this client has " + std::to_string(context_.restQuota->perClient()) +
@@ -256,8 +267,9 @@ void HttpSession<Stream>::onRequest() {
     return;
   }
   net::post(context_.restPool, [self = this->shared_from_this(), request = std::move(request), peer, isUpgrade,
-                                share = std::make_shared<session::ClientQuota::Ticket>(std::move(share))]() mutable {
-    AccessGuard::Identified who = self->context_.access.identify(request, peer);
+                                share = std::make_shared<session::ClientQuota::Ticket>(std::move(share)),
+                                early = std::move(early)]() mutable {
+    AccessGuard::Identified who = early ? std::move(*early) : self->context_.access.identify(request, peer);
     // Nothing else uses the socket while the request is handled, and the session (self) keeps it open.
     who.caller.clientGone = [fd = beast::get_lowest_layer(self->stream_).socket().native_handle()] {
       return peerHasClosed(fd);
