@@ -39,7 +39,8 @@ unveil_fuzz_library(unveil_fuzz_http
   SOURCES ${PROJECT_SOURCE_DIR}/server/net_impl.cpp ${PROJECT_SOURCE_DIR}/server/access_guard.cpp
           ${PROJECT_SOURCE_DIR}/server/router.cpp ${PROJECT_SOURCE_DIR}/server/routes.cpp
           ${PROJECT_SOURCE_DIR}/server/openapi.cpp ${PROJECT_SOURCE_DIR}/server/static_files.cpp
-          ${PROJECT_SOURCE_DIR}/session/access.cpp
+          ${PROJECT_SOURCE_DIR}/session/access.cpp ${PROJECT_SOURCE_DIR}/screening/audit_chain.cpp
+          ${PROJECT_SOURCE_DIR}/screening/types.cpp
   LIBS unveil_fuzz_protocol Boost::headers Boost::system OpenSSL::SSL OpenSSL::Crypto spdlog::spdlog PkgConfig::sodium
        Threads::Threads)
 target_compile_definitions(unveil_fuzz_http PUBLIC BOOST_ASIO_SEPARATE_COMPILATION BOOST_BEAST_SEPARATE_COMPILATION
@@ -89,6 +90,10 @@ unveil_add_fuzzer(rest_messages SOURCES rest_messages_fuzzer.cpp LIBS unveil_fuz
 unveil_add_fuzzer(json_guard SOURCES json_guard_fuzzer.cpp LIBS unveil_fuzz_protocol)
 unveil_add_fuzzer(frame_header SOURCES frame_header_fuzzer.cpp LIBS unveil_fuzz_protocol)
 unveil_add_fuzzer(http_request SOURCES http_request_fuzzer.cpp LIBS unveil_fuzz_http)
+# The router's screening routes call the screening service, which this target does not build (it would bring the
+# store, the renderer and the loaders): the target's router has no service, so those routes answer 503 before any
+# call, and the calls' symbols are left unresolved.
+target_link_options(fuzz_http_request PRIVATE -Wl,--unresolved-symbols=ignore-in-object-files)
 
 # The OpenVDB seeds, written from the real grids (see fuzz/corpus/README.md).
 add_executable(unveil_fuzz_vdb_seeds make_vdb_seeds.cpp)

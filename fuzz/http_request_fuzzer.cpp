@@ -1,7 +1,8 @@
 // Fuzz target: the HTTP request path up to the services: Beast's parser with the server's header and body limits,
 // the access guard (Host and Origin screening, CORS preflight, caller identification with a tokens file), and the
 // router (route matching, methods, roles, percent-decoding, each handler's body parsing). The services behind the
-// router answer every call with 503, so that fuzzing exercises the request handling and not the renderer.
+// router answer every call with 503, and it has no screening service, so that fuzzing exercises the request
+// handling and not the renderer or the store.
 #include <unistd.h>
 
 #include <cstddef>
@@ -53,9 +54,9 @@ struct Fixture {
     root = std::filesystem::temp_directory_path() / ("unveil-fuzz-http-" + std::to_string(::getpid()));
     std::filesystem::create_directories(root / "web");
     std::ofstream(root / "web" / "index.html") << "<html></html>";
-    // One token (its hash made with the project's own code would need a run of Argon2id per start; an empty
-    // tokens file still runs the Bearer parsing and the failure limiter).
-    std::ofstream(root / "tokens");
+    // No tokens: a stored one would cost an Argon2id verification per input that names it, and an empty store
+    // still runs the Bearer parsing, the cookie lookup and the failure limiter.
+    std::ofstream(root / "tokens") << R"({"tokens": []})";
     server::AccessConfig config;
     config.mode = server::AuthMode::kTokens;
     config.modeExplicit = true;
