@@ -93,7 +93,7 @@ unveil_add_fuzzer(http_request SOURCES http_request_fuzzer.cpp LIBS unveil_fuzz_
 # The router's screening routes call the screening service, which this target does not build (it would bring the
 # store, the renderer and the loaders): the target's router has no service, so those routes answer 503 before any
 # call, and the calls' symbols are left unresolved.
-target_link_options(fuzz_http_request PRIVATE -Wl,--unresolved-symbols=ignore-in-object-files)
+target_link_options(fuzz_http_request PRIVATE -no-pie -Wl,--unresolved-symbols=ignore-in-object-files)
 
 # The OpenVDB seeds, written from the real grids (see fuzz/corpus/README.md).
 add_executable(unveil_fuzz_vdb_seeds make_vdb_seeds.cpp)
