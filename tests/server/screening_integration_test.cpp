@@ -311,8 +311,12 @@ TEST_F(ScreeningTest, SessionCommandsTakeAndDecideBagsAndEveryStillFrameReplaysT
   EXPECT_EQ((*decided)["decision"]["marks"][0]["label"], "gun");
   EXPECT_EQ((*decided)["bag"]["level"], 2);
   client.send(R"({"type": "bag.decide", "id": 9, "verdict": "clear"})");
-  error = client.nextOfType("error", 10s);
-  ASSERT_TRUE(error);
+  // The decided bag's volume leaves memory, which the session is told (volume_removed) whenever that happens
+  // relative to the second decision; that decision itself is refused.
+  do {
+    error = client.nextOfType("error", 10s);
+    ASSERT_TRUE(error);
+  } while ((*error)["error"]["code"] == "volume_removed");
   EXPECT_EQ((*error)["error"]["code"], "lease_lost");
 
   // The trail: the commands with the view after them, and each still frame's pixel hash.
