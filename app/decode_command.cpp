@@ -11,6 +11,9 @@ namespace unveil {
 
 namespace {
 
+// Set once this process is a decoder child (see __lsan_is_turned_off below).
+bool decodeChildRunning = false;
+
 constexpr const char* kDecodeHelp = R"(usage: unveil decode --reply-fd N --voxel-fd N [limits] -- INPUT
 
 Started by `unveil serve` (unless --decode-in-process): loads one volume file under resource limits, without
@@ -22,6 +25,7 @@ process", for the options.
 }  // namespace
 
 int runDecodeCommand(int argc, char** argv) {
+  decodeChildRunning = true;
   std::vector<std::string> args(argv + 2, argv + argc);
   if (args.size() == 1 && (args[0] == "--help" || args[0] == "-h")) {
     std::fputs(kDecodeHelp, stdout);
@@ -38,3 +42,8 @@ int runDecodeCommand(int argc, char** argv) {
 }
 
 }  // namespace unveil
+
+// Sanitizer builds: LeakSanitizer's check at exit stops the process's threads with ptrace, which the decoder's
+// sandbox (its own namespaces, Landlock) refuses, and a refused check turns a good decode into exit status 1. The
+// child's memory ends with it; the server's own leak checks are unaffected. A plain build never calls this.
+extern "C" int __lsan_is_turned_off() { return unveil::decodeChildRunning ? 1 : 0; }

@@ -53,7 +53,10 @@ if has asan; then
   export ASAN_OPTIONS=${ASAN_OPTIONS:-detect_leaks=1}
   export LSAN_OPTIONS=${LSAN_OPTIONS:-suppressions=$PWD/tests/sanitizers/lsan.supp:print_suppressions=0}
   export UBSAN_OPTIONS=${UBSAN_OPTIONS:-print_stacktrace=1:halt_on_error=1}
-  timed "sanitizer tests" ctest --test-dir "$asan_dir" --output-on-failure -j"$jobs" -LE 'gpu|web|deploy'
+  # The descriptor-exhaustion test is left out: the sanitizers' runtime needs descriptors of its own (to read
+  # /proc/self/maps, to symbolize) and reports nonsense once the test has taken them all.
+  timed "sanitizer tests" ctest --test-dir "$asan_dir" --output-on-failure -j"$jobs" -LE 'gpu|web|deploy' \
+    -E 'AcceptLoopSurvivesRunningOutOfDescriptors'
 fi
 
 if has fuzz; then

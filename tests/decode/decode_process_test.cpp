@@ -186,7 +186,7 @@ TEST(DecodeProcess, HangingDecoderIsKilledAtTheDeadline) {
 
 TEST(DecodeProcess, CrashingDecoderIsAnErrorNamingTheSignal) {
   test::expectVolumeError([&] { decodeInChildProcess("input.nrrd", {}, hostileDecoder({"crash"})); },
-                          {"input.nrrd", "signal 11 (SIGSEGV)"});
+                          {"input.nrrd", "signal 6 (SIGABRT)"});
   expectNoChildren();
 }
 

@@ -103,7 +103,8 @@ int main(int argc, char** argv) {
     while (::write(kReplyFd, chunk.data(), chunk.size()) > 0) {
     }
   } else if (mode == "crash") {
-    ::raise(SIGSEGV);
+    // SIGABRT rather than SIGSEGV: a sanitizer build turns a segmentation fault into a report and exit status 1.
+    std::abort();
   } else if (mode == "hang") {
     for (;;) ::pause();
   } else if (mode == "orphan" && argc > 2) {

@@ -86,13 +86,19 @@ TEST_F(ScreeningTest, InboxQueuesAGoodScanAndRejectsABrokenOneOnceWithTheLoaders
   testing::writeFile(inbox / "broken.nrrd", kBrokenNrrd);
   testing::writeFile(inbox / ".partial.nrrd", testing::makeNrrdBytes(8));  // still being written under a dot name
   testing::writeFile(inbox / "notes.txt", "not a scan");
-  // The first listing sees the files; only a file unchanged on the next listing has stopped growing.
-  EXPECT_EQ(screening().scanInbox(), 0);
-  EXPECT_EQ(screening().scanInbox(), 2);
-
-  const json summary = call("GET", "/api/v1/bags", as("sam", "screener"));
-  EXPECT_EQ(summary["queues"]["level1"]["queued"], 1);
-  EXPECT_EQ(summary["queues"]["rejected"], 1);
+  // Only a file unchanged on the next listing has stopped growing. The server's own watcher lists the inbox too,
+  // so the two scans here and its own take the two files between them, each once.
+  int taken = screening().scanInbox();
+  taken += screening().scanInbox();
+  EXPECT_LE(taken, 2);
+  json summary;
+  ASSERT_TRUE(testing::waitUntil(
+      [&] {
+        summary = call("GET", "/api/v1/bags", as("sam", "screener"));
+        return summary["queues"]["level1"]["queued"] == 1 && summary["queues"]["rejected"] == 1;
+      },
+      10s))
+      << summary.dump();
   const json rejected = call("GET", "/api/v1/bags?status=rejected", as("sam", "screener"));
   ASSERT_EQ(rejected["bags"].size(), 1u);
   EXPECT_EQ(rejected["bags"][0]["fileName"], "broken.nrrd");
@@ -216,7 +222,8 @@ TEST_F(ScreeningTest, RestFlowWithRoles) {
   for (const auto& r : trail["records"]) actions.push_back(r["action"]);
   EXPECT_EQ(actions, (std::vector<std::string>{"bag.added", "bag.assigned", "bag.decided", "bag.assigned", "bag.decided"}));
   EXPECT_EQ(trail["records"][2]["payload"]["marks"][0]["label"], "knife");
-  for (const auto& r : call("GET", "/api/v1/audit?user=sue", sue)["records"]) EXPECT_EQ(r["user"], "sue");
+  const json sues = call("GET", "/api/v1/audit?user=sue", sue);
+  for (const auto& r : sues["records"]) EXPECT_EQ(r["user"], "sue");
   EXPECT_EQ(call("GET", "/api/v1/audit?from=2999-01-01", sue)["records"].size(), 0u);
   call("GET", "/api/v1/audit?from=soon", sue, {}, 400);
   call("GET", "/api/v1/audit?limit=100000", sue, {}, 400);
