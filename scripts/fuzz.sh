@@ -26,6 +26,8 @@ fi
 if [ "$target" = all ]; then
   cmake --build "$build_dir" --target unveil_fuzzers
   targets=$(cd "$build_dir/fuzz" && ls fuzz_* | sed 's/^fuzz_//' | sort)
+  # UNVEIL_FUZZ_SKIP: targets left out of "all" (space-separated), for an open finding that fuzz/findings/ holds.
+  for skip in ${UNVEIL_FUZZ_SKIP:-}; do targets=$(printf '%s\n' $targets | grep -vx "$skip" || true); done
 else
   cmake --build "$build_dir" --target "fuzz_$target"
   targets=$target

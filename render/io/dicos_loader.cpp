@@ -287,8 +287,19 @@ void rescaleInto(const char* src, float* dst, std::size_t count, double slope, d
 
 std::string peekSopClassUid(const std::filesystem::path& file) {
   gdcm::Trace::WarningOff();
+  // GDCM allocates what an element claims even while it reads only up to a tag: the lengths are walked first, and a
+  // file that fails the walk is no DICOS file (its own loader says why).
+  std::optional<detail::InputFile> input;
+  try {
+    input.emplace(detail::openInput(file, LoadOptions{}));
+    detail::checkDicomElementLengths(input->stream(), input->size(), file, "DICOS file");
+  } catch (const VolumeError&) {
+    return {};
+  }
+  input->stream().clear();
+  input->stream().seekg(0);
   gdcm::Reader reader;
-  reader.SetFileName(file.string().c_str());
+  reader.SetStream(input->stream());
   // Everything up to and including the SOP Class UID; nothing large comes before it.
   if (!reader.ReadUpToTag(gdcm::Tag(0x0008, 0x0017), std::set<gdcm::Tag>{})) return {};
   return detail::dicomText(reader.GetFile().GetDataSet(), kSopClassUid, kMaxTextBytes).value_or("");
