@@ -222,15 +222,6 @@ Vec3d cross(const Vec3d& a, const Vec3d& b) {
   return {a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]};
 }
 
-template <typename T>
-void rescaleInto(const char* src, float* dst, std::size_t count, double slope, double intercept) {
-  for (std::size_t i = 0; i < count; ++i) {
-    T value;
-    std::memcpy(&value, src + i * sizeof(T), sizeof(T));
-    dst[i] = static_cast<float>(static_cast<double>(value) * slope + intercept);
-  }
-}
-
 }  // namespace
 
 Volume loadDicomSeries(const std::filesystem::path& path, const LoadOptions& options) {
@@ -341,14 +332,8 @@ Volume loadDicomSeries(const std::filesystem::path& path, const LoadOptions& opt
     }
     float* dst = out + k * perSlice;
     const double slope = again.slope, intercept = again.intercept;
-    switch (again.type) {
-      case SampleType::kUint8: rescaleInto<std::uint8_t>(pixels.data(), dst, perSlice, slope, intercept); break;
-      case SampleType::kInt8: rescaleInto<std::int8_t>(pixels.data(), dst, perSlice, slope, intercept); break;
-      case SampleType::kUint16: rescaleInto<std::uint16_t>(pixels.data(), dst, perSlice, slope, intercept); break;
-      case SampleType::kInt16: rescaleInto<std::int16_t>(pixels.data(), dst, perSlice, slope, intercept); break;
-      case SampleType::kUint32: rescaleInto<std::uint32_t>(pixels.data(), dst, perSlice, slope, intercept); break;
-      case SampleType::kInt32: rescaleInto<std::int32_t>(pixels.data(), dst, perSlice, slope, intercept); break;
-      default: throwVolumeError(slices[k].path, "unsupported pixel type");
+    if (!detail::rescaleSamples(again.type, pixels.data(), dst, perSlice, slope, intercept)) {
+      throwVolumeError(slices[k].path, "unsupported pixel type");
     }
   }
 

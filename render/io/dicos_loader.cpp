@@ -274,15 +274,6 @@ Vec3d cross(const Vec3d& a, const Vec3d& b) {
   return {a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]};
 }
 
-template <typename T>
-void rescaleInto(const char* src, float* dst, std::size_t count, double slope, double intercept) {
-  for (std::size_t i = 0; i < count; ++i) {
-    T value;
-    std::memcpy(&value, src + i * sizeof(T), sizeof(T));
-    dst[i] = static_cast<float>(static_cast<double>(value) * slope + intercept);
-  }
-}
-
 }  // namespace
 
 std::string peekSopClassUid(const std::filesystem::path& file) {
@@ -487,14 +478,8 @@ Volume loadDicos(const std::filesystem::path& path, const LoadOptions& options) 
       const Frame& f = frames[z];
       const char* src = pixels.data() + static_cast<std::size_t>(k) * perFrame * sampleBytes;
       float* dst = out + z * perFrame;
-      switch (info.type) {
-        case SampleType::kUint8: rescaleInto<std::uint8_t>(src, dst, perFrame, f.slope, f.intercept); break;
-        case SampleType::kInt8: rescaleInto<std::int8_t>(src, dst, perFrame, f.slope, f.intercept); break;
-        case SampleType::kUint16: rescaleInto<std::uint16_t>(src, dst, perFrame, f.slope, f.intercept); break;
-        case SampleType::kInt16: rescaleInto<std::int16_t>(src, dst, perFrame, f.slope, f.intercept); break;
-        case SampleType::kUint32: rescaleInto<std::uint32_t>(src, dst, perFrame, f.slope, f.intercept); break;
-        case SampleType::kInt32: rescaleInto<std::int32_t>(src, dst, perFrame, f.slope, f.intercept); break;
-        default: throwVolumeError(info.path, "unsupported pixel type");
+      if (!detail::rescaleSamples(info.type, src, dst, perFrame, f.slope, f.intercept)) {
+        throwVolumeError(info.path, "unsupported pixel type");
       }
     }
   }

@@ -436,4 +436,29 @@ std::string readSmallTextFile(InputFile& file, std::size_t maxBytes, const char*
   return text;
 }
 
+namespace {
+
+template <typename T>
+void rescaleInto(const char* src, float* dst, std::size_t count, double slope, double intercept) {
+  for (std::size_t i = 0; i < count; ++i) {
+    T value;
+    std::memcpy(&value, src + i * sizeof(T), sizeof(T));
+    dst[i] = static_cast<float>(static_cast<double>(value) * slope + intercept);
+  }
+}
+
+}  // namespace
+
+bool rescaleSamples(SampleType type, const char* src, float* dst, std::size_t count, double slope, double intercept) {
+  switch (type) {
+    case SampleType::kUint8: rescaleInto<std::uint8_t>(src, dst, count, slope, intercept); return true;
+    case SampleType::kInt8: rescaleInto<std::int8_t>(src, dst, count, slope, intercept); return true;
+    case SampleType::kUint16: rescaleInto<std::uint16_t>(src, dst, count, slope, intercept); return true;
+    case SampleType::kInt16: rescaleInto<std::int16_t>(src, dst, count, slope, intercept); return true;
+    case SampleType::kUint32: rescaleInto<std::uint32_t>(src, dst, count, slope, intercept); return true;
+    case SampleType::kInt32: rescaleInto<std::int32_t>(src, dst, count, slope, intercept); return true;
+    default: return false;
+  }
+}
+
 }  // namespace unveil::detail

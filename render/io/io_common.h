@@ -76,6 +76,9 @@ std::size_t sampleTypeBytes(SampleType type);
 const char* sampleTypeName(SampleType type);
 // uint8 and uint16 are kept; every other type (signed ones included) becomes float32.
 VoxelType voxelTypeFor(SampleType type);
+// count stored integer samples (8, 16 or 32 bits, native order, unaligned) to floats: value * slope + intercept in
+// double, as DICOM's rescale asks. False for any other type (nothing written).
+bool rescaleSamples(SampleType type, const char* src, float* dst, std::size_t count, double slope, double intercept);
 
 // A source of exactly-sized blocks of bytes; short input is a VolumeError naming the file.
 class ByteReader {
