@@ -5,6 +5,8 @@
 #   UNVEIL_FUZZ_FRESH=1   start from the committed seeds alone (fuzz/corpus/TARGET) in a throw-away folder (CI);
 #                         otherwise new inputs accumulate in build-fuzz/corpus/TARGET across runs (campaigns)
 #   UNVEIL_FUZZ_SEED=N    libFuzzer's random seed (default: chosen by libFuzzer)
+#   UNVEIL_FUZZ_RUNS=N    stop each target after N inputs (SECONDS stays the cap): with a seed, the same inputs on
+#                         every machine, so a run that passes here passes in CI
 # Crashes, leaks, timeouts and oversized allocations leave their input in build-fuzz/artifacts/ and fail the run.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -50,6 +52,7 @@ run_one() {
                -artifact_prefix="$build_dir/artifacts/$t-")
   [ -f "fuzz/dict/$t.dict" ] && flags+=(-dict="fuzz/dict/$t.dict")
   [ -n "${UNVEIL_FUZZ_SEED:-}" ] && flags+=(-seed="$UNVEIL_FUZZ_SEED")
+  [ -n "${UNVEIL_FUZZ_RUNS:-}" ] && flags+=(-runs="$UNVEIL_FUZZ_RUNS")
   local status=0
   "$build_dir/fuzz/fuzz_$t" "${flags[@]}" "$@" "$work" "$seeds" > "$build_dir/logs/$t.log" 2>&1 || status=$?
   [ "${UNVEIL_FUZZ_FRESH:-0}" = 1 ] && rm -rf "$work"

@@ -3,7 +3,8 @@
 #   main  installs the packages, builds (build/) and runs every test through ctest (GPU tests skip without a GPU);
 #   asan  builds the unit and integration tests again with AddressSanitizer and UndefinedBehaviorSanitizer
 #         (build-asan/, no CUDA, no benchmarks) and runs them, except the gpu, web and deploy labels;
-#   fuzz  builds the libFuzzer targets (build-fuzz/, clang) and runs each for 30 s from its seed corpus alone.
+#   fuzz  builds the libFuzzer targets (build-fuzz/, clang) and runs each on 12,000 inputs grown from its seed
+#         corpus alone (seed 1; at most 180 s a target).
 # UNVEIL_TEST_PARTS chooses parts (default "main asan fuzz"); arguments go to the main ctest run.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -60,10 +61,10 @@ if has asan; then
 fi
 
 if has fuzz; then
-  # openvdb is left out while its finding is open: a damaged tree that fails mid-read crashes in OpenVDB's own
-  # Tree::clear (fuzz/findings/README.md).
-  timed "fuzz build and 30 s per target" env UNVEIL_FUZZ_FRESH=1 UNVEIL_FUZZ_SEED=1 UNVEIL_FUZZ_SKIP=openvdb \
-    scripts/fuzz.sh all 30
+  # A fixed seed and number of inputs: every machine tries the same inputs, so the test command's verdict does not
+  # depend on the machine's speed. New inputs are the campaigns' work (fuzz/campaign.sh).
+  timed "fuzz build and ${UNVEIL_FUZZ_RUNS:-12000} inputs per target" env UNVEIL_FUZZ_FRESH=1 UNVEIL_FUZZ_SEED=1 \
+    UNVEIL_FUZZ_RUNS="${UNVEIL_FUZZ_RUNS:-12000}" scripts/fuzz.sh all 180
 fi
 
 printf 'timings:\n'

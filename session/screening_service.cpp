@@ -393,6 +393,9 @@ int ScreeningService::scanInbox() {
     } catch (const StoreError& e) {
       // Not taken: the next listing tries again (the store may be back by then).
       spdlog::warn("inbox {}: {}", key, e.what());
+    } catch (const VolumeMemoryError& e) {
+      // Not taken either: the memory of the volumes being screened is freed as bags are decided.
+      spdlog::warn("inbox {}: not taken yet, {}", key, e.what());
     }
   }
   for (auto& [key, file] : seen) {
@@ -411,12 +414,14 @@ void ScreeningService::intake(const fs::path& path) {
   bag.filePath = path.string();
   bag.format = format != nullptr ? format->name : "unknown";
   const screening::Actor inbox{"inbox", screening::Role::kSystem};
-  LoadOptions options;
-  options.confineTo = inboxRoot_;
   std::string reason;
   try {
-    // Loaded once to know that it loads; the volume is dropped until a screener takes the bag.
-    (void)unveil::loadVolume(path, options);
+    // Decoded once (in the decode child, like every file the server is given) to know that it loads; the volume
+    // is dropped until a screener takes the bag.
+    std::shared_ptr<VolumeMemory::Reservation> reservation;
+    (void)services_.decodeFile(path, inboxRoot_, reservation);
+  } catch (const VolumeMemoryError&) {
+    throw;  // the file may be fine, the server is full: the scan tries it again later
   } catch (const std::exception& e) {
     reason = rejectReason(e.what());
   }
@@ -464,14 +469,13 @@ void ScreeningService::makeResident(const screening::Bag& bag) {
     }
   }
   for (const BagId id : evict) unload(id);
-  LoadOptions options;
-  options.confineTo = confinementFor(bag);
-  Volume volume = unveil::loadVolume(bag.filePath, options);
+  std::shared_ptr<VolumeMemory::Reservation> reservation;
+  Volume volume = services_.decodeFile(bag.filePath, confinementFor(bag), reservation);
   volume.name = "bag " + std::to_string(bag.id);
   volume.provenance.source = std::string(screening::toString(bag.source));
   const std::string name = volume.name;
   try {
-    services_.registerVolume(volumeId, std::move(volume), false);
+    services_.registerVolume(volumeId, std::move(volume), false, std::move(reservation));
   } catch (const ApiError& e) {
     // Another request for the same bag registered it first; a volume of another origin under the id is an error.
     const VolumeHandle taken = services_.volumes().find(volumeId);
@@ -512,17 +516,12 @@ json ScreeningService::uploadBag(std::string_view bytes, const std::string& form
                                                std::string(it->extension));
   const int fd = ::open(path.c_str(), O_WRONLY | O_CREAT | O_EXCL | O_CLOEXEC, 0640);
   if (fd < 0) throw ApiError(500, ec::kInternal, std::string("cannot store the upload: ") + std::strerror(errno));
-  std::size_t written = 0;
-  while (written < bytes.size()) {
-    const ssize_t n = ::write(fd, bytes.data() + written, bytes.size() - written);
-    if (n < 0 && errno == EINTR) continue;
-    if (n <= 0) {
-      ::close(fd);
-      std::error_code error;
-      fs::remove(path, error);
-      throw ApiError(500, ec::kInternal, std::string("cannot store the upload: ") + std::strerror(errno));
-    }
-    written += static_cast<std::size_t>(n);
+  if (!writeAll(fd, bytes)) {
+    const int writeError = errno;
+    ::close(fd);
+    std::error_code error;
+    fs::remove(path, error);
+    throw ApiError(500, ec::kInternal, std::string("cannot store the upload: ") + std::strerror(writeError));
   }
   // The bag's scan must survive a crash once the bag is in the store.
   const bool synced = ::fsync(fd) == 0;
@@ -533,11 +532,14 @@ json ScreeningService::uploadBag(std::string_view bytes, const std::string& form
   bag.filePath = path.string();
   bag.format = std::string(it->name);
   bag.metadata = metadata;
-  LoadOptions options;
-  options.confineTo = path;
   std::string reason;
   try {
-    (void)unveil::loadVolume(path, options);
+    std::shared_ptr<VolumeMemory::Reservation> reservation;
+    (void)services_.decodeFile(path, path, reservation);
+  } catch (const VolumeMemoryError&) {
+    std::error_code error;
+    fs::remove(path, error);
+    throw ApiError(507, ec::kBusy, "the server has no memory left to check the scan (--max-volume-memory); retry later");
   } catch (const std::exception& e) {
     std::string message = e.what();
     // The message names the server's file, which means nothing to the client.
@@ -589,6 +591,9 @@ json ScreeningService::nextBag(const Identity& caller, const protocol::NextBagRe
         // No room: the bag goes back to its place in the queue for someone else.
         store_->release(claim->bag.id, actor, claim->lease.token, nowMs());
         throw;
+      } catch (const VolumeMemoryError&) {
+        store_->release(claim->bag.id, actor, claim->lease.token, nowMs());
+        throw ApiError(507, ec::kBusy, "no memory is left for the next bag's volume (--max-volume-memory); retry shortly");
       } catch (const std::exception& e) {
         const std::string reason = rejectReason(std::string("the scan no longer loads: ") + e.what());
         store_->rejectBag(claim->bag.id, reason, systemActor(), nowMs());

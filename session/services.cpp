@@ -49,15 +49,10 @@ class TempFile {
     const int fd = mkstemps(pattern.data(), static_cast<int>(extension.size()));
     if (fd < 0) throw ApiError(500, ec::kInternal, std::string("cannot create a temporary file: ") + std::strerror(errno));
     path_ = pattern;
-    std::size_t written = 0;
-    while (written < bytes.size()) {
-      const ssize_t n = ::write(fd, bytes.data() + written, bytes.size() - written);
-      if (n < 0 && errno == EINTR) continue;
-      if (n <= 0) {
-        ::close(fd);
-        throw ApiError(500, ec::kInternal, std::string("cannot write the upload: ") + std::strerror(errno));
-      }
-      written += static_cast<std::size_t>(n);
+    if (!writeAll(fd, bytes)) {
+      const int error = errno;
+      ::close(fd);
+      throw ApiError(500, ec::kInternal, std::string("cannot write the upload: ") + std::strerror(error));
     }
     ::close(fd);
   }
@@ -74,6 +69,21 @@ class TempFile {
 };
 
 }  // namespace
+
+bool writeAll(int fd, std::string_view bytes) {
+  std::size_t written = 0;
+  while (written < bytes.size()) {
+    const ssize_t n = ::write(fd, bytes.data() + written, bytes.size() - written);
+    if (n < 0 && errno == EINTR) continue;
+    if (n < 0) return false;
+    if (n == 0) {
+      errno = EIO;
+      return false;
+    }
+    written += static_cast<std::size_t>(n);
+  }
+  return true;
+}
 
 bool isSidecarOfRaw(const fs::path& p) {
   if (lowercaseExtension(p) != ".json") return false;
@@ -127,6 +137,11 @@ LoadOptions Services::loadOptions(const fs::path& confineTo, std::shared_ptr<Vol
     return reservation != nullptr;
   };
   return options;
+}
+
+Volume Services::decodeFile(const fs::path& path, const fs::path& confineTo,
+                            std::shared_ptr<VolumeMemory::Reservation>& reservation) {
+  return decodeVolume(path, loadOptions(confineTo, reservation), limits_.decode);
 }
 
 void Services::throwLoadError(const std::exception& e, const std::string& message, std::string field) {

@@ -22,6 +22,8 @@ struct UploadFormat {
 const std::vector<UploadFormat>& uploadFormats();
 // A raw file and its JSON sidecar both look like the raw format; listings take the raw file and skip the sidecar.
 bool isSidecarOfRaw(const std::filesystem::path& path);
+// Writes all of `bytes` to `fd` (an upload being stored); false, with errno set, when a write fails.
+bool writeAll(int fd, std::string_view bytes);
 
 class Services final : public ApiServices {
  public:
@@ -53,6 +55,11 @@ class Services final : public ApiServices {
   std::shared_ptr<VolumeRecord> registerVolume(const std::string& preferredId, Volume volume, bool uniqueSuffix,
                                                std::shared_ptr<VolumeMemory::Reservation> memory = nullptr);
   const VolumeMemory& volumeMemory() const { return memory_; }
+  // Decodes `path`, confined to `confineTo`, as the server decodes every file it is given: in the decode child
+  // (limits().decode) within what is left of the memory budget. The load's reservation lands in `reservation`
+  // (pass it to registerVolume); throws VolumeError, VolumeMemoryError when the budget refuses it.
+  Volume decodeFile(const std::filesystem::path& path, const std::filesystem::path& confineTo,
+                    std::shared_ptr<VolumeMemory::Reservation>& reservation);
   // Loads every volume file under dir (a bad file is logged and skipped). Returns how many were added.
   int loadDirectory(const std::filesystem::path& dir);
   VolumeRegistry& volumes() { return volumes_; }

@@ -1,6 +1,7 @@
 // The DICOM element-length walk (see dicom_length_check.h), shared by the DICOM and DICOS loaders.
 #include "render/io/dicom_length_check.h"
 
+#include <algorithm>
 #include <cstring>
 #include <string>
 
@@ -16,8 +17,9 @@ namespace {
 // reaches past its container or the end of the file, and nesting deeper than kMaxNesting, before GDCM sees it.
 class ElementLengthCheck {
  public:
-  ElementLengthCheck(std::istream& in, std::uint64_t size, const std::filesystem::path& path, const char* kind)
-      : in_(in), size_(size), path_(path), kind_(kind) {}
+  ElementLengthCheck(std::istream& in, std::uint64_t size, const std::filesystem::path& path, const char* kind,
+                     bool requireImage)
+      : in_(in), size_(size), path_(path), kind_(kind), requireImage_(requireImage) {}
 
   void run() {
     if (size_ < 132) damaged("shorter than the DICOM preamble");
@@ -51,6 +53,12 @@ class ElementLengthCheck {
     if (transferSyntax == "1.2.840.10008.1.2") data.explicitVr = false;
     if (transferSyntax == "1.2.840.10008.1.2.2") data.bigEndian = true;
     walkElements(data, size_, 0, false);
+    if (requireImage_) {
+      // Without these GDCM's image reader takes other paths, some of which assert on the rest of the file.
+      if (!topLevel_.rows || !topLevel_.columns || !topLevel_.bitsAllocated || !topLevel_.pixelData) {
+        damaged("no rows, columns, bits allocated or pixel data in the data set");
+      }
+    }
   }
 
  private:
@@ -148,6 +156,58 @@ class ElementLengthCheck {
     }
   }
 
+  // The image elements GDCM reads into its pixel format and geometry with asserts on their form (a value
+  // representation other than the dictionary's, a US value that is not one number, samples per pixel other than
+  // 1, 3 or 4 abort the process): their form is checked here, wherever they appear (icon images too).
+  struct ImageElement {
+    std::uint16_t group, element;
+    const char* vr;
+    const char* name;
+  };
+  static const ImageElement* imageElement(const Header& h) {
+    static const ImageElement kElements[] = {
+        {0x0028, 0x0002, "US", "samples per pixel"},  {0x0028, 0x0004, "CS", "photometric interpretation"},
+        {0x0028, 0x0006, "US", "planar configuration"}, {0x0028, 0x0008, "IS", "number of frames"},
+        {0x0028, 0x0010, "US", "rows"},                {0x0028, 0x0011, "US", "columns"},
+        {0x0028, 0x0030, "DS", "pixel spacing"},       {0x0028, 0x0100, "US", "bits allocated"},
+        {0x0028, 0x0101, "US", "bits stored"},         {0x0028, 0x0102, "US", "high bit"},
+        {0x0028, 0x0103, "US", "pixel representation"}, {0x0028, 0x1052, "DS", "rescale intercept"},
+        {0x0028, 0x1053, "DS", "rescale slope"},       {0x0020, 0x0032, "DS", "image position"},
+        {0x0020, 0x0037, "DS", "image orientation"}};
+    for (const ImageElement& e : kElements) {
+      if (e.group == h.group && e.element == h.element) return &e;
+    }
+    return nullptr;
+  }
+  void checkImageElement(const ImageElement& e, const Header& h, Syntax syntax) {
+    if (syntax.explicitVr && !is(h, e.vr)) {
+      damaged(std::string("the ") + e.name + " has the value representation " + std::string(h.vr, 2) + ", not " + e.vr);
+    }
+    if (std::strcmp(e.vr, "US") != 0) return;
+    if (h.length != 2) damaged(std::string("the ") + e.name + " is not one 16-bit number");
+    unsigned char b[2];
+    readBytes(reinterpret_cast<char*>(b), 2);
+    seek(position_ - 2);
+    const std::uint32_t value = number(b, 2, syntax.bigEndian);
+    if (e.element == 0x0002 && value != 1 && value != 3 && value != 4) {
+      damaged("samples per pixel " + std::to_string(value) + " (DICOM allows 1, 3 or 4)");
+    }
+  }
+
+  // The retired ACR-NEMA recognition code (0008,0010): GDCM's image reader asserts that one it finds names
+  // ACR-NEMA or MIPS 2.0 (found by fuzzing).
+  void checkRecognitionCode(const Header& h, std::uint64_t end) {
+    checkLength(h.length, end);
+    char value[8] = {};
+    const std::uint32_t n = std::min<std::uint32_t>(h.length, sizeof value);
+    readBytes(value, n);
+    seek(position_ - n);
+    const std::string code(value, n);
+    if (!code.starts_with("ACR-NEMA") && !code.starts_with("ACRNEMA") && !code.starts_with("MIPS 2.0")) {
+      damaged("a recognition code (0008,0010) that names neither ACR-NEMA nor MIPS 2.0");
+    }
+  }
+
   // Elements up to `end`, or up to an item delimiter when `inItem` (an item of undefined length).
   void walkElements(Syntax syntax, std::uint64_t end, int depth, bool inItem) {
     while (position_ < end) {
@@ -155,6 +215,17 @@ class ElementLengthCheck {
       if (h.isItemTag()) {
         if (inItem && h.element == 0xE00D) return;
         damaged("an item tag among the elements of a data set");
+      }
+      if (const ImageElement* e = imageElement(h)) {
+        checkLength(h.length, end);
+        checkImageElement(*e, h, syntax);
+      }
+      if (depth == 0 && h.group == 0x0008 && h.element == 0x0010 && h.length != 0) checkRecognitionCode(h, end);
+      if (depth == 0) {
+        topLevel_.rows |= h.group == 0x0028 && h.element == 0x0010;
+        topLevel_.columns |= h.group == 0x0028 && h.element == 0x0011;
+        topLevel_.bitsAllocated |= h.group == 0x0028 && h.element == 0x0100;
+        topLevel_.pixelData |= h.group == 0x7FE0 && h.element == 0x0010;
       }
       skipValue(h, syntax, end, depth);
     }
@@ -226,14 +297,18 @@ class ElementLengthCheck {
   std::uint64_t size_;
   const std::filesystem::path& path_;
   const char* kind_;
+  bool requireImage_;
+  struct {
+    bool rows = false, columns = false, bitsAllocated = false, pixelData = false;
+  } topLevel_;
   std::uint64_t position_ = 0;
 };
 
 }  // namespace
 
 void checkDicomElementLengths(std::istream& in, std::uint64_t size, const std::filesystem::path& path,
-                              const char* kind) {
-  ElementLengthCheck(in, size, path, kind).run();
+                              const char* kind, bool requireImage) {
+  ElementLengthCheck(in, size, path, kind, requireImage).run();
 }
 
 }  // namespace unveil::detail

@@ -128,7 +128,7 @@ SliceInfo readSlice(const std::filesystem::path& path, const LoadOptions& option
     detail::throwVolumeMemoryError(path, "is " + std::to_string(fileSize) + " bytes, more than the " +
                                std::to_string(*options.memoryBudgetBytes) + " bytes of memory left for volumes");
   }
-  detail::checkDicomElementLengths(input.stream(), fileSize, path);
+  detail::checkDicomElementLengths(input.stream(), fileSize, path, "DICOM image", true);
   input.stream().clear();
   input.stream().seekg(0);
   gdcm::ImageReader reader;

@@ -10,6 +10,7 @@
 #include <cstdint>
 #include <cstring>
 #include <fstream>
+#include <memory>
 #include <mutex>
 #include <new>
 #include <string>
@@ -126,8 +127,19 @@ class LayoutChecker {
     const std::uint32_t count = readU32(bound);
     for (std::uint32_t i = 0; i < count; ++i) {
       readString(bound);  // name
-      readString(bound);  // type name
-      skip(readU32(bound), bound);
+      const std::string typeName = readString(bound);
+      const std::uint32_t valueBytes = readU32(bound);
+      // OpenVDB reads a value of a registered fixed-size type as sizeof the type whatever length the file gives,
+      // so a length that differs would put its reader somewhere else than this walk (found by fuzzing: a name
+      // length read from the middle of a string allocated 1.7 GB).
+      if (typeName != openvdb::StringMetadata::staticTypeName() && openvdb::Metadata::isRegisteredType(typeName)) {
+        const openvdb::Metadata::Ptr value = openvdb::Metadata::createMetadata(typeName);
+        if (value->size() != valueBytes) {
+          throwVolumeError(path_, "OpenVDB file is corrupt: metadata of type " + printable(typeName) + " holds " +
+                                      std::to_string(valueBytes) + " bytes, not " + std::to_string(value->size()));
+        }
+      }
+      skip(valueBytes, bound);
     }
   }
 
@@ -137,10 +149,55 @@ class LayoutChecker {
   std::uint64_t position_ = 0;
 };
 
+// An internal node's topology, read so that the node is whole whenever the file fails inside it: OpenVDB's own
+// InternalNode::readTopology sets the child mask from the file before the children exist, so a file that fails
+// while the values or a child are read leaves mask bits naming children that are not there, and destroying the
+// tree reads through them (found by fuzzing: a crash in Tree::clear). Here the masks are read aside, the values
+// set as tiles, and each child attached (addChild sets its bit) before it is read.
+template <typename NodeT>
+void readInternalTopology(NodeT& node, std::istream& is, bool fromHalf) {
+  using ChildT = typename NodeT::ChildNodeType;
+  using ValueT = typename NodeT::ValueType;
+  const std::uint32_t version = openvdb::io::getFormatVersion(is);
+  if (version < openvdb::OPENVDB_FILE_VERSION_INTERNALNODE_COMPRESSION) {
+    OPENVDB_THROW(openvdb::IoError, "files older than OpenVDB format 214 are not read");
+  }
+  const void* backgroundPtr = openvdb::io::getGridBackgroundValuePtr(is);
+  const ValueT background = backgroundPtr ? *static_cast<const ValueT*>(backgroundPtr) : ValueT{};
+  typename NodeT::NodeMaskType childMask, valueMask;
+  childMask.load(is);
+  valueMask.load(is);
+  if (!is) OPENVDB_THROW(openvdb::IoError, "truncated node masks");
+  // Before format 222 only the values of the positions without a child are stored, in order.
+  const bool valuesOfTilesOnly = version < openvdb::OPENVDB_FILE_VERSION_NODE_MASK_COMPRESSION;
+  const openvdb::Index valueCount = valuesOfTilesOnly ? childMask.countOff() : NodeT::NUM_VALUES;
+  {
+    std::unique_ptr<ValueT[]> values(new ValueT[valueCount]);
+    openvdb::io::readCompressedValues(is, values.get(), valueCount, valueMask, fromHalf);
+    openvdb::Index next = 0;
+    for (openvdb::Index i = 0; i < NodeT::NUM_VALUES; ++i) {
+      if (childMask.isOn(i)) continue;
+      node.addTile(i, values[valuesOfTilesOnly ? next++ : i], valueMask.isOn(i));
+    }
+  }
+  for (auto on = childMask.beginOn(); on; ++on) {
+    auto child = std::make_unique<ChildT>(openvdb::PartialCreate(), node.offsetToGlobalCoord(on.pos()), background);
+    ChildT* attached = child.get();
+    if (!node.addChild(child.get())) OPENVDB_THROW(openvdb::IoError, "a child outside its node");
+    child.release();  // owned by the node from here on
+    if constexpr (ChildT::LEVEL > 0) {
+      readInternalTopology(*attached, is, fromHalf);
+    } else {
+      attached->readTopology(is, fromHalf);
+    }
+  }
+}
+
 // The root level of a tree's topology, read so that nothing leaks when the file fails inside it: OpenVDB's own
 // RootNode::readTopology attaches each child of the root only after the child's topology has been read, so a
 // damaged file leaks that child and everything read below it (found by fuzzing: every refused upload cost memory).
-// Here each child is attached first and then read; the tree owns whatever was read when an error comes.
+// Here each child is attached first and then read (readInternalTopology); the tree owns whatever was read when
+// an error comes, and every node of it is whole.
 template <typename RootT>
 void readRootTopology(RootT& root, std::istream& is, bool fromHalf) {
   using ChildT = typename RootT::ChildNodeType;
@@ -170,7 +227,7 @@ void readRootTopology(RootT& root, std::istream& is, bool fromHalf) {
     is.read(reinterpret_cast<char*>(origin), sizeof origin);
     auto* child = new ChildT(openvdb::PartialCreate(), openvdb::Coord(origin), background);
     root.addChild(child);  // owned by the tree from here on
-    child->readTopology(is, fromHalf);
+    readInternalTopology(*child, is, fromHalf);
   }
 }
 
@@ -443,8 +500,8 @@ Volume readVdb(detail::InputFile& file, const LoadOptions& options) {
 
 Volume loadOpenVdb(const std::filesystem::path& path, const LoadOptions& options) {
   detail::InputFile file = detail::openInput(path, options);
+  initializeOpenVdb();  // the check asks OpenVDB's registry of metadata types
   LayoutChecker(file).check();
-  initializeOpenVdb();
   try {
     return readVdb(file, options);
   } catch (const VolumeError&) {

@@ -193,5 +193,44 @@ TEST(DicomLoader, RefusesElementLengthsBeyondTheFileBeforeGdcmAllocatesThem) {
   expectVolumeError([&] { loadVolume(dir.path()); }, {"huge.dcm", "container has 8 left"});
 }
 
+// GDCM asserts on the form of the image elements it reads into its pixel format (found by fuzzing: samples per
+// pixel 5 aborted the process). The walk refuses such a file before GDCM reads it.
+TEST(DicomLoader, RefusesImageElementsThatWouldTripGdcmAsserts) {
+  ScratchDir dir;
+  const auto original = test::readBytes(lungFolder() / "000075.dcm");
+  const auto find = [&](std::uint16_t element) {
+    const std::uint8_t tag[] = {0x28, 0x00, static_cast<std::uint8_t>(element & 0xff),
+                                static_cast<std::uint8_t>(element >> 8), 'U', 'S'};
+    const auto at = static_cast<std::size_t>(
+        std::search(original.begin(), original.end(), std::begin(tag), std::end(tag)) - original.begin());
+    EXPECT_LT(at, original.size());
+    return at;
+  };
+  auto bytes = original;
+  bytes[find(0x0002) + 8] = 5;
+  test::writeBytes(dir / "slice.dcm", bytes);
+  expectVolumeError([&] { loadVolume(dir.path()); }, {"slice.dcm", "samples per pixel 5"});
+  bytes = original;
+  bytes[find(0x0100) + 4] = 'O';
+  bytes[find(0x0100) + 5] = 'B';
+  test::writeBytes(dir / "slice.dcm", bytes);
+  // OB has a long length: the header now claims a length the walk may refuse first; either way the file is refused.
+  expectVolumeError([&] { loadVolume(dir.path()); }, {"slice.dcm", "truncated"});
+  bytes = original;
+  bytes[find(0x0010) + 4] = 'S';
+  bytes[find(0x0010) + 5] = 'S';
+  test::writeBytes(dir / "slice.dcm", bytes);
+  expectVolumeError([&] { loadVolume(dir.path()); }, {"slice.dcm", "rows has the value representation SS, not US"});
+  // Without rows GDCM's image reader goes down a path that asserts on the recognition code (found by fuzzing).
+  bytes = original;
+  bytes.erase(bytes.begin() + static_cast<std::ptrdiff_t>(find(0x0010)),
+              bytes.begin() + static_cast<std::ptrdiff_t>(find(0x0010) + 10));
+  test::writeBytes(dir / "slice.dcm", bytes);
+  expectVolumeError([&] { loadVolume(dir.path()); }, {"slice.dcm", "no rows, columns"});
+  // The unchanged slice still loads.
+  test::writeBytes(dir / "slice.dcm", original);
+  EXPECT_EQ(loadVolume(dir.path()).dims().x, 512);
+}
+
 }  // namespace
 }  // namespace unveil
