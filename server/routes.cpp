@@ -271,13 +271,35 @@ HttpResponse getAudit(const RouteCall& call) {
   return ok(call, screening(call).audit(filter));
 }
 
-HttpResponse getScreeners(const RouteCall& call) {
+
+// The period of a supervisor's query: ?from= and ?to=, by default the day before now.
+std::pair<screening::TimeMs, screening::TimeMs> periodQuery(const RouteCall& call) {
   constexpr screening::TimeMs kDayMs = 24 * 3600 * 1000;
   const screening::TimeMs now = std::chrono::duration_cast<std::chrono::milliseconds>(
                                     std::chrono::system_clock::now().time_since_epoch())
                                     .count();
   const screening::TimeMs to = timeQuery(call, "to").value_or(now + 1);
-  const screening::TimeMs from = timeQuery(call, "from").value_or(to - kDayMs);
+  return {timeQuery(call, "from").value_or(to - kDayMs), to};
+}
+
+HttpResponse getStats(const RouteCall& call) {
+  const auto [from, to] = periodQuery(call);
+  const auto format = queryParameter(call.query, "format");
+  if (format && *format != "json" && *format != "csv") {
+    throw ApiError(400, ec::kInvalidField, "format must be json or csv", "format");
+  }
+  if (!format || *format == "json") return ok(call, screening(call).stats(from, to));
+  HttpResponse res{http::status::ok, call.request.version()};
+  res.set(http::field::content_type, "text/csv; charset=utf-8");
+  res.set(http::field::content_disposition, "attachment; filename=\"unveil-screeners.csv\"");
+  res.keep_alive(call.request.keep_alive());
+  res.body() = screening(call).statsCsv(from, to);
+  res.prepare_payload();
+  return res;
+}
+
+HttpResponse getScreeners(const RouteCall& call) {
+  const auto [from, to] = periodQuery(call);
   return ok(call, screening(call).screeners(from, to));
 }
 
@@ -548,6 +570,29 @@ json describeScreeners() {
             {"400", errorResponse("Bad time")}}}};
 }
 
+json describeStats() {
+  return {{"summary", "Screener performance in [from, to): bags per hour, time per bag, TIP hits, false alarms"},
+          {"parameters",
+           json::array({queryDescription("from", {{"type", "string"}}, "default: a day before to"),
+                        queryDescription("to", {{"type", "string"}}, "default: now"),
+                        queryDescription("format", {{"type", "string"}, {"enum", {"json", "csv"}}},
+                                         "csv: one line per screener (default json)")})},
+          {"responses",
+           {{"200",
+             {{"description", "Figures per screener"},
+              {"content",
+               {{"application/json",
+                 {{"schema",
+                   {{"type", "object"},
+                    {"properties",
+                     {{"screeners", {{"type", "array"}, {"items", {{"type", "object"}}}}},
+                      {"truncated", {{"type", "boolean"}}},
+                      {"fromMs", {{"type", "integer"}}},
+                      {"toMs", {{"type", "integer"}}}}}}}}},
+                {"text/csv", {{"schema", {{"type", "string"}}}}}}}}},
+            {"400", errorResponse("Bad time or format")}}}};
+}
+
 using session::Role;
 using session::roleBit;
 constexpr session::RoleSet kAny = session::kAnyRole;
@@ -584,6 +629,7 @@ const std::vector<Route>& apiRoutes() {
       {"POST", "/api/v1/bags/{id}/lease", false, false, kScreening, postLease, describeLease},
       {"GET", "/api/v1/audit", false, false, kSupervising, getAudit, describeAudit},
       {"GET", "/api/v1/screeners", false, false, kSupervising, getScreeners, describeScreeners},
+      {"GET", "/api/v1/stats", false, false, kSupervising, getStats, describeStats},
   };
   return routes;
 }

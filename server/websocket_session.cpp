@@ -254,8 +254,14 @@ void WebSocketSession<Stream>::handleBagCommand(protocol::BagCommand command) {
         }
       } else {
         nlohmann::json out = screening->decide(bagId, self->identity_, std::get<protocol::DecisionRequest>(command.body));
-        reply = nlohmann::json{{"type", "decided"}, {"id", command.id}, {"decision", out["decision"]}, {"bag", out["bag"]}};
-        released = true;
+        if (out.contains("tip")) {
+          // A projected threat, scored: the bag stays this session's, to be screened again without it.
+          reply = nlohmann::json{{"type", "decided"}, {"id", command.id}, {"tip", out["tip"]}, {"rescreen", true},
+                                 {"bag", out["bag"]}, {"leaseExpiresMs", out["leaseExpiresMs"]}};
+        } else {
+          reply = nlohmann::json{{"type", "decided"}, {"id", command.id}, {"decision", out["decision"]}, {"bag", out["bag"]}};
+          released = true;
+        }
       }
     } catch (const session::ApiError& e) {
       reply = protocol::errorMessageJson(e.error(), command.id);

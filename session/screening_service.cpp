@@ -8,6 +8,7 @@
 #include <algorithm>
 #include <cerrno>
 #include <charconv>
+#include <cmath>
 #include <cstring>
 #include <random>
 
@@ -17,6 +18,8 @@
 #include "protocol/json_guard.h"
 #include "protocol/session_messages.h"
 #include "render/io/volume_loader.h"
+#include "render/tip/materials.h"
+#include "render/tip/tip_composite.h"
 #include "screening/audit_chain.h"
 #include "screening/store_factory.h"
 #include "session/api_services.h"
@@ -220,6 +223,11 @@ std::optional<BagId> bagIdOfVolume(std::string_view volumeId) {
 
 ScreeningService::ScreeningService(ScreeningSettings settings, Services& services)
     : settings_(std::move(settings)), services_(services) {
+  if (!(settings_.tipRate >= 0 && settings_.tipRate <= 1)) {
+    throw StoreError(StoreErrorCode::kInvalidInput, "the TIP rate must lie in [0, 1]");
+  }
+  tipRandom_.seed(settings_.tipSeed != 0 ? settings_.tipSeed
+                                         : static_cast<std::uint32_t>(std::random_device{}() ^ nowMs()));
   store_ = screening::openStore(settings_.storeSpec, settings_.storeOptions);
   std::error_code error;
   if (!settings_.uploadDir.empty()) {
@@ -442,7 +450,91 @@ fs::path ScreeningService::confinementFor(const screening::Bag& bag) const {
   return file.parent_path();
 }
 
-void ScreeningService::makeResident(const screening::Bag& bag) {
+bool ScreeningService::settleTip(const screening::Claim& claim, const screening::Actor& actor) {
+  bool reload = false;
+  bool wanted = false;
+  {
+    std::lock_guard lock(tipMutex_);
+    const auto it = tips_.find(claim.bag.id);
+    // A threat stays only with the claim it was projected for, until the screener has been told.
+    if (it != tips_.end() && (!claim.resumed || it->second.user != actor.user || it->second.revealed)) {
+      tips_.erase(it);
+      reload = true;
+    }
+    if (!claim.resumed && claim.bag.level == 1 && settings_.tipRate > 0) {
+      wanted = std::uniform_real_distribution<double>(0.0, 1.0)(tipRandom_) < settings_.tipRate;
+    }
+  }
+  // A copy without (or with another) threat may be resident from an earlier claim.
+  if (reload || wanted) unload(claim.bag.id);
+  return wanted;
+}
+
+void ScreeningService::projectInto(const screening::Bag& bag, Volume& volume, const screening::Actor* projectFor) {
+  std::optional<Projection> kept;
+  {
+    std::lock_guard lock(tipMutex_);
+    const auto it = tips_.find(bag.id);
+    if (it != tips_.end()) kept = it->second.projection;
+  }
+  if (kept) {
+    compositeThreatInPlace(volume, *kept);
+    return;
+  }
+  if (projectFor == nullptr) return;
+  const screening::Actor tipActor{"tip", screening::Role::kSystem};
+  try {
+    const MaterialCalibration calibration = calibrationFor(volume);
+    const auto& library = threatLibrary();
+    std::uint32_t seed = 0;
+    std::vector<std::size_t> order(library.size());
+    for (std::size_t i = 0; i < order.size(); ++i) order[i] = i;
+    {
+      std::lock_guard lock(tipMutex_);
+      seed = static_cast<std::uint32_t>(tipRandom_());
+      std::shuffle(order.begin(), order.end(), tipRandom_);
+    }
+    // A threat too large for this bag gives way to the next one drawn, a few times.
+    std::optional<Projection> placed;
+    std::string misses;
+    for (std::size_t i = 0; i < order.size() && i < ScreeningSettings::kMaxTipThreatsTried && !placed; ++i) {
+      try {
+        placed = projectThreat(volume, calibration, library[order[i]], seed);
+      } catch (const TipError& e) {
+        misses += (misses.empty() ? "" : "; ") + std::string(e.what());
+      }
+    }
+    if (!placed) throw TipError(misses);
+    Projection projection = std::move(*placed);
+    compositeThreatInPlace(volume, projection);
+    // Kept for the supervisor and the regulator; the screener sees nothing of it until the decision.
+    store_->appendAudit(
+        screening::AuditEntry{tipActor, bag.id, "tip.projected",
+                              json{{"threat", projection.threatName},
+                                   {"for", projectFor->user},
+                                   {"seed", seed},
+                                   {"centerMm", json::array({projection.sphereCenterMm.x, projection.sphereCenterMm.y,
+                                                             projection.sphereCenterMm.z})},
+                                   {"radiusMm", projection.sphereRadiusMm},
+                                   {"hiddenShare", projection.hiddenShare},
+                                   {"calibration", projection.calibrationSource}}},
+        nowMs());
+    spdlog::info("bag {}: TIP {} projected for {}", bag.id, projection.threatName, projectFor->user);
+    std::lock_guard lock(tipMutex_);
+    tips_[bag.id] = ActiveTip{std::move(projection), projectFor->user, false};
+  } catch (const TipError& e) {
+    // No calibration for the scan, or no room for the threat: the bag is screened as it is.
+    store_->appendAudit(screening::AuditEntry{tipActor, bag.id, "tip.skipped", json{{"reason", e.what()}}}, nowMs());
+    spdlog::info("bag {}: no TIP ({})", bag.id, e.what());
+  }
+}
+
+std::size_t ScreeningService::activeTips() const {
+  std::lock_guard lock(tipMutex_);
+  return tips_.size();
+}
+
+void ScreeningService::makeResident(const screening::Bag& bag, const screening::Actor* projectFor) {
   const std::string volumeId = volumeIdFor(bag.id);
   std::vector<BagId> evict;
   {
@@ -471,6 +563,7 @@ void ScreeningService::makeResident(const screening::Bag& bag) {
   for (const BagId id : evict) unload(id);
   std::shared_ptr<VolumeMemory::Reservation> reservation;
   Volume volume = services_.decodeFile(bag.filePath, confinementFor(bag), reservation);
+  projectInto(bag, volume, projectFor);
   volume.name = "bag " + std::to_string(bag.id);
   volume.provenance.source = std::string(screening::toString(bag.source));
   const std::string name = volume.name;
@@ -586,7 +679,8 @@ json ScreeningService::nextBag(const Identity& caller, const protocol::NextBagRe
       const auto claim = store_->claimNext(actor, request.level, settings_.leaseMs, nowMs());
       if (!claim) return json{{"bag", nullptr}, {"queues", countsJson(store_->queueCounts())}};
       try {
-        makeResident(claim->bag);
+        const bool tip = settleTip(*claim, actor);
+        makeResident(claim->bag, tip ? &actor : nullptr);
       } catch (const ApiError&) {
         // No room: the bag goes back to its place in the queue for someone else.
         store_->release(claim->bag.id, actor, claim->lease.token, nowMs());
@@ -615,10 +709,60 @@ json ScreeningService::nextBag(const Identity& caller, const protocol::NextBagRe
 json ScreeningService::decide(BagId id, const Identity& caller, const protocol::DecisionRequest& request) {
   const screening::Verdict verdict =
       request.verdict == protocol::ScreeningVerdict::kClear ? screening::Verdict::kClear : screening::Verdict::kSuspect;
+  const screening::Actor actor = storeActor(caller);
+  std::optional<Projection> tip;
+  {
+    std::lock_guard lock(tipMutex_);
+    const auto it = tips_.find(id);
+    if (it != tips_.end() && it->second.user == actor.user && !it->second.revealed) tip = it->second.projection;
+  }
   try {
+    if (tip) {
+      // Scored, not decided: the lease (checked and extended here) stays the screener's for the real decision.
+      const screening::Lease lease = store_->renewLease(id, actor, request.leaseToken, settings_.leaseMs, nowMs());
+      bool hit = false;
+      for (const auto& mark : request.marks) {
+        const Vec3f point{static_cast<float>(mark.pointMm[0]), static_cast<float>(mark.pointMm[1]),
+                          static_cast<float>(mark.pointMm[2])};
+        hit = hit || (verdict == screening::Verdict::kSuspect && isHit(*tip, point));
+      }
+      // The session's commands on the bag are in the trail before the score (the lens used before a hit).
+      flushAudit();
+      const ThreatModel* threat = findThreat(tip->threatName);
+      const std::string title = threat != nullptr ? threat->title : tip->threatName;
+      const json where = json::array({tip->sphereCenterMm.x, tip->sphereCenterMm.y, tip->sphereCenterMm.z});
+      store_->appendAudit(screening::AuditEntry{actor, id, "tip.scored",
+                                                json{{"threat", tip->threatName},
+                                                     {"hit", hit},
+                                                     {"verdict", screening::toString(verdict)},
+                                                     {"marks", request.marks.size()},
+                                                     {"centerMm", where},
+                                                     {"radiusMm", tip->sphereRadiusMm}}},
+                          nowMs());
+      {
+        std::lock_guard lock(tipMutex_);
+        const auto it = tips_.find(id);
+        if (it != tips_.end()) it->second.revealed = true;
+      }
+      const auto bag = store_->getBag(id);
+      return json{{"tip",
+                   {{"threat", tip->threatName},
+                    {"title", title},
+                    {"hit", hit},
+                    {"centerMm", where},
+                    {"radiusMm", tip->sphereRadiusMm},
+                    {"message", "TIP: " + title + " was projected here"}}},
+                  {"rescreen", true},
+                  {"leaseExpiresMs", lease.expiresMs},
+                  {"bag", bag ? bagJson(*bag) : json(nullptr)}};
+    }
     const screening::DecisionOutcome out =
         store_->decide(id, storeActor(caller), request.leaseToken, verdict, storeMarks(request.marks), nowMs());
-    // Decided here: the next eyes (level 2) load it again when they take it.
+    // Decided here: the next eyes (level 2) load it again when they take it, without any projected threat.
+    {
+      std::lock_guard lock(tipMutex_);
+      tips_.erase(id);
+    }
     unload(id);
     return json{{"decision", decisionJson(out.decision)}, {"bag", bagJson(out.bag)}};
   } catch (const StoreError& e) {
@@ -700,6 +844,198 @@ json ScreeningService::bagHistory(BagId id) {
   } catch (const StoreError& e) {
     throwApi(e);
   }
+}
+
+namespace {
+
+// The p-th quantile (0..1) of sorted values, nearest rank.
+std::int64_t quantile(const std::vector<std::int64_t>& sorted, double p) {
+  if (sorted.empty()) return 0;
+  const auto rank = static_cast<std::size_t>(std::ceil(p * static_cast<double>(sorted.size())));
+  return sorted[std::clamp<std::size_t>(rank, 1, sorted.size()) - 1];
+}
+
+// Wilson's 95 % score interval of a proportion: honest for the few TIP events a screener sees in a shift.
+std::pair<double, double> wilsonInterval(std::int64_t hits, std::int64_t trials) {
+  if (trials == 0) return {0.0, 1.0};
+  constexpr double kZ = 1.959963984540054;
+  const double n = static_cast<double>(trials);
+  const double p = static_cast<double>(hits) / n;
+  const double centre = (p + kZ * kZ / (2 * n)) / (1 + kZ * kZ / n);
+  const double half = kZ * std::sqrt(p * (1 - p) / n + kZ * kZ / (4 * n * n)) / (1 + kZ * kZ / n);
+  return {std::max(0.0, centre - half), std::min(1.0, centre + half)};
+}
+
+bool hasLensCommand(const json& payload) {
+  if (!payload.is_object() || !payload.contains("commands") || !payload["commands"].is_array()) return false;
+  for (const auto& command : payload["commands"]) {
+    if (command.is_object() && command.contains("type") && command["type"].is_string() &&
+        command["type"].get<std::string>().starts_with("lens.")) {
+      return true;
+    }
+  }
+  return false;
+}
+
+}  // namespace
+
+json ScreeningService::statsJson(TimeMs fromMs, TimeMs toMs) {
+  struct Figures {
+    std::vector<std::int64_t> durationsMs;
+    TimeMs firstMs = 0, lastMs = 0;
+    std::int64_t level1 = 0, level1Suspect = 0, falseAlarms = 0;
+    std::int64_t tipEvents = 0, tipHits = 0, lensBeforeHit = 0;
+  };
+  std::map<std::string, Figures> byUser;
+  bool truncated = false;
+  // Decisions in the period, and the level-2 verdict of each bag decided at level 2.
+  std::vector<screening::Decision> decisions;
+  std::map<BagId, screening::Verdict> secondLook;
+  screening::DecisionFilter filter;
+  filter.fromMs = fromMs;
+  filter.toMs = toMs;
+  filter.limit = screening::kMaxPageLimit;
+  for (;;) {
+    const screening::DecisionPage page = store_->listDecisions(filter);
+    for (const auto& d : page.decisions) {
+      if (d.level == 2) secondLook[d.bagId] = d.verdict;
+      decisions.push_back(d);
+    }
+    if (!page.nextAfterId || page.decisions.empty()) break;
+    if (decisions.size() >= ScreeningSettings::kMaxStatsDecisions) {
+      truncated = true;
+      break;
+    }
+    filter.afterId = page.nextAfterId;
+  }
+  int lookups = 0;
+  for (const auto& d : decisions) {
+    Figures& f = byUser[d.user];
+    f.durationsMs.push_back(d.durationMs);
+    f.firstMs = f.firstMs == 0 ? d.assignedMs : std::min(f.firstMs, d.assignedMs);
+    f.lastMs = std::max(f.lastMs, d.decidedMs);
+    if (d.level != 1) continue;
+    ++f.level1;
+    if (d.verdict != screening::Verdict::kSuspect) continue;
+    ++f.level1Suspect;
+    auto second = secondLook.find(d.bagId);
+    if (second == secondLook.end() && lookups < ScreeningSettings::kMaxStatsBagLookups) {
+      // Decided at level 2 after the period: looked up by bag.
+      ++lookups;
+      screening::DecisionFilter ofBag;
+      ofBag.bagId = d.bagId;
+      ofBag.level = 2;
+      ofBag.limit = 1;
+      const auto page = store_->listDecisions(ofBag);
+      if (!page.decisions.empty()) second = secondLook.emplace(d.bagId, page.decisions.front().verdict).first;
+    }
+    if (second != secondLook.end() && second->second == screening::Verdict::kClear) ++f.falseAlarms;
+  }
+  // TIP events, and whether the lens was used on the bag between the projection and a hit.
+  std::map<std::pair<std::string, BagId>, bool> lensUsed;
+  screening::AuditFilter audit;
+  audit.fromMs = fromMs;
+  audit.toMs = toMs;
+  audit.limit = screening::kMaxPageLimit;
+  std::size_t seen = 0;
+  for (;;) {
+    const auto records = store_->listAudit(audit);
+    for (const auto& r : records) {
+      if (!r.bagId) continue;
+      if (r.action == "tip.projected") {
+        const json payload = json::parse(r.payload, nullptr, false);
+        if (payload.is_object() && payload.contains("for") && payload["for"].is_string()) {
+          lensUsed[{payload["for"].get<std::string>(), *r.bagId}] = false;
+        }
+      } else if (r.action == "session.command") {
+        const auto it = lensUsed.find({r.user, *r.bagId});
+        if (it != lensUsed.end() && !it->second && hasLensCommand(json::parse(r.payload, nullptr, false))) {
+          it->second = true;
+        }
+      } else if (r.action == "tip.scored") {
+        const json payload = json::parse(r.payload, nullptr, false);
+        const bool hit = payload.is_object() && payload.value("hit", false);
+        Figures& f = byUser[r.user];
+        ++f.tipEvents;
+        if (hit) ++f.tipHits;
+        const auto it = lensUsed.find({r.user, *r.bagId});
+        if (hit && it != lensUsed.end() && it->second) ++f.lensBeforeHit;
+        if (it != lensUsed.end()) lensUsed.erase(it);
+      }
+    }
+    seen += records.size();
+    if (static_cast<int>(records.size()) < audit.limit) break;
+    if (seen >= ScreeningSettings::kMaxStatsAuditRecords) {
+      truncated = true;
+      break;
+    }
+    audit.afterSeq = records.back().seq;
+  }
+  json screeners = json::array();
+  for (auto& [user, f] : byUser) {
+    std::sort(f.durationsMs.begin(), f.durationsMs.end());
+    const std::int64_t bags = static_cast<std::int64_t>(f.durationsMs.size());
+    // Per hour of the screener's span in the period: from the first assignment to the last decision.
+    const double spanHours = std::max<double>(static_cast<double>(f.lastMs - f.firstMs), 60'000.0) / 3'600'000.0;
+    const auto [low, high] = wilsonInterval(f.tipHits, f.tipEvents);
+    json row{{"user", user},
+             {"bags", bags},
+             {"bagsPerHour", bags == 0 ? 0.0 : static_cast<double>(bags) / spanHours},
+             {"medianMsPerBag", quantile(f.durationsMs, 0.5)},
+             {"p90MsPerBag", quantile(f.durationsMs, 0.9)},
+             {"level1Decisions", f.level1},
+             {"falseAlarms", f.falseAlarms},
+             {"falseAlarmRate", f.level1 == 0 ? json(nullptr) : json(static_cast<double>(f.falseAlarms) /
+                                                                     static_cast<double>(f.level1))},
+             {"tipEvents", f.tipEvents},
+             {"tipHits", f.tipHits},
+             {"tipHitRate", f.tipEvents == 0 ? json(nullptr)
+                                             : json(static_cast<double>(f.tipHits) / static_cast<double>(f.tipEvents))},
+             {"tipHitRate95", f.tipEvents == 0 ? json(nullptr) : json::array({low, high})},
+             {"lensBeforeHit", f.lensBeforeHit}};
+    screeners.push_back(std::move(row));
+  }
+  return json{{"fromMs", fromMs}, {"toMs", toMs}, {"screeners", std::move(screeners)}, {"truncated", truncated}};
+}
+
+json ScreeningService::stats(TimeMs fromMs, TimeMs toMs) {
+  try {
+    return statsJson(fromMs, toMs);
+  } catch (const StoreError& e) {
+    throwApi(e);
+  }
+}
+
+std::string ScreeningService::statsCsv(TimeMs fromMs, TimeMs toMs) {
+  const json figures = stats(fromMs, toMs);
+  static const char* kColumns[] = {"user",           "bags",       "bagsPerHour", "medianMsPerBag", "p90MsPerBag",
+                                   "level1Decisions", "falseAlarms", "falseAlarmRate", "tipEvents", "tipHits",
+                                   "tipHitRate",     "lensBeforeHit"};
+  std::string out;
+  for (const char* c : kColumns) out += std::string(out.empty() ? "" : ",") + c;
+  out += ",tipHitRateLow95,tipHitRateHigh95\n";
+  for (const auto& row : figures["screeners"]) {
+    std::string line;
+    for (const char* c : kColumns) {
+      const json& v = row[c];
+      std::string cell;
+      if (v.is_string()) {
+        // A user name is the one text: quoted, quotes doubled, and never read as a formula by a spreadsheet.
+        std::string text = v.get<std::string>();
+        if (!text.empty() && std::string_view("=+-@").find(text.front()) != std::string_view::npos) text = "'" + text;
+        cell = "\"";
+        for (char ch : text) cell += ch == '"' ? std::string("\"\"") : std::string(1, ch);
+        cell += "\"";
+      } else if (!v.is_null()) {
+        cell = v.dump();
+      }
+      line += (line.empty() && c == kColumns[0] ? "" : ",") + cell;
+    }
+    const json& interval = row["tipHitRate95"];
+    line += interval.is_array() ? "," + interval[0].dump() + "," + interval[1].dump() : ",,";
+    out += line + "\n";
+  }
+  return out;
 }
 
 void ScreeningService::appendAudit(const Identity& caller, std::optional<BagId> bag, const std::string& action,

@@ -11,6 +11,7 @@
 #include <memory>
 #include <mutex>
 #include <optional>
+#include <random>
 #include <string>
 #include <string_view>
 #include <thread>
@@ -18,6 +19,7 @@
 #include <nlohmann/json.hpp>
 
 #include "protocol/screening_messages.h"
+#include "render/tip/projection.h"
 #include "screening/screening_store.h"
 #include "session/access.h"
 
@@ -45,6 +47,11 @@ struct ScreeningSettings {
   static constexpr std::chrono::milliseconds kDefaultSweepInterval{1000};
   // Bags whose scan no longer loads (the file went away) are rejected and the next one taken, this many a claim.
   static constexpr int kMaxLoadAttemptsPerClaim = 8;
+  // GET /api/v1/stats reads at most this many decisions and audit records of its period (beyond: "truncated"),
+  // and looks up the level-2 verdict of at most this many bags decided at level 2 after the period.
+  static constexpr std::size_t kMaxStatsDecisions = 100'000;
+  static constexpr std::size_t kMaxStatsAuditRecords = 500'000;
+  static constexpr int kMaxStatsBagLookups = 1000;
   // Session records waiting for the audit writer; beyond it the sessions producing them wait.
   static constexpr std::size_t kMaxPendingAuditRecords = 4096;
 
@@ -65,6 +72,13 @@ struct ScreeningSettings {
   int inboxStableScans = kDefaultInboxStableScans;
   // Expired leases go back to the queue this often even when nobody claims.
   std::chrono::milliseconds sweepInterval = kDefaultSweepInterval;
+  // Threat image projection (--tip-rate): the share of level-1 assignments whose volume gets a threat from the
+  // library, placed by projectThreat (render/tip/projection.h); 0 is off. The bag in the store is unchanged.
+  double tipRate = 0;
+  // Seed of the draws (--tip-seed): which assignments get a threat, which threat, where. 0: from the clock.
+  std::uint32_t tipSeed = 0;
+  // Threats tried, in a drawn order, before a bag is screened without one (each costs a placement search).
+  static constexpr std::size_t kMaxTipThreatsTried = 3;
   screening::StoreOptions storeOptions;
 };
 
@@ -100,7 +114,10 @@ class ScreeningService {
   // POST /api/v1/bags/next: the caller's bag (held already, or the next of the level), its volume resident, and
   // the lease; {"bag": null} when the queue is empty.
   nlohmann::json nextBag(const Identity& caller, const protocol::NextBagRequest& request);
-  // POST /api/v1/bags/{id}/decision. The token is the lease's (REST) or the session's.
+  // POST /api/v1/bags/{id}/decision. The token is the lease's (REST) or the session's. On a bag whose volume carries
+  // a projected threat the decision is scored instead (a TIP hit: a suspect mark within the threat's sphere plus
+  // Projection::kHitMarginMm) and answered with "tip" (what, where, hit) and "rescreen": true; the bag stays the
+  // caller's, and the next bag.next gives it back without the threat, to be decided for real.
   nlohmann::json decide(screening::BagId id, const Identity& caller, const protocol::DecisionRequest& request);
   // POST /api/v1/bags/{id}/lease: the lease extended by the lease time.
   nlohmann::json renewLease(screening::BagId id, const Identity& caller, const std::string& token);
@@ -110,6 +127,13 @@ class ScreeningService {
   nlohmann::json screeners(screening::TimeMs fromMs, screening::TimeMs toMs);
   // GET /api/v1/bags/{id}: the bag, its decisions with marks, its audit records.
   nlohmann::json bagHistory(screening::BagId id);
+  // GET /api/v1/stats: per screener in [fromMs, toMs): bags per hour, median and p90 time per bag, TIP hit rate
+  // with its 95 % interval, false alarm rate, and how often the lens was used on TIP bags before a hit.
+  nlohmann::json stats(screening::TimeMs fromMs, screening::TimeMs toMs);
+  // The same as CSV, one line per screener.
+  std::string statsCsv(screening::TimeMs fromMs, screening::TimeMs toMs);
+  // The threats projected into volumes now resident (tests, the supervisor's view); never sent to screeners.
+  std::size_t activeTips() const;
 
   // A record of the caller's own (a session command and the view after it, a still frame's pixel hash).
   void appendAudit(const Identity& caller, std::optional<screening::BagId> bag, const std::string& action,
@@ -130,7 +154,14 @@ class ScreeningService {
   void run();
   void intake(const std::filesystem::path& path);
   // Loads the bag's scan and registers its volume (evicting bags nobody holds beyond maxResidentBags).
-  void makeResident(const screening::Bag& bag);
+  // With `projectFor`, the volume gets a projected threat for that screener (when one fits); a bag that has one
+  // already gets it again.
+  void makeResident(const screening::Bag& bag, const screening::Actor* projectFor = nullptr);
+  // Before a claim's volume is made resident: drops a threat projected for another claim, and draws whether this
+  // claim gets one (true: the volume must be loaded afresh with it).
+  bool settleTip(const screening::Claim& claim, const screening::Actor& actor);
+  void projectInto(const screening::Bag& bag, Volume& volume, const screening::Actor* projectFor);
+  nlohmann::json statsJson(screening::TimeMs fromMs, screening::TimeMs toMs);
   void unload(screening::BagId id);
   std::filesystem::path confinementFor(const screening::Bag& bag) const;
 
@@ -160,6 +191,16 @@ class ScreeningService {
   std::uint64_t auditWritten_ = 0;
   bool auditStopping_ = false;
   std::thread auditThread_;
+
+  // Threats projected into resident volumes, by bag: for whom, and whether the screener was told already.
+  struct ActiveTip {
+    Projection projection;
+    std::string user;
+    bool revealed = false;
+  };
+  mutable std::mutex tipMutex_;
+  std::map<screening::BagId, ActiveTip> tips_;
+  std::mt19937 tipRandom_;
 
   std::mutex runMutex_;
   std::condition_variable wake_;

@@ -13,6 +13,8 @@
 #include <set>
 #include <thread>
 
+#include "render/demo/bag_painter.h"
+#include "render/demo/demo_bag.h"
 #include "screening/audit_chain.h"
 #include "server/server.h"
 #include "server_test_util.h"
@@ -35,6 +37,25 @@ Headers as(const std::string& user, const std::string& role) {
 
 // A NRRD header that promises more bytes than the file holds: the loader refuses it.
 const std::string kBrokenNrrd = "NRRD0004\ntype: uint8\ndimension: 3\nsizes: 64 64 64\nencoding: raw\n\nshort";
+
+// A bag in the packer's scale as NRRD bytes, marked as packed so that TIP knows its materials: a suitcase with a
+// fabric floor and a ceramic screen standing across it.
+std::string packedBagNrrd(int size, float spacingMm) {
+  Volume v(VoxelType::kUint16, {size, size, size}, Vec3f{spacingMm, spacingMm, spacingMm});
+  BagWriter w(v);
+  const float e = static_cast<float>(size) * spacingMm;
+  paintShell(w, {2, 2, 2}, {e - 2, e - 2, e - 2}, 3.f, DemoMaterials::kPlastic);
+  paintBox(w, {5, 5, 5}, {e - 5, e - 5, 0.25f * e}, DemoMaterials::kFabric);
+  paintBox(w, {5, 0.35f * e, 0.25f * e}, {e - 5, 0.35f * e + 10, 0.8f * e}, DemoMaterials::kCeramic);
+  const std::string side = std::to_string(size);
+  const std::string spacing = std::to_string(spacingMm);
+  std::string text = "NRRD0004\ntype: uint16\ndimension: 3\nsizes: " + side + " " + side + " " + side + "\nspacings: " +
+                     spacing + " " + spacing + " " + spacing + "\nencoding: raw\nendian: little\n" +
+                     "unveil_pack_description:=a test bag\n\n";
+  const auto bytes = v.bytes();
+  text.append(reinterpret_cast<const char*>(bytes.data()), bytes.size());
+  return text;
+}
 
 class ScreeningTest : public ::testing::Test {
  protected:
@@ -421,6 +442,89 @@ void runConcurrentScreeners(ScreeningTest& test, std::uint16_t port, session::Sc
   EXPECT_EQ(service.residentBags(), 0u);
   EXPECT_TRUE(service.store().verifyAudit().ok);
   (void)test;
+}
+
+// Threat image projection in the queue: with --tip-rate 1 every level-1 assignment carries a threat the screener is
+// not told about; the decision on it is scored (a clear is a miss, a mark at the threat a hit), answered with the
+// threat and where it is, and the same bag comes back without the threat to be decided for real. The figures
+// per screener count the events.
+TEST_F(ScreeningTest, ProjectedThreatsAreScoredThenTheBagIsScreenedForRealAndCounted) {
+  ServerConfig c = config();
+  c.screening.tipRate = 1.0;
+  c.screening.tipSeed = 5;
+  start(c);
+  const Headers scanner = as("belt", "automation");
+  const Headers sam = as("sam", "screener");
+  const Headers boss = as("ada", "supervisor");
+  const std::string bag = packedBagNrrd(112, 2.5f);
+  for (int i = 0; i < 2; ++i) {
+    call("POST", "/api/v1/bags?format=nrrd", scanner, bag, 201, "application/octet-stream");
+  }
+  for (int round = 0; round < 2; ++round) {
+    const json next = call("POST", "/api/v1/bags/next", sam, "{}");
+    ASSERT_FALSE(next["bag"].is_null());
+    const auto id = next["bag"]["id"].get<std::int64_t>();
+    const std::string token = next["lease"]["token"];
+    EXPECT_EQ(next["resumed"], false);
+    // Nothing the screener gets says so.
+    EXPECT_EQ(next.dump().find("tip"), std::string::npos) << next.dump();
+    ASSERT_EQ(screening().activeTips(), 1u) << "no threat fitted: " << countAudit("tip.skipped") << " skipped";
+    // Where it went is in the trail (for supervisors): a hit is a mark there.
+    screening::AuditFilter filter;
+    filter.bagId = id;
+    filter.limit = screening::kMaxPageLimit;
+    json projected;
+    for (const auto& r : screening().store().listAudit(filter)) {
+      if (r.action == "tip.projected") projected = json::parse(r.payload);
+    }
+    ASSERT_TRUE(projected.is_object());
+    EXPECT_EQ(projected["for"], "sam");
+    const bool markIt = round == 1;
+    json decision{{"leaseToken", token}, {"verdict", markIt ? "suspect" : "clear"}};
+    if (markIt) decision["marks"] = json::array({{{"pointMm", projected["centerMm"]}, {"label", "knife"}}});
+    const json scored = call("POST", "/api/v1/bags/" + std::to_string(id) + "/decision", sam, decision.dump());
+    ASSERT_TRUE(scored.contains("tip")) << scored.dump();
+    EXPECT_EQ(scored["rescreen"], true);
+    EXPECT_FALSE(scored.contains("decision"));
+    EXPECT_EQ(scored["tip"]["hit"], markIt);
+    EXPECT_EQ(scored["tip"]["threat"], projected["threat"]);
+    EXPECT_EQ(scored["tip"]["centerMm"], projected["centerMm"]);
+    EXPECT_NE(scored["tip"]["message"].get<std::string>().find("TIP:"), std::string::npos);
+    EXPECT_EQ(scored["bag"]["status"], "assigned");
+    EXPECT_EQ(screening().store().queueCounts().decidedClear, round);
+    // The same bag again, without the threat; this decision is the bag's.
+    const json again = call("POST", "/api/v1/bags/next", sam, "{}");
+    EXPECT_EQ(again["bag"]["id"], id);
+    EXPECT_EQ(again["resumed"], true);
+    EXPECT_EQ(screening().activeTips(), 0u);
+    const json decided = call("POST", "/api/v1/bags/" + std::to_string(id) + "/decision", sam,
+                              json{{"leaseToken", again["lease"]["token"]}, {"verdict", "clear"}}.dump());
+    EXPECT_TRUE(decided.contains("decision")) << decided.dump();
+    EXPECT_EQ(screening().store().queueCounts().decidedClear, round + 1);
+  }
+  EXPECT_EQ(countAudit("tip.projected"), 2);
+  EXPECT_EQ(countAudit("tip.scored"), 2);
+  EXPECT_TRUE(screening().store().verifyAudit().ok);
+
+  const json stats = call("GET", "/api/v1/stats", boss);
+  ASSERT_EQ(stats["screeners"].size(), 1u) << stats.dump();
+  const json& row = stats["screeners"][0];
+  EXPECT_EQ(row["user"], "sam");
+  EXPECT_EQ(row["bags"], 2);
+  EXPECT_EQ(row["tipEvents"], 2);
+  EXPECT_EQ(row["tipHits"], 1);
+  EXPECT_DOUBLE_EQ(row["tipHitRate"].get<double>(), 0.5);
+  // Two events say little: the 95 % interval is wide around the half.
+  EXPECT_LT(row["tipHitRate95"][0].get<double>(), 0.2);
+  EXPECT_GT(row["tipHitRate95"][1].get<double>(), 0.8);
+  EXPECT_EQ(row["falseAlarms"], 0);
+  EXPECT_GT(row["bagsPerHour"].get<double>(), 0.0);
+  const auto csv = httpRequest(port(), "GET", "/api/v1/stats?format=csv", "", "", boss);
+  EXPECT_EQ(csv.status, 200u);
+  EXPECT_EQ(csv.body.substr(0, csv.body.find(',')), "user");
+  EXPECT_NE(csv.body.find("\n\"sam\",2,"), std::string::npos) << csv.body;
+  call("GET", "/api/v1/stats?format=xml", boss, "", 400);
+  call("GET", "/api/v1/stats", sam, "", 403);
 }
 
 TEST_F(ScreeningTest, ThirtyTwoScreenersNeverGetOneBagTwiceOnSqlite) {
