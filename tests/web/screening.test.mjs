@@ -127,3 +127,90 @@ describe(`screening in ${browserName}`, { skip: skipReason ?? false, timeout: 15
     assert.equal(replayed.status, 0, replayed.stdout + replayed.stderr);
   });
 });
+
+// A suitcase in the packer's scale, marked as packed so that threat image projection knows its materials: a
+// plastic shell, a fabric floor and a ceramic screen standing across it (the server's screening test's bag).
+function packedBag() {
+  const n = 112;
+  const spacing = 2.5;
+  const scale = 60000; // kBagValueScale
+  const extent = n * spacing;
+  const header = `NRRD0004\ntype: uint16\ndimension: 3\nsizes: ${n} ${n} ${n}\nspacings: ${spacing} ${spacing} ${spacing}\n` +
+                 "encoding: raw\nendian: little\nunveil_pack_description:=a test bag\n\n";
+  const data = Buffer.alloc(n * n * n * 2);
+  const inBox = (p, lo, hi) => p.every((v, i) => v >= lo[i] && v <= hi[i]);
+  for (let z = 0; z < n; z++) {
+    for (let y = 0; y < n; y++) {
+      for (let x = 0; x < n; x++) {
+        const p = [(x + 0.5) * spacing, (y + 0.5) * spacing, (z + 0.5) * spacing];
+        let value = 0;
+        if (inBox(p, [2, 2, 2], [extent - 2, extent - 2, extent - 2]) && !inBox(p, [5, 5, 5], [extent - 5, extent - 5, extent - 5])) value = 0.33;
+        if (inBox(p, [5, 5, 5], [extent - 5, extent - 5, 0.25 * extent])) value = 0.18;
+        if (inBox(p, [5, 0.35 * extent, 0.25 * extent], [extent - 5, 0.35 * extent + 10, 0.8 * extent])) value = 0.55;
+        data.writeUInt16LE(Math.round(value * scale), 2 * ((z * n + y) * n + x));
+      }
+    }
+  }
+  return Buffer.concat([Buffer.from(header), data]);
+}
+
+describe(`threat image projection in ${browserName}`, { skip: skipReason ?? false, timeout: 150000 }, () => {
+  let server;
+  let browser;
+  let inbox;
+
+  before(async () => {
+    const root = artifactPath("screening-tip");
+    rmSync(root, { recursive: true, force: true });
+    inbox = join(root, "inbox");
+    mkdirSync(inbox, { recursive: true });
+    server = await startServer({ demoSize: 0, extraArgs: ["--state-dir", join(root, "state"), "--inbox", inbox,
+                                                          "--tip-rate", "1", "--tip-seed", "5"] });
+    browser = await launchBrowser(VIEWPORT);
+  });
+
+  after(async () => {
+    await browser?.close();
+    await server?.stop();
+  });
+
+  test("a cleared bag with a projected threat is a miss: the threat is shown, then the bag again without it", async () => {
+    writeFileSync(join(inbox, ".bag-tip.nrrd"), packedBag());
+    spawnSync("mv", [join(inbox, ".bag-tip.nrrd"), join(inbox, "bag-tip.nrrd")]);
+    const page = await browser.context.newPage();
+    const problems = [];
+    page.on("pageerror", (error) => problems.push(`page error: ${error.message}`));
+    await page.goto(`${server.url}/?mode=screener`);
+    await page.waitForFunction(() => window.unveil?.screener?.bag, null, { timeout: 30000, polling: 100 });
+    const bag = await page.evaluate(() => window.unveil.screener.bag);
+    await page.waitForFunction((volume) => window.unveil.state?.volume === volume, `bag-${bag.id}`, { timeout: 20000 });
+    await settle(page);
+    assert.equal(await page.locator("#tip-result").isVisible(), false, "the screener is not told before deciding");
+
+    // C clears it: a miss, told with what and where; the lens opens there.
+    await page.locator("#stage").focus();
+    await page.keyboard.press("c");
+    await page.waitForFunction(() => window.unveil.screener.tip, null, { timeout: 15000 });
+    const tip = await page.evaluate(() => window.unveil.screener.tip);
+    assert.equal(tip.hit, false);
+    assert.equal(tip.centerMm.length, 3);
+    assert.match(await page.locator("#tip-result").textContent(), /^Missed\. TIP: .+ was projected here/);
+    assert.equal(await page.locator("#bag-clear").isDisabled(), true);
+    await page.waitForFunction(() => window.unveil.state?.view.lens, null, { timeout: 15000 });
+    await settle(page);
+    await screenshot(page, "screening-04-tip-revealed.png");
+    assert.equal(await page.evaluate(() => window.unveil.screener.decisions), 0, "a TIP score is not a decision");
+
+    // Enter: the same bag, without the threat, decided for real this time.
+    await page.keyboard.press("Enter");
+    await page.waitForFunction(() => !window.unveil.screener.tip && window.unveil.screener.bag, null, { timeout: 15000 });
+    assert.equal(await page.evaluate(() => window.unveil.screener.bag.id), bag.id);
+    await page.waitForFunction((volume) => window.unveil.state?.volume === volume, `bag-${bag.id}`, { timeout: 20000 });
+    await settle(page);
+    await page.locator("#stage").focus();
+    await page.keyboard.press("c");
+    await page.waitForFunction(() => window.unveil.screener.decisions === 1, null, { timeout: 15000 });
+    assert.deepEqual(problems, []);
+    await page.close();
+  });
+});

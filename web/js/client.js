@@ -9,7 +9,7 @@ import { LensOverlay } from "./lens_overlay.js";
 import { LensPanel } from "./lens_panel.js";
 import { LiveFigures } from "./live_figures.js";
 import { TransferFunctionEditor } from "./transfer_function_editor.js";
-import { focusStepBetween } from "./vec3.js";
+import { cameraFrame, focusStepBetween, projectToScreen } from "./vec3.js";
 
 const DEFAULT_LENS_RADIUS_PX = 120;
 const MIN_LENS_RADIUS_PX = 8;
@@ -162,10 +162,33 @@ export class UnveilClient {
     this.showVolumeDetails();
   }
 
+  // Opens the lens on a world point (mm) that need not be the first surface under its pixel (a threat behind
+  // items): a pick at its projection, then a focus step from the picked point to it. False when it is off screen.
+  openLensOnPoint(pointMm) {
+    const state = this.state;
+    if (!state || !this.connection.isOpen) return false;
+    const { width, height } = state.view;
+    const px = projectToScreen(cameraFrame(state.view.camera, width, height), pointMm);
+    if (!px || px[0] < 0 || px[1] < 0 || px[0] >= width || px[1] >= height) return false;
+    const sx = this.sessionSize.width / width;
+    const sy = this.sessionSize.height / height;
+    this.selectLens([px[0] * sx, px[1] * sy]);
+    this.lensOnPoint = { selectId: this.pendingSelectId, pointMm, camera: state.view.camera };
+    return true;
+  }
+
   onPicked(picked) {
     if (this.restore && picked.id === this.restore.selectId) {
       this.restoreLensSettings(picked);
       return;
+    }
+    if (this.lensOnPoint && picked.id === this.lensOnPoint.selectId) {
+      const { pointMm, camera } = this.lensOnPoint;
+      this.lensOnPoint = null;
+      if (picked.hit) {
+        const step = focusStepBetween(camera, this.sessionSize.width, this.sessionSize.height, picked.point, pointMm);
+        if (step) this.batcher.send("lens.focus", step);
+      }
     }
     if (picked.id === this.pendingSelectId) this.pendingSelectId = 0;
     if (!picked.hit) {

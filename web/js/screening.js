@@ -25,6 +25,7 @@ export class ScreenerMode {
     this.decisions = 0;
     this.pendingId = 0; // the id of the bag command waiting for its reply
     this.retryTimer = 0;
+    this.tip = null; // the scored projection shown until the screener goes on: the "decided" reply's tip
     this.panel = byId("screening-panel");
     this.panel.hidden = false;
     document.body.classList.add("screener-mode");
@@ -33,6 +34,7 @@ export class ScreenerMode {
     byId("bag-clear").addEventListener("click", () => this.decide("clear"));
     byId("bag-suspect").addEventListener("click", () => this.decide("suspect"));
     byId("marks-reset").addEventListener("click", () => this.setMarks([]));
+    byId("tip-continue").addEventListener("click", () => this.continueAfterTip());
     document.addEventListener("keydown", (event) => this.onKeyDown(event));
     setInterval(() => this.showTimer(), 1000);
     this.show();
@@ -96,6 +98,10 @@ export class ScreenerMode {
 
   onDecided(message) {
     this.pendingId = 0;
+    if (message.tip) {
+      this.onTipScored(message);
+      return;
+    }
     this.decisions++;
     const verdict = message.decision.verdict;
     this.client.flash(`Bag ${message.decision.bag}: ${verdict}${verdict === "suspect" ? " (to level 2)" : ""}.`);
@@ -107,8 +113,30 @@ export class ScreenerMode {
     this.requestNext();
   }
 
+  // A projected threat, scored: what and where it was, the lens opened on it; the same bag comes back without it
+  // once the screener goes on (Continue, or Enter).
+  onTipScored(message) {
+    const tip = message.tip;
+    this.tip = tip;
+    this.bag = message.bag ?? this.bag;
+    this.setMarks([]);
+    const result = byId("tip-result");
+    result.textContent = `${tip.hit ? "Found" : "Missed"}. ${tip.message}. The bag is shown again without it.`;
+    result.dataset.hit = String(tip.hit);
+    this.client.openLensOnPoint(tip.centerMm);
+    this.show();
+  }
+
+  continueAfterTip() {
+    if (!this.tip) return;
+    this.tip = null;
+    this.setMarks([]);
+    this.show();
+    this.requestNext();
+  }
+
   decide(verdict) {
-    if (!this.bag || this.pendingId) return;
+    if (!this.bag || this.pendingId || this.tip) return;
     if (verdict === "suspect" && this.marks.length === 0) {
       this.client.flash("Place a mark first: shift + double-click on the threat.", 4000);
       return;
@@ -123,7 +151,10 @@ export class ScreenerMode {
     const target = event.target;
     if (target instanceof HTMLInputElement || target instanceof HTMLTextAreaElement || target instanceof HTMLSelectElement) return;
     const key = event.key.toLowerCase();
-    if (key === "c") {
+    if (key === "enter" && this.tip) {
+      event.preventDefault();
+      this.continueAfterTip();
+    } else if (key === "c") {
       event.preventDefault();
       this.decide("clear");
     } else if (key === "s") {
@@ -201,8 +232,10 @@ export class ScreenerMode {
     byId("current-bag").textContent = this.bag ? `#${this.bag.id} ${this.bag.fileName}` : "none (waiting for the queue)";
     byId("mark-count").textContent = String(this.marks.length);
     byId("decision-count").textContent = String(this.decisions);
-    byId("bag-clear").disabled = !this.bag;
-    byId("bag-suspect").disabled = !this.bag;
+    byId("bag-clear").disabled = !this.bag || Boolean(this.tip);
+    byId("bag-suspect").disabled = !this.bag || Boolean(this.tip);
+    byId("tip-result").hidden = !this.tip;
+    byId("tip-continue").hidden = !this.tip;
     this.panel.dataset.bag = this.bag ? String(this.bag.id) : "";
     this.showTimer();
   }
@@ -215,6 +248,7 @@ export class ScreenerMode {
       get marks() { return mode.marks.map((m) => ({ ...m })); },
       get decisions() { return mode.decisions; },
       get queues() { return mode.queues; },
+      get tip() { return mode.tip ? { ...mode.tip } : null; },
     };
   }
 }
