@@ -210,7 +210,18 @@ describe(`threat image projection in ${browserName}`, { skip: skipReason ?? fals
     await page.locator("#stage").focus();
     await page.keyboard.press("c");
     await page.waitForFunction(() => window.unveil.screener.decisions === 1, null, { timeout: 15000 });
+
+    // The supervisor's figures count the miss.
+    const supervisor = await browser.context.newPage();
+    supervisor.on("pageerror", (error) => problems.push(`supervisor page error: ${error.message}`));
+    await supervisor.goto(`${server.url}/supervisor.html`);
+    await supervisor.waitForSelector("#performance-table tbody tr", { timeout: 15000 });
+    const figures = await supervisor.locator("#performance-table tbody tr").first().locator("td").allTextContents();
+    assert.equal(figures[1], "1", `bags: ${figures}`);
+    assert.equal(figures[6], "0 of 1", `TIP hits: ${figures}`);
+    await screenshot(supervisor, "screening-05-performance.png");
     assert.deepEqual(problems, []);
+    await supervisor.close();
     await page.close();
   });
 });

@@ -65,11 +65,12 @@ class SupervisorPage {
 
   async refresh() {
     try {
-      const [screeners, audit] = await Promise.all([getJson("/screeners"), this.fetchAudit()]);
+      const [screeners, audit, stats] = await Promise.all([getJson("/screeners"), this.fetchAudit(), getJson("/stats")]);
       this.showQueues(screeners.queues);
       this.showHoldings(screeners.holdings);
       this.showFigures(screeners.figures);
       this.showDecisions(screeners.decisions);
+      this.showPerformance(stats.screeners);
       this.showAudit(audit);
       byId("supervisor-status").textContent = `Updated ${new Date().toLocaleTimeString()}`;
       document.body.dataset.ready = "true";
@@ -97,6 +98,15 @@ class SupervisorPage {
     const now = Date.now();
     byId("holdings-table").tBodies[0].replaceChildren(...holdings.map((h) =>
       row([h.user, h.role, `#${h.bag}`, h.level, duration(now - h.assignedMs), time(h.leaseExpiresMs)], { user: h.user })));
+  }
+
+  showPerformance(screeners) {
+    const percent = (v) => (v === null || v === undefined ? "–" : `${Math.round(v * 100)} %`);
+    byId("performance-table").tBodies[0].replaceChildren(...screeners.map((s) =>
+      row([s.user, s.bags, s.bagsPerHour.toFixed(1), duration(s.medianMsPerBag), duration(s.p90MsPerBag),
+           `${s.falseAlarms} (${percent(s.falseAlarmRate)})`, `${s.tipHits} of ${s.tipEvents}`,
+           s.tipHitRate95 ? `${percent(s.tipHitRate)} (${percent(s.tipHitRate95[0])}–${percent(s.tipHitRate95[1])})` : "–",
+           s.lensBeforeHit], { user: s.user })));
   }
 
   showFigures(figures) {
