@@ -52,6 +52,7 @@ WebSocketSession<Stream>::WebSocketSession(Stream&& stream, ServerContext& conte
       wakeTimer_(strand_),
       statsTimer_(strand_),
       stallTimer_(strand_),
+      leaseTimer_(strand_),
       runner_(context.volumes, context.render, context.metrics, context.limits.protocol, context.timing,
               context.limits.sessionFrame),
       sessionId_(nextSessionId++) {}
@@ -271,8 +272,14 @@ void WebSocketSession<Stream>::handleBagCommand(protocol::BagCommand command) {
     self->context_.restQueued.fetch_sub(1);
     net::post(self->strand_, [self, reply = std::move(reply), held = std::move(held), released]() mutable {
       self->bagCommandRunning_ = false;
-      if (held) self->heldBag_ = std::move(held);
-      if (released) self->heldBag_.reset();
+      if (held) {
+        self->heldBag_ = std::move(held);
+        self->armLeaseRenewal();
+      }
+      if (released) {
+        self->heldBag_.reset();
+        self->leaseTimer_.cancel();
+      }
       if (reply["type"] == "error") self->context_.metrics.commandErrors++;
       self->queueText(reply.dump(-1, ' ', false, nlohmann::json::error_handler_t::replace));
       self->doWrite();
@@ -436,6 +443,40 @@ void WebSocketSession<Stream>::armWake(session::Clock::time_point at) {
 }
 
 template <class Stream>
+void WebSocketSession<Stream>::armLeaseRenewal() {
+  session::ScreeningService* screening = context_.screening;
+  if (screening == nullptr || !heldBag_) return;
+  leaseTimer_.expires_after(std::chrono::milliseconds(std::max<std::int64_t>(screening->settings().leaseMs / 3, 100)));
+  leaseTimer_.async_wait([self = this->shared_from_this(), screening](beast::error_code e) {
+    if (e || self->closed_ || self->closeRequested_ || !self->heldBag_) return;
+    // A bag command in flight may change what is held: the renewal waits for the next turn.
+    if (self->bagCommandRunning_) return self->armLeaseRenewal();
+    const HeldBag held = *self->heldBag_;
+    net::post(self->context_.restPool, [self, screening, held]() {
+      std::optional<nlohmann::json> lost;
+      try {
+        screening->renewLease(held.id, self->identity_, held.token);
+      } catch (const session::ApiError& error) {
+        lost = protocol::errorMessageJson(error.error(), std::nullopt);
+      } catch (const std::exception& error) {
+        spdlog::warn("session {}: renewing the lease of bag {}: {}", self->sessionId_, held.id, error.what());
+      }
+      net::post(self->strand_, [self, held, lost = std::move(lost)]() {
+        if (!self->heldBag_ || self->heldBag_->id != held.id || self->heldBag_->token != held.token) return;
+        if (lost) {
+          // Taken back (expired while the store was away, or released by a supervisor): the client is told.
+          self->heldBag_.reset();
+          self->queueText(lost->dump(-1, ' ', false, nlohmann::json::error_handler_t::replace));
+          self->doWrite();
+          return;
+        }
+        self->armLeaseRenewal();
+      });
+    });
+  });
+}
+
+template <class Stream>
 void WebSocketSession<Stream>::armStats() {
   statsTimer_.expires_after(context_.timing.statsInterval);
   statsTimer_.async_wait([self = this->shared_from_this()](beast::error_code e) {
@@ -501,6 +542,7 @@ void WebSocketSession<Stream>::finish(beast::error_code e) {
   wakeTimer_.cancel();
   statsTimer_.cancel();
   stallTimer_.cancel();
+  leaseTimer_.cancel();
   if (e && !isQuietClose(e)) spdlog::info("session {}: {}", sessionId_, e.message());
   spdlog::info("session {}: closed ({} frames, {} dropped, {} commands)", sessionId_, framesSent_, framesDropped_,
                commandsReceived_);

@@ -69,6 +69,9 @@ class WebSocketSession final : public session::RenderClient,
   void requestClose(boost::beast::websocket::close_code code, const std::string& reason);
   void armWake(session::Clock::time_point at);
   void armStats();
+  // While the session holds a bag, its lease is renewed every third of the lease time: an open session is a
+  // screener at work, however long they look without a command.
+  void armLeaseRenewal();
   void abort(const char* why);
   void finish(boost::beast::error_code ec);
   std::uint64_t queuedBytes() const;
@@ -82,6 +85,7 @@ class WebSocketSession final : public session::RenderClient,
   boost::asio::steady_timer wakeTimer_;
   boost::asio::steady_timer statsTimer_;
   boost::asio::steady_timer stallTimer_;
+  boost::asio::steady_timer leaseTimer_;
   session::SessionRunner runner_;
   std::uint64_t sessionId_;
 

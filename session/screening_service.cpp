@@ -345,6 +345,29 @@ std::size_t ScreeningService::residentBags() const {
   return resident_.size();
 }
 
+std::optional<ScreeningService::InboxFile> ScreeningService::seriesFolderState(const fs::path& folder) const {
+  std::error_code error;
+  fs::directory_iterator it(folder, fs::directory_options::skip_permission_denied, error);
+  if (error) return std::nullopt;
+  InboxFile state{0, fs::file_time_type::min(), 1};
+  std::size_t files = 0;
+  bool slices = false;
+  for (const fs::directory_iterator end; it != end; it.increment(error)) {
+    if (error || ++files > ScreeningSettings::kMaxInboxEntriesPerScan) return std::nullopt;
+    const fs::path& p = it->path();
+    if (p.filename().string().starts_with(".")) return std::nullopt;  // a slice still being written
+    if (!it->is_regular_file(error) || it->is_symlink(error)) continue;
+    const VolumeFormat* format = findVolumeFormat(p);
+    slices = slices || (format != nullptr && (format->name == "dicom" || format->name == "dicos"));
+    // Count and sizes together: a slice added or grown changes the state.
+    state.size += it->file_size(error) + 1;
+    state.time = std::max(state.time, it->last_write_time(error));
+    if (error) return std::nullopt;
+  }
+  if (!slices) return std::nullopt;
+  return state;
+}
+
 int ScreeningService::scanInbox() {
   if (inboxRoot_.empty()) return 0;
   std::lock_guard lock(inboxMutex_);
@@ -367,16 +390,22 @@ int ScreeningService::scanInbox() {
     const fs::path& p = it->path();
     // Names starting with a dot are files being written under a temporary name (rename them into place).
     if (p.filename().string().starts_with(".")) continue;
-    if (!it->is_regular_file(error)) continue;
-    if (findVolumeFormat(p) == nullptr || isSidecarOfRaw(p)) continue;
-    if (it->is_symlink(error) && !isWithinConfinement(p, inboxRoot_)) continue;
+    std::optional<InboxFile> state;
+    if (it->is_directory(error) && !it->is_symlink(error)) {
+      // A folder of DICOM or DICOS slices is one scan.
+      state = seriesFolderState(p);
+    } else if (it->is_regular_file(error) && findVolumeFormat(p) != nullptr && !isSidecarOfRaw(p) &&
+               !(it->is_symlink(error) && !isWithinConfinement(p, inboxRoot_))) {
+      state = InboxFile{it->file_size(error), it->last_write_time(error), 1};
+      if (error) state.reset();
+    }
+    if (!state) continue;
     const std::string key = p.string();
     if (inboxTaken_.count(key) != 0) {
       seen[key] = InboxFile{};
       continue;
     }
-    InboxFile now{it->file_size(error), it->last_write_time(error), 1};
-    if (error) continue;
+    InboxFile now = *state;
     if (const auto previous = inboxSeen_.find(key);
         previous != inboxSeen_.end() && previous->second.size == now.size && previous->second.time == now.time) {
       now.stableScans = previous->second.stableScans + 1;
@@ -714,8 +743,16 @@ json ScreeningService::decide(BagId id, const Identity& caller, const protocol::
   {
     std::lock_guard lock(tipMutex_);
     const auto it = tips_.find(id);
-    if (it != tips_.end() && it->second.user == actor.user && !it->second.revealed) tip = it->second.projection;
+    if (it != tips_.end() && it->second.user == actor.user && !it->second.revealed) {
+      // Taken at once: a second decision sent meanwhile is not scored again.
+      tip = it->second.projection;
+      it->second.revealed = true;
+    }
   }
+  const auto unreveal = [&] {
+    std::lock_guard lock(tipMutex_);
+    if (const auto it = tips_.find(id); it != tips_.end()) it->second.revealed = false;
+  };
   try {
     if (tip) {
       // Scored, not decided: the lease (checked and extended here) stays the screener's for the real decision.
@@ -739,11 +776,6 @@ json ScreeningService::decide(BagId id, const Identity& caller, const protocol::
                                                      {"centerMm", where},
                                                      {"radiusMm", tip->sphereRadiusMm}}},
                           nowMs());
-      {
-        std::lock_guard lock(tipMutex_);
-        const auto it = tips_.find(id);
-        if (it != tips_.end()) it->second.revealed = true;
-      }
       const auto bag = store_->getBag(id);
       return json{{"tip",
                    {{"threat", tip->threatName},
@@ -766,6 +798,7 @@ json ScreeningService::decide(BagId id, const Identity& caller, const protocol::
     unload(id);
     return json{{"decision", decisionJson(out.decision)}, {"bag", bagJson(out.bag)}};
   } catch (const StoreError& e) {
+    if (tip) unreveal();  // not scored: the next decision is
     throwApi(e);
   }
 }

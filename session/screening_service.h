@@ -153,6 +153,9 @@ class ScreeningService {
 
   void run();
   void intake(const std::filesystem::path& path);
+  // A folder of DICOM or DICOS slices in the inbox, as one scan: its file count and sizes, its newest time; nullopt
+  // for a folder without slices or with a file still being written (a name starting with a dot).
+  std::optional<InboxFile> seriesFolderState(const std::filesystem::path& folder) const;
   // Loads the bag's scan and registers its volume (evicting bags nobody holds beyond maxResidentBags).
   // With `projectFor`, the volume gets a projected threat for that screener (when one fits); a bag that has one
   // already gets it again.

@@ -15,7 +15,7 @@ struct Settings {
   static constexpr int kMaxClients = 256;
   static constexpr int kMaxDurationSeconds = 600;
   static constexpr double kMaxRateHz = 200.0;
-  std::string mode = "session";  // "session" or "rest"
+  std::string mode = "session";  // "session", "rest" or "screening"
   std::string host = "127.0.0.1";
   std::uint16_t port = 8080;
   int clients = 1;               // sessions, or concurrent REST callers
@@ -25,6 +25,7 @@ struct Settings {
   int height = 480;
   std::string volume = "demo-bag";
   int threads = 2;               // client I/O threads
+  double bagSeconds = 5.0;       // screening: time each screener looks at a bag (orbiting) before clearing it
 };
 
 // What one client saw.
@@ -37,6 +38,10 @@ struct ClientResult {
   std::map<std::string, std::uint64_t> errorCodes;  // error replies by code, HTTP failures by status
   std::vector<double> latenciesMs;     // command (or request) to the frame that first shows it
   double activeSeconds = 0.0;
+  // Screening: bags decided, and the time from bag.next to its reply and from bag.decide to `decided`.
+  std::uint64_t decisions = 0;
+  std::vector<double> claimLatenciesMs;
+  std::vector<double> decideLatenciesMs;
   std::string failure;                 // why the client stopped early, if it did
 };
 

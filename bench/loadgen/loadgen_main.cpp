@@ -20,14 +20,18 @@ constexpr const char* kUsage = R"(usage: unveil_loadgen [options]
 
 Drives a running `unveil serve` on this machine and reports what clients see.
 
-  --mode session|rest   WebSocket sessions (default) or concurrent POST /api/v1/render callers
+  --mode session|rest|screening
+                        WebSocket sessions (default), concurrent POST /api/v1/render callers, or screeners:
+                        sessions that take bags from the queue (bag.next), look at each for --bag-seconds
+                        while orbiting, clear it and take the next, until the queue is empty
   --host HOST           server address; must be a loopback address (default 127.0.0.1)
   --port N              server port (default 8080)
   --clients N           sessions or REST callers, 1..256 (default 1)
   --duration S          seconds of load, 1..600 (default 10)
   --rate HZ             commands per second per session, 1..200 (default 30)
   --width W --height H  image size (default 640 x 480)
-  --volume ID           volume to open (default demo-bag)
+  --volume ID           volume to open (default demo-bag; screening opens each bag's)
+  --bag-seconds S       screening: seconds on a bag before clearing it, 0.1..600 (default 5)
   --threads N           client I/O threads (default 2)
   --out FILE            also write the results as JSON to FILE
 )";
@@ -69,7 +73,9 @@ int main(int argc, char** argv) {
       if (i + 1 >= argc) throw std::invalid_argument(arg + " needs a value");
       const std::string value = argv[++i];
       if (arg == "--mode") {
-        if (value != "session" && value != "rest") throw std::invalid_argument("--mode must be session or rest");
+        if (value != "session" && value != "rest" && value != "screening") {
+          throw std::invalid_argument("--mode must be session, rest or screening");
+        }
         settings.mode = value;
       } else if (arg == "--host") {
         settings.host = value;
@@ -89,6 +95,8 @@ int main(int argc, char** argv) {
         settings.volume = value;
       } else if (arg == "--threads") {
         settings.threads = static_cast<int>(number(arg, value, 1, 64));
+      } else if (arg == "--bag-seconds") {
+        settings.bagSeconds = number(arg, value, 0.1, 600);
       } else if (arg == "--out") {
         out = value;
       } else {
@@ -113,17 +121,24 @@ int main(int argc, char** argv) {
     const auto& latency = summary["latencyMs"];
     std::printf("mode %s, %d client(s), %dx%d, %.1f s%s\n", settings.mode.c_str(), settings.clients, settings.width,
                 settings.height, wall,
-                settings.mode == "session" ? (", " + std::to_string(static_cast<int>(settings.rateHz)) + " commands/s each").c_str() : "");
+                settings.mode != "rest" ? (", " + std::to_string(static_cast<int>(settings.rateHz)) + " commands/s each").c_str() : "");
     std::printf("  frames/s total %.2f, per client %.2f (%llu frames, %llu still)\n", total["framesPerSecond"].get<double>(),
                 total["framesPerSecondPerClient"].get<double>(), total["frames"].get<unsigned long long>(),
                 total["stillFrames"].get<unsigned long long>());
     std::printf("  %s latency ms: p50 %.1f  p95 %.1f  p99 %.1f  (%zu samples)\n",
-                settings.mode == "session" ? "command-to-frame" : "request", latency["p50"].get<double>(),
+                settings.mode != "rest" ? "command-to-frame" : "request", latency["p50"].get<double>(),
                 latency["p95"].get<double>(), latency["p99"].get<double>(), latency["samples"].get<std::size_t>());
     std::printf("  %.1f KiB/s, %llu commands, %llu errors\n", total["bytesPerSecond"].get<double>() / 1024.0,
                 total["commands"].get<unsigned long long>(), total["errors"].get<unsigned long long>());
     for (const auto& [code, count] : total["errorCodes"].items()) {
       std::printf("    %s: %llu\n", code.c_str(), count.get<unsigned long long>());
+    }
+    if (summary.contains("screening")) {
+      const auto& s = summary["screening"];
+      std::printf("  %llu bags decided, %.1f a minute; bag.next p50 %.1f ms p99 %.1f ms, bag.decide p50 %.1f ms p99 %.1f ms\n",
+                  s["decisions"].get<unsigned long long>(), s["decisionsPerMinute"].get<double>(),
+                  s["claimMs"]["p50"].get<double>(), s["claimMs"]["p99"].get<double>(),
+                  s["decideMs"]["p50"].get<double>(), s["decideMs"]["p99"].get<double>());
     }
     for (const auto& client : summary["perClient"]) {
       if (!client["failure"].get<std::string>().empty()) {

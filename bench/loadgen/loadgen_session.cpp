@@ -1,5 +1,7 @@
 // Session load: each client opens a volume, then orbits the camera and drives the lens at a fixed command rate,
-// matching frames to commands through the frame header's last-command id.
+// matching frames to commands through the frame header's last-command id. In screening mode each client is a
+// screener: it takes a bag (bag.next), opens its volume, looks at it for bagSeconds, clears it and takes the next,
+// until the queue is empty or the time is up.
 #include <algorithm>
 #include <atomic>
 #include <deque>
@@ -138,8 +140,27 @@ class LoadSession : public std::enable_shared_from_this<LoadSession> {
     const std::string type = j.value("type", "");
     // Replies are in order, so a newer reply always wins; a lens command is only sent after `picked` opened it.
     if (type == "hello") {
+      if (screening()) return takeBag();
       send(json{{"type", "open"}, {"id", nextId_++}, {"volume", settings_.volume}, {"width", settings_.width},
                 {"height", settings_.height}});
+    } else if (type == "bag") {
+      result.claimLatenciesMs.push_back(std::chrono::duration<double, std::milli>(Clock::now() - bagCommandAt_).count());
+      if (j["bag"].is_null()) {
+        // The queue is empty: this screener is done.
+        closing_ = true;
+        timer_.cancel();
+        return closeWhenIdle();
+      }
+      holding_ = true;
+      bagOpenedAt_ = Clock::now();
+      send(json{{"type", "open"}, {"id", nextId_++}, {"volume", j["volume"]}, {"width", settings_.width},
+                {"height", settings_.height}});
+    } else if (type == "decided") {
+      result.decideLatenciesMs.push_back(std::chrono::duration<double, std::milli>(Clock::now() - bagCommandAt_).count());
+      ++result.decisions;
+      holding_ = false;
+      deciding_ = false;
+      if (Clock::now() < endAt_) takeBag();
     } else if (type == "picked") {
       lensOpen_ = j["hit"].get<bool>();
     } else if (type == "error") {
@@ -148,6 +169,13 @@ class LoadSession : public std::enable_shared_from_this<LoadSession> {
       // A command that failed never shows in a frame.
       if (j["id"].is_number_unsigned()) sentAt_.erase(j["id"].get<std::uint64_t>());
     }
+  }
+
+  bool screening() const { return settings_.mode == "screening"; }
+
+  void takeBag() {
+    bagCommandAt_ = Clock::now();
+    send(json{{"type", "bag.next"}, {"id", nextId_++}});
   }
 
   json nextCommand() {
@@ -185,7 +213,14 @@ class LoadSession : public std::enable_shared_from_this<LoadSession> {
       timer_.cancel();
       return closeWhenIdle();
     }
-    if (queue_.size() < kMaxQueuedCommands) {
+    if (screening() && holding_ && !deciding_ &&
+        now - bagOpenedAt_ >= std::chrono::duration<double>(settings_.bagSeconds)) {
+      deciding_ = true;
+      bagCommandAt_ = now;
+      send(json{{"type", "bag.decide"}, {"id", nextId_++}, {"verdict", "clear"}});
+    }
+    // A screener between bags sends no view commands.
+    if (queue_.size() < kMaxQueuedCommands && (!screening() || (holding_ && !deciding_))) {
       const json command = nextCommand();
       sentAt_[command["id"].get<std::uint64_t>()] = now;
       ++result.commands;
@@ -239,6 +274,10 @@ class LoadSession : public std::enable_shared_from_this<LoadSession> {
   bool writing_ = false;
   bool started_ = false;
   bool lensOpen_ = false;
+  bool holding_ = false;   // screening: a bag is taken and its volume open
+  bool deciding_ = false;  // screening: bag.decide sent, `decided` not yet back
+  Clock::time_point bagOpenedAt_;
+  Clock::time_point bagCommandAt_;
   bool closing_ = false;
   bool closeSent_ = false;
   bool done_ = false;

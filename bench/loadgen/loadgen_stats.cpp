@@ -19,7 +19,8 @@ double percentile(std::vector<double> values, double p) {
 json summarize(const Settings& settings, const std::vector<ClientResult>& results, double wallSeconds) {
   json perClient = json::array();
   std::vector<double> latencies;
-  std::uint64_t frames = 0, bytes = 0, errors = 0, commands = 0, still = 0;
+  std::uint64_t frames = 0, bytes = 0, errors = 0, commands = 0, still = 0, decisions = 0;
+  std::vector<double> claims, decides;
   json errorCodes = json::object();
   for (const ClientResult& r : results) {
     const double seconds = r.activeSeconds > 0 ? r.activeSeconds : wallSeconds;
@@ -37,10 +38,13 @@ json summarize(const Settings& settings, const std::vector<ClientResult>& result
     errors += r.errors;
     commands += r.commands;
     still += r.stillFrames;
+    decisions += r.decisions;
+    claims.insert(claims.end(), r.claimLatenciesMs.begin(), r.claimLatenciesMs.end());
+    decides.insert(decides.end(), r.decideLatenciesMs.begin(), r.decideLatenciesMs.end());
     for (const auto& [code, count] : r.errorCodes) errorCodes[code] = errorCodes.value(code, 0ull) + count;
   }
   const double n = static_cast<double>(std::max<std::size_t>(1, results.size()));
-  return json{{"mode", settings.mode},
+  json out{{"mode", settings.mode},
               {"clients", settings.clients},
               {"durationSeconds", wallSeconds},
               {"width", settings.width},
@@ -62,6 +66,17 @@ json summarize(const Settings& settings, const std::vector<ClientResult>& result
                 {"p99", percentile(latencies, 99)},
                 {"samples", latencies.size()}}},
               {"perClient", perClient}};
+  if (settings.mode == "screening") {
+    out["rateHz"] = settings.rateHz;
+    out["screening"] = json{{"bagSeconds", settings.bagSeconds},
+                            {"decisions", decisions},
+                            {"decisionsPerMinute", 60.0 * static_cast<double>(decisions) / wallSeconds},
+                            {"claimMs", {{"p50", percentile(claims, 50)}, {"p99", percentile(claims, 99)},
+                                         {"samples", claims.size()}}},
+                            {"decideMs", {{"p50", percentile(decides, 50)}, {"p99", percentile(decides, 99)},
+                                          {"samples", decides.size()}}}};
+  }
+  return out;
 }
 
 }  // namespace unveil::loadgen

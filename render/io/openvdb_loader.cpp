@@ -123,6 +123,16 @@ class LayoutChecker {
     if (!in_) truncated();
     position_ = offset;
   }
+  // The metadata types OpenVDB reads as one value of the type's size (its own registrations, less the strings and
+  // the delayed-load records, whose length is their own).
+  static bool isFixedSizeMetadata(const std::string& typeName) {
+    static const char* kFixed[] = {"bool",  "double", "float", "int32", "int64", "vec2i", "vec2s", "vec2d",
+                                   "vec3i", "vec3s",  "vec3d", "vec4i", "vec4s", "vec4d", "mat4s", "mat4d"};
+    for (const char* name : kFixed) {
+      if (typeName == name) return openvdb::Metadata::isRegisteredType(typeName);
+    }
+    return false;
+  }
   void skipMetaMap(std::uint64_t bound) {
     const std::uint32_t count = readU32(bound);
     for (std::uint32_t i = 0; i < count; ++i) {
@@ -132,7 +142,7 @@ class LayoutChecker {
       // OpenVDB reads a value of a registered fixed-size type as sizeof the type whatever length the file gives,
       // so a length that differs would put its reader somewhere else than this walk (found by fuzzing: a name
       // length read from the middle of a string allocated 1.7 GB).
-      if (typeName != openvdb::StringMetadata::staticTypeName() && openvdb::Metadata::isRegisteredType(typeName)) {
+      if (isFixedSizeMetadata(typeName)) {
         const openvdb::Metadata::Ptr value = openvdb::Metadata::createMetadata(typeName);
         if (value->size() != valueBytes) {
           throwVolumeError(path_, "OpenVDB file is corrupt: metadata of type " + printable(typeName) + " holds " +

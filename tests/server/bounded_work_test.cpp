@@ -176,7 +176,8 @@ TEST(BoundedWorkTest, HealthIsUnhealthyWhileAWorkerIsStuck) {
   EXPECT_NE(health["reason"].get<std::string>().find("restart"), std::string::npos);
   EXPECT_GT(health["longestRenderTurnMs"].get<int>(), 50);
   gate.release();
-  EXPECT_EQ(bench.get("/api/v1/health").result_int(), 200);
+  // Healthy again once the worker's turn has ended (release only lets it go).
+  EXPECT_TRUE(testing::waitUntil([&] { return bench.get("/api/v1/health").result_int() == 200; }, 10s));
 }
 
 TEST(BoundedWorkTest, VolumeMemoryBudgetRefusesLoadsBeyondIt) {

@@ -48,7 +48,7 @@ TEST(OpenApi, EveryDocumentedOperationIsRouted) {
   const StaticFiles files(web.path());
   AccessGuard access(AccessConfig{}, false);
   const Router router(services, files, access);
-  const Caller caller{session::anonymousIdentity(), "127.0.0.1"};
+  const Caller caller{session::anonymousIdentity(), "127.0.0.1", {}};
   for (const auto& [path, operations] : openApiDocument()["paths"].items()) {
     for (const auto& [method, operation] : operations.items()) {
       EXPECT_TRUE(routed.count({method, path})) << method << " " << path;
@@ -77,7 +77,7 @@ TEST(OpenApi, ServedByTheRouter) {
   const StaticFiles files(web.path());
   AccessGuard access(AccessConfig{}, false);
   const Router router(services, files, access);
-  const Caller caller{session::anonymousIdentity(), "127.0.0.1"};
+  const Caller caller{session::anonymousIdentity(), "127.0.0.1", {}};
   const HttpResponse res = router.handle(HttpRequest{http::verb::get, "/api/v1/openapi.json", 11}, caller);
   ASSERT_EQ(res.result_int(), 200);
   EXPECT_EQ(nlohmann::json::parse(res.body()), openApiDocument());

@@ -444,6 +444,83 @@ void runConcurrentScreeners(ScreeningTest& test, std::uint16_t port, session::Sc
   (void)test;
 }
 
+// A scanner that writes DICOM writes a folder of slices: the folder is one bag, taken once it stops changing.
+TEST_F(ScreeningTest, AFolderOfDicomSlicesInTheInboxIsOneBag) {
+  const fs::path lung = fs::path(UNVEIL_SHARED_DATA_DIR) / "ct/lung_ct_cptac-lscc_C3N-00247";
+  if (!fs::exists(lung / "000075.dcm")) GTEST_SKIP() << "shared data missing under " << UNVEIL_SHARED_DATA_DIR;
+  const fs::path inbox = dir_.path() / "inbox";
+  fs::create_directories(inbox / ".series-0001");
+  ServerConfig c = config();
+  c.screening.inboxDir = inbox;
+  start(c);
+  for (const char* slice : {"000075.dcm", "000096.dcm"}) fs::copy_file(lung / slice, inbox / ".series-0001" / slice);
+  EXPECT_EQ(screening().scanInbox(), 0) << "a folder under a dot name is still being written";
+  fs::rename(inbox / ".series-0001", inbox / "series-0001");
+  screening().scanInbox();
+  // A slice more: the folder is still growing, so the listing starts over.
+  fs::copy_file(lung / "000038.dcm", inbox / "series-0001" / "000038.dcm");
+  ASSERT_TRUE(testing::waitUntil(
+      [&] {
+        screening().scanInbox();
+        return screening().store().queueCounts().level1.queued + screening().store().queueCounts().rejected > 0;
+      },
+      20s));
+  for (int i = 0; i < 3; ++i) EXPECT_EQ(screening().scanInbox(), 0) << "taken once";
+  const json bags = call("GET", "/api/v1/bags", as("sam", "screener"));
+  ASSERT_EQ(bags["bags"].size(), 1u) << bags.dump();
+  EXPECT_EQ(bags["bags"][0]["status"], "queued") << bags.dump();
+  EXPECT_EQ(bags["bags"][0]["fileName"], "series-0001");
+  const json next = call("POST", "/api/v1/bags/next", as("sam", "screener"), "{}");
+  const json volume = call("GET", "/api/v1/volumes/" + next["volume"].get<std::string>(), as("sam", "screener"));
+  EXPECT_EQ(volume["dims"], json::array({512, 512, 3})) << volume.dump();
+}
+
+// A session that holds a bag keeps it however long the screener looks without a command: the session renews the
+// lease (here 1 s, the store's shortest) while it is open; once it closes, the lease runs out and the bag goes back to the queue.
+TEST_F(ScreeningTest, AnOpenSessionKeepsItsBagBeyondTheLeaseTime) {
+  ServerConfig c = config();
+  c.screening.leaseMs = 1000;
+  start(c);
+  call("POST", "/api/v1/bags?format=nrrd", as("scanner", "automation"), testing::makeNrrdBytes(16), 201,
+       "application/octet-stream");
+  {
+    testing::WsClient::Options options;
+    options.headers = as("sam", "screener");
+    testing::WsClient client(port(), options);
+    client.send(R"({"type": "bag.next", "id": 1})");
+    const auto taken = client.nextOfType("bag", 20s);
+    ASSERT_TRUE(taken);
+    ASSERT_FALSE((*taken)["bag"].is_null());
+    std::this_thread::sleep_for(3500ms);  // three and a half lease times without a command
+    screening().store().sweepExpiredLeases(screening::TimeMs{std::chrono::duration_cast<std::chrono::milliseconds>(
+        std::chrono::system_clock::now().time_since_epoch()).count()});
+    EXPECT_EQ(countAudit("lease.expired"), 0);
+    EXPECT_GE(countAudit("lease.renewed"), 2);
+    client.send(R"({"type": "bag.decide", "id": 2, "verdict": "clear"})");
+    const auto decided = client.nextOfType("decided", 20s);
+    ASSERT_TRUE(decided);
+    EXPECT_EQ((*decided)["bag"]["status"], "decided");
+  }
+  // A second bag, taken and left with the session closed: it goes back.
+  call("POST", "/api/v1/bags?format=nrrd", as("scanner", "automation"), testing::makeNrrdBytes(16), 201,
+       "application/octet-stream");
+  {
+    testing::WsClient::Options options;
+    options.headers = as("sam", "screener");
+    testing::WsClient client(port(), options);
+    client.send(R"({"type": "bag.next", "id": 1})");
+    ASSERT_TRUE(client.nextOfType("bag", 20s));
+  }
+  ASSERT_TRUE(testing::waitUntil(
+      [&] {
+        screening().store().sweepExpiredLeases(screening::TimeMs{std::chrono::duration_cast<std::chrono::milliseconds>(
+            std::chrono::system_clock::now().time_since_epoch()).count()});
+        return screening().store().queueCounts().level1.queued == 1;
+      },
+      10s));
+  EXPECT_EQ(countAudit("lease.expired"), 1);
+}
+
 // Threat image projection in the queue: with --tip-rate 1 every level-1 assignment carries a threat the screener is
 // not told about; the decision on it is scored (a clear is a miss, a mark at the threat a hit), answered with the
 // threat and where it is, and the same bag comes back without the threat to be decided for real. The figures
