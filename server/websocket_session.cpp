@@ -463,6 +463,8 @@ void WebSocketSession<Stream>::armLeaseRenewal() {
       }
       net::post(self->strand_, [self, held, lost = std::move(lost)]() {
         if (!self->heldBag_ || self->heldBag_->id != held.id || self->heldBag_->token != held.token) return;
+        // A bag command that ran meanwhile (a decision) says what is held; this answer may predate it.
+        if (self->bagCommandRunning_) return self->armLeaseRenewal();
         if (lost) {
           // Taken back (expired while the store was away, or released by a supervisor): the client is told.
           self->heldBag_.reset();

@@ -26,6 +26,9 @@ struct Settings {
   std::string volume = "demo-bag";
   int threads = 2;               // client I/O threads
   double bagSeconds = 5.0;       // screening: time each screener looks at a bag (orbiting) before clearing it
+  // When set, client i sends `X-Forwarded-User: <userPrefix>-<i>` (a server run with --auth proxy trusting
+  // loopback believes it): screeners are distinct users, each holding its own bag.
+  std::string userPrefix;
 };
 
 // What one client saw.

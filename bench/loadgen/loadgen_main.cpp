@@ -32,6 +32,7 @@ Drives a running `unveil serve` on this machine and reports what clients see.
   --width W --height H  image size (default 640 x 480)
   --volume ID           volume to open (default demo-bag; screening opens each bag's)
   --bag-seconds S       screening: seconds on a bag before clearing it, 0.1..600 (default 5)
+  --user-prefix NAME    client i sends X-Forwarded-User: NAME-i (for a server with --auth proxy trusting loopback)
   --threads N           client I/O threads (default 2)
   --out FILE            also write the results as JSON to FILE
 )";
@@ -97,6 +98,8 @@ int main(int argc, char** argv) {
         settings.threads = static_cast<int>(number(arg, value, 1, 64));
       } else if (arg == "--bag-seconds") {
         settings.bagSeconds = number(arg, value, 0.1, 600);
+      } else if (arg == "--user-prefix") {
+        settings.userPrefix = value;
       } else if (arg == "--out") {
         out = value;
       } else {

@@ -47,9 +47,10 @@ constexpr double kSwingDegrees = 20.0;
 
 class LoadSession : public std::enable_shared_from_this<LoadSession> {
  public:
-  LoadSession(net::io_context& ioc, const Settings& settings, Clock::time_point endAt, std::atomic<int>& doneCount)
+  LoadSession(net::io_context& ioc, const Settings& settings, Clock::time_point endAt, std::atomic<int>& doneCount,
+              int index)
       : settings_(settings), ws_(net::make_strand(ioc)), timer_(ws_.get_executor()), endAt_(endAt),
-        doneCount_(doneCount) {}
+        doneCount_(doneCount), index_(index) {}
 
   void start(const tcp::resolver::results_type& endpoints) {
     startedAt_ = Clock::now();
@@ -60,6 +61,13 @@ class LoadSession : public std::enable_shared_from_this<LoadSession> {
       beast::get_lowest_layer(self->ws_).expires_never();
       self->ws_.set_option(websocket::stream_base::timeout::suggested(beast::role_type::client));
       self->ws_.read_message_max(64u << 20);
+      if (!self->settings_.userPrefix.empty()) {
+        const std::string user = self->settings_.userPrefix + "-" + std::to_string(self->index_);
+        self->ws_.set_option(websocket::stream_base::decorator([user](websocket::request_type& request) {
+          request.set("X-Forwarded-User", user);
+          request.set("X-Forwarded-Role", "screener");
+        }));
+      }
       self->ws_.async_handshake(self->settings_.host, "/api/v1/session", [self](beast::error_code he) {
         if (he) return self->fail("handshake: " + he.message());
         self->doRead();
@@ -152,6 +160,8 @@ class LoadSession : public std::enable_shared_from_this<LoadSession> {
         return closeWhenIdle();
       }
       holding_ = true;
+      viewReady_ = false;
+      bagVolume_ = j["volume"].get<std::string>();
       bagOpenedAt_ = Clock::now();
       send(json{{"type", "open"}, {"id", nextId_++}, {"volume", j["volume"]}, {"width", settings_.width},
                 {"height", settings_.height}});
@@ -161,9 +171,14 @@ class LoadSession : public std::enable_shared_from_this<LoadSession> {
       holding_ = false;
       deciding_ = false;
       if (Clock::now() < endAt_) takeBag();
+    } else if (type == "state") {
+      // The bag's volume is open once a state names it: view commands reach it from then on.
+      if (screening() && holding_ && j.value("volume", "") == bagVolume_) viewReady_ = true;
     } else if (type == "picked") {
       lensOpen_ = j["hit"].get<bool>();
     } else if (type == "error") {
+      // The server closes a decided bag's volume under the session: expected between bags, not a failure.
+      if (screening() && j["error"].value("code", "") == "volume_removed") return;
       ++result.errors;
       ++result.errorCodes[j["error"].value("code", "?")];
       // A command that failed never shows in a frame.
@@ -213,14 +228,22 @@ class LoadSession : public std::enable_shared_from_this<LoadSession> {
       timer_.cancel();
       return closeWhenIdle();
     }
-    if (screening() && holding_ && !deciding_ &&
-        now - bagOpenedAt_ >= std::chrono::duration<double>(settings_.bagSeconds)) {
+    // The decision waits for the frames of the commands sent (a bag command does not wait for view commands
+    // still queued in the session, which would then reach a closed volume), at most a second.
+    const auto onBag = now - bagOpenedAt_;
+    const auto bagTime = std::chrono::duration<double>(settings_.bagSeconds);
+    if (screening() && holding_ && !deciding_ && onBag >= bagTime &&
+        (sentAt_.empty() || onBag >= bagTime + std::chrono::seconds(1))) {
       deciding_ = true;
       bagCommandAt_ = now;
+      // View commands not yet sent would reach a volume about to close.
+      while (queue_.size() > (writing_ ? 1u : 0u)) queue_.pop_back();
       send(json{{"type", "bag.decide"}, {"id", nextId_++}, {"verdict", "clear"}});
     }
     // A screener between bags sends no view commands.
-    if (queue_.size() < kMaxQueuedCommands && (!screening() || (holding_ && !deciding_))) {
+    const bool lookingAtBag = holding_ && viewReady_ && !deciding_ &&
+                              now - bagOpenedAt_ < std::chrono::duration<double>(settings_.bagSeconds);
+    if (queue_.size() < kMaxQueuedCommands && (!screening() || lookingAtBag)) {
       const json command = nextCommand();
       sentAt_[command["id"].get<std::uint64_t>()] = now;
       ++result.commands;
@@ -265,6 +288,7 @@ class LoadSession : public std::enable_shared_from_this<LoadSession> {
   Clock::time_point startedAt_;
   Clock::time_point nextTickAt_{};
   std::atomic<int>& doneCount_;
+  int index_;
   beast::flat_buffer buffer_;
   std::deque<std::string> queue_;
   std::map<std::uint64_t, Clock::time_point> sentAt_;
@@ -276,6 +300,8 @@ class LoadSession : public std::enable_shared_from_this<LoadSession> {
   bool lensOpen_ = false;
   bool holding_ = false;   // screening: a bag is taken and its volume open
   bool deciding_ = false;  // screening: bag.decide sent, `decided` not yet back
+  bool viewReady_ = false; // screening: a state of the bag's volume has come
+  std::string bagVolume_;
   Clock::time_point bagOpenedAt_;
   Clock::time_point bagCommandAt_;
   bool closing_ = false;
@@ -294,7 +320,7 @@ std::vector<ClientResult> runSessions(const Settings& settings) {
   std::atomic<int> doneCount{0};
   std::vector<std::shared_ptr<LoadSession>> sessions;
   for (int i = 0; i < settings.clients; ++i) {
-    sessions.push_back(std::make_shared<LoadSession>(ioc, settings, endAt, doneCount));
+    sessions.push_back(std::make_shared<LoadSession>(ioc, settings, endAt, doneCount, i + 1));
     sessions.back()->start(endpoints);
   }
   // The run is bounded: whatever is still open ten seconds after the end is abandoned.

@@ -31,6 +31,8 @@ json summarize(const Settings& settings, const std::vector<ClientResult>& result
                              {"commands", r.commands},
                              {"errors", r.errors},
                              {"latencyP50Ms", percentile(r.latenciesMs, 50)},
+                             {"activeSeconds", r.activeSeconds},
+                             {"decisions", r.decisions},
                              {"failure", r.failure}});
     latencies.insert(latencies.end(), r.latenciesMs.begin(), r.latenciesMs.end());
     frames += r.frames;

@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
 # Screening under load: SCREENERS sessions take BAGS bags from one queue (an inbox of 128^3 scans), each looks at
 # its bag for BAG_SECONDS while orbiting and clears it, against `unveil serve` (BACKEND cpu or cuda, SQLite store
-# in a fresh state folder). Prints the load generator's figures (bags a minute, bag.next and bag.decide latency,
-# frame rate while screening) and checks the store afterwards: every bag decided once, the audit chain whole.
+# in a fresh state folder, screeners told apart by a proxy header). Prints the load generator's figures (bags a
+# minute, bag.next and bag.decide latency, frame rate while screening) and checks the store afterwards: every bag
+# decided once, the audit chain whole. DURATION caps the run (seconds, default 600).
 # usage: bench/loadgen/run_screening.sh BUILD_DIR OUT_DIR [BACKEND] [SCREENERS] [BAGS] [BAG_SECONDS] [PORT]
 set -euo pipefail
 build=${1:?build dir}
@@ -38,6 +39,7 @@ for i in range(count):
 PY
 "$build/app/unveil" serve --backend "$backend" --port "$port" --demo-size 0 --log-level warn \
   --state-dir "$work/state" --inbox "$work/inbox" --max-sessions-per-client "$screeners" \
+  --auth proxy --trusted-proxy 127.0.0.1 \
   --max-resident-bags "$((screeners + 4))" > "$out/serve.log" 2>&1 &
 server=$!
 trap 'kill -TERM $server 2>/dev/null; wait $server 2>/dev/null || true; rm -rf "$work"' EXIT
@@ -47,14 +49,14 @@ for _ in $(seq 1 300); do
 done
 # The inbox is taken once its files stop growing: wait until every bag is queued.
 for _ in $(seq 1 600); do
-  queued=$(curl -s "http://127.0.0.1:$port/api/v1/bags" | python3 -c 'import json,sys; print(json.load(sys.stdin)["queues"]["level1"]["queued"])' 2>/dev/null || echo 0)
+  queued=$(curl -s -H "X-Forwarded-User: bench" "http://127.0.0.1:$port/api/v1/bags" | python3 -c 'import json,sys; print(json.load(sys.stdin)["queues"]["level1"]["queued"])' 2>/dev/null || echo 0)
   [ "$queued" -ge "$bags" ] && break
   sleep 0.2
 done
 echo "queued: $queued bags"
-"$build/bench/loadgen/unveil_loadgen" --mode screening --port "$port" --clients "$screeners" --duration 600 \
-  --bag-seconds "$bag_seconds" --rate 20 --width 640 --height 480 --out "$out/screening.json"
-curl -s "http://127.0.0.1:$port/api/v1/bags" > "$out/queues.json"
+"$build/bench/loadgen/unveil_loadgen" --mode screening --port "$port" --clients "$screeners" --duration "${DURATION:-600}" \
+  --bag-seconds "$bag_seconds" --rate 20 --width 640 --height 480 --user-prefix screener --out "$out/screening.json"
+curl -s -H "X-Forwarded-User: bench" "http://127.0.0.1:$port/api/v1/bags" > "$out/queues.json"
 kill -TERM $server
 wait $server 2>/dev/null || true
 "$build/app/unveil" audit verify --state-dir "$work/state" > "$out/audit.txt" 2>&1 && echo "audit chain: ok" || echo "audit chain: FAILED"
