@@ -476,21 +476,24 @@ TEST_F(ScreeningTest, AFolderOfDicomSlicesInTheInboxIsOneBag) {
 }
 
 // A session that holds a bag keeps it however long the screener looks without a command: the session renews the
-// lease (here 1 s, the store's shortest) while it is open; once it closes, the lease runs out and the bag goes back to the queue.
+// lease (here 1 s, the store's shortest) while it is open; once it closes, the lease runs out and the bag goes back
+// to the queue.
 TEST_F(ScreeningTest, AnOpenSessionKeepsItsBagBeyondTheLeaseTime) {
   ServerConfig c = config();
   c.screening.leaseMs = 1000;
   start(c);
   call("POST", "/api/v1/bags?format=nrrd", as("scanner", "automation"), testing::makeNrrdBytes(16), 201,
        "application/octet-stream");
-  {
-    testing::WsClient::Options options;
-    options.headers = as("sam", "screener");
-    testing::WsClient client(port(), options);
+  testing::WsClient::Options sam;
+  sam.headers = as("sam", "screener");
+  const auto takeBag = [](testing::WsClient& client) {
     client.send(R"({"type": "bag.next", "id": 1})");
     const auto taken = client.nextOfType("bag", 20s);
-    ASSERT_TRUE(taken);
-    ASSERT_FALSE((*taken)["bag"].is_null());
+    return taken && !(*taken)["bag"].is_null();
+  };
+  {
+    testing::WsClient client(port(), sam);
+    ASSERT_TRUE(takeBag(client));
     std::this_thread::sleep_for(3500ms);  // three and a half lease times without a command
     screening().store().sweepExpiredLeases(screening::TimeMs{std::chrono::duration_cast<std::chrono::milliseconds>(
         std::chrono::system_clock::now().time_since_epoch()).count()});
@@ -505,11 +508,8 @@ TEST_F(ScreeningTest, AnOpenSessionKeepsItsBagBeyondTheLeaseTime) {
   call("POST", "/api/v1/bags?format=nrrd", as("scanner", "automation"), testing::makeNrrdBytes(16), 201,
        "application/octet-stream");
   {
-    testing::WsClient::Options options;
-    options.headers = as("sam", "screener");
-    testing::WsClient client(port(), options);
-    client.send(R"({"type": "bag.next", "id": 1})");
-    ASSERT_TRUE(client.nextOfType("bag", 20s));
+    testing::WsClient client(port(), sam);
+    ASSERT_TRUE(takeBag(client));
   }
   ASSERT_TRUE(testing::waitUntil(
       [&] {

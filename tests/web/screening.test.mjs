@@ -27,6 +27,36 @@ function blockScan() {
   return Buffer.concat([Buffer.from(header), data]);
 }
 
+// A screening server with a fresh state folder and inbox under the artifacts' NAME folder, and a browser.
+async function startScreening(name, extraArgs = []) {
+  const root = artifactPath(name);
+  rmSync(root, { recursive: true, force: true });
+  const stateDir = join(root, "state");
+  const inbox = join(root, "inbox");
+  mkdirSync(inbox, { recursive: true });
+  const server = await startServer({ demoSize: 0, extraArgs: ["--state-dir", stateDir, "--inbox", inbox, ...extraArgs] });
+  const browser = await launchBrowser(VIEWPORT);
+  return { server, browser, stateDir, inbox };
+}
+
+// Puts a scan into the inbox as a scanner should: written under a dot name, then renamed into place.
+function dropIntoInbox(inbox, name, bytes) {
+  writeFileSync(join(inbox, `.${name}`), bytes);
+  spawnSync("mv", [join(inbox, `.${name}`), join(inbox, name)]);
+}
+
+// The screener page on a new tab, once the queue has handed it a bag and the bag's volume shows.
+async function openScreenerPage(browser, server, problems) {
+  const page = await browser.context.newPage();
+  page.on("pageerror", (error) => problems.push(`page error: ${error.message}`));
+  await page.goto(`${server.url}/?mode=screener`);
+  await page.waitForFunction(() => window.unveil?.screener?.bag, null, { timeout: 30000, polling: 100 });
+  const bag = await page.evaluate(() => window.unveil.screener.bag);
+  await page.waitForFunction((volume) => window.unveil.state?.volume === volume, `bag-${bag.id}`, { timeout: 20000 });
+  await settle(page);
+  return { page, bag };
+}
+
 describe(`screening in ${browserName}`, { skip: skipReason ?? false, timeout: 150000 }, () => {
   let server;
   let browser;
@@ -34,13 +64,7 @@ describe(`screening in ${browserName}`, { skip: skipReason ?? false, timeout: 15
   let inbox;
 
   before(async () => {
-    const root = artifactPath("screening");
-    rmSync(root, { recursive: true, force: true });
-    stateDir = join(root, "state");
-    inbox = join(root, "inbox");
-    mkdirSync(inbox, { recursive: true });
-    server = await startServer({ demoSize: 0, extraArgs: ["--state-dir", stateDir, "--inbox", inbox] });
-    browser = await launchBrowser(VIEWPORT);
+    ({ server, browser, stateDir, inbox } = await startScreening("screening"));
   });
 
   after(async () => {
@@ -49,21 +73,12 @@ describe(`screening in ${browserName}`, { skip: skipReason ?? false, timeout: 15
   });
 
   test("inbox to decision: the screener marks and decides, the supervisor sees it", async () => {
-    // A scan written under a dot name and renamed into place, as the inbox asks.
-    writeFileSync(join(inbox, ".bag-0001.nrrd"), blockScan());
-    spawnSync("mv", [join(inbox, ".bag-0001.nrrd"), join(inbox, "bag-0001.nrrd")]);
-
-    const page = await browser.context.newPage();
+    dropIntoInbox(inbox, "bag-0001.nrrd", blockScan());
     const problems = [];
-    page.on("pageerror", (error) => problems.push(`page error: ${error.message}`));
-    await page.goto(`${server.url}/?mode=screener`);
     // The queue hands the bag to the screener and its volume opens by itself.
-    await page.waitForFunction(() => window.unveil?.screener?.bag, null, { timeout: 30000, polling: 100 });
-    const bag = await page.evaluate(() => window.unveil.screener.bag);
+    const { page, bag } = await openScreenerPage(browser, server, problems);
     assert.equal(bag.fileName, "bag-0001.nrrd");
     assert.equal(bag.status, "assigned");
-    await page.waitForFunction((volume) => window.unveil.state?.volume === volume, `bag-${bag.id}`, { timeout: 20000 });
-    await settle(page);
     assert.match(await page.locator("#current-bag").textContent(), /bag-0001\.nrrd/);
 
     // Shift + double-click on the block: a mark, drawn where it was placed.
@@ -160,13 +175,7 @@ describe(`threat image projection in ${browserName}`, { skip: skipReason ?? fals
   let inbox;
 
   before(async () => {
-    const root = artifactPath("screening-tip");
-    rmSync(root, { recursive: true, force: true });
-    inbox = join(root, "inbox");
-    mkdirSync(inbox, { recursive: true });
-    server = await startServer({ demoSize: 0, extraArgs: ["--state-dir", join(root, "state"), "--inbox", inbox,
-                                                          "--tip-rate", "1", "--tip-seed", "5"] });
-    browser = await launchBrowser(VIEWPORT);
+    ({ server, browser, inbox } = await startScreening("screening-tip", ["--tip-rate", "1", "--tip-seed", "5"]));
   });
 
   after(async () => {
@@ -175,16 +184,9 @@ describe(`threat image projection in ${browserName}`, { skip: skipReason ?? fals
   });
 
   test("a cleared bag with a projected threat is a miss: the threat is shown, then the bag again without it", async () => {
-    writeFileSync(join(inbox, ".bag-tip.nrrd"), packedBag());
-    spawnSync("mv", [join(inbox, ".bag-tip.nrrd"), join(inbox, "bag-tip.nrrd")]);
-    const page = await browser.context.newPage();
+    dropIntoInbox(inbox, "bag-tip.nrrd", packedBag());
     const problems = [];
-    page.on("pageerror", (error) => problems.push(`page error: ${error.message}`));
-    await page.goto(`${server.url}/?mode=screener`);
-    await page.waitForFunction(() => window.unveil?.screener?.bag, null, { timeout: 30000, polling: 100 });
-    const bag = await page.evaluate(() => window.unveil.screener.bag);
-    await page.waitForFunction((volume) => window.unveil.state?.volume === volume, `bag-${bag.id}`, { timeout: 20000 });
-    await settle(page);
+    const { page, bag } = await openScreenerPage(browser, server, problems);
     assert.equal(await page.locator("#tip-result").isVisible(), false, "the screener is not told before deciding");
 
     // C clears it: a miss, told with what and where; the lens opens there.
