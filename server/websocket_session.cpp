@@ -204,6 +204,16 @@ void WebSocketSession<Stream>::handleText(std::string text) {
   }
   try {
     if (auto bagCommand = protocol::parseBagCommand(json)) {
+      const bool queued = runner_.controller().hasQueuedInput();
+      const std::uint64_t started = stepsStarted_.load();
+      if ((queued || started > stepsDelivered_) && !deferredBagCommand_ && !bagCommandRunning_) {
+        deferredBagCommand_ = std::move(*bagCommand);
+        // Queued commands go into the next step; commands already taken are in the step under way.
+        deferredUntilStep_ = queued ? started + 1 : started;
+        stepsSinceDeferred_ = 0;
+        if (queued) requestRender();
+        return;
+      }
       handleBagCommand(std::move(*bagCommand));
       return;
     }
@@ -227,7 +237,7 @@ void WebSocketSession<Stream>::handleBagCommand(protocol::BagCommand command) {
   session::ScreeningService* screening = context_.screening;
   if (screening == nullptr) return fail("store_unavailable", "this server runs without a screening store");
   // One at a time per session, so that a decision never overtakes the claim it belongs to.
-  if (bagCommandRunning_) return fail(ec::kBusy, "the previous bag command is still running");
+  if (bagCommandRunning_ || deferredBagCommand_) return fail(ec::kBusy, "the previous bag command is still running");
   auto* decide = std::get_if<protocol::DecisionRequest>(&command.body);
   if (decide != nullptr) {
     if (!heldBag_) return fail("lease_lost", "this session holds no bag; take one with bag.next");
@@ -313,15 +323,18 @@ void WebSocketSession<Stream>::requestRender() {
 template <class Stream>
 void WebSocketSession<Stream>::runOnWorker(session::WorkerContext& worker) {
   if (closed_) return;
+  const std::uint64_t step = ++stepsStarted_;
   session::SessionDelivery delivery = runner_.runOnWorker(worker, *this);
-  if (delivery.runAgain) context_.render.schedule(this->shared_from_this());
-  net::post(strand_, [self = this->shared_from_this(), delivery = std::move(delivery)]() mutable {
-    self->deliver(std::move(delivery));
+  const bool runAgain = delivery.runAgain;
+  // Posted before the next step is scheduled: deliveries reach the strand in the order of their steps.
+  net::post(strand_, [self = this->shared_from_this(), delivery = std::move(delivery), step]() mutable {
+    self->deliver(std::move(delivery), step);
   });
+  if (runAgain) context_.render.schedule(this->shared_from_this());
 }
 
 template <class Stream>
-void WebSocketSession<Stream>::deliver(session::SessionDelivery delivery) {
+void WebSocketSession<Stream>::deliver(session::SessionDelivery delivery, std::uint64_t step) {
   // Records of a session on a bag go to the audit writer even when the client has gone.
   if (context_.screening != nullptr) {
     for (auto& note : delivery.audit) {
@@ -330,6 +343,13 @@ void WebSocketSession<Stream>::deliver(session::SessionDelivery delivery) {
   }
   if (closed_ || closeRequested_) return;
   for (auto& reply : delivery.replies) queueText(std::move(reply));
+  stepsDelivered_ = std::max(stepsDelivered_, step);
+  if (deferredBagCommand_ && step >= deferredUntilStep_ &&
+      (!runner_.controller().hasQueuedInput() || ++stepsSinceDeferred_ >= kMaxStepsDeferred)) {
+    protocol::BagCommand command = std::move(*deferredBagCommand_);
+    deferredBagCommand_.reset();
+    handleBagCommand(std::move(command));
+  }
   if (delivery.state) pendingState_ = std::move(delivery.state);
   if (delivery.frame) {
     ++framesRendered_;

@@ -63,7 +63,7 @@ class WebSocketSession final : public session::RenderClient,
   bool takeCommandToken(session::Clock::time_point now);
   void queueText(std::string text);
   void requestRender();
-  void deliver(session::SessionDelivery delivery);
+  void deliver(session::SessionDelivery delivery, std::uint64_t step);
   void doWrite();
   void onWrite(boost::beast::error_code ec, std::size_t bytes, bool wasFrame);
   void requestClose(boost::beast::websocket::close_code code, const std::string& reason);
@@ -123,6 +123,15 @@ class WebSocketSession final : public session::RenderClient,
   };
   std::optional<HeldBag> heldBag_;
   bool bagCommandRunning_ = false;
+  // A bag command that came while view commands sent before it were queued or in a step not yet delivered: it
+  // runs once the step that holds them is delivered and nothing is queued any more (or after kMaxStepsDeferred
+  // steps), so that a decision never overtakes the commands sent before it.
+  static constexpr int kMaxStepsDeferred = 8;
+  std::optional<protocol::BagCommand> deferredBagCommand_;
+  std::uint64_t deferredUntilStep_ = 0;
+  int stepsSinceDeferred_ = 0;
+  std::atomic<std::uint64_t> stepsStarted_{0};  // counted on the workers
+  std::uint64_t stepsDelivered_ = 0;            // the newest step delivered (strand)
 };
 
 }  // namespace unveil::server

@@ -723,9 +723,15 @@ json ScreeningService::nextBag(const Identity& caller, const protocol::NextBagRe
         spdlog::warn("bag {} rejected at assignment: {}", claim->bag.id, reason);
         continue;
       }
+      // A slow load (a large scan, a busy decoder) used up part of the lease before the screener saw the bag:
+      // the lease counts from now.
+      std::int64_t expiresMs = claim->lease.expiresMs;
+      if (expiresMs - nowMs() < settings_.leaseMs * 2 / 3) {
+        expiresMs = store_->renewLease(claim->bag.id, actor, claim->lease.token, settings_.leaseMs, nowMs()).expiresMs;
+      }
       return json{{"bag", bagJson(claim->bag)},
                   {"volume", volumeIdFor(claim->bag.id)},
-                  {"lease", {{"token", claim->lease.token}, {"expiresMs", claim->lease.expiresMs}}},
+                  {"lease", {{"token", claim->lease.token}, {"expiresMs", expiresMs}}},
                   {"resumed", claim->resumed},
                   {"queues", countsJson(store_->queueCounts())}};
     }
@@ -788,6 +794,8 @@ json ScreeningService::decide(BagId id, const Identity& caller, const protocol::
                   {"leaseExpiresMs", lease.expiresMs},
                   {"bag", bag ? bagJson(*bag) : json(nullptr)}};
     }
+    // The session's records of the bag (its commands, its still frames) precede the decision in the trail.
+    flushAudit();
     const screening::DecisionOutcome out =
         store_->decide(id, storeActor(caller), request.leaseToken, verdict, storeMarks(request.marks), nowMs());
     // Decided here: the next eyes (level 2) load it again when they take it, without any projected threat.

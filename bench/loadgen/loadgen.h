@@ -45,6 +45,7 @@ struct ClientResult {
   std::uint64_t decisions = 0;
   std::vector<double> claimLatenciesMs;
   std::vector<double> decideLatenciesMs;
+  std::vector<double> firstFrameLatenciesMs;  // from bag.next to the first frame of the bag's volume
   std::string failure;                 // why the client stopped early, if it did
 };
 

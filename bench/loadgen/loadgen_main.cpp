@@ -142,6 +142,8 @@ int main(int argc, char** argv) {
                   s["decisions"].get<unsigned long long>(), s["decisionsPerMinute"].get<double>(),
                   s["claimMs"]["p50"].get<double>(), s["claimMs"]["p99"].get<double>(),
                   s["decideMs"]["p50"].get<double>(), s["decideMs"]["p99"].get<double>());
+      std::printf("  bag.next to the bag's first frame: p50 %.1f ms p99 %.1f ms\n",
+                  s["nextToFirstFrameMs"]["p50"].get<double>(), s["nextToFirstFrameMs"]["p99"].get<double>());
     }
     for (const auto& client : summary["perClient"]) {
       if (!client["failure"].get<std::string>().empty()) {

@@ -124,6 +124,10 @@ class LoadSession : public std::enable_shared_from_this<LoadSession> {
       return fail(std::string("bad frame: ") + ex.what());
     }
     if (closing_) return;
+    if (screening() && viewReady_ && !firstFrameSeen_) {
+      firstFrameSeen_ = true;
+      result.firstFrameLatenciesMs.push_back(std::chrono::duration<double, std::milli>(now - claimAt_).count());
+    }
     ++result.frames;
     result.bytes += bytes;
     if (header.flags & protocol::FrameHeader::kStill) ++result.stillFrames;
@@ -161,6 +165,8 @@ class LoadSession : public std::enable_shared_from_this<LoadSession> {
       }
       holding_ = true;
       viewReady_ = false;
+      firstFrameSeen_ = false;
+      claimAt_ = bagCommandAt_;
       bagVolume_ = j["volume"].get<std::string>();
       bagOpenedAt_ = Clock::now();
       send(json{{"type", "open"}, {"id", nextId_++}, {"volume", j["volume"]}, {"width", settings_.width},
@@ -302,6 +308,8 @@ class LoadSession : public std::enable_shared_from_this<LoadSession> {
   bool deciding_ = false;  // screening: bag.decide sent, `decided` not yet back
   bool viewReady_ = false; // screening: a state of the bag's volume has come
   std::string bagVolume_;
+  bool firstFrameSeen_ = false;
+  Clock::time_point claimAt_;
   Clock::time_point bagOpenedAt_;
   Clock::time_point bagCommandAt_;
   bool closing_ = false;

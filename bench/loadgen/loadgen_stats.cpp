@@ -20,7 +20,7 @@ json summarize(const Settings& settings, const std::vector<ClientResult>& result
   json perClient = json::array();
   std::vector<double> latencies;
   std::uint64_t frames = 0, bytes = 0, errors = 0, commands = 0, still = 0, decisions = 0;
-  std::vector<double> claims, decides;
+  std::vector<double> claims, decides, firstFrames;
   json errorCodes = json::object();
   for (const ClientResult& r : results) {
     const double seconds = r.activeSeconds > 0 ? r.activeSeconds : wallSeconds;
@@ -43,6 +43,7 @@ json summarize(const Settings& settings, const std::vector<ClientResult>& result
     decisions += r.decisions;
     claims.insert(claims.end(), r.claimLatenciesMs.begin(), r.claimLatenciesMs.end());
     decides.insert(decides.end(), r.decideLatenciesMs.begin(), r.decideLatenciesMs.end());
+    firstFrames.insert(firstFrames.end(), r.firstFrameLatenciesMs.begin(), r.firstFrameLatenciesMs.end());
     for (const auto& [code, count] : r.errorCodes) errorCodes[code] = errorCodes.value(code, 0ull) + count;
   }
   const double n = static_cast<double>(std::max<std::size_t>(1, results.size()));
@@ -76,7 +77,10 @@ json summarize(const Settings& settings, const std::vector<ClientResult>& result
                             {"claimMs", {{"p50", percentile(claims, 50)}, {"p99", percentile(claims, 99)},
                                          {"samples", claims.size()}}},
                             {"decideMs", {{"p50", percentile(decides, 50)}, {"p99", percentile(decides, 99)},
-                                          {"samples", decides.size()}}}};
+                                          {"samples", decides.size()}}},
+                            {"nextToFirstFrameMs", {{"p50", percentile(firstFrames, 50)},
+                                                    {"p99", percentile(firstFrames, 99)},
+                                                    {"samples", firstFrames.size()}}}};
   }
   return out;
 }

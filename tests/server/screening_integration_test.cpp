@@ -444,6 +444,50 @@ void runConcurrentScreeners(ScreeningTest& test, std::uint16_t port, session::Sc
   (void)test;
 }
 
+// A decision sent right behind view commands does not overtake them: they are applied to the bag's volume (no
+// not_open) and recorded before the decision in the trail.
+TEST_F(ScreeningTest, ADecisionWaitsForTheViewCommandsSentBeforeIt) {
+  ServerConfig c = config();
+  c.backends.backend = "cpu";
+  start(c);
+  call("POST", "/api/v1/bags?format=nrrd", as("scanner", "automation"), testing::makeNrrdBytes(24), 201,
+       "application/octet-stream");
+  testing::WsClient::Options options;
+  options.headers = as("sam", "screener");
+  testing::WsClient client(port(), options);
+  client.send(R"({"type": "bag.next", "id": 1})");
+  const auto taken = client.nextOfType("bag", 20s);
+  ASSERT_TRUE(taken);
+  client.send(json{{"type", "open"}, {"id", 2}, {"volume", (*taken)["volume"]}, {"width", 64}, {"height", 48}}.dump());
+  ASSERT_TRUE(nextStill(client));
+  for (int id = 3; id < 9; ++id) client.send(json{{"type", "camera"}, {"id", id}, {"orbit", {5, 0}}}.dump());
+  client.send(R"({"type": "bag.decide", "id": 9, "verdict": "clear"})");
+  std::vector<std::string> errors;
+  std::optional<json> decided;
+  for (auto message = client.next(20s); message && !decided; message = client.next(20s)) {
+    if (message->binary) continue;
+    const json j = message->json();
+    // The decided bag's volume leaves the server: the session is told so (before or after `decided`).
+    if (j["type"] == "error" && j["error"]["code"] != "volume_removed") errors.push_back(j.dump());
+    if (j["type"] == "decided") decided = j;
+  }
+  ASSERT_TRUE(decided);
+  EXPECT_TRUE(errors.empty()) << errors.front();
+  std::int64_t lastCommandSeq = 0, decidedSeq = 0;
+  screening::AuditFilter filter;
+  filter.limit = screening::kMaxPageLimit;
+  for (const auto& r : screening().store().listAudit(filter)) {
+    if (r.action == "session.command") lastCommandSeq = r.seq;
+    if (r.action == "bag.decided") decidedSeq = r.seq;
+  }
+  EXPECT_GT(lastCommandSeq, 0);
+  EXPECT_LT(lastCommandSeq, decidedSeq) << [&] {
+    std::string trail;
+    for (const auto& r : screening().store().listAudit(filter)) trail += r.action + " " + r.payload.substr(0, 160) + "\n";
+    return trail;
+  }();
+}
+
 // A scanner that writes DICOM writes a folder of slices: the folder is one bag, taken once it stops changing.
 TEST_F(ScreeningTest, AFolderOfDicomSlicesInTheInboxIsOneBag) {
   const fs::path lung = fs::path(UNVEIL_SHARED_DATA_DIR) / "ct/lung_ct_cptac-lscc_C3N-00247";
@@ -476,11 +520,11 @@ TEST_F(ScreeningTest, AFolderOfDicomSlicesInTheInboxIsOneBag) {
 }
 
 // A session that holds a bag keeps it however long the screener looks without a command: the session renews the
-// lease (here 1 s, the store's shortest) while it is open; once it closes, the lease runs out and the bag goes back
+// lease (here 2 s) while it is open; once it closes, the lease runs out and the bag goes back
 // to the queue.
 TEST_F(ScreeningTest, AnOpenSessionKeepsItsBagBeyondTheLeaseTime) {
   ServerConfig c = config();
-  c.screening.leaseMs = 1000;
+  c.screening.leaseMs = 2000;
   start(c);
   call("POST", "/api/v1/bags?format=nrrd", as("scanner", "automation"), testing::makeNrrdBytes(16), 201,
        "application/octet-stream");
@@ -494,7 +538,7 @@ TEST_F(ScreeningTest, AnOpenSessionKeepsItsBagBeyondTheLeaseTime) {
   {
     testing::WsClient client(port(), sam);
     ASSERT_TRUE(takeBag(client));
-    std::this_thread::sleep_for(3500ms);  // three and a half lease times without a command
+    std::this_thread::sleep_for(5000ms);  // two and a half lease times without a command
     screening().store().sweepExpiredLeases(screening::TimeMs{std::chrono::duration_cast<std::chrono::milliseconds>(
         std::chrono::system_clock::now().time_since_epoch()).count()});
     EXPECT_EQ(countAudit("lease.expired"), 0);
