@@ -1,5 +1,6 @@
 // OpenVDB reader: checks the file layout, reads one float or double grid and resamples it into a dense volume.
 #include <openvdb/io/Archive.h>
+#include <openvdb/io/DelayedLoadMetadata.h>
 #include <openvdb/io/GridDescriptor.h>
 #include <openvdb/io/io.h>
 #include <openvdb/openvdb.h>
@@ -75,6 +76,8 @@ class LayoutChecker {
       const auto gridEnd = static_cast<std::uint64_t>(blockPos);
       if (version >= kVersionGridCompression) readU32(gridEnd);
       skipMetaMap(gridEnd);
+      // The transform follows: OpenVDB allocates its type name's claimed length (found by fuzzing: 4 GB).
+      readString(gridEnd);
       seek(static_cast<std::uint64_t>(endPos));
     }
   }
@@ -133,6 +136,33 @@ class LayoutChecker {
     }
     return false;
   }
+  // OpenVDB's delayed-load record (a byte and a size per leaf node, each array raw or Blosc-compressed) is read
+  // by counts and lengths of its own, not by the record's length: each is checked against the record here
+  // (found by fuzzing: a compressed length of 1.6 GB was allocated). Leaves the stream at the record's end.
+  void checkDelayedLoadRecord(std::uint64_t end) {
+    const auto corrupt = [&](const std::string& what) {
+      throwVolumeError(path_, "OpenVDB file is corrupt: a delayed-load record " + what);
+    };
+    const std::uint32_t leaves = readU32(end);
+    // A leaf takes at least its 64-byte value mask in the file.
+    if (leaves > size_ / 64) corrupt("for " + std::to_string(leaves) + " leaf nodes in a " + std::to_string(size_) + "-byte file");
+    const auto array = [&](std::uint64_t rawBytes, bool mayBeAbsent) {
+      const std::uint32_t compressed = readU32(end);
+      if (mayBeAbsent && compressed == 0xFFFFFFFFu) return;
+      if (compressed == 0) return skip(rawBytes, end);
+      // Blosc's 16-byte header holds the uncompressed size at bytes 4 to 7.
+      if (compressed < 16) corrupt("with a compressed array shorter than its header");
+      const auto header = readBytes(16, end);
+      std::uint32_t uncompressed = 0;
+      std::memcpy(&uncompressed, header.data() + 4, 4);
+      if (uncompressed != rawBytes) corrupt("whose compressed array does not hold its leaves");
+      skip(compressed - 16, end);
+    };
+    array(leaves, false);
+    array(std::uint64_t{leaves} * 8, true);
+    seek(end);
+  }
+
   void skipMetaMap(std::uint64_t bound) {
     const std::uint32_t count = readU32(bound);
     for (std::uint32_t i = 0; i < count; ++i) {
@@ -148,6 +178,11 @@ class LayoutChecker {
           throwVolumeError(path_, "OpenVDB file is corrupt: metadata of type " + printable(typeName) + " holds " +
                                       std::to_string(valueBytes) + " bytes, not " + std::to_string(value->size()));
         }
+      }
+      if (typeName == openvdb::io::DelayedLoadMetadata::staticTypeName() && valueBytes != 0) {
+        if (valueBytes > bound - position_) truncated();
+        checkDelayedLoadRecord(position_ + valueBytes);
+        continue;
       }
       skip(valueBytes, bound);
     }

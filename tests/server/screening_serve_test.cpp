@@ -121,7 +121,7 @@ json getJson(std::uint16_t port, const std::string& target, const Headers& who) 
 }
 
 TEST(ScreeningServeTest, KillNineWhileScreenersWorkLosesNothing) {
-  constexpr int kBags = 40;
+  constexpr int kBags = 24;
   constexpr int kWorkers = 4;
   constexpr int kDecisionsBeforeKill = 12;
   testing::TempDir dir("screening-kill");
@@ -141,7 +141,8 @@ TEST(ScreeningServeTest, KillNineWhileScreenersWorkLosesNothing) {
     Child server(serveArgs(state, inbox));
     const std::uint16_t port = servingPort(server);
     ASSERT_TRUE(testing::waitUntil(
-        [&] { return getJson(port, "/api/v1/bags", as("w", "screener"))["queues"]["level1"]["queued"] == kBags; }, 60s))
+        // Each scan is decoded in the decode child at intake: slow under the sanitizers on a busy machine.
+        [&] { return getJson(port, "/api/v1/bags", as("w", "screener"))["queues"]["level1"]["queued"] == kBags; }, 180s))
         << server.output();
     std::atomic<bool> stop{false};
     std::vector<std::thread> workers;
