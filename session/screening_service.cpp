@@ -727,7 +727,13 @@ json ScreeningService::nextBag(const Identity& caller, const protocol::NextBagRe
       // the lease counts from now.
       std::int64_t expiresMs = claim->lease.expiresMs;
       if (expiresMs - nowMs() < settings_.leaseMs * 2 / 3) {
-        expiresMs = store_->renewLease(claim->bag.id, actor, claim->lease.token, settings_.leaseMs, nowMs()).expiresMs;
+        try {
+          expiresMs = store_->renewLease(claim->bag.id, actor, claim->lease.token, settings_.leaseMs, nowMs()).expiresMs;
+        } catch (const StoreError&) {
+          // The lease ran out while the scan loaded and the bag went back to the queue: claim again (the volume
+          // is resident now, so the next claim is quick).
+          continue;
+        }
       }
       return json{{"bag", bagJson(claim->bag)},
                   {"volume", volumeIdFor(claim->bag.id)},

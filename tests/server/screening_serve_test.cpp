@@ -121,7 +121,7 @@ json getJson(std::uint16_t port, const std::string& target, const Headers& who) 
 }
 
 TEST(ScreeningServeTest, KillNineWhileScreenersWorkLosesNothing) {
-  constexpr int kBags = 24;
+  constexpr int kBags = 40;
   constexpr int kWorkers = 4;
   constexpr int kDecisionsBeforeKill = 12;
   testing::TempDir dir("screening-kill");
