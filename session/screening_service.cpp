@@ -357,8 +357,11 @@ std::optional<ScreeningService::InboxFile> ScreeningService::seriesFolderState(c
     const fs::path& p = it->path();
     if (p.filename().string().starts_with(".")) return std::nullopt;  // a slice still being written
     if (!it->is_regular_file(error) || it->is_symlink(error)) continue;
-    const VolumeFormat* format = findVolumeFormat(p);
-    slices = slices || (format != nullptr && (format->name == "dicom" || format->name == "dicos"));
+    if (!slices) {
+      // Probed until one slice is found: the probe opens the file, and the inbox is listed every poll.
+      const VolumeFormat* format = findVolumeFormat(p);
+      slices = format != nullptr && (format->name == "dicom" || format->name == "dicos");
+    }
     // Count and sizes together: a slice added or grown changes the state.
     state.size += it->file_size(error) + 1;
     state.time = std::max(state.time, it->last_write_time(error));
@@ -1063,6 +1066,7 @@ std::string ScreeningService::statsCsv(TimeMs fromMs, TimeMs toMs) {
   out += ",tipHitRateLow95,tipHitRateHigh95\n";
   for (const auto& row : figures["screeners"]) {
     std::string line;
+    bool first = true;
     for (const char* c : kColumns) {
       const json& v = row[c];
       std::string cell;
@@ -1076,7 +1080,8 @@ std::string ScreeningService::statsCsv(TimeMs fromMs, TimeMs toMs) {
       } else if (!v.is_null()) {
         cell = v.dump();
       }
-      line += (line.empty() && c == kColumns[0] ? "" : ",") + cell;
+      line += (first ? "" : ",") + cell;
+      first = false;
     }
     const json& interval = row["tipHitRate95"];
     line += interval.is_array() ? "," + interval[0].dump() + "," + interval[1].dump() : ",,";
