@@ -168,5 +168,14 @@ TEST(ServeCommand, RejectsBadOptions) {
   EXPECT_EQ(serve.stop(0, 10s), 2);
 }
 
+// A TIP rate is a share: NaN, negative, above one or not a number is refused with a usage error.
+TEST(ServeCommand, RejectsATipRateThatIsNotAShare) {
+  for (const char* rate : {"nan", "-0.1", "1.5", "1e300", "often"}) {
+    ServeProcess serve({"--tip-rate", rate});
+    EXPECT_EQ(serve.stop(0, 10s), 2) << rate;
+    EXPECT_NE(serve.stderrText().find("--tip-rate"), std::string::npos) << rate << ": " << serve.stderrText();
+  }
+}
+
 }  // namespace
 }  // namespace unveil::server
