@@ -145,8 +145,13 @@ TEST(RenderService, RescheduleWhileRunningGivesOneMoreTurn) {
   auto client = std::make_shared<Client>();
   client->service = &service;
   client->log = &log;
+  // The worker is held so that both calls find the client queued, not already run.
+  auto gate = std::make_shared<GateClient>();
+  service.schedule(gate);
+  gate->waitEntered();
   service.schedule(client);
   service.schedule(client);  // already queued: no second entry
+  gate->open();
   ASSERT_TRUE(log.waitFor(2));
   // A last one-shot job runs after anything the client might still have had queued.
   service.runNow([](WorkerContext&) {});
