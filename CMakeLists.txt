@@ -1,5 +1,8 @@
 # unveil: headless volume rendering server with the obstruction-free fish-eye lens.
 cmake_minimum_required(VERSION 3.25)
+# Line tables, not full debug information, by default: backtraces keep file and line, and a build from nothing
+# takes about a third less time on a small machine. Pass -DCMAKE_CXX_FLAGS_RELWITHDEBINFO="-O2 -g -DNDEBUG" to debug.
+set(CMAKE_CXX_FLAGS_RELWITHDEBINFO "-O2 -g1 -DNDEBUG" CACHE STRING "C++ flags of RelWithDebInfo builds")
 project(unveil LANGUAGES CXX VERSION 0.1.0)
 
 set(CMAKE_CXX_STANDARD 20)
@@ -14,6 +17,9 @@ option(UNVEIL_WITH_CUDA "Build the CUDA backend when nvcc is found" ON)
 option(UNVEIL_WERROR "Treat compiler warnings as errors" OFF)
 option(UNVEIL_BUILD_SERVER "Build the HTTP/WebSocket server (Boost.Beast, spdlog)" ON)
 option(UNVEIL_BUILD_BENCH "Build the benchmarks and the load generator (bench/)" ON)
+# Extra flags for the transport (server/, tests/server/), whose Beast templates take most of the compile time and
+# whose speed matters little in some builds: the sanitizer build of scripts/test.sh passes -O0.
+set(UNVEIL_TRANSPORT_CXX_FLAGS "" CACHE STRING "Extra C++ flags for server/ and tests/server/")
 option(UNVEIL_FUZZ "Build only the libFuzzer targets in fuzz/ (clang: CC=clang CXX=clang++, own build folder)" OFF)
 if(NOT DEFINED CMAKE_CUDA_ARCHITECTURES)
   set(CMAKE_CUDA_ARCHITECTURES 90)

@@ -43,10 +43,12 @@ if has asan; then
   asan_dir=${UNVEIL_ASAN_BUILD_DIR:-build-asan}
   sanitize="-fsanitize=address,undefined -fno-sanitize-recover=undefined -fno-omit-frame-pointer"
   asan_build() {
-    # -O1 with line tables: readable reports at a fraction of the compile time of -O2 -g; asserts stay on.
+    # -O1 with line tables: readable reports at a fraction of the compile time of -O2 -g; asserts stay on. The
+    # transport's Beast templates at -O1 take half the build: they are compiled at -O0 (their speed is not tested).
     cmake -S . -B "$asan_dir" -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo -DCMAKE_CXX_FLAGS_RELWITHDEBINFO="-O1 -g1" \
       -DUNVEIL_WITH_CUDA=OFF -DUNVEIL_BUILD_BENCH=OFF -DCMAKE_CXX_FLAGS="$sanitize" \
-      -DCMAKE_EXE_LINKER_FLAGS="$sanitize" -DCMAKE_SHARED_LINKER_FLAGS="$sanitize" ${UNVEIL_ASAN_CMAKE_ARGS:-}
+      -DCMAKE_EXE_LINKER_FLAGS="$sanitize" -DCMAKE_SHARED_LINKER_FLAGS="$sanitize" \
+      -DUNVEIL_TRANSPORT_CXX_FLAGS=-O0 ${UNVEIL_ASAN_CMAKE_ARGS:-}
     cmake --build "$asan_dir" -j"$jobs"
   }
   timed "sanitizer build" asan_build

@@ -1,6 +1,10 @@
 # The server: the HTTP + WebSocket transport (listener, HTTP and WebSocket sessions, routing, limits) over the
 # session library.
 
+# The transport's templates dominate compile time; a build may compile this folder with other flags
+# (UNVEIL_TRANSPORT_CXX_FLAGS, top-level CMakeLists.txt).
+add_compile_options(${UNVEIL_TRANSPORT_CXX_FLAGS})
+
 # Asio and Beast compiled once here instead of in every translation unit that includes them (build time on small
 # machines); everything that uses them links unveil_net.
 add_library(unveil_net STATIC net_impl.cpp)

@@ -48,7 +48,7 @@ TEST_F(AccessTest, HostNamesOtherThanTheServersAreRefused) {
   EXPECT_EQ(rebound.status, 403u) << rebound.body;
   EXPECT_EQ(json::parse(rebound.body)["error"]["code"], "forbidden");
   EXPECT_EQ(httpRequest(port(), "GET", "/", {}, {}, {{"Host", "attacker.example"}}).status, 403u);
-  for (const std::string host : {"127.0.0.1:" + std::to_string(port()), std::string("localhost"), std::string("[::1]:9"),
+  for (const std::string& host : {"127.0.0.1:" + std::to_string(port()), std::string("localhost"), std::string("[::1]:9"),
                                  std::string("scans.example.org"), std::string("SCANS.example.org:443")}) {
     EXPECT_EQ(httpRequest(port(), "GET", "/api/v1/volumes", {}, {}, {{"Host", host}}).status, 200u) << host;
   }

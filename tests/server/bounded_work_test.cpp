@@ -78,7 +78,7 @@ class Bench {
   StaticFiles files_;
   AccessGuard access_;
   Router router_;
-  Caller caller_{session::anonymousIdentity(), "127.0.0.1"};
+  Caller caller_{session::anonymousIdentity(), "127.0.0.1", {}};
 };
 
 std::string errorCode(const HttpResponse& res) { return json::parse(res.body())["error"]["code"]; }

@@ -80,7 +80,7 @@ class RouterTest : public ::testing::Test {
   StaticFiles files_;
   AccessGuard access_;
   Router router_;
-  Caller caller_{session::anonymousIdentity(), "127.0.0.1"};
+  Caller caller_{session::anonymousIdentity(), "127.0.0.1", {}};
 };
 
 TEST_F(RouterTest, Health) {
