@@ -31,8 +31,8 @@ class RefusingServices final : public session::ApiServices {
  public:
   const session::ServiceLimits& limits() const override { return limits_; }
   nlohmann::json health() override { return {{"status", "ok"}}; }
-  nlohmann::json listVolumes() override { refuse(); }
-  nlohmann::json volumeDetails(const std::string&) override { refuse(); }
+  nlohmann::json listVolumes(const session::CallContext&) override { refuse(); }
+  nlohmann::json volumeDetails(const std::string&, const session::CallContext&) override { refuse(); }
   nlohmann::json loadVolume(const protocol::VolumeLoadRequest&) override { refuse(); }
   nlohmann::json uploadVolume(std::string_view, const std::string&, const std::optional<std::string>&) override {
     refuse();

@@ -71,7 +71,12 @@ HttpResponse getHealth(const RouteCall& call) {
   return ok(call, health, health.value("status", "") == "ok" ? 200 : 503);
 }
 
-HttpResponse getVolumes(const RouteCall& call) { return ok(call, call.services.listVolumes()); }
+// The work's view of its caller: whether the client went, and who it is (volumes it may not see stay unknown).
+session::CallContext callContext(const RouteCall& call) {
+  return session::CallContext{call.caller.clientGone, call.caller.identity ? &*call.caller.identity : nullptr};
+}
+
+HttpResponse getVolumes(const RouteCall& call) { return ok(call, call.services.listVolumes(callContext(call))); }
 
 HttpResponse postVolumes(const RouteCall& call) {
   const protocol::ProtocolLimits& limits = call.services.limits().protocol;
@@ -94,7 +99,9 @@ HttpResponse postVolumes(const RouteCall& call) {
   return ok(call, call.services.uploadVolume(call.request.body(), *format, id), 201);
 }
 
-HttpResponse getVolume(const RouteCall& call) { return ok(call, call.services.volumeDetails(call.param)); }
+HttpResponse getVolume(const RouteCall& call) {
+  return ok(call, call.services.volumeDetails(call.param, callContext(call)));
+}
 
 HttpResponse deleteVolume(const RouteCall& call) {
   call.services.deleteVolume(call.param);
@@ -106,7 +113,7 @@ HttpResponse deleteVolume(const RouteCall& call) {
 HttpResponse postRender(const RouteCall& call) {
   requireJson(call.request);
   const auto body = protocol::parseRenderRequest(parseBody(call), call.services.limits().protocol);
-  const EncodedImage image = call.services.render(body, session::CallContext{call.caller.clientGone});
+  const EncodedImage image = call.services.render(body, callContext(call));
   HttpResponse res{http::status::ok, call.request.version()};
   res.set(http::field::content_type, std::string(protocol::imageFormatContentType(body.format)));
   res.set(http::field::cache_control, "no-store");
@@ -121,7 +128,7 @@ HttpResponse postRender(const RouteCall& call) {
 HttpResponse postPick(const RouteCall& call) {
   requireJson(call.request);
   const auto body = protocol::parsePickRequest(parseBody(call), call.services.limits().protocol);
-  return ok(call, call.services.pick(body, session::CallContext{call.caller.clientGone}));
+  return ok(call, call.services.pick(body, callContext(call)));
 }
 
 HttpResponse getMetrics(const RouteCall& call) {

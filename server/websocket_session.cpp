@@ -54,7 +54,8 @@ WebSocketSession<Stream>::WebSocketSession(Stream&& stream, ServerContext& conte
       stallTimer_(strand_),
       leaseTimer_(strand_),
       runner_(context.volumes, context.render, context.metrics, context.limits.protocol, context.timing,
-              context.limits.sessionFrame),
+              context.limits.sessionFrame,
+              [this](const std::string& volumeId) { return context_.services.maySee(identity_, volumeId); }),
       sessionId_(nextSessionId++) {}
 
 template <class Stream>

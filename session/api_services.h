@@ -18,6 +18,8 @@
 
 namespace unveil::session {
 
+struct Identity;
+
 // A failure with its HTTP status; the body is the protocol's error object.
 class ApiError : public std::runtime_error {
  public:
@@ -37,6 +39,8 @@ class ApiError : public std::runtime_error {
 struct CallContext {
   // True once the client has closed its connection: work for it is stopped (checked between render bands).
   std::function<bool()> clientGone;
+  // Who calls: volumes it may not see (a bag held by another screener) are unknown to it. Null: the server itself.
+  const Identity* caller = nullptr;
 };
 
 // Every call may throw ApiError; the JSON results are the response bodies PROTOCOL.md section 4 documents.
@@ -45,8 +49,8 @@ class ApiServices {
   virtual ~ApiServices() = default;
   virtual const ServiceLimits& limits() const = 0;
   virtual nlohmann::json health() = 0;
-  virtual nlohmann::json listVolumes() = 0;
-  virtual nlohmann::json volumeDetails(const std::string& id) = 0;
+  virtual nlohmann::json listVolumes(const CallContext& call) = 0;
+  virtual nlohmann::json volumeDetails(const std::string& id, const CallContext& call) = 0;
   virtual nlohmann::json loadVolume(const protocol::VolumeLoadRequest& request) = 0;
   // format: a name of the upload format table ("nrrd", "vdb", ...); the bytes are the file's content.
   virtual nlohmann::json uploadVolume(std::string_view bytes, const std::string& format,

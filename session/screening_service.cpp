@@ -246,9 +246,33 @@ ScreeningService::ScreeningService(ScreeningSettings settings, Services& service
   spdlog::info("screening store: {} (schema {}), lease {} s, at most {} bag(s) resident{}", store_->describe(),
                store_->schemaVersion(), settings_.leaseMs / 1000, settings_.maxResidentBags,
                inboxRoot_.empty() ? std::string() : ", inbox " + inboxRoot_.string());
+  services_.setVolumeGate([this](const Identity& caller, const std::string& volumeId) { return maySee(caller, volumeId); });
 }
 
-ScreeningService::~ScreeningService() { stop(); }
+ScreeningService::~ScreeningService() {
+  services_.setVolumeGate({});
+  stop();
+}
+
+bool ScreeningService::maySee(const Identity& caller, std::string_view volumeId) const {
+  const std::optional<BagId> bag = bagIdOfVolume(volumeId);
+  if (!bag) return true;
+  switch (storeRole(caller.role)) {
+    case screening::Role::kSupervisor:
+      return true;
+    case screening::Role::kScreener:
+      break;
+    default:
+      return false;  // automation adds bags and never looks into them
+  }
+  try {
+    const std::optional<screening::Bag> stored = store_->getBag(*bag);
+    return stored && stored->holder && stored->holder->user == caller.user;
+  } catch (const StoreError& e) {
+    spdlog::warn("screening store: cannot tell who holds bag {}: {}", *bag, e.what());
+    return false;
+  }
+}
 
 void ScreeningService::start() {
   std::lock_guard lock(runMutex_);

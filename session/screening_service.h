@@ -132,6 +132,9 @@ class ScreeningService {
   nlohmann::json stats(screening::TimeMs fromMs, screening::TimeMs toMs);
   // The same as CSV, one line per screener.
   std::string statsCsv(screening::TimeMs fromMs, screening::TimeMs toMs);
+  // Whether the caller may see a volume (Services' volume gate): a bag's volume is seen by the screener who holds
+  // the bag and by supervisors (and administrators), by nobody else; other volumes by everyone.
+  bool maySee(const Identity& caller, std::string_view volumeId) const;
   // The threats projected into volumes now resident (tests, the supervisor's view); never sent to screeners.
   std::size_t activeTips() const;
 

@@ -210,19 +210,25 @@ json Services::devices() {
   return out;
 }
 
-json Services::listVolumes() {
+json Services::listVolumes(const CallContext& call) {
   json list = json::array();
-  for (const auto& record : volumes_.list()) list.push_back(volumeSummaryJson(*record));
+  for (const auto& record : volumes_.list()) {
+    if (!call.caller || maySee(*call.caller, record->id)) list.push_back(volumeSummaryJson(*record));
+  }
   return json{{"volumes", std::move(list)}};
 }
 
-VolumeHandle Services::requireVolume(const std::string& id) const {
+VolumeHandle Services::requireVolume(const std::string& id, const CallContext& call) const {
   VolumeHandle record = volumes_.find(id);
-  if (!record) throw ApiError(404, ec::kUnknownVolume, "no volume " + protocol::quoteForMessage(id), "volume");
+  if (!record || (call.caller && !maySee(*call.caller, id))) {
+    throw ApiError(404, ec::kUnknownVolume, "no volume " + protocol::quoteForMessage(id), "volume");
+  }
   return record;
 }
 
-json Services::volumeDetails(const std::string& id) { return volumeDetailsJson(*requireVolume(id)); }
+json Services::volumeDetails(const std::string& id, const CallContext& call) {
+  return volumeDetailsJson(*requireVolume(id, call));
+}
 
 std::shared_ptr<VolumeRecord> Services::registerVolume(const std::string& preferredId, Volume volume,
                                                        bool uniqueSuffix,
@@ -391,7 +397,7 @@ void Services::deleteVolume(const std::string& id) {
 
 EncodedImage Services::render(const protocol::RenderRequest& request, const CallContext& call) {
   BusyGuard guard(*this);
-  const VolumeHandle volume = requireVolume(request.volume);
+  const VolumeHandle volume = requireVolume(request.volume, call);
   const RenderView view = toRender(request.view);
   const FrameBudget& budget = limits_.restRender;
   RenderControl control;
@@ -476,7 +482,7 @@ EncodedImage Services::render(const protocol::RenderRequest& request, const Call
 
 json Services::pick(const protocol::PickRequest& request, const CallContext& call) {
   BusyGuard guard(*this);
-  const VolumeHandle volume = requireVolume(request.volume);
+  const VolumeHandle volume = requireVolume(request.volume, call);
   const RenderView view = toRender(request.view);
   const Vec2f px{static_cast<float>(request.px[0]), static_cast<float>(request.px[1])};
   if (call.clientGone && call.clientGone()) throw ApiError(499, ec::kCancelled, "the client closed the connection");

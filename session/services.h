@@ -35,8 +35,8 @@ class Services final : public ApiServices {
   nlohmann::json health() override;
   // Each device group (a GPU, or the CPU): workers, sessions, resident volumes and memory.
   nlohmann::json devices();
-  nlohmann::json listVolumes() override;
-  nlohmann::json volumeDetails(const std::string& id) override;
+  nlohmann::json listVolumes(const CallContext& call) override;
+  nlohmann::json volumeDetails(const std::string& id, const CallContext& call) override;
   nlohmann::json loadVolume(const protocol::VolumeLoadRequest& request) override;
   nlohmann::json uploadVolume(std::string_view bytes, const std::string& format,
                               const std::optional<std::string>& id) override;
@@ -63,11 +63,19 @@ class Services final : public ApiServices {
   // Loads every volume file under dir (a bad file is logged and skipped). Returns how many were added.
   int loadDirectory(const std::filesystem::path& dir);
   VolumeRegistry& volumes() { return volumes_; }
+  // Whether a caller may see a volume (REST calls, sessions opening one); without a gate every volume is seen.
+  // Set once, before the server serves (the screening service: a bag's volume is its holder's and supervisors').
+  using VolumeGate = std::function<bool(const Identity& caller, const std::string& volumeId)>;
+  void setVolumeGate(VolumeGate gate) { volumeGate_ = std::move(gate); }
+  bool maySee(const Identity& caller, const std::string& volumeId) const {
+    return !volumeGate_ || volumeGate_(caller, volumeId);
+  }
 
  private:
   // Counts a render or pick for the busy limit; 503 beyond it.
   class BusyGuard;
-  VolumeHandle requireVolume(const std::string& id) const;
+  // The volume, or 404 unknown_volume: also for one the caller may not see, so that its existence stays hidden.
+  VolumeHandle requireVolume(const std::string& id, const CallContext& call) const;
   // Options for a load confined to `confineTo` within what is left of the memory budget; the load's reservation
   // lands in `reservation`.
   LoadOptions loadOptions(const std::filesystem::path& confineTo,
@@ -84,6 +92,7 @@ class Services final : public ApiServices {
   SessionHub& sessions_;
   VolumeMemory memory_;
   std::atomic<int> restInFlight_{0};
+  VolumeGate volumeGate_;
 };
 
 nlohmann::json volumeSummaryJson(const VolumeRecord& record);

@@ -37,11 +37,16 @@ std::optional<SessionAuditNote> commandNote(const StepOutput& step) {
 }  // namespace
 
 SessionRunner::SessionRunner(VolumeRegistry& volumes, RenderService& render, Metrics& metrics,
-                             protocol::ProtocolLimits limits, SessionTiming timing, FrameBudget frameBudget)
+                             protocol::ProtocolLimits limits, SessionTiming timing, FrameBudget frameBudget,
+                             std::function<bool(const std::string& volumeId)> mayOpen)
     : render_(render),
       metrics_(metrics),
       frameBudget_(frameBudget),
-      controller_([&volumes](const std::string& id) { return volumes.find(id); }, limits, timing) {}
+      controller_(
+          [&volumes, mayOpen = std::move(mayOpen)](const std::string& id) {
+            return mayOpen && !mayOpen(id) ? VolumeHandle{} : volumes.find(id);
+          },
+          limits, timing) {}
 
 SessionDelivery SessionRunner::runOnWorker(WorkerContext& worker, RenderClient& client) {
   // The lens path search runs where the session's volume is resident: on this worker's backend when the session

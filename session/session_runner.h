@@ -3,6 +3,7 @@
 #pragma once
 
 #include <cstdint>
+#include <functional>
 #include <memory>
 #include <optional>
 #include <string>
@@ -40,8 +41,10 @@ class SessionRunner {
  public:
   // `frameBudget` bounds each frame (ServiceLimits::sessionFrame): a frame beyond its work is answered with a
   // too_much_work error, one past its deadline with deadline_exceeded.
+  // `mayOpen`, when given, says whether the session's user may see a volume: one it may not is opened as unknown.
   SessionRunner(VolumeRegistry& volumes, RenderService& render, Metrics& metrics, protocol::ProtocolLimits limits,
-                SessionTiming timing, FrameBudget frameBudget = {});
+                SessionTiming timing, FrameBudget frameBudget = {},
+                std::function<bool(const std::string& volumeId)> mayOpen = {});
 
   // Thread-safe, as SessionController::enqueue.
   SessionController& controller() { return controller_; }

@@ -115,7 +115,7 @@ TEST_F(DataDirTest, ListsEveryFormatWithItsProvenance) {
       {"sphere", {"openvdb", "sphere.vdb", "float32", nullptr, nullptr}},
   };
 
-  const json list = services_.listVolumes()["volumes"];
+  const json list = services_.listVolumes({})["volumes"];
   ASSERT_EQ(list.size(), expected.size()) << list.dump();
   for (const json& summary : list) {
     const std::string id = summary["id"];
@@ -124,7 +124,7 @@ TEST_F(DataDirTest, ListsEveryFormatWithItsProvenance) {
     EXPECT_EQ(summary["file"], expected.at(id).file) << id;
   }
   for (const auto& [id, want] : expected) {
-    const json p = services_.volumeDetails(id)["provenance"];
+    const json p = services_.volumeDetails(id, {})["provenance"];
     SCOPED_TRACE(id + ": " + p.dump());
     EXPECT_EQ(p["format"], want.format);
     EXPECT_EQ(p["file"], want.file);
@@ -189,7 +189,7 @@ TEST_F(DataDirTest, TheScanFollowsNoLinkOutOfTheDirectory) {
 
   // The seven real volumes but the lung series, whose slice leads out: six.
   EXPECT_EQ(services_.loadDirectory(d), 6);
-  const json list = services_.listVolumes()["volumes"];
+  const json list = services_.listVolumes({})["volumes"];
   for (const json& summary : list) {
     const std::string id = summary["id"];
     EXPECT_TRUE(id != "linked" && id != "detached" && id != "linked-series" && id != "lung") << id;

@@ -255,6 +255,74 @@ TEST_F(ScreeningTest, RestFlowWithRoles) {
   EXPECT_TRUE(screening().store().verifyAudit().ok);
 }
 
+// A bag's scan is for the screener holding it and for supervisors: another screener, or automation, finds no such
+// volume, by REST (list, details, render, pick) and by a session, and the holder loses it when the bag is decided.
+TEST_F(ScreeningTest, ABagsVolumeIsSeenOnlyByItsHolderAndSupervisors) {
+  ServerConfig c = config();
+  c.backends.backend = "cpu";
+  start(c);
+  const Headers scanner = as("scanner", "automation");
+  const Headers sam = as("sam", "screener");
+  const Headers eve = as("eve", "screener");
+  const Headers sue = as("sue", "supervisor");
+  call("POST", "/api/v1/bags?format=nrrd", scanner, testing::makeNrrdBytes(24), 201, "application/octet-stream");
+  const json next = call("POST", "/api/v1/bags/next", sam, "{}");
+  const std::string volume = next["volume"];
+  const std::string token = next["lease"]["token"];
+  const json view{{"width", 32}, {"height", 24}, {"camera", {{"eye", {48, -200, 48}}, {"center", {48, 48, 48}}}}};
+  json renderBody = view;
+  renderBody["volume"] = volume;
+  renderBody["format"] = "png";
+  const std::string render = renderBody.dump();
+  json pickBody = view;
+  pickBody["volume"] = volume;
+  pickBody["px"] = {16, 12};
+  const auto listed = [&](const Headers& who) {
+    const json list = call("GET", "/api/v1/volumes", who);
+    for (const json& v : list["volumes"]) {
+      if (v["id"] == volume) return true;
+    }
+    return false;
+  };
+  EXPECT_TRUE(listed(sam));
+  EXPECT_TRUE(listed(sue));
+  EXPECT_FALSE(listed(eve));
+  EXPECT_FALSE(listed(scanner));
+  call("GET", "/api/v1/volumes/" + volume, sam);
+  call("GET", "/api/v1/volumes/" + volume, sue);
+  for (const Headers& who : {eve, scanner}) {
+    EXPECT_EQ(call("GET", "/api/v1/volumes/" + volume, who, {}, 404)["error"]["code"], "unknown_volume");
+    EXPECT_EQ(call("POST", "/api/v1/render", who, render, 404)["error"]["code"], "unknown_volume");
+    EXPECT_EQ(call("POST", "/api/v1/pick", who, pickBody.dump(), 404)["error"]["code"], "unknown_volume");
+  }
+  EXPECT_EQ(httpRequest(port(), "POST", "/api/v1/render", render, "application/json", sam).status, 200u);
+  EXPECT_EQ(httpRequest(port(), "POST", "/api/v1/render", render, "application/json", sue).status, 200u);
+
+  // A session of another screener cannot open it; the holder's can.
+  const auto openAs = [&](const Headers& who) {
+    testing::WsClient::Options options;
+    options.headers = who;
+    testing::WsClient client(port(), options);
+    client.send(json{{"type", "open"}, {"id", 1}, {"volume", volume}, {"width", 32}, {"height", 24}}.dump());
+    const auto deadline = std::chrono::steady_clock::now() + 10s;
+    while (std::chrono::steady_clock::now() < deadline) {
+      const auto message = client.next(1s);
+      if (!message || message->binary) continue;
+      const json reply = message->json();
+      if (reply["type"] == "state") return std::string("opened");
+      if (reply["type"] == "error") return reply["error"]["code"].get<std::string>();
+    }
+    return std::string("nothing");
+  };
+  EXPECT_EQ(openAs(eve), "unknown_volume");
+  EXPECT_EQ(openAs(sam), "opened");
+
+  // Decided, the bag is nobody's: the screener who held it no longer sees it either.
+  call("POST", "/api/v1/bags/" + std::to_string(next["bag"]["id"].get<std::int64_t>()) + "/decision", sam,
+       json{{"leaseToken", token}, {"verdict", "clear"}}.dump());
+  EXPECT_FALSE(listed(sam));
+}
+
 TEST_F(ScreeningTest, ResidentBagsAreBounded) {
   ServerConfig c = config();
   c.screening.maxResidentBags = 2;
