@@ -18,6 +18,7 @@
 #include "render/io/volume_loader.h"
 #include "screening/audit_chain.h"
 #include "session/frame_pipeline.h"
+#include "session/screening_replay.h"
 #include "session/screening_service.h"
 #include "session/view_conversion.h"
 
@@ -89,18 +90,19 @@ int replay(const CliArgs& args) {
   for (;;) {
     const std::vector<screening::AuditRecord> page = store->listAudit(filter);
     for (const screening::AuditRecord& record : page) {
-      if (record.action != "frame.still") continue;
-      const nlohmann::json payload = nlohmann::json::parse(record.payload, nullptr, false);
-      if (!payload.is_object() || !payload.contains("view") || !payload.contains("pixelSha256")) {
-        std::fprintf(stderr, "unveil: record %lld is not a still frame record\n", static_cast<long long>(record.seq));
+      std::optional<session::RecordedStill> still;
+      try {
+        still = session::recordedStill(record, limits);
+      } catch (const std::invalid_argument& e) {
+        std::fprintf(stderr, "unveil: %s\n", e.what());
         ++mismatches;
         continue;
       }
-      const RenderView view = session::toRender(protocol::parseViewDescription(payload["view"], limits));
-      const PreparedFrame frame = prepareFrame(volume.volume, &volume.ranges, view);
+      if (!still) continue;
+      const PreparedFrame frame = prepareFrame(volume.volume, &volume.ranges, session::toRender(still->view));
       backend->render(volume, frame, image);
       const std::string replayed = session::pixelsSha256(image);
-      const std::string recorded = payload["pixelSha256"].get<std::string>();
+      const std::string& recorded = still->pixelSha256;
       const bool match = replayed == recorded;
       ++frames;
       mismatches += match ? 0 : 1;
@@ -109,7 +111,7 @@ int replay(const CliArgs& args) {
       list << nlohmann::json{{"seq", record.seq},
                              {"time", screening::formatUtcMs(record.timeMs)},
                              {"user", record.user},
-                             {"frameId", payload.value("frameId", 0)},
+                             {"frameId", still->frameId},
                              {"file", name},
                              {"recorded", recorded},
                              {"replayed", replayed},
@@ -117,7 +119,7 @@ int replay(const CliArgs& args) {
                   .dump()
            << '\n';
       std::printf("record %lld (%s, frame %llu): %s\n", static_cast<long long>(record.seq), record.user.c_str(),
-                  static_cast<unsigned long long>(payload.value("frameId", 0ull)), match ? "match" : "MISMATCH");
+                  static_cast<unsigned long long>(still->frameId), match ? "match" : "MISMATCH");
     }
     if (static_cast<int>(page.size()) < filter.limit) break;
     filter.afterSeq = page.back().seq;

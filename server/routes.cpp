@@ -249,6 +249,29 @@ HttpResponse getBag(const RouteCall& call) {
   return ok(call, screening(call).bagHistory(readId(call.param, "id", INT64_MAX)));
 }
 
+HttpResponse getBagReplay(const RouteCall& call) {
+  std::optional<std::string> user;
+  if (const auto text = queryParameter(call.query, "user")) user = std::string(*text);
+  return ok(call, screening(call).replayFrames(readId(call.param, "id", INT64_MAX), user));
+}
+
+HttpResponse getBagReplayFrame(const RouteCall& call) {
+  const auto seq = integerQuery(call, "seq", INT64_MAX);
+  if (!seq) throw ApiError(400, ec::kMissingField, "seq is required: the still frame record to render again", "seq");
+  const auto replayed = screening(call).replayFrame(readId(call.param, "id", INT64_MAX), *seq, callContext(call));
+  HttpResponse res{http::status::ok, call.request.version()};
+  res.set(http::field::content_type, "image/png");
+  res.set(http::field::cache_control, "no-store");
+  res.set("X-Recorded-Sha256", replayed.still.pixelSha256);
+  res.set("X-Replayed-Sha256", replayed.replayedSha256);
+  res.set("X-Pixels-Match", replayed.replayedSha256 == replayed.still.pixelSha256 ? "true" : "false");
+  res.set("X-Render-Ms", formatMs(replayed.png.stats.renderMs));
+  res.keep_alive(call.request.keep_alive());
+  res.body().assign(replayed.png.bytes.begin(), replayed.png.bytes.end());
+  res.prepare_payload();
+  return res;
+}
+
 HttpResponse postDecision(const RouteCall& call) {
   requireJson(call.request);
   const screening::BagId id = readId(call.param, "id", INT64_MAX);
@@ -514,6 +537,39 @@ json describeGetBag() {
             {"404", errorResponse("Unknown bag")}}}};
 }
 
+json describeBagReplay() {
+  json parameters = bagIdParameter();
+  parameters.push_back(queryDescription("user", {{"type", "string"}}, "only this screener's frames"));
+  return {{"summary", "The still frames the audit trail recorded for a bag, to render again (replay)"},
+          {"parameters", parameters},
+          {"responses",
+           {{"200", jsonOk("Still frames",
+                           {{"type", "object"},
+                            {"properties",
+                             {{"bag", {{"type", "integer"}}},
+                              {"volume", {{"type", "string"}}},
+                              {"frames", {{"type", "array"}, {"items", {{"type", "object"}}}}},
+                              {"truncated", {{"type", "boolean"}}}}}})},
+            {"404", errorResponse("Unknown bag")}}}};
+}
+
+json describeBagReplayFrame() {
+  json parameters = bagIdParameter();
+  parameters.push_back(json{{"name", "seq"}, {"in", "query"}, {"required", true},
+                            {"schema", {{"type", "integer"}, {"minimum", 1}}},
+                            {"description", "the frame.still record"}});
+  return {{"summary", "A recorded still frame rendered again; X-Pixels-Match says whether its pixels hash as recorded"},
+          {"parameters", parameters},
+          {"responses",
+           {{"200", {{"description", "The frame (X-Recorded-Sha256, X-Replayed-Sha256, X-Pixels-Match)"},
+                     {"content", {{"image/png", {{"schema", {{"type", "string"}, {"format", "binary"}}}}}}}}},
+            {"400", errorResponse("No seq")},
+            {"404", errorResponse("Unknown bag, or no still frame record with that seq on it")},
+            {"409", errorResponse("The bag's scan no longer loads")},
+            {"503", errorResponse("Busy, or the render passed its deadline")},
+            {"507", errorResponse("No memory left for the bag's volume")}}}};
+}
+
 json describeDecision() {
   json responses{{"200", jsonOk("The decision and the bag after it",
                                 {{"type", "object"},
@@ -632,6 +688,8 @@ const std::vector<Route>& apiRoutes() {
       {"GET", "/api/v1/bags", false, false, kAny, getBags, describeGetBags},
       {"POST", "/api/v1/bags/next", true, false, kScreening, postBagsNext, describeNextBag},
       {"GET", "/api/v1/bags/{id}", false, false, kSupervising, getBag, describeGetBag},
+      {"GET", "/api/v1/bags/{id}/replay", false, false, kSupervising, getBagReplay, describeBagReplay},
+      {"GET", "/api/v1/bags/{id}/replay/frame", true, false, kSupervising, getBagReplayFrame, describeBagReplayFrame},
       {"POST", "/api/v1/bags/{id}/decision", false, false, kScreening, postDecision, describeDecision},
       {"POST", "/api/v1/bags/{id}/lease", false, false, kScreening, postLease, describeLease},
       {"GET", "/api/v1/audit", false, false, kSupervising, getAudit, describeAudit},

@@ -21,7 +21,8 @@ add_library(unveil_session STATIC
   metrics.cpp
   access.cpp
   services.cpp
-  screening_service.cpp)
+  screening_service.cpp
+  screening_replay.cpp)
 target_include_directories(unveil_session PUBLIC ${PROJECT_SOURCE_DIR})
 target_compile_definitions(unveil_session PRIVATE UNVEIL_VERSION="${PROJECT_VERSION}")
 target_link_libraries(unveil_session

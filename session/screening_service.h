@@ -22,6 +22,8 @@
 #include "render/tip/projection.h"
 #include "screening/screening_store.h"
 #include "session/access.h"
+#include "session/api_services.h"
+#include "session/screening_replay.h"
 
 namespace unveil::session {
 
@@ -52,6 +54,10 @@ struct ScreeningSettings {
   static constexpr std::size_t kMaxStatsDecisions = 100'000;
   static constexpr std::size_t kMaxStatsAuditRecords = 500'000;
   static constexpr int kMaxStatsBagLookups = 1000;
+  // GET /api/v1/bags/{id}/replay lists at most this many still frames, reading at most this many of the bag's
+  // audit records (beyond either: "truncated").
+  static constexpr std::size_t kMaxReplayFrames = 2000;
+  static constexpr std::size_t kMaxReplayAuditRecords = 100'000;
   // Session records waiting for the audit writer; beyond it the sessions producing them wait.
   static constexpr std::size_t kMaxPendingAuditRecords = 4096;
 
@@ -132,6 +138,19 @@ class ScreeningService {
   nlohmann::json stats(screening::TimeMs fromMs, screening::TimeMs toMs);
   // The same as CSV, one line per screener.
   std::string statsCsv(screening::TimeMs fromMs, screening::TimeMs toMs);
+  // GET /api/v1/bags/{id}/replay: the bag's still frames as the audit trail recorded them (of one user, or of all),
+  // in order: seq, time, user, frame id, size, pixel hash; a record that cannot be read is listed with its error.
+  nlohmann::json replayFrames(screening::BagId id, const std::optional<std::string>& user);
+  // GET /api/v1/bags/{id}/replay/frame?seq=N: that still frame rendered again from the bag's scan (made resident
+  // if it is not) through Services::render, as PNG, with the hash of the replayed pixels. The hashes match on the
+  // backend that rendered the session (the CPU backend's frames are the same on every machine); a frame rendered
+  // while a projected threat was in the volume matches only while it is.
+  struct ReplayedFrame {
+    RecordedStill still;
+    EncodedImage png;
+    std::string replayedSha256;
+  };
+  ReplayedFrame replayFrame(screening::BagId id, std::int64_t seq, const CallContext& call);
   // Whether the caller may see a volume (Services' volume gate): a bag's volume is seen by the screener who holds
   // the bag and by supervisors (and administrators), by nobody else; other volumes by everyone.
   bool maySee(const Identity& caller, std::string_view volumeId) const;

@@ -456,6 +456,42 @@ TEST_F(ScreeningTest, SessionCommandsTakeAndDecideBagsAndEveryStillFrameReplaysT
   EXPECT_EQ(runUnveil({"replay", "--store", spec, "--bag", std::to_string(id), "--user", "eve", "--out",
                        (dir_.path() / "replay-eve").string()}),
             1);
+
+  // The supervisor's replay through the server (the page's): the list, then each frame rendered again.
+  const Headers sue = as("sue", "supervisor");
+  const std::string base = "/api/v1/bags/" + std::to_string(id) + "/replay";
+  const json list = call("GET", base + "?user=sam", sue);
+  ASSERT_EQ(list["frames"].size(), static_cast<std::size_t>(stills));
+  EXPECT_FALSE(list["truncated"].get<bool>());
+  EXPECT_TRUE(call("GET", base + "?user=eve", sue)["frames"].empty());
+  std::int64_t lastSeq = 0;
+  for (const json& frame : list["frames"]) {
+    ASSERT_FALSE(frame.contains("error")) << frame;
+    EXPECT_GT(frame["seq"].get<std::int64_t>(), lastSeq);
+    lastSeq = frame["seq"];
+    const auto res = httpRequest(port(), "GET", base + "/frame?seq=" + std::to_string(lastSeq), {}, {}, sue);
+    ASSERT_EQ(res.status, 200u) << res.body;
+    EXPECT_EQ(res.contentType, "image/png");
+    EXPECT_EQ(res.header("X-Recorded-Sha256"), frame["pixelSha256"]);
+    EXPECT_EQ(res.header("X-Replayed-Sha256"), frame["pixelSha256"]);
+    EXPECT_EQ(res.header("X-Pixels-Match"), "true");
+    const ImageRgba8 image = decodePng(std::span(reinterpret_cast<const std::uint8_t*>(res.body.data()), res.body.size()));
+    EXPECT_EQ(image.width, frame["width"].get<int>());
+    EXPECT_EQ(image.height, frame["height"].get<int>());
+  }
+  // Refused: a screener, a missing or foreign seq, a record that is not a still frame, an unknown bag.
+  call("GET", base, as("sam", "screener"), {}, 403);
+  call("GET", base + "/frame?seq=" + std::to_string(lastSeq), as("sam", "screener"), {}, 403);
+  EXPECT_EQ(call("GET", base + "/frame", sue, {}, 400)["error"]["field"], "seq");
+  EXPECT_EQ(call("GET", base + "/frame?seq=abc", sue, {}, 400)["error"]["field"], "seq");
+  std::int64_t commandSeq = 0;
+  for (const auto& record : screening().store().listAudit(filter)) {
+    if (record.action == "session.command") commandSeq = record.seq;
+  }
+  EXPECT_EQ(call("GET", base + "/frame?seq=" + std::to_string(commandSeq), sue, {}, 404)["error"]["field"], "seq");
+  EXPECT_EQ(call("GET", base + "/frame?seq=99999999", sue, {}, 404)["error"]["field"], "seq");
+  call("GET", "/api/v1/bags/99999/replay", sue, {}, 404);
+  call("GET", "/api/v1/bags/99999/replay/frame?seq=1", sue, {}, 404);
 }
 
 // 32 screeners on one store: every bag handed out once, none lost, the chain intact.
