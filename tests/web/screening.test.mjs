@@ -129,6 +129,23 @@ describe(`screening in ${browserName}`, { skip: skipReason ?? false, timeout: 15
     assert.ok(await supervisor.locator("#audit-table tbody tr[data-action='frame.still']").count() > 0,
               "the screener's still frames are in the trail");
     await screenshot(supervisor, "screening-03-supervisor.png");
+
+    // Replay from the decision's row: each still frame of the session, rendered again, has the recorded pixels.
+    await supervisor.locator(`#decisions-table button[data-replay-bag='${bag.id}']`).first().click();
+    await supervisor.waitForFunction(() => {
+      const summary = document.getElementById("replay-summary").dataset;
+      const img = document.getElementById("replay-frame");
+      return Number(summary.frames) > 0 && summary.checked === summary.frames && img.complete && img.naturalWidth > 0;
+    }, null, { timeout: 60000, polling: 200 });
+    const replay = await supervisor.locator("#replay-summary").evaluate((element) => ({ ...element.dataset }));
+    assert.equal(replay.matched, replay.frames, await supervisor.locator("#replay-summary").textContent());
+    assert.equal(await supervisor.locator("#replay-match").getAttribute("data-match"), "true");
+    await screenshot(supervisor, "screening-04-replay.png");
+    // A bag without a still frame by that user: said so, nothing played.
+    await supervisor.fill("#replay-user", "nobody");
+    await supervisor.click("#replay-form button[type='submit']");
+    await supervisor.waitForFunction(() => /no recorded still frames by nobody/.test(document.getElementById("replay-summary").textContent),
+                                     null, { timeout: 15000 });
     assert.deepEqual(problems, []);
 
     await page.close();

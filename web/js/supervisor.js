@@ -1,8 +1,11 @@
-// The supervisor page: polls the queues, the screeners and the audit trail (PROTOCOL.md section 6.3) and shows them.
+// The supervisor page: polls the queues, the screeners and the audit trail (PROTOCOL.md section 6.3) and shows them;
+// replays a bag's recorded still frames.
 const API_ROOT = "/api/v1";
 const POLL_MS = 2000;
 // Records kept on the page; older ones stay in the store (unveil audit export).
 const MAX_AUDIT_ROWS = 500;
+// A replay shows each frame at least this long.
+const REPLAY_STEP_MS = 700;
 
 const byId = (id) => document.getElementById(id);
 
@@ -38,8 +41,143 @@ function markText(mark) {
   return `${mark.label ?? "mark"} at (${point}) mm${mark.note ? `: ${mark.note}` : ""}`;
 }
 
+// Plays a bag's recorded still frames, each rendered again by the server from the bag's scan, and says whether its
+// pixels hash as the audit trail recorded (GET /api/v1/bags/{id}/replay and .../replay/frame).
+class ReplayPlayer {
+  constructor() {
+    this.bag = null;
+    this.frames = [];
+    this.unreadable = 0;
+    this.index = -1;
+    this.results = new Map(); // seq -> pixels match
+    this.playing = false;
+    this.generation = 0; // a new load stops what an older one still does
+    this.imageUrl = null;
+    byId("replay-form").addEventListener("submit", (event) => {
+      event.preventDefault();
+      this.load(byId("replay-bag").value, byId("replay-user").value.trim());
+    });
+    byId("replay-previous").addEventListener("click", () => {
+      this.pause();
+      this.show(this.index - 1);
+    });
+    byId("replay-next").addEventListener("click", () => {
+      this.pause();
+      this.show(this.index + 1);
+    });
+    byId("replay-play").addEventListener("click", () => (this.playing ? this.pause() : this.play()));
+  }
+
+  async load(bag, user) {
+    const generation = ++this.generation;
+    this.pause();
+    this.bag = bag;
+    this.frames = [];
+    this.results.clear();
+    this.index = -1;
+    const summary = byId("replay-summary");
+    summary.textContent = `Loading the still frames of bag #${bag}…`;
+    let list;
+    try {
+      list = await getJson(`/bags/${encodeURIComponent(bag)}/replay${user ? `?user=${encodeURIComponent(user)}` : ""}`);
+    } catch (error) {
+      if (generation === this.generation) summary.textContent = `No replay of bag #${bag}: ${error.message}`;
+      return;
+    }
+    if (generation !== this.generation) return;
+    this.frames = list.frames.filter((frame) => !frame.error);
+    this.unreadable = list.frames.length - this.frames.length;
+    byId("replay-player").hidden = this.frames.length === 0;
+    if (this.frames.length === 0) {
+      summary.textContent = `Bag #${bag} has no recorded still frames${user ? ` by ${user}` : ""}.`;
+      return;
+    }
+    this.showSummary();
+    await this.play();
+  }
+
+  async show(index) {
+    if (index < 0 || index >= this.frames.length) return;
+    const generation = this.generation;
+    const frame = this.frames[index];
+    const match = byId("replay-match");
+    let response;
+    try {
+      response = await fetch(`${API_ROOT}/bags/${encodeURIComponent(this.bag)}/replay/frame?seq=${frame.seq}`);
+    } catch (error) {
+      response = null;
+    }
+    if (generation !== this.generation) return;
+    this.index = index;
+    byId("replay-position").textContent =
+      `frame ${index + 1} of ${this.frames.length} · record ${frame.seq} · ${frame.user} · ${time(frame.timeMs)}`;
+    if (!response?.ok) {
+      const body = await response?.json().catch(() => null);
+      this.results.set(frame.seq, false);
+      match.dataset.match = "false";
+      match.textContent = `not rendered: ${body?.error?.message ?? response?.statusText ?? "the server cannot be reached"}`;
+      this.showSummary();
+      return;
+    }
+    const same = response.headers.get("X-Pixels-Match") === "true";
+    const image = await response.blob();
+    if (generation !== this.generation) return;
+    if (this.imageUrl) URL.revokeObjectURL(this.imageUrl);
+    this.imageUrl = URL.createObjectURL(image);
+    const img = byId("replay-frame");
+    img.src = this.imageUrl;
+    img.dataset.seq = String(frame.seq);
+    this.results.set(frame.seq, same);
+    match.dataset.match = String(same);
+    match.textContent = same ? "pixels as recorded" : "pixels differ from the recorded frame";
+    this.showSummary();
+  }
+
+  showSummary() {
+    const checked = this.results.size;
+    const matched = [...this.results.values()].filter(Boolean).length;
+    const summary = byId("replay-summary");
+    summary.dataset.frames = String(this.frames.length);
+    summary.dataset.checked = String(checked);
+    summary.dataset.matched = String(matched);
+    summary.textContent = `Bag #${this.bag}: ${this.frames.length} recorded still frame(s)` +
+      `${this.unreadable ? ` and ${this.unreadable} unreadable record(s)` : ""}; ` +
+      `${matched} of ${checked} replayed match the audit trail.`;
+  }
+
+  async play() {
+    if (this.playing || this.frames.length === 0) return;
+    this.playing = true;
+    byId("replay-play").textContent = "Pause";
+    const generation = this.generation;
+    let index = this.index + 1 < this.frames.length ? this.index + 1 : 0;
+    while (this.playing && generation === this.generation && index < this.frames.length) {
+      const started = performance.now();
+      await this.show(index);
+      index += 1;
+      const wait = REPLAY_STEP_MS - (performance.now() - started);
+      if (wait > 0 && index < this.frames.length) await new Promise((resolve) => setTimeout(resolve, wait));
+    }
+    if (generation === this.generation) this.pause();
+  }
+
+  pause() {
+    this.playing = false;
+    byId("replay-play").textContent = "Play";
+  }
+}
+
 class SupervisorPage {
   constructor() {
+    this.replay = new ReplayPlayer();
+    byId("decisions-table").tBodies[0].addEventListener("click", (event) => {
+      const button = event.target.closest("button[data-replay-bag]");
+      if (!button) return;
+      byId("replay-bag").value = button.dataset.replayBag;
+      byId("replay-user").value = button.dataset.replayUser;
+      this.replay.load(button.dataset.replayBag, button.dataset.replayUser);
+      byId("replay-heading").scrollIntoView({ block: "start" });
+    });
     this.auditRows = [];
     this.auditAfter = 0;
     this.auditBag = "";
@@ -116,9 +254,20 @@ class SupervisorPage {
   }
 
   showDecisions(decisions) {
-    const rows = [...decisions].reverse().map((d) =>
-      row([time(d.decidedMs), `#${d.bag}`, d.level, d.user, d.verdict, duration(d.durationMs),
-           d.marks.map(markText).join("; ") || "–"], { bag: String(d.bag), verdict: d.verdict }));
+    const rows = [...decisions].reverse().map((d) => {
+      const tr = row([time(d.decidedMs), `#${d.bag}`, d.level, d.user, d.verdict, duration(d.durationMs),
+                      d.marks.map(markText).join("; ") || "–"], { bag: String(d.bag), verdict: d.verdict });
+      const replay = document.createElement("button");
+      replay.type = "button";
+      replay.textContent = "Replay";
+      replay.dataset.replayBag = String(d.bag);
+      replay.dataset.replayUser = d.user;
+      replay.setAttribute("aria-label", `Replay ${d.user}'s session on bag ${d.bag}`);
+      const cell = document.createElement("td");
+      cell.append(replay);
+      tr.append(cell);
+      return tr;
+    });
     byId("decisions-table").tBodies[0].replaceChildren(...rows);
   }
 
