@@ -31,7 +31,7 @@ unveil_add_test(unveil_screening_server_tests
 target_compile_definitions(unveil_screening_server_tests PRIVATE UNVEIL_EXECUTABLE="$<TARGET_FILE:unveil>")
 add_dependencies(unveil_screening_server_tests unveil)
 unveil_add_test(unveil_screening_serve_tests SOURCES screening_serve_test.cpp
-  LIBS unveil_server_test_support)
+  LIBS unveil_server_test_support unveil_temp_postgres)
 target_compile_definitions(unveil_screening_serve_tests PRIVATE UNVEIL_EXECUTABLE="$<TARGET_FILE:unveil>")
 add_dependencies(unveil_screening_serve_tests unveil)
 # Every server test decodes volume files with the real `unveil decode` (server_test_util.cpp).

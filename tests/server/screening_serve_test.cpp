@@ -1,5 +1,6 @@
 // `unveil serve` with its screening store as a process: kill -9 while screeners work loses no decision and no
-// audit record, held bags return to the queue after their lease, the chain verifies; a damaged store is refused.
+// audit record, held bags return to the queue after their lease, the chain verifies; a damaged store is refused;
+// two servers on one PostgreSQL with one inbox take each scan once and never give one bag to two screeners.
 #include <fcntl.h>
 #include <poll.h>
 #include <signal.h>
@@ -9,7 +10,10 @@
 
 #include <gtest/gtest.h>
 
+#include <array>
 #include <atomic>
+#include <map>
+#include <set>
 #include <fstream>
 #include <mutex>
 #include <regex>
@@ -17,6 +21,7 @@
 
 #include "screening/store_factory.h"
 #include "server_test_util.h"
+#include "tests/screening/temp_postgres.h"
 #include "test_client.h"
 
 extern char** environ;
@@ -258,6 +263,90 @@ TEST(ScreeningServeTest, ADamagedStoreIsRefusedAtStartAndLeftAlone) {
     EXPECT_EQ(server.output().find("unveil: serving"), std::string::npos);
     EXPECT_EQ(readAll(), damage.bytes) << damage.name << ": the store was changed";
   }
+}
+
+// Two servers behind one load balancer: one PostgreSQL, one state folder, one inbox. Each scan becomes one bag;
+// screeners on both servers take bags at once; every bag is decided exactly once, each server's answers are the
+// other's too, and the shared audit chain verifies.
+TEST(ScreeningServeTest, TwoServersOnOnePostgresTakeEachScanOnceAndNeverShareABag) {
+  constexpr int kBags = 24;
+  constexpr int kScreenersPerServer = 4;
+  std::unique_ptr<unveil::testing::TempPostgres> postgres;
+  std::string spec;
+  try {
+    postgres = std::make_unique<unveil::testing::TempPostgres>();
+    spec = postgres->createDatabase("two_servers");
+  } catch (const std::exception& e) {
+    GTEST_FAIL() << "this test needs a PostgreSQL server: " << e.what();
+  }
+  testing::TempDir dir("screening-two-servers");
+  const fs::path state = dir.path() / "state";
+  const fs::path inbox = dir.path() / "inbox";
+  fs::create_directories(inbox);
+  for (int i = 0; i < kBags; ++i) testing::writeFile(inbox / ("bag" + std::to_string(i) + ".nrrd"), testing::makeNrrdBytes(8));
+  const auto args = [&] {
+    std::vector<std::string> a = serveArgs(state, inbox);
+    a.insert(a.end(), {"--store", spec, "--lease-s", "120"});
+    return a;
+  };
+  Child first(args());
+  Child second(args());
+  const std::array<std::uint16_t, 2> ports{servingPort(first), servingPort(second)};
+  const Headers sue = as("sue", "supervisor");
+  ASSERT_TRUE(testing::waitUntil(
+      [&] { return getJson(ports[1], "/api/v1/bags", sue)["queues"]["level1"]["queued"] == kBags; }, 180s))
+      << first.output() << second.output();
+
+  std::mutex mutex;
+  std::map<std::int64_t, std::string> decidedBy;  // bag -> "screener@server"
+  std::vector<std::string> twice;
+  std::vector<std::thread> screeners;
+  for (int server = 0; server < 2; ++server) {
+    for (int s = 0; s < kScreenersPerServer; ++s) {
+      screeners.emplace_back([&, server, s] {
+        const std::string name = "screener" + std::to_string(server) + "-" + std::to_string(s);
+        const Headers who = as(name, "screener");
+        for (int tries = 0; tries < 4 * kBags; ++tries) {
+          const auto next = httpRequest(ports[server], "POST", "/api/v1/bags/next", {}, "application/json", who);
+          if (next.status != 200) continue;
+          const json body = json::parse(next.body);
+          if (body["bag"].is_null()) return;
+          const std::int64_t id = body["bag"]["id"];
+          // The decision goes to the other server: the lease is the store's, not the server's.
+          const auto decided = httpRequest(ports[1 - server], "POST", "/api/v1/bags/" + std::to_string(id) + "/decision",
+                                           json{{"leaseToken", body["lease"]["token"]}, {"verdict", "clear"}}.dump(),
+                                           "application/json", who);
+          if (decided.status != 200) continue;
+          std::lock_guard lock(mutex);
+          if (!decidedBy.emplace(id, name).second) twice.push_back(std::to_string(id));
+        }
+      });
+    }
+  }
+  for (auto& t : screeners) t.join();
+  EXPECT_TRUE(twice.empty()) << "decided twice: " << ::testing::PrintToString(twice);
+  EXPECT_EQ(decidedBy.size(), static_cast<std::size_t>(kBags));
+  std::set<std::string> servers;
+  for (const auto& [bag, who] : decidedBy) servers.insert(who.substr(0, std::string("screener0").size()));
+  EXPECT_EQ(servers.size(), 2u) << "the screeners of one server took every bag";
+  for (const std::uint16_t port : ports) {
+    const json q = getJson(port, "/api/v1/bags", sue)["queues"];
+    EXPECT_EQ(q["decidedClear"], kBags);
+    EXPECT_EQ(q["level1"]["queued"], 0);
+    EXPECT_EQ(q["level1"]["assigned"], 0);
+    EXPECT_EQ(q["rejected"], 0) << "an inbox file taken by both servers";
+  }
+  for (const auto& [bag, who] : decidedBy) {
+    const json history = getJson(ports[bag % 2], "/api/v1/bags/" + std::to_string(bag), sue);
+    ASSERT_EQ(history["decisions"].size(), 1u) << "bag " << bag;
+    EXPECT_EQ(history["decisions"][0]["user"], who);
+  }
+  first.signal(SIGTERM);
+  second.signal(SIGTERM);
+  EXPECT_EQ(first.wait(), 0) << first.output();
+  EXPECT_EQ(second.wait(), 0) << second.output();
+  Child verify({"audit", "verify", "--store", spec});
+  EXPECT_EQ(verify.wait(), 0) << verify.output();
 }
 
 }  // namespace
