@@ -9,6 +9,7 @@ import { after, before, describe, test } from "node:test";
 import { launchBrowser } from "./support/browser.mjs";
 import { artifactPath, browserName, missingPrerequisite, unveilBinary } from "./support/environment.mjs";
 import { screenshot, settle, stageOrigin } from "./support/page_tools.mjs";
+import { cameraFrame, projectToScreen } from "../../web/js/vec3.js";
 import { startServer } from "./support/unveil_server.mjs";
 
 const VIEWPORT = { width: 720, height: 420 };
@@ -241,6 +242,81 @@ describe(`threat image projection in ${browserName}`, { skip: skipReason ?? fals
     await screenshot(supervisor, "screening-05-performance.png");
     assert.deepEqual(problems, []);
     await supervisor.close();
+    await page.close();
+  });
+
+  test("a mark on the projected threat is a hit: found, then the bag again without it", async () => {
+    dropIntoInbox(inbox, "bag-tip-2.nrrd", packedBag());
+    const problems = [];
+    const { page, bag } = await openScreenerPage(browser, server, problems);
+    const hitsBefore = await page.evaluate(async () =>
+      (await (await fetch("/api/v1/stats")).json()).screeners.reduce((n, s) => n + s.tipHits, 0));
+    // Where the threat went (the supervisor's trail; this server has no sign-in), and the screener's view.
+    const { tip, view } = await page.evaluate(async (id) => {
+      const audit = await (await fetch(`/api/v1/audit?bag=${id}&limit=1000`)).json();
+      return { tip: audit.records.find((r) => r.action === "tip.projected").payload, view: window.unveil.state.view };
+    }, bag.id);
+    // A pixel where the threat shows through its cover, as a screener's eye finds it: the pick there lands on it.
+    const frame = cameraFrame(view.camera, view.width, view.height);
+    const center = projectToScreen(frame, tip.centerMm);
+    const edge = projectToScreen(frame, tip.centerMm.map((v, i) => v + tip.radiusMm * frame.right[i]));
+    assert.ok(center && edge, `the threat at ${tip.centerMm} is behind the camera`);
+    const radiusPx = Math.hypot(edge[0] - center[0], edge[1] - center[1]);
+    const candidates = [];
+    for (let dy = -0.8; dy <= 0.81; dy += 0.2) {
+      for (let dx = -0.8; dx <= 0.81; dx += 0.2) {
+        candidates.push([Math.round(center[0] + dx * radiusPx), Math.round(center[1] + dy * radiusPx)]);
+      }
+    }
+    const onThreat = await page.evaluate(async ({ candidates, tip, volume }) => {
+      const view = window.unveil.state.view;
+      for (const px of candidates) {
+        const response = await fetch("/api/v1/pick", {
+          method: "POST",
+          headers: { "Content-Type": "application/json" },
+          body: JSON.stringify({ ...view, volume, px }),
+        });
+        const body = await response.json();
+        const d = body.hit ? Math.hypot(...body.point.map((v, i) => v - tip.centerMm[i])) : Infinity;
+        if (d < 0.8 * tip.radiusMm) return px;
+      }
+      return null;
+    }, { candidates, tip, volume: `bag-${bag.id}` });
+    assert.ok(onThreat, `no pixel within ${radiusPx.toFixed(1)} px of ${center} shows the threat`);
+
+    // Shift + double-click there, then S: scored as a hit, the lens opens on the threat; no decision yet.
+    const origin = await stageOrigin(page);
+    const click = { x: origin.x + (origin.width * (onThreat[0] + 0.5)) / view.width,
+                    y: origin.y + (origin.height * (onThreat[1] + 0.5)) / view.height };
+    await page.keyboard.down("Shift");
+    await page.mouse.dblclick(click.x, click.y);
+    await page.keyboard.up("Shift");
+    await page.waitForFunction(() => window.unveil.screener.marks.length === 1, null, { timeout: 15000 });
+    await page.locator("#stage").focus();
+    await page.keyboard.press("s");
+    await page.waitForFunction(() => window.unveil.screener.tip, null, { timeout: 15000 });
+    assert.equal(await page.evaluate(() => window.unveil.screener.tip.hit), true);
+    assert.match(await page.locator("#tip-result").textContent(), /^Found\. /);
+    assert.equal(await page.locator("#tip-result").getAttribute("data-hit"), "true");
+    await page.waitForFunction(() => window.unveil.state?.view.lens, null, { timeout: 15000 });
+    await settle(page);
+    await screenshot(page, "screening-06-tip-found.png");
+    assert.equal(await page.evaluate(() => window.unveil.screener.decisions), 0, "a TIP score is not a decision");
+
+    // Enter: the same bag without the threat; cleared for real. The figures count the hit.
+    await page.keyboard.press("Enter");
+    await page.waitForFunction(() => !window.unveil.screener.tip && window.unveil.screener.bag, null, { timeout: 15000 });
+    assert.equal(await page.evaluate(() => window.unveil.screener.bag.id), bag.id);
+    assert.equal(await page.evaluate(() => window.unveil.screener.marks.length), 0, "the marks of the scored round are gone");
+    await page.waitForFunction((volume) => window.unveil.state?.volume === volume, `bag-${bag.id}`, { timeout: 20000 });
+    await settle(page);
+    await page.locator("#stage").focus();
+    await page.keyboard.press("c");
+    await page.waitForFunction(() => window.unveil.screener.decisions === 1, null, { timeout: 15000 });
+    const hitsAfter = await page.evaluate(async () =>
+      (await (await fetch("/api/v1/stats")).json()).screeners.reduce((n, s) => n + s.tipHits, 0));
+    assert.equal(hitsAfter, hitsBefore + 1);
+    assert.deepEqual(problems, []);
     await page.close();
   });
 });
