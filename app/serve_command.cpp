@@ -80,6 +80,8 @@ Screening (README "Screening", docs/screening-store.md):
                        left alone); a scan that does not load is kept as a rejected bag, never retried
   --lease-s N          how long a screener holds a bag without renewing it (default 120)
   --max-resident-bags N bags whose volume stays loaded at once (default 8); decided bags leave at once
+  --prefetch-bags N    the first N queued level-1 bags are loaded before anyone asks, into free room only
+                       (default 2; 0: off), so that the next bag opens without waiting for its scan
   --tip-rate R         threat image projection: the share of level-1 assignments that get a threat (default 0, off)
   --tip-seed N         seed of those draws, for a drill that can be repeated (default 0: from the clock)
 
@@ -216,6 +218,8 @@ void readScreeningOptions(const CliArgs& args, server::ServerConfig& config) {
   screening.leaseMs = std::int64_t{1000} * args.getInt("--lease-s", static_cast<int>(session::ScreeningSettings::kDefaultLeaseMs / 1000), 1, 3600);
   screening.maxResidentBags = args.getInt("--max-resident-bags", session::ScreeningSettings::kDefaultMaxResidentBags, 1,
                                           session::ScreeningSettings::kMaxResidentBags);
+  screening.prefetchBags = args.getInt("--prefetch-bags", session::ScreeningSettings::kDefaultPrefetchBags, 0,
+                                       session::ScreeningSettings::kMaxResidentBags);
   if (const auto rate = args.get("--tip-rate")) {
     screening.tipRate = args.toDouble("--tip-rate", *rate);
     if (!(screening.tipRate >= 0 && screening.tipRate <= 1)) throw UsageError("--tip-rate must lie in [0, 1]");
@@ -257,7 +261,7 @@ int runServeCommand(int argc, char** argv) {
                         {"--render-deadline-s", 1}, {"--frame-deadline-s", 1}, {"--stuck-worker-s", 1},
                         {"--max-volume-memory", 1}, {"--decode-timeout-s", 1}, {"--decode-cpu-s", 1},
                         {"--decode-margin-mb", 1}, {"--state-dir", 1}, {"--store", 1}, {"--inbox", 1},
-                        {"--lease-s", 1}, {"--max-resident-bags", 1}, {"--tip-rate", 1}, {"--tip-seed", 1}},
+                        {"--lease-s", 1}, {"--max-resident-bags", 1}, {"--prefetch-bags", 1}, {"--tip-rate", 1}, {"--tip-seed", 1}},
                        {"--decode-in-process"});
     config.bindAddress = args.get("--bind").value_or(config.bindAddress);
     config.port = static_cast<std::uint16_t>(args.getInt("--port", server::ServerConfig::kDefaultPort, 0, 65535));

@@ -358,11 +358,81 @@ void ScreeningService::run() {
         if (returned > 0) spdlog::info("screening: {} expired lease(s) returned to the queue", returned);
         nextSweep = std::chrono::steady_clock::now() + settings_.sweepInterval;
       }
+      prefetch();
     } catch (const std::exception& e) {
       spdlog::warn("screening: {}", e.what());
     }
     lock.lock();
-    wake_.wait_for(lock, interval, [this] { return stopping_; });
+    wake_.wait_for(lock, interval, [this] { return stopping_ || prefetchWanted_; });
+    prefetchWanted_ = false;
+  }
+}
+
+void ScreeningService::wantPrefetch() {
+  if (settings_.prefetchBags <= 0) return;
+  {
+    std::lock_guard lock(runMutex_);
+    prefetchWanted_ = true;
+  }
+  wake_.notify_one();
+}
+
+void ScreeningService::prefetch() {
+  const int wanted = std::min(settings_.prefetchBags, settings_.maxResidentBags - 1);
+  if (wanted <= 0) return;
+  screening::BagFilter filter;
+  filter.status = screening::BagStatus::kQueued;
+  filter.level = 1;
+  filter.limit = wanted;
+  for (const screening::Bag& bag : store_->listBags(filter).bags) {
+    {
+      std::lock_guard lock(residentMutex_);
+      if (std::find(resident_.begin(), resident_.end(), bag.id) != resident_.end()) continue;
+      // Free room only, one place left for a claim: a prefetch never evicts.
+      if (resident_.size() + 2 > static_cast<std::size_t>(settings_.maxResidentBags)) return;
+    }
+    if (prefetchFailed_.contains(bag.id)) continue;
+    {
+      std::lock_guard lock(runMutex_);
+      if (stopping_) return;
+    }
+    {
+      std::lock_guard lock(prefetchingMutex_);
+      prefetching_ = bag.id;
+    }
+    struct Done {
+      ScreeningService& service;
+      ~Done() {
+        {
+          std::lock_guard lock(service.prefetchingMutex_);
+          service.prefetching_.reset();
+        }
+        service.prefetchDone_.notify_all();
+      }
+    } done{*this};
+    try {
+      // Claimed since the listing: its claim loads it (with a threat, perhaps). Asked once prefetching_ is set, so
+      // that a claim after this answer waits for this load before it replaces the copy.
+      const std::optional<screening::Bag> before = store_->getBag(bag.id);
+      if (!before || before->status != screening::BagStatus::kQueued) continue;
+      makeResident(bag);
+      // Taken and decided while its scan loaded: the decision's unload came before the volume was there.
+      const std::optional<screening::Bag> now = store_->getBag(bag.id);
+      if (!now || now->status == screening::BagStatus::kDecided || now->status == screening::BagStatus::kRejected) {
+        unload(bag.id);
+        continue;
+      }
+      spdlog::debug("bag {} prefetched", bag.id);
+    } catch (const VolumeMemoryError&) {
+      return;  // the budget is for the bags being screened
+    } catch (const ApiError&) {
+      return;  // no room after all: claims came first
+    } catch (const std::exception& e) {
+      // Its claim loads it again and rejects it with the reason; until then it is not tried again here.
+      if (prefetchFailed_.size() >= ScreeningSettings::kMaxPrefetchFailures) prefetchFailed_.clear();
+      prefetchFailed_.insert(bag.id);
+      spdlog::info("bag {} not prefetched: {}", bag.id, e.what());
+    }
   }
 }
 
@@ -523,8 +593,12 @@ bool ScreeningService::settleTip(const screening::Claim& claim, const screening:
       wanted = std::uniform_real_distribution<double>(0.0, 1.0)(tipRandom_) < settings_.tipRate;
     }
   }
-  // A copy without (or with another) threat may be resident from an earlier claim.
-  if (reload || wanted) unload(claim.bag.id);
+  // A copy without (or with another) threat may be resident from an earlier claim, or from a prefetch.
+  if (reload || wanted) {
+    std::unique_lock lock(prefetchingMutex_);
+    prefetchDone_.wait(lock, [&] { return prefetching_ != claim.bag.id; });
+    unload(claim.bag.id);
+  }
   return wanted;
 }
 
@@ -706,6 +780,7 @@ json ScreeningService::uploadBag(std::string_view bytes, const std::string& form
     }
     const screening::Bag added = store_->addBag(bag, actor, nowMs());
     spdlog::info("upload by {}: bag {} ({} bytes)", caller.user, added.id, bytes.size());
+    wantPrefetch();
     return bagJson(added);
   } catch (const StoreError& e) {
     throwApi(e);
@@ -764,6 +839,7 @@ json ScreeningService::nextBag(const Identity& caller, const protocol::NextBagRe
           continue;
         }
       }
+      wantPrefetch();  // the queue's head moved on
       return json{{"bag", bagJson(claim->bag)},
                   {"volume", volumeIdFor(claim->bag.id)},
                   {"lease", {{"token", claim->lease.token}, {"expiresMs", expiresMs}}},
@@ -839,6 +915,7 @@ json ScreeningService::decide(BagId id, const Identity& caller, const protocol::
       tips_.erase(id);
     }
     unload(id);
+    wantPrefetch();  // room for the next bags
     return json{{"decision", decisionJson(out.decision)}, {"bag", bagJson(out.bag)}};
   } catch (const StoreError& e) {
     if (tip) unreveal();  // not scored: the next decision is

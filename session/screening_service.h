@@ -12,6 +12,7 @@
 #include <mutex>
 #include <optional>
 #include <random>
+#include <set>
 #include <string>
 #include <string_view>
 #include <thread>
@@ -43,6 +44,7 @@ struct ScreeningSettings {
   static constexpr std::int64_t kDefaultLeaseMs = 120'000;
   static constexpr int kDefaultMaxResidentBags = 8;
   static constexpr int kMaxResidentBags = 1024;
+  static constexpr int kDefaultPrefetchBags = 2;
   static constexpr std::chrono::milliseconds kDefaultInboxPoll{500};
   static constexpr int kDefaultInboxStableScans = 2;
   static constexpr std::size_t kMaxInboxEntriesPerScan = 10'000;
@@ -72,6 +74,12 @@ struct ScreeningSettings {
   // Bags whose volume stays loaded at once (--max-resident-bags); a decided bag leaves at once, the others when a
   // new bag needs the room.
   int maxResidentBags = kDefaultMaxResidentBags;
+  // The first queued level-1 bags made resident before anyone asks (--prefetch-bags), so that the next screener's
+  // bag opens without waiting for its scan; only into free room (one place stays free for a claim), never
+  // evicting, never past the memory budget. 0 is off; at most maxResidentBags - 1.
+  int prefetchBags = kDefaultPrefetchBags;
+  // Bags whose prefetch failed (their claim loads them again and rejects them) are remembered, up to this many.
+  static constexpr std::size_t kMaxPrefetchFailures = 10'000;
   // The inbox is listed this often; a file is taken once its size and time are unchanged for inboxStableScans
   // listings in a row (it has stopped growing).
   std::chrono::milliseconds inboxPoll = kDefaultInboxPoll;
@@ -182,6 +190,10 @@ class ScreeningService {
   // With `projectFor`, the volume gets a projected threat for that screener (when one fits); a bag that has one
   // already gets it again.
   void makeResident(const screening::Bag& bag, const screening::Actor* projectFor = nullptr);
+  // One round of prefetching (the watcher thread): see ScreeningSettings::prefetchBags.
+  void prefetch();
+  // Wakes the watcher thread for a prefetch round (the queue's head moved or grew).
+  void wantPrefetch();
   // Before a claim's volume is made resident: drops a threat projected for another claim, and draws whether this
   // claim gets one (true: the volume must be loaded afresh with it).
   bool settleTip(const screening::Claim& claim, const screening::Actor& actor);
@@ -230,6 +242,13 @@ class ScreeningService {
   std::mutex runMutex_;
   std::condition_variable wake_;
   bool stopping_ = false;
+  bool prefetchWanted_ = false;
+  std::set<screening::BagId> prefetchFailed_;  // the watcher thread's
+  // The bag a prefetch is loading: a claim that projects a threat into it waits, so that the plain copy the
+  // prefetch registers is the one it replaces, never the one that wins.
+  std::mutex prefetchingMutex_;
+  std::condition_variable prefetchDone_;
+  std::optional<screening::BagId> prefetching_;
   std::thread thread_;
 };
 

@@ -340,6 +340,47 @@ TEST_F(ScreeningTest, ResidentBagsAreBounded) {
   EXPECT_EQ(screening().residentBags(), 2u);
 }
 
+// The first queued bags are loaded before anyone asks, into free room only: one place stays free for a claim, and
+// bags held by screeners are never pushed out for them.
+TEST_F(ScreeningTest, TheFirstQueuedBagsAreLoadedAheadIntoFreeRoomOnly) {
+  ServerConfig c = config();
+  c.screening.maxResidentBags = 4;
+  c.screening.prefetchBags = 2;
+  start(c);
+  const Headers sue = as("sue", "supervisor");
+  for (int i = 0; i < 5; ++i) {
+    call("POST", "/api/v1/bags?format=nrrd", as("scanner", "automation"), testing::makeNrrdBytes(8), 201,
+         "application/octet-stream");
+  }
+  const auto resident = [&] {
+    std::set<std::string> ids;
+    const json list = call("GET", "/api/v1/volumes", sue);
+    for (const json& v : list["volumes"]) ids.insert(v["id"].get<std::string>());
+    return ids;
+  };
+  using Ids = std::set<std::string>;
+  ASSERT_TRUE(testing::waitUntil([&] { return resident() == Ids{"bag-1", "bag-2"}; }, 20s)) << ::testing::PrintToString(resident());
+  // Claimed, the first is held; the head moved on, and the next two are loaded: four in all would leave no place
+  // for a claim, so only bag 3 comes.
+  const json first = call("POST", "/api/v1/bags/next", as("a", "screener"));
+  EXPECT_EQ(first["bag"]["id"], 1);
+  ASSERT_TRUE(testing::waitUntil([&] { return resident() == Ids{"bag-1", "bag-2", "bag-3"}; }, 20s))
+      << ::testing::PrintToString(resident());
+  std::this_thread::sleep_for(300ms);
+  EXPECT_EQ(resident(), (Ids{"bag-1", "bag-2", "bag-3"}));
+  // Decided, it leaves; its place goes to the next bag ahead.
+  call("POST", "/api/v1/bags/1/decision", as("a", "screener"),
+       json{{"leaseToken", first["lease"]["token"]}, {"verdict", "clear"}}.dump());
+  ASSERT_TRUE(testing::waitUntil([&] { return resident() == Ids{"bag-2", "bag-3"}; }, 20s))
+      << ::testing::PrintToString(resident());
+  // Screeners hold three; the one free place is a claim's, never a prefetch's.
+  for (const char* who : {"b", "c", "d"}) EXPECT_FALSE(call("POST", "/api/v1/bags/next", as(who, "screener"))["bag"].is_null());
+  std::this_thread::sleep_for(300ms);
+  EXPECT_EQ(resident(), (Ids{"bag-2", "bag-3", "bag-4"}));
+  EXPECT_FALSE(call("POST", "/api/v1/bags/next", as("e", "screener"))["bag"].is_null());
+  EXPECT_EQ(resident(), (Ids{"bag-2", "bag-3", "bag-4", "bag-5"}));
+}
+
 // The next still frame (interactive ones skipped), or none in time.
 std::optional<testing::WsMessage> nextStill(testing::WsClient& client) {
   for (int i = 0; i < 200; ++i) {
