@@ -668,6 +668,22 @@ std::size_t ScreeningService::activeTips() const {
 
 void ScreeningService::makeResident(const screening::Bag& bag, const screening::Actor* projectFor) {
   const std::string volumeId = volumeIdFor(bag.id);
+  {
+    std::unique_lock lock(loadingMutex_);
+    loadingDone_.wait(lock, [&] { return !loading_.contains(bag.id); });
+    loading_.insert(bag.id);
+  }
+  struct Loaded {
+    ScreeningService& service;
+    BagId id;
+    ~Loaded() {
+      {
+        std::lock_guard lock(service.loadingMutex_);
+        service.loading_.erase(id);
+      }
+      service.loadingDone_.notify_all();
+    }
+  } loaded{*this, bag.id};
   std::vector<BagId> evict;
   {
     std::lock_guard lock(residentMutex_);

@@ -209,6 +209,11 @@ class ScreeningService {
 
   mutable std::mutex residentMutex_;
   std::deque<screening::BagId> resident_;  // oldest loaded first
+  // Bags being made resident: a second load of one waits for the first (a claim beside a prefetch), then finds it
+  // registered with every backend, instead of decoding it again and answering before it is there.
+  std::mutex loadingMutex_;
+  std::condition_variable loadingDone_;
+  std::set<screening::BagId> loading_;
 
   std::mutex inboxMutex_;  // one listing at a time
   std::map<std::string, InboxFile> inboxSeen_;

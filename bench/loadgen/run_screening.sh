@@ -3,7 +3,7 @@
 # its bag for BAG_SECONDS while orbiting and clears it, against `unveil serve` (BACKEND cpu or cuda, SQLite store
 # in a fresh state folder, screeners told apart by a proxy header). Prints the load generator's figures (bags a
 # minute, bag.next and bag.decide latency, frame rate while screening) and checks the store afterwards: every bag
-# decided once, the audit chain whole. DURATION caps the run (seconds, default 600).
+# decided once, the audit chain whole. DURATION caps the run (seconds, default 600); SERVE_ARGS go to the server.
 # usage: bench/loadgen/run_screening.sh BUILD_DIR OUT_DIR [BACKEND] [SCREENERS] [BAGS] [BAG_SECONDS] [PORT]
 set -euo pipefail
 build=${1:?build dir}
@@ -40,7 +40,7 @@ PY
 "$build/app/unveil" serve --backend "$backend" --port "$port" --demo-size 0 --log-level warn \
   --state-dir "$work/state" --inbox "$work/inbox" --max-sessions-per-client "$screeners" \
   --auth proxy --trusted-proxy 127.0.0.1 \
-  --max-resident-bags "$((screeners + 4))" > "$out/serve.log" 2>&1 &
+  --max-resident-bags "$((screeners + 4))" ${SERVE_ARGS:-} > "$out/serve.log" 2>&1 &
 server=$!
 trap 'kill -TERM $server 2>/dev/null; wait $server 2>/dev/null || true; rm -rf "$work"' EXIT
 for _ in $(seq 1 300); do
