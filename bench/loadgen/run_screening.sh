@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
-# Screening under load: SCREENERS sessions take BAGS bags from one queue (an inbox of 128^3 scans), each looks at
-# its bag for BAG_SECONDS while orbiting and clears it, against `unveil serve` (BACKEND cpu or cuda, SQLite store
+# Screening under load: SCREENERS sessions take BAGS bags from one queue (an inbox of SIZE^3 scans, SIZE default 128),
+# each looks at its bag for BAG_SECONDS while orbiting and clears it, against `unveil serve` (BACKEND cpu or cuda, SQLite store
 # in a fresh state folder, screeners told apart by a proxy header). Prints the load generator's figures (bags a
 # minute, bag.next and bag.decide latency, frame rate while screening) and checks the store afterwards: every bag
 # decided once, the audit chain whole. DURATION caps the run (seconds, default 600); SERVE_ARGS go to the server.
@@ -16,16 +16,16 @@ port=${7:-18096}
 mkdir -p "$out"
 work=$(mktemp -d)
 mkdir -p "$work/inbox" "$work/state"
-python3 - "$work/inbox" "$bags" <<'PY'
+python3 - "$work/inbox" "$bags" "${SIZE:-128}" <<'PY'
 import os, random, sys
-inbox, count = sys.argv[1], int(sys.argv[2])
-n = 128
+inbox, count, n = sys.argv[1], int(sys.argv[2]), int(sys.argv[3])
 for i in range(count):
     rnd = random.Random(i)
     data = bytearray(n * n * n)
+    f = max(1, n // 128)
     for _ in range(12):  # boxes of random density: something to orbit around
-        x0, y0, z0 = (rnd.randrange(8, n - 40) for _ in range(3))
-        sx, sy, sz = (rnd.randrange(8, 32) for _ in range(3))
+        x0, y0, z0 = (rnd.randrange(8, n - 40 * f) for _ in range(3))
+        sx, sy, sz = (rnd.randrange(8 * f, 32 * f) for _ in range(3))
         value = rnd.randrange(60, 250)
         for z in range(z0, z0 + sz):
             for y in range(y0, y0 + sy):
