@@ -531,6 +531,11 @@ TEST_F(ScreeningTest, SessionCommandsTakeAndDecideBagsAndEveryStillFrameReplaysT
   }
   EXPECT_EQ(call("GET", base + "/frame?seq=" + std::to_string(commandSeq), sue, {}, 404)["error"]["field"], "seq");
   EXPECT_EQ(call("GET", base + "/frame?seq=99999999", sue, {}, 404)["error"]["field"], "seq");
+  EXPECT_EQ(call("GET", base + "?user=" + std::string(4000, 'x'), sue, {}, 400)["error"]["code"], "invalid_input");
+  EXPECT_EQ(call("GET", base + "?user=%00%ff%2F..", sue, {}, 400)["error"]["code"], "invalid_input");
+  EXPECT_TRUE(call("GET", base + "?user=..%2F..%2Fetc", sue)["frames"].empty());
+  EXPECT_EQ(call("GET", base + "/frame?seq=-5", sue, {}, 400)["error"]["field"], "seq");
+  EXPECT_EQ(call("GET", base + "/frame?seq=99999999999999999999", sue, {}, 400)["error"]["field"], "seq");
   call("GET", "/api/v1/bags/99999/replay", sue, {}, 404);
   call("GET", "/api/v1/bags/99999/replay/frame?seq=1", sue, {}, 404);
 }

@@ -177,5 +177,14 @@ TEST(ServeCommand, RejectsATipRateThatIsNotAShare) {
   }
 }
 
+// Bags loaded ahead are a count within the resident bags' bound: negative, too many or not a number is refused.
+TEST(ServeCommand, RejectsAPrefetchCountOutOfItsRange) {
+  for (const char* count : {"-1", "1025", "99999999999", "two", ""}) {
+    ServeProcess serve({"--prefetch-bags", count});
+    EXPECT_EQ(serve.stop(0, 10s), 2) << count;
+    EXPECT_NE(serve.stderrText().find("--prefetch-bags"), std::string::npos) << count << ": " << serve.stderrText();
+  }
+}
+
 }  // namespace
 }  // namespace unveil::server
