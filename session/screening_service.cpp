@@ -396,25 +396,8 @@ void ScreeningService::prefetch() {
       std::lock_guard lock(runMutex_);
       if (stopping_) return;
     }
-    {
-      std::lock_guard lock(prefetchingMutex_);
-      prefetching_ = bag.id;
-    }
-    struct Done {
-      ScreeningService& service;
-      ~Done() {
-        {
-          std::lock_guard lock(service.prefetchingMutex_);
-          service.prefetching_.reset();
-        }
-        service.prefetchDone_.notify_all();
-      }
-    } done{*this};
     try {
-      // Claimed since the listing: its claim loads it (with a threat, perhaps). Asked once prefetching_ is set, so
-      // that a claim after this answer waits for this load before it replaces the copy.
-      const std::optional<screening::Bag> before = store_->getBag(bag.id);
-      if (!before || before->status != screening::BagStatus::kQueued) continue;
+      // A claim meanwhile loads it itself (with a threat, perhaps, replacing this copy: makeResident).
       makeResident(bag);
       // Taken and decided while its scan loaded: the decision's unload came before the volume was there.
       const std::optional<screening::Bag> now = store_->getBag(bag.id);
@@ -578,7 +561,7 @@ fs::path ScreeningService::confinementFor(const screening::Bag& bag) const {
   return file.parent_path();
 }
 
-bool ScreeningService::settleTip(const screening::Claim& claim, const screening::Actor& actor) {
+ScreeningService::TipChoice ScreeningService::settleTip(const screening::Claim& claim, const screening::Actor& actor) {
   bool reload = false;
   bool wanted = false;
   {
@@ -593,13 +576,8 @@ bool ScreeningService::settleTip(const screening::Claim& claim, const screening:
       wanted = std::uniform_real_distribution<double>(0.0, 1.0)(tipRandom_) < settings_.tipRate;
     }
   }
-  // A copy without (or with another) threat may be resident from an earlier claim, or from a prefetch.
-  if (reload || wanted) {
-    std::unique_lock lock(prefetchingMutex_);
-    prefetchDone_.wait(lock, [&] { return prefetching_ != claim.bag.id; });
-    unload(claim.bag.id);
-  }
-  return wanted;
+  // A copy without (or with another) threat may be resident from an earlier claim, a prefetch or a replay.
+  return TipChoice{wanted, reload || wanted};
 }
 
 void ScreeningService::projectInto(const screening::Bag& bag, Volume& volume, const screening::Actor* projectFor) {
@@ -666,7 +644,7 @@ std::size_t ScreeningService::activeTips() const {
   return tips_.size();
 }
 
-void ScreeningService::makeResident(const screening::Bag& bag, const screening::Actor* projectFor) {
+void ScreeningService::makeResident(const screening::Bag& bag, const screening::Actor* projectFor, bool replace) {
   const std::string volumeId = volumeIdFor(bag.id);
   {
     std::unique_lock lock(loadingMutex_);
@@ -684,6 +662,7 @@ void ScreeningService::makeResident(const screening::Bag& bag, const screening::
       service.loadingDone_.notify_all();
     }
   } loaded{*this, bag.id};
+  if (replace) unload(bag.id);
   std::vector<BagId> evict;
   {
     std::lock_guard lock(residentMutex_);
@@ -828,8 +807,8 @@ json ScreeningService::nextBag(const Identity& caller, const protocol::NextBagRe
       const auto claim = store_->claimNext(actor, request.level, settings_.leaseMs, nowMs());
       if (!claim) return json{{"bag", nullptr}, {"queues", countsJson(store_->queueCounts())}};
       try {
-        const bool tip = settleTip(*claim, actor);
-        makeResident(claim->bag, tip ? &actor : nullptr);
+        const TipChoice tip = settleTip(*claim, actor);
+        makeResident(claim->bag, tip.project ? &actor : nullptr, tip.replace);
       } catch (const ApiError&) {
         // No room: the bag goes back to its place in the queue for someone else.
         store_->release(claim->bag.id, actor, claim->lease.token, nowMs());

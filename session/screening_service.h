@@ -188,15 +188,20 @@ class ScreeningService {
   std::optional<InboxFile> seriesFolderState(const std::filesystem::path& folder) const;
   // Loads the bag's scan and registers its volume (evicting bags nobody holds beyond maxResidentBags).
   // With `projectFor`, the volume gets a projected threat for that screener (when one fits); a bag that has one
-  // already gets it again.
-  void makeResident(const screening::Bag& bag, const screening::Actor* projectFor = nullptr);
+  // already gets it again. With `replace`, a copy resident already is dropped first. Loads of one bag run one at a
+  // time (a claim beside a prefetch or a replay), so a replace always drops the copy another load made.
+  void makeResident(const screening::Bag& bag, const screening::Actor* projectFor = nullptr, bool replace = false);
   // One round of prefetching (the watcher thread): see ScreeningSettings::prefetchBags.
   void prefetch();
   // Wakes the watcher thread for a prefetch round (the queue's head moved or grew).
   void wantPrefetch();
   // Before a claim's volume is made resident: drops a threat projected for another claim, and draws whether this
-  // claim gets one (true: the volume must be loaded afresh with it).
-  bool settleTip(const screening::Claim& claim, const screening::Actor& actor);
+  // claim gets one. `replace`: a resident copy (without that threat, or with another) must be loaded afresh.
+  struct TipChoice {
+    bool project = false;
+    bool replace = false;
+  };
+  TipChoice settleTip(const screening::Claim& claim, const screening::Actor& actor);
   void projectInto(const screening::Bag& bag, Volume& volume, const screening::Actor* projectFor);
   nlohmann::json statsJson(screening::TimeMs fromMs, screening::TimeMs toMs);
   void unload(screening::BagId id);
@@ -210,7 +215,7 @@ class ScreeningService {
   mutable std::mutex residentMutex_;
   std::deque<screening::BagId> resident_;  // oldest loaded first
   // Bags being made resident: a second load of one waits for the first (a claim beside a prefetch), then finds it
-  // registered with every backend, instead of decoding it again and answering before it is there.
+  // registered with every backend (or replaces it), instead of decoding it again and answering before it is there.
   std::mutex loadingMutex_;
   std::condition_variable loadingDone_;
   std::set<screening::BagId> loading_;
@@ -249,11 +254,6 @@ class ScreeningService {
   bool stopping_ = false;
   bool prefetchWanted_ = false;
   std::set<screening::BagId> prefetchFailed_;  // the watcher thread's
-  // The bag a prefetch is loading: a claim that projects a threat into it waits, so that the plain copy the
-  // prefetch registers is the one it replaces, never the one that wins.
-  std::mutex prefetchingMutex_;
-  std::condition_variable prefetchDone_;
-  std::optional<screening::BagId> prefetching_;
   std::thread thread_;
 };
 
