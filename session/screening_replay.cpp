@@ -1,6 +1,7 @@
 // Reading a frame.still record of the audit trail back into the view it rendered and the hash of its pixels.
 #include "session/screening_replay.h"
 
+#include <algorithm>
 #include <stdexcept>
 
 #include <nlohmann/json.hpp>
@@ -17,8 +18,13 @@ std::optional<RecordedStill> recordedStill(const screening::AuditRecord& record,
   const nlohmann::json payload = nlohmann::json::parse(record.payload, nullptr, false);
   if (!payload.is_object() || !payload.contains("view")) throw bad("no view");
   const auto hash = payload.find("pixelSha256");
-  if (hash == payload.end() || !hash->is_string() || hash->get_ref<const std::string&>().size() != 64) {
-    throw bad("no pixel hash");
+  const auto isHex = [](const std::string& text) {
+    return text.size() == 64 && std::all_of(text.begin(), text.end(), [](char c) {
+             return (c >= '0' && c <= '9') || (c >= 'a' && c <= 'f');
+           });
+  };
+  if (hash == payload.end() || !hash->is_string() || !isHex(hash->get_ref<const std::string&>())) {
+    throw bad("no pixel hash (64 lowercase hex digits)");
   }
   RecordedStill still;
   still.seq = record.seq;

@@ -2,5 +2,5 @@
 # the render workers and device groups, the lens's automatic path as a session orbits.
 unveil_add_test(unveil_session_tests
   SOURCES session_controller_test.cpp frame_pipeline_test.cpp render_service_test.cpp device_groups_test.cpp
-          lens_path_session_test.cpp access_test.cpp client_quota_test.cpp
+          lens_path_session_test.cpp access_test.cpp client_quota_test.cpp screening_replay_test.cpp
   LIBS unveil_session)
