@@ -2,7 +2,10 @@
 # Runs on the GPU machine from the repository root (bundle in .gpu/, made by bench/gpu/prepare_all.sh): every GPU
 # test, the lens path solve on the card, threat compositing, the renderer at 1080p and 8K (one launch against
 # launch slices), then the server: a session's frame rate alone and beside four 8K REST renders. Logs to $OUT.
-# PART=tests|bench|server runs one part (default all).
+# PART=tests|bench|server runs one part (default all); PART=ab, screening, soak-start and soak-collect run only when
+# named: the renderer against the bundled unveil_render_bench_before (prepare_all.sh's AB_BENCH), screening under load
+# (bench/loadgen/run_screening.sh), and a soak left running between calls (SOAK_SECONDS, SOAK_SESSIONS; soak-collect
+# waits up to SOAK_WAIT seconds for it).
 set -uo pipefail
 gpu=${GPU_DIR:-.gpu}
 part=${PART:-all}
@@ -39,15 +42,74 @@ for line in open(sys.argv[1]):
           f'wall {r.get("wallMsPerFrame", 0):.3f} ms', json.dumps(r.get("jpeg", "")))
 PY
 fi
-if [ "$part" = all ] || [ "$part" = server ]; then
-  stamp "fairness"
-  mkdir -p "$out/fair"
-  # The scripts call BUILD/app/unveil and BUILD/bench/loadgen/unveil_loadgen: a tree of links to the bundle.
+# The load scripts call BUILD/app/unveil and BUILD/bench/loadgen/unveil_loadgen: a tree of wrappers of the bundle.
+makeBuildTree() {
   bin=$(mktemp -d)
   mkdir -p "$bin/app" "$bin/bench/loadgen"
   printf '#!/usr/bin/env bash\nexec bash %s/%s/run unveil "$@"\n' "$PWD" "$gpu" > "$bin/app/unveil"
   printf '#!/usr/bin/env bash\nexec bash %s/%s/run unveil_loadgen "$@"\n' "$PWD" "$gpu" > "$bin/bench/loadgen/unveil_loadgen"
   chmod +x "$bin/app/unveil" "$bin/bench/loadgen/unveil_loadgen"
+  bash "$gpu/run" unveil --help > /dev/null 2>&1 || true  # unpacks the bundle once, before concurrent starts
+}
+if [ "$part" = ab ]; then
+  stamp "renderer A/B"
+  # A and B in turn, three rounds, so that clock or thermal drift falls on both alike.
+  for round in 1 2 3; do
+    for variant in before head; do
+      program=unveil_render_bench
+      [ "$variant" = before ] && program=unveil_render_bench_before
+      timeout 120 bash "$gpu/run" "$program" --backend cuda --volume demo:512 --sizes 1920x1080,7680x4320 \
+        --frames 10 --lens both --shading on --skipping on --jpeg off > "$out/ab-$variant-$round.jsonl" 2> /dev/null
+      python3 - "$out/ab-$variant-$round.jsonl" "$variant" "$round" <<'PY'
+import json, sys
+for line in open(sys.argv[1]):
+    r = json.loads(line)
+    if r.get("kind") == "frame":
+        print(sys.argv[2], sys.argv[3], f'{r["width"]}x{r["height"]}', "lens" if r["lens"] else "-",
+              f'{r["medianMs"]:.3f} ms kernel median')
+PY
+    done
+  done
+fi
+if [ "$part" = screening ]; then
+  makeBuildTree
+  # rows: screeners, bags, bag seconds, scan size; each with no bags loaded ahead and with the default two.
+  for row in "1 12 2 128" "4 24 2 128" "16 64 3 128" "32 128 1 128" "16 48 3 256" "1 6 2 512"; do
+    set -- $row
+    for prefetch in 0 2; do
+      stamp "screening: $1 screeners, $2 bags of $4^3, $3 s each, prefetch $prefetch"
+      dir="$out/screening-$1-$4-$prefetch"
+      SIZE=$4 DURATION=100 SERVE_ARGS="--prefetch-bags $prefetch" timeout 170 \
+        bash bench/loadgen/run_screening.sh "$bin" "$dir" cuda "$1" "$2" "$3" > "$dir.txt" 2>&1
+      python3 - "$dir/screening.json" <<'PY' || tail -5 "$dir.txt"
+import json, sys
+r = json.load(open(sys.argv[1]))
+print(json.dumps({k: r[k] for k in r if k != "perClient"})[:1500])
+PY
+    done
+  done
+fi
+if [ "$part" = soak-start ]; then
+  makeBuildTree
+  rm -rf /tmp/unveil-soak; mkdir -p /tmp/unveil-soak
+  setsid nohup bash bench/loadgen/run_soak.sh "$bin" /tmp/unveil-soak cuda "${SOAK_SESSIONS:-64}" \
+    "${SOAK_SECONDS:-600}" 512 > /tmp/unveil-soak/soak.txt 2>&1 < /dev/null &
+  sleep 5
+  echo "soak started"; cat /tmp/unveil-soak/soak.txt
+fi
+if [ "$part" = soak-collect ]; then
+  stamp "waiting for the soak"
+  for _ in $(seq 1 "${SOAK_WAIT:-560}"); do
+    grep -q flatWithin5Percent /tmp/unveil-soak/soak.txt 2>/dev/null && break
+    sleep 1
+  done
+  cp -r /tmp/unveil-soak "$out/soak"
+  cat /tmp/unveil-soak/memory.tsv; tail -40 /tmp/unveil-soak/soak.txt
+fi
+if [ "$part" = all ] || [ "$part" = server ]; then
+  stamp "fairness"
+  mkdir -p "$out/fair"
+  makeBuildTree
   timeout 200 bash bench/loadgen/run_fairness.sh "$bin" "$out/fair" cuda 512 20 > "$out/fairness.txt" 2>&1
   cat "$out/fairness.txt"
   if [ -n "${SOAK_SECONDS:-}" ]; then

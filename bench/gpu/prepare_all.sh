@@ -2,7 +2,7 @@
 # Bundles every GPU test and benchmark of an existing CUDA build (BUILD_DIR, default build; sm_90 is the
 # project's default architecture) into .gpu/, stripped of debug information so that the bundle stays small, with
 # the test data the run reads; then call the device tool with carry [".gpu"] and: bash bench/gpu/all_session.sh
-# usage: bench/gpu/prepare_all.sh [BUILD_DIR]
+# usage: [AB_BENCH=PROGRAM] bench/gpu/prepare_all.sh [BUILD_DIR]
 set -euo pipefail
 cd "$(git rev-parse --show-toplevel)"
 build=${1:-build}
@@ -15,6 +15,11 @@ for p in "${programs[@]}"; do
   cp "$build/$p" "$stripped/"
   strip --strip-debug "$stripped/$(basename "$p")"
 done
+# AB_BENCH: an unveil_render_bench built from another tree, bundled as unveil_render_bench_before for PART=ab.
+if [ -n "${AB_BENCH:-}" ]; then
+  cp "$AB_BENCH" "$stripped/unveil_render_bench_before"
+  strip --strip-debug "$stripped/unveil_render_bench_before"
+fi
 ../shared/tools/device-bundle -o "$dir" "$stripped"/*
 rm -rf "$stripped"
 # cuFFT (about 280 MB) is part of the toolkit on the GPU machine: loaded from there (LD_LIBRARY_PATH).

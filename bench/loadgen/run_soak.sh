@@ -1,8 +1,8 @@
 #!/usr/bin/env bash
 # Soak: N sessions with the lens (the load generator's script: select, steer, close, orbit) for SECONDS against
-# `unveil serve` (BACKEND cpu or cuda), sampling the server's resident memory (and the GPU's used memory where
-# nvidia-smi exists) every 10 s. Prints the samples and whether they stay within 5 % of the first sample taken
-# after the first minute; the loadgen JSON (errors, frame rate, latency) goes to OUT_DIR.
+# `unveil serve` (BACKEND cpu or cuda), sampling the server's resident memory (and, where nvidia-smi exists, the
+# GPU memory the server process holds) every 10 s. Prints the samples and whether they stay within 5 % of the first
+# sample taken after the first minute; the loadgen JSON (errors, frame rate, latency) goes to OUT_DIR.
 # usage: bench/loadgen/run_soak.sh BUILD_DIR OUT_DIR [BACKEND] [SESSIONS] [SECONDS] [DEMO_SIZE] [PORT]
 set -euo pipefail
 build=${1:?build dir}
@@ -28,7 +28,12 @@ load=$!
 start=$SECONDS
 while kill -0 "$load" 2>/dev/null; do
   rss=$(awk '/VmRSS/ {print $2}' "/proc/$server/status")
-  gpu=$(command -v nvidia-smi >/dev/null && nvidia-smi --query-gpu=memory.used --format=csv,noheader,nounits | head -1 || echo 0)
+  # The server's own GPU memory, so that other programs on the card do not move the figure.
+  gpu=0
+  if command -v nvidia-smi >/dev/null; then
+    gpu=$(nvidia-smi --query-compute-apps=pid,used_memory --format=csv,noheader,nounits |
+          awk -F', *' -v pid="$server" '$1 == pid {print $2; found = 1} END {if (!found) print 0}')
+  fi
   printf '%d\t%s\t%s\n' "$((SECONDS - start))" "$rss" "$gpu" >> "$out/memory.tsv"
   sleep 10
 done
