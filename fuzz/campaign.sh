@@ -10,7 +10,8 @@ cd "$(dirname "$0")/.."
 slice=${1:-900}
 ledger=build-fuzz/campaign.tsv
 loaders="nrrd_attached nrrd_detached metaimage vti nifti raw_sidecar openvdb dicom"
-readers="view_json session_command rest_messages json_guard frame_header tracks_csv tracks_json tracks_gzip vtk_polydata"
+readers="view_json session_command rest_messages json_guard frame_header http_request tracks_csv tracks_json tracks_gzip
+         vtk_polydata"
 cpu_goal_s=3600
 exec_goal=10000000
 mkdir -p build-fuzz
@@ -28,7 +29,8 @@ done_with() {
 
 while :; do
   ran=0
-  for t in $loaders $readers; do
+  # Readers first: their goal is reached in minutes, the loaders' in hours.
+  for t in $readers $loaders; do
     done_with "$t" && continue
     ran=1
     log=build-fuzz/campaign-$t.log
@@ -51,6 +53,6 @@ while :; do
   [ "$ran" = 1 ] || break
 done
 echo "every target has its share; totals:"
-for t in $loaders $readers; do
+for t in $readers $loaders; do
   printf '%-16s cpu %6d s  executions %10d\n' "$t" "$(total "$t" 5)" "$(total "$t" 6)"
 done
