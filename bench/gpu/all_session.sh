@@ -73,20 +73,20 @@ PY
 fi
 if [ "$part" = screening ]; then
   makeBuildTree
-  # rows: screeners, bags, bag seconds, scan size; each with no bags loaded ahead and with the default two.
-  for row in "1 12 2 128" "4 24 2 128" "16 64 3 128" "32 128 1 128" "16 48 3 256" "1 6 2 512"; do
+  # Rows (SCREENING_ROWS): screeners, bags, bag seconds, scan size, bags loaded ahead.
+  rows=${SCREENING_ROWS:-"1 12 2 128 0,1 12 2 128 2,16 64 3 128 2,32 128 1 128 2,1 6 2 512 0,1 6 2 512 2"}
+  IFS=, read -ra rowList <<< "$rows"
+  for row in "${rowList[@]}"; do
     set -- $row
-    for prefetch in 0 2; do
-      stamp "screening: $1 screeners, $2 bags of $4^3, $3 s each, prefetch $prefetch"
-      dir="$out/screening-$1-$4-$prefetch"
-      SIZE=$4 DURATION=100 SERVE_ARGS="--prefetch-bags $prefetch" timeout 170 \
-        bash bench/loadgen/run_screening.sh "$bin" "$dir" cuda "$1" "$2" "$3" > "$dir.txt" 2>&1
-      python3 - "$dir/screening.json" <<'PY' || tail -5 "$dir.txt"
+    stamp "screening: $1 screeners, $2 bags of $4^3, $3 s each, prefetch $5"
+    dir="$out/screening-$1-$4-$5"
+    SIZE=$4 DURATION=100 SERVE_ARGS="--prefetch-bags $5" timeout 170 \
+      bash bench/loadgen/run_screening.sh "$bin" "$dir" cuda "$1" "$2" "$3" > "$dir.txt" 2>&1
+    python3 - "$dir/screening.json" <<'PY' || tail -5 "$dir.txt"
 import json, sys
 r = json.load(open(sys.argv[1]))
 print(json.dumps({k: r[k] for k in r if k != "perClient"})[:1500])
 PY
-    done
   done
 fi
 if [ "$part" = soak-start ]; then

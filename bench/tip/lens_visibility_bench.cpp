@@ -285,11 +285,11 @@ int main(int argc, char** argv) {
   projectionOptions.minOccluderGapMm = o.minGapMm;
 
   std::printf("| bag | seed | threat | hidden behind own density (placement) | visible, no lens | visible in lens | "
-              "pick px | standoff mm | fov deg | median gap, hidden part to its occluder, mm | fan radius at target / threat radius, mm | "
+              "not occluded in lens | pick px | standoff mm | fov deg | median gap, hidden part to its occluder, mm | fan radius at target / threat radius, mm | "
               "unseen in lens: occluded / same colour as behind | ms project / composite |\n");
-  std::printf("|---|---|---|---|---|---|---|---|---|---|---|---|---|\n");
+  std::printf("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n");
   std::vector<std::string> notes;
-  int reached = 0, measured = 0;
+  int reached = 0, unoccluded = 0, measured = 0;
   for (int k = o.firstBag; k < o.firstBag + o.bags; ++k) {
     const nlohmann::json j = variant(base, basePacked.items, inLo, inHi, k);
     const PackedBag bag = packBag(parsePackSpec(j.dump(), baseDir));
@@ -318,7 +318,7 @@ int main(int argc, char** argv) {
       }
     }
     if (!chosen) {
-      std::printf("| %d | %u | none (%s) | | | | | | | | | | |\n", k, base.value("seed", 1u) + static_cast<unsigned>(k), tried.c_str());
+      std::printf("| %d | %u | none (%s) | | | | | | | | | | | |\n", k, base.value("seed", 1u) + static_cast<unsigned>(k), tried.c_str());
       continue;
     }
     const Projection& p = *chosen;
@@ -352,7 +352,7 @@ int main(int argc, char** argv) {
     std::string row;
     char line[768];
     if (n == 0) {
-      std::snprintf(line, sizeof line, "| %d | %u | %s | %.2f | %.2f | no visible part to pick | | | | | | | %.0f / %.0f |\n", k,
+      std::snprintf(line, sizeof line, "| %d | %u | %s | %.2f | %.2f | no visible part to pick | | | | | | | | %.0f / %.0f |\n", k,
                     base.value("seed", 1u) + static_cast<unsigned>(k), threatName.c_str(), p.hiddenShare, plain.share(),
                     projectMs, compositeMs);
       std::fputs(line, stdout);
@@ -377,7 +377,7 @@ int main(int argc, char** argv) {
       }
     }
     if (!pick) {
-      std::snprintf(line, sizeof line, "| %d | %u | %s | %.2f | %.2f | no pick landed on the threat | | | | | | | %.0f / %.0f |\n", k,
+      std::snprintf(line, sizeof line, "| %d | %u | %s | %.2f | %.2f | no pick landed on the threat | | | | | | | | %.0f / %.0f |\n", k,
                     base.value("seed", 1u) + static_cast<unsigned>(k), threatName.c_str(), p.hiddenShare, plain.share(),
                     projectMs, compositeMs);
       std::fputs(line, stdout);
@@ -412,9 +412,12 @@ int main(int argc, char** argv) {
     if (gap) std::snprintf(gapText, sizeof gapText, "%.0f", *gap);
     const double unseenShare = inLens.shows ? static_cast<double>(unseen) / static_cast<double>(inLens.shows) : 0.0;
     const double camoShare = inLens.shows ? static_cast<double>(camo) / static_cast<double>(inLens.shows) : 0.0;
-    std::snprintf(line, sizeof line, "| %d | %u | %s | %.2f | %.2f (%zu of %zu px) | %.2f (%zu of %zu px) | (%.0f, %.0f) | %.0f | %.0f | %s | %.0f / %.0f | %.2f / %.2f | %.0f / %.0f |\n",
+    // Seen, in its own colour or in that of what lies behind it: what the lens itself is answerable for.
+    const double notOccluded = inLens.share() + camoShare;
+    if (notOccluded >= 0.85) ++unoccluded;
+    std::snprintf(line, sizeof line, "| %d | %u | %s | %.2f | %.2f (%zu of %zu px) | %.2f (%zu of %zu px) | %.2f | (%.0f, %.0f) | %.0f | %.0f | %s | %.0f / %.0f | %.2f / %.2f | %.0f / %.0f |\n",
                   k, base.value("seed", 1u) + static_cast<unsigned>(k), threatName.c_str(), p.hiddenShare, plain.share(),
-                  plain.visible, plain.shows, inLens.share(), inLens.visible, inLens.shows, px.x, px.y,
+                  plain.visible, plain.shows, inLens.share(), inLens.visible, inLens.shows, notOccluded, px.x, px.y,
                   *resolved.settings.standoffMm, *resolved.settings.fovDegrees, gapText, fan, p.sphereRadiusMm,
                   unseenShare - camoShare, camoShare, projectMs, compositeMs);
     std::fputs(line, stdout);
@@ -430,9 +433,10 @@ int main(int argc, char** argv) {
       writeImageFile(o.images / "bag-marked-lens.png", lensMarked);
     }
   }
-  std::printf("\n%d of %d bags reach a visible share of at least 0.85 inside the lens.\n\nThreats tried per bag "
+  std::printf("\n%d of %d bags reach a visible share of at least 0.85 inside the lens; in %d of them at least 0.85 of "
+              "the threat's lens pixels are not occluded.\n\nThreats tried per bag "
               "(share hidden behind their own density; the first above %.2f is used, else the best):\n\n",
-              reached, measured, kMinHiddenShare);
+              reached, measured, unoccluded, kMinHiddenShare);
   for (const std::string& note : notes) std::printf("- %s\n", note.c_str());
   return 0;
 }
