@@ -40,7 +40,7 @@ while :; do
     status=$?
     wall=$((SECONDS - start))
     cpu=$(awk '{ printf "%d", $1 + $2 }' build-fuzz/campaign.time)
-    runs=$(grep -o 'stat::number_of_executed_units: [0-9]*' "$log" | awk '{ s += $2 } END { printf "%d", s }')
+    runs=$(grep -o 'stat::number_of_executed_units: *[0-9]*' "build-fuzz/logs/$t.log" | awk '{ s += $2 } END { printf "%d", s }')
     files=$(find "build-fuzz/corpus/$t" -type f | wc -l)
     outcome=ok
     [ "$status" = 0 ] || outcome="failed: $(grep -m1 -o 'ERROR: [A-Za-z]*: [a-z -]*' "$log" || echo "exit $status")"
