@@ -19,6 +19,9 @@ struct Settings {
   std::string host = "127.0.0.1";
   std::uint16_t port = 8080;
   int clients = 1;               // sessions, or concurrent REST callers
+  // Session mode: this many more sessions that stop reading after their first frame and go on sending commands
+  // (a client gone quiet); when the server closes one, another takes its place. Not in the healthy figures.
+  int stalledClients = 0;
   double durationSeconds = 10.0;
   double rateHz = 30.0;          // commands per second per session
   int width = 640;
@@ -47,6 +50,8 @@ struct ClientResult {
   std::vector<double> decideLatenciesMs;
   std::vector<double> firstFrameLatenciesMs;  // from bag.next to the first frame of the bag's volume
   std::string failure;                 // why the client stopped early, if it did
+  bool stalled = false;                // one of the stalled clients
+  std::uint64_t serverCloses = 0;      // stalled: the server closed it while it did not read
 };
 
 std::vector<ClientResult> runSessions(const Settings& settings);

@@ -27,6 +27,8 @@ Drives a running `unveil serve` on this machine and reports what clients see.
   --host HOST           server address; must be a loopback address (default 127.0.0.1)
   --port N              server port (default 8080)
   --clients N           sessions or REST callers, 1..256 (default 1)
+  --stalled N           session mode: N more sessions that stop reading after their first frame and keep sending
+                        commands; one the server closes is replaced. Reported apart (default 0)
   --duration S          seconds of load, 1..600 (default 10)
   --rate HZ             commands per second per session, 1..200 (default 30)
   --width W --height H  image size (default 640 x 480)
@@ -84,6 +86,8 @@ int main(int argc, char** argv) {
         settings.port = static_cast<std::uint16_t>(number(arg, value, 1, 65535));
       } else if (arg == "--clients") {
         settings.clients = static_cast<int>(number(arg, value, 1, Settings::kMaxClients));
+      } else if (arg == "--stalled") {
+        settings.stalledClients = static_cast<int>(number(arg, value, 0, Settings::kMaxClients));
       } else if (arg == "--duration") {
         settings.durationSeconds = number(arg, value, 1, Settings::kMaxDurationSeconds);
       } else if (arg == "--rate") {
@@ -105,6 +109,9 @@ int main(int argc, char** argv) {
       } else {
         throw std::invalid_argument("unknown option " + arg);
       }
+    }
+    if (settings.stalledClients > 0 && settings.mode != "session") {
+      throw std::invalid_argument("--stalled is for session mode");
     }
     requireLoopback(settings.host, settings.port);
   } catch (const std::exception& e) {
@@ -135,6 +142,12 @@ int main(int argc, char** argv) {
                 total["commands"].get<unsigned long long>(), total["errors"].get<unsigned long long>());
     for (const auto& [code, count] : total["errorCodes"].items()) {
       std::printf("    %s: %llu\n", code.c_str(), count.get<unsigned long long>());
+    }
+    if (summary.contains("stalled")) {
+      const auto& s = summary["stalled"];
+      std::printf("  %d stalled client(s): %llu connections, %llu closed by the server, %llu commands\n",
+                  s["clients"].get<int>(), s["connections"].get<unsigned long long>(),
+                  s["serverCloses"].get<unsigned long long>(), s["commands"].get<unsigned long long>());
     }
     if (summary.contains("screening")) {
       const auto& s = summary["screening"];

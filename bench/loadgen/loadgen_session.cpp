@@ -1,7 +1,7 @@
 // Session load: each client opens a volume, then orbits the camera and drives the lens at a fixed command rate,
 // matching frames to commands through the frame header's last-command id. In screening mode each client is a
 // screener: it takes a bag (bag.next), opens its volume, looks at it for bagSeconds, clears it and takes the next,
-// until the queue is empty or the time is up.
+// until the queue is empty or the time is up. Stalled clients stop reading after their first frame.
 #include <algorithm>
 #include <atomic>
 #include <deque>
@@ -48,9 +48,13 @@ constexpr double kSwingDegrees = 20.0;
 class LoadSession : public std::enable_shared_from_this<LoadSession> {
  public:
   LoadSession(net::io_context& ioc, const Settings& settings, Clock::time_point endAt, std::atomic<int>& doneCount,
-              int index)
+              int index, bool stalls)
       : settings_(settings), ws_(net::make_strand(ioc)), timer_(ws_.get_executor()), endAt_(endAt),
-        doneCount_(doneCount), index_(index) {}
+        doneCount_(doneCount), index_(index), stalls_(stalls) {
+    result.stalled = stalls;
+  }
+
+  bool done() const { return done_; }
 
   void start(const tcp::resolver::results_type& endpoints) {
     startedAt_ = Clock::now();
@@ -80,6 +84,11 @@ class LoadSession : public std::enable_shared_from_this<LoadSession> {
  private:
   void fail(const std::string& why) {
     if (done_) return;
+    if (stalled_) {
+      // A client that stopped reading is closed by the server: what it is there to provoke, not an error.
+      ++result.serverCloses;
+      return finish();
+    }
     if (result.failure.empty()) result.failure = why;
     ++result.errors;
     finish();
@@ -111,7 +120,7 @@ class LoadSession : public std::enable_shared_from_this<LoadSession> {
       onText(beast::buffers_to_string(buffer_.data()));
     }
     buffer_.consume(buffer_.size());
-    doRead();
+    if (!stalled_) doRead();
   }
 
   void onFrame(Clock::time_point now, std::size_t bytes) {
@@ -138,6 +147,7 @@ class LoadSession : public std::enable_shared_from_this<LoadSession> {
     }
     if (!started_) {
       started_ = true;
+      stalled_ = stalls_;
       tick();
     }
   }
@@ -295,6 +305,8 @@ class LoadSession : public std::enable_shared_from_this<LoadSession> {
   Clock::time_point nextTickAt_{};
   std::atomic<int>& doneCount_;
   int index_;
+  bool stalls_;
+  bool stalled_ = false;  // reads no more
   beast::flat_buffer buffer_;
   std::deque<std::string> queue_;
   std::map<std::uint64_t, Clock::time_point> sentAt_;
@@ -314,7 +326,7 @@ class LoadSession : public std::enable_shared_from_this<LoadSession> {
   Clock::time_point bagCommandAt_;
   bool closing_ = false;
   bool closeSent_ = false;
-  bool done_ = false;
+  std::atomic<bool> done_ = false;  // read by the run loop to replace a closed stalled client
 };
 
 }  // namespace
@@ -327,17 +339,31 @@ std::vector<ClientResult> runSessions(const Settings& settings) {
                                         std::chrono::duration<double>(settings.durationSeconds));
   std::atomic<int> doneCount{0};
   std::vector<std::shared_ptr<LoadSession>> sessions;
-  for (int i = 0; i < settings.clients; ++i) {
-    sessions.push_back(std::make_shared<LoadSession>(ioc, settings, endAt, doneCount, i + 1));
+  for (int i = 0; i < settings.clients + settings.stalledClients; ++i) {
+    sessions.push_back(std::make_shared<LoadSession>(ioc, settings, endAt, doneCount, i + 1, i >= settings.clients));
     sessions.back()->start(endpoints);
   }
+  // Stalled clients the server closed, replaced until the last second of the run (index into sessions).
+  std::vector<std::size_t> stalled;
+  for (std::size_t i = static_cast<std::size_t>(settings.clients); i < sessions.size(); ++i) stalled.push_back(i);
+  const auto replaceClosed = [&] {
+    if (Clock::now() > endAt - std::chrono::seconds(1)) return;
+    for (std::size_t& slot : stalled) {
+      if (!sessions[slot]->done()) continue;
+      const int index = static_cast<int>(slot) + 1;
+      sessions.push_back(std::make_shared<LoadSession>(ioc, settings, endAt, doneCount, index, true));
+      sessions.back()->start(endpoints);
+      slot = sessions.size() - 1;
+    }
+  };
   // The run is bounded: whatever is still open ten seconds after the end is abandoned.
   net::steady_timer guard(ioc);
   std::function<void()> watch = [&] {
     guard.expires_after(std::chrono::milliseconds(100));
     guard.async_wait([&](beast::error_code e) {
       if (e) return;
-      if (doneCount.load() == settings.clients || Clock::now() > endAt + std::chrono::seconds(10)) {
+      replaceClosed();
+      if (doneCount.load() == static_cast<int>(sessions.size()) || Clock::now() > endAt + std::chrono::seconds(10)) {
         ioc.stop();
         return;
       }

@@ -22,7 +22,16 @@ json summarize(const Settings& settings, const std::vector<ClientResult>& result
   std::uint64_t frames = 0, bytes = 0, errors = 0, commands = 0, still = 0, decisions = 0;
   std::vector<double> claims, decides, firstFrames;
   json errorCodes = json::object();
+  std::uint64_t stalledConnections = 0, stalledCloses = 0, stalledCommands = 0;
+  std::size_t healthy = 0;
   for (const ClientResult& r : results) {
+    if (r.stalled) {
+      ++stalledConnections;
+      stalledCloses += r.serverCloses;
+      stalledCommands += r.commands;
+      continue;
+    }
+    ++healthy;
     const double seconds = r.activeSeconds > 0 ? r.activeSeconds : wallSeconds;
     perClient.push_back(json{{"frames", r.frames},
                              {"framesPerSecond", seconds > 0 ? static_cast<double>(r.frames) / seconds : 0.0},
@@ -46,7 +55,7 @@ json summarize(const Settings& settings, const std::vector<ClientResult>& result
     firstFrames.insert(firstFrames.end(), r.firstFrameLatenciesMs.begin(), r.firstFrameLatenciesMs.end());
     for (const auto& [code, count] : r.errorCodes) errorCodes[code] = errorCodes.value(code, 0ull) + count;
   }
-  const double n = static_cast<double>(std::max<std::size_t>(1, results.size()));
+  const double n = static_cast<double>(std::max<std::size_t>(1, healthy));
   json out{{"mode", settings.mode},
               {"clients", settings.clients},
               {"durationSeconds", wallSeconds},
@@ -69,6 +78,12 @@ json summarize(const Settings& settings, const std::vector<ClientResult>& result
                 {"p99", percentile(latencies, 99)},
                 {"samples", latencies.size()}}},
               {"perClient", perClient}};
+  if (settings.stalledClients > 0) {
+    out["stalled"] = json{{"clients", settings.stalledClients},
+                          {"connections", stalledConnections},
+                          {"serverCloses", stalledCloses},
+                          {"commands", stalledCommands}};
+  }
   if (settings.mode == "screening") {
     out["rateHz"] = settings.rateHz;
     out["screening"] = json{{"bagSeconds", settings.bagSeconds},
