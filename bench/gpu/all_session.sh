@@ -54,7 +54,7 @@ makeBuildTree() {
 if [ "$part" = ab ]; then
   stamp "renderer A/B"
   # A and B in turn, three rounds, so that clock or thermal drift falls on both alike.
-  for round in 1 2 3; do
+  for round in $(seq 1 "${AB_ROUNDS:-3}"); do
     for variant in before head; do
       program=unveil_render_bench
       [ "$variant" = before ] && program=unveil_render_bench_before

@@ -4,6 +4,7 @@
 # server closes is replaced at once), against one `unveil serve` (BACKEND cpu or cuda). Samples the server's
 # resident memory every second and prints, per stalled client, the memory the server holds for it (the mean
 # resident memory of the second run less that of the first, over STALLED), and the healthy sessions' p99 in both.
+# SERVE_ARGS go to the server.
 # usage: bench/loadgen/run_stalled.sh BUILD_DIR OUT_DIR [BACKEND] [HEALTHY] [STALLED] [SECONDS] [DEMO_SIZE] [PORT]
 set -euo pipefail
 build=${1:?build dir}
@@ -16,7 +17,7 @@ demo=${7:-256}
 port=${8:-18097}
 mkdir -p "$out"
 "$build/app/unveil" serve --backend "$backend" --port "$port" --demo-size "$demo" --log-level warn \
-  --max-sessions-per-client "$((healthy + stalled))" > "$out/serve.log" 2>&1 &
+  --max-sessions-per-client "$((healthy + stalled))" ${SERVE_ARGS:-} > "$out/serve.log" 2>&1 &
 server=$!
 trap 'kill -TERM $server 2>/dev/null; wait $server 2>/dev/null || true' EXIT
 for _ in $(seq 1 300); do
