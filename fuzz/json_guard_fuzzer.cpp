@@ -11,14 +11,13 @@
 
 namespace {
 
-// Depth as the guard counts it: the outermost value is 1.
+// Depth as the guard counts it: arrays and objects nest, the outermost is 1; a number or string inside the
+// deepest one adds no level (PROTOCOL.md section 1.2).
 int depthOf(const nlohmann::json& value) {
+  if (!value.is_array() && !value.is_object()) return 0;
   int deepest = 0;
-  if (value.is_array() || value.is_object()) {
-    for (const auto& child : value) deepest = std::max(deepest, depthOf(child));
-    return deepest + 1;
-  }
-  return 1;
+  for (const auto& child : value) deepest = std::max(deepest, depthOf(child));
+  return deepest + 1;
 }
 
 }  // namespace
