@@ -398,9 +398,15 @@ PolylineSet projectTracks(const std::vector<GeoTrack>& tracks, const ReadOptions
     Polyline line{t.id, {}};
     line.points.reserve(t.points.size());
     for (const GeoPoint& p : t.points) {
-      line.points.push_back({proj.earthRadiusM * (p.lonDeg - proj.centerLonDeg) * rad * cosLat * proj.mmPerMetre,
-                             proj.earthRadiusM * (p.latDeg - proj.centerLatDeg) * rad * proj.mmPerMetre,
-                             p.altM * proj.altitudeScale * proj.mmPerMetre});
+      const PointMm q{proj.earthRadiusM * (p.lonDeg - proj.centerLonDeg) * rad * cosLat * proj.mmPerMetre,
+                      proj.earthRadiusM * (p.latDeg - proj.centerLatDeg) * rad * proj.mmPerMetre,
+                      p.altM * proj.altitudeScale * proj.mmPerMetre};
+      // A finite altitude (1e308 m) can still overflow once scaled to millimetres.
+      if (!std::isfinite(q.x) || !std::isfinite(q.y) || !std::isfinite(q.z)) {
+        throw TrackReadError("track '" + t.id + "', point " + std::to_string(line.points.size()) +
+                             ": altitude " + std::to_string(p.altM) + " m is out of range once in millimetres");
+      }
+      line.points.push_back(q);
     }
     set.lines.push_back(std::move(line));
   }

@@ -212,6 +212,23 @@ TEST(Readers, MalformedInputNamesFileAndRecord) {
   EXPECT_NE(e.find("header.csv: line 1"), std::string::npos) << e;
 }
 
+// A finite altitude too large for millimetres (1e308 m times 1000) is refused, naming the track and point, in
+// every geographic format: no infinite coordinate reaches the rasteriser's bounds.
+TEST(Readers, AnAltitudeThatOverflowsInMillimetresIsRefused) {
+  const auto csv = writeFile("high.csv", "id,t,lat,lon,alt\nf,0,45.0,7.0,1000\nf,1,45.1,7.0,1e308\n");
+  std::string e = errorOf([&] { readTracks({csv}); });
+  EXPECT_NE(e.find("track 'f', point 1"), std::string::npos) << e;
+  EXPECT_NE(e.find("out of range"), std::string::npos) << e;
+  const auto geojson = writeFile("high.geojson", R"({"type": "FeatureCollection", "features": [
+    {"type": "Feature", "properties": {"id": "g"}, "geometry": {"type": "LineString",
+     "coordinates": [[7, 45, 1e308], [7.1, 45, 0]]}}]})");
+  e = errorOf([&] { readTracks({geojson}); });
+  EXPECT_NE(e.find("point 0"), std::string::npos) << e;
+  // The largest altitude that fits is still read.
+  const auto fits = writeFile("fits.csv", "id,t,lat,lon,alt\nf,0,45.0,7.0,1e300\nf,1,45.1,7.0,0\n");
+  EXPECT_NO_THROW(readTracks({fits}));
+}
+
 TEST(Readers, GzipBombIsRefused) {
   // 64 MiB of zeros compress to about 64 KiB: over a 16 MiB decoded limit.
   const std::string zeros(64u << 20, ' ');
