@@ -48,6 +48,8 @@ See protocol/PROTOCOL.md.
   --max-upload-mb N    largest volume upload (default 512)
   --write-stall-ms N   close a client whose write does not complete in this time (default 10000)
   --send-buffer-kib N  kernel send buffer of each session's socket, KiB, 0 for the system's (default 0)
+  --unsent-limit-kib N frames the kernel may hold unsent for a session, KiB, 0 for no bound (default 128): a
+                       client that stops reading gets no more frames rendered once this much waits
   --idle-timeout-s N   close a session that sends nothing, not even pongs (default 60)
 
 Bounded work (PROTOCOL.md section 6 lists what a client gets beyond each):
@@ -253,7 +255,7 @@ int runServeCommand(int argc, char** argv) {
                         {"--workers-per-gpu", 1},
                         {"--cpu-threads", 1}, {"--demo-size", 1}, {"--data-dir", 1}, {"--web-dir", 1},
                         {"--log-format", 1}, {"--log-level", 1}, {"--max-sessions", 1}, {"--max-upload-mb", 1},
-                        {"--write-stall-ms", 1}, {"--send-buffer-kib", 1}, {"--idle-timeout-s", 1}, {"--scenario", 1},
+                        {"--write-stall-ms", 1}, {"--send-buffer-kib", 1}, {"--unsent-limit-kib", 1}, {"--idle-timeout-s", 1}, {"--scenario", 1},
                         {"--scenario-cache", 1}, {"--scenario-grid", 1}, {"--auth", 1}, {"--tokens-file", 1},
                         {"--trusted-proxy", 1}, {"--user-header", 1}, {"--role-header", 1}, {"--login-hours", 1},
                         {"--public-host", 1}, {"--allowed-origin", 1}, {"--cors-origin", 1}, {"--tls-cert", 1},
@@ -296,6 +298,8 @@ int runServeCommand(int argc, char** argv) {
         std::chrono::seconds(args.getInt("--idle-timeout-s", 60, 1, 86'400));
     config.limits.socketSendBufferBytes =
         args.getInt("--send-buffer-kib", config.limits.socketSendBufferBytes / 1024, 0, 64 * 1024) * 1024;
+    config.limits.socketUnsentLimitBytes =
+        args.getInt("--unsent-limit-kib", config.limits.socketUnsentLimitBytes / 1024, 0, 64 * 1024) * 1024;
     readWorkOptions(args, config.limits);
     readAccessOptions(args, config);
     DecodeSettings& decode = config.limits.decode;

@@ -13,7 +13,7 @@ for pair in BIND:--bind PORT:--port IO_THREADS:--io-threads BACKEND:--backend GP
   WORKERS_PER_GPU:--workers-per-gpu CPU_THREADS:--cpu-threads DEMO_SIZE:--demo-size DATA_DIR:--data-dir \
   WEB_DIR:--web-dir LOG_FORMAT:--log-format LOG_LEVEL:--log-level MAX_SESSIONS:--max-sessions \
   MAX_UPLOAD_MB:--max-upload-mb WRITE_STALL_MS:--write-stall-ms SEND_BUFFER_KIB:--send-buffer-kib \
-  IDLE_TIMEOUT_S:--idle-timeout-s \
+  UNSENT_LIMIT_KIB:--unsent-limit-kib IDLE_TIMEOUT_S:--idle-timeout-s \
   SCENARIO:--scenario SCENARIO_CACHE:--scenario-cache SCENARIO_GRID:--scenario-grid AUTH:--auth \
   TOKENS_FILE:--tokens-file TRUSTED_PROXY:--trusted-proxy USER_HEADER:--user-header ROLE_HEADER:--role-header \
   LOGIN_HOURS:--login-hours PUBLIC_HOST:--public-host ALLOWED_ORIGIN:--allowed-origin CORS_ORIGIN:--cors-origin \

@@ -5,6 +5,7 @@
 # target, wall and CPU seconds, executions, corpus files, outcome); the totals come from that ledger, so the
 # campaign can stop at any time and go on later from where it was.
 # Usage: nice -n 19 fuzz/campaign.sh [SLICE_SECONDS]     (default 900; run it in the background)
+#   UNVEIL_CAMPAIGN_TARGETS="a b ..."   only these targets (default: every one)
 set -uo pipefail
 cd "$(dirname "$0")/.."
 slice=${1:-900}
@@ -30,7 +31,7 @@ done_with() {
 while :; do
   ran=0
   # Readers first: their goal is reached in minutes, the loaders' in hours.
-  for t in $readers $loaders; do
+  for t in ${UNVEIL_CAMPAIGN_TARGETS:-$readers $loaders}; do
     done_with "$t" && continue
     ran=1
     log=build-fuzz/campaign-$t.log

@@ -41,6 +41,10 @@ struct ServerLimits : session::ServiceLimits {
   std::chrono::milliseconds writeStallTimeout{10'000};
   // SO_SNDBUF for session sockets; 0 keeps the system's default. Bounds the kernel's share of a slow client.
   int socketSendBufferBytes = 0;
+  // TCP_NOTSENT_LOWAT for session sockets: the kernel takes a session's frames only while less than this is still
+  // unsent (0: no bound). A client that stops reading then holds the session's write at once, so that no more
+  // frames are rendered for it, while a reading client's frames in flight are not counted and its rate is kept.
+  int socketUnsentLimitBytes = 128 * 1024;
 };
 
 }  // namespace unveil::server

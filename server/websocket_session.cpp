@@ -5,6 +5,10 @@
 #include <algorithm>
 #include <cstring>
 
+#include <netinet/in.h>
+#include <netinet/tcp.h>
+#include <sys/socket.h>
+
 #include <boost/asio/dispatch.hpp>
 #include <boost/asio/post.hpp>
 #include <boost/beast/core/buffers_to_string.hpp>
@@ -67,10 +71,15 @@ template <class Stream>
 void WebSocketSession<Stream>::run(HttpRequest request) {
   const ServerLimits& limits = context_.limits;
   beast::get_lowest_layer(ws_).expires_never();
+  auto& socket = beast::get_lowest_layer(ws_).socket();
   if (limits.socketSendBufferBytes > 0) {
     beast::error_code ignored;
-    beast::get_lowest_layer(ws_).socket().set_option(net::socket_base::send_buffer_size(limits.socketSendBufferBytes),
-                                                     ignored);
+    socket.set_option(net::socket_base::send_buffer_size(limits.socketSendBufferBytes), ignored);
+  }
+  if (limits.socketUnsentLimitBytes > 0) {
+    // Asio names no such option. A refusal (a system without it) leaves the session as it would be without.
+    const int bytes = limits.socketUnsentLimitBytes;
+    ::setsockopt(socket.native_handle(), IPPROTO_TCP, TCP_NOTSENT_LOWAT, &bytes, sizeof bytes);
   }
   websocket::stream_base::timeout timeouts;
   timeouts.handshake_timeout = limits.handshakeTimeout;

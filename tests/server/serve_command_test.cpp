@@ -186,12 +186,14 @@ TEST(ServeCommand, RejectsAPrefetchCountOutOfItsRange) {
   }
 }
 
-// A socket send buffer is 0 (the system's) up to 64 MiB: negative, larger or not a number is refused.
-TEST(ServeCommand, RejectsASendBufferOutOfItsRange) {
-  for (const char* kib : {"-1", "65537", "4294967296", "big", ""}) {
-    ServeProcess serve({"--send-buffer-kib", kib});
-    EXPECT_EQ(serve.stop(0, 10s), 2) << kib;
-    EXPECT_NE(serve.stderrText().find("--send-buffer-kib"), std::string::npos) << kib << ": " << serve.stderrText();
+// A socket send buffer and the unsent bound are 0 up to 64 MiB: negative, larger or not a number is refused.
+TEST(ServeCommand, RejectsSocketBuffersOutOfTheirRange) {
+  for (const char* option : {"--send-buffer-kib", "--unsent-limit-kib"}) {
+    for (const char* kib : {"-1", "65537", "4294967296", "big", ""}) {
+      ServeProcess serve({option, kib});
+      EXPECT_EQ(serve.stop(0, 10s), 2) << option << " " << kib;
+      EXPECT_NE(serve.stderrText().find(option), std::string::npos) << kib << ": " << serve.stderrText();
+    }
   }
 }
 

@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <thread>
 
 #include "render/image/image.h"
 #include "server/server.h"
@@ -214,6 +215,39 @@ TEST_F(SessionIntegrationTest, ClientThatStopsReadingIsBoundedThenClosed) {
   EXPECT_LE(server_->metrics().maxQueuedBytes.load(), 200u * 1024u);
   client.resumeReading();
   EXPECT_TRUE(client.waitClosed(5s));
+}
+
+// The unsent bound alone (the system's send buffer, which grows to megabytes) stops the frames of a client that
+// stops reading after a few, instead of after whatever the kernel's buffers absorb; the write stall then closes it.
+TEST_F(SessionIntegrationTest, UnsentBoundStopsTheFramesOfAClientThatStopsReading) {
+  constexpr std::uint64_t kMaxFramesAfterPause = 48;
+  ServerConfig config = testing::smallServerConfig();
+  config.limits.writeStallTimeout = 500ms;
+  config.limits.socketUnsentLimitBytes = 16 * 1024;
+  start(config);
+  WsClient::Options options;
+  options.receiveBufferBytes = 4096;
+  WsClient client(port(), options);
+  ASSERT_TRUE(client.nextOfType("hello", 5s));
+  client.send(R"({"type": "quality", "id": 1, "interactive": {"jpegQuality": 100, "scale": 1}, "still": {"jpegQuality": 100}})");
+  client.send(openCommand(2, 160, 120));
+  ASSERT_TRUE(client.nextFrame(10s));
+  client.pauseReading();
+  const std::uint64_t framesAtPause = server_->metrics().sessionFrames.load();
+  std::uint64_t id = 3;
+  const bool closed = testing::waitUntil(
+      [&] {
+        // Below the command rate limit, so that the write stall is what closes it.
+        std::this_thread::sleep_for(10ms);
+        client.send(R"({"type": "camera", "id": )" + std::to_string(id++) + R"(, "orbit": [2, 0]})");
+        return server_->sessions().size() == 0;
+      },
+      20s);
+  ASSERT_TRUE(closed) << "the server kept a client that does not read";
+  EXPECT_GE(server_->metrics().writeStallCloses.load(), 1u);
+  const std::uint64_t framesAfterPause = server_->metrics().sessionFrames.load() - framesAtPause;
+  EXPECT_LE(framesAfterPause, kMaxFramesAfterPause) << "commands sent while it did not read: " << id - 3;
+  client.resumeReading();
 }
 
 TEST_F(SessionIntegrationTest, ManySessionsAllReceiveFrames) {
