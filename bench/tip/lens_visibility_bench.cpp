@@ -51,6 +51,8 @@ struct Options {
   // Lens settings other than the defaults, and the placement's minimum gap to its occluders (mm).
   std::optional<std::optional<float>> lensFov, lensStandoff;  // outer empty: default; inner empty: auto
   float minGapMm = 0.f;
+  // When set, the lens's focus transfer function is the view's with every opacity times this (see-through focus).
+  std::optional<float> focusOpacityScale;
 };
 
 std::optional<float> numberOrAuto(const std::string& text) {
@@ -258,6 +260,7 @@ int main(int argc, char** argv) {
     else if (a == "--lens-fov") o.lensFov = numberOrAuto(next());
     else if (a == "--lens-standoff") o.lensStandoff = numberOrAuto(next());
     else if (a == "--min-gap") o.minGapMm = std::stof(next());
+    else if (a == "--focus-opacity") o.focusOpacityScale = std::stof(next());
     else if (a == "--threats") {
       o.threats.clear();
       std::stringstream list(next());
@@ -265,7 +268,7 @@ int main(int argc, char** argv) {
     } else {
       std::fprintf(stderr, "usage: unveil_tip_lens_bench [--spec PACKING.json] [--view VIEW.json] [--bags N] [--first K]\n"
                            "       [--threats a,b,...] [--images DIR] [--threads N] [--lens-fov DEG|auto]\n"
-                           "       [--lens-standoff MM|auto] [--min-gap MM]\n");
+                           "       [--lens-standoff MM|auto] [--min-gap MM] [--focus-opacity SCALE]\n");
       return 2;
     }
   }
@@ -391,6 +394,12 @@ int main(int argc, char** argv) {
     lens.target = pick->point;
     if (o.lensFov) lens.fovDegrees = *o.lensFov;
     if (o.lensStandoff) lens.standoffMm = *o.lensStandoff;
+    if (o.focusOpacityScale) {
+      TransferFunction focus = view.transferFunction;
+      focus.preset.clear();
+      for (auto& point : focus.points) point.rgba.w *= *o.focusOpacityScale;
+      lens.focusTransferFunction = focus;
+    }
     lensView.lens = lens;
     const ResolvedLens resolved = resolveLens(withV.volume, lensView);
     lensView.lens = resolved.settings;
