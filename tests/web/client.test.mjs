@@ -166,6 +166,28 @@ describe(`web client in ${browserName}`, { skip: skipReason ?? false, timeout: 1
     assert.ok(focusInside.mean > 3, `the focus function changed the inside (${focusInside.mean.toFixed(2)})`);
     assert.ok(focusOutside.mean < 0.5, `and not the outside (${focusOutside.mean.toFixed(3)})`);
     await screenshot(page, "05-lens-focus-tf.png");
+
+    // "See through inside the lens": the context's colours at 30 % of their opacity, inside the lens only.
+    await page.click("#focus-tf-see-through");
+    await page.waitForFunction(() => Array.isArray(window.unveil.state.view.lens?.focusTransferFunction?.points),
+      null, { timeout: 10000 });
+    const { sent, context } = await page.evaluate(async () => {
+      const presets = await import("/js/transfer_function_presets.js");
+      return { sent: window.unveil.state.view.lens.focusTransferFunction.points,
+               context: presets.pointsOf(window.unveil.state.view.transferFunction) };
+    });
+    assert.equal(sent.length, context.length);
+    sent.forEach((p, i) => {
+      assert.ok(Math.abs(p.value - context[i].value) < 1e-3, `point ${i} keeps its value`);
+      for (let k = 0; k < 3; k++) assert.ok(Math.abs(p.rgba[k] - context[i].rgba[k]) < 1e-3, `point ${i} keeps its colour`);
+      assert.ok(Math.abs(p.rgba[3] - 0.3 * context[i].rgba[3]) < 1e-3, `point ${i}: opacity ${p.rgba[3]} is 0.3 of ${context[i].rgba[3]}`);
+    });
+    await settle(page);
+    const seeThrough = await framePixels(page);
+    const throughInside = meanDifference(focused, seeThrough, (x, y) => Math.hypot(x + 0.5 - cx, y + 0.5 - cy) < 0.8 * r);
+    const throughOutside = meanDifference(focused, seeThrough, (x, y) => Math.hypot(x + 0.5 - cx, y + 0.5 - cy) > r + 32);
+    assert.ok(throughInside.mean > 3, `seeing through changed the inside (${throughInside.mean.toFixed(2)})`);
+    assert.ok(throughOutside.mean < 0.5, `and not the outside (${throughOutside.mean.toFixed(3)})`);
     assert.deepEqual(problems, []);
   });
 

@@ -9,6 +9,7 @@ import { LensOverlay } from "./lens_overlay.js";
 import { LensPanel } from "./lens_panel.js";
 import { LiveFigures } from "./live_figures.js";
 import { TransferFunctionEditor } from "./transfer_function_editor.js";
+import { pointsOf } from "./transfer_function_presets.js";
 import { cameraFrame, focusStepBetween, projectToScreen } from "./vec3.js";
 
 const DEFAULT_LENS_RADIUS_PX = 120;
@@ -17,6 +18,8 @@ const RESIZE_SETTLE_MS = 120;
 const MESSAGE_MS = 3500;
 const DEFAULT_QUALITY = { interactive: { jpegQuality: 60, scale: 0.5 }, still: { jpegQuality: 90 } };
 const RESTORE_TIMEOUT_MS = 8000;
+// "See through inside the lens": the share of the context's opacity kept (bench/RESULTS.md, threat image projection).
+const SEE_THROUGH_OPACITY = 0.3;
 // Opaque wherever there is material: a pick with it stops at the first thing on the ray.
 const PICK_ANY_MATERIAL = [
   { value: 0, rgba: [0, 0, 0, 0] },
@@ -482,6 +485,16 @@ export class UnveilClient {
       this.showFocusNote();
       if (on) this.sendFocusTransferFunction();
       else if (this.hasLens()) this.batcher.send("lens.focusTransferFunction", {});
+    });
+    byId("focus-tf-see-through").addEventListener("click", () => {
+      // The context's colours at a fraction of their opacity: same-density items touching in depth stay apart.
+      const points = pointsOf(this.contextEditor.description).map((p) => ({
+        value: p.value, rgba: [p.rgba[0], p.rgba[1], p.rgba[2], p.rgba[3] * SEE_THROUGH_OPACITY],
+      }));
+      this.focusTfEnabled.checked = true;
+      this.focusEditor.setEnabled(true);
+      this.focusEditor.setFunction({ points });
+      this.sendFocusTransferFunction();
     });
     const tabs = [byId("tf-tab-context"), byId("tf-tab-focus")];
     const selectTab = (tab) => {
