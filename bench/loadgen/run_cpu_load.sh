@@ -3,18 +3,13 @@
 # sessions and 1 and 4 REST callers at 640x480, then stops the server. Results go to OUT_DIR as JSON.
 # usage: bench/loadgen/run_cpu_load.sh BUILD_DIR OUT_DIR [DEMO_SIZE] [PORT]
 set -euo pipefail
+source "$(dirname "$0")/serve_lib.sh"
 build=${1:?build dir}
 out=${2:?output dir}
 demo=${3:-256}
 port=${4:-18080}
 mkdir -p "$out"
-"$build/app/unveil" serve --backend cpu --port "$port" --demo-size "$demo" --log-level warn > "$out/serve.log" 2>&1 &
-server=$!
-trap 'kill -TERM $server 2>/dev/null; wait $server 2>/dev/null || true' EXIT
-for _ in $(seq 1 100); do
-  grep -q "serving" "$out/serve.log" && break
-  sleep 0.1
-done
+startServer "$build" "$out/serve.log" --backend cpu --port "$port" --demo-size "$demo" --log-level warn
 echo "load before: $(cut -d' ' -f1-3 /proc/loadavg)"
 for n in 1 4 8; do
   "$build/bench/loadgen/unveil_loadgen" --port "$port" --clients "$n" --duration 10 --rate 30 \

@@ -4,6 +4,7 @@
 # and prints the session's frame rate and p99 latency in both runs with their ratios.
 # usage: bench/loadgen/run_fairness.sh BUILD_DIR OUT_DIR [BACKEND] [DEMO_SIZE] [SECONDS] [PORT]
 set -euo pipefail
+source "$(dirname "$0")/serve_lib.sh"
 build=${1:?build dir}
 out=${2:?output dir}
 backend=${3:-cpu}
@@ -11,14 +12,7 @@ demo=${4:-256}
 seconds=${5:-20}
 port=${6:-18090}
 mkdir -p "$out"
-"$build/app/unveil" serve --backend "$backend" --port "$port" --demo-size "$demo" --log-level warn \
-  > "$out/serve.log" 2>&1 &
-server=$!
-trap 'kill -TERM $server 2>/dev/null; wait $server 2>/dev/null || true' EXIT
-for _ in $(seq 1 300); do
-  grep -q "serving" "$out/serve.log" && break
-  sleep 0.1
-done
+startServer "$build" "$out/serve.log" --backend "$backend" --port "$port" --demo-size "$demo" --log-level warn
 loadgen="$build/bench/loadgen/unveil_loadgen"
 echo "load before: $(cut -d' ' -f1-3 /proc/loadavg)"
 "$loadgen" --port "$port" --clients 1 --duration "$seconds" --rate 30 --width 640 --height 480 \

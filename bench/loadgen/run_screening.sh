@@ -6,6 +6,7 @@
 # decided once, the audit chain whole. DURATION caps the run (seconds, default 600); SERVE_ARGS go to the server.
 # usage: bench/loadgen/run_screening.sh BUILD_DIR OUT_DIR [BACKEND] [SCREENERS] [BAGS] [BAG_SECONDS] [PORT]
 set -euo pipefail
+source "$(dirname "$0")/serve_lib.sh"
 build=${1:?build dir}
 out=${2:?output dir}
 backend=${3:-cpu}
@@ -37,16 +38,10 @@ for i in range(count):
         f.write(header.encode() + bytes(data))
     os.rename(tmp, os.path.join(inbox, f"bag-{i:04d}.nrrd"))
 PY
-"$build/app/unveil" serve --backend "$backend" --port "$port" --demo-size 0 --log-level warn \
+atExit() { rm -rf "$work"; }
+startServer "$build" "$out/serve.log" --backend "$backend" --port "$port" --demo-size 0 --log-level warn \
   --state-dir "$work/state" --inbox "$work/inbox" --max-sessions-per-client "$screeners" \
-  --auth proxy --trusted-proxy 127.0.0.1 \
-  --max-resident-bags "$((screeners + 4))" ${SERVE_ARGS:-} > "$out/serve.log" 2>&1 &
-server=$!
-trap 'kill -TERM $server 2>/dev/null; wait $server 2>/dev/null || true; rm -rf "$work"' EXIT
-for _ in $(seq 1 300); do
-  grep -q "serving" "$out/serve.log" && break
-  sleep 0.1
-done
+  --auth proxy --trusted-proxy 127.0.0.1 --max-resident-bags "$((screeners + 4))" ${SERVE_ARGS:-}
 # The inbox is taken once its files stop growing: wait until every bag is queued.
 for _ in $(seq 1 600); do
   queued=$(curl -s -H "X-Forwarded-User: bench" "http://127.0.0.1:$port/api/v1/bags" | python3 -c 'import json,sys; print(json.load(sys.stdin)["queues"]["level1"]["queued"])' 2>/dev/null || echo 0)

@@ -5,6 +5,7 @@
 # sample taken after the first minute; the loadgen JSON (errors, frame rate, latency) goes to OUT_DIR.
 # usage: bench/loadgen/run_soak.sh BUILD_DIR OUT_DIR [BACKEND] [SESSIONS] [SECONDS] [DEMO_SIZE] [PORT]
 set -euo pipefail
+source "$(dirname "$0")/serve_lib.sh"
 build=${1:?build dir}
 out=${2:?output dir}
 backend=${3:-cpu}
@@ -13,14 +14,8 @@ seconds=${5:-300}
 demo=${6:-256}
 port=${7:-18095}
 mkdir -p "$out"
-"$build/app/unveil" serve --backend "$backend" --port "$port" --demo-size "$demo" --log-level warn \
-  --max-sessions-per-client "$sessions" > "$out/serve.log" 2>&1 &
-server=$!
-trap 'kill -TERM $server 2>/dev/null; wait $server 2>/dev/null || true' EXIT
-for _ in $(seq 1 300); do
-  grep -q "serving" "$out/serve.log" && break
-  sleep 0.1
-done
+startServer "$build" "$out/serve.log" --backend "$backend" --port "$port" --demo-size "$demo" --log-level warn \
+  --max-sessions-per-client "$sessions"
 "$build/bench/loadgen/unveil_loadgen" --port "$port" --clients "$sessions" --duration "$seconds" --rate 30 \
   --width 640 --height 480 --out "$out/soak.json" > /dev/null &
 load=$!

@@ -7,6 +7,7 @@
 # SERVE_ARGS go to the server.
 # usage: bench/loadgen/run_stalled.sh BUILD_DIR OUT_DIR [BACKEND] [HEALTHY] [STALLED] [SECONDS] [DEMO_SIZE] [PORT]
 set -euo pipefail
+source "$(dirname "$0")/serve_lib.sh"
 build=${1:?build dir}
 out=${2:?output dir}
 backend=${3:-cpu}
@@ -16,14 +17,8 @@ seconds=${6:-60}
 demo=${7:-256}
 port=${8:-18097}
 mkdir -p "$out"
-"$build/app/unveil" serve --backend "$backend" --port "$port" --demo-size "$demo" --log-level warn \
-  --max-sessions-per-client "$((healthy + stalled))" ${SERVE_ARGS:-} > "$out/serve.log" 2>&1 &
-server=$!
-trap 'kill -TERM $server 2>/dev/null; wait $server 2>/dev/null || true' EXIT
-for _ in $(seq 1 300); do
-  grep -q "serving" "$out/serve.log" && break
-  sleep 0.1
-done
+startServer "$build" "$out/serve.log" --backend "$backend" --port "$port" --demo-size "$demo" --log-level warn \
+  --max-sessions-per-client "$((healthy + stalled))" ${SERVE_ARGS:-}
 phase() {  # phase NAME STALLED: one load generator run, the server's VmRSS (KiB) a second into NAME.tsv
   "$build/bench/loadgen/unveil_loadgen" --port "$port" --clients "$healthy" --stalled "$2" --duration "$seconds" \
     --rate 30 --width 640 --height 480 --out "$out/$1.json" > "$out/$1.txt" &
