@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # A short device call (about 200 s at most) for when little device time is left: the lens path's CPU/GPU parity
 # and the GPU parity tests, TIP compositing on the card (bit for bit against the CPU, and timed at 512^3), the lens
-# path search on the card, and the compositing benchmark. Logs to $OUT like bench/gpu/all_session.sh.
+# path search on the card. Logs to $OUT like bench/gpu/all_session.sh.
 set -uo pipefail
 gpu=${GPU_DIR:-.gpu}
 export LD_LIBRARY_PATH=/usr/local/cuda/lib64${LD_LIBRARY_PATH:+:$LD_LIBRARY_PATH}
@@ -17,6 +17,4 @@ timeout 60 bash "$gpu/run" unveil_tip_gpu_tests > "$out/tip_gpu_tests.log" 2>&1
 grep -E "^\[  (PASSED|FAILED|SKIPPED) |^\[       OK|Failure|ms" "$out/tip_gpu_tests.log" | cut -c1-200 | head -20
 echo "== lens path search on the card at $SECONDS s"
 timeout 50 bash "$gpu/run" unveil_lens_bench gpu --repeats 5 > "$out/lens-gpu.txt" 2>&1; tail -25 "$out/lens-gpu.txt"
-echo "== compositing at $SECONDS s"
-timeout 50 bash "$gpu/run" unveil_tip_composite_bench --runs 5 > "$out/composite.txt" 2>&1; tail -8 "$out/composite.txt"
 echo "== done at $SECONDS s"
