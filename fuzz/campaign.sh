@@ -4,7 +4,8 @@
 # 10^7 executions for each protocol and track reader. Each run is a line of build-fuzz/campaign.tsv (date, commit,
 # target, wall and CPU seconds, executions, corpus files, outcome); the totals come from that ledger, so the
 # campaign can stop at any time and go on later from where it was.
-# Usage: nice -n 19 fuzz/campaign.sh [SLICE_SECONDS]     (default 900; run it in the background)
+# Usage: nice -n 19 fuzz/campaign.sh [SLICE_SECONDS]     (default 900; run it in the background; two on
+#        different target lists can share the ledger)
 #   UNVEIL_CAMPAIGN_TARGETS="a b ..."   only these targets (default: every one)
 set -uo pipefail
 cd "$(dirname "$0")/.."
@@ -37,10 +38,10 @@ while :; do
     log=build-fuzz/campaign-$t.log
     start=$SECONDS
     # CPU time of the fuzzer alone (user + system), as /usr/bin/time measures the process it runs.
-    /usr/bin/time -f '%U %S' -o build-fuzz/campaign.time scripts/fuzz.sh "$t" "$slice" > "$log" 2>&1
+    /usr/bin/time -f "%U %S" -o "build-fuzz/campaign-$t.time" scripts/fuzz.sh "$t" "$slice" > "$log" 2>&1
     status=$?
     wall=$((SECONDS - start))
-    cpu=$(awk '{ printf "%d", $1 + $2 }' build-fuzz/campaign.time)
+    cpu=$(awk '{ printf "%d", $1 + $2 }' "build-fuzz/campaign-$t.time")
     runs=$(grep -o 'stat::number_of_executed_units: *[0-9]*' "build-fuzz/logs/$t.log" | awk '{ s += $2 } END { printf "%d", s }')
     files=$(find "build-fuzz/corpus/$t" -type f | wc -l)
     outcome=ok
