@@ -6,6 +6,7 @@
 #include <algorithm>
 #include <charconv>
 #include <cmath>
+#include <cstdio>
 #include <fstream>
 #include <map>
 #include <numbers>
@@ -403,8 +404,10 @@ PolylineSet projectTracks(const std::vector<GeoTrack>& tracks, const ReadOptions
                       p.altM * proj.altitudeScale * proj.mmPerMetre};
       // A finite altitude (1e308 m) can still overflow once scaled to millimetres.
       if (!std::isfinite(q.x) || !std::isfinite(q.y) || !std::isfinite(q.z)) {
-        throw TrackReadError("track '" + t.id + "', point " + std::to_string(line.points.size()) +
-                             ": altitude " + std::to_string(p.altM) + " m is out of range once in millimetres");
+        char altitude[32];
+        std::snprintf(altitude, sizeof altitude, "%g", p.altM);
+        throw TrackReadError("track '" + t.id + "', point " + std::to_string(line.points.size()) + ": altitude " +
+                             altitude + " m is out of range once in millimetres");
       }
       line.points.push_back(q);
     }

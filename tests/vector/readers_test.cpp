@@ -218,7 +218,7 @@ TEST(Readers, AnAltitudeThatOverflowsInMillimetresIsRefused) {
   const auto csv = writeFile("high.csv", "id,t,lat,lon,alt\nf,0,45.0,7.0,1000\nf,1,45.1,7.0,1e308\n");
   std::string e = errorOf([&] { readTracks({csv}); });
   EXPECT_NE(e.find("track 'f', point 1"), std::string::npos) << e;
-  EXPECT_NE(e.find("out of range"), std::string::npos) << e;
+  EXPECT_NE(e.find("altitude 1e+308 m is out of range"), std::string::npos) << e;
   const auto geojson = writeFile("high.geojson", R"({"type": "FeatureCollection", "features": [
     {"type": "Feature", "properties": {"id": "g"}, "geometry": {"type": "LineString",
      "coordinates": [[7, 45, 1e308], [7.1, 45, 0]]}}]})");
