@@ -45,6 +45,35 @@ class SessionIntegrationTest : public ::testing::Test {
     }
   }
 
+  // A client with a 4 KiB receive buffer opens the demo at 160x120 (JPEG quality 100: large frames), takes the
+  // first frame and stops reading.
+  static void openThenStopReading(WsClient& client) {
+    ASSERT_TRUE(client.nextOfType("hello", 5s));
+    client.send(R"({"type": "quality", "id": 1, "interactive": {"jpegQuality": 100, "scale": 1}, "still": {"jpegQuality": 100}})");
+    client.send(openCommand(2, 160, 120));
+    ASSERT_TRUE(client.nextFrame(10s));
+    client.pauseReading();
+  }
+
+  // Input keeps coming while nothing is read (every command wants a frame), `pause` apart, until the server holds
+  // no session or 20 s have passed. Returns whether it closed the client; `sent` counts the commands.
+  bool sendUntilClosed(WsClient& client, std::chrono::milliseconds pause, std::uint64_t& sent) {
+    sent = 0;
+    return testing::waitUntil(
+        [&] {
+          std::this_thread::sleep_for(pause);
+          client.send(R"({"type": "camera", "id": )" + std::to_string(3 + sent++) + R"(, "orbit": [2, 0]})");
+          return server_->sessions().size() == 0;
+        },
+        20s);
+  }
+
+  static WsClient::Options smallReceiveBuffer() {
+    WsClient::Options options;
+    options.receiveBufferBytes = 4096;
+    return options;
+  }
+
   std::unique_ptr<Server> server_;
 };
 
@@ -192,23 +221,10 @@ TEST_F(SessionIntegrationTest, ClientThatStopsReadingIsBoundedThenClosed) {
   config.limits.writeStallTimeout = 300ms;
   config.limits.socketSendBufferBytes = 4096;
   start(config);
-  WsClient::Options options;
-  options.receiveBufferBytes = 4096;
-  WsClient client(port(), options);
-  ASSERT_TRUE(client.nextOfType("hello", 5s));
-  client.send(R"({"type": "quality", "id": 1, "interactive": {"jpegQuality": 100, "scale": 1}, "still": {"jpegQuality": 100}})");
-  client.send(openCommand(2, 160, 120));
-  ASSERT_TRUE(client.nextFrame(10s));
-  client.pauseReading();
-  // Input keeps coming while nothing is read: every command wants a frame.
-  std::uint64_t id = 3;
-  const bool closed = testing::waitUntil(
-      [&] {
-        client.send(R"({"type": "camera", "id": )" + std::to_string(id++) + R"(, "orbit": [2, 0]})");
-        return server_->sessions().size() == 0;
-      },
-      20s);
-  ASSERT_TRUE(closed) << "the server kept a client that does not read";
+  WsClient client(port(), smallReceiveBuffer());
+  openThenStopReading(client);
+  std::uint64_t sent = 0;
+  ASSERT_TRUE(sendUntilClosed(client, 0ms, sent)) << "the server kept a client that does not read";
   EXPECT_GE(server_->metrics().writeStallCloses.load(), 1u);
   // Never more than the one waiting frame behind the write in flight.
   EXPECT_LE(server_->metrics().maxPendingFrames.load(), 1u);
@@ -225,28 +241,15 @@ TEST_F(SessionIntegrationTest, UnsentBoundStopsTheFramesOfAClientThatStopsReadin
   config.limits.writeStallTimeout = 500ms;
   config.limits.socketUnsentLimitBytes = 16 * 1024;
   start(config);
-  WsClient::Options options;
-  options.receiveBufferBytes = 4096;
-  WsClient client(port(), options);
-  ASSERT_TRUE(client.nextOfType("hello", 5s));
-  client.send(R"({"type": "quality", "id": 1, "interactive": {"jpegQuality": 100, "scale": 1}, "still": {"jpegQuality": 100}})");
-  client.send(openCommand(2, 160, 120));
-  ASSERT_TRUE(client.nextFrame(10s));
-  client.pauseReading();
+  WsClient client(port(), smallReceiveBuffer());
+  openThenStopReading(client);
   const std::uint64_t framesAtPause = server_->metrics().sessionFrames.load();
-  std::uint64_t id = 3;
-  const bool closed = testing::waitUntil(
-      [&] {
-        // Below the command rate limit, so that the write stall is what closes it.
-        std::this_thread::sleep_for(10ms);
-        client.send(R"({"type": "camera", "id": )" + std::to_string(id++) + R"(, "orbit": [2, 0]})");
-        return server_->sessions().size() == 0;
-      },
-      20s);
-  ASSERT_TRUE(closed) << "the server kept a client that does not read";
+  // Below the command rate limit, so that the write stall is what closes it.
+  std::uint64_t sent = 0;
+  ASSERT_TRUE(sendUntilClosed(client, 10ms, sent)) << "the server kept a client that does not read";
   EXPECT_GE(server_->metrics().writeStallCloses.load(), 1u);
   const std::uint64_t framesAfterPause = server_->metrics().sessionFrames.load() - framesAtPause;
-  EXPECT_LE(framesAfterPause, kMaxFramesAfterPause) << "commands sent while it did not read: " << id - 3;
+  EXPECT_LE(framesAfterPause, kMaxFramesAfterPause) << "commands sent while it did not read: " << sent;
   client.resumeReading();
 }
 
