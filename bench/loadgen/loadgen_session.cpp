@@ -54,7 +54,8 @@ class LoadSession : public std::enable_shared_from_this<LoadSession> {
     result.stalled = stalls;
   }
 
-  bool done() const { return done_; }
+  // Finished because the server closed it while it did not read (not because it never connected or opened).
+  bool closedWhileStalled() const { return done_ && result.serverCloses > 0; }
 
   void start(const tcp::resolver::results_type& endpoints) {
     startedAt_ = Clock::now();
@@ -349,7 +350,9 @@ std::vector<ClientResult> runSessions(const Settings& settings) {
   const auto replaceClosed = [&] {
     if (Clock::now() > endAt - std::chrono::seconds(1)) return;
     for (std::size_t& slot : stalled) {
-      if (!sessions[slot]->done()) continue;
+      // One that failed before it stalled is not replaced: its replacement would fail the same way, ten times a
+      // second.
+      if (!sessions[slot]->closedWhileStalled()) continue;
       const int index = static_cast<int>(slot) + 1;
       sessions.push_back(std::make_shared<LoadSession>(ioc, settings, endAt, doneCount, index, true));
       sessions.back()->start(endpoints);

@@ -260,7 +260,12 @@ int main(int argc, char** argv) {
     else if (a == "--lens-fov") o.lensFov = numberOrAuto(next());
     else if (a == "--lens-standoff") o.lensStandoff = numberOrAuto(next());
     else if (a == "--min-gap") o.minGapMm = std::stof(next());
-    else if (a == "--focus-opacity") o.focusOpacityScale = std::stof(next());
+    else if (a == "--focus-opacity") {
+      o.focusOpacityScale = std::stof(next());
+      if (!(*o.focusOpacityScale > 0.f && *o.focusOpacityScale <= 1.f)) {
+        throw std::runtime_error("--focus-opacity must be in (0, 1]");
+      }
+    }
     else if (a == "--threats") {
       o.threats.clear();
       std::stringstream list(next());
