@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Long fuzz campaigns, one target at a time, round after round of SLICE-second runs (scripts/fuzz.sh, keeping each
-# target's corpus in build-fuzz/corpus/), until every target has its share: a CPU-hour for each volume loader,
-# 10^7 executions for each protocol and track reader. Each run is a line of build-fuzz/campaign.tsv (date, commit,
+# target's corpus in build-fuzz/corpus/), until every target has its share: 10^7 executions for each protocol target, a
+# CPU-hour for each volume loader, and for each trajectory reader (a file reader like the loaders) a CPU-hour or
+# 10^7 executions, whichever comes first. Each run is a line of build-fuzz/campaign.tsv (date, commit,
 # target, wall and CPU seconds, executions, corpus files, outcome); the totals come from that ledger, so the
 # campaign can stop at any time and go on later from where it was.
 # Usage: nice -n 19 fuzz/campaign.sh [SLICE_SECONDS]     (default 900; run it in the background; two on
@@ -12,8 +13,8 @@ cd "$(dirname "$0")/.."
 slice=${1:-900}
 ledger=build-fuzz/campaign.tsv
 loaders="nrrd_attached nrrd_detached metaimage vti nifti raw_sidecar openvdb dicom"
-readers="view_json session_command rest_messages json_guard frame_header http_request tracks_csv tracks_json tracks_gzip
-         vtk_polydata"
+protocol="view_json session_command rest_messages json_guard frame_header http_request"
+tracks="tracks_csv tracks_json tracks_gzip vtk_polydata"
 cpu_goal_s=3600
 exec_goal=10000000
 mkdir -p build-fuzz
@@ -23,16 +24,15 @@ total() {  # total of column $2 for target $1
   awk -F'\t' -v t="$1" -v c="$2" '$3 == t { s += $c } END { printf "%d", s }' "$ledger"
 }
 done_with() {
-  case " $loaders " in
-    *" $1 "*) [ "$(total "$1" 5)" -ge "$cpu_goal_s" ] ;;
-    *) [ "$(total "$1" 6)" -ge "$exec_goal" ] ;;
-  esac
+  case " $loaders " in *" $1 "*) [ "$(total "$1" 5)" -ge "$cpu_goal_s" ]; return ;; esac
+  case " $tracks " in *" $1 "*) [ "$(total "$1" 5)" -ge "$cpu_goal_s" ] && return 0 ;; esac
+  [ "$(total "$1" 6)" -ge "$exec_goal" ]
 }
 
 while :; do
   ran=0
-  # Readers first: their goal is reached in minutes, the loaders' in hours.
-  for t in ${UNVEIL_CAMPAIGN_TARGETS:-$readers $loaders}; do
+  # Protocol targets and track readers first: they reach their goals sooner than the loaders.
+  for t in ${UNVEIL_CAMPAIGN_TARGETS:-$protocol $tracks $loaders}; do
     done_with "$t" && continue
     ran=1
     log=build-fuzz/campaign-$t.log
@@ -55,6 +55,6 @@ while :; do
   [ "$ran" = 1 ] || break
 done
 echo "every target has its share; totals:"
-for t in $readers $loaders; do
+for t in $protocol $tracks $loaders; do
   printf '%-16s cpu %6d s  executions %10d\n' "$t" "$(total "$t" 5)" "$(total "$t" 6)"
 done

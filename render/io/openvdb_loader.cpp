@@ -194,13 +194,111 @@ class LayoutChecker {
   std::uint64_t position_ = 0;
 };
 
+// The most bytes a zlib or Blosc chunk of `rawBytes` can take: zlib adds about rawBytes / 1000 + 12 at worst,
+// Blosc 16; the rest is room to spare.
+constexpr std::uint64_t maxCompressedBytes(std::uint64_t rawBytes) { return rawBytes + rawBytes / 8 + 64; }
+
+// OpenVDB's chunk readers (bloscFromStream, unzipFromStream) allocate whatever length a chunk claims before reading
+// it, and read an uncompressed chunk of the claimed length into a buffer of the expected one (found by fuzzing: a
+// leaf claiming 2^55 compressed bytes). This peeks at the values readCompressedValues is about to read at the
+// stream's position (`count` values of a node whose active voxels are `valueMask`) and refuses a chunk that no
+// writer makes: an uncompressed one of another length, or a compressed one longer than its compressor's worst
+// case or than what is left before `streamEnd`. The stream is left where it was.
+template <typename ValueT, typename MaskT>
+void checkCompressedValues(std::istream& is, openvdb::Index count, const MaskT& valueMask, bool fromHalf,
+                           std::uint64_t streamEnd) {
+  namespace io = openvdb::io;
+  const std::streampos start = is.tellg();
+  const std::uint32_t compression = io::getDataCompression(is);
+  const bool maskCompressed = (compression & io::COMPRESS_ACTIVE_MASK) != 0;
+  const bool hasLayoutByte = io::getFormatVersion(is) >= openvdb::OPENVDB_FILE_VERSION_NODE_MASK_COMPRESSION;
+  std::int8_t layout = io::NO_MASK_AND_ALL_VALS;
+  if (hasLayoutByte) is.read(reinterpret_cast<char*>(&layout), 1);
+  if (layout < io::NO_MASK_OR_INACTIVE_VALS || layout > io::NO_MASK_AND_ALL_VALS) {
+    OPENVDB_THROW(openvdb::IoError, "corrupt node values: unknown layout " + std::to_string(int{layout}));
+  }
+  // What readCompressedValues reads before the chunk: up to two inactive values, then a selection mask.
+  std::uint64_t before = 0;
+  if (layout == io::NO_MASK_AND_ONE_INACTIVE_VAL || layout == io::MASK_AND_ONE_INACTIVE_VAL) before += sizeof(ValueT);
+  if (layout == io::MASK_AND_TWO_INACTIVE_VALS) before += 2 * sizeof(ValueT);
+  if (layout == io::MASK_AND_NO_INACTIVE_VALS || layout == io::MASK_AND_ONE_INACTIVE_VAL ||
+      layout == io::MASK_AND_TWO_INACTIVE_VALS) {
+    before += MaskT::memUsage();
+  }
+  const openvdb::Index stored =
+      maskCompressed && hasLayoutByte && layout != io::NO_MASK_AND_ALL_VALS ? valueMask.countOn() : count;
+  // Half values with none stored read no chunk at all.
+  const bool readsChunk = (compression & (io::COMPRESS_BLOSC | io::COMPRESS_ZIP)) != 0 && (stored > 0 || !fromHalf);
+  if (readsChunk) {
+    is.seekg(static_cast<std::streamoff>(before), std::ios_base::cur);
+    std::int64_t claimed = 0;
+    is.read(reinterpret_cast<char*>(&claimed), sizeof claimed);
+    const std::uint64_t rawBytes = std::uint64_t{stored} * (fromHalf ? sizeof(openvdb::math::half) : sizeof(ValueT));
+    const auto at = static_cast<std::uint64_t>(is.tellg());
+    const std::uint64_t left = streamEnd > at ? streamEnd - at : 0;
+    // A length of zero or less is an uncompressed chunk of minus that many bytes.
+    const bool fits = claimed <= 0 ? std::uint64_t{0} - static_cast<std::uint64_t>(claimed) == rawBytes
+                                   : static_cast<std::uint64_t>(claimed) <= std::min(maxCompressedBytes(rawBytes), left);
+    if (!fits) {
+      OPENVDB_THROW(openvdb::IoError, "corrupt node values: a chunk claims " + std::to_string(claimed) + " bytes for " +
+                                          std::to_string(rawBytes) + " bytes of values, " + std::to_string(left) +
+                                          " bytes before the end of the file");
+    }
+  }
+  is.seekg(start);
+}
+
+// A leaf's buffer, checked before OpenVDB's LeafNode::readBuffers reads it (its value mask, in formats before 222
+// its origin and buffer count, then its values); the stream is left where it was.
+template <typename LeafT>
+void checkLeafBuffer(std::istream& is, bool fromHalf, std::uint64_t streamEnd) {
+  const std::streampos start = is.tellg();
+  typename LeafT::NodeMaskType valueMask;
+  valueMask.load(is);
+  if (openvdb::io::getFormatVersion(is) < openvdb::OPENVDB_FILE_VERSION_NODE_MASK_COMPRESSION) {
+    std::int32_t origin[3];
+    std::int8_t buffers = 0;
+    is.read(reinterpret_cast<char*>(origin), sizeof origin);
+    is.read(reinterpret_cast<char*>(&buffers), 1);
+    // Writers have stored one buffer per leaf since before the oldest format read here; OpenVDB reads more with
+    // unchecked chunk lengths.
+    if (buffers != 1) OPENVDB_THROW(openvdb::IoError, "a leaf with " + std::to_string(int{buffers}) + " buffers");
+  }
+  checkCompressedValues<typename LeafT::ValueType>(is, LeafT::SIZE, valueMask, fromHalf, streamEnd);
+  is.seekg(start);
+}
+
+// The buffers below an internal node, in the order OpenVDB's InternalNode::readBuffers reads them, each leaf's
+// checked first.
+template <typename NodeT>
+void readInternalBuffers(NodeT& node, std::istream& is, bool fromHalf, std::uint64_t streamEnd) {
+  using ChildT = typename NodeT::ChildNodeType;
+  for (auto child = node.beginChildOn(); child; ++child) {
+    if constexpr (ChildT::LEVEL > 0) {
+      readInternalBuffers(*child, is, fromHalf, streamEnd);
+    } else {
+      checkLeafBuffer<ChildT>(is, fromHalf, streamEnd);
+      child->readBuffers(is, fromHalf);
+    }
+  }
+}
+
+// The end of a seekable stream, for the checks above; the position is kept.
+std::uint64_t streamEndOf(std::istream& is) {
+  const std::streampos here = is.tellg();
+  is.seekg(0, std::ios_base::end);
+  const auto end = static_cast<std::uint64_t>(is.tellg());
+  is.seekg(here);
+  return end;
+}
+
 // An internal node's topology, read so that the node is whole whenever the file fails inside it: OpenVDB's own
 // InternalNode::readTopology sets the child mask from the file before the children exist, so a file that fails
 // while the values or a child are read leaves mask bits naming children that are not there, and destroying the
 // tree reads through them (found by fuzzing: a crash in Tree::clear). Here the masks are read aside, the values
 // set as tiles, and each child attached (addChild sets its bit) before it is read.
 template <typename NodeT>
-void readInternalTopology(NodeT& node, std::istream& is, bool fromHalf) {
+void readInternalTopology(NodeT& node, std::istream& is, bool fromHalf, std::uint64_t streamEnd) {
   using ChildT = typename NodeT::ChildNodeType;
   using ValueT = typename NodeT::ValueType;
   const std::uint32_t version = openvdb::io::getFormatVersion(is);
@@ -217,6 +315,7 @@ void readInternalTopology(NodeT& node, std::istream& is, bool fromHalf) {
   const bool valuesOfTilesOnly = version < openvdb::OPENVDB_FILE_VERSION_NODE_MASK_COMPRESSION;
   const openvdb::Index valueCount = valuesOfTilesOnly ? childMask.countOff() : NodeT::NUM_VALUES;
   {
+    checkCompressedValues<ValueT>(is, valueCount, valueMask, fromHalf, streamEnd);
     std::unique_ptr<ValueT[]> values(new ValueT[valueCount]);
     openvdb::io::readCompressedValues(is, values.get(), valueCount, valueMask, fromHalf);
     openvdb::Index next = 0;
@@ -231,7 +330,7 @@ void readInternalTopology(NodeT& node, std::istream& is, bool fromHalf) {
     if (!node.addChild(child.get())) OPENVDB_THROW(openvdb::IoError, "a child outside its node");
     child.release();  // owned by the node from here on
     if constexpr (ChildT::LEVEL > 0) {
-      readInternalTopology(*attached, is, fromHalf);
+      readInternalTopology(*attached, is, fromHalf, streamEnd);
     } else {
       attached->readTopology(is, fromHalf);
     }
@@ -244,7 +343,7 @@ void readInternalTopology(NodeT& node, std::istream& is, bool fromHalf) {
 // Here each child is attached first and then read (readInternalTopology); the tree owns whatever was read when
 // an error comes, and every node of it is whole.
 template <typename RootT>
-void readRootTopology(RootT& root, std::istream& is, bool fromHalf) {
+void readRootTopology(RootT& root, std::istream& is, bool fromHalf, std::uint64_t streamEnd) {
   using ChildT = typename RootT::ChildNodeType;
   using ValueT = typename RootT::ValueType;
   if (openvdb::io::getFormatVersion(is) < openvdb::OPENVDB_FILE_VERSION_ROOTNODE_MAP) {
@@ -272,12 +371,12 @@ void readRootTopology(RootT& root, std::istream& is, bool fromHalf) {
     is.read(reinterpret_cast<char*>(origin), sizeof origin);
     auto* child = new ChildT(openvdb::PartialCreate(), openvdb::Coord(origin), background);
     root.addChild(child);  // owned by the tree from here on
-    readInternalTopology(*child, is, fromHalf);
+    readInternalTopology(*child, is, fromHalf, streamEnd);
   }
 }
 
-// A grid type that reads its root level with readRootTopology, registered in place of OpenVDB's float and double
-// grids (same type name, same behaviour otherwise).
+// A grid type that reads its topology with readRootTopology and its leaf buffers through checkLeafBuffer,
+// registered in place of OpenVDB's float and double grids (same type name, same behaviour otherwise).
 template <typename BaseGrid>
 class OwningTopologyGrid final : public BaseGrid {
  public:
@@ -291,7 +390,17 @@ class OwningTopologyGrid final : public BaseGrid {
     std::int32_t bufferCount = 0;  // TreeBase's field: always 1 in files of this age
     is.read(reinterpret_cast<char*>(&bufferCount), sizeof bufferCount);
     this->tree().clearAllAccessors();
-    readRootTopology(this->tree().root(), is, this->saveFloatAsHalf());
+    readRootTopology(this->tree().root(), is, this->saveFloatAsHalf(), streamEndOf(is));
+  }
+  // The unclipped read that Archive::readGrid makes: OpenVDB's Tree::readBuffers, with each leaf's buffer checked
+  // before it is read (checkLeafBuffer). Float and double grids have no multi-pass buffers.
+  using BaseGrid::readBuffers;
+  void readBuffers(std::istream& is) override {
+    this->tree().clearAllAccessors();
+    const std::uint64_t streamEnd = streamEndOf(is);
+    for (auto child = this->tree().root().beginChildOn(); child; ++child) {
+      readInternalBuffers(*child, is, this->saveFloatAsHalf(), streamEnd);
+    }
   }
 };
 

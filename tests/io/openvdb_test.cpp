@@ -7,6 +7,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstdint>
+#include <cstring>
 #include <string>
 #include <vector>
 
@@ -235,6 +236,55 @@ TEST(OpenVdbLoader, StopsQuicklyOnDamagedTopology) {
   const auto start = std::chrono::steady_clock::now();
   expectVolumeError([&] { loadOpenVdb(dir / "damaged.vdb"); }, {"damaged.vdb", "truncated or corrupt"});
   EXPECT_LT(std::chrono::steady_clock::now() - start, std::chrono::seconds(10));
+}
+
+// OpenVDB allocates the length a chunk of compressed values claims before reading it, and reads an uncompressed
+// chunk of the claimed length into a buffer of the expected one (found by fuzzing: a leaf claiming 2^55 bytes).
+// One dense leaf is written with Blosc and with zlib, and its chunk's length damaged both ways.
+TEST(OpenVdbLoader, RefusesValueChunksLongerThanTheyCanBe) {
+  openvdb::initialize();
+  ScratchDir dir;
+  auto grid = openvdb::FloatGrid::create(0.f);
+  grid->setName("density");
+  auto accessor = grid->getAccessor();
+  for (int i = 0; i < 8; ++i) {
+    for (int j = 0; j < 8; ++j) {
+      for (int k = 0; k < 8; ++k) accessor.setValue(openvdb::Coord(i, j, k), 0.1f + static_cast<float>((i * 64 + j * 8 + k) % 37));
+    }
+  }
+  std::vector<std::pair<const char*, std::uint32_t>> compressions = {{"zip", openvdb::io::COMPRESS_ZIP}};
+  if (openvdb::io::Archive::hasBloscCompression()) compressions.emplace_back("blosc", openvdb::io::COMPRESS_BLOSC);
+  for (const auto& [name, compression] : compressions) {
+    SCOPED_TRACE(name);
+    const auto path = dir / (std::string(name) + ".vdb");
+    {
+      openvdb::io::File file(path.string());
+      file.setCompression(compression | openvdb::io::COMPRESS_ACTIVE_MASK);
+      file.write(openvdb::GridPtrVec{grid});
+      file.close();
+    }
+    ASSERT_EQ(loadOpenVdb(path).dims().x, 8);
+    const auto bytes = readBytes(path);
+    // The leaf's chunk ends the file's only grid: its 8-byte length, then that many bytes (or minus it, raw).
+    std::size_t lengthAt = 0;
+    for (std::size_t at = 0; at + 8 <= bytes.size(); ++at) {
+      std::int64_t length;
+      std::memcpy(&length, bytes.data() + at, 8);
+      const auto rest = static_cast<std::int64_t>(bytes.size() - at - 8);
+      if (rest > 0 && (length == rest || length == -rest)) lengthAt = at;
+    }
+    ASSERT_GT(lengthAt, 0u);
+    const std::int64_t damaged[] = {std::int64_t{1} << 55, 100000, -(512 * 4 + 4096)};
+    for (const std::int64_t length : damaged) {
+      SCOPED_TRACE(length);
+      auto copy = bytes;
+      std::memcpy(copy.data() + lengthAt, &length, 8);
+      writeBytes(dir / "damaged.vdb", copy);
+      test::LargestAllocation largest;
+      expectVolumeError([&] { loadOpenVdb(dir / "damaged.vdb"); }, {"damaged.vdb", "corrupt node values"});
+      EXPECT_LT(largest.bytes(), std::size_t{1} << 20);
+    }
+  }
 }
 
 // Damage inside the tree topology used to leak the root's child being read (OpenVDB attaches it only after reading
