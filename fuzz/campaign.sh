@@ -4,7 +4,9 @@
 # CPU-hour for each volume loader, and for each trajectory reader (a file reader like the loaders) a CPU-hour or
 # 10^7 executions, whichever comes first. Each run is a line of build-fuzz/campaign.tsv (date, commit,
 # target, wall and CPU seconds, executions, corpus files, outcome); the totals come from that ledger, so the
-# campaign can stop at any time and go on later from where it was.
+# campaign can stop at any time and go on later from where it was. Runs made on another machine (the GPU machine's
+# spare cores, bench/gpu/fuzz_beside.sh) are kept in ledgers of their own beside it, build-fuzz/campaign-NAME.tsv,
+# and count towards the totals.
 # Usage: nice -n 19 fuzz/campaign.sh [SLICE_SECONDS]     (default 900; run it in the background; two on
 #        different target lists can share the ledger)
 #   UNVEIL_CAMPAIGN_TARGETS="a b ..."   only these targets (default: every one)
@@ -20,8 +22,10 @@ exec_goal=10000000
 mkdir -p build-fuzz
 [ -f "$ledger" ] || printf 'date\tcommit\ttarget\twall_s\tcpu_s\texecutions\tcorpus_files\toutcome\n' > "$ledger"
 
-total() {  # total of column $2 for target $1
-  awk -F'\t' -v t="$1" -v c="$2" '$3 == t { s += $c } END { printf "%d", s }' "$ledger"
+total() {  # total of column $2 for target $1, over this ledger and those of other machines (campaign-*.tsv)
+  local ledgers=("$ledger") other
+  for other in build-fuzz/campaign-*.tsv; do [ -f "$other" ] && ledgers+=("$other"); done
+  awk -F'\t' -v t="$1" -v c="$2" '$3 == t { s += $c } END { printf "%d", s }' "${ledgers[@]}"
 }
 done_with() {
   case " $loaders " in *" $1 "*) [ "$(total "$1" 5)" -ge "$cpu_goal_s" ]; return ;; esac
