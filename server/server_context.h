@@ -38,8 +38,8 @@ struct ServerContext {
   std::atomic<int> restQueued{0};
   int maxRestQueued = 0;
   // Per-client shares of the sessions and of the REST queue (limits.maxSessionsPerClient, maxRestQueuedPerClient).
-  std::unique_ptr<session::ClientQuota> sessionQuota;
-  std::unique_ptr<session::ClientQuota> restQuota;
+  std::unique_ptr<session::ClientQuota> sessionQuota = nullptr;
+  std::unique_ptr<session::ClientQuota> restQuota = nullptr;
   // Remote screening; null without a store.
   session::ScreeningService* screening = nullptr;
 };
