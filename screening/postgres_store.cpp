@@ -161,21 +161,7 @@ class PgConnection {
   PGconn* conn_ = nullptr;
 };
 
-class PgTx final : public SqlTx {
- public:
-  explicit PgTx(PgConnection& connection) : connection_(connection) {}
-  std::vector<SqlRow> query(std::string_view sql, const SqlParams& params) override {
-    return connection_.run(sql, params, nullptr);
-  }
-  std::int64_t execute(std::string_view sql, const SqlParams& params) override {
-    std::int64_t changes = 0;
-    connection_.run(sql, params, &changes);
-    return changes;
-  }
-
- private:
-  PgConnection& connection_;
-};
+using PgTx = detail::ConnectionTx<PgConnection>;
 
 std::string describeConnection(PGconn* conn) {
   auto field = [](const char* v) { return std::string(v && *v ? v : "(default)"); };

@@ -65,6 +65,25 @@ class SqlTx {
   virtual std::int64_t execute(std::string_view sql, const SqlParams& params = {}) = 0;
 };
 
+// A transaction's statements on one connection of a backend, whose run(sql, params, changes) returns the rows and,
+// when `changes` is given, stores the number of rows changed.
+template <typename Connection>
+class ConnectionTx final : public SqlTx {
+ public:
+  explicit ConnectionTx(Connection& connection) : connection_(connection) {}
+  std::vector<SqlRow> query(std::string_view sql, const SqlParams& params) override {
+    return connection_.run(sql, params, nullptr);
+  }
+  std::int64_t execute(std::string_view sql, const SqlParams& params) override {
+    std::int64_t changes = 0;
+    connection_.run(sql, params, &changes);
+    return changes;
+  }
+
+ private:
+  Connection& connection_;
+};
+
 enum class SqlDialect { kSqlite, kPostgres };
 
 // PostgreSQL advisory locks of the store are (kPostgresLockClass, object): object 0 serialises migrations, and

@@ -179,21 +179,7 @@ class SqliteConnection {
   std::unordered_map<std::string, sqlite3_stmt*> statements_;
 };
 
-class SqliteTx final : public SqlTx {
- public:
-  explicit SqliteTx(SqliteConnection& connection) : connection_(connection) {}
-  std::vector<SqlRow> query(std::string_view sql, const SqlParams& params) override {
-    return connection_.run(sql, params, nullptr);
-  }
-  std::int64_t execute(std::string_view sql, const SqlParams& params) override {
-    std::int64_t changes = 0;
-    connection_.run(sql, params, &changes);
-    return changes;
-  }
-
- private:
-  SqliteConnection& connection_;
-};
+using SqliteTx = detail::ConnectionTx<SqliteConnection>;
 
 [[noreturn]] void refuse(StoreErrorCode code, const fs::path& path, const std::string& why) {
   throw StoreError(code, path.string() + ": " + why);
