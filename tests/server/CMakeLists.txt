@@ -5,7 +5,7 @@
 add_compile_options(${UNVEIL_TRANSPORT_CXX_FLAGS})
 
 # The loopback client and the helpers every server test shares, compiled once.
-add_library(unveil_server_test_support STATIC test_client.cpp server_test_util.cpp)
+add_library(unveil_server_test_support STATIC test_client.cpp server_test_util.cpp router_stack.cpp)
 target_link_libraries(unveil_server_test_support PUBLIC unveil_server GTest::gtest PRIVATE unveil_warnings)
 target_compile_definitions(unveil_server_test_support PRIVATE UNVEIL_EXECUTABLE="$<TARGET_FILE:unveil>"
   UNVEIL_TEST_OUTPUT_DIR="${UNVEIL_TEST_OUTPUT_DIR}")

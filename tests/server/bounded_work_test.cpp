@@ -18,6 +18,7 @@
 #include "server/router.h"
 #include "server/server.h"
 #include "session/services.h"
+#include "router_stack.h"
 #include "server_test_util.h"
 #include "test_client.h"
 
@@ -33,52 +34,21 @@ std::string renderBody(int width, int height, const std::string& extra = {}) {
          R"(, "format": "png", "camera": {"eye": [300, -900, 300], "center": [300, 300, 300]})" + extra + "}";
 }
 
-// The router over real services, a CPU backend and the demo bag, with the limits a test chooses.
-class Bench {
- public:
-  explicit Bench(ServerLimits limits)
-      : limits_(withDecoder(limits)),
-        data_("bounded-data"),
-        web_("bounded-web"),
-        render_(session::makeBackends({.backend = "cpu", .cpuThreads = 2})),
-        hub_(8),
-        services_(limits_, data_.path(), volumes_, render_, metrics_, hub_),
-        files_(web_.path()),
-        access_(AccessConfig{}, false),
-        router_(services_, files_, access_) {
-    services_.registerVolume("demo-bag", makeDemoBag(48), false);
-  }
+// The router stack with the limits a test chooses, and requests in one line.
+struct Bench : testing::RouterStack {
+  explicit Bench(const ServerLimits& chosen) : RouterStack(chosen, "bounded") {}
 
   HttpResponse post(const std::string& target, const std::string& body) {
     HttpRequest req{http::verb::post, target, 11};
     req.set(http::field::content_type, "application/json");
     req.body() = body;
     req.prepare_payload();
-    return router_.handle(req, caller_);
+    return handle(req);
   }
   HttpResponse get(const std::string& target) {
     HttpRequest req{http::verb::get, target, 11};
-    return router_.handle(req, caller_);
+    return handle(req);
   }
-
-  // Loads are decoded by the unveil executable's decode command.
-  static ServerLimits withDecoder(ServerLimits limits) {
-    limits.decode.executable = UNVEIL_EXECUTABLE;
-    return limits;
-  }
-
-  ServerLimits limits_;
-  TempDir data_;
-  TempDir web_;
-  session::Metrics metrics_;
-  session::VolumeRegistry volumes_;
-  session::RenderService render_;
-  session::SessionHub hub_;
-  session::Services services_;
-  StaticFiles files_;
-  AccessGuard access_;
-  Router router_;
-  Caller caller_{session::anonymousIdentity(), "127.0.0.1", {}};
 };
 
 std::string errorCode(const HttpResponse& res) { return json::parse(res.body())["error"]["code"]; }
@@ -94,8 +64,8 @@ TEST(BoundedWorkTest, RenderBeyondTheWorkBudgetIsRefusedBeforeItStarts) {
   const HttpResponse big = bench.post("/api/v1/render", renderBody(400, 300));
   ASSERT_EQ(big.result_int(), 422) << big.body();
   EXPECT_EQ(errorCode(big), "too_much_work");
-  EXPECT_EQ(bench.metrics_.rendersRefused.load(), 1u);
-  EXPECT_EQ(bench.metrics_.restFrames.load(), 0u);  // nothing was rendered
+  EXPECT_EQ(bench.metrics.rendersRefused.load(), 1u);
+  EXPECT_EQ(bench.metrics.restFrames.load(), 0u);  // nothing was rendered
   const HttpResponse small = bench.post("/api/v1/render", renderBody(16, 16));
   EXPECT_EQ(small.result_int(), 200) << small.body();
 }
@@ -113,8 +83,8 @@ TEST(BoundedWorkTest, BandedRenderGivesTheWholeFramesPixels) {
   const HttpResponse many = b.post("/api/v1/render", body);
   ASSERT_EQ(one.result_int(), 200) << one.body();
   ASSERT_EQ(many.result_int(), 200) << many.body();
-  EXPECT_EQ(a.metrics_.restBands.load(), 0u);
-  EXPECT_GT(b.metrics_.restBands.load(), 4u);
+  EXPECT_EQ(a.metrics.restBands.load(), 0u);
+  EXPECT_GT(b.metrics.restBands.load(), 4u);
   const ImageRgba8 x = png(one), y = png(many);
   ASSERT_EQ(x.width, y.width);
   ASSERT_EQ(x.height, y.height);
@@ -129,7 +99,7 @@ TEST(BoundedWorkTest, RenderPastItsDeadlineIsStopped) {
   const HttpResponse res = bench.post("/api/v1/render", renderBody(160, 120));
   ASSERT_EQ(res.result_int(), 503) << res.body();
   EXPECT_EQ(errorCode(res), "deadline_exceeded");
-  EXPECT_GE(bench.metrics_.rendersStopped.load(), 1u);
+  EXPECT_GE(bench.metrics.rendersStopped.load(), 1u);
 }
 
 // Holds a render worker until released: a worker that is stuck, as far as the watchdog can tell.
@@ -169,7 +139,7 @@ TEST(BoundedWorkTest, HealthIsUnhealthyWhileAWorkerIsStuck) {
   Bench bench(limits);
   EXPECT_EQ(bench.get("/api/v1/health").result_int(), 200);
   Gate gate;
-  gate.hold(bench.render_);
+  gate.hold(bench.render);
   ASSERT_TRUE(testing::waitUntil([&] { return bench.get("/api/v1/health").result_int() == 503; }, 10s));
   const json health = json::parse(bench.get("/api/v1/health").body());
   EXPECT_EQ(health["status"], "unhealthy");
@@ -185,19 +155,19 @@ TEST(BoundedWorkTest, VolumeMemoryBudgetRefusesLoadsBeyondIt) {
   // The 48^3 uint16 demo bag (221184 bytes) and a little more.
   limits.maxVolumeMemoryBytes = 48 * 48 * 48 * 2 + 40'000;
   Bench bench(limits);
-  EXPECT_EQ(bench.services_.volumeMemory().usedBytes(), 48u * 48u * 48u * 2u);
-  testing::writeFile(bench.data_.path() / "small.nrrd", testing::makeNrrdBytes(16));   // 4096 bytes
-  testing::writeFile(bench.data_.path() / "large.nrrd", testing::makeNrrdBytes(40));   // 64000 bytes
+  EXPECT_EQ(bench.services.volumeMemory().usedBytes(), 48u * 48u * 48u * 2u);
+  testing::writeFile(bench.data.path() / "small.nrrd", testing::makeNrrdBytes(16));   // 4096 bytes
+  testing::writeFile(bench.data.path() / "large.nrrd", testing::makeNrrdBytes(40));   // 64000 bytes
   const HttpResponse large = bench.post("/api/v1/volumes", R"({"path": "large.nrrd"})");
   ASSERT_EQ(large.result_int(), 507) << large.body();
   EXPECT_NE(large.body().find("--max-volume-memory"), std::string::npos);
   const HttpResponse small = bench.post("/api/v1/volumes", R"({"path": "small.nrrd", "id": "small"})");
   ASSERT_EQ(small.result_int(), 201) << small.body();
-  EXPECT_GE(bench.services_.volumeMemory().usedBytes(), 48u * 48u * 48u * 2u + 4096u);
+  EXPECT_GE(bench.services.volumeMemory().usedBytes(), 48u * 48u * 48u * 2u + 4096u);
   // A deleted volume gives its bytes back (no render holds it), and then the large one fits.
   HttpRequest del{http::verb::delete_, "/api/v1/volumes/demo-bag", 11};
-  EXPECT_EQ(bench.router_.handle(del, bench.caller_).result_int(), 204);
-  EXPECT_LT(bench.services_.volumeMemory().usedBytes(), 48u * 48u * 48u * 2u);
+  EXPECT_EQ(bench.handle(del).result_int(), 204);
+  EXPECT_LT(bench.services.volumeMemory().usedBytes(), 48u * 48u * 48u * 2u);
   EXPECT_EQ(bench.post("/api/v1/volumes", R"({"path": "large.nrrd"})").result_int(), 201);
 }
 

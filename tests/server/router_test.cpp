@@ -12,6 +12,7 @@
 #include "render/image/image.h"
 #include "server/server.h"
 #include "session/services.h"
+#include "router_stack.h"
 #include "server_test_util.h"
 
 namespace unveil::server {
@@ -24,20 +25,11 @@ const char* kView = R"("width": 64, "height": 48, "camera": {"eye": [300, -900, 
 
 class RouterTest : public ::testing::Test {
  protected:
-  RouterTest()
-      : data_("router-data"),
-        web_("router-web"),
-        render_(session::makeBackends({.backend = "cpu", .cpuThreads = 2})),
-        hub_(8),
-        services_(limits(), data_.path(), volumes_, render_, metrics_, hub_),
-        files_(web_.path()),
-        access_(AccessConfig{}, false),
-        router_(services_, files_, access_) {
-    services_.registerVolume("demo-bag", makeDemoBag(48), false);
-    testing::writeFile(data_.path() / "ramp.nrrd", testing::makeNrrdBytes(8));
-    testing::writeFile(data_.path() / "notes.txt", "not a volume");
-    testing::writeFile(web_.path() / "index.html", "<html>client</html>");
-    testing::writeFile(web_.path() / "app.js", "console.log(1);");
+  RouterTest() : stack_(limits(), "router") {
+    testing::writeFile(stack_.data.path() / "ramp.nrrd", testing::makeNrrdBytes(8));
+    testing::writeFile(stack_.data.path() / "notes.txt", "not a volume");
+    testing::writeFile(stack_.web.path() / "index.html", "<html>client</html>");
+    testing::writeFile(stack_.web.path() / "app.js", "console.log(1);");
   }
 
   static ServerLimits limits() {
@@ -54,7 +46,7 @@ class RouterTest : public ::testing::Test {
       req.body() = body;
       req.prepare_payload();
     }
-    return router_.handle(req, caller_);
+    return stack_.handle(req);
   }
 
   static json body(const HttpResponse& res) { return json::parse(res.body()); }
@@ -70,17 +62,7 @@ class RouterTest : public ::testing::Test {
     }
   }
 
-  TempDir data_;
-  TempDir web_;
-  session::Metrics metrics_;
-  session::VolumeRegistry volumes_;
-  session::RenderService render_;
-  session::SessionHub hub_;
-  session::Services services_;
-  StaticFiles files_;
-  AccessGuard access_;
-  Router router_;
-  Caller caller_{session::anonymousIdentity(), "127.0.0.1", {}};
+  testing::RouterStack stack_;
 };
 
 TEST_F(RouterTest, Health) {
@@ -141,7 +123,7 @@ TEST_F(RouterTest, RendersJpegAndPng) {
   EXPECT_EQ(res[http::field::content_type], "image/png");
   const ImageRgba8 png = decodePng(std::span(reinterpret_cast<const std::uint8_t*>(res.body().data()), res.body().size()));
   EXPECT_EQ(png.width, 64);
-  EXPECT_EQ(metrics_.restFrames.load(), 2u);
+  EXPECT_EQ(stack_.metrics.restFrames.load(), 2u);
 }
 
 TEST_F(RouterTest, RenderErrors) {
@@ -199,7 +181,7 @@ TEST_F(RouterTest, LoadsFromTheDataDirectoryOnly) {
   // A link that leads out of the data directory is refused like "..".
   TempDir outside("router-outside");
   testing::writeFile(outside.path() / "secret.nrrd", testing::makeNrrdBytes(4));
-  std::filesystem::create_symlink(outside.path() / "secret.nrrd", data_.path() / "link.nrrd");
+  std::filesystem::create_symlink(outside.path() / "secret.nrrd", stack_.data.path() / "link.nrrd");
   expectError(request(http::verb::post, "/api/v1/volumes", R"({"path": "link.nrrd"})"), 403, "forbidden", "path");
 }
 
@@ -245,13 +227,13 @@ TEST_F(RouterTest, AnUploadCannotReadFilesBesideIt) {
 TEST_F(RouterTest, BusyAnswers503) {
   ServerLimits tight = limits();
   tight.maxConcurrentRestRequests = 0;
-  session::Services busy(tight, data_.path(), volumes_, render_, metrics_, hub_);
-  const Router router(busy, files_, access_);
+  session::Services busy(tight, stack_.data.path(), stack_.volumes, stack_.render, stack_.metrics, stack_.hub);
+  const Router router(busy, stack_.files, stack_.access);
   HttpRequest req{http::verb::post, "/api/v1/render", 11};
   req.set(http::field::content_type, "application/json");
   req.body() = R"({"volume": "demo-bag", )" + std::string(kView) + "}";
   req.prepare_payload();
-  const HttpResponse res = router.handle(req, caller_);
+  const HttpResponse res = router.handle(req, stack_.caller);
   expectError(res, 503, "busy");
   EXPECT_EQ(res[http::field::retry_after], "1");
 }
