@@ -13,7 +13,6 @@
 #include <mutex>
 #include <thread>
 
-#include "render/demo/demo_bag.h"
 #include "render/image/image.h"
 #include "server/router.h"
 #include "server/server.h"

@@ -8,7 +8,6 @@
 #include <filesystem>
 
 #include "protocol/json_guard.h"
-#include "render/demo/demo_bag.h"
 #include "render/image/image.h"
 #include "server/server.h"
 #include "session/services.h"
