@@ -34,6 +34,8 @@ class ElementLengthCheck {
     while (position_ + 4 <= size_ && peekGroup(meta) == 0x0002) {
       const Header h = readHeader(meta, size_);
       if (h.length == kUndefined) damaged("an undefined length in the file meta information");
+      // GDCM's reader of the meta group asserts on a sequence there.
+      if (is(h, "SQ")) damaged("a sequence in the file meta information");
       if (h.group == 0x0002 && h.element == 0x0010) {
         if (h.length > 256) damaged("an overlong transfer syntax UID");
         transferSyntax.resize(h.length);
@@ -46,6 +48,8 @@ class ElementLengthCheck {
       }
     }
     if (transferSyntax.empty()) damaged("no transfer syntax in the file meta information");
+    // GDCM reads the tag after the meta group to see where the group ends, and asserts when there is none.
+    if (size_ - position_ < 4) damaged("no data set after the file meta information");
     if (transferSyntax == "1.2.840.10008.1.2.1.99") {
       throwVolumeError(path_, "the deflated transfer syntax is not supported");
     }

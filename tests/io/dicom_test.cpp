@@ -232,5 +232,38 @@ TEST(DicomLoader, RefusesImageElementsThatWouldTripGdcmAsserts) {
   EXPECT_EQ(loadVolume(dir.path()).dims().x, 512);
 }
 
+
+// GDCM reads the file meta information with asserts of its own: on a file that ends right after the meta group
+// (found by fuzzing: the tag GDCM reads to find the group's end is not there) and on a sequence inside the group.
+// Every single .dcm file is first peeked at for a DICOS class, so this guards that path as well.
+TEST(DicomLoader, RefusesFileMetaInformationThatWouldTripGdcmAsserts) {
+  ScratchDir dir;
+  const auto original = test::readBytes(lungFolder() / "000075.dcm");
+  // (0002,0000) UL, the group's length in bytes after it, opens the meta group at byte 132.
+  ASSERT_EQ(original[132], 0x02);
+  ASSERT_EQ(original[136], 'U');
+  std::uint32_t groupBytes = 0;
+  std::memcpy(&groupBytes, original.data() + 140, 4);
+  const std::size_t metaEnd = 144 + groupBytes;
+  ASSERT_LT(metaEnd + 4, original.size());
+  ASSERT_NE(original[metaEnd], 0x02);  // the data set's first tag
+  for (const std::size_t keep : {metaEnd, metaEnd + 2}) {
+    SCOPED_TRACE(keep);
+    test::writeBytes(dir / "slice.dcm", std::vector<std::uint8_t>(original.begin(), original.begin() + static_cast<std::ptrdiff_t>(keep)));
+    expectVolumeError([&] { loadVolume(dir / "slice.dcm"); }, {"slice.dcm", "no data set after the file meta information"});
+  }
+  // (0002,0001) OB, the meta information version, claimed as a sequence of the same length.
+  auto bytes = original;
+  ASSERT_EQ(bytes[144], 0x02);
+  ASSERT_EQ(bytes[146], 0x01);
+  ASSERT_EQ(bytes[148], 'O');
+  bytes[148] = 'S';
+  bytes[149] = 'Q';
+  test::writeBytes(dir / "slice.dcm", bytes);
+  expectVolumeError([&] { loadVolume(dir / "slice.dcm"); }, {"slice.dcm", "a sequence in the file meta information"});
+  test::writeBytes(dir / "slice.dcm", original);
+  EXPECT_EQ(loadVolume(dir / "slice.dcm").dims().x, 512);
+}
+
 }  // namespace
 }  // namespace unveil
