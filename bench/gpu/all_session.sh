@@ -2,10 +2,11 @@
 # Runs on the GPU machine from the repository root (bundle in .gpu/, made by bench/gpu/prepare_all.sh): every GPU
 # test, the lens path solve on the card, threat compositing, the renderer at 1080p and 8K (one launch against
 # launch slices), then the server: a session's frame rate alone and beside four 8K REST renders. Logs to $OUT.
-# PART=tests|bench|server runs one part (default all); PART=ab, screening, soak-start and soak-collect run only when
-# named: the renderer against the bundled unveil_render_bench_before (prepare_all.sh's AB_BENCH), screening under load
-# (bench/loadgen/run_screening.sh), and a soak left running between calls (SOAK_SECONDS, SOAK_SESSIONS; soak-collect
-# waits up to SOAK_WAIT seconds for it).
+# PART=tests|bench|server runs one part (default all; GPU_TESTS names the test programs); PART=ab, screening,
+# stalled, soak, soak-start and soak-collect run only when named: the renderer against the bundled
+# unveil_render_bench_before (prepare_all.sh's AB_BENCH), screening under load (bench/loadgen/run_screening.sh),
+# clients that stop reading beside healthy ones (STALLED_ROW), a soak within the call, and a soak left running
+# between calls (SOAK_SECONDS, SOAK_SESSIONS; soak-collect waits up to SOAK_WAIT seconds for it).
 set -uo pipefail
 gpu=${GPU_DIR:-.gpu}
 part=${PART:-all}
@@ -17,7 +18,7 @@ nvidia-smi --query-gpu=name,memory.total,clocks.max.sm,driver_version --format=c
 start=$SECONDS
 stamp() { echo "== $1 at $((SECONDS - start)) s"; }
 if [ "$part" = all ] || [ "$part" = tests ]; then
-  for t in unveil_gpu_tests unveil_tip_gpu_tests unveil_vector_gpu_tests; do
+  for t in ${GPU_TESTS:-unveil_gpu_tests unveil_tip_gpu_tests unveil_vector_gpu_tests}; do
     stamp "$t"
     timeout 240 bash "$gpu/run" "$t" > "$out/$t.log" 2>&1
     grep -E "^\[  (PASSED|FAILED|SKIPPED) |tests ran" "$out/$t.log"
@@ -88,6 +89,24 @@ r = json.load(open(sys.argv[1]))
 print(json.dumps({k: r[k] for k in r if k != "perClient"})[:1500])
 PY
   done
+fi
+if [ "$part" = stalled ]; then
+  makeBuildTree
+  # Clients that stop reading beside healthy ones (STALLED_ROW: healthy, stalled, seconds per phase).
+  set -- ${STALLED_ROW:-48 16 45}
+  stamp "stalled: $1 healthy sessions, then beside $2 that stop reading, $3 s each"
+  mkdir -p "$out/stalled"
+  timeout $((2 * $3 + 90)) bash bench/loadgen/run_stalled.sh "$bin" "$out/stalled" cuda "$1" "$2" "$3" 512 \
+    > "$out/stalled.txt" 2>&1
+  tail -20 "$out/stalled.txt"
+fi
+if [ "$part" = soak ]; then
+  makeBuildTree
+  stamp "soak: ${SOAK_SESSIONS:-64} sessions for ${SOAK_SECONDS:-600} s"
+  mkdir -p "$out/soak"
+  timeout $((${SOAK_SECONDS:-600} + 120)) bash bench/loadgen/run_soak.sh "$bin" "$out/soak" cuda "${SOAK_SESSIONS:-64}" \
+    "${SOAK_SECONDS:-600}" 512 > "$out/soak.txt" 2>&1
+  tail -40 "$out/soak.txt"
 fi
 if [ "$part" = soak-start ]; then
   makeBuildTree

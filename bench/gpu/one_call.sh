@@ -1,21 +1,30 @@
 #!/usr/bin/env bash
-# One device call of at most about 580 s, parts in order of need, each only while time is left for it: the GPU
-# tests, the benchmarks (lens path, compositing, renderer), the renderer A/B (two rounds), screening (a 512^3 bag
-# from disk and loaded ahead, 32 screeners on 128^3 bags), then fairness beside four 8K REST renders. Output as
-# bench/gpu/all_session.sh writes it. The loader fuzz targets run on the machine's cores 8 to 15 meanwhile
-# (bench/gpu/fuzz_beside.sh), and stop before the call ends.
+# One device call of at most CALL_SECONDS (default 580), parts in order of what the open work needs, each only
+# while time is left for it: screening under load (a 512^3 bag from disk and loaded ahead, 32 screeners on 128^3
+# bags), threat compositing on the card (the TIP tests, which time it at 512^3), the other GPU tests, fairness
+# beside four 8K REST renders, clients that stop reading beside healthy ones, then a soak for the time left
+# (at least SOAK_MIN_SECONDS, default 180). Output as bench/gpu/all_session.sh writes it. The loader fuzz targets
+# run on the machine's cores 8 to 15 meanwhile (bench/gpu/fuzz_beside.sh), and stop before the call ends.
 set -uo pipefail
+call=${CALL_SECONDS:-580}
 run() {  # run NEEDED_SECONDS LIMIT_SECONDS PART [VAR=VALUE...]
   local need=$1 limit=$2 part=$3
   shift 3
-  if [ $((SECONDS + need)) -gt "${CALL_SECONDS:-580}" ]; then echo "== $part skipped at $SECONDS s"; return; fi
+  if [ $((SECONDS + need)) -gt "$call" ]; then echo "== $part skipped at $SECONDS s"; return; fi
+  [ $((SECONDS + limit)) -gt "$call" ] && limit=$((call - SECONDS))
   env PART="$part" "$@" timeout "$limit" bash bench/gpu/all_session.sh 2>&1 | grep -v "^$"
 }
-bash bench/gpu/fuzz_beside.sh start $(( ${CALL_SECONDS:-580} - 30 ))
-run 60 200 tests | tail -40
-run 60 150 bench | tail -60
-run 40 100 ab AB_ROUNDS=2 | tail -20
-run 60 120 screening SCREENING_ROWS="1 6 2 512 0,1 6 2 512 2,32 128 1 128 2" | tail -12
+bash bench/gpu/fuzz_beside.sh start $((call - 30))
+run 60 200 screening SCREENING_ROWS="1 6 2 512 0,1 6 2 512 2,32 128 1 128 2" | tail -12
+run 30 90 tests GPU_TESTS=unveil_tip_gpu_tests | tail -12
+run 40 150 tests GPU_TESTS="unveil_gpu_tests unveil_vector_gpu_tests" | tail -30
 run 60 110 server | tail -16
+run 100 200 stalled STALLED_ROW="48 16 45" | tail -20
+left=$((call - SECONDS - 150))
+if [ "$left" -ge "${SOAK_MIN_SECONDS:-180}" ]; then
+  run 60 $((left + 140)) soak SOAK_SECONDS="$left" | tail -40
+else
+  echo "== soak skipped at $SECONDS s ($left s left for it)"
+fi
 FUZZ_WAIT=0 bash bench/gpu/fuzz_beside.sh collect
 echo "== call done at $SECONDS s"
