@@ -18,7 +18,7 @@ struct TransferFunctionPoint {
 // Piecewise linear between control points, constant beyond the first and last.
 struct TransferFunction {
   std::vector<TransferFunctionPoint> points;
-  std::string preset;  // the preset the points are, so that a view written back names it; empty when edited
+  std::string preset = {};  // the preset the points are, so that a view written back names it; empty when edited
 };
 
 const std::vector<std::string>& transferFunctionPresetNames();

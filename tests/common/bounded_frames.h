@@ -7,6 +7,7 @@
 #include <string>
 #include <vector>
 
+#include "render/core/camera.h"
 #include "render/demo/demo_bag.h"
 #include "render/view/render_view.h"
 
@@ -36,6 +37,24 @@ inline LensSettings tipLens(float standoffMm) {
   lens.target = demoBagLayout().visibleTip;
   lens.standoffMm = standoffMm;
   return lens;
+}
+
+// The demo bag at w x h from its default camera, the lens open on its visible tip (radius 0.3 h, standoff 40 mm):
+// the frame the cancellation tests of both backends make heavy and stop.
+inline RenderView tipLensView(int w, int h) {
+  RenderView view;
+  view.width = w;
+  view.height = h;
+  view.camera = demoBagDefaultCamera();
+  const CameraFrame cam = makeCameraFrame(view.camera.eye, view.camera.center, view.camera.up,
+                                          view.camera.fovYDegrees, w, h);
+  LensSettings lens;
+  projectToScreen(cam, demoBagLayout().visibleTip, lens.centerPx);
+  lens.radiusPx = 0.3f * static_cast<float>(h);
+  lens.target = demoBagLayout().visibleTip;
+  lens.standoffMm = 40.f;
+  view.lens = lens;
+  return view;
 }
 
 inline std::vector<BoundedFrame> boundedFrames() {

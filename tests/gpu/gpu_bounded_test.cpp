@@ -33,25 +33,9 @@ class GpuBounded : public ::testing::Test {
   std::unique_ptr<RenderBackend> cuda_;
 };
 
-RenderView lensView(int w, int h) {
-  RenderView view;
-  view.width = w;
-  view.height = h;
-  view.camera = demoBagDefaultCamera();
-  const CameraFrame cam = makeCameraFrame(view.camera.eye, view.camera.center, view.camera.up,
-                                          view.camera.fovYDegrees, w, h);
-  LensSettings lens;
-  projectToScreen(cam, demoBagLayout().visibleTip, lens.centerPx);
-  lens.radiusPx = 0.3f * static_cast<float>(h);
-  lens.target = demoBagLayout().visibleTip;
-  lens.standoffMm = 40.f;
-  view.lens = lens;
-  return view;
-}
-
 // A frame of many slices: 8K, the finest step the protocol allows, nothing skipped or terminated early.
 RenderView heavyView() {
-  RenderView view = lensView(7680, 4320);
+  RenderView view = test::tipLensView(7680, 4320);
   view.transferFunction = {{{0.f, Vec4f{0.8f, 0.7f, 0.6f, 0.0005f}}, {1.f, Vec4f{0.8f, 0.7f, 0.6f, 0.0005f}}}};
   view.emptySpaceSkipping = false;
   view.shading.enabled = 1;
@@ -97,7 +81,7 @@ TEST_F(GpuBounded, TheWorkBoundHoldsForTheCardsCounts) {
   for (bool lens : {false, true})
     for (bool skipping : {false, true})
       for (float step : {0.25f, 0.5f, 1.5f}) {
-        RenderView view = lensView(640, 480);
+        RenderView view = test::tipLensView(640, 480);
         if (!lens) view.lens.reset();
         view.emptySpaceSkipping = skipping;
         view.stepVoxels = step;
@@ -114,7 +98,7 @@ TEST_F(GpuBounded, TheWorkBoundHoldsForTheCardsCounts) {
 
 TEST_F(GpuBounded, BandsGiveTheWholeFramesRows) {
   for (bool skipping : {true, false}) {
-    RenderView view = lensView(333, 203);
+    RenderView view = test::tipLensView(333, 203);
     view.emptySpaceSkipping = skipping;
     const PreparedFrame frame = prepareFrame(bag().volume, &bag().ranges, view);
     ImageRgba8 whole;
@@ -131,7 +115,7 @@ TEST_F(GpuBounded, BandsGiveTheWholeFramesRows) {
     EXPECT_EQ(sum.pixels, wholeStats.pixels);
   }
   // A band leaves the other rows alone.
-  const PreparedFrame frame = prepareFrame(bag().volume, &bag().ranges, lensView(64, 48));
+  const PreparedFrame frame = prepareFrame(bag().volume, &bag().ranges, test::tipLensView(64, 48));
   ImageRgba8 image(64, 48);
   std::fill(image.pixels.begin(), image.pixels.end(), std::uint8_t{77});
   cuda_->renderRows(bag(), frame, RowBand{10, 20}, image, RenderControl::none());
@@ -163,7 +147,7 @@ TEST_F(GpuBounded, SlicingChangesNoPixel) {
 }
 
 TEST_F(GpuBounded, ACancelledRenderLaunchesNothing) {
-  const PreparedFrame frame = prepareFrame(bag().volume, &bag().ranges, lensView(320, 240));
+  const PreparedFrame frame = prepareFrame(bag().volume, &bag().ranges, test::tipLensView(320, 240));
   RenderControl control;
   control.cancel();
   ImageRgba8 image;
@@ -232,7 +216,7 @@ TEST_F(GpuBounded, ACancelFromAnotherThreadStopsItAndTheNextFrameIsWhole) {
     EXPECT_EQ(stopped, RenderStop::kCancelled) << (jpeg ? "jpeg" : "rgba");
   }
   // The backend renders the next frame as a fresh one does.
-  const PreparedFrame next = prepareFrame(bag().volume, &bag().ranges, lensView(640, 480));
+  const PreparedFrame next = prepareFrame(bag().volume, &bag().ranges, test::tipLensView(640, 480));
   ImageRgba8 image, fresh;
   const RenderStats stats = cuda_->render(bag(), next, image);
   const RenderStats freshStats = makeCudaBackend(0)->render(bag(), next, fresh);

@@ -158,7 +158,7 @@ TEST_F(GpuParity, LensInvariantsHoldOnTheGpu) {
   const LensSettings& l = *lensView.lens;
   for (int y = 0; y < plain.height; ++y)
     for (int x = 0; x < plain.width; ++x) {
-      const float dx = x + 0.5f - l.centerPx.x, dy = y + 0.5f - l.centerPx.y;
+      const float dx = static_cast<float>(x) + 0.5f - l.centerPx.x, dy = static_cast<float>(y) + 0.5f - l.centerPx.y;
       if (std::sqrt(dx * dx + dy * dy) < l.radiusPx) continue;
       ASSERT_EQ(std::memcmp(plain.at(x, y), lensed.at(x, y), 3), 0) << "outside pixel " << x << "," << y;
     }

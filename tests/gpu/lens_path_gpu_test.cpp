@@ -137,7 +137,7 @@ TEST_F(GpuLensPath, ASealedTargetIsUnreachedOnBoth) {
   for (int z = 0; z < 48; ++z)
     for (int y = 0; y < 48; ++y)
       for (int x = 0; x < 48; ++x) {
-        const Vec3f d = Vec3f{x + 0.5f, y + 0.5f, z + 0.5f} - Vec3f{24, 32, 24};
+        const Vec3f d = Vec3f{static_cast<float>(x) + 0.5f, static_cast<float>(y) + 0.5f, static_cast<float>(z) + 0.5f} - Vec3f{24, 32, 24};
         const float box = std::max({std::fabs(d.x), std::fabs(d.y), std::fabs(d.z)});
         if (length(d) < 5.f || (box > 9.f && box < 12.f)) v.setRaw(x, y, z, 200.f);
       }

@@ -10,6 +10,7 @@
 #include "render/demo/demo_bag.h"
 #include "render/work_estimate.h"
 #include "render_test_util.h"
+#include "tests/common/bounded_frames.h"
 #include "tests/common/watchdog.h"
 
 namespace unveil {
@@ -22,25 +23,9 @@ const LoadedVolume& bag() {
   return volume;
 }
 
-RenderView lensView(int w, int h) {
-  RenderView view;
-  view.width = w;
-  view.height = h;
-  view.camera = demoBagDefaultCamera();
-  const CameraFrame cam = makeCameraFrame(view.camera.eye, view.camera.center, view.camera.up,
-                                          view.camera.fovYDegrees, w, h);
-  LensSettings lens;
-  projectToScreen(cam, demoBagLayout().visibleTip, lens.centerPx);
-  lens.radiusPx = 0.3f * static_cast<float>(h);
-  lens.target = demoBagLayout().visibleTip;
-  lens.standoffMm = 40.f;
-  view.lens = lens;
-  return view;
-}
-
 // A frame that takes the CPU backend seconds: nothing skipped, nothing terminated early, a fine step.
 RenderView slowView() {
-  RenderView view = lensView(640, 480);
+  RenderView view = test::tipLensView(640, 480);
   view.transferFunction = test::constantTransferFunction(Vec4f{0.8f, 0.7f, 0.6f, 0.0005f});
   view.emptySpaceSkipping = false;
   view.shading.enabled = 1;
@@ -58,7 +43,7 @@ void expectRowsEqual(const ImageRgba8& a, const ImageRgba8& b, int y0, int y1, c
 TEST(RowBands, BandsMakeTheWholeFrameBitForBit) {
   const auto cpu = makeCpuBackend(0);
   for (bool skipping : {true, false}) {
-    RenderView view = lensView(150, 101);  // rows not a multiple of the tile size
+    RenderView view = test::tipLensView(150, 101);  // rows not a multiple of the tile size
     view.emptySpaceSkipping = skipping;
     const PreparedFrame frame = prepareFrame(bag().volume, &bag().ranges, view);
     ImageRgba8 whole;
@@ -83,7 +68,7 @@ TEST(RowBands, BandsMakeTheWholeFrameBitForBit) {
 
 TEST(RowBands, ABandLeavesTheOtherRowsAlone) {
   const auto cpu = makeCpuBackend(0);
-  const PreparedFrame frame = prepareFrame(bag().volume, &bag().ranges, lensView(80, 60));
+  const PreparedFrame frame = prepareFrame(bag().volume, &bag().ranges, test::tipLensView(80, 60));
   ImageRgba8 image(80, 60);
   std::fill(image.pixels.begin(), image.pixels.end(), std::uint8_t{77});
   cpu->renderRows(bag(), frame, RowBand{20, 30}, image, RenderControl::none());
@@ -102,7 +87,7 @@ TEST(RowBands, ABandLeavesTheOtherRowsAlone) {
 
 TEST(RowBands, RowsOutsideTheFrameAreRefused) {
   const auto cpu = makeCpuBackend(0);
-  const PreparedFrame frame = prepareFrame(bag().volume, &bag().ranges, lensView(40, 30));
+  const PreparedFrame frame = prepareFrame(bag().volume, &bag().ranges, test::tipLensView(40, 30));
   ImageRgba8 image;
   for (const RowBand band : {RowBand{-1, 5}, RowBand{5, 4}, RowBand{0, 31}, RowBand{31, RowBand::kToLastRow}}) {
     EXPECT_THROW(cpu->renderRows(bag(), frame, band, image, RenderControl::none()), std::invalid_argument)
@@ -111,7 +96,7 @@ TEST(RowBands, RowsOutsideTheFrameAreRefused) {
 }
 
 TEST(RowBands, SplitByWorkCoversTheRowsWithinTheBound) {
-  const PreparedFrame frame = prepareFrame(bag().volume, &bag().ranges, lensView(200, 150));
+  const PreparedFrame frame = prepareFrame(bag().volume, &bag().ranges, test::tipLensView(200, 150));
   const RenderWork whole = estimateRenderWork(frame, bag().volume);
   const std::vector<std::uint64_t> rows = rowSampleBounds(frame, bag().volume);
   ASSERT_EQ(rows.size(), 150u);
@@ -145,7 +130,7 @@ TEST(RowBands, SplitByWorkCoversTheRowsWithinTheBound) {
 
 TEST(RenderStopping, CancelledBeforeItStartsRendersNothing) {
   const auto cpu = makeCpuBackend(0);
-  const PreparedFrame frame = prepareFrame(bag().volume, &bag().ranges, lensView(96, 64));
+  const PreparedFrame frame = prepareFrame(bag().volume, &bag().ranges, test::tipLensView(96, 64));
   RenderControl control;
   control.cancel();
   ImageRgba8 image;
@@ -166,7 +151,7 @@ TEST(RenderStopping, CancelledBeforeItStartsRendersNothing) {
 
 TEST(RenderStopping, APassedDeadlineStopsIt) {
   const auto cpu = makeCpuBackend(0);
-  const PreparedFrame frame = prepareFrame(bag().volume, &bag().ranges, lensView(96, 64));
+  const PreparedFrame frame = prepareFrame(bag().volume, &bag().ranges, test::tipLensView(96, 64));
   RenderControl control;
   control.deadline = std::chrono::steady_clock::now() - std::chrono::milliseconds(1);
   ImageRgba8 image;
@@ -237,7 +222,7 @@ TEST(RenderStopping, TheNextFrameIsRenderedInFull) {
   ImageRgba8 image;
   EXPECT_THROW(finishesInTime("a render with a deadline", [&] { return cpu->render(bag(), slow, image, control); }),
                RenderCancelled);
-  const PreparedFrame next = prepareFrame(bag().volume, &bag().ranges, lensView(120, 90));
+  const PreparedFrame next = prepareFrame(bag().volume, &bag().ranges, test::tipLensView(120, 90));
   const RenderStats stats = cpu->render(bag(), next, image);
   ImageRgba8 fresh;
   const RenderStats freshStats = makeCpuBackend(2)->render(bag(), next, fresh);
