@@ -2,7 +2,7 @@
 # Runs on the GPU machine from the repository root (bundle in .gpu/, made by bench/gpu/prepare_all.sh): every GPU
 # test, the lens path solve on the card, threat compositing, the renderer at 1080p and 8K (one launch against
 # launch slices), then the server: a session's frame rate alone and beside four 8K REST renders. Logs to $OUT.
-# PART=tests|bench|server runs one part (default all; GPU_TESTS names the test programs); PART=ab, screening,
+# PART=tests|bench|server runs one part (default all; GPU_TESTS names the test programs, GPU_TEST_FILTER picks tests); PART=ab, screening,
 # stalled, soak, soak-start and soak-collect run only when named: the renderer against the bundled
 # unveil_render_bench_before (prepare_all.sh's AB_BENCH), screening under load (bench/loadgen/run_screening.sh),
 # clients that stop reading beside healthy ones (STALLED_ROW), a soak within the call, and a soak left running
@@ -20,7 +20,9 @@ stamp() { echo "== $1 at $((SECONDS - start)) s"; }
 if [ "$part" = all ] || [ "$part" = tests ]; then
   for t in ${GPU_TESTS:-unveil_gpu_tests unveil_tip_gpu_tests unveil_vector_gpu_tests}; do
     stamp "$t"
-    timeout 240 bash "$gpu/run" "$t" > "$out/$t.log" 2>&1
+    filter=()
+    [ -n "${GPU_TEST_FILTER:-}" ] && filter=(--gtest_filter="$GPU_TEST_FILTER")
+    timeout 240 bash "$gpu/run" "$t" "${filter[@]}" > "$out/$t.log" 2>&1
     grep -E "^\[  (PASSED|FAILED|SKIPPED) |tests ran" "$out/$t.log"
     grep -E "FAILED|Failure" "$out/$t.log" | head -20
   done
