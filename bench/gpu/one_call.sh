@@ -3,7 +3,8 @@
 # while time is left for it: screening under load (a 512^3 bag from disk and loaded ahead, 32 screeners on 128^3
 # bags), threat compositing on the card (the TIP tests, which time it at 512^3), bounded work and parity on the
 # card, fairness beside four 8K REST renders, clients that stop reading beside healthy ones, the other GPU tests,
-# then a soak for the time left
+# then a soak for the time left. TIP_FIRST=1 puts the compositing first (for a short call); SCREENING_ROWS as in
+# all_session.sh
 # (at least SOAK_MIN_SECONDS, default 180). Output as bench/gpu/all_session.sh writes it. The loader fuzz targets
 # run on the machine's cores 8 to 15 meanwhile (bench/gpu/fuzz_beside.sh), and stop before the call ends.
 set -uo pipefail
@@ -16,8 +17,9 @@ run() {  # run NEEDED_SECONDS LIMIT_SECONDS PART [VAR=VALUE...]
   env PART="$part" "$@" timeout "$limit" bash bench/gpu/all_session.sh 2>&1 | grep -v "^$"
 }
 bash bench/gpu/fuzz_beside.sh start $((call - 30))
-run 60 200 screening SCREENING_ROWS="1 6 2 512 0,1 6 2 512 2,32 128 1 128 2" | tail -12
-run 30 90 tests GPU_TESTS=unveil_tip_gpu_tests | tail -12
+if [ "${TIP_FIRST:-0}" = 1 ]; then run 30 90 tests GPU_TESTS=unveil_tip_gpu_tests | tail -12; fi
+run 60 200 screening SCREENING_ROWS="${SCREENING_ROWS:-1 6 2 512 0,1 6 2 512 2,32 128 1 128 2}" | tail -12
+if [ "${TIP_FIRST:-0}" != 1 ]; then run 30 90 tests GPU_TESTS=unveil_tip_gpu_tests | tail -12; fi
 run 30 100 tests GPU_TESTS=unveil_gpu_tests GPU_TEST_FILTER="GpuBounded*:GpuParity*" | tail -20
 run 60 110 server | tail -16
 run 100 200 stalled STALLED_ROW="48 16 45" | tail -20
