@@ -11,7 +11,6 @@ set -uo pipefail
 gpu=${GPU_DIR:-.gpu}
 out=${OUT:-/tmp/unveil-gpu-out}/fuzz
 work=/tmp/unveil-fuzz-beside
-targets="dicom openvdb nrrd_detached nrrd_attached metaimage raw_sidecar nifti vti tracks_csv tracks_json tracks_gzip"
 mkdir -p "$out/artifacts"
 
 start() {
@@ -22,11 +21,14 @@ start() {
   libs="$(dirname "$(mktemp -u)")/gpu-bundle/lib"
   rm -rf "$work" && mkdir -p "$work/bin"
   if command -v xz > /dev/null; then
-    xz -dc "$gpu/fuzz.tar.xz" | tar -C "$work/bin" -xf -
+    xz -dc "$gpu/fuzz.tar.xz" > "$work/fuzz.tar"
   else
-    python3 -c 'import lzma, sys; sys.stdout.buffer.write(lzma.open(sys.argv[1]).read())' "$gpu/fuzz.tar.xz" |
-      tar -C "$work/bin" -xf -
+    python3 -c 'import lzma, sys; sys.stdout.buffer.write(lzma.open(sys.argv[1]).read())' "$gpu/fuzz.tar.xz" > "$work/fuzz.tar"
   fi
+  tar -C "$work/bin" -xf "$work/fuzz.tar"
+  # The targets in the archive's order (prepare_fuzz.sh's list, most in need first).
+  local targets
+  targets=$(tar -tf "$work/fuzz.tar" | sed 's/^fuzz_//')
   local cores=() first last
   IFS=- read -r first last <<< "${FUZZ_CORES:-8-15}"
   for ((c = first; c <= last; ++c)); do cores+=("$c"); done

@@ -2,7 +2,8 @@
 # Packs the loader and track-reader fuzz targets of build-fuzz/ (scripts/fuzz.sh builds them) into .gpu/fuzz.tar.xz
 # for bench/gpu/fuzz_beside.sh: stripped of debug information and compressed together (xz -9 keeps what the
 # targets share once: about 11 MB for eleven), beside the GPU bundle whose libraries they load.
-# usage: bench/gpu/prepare_fuzz.sh      (after bench/gpu/prepare_all.sh, which makes .gpu/)
+# usage: bench/gpu/prepare_fuzz.sh      (after bench/gpu/prepare_all.sh, which makes .gpu/); the targets most in
+#        need of CPU time come first
 set -euo pipefail
 cd "$(git rev-parse --show-toplevel)"
 dir=${GPU_DIR:-.gpu}
@@ -13,7 +14,8 @@ for t in $targets; do
   cp "build-fuzz/fuzz/fuzz_$t" "$stage/"
   strip --strip-debug "$stage/fuzz_$t"
 done
-tar -C "$stage" -cf - $(cd "$stage" && ls) | xz -9 -T1 > "$dir/fuzz.tar.xz"
+# In the list's order: bench/gpu/fuzz_beside.sh gives cores to the targets in the order the archive holds them.
+tar -C "$stage" -cf - $(for t in $targets; do echo "fuzz_$t"; done) | xz -9 -T1 > "$dir/fuzz.tar.xz"
 rm -rf "$stage"
 git rev-parse --short HEAD > "$dir/fuzz.commit"
 du -h "$dir/fuzz.tar.xz"
