@@ -132,9 +132,11 @@ struct Share {
 };
 
 // Of the pixels where the threat alone shows (inside `disk` when given), those where the bag with and without it
-// differ.
-Share visibleShare(const ImageRgba8& with, const ImageRgba8& without, const ImageRgba8& alone, Vec3f background,
-                   std::optional<std::pair<Vec2f, float>> disk) {
+// differ (`visible`: the threat changes the picture), or, given `marked`, those where either the real composite or the
+// marker composite differs from the bag without it (`seen`: nothing occludes the threat there, though it may have
+// the colour of what lies behind it).
+Share threatShare(const ImageRgba8& with, const ImageRgba8& without, const ImageRgba8& alone, Vec3f background,
+                  std::optional<std::pair<Vec2f, float>> disk, const ImageRgba8* marked = nullptr) {
   Share s;
   for (int y = 0; y < with.height; ++y)
     for (int x = 0; x < with.width; ++x) {
@@ -145,7 +147,10 @@ Share visibleShare(const ImageRgba8& with, const ImageRgba8& without, const Imag
       const std::size_t i = static_cast<std::size_t>(y) * static_cast<std::size_t>(with.width) + static_cast<std::size_t>(x);
       if (!showsSomething(alone, i, background)) continue;
       ++s.shows;
-      if (channelDifference(with, without, i) > kDifferentLevels) ++s.visible;
+      if (channelDifference(with, without, i) > kDifferentLevels ||
+          (marked && channelDifference(*marked, without, i) > kDifferentLevels)) {
+        ++s.visible;
+      }
     }
   return s;
 }
@@ -213,23 +218,6 @@ bool onThreat(const Projection& p, Vec3f pointMm) {
   return false;
 }
 
-// Of the threat's pixels that do not show in the real composite (inside the disk), those that would show were the
-// threat painted in a value of its own (the marker composite): seen but the colour of what lies behind it
-// (camouflage), as against hidden behind something (occlusion).
-std::size_t camouflaged(const ImageRgba8& with, const ImageRgba8& marked, const ImageRgba8& without, const ImageRgba8& alone,
-                        Vec3f background, Vec2f centre, float radius) {
-  std::size_t n = 0;
-  for (int y = 0; y < with.height; ++y)
-    for (int x = 0; x < with.width; ++x) {
-      const float dx = static_cast<float>(x) + 0.5f - centre.x, dy = static_cast<float>(y) + 0.5f - centre.y;
-      if (dx * dx + dy * dy >= radius * radius) continue;
-      const std::size_t i = static_cast<std::size_t>(y) * static_cast<std::size_t>(with.width) + static_cast<std::size_t>(x);
-      if (!showsSomething(alone, i, background) || channelDifference(with, without, i) > kDifferentLevels) continue;
-      if (channelDifference(marked, without, i) > kDifferentLevels) ++n;
-    }
-  return n;
-}
-
 ImageRgba8 render(RenderBackend& backend, const LoadedVolume& volume, const RenderView& view) {
   const PreparedFrame frame = prepareFrame(volume.volume, &volume.ranges, view);
   ImageRgba8 image;
@@ -292,12 +280,12 @@ int main(int argc, char** argv) {
   projectionOptions.towardsViewer = normalize(view.camera.eye - view.camera.center);
   projectionOptions.minOccluderGapMm = o.minGapMm;
 
-  std::printf("| bag | seed | threat | hidden behind own density (placement) | visible, no lens | visible in lens | "
-              "not occluded in lens | pick px | standoff mm | fov deg | median gap, hidden part to its occluder, mm | fan radius at target / threat radius, mm | "
-              "unseen in lens: occluded / same colour as behind | ms project / composite |\n");
+  std::printf("| bag | seed | threat | hidden behind own density (placement) | seen, no lens | seen in lens | "
+              "differs, no lens | differs in lens | pick px | standoff mm | fov deg | median gap, hidden part to its occluder, mm | "
+              "fan radius at target / threat radius, mm | ms project / composite |\n");
   std::printf("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n");
   std::vector<std::string> notes;
-  int reached = 0, unoccluded = 0, measured = 0;
+  int seenReached = 0, differsReached = 0, measured = 0;
   for (int k = o.firstBag; k < o.firstBag + o.bags; ++k) {
     const nlohmann::json j = variant(base, basePacked.items, inLo, inHi, k);
     const PackedBag bag = packBag(parsePackSpec(j.dump(), baseDir));
@@ -342,7 +330,20 @@ int main(int argc, char** argv) {
 
     const ImageRgba8 without = render(*backend, withoutV, view), with = render(*backend, withV, view),
                      aloneImage = render(*backend, aloneV, view);
-    const Share plain = visibleShare(with, without, aloneImage, view.background, std::nullopt);
+    const Share plain = threatShare(with, without, aloneImage, view.background, std::nullopt);
+    // The same threat in the bag's densest value, to tell camouflage from occlusion among its unseen pixels.
+    Projection marker = p;
+    std::fill(marker.values.begin(), marker.values.end(), calibration.ceilingValue());
+    const LoadedVolume markedV("marked", compositeThreat(bag.volume, marker, o.threads));
+    const ImageRgba8 marked = render(*backend, markedV, view);
+    const Share plainSeen = threatShare(with, without, aloneImage, view.background, std::nullopt, &marked);
+    // A bag measured without the lens only: both shares without it, and why the lens was not opened.
+    auto noLensRow = [&](const char* why) {
+      std::printf("| %d | %u | %s | %.2f | %.2f (%zu of %zu px) | %s | %.2f (%zu of %zu px) | | | | | | | %.0f / %.0f |\n", k,
+                  base.value("seed", 1u) + static_cast<unsigned>(k), threatName.c_str(), p.hiddenShare, plainSeen.share(),
+                  plainSeen.visible, plainSeen.shows, why, plain.share(), plain.visible, plain.shows, projectMs, compositeMs);
+      ++measured;
+    };
 
     // The pick: a pixel of the threat's visible part, nearest the centre of that part, whose pick lands on the threat
     // itself (within a voxel of it), not on an item in front that it only tints.
@@ -357,14 +358,9 @@ int main(int argc, char** argv) {
           cx += x + 0.5, cy += y + 0.5, ++n;
         }
       }
-    std::string row;
     char line[768];
     if (n == 0) {
-      std::snprintf(line, sizeof line, "| %d | %u | %s | %.2f | %.2f | no visible part to pick | | | | | | | | %.0f / %.0f |\n", k,
-                    base.value("seed", 1u) + static_cast<unsigned>(k), threatName.c_str(), p.hiddenShare, plain.share(),
-                    projectMs, compositeMs);
-      std::fputs(line, stdout);
-      ++measured;
+      noLensRow("no visible part to pick");
       continue;
     }
     cx /= static_cast<double>(n), cy /= static_cast<double>(n);
@@ -385,11 +381,7 @@ int main(int argc, char** argv) {
       }
     }
     if (!pick) {
-      std::snprintf(line, sizeof line, "| %d | %u | %s | %.2f | %.2f | no pick landed on the threat | | | | | | | | %.0f / %.0f |\n", k,
-                    base.value("seed", 1u) + static_cast<unsigned>(k), threatName.c_str(), p.hiddenShare, plain.share(),
-                    projectMs, compositeMs);
-      std::fputs(line, stdout);
-      ++measured;
+      noLensRow("no pick landed on the threat");
       continue;
     }
     // Default lens settings at the pick, resolved on what the screener sees, then replayed on all three volumes.
@@ -410,30 +402,22 @@ int main(int argc, char** argv) {
     lensView.lens = resolved.settings;
     const ImageRgba8 lensWithout = render(*backend, withoutV, lensView), lensWith = render(*backend, withV, lensView),
                      lensAlone = render(*backend, aloneV, lensView);
-    const Share inLens = visibleShare(lensWith, lensWithout, lensAlone, view.background, std::pair{px, resolved.radiusPx});
-    // The same threat in the bag's densest value, to tell camouflage from occlusion among its unseen pixels.
-    Projection marker = p;
-    std::fill(marker.values.begin(), marker.values.end(), calibration.ceilingValue());
-    const LoadedVolume markedV("marked", compositeThreat(bag.volume, marker, o.threads));
+    const std::pair<Vec2f, float> disk{px, resolved.radiusPx};
+    const Share inLens = threatShare(lensWith, lensWithout, lensAlone, view.background, disk);
     const ImageRgba8 lensMarked = render(*backend, markedV, lensView);
-    const std::size_t unseen = inLens.shows - inLens.visible;
-    const std::size_t camo = camouflaged(lensWith, lensMarked, lensWithout, lensAlone, view.background, px, resolved.radiusPx);
+    const Share inLensSeen = threatShare(lensWith, lensWithout, lensAlone, view.background, disk, &lensMarked);
     ++measured;
-    if (inLens.share() >= 0.85) ++reached;
+    if (inLensSeen.share() >= 0.85) ++seenReached;
+    if (inLens.share() >= 0.85) ++differsReached;
     const auto gap = medianOccluderGapMm(withoutV.volume, p, calibration.sameDensityTolerance());
     const float fan = *resolved.settings.standoffMm * std::tan(radiansFromDegrees(0.5f * std::min(*resolved.settings.fovDegrees, 179.f)));
     char gapText[32] = "none";
     if (gap) std::snprintf(gapText, sizeof gapText, "%.0f", *gap);
-    const double unseenShare = inLens.shows ? static_cast<double>(unseen) / static_cast<double>(inLens.shows) : 0.0;
-    const double camoShare = inLens.shows ? static_cast<double>(camo) / static_cast<double>(inLens.shows) : 0.0;
-    // Seen, in its own colour or in that of what lies behind it: what the lens itself is answerable for.
-    const double notOccluded = inLens.share() + camoShare;
-    if (notOccluded >= 0.85) ++unoccluded;
-    std::snprintf(line, sizeof line, "| %d | %u | %s | %.2f | %.2f (%zu of %zu px) | %.2f (%zu of %zu px) | %.2f | (%.0f, %.0f) | %.0f | %.0f | %s | %.0f / %.0f | %.2f / %.2f | %.0f / %.0f |\n",
-                  k, base.value("seed", 1u) + static_cast<unsigned>(k), threatName.c_str(), p.hiddenShare, plain.share(),
-                  plain.visible, plain.shows, inLens.share(), inLens.visible, inLens.shows, notOccluded, px.x, px.y,
-                  *resolved.settings.standoffMm, *resolved.settings.fovDegrees, gapText, fan, p.sphereRadiusMm,
-                  unseenShare - camoShare, camoShare, projectMs, compositeMs);
+    std::snprintf(line, sizeof line, "| %d | %u | %s | %.2f | %.2f (%zu of %zu px) | %.2f (%zu of %zu px) | %.2f (%zu of %zu px) | %.2f (%zu of %zu px) | (%.0f, %.0f) | %.0f | %.0f | %s | %.0f / %.0f | %.0f / %.0f |\n",
+                  k, base.value("seed", 1u) + static_cast<unsigned>(k), threatName.c_str(), p.hiddenShare, plainSeen.share(),
+                  plainSeen.visible, plainSeen.shows, inLensSeen.share(), inLensSeen.visible, inLensSeen.shows, plain.share(),
+                  plain.visible, plain.shows, inLens.share(), inLens.visible, inLens.shows, px.x, px.y,
+                  *resolved.settings.standoffMm, *resolved.settings.fovDegrees, gapText, fan, p.sphereRadiusMm, projectMs, compositeMs);
     std::fputs(line, stdout);
     std::fflush(stdout);
     if (!o.images.empty() && k == o.firstBag) {
@@ -447,10 +431,10 @@ int main(int argc, char** argv) {
       writeImageFile(o.images / "bag-marked-lens.png", lensMarked);
     }
   }
-  std::printf("\n%d of %d bags reach a visible share of at least 0.85 inside the lens; in %d of them at least 0.85 of "
-              "the threat's lens pixels are not occluded.\n\nThreats tried per bag "
+  std::printf("\nIn %d of %d bags at least 0.85 of the threat's lens pixels are seen (nothing occludes them); in %d the "
+              "picture differs from the bag without the threat in at least 0.85 of them.\n\nThreats tried per bag "
               "(share hidden behind their own density; the first above %.2f is used, else the best):\n\n",
-              reached, measured, unoccluded, kMinHiddenShare);
+              seenReached, measured, differsReached, kMinHiddenShare);
   for (const std::string& note : notes) std::printf("- %s\n", note.c_str());
   return 0;
 }
