@@ -183,10 +183,11 @@ class ElementLengthCheck {
     }
     return nullptr;
   }
-  void checkImageElement(const ImageElement& e, const Header& h, Syntax syntax) {
+  void checkImageElement(const ImageElement& e, const Header& h, Syntax syntax, int depth) {
     if (syntax.explicitVr && !is(h, e.vr)) {
       damaged(std::string("the ") + e.name + " has the value representation " + std::string(h.vr, 2) + ", not " + e.vr);
     }
+    if (requireImage_ && e.element == 0x0004) return checkPhotometricInterpretation(h);
     if (std::strcmp(e.vr, "US") != 0) return;
     if (h.length != 2) damaged(std::string("the ") + e.name + " is not one 16-bit number");
     unsigned char b[2];
@@ -196,6 +197,32 @@ class ElementLengthCheck {
     if (e.element == 0x0002 && value != 1 && value != 3 && value != 4) {
       damaged("samples per pixel " + std::to_string(value) + " (DICOM allows 1, 3 or 4)");
     }
+    // GDCM's image reader asserts that an image without a photometric interpretation has one sample per pixel;
+    // a volume's slice has one anyway.
+    if (requireImage_ && depth == 0 && e.element == 0x0002 && value != 1) {
+      throwVolumeError(path_, "colour images are not supported (one sample per pixel)");
+    }
+  }
+
+  // For GDCM's image reader (icon images included): it asserts on a photometric interpretation it does not know
+  // and on a palette colour image whose lookup tables are missing or segmented. A volume's slices are grey, and so
+  // is every interpretation it needs to read.
+  void checkPhotometricInterpretation(const Header& h) {
+    char value[16] = {};
+    const std::uint32_t n = std::min<std::uint32_t>(h.length, sizeof value);
+    readBytes(value, n);
+    seek(position_ - n);
+    std::string text(value, n);
+    while (!text.empty() && (text.back() == ' ' || text.back() == '\0')) text.pop_back();
+    if (h.length > sizeof value || (text != "MONOCHROME1" && text != "MONOCHROME2")) {
+      throwVolumeError(path_, "photometric interpretation '" + printable(text) +
+                                  "': only grey images (MONOCHROME1 or MONOCHROME2) are read as volumes");
+    }
+  }
+  static std::string printable(const std::string& text) {
+    std::string out;
+    for (const char c : text) out += (c >= 0x20 && c < 0x7F) ? c : '?';
+    return out;
   }
 
   // The retired ACR-NEMA recognition code (0008,0010): GDCM's image reader asserts that one it finds names
@@ -222,7 +249,7 @@ class ElementLengthCheck {
       }
       if (const ImageElement* e = imageElement(h)) {
         checkLength(h.length, end);
-        checkImageElement(*e, h, syntax);
+        checkImageElement(*e, h, syntax, depth);
       }
       if (depth == 0 && h.group == 0x0008 && h.element == 0x0010 && h.length != 0) checkRecognitionCode(h, end);
       if (depth == 0) {

@@ -15,7 +15,7 @@ namespace unveil::detail {
 // would trip one of GDCM's asserts. `size` is the opened file's size; the stream is left at an unspecified
 // position (clear and seek it before reading again). `kind` names the file in messages ("not a readable KIND").
 // With `requireImage` (a file for GDCM's image reader) the data set must also hold rows, columns, bits allocated
-// and pixel data.
+// and pixel data, one sample per pixel, and no photometric interpretation but MONOCHROME1 or MONOCHROME2.
 void checkDicomElementLengths(std::istream& in, std::uint64_t size, const std::filesystem::path& path,
                               const char* kind = "DICOM image", bool requireImage = false);
 

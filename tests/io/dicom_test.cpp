@@ -233,6 +233,43 @@ TEST(DicomLoader, RefusesImageElementsThatWouldTripGdcmAsserts) {
 }
 
 
+// GDCM's image reader asserts on a photometric interpretation it does not know and on a palette colour image
+// without its lookup tables (found by fuzzing: "PALETTE COL" then a stray byte, taken for PALETTE COLOR).
+TEST(DicomLoader, RefusesPhotometricInterpretationsOtherThanGrey) {
+  ScratchDir dir;
+  const auto original = test::readBytes(lungFolder() / "000075.dcm");
+  const std::uint8_t tag[] = {0x28, 0x00, 0x04, 0x00, 'C', 'S'};
+  const auto at = static_cast<std::size_t>(std::search(original.begin(), original.end(), std::begin(tag), std::end(tag)) -
+                                           original.begin());
+  ASSERT_LT(at, original.size());
+  ASSERT_EQ(original[at + 6], 12);  // "MONOCHROME2 "
+  ASSERT_EQ(std::string(original.begin() + static_cast<std::ptrdiff_t>(at + 8), original.begin() + static_cast<std::ptrdiff_t>(at + 19)),
+            "MONOCHROME2");
+  const struct {
+    const char* value;  // 12 bytes
+    const char* shown;
+  } kRefused[] = {{"PALETTE COL(", "PALETTE COL("}, {"PALETTE COLO", "PALETTE COLO"}, {"RGB         ", "RGB"},
+                  {"MONOCHROME3 ", "MONOCHROME3"}, {"\x01\x02\x03\x04\x05\x06\x07\x08\x09\x0a\x0b\x0c", "????????????"}};
+  for (const auto& r : kRefused) {
+    SCOPED_TRACE(r.shown);
+    auto bytes = original;
+    std::memcpy(bytes.data() + at + 8, r.value, 12);
+    test::writeBytes(dir / "slice.dcm", bytes);
+    expectVolumeError([&] { loadVolume(dir / "slice.dcm"); },
+                      {"slice.dcm", std::string("photometric interpretation '") + r.shown + "'", "MONOCHROME1 or MONOCHROME2"});
+  }
+  // MONOCHROME1 (white is low) is grey too, and so is a value padded with a NUL.
+  for (const char* grey : {"MONOCHROME1 ", "MONOCHROME2\0"}) {
+    auto bytes = original;
+    std::memcpy(bytes.data() + at + 8, grey, 12);
+    test::writeBytes(dir / "slice.dcm", bytes);
+    EXPECT_EQ(loadVolume(dir / "slice.dcm").dims().x, 512);
+  }
+  test::writeBytes(dir / "slice.dcm", original);
+  EXPECT_EQ(loadVolume(dir / "slice.dcm").dims().x, 512);
+}
+
+
 // GDCM reads the file meta information with asserts of its own: on a file that ends right after the meta group
 // (found by fuzzing: the tag GDCM reads to find the group's end is not there) and on a sequence inside the group.
 // Every single .dcm file is first peeked at for a DICOS class, so this guards that path as well.
