@@ -2,8 +2,15 @@
 #include "render/io/dicom_length_check.h"
 
 #include <algorithm>
+#include <cstdio>
 #include <cstring>
 #include <string>
+
+#include <gdcmDict.h>
+#include <gdcmDicts.h>
+#include <gdcmGlobal.h>
+#include <gdcmTag.h>
+#include <gdcmVR.h>
 
 #include "render/io/io_common.h"
 
@@ -225,6 +232,25 @@ class ElementLengthCheck {
     return out;
   }
 
+  // GDCM's image reader takes the image's geometry, pixel format and rescaling from attributes of these groups
+  // (and of their functional group sequences), each asserting that the element's value representation is the
+  // dictionary's: equipment and acquisition, position, image pixel, nuclear medicine, RT image and dose.
+  static bool imageGroup(std::uint16_t group) {
+    return group == 0x0018 || group == 0x0020 || group == 0x0028 || group == 0x0054 || group == 0x3002 ||
+           group == 0x3004;
+  }
+  void checkDictionaryVr(const Header& h) {
+    const gdcm::VR dictionaryVr =
+        gdcm::Global::GetInstance().GetDicts().GetPublicDict().GetDictEntry(gdcm::Tag(h.group, h.element)).GetVR();
+    if (dictionaryVr == gdcm::VR::INVALID || dictionaryVr == gdcm::VR::UN || dictionaryVr == gdcm::VR::VR_END) return;
+    const char vr[3] = {h.vr[0], h.vr[1], '\0'};
+    if (dictionaryVr.Compatible(gdcm::VR(gdcm::VR::GetVRTypeFromFile(vr)))) return;
+    char tag[16];
+    std::snprintf(tag, sizeof tag, "(%04X,%04X)", h.group, h.element);
+    damaged(std::string("the element ") + tag + " has the value representation " + printable(std::string(h.vr, 2)) +
+            ", not the dictionary's " + gdcm::VR::GetVRString(dictionaryVr));
+  }
+
   // The retired ACR-NEMA recognition code (0008,0010): GDCM's image reader asserts that one it finds names
   // ACR-NEMA or MIPS 2.0 (found by fuzzing).
   void checkRecognitionCode(const Header& h, std::uint64_t end) {
@@ -250,6 +276,8 @@ class ElementLengthCheck {
       if (const ImageElement* e = imageElement(h)) {
         checkLength(h.length, end);
         checkImageElement(*e, h, syntax, depth);
+      } else if (requireImage_ && syntax.explicitVr && imageGroup(h.group)) {
+        checkDictionaryVr(h);
       }
       if (depth == 0 && h.group == 0x0008 && h.element == 0x0010 && h.length != 0) checkRecognitionCode(h, end);
       if (depth == 0) {

@@ -15,7 +15,8 @@ namespace unveil::detail {
 // would trip one of GDCM's asserts. `size` is the opened file's size; the stream is left at an unspecified
 // position (clear and seek it before reading again). `kind` names the file in messages ("not a readable KIND").
 // With `requireImage` (a file for GDCM's image reader) the data set must also hold rows, columns, bits allocated
-// and pixel data, one sample per pixel, and no photometric interpretation but MONOCHROME1 or MONOCHROME2.
+// and pixel data, one sample per pixel, no photometric interpretation but MONOCHROME1 or MONOCHROME2, and the
+// dictionary's value representation for each element of the image groups.
 void checkDicomElementLengths(std::istream& in, std::uint64_t size, const std::filesystem::path& path,
                               const char* kind = "DICOM image", bool requireImage = false);
 

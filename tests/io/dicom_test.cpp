@@ -270,6 +270,33 @@ TEST(DicomLoader, RefusesPhotometricInterpretationsOtherThanGrey) {
 }
 
 
+// GDCM reads the image's geometry through attributes that assert on a value representation other than the
+// dictionary's (found by fuzzing: the frame increment pointer (0028,0009), an AT, as a US). The walk holds every
+// element of the image groups to the dictionary.
+TEST(DicomLoader, RefusesImageGroupElementsOfAnotherValueRepresentationThanTheDictionarys) {
+  ScratchDir dir;
+  const auto original = test::readBytes(lungFolder() / "000075.dcm");
+  const std::uint8_t rowsTag[] = {0x28, 0x00, 0x10, 0x00, 'U', 'S'};
+  const auto rows = std::search(original.begin(), original.end(), std::begin(rowsTag), std::end(rowsTag));
+  ASSERT_NE(rows, original.end());
+  for (const char* vr : {"US", "AT"}) {
+    SCOPED_TRACE(vr);
+    // (0028,0009) just before the rows, pointing at (0018,0050).
+    const std::uint8_t element[] = {0x28, 0x00, 0x09, 0x00, static_cast<std::uint8_t>(vr[0]), static_cast<std::uint8_t>(vr[1]),
+                                    0x04, 0x00, 0x18, 0x00, 0x50, 0x00};
+    auto bytes = original;
+    bytes.insert(bytes.begin() + (rows - original.begin()), std::begin(element), std::end(element));
+    // The meta group's length is unchanged: the element lies in the data set.
+    test::writeBytes(dir / "slice.dcm", bytes);
+    if (std::string(vr) == "US") {
+      expectVolumeError([&] { loadVolume(dir / "slice.dcm"); }, {"slice.dcm", "(0028,0009)", "US", "AT"});
+    } else {
+      EXPECT_EQ(loadVolume(dir / "slice.dcm").dims().x, 512);
+    }
+  }
+}
+
+
 // GDCM reads the file meta information with asserts of its own: on a file that ends right after the meta group
 // (found by fuzzing: the tag GDCM reads to find the group's end is not there) and on a sequence inside the group.
 // Every single .dcm file is first peeked at for a DICOS class, so this guards that path as well.
