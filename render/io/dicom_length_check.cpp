@@ -212,8 +212,8 @@ class ElementLengthCheck {
   }
 
   // For GDCM's image reader (icon images included): it asserts on a photometric interpretation it does not know
-  // and on a palette colour image whose lookup tables are missing or segmented. A volume's slices are grey, and so
-  // is every interpretation it needs to read.
+  // and on a palette colour image whose lookup tables are missing or segmented. A volume's slices are grey, so
+  // only the two grey interpretations pass, for icon images as well.
   void checkPhotometricInterpretation(const Header& h) {
     char value[16] = {};
     const std::uint32_t n = std::min<std::uint32_t>(h.length, sizeof value);
