@@ -127,12 +127,12 @@ bool showsSomething(const ImageRgba8& alone, std::size_t pixel, Vec3f background
 }
 
 struct Share {
-  std::size_t visible = 0, shows = 0;
-  double share() const { return shows ? static_cast<double>(visible) / static_cast<double>(shows) : 0.0; }
+  std::size_t counted = 0, shows = 0;  // of the threat's pixels, those counted, and all it shows in
+  double share() const { return shows ? static_cast<double>(counted) / static_cast<double>(shows) : 0.0; }
 };
 
 // Of the pixels where the threat alone shows (inside `disk` when given), those where the bag with and without it
-// differ (`visible`: the threat changes the picture), or, given `marked`, those where either the real composite or the
+// differ (the threat changes the picture), or, given `marked`, those where either the real composite or the
 // marker composite differs from the bag without it (`seen`: nothing occludes the threat there, though it may have
 // the colour of what lies behind it).
 Share threatShare(const ImageRgba8& with, const ImageRgba8& without, const ImageRgba8& alone, Vec3f background,
@@ -149,7 +149,7 @@ Share threatShare(const ImageRgba8& with, const ImageRgba8& without, const Image
       ++s.shows;
       if (channelDifference(with, without, i) > kDifferentLevels ||
           (marked && channelDifference(*marked, without, i) > kDifferentLevels)) {
-        ++s.visible;
+        ++s.counted;
       }
     }
   return s;
@@ -341,7 +341,7 @@ int main(int argc, char** argv) {
     auto noLensRow = [&](const char* why) {
       std::printf("| %d | %u | %s | %.2f | %.2f (%zu of %zu px) | %s | %.2f (%zu of %zu px) | | | | | | | %.0f / %.0f |\n", k,
                   base.value("seed", 1u) + static_cast<unsigned>(k), threatName.c_str(), p.hiddenShare, plainSeen.share(),
-                  plainSeen.visible, plainSeen.shows, why, plain.share(), plain.visible, plain.shows, projectMs, compositeMs);
+                  plainSeen.counted, plainSeen.shows, why, plain.share(), plain.counted, plain.shows, projectMs, compositeMs);
       ++measured;
     };
 
@@ -415,8 +415,8 @@ int main(int argc, char** argv) {
     if (gap) std::snprintf(gapText, sizeof gapText, "%.0f", *gap);
     std::snprintf(line, sizeof line, "| %d | %u | %s | %.2f | %.2f (%zu of %zu px) | %.2f (%zu of %zu px) | %.2f (%zu of %zu px) | %.2f (%zu of %zu px) | (%.0f, %.0f) | %.0f | %.0f | %s | %.0f / %.0f | %.0f / %.0f |\n",
                   k, base.value("seed", 1u) + static_cast<unsigned>(k), threatName.c_str(), p.hiddenShare, plainSeen.share(),
-                  plainSeen.visible, plainSeen.shows, inLensSeen.share(), inLensSeen.visible, inLensSeen.shows, plain.share(),
-                  plain.visible, plain.shows, inLens.share(), inLens.visible, inLens.shows, px.x, px.y,
+                  plainSeen.counted, plainSeen.shows, inLensSeen.share(), inLensSeen.counted, inLensSeen.shows, plain.share(),
+                  plain.counted, plain.shows, inLens.share(), inLens.counted, inLens.shows, px.x, px.y,
                   *resolved.settings.standoffMm, *resolved.settings.fovDegrees, gapText, fan, p.sphereRadiusMm, projectMs, compositeMs);
     std::fputs(line, stdout);
     std::fflush(stdout);
