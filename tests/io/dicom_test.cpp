@@ -25,12 +25,19 @@ const std::filesystem::path& lungFolder() {
   return kFolder;
 }
 
+// Where an element's tag and explicit VR stand in a slice (little endian), found without a DICOM library; the
+// size of the bytes when it is not there.
+std::size_t elementAt(const std::vector<std::uint8_t>& bytes, std::uint16_t group, std::uint16_t element, const char* vr) {
+  const std::uint8_t tag[] = {static_cast<std::uint8_t>(group & 0xff), static_cast<std::uint8_t>(group >> 8),
+                              static_cast<std::uint8_t>(element & 0xff), static_cast<std::uint8_t>(element >> 8),
+                              static_cast<std::uint8_t>(vr[0]), static_cast<std::uint8_t>(vr[1])};
+  return static_cast<std::size_t>(std::search(bytes.begin(), bytes.end(), std::begin(tag), std::end(tag)) - bytes.begin());
+}
+
 // The z of ImagePositionPatient (0020,0032), found in the explicit VR little endian bytes without a DICOM library.
 double positionZ(const std::vector<std::uint8_t>& bytes) {
-  const std::uint8_t tag[] = {0x20, 0x00, 0x32, 0x00, 'D', 'S'};
-  const auto it = std::search(bytes.begin(), bytes.end(), std::begin(tag), std::end(tag));
-  EXPECT_NE(it, bytes.end());
-  const std::size_t at = static_cast<std::size_t>(it - bytes.begin());
+  const std::size_t at = elementAt(bytes, 0x0020, 0x0032, "DS");
+  EXPECT_LT(at, bytes.size());
   const std::size_t length = bytes[at + 6] | (static_cast<std::size_t>(bytes[at + 7]) << 8);
   const std::string value(bytes.begin() + static_cast<std::ptrdiff_t>(at + 8),
                           bytes.begin() + static_cast<std::ptrdiff_t>(at + 8 + length));
@@ -199,10 +206,7 @@ TEST(DicomLoader, RefusesImageElementsThatWouldTripGdcmAsserts) {
   ScratchDir dir;
   const auto original = test::readBytes(lungFolder() / "000075.dcm");
   const auto find = [&](std::uint16_t element) {
-    const std::uint8_t tag[] = {0x28, 0x00, static_cast<std::uint8_t>(element & 0xff),
-                                static_cast<std::uint8_t>(element >> 8), 'U', 'S'};
-    const auto at = static_cast<std::size_t>(
-        std::search(original.begin(), original.end(), std::begin(tag), std::end(tag)) - original.begin());
+    const std::size_t at = elementAt(original, 0x0028, element, "US");
     EXPECT_LT(at, original.size());
     return at;
   };
@@ -238,9 +242,7 @@ TEST(DicomLoader, RefusesImageElementsThatWouldTripGdcmAsserts) {
 TEST(DicomLoader, RefusesPhotometricInterpretationsOtherThanGrey) {
   ScratchDir dir;
   const auto original = test::readBytes(lungFolder() / "000075.dcm");
-  const std::uint8_t tag[] = {0x28, 0x00, 0x04, 0x00, 'C', 'S'};
-  const auto at = static_cast<std::size_t>(std::search(original.begin(), original.end(), std::begin(tag), std::end(tag)) -
-                                           original.begin());
+  const std::size_t at = elementAt(original, 0x0028, 0x0004, "CS");
   ASSERT_LT(at, original.size());
   ASSERT_EQ(original[at + 6], 12);  // "MONOCHROME2 "
   ASSERT_EQ(std::string(original.begin() + static_cast<std::ptrdiff_t>(at + 8), original.begin() + static_cast<std::ptrdiff_t>(at + 19)),
@@ -276,24 +278,20 @@ TEST(DicomLoader, RefusesPhotometricInterpretationsOtherThanGrey) {
 TEST(DicomLoader, RefusesImageGroupElementsOfAnotherValueRepresentationThanTheDictionarys) {
   ScratchDir dir;
   const auto original = test::readBytes(lungFolder() / "000075.dcm");
-  const std::uint8_t rowsTag[] = {0x28, 0x00, 0x10, 0x00, 'U', 'S'};
-  const auto rows = std::search(original.begin(), original.end(), std::begin(rowsTag), std::end(rowsTag));
-  ASSERT_NE(rows, original.end());
-  for (const char* vr : {"US", "AT"}) {
-    SCOPED_TRACE(vr);
-    // (0028,0009) just before the rows, pointing at (0018,0050).
+  const std::size_t rows = elementAt(original, 0x0028, 0x0010, "US");
+  ASSERT_LT(rows, original.size());
+  // (0028,0009) just before the rows (the data set, so the meta group's length holds), pointing at (0018,0050).
+  const auto withFrameIncrementPointer = [&](const char* vr) {
     const std::uint8_t element[] = {0x28, 0x00, 0x09, 0x00, static_cast<std::uint8_t>(vr[0]), static_cast<std::uint8_t>(vr[1]),
                                     0x04, 0x00, 0x18, 0x00, 0x50, 0x00};
     auto bytes = original;
-    bytes.insert(bytes.begin() + (rows - original.begin()), std::begin(element), std::end(element));
-    // The meta group's length is unchanged: the element lies in the data set.
+    bytes.insert(bytes.begin() + static_cast<std::ptrdiff_t>(rows), std::begin(element), std::end(element));
     test::writeBytes(dir / "slice.dcm", bytes);
-    if (std::string(vr) == "US") {
-      expectVolumeError([&] { loadVolume(dir / "slice.dcm"); }, {"slice.dcm", "(0028,0009)", "US", "AT"});
-    } else {
-      EXPECT_EQ(loadVolume(dir / "slice.dcm").dims().x, 512);
-    }
-  }
+  };
+  withFrameIncrementPointer("US");
+  expectVolumeError([&] { loadVolume(dir / "slice.dcm"); }, {"slice.dcm", "(0028,0009)", "US", "AT"});
+  withFrameIncrementPointer("AT");
+  EXPECT_EQ(loadVolume(dir / "slice.dcm").dims().x, 512);
 }
 
 
