@@ -19,7 +19,9 @@ start() {
   bash "$gpu/run" unveil --help > /dev/null 2>&1  # unpacks the GPU bundle, whose lib/ the targets use
   local libs
   libs="$(dirname "$(mktemp -u)")/gpu-bundle/lib"
-  rm -rf "$work" && mkdir -p "$work/bin"
+  # Corpora stay from an earlier call on the same machine; its logs and ledger lines came back with it and go.
+  rm -rf "$work/bin" "$work/fuzz.tar" "$work"/*.tsv "$work"/*.log "$work"/*.status "$work"/*.times
+  mkdir -p "$work/bin"
   if command -v xz > /dev/null; then
     xz -dc "$gpu/fuzz.tar.xz" > "$work/fuzz.tar"
   else
