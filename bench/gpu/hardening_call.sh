@@ -21,10 +21,16 @@ if [ "$phase" = 1 ]; then
   run 60 200 server | tail -16
   run 100 200 stalled STALLED_ROW="48 16 45" | tail -20
   run 30 100 tests GPU_TESTS=unveil_gpu_tests GPU_TEST_FILTER="GpuBounded*:GpuParity*" | tail -20
-  # The soak needs the card alone: it starts once everything else is done and outlives this call.
-  run 10 60 soak-start SOAK_SECONDS="${SOAK_SECONDS:-600}" SOAK_SESSIONS="${SOAK_SESSIONS:-64}" | tail -8
-  echo "== soak running from $SECONDS s"
-  while [ $((SECONDS + 40)) -lt "$call" ]; do sleep 5; done
+  # The soak needs the card alone: it starts once everything else is done and outlives this call, or with
+  # SOAK_IN_CALL=1 (when no second call can follow) runs within it for the time left.
+  if [ "${SOAK_IN_CALL:-0}" = 1 ]; then
+    left=$((call - SECONDS - 120))
+    run 60 $((left + 110)) soak SOAK_SECONDS="$left" SOAK_SESSIONS="${SOAK_SESSIONS:-64}" | tail -40
+  else
+    run 10 60 soak-start SOAK_SECONDS="${SOAK_SECONDS:-600}" SOAK_SESSIONS="${SOAK_SESSIONS:-64}" | tail -8
+    echo "== soak running from $SECONDS s"
+    while [ $((SECONDS + 40)) -lt "$call" ]; do sleep 5; done
+  fi
 else
   run 10 "$call" soak-collect SOAK_WAIT=$((call - 40)) | tail -60
   run 30 90 tests GPU_TESTS=unveil_tip_gpu_tests | tail -12
