@@ -20,7 +20,7 @@ start() {
   local libs
   libs="$(dirname "$(mktemp -u)")/gpu-bundle/lib"
   # Corpora stay from an earlier call on the same machine; its logs and ledger lines came back with it and go.
-  rm -rf "$work/bin" "$work/fuzz.tar" "$work"/*.tsv "$work"/*.log "$work"/*.status "$work"/*.times
+  rm -rf "${work:?}/bin" "$work/fuzz.tar" "$work"/*.tsv "$work"/*.log "$work"/*.status "$work"/*.times
   mkdir -p "$work/bin"
   if command -v xz > /dev/null; then
     xz -dc "$gpu/fuzz.tar.xz" > "$work/fuzz.tar"

@@ -1,11 +1,11 @@
 #!/usr/bin/env bash
 # What the hardening work still needs from a card, in two device calls made back to back (the second within the
-# machine's warm time after the first): PHASE=1 measures fairness beside four 8K REST renders, 48 healthy sessions
+# machine's warm time after the first). PHASE=1 measures fairness beside four 8K REST renders, 48 healthy sessions
 # beside 16 that stop reading, bounded work and parity on the card, then starts the soak of SOAK_SESSIONS (64)
-# sessions with the lens for SOAK_SECONDS (600), which runs on past the call, and waits out the call; PHASE=2 waits
-# for the soak, collects it, and times TIP compositing on the card with what time is left. Each call runs for at most CALL_SECONDS (default 570). The loader
-# fuzz targets run on the machine's cores 8 to 15 during both (bench/gpu/fuzz_beside.sh). Output as
-# bench/gpu/all_session.sh writes it.
+# sessions with the lens for SOAK_SECONDS (600), which runs on past the call, and waits out the call. PHASE=2 waits
+# for the soak, collects it, and times TIP compositing on the card with the time left. Each call runs for at most
+# CALL_SECONDS (default 570). The loader fuzz targets run on the machine's cores 8 to 15 during both
+# (bench/gpu/fuzz_beside.sh). Output as bench/gpu/all_session.sh writes it.
 set -uo pipefail
 call=${CALL_SECONDS:-570}
 phase=${PHASE:-1}
@@ -25,7 +25,11 @@ if [ "$phase" = 1 ]; then
   # SOAK_IN_CALL=1 (when no second call can follow) runs within it for the time left.
   if [ "${SOAK_IN_CALL:-0}" = 1 ]; then
     left=$((call - SECONDS - 120))
-    run 60 $((left + 110)) soak SOAK_SECONDS="$left" SOAK_SESSIONS="${SOAK_SESSIONS:-64}" | tail -40
+    if [ "$left" -ge 60 ]; then
+      run 60 $((left + 110)) soak SOAK_SECONDS="$left" SOAK_SESSIONS="${SOAK_SESSIONS:-64}" | tail -40
+    else
+      echo "== soak skipped at $SECONDS s ($left s left for it)"
+    fi
   else
     run 10 60 soak-start SOAK_SECONDS="${SOAK_SECONDS:-600}" SOAK_SESSIONS="${SOAK_SESSIONS:-64}" | tail -8
     echo "== soak running from $SECONDS s"
