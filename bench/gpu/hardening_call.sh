@@ -9,13 +9,7 @@
 set -uo pipefail
 call=${CALL_SECONDS:-570}
 phase=${PHASE:-1}
-run() {  # run NEEDED_SECONDS LIMIT_SECONDS PART [VAR=VALUE...]
-  local need=$1 limit=$2 part=$3
-  shift 3
-  if [ $((SECONDS + need)) -gt "$call" ]; then echo "== $part skipped at $SECONDS s"; return; fi
-  [ $((SECONDS + limit)) -gt "$call" ] && limit=$((call - SECONDS))
-  env PART="$part" "$@" timeout "$limit" bash bench/gpu/all_session.sh 2>&1 | grep -v "^$"
-}
+source "$(dirname "$0")/call_lib.sh"
 bash bench/gpu/fuzz_beside.sh start $((call - 30))
 if [ "$phase" = 1 ]; then
   run 60 200 server | tail -16

@@ -9,13 +9,7 @@
 # run on the machine's cores 8 to 15 meanwhile (bench/gpu/fuzz_beside.sh), and stop before the call ends.
 set -uo pipefail
 call=${CALL_SECONDS:-580}
-run() {  # run NEEDED_SECONDS LIMIT_SECONDS PART [VAR=VALUE...]
-  local need=$1 limit=$2 part=$3
-  shift 3
-  if [ $((SECONDS + need)) -gt "$call" ]; then echo "== $part skipped at $SECONDS s"; return; fi
-  [ $((SECONDS + limit)) -gt "$call" ] && limit=$((call - SECONDS))
-  env PART="$part" "$@" timeout "$limit" bash bench/gpu/all_session.sh 2>&1 | grep -v "^$"
-}
+source "$(dirname "$0")/call_lib.sh"
 bash bench/gpu/fuzz_beside.sh start $((call - 30))
 if [ "${TIP_FIRST:-0}" = 1 ]; then run 30 90 tests GPU_TESTS=unveil_tip_gpu_tests | tail -12; fi
 run 60 200 screening SCREENING_ROWS="${SCREENING_ROWS:-1 6 2 512 0,1 6 2 512 2,32 128 1 128 2}" | tail -12
