@@ -9,6 +9,7 @@
 set -uo pipefail
 call=${CALL_SECONDS:-570}
 phase=${PHASE:-1}
+case "$phase" in 1 | 2) ;; *) echo "PHASE is 1 or 2, not $phase" >&2; exit 2 ;; esac
 source "$(dirname "$0")/call_lib.sh"
 bash bench/gpu/fuzz_beside.sh start $((call - 30))
 if [ "$phase" = 1 ]; then
