@@ -118,7 +118,10 @@ if [ "$part" = soak-start ]; then
   sleep 5
   echo "soak started"; cat /tmp/unveil-soak/soak.txt
 fi
-if [ "$part" = soak-collect ]; then
+if [ "$part" = soak-collect ] && [ ! -f /tmp/unveil-soak/soak.txt ]; then
+  # A fresh machine (the one that started the soak went back): nothing to wait for.
+  echo "== no soak was started on this machine"
+elif [ "$part" = soak-collect ]; then
   stamp "waiting for the soak"
   for _ in $(seq 1 "${SOAK_WAIT:-560}"); do
     grep -q flatWithin5Percent /tmp/unveil-soak/soak.txt 2>/dev/null && break
