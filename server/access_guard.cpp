@@ -2,7 +2,13 @@
 #include "server/access_guard.h"
 
 #include <algorithm>
+#include <iterator>
+#include <mutex>
 #include <stdexcept>
+#include <utility>
+
+#include <boost/asio/post.hpp>
+#include <spdlog/spdlog.h>
 
 #include <nlohmann/json.hpp>
 
@@ -143,7 +149,8 @@ AccessGuard::AccessGuard(AccessConfig config, bool tls)
     : config_(std::move(config)),
       tls_(tls),
       logins_(config_.loginLifetime),
-      failures_(config_.maxAuthFailures, config_.authFailureWindow) {
+      failures_(config_.maxAuthFailures, config_.authFailureWindow),
+      checks_([this](std::function<void()> job) { boost::asio::post(signInPool_, std::move(job)); }) {
   if (config_.mode == AuthMode::kTokens) {
     if (config_.tokensFile.empty()) throw session::AccessError("--auth tokens needs --tokens-file");
     tokens_ = session::TokenStore::load(config_.tokensFile);
@@ -221,12 +228,102 @@ std::string_view bearerToken(const HttpRequest& request) {
   if (value.size() <= kScheme.size() || !equalsIgnoringCase(value.substr(0, kScheme.size()), kScheme)) return {};
   return value.substr(kScheme.size());
 }
+
+// The token of a login body, {"token": "..."}; empty when the body is not that.
+std::string loginBodyToken(std::string_view body) {
+  if (body.size() > kMaxLoginBodyBytes) return {};
+  const nlohmann::json j = nlohmann::json::parse(body, nullptr, false);
+  if (!j.is_object() || !j.contains("token") || !j["token"].is_string()) return {};
+  return j["token"].get<std::string>();
+}
+
+std::size_t headerCount(const HttpRequest& request, std::string_view name) {
+  const auto range = request.equal_range(boost::beast::string_view(name.data(), name.size()));
+  return static_cast<std::size_t>(std::distance(range.first, range.second));
+}
+
+// Failed attempts count per address and token id: guessing one token's secret locks that token out for that
+// address, never another token.
+std::string failureKey(const std::string& address, const std::string& tokenId) { return address + " " + tokenId; }
+
+// Sign-ins decided by a hash, logged at most kMaxSignInLogLinesPerMinute a minute (a flood would fill the log);
+// the next line after a quiet spell says how many were left out.
+constexpr int kMaxSignInLogLinesPerMinute = 60;
+void signInLog(const AccessGuard::SignInEvent& event) {
+  static std::mutex mutex;
+  static auto windowStart = std::chrono::steady_clock::now();
+  static int lines = 0;
+  static int skipped = 0;
+  int skippedBefore = 0;
+  {
+    const std::lock_guard lock(mutex);
+    const auto now = std::chrono::steady_clock::now();
+    if (now - windowStart >= std::chrono::minutes(1)) {
+      windowStart = now;
+      lines = 0;
+    }
+    if (lines >= kMaxSignInLogLinesPerMinute) {
+      ++skipped;
+      return;
+    }
+    ++lines;
+    skippedBefore = std::exchange(skipped, 0);
+  }
+  const std::string more = skippedBefore > 0 ? " (" + std::to_string(skippedBefore) + " more not logged)" : "";
+  if (event.accepted) {
+    spdlog::info("sign-in by {} ({}) from {}{}", event.user, event.how, protocol::quoteForMessage(event.address), more);
+  } else {
+    spdlog::warn("sign-in refused ({}, token id {}) from {}{}", event.how, protocol::quoteForMessage(event.tokenId),
+                 protocol::quoteForMessage(event.address), more);
+  }
+}
 }  // namespace
 
-bool AccessGuard::identifyIsSlow(const HttpRequest& request) const {
+std::string AccessGuard::presentedToken(const HttpRequest& request) const {
+  const std::string_view bearer = bearerToken(request);
+  if (!bearer.empty()) return std::string(bearer);
+  const std::string_view target(request.target().data(), request.target().size());
+  if (request.method() != http::verb::post || target.substr(0, target.find('?')) != kLoginPath) return {};
+  return loginBodyToken(request.body());
+}
+
+bool AccessGuard::needsSecretCheck(const HttpRequest& request) const {
   if (config_.mode != AuthMode::kTokens) return false;
-  const std::string_view token = bearerToken(request);
+  const std::string token = presentedToken(request);
   return !token.empty() && !tokens_.known(token);
+}
+
+void AccessGuard::checkSecret(const HttpRequest& request, const ip::address& peer,
+                              std::function<void(std::optional<HttpResponse>)> ready) {
+  const std::string token = presentedToken(request);
+  const std::string address = peer.to_string();
+  const std::string id = session::tokenId(token);
+  const unsigned version = request.version();
+  const bool keepAlive = request.keep_alive();
+  if (failures_.blocked(failureKey(address, id), session::FailureLimiter::Clock::now())) {
+    ready(std::nullopt);  // identify answers 429 without a hash
+    return;
+  }
+  const auto refusal = checks_.submit(
+      address, id, session::sha256Hex(token),
+      [this, token, address, id] {
+        const auto identity = tokens_.verify(token);
+        reportSignIn(SignInEvent{identity ? identity->user : std::string(), id, address, "token", identity.has_value()});
+        return identity;
+      },
+      [ready](const std::optional<session::Identity>&) { ready(std::nullopt); });
+  if (refusal == session::SecretChecks::Refusal::kNone) return;
+  HttpResponse res = errorResponse(429, ec::kRateLimited, std::string(session::refusalMessage(refusal)), version,
+                                   keepAlive);
+  res.set(http::field::retry_after, "1");
+  ready(std::move(res));
+}
+
+void AccessGuard::stop() { signInPool_.join(); }
+
+void AccessGuard::reportSignIn(const SignInEvent& event) {
+  signInLog(event);
+  if (signInObserver_) signInObserver_(event);
 }
 
 AccessGuard::Identified AccessGuard::identify(const HttpRequest& request, const ip::address& peer) {
@@ -240,8 +337,17 @@ AccessGuard::Identified AccessGuard::identify(const HttpRequest& request, const 
     case AuthMode::kProxy: {
       const bool trusted = std::any_of(config_.trustedProxies.begin(), config_.trustedProxies.end(),
                                        [&](const Network& n) { return n.contains(peer); });
+      if (!trusted) return out;
+      // A proxy sets its user header once; a second one was let through from the client, and neither can be
+      // trusted.
+      if (headerCount(request, config_.userHeader) > 1 ||
+          (!config_.roleHeader.empty() && headerCount(request, config_.roleHeader) > 1)) {
+        out.refusal = refuse(401, ec::kUnauthenticated,
+                             "the request carries the proxy's user or role header more than once", request);
+        return out;
+      }
       const std::string_view user = header(request, config_.userHeader);
-      if (!trusted || user.empty()) return out;
+      if (user.empty()) return out;
       if (!session::isValidUserName(user)) {
         out.refusal = refuse(401, ec::kUnauthenticated, "the proxy's user header does not hold a valid user name",
                              request);
@@ -266,16 +372,27 @@ AccessGuard::Identified AccessGuard::identify(const HttpRequest& request, const 
     case AuthMode::kTokens: {
       const std::string_view token = bearerToken(request);
       if (!token.empty()) {
+        // A token verified before is taken at once: failures of other tokens from this address do not block it.
         // Only presenting a token is limited: open routes (the orchestrator's health probe) stay reachable.
-        if (failures_.blocked(out.caller.address, now)) {
+        const std::string key = failureKey(out.caller.address, session::tokenId(token));
+        const bool seen = tokens_.known(token);
+        if (seen) out.caller.identity = tokens_.verify(token);
+        if (out.caller.identity) return out;
+        if (failures_.blocked(key, now)) {
           out.refusal = refuse(429, ec::kRateLimited,
-                               "too many failed sign-in attempts from this address; wait a minute", request);
+                               "too many failed sign-in attempts with this token from this address; wait a minute",
+                               request);
           out.refusal->set(http::field::retry_after, std::to_string(config_.authFailureWindow.count()));
           return out;
         }
-        out.caller.identity = tokens_.verify(token);
+        if (!seen) {
+          out.caller.identity = tokens_.verify(token);
+          reportSignIn(SignInEvent{out.caller.identity ? out.caller.identity->user : std::string(),
+                                   session::tokenId(token), out.caller.address, "token",
+                                   out.caller.identity.has_value()});
+        }
         if (!out.caller.identity) {
-          failures_.fail(out.caller.address, now);
+          failures_.fail(key, now);
           out.refusal = refuse(401, ec::kUnauthenticated, "the Bearer token is not valid", request);
         }
         return out;
@@ -298,27 +415,35 @@ HttpResponse AccessGuard::login(const HttpRequest& request, const Caller& caller
                             "this server signs callers in by " + std::string(authModeName(config_.mode)) +
                                 ", not with tokens");
   }
-  const auto now = session::FailureLimiter::Clock::now();
-  if (failures_.blocked(caller.address, now)) {
-    HttpResponse res = refuse(429, ec::kRateLimited, "too many failed sign-in attempts from this address", request);
-    res.set(http::field::retry_after, std::to_string(config_.authFailureWindow.count()));
-    return res;
-  }
   protocol::ProtocolLimits limits;
   const nlohmann::json body = protocol::parseJsonLimited(request.body(), limits, kMaxLoginBodyBytes);
   if (!body.is_object() || body.size() != 1 || !body.contains("token") || !body["token"].is_string()) {
     throw session::ApiError(400, ec::kInvalidField, "the body must be {\"token\": \"unveil_...\"}", "token");
   }
-  const auto identity = tokens_.verify(body["token"].get<std::string>());
+  const std::string token = body["token"].get<std::string>();
+  const std::string id = session::tokenId(token);
+  const std::string key = failureKey(caller.address, id);
+  const auto now = session::FailureLimiter::Clock::now();
+  const bool seen = tokens_.known(token);
+  std::optional<session::Identity> identity;
+  if (seen) identity = tokens_.verify(token);
+  if (!identity && failures_.blocked(key, now)) {
+    HttpResponse res = refuse(429, ec::kRateLimited,
+                              "too many failed sign-in attempts with this token from this address", request);
+    res.set(http::field::retry_after, std::to_string(config_.authFailureWindow.count()));
+    return res;
+  }
+  if (!seen) identity = tokens_.verify(token);
+  reportSignIn(SignInEvent{identity ? identity->user : std::string(), id, caller.address, "login", identity.has_value()});
   if (!identity) {
-    failures_.fail(caller.address, now);
+    failures_.fail(key, now);
     return refuse(401, ec::kUnauthenticated, "the token is not valid", request);
   }
-  failures_.succeed(caller.address);
-  const std::string id = logins_.create(*identity, session::LoginSessions::Clock::now());
+  failures_.succeed(key);
+  const std::string loginId = logins_.create(*identity, session::LoginSessions::Clock::now());
   HttpResponse res = jsonResponse(200, nlohmann::json{{"user", identity->user}, {"role", session::roleName(identity->role)}},
                                   request.version(), request.keep_alive());
-  res.set(http::field::set_cookie, sessionCookie(id, logins_.lifetime()));
+  res.set(http::field::set_cookie, sessionCookie(loginId, logins_.lifetime()));
   return res;
 }
 

@@ -14,6 +14,7 @@
 #include <vector>
 
 #include <boost/asio/ip/address.hpp>
+#include <boost/asio/thread_pool.hpp>
 
 #include "server/http_types.h"
 #include "session/access.h"
@@ -78,9 +79,26 @@ class AccessGuard {
   // Adds the CORS headers to an answer of a request whose Origin is granted CORS.
   void decorate(const HttpRequest& request, HttpResponse& response) const;
 
-  // Whether identifying the caller would verify a token not seen before (Argon2id, tens of milliseconds): the
-  // transport then does it off the I/O threads.
-  bool identifyIsSlow(const HttpRequest& request) const;
+  // Whether identifying the caller of this request would verify a token not seen before (Argon2id, tens of
+  // milliseconds): its Bearer token, or the token of a POST /api/v1/login body once the body is in. The transport
+  // then calls checkSecret first and identifies when it answers.
+  bool needsSecretCheck(const HttpRequest& request) const;
+  // Verifies that token on the sign-in pool, admitted by session::SecretChecks (per source address, per token id,
+  // bounded in all). `ready` is called on the pool's thread (or at once when the check may not run) with nullopt
+  // when the caller can now be identified without a hash, or with the answer to send instead (429, Retry-After).
+  void checkSecret(const HttpRequest& request, const boost::asio::ip::address& peer,
+                   std::function<void(std::optional<HttpResponse>)> ready);
+  // Waits for the sign-in pool's checks to end (the server's shutdown).
+  void stop();
+  // Told of every sign-in that is decided here: a token verified or refused, a login, a login refused.
+  struct SignInEvent {
+    std::string user;     // the token's user; empty when refused
+    std::string tokenId;  // the presented token's id; empty for a malformed token
+    std::string address;
+    std::string how;      // "token", "login"
+    bool accepted = false;
+  };
+  void setSignInObserver(std::function<void(const SignInEvent&)> observer) { signInObserver_ = std::move(observer); }
   // Who the caller is; an answer instead (401 for a bad token, 429 after too many failures) when the request
   // must be refused whatever its route.
   struct Identified {
@@ -95,6 +113,9 @@ class AccessGuard {
 
  private:
   std::optional<std::string> cookieValue(const HttpRequest& request) const;
+  // The token a request presents: its Bearer token, else the token of a login body; empty when none.
+  std::string presentedToken(const HttpRequest& request) const;
+  void reportSignIn(const SignInEvent& event);
   std::string sessionCookie(const std::string& value, std::chrono::seconds maxAge) const;
 
   AccessConfig config_;
@@ -102,6 +123,11 @@ class AccessGuard {
   session::TokenStore tokens_;
   session::LoginSessions logins_;
   session::FailureLimiter failures_;
+  std::function<void(const SignInEvent&)> signInObserver_;
+  // One thread: TokenStore verifies one token at a time anyway, so that a flood of guesses costs one core and one
+  // hash's memory.
+  boost::asio::thread_pool signInPool_{1};
+  session::SecretChecks checks_;
 };
 
 // The request's Origin header is allowed (the server's own origin for its Host, or configured).

@@ -90,6 +90,9 @@ void HttpSession<Stream>::onHandshake(beast::error_code e) {
 template <class Stream>
 void HttpSession<Stream>::doRead() {
   parser_.emplace();
+  identified_.reset();
+  bodyReservation_.reset();
+  secretChecked_ = false;
   parser_->header_limit(static_cast<std::uint32_t>(context_.limits.maxHttpHeaderBytes));
   // Beast checks a Content-Length against the limit while parsing the header, before the route is known: the
   // largest limit applies there, and the route's own limit once the header is in (onHeader).
@@ -128,8 +131,44 @@ void HttpSession<Stream>::onHeader(beast::error_code e, std::size_t) {
     send(std::move(*refusal));
     return;
   }
+  if (auto preflight = context_.access.preflight(request)) {
+    answerBeforeBody(std::move(*preflight));
+    return;
+  }
+  // Who is calling, from the header alone and before a byte of the body is read: a token never seen before is
+  // verified on the sign-in pool, and the request waits for it without holding a thread.
+  if (context_.access.needsSecretCheck(request)) {
+    secretChecked_ = true;
+    context_.access.checkSecret(request, peerAddress(), [self = this->shared_from_this()](
+                                                            std::optional<HttpResponse> refusal) mutable {
+      net::post(self->stream_.get_executor(), [self, refusal = std::move(refusal)]() mutable {
+        if (refusal) {
+          self->answerBeforeBody(std::move(*refusal));
+        } else {
+          self->onIdentified();
+        }
+      });
+    });
+    return;
+  }
+  onIdentified();
+}
+
+template <class Stream>
+void HttpSession<Stream>::onIdentified() {
+  const HttpRequest& request = parser_->get();
+  identified_ = context_.access.identify(request, peerAddress());
+  if (identified_->refusal) {
+    answerBeforeBody(std::move(*identified_->refusal));
+    return;
+  }
   if (beast::websocket::is_upgrade(request)) {
     onRequest();
+    return;
+  }
+  // A caller the route does not take is answered now: its body is never read, nor held in memory.
+  if (auto refusal = Router::refuseBeforeBody(request, identified_->caller)) {
+    answerBeforeBody(std::move(*refusal));
     return;
   }
   const bool upload = isUpload(request);
@@ -139,6 +178,22 @@ void HttpSession<Stream>::onHeader(beast::error_code e, std::size_t) {
     return;
   }
   parser_->body_limit(limit);
+  // The body is held in memory until the request is answered: its bytes (a chunked body: the route's limit) come
+  // out of the volumes' budget before it is read.
+  const std::uint64_t bodyBytes = parser_->content_length() ? *parser_->content_length() : (parser_->chunked() ? limit : 0);
+  if (bodyBytes > 0) {
+    bodyReservation_ = context_.services.reserveRequestBody(bodyBytes);
+    if (!bodyReservation_) {
+      context_.metrics.bodiesRefusedForMemory++;
+      HttpResponse res = errorResponse(503, ec::kBusy,
+                                       "no memory is left for a body of " + std::to_string(bodyBytes) +
+                                           " bytes (--max-volume-memory); retry shortly",
+                                       request.version(), false);
+      res.set(http::field::retry_after, "1");
+      answerBeforeBody(std::move(res));
+      return;
+    }
+  }
   if (upload) beast::get_lowest_layer(stream_).expires_after(context_.limits.uploadTimeout);
   const auto expect = request.find(http::field::expect);
   if (!parser_->is_done() && expect != request.end() && beast::iequals(expect->value(), "100-continue")) {
@@ -152,6 +207,17 @@ void HttpSession<Stream>::onHeader(beast::error_code e, std::size_t) {
     return;
   }
   readBody();
+}
+
+template <class Stream>
+void HttpSession<Stream>::answerBeforeBody(HttpResponse response) {
+  if (!parser_->is_done()) {
+    // The body is never read: the connection cannot carry another request, and what the client still sends is
+    // drained (into a fixed buffer, for a bounded time) so that it reads the answer.
+    response.keep_alive(false);
+    linger_ = true;
+  }
+  send(std::move(response));
 }
 
 template <class Stream>
@@ -213,41 +279,42 @@ void HttpSession<Stream>::upgrade(HttpRequest request, Caller caller) {
 
 template <class Stream>
 void HttpSession<Stream>::onRequest() {
+  // A login body's token is known only now; its check runs on the sign-in pool like a Bearer token's.
+  if (!secretChecked_ && context_.access.needsSecretCheck(parser_->get())) {
+    secretChecked_ = true;
+    context_.access.checkSecret(parser_->get(), peerAddress(), [self = this->shared_from_this()](
+                                                                   std::optional<HttpResponse> refusal) mutable {
+      net::post(self->stream_.get_executor(), [self, refusal = std::move(refusal)]() mutable {
+        if (refusal) {
+          self->bodyReservation_.reset();
+          self->send(std::move(*refusal));
+        } else {
+          self->onRequest();
+        }
+      });
+    });
+    return;
+  }
   HttpRequest request = parser_->release();
   requestLine_ = std::string(request.method_string()) + " " + std::string(pathOf(request));
   requestStart_ = std::chrono::steady_clock::now();
   beast::get_lowest_layer(stream_).expires_never();
-  if (auto preflight = context_.access.preflight(request)) {
-    send(std::move(*preflight));
+  Caller caller = std::move(identified_->caller);
+  identified_.reset();
+  if (beast::websocket::is_upgrade(request)) {
+    upgrade(std::move(request), std::move(caller));
     return;
   }
-  const bool isUpgrade = beast::websocket::is_upgrade(request);
+  if (!Router::isHeavy(request)) {
+    HttpResponse response = context_.router.handle(request, caller);
+    context_.access.decorate(request, response);
+    bodyReservation_.reset();
+    send(std::move(response));
+    return;
+  }
+  // Counted for the signed-in user (behind a proxy every user comes from one address), else for the address.
   const net::ip::address peer = peerAddress();
-  const bool slow = context_.access.identifyIsSlow(request);
-  if (!slow && (isUpgrade || !Router::isHeavy(request))) {
-    AccessGuard::Identified who = context_.access.identify(request, peer);
-    if (who.refusal) {
-      send(std::move(*who.refusal));
-    } else if (isUpgrade) {
-      upgrade(std::move(request), std::move(who.caller));
-    } else {
-      HttpResponse response = context_.router.handle(request, who.caller);
-      context_.access.decorate(request, response);
-      send(std::move(response));
-    }
-    return;
-  }
-  // Counted for the signed-in user where that is known without a slow check (behind a proxy every user comes from
-  // one address), else for the address.
-  std::optional<AccessGuard::Identified> early;
-  if (!slow && !isUpgrade) {
-    early = context_.access.identify(request, peer);
-    if (early->refusal) {
-      send(std::move(*early->refusal));
-      return;
-    }
-  }
-  const session::Identity* identity = early && early->caller.identity ? &*early->caller.identity : nullptr;
+  const session::Identity* identity = caller.identity ? &*caller.identity : nullptr;
   session::ClientQuota::Ticket share = context_.restQuota->tryTake(session::clientKey(identity, peer.to_string()));
   if (!share) {
     HttpResponse res = errorResponse(429, ec::kRateLimited,
@@ -255,6 +322,7 @@ void HttpSession<Stream>::onRequest() {
                                          " REST requests waiting or running already; retry when one is answered",
                                      request.version(), request.keep_alive());
     res.set(http::field::retry_after, "1");
+    bodyReservation_.reset();
     send(std::move(res));
     return;
   }
@@ -263,33 +331,23 @@ void HttpSession<Stream>::onRequest() {
     HttpResponse res = errorResponse(503, ec::kBusy, "too many REST requests waiting; retry shortly",
                                      request.version(), request.keep_alive());
     res.set(http::field::retry_after, "1");
+    bodyReservation_.reset();
     send(std::move(res));
     return;
   }
-  net::post(context_.restPool, [self = this->shared_from_this(), request = std::move(request), peer, isUpgrade,
-                                share = std::make_shared<session::ClientQuota::Ticket>(std::move(share)),
-                                early = std::move(early)]() mutable {
-    AccessGuard::Identified who = early ? std::move(*early) : self->context_.access.identify(request, peer);
+  net::post(context_.restPool, [self = this->shared_from_this(), request = std::move(request),
+                                caller = std::move(caller), body = std::move(bodyReservation_),
+                                share = std::make_shared<session::ClientQuota::Ticket>(std::move(share))]() mutable {
     // Nothing else uses the socket while the request is handled, and the session (self) keeps it open.
-    who.caller.clientGone = [fd = beast::get_lowest_layer(self->stream_).socket().native_handle()] {
+    caller.clientGone = [fd = beast::get_lowest_layer(self->stream_).socket().native_handle()] {
       return peerHasClosed(fd);
     };
-    std::optional<HttpResponse> response;
-    if (who.refusal) {
-      response = std::move(who.refusal);
-    } else if (!isUpgrade) {
-      response = self->context_.router.handle(request, who.caller);
-      self->context_.access.decorate(request, *response);
-    }
+    HttpResponse response = self->context_.router.handle(request, caller);
+    self->context_.access.decorate(request, response);
+    body.reset();
     self->context_.restQueued.fetch_sub(1);
-    net::post(self->stream_.get_executor(), [self, request = std::move(request), response = std::move(response),
-                                             caller = std::move(who.caller)]() mutable {
-      if (response) {
-        self->send(std::move(*response));
-      } else {
-        self->upgrade(std::move(request), std::move(caller));
-      }
-    });
+    net::post(self->stream_.get_executor(),
+              [self, response = std::move(response)]() mutable { self->send(std::move(response)); });
   });
 }
 

@@ -1,5 +1,6 @@
 // One HTTP/1.1 connection, plain or TLS: reads requests with header, body and time limits, screens Host and Origin,
-// identifies the caller, answers through the router (heavy requests and first token checks on the REST pool), and
+// identifies the caller from the header before any body byte is read (first token checks on the sign-in pool),
+// answers through the router (heavy requests on the REST pool), and
 // hands WebSocket upgrades of /api/v1/session to a WebSocketSession.
 #pragma once
 
@@ -36,6 +37,8 @@ class HttpSession final : public std::enable_shared_from_this<HttpSession<Stream
   void onHandshake(boost::beast::error_code ec);
   void doRead();
   void onHeader(boost::beast::error_code ec, std::size_t bytes);
+  void onIdentified();
+  void answerBeforeBody(HttpResponse response);
   void readBody();
   void onBody(boost::beast::error_code ec, std::size_t bytes);
   void onRequest();
@@ -56,6 +59,11 @@ class HttpSession final : public std::enable_shared_from_this<HttpSession<Stream
   bool linger_ = false;
   std::uint64_t lingerBytes_ = 0;
   std::vector<char> drainBuffer_;
+  // The caller, identified from the header before the body is read.
+  std::optional<AccessGuard::Identified> identified_;
+  bool secretChecked_ = false;
+  // The request body's bytes in the volumes' memory budget, held until the request is answered.
+  std::shared_ptr<session::VolumeMemory::Reservation> bodyReservation_;
   std::string requestLine_;  // for the access log: the method and the path, never headers or the query
   std::chrono::steady_clock::time_point requestStart_;
 };

@@ -120,43 +120,74 @@ HttpResponse Router::handle(const HttpRequest& request, const Caller& caller) co
   }
 }
 
-HttpResponse Router::handleApi(const HttpRequest& request, std::string_view path, std::string_view query,
-                               const Caller& caller) const {
-  const std::string method(request.method_string());
-  std::string param;
+namespace {
+
+// The API route a request is for, with its {id} parameter, or the answer when there is none or the caller may not
+// call it (the one place that decides both, for the header and for the whole request).
+struct RouteAdmission {
   const Route* route = nullptr;
+  std::string param;
+  std::optional<HttpResponse> refusal;
+};
+
+RouteAdmission admitToRoute(const HttpRequest& request, std::string_view path, const Caller& caller) {
+  RouteAdmission out;
+  const std::string method(request.method_string());
   std::string allowed;
   for (const Route& candidate : apiRoutes()) {
-    if (!matches(candidate.path, path, param)) continue;
+    if (!matches(candidate.path, path, out.param)) continue;
     allowed += (allowed.empty() ? "" : ", ") + std::string(candidate.method);
-    if (candidate.method == method) route = &candidate;
+    if (candidate.method == method) out.route = &candidate;
   }
-  if (allowed.empty()) {
-    throw ApiError(404, ec::kNotFound, "no route " + protocol::quoteForMessage(path));
+  const auto refuse = [&](unsigned status, std::string_view code, const std::string& message) {
+    out.route = nullptr;
+    out.refusal = errorResponse(status, code, message, request.version(), request.keep_alive());
+    return out;
+  };
+  if (allowed.empty()) return refuse(404, ec::kNotFound, "no route " + protocol::quoteForMessage(path));
+  if (out.route == nullptr) {
+    refuse(405, ec::kMethodNotAllowed, method + " is not allowed on " + std::string(path) + "; allowed: " + allowed);
+    out.refusal->set(http::field::allow, allowed);
+    return out;
   }
-  if (route == nullptr) {
-    HttpResponse res = errorResponse(405, ec::kMethodNotAllowed,
-                                     method + " is not allowed on " + std::string(path) + "; allowed: " + allowed,
-                                     request.version(), request.keep_alive());
-    res.set(http::field::allow, allowed);
+  matches(out.route->path, path, out.param);
+  if (out.route->open) return out;
+  if (!caller.identity) {
+    refuse(401, ec::kUnauthenticated, "sign in first: a Bearer token, the login cookie, or the proxy's user header");
+    out.refusal->set(http::field::www_authenticate, "Bearer realm=\"unveil\"");
+    return out;
+  }
+  if ((out.route->roles & session::roleBit(caller.identity->role)) == 0) {
+    const std::string routePath(out.route->path);
+    return refuse(403, ec::kForbidden,
+                  std::string(session::roleName(caller.identity->role)) + " " + caller.identity->user + " may not " +
+                      method + " " + routePath);
+  }
+  return out;
+}
+
+}  // namespace
+
+std::optional<HttpResponse> Router::refuseBeforeBody(const HttpRequest& header, const Caller& caller) {
+  const std::string_view target(header.target().data(), header.target().size());
+  const std::string_view path = target.substr(0, target.find('?'));
+  if (path == kApiPrefix || path.starts_with(std::string(kApiPrefix) + "/")) {
+    return admitToRoute(header, path, caller).refusal;
+  }
+  if (header.method() != http::verb::get && header.method() != http::verb::head) {
+    HttpResponse res = errorResponse(405, ec::kMethodNotAllowed, "static files take GET and HEAD", header.version(),
+                                     header.keep_alive());
+    res.set(http::field::allow, "GET, HEAD");
     return res;
   }
-  matches(route->path, path, param);
-  if (!route->open) {
-    if (!caller.identity) {
-      HttpResponse res = errorResponse(401, ec::kUnauthenticated,
-                                       "sign in first: a Bearer token, the login cookie, or the proxy's user header",
-                                       request.version(), request.keep_alive());
-      res.set(http::field::www_authenticate, "Bearer realm=\"unveil\"");
-      return res;
-    }
-    if ((route->roles & session::roleBit(caller.identity->role)) == 0) {
-      throw ApiError(403, ec::kForbidden,
-                     std::string(session::roleName(caller.identity->role)) + " " + caller.identity->user +
-                         " may not " + method + " " + std::string(route->path));
-    }
-  }
-  return route->handle(RouteCall{request, query, param, caller, services_, access_, screening_});
+  return std::nullopt;
+}
+
+HttpResponse Router::handleApi(const HttpRequest& request, std::string_view path, std::string_view query,
+                               const Caller& caller) const {
+  RouteAdmission admitted = admitToRoute(request, path, caller);
+  if (admitted.refusal) return std::move(*admitted.refusal);
+  return admitted.route->handle(RouteCall{request, query, admitted.param, caller, services_, access_, screening_});
 }
 
 HttpResponse Router::handleStatic(const HttpRequest& request) const {

@@ -23,6 +23,7 @@ namespace unveil::server {
 
 inline constexpr std::string_view kApiPrefix = "/api/v1";
 inline constexpr std::string_view kSessionPath = "/api/v1/session";
+inline constexpr std::string_view kLoginPath = "/api/v1/login";
 inline constexpr std::string_view kJsonContentType = "application/json";
 
 // What a route's handler is given: the request, its query string, the {id} segment of the path (percent-decoded;
@@ -63,6 +64,10 @@ class Router {
   HttpResponse handle(const HttpRequest& request, const Caller& caller) const;
   // Whether handling may take long; the transport runs such requests on a separate pool.
   static bool isHeavy(const HttpRequest& request);
+  // The answer to a request that no body can change, from its header alone: 401 for a caller not signed in on a
+  // route that needs it, 403 for a role the route does not take, 404 and 405 for no route. Nullopt when the route
+  // takes this caller (or the request is for a static file): then the body is worth reading.
+  static std::optional<HttpResponse> refuseBeforeBody(const HttpRequest& header, const Caller& caller);
 
  private:
   HttpResponse handleApi(const HttpRequest& request, std::string_view path, std::string_view query,

@@ -60,6 +60,27 @@ void requireAuthenticationOffLoopback(const ServerConfig& config) {
                            "--trusted-proxy), or --auth none to let anyone who reaches the port in");
 }
 
+// Settings that start but leave the server open to whoever can reach it say so in the log.
+void warnAboutExposure(const ServerConfig& config, bool tls) {
+  const auto& access = config.access;
+  if (access.mode == AuthMode::kProxy) {
+    for (const Network& network : access.trustedProxies) {
+      if (network.prefixBits == 0) {
+        spdlog::warn("--trusted-proxy {}/0 trusts every address: any client can name its own user in {}",
+                     network.address.to_string(), access.userHeader);
+      }
+    }
+  }
+  boost::system::error_code error;
+  const net::ip::address bind = net::ip::make_address(config.bindAddress, error);
+  const bool loopback = error ? config.bindAddress == "localhost" : bind.is_loopback();
+  if (!loopback && !tls && access.mode != AuthMode::kNone) {
+    spdlog::warn("serving on {} with --auth {} but without TLS: tokens and login cookies cross the network in clear "
+                 "text (give --tls-cert and --tls-key, or terminate TLS in front)",
+                 config.bindAddress, authModeName(access.mode));
+  }
+}
+
 std::unique_ptr<net::ssl::context> makeTlsContext(const ServerConfig& config) {
   if (config.tlsCertificate.empty() && config.tlsKey.empty()) return nullptr;
   if (config.tlsCertificate.empty() || config.tlsKey.empty()) {
@@ -90,6 +111,10 @@ void Server::start() {
   tls_ = tlsContext_ != nullptr;
   access_ = std::make_unique<AccessGuard>(config_.access, tls_);
   spdlog::info("authentication: {}{}", authModeName(config_.access.mode), tls_ ? "; TLS on" : "");
+  warnAboutExposure(config_, tls_);
+  access_->setSignInObserver([this](const AccessGuard::SignInEvent& event) {
+    if (!event.accepted) metrics_.signInsRefused++;
+  });
   sessions_ = std::make_unique<session::SessionHub>(static_cast<std::size_t>(std::max(0, limits.maxSessions)));
   render_ = std::make_unique<session::RenderService>(session::makeBackends(config_.backends));
   spdlog::info("render backend: {}", render_->backendName());
@@ -166,6 +191,7 @@ void Server::stop() {
       std::this_thread::sleep_for(std::chrono::milliseconds(5));
     }
     io_->restPool.join();
+    access_->stop();
   }
   if (screening_) screening_->stop();
   if (render_) render_->stop();

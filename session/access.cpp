@@ -172,21 +172,30 @@ std::optional<Identity> TokenStore::verify(std::string_view token) const {
   {
     const std::lock_guard lock(cacheMutex_);
     if (const auto it = verified_.find(digest); it != verified_.end()) return it->second;
+    if (refused_.count(digest) > 0) return std::nullopt;
   }
+  bool valid = false;
   {
     const std::lock_guard lock(verifyMutex_);
-    if (crypto_pwhash_str_verify(entry->second.hash.c_str(), token.data(), token.size()) != 0) return std::nullopt;
+    valid = crypto_pwhash_str_verify(entry->second.hash.c_str(), token.data(), token.size()) == 0;
   }
   const std::lock_guard lock(cacheMutex_);
+  if (!valid) {
+    // Forgetting them all at once is fine: each costs one more hash when presented again.
+    if (refused_.size() >= kMaxRememberedRefusals) refused_.clear();
+    refused_.insert(digest);
+    return std::nullopt;
+  }
   verified_[digest] = entry->second.identity;
   return entry->second.identity;
 }
 
 bool TokenStore::known(std::string_view token) const {
-  if (tokenId(token).empty()) return true;  // refused at once, without a hash
+  const std::string id = tokenId(token);
+  if (id.empty() || entries_.find(id) == entries_.end()) return true;  // refused at once, without a hash
   const std::string digest = sha256Hex(token);
   const std::lock_guard lock(cacheMutex_);
-  return verified_.count(digest) > 0;
+  return verified_.count(digest) > 0 || refused_.count(digest) > 0;
 }
 
 std::string LoginSessions::create(const Identity& identity, Clock::time_point now) {
@@ -247,6 +256,75 @@ void FailureLimiter::fail(const std::string& client, Clock::time_point now) {
 void FailureLimiter::succeed(const std::string& client) {
   const std::lock_guard lock(mutex_);
   records_.erase(client);
+}
+
+SecretChecks::SecretChecks(Post post, int maxPending, int maxPendingPerSource)
+    : post_(std::move(post)), maxPending_(maxPending), maxPendingPerSource_(maxPendingPerSource) {}
+
+SecretChecks::Refusal SecretChecks::submit(const std::string& source, const std::string& tokenId,
+                                           const std::string& digest, Check check, Done done) {
+  {
+    const std::lock_guard lock(mutex_);
+    if (const auto it = byDigest_.find(digest); it != byDigest_.end()) {
+      it->second.waiting.push_back(std::move(done));
+      return Refusal::kNone;
+    }
+    if (static_cast<int>(byDigest_.size()) >= maxPending_) return Refusal::kFull;
+    const auto count = [](const std::map<std::string, int, std::less<>>& counts, const std::string& key) {
+      const auto c = counts.find(key);
+      return c == counts.end() ? 0 : c->second;
+    };
+    if (count(perTokenId_, tokenId) >= 1) return Refusal::kCredentialBusy;
+    if (count(perSource_, source) >= maxPendingPerSource_) return Refusal::kSourceBusy;
+    ++perTokenId_[tokenId];
+    ++perSource_[source];
+    Pending& pending = byDigest_[digest];
+    pending.source = source;
+    pending.tokenId = tokenId;
+    pending.waiting.push_back(std::move(done));
+  }
+  post_([this, digest, check = std::move(check)] {
+    std::optional<Identity> identity;
+    try {
+      identity = check();
+    } catch (const std::exception&) {
+      identity.reset();
+    }
+    finish(digest, identity);
+  });
+  return Refusal::kNone;
+}
+
+void SecretChecks::finish(const std::string& digest, const std::optional<Identity>& identity) {
+  std::vector<Done> waiting;
+  {
+    const std::lock_guard lock(mutex_);
+    const auto it = byDigest_.find(digest);
+    if (it == byDigest_.end()) return;
+    waiting = std::move(it->second.waiting);
+    const auto release = [](std::map<std::string, int, std::less<>>& counts, const std::string& key) {
+      if (const auto c = counts.find(key); c != counts.end() && --c->second <= 0) counts.erase(c);
+    };
+    release(perSource_, it->second.source);
+    release(perTokenId_, it->second.tokenId);
+    byDigest_.erase(it);
+  }
+  for (const Done& done : waiting) done(identity);
+}
+
+int SecretChecks::pending() const {
+  const std::lock_guard lock(mutex_);
+  return static_cast<int>(byDigest_.size());
+}
+
+std::string_view refusalMessage(SecretChecks::Refusal refusal) {
+  switch (refusal) {
+    case SecretChecks::Refusal::kNone: return "";
+    case SecretChecks::Refusal::kSourceBusy: return "sign-in checks from this address are already running; retry shortly";
+    case SecretChecks::Refusal::kCredentialBusy: return "a sign-in check for this token id is already running; retry shortly";
+    case SecretChecks::Refusal::kFull: return "too many sign-in checks are waiting; retry shortly";
+  }
+  return "";
 }
 
 }  // namespace unveil::session

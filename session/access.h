@@ -5,10 +5,12 @@
 #include <chrono>
 #include <cstdint>
 #include <filesystem>
+#include <functional>
 #include <map>
 #include <mutex>
 #include <optional>
 #include <stdexcept>
+#include <set>
 #include <string>
 #include <string_view>
 #include <vector>
@@ -48,13 +50,15 @@ bool isValidUserName(std::string_view name);
 // "role": "screener", "hash": "$argon2id$..."}, ...]} with the Argon2id hash of each token, never the token. A
 // token reads "unveil_ID.SECRET": its id names the one hash to check. It is verified with Argon2id the first time
 // it is presented (one verification at a time, so that a flood of guesses costs one core and one hash's memory),
-// then recognised by its SHA-256, kept in memory only.
+// then recognised by its SHA-256, kept in memory only. A refused token is remembered the same way (at most
+// kMaxRememberedRefusals of them), so that presenting the same wrong token again costs no second hash.
 class TokenStore {
  public:
   static constexpr std::size_t kMaxTokens = 10'000;
   static constexpr std::size_t kMaxFileBytes = 4u << 20;
   static constexpr std::size_t kMaxTokenBytes = 256;
   static constexpr std::string_view kTokenPrefix = "unveil_";
+  static constexpr std::size_t kMaxRememberedRefusals = 10'000;
 
   TokenStore() = default;
   TokenStore(TokenStore&& other) noexcept : entries_(std::move(other.entries_)) {}
@@ -67,7 +71,8 @@ class TokenStore {
   static TokenStore fromJson(std::string_view text, const std::string& what);
 
   std::optional<Identity> verify(std::string_view token) const;
-  // Whether verify would answer from memory, without Argon2id.
+  // Whether verify would answer from memory, without Argon2id (a token seen before, valid or refused, or one not
+  // shaped like a token or naming no known id).
   bool known(std::string_view token) const;
   std::size_t size() const { return entries_.size(); }
 
@@ -80,6 +85,7 @@ class TokenStore {
   mutable std::mutex verifyMutex_;
   mutable std::mutex cacheMutex_;
   mutable std::map<std::string, Identity> verified_;  // SHA-256 of a token -> its identity
+  mutable std::set<std::string> refused_;              // SHA-256 of tokens that failed verification
 };
 
 // A fresh token: "unveil_" + a random id (9 bytes) + "." + a random secret (32 bytes), in URL-safe base64.
@@ -142,6 +148,49 @@ class FailureLimiter {
   std::mutex mutex_;
   std::map<std::string, Record> records_;
 };
+
+// Admission to the Argon2id checks of tokens not verified before, which run on a pool of their own: at most
+// maxPendingPerSource checks pending for one source address, one for one token id, and maxPending in all. A request
+// presenting a token whose check is already pending waits for that check's answer instead of starting another. So a
+// flood of wrong secrets, from one address or many, queues behind itself: it holds one check per token id it aims at,
+// and neither the REST pool nor the I/O threads, nor a valid token's first check for long.
+class SecretChecks {
+ public:
+  static constexpr int kDefaultMaxPending = 16;
+  static constexpr int kDefaultMaxPendingPerSource = 2;
+  using Done = std::function<void(const std::optional<Identity>&)>;
+  using Check = std::function<std::optional<Identity>()>;
+  // Hands a job to the pool that runs the checks.
+  using Post = std::function<void(std::function<void()>)>;
+  enum class Refusal { kNone, kSourceBusy, kCredentialBusy, kFull };
+
+  explicit SecretChecks(Post post, int maxPending = kDefaultMaxPending,
+                        int maxPendingPerSource = kDefaultMaxPendingPerSource);
+
+  // Starts `check` for the token with this id and digest through `post`, or joins the pending check of the same
+  // digest; `done` gets the answer on the pool's thread. kNone when started or joined; otherwise nothing runs and
+  // `done` is never called.
+  Refusal submit(const std::string& source, const std::string& tokenId, const std::string& digest, Check check,
+                 Done done);
+  int pending() const;
+
+ private:
+  struct Pending {
+    std::string source;
+    std::string tokenId;
+    std::vector<Done> waiting;
+  };
+  void finish(const std::string& digest, const std::optional<Identity>& identity);
+
+  Post post_;
+  int maxPending_;
+  int maxPendingPerSource_;
+  mutable std::mutex mutex_;
+  std::map<std::string, Pending, std::less<>> byDigest_;
+  std::map<std::string, int, std::less<>> perSource_;
+  std::map<std::string, int, std::less<>> perTokenId_;
+};
+std::string_view refusalMessage(SecretChecks::Refusal refusal);
 
 // Lowercase hex SHA-256 of the bytes.
 std::string sha256Hex(std::string_view bytes);

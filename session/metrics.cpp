@@ -79,6 +79,10 @@ std::string prometheusText(const Metrics& m, const MetricsGauges& g) {
   counter(out, "unveil_command_errors_total", "Session commands answered with an error.", m.commandErrors.load());
   counter(out, "unveil_http_requests_total", "HTTP requests answered.", m.httpRequests.load());
   counter(out, "unveil_http_errors_total", "HTTP requests answered with a 4xx or 5xx status.", m.httpErrors.load());
+  counter(out, "unveil_http_bodies_refused_for_memory_total",
+          "Requests answered 503 before their body was read: the memory budget (--max-volume-memory) was spent.",
+          m.bodiesRefusedForMemory.load());
+  counter(out, "unveil_sign_ins_refused_total", "Tokens and logins that did not verify.", m.signInsRefused.load());
   counter(out, "unveil_sessions_opened_total", "WebSocket sessions accepted.", m.sessionsOpened.load());
   counter(out, "unveil_sessions_rejected_total", "WebSocket upgrades refused at the session limit.",
           m.sessionsRejected.load());

@@ -36,6 +36,8 @@ struct Metrics {
   std::atomic<std::uint64_t> commandErrors{0};
   std::atomic<std::uint64_t> httpRequests{0};
   std::atomic<std::uint64_t> httpErrors{0};       // 4xx and 5xx answers
+  std::atomic<std::uint64_t> bodiesRefusedForMemory{0};  // 503 before the body: the memory budget was spent
+  std::atomic<std::uint64_t> signInsRefused{0};          // tokens and logins that did not verify
   std::atomic<std::uint64_t> sessionsOpened{0};
   std::atomic<std::uint64_t> sessionsRejected{0};  // over maxSessions
   std::atomic<std::uint64_t> writeStallCloses{0};

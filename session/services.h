@@ -55,6 +55,9 @@ class Services final : public ApiServices {
   std::shared_ptr<VolumeRecord> registerVolume(const std::string& preferredId, Volume volume, bool uniqueSuffix,
                                                std::shared_ptr<VolumeMemory::Reservation> memory = nullptr);
   const VolumeMemory& volumeMemory() const { return memory_; }
+  // Request bodies held in memory count against the volumes' budget (--max-volume-memory): null when the bytes do
+  // not fit in what is left.
+  std::shared_ptr<VolumeMemory::Reservation> reserveRequestBody(std::uint64_t bytes) { return memory_.tryReserve(bytes); }
   // Decodes `path`, confined to `confineTo`, as the server decodes every file it is given: in the decode child
   // (limits().decode) within what is left of the memory budget. The load's reservation lands in `reservation`
   // (pass it to registerVolume); throws VolumeError, VolumeMemoryError when the budget refuses it.

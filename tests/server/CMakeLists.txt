@@ -16,7 +16,7 @@ unveil_add_test(unveil_server_unit_tests
   LIBS unveil_server_test_support)
 unveil_add_test(unveil_server_integration_tests
   SOURCES rest_integration_test.cpp session_integration_test.cpp serve_command_test.cpp access_integration_test.cpp
-          tls_test.cpp bounded_work_test.cpp
+          tls_test.cpp bounded_work_test.cpp identity_first_test.cpp
   LIBS unveil_server_test_support)
 # serve --scenario: starts the real executable too.
 unveil_add_test(unveil_scenario_serve_tests SOURCES scenario_serve_test.cpp

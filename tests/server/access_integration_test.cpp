@@ -196,8 +196,10 @@ TEST_F(TokenAccessTest, BadTokensAreRefusedAndGuessingIsSlowedDown) {
     EXPECT_EQ(bad.status, 401u) << bad.body;
   }
   const auto blocked = httpRequest(port(), "GET", "/api/v1/volumes", {}, {}, bearer(screener_));
-  EXPECT_EQ(blocked.status, 429u) << "this address failed too often, even a good token waits";
+  EXPECT_EQ(blocked.status, 429u) << "this token id failed too often from this address: even its right secret waits";
   EXPECT_FALSE(blocked.header("Retry-After").empty());
+  EXPECT_EQ(httpRequest(port(), "GET", "/api/v1/volumes", {}, {}, bearer(admin_)).status, 200u)
+      << "another token is not locked out";
   EXPECT_EQ(httpRequest(port(), "GET", "/api/v1/health").status, 200u);
 }
 

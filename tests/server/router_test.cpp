@@ -159,6 +159,30 @@ TEST_F(RouterTest, MethodsAndUnknownRoutes) {
   expectError(request(http::verb::get, "/api/v1/session"), 426, "invalid_field");
 }
 
+TEST(RouterHeaderTest, CallersARouteDoesNotTakeAreRefusedFromTheHeaderAlone) {
+  const auto refusal = [](http::verb method, const std::string& target, std::optional<session::Identity> who) {
+    HttpRequest header{method, target, 11};
+    Caller caller;
+    caller.identity = std::move(who);
+    const auto answer = Router::refuseBeforeBody(header, caller);
+    return answer ? answer->result_int() : 0u;
+  };
+  const session::Identity screener{"sam", session::Role::kScreener};
+  const session::Identity admin{"ada", session::Role::kAdmin};
+  EXPECT_EQ(refusal(http::verb::post, "/api/v1/volumes?format=nrrd", std::nullopt), 401u);
+  EXPECT_EQ(refusal(http::verb::post, "/api/v1/volumes?format=nrrd", screener), 403u);
+  EXPECT_EQ(refusal(http::verb::post, "/api/v1/volumes?format=nrrd", admin), 0u);
+  EXPECT_EQ(refusal(http::verb::post, "/api/v1/bags", screener), 403u);
+  EXPECT_EQ(refusal(http::verb::post, "/api/v1/render", std::nullopt), 401u);
+  EXPECT_EQ(refusal(http::verb::post, "/api/v1/render", screener), 0u);
+  // Open routes take anyone: a login body is read to sign in.
+  EXPECT_EQ(refusal(http::verb::post, "/api/v1/login", std::nullopt), 0u);
+  EXPECT_EQ(refusal(http::verb::post, "/api/v1/nowhere", admin), 404u);
+  EXPECT_EQ(refusal(http::verb::put, "/api/v1/render", admin), 405u);
+  EXPECT_EQ(refusal(http::verb::post, "/index.html", std::nullopt), 405u);
+  EXPECT_EQ(refusal(http::verb::get, "/index.html", std::nullopt), 0u);
+}
+
 TEST_F(RouterTest, LoadsFromTheDataDirectoryOnly) {
   HttpResponse res = request(http::verb::post, "/api/v1/volumes", R"({"path": "ramp.nrrd"})");
   ASSERT_EQ(res.result_int(), 201) << res.body();

@@ -65,7 +65,8 @@ TEST(Access, AVerifiedTokenIsKnownWithoutArgon2) {
   std::string forged = token;
   forged.back() = forged.back() == 'A' ? 'B' : 'A';
   EXPECT_FALSE(store.verify(forged));
-  EXPECT_FALSE(store.known(forged)) << "a failed token is not remembered as good";
+  EXPECT_TRUE(store.known(forged)) << "a failed token is remembered as refused";
+  EXPECT_FALSE(store.verify(forged)) << "a failed token is not remembered as good";
 }
 
 TEST(Access, RefusesMalformedTokensFiles) {
@@ -163,6 +164,89 @@ TEST(Access, UserNames) {
   EXPECT_FALSE(isValidUserName("alice\n"));
   EXPECT_FALSE(isValidUserName(std::string(65, 'a')));
   EXPECT_FALSE(isValidUserName("\xc3\xa9"));
+}
+
+TEST(Access, ARefusedTokenIsRememberedSoThatItCostsOneHash) {
+  const std::string token = newToken();
+  const TokenStore store = TokenStore::fromJson(tokensJson({entryFor(token, "ada", "admin")}), "tokens.json");
+  std::string forged = token;
+  forged.back() = forged.back() == 'A' ? 'B' : 'A';
+  EXPECT_FALSE(store.known(forged)) << "a wrong secret for a known id needs a hash the first time";
+  EXPECT_FALSE(store.verify(forged));
+  EXPECT_TRUE(store.known(forged)) << "the second time it is refused from memory";
+  EXPECT_FALSE(store.verify(forged));
+  EXPECT_TRUE(store.known("unveil_unknownid.secret")) << "an id the store does not hold is refused without a hash";
+  EXPECT_TRUE(store.verify(token));
+  EXPECT_TRUE(store.known(token));
+}
+
+// A pool that runs nothing until the test says so.
+struct ManualPool {
+  std::vector<std::function<void()>> jobs;
+  SecretChecks::Post post() {
+    return [this](std::function<void()> job) { jobs.push_back(std::move(job)); };
+  }
+  void runAll() {
+    auto now = std::move(jobs);
+    jobs.clear();
+    for (auto& job : now) job();
+  }
+};
+
+TEST(SecretChecks, OneCheckPerTokenIdAndAFewPerSource) {
+  ManualPool pool;
+  SecretChecks checks(pool.post(), 4, 2);
+  int answered = 0;
+  const auto check = [] { return std::optional<Identity>(); };
+  const auto done = [&](const std::optional<Identity>&) { ++answered; };
+  EXPECT_EQ(checks.submit("10.0.0.1", "idA", "digest1", check, done), SecretChecks::Refusal::kNone);
+  // Another secret for the same id waits for nobody: it is told to come back.
+  EXPECT_EQ(checks.submit("10.0.0.2", "idA", "digest2", check, done), SecretChecks::Refusal::kCredentialBusy);
+  EXPECT_EQ(checks.submit("10.0.0.1", "idB", "digest3", check, done), SecretChecks::Refusal::kNone);
+  // A third from one address is one too many; another address still gets its check.
+  EXPECT_EQ(checks.submit("10.0.0.1", "idC", "digest4", check, done), SecretChecks::Refusal::kSourceBusy);
+  EXPECT_EQ(checks.submit("10.0.0.3", "idC", "digest4", check, done), SecretChecks::Refusal::kNone);
+  EXPECT_EQ(checks.submit("10.0.0.4", "idD", "digest5", check, done), SecretChecks::Refusal::kNone);
+  EXPECT_EQ(checks.submit("10.0.0.5", "idE", "digest6", check, done), SecretChecks::Refusal::kFull);
+  EXPECT_EQ(checks.pending(), 4);
+  EXPECT_EQ(pool.jobs.size(), 4u);
+  EXPECT_EQ(answered, 0);
+  pool.runAll();
+  EXPECT_EQ(answered, 4);
+  EXPECT_EQ(checks.pending(), 0);
+  // Once answered, the id and the address are free again.
+  EXPECT_EQ(checks.submit("10.0.0.2", "idA", "digest2", check, done), SecretChecks::Refusal::kNone);
+  EXPECT_EQ(checks.submit("10.0.0.1", "idC", "digest7", check, done), SecretChecks::Refusal::kNone);
+}
+
+TEST(SecretChecks, TheSameTokenTwiceWaitsForOneCheck) {
+  ManualPool pool;
+  SecretChecks checks(pool.post(), 4, 1);
+  int hashes = 0;
+  std::vector<std::string> users;
+  const auto check = [&] {
+    ++hashes;
+    return std::optional<Identity>(Identity{"ada", Role::kAdmin});
+  };
+  const auto done = [&](const std::optional<Identity>& identity) { users.push_back(identity ? identity->user : ""); };
+  EXPECT_EQ(checks.submit("10.0.0.1", "idA", "same", check, done), SecretChecks::Refusal::kNone);
+  // Same digest: joins, even from an address already at its limit.
+  EXPECT_EQ(checks.submit("10.0.0.1", "idA", "same", check, done), SecretChecks::Refusal::kNone);
+  EXPECT_EQ(checks.submit("10.0.0.9", "idA", "same", check, done), SecretChecks::Refusal::kNone);
+  pool.runAll();
+  EXPECT_EQ(hashes, 1);
+  EXPECT_EQ(users, (std::vector<std::string>{"ada", "ada", "ada"}));
+}
+
+TEST(SecretChecks, ACheckThatThrowsAnswersRefused) {
+  ManualPool pool;
+  SecretChecks checks(pool.post());
+  bool refused = false;
+  checks.submit("10.0.0.1", "idA", "d", []() -> std::optional<Identity> { throw std::runtime_error("out of memory"); },
+                [&](const std::optional<Identity>& identity) { refused = !identity; });
+  pool.runAll();
+  EXPECT_TRUE(refused);
+  EXPECT_EQ(checks.pending(), 0);
 }
 
 }  // namespace

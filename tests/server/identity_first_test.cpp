@@ -1,0 +1,260 @@
+// Identity before the body, over real sockets: a request whose caller the route does not take is answered from its
+// header (the body is never sent here, so an answer proves it was not waited for), bodies come out of the memory
+// budget before they are read, and failed sign-ins lock out only the failing token.
+#include <arpa/inet.h>
+#include <netinet/in.h>
+#include <poll.h>
+#include <sys/socket.h>
+#include <unistd.h>
+
+#include <gtest/gtest.h>
+
+#include <chrono>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "server/server.h"
+#include "server_test_util.h"
+#include "session/access.h"
+#include "session/services.h"
+#include "test_client.h"
+
+namespace unveil::server {
+namespace {
+
+using namespace std::chrono_literals;
+using nlohmann::json;
+using testing::httpRequest;
+using Headers = std::vector<std::pair<std::string, std::string>>;
+
+// A connection that sends a header announcing a body it never sends.
+class RawConnection {
+ public:
+  explicit RawConnection(std::uint16_t port) {
+    fd_ = ::socket(AF_INET, SOCK_STREAM, 0);
+    sockaddr_in addr{};
+    addr.sin_family = AF_INET;
+    addr.sin_port = htons(port);
+    addr.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+    if (::connect(fd_, reinterpret_cast<sockaddr*>(&addr), sizeof addr) != 0) {
+      ::close(fd_);
+      fd_ = -1;
+    }
+  }
+  ~RawConnection() {
+    if (fd_ >= 0) ::close(fd_);
+  }
+  RawConnection(const RawConnection&) = delete;
+  RawConnection& operator=(const RawConnection&) = delete;
+  bool connected() const { return fd_ >= 0; }
+
+  void send(const std::string& bytes) {
+    std::size_t sent = 0;
+    while (sent < bytes.size()) {
+      const ssize_t n = ::send(fd_, bytes.data() + sent, bytes.size() - sent, MSG_NOSIGNAL);
+      if (n <= 0) return;
+      sent += static_cast<std::size_t>(n);
+    }
+  }
+  // Everything the server sends until its header is complete or the timeout passes; empty when nothing came.
+  std::string readResponseHeader(std::chrono::milliseconds timeout) {
+    std::string in;
+    const auto deadline = std::chrono::steady_clock::now() + timeout;
+    while (in.find("\r\n\r\n") == std::string::npos) {
+      const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(deadline - std::chrono::steady_clock::now());
+      if (left.count() <= 0) break;
+      pollfd p{fd_, POLLIN, 0};
+      if (::poll(&p, 1, static_cast<int>(left.count())) <= 0) break;
+      char buffer[4096];
+      const ssize_t n = ::recv(fd_, buffer, sizeof buffer, 0);
+      if (n <= 0) break;
+      in.append(buffer, static_cast<std::size_t>(n));
+    }
+    return in;
+  }
+
+ private:
+  int fd_ = -1;
+};
+
+unsigned statusOf(const std::string& response) {
+  if (!response.starts_with("HTTP/1.1 ")) return 0;
+  return static_cast<unsigned>(std::stoi(response.substr(9, 3)));
+}
+
+std::string uploadHeader(std::uint64_t contentLength, const std::string& extra = {}) {
+  return "POST /api/v1/volumes?format=nrrd HTTP/1.1\r\nHost: 127.0.0.1\r\nContent-Type: application/octet-stream\r\n"
+         "Content-Length: " +
+         std::to_string(contentLength) + "\r\n" + extra + "\r\n";
+}
+
+class IdentityFirstTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    dir_ = std::make_unique<testing::TempDir>("identity-first");
+    screener_ = session::newToken();
+    admin_ = session::newToken();
+    other_ = session::newToken();
+    const auto entry = [](const std::string& token, const std::string& user, const std::string& role) {
+      return json{{"id", session::tokenId(token)}, {"user", user}, {"role", role}, {"hash", session::hashToken(token)}};
+    };
+    testing::writeFile(dir_->path() / "tokens.json",
+                       json{{"tokens",
+                             {entry(screener_, "sam", "screener"), entry(admin_, "ada", "admin"),
+                              entry(other_, "oli", "screener")}}}
+                           .dump());
+  }
+  void start(std::uint64_t volumeMemoryBytes = 0) {
+    ServerConfig config = testing::smallServerConfig();
+    config.access.mode = AuthMode::kTokens;
+    config.access.tokensFile = dir_->path() / "tokens.json";
+    config.access.maxAuthFailures = 3;
+    if (volumeMemoryBytes != 0) config.limits.maxVolumeMemoryBytes = volumeMemoryBytes;
+    server_ = std::make_unique<Server>(std::move(config));
+    server_->start();
+  }
+  std::uint16_t port() const { return server_->port(); }
+  static std::string bearer(const std::string& token) { return "Authorization: Bearer " + token + "\r\n"; }
+  static Headers bearerHeaders(const std::string& token) { return {{"Authorization", "Bearer " + token}}; }
+
+  std::unique_ptr<testing::TempDir> dir_;
+  std::unique_ptr<Server> server_;
+  std::string screener_;
+  std::string admin_;
+  std::string other_;
+};
+
+TEST_F(IdentityFirstTest, AnUnauthenticatedUploadIsRefusedBeforeItsBody) {
+  start();
+  RawConnection client(port());
+  ASSERT_TRUE(client.connected());
+  // 500 MiB announced, not a byte of it sent: the answer can only come from the header.
+  client.send(uploadHeader(500ull << 20));
+  const std::string response = client.readResponseHeader(10s);
+  EXPECT_EQ(statusOf(response), 401u) << response;
+  EXPECT_NE(response.find("Connection: close"), std::string::npos) << response;
+}
+
+TEST_F(IdentityFirstTest, AWrongTokenAndAWrongRoleAreRefusedBeforeTheBody) {
+  start();
+  std::string forged = admin_;
+  forged.back() = forged.back() == 'A' ? 'B' : 'A';
+  {
+    RawConnection client(port());
+    client.send(uploadHeader(500ull << 20, bearer(forged)));
+    const std::string response = client.readResponseHeader(10s);
+    EXPECT_EQ(statusOf(response), 401u) << response;
+  }
+  {
+    // A screener may not upload: 403 from the header, whatever the body would have been.
+    RawConnection client(port());
+    client.send(uploadHeader(500ull << 20, bearer(screener_)));
+    const std::string response = client.readResponseHeader(10s);
+    EXPECT_EQ(statusOf(response), 403u) << response;
+  }
+  {
+    // No route, no body read either.
+    RawConnection client(port());
+    client.send("POST /api/v1/nowhere HTTP/1.1\r\nHost: 127.0.0.1\r\nContent-Length: 1000000\r\n" + bearer(admin_) +
+                "\r\n");
+    EXPECT_EQ(statusOf(client.readResponseHeader(10s)), 404u);
+  }
+  // A request without a body keeps its connection usable: the same answers as before for ordinary clients.
+  EXPECT_EQ(httpRequest(port(), "GET", "/api/v1/volumes").status, 401u);
+  EXPECT_EQ(httpRequest(port(), "GET", "/api/v1/volumes", {}, {}, bearerHeaders(screener_)).status, 200u);
+}
+
+TEST_F(IdentityFirstTest, ABodyBeyondTheMemoryBudgetIsRefusedBeforeItIsRead) {
+  // The 48^3 demo bag (221,184 bytes) and 100,000 bytes to spare.
+  start(48 * 48 * 48 * 2 + 100'000);
+  {
+    RawConnection client(port());
+    client.send(uploadHeader(400'000, bearer(admin_)));
+    const std::string response = client.readResponseHeader(10s);
+    EXPECT_EQ(statusOf(response), 503u) << response;
+    EXPECT_NE(response.find("Retry-After"), std::string::npos) << response;
+  }
+  const auto metrics = httpRequest(port(), "GET", "/api/v1/metrics", {}, {}, bearerHeaders(admin_));
+  EXPECT_NE(metrics.body.find("unveil_http_bodies_refused_for_memory_total 1\n"), std::string::npos);
+  // A body that fits is read and handled, and its bytes come back once it is answered.
+  const std::uint64_t before = server_->services().volumeMemory().usedBytes();
+  const std::string nrrd = testing::makeNrrdBytes(8);
+  const auto upload = httpRequest(port(), "POST", "/api/v1/volumes?format=nrrd&id=ramp", nrrd,
+                                  "application/octet-stream", bearerHeaders(admin_));
+  ASSERT_EQ(upload.status, 201u) << upload.body;
+  const std::uint64_t volumeBytes = json::parse(upload.body)["memoryBytes"].get<std::uint64_t>();
+  EXPECT_TRUE(
+      testing::waitUntil([&] { return server_->services().volumeMemory().usedBytes() == before + volumeBytes; }, 10s))
+      << server_->services().volumeMemory().usedBytes() << " used, " << before << " + " << volumeBytes << " expected";
+}
+
+TEST_F(IdentityFirstTest, FailuresLockOutTheFailingTokenOnlyAndAreCounted) {
+  start();
+  // The screener's token verified once, before anyone fails.
+  EXPECT_EQ(httpRequest(port(), "GET", "/api/v1/volumes", {}, {}, bearerHeaders(screener_)).status, 200u);
+  std::string forged = other_;
+  forged.back() = forged.back() == 'A' ? 'B' : 'A';
+  for (int i = 0; i < 3; ++i) {
+    forged[forged.size() - 2] = static_cast<char>('a' + i);  // a new guess each time, each costing a hash
+    EXPECT_EQ(httpRequest(port(), "GET", "/api/v1/volumes", {}, {}, bearerHeaders(forged)).status, 401u);
+  }
+  // That token id is locked for this address, even with its right secret...
+  const auto blocked = httpRequest(port(), "GET", "/api/v1/volumes", {}, {}, bearerHeaders(other_));
+  EXPECT_EQ(blocked.status, 429u) << blocked.body;
+  EXPECT_FALSE(blocked.header("Retry-After").empty());
+  // ...and a login with it too; but another token, seen before or not, goes through.
+  EXPECT_EQ(httpRequest(port(), "POST", "/api/v1/login", json{{"token", other_}}.dump()).status, 429u);
+  EXPECT_EQ(httpRequest(port(), "GET", "/api/v1/volumes", {}, {}, bearerHeaders(screener_)).status, 200u);
+  EXPECT_EQ(httpRequest(port(), "GET", "/api/v1/volumes", {}, {}, bearerHeaders(admin_)).status, 200u);
+  const auto metrics = httpRequest(port(), "GET", "/api/v1/metrics", {}, {}, bearerHeaders(admin_));
+  EXPECT_NE(metrics.body.find("unveil_sign_ins_refused_total 3\n"), std::string::npos) << metrics.body;
+}
+
+TEST_F(IdentityFirstTest, ConcurrentWrongSecretsForOneTokenIdHoldOneCheck) {
+  start();
+  // Sixteen distinct wrong secrets for one token id at once: at most one hash runs for that id at a time, the
+  // others are told to retry (429) instead of queueing behind it; none is served.
+  std::vector<std::thread> threads;
+  std::vector<unsigned> statuses(16);
+  for (std::size_t i = 0; i < statuses.size(); ++i) {
+    threads.emplace_back([&, i] {
+      std::string forged = other_;
+      forged.back() = static_cast<char>('a' + i % 26);
+      forged[forged.size() - 2] = static_cast<char>('A' + i % 26);
+      statuses[i] = httpRequest(port(), "GET", "/api/v1/volumes", {}, {}, bearerHeaders(forged)).status;
+    });
+  }
+  for (auto& thread : threads) thread.join();
+  int refused = 0;
+  for (const unsigned status : statuses) {
+    EXPECT_TRUE(status == 401u || status == 429u) << status;
+    refused += status == 401u ? 1 : 0;
+  }
+  EXPECT_GE(refused, 1);
+  // Meanwhile and after, a valid token is answered.
+  EXPECT_EQ(httpRequest(port(), "GET", "/api/v1/volumes", {}, {}, bearerHeaders(admin_)).status, 200u);
+}
+
+TEST(IdentityFirstProxyTest, TwoUserHeadersFromTheProxyAreRefused) {
+  ServerConfig config = testing::smallServerConfig();
+  config.access.mode = AuthMode::kProxy;
+  config.access.trustedProxies = {parseNetwork("127.0.0.1")};
+  Server server(config);
+  server.start();
+  const auto whoami = [&](const std::string& headers) {
+    RawConnection client(server.port());
+    client.send("GET /api/v1/whoami HTTP/1.1\r\nHost: 127.0.0.1\r\n" + headers + "Connection: close\r\n\r\n");
+    return statusOf(client.readResponseHeader(10s));
+  };
+  EXPECT_EQ(whoami("X-Forwarded-User: ada\r\n"), 200u);
+  // A proxy that passes a client's own header on beside its own: neither can be believed.
+  EXPECT_EQ(whoami("X-Forwarded-User: ada\r\nX-Forwarded-User: mallory\r\n"), 401u);
+  EXPECT_EQ(whoami("X-Forwarded-User: ada\r\nX-Forwarded-Role: screener\r\nX-Forwarded-Role: admin\r\n"), 401u);
+  server.stop();
+}
+
+}  // namespace
+}  // namespace unveil::server
