@@ -5,7 +5,7 @@ find_package(PostgreSQL REQUIRED)
 find_package(OpenSSL REQUIRED COMPONENTS Crypto)
 
 add_library(unveil_screening STATIC
-  types.cpp validation.cpp audit_chain.cpp sql_backend.cpp sql_store.cpp migrations.cpp sqlite_store.cpp
+  types.cpp validation.cpp audit_chain.cpp audit_tables.cpp sql_backend.cpp sql_store.cpp migrations.cpp sqlite_store.cpp
   postgres_store.cpp store_factory.cpp)
 target_include_directories(unveil_screening PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(unveil_screening

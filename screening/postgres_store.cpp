@@ -72,6 +72,15 @@ class PgConnection {
     }
     PQsetNoticeProcessor(
         conn_, [](void*, const char*) {}, nullptr);
+    // Doubles as text that reads back to the same double (the shortest such text from PostgreSQL 12 on, 17 digits
+    // before): verifyAudit compares marks read back with the chain's, exactly.
+    Result result(PQexec(conn_, "SET extra_float_digits = 3"));
+    if (!result || PQresultStatus(result.get()) != PGRES_COMMAND_OK) {
+      const std::string message = trimmed(PQerrorMessage(conn_));
+      PQfinish(conn_);
+      conn_ = nullptr;
+      throw SqlError(SqlErrorKind::kConnectionLost, "cannot set up the PostgreSQL connection: " + message);
+    }
   }
   ~PgConnection() { PQfinish(conn_); }
   PgConnection(const PgConnection&) = delete;

@@ -87,8 +87,12 @@ class ScreeningStore {
   // share commits (the SQL stores batch them), each still answered with its own record or error.
   virtual AuditRecord appendAudit(const AuditEntry& entry, TimeMs nowMs) = 0;
   virtual std::vector<AuditRecord> listAudit(const AuditFilter& filter) = 0;
-  // Checks the whole chain against its stored head; memory stays bounded whatever the length.
+  // Checks the whole chain against its stored head, then every row of bags, decisions and marks against the
+  // chain's records of that bag (docs/screening-store.md, "The tables against the chain"): the first bad record
+  // or the first row that differs is named. Memory stays bounded whatever the length.
   virtual AuditVerification verifyAudit() = 0;
+  // The head as stored now, without verifying anything.
+  virtual AuditHead auditHead() = 0;
 };
 
 }  // namespace unveil::screening

@@ -9,11 +9,13 @@
 #include <condition_variable>
 #include <deque>
 #include <exception>
+#include <map>
 #include <mutex>
 #include <nlohmann/json.hpp>
 #include <set>
 
 #include "screening/audit_chain.h"
+#include "screening/audit_tables.h"
 #include "screening/limits.h"
 #include "screening/sql_backend.h"
 #include "screening/validation.h"
@@ -31,8 +33,12 @@ namespace {
 
 // Holdings are bounded by the number of users (one bag each); this caps the answer all the same.
 constexpr int kMaxHoldingsListed = 10'000;
-// verifyAudit reads the chain in pages of this many records.
+// verifyAudit reads the chain in pages of this many records, then the tables in pages of this many bags (with
+// their decisions, marks and records). A page of more rows than the last bound is not what the store writes (at
+// most two decisions a bag, 32 marks a decision): it is refused as damage rather than held in memory.
 constexpr int kVerifyPageRecords = 1000;
+constexpr int kVerifyPageBags = 500;
+constexpr int kMaxVerifyRowsPerPage = 200'000;
 // appendAudit calls that arrive while a commit is under way join the next one, up to this many: each commit costs
 // a disk sync, so appends from many sessions share it instead of queueing for one each.
 constexpr std::size_t kMaxAppendsPerCommit = 64;
@@ -1009,8 +1015,212 @@ AuditVerification SqlScreeningStore::verifyAudit() {
   if (prev != v.headHash) {
     return fail(v.headSeq, "the last record's hash " + prev + " is not the head's " + v.headHash);
   }
-  v.ok = true;
+  try {
+    verifyTables(v);
+  } catch (const StoreError& e) {
+    // A value no store writes (a verdict column holding 'maybe'): damage, reported as the verification's outcome.
+    if (e.code() != StoreErrorCode::kStoreCorrupt) throw;
+    v.reason = std::string("the tables cannot be read back: ") + e.what();
+    return v;
+  }
+  v.ok = !v.badSeq && !v.difference;
   return v;
+}
+
+namespace {
+
+// The store's own actions as an SQL list: the table pass reads only these (the others change no row).
+const std::string& storeActionsSql() {
+  static const std::string kList = [] {
+    std::string list;
+    for (const std::string_view a : {kActionBagAdded, kActionBagRejected, kActionBagAssigned, kActionLeaseRenewed,
+                                     kActionLeaseReleased, kActionLeaseExpired, kActionBagDecided}) {
+      list += (list.empty() ? "'" : ", '") + std::string(a) + "'";
+    }
+    return list;
+  }();
+  return kList;
+}
+
+template <typename Rows>
+void checkPageRows(const Rows& rows, const char* table, BagId lo, BagId hi) {
+  if (rows.size() > static_cast<std::size_t>(kMaxVerifyRowsPerPage)) {
+    corrupt("more than " + std::to_string(kMaxVerifyRowsPerPage) + " rows of " + table + " for the bags after " +
+            std::to_string(lo) + " up to " + std::to_string(hi) + ", far beyond what the store writes");
+  }
+}
+
+}  // namespace
+
+// Pages through the bags by id; each page is one read transaction holding the bags, the decisions and marks that
+// name them, and the store's records of them up to that snapshot's head, so that a server writing meanwhile is
+// seen consistently. Records past the head that the chain pass verified are checked against their own hash.
+void SqlScreeningStore::verifyTables(AuditVerification& v) {
+  const std::int64_t verifiedSeq = v.headSeq;
+  const std::string limit = std::to_string(kMaxVerifyRowsPerPage + 1);
+  const std::string maxIdx = std::to_string(kMaxMarksPerDecision);
+  BagId after = 0;
+  for (;;) {
+    std::vector<detail::BagRows> bags;
+    std::map<BagId, std::vector<AuditRecord>> records;
+    BagId hi = 0;
+    std::int64_t pageBags = 0, pageDecisions = 0, pageMarks = 0;
+    runRead(*backend_, [&](SqlTx& tx) {
+      bags.clear();
+      records.clear();
+      pageBags = pageDecisions = pageMarks = 0;
+      const auto head = tx.query("SELECT last_seq FROM audit_head WHERE id = 1");
+      if (head.empty()) corrupt("the audit head row is missing");
+      const std::int64_t snapshotSeq = head[0].getInt(0);
+      const auto bagRows = tx.query(std::string("SELECT ") + kBagColumns + " FROM bags WHERE id > $1 ORDER BY id LIMIT $2",
+                                    {after, std::int64_t{kVerifyPageBags}});
+      if (bagRows.empty()) return;
+      hi = bagRows.back().getInt(0);
+      std::map<BagId, detail::BagRows> byId;
+      for (const SqlRow& row : bagRows) {
+        Bag bag = rowToBag(row);
+        detail::BagRows& r = byId[bag.id];
+        r.id = bag.id;
+        r.bag = std::move(bag);
+        ++pageBags;
+      }
+      const SqlParams range{after, hi};
+      const auto decisionRows = tx.query(std::string("SELECT ") + kDecisionColumns +
+                                             " FROM decisions WHERE bag_id > $1 AND bag_id <= $2 ORDER BY id LIMIT " +
+                                             limit,
+                                         range);
+      checkPageRows(decisionRows, "decisions", after, hi);
+      std::map<DecisionId, detail::StoredDecision*> decisionsById;
+      for (const SqlRow& row : decisionRows) {
+        Decision d = rowToDecision(row);
+        detail::BagRows& r = byId[d.bagId];
+        r.id = d.bagId;
+        r.decisions.push_back({std::move(d), {}});
+        ++pageDecisions;
+      }
+      for (auto& [id, r] : byId) {
+        for (detail::StoredDecision& d : r.decisions) decisionsById[d.decision.id] = &d;
+      }
+      // idx beyond the largest a decision may hold is left to the pass over rows of no bag below.
+      const auto markRows = tx.query(
+          "SELECT decision_id, idx, x_mm, y_mm, z_mm, label, note FROM marks WHERE decision_id IN "
+          "(SELECT id FROM decisions WHERE bag_id > $1 AND bag_id <= $2) AND idx >= 0 AND idx <= " +
+              maxIdx + " ORDER BY decision_id, idx LIMIT " + limit,
+          range);
+      checkPageRows(markRows, "marks", after, hi);
+      for (const SqlRow& row : markRows) {
+        detail::StoredMark m;
+        m.idx = row.getInt(1);
+        m.mark.pointMm = {row.getDouble(2), row.getDouble(3), row.getDouble(4)};
+        if (const auto label = row.getOptionalText(5)) m.mark.label = parseStored(parseMarkLabel, *label, "mark label");
+        m.mark.note = row.getOptionalText(6);
+        const auto owner = decisionsById.find(row.getInt(0));
+        if (owner == decisionsById.end()) corrupt("a mark of no decision read in the same snapshot");
+        owner->second->marks.push_back(std::move(m));
+        ++pageMarks;
+      }
+      const auto auditRows = tx.query(std::string("SELECT ") + kAuditColumns +
+                                          " FROM audit WHERE bag_id > $1 AND bag_id <= $2 AND seq <= $3 AND action IN (" +
+                                          storeActionsSql() + ") ORDER BY bag_id, seq LIMIT " + limit,
+                                      {after, hi, snapshotSeq});
+      checkPageRows(auditRows, "audit records", after, hi);
+      for (const SqlRow& row : auditRows) {
+        AuditRecord r = rowToAudit(row);
+        const BagId id = *r.bagId;
+        byId[id].id = id;
+        records[id].push_back(std::move(r));
+      }
+      for (auto& [id, r] : byId) bags.push_back(std::move(r));
+    });
+    if (bags.empty()) break;
+    v.bags += pageBags;
+    v.decisions += pageDecisions;
+    v.marks += pageMarks;
+    const detail::DecisionLookup findDecision = [this](DecisionId id) {
+      std::optional<Decision> found;
+      runRead(*backend_, [&](SqlTx& tx) {
+        const auto rows = tx.query(std::string("SELECT ") + kDecisionColumns + " FROM decisions WHERE id = $1", {id});
+        found = rows.empty() ? std::nullopt : std::optional<Decision>(rowToDecision(rows[0]));
+      });
+      return found;
+    };
+    static const std::vector<AuditRecord> kNone;
+    for (const detail::BagRows& r : bags) {
+      const auto it = records.find(r.id);
+      const std::vector<AuditRecord>& own = it == records.end() ? kNone : it->second;
+      for (const AuditRecord& record : own) {
+        // Appended after the chain pass read the head: its own hash at least must hold.
+        if (record.seq > verifiedSeq && auditRecordHash(record) != record.hash) {
+          v.badSeq = record.seq;
+          v.reason = "record " + std::to_string(record.seq) + " was changed after it was written";
+          return;
+        }
+      }
+      if (auto d = detail::compareBagWithChain(r, own, findDecision)) {
+        v.reason = detail::describeDifference(*d);
+        v.difference = std::move(d);
+        return;
+      }
+    }
+    after = hi;
+  }
+  // Rows that name no bag at all, and records of bags whose row is gone (any action: appendAudit checks the bag).
+  std::optional<RowDifference> orphan;
+  runRead(*backend_, [&](SqlTx& tx) {
+    orphan.reset();
+    const auto decision = tx.query(std::string("SELECT ") + kDecisionColumns +
+                                   " FROM decisions d WHERE NOT EXISTS (SELECT 1 FROM bags b WHERE b.id = d.bag_id) "
+                                   "ORDER BY id LIMIT 1");
+    if (!decision.empty()) {
+      const Decision d = rowToDecision(decision[0]);
+      const nlohmann::json row{
+          {"bag_id", d.bagId}, {"level", d.level}, {"user_name", d.user}, {"verdict", toString(d.verdict)}};
+      orphan = RowDifference{"decisions", "id " + std::to_string(d.id), "(row)", row.dump(), "(no record)",
+                             std::nullopt};
+      return;
+    }
+    const auto mark = tx.query(
+        "SELECT decision_id, idx FROM marks m WHERE idx < 0 OR idx > " + maxIdx +
+        " OR NOT EXISTS (SELECT 1 FROM decisions d WHERE d.id = m.decision_id) ORDER BY decision_id, idx LIMIT 1");
+    if (!mark.empty()) {
+      const std::int64_t decisionId = mark[0].getInt(0);
+      const std::int64_t idx = mark[0].getInt(1);
+      orphan = RowDifference{"marks", "decision_id " + std::to_string(decisionId) + ", idx " + std::to_string(idx),
+                             "(row)", nlohmann::json{{"decision_id", decisionId}, {"idx", idx}}.dump(),
+                             "(no record)", std::nullopt};
+      return;
+    }
+    const auto record =
+        tx.query(std::string("SELECT ") + kAuditColumns +
+                     " FROM audit a WHERE bag_id IS NOT NULL AND seq <= $1 AND NOT EXISTS "
+                     "(SELECT 1 FROM bags b WHERE b.id = a.bag_id) ORDER BY seq LIMIT 1",
+                 {verifiedSeq});
+    if (!record.empty()) {
+      const AuditRecord r = rowToAudit(record[0]);
+      orphan = RowDifference{"bags", "id " + std::to_string(*r.bagId), "(row)", "(no row)",
+                             nlohmann::json{{"action", r.action}}.dump(), r.seq};
+    }
+  });
+  if (orphan) {
+    v.reason = detail::describeDifference(*orphan);
+    v.difference = std::move(orphan);
+  }
+}
+
+AuditHead SqlScreeningStore::auditHead() {
+  AuditHead head;
+  runRead(*backend_, [&](SqlTx& tx) {
+    const auto rows = tx.query("SELECT last_seq, last_hash FROM audit_head WHERE id = 1");
+    if (rows.empty()) corrupt("the audit head row is missing");
+    head.seq = rows[0].getInt(0);
+    head.hash = rows[0].getText(1);
+    head.timeMs.reset();
+    if (head.seq > 0) {
+      const auto last = tx.query("SELECT time_ms FROM audit WHERE seq = $1", {head.seq});
+      if (!last.empty()) head.timeMs = last[0].getInt(0);
+    }
+  });
+  return head;
 }
 
 }  // namespace unveil::screening

@@ -45,6 +45,7 @@ class SqlScreeningStore : public ScreeningStore {
   AuditRecord appendAudit(const AuditEntry& entry, TimeMs nowMs) override;
   std::vector<AuditRecord> listAudit(const AuditFilter& filter) override;
   AuditVerification verifyAudit() override;
+  AuditHead auditHead() override;
 
  protected:
   explicit SqlScreeningStore(std::unique_ptr<detail::SqlBackend> backend);
@@ -54,6 +55,8 @@ class SqlScreeningStore : public ScreeningStore {
   struct AppendRequest;
   struct AppendQueue;
   void appendBatch(const std::vector<AppendRequest*>& batch);
+  // verifyAudit's second half: the tables against the chain verified up to verifiedSeq.
+  void verifyTables(AuditVerification& v);
 
   std::unique_ptr<detail::SqlBackend> backend_;
   // appendAudit calls waiting together share one transaction (group commit).

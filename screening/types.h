@@ -155,6 +155,30 @@ struct AuditEntry {
   nlohmann::json payload;
 };
 
+// The chain's head as stored: the last record's seq, hash and time (0, 64 zeros and no time for an empty trail).
+// Whoever keeps a copy can later tell a rewritten chain from the one they saw: that record must still be there,
+// with that hash.
+struct AuditHead {
+  std::int64_t seq = 0;
+  std::string hash;
+  std::optional<TimeMs> timeMs;
+};
+
+// A row of bags, decisions or marks that is not what the chain's records say it is.
+struct RowDifference {
+  // "bags", "decisions" or "marks".
+  std::string table;
+  // The row's key: "id 7", or "decision_id 12, idx 0" for a mark.
+  std::string row;
+  // The column that differs; "(row)" when the row itself is missing from the table or from the chain.
+  std::string column;
+  // Both values as JSON text ("clear" quoted, 12.5, null), or "(no row)" / "(no record)".
+  std::string tableValue;
+  std::string chainValue;
+  // The record that holds the chain's value (or says what the row should be), when there is one.
+  std::optional<std::int64_t> seq;
+};
+
 struct AuditVerification {
   bool ok = false;
   std::int64_t records = 0;
@@ -163,7 +187,13 @@ struct AuditVerification {
   std::string headHash;
   // The first bad record (or, for a missing tail, the first missing one) and why.
   std::optional<std::int64_t> badSeq;
+  // The first row of the tables that the chain contradicts (the chain itself verified).
+  std::optional<RowDifference> difference;
   std::string reason;
+  // Rows compared with the chain (all of them when ok).
+  std::int64_t bags = 0;
+  std::int64_t decisions = 0;
+  std::int64_t marks = 0;
 };
 
 struct LevelCounts {

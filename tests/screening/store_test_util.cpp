@@ -63,6 +63,10 @@ void StoreTest::SetUp() {
 }
 
 void StoreTest::TearDown() {
+  if (store_ && !tampered_ && !HasFatalFailure()) {
+    const AuditVerification v = store_->verifyAudit();
+    EXPECT_TRUE(v.ok) << "the store a test leaves must verify: " << v.reason;
+  }
   store_.reset();
   if (!folder_.empty()) {
     std::error_code ec;
@@ -80,6 +84,7 @@ void StoreTest::reopen(const StoreOptions& options) {
 }
 
 void StoreTest::rawSql(const std::string& sql) const {
+  tampered_ = true;
   if (postgres()) {
     sharedPostgres().exec(database_, sql);
     return;

@@ -39,6 +39,9 @@ class StoreTest : public ::testing::TestWithParam<Backend> {
 
   std::string spec_;
   std::string database_;
+  // Set by rawSql: the tables may then differ from the chain on purpose. Otherwise every test's store ends with its
+  // chain and tables verifying (TearDown checks), whatever the test did through the store.
+  mutable bool tampered_ = false;
   std::filesystem::path folder_;
   std::unique_ptr<ScreeningStore> store_;
 };
