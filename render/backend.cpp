@@ -63,6 +63,21 @@ LensPathGridField RenderBackend::solveLensPathGrid(const LoadedVolume& volume, c
   return solveLensPathGridCpu(volume.volume, problem);
 }
 
+namespace {
+
+class HostLensPathContext final : public LensPathContext {
+ public:
+  LensPathGridField solve(const LoadedVolume& volume, const LensPathGridProblem& problem) override {
+    return solveLensPathGridCpu(volume.volume, problem);
+  }
+};
+
+}  // namespace
+
+std::unique_ptr<LensPathContext> RenderBackend::makeLensPathContext() const {
+  return std::make_unique<HostLensPathContext>();
+}
+
 LensPathGridSolver lensPathGridSolverOn(RenderBackend& backend, const LoadedVolume& volume) {
   return [&backend, &volume](const LensPathGridProblem& problem) { return backend.solveLensPathGrid(volume, problem); };
 }

@@ -87,6 +87,16 @@ struct EncodedImage {
   std::string encoder;  // "turbojpeg", "nvjpeg" or "png"
 };
 
+// Solves lens path grids beside a backend's renders (RenderBackend::makeLensPathContext), for the lens path
+// workers of a server: on the card with a stream of its own (CUDA), or on the host. One call at a time.
+class LensPathContext {
+ public:
+  virtual ~LensPathContext() = default;
+  // As RenderBackend::solveLensPathGrid. Throws BackendError when the volume is not resident in the context's
+  // memory domain (it is never uploaded here) or a device call fails.
+  virtual LensPathGridField solve(const LoadedVolume& volume, const LensPathGridProblem& problem) = 0;
+};
+
 class RenderBackend {
  public:
   virtual ~RenderBackend() = default;
@@ -127,6 +137,10 @@ class RenderBackend {
   // here (solveLensPathGridCpu), on the card in the CUDA backend; both give the same field on every cell a
   // cheapest path may use. One call at a time per backend instance, and not during a render on the same one.
   virtual LensPathGridField solveLensPathGrid(const LoadedVolume& volume, const LensPathGridProblem& problem);
+  // A context that solves as solveLensPathGrid does, for the volumes resident in this backend's memory domain,
+  // while this backend renders on another thread (the host's solver here; its own stream on the card in the
+  // CUDA backend). May be called while the backend renders.
+  virtual std::unique_ptr<LensPathContext> makeLensPathContext() const;
 
  protected:
   // renderJpeg's work. The base version renders into `scratch` and encodes with `cpuEncoder` (TurboJPEG); the CUDA

@@ -10,6 +10,7 @@ add_library(unveil_session STATIC
   camera_moves.cpp
   lens_select.cpp
   session_controller.cpp
+  lens_path_service.cpp
   frame_pipeline.cpp
   render_service.cpp
   client_quota.cpp

@@ -61,6 +61,66 @@ void RenderService::stop() {
   for (auto& worker : workers_) {
     if (worker->thread.joinable()) worker->thread.join();
   }
+  // After the render workers: a still frame may wait on a path worker's answer until its turn ends.
+  std::unique_ptr<LensPathService> paths;
+  {
+    const std::lock_guard lock(lensPathsMutex_);
+    lensPathsStopped_ = true;
+    paths = std::move(lensPaths_);
+  }
+  paths.reset();
+  pathContexts_.clear();
+}
+
+LensPathService* RenderService::lensPaths(const LensPathServiceSettings& settings) {
+  const std::lock_guard lock(lensPathsMutex_);
+  if (lensPathsStopped_) return nullptr;
+  if (!lensPaths_) {
+    pathContexts_.clear();
+    pathContexts_.resize(static_cast<std::size_t>(std::max(settings.workers, 0)));
+    for (auto& row : pathContexts_) row.resize(groups_.size());
+    lensPaths_ = std::make_unique<LensPathService>(
+        settings, [this](const LensPathJob& job, int pathWorker) { return computeOnPathWorker(job, pathWorker); });
+  }
+  return lensPaths_.get();
+}
+
+LensPath RenderService::computeOnPathWorker(const LensPathJob& job, int pathWorker) {
+  const LoadedVolume& volume = job.volume->loaded;
+  LensPathContext* context = nullptr;
+  if (job.group >= 0 && static_cast<std::size_t>(job.group) < groups_.size()) {
+    bool resident = false;
+    {
+      const std::lock_guard lock(mutex_);
+      const std::vector<bool> holders = holdersLocked(volume);
+      resident = holders[static_cast<std::size_t>(job.group)];
+    }
+    if (resident) {
+      std::unique_ptr<LensPathContext>& own =
+          pathContexts_[static_cast<std::size_t>(pathWorker)][static_cast<std::size_t>(job.group)];
+      if (!own) {
+        try {
+          own = groups_[static_cast<std::size_t>(job.group)].workers.front()->backend->makeLensPathContext();
+        } catch (const std::exception& e) {
+          spdlog::warn("lens path worker {}: no solver on {} ({}); solving on the host", pathWorker,
+                       groups_[static_cast<std::size_t>(job.group)].domain, e.what());
+        }
+      }
+      context = own.get();
+    }
+  }
+  LensPathGridSolver solver;
+  if (context) {
+    solver = [context, &volume](const LensPathGridProblem& problem) {
+      try {
+        return context->solve(volume, problem);
+      } catch (const BackendError&) {
+        // Removed from the card meanwhile, or a failed device call: the host has the volume too.
+        return solveLensPathGridCpu(volume.volume, problem);
+      }
+    };
+  }
+  return computeLensPath(job, solver);
 }
 
 void RenderService::schedule(std::shared_ptr<RenderClient> client) {

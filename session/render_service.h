@@ -22,6 +22,7 @@
 #include "render/backend.h"
 #include "render/image/image.h"
 #include "session/frame_pipeline.h"
+#include "session/lens_path_service.h"
 
 namespace unveil::session {
 
@@ -109,7 +110,13 @@ class RenderService {
   std::chrono::milliseconds longestBusy() const;
   std::size_t workerCount() const { return workers_.size(); }
   std::size_t groupCount() const { return groups_.size(); }
-  // Stops the workers after their current client; waiting clients are dropped.
+  // The lens path workers of this service's sessions (session/lens_path_service.h), started by the first call
+  // with its settings; later calls get the same service (one server passes the same settings). Each path worker
+  // solves a job's grid on the card of the job's device group while the volume is resident there, with a context
+  // of its own (RenderBackend::makeLensPathContext, never a render worker's backend), else on the host. Null
+  // once the service is stopped.
+  LensPathService* lensPaths(const LensPathServiceSettings& settings);
+  // Stops the workers after their current client, then the lens path workers; waiting clients are dropped.
   void stop();
 
  private:
@@ -127,6 +134,7 @@ class RenderService {
   };
 
   void workerLoop(Worker& worker, int index);
+  LensPath computeOnPathWorker(const LensPathJob& job, int pathWorker);
   // Call with mutex_ held.
   std::shared_ptr<RenderClient> takeClientFor(int group);
   std::vector<DeviceGroupStatus> groupStatusLocked() const;
@@ -141,6 +149,12 @@ class RenderService {
   // Ready clients by priority: ready_[0] interactive, ready_[1] bulk.
   std::deque<std::shared_ptr<RenderClient>> ready_[2];
   bool stopping_ = false;
+
+  std::mutex lensPathsMutex_;
+  bool lensPathsStopped_ = false;  // guarded by lensPathsMutex_
+  // Per path worker, per group: its solver context, made on its first job there (touched only by that worker).
+  std::vector<std::vector<std::unique_ptr<LensPathContext>>> pathContexts_;
+  std::unique_ptr<LensPathService> lensPaths_;
 };
 
 namespace detail {

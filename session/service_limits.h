@@ -2,6 +2,7 @@
 #pragma once
 
 #include <chrono>
+#include <cstddef>
 #include <cstdint>
 
 #include "protocol/limits.h"
@@ -68,6 +69,17 @@ struct SessionTiming {
   // often (frames in between keep the last path; the cheap checks, straight axis and kept gap, run on every
   // frame); the still frame may always search. docs/lens.md gives the search's cost.
   std::chrono::milliseconds lensPathSearchInterval{100};
+  // The automatic path (checks and search) of every session runs on this many path workers, threads beside the
+  // render workers (session/lens_path_service.h): a frame renders with the path in use while the path for its eye
+  // is computed, the next frame shows the answer, and the still frame waits for (or computes) the path for its
+  // own eye. 0: the path is chosen in the frame, on the render worker (the frame waits for it).
+  // kAutoLensPathWorkers: a quarter of the machine's cores, at least one.
+  static constexpr int kAutoLensPathWorkers = -1;
+  int lensPathWorkers = kAutoLensPathWorkers;
+  // Paths kept for sessions that look at one bag the same way (volume, eye, target, transfer function, gap);
+  // the least recently used goes first.
+  static constexpr std::size_t kDefaultLensPathCacheEntries = 1024;
+  std::size_t lensPathCacheEntries = kDefaultLensPathCacheEntries;
   // Stats replies, sent only while a session is active.
   std::chrono::milliseconds statsInterval{1000};
 };

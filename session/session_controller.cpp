@@ -154,37 +154,38 @@ void SessionController::setLensPathGoal(LensPathKind kind, const std::vector<Vec
   if (changed) sendState_ = true;
 }
 
-void SessionController::chooseLensPathNow(Clock::time_point now, bool allowSearch,
-                                          const LensPathSolverFor& solverFor) {
-  lensPathNeedsChoice_ = false;
-  if (!lens_ || lens_->closing || !volume_ || !lens_->settings.target) return;
-  LensPathMemory& memory = lens_->path;
-  if (memory.userChose) {
-    setLensPathGoal(LensPathKind::kUser, memory.userPath, now);
-    return;
-  }
-  LensPathRequest request;
-  request.eyeMm = view_.camera.eye;
-  request.targetMm = *lens_->settings.target;
-  request.gap = memory.gap;
-  request.lastFreePath = memory.lastFree;
-  request.allowSearch = allowSearch;
-  LensPathGridSolver solver;
-  if (allowSearch && solverFor) {
+void SessionController::useLensPathService(LensPathService* service) {
+  lensPathService_ = service;
+  lensPathSlot_ = service ? service->openSlot() : nullptr;
+}
+
+std::optional<LensPathJob> SessionController::lensPathJob(bool exactEye, bool allowSearch,
+                                                          const LensPathGroupFor& groupFor) const {
+  if (!lens_ || lens_->closing || !volume_ || !lens_->settings.target) return std::nullopt;
+  LensPathJob job;
+  job.volume = volume_;
+  LensPathKey& key = job.key;
+  key.volume = volume_.get();
+  key.eyeMm = exactEye ? view_.camera.eye : lensPathEye(volume_->loaded.volume, view_.camera.eye);
+  key.targetMm = *lens_->settings.target;
+  key.transferFunction = view_.transferFunction.points;
+  key.gap = lens_->path.gap;
+  key.allowSearch = allowSearch;
+  if (groupFor) {
     try {
-      solver = solverFor(*volume_);
+      job.group = groupFor(*volume_);
     } catch (const std::exception&) {
-      solver = {};  // no placement yet (or none possible): the search runs on the CPU
+      job.group = -1;  // no placement yet (or none possible): the search runs on the CPU
     }
   }
-  LensPath path;
-  try {
-    path = chooseLensPath(volume_->loaded, view_.transferFunction, request, solver);
-  } catch (const LensPathError&) {
-    // A target the user moved outside the volume (or onto the eye): nothing to go round, the straight axis.
-    setLensPathGoal(LensPathKind::kStraight, {}, now);
-    return;
-  }
+  return job;
+}
+
+bool SessionController::lensPathSearchAllowed(Clock::time_point now) const {
+  return !lastLensPathSearchAt_ || now - *lastLensPathSearchAt_ >= timing_.lensPathSearchInterval;
+}
+
+void SessionController::useLensPath(const LensPath& path, Clock::time_point now) {
   if (path.search.ran) {
     ++lensPathSearches_;
     lastLensPathSearchAt_ = now;
@@ -195,7 +196,100 @@ void SessionController::chooseLensPathNow(Clock::time_point now, bool allowSearc
     lensPathNeedsChoice_ = true;
     return;
   }
-  setLensPathGoal(path.kind, path.waypoints, now);
+  setLensPathGoal(path.kind, path.kind == LensPathKind::kNoFreePath ? lens_->path.lastFree : path.waypoints, now);
+}
+
+void SessionController::chooseLensPathNow(Clock::time_point now, bool allowSearch,
+                                          const LensPathSolverFor& solverFor) {
+  lensPathNeedsChoice_ = false;
+  if (!lens_ || lens_->closing || !volume_ || !lens_->settings.target) return;
+  if (lens_->path.userChose) {
+    setLensPathGoal(LensPathKind::kUser, lens_->path.userPath, now);
+    return;
+  }
+  LensPathGridSolver solver;
+  if (allowSearch && solverFor) {
+    try {
+      solver = solverFor(*volume_);
+    } catch (const std::exception&) {
+      solver = {};  // no placement yet (or none possible): the search runs on the CPU
+    }
+  }
+  LensPath path;
+  try {
+    path = computeLensPath(*lensPathJob(true, allowSearch, {}), solver);
+  } catch (const LensPathError&) {
+    // A target the user moved outside the volume (or onto the eye): nothing to go round, the straight axis.
+    setLensPathGoal(LensPathKind::kStraight, {}, now);
+    return;
+  }
+  useLensPath(path, now);
+}
+
+void SessionController::takeLensPathAnswer(Clock::time_point now) {
+  std::optional<LensPathAnswer> answer = lensPathService_->takeAnswer(*lensPathSlot_);
+  if (!answer || answer->sequence <= lensPathShownSequence_) return;
+  const std::optional<LensPathJob> current = lensPathJob(true, true, {});
+  // An answer for another target, transfer function or gap is of no use; one for an earlier eye is the best
+  // there is until the next.
+  if (!current || lens_->path.userChose || !answer->key.sameLensAs(current->key)) return;
+  lensPathShownSequence_ = answer->sequence;
+  if (answer->error) {
+    try {
+      std::rethrow_exception(answer->error);
+    } catch (const LensPathError&) {
+      setLensPathGoal(LensPathKind::kStraight, {}, now);
+      return;
+    }
+  }
+  useLensPath(answer->path, now);
+}
+
+void SessionController::requestLensPath(Clock::time_point now, const LensPathGroupFor& groupFor) {
+  lensPathNeedsChoice_ = false;
+  if (!lens_ || lens_->closing || !volume_ || !lens_->settings.target) return;
+  if (lens_->path.userChose) {
+    setLensPathGoal(LensPathKind::kUser, lens_->path.userPath, now);
+    return;
+  }
+  std::optional<LensPathJob> job = lensPathJob(false, lensPathSearchAllowed(now), groupFor);
+  lensPathStillDue_ = true;
+  const std::uint64_t sequence = ++lensPathSequence_;
+  if (const std::optional<LensPath> cached = lensPathService_->request(*lensPathSlot_, std::move(*job), sequence)) {
+    lensPathShownSequence_ = sequence;
+    useLensPath(*cached, now);
+  }
+}
+
+void SessionController::resolveLensPathForStill(Clock::time_point now, const LensPathSolverFor& solverFor,
+                                                const LensPathGroupFor& groupFor) {
+  lensPathNeedsChoice_ = false;
+  lensPathStillDue_ = false;
+  if (!lens_ || lens_->closing || !volume_ || !lens_->settings.target) return;
+  if (lens_->path.userChose) {
+    setLensPathGoal(LensPathKind::kUser, lens_->path.userPath, now);
+    return;
+  }
+  const LensPathJob job = *lensPathJob(true, true, groupFor);
+  forgetLensPathAnswers();
+  LensPath path;
+  try {
+    path = lensPathService_->resolveNow(*lensPathSlot_, job, [&](const LensPathJob& j) {
+      LensPathGridSolver solver;
+      if (solverFor) {
+        try {
+          solver = solverFor(*j.volume);
+        } catch (const std::exception&) {
+          solver = {};
+        }
+      }
+      return computeLensPath(j, solver);
+    });
+  } catch (const LensPathError&) {
+    setLensPathGoal(LensPathKind::kStraight, {}, now);
+    return;
+  }
+  useLensPath(path, now);
 }
 
 void SessionController::advanceLensPathFade(Clock::time_point now) {
@@ -243,6 +337,8 @@ void SessionController::applyLensSelect(std::uint64_t id, const protocol::LensSe
     lens_ = LensState{selection.lens->settings, fovAuto, false, {}};
     rememberGap();
     lensPathNeedsChoice_ = false;  // the pick's axis: straight, and free up to the target
+    lensPathStillDue_ = false;
+    forgetLensPathAnswers();
     lastResolveAt_ = now;
     lensNeedsResolve_ = false;
     progress_ = 0.f;
@@ -332,6 +428,7 @@ void SessionController::apply(const protocol::SessionCommand& command, Clock::ti
             lens.path.userChose = !c.path.isAuto;
             lens.path.userPath.clear();
             for (const auto& p : c.path.waypoints) lens.path.userPath.push_back(toRender(p));
+            forgetLensPathAnswers();
             if (lens.path.userChose) {
               // The user's own path shows at once, as given.
               lens.path.kind = LensPathKind::kUser;
@@ -448,7 +545,8 @@ FramePlan SessionController::plan(bool interactive, Clock::time_point now) {
   return p;
 }
 
-StepOutput SessionController::step(Clock::time_point now, const LensPathSolverFor& solverFor) {
+StepOutput SessionController::step(Clock::time_point now, const LensPathSolverFor& solverFor,
+                                   const LensPathGroupFor& groupFor) {
   StepOutput out;
   std::vector<Queued> queued;
   std::vector<std::string> removed;
@@ -514,18 +612,32 @@ StepOutput SessionController::step(Clock::time_point now, const LensPathSolverFo
 
   // The automatic path follows the camera, the target and the transfer function on every frame; its grid search
   // runs at most every lensPathSearchInterval while input continues (the frames in between keep the last path),
-  // and may always run before the still frame.
-  if (lensPathNeedsChoice_ && kind != FrameKind::kNone) {
-    const bool allowSearch = kind == FrameKind::kStill || !lastLensPathSearchAt_ ||
-                             now - *lastLensPathSearchAt_ >= timing_.lensPathSearchInterval;
+  // and may always run before the still frame. With a path service the choice runs on its path workers: the
+  // frame shows the path in use and a later one the answer; the still frame has the path for its own eye.
+  if (kind != FrameKind::kNone) {
     try {
-      chooseLensPathNow(now, allowSearch, solverFor);
+      if (!lensPathService_) {
+        if (lensPathNeedsChoice_) {
+          chooseLensPathNow(now, kind == FrameKind::kStill || lensPathSearchAllowed(now), solverFor);
+        }
+      } else if (lens_ && !lens_->closing) {
+        takeLensPathAnswer(now);
+        if (kind == FrameKind::kStill && (lensPathNeedsChoice_ || lensPathStillDue_)) {
+          resolveLensPathForStill(now, solverFor, groupFor);
+        } else if (lensPathNeedsChoice_) {
+          requestLensPath(now, groupFor);
+        }
+      }
     } catch (const std::exception& e) {
       lensPathNeedsChoice_ = false;
+      lensPathStillDue_ = false;
       out.replies.push_back(
           protocol::errorMessageJson(protocol::ProtocolError(ec::kRenderFailed, e.what()), lastCommandId_).dump());
     }
   }
+  // A still frame is what the session settles on (and what a bag's audit trail records): when its path changed,
+  // the fade runs first and the still frame follows it.
+  if (kind == FrameKind::kStill && lensPathFading()) kind = FrameKind::kInteractive;
   if (kind != FrameKind::kNone && lens_ && !lens_->closing) advanceLensPathFade(now);
 
   // The automatic standoff and field of view cost a search on the CPU. While the user moves the camera or steers

@@ -15,6 +15,7 @@
 #include "render/frame.h"
 #include "render/lens/lens_path.h"
 #include "render/view/render_view.h"
+#include "session/lens_path_service.h"
 #include "session/service_limits.h"
 #include "session/volume_registry.h"
 
@@ -53,6 +54,8 @@ class SessionController {
   // The solver of the lens path search for a volume: the backend's where the volume is resident (on the card for
   // CUDA); an empty solver means the CPU's.
   using LensPathSolverFor = std::function<LensPathGridSolver(const VolumeRecord&)>;
+  // The device group whose card may solve the session's lens path searches on a path worker (-1: the host).
+  using LensPathGroupFor = std::function<int(const VolumeRecord&)>;
 
   SessionController(VolumeLookup lookup, protocol::ProtocolLimits limits, SessionTiming timing);
 
@@ -61,18 +64,27 @@ class SessionController {
   void volumeRemoved(const std::string& id);
   bool hasQueuedInput() const;
 
+  // The automatic lens path is computed on `service`'s path workers instead of in the frame (null, the
+  // default: in the frame, on the caller's thread). Call before the first step; the service outlives the steps.
+  void useLensPathService(LensPathService* service);
+
   // Not thread-safe with itself (the render service never runs a client twice at once). `solverFor` is called
-  // only when a lens path search may run, during the call.
-  StepOutput step(Clock::time_point now, const LensPathSolverFor& solverFor = {});
+  // only when a lens path search may run in the call (in the frame, or the still frame's own), `groupFor` when a
+  // request goes to the path workers; both during the call.
+  StepOutput step(Clock::time_point now, const LensPathSolverFor& solverFor = {},
+                  const LensPathGroupFor& groupFor = {});
 
   // For tests and stats; call only between steps.
   bool isOpen() const { return volume_ != nullptr; }
   bool lensOpen() const { return lens_.has_value(); }
   bool animating() const { return animation_.active; }
   float lensProgress() const { return progress_; }
-  // The open lens's path: what it uses (the fade's goal), and how many grid searches have run for it.
+  // The open lens's path: what it uses (the fade's goal), and how many grid searches the paths it took came from
+  // (with a path service, a search shared with other sessions counts for each).
   std::optional<LensPathKind> lensPathKind() const;
   std::uint64_t lensPathSearches() const { return lensPathSearches_; }
+  // With a path service: whether the path in use is the one for the current eye exactly (the still frame's).
+  bool lensPathExact() const { return !lensPathStillDue_ && !lensPathNeedsChoice_; }
 
  private:
   struct Queued {
@@ -118,6 +130,20 @@ class SessionController {
   void rememberGap();
   // The automatic path for the current eye, target and transfer function; the grid search only when allowed.
   void chooseLensPathNow(Clock::time_point now, bool allowSearch, const LensPathSolverFor& solverFor);
+  // What the path is for now: the eye exact or rounded (lensPathEye). Null without an automatic path to choose.
+  std::optional<LensPathJob> lensPathJob(bool exactEye, bool allowSearch, const LensPathGroupFor& groupFor) const;
+  bool lensPathSearchAllowed(Clock::time_point now) const;
+  // Takes a chosen path into use: the search's count, a deferred search kept for later, else the goal (a
+  // kNoFreePath answer keeps the last free path).
+  void useLensPath(const LensPath& path, Clock::time_point now);
+  // With a path service: the newest answer for the lens as it is, taken into use; a request for the current eye
+  // (never waits); the still frame's path for its own eye (waits for it, or computes it here).
+  void takeLensPathAnswer(Clock::time_point now);
+  void requestLensPath(Clock::time_point now, const LensPathGroupFor& groupFor);
+  void resolveLensPathForStill(Clock::time_point now, const LensPathSolverFor& solverFor,
+                               const LensPathGroupFor& groupFor);
+  // A path the user chose, or one no answer still under way may replace.
+  void forgetLensPathAnswers() { lensPathShownSequence_ = ++lensPathSequence_; }
   void setLensPathGoal(LensPathKind kind, const std::vector<Vec3f>& waypoints, Clock::time_point now);
   bool lensPathFading() const;
   void advanceLensPathFade(Clock::time_point now);
@@ -143,6 +169,11 @@ class SessionController {
   std::optional<LensState> lens_;
   bool lensNeedsResolve_ = false;
   bool lensPathNeedsChoice_ = false;
+  LensPathService* lensPathService_ = nullptr;
+  std::shared_ptr<LensPathService::Slot> lensPathSlot_;
+  std::uint64_t lensPathSequence_ = 0;       // of the newest request
+  std::uint64_t lensPathShownSequence_ = 0;  // of the answer in use: older ones are dropped
+  bool lensPathStillDue_ = false;            // the path in use was chosen for a rounded eye
   std::optional<Clock::time_point> lastLensPathSearchAt_;
   std::uint64_t lensPathSearches_ = 0;
   Clock::time_point nextFadeFrameAt_{};

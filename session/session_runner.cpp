@@ -46,7 +46,9 @@ SessionRunner::SessionRunner(VolumeRegistry& volumes, RenderService& render, Met
           [&volumes, mayOpen = std::move(mayOpen)](const std::string& id) {
             return mayOpen && !mayOpen(id) ? VolumeHandle{} : volumes.find(id);
           },
-          limits, timing) {}
+          limits, timing) {
+  if (timing.lensPathWorkers != 0) controller_.useLensPathService(render.lensPaths(lensPathServiceSettings(timing)));
+}
 
 SessionDelivery SessionRunner::runOnWorker(WorkerContext& worker, RenderClient& client) {
   // The lens path search runs where the session's volume is resident: on this worker's backend when the session
@@ -55,7 +57,11 @@ SessionDelivery SessionRunner::runOnWorker(WorkerContext& worker, RenderClient& 
     if (render_.bindSession(client, volume.loaded) != worker.groupIndex) return {};
     return lensPathGridSolverOn(worker.backend, volume.loaded);
   };
-  StepOutput step = controller_.step(Clock::now(), solverFor);
+  // On the path workers, the search runs on the card of the session's group, with the path workers' own contexts.
+  const SessionController::LensPathGroupFor groupFor = [&](const VolumeRecord& volume) {
+    return render_.bindSession(client, volume.loaded);
+  };
+  StepOutput step = controller_.step(Clock::now(), solverFor, groupFor);
   SessionDelivery out;
   if (deferredPlan_) {
     // A frame planned on another group's worker; a newer plan replaces it but keeps its oldest input.

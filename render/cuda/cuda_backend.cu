@@ -280,6 +280,13 @@ class DeviceVolumeStore {
     return entry;
   }
 
+  // The volume's textures when it is resident, else null (nothing is uploaded).
+  std::shared_ptr<const DeviceVolume> findResident(const LoadedVolume& volume) const {
+    std::lock_guard lock(mutex_);
+    const auto it = volumes_.find(&volume);
+    return it == volumes_.end() ? nullptr : it->second;
+  }
+
   void remove(const LoadedVolume& volume) {
     std::shared_ptr<DeviceVolume> entry;
     {
@@ -331,6 +338,39 @@ class DeviceVolumeStore {
   GradientMode gradientMode_;
   mutable std::mutex mutex_;
   std::map<const LoadedVolume*, std::shared_ptr<DeviceVolume>> volumes_;
+};
+
+// Lens path grids solved on the card beside the render contexts: a stream and solver buffers of its own, the
+// volumes of the device's store. A volume that is not resident (removed meanwhile) is refused, never uploaded.
+class CudaLensPathContext final : public LensPathContext {
+ public:
+  explicit CudaLensPathContext(std::shared_ptr<DeviceVolumeStore> store)
+      : store_(std::move(store)), device_(store_->device()) {
+    UNVEIL_CUDA_CHECK(cudaSetDevice(device_));
+    UNVEIL_CUDA_CHECK(cudaStreamCreateWithFlags(&stream_, cudaStreamNonBlocking));
+    solver_ = std::make_unique<CudaLensPathSolver>(device_, stream_);
+  }
+  ~CudaLensPathContext() override {
+    solver_.reset();
+    cudaSetDevice(device_);
+    cudaStreamDestroy(stream_);
+  }
+  CudaLensPathContext(const CudaLensPathContext&) = delete;
+  CudaLensPathContext& operator=(const CudaLensPathContext&) = delete;
+
+  LensPathGridField solve(const LoadedVolume& volume, const LensPathGridProblem& problem) override {
+    UNVEIL_CUDA_CHECK(cudaSetDevice(device_));
+    const std::shared_ptr<const DeviceVolume> dv = store_->findResident(volume);  // held until the solve is done
+    if (!dv) throw BackendError("volume '" + volume.id + "' is not resident on cuda:" + std::to_string(device_));
+    const CudaPathVolume v{static_cast<std::uint64_t>(dv->pointTexture), volume.volume.type(), volume.volume.dims()};
+    return solver_->solve(v, problem);
+  }
+
+ private:
+  std::shared_ptr<DeviceVolumeStore> store_;
+  int device_;
+  cudaStream_t stream_ = nullptr;
+  std::unique_ptr<CudaLensPathSolver> solver_;
 };
 
 class CudaBackend final : public RenderBackend {
@@ -452,6 +492,9 @@ class CudaBackend final : public RenderBackend {
     if (!lensPath_) lensPath_ = std::make_unique<CudaLensPathSolver>(device_, stream_);
     const CudaPathVolume v{static_cast<std::uint64_t>(dv->pointTexture), volume.volume.type(), volume.volume.dims()};
     return lensPath_->solve(v, problem);
+  }
+  std::unique_ptr<LensPathContext> makeLensPathContext() const override {
+    return std::make_unique<CudaLensPathContext>(store_);
   }
   CudaPathTiming lastLensPathTiming() const { return lensPath_ ? lensPath_->lastTiming() : CudaPathTiming{}; }
 

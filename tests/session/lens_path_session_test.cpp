@@ -1,16 +1,22 @@
 // A session's automatic lens path: the gap kept when the lens opens, the path chosen while the camera orbits and
-// reported in `state`, the user's path winning, no free path, and the search's throttle (an injected clock).
+// reported in `state`, the user's path winning, no free path, and the search's throttle (an injected clock); with
+// path workers, frames that keep the path in use while its search runs, the still frame's own path, searches
+// shared between sessions and a waiting search replaced (searches held at a gate: orders, not timings).
 #include <gtest/gtest.h>
 
 #include <algorithm>
 #include <cmath>
+#include <condition_variable>
+#include <mutex>
 #include <set>
+#include <thread>
 
 #include "protocol/json_guard.h"
 #include "protocol/view_json.h"
 #include "render/core/camera.h"
 #include "render/demo/gap_scenes.h"
 #include "session/frame_pipeline.h"
+#include "session/lens_path_service.h"
 #include "session/session_controller.h"
 #include "session/view_conversion.h"
 
@@ -40,10 +46,13 @@ json cameraSetCommand(const CameraSettings& camera, std::uint64_t id) {
 // A session on one volume, stepped with its own clock.
 class LensPathSession {
  public:
-  LensPathSession(std::shared_ptr<VolumeRecord> volume, SessionTiming timing = {})
+  LensPathSession(std::shared_ptr<VolumeRecord> volume, SessionTiming timing = {},
+                  LensPathService* paths = nullptr)
       : volume_(std::move(volume)),
         controller_([this](const std::string& id) { return id == volume_->id ? volume_ : nullptr; },
-                    protocol::ProtocolLimits{}, timing) {}
+                    protocol::ProtocolLimits{}, timing) {
+    controller_.useLensPathService(paths);
+  }
 
   void send(const json& command) {
     // As a client sends it: text (the parser reads integers as JSON text gives them).
@@ -54,6 +63,7 @@ class LensPathSession {
   // One step at `now`, keeping the last state, the last full-size (still) frame and the replies.
   StepOutput step() {
     StepOutput out = controller_.step(now_);
+    if (out.frame) lastFrame_ = out.frame;
     if (out.state) lastState_ = json::parse(*out.state);
     if (out.frame && out.frame->view.width == kSizePx) lastStill_ = out.frame;
     if (out.frame && out.frame->view.lens) framePaths_.push_back(out.frame->view.lens->path);
@@ -100,6 +110,7 @@ class LensPathSession {
   SessionController& controller() { return controller_; }
   const json& state() const { return lastState_; }
   const std::optional<FramePlan>& still() const { return lastStill_; }
+  const std::optional<FramePlan>& lastFrame() const { return lastFrame_; }
   const std::vector<json>& replies() const { return replies_; }
   std::vector<std::vector<Vec3f>>& framePaths() { return framePaths_; }
 
@@ -110,6 +121,7 @@ class LensPathSession {
   std::uint64_t id_ = 0;
   json lastState_;
   std::optional<FramePlan> lastStill_;
+  std::optional<FramePlan> lastFrame_;
   std::vector<json> replies_;
   std::vector<std::vector<Vec3f>> framePaths_;
 };
@@ -368,6 +380,188 @@ TEST(LensPathSessionSearch, SearchesAreThrottledWhileTheCameraMoves) {
   burst(0ms, inBurst, afterBurst);
   EXPECT_EQ(inBurst, 10u);
   EXPECT_EQ(SessionTiming{}.lensPathSearchInterval, 100ms) << "the documented default";
+}
+
+// Path workers whose computations wait at a gate until the test opens it; each then computes the real path. The
+// eyes they were asked for are recorded in order.
+class GatedPaths {
+ public:
+  explicit GatedPaths(std::size_t cacheEntries = 64)
+      : service_({.workers = 1, .cacheEntries = cacheEntries}, [this](const LensPathJob& job, int) {
+          {
+            std::unique_lock lock(mutex_);
+            eyes_.push_back(job.key.eyeMm);
+            changed_.notify_all();
+            changed_.wait(lock, [&] { return open_; });
+          }
+          return computeLensPath(job);
+        }) {}
+  ~GatedPaths() { open(); }  // before the service joins its worker
+
+  LensPathService& service() { return service_; }
+  void open() {
+    const std::lock_guard lock(mutex_);
+    open_ = true;
+    changed_.notify_all();
+  }
+  // A bound of a minute only guards against a hang.
+  bool waitStarted(std::size_t n) {
+    std::unique_lock lock(mutex_);
+    return changed_.wait_for(lock, 60s, [&] { return eyes_.size() >= n; });
+  }
+  bool waitComputed(std::uint64_t n) {
+    for (int i = 0; i < 60'000; ++i) {
+      if (service_.counters().computed >= n) return true;
+      std::this_thread::sleep_for(1ms);
+    }
+    return false;
+  }
+  std::vector<Vec3f> eyes() {
+    const std::lock_guard lock(mutex_);
+    return eyes_;
+  }
+
+ private:
+  std::mutex mutex_;
+  std::condition_variable changed_;
+  bool open_ = false;
+  std::vector<Vec3f> eyes_;
+  LensPathService service_;  // last: destroyed first, after the destructor opened the gate
+};
+
+bool sameEye(Vec3f a, Vec3f b) { return a.x == b.x && a.y == b.y && a.z == b.z; }
+
+json orbit(LensPathSession& session, double degrees) {
+  return {{"type", "camera"}, {"id", session.nextId()}, {"orbit", {degrees, 0}}};
+}
+
+// The frame after a camera move renders with the path in use (the straight axis of the pick) while the search for
+// its eye is held; once that search is done, the next frame takes its answer.
+TEST_F(GapSceneSession, AFrameShowsThePathInUseWhileTheSearchForItsEyeRuns) {
+  GatedPaths paths;
+  LensPathSession session(volume_, {}, &paths.service());
+  session.open(scene_->camera, scene_->transferFunction);
+  session.pickAt(scene_->targetCenterMm);
+  ASSERT_EQ(session.pathKind(), "straight");
+  EXPECT_TRUE(paths.eyes().empty()) << "the pick's axis needs no search";
+
+  session.send(orbit(session, 15));
+  const StepOutput moved = session.step();
+  ASSERT_TRUE(moved.frame.has_value()) << "the frame does not wait for the search";
+  ASSERT_TRUE(moved.frame->view.lens.has_value());
+  EXPECT_TRUE(moved.frame->view.lens->path.empty()) << "the path in use: the straight axis";
+  ASSERT_TRUE(paths.waitStarted(1));
+  EXPECT_EQ(session.controller().lensPathKind(), LensPathKind::kStraight);
+  EXPECT_FALSE(session.controller().lensPathExact());
+
+  paths.open();
+  ASSERT_TRUE(paths.waitComputed(1));
+  session.advance(20ms);
+  session.send(orbit(session, 0.1));
+  const StepOutput next = session.step();
+  ASSERT_TRUE(next.frame.has_value());
+  EXPECT_EQ(session.pathKind(), "through-gap") << "15 degrees from the pick: the kept gap, from the search's answer";
+  session.settle();
+  EXPECT_EQ(session.pathKind(), "through-gap");
+  EXPECT_TRUE(session.controller().lensPathExact());
+}
+
+// The still frame shows the path for its own eye, exactly: computed in its turn (the interactive requests were
+// for rounded eyes) and kept where another session may find it.
+TEST_F(GapSceneSession, TheStillFrameHasThePathForItsOwnEye) {
+  GatedPaths paths;
+  LensPathSession session(volume_, {}, &paths.service());
+  session.open(scene_->camera, scene_->transferFunction);
+  session.pickAt(scene_->targetCenterMm);
+  ASSERT_TRUE(session.still().has_value());
+  const Vec3f eyeAtPick = session.still()->view.camera.eye;
+  const Vec3f target = *session.still()->view.lens->target;
+  paths.open();
+  session.send(orbit(session, 15));
+  session.settle();
+  ASSERT_TRUE(session.still().has_value());
+  const FramePlan& still = *session.still();
+  ASSERT_TRUE((still.flags & protocol::FrameHeader::kStill) != 0);
+  const Vec3f eye = still.view.camera.eye;
+  ASSERT_FALSE(sameEye(eye, lensPathEye(volume_->loaded.volume, eye)))
+      << "the test needs an eye that rounding moves, or it could not tell the two apart";
+
+  // The still frame's key, rebuilt from outside: its exact eye, the pick's gap.
+  LensPathJob job;
+  job.volume = volume_;
+  job.key.volume = volume_.get();
+  job.key.eyeMm = eye;
+  job.key.targetMm = target;
+  job.key.transferFunction = still.view.transferFunction.points;
+  job.key.gap = findLensGap(volume_->loaded, still.view.transferFunction, eyeAtPick, target);
+  const auto probe = paths.service().openSlot();
+  const std::optional<LensPath> kept = paths.service().request(*probe, job, 1);
+  ASSERT_TRUE(kept.has_value()) << "the still frame computed the path for its exact eye";
+  EXPECT_GE(paths.service().counters().computedHere, 1u);
+  const LensPath expected = computeLensPath(job);
+  ASSERT_EQ(still.view.lens->path.size(), expected.waypoints.size());
+  for (std::size_t i = 0; i < expected.waypoints.size(); ++i) {
+    EXPECT_TRUE(sameEye(still.view.lens->path[i], expected.waypoints[i])) << i;
+  }
+  EXPECT_EQ(session.pathKind(), lensPathKindName(expected.kind));
+}
+
+// Two sessions on one bag that move the same way: the second joins the first's search (held at the gate) and finds
+// the first's still frame path kept: two computations where each alone would make two.
+TEST_F(GapSceneSession, TwoSessionsLookingAtOneBagTheSameWayShareTheirSearches) {
+  GatedPaths paths;
+  LensPathSession a(volume_, {}, &paths.service());
+  LensPathSession b(volume_, {}, &paths.service());
+  for (LensPathSession* s : {&a, &b}) {
+    s->open(scene_->camera, scene_->transferFunction);
+    s->pickAt(scene_->targetCenterMm);
+  }
+  a.send(orbit(a, 15));
+  a.step();
+  ASSERT_TRUE(paths.waitStarted(1));
+  b.send(orbit(b, 15));
+  b.step();
+  EXPECT_EQ(paths.service().counters().joined, 1u) << "the same bag, eye, target and gap: one search";
+  a.settle();
+  b.settle();
+  const LensPathService::Counters counters = paths.service().counters();
+  EXPECT_EQ(counters.computedHere, 1u) << "a's still frame; b's found it kept";
+  EXPECT_EQ(counters.cacheHits, 1u);
+  paths.open();
+  ASSERT_TRUE(paths.waitComputed(2));
+  EXPECT_EQ(paths.service().counters().computed, 2u);
+  EXPECT_EQ(paths.eyes().size(), 1u) << "one search went to the path worker";
+  ASSERT_TRUE(a.still().has_value() && b.still().has_value());
+  EXPECT_EQ(a.still()->view.lens->path.size(), b.still()->view.lens->path.size());
+  EXPECT_EQ(a.pathKind(), b.pathKind());
+}
+
+// While a session's search is held, its next moves wait, each replacing the one before: only the newest runs.
+TEST_F(GapSceneSession, ANewerMoveReplacesTheWaitingSearch) {
+  GatedPaths paths;
+  LensPathSession session(volume_, {}, &paths.service());
+  session.open(scene_->camera, scene_->transferFunction);
+  session.pickAt(scene_->targetCenterMm);
+  session.send(orbit(session, 15));
+  session.step();
+  ASSERT_TRUE(paths.waitStarted(1));
+  std::vector<Vec3f> eyes;
+  for (int i = 0; i < 2; ++i) {
+    session.advance(20ms);
+    session.send(orbit(session, 1));
+    const StepOutput out = session.step();
+    ASSERT_TRUE(out.frame.has_value()) << "every move renders, the search held or not";
+    eyes.push_back(lensPathEye(volume_->loaded.volume, out.frame->view.camera.eye));
+  }
+  EXPECT_EQ(paths.service().counters().replaced, 1u);
+  paths.open();
+  ASSERT_TRUE(paths.waitComputed(2));
+  const std::vector<Vec3f> asked = paths.eyes();
+  ASSERT_EQ(asked.size(), 2u);
+  EXPECT_TRUE(sameEye(asked[1], eyes[1])) << "the newest move's eye";
+  EXPECT_FALSE(sameEye(asked[1], eyes[0]));
+  session.settle();
+  EXPECT_EQ(session.pathKind(), "through-gap");
 }
 
 }  // namespace
