@@ -80,7 +80,8 @@ Screening (README "Screening", docs/screening-store.md):
   --store SPEC         the store instead: sqlite:PATH, a postgresql:// URL or a libpq conninfo (several servers
                        on one PostgreSQL share the queue; give them one shared --state-dir for uploads)
   --inbox DIR          take every scan that appears in DIR once it stops growing (names starting with '.' are
-                       left alone); a scan that does not load is kept as a rejected bag, never retried
+                       left alone); a scan that does not load is kept as a rejected bag, never retried, and
+                       so is one whose name is not printable UTF-8 of at most 200 bytes (under its escaped name)
   --lease-s N          how long a screener holds a bag without renewing it (default 120)
   --max-resident-bags N bags whose volume stays loaded at once (default 8); decided bags leave at once
   --prefetch-bags N    the first N queued level-1 bags are loaded before anyone asks, into free room only

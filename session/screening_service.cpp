@@ -17,6 +17,7 @@
 #include "protocol/errors.h"
 #include "protocol/json_guard.h"
 #include "protocol/session_messages.h"
+#include "protocol/text_escape.h"
 #include "render/image/image.h"
 #include "render/io/volume_loader.h"
 #include "render/tip/materials.h"
@@ -76,8 +77,10 @@ int statusFor(StoreErrorCode code) {
   throw ApiError(statusFor(e.code()), screening::toString(e.code()), e.what());
 }
 
-// The loader's message as a rejected bag keeps it: within the store's bound, cut on a UTF-8 boundary.
-std::string rejectReason(std::string message) {
+// The loader's message as a rejected bag keeps it: escaped (it may quote the file's name or its bytes, which the
+// store refuses as they are), within the store's bound, cut on a UTF-8 boundary.
+std::string rejectReason(const std::string& text) {
+  std::string message = protocol::escapeLogText(text);
   if (message.empty()) message = "the scan does not load";
   if (message.size() > screening::kMaxRejectReasonBytes) {
     std::size_t cut = screening::kMaxRejectReasonBytes;
@@ -85,6 +88,28 @@ std::string rejectReason(std::string message) {
     message.resize(cut);
   }
   return message;
+}
+
+// Why an inbox name cannot be a bag's file, or nullopt when it can.
+std::optional<std::string> inboxNameProblem(const std::string& name) {
+  if (auto reason = protocol::unprintableReason(name)) return reason;
+  if (name.size() > ScreeningSettings::kMaxInboxNameBytes) {
+    return "is " + std::to_string(name.size()) + " bytes long, more than " +
+           std::to_string(ScreeningSettings::kMaxInboxNameBytes);
+  }
+  return std::nullopt;
+}
+
+// The path a bag with an unusable name is kept under: the inbox and the escaped name. Escaping is one-to-one, so
+// two such files never share a bag; a file whose real name is another's escaped name is taken for that bag.
+std::string storedPathOfUnusableName(const fs::path& root, const std::string& name) {
+  std::string escaped = protocol::escapeBytes(name);
+  if (escaped.size() > ScreeningSettings::kMaxEscapedInboxNameBytes) {
+    std::size_t cut = ScreeningSettings::kMaxEscapedInboxNameBytes;
+    while (cut > 0 && (static_cast<unsigned char>(escaped[cut]) & 0xC0) == 0x80) --cut;
+    escaped.resize(cut);
+  }
+  return (root / escaped).string();
 }
 
 std::string randomHex(std::size_t bytes) {
@@ -243,6 +268,11 @@ ScreeningService::ScreeningService(ScreeningSettings settings, Services& service
     inboxRoot_ = fs::canonical(settings_.inboxDir, error);
     if (error || !fs::is_directory(inboxRoot_, error)) {
       throw StoreError(StoreErrorCode::kInvalidInput, "the inbox " + settings_.inboxDir.string() + " is not a folder");
+    }
+    if (inboxRoot_.native().size() > ScreeningSettings::kMaxInboxRootBytes) {
+      throw StoreError(StoreErrorCode::kInvalidInput,
+                       "the inbox's path is " + std::to_string(inboxRoot_.native().size()) + " bytes long; at most " +
+                           std::to_string(ScreeningSettings::kMaxInboxRootBytes) + " leave room for its files' names");
     }
   }
   spdlog::info("screening store: {} (schema {}), lease {} s, at most {} bag(s) resident{}", store_->describe(),
@@ -501,20 +531,35 @@ int ScreeningService::scanInbox() {
   }
   int added = 0;
   for (const fs::path& p : ready) {
+    // A name is bytes: only printable UTF-8 of a bounded length is a bag's path and goes into a log line as it is.
     const std::string key = p.string();
+    const std::string name = p.filename().native();
+    const std::optional<std::string> problem = inboxNameProblem(name);
+    const std::string stored = problem ? storedPathOfUnusableName(inboxRoot_, name) : key;
     try {
-      if (!store_->findBagByPath(key)) {
-        intake(p);
+      if (!store_->findBagByPath(stored)) {
+        if (problem) {
+          rejectName(p, stored, *problem);
+        } else {
+          intake(p);
+        }
         ++added;
       }
       inboxTaken_[key] = true;
       seen.erase(key);
     } catch (const StoreError& e) {
-      // Not taken: the next listing tries again (the store may be back by then).
-      spdlog::warn("inbox {}: {}", key, e.what());
+      if (e.code() == StoreErrorCode::kInvalidInput) {
+        // The store refuses this file's record for good: said once, not tried again while the file stays.
+        spdlog::warn("inbox: {} not taken: {}", protocol::quoteBytes(name), e.what());
+        inboxTaken_[key] = true;
+        seen.erase(key);
+      } else {
+        // Not taken: the next listing tries again (the store may be back by then).
+        spdlog::warn("inbox: {}: {}", protocol::quoteBytes(name), e.what());
+      }
     } catch (const VolumeMemoryError& e) {
       // Not taken either: the memory of the volumes being screened is freed as bags are decided.
-      spdlog::warn("inbox {}: not taken yet, {}", key, e.what());
+      spdlog::warn("inbox: {} not taken yet, {}", protocol::quoteBytes(name), e.what());
     }
   }
   for (auto& [key, file] : seen) {
@@ -546,11 +591,26 @@ void ScreeningService::intake(const fs::path& path) {
   }
   if (reason.empty()) {
     const screening::Bag added = store_->addBag(bag, inbox, nowMs());
-    spdlog::info("inbox: {} queued as bag {}", path.filename().string(), added.id);
+    spdlog::info("inbox: {} queued as bag {}", protocol::quoteBytes(path.filename().native()), added.id);
   } else {
     const screening::Bag added = store_->addRejectedBag(bag, reason, inbox, nowMs());
-    spdlog::warn("inbox: {} rejected as bag {}: {}", path.filename().string(), added.id, reason);
+    spdlog::warn("inbox: {} rejected as bag {}: {}", protocol::quoteBytes(path.filename().native()), added.id, reason);
   }
+}
+
+void ScreeningService::rejectName(const fs::path& path, const std::string& storedPath, const std::string& problem) {
+  const VolumeFormat* format = findVolumeFormat(path);
+  screening::NewBag bag;
+  bag.source = screening::BagSource::kInbox;
+  bag.filePath = storedPath;
+  bag.format = format != nullptr ? format->name : "unknown";
+  const std::string reason = rejectReason(
+      "the file name " + protocol::quoteBytes(path.filename().native()) + " " + problem +
+      "; rename it to printable UTF-8 of at most " + std::to_string(ScreeningSettings::kMaxInboxNameBytes) +
+      " bytes to have it screened");
+  const screening::Bag added =
+      store_->addRejectedBag(bag, reason, screening::Actor{"inbox", screening::Role::kSystem}, nowMs());
+  spdlog::warn("inbox: rejected as bag {}: {}", added.id, reason);
 }
 
 fs::path ScreeningService::confinementFor(const screening::Bag& bag) const {

@@ -21,6 +21,7 @@
 
 #include "protocol/screening_messages.h"
 #include "render/tip/projection.h"
+#include "screening/limits.h"
 #include "screening/screening_store.h"
 #include "session/access.h"
 #include "session/api_services.h"
@@ -48,6 +49,15 @@ struct ScreeningSettings {
   static constexpr std::chrono::milliseconds kDefaultInboxPoll{500};
   static constexpr int kDefaultInboxStableScans = 2;
   static constexpr std::size_t kMaxInboxEntriesPerScan = 10'000;
+  // A name in the inbox is a bag's file only as printable UTF-8 of at most this many bytes; any other name (a
+  // line break or another control character, bytes that are not UTF-8, a longer name) becomes a rejected bag
+  // under its escaped name (protocol::escapeBytes), once, without its scan being read.
+  static constexpr std::size_t kMaxInboxNameBytes = 200;
+  // The escaped name kept for such a bag is cut to this many bytes (four for each byte of the longest name a
+  // Linux file system holds); the inbox's own path may be at most kMaxInboxRootBytes long so that it fits the
+  // store's bound on a bag's path.
+  static constexpr std::size_t kMaxEscapedInboxNameBytes = 4 * 255;
+  static constexpr std::size_t kMaxInboxRootBytes = screening::kMaxFilePathBytes - 1 - kMaxEscapedInboxNameBytes;
   static constexpr std::chrono::milliseconds kDefaultSweepInterval{1000};
   // Bags whose scan no longer loads (the file went away) are rejected and the next one taken, this many a claim.
   static constexpr int kMaxLoadAttemptsPerClaim = 8;
@@ -183,6 +193,9 @@ class ScreeningService {
 
   void run();
   void intake(const std::filesystem::path& path);
+  // A scan whose name cannot be a bag's file: kept as rejected under `storedPath` (the inbox and the escaped
+  // name), saying why and what to do.
+  void rejectName(const std::filesystem::path& path, const std::string& storedPath, const std::string& problem);
   // A folder of DICOM or DICOS slices in the inbox, as one scan: its file count and sizes, its newest time; nullopt
   // for a folder without slices or with a file still being written (a name starting with a dot).
   std::optional<InboxFile> seriesFolderState(const std::filesystem::path& folder) const;

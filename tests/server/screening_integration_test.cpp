@@ -150,6 +150,65 @@ TEST_F(ScreeningTest, InboxQueuesAGoodScanAndRejectsABrokenOneOnceWithTheLoaders
   EXPECT_EQ(call("GET", "/api/v1/bags", as("sam", "screener"))["queues"]["level1"]["queued"], 2);
 }
 
+// A file name is bytes: one with a line break, one that is not UTF-8 and one past the bound on names become
+// rejected bags under their escaped names, once (and not again after a restart), without their scans being read;
+// a name of exactly the bound is a bag like any other.
+TEST_F(ScreeningTest, InboxNamesThatCannotBeBagPathsAreRejectedOnceUnderTheirEscapedNames) {
+  const fs::path inbox = dir_.path() / "inbox";
+  fs::create_directories(inbox);
+  const std::string longest(session::ScreeningSettings::kMaxInboxNameBytes - 5, 'b');
+  const std::string tooLong(session::ScreeningSettings::kMaxInboxNameBytes - 4, 'c');
+  testing::writeFile(inbox / "line\nbreak.nrrd", testing::makeNrrdBytes(8));
+  testing::writeFile(inbox / "line\n2026-12-24 12:00:00.000 info forged.nrrd", testing::makeNrrdBytes(8));
+  testing::writeFile(inbox / "latin1-\xE9t\xE9.nrrd", testing::makeNrrdBytes(8));
+  testing::writeFile(inbox / (tooLong + ".nrrd"), testing::makeNrrdBytes(8));
+  testing::writeFile(inbox / (longest + ".nrrd"), testing::makeNrrdBytes(8));
+  ServerConfig c = config();
+  c.screening.inboxDir = inbox;
+  start(c);
+  screening().scanInbox();
+  screening().scanInbox();
+  json rejected;
+  ASSERT_TRUE(testing::waitUntil(
+      [&] {
+        rejected = call("GET", "/api/v1/bags?status=rejected", as("sue", "supervisor"));
+        return rejected["bags"].size() == 4;
+      },
+      10s))
+      << rejected.dump();
+  std::map<std::string, std::string> reasons;
+  for (const json& bag : rejected["bags"]) reasons[bag["fileName"]] = bag["rejectReason"];
+  ASSERT_EQ(reasons.count("line\\nbreak.nrrd"), 1u) << rejected.dump();
+  EXPECT_NE(reasons["line\\nbreak.nrrd"].find("line break"), std::string::npos) << reasons["line\\nbreak.nrrd"];
+  EXPECT_EQ(reasons.count("line\\n2026-12-24 12:00:00.000 info forged.nrrd"), 1u) << rejected.dump();
+  ASSERT_EQ(reasons.count("latin1-\\xe9t\\xe9.nrrd"), 1u) << rejected.dump();
+  EXPECT_NE(reasons["latin1-\\xe9t\\xe9.nrrd"].find("not valid UTF-8"), std::string::npos);
+  ASSERT_EQ(reasons.count(tooLong + ".nrrd"), 1u) << rejected.dump();
+  EXPECT_NE(reasons[tooLong + ".nrrd"].find("201 bytes long"), std::string::npos) << reasons[tooLong + ".nrrd"];
+  for (const auto& [name, reason] : reasons) {
+    EXPECT_EQ(reason.find('\n'), std::string::npos) << reason;
+    EXPECT_NE(reason.find("rename it"), std::string::npos) << reason;
+  }
+  const json queued = call("GET", "/api/v1/bags?status=queued", as("sue", "supervisor"));
+  ASSERT_EQ(queued["bags"].size(), 1u) << queued.dump();
+  EXPECT_EQ(queued["bags"][0]["fileName"], longest + ".nrrd");
+
+  for (int i = 0; i < 5; ++i) EXPECT_EQ(screening().scanInbox(), 0);
+  EXPECT_EQ(countAudit("bag.rejected"), 4);
+  server_.reset();
+  start(c);
+  EXPECT_EQ(screening().scanInbox(), 0);
+  EXPECT_EQ(screening().scanInbox(), 0);
+  EXPECT_EQ(countAudit("bag.rejected"), 4);
+  EXPECT_EQ(countAudit("bag.added"), 5);
+
+  // Renamed, the scan is taken like any other.
+  fs::rename(inbox / "line\nbreak.nrrd", inbox / "line-break.nrrd");
+  screening().scanInbox();
+  EXPECT_EQ(screening().scanInbox(), 1);
+  EXPECT_EQ(call("GET", "/api/v1/bags", as("sue", "supervisor"))["queues"]["level1"]["queued"], 2);
+}
+
 TEST_F(ScreeningTest, RestFlowWithRoles) {
   start(config());
   const Headers scanner = as("scanner-3", "automation");

@@ -1,5 +1,5 @@
 // `unveil serve` as a process: the serving line with the ephemeral port, JSON logs, and a clean exit on SIGTERM
-// with open sessions closed as going away.
+// with open sessions closed as going away; and the log formatters, which escape every message.
 #include <fcntl.h>
 #include <poll.h>
 #include <signal.h>
@@ -10,11 +10,18 @@
 #include <gtest/gtest.h>
 
 #include <chrono>
+#include <filesystem>
 #include <regex>
 #include <sstream>
+#include <thread>
 #include <string>
 #include <vector>
 
+#include <spdlog/details/log_msg.h>
+#include <spdlog/formatter.h>
+
+#include "protocol/text_escape.h"
+#include "server/logging.h"
 #include "server_test_util.h"
 #include "test_client.h"
 
@@ -160,6 +167,76 @@ TEST(ServeCommand, DecodesTheDataDirectoryInAChildOrInProcess) {
     ASSERT_EQ(list["volumes"].size(), 1u) << list.dump() << serve.stderrText();
     EXPECT_EQ(list["volumes"][0]["dims"], nlohmann::json::array({8, 8, 8}));
     EXPECT_EQ(serve.stop(SIGTERM, 15s), 0);
+  }
+}
+
+// Inbox names that would forge a log line (a line break and a timestamp) or are not UTF-8 are escaped in every
+// line of both log formats, and each is said once, not at every listing of the inbox.
+TEST(ServeCommand, InboxNamesAreEscapedInEveryLogLineOfBothFormats) {
+  const std::string forged = "x\n2026-12-24 12:00:00.000 error forged line.nrrd";
+  for (const std::string format : {"text", "json"}) {
+    testing::TempDir dir("serve-names-" + format);
+    const std::filesystem::path inbox = dir.path() / "inbox";
+    std::filesystem::create_directories(inbox);
+    testing::writeFile(inbox / forged, testing::makeNrrdBytes(8));
+    testing::writeFile(inbox / "latin1-\xE9t\xE9.nrrd", testing::makeNrrdBytes(8));
+    ServeProcess serve({"--port", "0", "--demo-size", "0", "--backend", "cpu", "--state-dir",
+                        (dir.path() / "state").string(), "--inbox", inbox.string(), "--log-format", format});
+    const std::uint16_t port = portOf(serve.readLine(20s));
+    ASSERT_NE(port, 0) << serve.stderrText();
+    ASSERT_TRUE(testing::waitUntil(
+        [&] {
+          const auto r = testing::httpRequest(port, "GET", "/api/v1/bags?status=rejected");
+          return r.status == 200 && nlohmann::json::parse(r.body)["bags"].size() == 2;
+        },
+        20s))
+        << serve.stderrText();
+    std::this_thread::sleep_for(1500ms);  // three more listings of the inbox (every 500 ms)
+    ASSERT_EQ(serve.stop(SIGTERM, 15s), 0);
+
+    const std::string log = serve.stderrText();
+    const std::regex textLine(R"(^\d{4}-\d\d-\d\d \d\d:\d\d:\d\d\.\d{3} (trace|debug|info|warning|error|critical) .*)");
+    std::istringstream lines(log);
+    int rejections = 0;
+    int escapedForged = 0;
+    for (std::string line; std::getline(lines, line);) {
+      EXPECT_FALSE(protocol::unprintableReason(line)) << format << ": " << line;
+      std::string message = line;
+      if (format == "json") {
+        const auto j = nlohmann::json::parse(line, nullptr, false);
+        ASSERT_FALSE(j.is_discarded()) << line;
+        message = j.value("message", "");
+        EXPECT_FALSE(protocol::unprintableReason(message)) << message;
+      } else {
+        EXPECT_TRUE(std::regex_match(line, textLine)) << "a line the server did not write: " << line;
+      }
+      rejections += message.find("rejected as bag") != std::string::npos ? 1 : 0;
+      escapedForged += message.find("\"x\\n2026-12-24 12:00:00.000 error forged line.nrrd\"") != std::string::npos ? 1 : 0;
+    }
+    EXPECT_EQ(rejections, 2) << format << ":\n" << log;
+    EXPECT_EQ(escapedForged, 1) << format << ":\n" << log;
+  }
+}
+
+// Whatever a caller puts into a message (here a raw line break, a forged line after it, bytes that are not UTF-8
+// and a right-to-left override), each format writes one line of printable UTF-8 that says it escaped.
+TEST(LogFormat, EveryMessageIsOneEscapedLineInBothFormats) {
+  const std::string payload = "inbox: x\n2026-12-24 12:00:00.000 error forged \xFF\xFE \xE2\x80\xAEtxt.exe";
+  const std::string escaped = "inbox: x\\n2026-12-24 12:00:00.000 error forged \\xff\\xfe \\u{202e}txt.exe";
+  for (const LogFormat format : {LogFormat::kText, LogFormat::kJson}) {
+    const auto formatter = makeLogFormatter(format);
+    const spdlog::details::log_msg msg("unveil", spdlog::level::warn, spdlog::string_view_t(payload.data(), payload.size()));
+    spdlog::memory_buf_t out;
+    formatter->format(msg, out);
+    const std::string line(out.data(), out.size());
+    ASSERT_FALSE(line.empty());
+    EXPECT_EQ(line.find('\n'), line.size() - 1) << line;
+    EXPECT_FALSE(protocol::unprintableReason(line.substr(0, line.size() - 1))) << line;
+    if (format == LogFormat::kJson) {
+      EXPECT_EQ(nlohmann::json::parse(line)["message"], escaped) << line;
+    } else {
+      EXPECT_NE(line.find(" warning " + escaped), std::string::npos) << line;
+    }
   }
 }
 
