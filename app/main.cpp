@@ -18,7 +18,7 @@ commands:
   tip          threat image projection: the threat library, pictures, a threat projected into a bag
   health       ask a running server for /api/v1/health (exit 0 when it is ok)
   token        make API tokens for `serve --auth tokens`, list who holds them
-  audit        verify the screening store's audit chain, or export its records as JSON lines
+  audit        verify the screening store's audit chain and tables, print its head, export its records
   decode       load one volume file under resource limits for the server (serve starts it)
   replay       render a bag's recorded still frames again and compare their pixel hashes
   help         this text

@@ -1,4 +1,4 @@
-// `unveil audit verify` and `unveil audit export` through the built executable, on SQLite and PostgreSQL stores.
+// `unveil audit verify`, `head` and `export` through the built executable, on SQLite and PostgreSQL stores.
 #include <gtest/gtest.h>
 #include <poll.h>
 #include <spawn.h>
@@ -143,6 +143,62 @@ TEST_F(AuditCommandTest, VerifyAnswersZeroForAnIntactChainAndNamesTheFirstBadRec
   EXPECT_NE(bad.out.find("BROKEN at record 5"), std::string::npos) << bad.out;
   EXPECT_NE(bad.out.find("\"user\":\"carol\""), std::string::npos) << "the bad record is printed: " << bad.out;
   EXPECT_NE(bad.out.find("4 records verified"), std::string::npos) << bad.out;
+}
+
+TEST_F(AuditCommandTest, VerifyNamesTheFirstRowThatDiffersFromTheChain) {
+  {
+    SqliteStore store(stateDir_ / kSqliteStoreFileName);
+    fill(store);
+  }
+  const Ran ok = runUnveil({"verify", "--state-dir", stateDir_.string()});
+  EXPECT_EQ(ok.exitCode, 0) << ok.out << ok.err;
+  EXPECT_NE(ok.out.find("tables verified: 3 bags, 2 decisions, 1 marks"), std::string::npos) << ok.out;
+
+  // bob's suspect (decision 2, record 7) turned clear, with the triggers out of the way.
+  sqlite3* db = nullptr;
+  ASSERT_EQ(sqlite3_open((stateDir_ / kSqliteStoreFileName).c_str(), &db), SQLITE_OK);
+  ASSERT_EQ(sqlite3_exec(db, "DROP TRIGGER decisions_no_update; UPDATE decisions SET verdict = 'clear' WHERE id = 2",
+                         nullptr, nullptr, nullptr),
+            SQLITE_OK);
+  sqlite3_close(db);
+  const Ran bad = runUnveil({"verify", "--state-dir", stateDir_.string()});
+  EXPECT_EQ(bad.exitCode, 1) << bad.out << bad.err;
+  EXPECT_NE(bad.out.find("tables DIFFER from the chain at decisions row id 2, column verdict"), std::string::npos)
+      << bad.out;
+  EXPECT_NE(bad.out.find("in the table: \"clear\""), std::string::npos) << bad.out;
+  EXPECT_NE(bad.out.find("in the chain: \"suspect\" (record 7)"), std::string::npos) << bad.out;
+  EXPECT_NE(bad.out.find("record as stored: {\"seq\":7,"), std::string::npos) << bad.out;
+}
+
+TEST_F(AuditCommandTest, HeadPrintsWhatALaterVerifyChecksAgainst) {
+  {
+    SqliteStore store(stateDir_ / kSqliteStoreFileName);
+    fill(store);
+  }
+  const Ran head = runUnveil({"head", "--state-dir", stateDir_.string(), "--json"});
+  ASSERT_EQ(head.exitCode, 0) << head.err;
+  const auto j = nlohmann::json::parse(head.out);
+  EXPECT_EQ(j.at("seq"), 10);
+  EXPECT_EQ(j.at("timeMs"), kT0 + 86'403'100);
+  EXPECT_EQ(j.at("time"), formatUtcMs(kT0 + 86'403'100));
+  const std::string hash = j.at("hash");
+  const Ran line = runUnveil({"head", "--state-dir", stateDir_.string()});
+  EXPECT_NE(line.out.find("audit head 10:" + hash), std::string::npos) << line.out;
+
+  const Ran kept = runUnveil({"verify", "--state-dir", stateDir_.string(), "--kept-head", "10:" + hash});
+  EXPECT_EQ(kept.exitCode, 0) << kept.out;
+  EXPECT_NE(kept.out.find("kept head found: record 10"), std::string::npos) << kept.out;
+  const Ran other = runUnveil({"verify", "--state-dir", stateDir_.string(), "--kept-head", "9:" + hash});
+  EXPECT_EQ(other.exitCode, 1) << other.out;
+  EXPECT_NE(other.out.find("kept head DIFFERS"), std::string::npos) << other.out;
+  const Ran later = runUnveil({"verify", "--state-dir", stateDir_.string(), "--kept-head", "11:" + hash});
+  EXPECT_EQ(later.exitCode, 1) << later.out;
+  EXPECT_NE(later.out.find("kept head NOT FOUND"), std::string::npos) << later.out;
+  for (const std::string& bad :
+       std::vector<std::string>{"10", "10:" + hash.substr(1), "x:" + hash, "0:" + hash, "10:" + std::string(64, 'G')}) {
+    const Ran ran = runUnveil({"verify", "--state-dir", stateDir_.string(), "--kept-head", bad});
+    EXPECT_EQ(ran.exitCode, 2) << bad << ": " << ran.err;
+  }
 }
 
 TEST_F(AuditCommandTest, ExportWritesTheFilteredRecordsAsJsonLines) {
