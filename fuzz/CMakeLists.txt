@@ -90,10 +90,12 @@ unveil_add_fuzzer(rest_messages SOURCES rest_messages_fuzzer.cpp LIBS unveil_fuz
 unveil_add_fuzzer(json_guard SOURCES json_guard_fuzzer.cpp LIBS unveil_fuzz_protocol)
 unveil_add_fuzzer(frame_header SOURCES frame_header_fuzzer.cpp LIBS unveil_fuzz_protocol)
 unveil_add_fuzzer(http_request SOURCES http_request_fuzzer.cpp LIBS unveil_fuzz_http)
+unveil_add_fuzzer(credentials SOURCES credentials_fuzzer.cpp LIBS unveil_fuzz_http)
 # The router's screening routes call the screening service, which this target does not build (it would bring the
 # store, the renderer and the loaders): the target's router has no service, so those routes answer 503 before any
 # call, and the calls' symbols are left unresolved.
 target_link_options(fuzz_http_request PRIVATE -no-pie -Wl,--unresolved-symbols=ignore-in-object-files)
+target_link_options(fuzz_credentials PRIVATE -no-pie -Wl,--unresolved-symbols=ignore-in-object-files)
 
 # The OpenVDB seeds, written from the real grids (see fuzz/corpus/README.md).
 add_executable(unveil_fuzz_vdb_seeds make_vdb_seeds.cpp)

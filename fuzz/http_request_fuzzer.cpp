@@ -1,8 +1,8 @@
 // Fuzz target: the HTTP request path up to the services: Beast's parser with the server's header and body limits,
-// the access guard (Host and Origin screening, CORS preflight, caller identification with a tokens file), and the
-// router (route matching, methods, roles, percent-decoding, each handler's body parsing). The services behind the
-// router answer every call with 503, and it has no screening service, so that fuzzing exercises the request
-// handling and not the renderer or the store.
+// the access guard (Host and Origin screening, CORS preflight, caller identification with a tokens file), the
+// answer from the header before the body, and the router (route matching, methods, roles, percent-decoding, each
+// handler's body parsing). The services behind the router answer every call with 503, and it has no screening
+// service, so that fuzzing exercises the request handling and not the renderer or the store.
 #include <unistd.h>
 
 #include <cstddef>
@@ -99,8 +99,14 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
   // A peer address from the input: the failure limiter counts per address, and one address would soon be refused.
   std::uint32_t peer = 0x7f000001;
   for (std::size_t i = 0; i < size && i < 16; ++i) peer = peer * 31 + data[i];
+  // An empty store holds no token a check could verify: the transport would not need the sign-in pool.
+  if (fixture.access->needsSecretCheck(request)) fuzz::invariantBroken();
   const auto who = fixture.access->identify(request, boost::asio::ip::address_v4(peer));
   if (who.refusal) return 0;
+  // What the transport answers from the header alone must be a refusal, never a success.
+  if (const auto early = server::Router::refuseBeforeBody(request, who.caller)) {
+    if (early->result_int() < 400 || early->result_int() > 599) fuzz::invariantBroken();
+  }
   const server::HttpResponse response = fixture.router->handle(request, who.caller);
   if (response.result_int() < 100 || response.result_int() > 599) fuzz::invariantBroken();
   return 0;

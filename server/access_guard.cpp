@@ -243,8 +243,11 @@ std::size_t headerCount(const HttpRequest& request, std::string_view name) {
 }
 
 // Failed attempts count per address and token id: guessing one token's secret locks that token out for that
-// address, never another token.
-std::string failureKey(const std::string& address, const std::string& tokenId) { return address + " " + tokenId; }
+// address, never another token. Ids the store does not hold (they cost no hash) share one count per address, so
+// that inventing ids cannot fill the limiter.
+std::string failureKey(const session::TokenStore& tokens, const std::string& address, const std::string& tokenId) {
+  return tokens.holds(tokenId) ? address + " " + tokenId : address;
+}
 
 // Sign-ins decided by a hash, logged at most kMaxSignInLogLinesPerMinute a minute (a flood would fill the log);
 // the next line after a quiet spell says how many were left out.
@@ -300,7 +303,7 @@ void AccessGuard::checkSecret(const HttpRequest& request, const ip::address& pee
   const std::string id = session::tokenId(token);
   const unsigned version = request.version();
   const bool keepAlive = request.keep_alive();
-  if (failures_.blocked(failureKey(address, id), session::FailureLimiter::Clock::now())) {
+  if (failures_.blocked(failureKey(tokens_, address, id), session::FailureLimiter::Clock::now())) {
     ready(std::nullopt);  // identify answers 429 without a hash
     return;
   }
@@ -374,7 +377,7 @@ AccessGuard::Identified AccessGuard::identify(const HttpRequest& request, const 
       if (!token.empty()) {
         // A token verified before is taken at once: failures of other tokens from this address do not block it.
         // Only presenting a token is limited: open routes (the orchestrator's health probe) stay reachable.
-        const std::string key = failureKey(out.caller.address, session::tokenId(token));
+        const std::string key = failureKey(tokens_, out.caller.address, session::tokenId(token));
         const bool seen = tokens_.known(token);
         if (seen) out.caller.identity = tokens_.verify(token);
         if (out.caller.identity) return out;
@@ -422,7 +425,7 @@ HttpResponse AccessGuard::login(const HttpRequest& request, const Caller& caller
   }
   const std::string token = body["token"].get<std::string>();
   const std::string id = session::tokenId(token);
-  const std::string key = failureKey(caller.address, id);
+  const std::string key = failureKey(tokens_, caller.address, id);
   const auto now = session::FailureLimiter::Clock::now();
   const bool seen = tokens_.known(token);
   std::optional<session::Identity> identity;

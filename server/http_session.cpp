@@ -36,6 +36,9 @@ bool peerHasClosed(int fd) {
 constexpr std::chrono::seconds kLingerTime{2};
 constexpr std::size_t kDrainChunkBytes = 64 * 1024;
 constexpr std::uint64_t kMaxLingerBytes = 64ull << 20;
+// A request answered before its body: whatever the client still sends is drained only this far (the client that
+// reads its answer while sending has it by then; one that does not is no one to spend reads on).
+constexpr std::uint64_t kMaxLingerBytesBeforeBody = 1ull << 20;
 
 std::string_view pathOf(const HttpRequest& request) {
   const std::string_view target(request.target().data(), request.target().size());
@@ -216,6 +219,7 @@ void HttpSession<Stream>::answerBeforeBody(HttpResponse response) {
     // drained (into a fixed buffer, for a bounded time) so that it reads the answer.
     response.keep_alive(false);
     linger_ = true;
+    answeredBeforeBody_ = true;
   }
   send(std::move(response));
 }
@@ -414,7 +418,9 @@ void HttpSession<Stream>::drain() {
   stream_.async_read_some(net::buffer(drainBuffer_),
                           [self = this->shared_from_this()](beast::error_code e, std::size_t n) {
                             self->lingerBytes_ += n;
-                            if (e || self->lingerBytes_ > kMaxLingerBytes) return;
+                            const std::uint64_t limit =
+                                self->answeredBeforeBody_ ? kMaxLingerBytesBeforeBody : kMaxLingerBytes;
+                            if (e || self->lingerBytes_ > limit) return;
                             self->drain();
                           });
 }

@@ -58,6 +58,7 @@ class HttpSession final : public std::enable_shared_from_this<HttpSession<Stream
   std::shared_ptr<http::response<http::empty_body>> continue_;
   bool linger_ = false;
   std::uint64_t lingerBytes_ = 0;
+  bool answeredBeforeBody_ = false;  // the rest of the body is drained less far
   std::vector<char> drainBuffer_;
   // The caller, identified from the header before the body is read.
   std::optional<AccessGuard::Identified> identified_;

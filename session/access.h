@@ -75,6 +75,8 @@ class TokenStore {
   // shaped like a token or naming no known id).
   bool known(std::string_view token) const;
   std::size_t size() const { return entries_.size(); }
+  // Whether a token with this id is in the store.
+  bool holds(std::string_view tokenId) const { return entries_.find(tokenId) != entries_.end(); }
 
  private:
   struct Entry {
