@@ -88,6 +88,9 @@ Screening (README "Screening", docs/screening-store.md):
                        (default 2; 0: off), so that the next bag opens without waiting for its scan
   --tip-rate R         threat image projection: the share of level-1 assignments that get a threat (default 0, off)
   --tip-seed N         seed of those draws, for a drill that can be repeated (default 0: from the clock)
+  --allow-broken-audit a store whose audit chain or tables do not verify at start is opened read-only (nothing
+                       screened or recorded, the first difference logged, /api/v1/health says so) instead of
+                       refused
 
 Access (docs in the README's deployment section):
   --auth MODE          none | tokens | proxy. Bound to anything but loopback the server refuses to start
@@ -229,6 +232,7 @@ void readScreeningOptions(const CliArgs& args, server::ServerConfig& config) {
     if (!(screening.tipRate >= 0 && screening.tipRate <= 1)) throw UsageError("--tip-rate must lie in [0, 1]");
   }
   screening.tipSeed = static_cast<std::uint32_t>(args.getInt("--tip-seed", 0, 0, 2147483647));
+  screening.allowBrokenAudit = args.has("--allow-broken-audit");
 }
 
 std::filesystem::path defaultWebDir() {
@@ -267,7 +271,7 @@ int runServeCommand(int argc, char** argv) {
                         {"--max-volume-memory", 1}, {"--decode-timeout-s", 1}, {"--decode-cpu-s", 1},
                         {"--decode-margin-mb", 1}, {"--state-dir", 1}, {"--store", 1}, {"--inbox", 1},
                         {"--lease-s", 1}, {"--max-resident-bags", 1}, {"--prefetch-bags", 1}, {"--tip-rate", 1}, {"--tip-seed", 1}},
-                       {"--decode-in-process"});
+                       {"--decode-in-process", "--allow-broken-audit"});
     config.bindAddress = args.get("--bind").value_or(config.bindAddress);
     config.port = static_cast<std::uint16_t>(args.getInt("--port", server::ServerConfig::kDefaultPort, 0, 65535));
     config.ioThreads = args.getInt("--io-threads", config.ioThreads, 1, 256);

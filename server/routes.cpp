@@ -65,9 +65,12 @@ HttpResponse ok(const RouteCall& call, const json& body, unsigned status = 200) 
 
 // ---- handlers ----
 
-// 503 when the server is not healthy (a stuck render worker), so that an orchestrator's probe restarts it.
+// 503 when the server is not healthy (a stuck render worker), so that an orchestrator's probe restarts it. A store
+// open read-only (its audit trail broken, --allow-broken-audit) is said under "audit", with 200: restarting would
+// not mend it.
 HttpResponse getHealth(const RouteCall& call) {
-  const json health = call.services.health();
+  json health = call.services.health();
+  if (call.screening != nullptr) health["audit"] = call.screening->auditHealth();
   return ok(call, health, health.value("status", "") == "ok" ? 200 : 503);
 }
 
@@ -301,6 +304,7 @@ HttpResponse getAudit(const RouteCall& call) {
   return ok(call, screening(call).audit(filter));
 }
 
+HttpResponse getAuditHead(const RouteCall& call) { return ok(call, screening(call).auditHead()); }
 
 // The period of a supervisor's query: ?from= and ?to=, by default the day before now.
 std::pair<screening::TimeMs, screening::TimeMs> periodQuery(const RouteCall& call) {
@@ -615,6 +619,29 @@ json describeAudit() {
             {"400", errorResponse("Bad filter")}}}};
 }
 
+json describeAuditHead() {
+  return {{"summary", "The audit chain's head as stored now, to publish, and what the verification at start found"},
+          {"responses",
+           {{"200", jsonOk("The head",
+                           {{"type", "object"},
+                            {"properties",
+                             {{"seq", {{"type", "integer"}}},
+                              {"hash", {{"type", "string"}}},
+                              {"timeMs", {{"type", "integer"}, {"nullable", true}}},
+                              {"time", {{"type", "string"}, {"nullable", true}}},
+                              {"atStart",
+                               {{"type", "object"},
+                                {"properties",
+                                 {{"verified", {{"type", "boolean"}}},
+                                  {"readOnly", {{"type", "boolean"}}},
+                                  {"reason", {{"type", "string"}}},
+                                  {"records", {{"type", "integer"}}},
+                                  {"headSeq", {{"type", "integer"}}},
+                                  {"headHash", {{"type", "string"}}},
+                                  {"seconds", {{"type", "number"}}}}}}}}}})},
+            {"503", errorResponse("The store cannot be reached")}}}};
+}
+
 json describeScreeners() {
   return {{"summary", "Supervisor view: who holds which bag, decisions and figures per screener in [from, to)"},
           {"parameters",
@@ -693,6 +720,7 @@ const std::vector<Route>& apiRoutes() {
       {"POST", "/api/v1/bags/{id}/decision", false, false, kScreening, postDecision, describeDecision},
       {"POST", "/api/v1/bags/{id}/lease", false, false, kScreening, postLease, describeLease},
       {"GET", "/api/v1/audit", false, false, kSupervising, getAudit, describeAudit},
+      {"GET", "/api/v1/audit/head", false, false, kSupervising, getAuditHead, describeAuditHead},
       {"GET", "/api/v1/screeners", false, false, kSupervising, getScreeners, describeScreeners},
       {"GET", "/api/v1/stats", false, false, kSupervising, getStats, describeStats},
   };

@@ -49,6 +49,29 @@ TimeMs nowMs() {
 // loading.
 screening::Actor systemActor() { return screening::Actor{"unveil", screening::Role::kSystem}; }
 
+// The actions of sign-in records (recordAccess).
+constexpr std::string_view kActionAccessSignIn = "access.sign_in";
+constexpr std::string_view kActionAccessDropped = "access.dropped";
+// What a sign-in record keeps of text the client chose (a claimed name, a reason quoting it): printable ASCII,
+// every other byte as \xHH, cut to this many bytes, so that any bytes make a valid record of bounded size.
+constexpr std::size_t kMaxRecordedTextBytes = 256;
+
+std::string recordedText(std::string_view text) {
+  static constexpr char kHex[] = "0123456789abcdef";
+  std::string out;
+  for (const char ch : text) {
+    const auto c = static_cast<unsigned char>(ch);
+    const bool plain = c >= 0x20 && c < 0x7f && c != '\\';
+    if (out.size() + (plain ? 1 : 4) > kMaxRecordedTextBytes) break;
+    if (plain) {
+      out.push_back(ch);
+    } else {
+      out += {'\\', 'x', kHex[c >> 4], kHex[c & 0xf]};
+    }
+  }
+  return out;
+}
+
 // The HTTP status of each store error; the wire code is the store's own name (docs/screening-store.md, "Errors").
 int statusFor(StoreErrorCode code) {
   switch (code) {
@@ -278,6 +301,7 @@ ScreeningService::ScreeningService(ScreeningSettings settings, Services& service
   spdlog::info("screening store: {} (schema {}), lease {} s, at most {} bag(s) resident{}", store_->describe(),
                store_->schemaVersion(), settings_.leaseMs / 1000, settings_.maxResidentBags,
                inboxRoot_.empty() ? std::string() : ", inbox " + inboxRoot_.string());
+  verifyAtStart();
   services_.setVolumeGate([this](const Identity& caller, const std::string& volumeId) { return maySee(caller, volumeId); });
 }
 
@@ -308,9 +332,10 @@ bool ScreeningService::maySee(const Identity& caller, std::string_view volumeId)
 
 void ScreeningService::start() {
   std::lock_guard lock(runMutex_);
-  if (thread_.joinable()) return;
+  if (thread_.joinable() || auditThread_.joinable()) return;
   stopping_ = false;
-  thread_ = std::thread([this] { run(); });
+  // A read-only store takes no scans and returns no leases: nothing would be written.
+  if (!readOnly()) thread_ = std::thread([this] { run(); });
   {
     std::lock_guard auditLock(auditMutex_);
     auditStopping_ = false;
@@ -335,13 +360,17 @@ void ScreeningService::stop() {
 }
 
 void ScreeningService::recordLater(const Identity& caller, BagId bag, std::string action, json payload) {
+  if (readOnly()) {
+    spdlog::warn("audit: {} on bag {} by {} not recorded: the store is read-only", action, bag, caller.user);
+    return;
+  }
   std::unique_lock lock(auditMutex_);
   auditChanged_.wait(lock, [this] { return auditQueue_.size() < ScreeningSettings::kMaxPendingAuditRecords || auditStopping_; });
   if (auditStopping_) {
     spdlog::warn("audit: {} on bag {} by {} arrived while the server stops; not recorded", action, bag, caller.user);
     return;
   }
-  auditQueue_.push_back(PendingRecord{caller, bag, std::move(action), std::move(payload)});
+  auditQueue_.push_back(PendingRecord{storeActor(caller), bag, std::move(action), std::move(payload), false});
   ++auditQueued_;
   auditChanged_.notify_all();
 }
@@ -355,23 +384,154 @@ void ScreeningService::flushAudit() {
 void ScreeningService::writeAudit() {
   std::unique_lock lock(auditMutex_);
   for (;;) {
-    auditChanged_.wait(lock, [this] { return !auditQueue_.empty() || auditStopping_; });
+    auditChanged_.wait(lock, [this] { return !auditQueue_.empty() || auditStopping_ || accessDropped_ > 0; });
+    if (accessDropped_ > 0 && accessPending_ == 0) {
+      // The flood is over (no sign-in record waits): one record says how many went unrecorded.
+      auditQueue_.push_back(PendingRecord{
+          systemActor(), std::nullopt, std::string(kActionAccessDropped), json{{"count", accessDropped_}}, false});
+      ++auditQueued_;
+      accessDropped_ = 0;
+    }
     if (auditQueue_.empty()) return;
     PendingRecord record = std::move(auditQueue_.front());
     auditQueue_.pop_front();
+    if (record.access) --accessPending_;
     auditChanged_.notify_all();
     lock.unlock();
     try {
-      store_->appendAudit(screening::AuditEntry{storeActor(record.caller), record.bag, record.action,
-                                                std::move(record.payload)},
+      store_->appendAudit(screening::AuditEntry{record.actor, record.bag, record.action, std::move(record.payload)},
                           nowMs());
     } catch (const std::exception& e) {
-      spdlog::warn("audit: {} on bag {} by {} not recorded: {}", record.action, record.bag, record.caller.user, e.what());
+      spdlog::warn("audit: {} on bag {} by {} not recorded: {}", record.action,
+                   record.bag ? std::to_string(*record.bag) : std::string("-"), record.actor.user, e.what());
     }
     lock.lock();
     ++auditWritten_;
     auditChanged_.notify_all();
   }
+}
+
+std::string_view signInMethodName(SignInMethod method) {
+  switch (method) {
+    case SignInMethod::kToken:
+      return "token";
+    case SignInMethod::kLogin:
+      return "login";
+    case SignInMethod::kCookie:
+      return "cookie";
+    case SignInMethod::kProxy:
+      return "proxy";
+  }
+  return "unknown";
+}
+
+bool ScreeningService::recordAccess(const AccessEvent& event) {
+  try {
+    json payload{{"outcome", event.success ? "success" : "failure"},
+                 {"method", signInMethodName(event.method)},
+                 {"source", recordedText(event.source)}};
+    if (!event.claimed.empty()) payload["claimed"] = recordedText(event.claimed);
+    screening::Actor actor = systemActor();
+    if (event.success && event.identity) {
+      actor = storeActor(*event.identity);
+      payload["user"] = event.identity->user;
+      payload["role"] = roleName(event.identity->role);
+    } else if (!event.success) {
+      payload["reason"] = recordedText(event.reason.empty() ? std::string("not given") : event.reason);
+    }
+    bool queued = false;
+    std::string why;
+    {
+      std::lock_guard lock(auditMutex_);
+      if (readOnly()) {
+        why = "the store is read-only";
+      } else if (auditStopping_) {
+        why = "the server stops";
+      } else if (accessPending_ >= ScreeningSettings::kMaxPendingAccessRecords ||
+                 auditQueue_.size() >= ScreeningSettings::kMaxPendingAuditRecords) {
+        why = "too many sign-in records wait for the audit writer";
+        ++accessDropped_;
+      } else {
+        auditQueue_.push_back(
+            PendingRecord{std::move(actor), std::nullopt, std::string(kActionAccessSignIn), std::move(payload), true});
+        ++accessPending_;
+        ++auditQueued_;
+        queued = true;
+      }
+    }
+    auditChanged_.notify_all();
+    if (!queued) {
+      // One line per kAccessDropLogInterval at most: a flood must not become a flood of log lines too.
+      const auto now = std::chrono::steady_clock::now();
+      std::lock_guard lock(accessLogMutex_);
+      if (now - lastAccessDropLog_ >= kAccessDropLogInterval) {
+        lastAccessDropLog_ = now;
+        spdlog::warn("audit: a sign-in ({}, {}, from {}) not recorded: {}", event.success ? "success" : "failure",
+                     signInMethodName(event.method), recordedText(event.source), why);
+      }
+    }
+    return queued;
+  } catch (const std::exception& e) {
+    spdlog::warn("audit: a sign-in not recorded: {}", e.what());
+    return false;
+  }
+}
+
+void ScreeningService::verifyAtStart() {
+  const auto started = std::chrono::steady_clock::now();
+  const screening::AuditVerification v = store_->verifyAudit();
+  AuditAtStart& a = auditAtStart_;
+  a.verified = v.ok;
+  a.readOnly = !v.ok;
+  a.reason = v.ok ? std::string() : v.reason;
+  a.records = v.records;
+  a.headSeq = v.headSeq;
+  a.headHash = v.headHash;
+  a.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
+  if (v.ok) {
+    spdlog::info("audit trail verified in {:.2f} s: {} records (head {}:{}), {} bags, {} decisions, {} marks as the "
+                 "chain says",
+                 a.seconds, v.records, v.headSeq, v.headHash, v.bags, v.decisions, v.marks);
+    return;
+  }
+  if (!settings_.allowBrokenAudit) {
+    throw StoreError(StoreErrorCode::kStoreCorrupt,
+                     store_->describe() + ": the audit trail does not verify: " + v.reason +
+                         ". `unveil audit verify` shows it; restore the store from a backup, or start with "
+                         "--allow-broken-audit to open it read-only and look into it");
+  }
+  spdlog::error("AUDIT TRAIL BROKEN: {}: {}", store_->describe(), v.reason);
+  spdlog::error("the screening store is open READ-ONLY (--allow-broken-audit): no scan is taken, no bag handed out "
+                "or decided, nothing recorded, until the store is restored and the server restarted");
+}
+
+void ScreeningService::requireWritable() const {
+  if (!readOnly()) return;
+  throw ApiError(503, "store_read_only",
+                 "the screening store is open read-only: its audit trail did not verify at start (" +
+                     auditAtStart_.reason + ")");
+}
+
+json ScreeningService::auditHead() {
+  try {
+    const screening::AuditHead head = store_->auditHead();
+    json out{{"seq", head.seq}, {"hash", head.hash}, {"timeMs", nullptr}, {"time", nullptr}};
+    if (head.timeMs) {
+      out["timeMs"] = *head.timeMs;
+      out["time"] = screening::formatUtcMs(*head.timeMs);
+    }
+    const AuditAtStart& a = auditAtStart_;
+    out["atStart"] = json{{"verified", a.verified}, {"readOnly", a.readOnly}, {"records", a.records},
+                          {"headSeq", a.headSeq}, {"headHash", a.headHash}, {"seconds", a.seconds}};
+    if (!a.verified) out["atStart"]["reason"] = a.reason;
+    return out;
+  } catch (const StoreError& e) {
+    throwApi(e);
+  }
+}
+
+json ScreeningService::auditHealth() const {
+  return json{{"verified", auditAtStart_.verified}, {"readOnly", auditAtStart_.readOnly}};
 }
 
 void ScreeningService::run() {
@@ -481,7 +641,7 @@ std::optional<ScreeningService::InboxFile> ScreeningService::seriesFolderState(c
 }
 
 int ScreeningService::scanInbox() {
-  if (inboxRoot_.empty()) return 0;
+  if (inboxRoot_.empty() || readOnly()) return 0;
   std::lock_guard lock(inboxMutex_);
   std::error_code error;
   fs::directory_iterator it(inboxRoot_, fs::directory_options::skip_permission_denied, error);
@@ -783,6 +943,7 @@ void ScreeningService::unload(BagId id) {
 
 json ScreeningService::uploadBag(std::string_view bytes, const std::string& format,
                                  const screening::BagMetadata& metadata, const Identity& caller) {
+  requireWritable();
   const auto& formats = uploadFormats();
   const auto it = std::find_if(formats.begin(), formats.end(), [&](const UploadFormat& u) { return u.name == format; });
   if (it == formats.end()) {
@@ -861,6 +1022,7 @@ json ScreeningService::queueSummary(std::optional<screening::BagStatus> status, 
 }
 
 json ScreeningService::nextBag(const Identity& caller, const protocol::NextBagRequest& request) {
+  requireWritable();
   const screening::Actor actor = storeActor(caller);
   try {
     for (int attempt = 0; attempt < ScreeningSettings::kMaxLoadAttemptsPerClaim; ++attempt) {
@@ -908,6 +1070,7 @@ json ScreeningService::nextBag(const Identity& caller, const protocol::NextBagRe
 }
 
 json ScreeningService::decide(BagId id, const Identity& caller, const protocol::DecisionRequest& request) {
+  requireWritable();
   const screening::Verdict verdict =
       request.verdict == protocol::ScreeningVerdict::kClear ? screening::Verdict::kClear : screening::Verdict::kSuspect;
   const screening::Actor actor = storeActor(caller);
@@ -979,6 +1142,7 @@ json ScreeningService::decide(BagId id, const Identity& caller, const protocol::
 }
 
 json ScreeningService::renewLease(BagId id, const Identity& caller, const std::string& token) {
+  requireWritable();
   try {
     const screening::Lease lease = store_->renewLease(id, storeActor(caller), token, settings_.leaseMs, nowMs());
     return json{{"bag", lease.bagId}, {"expiresMs", lease.expiresMs}};
@@ -1338,6 +1502,7 @@ std::string ScreeningService::statsCsv(TimeMs fromMs, TimeMs toMs) {
 
 void ScreeningService::appendAudit(const Identity& caller, std::optional<BagId> bag, const std::string& action,
                                    json payload) {
+  requireWritable();
   try {
     store_->appendAudit(screening::AuditEntry{storeActor(caller), bag, action, std::move(payload)}, nowMs());
   } catch (const StoreError& e) {

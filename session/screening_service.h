@@ -104,6 +104,39 @@ struct ScreeningSettings {
   // Threats tried, in a drawn order, before a bag is screened without one (each costs a placement search).
   static constexpr std::size_t kMaxTipThreatsTried = 3;
   screening::StoreOptions storeOptions;
+  // At start the store's audit chain, its head and its tables are verified (ScreeningStore::verifyAudit); a store
+  // that does not verify is refused, naming the first bad record or row. With allowBrokenAudit
+  // (--allow-broken-audit) it is opened read-only instead: every change is refused (503 store_read_only), nothing
+  // is written to the store, the first difference is logged as an error and /api/v1/health says so.
+  bool allowBrokenAudit = false;
+  // Sign-in records (recordAccess) waiting for the audit writer; beyond it they are dropped and counted (an
+  // access.dropped record says how many), so that a flood of failed sign-ins never blocks the transport nor
+  // crowds out the session records.
+  static constexpr std::size_t kMaxPendingAccessRecords = 1024;
+};
+
+// How a caller signed in, as the sign-in records name it.
+enum class SignInMethod {
+  kToken,   // Authorization: Bearer TOKEN
+  kLogin,   // POST /api/v1/login with a token, answered with the session cookie
+  kCookie,  // the session cookie of an earlier login
+  kProxy,   // the trusted proxy's user header
+};
+std::string_view signInMethodName(SignInMethod method);  // "token", "login", "cookie", "proxy"
+
+// One sign-in attempt, as the transport saw it.
+struct AccessEvent {
+  bool success = false;
+  SignInMethod method = SignInMethod::kToken;
+  // Success: the identity signed in. Failure: unset (the credential named nobody the server knows).
+  std::optional<Identity> identity;
+  // The token's id when the credential was a token (tokenId() of it; empty when it was not shaped like one), or
+  // on a failure without a token the user name the credential claimed. Any bytes: they are escaped when recorded.
+  std::string claimed;
+  // The client's address (the peer, or the trusted proxy's client).
+  std::string source;
+  // Failure: why ("wrong secret", "unknown token", "locked out", "expired login"); any bytes, escaped.
+  std::string reason;
 };
 
 class ScreeningService {
@@ -181,8 +214,35 @@ class ScreeningService {
   // The same, written in order by the service's audit writer, so that render workers and I/O threads never wait
   // for a commit; blocks only while kMaxPendingAuditRecords wait already. A record the store refuses is logged.
   void recordLater(const Identity& caller, screening::BagId bag, std::string action, nlohmann::json payload);
-  // Returns once every record handed to recordLater before the call is written (or refused).
+  // Returns once every record handed to recordLater or recordAccess before the call is written (or refused).
   void flushAudit();
+  // A sign-in success or failure, appended to the audit chain as an access.sign_in record by the audit writer:
+  // payload outcome ("success" or "failure"), method, source, user (the identity, on success), claimed (the token
+  // id or claimed name, when given), reason (on failure). A success is recorded under the identity (its store
+  // role), a failure under the server itself (user "unveil", role system). Never blocks and never throws: returns
+  // false when the record was not queued (kMaxPendingAccessRecords waiting, the server stopping, a read-only
+  // store), in which case it is counted and logged instead.
+  bool recordAccess(const AccessEvent& event);
+
+  // What the verification at start found (ScreeningSettings::allowBrokenAudit).
+  struct AuditAtStart {
+    bool verified = false;
+    // The store is open read-only: it did not verify and allowBrokenAudit was given.
+    bool readOnly = false;
+    // The first bad record or row, when not verified.
+    std::string reason;
+    std::int64_t records = 0;
+    std::int64_t headSeq = 0;
+    std::string headHash;
+    double seconds = 0;
+  };
+  const AuditAtStart& auditAtStart() const { return auditAtStart_; }
+  bool readOnly() const { return auditAtStart_.readOnly; }
+  // GET /api/v1/audit/head: the head as stored now (seq, hash, timeMs, time) and the start's verification.
+  nlohmann::json auditHead();
+  // The store's part of GET /api/v1/health, for anyone: {"verified": bool, "readOnly": bool}; the reason stays
+  // in the log and in GET /api/v1/audit/head.
+  nlohmann::json auditHealth() const;
 
  private:
   struct InboxFile {
@@ -238,12 +298,24 @@ class ScreeningService {
   std::map<std::string, bool> inboxTaken_;  // files already in the store, while they stay in the inbox
 
   struct PendingRecord {
-    Identity caller;
-    screening::BagId bag = 0;
+    screening::Actor actor;
+    std::optional<screening::BagId> bag;
     std::string action;
     nlohmann::json payload;
+    bool access = false;  // a sign-in record, counted in accessPending_
   };
   void writeAudit();
+  // Verifies the store at start: refuses it, or with allowBrokenAudit marks it read-only (auditAtStart_).
+  void verifyAtStart();
+  // Throws ApiError 503 store_read_only when the store is read-only.
+  void requireWritable() const;
+  AuditAtStart auditAtStart_;
+  std::size_t accessPending_ = 0;   // under auditMutex_
+  std::uint64_t accessDropped_ = 0;  // under auditMutex_: not yet told in an access.dropped record
+  // Sign-ins not recorded are logged once in this interval at most.
+  static constexpr std::chrono::seconds kAccessDropLogInterval{10};
+  std::mutex accessLogMutex_;
+  std::chrono::steady_clock::time_point lastAccessDropLog_{};
   std::mutex auditMutex_;
   std::condition_variable auditChanged_;
   std::deque<PendingRecord> auditQueue_;
