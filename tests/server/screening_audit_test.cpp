@@ -3,9 +3,16 @@
 // supervisors; sign-in records appended by the audit writer, escaped, bounded, never blocking.
 #include <gtest/gtest.h>
 
+#include <poll.h>
+#include <signal.h>
+#include <spawn.h>
 #include <sqlite3.h>
+#include <sys/wait.h>
+#include <unistd.h>
 
 #include <atomic>
+#include <fstream>
+#include <regex>
 #include <thread>
 
 #include "screening/store_factory.h"
@@ -14,6 +21,8 @@
 #include "session/screening_service.h"
 #include "test_client.h"
 #include "tests/screening/temp_postgres.h"
+
+extern char** environ;
 
 namespace unveil::server {
 namespace {
@@ -60,6 +69,68 @@ void sqliteExec(const fs::path& file, const std::string& sql) {
   sqlite3_close(db);
   ASSERT_EQ(rc, SQLITE_OK) << message;
 }
+
+// `unveil serve` as a process, its standard output and error read together.
+class ServeProcess {
+ public:
+  explicit ServeProcess(std::vector<std::string> args) {
+    int out[2];
+    if (pipe(out) != 0) throw std::runtime_error("pipe");
+    posix_spawn_file_actions_t actions;
+    posix_spawn_file_actions_init(&actions);
+    posix_spawn_file_actions_adddup2(&actions, out[1], 1);
+    posix_spawn_file_actions_adddup2(&actions, out[1], 2);
+    posix_spawn_file_actions_addclose(&actions, out[0]);
+    args.insert(args.begin(), {UNVEIL_EXECUTABLE, "serve"});
+    std::vector<char*> argv;
+    for (auto& a : args) argv.push_back(a.data());
+    argv.push_back(nullptr);
+    const int rc = posix_spawn(&pid_, UNVEIL_EXECUTABLE, &actions, nullptr, argv.data(), environ);
+    posix_spawn_file_actions_destroy(&actions);
+    close(out[1]);
+    fd_ = out[0];
+    if (rc != 0) throw std::runtime_error("cannot start " UNVEIL_EXECUTABLE);
+  }
+  ~ServeProcess() {
+    if (pid_ > 0) {
+      kill(pid_, SIGKILL);
+      waitpid(pid_, nullptr, 0);
+    }
+    close(fd_);
+  }
+  // Reads until the pattern's first group matches (returned) or the output ends.
+  std::optional<std::string> waitFor(const std::regex& pattern) {
+    for (;;) {
+      std::smatch match;
+      if (std::regex_search(output_, match, pattern)) return match[1].str();
+      if (!readSome()) return std::nullopt;
+    }
+  }
+  int exitCode() {
+    while (readSome()) {
+    }
+    int status = 0;
+    waitpid(pid_, &status, 0);
+    pid_ = -1;
+    return WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
+  }
+  const std::string& output() const { return output_; }
+
+ private:
+  bool readSome() {
+    pollfd p{fd_, POLLIN, 0};
+    if (poll(&p, 1, 60'000) <= 0) return false;
+    char buffer[4096];
+    const ssize_t n = read(fd_, buffer, sizeof buffer);
+    if (n <= 0) return false;
+    output_.append(buffer, static_cast<std::size_t>(n));
+    return true;
+  }
+
+  pid_t pid_ = -1;
+  int fd_ = -1;
+  std::string output_;
+};
 
 class ScreeningAuditTest : public ::testing::Test {
  protected:
@@ -160,6 +231,36 @@ TEST_F(ScreeningAuditTest, AChangedFinalVerdictIsRefusedAtStartOrOpenedReadOnly)
   const screening::AuditHead after = screening().store().auditHead();
   EXPECT_EQ(after.seq, before.seq);
   EXPECT_EQ(after.hash, before.hash);
+}
+
+TEST_F(ScreeningAuditTest, UnveilServeRefusesATamperedStoreAndLeavesItAlone) {
+  screenOneBag(*screening::openStore("sqlite:" + storeFile().string()));
+  sqliteExec(storeFile(), "DROP TRIGGER marks_no_update; UPDATE marks SET z_mm = 31");
+  const auto bytes = [&] {
+    std::ifstream in(storeFile(), std::ios::binary);
+    return std::string(std::istreambuf_iterator<char>(in), {});
+  };
+  const std::string before = bytes();
+  const std::vector<std::string> args{"--port", "0", "--backend", "cpu", "--cpu-threads", "1", "--demo-size", "0",
+                                      "--state-dir", (dir_.path() / "state").string()};
+  ServeProcess refused(args);
+  EXPECT_EQ(refused.exitCode(), 1) << refused.output();
+  EXPECT_NE(refused.output().find("cannot open the screening store (store_corrupt)"), std::string::npos)
+      << refused.output();
+  EXPECT_NE(refused.output().find("marks row decision_id 1, idx 0, column z_mm: the table holds 31, the chain holds 30"),
+            std::string::npos)
+      << refused.output();
+  EXPECT_EQ(refused.output().find("unveil: serving"), std::string::npos);
+  EXPECT_EQ(bytes(), before) << "the store was changed";
+
+  std::vector<std::string> allowed = args;
+  allowed.push_back("--allow-broken-audit");
+  ServeProcess readOnly(allowed);
+  const auto port = readOnly.waitFor(std::regex(R"(unveil: serving http://127\.0\.0\.1:(\d+)/)"));
+  ASSERT_TRUE(port) << readOnly.output();
+  EXPECT_NE(readOnly.output().find("AUDIT TRAIL BROKEN"), std::string::npos) << readOnly.output();
+  const auto health = httpRequest(static_cast<std::uint16_t>(std::stoi(*port)), "GET", "/api/v1/health");
+  EXPECT_EQ(json::parse(health.body)["audit"]["readOnly"], true) << health.body;
 }
 
 TEST_F(ScreeningAuditTest, ADeletedRecordOnPostgresIsRefusedAtStart) {
