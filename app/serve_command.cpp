@@ -2,8 +2,12 @@
 #include <pthread.h>
 #include <signal.h>
 
+#include <atomic>
+#include <chrono>
 #include <cstdio>
+#include <cstdlib>
 #include <filesystem>
+#include <thread>
 
 #include <spdlog/spdlog.h>
 
@@ -51,6 +55,9 @@ See protocol/PROTOCOL.md.
   --unsent-limit-kib N frames the kernel may hold unsent for a session, KiB, 0 for no bound (default 128): a
                        client that stops reading gets no more frames rendered once this much waits
   --idle-timeout-s N   close a session that sends nothing, not even pongs (default 60)
+  --shutdown-grace-s N at SIGTERM or SIGINT, intake, prefetch and decodes stop at once, running requests (a
+                       decision) finish and sessions close as going away; the server exits within N seconds
+                       (default 10), with status 1 if work was still running then or at a second signal
 
 Bounded work (PROTOCOL.md section 6 lists what a client gets beyond each):
   --max-sessions-per-client N  sessions one user (or address, unsigned) may hold open (default 16)
@@ -235,6 +242,46 @@ void readScreeningOptions(const CliArgs& args, server::ServerConfig& config) {
   screening.allowBrokenAudit = args.has("--allow-broken-audit");
 }
 
+// Bounds the shutdown from the stop signal on: when the server has not stopped within the grace, or at a second
+// SIGTERM or SIGINT, the process ends there (status 1), so that an orchestrator never has to kill it. What was
+// committed is in the store; what was running is lost as it would be by a kill.
+class ShutdownWatchdog {
+ public:
+  static constexpr int kExitUnfinished = 1;
+  ShutdownWatchdog(std::chrono::seconds grace, const sigset_t& signals)
+      : grace_(grace), signals_(signals), thread_([this] { watch(); }) {}
+  ~ShutdownWatchdog() {
+    done_ = true;
+    thread_.join();
+  }
+  ShutdownWatchdog(const ShutdownWatchdog&) = delete;
+  ShutdownWatchdog& operator=(const ShutdownWatchdog&) = delete;
+
+ private:
+  void watch() {
+    const auto deadline = std::chrono::steady_clock::now() + grace_;
+    while (!done_) {
+      if (std::chrono::steady_clock::now() >= deadline) {
+        spdlog::error("shutdown did not finish within --shutdown-grace-s {} s; exiting with work unfinished",
+                      grace_.count());
+        std::_Exit(kExitUnfinished);
+      }
+      // The stop signals stay blocked in every thread: a second one is taken here.
+      timespec step{0, 50'000'000};
+      const int again = sigtimedwait(&signals_, nullptr, &step);
+      if (again == SIGINT || again == SIGTERM) {
+        spdlog::error("{} again during the shutdown; exiting now", again == SIGINT ? "SIGINT" : "SIGTERM");
+        std::_Exit(kExitUnfinished);
+      }
+    }
+  }
+
+  const std::chrono::seconds grace_;
+  const sigset_t signals_;
+  std::atomic<bool> done_{false};
+  std::thread thread_;
+};
+
 std::filesystem::path defaultWebDir() {
   std::error_code error;
   const std::filesystem::path source = std::filesystem::path(UNVEIL_SOURCE_DIR) / "web";
@@ -270,11 +317,14 @@ int runServeCommand(int argc, char** argv) {
                         {"--render-deadline-s", 1}, {"--frame-deadline-s", 1}, {"--stuck-worker-s", 1},
                         {"--max-volume-memory", 1}, {"--decode-timeout-s", 1}, {"--decode-cpu-s", 1},
                         {"--decode-margin-mb", 1}, {"--state-dir", 1}, {"--store", 1}, {"--inbox", 1},
-                        {"--lease-s", 1}, {"--max-resident-bags", 1}, {"--prefetch-bags", 1}, {"--tip-rate", 1}, {"--tip-seed", 1}},
+                        {"--lease-s", 1}, {"--max-resident-bags", 1}, {"--prefetch-bags", 1}, {"--tip-rate", 1}, {"--tip-seed", 1},
+                        {"--shutdown-grace-s", 1}},
                        {"--decode-in-process", "--allow-broken-audit"});
     config.bindAddress = args.get("--bind").value_or(config.bindAddress);
     config.port = static_cast<std::uint16_t>(args.getInt("--port", server::ServerConfig::kDefaultPort, 0, 65535));
     config.ioThreads = args.getInt("--io-threads", config.ioThreads, 1, 256);
+    config.shutdownGrace = std::chrono::seconds(args.getInt(
+        "--shutdown-grace-s", static_cast<int>(server::ServerConfig::kDefaultShutdownGrace.count()), 1, 3600));
     session::BackendSelection& backends = config.backends;
     backends.backend = args.get("--backend").value_or("auto");
     if (backends.backend != "auto" && backends.backend != "cpu" && backends.backend != "cuda") {
@@ -357,7 +407,9 @@ int runServeCommand(int argc, char** argv) {
     std::fflush(stdout);
     int signalNumber = 0;
     sigwait(&stopSignals, &signalNumber);
-    spdlog::info("received {}", signalNumber == SIGINT ? "SIGINT" : "SIGTERM");
+    spdlog::info("received {}; stopping within {} s", signalNumber == SIGINT ? "SIGINT" : "SIGTERM",
+                 config.shutdownGrace.count());
+    const ShutdownWatchdog watchdog(config.shutdownGrace, stopSignals);
     server.stop();
   } catch (const screening::StoreError& e) {
     // Never recreated or repaired here: the operator decides what happens to a store that does not open.

@@ -12,6 +12,7 @@
 
 #include "render/backend.h"
 #include "render/demo/demo_bag.h"
+#include "render/io/decode_process.h"
 #include "server/listener.h"
 #include "server/router.h"
 #include "server/server_context.h"
@@ -124,6 +125,8 @@ void Server::start() {
   } else {
     spdlog::info("JPEG encoder: {}", encoder);
   }
+  decodeCancellation_ = std::make_shared<DecodeCancellation>();
+  config_.limits.decode.cancellation = decodeCancellation_;
   services_ = std::make_unique<session::Services>(limits, config_.dataDir, volumes_, *render_, metrics_, *sessions_);
   if (config_.demoSize > 0) {
     Volume demo = makeDemoBag(config_.demoSize);
@@ -181,12 +184,17 @@ void Server::stop() {
   if (!started_ || stopped_) return;
   stopped_ = true;
   spdlog::info("shutting down");
+  const auto graceEnds = std::chrono::steady_clock::now() + config_.shutdownGrace;
+  // At once: no scan is taken or loaded ahead any more, and a decode in progress (a 2 GiB scan takes half a
+  // minute) is killed rather than waited for; the bags it was for stay as they were.
+  if (screening_) screening_->stopIntake();
+  if (decodeCancellation_) decodeCancellation_->cancel();
   if (io_) {
     // A start that failed (the port was taken) leaves no listener.
     if (io_->listener) io_->listener->stop();
     sessions_->forEach([](session::HubMember& member) { member.shutdown(); });
     // Sessions close with a going-away frame; those whose client does not answer are cut off by the deadline.
-    const auto deadline = std::chrono::steady_clock::now() + kSessionCloseGrace;
+    const auto deadline = std::min(std::chrono::steady_clock::now() + kSessionCloseGrace, graceEnds);
     while (sessions_->size() > 0 && std::chrono::steady_clock::now() < deadline) {
       std::this_thread::sleep_for(std::chrono::milliseconds(5));
     }

@@ -14,6 +14,10 @@
 #include "session/session_hub.h"
 #include "session/volume_registry.h"
 
+namespace unveil {
+class DecodeCancellation;
+}
+
 namespace unveil::session {
 class RenderService;
 class ScreeningService;
@@ -38,8 +42,9 @@ class Server {
   // Creates the backends, loads the demo and the data directory, binds, and starts the I/O threads. Throws when
   // the backend or the endpoint is unavailable.
   void start();
-  // Stops accepting, closes sessions with "going away", finishes running requests, joins every thread.
-  // Idempotent; the destructor calls it.
+  // Stops intake (inbox, prefetch, uploads) and every decode in progress (its child killed) at once, stops
+  // accepting, closes sessions with "going away" (within config().shutdownGrace), finishes running requests (a
+  // decision commits), joins every thread. Idempotent; the destructor calls it.
   void stop();
 
   std::uint16_t port() const { return port_; }
@@ -72,6 +77,8 @@ class Server {
   std::uint16_t port_ = 0;
   bool started_ = false;
   bool stopped_ = false;
+  // Every decode of this server (its limits' DecodeSettings), cancelled by stop().
+  std::shared_ptr<DecodeCancellation> decodeCancellation_;
 };
 
 }  // namespace unveil::server

@@ -1,6 +1,7 @@
 // What `unveil serve` is told: where to listen, which backend, which volumes, which limits.
 #pragma once
 
+#include <chrono>
 #include <cstdint>
 #include <filesystem>
 #include <string>
@@ -20,6 +21,10 @@ struct ServerConfig {
   int ioThreads = 2;
   session::BackendSelection backends;
   int demoSize = kDefaultDemoSize;    // 0: no demo volume
+  // How long the shutdown may take (--shutdown-grace-s): Server::stop stops intake, prefetch and every decode at
+  // once and fits the sessions' close into it; `unveil serve` exits when it has passed, whatever still runs.
+  static constexpr std::chrono::seconds kDefaultShutdownGrace{10};
+  std::chrono::seconds shutdownGrace = kDefaultShutdownGrace;
   std::filesystem::path dataDir;      // empty: none
   std::filesystem::path webDir;       // empty: none (a placeholder page is served at /)
   ServerLimits limits;

@@ -19,6 +19,7 @@
 #include "protocol/session_messages.h"
 #include "protocol/text_escape.h"
 #include "render/image/image.h"
+#include "render/io/decode_process.h"
 #include "render/io/volume_loader.h"
 #include "render/tip/materials.h"
 #include "render/tip/tip_composite.h"
@@ -359,6 +360,15 @@ void ScreeningService::stop() {
   if (auditThread_.joinable()) auditThread_.join();
 }
 
+void ScreeningService::stopIntake() {
+  intakeStopped_ = true;
+  {
+    std::lock_guard lock(runMutex_);
+    stopping_ = true;
+  }
+  wake_.notify_all();
+}
+
 void ScreeningService::recordLater(const Identity& caller, BagId bag, std::string action, json payload) {
   if (readOnly()) {
     spdlog::warn("audit: {} on bag {} by {} not recorded: the store is read-only", action, bag, caller.user);
@@ -600,6 +610,8 @@ void ScreeningService::prefetch() {
       return;  // the budget is for the bags being screened
     } catch (const ApiError&) {
       return;  // no room after all: claims came first
+    } catch (const DecodeCancelled&) {
+      return;  // the server stops
     } catch (const std::exception& e) {
       // Its claim loads it again and rejects it with the reason; until then it is not tried again here.
       if (prefetchFailed_.size() >= ScreeningSettings::kMaxPrefetchFailures) prefetchFailed_.clear();
@@ -717,6 +729,8 @@ int ScreeningService::scanInbox() {
         // Not taken: the next listing tries again (the store may be back by then).
         spdlog::warn("inbox: {}: {}", protocol::quoteBytes(name), e.what());
       }
+    } catch (const DecodeCancelled&) {
+      return added;  // the server stops: the file is taken by the next start
     } catch (const VolumeMemoryError& e) {
       // Not taken either: the memory of the volumes being screened is freed as bags are decided.
       spdlog::warn("inbox: {} not taken yet, {}", protocol::quoteBytes(name), e.what());
@@ -746,6 +760,8 @@ void ScreeningService::intake(const fs::path& path) {
     (void)services_.decodeFile(path, inboxRoot_, reservation);
   } catch (const VolumeMemoryError&) {
     throw;  // the file may be fine, the server is full: the scan tries it again later
+  } catch (const DecodeCancelled&) {
+    throw;  // the server stops; the file says nothing
   } catch (const std::exception& e) {
     reason = rejectReason(e.what());
   }
@@ -953,6 +969,7 @@ json ScreeningService::uploadBag(std::string_view bytes, const std::string& form
     throw ApiError(413, ec::kTooLarge, "upload exceeds " + std::to_string(services_.limits().maxUploadBytes) + " bytes");
   }
   if (bytes.empty()) throw ApiError(400, ec::kInvalidVolume, "the upload is empty");
+  if (intakeStopped_) throw ApiError(503, ec::kBusy, "the server is shutting down; upload the scan again shortly");
   const fs::path path = settings_.uploadDir / ("upload-" + std::to_string(nowMs()) + "-" + randomHex(8) +
                                                std::string(it->extension));
   const int fd = ::open(path.c_str(), O_WRONLY | O_CREAT | O_EXCL | O_CLOEXEC, 0640);
@@ -981,6 +998,10 @@ json ScreeningService::uploadBag(std::string_view bytes, const std::string& form
     std::error_code error;
     fs::remove(path, error);
     throw ApiError(507, ec::kBusy, "the server has no memory left to check the scan (--max-volume-memory); retry later");
+  } catch (const DecodeCancelled&) {
+    std::error_code error;
+    fs::remove(path, error);
+    throw ApiError(503, ec::kBusy, "the server is shutting down; upload the scan again shortly");
   } catch (const std::exception& e) {
     std::string message = e.what();
     // The message names the server's file, which means nothing to the client.
@@ -1038,6 +1059,10 @@ json ScreeningService::nextBag(const Identity& caller, const protocol::NextBagRe
       } catch (const VolumeMemoryError&) {
         store_->release(claim->bag.id, actor, claim->lease.token, nowMs());
         throw ApiError(507, ec::kBusy, "no memory is left for the next bag's volume (--max-volume-memory); retry shortly");
+      } catch (const DecodeCancelled&) {
+        // The server stops: the bag goes back to its place, never rejected for it.
+        store_->release(claim->bag.id, actor, claim->lease.token, nowMs());
+        throw ApiError(503, ec::kBusy, "the server is shutting down; take the next bag again shortly");
       } catch (const std::exception& e) {
         const std::string reason = rejectReason(std::string("the scan no longer loads: ") + e.what());
         store_->rejectBag(claim->bag.id, reason, systemActor(), nowMs());
@@ -1274,6 +1299,8 @@ ScreeningService::ReplayedFrame ScreeningService::replayFrame(BagId id, std::int
     throw;
   } catch (const VolumeMemoryError&) {
     throw ApiError(507, ec::kBusy, "no memory is left for the bag's volume (--max-volume-memory); retry shortly");
+  } catch (const DecodeCancelled&) {
+    throw ApiError(503, ec::kBusy, "the server is shutting down; retry shortly");
   } catch (const std::exception& e) {
     throw ApiError(409, screening::toString(StoreErrorCode::kBagRejected),
                    std::string("the bag's scan no longer loads: ") + e.what());

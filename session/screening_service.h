@@ -2,6 +2,7 @@
 // volumes made resident, decisions, and the supervisor's queries, as the REST routes and sessions call them.
 #pragma once
 
+#include <atomic>
 #include <chrono>
 #include <condition_variable>
 #include <cstdint>
@@ -151,6 +152,10 @@ class ScreeningService {
   // The watcher thread: inbox listings and lease sweeps. stop() joins it; the destructor calls stop().
   void start();
   void stop();
+  // The first step of the server's shutdown: no more inbox listings, prefetches or uploads (503 busy) from now on;
+  // the watcher ends its round. A decode in progress is stopped by the server's DecodeCancellation (its
+  // DecodeCancelled is never taken for the file's fault: no bag is rejected for it). Decisions go on until stop().
+  void stopIntake();
 
   screening::ScreeningStore& store() { return *store_; }
   const ScreeningSettings& settings() const { return settings_; }
@@ -337,6 +342,7 @@ class ScreeningService {
   std::mutex runMutex_;
   std::condition_variable wake_;
   bool stopping_ = false;
+  std::atomic<bool> intakeStopped_{false};
   bool prefetchWanted_ = false;
   std::set<screening::BagId> prefetchFailed_;  // the watcher thread's
   std::thread thread_;

@@ -145,6 +145,9 @@ Volume Services::decodeFile(const fs::path& path, const fs::path& confineTo,
 }
 
 void Services::throwLoadError(const std::exception& e, const std::string& message, std::string field) {
+  if (dynamic_cast<const DecodeCancelled*>(&e) != nullptr) {
+    throw ApiError(503, ec::kBusy, "the server is shutting down; retry shortly", std::move(field));
+  }
   if (dynamic_cast<const VolumeMemoryError*>(&e) != nullptr) {
     throw ApiError(507, ec::kBusy, message + " (--max-volume-memory)", std::move(field));
   }

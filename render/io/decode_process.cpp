@@ -9,6 +9,7 @@
 #include <sched.h>
 #include <signal.h>
 #include <spawn.h>
+#include <sys/eventfd.h>
 #include <sys/mman.h>
 #include <sys/prctl.h>
 #include <sys/resource.h>
@@ -211,7 +212,10 @@ int raisedDescriptor(int fd, int floor) {
 
 [[noreturn]] void fail(const fs::path& path, const std::string& reason) { detail::throwVolumeError(path, reason); }
 
-Volume readReply(const fs::path& path, const LoadOptions& options, const std::string& reply, int voxelFd) {
+// `cancel`: checked between the chunks of voxels copied out of the child's memory file (a large scan's take a
+// while).
+Volume readReply(const fs::path& path, const LoadOptions& options, const std::string& reply, int voxelFd,
+                 const DecodeCancellation* cancel) {
   ReplyReader in(reply);
   std::uint32_t status = 0;
   try {
@@ -299,6 +303,9 @@ Volume readReply(const fs::path& path, const LoadOptions& options, const std::st
   const std::span<std::byte> bytes = volume.bytes();
   std::uint64_t done = 0;
   while (done < bytes.size()) {
+    if (cancel != nullptr && cancel->cancelled()) {
+      throw DecodeCancelled(path.string() + ": the decode was stopped (the server is shutting down)");
+    }
     const std::size_t chunk = std::min<std::uint64_t>(bytes.size() - done, 64u << 20);
     const ssize_t n = ::pread(voxelFd, bytes.data() + done, chunk, static_cast<off_t>(done));
     if (n < 0 && errno == EINTR) continue;
@@ -334,7 +341,35 @@ std::vector<std::string> decodeChildArguments(const fs::path& input, const LoadO
   return args;
 }
 
+DecodeCancellation::DecodeCancellation() : fd_(::eventfd(0, EFD_CLOEXEC | EFD_NONBLOCK)) {
+  if (fd_ < 0) throw std::runtime_error(errnoText("cannot create the decode cancellation"));
+}
+
+DecodeCancellation::~DecodeCancellation() { ::close(fd_); }
+
+void DecodeCancellation::cancel() {
+  const std::uint64_t one = 1;
+  // Never read: the counter stays non-zero, and every poll on it from now on returns at once.
+  (void)!::write(fd_, &one, sizeof one);
+}
+
+bool DecodeCancellation::cancelled() const {
+  pollfd p{fd_, POLLIN, 0};
+  return ::poll(&p, 1, 0) > 0 && (p.revents & POLLIN) != 0;
+}
+
+namespace {
+
+[[noreturn]] void throwCancelled(const fs::path& path) {
+  throw DecodeCancelled(path.string() + ": the decode was stopped (the server is shutting down)");
+}
+
+bool isCancelled(const DecodeSettings& settings) { return settings.cancellation && settings.cancellation->cancelled(); }
+
+}  // namespace
+
 Volume decodeInChildProcess(const fs::path& path, const LoadOptions& options, const DecodeSettings& settings) {
+  if (isCancelled(settings)) throwCancelled(path);
   std::uint64_t budget = options.limits.maxBytes;
   if (options.memoryBudgetBytes) budget = std::min(budget, *options.memoryBudgetBytes);
   std::uint64_t addressSpace = budget > std::numeric_limits<std::uint64_t>::max() - settings.addressSpaceMarginBytes
@@ -421,12 +456,18 @@ Volume decodeInChildProcess(const fs::path& path, const LoadOptions& options, co
       timedOut = true;
       break;
     }
-    pollfd fds[2] = {{eof ? -1 : replyRead.get(), POLLIN, 0}, {exited ? -1 : child.pidFd(), POLLIN, 0}};
+    pollfd fds[3] = {{eof ? -1 : replyRead.get(), POLLIN, 0},
+                     {exited ? -1 : child.pidFd(), POLLIN, 0},
+                     {settings.cancellation ? settings.cancellation->fd() : -1, POLLIN, 0}};
     // Without a process descriptor (an old kernel) the child's exit is looked for every 10 ms.
     const bool pollsExit = child.pidFd() >= 0;
     const int timeout = static_cast<int>(std::min<std::int64_t>(left.count() + 1, pollsExit ? 60'000 : 10));
-    const int ready = ::poll(fds, 2, timeout);
+    const int ready = ::poll(fds, 3, timeout);
     if (ready < 0 && errno != EINTR) fail(path, errnoText("waiting for the decoder"));
+    if (fds[2].revents & POLLIN) {
+      child.reap();  // killed with its group, then reaped
+      throwCancelled(path);
+    }
     if (!eof) {
       for (;;) {
         const ssize_t n = ::read(replyRead.get(), buffer, sizeof buffer);
@@ -448,6 +489,7 @@ Volume decodeInChildProcess(const fs::path& path, const LoadOptions& options, co
     }
   }
   const int status = child.reap();
+  if (isCancelled(settings)) throwCancelled(path);
   if (timedOut) {
     fail(path, "the decoder did not finish within " + std::to_string(settings.deadline.count()) +
                    " ms and was stopped");
@@ -468,15 +510,18 @@ Volume decodeInChildProcess(const fs::path& path, const LoadOptions& options, co
                    " bytes)");
   }
   if (code != 0) {
-    if (!reply.empty()) readReply(path, options, reply, voxels.get());  // an error reply says why
+    if (!reply.empty()) readReply(path, options, reply, voxels.get(), settings.cancellation.get());  // an error reply says why
     fail(path, "the decoder exited with status " + std::to_string(code) + " and no reply");
   }
   if (reply.empty()) fail(path, "the decoder exited without a reply");
-  return readReply(path, options, reply, voxels.get());
+  return readReply(path, options, reply, voxels.get(), settings.cancellation.get());
 }
 
 Volume decodeVolume(const fs::path& path, const LoadOptions& options, const DecodeSettings& settings) {
-  if (settings.inProcess) return loadVolume(path, options);
+  if (settings.inProcess) {
+    if (isCancelled(settings)) throwCancelled(path);
+    return loadVolume(path, options);
+  }
   return decodeInChildProcess(path, options, settings);
 }
 

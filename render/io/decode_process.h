@@ -4,6 +4,8 @@
 #include <chrono>
 #include <cstdint>
 #include <filesystem>
+#include <memory>
+#include <stdexcept>
 #include <string>
 #include <vector>
 
@@ -11,6 +13,29 @@
 #include "render/volume/volume.h"
 
 namespace unveil {
+
+// Stops every decode that uses it, at once and for good (the server's shutdown): a decode child in progress is
+// killed with its process group, and a decode asked for later does not start. One eventfd, readable from the
+// cancel on, so that every waiting decode wakes.
+class DecodeCancellation {
+ public:
+  DecodeCancellation();
+  ~DecodeCancellation();
+  DecodeCancellation(const DecodeCancellation&) = delete;
+  DecodeCancellation& operator=(const DecodeCancellation&) = delete;
+  void cancel();
+  bool cancelled() const;
+  int fd() const { return fd_; }
+
+ private:
+  int fd_ = -1;
+};
+
+// A decode stopped by its DecodeCancellation: says nothing about the file (callers must not reject it for this).
+class DecodeCancelled : public std::runtime_error {
+ public:
+  using std::runtime_error::runtime_error;
+};
 
 // How the server decodes the files it is given (README of render/io, "Decoding in a child process").
 struct DecodeSettings {
@@ -34,6 +59,9 @@ struct DecodeSettings {
   std::chrono::milliseconds deadline = kDefaultDeadline;
   // Descriptors the child may hold (RLIMIT_NOFILE): its reply pipe, the voxel memory, the files it reads.
   int maxOpenFiles = kDefaultMaxOpenFiles;
+  // When set and cancelled, decodes throw DecodeCancelled instead of starting or going on. A decode in the
+  // server itself (inProcess) is only kept from starting: once begun, it runs to its end.
+  std::shared_ptr<const DecodeCancellation> cancellation;
 };
 
 // Loads `path` as loadVolume(path, options) would, in a child process started from settings.executable. The child
@@ -42,7 +70,8 @@ struct DecodeSettings {
 // crash, the deadline, a limit hit, a malformed reply) is a VolumeError naming `path` and the reason; the child
 // is always reaped (and killed with its process group when it overstays). Every size in the reply is checked
 // against options before anything is allocated; the voxels are allocated through the same path a loader uses
-// (options.memoryBudgetBytes, options.reserveMemory).
+// (options.memoryBudgetBytes, options.reserveMemory). Cancelled (settings.cancellation), it kills the child and
+// throws DecodeCancelled.
 Volume decodeInChildProcess(const std::filesystem::path& path, const LoadOptions& options,
                             const DecodeSettings& settings);
 

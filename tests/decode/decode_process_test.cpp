@@ -10,6 +10,7 @@
 #include <cerrno>
 #include <chrono>
 #include <fstream>
+#include <memory>
 #include <thread>
 
 #include "../io/io_test_util.h"
@@ -181,6 +182,41 @@ TEST(DecodeProcess, HangingDecoderIsKilledAtTheDeadline) {
   settings.deadline = 200ms;
   test::expectVolumeError([&] { decodeInChildProcess("input.nrrd", {}, settings); },
                           {"input.nrrd", "did not finish within 200 ms"});
+  expectNoChildren();
+}
+
+// The server's shutdown: a decode in progress is stopped at once (its child killed and reaped, before the
+// deadline), and one asked for afterwards never starts; neither is a VolumeError (the file is not at fault).
+TEST(DecodeProcess, CancelledDecodeKillsItsChildAtOnceAndLaterOnesNeverStart) {
+  DecodeSettings settings = hostileDecoder({"hang"});
+  settings.deadline = 30s;  // a decode that is not stopped ends here, as a VolumeError
+  auto cancellation = std::make_shared<DecodeCancellation>();
+  settings.cancellation = cancellation;
+  EXPECT_FALSE(cancellation->cancelled());
+  std::thread canceller([&] {
+    std::this_thread::sleep_for(300ms);
+    cancellation->cancel();
+  });
+  bool cancelled = false;
+  try {
+    decodeInChildProcess("input.nrrd", {}, settings);
+  } catch (const DecodeCancelled& e) {
+    cancelled = std::string(e.what()).find("input.nrrd") != std::string::npos;
+  } catch (const std::exception& e) {
+    ADD_FAILURE() << "not a cancellation: " << e.what();
+  }
+  canceller.join();
+  EXPECT_TRUE(cancelled);
+  expectNoChildren();
+  EXPECT_TRUE(cancellation->cancelled());
+  DecodeSettings valid = hostileDecoder({"valid"});
+  valid.cancellation = cancellation;
+  EXPECT_THROW(decodeInChildProcess("input.nrrd", {}, valid), DecodeCancelled);
+  DecodeSettings real = realDecoder();
+  real.cancellation = cancellation;
+  EXPECT_THROW(decodeInChildProcess(test::sharedData("ct/vtk-js-datasets/tooth.nrrd"), {}, real), DecodeCancelled);
+  real.inProcess = true;
+  EXPECT_THROW(decodeVolume(test::sharedData("ct/vtk-js-datasets/tooth.nrrd"), {}, real), DecodeCancelled);
   expectNoChildren();
 }
 

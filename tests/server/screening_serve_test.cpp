@@ -1,6 +1,7 @@
 // `unveil serve` with its screening store as a process: kill -9 while screeners work loses no decision and no
 // audit record, held bags return to the queue after their lease, the chain verifies; a damaged store is refused;
-// two servers on one PostgreSQL with one inbox take each scan once and never give one bag to two screeners.
+// two servers on one PostgreSQL with one inbox take each scan once and never give one bag to two screeners;
+// SIGTERM while a 2 GiB scan is being loaded ahead ends the server within its shutdown grace.
 #include <fcntl.h>
 #include <poll.h>
 #include <signal.h>
@@ -12,10 +13,12 @@
 
 #include <array>
 #include <atomic>
+#include <cerrno>
 #include <map>
 #include <set>
 #include <fstream>
 #include <mutex>
+#include <optional>
 #include <regex>
 #include <thread>
 
@@ -88,6 +91,7 @@ class Child {
     return WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
   }
   void signal(int number) { kill(pid_, number); }
+  pid_t pid() const { return pid_; }
   const std::string& output() const { return output_; }
 
  private:
@@ -263,6 +267,110 @@ TEST(ScreeningServeTest, ADamagedStoreIsRefusedAtStartAndLeftAlone) {
     EXPECT_EQ(server.output().find("unveil: serving"), std::string::npos);
     EXPECT_EQ(readAll(), damage.bytes) << damage.name << ": the store was changed";
   }
+}
+
+// A queued bag whose scan is a 2 GiB NRRD (a header, then a sparse file of zeros): loading it takes the decoder
+// half a minute on a small machine, far beyond the shutdown grace the tests give.
+void queueLargeScan(const fs::path& state, const fs::path& scan) {
+  const std::string header = "NRRD0004\ntype: uint8\ndimension: 3\nsizes: 1024 1024 2048\nencoding: raw\n\n";
+  testing::writeFile(scan, header);
+  fs::resize_file(scan, header.size() + (std::uint64_t{1} << 31));
+  fs::create_directories(state);
+  auto store = screening::openStore(screening::sqliteSpecForStateDir(state));
+  screening::NewBag bag;
+  bag.source = screening::BagSource::kUpload;
+  bag.filePath = scan.string();
+  bag.format = "nrrd";
+  store->addBag(bag, {"scanner", screening::Role::kSystem}, 1'765'000'000'000);
+}
+
+// The decode child the server started (`unveil decode`), once there is one.
+std::optional<pid_t> decodeChildOf(pid_t server) {
+  for (const auto& entry : fs::directory_iterator("/proc")) {
+    const std::string name = entry.path().filename().string();
+    if (name.find_first_not_of("0123456789") != std::string::npos) continue;
+    std::ifstream status(entry.path() / "status");
+    pid_t parent = -1;
+    for (std::string line; std::getline(status, line);) {
+      if (line.rfind("PPid:", 0) == 0) parent = std::stoi(line.substr(5));
+    }
+    std::ifstream cmdline(entry.path() / "cmdline");
+    const std::string args((std::istreambuf_iterator<char>(cmdline)), {});
+    if (parent == server && args.find(std::string("decode\0", 7)) != std::string::npos) return std::stoi(name);
+  }
+  return std::nullopt;
+}
+
+// Gone, or a zombie waiting for its new parent.
+bool processEnded(pid_t pid) {
+  std::ifstream stat("/proc/" + std::to_string(pid) + "/stat");
+  std::string id, name, state;
+  return !(stat >> id >> name >> state) || state == "Z" || state == "X";
+}
+
+std::int64_t residentKib(pid_t pid) {
+  std::ifstream status("/proc/" + std::to_string(pid) + "/status");
+  for (std::string line; std::getline(status, line);) {
+    if (line.rfind("VmRSS:", 0) == 0) return std::stoll(line.substr(6));
+  }
+  return 0;
+}
+
+std::vector<std::string> largeScanServeArgs(const fs::path& state, const std::string& graceS) {
+  return {"serve", "--port", "0", "--backend", "cpu", "--cpu-threads", "2", "--demo-size", "0", "--state-dir",
+          state.string(), "--max-volume-memory", "4G", "--prefetch-bags", "1", "--shutdown-grace-s", graceS};
+}
+
+// SIGTERM while the bag's scan is being decoded ahead: the decode child is killed at once, the server exits
+// cleanly within --shutdown-grace-s, and the bag is still queued (not rejected for a decode it did not finish).
+TEST(ScreeningServeTest, SigtermWhileALargeScanIsPrefetchedExitsWithinTheGrace) {
+  testing::TempDir dir("screening-shutdown");
+  const fs::path state = dir.path() / "state";
+  queueLargeScan(state, dir.path() / "large.nrrd");
+  constexpr auto kGrace = 5s;
+  Child server(largeScanServeArgs(state, "5"));
+  servingPort(server);
+  std::optional<pid_t> decoder;
+  ASSERT_TRUE(testing::waitUntil([&] { return (decoder = decodeChildOf(server.pid())).has_value(); }, 30s))
+      << server.output();
+  std::this_thread::sleep_for(500ms);  // well into the decode
+  ASSERT_FALSE(processEnded(*decoder)) << "the decode ended before the test stopped the server:\n" << server.output();
+
+  const auto signalled = std::chrono::steady_clock::now();
+  server.signal(SIGTERM);
+  EXPECT_EQ(server.wait(), 0) << server.output();
+  const auto took = std::chrono::steady_clock::now() - signalled;
+  EXPECT_LT(took, kGrace) << std::chrono::duration_cast<std::chrono::milliseconds>(took).count() << " ms\n"
+                          << server.output();
+  EXPECT_TRUE(testing::waitUntil([&] { return processEnded(*decoder); }, 5s)) << "decode child " << *decoder;
+
+  auto store = screening::openStore(screening::sqliteSpecForStateDir(state));
+  const auto bag = store->getBag(1);
+  ASSERT_TRUE(bag);
+  EXPECT_EQ(bag->status, screening::BagStatus::kQueued);
+  EXPECT_FALSE(bag->rejectReason);
+}
+
+// A decode that cannot be stopped (in the server itself, --decode-in-process) does not hold the shutdown beyond
+// its grace either: the process ends at the grace, with status 1 and the reason in its log.
+TEST(ScreeningServeTest, ShutdownThatOutlastsItsGraceEndsTheProcessAtTheGrace) {
+  testing::TempDir dir("screening-shutdown-in-process");
+  const fs::path state = dir.path() / "state";
+  queueLargeScan(state, dir.path() / "large.nrrd");
+  std::vector<std::string> args = largeScanServeArgs(state, "2");
+  args.push_back("--decode-in-process");
+  Child server(args);
+  servingPort(server);
+  // The voxels being read into the server's memory: the decode is under way.
+  ASSERT_TRUE(testing::waitUntil([&] { return residentKib(server.pid()) > 300 * 1024; }, 30s)) << server.output();
+
+  const auto signalled = std::chrono::steady_clock::now();
+  server.signal(SIGTERM);
+  EXPECT_EQ(server.wait(), 1) << server.output();
+  const auto took = std::chrono::steady_clock::now() - signalled;
+  EXPECT_LT(took, 5s) << std::chrono::duration_cast<std::chrono::milliseconds>(took).count() << " ms";
+  EXPECT_NE(server.output().find("did not finish within --shutdown-grace-s 2 s"), std::string::npos)
+      << server.output();
 }
 
 // Two servers behind one load balancer: one PostgreSQL, one state folder, one inbox. Each scan becomes one bag;

@@ -140,7 +140,8 @@ TEST(ServeCommand, ServesOnAnEphemeralPortAndStopsOnSigterm) {
   int lines = 0;
   for (std::string entry; std::getline(log, entry);) {
     ++lines;
-    const auto j = nlohmann::json::parse(entry);
+    const auto j = nlohmann::json::parse(entry, nullptr, false);
+    ASSERT_FALSE(j.is_discarded()) << "not a JSON line: " << entry;
     EXPECT_TRUE(j.contains("time") && j.contains("level") && j.contains("message")) << entry;
   }
   EXPECT_GE(lines, 3);
@@ -261,6 +262,21 @@ TEST(ServeCommand, RejectsAPrefetchCountOutOfItsRange) {
     EXPECT_EQ(serve.stop(0, 10s), 2) << count;
     EXPECT_NE(serve.stderrText().find("--prefetch-bags"), std::string::npos) << count << ": " << serve.stderrText();
   }
+}
+
+// The shutdown grace is 1 s to an hour: zero, negative, longer or not a number is refused; the help names it.
+TEST(ServeCommand, RejectsAShutdownGraceOutOfItsRangeAndDocumentsIt) {
+  for (const char* grace : {"0", "-5", "3601", "soon", ""}) {
+    ServeProcess serve({"--shutdown-grace-s", grace});
+    EXPECT_EQ(serve.stop(0, 10s), 2) << grace;
+    EXPECT_NE(serve.stderrText().find("--shutdown-grace-s"), std::string::npos) << grace << ": " << serve.stderrText();
+  }
+  ServeProcess help({"--help"});
+  std::string text;
+  for (int i = 0; i < 300; ++i) text += help.readLine(10s) + "\n";  // at the end of the output: empty at once
+  EXPECT_NE(text.find("--shutdown-grace-s N"), std::string::npos) << text;
+  EXPECT_NE(text.find("(default 10)"), std::string::npos) << text;
+  EXPECT_EQ(help.stop(0, 10s), 0);
 }
 
 // A socket send buffer and the unsent bound are 0 up to 64 MiB: negative, larger or not a number is refused.
