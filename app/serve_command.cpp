@@ -16,6 +16,7 @@
 #include "app/scenarios.h"
 #include "render/io/volume_loader.h"
 #include "screening/store_factory.h"
+#include "session/lens_path_service.h"
 #include "session/services.h"
 #include "server/logging.h"
 #include "server/server.h"
@@ -39,6 +40,9 @@ See protocol/PROTOCOL.md.
   --workers-per-gpu N  render workers per GPU, each with its own CUDA stream, sharing the GPU's volumes
                        (default 8; more keep the card busy while others do their CPU-side work)
   --cpu-threads N      threads of the CPU backend (default: all cores)
+  --lens-path-workers N threads that choose the lens's automatic path beside the render workers, shared by all
+                       sessions: a frame shows the path in use while the one for its eye is found (default: a
+                       quarter of the cores, at least 1; 0: in the frame, on the render worker)
   --demo-size N        edge of the built-in demo bag "demo-bag" in voxels (default 256; 0: no demo)
   --data-dir DIR       load every volume file found here; REST may load more from it
   --scenario NAME      serve a scenario volume (baggage, streamlines, aircraft) under id NAME, built on the
@@ -304,7 +308,7 @@ int runServeCommand(int argc, char** argv) {
   try {
     const CliArgs args(argc, argv, 2,
                        {{"--bind", 1}, {"--port", 1}, {"--io-threads", 1}, {"--backend", 1}, {"--gpu", 1}, {"--gpus", 1},
-                        {"--workers-per-gpu", 1},
+                        {"--workers-per-gpu", 1}, {"--lens-path-workers", 1},
                         {"--cpu-threads", 1}, {"--demo-size", 1}, {"--data-dir", 1}, {"--web-dir", 1},
                         {"--log-format", 1}, {"--log-level", 1}, {"--max-sessions", 1}, {"--max-upload-mb", 1},
                         {"--write-stall-ms", 1}, {"--send-buffer-kib", 1}, {"--unsent-limit-kib", 1},
@@ -344,6 +348,10 @@ int runServeCommand(int argc, char** argv) {
     const std::string logFormat = args.get("--log-format").value_or("text");
     if (logFormat != "text" && logFormat != "json") throw UsageError("--log-format must be text or json");
     const std::string logLevel = args.get("--log-level").value_or("info");
+    if (args.get("--lens-path-workers")) {
+      config.timing.lensPathWorkers =
+          args.getInt("--lens-path-workers", 0, 0, session::LensPathServiceLimits::kMaxWorkers);
+    }
     server::setupLogging(logFormat == "json" ? server::LogFormat::kJson : server::LogFormat::kText, logLevel);
     config.limits.maxSessions = args.getInt("--max-sessions", config.limits.maxSessions, 1, 100000);
     config.limits.maxUploadBytes =

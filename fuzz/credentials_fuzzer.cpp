@@ -18,6 +18,7 @@
 #include "fuzz/protocol_checks.h"
 #include "server/access_guard.h"
 #include "session/access.h"
+#include "session/api_services.h"
 
 namespace {
 

@@ -273,11 +273,12 @@ void signInLog(const AccessGuard::SignInEvent& event) {
     skippedBefore = std::exchange(skipped, 0);
   }
   const std::string more = skippedBefore > 0 ? " (" + std::to_string(skippedBefore) + " more not logged)" : "";
-  if (event.accepted) {
-    spdlog::info("sign-in by {} ({}) from {}{}", event.user, event.how, protocol::quoteForMessage(event.address), more);
-  } else {
-    spdlog::warn("sign-in refused ({}, token id {}) from {}{}", event.how, protocol::quoteForMessage(event.tokenId),
+  if (event.accepted()) {
+    spdlog::info("sign-in by {} ({}) from {}{}", event.identity->user, event.how,
                  protocol::quoteForMessage(event.address), more);
+  } else {
+    spdlog::warn("sign-in refused ({}, token id {}: {}) from {}{}", event.how,
+                 protocol::quoteForMessage(event.tokenId), event.reason, protocol::quoteForMessage(event.address), more);
   }
 }
 }  // namespace
@@ -307,11 +308,16 @@ void AccessGuard::checkSecret(const HttpRequest& request, const ip::address& pee
     ready(std::nullopt);  // identify answers 429 without a hash
     return;
   }
+  // A login body's token: its success is reported by login, which makes the cookie.
+  const bool loginBody = bearerToken(request).empty();
   const auto refusal = checks_.submit(
       address, id, session::sha256Hex(token),
-      [this, token, address, id] {
+      [this, token, address, id, loginBody] {
         const auto identity = tokens_.verify(token);
-        reportSignIn(SignInEvent{identity ? identity->user : std::string(), id, address, "token", identity.has_value()});
+        if (!identity || !loginBody) {
+          reportSignIn(
+              SignInEvent{identity, id, address, loginBody ? "login" : "token", identity ? "" : "wrong secret"});
+        }
         return identity;
       },
       [ready](const std::optional<session::Identity>&) { ready(std::nullopt); });
@@ -390,9 +396,8 @@ AccessGuard::Identified AccessGuard::identify(const HttpRequest& request, const 
         }
         if (!seen) {
           out.caller.identity = tokens_.verify(token);
-          reportSignIn(SignInEvent{out.caller.identity ? out.caller.identity->user : std::string(),
-                                   session::tokenId(token), out.caller.address, "token",
-                                   out.caller.identity.has_value()});
+          reportSignIn(SignInEvent{out.caller.identity, session::tokenId(token), out.caller.address, "token",
+                                   out.caller.identity ? "" : "wrong secret"});
         }
         if (!out.caller.identity) {
           failures_.fail(key, now);
@@ -437,7 +442,11 @@ HttpResponse AccessGuard::login(const HttpRequest& request, const Caller& caller
     return res;
   }
   if (!seen) identity = tokens_.verify(token);
-  reportSignIn(SignInEvent{identity ? identity->user : std::string(), id, caller.address, "login", identity.has_value()});
+  // A refusal from memory or for an id the store does not hold costs nothing and is not worth a record each (one
+  // that a hash decided before was reported then).
+  if (identity || !seen) {
+    reportSignIn(SignInEvent{identity, id, caller.address, "login", identity ? "" : "wrong secret"});
+  }
   if (!identity) {
     failures_.fail(key, now);
     return refuse(401, ec::kUnauthenticated, "the token is not valid", request);

@@ -90,13 +90,15 @@ class AccessGuard {
                    std::function<void(std::optional<HttpResponse>)> ready);
   // Waits for the sign-in pool's checks to end (the server's shutdown).
   void stop();
-  // Told of every sign-in that is decided here: a token verified or refused, a login, a login refused.
+  // Told of every sign-in that a hash decided (a token verified or refused by Argon2id, not from memory) and of
+  // every login: what is worth a log line and an audit record, and no more than the sign-in pool can check.
   struct SignInEvent {
-    std::string user;     // the token's user; empty when refused
-    std::string tokenId;  // the presented token's id; empty for a malformed token
+    std::optional<session::Identity> identity;  // who signed in; empty when refused
+    std::string tokenId;                        // the presented token's id
     std::string address;
-    std::string how;      // "token", "login"
-    bool accepted = false;
+    std::string how;     // "token", "login"
+    std::string reason;  // why refused: "wrong secret"
+    bool accepted() const { return identity.has_value(); }
   };
   void setSignInObserver(std::function<void(const SignInEvent&)> observer) { signInObserver_ = std::move(observer); }
   // Who the caller is; an answer instead (401 for a bad token, 429 after too many failures) when the request

@@ -114,7 +114,16 @@ void Server::start() {
   spdlog::info("authentication: {}{}", authModeName(config_.access.mode), tls_ ? "; TLS on" : "");
   warnAboutExposure(config_, tls_);
   access_->setSignInObserver([this](const AccessGuard::SignInEvent& event) {
-    if (!event.accepted) metrics_.signInsRefused++;
+    if (!event.accepted()) metrics_.signInsRefused++;
+    if (!screening_) return;
+    session::AccessEvent record;
+    record.success = event.accepted();
+    record.method = event.how == "login" ? session::SignInMethod::kLogin : session::SignInMethod::kToken;
+    record.identity = event.identity;
+    record.claimed = event.tokenId;
+    record.source = event.address;
+    record.reason = event.reason;
+    screening_->recordAccess(record);
   });
   sessions_ = std::make_unique<session::SessionHub>(static_cast<std::size_t>(std::max(0, limits.maxSessions)));
   render_ = std::make_unique<session::RenderService>(session::makeBackends(config_.backends));

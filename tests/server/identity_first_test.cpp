@@ -19,6 +19,7 @@
 #include "server/server.h"
 #include "server_test_util.h"
 #include "session/access.h"
+#include "session/screening_service.h"
 #include "session/services.h"
 #include "test_client.h"
 
@@ -236,6 +237,44 @@ TEST_F(IdentityFirstTest, ConcurrentWrongSecretsForOneTokenIdHoldOneCheck) {
   EXPECT_GE(refused, 1);
   // Meanwhile and after, a valid token is answered.
   EXPECT_EQ(httpRequest(port(), "GET", "/api/v1/volumes", {}, {}, bearerHeaders(admin_)).status, 200u);
+}
+
+TEST_F(IdentityFirstTest, SignInsDecidedByAHashAreAudited) {
+  ServerConfig config = testing::smallServerConfig();
+  config.access.mode = AuthMode::kTokens;
+  config.access.tokensFile = dir_->path() / "tokens.json";
+  config.screening.storeSpec = "sqlite:" + (dir_->path() / "screening.db").string();
+  config.screening.uploadDir = dir_->path() / "bags";
+  config.screening.inboxPoll = std::chrono::hours(1);
+  config.screening.sweepInterval = std::chrono::hours(1);
+  server_ = std::make_unique<Server>(std::move(config));
+  server_->start();
+  std::string forged = other_;
+  forged.back() = forged.back() == 'A' ? 'B' : 'A';
+  EXPECT_EQ(httpRequest(port(), "GET", "/api/v1/volumes", {}, {}, bearerHeaders(forged)).status, 401u);
+  EXPECT_EQ(httpRequest(port(), "GET", "/api/v1/volumes", {}, {}, bearerHeaders(screener_)).status, 200u);
+  // From memory now: no second record.
+  EXPECT_EQ(httpRequest(port(), "GET", "/api/v1/volumes", {}, {}, bearerHeaders(screener_)).status, 200u);
+  EXPECT_EQ(httpRequest(port(), "POST", "/api/v1/login", json{{"token", admin_}}.dump()).status, 200u);
+  // An id the store does not hold costs nothing and is not recorded.
+  EXPECT_EQ(httpRequest(port(), "GET", "/api/v1/volumes", {}, {}, bearerHeaders("unveil_nobody.secret")).status, 401u);
+  session::ScreeningService& screening = *server_->screening();
+  screening.flushAudit();
+  std::vector<json> signIns;
+  screening::AuditFilter filter;
+  filter.limit = screening::kMaxPageLimit;
+  for (const auto& record : screening.store().listAudit(filter)) {
+    if (record.action == "access.sign_in") signIns.push_back(json::parse(record.payload));
+  }
+  ASSERT_EQ(signIns.size(), 3u) << json(signIns).dump();
+  EXPECT_EQ(signIns[0]["outcome"], "failure");
+  EXPECT_EQ(signIns[0]["claimed"], session::tokenId(other_));
+  EXPECT_EQ(signIns[0]["reason"], "wrong secret");
+  EXPECT_EQ(signIns[1]["outcome"], "success");
+  EXPECT_EQ(signIns[1]["user"], "sam");
+  EXPECT_EQ(signIns[1]["method"], "token");
+  EXPECT_EQ(signIns[2]["user"], "ada");
+  EXPECT_EQ(signIns[2]["method"], "login");
 }
 
 TEST(IdentityFirstProxyTest, TwoUserHeadersFromTheProxyAreRefused) {
