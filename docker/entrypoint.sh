@@ -10,7 +10,8 @@ fi
 shift
 # VARIABLE-SUFFIX:flag for every serve option; an empty or unset variable adds nothing.
 for pair in BIND:--bind PORT:--port IO_THREADS:--io-threads BACKEND:--backend GPUS:--gpus \
-  WORKERS_PER_GPU:--workers-per-gpu CPU_THREADS:--cpu-threads DEMO_SIZE:--demo-size DATA_DIR:--data-dir \
+  WORKERS_PER_GPU:--workers-per-gpu LENS_PATH_WORKERS:--lens-path-workers CPU_THREADS:--cpu-threads \
+  DEMO_SIZE:--demo-size DATA_DIR:--data-dir \
   WEB_DIR:--web-dir LOG_FORMAT:--log-format LOG_LEVEL:--log-level MAX_SESSIONS:--max-sessions \
   MAX_UPLOAD_MB:--max-upload-mb WRITE_STALL_MS:--write-stall-ms SEND_BUFFER_KIB:--send-buffer-kib \
   UNSENT_LIMIT_KIB:--unsent-limit-kib IDLE_TIMEOUT_S:--idle-timeout-s \

@@ -119,6 +119,8 @@ std::string prometheusText(const Metrics& m, const MetricsGauges& g) {
   m.encodeMs.write(out, "unveil_encode_seconds", "Time to encode one frame.");
   m.commandToFrameMs.write(out, "unveil_command_to_frame_seconds",
                            "From a command's arrival to the end of the render that first shows it.");
+  m.sessionStepMs.write(out, "unveil_session_step_seconds",
+                        "Time a session's step holds its render worker before the frame: commands, lens values.");
   return out;
 }
 

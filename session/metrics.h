@@ -52,6 +52,9 @@ struct Metrics {
   MsHistogram renderMs;
   MsHistogram encodeMs;
   MsHistogram commandToFrameMs;
+  // How long a session's step holds its render worker before the frame renders (commands, the lens's automatic
+  // values, and its path when that is chosen in the frame).
+  MsHistogram sessionStepMs;
 
   void notePending(std::uint64_t frames, std::uint64_t bytes);
 };

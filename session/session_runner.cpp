@@ -61,7 +61,9 @@ SessionDelivery SessionRunner::runOnWorker(WorkerContext& worker, RenderClient& 
   const SessionController::LensPathGroupFor groupFor = [&](const VolumeRecord& volume) {
     return render_.bindSession(client, volume.loaded);
   };
-  StepOutput step = controller_.step(Clock::now(), solverFor, groupFor);
+  const Clock::time_point stepStart = Clock::now();
+  StepOutput step = controller_.step(stepStart, solverFor, groupFor);
+  metrics_.sessionStepMs.observe(std::chrono::duration<double, std::milli>(Clock::now() - stepStart).count());
   SessionDelivery out;
   if (deferredPlan_) {
     // A frame planned on another group's worker; a newer plan replaces it but keeps its oldest input.

@@ -24,6 +24,13 @@ struct Settings {
   int stalledClients = 0;
   double durationSeconds = 10.0;
   double rateHz = 30.0;          // commands per second per session
+  // Session mode: "cycle" opens the lens (lensTarget), steers it while orbiting, closes it and orbits on, every 90
+  // commands; "lens-orbit" opens it once and then only orbits (a steady turn of 0.75 to 0.94 degrees a command,
+  // the last session the fastest), the lens open and its path automatic throughout.
+  std::string script = "cycle";
+  // Where the scripts open the lens on the demo bag's default view: "battery", or "shuriken" (the visible tip of
+  // the threat hidden behind the mugs, whose straight axis an orbit soon blocks).
+  std::string lensTarget = "battery";
   int width = 640;
   int height = 480;
   std::string volume = "demo-bag";

@@ -31,6 +31,12 @@ Drives a running `unveil serve` on this machine and reports what clients see.
                         commands; one the server closes is replaced. Reported apart (default 0)
   --duration S          seconds of load, 1..600 (default 10)
   --rate HZ             commands per second per session, 1..200 (default 30)
+  --script NAME         session mode: cycle (default: the lens opened, steered while orbiting, closed, every 90
+                        commands) or lens-orbit (the lens opened once, then only orbiting: a steady turn of
+                        0.75 degrees a command, up to a quarter faster for the last session, so that no two
+                        sessions share an eye; the lens's path automatic)
+  --lens-target NAME    where the scripts open the lens in the demo bag's default view: battery (default) or
+                        shuriken (the visible tip of the threat behind the mugs)
   --width W --height H  image size (default 640 x 480)
   --volume ID           volume to open (default demo-bag; screening opens each bag's)
   --bag-seconds S       screening: seconds on a bag before clearing it, 0.1..600 (default 5)
@@ -92,6 +98,12 @@ int main(int argc, char** argv) {
         settings.durationSeconds = number(arg, value, 1, Settings::kMaxDurationSeconds);
       } else if (arg == "--rate") {
         settings.rateHz = number(arg, value, 1, Settings::kMaxRateHz);
+      } else if (arg == "--script") {
+        if (value != "cycle" && value != "lens-orbit") throw std::invalid_argument("--script must be cycle or lens-orbit");
+        settings.script = value;
+      } else if (arg == "--lens-target") {
+        if (value != "battery" && value != "shuriken") throw std::invalid_argument("--lens-target must be battery or shuriken");
+        settings.lensTarget = value;
       } else if (arg == "--width") {
         settings.width = static_cast<int>(number(arg, value, 16, 7680));
       } else if (arg == "--height") {
@@ -109,6 +121,9 @@ int main(int argc, char** argv) {
       } else {
         throw std::invalid_argument("unknown option " + arg);
       }
+    }
+    if (settings.script != "cycle" && settings.mode != "session") {
+      throw std::invalid_argument("--script is for session mode");
     }
     if (settings.stalledClients > 0 && settings.mode != "session") {
       throw std::invalid_argument("--stalled is for session mode");
@@ -129,7 +144,8 @@ int main(int argc, char** argv) {
     const nlohmann::json summary = unveil::loadgen::summarize(settings, results, wall);
     const auto& total = summary["total"];
     const auto& latency = summary["latencyMs"];
-    std::printf("mode %s, %d client(s), %dx%d, %.1f s%s\n", settings.mode.c_str(), settings.clients, settings.width,
+    std::printf("mode %s%s, %d client(s), %dx%d, %.1f s%s\n", settings.mode.c_str(),
+                settings.mode == "session" ? (" (" + settings.script + ")").c_str() : "", settings.clients, settings.width,
                 settings.height, wall,
                 settings.mode != "rest" ? (", " + std::to_string(static_cast<int>(settings.rateHz)) + " commands/s each").c_str() : "");
     std::printf("  frames/s total %.2f, per client %.2f (%llu frames, %llu still)\n", total["framesPerSecond"].get<double>(),

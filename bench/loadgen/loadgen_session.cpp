@@ -1,5 +1,6 @@
-// Session load: each client opens a volume, then orbits the camera and drives the lens at a fixed command rate,
-// matching frames to commands through the frame header's last-command id. In screening mode each client is a
+// Session load: each client opens a volume, then orbits the camera and drives the lens at a fixed command rate
+// (the cycle script), or opens the lens once and orbits with it open (lens-orbit), matching frames to commands
+// through the frame header's last-command id. In screening mode each client is a
 // screener: it takes a bag (bag.next), opens its volume, looks at it for bagSeconds, clears it and takes the next,
 // until the queue is empty or the time is up. Stalled clients stop reading after their first frame.
 #include <algorithm>
@@ -10,6 +11,7 @@
 #include <map>
 #include <memory>
 #include <numbers>
+#include <optional>
 #include <thread>
 
 #include <boost/asio/connect.hpp>
@@ -34,16 +36,25 @@ using nlohmann::json;
 
 namespace {
 
-// Where the demo bag's battery shows in its default view, as fractions of a 4:3 image: a lens.select there hits.
-// The camera's field of view is vertical, so on wider images the horizontal offset from the centre scales with
-// the height (targetPx below).
-constexpr double kTargetX = 0.66;
-constexpr double kTargetY = 0.533;
+// Where the demo bag's battery shows in its default view, and the visible tip of the shuriken hidden behind the
+// mugs (README, "The lens on the demo bag": 475, 319 of 800 x 600), as fractions of a 4:3 image: a lens.select
+// there hits. The camera's field of view is vertical, so on wider images the horizontal offset from the centre
+// scales with the height (selectTarget below).
+struct LensTarget {
+  double x, y;
+};
+constexpr LensTarget kBattery{0.66, 0.533};
+constexpr LensTarget kShurikenTip{475.0 / 800.0, 319.0 / 600.0};
 constexpr double kTargetAspect = 4.0 / 3.0;
 // A script cycle: select a target, steer the lens while orbiting, close it, orbit on.
 constexpr int kCycleTicks = 90;
 constexpr std::size_t kMaxQueuedCommands = 16;
 constexpr double kSwingDegrees = 20.0;
+// lens-orbit: a steady turn about the bag, a little faster for each session (up to kTurnSpread more for the last),
+// so that no two sessions see the bag from one eye after their first move and none comes back to an eye it had
+// within a run of up to a quarter of a minute.
+constexpr double kTurnDegreesPerCommand = 0.75;
+constexpr double kTurnSpread = 0.25;
 
 class LoadSession : public std::enable_shared_from_this<LoadSession> {
  public:
@@ -193,6 +204,7 @@ class LoadSession : public std::enable_shared_from_this<LoadSession> {
       if (screening() && holding_ && j.value("volume", "") == bagVolume_) viewReady_ = true;
     } else if (type == "picked") {
       lensOpen_ = j["hit"].get<bool>();
+      if (lensOrbit() && !lensOpen_) return fail("lens-orbit: the pick on the demo bag's " + settings_.lensTarget + " missed");
     } else if (type == "error") {
       // The server closes a decided bag's volume under the session: expected between bags, not a failure.
       if (screening() && j["error"].value("code", "") == "volume_removed") return;
@@ -204,22 +216,39 @@ class LoadSession : public std::enable_shared_from_this<LoadSession> {
   }
 
   bool screening() const { return settings_.mode == "screening"; }
+  bool lensOrbit() const { return settings_.mode == "session" && settings_.script == "lens-orbit"; }
 
   void takeBag() {
     bagCommandAt_ = Clock::now();
     send(json{{"type", "bag.next"}, {"id", nextId_++}});
   }
 
-  json nextCommand() {
+  json selectTarget(std::uint64_t id) const {
+    const LensTarget target = settings_.lensTarget == "shuriken" ? kShurikenTip : kBattery;
+    return json{{"type", "lens.select"}, {"id", id},
+                {"px", {std::round(0.5 * settings_.width + (target.x - 0.5) * kTargetAspect * settings_.height),
+                         std::round(settings_.height * target.y)}}};
+  }
+
+  // The next command of the script; none while lens-orbit waits for its pick.
+  std::optional<json> nextCommand() {
+    if (lensOrbit() && !lensOpen_) {
+      if (selectSent_) return std::nullopt;
+      // From the default view, before any orbit: the battery is where the pick expects it.
+      selectSent_ = true;
+      return selectTarget(nextId_++);
+    }
     const int t = tick_++ % kCycleTicks;
     const std::uint64_t id = nextId_++;
     const double sign = (t / 10) % 2 == 0 ? 1.0 : -1.0;
+    if (lensOrbit()) {
+      const double share = settings_.clients > 1 ? static_cast<double>(index_ - 1) / (settings_.clients - 1) : 0.0;
+      return json{{"type", "camera"}, {"id", id}, {"orbit", {kTurnDegreesPerCommand * (1.0 + kTurnSpread * share), 0.0}}};
+    }
     if (t == 0) {
       // Wait for `picked` before steering: the lens may not open if the pick misses.
       lensOpen_ = false;
-      return json{{"type", "lens.select"}, {"id", id},
-                  {"px", {std::round(0.5 * settings_.width + (kTargetX - 0.5) * kTargetAspect * settings_.height),
-                           std::round(settings_.height * kTargetY)}}};
+      return selectTarget(id);
     }
     if (t == 60 && lensOpen_) {
       lensOpen_ = false;
@@ -230,7 +259,11 @@ class LoadSession : public std::enable_shared_from_this<LoadSession> {
       if (t % 7 == 0) return json{{"type", "lens.focus"}, {"id", id}, {"dxPx", 0}, {"dyPx", 0}, {"dDepthMm", 2.0 * sign}};
       if (t % 11 == 0) return json{{"type", "lens.rotate"}, {"id", id}, {"dYawDegrees", 2.0 * sign}};
     }
-    // The camera swings to and fro and is back where it started when the next cycle selects the target again.
+    return swing(t, id);
+  }
+
+  // The camera swings to and fro and is back where it started when the next cycle selects the target again.
+  json swing(int t, std::uint64_t id) {
     const double wanted = kSwingDegrees * std::sin(2.0 * std::numbers::pi * (t + 1) / kCycleTicks);
     const double step = wanted - yawDegrees_;
     yawDegrees_ = wanted;
@@ -261,10 +294,11 @@ class LoadSession : public std::enable_shared_from_this<LoadSession> {
     const bool lookingAtBag = holding_ && viewReady_ && !deciding_ &&
                               now - bagOpenedAt_ < std::chrono::duration<double>(settings_.bagSeconds);
     if (queue_.size() < kMaxQueuedCommands && (!screening() || lookingAtBag)) {
-      const json command = nextCommand();
-      sentAt_[command["id"].get<std::uint64_t>()] = now;
-      ++result.commands;
-      send(command);
+      if (const std::optional<json> command = nextCommand()) {
+        sentAt_[(*command)["id"].get<std::uint64_t>()] = now;
+        ++result.commands;
+        send(*command);
+      }
     }
     nextTickAt_ = (nextTickAt_ == Clock::time_point{} ? now : nextTickAt_) +
                   std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(1.0 / settings_.rateHz));
@@ -317,6 +351,7 @@ class LoadSession : public std::enable_shared_from_this<LoadSession> {
   bool writing_ = false;
   bool started_ = false;
   bool lensOpen_ = false;
+  bool selectSent_ = false;  // lens-orbit: its one lens.select
   bool holding_ = false;   // screening: a bag is taken and its volume open
   bool deciding_ = false;  // screening: bag.decide sent, `decided` not yet back
   bool viewReady_ = false; // screening: a state of the bag's volume has come

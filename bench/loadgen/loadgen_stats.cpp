@@ -63,6 +63,8 @@ json summarize(const Settings& settings, const std::vector<ClientResult>& result
               {"height", settings.height},
               {"rateHz", settings.mode == "session" ? json(settings.rateHz) : json(nullptr)},
               {"volume", settings.volume},
+              {"script", settings.mode == "session" ? json(settings.script) : json(nullptr)},
+              {"lensTarget", settings.mode == "session" ? json(settings.lensTarget) : json(nullptr)},
               {"total",
                {{"frames", frames},
                 {"framesPerSecond", static_cast<double>(frames) / wallSeconds},

@@ -507,7 +507,7 @@ TEST_F(GapSceneSession, TheStillFrameHasThePathForItsOwnEye) {
 }
 
 // Two sessions on one bag that move the same way: the second joins the first's search (held at the gate) and finds
-// the first's still frame path kept: two computations where each alone would make two.
+// the first's still frame path kept: two computations in all, as many as one session alone makes.
 TEST_F(GapSceneSession, TwoSessionsLookingAtOneBagTheSameWayShareTheirSearches) {
   GatedPaths paths;
   LensPathSession a(volume_, {}, &paths.service());

@@ -1,5 +1,5 @@
 // The render service's fairness: clients take turns, a client that always has work cannot starve the others, and
-// scheduling a running client gives it exactly one more turn.
+// scheduling a running client gives it exactly one more turn; its lens path workers.
 #include "session/render_service.h"
 
 #include <gtest/gtest.h>
@@ -163,6 +163,46 @@ TEST(RenderService, RunNowReturnsValuesAndExceptions) {
   RenderService service(makeBackends({.backend = "cpu", .cpuThreads = 1}));
   EXPECT_EQ(service.runNow([](WorkerContext& context) { return context.backend.name(); }), "cpu");
   EXPECT_THROW(service.runNow([](WorkerContext&) -> int { throw std::runtime_error("no"); }), std::runtime_error);
+}
+
+// One set of lens path workers per service, whose answers are the path chooseLensPath gives (here on the host:
+// the volume is resident on the CPU group); none once stopped.
+TEST(RenderService, LensPathWorkersAreStartedOnceAndAnswerAsChooseLensPath) {
+  RenderService service(makeBackends({.backend = "cpu", .cpuThreads = 1}));
+  Volume volume(VoxelType::kUint8, Vec3i{16, 16, 16}, Vec3f{1, 1, 1});
+  for (int z = 6; z < 10; ++z)
+    for (int y = 6; y < 10; ++y)
+      for (int x = 6; x < 10; ++x) volume.setRaw(x, y, z, 255.f);
+  const auto record = std::make_shared<VolumeRecord>("block", std::move(volume));
+  service.addVolume(record->loaded);
+  LensPathService* paths = service.lensPaths({.workers = 2, .cacheEntries = 8});
+  ASSERT_NE(paths, nullptr);
+  EXPECT_EQ(service.lensPaths({.workers = 5, .cacheEntries = 1}), paths) << "the first call's service";
+  EXPECT_EQ(paths->workerCount(), 2);
+
+  LensPathJob job;
+  job.volume = record;
+  job.group = 0;
+  job.key.volume = record.get();
+  job.key.eyeMm = {8.f, -60.f, 8.f};
+  job.key.targetMm = {8.f, 7.f, 8.f};
+  job.key.transferFunction = transferFunctionPreset("baggage").points;
+  const auto slot = paths->openSlot();
+  ASSERT_FALSE(paths->request(*slot, job, 1).has_value());
+  std::optional<LensPathAnswer> answer;
+  for (int i = 0; i < 60'000 && !answer; ++i) {
+    answer = paths->takeAnswer(*slot);
+    if (!answer) std::this_thread::sleep_for(std::chrono::milliseconds(1));
+  }
+  ASSERT_TRUE(answer.has_value());
+  ASSERT_FALSE(answer->error);
+  const LensPath expected = computeLensPath(job);
+  EXPECT_EQ(answer->path.kind, expected.kind);
+  EXPECT_EQ(answer->path.waypoints.size(), expected.waypoints.size());
+  EXPECT_FLOAT_EQ(answer->path.opacity, expected.opacity);
+
+  service.stop();
+  EXPECT_EQ(service.lensPaths({.workers = 1}), nullptr);
 }
 
 }  // namespace
