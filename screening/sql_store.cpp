@@ -1072,8 +1072,9 @@ void SqlScreeningStore::verifyTables(AuditVerification& v) {
       const auto head = tx.query("SELECT last_seq FROM audit_head WHERE id = 1");
       if (head.empty()) corrupt("the audit head row is missing");
       const std::int64_t snapshotSeq = head[0].getInt(0);
-      const auto bagRows = tx.query(std::string("SELECT ") + kBagColumns + " FROM bags WHERE id > $1 ORDER BY id LIMIT $2",
-                                    {after, std::int64_t{kVerifyPageBags}});
+      const auto bagRows =
+          tx.query(std::string("SELECT ") + kBagColumns + " FROM bags WHERE id > $1 ORDER BY id LIMIT $2",
+                   {after, std::int64_t{kVerifyPageBags}});
       if (bagRows.empty()) return;
       hi = bagRows.back().getInt(0);
       std::map<BagId, detail::BagRows> byId;
@@ -1119,10 +1120,11 @@ void SqlScreeningStore::verifyTables(AuditVerification& v) {
         owner->second->marks.push_back(std::move(m));
         ++pageMarks;
       }
-      const auto auditRows = tx.query(std::string("SELECT ") + kAuditColumns +
-                                          " FROM audit WHERE bag_id > $1 AND bag_id <= $2 AND seq <= $3 AND action IN (" +
-                                          storeActionsSql() + ") ORDER BY bag_id, seq LIMIT " + limit,
-                                      {after, hi, snapshotSeq});
+      const auto auditRows =
+          tx.query(std::string("SELECT ") + kAuditColumns +
+                       " FROM audit WHERE bag_id > $1 AND bag_id <= $2 AND seq <= $3 AND action IN (" +
+                       storeActionsSql() + ") ORDER BY bag_id, seq LIMIT " + limit,
+                   {after, hi, snapshotSeq});
       checkPageRows(auditRows, "audit records", after, hi);
       for (const SqlRow& row : auditRows) {
         AuditRecord r = rowToAudit(row);

@@ -1,5 +1,6 @@
 // Screening store benchmark: claim + decide + audit append latency percentiles, and sustained audit appends per
-// second with one and several threads, on SQLite and PostgreSQL. A timing program, not a test.
+// second with one and several threads, on SQLite and PostgreSQL; or (--verify-bags N) how long verifyAudit takes,
+// chain and tables, on a store of N decided bags. A timing program, not a test.
 #include <unistd.h>
 
 #include <algorithm>
@@ -25,7 +26,7 @@ using namespace unveil::screening;
 using Clock = std::chrono::steady_clock;
 
 constexpr const char* kUsage = R"(usage: unveil_store_bench [--backend sqlite|postgres|both] [--cycles N] [--seconds S]
-                          [--threads N] [--dir DIR] [--postgres CONNINFO]
+                          [--threads N] [--dir DIR] [--postgres CONNINFO] [--verify-bags N]
 
   --backend B     which store (default both)
   --cycles N      claim + decide + audit cycles timed one by one (default 500)
@@ -33,6 +34,9 @@ constexpr const char* kUsage = R"(usage: unveil_store_bench [--backend sqlite|po
   --threads N     threads of the second sustained run (default 8; the first has one)
   --dir DIR       where the SQLite store's folder is made (default /tmp; the folder is removed at the end)
   --postgres C    a PostgreSQL conninfo with an empty database; default: a throw-away server with fsync on
+  --verify-bags N instead: fill a store with N bags, each claimed and decided at level 1 (a quarter suspect with
+                  one mark, going on to level 2 and decided there), then time verifyAudit (chain and tables) three
+                  times; the throw-away PostgreSQL server runs with fsync off for the fill
 )";
 
 struct Options {
@@ -42,6 +46,7 @@ struct Options {
   int threads = 8;
   std::string dir;
   std::string postgres;
+  int verifyBags = 0;
 };
 
 int toInt(const char* text, const char* name, int lo, int hi) {
@@ -76,6 +81,8 @@ Options parse(int argc, char** argv) {
       o.dir = v;
     } else if (a == "--postgres") {
       o.postgres = v;
+    } else if (a == "--verify-bags") {
+      o.verifyBags = toInt(v, "--verify-bags", 1, 10'000'000);
     } else {
       throw std::invalid_argument("unknown option " + a);
     }
@@ -174,6 +181,53 @@ void bench(const char* name, const std::string& spec, const Options& o) {
   std::fflush(stdout);
 }
 
+// A store of o.verifyBags decided bags, then verifyAudit timed; times on the store's clock are made up (1 s apart).
+void benchVerify(const char* name, const std::string& spec, const Options& o) {
+  auto store = openStore(spec);
+  const Actor loader{"loader", Role::kSystem};
+  const Actor screener{"bench-screener", Role::kScreener};
+  const Actor supervisor{"bench-supervisor", Role::kSupervisor};
+  TimeMs t = 1'765'000'000'000;
+  const auto fillStart = Clock::now();
+  int suspects = 0;
+  for (int i = 0; i < o.verifyBags; ++i) {
+    NewBag bag;
+    bag.filePath = "/bench/verify-" + std::to_string(i) + ".nrrd";
+    bag.format = "nrrd";
+    bag.metadata.flight = "LH1234";
+    store->addBag(bag, loader, t);
+    const auto c = store->claimNext(screener, 1, 60'000, t + 1);
+    if (!c) throw std::runtime_error("the queue ran dry");
+    const bool suspect = i % 4 == 0;
+    std::vector<Mark> marks;
+    if (suspect) {
+      marks.push_back(Mark{{120.5 + 0.125 * (i % 1000), 80.25, 300}, MarkLabel::kKnife, std::string("blade")});
+    }
+    store->decide(c->bag.id, screener, c->lease.token, suspect ? Verdict::kSuspect : Verdict::kClear, marks, t + 2);
+    if (suspect) {
+      const auto s = store->claimNext(supervisor, 2, 60'000, t + 3);
+      if (!s) throw std::runtime_error("the level-2 queue ran dry");
+      store->decide(s->bag.id, supervisor, s->lease.token, Verdict::kClear, {}, t + 4);
+      ++suspects;
+    }
+    t += 1000;
+  }
+  const double fillS = std::chrono::duration<double>(Clock::now() - fillStart).count();
+  std::printf("\n%s: %s\nfilled %d bags (%d decisions) in %.0f s\n\n| backend | bags | decisions | marks | records | "
+              "verifyAudit s |\n|---|---|---|---|---|---|\n",
+              name, store->describe().c_str(), o.verifyBags, o.verifyBags + suspects, fillS);
+  for (int run = 0; run < 3; ++run) {
+    const auto t0 = Clock::now();
+    const AuditVerification v = store->verifyAudit();
+    const double s = std::chrono::duration<double>(Clock::now() - t0).count();
+    if (!v.ok) throw std::runtime_error("the store does not verify: " + v.reason);
+    std::printf("| %s | %lld | %lld | %lld | %lld | %.2f |\n", name, static_cast<long long>(v.bags),
+                static_cast<long long>(v.decisions), static_cast<long long>(v.marks),
+                static_cast<long long>(v.records), s);
+    std::fflush(stdout);
+  }
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -183,17 +237,26 @@ int main(int argc, char** argv) {
       // A fresh folder of its own, removed at the end: the benchmark never touches an existing store.
       const std::filesystem::path base = o.dir.empty() ? std::filesystem::path("/tmp") : std::filesystem::path(o.dir);
       const std::filesystem::path dir = base / ("unveil-store-bench-" + std::to_string(::getpid()));
-      bench("sqlite", sqliteSpecForStateDir(dir), o);
+      if (o.verifyBags > 0) {
+        benchVerify("sqlite", sqliteSpecForStateDir(dir), o);
+      } else {
+        bench("sqlite", sqliteSpecForStateDir(dir), o);
+      }
       std::filesystem::remove_all(dir);
     }
     if (o.backend != "sqlite") {
       std::unique_ptr<unveil::testing::TempPostgres> server;
       std::string conninfo = o.postgres;
       if (conninfo.empty()) {
-        server = std::make_unique<unveil::testing::TempPostgres>(unveil::testing::TempPostgres::Options{true});
+        server = std::make_unique<unveil::testing::TempPostgres>(
+            unveil::testing::TempPostgres::Options{o.verifyBags == 0});
         conninfo = server->createDatabase("bench");
       }
-      bench("postgres", conninfo, o);
+      if (o.verifyBags > 0) {
+        benchVerify("postgres", conninfo, o);
+      } else {
+        bench("postgres", conninfo, o);
+      }
     }
     return 0;
   } catch (const std::exception& e) {

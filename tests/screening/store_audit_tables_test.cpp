@@ -122,7 +122,8 @@ TEST_P(AuditTablesTest, AChangedDecisionVerdictIsNamed) {
   const Day day = screenADay(*store_);
   removeAppendOnlyGuards();
   rawSql("UPDATE decisions SET verdict = 'clear' WHERE id = " + std::to_string(day.suspectDecision));
-  const RowDifference d = expectDifference(*store_, "decisions", "id " + std::to_string(day.suspectDecision), "verdict");
+  const RowDifference d =
+      expectDifference(*store_, "decisions", "id " + std::to_string(day.suspectDecision), "verdict");
   EXPECT_EQ(d.tableValue, "\"clear\"");
   EXPECT_EQ(d.chainValue, "\"suspect\"");
   EXPECT_EQ(d.seq, decidedSeq(*store_, day.suspect, day.suspectDecision));
@@ -174,7 +175,8 @@ TEST_P(AuditTablesTest, OtherBagColumnsAreComparedToo) {
   EXPECT_EQ(expectDifference(*store_, "bags", "id " + held, "holder").chainValue, "\"carol\"");
   rawSql("UPDATE bags SET holder = 'carol' WHERE id = " + held);
   rawSql("UPDATE bags SET extra_json = '{\"belt\":5,\"tags\":[\"x\",\"y\"]}' WHERE id = " + suspect);
-  EXPECT_EQ(expectDifference(*store_, "bags", "id " + suspect, "extra_json").chainValue, R"({"belt":4,"tags":["x","y"]})");
+  EXPECT_EQ(expectDifference(*store_, "bags", "id " + suspect, "extra_json").chainValue,
+            R"({"belt":4,"tags":["x","y"]})");
   // The same object written in another key order is the same metadata.
   rawSql("UPDATE bags SET extra_json = '{\"tags\":[\"x\",\"y\"],\"belt\":4}' WHERE id = " + suspect);
   EXPECT_TRUE(store_->verifyAudit().ok);

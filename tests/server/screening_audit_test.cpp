@@ -247,8 +247,9 @@ TEST_F(ScreeningAuditTest, UnveilServeRefusesATamperedStoreAndLeavesItAlone) {
   EXPECT_EQ(refused.exitCode(), 1) << refused.output();
   EXPECT_NE(refused.output().find("cannot open the screening store (store_corrupt)"), std::string::npos)
       << refused.output();
-  EXPECT_NE(refused.output().find("marks row decision_id 1, idx 0, column z_mm: the table holds 31, the chain holds 30"),
-            std::string::npos)
+  EXPECT_NE(
+      refused.output().find("marks row decision_id 1, idx 0, column z_mm: the table holds 31, the chain holds 30"),
+      std::string::npos)
       << refused.output();
   EXPECT_EQ(refused.output().find("unveil: serving"), std::string::npos);
   EXPECT_EQ(bytes(), before) << "the store was changed";
