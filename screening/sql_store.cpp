@@ -653,12 +653,18 @@ DecisionOutcome SqlScreeningStore::decide(BagId id, const Actor& actor, std::str
   runWrite(*backend_, [&](SqlTx& tx) {
     const auto [bag, token] = lockBag(tx, dialect, id);
     if (bag.level == 2 && (!bag.holder || bag.holder->user != actor.user)) {
-      // The level-1 screener coming back to a bag they sent on.
-      const auto mine =
-          tx.query("SELECT verdict FROM decisions WHERE bag_id = $1 AND user_name = $2", {id, actor.user});
+      // A screener coming back to a bag they decided: at level 1 (it went on, or has been decided since), or at
+      // level 2 (the final verdict). The message names the level of their own decision, the latest first.
+      const auto mine = tx.query(
+          "SELECT level, verdict FROM decisions WHERE bag_id = $1 AND user_name = $2 ORDER BY level DESC", {id, actor.user});
       if (!mine.empty()) {
-        throw StoreError(StoreErrorCode::kAlreadyDecided, "you decided bag " + std::to_string(id) + " at level 1 (" +
-                                                              mine[0].getText(0) + "); it went on to level 2");
+        const std::int64_t level = mine[0].getInt(0);
+        const std::string next = bag.status == BagStatus::kDecided
+                                     ? "it is decided (" + std::string(toString(*bag.finalVerdict)) + ")"
+                                     : "it went on to level 2";
+        throw StoreError(StoreErrorCode::kAlreadyDecided, "you decided bag " + std::to_string(id) + " at level " +
+                                                              std::to_string(level) + " (" + mine[0].getText(1) +
+                                                              "); " + next);
       }
     }
     requireHolder(bag, token, actor, leaseToken, nowMs);

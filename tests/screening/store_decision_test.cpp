@@ -82,6 +82,29 @@ TEST_P(DecisionStoreTest, SuspectAtLevelOneGoesToLevelTwoWhichDecidesFinally) {
       [&] { store_->decide(a.id, screener("alice"), claim->lease.token, Verdict::kClear, {}, kT0 + 200); }, "level 1");
 }
 
+// Coming back to a bag one has decided names the level of one's own decision and where the bag is now: the
+// level-1 screener's, then the level-2 decider's after the final verdict (which said "level 1" before).
+TEST_P(DecisionStoreTest, AlreadyDecidedNamesTheLevelOfOnesOwnDecision) {
+  const Bag a = store_->addBag(newBag("a.nrrd"), systemActor(), kT0);
+  const auto l1 = store_->claimNext(screener("alice"), 1, kLeaseMs, kT0 + 1);
+  store_->decide(a.id, screener("alice"), l1->lease.token, Verdict::kSuspect, {mark(1, 2, 3, MarkLabel::kKnife)}, kT0 + 2);
+  const auto again = [&](const Actor& who, const std::string& token) {
+    return [&, who, token] { store_->decide(a.id, who, token, Verdict::kClear, {}, kT0 + 100); };
+  };
+  std::string message = expectStoreError(StoreErrorCode::kAlreadyDecided, again(screener("alice"), l1->lease.token));
+  EXPECT_NE(message.find("at level 1 (suspect); it went on to level 2"), std::string::npos) << message;
+
+  const auto l2 = store_->claimNext(supervisor("sue"), 2, kLeaseMs, kT0 + 3);
+  ASSERT_TRUE(l2);
+  store_->decide(a.id, supervisor("sue"), l2->lease.token, Verdict::kClear, {}, kT0 + 4);
+  message = expectStoreError(StoreErrorCode::kAlreadyDecided, again(supervisor("sue"), l2->lease.token));
+  EXPECT_NE(message.find("at level 2 (clear); it is decided (clear)"), std::string::npos) << message;
+  EXPECT_EQ(message.find("level 1"), std::string::npos) << message;
+  message = expectStoreError(StoreErrorCode::kAlreadyDecided, again(screener("alice"), l1->lease.token));
+  EXPECT_NE(message.find("at level 1 (suspect); it is decided (clear)"), std::string::npos) << message;
+  EXPECT_EQ(store_->listDecisions({}).decisions.size(), 2u);
+}
+
 TEST_P(DecisionStoreTest, LevelTwoNeverGoesBackToTheLevelOneScreener) {
   const Bag a = store_->addBag(newBag("a.nrrd"), systemActor(), kT0);
   const auto claim = store_->claimNext(level2("dave"), 1, kLeaseMs, kT0 + 1);
