@@ -89,6 +89,7 @@ unveil_add_fuzzer(session_command SOURCES session_command_fuzzer.cpp LIBS unveil
 unveil_add_fuzzer(rest_messages SOURCES rest_messages_fuzzer.cpp LIBS unveil_fuzz_protocol)
 unveil_add_fuzzer(json_guard SOURCES json_guard_fuzzer.cpp LIBS unveil_fuzz_protocol)
 unveil_add_fuzzer(frame_header SOURCES frame_header_fuzzer.cpp LIBS unveil_fuzz_protocol)
+unveil_add_fuzzer(screening_messages SOURCES screening_messages_fuzzer.cpp LIBS unveil_fuzz_protocol)
 unveil_add_fuzzer(http_request SOURCES http_request_fuzzer.cpp LIBS unveil_fuzz_http)
 unveil_add_fuzzer(credentials SOURCES credentials_fuzzer.cpp LIBS unveil_fuzz_http)
 # The router's screening routes call the screening service, which this target does not build (it would bring the
@@ -96,6 +97,12 @@ unveil_add_fuzzer(credentials SOURCES credentials_fuzzer.cpp LIBS unveil_fuzz_ht
 # call, and the calls' symbols are left unresolved.
 target_link_options(fuzz_http_request PRIVATE -no-pie -Wl,--unresolved-symbols=ignore-in-object-files)
 target_link_options(fuzz_credentials PRIVATE -no-pie -Wl,--unresolved-symbols=ignore-in-object-files)
+
+# A scanner's Threat Detection Report against a fixed scan geometry.
+unveil_add_fuzzer(dicos_tdr SOURCES dicos_tdr_fuzzer.cpp LIBS unveil_fuzz_io)
+# Its seeds, written by the project's own report writer (see fuzz/corpus/README.md).
+add_executable(unveil_fuzz_tdr_seeds make_tdr_seeds.cpp)
+target_link_libraries(unveil_fuzz_tdr_seeds PRIVATE unveil_fuzz_io)
 
 # The OpenVDB seeds, written from the real grids (see fuzz/corpus/README.md).
 add_executable(unveil_fuzz_vdb_seeds make_vdb_seeds.cpp)
