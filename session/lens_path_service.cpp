@@ -225,6 +225,7 @@ struct LensPathService::Core {
       if (!slot->waiting || slot->flight) continue;
       auto [job, sequence] = std::move(*slot->waiting);
       slot->waiting.reset();
+      if (job.volume->removed) continue;  // deleted while the request waited: nobody will show its path
       if (const auto path = cached(job.key)) {
         // Computed for another session since this request came.
         ++counters.cacheHits;

@@ -77,7 +77,8 @@ struct SessionTiming {
   static constexpr int kAutoLensPathWorkers = -1;
   int lensPathWorkers = kAutoLensPathWorkers;
   // Paths kept for sessions that look at one bag the same way (volume, eye, target, transfer function, gap);
-  // the least recently used goes first.
+  // the least recently used goes first. An entry takes at most about 10 KiB (its key holds the transfer
+  // function's points, at most ProtocolLimits::maxTransferFunctionPoints).
   static constexpr std::size_t kDefaultLensPathCacheEntries = 1024;
   std::size_t lensPathCacheEntries = kDefaultLensPathCacheEntries;
   // Stats replies, sent only while a session is active.

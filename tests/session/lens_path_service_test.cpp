@@ -145,6 +145,7 @@ TEST(LensPathService, ANewerRequestReplacesTheOneWaitingAndOneIsInFlightPerSessi
   const LensPathAnswer last = waitForAnswer(service, *a, 3);
   ASSERT_EQ(last.sequence, 3u);
   EXPECT_EQ(last.path.waypoints[0].x, 3.f);
+  ASSERT_EQ(waitForAnswer(service, *b, 1).sequence, 1u);
   const std::vector<float> started = gate.started();
   EXPECT_EQ(std::count(started.begin(), started.end(), 2.f), 0) << "the replaced request never ran";
   EXPECT_EQ(service.counters().computed, 3u);
