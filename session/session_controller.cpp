@@ -253,11 +253,16 @@ void SessionController::requestLensPath(Clock::time_point now, const LensPathGro
     return;
   }
   std::optional<LensPathJob> job = lensPathJob(false, lensPathSearchAllowed(now), groupFor);
+  const bool maySearch = job->key.allowSearch;
   lensPathStillDue_ = true;
   const std::uint64_t sequence = ++lensPathSequence_;
   if (const std::optional<LensPath> cached = lensPathService_->request(*lensPathSlot_, std::move(*job), sequence)) {
     lensPathShownSequence_ = sequence;
     useLensPath(*cached, now);
+  } else if (maySearch) {
+    // The search interval holds from the request on: while it waits or runs, the next moves ask for the checks
+    // alone, so that a session searches no more often than in the frame.
+    lastLensPathSearchAt_ = now;
   }
 }
 
