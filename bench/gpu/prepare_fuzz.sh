@@ -1,13 +1,13 @@
 #!/usr/bin/env bash
-# Packs the loader and track-reader fuzz targets of build-fuzz/ (scripts/fuzz.sh builds them) into .gpu/fuzz.tar.xz
+# Packs fuzz targets of build-fuzz/ (by default the loaders and track readers) (scripts/fuzz.sh builds them) into .gpu/fuzz.tar.xz
 # for bench/gpu/fuzz_beside.sh: stripped of debug information and compressed together (xz -9 keeps what the
 # targets share once: about 5 MB for ten), beside the GPU bundle whose libraries they load.
-# usage: bench/gpu/prepare_fuzz.sh      (after bench/gpu/prepare_all.sh, which makes .gpu/); the targets most in
-#        need of CPU time come first
+# usage: [FUZZ_TARGETS="a b"] bench/gpu/prepare_fuzz.sh   (after bench/gpu/prepare_all.sh, which makes .gpu/); the
+#        targets most in need of CPU time come first
 set -euo pipefail
 cd "$(git rev-parse --show-toplevel)"
 dir=${GPU_DIR:-.gpu}
-targets="dicom metaimage nifti raw_sidecar nrrd_attached vti nrrd_detached tracks_csv tracks_json tracks_gzip"
+targets=${FUZZ_TARGETS:-"dicom metaimage nifti raw_sidecar nrrd_attached vti nrrd_detached tracks_csv tracks_json tracks_gzip"}
 for t in $targets; do cmake --build build-fuzz --target "fuzz_$t" > /dev/null; done
 stage=$(mktemp -d)
 for t in $targets; do

@@ -57,17 +57,20 @@ trap - EXIT
 # ---- secrets ----
 tokens="$out/tokens.json"
 rm -f "$tokens" "$out/fresh.txt"
-probe=$("$build/app/unveil" token new --user probe --role screener --tokens-file "$tokens")
-target=$("$build/app/unveil" token new --user target --role screener --tokens-file "$tokens")
+probe=$("$build/app/unveil" token new --user probe --role screener --tokens-file "$tokens" 2> /dev/null)
+target=$("$build/app/unveil" token new --user target --role screener --tokens-file "$tokens" 2> /dev/null)
 for i in $(seq 1 $((2 * seconds + 10))); do
-  "$build/app/unveil" token new --user "fresh$i" --role screener --tokens-file "$tokens" >> "$out/fresh.txt"
+  "$build/app/unveil" token new --user "fresh$i" --role screener --tokens-file "$tokens" >> "$out/fresh.txt" 2> /dev/null
 done
 targetId=${target#unveil_}
 targetId=${targetId%%.*}
 startServer "$build" "$out/serve-secrets.log" --backend "$backend" --port "$port" --demo-size "$demo" \
   --log-level warn --auth tokens --tokens-file "$tokens" ${SERVE_ARGS:-}
 sleep 2
-curl -s -o /dev/null -H "Authorization: Bearer $probe" "http://127.0.0.1:$port/api/v1/volumes"
+python3 -c 'import http.client, sys
+c = http.client.HTTPConnection("127.0.0.1", int(sys.argv[1]), timeout=30)
+c.request("GET", "/api/v1/volumes", headers={"Authorization": "Bearer " + sys.argv[2]})
+c.getresponse().read()' "$port" "$probe"
 head -n "$seconds" "$out/fresh.txt" > "$out/fresh-alone.txt"
 tail -n +"$((seconds + 1))" "$out/fresh.txt" > "$out/fresh-beside.txt"
 python3 "$here/hostile_clients.py" probe --port "$port" --token "$probe" --fresh-tokens "$out/fresh-alone.txt" \

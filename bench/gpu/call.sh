@@ -1,0 +1,71 @@
+#!/usr/bin/env bash
+# The one GPU entry point: runs on the GPU machine from the repository root, over the bundle in .gpu/ (made here by
+# bench/gpu/prepare_all.sh from a CUDA build), and measures the named PARTS in order, each only while the call has
+# time left for it (CALL_SECONDS in all, default 570), with the fuzz targets of .gpu/fuzz.tar.xz on the spare
+# cores meanwhile (bench/gpu/fuzz_beside.sh). Logs and JSON go to $OUT.
+#   tests        every GPU test program (GPU_TESTS, GPU_TEST_FILTER as in all_session.sh)
+#   lens-paths   64 sessions at 1280x720 orbiting with the lens open on the 512^3 demo bag, the automatic path in
+#                the frame (--lens-path-workers 0) against on the path workers (the default), one server each
+#                (bench/loadgen/run_lens_paths.sh; LENS_SESSIONS, LENS_SECONDS)
+#   render       the renderer at 1080p, 720p and 8K, with and without the lens, shading and skipping on
+#   hostile      a signed-in session beside 64 unauthenticated 500 MiB uploads, and a client's requests beside a
+#                flood of wrong secrets (bench/loadgen/run_hostile.sh on the card)
+#   screening, server, stalled, soak, ab   the parts of bench/gpu/all_session.sh of those names
+# usage: PARTS="tests lens-paths render" bash bench/gpu/call.sh
+set -uo pipefail
+call=${CALL_SECONDS:-570}
+parts=${PARTS:-tests lens-paths render hostile}
+gpu=${GPU_DIR:-.gpu}
+out=${OUT:-/tmp/unveil-gpu-out}
+mkdir -p "$out"
+export LD_LIBRARY_PATH=/usr/local/cuda/lib64${LD_LIBRARY_PATH:+:$LD_LIBRARY_PATH}
+export UNVEIL_SHARED_DATA_DIR=$PWD/$gpu/data
+nvidia-smi --query-gpu=name,memory.total,clocks.max.sm,driver_version --format=csv,noheader | tee "$out/card.txt"
+git log -1 --format='commit %h %s' 2>/dev/null | tee "$out/commit.txt"
+
+# The load scripts call BUILD/app/unveil and BUILD/bench/loadgen/unveil_loadgen: a tree of wrappers of the bundle.
+bin=$(mktemp -d)
+mkdir -p "$bin/app" "$bin/bench/loadgen"
+printf '#!/usr/bin/env bash\nexec bash %s/%s/run unveil "$@"\n' "$PWD" "$gpu" > "$bin/app/unveil"
+printf '#!/usr/bin/env bash\nexec bash %s/%s/run unveil_loadgen "$@"\n' "$PWD" "$gpu" > "$bin/bench/loadgen/unveil_loadgen"
+chmod +x "$bin/app/unveil" "$bin/bench/loadgen/unveil_loadgen"
+bash "$gpu/run" unveil --help > /dev/null 2>&1 || true  # unpacks the bundle once, before concurrent starts
+
+# part NAME NEEDED_SECONDS LIMIT_SECONDS COMMAND...: runs COMMAND for at most LIMIT_SECONDS (cut to what the call
+# has left), or says it is skipped when fewer than NEEDED_SECONDS are left.
+part() {
+  local name=$1 need=$2 limit=$3
+  shift 3
+  if [ $((SECONDS + need)) -gt "$call" ]; then
+    echo "== $name skipped at $SECONDS s"
+    return
+  fi
+  [ $((SECONDS + limit)) -gt "$call" ] && limit=$((call - SECONDS))
+  echo "== $name at $SECONDS s"
+  timeout "$limit" "$@" 2>&1 | grep -v "^$"
+}
+
+# The fuzz targets of .gpu/fuzz.tar.xz (bench/gpu/prepare_fuzz.sh) on the machine's cores 8 to 15 meanwhile.
+[ -f "$gpu/fuzz.tar.xz" ] && bash bench/gpu/fuzz_beside.sh start $((call - 40))
+for name in $parts; do
+  case "$name" in
+    tests)
+      part tests 60 200 env PART=tests bash bench/gpu/all_session.sh ;;
+    lens-paths)
+      mkdir -p "$out/lens-paths"
+      part lens-paths 120 300 env WIDTH=1280 HEIGHT=720 LOADGEN_THREADS=8 \
+        bash bench/loadgen/run_lens_paths.sh "$bin" "$out/lens-paths" "${LENS_SESSIONS:-64}" "${LENS_SECONDS:-25}" \
+        --backend cuda --demo-size 512 --io-threads 4 --max-sessions-per-client 64 ;;
+    render)
+      part render 60 150 env PART=bench bash bench/gpu/all_session.sh ;;
+    hostile)
+      mkdir -p "$out/hostile"
+      part hostile 150 240 bash bench/loadgen/run_hostile.sh "$bin" "$out/hostile" cuda 30 64 512 ;;
+    screening | server | stalled | soak | ab)
+      part "$name" 60 300 env PART="$name" bash bench/gpu/all_session.sh ;;
+    *)
+      echo "== unknown part $name (parts: tests lens-paths render hostile screening server stalled soak ab)" ;;
+  esac
+done
+[ -f "$gpu/fuzz.tar.xz" ] && FUZZ_WAIT=0 bash bench/gpu/fuzz_beside.sh collect
+echo "== call done at $SECONDS s"
