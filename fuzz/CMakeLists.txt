@@ -90,6 +90,7 @@ unveil_add_fuzzer(rest_messages SOURCES rest_messages_fuzzer.cpp LIBS unveil_fuz
 unveil_add_fuzzer(json_guard SOURCES json_guard_fuzzer.cpp LIBS unveil_fuzz_protocol)
 unveil_add_fuzzer(frame_header SOURCES frame_header_fuzzer.cpp LIBS unveil_fuzz_protocol)
 unveil_add_fuzzer(screening_messages SOURCES screening_messages_fuzzer.cpp LIBS unveil_fuzz_protocol)
+unveil_add_fuzzer(inbox_names SOURCES inbox_names_fuzzer.cpp LIBS unveil_fuzz_protocol)
 unveil_add_fuzzer(http_request SOURCES http_request_fuzzer.cpp LIBS unveil_fuzz_http)
 unveil_add_fuzzer(credentials SOURCES credentials_fuzzer.cpp LIBS unveil_fuzz_http)
 # The router's screening routes call the screening service, which this target does not build (it would bring the
