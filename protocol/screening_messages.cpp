@@ -5,6 +5,7 @@
 #include <cmath>
 
 #include "protocol/errors.h"
+#include "protocol/json_guard.h"
 #include "protocol/session_fields.h"
 #include "protocol/session_messages.h"
 
@@ -100,7 +101,8 @@ std::optional<BagCommand> parseBagCommand(const json& j) {
   } else if (name == kBagDecideType) {
     command.body = parseDecisionRequest(rest, false);
   } else {
-    fail(ec::kUnknownType, "type", "is not a known command: " + name.substr(0, 32) + " (bag.next, bag.decide)");
+    // Quoted as every message quotes what it was sent: cut between characters, so that the reply stays UTF-8.
+    fail(ec::kUnknownType, "type", "is not a known command: " + quoteForMessage(name) + " (bag.next, bag.decide)");
   }
   return command;
 }
