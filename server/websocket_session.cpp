@@ -121,7 +121,11 @@ void WebSocketSession<Stream>::onAccept(beast::error_code e) {
   hello.maxCommandsPerSecond = context_.limits.maxCommandsPerSecond;
   hello.maxWidth = context_.limits.protocol.maxImageWidth;
   hello.maxHeight = context_.limits.protocol.maxImageHeight;
-  for (const auto& volume : context_.volumes.list()) hello.volumes.push_back(volume->id);
+  // Only what the caller may open: a screener sees the served volumes and the bag they hold, never another
+  // screener's bag nor the queued ones loaded ahead (Services::maySee, the gate of every volume route).
+  for (const auto& volume : context_.volumes.list()) {
+    if (context_.services.maySee(identity_, volume->id)) hello.volumes.push_back(volume->id);
+  }
   queueText(protocol::toJson(hello).dump());
   doWrite();
   armStats();

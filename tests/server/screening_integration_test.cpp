@@ -382,6 +382,49 @@ TEST_F(ScreeningTest, ABagsVolumeIsSeenOnlyByItsHolderAndSupervisors) {
   EXPECT_FALSE(listed(sam));
 }
 
+// A session's hello lists the volumes its caller may open: for a screener the served ones and the bag they hold,
+// not another screener's nor the queued bags loaded ahead; a supervisor sees them all, automation none of the bags.
+TEST_F(ScreeningTest, AHelloListsOnlyTheVolumesTheCallerMayOpen) {
+  ServerConfig c = config();
+  c.backends.backend = "cpu";
+  c.demoSize = 16;
+  start(c);
+  const Headers scanner = as("scanner", "automation");
+  for (int i = 0; i < 3; ++i) {
+    call("POST", "/api/v1/bags?format=nrrd", scanner, testing::makeNrrdBytes(8), 201, "application/octet-stream");
+  }
+  EXPECT_EQ(call("POST", "/api/v1/bags/next", as("sam", "screener"), "{}")["volume"], "bag-1");
+  EXPECT_EQ(call("POST", "/api/v1/bags/next", as("eve", "screener"), "{}")["volume"], "bag-2");
+  using Ids = std::set<std::string>;
+  const auto listed = [&](const Headers& who) {
+    Ids ids;
+    const json list = call("GET", "/api/v1/volumes", who);
+    for (const json& v : list["volumes"]) ids.insert(v["id"].get<std::string>());
+    return ids;
+  };
+  // The third bag is loaded ahead: resident, queued, nobody's.
+  ASSERT_TRUE(testing::waitUntil([&] { return listed(as("sue", "supervisor")).contains("bag-3"); }, 20s))
+      << ::testing::PrintToString(listed(as("sue", "supervisor")));
+  const auto hello = [&](const Headers& who) {
+    testing::WsClient::Options options;
+    options.headers = who;
+    testing::WsClient client(port(), options);
+    Ids ids;
+    const auto message = client.nextOfType("hello", 10s);
+    if (message) {
+      for (const json& id : (*message)["volumes"]) ids.insert(id.get<std::string>());
+    }
+    return ids;
+  };
+  EXPECT_EQ(hello(as("sam", "screener")), (Ids{"demo-bag", "bag-1"}));
+  EXPECT_EQ(hello(as("eve", "screener")), (Ids{"demo-bag", "bag-2"}));
+  EXPECT_EQ(hello(as("ann", "screener")), (Ids{"demo-bag"}));
+  EXPECT_EQ(hello(scanner), (Ids{"demo-bag"}));
+  EXPECT_EQ(hello(as("sue", "supervisor")), (Ids{"demo-bag", "bag-1", "bag-2", "bag-3"}));
+  // The hello and the volume list agree.
+  EXPECT_EQ(hello(as("sam", "screener")), listed(as("sam", "screener")));
+}
+
 TEST_F(ScreeningTest, ResidentBagsAreBounded) {
   ServerConfig c = config();
   c.screening.maxResidentBags = 2;
