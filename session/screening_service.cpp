@@ -25,6 +25,7 @@
 #include "render/tip/tip_composite.h"
 #include "screening/audit_chain.h"
 #include "screening/store_factory.h"
+#include "screening/validation.h"
 #include "session/api_services.h"
 #include "session/frame_pipeline.h"
 #include "session/services.h"
@@ -972,6 +973,18 @@ json ScreeningService::uploadBag(std::string_view bytes, const std::string& form
   if (intakeStopped_) throw ApiError(503, ec::kBusy, "the server is shutting down; upload the scan again shortly");
   const fs::path path = settings_.uploadDir / ("upload-" + std::to_string(nowMs()) + "-" + randomHex(8) +
                                                std::string(it->extension));
+  screening::NewBag bag;
+  bag.source = screening::BagSource::kUpload;
+  bag.filePath = path.string();
+  bag.format = std::string(it->name);
+  bag.metadata = metadata;
+  // What the store would refuse (a scanner name too long, a control character in the flight) is refused before
+  // a byte of the scan is written.
+  try {
+    screening::detail::checkNewBag(bag);
+  } catch (const StoreError& e) {
+    throwApi(e);
+  }
   const int fd = ::open(path.c_str(), O_WRONLY | O_CREAT | O_EXCL | O_CLOEXEC, 0640);
   if (fd < 0) throw ApiError(500, ec::kInternal, std::string("cannot store the upload: ") + std::strerror(errno));
   if (!writeAll(fd, bytes)) {
@@ -985,11 +998,6 @@ json ScreeningService::uploadBag(std::string_view bytes, const std::string& form
   const bool synced = ::fsync(fd) == 0;
   ::close(fd);
   if (!synced) throw ApiError(500, ec::kInternal, "cannot store the upload: " + std::string(std::strerror(errno)));
-  screening::NewBag bag;
-  bag.source = screening::BagSource::kUpload;
-  bag.filePath = path.string();
-  bag.format = std::string(it->name);
-  bag.metadata = metadata;
   std::string reason;
   try {
     std::shared_ptr<VolumeMemory::Reservation> reservation;
@@ -1020,6 +1028,12 @@ json ScreeningService::uploadBag(std::string_view bytes, const std::string& form
     wantPrefetch();
     return bagJson(added);
   } catch (const StoreError& e) {
+    // Refused, the bag is not in the store, and its scan goes too. Only where the store cannot tell whether the
+    // write happened (it went away during the commit, or failed otherwise) is the file kept: the bag may exist.
+    if (e.code() != StoreErrorCode::kUnavailable && e.code() != StoreErrorCode::kBackend) {
+      std::error_code error;
+      fs::remove(path, error);
+    }
     throwApi(e);
   }
 }

@@ -425,6 +425,35 @@ TEST_F(ScreeningTest, AHelloListsOnlyTheVolumesTheCallerMayOpen) {
   EXPECT_EQ(hello(as("sam", "screener")), listed(as("sam", "screener")));
 }
 
+// An upload whose metadata the store refuses is answered 400 and leaves no scan in the upload folder (a good
+// scan or a broken one alike); an accepted upload keeps exactly its one file.
+TEST_F(ScreeningTest, AnUploadRefusedForItsMetadataLeavesNoScanBehind) {
+  start(config());
+  const Headers scanner = as("scanner", "automation");
+  const fs::path uploads = dir_.path() / "state" / "bags";
+  const auto files = [&] {
+    std::size_t n = 0;
+    for ([[maybe_unused]] const auto& entry : fs::directory_iterator(uploads)) ++n;
+    return n;
+  };
+  call("POST", "/api/v1/bags?format=nrrd&flight=LH123", scanner, testing::makeNrrdBytes(8), 201,
+       "application/octet-stream");
+  ASSERT_EQ(files(), 1u);
+  const std::string longFlight(screening::kMaxFlightBytes + 1, 'F');
+  for (const std::string& query : {"flight=" + longFlight, std::string("scanner=CT%0A3"),
+                                   "scanner=" + std::string(screening::kMaxScannerBytes + 1, 's')}) {
+    for (const std::string& scan : {testing::makeNrrdBytes(8), kBrokenNrrd}) {
+      const json refused =
+          call("POST", "/api/v1/bags?format=nrrd&" + query, scanner, scan, 400, "application/octet-stream");
+      EXPECT_EQ(refused["error"]["code"], "invalid_input") << query << ": " << refused.dump();
+      EXPECT_EQ(files(), 1u) << query << ": the refused upload's scan was left behind";
+    }
+  }
+  const json summary = call("GET", "/api/v1/bags", as("sue", "supervisor"));
+  EXPECT_EQ(summary["queues"]["level1"]["queued"], 1);
+  EXPECT_EQ(summary["queues"]["rejected"], 0);
+}
+
 TEST_F(ScreeningTest, ResidentBagsAreBounded) {
   ServerConfig c = config();
   c.screening.maxResidentBags = 2;
