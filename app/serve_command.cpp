@@ -30,7 +30,8 @@ constexpr const char* kServeHelp = R"(usage: unveil serve [options]
 Serves the REST API (/api/v1/...), WebSocket sessions (/api/v1/session) and the web client on one port.
 See protocol/PROTOCOL.md.
 
-  --bind ADDR          address to listen on (default 127.0.0.1)
+  --bind ADDR          address or host name to listen on (default 127.0.0.1); a name (localhost) is resolved
+                       at start to its first IPv4 address, else its first IPv6 one
   --port N             port (default 8080; 0 picks a free one, printed at start)
   --io-threads N       threads for network I/O (default 2); they never render
   --backend NAME       auto | cpu | cuda (default auto: CUDA when a device is present)

@@ -1,6 +1,10 @@
 // Server assembly and orderly shutdown.
 #include "server/server.h"
 
+#include <arpa/inet.h>
+#include <netdb.h>
+#include <sys/socket.h>
+
 #include <chrono>
 #include <stdexcept>
 
@@ -12,6 +16,7 @@
 
 #include "render/backend.h"
 #include "render/demo/demo_bag.h"
+#include "protocol/text_escape.h"
 #include "render/io/decode_process.h"
 #include "server/listener.h"
 #include "server/router.h"
@@ -51,6 +56,43 @@ std::string Server::url() const {
 }
 
 namespace {
+
+// --bind takes an address or a host name ("localhost", a name in /etc/hosts or the DNS). A name is resolved once,
+// at start, to its first IPv4 address (else its first IPv6 one): that address is what the server listens on,
+// checks (loopback or not) and prints. A name that does not resolve stops the start, saying so.
+std::string resolveBindAddress(const std::string& host) {
+  boost::system::error_code error;
+  (void)net::ip::make_address(host, error);
+  if (!error) return host;
+  addrinfo hints{};
+  hints.ai_family = AF_UNSPEC;
+  hints.ai_socktype = SOCK_STREAM;
+  addrinfo* found = nullptr;
+  const int status = host.empty() ? EAI_NONAME : ::getaddrinfo(host.c_str(), nullptr, &hints, &found);
+  if (status != 0 || found == nullptr) {
+    throw std::runtime_error("--bind " + protocol::quoteBytes(host) +
+                             " is not an IP address, and as a host name it does not resolve: " +
+                             (status != 0 ? ::gai_strerror(status) : "no address"));
+  }
+  const addrinfo* chosen = nullptr;
+  for (const addrinfo* a = found; a != nullptr; a = a->ai_next) {
+    if (a->ai_family == AF_INET && chosen == nullptr) chosen = a;
+  }
+  for (const addrinfo* a = found; a != nullptr && chosen == nullptr; a = a->ai_next) {
+    if (a->ai_family == AF_INET6) chosen = a;
+  }
+  char text[INET6_ADDRSTRLEN] = {};
+  const bool ok =
+      chosen != nullptr &&
+      ::inet_ntop(chosen->ai_family,
+                  chosen->ai_family == AF_INET
+                      ? static_cast<const void*>(&reinterpret_cast<const sockaddr_in*>(chosen->ai_addr)->sin_addr)
+                      : static_cast<const void*>(&reinterpret_cast<const sockaddr_in6*>(chosen->ai_addr)->sin6_addr),
+                  text, sizeof text) != nullptr;
+  ::freeaddrinfo(found);
+  if (!ok) throw std::runtime_error("--bind " + protocol::quoteBytes(host) + " resolves to no IPv4 or IPv6 address");
+  return text;
+}
 
 // A server reachable from other machines must know who calls it, unless told explicitly that anyone may.
 void requireAuthenticationOffLoopback(const ServerConfig& config) {
@@ -106,6 +148,9 @@ std::unique_ptr<net::ssl::context> makeTlsContext(const ServerConfig& config) {
 void Server::start() {
   if (started_) return;
   started_ = true;
+  const std::string bindAddress = resolveBindAddress(config_.bindAddress);
+  if (bindAddress != config_.bindAddress) spdlog::info("--bind {}: {}", config_.bindAddress, bindAddress);
+  config_.bindAddress = bindAddress;
   const ServerLimits& limits = config_.limits;
   requireAuthenticationOffLoopback(config_);
   tlsContext_ = makeTlsContext(config_);

@@ -241,6 +241,25 @@ TEST(LogFormat, EveryMessageIsOneEscapedLineInBothFormats) {
   }
 }
 
+// --bind takes a host name: localhost serves on its loopback address; a name that does not resolve stops the
+// start with a message that says so (it was "Invalid argument").
+TEST(ServeCommand, BindsToAHostNameAndRefusesOneThatDoesNotResolve) {
+  {
+    ServeProcess serve({"--bind", "localhost", "--port", "0", "--demo-size", "16"});
+    const std::string line = serve.readLine(20s);
+    const std::uint16_t port = portOf(line);
+    ASSERT_NE(port, 0) << "unexpected first line: " << line << "\n" << serve.stderrText();
+    EXPECT_EQ(testing::httpRequest(port, "GET", "/api/v1/health").status, 200u);
+    EXPECT_EQ(serve.stop(SIGTERM, 15s), 0);
+  }
+  ServeProcess serve({"--bind", "no-such-host.invalid", "--port", "0", "--demo-size", "0"});
+  EXPECT_EQ(serve.stop(0, 60s), 1);
+  const std::string error = serve.stderrText();
+  EXPECT_NE(error.find("--bind \"no-such-host.invalid\" is not an IP address"), std::string::npos) << error;
+  EXPECT_NE(error.find("does not resolve"), std::string::npos) << error;
+  EXPECT_EQ(error.find("Invalid argument"), std::string::npos) << error;
+}
+
 TEST(ServeCommand, RejectsBadOptions) {
   ServeProcess serve({"--backend", "quantum"});
   EXPECT_EQ(serve.stop(0, 10s), 2);
