@@ -30,39 +30,49 @@ start() {
   tar -C "$work/bin" -xf "$work/fuzz.tar"
   # The targets in the archive's order (prepare_fuzz.sh's list, most in need first).
   local targets
-  targets=$(tar -tf "$work/fuzz.tar" | sed 's/^fuzz_//')
+  targets=$(tar -tf "$work/fuzz.tar" | grep '^fuzz_' | sed 's/^fuzz_//')
+  # Libraries packed beside the targets come first (prepare_fuzz.sh), then the GPU bundle's.
+  libs="$work/bin/lib:$libs"
   local cores=() first last
   IFS=- read -r first last <<< "${FUZZ_CORES:-8-15}"
   for ((c = first; c <= last; ++c)); do cores+=("$c"); done
   local i=0 commit
   commit=$(cat "$gpu/fuzz.commit" 2>/dev/null || echo unknown)
+  # FUZZ_CORES_PER_TARGET processes per target (default 1), each on a core of its own, sharing the target's corpus.
+  local per=${FUZZ_CORES_PER_TARGET:-1} runs=()
   for t in $targets; do
+    for ((k = 0; k < per; ++k)); do runs+=("$t"); done
+  done
+  local n=0
+  for t in "${runs[@]}"; do
     [ "$i" -lt "${#cores[@]}" ] || break
     local core=${cores[$i]}
     i=$((i + 1))
+    n=$((n + 1))
+    local job="$t.$n"
     mkdir -p "$work/corpus/$t"
     local flags=(-max_total_time="$seconds" -timeout=10 -rss_limit_mb=2048 -malloc_limit_mb=512 -print_final_stats=1
                  -artifact_prefix="$out/artifacts/$t-")
     [ -f "fuzz/dict/$t.dict" ] && flags+=(-dict="fuzz/dict/$t.dict")
     # The subshell's `times` gives the fuzzer's own CPU time (user and system, second line).
     setsid bash -c '
-      t=$1 core=$2 libs=$3 work=$4 out=$5 commit=$6; shift 6
+      t=$1 core=$2 libs=$3 work=$4 out=$5 commit=$6 job=$7; shift 7
       began=$(date +%s)
       ( LD_LIBRARY_PATH="$libs" taskset -c "$core" nice -n 10 "$work/bin/fuzz_$t" "$@" "$work/corpus/$t" "fuzz/corpus/$t" \
-          > "$work/$t.log" 2>&1; echo $? > "$work/$t.status"; times > "$work/$t.times" )
+          > "$work/$job.log" 2>&1; echo $? > "$work/$job.status"; times > "$work/$job.times" )
       wall=$(( $(date +%s) - began ))
-      cpu=$(awk "NR == 2 { split(\$1, u, \"m\"); split(\$2, s, \"m\"); printf \"%d\", u[1] * 60 + u[2] + s[1] * 60 + s[2] }" "$work/$t.times")
-      runs=$(grep -o "stat::number_of_executed_units: *[0-9]*" "$work/$t.log" | grep -o "[0-9]*$" || echo 0)
+      cpu=$(awk "NR == 2 { split(\$1, u, \"m\"); split(\$2, s, \"m\"); printf \"%d\", u[1] * 60 + u[2] + s[1] * 60 + s[2] }" "$work/$job.times")
+      runs=$(grep -o "stat::number_of_executed_units: *[0-9]*" "$work/$job.log" | grep -o "[0-9]*$" || echo 0)
       files=$(find "$work/corpus/$t" -type f | wc -l)
       outcome=ok
       # Stopped by collect (libFuzzer exits 72 on SIGINT) is a run that found nothing.
-      [ "$(cat "$work/$t.status")" = 0 ] || grep -q "libFuzzer: run interrupted" "$work/$t.log" || outcome="failed: $(grep -m1 -o "ERROR: [A-Za-z]*: [a-z -]*" "$work/$t.log" || echo exit)"
+      [ "$(cat "$work/$job.status")" = 0 ] || grep -q "libFuzzer: run interrupted" "$work/$job.log" || outcome="failed: $(grep -m1 -o "ERROR: [A-Za-z]*: [a-z -]*" "$work/$job.log" || echo exit)"
       printf "%s\t%s\t%s\t%d\t%d\t%d\t%d\t%s\n" "$(date -u +%Y-%m-%dT%H:%M:%SZ)" "$commit" "$t" "$wall" "$cpu" "${runs:-0}" \
-        "$files" "$outcome" > "$work/$t.tsv"
-      [ "$outcome" = ok ] || tail -n 80 "$work/$t.log" > "$out/$t-failure.log"
-    ' fuzz-beside "$t" "$core" "$libs" "$work" "$out" "$commit" "${flags[@]}" < /dev/null > /dev/null 2>&1 &
+        "$files" "$outcome" > "$work/$job.tsv"
+      [ "$outcome" = ok ] || tail -n 80 "$work/$job.log" > "$out/$job-failure.log"
+    ' fuzz-beside "$t" "$core" "$libs" "$work" "$out" "$commit" "$job" "${flags[@]}" < /dev/null > /dev/null 2>&1 &
   done
-  echo "fuzz beside: $i targets for $seconds s on cores ${FUZZ_CORES:-8-15}"
+  echo "fuzz beside: $n runs of $(printf '%s\n' $targets | wc -l) targets for $seconds s on cores ${FUZZ_CORES:-8-15}"
 }
 
 collect() {

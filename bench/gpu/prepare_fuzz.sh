@@ -14,8 +14,19 @@ for t in $targets; do
   cp "build-fuzz/fuzz/fuzz_$t" "$stage/"
   strip --strip-debug "$stage/fuzz_$t"
 done
+# The libraries the targets load that the GPU bundle may not hold (the HTTP targets' Boost.System), beside them in
+# lib/; the C library family comes from the machine.
+mkdir -p "$stage/lib"
+for t in $targets; do
+  ldd "$stage/fuzz_$t" | awk '/=> \// {print $3}' | while read -r lib; do
+    case "$(basename "$lib")" in
+      libc.so*|libm.so*|libpthread.so*|libdl.so*|librt.so*|ld-linux*|libgcc_s.so*|libstdc++.so*) ;;
+      *) cp -L -n "$lib" "$stage/lib/" ;;
+    esac
+  done
+done
 # In the list's order: bench/gpu/fuzz_beside.sh gives cores to the targets in the order the archive holds them.
-tar -C "$stage" -cf - $(for t in $targets; do echo "fuzz_$t"; done) | xz -9 -T1 > "$dir/fuzz.tar.xz"
+tar -C "$stage" -cf - $(for t in $targets; do echo "fuzz_$t"; done) lib | xz -9 -T1 > "$dir/fuzz.tar.xz"
 rm -rf "$stage"
 git rev-parse --short HEAD > "$dir/fuzz.commit"
 du -h "$dir/fuzz.tar.xz"
