@@ -21,7 +21,7 @@ mkdir -p "$out"
 export LD_LIBRARY_PATH=/usr/local/cuda/lib64${LD_LIBRARY_PATH:+:$LD_LIBRARY_PATH}
 export UNVEIL_SHARED_DATA_DIR=$PWD/$gpu/data
 nvidia-smi --query-gpu=name,memory.total,clocks.max.sm,driver_version --format=csv,noheader | tee "$out/card.txt"
-git log -1 --format='commit %h %s' 2>/dev/null | tee "$out/commit.txt"
+cat "$gpu/commit.txt" 2>/dev/null | tee "$out/commit.txt"  # written by prepare_all.sh
 
 # The load scripts call BUILD/app/unveil and BUILD/bench/loadgen/unveil_loadgen: a tree of wrappers of the bundle.
 bin=$(mktemp -d)

@@ -29,5 +29,8 @@ rm -f "$stage"/lib/libcufft*
 tar -C "$stage" -czf "$dir/bundle.tar.gz" bin lib
 rm -rf "$stage"
 du -h "$dir/bundle.tar.gz"
+# The commit the bundle was built from, and whether the tree had changes beside it.
+echo "commit $(git rev-parse --short HEAD)$(git diff --quiet HEAD -- . ':!bench' ':!docs' ':!*.md' || echo ' with changes')" \
+  > "$dir/commit.txt"
 mkdir -p "$dir/data/ct/vtk-js-datasets"
 cp ../shared/data/ct/vtk-js-datasets/tooth.nrrd "$dir/data/ct/vtk-js-datasets/"
