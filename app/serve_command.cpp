@@ -113,6 +113,9 @@ Access (docs in the README's deployment section):
   --user-header NAME   --auth proxy: the header with the user name (default X-Forwarded-User)
   --role-header NAME   --auth proxy: the header with the role (default X-Forwarded-Role; absent: screener)
   --login-hours N      how long a browser login lasts (default 12)
+  --max-auth-failures N  failed sign-ins with one token id from one address before that token id is refused
+                       there for the window (default 10)
+  --auth-failure-window-s S  that window (default 60)
   --public-host LIST   host names the server answers to (IP addresses and localhost always); other Host
                        headers are refused, against DNS rebinding
   --allowed-origin LIST origins besides the server's own that may open sessions and change state
@@ -211,6 +214,10 @@ void readAccessOptions(const CliArgs& args, server::ServerConfig& config) {
   access.userHeader = args.get("--user-header").value_or(access.userHeader);
   access.roleHeader = args.get("--role-header").value_or(access.roleHeader);
   access.loginLifetime = std::chrono::hours(args.getInt("--login-hours", 12, 1, 24 * 30));
+  access.maxAuthFailures =
+      args.getInt("--max-auth-failures", session::FailureLimiter::kDefaultMaxFailures, 1, 1'000'000);
+  access.authFailureWindow = std::chrono::seconds(args.getInt(
+      "--auth-failure-window-s", static_cast<int>(session::FailureLimiter::kDefaultWindow.count()), 1, 86'400));
   access.publicHosts = commaList(args.get("--public-host").value_or(""));
   access.allowedOrigins = commaList(args.get("--allowed-origin").value_or(""));
   access.corsOrigins = commaList(args.get("--cors-origin").value_or(""));
@@ -316,6 +323,7 @@ int runServeCommand(int argc, char** argv) {
                         {"--idle-timeout-s", 1}, {"--scenario", 1},
                         {"--scenario-cache", 1}, {"--scenario-grid", 1}, {"--auth", 1}, {"--tokens-file", 1},
                         {"--trusted-proxy", 1}, {"--user-header", 1}, {"--role-header", 1}, {"--login-hours", 1},
+                        {"--max-auth-failures", 1}, {"--auth-failure-window-s", 1},
                         {"--public-host", 1}, {"--allowed-origin", 1}, {"--cors-origin", 1}, {"--tls-cert", 1},
                         {"--tls-key", 1}, {"--max-sessions-per-client", 1}, {"--max-rest-per-client", 1},
                         {"--max-render-msamples", 1}, {"--max-frame-msamples", 1}, {"--rest-band-msamples", 1},
