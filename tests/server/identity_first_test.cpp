@@ -10,11 +10,14 @@
 #include <gtest/gtest.h>
 
 #include <chrono>
+#include <sstream>
 #include <string>
 #include <thread>
 #include <vector>
 
 #include <nlohmann/json.hpp>
+#include <spdlog/sinks/ostream_sink.h>
+#include <spdlog/spdlog.h>
 
 #include "server/server.h"
 #include "server_test_util.h"
@@ -293,6 +296,38 @@ TEST(IdentityFirstProxyTest, TwoUserHeadersFromTheProxyAreRefused) {
   EXPECT_EQ(whoami("X-Forwarded-User: ada\r\nX-Forwarded-User: mallory\r\n"), 401u);
   EXPECT_EQ(whoami("X-Forwarded-User: ada\r\nX-Forwarded-Role: screener\r\nX-Forwarded-Role: admin\r\n"), 401u);
   server.stop();
+}
+
+// The log of a server started with `config` and stopped at once.
+std::string startLog(ServerConfig config) {
+  std::ostringstream captured;
+  auto sink = std::make_shared<spdlog::sinks::ostream_sink_mt>(captured);
+  const auto previous = spdlog::default_logger();
+  auto logger = std::make_shared<spdlog::logger>("capture", sink);
+  logger->set_level(spdlog::level::info);
+  spdlog::set_default_logger(logger);
+  {
+    Server server(std::move(config));
+    server.start();
+    server.stop();
+  }
+  spdlog::set_default_logger(previous);
+  return captured.str();
+}
+
+TEST(IdentityFirstWarnings, OpenTrustAndCleartextCredentialsAreWarnedAboutAtStart) {
+  ServerConfig everyone = testing::smallServerConfig();
+  everyone.access.mode = AuthMode::kProxy;
+  everyone.access.trustedProxies = {parseNetwork("0.0.0.0/0")};
+  EXPECT_NE(startLog(everyone).find("trusts every address"), std::string::npos);
+  ServerConfig narrow = everyone;
+  narrow.access.trustedProxies = {parseNetwork("127.0.0.1")};
+  EXPECT_EQ(startLog(narrow).find("trusts every address"), std::string::npos);
+  // Off loopback with a proxy's sign-in and no TLS: the port is bound to every address for a moment, nothing sent.
+  ServerConfig open = narrow;
+  open.bindAddress = "0.0.0.0";
+  EXPECT_NE(startLog(open).find("without TLS"), std::string::npos);
+  EXPECT_EQ(startLog(narrow).find("without TLS"), std::string::npos) << "loopback needs no TLS";
 }
 
 }  // namespace
