@@ -4,7 +4,8 @@
 # .gpu/fuzz.tar.xz (bench/gpu/prepare_fuzz.sh), their libraries from the GPU bundle, their seeds from fuzz/corpus/.
 # Each run becomes a line of $OUT/fuzz/campaign-device.tsv (the columns of fuzz/campaign.sh's ledger); a crash
 # leaves its input in $OUT/fuzz/artifacts/.
-#   bash bench/gpu/fuzz_beside.sh start SECONDS    (returns at once; FUZZ_CORES, default "8-15" of the machine)
+#   bash bench/gpu/fuzz_beside.sh start SECONDS    (returns at once; FUZZ_CORES, default "8-15" of the machine;
+#                                                   FUZZ_CORES_PER_TARGET or FUZZ_PLAN, below)
 #   bash bench/gpu/fuzz_beside.sh collect          (waits for the runs, at most FUZZ_WAIT seconds (default 60),
 #                                                   then stops them)
 set -uo pipefail
@@ -38,11 +39,18 @@ start() {
   for ((c = first; c <= last; ++c)); do cores+=("$c"); done
   local i=0 commit
   commit=$(cat "$gpu/fuzz.commit" 2>/dev/null || echo unknown)
-  # FUZZ_CORES_PER_TARGET processes per target (default 1), each on a core of its own, sharing the target's corpus.
-  local per=${FUZZ_CORES_PER_TARGET:-1} runs=()
-  for t in $targets; do
-    for ((k = 0; k < per; ++k)); do runs+=("$t"); done
-  done
+  # FUZZ_CORES_PER_TARGET processes per target (default 1), or FUZZ_PLAN ("dicos_tdr:5 inbox_names:3 ..."), each
+  # on a core of its own, the processes of a target sharing its corpus.
+  local per=${FUZZ_CORES_PER_TARGET:-1} runs=() entry
+  if [ -n "${FUZZ_PLAN:-}" ]; then
+    for entry in $FUZZ_PLAN; do
+      for ((k = 0; k < ${entry#*:}; ++k)); do runs+=("${entry%%:*}"); done
+    done
+  else
+    for t in $targets; do
+      for ((k = 0; k < per; ++k)); do runs+=("$t"); done
+    done
+  fi
   local n=0
   for t in "${runs[@]}"; do
     [ "$i" -lt "${#cores[@]}" ] || break
