@@ -15,7 +15,10 @@ cd "$(dirname "$0")/.."
 slice=${1:-900}
 ledger=build-fuzz/campaign.tsv
 loaders="nrrd_attached nrrd_detached metaimage vti nifti raw_sidecar openvdb dicom"
-protocol="view_json session_command rest_messages json_guard frame_header http_request"
+# The new surface of the second hardening round counts as protocol targets: 10^7 executions each (the report
+# reader among them, though it reads files).
+protocol="view_json session_command rest_messages json_guard frame_header http_request screening_messages credentials
+          inbox_names dicos_tdr"
 tracks="tracks_csv tracks_json tracks_gzip vtk_polydata"
 cpu_goal_s=3600
 exec_goal=10000000
