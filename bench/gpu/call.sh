@@ -67,5 +67,6 @@ for name in $parts; do
       echo "== unknown part $name (parts: tests lens-paths render hostile screening server stalled soak ab)" ;;
   esac
 done
-[ -f "$gpu/fuzz.tar.xz" ] && FUZZ_WAIT=0 bash bench/gpu/fuzz_beside.sh collect
+# The fuzz runs end on their own 40 s before the call's end; collect waits for them.
+[ -f "$gpu/fuzz.tar.xz" ] && FUZZ_WAIT=$((call - SECONDS > 30 ? call - SECONDS - 30 : 0)) bash bench/gpu/fuzz_beside.sh collect
 echo "== call done at $SECONDS s"
