@@ -382,8 +382,8 @@ TEST(LensPathSessionSearch, SearchesAreThrottledWhileTheCameraMoves) {
   EXPECT_EQ(SessionTiming{}.lensPathSearchInterval, 100ms) << "the documented default";
 }
 
-// Path workers whose computations wait at a gate until the test opens it; each then computes the real path. The
-// eyes they were asked for are recorded in order.
+// Path workers whose computations wait at a gate while it is closed (it starts closed); each then computes the
+// real path. The eyes they were asked for are recorded in order.
 class GatedPaths {
  public:
   explicit GatedPaths(std::size_t cacheEntries = 64)
@@ -391,10 +391,15 @@ class GatedPaths {
           {
             std::unique_lock lock(mutex_);
             eyes_.push_back(job.key.eyeMm);
+            searches_.push_back(job.key.allowSearch);
             changed_.notify_all();
             changed_.wait(lock, [&] { return open_; });
           }
-          return computeLensPath(job);
+          LensPath path = computeLensPath(job);
+          const std::lock_guard lock(mutex_);
+          ++finished_;
+          changed_.notify_all();
+          return path;
         }) {}
   ~GatedPaths() { open(); }  // before the service joins its worker
 
@@ -403,6 +408,21 @@ class GatedPaths {
     const std::lock_guard lock(mutex_);
     open_ = true;
     changed_.notify_all();
+  }
+  // Closes the gate once every computation that started has finished and been counted.
+  bool closeWhenIdle() {
+    for (int i = 0; i < 60'000; ++i) {
+      const LensPathService::Counters counters = service_.counters();
+      {
+        const std::lock_guard lock(mutex_);
+        if (finished_ == eyes_.size() && counters.computed - counters.computedHere == eyes_.size()) {
+          open_ = false;
+          return true;
+        }
+      }
+      std::this_thread::sleep_for(1ms);
+    }
+    return false;
   }
   // A bound of a minute only guards against a hang.
   bool waitStarted(std::size_t n) {
@@ -420,12 +440,19 @@ class GatedPaths {
     const std::lock_guard lock(mutex_);
     return eyes_;
   }
+  // Whether each computation asked for may search.
+  std::vector<bool> searches() {
+    const std::lock_guard lock(mutex_);
+    return searches_;
+  }
 
  private:
   std::mutex mutex_;
   std::condition_variable changed_;
   bool open_ = false;
   std::vector<Vec3f> eyes_;
+  std::vector<bool> searches_;
+  std::size_t finished_ = 0;
   LensPathService service_;  // last: destroyed first, after the destructor opened the gate
 };
 
@@ -562,6 +589,38 @@ TEST_F(GapSceneSession, ANewerMoveReplacesTheWaitingSearch) {
   EXPECT_FALSE(sameEye(asked[1], eyes[0]));
   session.settle();
   EXPECT_EQ(session.pathKind(), "through-gap");
+}
+
+// The search interval holds with path workers too, from the request on: behind the wall every move needs a
+// search, but while the first is held the moves within 100 ms of it ask for the checks alone, and so does the
+// newest (180 ms: 80 after the one at 100).
+TEST(LensPathSessionSearch, PathWorkersKeepTheSearchInterval) {
+  GatedPaths paths;
+  LensPathSession session(sealedScene(), {}, &paths.service());
+  // The scene's eye lies on the voxel grid, so its still frames ask for the keys of its moves: open while the
+  // gate is open, or a still frame would wait on a held search of its own key.
+  paths.open();
+  openBehindTheWall(session);
+  ASSERT_EQ(session.pathKind(), "searched");
+  ASSERT_TRUE(paths.closeWhenIdle());
+  const std::size_t before = paths.searches().size();
+  const std::uint64_t computedBefore = paths.service().counters().computed;
+  session.advance(1s);
+  for (int i = 0; i < 10; ++i) {
+    session.send({{"type", "camera"}, {"id", session.nextId()}, {"orbit", {0.5, 0}}});
+    ASSERT_TRUE(session.step().frame.has_value()) << "every move renders a frame";
+    if (i == 0) ASSERT_TRUE(paths.waitStarted(before + 1));
+    session.advance(20ms);
+  }
+  paths.open();
+  ASSERT_TRUE(paths.waitComputed(computedBefore + 2));
+  const std::vector<bool> all = paths.searches();
+  const std::vector<bool> searches(all.begin() + static_cast<std::ptrdiff_t>(before), all.end());
+  ASSERT_EQ(searches.size(), 2u) << "the first request, then the newest of those that waited";
+  EXPECT_TRUE(searches[0]);
+  EXPECT_FALSE(searches[1]);
+  session.settle();
+  EXPECT_EQ(session.pathKind(), "searched") << "the still frame searches for its own eye";
 }
 
 }  // namespace
