@@ -202,6 +202,11 @@ ThreatDetectionReport readThreatDetectionReport(const std::filesystem::path& pat
                                  std::to_string(scan.dims.x) + "x" + std::to_string(scan.dims.y) + "x" + std::to_string(scan.dims.z) + " voxels");
     }
     voxelBoxToWorld(scan, base, extents, t.boxMinMm, t.boxMaxMm);
+    // A region within the tolerance but past the grid is taken as far as the scan goes: the box is the Volume's.
+    const Vec3f scanMaxMm{static_cast<float>(scan.dims.x) * scan.spacingMm.x, static_cast<float>(scan.dims.y) * scan.spacingMm.y,
+                          static_cast<float>(scan.dims.z) * scan.spacingMm.z};
+    t.boxMinMm = minVec(maxVec(t.boxMinMm, Vec3f{0.f, 0.f, 0.f}), scanMaxMm);
+    t.boxMaxMm = minVec(maxVec(t.boxMaxMm, Vec3f{0.f, 0.f, 0.f}), scanMaxMm);
     t.centerMm = (t.boxMinMm + t.boxMaxMm) * 0.5f;
     t.radiusMm = 0.5f * length(t.boxMaxMm - t.boxMinMm);
     const DicomSequence assessments(item, kAtdAssessmentSequence);

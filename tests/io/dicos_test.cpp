@@ -238,6 +238,26 @@ TEST(DicosReport, ThreatsReadIntoTheScansWorldMillimetres) {
   EXPECT_NEAR(length(p.centerMm - (p.boxMinMm + p.boxMaxMm) * 0.5f), 0.f, 1e-5f);
 }
 
+TEST(DicosReport, ARegionPastTheGridWithinTheToleranceIsCutToTheScan) {
+  const ScratchDir dir;
+  test::writeDicosCt(dir / "scan.dcs", descendingFrames());  // 6 x 5 x 4 voxels of 0.8 x 0.6 x 2.5 mm
+  const DicosScanGeometry g = dicosScanGeometry(loadVolume(dir / "scan.dcs"));
+  MachineThreat past;
+  past.base = {-0.5f, 4.f, 3.5f};  // half a voxel before x = 0, and past the last row and frame
+  past.extents = {2.f, 1.6f, 1.f};
+  test::writeDataSet(dir / "tdr.dcs", test::machineReport("1.2.3", {past}));
+  const ThreatDetectionReport r = readThreatDetectionReport(dir / "tdr.dcs", g);
+  ASSERT_EQ(r.threats.size(), 1u);
+  const ScannerThreat& t = r.threats[0];
+  // Every box lies in the Volume's [0, dims * spacing] (found by fuzzing: the box went past it).
+  EXPECT_FLOAT_EQ(t.boxMinMm.x, 0.f);
+  EXPECT_FLOAT_EQ(t.boxMaxMm.x, 1.5f * 0.8f);
+  EXPECT_FLOAT_EQ(t.boxMaxMm.y, 5.f * 0.6f);
+  EXPECT_FLOAT_EQ(t.boxMinMm.z, 0.f);  // frames reversed: stored frames 3.5 to 4.5 are slices -0.5 to 0.5
+  EXPECT_FLOAT_EQ(t.boxMaxMm.z, 0.5f * 2.5f);
+  EXPECT_NEAR(length(t.centerMm - (t.boxMinMm + t.boxMaxMm) * 0.5f), 0.f, 1e-5f);
+}
+
 TEST(DicosReport, MalformedReportsAreRefused) {
   const ScratchDir dir;
   test::writeDicosCt(dir / "scan.dcs", descendingFrames());
