@@ -267,7 +267,7 @@ class DeviceVolumeStore {
   // The volume's textures, uploaded first when it is not resident yet.
   std::shared_ptr<const DeviceVolume> acquire(const LoadedVolume& volume) {
     std::lock_guard lock(mutex_);
-    const auto it = volumes_.find(&volume);
+    const auto it = volumes_.find(volume.serial);
     if (it != volumes_.end()) return it->second;
     UNVEIL_CUDA_CHECK(cudaSetDevice(device_));
     const int device = device_;
@@ -276,14 +276,14 @@ class DeviceVolumeStore {
       releaseVolume(*dv);
       delete dv;
     });
-    volumes_.emplace(&volume, entry);
+    volumes_.emplace(volume.serial, entry);
     return entry;
   }
 
   // The volume's textures when it is resident, else null (nothing is uploaded).
   std::shared_ptr<const DeviceVolume> findResident(const LoadedVolume& volume) const {
     std::lock_guard lock(mutex_);
-    const auto it = volumes_.find(&volume);
+    const auto it = volumes_.find(volume.serial);
     return it == volumes_.end() ? nullptr : it->second;
   }
 
@@ -291,7 +291,7 @@ class DeviceVolumeStore {
     std::shared_ptr<DeviceVolume> entry;
     {
       std::lock_guard lock(mutex_);
-      const auto it = volumes_.find(&volume);
+      const auto it = volumes_.find(volume.serial);
       if (it == volumes_.end()) return;
       entry = std::move(it->second);
       volumes_.erase(it);
@@ -301,7 +301,7 @@ class DeviceVolumeStore {
 
   std::uint64_t residentBytes(const LoadedVolume& volume) const {
     std::lock_guard lock(mutex_);
-    const auto it = volumes_.find(&volume);
+    const auto it = volumes_.find(volume.serial);
     return it == volumes_.end() ? 0 : it->second->bytes;
   }
 
@@ -337,7 +337,8 @@ class DeviceVolumeStore {
   std::uint64_t budgetBytes_;
   GradientMode gradientMode_;
   mutable std::mutex mutex_;
-  std::map<const LoadedVolume*, std::shared_ptr<DeviceVolume>> volumes_;
+  // By LoadedVolume::serial, not by address: a volume built where a freed one was must not find its textures.
+  std::map<std::uint64_t, std::shared_ptr<DeviceVolume>> volumes_;
 };
 
 // Lens path grids solved on the card beside the render contexts: a stream and solver buffers of its own, the

@@ -1,6 +1,7 @@
 // A volume with what every backend derives from it once: brick ranges, and the CPU's tables on first use.
 #pragma once
 
+#include <atomic>
 #include <cstdint>
 #include <memory>
 #include <mutex>
@@ -15,6 +16,12 @@
 
 namespace unveil {
 
+// A number no other LoadedVolume of this process has had, from 1.
+inline std::uint64_t nextLoadedVolumeSerial() {
+  static std::atomic<std::uint64_t> next{1};
+  return next.fetch_add(1, std::memory_order_relaxed);
+}
+
 // A volume with what every backend derives from it once. Immutable once built; shared between sessions.
 struct LoadedVolume {
   LoadedVolume(std::string volumeId, Volume v) : id(std::move(volumeId)), volume(std::move(v)) {
@@ -23,6 +30,9 @@ struct LoadedVolume {
   std::string id;
   Volume volume;
   BrickRanges ranges;
+  // Tells this volume from every other of the process, also from one built later at the same address (which
+  // the heap or the stack reuses): what caches of derived data, such as a device's resident copies, key on.
+  const std::uint64_t serial = nextLoadedVolumeSerial();
 
   // The CPU's tables, built on first use (only where the CPU renders the volume) and thread-safe.
   // Cell maxima: one byte per voxel.

@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdlib>
+#include <new>
 #include <random>
 #include <stdexcept>
 
@@ -135,6 +136,22 @@ TEST(CellMaxima, LoadedVolumeKeepsRecentDistanceTables) {
   const auto again = loaded.clearDistances(100);  // evicted by then: computed afresh, with the same values
   EXPECT_NE(again, first);
   EXPECT_EQ(*again, *first);
+}
+
+// What a device's resident copies key on: a volume built in the storage of a freed one (as the stack or the heap
+// reuse it) is another volume, whose copies must be uploaded afresh.
+TEST(LoadedVolumeSerial, AVolumeBuiltWhereAFreedOneWasIsAnother) {
+  alignas(LoadedVolume) unsigned char storage[sizeof(LoadedVolume)];
+  auto* first = new (storage) LoadedVolume("a", randomVolume(VoxelType::kUint8, Vec3i{4, 4, 4}, 1));
+  const std::uint64_t firstSerial = first->serial;
+  first->~LoadedVolume();
+  auto* second = new (storage) LoadedVolume("a", randomVolume(VoxelType::kUint16, Vec3i{4, 4, 4}, 1));
+  EXPECT_EQ(static_cast<void*>(second), static_cast<void*>(first));
+  EXPECT_NE(second->serial, firstSerial);
+  EXPECT_NE(second->serial, 0u);
+  second->~LoadedVolume();
+  const LoadedVolume a("a", randomVolume(VoxelType::kUint8, Vec3i{2, 2, 2}, 2)), b("a", randomVolume(VoxelType::kUint8, Vec3i{2, 2, 2}, 2));
+  EXPECT_NE(a.serial, b.serial);
 }
 
 RenderView demoView(bool withLens, bool focusTransferFunction, bool shading) {

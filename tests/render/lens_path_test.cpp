@@ -2,6 +2,7 @@
 // lens invariants on automatic paths, and the share of a target the lens keeps showing while the camera orbits.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <limits>
 
@@ -9,6 +10,7 @@
 #include "render/lens/lens_path.h"
 #include "render/lens/lens_path_grid.h"
 #include "render/volume/host_sampler.h"
+#include "render/volume/loaded_volume.h"
 #include "render_test_util.h"
 
 namespace unveil {
@@ -356,6 +358,83 @@ TEST(LensPathGrid, SeedsFaceTheEyeAndSeeIt) {
   ASSERT_TRUE(pathCellAtMm(problem, kTarget, cell));
   EXPECT_EQ(cell, problem.goalCell);
   EXPECT_THROW(makeLensPathGridProblem(probe, Vec3f{0, std::numeric_limits<float>::infinity(), 0}, kTarget), LensPathError);
+}
+
+// Two plates with holes on opposite sides of the axis before a sphere, in any voxel type (the GPU parity test's
+// scene): every type stores values above the table's opaque threshold where there is material.
+Volume holesInType(VoxelType type, int n) {
+  Volume v(type, Vec3i{n, n, n}, Vec3f{1.f, 1.f, 1.f});
+  const float high = type == VoxelType::kUint8 ? 200.f : (type == VoxelType::kUint16 ? 50000.f : 0.8f);
+  v.setValueRange(0.f, type == VoxelType::kUint8 ? 255.f : (type == VoxelType::kUint16 ? 65535.f : 1.f));
+  const float c = 0.5f * static_cast<float>(n);
+  for (int z = 0; z < n; ++z)
+    for (int y = 0; y < n; ++y)
+      for (int x = 0; x < n; ++x) {
+        const Vec3f p{static_cast<float>(x) + 0.5f, static_cast<float>(y) + 0.5f, static_cast<float>(z) + 0.5f};
+        bool solid = length(p - Vec3f{c, 0.66f * static_cast<float>(n), c}) < 0.1f * static_cast<float>(n);
+        const float y0 = 0.2f * static_cast<float>(n), y1 = 0.42f * static_cast<float>(n);
+        if (p.y > y0 && p.y < y0 + 3.f && std::hypot(p.x - c - 0.25f * static_cast<float>(n), p.z - c) > 3.5f) solid = true;
+        if (p.y > y1 && p.y < y1 + 3.f && std::hypot(p.x - c + 0.22f * static_cast<float>(n), p.z - c) > 3.5f) solid = true;
+        if (solid) v.setRaw(x, y, z, high);
+      }
+  return v;
+}
+
+// Every cell's level from all raw values of its window, read one by one and clamped like the sampler (what the
+// card's classify kernel does), the target's cells marked.
+std::vector<std::uint8_t> levelsVoxelByVoxel(const Volume& v, const LensPathGridProblem& p) {
+  const PathGrid& g = p.grid;
+  const int c = g.cellVoxels;
+  const Vec3i d = v.dims();
+  std::vector<std::uint8_t> levels(p.cellCount());
+  for (std::uint32_t i = 0; i < p.cellCount(); ++i) {
+    const Vec3i cell = pathCellOf(g, i);
+    float lo = std::numeric_limits<float>::infinity(), hi = -lo;
+    for (int z = 0; z <= c; ++z)
+      for (int y = 0; y <= c; ++y)
+        for (int x = 0; x <= c; ++x) {
+          const float raw = v.rawAt(std::clamp(g.firstVoxel.x + c * cell.x + x, 0, d.x - 1),
+                                  std::clamp(g.firstVoxel.y + c * cell.y + y, 0, d.y - 1),
+                                  std::clamp(g.firstVoxel.z + c * cell.z + z, 0, d.z - 1));
+          lo = std::min(lo, raw);
+          hi = std::max(hi, raw);
+        }
+    levels[i] = classifyPathCell(p.classifier(), lo, hi);
+  }
+  for (std::uint32_t i : p.targetCells) levels[i] = kPathLevelTarget;
+  return levels;
+}
+
+TEST(LensPathGrid, EveryVoxelTypeClassifiesAndSolvesTheSameScene) {
+  const std::vector<Vec4f> lut = bakeTransferFunction(opaqueAbove(0.4f));
+  const Vec3f eye{32, -150, 32}, target{32, 0.66f * 64.f - 6.5f, 32};
+  std::vector<LensPathGridField> reference;  // the uint8 volume's fields, per widening
+  for (VoxelType type : {VoxelType::kUint8, VoxelType::kUint16, VoxelType::kFloat32}) {
+    const LoadedVolume volume("holes", holesInType(type, 64));
+    const LensPathProbe probe = makeLensPathProbe(volume.volume, &volume.ranges, lut, target, normalize(target - eye));
+    int k = 0;
+    for (float widen : {1.f, LensPathGridLimits::kRetryWiden}) {
+      const std::string name = std::string(voxelTypeName(type)) + " widen " + std::to_string(widen);
+      const LensPathGridProblem problem = makeLensPathGridProblem(probe, eye, target, widen);
+      const LensPathGridField field = solveLensPathGridCpu(volume.volume, problem);
+      const std::vector<std::uint8_t> direct = levelsVoxelByVoxel(volume.volume, problem);
+      std::size_t differ = 0;
+      for (std::size_t i = 0; i < direct.size(); ++i) differ += direct[i] != field.levels[i];
+      EXPECT_EQ(differ, 0u) << name << ": cells whose level is not that of their voxels";
+      if (type == VoxelType::kUint8) {
+        // Only the wider grid reaches round both plates to the second hole.
+        if (widen > 1.f) {
+          EXPECT_NE(field.goalCost, kPathUnreached) << name;
+        }
+        reference.push_back(field);
+      } else {
+        EXPECT_EQ(field.levels, reference[std::size_t(k)].levels) << name;
+        EXPECT_EQ(field.multipliers, reference[std::size_t(k)].multipliers) << name;
+        EXPECT_EQ(field.goalCost, reference[std::size_t(k)].goalCost) << name;
+      }
+      ++k;
+    }
+  }
 }
 
 float distanceToPolyline(Vec3f p, const std::vector<Vec3f>& points) {
