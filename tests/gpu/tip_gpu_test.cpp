@@ -5,49 +5,13 @@
 #include <chrono>
 #include <cstring>
 
-#include "render/demo/bag_painter.h"
-#include "render/demo/demo_bag.h"
-#include "render/pack/pack_spec.h"
 #include "render/tip/projection.h"
 #include "render/tip/tip_composite.h"
 #include "render/tip/tip_composite_cuda.h"
+#include "tests/tip/tip_test_util.h"
 
 namespace unveil {
 namespace {
-
-// A suitcase in the packer's scale with clothes and a ceramic screen, converted to `type`: uint8 and float keep
-// the same layout on their own scales.
-Volume gpuTestBag(VoxelType type, int size, float spacingMm) {
-  Volume packed(VoxelType::kUint16, {size, size, size}, {spacingMm, spacingMm, spacingMm});
-  packed.provenance.format = "pack";
-  BagWriter w(packed);
-  const float e = static_cast<float>(size) * spacingMm;
-  paintShell(w, {2, 2, 2}, {e - 2, e - 2, e - 2}, 3.f, DemoMaterials::kPlastic);
-  paintFabric(w, {5, 5, 5}, {e - 5, e - 5, 0.3f * e}, 3, DemoMaterials::kFabric);
-  paintBox(w, {5, 0.35f * e, 0.3f * e}, {e - 5, 0.35f * e + 12, 0.8f * e}, DemoMaterials::kCeramic);
-  if (type == VoxelType::kUint16) return packed;
-  Volume out(type, packed.dims(), packed.spacingMm());
-  out.provenance.format = "raw";
-  const auto* src = packed.voxels<std::uint16_t>();
-  for (std::uint64_t i = 0; i < packed.voxelCount(); ++i) {
-    if (type == VoxelType::kUint8) {
-      out.voxels<std::uint8_t>()[i] = static_cast<std::uint8_t>(src[i] / 240);
-    } else {
-      out.voxels<float>()[i] = static_cast<float>(src[i]) * 0.05f - 1000.f;  // a Hounsfield-like float scale
-    }
-  }
-  return out;
-}
-
-MaterialCalibration testCalibration(VoxelType type) {
-  if (type == VoxelType::kUint16) return packScaleCalibration("pack", kBagValueScale, namedMaterials());
-  if (type == VoxelType::kUint8) {
-    return MaterialCalibration("uint8 test scale", {{Material::kAir, 0}, {Material::kFabric, 45}, {Material::kLiquid, 70},
-                                                    {Material::kCeramic, 137}, {Material::kSteel, 230}}, 0, 255);
-  }
-  return MaterialCalibration("float test scale", {{Material::kAir, -1000}, {Material::kFabric, -460}, {Material::kLiquid, -160},
-                                                  {Material::kCeramic, 650}, {Material::kSteel, 1760}}, -1000, 2000);
-}
 
 void expectSameBytes(const Volume& a, const Volume& b) {
   ASSERT_EQ(a.bytes().size(), b.bytes().size());
@@ -71,8 +35,9 @@ class TipGpu : public ::testing::Test {
 
 TEST_F(TipGpu, CompositingMatchesTheCpuBitForBitInEveryVoxelType) {
   for (const VoxelType type : {VoxelType::kUint8, VoxelType::kUint16, VoxelType::kFloat32}) {
-    const Volume bag = gpuTestBag(type, 120, 2.5f);
-    const MaterialCalibration c = testCalibration(type);
+    // The bag of the CPU placement tests, which find a place for each of these threats in every voxel type.
+    const Volume bag = test::layeredBagInType(type, test::kLayeredBagVoxels, test::kLayeredBagSpacingMm);
+    const MaterialCalibration c = test::layeredBagCalibration(type);
     for (const char* name : {"shuriken", "handgun", "bottle"}) {
       const Projection p = projectThreat(bag, c, *findThreat(name), 21);
       std::size_t partial = 0;
@@ -88,8 +53,8 @@ TEST_F(TipGpu, CompositingMatchesTheCpuBitForBitInEveryVoxelType) {
 }
 
 TEST_F(TipGpu, A512CubedBagMatchesAndIsTimed) {
-  const Volume bag = gpuTestBag(VoxelType::kUint16, 512, 1.2f);
-  const MaterialCalibration c = testCalibration(VoxelType::kUint16);
+  const Volume bag = test::layeredBagInType(VoxelType::kUint16, 512, 1.2f);
+  const MaterialCalibration c = test::layeredBagCalibration(VoxelType::kUint16);
   const Projection p = projectThreat(bag, c, *findThreat("handgun"), 3);
   const auto start = std::chrono::steady_clock::now();
   const Volume cpu = compositeThreat(bag, p);

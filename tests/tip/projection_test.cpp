@@ -4,6 +4,9 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <optional>
+#include <string>
+#include <utility>
 
 #include "render/pack/bag_packer.h"
 #include "render/tip/projection.h"
@@ -155,6 +158,48 @@ TEST(Projection, ThreatValuesAreTheBagsOwnForEachMaterial) {
           ASSERT_EQ(composite.rawAt(p.originVoxel.x + x, p.originVoxel.y + y, p.originVoxel.z + z), 33000.f);
         }
       }
+}
+
+// The GPU compositing test's bags: the layout is the same on every voxel type's scale, and so is the place found.
+TEST(Projection, EveryVoxelTypeOfTheLayeredBagGivesTheSamePlace) {
+  for (const char* name : {"shuriken", "handgun", "bottle"}) {
+    std::optional<ThreatPose> first;
+    for (const VoxelType type : {VoxelType::kUint8, VoxelType::kUint16, VoxelType::kFloat32}) {
+      SCOPED_TRACE(std::string(voxelTypeName(type)) + " " + name);
+      const Volume bag = test::layeredBagInType(type, test::kLayeredBagVoxels, test::kLayeredBagSpacingMm);
+      const Projection p = projectThreat(bag, test::layeredBagCalibration(type), *findThreat(name), 21);
+      EXPECT_GT(p.candidatesValid, 0);
+      std::size_t partial = 0;
+      for (const std::uint8_t cov : p.coverage) partial += (cov > 0 && cov < 255) ? 1 : 0;
+      EXPECT_GT(partial, 0u) << "compositing tests need a blended edge";
+      if (!first) {
+        first = p.pose;
+        continue;
+      }
+      for (const auto& [a, b] : {std::pair{p.pose.centerMm, first->centerMm}, std::pair{p.pose.axisX, first->axisX},
+                                 std::pair{p.pose.axisZ, first->axisZ}}) {
+        EXPECT_EQ(a.x, b.x);
+        EXPECT_EQ(a.y, b.y);
+        EXPECT_EQ(a.z, b.z);
+      }
+    }
+  }
+}
+
+// A bag whose inside is shorter than the threat every way it can lie is refused, in every voxel type alike: the
+// 301 mm bottle in the layered bag of 300 mm (290 mm inside its walls), above its clothes and beside its screen.
+TEST(Projection, ABagShorterThanTheThreatIsRefusedInEveryVoxelType) {
+  const ThreatModel& bottle = *findThreat("bottle");
+  const float edgeMm = static_cast<float>(test::kLayeredBagVoxels) * 2.5f;
+  ASSERT_GT(bottle.sizeMm().z, edgeMm - 10.f);
+  for (const VoxelType type : {VoxelType::kUint8, VoxelType::kUint16, VoxelType::kFloat32}) {
+    const Volume bag = test::layeredBagInType(type, test::kLayeredBagVoxels, 2.5f);
+    EXPECT_THROW(projectThreat(bag, test::layeredBagCalibration(type), bottle, 21), TipError) << voxelTypeName(type);
+  }
+  // The same bag with room for it takes it.
+  const Volume roomy = test::layeredBagInType(VoxelType::kUint8, test::kLayeredBagVoxels, test::kLayeredBagSpacingMm);
+  ASSERT_LT(bottle.sizeMm().z, static_cast<float>(test::kLayeredBagVoxels) * test::kLayeredBagSpacingMm - 10.f);
+  EXPECT_NO_THROW(projectThreat(roomy, test::layeredBagCalibration(VoxelType::kUint8), bottle, 21));
 }
 
 }  // namespace
