@@ -45,6 +45,7 @@ for variant in $variants; do
   workers=()
   [ "$variant" = auto ] || workers=(--lens-path-workers "$variant")
   log="$out/serve-$variant.log"
+  : > "$log"
   "$unveil" serve --port "$port" --log-level warn --backend cpu --demo-size 256 --max-sessions-per-client "$clients" \
     "$@" "${workers[@]}" > "$log" 2>&1 &
   server=$!
