@@ -1,18 +1,20 @@
 #!/usr/bin/env bash
-# The lens's automatic path in the frame against on the path workers: for each variant a fresh `unveil serve`, then
-# CLIENTS sessions of the load generator's lens-orbit script (the lens opened on the visible tip of the demo
+# The lens's automatic path in the frame against on the path workers: for each variant a fresh `unveil serve`,
+# then CLIENTS sessions of the load generator's lens-orbit script (the lens opened on the visible tip of the demo
 # bag's shuriken, behind the mugs, then a steady turn of 0.75 to 0.94 degrees a command at 30 commands/s, each
-# session a little faster than the one before; the path automatic: straight, through the gap, or searched). Variants are values of --lens-path-workers
-# ("0": the path chosen in the frame on the render worker, as before the path workers; "auto": the default).
-# Prints per variant frames/s (in all, slowest and fastest session), command-to-frame p50/p99, the server's CPU
-# time per frame (user and system, all its threads) and how long a session's step holds its render worker on
-# average (unveil_session_step_seconds: with the path in the frame, the path's checks and searches); the load generator's JSON and each server's log and
-# /metrics go to OUT_DIR.
+# session a little faster than the one before; the path automatic: straight, through the gap, or searched).
+# Variants are values of --lens-path-workers ("0": the path chosen in the frame on the render worker, as before
+# the path workers; "auto": the default). Prints per variant frames/s (in all, slowest and fastest session),
+# command-to-frame p50/p99, the server's CPU time per frame (user and system, all its threads) and how long a
+# session's step holds its render worker on average (unveil_session_step_seconds: with the path in the frame,
+# the path's checks and searches); the load generator's JSON and each server's log and /metrics go to OUT_DIR.
 # usage: bench/loadgen/run_lens_paths.sh BUILD_DIR OUT_DIR [CLIENTS] [DURATION_S] [SERVE_OPTION...]
-#   environment: VARIANTS ("0 auto"), WIDTH, HEIGHT (320 x 240), PORT (18090), LOADGEN_THREADS (2),
-#   LENS_TARGET (shuriken, or battery),
-#   UNVEIL, LOADGEN (the two programs; default BUILD_DIR/app/unveil, BUILD_DIR/bench/loadgen/unveil_loadgen).
-#   SERVE_OPTIONs go to every server, after the defaults --backend cpu --demo-size 256 (later ones win).
+#   CLIENTS 4 and DURATION_S 15 by default. SERVE_OPTIONs go to every server after the defaults --backend cpu
+#   --demo-size 256 --max-sessions-per-client CLIENTS (later ones win).
+#   environment: VARIANTS ("0 auto"), WIDTH and HEIGHT (320 x 240), PORT (18090), LOADGEN_THREADS (2),
+#   LENS_TARGET (shuriken, or battery), UNVEIL and LOADGEN (the two commands, split at spaces; default
+#   BUILD_DIR/app/unveil and BUILD_DIR/bench/loadgen/unveil_loadgen; through a wrapper such as
+#   "bash .gpu/run unveil" the CPU time is the wrapper's, not the server's).
 # The GPU machine (64 sessions at 1280x720 on the CUDA backend):
 #   WIDTH=1280 HEIGHT=720 LOADGEN_THREADS=8 bench/loadgen/run_lens_paths.sh build out 64 20 \
 #     --backend cuda --demo-size 512 --io-threads 4 --max-sessions-per-client 64
@@ -26,8 +28,8 @@ variants=${VARIANTS:-"0 auto"}
 width=${WIDTH:-320}
 height=${HEIGHT:-240}
 port=${PORT:-18090}
-unveil=${UNVEIL:-$build/app/unveil}
-loadgen=${LOADGEN:-$build/bench/loadgen/unveil_loadgen}
+read -ra unveil <<< "${UNVEIL:-$build/app/unveil}"
+read -ra loadgen <<< "${LOADGEN:-$build/bench/loadgen/unveil_loadgen}"
 mkdir -p "$out"
 server=
 stopServer() {
@@ -46,13 +48,13 @@ for variant in $variants; do
   [ "$variant" = auto ] || workers=(--lens-path-workers "$variant")
   log="$out/serve-$variant.log"
   : > "$log"
-  "$unveil" serve --port "$port" --log-level warn --backend cpu --demo-size 256 --max-sessions-per-client "$clients" \
+  "${unveil[@]}" serve --port "$port" --log-level warn --backend cpu --demo-size 256 --max-sessions-per-client "$clients" \
     "$@" "${workers[@]}" > "$log" 2>&1 &
   server=$!
   for _ in $(seq 1 600); do grep -q "serving" "$log" && break; sleep 0.1; done
   grep -q "serving" "$log" || { echo "the server did not start: $log"; exit 1; }
   cpuBefore=$(cpuTicks)
-  "$loadgen" --port "$port" --clients "$clients" --duration "$duration" --rate 30 --width "$width" --height "$height" \
+  "${loadgen[@]}" --port "$port" --clients "$clients" --duration "$duration" --rate 30 --width "$width" --height "$height" \
     --script lens-orbit --lens-target "${LENS_TARGET:-shuriken}" --threads "${LOADGEN_THREADS:-2}" --out "$out/lens-orbit-$variant.json" > "$out/loadgen-$variant.txt"
   cpuAfter=$(cpuTicks)
   curl -s "http://127.0.0.1:$port/api/v1/metrics" > "$out/metrics-$variant.txt" || true
