@@ -14,6 +14,7 @@
 #include "app/cli_args.h"
 #include "app/commands.h"
 #include "app/scenarios.h"
+#include "protocol/screening_vocabulary.h"
 #include "render/io/volume_loader.h"
 #include "screening/store_factory.h"
 #include "session/lens_path_service.h"
@@ -241,7 +242,10 @@ void readScreeningOptions(const CliArgs& args, server::ServerConfig& config) {
     if (!std::filesystem::is_directory(*inbox, error)) throw UsageError("--inbox " + *inbox + " is not a folder");
     screening.inboxDir = *inbox;
   }
-  screening.leaseMs = std::int64_t{1000} * args.getInt("--lease-s", static_cast<int>(session::ScreeningSettings::kDefaultLeaseMs / 1000), 1, 3600);
+  screening.leaseMs = std::int64_t{1000} * args.getInt("--lease-s",
+                                                       static_cast<int>(session::ScreeningSettings::kDefaultLeaseMs / 1000),
+                                                       static_cast<int>(protocol::kMinLeaseS),
+                                                       static_cast<int>(protocol::kMaxLeaseS));
   screening.maxResidentBags = args.getInt("--max-resident-bags", session::ScreeningSettings::kDefaultMaxResidentBags, 1,
                                           session::ScreeningSettings::kMaxResidentBags);
   screening.prefetchBags = args.getInt("--prefetch-bags", session::ScreeningSettings::kDefaultPrefetchBags, 0,

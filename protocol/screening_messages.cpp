@@ -16,7 +16,7 @@ using nlohmann::json;
 using namespace fields;
 
 const std::vector<std::string>& markLabelNames() {
-  static const std::vector<std::string> names{"knife", "gun", "ied", "liquid", "other"};
+  static const std::vector<std::string> names(kMarkLabelNames.begin(), kMarkLabelNames.end());
   return names;
 }
 

@@ -12,17 +12,11 @@
 #include <nlohmann/json.hpp>
 
 #include "protocol/limits.h"
+#include "protocol/screening_vocabulary.h"
 
 namespace unveil::protocol {
 
-// The bounds a decision is checked against before it reaches the store (which checks the same values again).
-inline constexpr std::size_t kMaxMarksPerDecision = 32;
-inline constexpr std::size_t kMaxMarkNoteBytes = 500;
-inline constexpr double kMaxMarkCoordinateMm = 10'000.0;
-// The store's lease tokens are 32 hex characters; anything much longer is not one.
-inline constexpr std::size_t kMaxLeaseTokenBytes = 64;
-
-// Mark labels on the wire: "knife", "gun", "ied", "liquid", "other".
+// Mark labels on the wire (kMarkLabelNames).
 const std::vector<std::string>& markLabelNames();
 
 struct ScreeningMark {
@@ -31,8 +25,6 @@ struct ScreeningMark {
   std::optional<std::string> note;
   bool operator==(const ScreeningMark&) const = default;
 };
-
-enum class ScreeningVerdict { kClear, kSuspect };
 
 // POST /api/v1/bags/{id}/decision and the session command bag.decide (which carries no token: the session keeps
 // its lease).

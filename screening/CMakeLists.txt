@@ -1,5 +1,6 @@
 # The screening store: bags, leases, decisions and the chained audit trail. No sockets, no Beast, no CUDA, no
-# renderer: SQLite, libpq, libcrypto (SHA-256, random tokens) and nlohmann_json only.
+# renderer: SQLite, libpq, libcrypto (SHA-256, random tokens) and nlohmann_json, and of protocol/ only the words and
+# bounds of screening it stores as the wire states them (protocol/screening_vocabulary.h, a header).
 find_package(SQLite3 REQUIRED)
 find_package(PostgreSQL REQUIRED)
 find_package(OpenSSL REQUIRED COMPONENTS Crypto)
@@ -9,5 +10,5 @@ add_library(unveil_screening STATIC
   postgres_store.cpp store_factory.cpp)
 target_include_directories(unveil_screening PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(unveil_screening
-  PUBLIC nlohmann_json::nlohmann_json
+  PUBLIC unveil_protocol nlohmann_json::nlohmann_json
   PRIVATE SQLite::SQLite3 PostgreSQL::PostgreSQL OpenSSL::Crypto unveil_warnings)

@@ -1,8 +1,11 @@
-// Every bound the screening store puts on what callers hand it; docs/screening-store.md lists them.
+// Every bound the screening store puts on what callers hand it; docs/screening-store.md lists them. Those the wire
+// states as well are defined in protocol/screening_vocabulary.h and only brought into this namespace here.
 #pragma once
 
 #include <cstddef>
 #include <cstdint>
+
+#include "protocol/screening_vocabulary.h"
 
 namespace unveil::screening {
 
@@ -22,23 +25,20 @@ inline constexpr int kMaxJsonDepth = 16;
 // A loader's error message, kept with a rejected bag.
 inline constexpr std::size_t kMaxRejectReasonBytes = 2048;
 
-// A screener marks the few objects that make a bag suspect; more than this is not a screening decision.
-inline constexpr std::size_t kMaxMarksPerDecision = 32;
-inline constexpr std::size_t kMaxMarkNoteBytes = 500;
-// Marks are world points in millimetres; a luggage tunnel is under two metres wide, so ten metres either side of the
-// origin holds every real bag while keeping absurd numbers out.
-inline constexpr double kMaxMarkCoordinateMm = 10'000.0;
+// Marks per decision, a mark's note and coordinates: the wire's bounds, checked here again
+// (protocol/screening_vocabulary.h).
+using protocol::kMaxMarkCoordinateMm;
+using protocol::kMaxMarkNoteBytes;
+using protocol::kMaxMarksPerDecision;
 
 // appendAudit's payload as compact JSON text. The store's own records are bounded by the input limits above.
 inline constexpr std::size_t kMaxAuditPayloadBytes = 16 * 1024;
 inline constexpr std::size_t kMaxAuditActionBytes = 64;
 
-// Leases: shorter than a second cannot be renewed in time over a network; longer than an hour keeps a bag from the
-// queue too long when a screener walks away.
-inline constexpr std::int64_t kMinLeaseMs = 1000;
-inline constexpr std::int64_t kMaxLeaseMs = 60 * 60 * 1000;
-// The lease token: random bytes, written as lowercase hex.
-inline constexpr std::size_t kLeaseTokenBytes = 16;
+// Lease durations and the lease token's random bytes, as the wire states them (protocol/screening_vocabulary.h).
+using protocol::kLeaseTokenBytes;
+using protocol::kMaxLeaseMs;
+using protocol::kMinLeaseMs;
 
 // Listings return at most this many rows a page; callers page on with the returned cursor.
 inline constexpr int kMaxPageLimit = 1000;

@@ -10,6 +10,7 @@
 #include <string_view>
 #include <vector>
 
+#include "protocol/screening_vocabulary.h"
 #include "screening/limits.h"
 
 namespace unveil::screening {
@@ -19,27 +20,25 @@ using TimeMs = std::int64_t;
 using BagId = std::int64_t;
 using DecisionId = std::int64_t;
 
-enum class BagSource { kInbox, kUpload };
-// queued: waiting at its level; assigned: leased to one screener; decided: final verdict given; rejected: the loader
-// could not read it (never retried).
-enum class BagStatus { kQueued, kAssigned, kDecided, kRejected };
+// The words the wire and the store share, with their spellings (protocol/screening_vocabulary.h): the store keeps
+// what the wire says, so neither maps the other's.
+using BagSource = protocol::BagSource;
+using BagStatus = protocol::BagStatus;
+using Verdict = protocol::ScreeningVerdict;
+using MarkLabel = protocol::MarkLabel;
+using protocol::parseBagSource;
+using protocol::parseBagStatus;
+using protocol::parseMarkLabel;
+using protocol::parseVerdict;
+using protocol::toString;
+
 // screener: level 1; level2: level-2 screener (levels 1 and 2); supervisor: levels 1 and 2, and may reject bags;
 // system: the server itself (loader, sweeps), never screens.
 enum class Role { kScreener, kLevel2, kSupervisor, kSystem };
-enum class Verdict { kClear, kSuspect };
-enum class MarkLabel { kKnife, kGun, kIed, kLiquid, kOther };
 
-// The names below are the stored and wire spellings ("inbox", "queued", "level2", "suspect", "ied", ...).
-std::string_view toString(BagSource source);
-std::string_view toString(BagStatus status);
+// The stored and wire spellings of the store's own enumerations ("level2", "system", ...).
 std::string_view toString(Role role);
-std::string_view toString(Verdict verdict);
-std::string_view toString(MarkLabel label);
-std::optional<BagSource> parseBagSource(std::string_view text);
-std::optional<BagStatus> parseBagStatus(std::string_view text);
 std::optional<Role> parseRole(std::string_view text);
-std::optional<Verdict> parseVerdict(std::string_view text);
-std::optional<MarkLabel> parseMarkLabel(std::string_view text);
 
 // Which roles may screen which level: level 1 any screening role, level 2 level2 and supervisor.
 bool mayScreenLevel(Role role, int level);

@@ -152,7 +152,9 @@ void checkNewBag(const NewBag& bag) {
     const bool ok = (c >= 'a' && c <= 'z') || (c >= '0' && c <= '9') || c == '-' || c == '_' || c == '.';
     if (!ok) invalid("format " + quoteForMessage(bag.format) + " may hold only a-z, 0-9, '-', '_' and '.'");
   }
-  if (!parseBagSource(toString(bag.source))) invalid("source is not inbox or upload");
+  if (!parseBagSource(toString(bag.source))) {
+    invalid("source is not " + protocol::joinedNames(protocol::kBagSourceNames, " or "));
+  }
   if (bag.metadata.scanner) checkText(*bag.metadata.scanner, "metadata.scanner", kMaxScannerBytes, TextKind::kName);
   if (bag.metadata.flight) checkText(*bag.metadata.flight, "metadata.flight", kMaxFlightBytes, TextKind::kName);
   if (bag.metadata.scanTimeMs) checkTime(*bag.metadata.scanTimeMs, "metadata.scanTimeMs");
@@ -160,7 +162,9 @@ void checkNewBag(const NewBag& bag) {
 }
 
 void checkMarks(Verdict verdict, const std::vector<Mark>& marks) {
-  if (verdict != Verdict::kClear && verdict != Verdict::kSuspect) invalid("verdict is not clear or suspect");
+  if (verdict != Verdict::kClear && verdict != Verdict::kSuspect) {
+    invalid("verdict is not " + protocol::joinedNames(protocol::kVerdictNames, " or "));
+  }
   if (verdict == Verdict::kClear && !marks.empty()) invalidMark("a clear decision has no marks");
   if (verdict == Verdict::kSuspect && marks.empty()) invalidMark("a suspect decision needs at least one mark");
   if (marks.size() > kMaxMarksPerDecision) {
@@ -181,7 +185,7 @@ void checkMarks(Verdict verdict, const std::vector<Mark>& marks) {
       }
     }
     if (mark.label && !parseMarkLabel(toString(*mark.label))) {
-      invalidMark(where + ": label is not one of knife, gun, ied, liquid, other");
+      invalidMark(where + ": label is not one of " + protocol::joinedNames(protocol::kMarkLabelNames));
     }
     if (mark.note) {
       try {

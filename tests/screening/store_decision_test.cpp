@@ -204,6 +204,26 @@ TEST_P(DecisionStoreTest, HostileMarksAreRefusedAndChangeNothing) {
   EXPECT_EQ(store_->listDecisions(f).decisions.at(0).marks.size(), kMaxMarksPerDecision);
 }
 
+// Every label the wire names (protocol/screening_vocabulary.h) is one the store's tables take, and reads back: the
+// schema's CHECK lists the same words.
+TEST_P(DecisionStoreTest, EveryWireLabelIsStoredAndReadBack) {
+  const Bag a = store_->addBag(newBag("labels.nrrd"), systemActor(), kT0);
+  const auto claim = store_->claimNext(screener("alice"), 1, kLeaseMs, kT0 + 1);
+  std::vector<Mark> marks;
+  for (std::size_t i = 0; i < protocol::kMarkLabelNames.size(); ++i) {
+    marks.push_back(mark(static_cast<double>(i), 0, 0, static_cast<MarkLabel>(i)));
+  }
+  store_->decide(a.id, screener("alice"), claim->lease.token, Verdict::kSuspect, marks, kT0 + 2);
+  DecisionFilter f;
+  f.bagId = a.id;
+  const auto stored = store_->listDecisions(f).decisions.at(0).marks;
+  ASSERT_EQ(stored.size(), marks.size());
+  for (std::size_t i = 0; i < marks.size(); ++i) {
+    EXPECT_EQ(stored[i].pointMm[0], static_cast<double>(i));
+    EXPECT_EQ(stored[i].label, marks[i].label) << protocol::kMarkLabelNames[i];
+  }
+}
+
 // Four bags through both levels by three screeners and a supervisor, then every supervisor query on them.
 TEST_P(DecisionStoreTest, SupervisorQueriesSeeQueuesHoldingsDecisionsAndFigures) {
   std::vector<BagId> ids;
