@@ -1,7 +1,6 @@
 // Fuzz target: the screening messages (protocol/screening_messages.h) from a JSON text: a REST decision (lease
 // token, verdict, marks), the same without a token as a session sends it, the next-bag request, and the bag.*
 // session commands, with the round trip of an accepted command and the bounds every accepted decision must keep.
-#include <algorithm>
 #include <cmath>
 #include <cstddef>
 #include <cstdint>
@@ -26,10 +25,7 @@ void checkDecision(const protocol::DecisionRequest& decision, bool requireToken)
       if (!std::isfinite(v) || std::abs(v) > protocol::kMaxMarkCoordinateMm) fuzz::invariantBroken();
     }
     if (mark.note && mark.note->size() > protocol::kMaxMarkNoteBytes) fuzz::invariantBroken();
-    if (mark.label) {
-      const auto& names = protocol::markLabelNames();
-      if (std::find(names.begin(), names.end(), *mark.label) == names.end()) fuzz::invariantBroken();
-    }
+    if (mark.label && !protocol::parseMarkLabel(protocol::toString(*mark.label))) fuzz::invariantBroken();
   }
 }
 

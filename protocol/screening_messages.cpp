@@ -1,8 +1,11 @@
-// Parsing of the screening request bodies: verdicts, marks and levels, each field checked with its path.
+// The screening messages: the request bodies parsed strictly (verdicts, marks, levels, lease tokens, each field
+// checked with its path), and the replies written and read back.
 #include "protocol/screening_messages.h"
 
 #include <algorithm>
 #include <cmath>
+#include <cstdint>
+#include <limits>
 
 #include "protocol/errors.h"
 #include "protocol/json_guard.h"
@@ -15,23 +18,14 @@ namespace ec = error_code;
 using nlohmann::json;
 using namespace fields;
 
-const std::vector<std::string>& markLabelNames() {
-  static const std::vector<std::string> names(kMarkLabelNames.begin(), kMarkLabelNames.end());
-  return names;
-}
-
 ScreeningMark parseScreeningMark(const json& j, const std::string& path) {
   expectObject(j, path, {"pointMm", "label", "note"});
   ScreeningMark mark;
   mark.pointMm = readNumbers<3>(require(j, path, "pointMm"), child(path, "pointMm"),
                                 Range{-kMaxMarkCoordinateMm, kMaxMarkCoordinateMm});
   if (const json* label = find(j, "label"); label != nullptr && !label->is_null()) {
-    const std::string text = readString(*label, child(path, "label"), 16);
-    const auto& names = markLabelNames();
-    if (std::find(names.begin(), names.end(), text) == names.end()) {
-      fail(ec::kInvalidField, child(path, "label"), "must be one of knife, gun, ied, liquid, other");
-    }
-    mark.label = text;
+    mark.label = parseMarkLabel(readString(*label, child(path, "label"), kMaxScreeningWordBytes));
+    if (!mark.label) fail(ec::kInvalidField, child(path, "label"), "must be one of " + joinedNames(kMarkLabelNames));
   }
   if (const json* note = find(j, "note"); note != nullptr && !note->is_null()) {
     if (!note->is_string()) fail(ec::kWrongType, child(path, "note"), "must be a string");
@@ -52,14 +46,9 @@ DecisionRequest parseDecisionRequest(const json& j, bool requireToken) {
   }
   DecisionRequest request;
   if (requireToken) request.leaseToken = readString(require(j, "", "leaseToken"), "leaseToken", kMaxLeaseTokenBytes);
-  const std::string verdict = readString(require(j, "", "verdict"), "verdict", 16);
-  if (verdict == "clear") {
-    request.verdict = ScreeningVerdict::kClear;
-  } else if (verdict == "suspect") {
-    request.verdict = ScreeningVerdict::kSuspect;
-  } else {
-    fail(ec::kInvalidField, "verdict", "must be clear or suspect");
-  }
+  const auto verdict = parseVerdict(readString(require(j, "", "verdict"), "verdict", kMaxScreeningWordBytes));
+  if (!verdict) fail(ec::kInvalidField, "verdict", "must be " + joinedNames(kVerdictNames, " or "));
+  request.verdict = *verdict;
   if (const json* marks = find(j, "marks"); marks != nullptr) {
     if (!marks->is_array()) fail(ec::kWrongType, "marks", "must be an array");
     if (marks->size() > kMaxMarksPerDecision) {
@@ -84,6 +73,11 @@ NextBagRequest parseNextBagRequest(const json& j) {
   expectObject(j, "", {"level"});
   if (const json* level = find(j, "level"); level != nullptr) request.level = readInteger(*level, "level", 1, 2);
   return request;
+}
+
+LeaseRenewalRequest parseLeaseRenewalRequest(const json& j) {
+  expectObject(j, "", {"leaseToken"});
+  return LeaseRenewalRequest{readString(require(j, "", "leaseToken"), "leaseToken", kMaxLeaseTokenBytes)};
 }
 
 std::optional<BagCommand> parseBagCommand(const json& j) {
@@ -113,23 +107,507 @@ json toJson(const BagCommand& command) {
     out["type"] = kBagNextType;
     out["level"] = next->level;
   } else {
-    const auto& decide = std::get<DecisionRequest>(command.body);
+    DecisionRequest decide = std::get<DecisionRequest>(command.body);
+    decide.leaseToken.clear();  // a session's decision carries none
+    out.update(toJson(decide));
     out["type"] = kBagDecideType;
-    out["verdict"] = decide.verdict == ScreeningVerdict::kClear ? "clear" : "suspect";
-    if (!decide.marks.empty()) {
-      json marks = json::array();
-      for (const auto& mark : decide.marks) marks.push_back(toJson(mark));
-      out["marks"] = std::move(marks);
-    }
   }
   return out;
 }
 
 json toJson(const ScreeningMark& mark) {
   json out{{"pointMm", json::array({mark.pointMm[0], mark.pointMm[1], mark.pointMm[2]})}};
-  if (mark.label) out["label"] = *mark.label;
+  if (mark.label) out["label"] = toString(*mark.label);
   if (mark.note) out["note"] = *mark.note;
   return out;
+}
+
+json toJson(const DecisionRequest& request) {
+  json out{{"verdict", toString(request.verdict)}};
+  if (!request.leaseToken.empty()) out["leaseToken"] = request.leaseToken;
+  if (!request.marks.empty()) {
+    json marks = json::array();
+    for (const auto& mark : request.marks) marks.push_back(toJson(mark));
+    out["marks"] = std::move(marks);
+  }
+  return out;
+}
+
+json toJson(const NextBagRequest& request) { return json{{"level", request.level}}; }
+
+json toJson(const LeaseRenewalRequest& request) { return json{{"leaseToken", request.leaseToken}}; }
+
+// ---- Replies ----
+
+namespace {
+
+json nullable(const std::optional<std::int64_t>& value) { return value ? json(*value) : json(nullptr); }
+
+template <typename T>
+json array(const std::vector<T>& items) {
+  json out = json::array();
+  for (const auto& item : items) out.push_back(toJson(item));
+  return out;
+}
+
+// Present and not null.
+const json* given(const json& j, std::string_view key) {
+  const json* value = find(j, key);
+  return value != nullptr && !value->is_null() ? value : nullptr;
+}
+
+void expectReplyObject(const json& j, const std::string& path) {
+  if (!j.is_object()) fail(ec::kWrongType, path, std::string("must be an object, got ") + j.type_name());
+}
+
+std::int64_t readInt64(const json& j, const std::string& path, std::int64_t lo = 0) {
+  if (!j.is_number_integer()) fail(ec::kWrongType, path, std::string("must be an integer, got ") + j.type_name());
+  if (j.is_number_unsigned() && j.get<std::uint64_t>() > static_cast<std::uint64_t>(INT64_MAX)) {
+    fail(ec::kOutOfRange, path, "must be at most " + std::to_string(INT64_MAX));
+  }
+  const auto value = j.get<std::int64_t>();
+  if (value < lo) fail(ec::kOutOfRange, path, "must be at least " + std::to_string(lo));
+  return value;
+}
+
+std::int64_t requireInt64(const json& j, const std::string& path, std::string_view key, std::int64_t lo = 0) {
+  return readInt64(require(j, path, key), child(path, key), lo);
+}
+
+std::optional<std::int64_t> optionalInt64(const json& j, const std::string& path, std::string_view key) {
+  const json* value = given(j, key);
+  if (value == nullptr) return std::nullopt;
+  return readInt64(*value, child(path, key));
+}
+
+int requireLevel(const json& j, const std::string& path) {
+  return readInteger(require(j, path, "level"), child(path, "level"), 1, 2);
+}
+
+// Any string, the empty one included: a reply's text is the server's (bounded by the reply's size).
+std::string readText(const json& j, const std::string& path) {
+  if (!j.is_string()) fail(ec::kWrongType, path, std::string("must be a string, got ") + j.type_name());
+  return j.get<std::string>();
+}
+
+std::string requireText(const json& j, const std::string& path, std::string_view key) {
+  return readText(require(j, path, key), child(path, key));
+}
+
+std::optional<std::string> optionalText(const json& j, const std::string& path, std::string_view key) {
+  const json* value = given(j, key);
+  if (value == nullptr) return std::nullopt;
+  return readText(*value, child(path, key));
+}
+
+bool requireBool(const json& j, const std::string& path, std::string_view key) {
+  return readBool(require(j, path, key), child(path, key));
+}
+
+constexpr Range kAnyNumber{-std::numeric_limits<double>::max(), std::numeric_limits<double>::max()};
+constexpr Range kShare{0.0, 1.0};
+
+template <typename Enum, std::size_t N>
+Enum requireWord(const json& j, const std::string& path, std::string_view key,
+                 const std::array<std::string_view, N>& names, std::optional<Enum> (*parse)(std::string_view)) {
+  const std::string field = child(path, key);
+  const auto value = parse(readText(require(j, path, key), field));
+  if (!value) fail(ec::kInvalidField, field, "must be " + joinedNames(names, " or "));
+  return *value;
+}
+
+template <typename T, typename Parse>
+std::vector<T> requireArray(const json& j, const std::string& path, std::string_view key, Parse parse) {
+  const std::string field = child(path, key);
+  const json& items = require(j, path, key);
+  if (!items.is_array()) fail(ec::kWrongType, field, std::string("must be an array, got ") + items.type_name());
+  std::vector<T> out;
+  out.reserve(items.size());
+  for (std::size_t i = 0; i < items.size(); ++i) out.push_back(parse(items[i], element(field, i)));
+  return out;
+}
+
+BagMetadataMessage parseBagMetadata(const json& j, const std::string& path) {
+  expectReplyObject(j, path);
+  BagMetadataMessage m;
+  m.scanner = optionalText(j, path, "scanner");
+  m.flight = optionalText(j, path, "flight");
+  m.scanTimeMs = optionalInt64(j, path, "scanTimeMs");
+  if (const json* extra = given(j, "extra")) {
+    if (!extra->is_object()) fail(ec::kWrongType, child(path, "extra"), "must be an object");
+    m.extra = *extra;
+  }
+  return m;
+}
+
+HoldingMessage parseHolding(const json& j, const std::string& path) {
+  expectReplyObject(j, path);
+  return HoldingMessage{requireText(j, path, "user"),        requireText(j, path, "role"),
+                        requireInt64(j, path, "bag", 1),     requireLevel(j, path),
+                        requireInt64(j, path, "assignedMs"), requireInt64(j, path, "leaseExpiresMs")};
+}
+
+ScreenerFiguresMessage parseScreenerFigures(const json& j, const std::string& path) {
+  expectReplyObject(j, path);
+  return ScreenerFiguresMessage{requireText(j, path, "user"),
+                                requireLevel(j, path),
+                                requireInt64(j, path, "decisions"),
+                                requireInt64(j, path, "clear"),
+                                requireInt64(j, path, "suspect"),
+                                requireInt64(j, path, "totalDurationMs"),
+                                requireInt64(j, path, "maxDurationMs")};
+}
+
+LevelCountsMessage parseLevelCounts(const json& j, const std::string& path) {
+  expectReplyObject(j, path);
+  return LevelCountsMessage{requireInt64(j, path, "queued"), requireInt64(j, path, "assigned"),
+                            optionalInt64(j, path, "oldestQueuedMs")};
+}
+
+ScreenerStatisticsMessage parseScreenerStatistics(const json& j, const std::string& path) {
+  expectReplyObject(j, path);
+  ScreenerStatisticsMessage row;
+  row.user = requireText(j, path, "user");
+  row.bags = requireInt64(j, path, "bags");
+  row.bagsPerHour = readNumber(require(j, path, "bagsPerHour"), child(path, "bagsPerHour"), kAnyNumber);
+  row.medianMsPerBag = requireInt64(j, path, "medianMsPerBag");
+  row.p90MsPerBag = requireInt64(j, path, "p90MsPerBag");
+  row.level1Decisions = requireInt64(j, path, "level1Decisions");
+  row.falseAlarms = requireInt64(j, path, "falseAlarms");
+  if (const json* rate = given(j, "falseAlarmRate")) {
+    row.falseAlarmRate = readNumber(*rate, child(path, "falseAlarmRate"), kShare);
+  }
+  row.tipEvents = requireInt64(j, path, "tipEvents");
+  row.tipHits = requireInt64(j, path, "tipHits");
+  if (const json* rate = given(j, "tipHitRate")) row.tipHitRate = readNumber(*rate, child(path, "tipHitRate"), kShare);
+  if (const json* interval = given(j, "tipHitRate95")) {
+    row.tipHitRate95 = readNumbers<2>(*interval, child(path, "tipHitRate95"), kShare);
+  }
+  row.lensBeforeHit = requireInt64(j, path, "lensBeforeHit");
+  return row;
+}
+
+}  // namespace
+
+json toJson(const BagMetadataMessage& m) {
+  json out = json::object();
+  if (m.scanner) out["scanner"] = *m.scanner;
+  if (m.flight) out["flight"] = *m.flight;
+  if (m.scanTimeMs) out["scanTimeMs"] = *m.scanTimeMs;
+  if (!m.extra.is_null()) out["extra"] = m.extra;
+  return out;
+}
+
+json toJson(const HoldingMessage& h) {
+  return json{{"user", h.user},
+              {"role", h.role},
+              {"bag", h.bag},
+              {"level", h.level},
+              {"assignedMs", h.assignedMs},
+              {"leaseExpiresMs", h.leaseExpiresMs}};
+}
+
+json toJson(const ScreenerFiguresMessage& f) {
+  return json{{"user", f.user},
+              {"level", f.level},
+              {"decisions", f.decisions},
+              {"clear", f.clear},
+              {"suspect", f.suspect},
+              {"totalDurationMs", f.totalDurationMs},
+              {"maxDurationMs", f.maxDurationMs}};
+}
+
+json toJson(const LevelCountsMessage& c) {
+  return json{{"queued", c.queued}, {"assigned", c.assigned}, {"oldestQueuedMs", nullable(c.oldestQueuedMs)}};
+}
+
+json toJson(const BagMessage& bag) {
+  json out{{"id", bag.id},
+           {"createdMs", bag.createdMs},
+           {"source", toString(bag.source)},
+           {"fileName", bag.fileName},
+           {"format", bag.format},
+           {"metadata", toJson(bag.metadata)},
+           {"status", toString(bag.status)},
+           {"level", bag.level},
+           {"queuedMs", bag.queuedMs}};
+  if (bag.rejectReason) out["rejectReason"] = *bag.rejectReason;
+  if (bag.holder) {
+    out["holder"] = json{{"user", bag.holder->user},
+                         {"role", bag.holder->role},
+                         {"assignedMs", bag.holder->assignedMs},
+                         {"leaseExpiresMs", bag.holder->leaseExpiresMs}};
+  }
+  if (bag.finalVerdict) out["finalVerdict"] = toString(*bag.finalVerdict);
+  if (bag.decidedMs) out["decidedMs"] = *bag.decidedMs;
+  return out;
+}
+
+BagMessage parseBagMessage(const json& j, const std::string& path) {
+  expectReplyObject(j, path);
+  BagMessage bag;
+  bag.id = requireInt64(j, path, "id", 1);
+  bag.createdMs = requireInt64(j, path, "createdMs");
+  bag.source = requireWord<BagSource>(j, path, "source", kBagSourceNames, parseBagSource);
+  bag.fileName = requireText(j, path, "fileName");
+  bag.format = requireText(j, path, "format");
+  bag.metadata = parseBagMetadata(require(j, path, "metadata"), child(path, "metadata"));
+  bag.status = requireWord<BagStatus>(j, path, "status", kBagStatusNames, parseBagStatus);
+  bag.level = requireLevel(j, path);
+  bag.queuedMs = requireInt64(j, path, "queuedMs");
+  bag.rejectReason = optionalText(j, path, "rejectReason");
+  if (const json* holder = given(j, "holder")) {
+    const std::string at = child(path, "holder");
+    expectReplyObject(*holder, at);
+    bag.holder = BagHolderMessage{requireText(*holder, at, "user"), requireText(*holder, at, "role"),
+                                  requireInt64(*holder, at, "assignedMs"), requireInt64(*holder, at, "leaseExpiresMs")};
+  }
+  if (given(j, "finalVerdict") != nullptr) {
+    bag.finalVerdict = requireWord<ScreeningVerdict>(j, path, "finalVerdict", kVerdictNames, parseVerdict);
+  }
+  bag.decidedMs = optionalInt64(j, path, "decidedMs");
+  return bag;
+}
+
+json toJson(const DecisionMessage& d) {
+  return json{{"id", d.id},
+              {"bag", d.bag},
+              {"level", d.level},
+              {"user", d.user},
+              {"role", d.role},
+              {"verdict", toString(d.verdict)},
+              {"assignedMs", d.assignedMs},
+              {"decidedMs", d.decidedMs},
+              {"durationMs", d.durationMs},
+              {"marks", array(d.marks)}};
+}
+
+DecisionMessage parseDecisionMessage(const json& j, const std::string& path) {
+  expectReplyObject(j, path);
+  DecisionMessage d;
+  d.id = requireInt64(j, path, "id", 1);
+  d.bag = requireInt64(j, path, "bag", 1);
+  d.level = requireLevel(j, path);
+  d.user = requireText(j, path, "user");
+  d.role = requireText(j, path, "role");
+  d.verdict = requireWord<ScreeningVerdict>(j, path, "verdict", kVerdictNames, parseVerdict);
+  d.assignedMs = requireInt64(j, path, "assignedMs");
+  d.decidedMs = requireInt64(j, path, "decidedMs");
+  d.durationMs = requireInt64(j, path, "durationMs");
+  d.marks = requireArray<ScreeningMark>(j, path, "marks", parseScreeningMark);
+  return d;
+}
+
+json toJson(const LeaseMessage& lease) { return json{{"token", lease.token}, {"expiresMs", lease.expiresMs}}; }
+
+LeaseMessage parseLeaseMessage(const json& j, const std::string& path) {
+  expectReplyObject(j, path);
+  return LeaseMessage{readString(require(j, path, "token"), child(path, "token"), kMaxLeaseTokenBytes),
+                      requireInt64(j, path, "expiresMs")};
+}
+
+json toJson(const QueueCountsMessage& c) {
+  return json{{"level1", toJson(c.level1)},
+              {"level2", toJson(c.level2)},
+              {"decidedClear", c.decidedClear},
+              {"decidedSuspect", c.decidedSuspect},
+              {"rejected", c.rejected}};
+}
+
+QueueCountsMessage parseQueueCounts(const json& j, const std::string& path) {
+  expectReplyObject(j, path);
+  return QueueCountsMessage{parseLevelCounts(require(j, path, "level1"), child(path, "level1")),
+                            parseLevelCounts(require(j, path, "level2"), child(path, "level2")),
+                            requireInt64(j, path, "decidedClear"), requireInt64(j, path, "decidedSuspect"),
+                            requireInt64(j, path, "rejected")};
+}
+
+json toJson(const ThreatResultMessage& r) {
+  return json{{"threat", r.threat},
+              {"title", r.title},
+              {"hit", r.hit},
+              {"centerMm", json::array({r.centerMm[0], r.centerMm[1], r.centerMm[2]})},
+              {"radiusMm", r.radiusMm},
+              {"message", r.message}};
+}
+
+ThreatResultMessage parseThreatResult(const json& j, const std::string& path) {
+  expectReplyObject(j, path);
+  ThreatResultMessage r;
+  r.threat = requireText(j, path, "threat");
+  r.title = requireText(j, path, "title");
+  r.hit = requireBool(j, path, "hit");
+  r.centerMm = readNumbers<3>(require(j, path, "centerMm"), child(path, "centerMm"), kAnyNumber);
+  r.radiusMm = readNumber(require(j, path, "radiusMm"), child(path, "radiusMm"), Range{0, kAnyNumber.hi});
+  r.message = requireText(j, path, "message");
+  return r;
+}
+
+json toJson(const AuditRecordMessage& r) {
+  return json{{"seq", r.seq},
+              {"timeMs", r.timeMs},
+              {"time", r.time},
+              {"user", r.user},
+              {"role", r.role},
+              {"bag", nullable(r.bag)},
+              {"action", r.action},
+              {"payload", r.payload},
+              {"prevHash", r.prevHash},
+              {"hash", r.hash}};
+}
+
+AuditRecordMessage parseAuditRecord(const json& j, const std::string& path) {
+  expectReplyObject(j, path);
+  AuditRecordMessage r;
+  r.seq = requireInt64(j, path, "seq", 1);
+  r.timeMs = requireInt64(j, path, "timeMs");
+  r.time = requireText(j, path, "time");
+  r.user = requireText(j, path, "user");
+  r.role = requireText(j, path, "role");
+  r.bag = optionalInt64(j, path, "bag");
+  r.action = requireText(j, path, "action");
+  r.payload = require(j, path, "payload");
+  r.prevHash = requireText(j, path, "prevHash");
+  r.hash = requireText(j, path, "hash");
+  return r;
+}
+
+json toJson(const NextBagReply& reply) {
+  if (!reply.bag) return json{{"bag", nullptr}, {"queues", toJson(reply.queues)}};
+  return json{{"bag", toJson(*reply.bag)},
+              {"volume", reply.volume},
+              {"lease", toJson(reply.lease)},
+              {"resumed", reply.resumed},
+              {"queues", toJson(reply.queues)}};
+}
+
+NextBagReply parseNextBagReply(const json& j) {
+  expectReplyObject(j, "");
+  NextBagReply reply;
+  reply.queues = parseQueueCounts(require(j, "", "queues"), "queues");
+  const json& bag = require(j, "", "bag");
+  if (bag.is_null()) return reply;
+  reply.bag = parseBagMessage(bag, "bag");
+  reply.volume = requireText(j, "", "volume");
+  reply.lease = parseLeaseMessage(require(j, "", "lease"), "lease");
+  reply.resumed = requireBool(j, "", "resumed");
+  return reply;
+}
+
+json toJson(const DecisionReply& reply) {
+  const json bag = reply.bag ? toJson(*reply.bag) : json(nullptr);
+  if (reply.tip) {
+    return json{
+        {"tip", toJson(*reply.tip)}, {"rescreen", true}, {"leaseExpiresMs", reply.leaseExpiresMs}, {"bag", bag}};
+  }
+  return json{{"decision", reply.decision ? toJson(*reply.decision) : json(nullptr)}, {"bag", bag}};
+}
+
+DecisionReply parseDecisionReply(const json& j) {
+  expectReplyObject(j, "");
+  DecisionReply reply;
+  if (const json* bag = given(j, "bag")) reply.bag = parseBagMessage(*bag, "bag");
+  if (const json* tip = given(j, "tip")) {
+    reply.tip = parseThreatResult(*tip, "tip");
+    reply.leaseExpiresMs = requireInt64(j, "", "leaseExpiresMs");
+    return reply;
+  }
+  reply.decision = parseDecisionMessage(require(j, "", "decision"), "decision");
+  if (!reply.bag) fail(ec::kMissingField, "bag", "is required with a decision");
+  return reply;
+}
+
+json toJson(const LeaseRenewalReply& reply) { return json{{"bag", reply.bag}, {"expiresMs", reply.expiresMs}}; }
+
+LeaseRenewalReply parseLeaseRenewalReply(const json& j) {
+  expectReplyObject(j, "");
+  return LeaseRenewalReply{requireInt64(j, "", "bag", 1), requireInt64(j, "", "expiresMs")};
+}
+
+json toJson(const QueueSummaryReply& reply) {
+  return json{{"queues", toJson(reply.queues)}, {"bags", array(reply.bags)}, {"nextAfter", nullable(reply.nextAfter)}};
+}
+
+QueueSummaryReply parseQueueSummaryReply(const json& j) {
+  expectReplyObject(j, "");
+  return QueueSummaryReply{parseQueueCounts(require(j, "", "queues"), "queues"),
+                           requireArray<BagMessage>(j, "", "bags", parseBagMessage), optionalInt64(j, "", "nextAfter")};
+}
+
+json toJson(const BagHistoryReply& reply) {
+  return json{{"bag", toJson(reply.bag)},
+              {"decisions", array(reply.decisions)},
+              {"audit", array(reply.audit)},
+              {"auditTruncated", reply.auditTruncated}};
+}
+
+BagHistoryReply parseBagHistoryReply(const json& j) {
+  expectReplyObject(j, "");
+  return BagHistoryReply{parseBagMessage(require(j, "", "bag"), "bag"),
+                         requireArray<DecisionMessage>(j, "", "decisions", parseDecisionMessage),
+                         requireArray<AuditRecordMessage>(j, "", "audit", parseAuditRecord),
+                         requireBool(j, "", "auditTruncated")};
+}
+
+json toJson(const AuditPageReply& reply) {
+  return json{{"records", array(reply.records)}, {"nextAfter", nullable(reply.nextAfter)}};
+}
+
+AuditPageReply parseAuditPageReply(const json& j) {
+  expectReplyObject(j, "");
+  return AuditPageReply{requireArray<AuditRecordMessage>(j, "", "records", parseAuditRecord),
+                        optionalInt64(j, "", "nextAfter")};
+}
+
+json toJson(const ScreenersReply& reply) {
+  return json{{"holdings", array(reply.holdings)},
+              {"figures", array(reply.figures)},
+              {"decisions", array(reply.decisions)},
+              {"queues", toJson(reply.queues)},
+              {"fromMs", reply.fromMs},
+              {"toMs", reply.toMs}};
+}
+
+ScreenersReply parseScreenersReply(const json& j) {
+  expectReplyObject(j, "");
+  return ScreenersReply{requireArray<HoldingMessage>(j, "", "holdings", parseHolding),
+                        requireArray<ScreenerFiguresMessage>(j, "", "figures", parseScreenerFigures),
+                        requireArray<DecisionMessage>(j, "", "decisions", parseDecisionMessage),
+                        parseQueueCounts(require(j, "", "queues"), "queues"),
+                        requireInt64(j, "", "fromMs"),
+                        requireInt64(j, "", "toMs")};
+}
+
+json toJson(const ScreenerStatisticsMessage& row) {
+  const auto rate = [](const std::optional<double>& value) { return value ? json(*value) : json(nullptr); };
+  return json{{"user", row.user},
+              {"bags", row.bags},
+              {"bagsPerHour", row.bagsPerHour},
+              {"medianMsPerBag", row.medianMsPerBag},
+              {"p90MsPerBag", row.p90MsPerBag},
+              {"level1Decisions", row.level1Decisions},
+              {"falseAlarms", row.falseAlarms},
+              {"falseAlarmRate", rate(row.falseAlarmRate)},
+              {"tipEvents", row.tipEvents},
+              {"tipHits", row.tipHits},
+              {"tipHitRate", rate(row.tipHitRate)},
+              {"tipHitRate95", row.tipHitRate95 ? json::array({(*row.tipHitRate95)[0], (*row.tipHitRate95)[1]})
+                                                : json(nullptr)},
+              {"lensBeforeHit", row.lensBeforeHit}};
+}
+
+json toJson(const StatisticsReply& reply) {
+  return json{{"fromMs", reply.fromMs},
+              {"toMs", reply.toMs},
+              {"screeners", array(reply.screeners)},
+              {"truncated", reply.truncated}};
+}
+
+StatisticsReply parseStatisticsReply(const json& j) {
+  expectReplyObject(j, "");
+  return StatisticsReply{requireInt64(j, "", "fromMs"), requireInt64(j, "", "toMs"),
+                         requireArray<ScreenerStatisticsMessage>(j, "", "screeners", parseScreenerStatistics),
+                         requireBool(j, "", "truncated")};
 }
 
 }  // namespace unveil::protocol

@@ -1,4 +1,5 @@
-// Screening request bodies (PROTOCOL.md section 6): taking the next bag and deciding it, parsed strictly.
+// Screening messages (PROTOCOL.md section 6): the request bodies, parsed strictly, and the replies (bags,
+// decisions, leases, queue counts, threat results, statistics), each with its writer and its reader here.
 #pragma once
 
 #include <array>
@@ -16,12 +17,10 @@
 
 namespace unveil::protocol {
 
-// Mark labels on the wire (kMarkLabelNames).
-const std::vector<std::string>& markLabelNames();
-
+// A point a screener marks on a suspect bag, within kMaxMarkCoordinateMm; the note within kMaxMarkNoteBytes.
 struct ScreeningMark {
   std::array<double, 3> pointMm{0, 0, 0};
-  std::optional<std::string> label;
+  std::optional<MarkLabel> label;
   std::optional<std::string> note;
   bool operator==(const ScreeningMark&) const = default;
 };
@@ -41,12 +40,22 @@ struct NextBagRequest {
   bool operator==(const NextBagRequest&) const = default;
 };
 
+// POST /api/v1/bags/{id}/lease: {"leaseToken": ...}, the token of the lease to renew.
+struct LeaseRenewalRequest {
+  std::string leaseToken;
+  bool operator==(const LeaseRenewalRequest&) const = default;
+};
+
 // Each throws ProtocolError naming the field. requireToken: the REST form, where leaseToken is required.
 DecisionRequest parseDecisionRequest(const nlohmann::json& json, bool requireToken);
 NextBagRequest parseNextBagRequest(const nlohmann::json& json);
+LeaseRenewalRequest parseLeaseRenewalRequest(const nlohmann::json& json);
 ScreeningMark parseScreeningMark(const nlohmann::json& json, const std::string& path);
 
 nlohmann::json toJson(const ScreeningMark& mark);
+nlohmann::json toJson(const DecisionRequest& request);
+nlohmann::json toJson(const NextBagRequest& request);
+nlohmann::json toJson(const LeaseRenewalRequest& request);
 
 // The session commands of screening: {"type": "bag.next", "id": N, "level": 1} and {"type": "bag.decide", "id": N,
 // "verdict": ..., "marks": [...]}. The transport handles them (they reach the store, not the view).
@@ -61,5 +70,258 @@ inline constexpr std::string_view kBagDecideType = "bag.decide";
 // unknown bag.* type included); nullopt for every other message.
 std::optional<BagCommand> parseBagCommand(const nlohmann::json& json);
 nlohmann::json toJson(const BagCommand& command);
+
+// ---- Replies ----
+// Written by the server and read by clients (and tests). Times are UTC milliseconds since 1970. A reader takes what
+// its writer writes, each field checked for its type and range (ProtocolError naming the field, as the request
+// parsers do); keys it does not know are left alone, so that a client keeps reading a server that adds fields.
+
+struct BagMetadataMessage {
+  std::optional<std::string> scanner;
+  std::optional<std::string> flight;
+  std::optional<std::int64_t> scanTimeMs;
+  // null, or the free part of the metadata: a JSON object.
+  nlohmann::json extra;
+  bool operator==(const BagMetadataMessage&) const = default;
+};
+
+// Present while a bag is assigned. role: the store's role of the holder (screener, level2, supervisor, system).
+struct BagHolderMessage {
+  std::string user;
+  std::string role;
+  std::int64_t assignedMs = 0;
+  std::int64_t leaseExpiresMs = 0;
+  bool operator==(const BagHolderMessage&) const = default;
+};
+
+// A bag as every reply shows it: rejectReason when rejected, holder while assigned, finalVerdict and decidedMs once
+// decided.
+struct BagMessage {
+  std::int64_t id = 0;
+  std::int64_t createdMs = 0;
+  BagSource source = BagSource::kInbox;
+  // The scan's file name, never the server's path to it.
+  std::string fileName;
+  std::string format;
+  BagMetadataMessage metadata;
+  BagStatus status = BagStatus::kQueued;
+  int level = 1;
+  std::int64_t queuedMs = 0;
+  std::optional<std::string> rejectReason;
+  std::optional<BagHolderMessage> holder;
+  std::optional<ScreeningVerdict> finalVerdict;
+  std::optional<std::int64_t> decidedMs;
+  bool operator==(const BagMessage&) const = default;
+};
+
+// One decision: its verdict and marks, who gave it at which level, and the time on the bag.
+struct DecisionMessage {
+  std::int64_t id = 0;
+  std::int64_t bag = 0;
+  int level = 1;
+  std::string user;
+  std::string role;  // the store's role, as in BagHolderMessage
+  ScreeningVerdict verdict = ScreeningVerdict::kClear;
+  std::int64_t assignedMs = 0;
+  std::int64_t decidedMs = 0;
+  std::int64_t durationMs = 0;
+  std::vector<ScreeningMark> marks;
+  bool operator==(const DecisionMessage&) const = default;
+};
+
+// The lease of a bag taken (REST): the token to decide and renew with, and when it runs out.
+struct LeaseMessage {
+  std::string token;
+  std::int64_t expiresMs = 0;
+  bool operator==(const LeaseMessage&) const = default;
+};
+
+struct LevelCountsMessage {
+  std::int64_t queued = 0;
+  std::int64_t assigned = 0;
+  std::optional<std::int64_t> oldestQueuedMs;  // null when none is queued
+  bool operator==(const LevelCountsMessage&) const = default;
+};
+
+struct QueueCountsMessage {
+  LevelCountsMessage level1;
+  LevelCountsMessage level2;
+  std::int64_t decidedClear = 0;
+  std::int64_t decidedSuspect = 0;
+  std::int64_t rejected = 0;
+  bool operator==(const QueueCountsMessage&) const = default;
+};
+
+// A projected threat (PROTOCOL.md 6.6), revealed when the screener decides the bag: where it was and whether a
+// mark hit it.
+struct ThreatResultMessage {
+  std::string threat;  // the library's name
+  std::string title;
+  bool hit = false;
+  std::array<double, 3> centerMm{0, 0, 0};
+  double radiusMm = 0;
+  std::string message;
+  bool operator==(const ThreatResultMessage&) const = default;
+};
+
+// One audit record as the store kept it; payload is the record's JSON (a string when it is not JSON).
+struct AuditRecordMessage {
+  std::int64_t seq = 0;
+  std::int64_t timeMs = 0;
+  std::string time;  // timeMs in ISO 8601
+  std::string user;
+  std::string role;
+  std::optional<std::int64_t> bag;
+  std::string action;
+  nlohmann::json payload;
+  std::string prevHash;
+  std::string hash;
+  bool operator==(const AuditRecordMessage&) const = default;
+};
+
+// POST /api/v1/bags/next: the bag with its volume id and lease, or only the queues when none is queued (bag null).
+struct NextBagReply {
+  std::optional<BagMessage> bag;
+  std::string volume;
+  LeaseMessage lease;
+  bool resumed = false;
+  QueueCountsMessage queues;
+  bool operator==(const NextBagReply&) const = default;
+};
+
+// POST /api/v1/bags/{id}/decision: the decision and the bag after it; or, on a bag with a projected threat, the
+// threat's result instead (rescreen): the bag stays the screener's, its lease renewed, for the real decision.
+struct DecisionReply {
+  std::optional<DecisionMessage> decision;
+  std::optional<ThreatResultMessage> tip;
+  std::int64_t leaseExpiresMs = 0;  // with tip
+  std::optional<BagMessage> bag;    // null only with tip, for a bag the store no longer has
+  bool operator==(const DecisionReply&) const = default;
+};
+
+// POST /api/v1/bags/{id}/lease.
+struct LeaseRenewalReply {
+  std::int64_t bag = 0;
+  std::int64_t expiresMs = 0;
+  bool operator==(const LeaseRenewalReply&) const = default;
+};
+
+// GET /api/v1/bags: the queues and a page of bags; nextAfter pages on.
+struct QueueSummaryReply {
+  QueueCountsMessage queues;
+  std::vector<BagMessage> bags;
+  std::optional<std::int64_t> nextAfter;
+  bool operator==(const QueueSummaryReply&) const = default;
+};
+
+// GET /api/v1/bags/{id}: the bag, its decisions and its audit records.
+struct BagHistoryReply {
+  BagMessage bag;
+  std::vector<DecisionMessage> decisions;
+  std::vector<AuditRecordMessage> audit;
+  bool auditTruncated = false;
+  bool operator==(const BagHistoryReply&) const = default;
+};
+
+// GET /api/v1/audit.
+struct AuditPageReply {
+  std::vector<AuditRecordMessage> records;
+  std::optional<std::int64_t> nextAfter;
+  bool operator==(const AuditPageReply&) const = default;
+};
+
+// GET /api/v1/screeners: who holds which bag, decisions and figures per screener and level in [fromMs, toMs).
+struct HoldingMessage {
+  std::string user;
+  std::string role;
+  std::int64_t bag = 0;
+  int level = 1;
+  std::int64_t assignedMs = 0;
+  std::int64_t leaseExpiresMs = 0;
+  bool operator==(const HoldingMessage&) const = default;
+};
+struct ScreenerFiguresMessage {
+  std::string user;
+  int level = 1;
+  std::int64_t decisions = 0;
+  std::int64_t clear = 0;
+  std::int64_t suspect = 0;
+  std::int64_t totalDurationMs = 0;
+  std::int64_t maxDurationMs = 0;
+  bool operator==(const ScreenerFiguresMessage&) const = default;
+};
+struct ScreenersReply {
+  std::vector<HoldingMessage> holdings;
+  std::vector<ScreenerFiguresMessage> figures;
+  std::vector<DecisionMessage> decisions;
+  QueueCountsMessage queues;
+  std::int64_t fromMs = 0;
+  std::int64_t toMs = 0;
+  bool operator==(const ScreenersReply&) const = default;
+};
+
+// GET /api/v1/stats (PROTOCOL.md 6.7): one row per screener. The rates are null without events to count;
+// tipHitRate95 is Wilson's 95 % interval of tipHitRate.
+struct ScreenerStatisticsMessage {
+  std::string user;
+  std::int64_t bags = 0;
+  double bagsPerHour = 0;
+  std::int64_t medianMsPerBag = 0;
+  std::int64_t p90MsPerBag = 0;
+  std::int64_t level1Decisions = 0;
+  std::int64_t falseAlarms = 0;
+  std::optional<double> falseAlarmRate;
+  std::int64_t tipEvents = 0;
+  std::int64_t tipHits = 0;
+  std::optional<double> tipHitRate;
+  std::optional<std::array<double, 2>> tipHitRate95;
+  std::int64_t lensBeforeHit = 0;
+  bool operator==(const ScreenerStatisticsMessage&) const = default;
+};
+struct StatisticsReply {
+  std::int64_t fromMs = 0;
+  std::int64_t toMs = 0;
+  std::vector<ScreenerStatisticsMessage> screeners;
+  // The period held more decisions or audit records than one query reads (ScreeningSettings::kMaxStats*).
+  bool truncated = false;
+  bool operator==(const StatisticsReply&) const = default;
+};
+
+nlohmann::json toJson(const BagMetadataMessage& metadata);
+nlohmann::json toJson(const BagMessage& bag);
+nlohmann::json toJson(const DecisionMessage& decision);
+nlohmann::json toJson(const LeaseMessage& lease);
+nlohmann::json toJson(const LevelCountsMessage& counts);
+nlohmann::json toJson(const QueueCountsMessage& counts);
+nlohmann::json toJson(const ThreatResultMessage& result);
+nlohmann::json toJson(const AuditRecordMessage& record);
+nlohmann::json toJson(const NextBagReply& reply);
+nlohmann::json toJson(const DecisionReply& reply);
+nlohmann::json toJson(const LeaseRenewalReply& reply);
+nlohmann::json toJson(const QueueSummaryReply& reply);
+nlohmann::json toJson(const BagHistoryReply& reply);
+nlohmann::json toJson(const AuditPageReply& reply);
+nlohmann::json toJson(const HoldingMessage& holding);
+nlohmann::json toJson(const ScreenerFiguresMessage& figures);
+nlohmann::json toJson(const ScreenersReply& reply);
+nlohmann::json toJson(const ScreenerStatisticsMessage& row);
+nlohmann::json toJson(const StatisticsReply& reply);
+
+// The readers: parseX(toJson(x)) == x. path names the value in an error ("" for a whole reply).
+BagMessage parseBagMessage(const nlohmann::json& json, const std::string& path = "");
+DecisionMessage parseDecisionMessage(const nlohmann::json& json, const std::string& path = "");
+LeaseMessage parseLeaseMessage(const nlohmann::json& json, const std::string& path = "");
+QueueCountsMessage parseQueueCounts(const nlohmann::json& json, const std::string& path = "");
+ThreatResultMessage parseThreatResult(const nlohmann::json& json, const std::string& path = "");
+AuditRecordMessage parseAuditRecord(const nlohmann::json& json, const std::string& path = "");
+// With bag null, NextBagReply's volume, lease and resumed keep their defaults.
+NextBagReply parseNextBagReply(const nlohmann::json& json);
+DecisionReply parseDecisionReply(const nlohmann::json& json);
+LeaseRenewalReply parseLeaseRenewalReply(const nlohmann::json& json);
+QueueSummaryReply parseQueueSummaryReply(const nlohmann::json& json);
+BagHistoryReply parseBagHistoryReply(const nlohmann::json& json);
+AuditPageReply parseAuditPageReply(const nlohmann::json& json);
+ScreenersReply parseScreenersReply(const nlohmann::json& json);
+StatisticsReply parseStatisticsReply(const nlohmann::json& json);
 
 }  // namespace unveil::protocol

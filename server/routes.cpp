@@ -15,7 +15,6 @@
 #include "server/openapi.h"
 #include "server/router.h"
 #include "session/screening_service.h"
-#include "protocol/session_fields.h"
 
 namespace unveil::server {
 
@@ -237,7 +236,8 @@ HttpResponse getBags(const RouteCall& call) {
   if (const auto text = queryParameter(call.query, "status")) {
     status = screening::parseBagStatus(*text);
     if (!status) {
-      throw ApiError(400, ec::kInvalidField, "status must be queued, assigned, decided or rejected", "status");
+      throw ApiError(400, ec::kInvalidField,
+                     "status must be " + protocol::joinedNames(protocol::kBagStatusNames, " or "), "status");
     }
   }
   return ok(call, screening(call).queueSummary(status, integerQuery(call, "after", INT64_MAX), limitQuery(call)));
@@ -285,12 +285,8 @@ HttpResponse postDecision(const RouteCall& call) {
 HttpResponse postLease(const RouteCall& call) {
   requireJson(call.request);
   const screening::BagId id = readId(call.param, "id", INT64_MAX);
-  const json body = parseBody(call);
-  protocol::fields::expectObject(body, "", {"leaseToken"});
-  const std::string token =
-      protocol::fields::readString(protocol::fields::require(body, "", "leaseToken"), "leaseToken",
-                                   protocol::kMaxLeaseTokenBytes);
-  return ok(call, screening(call).renewLease(id, *call.caller.identity, token));
+  const auto request = protocol::parseLeaseRenewalRequest(parseBody(call));
+  return ok(call, screening(call).renewLease(id, *call.caller.identity, request.leaseToken));
 }
 
 HttpResponse getAudit(const RouteCall& call) {

@@ -22,6 +22,7 @@ add_library(unveil_session STATIC
   metrics.cpp
   access.cpp
   services.cpp
+  screening_conversion.cpp
   screening_service.cpp
   screening_replay.cpp)
 target_include_directories(unveil_session PUBLIC ${PROJECT_SOURCE_DIR})

@@ -1,5 +1,5 @@
 // The screening service: store errors turned into API errors, the inbox watcher, uploads, residency of the bags
-// being screened, and the JSON of bags, decisions and audit records (PROTOCOL.md section 6).
+// being screened, and its replies (PROTOCOL.md section 6) as the typed messages of protocol/screening_messages.h.
 #include "session/screening_service.h"
 
 #include <fcntl.h>
@@ -28,6 +28,7 @@
 #include "screening/validation.h"
 #include "session/api_services.h"
 #include "session/frame_pipeline.h"
+#include "session/screening_conversion.h"
 #include "session/services.h"
 
 namespace unveil::session {
@@ -145,100 +146,6 @@ std::string randomHex(std::size_t bytes) {
     const auto b = static_cast<unsigned>(random() & 0xFF);
     out += kHex[b >> 4];
     out += kHex[b & 15];
-  }
-  return out;
-}
-
-json metadataJson(const screening::BagMetadata& m) {
-  json out = json::object();
-  if (m.scanner) out["scanner"] = *m.scanner;
-  if (m.flight) out["flight"] = *m.flight;
-  if (m.scanTimeMs) out["scanTimeMs"] = *m.scanTimeMs;
-  if (!m.extra.is_null()) out["extra"] = m.extra;
-  return out;
-}
-
-json bagJson(const screening::Bag& bag) {
-  json out{{"id", bag.id},
-           {"createdMs", bag.createdMs},
-           {"source", screening::toString(bag.source)},
-           {"fileName", fs::path(bag.filePath).filename().string()},
-           {"format", bag.format},
-           {"metadata", metadataJson(bag.metadata)},
-           {"status", screening::toString(bag.status)},
-           {"level", bag.level},
-           {"queuedMs", bag.queuedMs}};
-  if (bag.rejectReason) out["rejectReason"] = *bag.rejectReason;
-  if (bag.holder) {
-    out["holder"] = json{{"user", bag.holder->user},
-                         {"role", screening::toString(bag.holder->role)},
-                         {"assignedMs", bag.holder->assignedMs},
-                         {"leaseExpiresMs", bag.holder->leaseExpiresMs}};
-  }
-  if (bag.finalVerdict) out["finalVerdict"] = screening::toString(*bag.finalVerdict);
-  if (bag.decidedMs) out["decidedMs"] = *bag.decidedMs;
-  return out;
-}
-
-json markJson(const screening::Mark& mark) {
-  json out{{"pointMm", json::array({mark.pointMm[0], mark.pointMm[1], mark.pointMm[2]})}};
-  if (mark.label) out["label"] = screening::toString(*mark.label);
-  if (mark.note) out["note"] = *mark.note;
-  return out;
-}
-
-json decisionJson(const screening::Decision& d) {
-  json marks = json::array();
-  for (const auto& mark : d.marks) marks.push_back(markJson(mark));
-  return json{{"id", d.id},
-              {"bag", d.bagId},
-              {"level", d.level},
-              {"user", d.user},
-              {"role", screening::toString(d.role)},
-              {"verdict", screening::toString(d.verdict)},
-              {"assignedMs", d.assignedMs},
-              {"decidedMs", d.decidedMs},
-              {"durationMs", d.durationMs},
-              {"marks", std::move(marks)}};
-}
-
-json auditJson(const screening::AuditRecord& r) {
-  json payload = json::parse(r.payload, nullptr, false);
-  if (payload.is_discarded()) payload = r.payload;
-  return json{{"seq", r.seq},
-              {"timeMs", r.timeMs},
-              {"time", screening::formatUtcMs(r.timeMs)},
-              {"user", r.user},
-              {"role", r.role},
-              {"bag", r.bagId ? json(*r.bagId) : json(nullptr)},
-              {"action", r.action},
-              {"payload", std::move(payload)},
-              {"prevHash", r.prevHash},
-              {"hash", r.hash}};
-}
-
-json levelJson(const screening::LevelCounts& c) {
-  json out{{"queued", c.queued}, {"assigned", c.assigned}};
-  out["oldestQueuedMs"] = c.oldestQueuedMs ? json(*c.oldestQueuedMs) : json(nullptr);
-  return out;
-}
-
-json countsJson(const screening::QueueCounts& c) {
-  return json{{"level1", levelJson(c.level1)},
-              {"level2", levelJson(c.level2)},
-              {"decidedClear", c.decidedClear},
-              {"decidedSuspect", c.decidedSuspect},
-              {"rejected", c.rejected}};
-}
-
-std::vector<screening::Mark> storeMarks(const std::vector<protocol::ScreeningMark>& marks) {
-  std::vector<screening::Mark> out;
-  for (const auto& m : marks) {
-    screening::Mark mark;
-    mark.pointMm = m.pointMm;
-    if (m.label) mark.label = screening::parseMarkLabel(*m.label);
-    mark.note = m.note;
-    out.push_back(std::move(mark));
   }
   return out;
 }
@@ -1026,7 +933,7 @@ json ScreeningService::uploadBag(std::string_view bytes, const std::string& form
     const screening::Bag added = store_->addBag(bag, actor, nowMs());
     spdlog::info("upload by {}: bag {} ({} bytes)", caller.user, added.id, bytes.size());
     wantPrefetch();
-    return bagJson(added);
+    return protocol::toJson(toMessage(added));
   } catch (const StoreError& e) {
     // Refused, the bag is not in the store, and its scan goes too. Only where the store cannot tell whether the
     // write happened (it went away during the commit, or failed otherwise) is the file kept: the bag may exist.
@@ -1046,11 +953,11 @@ json ScreeningService::queueSummary(std::optional<screening::BagStatus> status, 
     filter.afterId = afterId;
     filter.limit = limit;
     const screening::BagPage page = store_->listBags(filter);
-    json bags = json::array();
-    for (const auto& bag : page.bags) bags.push_back(bagJson(bag));
-    return json{{"queues", countsJson(store_->queueCounts())},
-                {"bags", std::move(bags)},
-                {"nextAfter", page.nextAfterId ? json(*page.nextAfterId) : json(nullptr)}};
+    protocol::QueueSummaryReply reply;
+    reply.bags = toMessages(page.bags);
+    reply.queues = toMessage(store_->queueCounts());
+    reply.nextAfter = page.nextAfterId;
+    return protocol::toJson(reply);
   } catch (const StoreError& e) {
     throwApi(e);
   }
@@ -1062,7 +969,11 @@ json ScreeningService::nextBag(const Identity& caller, const protocol::NextBagRe
   try {
     for (int attempt = 0; attempt < ScreeningSettings::kMaxLoadAttemptsPerClaim; ++attempt) {
       const auto claim = store_->claimNext(actor, request.level, settings_.leaseMs, nowMs());
-      if (!claim) return json{{"bag", nullptr}, {"queues", countsJson(store_->queueCounts())}};
+      if (!claim) {
+        protocol::NextBagReply none;
+        none.queues = toMessage(store_->queueCounts());
+        return protocol::toJson(none);
+      }
       try {
         const TipChoice tip = settleTip(*claim, actor);
         makeResident(claim->bag, tip.project ? &actor : nullptr, tip.replace);
@@ -1096,11 +1007,13 @@ json ScreeningService::nextBag(const Identity& caller, const protocol::NextBagRe
         }
       }
       wantPrefetch();  // the queue's head moved on
-      return json{{"bag", bagJson(claim->bag)},
-                  {"volume", volumeIdFor(claim->bag.id)},
-                  {"lease", {{"token", claim->lease.token}, {"expiresMs", expiresMs}}},
-                  {"resumed", claim->resumed},
-                  {"queues", countsJson(store_->queueCounts())}};
+      protocol::NextBagReply reply;
+      reply.bag = toMessage(claim->bag);
+      reply.volume = volumeIdFor(claim->bag.id);
+      reply.lease = protocol::LeaseMessage{claim->lease.token, expiresMs};
+      reply.resumed = claim->resumed;
+      reply.queues = toMessage(store_->queueCounts());
+      return protocol::toJson(reply);
     }
     throw ApiError(503, ec::kBusy, "the next bags in the queue do not load; they were rejected, retry");
   } catch (const StoreError& e) {
@@ -1110,8 +1023,7 @@ json ScreeningService::nextBag(const Identity& caller, const protocol::NextBagRe
 
 json ScreeningService::decide(BagId id, const Identity& caller, const protocol::DecisionRequest& request) {
   requireWritable();
-  const screening::Verdict verdict =
-      request.verdict == protocol::ScreeningVerdict::kClear ? screening::Verdict::kClear : screening::Verdict::kSuspect;
+  const screening::Verdict verdict = request.verdict;
   const screening::Actor actor = storeActor(caller);
   std::optional<Projection> tip;
   {
@@ -1150,22 +1062,21 @@ json ScreeningService::decide(BagId id, const Identity& caller, const protocol::
                                                      {"centerMm", where},
                                                      {"radiusMm", tip->sphereRadiusMm}}},
                           nowMs());
-      const auto bag = store_->getBag(id);
-      return json{{"tip",
-                   {{"threat", tip->threatName},
-                    {"title", title},
-                    {"hit", hit},
-                    {"centerMm", where},
-                    {"radiusMm", tip->sphereRadiusMm},
-                    {"message", "TIP: " + title + " was projected here"}}},
-                  {"rescreen", true},
-                  {"leaseExpiresMs", lease.expiresMs},
-                  {"bag", bag ? bagJson(*bag) : json(nullptr)}};
+      protocol::DecisionReply reply;
+      reply.tip = protocol::ThreatResultMessage{tip->threatName,
+                                                title,
+                                                hit,
+                                                {tip->sphereCenterMm.x, tip->sphereCenterMm.y, tip->sphereCenterMm.z},
+                                                tip->sphereRadiusMm,
+                                                "TIP: " + title + " was projected here"};
+      reply.leaseExpiresMs = lease.expiresMs;
+      if (const auto bag = store_->getBag(id)) reply.bag = toMessage(*bag);
+      return protocol::toJson(reply);
     }
     // The session's records of the bag (its commands, its still frames) precede the decision in the trail.
     flushAudit();
     const screening::DecisionOutcome out =
-        store_->decide(id, storeActor(caller), request.leaseToken, verdict, storeMarks(request.marks), nowMs());
+        store_->decide(id, storeActor(caller), request.leaseToken, verdict, toStoreMarks(request.marks), nowMs());
     // Decided here: the next eyes (level 2) load it again when they take it, without any projected threat.
     {
       std::lock_guard lock(tipMutex_);
@@ -1173,7 +1084,10 @@ json ScreeningService::decide(BagId id, const Identity& caller, const protocol::
     }
     unload(id);
     wantPrefetch();  // room for the next bags
-    return json{{"decision", decisionJson(out.decision)}, {"bag", bagJson(out.bag)}};
+    protocol::DecisionReply reply;
+    reply.decision = toMessage(out.decision);
+    reply.bag = toMessage(out.bag);
+    return protocol::toJson(reply);
   } catch (const StoreError& e) {
     if (tip) unreveal();  // not scored: the next decision is
     throwApi(e);
@@ -1184,7 +1098,7 @@ json ScreeningService::renewLease(BagId id, const Identity& caller, const std::s
   requireWritable();
   try {
     const screening::Lease lease = store_->renewLease(id, storeActor(caller), token, settings_.leaseMs, nowMs());
-    return json{{"bag", lease.bagId}, {"expiresMs", lease.expiresMs}};
+    return protocol::toJson(protocol::LeaseRenewalReply{lease.bagId, lease.expiresMs});
   } catch (const StoreError& e) {
     throwApi(e);
   }
@@ -1193,10 +1107,11 @@ json ScreeningService::renewLease(BagId id, const Identity& caller, const std::s
 json ScreeningService::audit(const screening::AuditFilter& filter) {
   try {
     const auto records = store_->listAudit(filter);
-    json out = json::array();
-    for (const auto& record : records) out.push_back(auditJson(record));
+    protocol::AuditPageReply reply;
+    reply.records = toMessages(records);
     const bool full = static_cast<int>(records.size()) >= filter.limit && !records.empty();
-    return json{{"records", std::move(out)}, {"nextAfter", full ? json(records.back().seq) : json(nullptr)}};
+    if (full) reply.nextAfter = records.back().seq;
+    return protocol::toJson(reply);
   } catch (const StoreError& e) {
     throwApi(e);
   }
@@ -1204,37 +1119,18 @@ json ScreeningService::audit(const screening::AuditFilter& filter) {
 
 json ScreeningService::screeners(TimeMs fromMs, TimeMs toMs) {
   try {
-    json holdings = json::array();
-    for (const auto& h : store_->listHoldings()) {
-      holdings.push_back(json{{"user", h.holder.user},
-                              {"role", screening::toString(h.holder.role)},
-                              {"bag", h.bagId},
-                              {"level", h.level},
-                              {"assignedMs", h.holder.assignedMs},
-                              {"leaseExpiresMs", h.holder.leaseExpiresMs}});
-    }
-    json figures = json::array();
-    for (const auto& f : store_->screenerFigures(fromMs, toMs)) {
-      figures.push_back(json{{"user", f.user},
-                             {"level", f.level},
-                             {"decisions", f.decisions},
-                             {"clear", f.clear},
-                             {"suspect", f.suspect},
-                             {"totalDurationMs", f.totalDurationMs},
-                             {"maxDurationMs", f.maxDurationMs}});
-    }
+    protocol::ScreenersReply reply;
+    reply.holdings = toMessages(store_->listHoldings());
+    reply.figures = toMessages(store_->screenerFigures(fromMs, toMs));
     screening::DecisionFilter recent;
     recent.fromMs = fromMs;
     recent.toMs = toMs;
     recent.limit = screening::kMaxPageLimit;
-    json decisions = json::array();
-    for (const auto& d : store_->listDecisions(recent).decisions) decisions.push_back(decisionJson(d));
-    return json{{"holdings", std::move(holdings)},
-                {"figures", std::move(figures)},
-                {"decisions", std::move(decisions)},
-                {"queues", countsJson(store_->queueCounts())},
-                {"fromMs", fromMs},
-                {"toMs", toMs}};
+    reply.decisions = toMessages(store_->listDecisions(recent).decisions);
+    reply.queues = toMessage(store_->queueCounts());
+    reply.fromMs = fromMs;
+    reply.toMs = toMs;
+    return protocol::toJson(reply);
   } catch (const StoreError& e) {
     throwApi(e);
   }
@@ -1334,14 +1230,8 @@ json ScreeningService::bagHistory(BagId id) {
   try {
     const auto history = store_->bagHistory(id);
     if (!history) throw ApiError(404, screening::toString(StoreErrorCode::kUnknownBag), "no bag " + std::to_string(id));
-    json decisions = json::array();
-    for (const auto& d : history->decisions) decisions.push_back(decisionJson(d));
-    json audit = json::array();
-    for (const auto& r : history->audit) audit.push_back(auditJson(r));
-    return json{{"bag", bagJson(history->bag)},
-                {"decisions", std::move(decisions)},
-                {"audit", std::move(audit)},
-                {"auditTruncated", history->auditTruncated}};
+    return protocol::toJson(protocol::BagHistoryReply{toMessage(history->bag), toMessages(history->decisions),
+                                                      toMessages(history->audit), history->auditTruncated});
   } catch (const StoreError& e) {
     throwApi(e);
   }
@@ -1472,31 +1362,32 @@ json ScreeningService::statsJson(TimeMs fromMs, TimeMs toMs) {
     }
     audit.afterSeq = records.back().seq;
   }
-  json screeners = json::array();
+  protocol::StatisticsReply reply{fromMs, toMs, {}, truncated};
   for (auto& [user, f] : byUser) {
     std::sort(f.durationsMs.begin(), f.durationsMs.end());
     const std::int64_t bags = static_cast<std::int64_t>(f.durationsMs.size());
     // Per hour of the screener's span in the period: from the first assignment to the last decision.
     const double spanHours = std::max<double>(static_cast<double>(f.lastMs - f.firstMs), 60'000.0) / 3'600'000.0;
     const auto [low, high] = wilsonInterval(f.tipHits, f.tipEvents);
-    json row{{"user", user},
-             {"bags", bags},
-             {"bagsPerHour", bags == 0 ? 0.0 : static_cast<double>(bags) / spanHours},
-             {"medianMsPerBag", quantile(f.durationsMs, 0.5)},
-             {"p90MsPerBag", quantile(f.durationsMs, 0.9)},
-             {"level1Decisions", f.level1},
-             {"falseAlarms", f.falseAlarms},
-             {"falseAlarmRate", f.level1 == 0 ? json(nullptr) : json(static_cast<double>(f.falseAlarms) /
-                                                                     static_cast<double>(f.level1))},
-             {"tipEvents", f.tipEvents},
-             {"tipHits", f.tipHits},
-             {"tipHitRate", f.tipEvents == 0 ? json(nullptr)
-                                             : json(static_cast<double>(f.tipHits) / static_cast<double>(f.tipEvents))},
-             {"tipHitRate95", f.tipEvents == 0 ? json(nullptr) : json::array({low, high})},
-             {"lensBeforeHit", f.lensBeforeHit}};
-    screeners.push_back(std::move(row));
+    protocol::ScreenerStatisticsMessage row;
+    row.user = user;
+    row.bags = bags;
+    row.bagsPerHour = bags == 0 ? 0.0 : static_cast<double>(bags) / spanHours;
+    row.medianMsPerBag = quantile(f.durationsMs, 0.5);
+    row.p90MsPerBag = quantile(f.durationsMs, 0.9);
+    row.level1Decisions = f.level1;
+    row.falseAlarms = f.falseAlarms;
+    if (f.level1 != 0) row.falseAlarmRate = static_cast<double>(f.falseAlarms) / static_cast<double>(f.level1);
+    row.tipEvents = f.tipEvents;
+    row.tipHits = f.tipHits;
+    if (f.tipEvents != 0) {
+      row.tipHitRate = static_cast<double>(f.tipHits) / static_cast<double>(f.tipEvents);
+      row.tipHitRate95 = std::array<double, 2>{low, high};
+    }
+    row.lensBeforeHit = f.lensBeforeHit;
+    reply.screeners.push_back(std::move(row));
   }
-  return json{{"fromMs", fromMs}, {"toMs", toMs}, {"screeners", std::move(screeners)}, {"truncated", truncated}};
+  return protocol::toJson(reply);
 }
 
 json ScreeningService::stats(TimeMs fromMs, TimeMs toMs) {
