@@ -4,6 +4,7 @@
 #include <algorithm>
 #include <string>
 
+#include "protocol/screening_vocabulary.h"
 #include "server/router.h"
 
 namespace unveil::server {
@@ -33,6 +34,10 @@ json idParameter() {
 
 json vec3Schema() {
   return json{{"type", "array"}, {"items", {{"type", "number"}}}, {"minItems", 3}, {"maxItems", 3}};
+}
+
+json leaseTokenSchema() {
+  return json{{"type", "string"}, {"minLength", 1}, {"maxLength", protocol::kMaxLeaseTokenBytes}};
 }
 
 }  // namespace openapi
@@ -161,29 +166,36 @@ json build() {
                            {"role", {{"type", "string"}, {"enum", {"screener", "supervisor", "automation", "admin"}}}},
                            {"auth", {{"type", "string"}, {"enum", {"none", "tokens", "proxy"}}}}}}};
 
-  // Screening (PROTOCOL.md section 6).
+  // Screening (PROTOCOL.md section 6): the words and bounds from protocol/screening_vocabulary.h, as the parsers
+  // check them (tests/server/openapi_test.cpp holds the two together).
   const json integer{{"type", "integer"}};
+  const json verdict = enumSchema(protocol::kVerdictNames);
   const json text{{"type", "string"}};
   const json nullableInteger{{"type", "integer"}, {"nullable", true}};
+  json pointMm = vec3Schema();
+  pointMm["items"] = {{"type", "number"},
+                      {"minimum", -protocol::kMaxMarkCoordinateMm},
+                      {"maximum", protocol::kMaxMarkCoordinateMm}};
+  // maxLength counts characters where the server counts bytes of UTF-8: the same for ASCII, looser past it.
   schemas["Mark"] = {{"type", "object"},
                      {"required", {"pointMm"}},
                      {"properties",
-                      {{"pointMm", vec3Schema()},
-                       {"label", {{"type", "string"}, {"enum", {"knife", "gun", "ied", "liquid", "other"}}}},
-                       {"note", {{"type", "string"}, {"maxLength", 500}}}}}};
+                      {{"pointMm", std::move(pointMm)},
+                       {"label", enumSchema(protocol::kMarkLabelNames)},
+                       {"note", {{"type", "string"}, {"maxLength", protocol::kMaxMarkNoteBytes}}}}}};
   schemas["Bag"] = {{"type", "object"},
                     {"required", {"id", "status", "level"}},
                     {"properties",
                      {{"id", integer},
                       {"createdMs", integer},
-                      {"source", {{"type", "string"}, {"enum", {"inbox", "upload"}}}},
+                      {"source", enumSchema(protocol::kBagSourceNames)},
                       {"fileName", text},
                       {"format", text},
                       {"metadata",
                        {{"type", "object"},
                         {"properties",
                          {{"scanner", text}, {"flight", text}, {"scanTimeMs", integer}, {"extra", {{"type", "object"}}}}}}},
-                      {"status", {{"type", "string"}, {"enum", {"queued", "assigned", "decided", "rejected"}}}},
+                      {"status", enumSchema(protocol::kBagStatusNames)},
                       {"level", integer},
                       {"queuedMs", integer},
                       {"rejectReason", text},
@@ -191,7 +203,7 @@ json build() {
                        {{"type", "object"},
                         {"properties",
                          {{"user", text}, {"role", text}, {"assignedMs", integer}, {"leaseExpiresMs", integer}}}}},
-                      {"finalVerdict", {{"type", "string"}, {"enum", {"clear", "suspect"}}}},
+                      {"finalVerdict", verdict},
                       {"decidedMs", integer}}}};
   schemas["Decision"] = {{"type", "object"},
                          {"properties",
@@ -200,7 +212,7 @@ json build() {
                            {"level", integer},
                            {"user", text},
                            {"role", text},
-                           {"verdict", {{"type", "string"}, {"enum", {"clear", "suspect"}}}},
+                           {"verdict", verdict},
                            {"assignedMs", integer},
                            {"decidedMs", integer},
                            {"durationMs", integer},
@@ -208,9 +220,12 @@ json build() {
   schemas["DecisionRequest"] = {{"type", "object"},
                                 {"required", {"leaseToken", "verdict"}},
                                 {"properties",
-                                 {{"leaseToken", text},
-                                  {"verdict", {{"type", "string"}, {"enum", {"clear", "suspect"}}}},
-                                  {"marks", {{"type", "array"}, {"maxItems", 32}, {"items", ref("Mark")}}}}}};
+                                 {{"leaseToken", leaseTokenSchema()},
+                                  {"verdict", verdict},
+                                  {"marks",
+                                   {{"type", "array"},
+                                    {"maxItems", protocol::kMaxMarksPerDecision},
+                                    {"items", ref("Mark")}}}}}};
   const json levelCounts{{"type", "object"},
                          {"properties", {{"queued", integer}, {"assigned", integer}, {"oldestQueuedMs", nullableInteger}}}};
   schemas["QueueCounts"] = {{"type", "object"},

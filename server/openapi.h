@@ -2,6 +2,11 @@
 // the route table (server/router.h) with the builders the routes describe themselves with.
 #pragma once
 
+#include <array>
+#include <cstddef>
+#include <string>
+#include <string_view>
+
 #include <nlohmann/json.hpp>
 
 namespace unveil::server {
@@ -21,6 +26,17 @@ nlohmann::json jsonBody(const nlohmann::json& schema);
 // The {id} path parameter of the volume routes.
 nlohmann::json idParameter();
 nlohmann::json vec3Schema();
+
+// A string of one of `names`: the enumerations of protocol/screening_vocabulary.h, so that the document lists what
+// the parsers take.
+template <std::size_t N>
+nlohmann::json enumSchema(const std::array<std::string_view, N>& names) {
+  nlohmann::json values = nlohmann::json::array();
+  for (const std::string_view name : names) values.push_back(std::string(name));
+  return nlohmann::json{{"type", "string"}, {"enum", std::move(values)}};
+}
+// A lease token as requests carry it: 1 to protocol::kMaxLeaseTokenBytes.
+nlohmann::json leaseTokenSchema();
 }  // namespace openapi
 
 }  // namespace unveil::server

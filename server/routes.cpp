@@ -487,8 +487,7 @@ json describePostBags() {
 json describeGetBags() {
   return {{"summary", "Queue summary: counts per level, and a page of bags"},
           {"parameters",
-           json::array({queryDescription("status", {{"type", "string"}, {"enum", {"queued", "assigned", "decided", "rejected"}}},
-                                       "only bags of this status"),
+           json::array({queryDescription("status", enumSchema(protocol::kBagStatusNames), "only bags of this status"),
                         queryDescription("after", {{"type", "integer"}}, "page on after this bag id"),
                         queryDescription("limit", {{"type", "integer"}, {"minimum", 1}, {"maximum", 1000}}, "bags a page")})},
           {"responses",
@@ -577,7 +576,8 @@ json describeDecision() {
                  {"400", errorResponse("Bad verdict or marks")},
                  {"404", errorResponse("Unknown bag")}};
   responses.update(kScreeningErrors);
-  return {{"summary", "Decide the bag the caller holds: clear, or suspect with 1 to 32 marks"},
+  return {{"summary", "Decide the bag the caller holds: clear, or suspect with 1 to " +
+                          std::to_string(protocol::kMaxMarksPerDecision) + " marks"},
           {"parameters", bagIdParameter()},
           {"requestBody", jsonBody(ref("DecisionRequest"))},
           {"responses", responses}};
@@ -593,7 +593,9 @@ json describeLease() {
   return {{"summary", "Renew the caller's lease on the bag by --lease-s"},
           {"parameters", bagIdParameter()},
           {"requestBody",
-           jsonBody({{"type", "object"}, {"required", {"leaseToken"}}, {"properties", {{"leaseToken", {{"type", "string"}}}}}})},
+           jsonBody({{"type", "object"},
+                     {"required", {"leaseToken"}},
+                     {"properties", {{"leaseToken", leaseTokenSchema()}}}})},
           {"responses", responses}};
 }
 

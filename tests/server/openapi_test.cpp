@@ -1,10 +1,16 @@
-// The OpenAPI document and the router agree: every route is documented, and every documented operation is routed.
+// The OpenAPI document and the router agree: every route is documented, and every documented operation is routed;
+// the screening schemas state the bounds and words that protocol/ defines and its parsers check.
 #include "server/openapi.h"
 
 #include <gtest/gtest.h>
 
+#include <cmath>
 #include <set>
+#include <string>
+#include <vector>
 
+#include "protocol/errors.h"
+#include "protocol/screening_messages.h"
 #include "render/demo/demo_bag.h"
 #include "server/router.h"
 #include "server/server.h"
@@ -81,6 +87,98 @@ TEST(OpenApi, ServedByTheRouter) {
   const HttpResponse res = router.handle(HttpRequest{http::verb::get, "/api/v1/openapi.json", 11}, caller);
   ASSERT_EQ(res.result_int(), 200);
   EXPECT_EQ(nlohmann::json::parse(res.body()), openApiDocument());
+}
+
+template <std::size_t N>
+std::vector<std::string> words(const std::array<std::string_view, N>& names) {
+  return std::vector<std::string>(names.begin(), names.end());
+}
+
+const nlohmann::json& schema(const char* name) { return openApiDocument()["components"]["schemas"][name]; }
+
+// A REST decision of `marks` marks, each with `note` and `label`, at `coordinateMm` on every axis.
+nlohmann::json decision(std::size_t marks, const std::string& label, const std::string& note, double coordinateMm,
+                        const std::string& token = "5b1c0e6f2a9d43e8b7c1d0a4f3e2b1c0") {
+  nlohmann::json list = nlohmann::json::array();
+  for (std::size_t i = 0; i < marks; ++i) {
+    list.push_back({{"pointMm", {coordinateMm, -coordinateMm, 0}}, {"label", label}, {"note", note}});
+  }
+  return {{"leaseToken", token}, {"verdict", "suspect"}, {"marks", list}};
+}
+
+bool parses(const nlohmann::json& body) {
+  try {
+    (void)protocol::parseDecisionRequest(body, true);
+    return true;
+  } catch (const protocol::ProtocolError&) {
+    return false;
+  }
+}
+
+// The document reads the same definitions as the parsers: each bound it states is protocol's constant, and the
+// parser takes a body at the bound and refuses one past it, so that neither side drifts alone.
+TEST(OpenApi, ScreeningSchemasStateTheProtocolBounds) {
+  const auto& mark = schema("Mark")["properties"];
+  const auto& request = schema("DecisionRequest")["properties"];
+  const std::size_t maxMarks = request["marks"]["maxItems"].get<std::size_t>();
+  const std::size_t maxNote = mark["note"]["maxLength"].get<std::size_t>();
+  const double maxMm = mark["pointMm"]["items"]["maximum"].get<double>();
+  const std::size_t maxToken = request["leaseToken"]["maxLength"].get<std::size_t>();
+  EXPECT_EQ(maxMarks, protocol::kMaxMarksPerDecision);
+  EXPECT_EQ(maxNote, protocol::kMaxMarkNoteBytes);
+  EXPECT_EQ(maxMm, protocol::kMaxMarkCoordinateMm);
+  EXPECT_EQ(mark["pointMm"]["items"]["minimum"].get<double>(), -protocol::kMaxMarkCoordinateMm);
+  EXPECT_EQ(maxToken, protocol::kMaxLeaseTokenBytes);
+  EXPECT_EQ(request["leaseToken"]["minLength"], 1);
+
+  const std::string label = mark["label"]["enum"][0].get<std::string>();
+  EXPECT_TRUE(parses(decision(maxMarks, label, std::string(maxNote, 'n'), maxMm, std::string(maxToken, 'a'))));
+  EXPECT_FALSE(parses(decision(maxMarks + 1, label, "", 1)));
+  EXPECT_FALSE(parses(decision(1, label, std::string(maxNote + 1, 'n'), 1)));
+  EXPECT_FALSE(parses(decision(1, label, "", std::nextafter(maxMm, 2 * maxMm))));
+  EXPECT_FALSE(parses(decision(1, label, "", 1, std::string(maxToken + 1, 'a'))));
+  EXPECT_FALSE(parses(decision(1, label, "", 1, "")));
+
+  // The lease route's body takes the same token.
+  const auto& lease = openApiDocument()["paths"]["/api/v1/bags/{id}/lease"]["post"]["requestBody"]["content"]
+                                       ["application/json"]["schema"]["properties"]["leaseToken"];
+  EXPECT_EQ(lease, request["leaseToken"]);
+  EXPECT_NO_THROW(protocol::parseLeaseRenewalRequest({{"leaseToken", std::string(maxToken, 'a')}}));
+  EXPECT_THROW(protocol::parseLeaseRenewalRequest({{"leaseToken", std::string(maxToken + 1, 'a')}}),
+               protocol::ProtocolError);
+}
+
+TEST(OpenApi, ScreeningEnumerationsAreTheProtocolWords) {
+  const auto& mark = schema("Mark")["properties"];
+  EXPECT_EQ(mark["label"]["enum"].get<std::vector<std::string>>(), words(protocol::kMarkLabelNames));
+  const auto verdicts = words(protocol::kVerdictNames);
+  EXPECT_EQ(schema("DecisionRequest")["properties"]["verdict"]["enum"].get<std::vector<std::string>>(), verdicts);
+  EXPECT_EQ(schema("Decision")["properties"]["verdict"]["enum"].get<std::vector<std::string>>(), verdicts);
+  EXPECT_EQ(schema("Bag")["properties"]["finalVerdict"]["enum"].get<std::vector<std::string>>(), verdicts);
+  EXPECT_EQ(schema("Bag")["properties"]["source"]["enum"].get<std::vector<std::string>>(),
+            words(protocol::kBagSourceNames));
+  const auto statuses = words(protocol::kBagStatusNames);
+  EXPECT_EQ(schema("Bag")["properties"]["status"]["enum"].get<std::vector<std::string>>(), statuses);
+  bool statusQuery = false;
+  for (const auto& parameter : openApiDocument()["paths"]["/api/v1/bags"]["get"]["parameters"]) {
+    if (parameter["name"] != "status") continue;
+    statusQuery = true;
+    EXPECT_EQ(parameter["schema"]["enum"].get<std::vector<std::string>>(), statuses);
+  }
+  EXPECT_TRUE(statusQuery);
+
+  // Every label and verdict the document lists is one the parser takes, and a word it does not list is refused.
+  for (const auto& label : mark["label"]["enum"]) {
+    EXPECT_TRUE(parses(decision(1, label.get<std::string>(), "", 1))) << label;
+  }
+  EXPECT_FALSE(parses(decision(1, "kniife", "", 1)));
+  for (const auto& verdict : verdicts) {
+    nlohmann::json body{{"leaseToken", "t"}, {"verdict", verdict}};
+    if (verdict == "suspect") body["marks"] = decision(1, "gun", "", 1)["marks"];
+    EXPECT_NO_THROW(protocol::parseDecisionRequest(body, true)) << verdict;
+  }
+  EXPECT_THROW(protocol::parseDecisionRequest({{"leaseToken", "t"}, {"verdict", "maybe"}}, true),
+               protocol::ProtocolError);
 }
 
 }  // namespace
