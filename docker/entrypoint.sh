@@ -17,7 +17,8 @@ for pair in BIND:--bind PORT:--port IO_THREADS:--io-threads BACKEND:--backend GP
   UNSENT_LIMIT_KIB:--unsent-limit-kib IDLE_TIMEOUT_S:--idle-timeout-s \
   SCENARIO:--scenario SCENARIO_CACHE:--scenario-cache SCENARIO_GRID:--scenario-grid AUTH:--auth \
   TOKENS_FILE:--tokens-file TRUSTED_PROXY:--trusted-proxy USER_HEADER:--user-header ROLE_HEADER:--role-header \
-  LOGIN_HOURS:--login-hours PUBLIC_HOST:--public-host ALLOWED_ORIGIN:--allowed-origin CORS_ORIGIN:--cors-origin \
+  LOGIN_HOURS:--login-hours MAX_AUTH_FAILURES:--max-auth-failures AUTH_FAILURE_WINDOW_S:--auth-failure-window-s \
+  SHUTDOWN_GRACE_S:--shutdown-grace-s PUBLIC_HOST:--public-host ALLOWED_ORIGIN:--allowed-origin CORS_ORIGIN:--cors-origin \
   TLS_CERT:--tls-cert TLS_KEY:--tls-key MAX_SESSIONS_PER_CLIENT:--max-sessions-per-client \
   MAX_REST_PER_CLIENT:--max-rest-per-client MAX_RENDER_MSAMPLES:--max-render-msamples \
   MAX_FRAME_MSAMPLES:--max-frame-msamples REST_BAND_MSAMPLES:--rest-band-msamples \
