@@ -353,6 +353,10 @@ int runServeCommand(int argc, char** argv) {
     backends.workersPerGpu = args.getInt("--workers-per-gpu", session::BackendSelection::kDefaultWorkersPerGpu, 1,
                                          session::BackendSelection::kMaxWorkersPerGpu);
     backends.cpuThreads = args.getInt("--cpu-threads", 0, 0, 1024);
+    if (args.get("--lens-path-workers")) {
+      config.timing.lensPathWorkers =
+          args.getInt("--lens-path-workers", 0, 0, session::LensPathServiceLimits::kMaxWorkers);
+    }
     const int demoSize = args.getInt("--demo-size", server::ServerConfig::kDefaultDemoSize, 0, 1024);
     if (demoSize != 0 && demoSize < 16) throw UsageError("--demo-size must be 0 or in [16, 1024]");
     config.demoSize = demoSize;
@@ -361,10 +365,6 @@ int runServeCommand(int argc, char** argv) {
     const std::string logFormat = args.get("--log-format").value_or("text");
     if (logFormat != "text" && logFormat != "json") throw UsageError("--log-format must be text or json");
     const std::string logLevel = args.get("--log-level").value_or("info");
-    if (args.get("--lens-path-workers")) {
-      config.timing.lensPathWorkers =
-          args.getInt("--lens-path-workers", 0, 0, session::LensPathServiceLimits::kMaxWorkers);
-    }
     server::setupLogging(logFormat == "json" ? server::LogFormat::kJson : server::LogFormat::kText, logLevel);
     config.limits.maxSessions = args.getInt("--max-sessions", config.limits.maxSessions, 1, 100000);
     config.limits.maxUploadBytes =
