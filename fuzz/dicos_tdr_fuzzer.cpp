@@ -7,30 +7,19 @@
 #include <cstdint>
 
 #include "fuzz/fuzz_files.h"
+#include "fuzz/tdr_scan.h"
 #include "render/io/dicos.h"
 
 namespace {
 
 using namespace unveil;
 
-DicosScanGeometry scanGeometry() {
-  DicosScanGeometry g;
-  g.dims = {6, 5, 4};
-  g.spacingMm = {0.8f, 0.6f, 2.5f};
-  g.framesReversed = true;
-  g.sopInstanceUid = "1.2.826.0.1.3680043.10.1001.1";
-  g.studyInstanceUid = "1.2.826.0.1.3680043.10.1001.2";
-  g.seriesInstanceUid = "1.2.826.0.1.3680043.10.1001.3";
-  g.frameOfReferenceUid = "1.2.826.0.1.3680043.10.1001.4";
-  return g;
-}
-
 bool finite(const Vec3f& v) { return std::isfinite(v.x) && std::isfinite(v.y) && std::isfinite(v.z); }
 
 }  // namespace
 
 extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size) {
-  static const DicosScanGeometry scan = scanGeometry();
+  static const DicosScanGeometry scan = fuzz::tdrScanGeometry();
   const auto& root = fuzz::privateFolder().fresh();
   const std::filesystem::path file = root / "report.dcs";
   fuzz::writeFile(file, std::string_view(reinterpret_cast<const char*>(data), size));

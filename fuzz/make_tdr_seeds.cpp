@@ -4,6 +4,7 @@
 #include <cstdio>
 #include <filesystem>
 
+#include "fuzz/tdr_scan.h"
 #include "render/io/dicos.h"
 
 int main(int argc, char** argv) {
@@ -14,14 +15,7 @@ int main(int argc, char** argv) {
   }
   const std::filesystem::path out = argv[1];
   std::filesystem::create_directories(out);
-  DicosScanGeometry g;
-  g.dims = {6, 5, 4};
-  g.spacingMm = {0.8f, 0.6f, 2.5f};
-  g.framesReversed = true;
-  g.sopInstanceUid = "1.2.826.0.1.3680043.10.1001.1";
-  g.studyInstanceUid = "1.2.826.0.1.3680043.10.1001.2";
-  g.seriesInstanceUid = "1.2.826.0.1.3680043.10.1001.3";
-  g.frameOfReferenceUid = "1.2.826.0.1.3680043.10.1001.4";
+  const DicosScanGeometry g = fuzz::tdrScanGeometry();
   ScreenerDecision alarm;
   alarm.alarm = true;
   alarm.screener = "s042";
