@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
-# Runs on the GPU machine from the repository root (bundle in .gpu/, made by bench/gpu/prepare_all.sh): every GPU
+# The back end of bench/gpu/call.sh (its tests, render, screening, server, stalled, soak and ab parts). Runs on the
+# GPU machine from the repository root (bundle in .gpu/, made by bench/gpu/prepare_all.sh): every GPU
 # test, the lens path solve on the card, threat compositing, the renderer at 1080p and 8K (one launch against
 # launch slices), then the server: a session's frame rate alone and beside four 8K REST renders. Logs to $OUT.
 # PART=tests|bench|server runs one part (default all; GPU_TESTS names the test programs, GPU_TEST_FILTER picks tests); PART=ab, screening,

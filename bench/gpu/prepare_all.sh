@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Bundles every GPU test and benchmark of an existing CUDA build (BUILD_DIR, default build; sm_90 is the
 # project's default architecture) into .gpu/, stripped of debug information so that the bundle stays small, with
-# the test data the run reads; then call the device tool with carry [".gpu"] and: bash bench/gpu/all_session.sh
+# the test data the run reads; then call the device tool with carry [".gpu"] and: bash bench/gpu/call.sh
 # usage: [AB_BENCH=PROGRAM] bench/gpu/prepare_all.sh [BUILD_DIR]
 set -euo pipefail
 cd "$(git rev-parse --show-toplevel)"
