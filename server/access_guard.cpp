@@ -284,11 +284,14 @@ void signInLog(const AccessGuard::SignInEvent& event) {
 }  // namespace
 
 std::string AccessGuard::presentedToken(const HttpRequest& request) const {
-  const std::string_view bearer = bearerToken(request);
-  if (!bearer.empty()) return std::string(bearer);
+  // A login's body names the token login() verifies; before the body is in, the Bearer header is what identify
+  // verifies.
   const std::string_view target(request.target().data(), request.target().size());
-  if (request.method() != http::verb::post || target.substr(0, target.find('?')) != kLoginPath) return {};
-  return loginBodyToken(request.body());
+  if (request.method() == http::verb::post && target.substr(0, target.find('?')) == kLoginPath &&
+      !request.body().empty()) {
+    return loginBodyToken(request.body());
+  }
+  return std::string(bearerToken(request));
 }
 
 bool AccessGuard::needsSecretCheck(const HttpRequest& request) const {
@@ -309,7 +312,7 @@ void AccessGuard::checkSecret(const HttpRequest& request, const ip::address& pee
     return;
   }
   // A login body's token: its success is reported by login, which makes the cookie.
-  const bool loginBody = bearerToken(request).empty();
+  const bool loginBody = token != bearerToken(request);
   const auto refusal = checks_.submit(
       address, id, session::sha256Hex(token),
       [this, token, address, id, loginBody] {

@@ -95,7 +95,8 @@ void HttpSession<Stream>::doRead() {
   parser_.emplace();
   identified_.reset();
   bodyReservation_.reset();
-  secretChecked_ = false;
+  headerSecretChecked_ = false;
+  bodySecretChecked_ = false;
   parser_->header_limit(static_cast<std::uint32_t>(context_.limits.maxHttpHeaderBytes));
   // Beast checks a Content-Length against the limit while parsing the header, before the route is known: the
   // largest limit applies there, and the route's own limit once the header is in (onHeader).
@@ -140,20 +141,7 @@ void HttpSession<Stream>::onHeader(beast::error_code e, std::size_t) {
   }
   // Who is calling, from the header alone and before a byte of the body is read: a token never seen before is
   // verified on the sign-in pool, and the request waits for it without holding a thread.
-  if (context_.access.needsSecretCheck(request)) {
-    secretChecked_ = true;
-    context_.access.checkSecret(request, peerAddress(), [self = this->shared_from_this()](
-                                                            std::optional<HttpResponse> refusal) mutable {
-      net::post(self->stream_.get_executor(), [self, refusal = std::move(refusal)]() mutable {
-        if (refusal) {
-          self->answerBeforeBody(std::move(*refusal));
-        } else {
-          self->onIdentified();
-        }
-      });
-    });
-    return;
-  }
+  if (checkSecretFirst(&HttpSession::onIdentified)) return;
   onIdentified();
 }
 
@@ -213,7 +201,27 @@ void HttpSession<Stream>::onIdentified() {
 }
 
 template <class Stream>
+bool HttpSession<Stream>::checkSecretFirst(void (HttpSession::*next)()) {
+  // Once per stage (header, then body): a token the check left unknown is not checked again in a loop.
+  bool& checked = parser_->is_done() ? bodySecretChecked_ : headerSecretChecked_;
+  if (checked || !context_.access.needsSecretCheck(parser_->get())) return false;
+  checked = true;
+  context_.access.checkSecret(parser_->get(), peerAddress(), [self = this->shared_from_this(), next](
+                                                                 std::optional<HttpResponse> refusal) mutable {
+    net::post(self->stream_.get_executor(), [self, next, refusal = std::move(refusal)]() mutable {
+      if (refusal) {
+        self->answerBeforeBody(std::move(*refusal));
+      } else {
+        ((*self).*next)();
+      }
+    });
+  });
+  return true;
+}
+
+template <class Stream>
 void HttpSession<Stream>::answerBeforeBody(HttpResponse response) {
+  bodyReservation_.reset();
   if (!parser_->is_done()) {
     // The body is never read: the connection cannot carry another request, and what the client still sends is
     // drained (into a fixed buffer, for a bounded time) so that it reads the answer.
@@ -284,21 +292,7 @@ void HttpSession<Stream>::upgrade(HttpRequest request, Caller caller) {
 template <class Stream>
 void HttpSession<Stream>::onRequest() {
   // A login body's token is known only now; its check runs on the sign-in pool like a Bearer token's.
-  if (!secretChecked_ && context_.access.needsSecretCheck(parser_->get())) {
-    secretChecked_ = true;
-    context_.access.checkSecret(parser_->get(), peerAddress(), [self = this->shared_from_this()](
-                                                                   std::optional<HttpResponse> refusal) mutable {
-      net::post(self->stream_.get_executor(), [self, refusal = std::move(refusal)]() mutable {
-        if (refusal) {
-          self->bodyReservation_.reset();
-          self->send(std::move(*refusal));
-        } else {
-          self->onRequest();
-        }
-      });
-    });
-    return;
-  }
+  if (checkSecretFirst(&HttpSession::onRequest)) return;
   HttpRequest request = parser_->release();
   requestLine_ = std::string(request.method_string()) + " " + std::string(pathOf(request));
   requestStart_ = std::chrono::steady_clock::now();

@@ -39,6 +39,9 @@ class HttpSession final : public std::enable_shared_from_this<HttpSession<Stream
   void onHeader(boost::beast::error_code ec, std::size_t bytes);
   void onIdentified();
   void answerBeforeBody(HttpResponse response);
+  // Starts the sign-in pool's check of a token never seen before (a Bearer header, or a login body once read) and
+  // returns true; `next` runs when it answers, or the refusal is sent. False when no check is needed.
+  bool checkSecretFirst(void (HttpSession::*next)());
   void readBody();
   void onBody(boost::beast::error_code ec, std::size_t bytes);
   void onRequest();
@@ -62,7 +65,8 @@ class HttpSession final : public std::enable_shared_from_this<HttpSession<Stream
   std::vector<char> drainBuffer_;
   // The caller, identified from the header before the body is read.
   std::optional<AccessGuard::Identified> identified_;
-  bool secretChecked_ = false;
+  bool headerSecretChecked_ = false;
+  bool bodySecretChecked_ = false;
   // The request body's bytes in the volumes' memory budget, held until the request is answered.
   std::shared_ptr<session::VolumeMemory::Reservation> bodyReservation_;
   std::string requestLine_;  // for the access log: the method and the path, never headers or the query

@@ -195,6 +195,34 @@ TEST_F(IdentityFirstTest, ABodyBeyondTheMemoryBudgetIsRefusedBeforeItIsRead) {
       << server_->services().volumeMemory().usedBytes() << " used, " << before << " + " << volumeBytes << " expected";
 }
 
+TEST_F(IdentityFirstTest, AChunkedBodyReservesItsRoutesLimitBeforeItIsRead) {
+  // No Content-Length to reserve: a chunked upload takes the upload limit (512 MiB), far beyond this budget.
+  start(48 * 48 * 48 * 2 + 100'000);
+  RawConnection client(port());
+  client.send("POST /api/v1/volumes?format=nrrd HTTP/1.1\r\nHost: 127.0.0.1\r\nContent-Type: application/octet-stream\r\n"
+              "Transfer-Encoding: chunked\r\n" +
+              bearer(admin_) + "\r\n");
+  const std::string response = client.readResponseHeader(10s);
+  EXPECT_EQ(statusOf(response), 503u) << response;
+  EXPECT_NE(response.find("Retry-After"), std::string::npos) << response;
+}
+
+TEST_F(IdentityFirstTest, ALoginBesideAKnownBearerTokenSignsInWithItsBodysToken) {
+  start();
+  EXPECT_EQ(httpRequest(port(), "GET", "/api/v1/volumes", {}, {}, bearerHeaders(admin_)).status, 200u);
+  // The header's token is known; the body's is checked as a login's, and it is the body's that signs in.
+  const auto login = httpRequest(port(), "POST", "/api/v1/login", json{{"token", other_}}.dump(), "application/json",
+                                 bearerHeaders(admin_));
+  ASSERT_EQ(login.status, 200u) << login.body;
+  EXPECT_EQ(json::parse(login.body)["user"], "oli");
+  std::string forged = screener_;
+  forged.back() = forged.back() == 'A' ? 'B' : 'A';
+  EXPECT_EQ(httpRequest(port(), "POST", "/api/v1/login", json{{"token", forged}}.dump(), "application/json",
+                        bearerHeaders(admin_))
+                .status,
+            401u);
+}
+
 TEST_F(IdentityFirstTest, FailuresLockOutTheFailingTokenOnlyAndAreCounted) {
   start();
   // The screener's token verified once, before anyone fails.
