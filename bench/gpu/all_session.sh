@@ -46,15 +46,7 @@ for line in open(sys.argv[1]):
           f'wall {r.get("wallMsPerFrame", 0):.3f} ms', json.dumps(r.get("jpeg", "")))
 PY
 fi
-# The load scripts call BUILD/app/unveil and BUILD/bench/loadgen/unveil_loadgen: a tree of wrappers of the bundle.
-makeBuildTree() {
-  bin=$(mktemp -d)
-  mkdir -p "$bin/app" "$bin/bench/loadgen"
-  printf '#!/usr/bin/env bash\nexec bash %s/%s/run unveil "$@"\n' "$PWD" "$gpu" > "$bin/app/unveil"
-  printf '#!/usr/bin/env bash\nexec bash %s/%s/run unveil_loadgen "$@"\n' "$PWD" "$gpu" > "$bin/bench/loadgen/unveil_loadgen"
-  chmod +x "$bin/app/unveil" "$bin/bench/loadgen/unveil_loadgen"
-  bash "$gpu/run" unveil --help > /dev/null 2>&1 || true  # unpacks the bundle once, before concurrent starts
-}
+source "$(dirname "$0")/bundle_tree.sh"
 if [ "$part" = ab ]; then
   stamp "renderer A/B"
   # A and B in turn, three rounds, so that clock or thermal drift falls on both alike.

@@ -23,13 +23,8 @@ export UNVEIL_SHARED_DATA_DIR=$PWD/$gpu/data
 nvidia-smi --query-gpu=name,memory.total,clocks.max.sm,driver_version --format=csv,noheader | tee "$out/card.txt"
 cat "$gpu/commit.txt" 2>/dev/null | tee "$out/commit.txt"  # written by prepare_all.sh
 
-# The load scripts call BUILD/app/unveil and BUILD/bench/loadgen/unveil_loadgen: a tree of wrappers of the bundle.
-bin=$(mktemp -d)
-mkdir -p "$bin/app" "$bin/bench/loadgen"
-printf '#!/usr/bin/env bash\nexec bash %s/%s/run unveil "$@"\n' "$PWD" "$gpu" > "$bin/app/unveil"
-printf '#!/usr/bin/env bash\nexec bash %s/%s/run unveil_loadgen "$@"\n' "$PWD" "$gpu" > "$bin/bench/loadgen/unveil_loadgen"
-chmod +x "$bin/app/unveil" "$bin/bench/loadgen/unveil_loadgen"
-bash "$gpu/run" unveil --help > /dev/null 2>&1 || true  # unpacks the bundle once, before concurrent starts
+source "$(dirname "$0")/bundle_tree.sh"
+makeBuildTree
 
 # part NAME NEEDED_SECONDS LIMIT_SECONDS COMMAND...: runs COMMAND for at most LIMIT_SECONDS (cut to what the call
 # has left), or says it is skipped when fewer than NEEDED_SECONDS are left.
