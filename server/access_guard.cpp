@@ -252,6 +252,9 @@ std::string failureKey(const session::TokenStore& tokens, const std::string& add
 // Sign-ins decided by a hash, logged at most kMaxSignInLogLinesPerMinute a minute (a flood would fill the log);
 // the next line after a quiet spell says how many were left out.
 constexpr int kMaxSignInLogLinesPerMinute = 60;
+std::string_view howName(AccessGuard::SignInEvent::How how) {
+  return how == AccessGuard::SignInEvent::How::kLogin ? "login" : "token";
+}
 void signInLog(const AccessGuard::SignInEvent& event) {
   static std::mutex mutex;
   static auto windowStart = std::chrono::steady_clock::now();
@@ -274,10 +277,10 @@ void signInLog(const AccessGuard::SignInEvent& event) {
   }
   const std::string more = skippedBefore > 0 ? " (" + std::to_string(skippedBefore) + " more not logged)" : "";
   if (event.accepted()) {
-    spdlog::info("sign-in by {} ({}) from {}{}", event.identity->user, event.how,
+    spdlog::info("sign-in by {} ({}) from {}{}", event.identity->user, howName(event.how),
                  protocol::quoteForMessage(event.address), more);
   } else {
-    spdlog::warn("sign-in refused ({}, token id {}: {}) from {}{}", event.how,
+    spdlog::warn("sign-in refused ({}, token id {}: {}) from {}{}", howName(event.how),
                  protocol::quoteForMessage(event.tokenId), event.reason, protocol::quoteForMessage(event.address), more);
   }
 }
@@ -319,7 +322,8 @@ void AccessGuard::checkSecret(const HttpRequest& request, const ip::address& pee
         const auto identity = tokens_.verify(token);
         if (!identity || !loginBody) {
           reportSignIn(
-              SignInEvent{identity, id, address, loginBody ? "login" : "token", identity ? "" : "wrong secret"});
+              SignInEvent{identity, id, address, loginBody ? SignInEvent::How::kLogin : SignInEvent::How::kToken,
+                          identity ? "" : "wrong secret"});
         }
         return identity;
       },
@@ -399,7 +403,7 @@ AccessGuard::Identified AccessGuard::identify(const HttpRequest& request, const 
         }
         if (!seen) {
           out.caller.identity = tokens_.verify(token);
-          reportSignIn(SignInEvent{out.caller.identity, session::tokenId(token), out.caller.address, "token",
+          reportSignIn(SignInEvent{out.caller.identity, session::tokenId(token), out.caller.address, SignInEvent::How::kToken,
                                    out.caller.identity ? "" : "wrong secret"});
         }
         if (!out.caller.identity) {
@@ -448,7 +452,7 @@ HttpResponse AccessGuard::login(const HttpRequest& request, const Caller& caller
   // A refusal from memory or for an id the store does not hold costs nothing and is not worth a record each (one
   // that a hash decided before was reported then).
   if (identity || !seen) {
-    reportSignIn(SignInEvent{identity, id, caller.address, "login", identity ? "" : "wrong secret"});
+    reportSignIn(SignInEvent{identity, id, caller.address, SignInEvent::How::kLogin, identity ? "" : "wrong secret"});
   }
   if (!identity) {
     failures_.fail(key, now);

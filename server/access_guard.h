@@ -96,7 +96,7 @@ class AccessGuard {
     std::optional<session::Identity> identity;  // who signed in; empty when refused
     std::string tokenId;                        // the presented token's id
     std::string address;
-    std::string how;     // "token", "login"
+    enum class How { kToken, kLogin } how = How::kToken;  // a Bearer header, or POST /api/v1/login
     std::string reason;  // why refused: "wrong secret"
     bool accepted() const { return identity.has_value(); }
   };

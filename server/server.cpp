@@ -163,7 +163,8 @@ void Server::start() {
     if (!screening_) return;
     session::AccessEvent record;
     record.success = event.accepted();
-    record.method = event.how == "login" ? session::SignInMethod::kLogin : session::SignInMethod::kToken;
+    record.method = event.how == AccessGuard::SignInEvent::How::kLogin ? session::SignInMethod::kLogin
+                                                                        : session::SignInMethod::kToken;
     record.identity = event.identity;
     record.claimed = event.tokenId;
     record.source = event.address;
