@@ -245,7 +245,7 @@ HttpResponse getBags(const RouteCall& call) {
 
 HttpResponse postBagsNext(const RouteCall& call) {
   const auto request = protocol::parseNextBagRequest(optionalBody(call));
-  return ok(call, screening(call).nextBag(*call.caller.identity, request));
+  return ok(call, protocol::toJson(screening(call).nextBag(*call.caller.identity, request)));
 }
 
 HttpResponse getBag(const RouteCall& call) {
@@ -279,14 +279,14 @@ HttpResponse postDecision(const RouteCall& call) {
   requireJson(call.request);
   const screening::BagId id = readId(call.param, "id", INT64_MAX);
   const auto request = protocol::parseDecisionRequest(parseBody(call), true);
-  return ok(call, screening(call).decide(id, *call.caller.identity, request));
+  return ok(call, protocol::toJson(screening(call).decide(id, *call.caller.identity, request)));
 }
 
 HttpResponse postLease(const RouteCall& call) {
   requireJson(call.request);
   const screening::BagId id = readId(call.param, "id", INT64_MAX);
   const auto request = protocol::parseLeaseRenewalRequest(parseBody(call));
-  return ok(call, screening(call).renewLease(id, *call.caller.identity, request.leaseToken));
+  return ok(call, protocol::toJson(screening(call).renewLease(id, *call.caller.identity, request.leaseToken)));
 }
 
 HttpResponse getAudit(const RouteCall& call) {

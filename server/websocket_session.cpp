@@ -269,7 +269,7 @@ void WebSocketSession<Stream>::handleBagCommand(protocol::BagCommand command) {
     bool released = false;
     try {
       if (const auto* next = std::get_if<protocol::NextBagRequest>(&command.body)) {
-        nlohmann::json out = screening->nextBag(self->identity_, *next);
+        nlohmann::json out = protocol::toJson(screening->nextBag(self->identity_, *next));
         if (!out["bag"].is_null()) held = HeldBag{out["bag"]["id"].template get<std::int64_t>(), out["lease"]["token"]};
         reply = nlohmann::json{{"type", "bag"}, {"id", command.id}, {"bag", out["bag"]}, {"queues", out["queues"]}};
         if (held) {
@@ -278,7 +278,7 @@ void WebSocketSession<Stream>::handleBagCommand(protocol::BagCommand command) {
           reply["resumed"] = out["resumed"];
         }
       } else {
-        nlohmann::json out = screening->decide(bagId, self->identity_, std::get<protocol::DecisionRequest>(command.body));
+        nlohmann::json out = protocol::toJson(screening->decide(bagId, self->identity_, std::get<protocol::DecisionRequest>(command.body)));
         if (out.contains("tip")) {
           // A projected threat, scored: the bag stays this session's, to be screened again without it.
           reply = nlohmann::json{{"type", "decided"}, {"id", command.id}, {"tip", out["tip"]}, {"rescreen", true},

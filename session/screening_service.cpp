@@ -963,7 +963,7 @@ json ScreeningService::queueSummary(std::optional<screening::BagStatus> status, 
   }
 }
 
-json ScreeningService::nextBag(const Identity& caller, const protocol::NextBagRequest& request) {
+protocol::NextBagReply ScreeningService::nextBag(const Identity& caller, const protocol::NextBagRequest& request) {
   requireWritable();
   const screening::Actor actor = storeActor(caller);
   try {
@@ -972,7 +972,7 @@ json ScreeningService::nextBag(const Identity& caller, const protocol::NextBagRe
       if (!claim) {
         protocol::NextBagReply none;
         none.queues = toMessage(store_->queueCounts());
-        return protocol::toJson(none);
+        return none;
       }
       try {
         const TipChoice tip = settleTip(*claim, actor);
@@ -1013,7 +1013,7 @@ json ScreeningService::nextBag(const Identity& caller, const protocol::NextBagRe
       reply.lease = protocol::LeaseMessage{claim->lease.token, expiresMs};
       reply.resumed = claim->resumed;
       reply.queues = toMessage(store_->queueCounts());
-      return protocol::toJson(reply);
+      return reply;
     }
     throw ApiError(503, ec::kBusy, "the next bags in the queue do not load; they were rejected, retry");
   } catch (const StoreError& e) {
@@ -1021,7 +1021,7 @@ json ScreeningService::nextBag(const Identity& caller, const protocol::NextBagRe
   }
 }
 
-json ScreeningService::decide(BagId id, const Identity& caller, const protocol::DecisionRequest& request) {
+protocol::DecisionReply ScreeningService::decide(BagId id, const Identity& caller, const protocol::DecisionRequest& request) {
   requireWritable();
   const screening::Verdict verdict = request.verdict;
   const screening::Actor actor = storeActor(caller);
@@ -1071,7 +1071,7 @@ json ScreeningService::decide(BagId id, const Identity& caller, const protocol::
                                                 "TIP: " + title + " was projected here"};
       reply.leaseExpiresMs = lease.expiresMs;
       if (const auto bag = store_->getBag(id)) reply.bag = toMessage(*bag);
-      return protocol::toJson(reply);
+      return reply;
     }
     // The session's records of the bag (its commands, its still frames) precede the decision in the trail.
     flushAudit();
@@ -1087,18 +1087,18 @@ json ScreeningService::decide(BagId id, const Identity& caller, const protocol::
     protocol::DecisionReply reply;
     reply.decision = toMessage(out.decision);
     reply.bag = toMessage(out.bag);
-    return protocol::toJson(reply);
+    return reply;
   } catch (const StoreError& e) {
     if (tip) unreveal();  // not scored: the next decision is
     throwApi(e);
   }
 }
 
-json ScreeningService::renewLease(BagId id, const Identity& caller, const std::string& token) {
+protocol::LeaseRenewalReply ScreeningService::renewLease(BagId id, const Identity& caller, const std::string& token) {
   requireWritable();
   try {
     const screening::Lease lease = store_->renewLease(id, storeActor(caller), token, settings_.leaseMs, nowMs());
-    return protocol::toJson(protocol::LeaseRenewalReply{lease.bagId, lease.expiresMs});
+    return protocol::LeaseRenewalReply{lease.bagId, lease.expiresMs};
   } catch (const StoreError& e) {
     throwApi(e);
   }

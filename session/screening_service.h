@@ -175,14 +175,14 @@ class ScreeningService {
                               int limit);
   // POST /api/v1/bags/next: the caller's bag (held already, or the next of the level), its volume resident, and
   // the lease; {"bag": null} when the queue is empty.
-  nlohmann::json nextBag(const Identity& caller, const protocol::NextBagRequest& request);
+  protocol::NextBagReply nextBag(const Identity& caller, const protocol::NextBagRequest& request);
   // POST /api/v1/bags/{id}/decision. The token is the lease's (REST) or the session's. On a bag whose volume carries
   // a projected threat the decision is scored instead (a TIP hit: a suspect mark within the threat's sphere plus
   // Projection::kHitMarginMm) and answered with "tip" (what, where, hit) and "rescreen": true; the bag stays the
   // caller's, and the next bag.next gives it back without the threat, to be decided for real.
-  nlohmann::json decide(screening::BagId id, const Identity& caller, const protocol::DecisionRequest& request);
+  protocol::DecisionReply decide(screening::BagId id, const Identity& caller, const protocol::DecisionRequest& request);
   // POST /api/v1/bags/{id}/lease: the lease extended by the lease time.
-  nlohmann::json renewLease(screening::BagId id, const Identity& caller, const std::string& token);
+  protocol::LeaseRenewalReply renewLease(screening::BagId id, const Identity& caller, const std::string& token);
   // GET /api/v1/audit.
   nlohmann::json audit(const screening::AuditFilter& filter);
   // GET /api/v1/screeners: who holds which bag, and each screener's decisions in [fromMs, toMs).
