@@ -151,11 +151,20 @@ LensPathCommand parseLensPath(const json& j, const ProtocolLimits& limits) {
 }
 
 QualityCommand parseQuality(const json& j) {
-  expectObject(j, kRoot, {"type", "id", "interactive", "still"});
-  if (!find(j, "interactive") && !find(j, "still")) {
-    fail(error_code::kMissingField, "interactive", "is required (or \"still\")");
+  expectObject(j, kRoot, {"type", "id", "preset", "interactive", "still"});
+  if (!find(j, "preset") && !find(j, "interactive") && !find(j, "still")) {
+    fail(error_code::kMissingField, "interactive", "is required (or \"still\", or \"preset\")");
   }
   QualityCommand c;
+  if (const json* v = find(j, "preset")) {
+    std::string names;
+    for (const QualityPreset& preset : kQualityPresets) names += (names.empty() ? "\"" : ", \"") + std::string(preset.name) + "\"";
+    if (!v->is_string()) fail(error_code::kWrongType, "preset", "must be a string: one of " + names);
+    if (!qualityPreset(v->get_ref<const std::string&>())) {
+      fail(error_code::kInvalidField, "preset", "must be one of " + names);
+    }
+    c.preset = v->get<std::string>();
+  }
   if (const json* v = find(j, "interactive")) {
     expectObject(*v, "interactive", {"jpegQuality", "scale"});
     if (const json* q = find(*v, "jpegQuality")) c.interactiveJpegQuality = readInteger(*q, "interactive.jpegQuality", 1, 100);
@@ -210,6 +219,7 @@ struct CommandWriter {
   json operator()(const ResizeCommand& c) const { return {{"width", c.width}, {"height", c.height}}; }
   json operator()(const QualityCommand& c) const {
     json out = json::object();
+    if (c.preset) out["preset"] = *c.preset;
     if (c.interactiveJpegQuality || c.interactiveScale) {
       json interactive = json::object();
       if (c.interactiveJpegQuality) interactive["jpegQuality"] = *c.interactiveJpegQuality;
@@ -277,6 +287,28 @@ const std::vector<std::string_view>& commandTypeNames() {
 }
 
 std::string_view commandTypeName(const CommandBody& body) { return commandTypeNames()[body.index()]; }
+
+std::optional<QualitySettings> qualityPreset(std::string_view name) {
+  for (const QualityPreset& preset : kQualityPresets) {
+    if (preset.name == name) return preset.settings;
+  }
+  return std::nullopt;
+}
+
+std::string_view qualityPresetName(const QualitySettings& settings) {
+  for (const QualityPreset& preset : kQualityPresets) {
+    if (preset.settings == settings) return preset.name;
+  }
+  return kCustomQuality;
+}
+
+QualitySettings applyQuality(QualitySettings settings, const QualityCommand& command) {
+  if (command.preset) settings = qualityPreset(*command.preset).value_or(settings);
+  if (command.interactiveJpegQuality) settings.interactiveJpegQuality = *command.interactiveJpegQuality;
+  if (command.interactiveScale) settings.interactiveScale = *command.interactiveScale;
+  if (command.stillJpegQuality) settings.stillJpegQuality = *command.stillJpegQuality;
+  return settings;
+}
 
 std::optional<std::uint64_t> peekCommandId(const json& j) {
   if (!j.is_object()) return std::nullopt;
@@ -380,7 +412,8 @@ json toJson(const StateMessage& m) {
               {"view", protocol::toJson(m.view)},
               {"lens", std::move(lens)},
               {"quality",
-               {{"interactive", {{"jpegQuality", m.quality.interactiveJpegQuality}, {"scale", m.quality.interactiveScale}}},
+               {{"preset", qualityPresetName(m.quality)},
+                {"interactive", {{"jpegQuality", m.quality.interactiveJpegQuality}, {"scale", m.quality.interactiveScale}}},
                 {"still", {{"jpegQuality", m.quality.stillJpegQuality}}}}}};
 }
 
@@ -436,7 +469,12 @@ std::string validateReply(const json& j, const ProtocolLimits& limits) {
           parseLensPathChoice(require(*path, "lens.path", "waypoints"), limits, "lens.path.waypoints");
       if (waypoints.isAuto) fail(error_code::kWrongType, "lens.path.waypoints", "must be an array");
     }
-    expectObject(j["quality"], "quality", {"interactive", "still"});
+    expectObject(j["quality"], "quality", {"preset", "interactive", "still"});
+    const json& preset = require(j["quality"], "quality", "preset");
+    if (!preset.is_string() || (preset.get_ref<const std::string&>() != kCustomQuality &&
+                                !qualityPreset(preset.get_ref<const std::string&>()))) {
+      fail(error_code::kInvalidField, "quality.preset", "must be a preset's name or \"custom\"");
+    }
   } else if (type == "picked") {
     expectObject(j, kRoot, {"type", "id", "hit", "point", "lens"});
     requireKeys(j, {{"id", vt::number_unsigned}, {"hit", vt::boolean}});

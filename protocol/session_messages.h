@@ -141,13 +141,35 @@ struct QualitySettings {
   bool operator==(const QualitySettings&) const = default;
 };
 
-// Only the fields given change.
+// Named quality settings a client picks by its link (PROTOCOL.md 5.2, `quality`). "full" is the defaults;
+// "slow-link" keeps a 1280x720 session at 30 frames/s within a few Mbit/s while the input moves (a 0.4 scale,
+// 0.64 of full's interactive pixels, at JPEG quality 40: about 60 % of full's interactive bytes,
+// bench/RESULTS.md "Bandwidth"), and its still frame is full's.
+struct QualityPreset {
+  std::string_view name;
+  QualitySettings settings;
+};
+inline constexpr std::array<QualityPreset, 2> kQualityPresets{{
+    {"full", QualitySettings{}},
+    {"slow-link", QualitySettings{40, 0.4, QualitySettings::kDefaultStillJpegQuality}},
+}};
+// What a state reports for settings that are no preset's.
+inline constexpr std::string_view kCustomQuality = "custom";
+// The preset of that name, or none.
+std::optional<QualitySettings> qualityPreset(std::string_view name);
+// The name of the preset whose settings these are exactly, else kCustomQuality.
+std::string_view qualityPresetName(const QualitySettings& settings);
+
+// The preset first (when given), then only the fields given change.
 struct QualityCommand {
+  std::optional<std::string> preset;  // one of kQualityPresets' names
   std::optional<int> interactiveJpegQuality;
   std::optional<double> interactiveScale;
   std::optional<int> stillJpegQuality;
   bool operator==(const QualityCommand&) const = default;
 };
+// `settings` after the command.
+QualitySettings applyQuality(QualitySettings settings, const QualityCommand& command);
 
 using CommandBody =
     std::variant<OpenCommand, CameraCommand, TransferFunctionCommand, ShadingCommand, LensSelectCommand,

@@ -472,11 +472,7 @@ void SessionController::apply(const protocol::SessionCommand& command, Clock::ti
             clampLensRadius();
             lensNeedsResolve_ = lens_.has_value();
           },
-          [&](const QualityCommand& c) {
-            if (c.interactiveJpegQuality) quality_.interactiveJpegQuality = *c.interactiveJpegQuality;
-            if (c.interactiveScale) quality_.interactiveScale = *c.interactiveScale;
-            if (c.stillJpegQuality) quality_.stillJpegQuality = *c.stillJpegQuality;
-          },
+          [&](const QualityCommand& c) { quality_ = protocol::applyQuality(quality_, c); },
       },
       command.body);
 }

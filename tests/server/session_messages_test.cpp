@@ -53,6 +53,8 @@ TEST(SessionMessages, ParsesEveryCommandType) {
       R"({"type": "lens.close", "id": 16})",
       R"({"type": "resize", "id": 17, "width": 1024, "height": 768})",
       R"({"type": "quality", "id": 18, "interactive": {"jpegQuality": 50, "scale": 0.5}, "still": {"jpegQuality": 95}})",
+      R"({"type": "quality", "id": 19, "preset": "slow-link"})",
+      R"({"type": "quality", "id": 20, "preset": "full", "still": {"jpegQuality": 80}})",
   };
   std::set<std::string_view> seen;
   for (const auto& text : examples) {
@@ -127,7 +129,37 @@ TEST(SessionMessages, RejectsWithFieldPaths) {
                  "interactive.scale");
   expectRejected(R"({"type": "quality", "id": 1, "still": {"jpegQuality": 101}})", error_code::kOutOfRange,
                  "still.jpegQuality");
+  expectRejected(R"({"type": "quality", "id": 1, "preset": "dial-up"})", error_code::kInvalidField, "preset");
+  expectRejected(R"({"type": "quality", "id": 1, "preset": "Slow-Link"})", error_code::kInvalidField, "preset");
+  expectRejected(R"({"type": "quality", "id": 1, "preset": 2})", error_code::kWrongType, "preset");
+  expectRejected(R"({"type": "quality", "id": 1, "preset": "full", "interactive": {"scale": 1.5}})",
+                 error_code::kOutOfRange, "interactive.scale");
   expectRejected(R"([1, 2])", error_code::kWrongType, "");
+}
+
+TEST(SessionMessages, QualityPresetsApplyBeforeTheFieldsGiven) {
+  const auto command = [](const std::string& text) { return std::get<QualityCommand>(parse(text).body); };
+  const QualitySettings custom{75, 0.8, 95};
+  const QualitySettings slow = applyQuality(custom, command(R"({"type": "quality", "id": 1, "preset": "slow-link"})"));
+  EXPECT_EQ(slow, qualityPreset("slow-link"));
+  EXPECT_EQ(qualityPresetName(slow), "slow-link");
+  // The still frame of the slow link is full's: only the interactive frames are cheaper.
+  EXPECT_EQ(slow.stillJpegQuality, QualitySettings{}.stillJpegQuality);
+  EXPECT_LT(slow.interactiveJpegQuality, QualitySettings{}.interactiveJpegQuality);
+  EXPECT_LT(slow.interactiveScale, QualitySettings{}.interactiveScale);
+  EXPECT_GE(slow.interactiveScale, QualitySettings::kMinScale);
+  // Fields beside a preset change it; the result is no preset's.
+  const QualitySettings adjusted =
+      applyQuality(custom, command(R"({"type": "quality", "id": 2, "preset": "full", "interactive": {"jpegQuality": 30}})"));
+  EXPECT_EQ(adjusted.interactiveJpegQuality, 30);
+  EXPECT_EQ(adjusted.interactiveScale, QualitySettings{}.interactiveScale);
+  EXPECT_EQ(adjusted.stillJpegQuality, QualitySettings{}.stillJpegQuality);
+  EXPECT_EQ(qualityPresetName(adjusted), kCustomQuality);
+  // Without a preset only the fields given change.
+  const QualitySettings still = applyQuality(custom, command(R"({"type": "quality", "id": 3, "still": {"jpegQuality": 50}})"));
+  EXPECT_EQ(still, (QualitySettings{75, 0.8, 50}));
+  EXPECT_EQ(qualityPresetName(QualitySettings{}), "full");
+  EXPECT_FALSE(qualityPreset("custom").has_value());
 }
 
 TEST(SessionMessages, GuardsRawText) {
@@ -154,6 +186,19 @@ TEST(SessionMessages, RepliesValidate) {
   state.view.camera.eye = {0, -500, 0};
   state.view.lens = LensDescription{};
   EXPECT_EQ(validateReply(toJson(state), limits), "state");
+  // The quality's preset is named when the settings are one's, else "custom"; another name is refused.
+  EXPECT_EQ(toJson(state)["quality"]["preset"], "full");
+  state.quality = *qualityPreset("slow-link");
+  EXPECT_EQ(toJson(state)["quality"]["preset"], "slow-link");
+  state.quality.stillJpegQuality = 70;
+  EXPECT_EQ(toJson(state)["quality"]["preset"], "custom");
+  EXPECT_EQ(validateReply(toJson(state), limits), "state");
+  json badPreset = toJson(state);
+  badPreset["quality"]["preset"] = "fast";
+  EXPECT_THROW(validateReply(badPreset, limits), ProtocolError);
+  json noPreset = toJson(state);
+  noPreset["quality"].erase("preset");
+  EXPECT_THROW(validateReply(noPreset, limits), ProtocolError);
   // The path in use: its kind and waypoints; a kind the protocol does not name, or "auto" for waypoints, is refused.
   state.lensPath = LensPathState{"through-gap", {Vec3{1, 2, 3}}};
   const json withPath = toJson(state);

@@ -4,6 +4,8 @@
 
 #include <gtest/gtest.h>
 
+#include <cmath>
+
 #include "protocol/json_guard.h"
 #include "render/demo/demo_bag.h"
 
@@ -280,6 +282,41 @@ TEST_F(SessionControllerTest, QualitySettingsApply) {
   ASSERT_TRUE(resized.frame.has_value());
   EXPECT_EQ(resized.frame->viewWidth, 64);
   EXPECT_EQ(resized.frame->view.width, 16);  // never below the minimum image size
+}
+
+TEST_F(SessionControllerTest, SlowLinkPresetCheapensInteractiveFramesOnly) {
+  openDemo(1280, 720);
+  send(R"({"type": "quality", "id": 2, "preset": "slow-link"})");
+  send(R"({"type": "camera", "id": 3, "orbit": [5, 0]})");
+  const StepOutput out = step();
+  ASSERT_TRUE(out.frame.has_value());
+  ASSERT_TRUE(out.state.has_value());
+  const protocol::QualitySettings slow = *protocol::qualityPreset("slow-link");
+  EXPECT_TRUE(out.frame->flags & FrameHeader::kInteractive);
+  EXPECT_EQ(out.frame->view.width, static_cast<int>(std::lround(1280 * slow.interactiveScale)));
+  EXPECT_EQ(out.frame->view.height, static_cast<int>(std::lround(720 * slow.interactiveScale)));
+  EXPECT_EQ(out.frame->jpegQuality, slow.interactiveJpegQuality);
+  EXPECT_EQ(json::parse(*out.state)["quality"]["preset"], "slow-link");
+  // Once the input stops, the still frame is full size at full's still quality.
+  const auto frames = settle();
+  ASSERT_EQ(frames.size(), 1u);
+  EXPECT_TRUE(frames[0].flags & FrameHeader::kStill);
+  EXPECT_EQ(frames[0].view.width, 1280);
+  EXPECT_EQ(frames[0].view.height, 720);
+  EXPECT_EQ(frames[0].jpegQuality, protocol::QualitySettings::kDefaultStillJpegQuality);
+  // "full" brings the defaults back; a field changed after it makes the settings no preset's.
+  send(R"({"type": "quality", "id": 4, "preset": "full"})");
+  send(R"({"type": "camera", "id": 5, "orbit": [5, 0]})");
+  const StepOutput full = step();
+  ASSERT_TRUE(full.frame.has_value());
+  EXPECT_EQ(full.frame->view.width, 640);
+  EXPECT_EQ(full.frame->jpegQuality, protocol::QualitySettings::kDefaultInteractiveJpegQuality);
+  EXPECT_EQ(json::parse(*full.state)["quality"]["preset"], "full");
+  settle();
+  send(R"({"type": "quality", "id": 6, "interactive": {"scale": 0.75}})");
+  const StepOutput custom = step();
+  ASSERT_TRUE(custom.state.has_value());
+  EXPECT_EQ(json::parse(*custom.state)["quality"]["preset"], "custom");
 }
 
 TEST_F(SessionControllerTest, VolumeRemovalEndsRendering) {
