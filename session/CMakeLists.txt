@@ -23,6 +23,8 @@ add_library(unveil_session STATIC
   access.cpp
   services.cpp
   screening_conversion.cpp
+  screening_terms.cpp
+  audit_writer.cpp
   screening_service.cpp
   screening_replay.cpp)
 target_include_directories(unveil_session PUBLIC ${PROJECT_SOURCE_DIR})

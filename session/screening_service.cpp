@@ -43,79 +43,6 @@ using screening::TimeMs;
 
 namespace {
 
-TimeMs nowMs() {
-  return std::chrono::duration_cast<std::chrono::milliseconds>(std::chrono::system_clock::now().time_since_epoch())
-      .count();
-}
-
-// The server itself, as the store's records name it: intake from the inbox and rejections of scans that stopped
-// loading.
-screening::Actor systemActor() { return screening::Actor{"unveil", screening::Role::kSystem}; }
-
-// The actions of sign-in records (recordAccess).
-constexpr std::string_view kActionAccessSignIn = "access.sign_in";
-constexpr std::string_view kActionAccessDropped = "access.dropped";
-// What a sign-in record keeps of text the client chose (a claimed name, a reason quoting it): printable ASCII,
-// every other byte as \xHH, cut to this many bytes, so that any bytes make a valid record of bounded size.
-constexpr std::size_t kMaxRecordedTextBytes = 256;
-
-std::string recordedText(std::string_view text) {
-  static constexpr char kHex[] = "0123456789abcdef";
-  std::string out;
-  for (const char ch : text) {
-    const auto c = static_cast<unsigned char>(ch);
-    const bool plain = c >= 0x20 && c < 0x7f && c != '\\';
-    if (out.size() + (plain ? 1 : 4) > kMaxRecordedTextBytes) break;
-    if (plain) {
-      out.push_back(ch);
-    } else {
-      out += {'\\', 'x', kHex[c >> 4], kHex[c & 0xf]};
-    }
-  }
-  return out;
-}
-
-// The HTTP status of each store error; the wire code is the store's own name (docs/screening-store.md, "Errors").
-int statusFor(StoreErrorCode code) {
-  switch (code) {
-    case StoreErrorCode::kInvalidInput:
-    case StoreErrorCode::kInvalidMark:
-      return 400;
-    case StoreErrorCode::kNotPermitted:
-      return 403;
-    case StoreErrorCode::kUnknownBag:
-      return 404;
-    case StoreErrorCode::kDuplicateBag:
-    case StoreErrorCode::kLeaseLost:
-    case StoreErrorCode::kLeaseExpired:
-    case StoreErrorCode::kAlreadyDecided:
-    case StoreErrorCode::kBagRejected:
-    case StoreErrorCode::kAlreadyHolding:
-      return 409;
-    case StoreErrorCode::kUnavailable:
-      return 503;
-    default:
-      return 500;
-  }
-}
-
-[[noreturn]] void throwApi(const StoreError& e) {
-  throw ApiError(statusFor(e.code()), screening::toString(e.code()), e.what());
-}
-
-// The loader's message as a rejected bag keeps it: escaped (it may quote the file's name or its bytes, which the
-// store refuses as they are), within the store's bound, cut on a UTF-8 boundary.
-std::string rejectReason(const std::string& text) {
-  std::string message = protocol::escapeLogText(text);
-  if (message.empty()) message = "the scan does not load";
-  if (message.size() > screening::kMaxRejectReasonBytes) {
-    std::size_t cut = screening::kMaxRejectReasonBytes;
-    while (cut > 0 && (static_cast<unsigned char>(message[cut]) & 0xC0) == 0x80) --cut;
-    message.resize(cut);
-  }
-  return message;
-}
-
 // Why an inbox name cannot be a bag's file, or nullopt when it can.
 std::optional<std::string> inboxNameProblem(const std::string& name) {
   if (auto reason = protocol::unprintableReason(name)) return reason;
@@ -152,42 +79,26 @@ std::string randomHex(std::size_t bytes) {
 
 }  // namespace
 
-screening::Role storeRole(Role role) {
-  switch (role) {
-    case Role::kScreener:
-      return screening::Role::kScreener;
-    case Role::kSupervisor:
-    case Role::kAdmin:
-      return screening::Role::kSupervisor;
-    case Role::kAutomation:
-      return screening::Role::kSystem;
-  }
-  return screening::Role::kScreener;
-}
+std::string ScreeningService::volumeIdFor(BagId id) { return volumeIdOfBag(id); }
 
-screening::Actor storeActor(const Identity& identity) { return screening::Actor{identity.user, storeRole(identity.role)}; }
+namespace {
 
-std::string ScreeningService::volumeIdFor(BagId id) { return "bag-" + std::to_string(id); }
-
-std::optional<BagId> bagIdOfVolume(std::string_view volumeId) {
-  if (!volumeId.starts_with("bag-")) return std::nullopt;
-  const std::string_view digits = volumeId.substr(4);
-  BagId id = 0;
-  const auto [end, error] = std::from_chars(digits.data(), digits.data() + digits.size(), id);
-  if (digits.empty() || digits.front() == '0' || error != std::errc() || end != digits.data() + digits.size()) {
-    return std::nullopt;
-  }
-  return id;
-}
-
-ScreeningService::ScreeningService(ScreeningSettings settings, Services& services)
-    : settings_(std::move(settings)), services_(services) {
-  if (!(settings_.tipRate >= 0 && settings_.tipRate <= 1)) {
+ScreeningSettings checked(ScreeningSettings settings) {
+  if (!(settings.tipRate >= 0 && settings.tipRate <= 1)) {
     throw StoreError(StoreErrorCode::kInvalidInput, "the TIP rate must lie in [0, 1]");
   }
+  return settings;
+}
+
+}  // namespace
+
+ScreeningService::ScreeningService(ScreeningSettings settings, Services& services)
+    : settings_(checked(std::move(settings))),
+      services_(services),
+      store_(screening::openStore(settings_.storeSpec, settings_.storeOptions)),
+      audit_(*store_, settings_.allowBrokenAudit) {
   tipRandom_.seed(settings_.tipSeed != 0 ? settings_.tipSeed
-                                         : static_cast<std::uint32_t>(std::random_device{}() ^ nowMs()));
-  store_ = screening::openStore(settings_.storeSpec, settings_.storeOptions);
+                                         : static_cast<std::uint32_t>(std::random_device{}() ^ screeningNowMs()));
   std::error_code error;
   if (!settings_.uploadDir.empty()) {
     fs::create_directories(settings_.uploadDir, error);
@@ -210,7 +121,7 @@ ScreeningService::ScreeningService(ScreeningSettings settings, Services& service
   spdlog::info("screening store: {} (schema {}), lease {} s, at most {} bag(s) resident{}", store_->describe(),
                store_->schemaVersion(), settings_.leaseMs / 1000, settings_.maxResidentBags,
                inboxRoot_.empty() ? std::string() : ", inbox " + inboxRoot_.string());
-  verifyAtStart();
+  audit_.verifyAtStart();
   services_.setVolumeGate([this](const Identity& caller, const std::string& volumeId) { return maySee(caller, volumeId); });
 }
 
@@ -241,15 +152,11 @@ bool ScreeningService::maySee(const Identity& caller, std::string_view volumeId)
 
 void ScreeningService::start() {
   std::lock_guard lock(runMutex_);
-  if (thread_.joinable() || auditThread_.joinable()) return;
+  if (thread_.joinable() || audit_.running()) return;
   stopping_ = false;
   // A read-only store takes no scans and returns no leases: nothing would be written.
   if (!readOnly()) thread_ = std::thread([this] { run(); });
-  {
-    std::lock_guard auditLock(auditMutex_);
-    auditStopping_ = false;
-  }
-  auditThread_ = std::thread([this] { writeAudit(); });
+  audit_.start();
 }
 
 void ScreeningService::stop() {
@@ -259,13 +166,7 @@ void ScreeningService::stop() {
   }
   wake_.notify_all();
   if (thread_.joinable()) thread_.join();
-  {
-    std::lock_guard lock(auditMutex_);
-    auditStopping_ = true;
-  }
-  auditChanged_.notify_all();
-  // The writer empties its queue before it ends: records handed over are not dropped by an orderly stop.
-  if (auditThread_.joinable()) auditThread_.join();
+  audit_.stop();
 }
 
 void ScreeningService::stopIntake() {
@@ -278,180 +179,12 @@ void ScreeningService::stopIntake() {
 }
 
 void ScreeningService::recordLater(const Identity& caller, BagId bag, std::string action, json payload) {
-  if (readOnly()) {
-    spdlog::warn("audit: {} on bag {} by {} not recorded: the store is read-only", action, bag, caller.user);
-    return;
-  }
-  std::unique_lock lock(auditMutex_);
-  auditChanged_.wait(lock, [this] { return auditQueue_.size() < ScreeningSettings::kMaxPendingAuditRecords || auditStopping_; });
-  if (auditStopping_) {
-    spdlog::warn("audit: {} on bag {} by {} arrived while the server stops; not recorded", action, bag, caller.user);
-    return;
-  }
-  auditQueue_.push_back(PendingRecord{storeActor(caller), bag, std::move(action), std::move(payload), false});
-  ++auditQueued_;
-  auditChanged_.notify_all();
+  audit_.recordLater(caller, bag, std::move(action), std::move(payload));
 }
-
-void ScreeningService::flushAudit() {
-  std::unique_lock lock(auditMutex_);
-  const std::uint64_t target = auditQueued_;
-  auditChanged_.wait(lock, [&] { return auditWritten_ >= target || (auditStopping_ && auditQueue_.empty()); });
-}
-
-void ScreeningService::writeAudit() {
-  std::unique_lock lock(auditMutex_);
-  for (;;) {
-    auditChanged_.wait(lock, [this] { return !auditQueue_.empty() || auditStopping_ || accessDropped_ > 0; });
-    if (accessDropped_ > 0 && accessPending_ == 0) {
-      // The flood is over (no sign-in record waits): one record says how many went unrecorded.
-      auditQueue_.push_back(PendingRecord{
-          systemActor(), std::nullopt, std::string(kActionAccessDropped), json{{"count", accessDropped_}}, false});
-      ++auditQueued_;
-      accessDropped_ = 0;
-    }
-    if (auditQueue_.empty()) return;
-    PendingRecord record = std::move(auditQueue_.front());
-    auditQueue_.pop_front();
-    if (record.access) --accessPending_;
-    auditChanged_.notify_all();
-    lock.unlock();
-    try {
-      store_->appendAudit(screening::AuditEntry{record.actor, record.bag, record.action, std::move(record.payload)},
-                          nowMs());
-    } catch (const std::exception& e) {
-      spdlog::warn("audit: {} on bag {} by {} not recorded: {}", record.action,
-                   record.bag ? std::to_string(*record.bag) : std::string("-"), record.actor.user, e.what());
-    }
-    lock.lock();
-    ++auditWritten_;
-    auditChanged_.notify_all();
-  }
-}
-
-std::string_view signInMethodName(SignInMethod method) {
-  switch (method) {
-    case SignInMethod::kToken:
-      return "token";
-    case SignInMethod::kLogin:
-      return "login";
-    case SignInMethod::kCookie:
-      return "cookie";
-    case SignInMethod::kProxy:
-      return "proxy";
-  }
-  return "unknown";
-}
-
-bool ScreeningService::recordAccess(const AccessEvent& event) {
-  try {
-    json payload{{"outcome", event.success ? "success" : "failure"},
-                 {"method", signInMethodName(event.method)},
-                 {"source", recordedText(event.source)}};
-    if (!event.claimed.empty()) payload["claimed"] = recordedText(event.claimed);
-    screening::Actor actor = systemActor();
-    if (event.success && event.identity) {
-      actor = storeActor(*event.identity);
-      payload["user"] = event.identity->user;
-      payload["role"] = roleName(event.identity->role);
-    } else if (!event.success) {
-      payload["reason"] = recordedText(event.reason.empty() ? std::string("not given") : event.reason);
-    }
-    bool queued = false;
-    std::string why;
-    {
-      std::lock_guard lock(auditMutex_);
-      if (readOnly()) {
-        why = "the store is read-only";
-      } else if (auditStopping_) {
-        why = "the server stops";
-      } else if (accessPending_ >= ScreeningSettings::kMaxPendingAccessRecords ||
-                 auditQueue_.size() >= ScreeningSettings::kMaxPendingAuditRecords) {
-        why = "too many sign-in records wait for the audit writer";
-        ++accessDropped_;
-      } else {
-        auditQueue_.push_back(
-            PendingRecord{std::move(actor), std::nullopt, std::string(kActionAccessSignIn), std::move(payload), true});
-        ++accessPending_;
-        ++auditQueued_;
-        queued = true;
-      }
-    }
-    auditChanged_.notify_all();
-    if (!queued) {
-      // One line per kAccessDropLogInterval at most: a flood must not become a flood of log lines too.
-      const auto now = std::chrono::steady_clock::now();
-      std::lock_guard lock(accessLogMutex_);
-      if (now - lastAccessDropLog_ >= kAccessDropLogInterval) {
-        lastAccessDropLog_ = now;
-        spdlog::warn("audit: a sign-in ({}, {}, from {}) not recorded: {}", event.success ? "success" : "failure",
-                     signInMethodName(event.method), recordedText(event.source), why);
-      }
-    }
-    return queued;
-  } catch (const std::exception& e) {
-    spdlog::warn("audit: a sign-in not recorded: {}", e.what());
-    return false;
-  }
-}
-
-void ScreeningService::verifyAtStart() {
-  const auto started = std::chrono::steady_clock::now();
-  const screening::AuditVerification v = store_->verifyAudit();
-  AuditAtStart& a = auditAtStart_;
-  a.verified = v.ok;
-  a.readOnly = !v.ok;
-  a.reason = v.ok ? std::string() : v.reason;
-  a.records = v.records;
-  a.headSeq = v.headSeq;
-  a.headHash = v.headHash;
-  a.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
-  if (v.ok) {
-    spdlog::info("audit trail verified in {:.2f} s: {} records (head {}:{}), {} bags, {} decisions, {} marks as the "
-                 "chain says",
-                 a.seconds, v.records, v.headSeq, v.headHash, v.bags, v.decisions, v.marks);
-    return;
-  }
-  if (!settings_.allowBrokenAudit) {
-    throw StoreError(StoreErrorCode::kStoreCorrupt,
-                     store_->describe() + ": the audit trail does not verify: " + v.reason +
-                         ". `unveil audit verify` shows it; restore the store from a backup, or start with "
-                         "--allow-broken-audit to open it read-only and look into it");
-  }
-  spdlog::error("AUDIT TRAIL BROKEN: {}: {}", store_->describe(), v.reason);
-  spdlog::error("the screening store is open READ-ONLY (--allow-broken-audit): no scan is taken, no bag handed out "
-                "or decided, nothing recorded, until the store is restored and the server restarted");
-}
-
-void ScreeningService::requireWritable() const {
-  if (!readOnly()) return;
-  throw ApiError(503, "store_read_only",
-                 "the screening store is open read-only: its audit trail did not verify at start (" +
-                     auditAtStart_.reason + ")");
-}
-
-json ScreeningService::auditHead() {
-  try {
-    const screening::AuditHead head = store_->auditHead();
-    json out{{"seq", head.seq}, {"hash", head.hash}, {"timeMs", nullptr}, {"time", nullptr}};
-    if (head.timeMs) {
-      out["timeMs"] = *head.timeMs;
-      out["time"] = screening::formatUtcMs(*head.timeMs);
-    }
-    const AuditAtStart& a = auditAtStart_;
-    out["atStart"] = json{{"verified", a.verified}, {"readOnly", a.readOnly}, {"records", a.records},
-                          {"headSeq", a.headSeq}, {"headHash", a.headHash}, {"seconds", a.seconds}};
-    if (!a.verified) out["atStart"]["reason"] = a.reason;
-    return out;
-  } catch (const StoreError& e) {
-    throwApi(e);
-  }
-}
-
-json ScreeningService::auditHealth() const {
-  return json{{"verified", auditAtStart_.verified}, {"readOnly", auditAtStart_.readOnly}};
-}
-
+void ScreeningService::flushAudit() { audit_.flush(); }
+bool ScreeningService::recordAccess(const AccessEvent& event) { return audit_.recordAccess(event); }
+json ScreeningService::auditHead() { return audit_.head(); }
+json ScreeningService::auditHealth() const { return audit_.health(); }
 void ScreeningService::run() {
   auto nextSweep = std::chrono::steady_clock::now();
   const auto interval = inboxRoot_.empty() ? settings_.sweepInterval : std::min(settings_.inboxPoll, settings_.sweepInterval);
@@ -462,7 +195,7 @@ void ScreeningService::run() {
     try {
       if (!inboxRoot_.empty()) scanInbox();
       if (std::chrono::steady_clock::now() >= nextSweep) {
-        const int returned = store_->sweepExpiredLeases(nowMs());
+        const int returned = store_->sweepExpiredLeases(screeningNowMs());
         if (returned > 0) spdlog::info("screening: {} expired lease(s) returned to the queue", returned);
         nextSweep = std::chrono::steady_clock::now() + settings_.sweepInterval;
       }
@@ -674,10 +407,10 @@ void ScreeningService::intake(const fs::path& path) {
     reason = rejectReason(e.what());
   }
   if (reason.empty()) {
-    const screening::Bag added = store_->addBag(bag, inbox, nowMs());
+    const screening::Bag added = store_->addBag(bag, inbox, screeningNowMs());
     spdlog::info("inbox: {} queued as bag {}", protocol::quoteBytes(path.filename().native()), added.id);
   } else {
-    const screening::Bag added = store_->addRejectedBag(bag, reason, inbox, nowMs());
+    const screening::Bag added = store_->addRejectedBag(bag, reason, inbox, screeningNowMs());
     spdlog::warn("inbox: {} rejected as bag {}: {}", protocol::quoteBytes(path.filename().native()), added.id, reason);
   }
 }
@@ -693,7 +426,7 @@ void ScreeningService::rejectName(const fs::path& path, const std::string& store
       "; rename it to printable UTF-8 of at most " + std::to_string(ScreeningSettings::kMaxInboxNameBytes) +
       " bytes to have it screened");
   const screening::Bag added =
-      store_->addRejectedBag(bag, reason, screening::Actor{"inbox", screening::Role::kSystem}, nowMs());
+      store_->addRejectedBag(bag, reason, screening::Actor{"inbox", screening::Role::kSystem}, screeningNowMs());
   spdlog::warn("inbox: rejected as bag {}: {}", added.id, reason);
 }
 
@@ -772,13 +505,13 @@ void ScreeningService::projectInto(const screening::Bag& bag, Volume& volume, co
                                    {"radiusMm", projection.sphereRadiusMm},
                                    {"hiddenShare", projection.hiddenShare},
                                    {"calibration", projection.calibrationSource}}},
-        nowMs());
+        screeningNowMs());
     spdlog::info("bag {}: TIP {} projected for {}", bag.id, projection.threatName, projectFor->user);
     std::lock_guard lock(tipMutex_);
     tips_[bag.id] = ActiveTip{std::move(projection), projectFor->user, false};
   } catch (const TipError& e) {
     // No calibration for the scan, or no room for the threat: the bag is screened as it is.
-    store_->appendAudit(screening::AuditEntry{tipActor, bag.id, "tip.skipped", json{{"reason", e.what()}}}, nowMs());
+    store_->appendAudit(screening::AuditEntry{tipActor, bag.id, "tip.skipped", json{{"reason", e.what()}}}, screeningNowMs());
     spdlog::info("bag {}: no TIP ({})", bag.id, e.what());
   }
 }
@@ -814,7 +547,7 @@ void ScreeningService::makeResident(const screening::Bag& bag, const screening::
     if (at != resident_.end() && services_.volumes().find(volumeId)) return;
     if (at != resident_.end()) resident_.erase(at);
     // Room for one more: the oldest bags that nobody holds any more leave first.
-    const TimeMs now = nowMs();
+    const TimeMs now = screeningNowMs();
     std::size_t count = resident_.size();
     for (const BagId id : resident_) {
       if (count < static_cast<std::size_t>(settings_.maxResidentBags)) break;
@@ -867,7 +600,7 @@ void ScreeningService::unload(BagId id) {
 
 json ScreeningService::uploadBag(std::string_view bytes, const std::string& format,
                                  const screening::BagMetadata& metadata, const Identity& caller) {
-  requireWritable();
+  audit_.requireWritable();
   const auto& formats = uploadFormats();
   const auto it = std::find_if(formats.begin(), formats.end(), [&](const UploadFormat& u) { return u.name == format; });
   if (it == formats.end()) {
@@ -878,7 +611,7 @@ json ScreeningService::uploadBag(std::string_view bytes, const std::string& form
   }
   if (bytes.empty()) throw ApiError(400, ec::kInvalidVolume, "the upload is empty");
   if (intakeStopped_) throw ApiError(503, ec::kBusy, "the server is shutting down; upload the scan again shortly");
-  const fs::path path = settings_.uploadDir / ("upload-" + std::to_string(nowMs()) + "-" + randomHex(8) +
+  const fs::path path = settings_.uploadDir / ("upload-" + std::to_string(screeningNowMs()) + "-" + randomHex(8) +
                                                std::string(it->extension));
   screening::NewBag bag;
   bag.source = screening::BagSource::kUpload;
@@ -890,7 +623,7 @@ json ScreeningService::uploadBag(std::string_view bytes, const std::string& form
   try {
     screening::detail::checkNewBag(bag);
   } catch (const StoreError& e) {
-    throwApi(e);
+    throwApiError(e);
   }
   const int fd = ::open(path.c_str(), O_WRONLY | O_CREAT | O_EXCL | O_CLOEXEC, 0640);
   if (fd < 0) throw ApiError(500, ec::kInternal, std::string("cannot store the upload: ") + std::strerror(errno));
@@ -926,11 +659,11 @@ json ScreeningService::uploadBag(std::string_view bytes, const std::string& form
   const screening::Actor actor = storeActor(caller);
   try {
     if (!reason.empty()) {
-      const screening::Bag rejected = store_->addRejectedBag(bag, reason, actor, nowMs());
+      const screening::Bag rejected = store_->addRejectedBag(bag, reason, actor, screeningNowMs());
       throw ApiError(400, ec::kInvalidVolume,
                      "the scan does not load (kept as rejected bag " + std::to_string(rejected.id) + "): " + reason);
     }
-    const screening::Bag added = store_->addBag(bag, actor, nowMs());
+    const screening::Bag added = store_->addBag(bag, actor, screeningNowMs());
     spdlog::info("upload by {}: bag {} ({} bytes)", caller.user, added.id, bytes.size());
     wantPrefetch();
     return protocol::toJson(toMessage(added));
@@ -941,7 +674,7 @@ json ScreeningService::uploadBag(std::string_view bytes, const std::string& form
       std::error_code error;
       fs::remove(path, error);
     }
-    throwApi(e);
+    throwApiError(e);
   }
 }
 
@@ -959,16 +692,16 @@ json ScreeningService::queueSummary(std::optional<screening::BagStatus> status, 
     reply.nextAfter = page.nextAfterId;
     return protocol::toJson(reply);
   } catch (const StoreError& e) {
-    throwApi(e);
+    throwApiError(e);
   }
 }
 
 protocol::NextBagReply ScreeningService::nextBag(const Identity& caller, const protocol::NextBagRequest& request) {
-  requireWritable();
+  audit_.requireWritable();
   const screening::Actor actor = storeActor(caller);
   try {
     for (int attempt = 0; attempt < ScreeningSettings::kMaxLoadAttemptsPerClaim; ++attempt) {
-      const auto claim = store_->claimNext(actor, request.level, settings_.leaseMs, nowMs());
+      const auto claim = store_->claimNext(actor, request.level, settings_.leaseMs, screeningNowMs());
       if (!claim) {
         protocol::NextBagReply none;
         none.queues = toMessage(store_->queueCounts());
@@ -979,27 +712,27 @@ protocol::NextBagReply ScreeningService::nextBag(const Identity& caller, const p
         makeResident(claim->bag, tip.project ? &actor : nullptr, tip.replace);
       } catch (const ApiError&) {
         // No room: the bag goes back to its place in the queue for someone else.
-        store_->release(claim->bag.id, actor, claim->lease.token, nowMs());
+        store_->release(claim->bag.id, actor, claim->lease.token, screeningNowMs());
         throw;
       } catch (const VolumeMemoryError&) {
-        store_->release(claim->bag.id, actor, claim->lease.token, nowMs());
+        store_->release(claim->bag.id, actor, claim->lease.token, screeningNowMs());
         throw ApiError(507, ec::kBusy, "no memory is left for the next bag's volume (--max-volume-memory); retry shortly");
       } catch (const DecodeCancelled&) {
         // The server stops: the bag goes back to its place, never rejected for it.
-        store_->release(claim->bag.id, actor, claim->lease.token, nowMs());
+        store_->release(claim->bag.id, actor, claim->lease.token, screeningNowMs());
         throw ApiError(503, ec::kBusy, "the server is shutting down; take the next bag again shortly");
       } catch (const std::exception& e) {
         const std::string reason = rejectReason(std::string("the scan no longer loads: ") + e.what());
-        store_->rejectBag(claim->bag.id, reason, systemActor(), nowMs());
+        store_->rejectBag(claim->bag.id, reason, systemActor(), screeningNowMs());
         spdlog::warn("bag {} rejected at assignment: {}", claim->bag.id, reason);
         continue;
       }
       // A slow load (a large scan, a busy decoder) used up part of the lease before the screener saw the bag:
       // the lease counts from now.
       std::int64_t expiresMs = claim->lease.expiresMs;
-      if (expiresMs - nowMs() < settings_.leaseMs * 2 / 3) {
+      if (expiresMs - screeningNowMs() < settings_.leaseMs * 2 / 3) {
         try {
-          expiresMs = store_->renewLease(claim->bag.id, actor, claim->lease.token, settings_.leaseMs, nowMs()).expiresMs;
+          expiresMs = store_->renewLease(claim->bag.id, actor, claim->lease.token, settings_.leaseMs, screeningNowMs()).expiresMs;
         } catch (const StoreError&) {
           // The lease ran out while the scan loaded and the bag went back to the queue: claim again (the volume
           // is resident now, so the next claim is quick).
@@ -1017,12 +750,12 @@ protocol::NextBagReply ScreeningService::nextBag(const Identity& caller, const p
     }
     throw ApiError(503, ec::kBusy, "the next bags in the queue do not load; they were rejected, retry");
   } catch (const StoreError& e) {
-    throwApi(e);
+    throwApiError(e);
   }
 }
 
 protocol::DecisionReply ScreeningService::decide(BagId id, const Identity& caller, const protocol::DecisionRequest& request) {
-  requireWritable();
+  audit_.requireWritable();
   const screening::Verdict verdict = request.verdict;
   const screening::Actor actor = storeActor(caller);
   std::optional<Projection> tip;
@@ -1042,7 +775,7 @@ protocol::DecisionReply ScreeningService::decide(BagId id, const Identity& calle
   try {
     if (tip) {
       // Scored, not decided: the lease (checked and extended here) stays the screener's for the real decision.
-      const screening::Lease lease = store_->renewLease(id, actor, request.leaseToken, settings_.leaseMs, nowMs());
+      const screening::Lease lease = store_->renewLease(id, actor, request.leaseToken, settings_.leaseMs, screeningNowMs());
       bool hit = false;
       for (const auto& mark : request.marks) {
         const Vec3f point{static_cast<float>(mark.pointMm[0]), static_cast<float>(mark.pointMm[1]),
@@ -1061,7 +794,7 @@ protocol::DecisionReply ScreeningService::decide(BagId id, const Identity& calle
                                                      {"marks", request.marks.size()},
                                                      {"centerMm", where},
                                                      {"radiusMm", tip->sphereRadiusMm}}},
-                          nowMs());
+                          screeningNowMs());
       protocol::DecisionReply reply;
       reply.tip = protocol::ThreatResultMessage{tip->threatName,
                                                 title,
@@ -1076,7 +809,7 @@ protocol::DecisionReply ScreeningService::decide(BagId id, const Identity& calle
     // The session's records of the bag (its commands, its still frames) precede the decision in the trail.
     flushAudit();
     const screening::DecisionOutcome out =
-        store_->decide(id, storeActor(caller), request.leaseToken, verdict, toStoreMarks(request.marks), nowMs());
+        store_->decide(id, storeActor(caller), request.leaseToken, verdict, toStoreMarks(request.marks), screeningNowMs());
     // Decided here: the next eyes (level 2) load it again when they take it, without any projected threat.
     {
       std::lock_guard lock(tipMutex_);
@@ -1090,17 +823,17 @@ protocol::DecisionReply ScreeningService::decide(BagId id, const Identity& calle
     return reply;
   } catch (const StoreError& e) {
     if (tip) unreveal();  // not scored: the next decision is
-    throwApi(e);
+    throwApiError(e);
   }
 }
 
 protocol::LeaseRenewalReply ScreeningService::renewLease(BagId id, const Identity& caller, const std::string& token) {
-  requireWritable();
+  audit_.requireWritable();
   try {
-    const screening::Lease lease = store_->renewLease(id, storeActor(caller), token, settings_.leaseMs, nowMs());
+    const screening::Lease lease = store_->renewLease(id, storeActor(caller), token, settings_.leaseMs, screeningNowMs());
     return protocol::LeaseRenewalReply{lease.bagId, lease.expiresMs};
   } catch (const StoreError& e) {
-    throwApi(e);
+    throwApiError(e);
   }
 }
 
@@ -1113,7 +846,7 @@ json ScreeningService::audit(const screening::AuditFilter& filter) {
     if (full) reply.nextAfter = records.back().seq;
     return protocol::toJson(reply);
   } catch (const StoreError& e) {
-    throwApi(e);
+    throwApiError(e);
   }
 }
 
@@ -1132,7 +865,7 @@ json ScreeningService::screeners(TimeMs fromMs, TimeMs toMs) {
     reply.toMs = toMs;
     return protocol::toJson(reply);
   } catch (const StoreError& e) {
-    throwApi(e);
+    throwApiError(e);
   }
 }
 
@@ -1178,7 +911,7 @@ json ScreeningService::replayFrames(BagId id, const std::optional<std::string>& 
     }
     return json{{"bag", id}, {"volume", volumeIdFor(id)}, {"frames", std::move(frames)}, {"truncated", truncated}};
   } catch (const StoreError& e) {
-    throwApi(e);
+    throwApiError(e);
   }
 }
 
@@ -1195,7 +928,7 @@ ScreeningService::ReplayedFrame ScreeningService::replayFrame(BagId id, std::int
     const std::vector<screening::AuditRecord> page = store_->listAudit(filter);
     if (!page.empty() && page.front().seq == seq) still = recordedStill(page.front(), services_.limits().protocol);
   } catch (const StoreError& e) {
-    throwApi(e);
+    throwApiError(e);
   } catch (const std::invalid_argument& e) {
     throw ApiError(422, ec::kInvalidField, e.what(), "seq");
   }
@@ -1233,7 +966,7 @@ json ScreeningService::bagHistory(BagId id) {
     return protocol::toJson(protocol::BagHistoryReply{toMessage(history->bag), toMessages(history->decisions),
                                                       toMessages(history->audit), history->auditTruncated});
   } catch (const StoreError& e) {
-    throwApi(e);
+    throwApiError(e);
   }
 }
 
@@ -1394,7 +1127,7 @@ json ScreeningService::stats(TimeMs fromMs, TimeMs toMs) {
   try {
     return statsJson(fromMs, toMs);
   } catch (const StoreError& e) {
-    throwApi(e);
+    throwApiError(e);
   }
 }
 
@@ -1434,12 +1167,6 @@ std::string ScreeningService::statsCsv(TimeMs fromMs, TimeMs toMs) {
 
 void ScreeningService::appendAudit(const Identity& caller, std::optional<BagId> bag, const std::string& action,
                                    json payload) {
-  requireWritable();
-  try {
-    store_->appendAudit(screening::AuditEntry{storeActor(caller), bag, action, std::move(payload)}, nowMs());
-  } catch (const StoreError& e) {
-    throwApi(e);
-  }
+  audit_.append(caller, bag, action, std::move(payload));
 }
-
 }  // namespace unveil::session

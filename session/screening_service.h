@@ -26,119 +26,14 @@
 #include "screening/screening_store.h"
 #include "session/access.h"
 #include "session/api_services.h"
+#include "session/audit_writer.h"
 #include "session/screening_replay.h"
+#include "session/screening_settings.h"
+#include "session/screening_terms.h"
 
 namespace unveil::session {
 
 class Services;
-
-// The one mapping from the server's roles (access.h) to the store's: a screener screens level 1; a supervisor and
-// an administrator (the anonymous user without authentication is one) screen levels 1 and 2 and may reject bags;
-// automation (scanners, the loader) adds bags and never screens. The store's level2 role is not given by any
-// identity of the server.
-screening::Role storeRole(Role role);
-screening::Actor storeActor(const Identity& identity);
-
-// The volume id a bag's scan is registered under ("bag-17"), and back.
-std::optional<screening::BagId> bagIdOfVolume(std::string_view volumeId);
-
-struct ScreeningSettings {
-  static constexpr std::int64_t kDefaultLeaseMs = 120'000;
-  static constexpr int kDefaultMaxResidentBags = 8;
-  static constexpr int kMaxResidentBags = 1024;
-  static constexpr int kDefaultPrefetchBags = 2;
-  static constexpr std::chrono::milliseconds kDefaultInboxPoll{500};
-  static constexpr int kDefaultInboxStableScans = 2;
-  static constexpr std::size_t kMaxInboxEntriesPerScan = 10'000;
-  // A name in the inbox is a bag's file only as printable UTF-8 of at most this many bytes; any other name (a
-  // line break or another control character, bytes that are not UTF-8, a longer name) becomes a rejected bag
-  // under its escaped name (protocol::escapeBytes), once, without its scan being read.
-  static constexpr std::size_t kMaxInboxNameBytes = 200;
-  // The escaped name kept for such a bag is cut to this many bytes (four for each byte of the longest name a
-  // Linux file system holds); the inbox's own path may be at most kMaxInboxRootBytes long so that it fits the
-  // store's bound on a bag's path.
-  static constexpr std::size_t kMaxEscapedInboxNameBytes = 4 * 255;
-  static constexpr std::size_t kMaxInboxRootBytes = screening::kMaxFilePathBytes - 1 - kMaxEscapedInboxNameBytes;
-  static constexpr std::chrono::milliseconds kDefaultSweepInterval{1000};
-  // Bags whose scan no longer loads (the file went away) are rejected and the next one taken, this many a claim.
-  static constexpr int kMaxLoadAttemptsPerClaim = 8;
-  // GET /api/v1/stats reads at most this many decisions and audit records of its period (beyond: "truncated"),
-  // and looks up the level-2 verdict of at most this many bags decided at level 2 after the period.
-  static constexpr std::size_t kMaxStatsDecisions = 100'000;
-  static constexpr std::size_t kMaxStatsAuditRecords = 500'000;
-  static constexpr int kMaxStatsBagLookups = 1000;
-  // GET /api/v1/bags/{id}/replay lists at most this many still frames, reading at most this many of the bag's
-  // audit records (beyond either: "truncated").
-  static constexpr std::size_t kMaxReplayFrames = 2000;
-  static constexpr std::size_t kMaxReplayAuditRecords = 100'000;
-  // Session records waiting for the audit writer; beyond it the sessions producing them wait.
-  static constexpr std::size_t kMaxPendingAuditRecords = 4096;
-
-  // openStore's spec: "sqlite:PATH", a postgresql:// URL or a libpq conninfo.
-  std::string storeSpec;
-  // Where uploaded scans are kept (STATE_DIR/bags); created when missing.
-  std::filesystem::path uploadDir;
-  // The inbox folder watched for scans; empty: none.
-  std::filesystem::path inboxDir;
-  // How long a screener holds a bag without renewing (--lease-s).
-  std::int64_t leaseMs = kDefaultLeaseMs;
-  // Bags whose volume stays loaded at once (--max-resident-bags); a decided bag leaves at once, the others when a
-  // new bag needs the room.
-  int maxResidentBags = kDefaultMaxResidentBags;
-  // The first queued level-1 bags made resident before anyone asks (--prefetch-bags), so that the next screener's
-  // bag opens without waiting for its scan; only into free room (one place stays free for a claim), never
-  // evicting, never past the memory budget. 0 is off; at most maxResidentBags - 1.
-  int prefetchBags = kDefaultPrefetchBags;
-  // Bags whose prefetch failed (their claim loads them again and rejects them) are remembered, up to this many.
-  static constexpr std::size_t kMaxPrefetchFailures = 10'000;
-  // The inbox is listed this often; a file is taken once its size and time are unchanged for inboxStableScans
-  // listings in a row (it has stopped growing).
-  std::chrono::milliseconds inboxPoll = kDefaultInboxPoll;
-  int inboxStableScans = kDefaultInboxStableScans;
-  // Expired leases go back to the queue this often even when nobody claims.
-  std::chrono::milliseconds sweepInterval = kDefaultSweepInterval;
-  // Threat image projection (--tip-rate): the share of level-1 assignments whose volume gets a threat from the
-  // library, placed by projectThreat (render/tip/projection.h); 0 is off. The bag in the store is unchanged.
-  double tipRate = 0;
-  // Seed of the draws (--tip-seed): which assignments get a threat, which threat, where. 0: from the clock.
-  std::uint32_t tipSeed = 0;
-  // Threats tried, in a drawn order, before a bag is screened without one (each costs a placement search).
-  static constexpr std::size_t kMaxTipThreatsTried = 3;
-  screening::StoreOptions storeOptions;
-  // At start the store's audit chain, its head and its tables are verified (ScreeningStore::verifyAudit); a store
-  // that does not verify is refused, naming the first bad record or row. With allowBrokenAudit
-  // (--allow-broken-audit) it is opened read-only instead: every change is refused (503 store_read_only), nothing
-  // is written to the store, the first difference is logged as an error and /api/v1/health says so.
-  bool allowBrokenAudit = false;
-  // Sign-in records (recordAccess) waiting for the audit writer; beyond it they are dropped and counted (an
-  // access.dropped record says how many), so that a flood of failed sign-ins never blocks the transport nor
-  // crowds out the session records.
-  static constexpr std::size_t kMaxPendingAccessRecords = 1024;
-};
-
-// How a caller signed in, as the sign-in records name it.
-enum class SignInMethod {
-  kToken,   // Authorization: Bearer TOKEN
-  kLogin,   // POST /api/v1/login with a token, answered with the session cookie
-  kCookie,  // the session cookie of an earlier login
-  kProxy,   // the trusted proxy's user header
-};
-std::string_view signInMethodName(SignInMethod method);  // "token", "login", "cookie", "proxy"
-
-// One sign-in attempt, as the transport saw it.
-struct AccessEvent {
-  bool success = false;
-  SignInMethod method = SignInMethod::kToken;
-  // Success: the identity signed in. Failure: unset (the credential named nobody the server knows).
-  std::optional<Identity> identity;
-  // The token's id when the credential was a token (tokenId() of it; empty when it was not shaped like one), or
-  // on a failure without a token the user name the credential claimed. Any bytes: they are escaped when recorded.
-  std::string claimed;
-  // The client's address (the peer, or the trusted proxy's client).
-  std::string source;
-  // Failure: why ("wrong secret", "unknown token", "locked out", "expired login"); any bytes, escaped.
-  std::string reason;
-};
 
 class ScreeningService {
  public:
@@ -230,19 +125,9 @@ class ScreeningService {
   bool recordAccess(const AccessEvent& event);
 
   // What the verification at start found (ScreeningSettings::allowBrokenAudit).
-  struct AuditAtStart {
-    bool verified = false;
-    // The store is open read-only: it did not verify and allowBrokenAudit was given.
-    bool readOnly = false;
-    // The first bad record or row, when not verified.
-    std::string reason;
-    std::int64_t records = 0;
-    std::int64_t headSeq = 0;
-    std::string headHash;
-    double seconds = 0;
-  };
-  const AuditAtStart& auditAtStart() const { return auditAtStart_; }
-  bool readOnly() const { return auditAtStart_.readOnly; }
+  using AuditAtStart = session::AuditAtStart;
+  const AuditAtStart& auditAtStart() const { return audit_.atStart(); }
+  bool readOnly() const { return audit_.readOnly(); }
   // GET /api/v1/audit/head: the head as stored now (seq, hash, timeMs, time) and the start's verification.
   nlohmann::json auditHead();
   // The store's part of GET /api/v1/health, for anyone: {"verified": bool, "readOnly": bool}; the reason stays
@@ -288,6 +173,7 @@ class ScreeningService {
   ScreeningSettings settings_;
   Services& services_;
   std::unique_ptr<screening::ScreeningStore> store_;
+  AuditWriter audit_;
   std::filesystem::path inboxRoot_;  // canonical
 
   mutable std::mutex residentMutex_;
@@ -301,33 +187,6 @@ class ScreeningService {
   std::mutex inboxMutex_;  // one listing at a time
   std::map<std::string, InboxFile> inboxSeen_;
   std::map<std::string, bool> inboxTaken_;  // files already in the store, while they stay in the inbox
-
-  struct PendingRecord {
-    screening::Actor actor;
-    std::optional<screening::BagId> bag;
-    std::string action;
-    nlohmann::json payload;
-    bool access = false;  // a sign-in record, counted in accessPending_
-  };
-  void writeAudit();
-  // Verifies the store at start: refuses it, or with allowBrokenAudit marks it read-only (auditAtStart_).
-  void verifyAtStart();
-  // Throws ApiError 503 store_read_only when the store is read-only.
-  void requireWritable() const;
-  AuditAtStart auditAtStart_;
-  std::size_t accessPending_ = 0;   // under auditMutex_
-  std::uint64_t accessDropped_ = 0;  // under auditMutex_: not yet told in an access.dropped record
-  // Sign-ins not recorded are logged once in this interval at most.
-  static constexpr std::chrono::seconds kAccessDropLogInterval{10};
-  std::mutex accessLogMutex_;
-  std::chrono::steady_clock::time_point lastAccessDropLog_{};
-  std::mutex auditMutex_;
-  std::condition_variable auditChanged_;
-  std::deque<PendingRecord> auditQueue_;
-  std::uint64_t auditQueued_ = 0;
-  std::uint64_t auditWritten_ = 0;
-  bool auditStopping_ = false;
-  std::thread auditThread_;
 
   // Threats projected into resident volumes, by bag: for whom, and whether the screener was told already.
   struct ActiveTip {
