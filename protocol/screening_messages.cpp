@@ -610,4 +610,24 @@ StatisticsReply parseStatisticsReply(const json& j) {
                          requireBool(j, "", "truncated")};
 }
 
+json toSessionJson(const NextBagReply& reply, std::uint64_t commandId) {
+  json out{{"type", kBagReplyType}, {"id", commandId}, {"queues", toJson(reply.queues)}};
+  if (!reply.bag) {
+    out["bag"] = nullptr;
+    return out;
+  }
+  out["bag"] = toJson(*reply.bag);
+  out["volume"] = reply.volume;
+  out["leaseExpiresMs"] = reply.lease.expiresMs;
+  out["resumed"] = reply.resumed;
+  return out;
+}
+
+json toSessionJson(const DecisionReply& reply, std::uint64_t commandId) {
+  json out = toJson(reply);
+  out["type"] = kDecidedReplyType;
+  out["id"] = commandId;
+  return out;
+}
+
 }  // namespace unveil::protocol

@@ -324,4 +324,13 @@ AuditPageReply parseAuditPageReply(const nlohmann::json& json);
 ScreenersReply parseScreenersReply(const nlohmann::json& json);
 StatisticsReply parseStatisticsReply(const nlohmann::json& json);
 
+// ---- A session's replies to its bag commands ----
+// bag.next is answered {"type": "bag", "id": N, "bag", "queues"} and, with a bag, "volume", "leaseExpiresMs" and
+// "resumed": the REST reply without the lease's token, which the session keeps. bag.decide is answered
+// {"type": "decided", "id": N} with the REST decision reply's fields.
+inline constexpr std::string_view kBagReplyType = "bag";
+inline constexpr std::string_view kDecidedReplyType = "decided";
+nlohmann::json toSessionJson(const NextBagReply& reply, std::uint64_t commandId);
+nlohmann::json toSessionJson(const DecisionReply& reply, std::uint64_t commandId);
+
 }  // namespace unveil::protocol

@@ -60,7 +60,8 @@ WebSocketSession<Stream>::WebSocketSession(Stream&& stream, ServerContext& conte
       runner_(context.volumes, context.render, context.metrics, context.limits.protocol, context.timing,
               context.limits.sessionFrame,
               [this](const std::string& volumeId) { return context_.services.maySee(identity_, volumeId); }),
-      sessionId_(nextSessionId++) {}
+      sessionId_(nextSessionId++),
+      screening_(context.screening, identity_) {}
 
 template <class Stream>
 WebSocketSession<Stream>::~WebSocketSession() {
@@ -218,17 +219,18 @@ void WebSocketSession<Stream>::handleText(std::string text) {
   }
   try {
     if (auto bagCommand = protocol::parseBagCommand(json)) {
-      const bool queued = runner_.controller().hasQueuedInput();
-      const std::uint64_t started = stepsStarted_.load();
-      if ((queued || started > stepsDelivered_) && !deferredBagCommand_ && !bagCommandRunning_) {
-        deferredBagCommand_ = std::move(*bagCommand);
-        // Queued commands go into the next step; commands already taken are in the step under way.
-        deferredUntilStep_ = queued ? started + 1 : started;
-        stepsSinceDeferred_ = 0;
-        if (queued) requestRender();
-        return;
+      const session::ViewProgress view{runner_.controller().hasQueuedInput(), stepsStarted_.load(), stepsDelivered_};
+      session::ScreeningSession::Admission admission = screening_.admit(std::move(*bagCommand), view);
+      using Kind = session::ScreeningSession::Admission::Kind;
+      if (admission.kind == Kind::kDeferred) {
+        if (admission.stepWanted) requestRender();
+      } else if (admission.kind == Kind::kRun) {
+        runBagCommand(std::move(admission));
+      } else {
+        context_.metrics.commandErrors++;
+        queueText(std::move(admission.errorText));
+        doWrite();
       }
-      handleBagCommand(std::move(*bagCommand));
       return;
     }
     runner_.controller().enqueue(protocol::parseSessionCommand(json, limits), now);
@@ -242,70 +244,23 @@ void WebSocketSession<Stream>::handleText(std::string text) {
 }
 
 template <class Stream>
-void WebSocketSession<Stream>::handleBagCommand(protocol::BagCommand command) {
-  const auto fail = [this, &command](std::string_view code, const std::string& message) {
-    context_.metrics.commandErrors++;
-    queueText(protocol::errorMessageJson(protocol::ProtocolError(code, message), command.id).dump());
-    doWrite();
-  };
-  session::ScreeningService* screening = context_.screening;
-  if (screening == nullptr) return fail("store_unavailable", "this server runs without a screening store");
-  // One at a time per session, so that a decision never overtakes the claim it belongs to.
-  if (bagCommandRunning_ || deferredBagCommand_) return fail(ec::kBusy, "the previous bag command is still running");
-  auto* decide = std::get_if<protocol::DecisionRequest>(&command.body);
-  if (decide != nullptr) {
-    if (!heldBag_) return fail("lease_lost", "this session holds no bag; take one with bag.next");
-    decide->leaseToken = heldBag_->token;
-  }
+void WebSocketSession<Stream>::runBagCommand(session::ScreeningSession::Admission admitted) {
   if (context_.restQueued.fetch_add(1) >= context_.maxRestQueued) {
     context_.restQueued.fetch_sub(1);
-    return fail(ec::kBusy, "too many requests waiting; retry shortly");
+    context_.metrics.commandErrors++;
+    queueText(screening_.refuseAdmitted(admitted, ec::kBusy, "too many requests waiting; retry shortly"));
+    doWrite();
+    return;
   }
-  bagCommandRunning_ = true;
-  const std::int64_t bagId = heldBag_ ? heldBag_->id : 0;
-  net::post(context_.restPool, [self = this->shared_from_this(), screening, command = std::move(command), bagId]() {
-    nlohmann::json reply;
-    std::optional<HeldBag> held;
-    bool released = false;
-    try {
-      if (const auto* next = std::get_if<protocol::NextBagRequest>(&command.body)) {
-        nlohmann::json out = protocol::toJson(screening->nextBag(self->identity_, *next));
-        if (!out["bag"].is_null()) held = HeldBag{out["bag"]["id"].template get<std::int64_t>(), out["lease"]["token"]};
-        reply = nlohmann::json{{"type", "bag"}, {"id", command.id}, {"bag", out["bag"]}, {"queues", out["queues"]}};
-        if (held) {
-          reply["volume"] = out["volume"];
-          reply["leaseExpiresMs"] = out["lease"]["expiresMs"];
-          reply["resumed"] = out["resumed"];
-        }
-      } else {
-        nlohmann::json out = protocol::toJson(screening->decide(bagId, self->identity_, std::get<protocol::DecisionRequest>(command.body)));
-        if (out.contains("tip")) {
-          // A projected threat, scored: the bag stays this session's, to be screened again without it.
-          reply = nlohmann::json{{"type", "decided"}, {"id", command.id}, {"tip", out["tip"]}, {"rescreen", true},
-                                 {"bag", out["bag"]}, {"leaseExpiresMs", out["leaseExpiresMs"]}};
-        } else {
-          reply = nlohmann::json{{"type", "decided"}, {"id", command.id}, {"decision", out["decision"]}, {"bag", out["bag"]}};
-          released = true;
-        }
-      }
-    } catch (const session::ApiError& e) {
-      reply = protocol::errorMessageJson(e.error(), command.id);
-    } catch (const std::exception& e) {
-      reply = protocol::errorMessageJson(protocol::ProtocolError(ec::kInternal, e.what()), command.id);
-    }
+  net::post(context_.restPool, [self = this->shared_from_this(), admitted = std::move(admitted)]() {
+    session::ScreeningSession::Outcome outcome = self->screening_.execute(admitted);
     self->context_.restQueued.fetch_sub(1);
-    net::post(self->strand_, [self, reply = std::move(reply), held = std::move(held), released]() mutable {
-      self->bagCommandRunning_ = false;
-      if (held) {
-        self->heldBag_ = std::move(held);
-        self->armLeaseRenewal();
-      }
-      if (released) {
-        self->heldBag_.reset();
-        self->leaseTimer_.cancel();
-      }
-      if (reply["type"] == "error") self->context_.metrics.commandErrors++;
-      self->queueText(reply.dump(-1, ' ', false, nlohmann::json::error_handler_t::replace));
+    net::post(self->strand_, [self, outcome = std::move(outcome)]() mutable {
+      self->screening_.complete(outcome);
+      if (outcome.taken) self->armLeaseRenewal();
+      if (outcome.released) self->leaseTimer_.cancel();
+      if (outcome.error) self->context_.metrics.commandErrors++;
+      self->queueText(std::move(outcome.replyText));
       self->doWrite();
     });
   });
@@ -358,11 +313,13 @@ void WebSocketSession<Stream>::deliver(session::SessionDelivery delivery, std::u
   if (closed_ || closeRequested_) return;
   for (auto& reply : delivery.replies) queueText(std::move(reply));
   stepsDelivered_ = std::max(stepsDelivered_, step);
-  if (deferredBagCommand_ && step >= deferredUntilStep_ &&
-      (!runner_.controller().hasQueuedInput() || ++stepsSinceDeferred_ >= kMaxStepsDeferred)) {
-    protocol::BagCommand command = std::move(*deferredBagCommand_);
-    deferredBagCommand_.reset();
-    handleBagCommand(std::move(command));
+  if (auto admitted = screening_.stepDelivered(step, runner_.controller().hasQueuedInput())) {
+    if (admitted->kind == session::ScreeningSession::Admission::Kind::kRun) {
+      runBagCommand(std::move(*admitted));
+    } else {
+      context_.metrics.commandErrors++;
+      queueText(std::move(admitted->errorText));
+    }
   }
   if (delivery.state) pendingState_ = std::move(delivery.state);
   if (delivery.frame) {
@@ -478,35 +435,31 @@ void WebSocketSession<Stream>::armWake(session::Clock::time_point at) {
 
 template <class Stream>
 void WebSocketSession<Stream>::armLeaseRenewal() {
-  session::ScreeningService* screening = context_.screening;
-  if (screening == nullptr || !heldBag_) return;
-  leaseTimer_.expires_after(std::chrono::milliseconds(std::max<std::int64_t>(screening->settings().leaseMs / 3, 100)));
-  leaseTimer_.async_wait([self = this->shared_from_this(), screening](beast::error_code e) {
-    if (e || self->closed_ || self->closeRequested_ || !self->heldBag_) return;
+  if (!screening_.held()) return;
+  leaseTimer_.expires_after(screening_.renewalInterval());
+  leaseTimer_.async_wait([self = this->shared_from_this()](beast::error_code e) {
+    if (e || self->closed_ || self->closeRequested_ || !self->screening_.held()) return;
     // A bag command in flight may change what is held: the renewal waits for the next turn.
-    if (self->bagCommandRunning_) return self->armLeaseRenewal();
-    const HeldBag held = *self->heldBag_;
-    net::post(self->context_.restPool, [self, screening, held]() {
-      std::optional<nlohmann::json> lost;
-      try {
-        screening->renewLease(held.id, self->identity_, held.token);
-      } catch (const session::ApiError& error) {
-        lost = protocol::errorMessageJson(error.error(), std::nullopt);
-      } catch (const std::exception& error) {
-        spdlog::warn("session {}: renewing the lease of bag {}: {}", self->sessionId_, held.id, error.what());
+    if (self->screening_.commandRunning()) return self->armLeaseRenewal();
+    const session::HeldBag held = *self->screening_.held();
+    net::post(self->context_.restPool, [self, held]() {
+      session::ScreeningSession::Renewal renewal = self->screening_.renew(held);
+      if (renewal.failure) {
+        spdlog::warn("session {}: renewing the lease of bag {}: {}", self->sessionId_, held.id, *renewal.failure);
       }
-      net::post(self->strand_, [self, held, lost = std::move(lost)]() {
-        if (!self->heldBag_ || self->heldBag_->id != held.id || self->heldBag_->token != held.token) return;
-        // A bag command that ran meanwhile (a decision) says what is held; this answer may predate it.
-        if (self->bagCommandRunning_) return self->armLeaseRenewal();
-        if (lost) {
-          // Taken back (expired while the store was away, or released by a supervisor): the client is told.
-          self->heldBag_.reset();
-          self->queueText(lost->dump(-1, ' ', false, nlohmann::json::error_handler_t::replace));
-          self->doWrite();
-          return;
+      net::post(self->strand_, [self, held, renewal = std::move(renewal)]() mutable {
+        switch (self->screening_.completeRenewal(held, renewal)) {
+          case session::ScreeningSession::AfterRenewal::kRenewAgain:
+            self->armLeaseRenewal();
+            break;
+          case session::ScreeningSession::AfterRenewal::kLost:
+            // Taken back (expired while the store was away, or released by a supervisor): the client is told.
+            self->queueText(std::move(*renewal.lostText));
+            self->doWrite();
+            break;
+          case session::ScreeningSession::AfterRenewal::kNothing:
+            break;
         }
-        self->armLeaseRenewal();
       });
     });
   });

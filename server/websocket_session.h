@@ -24,6 +24,7 @@
 #include "session/client_quota.h"
 #include "session/access.h"
 #include "session/render_service.h"
+#include "session/screening_session.h"
 #include "session/session_hub.h"
 #include "session/session_runner.h"
 
@@ -58,8 +59,9 @@ class WebSocketSession final : public session::RenderClient,
   void doRead();
   void onRead(boost::beast::error_code ec, std::size_t bytes);
   void handleText(std::string text);
-  // bag.next and bag.decide: the store's work runs on the REST pool, the reply comes back on the strand.
-  void handleBagCommand(protocol::BagCommand command);
+  // bag.next and bag.decide, admitted by screening_: the store's work runs on the REST pool, the reply comes back
+  // on the strand.
+  void runBagCommand(session::ScreeningSession::Admission admitted);
   bool takeCommandToken(session::Clock::time_point now);
   void queueText(std::string text);
   void requestRender();
@@ -69,8 +71,7 @@ class WebSocketSession final : public session::RenderClient,
   void requestClose(boost::beast::websocket::close_code code, const std::string& reason);
   void armWake(session::Clock::time_point at);
   void armStats();
-  // While the session holds a bag, its lease is renewed every third of the lease time: an open session is a
-  // screener at work, however long they look without a command.
+  // While the session holds a bag, its lease is renewed (ScreeningSession::renewalInterval).
   void armLeaseRenewal();
   void abort(const char* why);
   void finish(boost::beast::error_code ec);
@@ -116,20 +117,9 @@ class WebSocketSession final : public session::RenderClient,
   std::uint64_t statsCommands_ = 0;
   double renderMsSum_ = 0.0;
   std::uint64_t framesRendered_ = 0;
-  // The bag this session took with bag.next, and its lease (touched on the strand only).
-  struct HeldBag {
-    std::int64_t id = 0;
-    std::string token;
-  };
-  std::optional<HeldBag> heldBag_;
-  bool bagCommandRunning_ = false;
-  // A bag command that came while view commands sent before it were queued or in a step not yet delivered: it
-  // runs once the step that holds them is delivered and nothing is queued any more (or after kMaxStepsDeferred
-  // steps), so that a decision never overtakes the commands sent before it.
-  static constexpr int kMaxStepsDeferred = 8;
-  std::optional<protocol::BagCommand> deferredBagCommand_;
-  std::uint64_t deferredUntilStep_ = 0;
-  int stepsSinceDeferred_ = 0;
+  // The bag this session holds, its lease and the order of its bag commands (touched on the strand only, but for
+  // the store's work on the REST pool).
+  session::ScreeningSession screening_;
   std::atomic<std::uint64_t> stepsStarted_{0};  // counted on the workers
   std::uint64_t stepsDelivered_ = 0;            // the newest step delivered (strand)
 };

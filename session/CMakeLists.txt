@@ -26,7 +26,8 @@ add_library(unveil_session STATIC
   screening_terms.cpp
   audit_writer.cpp
   screening_service.cpp
-  screening_replay.cpp)
+  screening_replay.cpp
+  screening_session.cpp)
 target_include_directories(unveil_session PUBLIC ${PROJECT_SOURCE_DIR})
 target_compile_definitions(unveil_session PRIVATE UNVEIL_VERSION="${PROJECT_VERSION}")
 target_link_libraries(unveil_session

@@ -1,0 +1,115 @@
+// A session's hold on a screening bag, without sockets: the bag it took and its lease, the lease kept alive while
+// the bag is held, and a bag command's place after the view commands sent before it.
+#pragma once
+
+#include <chrono>
+#include <cstdint>
+#include <optional>
+#include <string>
+#include <string_view>
+
+#include "protocol/screening_messages.h"
+#include "session/access.h"
+
+namespace unveil::session {
+
+class ScreeningService;
+
+// The bag a session holds and the lease that proves it.
+struct HeldBag {
+  std::int64_t id = 0;
+  std::string leaseToken;
+  bool operator==(const HeldBag&) const = default;
+};
+
+// Where a session's view commands stand when a bag command comes, as its transport counts its steps.
+struct ViewProgress {
+  bool inputQueued = false;          // view commands wait for the next step
+  std::uint64_t stepsStarted = 0;    // steps a render worker has begun
+  std::uint64_t stepsDelivered = 0;  // the newest step whose replies and frame reached the transport
+};
+
+// The one path of a decision by lease, for a session's bag.decide and for POST /api/v1/bags/{id}/decision.
+protocol::DecisionReply decideBag(ScreeningService& service, const Identity& caller, std::int64_t bagId,
+                                  const protocol::DecisionRequest& request);
+
+// Used by one transport thread at a time (a WebSocket session's strand), except execute() and renew(), which read
+// nothing that the other calls change and run on a pool thread while the store works.
+class ScreeningSession {
+ public:
+  // A bag command deferred behind view commands runs after at most this many delivered steps, even while view
+  // commands keep coming.
+  static constexpr int kMaxStepsDeferred = 8;
+
+  // `service` null: the server runs without a store, and every bag command is refused (store_unavailable).
+  ScreeningSession(ScreeningService* service, Identity identity);
+
+  // What becomes of a bag command that came now.
+  struct Admission {
+    enum class Kind {
+      kRun,       // execute() it now, on a pool thread
+      kDeferred,  // it waits for the steps that hold the view commands sent before it (stepDelivered)
+      kRefused,   // errorText is the reply
+    };
+    Kind kind = Kind::kRefused;
+    protocol::BagCommand command;   // kRun: a decision carries the held lease's token
+    std::int64_t bagId = 0;         // kRun: the bag held when it was admitted
+    std::string errorText;          // kRefused
+    bool stepWanted = false;        // kDeferred: view commands are queued; a step must run for them
+  };
+  // One bag command at a time: a second one while the first is deferred or running is refused (busy), so that a
+  // decision never overtakes the claim it belongs to. A decision needs a held bag (lease_lost).
+  Admission admit(protocol::BagCommand command, const ViewProgress& view);
+  // The step `step` was delivered: the deferred command, admitted, once the steps holding the view commands sent
+  // before it are delivered and nothing is queued any more (or kMaxStepsDeferred steps later).
+  std::optional<Admission> stepDelivered(std::uint64_t step, bool inputQueued);
+  // The transport could not start an admitted command (its pool is full): the error reply; nothing runs.
+  std::string refuseAdmitted(const Admission& admitted, std::string_view code, const std::string& message);
+
+  // What the store answered.
+  struct Outcome {
+    std::string replyText;
+    bool error = false;
+    std::optional<HeldBag> taken;  // bag.next gave a bag
+    bool released = false;         // the bag was decided and is no longer held
+  };
+  // The store's work of an admitted command (blocks; on a pool thread).
+  Outcome execute(const Admission& admitted) const;
+  // Back on the transport: the outcome says what is held now.
+  void complete(const Outcome& outcome);
+
+  const std::optional<HeldBag>& held() const { return held_; }
+  bool commandRunning() const { return running_; }
+  // While a bag is held its lease is renewed this often (a third of the lease time): an open session is a screener
+  // at work, however long they look without a command.
+  std::chrono::milliseconds renewalInterval() const;
+
+  // A renewal's answer: the lease is lost (taken back by the store: expired while it was away, released by a
+  // supervisor), with the error reply for the client; or it failed for another reason, kept for the log.
+  struct Renewal {
+    std::optional<std::string> lostText;
+    std::optional<std::string> failure;
+  };
+  // Renews `held`'s lease (blocks; on a pool thread).
+  Renewal renew(const HeldBag& held) const;
+  enum class AfterRenewal {
+    kRenewAgain,  // renew again after renewalInterval()
+    kLost,        // the bag is no longer held: send lostText
+    kNothing,     // what is held changed meanwhile; the command that changed it decides what follows
+  };
+  AfterRenewal completeRenewal(const HeldBag& renewed, const Renewal& renewal);
+
+ private:
+  Admission run(protocol::BagCommand command);
+  std::string errorText(std::string_view code, const std::string& message, std::uint64_t commandId) const;
+
+  ScreeningService* service_;
+  const Identity identity_;
+  std::optional<HeldBag> held_;
+  bool running_ = false;
+  std::optional<protocol::BagCommand> deferred_;
+  std::uint64_t deferredUntilStep_ = 0;
+  int stepsSinceDeferred_ = 0;
+};
+
+}  // namespace unveil::session

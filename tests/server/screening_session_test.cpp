@@ -1,0 +1,172 @@
+// A session's hold on a bag (session/screening_session.h) driven directly, without a socket: the order of a
+// decision after the view commands before it, one bag command at a time, lease renewal and its loss.
+#include <gtest/gtest.h>
+
+#include <chrono>
+#include <memory>
+
+#include <nlohmann/json.hpp>
+
+#include "protocol/screening_messages.h"
+#include "screening/screening_store.h"
+#include "server/server.h"
+#include "server_test_util.h"
+#include "session/screening_service.h"
+#include "session/screening_session.h"
+
+namespace unveil::server {
+namespace {
+
+using json = nlohmann::json;
+using session::ScreeningSession;
+using Kind = ScreeningSession::Admission::Kind;
+
+const session::Identity kAlice{"alice", session::Role::kScreener};
+
+protocol::BagCommand nextCommand(std::uint64_t id) {
+  return protocol::BagCommand{id, protocol::NextBagRequest{}};
+}
+
+protocol::BagCommand decideCommand(std::uint64_t id, screening::Verdict verdict) {
+  protocol::DecisionRequest decision;
+  decision.verdict = verdict;
+  return protocol::BagCommand{id, decision};
+}
+
+class ScreeningSessionTest : public ::testing::Test {
+ protected:
+  ScreeningSessionTest() : dir_("screening-session") {
+    ServerConfig c = testing::smallServerConfig();
+    c.demoSize = 0;
+    c.screening.storeSpec = "sqlite:" + (dir_.path() / "state" / "screening.db").string();
+    c.screening.uploadDir = dir_.path() / "state" / "bags";
+    c.screening.inboxPoll = std::chrono::hours(1);
+    c.screening.sweepInterval = std::chrono::hours(1);
+    server_ = std::make_unique<Server>(std::move(c));
+    server_->start();
+  }
+  session::ScreeningService& service() { return *server_->screening(); }
+  void upload(int bags) {
+    for (int i = 0; i < bags; ++i) {
+      service().uploadBag(testing::makeNrrdBytes(8), "nrrd", screening::BagMetadata{}, session::anonymousIdentity());
+    }
+  }
+  // Admits and runs a command at once, as the transport does on an idle session.
+  ScreeningSession::Outcome runNow(ScreeningSession& session, protocol::BagCommand command) {
+    ScreeningSession::Admission admitted = session.admit(std::move(command), session::ViewProgress{});
+    EXPECT_EQ(admitted.kind, Kind::kRun) << admitted.errorText;
+    ScreeningSession::Outcome outcome = session.execute(admitted);
+    session.complete(outcome);
+    return outcome;
+  }
+
+  testing::TempDir dir_;
+  std::unique_ptr<Server> server_;
+};
+
+TEST_F(ScreeningSessionTest, ADecisionWaitsForTheStepHoldingTheViewCommandsSentBeforeIt) {
+  upload(2);
+  ScreeningSession session(&service(), kAlice);
+  const ScreeningSession::Outcome taken = runNow(session, nextCommand(1));
+  ASSERT_FALSE(taken.error) << taken.replyText;
+  ASSERT_TRUE(session.held());
+  const json bagReply = json::parse(taken.replyText);
+  EXPECT_EQ(bagReply["type"], "bag");
+  EXPECT_EQ(bagReply["id"], 1);
+  EXPECT_EQ(bagReply["bag"]["id"], session.held()->id);
+  EXPECT_FALSE(bagReply.contains("lease")) << "the lease's token stays in the session";
+
+  // View commands are queued and three steps have started, all delivered: the decision waits for step 4.
+  ScreeningSession::Admission deferred =
+      session.admit(decideCommand(2, screening::Verdict::kClear), session::ViewProgress{true, 3, 3});
+  ASSERT_EQ(deferred.kind, Kind::kDeferred);
+  EXPECT_TRUE(deferred.stepWanted);
+  // Anything else meanwhile is refused: one bag command at a time.
+  const ScreeningSession::Admission second = session.admit(nextCommand(3), session::ViewProgress{});
+  ASSERT_EQ(second.kind, Kind::kRefused);
+  EXPECT_EQ(json::parse(second.errorText)["code"], "busy");
+  EXPECT_FALSE(session.stepDelivered(3, false)) << "step 3 did not hold the queued commands";
+  auto admitted = session.stepDelivered(4, false);
+  ASSERT_TRUE(admitted);
+  ASSERT_EQ(admitted->kind, Kind::kRun);
+  EXPECT_EQ(admitted->bagId, session.held()->id);
+  EXPECT_EQ(std::get<protocol::DecisionRequest>(admitted->command.body).leaseToken, session.held()->leaseToken);
+
+  const std::int64_t bagId = session.held()->id;
+  const ScreeningSession::Outcome decided = session.execute(*admitted);
+  session.complete(decided);
+  ASSERT_FALSE(decided.error) << decided.replyText;
+  EXPECT_TRUE(decided.released);
+  EXPECT_FALSE(session.held());
+  const json decidedReply = json::parse(decided.replyText);
+  EXPECT_EQ(decidedReply["type"], "decided");
+  EXPECT_EQ(decidedReply["id"], 2);
+  EXPECT_EQ(decidedReply["decision"]["verdict"], "clear");
+  EXPECT_EQ(service().store().getBag(bagId)->status, screening::BagStatus::kDecided);
+}
+
+TEST_F(ScreeningSessionTest, ADeferredDecisionRunsAfterTheBoundEvenWhileViewCommandsKeepComing) {
+  upload(1);
+  ScreeningSession session(&service(), kAlice);
+  ASSERT_FALSE(runNow(session, nextCommand(1)).error);
+  ASSERT_EQ(session.admit(decideCommand(2, screening::Verdict::kClear), session::ViewProgress{false, 5, 4}).kind,
+            Kind::kDeferred);
+  // The step under way (5) holds the commands taken before it; after it, input keeps being queued.
+  for (int n = 1; n < ScreeningSession::kMaxStepsDeferred; ++n) {
+    EXPECT_FALSE(session.stepDelivered(4 + n, true)) << "released after " << n << " steps";
+  }
+  const auto admitted = session.stepDelivered(4 + ScreeningSession::kMaxStepsDeferred, true);
+  ASSERT_TRUE(admitted);
+  EXPECT_EQ(admitted->kind, Kind::kRun);
+}
+
+TEST_F(ScreeningSessionTest, ADecisionWithoutAHeldBagOrAStoreIsRefusedAndAFullPoolFreesTheSession) {
+  upload(1);
+  ScreeningSession session(&service(), kAlice);
+  const ScreeningSession::Admission noBag =
+      session.admit(decideCommand(1, screening::Verdict::kClear), session::ViewProgress{});
+  ASSERT_EQ(noBag.kind, Kind::kRefused);
+  EXPECT_EQ(json::parse(noBag.errorText)["code"], "lease_lost");
+
+  ScreeningSession withoutStore(nullptr, kAlice);
+  const ScreeningSession::Admission noStore = withoutStore.admit(nextCommand(2), session::ViewProgress{});
+  ASSERT_EQ(noStore.kind, Kind::kRefused);
+  EXPECT_EQ(json::parse(noStore.errorText)["code"], "store_unavailable");
+
+  // An admitted command the transport cannot start leaves the session free for the next one.
+  const ScreeningSession::Admission admitted = session.admit(nextCommand(3), session::ViewProgress{});
+  ASSERT_EQ(admitted.kind, Kind::kRun);
+  EXPECT_TRUE(session.commandRunning());
+  EXPECT_EQ(json::parse(session.refuseAdmitted(admitted, "busy", "full"))["id"], 3);
+  EXPECT_FALSE(session.commandRunning());
+  EXPECT_EQ(session.admit(nextCommand(4), session::ViewProgress{}).kind, Kind::kRun);
+}
+
+TEST_F(ScreeningSessionTest, RenewalKeepsTheBagUntilTheStoreTakesItBack) {
+  upload(1);
+  ScreeningSession session(&service(), kAlice);
+  ASSERT_FALSE(runNow(session, nextCommand(1)).error);
+  const session::HeldBag held = *session.held();
+  EXPECT_EQ(session.renewalInterval(), std::chrono::milliseconds(service().settings().leaseMs / 3));
+
+  const ScreeningSession::Renewal kept = session.renew(held);
+  EXPECT_FALSE(kept.lostText);
+  EXPECT_FALSE(kept.failure);
+  EXPECT_EQ(session.completeRenewal(held, kept), ScreeningSession::AfterRenewal::kRenewAgain);
+  ASSERT_TRUE(session.held());
+
+  // The store gives the bag back to the queue (as a supervisor's release does): the next renewal loses it.
+  service().store().release(held.id, session::storeActor(kAlice), held.leaseToken,
+                           std::chrono::duration_cast<std::chrono::milliseconds>(
+                               std::chrono::system_clock::now().time_since_epoch()).count());
+  const ScreeningSession::Renewal lost = session.renew(held);
+  ASSERT_TRUE(lost.lostText);
+  EXPECT_EQ(json::parse(*lost.lostText)["type"], "error");
+  EXPECT_EQ(session.completeRenewal(held, lost), ScreeningSession::AfterRenewal::kLost);
+  EXPECT_FALSE(session.held());
+  // An answer about a bag no longer held changes nothing.
+  EXPECT_EQ(session.completeRenewal(held, kept), ScreeningSession::AfterRenewal::kNothing);
+}
+
+}  // namespace
+}  // namespace unveil::server
