@@ -15,6 +15,7 @@
 #include "server/openapi.h"
 #include "server/router.h"
 #include "session/screening_service.h"
+#include "session/screening_session.h"
 
 namespace unveil::server {
 
@@ -279,7 +280,7 @@ HttpResponse postDecision(const RouteCall& call) {
   requireJson(call.request);
   const screening::BagId id = readId(call.param, "id", INT64_MAX);
   const auto request = protocol::parseDecisionRequest(parseBody(call), true);
-  return ok(call, protocol::toJson(screening(call).decide(id, *call.caller.identity, request)));
+  return ok(call, protocol::toJson(session::decideBag(screening(call), *call.caller.identity, id, request)));
 }
 
 HttpResponse postLease(const RouteCall& call) {
