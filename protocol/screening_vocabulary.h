@@ -1,6 +1,7 @@
 // The words and bounds of screening, defined once: verdicts, mark labels, bag sources and statuses with their
-// spellings, and the limits of a decision and a lease. The wire (PROTOCOL.md section 6), the store (screening/,
-// which keeps these spellings in its tables) and the OpenAPI document all read them here. Header only, no JSON.
+// spellings, and the limits of a decision, a lease and a listing's page. The wire (PROTOCOL.md section 6), the store
+// (screening/, which keeps these spellings in its tables) and the OpenAPI document all read them here. Header only,
+// no JSON.
 #pragma once
 
 #include <array>
@@ -47,6 +48,10 @@ inline constexpr std::int64_t kMinLeaseS = 1;
 inline constexpr std::int64_t kMaxLeaseS = 60 * 60;
 inline constexpr std::int64_t kMinLeaseMs = kMinLeaseS * 1000;
 inline constexpr std::int64_t kMaxLeaseMs = kMaxLeaseS * 1000;
+// Listings (bags, audit records) return at most this many rows a page (`limit`); callers page on with the returned
+// cursor.
+inline constexpr int kMaxPageLimit = 1000;
+inline constexpr int kDefaultPageLimit = 100;
 
 namespace vocabulary_detail {
 

@@ -1,6 +1,7 @@
 # The screening store: bags, leases, decisions and the chained audit trail. No sockets, no Beast, no CUDA, no
 # renderer: SQLite, libpq, libcrypto (SHA-256, random tokens) and nlohmann_json, and of protocol/ only the words and
-# bounds of screening it stores as the wire states them (protocol/screening_vocabulary.h, a header).
+# bounds of screening it stores as the wire states them (protocol/screening_vocabulary.h) and UTC time text
+# (protocol/utc_time.h).
 find_package(SQLite3 REQUIRED)
 find_package(PostgreSQL REQUIRED)
 find_package(OpenSSL REQUIRED COMPONENTS Crypto)

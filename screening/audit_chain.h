@@ -1,4 +1,4 @@
-// The audit chain's canonical record form and hash, JSON-lines export, and UTC time text.
+// The audit chain's canonical record form and hash, JSON-lines export, and UTC time text (from protocol/).
 #pragma once
 
 #include <cstdint>
@@ -7,6 +7,7 @@
 #include <string>
 #include <string_view>
 
+#include "protocol/utc_time.h"
 #include "screening/screening_store.h"
 #include "screening/types.h"
 
@@ -43,10 +44,8 @@ std::string auditRecordJsonLine(const AuditRecord& record);
 // the store; returns how many.
 std::int64_t exportAuditJsonLines(ScreeningStore& store, AuditFilter filter, std::ostream& out);
 
-// "2026-12-14T09:30:00.125Z".
-std::string formatUtcMs(TimeMs timeMs);
-// The UTC times people type: "2026-12-14", "2026-12-14T09:30:00Z", "2026-12-14T09:30:00.250Z", or milliseconds since
-// 1970; nullopt for anything else (or beyond kMaxTimeMs).
-std::optional<TimeMs> parseUtcMs(std::string_view text);
+// UTC time text, as the wire writes and reads it (protocol/utc_time.h).
+using protocol::formatUtcMs;
+using protocol::parseUtcMs;
 
 }  // namespace unveil::screening

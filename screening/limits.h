@@ -6,6 +6,7 @@
 #include <cstdint>
 
 #include "protocol/screening_vocabulary.h"
+#include "protocol/utc_time.h"
 
 namespace unveil::screening {
 
@@ -40,15 +41,15 @@ using protocol::kLeaseTokenBytes;
 using protocol::kMaxLeaseMs;
 using protocol::kMinLeaseMs;
 
-// Listings return at most this many rows a page; callers page on with the returned cursor.
-inline constexpr int kMaxPageLimit = 1000;
-inline constexpr int kDefaultPageLimit = 100;
+// Rows a listing returns a page, as the wire states them (protocol/screening_vocabulary.h).
+using protocol::kDefaultPageLimit;
+using protocol::kMaxPageLimit;
 // A bag's history lists at most this many audit records (renewals dominate a long session).
 inline constexpr int kMaxHistoryAuditRecords = 1000;
 // Expired leases returned to the queue in one transaction; the rest go in the next sweep or claim.
 inline constexpr int kMaxLeasesSweptPerCall = 256;
 
-// Times are UTC milliseconds since 1970; the year 9999 bounds them so that every time prints as ISO 8601.
-inline constexpr std::int64_t kMaxTimeMs = 253'402'300'799'999;
+// Times are UTC milliseconds since 1970, up to the year 9999 (protocol/utc_time.h).
+using protocol::kMaxTimeMs;
 
 }  // namespace unveil::screening

@@ -10,8 +10,7 @@
 #include "protocol/rest_messages.h"
 #include "protocol/screening_messages.h"
 #include "protocol/session_messages.h"
-#include "screening/audit_chain.h"
-#include "screening/limits.h"
+#include "protocol/utc_time.h"
 #include "server/openapi.h"
 #include "server/router.h"
 #include "session/screening_service.h"
@@ -197,7 +196,7 @@ std::optional<std::int64_t> integerQuery(const RouteCall& call, std::string_view
 std::optional<screening::TimeMs> timeQuery(const RouteCall& call, std::string_view name) {
   const auto text = queryParameter(call.query, name);
   if (!text) return std::nullopt;
-  const auto ms = screening::parseUtcMs(*text);
+  const auto ms = protocol::parseUtcMs(*text);
   if (!ms) {
     throw ApiError(400, ec::kInvalidField,
                    std::string(name) + " must be a UTC time (2026-12-14, 2026-12-14T09:30:00Z, " +
@@ -208,7 +207,7 @@ std::optional<screening::TimeMs> timeQuery(const RouteCall& call, std::string_vi
 }
 
 int limitQuery(const RouteCall& call) {
-  return static_cast<int>(integerQuery(call, "limit", screening::kMaxPageLimit).value_or(screening::kDefaultPageLimit));
+  return static_cast<int>(integerQuery(call, "limit", protocol::kMaxPageLimit).value_or(protocol::kDefaultPageLimit));
 }
 
 // An optional JSON body: empty means {}.
@@ -490,7 +489,9 @@ json describeGetBags() {
           {"parameters",
            json::array({queryDescription("status", enumSchema(protocol::kBagStatusNames), "only bags of this status"),
                         queryDescription("after", {{"type", "integer"}}, "page on after this bag id"),
-                        queryDescription("limit", {{"type", "integer"}, {"minimum", 1}, {"maximum", 1000}}, "bags a page")})},
+                        queryDescription("limit",
+                                         {{"type", "integer"}, {"minimum", 1}, {"maximum", protocol::kMaxPageLimit}},
+                                         "bags a page")})},
           {"responses",
            {{"200", jsonOk("Queues and bags",
                            {{"type", "object"},
@@ -608,7 +609,9 @@ json describeAudit() {
                         queryDescription("from", {{"type", "string"}}, "at or after this UTC time (ISO 8601 or ms)"),
                         queryDescription("to", {{"type", "string"}}, "before this UTC time"),
                         queryDescription("after", {{"type", "integer"}}, "page on after this seq"),
-                        queryDescription("limit", {{"type", "integer"}, {"minimum", 1}, {"maximum", 1000}}, "records a page")})},
+                        queryDescription("limit",
+                                         {{"type", "integer"}, {"minimum", 1}, {"maximum", protocol::kMaxPageLimit}},
+                                         "records a page")})},
           {"responses",
            {{"200", jsonOk("Records",
                            {{"type", "object"},

@@ -14,10 +14,7 @@
 #include <boost/asio/thread_pool.hpp>
 #include <spdlog/spdlog.h>
 
-#include "render/backend.h"
-#include "render/demo/demo_bag.h"
 #include "protocol/text_escape.h"
-#include "render/io/decode_process.h"
 #include "server/listener.h"
 #include "server/router.h"
 #include "server/server_context.h"
@@ -26,6 +23,7 @@
 #include "session/render_service.h"
 #include "session/screening_service.h"
 #include "session/services.h"
+#include "session/volume_setup.h"
 
 namespace unveil::server {
 
@@ -180,14 +178,9 @@ void Server::start() {
   } else {
     spdlog::info("JPEG encoder: {}", encoder);
   }
-  decodeCancellation_ = std::make_shared<DecodeCancellation>();
-  config_.limits.decode.cancellation = decodeCancellation_;
+  cancelDecodes_ = session::shareDecodeCancellation(config_.limits);
   services_ = std::make_unique<session::Services>(limits, config_.dataDir, volumes_, *render_, metrics_, *sessions_);
-  if (config_.demoSize > 0) {
-    Volume demo = makeDemoBag(config_.demoSize);
-    if (demo.name.empty()) demo.name = "demo bag";
-    services_->registerVolume("demo-bag", std::move(demo), false);
-  }
+  session::registerDemoBag(*services_, config_.demoSize);
   if (!config_.dataDir.empty()) {
     const int added = services_->loadDirectory(config_.dataDir);
     spdlog::info("data directory {}: {} volume(s)", config_.dataDir.string(), added);
@@ -243,7 +236,7 @@ void Server::stop() {
   // At once: no scan is taken or loaded ahead any more, and a decode in progress (a 2 GiB scan takes half a
   // minute) is killed rather than waited for; the bags it was for stay as they were.
   if (screening_) screening_->stopIntake();
-  if (decodeCancellation_) decodeCancellation_->cancel();
+  if (cancelDecodes_) cancelDecodes_();
   if (io_) {
     // A start that failed (the port was taken) leaves no listener.
     if (io_->listener) io_->listener->stop();

@@ -2,6 +2,7 @@
 #pragma once
 
 #include <cstdint>
+#include <functional>
 #include <memory>
 #include <string>
 #include <thread>
@@ -13,10 +14,6 @@
 #include "session/metrics.h"
 #include "session/session_hub.h"
 #include "session/volume_registry.h"
-
-namespace unveil {
-class DecodeCancellation;
-}
 
 namespace unveil::session {
 class RenderService;
@@ -77,8 +74,8 @@ class Server {
   std::uint16_t port_ = 0;
   bool started_ = false;
   bool stopped_ = false;
-  // Every decode of this server (its limits' DecodeSettings), cancelled by stop().
-  std::shared_ptr<DecodeCancellation> decodeCancellation_;
+  // Cancels every decode of this server (those its limits start), called by stop().
+  std::function<void()> cancelDecodes_;
 };
 
 }  // namespace unveil::server

@@ -18,6 +18,7 @@ add_library(unveil_session STATIC
   session_runner.cpp
   volume_registry.cpp
   backend_selection.cpp
+  volume_setup.cpp
   session_hub.cpp
   metrics.cpp
   access.cpp
