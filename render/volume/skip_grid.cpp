@@ -7,8 +7,6 @@
 #include <stdexcept>
 #include <type_traits>
 
-#include "render/view/transfer_function_points.h"
-
 namespace unveil {
 
 namespace {
