@@ -1,5 +1,5 @@
-// REST services: volume listing and loading (confined to the data directory, decoded in a child process), one-off renders and picks that
-// take their turn on the render workers, health and metrics.
+// REST services: volume listing and loading (confined to the data directory, decoded in a child process), one-off
+// renders through the frame pipeline and picks that take their turn on the render workers, health and metrics.
 #include "session/services.h"
 
 #include <unistd.h>
@@ -17,7 +17,7 @@
 #include "render/frame.h"
 #include "render/io/decode_process.h"
 #include "render/io/volume_loader.h"
-#include "render/work_estimate.h"
+#include "session/frame_pipeline.h"
 #include "session/lens_select.h"
 #include "session/view_conversion.h"
 
@@ -66,6 +66,46 @@ class TempFile {
 
  private:
   fs::path path_;
+};
+
+// A REST render's steps through the frame pipeline: each (its preparation, the whole frame or one band) is a bulk
+// turn on a worker, so that waiting session frames go first; between them the caller is checked.
+class RestFrameSteps final : public FrameSteps {
+ public:
+  RestFrameSteps(RenderService& render, Metrics& metrics, const VolumeHandle& volume, const CallContext& call,
+                 RenderControl& control, std::chrono::milliseconds deadline)
+      : render_(render), metrics_(metrics), volume_(volume), call_(call), control_(control), deadline_(deadline) {}
+
+  void run(const std::function<void(FrameTools&)>& step) override {
+    render_.runNow([&](WorkerContext& context) {
+      if (volume_->removed) throw ApiError(404, ec::kUnknownVolume, "the volume was deleted", "volume");
+      step(context);
+    }, &volume_->loaded, RenderPriority::kBulk);
+  }
+  // Stops the render between its steps when its client went or its deadline passed (inside a band, the backend
+  // stops at its next tile or launch slice).
+  void checkpoint() override {
+    if (call_.clientGone && call_.clientGone()) control_.cancel();
+    switch (control_.stopReason()) {
+      case RenderStop::kNone: return;
+      case RenderStop::kCancelled:
+        metrics_.rendersStopped++;
+        throw ApiError(499, ec::kCancelled, "the client closed the connection");
+      case RenderStop::kDeadline:
+        metrics_.rendersStopped++;
+        throw ApiError(503, ec::kDeadlineExceeded,
+                       "the render passed its deadline of " + std::to_string(deadline_.count()) + " ms");
+    }
+  }
+  void bandRendered() override { metrics_.restBands++; }
+
+ private:
+  RenderService& render_;
+  Metrics& metrics_;
+  const VolumeHandle& volume_;
+  const CallContext& call_;
+  RenderControl& control_;
+  std::chrono::milliseconds deadline_;
 };
 
 }  // namespace
@@ -402,71 +442,23 @@ EncodedImage Services::render(const protocol::RenderRequest& request, const Call
   BusyGuard guard(*this);
   const VolumeHandle volume = requireVolume(request.volume, call);
   const RenderView view = toRender(request.view);
-  const FrameBudget& budget = limits_.restRender;
+  FrameOptions options;
+  options.format = toRender(request.format);
+  options.jpegQuality = request.jpegQuality;
+  options.budget = limits_.restRender;
+  options.bandSamples = std::max<std::uint64_t>(limits_.restBandSamples, 1);
   RenderControl control;
-  if (budget.deadline.count() > 0) control.deadline = std::chrono::steady_clock::now() + budget.deadline;
-  // Stops the render between bands, and inside a band at its next tile or launch slice.
-  auto checkCaller = [&] {
-    if (call.clientGone && call.clientGone()) control.cancel();
-    switch (control.stopReason()) {
-      case RenderStop::kNone: return;
-      case RenderStop::kCancelled:
-        metrics_.rendersStopped++;
-        throw ApiError(499, ec::kCancelled, "the client closed the connection");
-      case RenderStop::kDeadline:
-        metrics_.rendersStopped++;
-        throw ApiError(503, ec::kDeadlineExceeded, "the render passed its deadline of " +
-                                                       std::to_string(budget.deadline.count()) + " ms");
-    }
-  };
-  auto onWorker = [&](auto fn) {
-    checkCaller();
-    return render_.runNow([&](WorkerContext& context) {
-      if (volume->removed) throw ApiError(404, ec::kUnknownVolume, "the volume was deleted", "volume");
-      return fn(context);
-    }, &volume->loaded, RenderPriority::kBulk);
-  };
+  RestFrameSteps steps(render_, metrics_, volume, call, control, options.budget.deadline);
   EncodedImage image;
   try {
-    struct Plan {
-      PreparedFrame frame;
-      std::vector<RowBand> bands;
-    };
-    // Preparing resolves an automatic lens (a bounded search): a turn of its own.
-    const Plan plan = onWorker([&](WorkerContext&) {
-      Plan p{prepareFrame(volume->loaded.volume, &volume->loaded.ranges, view), {}};
-      const RenderWork work = estimateRenderWork(p.frame, volume->loaded.volume);
-      if (budget.maxSamples != 0 && work.samples > budget.maxSamples) {
-        metrics_.rendersRefused++;
-        throw ApiError(422, ec::kTooMuchWork,
-                       "the render would take up to " + std::to_string(work.samples) + " samples, more than the " +
-                           std::to_string(budget.maxSamples) + " a render may take: make it smaller, or the step larger");
-      }
-      p.bands = splitRowsByWork(p.frame, volume->loaded.volume, RowBand{}, std::max<std::uint64_t>(limits_.restBandSamples, 1));
-      return p;
-    });
-    JpegSettings settings;
-    settings.quality = request.jpegQuality;
-    if (plan.bands.size() <= 1) {
-      image = onWorker([&](WorkerContext& context) {
-        return renderEncoded(context.backend, volume->loaded, plan.frame, toRender(request.format), settings,
-                             context.jpeg, context.scratch, control);
-      });
-    } else {
-      ImageRgba8 pixels(plan.frame.params.camera.width, plan.frame.params.camera.height);
-      RenderStats stats;
-      for (const RowBand& band : plan.bands) {
-        stats += onWorker([&](WorkerContext& context) {
-          return context.backend.renderRows(volume->loaded, plan.frame, band, pixels, control);
-        });
-        metrics_.restBands++;
-      }
-      checkCaller();
-      JpegEncoder encoder;
-      image = encodeOnHost(pixels, toRender(request.format), settings, encoder, stats);
-    }
+    image = renderFrame(steps, volume->loaded, view, options, control).image;
+  } catch (const FrameWorkError& e) {
+    metrics_.rendersRefused++;
+    throw ApiError(422, ec::kTooMuchWork,
+                   "the render would take up to " + std::to_string(e.samples()) + " samples, more than the " +
+                       std::to_string(e.maxSamples()) + " a render may take: make it smaller, or the step larger");
   } catch (const RenderCancelled&) {
-    checkCaller();
+    steps.checkpoint();
     throw ApiError(503, ec::kBusy, "the render was stopped");
   } catch (const FrameError& e) {
     throw ApiError(400, ec::kRenderFailed, e.what());

@@ -41,9 +41,10 @@ class Services final : public ApiServices {
   nlohmann::json uploadVolume(std::string_view bytes, const std::string& format,
                               const std::optional<std::string>& id) override;
   void deleteVolume(const std::string& id) override;
-  // Prepared on a worker, refused beyond limits().restRender.maxSamples, then rendered band by band (bands of at
-  // most limits().restBandSamples, each a bulk turn on a worker, so that waiting session frames go first) and
-  // encoded on the calling thread; stopped at its deadline or when the client goes.
+  // Through the frame pipeline (session/frame_pipeline.h): prepared on a worker, refused beyond
+  // limits().restRender.maxSamples, then rendered band by band (bands of at most limits().restBandSamples, each a
+  // bulk turn on a worker, so that waiting session frames go first) and encoded on the calling thread; stopped at
+  // its deadline or when the client goes.
   EncodedImage render(const protocol::RenderRequest& request, const CallContext& call) override;
   nlohmann::json pick(const protocol::PickRequest& request, const CallContext& call) override;
   std::string metricsText() override;

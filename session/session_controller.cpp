@@ -490,7 +490,7 @@ void SessionController::dropVolume(StepOutput& out) {
   sendState_ = false;
 }
 
-std::string SessionController::stateJson() const {
+protocol::StateMessage SessionController::stateMessage() const {
   protocol::StateMessage state;
   state.id = lastCommandId_;
   state.volume = volume_ ? volume_->id : std::string();
@@ -513,7 +513,7 @@ std::string SessionController::stateJson() const {
   state.lensRadiusRangePx = {clampLensRadiusPx(0.f, view_.width, view_.height),
                              clampLensRadiusPx(INFINITY, view_.width, view_.height)};
   state.quality = quality_;
-  return protocol::toJson(state).dump();
+  return state;
 }
 
 FramePlan SessionController::plan(bool interactive, Clock::time_point now) {
@@ -656,7 +656,8 @@ StepOutput SessionController::step(Clock::time_point now, const LensPathSolverFo
     }
   }
   if (sendState_) {
-    out.state = stateJson();
+    out.stateMessage = stateMessage();
+    out.state = protocol::toJson(*out.stateMessage).dump();
     sendState_ = false;
   }
 

@@ -41,6 +41,8 @@ struct FramePlan {
 struct StepOutput {
   std::vector<std::string> replies;  // text messages, in order
   std::optional<std::string> state;  // the state reply; a newer one may replace it while it waits to be sent
+  // What `state` was written from, typed: the audit trail of a bag takes its view from here.
+  std::optional<protocol::StateMessage> stateMessage;
   std::optional<FramePlan> frame;
   std::optional<Clock::time_point> wakeAt;  // call step() again then (animation frame, or the still frame)
   std::uint64_t commandErrors = 0;
@@ -154,7 +156,7 @@ class SessionController {
   void dropVolume(StepOutput& out);
   RenderView fullView(bool withLens) const;
   FramePlan plan(bool interactive, Clock::time_point now);
-  std::string stateJson() const;
+  protocol::StateMessage stateMessage() const;
 
   VolumeLookup lookup_;
   protocol::ProtocolLimits limits_;

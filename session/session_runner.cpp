@@ -18,15 +18,16 @@ namespace {
 // keeps its count and its last command.
 constexpr std::size_t kMaxCommandRecordBytes = 12 * 1024;
 
+// The commands a step applied and the view after them, as its state reply describes it (the typed state the
+// reply was written from).
 std::optional<SessionAuditNote> commandNote(const StepOutput& step) {
-  if (step.applied.empty() || !step.state) return std::nullopt;
-  const json state = json::parse(*step.state, nullptr, false);
-  if (!state.is_object() || !state.contains("volume") || !state["volume"].is_string()) return std::nullopt;
-  const auto bag = bagIdOfVolume(state["volume"].get<std::string>());
+  if (step.applied.empty() || !step.stateMessage) return std::nullopt;
+  const protocol::StateMessage& state = *step.stateMessage;
+  const auto bag = bagIdOfVolume(state.volume);
   if (!bag) return std::nullopt;
   json commands = json::array();
   for (const auto& command : step.applied) commands.push_back(protocol::toJson(command));
-  json payload{{"commands", commands}, {"lastCommandId", state["id"]}, {"view", state["view"]}};
+  json payload{{"commands", commands}, {"lastCommandId", state.id}, {"view", protocol::toJson(state.view)}};
   if (payload.dump().size() > kMaxCommandRecordBytes) {
     payload["commands"] = json::array({commands.back()});
     payload["coalesced"] = step.applied.size();
@@ -105,10 +106,12 @@ SessionDelivery SessionRunner::runOnWorker(WorkerContext& worker, RenderClient& 
                                                   {"width", plan.view.width},
                                                   {"height", plan.view.height},
                                                   {"jpegQuality", plan.jpegQuality},
-                                                  {"view", protocol::toJson(toProtocol(plan.view))},
+                                                  {"view", viewJson(plan.view)},
                                                   {"pixelSha256", frame.pixelSha256}}});
       }
       out.frame = std::move(frame.message);
+      out.frameVolume = plan.volume->id;
+      out.frameLensOpen = plan.view.lens.has_value();
       out.renderMs = frame.renderMs;
       metrics_.sessionFrames++;
       metrics_.renderMs.observe(frame.renderMs);

@@ -1,6 +1,7 @@
 // Field-by-field mapping between protocol descriptions (doubles, names) and renderer settings (floats, tables).
 #include "session/view_conversion.h"
 
+#include "protocol/view_json.h"
 #include "render/demo/demo_bag.h"
 
 namespace unveil::session {
@@ -127,6 +128,8 @@ protocol::ViewDescription toProtocol(const RenderView& v) {
   if (v.lens) out.lens = toProtocol(*v.lens);
   return out;
 }
+
+nlohmann::json viewJson(const RenderView& view) { return protocol::toJson(toProtocol(view)); }
 
 ImageFormat toRender(protocol::ImageFormat format) {
   return format == protocol::ImageFormat::kPng ? ImageFormat::kPng : ImageFormat::kJpeg;

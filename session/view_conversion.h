@@ -1,6 +1,8 @@
 // The one place where the wire's descriptions (protocol/) become the renderer's settings (render/) and back.
 #pragma once
 
+#include <nlohmann/json.hpp>
+
 #include "protocol/rest_messages.h"
 #include "protocol/session_messages.h"
 #include "protocol/view_description.h"
@@ -26,6 +28,9 @@ protocol::LensDescription toProtocol(const LensSettings& lens);
 protocol::LensPathState toProtocol(LensPathKind kind, const std::vector<Vec3f>& waypoints);
 // The lens is converted too when the view has one.
 protocol::ViewDescription toProtocol(const RenderView& view);
+// A renderer's view as the wire writes it (the view of a still frame's audit record): converted by toProtocol,
+// written by protocol/view_json.h.
+nlohmann::json viewJson(const RenderView& view);
 
 // The wire's doubles as the renderer's floats.
 inline float toRender(double v) { return static_cast<float>(v); }
