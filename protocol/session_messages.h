@@ -142,16 +142,16 @@ struct QualitySettings {
 };
 
 // Named quality settings a client picks by its link (PROTOCOL.md 5.2, `quality`). "full" is the defaults;
-// "slow-link" keeps a 1280x720 session at 30 frames/s within a few Mbit/s while the input moves (a 0.4 scale,
-// 0.64 of full's interactive pixels, at JPEG quality 40: about 60 % of full's interactive bytes,
-// bench/RESULTS.md "Bandwidth"), and its still frame is full's.
+// "slow-link" keeps a 1280x720 session at 30 frames/s well under 4 Mbit/s while the input moves (a 0.35 scale,
+// half of full's interactive pixels, at JPEG quality 35: about half of full's interactive bytes, bench/RESULTS.md
+// "Bandwidth"), and its still frame is full's.
 struct QualityPreset {
   std::string_view name;
   QualitySettings settings;
 };
 inline constexpr std::array<QualityPreset, 2> kQualityPresets{{
     {"full", QualitySettings{}},
-    {"slow-link", QualitySettings{40, 0.4, QualitySettings::kDefaultStillJpegQuality}},
+    {"slow-link", QualitySettings{35, 0.35, QualitySettings::kDefaultStillJpegQuality}},
 }};
 // What a state reports for settings that are no preset's.
 inline constexpr std::string_view kCustomQuality = "custom";
