@@ -39,13 +39,21 @@ struct Settings {
   // When set, client i sends `X-Forwarded-User: <userPrefix>-<i>` (a server run with --auth proxy trusting
   // loopback believes it): screeners are distinct users, each holding its own bag.
   std::string userPrefix;
+  // Session mode: a quality preset (PROTOCOL.md 5.2) each session sets after it opens; empty: the server's defaults.
+  std::string quality;
+  // Session mode: after every this many commands the script pauses for kPauseSeconds, long enough for the
+  // server's still frame (150 ms after the last input) to follow; 0: no pauses.
+  static constexpr double kPauseSeconds = 0.5;
+  int pauseEvery = 0;
 };
 
 // What one client saw.
 struct ClientResult {
   std::uint64_t frames = 0;
   std::uint64_t stillFrames = 0;
-  std::uint64_t bytes = 0;
+  std::uint64_t bytes = 0;        // every frame message, header included
+  std::uint64_t stillBytes = 0;   // of those, the still frames'
+  std::uint64_t maxInteractiveBytes = 0;
   std::uint64_t commands = 0;
   std::uint64_t errors = 0;            // error replies, failed requests, broken connections
   std::map<std::string, std::uint64_t> errorCodes;  // error replies by code, HTTP failures by status

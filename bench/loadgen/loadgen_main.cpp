@@ -13,6 +13,7 @@
 #include <boost/asio/ip/tcp.hpp>
 
 #include "bench/loadgen/loadgen.h"
+#include "protocol/session_messages.h"
 
 namespace {
 
@@ -41,6 +42,10 @@ Drives a running `unveil serve` on this machine and reports what clients see.
   --volume ID           volume to open (default demo-bag; screening opens each bag's)
   --bag-seconds S       screening: seconds on a bag before clearing it, 0.1..600 (default 5)
   --user-prefix NAME    client i sends X-Forwarded-User: NAME-i (for a server with --auth proxy trusting loopback)
+  --quality PRESET      session mode: each session sets this quality preset after it opens (full, slow-link;
+                        PROTOCOL.md 5.2); default: the server's defaults
+  --pause-every N       session mode: after every N commands, a pause of 0.5 s, so that a still frame follows
+                        (0: none, the default)
   --threads N           client I/O threads (default 2)
   --out FILE            also write the results as JSON to FILE
 )";
@@ -116,6 +121,11 @@ int main(int argc, char** argv) {
         settings.bagSeconds = number(arg, value, 0.1, 600);
       } else if (arg == "--user-prefix") {
         settings.userPrefix = value;
+      } else if (arg == "--quality") {
+        if (!unveil::protocol::qualityPreset(value)) throw std::invalid_argument("--quality must be full or slow-link");
+        settings.quality = value;
+      } else if (arg == "--pause-every") {
+        settings.pauseEvery = static_cast<int>(number(arg, value, 0, 1000000));
       } else if (arg == "--out") {
         out = value;
       } else {
@@ -124,6 +134,9 @@ int main(int argc, char** argv) {
     }
     if (settings.script != "cycle" && settings.mode != "session") {
       throw std::invalid_argument("--script is for session mode");
+    }
+    if ((!settings.quality.empty() || settings.pauseEvery > 0) && settings.mode != "session") {
+      throw std::invalid_argument("--quality and --pause-every are for session mode");
     }
     if (settings.stalledClients > 0 && settings.mode != "session") {
       throw std::invalid_argument("--stalled is for session mode");
@@ -154,6 +167,13 @@ int main(int argc, char** argv) {
     std::printf("  %s latency ms: p50 %.1f  p95 %.1f  p99 %.1f  (%zu samples)\n",
                 settings.mode != "rest" ? "command-to-frame" : "request", latency["p50"].get<double>(),
                 latency["p95"].get<double>(), latency["p99"].get<double>(), latency["samples"].get<std::size_t>());
+    if (settings.mode != "rest") {
+      std::printf("  %.2f Mbit/s; %llu interactive frames, %.1f KiB each (at most %.1f KiB), %llu still, %.1f KiB each\n",
+                  total["megabitsPerSecond"].get<double>(), total["interactiveFrames"].get<unsigned long long>(),
+                  total["interactiveBytesPerFrame"].get<double>() / 1024.0,
+                  static_cast<double>(total["interactiveBytesMax"].get<unsigned long long>()) / 1024.0,
+                  total["stillFrames"].get<unsigned long long>(), total["stillBytesPerFrame"].get<double>() / 1024.0);
+    }
     std::printf("  %.1f KiB/s, %llu commands, %llu errors\n", total["bytesPerSecond"].get<double>() / 1024.0,
                 total["commands"].get<unsigned long long>(), total["errors"].get<unsigned long long>());
     for (const auto& [code, count] : total["errorCodes"].items()) {

@@ -151,7 +151,12 @@ class LoadSession : public std::enable_shared_from_this<LoadSession> {
     }
     ++result.frames;
     result.bytes += bytes;
-    if (header.flags & protocol::FrameHeader::kStill) ++result.stillFrames;
+    if (header.flags & protocol::FrameHeader::kStill) {
+      ++result.stillFrames;
+      result.stillBytes += bytes;
+    } else {
+      result.maxInteractiveBytes = std::max<std::uint64_t>(result.maxInteractiveBytes, bytes);
+    }
     // Every command up to the frame's last-command id is shown by it for the first time.
     for (auto it = sentAt_.begin(); it != sentAt_.end() && it->first <= header.lastCommandId;) {
       result.latenciesMs.push_back(std::chrono::duration<double, std::milli>(now - it->second).count());
@@ -177,6 +182,7 @@ class LoadSession : public std::enable_shared_from_this<LoadSession> {
       if (screening()) return takeBag();
       send(json{{"type", "open"}, {"id", nextId_++}, {"volume", settings_.volume}, {"width", settings_.width},
                 {"height", settings_.height}});
+      if (!settings_.quality.empty()) send(json{{"type", "quality"}, {"id", nextId_++}, {"preset", settings_.quality}});
     } else if (type == "bag") {
       result.claimLatenciesMs.push_back(std::chrono::duration<double, std::milli>(Clock::now() - bagCommandAt_).count());
       if (j["bag"].is_null()) {
@@ -302,6 +308,11 @@ class LoadSession : public std::enable_shared_from_this<LoadSession> {
     }
     nextTickAt_ = (nextTickAt_ == Clock::time_point{} ? now : nextTickAt_) +
                   std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(1.0 / settings_.rateHz));
+    if (settings_.pauseEvery > 0 && result.commands > 0 && result.commands % settings_.pauseEvery == 0 &&
+        result.commands != pausedAfter_) {
+      pausedAfter_ = result.commands;
+      nextTickAt_ += std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(Settings::kPauseSeconds));
+    }
     timer_.expires_at(nextTickAt_);
     timer_.async_wait([self = shared_from_this()](beast::error_code e) {
       if (!e) self->tick();
@@ -347,6 +358,7 @@ class LoadSession : public std::enable_shared_from_this<LoadSession> {
   std::map<std::uint64_t, Clock::time_point> sentAt_;
   std::uint64_t nextId_ = 1;
   int tick_ = 0;
+  std::uint64_t pausedAfter_ = 0;  // the command count at the last pause
   double yawDegrees_ = 0.0;
   bool writing_ = false;
   bool started_ = false;

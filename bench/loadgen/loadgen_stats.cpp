@@ -19,7 +19,8 @@ double percentile(std::vector<double> values, double p) {
 json summarize(const Settings& settings, const std::vector<ClientResult>& results, double wallSeconds) {
   json perClient = json::array();
   std::vector<double> latencies;
-  std::uint64_t frames = 0, bytes = 0, errors = 0, commands = 0, still = 0, decisions = 0;
+  std::uint64_t frames = 0, bytes = 0, errors = 0, commands = 0, still = 0, decisions = 0, stillBytes = 0;
+  std::uint64_t maxInteractiveBytes = 0;
   std::vector<double> claims, decides, firstFrames;
   json errorCodes = json::object();
   std::uint64_t stalledConnections = 0, stalledCloses = 0, stalledCommands = 0;
@@ -37,6 +38,7 @@ json summarize(const Settings& settings, const std::vector<ClientResult>& result
                              {"framesPerSecond", seconds > 0 ? static_cast<double>(r.frames) / seconds : 0.0},
                              {"stillFrames", r.stillFrames},
                              {"bytes", r.bytes},
+                             {"stillBytes", r.stillBytes},
                              {"commands", r.commands},
                              {"errors", r.errors},
                              {"latencyP50Ms", percentile(r.latenciesMs, 50)},
@@ -49,6 +51,8 @@ json summarize(const Settings& settings, const std::vector<ClientResult>& result
     errors += r.errors;
     commands += r.commands;
     still += r.stillFrames;
+    stillBytes += r.stillBytes;
+    maxInteractiveBytes = std::max(maxInteractiveBytes, r.maxInteractiveBytes);
     decisions += r.decisions;
     claims.insert(claims.end(), r.claimLatenciesMs.begin(), r.claimLatenciesMs.end());
     decides.insert(decides.end(), r.decideLatenciesMs.begin(), r.decideLatenciesMs.end());
@@ -56,6 +60,10 @@ json summarize(const Settings& settings, const std::vector<ClientResult>& result
     for (const auto& [code, count] : r.errorCodes) errorCodes[code] = errorCodes.value(code, 0ull) + count;
   }
   const double n = static_cast<double>(std::max<std::size_t>(1, healthy));
+  const std::uint64_t interactive = frames - still;
+  const auto perFrame = [](std::uint64_t total, std::uint64_t count) {
+    return count > 0 ? static_cast<double>(total) / static_cast<double>(count) : 0.0;
+  };
   json out{{"mode", settings.mode},
               {"clients", settings.clients},
               {"durationSeconds", wallSeconds},
@@ -65,12 +73,19 @@ json summarize(const Settings& settings, const std::vector<ClientResult>& result
               {"volume", settings.volume},
               {"script", settings.mode == "session" ? json(settings.script) : json(nullptr)},
               {"lensTarget", settings.mode == "session" ? json(settings.lensTarget) : json(nullptr)},
+              {"quality", settings.quality.empty() ? json(nullptr) : json(settings.quality)},
+              {"pauseEvery", settings.pauseEvery},
               {"total",
                {{"frames", frames},
                 {"framesPerSecond", static_cast<double>(frames) / wallSeconds},
                 {"framesPerSecondPerClient", static_cast<double>(frames) / wallSeconds / n},
                 {"stillFrames", still},
                 {"bytesPerSecond", static_cast<double>(bytes) / wallSeconds},
+                {"megabitsPerSecond", 8e-6 * static_cast<double>(bytes) / wallSeconds},
+                {"interactiveFrames", interactive},
+                {"interactiveBytesPerFrame", perFrame(bytes - stillBytes, interactive)},
+                {"interactiveBytesMax", maxInteractiveBytes},
+                {"stillBytesPerFrame", perFrame(stillBytes, still)},
                 {"commands", commands},
                 {"errors", errors},
                 {"errorCodes", errorCodes}}},
