@@ -26,6 +26,7 @@ add_library(unveil_session STATIC
   screening_conversion.cpp
   screening_terms.cpp
   audit_writer.cpp
+  screening_reports.cpp
   screening_service.cpp
   screening_replay.cpp
   screening_session.cpp)

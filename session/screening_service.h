@@ -28,6 +28,7 @@
 #include "session/api_services.h"
 #include "session/audit_writer.h"
 #include "session/screening_replay.h"
+#include "session/screening_reports.h"
 #include "session/screening_settings.h"
 #include "session/screening_terms.h"
 
@@ -166,7 +167,6 @@ class ScreeningService {
   };
   TipChoice settleTip(const screening::Claim& claim, const screening::Actor& actor);
   void projectInto(const screening::Bag& bag, Volume& volume, const screening::Actor* projectFor);
-  nlohmann::json statsJson(screening::TimeMs fromMs, screening::TimeMs toMs);
   void unload(screening::BagId id);
   std::filesystem::path confinementFor(const screening::Bag& bag) const;
 
@@ -174,6 +174,7 @@ class ScreeningService {
   Services& services_;
   std::unique_ptr<screening::ScreeningStore> store_;
   AuditWriter audit_;
+  ScreeningReports reports_;
   std::filesystem::path inboxRoot_;  // canonical
 
   mutable std::mutex residentMutex_;
