@@ -27,6 +27,7 @@ add_library(unveil_session STATIC
   screening_terms.cpp
   audit_writer.cpp
   screening_reports.cpp
+  screening_intake.cpp
   screening_service.cpp
   screening_replay.cpp
   screening_session.cpp)

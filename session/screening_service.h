@@ -27,6 +27,7 @@
 #include "session/access.h"
 #include "session/api_services.h"
 #include "session/audit_writer.h"
+#include "session/screening_intake.h"
 #include "session/screening_replay.h"
 #include "session/screening_reports.h"
 #include "session/screening_settings.h"
@@ -136,20 +137,7 @@ class ScreeningService {
   nlohmann::json auditHealth() const;
 
  private:
-  struct InboxFile {
-    std::uintmax_t size = 0;
-    std::filesystem::file_time_type time;
-    int stableScans = 0;
-  };
-
   void run();
-  void intake(const std::filesystem::path& path);
-  // A scan whose name cannot be a bag's file: kept as rejected under `storedPath` (the inbox and the escaped
-  // name), saying why and what to do.
-  void rejectName(const std::filesystem::path& path, const std::string& storedPath, const std::string& problem);
-  // A folder of DICOM or DICOS slices in the inbox, as one scan: its file count and sizes, its newest time; nullopt
-  // for a folder without slices or with a file still being written (a name starting with a dot).
-  std::optional<InboxFile> seriesFolderState(const std::filesystem::path& folder) const;
   // Loads the bag's scan and registers its volume (evicting bags nobody holds beyond maxResidentBags).
   // With `projectFor`, the volume gets a projected threat for that screener (when one fits); a bag that has one
   // already gets it again. With `replace`, a copy resident already is dropped first. Loads of one bag run one at a
@@ -173,9 +161,9 @@ class ScreeningService {
   ScreeningSettings settings_;
   Services& services_;
   std::unique_ptr<screening::ScreeningStore> store_;
+  ScreeningIntake intake_;
   AuditWriter audit_;
   ScreeningReports reports_;
-  std::filesystem::path inboxRoot_;  // canonical
 
   mutable std::mutex residentMutex_;
   std::deque<screening::BagId> resident_;  // oldest loaded first
@@ -184,10 +172,6 @@ class ScreeningService {
   std::mutex loadingMutex_;
   std::condition_variable loadingDone_;
   std::set<screening::BagId> loading_;
-
-  std::mutex inboxMutex_;  // one listing at a time
-  std::map<std::string, InboxFile> inboxSeen_;
-  std::map<std::string, bool> inboxTaken_;  // files already in the store, while they stay in the inbox
 
   // Threats projected into resident volumes, by bag: for whom, and whether the screener was told already.
   struct ActiveTip {
@@ -202,7 +186,6 @@ class ScreeningService {
   std::mutex runMutex_;
   std::condition_variable wake_;
   bool stopping_ = false;
-  std::atomic<bool> intakeStopped_{false};
   bool prefetchWanted_ = false;
   std::set<screening::BagId> prefetchFailed_;  // the watcher thread's
   std::thread thread_;
