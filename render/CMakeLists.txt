@@ -19,6 +19,10 @@ endif()
 add_library(unveil_render STATIC ${UNVEIL_RENDER_SOURCES})
 # The lens path grid classifies voxel values as the device does: no fused multiply-adds on the host either.
 set_source_files_properties(${CMAKE_CURRENT_SOURCE_DIR}/lens/lens_path_grid.cpp PROPERTIES COMPILE_OPTIONS -ffp-contract=off)
+# The normals' loops vectorise only where sqrt sets no errno and a float operation may run for a lane whose result
+# is then not taken (no traps); neither changes a value (render/volume/normal_volume.cpp).
+set_source_files_properties(${CMAKE_CURRENT_SOURCE_DIR}/volume/normal_volume.cpp PROPERTIES COMPILE_OPTIONS
+                            "-fno-math-errno;-fno-trapping-math")
 # GDCM reads DICOM series (io/dicom_loader.cpp).
 find_package(GDCM REQUIRED)
 target_link_libraries(unveil_render PRIVATE gdcmMSFF)

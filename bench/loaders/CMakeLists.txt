@@ -10,3 +10,14 @@ if(TARGET unveil)
 else()
   target_compile_definitions(unveil_decode_bench PRIVATE UNVEIL_EXECUTABLE="unveil")
 endif()
+# unveil_next_bag_bench: scans not yet resident, each decoded in the child, made a LoadedVolume, added to the
+# backend and rendered once, each step timed (p50, p99).
+add_executable(unveil_next_bag_bench next_bag_bench.cpp)
+target_link_libraries(unveil_next_bag_bench PRIVATE unveil_session unveil_render unveil_warnings
+                      nlohmann_json::nlohmann_json)
+if(TARGET unveil)
+  target_compile_definitions(unveil_next_bag_bench PRIVATE UNVEIL_EXECUTABLE="$<TARGET_FILE:unveil>")
+  add_dependencies(unveil_next_bag_bench unveil)
+else()
+  target_compile_definitions(unveil_next_bag_bench PRIVATE UNVEIL_EXECUTABLE="unveil")
+endif()

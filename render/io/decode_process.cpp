@@ -212,6 +212,9 @@ int raisedDescriptor(int fd, int floor) {
 
 [[noreturn]] void fail(const fs::path& path, const std::string& reason) { detail::throwVolumeError(path, reason); }
 
+// How voxels in a mapping of the memory file are given back.
+void unmapVoxels(std::byte* data, std::size_t bytes) noexcept { ::munmap(data, bytes); }
+
 // `cancel`: checked between the chunks of voxels copied out of the child's memory file (a large scan's take a
 // while).
 Volume readReply(const fs::path& path, const LoadOptions& options, const std::string& reply, int voxelFd,
@@ -283,14 +286,31 @@ Volume readReply(const fs::path& path, const LoadOptions& options, const std::st
     fail(path, "the decoder's reply claims " + std::to_string(voxelBytes) + " voxel bytes for a volume of " +
                    std::to_string(expected));
   }
+  // The child is gone; sealed, the memory file can no longer be shrunk, grown or written by anyone (a process the
+  // child might have left behind with it included), so its size is checked once and for good, and it can be
+  // mapped: the voxels stay where the child decoded them, no copy. Where it cannot be sealed (a writable mapping
+  // of it survives somewhere), the voxels are read out of it instead, as they are.
+  const bool sealed =
+      ::fcntl(voxelFd, F_ADD_SEALS, F_SEAL_SHRINK | F_SEAL_GROW | F_SEAL_WRITE | F_SEAL_SEAL) == 0;
   struct stat info {};
   if (::fstat(voxelFd, &info) != 0 || static_cast<std::uint64_t>(info.st_size) != expected) {
     fail(path, "the decoder's voxel memory holds " + std::to_string(info.st_size) + " bytes, not the " +
                    std::to_string(expected) + " its reply claims");
   }
+  bool mapped = false;
+  LoadOptions allocation = options;
+  if (sealed) {
+    allocation.allocateVoxels = [&](std::uint64_t bytes) {
+      // Private: what the server changes in the volume (a projected threat) is its own copy of those pages.
+      void* at = ::mmap(nullptr, bytes, PROT_READ | PROT_WRITE, MAP_PRIVATE, voxelFd, 0);
+      if (at == MAP_FAILED) return options.allocateVoxels ? options.allocateVoxels(bytes) : VoxelStorage(bytes);
+      mapped = true;
+      return VoxelStorage::adopt(static_cast<std::byte*>(at), bytes, unmapVoxels);
+    };
+  }
   Volume volume;
   try {
-    volume = detail::allocateVolume(path, type, dims, spacing, options);
+    volume = detail::allocateVolume(path, type, dims, spacing, allocation);
     volume.setValueRange(lo, hi);
   } catch (const VolumeError& e) {
     std::string message = e.what();
@@ -299,9 +319,8 @@ Volume readReply(const fs::path& path, const LoadOptions& options, const std::st
     if (dynamic_cast<const VolumeMemoryError*>(&e) != nullptr) throw VolumeMemoryError(message);
     throw VolumeError(message);
   }
-  // Read, not mapped: the memory file cannot shrink under a mapping here and fault the server.
   const std::span<std::byte> bytes = volume.bytes();
-  std::uint64_t done = 0;
+  std::uint64_t done = mapped ? bytes.size() : 0;
   while (done < bytes.size()) {
     if (cancel != nullptr && cancel->cancelled()) {
       throw DecodeCancelled(path.string() + ": the decode was stopped (the server is shutting down)");
@@ -377,7 +396,7 @@ Volume decodeInChildProcess(const fs::path& path, const LoadOptions& options, co
                                    : budget + settings.addressSpaceMarginBytes;
   if (kSanitizerReservesAddressSpace) addressSpace = 0;
 
-  Descriptor voxels(raisedDescriptor(::memfd_create("unveil-voxels", MFD_CLOEXEC), 5));
+  Descriptor voxels(raisedDescriptor(::memfd_create("unveil-voxels", MFD_CLOEXEC | MFD_ALLOW_SEALING), 5));
   if (voxels.get() < 0) fail(path, errnoText("cannot create the decoder's voxel memory"));
   int pipeFds[2];
   if (::pipe2(pipeFds, O_CLOEXEC) != 0) fail(path, errnoText("cannot create the decoder's pipe"));
@@ -719,10 +738,32 @@ int runDecodeChild(const DecodeChildRequest& request) {
   leaveNetwork();
   restrictFiles(request.input, request.options.confineTo);
   std::set_new_handler(noteAllocationFailure);
+  // The volume is decoded straight into the memory file, mapped (shared, so the server sees what is written): no
+  // copy of it is written there afterwards. Once only: should a loader allocate another volume, that one, and a
+  // memory file that cannot be mapped, take memory of their own and are written into the file at the end.
+  std::byte* inFile = nullptr;
+  std::uint64_t inFileBytes = 0;
+  LoadOptions options = request.options;
+  options.allocateVoxels = [&](std::uint64_t bytes) {
+    if (inFile != nullptr || ::ftruncate(voxels, static_cast<off_t>(bytes)) != 0) return VoxelStorage(bytes);
+    void* at = ::mmap(nullptr, bytes, PROT_READ | PROT_WRITE, MAP_SHARED, voxels, 0);
+    if (at == MAP_FAILED) {
+      (void)!::ftruncate(voxels, 0);
+      return VoxelStorage(bytes);
+    }
+    inFile = static_cast<std::byte*>(at);
+    inFileBytes = bytes;
+    return VoxelStorage::adopt(inFile, bytes, unmapVoxels);
+  };
   try {
-    const Volume volume = loadVolume(request.input, request.options);
+    const Volume volume = loadVolume(request.input, options);
     const std::span<const std::byte> bytes = volume.bytes();
-    std::uint64_t done = 0;
+    const bool decodedInFile = inFile != nullptr && bytes.data() == inFile && bytes.size() == inFileBytes;
+    if (!decodedInFile && ::ftruncate(voxels, 0) != 0) {
+      replyError(reply, request.input.string() + ": the decoder cannot hand back the voxels: " + std::strerror(errno));
+      return 0;
+    }
+    std::uint64_t done = decodedInFile ? bytes.size() : 0;
     while (done < bytes.size()) {
       const ssize_t n = ::pwrite(voxels, bytes.data() + done, std::min<std::uint64_t>(bytes.size() - done, 64u << 20),
                                  static_cast<off_t>(done));

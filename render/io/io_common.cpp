@@ -271,6 +271,9 @@ Volume allocateVolume(const std::filesystem::path& path, VoxelType type, Vec3i d
     throwVolumeMemoryError(path, "needs " + std::to_string(bytes + workingBytes) +
                                " bytes of memory, which the server cannot give it now");
   }
+  if (options.allocateVoxels) {
+    return Volume(type, dims, spacingMm, options.limits, options.allocateVoxels(bytes));
+  }
   return Volume(type, dims, spacingMm, options.limits);
 }
 

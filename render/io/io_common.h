@@ -59,7 +59,7 @@ void checkConfined(const std::filesystem::path& path, const LoadOptions& options
 std::uint64_t checkedLoadBytes(const std::filesystem::path& path, VoxelType type, Vec3i dims,
                                const LoadOptions& options, std::uint64_t workingBytes = 0);
 // The one place loaders allocate their volume: checkedLoadBytes again, then options.reserveMemory's consent, then
-// the zeroed voxels.
+// the zeroed voxels (from options.allocateVoxels where it is set).
 Volume allocateVolume(const std::filesystem::path& path, VoxelType type, Vec3i dims, Vec3f spacingMm,
                       const LoadOptions& options, std::uint64_t workingBytes = 0);
 

@@ -43,6 +43,11 @@ struct LoadOptions {
   // be taken (the same sum memoryBudgetBytes is compared with); false refuses the load. Lets a caller reserve
   // them against concurrent loads (it releases them itself when the load ends).
   std::function<bool(std::uint64_t bytes)> reserveMemory;
+  // Where the volume's voxels are put, asked once the load is checked and its memory reserved, with the volume's
+  // byte count; it must give that many zeroed bytes (VoxelStorage) or throw. Unset: zeroed memory of the volume's
+  // own. The decoder child hands out its memory file, mapped, so that the voxels are decoded where the server
+  // takes them (README, "Decoding in a child process").
+  std::function<VoxelStorage(std::uint64_t bytes)> allocateVoxels;
 };
 
 // A format the loader knows: its name, whether a path looks like it, and how to read it.

@@ -15,7 +15,8 @@ struct PackedNormal {
 constexpr float kNormalScale = 127.f;
 
 // The normalised central-difference gradient at every voxel (one voxel each way, clamped at the faces, divided
-// by the spacing), as a unit vector; zero where the gradient vanishes. Indexed like the voxels.
-std::vector<PackedNormal> computeUnitNormals(const Volume& volume);
+// by the spacing), as a unit vector; zero where the gradient vanishes. Indexed like the voxels. Split among
+// `threads` threads (0: one per hardware thread); the normals do not depend on how many.
+std::vector<PackedNormal> computeUnitNormals(const Volume& volume, int threads = 0);
 
 }  // namespace unveil

@@ -2,46 +2,99 @@
 #include "render/volume/skip_grid.h"
 
 #include <algorithm>
+#include <atomic>
 #include <cmath>
 #include <limits>
 #include <stdexcept>
 #include <type_traits>
 
+#include "render/volume/parallel_ranges.h"
+
 namespace unveil {
 
 namespace {
+// Elements per inner loop of constant length: GCC vectorises such loops at -O2, where it leaves loops of unknown
+// length scalar.
+constexpr std::size_t kBlock = 64;
+
+// acc[i] = min(acc[i], v[i]) over n elements; min and max as std::min and std::max take them (a NaN in v is
+// passed over, as the scans of one voxel at a time always did).
 template <typename T>
-void brickRangesTyped(const Volume& volume, BrickRanges& out) {
+void minInto(T* __restrict acc, const T* __restrict v, std::size_t n) {
+  std::size_t i = 0;
+  for (; i + kBlock <= n; i += kBlock)
+    for (std::size_t k = 0; k < kBlock; ++k) acc[i + k] = std::min(acc[i + k], v[i + k]);
+  for (; i < n; ++i) acc[i] = std::min(acc[i], v[i]);
+}
+
+template <typename T>
+void maxInto(T* __restrict acc, const T* __restrict v, std::size_t n) {
+  std::size_t i = 0;
+  for (; i + kBlock <= n; i += kBlock)
+    for (std::size_t k = 0; k < kBlock; ++k) acc[i + k] = std::max(acc[i + k], v[i + k]);
+  for (; i < n; ++i) acc[i] = std::max(acc[i], v[i]);
+}
+
+template <typename T>
+constexpr T lowestOf() {
+  return std::is_floating_point_v<T> ? -std::numeric_limits<T>::infinity() : std::numeric_limits<T>::lowest();
+}
+template <typename T>
+constexpr T highestOf() {
+  return std::is_floating_point_v<T> ? std::numeric_limits<T>::infinity() : std::numeric_limits<T>::max();
+}
+
+// Separably: per layer of bricks, the minima and maxima over its z span for every voxel of a plane; from those, per
+// row of bricks, over its y span for every x; then per brick over its x span. Min and max do not depend on the
+// order they are taken in, so each range equals that of a scan of the brick's voxels one by one (where a float
+// brick's least value is a zero, its sign may differ; classifyBricks, the ranges' reader, clamps it away).
+template <typename T>
+void brickRangesTyped(const Volume& volume, BrickRanges& out, int threads) {
   const T* data = volume.voxels<T>();
   const Vec3i d = volume.dims();
   const int b = out.brickVoxels;
   const float scale = 1.f / (volume.valueMax() - volume.valueMin());
   const float offset = -volume.valueMin() * scale;
   constexpr int kBorder = 2;
-  for (int bz = 0; bz < out.bricks.z; ++bz)
-    for (int by = 0; by < out.bricks.y; ++by)
-      for (int bx = 0; bx < out.bricks.x; ++bx) {
-        float lo = std::numeric_limits<float>::infinity(), hi = -lo;
-        const int x0 = std::max(bx * b - kBorder, 0), x1 = std::min((bx + 1) * b + kBorder, d.x);
-        const int y0 = std::max(by * b - kBorder, 0), y1 = std::min((by + 1) * b + kBorder, d.y);
-        const int z0 = std::max(bz * b - kBorder, 0), z1 = std::min((bz + 1) * b + kBorder, d.z);
-        for (int z = z0; z < z1; ++z)
-          for (int y = y0; y < y1; ++y) {
-            const T* row = data + (static_cast<std::int64_t>(z) * d.y + y) * d.x;
-            for (int x = x0; x < x1; ++x) {
-              const float v = static_cast<float>(row[x]);
-              lo = std::min(lo, v);
-              hi = std::max(hi, v);
-            }
-          }
-        const std::size_t i = (static_cast<std::size_t>(bz) * out.bricks.y + by) * out.bricks.x + bx;
-        out.minValue[i] = lo * scale + offset;
-        out.maxValue[i] = hi * scale + offset;
+  const auto nx = static_cast<std::size_t>(d.x);
+  const std::size_t plane = nx * static_cast<std::size_t>(d.y);
+  forEachRange(out.bricks.z, passThreads(threads, out.bricks.z), [&](int, std::int64_t bzBegin, std::int64_t bzEnd) {
+    std::vector<T> zLo(plane), zHi(plane), yLo(nx), yHi(nx);
+    for (auto bz = static_cast<int>(bzBegin); bz < bzEnd; ++bz) {
+      const int z0 = std::max(bz * b - kBorder, 0), z1 = std::min((bz + 1) * b + kBorder, d.z);
+      std::fill(zLo.begin(), zLo.end(), highestOf<T>());
+      std::fill(zHi.begin(), zHi.end(), lowestOf<T>());
+      for (int z = z0; z < z1; ++z) {
+        const T* p = data + static_cast<std::size_t>(z) * plane;
+        minInto(zLo.data(), p, plane);
+        maxInto(zHi.data(), p, plane);
       }
+      for (int by = 0; by < out.bricks.y; ++by) {
+        const int y0 = std::max(by * b - kBorder, 0), y1 = std::min((by + 1) * b + kBorder, d.y);
+        std::fill(yLo.begin(), yLo.end(), highestOf<T>());
+        std::fill(yHi.begin(), yHi.end(), lowestOf<T>());
+        for (int y = y0; y < y1; ++y) {
+          minInto(yLo.data(), zLo.data() + static_cast<std::size_t>(y) * nx, nx);
+          maxInto(yHi.data(), zHi.data() + static_cast<std::size_t>(y) * nx, nx);
+        }
+        for (int bx = 0; bx < out.bricks.x; ++bx) {
+          const int x0 = std::max(bx * b - kBorder, 0), x1 = std::min((bx + 1) * b + kBorder, d.x);
+          T lo = highestOf<T>(), hi = lowestOf<T>();
+          for (int x = x0; x < x1; ++x) {
+            lo = std::min(lo, yLo[x]);
+            hi = std::max(hi, yHi[x]);
+          }
+          const std::size_t i = (static_cast<std::size_t>(bz) * out.bricks.y + by) * out.bricks.x + bx;
+          out.minValue[i] = static_cast<float>(lo) * scale + offset;
+          out.maxValue[i] = static_cast<float>(hi) * scale + offset;
+        }
+      }
+    }
+  });
 }
 }  // namespace
 
-BrickRanges computeBrickRanges(const Volume& volume, int brickVoxels) {
+BrickRanges computeBrickRanges(const Volume& volume, int brickVoxels, int threads) {
   BrickRanges r;
   r.brickVoxels = brickVoxels;
   const Vec3i d = volume.dims();
@@ -51,9 +104,9 @@ BrickRanges computeBrickRanges(const Volume& volume, int brickVoxels) {
   r.minValue.resize(n);
   r.maxValue.resize(n);
   switch (volume.type()) {
-    case VoxelType::kUint8: brickRangesTyped<std::uint8_t>(volume, r); break;
-    case VoxelType::kUint16: brickRangesTyped<std::uint16_t>(volume, r); break;
-    case VoxelType::kFloat32: brickRangesTyped<float>(volume, r); break;
+    case VoxelType::kUint8: brickRangesTyped<std::uint8_t>(volume, r, threads); break;
+    case VoxelType::kUint16: brickRangesTyped<std::uint16_t>(volume, r, threads); break;
+    case VoxelType::kFloat32: brickRangesTyped<float>(volume, r, threads); break;
   }
   return r;
 }
@@ -121,40 +174,91 @@ double levelOf(double value, double scale, double offset) {
   return v <= 0.0 ? 0.0 : (v < kCellLevels ? std::ceil(v) : kCellLevels);
 }
 
+// The voxels [begin, end) quantised upward.
 template <typename T>
-void quantizeUpward(const Volume& volume, std::vector<std::uint8_t>& levels) {
+void quantizeUpward(const Volume& volume, const std::vector<std::uint8_t>& table, std::uint8_t* levels,
+                    std::size_t begin, std::size_t end) {
   const T* data = volume.voxels<T>();
-  const double scale = 1.0 / (static_cast<double>(volume.valueMax()) - volume.valueMin());
-  const double offset = -static_cast<double>(volume.valueMin()) * scale;
   if constexpr (std::is_integral_v<T>) {
-    // Every raw value's level once, then one lookup per voxel.
-    std::vector<std::uint8_t> table(static_cast<std::size_t>(std::numeric_limits<T>::max()) + 1);
-    for (std::size_t raw = 0; raw < table.size(); ++raw) {
-      table[raw] = static_cast<std::uint8_t>(levelOf(static_cast<double>(raw), scale, offset));
-    }
-    for (std::size_t i = 0; i < levels.size(); ++i) levels[i] = table[data[i]];
+    for (std::size_t i = begin; i < end; ++i) levels[i] = table[data[i]];
   } else {
-    for (std::size_t i = 0; i < levels.size(); ++i) {
+    const double scale = 1.0 / (static_cast<double>(volume.valueMax()) - volume.valueMin());
+    const double offset = -static_cast<double>(volume.valueMin()) * scale;
+    for (std::size_t i = begin; i < end; ++i) {
       levels[i] = static_cast<std::uint8_t>(levelOf(static_cast<double>(data[i]), scale, offset));
     }
   }
 }
 
-// level[x] = max(level[x], level[x + stride]) along one axis of length n, the last index keeping its own.
-void maxWithNext(std::vector<std::uint8_t>& levels, Vec3i dims, int axis) {
-  const std::size_t sx = 1, sy = static_cast<std::size_t>(dims.x), sz = sy * dims.y;
-  const std::size_t stride = axis == 0 ? sx : (axis == 1 ? sy : sz);
-  const int n = axis == 0 ? dims.x : (axis == 1 ? dims.y : dims.z);
-  std::uint8_t* d = levels.data();
-  for (int z = 0; z < dims.z; ++z)
-    for (int y = 0; y < dims.y; ++y) {
-      const int along = axis == 0 ? 0 : (axis == 1 ? y : z);
-      if (along + 1 >= n) continue;
-      std::uint8_t* row = d + z * sz + y * sy;
-      const int count = axis == 0 ? dims.x - 1 : dims.x;
-      // Rows are read one index ahead before being written, so ascending order reads original values.
-      for (int x = 0; x < count; ++x) row[x] = std::max(row[x], row[x + stride]);
+// Integers: every raw value's level once, then one lookup per voxel.
+template <typename T>
+std::vector<std::uint8_t> levelTable(const Volume& volume) {
+  std::vector<std::uint8_t> table;
+  if constexpr (std::is_integral_v<T>) {
+    const double scale = 1.0 / (static_cast<double>(volume.valueMax()) - volume.valueMin());
+    const double offset = -static_cast<double>(volume.valueMin()) * scale;
+    table.resize(static_cast<std::size_t>(std::numeric_limits<T>::max()) + 1);
+    for (std::size_t raw = 0; raw < table.size(); ++raw) {
+      table[raw] = static_cast<std::uint8_t>(levelOf(static_cast<double>(raw), scale, offset));
     }
+  }
+  return table;
+}
+
+// One plane's maxima with the next cell along x, then along y: level[x] = max(level[x], level[x + 1]), the last
+// index keeping its own. `scratch` holds a row.
+void maxWithNextInPlane(std::uint8_t* planeData, int nx, int ny, std::uint8_t* scratch) {
+  for (int y = 0; y < ny; ++y) {
+    std::uint8_t* row = planeData + static_cast<std::size_t>(y) * nx;
+    if (nx > 1) {
+      std::copy(row + 1, row + nx, scratch);
+      maxInto(row, scratch, static_cast<std::size_t>(nx - 1));
+    }
+  }
+  // Rows ascending: each reads the next row before that row is changed.
+  for (int y = 0; y + 1 < ny; ++y) {
+    std::uint8_t* row = planeData + static_cast<std::size_t>(y) * nx;
+    maxInto(row, row + nx, static_cast<std::size_t>(nx));
+  }
+}
+
+template <typename T>
+void cellMaximaTyped(const Volume& volume, CellMaxima& cells, int threads) {
+  const Vec3i d = cells.dims;
+  const std::size_t plane = static_cast<std::size_t>(d.x) * d.y;
+  const std::vector<std::uint8_t> table = levelTable<T>(volume);
+  std::uint8_t* levels = cells.levels.data();
+  const int parts = passThreads(threads, d.z);
+  // The quantisation is monotonic, so the maximum of quantised corners bounds the quantised maximum. Within each
+  // plane first (the planes are independent), then between planes.
+  std::vector<std::vector<std::uint8_t>> scratch(static_cast<std::size_t>(parts), std::vector<std::uint8_t>(d.x));
+  forEachRange(d.z, parts, [&](int part, std::int64_t zBegin, std::int64_t zEnd) {
+    for (std::int64_t z = zBegin; z < zEnd; ++z) {
+      std::uint8_t* p = levels + static_cast<std::size_t>(z) * plane;
+      quantizeUpward<T>(volume, table, levels, static_cast<std::size_t>(z) * plane, static_cast<std::size_t>(z + 1) * plane);
+      maxWithNextInPlane(p, d.x, d.y, scratch[static_cast<std::size_t>(part)].data());
+    }
+  });
+  // Along z each range of planes ascends, reading the plane after it before that plane changes; the plane after a
+  // range's last is another range's first, so it is read from a copy taken before any range starts.
+  const int zParts = passThreads(threads, d.z - 1);
+  std::vector<std::vector<std::uint8_t>> next(static_cast<std::size_t>(zParts));
+  for (int part = 0; part < zParts; ++part) {
+    const std::int64_t end = rangeOf(d.z - 1, zParts, part).second;
+    const std::uint8_t* after = levels + static_cast<std::size_t>(end) * plane;
+    next[static_cast<std::size_t>(part)].assign(after, after + plane);
+  }
+  runWorkers(zParts, [&](int worker, int workers) {
+    // Fewer workers than parts: each takes the parts w, w + workers, ...
+    for (int part = worker; part < zParts; part += workers) {
+      const auto [begin, end] = rangeOf(d.z - 1, zParts, part);
+      for (std::int64_t z = begin; z < end; ++z) {
+        std::uint8_t* p = levels + static_cast<std::size_t>(z) * plane;
+        const std::uint8_t* after = z + 1 == end ? next[static_cast<std::size_t>(part)].data() : p + plane;
+        maxInto(p, after, plane);
+      }
+    }
+  });
 }
 }  // namespace
 
@@ -166,83 +270,120 @@ void minOfThree(const std::uint8_t* __restrict row, int n, std::uint8_t* __restr
     return;
   }
   out[0] = std::min(row[0], row[1]);
-  for (int x = 1; x < n - 1; ++x) out[x] = std::min(row[x - 1], std::min(row[x], row[x + 1]));
+  const auto inner = static_cast<std::size_t>(n - 2);
+  std::copy(row + 1, row + n - 1, out + 1);
+  minInto(out + 1, row, inner);
+  minInto(out + 1, row + 2, inner);
   out[n - 1] = std::min(row[n - 2], row[n - 1]);
 }
 
+// acc[x] = min(acc[x], v[x] + 1) in int, as the distance through a neighbour (at most 255 + 1: acc keeps 255).
+void minWithNextStep(std::uint8_t* __restrict acc, const std::uint8_t* __restrict v, std::size_t n) {
+  std::size_t i = 0;
+  for (; i + kBlock <= n; i += kBlock)
+    for (std::size_t k = 0; k < kBlock; ++k) {
+      acc[i + k] = static_cast<std::uint8_t>(std::min<int>(acc[i + k], v[i + k] + 1));
+    }
+  for (; i < n; ++i) acc[i] = static_cast<std::uint8_t>(std::min<int>(acc[i], v[i] + 1));
+}
+
+// Rows a plane's worker finishes between telling the next plane's worker how far it is.
+constexpr int kRowsPerSignal = 8;
+
 // One raster pass of the chamfer transform with unit weights over the 26-neighbourhood (the 13 neighbours that
-// come before in the pass's order): exact for the chessboard distance after a forward and a backward pass.
-// The finished plane's 3x3 minima are taken once per plane, then per row the row before and, sequentially, the
-// cell before in the same row.
-void chamferPass(std::vector<std::uint8_t>& d, Vec3i dims, bool forward) {
-  const int nx = dims.x, ny = dims.y;
+// come before in the pass's order): exact for the chessboard distance after a forward and a backward pass. Per
+// row: the minima of the finished plane's three rows around it and of the row before in the same plane, then,
+// sequentially, the cell before in the same row. A plane needs of the plane before only its rows up to the one
+// after its own, so the planes are handed round the workers in turn and each follows the one before a few rows
+// behind (a wavefront): every cell sees exactly what the one-thread pass gives it.
+void chamferPass(std::vector<std::uint8_t>& d, Vec3i dims, bool forward, int threads) {
+  const int nx = dims.x, ny = dims.y, nz = dims.z;
   const std::size_t plane = static_cast<std::size_t>(nx) * ny;
-  // rowMin: minOfThree of every row of the plane just finished (then of the current one, row by row);
-  // prevMin: the finished plane's minima over three rows, what each row of the next plane sees of it.
-  std::vector<std::uint8_t> rowMin(plane), prevMin(plane, static_cast<std::uint8_t>(kMaxClearDistance));
-  std::vector<std::uint8_t> best(static_cast<std::size_t>(nx));
-  for (int zi = 0; zi < dims.z; ++zi) {
-    const int z = forward ? zi : dims.z - 1 - zi;
-    std::uint8_t* planeData = d.data() + static_cast<std::size_t>(z) * plane;
-    for (int yi = 0; yi < ny; ++yi) {
-      const int y = forward ? yi : ny - 1 - yi;
-      std::uint8_t* row = planeData + static_cast<std::size_t>(y) * nx;
-      const std::uint8_t* fromPlane = prevMin.data() + static_cast<std::size_t>(y) * nx;
-      const int yPrev = forward ? y - 1 : y + 1;
-      if (yPrev >= 0 && yPrev < ny) {
-        const std::uint8_t* fromRow = rowMin.data() + static_cast<std::size_t>(yPrev) * nx;
-        for (int x = 0; x < nx; ++x) best[x] = std::min(fromPlane[x], fromRow[x]);
-      } else {
-        std::copy(fromPlane, fromPlane + nx, best.begin());
+  const int wanted = passThreads(threads, nz);
+  // Every buffer before any worker starts: a worker that others wait on must not fail.
+  // rowMins: the minOfThree of every row of a plane in flight, plane zi's in rowMins[zi % slots]. Plane zi + 1
+  // reads it; plane zi + slots, the next to write it, is taken by the worker that did plane zi + 1, after it.
+  const int slots = wanted + 1;
+  std::vector<std::vector<std::uint8_t>> rowMins(static_cast<std::size_t>(slots), std::vector<std::uint8_t>(plane));
+  std::vector<std::vector<std::uint8_t>> seen(static_cast<std::size_t>(wanted), std::vector<std::uint8_t>(nx));
+  std::vector<std::atomic<int>> rowsDone(static_cast<std::size_t>(nz));
+  for (auto& r : rowsDone) r.store(0, std::memory_order_relaxed);
+  runWorkers(wanted, [&](int worker, int workers) {
+    std::uint8_t* best = seen[static_cast<std::size_t>(worker)].data();
+    for (int zi = worker; zi < nz; zi += workers) {
+      const int z = forward ? zi : nz - 1 - zi;
+      std::uint8_t* planeData = d.data() + static_cast<std::size_t>(z) * plane;
+      std::uint8_t* rowMin = rowMins[static_cast<std::size_t>(zi % slots)].data();
+      const std::uint8_t* before = zi > 0 ? rowMins[static_cast<std::size_t>((zi - 1) % slots)].data() : nullptr;
+      std::atomic<int>* beforeDone = zi > 0 ? &rowsDone[static_cast<std::size_t>(zi - 1)] : nullptr;
+      std::atomic<int>& done = rowsDone[static_cast<std::size_t>(zi)];
+      for (int yi = 0; yi < ny; ++yi) {
+        const int y = forward ? yi : ny - 1 - yi;
+        std::uint8_t* row = planeData + static_cast<std::size_t>(y) * nx;
+        if (before != nullptr) {
+          // The plane before's rows y - 1, y and y + 1: its rows up to yi + 1 in pass order.
+          const int need = std::min(yi + 2, ny);
+          for (int have = beforeDone->load(std::memory_order_acquire); have < need;
+               have = beforeDone->load(std::memory_order_acquire)) {
+            beforeDone->wait(have, std::memory_order_acquire);
+          }
+          const std::uint8_t* mid = before + static_cast<std::size_t>(y) * nx;
+          std::copy(mid, mid + nx, best);
+          for (int dy : {-1, 1}) {
+            if (y + dy >= 0 && y + dy < ny) minInto(best, before + static_cast<std::size_t>(y + dy) * nx, static_cast<std::size_t>(nx));
+          }
+        } else {
+          std::fill(best, best + nx, static_cast<std::uint8_t>(kMaxClearDistance));
+        }
+        const int yPrev = forward ? y - 1 : y + 1;
+        if (yPrev >= 0 && yPrev < ny) minInto(best, rowMin + static_cast<std::size_t>(yPrev) * nx, static_cast<std::size_t>(nx));
+        minWithNextStep(row, best, static_cast<std::size_t>(nx));
+        if (forward) {
+          for (int x = 1; x < nx; ++x) row[x] = static_cast<std::uint8_t>(std::min<int>(row[x], row[x - 1] + 1));
+        } else {
+          for (int x = nx - 2; x >= 0; --x) row[x] = static_cast<std::uint8_t>(std::min<int>(row[x], row[x + 1] + 1));
+        }
+        minOfThree(row, nx, rowMin + static_cast<std::size_t>(y) * nx);
+        if ((yi + 1) % kRowsPerSignal == 0 || yi + 1 == ny) {
+          done.store(yi + 1, std::memory_order_release);
+          done.notify_all();
+        }
       }
-      for (int x = 0; x < nx; ++x) {
-        const int via = best[x] + 1;
-        row[x] = static_cast<std::uint8_t>(std::min<int>(row[x], via));
-      }
-      if (forward) {
-        for (int x = 1; x < nx; ++x) row[x] = static_cast<std::uint8_t>(std::min<int>(row[x], row[x - 1] + 1));
-      } else {
-        for (int x = nx - 2; x >= 0; --x) row[x] = static_cast<std::uint8_t>(std::min<int>(row[x], row[x + 1] + 1));
-      }
-      minOfThree(row, nx, rowMin.data() + static_cast<std::size_t>(y) * nx);
     }
-    // The plane is final: what the next plane's rows see of it.
-    for (int y = 0; y < ny; ++y) {
-      std::uint8_t* out = prevMin.data() + static_cast<std::size_t>(y) * nx;
-      const std::uint8_t* mid = rowMin.data() + static_cast<std::size_t>(y) * nx;
-      std::copy(mid, mid + nx, out);
-      for (int dy : {-1, 1}) {
-        if (y + dy < 0 || y + dy >= ny) continue;
-        const std::uint8_t* other = rowMin.data() + static_cast<std::size_t>(y + dy) * nx;
-        for (int x = 0; x < nx; ++x) out[x] = std::min(out[x], other[x]);
-      }
-    }
-  }
+  });
 }
 }  // namespace
 
-std::vector<std::uint8_t> clearCellDistances(const CellMaxima& cells, int clearLevel) {
+std::vector<std::uint8_t> clearCellDistances(const CellMaxima& cells, int clearLevel, int threads) {
   std::vector<std::uint8_t> d(cells.levels.size());
-  for (std::size_t i = 0; i < d.size(); ++i) {
-    d[i] = cells.levels[i] < clearLevel ? static_cast<std::uint8_t>(kMaxClearDistance) : 0;
-  }
   if (d.empty()) return d;
-  chamferPass(d, cells.dims, true);
-  chamferPass(d, cells.dims, false);
+  const std::uint8_t* levels = cells.levels.data();
+  forEachRange(static_cast<std::int64_t>(d.size()), passThreads(threads, cells.dims.z),
+               [&](int, std::int64_t begin, std::int64_t end) {
+                 std::uint8_t* __restrict out = d.data();
+                 auto mark = [&](std::int64_t i) {
+                   out[i] = levels[i] < clearLevel ? static_cast<std::uint8_t>(kMaxClearDistance) : 0;
+                 };
+                 std::int64_t i = begin;
+                 for (; i + static_cast<std::int64_t>(kBlock) <= end; i += kBlock)
+                   for (std::int64_t k = 0; k < static_cast<std::int64_t>(kBlock); ++k) mark(i + k);
+                 for (; i < end; ++i) mark(i);
+               });
+  chamferPass(d, cells.dims, true, threads);
+  chamferPass(d, cells.dims, false, threads);
   return d;
 }
 
-CellMaxima computeCellMaxima(const Volume& volume) {
+CellMaxima computeCellMaxima(const Volume& volume, int threads) {
   CellMaxima cells;
   cells.dims = volume.dims();
   cells.levels.resize(static_cast<std::size_t>(cells.dims.x) * cells.dims.y * cells.dims.z);
+  if (cells.levels.empty()) return cells;
   switch (volume.type()) {
-    case VoxelType::kUint8: quantizeUpward<std::uint8_t>(volume, cells.levels); break;
-    case VoxelType::kUint16: quantizeUpward<std::uint16_t>(volume, cells.levels); break;
-    case VoxelType::kFloat32: quantizeUpward<float>(volume, cells.levels); break;
+    case VoxelType::kUint8: cellMaximaTyped<std::uint8_t>(volume, cells, threads); break;
+    case VoxelType::kUint16: cellMaximaTyped<std::uint16_t>(volume, cells, threads); break;
+    case VoxelType::kFloat32: cellMaximaTyped<float>(volume, cells, threads); break;
   }
-  // The quantisation is monotonic, so the maximum of quantised corners bounds the quantised maximum.
-  for (int axis = 0; axis < 3; ++axis) maxWithNext(cells.levels, cells.dims, axis);
   return cells;
 }
 

@@ -29,7 +29,10 @@ struct BrickRanges {
       std::make_shared<RecentValues<VisibleEntries, std::vector<std::uint8_t>>>(kSkipTableCacheSize);
 };
 
-BrickRanges computeBrickRanges(const Volume& volume, int brickVoxels = BrickRanges::kDefaultBrickVoxels);
+// The table builders below split their pass among `threads` threads (0: one per hardware thread); the tables do not
+// depend on how many.
+BrickRanges computeBrickRanges(const Volume& volume, int brickVoxels = BrickRanges::kDefaultBrickVoxels,
+                               int threads = 0);
 
 // One flag per brick: can any sample there be visible under this baked transfer function?
 std::vector<std::uint8_t> classifyBricks(const BrickRanges& ranges, const std::vector<Vec4f>& lut);
@@ -54,7 +57,7 @@ struct CellMaxima {
   std::vector<std::uint8_t> levels;
 };
 
-CellMaxima computeCellMaxima(const Volume& volume);
+CellMaxima computeCellMaxima(const Volume& volume, int threads = 0);
 
 // The level below which a cell holds only values under visibleFrom (0: no cell is clear).
 int clearCellLevel(float visibleFrom);
@@ -63,6 +66,6 @@ int clearCellLevel(float visibleFrom);
 // outside the grid do not count), at most kMaxClearDistance: every sample less than that distance (minus one
 // cell) away in each axis is clear (SkipGridView::cellDistance).
 constexpr int kMaxClearDistance = 255;
-std::vector<std::uint8_t> clearCellDistances(const CellMaxima& cells, int clearLevel);
+std::vector<std::uint8_t> clearCellDistances(const CellMaxima& cells, int clearLevel, int threads = 0);
 
 }  // namespace unveil

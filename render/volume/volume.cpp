@@ -2,10 +2,65 @@
 #include "render/volume/volume.h"
 
 #include <algorithm>
+#include <array>
 #include <cmath>
+#include <cstring>
 #include <limits>
+#include <stdexcept>
+#include <type_traits>
+
+#include "render/volume/parallel_ranges.h"
 
 namespace unveil {
+
+VoxelStorage::VoxelStorage(std::size_t bytes) : data_(bytes > 0 ? new std::byte[bytes]() : nullptr), size_(bytes) {}
+
+VoxelStorage VoxelStorage::adopt(std::byte* data, std::size_t bytes, Release release) {
+  VoxelStorage storage;
+  storage.data_ = data;
+  storage.size_ = bytes;
+  storage.release_ = release;
+  return storage;
+}
+
+VoxelStorage::VoxelStorage(const VoxelStorage& other)
+    : data_(other.size_ > 0 ? new std::byte[other.size_] : nullptr), size_(other.size_) {
+  if (size_ > 0) std::memcpy(data_, other.data_, size_);
+}
+
+VoxelStorage& VoxelStorage::operator=(const VoxelStorage& other) {
+  if (this != &other) *this = VoxelStorage(other);
+  return *this;
+}
+
+VoxelStorage::VoxelStorage(VoxelStorage&& other) noexcept
+    : data_(std::exchange(other.data_, nullptr)), size_(std::exchange(other.size_, 0)),
+      release_(std::exchange(other.release_, nullptr)) {}
+
+VoxelStorage& VoxelStorage::operator=(VoxelStorage&& other) noexcept {
+  if (this != &other) {
+    reset();
+    data_ = std::exchange(other.data_, nullptr);
+    size_ = std::exchange(other.size_, 0);
+    release_ = std::exchange(other.release_, nullptr);
+  }
+  return *this;
+}
+
+VoxelStorage::~VoxelStorage() { reset(); }
+
+void VoxelStorage::reset() noexcept {
+  if (data_ != nullptr) {
+    if (release_ != nullptr) {
+      release_(data_, size_);
+    } else {
+      delete[] data_;
+    }
+  }
+  data_ = nullptr;
+  size_ = 0;
+  release_ = nullptr;
+}
 
 const char* voxelTypeName(VoxelType type) {
   switch (type) {
@@ -57,7 +112,20 @@ Volume::Volume(VoxelType type, Vec3i dims, Vec3f spacingMm, const VolumeLimits& 
     : type_(type), dims_(dims) {
   const std::uint64_t bytes = checkedVolumeBytes(type, dims, limits, "volume");
   setSpacingMm(spacingMm);
-  data_.assign(static_cast<std::size_t>(bytes), std::byte{0});
+  data_ = VoxelStorage(static_cast<std::size_t>(bytes));
+  if (type == VoxelType::kUint8) valueMax_ = 255.f;
+  if (type == VoxelType::kUint16) valueMax_ = 65535.f;
+}
+
+Volume::Volume(VoxelType type, Vec3i dims, Vec3f spacingMm, const VolumeLimits& limits, VoxelStorage storage)
+    : type_(type), dims_(dims) {
+  const std::uint64_t bytes = checkedVolumeBytes(type, dims, limits, "volume");
+  setSpacingMm(spacingMm);
+  if (storage.size() != bytes) {
+    throw std::invalid_argument("volume storage of " + std::to_string(storage.size()) + " bytes for a volume of " +
+                                std::to_string(bytes));
+  }
+  data_ = std::move(storage);
   if (type == VoxelType::kUint8) valueMax_ = 255.f;
   if (type == VoxelType::kUint16) valueMax_ = 65535.f;
 }
@@ -119,14 +187,46 @@ float Volume::normalizedAt(int x, int y, int z) const {
 }
 
 namespace {
+// Voxels per range of the value-range and histogram passes: a range is worth a thread of its own from this on.
+constexpr std::int64_t kVoxelsPerPassRange = 1 << 22;
+
+int passRanges(std::uint64_t voxels) {
+  const auto chunks = static_cast<std::int64_t>((voxels + kVoxelsPerPassRange - 1) / kVoxelsPerPassRange);
+  return passThreads(0, chunks);
+}
+
+// The smallest and largest finite value. Integers are compared as themselves (their float values order alike and
+// are exact); floats as the scan always did, skipping NaN and infinities.
 template <typename T>
 void scanRange(const T* v, std::uint64_t n, float& lo, float& hi) {
+  const int parts = passRanges(n);
+  std::vector<std::pair<float, float>> found(static_cast<std::size_t>(parts),
+                                             {std::numeric_limits<float>::infinity(),
+                                              -std::numeric_limits<float>::infinity()});
+  forEachRange(static_cast<std::int64_t>(n), parts, [&](int part, std::int64_t begin, std::int64_t end) {
+    if (begin >= end) return;
+    if constexpr (std::is_integral_v<T>) {
+      T mn = v[begin], mx = v[begin];
+      for (std::int64_t i = begin; i < end; ++i) {
+        mn = std::min(mn, v[i]);
+        mx = std::max(mx, v[i]);
+      }
+      found[static_cast<std::size_t>(part)] = {static_cast<float>(mn), static_cast<float>(mx)};
+    } else {
+      float mn = std::numeric_limits<float>::infinity(), mx = -std::numeric_limits<float>::infinity();
+      for (std::int64_t i = begin; i < end; ++i) {
+        const float f = static_cast<float>(v[i]);
+        if (!std::isfinite(f)) continue;
+        mn = std::min(mn, f);
+        mx = std::max(mx, f);
+      }
+      found[static_cast<std::size_t>(part)] = {mn, mx};
+    }
+  });
   float mn = std::numeric_limits<float>::infinity(), mx = -std::numeric_limits<float>::infinity();
-  for (std::uint64_t i = 0; i < n; ++i) {
-    const float f = static_cast<float>(v[i]);
-    if (!std::isfinite(f)) continue;
-    mn = std::min(mn, f);
-    mx = std::max(mx, f);
+  for (const auto& [a, b] : found) {
+    mn = std::min(mn, a);
+    mx = std::max(mx, b);
   }
   lo = mn;
   hi = mx;
@@ -158,23 +258,71 @@ void Volume::computeValueRange() {
   valueMax_ = hi;
 }
 
-std::vector<std::uint64_t> volumeHistogram(const Volume& volume, int binCount) {
-  std::vector<std::uint64_t> bins(static_cast<std::size_t>(std::max(binCount, 1)), 0);
-  const Vec3i d = volume.dims();
-  // In double: the range of float values may exceed the float range (from -3e38 to 3e38), and a bin must come
-  // from a finite number before it becomes an integer.
+namespace {
+// The bin of one value, in double: the range of float values may exceed the float range (from -3e38 to 3e38), and a
+// bin must come from a finite number before it becomes an integer.
+std::size_t histogramBin(float v, double lo, double scale, double last) {
+  return static_cast<std::size_t>(std::clamp((static_cast<double>(v) - lo) * scale, 0.0, last));
+}
+
+// Counts into several tables of bins in turn, so that runs of one value (air) do not wait on one counter.
+constexpr int kHistogramLanes = 4;
+
+template <typename T>
+std::vector<std::uint64_t> histogramTyped(const Volume& volume, std::size_t binCount) {
   const double lo = volume.valueMin();
-  const double scale = static_cast<double>(bins.size()) / (static_cast<double>(volume.valueMax()) - lo);
-  const double last = static_cast<double>(bins.size() - 1);
-  for (int z = 0; z < d.z; ++z)
-    for (int y = 0; y < d.y; ++y)
-      for (int x = 0; x < d.x; ++x) {
-        const float v = volume.rawAt(x, y, z);
-        if (!std::isfinite(v)) continue;
-        const double b = std::clamp((static_cast<double>(v) - lo) * scale, 0.0, last);
-        ++bins[static_cast<std::size_t>(b)];
+  const double scale = static_cast<double>(binCount) / (static_cast<double>(volume.valueMax()) - lo);
+  const double last = static_cast<double>(binCount - 1);
+  const T* data = volume.voxels<T>();
+  const std::uint64_t n = volume.voxelCount();
+  // Integers: every raw value's bin once, by the same formula, then one lookup per voxel.
+  std::vector<std::uint32_t> binOf;
+  if constexpr (std::is_integral_v<T>) {
+    binOf.resize(static_cast<std::size_t>(std::numeric_limits<T>::max()) + 1);
+    for (std::size_t raw = 0; raw < binOf.size(); ++raw) {
+      binOf[raw] = static_cast<std::uint32_t>(histogramBin(static_cast<float>(raw), lo, scale, last));
+    }
+  }
+  const int parts = passRanges(n);
+  std::vector<std::vector<std::uint64_t>> counts(static_cast<std::size_t>(parts));
+  forEachRange(static_cast<std::int64_t>(n), parts, [&](int part, std::int64_t begin, std::int64_t end) {
+    std::vector<std::uint64_t> lanes(binCount * kHistogramLanes, 0);
+    if constexpr (std::is_integral_v<T>) {
+      std::int64_t i = begin;
+      for (; i + kHistogramLanes <= end; i += kHistogramLanes) {
+        for (int lane = 0; lane < kHistogramLanes; ++lane) ++lanes[lane * binCount + binOf[data[i + lane]]];
       }
+      for (; i < end; ++i) ++lanes[binOf[data[i]]];
+    } else {
+      for (std::int64_t i = begin; i < end; ++i) {
+        const float v = data[i];
+        if (!std::isfinite(v)) continue;
+        ++lanes[static_cast<std::size_t>(i % kHistogramLanes) * binCount + histogramBin(v, lo, scale, last)];
+      }
+    }
+    std::vector<std::uint64_t>& bins = counts[static_cast<std::size_t>(part)];
+    bins.assign(binCount, 0);
+    for (int lane = 0; lane < kHistogramLanes; ++lane) {
+      for (std::size_t b = 0; b < binCount; ++b) bins[b] += lanes[lane * binCount + b];
+    }
+  });
+  std::vector<std::uint64_t> bins(binCount, 0);
+  for (const auto& part : counts) {
+    for (std::size_t b = 0; b < part.size(); ++b) bins[b] += part[b];
+  }
   return bins;
+}
+}  // namespace
+
+std::vector<std::uint64_t> volumeHistogram(const Volume& volume, int binCount) {
+  const auto count = static_cast<std::size_t>(std::max(binCount, 1));
+  if (volume.voxelCount() == 0) return std::vector<std::uint64_t>(count, 0);
+  switch (volume.type()) {
+    case VoxelType::kUint8: return histogramTyped<std::uint8_t>(volume, count);
+    case VoxelType::kUint16: return histogramTyped<std::uint16_t>(volume, count);
+    case VoxelType::kFloat32: return histogramTyped<float>(volume, count);
+  }
+  return std::vector<std::uint64_t>(count, 0);
 }
 
 }  // namespace unveil

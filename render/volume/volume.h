@@ -49,11 +49,43 @@ struct VolumeProvenance {
   const std::string* metadataValue(std::string_view key) const;
 };
 
+// The bytes of a volume's voxels: zeroed memory of its own, or memory handed over together with the function that
+// gives it back (the decoder's memory file, mapped where the voxels were decoded). A copy is always memory of its
+// own; a move hands the bytes on.
+class VoxelStorage {
+ public:
+  using Release = void (*)(std::byte* data, std::size_t bytes) noexcept;
+  VoxelStorage() = default;
+  // Zeroed bytes of its own.
+  explicit VoxelStorage(std::size_t bytes);
+  // Takes `bytes` at `data`, zeroed or filled by the caller; `release(data, bytes)` gives them back at the end.
+  static VoxelStorage adopt(std::byte* data, std::size_t bytes, Release release);
+  VoxelStorage(const VoxelStorage& other);
+  VoxelStorage& operator=(const VoxelStorage& other);
+  VoxelStorage(VoxelStorage&& other) noexcept;
+  VoxelStorage& operator=(VoxelStorage&& other) noexcept;
+  ~VoxelStorage();
+
+  std::byte* data() { return data_; }
+  const std::byte* data() const { return data_; }
+  std::size_t size() const { return size_; }
+  // Whether the bytes are another's, given back by a Release (adopt), rather than this storage's own.
+  bool adopted() const { return release_ != nullptr; }
+
+ private:
+  void reset() noexcept;
+  std::byte* data_ = nullptr;
+  std::size_t size_ = 0;
+  Release release_ = nullptr;  // null: memory of its own (new[])
+};
+
 class Volume {
  public:
   Volume() = default;
   // Allocates zeroed voxels after checking dims and size against the limits.
   Volume(VoxelType type, Vec3i dims, Vec3f spacingMm, const VolumeLimits& limits = {});
+  // The same checks, on voxels already allocated (zeroed or filled): `storage` must hold exactly the volume's bytes.
+  Volume(VoxelType type, Vec3i dims, Vec3f spacingMm, const VolumeLimits& limits, VoxelStorage storage);
 
   VoxelType type() const { return type_; }
   Vec3i dims() const { return dims_; }
@@ -62,6 +94,8 @@ class Volume {
   Vec3f extentMm() const;  // dims * spacing: the world box is [0, extent]
   std::uint64_t voxelCount() const;
   std::uint64_t memoryBytes() const { return data_.size(); }
+  // Whether the voxels live in memory handed over (VoxelStorage::adopt), such as the decoder's memory file.
+  bool adoptedStorage() const { return data_.adopted(); }
 
   // Raw values (in the voxel type's own units) that map to normalised 0 and 1 in transfer functions.
   float valueMin() const { return valueMin_; }
@@ -70,8 +104,8 @@ class Volume {
   // Scans the voxels and sets the range to their min and max (a constant volume gets [v, v + 1]).
   void computeValueRange();
 
-  std::span<std::byte> bytes() { return data_; }
-  std::span<const std::byte> bytes() const { return data_; }
+  std::span<std::byte> bytes() { return {data_.data(), data_.size()}; }
+  std::span<const std::byte> bytes() const { return {data_.data(), data_.size()}; }
   template <typename T>
   T* voxels() {
     return reinterpret_cast<T*>(data_.data());
@@ -97,7 +131,7 @@ class Volume {
   Vec3f spacingMm_{1.f, 1.f, 1.f};
   float valueMin_ = 0.f;
   float valueMax_ = 1.f;
-  std::vector<std::byte> data_;
+  VoxelStorage data_;
 };
 
 // Checks dims and byte size against limits before anything is allocated; throws VolumeError naming `what`.

@@ -258,6 +258,39 @@ TEST(DecodeProcess, ValidStandInReplyIsTakenAsItSays) {
   expectNoChildren();
 }
 
+TEST(DecodeProcess, TheVoxelsStayInTheChildsMemoryFileAndAreTheServersOwnToChange) {
+  const fs::path tooth = test::sharedData("ct/vtk-js-datasets/tooth.nrrd");
+  LoadOptions options;
+  options.confineTo = tooth.parent_path();
+  std::uint64_t reserved = 0;
+  options.reserveMemory = [&](std::uint64_t bytes) {
+    reserved += bytes;
+    return true;
+  };
+  const Volume local = loadVolume(tooth, {});
+  Volume child = decodeInChildProcess(tooth, options, realDecoder());
+  EXPECT_TRUE(child.adoptedStorage()) << "the voxels were copied out of the memory file";
+  EXPECT_EQ(reserved, local.memoryBytes()) << "the volume's memory is reserved once, as for a load in the process";
+  expectSameVolume(child, local);
+  // A private mapping: a change (a projected threat) is this volume's alone.
+  const float first = local.rawAt(0, 0, 0);
+  child.setRaw(0, 0, 0, first + 1.f);
+  const Volume again = decodeInChildProcess(tooth, options, realDecoder());
+  EXPECT_EQ(child.rawAt(0, 0, 0), first + 1.f);
+  EXPECT_EQ(again.rawAt(0, 0, 0), first);
+  expectSameVolume(Volume(child), child);
+  expectNoChildren();
+}
+
+TEST(DecodeProcess, AMemoryFileThatCannotBeSealedIsReadOut) {
+  const Volume sealed = decodeInChildProcess("input.nrrd", {}, hostileDecoder({"sealed"}));
+  EXPECT_FALSE(sealed.adoptedStorage()) << "mapped a memory file that others may still change";
+  const Volume valid = decodeInChildProcess("input.nrrd", {}, hostileDecoder({"valid"}));
+  EXPECT_TRUE(valid.adoptedStorage());
+  expectSameVolume(sealed, valid);
+  expectNoChildren();
+}
+
 TEST(DecodeProcess, GarbageAndFloodsAreRefused) {
   test::expectVolumeError([&] { decodeInChildProcess("input.nrrd", {}, hostileDecoder({"garbage"})); },
                           {"input.nrrd", "malformed"});

@@ -1,7 +1,9 @@
 // A stand-in for `unveil decode` that misbehaves as a compromised decoder could: sizes beyond every limit,
-// replies that lie about the voxel memory, garbage, endless output, a crash, a hang, a process left behind.
+// replies that lie about the voxel memory, garbage, endless output, a crash, a hang, a process left behind, a
+// memory file the server cannot seal.
 // Usage: unveil_hostile_decoder MODE [ARG] [the decode options, ignored]; it writes on descriptors 3 and 4 as the
 // real decoder does (render/io/decode_process.cpp).
+#include <fcntl.h>
 #include <signal.h>
 #include <unistd.h>
 
@@ -94,6 +96,11 @@ int main(int argc, char** argv) {
     volumeReply(16, 16 * 16 * 16, 0, 255, 0xffffffffu).send();
   } else if (mode == "valid") {
     fillVoxels(16 * 16 * 16);
+    volumeReply(16, 16 * 16 * 16).send();
+  } else if (mode == "sealed") {
+    // A valid reply, but the memory file sealed against further seals: the server cannot seal it to map it.
+    fillVoxels(16 * 16 * 16);
+    if (::fcntl(kVoxelFd, F_ADD_SEALS, F_SEAL_SEAL) != 0) return 1;
     volumeReply(16, 16 * 16 * 16).send();
   } else if (mode == "garbage") {
     const char noise[] = "\x13\x37garbage that is no reply at all\xff\xfe";

@@ -1,0 +1,198 @@
+// The tables derived once per volume, built among threads: every thread count gives the one-thread tables, and the
+// brick ranges, value range and histogram are those of a scan of one voxel at a time; voxel storage of its own
+// and handed over.
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstring>
+#include <limits>
+#include <random>
+
+#include "render/volume/normal_volume.h"
+#include "render/volume/skip_grid.h"
+#include "render/volume/volume.h"
+
+namespace unveil {
+namespace {
+
+constexpr float kNaN = std::numeric_limits<float>::quiet_NaN();
+constexpr float kInf = std::numeric_limits<float>::infinity();
+
+// Odd sizes (no axis a multiple of a brick), runs of one value, and in float volumes NaN, infinities and -0.
+Volume mixedVolume(VoxelType type, Vec3i dims, unsigned seed) {
+  Volume v(type, dims, Vec3f{1.f, 0.7f, 1.3f});
+  std::mt19937 random(seed);
+  std::uniform_real_distribution<float> unit(0.f, 1.f);
+  const float top = type == VoxelType::kUint8 ? 255.f : type == VoxelType::kUint16 ? 65535.f : 2.f;
+  for (int z = 0; z < dims.z; ++z)
+    for (int y = 0; y < dims.y; ++y)
+      for (int x = 0; x < dims.x; ++x) {
+        const float u = unit(random);
+        // Empty space in one corner, as in a bag.
+        const float value = x + y < dims.x / 2 ? 0.f : (u < 0.3f ? 0.f : std::floor(unit(random) * top));
+        v.setRaw(x, y, z, value);
+        if (type == VoxelType::kFloat32) {
+          const float special = unit(random);
+          float* voxel = &v.voxels<float>()[v.index(x, y, z)];
+          if (special < 0.01f) *voxel = kNaN;
+          else if (special < 0.02f) *voxel = kInf;
+          else if (special < 0.03f) *voxel = -kInf;
+          else if (special < 0.05f) *voxel = -0.f;
+          else if (special < 0.5f) *voxel = unit(random) * top;
+        }
+      }
+  v.setValueRange(0.f, top);
+  return v;
+}
+
+std::vector<Volume> mixedVolumes() {
+  std::vector<Volume> out;
+  unsigned seed = 11;
+  for (VoxelType type : {VoxelType::kUint8, VoxelType::kUint16, VoxelType::kFloat32}) {
+    out.push_back(mixedVolume(type, Vec3i{37, 29, 23}, seed++));
+    out.push_back(mixedVolume(type, Vec3i{1, 5, 9}, seed++));   // one voxel wide
+    out.push_back(mixedVolume(type, Vec3i{19, 17, 1}, seed++));  // one plane
+  }
+  return out;
+}
+
+std::string describe(const Volume& v) {
+  return std::string(voxelTypeName(v.type())) + " " + std::to_string(v.dims().x) + "x" + std::to_string(v.dims().y) +
+         "x" + std::to_string(v.dims().z);
+}
+
+template <typename T>
+bool sameBytes(const std::vector<T>& a, const std::vector<T>& b) {
+  return a.size() == b.size() && (a.empty() || std::memcmp(a.data(), b.data(), a.size() * sizeof(T)) == 0);
+}
+
+TEST(VolumeTables, EveryThreadCountGivesTheOneThreadTables) {
+  for (const Volume& v : mixedVolumes()) {
+    SCOPED_TRACE(describe(v));
+    const BrickRanges ranges = computeBrickRanges(v, BrickRanges::kDefaultBrickVoxels, 1);
+    const CellMaxima cells = computeCellMaxima(v, 1);
+    const std::vector<PackedNormal> normals = computeUnitNormals(v, 1);
+    std::vector<std::vector<std::uint8_t>> distances;
+    const std::vector<int> levels{1, 40, 128, 250};
+    for (int level : levels) distances.push_back(clearCellDistances(cells, level, 1));
+    for (int threads : {2, 3, 5, 64}) {
+      SCOPED_TRACE(threads);
+      const BrickRanges r = computeBrickRanges(v, BrickRanges::kDefaultBrickVoxels, threads);
+      EXPECT_TRUE(sameBytes(r.minValue, ranges.minValue));
+      EXPECT_TRUE(sameBytes(r.maxValue, ranges.maxValue));
+      const CellMaxima c = computeCellMaxima(v, threads);
+      EXPECT_TRUE(sameBytes(c.levels, cells.levels));
+      for (std::size_t i = 0; i < levels.size(); ++i) {
+        EXPECT_TRUE(sameBytes(clearCellDistances(cells, levels[i], threads), distances[i])) << "level " << levels[i];
+      }
+      const std::vector<PackedNormal> n = computeUnitNormals(v, threads);
+      ASSERT_EQ(n.size(), normals.size());
+      EXPECT_EQ(std::memcmp(n.data(), normals.data(), n.size() * sizeof(PackedNormal)), 0);
+    }
+  }
+}
+
+// The range of the brick's voxels and those within two voxels of it, one voxel at a time (NaN passed over).
+std::pair<float, float> brickRangeBruteForce(const Volume& v, int brick, int bx, int by, int bz) {
+  const Vec3i d = v.dims();
+  float lo = kInf, hi = -kInf;
+  for (int z = std::max(bz * brick - 2, 0); z < std::min((bz + 1) * brick + 2, d.z); ++z)
+    for (int y = std::max(by * brick - 2, 0); y < std::min((by + 1) * brick + 2, d.y); ++y)
+      for (int x = std::max(bx * brick - 2, 0); x < std::min((bx + 1) * brick + 2, d.x); ++x) {
+        const float raw = v.rawAt(x, y, z);
+        lo = std::min(lo, raw);
+        hi = std::max(hi, raw);
+      }
+  const float scale = 1.f / (v.valueMax() - v.valueMin());
+  const float offset = -v.valueMin() * scale;
+  return {lo * scale + offset, hi * scale + offset};
+}
+
+TEST(VolumeTables, BrickRangesAreTheScanOfEachBrickAndItsBorder) {
+  for (const Volume& v : mixedVolumes()) {
+    SCOPED_TRACE(describe(v));
+    for (int brick : {4, 8}) {
+      const BrickRanges r = computeBrickRanges(v, brick);
+      for (int bz = 0; bz < r.bricks.z; ++bz)
+        for (int by = 0; by < r.bricks.y; ++by)
+          for (int bx = 0; bx < r.bricks.x; ++bx) {
+            const auto [lo, hi] = brickRangeBruteForce(v, brick, bx, by, bz);
+            const std::size_t i = (static_cast<std::size_t>(bz) * r.bricks.y + by) * r.bricks.x + bx;
+            ASSERT_EQ(r.minValue[i], lo) << "brick " << bx << " " << by << " " << bz;
+            ASSERT_EQ(r.maxValue[i], hi) << "brick " << bx << " " << by << " " << bz;
+          }
+    }
+  }
+}
+
+TEST(VolumeTables, ValueRangeIsTheLeastAndGreatestFiniteValue) {
+  for (Volume v : mixedVolumes()) {
+    SCOPED_TRACE(describe(v));
+    float lo = kInf, hi = -kInf;
+    for (int z = 0; z < v.dims().z; ++z)
+      for (int y = 0; y < v.dims().y; ++y)
+        for (int x = 0; x < v.dims().x; ++x) {
+          const float raw = v.rawAt(x, y, z);
+          if (!std::isfinite(raw)) continue;
+          lo = std::min(lo, raw);
+          hi = std::max(hi, raw);
+        }
+    v.computeValueRange();
+    EXPECT_EQ(v.valueMin(), lo);
+    EXPECT_EQ(v.valueMax(), hi);
+  }
+}
+
+TEST(VolumeTables, HistogramCountsEveryFiniteVoxelInItsBin) {
+  for (const Volume& v : mixedVolumes()) {
+    SCOPED_TRACE(describe(v));
+    for (int binCount : {1, 7, 256}) {
+      std::vector<std::uint64_t> expected(static_cast<std::size_t>(binCount), 0);
+      const double lo = v.valueMin();
+      const double scale = binCount / (static_cast<double>(v.valueMax()) - lo);
+      for (int z = 0; z < v.dims().z; ++z)
+        for (int y = 0; y < v.dims().y; ++y)
+          for (int x = 0; x < v.dims().x; ++x) {
+            const float raw = v.rawAt(x, y, z);
+            if (!std::isfinite(raw)) continue;
+            ++expected[static_cast<std::size_t>(std::clamp((raw - lo) * scale, 0.0, binCount - 1.0))];
+          }
+      EXPECT_EQ(volumeHistogram(v, binCount), expected) << binCount << " bins";
+    }
+  }
+}
+
+int releases = 0;
+void countRelease(std::byte* data, std::size_t) noexcept {
+  ++releases;
+  delete[] data;
+}
+
+TEST(VoxelStorage, HandedOverBytesAreGivenBackOnceAndCopiesHaveTheirOwn) {
+  releases = 0;
+  {
+    auto* bytes = new std::byte[24]();
+    Volume handed(VoxelType::kUint8, Vec3i{2, 3, 4}, Vec3f{1, 1, 1}, {}, VoxelStorage::adopt(bytes, 24, countRelease));
+    EXPECT_TRUE(handed.adoptedStorage());
+    EXPECT_EQ(handed.bytes().data(), bytes);
+    handed.setRaw(1, 2, 3, 7.f);
+    Volume copy = handed;
+    EXPECT_FALSE(copy.adoptedStorage());
+    EXPECT_NE(copy.bytes().data(), bytes);
+    copy.setRaw(1, 2, 3, 9.f);
+    EXPECT_EQ(handed.rawAt(1, 2, 3), 7.f);
+    EXPECT_EQ(copy.rawAt(1, 2, 3), 9.f);
+    Volume moved = std::move(handed);
+    EXPECT_EQ(moved.bytes().data(), bytes);
+    EXPECT_EQ(releases, 0);
+  }
+  EXPECT_EQ(releases, 1);
+  EXPECT_THROW(Volume(VoxelType::kUint16, Vec3i{2, 3, 4}, Vec3f{1, 1, 1}, {}, VoxelStorage(24)), std::invalid_argument);
+  Volume own(VoxelType::kFloat32, Vec3i{3, 1, 2}, Vec3f{1, 1, 1});
+  EXPECT_FALSE(own.adoptedStorage());
+  EXPECT_TRUE(std::all_of(own.bytes().begin(), own.bytes().end(), [](std::byte b) { return b == std::byte{0}; }));
+}
+
+}  // namespace
+}  // namespace unveil
