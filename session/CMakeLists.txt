@@ -28,6 +28,7 @@ add_library(unveil_session STATIC
   audit_writer.cpp
   screening_reports.cpp
   screening_intake.cpp
+  bag_residency.cpp
   screening_service.cpp
   screening_replay.cpp
   screening_session.cpp)

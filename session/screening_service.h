@@ -27,6 +27,7 @@
 #include "session/access.h"
 #include "session/api_services.h"
 #include "session/audit_writer.h"
+#include "session/bag_residency.h"
 #include "session/screening_intake.h"
 #include "session/screening_replay.h"
 #include "session/screening_reports.h"
@@ -138,56 +139,21 @@ class ScreeningService {
 
  private:
   void run();
-  // Loads the bag's scan and registers its volume (evicting bags nobody holds beyond maxResidentBags).
-  // With `projectFor`, the volume gets a projected threat for that screener (when one fits); a bag that has one
-  // already gets it again. With `replace`, a copy resident already is dropped first. Loads of one bag run one at a
-  // time (a claim beside a prefetch or a replay), so a replace always drops the copy another load made.
-  void makeResident(const screening::Bag& bag, const screening::Actor* projectFor = nullptr, bool replace = false);
-  // One round of prefetching (the watcher thread): see ScreeningSettings::prefetchBags.
-  void prefetch();
   // Wakes the watcher thread for a prefetch round (the queue's head moved or grew).
   void wantPrefetch();
-  // Before a claim's volume is made resident: drops a threat projected for another claim, and draws whether this
-  // claim gets one. `replace`: a resident copy (without that threat, or with another) must be loaded afresh.
-  struct TipChoice {
-    bool project = false;
-    bool replace = false;
-  };
-  TipChoice settleTip(const screening::Claim& claim, const screening::Actor& actor);
-  void projectInto(const screening::Bag& bag, Volume& volume, const screening::Actor* projectFor);
-  void unload(screening::BagId id);
-  std::filesystem::path confinementFor(const screening::Bag& bag) const;
 
   ScreeningSettings settings_;
   Services& services_;
   std::unique_ptr<screening::ScreeningStore> store_;
   ScreeningIntake intake_;
+  BagResidency residency_;
   AuditWriter audit_;
   ScreeningReports reports_;
-
-  mutable std::mutex residentMutex_;
-  std::deque<screening::BagId> resident_;  // oldest loaded first
-  // Bags being made resident: a second load of one waits for the first (a claim beside a prefetch), then finds it
-  // registered with every backend (or replaces it), instead of decoding it again and answering before it is there.
-  std::mutex loadingMutex_;
-  std::condition_variable loadingDone_;
-  std::set<screening::BagId> loading_;
-
-  // Threats projected into resident volumes, by bag: for whom, and whether the screener was told already.
-  struct ActiveTip {
-    Projection projection;
-    std::string user;
-    bool revealed = false;
-  };
-  mutable std::mutex tipMutex_;
-  std::map<screening::BagId, ActiveTip> tips_;
-  std::mt19937 tipRandom_;
 
   std::mutex runMutex_;
   std::condition_variable wake_;
   bool stopping_ = false;
   bool prefetchWanted_ = false;
-  std::set<screening::BagId> prefetchFailed_;  // the watcher thread's
   std::thread thread_;
 };
 

@@ -1,0 +1,273 @@
+// Residency of the bags being screened: their volumes loaded and evicted within --max-resident-bags, the queue's
+// head prefetched, and a threat from the library projected into a level-1 claim's volume as it loads.
+#include "session/bag_residency.h"
+
+#include <algorithm>
+#include <cstdint>
+#include <memory>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+#include <spdlog/spdlog.h>
+
+#include "protocol/errors.h"
+#include "render/io/decode_process.h"
+#include "render/io/volume_loader.h"
+#include "render/tip/materials.h"
+#include "render/tip/tip_composite.h"
+#include "session/api_services.h"
+#include "session/screening_terms.h"
+#include "session/services.h"
+
+namespace unveil::session {
+
+namespace fs = std::filesystem;
+namespace ec = protocol::error_code;
+using nlohmann::json;
+using screening::BagId;
+using screening::TimeMs;
+
+BagResidency::BagResidency(const ScreeningSettings& settings, screening::ScreeningStore& store, Services& services,
+                           fs::path inboxRoot)
+    : settings_(settings), store_(store), services_(services), inboxRoot_(std::move(inboxRoot)) {
+  tipRandom_.seed(settings_.tipSeed != 0 ? settings_.tipSeed
+                                         : static_cast<std::uint32_t>(std::random_device{}() ^ screeningNowMs()));
+}
+
+void BagResidency::prefetch(const std::function<bool()>& stopRequested) {
+  const int wanted = std::min(settings_.prefetchBags, settings_.maxResidentBags - 1);
+  if (wanted <= 0) return;
+  screening::BagFilter filter;
+  filter.status = screening::BagStatus::kQueued;
+  filter.level = 1;
+  filter.limit = wanted;
+  for (const screening::Bag& bag : store_.listBags(filter).bags) {
+    {
+      std::lock_guard lock(residentMutex_);
+      if (std::find(resident_.begin(), resident_.end(), bag.id) != resident_.end()) continue;
+      // Free room only, one place left for a claim: a prefetch never evicts.
+      if (resident_.size() + 2 > static_cast<std::size_t>(settings_.maxResidentBags)) return;
+    }
+    if (prefetchFailed_.contains(bag.id)) continue;
+    if (stopRequested()) return;
+    try {
+      // A claim meanwhile loads it itself (with a threat, perhaps, replacing this copy: makeResident).
+      makeResident(bag);
+      // Taken and decided while its scan loaded: the decision's unload came before the volume was there.
+      const std::optional<screening::Bag> now = store_.getBag(bag.id);
+      if (!now || now->status == screening::BagStatus::kDecided || now->status == screening::BagStatus::kRejected) {
+        unload(bag.id);
+        continue;
+      }
+      spdlog::debug("bag {} prefetched", bag.id);
+    } catch (const VolumeMemoryError&) {
+      return;  // the budget is for the bags being screened
+    } catch (const ApiError&) {
+      return;  // no room after all: claims came first
+    } catch (const DecodeCancelled&) {
+      return;  // the server stops
+    } catch (const std::exception& e) {
+      // Its claim loads it again and rejects it with the reason; until then it is not tried again here.
+      if (prefetchFailed_.size() >= ScreeningSettings::kMaxPrefetchFailures) prefetchFailed_.clear();
+      prefetchFailed_.insert(bag.id);
+      spdlog::info("bag {} not prefetched: {}", bag.id, e.what());
+    }
+  }
+}
+
+std::size_t BagResidency::residentBags() const {
+  std::lock_guard lock(residentMutex_);
+  return resident_.size();
+}
+
+fs::path BagResidency::confinementFor(const screening::Bag& bag) const {
+  const fs::path file(bag.filePath);
+  if (bag.source == screening::BagSource::kUpload) return file;
+  if (!inboxRoot_.empty() && isWithinConfinement(file, inboxRoot_)) return inboxRoot_;
+  // A bag taken from an inbox this server no longer watches: its own folder.
+  return file.parent_path();
+}
+
+BagResidency::TipChoice BagResidency::settleTip(const screening::Claim& claim, const screening::Actor& actor) {
+  bool reload = false;
+  bool wanted = false;
+  {
+    std::lock_guard lock(tipMutex_);
+    const auto it = tips_.find(claim.bag.id);
+    // A threat stays only with the claim it was projected for, until the screener has been told.
+    if (it != tips_.end() && (!claim.resumed || it->second.user != actor.user || it->second.revealed)) {
+      tips_.erase(it);
+      reload = true;
+    }
+    if (!claim.resumed && claim.bag.level == 1 && settings_.tipRate > 0) {
+      wanted = std::uniform_real_distribution<double>(0.0, 1.0)(tipRandom_) < settings_.tipRate;
+    }
+  }
+  // A copy without (or with another) threat may be resident from an earlier claim, a prefetch or a replay.
+  return TipChoice{wanted, reload || wanted};
+}
+
+void BagResidency::projectInto(const screening::Bag& bag, Volume& volume, const screening::Actor* projectFor) {
+  std::optional<Projection> kept;
+  {
+    std::lock_guard lock(tipMutex_);
+    const auto it = tips_.find(bag.id);
+    if (it != tips_.end()) kept = it->second.projection;
+  }
+  if (kept) {
+    compositeThreatInPlace(volume, *kept);
+    return;
+  }
+  if (projectFor == nullptr) return;
+  const screening::Actor tipActor{"tip", screening::Role::kSystem};
+  try {
+    const MaterialCalibration calibration = calibrationFor(volume);
+    const auto& library = threatLibrary();
+    std::uint32_t seed = 0;
+    std::vector<std::size_t> order(library.size());
+    for (std::size_t i = 0; i < order.size(); ++i) order[i] = i;
+    {
+      std::lock_guard lock(tipMutex_);
+      seed = static_cast<std::uint32_t>(tipRandom_());
+      std::shuffle(order.begin(), order.end(), tipRandom_);
+    }
+    // A threat too large for this bag gives way to the next one drawn, a few times.
+    std::optional<Projection> placed;
+    std::string misses;
+    for (std::size_t i = 0; i < order.size() && i < ScreeningSettings::kMaxTipThreatsTried && !placed; ++i) {
+      try {
+        placed = projectThreat(volume, calibration, library[order[i]], seed);
+      } catch (const TipError& e) {
+        misses += (misses.empty() ? "" : "; ") + std::string(e.what());
+      }
+    }
+    if (!placed) throw TipError(misses);
+    Projection projection = std::move(*placed);
+    compositeThreatInPlace(volume, projection);
+    // Kept for the supervisor and the regulator; the screener sees nothing of it until the decision.
+    store_.appendAudit(
+        screening::AuditEntry{tipActor, bag.id, "tip.projected",
+                              json{{"threat", projection.threatName},
+                                   {"for", projectFor->user},
+                                   {"seed", seed},
+                                   {"centerMm", json::array({projection.sphereCenterMm.x, projection.sphereCenterMm.y,
+                                                             projection.sphereCenterMm.z})},
+                                   {"radiusMm", projection.sphereRadiusMm},
+                                   {"hiddenShare", projection.hiddenShare},
+                                   {"calibration", projection.calibrationSource}}},
+        screeningNowMs());
+    spdlog::info("bag {}: TIP {} projected for {}", bag.id, projection.threatName, projectFor->user);
+    std::lock_guard lock(tipMutex_);
+    tips_[bag.id] = ActiveTip{std::move(projection), projectFor->user, false};
+  } catch (const TipError& e) {
+    // No calibration for the scan, or no room for the threat: the bag is screened as it is.
+    store_.appendAudit(screening::AuditEntry{tipActor, bag.id, "tip.skipped", json{{"reason", e.what()}}}, screeningNowMs());
+    spdlog::info("bag {}: no TIP ({})", bag.id, e.what());
+  }
+}
+
+std::size_t BagResidency::activeTips() const {
+  std::lock_guard lock(tipMutex_);
+  return tips_.size();
+}
+
+void BagResidency::makeResident(const screening::Bag& bag, const screening::Actor* projectFor, bool replace) {
+  const std::string volumeId = volumeIdOfBag(bag.id);
+  {
+    std::unique_lock lock(loadingMutex_);
+    loadingDone_.wait(lock, [&] { return !loading_.contains(bag.id); });
+    loading_.insert(bag.id);
+  }
+  struct Loaded {
+    BagResidency& residency;
+    BagId id;
+    ~Loaded() {
+      {
+        std::lock_guard lock(residency.loadingMutex_);
+        residency.loading_.erase(id);
+      }
+      residency.loadingDone_.notify_all();
+    }
+  } loaded{*this, bag.id};
+  if (replace) unload(bag.id);
+  std::vector<BagId> evict;
+  {
+    std::lock_guard lock(residentMutex_);
+    const auto at = std::find(resident_.begin(), resident_.end(), bag.id);
+    if (at != resident_.end() && services_.volumes().find(volumeId)) return;
+    if (at != resident_.end()) resident_.erase(at);
+    // Room for one more: the oldest bags that nobody holds any more leave first.
+    const TimeMs now = screeningNowMs();
+    std::size_t count = resident_.size();
+    for (const BagId id : resident_) {
+      if (count < static_cast<std::size_t>(settings_.maxResidentBags)) break;
+      const auto stored = store_.getBag(id);
+      const bool held = stored && stored->holder && stored->holder->leaseExpiresMs > now;
+      if (!held) {
+        evict.push_back(id);
+        --count;
+      }
+    }
+    if (count >= static_cast<std::size_t>(settings_.maxResidentBags)) {
+      throw ApiError(503, ec::kBusy,
+                     "all " + std::to_string(settings_.maxResidentBags) +
+                         " resident bags are being screened (--max-resident-bags); retry shortly");
+    }
+  }
+  for (const BagId id : evict) unload(id);
+  std::shared_ptr<VolumeMemory::Reservation> reservation;
+  Volume volume = services_.decodeFile(bag.filePath, confinementFor(bag), reservation);
+  projectInto(bag, volume, projectFor);
+  volume.name = "bag " + std::to_string(bag.id);
+  volume.provenance.source = std::string(screening::toString(bag.source));
+  const std::string name = volume.name;
+  try {
+    services_.registerVolume(volumeId, std::move(volume), false, std::move(reservation));
+  } catch (const ApiError& e) {
+    // Another request for the same bag registered it first; a volume of another origin under the id is an error.
+    const VolumeHandle taken = services_.volumes().find(volumeId);
+    if (e.status() != 409 || !taken || taken->loaded.volume.name != name) {
+      throw ApiError(500, ec::kInternal, "the volume id " + volumeId + " is taken by another volume");
+    }
+  }
+  std::lock_guard lock(residentMutex_);
+  if (std::find(resident_.begin(), resident_.end(), bag.id) == resident_.end()) resident_.push_back(bag.id);
+}
+
+void BagResidency::unload(BagId id) {
+  {
+    std::lock_guard lock(residentMutex_);
+    const auto at = std::find(resident_.begin(), resident_.end(), id);
+    if (at == resident_.end()) return;
+    resident_.erase(at);
+  }
+  try {
+    services_.deleteVolume(volumeIdOfBag(id));
+  } catch (const ApiError&) {
+    // Deleted already (DELETE /api/v1/volumes by an administrator).
+  }
+}
+
+std::optional<Projection> BagResidency::revealTip(BagId id, const std::string& user) {
+  std::lock_guard lock(tipMutex_);
+  const auto it = tips_.find(id);
+  if (it == tips_.end() || it->second.user != user || it->second.revealed) return std::nullopt;
+  it->second.revealed = true;
+  return it->second.projection;
+}
+
+void BagResidency::unrevealTip(BagId id) {
+  std::lock_guard lock(tipMutex_);
+  if (const auto it = tips_.find(id); it != tips_.end()) it->second.revealed = false;
+}
+
+void BagResidency::decided(BagId id) {
+  // The next eyes (level 2) load the bag again when they take it, without any projected threat.
+  {
+    std::lock_guard lock(tipMutex_);
+    tips_.erase(id);
+  }
+  unload(id);
+}
+
+}  // namespace unveil::session
