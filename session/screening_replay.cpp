@@ -1,14 +1,30 @@
-// Reading a frame.still record of the audit trail back into the view it rendered and the hash of its pixels.
+// Reading a frame.still record of the audit trail back into the view it rendered and the hash of its pixels, and
+// rendering a bag's recorded still frames again.
 #include "session/screening_replay.h"
 
 #include <algorithm>
 #include <stdexcept>
+#include <vector>
 
-#include <nlohmann/json.hpp>
-
+#include "protocol/errors.h"
 #include "protocol/view_json.h"
+#include "render/image/image.h"
+#include "render/io/decode_process.h"
+#include "render/io/volume_loader.h"
+#include "screening/limits.h"
+#include "session/bag_residency.h"
+#include "session/frame_pipeline.h"
+#include "session/screening_settings.h"
+#include "session/screening_terms.h"
+#include "session/services.h"
 
 namespace unveil::session {
+
+namespace ec = protocol::error_code;
+using nlohmann::json;
+using screening::BagId;
+using screening::StoreError;
+using screening::StoreErrorCode;
 
 std::optional<RecordedStill> recordedStill(const screening::AuditRecord& record, const protocol::ProtocolLimits& limits) {
   if (record.action != "frame.still") return std::nullopt;
@@ -39,6 +55,100 @@ std::optional<RecordedStill> recordedStill(const screening::AuditRecord& record,
     throw bad(e.what());
   }
   return still;
+}
+
+// Reading a bag's still frames back from the audit trail and rendering them again, for the supervisor.
+ScreeningReplay::ScreeningReplay(screening::ScreeningStore& store, Services& services, BagResidency& residency)
+    : store_(store), services_(services), residency_(residency) {}
+
+json ScreeningReplay::frames(BagId id, const std::optional<std::string>& user) {
+  try {
+    if (!store_.getBag(id)) {
+      throw ApiError(404, screening::toString(StoreErrorCode::kUnknownBag), "no bag " + std::to_string(id));
+    }
+    screening::AuditFilter filter;
+    filter.bagId = id;
+    filter.user = user;
+    filter.limit = screening::kMaxPageLimit;
+    json frames = json::array();
+    std::size_t read = 0;
+    bool truncated = false;
+    while (!truncated) {
+      const std::vector<screening::AuditRecord> page = store_.listAudit(filter);
+      for (const screening::AuditRecord& record : page) {
+        std::optional<RecordedStill> still;
+        try {
+          still = recordedStill(record, services_.limits().protocol);
+        } catch (const std::invalid_argument& e) {
+          frames.push_back(json{{"seq", record.seq}, {"timeMs", record.timeMs}, {"user", record.user}, {"error", e.what()}});
+          continue;
+        }
+        if (!still) continue;
+        if (frames.size() >= ScreeningSettings::kMaxReplayFrames) {
+          truncated = true;
+          break;
+        }
+        frames.push_back(json{{"seq", still->seq},
+                              {"timeMs", still->timeMs},
+                              {"user", still->user},
+                              {"frameId", still->frameId},
+                              {"width", still->view.width},
+                              {"height", still->view.height},
+                              {"pixelSha256", still->pixelSha256}});
+      }
+      read += page.size();
+      if (static_cast<int>(page.size()) < filter.limit) break;
+      truncated = truncated || read >= ScreeningSettings::kMaxReplayAuditRecords;
+      filter.afterSeq = page.back().seq;
+    }
+    return json{{"bag", id}, {"volume", volumeIdOfBag(id)}, {"frames", std::move(frames)}, {"truncated", truncated}};
+  } catch (const StoreError& e) {
+    throwApiError(e);
+  }
+}
+
+ReplayedFrame ScreeningReplay::frame(BagId id, std::int64_t seq, const CallContext& call) {
+  std::optional<screening::Bag> bag;
+  std::optional<RecordedStill> still;
+  try {
+    bag = store_.getBag(id);
+    if (!bag) throw ApiError(404, screening::toString(StoreErrorCode::kUnknownBag), "no bag " + std::to_string(id));
+    screening::AuditFilter filter;
+    filter.bagId = id;
+    filter.afterSeq = seq - 1;
+    filter.limit = 1;
+    const std::vector<screening::AuditRecord> page = store_.listAudit(filter);
+    if (!page.empty() && page.front().seq == seq) still = recordedStill(page.front(), services_.limits().protocol);
+  } catch (const StoreError& e) {
+    throwApiError(e);
+  } catch (const std::invalid_argument& e) {
+    throw ApiError(422, ec::kInvalidField, e.what(), "seq");
+  }
+  if (!still) {
+    throw ApiError(404, ec::kNotFound,
+                   "bag " + std::to_string(id) + " has no still frame record " + std::to_string(seq), "seq");
+  }
+  try {
+    residency_.makeResident(*bag);
+  } catch (const ApiError&) {
+    throw;
+  } catch (const VolumeMemoryError&) {
+    throw ApiError(507, ec::kBusy, "no memory is left for the bag's volume (--max-volume-memory); retry shortly");
+  } catch (const DecodeCancelled&) {
+    throw ApiError(503, ec::kBusy, "the server is shutting down; retry shortly");
+  } catch (const std::exception& e) {
+    throw ApiError(409, screening::toString(StoreErrorCode::kBagRejected),
+                   std::string("the bag's scan no longer loads: ") + e.what());
+  }
+  protocol::RenderRequest request;
+  request.volume = volumeIdOfBag(id);
+  request.view = still->view;
+  request.format = protocol::ImageFormat::kPng;
+  ReplayedFrame out;
+  out.png = services_.render(request, call);
+  out.replayedSha256 = pixelsSha256(decodePng(out.png.bytes));
+  out.still = std::move(*still);
+  return out;
 }
 
 }  // namespace unveil::session

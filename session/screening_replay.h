@@ -1,16 +1,24 @@
-// A still frame of the audit trail as recorded (its view and pixel hash): what `unveil replay` and the supervisor's
-// replay (GET /api/v1/bags/{id}/replay) render again.
+// A still frame of the audit trail as recorded (its view and pixel hash), and the supervisor's replay of a bag's
+// still frames (GET /api/v1/bags/{id}/replay): what it and `unveil replay` render again.
 #pragma once
 
 #include <cstdint>
 #include <optional>
 #include <string>
 
+#include <nlohmann/json.hpp>
+
 #include "protocol/limits.h"
 #include "protocol/view_description.h"
+#include "render/backend.h"
+#include "screening/screening_store.h"
 #include "screening/types.h"
+#include "session/api_services.h"
 
 namespace unveil::session {
+
+class BagResidency;
+class Services;
 
 struct RecordedStill {
   std::int64_t seq = 0;
@@ -24,5 +32,31 @@ struct RecordedStill {
 // The still frame of a frame.still record; nullopt for a record of another action. Throws std::invalid_argument
 // for a frame.still record whose view or hash the protocol does not accept (a store written by something else).
 std::optional<RecordedStill> recordedStill(const screening::AuditRecord& record, const protocol::ProtocolLimits& limits);
+
+// A still frame rendered again: the record, the PNG, and the hash of the replayed pixels.
+struct ReplayedFrame {
+  RecordedStill still;
+  EncodedImage png;
+  std::string replayedSha256;
+};
+
+// Every call throws ApiError (the store's errors with their HTTP status, PROTOCOL.md section 6).
+class ScreeningReplay {
+ public:
+  ScreeningReplay(screening::ScreeningStore& store, Services& services, BagResidency& residency);
+
+  // The bag's still frames as the audit trail recorded them (of one user, or of all), in order: seq, time, user,
+  // frame id, size, pixel hash; a record that cannot be read is listed with its error. At most
+  // ScreeningSettings::kMaxReplayFrames frames from ScreeningSettings::kMaxReplayAuditRecords records.
+  nlohmann::json frames(screening::BagId id, const std::optional<std::string>& user);
+  // The still frame of record `seq` rendered again from the bag's scan (made resident if it is not) through
+  // Services::render, as PNG, with the hash of the replayed pixels.
+  ReplayedFrame frame(screening::BagId id, std::int64_t seq, const CallContext& call);
+
+ private:
+  screening::ScreeningStore& store_;
+  Services& services_;
+  BagResidency& residency_;
+};
 
 }  // namespace unveil::session

@@ -61,7 +61,8 @@ ScreeningService::ScreeningService(ScreeningSettings settings, Services& service
       intake_(settings_, *store_, services_, [this] { wantPrefetch(); }),
       residency_(settings_, *store_, services_, intake_.inboxRoot()),
       audit_(*store_, settings_.allowBrokenAudit),
-      reports_(*store_) {
+      reports_(*store_),
+      replay_(*store_, services_, residency_) {
   const fs::path& inboxRoot = intake_.inboxRoot();
   spdlog::info("screening store: {} (schema {}), lease {} s, at most {} bag(s) resident{}", store_->describe(),
                store_->schemaVersion(), settings_.leaseMs / 1000, settings_.maxResidentBags,
@@ -306,93 +307,11 @@ protocol::LeaseRenewalReply ScreeningService::renewLease(BagId id, const Identit
 }
 
 json ScreeningService::replayFrames(BagId id, const std::optional<std::string>& user) {
-  try {
-    if (!store_->getBag(id)) {
-      throw ApiError(404, screening::toString(StoreErrorCode::kUnknownBag), "no bag " + std::to_string(id));
-    }
-    screening::AuditFilter filter;
-    filter.bagId = id;
-    filter.user = user;
-    filter.limit = screening::kMaxPageLimit;
-    json frames = json::array();
-    std::size_t read = 0;
-    bool truncated = false;
-    while (!truncated) {
-      const std::vector<screening::AuditRecord> page = store_->listAudit(filter);
-      for (const screening::AuditRecord& record : page) {
-        std::optional<RecordedStill> still;
-        try {
-          still = recordedStill(record, services_.limits().protocol);
-        } catch (const std::invalid_argument& e) {
-          frames.push_back(json{{"seq", record.seq}, {"timeMs", record.timeMs}, {"user", record.user}, {"error", e.what()}});
-          continue;
-        }
-        if (!still) continue;
-        if (frames.size() >= ScreeningSettings::kMaxReplayFrames) {
-          truncated = true;
-          break;
-        }
-        frames.push_back(json{{"seq", still->seq},
-                              {"timeMs", still->timeMs},
-                              {"user", still->user},
-                              {"frameId", still->frameId},
-                              {"width", still->view.width},
-                              {"height", still->view.height},
-                              {"pixelSha256", still->pixelSha256}});
-      }
-      read += page.size();
-      if (static_cast<int>(page.size()) < filter.limit) break;
-      truncated = truncated || read >= ScreeningSettings::kMaxReplayAuditRecords;
-      filter.afterSeq = page.back().seq;
-    }
-    return json{{"bag", id}, {"volume", volumeIdFor(id)}, {"frames", std::move(frames)}, {"truncated", truncated}};
-  } catch (const StoreError& e) {
-    throwApiError(e);
-  }
+  return replay_.frames(id, user);
 }
 
 ScreeningService::ReplayedFrame ScreeningService::replayFrame(BagId id, std::int64_t seq, const CallContext& call) {
-  std::optional<screening::Bag> bag;
-  std::optional<RecordedStill> still;
-  try {
-    bag = store_->getBag(id);
-    if (!bag) throw ApiError(404, screening::toString(StoreErrorCode::kUnknownBag), "no bag " + std::to_string(id));
-    screening::AuditFilter filter;
-    filter.bagId = id;
-    filter.afterSeq = seq - 1;
-    filter.limit = 1;
-    const std::vector<screening::AuditRecord> page = store_->listAudit(filter);
-    if (!page.empty() && page.front().seq == seq) still = recordedStill(page.front(), services_.limits().protocol);
-  } catch (const StoreError& e) {
-    throwApiError(e);
-  } catch (const std::invalid_argument& e) {
-    throw ApiError(422, ec::kInvalidField, e.what(), "seq");
-  }
-  if (!still) {
-    throw ApiError(404, ec::kNotFound,
-                   "bag " + std::to_string(id) + " has no still frame record " + std::to_string(seq), "seq");
-  }
-  try {
-    residency_.makeResident(*bag);
-  } catch (const ApiError&) {
-    throw;
-  } catch (const VolumeMemoryError&) {
-    throw ApiError(507, ec::kBusy, "no memory is left for the bag's volume (--max-volume-memory); retry shortly");
-  } catch (const DecodeCancelled&) {
-    throw ApiError(503, ec::kBusy, "the server is shutting down; retry shortly");
-  } catch (const std::exception& e) {
-    throw ApiError(409, screening::toString(StoreErrorCode::kBagRejected),
-                   std::string("the bag's scan no longer loads: ") + e.what());
-  }
-  protocol::RenderRequest request;
-  request.volume = volumeIdFor(id);
-  request.view = still->view;
-  request.format = protocol::ImageFormat::kPng;
-  ReplayedFrame out;
-  out.png = services_.render(request, call);
-  out.replayedSha256 = pixelsSha256(decodePng(out.png.bytes));
-  out.still = std::move(*still);
-  return out;
+  return replay_.frame(id, seq, call);
 }
 
 json ScreeningService::queueSummary(std::optional<screening::BagStatus> status, std::optional<BagId> afterId,

@@ -99,11 +99,7 @@ class ScreeningService {
   // if it is not) through Services::render, as PNG, with the hash of the replayed pixels. The hashes match on the
   // backend that rendered the session (the CPU backend's frames are the same on every machine); a frame rendered
   // while a projected threat was in the volume matches only while it is.
-  struct ReplayedFrame {
-    RecordedStill still;
-    EncodedImage png;
-    std::string replayedSha256;
-  };
+  using ReplayedFrame = session::ReplayedFrame;
   ReplayedFrame replayFrame(screening::BagId id, std::int64_t seq, const CallContext& call);
   // Whether the caller may see a volume (Services' volume gate): a bag's volume is seen by the screener who holds
   // the bag and by supervisors (and administrators), by nobody else; other volumes by everyone.
@@ -149,6 +145,7 @@ class ScreeningService {
   BagResidency residency_;
   AuditWriter audit_;
   ScreeningReports reports_;
+  ScreeningReplay replay_;
 
   std::mutex runMutex_;
   std::condition_variable wake_;
