@@ -71,7 +71,8 @@ class ScreeningStore {
   // The holder's verdict: clear (no marks) or suspect (1 to kMaxMarksPerDecision marks). A level-1 suspect sends the
   // bag to the level-2 queue; every other decision is final. Audit: bag.decided (with the marks).
   virtual DecisionOutcome decide(BagId id, const Actor& actor, std::string_view leaseToken, Verdict verdict,
-                                 const std::vector<Mark>& marks, TimeMs nowMs) = 0;
+                                 const std::vector<Mark>& marks, TimeMs nowMs,
+                                 const std::optional<Viewing>& viewing = std::nullopt) = 0;
 
   // --- Supervisor queries
   virtual QueueCounts queueCounts() = 0;

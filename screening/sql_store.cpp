@@ -642,7 +642,8 @@ int SqlScreeningStore::sweepExpiredLeases(TimeMs nowMs) {
 }
 
 DecisionOutcome SqlScreeningStore::decide(BagId id, const Actor& actor, std::string_view leaseToken, Verdict verdict,
-                                          const std::vector<Mark>& marks, TimeMs nowMs) {
+                                          const std::vector<Mark>& marks, TimeMs nowMs,
+                                          const std::optional<Viewing>& viewing) {
   detail::checkActor(actor);
   detail::checkTime(nowMs, "time");
   detail::checkMarks(verdict, marks);
@@ -712,15 +713,19 @@ DecisionOutcome SqlScreeningStore::decide(BagId id, const Actor& actor, std::str
                  : tx.query(std::string("UPDATE bags SET status = 'decided', final_verdict = $2, decided_ms = $3, ") +
                                 kClearHolder + " WHERE id = $1 RETURNING " + kBagColumns,
                             {id, std::string(toString(verdict)), nowMs});
-    appendChained(tx, dialect,
-                  {pending(actor, id, kActionBagDecided,
-                           {{"decisionId", d.id},
-                            {"level", d.level},
-                            {"verdict", toString(verdict)},
-                            {"durationMs", d.durationMs},
-                            {"marks", marksJson},
-                            {"next", toLevel2 ? "level2" : "final"}},
-                           nowMs)});
+    nlohmann::json payload{{"decisionId", d.id},
+                           {"level", d.level},
+                           {"verdict", toString(verdict)},
+                           {"durationMs", d.durationMs},
+                           {"marks", marksJson},
+                           {"next", toLevel2 ? "level2" : "final"}};
+    if (viewing) {
+      payload["viewing"] = {{"frames", viewing->frames},
+                            {"lensFrames", viewing->lensFrames},
+                            {"viewedMs", viewing->viewedMs},
+                            {"lensUsed", viewing->lensFrames > 0}};
+    }
+    appendChained(tx, dialect, {pending(actor, id, kActionBagDecided, payload, nowMs)});
     outcome = {d, rowToBag(after.at(0))};
   });
   return outcome;

@@ -34,7 +34,8 @@ class SqlScreeningStore : public ScreeningStore {
   int sweepExpiredLeases(TimeMs nowMs) override;
 
   DecisionOutcome decide(BagId id, const Actor& actor, std::string_view leaseToken, Verdict verdict,
-                         const std::vector<Mark>& marks, TimeMs nowMs) override;
+                         const std::vector<Mark>& marks, TimeMs nowMs,
+                         const std::optional<Viewing>& viewing = std::nullopt) override;
 
   QueueCounts queueCounts() override;
   std::vector<Holding> listHoldings() override;

@@ -124,6 +124,15 @@ struct Decision {
   std::vector<Mark> marks;
 };
 
+// What the decider was shown of the bag before deciding, as the server counted it; a decision's audit record keeps
+// it ("viewing"), so that a bag cleared after a glance shows in the trail and in the statistics.
+struct Viewing {
+  std::int64_t frames = 0;      // frames of the bag's volume delivered to the decider
+  std::int64_t lensFrames = 0;  // of them, with the lens open
+  std::int64_t viewedMs = 0;    // from the first of them to the decision
+  bool operator==(const Viewing&) const = default;
+};
+
 struct DecisionOutcome {
   Decision decision;
   // The bag after the decision: queued at level 2 after a level-1 suspect, else decided.

@@ -116,6 +116,12 @@ HttpResponse postRender(const RouteCall& call) {
   requireJson(call.request);
   const auto body = protocol::parseRenderRequest(parseBody(call), call.services.limits().protocol);
   const EncodedImage image = call.services.render(body, callContext(call));
+  if (call.screening != nullptr && call.caller.identity) {
+    if (const auto bag = session::bagIdOfVolume(body.volume)) {
+      call.screening->shownOverRest().frame(*bag, call.caller.identity->user, body.view.lens.has_value(),
+                                            session::screeningNowMs());
+    }
+  }
   HttpResponse res{http::status::ok, call.request.version()};
   res.set(http::field::content_type, std::string(protocol::imageFormatContentType(body.format)));
   res.set(http::field::cache_control, "no-store");
@@ -279,7 +285,10 @@ HttpResponse postDecision(const RouteCall& call) {
   requireJson(call.request);
   const screening::BagId id = readId(call.param, "id", INT64_MAX);
   const auto request = protocol::parseDecisionRequest(parseBody(call), true);
-  return ok(call, protocol::toJson(session::decideBag(screening(call), *call.caller.identity, id, request)));
+  session::ScreeningService& service = screening(call);
+  const std::string& user = call.caller.identity->user;
+  return ok(call, protocol::toJson(session::decideBag(service, *call.caller.identity, id, request,
+                                                      service.shownOverRest().shownTo(id, user, session::screeningNowMs()))));
 }
 
 HttpResponse postLease(const RouteCall& call) {

@@ -21,6 +21,7 @@
 #include "protocol/screening_messages.h"
 #include "protocol/session_messages.h"
 #include "session/screening_service.h"
+#include "session/screening_terms.h"
 
 namespace unveil::server {
 
@@ -233,7 +234,14 @@ void WebSocketSession<Stream>::handleText(std::string text) {
       }
       return;
     }
-    runner_.controller().enqueue(protocol::parseSessionCommand(json, limits), now);
+    protocol::SessionCommand command = protocol::parseSessionCommand(json, limits);
+    if (auto refused = screening_.refuseView(command)) {
+      context_.metrics.commandErrors++;
+      queueText(std::move(*refused));
+      doWrite();
+      return;
+    }
+    runner_.controller().enqueue(std::move(command), now);
   } catch (const protocol::ProtocolError& error) {
     context_.metrics.commandErrors++;
     queueText(protocol::errorMessageJson(error, protocol::peekCommandId(json)).dump());
@@ -313,6 +321,10 @@ void WebSocketSession<Stream>::deliver(session::SessionDelivery delivery, std::u
   if (closed_ || closeRequested_) return;
   for (auto& reply : delivery.replies) queueText(std::move(reply));
   stepsDelivered_ = std::max(stepsDelivered_, step);
+  // Counted before a deferred decision runs: the frame of the step it waited for was shown first.
+  if (delivery.frame) {
+    screening_.frameDelivered(delivery.frameVolume, delivery.frameLensOpen, session::screeningNowMs());
+  }
   if (auto admitted = screening_.stepDelivered(step, runner_.controller().hasQueuedInput())) {
     if (admitted->kind == session::ScreeningSession::Admission::Kind::kRun) {
       runBagCommand(std::move(*admitted));

@@ -31,6 +31,7 @@ add_library(unveil_session STATIC
   bag_residency.cpp
   screening_service.cpp
   screening_replay.cpp
+  bag_viewing.cpp
   screening_session.cpp)
 target_include_directories(unveil_session PUBLIC ${PROJECT_SOURCE_DIR})
 target_compile_definitions(unveil_session PRIVATE UNVEIL_VERSION="${PROJECT_VERSION}")

@@ -241,7 +241,8 @@ protocol::NextBagReply ScreeningService::nextBag(const Identity& caller, const p
   }
 }
 
-protocol::DecisionReply ScreeningService::decide(BagId id, const Identity& caller, const protocol::DecisionRequest& request) {
+protocol::DecisionReply ScreeningService::decide(BagId id, const Identity& caller, const protocol::DecisionRequest& request,
+                                                 const std::optional<screening::Viewing>& viewing) {
   audit_.requireWritable();
   const screening::Verdict verdict = request.verdict;
   const screening::Actor actor = storeActor(caller);
@@ -283,7 +284,8 @@ protocol::DecisionReply ScreeningService::decide(BagId id, const Identity& calle
     // The session's records of the bag (its commands, its still frames) precede the decision in the trail.
     flushAudit();
     const screening::DecisionOutcome out =
-        store_->decide(id, storeActor(caller), request.leaseToken, verdict, toStoreMarks(request.marks), screeningNowMs());
+        store_->decide(id, storeActor(caller), request.leaseToken, verdict, toStoreMarks(request.marks),
+                       screeningNowMs(), viewing);
     residency_.decided(id);
     wantPrefetch();  // room for the next bags
     protocol::DecisionReply reply;

@@ -27,6 +27,7 @@
 #include "session/access.h"
 #include "session/api_services.h"
 #include "session/audit_writer.h"
+#include "session/bag_viewing.h"
 #include "session/bag_residency.h"
 #include "session/screening_intake.h"
 #include "session/screening_replay.h"
@@ -78,7 +79,10 @@ class ScreeningService {
   // a projected threat the decision is scored instead (a TIP hit: a suspect mark within the threat's sphere plus
   // Projection::kHitMarginMm) and answered with "tip" (what, where, hit) and "rescreen": true; the bag stays the
   // caller's, and the next bag.next gives it back without the threat, to be decided for real.
-  protocol::DecisionReply decide(screening::BagId id, const Identity& caller, const protocol::DecisionRequest& request);
+  // `viewing`: what the caller was shown of the bag (session::decideBag requires and passes it), kept in the
+  // decision's audit record.
+  protocol::DecisionReply decide(screening::BagId id, const Identity& caller, const protocol::DecisionRequest& request,
+                                 const std::optional<screening::Viewing>& viewing = std::nullopt);
   // POST /api/v1/bags/{id}/lease: the lease extended by the lease time.
   protocol::LeaseRenewalReply renewLease(screening::BagId id, const Identity& caller, const std::string& token);
   // GET /api/v1/audit.
@@ -106,6 +110,8 @@ class ScreeningService {
   bool maySee(const Identity& caller, std::string_view volumeId) const;
   // The threats projected into volumes now resident (tests, the supervisor's view); never sent to screeners.
   std::size_t activeTips() const;
+  // What REST callers were shown of each bag (POST /api/v1/render), for their decisions over REST.
+  ShownBags& shownOverRest() { return shownOverRest_; }
 
   // A record of the caller's own (a session command and the view after it, a still frame's pixel hash).
   void appendAudit(const Identity& caller, std::optional<screening::BagId> bag, const std::string& action,
@@ -134,6 +140,7 @@ class ScreeningService {
   nlohmann::json auditHealth() const;
 
  private:
+  ShownBags shownOverRest_;
   void run();
   // Wakes the watcher thread for a prefetch round (the queue's head moved or grew).
   void wantPrefetch();

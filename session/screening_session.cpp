@@ -9,11 +9,19 @@
 #include "protocol/session_messages.h"
 #include "session/api_services.h"
 #include "session/screening_service.h"
+#include "session/screening_terms.h"
 
 namespace unveil::session {
 namespace {
 
 namespace ec = protocol::error_code;
+
+ScreeningSession::Admission refusal(std::string errorText) {
+  ScreeningSession::Admission refused;
+  refused.kind = ScreeningSession::Admission::Kind::kRefused;
+  refused.errorText = std::move(errorText);
+  return refused;
+}
 
 std::string dumpReply(const nlohmann::json& reply) {
   return reply.dump(-1, ' ', false, nlohmann::json::error_handler_t::replace);
@@ -22,8 +30,21 @@ std::string dumpReply(const nlohmann::json& reply) {
 }  // namespace
 
 protocol::DecisionReply decideBag(ScreeningService& service, const Identity& caller, std::int64_t bagId,
-                                  const protocol::DecisionRequest& request) {
-  return service.decide(bagId, caller, request);
+                                  const protocol::DecisionRequest& request,
+                                  const std::optional<screening::Viewing>& viewing) {
+  if (!viewing || viewing->frames == 0) {
+    // Only the bag's holder hears it: anyone else gets the store's own refusal (lease lost, already decided).
+    const std::optional<screening::Bag> bag = service.store().getBag(bagId);
+    const bool holder = bag && bag->status == screening::BagStatus::kAssigned && bag->holder &&
+                        bag->holder->user == caller.user;
+    if (!holder) return service.decide(bagId, caller, request, viewing);
+    throw ApiError(409, "not_seen",
+                   "bag " + std::to_string(bagId) + " was not shown to you; open its volume (" +
+                       ScreeningService::volumeIdFor(bagId) + ") and look before deciding");
+  }
+  protocol::DecisionReply reply = service.decide(bagId, caller, request, viewing);
+  if (!reply.tip) service.shownOverRest().forget(bagId);
+  return reply;
 }
 
 ScreeningSession::ScreeningSession(ScreeningService* service, Identity identity)
@@ -36,8 +57,7 @@ std::string ScreeningSession::errorText(std::string_view code, const std::string
 
 ScreeningSession::Admission ScreeningSession::admit(protocol::BagCommand command, const ViewProgress& view) {
   if (service_ == nullptr) {
-    return Admission{Admission::Kind::kRefused, {}, 0,
-                     errorText("store_unavailable", "this server runs without a screening store", command.id)};
+    return refusal(errorText("store_unavailable", "this server runs without a screening store", command.id));
   }
   const bool viewPending = view.inputQueued || view.stepsStarted > view.stepsDelivered;
   if (viewPending && !deferred_ && !running_) {
@@ -55,13 +75,17 @@ ScreeningSession::Admission ScreeningSession::admit(protocol::BagCommand command
 
 ScreeningSession::Admission ScreeningSession::run(protocol::BagCommand command) {
   if (running_ || deferred_) {
-    return Admission{Admission::Kind::kRefused, {}, 0,
-                     errorText(ec::kBusy, "the previous bag command is still running", command.id)};
+    return refusal(errorText(ec::kBusy, "the previous bag command is still running", command.id));
   }
   if (auto* decision = std::get_if<protocol::DecisionRequest>(&command.body)) {
     if (!held_) {
-      return Admission{Admission::Kind::kRefused, {}, 0,
-                       errorText("lease_lost", "this session holds no bag; take one with bag.next", command.id)};
+      return refusal(errorText("lease_lost", "this session holds no bag; take one with bag.next", command.id));
+    }
+    if (!viewing_.seen()) {
+      return refusal(errorText("not_seen",
+                                 "bag " + std::to_string(held_->id) + " was not shown in this session; open its volume (" +
+                                     ScreeningService::volumeIdFor(held_->id) + ") and look before deciding",
+                                 command.id));
     }
     decision->leaseToken = held_->leaseToken;
   }
@@ -69,6 +93,7 @@ ScreeningSession::Admission ScreeningSession::run(protocol::BagCommand command) 
   Admission admitted;
   admitted.kind = Admission::Kind::kRun;
   admitted.bagId = held_ ? held_->id : 0;
+  if (std::holds_alternative<protocol::DecisionRequest>(command.body)) admitted.viewing = viewing_.at(screeningNowMs());
   admitted.command = std::move(command);
   return admitted;
 }
@@ -96,8 +121,8 @@ ScreeningSession::Outcome ScreeningSession::execute(const Admission& admitted) c
       if (reply.bag) outcome.taken = HeldBag{reply.bag->id, reply.lease.token};
       outcome.replyText = dumpReply(protocol::toSessionJson(reply, command.id));
     } else {
-      const protocol::DecisionReply reply =
-          decideBag(*service_, identity_, admitted.bagId, std::get<protocol::DecisionRequest>(command.body));
+      const protocol::DecisionReply reply = decideBag(*service_, identity_, admitted.bagId,
+                                                      std::get<protocol::DecisionRequest>(command.body), admitted.viewing);
       // A projected threat, scored: the bag stays this session's, to be screened again without it.
       outcome.released = !reply.tip.has_value();
       outcome.replyText = dumpReply(protocol::toSessionJson(reply, command.id));
@@ -114,8 +139,30 @@ ScreeningSession::Outcome ScreeningSession::execute(const Admission& admitted) c
 
 void ScreeningSession::complete(const Outcome& outcome) {
   running_ = false;
-  if (outcome.taken) held_ = outcome.taken;
-  if (outcome.released) held_.reset();
+  if (outcome.taken) {
+    // The same bag again (resumed) keeps what was shown of it.
+    if (!held_ || held_->id != outcome.taken->id) viewing_ = ViewingTally{};
+    held_ = outcome.taken;
+  }
+  if (outcome.released) {
+    held_.reset();
+    viewing_ = ViewingTally{};
+  }
+}
+
+std::optional<std::string> ScreeningSession::refuseView(const protocol::SessionCommand& command) const {
+  const auto* open = std::get_if<protocol::OpenCommand>(&command.body);
+  if (open == nullptr || !held_) return std::nullopt;
+  const std::string bagVolume = ScreeningService::volumeIdFor(held_->id);
+  if (open->volume == bagVolume) return std::nullopt;
+  return errorText("bag_held",
+                   "you hold bag " + std::to_string(held_->id) + "; decide it before opening another volume (" +
+                       bagVolume + " stays on screen)",
+                   command.id);
+}
+
+void ScreeningSession::frameDelivered(std::string_view volumeId, bool lensOpen, std::int64_t nowMs) {
+  if (held_ && volumeId == ScreeningService::volumeIdFor(held_->id)) viewing_.frame(lensOpen, nowMs);
 }
 
 std::chrono::milliseconds ScreeningSession::renewalInterval() const {
@@ -141,6 +188,7 @@ ScreeningSession::AfterRenewal ScreeningSession::completeRenewal(const HeldBag& 
   if (running_) return AfterRenewal::kRenewAgain;
   if (renewal.lostText) {
     held_.reset();
+    viewing_ = ViewingTally{};
     return AfterRenewal::kLost;
   }
   return AfterRenewal::kRenewAgain;

@@ -9,6 +9,9 @@
 #include <string_view>
 
 #include "protocol/screening_messages.h"
+#include "protocol/session_messages.h"
+#include "screening/types.h"
+#include "session/bag_viewing.h"
 #include "session/access.h"
 
 namespace unveil::session {
@@ -29,9 +32,12 @@ struct ViewProgress {
   std::uint64_t stepsDelivered = 0;  // the newest step whose replies and frame reached the transport
 };
 
-// The one path of a decision by lease, for a session's bag.decide and for POST /api/v1/bags/{id}/decision.
+// The one path of a decision by lease, for a session's bag.decide and for POST /api/v1/bags/{id}/decision: a bag
+// is decided only by someone it was shown to (`viewing` null or without frames: 409 not_seen), and the decision's
+// audit record says what they saw.
 protocol::DecisionReply decideBag(ScreeningService& service, const Identity& caller, std::int64_t bagId,
-                                  const protocol::DecisionRequest& request);
+                                  const protocol::DecisionRequest& request,
+                                  const std::optional<screening::Viewing>& viewing);
 
 // Used by one transport thread at a time (a WebSocket session's strand), except execute() and renew(), which read
 // nothing that the other calls change and run on a pool thread while the store works.
@@ -54,11 +60,13 @@ class ScreeningSession {
     Kind kind = Kind::kRefused;
     protocol::BagCommand command;   // kRun: a decision carries the held lease's token
     std::int64_t bagId = 0;         // kRun: the bag held when it was admitted
+    std::optional<screening::Viewing> viewing;  // kRun, a decision: what this session showed of the bag
     std::string errorText;          // kRefused
     bool stepWanted = false;        // kDeferred: view commands are queued; a step must run for them
   };
   // One bag command at a time: a second one while the first is deferred or running is refused (busy), so that a
-  // decision never overtakes the claim it belongs to. A decision needs a held bag (lease_lost).
+  // decision never overtakes the claim it belongs to. A decision needs a held bag (lease_lost) that this session
+  // has shown (not_seen).
   Admission admit(protocol::BagCommand command, const ViewProgress& view);
   // The step `step` was delivered: the deferred command, admitted, once the steps holding the view commands sent
   // before it are delivered and nothing is queued any more (or kMaxStepsDeferred steps later).
@@ -79,6 +87,11 @@ class ScreeningSession {
   void complete(const Outcome& outcome);
 
   const std::optional<HeldBag>& held() const { return held_; }
+  // While a bag is held the session shows that bag: a view command that opens another volume gets this error
+  // reply (bag_held) instead of being applied; nullopt for every other command.
+  std::optional<std::string> refuseView(const protocol::SessionCommand& command) const;
+  // A frame the session delivered, of `volumeId`, with the lens open or not: counted when it shows the held bag.
+  void frameDelivered(std::string_view volumeId, bool lensOpen, std::int64_t nowMs);
   bool commandRunning() const { return running_; }
   // While a bag is held its lease is renewed this often (a third of the lease time): an open session is a screener
   // at work, however long they look without a command.
@@ -106,6 +119,7 @@ class ScreeningSession {
   ScreeningService* service_;
   const Identity identity_;
   std::optional<HeldBag> held_;
+  ViewingTally viewing_;  // of the held bag
   bool running_ = false;
   std::optional<protocol::BagCommand> deferred_;
   std::uint64_t deferredUntilStep_ = 0;

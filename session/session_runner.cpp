@@ -110,6 +110,8 @@ SessionDelivery SessionRunner::runOnWorker(WorkerContext& worker, RenderClient& 
                                                   {"pixelSha256", frame.pixelSha256}}});
       }
       out.frame = std::move(frame.message);
+      out.frameVolume = plan.volume->id;
+      out.frameLensOpen = plan.view.lens.has_value();
       out.renderMs = frame.renderMs;
       metrics_.sessionFrames++;
       metrics_.renderMs.observe(frame.renderMs);

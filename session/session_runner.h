@@ -31,6 +31,8 @@ struct SessionDelivery {
   std::vector<std::string> replies;
   std::optional<std::string> state;
   std::shared_ptr<const std::vector<std::uint8_t>> frame;  // header + JPEG, or null
+  std::string frameVolume;     // with a frame: the volume it shows
+  bool frameLensOpen = false;  // with a frame: the lens was open in it
   std::optional<Clock::time_point> wakeAt;                 // schedule the session again then
   bool runAgain = false;  // the frame waits for a worker of another device group: schedule the session now
   double renderMs = 0.0;

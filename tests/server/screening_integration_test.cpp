@@ -85,6 +85,15 @@ class ScreeningTest : public ::testing::Test {
     EXPECT_EQ(result.status, expected) << method << " " << target << ": " << result.body;
     return result.body.empty() ? json() : json::parse(result.body);
   }
+  // The caller renders the bag's volume once over REST: a bag is decided only by someone it was shown to.
+  void look(std::int64_t bagId, const Headers& who) {
+    const json body{{"volume", "bag-" + std::to_string(bagId)},
+                    {"width", 32},
+                    {"height", 24},
+                    {"camera", {{"eye", {4, -40, 4}}, {"center", {4, 4, 4}}}}};
+    const auto shown = httpRequest(port(), "POST", "/api/v1/render", body.dump(), "application/json", who);
+    EXPECT_EQ(shown.status, 200u) << "render of bag " << bagId << ": " << shown.body;
+  }
   std::int64_t countAudit(const std::string& action) {
     std::int64_t n = 0;
     screening::AuditFilter filter;
@@ -254,8 +263,12 @@ TEST_F(ScreeningTest, RestFlowWithRoles) {
   EXPECT_EQ(holders["holdings"][0]["user"], "sam");
   EXPECT_EQ(holders["holdings"][0]["bag"], id);
 
-  // Hostile decisions: each refused with its reason, and nothing decided.
+  // Hostile decisions: each refused with its reason, and nothing decided. Before sam has seen the bag, even a
+  // good decision is refused.
   const std::string path = "/api/v1/bags/" + std::to_string(id) + "/decision";
+  EXPECT_EQ(call("POST", path, sam, json{{"leaseToken", token}, {"verdict", "clear"}}.dump(), 409)["error"]["code"],
+            "not_seen");
+  look(id, sam);
   const auto reject = [&](const json& body, unsigned status, const std::string& code) {
     const json answer = call("POST", path, sam, body.dump(), status);
     EXPECT_EQ(answer["error"]["code"], code) << body.dump();
@@ -291,6 +304,7 @@ TEST_F(ScreeningTest, RestFlowWithRoles) {
   EXPECT_EQ(call("POST", "/api/v1/bags/next", sam)["bag"], nullptr);
   const json second = call("POST", "/api/v1/bags/next", sue, R"({"level": 2})");
   ASSERT_EQ(second["bag"]["id"], id);
+  look(id, sue);
   const json final = call("POST", path, sue,
                           json{{"leaseToken", second["lease"]["token"]}, {"verdict", "clear"}}.dump());
   EXPECT_EQ(final["bag"]["status"], "decided");
@@ -377,6 +391,7 @@ TEST_F(ScreeningTest, ABagsVolumeIsSeenOnlyByItsHolderAndSupervisors) {
   EXPECT_EQ(openAs(sam), "opened");
 
   // Decided, the bag is nobody's: the screener who held it no longer sees it either.
+  look(next["bag"]["id"].get<std::int64_t>(), sam);
   call("POST", "/api/v1/bags/" + std::to_string(next["bag"]["id"].get<std::int64_t>()) + "/decision", sam,
        json{{"leaseToken", token}, {"verdict", "clear"}}.dump());
   EXPECT_FALSE(listed(sam));
@@ -500,6 +515,7 @@ TEST_F(ScreeningTest, TheFirstQueuedBagsAreLoadedAheadIntoFreeRoomOnly) {
   std::this_thread::sleep_for(300ms);
   EXPECT_EQ(resident(), (Ids{"bag-1", "bag-2", "bag-3"}));
   // Decided, it leaves; its place goes to the next bag ahead.
+  look(1, as("a", "screener"));
   call("POST", "/api/v1/bags/1/decision", as("a", "screener"),
        json{{"leaseToken", first["lease"]["token"]}, {"verdict", "clear"}}.dump());
   ASSERT_TRUE(testing::waitUntil([&] { return resident() == Ids{"bag-2", "bag-3"}; }, 20s))
@@ -702,6 +718,17 @@ void runConcurrentScreeners(ScreeningTest& test, std::uint16_t port, session::Sc
         const json body = json::parse(next.body);
         if (body["bag"].is_null()) return;
         const std::int64_t id = body["bag"]["id"];
+        const json look{{"volume", body["volume"]}, {"width", 16}, {"height", 16}, {"camera", {{"eye", {2, -30, 2}}, {"center", {2, 2, 2}}}}};
+        auto shown = httpRequest(port, "POST", "/api/v1/render", look.dump(), "application/json", who);
+        for (int retry = 0; shown.status == 503 && retry < 12000; ++retry) {  // a minute of 503s at most
+          std::this_thread::sleep_for(5ms);
+          shown = httpRequest(port, "POST", "/api/v1/render", look.dump(), "application/json", who);
+        }
+        if (shown.status != 200) {
+          std::lock_guard lock(mutex);
+          failures.push_back("render " + std::to_string(id) + ": " + shown.body);
+          return;
+        }
         const auto decided = httpRequest(port, "POST", "/api/v1/bags/" + std::to_string(id) + "/decision",
                                          json{{"leaseToken", body["lease"]["token"]}, {"verdict", "clear"}}.dump(),
                                          "application/json", who);
@@ -811,10 +838,13 @@ TEST_F(ScreeningTest, AnOpenSessionKeepsItsBagBeyondTheLeaseTime) {
        "application/octet-stream");
   testing::WsClient::Options sam;
   sam.headers = as("sam", "screener");
+  // Takes a bag and shows it: a bag is decided only once the session has shown it.
   const auto takeBag = [](testing::WsClient& client) {
     client.send(R"({"type": "bag.next", "id": 1})");
     const auto taken = client.nextOfType("bag", 20s);
-    return taken && !(*taken)["bag"].is_null();
+    if (!taken || (*taken)["bag"].is_null()) return false;
+    client.send(json{{"type", "open"}, {"id", 5}, {"volume", (*taken)["volume"]}, {"width", 32}, {"height", 24}}.dump());
+    return nextStill(client).has_value();
   };
   {
     testing::WsClient client(port(), sam);
@@ -884,6 +914,7 @@ TEST_F(ScreeningTest, ProjectedThreatsAreScoredThenTheBagIsScreenedForRealAndCou
     const bool markIt = round == 1;
     json decision{{"leaseToken", token}, {"verdict", markIt ? "suspect" : "clear"}};
     if (markIt) decision["marks"] = json::array({{{"pointMm", projected["centerMm"]}, {"label", "knife"}}});
+    look(id, sam);
     const json scored = call("POST", "/api/v1/bags/" + std::to_string(id) + "/decision", sam, decision.dump());
     ASSERT_TRUE(scored.contains("tip")) << scored.dump();
     EXPECT_EQ(scored["rescreen"], true);
@@ -907,6 +938,13 @@ TEST_F(ScreeningTest, ProjectedThreatsAreScoredThenTheBagIsScreenedForRealAndCou
   EXPECT_EQ(countAudit("tip.projected"), 2);
   EXPECT_EQ(countAudit("tip.scored"), 2);
   EXPECT_TRUE(screening().store().verifyAudit().ok);
+  // Prometheus counts them as they happened: one miss, one hit, and the two real decisions.
+  const std::string metrics = httpRequest(port(), "GET", "/api/v1/metrics", "", "", boss).body;
+  for (const char* line : {"unveil_screening_tip_decisions_total{result=\"hit\"} 1",
+                           "unveil_screening_tip_decisions_total{result=\"miss\"} 1",
+                           "unveil_screening_decisions_total{level=\"1\",verdict=\"clear\"} 2"}) {
+    EXPECT_NE(metrics.find(std::string("\n") + line + "\n"), std::string::npos) << line << " in\n" << metrics;
+  }
 
   const json stats = call("GET", "/api/v1/stats", boss);
   ASSERT_EQ(stats["screeners"].size(), 1u) << stats.dump();

@@ -165,6 +165,9 @@ TEST(ScreeningServeTest, KillNineWhileScreenersWorkLosesNothing) {
             const json body = json::parse(next.body);
             if (body["bag"].is_null()) return;
             const std::int64_t id = body["bag"]["id"];
+            const json look{{"volume", body["volume"]}, {"width", 16}, {"height", 16},
+                            {"camera", {{"eye", {2, -30, 2}}, {"center", {2, 2, 2}}}}};
+            if (httpRequest(port, "POST", "/api/v1/render", look.dump(), "application/json", who).status != 200) continue;
             const json decision{{"leaseToken", body["lease"]["token"]},
                                 {"verdict", w % 2 == 0 ? "clear" : "suspect"},
                                 {"marks", w % 2 == 0 ? json::array() : json::array({{{"pointMm", {1, 2, 3}}}})}};
@@ -420,8 +423,18 @@ TEST(ScreeningServeTest, TwoServersOnOnePostgresTakeEachScanOnceAndNeverShareABa
           const json body = json::parse(next.body);
           if (body["bag"].is_null()) return;
           const std::int64_t id = body["bag"]["id"];
-          // The decision goes to the other server: the lease is the store's, not the server's.
-          const auto decided = httpRequest(ports[1 - server], "POST", "/api/v1/bags/" + std::to_string(id) + "/decision",
+          const std::string bagPath = "/api/v1/bags/" + std::to_string(id);
+          // The lease is renewed on the other server: it is the store's, not the server's. The bag is shown and
+          // decided where it is resident (a server counts what it showed).
+          const auto renewed = httpRequest(ports[1 - server], "POST", bagPath + "/lease",
+                                           json{{"leaseToken", body["lease"]["token"]}}.dump(), "application/json", who);
+          if (renewed.status != 200) continue;
+          const json look{{"volume", body["volume"]}, {"width", 16}, {"height", 16},
+                          {"camera", {{"eye", {2, -30, 2}}, {"center", {2, 2, 2}}}}};
+          if (httpRequest(ports[server], "POST", "/api/v1/render", look.dump(), "application/json", who).status != 200) {
+            continue;
+          }
+          const auto decided = httpRequest(ports[server], "POST", bagPath + "/decision",
                                            json{{"leaseToken", body["lease"]["token"]}, {"verdict", "clear"}}.dump(),
                                            "application/json", who);
           if (decided.status != 200) continue;

@@ -51,6 +51,15 @@ class ScreeningSessionTest : public ::testing::Test {
       service().uploadBag(testing::makeNrrdBytes(8), "nrrd", screening::BagMetadata{}, session::anonymousIdentity());
     }
   }
+  static std::int64_t nowMs() {
+    return std::chrono::duration_cast<std::chrono::milliseconds>(std::chrono::system_clock::now().time_since_epoch())
+        .count();
+  }
+  // The session delivers `frames` frames of its held bag, the last `lensFrames` of them with the lens open.
+  static void showHeldBag(ScreeningSession& session, int frames, int lensFrames = 0) {
+    const std::string volume = session::ScreeningService::volumeIdFor(session.held()->id);
+    for (int i = 0; i < frames; ++i) session.frameDelivered(volume, i >= frames - lensFrames, nowMs());
+  }
   // Admits and runs a command at once, as the transport does on an idle session.
   ScreeningSession::Outcome runNow(ScreeningSession& session, protocol::BagCommand command) {
     ScreeningSession::Admission admitted = session.admit(std::move(command), session::ViewProgress{});
@@ -75,6 +84,7 @@ TEST_F(ScreeningSessionTest, ADecisionWaitsForTheStepHoldingTheViewCommandsSentB
   EXPECT_EQ(bagReply["id"], 1);
   EXPECT_EQ(bagReply["bag"]["id"], session.held()->id);
   EXPECT_FALSE(bagReply.contains("lease")) << "the lease's token stays in the session";
+  showHeldBag(session, 3);
 
   // View commands are queued and three steps have started, all delivered: the decision waits for step 4.
   ScreeningSession::Admission deferred =
@@ -84,7 +94,7 @@ TEST_F(ScreeningSessionTest, ADecisionWaitsForTheStepHoldingTheViewCommandsSentB
   // Anything else meanwhile is refused: one bag command at a time.
   const ScreeningSession::Admission second = session.admit(nextCommand(3), session::ViewProgress{});
   ASSERT_EQ(second.kind, Kind::kRefused);
-  EXPECT_EQ(json::parse(second.errorText)["code"], "busy");
+  EXPECT_EQ(json::parse(second.errorText)["error"]["code"], "busy");
   EXPECT_FALSE(session.stepDelivered(3, false)) << "step 3 did not hold the queued commands";
   auto admitted = session.stepDelivered(4, false);
   ASSERT_TRUE(admitted);
@@ -109,6 +119,7 @@ TEST_F(ScreeningSessionTest, ADeferredDecisionRunsAfterTheBoundEvenWhileViewComm
   upload(1);
   ScreeningSession session(&service(), kAlice);
   ASSERT_FALSE(runNow(session, nextCommand(1)).error);
+  showHeldBag(session, 1);
   ASSERT_EQ(session.admit(decideCommand(2, screening::Verdict::kClear), session::ViewProgress{false, 5, 4}).kind,
             Kind::kDeferred);
   // The step under way (5) holds the commands taken before it; after it, input keeps being queued.
@@ -126,12 +137,12 @@ TEST_F(ScreeningSessionTest, ADecisionWithoutAHeldBagOrAStoreIsRefusedAndAFullPo
   const ScreeningSession::Admission noBag =
       session.admit(decideCommand(1, screening::Verdict::kClear), session::ViewProgress{});
   ASSERT_EQ(noBag.kind, Kind::kRefused);
-  EXPECT_EQ(json::parse(noBag.errorText)["code"], "lease_lost");
+  EXPECT_EQ(json::parse(noBag.errorText)["error"]["code"], "lease_lost");
 
   ScreeningSession withoutStore(nullptr, kAlice);
   const ScreeningSession::Admission noStore = withoutStore.admit(nextCommand(2), session::ViewProgress{});
   ASSERT_EQ(noStore.kind, Kind::kRefused);
-  EXPECT_EQ(json::parse(noStore.errorText)["code"], "store_unavailable");
+  EXPECT_EQ(json::parse(noStore.errorText)["error"]["code"], "store_unavailable");
 
   // An admitted command the transport cannot start leaves the session free for the next one.
   const ScreeningSession::Admission admitted = session.admit(nextCommand(3), session::ViewProgress{});
@@ -157,8 +168,7 @@ TEST_F(ScreeningSessionTest, RenewalKeepsTheBagUntilTheStoreTakesItBack) {
 
   // The store gives the bag back to the queue (as a supervisor's release does): the next renewal loses it.
   service().store().release(held.id, session::storeActor(kAlice), held.leaseToken,
-                           std::chrono::duration_cast<std::chrono::milliseconds>(
-                               std::chrono::system_clock::now().time_since_epoch()).count());
+                           nowMs());
   const ScreeningSession::Renewal lost = session.renew(held);
   ASSERT_TRUE(lost.lostText);
   EXPECT_EQ(json::parse(*lost.lostText)["type"], "error");
@@ -166,6 +176,82 @@ TEST_F(ScreeningSessionTest, RenewalKeepsTheBagUntilTheStoreTakesItBack) {
   EXPECT_FALSE(session.held());
   // An answer about a bag no longer held changes nothing.
   EXPECT_EQ(session.completeRenewal(held, kept), ScreeningSession::AfterRenewal::kNothing);
+}
+
+TEST_F(ScreeningSessionTest, AHeldBagStaysOnScreenAndIsDecidedOnlyOnceShownWithWhatWasSeenInTheTrail) {
+  upload(1);
+  ScreeningSession session(&service(), kAlice);
+  ASSERT_FALSE(runNow(session, nextCommand(1)).error);
+  const std::int64_t bagId = session.held()->id;
+  const std::string bagVolume = session::ScreeningService::volumeIdFor(bagId);
+
+  // Another volume may not be opened while the bag is held; the bag's own may, and other commands pass.
+  protocol::SessionCommand openDemo{7, protocol::OpenCommand{}};
+  std::get<protocol::OpenCommand>(openDemo.body).volume = "demo";
+  const auto refused = session.refuseView(openDemo);
+  ASSERT_TRUE(refused);
+  EXPECT_EQ(json::parse(*refused)["error"]["code"], "bag_held");
+  EXPECT_EQ(json::parse(*refused)["id"], 7);
+  protocol::SessionCommand openBag{8, protocol::OpenCommand{}};
+  std::get<protocol::OpenCommand>(openBag.body).volume = bagVolume;
+  EXPECT_FALSE(session.refuseView(openBag));
+  EXPECT_FALSE(session.refuseView(protocol::SessionCommand{9, protocol::LensCloseCommand{}}));
+
+  // Frames of another volume are not frames of the bag: the decision is refused until the bag is shown.
+  session.frameDelivered("demo", false, nowMs());
+  const ScreeningSession::Admission unseen =
+      session.admit(decideCommand(10, screening::Verdict::kClear), session::ViewProgress{});
+  ASSERT_EQ(unseen.kind, Kind::kRefused);
+  EXPECT_EQ(json::parse(unseen.errorText)["error"]["code"], "not_seen");
+  EXPECT_EQ(service().store().getBag(bagId)->status, screening::BagStatus::kAssigned);
+
+  showHeldBag(session, 5, 2);
+  const ScreeningSession::Outcome decided = runNow(session, decideCommand(11, screening::Verdict::kClear));
+  ASSERT_FALSE(decided.error) << decided.replyText;
+  service().flushAudit();
+  screening::AuditFilter filter;
+  filter.bagId = bagId;
+  filter.limit = screening::kMaxPageLimit;
+  std::optional<json> viewing;
+  for (const auto& record : service().store().listAudit(filter)) {
+    if (record.action == "bag.decided") viewing = json::parse(record.payload)["viewing"];
+  }
+  ASSERT_TRUE(viewing) << "no bag.decided record";
+  EXPECT_EQ((*viewing)["frames"], 5);
+  EXPECT_EQ((*viewing)["lensFrames"], 2);
+  EXPECT_EQ((*viewing)["lensUsed"], true);
+  EXPECT_GE((*viewing)["viewedMs"].get<std::int64_t>(), 0);
+  // Released: other volumes may be opened again.
+  EXPECT_FALSE(session.refuseView(openDemo));
+}
+
+TEST_F(ScreeningSessionTest, ARestDecisionNeedsTheCallersOwnRenderOfTheBag) {
+  upload(1);
+  const session::Identity bob{"bob", session::Role::kScreener};
+  const protocol::NextBagReply claim = service().nextBag(kAlice, protocol::NextBagRequest{});
+  ASSERT_TRUE(claim.bag);
+  const std::int64_t bagId = claim.bag->id;
+  protocol::DecisionRequest clear;
+  clear.verdict = screening::Verdict::kClear;
+  clear.leaseToken = claim.lease.token;
+  const auto decide = [&] {
+    return session::decideBag(service(), kAlice, bagId, clear,
+                              service().shownOverRest().shownTo(bagId, kAlice.user, nowMs()));
+  };
+  try {
+    decide();
+    FAIL() << "decided a bag nobody rendered";
+  } catch (const session::ApiError& e) {
+    EXPECT_EQ(e.status(), 409);
+    EXPECT_EQ(e.error().code(), "not_seen");
+  }
+  // Someone else's render does not count for alice.
+  service().shownOverRest().frame(bagId, bob.user, false, nowMs());
+  EXPECT_THROW(decide(), session::ApiError);
+  service().shownOverRest().frame(bagId, kAlice.user, true, nowMs());
+  const protocol::DecisionReply reply = decide();
+  ASSERT_TRUE(reply.decision);
+  EXPECT_FALSE(service().shownOverRest().shownTo(bagId, bob.user, nowMs())) << "a decided bag's tallies stay";
 }
 
 }  // namespace
