@@ -3,10 +3,12 @@ import { listVolumes, renderView, volumeDetails } from "./api.js";
 import { CommandBatcher } from "./command_batcher.js";
 import { SessionConnection } from "./connection.js";
 import { ScreenerMode } from "./screening.js";
+import { parseFrameMessage } from "./frame_header.js";
 import { FrameView } from "./frame_view.js";
 import { InputBindings } from "./input_bindings.js";
 import { LensOverlay } from "./lens_overlay.js";
 import { LensPanel } from "./lens_panel.js";
+import { LinkQuality, MODES as LINK_QUALITY_MODES } from "./link_quality.js";
 import { LiveFigures } from "./live_figures.js";
 import { TransferFunctionEditor } from "./transfer_function_editor.js";
 import { pointsOf } from "./transfer_function_presets.js";
@@ -16,7 +18,8 @@ const DEFAULT_LENS_RADIUS_PX = 120;
 const MIN_LENS_RADIUS_PX = 8;
 const RESIZE_SETTLE_MS = 120;
 const MESSAGE_MS = 3500;
-const DEFAULT_QUALITY = { interactive: { jpegQuality: 60, scale: 0.5 }, still: { jpegQuality: 90 } };
+// How often the link's figures are looked at (they are taken over windows of link_quality.js's WINDOW_MS).
+const LINK_CHECK_MS = 250;
 const RESTORE_TIMEOUT_MS = 8000;
 // "See through inside the lens": the share of the context's opacity kept (bench/RESULTS.md, threat image projection).
 const SEE_THROUGH_OPACITY = 0.3;
@@ -56,13 +59,18 @@ export class UnveilClient {
     this.connection = new SessionConnection(wsUrl, {
       onStatus: (status, detail) => this.showConnection(status, detail),
       onMessage: (message) => this.onMessage(message),
-      onFrame: (buffer) => this.frameView.submit(buffer),
+      onFrame: (buffer) => {
+        this.noteFrame(buffer);
+        this.frameView.submit(buffer);
+      },
       onClose: () => this.onConnectionLost(),
     });
     this.batcher = new CommandBatcher(this.connection, {
       onSent: (type, fields, id) => this.onCommandSent(type, fields, id),
     });
     this.figures = new LiveFigures();
+    this.linkQuality = new LinkQuality({ onPreset: (preset) => this.batcher.send("quality", { preset }) });
+    setInterval(() => this.checkLink(), LINK_CHECK_MS);
     this.frameView = new FrameView(byId("frame"), {
       onDrawn: (header) => this.onFrameDrawn(header),
       onBadFrame: (error) => console.warn("unveil: frame not shown:", error),
@@ -108,6 +116,7 @@ export class UnveilClient {
 
   onHello(hello) {
     this.hello = hello;
+    this.sendSessionQuality();
     if (this.screener) {
       // The screener's view shows the bag the queue hands out, nothing else.
       this.refreshVolumeList();
@@ -228,6 +237,7 @@ export class UnveilClient {
 
   onCommandSent(type, fields, id) {
     if (this.restore) this.restore.untilId = Math.max(this.restore.untilId, id);
+    if (type !== "quality") this.linkQuality.commandSent();
   }
 
   showConnection(status, detail) {
@@ -250,7 +260,6 @@ export class UnveilClient {
     const { eye, center, up, fovYDegrees } = view.camera;
     this.batcher.send("camera", { eye, center, up, fovYDegrees });
     this.batcher.send("shading", view.shading);
-    if (!sameJson(saved.quality, DEFAULT_QUALITY)) this.batcher.send("quality", saved.quality);
     if (view.lens) {
       // No command sets a lens outright, and the old target need not be pickable where it shows. So pick with a
       // transfer function that stops at any material on the ray, then move the focal point to the old target
@@ -299,7 +308,36 @@ export class UnveilClient {
       "Reconnected; view restored.");
   }
 
-  // ---- Frames ----
+  // ---- Frames and the link ----
+
+  // A new session starts at the server's defaults ("full"): it gets the preset in use, or the sliders' settings.
+  sendSessionQuality() {
+    if (this.linkQuality.mode === "custom") {
+      this.batcher.send("quality", this.qualityFromSliders());
+    } else if (this.linkQuality.preset !== "full") {
+      this.batcher.send("quality", { preset: this.linkQuality.preset });
+    }
+  }
+
+  // Every frame message as it arrives, drawn or not: what the link carries.
+  noteFrame(buffer) {
+    let header;
+    try {
+      header = parseFrameMessage(buffer);
+    } catch {
+      return; // the frame view reports it
+    }
+    this.linkQuality.frameReceived(header, buffer.byteLength);
+  }
+
+  checkLink() {
+    this.linkQuality.tick();
+    const last = this.linkQuality.last;
+    if (!last || last === this.shownLink) return;
+    this.shownLink = last;
+    byId("figure-link").textContent = `${(last.bitsPerSecond / 1e6).toFixed(2)} Mbit/s, ` +
+      `${last.fps.toFixed(1)} of ${last.expectedFps.toFixed(1)} frames/s` + (last.limited ? " (the link limits)" : "");
+  }
 
   onFrameDrawn(header) {
     const latency = this.connection.latencyUpTo(header.lastCommandId);
@@ -555,6 +593,10 @@ export class UnveilClient {
       const shading = { ...(this.state?.view.shading ?? {}), enabled: this.shadingToggle.checked };
       this.batcher.send("shading", shading);
     });
+    this.linkSelect = byId("link-quality");
+    this.linkSelect.addEventListener("change", () => {
+      if (LINK_QUALITY_MODES.includes(this.linkSelect.value)) this.linkQuality.setMode(this.linkSelect.value);
+    });
     this.qualitySliders = {
       interactive: byId("quality-interactive"),
       scale: byId("quality-scale"),
@@ -563,6 +605,9 @@ export class UnveilClient {
     for (const [name, slider] of Object.entries(this.qualitySliders)) {
       slider.addEventListener("input", () => {
         byId(`${slider.id}-value`).value = name === "scale" ? Number(slider.value).toFixed(2) : slider.value;
+        // The sliders' settings are the user's: no preset replaces them until one is chosen again.
+        this.linkSelect.value = "custom";
+        this.linkQuality.setMode("custom");
         this.batcher.add("quality", this.qualityFromSliders());
       });
     }
@@ -580,6 +625,8 @@ export class UnveilClient {
     if (this.connection.lastIdOf("shading") <= state.id) this.shadingToggle.checked = state.view.shading.enabled;
     if (this.batcher.hasPending("quality") || this.connection.lastIdOf("quality") > state.id) return;
     const q = state.quality;
+    byId("link-quality-note").textContent = `In use: ${q.preset === "slow-link" ? "slow link" : q.preset}` +
+      (this.linkQuality.mode === "auto" ? " (chosen by the measured link)" : "");
     const set = (name, value, text) => {
       if (document.activeElement === this.qualitySliders[name]) return;
       this.qualitySliders[name].value = String(value);
@@ -729,6 +776,11 @@ export class UnveilClient {
         return header;
       },
       get screener() { return client.screener?.inspection() ?? null; },
+      get linkQuality() {
+        const q = client.linkQuality;
+        return { mode: q.mode, preset: q.preset, trying: q.trying, switches: q.switches, judged: q.judged,
+                 last: q.last, history: [...q.history], received: { ...q.received } };
+      },
       get figures() {
         return { fps: client.figures.framesPerSecond, latencyMs: client.figures.latencyMs };
       },
