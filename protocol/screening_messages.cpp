@@ -284,6 +284,10 @@ ScreenerStatisticsMessage parseScreenerStatistics(const json& j, const std::stri
     row.tipHitRate95 = readNumbers<2>(*interval, child(path, "tipHitRate95"), kShare);
   }
   row.lensBeforeHit = requireInt64(j, path, "lensBeforeHit");
+  row.viewedDecisions = requireInt64(j, path, "viewedDecisions");
+  row.medianViewedMs = optionalInt64(j, path, "medianViewedMs");
+  row.lensDecisions = requireInt64(j, path, "lensDecisions");
+  row.briefClears = requireInt64(j, path, "briefClears");
   return row;
 }
 
@@ -593,7 +597,11 @@ json toJson(const ScreenerStatisticsMessage& row) {
               {"tipHitRate", rate(row.tipHitRate)},
               {"tipHitRate95", row.tipHitRate95 ? json::array({(*row.tipHitRate95)[0], (*row.tipHitRate95)[1]})
                                                 : json(nullptr)},
-              {"lensBeforeHit", row.lensBeforeHit}};
+              {"lensBeforeHit", row.lensBeforeHit},
+              {"viewedDecisions", row.viewedDecisions},
+              {"medianViewedMs", nullable(row.medianViewedMs)},
+              {"lensDecisions", row.lensDecisions},
+              {"briefClears", row.briefClears}};
 }
 
 json toJson(const StatisticsReply& reply) {

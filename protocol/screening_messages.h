@@ -276,6 +276,13 @@ struct ScreenerStatisticsMessage {
   std::optional<double> tipHitRate;
   std::optional<std::array<double, 2>> tipHitRate95;
   std::int64_t lensBeforeHit = 0;
+  // From the decisions' viewing records (PROTOCOL.md 6.4): decisions that kept one, the median time the bag was
+  // shown before its decision (null without such decisions), decisions with the lens used, and clear verdicts
+  // given after less than ScreeningSettings::kBriefClearMs on the bag.
+  std::int64_t viewedDecisions = 0;
+  std::optional<std::int64_t> medianViewedMs;
+  std::int64_t lensDecisions = 0;
+  std::int64_t briefClears = 0;
   bool operator==(const ScreenerStatisticsMessage&) const = default;
 };
 struct StatisticsReply {

@@ -124,6 +124,8 @@ json ScreeningReports::statsJson(TimeMs fromMs, TimeMs toMs) {
     TimeMs firstMs = 0, lastMs = 0;
     std::int64_t level1 = 0, level1Suspect = 0, falseAlarms = 0;
     std::int64_t tipEvents = 0, tipHits = 0, lensBeforeHit = 0;
+    std::vector<std::int64_t> viewedMs;
+    std::int64_t lensDecisions = 0, briefClears = 0;
   };
   std::map<std::string, Figures> byUser;
   bool truncated = false;
@@ -191,6 +193,15 @@ json ScreeningReports::statsJson(TimeMs fromMs, TimeMs toMs) {
         if (it != lensUsed.end() && !it->second && hasLensCommand(json::parse(r.payload, nullptr, false))) {
           it->second = true;
         }
+      } else if (r.action == "bag.decided") {
+        const json payload = json::parse(r.payload, nullptr, false);
+        if (!payload.is_object() || !payload.contains("viewing") || !payload["viewing"].is_object()) continue;
+        const json& viewing = payload["viewing"];
+        const std::int64_t viewedMs = viewing.value("viewedMs", std::int64_t{0});
+        Figures& f = byUser[r.user];
+        f.viewedMs.push_back(viewedMs);
+        if (viewing.value("lensUsed", false)) ++f.lensDecisions;
+        if (payload.value("verdict", "") == "clear" && viewedMs < ScreeningSettings::kBriefClearMs) ++f.briefClears;
       } else if (r.action == "tip.scored") {
         const json payload = json::parse(r.payload, nullptr, false);
         const bool hit = payload.is_object() && payload.value("hit", false);
@@ -233,6 +244,11 @@ json ScreeningReports::statsJson(TimeMs fromMs, TimeMs toMs) {
       row.tipHitRate95 = std::array<double, 2>{low, high};
     }
     row.lensBeforeHit = f.lensBeforeHit;
+    std::sort(f.viewedMs.begin(), f.viewedMs.end());
+    row.viewedDecisions = static_cast<std::int64_t>(f.viewedMs.size());
+    if (!f.viewedMs.empty()) row.medianViewedMs = quantile(f.viewedMs, 0.5);
+    row.lensDecisions = f.lensDecisions;
+    row.briefClears = f.briefClears;
     reply.screeners.push_back(std::move(row));
   }
   return protocol::toJson(reply);
@@ -250,7 +266,8 @@ std::string ScreeningReports::statsCsv(TimeMs fromMs, TimeMs toMs) {
   const json figures = stats(fromMs, toMs);
   static const char* kColumns[] = {"user",           "bags",       "bagsPerHour", "medianMsPerBag", "p90MsPerBag",
                                    "level1Decisions", "falseAlarms", "falseAlarmRate", "tipEvents", "tipHits",
-                                   "tipHitRate",     "lensBeforeHit"};
+                                   "tipHitRate",     "lensBeforeHit", "viewedDecisions", "medianViewedMs",
+                                   "lensDecisions",  "briefClears"};
   std::string out;
   for (const char* c : kColumns) out += std::string(out.empty() ? "" : ",") + c;
   out += ",tipHitRateLow95,tipHitRateHigh95\n";

@@ -35,6 +35,8 @@ struct ScreeningSettings {
   // GET /api/v1/stats reads at most this many decisions and audit records of its period (beyond: "truncated"),
   // and looks up the level-2 verdict of at most this many bags decided at level 2 after the period.
   static constexpr std::size_t kMaxStatsDecisions = 100'000;
+  // GET /api/v1/stats counts a clear verdict given after the bag was shown for less than this as a brief clear.
+  static constexpr std::int64_t kBriefClearMs = 3000;
   static constexpr std::size_t kMaxStatsAuditRecords = 500'000;
   static constexpr int kMaxStatsBagLookups = 1000;
   // GET /api/v1/bags/{id}/replay lists at most this many still frames, reading at most this many of the bag's

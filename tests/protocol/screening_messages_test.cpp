@@ -132,7 +132,7 @@ TEST(ScreeningMessages, RepliesReadBackAsWritten) {
                   parseScreenersReply);
 
   const ScreenerStatisticsMessage sam{"sam", 5, 12.5, 90'000, 240'000, 4, 1, 0.25, 3, 2, 2.0 / 3,
-                                      std::array<double, 2>{0.2077, 0.9385}, 1};
+                                      std::array<double, 2>{0.2077, 0.9385}, 1, 5, 41'000, 3, 1};
   const ScreenerStatisticsMessage sue{"sue", 0, 0.0, 0, 0, 0, 0, std::nullopt, 0, 0, std::nullopt, std::nullopt, 0};
   expectRoundTrip(StatisticsReply{1'797'154'331'000, 1'797'240'731'000, {sam, sue}, false}, parseStatisticsReply);
 }
@@ -152,7 +152,9 @@ TEST(ScreeningMessages, WritersLeaveOutWhatIsAbsent) {
   EXPECT_TRUE(row["bagsPerHour"].is_number_float());
   EXPECT_EQ(row["bagsPerHour"].dump(), "0.0");
   EXPECT_TRUE(row["bags"].is_number_integer());
-  for (const char* key : {"falseAlarmRate", "tipHitRate", "tipHitRate95"}) EXPECT_TRUE(row[key].is_null()) << key;
+  for (const char* key : {"falseAlarmRate", "tipHitRate", "tipHitRate95", "medianViewedMs"}) {
+    EXPECT_TRUE(row[key].is_null()) << key;
+  }
   DecisionReply rescreen;
   rescreen.tip = ThreatResultMessage{};
   const json tip = toJson(rescreen);

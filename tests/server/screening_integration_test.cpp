@@ -959,6 +959,11 @@ TEST_F(ScreeningTest, ProjectedThreatsAreScoredThenTheBagIsScreenedForRealAndCou
   EXPECT_GT(row["tipHitRate95"][1].get<double>(), 0.8);
   EXPECT_EQ(row["falseAlarms"], 0);
   EXPECT_GT(row["bagsPerHour"].get<double>(), 0.0);
+  // Both real decisions came seconds after one REST render without the lens: brief clears, in the figures.
+  EXPECT_EQ(row["viewedDecisions"], 2);
+  EXPECT_EQ(row["lensDecisions"], 0);
+  EXPECT_EQ(row["briefClears"], 2);
+  EXPECT_GE(row["medianViewedMs"].get<std::int64_t>(), 0);
   const auto csv = httpRequest(port(), "GET", "/api/v1/stats?format=csv", "", "", boss);
   EXPECT_EQ(csv.status, 200u);
   EXPECT_EQ(csv.body.substr(0, csv.body.find(',')), "user");

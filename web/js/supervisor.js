@@ -244,7 +244,9 @@ class SupervisorPage {
       row([s.user, s.bags, s.bagsPerHour.toFixed(1), duration(s.medianMsPerBag), duration(s.p90MsPerBag),
            `${s.falseAlarms} (${percent(s.falseAlarmRate)})`, `${s.tipHits} of ${s.tipEvents}`,
            s.tipHitRate95 ? `${percent(s.tipHitRate)} (${percent(s.tipHitRate95[0])}–${percent(s.tipHitRate95[1])})` : "–",
-           s.lensBeforeHit], { user: s.user })));
+           s.lensBeforeHit,
+           s.medianViewedMs === null || s.medianViewedMs === undefined ? "–" : duration(s.medianViewedMs),
+           `${s.lensDecisions} of ${s.viewedDecisions}`, s.briefClears], { user: s.user })));
   }
 
   showFigures(figures) {
