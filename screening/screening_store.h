@@ -2,6 +2,8 @@
 #pragma once
 
 #include <cstdint>
+#include <functional>
+#include <mutex>
 #include <optional>
 #include <string>
 #include <string_view>
@@ -94,6 +96,28 @@ class ScreeningStore {
   virtual AuditVerification verifyAudit() = 0;
   // The head as stored now, without verifying anything.
   virtual AuditHead auditHead() = 0;
+
+  // --- Observing
+  // Told of every audit record this store object writes, once the transaction that wrote it committed, on the
+  // committing thread, in chain order within a transaction (the server's counters follow events by it). One
+  // observer; it must be quick and must not call the store.
+  using AuditObserver = std::function<void(const AuditRecord&)>;
+  void setAuditObserver(AuditObserver observer) {
+    const std::lock_guard lock(observerMutex_);
+    observer_ = std::move(observer);
+  }
+
+ protected:
+  void notifyCommitted(const std::vector<AuditRecord>& records) const {
+    if (records.empty()) return;
+    const std::lock_guard lock(observerMutex_);
+    if (!observer_) return;
+    for (const AuditRecord& r : records) observer_(r);
+  }
+
+ private:
+  mutable std::mutex observerMutex_;
+  AuditObserver observer_;
 };
 
 }  // namespace unveil::screening

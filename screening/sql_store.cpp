@@ -13,6 +13,7 @@
 #include <mutex>
 #include <nlohmann/json.hpp>
 #include <set>
+#include <utility>
 
 #include "screening/audit_chain.h"
 #include "screening/audit_tables.h"
@@ -213,6 +214,10 @@ class Dialect {
   bool postgres_;
 };
 
+// The audit records the write transaction running on this thread appended (SqlScreeningStore::writeSql), told to
+// the observer once it commits.
+thread_local std::vector<AuditRecord>* tAppended = nullptr;
+
 // Extends the chain by the pending records: locks the head (always the last lock a transaction takes, so that it
 // is held briefly and never waited for while holding it), hashes and inserts each record, moves the head.
 std::vector<AuditRecord> appendChained(SqlTx& tx, const Dialect& dialect, const std::vector<PendingAudit>& entries) {
@@ -256,6 +261,7 @@ std::vector<AuditRecord> appendChained(SqlTx& tx, const Dialect& dialect, const 
     tx.execute(sql, params);
     tx.execute(moveHead, params);
   }
+  if (tAppended != nullptr) tAppended->insert(tAppended->end(), records.begin(), records.end());
   return records;
 }
 
@@ -370,15 +376,6 @@ void checkOptionalTime(const std::optional<TimeMs>& t, const char* field) {
 }
 
 template <typename Body>
-void runWrite(detail::SqlBackend& backend, Body&& body) {
-  try {
-    backend.write(body);
-  } catch (const SqlError& e) {
-    rethrowAsStoreError(e);
-  }
-}
-
-template <typename Body>
 void runRead(detail::SqlBackend& backend, Body&& body) {
   try {
     backend.read(body);
@@ -402,6 +399,32 @@ struct SqlScreeningStore::AppendQueue {
   std::deque<AppendRequest*> waiting;
   bool committing = false;
 };
+
+template <typename Body>
+void SqlScreeningStore::writeSql(Body&& body) {
+  std::vector<AuditRecord> appended;
+  std::vector<AuditRecord>* const outer = std::exchange(tAppended, &appended);
+  try {
+    backend_->write([&](SqlTx& tx) {
+      appended.clear();  // an attempt run again (a busy database, a serialisation failure) starts afresh
+      body(tx);
+    });
+  } catch (...) {
+    tAppended = outer;
+    throw;
+  }
+  tAppended = outer;
+  notifyCommitted(appended);
+}
+
+template <typename Body>
+void SqlScreeningStore::write(Body&& body) {
+  try {
+    writeSql(std::forward<Body>(body));
+  } catch (const SqlError& e) {
+    rethrowAsStoreError(e);
+  }
+}
 
 SqlScreeningStore::SqlScreeningStore(std::unique_ptr<detail::SqlBackend> backend)
     : backend_(std::move(backend)), appendQueue_(std::make_unique<AppendQueue>()) {}
@@ -432,7 +455,7 @@ Bag SqlScreeningStore::insertBag(const NewBag& nb, const std::optional<std::stri
                       "a bag with file path " + detail::quoteForMessage(nb.filePath) + " is already in the store");
   };
   try {
-    backend_->write([&](SqlTx& tx) {
+    writeSql([&](SqlTx& tx) {
       if (!tx.query("SELECT id FROM bags WHERE file_path = $1", {nb.filePath}).empty()) throw duplicate();
       const auto rows = tx.query(
           std::string("INSERT INTO bags (created_ms, source, file_path, format, scanner, flight, scan_time_ms, "
@@ -476,7 +499,7 @@ Bag SqlScreeningStore::rejectBag(BagId id, std::string_view reason, const Actor&
   }
   const Dialect dialect(backend_->dialect());
   Bag result;
-  runWrite(*backend_, [&](SqlTx& tx) {
+  write([&](SqlTx& tx) {
     const auto [bag, token] = lockBag(tx, dialect, id);
     if (bag.status == BagStatus::kDecided) {
       throw StoreError(StoreErrorCode::kAlreadyDecided, "bag " + std::to_string(id) + " is already decided");
@@ -544,7 +567,7 @@ std::optional<Claim> SqlScreeningStore::claimNext(const Actor& actor, int level,
   }
   const Dialect dialect(backend_->dialect());
   std::optional<Claim> claim;
-  runWrite(*backend_, [&](SqlTx& tx) {
+  write([&](SqlTx& tx) {
     claim.reset();
     std::vector<PendingAudit> audit;
     dialect.lockUser(tx, actor.user);
@@ -602,7 +625,7 @@ Lease SqlScreeningStore::renewLease(BagId id, const Actor& actor, std::string_vi
   detail::checkTime(nowMs, "time");
   const Dialect dialect(backend_->dialect());
   Lease lease;
-  runWrite(*backend_, [&](SqlTx& tx) {
+  write([&](SqlTx& tx) {
     const auto [bag, token] = lockBag(tx, dialect, id);
     requireHolder(bag, token, actor, leaseToken, nowMs);
     const TimeMs expiresMs = nowMs + leaseMs;
@@ -619,7 +642,7 @@ void SqlScreeningStore::release(BagId id, const Actor& actor, std::string_view l
   detail::checkActor(actor);
   detail::checkTime(nowMs, "time");
   const Dialect dialect(backend_->dialect());
-  runWrite(*backend_, [&](SqlTx& tx) {
+  write([&](SqlTx& tx) {
     const auto [bag, token] = lockBag(tx, dialect, id);
     requireHolder(bag, token, actor, leaseToken, nowMs);
     tx.execute(std::string("UPDATE bags SET status = 'queued', ") + kClearHolder + " WHERE id = $1", {id});
@@ -633,7 +656,7 @@ int SqlScreeningStore::sweepExpiredLeases(TimeMs nowMs) {
   detail::checkTime(nowMs, "time");
   const Dialect dialect(backend_->dialect());
   int count = 0;
-  runWrite(*backend_, [&](SqlTx& tx) {
+  write([&](SqlTx& tx) {
     std::vector<PendingAudit> audit;
     count = expireLeases(tx, dialect, nowMs, audit);
     appendChained(tx, dialect, audit);
@@ -651,7 +674,7 @@ DecisionOutcome SqlScreeningStore::decide(BagId id, const Actor& actor, std::str
   nlohmann::json marksJson = nlohmann::json::array();
   for (const Mark& m : marks) marksJson.push_back(markToJson(m));
   DecisionOutcome outcome;
-  runWrite(*backend_, [&](SqlTx& tx) {
+  write([&](SqlTx& tx) {
     const auto [bag, token] = lockBag(tx, dialect, id);
     if (bag.level == 2 && (!bag.holder || bag.holder->user != actor.user)) {
       // A screener coming back to a bag they decided: at level 1 (it went on, or has been decided since), or at
@@ -904,7 +927,7 @@ void SqlScreeningStore::appendBatch(const std::vector<AppendRequest*>& batch) {
   std::vector<std::optional<AuditRecord>> written;
   std::set<BagId> known;
   try {
-    runWrite(*backend_, [&](SqlTx& tx) {
+    write([&](SqlTx& tx) {
       std::string in;
       SqlParams ids;
       for (const AppendRequest* r : batch) {

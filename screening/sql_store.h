@@ -53,6 +53,12 @@ class SqlScreeningStore : public ScreeningStore {
 
  private:
   Bag insertBag(const NewBag& bag, const std::optional<std::string>& rejectReason, const Actor& actor, TimeMs nowMs);
+  // A write transaction; once it commits, the audit observer is told of the records it appended. writeSql lets the
+  // backend's SqlError through, write turns it into a StoreError.
+  template <typename Body>
+  void writeSql(Body&& body);
+  template <typename Body>
+  void write(Body&& body);
   struct AppendRequest;
   struct AppendQueue;
   void appendBatch(const std::vector<AppendRequest*>& batch);

@@ -13,8 +13,10 @@
 #include "protocol/utc_time.h"
 #include "server/openapi.h"
 #include "server/router.h"
+#include "session/metrics.h"
 #include "session/screening_service.h"
 #include "session/screening_session.h"
+#include "session/screening_terms.h"
 
 namespace unveil::server {
 
@@ -144,6 +146,9 @@ HttpResponse getMetrics(const RouteCall& call) {
   res.set(http::field::content_type, "text/plain; version=0.0.4; charset=utf-8");
   res.keep_alive(call.request.keep_alive());
   res.body() = call.services.metricsText();
+  if (call.screening != nullptr) {
+    res.body() += session::screeningGaugesText(call.screening->store(), session::screeningNowMs());
+  }
   res.prepare_payload();
   return res;
 }

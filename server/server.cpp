@@ -194,6 +194,8 @@ void Server::start() {
   if (!config_.screening.storeSpec.empty()) {
     // A store that is corrupt, another application's or too new stops the start here, with the store's message.
     screening_ = std::make_unique<session::ScreeningService>(config_.screening, *services_);
+    // Screening's counters follow the audit records as they commit (decisions, rejections, TIP, lease expiries).
+    session::countScreeningEvents(screening_->store(), metrics_.screening);
     screening_->start();
   }
   router_ = std::make_unique<Router>(*services_, *files_, *access_, screening_.get());

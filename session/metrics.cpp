@@ -1,7 +1,13 @@
 // Prometheus text for the server's metrics (names prefixed unveil_, times in seconds as the convention wants).
 #include "session/metrics.h"
 
+#include <algorithm>
 #include <cstdio>
+
+#include <nlohmann/json.hpp>
+#include <spdlog/spdlog.h>
+
+#include "screening/audit_chain.h"
 
 namespace unveil::session {
 
@@ -30,6 +36,107 @@ void atomicMax(std::atomic<std::uint64_t>& target, std::uint64_t value) {
 }
 
 }  // namespace
+
+// The action of the record that scores a TIP decision (session/screening_service.cpp writes it).
+constexpr std::string_view kActionTipScored = "tip.scored";
+
+void ScreeningCounters::observe(const screening::AuditRecord& r) {
+  using namespace screening;
+  const bool counted = r.action == kActionBagAdded || r.action == kActionBagRejected ||
+                       r.action == kActionBagDecided || r.action == kActionLeaseExpired || r.action == kActionTipScored;
+  if (!counted) return;  // most records (session commands, still frames) are read no further
+  if (r.action == kActionLeaseExpired) {
+    ++leaseExpiries_;
+    return;
+  }
+  const nlohmann::json payload = nlohmann::json::parse(r.payload, nullptr, false);
+  if (!payload.is_object()) return;
+  const auto text = [&](const char* key) {
+    const auto it = payload.find(key);
+    return it != payload.end() && it->is_string() ? it->get<std::string>() : std::string();
+  };
+  if (r.action == kActionBagAdded) {
+    ++added_[text("source") == "upload" ? 1 : 0];
+  } else if (r.action == kActionBagRejected) {
+    ++rejected_[text("previousStatus") == "new" ? 0 : 1];
+  } else if (r.action == kActionBagDecided) {
+    const int level = payload.value("level", 1) == 2 ? 2 : 1;
+    ++decisions_[(level - 1) * 2 + (text("verdict") == "suspect" ? 1 : 0)];
+  } else if (r.action == kActionTipScored) {
+    ++tip_[payload.value("hit", false) ? 1 : 0];
+  }
+}
+
+std::uint64_t ScreeningCounters::added(std::string_view source) const { return added_[source == "upload" ? 1 : 0]; }
+std::uint64_t ScreeningCounters::rejected(std::string_view stage) const { return rejected_[stage == "intake" ? 0 : 1]; }
+std::uint64_t ScreeningCounters::decisions(int level, std::string_view verdict) const {
+  return decisions_[(level == 2 ? 2 : 0) + (verdict == "suspect" ? 1 : 0)];
+}
+std::uint64_t ScreeningCounters::tipScored(bool hit) const { return tip_[hit ? 1 : 0]; }
+
+void ScreeningCounters::write(std::string& out) const {
+  out += "# HELP unveil_screening_bags_added_total Bags added to the store, by source.\n"
+         "# TYPE unveil_screening_bags_added_total counter\n";
+  out += "unveil_screening_bags_added_total{source=\"inbox\"} " + std::to_string(added("inbox")) + "\n";
+  out += "unveil_screening_bags_added_total{source=\"upload\"} " + std::to_string(added("upload")) + "\n";
+  out += "# HELP unveil_screening_scans_rejected_total Scans kept as rejected bags: at intake (they did not load), "
+         "or later (they stopped loading).\n# TYPE unveil_screening_scans_rejected_total counter\n";
+  out += "unveil_screening_scans_rejected_total{stage=\"intake\"} " + std::to_string(rejected("intake")) + "\n";
+  out += "unveil_screening_scans_rejected_total{stage=\"later\"} " + std::to_string(rejected("later")) + "\n";
+  out += "# HELP unveil_screening_decisions_total Decisions, by level and verdict.\n"
+         "# TYPE unveil_screening_decisions_total counter\n";
+  for (const int level : {1, 2}) {
+    for (const char* verdict : {"clear", "suspect"}) {
+      out += "unveil_screening_decisions_total{level=\"" + std::to_string(level) + "\",verdict=\"" + verdict +
+             "\"} " + std::to_string(decisions(level, verdict)) + "\n";
+    }
+  }
+  out += "# HELP unveil_screening_tip_decisions_total Decisions on bags with a projected threat, by result.\n"
+         "# TYPE unveil_screening_tip_decisions_total counter\n";
+  out += "unveil_screening_tip_decisions_total{result=\"hit\"} " + std::to_string(tipScored(true)) + "\n";
+  out += "unveil_screening_tip_decisions_total{result=\"miss\"} " + std::to_string(tipScored(false)) + "\n";
+  counter(out, "unveil_screening_lease_expiries_total", "Leases that ran out: their bags went back to the queue.",
+          leaseExpiries());
+}
+
+void countScreeningEvents(screening::ScreeningStore& store, ScreeningCounters& counters) {
+  store.setAuditObserver([&counters](const screening::AuditRecord& record) { counters.observe(record); });
+  counters.enable();
+}
+
+std::string screeningGaugesText(screening::ScreeningStore& store, screening::TimeMs nowMs) {
+  std::string out = "# HELP unveil_screening_store_up Whether the screening store answered this scrape.\n"
+                    "# TYPE unveil_screening_store_up gauge\n";
+  screening::QueueCounts counts;
+  try {
+    counts = store.queueCounts();
+  } catch (const std::exception& e) {
+    spdlog::warn("metrics: the screening store did not answer: {}", e.what());
+    return out + "unveil_screening_store_up 0\n";
+  }
+  out += "unveil_screening_store_up 1\n";
+  const auto perLevel = [&](const char* name, const char* help, auto value) {
+    out += std::string("# HELP ") + name + " " + help + "\n# TYPE " + name + " gauge\n";
+    out += std::string(name) + "{level=\"1\"} " + value(counts.level1) + "\n";
+    out += std::string(name) + "{level=\"2\"} " + value(counts.level2) + "\n";
+  };
+  using Level = screening::LevelCounts;
+  perLevel("unveil_screening_queue_depth", "Bags waiting in the level's queue.",
+           [](const Level& l) { return std::to_string(l.queued); });
+  perLevel("unveil_screening_bags_held", "Bags of the level leased to a screener now.",
+           [](const Level& l) { return std::to_string(l.assigned); });
+  perLevel("unveil_screening_oldest_waiting_seconds",
+           "How long the oldest bag waiting in the level's queue has waited (0: none waits).", [&](const Level& l) {
+             const double ms = l.oldestQueuedMs ? static_cast<double>(std::max<screening::TimeMs>(0, nowMs - *l.oldestQueuedMs)) : 0.0;
+             return number(ms / 1000.0);
+           });
+  out += "# HELP unveil_screening_bags_decided Bags decided for good, by final verdict.\n"
+         "# TYPE unveil_screening_bags_decided gauge\n";
+  out += "unveil_screening_bags_decided{verdict=\"clear\"} " + std::to_string(counts.decidedClear) + "\n";
+  out += "unveil_screening_bags_decided{verdict=\"suspect\"} " + std::to_string(counts.decidedSuspect) + "\n";
+  gauge(out, "unveil_screening_bags_rejected", "Bags kept as rejected.", static_cast<std::uint64_t>(counts.rejected));
+  return out;
+}
 
 void MsHistogram::observe(double ms) {
   std::size_t bucket = 0;
@@ -121,6 +228,7 @@ std::string prometheusText(const Metrics& m, const MetricsGauges& g) {
                            "From a command's arrival to the end of the render that first shows it.");
   m.sessionStepMs.write(out, "unveil_session_step_seconds",
                         "Time a session's step holds its render worker before the frame: commands, lens values.");
+  if (m.screening.enabled()) m.screening.write(out);
   return out;
 }
 

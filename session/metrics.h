@@ -6,7 +6,10 @@
 #include <cstdint>
 #include <mutex>
 #include <string>
+#include <string_view>
 #include <vector>
+
+#include "screening/screening_store.h"
 
 namespace unveil::session {
 
@@ -24,6 +27,42 @@ class MsHistogram {
   double sumMs_ = 0.0;
   std::uint64_t count_ = 0;
 };
+
+// Screening's counters, kept as the audit records that tell of each event commit (the store's audit observer, set
+// by countScreeningEvents): bags added by source, scans rejected (at intake, or when they stopped loading later),
+// decisions by level and verdict, TIP decisions scored as hits or misses, and leases that expired. They count what
+// this server wrote since it started; servers sharing one PostgreSQL store count each their own.
+class ScreeningCounters {
+ public:
+  void observe(const screening::AuditRecord& record);
+  // Whether they are written: only once a store's records are counted.
+  bool enabled() const { return enabled_.load(); }
+  void enable() { enabled_ = true; }
+  // Appends their lines in the Prometheus text format.
+  void write(std::string& out) const;
+
+  std::uint64_t added(std::string_view source) const;      // "inbox", "upload"
+  std::uint64_t rejected(std::string_view stage) const;    // "intake", "later"
+  std::uint64_t decisions(int level, std::string_view verdict) const;  // 1 or 2; "clear", "suspect"
+  std::uint64_t tipScored(bool hit) const;
+  std::uint64_t leaseExpiries() const { return leaseExpiries_.load(); }
+
+ private:
+  std::atomic<bool> enabled_{false};
+  std::array<std::atomic<std::uint64_t>, 2> added_{};      // inbox, upload
+  std::array<std::atomic<std::uint64_t>, 2> rejected_{};   // intake, later
+  std::array<std::atomic<std::uint64_t>, 4> decisions_{};  // (level - 1) * 2 + (suspect ? 1 : 0)
+  std::array<std::atomic<std::uint64_t>, 2> tip_{};        // miss, hit
+  std::atomic<std::uint64_t> leaseExpiries_{0};
+};
+
+// Counts the store's records from now on.
+void countScreeningEvents(screening::ScreeningStore& store, ScreeningCounters& counters);
+
+// Screening's gauges, read from the store at the scrape (one query, ScreeningStore::queueCounts): bags queued and
+// held per level, how long the oldest queued bag of each level has waited, and the store's decided and rejected
+// bags; unveil_screening_store_up 0 (and no gauges) when the store does not answer.
+std::string screeningGaugesText(screening::ScreeningStore& store, screening::TimeMs nowMs);
 
 struct Metrics {
   std::atomic<std::uint64_t> sessionFrames{0};
@@ -55,6 +94,7 @@ struct Metrics {
   // How long a session's step holds its render worker before the frame renders (commands, the lens's automatic
   // values, and its path when that is chosen in the frame).
   MsHistogram sessionStepMs;
+  ScreeningCounters screening;
 
   void notePending(std::uint64_t frames, std::uint64_t bytes);
 };

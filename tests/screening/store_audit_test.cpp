@@ -1,4 +1,4 @@
-// The audit trail on both backends: one record per action in order, appends, filters, export, and tampering found.
+// The audit trail on both backends: one record per action in order, appends, filters, export, tampering, observers.
 #include <sstream>
 #include <string>
 
@@ -54,6 +54,32 @@ TEST_P(AuditStoreTest, EveryStateChangeLeavesOneRecordInOrder) {
   const auto claim = store_->claimNext(screener("dave"), 1, kLeaseMs, kT0 + 4'000);
   ASSERT_FALSE(claim);
   for (const auto& r : records) EXPECT_EQ(r.payload.find("token"), std::string::npos) << r.payload;
+}
+
+// The server's counters follow the records through the observer: each record once, after its commit, as stored.
+TEST_P(AuditStoreTest, TheObserverIsToldOfEachRecordOnceItsTransactionCommitted) {
+  std::vector<AuditRecord> told;
+  store_->setAuditObserver([&](const AuditRecord& r) { told.push_back(r); });
+  screenSomeBags(*store_);
+  // Transactions that fail tell nothing: a second bag of one path, a record naming no bag.
+  expectStoreError(StoreErrorCode::kDuplicateBag, [&] { store_->addBag(newBag("a.nrrd"), systemActor(), kT0 + 5'000); });
+  expectStoreError(StoreErrorCode::kUnknownBag,
+                   [&] { store_->appendAudit({screener("bob"), 999, "frame.still", {}}, kT0 + 5'001); });
+  const auto records = store_->listAudit({});
+  ASSERT_EQ(told.size(), records.size());
+  for (std::size_t i = 0; i < records.size(); ++i) {
+    EXPECT_EQ(told[i].seq, records[i].seq);
+    EXPECT_EQ(told[i].action, records[i].action);
+    EXPECT_EQ(told[i].payload, records[i].payload);
+    EXPECT_EQ(told[i].hash, records[i].hash);
+  }
+  // What another store object writes (another server on the same database) is that object's to tell.
+  const auto other = openStore();
+  other->addBag(newBag("z.nrrd"), systemActor(), kT0 + 6'000);
+  EXPECT_EQ(told.size(), records.size());
+  store_->setAuditObserver(nullptr);
+  store_->addBag(newBag("y.nrrd"), systemActor(), kT0 + 7'000);
+  EXPECT_EQ(told.size(), records.size());
 }
 
 // The example of docs/screening-store.md, whose hash was computed outside unveil from the documented form.
