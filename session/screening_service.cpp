@@ -1,33 +1,20 @@
-// The screening service: store errors turned into API errors, the inbox watcher, uploads, residency of the bags
-// being screened, and its replies (PROTOCOL.md section 6) as the typed messages of protocol/screening_messages.h.
+// The screening service's own work: its parts made and wired, the watcher thread (inbox listings, lease sweeps,
+// prefetch rounds), who may see a bag's volume, and the claims, decisions and renewals that take the store, the
+// residency and the audit writer together, answered as the typed messages of protocol/screening_messages.h.
 #include "session/screening_service.h"
 
-#include <fcntl.h>
-#include <unistd.h>
-
 #include <algorithm>
-#include <cerrno>
-#include <charconv>
-#include <cmath>
-#include <cstring>
-#include <random>
+#include <chrono>
 
 #include <spdlog/spdlog.h>
 
 #include "protocol/errors.h"
-#include "protocol/json_guard.h"
-#include "protocol/session_messages.h"
-#include "protocol/text_escape.h"
-#include "render/image/image.h"
 #include "render/io/decode_process.h"
 #include "render/io/volume_loader.h"
-#include "render/tip/materials.h"
-#include "render/tip/tip_composite.h"
-#include "screening/audit_chain.h"
+#include "render/tip/projection.h"
+#include "render/tip/threat_model.h"
 #include "screening/store_factory.h"
-#include "screening/validation.h"
 #include "session/api_services.h"
-#include "session/frame_pipeline.h"
 #include "session/screening_conversion.h"
 #include "session/services.h"
 
@@ -124,13 +111,6 @@ void ScreeningService::stopIntake() {
   wake_.notify_all();
 }
 
-void ScreeningService::recordLater(const Identity& caller, BagId bag, std::string action, json payload) {
-  audit_.recordLater(caller, bag, std::move(action), std::move(payload));
-}
-void ScreeningService::flushAudit() { audit_.flush(); }
-bool ScreeningService::recordAccess(const AccessEvent& event) { return audit_.recordAccess(event); }
-json ScreeningService::auditHead() { return audit_.head(); }
-json ScreeningService::auditHealth() const { return audit_.health(); }
 void ScreeningService::run() {
   auto nextSweep = std::chrono::steady_clock::now();
   const bool inbox = !intake_.inboxRoot().empty();
@@ -166,21 +146,6 @@ void ScreeningService::wantPrefetch() {
     prefetchWanted_ = true;
   }
   wake_.notify_one();
-}
-
-std::size_t ScreeningService::residentBags() const { return residency_.residentBags(); }
-
-int ScreeningService::scanInbox() {
-  if (readOnly()) return 0;
-  return intake_.scanInbox();
-}
-
-std::size_t ScreeningService::activeTips() const { return residency_.activeTips(); }
-
-json ScreeningService::uploadBag(std::string_view bytes, const std::string& format,
-                                 const screening::BagMetadata& metadata, const Identity& caller) {
-  audit_.requireWritable();
-  return intake_.uploadBag(bytes, format, metadata, caller);
 }
 
 protocol::NextBagReply ScreeningService::nextBag(const Identity& caller, const protocol::NextBagRequest& request) {
@@ -308,6 +273,24 @@ protocol::LeaseRenewalReply ScreeningService::renewLease(BagId id, const Identit
   }
 }
 
+// Intake: a read-only store takes no scans.
+int ScreeningService::scanInbox() {
+  if (readOnly()) return 0;
+  return intake_.scanInbox();
+}
+
+json ScreeningService::uploadBag(std::string_view bytes, const std::string& format,
+                                 const screening::BagMetadata& metadata, const Identity& caller) {
+  audit_.requireWritable();
+  return intake_.uploadBag(bytes, format, metadata, caller);
+}
+
+// Residency.
+std::size_t ScreeningService::residentBags() const { return residency_.residentBags(); }
+
+std::size_t ScreeningService::activeTips() const { return residency_.activeTips(); }
+
+// Replay.
 json ScreeningService::replayFrames(BagId id, const std::optional<std::string>& user) {
   return replay_.frames(id, user);
 }
@@ -316,6 +299,7 @@ ScreeningService::ReplayedFrame ScreeningService::replayFrame(BagId id, std::int
   return replay_.frame(id, seq, call);
 }
 
+// Reports.
 json ScreeningService::queueSummary(std::optional<screening::BagStatus> status, std::optional<BagId> afterId,
                                     int limit) {
   return reports_.queueSummary(status, afterId, limit);
@@ -331,8 +315,22 @@ json ScreeningService::stats(TimeMs fromMs, TimeMs toMs) { return reports_.stats
 
 std::string ScreeningService::statsCsv(TimeMs fromMs, TimeMs toMs) { return reports_.statsCsv(fromMs, toMs); }
 
+// The audit writer.
 void ScreeningService::appendAudit(const Identity& caller, std::optional<BagId> bag, const std::string& action,
                                    json payload) {
   audit_.append(caller, bag, action, std::move(payload));
 }
+
+void ScreeningService::recordLater(const Identity& caller, BagId bag, std::string action, json payload) {
+  audit_.recordLater(caller, bag, std::move(action), std::move(payload));
+}
+
+void ScreeningService::flushAudit() { audit_.flush(); }
+
+bool ScreeningService::recordAccess(const AccessEvent& event) { return audit_.recordAccess(event); }
+
+json ScreeningService::auditHead() { return audit_.head(); }
+
+json ScreeningService::auditHealth() const { return audit_.health(); }
+
 }  // namespace unveil::session

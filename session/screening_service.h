@@ -1,19 +1,13 @@
-// Remote screening in the server: the store, intake from an inbox folder and uploads, handing out bags with their
-// volumes made resident, decisions, and the supervisor's queries, as the REST routes and sessions call them.
+// Remote screening in the server, as the REST routes and sessions call it: the store and the parts that own its
+// work (intake, residency, the audit writer, reports, replay), handing out bags and taking decisions.
 #pragma once
 
-#include <atomic>
-#include <chrono>
 #include <condition_variable>
+#include <cstddef>
 #include <cstdint>
-#include <deque>
-#include <filesystem>
-#include <map>
 #include <memory>
 #include <mutex>
 #include <optional>
-#include <random>
-#include <set>
 #include <string>
 #include <string_view>
 #include <thread>
@@ -21,8 +15,6 @@
 #include <nlohmann/json.hpp>
 
 #include "protocol/screening_messages.h"
-#include "render/tip/projection.h"
-#include "screening/limits.h"
 #include "screening/screening_store.h"
 #include "session/access.h"
 #include "session/api_services.h"
@@ -141,6 +133,7 @@ class ScreeningService {
 
  private:
   ShownBags shownOverRest_;
+  // The watcher thread: inbox listings, lease sweeps and prefetch rounds.
   void run();
   // Wakes the watcher thread for a prefetch round (the queue's head moved or grew).
   void wantPrefetch();
@@ -148,6 +141,8 @@ class ScreeningService {
   ScreeningSettings settings_;
   Services& services_;
   std::unique_ptr<screening::ScreeningStore> store_;
+  // The parts, made in this order: intake checks its folders and finds the inbox that residency confines the
+  // inbox's scans to; replay loads bags through residency. None knows the service or another part beyond that.
   ScreeningIntake intake_;
   BagResidency residency_;
   AuditWriter audit_;
