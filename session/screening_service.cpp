@@ -127,7 +127,7 @@ void ScreeningService::run() {
         nextSweep = std::chrono::steady_clock::now() + settings_.sweepInterval;
       }
       residency_.prefetch([this] {
-        std::lock_guard lock(runMutex_);
+        std::lock_guard guard(runMutex_);
         return stopping_;
       });
     } catch (const std::exception& e) {
