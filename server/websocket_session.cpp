@@ -313,11 +313,7 @@ void WebSocketSession<Stream>::runOnWorker(session::WorkerContext& worker) {
 template <class Stream>
 void WebSocketSession<Stream>::deliver(session::SessionDelivery delivery, std::uint64_t step) {
   // Records of a session on a bag go to the audit writer even when the client has gone.
-  if (context_.screening != nullptr) {
-    for (auto& note : delivery.audit) {
-      context_.screening->recordLater(identity_, note.bag, std::move(note.action), std::move(note.payload));
-    }
-  }
+  screening_.record(std::move(delivery.audit));
   if (closed_ || closeRequested_) return;
   for (auto& reply : delivery.replies) queueText(std::move(reply));
   stepsDelivered_ = std::max(stepsDelivered_, step);

@@ -161,6 +161,11 @@ std::optional<std::string> ScreeningSession::refuseView(const protocol::SessionC
                    command.id);
 }
 
+void ScreeningSession::record(std::vector<SessionAuditNote> notes) const {
+  if (service_ == nullptr) return;
+  for (auto& note : notes) service_->recordLater(identity_, note.bag, std::move(note.action), std::move(note.payload));
+}
+
 void ScreeningSession::frameDelivered(std::string_view volumeId, bool lensOpen, std::int64_t nowMs) {
   if (held_ && volumeId == ScreeningService::volumeIdFor(held_->id)) viewing_.frame(lensOpen, nowMs);
 }

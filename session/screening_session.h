@@ -7,11 +7,13 @@
 #include <optional>
 #include <string>
 #include <string_view>
+#include <vector>
 
 #include "protocol/screening_messages.h"
 #include "protocol/session_messages.h"
 #include "screening/types.h"
 #include "session/bag_viewing.h"
+#include "session/session_runner.h"
 #include "session/access.h"
 
 namespace unveil::session {
@@ -90,6 +92,9 @@ class ScreeningSession {
   // While a bag is held the session shows that bag: a view command that opens another volume gets this error
   // reply (bag_held) instead of being applied; nullopt for every other command.
   std::optional<std::string> refuseView(const protocol::SessionCommand& command) const;
+  // The records a step of the session produced on a bag (its commands and the view after them, still frames),
+  // handed to the audit writer in order; they are written even when the client has gone.
+  void record(std::vector<SessionAuditNote> notes) const;
   // A frame the session delivered, of `volumeId`, with the lens open or not: counted when it shows the held bag.
   void frameDelivered(std::string_view volumeId, bool lensOpen, std::int64_t nowMs);
   bool commandRunning() const { return running_; }

@@ -42,8 +42,9 @@ struct Settings {
   // Session mode: a quality preset (PROTOCOL.md 5.2) each session sets after it opens; empty: the server's defaults.
   std::string quality;
   // Session mode: after every this many commands the script pauses for kPauseSeconds, long enough for the
-  // server's still frame (150 ms after the last input) to follow; 0: no pauses.
-  static constexpr double kPauseSeconds = 0.5;
+  // server's still frame (150 ms after the last input) to follow even where an interactive frame takes a second
+  // (the CPU backend at 1920x1080 on a busy machine); 0: no pauses.
+  static constexpr double kPauseSeconds = 2.0;
   int pauseEvery = 0;
 };
 

@@ -44,7 +44,7 @@ Drives a running `unveil serve` on this machine and reports what clients see.
   --user-prefix NAME    client i sends X-Forwarded-User: NAME-i (for a server with --auth proxy trusting loopback)
   --quality PRESET      session mode: each session sets this quality preset after it opens (full, slow-link;
                         PROTOCOL.md 5.2); default: the server's defaults
-  --pause-every N       session mode: after every N commands, a pause of 0.5 s, so that a still frame follows
+  --pause-every N       session mode: after every N commands, a pause of 2 s, so that a still frame follows
                         (0: none, the default)
   --threads N           client I/O threads (default 2)
   --out FILE            also write the results as JSON to FILE
