@@ -1,4 +1,4 @@
-// `unveil serve`: the HTTP + WebSocket server, until SIGINT or SIGTERM.
+// `unveil serve`: the HTTP + WebSocket server, until SIGINT or SIGTERM (SIGHUP reads the tokens file again).
 #include <pthread.h>
 #include <signal.h>
 
@@ -109,7 +109,10 @@ Access (docs in the README's deployment section):
   --auth MODE          none | tokens | proxy. Bound to anything but loopback the server refuses to start
                        without tokens or proxy, unless told --auth none explicitly
   --tokens-file FILE   --auth tokens: API tokens with their Argon2id hashes (unveil token new writes entries);
-                       REST takes Authorization: Bearer TOKEN, the browser POST /api/v1/login's cookie
+                       REST takes Authorization: Bearer TOKEN, the browser POST /api/v1/login's cookie. The
+                       file is read again when it changes (and at SIGHUP); POST and DELETE /api/v1/tokens
+                       rewrite it. A token removed is refused at once, its logins and sessions ended
+  --tokens-poll-s N    how often the tokens file is looked at for changes (default 2; 0: only at SIGHUP)
   --trusted-proxy LIST --auth proxy: addresses or networks (10.0.0.0/8,::1) whose user header is believed
   --user-header NAME   --auth proxy: the header with the user name (default X-Forwarded-User)
   --role-header NAME   --auth proxy: the header with the role (default X-Forwarded-Role; absent: screener)
@@ -197,6 +200,12 @@ void readAccessOptions(const CliArgs& args, server::ServerConfig& config) {
   if (access.mode == server::AuthMode::kTokens && access.tokensFile.empty()) {
     throw UsageError("--auth tokens needs --tokens-file");
   }
+  if (args.get("--tokens-poll-s") && access.mode != server::AuthMode::kTokens) {
+    throw UsageError("--tokens-poll-s goes with --auth tokens");
+  }
+  access.tokensPoll = std::chrono::seconds(
+      args.getInt("--tokens-poll-s", static_cast<int>(server::AccessConfig::kDefaultTokensPoll.count()), 0,
+                  static_cast<int>(server::AccessConfig::kMaxTokensPoll.count())));
   for (const char* option : {"--trusted-proxy", "--user-header", "--role-header"}) {
     if (args.get(option) && access.mode != server::AuthMode::kProxy) {
       throw UsageError(std::string(option) + " goes with --auth proxy");
@@ -325,7 +334,7 @@ int runServeCommand(int argc, char** argv) {
                         {"--log-format", 1}, {"--log-level", 1}, {"--max-sessions", 1}, {"--max-upload-mb", 1},
                         {"--write-stall-ms", 1}, {"--send-buffer-kib", 1}, {"--unsent-limit-kib", 1},
                         {"--idle-timeout-s", 1}, {"--scenario", 1},
-                        {"--scenario-cache", 1}, {"--scenario-grid", 1}, {"--auth", 1}, {"--tokens-file", 1},
+                        {"--scenario-cache", 1}, {"--scenario-grid", 1}, {"--auth", 1}, {"--tokens-file", 1}, {"--tokens-poll-s", 1},
                         {"--trusted-proxy", 1}, {"--user-header", 1}, {"--role-header", 1}, {"--login-hours", 1},
                         {"--max-auth-failures", 1}, {"--auth-failure-window-s", 1},
                         {"--public-host", 1}, {"--allowed-origin", 1}, {"--cors-origin", 1}, {"--tls-cert", 1},
@@ -412,7 +421,9 @@ int runServeCommand(int argc, char** argv) {
   sigemptyset(&stopSignals);
   sigaddset(&stopSignals, SIGINT);
   sigaddset(&stopSignals, SIGTERM);
-  pthread_sigmask(SIG_BLOCK, &stopSignals, nullptr);
+  sigset_t waited = stopSignals;
+  sigaddset(&waited, SIGHUP);  // the tokens file read again
+  pthread_sigmask(SIG_BLOCK, &waited, nullptr);
   signal(SIGPIPE, SIG_IGN);
 
   try {
@@ -427,7 +438,10 @@ int runServeCommand(int argc, char** argv) {
     std::printf("unveil: serving %s\n", server.url().c_str());
     std::fflush(stdout);
     int signalNumber = 0;
-    sigwait(&stopSignals, &signalNumber);
+    while (sigwait(&waited, &signalNumber) == 0 && signalNumber == SIGHUP) {
+      spdlog::info("received SIGHUP");
+      server.reloadTokens();
+    }
     spdlog::info("received {}; stopping within {} s", signalNumber == SIGINT ? "SIGINT" : "SIGTERM",
                  config.shutdownGrace.count());
     const ShutdownWatchdog watchdog(config.shutdownGrace, stopSignals);

@@ -1,17 +1,14 @@
 // `unveil token`: API tokens for `unveil serve --auth tokens` — a new token with its entry in the tokens file, and
 // the list of who holds tokens (never the tokens: the file keeps only their Argon2id hashes).
-#include <sys/stat.h>
-
 #include <cstdio>
 #include <filesystem>
-#include <fstream>
 #include <string>
-
-#include <nlohmann/json.hpp>
+#include <vector>
 
 #include "app/cli_args.h"
 #include "app/commands.h"
 #include "session/access.h"
+#include "session/token_file.h"
 
 namespace unveil {
 
@@ -22,32 +19,18 @@ constexpr const char* kTokenHelp = R"(usage: unveil token new --user NAME --role
 
 new   makes a random API token, adds its Argon2id hash to FILE (created, readable by its owner only, when
       missing) and prints the token on stdout, once: it is not kept anywhere. ROLE is screener, supervisor,
-      automation or admin. A running server reads FILE at start.
+      automation or admin. A running server takes the change within its --tokens-poll-s (or at SIGHUP); to
+      revoke a token, remove its entry (or DELETE /api/v1/tokens/ID on the server).
 list  prints the id, user and role of every token in FILE.
 
 Clients send the token as `Authorization: Bearer TOKEN`; the browser signs in with it on the login page.
 )";
 
-nlohmann::json readTokensFile(const std::filesystem::path& file) {
+// The file's entries; none when it is missing (`new` creates it).
+std::vector<session::TokenEntry> readTokensFile(const std::filesystem::path& file) {
   std::error_code error;
-  if (!std::filesystem::exists(file, error)) return nlohmann::json{{"tokens", nlohmann::json::array()}};
-  std::ifstream in(file, std::ios::binary);
-  if (!in) throw UsageError("cannot read " + file.string());
-  const std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
-  session::TokenStore::fromJson(text, file.string());  // the same checks as the server's
-  return nlohmann::json::parse(text);
-}
-
-void writeTokensFile(const std::filesystem::path& file, const nlohmann::json& tokens) {
-  const std::filesystem::path temporary = file.string() + ".new";
-  {
-    std::ofstream out(temporary, std::ios::binary | std::ios::trunc);
-    if (!out) throw UsageError("cannot write " + temporary.string());
-    out << tokens.dump(2) << "\n";
-    if (!out) throw UsageError("cannot write " + temporary.string());
-  }
-  ::chmod(temporary.c_str(), S_IRUSR | S_IWUSR);
-  std::filesystem::rename(temporary, file);
+  if (!std::filesystem::exists(file, error)) return {};
+  return session::TokensFile(file).read().entries;  // the same checks as the server's
 }
 
 int newToken(const CliArgs& args) {
@@ -55,28 +38,27 @@ int newToken(const CliArgs& args) {
   if (!session::isValidUserName(user)) throw UsageError("--user: 1 to 64 of A-Z a-z 0-9 . _ @ -");
   const auto role = session::parseRole(args.require("--role"));
   if (!role) throw UsageError("--role must be screener, supervisor, automation or admin");
+  const std::string note = args.get("--note").value_or("");
+  if (!session::isValidTokenNote(note)) throw UsageError("--note: at most 200 bytes, without control characters");
   const std::filesystem::path file = args.require("--tokens-file");
-  nlohmann::json tokens = readTokensFile(file);
+  std::vector<session::TokenEntry> entries = readTokensFile(file);
+  if (entries.size() >= session::TokenStore::kMaxTokens) {
+    throw UsageError(file.string() + " holds " + std::to_string(session::TokenStore::kMaxTokens) + " tokens already");
+  }
   const std::string token = session::newToken();
-  nlohmann::json entry{{"id", session::tokenId(token)},
-                       {"user", user},
-                       {"role", session::roleName(*role)},
-                       {"hash", session::hashToken(token)}};
-  if (const auto note = args.get("--note")) entry["note"] = *note;
-  tokens["tokens"].push_back(entry);
-  writeTokensFile(file, tokens);
-  std::fprintf(stderr, "unveil: token %s for %s (%s) added to %s; it is shown once:\n",
-               entry["id"].get<std::string>().c_str(), user.c_str(), std::string(session::roleName(*role)).c_str(),
-               file.string().c_str());
+  const session::TokenEntry entry{session::tokenId(token), user, *role, session::hashToken(token), note};
+  entries.push_back(entry);
+  // Written beside it and renamed into place: a server reading it meanwhile sees the old file or the new one.
+  session::TokensFile(file).write(entries);
+  std::fprintf(stderr, "unveil: token %s for %s (%s) added to %s; it is shown once:\n", entry.id.c_str(), user.c_str(),
+               std::string(session::roleName(*role)).c_str(), file.string().c_str());
   std::printf("%s\n", token.c_str());
   return 0;
 }
 
 int listTokens(const CliArgs& args) {
-  const nlohmann::json tokens = readTokensFile(args.require("--tokens-file"));
-  for (const auto& entry : tokens["tokens"]) {
-    std::printf("%s\t%s\t%s\n", entry["id"].get<std::string>().c_str(), entry["user"].get<std::string>().c_str(),
-                entry["role"].get<std::string>().c_str());
+  for (const session::TokenEntry& entry : readTokensFile(args.require("--tokens-file"))) {
+    std::printf("%s\t%s\t%s\n", entry.id.c_str(), entry.user.c_str(), std::string(session::roleName(entry.role)).c_str());
   }
   return 0;
 }

@@ -24,6 +24,8 @@ namespace ip = boost::asio::ip;
 namespace {
 
 constexpr std::size_t kMaxLoginBodyBytes = 4096;
+// The tokens file cannot be read or written: nothing was changed (503: the operator mends the file).
+constexpr std::string_view kTokensFileUnusable = "tokens_file_unusable";
 constexpr const char* kCorsMaxAgeSeconds = "600";
 
 std::string lowercase(std::string_view s) {
@@ -153,7 +155,10 @@ AccessGuard::AccessGuard(AccessConfig config, bool tls)
       checks_([this](std::function<void()> job) { boost::asio::post(signInPool_, std::move(job)); }) {
   if (config_.mode == AuthMode::kTokens) {
     if (config_.tokensFile.empty()) throw session::AccessError("--auth tokens needs --tokens-file");
-    tokens_ = session::TokenStore::load(config_.tokensFile);
+    tokensFile_.emplace(config_.tokensFile);
+    session::TokensFile::Contents contents = tokensFile_->read();
+    tokens_.replace(std::move(contents.entries));
+    seen_ = contents.signature;
   }
   if (config_.mode == AuthMode::kProxy && config_.trustedProxies.empty()) {
     throw session::AccessError("--auth proxy needs --trusted-proxy: the addresses whose user header counts");
@@ -335,7 +340,15 @@ void AccessGuard::checkSecret(const HttpRequest& request, const ip::address& pee
   ready(std::move(res));
 }
 
-void AccessGuard::stop() { signInPool_.join(); }
+AccessGuard::~AccessGuard() { stop(); }
+
+void AccessGuard::stop() {
+  if (!stopped_.exchange(true) && pollTimer_) {
+    // The timer is the pool thread's: cancelled there, its wait ends and the pool has no work left to join.
+    boost::asio::post(signInPool_, [this] { pollTimer_->cancel(); });
+  }
+  signInPool_.join();
+}
 
 void AccessGuard::reportSignIn(const SignInEvent& event) {
   signInLog(event);
@@ -460,6 +473,12 @@ HttpResponse AccessGuard::login(const HttpRequest& request, const Caller& caller
   }
   failures_.succeed(key);
   const std::string loginId = logins_.create(*identity, session::LoginSessions::Clock::now());
+  // Revoked while it was checked: a revocation removes its entry before it ends the logins, so a login made after
+  // that finds the entry gone here.
+  if (!tokens_.current(*identity)) {
+    logins_.remove(loginId);
+    return refuse(401, ec::kUnauthenticated, "the token is not valid", request);
+  }
   HttpResponse res = jsonResponse(200, nlohmann::json{{"user", identity->user}, {"role", session::roleName(identity->role)}},
                                   request.version(), request.keep_alive());
   res.set(http::field::set_cookie, sessionCookie(loginId, logins_.lifetime()));
@@ -472,6 +491,191 @@ HttpResponse AccessGuard::logout(const HttpRequest& request) {
   res.keep_alive(request.keep_alive());
   res.set(http::field::set_cookie, sessionCookie("", std::chrono::seconds(0)));
   return res;
+}
+
+// ---- Tokens while the server runs
+
+void AccessGuard::requireTokens() const {
+  if (!tokensFile_) {
+    throw session::ApiError(400, ec::kInvalidField,
+                            "this server signs callers in by " + std::string(authModeName(config_.mode)) +
+                                ", not with tokens");
+  }
+}
+
+void AccessGuard::watchTokens() {
+  if (!tokensFile_ || config_.tokensPoll.count() <= 0 || pollTimer_ || stopped_) return;
+  pollTimer_ = std::make_unique<boost::asio::steady_timer>(signInPool_.get_executor());
+  boost::asio::post(signInPool_, [this] { armTokensPoll(); });
+}
+
+void AccessGuard::armTokensPoll() {
+  if (stopped_) return;
+  pollTimer_->expires_after(config_.tokensPoll);
+  pollTimer_->async_wait([this](const boost::system::error_code& error) {
+    if (error || stopped_) return;
+    try {
+      reloadTokens(session::TokenChange::Via::kFile, false);
+    } catch (const std::exception& e) {
+      spdlog::error("tokens file: {}", e.what());
+    }
+    armTokensPoll();
+  });
+}
+
+session::TokenChange AccessGuard::apply(std::vector<session::TokenEntry> entries, session::TokenChange::Kind kind,
+                                        session::TokenChange::Via via, const std::optional<session::Identity>& by,
+                                        bool& recorded) {
+  session::TokenChange change;
+  change.kind = kind;
+  change.via = via;
+  change.by = by;
+  change.changes = tokens_.replace(std::move(entries));
+  change.tokens = tokens_.size();
+  for (const std::string& id : change.endedIds()) change.loginsEnded += logins_.removeToken(id);
+  recorded = false;
+  if (!change.changes.empty() && tokenObserver_) recorded = tokenObserver_(change);
+  return change;
+}
+
+session::TokenChange AccessGuard::reloadTokens(session::TokenChange::Via via, bool force) {
+  session::TokenChange unchanged;
+  unchanged.via = via;
+  if (!tokensFile_) return unchanged;
+  const std::lock_guard lock(fileMutex_);
+  unchanged.tokens = tokens_.size();
+  const std::optional<session::FileSignature> version = session::fileSignature(tokensFile_->path());
+  if (!force && version && version == seen_) return unchanged;
+  if (!force && failureTold_ && version == failedVersion_) return unchanged;
+  session::TokensFile::Contents contents;
+  try {
+    contents = tokensFile_->read();
+  } catch (const session::AccessError& e) {
+    session::TokenChange failed;
+    failed.kind = session::TokenChange::Kind::kReloadFailed;
+    failed.via = via;
+    failed.reason = e.what();
+    failed.tokens = tokens_.size();
+    failureTold_ = true;
+    failedVersion_ = version;
+    spdlog::error("tokens file not taken: {}; the {} tokens read before stay in force", e.what(), failed.tokens);
+    if (tokenObserver_) tokenObserver_(failed);
+    return failed;
+  }
+  failureTold_ = false;
+  seen_ = contents.signature;
+  bool recorded = false;
+  session::TokenChange change = apply(std::move(contents.entries), session::TokenChange::Kind::kReloaded, via,
+                                      std::nullopt, recorded);
+  if (!change.changes.empty()) {
+    spdlog::info("tokens file read again ({}): {} added, {} removed, {} changed; {} tokens, {} logins ended",
+                 session::tokenChangeViaName(via), change.changes.added.size(), change.changes.removed.size(),
+                 change.changes.changed.size(), change.tokens, change.loginsEnded);
+  }
+  return change;
+}
+
+session::TokensFile::Contents AccessGuard::readForChange() {
+  session::TokensFile::Contents contents;
+  try {
+    contents = tokensFile_->read();
+  } catch (const session::AccessError& e) {
+    throw session::ApiError(503, kTokensFileUnusable, std::string(e.what()) + "; no token was changed");
+  }
+  if (contents.signature != seen_) {
+    // Edited since it was read: those edits are taken first, as the poll would take them.
+    seen_ = contents.signature;
+    failureTold_ = false;
+    bool recorded = false;
+    apply(contents.entries, session::TokenChange::Kind::kReloaded, session::TokenChange::Via::kFile, std::nullopt,
+          recorded);
+  }
+  return contents;
+}
+
+AccessGuard::NewToken AccessGuard::addToken(const session::Identity& by, const std::string& user, session::Role role,
+                                            const std::string& note) {
+  requireTokens();
+  if (!session::isValidUserName(user)) {
+    throw session::ApiError(400, ec::kInvalidField, "user: 1 to 64 of A-Z a-z 0-9 . _ @ -", "user");
+  }
+  if (!session::isValidTokenNote(note)) {
+    throw session::ApiError(400, ec::kInvalidField,
+                            "note: at most " + std::to_string(session::TokenEntry::kMaxNoteBytes) +
+                                " bytes, without control characters",
+                            "note");
+  }
+  NewToken out;
+  out.entry.user = user;
+  out.entry.role = role;
+  out.entry.note = note;
+  if (!session::mayManageToken(by, out.entry)) {
+    throw session::ApiError(403, ec::kForbidden,
+                            "a supervisor adds screener tokens only; an administrator adds tokens of any role", "role");
+  }
+  const std::lock_guard lock(fileMutex_);
+  session::TokensFile::Contents contents = readForChange();
+  if (contents.entries.size() >= session::TokenStore::kMaxTokens) {
+    throw session::ApiError(409, ec::kOutOfRange,
+                            "the tokens file holds " + std::to_string(session::TokenStore::kMaxTokens) +
+                                " tokens already; revoke some first");
+  }
+  const auto taken = [&](const std::string& id) {
+    return std::any_of(contents.entries.begin(), contents.entries.end(),
+                       [&](const session::TokenEntry& e) { return e.id == id; });
+  };
+  do {
+    out.token = session::newToken();
+  } while (taken(session::tokenId(out.token)));
+  out.entry.id = session::tokenId(out.token);
+  out.entry.hash = session::hashToken(out.token);
+  contents.entries.push_back(out.entry);
+  try {
+    seen_ = tokensFile_->write(contents.entries);
+  } catch (const session::AccessError& e) {
+    throw session::ApiError(503, kTokensFileUnusable, std::string(e.what()) + "; the token was not added");
+  }
+  apply(std::move(contents.entries), session::TokenChange::Kind::kAdded, session::TokenChange::Via::kApi, by,
+        out.recorded);
+  spdlog::info("token {} for {} ({}) added by {}", out.entry.id, user, session::roleName(role), by.user);
+  return out;
+}
+
+AccessGuard::Revoked AccessGuard::revokeToken(const session::Identity& by, const std::string& tokenId) {
+  requireTokens();
+  const std::lock_guard lock(fileMutex_);
+  session::TokensFile::Contents contents = readForChange();
+  const auto it = std::find_if(contents.entries.begin(), contents.entries.end(),
+                               [&](const session::TokenEntry& e) { return e.id == tokenId; });
+  if (it == contents.entries.end()) {
+    throw session::ApiError(404, ec::kNotFound,
+                            "there is no token with id " + protocol::quoteForMessage(tokenId), "id");
+  }
+  if (!session::mayManageToken(by, *it)) {
+    throw session::ApiError(403, ec::kForbidden,
+                            "a supervisor revokes screener tokens and their own only; an administrator any");
+  }
+  contents.entries.erase(it);
+  try {
+    seen_ = tokensFile_->write(contents.entries);
+  } catch (const session::AccessError& e) {
+    throw session::ApiError(503, kTokensFileUnusable, std::string(e.what()) + "; the token was not revoked");
+  }
+  Revoked out;
+  out.change = apply(std::move(contents.entries), session::TokenChange::Kind::kRevoked,
+                     session::TokenChange::Via::kApi, by, out.recorded);
+  spdlog::info("token {} revoked by {}: {} logins ended, {} sessions closed", tokenId, by.user,
+               out.change.loginsEnded, out.change.sessionsClosed);
+  return out;
+}
+
+std::vector<session::TokenEntry> AccessGuard::tokens() const {
+  requireTokens();
+  return tokens_.entries();
+}
+
+bool AccessGuard::stillSignedIn(const session::Identity& identity) const {
+  return config_.mode != AuthMode::kTokens || tokens_.current(identity);
 }
 
 }  // namespace unveil::server

@@ -3,21 +3,25 @@
 #pragma once
 
 #include <array>
+#include <atomic>
 #include <chrono>
 #include <cstdint>
 #include <filesystem>
 #include <memory>
 #include <functional>
+#include <mutex>
 #include <optional>
 #include <string>
 #include <string_view>
 #include <vector>
 
 #include <boost/asio/ip/address.hpp>
+#include <boost/asio/steady_timer.hpp>
 #include <boost/asio/thread_pool.hpp>
 
 #include "server/http_types.h"
 #include "session/access.h"
+#include "session/token_file.h"
 
 namespace unveil::server {
 
@@ -37,10 +41,15 @@ struct AccessConfig {
   static constexpr std::string_view kDefaultUserHeader = "X-Forwarded-User";
   static constexpr std::string_view kDefaultRoleHeader = "X-Forwarded-Role";
   static constexpr std::string_view kSessionCookie = "unveil_session";
+  static constexpr std::chrono::seconds kDefaultTokensPoll{2};
+  static constexpr std::chrono::seconds kMaxTokensPoll{3600};
 
   AuthMode mode = AuthMode::kNone;
   bool modeExplicit = false;              // --auth given: then none is allowed on any address
   std::filesystem::path tokensFile;       // kTokens
+  // kTokens: how often the tokens file is looked at (its signature) and read again when it changed; 0: only at
+  // SIGHUP and by the token API.
+  std::chrono::seconds tokensPoll = kDefaultTokensPoll;
   std::string userHeader{kDefaultUserHeader};  // kProxy
   std::string roleHeader{kDefaultRoleHeader};  // kProxy; without it (or empty) the role is screener
   std::vector<Network> trustedProxies;    // kProxy: the only peers whose user header counts
@@ -68,6 +77,9 @@ class AccessGuard {
  public:
   // Loads the tokens file for kTokens; throws session::AccessError or std::invalid_argument.
   explicit AccessGuard(AccessConfig config, bool tls);
+  ~AccessGuard();
+  AccessGuard(const AccessGuard&) = delete;
+  AccessGuard& operator=(const AccessGuard&) = delete;
 
   const AccessConfig& config() const { return config_; }
   bool tls() const { return tls_; }
@@ -88,7 +100,8 @@ class AccessGuard {
   // when the caller can now be identified without a hash, or with the answer to send instead (429, Retry-After).
   void checkSecret(const HttpRequest& request, const boost::asio::ip::address& peer,
                    std::function<void(std::optional<HttpResponse>)> ready);
-  // Waits for the sign-in pool's checks to end (the server's shutdown).
+  // Stops looking at the tokens file and waits for the sign-in pool's checks to end (the server's shutdown).
+  // Idempotent; the destructor calls it.
   void stop();
   // Told of every sign-in that a hash decided (a token verified or refused by Argon2id, not from memory) and of
   // every login: what is worth a log line and an audit record, and no more than the sign-in pool can check.
@@ -113,12 +126,56 @@ class AccessGuard {
   HttpResponse login(const HttpRequest& request, const Caller& caller);
   HttpResponse logout(const HttpRequest& request) ;
 
+  // ---- Tokens while the server runs (kTokens). The tokens file is the truth: the token API rewrites it (after
+  // reading it again, so that an edit made meanwhile is taken first) and a changed file is read again. A token
+  // removed or changed is refused from the next request on: its verification is forgotten, the logins made with it
+  // end, and the observer closes its sessions. Changes run one at a time.
+
+  // Told of every change of the tokens that changed something (and of a file that does not read), on the thread
+  // that made it; it closes the sessions of TokenChange::endedIds (filling sessionsClosed) and records the change.
+  // Returns whether the record was written.
+  using TokenObserver = std::function<bool(session::TokenChange&)>;
+  void setTokenObserver(TokenObserver observer) { tokenObserver_ = std::move(observer); }
+  // Looks at the tokens file every AccessConfig::tokensPoll from now on (set the observer first).
+  void watchTokens();
+  // Reads the tokens file again when its signature is not the one read last, or always with `force` (SIGHUP). A
+  // file that does not read leaves the tokens as they are (kReloadFailed, told once per version of the file).
+  session::TokenChange reloadTokens(session::TokenChange::Via via, bool force);
+  // POST /api/v1/tokens: a new token for `user` as `role`, written to the file; the token itself is in the answer
+  // only. DELETE /api/v1/tokens/{id}. A supervisor manages screeners' tokens (and revokes their own), an
+  // administrator any. Throw session::ApiError.
+  struct NewToken {
+    std::string token;
+    session::TokenEntry entry;
+    bool recorded = false;  // its audit record was written
+  };
+  NewToken addToken(const session::Identity& by, const std::string& user, session::Role role, const std::string& note);
+  struct Revoked {
+    session::TokenChange change;
+    bool recorded = false;
+  };
+  Revoked revokeToken(const session::Identity& by, const std::string& tokenId);
+  // GET /api/v1/tokens: the entries (their hashes are no one's business but the file's).
+  std::vector<session::TokenEntry> tokens() const;
+  // Whether an identity established earlier still signs in: its token neither revoked nor changed since (true for
+  // identities without a token).
+  bool stillSignedIn(const session::Identity& identity) const;
+
  private:
   std::optional<std::string> cookieValue(const HttpRequest& request) const;
   // The token a request presents: its Bearer token, else the token of a login body; empty when none.
   std::string presentedToken(const HttpRequest& request) const;
   void reportSignIn(const SignInEvent& event);
   std::string sessionCookie(const std::string& value, std::chrono::seconds maxAge) const;
+  void requireTokens() const;
+  // The tokens file as it is now, its edits taken first when it changed since it was read last; fileMutex_ held.
+  session::TokensFile::Contents readForChange();
+  // Makes the entries the ones taken, ends what the removed and changed ones signed in, tells the observer;
+  // fileMutex_ held.
+  session::TokenChange apply(std::vector<session::TokenEntry> entries, session::TokenChange::Kind kind,
+                             session::TokenChange::Via via, const std::optional<session::Identity>& by,
+                             bool& recorded);
+  void armTokensPoll();
 
   AccessConfig config_;
   bool tls_;
@@ -130,6 +187,16 @@ class AccessGuard {
   // hash's memory.
   boost::asio::thread_pool signInPool_{1};
   session::SecretChecks checks_;
+
+  std::optional<session::TokensFile> tokensFile_;  // kTokens
+  TokenObserver tokenObserver_;
+  std::mutex fileMutex_;
+  std::optional<session::FileSignature> seen_;            // the version taken last (fileMutex_)
+  bool failureTold_ = false;                              // a reload failure was told for...
+  std::optional<session::FileSignature> failedVersion_;  // ...this version (nullopt: the file was missing)
+  // On the sign-in pool's one thread, which the poll shares with the Argon2id checks (a look is one stat).
+  std::unique_ptr<boost::asio::steady_timer> pollTimer_;
+  std::atomic<bool> stopped_{false};
 };
 
 // The request's Origin header is allowed (the server's own origin for its Host, or configured).

@@ -169,6 +169,56 @@ HttpResponse getWhoami(const RouteCall& call) {
                        {"auth", authModeName(call.access.config().mode)}});
 }
 
+// ---- tokens (--auth tokens): the file is rewritten, the secret shown once
+
+json tokenJson(const session::TokenEntry& entry) {
+  json out{{"id", entry.id}, {"user", entry.user}, {"role", session::roleName(entry.role)}};
+  if (!entry.note.empty()) out["note"] = entry.note;
+  return out;
+}
+
+HttpResponse getTokens(const RouteCall& call) {
+  json tokens = json::array();
+  for (const session::TokenEntry& entry : call.access.tokens()) tokens.push_back(tokenJson(entry));
+  return ok(call, json{{"tokens", std::move(tokens)}});
+}
+
+// {"user": NAME, "role": ROLE[, "note": TEXT]}
+HttpResponse postTokens(const RouteCall& call) {
+  requireJson(call.request);
+  const json body = parseBody(call);
+  if (!body.is_object()) throw ApiError(400, ec::kWrongType, "the body must be {\"user\": ..., \"role\": ...}");
+  for (const auto& [key, value] : body.items()) {
+    if (key != "user" && key != "role" && key != "note") {
+      throw ApiError(400, ec::kUnknownField, "unknown field (allowed: user, role, note)", key);
+    }
+    if (!value.is_string()) throw ApiError(400, ec::kWrongType, key + " must be a string", key);
+  }
+  for (const char* key : {"user", "role"}) {
+    if (!body.contains(key)) throw ApiError(400, ec::kMissingField, std::string(key) + " is required", key);
+  }
+  const auto role = session::parseRole(body["role"].get<std::string>());
+  if (!role) throw ApiError(400, ec::kInvalidField, "role must be screener, supervisor, automation or admin", "role");
+  const auto added = call.access.addToken(*call.caller.identity, body["user"].get<std::string>(), *role,
+                                          body.value("note", std::string()));
+  json out = tokenJson(added.entry);
+  out["token"] = added.token;
+  out["recorded"] = added.recorded;
+  HttpResponse res = ok(call, out, 201);
+  res.set(http::field::cache_control, "no-store");
+  return res;
+}
+
+HttpResponse deleteToken(const RouteCall& call) {
+  const auto revoked = call.access.revokeToken(*call.caller.identity, call.param);
+  const auto& removed = revoked.change.changes.removed;
+  json out = removed.empty() ? json{{"id", call.param}} : tokenJson(removed.front());
+  out["loginsEnded"] = revoked.change.loginsEnded;
+  out["sessionsClosed"] = revoked.change.sessionsClosed;
+  out["recorded"] = revoked.recorded;
+  return ok(call, out);
+}
+
 HttpResponse getSession(const RouteCall& call) {
   HttpResponse res = errorResponse(426, ec::kInvalidField,
                                    "this is the WebSocket session endpoint; send an Upgrade: websocket request",
@@ -462,6 +512,62 @@ json describeWhoami() {
           {"responses", {{"200", jsonOk("The caller", ref("Identity"))}, {"401", errorResponse("Not signed in")}}}};
 }
 
+json tokenSchema() {
+  return {{"type", "object"},
+          {"properties",
+           {{"id", {{"type", "string"}}},
+            {"user", {{"type", "string"}}},
+            {"role", {{"type", "string"}, {"enum", {"screener", "supervisor", "automation", "admin"}}}},
+            {"note", {{"type", "string"}}}}}};
+}
+
+const json kTokenErrors{
+    {"400", errorResponse("Bad body, or the server does not sign callers in with tokens")},
+    {"403", errorResponse("A supervisor manages screener tokens (and revokes their own) only")},
+    {"503", errorResponse("tokens_file_unusable: the tokens file does not read or cannot be written; nothing changed")}};
+
+json describeTokens() {
+  json responses{{"200", jsonOk("The tokens the server takes (never their secrets or hashes)",
+                                {{"type", "object"},
+                                 {"properties", {{"tokens", {{"type", "array"}, {"items", tokenSchema()}}}}}})}};
+  responses.update(kTokenErrors);
+  return {{"summary", "List the API tokens of the tokens file"}, {"responses", responses}};
+}
+
+json describeAddToken() {
+  json created = tokenSchema();
+  created["properties"]["token"] = {{"type", "string"}, {"description", "the token, shown this once"}};
+  created["properties"]["recorded"] = {{"type", "boolean"}, {"description", "its audit record was written"}};
+  json responses{{"201", jsonOk("The token, added to the tokens file", created)},
+                 {"409", errorResponse("The tokens file holds as many tokens as it may")}};
+  responses.update(kTokenErrors);
+  return {{"summary", "Add an API token: written to the tokens file, taken at once; the token is in this answer only"},
+          {"requestBody",
+           jsonBody({{"type", "object"},
+                     {"required", {"user", "role"}},
+                     {"properties",
+                      {{"user", {{"type", "string"}, {"maxLength", session::kMaxUserNameBytes}}},
+                       {"role", tokenSchema()["properties"]["role"]},
+                       {"note", {{"type", "string"}, {"maxLength", session::TokenEntry::kMaxNoteBytes}}}}}})},
+          {"responses", responses}};
+}
+
+json describeRevokeToken() {
+  json revoked = tokenSchema();
+  revoked["properties"]["loginsEnded"] = {{"type", "integer"}};
+  revoked["properties"]["sessionsClosed"] = {{"type", "integer"}};
+  revoked["properties"]["recorded"] = {{"type", "boolean"}};
+  json responses{{"200", jsonOk("Revoked: removed from the file, refused from now on, its logins and sessions ended",
+                                revoked)},
+                 {"404", errorResponse("No token with that id")}};
+  responses.update(kTokenErrors);
+  return {{"summary", "Revoke an API token"},
+          {"parameters",
+           json::array({json{{"name", "id"}, {"in", "path"}, {"required", true}, {"schema", {{"type", "string"}}},
+                             {"description", "the token's id (the part between unveil_ and the dot)"}}})},
+          {"responses", responses}};
+}
+
 json describeSession() {
   return {{"summary", "WebSocket session (PROTOCOL.md section 5); needs Upgrade: websocket"},
           {"responses",
@@ -718,6 +824,9 @@ const std::vector<Route>& apiRoutes() {
       {"POST", "/api/v1/login", false, true, kAny, postLogin, describeLogin},
       {"POST", "/api/v1/logout", false, true, kAny, postLogout, describeLogout},
       {"GET", "/api/v1/whoami", false, false, kAny, getWhoami, describeWhoami},
+      {"GET", "/api/v1/tokens", false, false, kSupervising, getTokens, describeTokens},
+      {"POST", "/api/v1/tokens", true, false, kSupervising, postTokens, describeAddToken},
+      {"DELETE", "/api/v1/tokens/{id}", true, false, kSupervising, deleteToken, describeRevokeToken},
       {"GET", "/api/v1/volumes", false, false, kAny, getVolumes, describeVolumes},
       {"POST", "/api/v1/volumes", true, false, kAdmin, postVolumes, describeLoadVolume},
       {"GET", "/api/v1/volumes/{id}", false, false, kAny, getVolume, describeVolume},

@@ -169,6 +169,15 @@ void Server::start() {
     record.reason = event.reason;
     screening_->recordAccess(record);
   });
+  access_->setTokenObserver([this](session::TokenChange& change) {
+    // Told only once the hub exists: the poll starts at the end of start(), the token API with the listener.
+    for (const std::string& id : change.endedIds()) {
+      sessions_->forEach([&](session::HubMember& member) {
+        if (member.tokenRevoked(id)) ++change.sessionsClosed;
+      });
+    }
+    return screening_ ? session::recordTokenChange(*screening_, change) : false;
+  });
   sessions_ = std::make_unique<session::SessionHub>(static_cast<std::size_t>(std::max(0, limits.maxSessions)));
   render_ = std::make_unique<session::RenderService>(session::makeBackends(config_.backends));
   spdlog::info("render backend: {}", render_->backendName());
@@ -227,7 +236,13 @@ void Server::start() {
       }
     });
   }
+  access_->watchTokens();
   spdlog::info("listening on {}", url());
+}
+
+void Server::reloadTokens() {
+  if (!started_ || stopped_ || !access_) return;
+  access_->reloadTokens(session::TokenChange::Via::kSignal, true);
 }
 
 void Server::stop() {

@@ -43,6 +43,8 @@ class Server {
   // accepting, closes sessions with "going away" (within config().shutdownGrace), finishes running requests (a
   // decision commits), joins every thread. Idempotent; the destructor calls it.
   void stop();
+  // SIGHUP: the tokens file (--auth tokens) read again now, changed or not.
+  void reloadTokens();
 
   std::uint16_t port() const { return port_; }
   std::string url() const;

@@ -110,6 +110,12 @@ void WebSocketSession<Stream>::onAccept(beast::error_code e) {
   }
   accepted_ = true;
   context_.metrics.sessionsOpened++;
+  // Revoked between the upgrade's sign-in and the hub's attach, where the revocation looked for its sessions.
+  if (!context_.access.stillSignedIn(identity_)) {
+    requestClose(websocket::close_code::policy_error, "token revoked");
+    doRead();
+    return;
+  }
   beast::error_code ignored;
   const auto remote = beast::get_lowest_layer(ws_).socket().remote_endpoint(ignored);
   spdlog::info("session {}: opened by {} ({}) from {}:{}", sessionId_, identity_.user, session::roleName(identity_.role),
@@ -522,6 +528,21 @@ void WebSocketSession<Stream>::shutdown() {
     }
     self->requestClose(websocket::close_code::going_away, "server shutting down");
   });
+}
+
+template <class Stream>
+bool WebSocketSession<Stream>::tokenRevoked(const std::string& tokenId) {
+  // identity_ never changes after construction: read here on the caller's thread.
+  if (identity_.tokenId.empty() || identity_.tokenId != tokenId) return false;
+  net::post(strand_, [self = this->shared_from_this()] {
+    spdlog::info("session {}: its token was revoked, closing", self->sessionId_);
+    if (!self->accepted_) {
+      self->abort("token revoked");
+      return;
+    }
+    self->requestClose(websocket::close_code::policy_error, "token revoked");
+  });
+  return true;
 }
 
 template <class Stream>

@@ -47,6 +47,8 @@ class WebSocketSession final : public session::RenderClient,
 
   void volumeRemoved(const std::string& volumeId) override;
   void shutdown() override;
+  // Opened with that token: closes with 1008 "token revoked"; a command that arrives from then on is not acted upon.
+  bool tokenRevoked(const std::string& tokenId) override;
   void runOnWorker(session::WorkerContext& context) override;
 
  private:

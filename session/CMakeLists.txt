@@ -22,6 +22,7 @@ add_library(unveil_session STATIC
   session_hub.cpp
   metrics.cpp
   access.cpp
+  token_file.cpp
   services.cpp
   screening_conversion.cpp
   screening_terms.cpp

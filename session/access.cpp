@@ -8,6 +8,8 @@
 #include <cstring>
 #include <fstream>
 #include <iterator>
+#include <mutex>
+#include <set>
 
 #include <nlohmann/json.hpp>
 
@@ -70,6 +72,19 @@ bool isValidUserName(std::string_view name) {
   });
 }
 
+bool isValidTokenNote(std::string_view note) {
+  return note.size() <= TokenEntry::kMaxNoteBytes && std::none_of(note.begin(), note.end(), [](char ch) {
+           const auto c = static_cast<unsigned char>(ch);
+           return c < 0x20 || c == 0x7f;
+         });
+}
+
+bool mayManageToken(const Identity& by, const TokenEntry& entry) {
+  if (by.role == Role::kAdmin) return true;
+  if (by.role != Role::kSupervisor) return false;
+  return entry.role == Role::kScreener || (!by.tokenId.empty() && by.tokenId == entry.id);
+}
+
 std::string sha256Hex(std::string_view bytes) {
   requireSodium();
   std::array<unsigned char, crypto_hash_sha256_BYTES> digest{};
@@ -108,8 +123,10 @@ std::string hashToken(std::string_view token) {
   return std::string(out.data());
 }
 
-TokenStore TokenStore::fromJson(std::string_view text, const std::string& what) {
-  if (text.size() > kMaxFileBytes) throw AccessError(what + ": larger than " + std::to_string(kMaxFileBytes) + " bytes");
+std::vector<TokenEntry> parseTokenEntries(std::string_view text, const std::string& what) {
+  if (text.size() > TokenStore::kMaxFileBytes) {
+    throw AccessError(what + ": larger than " + std::to_string(TokenStore::kMaxFileBytes) + " bytes");
+  }
   nlohmann::json j;
   try {
     j = nlohmann::json::parse(text);
@@ -119,8 +136,11 @@ TokenStore TokenStore::fromJson(std::string_view text, const std::string& what) 
   if (!j.is_object() || !j.contains("tokens") || !j["tokens"].is_array() || j.size() != 1) {
     throw AccessError(what + ": expected {\"tokens\": [...]}");
   }
-  if (j["tokens"].size() > kMaxTokens) throw AccessError(what + ": more than " + std::to_string(kMaxTokens) + " tokens");
-  TokenStore store;
+  if (j["tokens"].size() > TokenStore::kMaxTokens) {
+    throw AccessError(what + ": more than " + std::to_string(TokenStore::kMaxTokens) + " tokens");
+  }
+  std::vector<TokenEntry> entries;
+  std::set<std::string, std::less<>> ids;
   std::size_t index = 0;
   for (const auto& entry : j["tokens"]) {
     const std::string where = what + ": tokens[" + std::to_string(index++) + "]";
@@ -134,22 +154,60 @@ TokenStore TokenStore::fromJson(std::string_view text, const std::string& what) 
     for (const char* key : {"id", "user", "role", "hash"}) {
       if (!entry.contains(key)) throw AccessError(where + ": missing '" + key + "'");
     }
-    const std::string id = entry["id"].get<std::string>();
-    const std::string user = entry["user"].get<std::string>();
-    const std::string hash = entry["hash"].get<std::string>();
-    if (id.empty() || id.size() > 64 || !std::all_of(id.begin(), id.end(), isBase64UrlChar)) {
+    TokenEntry e;
+    e.id = entry["id"].get<std::string>();
+    e.user = entry["user"].get<std::string>();
+    e.hash = entry["hash"].get<std::string>();
+    if (entry.contains("note")) e.note = entry["note"].get<std::string>();
+    if (e.id.empty() || e.id.size() > TokenEntry::kMaxIdBytes || !std::all_of(e.id.begin(), e.id.end(), isBase64UrlChar)) {
       throw AccessError(where + ".id: 1 to 64 URL-safe base64 characters");
     }
-    if (!isValidUserName(user)) throw AccessError(where + ".user: 1 to 64 of A-Z a-z 0-9 . _ @ -");
+    if (!isValidUserName(e.user)) throw AccessError(where + ".user: 1 to 64 of A-Z a-z 0-9 . _ @ -");
     const auto role = parseRole(entry["role"].get<std::string>());
     if (!role) throw AccessError(where + ".role: one of screener, supervisor, automation, admin");
-    if (!hash.starts_with("$argon2id$") || hash.size() >= crypto_pwhash_STRBYTES) {
+    e.role = *role;
+    if (!e.hash.starts_with("$argon2id$") || e.hash.size() >= crypto_pwhash_STRBYTES) {
       throw AccessError(where + ".hash: an Argon2id string ($argon2id$...), as `unveil token new` writes");
     }
-    if (!store.entries_.emplace(id, Entry{Identity{user, *role}, hash}).second) {
-      throw AccessError(where + ".id: '" + id + "' appears twice");
-    }
+    if (!ids.insert(e.id).second) throw AccessError(where + ".id: '" + e.id + "' appears twice");
+    entries.push_back(std::move(e));
   }
+  return entries;
+}
+
+std::string tokenEntriesJson(const std::vector<TokenEntry>& entries) {
+  nlohmann::json list = nlohmann::json::array();
+  for (const TokenEntry& e : entries) {
+    nlohmann::json entry{{"id", e.id}, {"user", e.user}, {"role", roleName(e.role)}, {"hash", e.hash}};
+    if (!e.note.empty()) entry["note"] = e.note;
+    list.push_back(std::move(entry));
+  }
+  return nlohmann::json{{"tokens", std::move(list)}}.dump(2) + "\n";
+}
+
+TokenStore::TokenStore(TokenStore&& other) noexcept {
+  const std::unique_lock lock(other.entriesMutex_);
+  entries_ = std::move(other.entries_);
+}
+
+TokenStore& TokenStore::operator=(TokenStore&& other) noexcept {
+  if (this == &other) return *this;
+  std::map<std::string, TokenEntry, std::less<>> entries;
+  {
+    const std::unique_lock lock(other.entriesMutex_);
+    entries = std::move(other.entries_);
+  }
+  const std::unique_lock lock(entriesMutex_);
+  entries_ = std::move(entries);
+  const std::lock_guard cache(cacheMutex_);
+  verified_.clear();
+  refused_.clear();
+  return *this;
+}
+
+TokenStore TokenStore::fromJson(std::string_view text, const std::string& what) {
+  TokenStore store;
+  store.replace(parseTokenEntries(text, what));
   return store;
 }
 
@@ -163,38 +221,122 @@ TokenStore TokenStore::load(const std::filesystem::path& file) {
   return fromJson(text, file.string());
 }
 
+TokenStore::Changes TokenStore::replace(std::vector<TokenEntry> entries) {
+  std::map<std::string, TokenEntry, std::less<>> next;
+  for (TokenEntry& e : entries) {
+    const std::string id = e.id;
+    next.insert_or_assign(id, std::move(e));
+  }
+  Changes changes;
+  std::set<std::string> gone;
+  const std::unique_lock lock(entriesMutex_);
+  for (const auto& [id, before] : entries_) {
+    const auto after = next.find(id);
+    if (after == next.end()) {
+      changes.removed.push_back(before);
+      gone.insert(id);
+    } else if (after->second.user != before.user || after->second.role != before.role ||
+               after->second.hash != before.hash) {
+      changes.changed.emplace_back(before, after->second);
+      gone.insert(id);
+    }
+  }
+  for (const auto& [id, after] : next) {
+    if (entries_.find(id) == entries_.end()) changes.added.push_back(after);
+  }
+  entries_ = std::move(next);
+  const std::lock_guard cache(cacheMutex_);
+  // An id that is new may have been refused before (the file's hash written after a guess): forget that too.
+  for (const TokenEntry& e : changes.added) gone.insert(e.id);
+  forget(gone);
+  return changes;
+}
+
+void TokenStore::forget(const std::set<std::string>& ids) const {
+  if (ids.empty()) return;
+  for (auto it = verified_.begin(); it != verified_.end();) {
+    it = ids.count(it->second.tokenId) > 0 ? verified_.erase(it) : std::next(it);
+  }
+  for (auto it = refused_.begin(); it != refused_.end();) {
+    it = ids.count(it->second) > 0 ? refused_.erase(it) : std::next(it);
+  }
+}
+
+std::vector<TokenEntry> TokenStore::entries() const {
+  const std::shared_lock lock(entriesMutex_);
+  std::vector<TokenEntry> out;
+  out.reserve(entries_.size());
+  for (const auto& [id, e] : entries_) out.push_back(e);
+  return out;
+}
+
+std::optional<TokenEntry> TokenStore::entry(std::string_view tokenId) const {
+  const std::shared_lock lock(entriesMutex_);
+  const auto it = entries_.find(tokenId);
+  if (it == entries_.end()) return std::nullopt;
+  return it->second;
+}
+
+std::size_t TokenStore::size() const {
+  const std::shared_lock lock(entriesMutex_);
+  return entries_.size();
+}
+
+bool TokenStore::holds(std::string_view tokenId) const {
+  const std::shared_lock lock(entriesMutex_);
+  return entries_.find(tokenId) != entries_.end();
+}
+
+bool TokenStore::current(const Identity& identity) const {
+  if (identity.tokenId.empty()) return true;
+  const std::shared_lock lock(entriesMutex_);
+  const auto it = entries_.find(identity.tokenId);
+  return it != entries_.end() && it->second.user == identity.user && it->second.role == identity.role;
+}
+
 std::optional<Identity> TokenStore::verify(std::string_view token) const {
   const std::string id = tokenId(token);
   if (id.empty()) return std::nullopt;
-  const auto entry = entries_.find(id);
-  if (entry == entries_.end()) return std::nullopt;
-  const std::string digest = sha256Hex(token);
+  std::string hash;
+  std::string digest;
   {
-    const std::lock_guard lock(cacheMutex_);
+    const std::shared_lock lock(entriesMutex_);
+    const auto entry = entries_.find(id);
+    if (entry == entries_.end()) return std::nullopt;
+    hash = entry->second.hash;
+    digest = sha256Hex(token);
+    const std::lock_guard cache(cacheMutex_);
     if (const auto it = verified_.find(digest); it != verified_.end()) return it->second;
     if (refused_.count(digest) > 0) return std::nullopt;
   }
   bool valid = false;
   {
     const std::lock_guard lock(verifyMutex_);
-    valid = crypto_pwhash_str_verify(entry->second.hash.c_str(), token.data(), token.size()) == 0;
+    valid = crypto_pwhash_str_verify(hash.c_str(), token.data(), token.size()) == 0;
   }
-  const std::lock_guard lock(cacheMutex_);
+  const std::shared_lock lock(entriesMutex_);
+  const auto entry = entries_.find(id);
+  // Revoked or replaced while the hash ran: the answer was for an entry that is gone, and is not remembered.
+  if (entry == entries_.end() || entry->second.hash != hash) return std::nullopt;
+  const std::lock_guard cache(cacheMutex_);
   if (!valid) {
     // Forgetting them all at once is fine: each costs one more hash when presented again.
     if (refused_.size() >= kMaxRememberedRefusals) refused_.clear();
-    refused_.insert(digest);
+    refused_.emplace(digest, id);
     return std::nullopt;
   }
-  verified_[digest] = entry->second.identity;
-  return entry->second.identity;
+  const Identity identity = entry->second.identity();
+  verified_[digest] = identity;
+  return identity;
 }
 
 bool TokenStore::known(std::string_view token) const {
   const std::string id = tokenId(token);
-  if (id.empty() || entries_.find(id) == entries_.end()) return true;  // refused at once, without a hash
+  if (id.empty()) return true;  // refused at once, without a hash
+  const std::shared_lock lock(entriesMutex_);
+  if (entries_.find(id) == entries_.end()) return true;
   const std::string digest = sha256Hex(token);
-  const std::lock_guard lock(cacheMutex_);
+  const std::lock_guard cache(cacheMutex_);
   return verified_.count(digest) > 0 || refused_.count(digest) > 0;
 }
 
@@ -226,6 +368,21 @@ std::optional<Identity> LoginSessions::find(std::string_view id, Clock::time_poi
 void LoginSessions::remove(std::string_view id) {
   const std::lock_guard lock(mutex_);
   if (const auto it = logins_.find(id); it != logins_.end()) logins_.erase(it);
+}
+
+std::size_t LoginSessions::removeToken(std::string_view tokenId) {
+  if (tokenId.empty()) return 0;
+  const std::lock_guard lock(mutex_);
+  std::size_t removed = 0;
+  for (auto it = logins_.begin(); it != logins_.end();) {
+    if (it->second.identity.tokenId == tokenId) {
+      it = logins_.erase(it);
+      ++removed;
+    } else {
+      ++it;
+    }
+  }
+  return removed;
 }
 
 bool FailureLimiter::blocked(const std::string& client, Clock::time_point now) {

@@ -11,6 +11,7 @@
 #include <optional>
 #include <stdexcept>
 #include <set>
+#include <shared_mutex>
 #include <string>
 #include <string_view>
 #include <vector>
@@ -30,6 +31,9 @@ std::optional<Role> parseRole(std::string_view name);
 struct Identity {
   std::string user;
   Role role = Role::kScreener;
+  // The id of the API token the caller signed in with (by its Bearer header or through the login it made); empty
+  // for a proxy's user and without authentication. Revoking that token ends what it signed in.
+  std::string tokenId;
   bool operator==(const Identity&) const = default;
 };
 
@@ -46,12 +50,37 @@ class AccessError : public std::runtime_error {
 inline constexpr std::size_t kMaxUserNameBytes = 64;
 bool isValidUserName(std::string_view name);
 
+// One entry of the tokens file: the token's id, who it signs in and as what, its Argon2id hash, and a note.
+struct TokenEntry {
+  static constexpr std::size_t kMaxIdBytes = 64;
+  static constexpr std::size_t kMaxNoteBytes = 200;
+  std::string id;
+  std::string user;
+  Role role = Role::kScreener;
+  std::string hash;  // "$argon2id$..."
+  std::string note;  // empty: none
+  Identity identity() const { return Identity{user, role, id}; }
+  bool operator==(const TokenEntry&) const = default;
+};
+
+// A token's note: at most TokenEntry::kMaxNoteBytes, no control characters.
+bool isValidTokenNote(std::string_view note);
+// Who may add or revoke a token: an administrator any; a supervisor screeners' tokens, and their own.
+bool mayManageToken(const Identity& by, const TokenEntry& entry);
+
+// The entries of a tokens file's text, checked as the server checks them (throws AccessError naming `what`, the
+// entry and the field), and the text of a file holding these entries.
+std::vector<TokenEntry> parseTokenEntries(std::string_view text, const std::string& what);
+std::string tokenEntriesJson(const std::vector<TokenEntry>& entries);
+
 // API tokens as a server keeps them: a JSON file {"tokens": [{"id": "k3J9...", "user": "alice",
 // "role": "screener", "hash": "$argon2id$..."}, ...]} with the Argon2id hash of each token, never the token. A
 // token reads "unveil_ID.SECRET": its id names the one hash to check. It is verified with Argon2id the first time
 // it is presented (one verification at a time, so that a flood of guesses costs one core and one hash's memory),
 // then recognised by its SHA-256, kept in memory only. A refused token is remembered the same way (at most
-// kMaxRememberedRefusals of them), so that presenting the same wrong token again costs no second hash.
+// kMaxRememberedRefusals of them), so that presenting the same wrong token again costs no second hash. The entries
+// may be replaced while the server runs (a reloaded file, the token API): what is remembered of an entry that
+// went or changed is forgotten with it, so that a revoked token is refused from the next request on.
 class TokenStore {
  public:
   static constexpr std::size_t kMaxTokens = 10'000;
@@ -61,33 +90,45 @@ class TokenStore {
   static constexpr std::size_t kMaxRememberedRefusals = 10'000;
 
   TokenStore() = default;
-  TokenStore(TokenStore&& other) noexcept : entries_(std::move(other.entries_)) {}
-  TokenStore& operator=(TokenStore&& other) noexcept {
-    entries_ = std::move(other.entries_);
-    return *this;
-  }
+  TokenStore(TokenStore&& other) noexcept;
+  TokenStore& operator=(TokenStore&& other) noexcept;
   // Throws AccessError.
   static TokenStore load(const std::filesystem::path& file);
   static TokenStore fromJson(std::string_view text, const std::string& what);
+
+  // What replacing the entries changed, by token id. `changed`: the same id with another user, role or hash (a
+  // note alone is no change), as it was and as it is.
+  struct Changes {
+    std::vector<TokenEntry> added;
+    std::vector<TokenEntry> removed;
+    std::vector<std::pair<TokenEntry, TokenEntry>> changed;
+    bool empty() const { return added.empty() && removed.empty() && changed.empty(); }
+  };
+  Changes replace(std::vector<TokenEntry> entries);
+  std::vector<TokenEntry> entries() const;
+  std::optional<TokenEntry> entry(std::string_view tokenId) const;
 
   std::optional<Identity> verify(std::string_view token) const;
   // Whether verify would answer from memory, without Argon2id (a token seen before, valid or refused, or one not
   // shaped like a token or naming no known id).
   bool known(std::string_view token) const;
-  std::size_t size() const { return entries_.size(); }
+  std::size_t size() const;
   // Whether a token with this id is in the store.
-  bool holds(std::string_view tokenId) const { return entries_.find(tokenId) != entries_.end(); }
+  bool holds(std::string_view tokenId) const;
+  // Whether the identity is one the store signs in now: its token is held for the same user and role (always true
+  // for an identity signed in without a token).
+  bool current(const Identity& identity) const;
 
  private:
-  struct Entry {
-    Identity identity;
-    std::string hash;
-  };
-  std::map<std::string, Entry, std::less<>> entries_;  // by token id
+  // Forgets the verified and refused tokens of these ids; cacheMutex_ held.
+  void forget(const std::set<std::string>& ids) const;
+
+  mutable std::shared_mutex entriesMutex_;
+  std::map<std::string, TokenEntry, std::less<>> entries_;  // by token id
   mutable std::mutex verifyMutex_;
-  mutable std::mutex cacheMutex_;
-  mutable std::map<std::string, Identity> verified_;  // SHA-256 of a token -> its identity
-  mutable std::set<std::string> refused_;              // SHA-256 of tokens that failed verification
+  mutable std::mutex cacheMutex_;                        // taken after entriesMutex_ when both are
+  mutable std::map<std::string, Identity> verified_;    // SHA-256 of a token -> its identity (tokenId: its entry)
+  mutable std::map<std::string, std::string> refused_;  // SHA-256 of tokens that failed verification -> their id
 };
 
 // A fresh token: "unveil_" + a random id (9 bytes) + "." + a random secret (32 bytes), in URL-safe base64.
@@ -111,6 +152,8 @@ class LoginSessions {
   std::string create(const Identity& identity, Clock::time_point now);
   std::optional<Identity> find(std::string_view id, Clock::time_point now);
   void remove(std::string_view id);
+  // Ends every login made with this token (Identity::tokenId); returns how many.
+  std::size_t removeToken(std::string_view tokenId);
   std::chrono::seconds lifetime() const { return lifetime_; }
 
  private:

@@ -1,4 +1,4 @@
-// The open sessions, weakly held: counted against the session limit, told about deleted volumes and shutdown.
+// The open sessions, weakly held: counted against the session limit, told of deleted volumes, revoked tokens, shutdown.
 #pragma once
 
 #include <cstddef>
@@ -16,6 +16,11 @@ class HubMember {
   // Both may be called from any thread; members hand the work to their own executor.
   virtual void volumeRemoved(const std::string& volumeId) = 0;
   virtual void shutdown() = 0;
+  // The API token with this id was revoked (or changed): a member opened with it closes itself and answers true.
+  virtual bool tokenRevoked(const std::string& tokenId) {
+    (void)tokenId;
+    return false;
+  }
 };
 
 class SessionHub {

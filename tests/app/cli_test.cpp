@@ -1,4 +1,4 @@
-// `unveil render` and `unveil pick`: files written, JSON printed, bad views rejected with the field named.
+// `unveil render`, `pick` and `token`: files written, JSON printed, bad input rejected with the field named.
 #include <gtest/gtest.h>
 
 #include <filesystem>
@@ -10,6 +10,8 @@
 
 #include "app/commands.h"
 #include "render/image/image.h"
+#include "session/access.h"
+#include "session/token_file.h"
 
 namespace unveil {
 namespace {
@@ -89,6 +91,29 @@ TEST(Cli, PickPrintsThePointAndTheResolvedLens) {
   ::testing::internal::CaptureStdout();
   ASSERT_EQ(run(runPickCommand, {"--volume", "demo:32", "--view", view.string(), "--px", "1", "1"}), 0);
   EXPECT_EQ(nlohmann::json::parse(::testing::internal::GetCapturedStdout()), nlohmann::json({{"hit", false}}));
+}
+
+TEST(Cli, TokenNewAddsAnEntryTheServerTakesAndKeepsTheOthers) {
+  const auto file = tempPath("tokens.json");
+  std::filesystem::remove(file);
+  ::testing::internal::CaptureStdout();
+  ASSERT_EQ(run(runTokenCommand, {"new", "--user", "sam", "--role", "screener", "--tokens-file", file.string(),
+                                  "--note", "gate B"}),
+            0);
+  ASSERT_EQ(run(runTokenCommand, {"new", "--user", "ada", "--role", "admin", "--tokens-file", file.string()}), 0);
+  const std::string printed = ::testing::internal::GetCapturedStdout();
+  const std::string first = printed.substr(0, printed.find('\n'));
+  const session::TokenStore store = session::TokenStore::load(file);
+  ASSERT_EQ(store.size(), 2u);
+  EXPECT_EQ(store.verify(first), (session::Identity{"sam", session::Role::kScreener, session::tokenId(first)}));
+  EXPECT_EQ(store.entry(session::tokenId(first))->note, "gate B");
+  EXPECT_EQ(std::filesystem::status(file).permissions() & std::filesystem::perms::all,
+            std::filesystem::perms::owner_read | std::filesystem::perms::owner_write);
+  EXPECT_EQ(run(runTokenCommand, {"new", "--user", "bad name", "--role", "screener", "--tokens-file", file.string()}),
+            2);
+  EXPECT_EQ(run(runTokenCommand, {"new", "--user", "x", "--role", "root", "--tokens-file", file.string()}), 2);
+  EXPECT_EQ(session::TokenStore::load(file).size(), 2u);
+  std::filesystem::remove(file);
 }
 
 }  // namespace

@@ -1,11 +1,13 @@
 // Who may use a real server on loopback: Host names (DNS rebinding), Origins of WebSocket upgrades and state-changing
-// requests, CORS, API tokens with roles, the login cookie, a trusted proxy's user header, the refusal to serve openly
-// off loopback, and credentials kept out of the logs.
+// requests, CORS, API tokens with roles, tokens added and revoked while it runs (the file read again, the token API),
+// the login cookie, a trusted proxy's user header, the refusal to serve openly off loopback, and credentials kept out
+// of the logs.
 #include <gtest/gtest.h>
 
 #include <filesystem>
 #include <fstream>
 #include <sstream>
+#include <thread>
 
 #include <spdlog/sinks/ostream_sink.h>
 #include <spdlog/spdlog.h>
@@ -230,6 +232,194 @@ TEST_F(TokenAccessTest, BrowsersSignInWithAStrictHttpOnlyCookie) {
                         {{"Origin", "https://evil.example"}})
                 .status,
             403u);
+}
+
+// Tokens while the server runs: the tokens file is its truth, read again when it changes; the token API rewrites it.
+class TokenChangesTest : public AccessTest {
+ protected:
+  void SetUp() override {
+    dir_ = std::make_unique<testing::TempDir>("token-changes");
+    screener_ = session::newToken();
+    supervisor_ = session::newToken();
+    admin_ = session::newToken();
+    writeTokens({{screener_, "sam", "screener"}, {supervisor_, "sue", "supervisor"}, {admin_, "ada", "admin"}});
+  }
+  struct Holder {
+    std::string token, user, role;
+  };
+  void writeTokens(const std::vector<Holder>& holders) {
+    json entries = json::array();
+    for (const Holder& h : holders) {
+      entries.push_back(json{{"id", session::tokenId(h.token)}, {"user", h.user}, {"role", h.role},
+                             {"hash", session::hashToken(h.token)}});
+    }
+    // Written beside it and renamed into place, as `unveil token new` and editors that save safely do.
+    testing::writeFile(dir_->path() / "tokens.json.new", json{{"tokens", entries}}.dump());
+    std::filesystem::rename(dir_->path() / "tokens.json.new", file());
+  }
+  std::filesystem::path file() const { return dir_->path() / "tokens.json"; }
+  void startPolling(std::chrono::seconds poll) {
+    ServerConfig config = testing::smallServerConfig();
+    config.access.mode = AuthMode::kTokens;
+    config.access.tokensFile = file();
+    config.access.tokensPoll = poll;
+    // Unknown ids share one failure count per address; these tests present many on purpose.
+    config.access.maxAuthFailures = 1'000'000;
+    start(config);
+  }
+  unsigned statusWith(const std::string& token) {
+    return httpRequest(port(), "GET", "/api/v1/whoami", {}, {}, bearer(token)).status;
+  }
+  std::string loginCookie(const std::string& token) {
+    const auto login = httpRequest(port(), "POST", "/api/v1/login", json{{"token", token}}.dump(), "application/json");
+    EXPECT_EQ(login.status, 200u) << login.body;
+    const std::string cookie = login.header("Set-Cookie");
+    return cookie.substr(0, cookie.find(';'));
+  }
+  std::string fileText() const {
+    std::ifstream in(file());
+    return std::string((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  }
+  static Headers bearer(const std::string& token) { return {{"Authorization", "Bearer " + token}}; }
+  static WsClient::Options withHeaders(Headers headers) {
+    WsClient::Options options;
+    options.headers = std::move(headers);
+    return options;
+  }
+
+  std::unique_ptr<testing::TempDir> dir_;
+  std::string screener_, supervisor_, admin_;
+};
+
+TEST_F(TokenChangesTest, AChangedFileIsTakenWithoutARestartAndWhatItDroppedEndsAtOnce) {
+  startPolling(1s);
+  // Sam's token is verified (and remembered), a browser signed in with it, a session open with it.
+  ASSERT_EQ(statusWith(screener_), 200u);
+  const std::string cookie = loginCookie(screener_);
+  ASSERT_EQ(httpRequest(port(), "GET", "/api/v1/whoami", {}, {}, {{"Cookie", cookie}}).status, 200u);
+  WsClient session(port(), withHeaders(bearer(screener_)));
+  ASSERT_TRUE(session.nextOfType("hello", 5s));
+  const std::string newcomer = session::newToken();
+  EXPECT_EQ(statusWith(newcomer), 401u);
+
+  writeTokens({{newcomer, "nia", "screener"}, {supervisor_, "sue", "supervisor"}, {admin_, "ada", "admin"}});
+  ASSERT_TRUE(testing::waitUntil([&] { return statusWith(newcomer) == 200u; }, 10s)) << "the new token is taken";
+  EXPECT_EQ(statusWith(screener_), 401u) << "the dropped token is refused though it was verified before";
+  EXPECT_EQ(httpRequest(port(), "GET", "/api/v1/whoami", {}, {}, {{"Cookie", cookie}}).status, 401u)
+      << "the login made with it ended";
+  ASSERT_TRUE(session.waitClosed(5s)) << "its session is closed";
+  EXPECT_EQ(session.closeCode(), 1008);
+  EXPECT_EQ(session.closeReason(), "token revoked");
+  EXPECT_EQ(statusWith(supervisor_), 200u) << "tokens the file kept go on";
+  EXPECT_EQ(WsClient::upgradeStatus(port(), withHeaders(bearer(screener_))), 401u);
+}
+
+TEST_F(TokenChangesTest, TheApiAddsATokenShownOnceAndRevokesItEverywhereAtOnce) {
+  startPolling(0s);  // the file is read at start and by the API only: nothing here waits for a poll
+  const auto added = httpRequest(port(), "POST", "/api/v1/tokens",
+                                 json{{"user", "kim"}, {"role", "screener"}, {"note", "gate B"}}.dump(),
+                                 "application/json", bearer(admin_));
+  ASSERT_EQ(added.status, 201u) << added.body;
+  EXPECT_EQ(added.header("Cache-Control"), "no-store");
+  const json body = json::parse(added.body);
+  const std::string token = body["token"];
+  const std::string id = body["id"];
+  EXPECT_EQ(session::tokenId(token), id);
+  EXPECT_EQ(body["user"], "kim");
+  EXPECT_EQ(body["note"], "gate B");
+  EXPECT_EQ(body["recorded"], false) << "this server keeps no store";
+  // The file holds its hash, never the token; the listing shows neither.
+  EXPECT_NE(fileText().find(id), std::string::npos);
+  EXPECT_EQ(fileText().find(token), std::string::npos);
+  EXPECT_EQ(session::TokenStore::load(file()).size(), 4u);
+  const auto listing = httpRequest(port(), "GET", "/api/v1/tokens", {}, {}, bearer(admin_));
+  ASSERT_EQ(listing.status, 200u);
+  EXPECT_EQ(json::parse(listing.body)["tokens"].size(), 4u);
+  EXPECT_EQ(listing.body.find("argon2"), std::string::npos) << listing.body;
+
+  // Used (and so remembered), logged in with, a session open by its cookie.
+  ASSERT_EQ(statusWith(token), 200u);
+  const std::string cookie = loginCookie(token);
+  WsClient session(port(), withHeaders({{"Cookie", cookie}}));
+  ASSERT_TRUE(session.nextOfType("hello", 5s));
+
+  const auto revoked = httpRequest(port(), "DELETE", "/api/v1/tokens/" + id, {}, {}, bearer(admin_));
+  ASSERT_EQ(revoked.status, 200u) << revoked.body;
+  const json r = json::parse(revoked.body);
+  EXPECT_EQ(r["user"], "kim");
+  EXPECT_EQ(r["loginsEnded"], 1);
+  EXPECT_EQ(r["sessionsClosed"], 1);
+  EXPECT_EQ(statusWith(token), 401u) << "refused from the next request on";
+  EXPECT_EQ(httpRequest(port(), "GET", "/api/v1/whoami", {}, {}, {{"Cookie", cookie}}).status, 401u);
+  ASSERT_TRUE(session.waitClosed(5s));
+  EXPECT_EQ(session.closeCode(), 1008);
+  EXPECT_EQ(fileText().find(id), std::string::npos) << "the file no longer holds it";
+  EXPECT_EQ(httpRequest(port(), "DELETE", "/api/v1/tokens/" + id, {}, {}, bearer(admin_)).status, 404u);
+  EXPECT_EQ(statusWith(screener_), 200u);
+}
+
+TEST_F(TokenChangesTest, SupervisorsManageScreenerTokensOnlyAndBodiesAreChecked) {
+  startPolling(0s);
+  const auto post = [&](const std::string& who, const json& body) {
+    return httpRequest(port(), "POST", "/api/v1/tokens", body.dump(), "application/json", bearer(who));
+  };
+  EXPECT_EQ(post(supervisor_, {{"user", "al"}, {"role", "admin"}}).status, 403u);
+  EXPECT_EQ(post(supervisor_, {{"user", "bot"}, {"role", "automation"}}).status, 403u);
+  const auto screenerToken = post(supervisor_, {{"user", "kai"}, {"role", "screener"}});
+  ASSERT_EQ(screenerToken.status, 201u) << screenerToken.body;
+  EXPECT_EQ(httpRequest(port(), "DELETE", "/api/v1/tokens/" + session::tokenId(admin_), {}, {}, bearer(supervisor_))
+                .status,
+            403u);
+  EXPECT_EQ(httpRequest(port(), "DELETE", "/api/v1/tokens/" + json::parse(screenerToken.body)["id"].get<std::string>(),
+                        {}, {}, bearer(supervisor_))
+                .status,
+            200u);
+  EXPECT_EQ(httpRequest(port(), "GET", "/api/v1/tokens", {}, {}, bearer(screener_)).status, 403u);
+  EXPECT_EQ(post(screener_, {{"user", "x"}, {"role", "screener"}}).status, 403u);
+  EXPECT_EQ(post(admin_, {{"user", "x"}}).status, 400u);
+  EXPECT_EQ(post(admin_, {{"user", "x"}, {"role", "root"}}).status, 400u);
+  EXPECT_EQ(post(admin_, {{"user", "bad name"}, {"role", "screener"}}).status, 400u);
+  EXPECT_EQ(post(admin_, {{"user", "x"}, {"role", "screener"}, {"hash", "$argon2id$"}}).status, 400u);
+  EXPECT_EQ(post(admin_, {{"user", "x"}, {"role", "screener"}, {"note", "a\nb"}}).status, 400u);
+  EXPECT_EQ(httpRequest(port(), "POST", "/api/v1/tokens", "[]", "application/json", bearer(admin_)).status, 400u);
+  EXPECT_EQ(session::TokenStore::load(file()).size(), 3u) << "only the refused were tried; the one added is revoked";
+  // A supervisor may end their own token.
+  EXPECT_EQ(httpRequest(port(), "DELETE", "/api/v1/tokens/" + session::tokenId(supervisor_), {}, {},
+                        bearer(supervisor_))
+                .status,
+            200u);
+  EXPECT_EQ(statusWith(supervisor_), 401u);
+}
+
+TEST_F(TokenChangesTest, SighupReadsTheFileWhenPollingIsOff) {
+  startPolling(0s);
+  const std::string newcomer = session::newToken();
+  writeTokens({{newcomer, "nia", "screener"}, {admin_, "ada", "admin"}});
+  std::this_thread::sleep_for(1500ms);
+  EXPECT_EQ(statusWith(newcomer), 401u) << "nothing looks at the file";
+  server_->reloadTokens();
+  EXPECT_EQ(statusWith(newcomer), 200u);
+  EXPECT_EQ(statusWith(screener_), 401u);
+}
+
+TEST_F(TokenChangesTest, AFileThatDoesNotReadLeavesTheTokensAsTheyWere) {
+  startPolling(1s);
+  ASSERT_EQ(statusWith(screener_), 200u);
+  testing::writeFile(dir_->path() / "tokens.json.new", R"({"tokens": [{"id": "x"}]})");
+  std::filesystem::rename(dir_->path() / "tokens.json.new", file());
+  std::this_thread::sleep_for(2500ms);
+  EXPECT_EQ(statusWith(screener_), 200u) << "a broken file is not taken";
+  const auto refused = httpRequest(port(), "POST", "/api/v1/tokens", json{{"user", "x"}, {"role", "screener"}}.dump(),
+                                   "application/json", bearer(admin_));
+  EXPECT_EQ(refused.status, 503u) << refused.body;
+  EXPECT_EQ(json::parse(refused.body)["error"]["code"], "tokens_file_unusable");
+  EXPECT_NE(refused.body.find("missing"), std::string::npos) << "the file's fault is named: " << refused.body;
+  std::filesystem::remove(file());
+  std::this_thread::sleep_for(2500ms);
+  EXPECT_EQ(statusWith(screener_), 200u) << "nor is a file that went";
+  writeTokens({{admin_, "ada", "admin"}});
+  ASSERT_TRUE(testing::waitUntil([&] { return statusWith(screener_) == 401u; }, 10s)) << "a mended file is taken";
+  EXPECT_EQ(statusWith(admin_), 200u);
 }
 
 TEST(AccessLogs, TokensAndCookiesNeverReachTheLog) {
