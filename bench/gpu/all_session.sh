@@ -5,7 +5,8 @@
 # launch slices), then the server: a session's frame rate alone and beside four 8K REST renders. Logs to $OUT.
 # PART=tests|bench|server runs one part (default all; GPU_TESTS names the test programs, GPU_TEST_FILTER picks tests); PART=ab, screening,
 # stalled, soak, soak-start and soak-collect run only when named: the renderer against the bundled
-# unveil_render_bench_before (prepare_all.sh's AB_BENCH), screening under load (bench/loadgen/run_screening.sh),
+# unveil_render_bench_before (prepare_all.sh's AB_BENCH), screening under load (bench/loadgen/run_screening.sh,
+# after unveil_next_bag_bench: NEXT_BAGS scans from disk, each step timed),
 # clients that stop reading beside healthy ones (STALLED_ROW), a soak within the call, and a soak left running
 # between calls (SOAK_SECONDS, SOAK_SESSIONS; soak-collect waits up to SOAK_WAIT seconds for it).
 set -uo pipefail
@@ -69,6 +70,16 @@ PY
 fi
 if [ "$part" = screening ]; then
   makeBuildTree
+  # "Next bag" from disk without the network, each step timed (decode in the child, registration, the upload, the
+  # first frame), on the card: NEXT_BAGS scans of 512^3 (default 12).
+  stamp "next bag from disk: ${NEXT_BAGS:-12} bags of 512^3, steps timed"
+  if tar -tzf "$gpu/bundle.tar.gz" bin/unveil_next_bag_bench > /dev/null 2>&1; then
+    timeout 300 bash "$gpu/run" unveil_next_bag_bench --backend cuda --bags "${NEXT_BAGS:-12}" > "$out/next-bag.txt" 2>&1 ||
+      echo "unveil_next_bag_bench failed"
+    tail -1 "$out/next-bag.txt"
+  else
+    echo "the bundle has no unveil_next_bag_bench (bench/gpu/prepare.sh builds it)"
+  fi
   # Rows (SCREENING_ROWS): screeners, bags, bag seconds, scan size, bags loaded ahead.
   rows=${SCREENING_ROWS:-"1 12 2 128 0,1 12 2 128 2,16 64 3 128 2,32 128 1 128 2,1 6 2 512 0,1 6 2 512 2"}
   IFS=, read -ra rowList <<< "$rows"

@@ -10,6 +10,12 @@ dir=${GPU_DIR:-.gpu}
 programs=(tests/gpu/unveil_gpu_tests tests/gpu/unveil_tip_gpu_tests tests/gpu/unveil_vector_gpu_tests
           bench/render/unveil_render_bench bench/lens/unveil_lens_bench bench/tip/unveil_tip_composite_bench
           app/unveil bench/loadgen/unveil_loadgen)
+# The next-bag bench (the screening part) where the build has it (bench/gpu/prepare.sh builds it).
+if [ -x "$build/bench/loaders/unveil_next_bag_bench" ]; then
+  programs+=(bench/loaders/unveil_next_bag_bench)
+else
+  echo "prepare_all: no $build/bench/loaders/unveil_next_bag_bench; the screening part will skip it" >&2
+fi
 stripped=$(mktemp -d)
 for p in "${programs[@]}"; do
   cp "$build/$p" "$stripped/"
