@@ -16,10 +16,11 @@ else()
   add_test(NAME web_client_e2e COMMAND ${CMAKE_COMMAND} -E echo "skipped: node is not installed")
 endif()
 # Two processors: the browser and the server's render workers should not fight with other tests for the cores.
+# The link quality test alone takes a minute or two (it waits for a throttled link to drain).
 set_tests_properties(web_client_e2e PROPERTIES
   LABELS web
   SKIP_RETURN_CODE 77
-  TIMEOUT 400
+  TIMEOUT 520
   PROCESSORS 2
   ENVIRONMENT "UNVEIL_BINARY=$<TARGET_FILE:unveil>;UNVEIL_GAP_SCENE_WRITER=$<TARGET_FILE:unveil_gap_scene_writer>;UNVEIL_WEB_DIR=${PROJECT_SOURCE_DIR}/web;UNVEIL_WEB_ARTIFACTS=${UNVEIL_TEST_OUTPUT_DIR}/web;XDG_STATE_HOME=${UNVEIL_TEST_OUTPUT_DIR}/web-state")
 
