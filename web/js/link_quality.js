@@ -7,9 +7,10 @@ export const TARGET_FPS = 30;
 export const WINDOW_MS = 1000;
 // A window is a moving one when at least this many view commands went out in it; others say nothing of the link.
 export const MIN_COMMANDS_PER_WINDOW = 5;
-// The link limits when the frames arrive at under this share of the rate the server could send them at: the target, the commands sent and the server's render and encode time per frame (from the frame headers)
-// each bound it. The share leaves room for the server's work that the headers do not count (an unthrottled link
-// on the CPU backend gets 0.9 to 1 of that rate) and for a window's count of frames being whole.
+// The link limits when the frames arrive at under this share of the rate the server could send them at: the
+// target, the commands sent and the server's render and encode time per frame (from the frame headers) each bound
+// it. The share leaves room for the server's work that the headers do not count (an unthrottled link on the CPU
+// backend gets 0.9 to 1 of that rate) and for a window's count of frames being whole.
 export const LIMITED_SHARE = 0.6;
 // Moving windows in a row that must be limited before the preset changes (a busy machine's pause of a second or
 // two is not a slow link).
@@ -47,6 +48,7 @@ export class LinkQuality {
     this.judged = 0; // moving windows so far
     this.history = []; // the last moving windows' figures
     this.received = { frames: 0, bytes: 0 }; // every frame so far, for the live figures and tests
+    this.lastTickAt = undefined;
     this.startWindow(this.now());
   }
 
