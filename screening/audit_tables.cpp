@@ -131,6 +131,8 @@ Expected replay(BagId id, const std::vector<AuditRecord>& records) {
       bag.metadata.flight = optionalText(metadata, "flight", r.seq);
       if (metadata.contains("scanTimeMs")) bag.metadata.scanTimeMs = intField(metadata, "scanTimeMs", r.seq);
       bag.metadata.extra = metadata.contains("extra") ? metadata.at("extra") : json();
+      // Records written before the store kept it have none, and neither have their rows.
+      bag.contentSha256 = optionalText(payload, "contentSha256", r.seq);
       bag.status = BagStatus::kQueued;
       bag.level = 1;
       continue;
@@ -239,6 +241,7 @@ std::optional<RowDifference> compareBagRow(const Bag& t, const Expected& e) {
   c.column("flight", textValue(t.metadata.flight), textValue(x.metadata.flight), added);
   c.column("scan_time_ms", intValue(t.metadata.scanTimeMs), intValue(x.metadata.scanTimeMs), added);
   c.column("extra_json", jsonText(t.metadata.extra), jsonText(x.metadata.extra), added);
+  c.column("content_sha256", textValue(t.contentSha256), textValue(x.contentSha256), added);
   c.column("status", enumValue(std::optional(t.status)), enumValue(std::optional(x.status)), state);
   c.column("level", intValue(t.level), intValue(x.level), state);
   c.column("queued_ms", intValue(t.queuedMs), intValue(x.queuedMs), state);

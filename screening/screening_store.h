@@ -53,6 +53,8 @@ class ScreeningStore {
   virtual Bag rejectBag(BagId id, std::string_view reason, const Actor& actor, TimeMs nowMs) = 0;
   virtual std::optional<Bag> getBag(BagId id) = 0;
   virtual std::optional<Bag> findBagByPath(std::string_view filePath) = 0;
+  // The bag, not rejected, whose scan has this SHA-256 (NewBag::contentSha256); nullopt when there is none.
+  virtual std::optional<Bag> findBagByContent(std::string_view contentSha256) = 0;
   virtual BagPage listBags(const BagFilter& filter) = 0;
 
   // --- Assignment

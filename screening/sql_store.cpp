@@ -47,7 +47,8 @@ constexpr std::size_t kMaxAppendsPerCommit = 64;
 // Column order of every bag query; rowToBag and kLeaseTokenColumn go by these positions.
 constexpr const char* kBagColumns =
     "id, created_ms, source, file_path, format, scanner, flight, scan_time_ms, extra_json, status, level, queued_ms, "
-    "reject_reason, holder, holder_role, lease_token, assigned_ms, lease_expires_ms, final_verdict, decided_ms";
+    "reject_reason, holder, holder_role, lease_token, assigned_ms, lease_expires_ms, final_verdict, decided_ms, "
+    "content_sha256";
 constexpr std::size_t kLeaseTokenColumn = 15;
 constexpr const char* kDecisionColumns =
     "id, bag_id, level, user_name, role, verdict, assigned_ms, decided_ms, duration_ms";
@@ -97,6 +98,7 @@ Bag rowToBag(const SqlRow& row) {
   }
   if (const auto verdict = row.getOptionalText(18)) bag.finalVerdict = parseStored(parseVerdict, *verdict, "verdict");
   bag.decidedMs = row.getOptionalInt(19);
+  bag.contentSha256 = row.getOptionalText(20);
   return bag;
 }
 
@@ -447,25 +449,34 @@ Bag SqlScreeningStore::insertBag(const NewBag& nb, const std::optional<std::stri
   if (nb.metadata.flight) metadata["flight"] = *nb.metadata.flight;
   if (nb.metadata.scanTimeMs) metadata["scanTimeMs"] = *nb.metadata.scanTimeMs;
   if (!extra.empty()) metadata["extra"] = nb.metadata.extra;
-  const nlohmann::json addedPayload{
+  nlohmann::json addedPayload{
       {"source", toString(nb.source)}, {"filePath", nb.filePath}, {"format", nb.format}, {"metadata", metadata}};
+  if (nb.contentSha256) addedPayload["contentSha256"] = *nb.contentSha256;
   Bag result;
   const auto duplicate = [&] {
     return StoreError(StoreErrorCode::kDuplicateBag,
                       "a bag with file path " + detail::quoteForMessage(nb.filePath) + " is already in the store");
   };
+  // A rejected bag may share its content with another (a copy kept as rejected says which).
+  const bool oneOfItsContent = nb.contentSha256 && !rejectReason;
   try {
     writeSql([&](SqlTx& tx) {
       if (!tx.query("SELECT id FROM bags WHERE file_path = $1", {nb.filePath}).empty()) throw duplicate();
+      if (oneOfItsContent) {
+        const auto same = tx.query(std::string("SELECT ") + kBagColumns + " FROM bags WHERE content_sha256 = $1 AND " +
+                                       "status <> 'rejected' ORDER BY id LIMIT 1",
+                                   {*nb.contentSha256});
+        if (!same.empty()) throw StoreError(StoreErrorCode::kDuplicateBag, duplicateScanMessage(rowToBag(same[0])));
+      }
       const auto rows = tx.query(
           std::string("INSERT INTO bags (created_ms, source, file_path, format, scanner, flight, scan_time_ms, "
-                      "extra_json, status, level, queued_ms, reject_reason) "
-                      "VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, 1, $1, $10) RETURNING ") +
+                      "extra_json, status, level, queued_ms, reject_reason, content_sha256) "
+                      "VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, 1, $1, $10, $11) RETURNING ") +
               kBagColumns,
           {nowMs, std::string(toString(nb.source)), nb.filePath, nb.format, detail::sqlOptional(nb.metadata.scanner),
            detail::sqlOptional(nb.metadata.flight), detail::sqlOptional(nb.metadata.scanTimeMs),
            extra.empty() ? SqlValue{} : SqlValue{extra}, std::string(rejectReason ? "rejected" : "queued"),
-           detail::sqlOptional(rejectReason)});
+           detail::sqlOptional(rejectReason), detail::sqlOptional(nb.contentSha256)});
       result = rowToBag(rows.at(0));
       std::vector<PendingAudit> audit{pending(actor, result.id, kActionBagAdded, addedPayload, nowMs)};
       if (rejectReason) {
@@ -475,8 +486,15 @@ Bag SqlScreeningStore::insertBag(const NewBag& nb, const std::optional<std::stri
       appendChained(tx, dialect, audit);
     });
   } catch (const SqlError& e) {
-    // Two servers adding the same path at once: the unique index answers for the second.
-    if (e.kind() == SqlErrorKind::kUniqueViolation) throw duplicate();
+    // Two servers adding the same path (or the same scan) at once: a unique index answers for the second.
+    if (e.kind() == SqlErrorKind::kUniqueViolation) {
+      if (oneOfItsContent) {
+        if (const auto earlier = findBagByContent(*nb.contentSha256)) {
+          throw StoreError(StoreErrorCode::kDuplicateBag, duplicateScanMessage(*earlier));
+        }
+      }
+      throw duplicate();
+    }
     rethrowAsStoreError(e);
   }
   return result;
@@ -521,6 +539,21 @@ Bag SqlScreeningStore::rejectBag(BagId id, std::string_view reason, const Actor&
 std::optional<Bag> SqlScreeningStore::getBag(BagId id) {
   std::optional<Bag> bag;
   runRead(*backend_, [&](SqlTx& tx) { bag = selectBag(tx, id, ""); });
+  return bag;
+}
+
+std::optional<Bag> SqlScreeningStore::findBagByContent(std::string_view contentSha256) {
+  if (!detail::isSha256Hex(contentSha256)) {
+    throw StoreError(StoreErrorCode::kInvalidInput, "contentSha256 is not 64 lowercase hex digits");
+  }
+  std::optional<Bag> bag;
+  runRead(*backend_, [&](SqlTx& tx) {
+    bag.reset();
+    const auto rows = tx.query(std::string("SELECT ") + kBagColumns +
+                                   " FROM bags WHERE content_sha256 = $1 AND status <> 'rejected' ORDER BY id LIMIT 1",
+                               {std::string(contentSha256)});
+    if (!rows.empty()) bag = rowToBag(rows[0]);
+  });
   return bag;
 }
 

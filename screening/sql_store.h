@@ -25,6 +25,7 @@ class SqlScreeningStore : public ScreeningStore {
   Bag rejectBag(BagId id, std::string_view reason, const Actor& actor, TimeMs nowMs) override;
   std::optional<Bag> getBag(BagId id) override;
   std::optional<Bag> findBagByPath(std::string_view filePath) override;
+  std::optional<Bag> findBagByContent(std::string_view contentSha256) override;
   BagPage listBags(const BagFilter& filter) override;
 
   std::optional<Claim> claimNext(const Actor& actor, int level, std::int64_t leaseMs, TimeMs nowMs) override;

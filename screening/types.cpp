@@ -1,6 +1,7 @@
 // The stored spellings of the store's own enumerations (roles, errors), and the role rules.
 #include "screening/types.h"
 
+#include <filesystem>
 #include <utility>
 
 namespace unveil::screening {
@@ -52,6 +53,17 @@ constexpr std::pair<StoreErrorCode, std::string_view> kErrorNames[] = {
 std::string_view toString(Role role) { return nameOf(kRoleNames, role); }
 std::string_view toString(StoreErrorCode code) { return nameOf(kErrorNames, code); }
 std::optional<Role> parseRole(std::string_view text) { return lookUp(kRoleNames, text); }
+
+std::string duplicateScanMessage(const Bag& earlier) {
+  std::string state(toString(earlier.status));
+  if (earlier.status == BagStatus::kDecided && earlier.finalVerdict) {
+    state += " " + std::string(toString(*earlier.finalVerdict));
+  }
+  if (earlier.status != BagStatus::kDecided) state += " at level " + std::to_string(earlier.level);
+  return "a byte-identical scan is bag " + std::to_string(earlier.id) + " already (" +
+         std::filesystem::path(earlier.filePath).filename().string() + ", " + state +
+         "): a scan is screened once";
+}
 
 bool mayScreenLevel(Role role, int level) {
   if (level == 1) return role == Role::kScreener || role == Role::kLevel2 || role == Role::kSupervisor;

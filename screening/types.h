@@ -43,6 +43,11 @@ std::optional<Role> parseRole(std::string_view text);
 // Which roles may screen which level: level 1 any screening role, level 2 level2 and supervisor.
 bool mayScreenLevel(Role role, int level);
 
+struct Bag;
+
+// What a scan refused as a copy is told: "a byte-identical scan is bag 12 already (bag-0417.nrrd, decided clear)".
+std::string duplicateScanMessage(const Bag& earlier);
+
 // Who acts: every operation names one, and its audit record keeps it.
 struct Actor {
   std::string user;
@@ -63,6 +68,9 @@ struct NewBag {
   std::string filePath;
   std::string format;
   BagMetadata metadata;
+  // The SHA-256 of the scan's bytes (64 lowercase hex digits; for a folder of slices, over the files' digests):
+  // no two bags that are not rejected hold the same (addBag refuses a second with kDuplicateBag).
+  std::optional<std::string> contentSha256;
 };
 
 // Present while a bag is assigned.
@@ -88,6 +96,7 @@ struct Bag {
   std::optional<BagHolder> holder;
   std::optional<Verdict> finalVerdict;
   std::optional<TimeMs> decidedMs;
+  std::optional<std::string> contentSha256;  // NewBag::contentSha256
 };
 
 // A lease on one bag: the token proves that the caller is the holder (it never appears in the audit trail).

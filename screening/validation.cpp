@@ -1,6 +1,7 @@
 // Input checks of the screening store: sizes, encodings, ranges and enumerations, before any database work.
 #include "screening/validation.h"
 
+#include <algorithm>
 #include <cmath>
 
 #include "screening/limits.h"
@@ -159,6 +160,12 @@ void checkNewBag(const NewBag& bag) {
   if (bag.metadata.flight) checkText(*bag.metadata.flight, "metadata.flight", kMaxFlightBytes, TextKind::kName);
   if (bag.metadata.scanTimeMs) checkTime(*bag.metadata.scanTimeMs, "metadata.scanTimeMs");
   compactJsonObject(bag.metadata.extra, "metadata.extra", kMaxMetadataExtraBytes, false);
+  if (bag.contentSha256 && !isSha256Hex(*bag.contentSha256)) invalid("contentSha256 is not 64 lowercase hex digits");
+}
+
+bool isSha256Hex(std::string_view text) {
+  return text.size() == 64 &&
+         std::all_of(text.begin(), text.end(), [](char c) { return (c >= '0' && c <= '9') || (c >= 'a' && c <= 'f'); });
 }
 
 void checkMarks(Verdict verdict, const std::vector<Mark>& marks) {

@@ -32,6 +32,8 @@ void checkLevel(int level);
 void checkLeaseMs(std::int64_t leaseMs);
 void checkPageLimit(int limit);
 void checkNewBag(const NewBag& bag);
+// A SHA-256 as the store keeps it: 64 lowercase hex digits.
+bool isSha256Hex(std::string_view text);
 void checkMarks(Verdict verdict, const std::vector<Mark>& marks);
 // Dotted lower-case words: [a-z][a-z0-9_]* joined by '.', at most kMaxAuditActionBytes.
 void checkAuditAction(std::string_view action);

@@ -1,4 +1,4 @@
-// Bags on both backends: adding with metadata, duplicates, hostile metadata, rejected bags, listings.
+// Bags on both backends: adding with metadata, duplicates by path and content, hostile metadata, rejected bags.
 #include <string>
 
 #include "screening/audit_chain.h"
@@ -49,6 +49,71 @@ TEST_P(BagStoreTest, AddsABagQueuedAtLevelOneWithItsMetadata) {
   EXPECT_EQ(payload.at("filePath"), nb.filePath);
   EXPECT_EQ(payload.at("metadata").at("flight"), "LH1234");
   EXPECT_EQ(payload.at("metadata").at("extra"), nb.metadata.extra);
+}
+
+// A byte-identical scan under another name is one scan: one bag that is not rejected per content hash, the earlier
+// named in the refusal; a copy may be kept as rejected; a bag rejected later frees its content.
+TEST_P(BagStoreTest, AByteIdenticalScanUnderAnotherNameIsRefusedNamingTheEarlierBag) {
+  const std::string sha(64, 'a');
+  NewBag first = newBag("lane3/bag-0417.nrrd");
+  first.contentSha256 = sha;
+  const Bag a = store_->addBag(first, systemActor(), kT0);
+  EXPECT_EQ(a.contentSha256, sha);
+  EXPECT_EQ(store_->getBag(a.id)->contentSha256, sha);
+  ASSERT_TRUE(store_->findBagByContent(sha));
+  EXPECT_EQ(store_->findBagByContent(sha)->id, a.id);
+  EXPECT_FALSE(store_->findBagByContent(std::string(64, 'b')));
+  NewBag copy = newBag("lane3/bag-0417-again.nrrd");
+  copy.contentSha256 = sha;
+  const std::string queued = expectStoreError(
+      StoreErrorCode::kDuplicateBag, [&] { store_->addBag(copy, systemActor(), kT0 + 1); },
+      "bag " + std::to_string(a.id) + " already");
+  EXPECT_NE(queued.find("bag-0417.nrrd, queued at level 1"), std::string::npos) << queued;
+  // Kept as a rejected bag that says why: it shares the content and is never screened.
+  const Bag kept = store_->addRejectedBag(copy, queued, systemActor(), kT0 + 2);
+  EXPECT_EQ(kept.status, BagStatus::kRejected);
+  EXPECT_EQ(store_->findBagByContent(sha)->id, a.id);
+
+  // Decided, it is still the scan's bag.
+  const auto claim = store_->claimNext(screener("sam"), 1, kLeaseMs, kT0 + 10);
+  store_->decide(claim->bag.id, screener("sam"), claim->lease.token, Verdict::kClear, {}, kT0 + 20);
+  NewBag third = newBag("upload-1.nrrd");
+  third.source = BagSource::kUpload;
+  third.contentSha256 = sha;
+  expectStoreError(
+      StoreErrorCode::kDuplicateBag, [&] { store_->addBag(third, systemActor(), kT0 + 30); }, "decided clear");
+
+  // A bag rejected later (its scan stopped loading) no longer holds its content.
+  NewBag other = newBag("b.nrrd");
+  other.contentSha256 = std::string(64, 'c');
+  const Bag b = store_->addBag(other, systemActor(), kT0 + 40);
+  store_->rejectBag(b.id, "the scan no longer loads", systemActor(), kT0 + 41);
+  EXPECT_FALSE(store_->findBagByContent(*other.contentSha256));
+  other.filePath = "b-again.nrrd";
+  EXPECT_EQ(store_->addBag(other, systemActor(), kT0 + 42).status, BagStatus::kQueued);
+
+  // The hash is in the chain's bag.added record, and the verification compares the column with it.
+  const auto added = store_->listAudit({});
+  EXPECT_EQ(nlohmann::json::parse(added.at(0).payload).at("contentSha256"), sha);
+  EXPECT_TRUE(store_->verifyAudit().ok) << store_->verifyAudit().reason;
+
+  NewBag bad = newBag("c.nrrd");
+  bad.contentSha256 = "ABC";
+  expectStoreError(
+      StoreErrorCode::kInvalidInput, [&] { store_->addBag(bad, systemActor(), kT0 + 50); }, "contentSha256");
+  expectStoreError(StoreErrorCode::kInvalidInput, [&] { store_->findBagByContent(std::string(64, 'G')); });
+  EXPECT_FALSE(store_->findBagByPath("c.nrrd"));
+}
+
+TEST_P(BagStoreTest, AContentHashChangedInTheTableIsFoundByTheVerification) {
+  NewBag nb = newBag("a.nrrd");
+  nb.contentSha256 = std::string(64, 'a');
+  const Bag a = store_->addBag(nb, systemActor(), kT0);
+  store_->addBag(newBag("b.nrrd"), systemActor(), kT0 + 1);
+  rawSql("UPDATE bags SET content_sha256 = '" + std::string(64, 'd') + "' WHERE id = " + std::to_string(a.id));
+  const AuditVerification v = store_->verifyAudit();
+  EXPECT_FALSE(v.ok);
+  EXPECT_NE(v.reason.find("content_sha256"), std::string::npos) << v.reason;
 }
 
 TEST_P(BagStoreTest, RefusesASecondBagWithTheSamePath) {

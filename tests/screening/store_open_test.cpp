@@ -49,8 +49,30 @@ TEST_P(OpenStoreTest, AnOlderStoreIsMigratedKeepingItsData) {
   v1.schemaVersionLimit = 1;
   store_ = openStore(v1);
   ASSERT_EQ(store_->schemaVersion(), 1);
-  const Bag a = store_->addBag(newBag("a.nrrd"), systemActor(), kT0);
   store_.reset();
+  // A bag and its record as an unveil of version 1 wrote them (the operations of this one expect the latest schema).
+  Bag a;
+  a.id = 1;
+  a.filePath = "a.nrrd";
+  AuditRecord added;
+  added.seq = 1;
+  added.timeMs = kT0;
+  added.user = "loader";
+  added.role = "system";
+  added.bagId = a.id;
+  added.action = std::string(kActionBagAdded);
+  const nlohmann::json payload{
+      {"source", "inbox"}, {"filePath", a.filePath}, {"format", "nrrd"}, {"metadata", nlohmann::json::object()}};
+  added.payload = payload.dump();
+  added.prevHash = std::string(kGenesisHash);
+  added.hash = auditRecordHash(added);
+  const std::string t0 = std::to_string(kT0);
+  rawSql("INSERT INTO bags (created_ms, source, file_path, format, status, level, queued_ms) VALUES (" + t0 +
+         ", 'inbox', 'a.nrrd', 'nrrd', 'queued', 1, " + t0 + ")");
+  rawSql("INSERT INTO audit (seq, time_ms, user_name, role, bag_id, action, payload, prev_hash, hash) VALUES (1, " +
+         t0 + ", 'loader', 'system', 1, 'bag.added', '" + added.payload + "', '" + added.prevHash + "', '" +
+         added.hash + "')");
+  rawSql("UPDATE audit_head SET last_seq = 1, last_hash = '" + added.hash + "' WHERE id = 1");
 
   StoreOptions noMigration;
   noMigration.migrate = false;
@@ -62,8 +84,13 @@ TEST_P(OpenStoreTest, AnOlderStoreIsMigratedKeepingItsData) {
   ASSERT_TRUE(store_->getBag(a.id));
   EXPECT_EQ(store_->getBag(a.id)->filePath, a.filePath);
   EXPECT_TRUE(store_->verifyAudit().ok);
-  store_->addBag(newBag("b.nrrd"), systemActor(), kT0 + 1);
-  EXPECT_EQ(store_->verifyAudit().records, 2);
+  EXPECT_FALSE(store_->getBag(a.id)->contentSha256) << "older bags keep none";
+  NewBag b = newBag("b.nrrd");
+  b.contentSha256 = std::string(64, 'b');
+  store_->addBag(b, systemActor(), kT0 + 1);
+  const AuditVerification v = store_->verifyAudit();
+  EXPECT_TRUE(v.ok) << v.reason;
+  EXPECT_EQ(v.records, 2);
 }
 
 TEST_P(OpenStoreTest, AStoreFromANewerUnveilIsRefused) {
