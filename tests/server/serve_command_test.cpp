@@ -1,5 +1,6 @@
-// `unveil serve` as a process: the serving line with the ephemeral port, JSON logs, and a clean exit on SIGTERM
-// with open sessions closed as going away; and the log formatters, which escape every message.
+// `unveil serve` as a process: the serving line with the ephemeral port, JSON logs, a clean exit on SIGTERM with
+// open sessions closed as going away, the tokens file read again at SIGHUP; and the log formatters, which escape
+// every message.
 #include <fcntl.h>
 #include <poll.h>
 #include <signal.h>
@@ -22,6 +23,8 @@
 
 #include "protocol/text_escape.h"
 #include "server/logging.h"
+#include "session/access.h"
+#include "session/token_file.h"
 #include "server_test_util.h"
 #include "test_client.h"
 
@@ -83,6 +86,8 @@ class ServeProcess {
     stdout_.erase(0, line.size() + 1);
     return line;
   }
+
+  void signal(int number) { kill(pid_, number); }
 
   // Sends the signal and waits for the exit; the exit status, or -1 on timeout.
   int stop(int signal, std::chrono::milliseconds timeout) {
@@ -151,6 +156,41 @@ TEST(ServeCommand, SigintAlsoStopsCleanly) {
   ServeProcess serve({"--port", "0", "--demo-size", "16"});
   ASSERT_NE(portOf(serve.readLine(20s)), 0);
   EXPECT_EQ(serve.stop(SIGINT, 15s), 0);
+}
+
+// SIGHUP reads the tokens file again (with polling off, nothing else would), and the server goes on serving.
+TEST(ServeCommand, SighupReadsTheTokensFileAgain) {
+  testing::TempDir dir("serve-sighup");
+  const std::string admin = session::newToken(), newcomer = session::newToken();
+  const session::TokensFile file(dir.path() / "tokens.json");
+  const session::TokenEntry adminEntry{session::tokenId(admin), "ada", session::Role::kAdmin, session::hashToken(admin), ""};
+  file.write({adminEntry});
+  ServeProcess serve({"--port", "0", "--demo-size", "16", "--auth", "tokens", "--tokens-file", file.path().string(),
+                      "--tokens-poll-s", "0", "--state-dir", (dir.path() / "state").string()});
+  const std::uint16_t port = portOf(serve.readLine(20s));
+  ASSERT_NE(port, 0);
+  const auto whoami = [&](const std::string& token) {
+    return testing::httpRequest(port, "GET", "/api/v1/whoami", {}, {}, {{"Authorization", "Bearer " + token}}).status;
+  };
+  EXPECT_EQ(whoami(admin), 200u);
+  file.write({adminEntry, {session::tokenId(newcomer), "nia", session::Role::kScreener, session::hashToken(newcomer), ""}});
+  std::this_thread::sleep_for(500ms);
+  EXPECT_EQ(whoami(newcomer), 401u) << "polling is off";
+  serve.signal(SIGHUP);
+  EXPECT_TRUE(testing::waitUntil([&] { return whoami(newcomer) == 200u; }, 10s));
+  EXPECT_EQ(whoami(admin), 200u);
+  EXPECT_EQ(serve.stop(SIGTERM, 15s), 0) << "SIGHUP is no stop signal: the server stops at SIGTERM as ever";
+  EXPECT_NE(serve.stderrText().find("tokens file read again (signal): 1 added"), std::string::npos);
+}
+
+TEST(ServeCommand, TokensPollGoesWithTokensAndIsBounded) {
+  for (const std::vector<std::string>& args : std::vector<std::vector<std::string>>{
+           {"--tokens-poll-s", "5"}, {"--auth", "tokens", "--tokens-file", "/nonexistent", "--tokens-poll-s", "-1"},
+           {"--auth", "tokens", "--tokens-file", "/nonexistent", "--tokens-poll-s", "3601"}}) {
+    ServeProcess serve(args);
+    EXPECT_EQ(serve.stop(0, 10s), 2);
+    EXPECT_NE(serve.stderrText().find("--tokens-poll-s"), std::string::npos) << serve.stderrText();
+  }
 }
 
 // The data directory is decoded by the serving executable itself run as `unveil decode` (/proc/self/exe), or,
