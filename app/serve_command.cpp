@@ -101,6 +101,11 @@ Screening (README "Screening", docs/screening-store.md):
                        (default 2; 0: off), so that the next bag opens without waiting for its scan
   --tip-rate R         threat image projection: the share of level-1 assignments that get a threat (default 0, off)
   --tip-seed N         seed of those draws, for a drill that can be repeated (default 0: from the clock)
+  --report-wait-s N    a scanner's Threat Detection Report that comes without its scan waits this long for it,
+                       then is given up with a report.unmatched record (default 600)
+  --upload-max-files N an upload of several files (a zip, or multipart/form-data) holds at most N entries
+                       (default 4096)
+  --upload-max-expanded-mb N  ... and its files at most N MB once written (default 2048)
   --allow-broken-audit a store whose audit chain or tables do not verify at start is opened read-only (nothing
                        screened or recorded, the first difference logged, /api/v1/health says so) instead of
                        refused
@@ -264,6 +269,16 @@ void readScreeningOptions(const CliArgs& args, server::ServerConfig& config) {
     if (!(screening.tipRate >= 0 && screening.tipRate <= 1)) throw UsageError("--tip-rate must lie in [0, 1]");
   }
   screening.tipSeed = static_cast<std::uint32_t>(args.getInt("--tip-seed", 0, 0, 2147483647));
+  screening.reportWaitMs =
+      std::int64_t{1000} * args.getInt("--report-wait-s",
+                                       static_cast<int>(session::ScreeningSettings::kDefaultReportWaitMs / 1000), 1, 86'400);
+  screening.uploadArchive.maxFiles = static_cast<std::size_t>(
+      args.getInt("--upload-max-files", static_cast<int>(UploadArchiveLimits::kDefaultMaxFiles), 1, 65'535));
+  screening.uploadArchive.maxExpandedBytes =
+      static_cast<std::uint64_t>(args.getInt("--upload-max-expanded-mb",
+                                             static_cast<int>(UploadArchiveLimits::kDefaultMaxExpandedBytes >> 20), 1,
+                                             1 << 20))
+      << 20;
   screening.allowBrokenAudit = args.has("--allow-broken-audit");
 }
 
@@ -344,6 +359,7 @@ int runServeCommand(int argc, char** argv) {
                         {"--max-volume-memory", 1}, {"--decode-timeout-s", 1}, {"--decode-cpu-s", 1},
                         {"--decode-margin-mb", 1}, {"--state-dir", 1}, {"--store", 1}, {"--inbox", 1},
                         {"--lease-s", 1}, {"--max-resident-bags", 1}, {"--prefetch-bags", 1}, {"--tip-rate", 1}, {"--tip-seed", 1},
+                        {"--report-wait-s", 1}, {"--upload-max-files", 1}, {"--upload-max-expanded-mb", 1},
                         {"--shutdown-grace-s", 1}},
                        {"--decode-in-process", "--allow-broken-audit"});
     config.bindAddress = args.get("--bind").value_or(config.bindAddress);

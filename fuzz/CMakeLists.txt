@@ -105,6 +105,9 @@ unveil_add_fuzzer(dicos_tdr SOURCES dicos_tdr_fuzzer.cpp LIBS unveil_fuzz_io)
 add_executable(unveil_fuzz_tdr_seeds make_tdr_seeds.cpp)
 target_link_libraries(unveil_fuzz_tdr_seeds PRIVATE unveil_fuzz_io)
 
+# Uploads of several files: the input as a zip archive, and as multipart parts, each written into a folder.
+unveil_add_fuzzer(upload_archive SOURCES upload_archive_fuzzer.cpp LIBS unveil_fuzz_io unveil_fuzz_protocol)
+
 # The OpenVDB seeds, written from the real grids (see fuzz/corpus/README.md).
 add_executable(unveil_fuzz_vdb_seeds make_vdb_seeds.cpp)
 target_link_libraries(unveil_fuzz_vdb_seeds PRIVATE OpenVDB::openvdb)

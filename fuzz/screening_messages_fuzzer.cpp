@@ -1,6 +1,7 @@
 // Fuzz target: the screening messages (protocol/screening_messages.h) from a JSON text: a REST decision (lease
-// token, verdict, marks), the same without a token as a session sends it, the next-bag request, and the bag.*
-// session commands, with the round trip of an accepted command and the bounds every accepted decision must keep.
+// token, verdict, marks), the same without a token as a session sends it, the next-bag request, an alarm's answer,
+// and the bag.* session commands, with the round trip of an accepted command and the bounds every accepted
+// decision must keep.
 #include <cmath>
 #include <cstddef>
 #include <cstdint>
@@ -55,6 +56,11 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
   tryParse(text, [&] {
     const protocol::NextBagRequest next = protocol::parseNextBagRequest(json);
     if (next.level != 1 && next.level != 2) fuzz::invariantBroken();
+  });
+  tryParse(text, [&] {
+    const protocol::AlarmAnswerRequest answer = protocol::parseAlarmAnswerRequest(json, true);
+    if (answer.alarm < 1 || answer.alarm > static_cast<std::int64_t>(protocol::kMaxAlarmsPerBag)) fuzz::invariantBroken();
+    if (!(protocol::parseAlarmAnswerRequest(protocol::toJson(answer), true) == answer)) fuzz::invariantBroken();
   });
   tryParse(text, [&] {
     const auto command = protocol::parseBagCommand(json);

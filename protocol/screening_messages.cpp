@@ -67,6 +67,21 @@ DecisionRequest parseDecisionRequest(const json& j, bool requireToken) {
   return request;
 }
 
+AlarmAnswerRequest parseAlarmAnswerRequest(const json& j, bool requireToken) {
+  if (requireToken) {
+    expectObject(j, "", {"leaseToken", "alarm", "answer"});
+  } else {
+    expectObject(j, "", {"alarm", "answer"});
+  }
+  AlarmAnswerRequest request;
+  if (requireToken) request.leaseToken = readString(require(j, "", "leaseToken"), "leaseToken", kMaxLeaseTokenBytes);
+  request.alarm = readInteger(require(j, "", "alarm"), "alarm", 1, static_cast<int>(kMaxAlarmsPerBag));
+  const auto answer = parseAlarmAnswer(readString(require(j, "", "answer"), "answer", kMaxScreeningWordBytes));
+  if (!answer) fail(ec::kInvalidField, "answer", "must be " + joinedNames(kAlarmAnswerNames, " or "));
+  request.answer = *answer;
+  return request;
+}
+
 NextBagRequest parseNextBagRequest(const json& j) {
   NextBagRequest request;
   if (j.is_null()) return request;
@@ -94,9 +109,12 @@ std::optional<BagCommand> parseBagCommand(const json& j) {
     command.body = parseNextBagRequest(rest.empty() ? json(nullptr) : rest);
   } else if (name == kBagDecideType) {
     command.body = parseDecisionRequest(rest, false);
+  } else if (name == kBagAlarmType) {
+    command.body = parseAlarmAnswerRequest(rest, false);
   } else {
     // Quoted as every message quotes what it was sent: cut between characters, so that the reply stays UTF-8.
-    fail(ec::kUnknownType, "type", "is not a known command: " + quoteForMessage(name) + " (bag.next, bag.decide)");
+    fail(ec::kUnknownType, "type",
+         "is not a known command: " + quoteForMessage(name) + " (bag.next, bag.decide, bag.alarm)");
   }
   return command;
 }
@@ -106,6 +124,10 @@ json toJson(const BagCommand& command) {
   if (const auto* next = std::get_if<NextBagRequest>(&command.body)) {
     out["type"] = kBagNextType;
     out["level"] = next->level;
+  } else if (const auto* alarm = std::get_if<AlarmAnswerRequest>(&command.body)) {
+    out["type"] = kBagAlarmType;
+    out["alarm"] = alarm->alarm;
+    out["answer"] = toString(alarm->answer);
   } else {
     DecisionRequest decide = std::get<DecisionRequest>(command.body);
     decide.leaseToken.clear();  // a session's decision carries none
@@ -136,6 +158,12 @@ json toJson(const DecisionRequest& request) {
 json toJson(const NextBagRequest& request) { return json{{"level", request.level}}; }
 
 json toJson(const LeaseRenewalRequest& request) { return json{{"leaseToken", request.leaseToken}}; }
+
+json toJson(const AlarmAnswerRequest& request) {
+  json out{{"alarm", request.alarm}, {"answer", toString(request.answer)}};
+  if (!request.leaseToken.empty()) out["leaseToken"] = request.leaseToken;
+  return out;
+}
 
 // ---- Replies ----
 
@@ -478,11 +506,13 @@ AuditRecordMessage parseAuditRecord(const json& j, const std::string& path) {
 
 json toJson(const NextBagReply& reply) {
   if (!reply.bag) return json{{"bag", nullptr}, {"queues", toJson(reply.queues)}};
-  return json{{"bag", toJson(*reply.bag)},
-              {"volume", reply.volume},
-              {"lease", toJson(reply.lease)},
-              {"resumed", reply.resumed},
-              {"queues", toJson(reply.queues)}};
+  json out{{"bag", toJson(*reply.bag)},
+           {"volume", reply.volume},
+           {"lease", toJson(reply.lease)},
+           {"resumed", reply.resumed},
+           {"queues", toJson(reply.queues)}};
+  if (!reply.alarms.empty()) out["alarms"] = array(reply.alarms);
+  return out;
 }
 
 NextBagReply parseNextBagReply(const json& j) {
@@ -495,6 +525,7 @@ NextBagReply parseNextBagReply(const json& j) {
   reply.volume = requireText(j, "", "volume");
   reply.lease = parseLeaseMessage(require(j, "", "lease"), "lease");
   reply.resumed = requireBool(j, "", "resumed");
+  if (given(j, "alarms") != nullptr) reply.alarms = requireArray<AlarmMessage>(j, "", "alarms", parseAlarmMessage);
   return reply;
 }
 
@@ -628,6 +659,7 @@ json toSessionJson(const NextBagReply& reply, std::uint64_t commandId) {
   out["volume"] = reply.volume;
   out["leaseExpiresMs"] = reply.lease.expiresMs;
   out["resumed"] = reply.resumed;
+  if (!reply.alarms.empty()) out["alarms"] = array(reply.alarms);
   return out;
 }
 
@@ -636,6 +668,122 @@ json toSessionJson(const DecisionReply& reply, std::uint64_t commandId) {
   out["type"] = kDecidedReplyType;
   out["id"] = commandId;
   return out;
+}
+
+json toSessionJson(const AlarmAnswerReply& reply, std::uint64_t commandId) {
+  json out = toJson(reply);
+  out["type"] = kAlarmReplyType;
+  out["id"] = commandId;
+  return out;
+}
+
+json toJson(const AlarmAnswerMessage& a) {
+  return json{{"answer", toString(a.answer)}, {"user", a.user}, {"level", a.level}, {"timeMs", a.timeMs}};
+}
+
+json toJson(const AlarmMessage& a) {
+  return json{{"id", a.id},
+              {"pto", a.pto},
+              {"report", a.report},
+              {"category", a.category},
+              {"description", a.description},
+              {"probability", a.probability ? json(*a.probability) : json(nullptr)},
+              {"boxMinMm", json::array({a.boxMinMm[0], a.boxMinMm[1], a.boxMinMm[2]})},
+              {"boxMaxMm", json::array({a.boxMaxMm[0], a.boxMaxMm[1], a.boxMaxMm[2]})},
+              {"answer", a.answer ? toJson(*a.answer) : json(nullptr)}};
+}
+
+AlarmMessage parseAlarmMessage(const json& j, const std::string& path) {
+  expectReplyObject(j, path);
+  AlarmMessage a;
+  a.id = requireInt64(j, path, "id", 1);
+  a.pto = requireInt64(j, path, "pto");
+  a.report = requireText(j, path, "report");
+  a.category = requireText(j, path, "category");
+  a.description = requireText(j, path, "description");
+  if (const json* p = given(j, "probability")) a.probability = readNumber(*p, child(path, "probability"), kShare);
+  a.boxMinMm = readNumbers<3>(require(j, path, "boxMinMm"), child(path, "boxMinMm"), kAnyNumber);
+  a.boxMaxMm = readNumbers<3>(require(j, path, "boxMaxMm"), child(path, "boxMaxMm"), kAnyNumber);
+  if (const json* answer = given(j, "answer")) {
+    const std::string at = child(path, "answer");
+    expectReplyObject(*answer, at);
+    a.answer = AlarmAnswerMessage{requireWord<AlarmAnswer>(*answer, at, "answer", kAlarmAnswerNames, parseAlarmAnswer),
+                                  requireText(*answer, at, "user"), requireLevel(*answer, at),
+                                  requireInt64(*answer, at, "timeMs")};
+  }
+  return a;
+}
+
+json toJson(const ScannerReportMessage& r) {
+  return json{{"fileName", r.fileName},
+              {"sopInstanceUid", r.sopInstanceUid},
+              {"algorithm", r.algorithm},
+              {"alarmDecision", r.alarmDecision},
+              {"threats", r.threats},
+              {"alarms", r.alarms},
+              {"error", r.error ? json(*r.error) : json(nullptr)}};
+}
+
+json toJson(const BagAlarmsReply& reply) {
+  return json{{"bag", reply.bag}, {"reports", array(reply.reports)}, {"alarms", array(reply.alarms)}, {"open", reply.open}};
+}
+
+BagAlarmsReply parseBagAlarmsReply(const json& j) {
+  expectReplyObject(j, "");
+  BagAlarmsReply reply;
+  reply.bag = requireInt64(j, "", "bag", 1);
+  reply.reports = requireArray<ScannerReportMessage>(j, "", "reports", [](const json& r, const std::string& path) {
+    expectReplyObject(r, path);
+    return ScannerReportMessage{requireText(r, path, "fileName"),        requireText(r, path, "sopInstanceUid"),
+                                requireText(r, path, "algorithm"),
+                                requireText(r, path, "alarmDecision"), requireInt64(r, path, "threats"),
+                                requireInt64(r, path, "alarms"),     optionalText(r, path, "error")};
+  });
+  reply.alarms = requireArray<AlarmMessage>(j, "", "alarms", parseAlarmMessage);
+  reply.open = requireInt64(j, "", "open");
+  return reply;
+}
+
+json toJson(const AlarmAnswerReply& reply) {
+  return json{{"bag", reply.bag}, {"alarm", toJson(reply.alarm)}, {"open", reply.open}};
+}
+
+AlarmAnswerReply parseAlarmAnswerReply(const json& j) {
+  expectReplyObject(j, "");
+  return AlarmAnswerReply{requireInt64(j, "", "bag", 1), parseAlarmMessage(require(j, "", "alarm"), "alarm"),
+                          requireInt64(j, "", "open")};
+}
+
+json toJson(const ReportReceiptReply& reply) {
+  json reports = json::array();
+  for (const ReportReceiptMessage& r : reply.reports) {
+    reports.push_back(json{{"fileName", r.fileName},
+                           {"sopInstanceUid", r.sopInstanceUid},
+                           {"studyInstanceUid", r.studyInstanceUid},
+                           {"status", r.attached ? "attached" : "waiting"},
+                           {"bag", nullable(r.bag)},
+                           {"waitUntilMs", nullable(r.waitUntilMs)}});
+  }
+  return json{{"reports", reports}};
+}
+
+ReportReceiptReply parseReportReceiptReply(const json& j) {
+  expectReplyObject(j, "");
+  ReportReceiptReply reply;
+  reply.reports = requireArray<ReportReceiptMessage>(j, "", "reports", [](const json& r, const std::string& path) {
+    expectReplyObject(r, path);
+    ReportReceiptMessage m;
+    m.fileName = requireText(r, path, "fileName");
+    m.sopInstanceUid = requireText(r, path, "sopInstanceUid");
+    m.studyInstanceUid = requireText(r, path, "studyInstanceUid");
+    const std::string status = requireText(r, path, "status");
+    if (status != "attached" && status != "waiting") fail(ec::kInvalidField, child(path, "status"), "must be attached or waiting");
+    m.attached = status == "attached";
+    m.bag = optionalInt64(r, path, "bag");
+    m.waitUntilMs = optionalInt64(r, path, "waitUntilMs");
+    return m;
+  });
+  return reply;
 }
 
 }  // namespace unveil::protocol

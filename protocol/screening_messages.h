@@ -46,8 +46,18 @@ struct LeaseRenewalRequest {
   bool operator==(const LeaseRenewalRequest&) const = default;
 };
 
+// POST /api/v1/bags/{id}/alarms and the session command bag.alarm (no token: the session keeps its lease): the
+// screener's answer to one of the bag's scanner alarms (PROTOCOL.md 6.10).
+struct AlarmAnswerRequest {
+  std::string leaseToken;  // empty in a session command
+  std::int64_t alarm = 0;  // the alarm's id within the bag
+  AlarmAnswer answer = AlarmAnswer::kConfirmed;
+  bool operator==(const AlarmAnswerRequest&) const = default;
+};
+
 // Each throws ProtocolError naming the field. requireToken: the REST form, where leaseToken is required.
 DecisionRequest parseDecisionRequest(const nlohmann::json& json, bool requireToken);
+AlarmAnswerRequest parseAlarmAnswerRequest(const nlohmann::json& json, bool requireToken);
 NextBagRequest parseNextBagRequest(const nlohmann::json& json);
 LeaseRenewalRequest parseLeaseRenewalRequest(const nlohmann::json& json);
 ScreeningMark parseScreeningMark(const nlohmann::json& json, const std::string& path);
@@ -56,16 +66,19 @@ nlohmann::json toJson(const ScreeningMark& mark);
 nlohmann::json toJson(const DecisionRequest& request);
 nlohmann::json toJson(const NextBagRequest& request);
 nlohmann::json toJson(const LeaseRenewalRequest& request);
+nlohmann::json toJson(const AlarmAnswerRequest& request);
 
-// The session commands of screening: {"type": "bag.next", "id": N, "level": 1} and {"type": "bag.decide", "id": N,
-// "verdict": ..., "marks": [...]}. The transport handles them (they reach the store, not the view).
+// The session commands of screening: {"type": "bag.next", "id": N, "level": 1}, {"type": "bag.decide", "id": N,
+// "verdict": ..., "marks": [...]} and {"type": "bag.alarm", "id": N, "alarm": 1, "answer": "confirmed"}. The
+// transport handles them (they reach the store, not the view).
 struct BagCommand {
   std::uint64_t id = 0;
-  std::variant<NextBagRequest, DecisionRequest> body;
+  std::variant<NextBagRequest, DecisionRequest, AlarmAnswerRequest> body;
   bool operator==(const BagCommand&) const = default;
 };
 inline constexpr std::string_view kBagNextType = "bag.next";
 inline constexpr std::string_view kBagDecideType = "bag.decide";
+inline constexpr std::string_view kBagAlarmType = "bag.alarm";
 // A message whose "type" starts with "bag." is a screening command: parsed here (ProtocolError for a bad one, an
 // unknown bag.* type included); nullopt for every other message.
 std::optional<BagCommand> parseBagCommand(const nlohmann::json& json);
@@ -164,6 +177,75 @@ struct ThreatResultMessage {
   bool operator==(const ThreatResultMessage&) const = default;
 };
 
+// A screener's answer to a scanner alarm, as the audit trail recorded it.
+struct AlarmAnswerMessage {
+  AlarmAnswer answer = AlarmAnswer::kConfirmed;
+  std::string user;
+  int level = 1;
+  std::int64_t timeMs = 0;
+  bool operator==(const AlarmAnswerMessage&) const = default;
+};
+
+// A scanner's alarm on a bag (PROTOCOL.md 6.10): one threat object of a Threat Detection Report that came with its
+// scan, its box in the bag volume's millimetres, and the latest answer to it (null while open).
+struct AlarmMessage {
+  std::int64_t id = 0;          // 1, 2, ... within the bag
+  std::int64_t pto = 0;         // the report's Potential Threat Object ID
+  std::string report;           // the report's SOP Instance UID
+  std::string category;         // Threat Category (EXPLOSIVE, ...)
+  std::string description;      // Threat Category Description
+  std::optional<double> probability;  // ATD Assessment Probability, 0 to 1
+  std::array<double, 3> boxMinMm{0, 0, 0};
+  std::array<double, 3> boxMaxMm{0, 0, 0};
+  std::optional<AlarmAnswerMessage> answer;
+  bool operator==(const AlarmMessage&) const = default;
+};
+
+// A Threat Detection Report that came with a bag's scan.
+struct ScannerReportMessage {
+  std::string fileName;
+  std::string sopInstanceUid;
+  std::string algorithm;      // Threat Detection Algorithm and Version
+  std::string alarmDecision;  // ALARM, CLEAR, UNKNOWN
+  std::int64_t threats = 0;   // threat objects the report holds
+  std::int64_t alarms = 0;    // of them, shown as alarms (kMaxAlarmsPerBag a bag, none the scanner cleared)
+  std::optional<std::string> error;  // why the report could not be read (then it shows no alarm)
+  bool operator==(const ScannerReportMessage&) const = default;
+};
+
+// GET /api/v1/bags/{id}/alarms: the reports and alarms of a bag; open counts the alarms without an answer.
+struct BagAlarmsReply {
+  std::int64_t bag = 0;
+  std::vector<ScannerReportMessage> reports;
+  std::vector<AlarmMessage> alarms;
+  std::int64_t open = 0;
+  bool operator==(const BagAlarmsReply&) const = default;
+};
+
+// POST /api/v1/bags/{id}/alarms: the alarm with its new answer, and the alarms still open.
+struct AlarmAnswerReply {
+  std::int64_t bag = 0;
+  AlarmMessage alarm;
+  std::int64_t open = 0;
+  bool operator==(const AlarmAnswerReply&) const = default;
+};
+
+// A Threat Detection Report given without its scan (POST /api/v1/bags): attached to the bag of its scan, or
+// waiting for the scan until waitUntilMs.
+struct ReportReceiptMessage {
+  std::string fileName;
+  std::string sopInstanceUid;
+  std::string studyInstanceUid;
+  bool attached = false;
+  std::optional<std::int64_t> bag;          // attached
+  std::optional<std::int64_t> waitUntilMs;  // waiting
+  bool operator==(const ReportReceiptMessage&) const = default;
+};
+struct ReportReceiptReply {
+  std::vector<ReportReceiptMessage> reports;
+  bool operator==(const ReportReceiptReply&) const = default;
+};
+
 // One audit record as the store kept it; payload is the record's JSON (a string when it is not JSON).
 struct AuditRecordMessage {
   std::int64_t seq = 0;
@@ -186,6 +268,8 @@ struct NextBagReply {
   LeaseMessage lease;
   bool resumed = false;
   QueueCountsMessage queues;
+  // The scanner's alarms on the bag (written only when it has some).
+  std::vector<AlarmMessage> alarms;
   bool operator==(const NextBagReply&) const = default;
 };
 
@@ -313,6 +397,12 @@ nlohmann::json toJson(const ScreenerFiguresMessage& figures);
 nlohmann::json toJson(const ScreenersReply& reply);
 nlohmann::json toJson(const ScreenerStatisticsMessage& row);
 nlohmann::json toJson(const StatisticsReply& reply);
+nlohmann::json toJson(const AlarmAnswerMessage& answer);
+nlohmann::json toJson(const AlarmMessage& alarm);
+nlohmann::json toJson(const ScannerReportMessage& report);
+nlohmann::json toJson(const BagAlarmsReply& reply);
+nlohmann::json toJson(const AlarmAnswerReply& reply);
+nlohmann::json toJson(const ReportReceiptReply& reply);
 
 // The readers: parseX(toJson(x)) == x. path names the value in an error ("" for a whole reply).
 BagMessage parseBagMessage(const nlohmann::json& json, const std::string& path = "");
@@ -330,14 +420,21 @@ BagHistoryReply parseBagHistoryReply(const nlohmann::json& json);
 AuditPageReply parseAuditPageReply(const nlohmann::json& json);
 ScreenersReply parseScreenersReply(const nlohmann::json& json);
 StatisticsReply parseStatisticsReply(const nlohmann::json& json);
+AlarmMessage parseAlarmMessage(const nlohmann::json& json, const std::string& path = "");
+BagAlarmsReply parseBagAlarmsReply(const nlohmann::json& json);
+AlarmAnswerReply parseAlarmAnswerReply(const nlohmann::json& json);
+ReportReceiptReply parseReportReceiptReply(const nlohmann::json& json);
 
 // ---- A session's replies to its bag commands ----
 // bag.next is answered {"type": "bag", "id": N, "bag", "queues"} and, with a bag, "volume", "leaseExpiresMs" and
-// "resumed": the REST reply without the lease's token, which the session keeps. bag.decide is answered
-// {"type": "decided", "id": N} with the REST decision reply's fields.
+// "resumed" (and "alarms" when it has some): the REST reply without the lease's token, which the session keeps.
+// bag.decide is answered {"type": "decided", "id": N} with the REST decision reply's fields, bag.alarm
+// {"type": "alarm", "id": N} with the REST alarm answer reply's.
 inline constexpr std::string_view kBagReplyType = "bag";
 inline constexpr std::string_view kDecidedReplyType = "decided";
+inline constexpr std::string_view kAlarmReplyType = "alarm";
 nlohmann::json toSessionJson(const NextBagReply& reply, std::uint64_t commandId);
 nlohmann::json toSessionJson(const DecisionReply& reply, std::uint64_t commandId);
+nlohmann::json toSessionJson(const AlarmAnswerReply& reply, std::uint64_t commandId);
 
 }  // namespace unveil::protocol

@@ -19,6 +19,8 @@ enum class BagSource { kInbox, kUpload };
 // queued: waiting at its level; assigned: leased to one screener; decided: final verdict given; rejected: the loader
 // could not read it (never retried).
 enum class BagStatus { kQueued, kAssigned, kDecided, kRejected };
+// A screener's answer to a scanner's alarm (a threat object of its Threat Detection Report).
+enum class AlarmAnswer { kConfirmed, kRejected };
 
 // The spellings, indexed by the enumerations' values; the store's tables hold the same words
 // (screening/migrations.cpp).
@@ -27,9 +29,13 @@ inline constexpr std::array<std::string_view, 2> kVerdictNames{"clear", "suspect
 inline constexpr std::array<std::string_view, 5> kMarkLabelNames{"knife", "gun", "ied", "liquid", "other"};
 inline constexpr std::array<std::string_view, 2> kBagSourceNames{"inbox", "upload"};
 inline constexpr std::array<std::string_view, 4> kBagStatusNames{"queued", "assigned", "decided", "rejected"};
+inline constexpr std::array<std::string_view, 2> kAlarmAnswerNames{"confirmed", "rejected"};
 
 // A screener marks the few objects that make a bag suspect; more than this is not a screening decision.
 inline constexpr std::size_t kMaxMarksPerDecision = 32;
+// A bag shows at most this many scanner alarms (the threat objects of the reports that came with its scan, the most
+// probable first); a report with more says how many were left out.
+inline constexpr std::size_t kMaxAlarmsPerBag = 32;
 // A mark's free-text note, in bytes of UTF-8.
 inline constexpr std::size_t kMaxMarkNoteBytes = 500;
 // Marks are world points in millimetres; a luggage tunnel is under two metres wide, so ten metres either side of the
@@ -79,7 +85,8 @@ constexpr bool fitsWord(const std::array<std::string_view, N>& names) {
 
 }  // namespace vocabulary_detail
 
-static_assert(vocabulary_detail::fitsWord(kVerdictNames) && vocabulary_detail::fitsWord(kMarkLabelNames));
+static_assert(vocabulary_detail::fitsWord(kVerdictNames) && vocabulary_detail::fitsWord(kMarkLabelNames) &&
+              vocabulary_detail::fitsWord(kAlarmAnswerNames));
 static_assert(2 * kLeaseTokenBytes <= kMaxLeaseTokenBytes, "the store's own tokens must pass the wire's bound");
 
 // "unknown" for a value outside the enumeration; nullopt for a word that is not one of its spellings.
@@ -87,6 +94,7 @@ constexpr std::string_view toString(ScreeningVerdict v) { return vocabulary_deta
 constexpr std::string_view toString(MarkLabel v) { return vocabulary_detail::nameOf(kMarkLabelNames, v); }
 constexpr std::string_view toString(BagSource v) { return vocabulary_detail::nameOf(kBagSourceNames, v); }
 constexpr std::string_view toString(BagStatus v) { return vocabulary_detail::nameOf(kBagStatusNames, v); }
+constexpr std::string_view toString(AlarmAnswer v) { return vocabulary_detail::nameOf(kAlarmAnswerNames, v); }
 constexpr std::optional<ScreeningVerdict> parseVerdict(std::string_view text) {
   return vocabulary_detail::lookUp<ScreeningVerdict>(kVerdictNames, text);
 }
@@ -98,6 +106,9 @@ constexpr std::optional<BagSource> parseBagSource(std::string_view text) {
 }
 constexpr std::optional<BagStatus> parseBagStatus(std::string_view text) {
   return vocabulary_detail::lookUp<BagStatus>(kBagStatusNames, text);
+}
+constexpr std::optional<AlarmAnswer> parseAlarmAnswer(std::string_view text) {
+  return vocabulary_detail::lookUp<AlarmAnswer>(kAlarmAnswerNames, text);
 }
 
 // The spellings as a message lists them: "knife, gun, ied, liquid, other".

@@ -1002,11 +1002,16 @@ void SqlScreeningStore::appendBatch(const std::vector<AppendRequest*>& batch) {
 std::vector<AuditRecord> SqlScreeningStore::listAudit(const AuditFilter& filter) {
   detail::checkPageLimit(filter.limit);
   if (filter.user) detail::checkText(*filter.user, "user", kMaxUserBytes, detail::TextKind::kName);
+  if (filter.actionPrefix) detail::checkText(*filter.actionPrefix, "action", kMaxAuditActionBytes, detail::TextKind::kName);
   checkOptionalTime(filter.fromMs, "from");
   checkOptionalTime(filter.toMs, "to");
   Where where;
   if (filter.bagId) where.add("bag_id = ?", *filter.bagId);
   if (filter.user) where.add("user_name = ?", *filter.user);
+  // substr, not LIKE: '_' in an action is no wildcard. Both SQLite and PostgreSQL count from 1.
+  if (filter.actionPrefix) {
+    where.add("substr(action, 1, " + std::to_string(filter.actionPrefix->size()) + ") = ?", *filter.actionPrefix);
+  }
   if (filter.fromMs) where.add("time_ms >= ?", *filter.fromMs);
   if (filter.toMs) where.add("time_ms < ?", *filter.toMs);
   if (filter.afterSeq) where.add("seq > ?", *filter.afterSeq);

@@ -269,6 +269,8 @@ struct DecisionPage {
 struct AuditFilter {
   std::optional<BagId> bagId;
   std::optional<std::string> user;
+  // Only records whose action starts with this ("alarm." for a bag's scanner alarms and their answers).
+  std::optional<std::string> actionPrefix;
   std::optional<TimeMs> fromMs;
   std::optional<TimeMs> toMs;
   std::optional<std::int64_t> afterSeq;

@@ -7,6 +7,7 @@
 #include <cstdio>
 
 #include "protocol/json_guard.h"
+#include "protocol/multipart.h"
 #include "protocol/rest_messages.h"
 #include "protocol/screening_messages.h"
 #include "protocol/session_messages.h"
@@ -278,18 +279,47 @@ json optionalBody(const RouteCall& call) {
   return parseBody(call);
 }
 
+// A scan as one file (?format=), a zip of DICOM or DICOS files, or the same files as multipart/form-data.
 HttpResponse postBags(const RouteCall& call) {
-  if (mediaType(call.request) != "application/octet-stream") {
-    throw ApiError(415, ec::kUnsupportedMediaType,
-                   "POST /api/v1/bags takes the scan as application/octet-stream, with ?format=");
-  }
-  const auto format = queryParameter(call.query, "format");
-  if (!format || format->empty()) throw ApiError(400, ec::kMissingField, "an upload needs ?format=", "format");
+  session::ScreeningService& service = screening(call);
   screening::BagMetadata metadata;
   metadata.scanner = queryParameter(call.query, "scanner");
   metadata.flight = queryParameter(call.query, "flight");
   metadata.scanTimeMs = timeQuery(call, "scanTime");
-  return ok(call, screening(call).uploadBag(call.request.body(), *format, metadata, *call.caller.identity), 201);
+  const std::string type = mediaType(call.request);
+  const auto format = queryParameter(call.query, "format");
+  session::UploadReply reply;
+  if (type == "multipart/form-data") {
+    const auto header = call.request.find(http::field::content_type);
+    std::string boundary;
+    try {
+      boundary = protocol::multipartBoundary(std::string_view(header->value().data(), header->value().size()));
+    } catch (const protocol::ProtocolError& e) {
+      throw ApiError(415, e);
+    }
+    protocol::MultipartLimits limits;
+    limits.maxParts = service.settings().uploadArchive.maxFiles;
+    const std::vector<protocol::MultipartPart> parts = protocol::parseMultipart(call.request.body(), boundary, limits);
+    std::vector<UploadedFile> files;
+    files.reserve(parts.size());
+    for (const protocol::MultipartPart& part : parts) files.push_back(UploadedFile{part.fileName, part.bytes});
+    reply = service.uploadBagFiles(files, metadata, *call.caller.identity);
+  } else if (type == "application/zip") {
+    if (format && *format != "zip") throw ApiError(400, ec::kInvalidField, "application/zip is format zip", "format");
+    reply = service.uploadBag(call.request.body(), "zip", metadata, *call.caller.identity);
+  } else if (type == "application/octet-stream" || type == "application/dicom") {
+    if (!format || format->empty()) {
+      throw ApiError(400, ec::kMissingField,
+                     "an upload needs ?format= (" + session::ScreeningIntake::uploadFormatNames() + ")", "format");
+    }
+    reply = service.uploadBag(call.request.body(), *format, metadata, *call.caller.identity);
+  } else {
+    throw ApiError(415, ec::kUnsupportedMediaType,
+                   "POST /api/v1/bags takes one scan as application/octet-stream (or application/dicom) with ?format= (" +
+                       session::ScreeningIntake::uploadFormatNames() +
+                       "), a zip of DICOM or DICOS files as application/zip, or those files as multipart/form-data");
+  }
+  return ok(call, reply.body, reply.status);
 }
 
 HttpResponse getBags(const RouteCall& call) {
@@ -344,6 +374,33 @@ HttpResponse postDecision(const RouteCall& call) {
   const std::string& user = call.caller.identity->user;
   return ok(call, protocol::toJson(session::decideBag(service, *call.caller.identity, id, request,
                                                       service.shownOverRest().shownTo(id, user, session::screeningNowMs()))));
+}
+
+HttpResponse getBagAlarms(const RouteCall& call) {
+  return ok(call, protocol::toJson(screening(call).bagAlarms(readId(call.param, "id", INT64_MAX), *call.caller.identity)));
+}
+
+HttpResponse postBagAlarm(const RouteCall& call) {
+  requireJson(call.request);
+  const screening::BagId id = readId(call.param, "id", INT64_MAX);
+  const auto request = protocol::parseAlarmAnswerRequest(parseBody(call), true);
+  session::ScreeningService& service = screening(call);
+  const std::string& user = call.caller.identity->user;
+  return ok(call, protocol::toJson(session::answerBagAlarm(service, *call.caller.identity, id, request,
+                                                           service.shownOverRest().shownTo(id, user, session::screeningNowMs()))));
+}
+
+HttpResponse getBagTdr(const RouteCall& call) {
+  const screening::BagId id = readId(call.param, "id", INT64_MAX);
+  const std::string report = screening(call).operatorReport(id);
+  HttpResponse res{http::status::ok, call.request.version()};
+  res.set(http::field::content_type, "application/dicom");
+  res.set(http::field::content_disposition, "attachment; filename=\"bag-" + std::to_string(id) + "-tdr.dcs\"");
+  res.set(http::field::cache_control, "no-store");
+  res.keep_alive(call.request.keep_alive());
+  res.body() = report;
+  res.prepare_payload();
+  return res;
 }
 
 HttpResponse postLease(const RouteCall& call) {
@@ -588,20 +645,105 @@ const json kScreeningErrors{{"409", errorResponse("The lease is lost or expired,
                             {"503", errorResponse("The store cannot be reached, or no room for another resident bag")}};
 
 json describePostBags() {
-  return {{"summary", "Add a bag: the scan's bytes, loaded once; a scan that does not load is kept as rejected"},
+  const json binary{{"schema", {{"type", "string"}, {"format", "binary"}}}};
+  const json files{{"type", "array"}, {"items", {{"type", "string"}, {"format", "binary"}}}};
+  const json parts{{"schema", {{"type", "object"}, {"properties", {{"files", files}}}}}};
+  const json content{{"application/octet-stream", binary},
+                     {"application/dicom", binary},
+                     {"application/zip", binary},
+                     {"multipart/form-data", parts}};
+  return {{"summary", "Add a bag: one scan file (?format=), a zip of DICOM or DICOS files, or those files as "
+                      "multipart/form-data; loaded once, a scan that does not load is kept as rejected. A scanner's "
+                      "Threat Detection Report that comes with the scan becomes the bag's alarms; one sent alone "
+                      "attaches to its scan's bag or waits for it (202)"},
           {"parameters",
-           json::array({queryDescription("format", {{"type", "string"}}, "upload format: nrrd, vdb, vti, mha, nii, nii.gz"),
+           json::array({queryDescription("format", {{"type", "string"}},
+                                         "upload format of one file: nrrd, vdb, openvdb, vti, mha, nii, nii.gz, dicos, "
+                                         "dicom, zip (application/zip is zip; multipart/form-data needs none)"),
                         queryDescription("scanner", {{"type", "string"}}, "the scanner's name"),
                         queryDescription("flight", {{"type", "string"}}, "the flight"),
                         queryDescription("scanTime", {{"type", "string"}}, "time of the scan, UTC ISO 8601 or ms")})},
-          {"requestBody",
-           {{"required", true},
-            {"content", {{"application/octet-stream", {{"schema", {{"type", "string"}, {"format", "binary"}}}}}}}}},
+          {"requestBody", {{"required", true}, {"content", content}}},
           {"responses",
            {{"201", jsonOk("The bag, queued at level 1", ref("Bag"))},
-            {"400", errorResponse("The scan does not load (kept as a rejected bag) or bad metadata")},
+            {"202", jsonOk("Threat Detection Reports without their scan: attached to its bag, or waiting for it",
+                           {{"type", "object"},
+                            {"properties", {{"reports", {{"type", "array"}, {"items", {{"type", "object"}}}}}}}})},
+            {"400", errorResponse("The scan does not load (kept as a rejected bag), a refused archive or multipart "
+                                  "body (invalid_upload: names, sizes, entries), or bad metadata")},
             {"413", errorResponse("Body too large")},
-            {"415", errorResponse("Not application/octet-stream, or an unknown format")}}}};
+            {"415", errorResponse("Another content type, or an unknown format (the message lists those taken)")},
+            {"503", errorResponse("Too many reports wait for their scans, or the server is shutting down")}}}};
+}
+
+json alarmSchema() {
+  const json vec3{{"type", "array"}, {"items", {{"type", "number"}}}, {"minItems", 3}, {"maxItems", 3}};
+  return {{"type", "object"},
+          {"properties",
+           {{"id", {{"type", "integer"}}},
+            {"pto", {{"type", "integer"}}},
+            {"report", {{"type", "string"}}},
+            {"category", {{"type", "string"}}},
+            {"description", {{"type", "string"}}},
+            {"probability", {{"type", "number"}, {"nullable", true}}},
+            {"boxMinMm", vec3},
+            {"boxMaxMm", vec3},
+            {"answer",
+             {{"type", "object"},
+              {"nullable", true},
+              {"properties",
+               {{"answer", enumSchema(protocol::kAlarmAnswerNames)},
+                {"user", {{"type", "string"}}},
+                {"level", {{"type", "integer"}}},
+                {"timeMs", {{"type", "integer"}}}}}}}}}};
+}
+
+json describeGetBagAlarms() {
+  return {{"summary", "A bag's scanner reports and their alarms (threat objects) with the latest answer to each; for "
+                      "the screener holding the bag and supervisors"},
+          {"parameters", bagIdParameter()},
+          {"responses",
+           {{"200", jsonOk("Reports and alarms",
+                           {{"type", "object"},
+                            {"properties",
+                             {{"bag", {{"type", "integer"}}},
+                              {"reports", {{"type", "array"}, {"items", {{"type", "object"}}}}},
+                              {"alarms", {{"type", "array"}, {"items", alarmSchema()}}},
+                              {"open", {{"type", "integer"}}}}}})},
+            {"403", errorResponse("Not the screener holding the bag, nor a supervisor")},
+            {"404", errorResponse("Unknown bag")}}}};
+}
+
+json describePostBagAlarm() {
+  json responses{{"200", jsonOk("The alarm with its answer, and how many stay open",
+                                {{"type", "object"},
+                                 {"properties",
+                                  {{"bag", {{"type", "integer"}}}, {"alarm", alarmSchema()}, {"open", {{"type", "integer"}}}}}})},
+                 {"400", errorResponse("Bad body")},
+                 {"404", errorResponse("Unknown bag or alarm")}};
+  responses.update(kScreeningErrors);
+  return {{"summary", "Confirm or reject one of the scanner's alarms on the bag the caller holds (recorded in the "
+                      "audit trail); a decision needs every alarm answered"},
+          {"parameters", bagIdParameter()},
+          {"requestBody",
+           jsonBody({{"type", "object"},
+                     {"required", {"leaseToken", "alarm", "answer"}},
+                     {"properties",
+                      {{"leaseToken", leaseTokenSchema()},
+                       {"alarm", {{"type", "integer"}, {"minimum", 1}, {"maximum", protocol::kMaxAlarmsPerBag}}},
+                       {"answer", enumSchema(protocol::kAlarmAnswerNames)}}}})},
+          {"responses", responses}};
+}
+
+json describeGetBagTdr() {
+  return {{"summary", "The final decision on a DICOS bag as an operator Threat Detection Report (DICOS TDR; "
+                      "docs/tip.md lists every attribute written)"},
+          {"parameters", bagIdParameter()},
+          {"responses",
+           {{"200", {{"description", "The report"},
+                     {"content", {{"application/dicom", {{"schema", {{"type", "string"}, {"format", "binary"}}}}}}}}},
+            {"404", errorResponse("Unknown bag")},
+            {"409", errorResponse("The bag has no final verdict yet (not_decided), or its scan is not DICOS (not_dicos)")}}}};
 }
 
 json describeGetBags() {
@@ -844,6 +986,9 @@ const std::vector<Route>& apiRoutes() {
       {"GET", "/api/v1/bags/{id}/replay/frame", true, false, kSupervising, getBagReplayFrame, describeBagReplayFrame},
       {"POST", "/api/v1/bags/{id}/decision", false, false, kScreening, postDecision, describeDecision},
       {"POST", "/api/v1/bags/{id}/lease", false, false, kScreening, postLease, describeLease},
+      {"GET", "/api/v1/bags/{id}/alarms", false, false, kScreening, getBagAlarms, describeGetBagAlarms},
+      {"POST", "/api/v1/bags/{id}/alarms", false, false, kScreening, postBagAlarm, describePostBagAlarm},
+      {"GET", "/api/v1/bags/{id}/tdr", true, false, kSupervising, getBagTdr, describeGetBagTdr},
       {"GET", "/api/v1/audit", false, false, kSupervising, getAudit, describeAudit},
       {"GET", "/api/v1/audit/head", false, false, kSupervising, getAuditHead, describeAuditHead},
       {"GET", "/api/v1/screeners", false, false, kSupervising, getScreeners, describeScreeners},

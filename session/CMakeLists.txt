@@ -28,6 +28,7 @@ add_library(unveil_session STATIC
   screening_terms.cpp
   audit_writer.cpp
   screening_reports.cpp
+  scanner_reports.cpp
   screening_intake.cpp
   bag_residency.cpp
   screening_service.cpp

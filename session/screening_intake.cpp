@@ -1,8 +1,9 @@
 // The inbox's listings and the uploads: each scan decoded once to know that it loads, then added to the store as
-// a queued bag, or as a rejected one with the loader's reason.
+// a queued bag, or as a rejected one with the loader's reason; scanners' reports matched to their scans' bags.
 #include "session/screening_intake.h"
 
 #include <fcntl.h>
+#include <sys/stat.h>
 #include <unistd.h>
 
 #include <algorithm>
@@ -57,6 +58,30 @@ std::string storedPathOfUnusableName(const fs::path& root, const std::string& na
   return (root / escaped).string();
 }
 
+// Reports alone in the inbox are left for a later listing: too many wait for their scans already.
+struct ReportsNotTakenYet {};
+
+const screening::Actor& inboxActor() {
+  static const screening::Actor actor{"inbox", screening::Role::kSystem};
+  return actor;
+}
+
+// A loader's message names the server's file, which means nothing to the client.
+std::string withoutPath(std::string message, const fs::path& path, std::string_view replacement) {
+  for (std::size_t at; (at = message.find(path.string())) != std::string::npos;) {
+    message.replace(at, path.string().size(), replacement);
+  }
+  return message;
+}
+
+// The single-file formats POST /api/v1/bags takes beside uploadFormats(): a DICOS or DICOM file (kept as a folder
+// of one file), and a zip of them.
+struct FolderFormat {
+  std::string_view name;
+  std::string_view fileName;  // the file's name in its folder; empty: an archive
+};
+constexpr FolderFormat kFolderFormats[] = {{"dicos", "scan.dcs"}, {"dicom", "scan.dcm"}, {"zip", ""}};
+
 std::string randomHex(std::size_t bytes) {
   static thread_local std::mt19937_64 random{std::random_device{}()};
   static constexpr char kHex[] = "0123456789abcdef";
@@ -72,8 +97,8 @@ std::string randomHex(std::size_t bytes) {
 }  // namespace
 
 ScreeningIntake::ScreeningIntake(const ScreeningSettings& settings, screening::ScreeningStore& store, Services& services,
-                                 std::function<void()> uploadQueued)
-    : settings_(settings), store_(store), services_(services), uploadQueued_(std::move(uploadQueued)) {
+                                 ScannerReports& reports, std::function<void()> uploadQueued)
+    : settings_(settings), store_(store), services_(services), reports_(reports), uploadQueued_(std::move(uploadQueued)) {
   std::error_code error;
   if (!settings_.uploadDir.empty()) {
     fs::create_directories(settings_.uploadDir, error);
@@ -181,10 +206,10 @@ int ScreeningIntake::scanInbox() {
       if (!store_.findBagByPath(stored)) {
         if (problem) {
           rejectName(p, stored, *problem);
-        } else {
-          intake(p);
+          ++added;
+        } else if (intake(p)) {
+          ++added;
         }
-        ++added;
       }
       inboxTaken_[key] = true;
       seen.erase(key);
@@ -203,6 +228,14 @@ int ScreeningIntake::scanInbox() {
     } catch (const VolumeMemoryError& e) {
       // Not taken either: the memory of the volumes being screened is freed as bags are decided.
       spdlog::warn("inbox: {} not taken yet, {}", protocol::quoteBytes(name), e.what());
+    } catch (const ApiError& e) {
+      // Its bag was added and then rejected (its reports could not be recorded): taken, said once.
+      spdlog::warn("inbox: {}: {}", protocol::quoteBytes(name), e.what());
+      inboxTaken_[key] = true;
+      seen.erase(key);
+    } catch (const ReportsNotTakenYet&) {
+      spdlog::warn("inbox: {} not taken yet: {} reports wait for their scans already", protocol::quoteBytes(name),
+                   ScreeningSettings::kMaxWaitingReports);
     }
   }
   for (auto& [key, file] : seen) {
@@ -214,19 +247,64 @@ int ScreeningIntake::scanInbox() {
   return added;
 }
 
-void ScreeningIntake::intake(const fs::path& path) {
+void ScreeningIntake::attachReports(const screening::Bag& bag, const DicosScanGeometry& scan,
+                                    const std::vector<fs::path>& reports, const fs::path& confineTo,
+                                    const screening::Actor& actor) {
+  try {
+    reports_.scanAdded(bag, scan, reports, confineTo, actor);
+  } catch (const StoreError& e) {
+    // The bag is queued, its scanner's reports are not recorded: screened without its alarms it would mislead, so
+    // it is rejected, saying why (the scan sent again is taken afresh).
+    const std::string reason = rejectReason(std::string("its scanner's report could not be recorded: ") + e.what());
+    try {
+      store_.rejectBag(bag.id, reason, systemActor(), screeningNowMs());
+    } catch (const StoreError& again) {
+      spdlog::error("bag {}: {}; rejecting it failed too: {}", bag.id, reason, again.what());
+    }
+    throw ApiError(503, ec::kBusy, "bag " + std::to_string(bag.id) + " was rejected: " + reason);
+  }
+}
+
+bool ScreeningIntake::intakeReports(const std::vector<fs::path>& reports) {
+  for (const fs::path& report : reports) {
+    try {
+      const ScannerReports::Receipt receipt = reports_.reportArrived(report, inboxRoot_, inboxActor(), std::nullopt);
+      if (receipt.arrival == ScannerReports::Arrival::kFull) return false;
+    } catch (const VolumeError& e) {
+      reports_.giveUp(report, ReportIdentity{}, inboxActor(), withoutPath(e.what(), report, report.filename().string()));
+    }
+  }
+  return true;
+}
+
+bool ScreeningIntake::intake(const fs::path& path) {
+  // A scanner's report on its own is no bag: it waits for (or attaches to) the bag of its scan.
+  std::error_code error;
+  const bool folder = fs::is_directory(path, error);
+  ScannerReports::FolderFiles files;
+  if (folder) {
+    files = ScannerReports::sortFolder(path);
+    if (files.images.empty() && !files.reports.empty()) {
+      if (!intakeReports(files.reports)) throw ReportsNotTakenYet{};
+      return false;
+    }
+  } else if (ScannerReports::isReport(path)) {
+    if (!intakeReports({path})) throw ReportsNotTakenYet{};
+    return false;
+  }
   const VolumeFormat* format = findVolumeFormat(path);
   screening::NewBag bag;
   bag.source = screening::BagSource::kInbox;
   bag.filePath = path.string();
   bag.format = format != nullptr ? format->name : "unknown";
-  const screening::Actor inbox{"inbox", screening::Role::kSystem};
   std::string reason;
+  std::optional<DicosScanGeometry> scan;
   try {
     // Decoded once (in the decode child, like every file the server is given) to know that it loads; the volume
     // is dropped until a screener takes the bag.
     std::shared_ptr<VolumeMemory::Reservation> reservation;
-    (void)services_.decodeFile(path, inboxRoot_, reservation);
+    const Volume volume = services_.decodeFile(path, inboxRoot_, reservation);
+    if (volume.provenance.format == "dicos") scan = dicosScanGeometry(volume);
   } catch (const VolumeMemoryError&) {
     throw;  // the file may be fine, the server is full: the scan tries it again later
   } catch (const DecodeCancelled&) {
@@ -234,13 +312,16 @@ void ScreeningIntake::intake(const fs::path& path) {
   } catch (const std::exception& e) {
     reason = rejectReason(e.what());
   }
+  if (scan) bag.metadata.extra = json{{"dicos", dicosScanJson(*scan)}};
   if (reason.empty()) {
-    const screening::Bag added = store_.addBag(bag, inbox, screeningNowMs());
+    const screening::Bag added = store_.addBag(bag, inboxActor(), screeningNowMs());
     spdlog::info("inbox: {} queued as bag {}", protocol::quoteBytes(path.filename().native()), added.id);
+    if (scan) attachReports(added, *scan, files.reports, inboxRoot_, inboxActor());
   } else {
-    const screening::Bag added = store_.addRejectedBag(bag, reason, inbox, screeningNowMs());
+    const screening::Bag added = store_.addRejectedBag(bag, reason, inboxActor(), screeningNowMs());
     spdlog::warn("inbox: {} rejected as bag {}: {}", protocol::quoteBytes(path.filename().native()), added.id, reason);
   }
+  return true;
 }
 
 void ScreeningIntake::rejectName(const fs::path& path, const std::string& storedPath, const std::string& problem) {
@@ -253,23 +334,49 @@ void ScreeningIntake::rejectName(const fs::path& path, const std::string& stored
       "the file name " + protocol::quoteBytes(path.filename().native()) + " " + problem +
       "; rename it to printable UTF-8 of at most " + std::to_string(ScreeningSettings::kMaxInboxNameBytes) +
       " bytes to have it screened");
-  const screening::Bag added =
-      store_.addRejectedBag(bag, reason, screening::Actor{"inbox", screening::Role::kSystem}, screeningNowMs());
+  const screening::Bag added = store_.addRejectedBag(bag, reason, inboxActor(), screeningNowMs());
   spdlog::warn("inbox: rejected as bag {}: {}", added.id, reason);
 }
 
-json ScreeningIntake::uploadBag(std::string_view bytes, const std::string& format,
-                                 const screening::BagMetadata& metadata, const Identity& caller) {
+std::string ScreeningIntake::uploadFormatNames() {
+  std::string names;
+  for (const auto& u : uploadFormats()) names += (names.empty() ? "" : ", ") + std::string(u.name);
+  for (const auto& f : kFolderFormats) names += ", " + std::string(f.name);
+  return names;
+}
+
+UploadReply ScreeningIntake::uploadBag(std::string_view bytes, const std::string& format,
+                                       const screening::BagMetadata& metadata, const Identity& caller) {
   const auto& formats = uploadFormats();
   const auto it = std::find_if(formats.begin(), formats.end(), [&](const UploadFormat& u) { return u.name == format; });
-  if (it == formats.end()) {
-    throw ApiError(415, ec::kUnsupportedMediaType, "unknown upload format " + protocol::quoteForMessage(format), "format");
+  const auto folderFormat = std::find_if(std::begin(kFolderFormats), std::end(kFolderFormats),
+                                         [&](const FolderFormat& f) { return f.name == format; });
+  if (it == formats.end() && folderFormat == std::end(kFolderFormats)) {
+    throw ApiError(415, ec::kUnsupportedMediaType,
+                   "unknown upload format " + protocol::quoteForMessage(format) + "; taken: " + uploadFormatNames() +
+                       ", or DICOM and DICOS files as multipart/form-data",
+                   "format");
   }
   if (bytes.size() > services_.limits().maxUploadBytes) {
     throw ApiError(413, ec::kTooLarge, "upload exceeds " + std::to_string(services_.limits().maxUploadBytes) + " bytes");
   }
   if (bytes.empty()) throw ApiError(400, ec::kInvalidVolume, "the upload is empty");
   if (stopped_) throw ApiError(503, ec::kBusy, "the server is shutting down; upload the scan again shortly");
+  if (folderFormat != std::end(kFolderFormats)) {
+    const std::string fileName(folderFormat->fileName);
+    if (fileName.empty() && !looksLikeZip(bytes)) {
+      throw ApiError(400, "invalid_upload", "the upload is not a zip archive (format zip)");
+    }
+    return uploadFolder(
+        [&](const fs::path& folder) {
+          if (fileName.empty()) {
+            (void)extractZip(bytes, folder, settings_.uploadArchive);
+          } else {
+            (void)writeUploadedFiles({UploadedFile{fileName, bytes}}, folder, settings_.uploadArchive);
+          }
+        },
+        metadata, caller);
+  }
   const fs::path path = settings_.uploadDir / ("upload-" + std::to_string(screeningNowMs()) + "-" + randomHex(8) +
                                                std::string(it->extension));
   screening::NewBag bag;
@@ -297,23 +404,117 @@ json ScreeningIntake::uploadBag(std::string_view bytes, const std::string& forma
   const bool synced = ::fsync(fd) == 0;
   ::close(fd);
   if (!synced) throw ApiError(500, ec::kInternal, "cannot store the upload: " + std::string(std::strerror(errno)));
+  return addUploaded(path, std::move(bag), caller, {}, bytes.size());
+}
+
+UploadReply ScreeningIntake::uploadBagFiles(const std::vector<UploadedFile>& files, const screening::BagMetadata& metadata,
+                                            const Identity& caller) {
+  std::size_t bytes = 0;
+  for (const UploadedFile& f : files) bytes += f.bytes.size();
+  if (bytes > services_.limits().maxUploadBytes) {
+    throw ApiError(413, ec::kTooLarge, "upload exceeds " + std::to_string(services_.limits().maxUploadBytes) + " bytes");
+  }
+  if (stopped_) throw ApiError(503, ec::kBusy, "the server is shutting down; upload the scan again shortly");
+  return uploadFolder([&](const fs::path& folder) { (void)writeUploadedFiles(files, folder, settings_.uploadArchive); },
+                      metadata, caller);
+}
+
+UploadReply ScreeningIntake::uploadFolder(const std::function<void(const fs::path&)>& write,
+                                          const screening::BagMetadata& metadata, const Identity& caller) {
+  const fs::path folder = settings_.uploadDir / ("upload-" + std::to_string(screeningNowMs()) + "-" + randomHex(8));
+  screening::NewBag bag;
+  bag.source = screening::BagSource::kUpload;
+  bag.filePath = folder.string();
+  bag.format = "dicos";
+  bag.metadata = metadata;
+  try {
+    screening::detail::checkNewBag(bag);
+  } catch (const StoreError& e) {
+    throwApiError(e);
+  }
+  if (::mkdir(folder.c_str(), 0750) != 0) {
+    throw ApiError(500, ec::kInternal, std::string("cannot store the upload: ") + std::strerror(errno));
+  }
+  auto removeFolder = [&] {
+    std::error_code error;
+    fs::remove_all(folder, error);
+  };
+  try {
+    write(folder);
+  } catch (const UploadArchiveError& e) {
+    removeFolder();
+    throw ApiError(400, "invalid_upload", std::string("the upload is refused: ") + e.what());
+  }
+  const ScannerReports::FolderFiles files = ScannerReports::sortFolder(folder);
+  const screening::Actor actor = storeActor(caller);
+  if (files.images.empty()) {
+    if (files.reports.empty()) {
+      removeFolder();
+      throw ApiError(400, "invalid_upload", "the upload holds no DICOM or DICOS file");
+    }
+    // Reports without their scan: each attaches to the bag of its scan, or waits for it.
+    protocol::ReportReceiptReply reply;
+    const std::optional<fs::path> owned = files.reports.size() == 1 ? std::optional(folder) : std::nullopt;
+    bool waiting = false;
+    for (const fs::path& report : files.reports) {
+      ScannerReports::Receipt receipt;
+      try {
+        receipt = reports_.reportArrived(report, folder, actor, owned);
+      } catch (const VolumeError& e) {
+        if (!waiting) removeFolder();
+        throw ApiError(400, ec::kInvalidVolume,
+                       "not a readable threat detection report: " + withoutPath(e.what(), folder, "upload"));
+      }
+      if (receipt.arrival == ScannerReports::Arrival::kFull) {
+        if (!waiting) removeFolder();
+        throw ApiError(503, ec::kBusy,
+                       std::to_string(ScreeningSettings::kMaxWaitingReports) +
+                           " reports wait for their scans already; send the scan, or this report again later");
+      }
+      waiting = waiting || receipt.arrival == ScannerReports::Arrival::kWaiting;
+      reply.reports.push_back(receipt.message);
+    }
+    spdlog::info("upload by {}: {} report(s) without a scan", caller.user, files.reports.size());
+    return UploadReply{202, protocol::toJson(reply)};
+  }
+  const VolumeFormat* loader = findVolumeFormat(folder);
+  if (loader == nullptr || (loader->name != "dicos" && loader->name != "dicom")) {
+    removeFolder();
+    throw ApiError(415, ec::kUnsupportedMediaType,
+                   "an upload of several files (a zip, or multipart/form-data) holds DICOM or DICOS files; for other "
+                   "formats send the one file with ?format=");
+  }
+  bag.format = loader->name;
+  std::size_t bytes = 0;
+  std::error_code error;
+  for (const fs::path& f : files.images) bytes += static_cast<std::size_t>(fs::file_size(f, error));
+  return addUploaded(folder, std::move(bag), caller, files.reports, bytes);
+}
+
+UploadReply ScreeningIntake::addUploaded(const fs::path& path, screening::NewBag bag, const Identity& caller,
+                                         const std::vector<fs::path>& reports, std::size_t bytes) {
   std::string reason;
+  std::optional<DicosScanGeometry> scan;
+  auto removeScan = [&] {
+    std::error_code error;
+    fs::remove_all(path, error);
+  };
   try {
     std::shared_ptr<VolumeMemory::Reservation> reservation;
-    (void)services_.decodeFile(path, path, reservation);
+    const Volume volume = services_.decodeFile(path, path, reservation);
+    if (volume.provenance.format == "dicos") scan = dicosScanGeometry(volume);
   } catch (const VolumeMemoryError&) {
-    std::error_code error;
-    fs::remove(path, error);
+    removeScan();
     throw ApiError(507, ec::kBusy, "the server has no memory left to check the scan (--max-volume-memory); retry later");
   } catch (const DecodeCancelled&) {
-    std::error_code error;
-    fs::remove(path, error);
+    removeScan();
     throw ApiError(503, ec::kBusy, "the server is shutting down; upload the scan again shortly");
   } catch (const std::exception& e) {
-    std::string message = e.what();
-    // The message names the server's file, which means nothing to the client.
-    for (std::size_t at; (at = message.find(path.string())) != std::string::npos;) message.replace(at, path.string().size(), "upload");
-    reason = rejectReason(message);
+    reason = rejectReason(withoutPath(e.what(), path, "upload"));
+  }
+  if (scan) {
+    if (!bag.metadata.extra.is_object()) bag.metadata.extra = json::object();
+    bag.metadata.extra["dicos"] = dicosScanJson(*scan);
   }
   const screening::Actor actor = storeActor(caller);
   try {
@@ -323,16 +524,14 @@ json ScreeningIntake::uploadBag(std::string_view bytes, const std::string& forma
                      "the scan does not load (kept as rejected bag " + std::to_string(rejected.id) + "): " + reason);
     }
     const screening::Bag added = store_.addBag(bag, actor, screeningNowMs());
-    spdlog::info("upload by {}: bag {} ({} bytes)", caller.user, added.id, bytes.size());
+    spdlog::info("upload by {}: bag {} ({} bytes)", caller.user, added.id, bytes);
+    if (scan) attachReports(added, *scan, reports, path, actor);
     if (uploadQueued_) uploadQueued_();
-    return protocol::toJson(toMessage(added));
+    return UploadReply{201, protocol::toJson(toMessage(added))};
   } catch (const StoreError& e) {
     // Refused, the bag is not in the store, and its scan goes too. Only where the store cannot tell whether the
     // write happened (it went away during the commit, or failed otherwise) is the file kept: the bag may exist.
-    if (e.code() != StoreErrorCode::kUnavailable && e.code() != StoreErrorCode::kBackend) {
-      std::error_code error;
-      fs::remove(path, error);
-    }
+    if (e.code() != StoreErrorCode::kUnavailable && e.code() != StoreErrorCode::kBackend) removeScan();
     throwApiError(e);
   }
 }

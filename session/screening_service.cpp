@@ -9,6 +9,7 @@
 #include <spdlog/spdlog.h>
 
 #include "protocol/errors.h"
+#include "protocol/session_messages.h"
 #include "render/io/decode_process.h"
 #include "render/io/volume_loader.h"
 #include "render/tip/projection.h"
@@ -45,7 +46,8 @@ ScreeningService::ScreeningService(ScreeningSettings settings, Services& service
     : settings_(checked(std::move(settings))),
       services_(services),
       store_(screening::openStore(settings_.storeSpec, settings_.storeOptions)),
-      intake_(settings_, *store_, services_, [this] { wantPrefetch(); }),
+      scannerReports_(settings_, *store_),
+      intake_(settings_, *store_, services_, scannerReports_, [this] { wantPrefetch(); }),
       residency_(settings_, *store_, services_, intake_.inboxRoot()),
       audit_(*store_, settings_.allowBrokenAudit),
       reports_(*store_),
@@ -55,6 +57,7 @@ ScreeningService::ScreeningService(ScreeningSettings settings, Services& service
                store_->schemaVersion(), settings_.leaseMs / 1000, settings_.maxResidentBags,
                inboxRoot.empty() ? std::string() : ", inbox " + inboxRoot.string());
   audit_.verifyAtStart();
+  if (!readOnly()) scannerReports_.indexStore();
   services_.setVolumeGate([this](const Identity& caller, const std::string& volumeId) { return maySee(caller, volumeId); });
 }
 
@@ -124,6 +127,7 @@ void ScreeningService::run() {
       if (std::chrono::steady_clock::now() >= nextSweep) {
         const int returned = store_->sweepExpiredLeases(screeningNowMs());
         if (returned > 0) spdlog::info("screening: {} expired lease(s) returned to the queue", returned);
+        scannerReports_.expire(screeningNowMs());
         nextSweep = std::chrono::steady_clock::now() + settings_.sweepInterval;
       }
       residency_.prefetch([this] {
@@ -198,6 +202,7 @@ protocol::NextBagReply ScreeningService::nextBag(const Identity& caller, const p
       reply.lease = protocol::LeaseMessage{claim->lease.token, expiresMs};
       reply.resumed = claim->resumed;
       reply.queues = toMessage(store_->queueCounts());
+      if (dicosScanOf(claim->bag)) reply.alarms = scannerReports_.alarms(claim->bag.id).alarms;
       return reply;
     }
     throw ApiError(503, ec::kBusy, "the next bags in the queue do not load; they were rejected, retry");
@@ -211,6 +216,15 @@ protocol::DecisionReply ScreeningService::decide(BagId id, const Identity& calle
   audit_.requireWritable();
   const screening::Verdict verdict = request.verdict;
   const screening::Actor actor = storeActor(caller);
+  // A scanner's alarms are answered before any verdict (a projected threat's scoring included: the screener is not
+  // told which bags carry one). Only the holder learns of them; anyone else gets the store's own refusal.
+  try {
+    if (const auto bag = store_->getBag(id); bag && dicosScanOf(*bag) && bag->holder && bag->holder->user == actor.user) {
+      scannerReports_.checkDecision(id, verdict);
+    }
+  } catch (const StoreError& e) {
+    throwApiError(e);
+  }
   const std::optional<Projection> tip = residency_.revealTip(id, actor.user);
   try {
     if (tip) {
@@ -279,10 +293,57 @@ int ScreeningService::scanInbox() {
   return intake_.scanInbox();
 }
 
-json ScreeningService::uploadBag(std::string_view bytes, const std::string& format,
-                                 const screening::BagMetadata& metadata, const Identity& caller) {
+UploadReply ScreeningService::uploadBag(std::string_view bytes, const std::string& format,
+                                       const screening::BagMetadata& metadata, const Identity& caller) {
   audit_.requireWritable();
   return intake_.uploadBag(bytes, format, metadata, caller);
+}
+
+UploadReply ScreeningService::uploadBagFiles(const std::vector<UploadedFile>& files,
+                                            const screening::BagMetadata& metadata, const Identity& caller) {
+  audit_.requireWritable();
+  return intake_.uploadBagFiles(files, metadata, caller);
+}
+
+// Scanners' reports.
+protocol::BagAlarmsReply ScreeningService::bagAlarms(BagId id, const Identity& caller) {
+  try {
+    if (!store_->getBag(id)) throw ApiError(404, "unknown_bag", "no bag " + std::to_string(id));
+    if (!maySee(caller, volumeIdFor(id))) {
+      throw ApiError(403, ec::kForbidden,
+                     "the alarms of bag " + std::to_string(id) + " are for the screener holding it and supervisors");
+    }
+    return scannerReports_.alarms(id);
+  } catch (const StoreError& e) {
+    throwApiError(e);
+  }
+}
+
+protocol::AlarmAnswerReply ScreeningService::answerAlarm(BagId id, const Identity& caller,
+                                                         const protocol::AlarmAnswerRequest& request,
+                                                         const std::optional<screening::Viewing>& viewing) {
+  audit_.requireWritable();
+  const screening::Actor actor = storeActor(caller);
+  try {
+    // The lease proves the holder; an answer is work on the bag, so it runs on.
+    store_->renewLease(id, actor, request.leaseToken, settings_.leaseMs, screeningNowMs());
+    const std::optional<screening::Bag> bag = store_->getBag(id);
+    if (!bag) throw ApiError(404, "unknown_bag", "no bag " + std::to_string(id));
+    flushAudit();  // the commands that showed the alarm come before the answer in the trail
+    return scannerReports_.answer(*bag, actor, request, viewing);
+  } catch (const StoreError& e) {
+    throwApiError(e);
+  }
+}
+
+std::string ScreeningService::operatorReport(BagId id) {
+  try {
+    const std::optional<screening::BagHistory> history = store_->bagHistory(id);
+    if (!history) throw ApiError(404, "unknown_bag", "no bag " + std::to_string(id));
+    return scannerReports_.operatorReport(history->bag, history->decisions);
+  } catch (const StoreError& e) {
+    throwApiError(e);
+  }
 }
 
 // Residency.

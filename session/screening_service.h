@@ -19,8 +19,9 @@
 #include "session/access.h"
 #include "session/api_services.h"
 #include "session/audit_writer.h"
-#include "session/bag_viewing.h"
 #include "session/bag_residency.h"
+#include "session/bag_viewing.h"
+#include "session/scanner_reports.h"
 #include "session/screening_intake.h"
 #include "session/screening_replay.h"
 #include "session/screening_reports.h"
@@ -58,9 +59,23 @@ class ScreeningService {
   int scanInbox();
 
   // Every call below throws ApiError (the store's errors with their HTTP status, PROTOCOL.md section 6).
-  // POST /api/v1/bags: the scan's bytes, its upload format name, and its metadata.
-  nlohmann::json uploadBag(std::string_view bytes, const std::string& format, const screening::BagMetadata& metadata,
-                           const Identity& caller);
+  // POST /api/v1/bags: the scan's bytes, its upload format name, and its metadata; or (uploadBagFiles) the files of
+  // a multipart body. 201 with the bag, or 202 for scanners' reports that came without their scan.
+  UploadReply uploadBag(std::string_view bytes, const std::string& format, const screening::BagMetadata& metadata,
+                        const Identity& caller);
+  UploadReply uploadBagFiles(const std::vector<UploadedFile>& files, const screening::BagMetadata& metadata,
+                             const Identity& caller);
+  // GET /api/v1/bags/{id}/alarms: the scanners' reports of the bag and their alarms with the answers, for the
+  // screener holding it and supervisors (403 for anyone else).
+  protocol::BagAlarmsReply bagAlarms(screening::BagId id, const Identity& caller);
+  // POST /api/v1/bags/{id}/alarms and bag.alarm: the holder's answer to one alarm (its lease checked and renewed).
+  // A decision needs every alarm answered, and none confirmed for a clear verdict (409 alarms_open,
+  // alarm_confirmed).
+  protocol::AlarmAnswerReply answerAlarm(screening::BagId id, const Identity& caller,
+                                         const protocol::AlarmAnswerRequest& request,
+                                         const std::optional<screening::Viewing>& viewing);
+  // GET /api/v1/bags/{id}/tdr: the final decision on a DICOS bag as an operator Threat Detection Report.
+  std::string operatorReport(screening::BagId id);
   // GET /api/v1/bags: the counts per queue, and a page of bags (optionally of one status).
   nlohmann::json queueSummary(std::optional<screening::BagStatus> status, std::optional<screening::BagId> afterId,
                               int limit);
@@ -141,6 +156,7 @@ class ScreeningService {
   ScreeningSettings settings_;
   Services& services_;
   std::unique_ptr<screening::ScreeningStore> store_;
+  ScannerReports scannerReports_;
   // The parts, made in this order: intake checks its folders and finds the inbox that residency confines the
   // inbox's scans to; replay loads bags through residency. None knows the service or another part beyond that.
   ScreeningIntake intake_;

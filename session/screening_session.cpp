@@ -47,6 +47,21 @@ protocol::DecisionReply decideBag(ScreeningService& service, const Identity& cal
   return reply;
 }
 
+protocol::AlarmAnswerReply answerBagAlarm(ScreeningService& service, const Identity& caller, std::int64_t bagId,
+                                          const protocol::AlarmAnswerRequest& request,
+                                          const std::optional<screening::Viewing>& viewing) {
+  if (!viewing || viewing->frames == 0) {
+    const std::optional<screening::Bag> bag = service.store().getBag(bagId);
+    const bool holder = bag && bag->status == screening::BagStatus::kAssigned && bag->holder &&
+                        bag->holder->user == caller.user;
+    if (!holder) return service.answerAlarm(bagId, caller, request, viewing);
+    throw ApiError(409, "not_seen",
+                   "bag " + std::to_string(bagId) + " was not shown to you; open its volume (" +
+                       ScreeningService::volumeIdFor(bagId) + ") and look before answering its alarms");
+  }
+  return service.answerAlarm(bagId, caller, request, viewing);
+}
+
 ScreeningSession::ScreeningSession(ScreeningService* service, Identity identity)
     : service_(service), identity_(std::move(identity)) {}
 
@@ -77,23 +92,26 @@ ScreeningSession::Admission ScreeningSession::run(protocol::BagCommand command) 
   if (running_ || deferred_) {
     return refusal(errorText(ec::kBusy, "the previous bag command is still running", command.id));
   }
-  if (auto* decision = std::get_if<protocol::DecisionRequest>(&command.body)) {
+  auto* decision = std::get_if<protocol::DecisionRequest>(&command.body);
+  auto* answer = std::get_if<protocol::AlarmAnswerRequest>(&command.body);
+  if (decision != nullptr || answer != nullptr) {
     if (!held_) {
       return refusal(errorText("lease_lost", "this session holds no bag; take one with bag.next", command.id));
     }
     if (!viewing_.seen()) {
       return refusal(errorText("not_seen",
                                  "bag " + std::to_string(held_->id) + " was not shown in this session; open its volume (" +
-                                     ScreeningService::volumeIdFor(held_->id) + ") and look before deciding",
+                                     ScreeningService::volumeIdFor(held_->id) + ") and look before " +
+                                     (decision != nullptr ? "deciding" : "answering its alarms"),
                                  command.id));
     }
-    decision->leaseToken = held_->leaseToken;
+    (decision != nullptr ? decision->leaseToken : answer->leaseToken) = held_->leaseToken;
   }
   running_ = true;
   Admission admitted;
   admitted.kind = Admission::Kind::kRun;
   admitted.bagId = held_ ? held_->id : 0;
-  if (std::holds_alternative<protocol::DecisionRequest>(command.body)) admitted.viewing = viewing_.at(screeningNowMs());
+  if (decision != nullptr || answer != nullptr) admitted.viewing = viewing_.at(screeningNowMs());
   admitted.command = std::move(command);
   return admitted;
 }
@@ -119,6 +137,9 @@ ScreeningSession::Outcome ScreeningSession::execute(const Admission& admitted) c
     if (const auto* next = std::get_if<protocol::NextBagRequest>(&command.body)) {
       const protocol::NextBagReply reply = service_->nextBag(identity_, *next);
       if (reply.bag) outcome.taken = HeldBag{reply.bag->id, reply.lease.token};
+      outcome.replyText = dumpReply(protocol::toSessionJson(reply, command.id));
+    } else if (const auto* answer = std::get_if<protocol::AlarmAnswerRequest>(&command.body)) {
+      const protocol::AlarmAnswerReply reply = answerBagAlarm(*service_, identity_, admitted.bagId, *answer, admitted.viewing);
       outcome.replyText = dumpReply(protocol::toSessionJson(reply, command.id));
     } else {
       const protocol::DecisionReply reply = decideBag(*service_, identity_, admitted.bagId,

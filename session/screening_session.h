@@ -41,6 +41,12 @@ protocol::DecisionReply decideBag(ScreeningService& service, const Identity& cal
                                   const protocol::DecisionRequest& request,
                                   const std::optional<screening::Viewing>& viewing);
 
+// The one path of an answer to a scanner's alarm, for a session's bag.alarm and POST /api/v1/bags/{id}/alarms: as a
+// decision, it is given only by someone the bag was shown to (409 not_seen), and its record says what they saw.
+protocol::AlarmAnswerReply answerBagAlarm(ScreeningService& service, const Identity& caller, std::int64_t bagId,
+                                          const protocol::AlarmAnswerRequest& request,
+                                          const std::optional<screening::Viewing>& viewing);
+
 // Used by one transport thread at a time (a WebSocket session's strand), except execute() and renew(), which read
 // nothing that the other calls change and run on a pool thread while the store works.
 class ScreeningSession {
@@ -60,15 +66,15 @@ class ScreeningSession {
       kRefused,   // errorText is the reply
     };
     Kind kind = Kind::kRefused;
-    protocol::BagCommand command;   // kRun: a decision carries the held lease's token
+    protocol::BagCommand command;   // kRun: a decision or an alarm's answer carries the held lease's token
     std::int64_t bagId = 0;         // kRun: the bag held when it was admitted
-    std::optional<screening::Viewing> viewing;  // kRun, a decision: what this session showed of the bag
+    std::optional<screening::Viewing> viewing;  // kRun, a decision or answer: what this session showed of the bag
     std::string errorText;          // kRefused
     bool stepWanted = false;        // kDeferred: view commands are queued; a step must run for them
   };
   // One bag command at a time: a second one while the first is deferred or running is refused (busy), so that a
-  // decision never overtakes the claim it belongs to. A decision needs a held bag (lease_lost) that this session
-  // has shown (not_seen).
+  // decision never overtakes the claim it belongs to. A decision or an alarm's answer needs a held bag (lease_lost)
+  // that this session has shown (not_seen).
   Admission admit(protocol::BagCommand command, const ViewProgress& view);
   // The step `step` was delivered: the deferred command, admitted, once the steps holding the view commands sent
   // before it are delivered and nothing is queued any more (or kMaxStepsDeferred steps later).

@@ -7,6 +7,7 @@
 #include <filesystem>
 #include <string>
 
+#include "render/io/upload_archive.h"
 #include "screening/limits.h"
 #include "screening/screening_store.h"
 
@@ -82,6 +83,21 @@ struct ScreeningSettings {
   // (--allow-broken-audit) it is opened read-only instead: every change is refused (503 store_read_only), nothing
   // is written to the store, the first difference is logged as an error and /api/v1/health says so.
   bool allowBrokenAudit = false;
+  // Scanners' Threat Detection Reports (session/scanner_reports.h). A report that comes without its scan waits
+  // this long for it (--report-wait-s), then is given up (a report.unmatched record).
+  static constexpr std::int64_t kDefaultReportWaitMs = 600'000;
+  std::int64_t reportWaitMs = kDefaultReportWaitMs;
+  // Reports waiting for their scans at once; beyond, an upload of one is refused (503) and an inbox file is left
+  // for a later listing.
+  static constexpr std::size_t kMaxWaitingReports = 256;
+  // DICOS scans whose UIDs are kept to match the reports that come after them (the newest so many).
+  static constexpr std::size_t kMaxIndexedScans = 10'000;
+  // A bag's alarm records (its reports and the answers) read at most; beyond, no more answers are taken.
+  static constexpr std::size_t kMaxAlarmRecords = 10'000;
+  // Files of one folder looked at to tell a scan's images from its reports.
+  static constexpr std::size_t kMaxFolderFiles = 10'000;
+  // Uploads of several files, a zip archive or a multipart body (--upload-max-files, --upload-max-expanded-mb).
+  UploadArchiveLimits uploadArchive;
   // Sign-in records (recordAccess) waiting for the audit writer; beyond it they are dropped and counted (an
   // access.dropped record says how many), so that a flood of failed sign-ins never blocks the transport nor
   // crowds out the session records.

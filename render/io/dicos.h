@@ -8,6 +8,7 @@
 #include <optional>
 #include <string>
 #include <string_view>
+#include <utility>
 #include <vector>
 
 #include "render/core/vec_math.h"
@@ -19,6 +20,8 @@ namespace unveil {
 // SOP Class UIDs of the DICOS objects handled here (DICOM PS3.6 registry, the DICOS entries).
 inline constexpr std::string_view kDicosCtImageStorage = "1.2.840.10008.5.1.4.1.1.501.1";
 inline constexpr std::string_view kDicosThreatDetectionReportStorage = "1.2.840.10008.5.1.4.1.1.501.3";
+// DICOM's multi-frame CT (PS3.3 A.38), the functional groups of which DICOS CT's are: read by the same loader.
+inline constexpr std::string_view kEnhancedCtImageStorage = "1.2.840.10008.5.1.4.1.1.2.1";
 // Every DICOS SOP class starts with this.
 inline constexpr std::string_view kDicosSopClassPrefix = "1.2.840.10008.5.1.4.1.1.501.";
 
@@ -35,7 +38,8 @@ struct DicosLimits {
 
 // The SOP Class UID of a DICOM/DICOS file, read up to that attribute only; empty when the file is not DICOM.
 std::string peekSopClassUid(const std::filesystem::path& file);
-// True for a `.dcs` file or a folder holding one, or a `.dcm` file or folder whose first file has a DICOS SOP class.
+// True for a `.dcs` file or a folder holding one, or a `.dcm` file or folder whose first file has a DICOS SOP class
+// (or, for a file, is a DICOM Enhanced CT Image).
 bool looksLikeDicos(const std::filesystem::path& path);
 
 // How a scan's voxel indices (what a TDR's Threat ROI Base and Extents count in) map to the loaded Volume.
@@ -68,12 +72,26 @@ struct ScannerThreat {
 
 struct ThreatDetectionReport {
   std::string sopInstanceUid;
+  std::string studyInstanceUid;
   std::string tdrType;        // MACHINE, OPERATOR, GROUND_TRUTH
   std::string alarmDecision;  // ALARM, CLEAR, UNKNOWN
   std::string algorithm;      // Threat Detection Algorithm and Version
   std::vector<std::string> referencedScanUids;  // Referenced SOP Instance UIDs of the PTOs
   std::vector<ScannerThreat> threats;
 };
+
+// Whom a report is about, read without a scan's geometry: what matches it to its scan (the same study, or a
+// referenced SOP instance), and what kind of report it is.
+struct ReportIdentity {
+  std::string sopInstanceUid;
+  std::string studyInstanceUid;
+  std::string tdrType;
+  std::string algorithm;
+  std::vector<std::string> referencedScanUids;
+};
+// Throws VolumeError for files that are not readable TDRs (the same checks as readThreatDetectionReport's before
+// its threats are read).
+ReportIdentity peekThreatDetectionReport(const std::filesystem::path& path, const LoadOptions& options = {});
 
 // Reads a TDR's threats into the scan's world millimetres. Throws VolumeError for files that are not TDRs, are
 // malformed or oversized, or whose regions lie outside the scan.
@@ -93,6 +111,8 @@ struct ScreenerMark {
   std::string category = "ANOMALY";
   std::string description;
   std::optional<int> scannerThreatId;  // the machine's PTO this answers
+  // The region written instead of the cube centre +- radius (a machine threat's own box, answered).
+  std::optional<std::pair<Vec3f, Vec3f>> boxMm;
 };
 
 struct ScreenerDecision {

@@ -149,12 +149,13 @@ FileInfo readFrames(const std::filesystem::path& path, std::size_t fileIndex, co
   FileInfo info;
   info.path = path;
   const std::string sop = detail::dicomText(ds, kSopClassUid, kMaxTextBytes).value_or("");
-  if (sop != kDicosCtImageStorage) {
+  if (sop != kDicosCtImageStorage && sop != kEnhancedCtImageStorage) {
     if (allowOtherSop) return info;
     if (sop == kDicosThreatDetectionReportStorage) {
       throwVolumeError(path, "a DICOS Threat Detection Report, not an image (read it with readThreatDetectionReport)");
     }
-    throwVolumeError(path, "SOP Class UID '" + sop + "' is not DICOS CT Image Storage (" + std::string(kDicosCtImageStorage) + ")");
+    throwVolumeError(path, "SOP Class UID '" + sop + "' is not DICOS CT Image Storage (" + std::string(kDicosCtImageStorage) +
+                               ") nor DICOM Enhanced CT Image Storage (" + std::string(kEnhancedCtImageStorage) + ")");
   }
   info.rows = requireUnsignedShort(ds, kRows, path, "Rows");
   info.columns = requireUnsignedShort(ds, kColumns, path, "Columns");
@@ -301,7 +302,9 @@ bool looksLikeDicos(const std::filesystem::path& path) {
   const std::string ext = detail::lowercaseExtension(path);
   if (std::filesystem::is_regular_file(path, ec)) {
     if (ext == ".dcs") return true;
-    return ext == ".dcm" && isDicosSop(peekSopClassUid(path));
+    if (ext != ".dcm") return false;
+    const std::string sop = peekSopClassUid(path);
+    return isDicosSop(sop) || sop == kEnhancedCtImageStorage;
   }
   if (!std::filesystem::is_directory(path, ec)) return false;
   std::filesystem::path firstDcm;
@@ -311,7 +314,10 @@ bool looksLikeDicos(const std::filesystem::path& path) {
     if (e == ".dcs") return true;
     if (e == ".dcm" && (firstDcm.empty() || it->path() < firstDcm)) firstDcm = it->path();
   }
-  return !firstDcm.empty() && isDicosSop(peekSopClassUid(firstDcm));
+  if (firstDcm.empty()) return false;
+  const std::string sop = peekSopClassUid(firstDcm);
+  // A folder of one Enhanced CT file (an upload of one DICOM file is kept so): its frames, as DICOS's.
+  return isDicosSop(sop) || (sop == kEnhancedCtImageStorage && seen == 1);
 }
 
 Volume loadDicos(const std::filesystem::path& path, const LoadOptions& options) {

@@ -9,6 +9,7 @@
 #include <gdcmWriter.h>
 
 #include <algorithm>
+#include <memory>
 #include <cmath>
 #include <cstdio>
 #include <ctime>
@@ -110,32 +111,74 @@ DicosScanGeometry dicosScanGeometry(const Volume& scan) {
   return g;
 }
 
-ThreatDetectionReport readThreatDetectionReport(const std::filesystem::path& path, const DicosScanGeometry& scan,
-                                                const LoadOptions& options) {
-  gdcm::Trace::WarningOff();
-  detail::InputFile input = detail::openInput(path, options);
+namespace {
+
+// The report's data set, read whole once its size, element lengths, byte order and SOP class are checked.
+std::unique_ptr<gdcm::Reader> readReportDataSet(const std::filesystem::path& path, detail::InputFile& input) {
   const std::uint64_t size = input.size();
   if (size > DicosLimits::kMaxReportBytes) {
     throwVolumeError(path, "report of " + std::to_string(size) + " bytes exceeds the limit of " +
                                std::to_string(DicosLimits::kMaxReportBytes));
   }
-  if (scan.framesPermuted) throwVolumeError(path, "the scan's frames were reordered: the report's frame indices cannot be mapped");
   detail::checkDicomElementLengths(input.stream(), size, path, "DICOS file");
   input.stream().clear();
   input.stream().seekg(0);
-  gdcm::Reader reader;
-  reader.SetStream(input.stream());
-  if (!reader.Read()) throwVolumeError(path, "not a readable DICOS file (missing, damaged or truncated)");
-  const gdcm::DataSet& ds = reader.GetFile().GetDataSet();
-  if (reader.GetFile().GetHeader().GetDataSetTransferSyntax().GetSwapCode() == gdcm::SwapCode::BigEndian) {
+  auto reader = std::make_unique<gdcm::Reader>();
+  reader->SetStream(input.stream());
+  if (!reader->Read()) throwVolumeError(path, "not a readable DICOS file (missing, damaged or truncated)");
+  const gdcm::DataSet& ds = reader->GetFile().GetDataSet();
+  if (reader->GetFile().GetHeader().GetDataSetTransferSyntax().GetSwapCode() == gdcm::SwapCode::BigEndian) {
     throwVolumeError(path, "big-endian transfer syntax is not supported");
   }
   if (text(ds, kSopClassUid) != kDicosThreatDetectionReportStorage) {
     throwVolumeError(path, "SOP Class UID '" + text(ds, kSopClassUid) + "' is not DICOS Threat Detection Report Storage (" +
                                std::string(kDicosThreatDetectionReportStorage) + ")");
   }
+  return reader;
+}
+
+// The scans a report's threats reference (Referenced SOP Instance UIDs of their PTO representations).
+std::vector<std::string> referencedScans(const gdcm::DataSet& ds) {
+  std::set<std::string> referenced;
+  const DicomSequence threats(ds, kThreatSequence);
+  for (std::size_t i = 0; i < threats.size() && i < DicosLimits::kMaxThreats; ++i) {
+    const DicomSequence representations(threats.item(i), kPtoRepresentationSequence);
+    if (representations.size() == 0) continue;
+    const DicomSequence refs(representations.item(0), kReferencedInstanceSequence);
+    for (std::size_t r = 0; r < refs.size() && r < DicosLimits::kMaxThreats; ++r) {
+      const std::string uid = text(refs.item(r), kReferencedSopInstanceUid);
+      if (!uid.empty()) referenced.insert(uid);
+    }
+  }
+  return {referenced.begin(), referenced.end()};
+}
+
+}  // namespace
+
+ReportIdentity peekThreatDetectionReport(const std::filesystem::path& path, const LoadOptions& options) {
+  gdcm::Trace::WarningOff();
+  detail::InputFile input = detail::openInput(path, options);
+  const std::unique_ptr<gdcm::Reader> reader = readReportDataSet(path, input);
+  const gdcm::DataSet& ds = reader->GetFile().GetDataSet();
+  ReportIdentity id;
+  id.sopInstanceUid = text(ds, kSopInstanceUid);
+  id.studyInstanceUid = text(ds, kStudyInstanceUid);
+  id.tdrType = text(ds, kTdrType);
+  id.algorithm = text(ds, kThreatDetectionAlgorithm);
+  id.referencedScanUids = referencedScans(ds);
+  return id;
+}
+
+ThreatDetectionReport readThreatDetectionReport(const std::filesystem::path& path, const DicosScanGeometry& scan,
+                                                const LoadOptions& options) {
+  gdcm::Trace::WarningOff();
+  detail::InputFile input = detail::openInput(path, options);
+  if (scan.framesPermuted) throwVolumeError(path, "the scan's frames were reordered: the report's frame indices cannot be mapped");
+  const std::unique_ptr<gdcm::Reader> reader = readReportDataSet(path, input);
+  const gdcm::DataSet& ds = reader->GetFile().GetDataSet();
   ThreatDetectionReport report;
   report.sopInstanceUid = text(ds, kSopInstanceUid);
+  report.studyInstanceUid = text(ds, kStudyInstanceUid);
   report.tdrType = text(ds, kTdrType);
   report.alarmDecision = text(ds, kAlarmDecision);
   report.algorithm = text(ds, kThreatDetectionAlgorithm);
@@ -291,9 +334,13 @@ std::string writeThreatDetectionReport(const std::filesystem::path& path, const 
     gdcm::DataSet item;
     detail::putUnsignedShort(item, kPotentialThreatObjectId,
                              static_cast<std::uint16_t>(m.scannerThreatId ? *m.scannerThreatId : static_cast<int>(i)));
-    // The mark's cube in the scan's voxels, counted in stored frame order as the machine's report counts them.
-    const Vec3f lo = m.centerMm - Vec3f{m.radiusMm, m.radiusMm, m.radiusMm};
-    const Vec3f size{2.f * m.radiusMm, 2.f * m.radiusMm, 2.f * m.radiusMm};
+    // The mark's cube (or its box) in the scan's voxels, counted in stored frame order as the machine's report
+    // counts them.
+    const Vec3f lo = m.boxMm ? m.boxMm->first : m.centerMm - Vec3f{m.radiusMm, m.radiusMm, m.radiusMm};
+    const Vec3f size = m.boxMm ? m.boxMm->second - m.boxMm->first : Vec3f{2.f * m.radiusMm, 2.f * m.radiusMm, 2.f * m.radiusMm};
+    if (m.boxMm && !(size.x >= 0.f && size.y >= 0.f && size.z >= 0.f)) {
+      throw VolumeError("mark " + std::to_string(i) + " has a box whose corners are swapped");
+    }
     Vec3f base = lo / scan.spacingMm, extents = size / scan.spacingMm;
     if (scan.framesReversed) base.z = static_cast<float>(scan.dims.z) - (base.z + extents.z);
     gdcm::DataSet roi;

@@ -301,8 +301,8 @@ TEST(DicosReport, AScreenersDecisionRoundTripsAsAnOperatorReport) {
   d.screener = "s042";
   d.decisionDateTime = "20261215103000";
   d.machineReportUid = "1.2.826.0.1.3680043.10.1001.9";
-  d.marks.push_back({{2.4f, 1.5f, 5.0f}, 0.6f, true, "EXPLOSIVE", "confirmed sheet", 7});
-  d.marks.push_back({{1.2f, 1.2f, 2.5f}, 0.5f, false, "ANOMALY", "a battery", std::nullopt});
+  d.marks.push_back({{2.4f, 1.5f, 5.0f}, 0.6f, true, "EXPLOSIVE", "confirmed sheet", 7, std::nullopt});
+  d.marks.push_back({{1.2f, 1.2f, 2.5f}, 0.5f, false, "ANOMALY", "a battery", std::nullopt, std::nullopt});
   const std::string uid = writeThreatDetectionReport(dir / "decision.dcs", d, g);
   EXPECT_FALSE(uid.empty());
   const ThreatDetectionReport r = readThreatDetectionReport(dir / "decision.dcs", g);

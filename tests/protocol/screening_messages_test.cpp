@@ -201,7 +201,7 @@ TEST(ScreeningMessages, ReadersNameTheBadField) {
   expectRefused([&] { parseBagMessage(bag); }, "fileName", error_code::kMissingField);
 
   const LeaseMessage longToken{std::string(kMaxLeaseTokenBytes + 1, 'a'), 1};
-  const json next = toJson(NextBagReply{heldBag(), "bag-18", longToken, false, counts()});
+  const json next = toJson(NextBagReply{heldBag(), "bag-18", longToken, false, counts(), {}});
   expectRefused([&] { parseNextBagReply(next); }, "lease.token", error_code::kOutOfRange);
   json queues = toJson(counts());
   queues["level1"]["queued"] = -1;
@@ -286,6 +286,74 @@ std::vector<json> documentedReplies(std::initializer_list<const char*> keys) {
   return out;
 }
 
+AlarmMessage confirmedAlarm() {
+  AlarmMessage a;
+  a.id = 1;
+  a.pto = 3;
+  a.report = "1.2.826.0.1.3680043.10.1001.9";
+  a.category = "EXPLOSIVE";
+  a.description = "sheet explosive";
+  a.probability = 0.8;
+  a.boxMinMm = {120, 96, 40};
+  a.boxMaxMm = {180, 130, 52.5};
+  a.answer = AlarmAnswerMessage{AlarmAnswer::kConfirmed, "sam", 1, 1'797'240'700'000};
+  return a;
+}
+
+TEST(ScreeningMessages, AlarmsReadBackAsWrittenAndTheirRequestsAreStrict) {
+  AlarmMessage open = confirmedAlarm();
+  open.id = 2;
+  open.probability.reset();
+  open.answer.reset();
+  BagAlarmsReply alarms{17, {ScannerReportMessage{"tdr.dcs", "1.2.3", "atr 1", "ALARM", 3, 2, std::nullopt},
+                             ScannerReportMessage{"bad.dcs", "", "", "", 0, 0, std::string("region outside the scan")}},
+                        {confirmedAlarm(), open}, 1};
+  EXPECT_EQ(parseBagAlarmsReply(toJson(alarms)), alarms);
+  EXPECT_TRUE(toJson(alarms)["alarms"][1]["answer"].is_null());
+  const AlarmAnswerReply answered{17, confirmedAlarm(), 0};
+  EXPECT_EQ(parseAlarmAnswerReply(toJson(answered)), answered);
+  const json session = toSessionJson(answered, 32);
+  EXPECT_EQ(session["type"], "alarm");
+  EXPECT_EQ(session["id"], 32);
+  ReportReceiptReply receipts{{ReportReceiptMessage{"tdr.dcs", "1.2.3", "1.2.4", false, std::nullopt, 1'797'240'800'000},
+                               ReportReceiptMessage{"tdr2.dcs", "1.2.5", "", true, 17, std::nullopt}}};
+  EXPECT_EQ(parseReportReceiptReply(toJson(receipts)), receipts);
+  EXPECT_EQ(toJson(receipts)["reports"][0]["status"], "waiting");
+  // A next-bag reply writes its alarms only when it has some.
+  NextBagReply next;
+  next.bag = heldBag();
+  next.volume = "bag-17";
+  next.lease = LeaseMessage{"5b1c0e6f2a9d43e8b7c1d0a4f3e2b1c0", 1'797'240'730'000};
+  EXPECT_FALSE(toJson(next).contains("alarms"));
+  next.alarms = {confirmedAlarm()};
+  EXPECT_EQ(parseNextBagReply(toJson(next)), next);
+  EXPECT_EQ(toSessionJson(next, 3)["alarms"].size(), 1u);
+
+  // The REST body and the session command.
+  const AlarmAnswerRequest request{"5b1c0e6f2a9d43e8b7c1d0a4f3e2b1c0", 2, AlarmAnswer::kRejected};
+  EXPECT_EQ(parseAlarmAnswerRequest(toJson(request), true), request);
+  const auto command = parseBagCommand(json::parse(R"({"type": "bag.alarm", "id": 5, "alarm": 1, "answer": "confirmed"})"));
+  ASSERT_TRUE(command.has_value());
+  EXPECT_EQ(std::get<AlarmAnswerRequest>(command->body), (AlarmAnswerRequest{"", 1, AlarmAnswer::kConfirmed}));
+  EXPECT_EQ(parseBagCommand(toJson(*command)), command);
+  auto refused = [](const std::string& text, bool token, const std::string& field) {
+    try {
+      parseAlarmAnswerRequest(json::parse(text), token);
+      ADD_FAILURE() << "accepted " << text;
+    } catch (const ProtocolError& e) {
+      EXPECT_EQ(e.field(), field) << text << ": " << e.what();
+    }
+  };
+  refused(R"({"alarm": 1, "answer": "maybe"})", false, "answer");
+  refused(R"({"alarm": 0, "answer": "confirmed"})", false, "alarm");
+  refused(R"({"alarm": 33, "answer": "confirmed"})", false, "alarm");
+  refused(R"({"alarm": 1})", false, "answer");
+  refused(R"({"alarm": 1, "answer": "confirmed"})", true, "leaseToken");
+  refused(R"({"alarm": 1, "answer": "confirmed", "leaseToken": "x"})", false, "leaseToken");
+  EXPECT_EQ(parseAlarmAnswer("confirmed"), AlarmAnswer::kConfirmed);
+  EXPECT_FALSE(parseAlarmAnswer("Confirmed"));
+}
+
 TEST(ScreeningMessages, DocumentedRepliesReadAndWriteBackUnchanged) {
   const auto nextBags = documentedReplies({"bag", "lease", "queues"});
   ASSERT_FALSE(nextBags.empty()) << "PROTOCOL.md section 6 lost its next-bag reply";
@@ -293,6 +361,9 @@ TEST(ScreeningMessages, DocumentedRepliesReadAndWriteBackUnchanged) {
   const auto records = documentedReplies({"seq", "action", "prevHash"});
   ASSERT_FALSE(records.empty()) << "PROTOCOL.md section 6 lost its audit record";
   for (const json& record : records) EXPECT_EQ(toJson(parseAuditRecord(record)), record);
+  const auto alarms = documentedReplies({"bag", "open", "reports", "alarms"});
+  ASSERT_FALSE(alarms.empty()) << "PROTOCOL.md section 6 lost its alarms reply";
+  for (const json& reply : alarms) EXPECT_EQ(toJson(parseBagAlarmsReply(reply)), reply);
 }
 
 }  // namespace

@@ -42,3 +42,10 @@ foreach(target unveil_server_unit_tests unveil_server_integration_tests unveil_s
   target_compile_definitions(${target} PRIVATE UNVEIL_EXECUTABLE="$<TARGET_FILE:unveil>")
   add_dependencies(${target} unveil)
 endforeach()
+# DICOS end to end: uploads of DICOS files and zips or multipart bodies of them, scanners' reports as alarms, the
+# operator report; the files are written with GDCM and byte by byte (tests/io).
+find_package(GDCM REQUIRED)
+unveil_add_test(unveil_screening_dicos_tests SOURCES screening_dicos_test.cpp
+  LIBS unveil_server_test_support gdcmMSFF ZLIB::ZLIB)
+target_compile_definitions(unveil_screening_dicos_tests PRIVATE UNVEIL_EXECUTABLE="$<TARGET_FILE:unveil>")
+add_dependencies(unveil_screening_dicos_tests unveil)

@@ -227,7 +227,8 @@ TEST(ProtocolDocumentServer, FrameHeaderExampleMatchesTheEncoder) {
   EXPECT_EQ(decodeFrameHeader(bytes), h);
 }
 
-// Section 6: the bag commands and the decision body parse with the server's parsers and write back the same.
+// Section 6: the bag commands (bag.next, bag.decide, bag.alarm) and the decision body parse with the server's
+// parsers and write back the same.
 TEST(ProtocolDocumentServer, ScreeningExamplesParse) {
   int bagCommands = 0;
   int decisions = 0;
@@ -237,7 +238,7 @@ TEST(ProtocolDocumentServer, ScreeningExamplesParse) {
     const ProtocolLimits limits;
     const json j = parseJsonLimited(e.text, limits);
     try {
-      if (j.contains("type") && (j["type"] == "bag.next" || j["type"] == "bag.decide")) {
+      if (j.contains("type") && (j["type"] == "bag.next" || j["type"] == "bag.decide" || j["type"] == "bag.alarm")) {
         const auto command = parseBagCommand(j);
         ASSERT_TRUE(command.has_value());
         EXPECT_EQ(parseBagCommand(toJson(*command)), command);
@@ -251,7 +252,7 @@ TEST(ProtocolDocumentServer, ScreeningExamplesParse) {
       ADD_FAILURE() << error.code() << " at " << error.field() << ": " << error.what() << "\n" << e.text;
     }
   }
-  EXPECT_EQ(bagCommands, 2);
+  EXPECT_EQ(bagCommands, 3);
   EXPECT_GE(decisions, 1);
 }
 

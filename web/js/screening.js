@@ -1,5 +1,6 @@
 // Screener mode (?mode=screener): the queue, the current bag and its timer, marks placed with shift + double-click
 // and drawn at their projected position, C to clear, S to mark suspect; the next bag opens by itself.
+import { AlarmPanel } from "./alarms.js";
 import { cameraFrame, projectToScreen } from "./vec3.js";
 
 const API_ROOT = "/api/v1";
@@ -37,6 +38,7 @@ export class ScreenerMode {
     byId("tip-continue").addEventListener("click", () => this.continueAfterTip());
     document.addEventListener("keydown", (event) => this.onKeyDown(event));
     setInterval(() => this.showTimer(), 1000);
+    this.alarms = new AlarmPanel(this); // the scanner's alarms on the bag (alarms.js)
     this.show();
   }
 
@@ -47,6 +49,7 @@ export class ScreenerMode {
 
   // Replies of the bag commands; returns whether the message was one.
   onMessage(message) {
+    if (this.alarms.onMessage(message)) return true;
     if (message.type === "bag") {
       this.onBag(message);
       return true;
@@ -80,6 +83,7 @@ export class ScreenerMode {
   onBag(message) {
     this.pendingId = 0;
     this.queues = message.queues;
+    this.alarms.setBag(message);
     if (!message.bag) {
       this.bag = null;
       this.volume = null;
@@ -103,6 +107,7 @@ export class ScreenerMode {
       return;
     }
     this.decisions++;
+    this.alarms.setBag(null);
     const verdict = message.decision.verdict;
     this.client.flash(`Bag ${message.decision.bag}: ${verdict}${verdict === "suspect" ? " (to level 2)" : ""}.`);
     this.bag = null;
@@ -137,12 +142,14 @@ export class ScreenerMode {
 
   decide(verdict) {
     if (!this.bag || this.pendingId || this.tip) return;
-    if (verdict === "suspect" && this.marks.length === 0) {
+    // Confirmed scanner alarms are marks of a suspect decision too.
+    const marks = [...this.marks, ...this.alarms.confirmedMarks()];
+    if (verdict === "suspect" && marks.length === 0) {
       this.client.flash("Place a mark first: shift + double-click on the threat.", 4000);
       return;
     }
     const fields = { verdict };
-    if (verdict === "suspect") fields.marks = this.marks.map((m) => (m.label ? { pointMm: m.pointMm, label: m.label } : { pointMm: m.pointMm }));
+    if (verdict === "suspect") fields.marks = marks.map((m) => (m.label ? { pointMm: m.pointMm, label: m.label } : { pointMm: m.pointMm }));
     this.pendingId = this.client.connection.send("bag.decide", fields) ?? 0;
   }
 
@@ -219,6 +226,7 @@ export class ScreenerMode {
       group.append(ring, text);
       this.svg.append(group);
     });
+    this.alarms.draw(this.svg);
   }
 
   showTimer() {
@@ -249,6 +257,7 @@ export class ScreenerMode {
       get decisions() { return mode.decisions; },
       get queues() { return mode.queues; },
       get tip() { return mode.tip ? { ...mode.tip } : null; },
+      get alarms() { return mode.alarms.inspection(); },
     };
   }
 }
