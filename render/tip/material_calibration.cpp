@@ -251,7 +251,7 @@ MaterialCalibration calibrationFor(const Volume& volume, const std::optional<Mat
                        " is outside what a " + voxelTypeName(volume.type()) + " volume can hold");
       }
     }
-    return MaterialCalibration("material-scale profile", profile->anchors, lo, hi);
+    return MaterialCalibration(std::string(kMaterialScaleSource), profile->anchors, lo, hi);
   }
   std::string whyNot;
   if (auto calibration = calibrationFromProvenance(volume, &whyNot)) return *calibration;

@@ -28,6 +28,8 @@ struct MaterialScale {
 };
 // Throws TipError naming the entry at fault.
 MaterialScale parseMaterialScale(std::string_view text);
+// The source of a calibration made from a profile (MaterialCalibration::source()).
+inline constexpr std::string_view kMaterialScaleSource = "material-scale profile";
 
 class MaterialCalibration {
  public:

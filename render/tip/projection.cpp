@@ -7,6 +7,7 @@
 #include <cmath>
 #include <cstdio>
 #include <exception>
+#include <limits>
 #include <thread>
 
 #include "render/pack/bag_packer.h"
@@ -328,6 +329,84 @@ Vec3f voxelCenter(Vec3i v, Vec3f spacing) {
           (static_cast<float>(v.z) + 0.5f) * spacing.z};
 }
 
+// The box's solid voxels (coverage >= 1/2) as blocks for scoring marks, their count, and the one nearest their
+// centroid (Projection::solidBlocks, anchorMm).
+void keepSolidVoxels(Projection& p) {
+  const Vec3i n = p.sizeVoxels;
+  const Vec3f s = p.bagSpacingMm;
+  auto solidAt = [&](int x, int y, int z) {
+    return p.coverage[(static_cast<std::size_t>(z) * n.y + y) * n.x + x] >= 128;
+  };
+  auto centre = [&](int x, int y, int z) {
+    return Vec3f{(static_cast<float>(p.originVoxel.x + x) + 0.5f) * s.x, (static_cast<float>(p.originVoxel.y + y) + 0.5f) * s.y,
+                 (static_cast<float>(p.originVoxel.z + z) + 0.5f) * s.z};
+  };
+  double sx = 0, sy = 0, sz = 0;
+  p.solidVoxels = 0;
+  for (int z = 0; z < n.z; ++z)
+    for (int y = 0; y < n.y; ++y)
+      for (int x = 0; x < n.x; ++x) {
+        if (!solidAt(x, y, z)) continue;
+        ++p.solidVoxels;
+        const Vec3f c = centre(x, y, z);
+        sx += c.x, sy += c.y, sz += c.z;
+      }
+  p.solidBlocks.clear();
+  p.solidBlockVoxels = 1;
+  if (p.solidVoxels == 0) {
+    p.anchorMm = p.sphereCenterMm;
+    return;
+  }
+  const double count = static_cast<double>(p.solidVoxels);
+  const Vec3f centroid{static_cast<float>(sx / count), static_cast<float>(sy / count), static_cast<float>(sz / count)};
+  float nearest = std::numeric_limits<float>::max();
+  // The smallest block edge that keeps the blocks within the bound (an edge of 1 when the voxels themselves fit).
+  int k = 1;
+  if (p.solidVoxels > Projection::kMaxSolidBlocks) {
+    std::vector<std::uint8_t> occupied;
+    // A block holds at most k^3 solid voxels, so no edge below the cube root of their count over the bound does.
+    const double least = std::cbrt(static_cast<double>(p.solidVoxels) / static_cast<double>(Projection::kMaxSolidBlocks));
+    for (k = std::max(2, static_cast<int>(std::ceil(least)));; ++k) {
+      const Vec3i b{(n.x + k - 1) / k, (n.y + k - 1) / k, (n.z + k - 1) / k};
+      occupied.assign(static_cast<std::size_t>(b.x) * b.y * b.z, 0);
+      std::size_t blocks = 0;
+      for (int z = 0; z < n.z; ++z)
+        for (int y = 0; y < n.y; ++y)
+          for (int x = 0; x < n.x; ++x) {
+            if (!solidAt(x, y, z)) continue;
+            std::uint8_t& o = occupied[(static_cast<std::size_t>(z / k) * b.y + y / k) * b.x + x / k];
+            if (!o) o = 1, ++blocks;
+          }
+      if (blocks <= Projection::kMaxSolidBlocks) break;
+    }
+  }
+  p.solidBlockVoxels = k;
+  const Vec3i b{(n.x + k - 1) / k, (n.y + k - 1) / k, (n.z + k - 1) / k};
+  std::vector<std::int32_t> slot(k == 1 ? 0 : static_cast<std::size_t>(b.x) * b.y * b.z, -1);
+  p.solidBlocks.reserve(k == 1 ? static_cast<std::size_t>(p.solidVoxels) : 0);
+  for (int z = 0; z < n.z; ++z)
+    for (int y = 0; y < n.y; ++y)
+      for (int x = 0; x < n.x; ++x) {
+        if (!solidAt(x, y, z)) continue;
+        const Vec3f c = centre(x, y, z);
+        const float d = length(c - centroid);
+        if (d < nearest) nearest = d, p.anchorMm = c;
+        if (k == 1) {
+          p.solidBlocks.push_back({c, c});
+          continue;
+        }
+        std::int32_t& at = slot[(static_cast<std::size_t>(z / k) * b.y + y / k) * b.x + x / k];
+        if (at < 0) {
+          at = static_cast<std::int32_t>(p.solidBlocks.size());
+          p.solidBlocks.push_back({c, c});
+        } else {
+          Projection::SolidBlock& block = p.solidBlocks[static_cast<std::size_t>(at)];
+          block.minMm = minVec(block.minMm, c);
+          block.maxMm = maxVec(block.maxMm, c);
+        }
+      }
+}
+
 // The raster translated by t, clipped to the grid, as a Projection.
 Projection makeProjection(const Volume& bag, const MaterialCalibration& calibration, const ThreatModel& threat,
                           const Orientation& o, Vec3i t, const Score& s, const ProjectionOptions& options) {
@@ -358,6 +437,12 @@ Projection makeProjection(const Volume& bag, const MaterialCalibration& calibrat
   p.pose.centerMm = o.pose.centerMm + shift;
   p.sphereCenterMm = o.raster.sphereCenterMm + shift;
   p.sphereRadiusMm = o.raster.sphereRadiusMm;
+  for (int corner = 0; corner < 8; ++corner) {
+    const Vec3f lo = threat.boundsMinMm, hi = threat.boundsMaxMm;
+    p.outlineMm[static_cast<std::size_t>(corner)] =
+        p.pose.toWorld({(corner & 1) ? hi.x : lo.x, (corner & 2) ? hi.y : lo.y, (corner & 4) ? hi.z : lo.z});
+  }
+  keepSolidVoxels(p);
   p.primary = threat.primary;
   p.primaryValue = calibration.value(threat.primary);
   p.calibrationSource = calibration.source();
@@ -514,8 +599,33 @@ Projection projectThreatAt(const Volume& bag, const MaterialCalibration& calibra
   return p;
 }
 
+float distanceToThreat(const Projection& projection, Vec3f pointMm) {
+  float nearest = std::numeric_limits<float>::infinity();
+  for (const Projection::SolidBlock& b : projection.solidBlocks) {
+    const Vec3f d = pointMm - minVec(maxVec(pointMm, b.minMm), b.maxMm);
+    nearest = std::min(nearest, dot(d, d));
+  }
+  return std::sqrt(nearest);
+}
+
 bool isHit(const Projection& projection, Vec3f markMm) {
-  return length(markMm - projection.sphereCenterMm) <= projection.sphereRadiusMm + Projection::kHitMarginMm;
+  return distanceToThreat(projection, markMm) <= Projection::kHitMarginMm;
+}
+
+std::string projectionDigest(const Projection& p) {
+  std::uint64_t h = 1469598103934665603ull;
+  auto mix = [&](const void* data, std::size_t bytes) {
+    const auto* b = static_cast<const unsigned char*>(data);
+    for (std::size_t i = 0; i < bytes; ++i) h = (h ^ b[i]) * 1099511628211ull;
+  };
+  const std::int32_t box[6] = {p.originVoxel.x, p.originVoxel.y, p.originVoxel.z,
+                               p.sizeVoxels.x,  p.sizeVoxels.y,  p.sizeVoxels.z};
+  mix(box, sizeof box);
+  mix(p.values.data(), p.values.size() * sizeof(float));
+  mix(p.coverage.data(), p.coverage.size());
+  char text[17];
+  std::snprintf(text, sizeof text, "%016llx", static_cast<unsigned long long>(h));
+  return text;
 }
 
 }  // namespace unveil

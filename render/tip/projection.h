@@ -2,6 +2,7 @@
 // contents, partly hidden behind items of its own density from the view), without touching the bag itself.
 #pragma once
 
+#include <array>
 #include <cstdint>
 #include <optional>
 #include <string>
@@ -49,8 +50,18 @@ struct ProjectionOptions {
 // A threat placed in a bag: a small box of threat values and coverage aligned with the bag's grid, where it goes,
 // and what the placement measured. The bag is not modified; compositeThreat (tip_composite.h) applies it.
 struct Projection {
-  // A mark within the bounding sphere grown by this much counts as a hit.
+  // A mark within this distance of the threat's own solid voxels (their centres) counts as a hit.
   static constexpr float kHitMarginMm = 20.f;
+  // At most this many solid blocks are kept for scoring (24 bytes each: 384 KiB at most per projection).
+  static constexpr std::size_t kMaxSolidBlocks = 16384;
+
+  // The threat's solid voxels (coverage at least 1/2), kept for scoring marks: grouped in cubes of
+  // solidBlockVoxels^3 grid voxels, each cube that holds any kept as the box of their centres (bag mm). The edge is
+  // 1 (every voxel its own block: distances exact) while the threat has at most kMaxSolidBlocks solid voxels, else
+  // the smallest edge that brings the blocks under that; a distance is then short by at most a block's diagonal.
+  struct SolidBlock {
+    Vec3f minMm, maxMm;
+  };
 
   std::string threatName;
   // The bag it was made for (compositing checks them).
@@ -65,9 +76,18 @@ struct Projection {
   std::vector<std::uint8_t> coverage;
 
   ThreatPose pose;
-  // World bounding sphere of the threat's solid voxels (mm): for scoring marks and for opening the lens on it.
+  // World bounding sphere of every voxel the threat touches (mm): what the lens must take in to show all of it.
   Vec3f sphereCenterMm;
   float sphereRadiusMm = 0.f;
+  std::vector<SolidBlock> solidBlocks;
+  int solidBlockVoxels = 1;
+  std::uint64_t solidVoxels = 0;
+  // A point on the threat (bag mm): the centre of its solid voxel nearest the centroid of them all, where the lens
+  // opens on it (a sphere's centre may lie in air: a shuriken's hole, between a pistol's grip and barrel).
+  Vec3f anchorMm;
+  // The threat's box, its model's bounds under the pose, as 8 corners (bag mm): corner i lies at the bounds' low
+  // or high end along the pose's x, y and z axes as bits 0, 1 and 2 of i say; edges join corners one bit apart.
+  std::array<Vec3f, 8> outlineMm{};
 
   Material primary = Material::kSteel;
   float primaryValue = 0.f;  // in the bag's scale
@@ -98,8 +118,16 @@ Projection projectThreat(const Volume& bag, const MaterialCalibration& calibrati
 Projection projectThreatAt(const Volume& bag, const MaterialCalibration& calibration, const ThreatModel& threat,
                            const ThreatPose& pose);
 
-// True when the mark lies within the threat's bounding sphere grown by kHitMarginMm.
+// Distance (mm) from a point to the nearest centre of the threat's solid voxels, through its solid blocks (exact
+// while solidBlockVoxels is 1; 0 inside a block's box); infinity for a threat without solid voxels.
+float distanceToThreat(const Projection& projection, Vec3f pointMm);
+
+// True when the mark lies within Projection::kHitMarginMm of the threat's solid voxels (distanceToThreat).
 bool isHit(const Projection& projection, Vec3f markMm);
+
+// 16 hex digits (FNV-1a, 64 bits) over the box's place, size, values and coverage: two projections with the same
+// digest composite the same voxels (a replay checks the threat it projected again against the recorded one).
+std::string projectionDigest(const Projection& projection);
 
 // A packed bag's suitcase inside (its recorded outer box less the wall), or nullopt.
 bool packedSuitcaseInterior(const Volume& bag, Vec3f& minMm, Vec3f& maxMm);

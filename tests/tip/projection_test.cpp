@@ -1,12 +1,15 @@
 // Placement: a projected threat lies inside the suitcase, overlaps no solid item, touches the contents, prefers the
 // far side of an item of its own density from the viewer, is the same for the same seed, never changes the bag,
-// and is refused where there is no room.
+// scores a mark by its distance to the threat's own voxels, and is refused where there is no room.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
+#include <cstdint>
 #include <optional>
 #include <string>
 #include <utility>
+#include <vector>
 
 #include "render/pack/bag_packer.h"
 #include "render/tip/projection.h"
@@ -126,13 +129,120 @@ TEST(Projection, AFullBagIsRefused) {
   EXPECT_THROW(projectThreat(tiny, calibrationOf(tiny), *findThreat("bottle"), 1), TipError);
 }
 
-TEST(Projection, HitsCountWithinTheSphereAndTwentyMillimetres) {
-  const Volume bag = test::shelfBag(80, 2.f, false);
-  const Projection p = projectThreat(bag, calibrationOf(bag), *findThreat("shuriken"), 2);
-  const Vec3f c = p.sphereCenterMm;
-  EXPECT_TRUE(isHit(p, c));
-  EXPECT_TRUE(isHit(p, c + Vec3f{p.sphereRadiusMm + 19.f, 0, 0}));
-  EXPECT_FALSE(isHit(p, c + Vec3f{0, 0, p.sphereRadiusMm + 21.f}));
+// Centres of the projection's solid voxels (coverage >= 1/2), bag mm: what a hit is measured against.
+std::vector<Vec3f> solidCentres(const Projection& p) {
+  std::vector<Vec3f> out;
+  const Vec3f s = p.bagSpacingMm;
+  for (int z = 0; z < p.sizeVoxels.z; ++z)
+    for (int y = 0; y < p.sizeVoxels.y; ++y)
+      for (int x = 0; x < p.sizeVoxels.x; ++x) {
+        if (p.coverage[(static_cast<std::size_t>(z) * p.sizeVoxels.y + y) * p.sizeVoxels.x + x] < 128) continue;
+        out.push_back({(static_cast<float>(p.originVoxel.x + x) + 0.5f) * s.x, (static_cast<float>(p.originVoxel.y + y) + 0.5f) * s.y,
+                       (static_cast<float>(p.originVoxel.z + z) + 0.5f) * s.z});
+      }
+  return out;
+}
+
+float nearestOf(const std::vector<Vec3f>& points, Vec3f q) {
+  float best = 1e30f;
+  for (const Vec3f& v : points) best = std::min(best, length(v - q));
+  return best;
+}
+
+// Deterministic points in the threat's bounding sphere grown by the margin.
+std::vector<Vec3f> pointsAround(const Projection& p, int count) {
+  std::vector<Vec3f> out;
+  std::uint32_t state = 12345u;
+  auto next = [&] {
+    state = state * 1664525u + 1013904223u;
+    return static_cast<float>(state >> 8) / 16777216.f * 2.f - 1.f;
+  };
+  const float r = p.sphereRadiusMm + Projection::kHitMarginMm + 10.f;
+  while (static_cast<int>(out.size()) < count) {
+    const Vec3f d{next(), next(), next()};
+    if (dot(d, d) <= 1.f) out.push_back(p.sphereCenterMm + d * r);
+  }
+  return out;
+}
+
+TEST(Projection, AHitIsAMarkWithinTwentyMillimetresOfTheThreatsOwnVoxels) {
+  Volume bag = test::shelfBag(128, 3.f, false);
+  bag.provenance.metadata.push_back({std::string(kPackSuitcaseKey), "[2, 2, 2] - [382, 382, 382] mm, wall 3 mm"});
+  const Projection p = projectThreat(bag, calibrationOf(bag), *findThreat("kitchen-knife"), 7);
+  const std::vector<Vec3f> solid = solidCentres(p);
+  ASSERT_FALSE(solid.empty());
+  EXPECT_EQ(p.solidVoxels, solid.size());
+  // Few enough voxels to keep each: distances are exact.
+  ASSERT_EQ(p.solidBlockVoxels, 1);
+  EXPECT_EQ(p.solidBlocks.size(), solid.size());
+  // The anchor is one of the knife's voxels.
+  EXPECT_LT(nearestOf(solid, p.anchorMm), 1e-3f);
+  // 120 mm across the blade's flat side from the knife's middle: inside its bounding sphere, 100 mm or more from
+  // every voxel of it. A miss now (it was a hit with the sphere plus 20 mm).
+  const Vec3f across = p.anchorMm + p.pose.axisY * 120.f;
+  ASSERT_LT(length(across - p.sphereCenterMm), p.sphereRadiusMm) << "the test point should lie in the sphere";
+  EXPECT_GE(nearestOf(solid, across), 100.f);
+  EXPECT_NEAR(distanceToThreat(p, across), nearestOf(solid, across), 1e-3f);
+  EXPECT_FALSE(isHit(p, across));
+  // 15 mm from a voxel of the blade's tip end (the farthest along the knife): a hit.
+  Vec3f tip = solid.front();
+  for (const Vec3f& v : solid) {
+    if (dot(v - p.pose.centerMm, p.pose.axisX) > dot(tip - p.pose.centerMm, p.pose.axisX)) tip = v;
+  }
+  EXPECT_TRUE(isHit(p, tip + p.pose.axisY * 15.f));
+  EXPECT_TRUE(isHit(p, tip));
+  // Everywhere around it: a hit exactly where the nearest voxel is within 20 mm.
+  int hits = 0, misses = 0;
+  for (const Vec3f& q : pointsAround(p, 400)) {
+    const float d = nearestOf(solid, q);
+    if (std::fabs(d - Projection::kHitMarginMm) < 1e-2f) continue;  // rounding at the margin itself
+    EXPECT_EQ(isHit(p, q), d <= Projection::kHitMarginMm) << "at " << d << " mm";
+    (d <= Projection::kHitMarginMm ? hits : misses) += 1;
+  }
+  EXPECT_GT(hits, 0);
+  EXPECT_GT(misses, 0);
+  // The outline's corners are the model's box under the pose: the long side 328 mm along the pose's x axis.
+  EXPECT_NEAR(length(p.outlineMm[1] - p.outlineMm[0]), findThreat("kitchen-knife")->sizeMm().x, 1e-2f);
+  EXPECT_NEAR(dot(normalize(p.outlineMm[1] - p.outlineMm[0]), p.pose.axisX), 1.f, 1e-4f);
+}
+
+TEST(Projection, AThreatOfManyVoxelsKeepsBoundedBlocksThatMissNoHit) {
+  // A filled bottle at 1.5 mm voxels: far more solid voxels than blocks kept.
+  Volume bag = test::shelfBag(240, 1.5f, false);
+  ThreatPose pose = uniformRotation(0.3f, 0.6f, 0.1f);
+  pose.centerMm = {180, 180, 200};
+  const Projection p = projectThreatAt(bag, calibrationOf(bag), *findThreat("bottle"), pose);
+  const std::vector<Vec3f> solid = solidCentres(p);
+  ASSERT_GT(solid.size(), Projection::kMaxSolidBlocks);
+  EXPECT_LE(p.solidBlocks.size(), Projection::kMaxSolidBlocks);
+  ASSERT_GT(p.solidBlockVoxels, 1);
+  const float diagonalMm = std::sqrt(3.f) * static_cast<float>(p.solidBlockVoxels) * 1.5f;
+  for (const Vec3f& q : pointsAround(p, 300)) {
+    const float d = nearestOf(solid, q);
+    const float measured = distanceToThreat(p, q);
+    // Never farther than the voxels are; short of them by at most a block's diagonal.
+    EXPECT_LE(measured, d + 1e-3f);
+    EXPECT_GE(measured, d - diagonalMm);
+    if (d <= Projection::kHitMarginMm) {
+      EXPECT_TRUE(isHit(p, q)) << "at " << d << " mm";
+    } else if (d > Projection::kHitMarginMm + diagonalMm) {
+      EXPECT_FALSE(isHit(p, q)) << "at " << d << " mm";
+    }
+  }
+}
+
+TEST(Projection, TheDigestFollowsTheCompositedVoxels) {
+  const Volume bag = test::shelfBag(110, 3.f, true);
+  const MaterialCalibration c = calibrationOf(bag);
+  const Projection a = projectThreat(bag, c, *findThreat("ceramic-knife"), 5);
+  EXPECT_EQ(projectionDigest(a), projectionDigest(projectThreat(bag, c, *findThreat("ceramic-knife"), 5)));
+  EXPECT_EQ(projectionDigest(a).size(), 16u);
+  Projection changed = a;
+  changed.coverage[changed.coverage.size() / 2] ^= 1;
+  EXPECT_NE(projectionDigest(changed), projectionDigest(a));
+  changed = a;
+  changed.originVoxel.x += 1;
+  EXPECT_NE(projectionDigest(changed), projectionDigest(a));
 }
 
 TEST(Projection, ThreatValuesAreTheBagsOwnForEachMaterial) {

@@ -74,6 +74,10 @@ TEST(TipCommand, ProjectPrintsTheProjectionAndWritesTheComposite) {
   EXPECT_EQ(j["seed"], 3);
   EXPECT_EQ(j["primaryMaterial"], "ceramic");
   EXPECT_GT(j["sphere"]["radiusMm"].get<float>(), 50.f);
+  EXPECT_EQ(j["anchorMm"].size(), 3u);
+  EXPECT_GT(j["solid"]["voxels"].get<int>(), 0);
+  EXPECT_EQ(j["solid"]["hitMarginMm"], 20.0);
+  EXPECT_EQ(j["digest"].get<std::string>().size(), 16u);
   const Volume composite = loadVolume(out);
   EXPECT_NE(test::volumeHash(composite), test::volumeHash(bag));
   EXPECT_NE(composite.provenance.metadataValue("unveil_tip_threat"), nullptr);
