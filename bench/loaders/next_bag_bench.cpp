@@ -3,12 +3,15 @@
 // backend and rendered once at the session's default view, each step timed.
 // Usage: unveil_next_bag_bench [--decoder PATH] [--bags N] [--edge N] [--folder DIR] [--backend cpu|cuda]
 //                              [--width W] [--height H] [--threads N] [--in-process]
-//   --bags N      scans, each loaded once (default 12); p50 and p99 are over them
-//   --edge N      each scan's edge in voxels (default 512: 512^3 uint8, 128 MiB, as bench/loadgen/run_screening.sh)
-//   --folder DIR  where the scans are written (default /tmp/unveil-next-bag-bench; kept between runs)
-//   --backend     cpu (default) or cuda
-//   --threads N   the CPU backend's render threads and the table builders' (default: the machine's cores)
-//   --in-process  decode in this process (loadVolume) instead of the child
+//   --decoder PATH  the unveil executable that decodes (default: the build's, else the `unveil` beside this
+//                   program, as in a GPU bundle)
+//   --bags N        scans, each loaded once (default 12); p50 and p99 are over them
+//   --edge N        each scan's edge in voxels (default 512: 512^3 uint8, 128 MiB, as bench/loadgen/run_screening.sh)
+//   --folder DIR    where the scans are written (default /tmp/unveil-next-bag-bench; kept between runs)
+//   --backend NAME  cpu (default) or cuda
+//   --width W, --height H  the first frame's size (default 640x480, as the screening load script's)
+//   --threads N     the CPU backend's render threads (default: the machine's cores)
+//   --in-process    decode in this process (loadVolume) instead of the child
 // The scans are boxes of random density in air, as the screening load script's inbox; they are written once and
 // read from the page cache after (the server decodes a bag at intake, so a claim finds it cached too).
 #include <algorithm>
@@ -108,6 +111,11 @@ int main(int argc, char** argv) {
                    "[--backend cpu|cuda] [--width W] [--height H] [--threads N] [--in-process]\n");
       return 2;
     }
+  }
+  if (!fs::exists(decoder)) {
+    std::error_code error;
+    const fs::path beside = fs::read_symlink("/proc/self/exe", error).parent_path() / "unveil";
+    if (!error && fs::exists(beside)) decoder = beside;
   }
   fs::create_directories(folder);
   std::vector<fs::path> files;

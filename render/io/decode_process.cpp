@@ -746,7 +746,8 @@ int runDecodeChild(const DecodeChildRequest& request) {
   LoadOptions options = request.options;
   options.allocateVoxels = [&](std::uint64_t bytes) {
     if (inFile != nullptr || ::ftruncate(voxels, static_cast<off_t>(bytes)) != 0) return VoxelStorage(bytes);
-    void* at = ::mmap(nullptr, bytes, PROT_READ | PROT_WRITE, MAP_SHARED, voxels, 0);
+    // Populated at once: every page is written anyway, and one call costs less than a fault per page.
+    void* at = ::mmap(nullptr, bytes, PROT_READ | PROT_WRITE, MAP_SHARED | MAP_POPULATE, voxels, 0);
     if (at == MAP_FAILED) {
       (void)!::ftruncate(voxels, 0);
       return VoxelStorage(bytes);

@@ -12,6 +12,7 @@
 #include "render/volume/normal_volume.h"
 #include "render/volume/recent_values.h"
 #include "render/volume/skip_grid.h"
+#include "render/volume/table_memory.h"
 #include "render/volume/volume.h"
 
 namespace unveil {
@@ -27,6 +28,13 @@ struct LoadedVolume {
   LoadedVolume(std::string volumeId, Volume v) : id(std::move(volumeId)), volume(std::move(v)) {
     ranges = computeBrickRanges(volume);
   }
+  // The CPU's tables' memory goes to the next volume's (render/volume/table_memory.h).
+  ~LoadedVolume() {
+    giveBackTableMemory(std::move(cells_.levels));
+    giveBackTableMemory(std::move(normals_));
+  }
+  LoadedVolume(const LoadedVolume&) = delete;
+  LoadedVolume& operator=(const LoadedVolume&) = delete;
   std::string id;
   Volume volume;
   BrickRanges ranges;
@@ -45,7 +53,8 @@ struct LoadedVolume {
   static constexpr std::size_t kClearDistanceCacheSize = 3;
   std::shared_ptr<const std::vector<std::uint8_t>> clearDistances(int clearLevel) const {
     const CellMaxima& cells = cellMaxima();
-    return distances_.get(clearLevel, [&] { return clearCellDistances(cells, clearLevel); });
+    const auto table = distances_.get(clearLevel, [&] { return SpareOnRelease{clearCellDistances(cells, clearLevel)}; });
+    return {table, &table->bytes};
   }
   // Unit normals, where the CPU shades with precomputed normals: four bytes per voxel.
   const std::vector<PackedNormal>& unitNormals() const {
@@ -54,9 +63,18 @@ struct LoadedVolume {
   }
 
  private:
+  // A distance table whose memory goes to the next table once no frame holds it.
+  struct SpareOnRelease {
+    std::vector<std::uint8_t> bytes;
+    SpareOnRelease(std::vector<std::uint8_t> table) : bytes(std::move(table)) {}
+    SpareOnRelease(const SpareOnRelease&) = delete;
+    SpareOnRelease& operator=(const SpareOnRelease&) = delete;
+    SpareOnRelease(SpareOnRelease&&) = default;
+    ~SpareOnRelease() { giveBackTableMemory(std::move(bytes)); }
+  };
   mutable std::once_flag cellsOnce_;
   mutable CellMaxima cells_;
-  mutable RecentValues<int, std::vector<std::uint8_t>> distances_{kClearDistanceCacheSize};
+  mutable RecentValues<int, SpareOnRelease> distances_{kClearDistanceCacheSize};
   mutable std::once_flag normalsOnce_;
   mutable std::vector<PackedNormal> normals_;
 };

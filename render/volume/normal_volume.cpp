@@ -6,6 +6,7 @@
 
 #include "render/core/vec_math.h"
 #include "render/volume/parallel_ranges.h"
+#include "render/volume/table_memory.h"
 
 namespace unveil {
 
@@ -76,7 +77,7 @@ void unitNormalsTyped(const Volume& volume, std::vector<PackedNormal>& normals, 
 
 // The gradient of the normalised values, (raw difference) / (value range * spacing) per axis, as a direction.
 std::vector<PackedNormal> computeUnitNormals(const Volume& volume, int threads) {
-  std::vector<PackedNormal> normals(static_cast<std::size_t>(volume.voxelCount()));
+  std::vector<PackedNormal> normals = takeTableMemory<PackedNormal>(static_cast<std::size_t>(volume.voxelCount()));
   switch (volume.type()) {
     case VoxelType::kUint8: unitNormalsTyped<std::uint8_t>(volume, normals, threads); break;
     case VoxelType::kUint16: unitNormalsTyped<std::uint16_t>(volume, normals, threads); break;

@@ -8,32 +8,16 @@
 #include <stdexcept>
 #include <type_traits>
 
+#include "render/volume/block_loops.h"
 #include "render/volume/parallel_ranges.h"
+#include "render/volume/table_memory.h"
 
 namespace unveil {
 
 namespace {
 // Elements per inner loop of constant length: GCC vectorises such loops at -O2, where it leaves loops of unknown
 // length scalar.
-constexpr std::size_t kBlock = 64;
-
-// acc[i] = min(acc[i], v[i]) over n elements; min and max as std::min and std::max take them (a NaN in v is
-// passed over, as the scans of one voxel at a time always did).
-template <typename T>
-void minInto(T* __restrict acc, const T* __restrict v, std::size_t n) {
-  std::size_t i = 0;
-  for (; i + kBlock <= n; i += kBlock)
-    for (std::size_t k = 0; k < kBlock; ++k) acc[i + k] = std::min(acc[i + k], v[i + k]);
-  for (; i < n; ++i) acc[i] = std::min(acc[i], v[i]);
-}
-
-template <typename T>
-void maxInto(T* __restrict acc, const T* __restrict v, std::size_t n) {
-  std::size_t i = 0;
-  for (; i + kBlock <= n; i += kBlock)
-    for (std::size_t k = 0; k < kBlock; ++k) acc[i + k] = std::max(acc[i + k], v[i + k]);
-  for (; i < n; ++i) acc[i] = std::max(acc[i], v[i]);
-}
+constexpr std::size_t kBlock = kBlockElements;
 
 template <typename T>
 constexpr T lowestOf() {
@@ -338,10 +322,15 @@ void chamferPass(std::vector<std::uint8_t>& d, Vec3i dims, bool forward, int thr
         const int yPrev = forward ? y - 1 : y + 1;
         if (yPrev >= 0 && yPrev < ny) minInto(best, rowMin + static_cast<std::size_t>(yPrev) * nx, static_cast<std::size_t>(nx));
         minWithNextStep(row, best, static_cast<std::size_t>(nx));
+        // The cell before in the row, carried in a register rather than read back from the row just written.
         if (forward) {
-          for (int x = 1; x < nx; ++x) row[x] = static_cast<std::uint8_t>(std::min<int>(row[x], row[x - 1] + 1));
+          for (int x = 1, last = row[0]; x < nx; ++x) {
+            row[x] = static_cast<std::uint8_t>(last = std::min<int>(row[x], last + 1));
+          }
         } else {
-          for (int x = nx - 2; x >= 0; --x) row[x] = static_cast<std::uint8_t>(std::min<int>(row[x], row[x + 1] + 1));
+          for (int x = nx - 2, last = row[nx - 1]; x >= 0; --x) {
+            row[x] = static_cast<std::uint8_t>(last = std::min<int>(row[x], last + 1));
+          }
         }
         minOfThree(row, nx, rowMin + static_cast<std::size_t>(y) * nx);
         if ((yi + 1) % kRowsPerSignal == 0 || yi + 1 == ny) {
@@ -355,7 +344,7 @@ void chamferPass(std::vector<std::uint8_t>& d, Vec3i dims, bool forward, int thr
 }  // namespace
 
 std::vector<std::uint8_t> clearCellDistances(const CellMaxima& cells, int clearLevel, int threads) {
-  std::vector<std::uint8_t> d(cells.levels.size());
+  std::vector<std::uint8_t> d = takeTableMemory<std::uint8_t>(cells.levels.size());
   if (d.empty()) return d;
   const std::uint8_t* levels = cells.levels.data();
   forEachRange(static_cast<std::int64_t>(d.size()), passThreads(threads, cells.dims.z),
@@ -377,7 +366,7 @@ std::vector<std::uint8_t> clearCellDistances(const CellMaxima& cells, int clearL
 CellMaxima computeCellMaxima(const Volume& volume, int threads) {
   CellMaxima cells;
   cells.dims = volume.dims();
-  cells.levels.resize(static_cast<std::size_t>(cells.dims.x) * cells.dims.y * cells.dims.z);
+  cells.levels = takeTableMemory<std::uint8_t>(static_cast<std::size_t>(cells.dims.x) * cells.dims.y * cells.dims.z);
   if (cells.levels.empty()) return cells;
   switch (volume.type()) {
     case VoxelType::kUint8: cellMaximaTyped<std::uint8_t>(volume, cells, threads); break;

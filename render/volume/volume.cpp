@@ -206,12 +206,25 @@ void scanRange(const T* v, std::uint64_t n, float& lo, float& hi) {
   forEachRange(static_cast<std::int64_t>(n), parts, [&](int part, std::int64_t begin, std::int64_t end) {
     if (begin >= end) return;
     if constexpr (std::is_integral_v<T>) {
-      T mn = v[begin], mx = v[begin];
-      for (std::int64_t i = begin; i < end; ++i) {
-        mn = std::min(mn, v[i]);
-        mx = std::max(mx, v[i]);
+      // Per lane of a block (vectorised), then over the lanes.
+      constexpr std::size_t kBlockElements = 64;
+      T mn[kBlockElements], mx[kBlockElements];
+      std::fill(mn, mn + kBlockElements, v[begin]);
+      std::fill(mx, mx + kBlockElements, v[begin]);
+      std::int64_t i = begin;
+      for (; i + static_cast<std::int64_t>(kBlockElements) <= end; i += kBlockElements) {
+        for (std::size_t k = 0; k < kBlockElements; ++k) {
+          const T x = v[i + static_cast<std::int64_t>(k)];
+          mn[k] = std::min(mn[k], x);
+          mx[k] = std::max(mx[k], x);
+        }
       }
-      found[static_cast<std::size_t>(part)] = {static_cast<float>(mn), static_cast<float>(mx)};
+      for (; i < end; ++i) {
+        mn[0] = std::min(mn[0], v[i]);
+        mx[0] = std::max(mx[0], v[i]);
+      }
+      found[static_cast<std::size_t>(part)] = {static_cast<float>(*std::min_element(mn, mn + kBlockElements)),
+                                               static_cast<float>(*std::max_element(mx, mx + kBlockElements))};
     } else {
       float mn = std::numeric_limits<float>::infinity(), mx = -std::numeric_limits<float>::infinity();
       for (std::int64_t i = begin; i < end; ++i) {
@@ -287,7 +300,16 @@ std::vector<std::uint64_t> histogramTyped(const Volume& volume, std::size_t binC
   std::vector<std::vector<std::uint64_t>> counts(static_cast<std::size_t>(parts));
   forEachRange(static_cast<std::int64_t>(n), parts, [&](int part, std::int64_t begin, std::int64_t end) {
     std::vector<std::uint64_t> lanes(binCount * kHistogramLanes, 0);
-    if constexpr (std::is_integral_v<T>) {
+    if constexpr (std::is_same_v<T, std::uint8_t>) {
+      // Bytes: each raw value counted, its bin looked up once at the end.
+      std::vector<std::uint64_t> raw(256 * kHistogramLanes, 0);
+      std::int64_t i = begin;
+      for (; i + kHistogramLanes <= end; i += kHistogramLanes) {
+        for (int lane = 0; lane < kHistogramLanes; ++lane) ++raw[lane * 256 + data[i + lane]];
+      }
+      for (; i < end; ++i) ++raw[data[i]];
+      for (std::size_t r = 0; r < raw.size(); ++r) lanes[binOf[r % 256]] += raw[r];
+    } else if constexpr (std::is_integral_v<T>) {
       std::int64_t i = begin;
       for (; i + kHistogramLanes <= end; i += kHistogramLanes) {
         for (int lane = 0; lane < kHistogramLanes; ++lane) ++lanes[lane * binCount + binOf[data[i + lane]]];

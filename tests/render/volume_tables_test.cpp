@@ -1,6 +1,6 @@
 // The tables derived once per volume, built among threads: every thread count gives the one-thread tables, and the
-// brick ranges, value range and histogram are those of a scan of one voxel at a time; voxel storage of its own
-// and handed over.
+// brick ranges, value range and histogram are those of a scan of one voxel at a time; tables built in the memory
+// of a volume that is gone; voxel storage of its own and handed over.
 #include <gtest/gtest.h>
 
 #include <algorithm>
@@ -9,8 +9,10 @@
 #include <limits>
 #include <random>
 
+#include "render/volume/loaded_volume.h"
 #include "render/volume/normal_volume.h"
 #include "render/volume/skip_grid.h"
+#include "render/volume/table_memory.h"
 #include "render/volume/volume.h"
 
 namespace unveil {
@@ -161,6 +163,44 @@ TEST(VolumeTables, HistogramCountsEveryFiniteVoxelInItsBin) {
       EXPECT_EQ(volumeHistogram(v, binCount), expected) << binCount << " bins";
     }
   }
+}
+
+TEST(TableMemory, TablesBuiltInTheMemoryOfAVolumeThatIsGoneAreTheFreshOnes) {
+  releaseSpareTables<std::uint8_t>();
+  releaseSpareTables<PackedNormal>();
+  ASSERT_EQ(spareTableBytes(), 0u);
+  // Tables large enough to be kept (kMinSpareTableBytes), of two volumes of one size.
+  const Vec3i dims{256, 256, 256};
+  // Bytes of a simple generator, runs of zeros among them (filled directly: 16 M voxels).
+  auto bytesVolume = [&](std::uint32_t seed) {
+    Volume v(VoxelType::kUint8, dims, Vec3f{1.f, 1.f, 1.f});
+    std::uint8_t* p = v.voxels<std::uint8_t>();
+    for (std::uint64_t i = 0; i < v.voxelCount(); ++i) {
+      seed = seed * 1664525u + 1013904223u;
+      p[i] = (seed >> 24) < 96 ? 0 : static_cast<std::uint8_t>(seed >> 16);
+    }
+    return v;
+  };
+  const Volume first = bytesVolume(21);
+  const Volume second = bytesVolume(22);
+  const int level = 100;
+  const CellMaxima cells = computeCellMaxima(second);
+  const std::vector<std::uint8_t> distances = clearCellDistances(cells, level);
+  const std::vector<PackedNormal> normals = computeUnitNormals(second);
+  ASSERT_EQ(spareTableBytes(), 0u);
+  {
+    LoadedVolume gone("first", first);
+    (void)gone.clearDistances(level);
+    (void)gone.unitNormals();
+  }
+  const std::size_t kept = spareTableBytes();
+  EXPECT_EQ(kept, cells.levels.size() * 2 + normals.size() * sizeof(PackedNormal)) << "the tables were not kept";
+  LoadedVolume next("second", second);
+  EXPECT_TRUE(next.cellMaxima().levels == cells.levels);
+  EXPECT_TRUE(*next.clearDistances(level) == distances);
+  ASSERT_EQ(next.unitNormals().size(), normals.size());
+  EXPECT_EQ(std::memcmp(next.unitNormals().data(), normals.data(), normals.size() * sizeof(PackedNormal)), 0);
+  EXPECT_EQ(spareTableBytes(), 0u) << "the next volume's tables took memory of their own";
 }
 
 int releases = 0;
