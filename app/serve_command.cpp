@@ -16,6 +16,7 @@
 #include "app/scenarios.h"
 #include "protocol/screening_vocabulary.h"
 #include "render/io/volume_loader.h"
+#include "render/tip/material_calibration.h"
 #include "screening/store_factory.h"
 #include "session/lens_path_service.h"
 #include "session/services.h"
@@ -101,6 +102,10 @@ Screening (README "Screening", docs/screening-store.md):
                        (default 2; 0: off), so that the next bag opens without waiting for its scan
   --tip-rate R         threat image projection: the share of level-1 assignments that get a threat (default 0, off)
   --tip-seed N         seed of those draws, for a drill that can be repeated (default 0: from the clock)
+  --material-scale PROFILE  the values of the threats' materials in scans that carry no calibration of their
+                       own (an operator's NRRD, raw, NIfTI...): air=V,organic=V,water=V,aluminium=V,steel=V
+                       in the scans' own units (docs/tip.md); without it such scans are screened without TIP.
+                       Packed bags and DICOM/DICOS CT (Hounsfield units) keep their own calibration
   --report-wait-s N    a scanner's Threat Detection Report that comes without its scan waits this long for it,
                        then is given up with a report.unmatched record (default 600)
   --upload-max-files N an upload of several files (a zip, or multipart/form-data) holds at most N entries
@@ -272,6 +277,14 @@ void readScreeningOptions(const CliArgs& args, server::ServerConfig& config) {
   screening.reportWaitMs =
       std::int64_t{1000} * args.getInt("--report-wait-s",
                                        static_cast<int>(session::ScreeningSettings::kDefaultReportWaitMs / 1000), 1, 86'400);
+  if (const auto profile = args.get("--material-scale")) {
+    try {
+      parseMaterialScale(*profile);
+    } catch (const TipError& e) {
+      throw UsageError(e.what());
+    }
+    screening.tipMaterialScale = *profile;
+  }
   screening.uploadArchive.maxFiles = static_cast<std::size_t>(
       args.getInt("--upload-max-files", static_cast<int>(UploadArchiveLimits::kDefaultMaxFiles), 1, 65'535));
   screening.uploadArchive.maxExpandedBytes =
@@ -358,7 +371,7 @@ int runServeCommand(int argc, char** argv) {
                         {"--render-deadline-s", 1}, {"--frame-deadline-s", 1}, {"--stuck-worker-s", 1},
                         {"--max-volume-memory", 1}, {"--decode-timeout-s", 1}, {"--decode-cpu-s", 1},
                         {"--decode-margin-mb", 1}, {"--state-dir", 1}, {"--store", 1}, {"--inbox", 1},
-                        {"--lease-s", 1}, {"--max-resident-bags", 1}, {"--prefetch-bags", 1}, {"--tip-rate", 1}, {"--tip-seed", 1},
+                        {"--lease-s", 1}, {"--max-resident-bags", 1}, {"--prefetch-bags", 1}, {"--tip-rate", 1}, {"--tip-seed", 1}, {"--material-scale", 1},
                         {"--report-wait-s", 1}, {"--upload-max-files", 1}, {"--upload-max-expanded-mb", 1},
                         {"--shutdown-grace-s", 1}},
                        {"--decode-in-process", "--allow-broken-audit"});

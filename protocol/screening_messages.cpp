@@ -455,11 +455,19 @@ QueueCountsMessage parseQueueCounts(const json& j, const std::string& path) {
 }
 
 json toJson(const ThreatResultMessage& r) {
+  const auto point = [](const std::array<double, 3>& p) { return json::array({p[0], p[1], p[2]}); };
+  json outline = json::array();
+  for (const auto& corner : r.outlineMm) outline.push_back(point(corner));
   return json{{"threat", r.threat},
               {"title", r.title},
               {"hit", r.hit},
-              {"centerMm", json::array({r.centerMm[0], r.centerMm[1], r.centerMm[2]})},
+              {"centerMm", point(r.centerMm)},
               {"radiusMm", r.radiusMm},
+              {"pointMm", point(r.pointMm)},
+              {"outlineMm", std::move(outline)},
+              {"nearestMark", nullable(r.nearestMark)},
+              {"nearestMarkMm", r.nearestMarkMm ? json(*r.nearestMarkMm) : json(nullptr)},
+              {"hitMarginMm", r.hitMarginMm},
               {"message", r.message}};
 }
 
@@ -471,6 +479,23 @@ ThreatResultMessage parseThreatResult(const json& j, const std::string& path) {
   r.hit = requireBool(j, path, "hit");
   r.centerMm = readNumbers<3>(require(j, path, "centerMm"), child(path, "centerMm"), kAnyNumber);
   r.radiusMm = readNumber(require(j, path, "radiusMm"), child(path, "radiusMm"), Range{0, kAnyNumber.hi});
+  r.pointMm = readNumbers<3>(require(j, path, "pointMm"), child(path, "pointMm"), kAnyNumber);
+  const json& outline = require(j, path, "outlineMm");
+  const std::string outlinePath = child(path, "outlineMm");
+  if (!outline.is_array() || outline.size() != r.outlineMm.size()) {
+    fail(ec::kInvalidField, outlinePath, "must be an array of 8 points");
+  }
+  for (std::size_t i = 0; i < r.outlineMm.size(); ++i) {
+    r.outlineMm[i] = readNumbers<3>(outline[i], element(outlinePath, i), kAnyNumber);
+  }
+  r.nearestMark = optionalInt64(j, path, "nearestMark");
+  if (const json* distance = given(j, "nearestMarkMm")) {
+    r.nearestMarkMm = readNumber(*distance, child(path, "nearestMarkMm"), Range{0, kAnyNumber.hi});
+  }
+  if (r.nearestMark.has_value() != r.nearestMarkMm.has_value()) {
+    fail(ec::kInvalidField, child(path, "nearestMark"), "and nearestMarkMm are both null or both given");
+  }
+  r.hitMarginMm = readNumber(require(j, path, "hitMarginMm"), child(path, "hitMarginMm"), Range{0, kAnyNumber.hi});
   r.message = requireText(j, path, "message");
   return r;
 }

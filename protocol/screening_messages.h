@@ -165,14 +165,25 @@ struct QueueCountsMessage {
   bool operator==(const QueueCountsMessage&) const = default;
 };
 
-// A projected threat (PROTOCOL.md 6.6), revealed when the screener decides the bag: where it was and whether a
-// mark hit it.
+// A projected threat (PROTOCOL.md 6.6), revealed when the screener decides the bag: what it was, where, and whether
+// a mark hit it; what the client needs to open the lens on it and draw its outline.
 struct ThreatResultMessage {
   std::string threat;  // the library's name
   std::string title;
   bool hit = false;
+  // The sphere holding every voxel it touches (bag mm).
   std::array<double, 3> centerMm{0, 0, 0};
   double radiusMm = 0;
+  // A point on the threat, where the lens opens on it.
+  std::array<double, 3> pointMm{0, 0, 0};
+  // Its box as 8 corners (bag mm): corner i at the low or high end of the threat's own x, y and z as bits 0, 1 and
+  // 2 of i say; the 12 edges join corners one bit apart.
+  std::array<std::array<double, 3>, 8> outlineMm{};
+  // The mark nearest the threat's own voxels (its index in the decision's marks) and that distance; null without
+  // marks.
+  std::optional<std::int64_t> nearestMark;
+  std::optional<double> nearestMarkMm;
+  double hitMarginMm = 0;  // a hit is a suspect verdict with a mark within this of the threat's voxels
   std::string message;
   bool operator==(const ThreatResultMessage&) const = default;
 };

@@ -73,10 +73,13 @@ class ScreeningStore {
 
   // --- Decisions
   // The holder's verdict: clear (no marks) or suspect (1 to kMaxMarksPerDecision marks). A level-1 suspect sends the
-  // bag to the level-2 queue; every other decision is final. Audit: bag.decided (with the marks).
+  // bag to the level-2 queue; every other decision is final. The time on the bag (durationMs) runs from the
+  // assignment to nowMs, or to `timeOnBagStoppedMs` when given (a bag with a projected threat: its scored decision;
+  // never before the assignment nor after nowMs). Audit: bag.decided (with the marks).
   virtual DecisionOutcome decide(BagId id, const Actor& actor, std::string_view leaseToken, Verdict verdict,
                                  const std::vector<Mark>& marks, TimeMs nowMs,
-                                 const std::optional<Viewing>& viewing = std::nullopt) = 0;
+                                 const std::optional<Viewing>& viewing = std::nullopt,
+                                 std::optional<TimeMs> timeOnBagStoppedMs = std::nullopt) = 0;
 
   // --- Supervisor queries
   virtual QueueCounts queueCounts() = 0;

@@ -699,7 +699,8 @@ int SqlScreeningStore::sweepExpiredLeases(TimeMs nowMs) {
 
 DecisionOutcome SqlScreeningStore::decide(BagId id, const Actor& actor, std::string_view leaseToken, Verdict verdict,
                                           const std::vector<Mark>& marks, TimeMs nowMs,
-                                          const std::optional<Viewing>& viewing) {
+                                          const std::optional<Viewing>& viewing,
+                                          std::optional<TimeMs> timeOnBagStoppedMs) {
   detail::checkActor(actor);
   detail::checkTime(nowMs, "time");
   detail::checkMarks(verdict, marks);
@@ -737,7 +738,7 @@ DecisionOutcome SqlScreeningStore::decide(BagId id, const Actor& actor, std::str
     d.verdict = verdict;
     d.assignedMs = bag.holder->assignedMs;
     d.decidedMs = nowMs;
-    d.durationMs = std::max<std::int64_t>(0, nowMs - d.assignedMs);
+    d.durationMs = std::max<std::int64_t>(0, std::min(nowMs, timeOnBagStoppedMs.value_or(nowMs)) - d.assignedMs);
     d.marks = marks;
     d.id = tx.query(
                  "INSERT INTO decisions (bag_id, level, user_name, role, verdict, assigned_ms, decided_ms, "

@@ -36,7 +36,8 @@ class SqlScreeningStore : public ScreeningStore {
 
   DecisionOutcome decide(BagId id, const Actor& actor, std::string_view leaseToken, Verdict verdict,
                          const std::vector<Mark>& marks, TimeMs nowMs,
-                         const std::optional<Viewing>& viewing = std::nullopt) override;
+                         const std::optional<Viewing>& viewing = std::nullopt,
+                         std::optional<TimeMs> timeOnBagStoppedMs = std::nullopt) override;
 
   QueueCounts queueCounts() override;
   std::vector<Holding> listHoldings() override;

@@ -239,6 +239,23 @@ json build() {
                             {"properties",
                              {{"seq", integer},
                               {"timeMs", integer},
+  // A decision scored on a projected threat (PROTOCOL.md 6.6): what the client needs to tell the screener, open the
+  // lens on the threat and draw its outline.
+  schemas["ThreatResult"] = {
+      {"type", "object"},
+      {"required", {"threat", "title", "hit", "centerMm", "radiusMm", "pointMm", "outlineMm", "hitMarginMm", "message"}},
+      {"properties",
+       {{"threat", text},
+        {"title", text},
+        {"hit", {{"type", "boolean"}}},
+        {"centerMm", vec3Schema()},
+        {"radiusMm", {{"type", "number"}, {"minimum", 0}}},
+        {"pointMm", vec3Schema()},
+        {"outlineMm", {{"type", "array"}, {"minItems", 8}, {"maxItems", 8}, {"items", vec3Schema()}}},
+        {"nearestMark", nullableInteger},
+        {"nearestMarkMm", {{"type", "number"}, {"minimum", 0}, {"nullable", true}}},
+        {"hitMarginMm", {{"type", "number"}}},
+        {"message", text}}}};
                               {"time", text},
                               {"user", text},
                               {"role", text},

@@ -834,9 +834,15 @@ json describeBagReplayFrame() {
 }
 
 json describeDecision() {
-  json responses{{"200", jsonOk("The decision and the bag after it",
+  json responses{{"200", jsonOk("The decision and the bag after it; on a bag with a projected threat, its score "
+                                "instead (tip, rescreen: the bag stays the caller's, its lease renewed to leaseExpiresMs)",
                                 {{"type", "object"},
-                                 {"properties", {{"decision", ref("Decision")}, {"bag", ref("Bag")}}}})},
+                                 {"properties",
+                                  {{"decision", ref("Decision")},
+                                   {"bag", ref("Bag")},
+                                   {"tip", ref("ThreatResult")},
+                                   {"rescreen", {{"type", "boolean"}}},
+                                   {"leaseExpiresMs", {{"type", "integer"}}}}}})},
                  {"400", errorResponse("Bad verdict or marks")},
                  {"404", errorResponse("Unknown bag")}};
   responses.update(kScreeningErrors);

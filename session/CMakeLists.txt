@@ -32,6 +32,7 @@ add_library(unveil_session STATIC
   screening_intake.cpp
   bag_residency.cpp
   screening_service.cpp
+  tip_score.cpp
   screening_replay.cpp
   bag_viewing.cpp
   screening_session.cpp)

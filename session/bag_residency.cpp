@@ -27,9 +27,17 @@ using nlohmann::json;
 using screening::BagId;
 using screening::TimeMs;
 
+namespace {
+
+json vecJson(Vec3f v) { return json::array({v.x, v.y, v.z}); }
+json vecJson(Vec3i v) { return json::array({v.x, v.y, v.z}); }
+
+}  // namespace
+
 BagResidency::BagResidency(const ScreeningSettings& settings, screening::ScreeningStore& store, Services& services,
                            fs::path inboxRoot)
     : settings_(settings), store_(store), services_(services), inboxRoot_(std::move(inboxRoot)) {
+  if (!settings_.tipMaterialScale.empty()) materialScale_ = parseMaterialScale(settings_.tipMaterialScale);
   tipRandom_.seed(settings_.tipSeed != 0 ? settings_.tipSeed
                                          : static_cast<std::uint32_t>(std::random_device{}() ^ screeningNowMs()));
 }
@@ -89,26 +97,54 @@ fs::path BagResidency::confinementFor(const screening::Bag& bag) const {
 }
 
 BagResidency::TipChoice BagResidency::settleTip(const screening::Claim& claim, const screening::Actor& actor) {
-  bool reload = false;
+  std::optional<std::string> removed;
+  bool rescreen = false;
   bool wanted = false;
   {
     std::lock_guard lock(tipMutex_);
     const auto it = tips_.find(claim.bag.id);
     // A threat stays only with the claim it was projected for, until the screener has been told.
-    if (it != tips_.end() && (!claim.resumed || it->second.user != actor.user || it->second.revealed)) {
+    const bool sameClaim = it != tips_.end() && claim.resumed && it->second.user == actor.user;
+    if (it != tips_.end() && (!sameClaim || it->second.revealedMs != 0)) {
+      // Revealed: the screener takes the bag back to decide it without the threat; their time on it stopped at the
+      // scored decision.
+      rescreen = sameClaim;
+      if (rescreen) stoppedClocks_[claim.bag.id] = StoppedClock{actor.user, it->second.revealedMs};
+      removed = it->second.projection->threatName;
       tips_.erase(it);
-      reload = true;
+    }
+    const auto stopped = stoppedClocks_.find(claim.bag.id);
+    if (stopped != stoppedClocks_.end() && (!claim.resumed || stopped->second.user != actor.user)) {
+      stoppedClocks_.erase(stopped);
     }
     if (!claim.resumed && claim.bag.level == 1 && settings_.tipRate > 0) {
       wanted = std::uniform_real_distribution<double>(0.0, 1.0)(tipRandom_) < settings_.tipRate;
     }
   }
+  if (removed) {
+    // Out of every backend before the trail says so: no frame after tip.removed shows the threat.
+    unload(claim.bag.id);
+    recordRemoved(claim.bag.id, *removed, rescreen ? "revealed; the bag goes back to its screener without it"
+                                                   : "the claim it was projected for ended");
+  }
   // A copy without (or with another) threat may be resident from an earlier claim, a prefetch or a replay.
-  return TipChoice{wanted, reload || wanted};
+  return TipChoice{wanted, removed.has_value() || wanted};
+}
+
+void BagResidency::recordRemoved(BagId id, const std::string& threat, std::string_view why) {
+  store_.appendAudit(screening::AuditEntry{screening::Actor{"tip", screening::Role::kSystem}, id, "tip.removed",
+                                           json{{"threat", threat}, {"why", why}}},
+                     screeningNowMs());
+}
+
+MaterialCalibration BagResidency::calibrationOf(const Volume& volume) const {
+  if (auto own = calibrationFromProvenance(volume)) return *own;
+  // The scan says nothing of its values: the operator's profile, or TipError naming --material-scale.
+  return calibrationFor(volume, materialScale_);
 }
 
 void BagResidency::projectInto(const screening::Bag& bag, Volume& volume, const screening::Actor* projectFor) {
-  std::optional<Projection> kept;
+  std::shared_ptr<const Projection> kept;
   {
     std::lock_guard lock(tipMutex_);
     const auto it = tips_.find(bag.id);
@@ -121,7 +157,7 @@ void BagResidency::projectInto(const screening::Bag& bag, Volume& volume, const 
   if (projectFor == nullptr) return;
   const screening::Actor tipActor{"tip", screening::Role::kSystem};
   try {
-    const MaterialCalibration calibration = calibrationFor(volume);
+    const MaterialCalibration calibration = calibrationOf(volume);
     const auto& library = threatLibrary();
     std::uint32_t seed = 0;
     std::vector<std::size_t> order(library.size());
@@ -144,21 +180,31 @@ void BagResidency::projectInto(const screening::Bag& bag, Volume& volume, const 
     if (!placed) throw TipError(misses);
     Projection projection = std::move(*placed);
     compositeThreatInPlace(volume, projection);
-    // Kept for the supervisor and the regulator; the screener sees nothing of it until the decision.
-    store_.appendAudit(
-        screening::AuditEntry{tipActor, bag.id, "tip.projected",
-                              json{{"threat", projection.threatName},
-                                   {"for", projectFor->user},
-                                   {"seed", seed},
-                                   {"centerMm", json::array({projection.sphereCenterMm.x, projection.sphereCenterMm.y,
-                                                             projection.sphereCenterMm.z})},
-                                   {"radiusMm", projection.sphereRadiusMm},
-                                   {"hiddenShare", projection.hiddenShare},
-                                   {"calibration", projection.calibrationSource}}},
-        screeningNowMs());
+    // Kept for the supervisor and the regulator; the screener sees nothing of it until the decision. Enough to
+    // project it again (unveil replay): the threat, the seed and the view it hides from, through the same
+    // calibration; the box and its digest tell whether that gave the same voxels.
+    json payload{{"threat", projection.threatName},
+                 {"for", projectFor->user},
+                 {"seed", seed},
+                 {"towardsViewer", vecJson(projection.towardsViewer)},
+                 {"centerMm", vecJson(projection.sphereCenterMm)},
+                 {"radiusMm", projection.sphereRadiusMm},
+                 {"anchorMm", vecJson(projection.anchorMm)},
+                 {"pose", {{"centerMm", vecJson(projection.pose.centerMm)},
+                           {"axisX", vecJson(projection.pose.axisX)},
+                           {"axisY", vecJson(projection.pose.axisY)},
+                           {"axisZ", vecJson(projection.pose.axisZ)}}},
+                 {"originVoxel", vecJson(projection.originVoxel)},
+                 {"sizeVoxels", vecJson(projection.sizeVoxels)},
+                 {"solidVoxels", projection.solidVoxels},
+                 {"digest", projectionDigest(projection)},
+                 {"hiddenShare", projection.hiddenShare},
+                 {"calibration", projection.calibrationSource}};
+    if (calibration.source() == kMaterialScaleSource) payload["materialScale"] = settings_.tipMaterialScale;
+    store_.appendAudit(screening::AuditEntry{tipActor, bag.id, "tip.projected", std::move(payload)}, screeningNowMs());
     spdlog::info("bag {}: TIP {} projected for {}", bag.id, projection.threatName, projectFor->user);
     std::lock_guard lock(tipMutex_);
-    tips_[bag.id] = ActiveTip{std::move(projection), projectFor->user, false};
+    tips_[bag.id] = ActiveTip{std::make_shared<const Projection>(std::move(projection)), projectFor->user, 0};
   } catch (const TipError& e) {
     // No calibration for the scan, or no room for the threat: the bag is screened as it is.
     store_.appendAudit(screening::AuditEntry{tipActor, bag.id, "tip.skipped", json{{"reason", e.what()}}}, screeningNowMs());
@@ -248,26 +294,44 @@ void BagResidency::unload(BagId id) {
   }
 }
 
-std::optional<Projection> BagResidency::revealTip(BagId id, const std::string& user) {
+std::shared_ptr<const Projection> BagResidency::revealTip(BagId id, const std::string& user, TimeMs nowMs) {
   std::lock_guard lock(tipMutex_);
   const auto it = tips_.find(id);
-  if (it == tips_.end() || it->second.user != user || it->second.revealed) return std::nullopt;
-  it->second.revealed = true;
+  if (it == tips_.end() || it->second.user != user || it->second.revealedMs != 0) return nullptr;
+  it->second.revealedMs = std::max<TimeMs>(nowMs, 1);
   return it->second.projection;
 }
 
 void BagResidency::unrevealTip(BagId id) {
   std::lock_guard lock(tipMutex_);
-  if (const auto it = tips_.find(id); it != tips_.end()) it->second.revealed = false;
+  if (const auto it = tips_.find(id); it != tips_.end()) it->second.revealedMs = 0;
+}
+
+std::optional<TimeMs> BagResidency::timeOnBagStoppedMs(BagId id, const std::string& user) const {
+  std::lock_guard lock(tipMutex_);
+  // Decided straight after the reveal (over REST, without taking the bag back), or after taking it back.
+  if (const auto it = tips_.find(id); it != tips_.end() && it->second.user == user && it->second.revealedMs != 0) {
+    return it->second.revealedMs;
+  }
+  if (const auto it = stoppedClocks_.find(id); it != stoppedClocks_.end() && it->second.user == user) {
+    return it->second.stoppedMs;
+  }
+  return std::nullopt;
 }
 
 void BagResidency::decided(BagId id) {
   // The next eyes (level 2) load the bag again when they take it, without any projected threat.
+  std::optional<std::string> removed;
   {
     std::lock_guard lock(tipMutex_);
-    tips_.erase(id);
+    if (const auto it = tips_.find(id); it != tips_.end()) {
+      removed = it->second.projection->threatName;
+      tips_.erase(it);
+    }
+    stoppedClocks_.erase(id);
   }
   unload(id);
+  if (removed) recordRemoved(id, *removed, "the bag was decided");
 }
 
 }  // namespace unveil::session

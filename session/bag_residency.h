@@ -8,12 +8,15 @@
 #include <filesystem>
 #include <functional>
 #include <map>
+#include <memory>
 #include <mutex>
 #include <optional>
 #include <random>
 #include <set>
 #include <string>
+#include <string_view>
 
+#include "render/tip/material_calibration.h"
 #include "render/tip/projection.h"
 #include "screening/screening_store.h"
 #include "session/screening_settings.h"
@@ -42,18 +45,23 @@ class BagResidency {
   // `stopRequested` says so.
   void prefetch(const std::function<bool()>& stopRequested);
 
-  // Before a claim's volume is made resident: drops a threat projected for another claim, and draws whether this
-  // claim gets one. `replace`: a resident copy (without that threat, or with another) must be loaded afresh.
+  // Before a claim's volume is made resident: drops a threat projected for another claim, or one revealed already
+  // (the screener takes the bag back to decide it without the threat), unloading the volume that holds it (audit
+  // tip.removed), and draws whether this claim gets one. `replace`: a resident copy (without that threat, or with
+  // another) must be loaded afresh.
   struct TipChoice {
     bool project = false;
     bool replace = false;
   };
   TipChoice settleTip(const screening::Claim& claim, const screening::Actor& actor);
-  // The threat projected into the bag for `user` and not yet revealed, marked revealed at once (a second decision
-  // sent meanwhile is not scored again); nullopt when there is none.
-  std::optional<Projection> revealTip(screening::BagId id, const std::string& user);
+  // The threat projected into the bag for `user` and not yet revealed, marked revealed at nowMs (a second decision
+  // sent meanwhile is not scored again); null when there is none.
+  std::shared_ptr<const Projection> revealTip(screening::BagId id, const std::string& user, screening::TimeMs nowMs);
   // The decision that revealed it was not scored: the next one is.
   void unrevealTip(screening::BagId id);
+  // When `user`'s scored decision on the bag revealed its threat, while that claim lasts: the bag's time stops
+  // there (the reveal and the decision after it are not time on the bag). nullopt for any other bag.
+  std::optional<screening::TimeMs> timeOnBagStoppedMs(screening::BagId id, const std::string& user) const;
   // The bag is decided: its threat is forgotten and its volume unloaded.
   void decided(screening::BagId id);
   // The threats projected into volumes now resident.
@@ -61,6 +69,9 @@ class BagResidency {
 
  private:
   void projectInto(const screening::Bag& bag, Volume& volume, const screening::Actor* projectFor);
+  // The scan's own calibration, else the --material-scale profile; TipError saying why without either.
+  MaterialCalibration calibrationOf(const Volume& volume) const;
+  void recordRemoved(screening::BagId id, const std::string& threat, std::string_view why);
   std::filesystem::path confinementFor(const screening::Bag& bag) const;
 
   const ScreeningSettings& settings_;
@@ -77,14 +88,21 @@ class BagResidency {
   std::set<screening::BagId> loading_;
   std::set<screening::BagId> prefetchFailed_;  // the watcher thread's
 
-  // Threats projected into resident volumes, by bag: for whom, and whether the screener was told already.
+  std::optional<MaterialScale> materialScale_;  // ScreeningSettings::tipMaterialScale, parsed
+  // Threats projected into resident volumes, by bag: for whom, and when the screener was told (0: not yet).
   struct ActiveTip {
-    Projection projection;
+    std::shared_ptr<const Projection> projection;
     std::string user;
-    bool revealed = false;
+    screening::TimeMs revealedMs = 0;
+  };
+  // A claim whose threat was revealed and removed, by bag: the holder and when their scored decision was.
+  struct StoppedClock {
+    std::string user;
+    screening::TimeMs stoppedMs = 0;
   };
   mutable std::mutex tipMutex_;
   std::map<screening::BagId, ActiveTip> tips_;
+  std::map<screening::BagId, StoppedClock> stoppedClocks_;
   std::mt19937 tipRandom_;
 };
 

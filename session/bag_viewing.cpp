@@ -6,13 +6,24 @@
 namespace unveil::session {
 
 void ViewingTally::frame(bool lensOpen, std::int64_t nowMs) {
+  if (stoppedMs_ != 0) return;
   if (frames_ == 0) firstMs_ = nowMs;
   ++frames_;
   if (lensOpen) ++lensFrames_;
 }
 
 screening::Viewing ViewingTally::at(std::int64_t nowMs) const {
-  return screening::Viewing{frames_, lensFrames_, frames_ > 0 ? std::max<std::int64_t>(0, nowMs - firstMs_) : 0};
+  const std::int64_t endMs = stoppedMs_ != 0 ? std::min(nowMs, stoppedMs_) : nowMs;
+  return screening::Viewing{frames_, lensFrames_, frames_ > 0 ? std::max<std::int64_t>(0, endMs - firstMs_) : 0};
+}
+
+void ViewingTally::stop(std::int64_t nowMs) {
+  if (stoppedMs_ == 0) stoppedMs_ = std::max<std::int64_t>(nowMs, 1);
+}
+
+void ShownBags::stop(std::int64_t bagId, const std::string& user, std::int64_t nowMs) {
+  std::lock_guard lock(mutex_);
+  if (const auto it = tallies_.find(std::make_pair(bagId, user)); it != tallies_.end()) it->second.stop(nowMs);
 }
 
 void ShownBags::frame(std::int64_t bagId, const std::string& user, bool lensOpen, std::int64_t nowMs) {

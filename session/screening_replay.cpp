@@ -3,6 +3,7 @@
 #include "session/screening_replay.h"
 
 #include <algorithm>
+#include <cstdint>
 #include <stdexcept>
 #include <vector>
 
@@ -11,6 +12,8 @@
 #include "render/image/image.h"
 #include "render/io/decode_process.h"
 #include "render/io/volume_loader.h"
+#include "render/tip/material_calibration.h"
+#include "render/tip/threat_model.h"
 #include "screening/limits.h"
 #include "session/bag_residency.h"
 #include "session/frame_pipeline.h"
@@ -55,6 +58,74 @@ std::optional<RecordedStill> recordedStill(const screening::AuditRecord& record,
     throw bad(e.what());
   }
   return still;
+}
+
+namespace {
+
+std::optional<Vec3f> vecOf(const json& j) {
+  if (!j.is_array() || j.size() != 3 || !j[0].is_number() || !j[1].is_number() || !j[2].is_number()) return std::nullopt;
+  return Vec3f{j[0].get<float>(), j[1].get<float>(), j[2].get<float>()};
+}
+
+}  // namespace
+
+bool tipEntersVolume(const std::string& action) { return action == "tip.projected"; }
+bool tipLeavesVolume(const std::string& action) { return action == "tip.removed" || action == "bag.decided"; }
+
+std::shared_ptr<const Projection> projectRecordedTip(const Volume& bag, const std::string& payloadText, std::string& whyNot) {
+  const json payload = json::parse(payloadText, nullptr, false);
+  if (!payload.is_object() || !payload.contains("threat") || !payload["threat"].is_string() || !payload.contains("seed") ||
+      !payload["seed"].is_number_unsigned() || payload["seed"].get<std::uint64_t>() > UINT32_MAX) {
+    whyNot = "the tip.projected record names no threat and seed";
+    return nullptr;
+  }
+  const std::string name = payload["threat"].get<std::string>();
+  const ThreatModel* threat = findThreat(name);
+  if (threat == nullptr) {
+    whyNot = "the threat library has no '" + name + "' any more";
+    return nullptr;
+  }
+  ProjectionOptions options;
+  // The server's view unless the record says another (the default as recorded is the default, bit for bit).
+  if (payload.contains("towardsViewer")) {
+    const std::optional<Vec3f> towards = vecOf(payload["towardsViewer"]);
+    const Vec3f standard = normalize(options.towardsViewer);
+    if (!towards) {
+      whyNot = "the tip.projected record's towardsViewer is not 3 numbers";
+      return nullptr;
+    }
+    if (length(*towards - standard) > 1e-6f) options.towardsViewer = *towards;
+  }
+  try {
+    std::optional<MaterialScale> profile;
+    if (payload.contains("materialScale") && payload["materialScale"].is_string()) {
+      profile = parseMaterialScale(payload["materialScale"].get<std::string>());
+    }
+    const std::optional<MaterialCalibration> own = calibrationFromProvenance(bag);
+    const MaterialCalibration calibration = own ? *own : calibrationFor(bag, profile);
+    auto projection = std::make_shared<Projection>(
+        projectThreat(bag, calibration, *threat, static_cast<std::uint32_t>(payload["seed"].get<std::uint64_t>()), options));
+    if (payload.contains("digest") && payload["digest"].is_string()) {
+      const std::string recorded = payload["digest"].get<std::string>();
+      const std::string now = projectionDigest(*projection);
+      if (now != recorded) {
+        whyNot = "projected again, " + name + " does not come out as recorded (digest " + now + ", recorded " + recorded +
+                 "): the threat library or the placement changed since";
+        return nullptr;
+      }
+    } else {
+      // A record from before the digest: the sphere's centre must agree.
+      const std::optional<Vec3f> centre = payload.contains("centerMm") ? vecOf(payload["centerMm"]) : std::nullopt;
+      if (!centre || length(*centre - projection->sphereCenterMm) > 1e-3f) {
+        whyNot = "projected again, " + name + " lands elsewhere than recorded: the library or the placement changed since";
+        return nullptr;
+      }
+    }
+    return projection;
+  } catch (const TipError& e) {
+    whyNot = std::string("cannot project ") + name + " again: " + e.what();
+    return nullptr;
+  }
 }
 
 // Reading a bag's still frames back from the audit trail and rendering them again, for the supervisor.

@@ -3,6 +3,7 @@
 #pragma once
 
 #include <cstdint>
+#include <memory>
 #include <optional>
 #include <string>
 
@@ -11,6 +12,7 @@
 #include "protocol/limits.h"
 #include "protocol/view_description.h"
 #include "render/backend.h"
+#include "render/tip/projection.h"
 #include "screening/screening_store.h"
 #include "screening/types.h"
 #include "session/api_services.h"
@@ -32,6 +34,18 @@ struct RecordedStill {
 // The still frame of a frame.still record; nullopt for a record of another action. Throws std::invalid_argument
 // for a frame.still record whose view or hash the protocol does not accept (a store written by something else).
 std::optional<RecordedStill> recordedStill(const screening::AuditRecord& record, const protocol::ProtocolLimits& limits);
+
+// A threat that a tip.projected record says was projected into a bag's volume, projected again into `bag` (its
+// scan as loaded) from what the record keeps: the threat, the seed, the view it hid from and the calibration (the
+// scan's own, or the --material-scale profile recorded with it). The projection is deterministic, so it comes out
+// the same unless the library or the placement changed since: the record's digest (projectionDigest) tells. Null
+// with the reason in `whyNot` when it cannot be done or does not come out the same.
+std::shared_ptr<const Projection> projectRecordedTip(const Volume& bag, const std::string& payloadText, std::string& whyNot);
+
+// The audit actions between which a bag's volume held a projected threat: from tip.projected until tip.removed or
+// bag.decided (the residency drops the threat from every backend before it writes either).
+bool tipEntersVolume(const std::string& action);
+bool tipLeavesVolume(const std::string& action);
 
 // A still frame rendered again: the record, the PNG, and the hash of the replayed pixels.
 struct ReplayedFrame {

@@ -5,6 +5,7 @@
 
 #include <algorithm>
 #include <chrono>
+#include <memory>
 
 #include <spdlog/spdlog.h>
 
@@ -18,6 +19,7 @@
 #include "session/api_services.h"
 #include "session/screening_conversion.h"
 #include "session/services.h"
+#include "session/tip_score.h"
 
 namespace unveil::session {
 
@@ -164,6 +166,9 @@ protocol::NextBagReply ScreeningService::nextBag(const Identity& caller, const p
         return none;
       }
       try {
+        // The session's records of the bag it takes back (the reveal's still frames) precede the tip.removed
+        // that settling its threat may write.
+        if (claim->resumed) flushAudit();
         const BagResidency::TipChoice tip = residency_.settleTip(*claim, actor);
         residency_.makeResident(claim->bag, tip.project ? &actor : nullptr, tip.replace);
       } catch (const ApiError&) {
@@ -225,46 +230,38 @@ protocol::DecisionReply ScreeningService::decide(BagId id, const Identity& calle
   } catch (const StoreError& e) {
     throwApiError(e);
   }
-  const std::optional<Projection> tip = residency_.revealTip(id, actor.user);
+  const std::shared_ptr<const Projection> tip = residency_.revealTip(id, actor.user, screeningNowMs());
   try {
     if (tip) {
       // Scored, not decided: the lease (checked and extended here) stays the screener's for the real decision.
       const screening::Lease lease = store_->renewLease(id, actor, request.leaseToken, settings_.leaseMs, screeningNowMs());
-      bool hit = false;
-      for (const auto& mark : request.marks) {
-        const Vec3f point{static_cast<float>(mark.pointMm[0]), static_cast<float>(mark.pointMm[1]),
-                          static_cast<float>(mark.pointMm[2])};
-        hit = hit || (verdict == screening::Verdict::kSuspect && isHit(*tip, point));
-      }
+      const protocol::ThreatResultMessage result = scoreTip(*tip, verdict, request.marks);
       // The session's commands on the bag are in the trail before the score (the lens used before a hit).
       flushAudit();
-      const ThreatModel* threat = findThreat(tip->threatName);
-      const std::string title = threat != nullptr ? threat->title : tip->threatName;
-      const json where = json::array({tip->sphereCenterMm.x, tip->sphereCenterMm.y, tip->sphereCenterMm.z});
-      store_->appendAudit(screening::AuditEntry{actor, id, "tip.scored",
-                                                json{{"threat", tip->threatName},
-                                                     {"hit", hit},
-                                                     {"verdict", screening::toString(verdict)},
-                                                     {"marks", request.marks.size()},
-                                                     {"centerMm", where},
-                                                     {"radiusMm", tip->sphereRadiusMm}}},
-                          screeningNowMs());
+      json scored{{"threat", tip->threatName},
+                  {"hit", result.hit},
+                  {"verdict", screening::toString(verdict)},
+                  {"marks", request.marks.size()},
+                  {"centerMm", json::array({result.centerMm[0], result.centerMm[1], result.centerMm[2]})},
+                  {"radiusMm", result.radiusMm}};
+      if (result.nearestMarkMm) {
+        scored["nearestMark"] = *result.nearestMark;
+        scored["nearestMarkMm"] = *result.nearestMarkMm;
+      }
+      store_->appendAudit(screening::AuditEntry{actor, id, "tip.scored", std::move(scored)}, screeningNowMs());
       protocol::DecisionReply reply;
-      reply.tip = protocol::ThreatResultMessage{tip->threatName,
-                                                title,
-                                                hit,
-                                                {tip->sphereCenterMm.x, tip->sphereCenterMm.y, tip->sphereCenterMm.z},
-                                                tip->sphereRadiusMm,
-                                                "TIP: " + title + " was projected here"};
+      reply.tip = result;
       reply.leaseExpiresMs = lease.expiresMs;
       if (const auto bag = store_->getBag(id)) reply.bag = toMessage(*bag);
       return reply;
     }
     // The session's records of the bag (its commands, its still frames) precede the decision in the trail.
     flushAudit();
+    // A bag whose projected threat was revealed: its time stopped at the scored decision; the reveal, and the
+    // look at the bag without the threat after it, are not time on the bag (the viewing tally stopped there too).
     const screening::DecisionOutcome out =
         store_->decide(id, storeActor(caller), request.leaseToken, verdict, toStoreMarks(request.marks),
-                       screeningNowMs(), viewing);
+                       screeningNowMs(), viewing, residency_.timeOnBagStoppedMs(id, actor.user));
     residency_.decided(id);
     wantPrefetch();  // room for the next bags
     protocol::DecisionReply reply;

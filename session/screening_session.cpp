@@ -43,7 +43,11 @@ protocol::DecisionReply decideBag(ScreeningService& service, const Identity& cal
                        ScreeningService::volumeIdFor(bagId) + ") and look before deciding");
   }
   protocol::DecisionReply reply = service.decide(bagId, caller, request, viewing);
-  if (!reply.tip) service.shownOverRest().forget(bagId);
+  if (!reply.tip) {
+    service.shownOverRest().forget(bagId);
+  } else {
+    service.shownOverRest().stop(bagId, caller.user, screeningNowMs());
+  }
   return reply;
 }
 
@@ -146,6 +150,7 @@ ScreeningSession::Outcome ScreeningSession::execute(const Admission& admitted) c
                                                       std::get<protocol::DecisionRequest>(command.body), admitted.viewing);
       // A projected threat, scored: the bag stays this session's, to be screened again without it.
       outcome.released = !reply.tip.has_value();
+      outcome.tipScored = reply.tip.has_value();
       outcome.replyText = dumpReply(protocol::toSessionJson(reply, command.id));
     }
   } catch (const ApiError& e) {
@@ -169,6 +174,9 @@ void ScreeningSession::complete(const Outcome& outcome) {
     held_.reset();
     viewing_ = ViewingTally{};
   }
+  // What the screener saw of the bag ends at the scored decision: the reveal's frames (the lens opened on the
+  // threat) and the look without the threat after it are not counted.
+  if (outcome.tipScored) viewing_.stop(screeningNowMs());
 }
 
 std::optional<std::string> ScreeningSession::refuseView(const protocol::SessionCommand& command) const {

@@ -88,6 +88,7 @@ class ScreeningSession {
     bool error = false;
     std::optional<HeldBag> taken;  // bag.next gave a bag
     bool released = false;         // the bag was decided and is no longer held
+    bool tipScored = false;        // a decision scored on a projected threat: the time on the bag stops
   };
   // The store's work of an admitted command (blocks; on a pool thread).
   Outcome execute(const Admission& admitted) const;

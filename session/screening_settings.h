@@ -75,6 +75,10 @@ struct ScreeningSettings {
   double tipRate = 0;
   // Seed of the draws (--tip-seed): which assignments get a threat, which threat, where. 0: from the clock.
   std::uint32_t tipSeed = 0;
+  // The material scale of scans that carry none of their own (--material-scale, render/tip/material_calibration.h
+  // parseMaterialScale: "air=V,organic=V,water=V,aluminium=V,steel=V" in the scans' own units): an operator's
+  // NRRD, raw or NIfTI scans get TIP through it. Packed bags and DICOM/DICOS CT keep their own. Empty: none.
+  std::string tipMaterialScale;
   // Threats tried, in a drawn order, before a bag is screened without one (each costs a placement search).
   static constexpr std::size_t kMaxTipThreatsTried = 3;
   screening::StoreOptions storeOptions;

@@ -91,6 +91,24 @@ void expectRoundTrip(const Message& message, Read read) {
   EXPECT_EQ(read(json::parse(written.dump())), message) << written.dump();
 }
 
+ThreatResultMessage threatResult() {
+  ThreatResultMessage r;
+  r.threat = "ceramic-knife";
+  r.title = "Ceramic knife";
+  r.hit = true;
+  r.centerMm = {212.5, 140.0, 96.0};
+  r.radiusMm = 92.0;
+  r.pointMm = {208.5, 141.5, 95.0};
+  for (int i = 0; i < 8; ++i) {
+    r.outlineMm[static_cast<std::size_t>(i)] = {(i & 1) ? 300.0 : 120.0, (i & 2) ? 150.0 : 130.0, (i & 4) ? 110.0 : 80.0};
+  }
+  r.nearestMark = 1;
+  r.nearestMarkMm = 4.5;
+  r.hitMarginMm = 20;
+  r.message = "TIP: Ceramic knife was projected at (212, 140, 96) mm. Mark 2 lay 4.5 mm from it: a hit.";
+  return r;
+}
+
 TEST(ScreeningMessages, RepliesReadBackAsWritten) {
   NextBagReply next;
   next.bag = heldBag();
@@ -106,12 +124,16 @@ TEST(ScreeningMessages, RepliesReadBackAsWritten) {
   decided.bag = decidedBag();
   expectRoundTrip(decided, parseDecisionReply);
   DecisionReply rescreen;
-  rescreen.tip = ThreatResultMessage{"ceramic-knife", "Ceramic knife", true, {212.5, 140.0, 96.0}, 92.0,
-                                     "TIP: Ceramic knife was projected here"};
+  rescreen.tip = threatResult();
   rescreen.leaseExpiresMs = 1'797'240'851'000;
   rescreen.bag = heldBag();
   expectRoundTrip(rescreen, parseDecisionReply);
   rescreen.bag.reset();
+  expectRoundTrip(rescreen, parseDecisionReply);
+  // A clear verdict: no mark to measure.
+  rescreen.tip->hit = false;
+  rescreen.tip->nearestMark.reset();
+  rescreen.tip->nearestMarkMm.reset();
   expectRoundTrip(rescreen, parseDecisionReply);
 
   expectRoundTrip(LeaseRenewalReply{18, 1'797'240'851'000}, parseLeaseRenewalReply);
@@ -208,6 +230,20 @@ TEST(ScreeningMessages, ReadersNameTheBadField) {
   expectRefused([&] { parseQueueCounts(queues); }, "level1.queued", error_code::kOutOfRange);
   json decided = toJson(DecisionReply{suspectDecision(), std::nullopt, 0, std::nullopt});
   expectRefused([&] { parseDecisionReply(decided); }, "bag", error_code::kMissingField);
+  DecisionReply scored;
+  scored.tip = threatResult();
+  json tip = toJson(scored);
+  tip["tip"]["outlineMm"].erase(7);
+  expectRefused([&] { parseDecisionReply(tip); }, "tip.outlineMm", error_code::kInvalidField);
+  tip = toJson(scored);
+  tip["tip"]["outlineMm"][3][2] = "high";
+  expectRefused([&] { parseDecisionReply(tip); }, "tip.outlineMm[3][2]", error_code::kWrongType);
+  tip = toJson(scored);
+  tip["tip"]["nearestMarkMm"] = nullptr;
+  expectRefused([&] { parseDecisionReply(tip); }, "tip.nearestMark", error_code::kInvalidField);
+  tip = toJson(scored);
+  tip["tip"]["nearestMarkMm"] = -1;
+  expectRefused([&] { parseDecisionReply(tip); }, "tip.nearestMarkMm", error_code::kOutOfRange);
   json stats = toJson(StatisticsReply{0, 1, {statistics("sam", 1.5)}, false});
   expectRefused([&] { parseStatisticsReply(stats); }, "screeners[0].tipHitRate", error_code::kOutOfRange);
 

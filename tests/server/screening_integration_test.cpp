@@ -19,6 +19,7 @@
 #include "server/server.h"
 #include "server_test_util.h"
 #include "session/screening_service.h"
+#include "session/services.h"
 #include "test_client.h"
 #include "tests/screening/temp_postgres.h"
 
@@ -38,9 +39,11 @@ Headers as(const std::string& user, const std::string& role) {
 // A NRRD header that promises more bytes than the file holds: the loader refuses it.
 const std::string kBrokenNrrd = "NRRD0004\ntype: uint8\ndimension: 3\nsizes: 64 64 64\nencoding: raw\n\nshort";
 
-// A bag in the packer's scale as NRRD bytes, marked as packed so that TIP knows its materials: a suitcase with a
-// fabric floor and a ceramic screen standing across it.
-std::string packedBagNrrd(int size, float spacingMm) {
+// A bag in the packer's scale as NRRD bytes, marked as packed so that TIP knows its materials (or not: an
+// operator's own scan, whose values TIP knows only through --material-scale): a suitcase with a fabric floor and a
+// ceramic screen standing across it. A `copy` other than 0 gives other bytes (a key of its own), so that the queue
+// does not take a second bag for the first one again.
+std::string packedBagNrrd(int size, float spacingMm, bool markedPacked = true, int copy = 0) {
   Volume v(VoxelType::kUint16, {size, size, size}, Vec3f{spacingMm, spacingMm, spacingMm});
   BagWriter w(v);
   const float e = static_cast<float>(size) * spacingMm;
@@ -51,7 +54,8 @@ std::string packedBagNrrd(int size, float spacingMm) {
   const std::string spacing = std::to_string(spacingMm);
   std::string text = "NRRD0004\ntype: uint16\ndimension: 3\nsizes: " + side + " " + side + " " + side + "\nspacings: " +
                      spacing + " " + spacing + " " + spacing + "\nencoding: raw\nendian: little\n" +
-                     "unveil_pack_description:=a test bag\n\n";
+                     (markedPacked ? "unveil_pack_description:=a test bag\n" : "") +
+                     (copy != 0 ? "unveil_copy:=" + std::to_string(copy) + "\n" : std::string()) + "\n";
   const auto bytes = v.bytes();
   text.append(reinterpret_cast<const char*>(bytes.data()), bytes.size());
   return text;
@@ -876,10 +880,14 @@ TEST_F(ScreeningTest, AnOpenSessionKeepsItsBagBeyondTheLeaseTime) {
   EXPECT_EQ(countAudit("lease.expired"), 1);
 }
 
+// The voxels of a NRRD's raw data, as the scan has them (no threat).
+std::string nrrdData(const std::string& nrrd) { return nrrd.substr(nrrd.find("\n\n") + 2); }
+
 // Threat image projection in the queue: with --tip-rate 1 every level-1 assignment carries a threat the screener is
-// not told about; the decision on it is scored (a clear is a miss, a mark at the threat a hit), answered with the
-// threat and where it is, and the same bag comes back without the threat to be decided for real. The figures
-// per screener count the events.
+// not told about; the decision on it is scored (a clear is a miss, a mark on the threat a hit), answered with the
+// threat, where it is, a point on it and its outline, while the volume still holds it; the same bag comes back
+// without it to be decided for real, and its time stops at the scored decision. The figures per screener count
+// the events.
 TEST_F(ScreeningTest, ProjectedThreatsAreScoredThenTheBagIsScreenedForRealAndCounted) {
   ServerConfig c = config();
   c.screening.tipRate = 1.0;
@@ -890,18 +898,29 @@ TEST_F(ScreeningTest, ProjectedThreatsAreScoredThenTheBagIsScreenedForRealAndCou
   const Headers boss = as("ada", "supervisor");
   const std::string bag = packedBagNrrd(112, 2.5f);
   for (int i = 0; i < 2; ++i) {
-    call("POST", "/api/v1/bags?format=nrrd", scanner, bag, 201, "application/octet-stream");
+    call("POST", "/api/v1/bags?format=nrrd", scanner, packedBagNrrd(112, 2.5f, true, i + 1), 201, "application/octet-stream");
   }
+  const auto voxels = [&](std::int64_t id) {
+    const session::VolumeHandle handle = server_->services().volumes().find("bag-" + std::to_string(id));
+    if (!handle) return std::string();
+    const auto bytes = handle->loaded.volume.bytes();
+    return std::string(reinterpret_cast<const char*>(bytes.data()), bytes.size());
+  };
+  const auto nowMs = [] {
+    return std::chrono::duration_cast<std::chrono::milliseconds>(std::chrono::system_clock::now().time_since_epoch()).count();
+  };
   for (int round = 0; round < 2; ++round) {
     const json next = call("POST", "/api/v1/bags/next", sam, "{}");
     ASSERT_FALSE(next["bag"].is_null());
     const auto id = next["bag"]["id"].get<std::int64_t>();
     const std::string token = next["lease"]["token"];
+    const std::int64_t assignedMs = next["bag"]["holder"]["assignedMs"];
     EXPECT_EQ(next["resumed"], false);
     // Nothing the screener gets says so.
     EXPECT_EQ(next.dump().find("tip"), std::string::npos) << next.dump();
     ASSERT_EQ(screening().activeTips(), 1u) << "no threat fitted: " << countAudit("tip.skipped") << " skipped";
-    // Where it went is in the trail (for supervisors): a hit is a mark there.
+    EXPECT_NE(voxels(id), nrrdData(bag)) << "the volume holds the threat";
+    // Where it went is in the trail (for supervisors), with what projects it again; a hit is a mark on it.
     screening::AuditFilter filter;
     filter.bagId = id;
     filter.limit = screening::kMaxPageLimit;
@@ -911,29 +930,62 @@ TEST_F(ScreeningTest, ProjectedThreatsAreScoredThenTheBagIsScreenedForRealAndCou
     }
     ASSERT_TRUE(projected.is_object());
     EXPECT_EQ(projected["for"], "sam");
+    for (const char* key : {"seed", "towardsViewer", "anchorMm", "pose", "originVoxel", "sizeVoxels", "digest"}) {
+      EXPECT_TRUE(projected.contains(key)) << key << " in " << projected.dump();
+    }
+    EXPECT_FALSE(projected.contains("materialScale")) << "a packed bag has its own calibration";
     const bool markIt = round == 1;
     json decision{{"leaseToken", token}, {"verdict", markIt ? "suspect" : "clear"}};
-    if (markIt) decision["marks"] = json::array({{{"pointMm", projected["centerMm"]}, {"label", "knife"}}});
+    if (markIt) decision["marks"] = json::array({{{"pointMm", projected["anchorMm"]}, {"label", "knife"}}});
     look(id, sam);
     const json scored = call("POST", "/api/v1/bags/" + std::to_string(id) + "/decision", sam, decision.dump());
+    const std::int64_t scoredMs = nowMs();
     ASSERT_TRUE(scored.contains("tip")) << scored.dump();
     EXPECT_EQ(scored["rescreen"], true);
     EXPECT_FALSE(scored.contains("decision"));
-    EXPECT_EQ(scored["tip"]["hit"], markIt);
-    EXPECT_EQ(scored["tip"]["threat"], projected["threat"]);
-    EXPECT_EQ(scored["tip"]["centerMm"], projected["centerMm"]);
-    EXPECT_NE(scored["tip"]["message"].get<std::string>().find("TIP:"), std::string::npos);
+    const json& tip = scored["tip"];
+    EXPECT_EQ(tip["hit"], markIt);
+    EXPECT_EQ(tip["threat"], projected["threat"]);
+    EXPECT_EQ(tip["centerMm"], projected["centerMm"]);
+    EXPECT_EQ(tip["pointMm"], projected["anchorMm"]);
+    EXPECT_EQ(tip["outlineMm"].size(), 8u);
+    EXPECT_EQ(tip["hitMarginMm"], 20.0);
+    const std::string message = tip["message"];
+    EXPECT_NE(message.find("TIP: "), std::string::npos) << message;
+    EXPECT_NE(message.find("was projected at ("), std::string::npos) << message;
+    EXPECT_NE(message.find(markIt ? "The mark lay 0.0 mm from it: a hit." : "The bag was cleared: a miss."),
+              std::string::npos)
+        << message;
+    EXPECT_EQ(tip["nearestMark"].is_null(), !markIt);
     EXPECT_EQ(scored["bag"]["status"], "assigned");
     EXPECT_EQ(screening().store().queueCounts().decidedClear, round);
-    // The same bag again, without the threat; this decision is the bag's.
+    // The reveal shows the threat: the volume holds it until the screener goes on.
+    EXPECT_NE(voxels(id), nrrdData(bag));
+    // The same bag again, without the threat (out of the volume, then recorded); this decision is the bag's.
+    std::this_thread::sleep_for(400ms);
     const json again = call("POST", "/api/v1/bags/next", sam, "{}");
     EXPECT_EQ(again["bag"]["id"], id);
     EXPECT_EQ(again["resumed"], true);
     EXPECT_EQ(screening().activeTips(), 0u);
+    EXPECT_EQ(voxels(id), nrrdData(bag)) << "the bag comes back without the threat";
+    look(id, sam);
     const json decided = call("POST", "/api/v1/bags/" + std::to_string(id) + "/decision", sam,
                               json{{"leaseToken", again["lease"]["token"]}, {"verdict", "clear"}}.dump());
-    EXPECT_TRUE(decided.contains("decision")) << decided.dump();
+    ASSERT_TRUE(decided.contains("decision")) << decided.dump();
     EXPECT_EQ(screening().store().queueCounts().decidedClear, round + 1);
+    // Its time stopped at the scored decision, not at this one 400 ms or more later; so did what was seen of it.
+    const std::int64_t durationMs = decided["decision"]["durationMs"];
+    EXPECT_LE(durationMs, scoredMs - assignedMs);
+    EXPECT_GE(decided["decision"]["decidedMs"].get<std::int64_t>() - assignedMs, durationMs + 400);
+    json removed, viewing;
+    for (const auto& r : screening().store().listAudit(filter)) {
+      if (r.action == "tip.removed") removed = json::parse(r.payload);
+      if (r.action == "bag.decided") viewing = json::parse(r.payload)["viewing"];
+    }
+    EXPECT_EQ(removed["threat"], projected["threat"]) << removed.dump();
+    ASSERT_TRUE(viewing.is_object());
+    EXPECT_LE(viewing["viewedMs"].get<std::int64_t>(), scoredMs - assignedMs) << viewing.dump();
+    EXPECT_EQ(viewing["frames"], 1) << "the render after the reveal is not counted: " << viewing.dump();
   }
   EXPECT_EQ(countAudit("tip.projected"), 2);
   EXPECT_EQ(countAudit("tip.scored"), 2);
@@ -970,6 +1022,108 @@ TEST_F(ScreeningTest, ProjectedThreatsAreScoredThenTheBagIsScreenedForRealAndCou
   EXPECT_NE(csv.body.find("\n\"sam\",2,"), std::string::npos) << csv.body;
   call("GET", "/api/v1/stats?format=xml", boss, "", 400);
   call("GET", "/api/v1/stats", sam, "", 403);
+}
+
+// An operator's own NRRD carries no calibration: without --material-scale it is screened without a threat (the
+// trail says why and names the option); with a profile of its values it gets one, and the trail keeps the profile.
+TEST_F(ScreeningTest, AnOperatorsNrrdGetsThreatsThroughAMaterialScaleProfile) {
+  const std::string scan = packedBagNrrd(112, 2.5f, /*markedPacked=*/false);
+  {
+    ServerConfig c = config();
+    c.screening.tipRate = 1.0;
+    c.screening.tipSeed = 5;
+    start(c);
+    call("POST", "/api/v1/bags?format=nrrd", as("belt", "automation"), scan, 201, "application/octet-stream");
+    ASSERT_FALSE(call("POST", "/api/v1/bags/next", as("sam", "screener"), "{}")["bag"].is_null());
+    EXPECT_EQ(screening().activeTips(), 0u);
+    screening::AuditFilter filter;
+    filter.limit = screening::kMaxPageLimit;
+    std::string reason;
+    for (const auto& r : screening().store().listAudit(filter)) {
+      if (r.action == "tip.skipped") reason = json::parse(r.payload)["reason"];
+    }
+    EXPECT_NE(reason.find("--material-scale"), std::string::npos) << reason;
+    server_.reset();
+  }
+  ServerConfig c = config();
+  c.screening.storeSpec = "sqlite:" + (dir_.path() / "state" / "profiled.db").string();
+  c.screening.tipRate = 1.0;
+  c.screening.tipSeed = 5;
+  // The packer's scale, as the operator would read it off their scanner's figures.
+  c.screening.tipMaterialScale = "air=0,fabric=10800,water=16800,plastic=19800,ceramic=33000,steel=55200";
+  start(c);
+  call("POST", "/api/v1/bags?format=nrrd", as("belt", "automation"), scan, 201, "application/octet-stream");
+  const json next = call("POST", "/api/v1/bags/next", as("sam", "screener"), "{}");
+  ASSERT_FALSE(next["bag"].is_null());
+  ASSERT_EQ(screening().activeTips(), 1u) << countAudit("tip.skipped") << " skipped";
+  screening::AuditFilter filter;
+  filter.bagId = next["bag"]["id"].get<std::int64_t>();
+  filter.limit = screening::kMaxPageLimit;
+  json projected;
+  for (const auto& r : screening().store().listAudit(filter)) {
+    if (r.action == "tip.projected") projected = json::parse(r.payload);
+  }
+  ASSERT_TRUE(projected.is_object());
+  EXPECT_EQ(projected["calibration"], "material-scale profile");
+  EXPECT_EQ(projected["materialScale"], c.screening.tipMaterialScale);
+}
+
+// A TIP round in a session, replayed: the frames recorded while the threat was in the bag are rendered with it
+// projected again from the tip.projected record, the ones after with the bag alone, and every one matches.
+TEST_F(ScreeningTest, ReplayProjectsTheSameThreatAgainSoATipBagsFramesMatch) {
+  ServerConfig c = config();
+  c.backends.backend = "cpu";
+  c.screening.tipRate = 1.0;
+  c.screening.tipSeed = 5;
+  start(c);
+  const json bag = call("POST", "/api/v1/bags?format=nrrd", as("belt", "automation"), packedBagNrrd(112, 2.5f), 201,
+                        "application/octet-stream");
+  const std::int64_t id = bag["id"];
+  testing::WsClient::Options options;
+  options.headers = as("sam", "screener");
+  testing::WsClient client(port(), options);
+  client.send(R"({"type": "bag.next", "id": 1})");
+  const auto taken = client.nextOfType("bag", 30s);
+  ASSERT_TRUE(taken);
+  ASSERT_EQ((*taken)["bag"]["id"], id);
+  ASSERT_EQ(screening().activeTips(), 1u);
+  const std::string volume = (*taken)["volume"];
+  client.send(json{{"type", "open"}, {"id", 2}, {"volume", volume}, {"width", 64}, {"height", 48}}.dump());
+  ASSERT_TRUE(nextStill(client));
+  client.send(R"({"type": "camera", "id": 3, "orbit": [25, 10]})");
+  ASSERT_TRUE(nextStill(client));
+  client.send(R"({"type": "bag.decide", "id": 4, "verdict": "clear"})");
+  const auto scored = client.nextOfType("decided", 20s);
+  ASSERT_TRUE(scored);
+  ASSERT_TRUE(scored->contains("tip")) << scored->dump();
+  // The reveal: a frame with the threat still in.
+  client.send(R"({"type": "camera", "id": 5, "orbit": [-10, 5]})");
+  ASSERT_TRUE(nextStill(client));
+  // Back without it, and decided for real.
+  client.send(R"({"type": "bag.next", "id": 6})");
+  const auto again = client.nextOfType("bag", 30s);
+  ASSERT_TRUE(again);
+  EXPECT_EQ((*again)["resumed"], true);
+  client.send(json{{"type", "open"}, {"id", 7}, {"volume", volume}, {"width", 64}, {"height", 48}}.dump());
+  ASSERT_TRUE(nextStill(client));
+  client.send(R"({"type": "bag.decide", "id": 8, "verdict": "clear"})");
+  const auto decided = client.nextOfType("decided", 20s);
+  ASSERT_TRUE(decided);
+  ASSERT_TRUE(decided->contains("decision")) << decided->dump();
+  screening().flushAudit();
+
+  const std::string spec = "sqlite:" + (dir_.path() / "state" / "screening.db").string();
+  const fs::path out = dir_.path() / "replay-tip";
+  EXPECT_EQ(runUnveil({"replay", "--store", spec, "--bag", std::to_string(id), "--user", "sam", "--out", out.string()}), 0);
+  std::ifstream lines(out / "replay.jsonl");
+  int withThreat = 0, without = 0;
+  for (std::string line; std::getline(lines, line);) {
+    const json entry = json::parse(line);
+    EXPECT_TRUE(entry["match"].get<bool>()) << line;
+    (entry.contains("tip") ? withThreat : without) += 1;
+  }
+  EXPECT_GE(withThreat, 3) << "the opening frames and the reveal's";
+  EXPECT_GE(without, 1) << "the frame after the bag came back";
 }
 
 TEST_F(ScreeningTest, ThirtyTwoScreenersNeverGetOneBagTwiceOnSqlite) {

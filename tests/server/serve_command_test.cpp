@@ -314,6 +314,21 @@ TEST(ServeCommand, RejectsATipRateThatIsNotAShare) {
   }
 }
 
+// A material scale that does not parse (an unknown material, no air, values not rising with density) is refused
+// at start with the parser's reason; the help documents the option.
+TEST(ServeCommand, RejectsAMaterialScaleThatDoesNotParseAndDocumentsIt) {
+  for (const char* profile : {"air=0,unobtainium=5,steel=9", "water=1,steel=9,organic=2", "air=0,water=50,steel=10", ""}) {
+    ServeProcess serve({"--material-scale", profile});
+    EXPECT_EQ(serve.stop(0, 10s), 2) << profile;
+    EXPECT_NE(serve.stderrText().find("--material-scale"), std::string::npos) << profile << ": " << serve.stderrText();
+  }
+  ServeProcess help({"--help"});
+  std::string text;
+  for (int i = 0; i < 300; ++i) text += help.readLine(10s) + "\n";
+  EXPECT_NE(text.find("--material-scale PROFILE"), std::string::npos) << text;
+  EXPECT_EQ(help.stop(0, 10s), 0);
+}
+
 // Bags loaded ahead are a count within the resident bags' bound: negative, too many or not a number is refused.
 TEST(ServeCommand, RejectsAPrefetchCountOutOfItsRange) {
   for (const char* count : {"-1", "1025", "99999999999", "two", ""}) {

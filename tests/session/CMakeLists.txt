@@ -5,4 +5,5 @@ unveil_add_test(unveil_session_tests
   SOURCES session_controller_test.cpp frame_pipeline_test.cpp render_service_test.cpp device_groups_test.cpp
           lens_path_session_test.cpp lens_path_service_test.cpp access_test.cpp client_quota_test.cpp
           screening_replay_test.cpp audit_writer_test.cpp
+          tip_score_test.cpp
   LIBS unveil_session)
