@@ -162,14 +162,15 @@ describe(`screening in ${browserName}`, { skip: skipReason ?? false, timeout: 15
 });
 
 // A suitcase in the packer's scale, marked as packed so that threat image projection knows its materials: a
-// plastic shell, a fabric floor and a ceramic screen standing across it (the server's screening test's bag).
-function packedBag() {
+// plastic shell, a fabric floor and a ceramic screen standing across it (the server's screening test's bag). Each
+// `name` gives other bytes (its description), so that the queue does not take it for a copy.
+function packedBag(name) {
   const n = 112;
   const spacing = 2.5;
   const scale = 60000; // kBagValueScale
   const extent = n * spacing;
   const header = `NRRD0004\ntype: uint16\ndimension: 3\nsizes: ${n} ${n} ${n}\nspacings: ${spacing} ${spacing} ${spacing}\n` +
-                 "encoding: raw\nendian: little\nunveil_pack_description:=a test bag\n\n";
+                 `encoding: raw\nendian: little\nunveil_pack_description:=${name}\n\n`;
   const data = Buffer.alloc(n * n * n * 2);
   const inBox = (p, lo, hi) => p.every((v, i) => v >= lo[i] && v <= hi[i]);
   for (let z = 0; z < n; z++) {
@@ -187,6 +188,65 @@ function packedBag() {
   return Buffer.concat([Buffer.from(header), data]);
 }
 
+// Of the pixels around where `pointMm` shows (within its sphere's projected radius), the one whose pick lands
+// nearest it, if within 18 mm: { px, distanceMm }, else null.
+async function pixelOnThreat(page, volume, pointMm, radiusMm) {
+  return page.evaluate(async ({ volume, pointMm, radiusMm }) => {
+    const { cameraFrame, projectToScreen } = await import("/js/vec3.js");
+    const view = window.unveil.state.view;
+    const frame = cameraFrame(view.camera, view.width, view.height);
+    const centre = projectToScreen(frame, pointMm);
+    const edge = projectToScreen(frame, pointMm.map((v, i) => v + radiusMm * frame.right[i]));
+    if (!centre || !edge) return null;
+    const reach = Math.hypot(edge[0] - centre[0], edge[1] - centre[1]);
+    let best = null;
+    for (let dy = -0.6; dy <= 0.61; dy += 0.1) {
+      for (let dx = -0.6; dx <= 0.61; dx += 0.1) {
+        const px = [Math.round(centre[0] + dx * reach), Math.round(centre[1] + dy * reach)];
+        if (px[0] < 0 || px[1] < 0 || px[0] >= view.width || px[1] >= view.height) continue;
+        const response = await fetch("/api/v1/pick", {
+          method: "POST",
+          headers: { "Content-Type": "application/json" },
+          body: JSON.stringify({ ...view, volume, px }),
+        });
+        const body = await response.json();
+        if (!body.hit) continue;
+        const distanceMm = Math.hypot(...body.point.map((v, i) => v - pointMm[i]));
+        if (!best || distanceMm < best.distanceMm) best = { px, distanceMm };
+      }
+    }
+    return best && best.distanceMm <= 18 ? best : null;
+  }, { volume, pointMm, radiusMm });
+}
+
+// The reveal after a scored TIP decision ends with the lens open on the threat: the view turned until the threat's
+// point is near the middle of the frame, the lens's target on it and wide enough for it, and its box drawn over the
+// frame. Returns the tip.
+async function expectRevealed(page) {
+  await page.waitForFunction(() => window.unveil.screener.reveal.phase === "shown", null, { timeout: 20000 });
+  await settle(page);
+  const { tip, view, outline } = await page.evaluate(() => {
+    const group = document.querySelector("#mark-overlay .tip-outline");
+    return {
+      tip: window.unveil.screener.tip,
+      view: window.unveil.state.view,
+      outline: group ? { edges: Number(group.dataset.edges), lines: group.querySelectorAll("line").length,
+                         label: group.querySelector("text")?.textContent ?? "" } : null,
+    };
+  });
+  assert.ok(view.lens, "the lens is open");
+  const off = Math.hypot(...view.lens.target.map((v, i) => v - tip.pointMm[i]));
+  assert.ok(off < 15, `the lens's target ${view.lens.target} lies ${off.toFixed(1)} mm from the threat's point ${tip.pointMm}`);
+  assert.ok(view.lens.radiusPx >= 40, `lens radius ${view.lens.radiusPx}`);
+  const px = projectToScreen(cameraFrame(view.camera, view.width, view.height), tip.pointMm);
+  assert.ok(px && Math.abs(px[0] / view.width - 0.5) <= 0.25 && Math.abs(px[1] / view.height - 0.5) <= 0.25,
+            `the threat's point shows at ${px} of ${view.width}x${view.height}, not near the middle`);
+  assert.ok(outline, "the threat's outline is drawn");
+  assert.ok(outline.edges >= 9 && outline.lines === outline.edges, `outline edges: ${JSON.stringify(outline)}`);
+  assert.match(outline.label, /^TIP: .+ \((found|missed)\)$/);
+  return tip;
+}
+
 describe(`threat image projection in ${browserName}`, { skip: skipReason ?? false, timeout: 150000 }, () => {
   let server;
   let browser;
@@ -201,30 +261,41 @@ describe(`threat image projection in ${browserName}`, { skip: skipReason ?? fals
     await server?.stop();
   });
 
-  test("a cleared bag with a projected threat is a miss: the threat is shown, then the bag again without it", async () => {
-    dropIntoInbox(inbox, "bag-tip.nrrd", packedBag());
+  test("a cleared bag with a projected threat is a miss: the lens opens on the threat, then the bag comes back without it", async () => {
+    dropIntoInbox(inbox, "bag-tip.nrrd", packedBag("a test bag"));
     const problems = [];
     const { page, bag } = await openScreenerPage(browser, server, problems);
     assert.equal(await page.locator("#tip-result").isVisible(), false, "the screener is not told before deciding");
+    // The screener pans the bag aside first (ctrl + drag): the reveal has to bring the threat back to the middle.
+    const origin = await stageOrigin(page);
+    await page.keyboard.down("Control");
+    await page.mouse.move(origin.x + origin.width * 0.5, origin.y + origin.height * 0.5);
+    await page.mouse.down();
+    for (let i = 1; i <= 10; i++) await page.mouse.move(origin.x + origin.width * (0.5 + i * 0.03), origin.y + origin.height * 0.5);
+    await page.mouse.up();
+    await page.keyboard.up("Control");
+    await settle(page);
 
-    // C clears it: a miss, told with what and where; the lens opens there.
+    // C clears it: a miss, told with what was projected and where; the view turns to it and the lens opens on it.
     await page.locator("#stage").focus();
     await page.keyboard.press("c");
     await page.waitForFunction(() => window.unveil.screener.tip, null, { timeout: 15000 });
-    const tip = await page.evaluate(() => window.unveil.screener.tip);
+    const tip = await expectRevealed(page);
     assert.equal(tip.hit, false);
     assert.equal(tip.centerMm.length, 3);
-    assert.match(await page.locator("#tip-result").textContent(), /^Missed\. TIP: .+ was projected here/);
+    assert.equal(tip.outlineMm.length, 8);
+    assert.equal(tip.nearestMark, null);
+    assert.match(await page.locator("#tip-result").textContent(),
+                 /^Missed\. TIP: .+ was projected at \(.+\) mm.*The bag was cleared: a miss\. The same bag comes back without it/);
     assert.equal(await page.locator("#bag-clear").isDisabled(), true);
-    await page.waitForFunction(() => window.unveil.state?.view.lens, null, { timeout: 15000 });
-    await settle(page);
     await screenshot(page, "screening-04-tip-revealed.png");
     assert.equal(await page.evaluate(() => window.unveil.screener.decisions), 0, "a TIP score is not a decision");
 
-    // Enter: the same bag, without the threat, decided for real this time.
+    // Enter: the same bag, without the threat (nor its outline), decided for real this time.
     await page.keyboard.press("Enter");
     await page.waitForFunction(() => !window.unveil.screener.tip && window.unveil.screener.bag, null, { timeout: 15000 });
     assert.equal(await page.evaluate(() => window.unveil.screener.bag.id), bag.id);
+    assert.equal(await page.locator("#mark-overlay .tip-outline").count(), 0);
     await page.waitForFunction((volume) => window.unveil.state?.volume === volume, `bag-${bag.id}`, { timeout: 20000 });
     await settle(page);
     await page.locator("#stage").focus();
@@ -246,48 +317,36 @@ describe(`threat image projection in ${browserName}`, { skip: skipReason ?? fals
   });
 
   test("a mark on the projected threat is a hit: found, then the bag again without it", async () => {
-    dropIntoInbox(inbox, "bag-tip-2.nrrd", packedBag());
+    dropIntoInbox(inbox, "bag-tip-2.nrrd", packedBag("another test bag"));
     const problems = [];
     const { page, bag } = await openScreenerPage(browser, server, problems);
     const hitsBefore = await page.evaluate(async () =>
       (await (await fetch("/api/v1/stats")).json()).screeners.reduce((n, s) => n + s.tipHits, 0));
     // Where the threat went (the supervisor's trail; this server has no sign-in), and the screener's view.
-    const { tip, view } = await page.evaluate(async (id) => {
+    const tip = await page.evaluate(async (id) => {
       const audit = await (await fetch(`/api/v1/audit?bag=${id}&limit=1000`)).json();
-      return { tip: audit.records.find((r) => r.action === "tip.projected").payload, view: window.unveil.state.view };
+      return audit.records.find((r) => r.action === "tip.projected").payload;
     }, bag.id);
-    // A pixel where the threat shows through its cover, as a screener's eye finds it: the pick there lands on it.
-    const frame = cameraFrame(view.camera, view.width, view.height);
-    const center = projectToScreen(frame, tip.centerMm);
-    const edge = projectToScreen(frame, tip.centerMm.map((v, i) => v + tip.radiusMm * frame.right[i]));
-    assert.ok(center && edge, `the threat at ${tip.centerMm} is behind the camera`);
-    const radiusPx = Math.hypot(edge[0] - center[0], edge[1] - center[1]);
-    const candidates = [];
-    for (let dy = -0.8; dy <= 0.81; dy += 0.2) {
-      for (let dx = -0.8; dx <= 0.81; dx += 0.2) {
-        candidates.push([Math.round(center[0] + dx * radiusPx), Math.round(center[1] + dy * radiusPx)]);
-      }
+    // A pixel where the threat shows through its cover, as a screener's eye finds it: the pick there lands within
+    // 18 mm of the threat's point (one of its own voxels), so the mark is a hit. Where it hides from the opening
+    // view, the screener turns the bag round (a 180 degree orbit) and looks from behind.
+    let onThreat = await pixelOnThreat(page, `bag-${bag.id}`, tip.anchorMm, tip.radiusMm);
+    if (!onThreat) {
+      const origin = await stageOrigin(page);
+      await page.mouse.move(origin.x + origin.width * 0.2, origin.y + origin.height * 0.5);
+      await page.mouse.down();
+      for (let i = 1; i <= 20; i++) await page.mouse.move(origin.x + origin.width * 0.2 + i * (180 / 0.35 / 20), origin.y + origin.height * 0.5);
+      await page.mouse.up();
+      await settle(page);
+      onThreat = await pixelOnThreat(page, `bag-${bag.id}`, tip.anchorMm, tip.radiusMm);
     }
-    const onThreat = await page.evaluate(async ({ candidates, tip, volume }) => {
-      const view = window.unveil.state.view;
-      for (const px of candidates) {
-        const response = await fetch("/api/v1/pick", {
-          method: "POST",
-          headers: { "Content-Type": "application/json" },
-          body: JSON.stringify({ ...view, volume, px }),
-        });
-        const body = await response.json();
-        const d = body.hit ? Math.hypot(...body.point.map((v, i) => v - tip.centerMm[i])) : Infinity;
-        if (d < 0.8 * tip.radiusMm) return px;
-      }
-      return null;
-    }, { candidates, tip, volume: `bag-${bag.id}` });
-    assert.ok(onThreat, `no pixel within ${radiusPx.toFixed(1)} px of ${center} shows the threat`);
+    assert.ok(onThreat, `no pick lands within 18 mm of the threat's point ${tip.anchorMm}`);
+    const view = await page.evaluate(() => window.unveil.state.view);
 
     // Shift + double-click there, then S: scored as a hit, the lens opens on the threat; no decision yet.
     const origin = await stageOrigin(page);
-    const click = { x: origin.x + (origin.width * (onThreat[0] + 0.5)) / view.width,
-                    y: origin.y + (origin.height * (onThreat[1] + 0.5)) / view.height };
+    const click = { x: origin.x + (origin.width * (onThreat.px[0] + 0.5)) / view.width,
+                    y: origin.y + (origin.height * (onThreat.px[1] + 0.5)) / view.height };
     await page.keyboard.down("Shift");
     await page.mouse.dblclick(click.x, click.y);
     await page.keyboard.up("Shift");
@@ -295,11 +354,12 @@ describe(`threat image projection in ${browserName}`, { skip: skipReason ?? fals
     await page.locator("#stage").focus();
     await page.keyboard.press("s");
     await page.waitForFunction(() => window.unveil.screener.tip, null, { timeout: 15000 });
-    assert.equal(await page.evaluate(() => window.unveil.screener.tip.hit), true);
-    assert.match(await page.locator("#tip-result").textContent(), /^Found\. /);
+    const scored = await expectRevealed(page);
+    assert.equal(scored.hit, true);
+    assert.ok(scored.nearestMarkMm <= 20, `the mark lay ${scored.nearestMarkMm} mm from the threat`);
+    assert.match(await page.locator("#tip-result").textContent(), /^Found\. TIP: .+ The mark lay .+ mm from it: a hit\./);
     assert.equal(await page.locator("#tip-result").getAttribute("data-hit"), "true");
-    await page.waitForFunction(() => window.unveil.state?.view.lens, null, { timeout: 15000 });
-    await settle(page);
+    assert.equal(await page.locator("#mark-overlay .tip-outline").getAttribute("data-hit"), "true");
     await screenshot(page, "screening-06-tip-found.png");
     assert.equal(await page.evaluate(() => window.unveil.screener.decisions), 0, "a TIP score is not a decision");
 

@@ -1,6 +1,7 @@
 // Screener mode (?mode=screener): the queue, the current bag and its timer, marks placed with shift + double-click
 // and drawn at their projected position, C to clear, S to mark suspect; the next bag opens by itself.
 import { AlarmPanel } from "./alarms.js";
+import { TipReveal } from "./tip_reveal.js";
 import { cameraFrame, projectToScreen } from "./vec3.js";
 
 const API_ROOT = "/api/v1";
@@ -27,6 +28,7 @@ export class ScreenerMode {
     this.pendingId = 0; // the id of the bag command waiting for its reply
     this.retryTimer = 0;
     this.tip = null; // the scored projection shown until the screener goes on: the "decided" reply's tip
+    this.reveal = new TipReveal(client); // the lens on the threat and its outline while this.tip is shown
     this.panel = byId("screening-panel");
     this.panel.hidden = false;
     document.body.classList.add("screener-mode");
@@ -118,23 +120,25 @@ export class ScreenerMode {
     this.requestNext();
   }
 
-  // A projected threat, scored: what and where it was, the lens opened on it; the same bag comes back without it
-  // once the screener goes on (Continue, or Enter).
+  // A projected threat, scored: what and where it was, and whether the mark hit it; the view turns to it and the
+  // lens opens on it with its outline drawn (tip_reveal.js). The volume keeps the threat until the screener goes
+  // on (Continue, or Enter): then the same bag comes back without it, to be decided for real.
   onTipScored(message) {
     const tip = message.tip;
     this.tip = tip;
     this.bag = message.bag ?? this.bag;
     this.setMarks([]);
     const result = byId("tip-result");
-    result.textContent = `${tip.hit ? "Found" : "Missed"}. ${tip.message}. The bag is shown again without it.`;
+    result.textContent = `${tip.hit ? "Found" : "Missed"}. ${tip.message}`;
     result.dataset.hit = String(tip.hit);
-    this.client.openLensOnPoint(tip.centerMm);
+    this.reveal.show(tip);
     this.show();
   }
 
   continueAfterTip() {
     if (!this.tip) return;
     this.tip = null;
+    this.reveal.hide();
     this.setMarks([]);
     this.show();
     this.requestNext();
@@ -227,6 +231,7 @@ export class ScreenerMode {
       this.svg.append(group);
     });
     this.alarms.draw(this.svg);
+    this.reveal.draw(this.svg, frame);
   }
 
   showTimer() {
@@ -257,6 +262,7 @@ export class ScreenerMode {
       get decisions() { return mode.decisions; },
       get queues() { return mode.queues; },
       get tip() { return mode.tip ? { ...mode.tip } : null; },
+      get reveal() { return mode.reveal.inspection(); },
       get alarms() { return mode.alarms.inspection(); },
     };
   }
