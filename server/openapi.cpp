@@ -226,19 +226,6 @@ json build() {
                                    {{"type", "array"},
                                     {"maxItems", protocol::kMaxMarksPerDecision},
                                     {"items", ref("Mark")}}}}}};
-  const json levelCounts{{"type", "object"},
-                         {"properties", {{"queued", integer}, {"assigned", integer}, {"oldestQueuedMs", nullableInteger}}}};
-  schemas["QueueCounts"] = {{"type", "object"},
-                            {"properties",
-                             {{"level1", levelCounts},
-                              {"level2", levelCounts},
-                              {"decidedClear", integer},
-                              {"decidedSuspect", integer},
-                              {"rejected", integer}}}};
-  schemas["AuditRecord"] = {{"type", "object"},
-                            {"properties",
-                             {{"seq", integer},
-                              {"timeMs", integer},
   // A decision scored on a projected threat (PROTOCOL.md 6.6): what the client needs to tell the screener, open the
   // lens on the threat and draw its outline.
   schemas["ThreatResult"] = {
@@ -256,6 +243,19 @@ json build() {
         {"nearestMarkMm", {{"type", "number"}, {"minimum", 0}, {"nullable", true}}},
         {"hitMarginMm", {{"type", "number"}}},
         {"message", text}}}};
+  const json levelCounts{{"type", "object"},
+                         {"properties", {{"queued", integer}, {"assigned", integer}, {"oldestQueuedMs", nullableInteger}}}};
+  schemas["QueueCounts"] = {{"type", "object"},
+                            {"properties",
+                             {{"level1", levelCounts},
+                              {"level2", levelCounts},
+                              {"decidedClear", integer},
+                              {"decidedSuspect", integer},
+                              {"rejected", integer}}}};
+  schemas["AuditRecord"] = {{"type", "object"},
+                            {"properties",
+                             {{"seq", integer},
+                              {"timeMs", integer},
                               {"time", text},
                               {"user", text},
                               {"role", text},

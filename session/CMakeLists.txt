@@ -31,8 +31,8 @@ add_library(unveil_session STATIC
   scanner_reports.cpp
   screening_intake.cpp
   bag_residency.cpp
-  screening_service.cpp
   tip_score.cpp
+  screening_service.cpp
   screening_replay.cpp
   bag_viewing.cpp
   screening_session.cpp)
