@@ -274,9 +274,6 @@ void readScreeningOptions(const CliArgs& args, server::ServerConfig& config) {
     if (!(screening.tipRate >= 0 && screening.tipRate <= 1)) throw UsageError("--tip-rate must lie in [0, 1]");
   }
   screening.tipSeed = static_cast<std::uint32_t>(args.getInt("--tip-seed", 0, 0, 2147483647));
-  screening.reportWaitMs =
-      std::int64_t{1000} * args.getInt("--report-wait-s",
-                                       static_cast<int>(session::ScreeningSettings::kDefaultReportWaitMs / 1000), 1, 86'400);
   if (const auto profile = args.get("--material-scale")) {
     try {
       parseMaterialScale(*profile);
@@ -285,6 +282,9 @@ void readScreeningOptions(const CliArgs& args, server::ServerConfig& config) {
     }
     screening.tipMaterialScale = *profile;
   }
+  screening.reportWaitMs =
+      std::int64_t{1000} * args.getInt("--report-wait-s",
+                                       static_cast<int>(session::ScreeningSettings::kDefaultReportWaitMs / 1000), 1, 86'400);
   screening.uploadArchive.maxFiles = static_cast<std::size_t>(
       args.getInt("--upload-max-files", static_cast<int>(UploadArchiveLimits::kDefaultMaxFiles), 1, 65'535));
   screening.uploadArchive.maxExpandedBytes =
