@@ -111,6 +111,9 @@ Screening (README "Screening", docs/screening-store.md):
   --upload-max-files N an upload of several files (a zip, or multipart/form-data) holds at most N entries
                        (default 4096)
   --upload-max-expanded-mb N  ... and its files at most N MB once written (default 2048)
+  --allow-copies       screen a scan again whose bytes are a bag's already (drills with the same bags); by
+                       default such a copy is refused, naming the bag: kept as rejected from the inbox, 409 on
+                       upload
   --allow-broken-audit a store whose audit chain or tables do not verify at start is opened read-only (nothing
                        screened or recorded, the first difference logged, /api/v1/health says so) instead of
                        refused
@@ -293,6 +296,7 @@ void readScreeningOptions(const CliArgs& args, server::ServerConfig& config) {
                                              1 << 20))
       << 20;
   screening.allowBrokenAudit = args.has("--allow-broken-audit");
+  screening.allowCopies = args.has("--allow-copies");
 }
 
 // Bounds the shutdown from the stop signal on: when the server has not stopped within the grace, or at a second
@@ -374,7 +378,7 @@ int runServeCommand(int argc, char** argv) {
                         {"--lease-s", 1}, {"--max-resident-bags", 1}, {"--prefetch-bags", 1}, {"--tip-rate", 1}, {"--tip-seed", 1}, {"--material-scale", 1},
                         {"--report-wait-s", 1}, {"--upload-max-files", 1}, {"--upload-max-expanded-mb", 1},
                         {"--shutdown-grace-s", 1}},
-                       {"--decode-in-process", "--allow-broken-audit"});
+                       {"--decode-in-process", "--allow-broken-audit", "--allow-copies"});
     config.bindAddress = args.get("--bind").value_or(config.bindAddress);
     config.port = static_cast<std::uint16_t>(args.getInt("--port", server::ServerConfig::kDefaultPort, 0, 65535));
     config.ioThreads = args.getInt("--io-threads", config.ioThreads, 1, 256);

@@ -23,6 +23,7 @@ add_library(unveil_session STATIC
   metrics.cpp
   access.cpp
   token_file.cpp
+  scan_content.cpp
   services.cpp
   screening_conversion.cpp
   screening_terms.cpp

@@ -22,6 +22,7 @@
 #include "render/io/volume_loader.h"
 #include "screening/validation.h"
 #include "session/api_services.h"
+#include "session/scan_content.h"
 #include "session/screening_conversion.h"
 #include "session/screening_terms.h"
 #include "session/services.h"
@@ -56,6 +57,17 @@ std::string storedPathOfUnusableName(const fs::path& root, const std::string& na
     escaped.resize(cut);
   }
   return (root / escaped).string();
+}
+
+// The scan's content hash; nullopt, said in the log, when its files cannot be read (the scan is then taken without
+// one, and its loader says whether it loads).
+std::optional<std::string> contentOf(const std::vector<fs::path>& files, std::string_view what) {
+  try {
+    return scanContentSha256(files);
+  } catch (const std::exception& e) {
+    spdlog::warn("{}: no content hash: {}", protocol::quoteBytes(what), e.what());
+    return std::nullopt;
+  }
 }
 
 // Reports alone in the inbox are left for a later listing: too many wait for their scans already.
@@ -297,6 +309,19 @@ bool ScreeningIntake::intake(const fs::path& path) {
   bag.source = screening::BagSource::kInbox;
   bag.filePath = path.string();
   bag.format = format != nullptr ? format->name : "unknown";
+  // A byte-identical copy of a scan in the store, under another name, is kept as rejected naming the bag it copies,
+  // before it costs a decode.
+  if (!settings_.allowCopies) {
+    bag.contentSha256 = contentOf(folder ? files.images : std::vector<fs::path>{path}, path.filename().native());
+  }
+  if (bag.contentSha256) {
+    if (const auto earlier = store_.findBagByContent(*bag.contentSha256)) {
+      const std::string copied = rejectReason(screening::duplicateScanMessage(*earlier));
+      const screening::Bag added = store_.addRejectedBag(bag, copied, inboxActor(), screeningNowMs());
+      spdlog::warn("inbox: {} rejected as bag {}: {}", protocol::quoteBytes(path.filename().native()), added.id, copied);
+      return true;
+    }
+  }
   std::string reason;
   std::optional<DicosScanGeometry> scan;
   try {
@@ -499,6 +524,26 @@ UploadReply ScreeningIntake::addUploaded(const fs::path& path, screening::NewBag
     std::error_code error;
     fs::remove_all(path, error);
   };
+  // A byte-identical copy of a bag's scan is refused (409, naming the bag) and not kept.
+  if (!settings_.allowCopies) {
+    std::error_code folderError;
+    bag.contentSha256 = contentOf(
+        fs::is_directory(path, folderError) ? ScannerReports::sortFolder(path).images : std::vector<fs::path>{path},
+        "upload");
+  }
+  if (bag.contentSha256) {
+    std::optional<screening::Bag> earlier;
+    try {
+      earlier = store_.findBagByContent(*bag.contentSha256);
+    } catch (const StoreError& e) {
+      removeScan();
+      throwApiError(e);
+    }
+    if (earlier) {
+      removeScan();
+      throw ApiError(409, screening::toString(StoreErrorCode::kDuplicateBag), screening::duplicateScanMessage(*earlier));
+    }
+  }
   try {
     std::shared_ptr<VolumeMemory::Reservation> reservation;
     const Volume volume = services_.decodeFile(path, path, reservation);

@@ -87,6 +87,10 @@ struct ScreeningSettings {
   // (--allow-broken-audit) it is opened read-only instead: every change is refused (503 store_read_only), nothing
   // is written to the store, the first difference is logged as an error and /api/v1/health says so.
   bool allowBrokenAudit = false;
+  // A scan whose content (its SHA-256, session/scan_content.h) is already a bag's that is not rejected is refused as
+  // a copy: from the inbox it is kept as a rejected bag naming that bag, an upload gets 409 duplicate_bag. With
+  // allowCopies (--allow-copies: drills that screen the same bags again) it is screened again, and bags keep no hash.
+  bool allowCopies = false;
   // Scanners' Threat Detection Reports (session/scanner_reports.h). A report that comes without its scan waits
   // this long for it (--report-wait-s), then is given up (a report.unmatched record).
   static constexpr std::int64_t kDefaultReportWaitMs = 600'000;

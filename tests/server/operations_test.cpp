@@ -1,4 +1,4 @@
-// A shift's server: every change of the API tokens an audit record, screening's Prometheus figures following the work.
+// A shift's server: token changes as audit records, screening's Prometheus figures, copies of scans not queued twice.
 #include <gtest/gtest.h>
 
 #include <filesystem>
@@ -32,6 +32,7 @@ ServerConfig withStore(const testing::TempDir& dir) {
   c.screening.inboxPoll = std::chrono::hours(1);
   c.screening.sweepInterval = std::chrono::hours(1);
   c.screening.prefetchBags = 0;
+  c.screening.allowCopies = false;  // the server's default
   return c;
 }
 
@@ -179,8 +180,8 @@ TEST(ScreeningMetrics, QueueFiguresAndEventCountsFollowTheWork) {
   EXPECT_NE(before.find("# TYPE unveil_screening_decisions_total counter"), std::string::npos);
   EXPECT_NE(before.find("# TYPE unveil_screening_queue_depth gauge"), std::string::npos);
 
-  for (int i = 0; i < 2; ++i) {
-    ASSERT_EQ(httpRequest(port, "POST", "/api/v1/bags?format=nrrd", testing::makeNrrdBytes(8),
+  for (int i = 0; i < 2; ++i) {  // two scans, not one twice: a copy would be refused
+    ASSERT_EQ(httpRequest(port, "POST", "/api/v1/bags?format=nrrd", testing::makeNrrdBytes(8 + i),
                           "application/octet-stream", scanner)
                   .status,
               201u);
@@ -223,6 +224,81 @@ TEST(ScreeningMetrics, QueueFiguresAndEventCountsFollowTheWork) {
   const std::string expired = scrape();
   EXPECT_EQ(sample(expired, "unveil_screening_lease_expiries_total"), 1);
   EXPECT_EQ(sample(expired, "unveil_screening_queue_depth{level=\"1\"}"), 1);
+}
+
+// A scan already in the store under another name is not queued again: a copy in the inbox is kept as rejected
+// naming the earlier bag, an identical upload is refused with 409 naming it, and nothing of it is kept.
+TEST(DuplicateScans, AByteIdenticalScanUnderANewNameOrUploadedAgainIsNotQueuedTwice) {
+  testing::TempDir dir("duplicate-scans");
+  const fs::path inbox = dir.path() / "inbox";
+  fs::create_directories(inbox);
+  ServerConfig c = withStore(dir);
+  c.access.mode = AuthMode::kProxy;
+  c.access.trustedProxies = {parseNetwork("127.0.0.0/8")};
+  c.screening.inboxDir = inbox;
+  Server server(c);
+  server.start();
+  session::ScreeningService& screening = *server.screening();
+  const std::uint16_t port = server.port();
+  const Headers scanner = as("belt", "automation");
+  const auto bags = [&](const std::string& status) {
+    return json::parse(httpRequest(port, "GET", "/api/v1/bags?status=" + status, {}, {}, scanner).body)["bags"];
+  };
+  const auto listTwice = [&] {
+    screening.scanInbox();
+    screening.scanInbox();
+  };
+  const std::string scan = testing::makeNrrdBytes(8);
+  testing::writeFile(inbox / "bag-0417.nrrd", scan);
+  listTwice();
+  ASSERT_TRUE(testing::waitUntil([&] { return bags("queued").size() == 1; }, 10s));
+  const std::int64_t first = bags("queued")[0]["id"];
+
+  // The same bytes under another name: a rejected bag that names the first, and the queue unchanged.
+  testing::writeFile(inbox / "bag-0417-copy.nrrd", scan);
+  listTwice();
+  ASSERT_TRUE(testing::waitUntil([&] { return bags("rejected").size() == 1; }, 10s));
+  const json copy = bags("rejected")[0];
+  EXPECT_EQ(copy["fileName"], "bag-0417-copy.nrrd");
+  const std::string reason = copy["rejectReason"];
+  EXPECT_NE(reason.find("byte-identical scan is bag " + std::to_string(first) + " already (bag-0417.nrrd, queued"),
+            std::string::npos)
+      << reason;
+  EXPECT_EQ(bags("queued").size(), 1u);
+  listTwice();
+  EXPECT_EQ(bags("rejected").size(), 1u) << "the copy is taken once";
+
+  // The same bytes uploaded: 409, naming the bag; no bag and no file are left of it.
+  const auto before = std::distance(fs::directory_iterator(c.screening.uploadDir), fs::directory_iterator());
+  const auto again = httpRequest(port, "POST", "/api/v1/bags?format=nrrd", scan, "application/octet-stream", scanner);
+  EXPECT_EQ(again.status, 409u) << again.body;
+  EXPECT_EQ(json::parse(again.body)["error"]["code"], "duplicate_bag");
+  EXPECT_NE(again.body.find("bag " + std::to_string(first) + " already"), std::string::npos) << again.body;
+  EXPECT_EQ(std::distance(fs::directory_iterator(c.screening.uploadDir), fs::directory_iterator()), before);
+  EXPECT_EQ(bags("queued").size(), 1u);
+  EXPECT_EQ(bags("rejected").size(), 1u);
+
+  // Decided, the scan stays screened: an upload of it is still refused; another scan is taken.
+  const Headers sam = as("sam", "screener");
+  const auto next = json::parse(httpRequest(port, "POST", "/api/v1/bags/next", "{}", "application/json", sam).body);
+  const json view{{"volume", next["volume"]}, {"width", 32}, {"height", 24},
+                  {"camera", {{"eye", {4, -40, 4}}, {"center", {4, 4, 4}}}}};
+  ASSERT_EQ(httpRequest(port, "POST", "/api/v1/render", view.dump(), "application/json", sam).status, 200u);
+  ASSERT_EQ(httpRequest(port, "POST", "/api/v1/bags/" + std::to_string(first) + "/decision",
+                        json{{"leaseToken", next["lease"]["token"]}, {"verdict", "clear"}}.dump(), "application/json",
+                        sam)
+                .status,
+            200u);
+  const auto decided = httpRequest(port, "POST", "/api/v1/bags?format=nrrd", scan, "application/octet-stream", scanner);
+  EXPECT_EQ(decided.status, 409u);
+  EXPECT_NE(decided.body.find("decided clear"), std::string::npos) << decided.body;
+  EXPECT_EQ(httpRequest(port, "POST", "/api/v1/bags?format=nrrd", testing::makeNrrdBytes(9), "application/octet-stream",
+                        scanner)
+                .status,
+            201u);
+  const auto verified = screening.store().verifyAudit();
+  EXPECT_TRUE(verified.ok) << verified.reason;
+  EXPECT_EQ(server.metrics().screening.rejected("intake"), 1u) << "the copy counts as a scan rejected at intake";
 }
 
 }  // namespace

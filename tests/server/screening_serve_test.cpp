@@ -111,10 +111,11 @@ class Child {
   std::string output_;
 };
 
+// The inbox's scans are one small scan under many names: --allow-copies screens each.
 std::vector<std::string> serveArgs(const fs::path& state, const fs::path& inbox) {
   return {"serve", "--port", "0", "--backend", "cpu", "--cpu-threads", "2", "--demo-size", "0", "--log-level", "warn",
           "--state-dir", state.string(), "--inbox", inbox.string(), "--lease-s", "2", "--auth", "proxy",
-          "--trusted-proxy", "127.0.0.1"};
+          "--trusted-proxy", "127.0.0.1", "--allow-copies"};
 }
 
 std::uint16_t servingPort(Child& child) {

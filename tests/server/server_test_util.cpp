@@ -26,6 +26,9 @@ ServerConfig smallServerConfig() {
   config.timing.lensOpenDuration = std::chrono::milliseconds(300);
   config.timing.lensCloseDuration = std::chrono::milliseconds(150);
   config.timing.stillDelay = std::chrono::milliseconds(60);
+  // Most tests upload one small scan many times; those of copies refused (tests/server/operations_test.cpp) turn it
+  // off.
+  config.screening.allowCopies = true;
   return config;
 }
 

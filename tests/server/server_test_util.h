@@ -13,7 +13,8 @@ namespace unveil::server::testing {
 // Volume files are decoded by the built `unveil decode` (the test executable cannot play it).
 ServerLimits testLimits();
 
-// Demo of 48^3 voxels, ephemeral port, two I/O threads, short timeouts; fast on a 2-core machine.
+// Demo of 48^3 voxels, ephemeral port, two I/O threads, short timeouts, copies of scans screened again (the tests
+// upload one small scan many times); fast on a 2-core machine.
 ServerConfig smallServerConfig();
 
 // A fresh folder under the test artefacts, removed with the object.
