@@ -671,6 +671,7 @@ json describePostBags() {
                             {"properties", {{"reports", {{"type", "array"}, {"items", {{"type", "object"}}}}}}}})},
             {"400", errorResponse("The scan does not load (kept as a rejected bag), a refused archive or multipart "
                                   "body (invalid_upload: names, sizes, entries), or bad metadata")},
+            {"409", errorResponse("duplicate_bag: a byte-identical scan is a bag already (the message names it)")},
             {"413", errorResponse("Body too large")},
             {"415", errorResponse("Another content type, or an unknown format (the message lists those taken)")},
             {"503", errorResponse("Too many reports wait for their scans, or the server is shutting down")}}}};
