@@ -127,7 +127,20 @@ json build() {
             {"originalType", {{"type", "string"}}},
             {"file", {{"type", "string"}}},
             {"dims", vec3Schema()},
-            {"spacingMm", vec3Schema()}}}}}}}};
+            {"spacingMm", vec3Schema()}}}}},
+        {"calibration",
+         {{"type", "object"},
+          {"nullable", true},
+          {"description", "Which value each material has in the scan, and the luggage palette placed there."},
+          {"properties",
+           {{"kind", {{"type", "string"}, {"enum", {"hounsfield", "packed", "profile"}}}},
+            {"source", {{"type", "string"}}},
+            {"materials", {{"type", "object"}, {"additionalProperties", {{"type", "number"}}}}},
+            {"transferFunction", {{"type", "object"}}}}}}},
+        {"framedBoxMm",
+         {{"type", "object"},
+          {"description", "The box the default camera frames (every volume but the demo)."},
+          {"properties", {{"min", vec3Schema()}, {"max", vec3Schema()}}}}}}}};
   schemas["VolumeLoadRequest"] = {{"type", "object"},
                                   {"required", {"path"}},
                                   {"properties", {{"path", {{"type", "string"}}}, {"id", {{"type", "string"}}}}}};

@@ -188,6 +188,9 @@ void Server::start() {
     spdlog::info("JPEG encoder: {}", encoder);
   }
   cancelDecodes_ = session::shareDecodeCancellation(config_.limits);
+  // Scans whose files say nothing of their values open with the luggage palette of the --material-scale profile,
+  // the calibration threat image projection takes for them too.
+  volumes_.setMaterialProfile(config_.screening.tipMaterialScale);
   services_ = std::make_unique<session::Services>(limits, config_.dataDir, volumes_, *render_, metrics_, *sessions_);
   session::registerDemoBag(*services_, config_.demoSize);
   if (!config_.dataDir.empty()) {

@@ -222,6 +222,19 @@ json volumeDetailsJson(const VolumeRecord& record) {
                            {"dims", vec3i(v.dims())},
                            {"spacingMm", vec3(v.spacingMm())}};
   if (!v.provenance.file.empty()) out["provenance"]["file"] = v.provenance.file;
+  // Which value each material has in the scan, and the luggage palette placed there (PROTOCOL.md 4.3).
+  out["calibration"] = nullptr;
+  if (record.luggage) {
+    json materials = json::object();
+    for (const MaterialInfo& info : materialTable()) {
+      materials[info.name] = record.luggage->materialValues[static_cast<std::size_t>(info.material)];
+    }
+    out["calibration"] = json{{"kind", calibrationKindName(record.luggage->kind)},
+                              {"source", record.luggage->source},
+                              {"materials", std::move(materials)},
+                              {"transferFunction", protocol::toJson(toProtocol(record.luggage->transferFunction))}};
+  }
+  out["framedBoxMm"] = json{{"min", vec3(record.framedBox.minMm)}, {"max", vec3(record.framedBox.maxMm)}};
   return out;
 }
 

@@ -363,7 +363,7 @@ void SessionController::apply(const protocol::SessionCommand& command, Clock::ti
             VolumeHandle handle = lookup_(c.volume);
             if (!handle) throw ProtocolError(ec::kUnknownVolume, "no volume " + c.volume + " on this server", "volume");
             volume_ = std::move(handle);
-            view_ = defaultView(volume_->loaded.volume, c.width, c.height);
+            view_ = defaultView(*volume_, c.width, c.height);
             lens_.reset();
             animation_ = {};
             progress_ = 1.f;

@@ -1,6 +1,8 @@
 // Field-by-field mapping between protocol descriptions (doubles, names) and renderer settings (floats, tables).
 #include "session/view_conversion.h"
 
+#include <algorithm>
+
 #include "protocol/view_json.h"
 #include "render/demo/demo_bag.h"
 
@@ -135,7 +137,8 @@ ImageFormat toRender(protocol::ImageFormat format) {
   return format == protocol::ImageFormat::kPng ? ImageFormat::kPng : ImageFormat::kJpeg;
 }
 
-RenderView defaultView(const Volume& volume, int width, int height) {
+RenderView defaultView(const Volume& volume, int width, int height, const std::optional<LuggageLook>& luggage,
+                       const BoxMm& framedBox) {
   RenderView v;
   v.width = width;
   v.height = height;
@@ -143,12 +146,18 @@ RenderView defaultView(const Volume& volume, int width, int height) {
     v.camera = demoBagDefaultCamera();
     return v;
   }
-  const Vec3f extent = volume.extentMm();
-  const Vec3f center = extent * 0.5f;
-  const float distance = 1.9f * length(extent);
-  v.camera = CameraSettings{center + normalize(Vec3f{0.4f, -1.f, 0.5f}) * distance, center, Vec3f{0, 0, 1}, 40.f};
-  v.transferFunction = transferFunctionPreset("ct-bone");
+  v.camera = framingCamera(framedBox, Vec3f{0.4f, -1.f, 0.5f}, Vec3f{0, 0, 1}, 40.f,
+                           static_cast<float>(width) / static_cast<float>(std::max(height, 1)));
+  v.transferFunction = luggage ? luggage->transferFunction : transferFunctionPreset("ct-bone");
   return v;
+}
+
+RenderView defaultView(const Volume& volume, int width, int height) {
+  return defaultView(volume, width, height, luggageLook(volume), BoxMm{{0.f, 0.f, 0.f}, volume.extentMm()});
+}
+
+RenderView defaultView(const VolumeRecord& record, int width, int height) {
+  return defaultView(record.loaded.volume, width, height, record.luggage, record.framedBox);
 }
 
 protocol::LensPathState toProtocol(LensPathKind kind, const std::vector<Vec3f>& waypoints) {

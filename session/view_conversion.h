@@ -6,10 +6,14 @@
 #include "protocol/rest_messages.h"
 #include "protocol/session_messages.h"
 #include "protocol/view_description.h"
+#include <optional>
+
 #include "render/image/image.h"
 #include "render/lens/lens_path.h"
+#include "render/tip/luggage_look.h"
 #include "render/view/render_view.h"
 #include "render/volume/volume.h"
+#include "session/volume_registry.h"
 
 namespace unveil::session {
 
@@ -37,7 +41,14 @@ inline float toRender(double v) { return static_cast<float>(v); }
 Vec3f toRender(const protocol::Vec3& v);
 protocol::Vec3 toProtocol(Vec3f v);
 
-// A view that frames the whole volume (the demo bag gets its own default camera).
+// The view a volume opens with. The demo bag: its own camera and the baggage preset. A scan with a material
+// calibration (render/tip/luggage_look.h): the luggage palette at its materials. Any other: the ct-bone preset.
+// The camera of every volume but the demo frames `framedBox` from above and in front (framingCamera).
+RenderView defaultView(const Volume& volume, int width, int height, const std::optional<LuggageLook>& luggage,
+                       const BoxMm& framedBox);
+// The same from a volume alone: its provenance's calibration, and its whole box framed.
 RenderView defaultView(const Volume& volume, int width, int height);
+// The same from a registered volume: the palette and the box of what it holds, derived at registration.
+RenderView defaultView(const VolumeRecord& record, int width, int height);
 
 }  // namespace unveil::session

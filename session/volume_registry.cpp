@@ -1,24 +1,33 @@
-// Volume records: brick ranges and the histogram are derived once here, at registration.
+// Volume records: brick ranges, the histogram and the first view's palette and box are derived once here, at
+// registration.
 #include "session/volume_registry.h"
 
 #include <stdexcept>
 
 namespace unveil::session {
 
-VolumeRecord::VolumeRecord(std::string volumeId, Volume volume)
+VolumeRecord::VolumeRecord(std::string volumeId, Volume volume, const MaterialScale* profile)
     : id(volumeId), loaded(std::move(volumeId), std::move(volume)) {
   histogram = volumeHistogram(loaded.volume, kHistogramBins);
+  const Volume& v = loaded.volume;
+  luggage = luggageLook(v, profile ? std::optional<MaterialScale>(*profile) : std::nullopt);
+  framedBox = BoxMm{{0.f, 0.f, 0.f}, v.extentMm()};
+  if (luggage) {
+    if (const auto held = occupiedBox(v, loaded.ranges, luggage->occupiedValue)) framedBox = *held;
+  }
 }
 
 std::shared_ptr<VolumeRecord> VolumeRegistry::add(const std::string& preferredId, Volume volume, bool uniqueSuffix) {
   // The expensive derivations happen before the lock; the id is settled under it.
   std::string id = preferredId;
+  std::optional<MaterialScale> profile;
   {
     const std::lock_guard lock(mutex_);
     if (volumes_.count(id) && !uniqueSuffix) throw std::invalid_argument("volume id '" + id + "' is taken");
     for (int n = 2; volumes_.count(id); ++n) id = preferredId + "-" + std::to_string(n);
+    profile = profile_;
   }
-  auto record = std::make_shared<VolumeRecord>(id, std::move(volume));
+  auto record = std::make_shared<VolumeRecord>(id, std::move(volume), profile ? &*profile : nullptr);
   const std::lock_guard lock(mutex_);
   if (volumes_.count(id)) {
     if (!uniqueSuffix) throw std::invalid_argument("volume id '" + id + "' is taken");
@@ -58,6 +67,13 @@ std::shared_ptr<VolumeRecord> VolumeRegistry::remove(const std::string& id) {
 std::size_t VolumeRegistry::size() const {
   const std::lock_guard lock(mutex_);
   return volumes_.size();
+}
+
+void VolumeRegistry::setMaterialProfile(std::string_view profileText) {
+  std::optional<MaterialScale> profile;
+  if (!profileText.empty()) profile = parseMaterialScale(profileText);
+  const std::lock_guard lock(mutex_);
+  profile_ = std::move(profile);
 }
 
 std::uint64_t VolumeRegistry::hostBytes() const {

@@ -7,21 +7,29 @@
 #include <map>
 #include <memory>
 #include <mutex>
+#include <optional>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include "render/backend.h"
+#include "render/tip/luggage_look.h"
 #include "session/volume_memory.h"
 
 namespace unveil::session {
 
 struct VolumeRecord {
   static constexpr int kHistogramBins = 256;
-  VolumeRecord(std::string volumeId, Volume volume);
+  // profile: the --material-scale profile, the calibration of a scan whose file carries none (null: none).
+  VolumeRecord(std::string volumeId, Volume volume, const MaterialScale* profile = nullptr);
 
   std::string id;
   LoadedVolume loaded;
   std::vector<std::uint64_t> histogram;  // kHistogramBins over the normalised value range
+  // How the volume first shows (defaultView): a calibrated scan's luggage palette, and the box the camera frames,
+  // what the scan holds (bricks at or above the calibration's occupied value) or else its whole box.
+  std::optional<LuggageLook> luggage;
+  BoxMm framedBox;
   // Set on DELETE; a render that took the record before then skips it.
   std::atomic<bool> removed{false};
   // Backend memory, measured once the backends took the volume.
@@ -43,9 +51,13 @@ class VolumeRegistry {
   std::shared_ptr<VolumeRecord> remove(const std::string& id);
   std::size_t size() const;
   std::uint64_t hostBytes() const;
+  // The luggage palette's calibration for volumes added from now on whose files carry none: a --material-scale
+  // profile (parseMaterialScale's text; empty: none). Throws TipError for a malformed one.
+  void setMaterialProfile(std::string_view profileText);
 
  private:
   mutable std::mutex mutex_;
+  std::optional<MaterialScale> profile_;
   std::map<std::string, std::shared_ptr<VolumeRecord>> volumes_;
 };
 
