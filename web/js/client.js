@@ -54,6 +54,9 @@ export class UnveilClient {
     this.messageTimer = 0;
     this.resizeTimer = 0;
     this.pendingSelectId = 0;
+    // Frames whose last command is older than this show a volume no longer on screen (screener mode: the bag before,
+    // or none while the queue is empty); 0 takes every frame.
+    this.shownFromId = 0;
 
     const wsUrl = `${location.protocol === "https:" ? "wss:" : "ws:"}//${location.host}/api/v1/session`;
     this.connection = new SessionConnection(wsUrl, {
@@ -75,7 +78,8 @@ export class UnveilClient {
       onDrawn: (header) => this.onFrameDrawn(header),
       onBadFrame: (error) => console.warn("unveil: frame not shown:", error),
       // While a reconnection restores the view, the in-between frames would show the default view: skip them.
-      accept: (header) => !this.restore || header.lastCommandId >= this.restore.untilId,
+      accept: (header) => (!this.restore || header.lastCommandId >= this.restore.untilId) &&
+        header.lastCommandId >= this.shownFromId,
     });
     this.overlay = new LensOverlay(byId("lens-overlay"));
     this.bindings = new InputBindings(this.stage, this.viewActions());
@@ -146,6 +150,7 @@ export class UnveilClient {
   }
 
   onState(state) {
+    if (state.id < this.shownFromId) return; // a volume no longer on screen
     this.state = state;
     if (this.restore) {
       if (state.id < this.restore.untilId) return;
@@ -163,14 +168,51 @@ export class UnveilClient {
     this.screener?.drawMarks();
   }
 
-  // Screener mode: the session shows the bag's volume (again after a reconnection).
+  // Screener mode: the session shows the bag's volume (again after a reconnection), with the transfer function the
+  // screener chose for the bags before; the panels follow it.
   openBagVolume(id) {
     this.volumeId = id;
     this.savedState = null;
     this.lens = null;
     this.drawLens();
     this.batcher.clear();
-    this.batcher.send("open", { volume: id, ...this.sessionSize });
+    this.shownFromId = this.batcher.send("open", { volume: id, ...this.sessionSize }) ?? 0;
+    const kept = this.screener?.keptTransferFunction();
+    if (kept) this.batcher.send("transferFunction", kept);
+    this.refreshVolumeList();
+  }
+
+  // Screener mode without a bag: nothing on screen until the next one opens (its frames only).
+  clearView() {
+    this.shownFromId = Number.MAX_SAFE_INTEGER;
+    this.volumeId = null;
+    this.state = null;
+    this.savedState = null;
+    this.lens = null;
+    this.drawLens();
+    this.frameView.clear();
+    this.stage.dataset.frames = "no";
+    this.stage.dataset.lens = "none";
+    this.volumeSelect.value = "";
+    byId("volume-details").textContent = "—";
+    this.contextEditor.setScanPreset(null);
+    this.focusEditor.setScanPreset(null);
+  }
+
+  // Screener mode: the server refused to open another volume while a bag is held (bag_held); the view, the picker
+  // and the lens outline go back to the bag, which stayed on screen.
+  keepBagVolume(id) {
+    this.volumeId = id;
+    this.volumeSelect.value = id;
+    const url = new URL(location.href);
+    if (url.searchParams.has("volume")) {
+      url.searchParams.delete("volume");
+      history.replaceState(null, "", url);
+    }
+    if (this.state) {
+      this.savedState = this.state;
+      this.onState(this.state);
+    }
     this.showVolumeDetails();
   }
 
@@ -509,6 +551,7 @@ export class UnveilClient {
     this.contextEditor = new TransferFunctionEditor(byId("tf-panel-context"), {
       name: "Context transfer function",
       onChange: (tf) => this.batcher.add("transferFunction", tf),
+      onPresetChosen: (name) => this.screener?.presetChosen(name),
     });
     this.focusEditor = new TransferFunctionEditor(byId("focus-tf-editor"), {
       name: "Transfer function inside the lens",
@@ -679,6 +722,11 @@ export class UnveilClient {
       if (id !== this.volumeId) return;
       const spacing = full.spacingMm?.map((s) => s.toFixed(2)).join(" × ");
       if (spacing) details.textContent += `; voxels ${spacing} mm`;
+      details.textContent += full.calibration ? `; calibration: ${full.calibration.source}` :
+        "; no material calibration (ct-bone preset)";
+      details.dataset.calibration = full.calibration?.kind ?? "none";
+      this.contextEditor.setScanPreset(full.calibration?.transferFunction ?? null);
+      this.focusEditor.setScanPreset(full.calibration?.transferFunction ?? null);
       this.contextEditor.setHistogram(full.histogram?.counts);
       this.focusEditor.setHistogram(full.histogram?.counts);
     } catch (error) {

@@ -16,6 +16,7 @@ export class FrameView {
     this.framesDrawn = 0;
     this.framesSkipped = 0;
     this.lastHeader = null;
+    this.cleared = 0; // counts clear(): a decode that began before one is dropped
   }
 
   submit(buffer) {
@@ -37,9 +38,14 @@ export class FrameView {
 
   async decode(frame) {
     this.decoding = true;
+    const cleared = this.cleared;
     try {
       // createImageBitmap decodes on a worker thread of the browser; the main thread only waits.
       const bitmap = await createImageBitmap(new Blob([frame.jpeg], { type: "image/jpeg" }));
+      if (cleared !== this.cleared) {
+        bitmap.close();
+        return;
+      }
       if (this.ready) {
         this.ready.bitmap.close();
         this.framesSkipped++;
@@ -63,6 +69,17 @@ export class FrameView {
       this.drawScheduled = false;
       this.draw();
     });
+  }
+
+  // Blanks the canvas and forgets the frames on their way (the volume they show has left the screen).
+  clear() {
+    this.cleared++;
+    this.waiting = null;
+    if (this.ready) this.ready.bitmap.close();
+    this.ready = null;
+    this.lastHeader = null;
+    this.context.fillStyle = "#000";
+    this.context.fillRect(0, 0, this.canvas.width, this.canvas.height);
   }
 
   // Resizing the canvas and drawing happen in one task, so the old picture stays until the new one replaces it.

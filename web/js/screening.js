@@ -1,6 +1,9 @@
 // Screener mode (?mode=screener): the queue, the current bag and its timer, marks placed with shift + double-click
 // and drawn at their projected position, C to clear, S to mark suspect; the next bag opens by itself.
+// ?mode=screener&level=2 reviews level-2 bags, with the earlier decisions' marks (level2_review.js).
 import { AlarmPanel } from "./alarms.js";
+import { Level2Review } from "./level2_review.js";
+import { bagMetadataText, PresetMemory } from "./luggage_defaults.js";
 import { TipReveal } from "./tip_reveal.js";
 import { cameraFrame, projectToScreen } from "./vec3.js";
 
@@ -29,9 +32,18 @@ export class ScreenerMode {
     this.retryTimer = 0;
     this.tip = null; // the scored projection shown until the screener goes on: the "decided" reply's tip
     this.reveal = new TipReveal(client); // the lens on the threat and its outline while this.tip is shown
+    this.level = new URLSearchParams(location.search).get("level") === "2" ? 2 : 1;
+    this.presets = new PresetMemory();
+    this.review = this.level === 2 ? new Level2Review(client, { onMarks: () => this.drawMarks() }) : null;
+    this.status = byId("screening-status");
     this.panel = byId("screening-panel");
     this.panel.hidden = false;
     document.body.classList.add("screener-mode");
+    if (this.level === 2) {
+      byId("screening-heading").textContent = "Level 2 review";
+      byId("bag-suspect").firstChild.textContent = "Confirm ";
+      byId("bag-suspect").title = "Confirm the alarm: suspect, with your marks (S)";
+    }
     this.svg = byId("mark-overlay");
     this.labelSelect = byId("mark-label");
     byId("bag-clear").addEventListener("click", () => this.decide("clear"));
@@ -62,9 +74,21 @@ export class ScreenerMode {
     }
     // The decided bag's volume leaves the server; the next bag is on its way.
     if (message.type === "error" && message.error?.code === "volume_removed") return true;
+    // Another volume may not replace the bag held (PROTOCOL.md 6.4): it stays on screen.
+    if (message.type === "error" && message.error?.code === "bag_held") {
+      if (this.volume) this.client.keepBagVolume(this.volume);
+      this.say(`You hold bag #${this.bag?.id}: it stays on screen until you decide it; the server refused to ` +
+               "open another volume.");
+      return true;
+    }
     if (message.type === "error" && message.id === this.pendingId && this.pendingId !== 0) {
       this.pendingId = 0;
-      this.client.flash(`Screening: ${message.error.message}`, 6000);
+      const code = message.error?.code;
+      if (code === "not_seen") {
+        this.say(`Not decided: bag #${this.bag?.id} has not been shown in this view yet. Look at it, then decide.`);
+      } else {
+        this.client.flash(`Screening: ${message.error.message}`, 6000);
+      }
       if (!this.bag) this.retryLater();
       return true;
     }
@@ -74,7 +98,7 @@ export class ScreenerMode {
   requestNext() {
     clearTimeout(this.retryTimer);
     if (!this.client.connection.isOpen) return;
-    this.pendingId = this.client.connection.send("bag.next", {}) ?? 0;
+    this.pendingId = this.client.connection.send("bag.next", this.level === 2 ? { level: 2 } : {}) ?? 0;
   }
 
   retryLater() {
@@ -86,7 +110,10 @@ export class ScreenerMode {
     this.pendingId = 0;
     this.queues = message.queues;
     this.alarms.setBag(message);
+    this.review?.load(message.bag);
     if (!message.bag) {
+      // Nothing to screen: nothing on screen either.
+      if (this.bag || this.client.state) this.client.clearView();
       this.bag = null;
       this.volume = null;
       this.setMarks([]);
@@ -97,7 +124,10 @@ export class ScreenerMode {
     const changed = !this.bag || this.bag.id !== message.bag.id;
     this.bag = message.bag;
     this.volume = message.volume;
-    if (changed) this.setMarks([]);
+    if (changed) {
+      this.setMarks([]);
+      this.say(null);
+    }
     this.client.openBagVolume(message.volume);
     this.show();
   }
@@ -111,7 +141,10 @@ export class ScreenerMode {
     this.decisions++;
     this.alarms.setBag(null);
     const verdict = message.decision.verdict;
-    this.client.flash(`Bag ${message.decision.bag}: ${verdict}${verdict === "suspect" ? " (to level 2)" : ""}.`);
+    const after = message.decision.level === 2 ? (verdict === "suspect" ? " (alarm confirmed)" : "") :
+      verdict === "suspect" ? " (to level 2)" : "";
+    this.client.flash(`Bag ${message.decision.bag}: ${verdict}${after}.`);
+    this.say(null);
     this.bag = null;
     this.volume = null;
     this.setMarks([]);
@@ -149,7 +182,8 @@ export class ScreenerMode {
     // Confirmed scanner alarms are marks of a suspect decision too.
     const marks = [...this.marks, ...this.alarms.confirmedMarks()];
     if (verdict === "suspect" && marks.length === 0) {
-      this.client.flash("Place a mark first: shift + double-click on the threat.", 4000);
+      this.client.flash(this.level === 2 ? "Confirm with a mark of your own: shift + double-click on the threat." :
+        "Place a mark first: shift + double-click on the threat.", 4000);
       return;
     }
     const fields = { verdict };
@@ -230,8 +264,24 @@ export class ScreenerMode {
       group.append(ring, text);
       this.svg.append(group);
     });
+    this.review?.draw(this.svg, frame);
     this.alarms.draw(this.svg);
     this.reveal.draw(this.svg, frame);
+  }
+
+  // A lasting message in the Screening panel (null: none), for refusals the screener must not miss.
+  say(text) {
+    this.status.textContent = text ?? "";
+    this.status.hidden = !text;
+  }
+
+  // The transfer function to send after a bag's volume opens (client.js): the preset the screener picked last.
+  keptTransferFunction() {
+    return this.presets.transferFunction();
+  }
+
+  presetChosen(name) {
+    if (name && name !== "custom") this.presets.remember(name);
   }
 
   showTimer() {
@@ -240,9 +290,10 @@ export class ScreenerMode {
   }
 
   show() {
-    const queued = this.queues ? this.queues.level1.queued : null;
+    const queued = this.queues ? this.queues[`level${this.level}`].queued : null;
     byId("queue-length").textContent = queued === null ? "–" : String(queued);
     byId("current-bag").textContent = this.bag ? `#${this.bag.id} ${this.bag.fileName}` : "none (waiting for the queue)";
+    byId("bag-metadata").textContent = (this.bag && bagMetadataText(this.bag)) ?? "–";
     byId("mark-count").textContent = String(this.marks.length);
     byId("decision-count").textContent = String(this.decisions);
     byId("bag-clear").disabled = !this.bag || Boolean(this.tip);
@@ -264,6 +315,9 @@ export class ScreenerMode {
       get tip() { return mode.tip ? { ...mode.tip } : null; },
       get reveal() { return mode.reveal.inspection(); },
       get alarms() { return mode.alarms.inspection(); },
+      get level() { return mode.level; },
+      get review() { return mode.review?.inspection() ?? null; },
+      get status() { return mode.status.hidden ? null : mode.status.textContent; },
     };
   }
 }

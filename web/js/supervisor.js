@@ -256,6 +256,8 @@ class SupervisorPage {
   }
 
   showDecisions(decisions) {
+    // A level-1 suspect without a level-2 decision in the list waits for review (or is being reviewed).
+    const reviewed = new Set(decisions.filter((d) => d.level === 2).map((d) => d.bag));
     const rows = [...decisions].reverse().map((d) => {
       const tr = row([time(d.decidedMs), `#${d.bag}`, d.level, d.user, d.verdict, duration(d.durationMs),
                       d.marks.map(markText).join("; ") || "–"], { bag: String(d.bag), verdict: d.verdict });
@@ -267,6 +269,16 @@ class SupervisorPage {
       replay.setAttribute("aria-label", `Replay ${d.user}'s session on bag ${d.bag}`);
       const cell = document.createElement("td");
       cell.append(replay);
+      if (d.level === 1 && d.verdict === "suspect" && !reviewed.has(d.bag)) {
+        // The level-2 view of the screener page, which takes the level-2 queue's oldest bag.
+        const review = document.createElement("a");
+        review.href = `./?mode=screener&level=2&bag=${encodeURIComponent(d.bag)}`;
+        review.textContent = "Review at level 2";
+        review.className = "review-link";
+        review.dataset.reviewBag = String(d.bag);
+        review.setAttribute("aria-label", `Review bag ${d.bag} at level 2 with ${d.user}'s marks`);
+        cell.append(" ", review);
+      }
       tr.append(cell);
       return tr;
     });

@@ -1,9 +1,14 @@
-// Editor of one transfer function: presets, and control points dragged over the volume's histogram.
+// Editor of one transfer function: presets (the server's, and the luggage palette at the scan's calibration when the
+// volume has one), and control points dragged over the volume's histogram.
 import { PRESET_NAMES, pointsOf, presetNameOf, presetPoints, sampleAt } from "./transfer_function_presets.js";
 
 const HIT_RADIUS_PX = 9;
 const MIN_VALUE_GAP = 0.002;
 const MAX_POINTS = 256;
+// The scan's own palette (GET /api/v1/volumes/{id} calibration.transferFunction), listed while the volume has one.
+const SCAN_PRESET = "luggage";
+// How close two points' values and colours are to count as the same (the state writes floats back as doubles).
+const SAME_POINT = 1e-4;
 
 let editorCount = 0;
 
@@ -12,6 +17,9 @@ const round = (v, digits = 4) => Number(v.toFixed(digits));
 const toHex = (rgb) =>
   "#" + rgb.slice(0, 3).map((c) => Math.round(clamp(c, 0, 1) * 255).toString(16).padStart(2, "0")).join("");
 const fromHex = (hex) => [1, 3, 5].map((i) => parseInt(hex.slice(i, i + 2), 16) / 255);
+const copyPoints = (points) => points.map((p) => ({ value: p.value, rgba: [...p.rgba] }));
+const samePoints = (a, b) => a.length === b.length && a.every((p, i) =>
+  Math.abs(p.value - b[i].value) < SAME_POINT && p.rgba.every((c, k) => Math.abs(c - b[i].rgba[k]) < SAME_POINT));
 const cssColour = (rgba, alpha = 1) =>
   `rgba(${rgba.slice(0, 3).map((c) => Math.round(clamp(c, 0, 1) * 255)).join(",")},${alpha})`;
 
@@ -20,10 +28,13 @@ const opacityToY = (opacity) => 1 - Math.sqrt(clamp(opacity, 0, 1));
 const yToOpacity = (y) => Math.pow(1 - clamp(y, 0, 1), 2);
 
 export class TransferFunctionEditor {
-  // onChange(transferFunction) gets {preset} or {points}, as a session command carries them.
-  constructor(container, { name, onChange }) {
+  // onChange(transferFunction) gets {preset} or {points}, as a session command carries them; onPresetChosen(name)
+  // runs when the user picks a preset from the list.
+  constructor(container, { name, onChange, onPresetChosen }) {
     const id = `tf-${++editorCount}`;
     this.onChange = onChange;
+    this.onPresetChosen = onPresetChosen;
+    this.scanPoints = null; // the scan's luggage palette, or null
     this.points = presetPoints("baggage");
     this.presetName = "baggage";
     this.selected = 0;
@@ -35,6 +46,7 @@ export class TransferFunctionEditor {
     container.innerHTML = `
       <label for="${id}-preset">Preset</label>
       <select id="${id}-preset">
+        <option value="${SCAN_PRESET}" hidden disabled>luggage (the scan's calibration)</option>
         ${PRESET_NAMES.map((n) => `<option value="${n}">${n}</option>`).join("")}
         <option value="custom" disabled>custom (edited)</option>
       </select>
@@ -65,7 +77,10 @@ export class TransferFunctionEditor {
     this.opacityInput = container.querySelector(`#${id}-opacity`);
     this.colourInput = container.querySelector(`#${id}-colour`);
 
-    this.presetSelect.addEventListener("change", () => this.choosePreset(this.presetSelect.value));
+    this.presetSelect.addEventListener("change", () => {
+      this.choosePreset(this.presetSelect.value);
+      this.onPresetChosen?.(this.presetName);
+    });
     this.canvas.addEventListener("pointerdown", (e) => this.onPointerDown(e));
     this.canvas.addEventListener("pointermove", (e) => this.onPointerMove(e));
     this.canvas.addEventListener("pointerup", (e) => this.onPointerUp(e));
@@ -101,25 +116,42 @@ export class TransferFunctionEditor {
     this.draw();
   }
 
+  // The luggage palette of the volume shown ({points}), or null when it has no calibration: listed as a preset.
+  setScanPreset(transferFunction) {
+    this.scanPoints = transferFunction?.points ? copyPoints(transferFunction.points) : null;
+    const option = this.presetSelect.querySelector(`option[value="${SCAN_PRESET}"]`);
+    option.hidden = option.disabled = !this.scanPoints;
+    const named = this.nameOf(this.points);
+    if (this.presetName === SCAN_PRESET || named === SCAN_PRESET) this.presetName = named;
+    this.syncControls();
+  }
+
+  nameOf(points) {
+    if (this.scanPoints && samePoints(points, this.scanPoints)) return SCAN_PRESET;
+    return presetNameOf(points) ?? "custom";
+  }
+
   // Shows a transfer function from the server's state (ignored while the user drags a point).
   setFunction(transferFunction) {
     if (this.dragging) return;
     this.points = pointsOf(transferFunction);
-    this.presetName = transferFunction?.preset ?? presetNameOf(this.points) ?? "custom";
+    this.presetName = transferFunction?.preset ?? this.nameOf(this.points);
     this.selected = clamp(this.selected, 0, this.points.length - 1);
     this.syncControls();
     this.draw();
   }
 
   get description() {
-    if (this.presetName !== "custom") return { preset: this.presetName };
+    // The scan's palette goes as the server wrote it, unrounded, so that the state names it again.
+    if (this.presetName === SCAN_PRESET && this.scanPoints) return { points: copyPoints(this.scanPoints) };
+    if (this.presetName !== "custom" && this.presetName !== SCAN_PRESET) return { preset: this.presetName };
     return {
       points: this.points.map((p) => ({ value: round(p.value), rgba: p.rgba.map((c) => round(clamp(c, 0, 1))) })),
     };
   }
 
   choosePreset(name) {
-    const points = presetPoints(name);
+    const points = name === SCAN_PRESET ? (this.scanPoints ? copyPoints(this.scanPoints) : null) : presetPoints(name);
     if (!points) return;
     this.points = points;
     this.presetName = name;
