@@ -20,25 +20,9 @@ namespace {
 // The actions of sign-in records (recordAccess).
 constexpr std::string_view kActionAccessSignIn = "access.sign_in";
 constexpr std::string_view kActionAccessDropped = "access.dropped";
-// What a sign-in record keeps of text the client chose (a claimed name, a reason quoting it): printable ASCII,
-// every other byte as \xHH, cut to this many bytes, so that any bytes make a valid record of bounded size.
+// What a sign-in record keeps of text the client chose (a claimed name, a reason quoting it), as recordedText
+// writes it: at most this many bytes.
 constexpr std::size_t kMaxRecordedTextBytes = 256;
-
-std::string recordedText(std::string_view text) {
-  static constexpr char kHex[] = "0123456789abcdef";
-  std::string out;
-  for (const char ch : text) {
-    const auto c = static_cast<unsigned char>(ch);
-    const bool plain = c >= 0x20 && c < 0x7f && c != '\\';
-    if (out.size() + (plain ? 1 : 4) > kMaxRecordedTextBytes) break;
-    if (plain) {
-      out.push_back(ch);
-    } else {
-      out += {'\\', 'x', kHex[c >> 4], kHex[c & 0xf]};
-    }
-  }
-  return out;
-}
 
 }  // namespace
 
@@ -136,15 +120,16 @@ bool AuditWriter::recordAccess(const AccessEvent& event) {
   try {
     json payload{{"outcome", event.success ? "success" : "failure"},
                  {"method", signInMethodName(event.method)},
-                 {"source", recordedText(event.source)}};
-    if (!event.claimed.empty()) payload["claimed"] = recordedText(event.claimed);
+                 {"source", recordedText(event.source, kMaxRecordedTextBytes)}};
+    if (!event.claimed.empty()) payload["claimed"] = recordedText(event.claimed, kMaxRecordedTextBytes);
     screening::Actor actor = systemActor();
     if (event.success && event.identity) {
       actor = storeActor(*event.identity);
       payload["user"] = event.identity->user;
       payload["role"] = roleName(event.identity->role);
     } else if (!event.success) {
-      payload["reason"] = recordedText(event.reason.empty() ? std::string("not given") : event.reason);
+      payload["reason"] =
+          recordedText(event.reason.empty() ? std::string("not given") : event.reason, kMaxRecordedTextBytes);
     }
     bool queued = false;
     std::string why;
@@ -174,7 +159,7 @@ bool AuditWriter::recordAccess(const AccessEvent& event) {
       if (now - lastAccessDropLog_ >= kAccessDropLogInterval) {
         lastAccessDropLog_ = now;
         spdlog::warn("audit: a sign-in ({}, {}, from {}) not recorded: {}", event.success ? "success" : "failure",
-                     signInMethodName(event.method), recordedText(event.source), why);
+                     signInMethodName(event.method), recordedText(event.source, kMaxRecordedTextBytes), why);
       }
     }
     return queued;

@@ -1,4 +1,4 @@
-// The roles, volume ids, errors and clock the screening service's parts share.
+// The roles, volume ids, errors, clock and escapes of untrusted text the screening service's parts share.
 #include "session/screening_terms.h"
 
 #include <chrono>
@@ -88,6 +88,22 @@ std::string rejectReason(const std::string& text) {
     message.resize(cut);
   }
   return message;
+}
+
+std::string recordedText(std::string_view text, std::size_t maxBytes) {
+  static constexpr char kHex[] = "0123456789abcdef";
+  std::string out;
+  for (const char ch : text) {
+    const auto c = static_cast<unsigned char>(ch);
+    const bool plain = c >= 0x20 && c < 0x7f && c != '\\';
+    if (out.size() + (plain ? 1 : 4) > maxBytes) break;
+    if (plain) {
+      out.push_back(ch);
+    } else {
+      out += {'\\', 'x', kHex[c >> 4], kHex[c & 0xf]};
+    }
+  }
+  return out;
 }
 
 }  // namespace unveil::session

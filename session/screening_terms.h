@@ -1,7 +1,8 @@
 // What the screening service's parts share: the server's roles as the store's, a bag's volume id, the store's
-// errors as API errors, the records' clock and the reason a rejected bag keeps.
+// errors as API errors, the records' clock, and the text of untrusted bytes as records keep it.
 #pragma once
 
+#include <cstddef>
 #include <optional>
 #include <string>
 #include <string_view>
@@ -37,5 +38,11 @@ screening::TimeMs screeningNowMs();
 // The loader's message as a rejected bag keeps it: escaped (it may quote the file's name or its bytes, which the
 // store refuses as they are), within the store's bound, cut on a UTF-8 boundary.
 std::string rejectReason(const std::string& text);
+
+// Text a client or a file chose (a claimed name, a reason quoting a file's bytes) as an audit record keeps it:
+// printable ASCII as it is, every other byte and the backslash as \xHH, cut before the first byte whose text would
+// pass maxBytes (never inside an escape), so that any bytes make a valid record of bounded size. Unlike
+// protocol::escapeBytes it keeps no UTF-8 (the records stay ASCII) and bounds its own output.
+std::string recordedText(std::string_view text, std::size_t maxBytes);
 
 }  // namespace unveil::session

@@ -20,25 +20,9 @@ using nlohmann::json;
 
 namespace {
 
-// What a record keeps of a reason that may quote the file's bytes: printable ASCII, every other byte as \xHH, cut to
-// this many bytes.
+// What a record keeps of a reason that may quote the file's bytes, as recordedText writes it: at most this many
+// bytes.
 constexpr std::size_t kMaxRecordedReasonBytes = 512;
-
-std::string recordedText(std::string_view text) {
-  static constexpr char kHex[] = "0123456789abcdef";
-  std::string out;
-  for (const char ch : text) {
-    const auto c = static_cast<unsigned char>(ch);
-    const bool plain = c >= 0x20 && c < 0x7f && c != '\\';
-    if (out.size() + (plain ? 1 : 4) > kMaxRecordedReasonBytes) break;
-    if (plain) {
-      out.push_back(ch);
-    } else {
-      out += {'\\', 'x', kHex[c >> 4], kHex[c & 0xf]};
-    }
-  }
-  return out;
-}
 
 FileSignature signatureOf(const struct stat& st) {
   return FileSignature{static_cast<std::uint64_t>(st.st_dev), static_cast<std::uint64_t>(st.st_ino),
@@ -203,7 +187,7 @@ json tokenChangePayload(const TokenChange& change) {
       break;
     }
     case TokenChange::Kind::kReloadFailed:
-      payload["reason"] = recordedText(change.reason);
+      payload["reason"] = recordedText(change.reason, kMaxRecordedReasonBytes);
       payload["tokens"] = change.tokens;
       break;
   }
