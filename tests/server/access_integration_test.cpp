@@ -5,7 +5,6 @@
 #include <gtest/gtest.h>
 
 #include <filesystem>
-#include <fstream>
 #include <sstream>
 #include <thread>
 
@@ -24,7 +23,8 @@ using namespace std::chrono_literals;
 using nlohmann::json;
 using testing::httpRequest;
 using testing::WsClient;
-using Headers = std::vector<std::pair<std::string, std::string>>;
+using testing::bearer;
+using testing::Headers;
 
 const char* kRenderBody =
     R"({"volume": "demo-bag", "width": 32, "height": 24, "camera": {"eye": [300, -900, 300], "center": [300, 300, 300]}})";
@@ -137,18 +137,13 @@ class TokenAccessTest : public AccessTest {
     dir_ = std::make_unique<testing::TempDir>("tokens");
     screener_ = session::newToken();
     admin_ = session::newToken();
-    const auto entry = [](const std::string& token, const std::string& user, const std::string& role) {
-      return json{{"id", session::tokenId(token)}, {"user", user}, {"role", role}, {"hash", session::hashToken(token)}};
-    };
-    testing::writeFile(dir_->path() / "tokens.json",
-                       json{{"tokens", {entry(screener_, "sam", "screener"), entry(admin_, "ada", "admin")}}}.dump());
+    testing::writeTokensFile(dir_->path() / "tokens.json", {{screener_, "sam", "screener"}, {admin_, "ada", "admin"}});
     ServerConfig config = testing::smallServerConfig();
     config.access.mode = AuthMode::kTokens;
     config.access.tokensFile = dir_->path() / "tokens.json";
     config.access.maxAuthFailures = 3;
     start(config);
   }
-  static Headers bearer(const std::string& token) { return {{"Authorization", "Bearer " + token}}; }
 
   std::unique_ptr<testing::TempDir> dir_;
   std::string screener_;
@@ -244,19 +239,7 @@ class TokenChangesTest : public AccessTest {
     admin_ = session::newToken();
     writeTokens({{screener_, "sam", "screener"}, {supervisor_, "sue", "supervisor"}, {admin_, "ada", "admin"}});
   }
-  struct Holder {
-    std::string token, user, role;
-  };
-  void writeTokens(const std::vector<Holder>& holders) {
-    json entries = json::array();
-    for (const Holder& h : holders) {
-      entries.push_back(json{{"id", session::tokenId(h.token)}, {"user", h.user}, {"role", h.role},
-                             {"hash", session::hashToken(h.token)}});
-    }
-    // Written beside it and renamed into place, as `unveil token new` and editors that save safely do.
-    testing::writeFile(dir_->path() / "tokens.json.new", json{{"tokens", entries}}.dump());
-    std::filesystem::rename(dir_->path() / "tokens.json.new", file());
-  }
+  void writeTokens(const std::vector<testing::TokenHolder>& holders) { testing::writeTokensFile(file(), holders); }
   std::filesystem::path file() const { return dir_->path() / "tokens.json"; }
   void startPolling(std::chrono::seconds poll) {
     ServerConfig config = testing::smallServerConfig();
@@ -276,11 +259,7 @@ class TokenChangesTest : public AccessTest {
     const std::string cookie = login.header("Set-Cookie");
     return cookie.substr(0, cookie.find(';'));
   }
-  std::string fileText() const {
-    std::ifstream in(file());
-    return std::string((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
-  }
-  static Headers bearer(const std::string& token) { return {{"Authorization", "Bearer " + token}}; }
+  std::string fileText() const { return testing::readFile(file()); }
   static WsClient::Options withHeaders(Headers headers) {
     WsClient::Options options;
     options.headers = std::move(headers);
@@ -431,18 +410,14 @@ TEST(AccessLogs, TokensAndCookiesNeverReachTheLog) {
   spdlog::set_default_logger(logger);
   testing::TempDir dir("token-logs");
   const std::string token = session::newToken();
-  testing::writeFile(dir.path() / "tokens.json",
-                     json{{"tokens", {{{"id", session::tokenId(token)}, {"user", "ada"}, {"role", "admin"},
-                                       {"hash", session::hashToken(token)}}}}}
-                         .dump());
+  testing::writeTokensFile(dir.path() / "tokens.json", {{token, "ada", "admin"}});
   {
     ServerConfig config = testing::smallServerConfig();
     config.access.mode = AuthMode::kTokens;
     config.access.tokensFile = dir.path() / "tokens.json";
     Server server(config);
     server.start();
-    const Headers bearer = {{"Authorization", "Bearer " + token}};
-    EXPECT_EQ(httpRequest(server.port(), "GET", "/api/v1/volumes?token=" + token, {}, {}, bearer).status, 200u);
+    EXPECT_EQ(httpRequest(server.port(), "GET", "/api/v1/volumes?token=" + token, {}, {}, bearer(token)).status, 200u);
     const auto login = httpRequest(server.port(), "POST", "/api/v1/login", json{{"token", token}}.dump());
     ASSERT_EQ(login.status, 200u);
     const std::string cookie = login.header("Set-Cookie").substr(0, login.header("Set-Cookie").find(';'));
@@ -473,7 +448,7 @@ TEST_F(ProxyAccessTest, TheUserHeaderCountsOnlyFromTrustedProxies) {
   config.access.trustedProxies = {parseNetwork("127.0.0.0/8")};
   start(config);
   const auto me = httpRequest(port(), "GET", "/api/v1/whoami", {}, {},
-                              {{"X-Forwarded-User", "sue"}, {"X-Forwarded-Role", "supervisor"}});
+                              testing::as("sue", "supervisor"));
   ASSERT_EQ(me.status, 200u) << me.body;
   EXPECT_EQ(json::parse(me.body)["user"], "sue");
   EXPECT_EQ(json::parse(me.body)["role"], "supervisor");
@@ -481,7 +456,7 @@ TEST_F(ProxyAccessTest, TheUserHeaderCountsOnlyFromTrustedProxies) {
             "screener");
   EXPECT_EQ(httpRequest(port(), "GET", "/api/v1/whoami").status, 401u);
   EXPECT_EQ(httpRequest(port(), "GET", "/api/v1/whoami", {}, {},
-                        {{"X-Forwarded-User", "sue"}, {"X-Forwarded-Role", "root"}})
+                        testing::as("sue", "root"))
                 .status,
             401u);
   EXPECT_EQ(httpRequest(port(), "GET", "/api/v1/whoami", {}, {}, {{"X-Forwarded-User", "bad user"}}).status, 401u);
@@ -493,7 +468,7 @@ TEST_F(ProxyAccessTest, AnUntrustedPeerCannotClaimAUser) {
   config.access.trustedProxies = {parseNetwork("10.9.8.7"), parseNetwork("fd00::/8")};
   start(config);
   const auto claimed = httpRequest(port(), "GET", "/api/v1/volumes", {}, {},
-                                   {{"X-Forwarded-User", "admin"}, {"X-Forwarded-Role", "admin"}});
+                                   testing::as("admin", "admin"));
   EXPECT_EQ(claimed.status, 401u) << claimed.body;
 }
 

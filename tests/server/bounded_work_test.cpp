@@ -1,11 +1,6 @@
 // Bounded REST work through the real router and services: the work budget refused before a render starts, large
 // renders cut into bands that give the same image, deadlines, the watchdog's unhealthy health, the volume memory
 // budget; and over sockets, a render whose client went is stopped and per-client caps answer 429.
-#include <arpa/inet.h>
-#include <netinet/in.h>
-#include <sys/socket.h>
-#include <unistd.h>
-
 #include <gtest/gtest.h>
 
 #include <condition_variable>
@@ -172,28 +167,6 @@ TEST(BoundedWorkTest, VolumeMemoryBudgetRefusesLoadsBeyondIt) {
 
 // ---- over sockets ----
 
-int connectTo(std::uint16_t port) {
-  const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
-  sockaddr_in addr{};
-  addr.sin_family = AF_INET;
-  addr.sin_port = htons(port);
-  addr.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-  if (::connect(fd, reinterpret_cast<sockaddr*>(&addr), sizeof addr) != 0) {
-    ::close(fd);
-    return -1;
-  }
-  return fd;
-}
-
-void sendAll(int fd, const std::string& bytes) {
-  std::size_t sent = 0;
-  while (sent < bytes.size()) {
-    const ssize_t n = ::send(fd, bytes.data() + sent, bytes.size() - sent, MSG_NOSIGNAL);
-    if (n <= 0) return;
-    sent += static_cast<std::size_t>(n);
-  }
-}
-
 std::string postText(const std::string& target, const std::string& body) {
   return "POST " + target + " HTTP/1.1\r\nHost: 127.0.0.1\r\nContent-Type: application/json\r\nContent-Length: " +
          std::to_string(body.size()) + "\r\n\r\n" + body;
@@ -208,9 +181,9 @@ TEST(BoundedWorkSocketTest, RenderIsStoppedWhenItsClientGoes) {
   server.start();
   // Minutes of work on this machine at this step, were it not stopped.
   const std::string body = renderBody(1920, 1080, R"(, "stepVoxels": 0.05)");
-  const int fd = connectTo(server.port());
-  ASSERT_GE(fd, 0);
-  sendAll(fd, postText("/api/v1/render", body));
+  testing::RawConnection client(server.port());
+  ASSERT_TRUE(client.connected());
+  client.send(postText("/api/v1/render", body));
   ASSERT_TRUE(testing::waitUntil(
       [&] {
         return testing::httpRequest(server.port(), "GET", "/api/v1/metrics").body.find("unveil_rest_bands_total 0\n") ==
@@ -218,7 +191,7 @@ TEST(BoundedWorkSocketTest, RenderIsStoppedWhenItsClientGoes) {
       },
       30s))
       << "the render never started its bands";
-  ::close(fd);
+  client.close();
   EXPECT_TRUE(testing::waitUntil(
       [&] {
         return testing::httpRequest(server.port(), "GET", "/api/v1/metrics")

@@ -5,9 +5,7 @@
 
 #include <cstring>
 #include <filesystem>
-#include <fstream>
 #include <map>
-#include <sstream>
 
 #include "protocol/rest_messages.h"
 #include "session/backend_selection.h"
@@ -23,17 +21,10 @@ using testing::TempDir;
 
 fs::path shared(const std::string& relative) { return fs::path(UNVEIL_SHARED_DATA_DIR) / relative; }
 
-std::string readAll(const fs::path& path) {
-  std::ifstream in(path, std::ios::binary);
-  std::ostringstream out;
-  out << in.rdbuf();
-  return out.str();
-}
-
 // Slices 40-42 of the headsq scan: 64 x 64 x 3 int16, little endian (3.2 x 3.2 x 1.5 mm).
 std::string headsqSlab() {
   std::string bytes;
-  for (int slice = 40; slice <= 42; ++slice) bytes += readAll(shared("ct/headsq_quarter/quarter." + std::to_string(slice)));
+  for (int slice = 40; slice <= 42; ++slice) bytes += testing::readFile(shared("ct/headsq_quarter/quarter." + std::to_string(slice)));
   return bytes;
 }
 

@@ -1,12 +1,6 @@
 // Identity before the body, over real sockets: a request whose caller the route does not take is answered from its
 // header (the body is never sent here, so an answer proves it was not waited for), bodies come out of the memory
 // budget before they are read, and failed sign-ins lock out only the failing token.
-#include <arpa/inet.h>
-#include <netinet/in.h>
-#include <poll.h>
-#include <sys/socket.h>
-#include <unistd.h>
-
 #include <gtest/gtest.h>
 
 #include <chrono>
@@ -32,57 +26,7 @@ namespace {
 using namespace std::chrono_literals;
 using nlohmann::json;
 using testing::httpRequest;
-using Headers = std::vector<std::pair<std::string, std::string>>;
-
-// A connection that sends a header announcing a body it never sends.
-class RawConnection {
- public:
-  explicit RawConnection(std::uint16_t port) {
-    fd_ = ::socket(AF_INET, SOCK_STREAM, 0);
-    sockaddr_in addr{};
-    addr.sin_family = AF_INET;
-    addr.sin_port = htons(port);
-    addr.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-    if (::connect(fd_, reinterpret_cast<sockaddr*>(&addr), sizeof addr) != 0) {
-      ::close(fd_);
-      fd_ = -1;
-    }
-  }
-  ~RawConnection() {
-    if (fd_ >= 0) ::close(fd_);
-  }
-  RawConnection(const RawConnection&) = delete;
-  RawConnection& operator=(const RawConnection&) = delete;
-  bool connected() const { return fd_ >= 0; }
-
-  void send(const std::string& bytes) {
-    std::size_t sent = 0;
-    while (sent < bytes.size()) {
-      const ssize_t n = ::send(fd_, bytes.data() + sent, bytes.size() - sent, MSG_NOSIGNAL);
-      if (n <= 0) return;
-      sent += static_cast<std::size_t>(n);
-    }
-  }
-  // Everything the server sends until its header is complete or the timeout passes; empty when nothing came.
-  std::string readResponseHeader(std::chrono::milliseconds timeout) {
-    std::string in;
-    const auto deadline = std::chrono::steady_clock::now() + timeout;
-    while (in.find("\r\n\r\n") == std::string::npos) {
-      const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(deadline - std::chrono::steady_clock::now());
-      if (left.count() <= 0) break;
-      pollfd p{fd_, POLLIN, 0};
-      if (::poll(&p, 1, static_cast<int>(left.count())) <= 0) break;
-      char buffer[4096];
-      const ssize_t n = ::recv(fd_, buffer, sizeof buffer, 0);
-      if (n <= 0) break;
-      in.append(buffer, static_cast<std::size_t>(n));
-    }
-    return in;
-  }
-
- private:
-  int fd_ = -1;
-};
+using testing::RawConnection;
 
 unsigned statusOf(const std::string& response) {
   if (!response.starts_with("HTTP/1.1 ")) return 0;
@@ -102,14 +46,8 @@ class IdentityFirstTest : public ::testing::Test {
     screener_ = session::newToken();
     admin_ = session::newToken();
     other_ = session::newToken();
-    const auto entry = [](const std::string& token, const std::string& user, const std::string& role) {
-      return json{{"id", session::tokenId(token)}, {"user", user}, {"role", role}, {"hash", session::hashToken(token)}};
-    };
-    testing::writeFile(dir_->path() / "tokens.json",
-                       json{{"tokens",
-                             {entry(screener_, "sam", "screener"), entry(admin_, "ada", "admin"),
-                              entry(other_, "oli", "screener")}}}
-                           .dump());
+    testing::writeTokensFile(dir_->path() / "tokens.json",
+                             {{screener_, "sam", "screener"}, {admin_, "ada", "admin"}, {other_, "oli", "screener"}});
   }
   void start(std::uint64_t volumeMemoryBytes = 0) {
     ServerConfig config = testing::smallServerConfig();
@@ -122,7 +60,6 @@ class IdentityFirstTest : public ::testing::Test {
   }
   std::uint16_t port() const { return server_->port(); }
   static std::string bearer(const std::string& token) { return "Authorization: Bearer " + token + "\r\n"; }
-  static Headers bearerHeaders(const std::string& token) { return {{"Authorization", "Bearer " + token}}; }
 
   std::unique_ptr<testing::TempDir> dir_;
   std::unique_ptr<Server> server_;
@@ -168,7 +105,7 @@ TEST_F(IdentityFirstTest, AWrongTokenAndAWrongRoleAreRefusedBeforeTheBody) {
   }
   // A request without a body keeps its connection usable: the same answers as before for ordinary clients.
   EXPECT_EQ(httpRequest(port(), "GET", "/api/v1/volumes").status, 401u);
-  EXPECT_EQ(httpRequest(port(), "GET", "/api/v1/volumes", {}, {}, bearerHeaders(screener_)).status, 200u);
+  EXPECT_EQ(httpRequest(port(), "GET", "/api/v1/volumes", {}, {}, testing::bearer(screener_)).status, 200u);
 }
 
 TEST_F(IdentityFirstTest, ABodyBeyondTheMemoryBudgetIsRefusedBeforeItIsRead) {
@@ -181,13 +118,13 @@ TEST_F(IdentityFirstTest, ABodyBeyondTheMemoryBudgetIsRefusedBeforeItIsRead) {
     EXPECT_EQ(statusOf(response), 503u) << response;
     EXPECT_NE(response.find("Retry-After"), std::string::npos) << response;
   }
-  const auto metrics = httpRequest(port(), "GET", "/api/v1/metrics", {}, {}, bearerHeaders(admin_));
+  const auto metrics = httpRequest(port(), "GET", "/api/v1/metrics", {}, {}, testing::bearer(admin_));
   EXPECT_NE(metrics.body.find("unveil_http_bodies_refused_for_memory_total 1\n"), std::string::npos);
   // A body that fits is read and handled, and its bytes come back once it is answered.
   const std::uint64_t before = server_->services().volumeMemory().usedBytes();
   const std::string nrrd = testing::makeNrrdBytes(8);
   const auto upload = httpRequest(port(), "POST", "/api/v1/volumes?format=nrrd&id=ramp", nrrd,
-                                  "application/octet-stream", bearerHeaders(admin_));
+                                  "application/octet-stream", testing::bearer(admin_));
   ASSERT_EQ(upload.status, 201u) << upload.body;
   const std::uint64_t volumeBytes = json::parse(upload.body)["memoryBytes"].get<std::uint64_t>();
   EXPECT_TRUE(
@@ -209,16 +146,16 @@ TEST_F(IdentityFirstTest, AChunkedBodyReservesItsRoutesLimitBeforeItIsRead) {
 
 TEST_F(IdentityFirstTest, ALoginBesideAKnownBearerTokenSignsInWithItsBodysToken) {
   start();
-  EXPECT_EQ(httpRequest(port(), "GET", "/api/v1/volumes", {}, {}, bearerHeaders(admin_)).status, 200u);
+  EXPECT_EQ(httpRequest(port(), "GET", "/api/v1/volumes", {}, {}, testing::bearer(admin_)).status, 200u);
   // The header's token is known; the body's is checked as a login's, and it is the body's that signs in.
   const auto login = httpRequest(port(), "POST", "/api/v1/login", json{{"token", other_}}.dump(), "application/json",
-                                 bearerHeaders(admin_));
+                                 testing::bearer(admin_));
   ASSERT_EQ(login.status, 200u) << login.body;
   EXPECT_EQ(json::parse(login.body)["user"], "oli");
   std::string forged = screener_;
   forged.back() = forged.back() == 'A' ? 'B' : 'A';
   EXPECT_EQ(httpRequest(port(), "POST", "/api/v1/login", json{{"token", forged}}.dump(), "application/json",
-                        bearerHeaders(admin_))
+                        testing::bearer(admin_))
                 .status,
             401u);
 }
@@ -226,22 +163,22 @@ TEST_F(IdentityFirstTest, ALoginBesideAKnownBearerTokenSignsInWithItsBodysToken)
 TEST_F(IdentityFirstTest, FailuresLockOutTheFailingTokenOnlyAndAreCounted) {
   start();
   // The screener's token verified once, before anyone fails.
-  EXPECT_EQ(httpRequest(port(), "GET", "/api/v1/volumes", {}, {}, bearerHeaders(screener_)).status, 200u);
+  EXPECT_EQ(httpRequest(port(), "GET", "/api/v1/volumes", {}, {}, testing::bearer(screener_)).status, 200u);
   std::string forged = other_;
   forged.back() = forged.back() == 'A' ? 'B' : 'A';
   for (int i = 0; i < 3; ++i) {
     forged[forged.size() - 2] = static_cast<char>('a' + i);  // a new guess each time, each costing a hash
-    EXPECT_EQ(httpRequest(port(), "GET", "/api/v1/volumes", {}, {}, bearerHeaders(forged)).status, 401u);
+    EXPECT_EQ(httpRequest(port(), "GET", "/api/v1/volumes", {}, {}, testing::bearer(forged)).status, 401u);
   }
   // That token id is locked for this address, even with its right secret...
-  const auto blocked = httpRequest(port(), "GET", "/api/v1/volumes", {}, {}, bearerHeaders(other_));
+  const auto blocked = httpRequest(port(), "GET", "/api/v1/volumes", {}, {}, testing::bearer(other_));
   EXPECT_EQ(blocked.status, 429u) << blocked.body;
   EXPECT_FALSE(blocked.header("Retry-After").empty());
   // ...and a login with it too; but another token, seen before or not, goes through.
   EXPECT_EQ(httpRequest(port(), "POST", "/api/v1/login", json{{"token", other_}}.dump()).status, 429u);
-  EXPECT_EQ(httpRequest(port(), "GET", "/api/v1/volumes", {}, {}, bearerHeaders(screener_)).status, 200u);
-  EXPECT_EQ(httpRequest(port(), "GET", "/api/v1/volumes", {}, {}, bearerHeaders(admin_)).status, 200u);
-  const auto metrics = httpRequest(port(), "GET", "/api/v1/metrics", {}, {}, bearerHeaders(admin_));
+  EXPECT_EQ(httpRequest(port(), "GET", "/api/v1/volumes", {}, {}, testing::bearer(screener_)).status, 200u);
+  EXPECT_EQ(httpRequest(port(), "GET", "/api/v1/volumes", {}, {}, testing::bearer(admin_)).status, 200u);
+  const auto metrics = httpRequest(port(), "GET", "/api/v1/metrics", {}, {}, testing::bearer(admin_));
   EXPECT_NE(metrics.body.find("unveil_sign_ins_refused_total 3\n"), std::string::npos) << metrics.body;
 }
 
@@ -256,7 +193,7 @@ TEST_F(IdentityFirstTest, ConcurrentWrongSecretsForOneTokenIdHoldOneCheck) {
       std::string forged = other_;
       forged.back() = static_cast<char>('a' + i % 26);
       forged[forged.size() - 2] = static_cast<char>('A' + i % 26);
-      statuses[i] = httpRequest(port(), "GET", "/api/v1/volumes", {}, {}, bearerHeaders(forged)).status;
+      statuses[i] = httpRequest(port(), "GET", "/api/v1/volumes", {}, {}, testing::bearer(forged)).status;
     });
   }
   for (auto& thread : threads) thread.join();
@@ -267,7 +204,7 @@ TEST_F(IdentityFirstTest, ConcurrentWrongSecretsForOneTokenIdHoldOneCheck) {
   }
   EXPECT_GE(refused, 1);
   // Meanwhile and after, a valid token is answered.
-  EXPECT_EQ(httpRequest(port(), "GET", "/api/v1/volumes", {}, {}, bearerHeaders(admin_)).status, 200u);
+  EXPECT_EQ(httpRequest(port(), "GET", "/api/v1/volumes", {}, {}, testing::bearer(admin_)).status, 200u);
 }
 
 TEST_F(IdentityFirstTest, SignInsDecidedByAHashAreAudited) {
@@ -282,13 +219,13 @@ TEST_F(IdentityFirstTest, SignInsDecidedByAHashAreAudited) {
   server_->start();
   std::string forged = other_;
   forged.back() = forged.back() == 'A' ? 'B' : 'A';
-  EXPECT_EQ(httpRequest(port(), "GET", "/api/v1/volumes", {}, {}, bearerHeaders(forged)).status, 401u);
-  EXPECT_EQ(httpRequest(port(), "GET", "/api/v1/volumes", {}, {}, bearerHeaders(screener_)).status, 200u);
+  EXPECT_EQ(httpRequest(port(), "GET", "/api/v1/volumes", {}, {}, testing::bearer(forged)).status, 401u);
+  EXPECT_EQ(httpRequest(port(), "GET", "/api/v1/volumes", {}, {}, testing::bearer(screener_)).status, 200u);
   // From memory now: no second record.
-  EXPECT_EQ(httpRequest(port(), "GET", "/api/v1/volumes", {}, {}, bearerHeaders(screener_)).status, 200u);
+  EXPECT_EQ(httpRequest(port(), "GET", "/api/v1/volumes", {}, {}, testing::bearer(screener_)).status, 200u);
   EXPECT_EQ(httpRequest(port(), "POST", "/api/v1/login", json{{"token", admin_}}.dump()).status, 200u);
   // An id the store does not hold costs nothing and is not recorded.
-  EXPECT_EQ(httpRequest(port(), "GET", "/api/v1/volumes", {}, {}, bearerHeaders("unveil_nobody.secret")).status, 401u);
+  EXPECT_EQ(httpRequest(port(), "GET", "/api/v1/volumes", {}, {}, testing::bearer("unveil_nobody.secret")).status, 401u);
   session::ScreeningService& screening = *server_->screening();
   screening.flushAudit();
   std::vector<json> signIns;

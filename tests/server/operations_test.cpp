@@ -16,13 +16,10 @@ namespace {
 using namespace std::chrono_literals;
 using nlohmann::json;
 using testing::httpRequest;
-using Headers = std::vector<std::pair<std::string, std::string>>;
+using testing::as;
+using testing::bearer;
+using testing::Headers;
 namespace fs = std::filesystem;
-
-Headers bearer(const std::string& token) { return {{"Authorization", "Bearer " + token}}; }
-Headers as(const std::string& user, const std::string& role) {
-  return {{"X-Forwarded-User", user}, {"X-Forwarded-Role", role}};
-}
 
 ServerConfig withStore(const testing::TempDir& dir) {
   ServerConfig c = testing::smallServerConfig();

@@ -11,7 +11,6 @@
 #include <unistd.h>
 
 #include <atomic>
-#include <fstream>
 #include <regex>
 #include <thread>
 
@@ -30,12 +29,9 @@ namespace {
 using namespace std::chrono_literals;
 using nlohmann::json;
 using testing::httpRequest;
-using Headers = std::vector<std::pair<std::string, std::string>>;
+using testing::as;
+using testing::Headers;
 namespace fs = std::filesystem;
-
-Headers as(const std::string& user, const std::string& role) {
-  return {{"X-Forwarded-User", user}, {"X-Forwarded-Role", role}};
-}
 
 constexpr screening::TimeMs kT0 = 1'765'000'000'000;
 
@@ -236,10 +232,7 @@ TEST_F(ScreeningAuditTest, AChangedFinalVerdictIsRefusedAtStartOrOpenedReadOnly)
 TEST_F(ScreeningAuditTest, UnveilServeRefusesATamperedStoreAndLeavesItAlone) {
   screenOneBag(*screening::openStore("sqlite:" + storeFile().string()));
   sqliteExec(storeFile(), "DROP TRIGGER marks_no_update; UPDATE marks SET z_mm = 31");
-  const auto bytes = [&] {
-    std::ifstream in(storeFile(), std::ios::binary);
-    return std::string(std::istreambuf_iterator<char>(in), {});
-  };
+  const auto bytes = [&] { return testing::readFile(storeFile()); };
   const std::string before = bytes();
   const std::vector<std::string> args{"--port", "0", "--backend", "cpu", "--cpu-threads", "1", "--demo-size", "0",
                                       "--state-dir", (dir_.path() / "state").string()};

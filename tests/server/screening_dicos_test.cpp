@@ -6,9 +6,6 @@
 #include <gtest/gtest.h>
 #include <zlib.h>
 
-#include <fstream>
-#include <sstream>
-
 #include "render/io/dicos.h"
 #include "render/io/volume_loader.h"
 #include "screening/audit_chain.h"
@@ -25,23 +22,13 @@ namespace {
 using namespace std::chrono_literals;
 using nlohmann::json;
 using testing::httpRequest;
-using Headers = std::vector<std::pair<std::string, std::string>>;
+using testing::as;
+using testing::Headers;
 namespace fs = std::filesystem;
-
-Headers as(const std::string& user, const std::string& role) {
-  return {{"X-Forwarded-User", user}, {"X-Forwarded-Role", role}};
-}
 
 const Headers kScanner = as("scanner", "automation");
 const Headers kSam = as("sam", "screener");
 const Headers kSue = as("sue", "supervisor");
-
-std::string readBytes(const fs::path& path) {
-  std::ifstream in(path, std::ios::binary);
-  std::ostringstream s;
-  s << in.rdbuf();
-  return s.str();
-}
 
 // Positions 2.5 mm apart, stored from the top down: the loader turns them around.
 test::DicosCt ctOfFrames() {
@@ -121,13 +108,13 @@ class ScreeningDicosTest : public ::testing::Test {
   std::string ctBytes(const test::DicosCt& ct) {
     const fs::path p = scratch() / ("ct-" + std::to_string(files_++) + ".dcs");
     test::writeDicosCt(p, ct);
-    return readBytes(p);
+    return testing::readFile(p);
   }
   std::string reportBytes(const std::string& scanInstance, const std::vector<test::MachineThreat>& threats,
                           const std::string& instance = "1.2.826.0.1.3680043.10.1001.9") {
     const fs::path p = scratch() / ("tdr-" + std::to_string(files_++) + ".dcs");
     test::writeDataSet(p, test::machineReport(scanInstance, threats, instance));
-    return readBytes(p);
+    return testing::readFile(p);
   }
   std::size_t uploadEntries() const {
     std::error_code error;

@@ -29,12 +29,9 @@ namespace {
 using namespace std::chrono_literals;
 using nlohmann::json;
 using testing::httpRequest;
-using Headers = std::vector<std::pair<std::string, std::string>>;
+using testing::as;
+using testing::Headers;
 namespace fs = std::filesystem;
-
-Headers as(const std::string& user, const std::string& role) {
-  return {{"X-Forwarded-User", user}, {"X-Forwarded-Role", role}};
-}
 
 // A NRRD header that promises more bytes than the file holds: the loader refuses it.
 const std::string kBrokenNrrd = "NRRD0004\ntype: uint8\ndimension: 3\nsizes: 64 64 64\nencoding: raw\n\nshort";

@@ -35,12 +35,9 @@ namespace {
 using namespace std::chrono_literals;
 using nlohmann::json;
 using testing::httpRequest;
-using Headers = std::vector<std::pair<std::string, std::string>>;
+using testing::as;
+using testing::Headers;
 namespace fs = std::filesystem;
-
-Headers as(const std::string& user, const std::string& role) {
-  return {{"X-Forwarded-User", user}, {"X-Forwarded-Role", role}};
-}
 
 // A child process of the unveil executable with its standard output and error collected.
 class Child {
@@ -251,10 +248,7 @@ TEST(ScreeningServeTest, ADamagedStoreIsRefusedAtStartAndLeftAlone) {
   }
   const auto size = fs::file_size(file);
   ASSERT_GT(size, 8192u);
-  const auto readAll = [&] {
-    std::ifstream in(file, std::ios::binary);
-    return std::string(std::istreambuf_iterator<char>(in), {});
-  };
+  const auto readAll = [&] { return testing::readFile(file); };
   struct Damage {
     std::string name;
     std::string bytes;
