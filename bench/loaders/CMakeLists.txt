@@ -21,3 +21,7 @@ if(TARGET unveil)
 else()
   target_compile_definitions(unveil_next_bag_bench PRIVATE UNVEIL_EXECUTABLE="unveil")
 endif()
+# unveil_volume_tables_bench: the CPU's per-volume tables of one bag built with each thread count in turn, beside
+# spinning threads if asked (p50, p99 per table and count).
+add_executable(unveil_volume_tables_bench volume_tables_bench.cpp)
+target_link_libraries(unveil_volume_tables_bench PRIVATE unveil_render unveil_warnings nlohmann_json::nlohmann_json)

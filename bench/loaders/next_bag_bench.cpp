@@ -21,12 +21,12 @@
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
-#include <random>
 #include <string>
 #include <vector>
 
 #include <nlohmann/json.hpp>
 
+#include "bench/loaders/bag_voxels.h"
 #include "render/backend.h"
 #include "render/frame.h"
 #include "render/io/decode_process.h"
@@ -51,25 +51,12 @@ double percentile(std::vector<double> values, double p) {
 }
 
 void writeBag(const fs::path& file, int n, unsigned seed) {
-  std::vector<char> data(static_cast<std::size_t>(n) * n * n, 0);
-  std::mt19937 random(seed);
-  auto pick = [&](int lo, int hi) { return std::uniform_int_distribution<int>(lo, hi - 1)(random); };
-  const int f = std::max(1, n / 128);
-  for (int box = 0; box < 12; ++box) {
-    const int x0 = pick(8, n - 40 * f), y0 = pick(8, n - 40 * f), z0 = pick(8, n - 40 * f);
-    const int sx = pick(8 * f, 32 * f), sy = pick(8 * f, 32 * f), sz = pick(8 * f, 32 * f);
-    const char value = static_cast<char>(pick(60, 250));
-    for (int z = z0; z < z0 + sz; ++z)
-      for (int y = y0; y < y0 + sy; ++y) {
-        char* row = data.data() + (static_cast<std::size_t>(z) * n + y) * n;
-        std::fill(row + x0, row + x0 + sx, value);
-      }
-  }
+  const std::vector<std::uint8_t> data = unveil::bench::bagVoxels(n, seed);
   const fs::path tmp = file.string() + ".tmp";
   std::ofstream out(tmp, std::ios::binary);
   out << "NRRD0004\ntype: uint8\ndimension: 3\nsizes: " << n << ' ' << n << ' ' << n
       << "\nspacings: 3 3 3\nencoding: raw\n\n";
-  out.write(data.data(), static_cast<std::streamsize>(data.size()));
+  out.write(reinterpret_cast<const char*>(data.data()), static_cast<std::streamsize>(data.size()));
   out.close();
   fs::rename(tmp, file);
 }
