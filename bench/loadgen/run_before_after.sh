@@ -38,8 +38,8 @@ measure() {  # measure SIDE BUILD RUN_DIR
   mkdir -p "$dir"
   echo "$side load before: $(cut -d' ' -f1-3 /proc/loadavg)" > "$dir/load.txt"
   if [[ $parts == *" screening "* ]]; then
-    # run_screening.sh's exit status is not its verdict (its exit trap's kill of the stopped server fails under set -e,
-    # skipping the removal of its scratch folder): keep that folder inside the run's and read the results instead.
+    # One side's failed screening run must not lose the other side's: its scratch folder is kept inside the run's
+    # (removed here whatever happened) and its results are read from its files.
     mkdir -p "$dir/tmp"
     TMPDIR="$dir/tmp" SIZE=${SIZE:-64} DURATION=300 "$here/run_screening.sh" "$build" "$dir/screening" cpu "$screeners" \
       "$bags" "$bagSeconds" "$port" > "$dir/screening.txt" 2>&1 || true

@@ -52,7 +52,6 @@ wait "$flood"
 echo "end $(date +%s)" >> "$out/phases.txt"
 stopServer
 wait "$sampler" 2>/dev/null || true
-trap - EXIT
 
 # ---- secrets ----
 tokens="$out/tokens.json"
@@ -82,7 +81,6 @@ python3 "$here/hostile_clients.py" probe --port "$port" --token "$probe" --fresh
   --duration "$seconds" > "$out/probe-beside.json"
 wait "$flood"
 stopServer
-trap - EXIT
 
 python3 - "$out" <<'PY'
 import json, os, sys
