@@ -43,7 +43,8 @@ void unitNormalsTyped(const Volume& volume, std::vector<PackedNormal>& normals, 
   const float range = volume.valueMax() - volume.valueMin();
   const Vec3f perRaw{1.f / (range * s.x), 1.f / (range * s.y), 1.f / (range * s.z)};
   const std::int64_t sy = d.x, sz = static_cast<std::int64_t>(d.x) * d.y;
-  forEachRange(d.z, passThreads(threads, d.z), [&](int, std::int64_t zBegin, std::int64_t zEnd) {
+  const int parts = passThreads(threads, d.z, static_cast<std::int64_t>(volume.voxelCount()), kVoxelsPerPassWorker);
+  forEachRange(d.z, parts, [&](int, std::int64_t zBegin, std::int64_t zEnd) {
     for (auto z = static_cast<int>(zBegin); z < zEnd; ++z) {
       const std::int64_t zm = z > 0 ? -sz : 0, zp = z + 1 < d.z ? sz : 0;  // clamped at the faces
       for (int y = 0; y < d.y; ++y) {

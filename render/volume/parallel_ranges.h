@@ -11,12 +11,26 @@
 
 namespace unveil {
 
+// The voxels (or cells) a worker of a pass over a volume's table must have before the pass splits by its own choice:
+// below it, starting threads and waiting on them costs more than they save, most of all while other sessions'
+// renders keep every core busy (bench/loaders/unveil_volume_tables_bench: on two busy cores a 128^3 bag's cell
+// maxima took 5 times as long split as on one thread).
+constexpr std::int64_t kVoxelsPerPassWorker = std::int64_t{1} << 22;
+
 // The threads a pass over `count` items asks for: `threads` when positive, else one per hardware thread; never
 // more than there are items, at least one.
 inline int passThreads(int threads, std::int64_t count) {
   std::int64_t n = threads > 0 ? threads : static_cast<std::int64_t>(std::thread::hardware_concurrency());
   if (n > count) n = count;
   return n < 1 ? 1 : static_cast<int>(n);
+}
+
+// The same for a pass over `count` items that hold `work` voxels in all: of its own choice (`threads` 0) one thread
+// per `workPerThread` voxels at most; `threads` when positive, as tests and benches ask for them.
+inline int passThreads(int threads, std::int64_t count, std::int64_t work, std::int64_t workPerThread) {
+  if (threads > 0) return passThreads(threads, count);
+  const std::int64_t byWork = workPerThread > 0 ? (work + workPerThread - 1) / workPerThread : count;
+  return passThreads(0, byWork < count ? byWork : count);
 }
 
 // Part `part` of the `parts` contiguous ranges that split [0, count): [begin, end), the first ones one longer

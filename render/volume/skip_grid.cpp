@@ -42,7 +42,9 @@ void brickRangesTyped(const Volume& volume, BrickRanges& out, int threads) {
   constexpr int kBorder = 2;
   const auto nx = static_cast<std::size_t>(d.x);
   const std::size_t plane = nx * static_cast<std::size_t>(d.y);
-  forEachRange(out.bricks.z, passThreads(threads, out.bricks.z), [&](int, std::int64_t bzBegin, std::int64_t bzEnd) {
+  const int parts =
+      passThreads(threads, out.bricks.z, static_cast<std::int64_t>(volume.voxelCount()), kVoxelsPerPassWorker);
+  forEachRange(out.bricks.z, parts, [&](int, std::int64_t bzBegin, std::int64_t bzEnd) {
     std::vector<T> zLo(plane), zHi(plane), yLo(nx), yHi(nx);
     for (auto bz = static_cast<int>(bzBegin); bz < bzEnd; ++bz) {
       const int z0 = std::max(bz * b - kBorder, 0), z1 = std::min((bz + 1) * b + kBorder, d.z);
@@ -212,7 +214,8 @@ void cellMaximaTyped(const Volume& volume, CellMaxima& cells, int threads) {
   const std::size_t plane = static_cast<std::size_t>(d.x) * d.y;
   const std::vector<std::uint8_t> table = levelTable<T>(volume);
   std::uint8_t* levels = cells.levels.data();
-  const int parts = passThreads(threads, d.z);
+  const auto voxels = static_cast<std::int64_t>(volume.voxelCount());
+  const int parts = passThreads(threads, d.z, voxels, kVoxelsPerPassWorker);
   // The quantisation is monotonic, so the maximum of quantised corners bounds the quantised maximum. Within each
   // plane first (the planes are independent), then between planes.
   std::vector<std::vector<std::uint8_t>> scratch(static_cast<std::size_t>(parts), std::vector<std::uint8_t>(d.x));
@@ -225,7 +228,7 @@ void cellMaximaTyped(const Volume& volume, CellMaxima& cells, int threads) {
   });
   // Along z each range of planes ascends, reading the plane after it before that plane changes; the plane after a
   // range's last is another range's first, so it is read from a copy taken before any range starts.
-  const int zParts = passThreads(threads, d.z - 1);
+  const int zParts = passThreads(threads, d.z - 1, voxels, kVoxelsPerPassWorker);
   std::vector<std::vector<std::uint8_t>> next(static_cast<std::size_t>(zParts));
   for (int part = 0; part < zParts; ++part) {
     const std::int64_t end = rangeOf(d.z - 1, zParts, part).second;
@@ -273,6 +276,11 @@ void minWithNextStep(std::uint8_t* __restrict acc, const std::uint8_t* __restric
 
 // Rows a plane's worker finishes between telling the next plane's worker how far it is.
 constexpr int kRowsPerSignal = 8;
+// The cells a worker of the wavefront must have before chamferPass splits by its own choice. Every plane passes from
+// worker to worker, and on cores busy with renders each hand-off waits for the scheduler: on two busy cores a 256^3
+// bag's distances took 2.6 times as long split as on one thread, a 512^3 bag's as long, and only an idle machine
+// gains (bench/loaders/unveil_volume_tables_bench), so only tables of a 512^3 bag and more are split.
+constexpr std::int64_t kCellsPerWavefrontWorker = std::int64_t{1} << 26;
 
 // One raster pass of the chamfer transform with unit weights over the 26-neighbourhood (the 13 neighbours that
 // come before in the pass's order): exact for the chessboard distance after a forward and a backward pass. Per
@@ -283,7 +291,7 @@ constexpr int kRowsPerSignal = 8;
 void chamferPass(std::vector<std::uint8_t>& d, Vec3i dims, bool forward, int threads) {
   const int nx = dims.x, ny = dims.y, nz = dims.z;
   const std::size_t plane = static_cast<std::size_t>(nx) * ny;
-  const int wanted = passThreads(threads, nz);
+  const int wanted = passThreads(threads, nz, static_cast<std::int64_t>(plane) * nz, kCellsPerWavefrontWorker);
   // Every buffer before any worker starts: a worker that others wait on must not fail.
   // rowMins: the minOfThree of every row of a plane in flight, plane zi's in rowMins[zi % slots]. Plane zi + 1
   // reads it; plane zi + slots, the next to write it, is taken by the worker that did plane zi + 1, after it.
@@ -347,7 +355,8 @@ std::vector<std::uint8_t> clearCellDistances(const CellMaxima& cells, int clearL
   std::vector<std::uint8_t> d = takeTableMemory<std::uint8_t>(cells.levels.size());
   if (d.empty()) return d;
   const std::uint8_t* levels = cells.levels.data();
-  forEachRange(static_cast<std::int64_t>(d.size()), passThreads(threads, cells.dims.z),
+  const auto cellCount = static_cast<std::int64_t>(d.size());
+  forEachRange(cellCount, passThreads(threads, cells.dims.z, cellCount, kVoxelsPerPassWorker),
                [&](int, std::int64_t begin, std::int64_t end) {
                  std::uint8_t* __restrict out = d.data();
                  auto mark = [&](std::int64_t i) {

@@ -187,12 +187,11 @@ float Volume::normalizedAt(int x, int y, int z) const {
 }
 
 namespace {
-// Voxels per range of the value-range and histogram passes: a range is worth a thread of its own from this on.
-constexpr std::int64_t kVoxelsPerPassRange = 1 << 22;
-
+// The ranges of the value-range and histogram passes: one per kVoxelsPerPassWorker voxels, at most one per hardware
+// thread.
 int passRanges(std::uint64_t voxels) {
-  const auto chunks = static_cast<std::int64_t>((voxels + kVoxelsPerPassRange - 1) / kVoxelsPerPassRange);
-  return passThreads(0, chunks);
+  const auto n = static_cast<std::int64_t>(voxels);
+  return passThreads(0, n, n, kVoxelsPerPassWorker);
 }
 
 // The smallest and largest finite value. Integers are compared as themselves (their float values order alike and

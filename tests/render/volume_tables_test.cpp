@@ -1,6 +1,7 @@
 // The tables derived once per volume, built among threads: every thread count gives the one-thread tables, and the
-// brick ranges, value range and histogram are those of a scan of one voxel at a time; tables built in the memory
-// of a volume that is gone; voxel storage of its own and handed over.
+// brick ranges, value range and histogram are those of a scan of one voxel at a time; passes split by their own
+// choice only for big volumes; tables built in the memory of a volume that is gone; voxel storage of its own and
+// handed over.
 #include <gtest/gtest.h>
 
 #include <algorithm>
@@ -8,9 +9,11 @@
 #include <cstring>
 #include <limits>
 #include <random>
+#include <thread>
 
 #include "render/volume/loaded_volume.h"
 #include "render/volume/normal_volume.h"
+#include "render/volume/parallel_ranges.h"
 #include "render/volume/skip_grid.h"
 #include "render/volume/table_memory.h"
 #include "render/volume/volume.h"
@@ -109,6 +112,22 @@ std::pair<float, float> brickRangeBruteForce(const Volume& v, int brick, int bx,
   const float scale = 1.f / (v.valueMax() - v.valueMin());
   const float offset = -v.valueMin() * scale;
   return {lo * scale + offset, hi * scale + offset};
+}
+
+TEST(VolumeTables, APassSplitsByItsOwnChoiceOnlyWhereEachThreadHasItsShareOfVoxels) {
+  const auto hardware = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+  // A 128^3 bag is built on one thread however many cores there are.
+  EXPECT_EQ(passThreads(0, 128, std::int64_t{128} * 128 * 128, kVoxelsPerPassWorker), 1);
+  // A bigger one takes a thread per share, at most one per hardware thread and per item.
+  const std::int64_t shares = 3;
+  EXPECT_EQ(passThreads(0, 512, shares * kVoxelsPerPassWorker, kVoxelsPerPassWorker), std::min<int>(hardware, shares));
+  EXPECT_EQ(passThreads(0, 512, shares * kVoxelsPerPassWorker + 1, kVoxelsPerPassWorker),
+            std::min<int>(hardware, shares + 1));
+  EXPECT_EQ(passThreads(0, 2, 1000 * kVoxelsPerPassWorker, kVoxelsPerPassWorker), std::min(hardware, 2));
+  // Threads asked for are given (tests and benches), within the items.
+  EXPECT_EQ(passThreads(3, 128, 1, kVoxelsPerPassWorker), 3);
+  EXPECT_EQ(passThreads(5, 2, 1, kVoxelsPerPassWorker), 2);
+  EXPECT_EQ(passThreads(0, 0, 0, kVoxelsPerPassWorker), 1);
 }
 
 TEST(VolumeTables, BrickRangesAreTheScanOfEachBrickAndItsBorder) {
