@@ -41,7 +41,10 @@ function formatBytes(bytes) {
 }
 
 export class UnveilClient {
-  constructor() {
+  // options: { onTokenRevoked(), onConnectionLost() }: the session was closed for a revoked token, or for any other
+  // reason (main.js asks whether the sign-in still holds).
+  constructor(options = {}) {
+    this.options = options;
     this.stage = byId("stage");
     this.hello = null;
     this.state = null; // the newest state message
@@ -67,6 +70,7 @@ export class UnveilClient {
         this.frameView.submit(buffer);
       },
       onClose: () => this.onConnectionLost(),
+      onTokenRevoked: () => this.options.onTokenRevoked?.(),
     });
     this.batcher = new CommandBatcher(this.connection, {
       onSent: (type, fields, id) => this.onCommandSent(type, fields, id),
@@ -275,6 +279,15 @@ export class UnveilClient {
     if (this.restore) clearTimeout(this.restore.timer);
     this.restore = null;
     this.stage.dataset.connected = "false";
+    this.options.onConnectionLost?.();
+  }
+
+  // The sign-in has ended (PROTOCOL.md 4.10): no reconnection, nothing more sent, and the toolbar says so.
+  signedOut() {
+    this.connection.stop();
+    this.batcher.clear();
+    this.showConnection("signed-out", "signed out");
+    this.flash("Signed out.", 0);
   }
 
   onCommandSent(type, fields, id) {
@@ -286,7 +299,7 @@ export class UnveilClient {
     const element = byId("connection-status");
     element.dataset.state = status;
     element.textContent = status === "open" ? "Connected" : status === "connecting" ? "Connecting…" :
-      `Reconnecting: ${detail}`;
+      status === "signed-out" ? "Signed out" : `Reconnecting: ${detail}`;
     element.title = element.textContent;
     this.stage.dataset.connected = status === "open" ? "true" : "false";
     if (status === "connecting") this.flash("Connecting to the server…", 0);

@@ -3,9 +3,13 @@
 // Below the server's 200 commands per second, so that a burst never gets the session closed.
 const COMMANDS_PER_SECOND = 120;
 const COMMAND_BURST = 40;
+// The server's close when the token the session was opened with is revoked (PROTOCOL.md 5.1): no reconnection,
+// the sign-in is gone.
+const TOKEN_REVOKED = { code: 1008, reason: "token revoked" };
 
 export class SessionConnection {
-  // handlers: { onStatus(status, detail), onOpen(), onMessage(json), onFrame(arrayBuffer), onClose(event) }
+  // handlers: { onStatus(status, detail), onOpen(), onMessage(json), onFrame(arrayBuffer), onClose(event),
+  //             onTokenRevoked() }
   constructor(url, handlers, { minRetryMs = 250, maxRetryMs = 4000 } = {}) {
     this.url = url;
     this.handlers = handlers;
@@ -64,6 +68,11 @@ export class SessionConnection {
       this.socket = null;
       this.outbox.length = 0;
       this.handlers.onClose?.(event);
+      if (event.code === TOKEN_REVOKED.code && event.reason === TOKEN_REVOKED.reason) {
+        this.stopped = true;
+        this.handlers.onTokenRevoked?.();
+        return;
+      }
       if (!this.stopped) this.scheduleReconnect(event);
     });
     // An error is always followed by a close event, which does the reconnecting.
