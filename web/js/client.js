@@ -1,5 +1,6 @@
 // The client's controller: the session, its view state and its restoration, and the panels bound to them.
 import { listVolumes, renderView, volumeDetails } from "./api.js";
+import { CandidateTour } from "./candidate_tour.js";
 import { CommandBatcher } from "./command_batcher.js";
 import { SessionConnection } from "./connection.js";
 import { ScreenerMode } from "./screening.js";
@@ -57,6 +58,7 @@ export class UnveilClient {
     this.messageTimer = 0;
     this.resizeTimer = 0;
     this.pendingSelectId = 0;
+    this.framelessIds = new Set(); // commands answered by a reply of their own, never by a frame (sendWithoutFrame)
     // Frames whose last command is older than this show a volume no longer on screen (screener mode: the bag before,
     // or none while the queue is empty); 0 takes every frame.
     this.shownFromId = 0;
@@ -94,12 +96,14 @@ export class UnveilClient {
     this.setupToolbar();
     new ResizeObserver(() => this.onStageResized()).observe(this.stage);
     this.screener = new URLSearchParams(location.search).get("mode") === "screener" ? new ScreenerMode(this) : null;
+    this.tour = new CandidateTour(this); // the candidates of whatever volume is open (candidate_tour.js)
     this.connection.connect();
   }
 
   // ---- Session messages ----
 
   onMessage(message) {
+    if (this.tour.onMessage(message)) return;
     if (this.screener?.onMessage(message)) return;
     switch (message.type) {
       case "hello":
@@ -144,6 +148,7 @@ export class UnveilClient {
     this.sessionSize = this.measureStage();
     this.batcher.clear();
     this.batcher.send("open", { volume: this.volumeId, ...this.sessionSize });
+    this.tour.volumeOpened(this.volumeId);
     const saved = this.savedState;
     if (saved && saved.volume === this.volumeId) {
       this.flash("Reconnected; restoring the view…", 0);
@@ -170,6 +175,15 @@ export class UnveilClient {
     this.showRendering(state);
     this.stage.dataset.lens = state.view.lens ? "open" : "none";
     this.screener?.drawMarks();
+    this.tour.draw();
+  }
+
+  // A command whose answer is a reply of its own and no frame (the candidate tour's list and outcomes): sent now,
+  // and left out of what the inspection's lastCommandId counts, since no frame will ever show it.
+  sendWithoutFrame(type, fields = {}) {
+    const id = this.connection.send(type, fields);
+    if (id !== null) this.framelessIds.add(id);
+    return id;
   }
 
   // Screener mode: the session shows the bag's volume (again after a reconnection), with the transfer function the
@@ -181,6 +195,7 @@ export class UnveilClient {
     this.drawLens();
     this.batcher.clear();
     this.shownFromId = this.batcher.send("open", { volume: id, ...this.sessionSize }) ?? 0;
+    this.tour.volumeOpened(id);
     const kept = this.screener?.keptTransferFunction();
     if (kept) this.batcher.send("transferFunction", kept);
     this.refreshVolumeList();
@@ -195,6 +210,7 @@ export class UnveilClient {
     this.lens = null;
     this.drawLens();
     this.frameView.clear();
+    this.tour.volumeOpened(null);
     this.stage.dataset.frames = "no";
     this.stage.dataset.lens = "none";
     this.volumeSelect.value = "";
@@ -207,6 +223,7 @@ export class UnveilClient {
   // and the lens outline go back to the bag, which stayed on screen.
   keepBagVolume(id) {
     this.volumeId = id;
+    if (this.tour.volume !== id) this.tour.volumeOpened(id);
     this.volumeSelect.value = id;
     const url = new URL(location.href);
     if (url.searchParams.has("volume")) {
@@ -755,6 +772,7 @@ export class UnveilClient {
     this.drawLens();
     this.batcher.clear();
     this.batcher.send("open", { volume: id, ...this.sessionSize });
+    this.tour.volumeOpened(id);
     const url = new URL(location.href);
     url.searchParams.set("volume", id);
     history.replaceState(null, "", url);
@@ -827,7 +845,12 @@ export class UnveilClient {
       get sessionSize() { return client.sessionSize; },
       get connected() { return client.connection.isOpen; },
       get connections() { return client.connection.connections; },
-      get lastCommandId() { return client.connection.nextId - 1; },
+      // The newest command a frame will show.
+      get lastCommandId() {
+        let id = client.connection.nextId - 1;
+        while (client.framelessIds.has(id)) id--;
+        return id;
+      },
       get restoring() { return client.restore !== null; },
       get framesDrawn() { return client.frameView.framesDrawn; },
       get lastFrame() {
@@ -837,6 +860,7 @@ export class UnveilClient {
         return header;
       },
       get screener() { return client.screener?.inspection() ?? null; },
+      get tour() { return client.tour.inspection(); },
       get linkQuality() {
         const q = client.linkQuality;
         return { mode: q.mode, preset: q.preset, trying: q.trying, switches: q.switches, judged: q.judged,

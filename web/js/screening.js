@@ -187,7 +187,10 @@ export class ScreenerMode {
       return;
     }
     const fields = { verdict };
-    if (verdict === "suspect") fields.marks = marks.map((m) => (m.label ? { pointMm: m.pointMm, label: m.label } : { pointMm: m.pointMm }));
+    if (verdict === "suspect") {
+      fields.marks = marks.map((m) => ({ pointMm: m.pointMm, ...(m.label ? { label: m.label } : {}),
+                                         ...(m.note ? { note: m.note } : {}) }));
+    }
     this.pendingId = this.client.connection.send("bag.decide", fields) ?? 0;
   }
 
@@ -235,6 +238,12 @@ export class ScreenerMode {
     this.marks = marks;
     this.drawMarks();
     this.show();
+    this.client.tour?.render();
+  }
+
+  // A mark made elsewhere (the candidate tour's, with the server's point and text) joins the decision's marks.
+  addMark(mark) {
+    this.setMarks([...this.marks, mark]);
   }
 
   // The marks at their projection for the newest state's camera: they follow every camera move.

@@ -14,10 +14,11 @@ const LENS_MARGIN = 1.1;
 const MIN_LENS_RADIUS_PX = 40;
 // At most this long waiting for the server's state after a step.
 const STATE_WAIT_MS = 5000;
-// The box's 12 edges join corners one bit apart (bits 0, 1, 2: the threat's own x, y, z).
-const EDGES = [];
+// The box's 12 edges join corners one bit apart (bits 0, 1, 2: the box's own x, y, z); candidate_tour.js draws
+// the candidates' boxes with them too.
+export const BOX_EDGES = [];
 for (let i = 0; i < 8; i++) {
-  for (let bit = 1; bit < 8; bit <<= 1) if (!(i & bit)) EDGES.push([i, i | bit]);
+  for (let bit = 1; bit < 8; bit <<= 1) if (!(i & bit)) BOX_EDGES.push([i, i | bit]);
 }
 
 const lerp = (a, b, t) => a.map((v, i) => v + (b[i] - v) * t);
@@ -138,7 +139,7 @@ export class TipReveal {
     group.setAttribute("class", "tip-outline");
     group.dataset.hit = String(this.tip.hit);
     let drawn = 0;
-    for (const [a, b] of EDGES) {
+    for (const [a, b] of BOX_EDGES) {
       if (!corners[a] || !corners[b]) continue; // behind the eye
       const line = document.createElementNS(SVG_NS, "line");
       line.setAttribute("x1", corners[a][0].toFixed(2));
