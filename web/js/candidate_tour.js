@@ -6,6 +6,12 @@ import { BOX_EDGES } from "./tip_reveal.js";
 import { cameraFrame, projectToScreen } from "./vec3.js";
 
 const SVG_NS = "http://www.w3.org/2000/svg";
+// While the server's search is still running (candidates_pending), the list is asked for again this often, this
+// many times at most.
+const CANDIDATES_RETRY_MS = 1000;
+const CANDIDATES_RETRIES = 30;
+// Answers that mean no tour on this volume: no calibration, a server that runs no search, or one without the tour.
+const UNAVAILABLE_CODES = new Set(["no_calibration", "candidates_unavailable", "unknown_type"]);
 // Corners farther apart than this from the box their first four span are drawn as the box round all eight.
 const BOX_TOLERANCE_MM = 0.01;
 
@@ -68,7 +74,10 @@ export class CandidateTour {
     this.elapsedMs = null;
     this.current = null; // the candidate the lens was opened on last: the state reply's `candidate`
     this.outcomes = new Map(); // index -> "shown", "marked" or "skipped"
-    this.steps = new Set(); // lens.candidate commands waiting for their state
+    this.steps = new Set(); // lens.candidate commands waiting for their answer
+    this.focusPending = false; // a lens a step opened has yet to get the screener's focus transfer function
+    this.retries = 0; // lens.candidates asked again while the search was still running
+    this.retryTimer = 0;
     this.outcomeCommands = new Map(); // bag.candidate id -> { index, outcome }
     this.panel = byId("candidate-panel");
     this.summary = byId("candidate-summary");
@@ -104,26 +113,43 @@ export class CandidateTour {
     this.note = null;
     this.listId = 0;
     this.status = "none";
-    if (volume && this.client.connection.isOpen) {
-      // After the open; its answer is a reply, no frame, and no input for the link's figures.
-      this.listId = this.client.sendWithoutFrame("lens.candidates") ?? 0;
-      if (this.listId) this.status = "asking";
-    }
+    this.retries = 0;
+    clearTimeout(this.retryTimer);
+    if (volume) this.ask();
     this.render();
     this.draw();
+  }
+
+  // After the open; its answer is a reply, no frame, and no input for the link's figures.
+  ask() {
+    if (!this.client.connection.isOpen) return;
+    this.listId = this.client.sendWithoutFrame("lens.candidates") ?? 0;
+    if (this.listId) this.status = "asking";
   }
 
   // Replies to the tour's commands; returns whether the message was one (a state is noted and left to the client).
   onMessage(message) {
     if (message.type === "state") {
-      // Only lens.candidate's state carries `candidate`.
+      // lens.candidate answered with the state itself, the candidate in it.
       if (message.candidate) {
         for (const id of this.steps) if (id <= message.id) this.steps.delete(id);
-        this.onShown(message);
+        this.onShown(message.candidate, message.volume);
       }
       return false;
     }
     const id = message.id;
+    const outcome = message.type !== "error" && id !== null ? this.outcomeCommands.get(id) : undefined;
+    if (outcome) {
+      // bag.candidate's answer ("candidateOutcome").
+      this.outcomeCommands.delete(id);
+      this.onRecorded(outcome, message);
+      return true;
+    }
+    // lens.candidate answered with a reply of its own (the state follows).
+    if (message.type === "candidate") {
+      if (this.steps.delete(id)) this.onShown(message.candidate, message.volumeId);
+      return true;
+    }
     if (message.type === "candidates") {
       if (id !== this.listId || id === 0) return true; // a volume no longer on screen
       this.onList(message);
@@ -133,9 +159,18 @@ export class CandidateTour {
       const error = message.error ?? {};
       if (id !== null && id === this.listId) {
         this.listId = 0;
-        // No calibration (nothing to seek materials by), or a server without the tour: no tour on this volume.
-        this.status = error.code === "no_calibration" || error.code === "unknown_type" ? "unavailable" : "failed";
         this.note = typeof error.message === "string" ? error.message : null;
+        if (error.code === "candidates_pending" && this.retries < CANDIDATES_RETRIES) {
+          // The search has not finished within the server's wait: ask again in a while.
+          this.retries++;
+          const volume = this.volume;
+          this.retryTimer = setTimeout(() => {
+            if (this.volume === volume && this.status === "asking") this.ask();
+          }, CANDIDATES_RETRY_MS);
+          return true;
+        }
+        // No calibration (nothing to seek materials by), or a server without the tour: no tour on this volume.
+        this.status = UNAVAILABLE_CODES.has(error.code) ? "unavailable" : "failed";
         this.render();
         return true;
       }
@@ -150,12 +185,6 @@ export class CandidateTour {
         return true;
       }
       return false;
-    }
-    const outcome = this.outcomeCommands.get(id);
-    if (outcome && id !== null) {
-      this.outcomeCommands.delete(id);
-      this.onRecorded(outcome, message);
-      return true;
     }
     return false;
   }
@@ -172,15 +201,14 @@ export class CandidateTour {
     this.render();
   }
 
-  // The lens opened on a candidate: its box is drawn from now on.
-  onShown(state) {
-    const shown = state.candidate;
-    if (!isShowable(shown) || state.volume !== this.volume) return;
+  // The lens opened on candidate `shown` of `volume`: its box is drawn from now on.
+  onShown(shown, volume) {
+    if (!isShowable(shown) || volume !== this.volume) return;
     this.current = this.candidates.find((c) => c.index === shown.index) ?? shown;
     if (!this.outcomes.has(shown.index)) this.outcomes.set(shown.index, "shown");
-    // The screener's transfer function inside the lens, when one is on, applies to this lens too.
-    this.client.sendFocusTransferFunction();
+    this.focusPending = true;
     this.render();
+    this.draw();
   }
 
   // bag.candidate answered: a mark joins the decision's marks.
@@ -313,6 +341,11 @@ export class CandidateTour {
     const state = this.client.state;
     this.svg.replaceChildren();
     if (!state || !this.current || state.volume !== this.volume) return;
+    if (this.focusPending && state.view.lens) {
+      // The screener's transfer function inside the lens, when one is on, applies to the lens a step opened too.
+      this.focusPending = false;
+      this.client.sendFocusTransferFunction();
+    }
     const { width, height } = state.view;
     this.svg.setAttribute("viewBox", `0 0 ${width} ${height}`);
     this.svg.setAttribute("preserveAspectRatio", "none");
