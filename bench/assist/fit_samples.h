@@ -1,0 +1,24 @@
+// Fitting the candidate score's weights on the fit set: every candidate of every bag, labelled threat or not by its
+// centre inside the threat's box (labelCandidates), given to the fit function (render/assist/candidate_fit.h).
+#pragma once
+
+#include <nlohmann/json.hpp>
+
+#include "bench/assist/assist_bags.h"
+#include "render/assist/candidates.h"
+
+namespace unveil::assist_bench {
+
+// Candidates kept per bag for fitting: far more than a screener is shown, so that the threat's candidate is among
+// them even where the built-in weights rank it low; and the search's budget while fitting (`unveil assist fit`'s).
+inline constexpr int kFitMaxCandidates = 256;
+inline constexpr double kFitBudgetMs = 60000.0;
+
+struct FitOutcome {
+  CandidateWeights weights;
+  nlohmann::json report;  // samples, positives, bags without a threat candidate, what the fit says of itself
+};
+
+FitOutcome fitOnSet(const LabelFile& fit, int threads);
+
+}  // namespace unveil::assist_bench
