@@ -1,5 +1,5 @@
 # The render library: core (header-only, host/device), volumes and loaders, CPU backend, images, demo data, the
-# bag packer, threat image projection, and the CUDA backend when nvcc is available.
+# bag packer, threat image projection, the threat-candidate search, and the CUDA backend when nvcc is available.
 file(GLOB UNVEIL_RENDER_SOURCES CONFIGURE_DEPENDS
   ${CMAKE_CURRENT_SOURCE_DIR}/*.cpp
   ${CMAKE_CURRENT_SOURCE_DIR}/io/*.cpp
@@ -10,7 +10,8 @@ file(GLOB UNVEIL_RENDER_SOURCES CONFIGURE_DEPENDS
   ${CMAKE_CURRENT_SOURCE_DIR}/demo/*.cpp
   ${CMAKE_CURRENT_SOURCE_DIR}/pack/*.cpp
   ${CMAKE_CURRENT_SOURCE_DIR}/lens/*.cpp
-  ${CMAKE_CURRENT_SOURCE_DIR}/tip/*.cpp)
+  ${CMAKE_CURRENT_SOURCE_DIR}/tip/*.cpp
+  ${CMAKE_CURRENT_SOURCE_DIR}/assist/*.cpp)
 if(UNVEIL_HAVE_CUDA)
   file(GLOB UNVEIL_CUDA_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/cuda/*.cu ${CMAKE_CURRENT_SOURCE_DIR}/cuda/*.cpp
     ${CMAKE_CURRENT_SOURCE_DIR}/tip/*.cu)

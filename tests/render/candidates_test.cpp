@@ -1,0 +1,590 @@
+// The threat-candidate search on synthetic calibrated bags with known objects, its bands, limits and weights, and
+// the weights' fit.
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <array>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <limits>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+#include "render/assist/candidate_fit.h"
+#include "render/assist/candidates.h"
+#include "render/demo/bag_painter.h"
+#include "render/demo/demo_bag.h"
+#include "render/pack/pack_spec.h"
+#include "render/tip/material_calibration.h"
+
+namespace unveil {
+namespace {
+
+using M = DemoMaterials;
+
+MaterialCalibration packCalibration() {
+  return packScaleCalibration("packed bag (test)", kBagValueScale, namedMaterials());
+}
+
+// A material's value in the packer's scale, as a normalised density.
+float packValueOf(Material m) { return packCalibration().value(m) / kBagValueScale; }
+
+Volume packBag(Vec3i dims, float spacingMm = 1.f) {
+  Volume v(VoxelType::kUint16, dims, Vec3f{spacingMm, spacingMm, spacingMm});
+  v.provenance.format = "pack";
+  v.setValueRange(0.f, kBagValueScale);
+  return v;
+}
+
+// The candidate whose centre is nearest `pointMm`, or nullptr when none lies within `withinMm`.
+const Candidate* candidateNear(const CandidateSearch& s, Vec3f pointMm, float withinMm) {
+  const Candidate* best = nullptr;
+  float bestMm = withinMm;
+  for (const Candidate& c : s.candidates) {
+    const float d = length(c.centerMm - pointMm);
+    if (d <= bestMm) {
+      bestMm = d;
+      best = &c;
+    }
+  }
+  return best;
+}
+
+// A tube along x: outer radius, wall, from x0 to x1 about the line (y, z).
+void paintTube(BagWriter& w, float x0, float x1, float y, float z, float radius, float wall, float material) {
+  w.paint({x0 - 2, y - radius - 2, z - radius - 2}, {x1 + 2, y + radius + 2, z + radius + 2}, [&](Vec3f p) {
+    const float r = std::hypot(p.y - y, p.z - z);
+    const float d = std::max(std::max(r - radius, (radius - wall) - r), std::max(x0 - p.x, p.x - x1));
+    return material * w.edge(d);
+  });
+}
+
+// A steel blade 150 x 24 x 2.5 mm lying in clothes, off the voxel grid so its faces are partial voxels.
+constexpr float kBladeLengthMm = 150.f, kBladeWidthMm = 24.f, kBladeThicknessMm = 2.5f;
+const Vec3f kBladeLo{20.4f, 40.3f, 30.25f};
+Vec3f bladeCenter() { return kBladeLo + Vec3f{kBladeLengthMm, kBladeWidthMm, kBladeThicknessMm} * 0.5f; }
+
+Volume bladeBag(bool withClutter) {
+  Volume v = packBag({200, 110, 64});
+  BagWriter w(v);
+  paintShell(w, {1, 1, 1}, {199, 109, 63}, 3.f, M::kPlastic);
+  paintFabric(w, {5, 5, 5}, {195, 105, 28}, 7, M::kFabric);
+  paintFabric(w, {5, 5, 34}, {195, 105, 59}, 8, M::kFabric);
+  paintBox(w, kBladeLo, kBladeLo + Vec3f{kBladeLengthMm, kBladeWidthMm, kBladeThicknessMm}, M::kMetal);
+  if (withClutter) {
+    // A bottle of water (plastic wall) and three coins.
+    paintTube(w, 40, 160, 85, 18, 14.f, 1.5f, M::kPlastic);
+    paintCylinder(w, {42, 85, 18}, {158, 85, 18}, 12.5f, M::kLiquid);
+    for (int i = 0; i < 3; ++i) {
+      const Vec3f c{120.f + 26.f * static_cast<float>(i), 20.f, 45.f};
+      paintCylinder(w, c, c + Vec3f{0, 0, 2.f}, 11.f, M::kMetal - 0.03f);
+    }
+  }
+  return v;
+}
+
+TEST(CandidateBands, FollowTheCalibrationsMaterials) {
+  for (const MaterialCalibration& c : {packCalibration(), hounsfieldCalibration("ct", -1024.f, 3071.f),
+                                       hounsfieldCalibration("float ct", -1024.f, 40000.f)}) {
+    SCOPED_TRACE(c.source());
+    const CandidateBands b = candidateBands(c);
+    const auto in = [&](CandidateClass k, Material m) {
+      const int i = static_cast<int>(k);
+      return c.value(m) >= b.lo[i] && c.value(m) < b.hi[i];
+    };
+    EXPECT_TRUE(in(CandidateClass::kLiquid, Material::kLiquid));
+    EXPECT_TRUE(in(CandidateClass::kDenseOrganic, Material::kOrganic));
+    EXPECT_TRUE(in(CandidateClass::kCeramicGlass, Material::kCeramic));
+    EXPECT_TRUE(in(CandidateClass::kCeramicGlass, Material::kGlass));
+    EXPECT_TRUE(in(CandidateClass::kMetal, Material::kSteel));
+    EXPECT_TRUE(in(CandidateClass::kMetal, Material::kBattery));
+    for (const Material benign : {Material::kAir, Material::kFabric, Material::kPaper, Material::kPlastic}) {
+      for (int k = 0; k < kCandidateClassCount; ++k) EXPECT_FALSE(in(static_cast<CandidateClass>(k), benign)) << materialName(benign);
+    }
+    // Bands rise with the classes' densities and never overlap.
+    EXPECT_LE(b.hi[static_cast<int>(CandidateClass::kLiquid)], b.lo[static_cast<int>(CandidateClass::kDenseOrganic)]);
+    EXPECT_LE(b.hi[static_cast<int>(CandidateClass::kDenseOrganic)], b.lo[static_cast<int>(CandidateClass::kCeramicGlass)]);
+    EXPECT_LE(b.hi[static_cast<int>(CandidateClass::kCeramicGlass)], b.lo[static_cast<int>(CandidateClass::kMetal)]);
+  }
+  // The packer's battery is lighter than its steel; a 12-bit CT saturates both at its top.
+  const CandidateBands pack = candidateBands(packCalibration());
+  ASSERT_TRUE(pack.batteryBand);
+  EXPECT_GE(packCalibration().value(Material::kBattery), pack.batteryLo);
+  EXPECT_LT(packCalibration().value(Material::kBattery), pack.batteryHi);
+  EXPECT_GE(packCalibration().value(Material::kSteel), pack.batteryHi);
+  EXPECT_FALSE(candidateBands(hounsfieldCalibration("ct", -1024.f, 3071.f)).batteryBand);
+  EXPECT_TRUE(candidateBands(hounsfieldCalibration("float ct", -1024.f, 40000.f)).batteryBand);
+}
+
+TEST(Candidates, SteelBladeAmongClothesIsFoundMeasuredAndFirst) {
+  const Volume bag = bladeBag(false);
+  const CandidateSearch s = findCandidates(bag, packCalibration());
+  EXPECT_FALSE(s.budgetExceeded);
+  ASSERT_FALSE(s.candidates.empty());
+  const Candidate& c = s.candidates.front();
+  EXPECT_EQ(c.id, 1);
+  EXPECT_EQ(c.materialClass, CandidateClass::kMetal);
+  EXPECT_LT(length(c.centerMm - bladeCenter()), 1.5f);
+  EXPECT_NEAR(c.features.lengthMm, kBladeLengthMm, 2.f);
+  EXPECT_NEAR(c.features.extentMm.y, kBladeWidthMm, 2.f);
+  EXPECT_NEAR(c.features.thicknessMm, kBladeThicknessMm, 1.5f);
+  EXPECT_GT(c.features.elongation, 5.f);
+  EXPECT_GT(c.features.flatness, 5.f);
+  // Steel's density times the blade's volume, within the voxels its faces gain or lose.
+  const float trueVolumeCm3 = kBladeLengthMm * kBladeWidthMm * kBladeThicknessMm / 1000.f;
+  EXPECT_NEAR(c.features.volumeCm3, trueVolumeCm3, 0.35f * trueVolumeCm3);
+  EXPECT_NEAR(c.features.massG, c.features.volumeCm3 * materialInfo(Material::kSteel).densityGPerCm3, 0.01f * c.features.massG);
+  EXPECT_GE(c.score, 0.5f);
+  // The anchor is a voxel of the blade (a lens target inside it), the outline its box, the radius reaches its ends.
+  for (int a = 0; a < 3; ++a) {
+    const float lo[3] = {kBladeLo.x, kBladeLo.y, kBladeLo.z};
+    const float size[3] = {kBladeLengthMm, kBladeWidthMm, kBladeThicknessMm};
+    const float anchor[3] = {c.anchorMm.x, c.anchorMm.y, c.anchorMm.z};
+    EXPECT_GE(anchor[a], lo[a] - 0.5f);
+    EXPECT_LE(anchor[a], lo[a] + size[a] + 0.5f);
+  }
+  EXPECT_NEAR(c.outlineMm[0].x, c.boundsMinMm.x, 1e-4f);
+  EXPECT_NEAR(c.outlineMm[7].z, c.boundsMaxMm.z, 1e-4f);
+  EXPECT_GE(c.radiusMm, 0.5f * kBladeLengthMm);
+  EXPECT_LT(c.radiusMm, 0.5f * kBladeLengthMm + 15.f);
+  EXPECT_NE(c.why.find("metal"), std::string::npos);
+  char lengthText[32];
+  std::snprintf(lengthText, sizeof lengthText, "%.0f mm long", static_cast<double>(c.features.lengthMm));
+  EXPECT_NE(c.why.find(lengthText), std::string::npos) << c.why;
+  // No partial-volume rim of the blade or of the suitcase counts as an item of its own.
+  for (const Candidate& other : s.candidates) {
+    if (&other == &c) continue;
+    EXPECT_GT(length(other.centerMm - bladeCenter()), 20.f) << other.why;
+  }
+}
+
+TEST(Candidates, WaterBottleAndCoinsScoreBelowTheBlade) {
+  const Volume bag = bladeBag(true);
+  const CandidateSearch s = findCandidates(bag, packCalibration());
+  ASSERT_FALSE(s.candidates.empty());
+  EXPECT_LT(length(s.candidates.front().centerMm - bladeCenter()), 1.5f) << s.candidates.front().why;
+  const float bladeScore = s.candidates.front().score;
+  const Candidate* bottle = candidateNear(s, {100, 85, 18}, 6.f);
+  ASSERT_NE(bottle, nullptr);
+  EXPECT_EQ(bottle->materialClass, CandidateClass::kLiquid);
+  EXPECT_NEAR(bottle->features.lengthMm, 116.f, 6.f);
+  EXPECT_LT(bottle->score, bladeScore);
+  int coins = 0;
+  for (int i = 0; i < 3; ++i) {
+    const Candidate* coin = candidateNear(s, {120.f + 26.f * static_cast<float>(i), 20.f, 46.f}, 3.f);
+    if (!coin) continue;
+    ++coins;
+    EXPECT_EQ(coin->materialClass, CandidateClass::kMetal);
+    EXPECT_LT(coin->score, bladeScore);
+    EXPECT_LT(coin->score, 0.5f);
+  }
+  EXPECT_EQ(coins, 3);
+  // Best first, ids in rank order.
+  for (std::size_t i = 0; i < s.candidates.size(); ++i) {
+    EXPECT_EQ(s.candidates[i].id, static_cast<int>(i) + 1);
+    if (i > 0) {
+      EXPECT_GE(s.candidates[i - 1].score, s.candidates[i].score);
+    }
+  }
+  // Stable for one bag and one set of settings.
+  const CandidateSearch again = findCandidates(bag, packCalibration());
+  ASSERT_EQ(again.candidates.size(), s.candidates.size());
+  for (std::size_t i = 0; i < s.candidates.size(); ++i) {
+    EXPECT_EQ(again.candidates[i].features.voxels, s.candidates[i].features.voxels);
+    EXPECT_EQ(again.candidates[i].score, s.candidates[i].score);
+  }
+}
+
+// Ceramic mugs with a ceramic disc (60 mm across, 8 mm thick) standing upright behind them; `bridge` joins the disc
+// to the front mug by a 2 x 2 mm ceramic stub, else a millimetre of air parts them (the mug's outer face at y = 90,
+// the disc's front face at y = 91).
+constexpr float kDiscRadiusMm = 30.f, kDiscThicknessMm = 8.f;
+const Vec3f kDiscCenter{100.f, 95.f, 50.f};
+
+Volume mugsBag(bool bridge) {
+  Volume v = packBag({200, 150, 110});
+  BagWriter w(v);
+  paintFabric(w, {5, 5, 2}, {195, 145, 12}, 3, M::kFabric);
+  paintMug(w, {100, 50, 12}, 40.f, 95.f, 6.f, M::kCeramic);
+  paintMug(w, {35, 120, 12}, 22.f, 80.f, 5.f, M::kCeramic);
+  const Vec3f a = kDiscCenter - Vec3f{0, 0.5f * kDiscThicknessMm, 0}, b = kDiscCenter + Vec3f{0, 0.5f * kDiscThicknessMm, 0};
+  paintCylinder(w, a, b, kDiscRadiusMm, M::kCeramic);
+  if (bridge) paintBox(w, {99, 88, 49}, {101, 92, 51}, M::kCeramic);
+  return v;
+}
+
+TEST(Candidates, CeramicDiscBehindCeramicMugsIsItsOwnCandidate) {
+  const float discVolumeCm3 = kPi * kDiscRadiusMm * kDiscRadiusMm * kDiscThicknessMm / 1000.f;
+  for (const bool bridge : {false, true}) {
+    SCOPED_TRACE(bridge ? "joined by a thin stub" : "a millimetre apart");
+    const Volume bag = mugsBag(bridge);
+    const CandidateSearch s = findCandidates(bag, packCalibration());
+    const Candidate* disc = candidateNear(s, kDiscCenter, 3.f);
+    ASSERT_NE(disc, nullptr);
+    EXPECT_EQ(disc->materialClass, CandidateClass::kCeramicGlass);
+    EXPECT_NEAR(disc->features.volumeCm3, discVolumeCm3, 0.2f * discVolumeCm3);
+    EXPECT_NEAR(disc->features.thicknessMm, kDiscThicknessMm, 1.5f);
+    EXPECT_GT(disc->features.flatness, 4.f);
+    // The mug in front is a candidate of its own, not merged into the disc.
+    const Candidate* mug = candidateNear(s, {100, 50, 52}, 12.f);
+    ASSERT_NE(mug, nullptr);
+    EXPECT_NE(mug, disc);
+    EXPECT_EQ(mug->materialClass, CandidateClass::kCeramicGlass);
+    EXPECT_LT(mug->boundsMaxMm.y, kDiscCenter.y - 0.5f * kDiscThicknessMm + 2.f);
+    // The flat disc outscores the mugs around it.
+    for (const Candidate& c : s.candidates) {
+      if (&c != disc && c.materialClass == CandidateClass::kCeramicGlass) {
+        EXPECT_LT(c.score, disc->score) << c.why;
+      }
+    }
+  }
+}
+
+// A capped steel pipe full of organic filler, along x; with `device`, a battery strapped on top and two copper wires
+// from it into the cap.
+const Vec3f kPipeCenter{100.f, 60.f, 50.f};
+
+Volume pipeBag(bool device) {
+  Volume v = packBag({200, 120, 100});
+  BagWriter w(v);
+  paintFabric(w, {5, 5, 2}, {195, 115, 20}, 5, M::kFabric);
+  const float x0 = kPipeCenter.x - 90.f, x1 = kPipeCenter.x + 90.f;
+  paintCylinder(w, {x0 + 3, kPipeCenter.y, kPipeCenter.z}, {x1 - 3, kPipeCenter.y, kPipeCenter.z}, 13.3f,
+                packValueOf(Material::kOrganic));
+  paintTube(w, x0, x1, kPipeCenter.y, kPipeCenter.z, 16.7f, 3.4f, M::kMetal);
+  paintCylinder(w, {x1 - 4, kPipeCenter.y, kPipeCenter.z}, {x1, kPipeCenter.y, kPipeCenter.z}, 16.7f, M::kMetal);
+  paintCylinder(w, {x0, kPipeCenter.y, kPipeCenter.z}, {x0 + 4, kPipeCenter.y, kPipeCenter.z}, 16.7f, M::kMetal);
+  if (device) {
+    const Vec3f batteryLo{110.f, 47.f, 67.f}, batteryHi{158.5f, 73.5f, 84.5f};
+    paintBox(w, batteryLo, batteryHi, M::kBattery);
+    const float copper = packValueOf(Material::kCopper);
+    for (const float y : {54.f, 66.f}) {
+      const Vec3f path[] = {{159.f, y, 80.f}, {180.f, y, 82.f}, {192.f, y, 70.f}, {189.f, y, 56.f}};
+      for (int i = 0; i + 1 < 4; ++i) paintCylinder(w, path[i], path[i + 1], 1.1f, copper);
+    }
+  }
+  return v;
+}
+
+TEST(Candidates, PipeWithWiresAndBatteryOutscoresALonePipe) {
+  const CandidateSearch wired = findCandidates(pipeBag(true), packCalibration());
+  const CandidateSearch lone = findCandidates(pipeBag(false), packCalibration());
+  // The filler sits at the pipe's centre too: take the metal one.
+  const auto metalAtPipe = [](const CandidateSearch& s) {
+    const Candidate* found = nullptr;
+    for (const Candidate& c : s.candidates) {
+      if (c.materialClass == CandidateClass::kMetal && length(c.centerMm - kPipeCenter) < 6.f) found = &c;
+    }
+    return found;
+  };
+  const Candidate* wiredPipe = metalAtPipe(wired);
+  const Candidate* lonePipe = metalAtPipe(lone);
+  ASSERT_NE(lonePipe, nullptr);
+  ASSERT_NE(wiredPipe, nullptr);
+  EXPECT_TRUE(wiredPipe->features.wiresAndPower) << wiredPipe->why;
+  EXPECT_FALSE(lonePipe->features.wiresAndPower);
+  EXPECT_NEAR(wiredPipe->features.lengthMm, 180.f, 12.f);
+  EXPECT_LT(wiredPipe->features.thicknessMm, 8.f);
+  EXPECT_GT(wiredPipe->score, lonePipe->score);
+  EXPECT_NE(wiredPipe->why.find("wires"), std::string::npos);
+  // The battery is found as a battery; the filler as dense organic.
+  const Candidate* battery = candidateNear(wired, {134.f, 60.f, 76.f}, 5.f);
+  ASSERT_NE(battery, nullptr);
+  EXPECT_TRUE(battery->features.batteryLike) << battery->why;
+  bool filler = false;
+  for (const Candidate& c : lone.candidates) {
+    filler = filler || (c.materialClass == CandidateClass::kDenseOrganic && length(c.centerMm - kPipeCenter) < 6.f);
+  }
+  EXPECT_TRUE(filler);
+}
+
+TEST(Candidates, PipeWithWiresAndBatteryInHounsfieldUnits) {
+  // A 12-bit CT: battery and steel both at the top of the range, so the battery is told by its size and shape.
+  Volume v(VoxelType::kFloat32, {120, 80, 70}, {1.f, 1.f, 1.f});
+  const MaterialCalibration ct = hounsfieldCalibration("ct", -1024.f, 3071.f);
+  float* p = v.voxels<float>();
+  for (std::uint64_t i = 0; i < v.voxelCount(); ++i) p[i] = -1000.f;
+  const auto fill = [&](Vec3i lo, Vec3i hi, float hu) {
+    for (int z = lo.z; z < hi.z; ++z)
+      for (int y = lo.y; y < hi.y; ++y)
+        for (int x = lo.x; x < hi.x; ++x) p[v.index(x, y, z)] = hu;
+  };
+  // A square steel pipe of 3 mm walls, a battery 4 mm above it, and a wire of 2 x 2 mm from the battery to the pipe.
+  fill({10, 30, 20}, {110, 54, 44}, 3071.f);
+  fill({10, 33, 23}, {110, 51, 41}, ct.value(Material::kOrganic));
+  fill({50, 32, 48}, {90, 52, 64}, 3071.f);
+  fill({90, 41, 56}, {112, 43, 58}, 3071.f);
+  fill({110, 41, 40}, {112, 43, 58}, 3071.f);
+  const CandidateSearch s = findCandidates(v, ct);
+  const Candidate* pipe = nullptr;
+  for (const Candidate& c : s.candidates) {
+    if (c.materialClass == CandidateClass::kMetal && length(c.centerMm - Vec3f{60, 42, 32}) < 5.f) pipe = &c;
+  }
+  ASSERT_NE(pipe, nullptr);
+  EXPECT_TRUE(pipe->features.wiresAndPower) << pipe->why;
+  // Without the wire the battery is only a battery.
+  fill({90, 41, 56}, {112, 43, 58}, -1000.f);
+  fill({110, 41, 40}, {112, 43, 58}, -1000.f);
+  for (const Candidate& c : findCandidates(v, ct).candidates) EXPECT_FALSE(c.features.wiresAndPower) << c.why;
+}
+
+TEST(Candidates, EmptyBagsGiveNothing) {
+  const Volume empty = packBag({64, 64, 64});
+  const CandidateSearch s = findCandidates(empty, packCalibration());
+  EXPECT_TRUE(s.candidates.empty());
+  EXPECT_FALSE(s.budgetExceeded);
+  // Clothes and a suitcase shell hold nothing threat-like either.
+  Volume clothes = packBag({96, 96, 64});
+  BagWriter w(clothes);
+  paintShell(w, {1, 1, 1}, {95, 95, 63}, 3.f, M::kPlastic);
+  paintFabric(w, {5, 5, 5}, {91, 91, 59}, 2, M::kFabric);
+  EXPECT_TRUE(findCandidates(clothes, packCalibration()).candidates.empty());
+  // A volume without voxels.
+  EXPECT_TRUE(findCandidates(Volume(), packCalibration()).candidates.empty());
+}
+
+TEST(Candidates, BudgetStopsTheSearchAndSaysSo) {
+  const Volume bag = bladeBag(true);
+  CandidateSettings settings;
+  settings.budgetMs = 0.0;
+  const CandidateSearch s = findCandidates(bag, packCalibration(), settings);
+  EXPECT_TRUE(s.budgetExceeded);
+  EXPECT_TRUE(s.candidates.empty());
+  settings.budgetMs = std::numeric_limits<double>::quiet_NaN();
+  EXPECT_TRUE(findCandidates(bag, packCalibration(), settings).budgetExceeded);
+  settings.budgetMs = 1e9;
+  EXPECT_FALSE(findCandidates(bag, packCalibration(), settings).budgetExceeded);
+}
+
+TEST(Candidates, SettingsBoundTheList) {
+  const Volume bag = bladeBag(true);
+  CandidateSettings settings;
+  settings.maxCandidates = 2;
+  const CandidateSearch two = findCandidates(bag, packCalibration(), settings);
+  EXPECT_EQ(two.candidates.size(), 2u);
+  settings.maxCandidates = 0;
+  EXPECT_TRUE(findCandidates(bag, packCalibration(), settings).candidates.empty());
+  // Above the coins' volume only the blade and the bottle remain.
+  settings.maxCandidates = 16;
+  settings.minVolumeCm3 = 5.f;
+  const CandidateSearch big = findCandidates(bag, packCalibration(), settings);
+  for (const Candidate& c : big.candidates) EXPECT_GE(c.features.volumeCm3, 5.f);
+  EXPECT_EQ(big.candidates.size(), 2u);
+}
+
+TEST(Candidates, HostileVolumesNeverBreakTheSearch) {
+  for (const VoxelType type : {VoxelType::kUint8, VoxelType::kUint16, VoxelType::kFloat32}) {
+    Volume one(type, {1, 1, 1}, {1.f, 1.f, 1.f});
+    one.setRaw(0, 0, 0, type == VoxelType::kUint8 ? 255.f : 60000.f);
+    CandidateSettings settings;
+    settings.minVolumeCm3 = 0.f;
+    const CandidateSearch s = findCandidates(one, packCalibration(), settings);
+    ASSERT_LE(s.candidates.size(), 1u);
+    if (!s.candidates.empty()) {
+      EXPECT_EQ(s.candidates[0].features.voxels, 1);
+      EXPECT_TRUE(std::isfinite(s.candidates[0].score));
+    }
+  }
+  // NaN and infinite voxels are nothing; a steel block among them is still found, its mean value finite.
+  Volume f(VoxelType::kFloat32, {40, 40, 40}, {1.f, 1.f, 1.f});
+  float* p = f.voxels<float>();
+  for (std::uint64_t i = 0; i < f.voxelCount(); ++i) {
+    p[i] = (i % 3 == 0) ? std::numeric_limits<float>::quiet_NaN() : (i % 3 == 1 ? std::numeric_limits<float>::infinity() : -1000.f);
+  }
+  for (int z = 10; z < 30; ++z)
+    for (int y = 10; y < 30; ++y)
+      for (int x = 10; x < 30; ++x) p[f.index(x, y, z)] = 3071.f;
+  const CandidateSearch s = findCandidates(f, hounsfieldCalibration("ct", -1024.f, 3071.f));
+  ASSERT_FALSE(s.candidates.empty());
+  EXPECT_EQ(s.candidates[0].materialClass, CandidateClass::kMetal);
+  EXPECT_TRUE(std::isfinite(s.candidates[0].features.meanValue));
+  EXPECT_NEAR(s.candidates[0].features.lengthMm, 20.f, 2.f);
+  // Huge voxels: every figure finite, every score within [0, 1].
+  Volume huge = bladeBag(true);
+  huge.setSpacingMm({1e6f, 1e6f, 1e6f});
+  const CandidateSearch h = findCandidates(huge, packCalibration());
+  ASSERT_FALSE(h.candidates.empty());
+  for (const Candidate& c : h.candidates) {
+    EXPECT_TRUE(std::isfinite(c.features.volumeCm3) && std::isfinite(c.features.massG) && std::isfinite(c.radiusMm));
+    EXPECT_GE(c.score, 0.f);
+    EXPECT_LE(c.score, 1.f);
+  }
+}
+
+TEST(CandidateWeights, JsonRoundTripsAndRefusesWhatIsNotTheFormat) {
+  CandidateWeights w = CandidateWeights::builtIn();
+  w.flatness = 0.125f;
+  w.classWeight[2] = -3.5f;
+  const CandidateWeights back = parseCandidateWeights(candidateWeightsJson(w));
+  EXPECT_EQ(back.bias, w.bias);
+  EXPECT_EQ(back.classWeight, w.classWeight);
+  EXPECT_EQ(back.logMassG, w.logMassG);
+  EXPECT_EQ(back.logLengthMm, w.logLengthMm);
+  EXPECT_EQ(back.thinness, w.thinness);
+  EXPECT_EQ(back.elongation, w.elongation);
+  EXPECT_EQ(back.flatness, w.flatness);
+  EXPECT_EQ(back.wiresAndPower, w.wiresAndPower);
+
+  const std::string good = candidateWeightsJson(CandidateWeights::builtIn());
+  const auto refusal = [](const std::string& text) {
+    try {
+      parseCandidateWeights(text);
+    } catch (const std::runtime_error& e) {
+      return std::string(e.what());
+    }
+    return std::string("accepted");
+  };
+  const auto with = [&](const std::string& key, const std::string& value) {
+    const std::size_t at = good.find("\"" + key + "\"");
+    const std::size_t colon = good.find(':', at);
+    const std::size_t end = good.find_first_of(",\n}", colon + 2);
+    return good.substr(0, colon + 1) + " " + value + good.substr(end);
+  };
+  EXPECT_NE(refusal(good.substr(0, good.size() - 1) + ", \"extra\": 1}").find("'extra'"), std::string::npos);
+  EXPECT_NE(refusal(with("thinness", "1e400")).find("'thinness'"), std::string::npos) << refusal(with("thinness", "1e400"));
+  EXPECT_NE(refusal(with("elongation", "\"big\"")).find("'elongation'"), std::string::npos);
+  EXPECT_NE(refusal(with("bias", "5000")).find("'bias'"), std::string::npos);
+  EXPECT_NE(refusal(with("metal", "1e39")).find("'classWeight.metal'"), std::string::npos);
+  EXPECT_NE(refusal(with("liquid", "1") + "").find("accepted"), std::string::npos);
+  std::string noFlatness = good;
+  const std::size_t line = noFlatness.rfind('\n', noFlatness.find("\"flatness\"")) + 1;
+  noFlatness.erase(line, noFlatness.find('\n', line) + 1 - line);
+  EXPECT_NE(refusal(noFlatness).find("'flatness' is missing"), std::string::npos) << noFlatness;
+  std::string badClass = good;
+  badClass.replace(badClass.find("\"liquid\""), 8, "\"water\"");
+  EXPECT_NE(refusal(badClass).find("'classWeight.water'"), std::string::npos);
+  EXPECT_NE(refusal("[1, 2]").find("object"), std::string::npos);
+  EXPECT_NE(refusal("{\"bias\": ").find("JSON"), std::string::npos);
+  EXPECT_NE(refusal(std::string(kMaxCandidateWeightsJsonBytes + 1, ' ')).find("longer"), std::string::npos);
+  EXPECT_EQ(refusal(good), "accepted");
+}
+
+TEST(CandidateWeights, TheScoreIsTheLogisticOfTheWeightedFeatures) {
+  CandidateFeatures f;
+  f.massG = std::exp(2.f) - 1.f;
+  f.lengthMm = 100.f;
+  f.thicknessMm = 25.f;
+  f.elongation = 100.f;  // capped
+  f.flatness = 2.f;
+  f.wiresAndPower = true;
+  CandidateWeights w;
+  w.bias = -1.f;
+  w.classWeight = {0.5f, 0.f, 0.f, 0.f};
+  w.logMassG = 1.f;
+  w.thinness = 2.f;
+  w.elongation = 1.f;
+  w.flatness = 1.f;
+  w.wiresAndPower = 0.25f;
+  const double z = -1.0 + 0.5 + 2.0 + 2.0 * 0.75 + std::log(CandidateSettings::kFeatureRatioCap) + std::log(2.0) + 0.25;
+  EXPECT_NEAR(candidateScore(w, CandidateClass::kMetal, f), 1.0 / (1.0 + std::exp(-z)), 1e-5);
+  EXPECT_NEAR(candidateScore(w, CandidateClass::kLiquid, f), 1.0 / (1.0 + std::exp(-(z - 0.5))), 1e-5);
+}
+
+// Candidates of two kinds: threats long, heavy and flat, the rest not; the fit must rank every threat first.
+std::vector<LabelledCandidate> separableSamples() {
+  std::vector<LabelledCandidate> samples;
+  for (int i = 0; i < 40; ++i) {
+    LabelledCandidate c;
+    c.positive = i % 4 == 0;
+    c.materialClass = static_cast<CandidateClass>(i % kCandidateClassCount);
+    const float jitter = static_cast<float>((i * 37) % 11) / 11.f;
+    c.features.massG = c.positive ? 150.f + 100.f * jitter : 5.f + 30.f * jitter;
+    c.features.lengthMm = c.positive ? 160.f + 40.f * jitter : 30.f + 60.f * jitter;
+    c.features.thicknessMm = c.positive ? 2.f + jitter : 10.f + 20.f * jitter;
+    c.features.elongation = c.positive ? 6.f : 1.5f + jitter;
+    c.features.flatness = c.positive ? 8.f : 1.f + jitter;
+    c.features.wiresAndPower = false;
+    samples.push_back(c);
+  }
+  return samples;
+}
+
+TEST(CandidateFit, LogisticRegressionSeparatesThreatsAndIsDeterministic) {
+  const auto samples = separableSamples();
+  const CandidateFit fit = fitCandidateWeights(samples);
+  EXPECT_EQ(fit.positives, 10);
+  EXPECT_EQ(fit.negatives, 30);
+  EXPECT_LT(fit.logLoss, 0.1);
+  float lowestThreat = 1.f, highestOther = 0.f;
+  for (const LabelledCandidate& s : samples) {
+    const float score = candidateScore(fit.weights, s.materialClass, s.features);
+    if (s.positive) lowestThreat = std::min(lowestThreat, score);
+    else highestOther = std::max(highestOther, score);
+  }
+  EXPECT_GT(lowestThreat, 0.5f);
+  EXPECT_LT(highestOther, 0.5f);
+  // A constant feature (wires) gets no weight; the same samples give the same weights, which parse back.
+  EXPECT_EQ(fit.weights.wiresAndPower, 0.f);
+  const CandidateFit again = fitCandidateWeights(samples);
+  EXPECT_EQ(candidateWeightsJson(again.weights), candidateWeightsJson(fit.weights));
+  EXPECT_EQ(candidateWeightsJson(parseCandidateWeights(candidateWeightsJson(fit.weights))), candidateWeightsJson(fit.weights));
+  // Fewer iterations fit worse.
+  CandidateFitSettings brief;
+  brief.iterations = 5;
+  EXPECT_GT(fitCandidateWeights(samples, brief).logLoss, fit.logLoss);
+}
+
+TEST(CandidateFit, RefusesSamplesOfOneKindAndSettingsOutOfRange) {
+  auto samples = separableSamples();
+  std::vector<LabelledCandidate> negatives;
+  for (const auto& s : samples) {
+    if (!s.positive) negatives.push_back(s);
+  }
+  EXPECT_THROW(fitCandidateWeights(negatives), std::invalid_argument);
+  EXPECT_THROW(fitCandidateWeights({}), std::invalid_argument);
+  CandidateFitSettings bad;
+  bad.iterations = 0;
+  EXPECT_THROW(fitCandidateWeights(samples, bad), std::invalid_argument);
+  bad = {};
+  bad.learningRate = std::numeric_limits<double>::quiet_NaN();
+  EXPECT_THROW(fitCandidateWeights(samples, bad), std::invalid_argument);
+}
+
+TEST(CandidateFit, LabelsCandidatesByTheThreatsBox) {
+  CandidateSearch search;
+  Candidate inside, outside;
+  inside.centerMm = {10, 20, 30};
+  outside.centerMm = {10, 20, 41};
+  search.candidates = {inside, outside};
+  const std::array<Vec3f, 2> box{Vec3f{0, 0, 0}, Vec3f{20, 40, 40}};
+  const auto labelled = labelCandidates(search, box);
+  ASSERT_EQ(labelled.size(), 2u);
+  EXPECT_TRUE(labelled[0].positive);
+  EXPECT_FALSE(labelled[1].positive);
+  for (const auto& l : labelCandidates(search, std::nullopt)) EXPECT_FALSE(l.positive);
+}
+
+TEST(CandidateFit, BagListParsesStrictly) {
+  const auto bags = parseFitBagList(
+      R"({"bags": [{"file": "a.nrrd", "threatBoxMm": [[1, 2, 3], [4, 5, 6]]}, {"file": "/data/clean.nrrd", "threatBoxMm": null},
+                   {"file": "b.nrrd", "materialScale": "air=0,water=100,steel=900"}]})",
+      "/lists");
+  ASSERT_EQ(bags.size(), 3u);
+  EXPECT_EQ(bags[0].file, std::filesystem::path("/lists/a.nrrd"));
+  ASSERT_TRUE(bags[0].threatBoxMm.has_value());
+  EXPECT_EQ((*bags[0].threatBoxMm)[1].z, 6.f);
+  EXPECT_EQ(bags[1].file, std::filesystem::path("/data/clean.nrrd"));
+  EXPECT_FALSE(bags[1].threatBoxMm.has_value());
+  EXPECT_EQ(bags[2].materialScale.value_or(""), "air=0,water=100,steel=900");
+  const auto refusal = [](const std::string& text) {
+    try {
+      parseFitBagList(text, "/");
+    } catch (const std::runtime_error& e) {
+      return std::string(e.what());
+    }
+    return std::string("accepted");
+  };
+  EXPECT_NE(refusal(R"({"bags": [{"file": "a", "box": 1}]})").find("'box'"), std::string::npos);
+  EXPECT_NE(refusal(R"({"bags": [], "extra": 1})").find("'extra'"), std::string::npos);
+  EXPECT_NE(refusal(R"({"bags": [{"file": "a"}, {"file": "b", "threatBoxMm": [[5, 0, 0], [4, 1, 1]]}]})").find("bags[1]"),
+            std::string::npos);
+  EXPECT_NE(refusal(R"({"bags": [{"file": "a", "threatBoxMm": [[0, 0], [4, 1, 1]]}]})").find("threatBoxMm"), std::string::npos);
+  EXPECT_NE(refusal(R"({"bags": [{"threatBoxMm": null}]})").find("'file'"), std::string::npos);
+  EXPECT_NE(refusal(R"({"bags": {}})").find("'bags'"), std::string::npos);
+  EXPECT_NE(refusal("[[[[[[[[[[1]]]]]]]]]]").find("deeper"), std::string::npos);
+}
+
+}  // namespace
+}  // namespace unveil
