@@ -5,10 +5,7 @@ target_link_libraries(unveil_assist_bags_lib PUBLIC unveil_render nlohmann_json:
 add_executable(unveil_assist_bags bags_main.cpp)
 target_link_libraries(unveil_assist_bags PRIVATE unveil_assist_bags_lib unveil_vector unveil_warnings)
 target_compile_definitions(unveil_assist_bags PRIVATE UNVEIL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
-# The bench needs the candidate finder and its fit (render/assist/, part of unveil_render).
-if(EXISTS ${PROJECT_SOURCE_DIR}/render/assist/candidate_fit.cpp)
-  add_executable(unveil_assist_bench assist_bench.cpp fit_samples.cpp tour_share.cpp)
-  target_link_libraries(unveil_assist_bench PRIVATE unveil_assist_bags_lib unveil_session unveil_protocol unveil_render
-                        unveil_warnings nlohmann_json::nlohmann_json)
-  target_compile_definitions(unveil_assist_bench PRIVATE UNVEIL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
-endif()
+add_executable(unveil_assist_bench assist_bench.cpp fit_samples.cpp tour_share.cpp)
+target_link_libraries(unveil_assist_bench PRIVATE unveil_assist_bags_lib unveil_session unveil_protocol unveil_render
+                      unveil_warnings nlohmann_json::nlohmann_json)
+target_compile_definitions(unveil_assist_bench PRIVATE UNVEIL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
