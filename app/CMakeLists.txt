@@ -1,7 +1,7 @@
 # The command-line tool: its subcommands over the session, render and vector libraries.
 add_library(unveil_app STATIC volume_source.cpp cli_args.cpp render_commands.cpp rasterize_command.cpp
   streamlines_command.cpp health_command.cpp pack_command.cpp token_command.cpp
-  audit_command.cpp tip_command.cpp decode_command.cpp store_args.cpp replay_command.cpp)
+  audit_command.cpp tip_command.cpp assist_command.cpp decode_command.cpp store_args.cpp replay_command.cpp)
 target_include_directories(unveil_app PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(unveil_app PUBLIC unveil_session unveil_render unveil_protocol unveil_vector unveil_screening PRIVATE unveil_warnings)
 # The scenarios find the shared data beside the source tree by default.

@@ -16,5 +16,6 @@ int runAuditCommand(int argc, char** argv);
 int runReplayCommand(int argc, char** argv);
 int runTipCommand(int argc, char** argv);
 int runDecodeCommand(int argc, char** argv);
+int runAssistCommand(int argc, char** argv);
 
 }  // namespace unveil

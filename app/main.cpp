@@ -16,6 +16,7 @@ commands:
   scenario     build a ready scenario volume (baggage, streamlines, aircraft) into a cache folder
   pack         build a luggage volume from scanned items, clutter and a hidden threat (NRRD)
   tip          threat image projection: the threat library, pictures, a threat projected into a bag
+  assist       threat-like candidates found in a calibrated bag, and the score's weights fitted on bags
   health       ask a running server for /api/v1/health (exit 0 when it is ok)
   token        make API tokens for `serve --auth tokens`, list who holds them
   audit        verify the screening store's audit chain and tables, print its head, export its records
@@ -36,6 +37,7 @@ int main(int argc, char** argv) {
   if (command == "scenario") return unveil::runScenarioCommand(argc, argv);
   if (command == "pack") return unveil::runPackCommand(argc, argv);
   if (command == "tip") return unveil::runTipCommand(argc, argv);
+  if (command == "assist") return unveil::runAssistCommand(argc, argv);
   if (command == "health") return unveil::runHealthCommand(argc, argv);
   if (command == "token") return unveil::runTokenCommand(argc, argv);
   if (command == "audit") return unveil::runAuditCommand(argc, argv);
