@@ -22,6 +22,7 @@
 #include "session/services.h"
 #include "server/logging.h"
 #include "server/server.h"
+#include "session/bag_candidates.h"
 
 namespace unveil {
 
@@ -117,6 +118,14 @@ Screening (README "Screening", docs/screening-store.md):
   --allow-broken-audit a store whose audit chain or tables do not verify at start is opened read-only (nothing
                        screened or recorded, the first difference logged, /api/v1/health says so) instead of
                        refused
+
+Assisted screening (docs/assist.md, PROTOCOL.md 5.2): every volume with a material calibration (its own, or
+--material-scale's) has its threat-like objects found once as it loads, on a thread of its own, for lens.candidates:
+  --candidate-budget-ms N  the search of one volume stops after N ms and keeps what it found (default 2000, 10 to
+                       600000); a session waits for a search at most twice this plus 250 ms
+  --candidate-weights FILE the score's weights, JSON as `unveil assist fit` writes them (default: the built-in
+                       ones)
+  --candidate-alarm-score S candidates scoring at least S (0 to 1) are offered as machine alarms (default 0.5)
 
 Access (docs in the README's deployment section):
   --auth MODE          none | tokens | proxy. Bound to anything but loopback the server refuses to start
@@ -299,6 +308,28 @@ void readScreeningOptions(const CliArgs& args, server::ServerConfig& config) {
   screening.allowCopies = args.has("--allow-copies");
 }
 
+void readCandidateOptions(const CliArgs& args, server::ServerConfig& config) {
+  session::CandidateCacheSettings& candidates = config.candidates;
+  candidates.search.budgetMs =
+      args.getInt("--candidate-budget-ms", static_cast<int>(CandidateSettings::kDefaultBudgetMs),
+                  static_cast<int>(session::CandidateCacheSettings::kMinBudgetMs),
+                  static_cast<int>(session::CandidateCacheSettings::kMaxBudgetMs));
+  if (const auto score = args.get("--candidate-alarm-score")) {
+    candidates.search.alarmScore = static_cast<float>(args.toDouble("--candidate-alarm-score", *score));
+    if (!(candidates.search.alarmScore >= 0.f && candidates.search.alarmScore <= 1.f)) {
+      throw UsageError("--candidate-alarm-score must lie in [0, 1]");
+    }
+  }
+  if (const auto file = args.get("--candidate-weights")) {
+    try {
+      candidates.search.weights = session::readCandidateWeightsFile(*file);
+    } catch (const std::runtime_error& e) {
+      throw UsageError(e.what());
+    }
+    candidates.weightsSource = *file;
+  }
+}
+
 // Bounds the shutdown from the stop signal on: when the server has not stopped within the grace, or at a second
 // SIGTERM or SIGINT, the process ends there (status 1), so that an orchestrator never has to kill it. What was
 // committed is in the store; what was running is lost as it would be by a kill.
@@ -377,7 +408,8 @@ int runServeCommand(int argc, char** argv) {
                         {"--decode-margin-mb", 1}, {"--state-dir", 1}, {"--store", 1}, {"--inbox", 1},
                         {"--lease-s", 1}, {"--max-resident-bags", 1}, {"--prefetch-bags", 1}, {"--tip-rate", 1}, {"--tip-seed", 1}, {"--material-scale", 1},
                         {"--report-wait-s", 1}, {"--upload-max-files", 1}, {"--upload-max-expanded-mb", 1},
-                        {"--shutdown-grace-s", 1}},
+                        {"--shutdown-grace-s", 1}, {"--candidate-budget-ms", 1}, {"--candidate-weights", 1},
+                        {"--candidate-alarm-score", 1}},
                        {"--decode-in-process", "--allow-broken-audit", "--allow-copies"});
     config.bindAddress = args.get("--bind").value_or(config.bindAddress);
     config.port = static_cast<std::uint16_t>(args.getInt("--port", server::ServerConfig::kDefaultPort, 0, 65535));
@@ -434,6 +466,7 @@ int runServeCommand(int argc, char** argv) {
                                                64, 1 << 20))
         << 20;
     readScreeningOptions(args, config);
+    readCandidateOptions(args, config);
     // Built (or found in the cache) before the port is bound, so a bad name fails without serving anything.
     ScenarioOptions scenarioOptions;
     scenarioOptions.cacheDir = args.get("--scenario-cache").value_or(defaultScenarioCacheDir().string());

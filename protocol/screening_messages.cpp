@@ -82,6 +82,16 @@ AlarmAnswerRequest parseAlarmAnswerRequest(const json& j, bool requireToken) {
   return request;
 }
 
+CandidateOutcomeRequest parseCandidateOutcomeRequest(const json& j) {
+  expectObject(j, "", {"index", "outcome"});
+  CandidateOutcomeRequest request;
+  request.index = readInteger(require(j, "", "index"), "index", 1, kMaxCandidateIndex);
+  const auto outcome = parseCandidateOutcome(readString(require(j, "", "outcome"), "outcome", kMaxScreeningWordBytes));
+  if (!outcome) fail(ec::kInvalidField, "outcome", "must be " + joinedNames(kCandidateOutcomeNames, " or "));
+  request.outcome = *outcome;
+  return request;
+}
+
 NextBagRequest parseNextBagRequest(const json& j) {
   NextBagRequest request;
   if (j.is_null()) return request;
@@ -111,10 +121,12 @@ std::optional<BagCommand> parseBagCommand(const json& j) {
     command.body = parseDecisionRequest(rest, false);
   } else if (name == kBagAlarmType) {
     command.body = parseAlarmAnswerRequest(rest, false);
+  } else if (name == kBagCandidateType) {
+    command.body = parseCandidateOutcomeRequest(rest);
   } else {
     // Quoted as every message quotes what it was sent: cut between characters, so that the reply stays UTF-8.
     fail(ec::kUnknownType, "type",
-         "is not a known command: " + quoteForMessage(name) + " (bag.next, bag.decide, bag.alarm)");
+         "is not a known command: " + quoteForMessage(name) + " (bag.next, bag.decide, bag.alarm, bag.candidate)");
   }
   return command;
 }
@@ -128,6 +140,10 @@ json toJson(const BagCommand& command) {
     out["type"] = kBagAlarmType;
     out["alarm"] = alarm->alarm;
     out["answer"] = toString(alarm->answer);
+  } else if (const auto* candidate = std::get_if<CandidateOutcomeRequest>(&command.body)) {
+    out["type"] = kBagCandidateType;
+    out["index"] = candidate->index;
+    out["outcome"] = toString(candidate->outcome);
   } else {
     DecisionRequest decide = std::get<DecisionRequest>(command.body);
     decide.leaseToken.clear();  // a session's decision carries none
@@ -315,6 +331,8 @@ ScreenerStatisticsMessage parseScreenerStatistics(const json& j, const std::stri
   row.viewedDecisions = requireInt64(j, path, "viewedDecisions");
   row.medianViewedMs = optionalInt64(j, path, "medianViewedMs");
   row.lensDecisions = requireInt64(j, path, "lensDecisions");
+  row.candidatesShown = requireInt64(j, path, "candidatesShown");
+  row.threatFoundThroughTour = requireInt64(j, path, "threatFoundThroughTour");
   row.briefClears = requireInt64(j, path, "briefClears");
   return row;
 }
@@ -657,6 +675,8 @@ json toJson(const ScreenerStatisticsMessage& row) {
               {"viewedDecisions", row.viewedDecisions},
               {"medianViewedMs", nullable(row.medianViewedMs)},
               {"lensDecisions", row.lensDecisions},
+              {"candidatesShown", row.candidatesShown},
+              {"threatFoundThroughTour", row.threatFoundThroughTour},
               {"briefClears", row.briefClears}};
 }
 
@@ -700,6 +720,35 @@ json toSessionJson(const AlarmAnswerReply& reply, std::uint64_t commandId) {
   out["type"] = kAlarmReplyType;
   out["id"] = commandId;
   return out;
+}
+
+json toSessionJson(const CandidateOutcomeReply& reply, std::uint64_t commandId) {
+  json out{{"type", kCandidateOutcomeReplyType},
+           {"id", commandId},
+           {"bag", reply.bag},
+           {"index", reply.index},
+           {"outcome", toString(reply.outcome)}};
+  if (reply.mark) out["mark"] = toJson(*reply.mark);
+  return out;
+}
+
+CandidateOutcomeReply parseCandidateOutcomeReply(const json& j) {
+  expectObject(j, "", {"type", "id", "bag", "index", "outcome", "mark"});
+  if (require(j, "", "type") != kCandidateOutcomeReplyType) {
+    fail(ec::kInvalidField, "type", "must be " + std::string(kCandidateOutcomeReplyType));
+  }
+  readUnsigned(require(j, "", "id"), "id", kMaxSafeInteger);
+  CandidateOutcomeReply reply;
+  reply.bag = requireInt64(j, "", "bag");
+  reply.index = readInteger(require(j, "", "index"), "index", 1, kMaxCandidateIndex);
+  const auto outcome = parseCandidateOutcome(readString(require(j, "", "outcome"), "outcome", kMaxScreeningWordBytes));
+  if (!outcome) fail(ec::kInvalidField, "outcome", "must be " + joinedNames(kCandidateOutcomeNames, " or "));
+  reply.outcome = *outcome;
+  if (const json* mark = find(j, "mark"); mark != nullptr) reply.mark = parseScreeningMark(*mark, "mark");
+  if (reply.mark.has_value() != (reply.outcome == CandidateOutcome::kMarked)) {
+    fail(ec::kInvalidField, "mark", "comes with the outcome marked, and only with it");
+  }
+  return reply;
 }
 
 json toJson(const AlarmAnswerMessage& a) {

@@ -55,9 +55,18 @@ struct AlarmAnswerRequest {
   bool operator==(const AlarmAnswerRequest&) const = default;
 };
 
+// The session command bag.candidate: what the screener did with candidate `index` of the held bag, which the tour
+// showed them (PROTOCOL.md 6.4). Its index bound is the session's (kMaxCandidateIndex of session_messages.h).
+struct CandidateOutcomeRequest {
+  int index = 1;
+  CandidateOutcome outcome = CandidateOutcome::kMarked;
+  bool operator==(const CandidateOutcomeRequest&) const = default;
+};
+
 // Each throws ProtocolError naming the field. requireToken: the REST form, where leaseToken is required.
 DecisionRequest parseDecisionRequest(const nlohmann::json& json, bool requireToken);
 AlarmAnswerRequest parseAlarmAnswerRequest(const nlohmann::json& json, bool requireToken);
+CandidateOutcomeRequest parseCandidateOutcomeRequest(const nlohmann::json& json);
 NextBagRequest parseNextBagRequest(const nlohmann::json& json);
 LeaseRenewalRequest parseLeaseRenewalRequest(const nlohmann::json& json);
 ScreeningMark parseScreeningMark(const nlohmann::json& json, const std::string& path);
@@ -69,16 +78,18 @@ nlohmann::json toJson(const LeaseRenewalRequest& request);
 nlohmann::json toJson(const AlarmAnswerRequest& request);
 
 // The session commands of screening: {"type": "bag.next", "id": N, "level": 1}, {"type": "bag.decide", "id": N,
-// "verdict": ..., "marks": [...]} and {"type": "bag.alarm", "id": N, "alarm": 1, "answer": "confirmed"}. The
-// transport handles them (they reach the store, not the view).
+// "verdict": ..., "marks": [...]}, {"type": "bag.alarm", "id": N, "alarm": 1, "answer": "confirmed"} and
+// {"type": "bag.candidate", "id": N, "index": 2, "outcome": "marked"}. The transport handles them (they reach the
+// store, not the view).
 struct BagCommand {
   std::uint64_t id = 0;
-  std::variant<NextBagRequest, DecisionRequest, AlarmAnswerRequest> body;
+  std::variant<NextBagRequest, DecisionRequest, AlarmAnswerRequest, CandidateOutcomeRequest> body;
   bool operator==(const BagCommand&) const = default;
 };
 inline constexpr std::string_view kBagNextType = "bag.next";
 inline constexpr std::string_view kBagDecideType = "bag.decide";
 inline constexpr std::string_view kBagAlarmType = "bag.alarm";
+inline constexpr std::string_view kBagCandidateType = "bag.candidate";
 // A message whose "type" starts with "bag." is a screening command: parsed here (ProtocolError for a bad one, an
 // unknown bag.* type included); nullopt for every other message.
 std::optional<BagCommand> parseBagCommand(const nlohmann::json& json);
@@ -378,6 +389,10 @@ struct ScreenerStatisticsMessage {
   std::optional<std::int64_t> medianViewedMs;
   std::int64_t lensDecisions = 0;
   std::int64_t briefClears = 0;
+  // The candidate tour (PROTOCOL.md 6.7): candidates the lens opened on for the screener, and TIP hits whose mark
+  // was one bag.candidate gave (its outcome "marked").
+  std::int64_t candidatesShown = 0;
+  std::int64_t threatFoundThroughTour = 0;
   bool operator==(const ScreenerStatisticsMessage&) const = default;
 };
 struct StatisticsReply {
@@ -440,12 +455,24 @@ ReportReceiptReply parseReportReceiptReply(const nlohmann::json& json);
 // bag.next is answered {"type": "bag", "id": N, "bag", "queues"} and, with a bag, "volume", "leaseExpiresMs" and
 // "resumed" (and "alarms" when it has some): the REST reply without the lease's token, which the session keeps.
 // bag.decide is answered {"type": "decided", "id": N} with the REST decision reply's fields, bag.alarm
-// {"type": "alarm", "id": N} with the REST alarm answer reply's.
+// {"type": "alarm", "id": N} with the REST alarm answer reply's, bag.candidate {"type": "candidateOutcome",
+// "id": N, "bag", "index", "outcome"} and, when marked, the "mark" the client adds to the decision's marks.
 inline constexpr std::string_view kBagReplyType = "bag";
 inline constexpr std::string_view kDecidedReplyType = "decided";
 inline constexpr std::string_view kAlarmReplyType = "alarm";
+inline constexpr std::string_view kCandidateOutcomeReplyType = "candidateOutcome";
+struct CandidateOutcomeReply {
+  std::int64_t bag = 0;
+  int index = 1;
+  CandidateOutcome outcome = CandidateOutcome::kMarked;
+  std::optional<ScreeningMark> mark;  // marked: at the candidate's anchor, its label and a note naming it
+  bool operator==(const CandidateOutcomeReply&) const = default;
+};
 nlohmann::json toSessionJson(const NextBagReply& reply, std::uint64_t commandId);
 nlohmann::json toSessionJson(const DecisionReply& reply, std::uint64_t commandId);
 nlohmann::json toSessionJson(const AlarmAnswerReply& reply, std::uint64_t commandId);
+nlohmann::json toSessionJson(const CandidateOutcomeReply& reply, std::uint64_t commandId);
+// Reads what toSessionJson(CandidateOutcomeReply) writes (clients and tests).
+CandidateOutcomeReply parseCandidateOutcomeReply(const nlohmann::json& json);
 
 }  // namespace unveil::protocol

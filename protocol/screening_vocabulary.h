@@ -21,6 +21,8 @@ enum class BagSource { kInbox, kUpload };
 enum class BagStatus { kQueued, kAssigned, kDecided, kRejected };
 // A screener's answer to a scanner's alarm (a threat object of its Threat Detection Report).
 enum class AlarmAnswer { kConfirmed, kRejected };
+// What a screener did with a candidate the tour showed (bag.candidate, PROTOCOL.md 6.4).
+enum class CandidateOutcome { kMarked, kSkipped };
 
 // The spellings, indexed by the enumerations' values; the store's tables hold the same words
 // (screening/migrations.cpp).
@@ -30,6 +32,7 @@ inline constexpr std::array<std::string_view, 5> kMarkLabelNames{"knife", "gun",
 inline constexpr std::array<std::string_view, 2> kBagSourceNames{"inbox", "upload"};
 inline constexpr std::array<std::string_view, 4> kBagStatusNames{"queued", "assigned", "decided", "rejected"};
 inline constexpr std::array<std::string_view, 2> kAlarmAnswerNames{"confirmed", "rejected"};
+inline constexpr std::array<std::string_view, 2> kCandidateOutcomeNames{"marked", "skipped"};
 
 // A screener marks the few objects that make a bag suspect; more than this is not a screening decision.
 inline constexpr std::size_t kMaxMarksPerDecision = 32;
@@ -86,7 +89,7 @@ constexpr bool fitsWord(const std::array<std::string_view, N>& names) {
 }  // namespace vocabulary_detail
 
 static_assert(vocabulary_detail::fitsWord(kVerdictNames) && vocabulary_detail::fitsWord(kMarkLabelNames) &&
-              vocabulary_detail::fitsWord(kAlarmAnswerNames));
+              vocabulary_detail::fitsWord(kAlarmAnswerNames) && vocabulary_detail::fitsWord(kCandidateOutcomeNames));
 static_assert(2 * kLeaseTokenBytes <= kMaxLeaseTokenBytes, "the store's own tokens must pass the wire's bound");
 
 // "unknown" for a value outside the enumeration; nullopt for a word that is not one of its spellings.
@@ -95,6 +98,7 @@ constexpr std::string_view toString(MarkLabel v) { return vocabulary_detail::nam
 constexpr std::string_view toString(BagSource v) { return vocabulary_detail::nameOf(kBagSourceNames, v); }
 constexpr std::string_view toString(BagStatus v) { return vocabulary_detail::nameOf(kBagStatusNames, v); }
 constexpr std::string_view toString(AlarmAnswer v) { return vocabulary_detail::nameOf(kAlarmAnswerNames, v); }
+constexpr std::string_view toString(CandidateOutcome v) { return vocabulary_detail::nameOf(kCandidateOutcomeNames, v); }
 constexpr std::optional<ScreeningVerdict> parseVerdict(std::string_view text) {
   return vocabulary_detail::lookUp<ScreeningVerdict>(kVerdictNames, text);
 }
@@ -109,6 +113,9 @@ constexpr std::optional<BagStatus> parseBagStatus(std::string_view text) {
 }
 constexpr std::optional<AlarmAnswer> parseAlarmAnswer(std::string_view text) {
   return vocabulary_detail::lookUp<AlarmAnswer>(kAlarmAnswerNames, text);
+}
+constexpr std::optional<CandidateOutcome> parseCandidateOutcome(std::string_view text) {
+  return vocabulary_detail::lookUp<CandidateOutcome>(kCandidateOutcomeNames, text);
 }
 
 // The spellings as a message lists them: "knife, gun, ied, liquid, other".

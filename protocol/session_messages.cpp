@@ -3,6 +3,7 @@
 
 #include <algorithm>
 #include <cstring>
+#include <limits>
 
 #include "protocol/json_guard.h"
 #include "protocol/session_fields.h"
@@ -150,6 +151,27 @@ LensPathCommand parseLensPath(const json& j, const ProtocolLimits& limits) {
   return c;
 }
 
+LensCandidateCommand parseLensCandidate(const json& j) {
+  expectObject(j, kRoot, {"type", "id", "index"});
+  const json& index = require(j, kRoot, "index");
+  LensCandidateCommand c;
+  if (index.is_string()) {
+    const std::string& word = index.get_ref<const std::string&>();
+    if (word == "next") {
+      c.step = LensCandidateCommand::Step::kNext;
+    } else if (word == "previous") {
+      c.step = LensCandidateCommand::Step::kPrevious;
+    } else {
+      fail(error_code::kInvalidField, "index",
+           "must be a candidate's index in [1, " + std::to_string(kMaxCandidateIndex) +
+               "], \"next\" or \"previous\", got " + quoteForMessage(word));
+    }
+    return c;
+  }
+  c.index = readInteger(index, "index", 1, kMaxCandidateIndex);
+  return c;
+}
+
 QualityCommand parseQuality(const json& j) {
   expectObject(j, kRoot, {"type", "id", "preset", "interactive", "still"});
   if (!find(j, "preset") && !find(j, "interactive") && !find(j, "still")) {
@@ -217,6 +239,15 @@ struct CommandWriter {
   }
   json operator()(const LensCloseCommand&) const { return json::object(); }
   json operator()(const ResizeCommand& c) const { return {{"width", c.width}, {"height", c.height}}; }
+  json operator()(const LensCandidatesCommand&) const { return json::object(); }
+  json operator()(const LensCandidateCommand& c) const {
+    switch (c.step) {
+      case LensCandidateCommand::Step::kNext: return {{"index", "next"}};
+      case LensCandidateCommand::Step::kPrevious: return {{"index", "previous"}};
+      case LensCandidateCommand::Step::kIndex: break;
+    }
+    return {{"index", c.index}};
+  }
   json operator()(const QualityCommand& c) const {
     json out = json::object();
     if (c.preset) out["preset"] = *c.preset;
@@ -282,7 +313,7 @@ const std::vector<std::string_view>& commandTypeNames() {
       "open",         "camera",     "transferFunction", "shading",     "lens.select",
       "lens.radius",  "lens.attraction", "lens.fov",    "lens.rotate", "lens.focus",
       "lens.path",    "lens.focusTransferFunction",     "lens.close",  "resize",
-      "quality"};
+      "quality",      "lens.candidates", "lens.candidate"};
   return names;
 }
 
@@ -374,6 +405,11 @@ SessionCommand parseSessionCommand(const json& j, const ProtocolLimits& limits) 
     command.body = c;
   } else if (type == "quality") {
     command.body = parseQuality(j);
+  } else if (type == "lens.candidates") {
+    expectObject(j, kRoot, {"type", "id"});
+    command.body = LensCandidatesCommand{};
+  } else if (type == "lens.candidate") {
+    command.body = parseLensCandidate(j);
   } else {
     std::string valid;
     for (const auto name : commandTypeNames()) valid += (valid.empty() ? "" : ", ") + std::string(name);
@@ -406,6 +442,7 @@ json toJson(const StateMessage& m) {
             {"fovAuto", m.lensFovAuto},
             {"radiusRangePx", m.lensRadiusRangePx}};
   if (m.lensPath) lens["path"] = json{{"kind", m.lensPath->kind}, {"waypoints", m.lensPath->waypoints}};
+  if (m.lensCandidate) lens["candidate"] = *m.lensCandidate;
   return json{{"type", "state"},
               {"id", m.id},
               {"volume", m.volume},
@@ -431,6 +468,77 @@ json toJson(const StatsMessage& m) {
               {"dropped", m.dropped},    {"commands", m.commands}, {"renderMsAverage", m.renderMsAverage}};
 }
 
+json toJson(const CandidateDescription& c) {
+  json outline = json::array();
+  for (const Vec3& corner : c.outlineMm) outline.push_back(corner);
+  return json{{"index", c.index},
+              {"class", c.materialClass},
+              {"score", c.score},
+              {"centerMm", c.centerMm},
+              {"anchorMm", c.anchorMm},
+              {"radiusMm", c.radiusMm},
+              {"outlineMm", std::move(outline)},
+              {"lengthMm", c.lengthMm},
+              {"thicknessMm", c.thicknessMm},
+              {"massG", c.massG},
+              {"volumeCm3", c.volumeCm3},
+              {"elongation", c.elongation},
+              {"wiresAndPower", c.wiresAndPower},
+              {"why", c.why}};
+}
+
+json toJson(const CandidatesMessage& m) {
+  json list = json::array();
+  for (const CandidateDescription& c : m.candidates) list.push_back(toJson(c));
+  return json{{"type", "candidates"},
+              {"id", m.id},
+              {"volumeId", m.volumeId},
+              {"alarmScore", m.alarmScore},
+              {"elapsedMs", m.elapsedMs},
+              {"budgetExceeded", m.budgetExceeded},
+              {"candidates", std::move(list)}};
+}
+
+json toJson(const CandidateMessage& m) {
+  return json{{"type", "candidate"},       {"id", m.id},
+              {"volumeId", m.volumeId},    {"count", static_cast<std::uint64_t>(std::max(0, m.count))},
+              {"candidate", toJson(m.candidate)}, {"lens", protocol::toJson(m.lens)}};
+}
+
+CandidateDescription parseCandidateDescription(const json& j, const ProtocolLimits& limits, const std::string& path) {
+  expectObject(j, path,
+               {"index", "class", "score", "centerMm", "anchorMm", "radiusMm", "outlineMm", "lengthMm", "thicknessMm",
+                "massG", "volumeCm3", "elongation", "wiresAndPower", "why"});
+  const Range world{-limits.maxWorldCoordinate, limits.maxWorldCoordinate};
+  const Range positive{0, std::numeric_limits<double>::max()};
+  CandidateDescription c;
+  c.index = readInteger(require(j, path, "index"), child(path, "index"), 1, kMaxCandidateIndex);
+  c.materialClass = readString(require(j, path, "class"), child(path, "class"), 32);
+  c.score = readNumber(require(j, path, "score"), child(path, "score"), Range{0, 1});
+  c.centerMm = readNumbers<3>(require(j, path, "centerMm"), child(path, "centerMm"), world);
+  c.anchorMm = readNumbers<3>(require(j, path, "anchorMm"), child(path, "anchorMm"), world);
+  c.radiusMm = readNumber(require(j, path, "radiusMm"), child(path, "radiusMm"), positive);
+  const json& outline = require(j, path, "outlineMm");
+  const std::string outlinePath = child(path, "outlineMm");
+  if (!outline.is_array() || outline.size() != c.outlineMm.size()) {
+    fail(error_code::kWrongType, outlinePath, "must be an array of 8 corners");
+  }
+  for (std::size_t i = 0; i < c.outlineMm.size(); ++i) c.outlineMm[i] = readNumbers<3>(outline[i], element(outlinePath, i), world);
+  c.lengthMm = readNumber(require(j, path, "lengthMm"), child(path, "lengthMm"), positive);
+  c.thicknessMm = readNumber(require(j, path, "thicknessMm"), child(path, "thicknessMm"), positive);
+  c.massG = readNumber(require(j, path, "massG"), child(path, "massG"), positive);
+  c.volumeCm3 = readNumber(require(j, path, "volumeCm3"), child(path, "volumeCm3"), positive);
+  c.elongation = readNumber(require(j, path, "elongation"), child(path, "elongation"), positive);
+  c.wiresAndPower = readBool(require(j, path, "wiresAndPower"), child(path, "wiresAndPower"));
+  const json& why = require(j, path, "why");
+  if (!why.is_string()) fail(error_code::kWrongType, child(path, "why"), "must be a string");
+  if (why.get_ref<const std::string&>().size() > kMaxCandidateWhyBytes) {
+    fail(error_code::kOutOfRange, child(path, "why"), "must be at most " + std::to_string(kMaxCandidateWhyBytes) + " bytes");
+  }
+  c.why = why.get<std::string>();
+  return c;
+}
+
 json errorMessageJson(const ProtocolError& error, std::optional<std::uint64_t> id) {
   json out{{"type", "error"}, {"id", id ? json(*id) : json(nullptr)}};
   out["error"] = protocol::toJson(error)["error"];
@@ -438,7 +546,8 @@ json errorMessageJson(const ProtocolError& error, std::optional<std::uint64_t> i
 }
 
 const std::vector<std::string_view>& replyTypeNames() {
-  static const std::vector<std::string_view> names{"hello", "state", "picked", "error", "stats"};
+  static const std::vector<std::string_view> names{"hello", "state", "picked", "error", "stats", "candidates",
+                                                   "candidate"};
   return names;
 }
 
@@ -457,7 +566,10 @@ std::string validateReply(const json& j, const ProtocolLimits& limits) {
     requireKeys(j, {{"id", vt::number_unsigned}, {"volume", vt::string}, {"view", vt::object},
                     {"lens", vt::object}, {"quality", vt::object}});
     parseViewDescription(j["view"], limits);
-    expectObject(j["lens"], "lens", {"open", "animating", "fovAuto", "radiusRangePx", "path"});
+    expectObject(j["lens"], "lens", {"open", "animating", "fovAuto", "radiusRangePx", "path", "candidate"});
+    if (const json* candidate = find(j["lens"], "candidate")) {
+      readInteger(*candidate, "lens.candidate", 1, kMaxCandidateIndex);
+    }
     if (const json* path = find(j["lens"], "path")) {
       expectObject(*path, "lens.path", {"kind", "waypoints"});
       const json& kind = require(*path, "lens.path", "kind");
@@ -497,6 +609,26 @@ std::string validateReply(const json& j, const ProtocolLimits& limits) {
     expectObject(j, kRoot, {"type", "fps", "frames", "dropped", "commands", "renderMsAverage"});
     requireKeys(j, {{"fps", vt::number_float}, {"frames", vt::number_unsigned}, {"dropped", vt::number_unsigned},
                     {"commands", vt::number_unsigned}, {"renderMsAverage", vt::number_float}});
+  } else if (type == "candidates") {
+    expectObject(j, kRoot, {"type", "id", "volumeId", "alarmScore", "elapsedMs", "budgetExceeded", "candidates"});
+    requireKeys(j, {{"id", vt::number_unsigned}, {"volumeId", vt::string}, {"alarmScore", vt::number_float},
+                    {"elapsedMs", vt::number_float}, {"budgetExceeded", vt::boolean}, {"candidates", vt::array}});
+    const json& list = j["candidates"];
+    if (list.size() > static_cast<std::size_t>(kMaxCandidateIndex)) {
+      fail(error_code::kOutOfRange, "candidates", "holds more than " + std::to_string(kMaxCandidateIndex));
+    }
+    for (std::size_t i = 0; i < list.size(); ++i) {
+      if (parseCandidateDescription(list[i], limits, element("candidates", i)).index != static_cast<int>(i) + 1) {
+        fail(error_code::kInvalidField, element("candidates", i) + ".index", "must be the candidate's rank, from 1");
+      }
+    }
+  } else if (type == "candidate") {
+    expectObject(j, kRoot, {"type", "id", "volumeId", "count", "candidate", "lens"});
+    requireKeys(j, {{"id", vt::number_unsigned}, {"volumeId", vt::string}, {"count", vt::number_unsigned},
+                    {"candidate", vt::object}, {"lens", vt::object}});
+    const CandidateDescription c = parseCandidateDescription(j["candidate"], limits, "candidate");
+    if (c.index > j["count"].get<std::int64_t>()) fail(error_code::kInvalidField, "candidate.index", "must not exceed count");
+    parseLensDescription(j["lens"], limits, "lens");
   } else {
     fail(error_code::kUnknownType, "type", "has unknown reply " + quoteForMessage(type));
   }

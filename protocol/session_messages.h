@@ -39,6 +39,11 @@ inline constexpr std::string_view kTooMuchWork = "too_much_work";      // a fram
 inline constexpr std::string_view kDeadlineExceeded = "deadline_exceeded";  // a render stopped at its deadline
 inline constexpr std::string_view kCancelled = "cancelled";            // REST: the client went before the answer
 inline constexpr std::string_view kInternal = "internal_error";
+// The candidate tour (PROTOCOL.md 5.2): the volume has no material calibration to find candidates in; its search
+// has not finished within the wait; the server runs without a candidate search.
+inline constexpr std::string_view kNoCalibration = "no_calibration";
+inline constexpr std::string_view kCandidatesPending = "candidates_pending";
+inline constexpr std::string_view kCandidatesUnavailable = "candidates_unavailable";
 }  // namespace error_code
 
 using Vec2 = std::array<double, 2>;
@@ -171,10 +176,27 @@ struct QualityCommand {
 // `settings` after the command.
 QualitySettings applyQuality(QualitySettings settings, const QualityCommand& command);
 
+// lens.candidates: the threat-like objects the server found in the open volume (render/assist/candidates.h).
+struct LensCandidatesCommand {
+  bool operator==(const LensCandidatesCommand&) const = default;
+};
+
+// lens.candidate: opens the lens on candidate `index` (1 = the highest score), or on the one after ("next") or
+// before ("previous") the candidate this session showed last, wrapping around the list.
+struct LensCandidateCommand {
+  enum class Step { kIndex, kNext, kPrevious };
+  Step step = Step::kIndex;
+  int index = 0;  // kIndex: in [1, kMaxCandidateIndex]
+  bool operator==(const LensCandidateCommand&) const = default;
+};
+// No search lists more candidates than this (CandidateSettings::maxCandidates is bounded by it).
+inline constexpr int kMaxCandidateIndex = 256;
+
 using CommandBody =
     std::variant<OpenCommand, CameraCommand, TransferFunctionCommand, ShadingCommand, LensSelectCommand,
                  LensRadiusCommand, LensAttractionCommand, LensFovCommand, LensRotateCommand, LensFocusCommand,
-                 LensPathCommand, LensFocusTransferFunctionCommand, LensCloseCommand, ResizeCommand, QualityCommand>;
+                 LensPathCommand, LensFocusTransferFunctionCommand, LensCloseCommand, ResizeCommand, QualityCommand,
+                 LensCandidatesCommand, LensCandidateCommand>;
 
 struct SessionCommand {
   std::uint64_t id = 0;
@@ -230,6 +252,8 @@ struct StateMessage {
   // The radii a lens may take at the session's size (the server clamps lens.radius to it; clients draw within it).
   std::array<double, 2> lensRadiusRangePx{0, 0};
   std::optional<LensPathState> lensPath;  // while a lens is open
+  // While the open lens is the one lens.candidate opened (its target not moved since): that candidate's index.
+  std::optional<int> lensCandidate;
   QualitySettings quality;
 };
 
@@ -238,6 +262,45 @@ struct PickedMessage {
   bool hit = false;
   Vec3 point{0, 0, 0};
   std::optional<LensDescription> lens;  // the lens opened at the point
+};
+
+// One candidate as the tour shows it: what it is, where, and why it scored; millimetres in the volume's world.
+struct CandidateDescription {
+  int index = 0;               // 1 = the highest score
+  std::string materialClass;   // "class": metal, ceramic-glass, liquid, dense-organic
+  double score = 0.0;          // [0, 1]
+  Vec3 centerMm{0, 0, 0};
+  Vec3 anchorMm{0, 0, 0};      // a point inside it: the lens's target
+  double radiusMm = 0.0;       // its bounding sphere about centerMm
+  std::array<Vec3, 8> outlineMm{};  // its box's corners
+  double lengthMm = 0.0;
+  double thicknessMm = 0.0;
+  double massG = 0.0;
+  double volumeCm3 = 0.0;
+  double elongation = 0.0;
+  bool wiresAndPower = false;
+  std::string why;             // one line, at most kMaxCandidateWhyBytes
+  bool operator==(const CandidateDescription&) const = default;
+};
+inline constexpr std::size_t kMaxCandidateWhyBytes = 512;
+
+// The reply to lens.candidates: the whole list, best first (empty: the search found nothing).
+struct CandidatesMessage {
+  std::uint64_t id = 0;
+  std::string volumeId;
+  double alarmScore = 0.0;      // candidates at or above it are offered as machine alarms
+  double elapsedMs = 0.0;       // the search's time
+  bool budgetExceeded = false;  // the search stopped at its budget: the list holds what it found until then
+  std::vector<CandidateDescription> candidates;
+};
+
+// The reply to lens.candidate: the candidate the lens opened on, among `count`, and the lens as it opened.
+struct CandidateMessage {
+  std::uint64_t id = 0;
+  std::string volumeId;
+  int count = 0;
+  CandidateDescription candidate;
+  LensDescription lens;
 };
 
 struct StatsMessage {
@@ -252,6 +315,12 @@ nlohmann::json toJson(const HelloMessage& message);
 nlohmann::json toJson(const StateMessage& message);
 nlohmann::json toJson(const PickedMessage& message);
 nlohmann::json toJson(const StatsMessage& message);
+nlohmann::json toJson(const CandidateDescription& candidate);
+nlohmann::json toJson(const CandidatesMessage& message);
+nlohmann::json toJson(const CandidateMessage& message);
+// Reads what toJson(CandidateDescription) writes; throws ProtocolError naming the field.
+CandidateDescription parseCandidateDescription(const nlohmann::json& json, const ProtocolLimits& limits,
+                                               const std::string& path);
 // {"type": "error", "id": N or null, "error": {...}}
 nlohmann::json errorMessageJson(const ProtocolError& error, std::optional<std::uint64_t> id);
 

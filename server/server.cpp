@@ -20,6 +20,7 @@
 #include "server/server_context.h"
 #include "server/static_files.h"
 #include "session/backend_selection.h"
+#include "session/bag_candidates.h"
 #include "session/render_service.h"
 #include "session/screening_service.h"
 #include "session/services.h"
@@ -192,6 +193,12 @@ void Server::start() {
   // the calibration threat image projection takes for them too.
   volumes_.setMaterialProfile(config_.screening.tipMaterialScale);
   services_ = std::make_unique<session::Services>(limits, config_.dataDir, volumes_, *render_, metrics_, *sessions_);
+  // Every volume registered from here on has its candidates searched (the demo bag, the data directory, bags).
+  candidates_ = std::make_unique<session::CandidateCache>(config_.candidates, config_.screening.tipMaterialScale);
+  services_->setCandidates(candidates_.get());
+  spdlog::info("candidate search: budget {} ms a volume, weights {}, alarm score {}",
+               config_.candidates.search.budgetMs, config_.candidates.weightsSource,
+               config_.candidates.search.alarmScore);
   session::registerDemoBag(*services_, config_.demoSize);
   if (!config_.dataDir.empty()) {
     const int added = services_->loadDirectory(config_.dataDir);
@@ -270,6 +277,8 @@ void Server::stop() {
     access_->stop();
   }
   if (screening_) screening_->stop();
+  // After the sessions and the pool: nobody waits for a search any more; the one under way ends at its budget.
+  if (candidates_) candidates_->stop();
   if (render_) render_->stop();
   if (io_) {
     io_->ioc.stop();

@@ -56,6 +56,8 @@ class Server {
   session::RenderService& renderService() { return *render_; }
   // Null without a screening store.
   session::ScreeningService* screening() { return screening_.get(); }
+  // The candidates of every calibrated volume the server holds.
+  session::CandidateCache& candidates() { return *candidates_; }
 
  private:
   struct Io;
@@ -65,6 +67,8 @@ class Server {
   session::VolumeRegistry volumes_;
   std::unique_ptr<session::SessionHub> sessions_;
   std::unique_ptr<session::RenderService> render_;
+  // Before the services: volumes leave it as the services and the screening service let them go.
+  std::unique_ptr<session::CandidateCache> candidates_;
   std::unique_ptr<session::Services> services_;
   std::unique_ptr<session::ScreeningService> screening_;
   std::unique_ptr<StaticFiles> files_;

@@ -9,6 +9,7 @@
 #include "server/access_guard.h"
 #include "server/server_limits.h"
 #include "session/backend_selection.h"
+#include "session/bag_candidates.h"
 #include "session/screening_service.h"
 
 namespace unveil::server {
@@ -36,6 +37,9 @@ struct ServerConfig {
   session::SessionTiming timing;
   // Remote screening: on when screening.storeSpec is set (unveil serve always sets it: --state-dir or --store).
   session::ScreeningSettings screening;
+  // The candidates of every calibrated volume (--candidate-budget-ms, --candidate-weights, --candidate-alarm-score);
+  // scans without a calibration of their own take screening.tipMaterialScale's, as threat image projection does.
+  session::CandidateCacheSettings candidates;
 };
 
 }  // namespace unveil::server

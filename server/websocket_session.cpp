@@ -62,7 +62,10 @@ WebSocketSession<Stream>::WebSocketSession(Stream&& stream, ServerContext& conte
               context.limits.sessionFrame,
               [this](const std::string& volumeId) { return context_.services.maySee(identity_, volumeId); }),
       sessionId_(nextSessionId++),
-      screening_(context.screening, identity_) {}
+      screening_(context.screening, identity_) {
+  runner_.controller().useCandidates(context.services.candidates());
+  screening_.useCandidates(context.services.candidates());
+}
 
 template <class Stream>
 WebSocketSession<Stream>::~WebSocketSession() {

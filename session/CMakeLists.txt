@@ -1,6 +1,7 @@
 # The session library: everything between the wire protocol and the renderer that needs no socket and no command
 # line (view state and camera moves, the frame pipeline, picking a lens, the render workers, volumes, the REST
-# services). The server's transport and the command-line tool both build on it.
+# services, the candidates of every calibrated volume). The server's transport and the command-line tool both
+# build on it.
 # libsodium: Argon2id for the API tokens (access.cpp).
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(sodium REQUIRED IMPORTED_TARGET libsodium)
@@ -36,6 +37,7 @@ add_library(unveil_session STATIC
   screening_service.cpp
   screening_replay.cpp
   bag_viewing.cpp
+  bag_candidates.cpp
   screening_session.cpp)
 target_include_directories(unveil_session PUBLIC ${PROJECT_SOURCE_DIR})
 target_compile_definitions(unveil_session PRIVATE UNVEIL_VERSION="${PROJECT_VERSION}")

@@ -3,8 +3,10 @@
 #include "session/screening_reports.h"
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <map>
+#include <optional>
 #include <string_view>
 #include <utility>
 #include <vector>
@@ -116,6 +118,24 @@ bool hasLensCommand(const json& payload) {
   return false;
 }
 
+// A point [x, y, z] of a record's payload.
+std::optional<std::array<double, 3>> pointOf(const json& payload, const char* key) {
+  if (!payload.is_object() || !payload.contains(key)) return std::nullopt;
+  const json& p = payload[key];
+  if (!p.is_array() || p.size() != 3 || !p[0].is_number() || !p[1].is_number() || !p[2].is_number()) {
+    return std::nullopt;
+  }
+  return std::array<double, 3>{p[0].get<double>(), p[1].get<double>(), p[2].get<double>()};
+}
+
+// The mark a decision carried is the point bag.candidate gave: the same numbers come back, give or take the
+// client's rounding of them.
+constexpr double kSameMarkMm = 0.01;
+bool samePoint(const std::array<double, 3>& a, const std::array<double, 3>& b) {
+  return std::fabs(a[0] - b[0]) <= kSameMarkMm && std::fabs(a[1] - b[1]) <= kSameMarkMm &&
+         std::fabs(a[2] - b[2]) <= kSameMarkMm;
+}
+
 }  // namespace
 
 json ScreeningReports::statsJson(TimeMs fromMs, TimeMs toMs) {
@@ -126,6 +146,7 @@ json ScreeningReports::statsJson(TimeMs fromMs, TimeMs toMs) {
     std::int64_t tipEvents = 0, tipHits = 0, lensBeforeHit = 0;
     std::vector<std::int64_t> viewedMs;
     std::int64_t lensDecisions = 0, briefClears = 0;
+    std::int64_t candidatesShown = 0, threatFoundThroughTour = 0;
   };
   std::map<std::string, Figures> byUser;
   bool truncated = false;
@@ -174,6 +195,8 @@ json ScreeningReports::statsJson(TimeMs fromMs, TimeMs toMs) {
   }
   // TIP events, and whether the lens was used on the bag between the projection and a hit.
   std::map<std::pair<std::string, BagId>, bool> lensUsed;
+  // The points the candidate tour marked on a TIP bag since its projection (candidate.marked), by screener.
+  std::map<std::pair<std::string, BagId>, std::vector<std::array<double, 3>>> tourMarks;
   screening::AuditFilter audit;
   audit.fromMs = fromMs;
   audit.toMs = toMs;
@@ -187,6 +210,14 @@ json ScreeningReports::statsJson(TimeMs fromMs, TimeMs toMs) {
         const json payload = json::parse(r.payload, nullptr, false);
         if (payload.is_object() && payload.contains("for") && payload["for"].is_string()) {
           lensUsed[{payload["for"].get<std::string>(), *r.bagId}] = false;
+          tourMarks[{payload["for"].get<std::string>(), *r.bagId}].clear();
+        }
+      } else if (r.action == "candidate.shown") {
+        ++byUser[r.user].candidatesShown;
+      } else if (r.action == "candidate.marked") {
+        const auto it = tourMarks.find({r.user, *r.bagId});
+        if (it != tourMarks.end()) {
+          if (const auto point = pointOf(json::parse(r.payload, nullptr, false), "anchorMm")) it->second.push_back(*point);
         }
       } else if (r.action == "session.command") {
         const auto it = lensUsed.find({r.user, *r.bagId});
@@ -211,6 +242,16 @@ json ScreeningReports::statsJson(TimeMs fromMs, TimeMs toMs) {
         const auto it = lensUsed.find({r.user, *r.bagId});
         if (hit && it != lensUsed.end() && it->second) ++f.lensBeforeHit;
         if (it != lensUsed.end()) lensUsed.erase(it);
+        const auto marks = tourMarks.find({r.user, *r.bagId});
+        if (marks != tourMarks.end()) {
+          const auto hitPoint = pointOf(payload, "nearestMarkPointMm");
+          if (hit && hitPoint && std::any_of(marks->second.begin(), marks->second.end(), [&](const auto& p) {
+                return samePoint(p, *hitPoint);
+              })) {
+            ++f.threatFoundThroughTour;
+          }
+          tourMarks.erase(marks);
+        }
       }
     }
     seen += records.size();
@@ -249,6 +290,8 @@ json ScreeningReports::statsJson(TimeMs fromMs, TimeMs toMs) {
     if (!f.viewedMs.empty()) row.medianViewedMs = quantile(f.viewedMs, 0.5);
     row.lensDecisions = f.lensDecisions;
     row.briefClears = f.briefClears;
+    row.candidatesShown = f.candidatesShown;
+    row.threatFoundThroughTour = f.threatFoundThroughTour;
     reply.screeners.push_back(std::move(row));
   }
   return protocol::toJson(reply);
@@ -267,7 +310,7 @@ std::string ScreeningReports::statsCsv(TimeMs fromMs, TimeMs toMs) {
   static const char* kColumns[] = {"user",           "bags",       "bagsPerHour", "medianMsPerBag", "p90MsPerBag",
                                    "level1Decisions", "falseAlarms", "falseAlarmRate", "tipEvents", "tipHits",
                                    "tipHitRate",     "lensBeforeHit", "viewedDecisions", "medianViewedMs",
-                                   "lensDecisions",  "briefClears"};
+                                   "lensDecisions",  "briefClears", "candidatesShown", "threatFoundThroughTour"};
   std::string out;
   for (const char* c : kColumns) out += std::string(out.empty() ? "" : ",") + c;
   out += ",tipHitRateLow95,tipHitRateHigh95\n";

@@ -247,6 +247,9 @@ protocol::DecisionReply ScreeningService::decide(BagId id, const Identity& calle
       if (result.nearestMarkMm) {
         scored["nearestMark"] = *result.nearestMark;
         scored["nearestMarkMm"] = *result.nearestMarkMm;
+        // Where that mark was, so that the statistics know a mark the candidate tour gave (candidate.marked).
+        const auto& point = request.marks.at(static_cast<std::size_t>(*result.nearestMark)).pointMm;
+        scored["nearestMarkPointMm"] = json::array({point[0], point[1], point[2]});
       }
       store_->appendAudit(screening::AuditEntry{actor, id, "tip.scored", std::move(scored)}, screeningNowMs());
       protocol::DecisionReply reply;

@@ -8,6 +8,7 @@
 #include "protocol/errors.h"
 #include "protocol/session_messages.h"
 #include "session/api_services.h"
+#include "session/bag_candidates.h"
 #include "session/screening_service.h"
 #include "session/screening_terms.h"
 
@@ -98,6 +99,9 @@ ScreeningSession::Admission ScreeningSession::run(protocol::BagCommand command) 
   }
   auto* decision = std::get_if<protocol::DecisionRequest>(&command.body);
   auto* answer = std::get_if<protocol::AlarmAnswerRequest>(&command.body);
+  if (std::holds_alternative<protocol::CandidateOutcomeRequest>(command.body) && !held_) {
+    return refusal(errorText("lease_lost", "this session holds no bag; take one with bag.next", command.id));
+  }
   if (decision != nullptr || answer != nullptr) {
     if (!held_) {
       return refusal(errorText("lease_lost", "this session holds no bag; take one with bag.next", command.id));
@@ -145,6 +149,8 @@ ScreeningSession::Outcome ScreeningSession::execute(const Admission& admitted) c
     } else if (const auto* answer = std::get_if<protocol::AlarmAnswerRequest>(&command.body)) {
       const protocol::AlarmAnswerReply reply = answerBagAlarm(*service_, identity_, admitted.bagId, *answer, admitted.viewing);
       outcome.replyText = dumpReply(protocol::toSessionJson(reply, command.id));
+    } else if (const auto* candidate = std::get_if<protocol::CandidateOutcomeRequest>(&command.body)) {
+      outcome.replyText = dumpReply(protocol::toSessionJson(recordCandidateOutcome(admitted.bagId, *candidate), command.id));
     } else {
       const protocol::DecisionReply reply = decideBag(*service_, identity_, admitted.bagId,
                                                       std::get<protocol::DecisionRequest>(command.body), admitted.viewing);
@@ -156,11 +162,65 @@ ScreeningSession::Outcome ScreeningSession::execute(const Admission& admitted) c
   } catch (const ApiError& e) {
     outcome.error = true;
     outcome.replyText = dumpReply(protocol::errorMessageJson(e.error(), command.id));
+  } catch (const protocol::ProtocolError& e) {
+    outcome.error = true;
+    outcome.replyText = dumpReply(protocol::errorMessageJson(e, command.id));
   } catch (const std::exception& e) {
     outcome.error = true;
     outcome.replyText = errorText(ec::kInternal, e.what(), command.id);
   }
   return outcome;
+}
+
+protocol::CandidateOutcomeReply ScreeningSession::recordCandidateOutcome(
+    std::int64_t bagId, const protocol::CandidateOutcomeRequest& request) const {
+  namespace ec = protocol::error_code;
+  using Status = CandidateAnswer::Status;
+  const std::string volumeId = ScreeningService::volumeIdFor(bagId);
+  if (candidates_ == nullptr) {
+    throw protocol::ProtocolError(ec::kCandidatesUnavailable, "this server searches no candidates");
+  }
+  // On a pool thread: the wait for a search still under way blocks no session.
+  const CandidateAnswer found = candidates_->wait(volumeId, candidates_->settings().waitBound());
+  switch (found.status) {
+    case Status::kReady:
+      break;
+    case Status::kPending:
+      throw protocol::ProtocolError(ec::kCandidatesPending, "the candidate search of bag " + std::to_string(bagId) +
+                                                                " has not finished; send the outcome again shortly");
+    case Status::kNoCalibration:
+      throw protocol::ProtocolError(ec::kNoCalibration, found.whyNot);
+    case Status::kFailed:
+      throw protocol::ProtocolError(ec::kInternal, found.whyNot);
+    case Status::kUnknownVolume:
+      throw protocol::ProtocolError(ec::kCandidatesUnavailable, "bag " + std::to_string(bagId) +
+                                                                    " is not loaded, so it has no candidates now");
+  }
+  const std::size_t count = std::min<std::size_t>(found.search->candidates.size(), protocol::kMaxCandidateIndex);
+  if (static_cast<std::size_t>(request.index) > count) {
+    throw protocol::ProtocolError(ec::kInvalidField,
+                                  "bag " + std::to_string(bagId) + " has " + std::to_string(count) +
+                                      " candidate(s): index must lie in [1, " + std::to_string(count) + "]",
+                                  "index");
+  }
+  Candidate candidate = found.search->candidates[static_cast<std::size_t>(request.index) - 1];
+  candidate.id = request.index;  // the rank the tour showed it under
+  const bool marked = request.outcome == protocol::CandidateOutcome::kMarked;
+  const protocol::ScreeningMark mark = candidateMark(candidate);
+  nlohmann::json payload{{"index", request.index},
+                         {"class", candidateClassName(candidate.materialClass)},
+                         {"score", candidate.score},
+                         {"anchorMm", nlohmann::json::array({mark.pointMm[0], mark.pointMm[1], mark.pointMm[2]})}};
+  // In order after the session's own records of the bag (its commands, the candidate shown), and written before
+  // the reply: a decision with the mark comes after it in the trail.
+  service_->recordLater(identity_, bagId, marked ? "candidate.marked" : "candidate.skipped", std::move(payload));
+  service_->flushAudit();
+  protocol::CandidateOutcomeReply reply;
+  reply.bag = bagId;
+  reply.index = request.index;
+  reply.outcome = request.outcome;
+  if (marked) reply.mark = mark;
+  return reply;
 }
 
 void ScreeningSession::complete(const Outcome& outcome) {

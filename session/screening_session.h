@@ -19,6 +19,7 @@
 namespace unveil::session {
 
 class ScreeningService;
+class CandidateCache;
 
 // The bag a session holds and the lease that proves it.
 struct HeldBag {
@@ -57,6 +58,9 @@ class ScreeningSession {
 
   // `service` null: the server runs without a store, and every bag command is refused (store_unavailable).
   ScreeningSession(ScreeningService* service, Identity identity);
+  // bag.candidate finds the held bag's candidates here (null: it answers candidates_unavailable). Call before the
+  // first command; the cache outlives the session.
+  void useCandidates(CandidateCache* candidates) { candidates_ = candidates; }
 
   // What becomes of a bag command that came now.
   struct Admission {
@@ -74,7 +78,7 @@ class ScreeningSession {
   };
   // One bag command at a time: a second one while the first is deferred or running is refused (busy), so that a
   // decision never overtakes the claim it belongs to. A decision or an alarm's answer needs a held bag (lease_lost)
-  // that this session has shown (not_seen).
+  // that this session has shown (not_seen); a candidate's outcome needs a held bag.
   Admission admit(protocol::BagCommand command, const ViewProgress& view);
   // The step `step` was delivered: the deferred command, admitted, once the steps holding the view commands sent
   // before it are delivered and nothing is queued any more (or kMaxStepsDeferred steps later).
@@ -128,7 +132,12 @@ class ScreeningSession {
   Admission run(protocol::BagCommand command);
   std::string errorText(std::string_view code, const std::string& message, std::uint64_t commandId) const;
 
+  // bag.candidate: the outcome recorded (candidate.marked, candidate.skipped) and, when marked, the mark.
+  protocol::CandidateOutcomeReply recordCandidateOutcome(std::int64_t bagId,
+                                                         const protocol::CandidateOutcomeRequest& request) const;
+
   ScreeningService* service_;
+  CandidateCache* candidates_ = nullptr;
   const Identity identity_;
   std::optional<HeldBag> held_;
   ViewingTally viewing_;  // of the held bag

@@ -17,6 +17,7 @@
 #include "render/frame.h"
 #include "render/io/decode_process.h"
 #include "render/io/volume_loader.h"
+#include "session/bag_candidates.h"
 #include "session/frame_pipeline.h"
 #include "session/lens_select.h"
 #include "session/view_conversion.h"
@@ -311,6 +312,8 @@ std::shared_ptr<VolumeRecord> Services::registerVolume(const std::string& prefer
     volumes_.remove(record->id);
     throw ApiError(507, ec::kBusy, std::string("the render backend cannot hold the volume: ") + e.what());
   }
+  // Searched on the cache's own thread: the registration does not wait for it.
+  if (candidates_) candidates_->volumeAdded(record);
   spdlog::info("volume {} registered: {}x{}x{} {} from {} ({})", record->id, record->loaded.volume.dims().x,
                record->loaded.volume.dims().y, record->loaded.volume.dims().z,
                voxelTypeName(record->loaded.volume.type()), record->loaded.volume.provenance.source,
@@ -447,6 +450,7 @@ void Services::deleteVolume(const std::string& id) {
   const auto record = volumes_.remove(id);
   if (!record) throw ApiError(404, ec::kUnknownVolume, "no volume " + protocol::quoteForMessage(id), "volume");
   render_.removeVolume(record->loaded);
+  if (candidates_) candidates_->volumeRemoved(id);
   sessions_.forEach([&](HubMember& member) { member.volumeRemoved(id); });
   spdlog::info("volume {} deleted", id);
 }

@@ -14,6 +14,8 @@
 
 namespace unveil::session {
 
+class CandidateCache;
+
 // Upload formats: the name in ?format= and the file extension the loaders recognise it by.
 struct UploadFormat {
   std::string_view name;
@@ -74,6 +76,10 @@ class Services final : public ApiServices {
   bool maySee(const Identity& caller, const std::string& volumeId) const {
     return !volumeGate_ || volumeGate_(caller, volumeId);
   }
+  // The candidate search (session/bag_candidates.h) of every volume registered from now on, dropped with it. Set
+  // once, before the server registers its volumes; null: no search.
+  void setCandidates(CandidateCache* candidates) { candidates_ = candidates; }
+  CandidateCache* candidates() const { return candidates_; }
 
  private:
   // Counts a render or pick for the busy limit; 503 beyond it.
@@ -97,6 +103,7 @@ class Services final : public ApiServices {
   VolumeMemory memory_;
   std::atomic<int> restInFlight_{0};
   VolumeGate volumeGate_;
+  CandidateCache* candidates_ = nullptr;
 };
 
 nlohmann::json volumeSummaryJson(const VolumeRecord& record);

@@ -5,6 +5,7 @@
 #include <cmath>
 
 #include "render/core/camera.h"
+#include "session/bag_candidates.h"
 #include "session/camera_moves.h"
 #include "session/lens_select.h"
 #include "session/view_conversion.h"
@@ -152,6 +153,174 @@ void SessionController::setLensPathGoal(LensPathKind kind, const std::vector<Vec
     lensNeedsResolve_ = true;  // the standoff lies on the last leg, which the new path may turn
   }
   if (changed) sendState_ = true;
+}
+
+void SessionController::useCandidates(CandidateCache* candidates) { candidates_ = candidates; }
+
+std::optional<int> SessionController::lensCandidate() const {
+  if (!lens_ || lens_->closing) return std::nullopt;
+  return lens_->candidate;
+}
+
+namespace {
+
+bool isCandidateCommand(const protocol::SessionCommand& command) {
+  return std::holds_alternative<protocol::LensCandidatesCommand>(command.body) ||
+         std::holds_alternative<protocol::LensCandidateCommand>(command.body);
+}
+
+}  // namespace
+
+bool SessionController::mustWaitForCandidates(const protocol::SessionCommand& command) {
+  if (!isCandidateCommand(command)) return false;
+  if (!waitingCandidateCommands_.empty()) return true;  // in order behind the one waiting
+  if (!candidates_ || !volume_) return false;
+  return candidates_->find(volume_->id).status == CandidateAnswer::Status::kPending;
+}
+
+bool SessionController::applyWaitingCandidateCommands(Clock::time_point now, StepOutput& out) {
+  bool applied = false;
+  while (!waitingCandidateCommands_.empty()) {
+    const WaitingCandidateCommand& front = waitingCandidateCommands_.front();
+    const bool pending = candidates_ && volume_ &&
+                         candidates_->find(volume_->id).status == CandidateAnswer::Status::kPending;
+    if (pending && now < front.deadline) break;
+    // Done, or waited long enough (the command then answers candidates_pending), or the volume went.
+    const Queued queued = front.queued;
+    waitingCandidateCommands_.pop_front();
+    applied = applyQueued(queued, now, out) || applied;
+  }
+  return applied;
+}
+
+namespace {
+
+// The open volume's candidates, or the error that says why there are none to show.
+std::shared_ptr<const CandidateSearch> requireCandidates(CandidateCache* candidates, const VolumeRecord& volume) {
+  using Status = CandidateAnswer::Status;
+  if (!candidates) throw protocol::ProtocolError(ec::kCandidatesUnavailable, "this server searches no candidates");
+  const CandidateAnswer answer = candidates->find(volume.id);
+  switch (answer.status) {
+    case Status::kReady:
+      return answer.search;
+    case Status::kPending:
+      throw protocol::ProtocolError(
+          ec::kCandidatesPending,
+          "the candidate search of volume " + volume.id + " has not finished within " +
+              std::to_string(candidates->settings().waitBound().count()) + " ms; ask again shortly");
+    case Status::kNoCalibration:
+      throw protocol::ProtocolError(ec::kNoCalibration, answer.whyNot);
+    case Status::kFailed:
+      throw protocol::ProtocolError(ec::kInternal, answer.whyNot);
+    case Status::kUnknownVolume:
+      break;
+  }
+  throw protocol::ProtocolError(ec::kCandidatesUnavailable, "volume " + volume.id + " has no candidate search");
+}
+
+// The list as the wire shows it: each candidate's index is its rank.
+protocol::CandidateDescription describe(const Candidate& candidate, int index) {
+  protocol::CandidateDescription d = toProtocol(candidate);
+  d.index = index;
+  return d;
+}
+
+}  // namespace
+
+void SessionController::applyLensCandidates(std::uint64_t id, StepOutput& out) {
+  requireOpen();
+  const std::shared_ptr<const CandidateSearch> search = requireCandidates(candidates_, *volume_);
+  protocol::CandidatesMessage reply;
+  reply.id = id;
+  reply.volumeId = volume_->id;
+  reply.alarmScore = candidates_->settings().search.alarmScore;
+  reply.elapsedMs = search->elapsedMs;
+  reply.budgetExceeded = search->budgetExceeded;
+  const std::size_t shown = std::min<std::size_t>(search->candidates.size(), protocol::kMaxCandidateIndex);
+  for (std::size_t i = 0; i < shown; ++i) {
+    reply.candidates.push_back(describe(search->candidates[i], static_cast<int>(i) + 1));
+  }
+  out.replies.push_back(protocol::toJson(reply).dump(-1, ' ', false, nlohmann::json::error_handler_t::replace));
+}
+
+void SessionController::applyLensCandidate(std::uint64_t id, const protocol::LensCandidateCommand& c,
+                                           Clock::time_point now, StepOutput& out) {
+  using Step = protocol::LensCandidateCommand::Step;
+  requireOpen();
+  const std::shared_ptr<const CandidateSearch> search = requireCandidates(candidates_, *volume_);
+  const int count =
+      static_cast<int>(std::min<std::size_t>(search->candidates.size(), protocol::kMaxCandidateIndex));
+  if (count == 0) {
+    throw protocol::ProtocolError(ec::kInvalidField,
+                                  "the search found no candidate in volume " + volume_->id +
+                                      (search->budgetExceeded ? " before it stopped at its budget" : ""),
+                                  "index");
+  }
+  const int last = lastCandidateVolume_ == volume_->id && lastCandidate_ <= count ? lastCandidate_ : 0;
+  int index = c.index;
+  if (c.step == Step::kNext) index = last % count + 1;
+  if (c.step == Step::kPrevious) index = last <= 1 ? count : last - 1;
+  if (index < 1 || index > count) {
+    throw protocol::ProtocolError(ec::kInvalidField,
+                                  "volume " + volume_->id + " has " + std::to_string(count) +
+                                      " candidate(s): index must lie in [1, " + std::to_string(count) + "]",
+                                  "index");
+  }
+  const Candidate& candidate = search->candidates[static_cast<std::size_t>(index) - 1];
+
+  // Where the anchor projects in the current camera (kept inside the image), and the candidate's sphere there.
+  const CameraSettings& camera = view_.camera;
+  const CameraFrame frame =
+      makeCameraFrame(camera.eye, camera.center, camera.up, camera.fovYDegrees, view_.width, view_.height);
+  const float w = static_cast<float>(view_.width), h = static_cast<float>(view_.height);
+  Vec2f px{0.5f * w, 0.5f * h};
+  if (!projectToScreen(frame, candidate.anchorMm, px)) px = Vec2f{0.5f * w, 0.5f * h};
+  px = Vec2f{std::clamp(px.x, 0.f, w), std::clamp(px.y, 0.f, h)};
+  const float depthMm = dot(candidate.anchorMm - camera.eye, normalize(camera.center - camera.eye));
+  const float pixelsPerMm =
+      depthMm > 0.f ? 0.5f * h / (depthMm * std::tan(0.5f * camera.fovYDegrees * 3.14159265f / 180.f)) : 0.f;
+  float radiusPx = candidate.radiusMm * pixelsPerMm * kCandidateLensMargin;
+  if (!std::isfinite(radiusPx) || radiusPx <= 0.f) radiusPx = LensSettings::kDefaultRadiusPx;
+
+  // The user's own choices stay (attraction, falloff, focus transfer function and shading); the rest is automatic:
+  // field of view, standoff, and the path through free space, which reaches a target no part of which shows.
+  LensSettings lens = lensChoices();
+  lens.centerPx = px;
+  lens.radiusPx = clampLensRadiusPx(radiusPx, view_.width, view_.height);
+  lens.target = candidate.anchorMm;
+  lens.fovDegrees.reset();
+  lens.standoffMm.reset();
+  lens.yawDegrees = 0.f;
+  lens.pitchDegrees = 0.f;
+  lens.path.clear();
+  lens.progress = 1.f;
+  RenderView opened = fullView(false);
+  opened.lens = lens;
+  const ResolvedLens resolved = resolveLens(volume_->loaded.volume, opened);
+
+  lens_ = LensState{resolved.settings, true, false, {}, index};
+  rememberGap();
+  lensPathNeedsChoice_ = true;
+  lensPathStillDue_ = false;
+  forgetLensPathAnswers();
+  lastResolveAt_ = now;
+  lensNeedsResolve_ = false;
+  progress_ = 0.f;
+  animation_ = Animation{true, 0.f, 1.f, now, timing_.lensOpenDuration};
+  nextAnimationFrameAt_ = now;
+  lastCandidateVolume_ = volume_->id;
+  lastCandidate_ = index;
+
+  protocol::CandidateMessage reply;
+  reply.id = id;
+  reply.volumeId = volume_->id;
+  reply.count = count;
+  reply.candidate = describe(candidate, index);
+  reply.lens = toProtocol(resolved.settings);
+  out.replies.push_back(protocol::toJson(reply).dump(-1, ' ', false, nlohmann::json::error_handler_t::replace));
+  out.candidatesShown.push_back(StepOutput::ShownCandidate{volume_->id, index,
+                                                           candidateClassName(candidate.materialClass),
+                                                           candidate.score, candidate.anchorMm});
 }
 
 void SessionController::useLensPathService(LensPathService* service) {
@@ -339,7 +508,7 @@ void SessionController::applyLensSelect(std::uint64_t id, const protocol::LensSe
   picked.hit = selection.hit;
   if (selection.hit) {
     const bool fovAuto = lens_ && lens_->fovAuto;
-    lens_ = LensState{selection.lens->settings, fovAuto, false, {}};
+    lens_ = LensState{selection.lens->settings, fovAuto, false, {}, std::nullopt};
     rememberGap();
     lensPathNeedsChoice_ = false;  // the pick's axis: straight, and free up to the target
     lensPathStillDue_ = false;
@@ -423,7 +592,8 @@ void SessionController::apply(const protocol::SessionCommand& command, Clock::ti
             const float limit = f(limits_.maxWorldCoordinate);
             lens.settings.target = Vec3f{std::clamp(moved.x, -limit, limit), std::clamp(moved.y, -limit, limit),
                                          std::clamp(moved.z, -limit, limit)};
-            // An explicit target: its own gap, seen from here.
+            // An explicit target: its own gap, seen from here; no longer the candidate's.
+            lens.candidate.reset();
             rememberGap();
             lensNeedsResolve_ = true;
             lensPathNeedsChoice_ = true;
@@ -473,6 +643,8 @@ void SessionController::apply(const protocol::SessionCommand& command, Clock::ti
             lensNeedsResolve_ = lens_.has_value();
           },
           [&](const QualityCommand& c) { quality_ = protocol::applyQuality(quality_, c); },
+          [&](const LensCandidatesCommand&) { applyLensCandidates(command.id, out); },
+          [&](const LensCandidateCommand& c) { applyLensCandidate(command.id, c, now, out); },
       },
       command.body);
 }
@@ -508,6 +680,7 @@ protocol::StateMessage SessionController::stateMessage() const {
     }
     state.lensPath = toProtocol(lens_->path.kind, lens_->path.goal);
     state.lensFovAuto = lens_->fovAuto;
+    state.lensCandidate = lens_->candidate;
   }
   state.lensAnimating = animation_.active;
   state.lensRadiusRangePx = {clampLensRadiusPx(0.f, view_.width, view_.height),
@@ -563,22 +736,26 @@ StepOutput SessionController::step(Clock::time_point now, const LensPathSolverFo
 
   bool applied = false;
   for (const Queued& q : queued) {
-    try {
-      apply(q.command, now, out);
-      lastCommandId_ = q.command.id;
-      applied = true;
-      out.applied.push_back(q.command);
-      if (!oldestUnshownInput_) oldestUnshownInput_ = q.arrivedAt;
-    } catch (const protocol::ProtocolError& e) {
-      out.replies.push_back(protocol::errorMessageJson(e, q.command.id).dump());
-      ++out.commandErrors;
-    } catch (const std::exception& e) {
-      // FrameError from picking or lens resolution: the view cannot do what was asked, the session goes on.
-      const protocol::ProtocolError error(ec::kRenderFailed, e.what());
-      out.replies.push_back(protocol::errorMessageJson(error, q.command.id).dump());
-      ++out.commandErrors;
+    if (mustWaitForCandidates(q.command)) {
+      if (waitingCandidateCommands_.size() >= kMaxWaitingCandidateCommands) {
+        const protocol::ProtocolError error(ec::kBusy, "too many candidate commands wait for the search already");
+        out.replies.push_back(protocol::errorMessageJson(error, q.command.id).dump());
+        ++out.commandErrors;
+      } else {
+        waitingCandidateCommands_.push_back({q, now + candidates_->settings().waitBound()});
+      }
+      continue;
     }
+    applied = applyQueued(q, now, out) || applied;
   }
+  applied = applyWaitingCandidateCommands(now, out) || applied;
+  // A waiting candidate command looks at its search again soon, however quiet the session is.
+  auto wakeForCandidates = [&] {
+    if (waitingCandidateCommands_.empty()) return;
+    const Clock::time_point at = std::max(now, std::min(now + kCandidatePollInterval,
+                                                        waitingCandidateCommands_.front().deadline));
+    out.wakeAt = out.wakeAt ? std::min(*out.wakeAt, at) : at;
+  };
   if (applied) {
     dirty_ = true;
     sendState_ = true;
@@ -600,7 +777,10 @@ StepOutput SessionController::step(Clock::time_point now, const LensPathSolverFo
     }
   }
 
-  if (!volume_) return out;
+  if (!volume_) {
+    wakeForCandidates();
+    return out;
+  }
   // A fade between two paths renders frames of its own, at the animation's rate.
   const bool fadeFrame = lensPathFading() && now >= nextFadeFrameAt_;
   enum class FrameKind { kNone, kInteractive, kStill };
@@ -680,7 +860,27 @@ StepOutput SessionController::step(Clock::time_point now, const LensPathSolverFo
   if (lensPathFading()) out.wakeAt = out.wakeAt ? std::min(*out.wakeAt, nextFadeFrameAt_) : nextFadeFrameAt_;
   if (!out.wakeAt && stillPending_) out.wakeAt = lastActivity_ + timing_.stillDelay;
   if (out.wakeAt && *out.wakeAt < now) out.wakeAt = now;
+  wakeForCandidates();
   return out;
+}
+
+bool SessionController::applyQueued(const Queued& q, Clock::time_point now, StepOutput& out) {
+  try {
+    apply(q.command, now, out);
+    lastCommandId_ = q.command.id;
+    out.applied.push_back(q.command);
+    if (!oldestUnshownInput_) oldestUnshownInput_ = q.arrivedAt;
+    return true;
+  } catch (const protocol::ProtocolError& e) {
+    out.replies.push_back(protocol::errorMessageJson(e, q.command.id).dump());
+    ++out.commandErrors;
+  } catch (const std::exception& e) {
+    // FrameError from picking or lens resolution: the view cannot do what was asked, the session goes on.
+    const protocol::ProtocolError error(ec::kRenderFailed, e.what());
+    out.replies.push_back(protocol::errorMessageJson(error, q.command.id).dump());
+    ++out.commandErrors;
+  }
+  return false;
 }
 
 }  // namespace unveil::session

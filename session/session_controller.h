@@ -5,6 +5,7 @@
 
 #include <chrono>
 #include <cstdint>
+#include <deque>
 #include <functional>
 #include <mutex>
 #include <optional>
@@ -22,6 +23,8 @@
 namespace unveil::session {
 
 using Clock = std::chrono::steady_clock;
+
+class CandidateCache;
 
 // A frame the worker is to render now.
 struct FramePlan {
@@ -48,6 +51,16 @@ struct StepOutput {
   std::uint64_t commandErrors = 0;
   // The commands applied in this step, in order (those refused are not), for the audit trail of a bag.
   std::vector<protocol::SessionCommand> applied;
+  // The candidates lens.candidate opened the lens on in this step, for the audit trail of a bag
+  // (candidate.shown).
+  struct ShownCandidate {
+    std::string volumeId;
+    int index = 0;
+    std::string materialClass;
+    float score = 0.f;
+    Vec3f anchorMm;
+  };
+  std::vector<ShownCandidate> candidatesShown;
 };
 
 class SessionController {
@@ -69,6 +82,17 @@ class SessionController {
   // The automatic lens path is computed on `service`'s path workers instead of in the frame (null, the
   // default: in the frame, on the caller's thread). Call before the first step; the service outlives the steps.
   void useLensPathService(LensPathService* service);
+  // lens.candidates and lens.candidate take the open volume's candidates from `candidates` (null, the default:
+  // they answer candidates_unavailable). A command that comes while the volume's search runs waits for it, in the
+  // session's steps (never blocking a worker), at most CandidateCacheSettings::waitBound(); view commands sent
+  // after it are not held up. Call before the first step; the cache outlives the steps.
+  void useCandidates(CandidateCache* candidates);
+  // Candidate commands waiting for their volume's search at once; beyond it: busy.
+  static constexpr std::size_t kMaxWaitingCandidateCommands = 8;
+  // While one waits, the session looks at the search this often.
+  static constexpr std::chrono::milliseconds kCandidatePollInterval{20};
+  // lens.candidate's lens is this much wider than the candidate's bounding sphere where the anchor lies.
+  static constexpr float kCandidateLensMargin = 1.25f;
 
   // Not thread-safe with itself (the render service never runs a client twice at once). `solverFor` is called
   // only when a lens path search may run in the call (in the frame, or the still frame's own), `groupFor` when a
@@ -87,6 +111,8 @@ class SessionController {
   std::uint64_t lensPathSearches() const { return lensPathSearches_; }
   // With a path service: whether the path in use is the one for the current eye exactly (the still frame's).
   bool lensPathExact() const { return !lensPathStillDue_ && !lensPathNeedsChoice_; }
+  // The candidate the open lens was opened on by lens.candidate (its target not moved since).
+  std::optional<int> lensCandidate() const;
 
  private:
   struct Queued {
@@ -110,6 +136,12 @@ class SessionController {
     bool fovAuto = false;
     bool closing = false;
     LensPathMemory path;
+    std::optional<int> candidate;  // opened by lens.candidate on this candidate
+  };
+  // A candidate command waiting for its volume's search, until `deadline`.
+  struct WaitingCandidateCommand {
+    Queued queued;
+    Clock::time_point deadline;
   };
   struct Animation {
     bool active = false;
@@ -122,6 +154,15 @@ class SessionController {
   };
 
   void apply(const protocol::SessionCommand& command, Clock::time_point now, StepOutput& out);
+  // apply() with its errors as replies; true when the command was applied.
+  bool applyQueued(const Queued& queued, Clock::time_point now, StepOutput& out);
+  // A candidate command that must wait: its volume's search runs, or an earlier candidate command waits.
+  bool mustWaitForCandidates(const protocol::SessionCommand& command);
+  // The waiting candidate commands whose search is done (or whose wait is over), in order.
+  bool applyWaitingCandidateCommands(Clock::time_point now, StepOutput& out);
+  void applyLensCandidates(std::uint64_t id, StepOutput& out);
+  void applyLensCandidate(std::uint64_t id, const protocol::LensCandidateCommand& command, Clock::time_point now,
+                          StepOutput& out);
   void applyCamera(const protocol::CameraCommand& command);
   void applyLensSelect(std::uint64_t id, const protocol::LensSelectCommand& command, Clock::time_point now,
                        StepOutput& out);
@@ -172,6 +213,11 @@ class SessionController {
   bool lensNeedsResolve_ = false;
   bool lensPathNeedsChoice_ = false;
   LensPathService* lensPathService_ = nullptr;
+  CandidateCache* candidates_ = nullptr;
+  std::deque<WaitingCandidateCommand> waitingCandidateCommands_;
+  // The candidate this session showed last, of which volume: where "next" and "previous" go on from.
+  std::string lastCandidateVolume_;
+  int lastCandidate_ = 0;
   std::shared_ptr<LensPathService::Slot> lensPathSlot_;
   std::uint64_t lensPathSequence_ = 0;       // of the newest request
   std::uint64_t lensPathShownSequence_ = 0;  // of the answer in use: older ones are dropped

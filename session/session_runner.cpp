@@ -93,6 +93,17 @@ SessionDelivery SessionRunner::runOnWorker(WorkerContext& worker, RenderClient& 
     }
   }
   if (auto note = commandNote(step)) out.audit.push_back(std::move(*note));
+  // The tour's candidates shown on a bag, after the commands that showed them.
+  for (const StepOutput::ShownCandidate& shown : step.candidatesShown) {
+    if (const auto bag = bagIdOfVolume(shown.volumeId)) {
+      out.audit.push_back(SessionAuditNote{
+          *bag, "candidate.shown",
+          json{{"index", shown.index},
+               {"class", shown.materialClass},
+               {"score", shown.score},
+               {"anchorMm", json::array({shown.anchorMm.x, shown.anchorMm.y, shown.anchorMm.z})}}});
+    }
+  }
   if (step.frame) {
     FramePlan& plan = *step.frame;
     const auto bag = bagIdOfVolume(plan.volume->id);

@@ -19,7 +19,8 @@
 namespace unveil::session {
 
 // An audit record a session on a bag produced (session/screening_service.h records it): the commands applied and
-// the view after them ("session.command"), or a still frame's view and pixel hash ("frame.still").
+// the view after them ("session.command"), a still frame's view and pixel hash ("frame.still"), or a candidate the
+// tour opened the lens on ("candidate.shown").
 struct SessionAuditNote {
   std::int64_t bag = 0;
   std::string action;

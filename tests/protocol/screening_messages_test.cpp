@@ -154,7 +154,7 @@ TEST(ScreeningMessages, RepliesReadBackAsWritten) {
                   parseScreenersReply);
 
   const ScreenerStatisticsMessage sam{"sam", 5, 12.5, 90'000, 240'000, 4, 1, 0.25, 3, 2, 2.0 / 3,
-                                      std::array<double, 2>{0.2077, 0.9385}, 1, 5, 41'000, 3, 1};
+                                      std::array<double, 2>{0.2077, 0.9385}, 1, 5, 41'000, 3, 1, 6, 1};
   const ScreenerStatisticsMessage sue{"sue", 0, 0.0, 0, 0, 0, 0, std::nullopt, 0, 0, std::nullopt, std::nullopt, 0};
   expectRoundTrip(StatisticsReply{1'797'154'331'000, 1'797'240'731'000, {sam, sue}, false}, parseStatisticsReply);
 }

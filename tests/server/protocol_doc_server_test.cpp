@@ -227,18 +227,23 @@ TEST(ProtocolDocumentServer, FrameHeaderExampleMatchesTheEncoder) {
   EXPECT_EQ(decodeFrameHeader(bytes), h);
 }
 
-// Section 6: the bag commands (bag.next, bag.decide, bag.alarm) and the decision body parse with the server's
-// parsers and write back the same.
+// Section 6: the bag commands (bag.next, bag.decide, bag.alarm, bag.candidate) and the decision body parse with the
+// server's parsers and write back the same; the candidate outcome's reply reads back.
 TEST(ProtocolDocumentServer, ScreeningExamplesParse) {
   int bagCommands = 0;
   int decisions = 0;
+  int outcomes = 0;
   for (const Example& e : examples()) {
     if (!inSection(e, "Screening") || e.invalid) continue;
     SCOPED_TRACE("PROTOCOL.md line " + std::to_string(e.line));
     const ProtocolLimits limits;
     const json j = parseJsonLimited(e.text, limits);
     try {
-      if (j.contains("type") && (j["type"] == "bag.next" || j["type"] == "bag.decide" || j["type"] == "bag.alarm")) {
+      if (j.contains("type") && j["type"] == kCandidateOutcomeReplyType) {
+        EXPECT_EQ(toSessionJson(parseCandidateOutcomeReply(j), j["id"].get<std::uint64_t>()), j);
+        ++outcomes;
+      } else if (j.contains("type") && (j["type"] == "bag.next" || j["type"] == "bag.decide" ||
+                                        j["type"] == "bag.alarm" || j["type"] == "bag.candidate")) {
         const auto command = parseBagCommand(j);
         ASSERT_TRUE(command.has_value());
         EXPECT_EQ(parseBagCommand(toJson(*command)), command);
@@ -252,8 +257,9 @@ TEST(ProtocolDocumentServer, ScreeningExamplesParse) {
       ADD_FAILURE() << error.code() << " at " << error.field() << ": " << error.what() << "\n" << e.text;
     }
   }
-  EXPECT_EQ(bagCommands, 3);
+  EXPECT_EQ(bagCommands, 4);
   EXPECT_GE(decisions, 1);
+  EXPECT_EQ(outcomes, 1);
 }
 
 }  // namespace

@@ -55,6 +55,10 @@ TEST(SessionMessages, ParsesEveryCommandType) {
       R"({"type": "quality", "id": 18, "interactive": {"jpegQuality": 50, "scale": 0.5}, "still": {"jpegQuality": 95}})",
       R"({"type": "quality", "id": 19, "preset": "slow-link"})",
       R"({"type": "quality", "id": 20, "preset": "full", "still": {"jpegQuality": 80}})",
+      R"({"type": "lens.candidates", "id": 21})",
+      R"({"type": "lens.candidate", "id": 22, "index": 3})",
+      R"({"type": "lens.candidate", "id": 23, "index": "next"})",
+      R"({"type": "lens.candidate", "id": 24, "index": "previous"})",
   };
   std::set<std::string_view> seen;
   for (const auto& text : examples) {
@@ -135,6 +139,72 @@ TEST(SessionMessages, RejectsWithFieldPaths) {
   expectRejected(R"({"type": "quality", "id": 1, "preset": "full", "interactive": {"scale": 1.5}})",
                  error_code::kOutOfRange, "interactive.scale");
   expectRejected(R"([1, 2])", error_code::kWrongType, "");
+}
+
+// The tour's commands: an index in range or a step; anything else is refused naming "index".
+TEST(SessionMessages, CandidateCommandsTakeAnIndexOrAStep) {
+  const auto step = [](const std::string& text) { return std::get<LensCandidateCommand>(parse(text).body); };
+  EXPECT_EQ(step(R"({"type":"lens.candidate","id":1,"index":7})").index, 7);
+  EXPECT_EQ(step(R"({"type":"lens.candidate","id":1,"index":"next"})").step, LensCandidateCommand::Step::kNext);
+  EXPECT_EQ(step(R"({"type":"lens.candidate","id":1,"index":"previous"})").step,
+            LensCandidateCommand::Step::kPrevious);
+  expectRejected(R"({"type":"lens.candidate","id":1})", "missing_field", "index");
+  expectRejected(R"({"type":"lens.candidate","id":1,"index":0})", "out_of_range", "index");
+  expectRejected(R"({"type":"lens.candidate","id":1,"index":257})", "out_of_range", "index");
+  expectRejected(R"({"type":"lens.candidate","id":1,"index":1e300})", "wrong_type", "index");
+  expectRejected(R"({"type":"lens.candidate","id":1,"index":2.5})", "wrong_type", "index");
+  expectRejected(R"({"type":"lens.candidate","id":1,"index":"last"})", "invalid_field", "index");
+  expectRejected(R"({"type":"lens.candidate","id":1,"index":[1]})", "wrong_type", "index");
+  expectRejected(R"({"type":"lens.candidate","id":1,"index":1,"lens":{}})", "unknown_field", "lens");
+  expectRejected(R"({"type":"lens.candidates","id":1,"volume":"demo-bag"})", "unknown_field", "volume");
+}
+
+TEST(SessionMessages, CandidateRepliesValidate) {
+  const ProtocolLimits limits;
+  CandidateDescription first;
+  first.index = 1;
+  first.materialClass = "metal";
+  first.score = 0.83;
+  first.centerMm = {10, 20, 30};
+  first.anchorMm = {11, 20, 30};
+  first.radiusMm = 40;
+  first.lengthMm = 150;
+  first.why = "steel, 150 mm long";
+  EXPECT_EQ(parseCandidateDescription(toJson(first), limits, "c"), first);
+  CandidatesMessage list;
+  list.id = 5;
+  list.volumeId = "bag-1";
+  list.candidates = {first};
+  EXPECT_EQ(validateReply(toJson(list), limits), "candidates");
+  EXPECT_EQ(toJson(list)["candidates"][0]["class"], "metal");
+  // The list is in rank order from 1.
+  CandidatesMessage unranked = list;
+  unranked.candidates[0].index = 2;
+  EXPECT_THROW(validateReply(toJson(unranked), limits), ProtocolError);
+  json badScore = toJson(list);
+  badScore["candidates"][0]["score"] = 1.5;
+  EXPECT_THROW(validateReply(badScore, limits), ProtocolError);
+  json shortOutline = toJson(list);
+  shortOutline["candidates"][0]["outlineMm"].erase(0);
+  EXPECT_THROW(validateReply(shortOutline, limits), ProtocolError);
+  CandidateMessage shown;
+  shown.id = 6;
+  shown.volumeId = "bag-1";
+  shown.count = 1;
+  shown.candidate = first;
+  EXPECT_EQ(validateReply(toJson(shown), limits), "candidate");
+  shown.count = 0;
+  EXPECT_THROW(validateReply(toJson(shown), limits), ProtocolError) << "the index lies within the count";
+  // The state names the candidate its lens was opened on.
+  StateMessage state;
+  state.view.camera.eye = {0, -500, 0};
+  state.view.lens = LensDescription{};
+  state.lensCandidate = 2;
+  EXPECT_EQ(toJson(state)["lens"]["candidate"], 2);
+  EXPECT_EQ(validateReply(toJson(state), limits), "state");
+  json badCandidate = toJson(state);
+  badCandidate["lens"]["candidate"] = 0;
+  EXPECT_THROW(validateReply(badCandidate, limits), ProtocolError);
 }
 
 TEST(SessionMessages, QualityPresetsApplyBeforeTheFieldsGiven) {
