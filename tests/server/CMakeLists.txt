@@ -24,11 +24,12 @@ unveil_add_test(unveil_scenario_serve_tests SOURCES scenario_serve_test.cpp
 # The data directory: every format loaded at start, listed with its provenance (real pieces of shared/data).
 unveil_add_test(unveil_server_data_tests SOURCES data_dir_test.cpp LIBS unveil_server_test_support)
 # Screening through the server: in-process with SQLite and PostgreSQL (started by the test; SQLite's library to
-# tamper with a store past it), the operations figures and token records, then `unveil serve` as a process (kill -9,
-# a damaged store).
+# tamper with a store past it), the operations figures and token records, the candidate tour, then `unveil serve` as
+# a process (kill -9, a damaged store).
 find_package(SQLite3 REQUIRED)
 unveil_add_test(unveil_screening_server_tests
   SOURCES screening_integration_test.cpp screening_audit_test.cpp screening_session_test.cpp operations_test.cpp
+          candidate_tour_server_test.cpp
   LIBS unveil_server_test_support unveil_temp_postgres SQLite::SQLite3)
 target_compile_definitions(unveil_screening_server_tests PRIVATE UNVEIL_EXECUTABLE="$<TARGET_FILE:unveil>")
 add_dependencies(unveil_screening_server_tests unveil)
