@@ -282,7 +282,9 @@ TEST_F(CandidateTour, TheLensOpensOnAWhollyHiddenTargetAndShowsIt) {
   straight.lens->standoffMm.reset();
   straight.lens = resolveLens(bag_->withTarget, straight).settings;
   const LensShare axis = shareIn(*bag_, straight);
+  RecordProperty("unaidedShare", std::to_string(unaided.share));
   RecordProperty("tourShare", std::to_string(tour.share));
+  RecordProperty("straightShare", std::to_string(axis.share));
   EXPECT_GT(tour.targetPixels, 100);
   EXPECT_GE(tour.share, kMinShare) << "path " << kind << ", " << tour.visiblePixels << " of " << tour.targetPixels;
   EXPECT_LT(axis.share, 0.5f) << "the straight axis runs through the plate";
