@@ -2,7 +2,7 @@
 // WebSocket, lists its candidates, opens the lens on the threat's, skips one and marks it (bag.candidate), decides
 // with the mark the server gave and hits; the audit trail keeps candidate.shown, .skipped and .marked in order, the
 // statistics count the candidates shown and the threat found through the tour. Refused: a scan without calibration,
-// indexes out of range, hostile values, an outcome without a held bag.
+// indexes out of range, hostile values, an outcome without a held bag. The tour runs on SQLite and PostgreSQL.
 #include <gtest/gtest.h>
 
 #include <chrono>
@@ -21,6 +21,7 @@
 #include "session/bag_candidates.h"
 #include "session/screening_service.h"
 #include "test_client.h"
+#include "tests/screening/temp_postgres.h"
 
 namespace unveil::server {
 namespace {
@@ -80,12 +81,15 @@ std::string errorCode(const std::optional<json>& reply) {
 
 class CandidateTourServer : public ::testing::Test {
  protected:
-  CandidateTourServer() : dir_("candidate-tour") {
+  CandidateTourServer() : dir_("candidate-tour") {}
+  // A server with TIP on every level-1 bag, on that store (SQLite in the test's folder by default).
+  void start(const std::string& storeSpec = {}) {
     ServerConfig c = testing::smallServerConfig();
     c.demoSize = 0;
     c.access.mode = AuthMode::kProxy;
     c.access.trustedProxies = {parseNetwork("127.0.0.0/8")};
-    c.screening.storeSpec = "sqlite:" + (dir_.path() / "state" / "screening.db").string();
+    c.screening.storeSpec =
+        storeSpec.empty() ? "sqlite:" + (dir_.path() / "state" / "screening.db").string() : storeSpec;
     c.screening.uploadDir = dir_.path() / "state" / "bags";
     c.screening.inboxPoll = std::chrono::hours(1);
     c.screening.sweepInterval = std::chrono::hours(1);
@@ -111,11 +115,15 @@ class CandidateTourServer : public ::testing::Test {
     return screening().store().listAudit(filter);
   }
 
+  // The tour of a TIP bag: listed, the threat's candidate shown, another skipped, the threat's marked, the decision
+  // with the server's mark a hit; the trail and the figures after it.
+  void tourAndHit();
+
   testing::TempDir dir_;
   std::unique_ptr<Server> server_;
 };
 
-TEST_F(CandidateTourServer, AScreenerToursMarksAndHitsAProjectedThreatAndTheTrailAndFiguresSaySo) {
+void CandidateTourServer::tourAndHit() {
   const Headers sam = as("sam", "screener");
   const json bag = call("POST", "/api/v1/bags?format=nrrd", as("belt", "automation"), packedBagNrrd(), 201,
                         "application/octet-stream");
@@ -237,9 +245,30 @@ TEST_F(CandidateTourServer, AScreenerToursMarksAndHitsAProjectedThreatAndTheTrai
   EXPECT_NE(csv.body.find(",candidatesShown,threatFoundThroughTour,"), std::string::npos) << csv.body;
 }
 
+TEST_F(CandidateTourServer, AScreenerToursMarksAndHitsAProjectedThreatAndTheTrailAndFiguresSaySo) {
+  start();
+  tourAndHit();
+}
+
+// The same on PostgreSQL: the trail and the figures read from its store.
+TEST_F(CandidateTourServer, TheTourIsRecordedAndCountedOnPostgres) {
+  std::unique_ptr<unveil::testing::TempPostgres> postgres;
+  std::string spec;
+  try {
+    postgres = std::make_unique<unveil::testing::TempPostgres>();
+    spec = postgres->createDatabase("candidate_tour");
+  } catch (const std::exception& e) {
+    GTEST_FAIL() << "this test needs a PostgreSQL server: " << e.what();
+  }
+  start(spec);
+  tourAndHit();
+  server_.reset();
+}
+
 // A scan whose file carries no calibration (and no --material-scale) has no candidates, and the error says how to
 // give it some; bag.candidate without a held bag is refused before anything is looked up.
 TEST_F(CandidateTourServer, AScanWithoutCalibrationAndAnOutcomeWithoutABagAreRefused) {
+  start();
   const Headers ada = as("ada", "admin");
   const json loaded = call("POST", "/api/v1/volumes?format=nrrd&id=ramp", ada, testing::makeNrrdBytes(16), 201,
                            "application/octet-stream");
