@@ -472,11 +472,16 @@ HttpResponse AccessGuard::login(const HttpRequest& request, const Caller& caller
     return refuse(401, ec::kUnauthenticated, "the token is not valid", request);
   }
   failures_.succeed(key);
-  const std::string loginId = logins_.create(*identity, session::LoginSessions::Clock::now());
+  std::vector<session::Identity> pushedOut;
+  const std::string loginId = logins_.create(*identity, session::LoginSessions::Clock::now(), &pushedOut);
+  for (session::Identity& ended : pushedOut) {
+    LoginEnded event{std::move(ended), caller.address, LoginEnded::How::kPushedOut};
+    if (loginObserver_) loginObserver_(event);
+  }
   // Revoked while it was checked: a revocation removes its entry before it ends the logins, so a login made after
   // that finds the entry gone here.
   if (!tokens_.current(*identity)) {
-    logins_.remove(loginId);
+    logins_.remove(loginId, session::LoginSessions::Clock::now());
     return refuse(401, ec::kUnauthenticated, "the token is not valid", request);
   }
   HttpResponse res = jsonResponse(200, nlohmann::json{{"user", identity->user}, {"role", session::roleName(identity->role)}},
@@ -485,8 +490,16 @@ HttpResponse AccessGuard::login(const HttpRequest& request, const Caller& caller
   return res;
 }
 
-HttpResponse AccessGuard::logout(const HttpRequest& request) {
-  if (const auto cookie = cookieValue(request)) logins_.remove(*cookie);
+HttpResponse AccessGuard::logout(const HttpRequest& request, const Caller& caller) {
+  if (const auto cookie = cookieValue(request)) {
+    // Only a login that was held is told: anyone may call this route, and a cookie that names nothing ends nothing.
+    if (auto ended = logins_.remove(*cookie, session::LoginSessions::Clock::now())) {
+      LoginEnded event{std::move(*ended), caller.address, LoginEnded::How::kSignedOut};
+      if (loginObserver_) loginObserver_(event);
+      spdlog::info("sign-out by {} from {}: {} sessions closed", event.identity.user,
+                   protocol::quoteForMessage(caller.address), event.sessionsClosed);
+    }
+  }
   HttpResponse res{http::status::no_content, request.version()};
   res.keep_alive(request.keep_alive());
   res.set(http::field::set_cookie, sessionCookie("", std::chrono::seconds(0)));
@@ -676,6 +689,10 @@ std::vector<session::TokenEntry> AccessGuard::tokens() const {
 
 bool AccessGuard::stillSignedIn(const session::Identity& identity) const {
   return config_.mode != AuthMode::kTokens || tokens_.current(identity);
+}
+
+bool AccessGuard::loginHeld(const session::LoginRef& login) const {
+  return logins_.holds(login.digest, session::LoginSessions::Clock::now());
 }
 
 }  // namespace unveil::server

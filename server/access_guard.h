@@ -114,6 +114,17 @@ class AccessGuard {
     bool accepted() const { return identity.has_value(); }
   };
   void setSignInObserver(std::function<void(const SignInEvent&)> observer) { signInObserver_ = std::move(observer); }
+  // Told of every login ended before its time, on the thread that ended it: it closes the sessions opened with the
+  // login's cookie (Identity::login; filling sessionsClosed) and records a sign-out. Logins that expire are not
+  // told: their sessions close at LoginRef::expires by themselves.
+  struct LoginEnded {
+    session::Identity identity;  // as the login signed it in; identity.login names it
+    std::string address;         // who ended it (the sign-out's caller)
+    // POST /api/v1/logout with its cookie, or pushed out as the oldest by a new login (LoginSessions' bound).
+    enum class How { kSignedOut, kPushedOut } how = How::kSignedOut;
+    std::size_t sessionsClosed = 0;
+  };
+  void setLoginObserver(std::function<void(LoginEnded&)> observer) { loginObserver_ = std::move(observer); }
   // Who the caller is; an answer instead (401 for a bad token, 429 after too many failures) when the request
   // must be refused whatever its route.
   struct Identified {
@@ -124,7 +135,7 @@ class AccessGuard {
 
   // POST /api/v1/login with {"token": ...}: the cookie for the token's identity. POST /api/v1/logout.
   HttpResponse login(const HttpRequest& request, const Caller& caller);
-  HttpResponse logout(const HttpRequest& request) ;
+  HttpResponse logout(const HttpRequest& request, const Caller& caller);
 
   // ---- Tokens while the server runs (kTokens). The tokens file is the truth: the token API rewrites it (after
   // reading it again, so that an edit made meanwhile is taken first) and a changed file is read again. A token
@@ -160,6 +171,8 @@ class AccessGuard {
   // Whether an identity established earlier still signs in: its token neither revoked nor changed since (true for
   // identities without a token).
   bool stillSignedIn(const session::Identity& identity) const;
+  // Whether that login is still held: neither ended nor expired.
+  bool loginHeld(const session::LoginRef& login) const;
 
  private:
   std::optional<std::string> cookieValue(const HttpRequest& request) const;
@@ -183,6 +196,7 @@ class AccessGuard {
   session::LoginSessions logins_;
   session::FailureLimiter failures_;
   std::function<void(const SignInEvent&)> signInObserver_;
+  std::function<void(LoginEnded&)> loginObserver_;
   // One thread: TokenStore verifies one token at a time anyway, so that a flood of guesses costs one core and one
   // hash's memory.
   boost::asio::thread_pool signInPool_{1};

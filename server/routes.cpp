@@ -161,7 +161,7 @@ HttpResponse postLogin(const RouteCall& call) {
   return call.access.login(call.request, call.caller);
 }
 
-HttpResponse postLogout(const RouteCall& call) { return call.access.logout(call.request); }
+HttpResponse postLogout(const RouteCall& call) { return call.access.logout(call.request, call.caller); }
 
 HttpResponse getWhoami(const RouteCall& call) {
   const session::Identity& identity = *call.caller.identity;
@@ -560,7 +560,7 @@ json describeLogin() {
 }
 
 json describeLogout() {
-  return {{"summary", "Sign out: forgets the session cookie"},
+  return {{"summary", "Sign out: ends the login of the session cookie and closes the sessions opened with it"},
           {"responses", {{"204", {{"description", "Signed out"}}}}}};
 }
 

@@ -179,6 +179,22 @@ void Server::start() {
     }
     return screening_ ? session::recordTokenChange(*screening_, change) : false;
   });
+  access_->setLoginObserver([this](AccessGuard::LoginEnded& ended) {
+    // Logins are made and ended through the listener, so the hub exists by then.
+    if (!ended.identity.login) return;
+    sessions_->forEach([&](session::HubMember& member) {
+      if (member.loginEnded(ended.identity.login->digest)) ++ended.sessionsClosed;
+    });
+    if (!screening_ || ended.how != AccessGuard::LoginEnded::How::kSignedOut) return;
+    session::AccessEvent record;
+    record.kind = session::AccessEvent::Kind::kSignOut;
+    record.success = true;
+    record.method = session::SignInMethod::kCookie;
+    record.identity = ended.identity;
+    record.source = ended.address;
+    record.sessionsClosed = ended.sessionsClosed;
+    screening_->recordAccess(record);
+  });
   sessions_ = std::make_unique<session::SessionHub>(static_cast<std::size_t>(std::max(0, limits.maxSessions)));
   render_ = std::make_unique<session::RenderService>(session::makeBackends(config_.backends));
   spdlog::info("render backend: {}", render_->backendName());

@@ -36,6 +36,10 @@ namespace {
 constexpr std::size_t kReadChunkBytes = 16 * 1024;
 // Close reasons are limited to 123 bytes by RFC 6455.
 constexpr std::size_t kMaxCloseReasonBytes = 123;
+// The 1008 closes of a session whose sign-in ended (PROTOCOL.md 5.1): clients stop reconnecting on them.
+constexpr const char* kTokenRevoked = "token revoked";
+constexpr const char* kSignedOut = "signed out";
+constexpr const char* kLoginExpired = "login expired";
 
 std::atomic<std::uint64_t> nextSessionId{1};
 
@@ -58,6 +62,7 @@ WebSocketSession<Stream>::WebSocketSession(Stream&& stream, ServerContext& conte
       statsTimer_(strand_),
       stallTimer_(strand_),
       leaseTimer_(strand_),
+      loginTimer_(strand_),
       runner_(context.volumes, context.render, context.metrics, context.limits.protocol, context.timing,
               context.limits.sessionFrame,
               [this](const std::string& volumeId) { return context_.services.maySee(identity_, volumeId); }),
@@ -113,12 +118,20 @@ void WebSocketSession<Stream>::onAccept(beast::error_code e) {
   }
   accepted_ = true;
   context_.metrics.sessionsOpened++;
-  // Revoked between the upgrade's sign-in and the hub's attach, where the revocation looked for its sessions.
+  // Revoked or signed out between the upgrade's sign-in and the hub's attach, where the revocation or the sign-out
+  // looked for its sessions.
   if (!context_.access.stillSignedIn(identity_)) {
-    requestClose(websocket::close_code::policy_error, "token revoked");
+    requestClose(websocket::close_code::policy_error, kTokenRevoked);
     doRead();
     return;
   }
+  if (identity_.login && !context_.access.loginHeld(*identity_.login)) {
+    requestClose(websocket::close_code::policy_error,
+                 identity_.login->expires <= session::LoginSessions::Clock::now() ? kLoginExpired : kSignedOut);
+    doRead();
+    return;
+  }
+  armLoginExpiry();
   beast::error_code ignored;
   const auto remote = beast::get_lowest_layer(ws_).socket().remote_endpoint(ignored);
   spdlog::info("session {}: opened by {} ({}) from {}:{}", sessionId_, identity_.user, session::roleName(identity_.role),
@@ -451,6 +464,17 @@ void WebSocketSession<Stream>::armWake(session::Clock::time_point at) {
 }
 
 template <class Stream>
+void WebSocketSession<Stream>::armLoginExpiry() {
+  if (!identity_.login) return;
+  loginTimer_.expires_at(identity_.login->expires);
+  loginTimer_.async_wait([self = this->shared_from_this()](beast::error_code e) {
+    if (e || self->closed_) return;
+    spdlog::info("session {}: its login expired, closing", self->sessionId_);
+    self->requestClose(websocket::close_code::policy_error, kLoginExpired);
+  });
+}
+
+template <class Stream>
 void WebSocketSession<Stream>::armLeaseRenewal() {
   if (!screening_.held()) return;
   leaseTimer_.expires_after(screening_.renewalInterval());
@@ -540,10 +564,25 @@ bool WebSocketSession<Stream>::tokenRevoked(const std::string& tokenId) {
   net::post(strand_, [self = this->shared_from_this()] {
     spdlog::info("session {}: its token was revoked, closing", self->sessionId_);
     if (!self->accepted_) {
-      self->abort("token revoked");
+      self->abort(kTokenRevoked);
       return;
     }
-    self->requestClose(websocket::close_code::policy_error, "token revoked");
+    self->requestClose(websocket::close_code::policy_error, kTokenRevoked);
+  });
+  return true;
+}
+
+template <class Stream>
+bool WebSocketSession<Stream>::loginEnded(const std::string& loginDigest) {
+  // identity_ never changes after construction: read here on the caller's thread.
+  if (!identity_.login || identity_.login->digest != loginDigest) return false;
+  net::post(strand_, [self = this->shared_from_this()] {
+    spdlog::info("session {}: its login was signed out, closing", self->sessionId_);
+    if (!self->accepted_) {
+      self->abort(kSignedOut);
+      return;
+    }
+    self->requestClose(websocket::close_code::policy_error, kSignedOut);
   });
   return true;
 }
@@ -564,6 +603,7 @@ void WebSocketSession<Stream>::finish(beast::error_code e) {
   statsTimer_.cancel();
   stallTimer_.cancel();
   leaseTimer_.cancel();
+  loginTimer_.cancel();
   if (e && !isQuietClose(e)) spdlog::info("session {}: {}", sessionId_, e.message());
   spdlog::info("session {}: closed ({} frames, {} dropped, {} commands)", sessionId_, framesSent_, framesDropped_,
                commandsReceived_);

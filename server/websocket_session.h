@@ -49,6 +49,9 @@ class WebSocketSession final : public session::RenderClient,
   void shutdown() override;
   // Opened with that token: closes with 1008 "token revoked"; a command that arrives from then on is not acted upon.
   bool tokenRevoked(const std::string& tokenId) override;
+  // Opened with that login's cookie: closes with 1008 "signed out", as tokenRevoked does. At the login's expiry
+  // the session closes by itself, with 1008 "login expired".
+  bool loginEnded(const std::string& loginDigest) override;
   void runOnWorker(session::WorkerContext& context) override;
 
  private:
@@ -75,6 +78,8 @@ class WebSocketSession final : public session::RenderClient,
   void armStats();
   // While the session holds a bag, its lease is renewed (ScreeningSession::renewalInterval).
   void armLeaseRenewal();
+  // A session opened with a login's cookie closes when the login expires (LoginRef::expires).
+  void armLoginExpiry();
   void abort(const char* why);
   void finish(boost::beast::error_code ec);
   std::uint64_t queuedBytes() const;
@@ -89,6 +94,7 @@ class WebSocketSession final : public session::RenderClient,
   boost::asio::steady_timer statsTimer_;
   boost::asio::steady_timer stallTimer_;
   boost::asio::steady_timer leaseTimer_;
+  boost::asio::steady_timer loginTimer_;
   session::SessionRunner runner_;
   std::uint64_t sessionId_;
 

@@ -340,34 +340,53 @@ bool TokenStore::known(std::string_view token) const {
   return verified_.count(digest) > 0 || refused_.count(digest) > 0;
 }
 
-std::string LoginSessions::create(const Identity& identity, Clock::time_point now) {
+std::string LoginSessions::create(const Identity& identity, Clock::time_point now, std::vector<Identity>* pushedOut) {
   std::string id = randomBase64Url(kLoginIdBytes);
+  Identity signedIn = identity;
+  signedIn.login = LoginRef{sha256Hex(id), now + lifetime_};
   const std::lock_guard lock(mutex_);
-  for (auto it = logins_.begin(); it != logins_.end();) it = it->second.expires <= now ? logins_.erase(it) : std::next(it);
+  for (auto it = logins_.begin(); it != logins_.end();) {
+    it = it->second.login->expires <= now ? logins_.erase(it) : std::next(it);
+  }
   while (logins_.size() >= maxLogins_ && !logins_.empty()) {
     const auto oldest = std::min_element(logins_.begin(), logins_.end(), [](const auto& a, const auto& b) {
-      return a.second.expires < b.second.expires;
+      return a.second.login->expires < b.second.login->expires;
     });
+    if (pushedOut != nullptr) pushedOut->push_back(std::move(oldest->second));
     logins_.erase(oldest);
   }
-  logins_[id] = Login{identity, now + lifetime_};
+  const std::string digest = signedIn.login->digest;
+  logins_.emplace(digest, std::move(signedIn));
   return id;
 }
 
 std::optional<Identity> LoginSessions::find(std::string_view id, Clock::time_point now) {
+  const std::string digest = sha256Hex(id);
   const std::lock_guard lock(mutex_);
-  const auto it = logins_.find(id);
+  const auto it = logins_.find(digest);
   if (it == logins_.end()) return std::nullopt;
-  if (it->second.expires <= now) {
+  if (it->second.login->expires <= now) {
     logins_.erase(it);
     return std::nullopt;
   }
-  return it->second.identity;
+  return it->second;
 }
 
-void LoginSessions::remove(std::string_view id) {
+std::optional<Identity> LoginSessions::remove(std::string_view id, Clock::time_point now) {
+  const std::string digest = sha256Hex(id);
   const std::lock_guard lock(mutex_);
-  if (const auto it = logins_.find(id); it != logins_.end()) logins_.erase(it);
+  const auto it = logins_.find(digest);
+  if (it == logins_.end()) return std::nullopt;
+  std::optional<Identity> out;
+  if (it->second.login->expires > now) out = std::move(it->second);
+  logins_.erase(it);
+  return out;
+}
+
+bool LoginSessions::holds(std::string_view digest, Clock::time_point now) const {
+  const std::lock_guard lock(mutex_);
+  const auto it = logins_.find(digest);
+  return it != logins_.end() && it->second.login->expires > now;
 }
 
 std::size_t LoginSessions::removeToken(std::string_view tokenId) {
@@ -375,7 +394,7 @@ std::size_t LoginSessions::removeToken(std::string_view tokenId) {
   const std::lock_guard lock(mutex_);
   std::size_t removed = 0;
   for (auto it = logins_.begin(); it != logins_.end();) {
-    if (it->second.identity.tokenId == tokenId) {
+    if (it->second.tokenId == tokenId) {
       it = logins_.erase(it);
       ++removed;
     } else {

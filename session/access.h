@@ -14,6 +14,7 @@
 #include <shared_mutex>
 #include <string>
 #include <string_view>
+#include <type_traits>
 #include <vector>
 
 namespace unveil::session {
@@ -28,12 +29,23 @@ std::string_view roleName(Role role);
 // "screener", "supervisor", "automation", "admin"; empty for any other text.
 std::optional<Role> parseRole(std::string_view name);
 
+// Which browser login a caller came by. The login's id is its session cookie, a secret kept only in the browser;
+// this names it by the SHA-256 of that id instead, which cannot be turned back into the cookie.
+struct LoginRef {
+  std::string digest;  // lowercase hex SHA-256 of the login's id
+  std::chrono::steady_clock::time_point expires{};
+  bool operator==(const LoginRef&) const = default;
+};
+
 struct Identity {
   std::string user;
   Role role = Role::kScreener;
   // The id of the API token the caller signed in with (by its Bearer header or through the login it made); empty
   // for a proxy's user and without authentication. Revoking that token ends what it signed in.
   std::string tokenId;
+  // The login whose cookie the caller came with; empty for any other sign-in. Ending that login (a sign-out, its
+  // expiry) ends what it signed in.
+  std::optional<LoginRef> login = std::nullopt;
   bool operator==(const Identity&) const = default;
 };
 
@@ -138,33 +150,36 @@ std::string tokenId(std::string_view token);
 // The Argon2id string (libsodium's interactive limits) to put in the tokens file.
 std::string hashToken(std::string_view token);
 
-// Browser logins: random ids (the session cookie's value) for identities, each valid for a while.
+// Browser logins: random ids (the session cookie's value) for identities, each valid for a while. They are kept
+// by the SHA-256 of their id (LoginRef::digest), never by the id itself.
 class LoginSessions {
  public:
   using Clock = std::chrono::steady_clock;
+  static_assert(std::is_same_v<Clock, decltype(LoginRef::expires)::clock>);
   static constexpr std::size_t kDefaultMaxLogins = 10'000;
   static constexpr std::chrono::hours kDefaultLifetime{12};
 
   explicit LoginSessions(std::chrono::seconds lifetime = kDefaultLifetime, std::size_t maxLogins = kDefaultMaxLogins)
       : lifetime_(lifetime), maxLogins_(maxLogins) {}
 
-  // A new id for the identity; the oldest login goes when there are maxLogins already.
-  std::string create(const Identity& identity, Clock::time_point now);
+  // A new id for the identity; the oldest login goes when there are maxLogins already (into `pushedOut`, when
+  // given, as find would have answered for it).
+  std::string create(const Identity& identity, Clock::time_point now, std::vector<Identity>* pushedOut = nullptr);
+  // The login's identity, its Identity::login naming the login.
   std::optional<Identity> find(std::string_view id, Clock::time_point now);
-  void remove(std::string_view id);
+  // Ends the login; its identity as find answered it, or nullopt when there was none (or it had expired).
+  std::optional<Identity> remove(std::string_view id, Clock::time_point now);
+  // Whether the login of this digest is held and not expired.
+  bool holds(std::string_view digest, Clock::time_point now) const;
   // Ends every login made with this token (Identity::tokenId); returns how many.
   std::size_t removeToken(std::string_view tokenId);
   std::chrono::seconds lifetime() const { return lifetime_; }
 
  private:
-  struct Login {
-    Identity identity;
-    Clock::time_point expires;
-  };
   std::chrono::seconds lifetime_;
   std::size_t maxLogins_;
-  std::mutex mutex_;
-  std::map<std::string, Login, std::less<>> logins_;
+  mutable std::mutex mutex_;
+  std::map<std::string, Identity, std::less<>> logins_;  // by LoginRef::digest; each with its login set
 };
 
 // Failed authentication attempts per client (an address): beyond maxFailures within the window the client is

@@ -17,8 +17,9 @@ using screening::StoreErrorCode;
 
 namespace {
 
-// The actions of sign-in records (recordAccess).
+// The actions of sign-in and sign-out records (recordAccess).
 constexpr std::string_view kActionAccessSignIn = "access.sign_in";
+constexpr std::string_view kActionAccessSignOut = "access.sign_out";
 constexpr std::string_view kActionAccessDropped = "access.dropped";
 // What a sign-in record keeps of text the client chose (a claimed name, a reason quoting it), as recordedText
 // writes it: at most this many bytes.
@@ -117,19 +118,28 @@ void AuditWriter::write() {
 }
 
 bool AuditWriter::recordAccess(const AccessEvent& event) {
+  const bool signOut = event.kind == AccessEvent::Kind::kSignOut;
   try {
-    json payload{{"outcome", event.success ? "success" : "failure"},
-                 {"method", signInMethodName(event.method)},
-                 {"source", recordedText(event.source, kMaxRecordedTextBytes)}};
-    if (!event.claimed.empty()) payload["claimed"] = recordedText(event.claimed, kMaxRecordedTextBytes);
+    json payload{{"source", recordedText(event.source, kMaxRecordedTextBytes)}};
     screening::Actor actor = systemActor();
-    if (event.success && event.identity) {
+    if (signOut) {
+      if (!event.identity) return false;  // a sign-out that names no login's holder is no record
       actor = storeActor(*event.identity);
       payload["user"] = event.identity->user;
       payload["role"] = roleName(event.identity->role);
-    } else if (!event.success) {
-      payload["reason"] =
-          recordedText(event.reason.empty() ? std::string("not given") : event.reason, kMaxRecordedTextBytes);
+      payload["sessionsClosed"] = event.sessionsClosed;
+    } else {
+      payload["outcome"] = event.success ? "success" : "failure";
+      payload["method"] = signInMethodName(event.method);
+      if (!event.claimed.empty()) payload["claimed"] = recordedText(event.claimed, kMaxRecordedTextBytes);
+      if (event.success && event.identity) {
+        actor = storeActor(*event.identity);
+        payload["user"] = event.identity->user;
+        payload["role"] = roleName(event.identity->role);
+      } else if (!event.success) {
+        payload["reason"] =
+            recordedText(event.reason.empty() ? std::string("not given") : event.reason, kMaxRecordedTextBytes);
+      }
     }
     bool queued = false;
     std::string why;
@@ -144,8 +154,9 @@ bool AuditWriter::recordAccess(const AccessEvent& event) {
         why = "too many sign-in records wait for the audit writer";
         ++accessDropped_;
       } else {
-        queue_.push_back(
-            PendingRecord{std::move(actor), std::nullopt, std::string(kActionAccessSignIn), std::move(payload), true});
+        queue_.push_back(PendingRecord{std::move(actor), std::nullopt,
+                                       std::string(signOut ? kActionAccessSignOut : kActionAccessSignIn),
+                                       std::move(payload), true});
         ++accessPending_;
         ++queued_;
         queued = true;
@@ -158,8 +169,13 @@ bool AuditWriter::recordAccess(const AccessEvent& event) {
       std::lock_guard lock(accessLogMutex_);
       if (now - lastAccessDropLog_ >= kAccessDropLogInterval) {
         lastAccessDropLog_ = now;
-        spdlog::warn("audit: a sign-in ({}, {}, from {}) not recorded: {}", event.success ? "success" : "failure",
-                     signInMethodName(event.method), recordedText(event.source, kMaxRecordedTextBytes), why);
+        if (signOut) {
+          spdlog::warn("audit: a sign-out (from {}) not recorded: {}", recordedText(event.source, kMaxRecordedTextBytes),
+                       why);
+        } else {
+          spdlog::warn("audit: a sign-in ({}, {}, from {}) not recorded: {}", event.success ? "success" : "failure",
+                       signInMethodName(event.method), recordedText(event.source, kMaxRecordedTextBytes), why);
+        }
       }
     }
     return queued;

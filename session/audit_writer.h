@@ -28,8 +28,11 @@ enum class SignInMethod {
 };
 std::string_view signInMethodName(SignInMethod method);  // "token", "login", "cookie", "proxy"
 
-// One sign-in attempt, as the transport saw it.
+// One sign-in attempt, or one sign-out, as the transport saw it.
 struct AccessEvent {
+  // kSignOut: a login ended by POST /api/v1/logout with its cookie; always a success, with the identity the login
+  // signed in, `source` and `sessionsClosed` (the sessions opened with that cookie), and no `claimed` or `reason`.
+  enum class Kind { kSignIn, kSignOut };
   bool success = false;
   SignInMethod method = SignInMethod::kToken;
   // Success: the identity signed in. Failure: unset (the credential named nobody the server knows).
@@ -41,6 +44,8 @@ struct AccessEvent {
   std::string source;
   // Failure: why ("wrong secret", "unknown token", "locked out", "expired login"); any bytes, escaped.
   std::string reason;
+  Kind kind = Kind::kSignIn;
+  std::size_t sessionsClosed = 0;  // kSignOut
 };
 
 // What the verification at start found (ScreeningSettings::allowBrokenAudit).
@@ -92,7 +97,8 @@ class AuditWriter {
   // failure). A success is recorded under the identity (its store role), a failure under the server itself (user
   // "unveil", role system). Never blocks and never throws: returns false when the record was not queued
   // (ScreeningSettings::kMaxPendingAccessRecords waiting, the writer stopping, a read-only store), in which case it
-  // is counted (one access.dropped record says how many once none waits) and logged instead.
+  // is counted (one access.dropped record says how many once none waits) and logged instead. A sign-out is an
+  // access.sign_out record under the identity: payload source, user, role, sessionsClosed; queued the same way.
   bool recordAccess(const AccessEvent& event);
 
   // GET /api/v1/audit/head: the head as stored now (seq, hash, timeMs, time) and the start's verification.

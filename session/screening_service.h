@@ -133,7 +133,8 @@ class ScreeningService {
   // id or claimed name, when given), reason (on failure). A success is recorded under the identity (its store
   // role), a failure under the server itself (user "unveil", role system). Never blocks and never throws: returns
   // false when the record was not queued (kMaxPendingAccessRecords waiting, the server stopping, a read-only
-  // store), in which case it is counted and logged instead.
+  // store), in which case it is counted and logged instead. A sign-out (AccessEvent::Kind::kSignOut) is an
+  // access.sign_out record the same way.
   bool recordAccess(const AccessEvent& event);
 
   // What the verification at start found (ScreeningSettings::allowBrokenAudit).

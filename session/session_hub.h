@@ -1,4 +1,4 @@
-// The open sessions, weakly held: counted against the session limit, told of deleted volumes, revoked tokens, shutdown.
+// The open sessions, weakly held: counted against the session limit, told of deleted volumes, ended sign-ins, shutdown.
 #pragma once
 
 #include <cstddef>
@@ -19,6 +19,12 @@ class HubMember {
   // The API token with this id was revoked (or changed): a member opened with it closes itself and answers true.
   virtual bool tokenRevoked(const std::string& tokenId) {
     (void)tokenId;
+    return false;
+  }
+  // The browser login with this digest (LoginRef::digest) was ended before its time (signed out, or pushed out by
+  // newer logins): a member opened with it closes itself and answers true. One whose login expires closes itself.
+  virtual bool loginEnded(const std::string& loginDigest) {
+    (void)loginDigest;
     return false;
   }
 };

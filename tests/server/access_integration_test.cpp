@@ -1,7 +1,7 @@
 // Who may use a real server on loopback: Host names (DNS rebinding), Origins of WebSocket upgrades and state-changing
 // requests, CORS, API tokens with roles, tokens added and revoked while it runs (the file read again, the token API),
-// the login cookie, a trusted proxy's user header, the refusal to serve openly off loopback, and credentials kept out
-// of the logs.
+// the login cookie and the sessions that end with its login, a trusted proxy's user header, the refusal to serve
+// openly off loopback, and credentials kept out of the logs.
 #include <gtest/gtest.h>
 
 #include <filesystem>
@@ -241,11 +241,13 @@ class TokenChangesTest : public AccessTest {
   }
   void writeTokens(const std::vector<testing::TokenHolder>& holders) { testing::writeTokensFile(file(), holders); }
   std::filesystem::path file() const { return dir_->path() / "tokens.json"; }
-  void startPolling(std::chrono::seconds poll) {
+  void startPolling(std::chrono::seconds poll,
+                    std::chrono::seconds loginLifetime = session::LoginSessions::kDefaultLifetime) {
     ServerConfig config = testing::smallServerConfig();
     config.access.mode = AuthMode::kTokens;
     config.access.tokensFile = file();
     config.access.tokensPoll = poll;
+    config.access.loginLifetime = loginLifetime;
     // Unknown ids share one failure count per address; these tests present many on purpose.
     config.access.maxAuthFailures = 1'000'000;
     start(config);
@@ -264,6 +266,15 @@ class TokenChangesTest : public AccessTest {
     WsClient::Options options;
     options.headers = std::move(headers);
     return options;
+  }
+  // The session still acts on commands: a malformed one is answered with its error.
+  static bool answers(WsClient& session) {
+    session.send("{not json");
+    const auto error = session.nextOfType("error", 5s);
+    return error && (*error)["error"]["code"] == "invalid_json";
+  }
+  unsigned whoamiWith(const std::string& cookie) {
+    return httpRequest(port(), "GET", "/api/v1/whoami", {}, {}, {{"Cookie", cookie}}).status;
   }
 
   std::unique_ptr<testing::TempDir> dir_;
@@ -335,6 +346,56 @@ TEST_F(TokenChangesTest, TheApiAddsATokenShownOnceAndRevokesItEverywhereAtOnce) 
   EXPECT_EQ(fileText().find(id), std::string::npos) << "the file no longer holds it";
   EXPECT_EQ(httpRequest(port(), "DELETE", "/api/v1/tokens/" + id, {}, {}, bearer(admin_)).status, 404u);
   EXPECT_EQ(statusWith(screener_), 200u);
+}
+
+TEST_F(TokenChangesTest, SigningOutClosesTheSessionsOfThatLoginAtOnceAndNoOther) {
+  startPolling(0s);
+  // Two browsers signed in with the same token, and a client with the token itself.
+  const std::string signingOut = loginCookie(screener_);
+  const std::string staying = loginCookie(screener_);
+  ASSERT_NE(signingOut, staying);
+  WsClient ending(port(), withHeaders({{"Cookie", signingOut}}));
+  WsClient other(port(), withHeaders({{"Cookie", staying}}));
+  WsClient byToken(port(), withHeaders(bearer(screener_)));
+  for (WsClient* session : {&ending, &other, &byToken}) ASSERT_TRUE(session->nextOfType("hello", 5s));
+
+  const auto logout = httpRequest(port(), "POST", "/api/v1/logout", {}, "application/json", {{"Cookie", signingOut}});
+  ASSERT_EQ(logout.status, 204u);
+  // Closed by the sign-out itself: nothing more is sent on that session or asked with that cookie before.
+  ASSERT_TRUE(ending.waitClosed(5s)) << "the session of the login signed out is closed";
+  EXPECT_EQ(ending.closeCode(), 1008);
+  EXPECT_EQ(ending.closeReason(), "signed out");
+  EXPECT_TRUE(answers(other)) << "another login of the same token goes on";
+  EXPECT_TRUE(answers(byToken)) << "the token itself goes on";
+  EXPECT_EQ(whoamiWith(signingOut), 401u);
+  EXPECT_EQ(whoamiWith(staying), 200u);
+  EXPECT_EQ(WsClient::upgradeStatus(port(), withHeaders({{"Cookie", signingOut}})), 401u);
+
+  // A cookie that names no login (ended already, or made up) ends nothing.
+  EXPECT_EQ(httpRequest(port(), "POST", "/api/v1/logout", {}, "application/json", {{"Cookie", signingOut}}).status,
+            204u);
+  EXPECT_EQ(httpRequest(port(), "POST", "/api/v1/logout", {}, "application/json",
+                        {{"Cookie", std::string(AccessConfig::kSessionCookie) + "=made-up"}})
+                .status,
+            204u);
+  EXPECT_TRUE(answers(other));
+  EXPECT_EQ(whoamiWith(staying), 200u);
+}
+
+TEST_F(TokenChangesTest, ASessionOpenedWithALoginClosesWhenTheLoginExpires) {
+  constexpr auto kLifetime = 3s;
+  startPolling(0s, kLifetime);
+  const std::string cookie = loginCookie(screener_);
+  WsClient byLogin(port(), withHeaders({{"Cookie", cookie}}));
+  WsClient byToken(port(), withHeaders(bearer(screener_)));
+  ASSERT_TRUE(byLogin.nextOfType("hello", 5s));
+  ASSERT_TRUE(byToken.nextOfType("hello", 5s));
+  EXPECT_TRUE(answers(byLogin)) << "open while the login lasts";
+  ASSERT_TRUE(byLogin.waitClosed(kLifetime + 5s)) << "closed at the login's expiry";
+  EXPECT_EQ(byLogin.closeCode(), 1008);
+  EXPECT_EQ(byLogin.closeReason(), "login expired");
+  EXPECT_EQ(whoamiWith(cookie), 401u);
+  EXPECT_TRUE(answers(byToken)) << "a session opened with the token has no login to expire";
 }
 
 TEST_F(TokenChangesTest, SupervisorsManageScreenerTokensOnlyAndBodiesAreChecked) {

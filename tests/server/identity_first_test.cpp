@@ -207,7 +207,7 @@ TEST_F(IdentityFirstTest, ConcurrentWrongSecretsForOneTokenIdHoldOneCheck) {
   EXPECT_EQ(httpRequest(port(), "GET", "/api/v1/volumes", {}, {}, testing::bearer(admin_)).status, 200u);
 }
 
-TEST_F(IdentityFirstTest, SignInsDecidedByAHashAreAudited) {
+TEST_F(IdentityFirstTest, SignInsDecidedByAHashAndSignOutsAreAudited) {
   ServerConfig config = testing::smallServerConfig();
   config.access.mode = AuthMode::kTokens;
   config.access.tokensFile = dir_->path() / "tokens.json";
@@ -223,16 +223,24 @@ TEST_F(IdentityFirstTest, SignInsDecidedByAHashAreAudited) {
   EXPECT_EQ(httpRequest(port(), "GET", "/api/v1/volumes", {}, {}, testing::bearer(screener_)).status, 200u);
   // From memory now: no second record.
   EXPECT_EQ(httpRequest(port(), "GET", "/api/v1/volumes", {}, {}, testing::bearer(screener_)).status, 200u);
-  EXPECT_EQ(httpRequest(port(), "POST", "/api/v1/login", json{{"token", admin_}}.dump()).status, 200u);
+  const auto login = httpRequest(port(), "POST", "/api/v1/login", json{{"token", admin_}}.dump());
+  EXPECT_EQ(login.status, 200u);
+  const std::string cookie = login.header("Set-Cookie").substr(0, login.header("Set-Cookie").find(';'));
+  // Signing out with it is a record; with a cookie that names no login (ended already) it is none.
+  for (int i = 0; i < 2; ++i) {
+    EXPECT_EQ(httpRequest(port(), "POST", "/api/v1/logout", {}, {}, {{"Cookie", cookie}}).status, 204u);
+  }
   // An id the store does not hold costs nothing and is not recorded.
   EXPECT_EQ(httpRequest(port(), "GET", "/api/v1/volumes", {}, {}, testing::bearer("unveil_nobody.secret")).status, 401u);
   session::ScreeningService& screening = *server_->screening();
   screening.flushAudit();
   std::vector<json> signIns;
+  std::vector<screening::AuditRecord> signOuts;
   screening::AuditFilter filter;
   filter.limit = screening::kMaxPageLimit;
   for (const auto& record : screening.store().listAudit(filter)) {
     if (record.action == "access.sign_in") signIns.push_back(json::parse(record.payload));
+    if (record.action == "access.sign_out") signOuts.push_back(record);
   }
   ASSERT_EQ(signIns.size(), 3u) << json(signIns).dump();
   EXPECT_EQ(signIns[0]["outcome"], "failure");
@@ -243,6 +251,11 @@ TEST_F(IdentityFirstTest, SignInsDecidedByAHashAreAudited) {
   EXPECT_EQ(signIns[1]["method"], "token");
   EXPECT_EQ(signIns[2]["user"], "ada");
   EXPECT_EQ(signIns[2]["method"], "login");
+  ASSERT_EQ(signOuts.size(), 1u);
+  EXPECT_EQ(signOuts[0].user, "ada");
+  EXPECT_EQ(json::parse(signOuts[0].payload),
+            (json{{"source", "127.0.0.1"}, {"user", "ada"}, {"role", "admin"}, {"sessionsClosed", 0}}));
+  EXPECT_EQ(signOuts[0].payload.find(cookie.substr(cookie.find('=') + 1)), std::string::npos) << "never the cookie";
 }
 
 TEST(IdentityFirstProxyTest, TwoUserHeadersFromTheProxyAreRefused) {

@@ -122,15 +122,34 @@ TEST(Access, RefusesMalformedTokensFiles) {
 TEST(Access, LoginsExpireAndCanBeEnded) {
   LoginSessions logins(60s, 3);
   const auto now = LoginSessions::Clock::now();
-  const Identity alice{"alice", Role::kSupervisor};
+  const Identity alice{"alice", Role::kSupervisor, "tokA"};
   const std::string id = logins.create(alice, now);
   EXPECT_GE(id.size(), 40u);
-  EXPECT_EQ(logins.find(id, now + 59s), alice);
+  const auto found = logins.find(id, now + 59s);
+  ASSERT_TRUE(found);
+  EXPECT_EQ(found->user, "alice");
+  EXPECT_EQ(found->role, Role::kSupervisor);
+  EXPECT_EQ(found->tokenId, "tokA");
+  // The login is named by a digest of its id, never by the id (the cookie) itself.
+  ASSERT_TRUE(found->login);
+  EXPECT_EQ(found->login->digest, sha256Hex(id));
+  EXPECT_EQ(found->login->digest.find(id), std::string::npos);
+  EXPECT_EQ(found->login->expires, now + 60s);
+  EXPECT_TRUE(logins.holds(found->login->digest, now + 59s));
+  EXPECT_FALSE(logins.holds(id, now)) << "held by its digest only";
+  EXPECT_FALSE(logins.holds(found->login->digest, now + 60s)) << "expired";
   EXPECT_FALSE(logins.find(id, now + 61s));
   const std::string again = logins.create(alice, now);
   EXPECT_NE(again, id);
-  logins.remove(again);
+  const auto removed = logins.remove(again, now);
+  ASSERT_TRUE(removed) << "the identity whose login ended";
+  EXPECT_EQ(removed->login->digest, sha256Hex(again));
   EXPECT_FALSE(logins.find(again, now));
+  EXPECT_FALSE(logins.holds(sha256Hex(again), now));
+  EXPECT_FALSE(logins.remove(again, now)) << "ended once";
+  const std::string late = logins.create(alice, now);
+  EXPECT_FALSE(logins.remove(late, now + 61s)) << "an expired login ends nothing more";
+  EXPECT_FALSE(logins.find(late, now));
   EXPECT_FALSE(logins.find("", now));
   EXPECT_FALSE(logins.find(std::string(10'000, 'a'), now));
 }
@@ -138,12 +157,18 @@ TEST(Access, LoginsExpireAndCanBeEnded) {
 TEST(Access, LoginsAreBoundedOldestFirst) {
   LoginSessions logins(60s, 2);
   const auto now = LoginSessions::Clock::now();
-  const std::string first = logins.create({"a", Role::kScreener}, now);
-  const std::string second = logins.create({"b", Role::kScreener}, now + 1s);
-  const std::string third = logins.create({"c", Role::kScreener}, now + 2s);
+  std::vector<Identity> pushedOut;
+  const std::string first = logins.create({"a", Role::kScreener}, now, &pushedOut);
+  const std::string second = logins.create({"b", Role::kScreener}, now + 1s, &pushedOut);
+  EXPECT_TRUE(pushedOut.empty());
+  const std::string third = logins.create({"c", Role::kScreener}, now + 2s, &pushedOut);
   EXPECT_FALSE(logins.find(first, now + 3s));
   EXPECT_TRUE(logins.find(second, now + 3s));
   EXPECT_TRUE(logins.find(third, now + 3s));
+  ASSERT_EQ(pushedOut.size(), 1u) << "the login pushed out is told, so that its sessions can end";
+  EXPECT_EQ(pushedOut[0].user, "a");
+  ASSERT_TRUE(pushedOut[0].login);
+  EXPECT_EQ(pushedOut[0].login->digest, sha256Hex(first));
 }
 
 TEST(Access, FailuresBlockAClientForTheWindowOnly) {
