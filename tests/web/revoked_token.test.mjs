@@ -1,6 +1,6 @@
 // A sign-in that ends while the screener works, in headless Chromium: a token revoked by a supervisor through the
-// tokens API, a token taken out of the tokens file, a login ended from elsewhere. The open session and the next
-// REST call are refused at once, the page says the sign-in has ended and sends nothing more.
+// tokens API, a token taken out of the tokens file, a login signed out from elsewhere. The open session is closed
+// and the next REST call refused at once, the page says the sign-in has ended and sends nothing more.
 import assert from "node:assert/strict";
 import { spawnSync } from "node:child_process";
 import { mkdirSync, readFileSync, renameSync, rmSync, writeFileSync } from "node:fs";
@@ -166,17 +166,22 @@ describe(`a sign-in that ends, in ${browserName}`, { skip: skipReason ?? false, 
       assert.equal(await page.isHidden("#sign-in-dialog"), true);
       assert.equal(await page.textContent("#connection-status"), "Connected");
 
-      // Signed out from elsewhere (the login's cookie sent to POST /api/v1/logout): the session stays open, and
-      // the next REST call the page makes (a mark) is refused and ends the sign-in on the page.
+      // Signed out from elsewhere (the login's cookie sent to POST /api/v1/logout): the server closes the session
+      // at once (1008 "signed out"), and the page, with no input, says so and does not reconnect.
+      await waitForSessions(1);
       const login = (await browser.context.cookies(server.url)).find((c) => c.name === "unveil_session");
       const loggedOut = await fetch(new URL("/api/v1/logout", server.url),
                                     { method: "POST", headers: { Cookie: `unveil_session=${login.value}` } });
       assert.ok(loggedOut.ok, `logout answered ${loggedOut.status}`);
-      await markMiddle(page);
-      await expectSignedOut(page, /the server refused \/api\/v1\/pick as not signed in \(401\)/);
-      assert.equal(await page.evaluate(() => window.unveil.screener.marks.length), 0, "no mark placed");
+      await expectSignedOut(page, /its login was signed out/);
       await waitForSessions(0);
       await screenshot(page, "revoked-02-logged-out.png");
+      assert.equal(await pageStatus(page, "/api/v1/whoami"), 401);
+      // Nothing goes out on the closed session, and the page stays away.
+      await markMiddle(page);
+      await page.waitForTimeout(1500);
+      assert.equal(await page.evaluate(() => window.unveil.screener.marks.length), 0, "no mark placed");
+      assert.equal(await sessionsOpen(), 0, "no reconnection");
     } finally {
       await browser.close();
     }

@@ -42,8 +42,9 @@ function formatBytes(bytes) {
 }
 
 export class UnveilClient {
-  // options: { onTokenRevoked(), onConnectionLost() }: the session was closed for a revoked token, or for any other
-  // reason (main.js asks whether the sign-in still holds).
+  // options: { onSignInEnded(reason), onConnectionLost() }: the session was closed because its sign-in ended (a
+  // revoked token, a login signed out or expired: the server's close reason), or for any other reason (main.js asks
+  // whether the sign-in still holds).
   constructor(options = {}) {
     this.options = options;
     this.stage = byId("stage");
@@ -72,7 +73,7 @@ export class UnveilClient {
         this.frameView.submit(buffer);
       },
       onClose: () => this.onConnectionLost(),
-      onTokenRevoked: () => this.options.onTokenRevoked?.(),
+      onSignInEnded: (reason) => this.options.onSignInEnded?.(reason),
     });
     this.batcher = new CommandBatcher(this.connection, {
       onSent: (type, fields, id) => this.onCommandSent(type, fields, id),

@@ -3,13 +3,14 @@
 // Below the server's 200 commands per second, so that a burst never gets the session closed.
 const COMMANDS_PER_SECOND = 120;
 const COMMAND_BURST = 40;
-// The server's close when the token the session was opened with is revoked (PROTOCOL.md 5.1): no reconnection,
-// the sign-in is gone.
-const TOKEN_REVOKED = { code: 1008, reason: "token revoked" };
+// The server's closes when the sign-in the session was opened with ends (PROTOCOL.md 5.1): its token revoked, its
+// login signed out or expired. No reconnection: the sign-in is gone.
+const SIGN_IN_ENDED_CODE = 1008;
+const SIGN_IN_ENDED_REASONS = new Set(["token revoked", "signed out", "login expired"]);
 
 export class SessionConnection {
   // handlers: { onStatus(status, detail), onOpen(), onMessage(json), onFrame(arrayBuffer), onClose(event),
-  //             onTokenRevoked() }
+  //             onSignInEnded(reason) }: reason is the server's, one of SIGN_IN_ENDED_REASONS
   constructor(url, handlers, { minRetryMs = 250, maxRetryMs = 4000 } = {}) {
     this.url = url;
     this.handlers = handlers;
@@ -68,9 +69,9 @@ export class SessionConnection {
       this.socket = null;
       this.outbox.length = 0;
       this.handlers.onClose?.(event);
-      if (event.code === TOKEN_REVOKED.code && event.reason === TOKEN_REVOKED.reason) {
+      if (event.code === SIGN_IN_ENDED_CODE && SIGN_IN_ENDED_REASONS.has(event.reason)) {
         this.stopped = true;
-        this.handlers.onTokenRevoked?.();
+        this.handlers.onSignInEnded?.(event.reason);
         return;
       }
       if (!this.stopped) this.scheduleReconnect(event);

@@ -18,10 +18,16 @@ const signInEnded = (reason) => {
   showSignInEnded(document, reason);
 };
 if (caller.auth === "tokens") watchSignIn(signInEnded);
+// What the page says for each close of the server's that ends the sign-in (PROTOCOL.md 5.1).
+const SIGN_IN_ENDED = {
+  "token revoked": "the token it was made with was revoked",
+  "signed out": "its login was signed out",
+  "login expired": "its login expired",
+};
 client = new UnveilClient({
-  onTokenRevoked: () => signInEnded("the token it was made with was revoked"),
-  // A session lost otherwise (a login that expired, a token removed while the session was away): whoami's 401,
-  // if it comes, ends the sign-in through the watch.
+  onSignInEnded: (reason) => signInEnded(SIGN_IN_ENDED[reason] ?? reason),
+  // A session lost otherwise (a token removed while the session was away): whoami's 401, if it comes, ends the
+  // sign-in through the watch.
   onConnectionLost: () => {
     if (caller.auth === "tokens") whoami().catch(() => {});
   },
