@@ -16,6 +16,8 @@
 #include "render/tip/material_calibration.h"
 #include "render/tip/threat_model.h"
 #include "render/tip/tip_composite.h"
+#include "render/volume/loaded_volume.h"
+#include "bench/assist/tour_share.h"
 
 namespace unveil::assist_bench {
 
@@ -33,13 +35,14 @@ constexpr int kDecoyPlaceTries = 96;
 // The occluder stands this far in front of the threat's nearest voxel (room for the lens between them) and
 // reaches this far beyond its silhouette on every side it covers.
 constexpr float kOccluderGapMm = 12.f;
-constexpr float kOccluderMarginVoxels = 2.f;
+// The margin tried first, then wider ones until a wholly hidden threat shows no pixel on screen.
+constexpr std::array<float, 3> kOccluderMarginsVoxels{2.f, 4.f, 6.f};
 // Projections tried per layout (each a new TIP seed), and layouts per bag (items, mugs and decoys placed anew)
 // before the bag is given up.
 constexpr int kMaxPlacementAttempts = 8;
-// A mostly hidden threat shows less than this share of itself; the occluder covers these shares of its
-// silhouette in turn until one gives a visible share in (0, kMostlyHiddenShare).
-constexpr float kMostlyHiddenShare = 0.2f;
+// A mostly hidden threat shows less than GeneratorSettings::kMostlyHiddenShare of itself; the occluder covers these
+// shares of its silhouette in turn until one gives a visible share in (0, kMostlyHiddenShare).
+constexpr float kMostlyHiddenShare = GeneratorSettings::kMostlyHiddenShare;
 constexpr std::array<float, 8> kPartialCovers{0.90f, 0.94f, 0.97f, 0.85f, 0.80f, 0.70f, 0.60f, 0.50f};
 // For threats that must hide, the TIP interior leaves room for the occluder in front (towards -y) and above.
 constexpr float kHiddenFrontRoomMm = 50.f;
@@ -72,7 +75,7 @@ constexpr std::array<DecoyKind, 3> kDecoyKinds{{
     {"ceramic plate", "ceramic", 10.f, {150.f, 110.f}, {230.f, 180.f}},
     {"glass flask", "liquid", 40.f, {110.f, 80.f}, {180.f, 140.f}},
 }};
-constexpr float kFlaskWallMm = 3.f;
+constexpr float kFlaskWallMm = 8.f;
 
 const DecoyKind& occluderKindFor(Material primary) {
   switch (primary) {
@@ -209,7 +212,7 @@ std::optional<Decoy> placeDecoy(const Volume& volume, const DecoyKind& kind, Vec
 
 // The plate of `kind` in front of the threat, facing the viewer, covering the silhouette of its solid voxels
 // (their centres as the placement's rays leave them) wholly, or up to the `cover` quantile along its longer side.
-Decoy occluderFor(const Projection& p, const DecoyKind& kind, float cover) {
+Decoy occluderFor(const Projection& p, const DecoyKind& kind, float cover, float marginVoxels) {
   const Vec3f n = normalize(p.towardsViewer);
   Vec3f u, v;
   plateFrame(n, u, v);
@@ -223,7 +226,7 @@ Decoy occluderFor(const Projection& p, const DecoyKind& kind, float cover) {
       cMax = std::max(cMax, dot(q, n));
     }
   }
-  const float margin = kOccluderMarginVoxels * std::max(p.bagSpacingMm.x, std::max(p.bagSpacingMm.y, p.bagSpacingMm.z));
+  const float margin = marginVoxels * std::max(p.bagSpacingMm.x, std::max(p.bagSpacingMm.y, p.bagSpacingMm.z));
   const auto [aLoIt, aHiIt] = std::minmax_element(as.begin(), as.end());
   const auto [bLoIt, bHiIt] = std::minmax_element(bs.begin(), bs.end());
   float aLo = *aLoIt - margin, aHi = *aHiIt + margin, bLo = *bLoIt - margin, bHi = *bHiIt + margin;
@@ -297,6 +300,9 @@ nlohmann::json labelJson(const BagLabel& l) {
                       {"halfSizeMm", vec(d.halfSizeMm)}, {"occluder", d.occluder}});
   }
   j["decoys"] = decoys;
+  nlohmann::json contents = nlohmann::json::array();
+  for (const Content& c : l.contents) contents.push_back({{"name", c.name}, {"boxMinMm", vec(c.boxMinMm)}, {"boxMaxMm", vec(c.boxMaxMm)}});
+  j["contents"] = contents;
   if (l.hasThreat) {
     j["withoutFile"] = l.withoutFile;
     j["threat"] = l.threat;
@@ -313,6 +319,7 @@ nlohmann::json labelJson(const BagLabel& l) {
     j["hiddenShare"] = l.hiddenShare;
     j["occludedShare"] = l.occludedShare;
     j["projectionSeed"] = l.projectionSeed;
+    j["seenShare"] = l.seenShare;
   }
   return j;
 }
@@ -330,6 +337,7 @@ BagLabel labelFromJson(const nlohmann::json& j) {
     l.decoys.push_back({d.at("name").get<std::string>(), d.at("material").get<std::string>(), vecOf(d, "centerMm"),
                         vecOf(d, "normal"), vecOf(d, "halfSizeMm"), d.at("occluder").get<bool>()});
   }
+  for (const auto& c : j.at("contents")) l.contents.push_back({c.at("name").get<std::string>(), vecOf(c, "boxMinMm"), vecOf(c, "boxMaxMm")});
   if (l.hasThreat) {
     l.withoutFile = j.at("withoutFile").get<std::string>();
     l.threat = j.at("threat").get<std::string>();
@@ -353,6 +361,7 @@ BagLabel labelFromJson(const nlohmann::json& j) {
     l.hiddenShare = j.at("hiddenShare").get<float>();
     l.occludedShare = j.at("occludedShare").get<float>();
     l.projectionSeed = j.at("projectionSeed").get<std::uint32_t>();
+    l.seenShare = j.at("seenShare").get<float>();
   }
   return l;
 }
@@ -366,7 +375,7 @@ LabelFile readLabels(const std::filesystem::path& labelsJson) {
   return f;
 }
 
-BagGenerator::BagGenerator(const GeneratorSettings& settings) : settings_(settings) {
+BagGenerator::BagGenerator(const GeneratorSettings& settings) : settings_(settings), backend_(makeCpuBackend(settings.threads)) {
   if (settings_.dims < 16 || settings_.dims > 512) throw std::runtime_error("--dims must be in [16, 512]");
   baseSpec_ = nlohmann::json::parse(readText(settings_.spec));
   std::optional<std::filesystem::path> root;
@@ -439,6 +448,31 @@ std::optional<GeneratedBag> BagGenerator::makeLayout(const BagSetInfo& set, std:
   if (!settings_.dataRoot.empty()) root = settings_.dataRoot;
   PackedBag packed = packBag(parsePackSpec(j.dump(), settings_.spec.parent_path(), root));
   Volume bag = std::move(packed.volume);
+  GeneratedBag out;
+  BagLabel& label = out.label;
+  // What the bench names candidates by: the scans, the clutter, the scattered small items.
+  for (const PlacedItem& item : packed.items) label.contents.push_back({item.name, item.boxMinMm, item.boxMaxMm});
+  if (j.contains("clutter")) {
+    const nlohmann::json& c = j["clutter"];
+    auto v3 = [](const nlohmann::json& a) { return Vec3f{a[0].get<float>(), a[1].get<float>(), a[2].get<float>()}; };
+    int k = 0;
+    for (const auto& box : c.value("boxes", nlohmann::json::array())) {
+      const Vec3f a = v3(box["minMm"]), b = v3(box["maxMm"]);
+      label.contents.push_back({"box " + std::to_string(k++) + " (" + box.value("material", std::string("paper")) + ")", minVec(a, b), maxVec(a, b)});
+    }
+    k = 0;
+    for (const auto& rod : c.value("rods", nlohmann::json::array())) {
+      const Vec3f a = v3(rod["fromMm"]), b = v3(rod["toMm"]);
+      const float r = rod.value("radiusMm", 5.f);
+      const Vec3f pad{r, r, r};
+      label.contents.push_back({"rod " + std::to_string(k++) + " (" + rod.value("material", std::string("metal")) + ")",
+                                minVec(a, b) - pad, maxVec(a, b) + pad});
+    }
+    if (c.contains("scatter")) {
+      const Vec3f pad{15.f, 15.f, 15.f};  // a battery reaches 22 mm from its centre, a coin 13
+      label.contents.push_back({"scattered coins, batteries, buttons", v3(c["scatter"]["minMm"]) - pad, v3(c["scatter"]["maxMm"]) + pad});
+    }
+  }
   const MaterialCalibration calibration = calibrationFor(bag);
   const float solid = calibration.solidThreshold();
 
@@ -451,15 +485,21 @@ std::optional<GeneratedBag> BagGenerator::makeLayout(const BagSetInfo& set, std:
     for (const auto& mug : t["mugs"]) {
       const Vec3f c{mug["centerMm"][0].get<float>() + dx, mug["centerMm"][1].get<float>() + dy, mug["centerMm"][2].get<float>()};
       paintMug(w, c - Vec3f{0.f, 0.f, 0.5f * height}, radius, height, wallMm, packerDensity("ceramic"));
+      const float handle = 0.45f * height;  // the handle reaches out on the +x side
+      label.contents.push_back({"mug", c - Vec3f{radius, radius, 0.5f * height}, c + Vec3f{radius + handle, radius, 0.5f * height}});
     }
   }
 
+  // The share of the threat seen from the default view, rendered (when the settings give the view).
+  auto seenOnScreen = [&](const Volume& without, const Projection& p) -> std::optional<TourShare> {
+    if (!settings_.view) return std::nullopt;
+    const LoadedVolume withV("with", compositeThreat(without, p, settings_.threads)), withoutV("without", Volume(without));
+    return seenWithoutLens(*backend_, withV, withoutV, p, *settings_.view, settings_.threads);
+  };
   const ThreatModel* threat = threatName ? findThreat(*threatName) : nullptr;
   if (threatName && !threat) throw std::runtime_error("no threat named " + *threatName);
   const ProjectionOptions defaults;
   const DecoyKind* occluderKind = threat && hiding != Hiding::kPlaced ? &occluderKindFor(threat->primary) : nullptr;
-  GeneratedBag out;
-  BagLabel& label = out.label;
   for (const DecoyKind& kind : kDecoyKinds) {
     if (&kind == occluderKind) continue;
     if (auto d = placeDecoy(bag, kind, defaults.towardsViewer, lo, hi, solid, random)) {
@@ -501,13 +541,20 @@ std::optional<GeneratedBag> BagGenerator::makeLayout(const BagSetInfo& set, std:
     std::optional<Projection> chosen;
     std::optional<Decoy> occluder;
     Volume hidden;
+    std::optional<TourShare> seen;
     if (hiding == Hiding::kPlaced) {
       chosen = projectThreatAt(bag, calibration, *threat, placed->pose);
+      seen = seenOnScreen(bag, *chosen);
     } else {
-      const std::vector<float> covers = hiding == Hiding::kWhollyHidden ? std::vector<float>{1.f}
-                                                                         : std::vector<float>(kPartialCovers.begin(), kPartialCovers.end());
-      for (float cover : covers) {
-        const Decoy d = occluderFor(*placed, *occluderKind, cover);
+      // Mostly hidden: the covers in turn at the first margin; wholly hidden: the whole silhouette, wider and wider.
+      std::vector<std::pair<float, float>> tries;  // cover, margin (voxels)
+      if (hiding == Hiding::kWhollyHidden) {
+        for (float m : kOccluderMarginsVoxels) tries.push_back({1.f, m});
+      } else {
+        for (float c : kPartialCovers) tries.push_back({c, kOccluderMarginsVoxels[0]});
+      }
+      for (const auto& [cover, margin] : tries) {
+        const Decoy d = occluderFor(*placed, *occluderKind, cover, margin);
         if (overlapShare(bag, d, lo, hi, solid) > kMaxOccluderOverlapShare) {
           tried += " [" + std::to_string(attempt) + ": the occluder cuts through items]";
           break;
@@ -516,16 +563,26 @@ std::optional<GeneratedBag> BagGenerator::makeLayout(const BagSetInfo& set, std:
         paintPlate(candidate, d, lo, hi);
         Projection p = projectThreatAt(candidate, calibration, *threat, placed->pose);
         const float visible = 1.f - std::max(p.hiddenShare, p.occludedShare);
-        const bool ok = hiding == Hiding::kWhollyHidden ? visible <= 0.f : visible > 0.f && visible < kMostlyHiddenShare;
+        bool ok = hiding == Hiding::kWhollyHidden ? visible <= 0.f : visible > 0.f && visible < kMostlyHiddenShare;
+        std::optional<TourShare> onScreen;
+        if (ok) {
+          onScreen = seenOnScreen(candidate, p);
+          if (onScreen) {
+            ok = hiding == Hiding::kWhollyHidden ? onScreen->seenPixels == 0
+                                                 : onScreen->seenPixels > 0 && onScreen->seen() < kMostlyHiddenShare;
+          }
+        }
         if (ok) {
           chosen = std::move(p);
           occluder = d;
           hidden = std::move(candidate);
+          seen = onScreen;
           break;
         }
-        char note[96];
-        std::snprintf(note, sizeof note, " [%d: cover %.2f leaves %.3f visible]", attempt, static_cast<double>(cover),
-                      static_cast<double>(visible));
+        char note[128];
+        std::snprintf(note, sizeof note, " [%d: cover %.2f, margin %.0f: %.3f visible, %.3f seen]", attempt,
+                      static_cast<double>(cover), static_cast<double>(margin), static_cast<double>(visible),
+                      onScreen ? onScreen->seen() : -1.0);
         tried += note;
       }
       if (!chosen) continue;
@@ -547,6 +604,7 @@ std::optional<GeneratedBag> BagGenerator::makeLayout(const BagSetInfo& set, std:
     label.hiddenShare = p.hiddenShare;
     label.occludedShare = p.occludedShare;
     label.visibleShare = 1.f - std::max(p.hiddenShare, p.occludedShare);
+    label.seenShare = seen ? static_cast<float>(seen->seen()) : -1.f;
     label.projectionSeed = projectionSeed;
     out.keyValues.emplace_back("unveil_assist_bag", std::string("set=") + set.name + "; seed=" + std::to_string(seed) +
                                                         "; threat=" + threat->name + "; hiding=" + hidingName(hiding) +

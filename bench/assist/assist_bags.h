@@ -4,15 +4,18 @@
 
 #include <cstdint>
 #include <filesystem>
+#include <memory>
 #include <optional>
 #include <string>
 #include <vector>
 
 #include <nlohmann/json.hpp>
 
+#include "render/backend.h"
 #include "render/core/vec_math.h"
 #include "render/pack/bag_packer.h"
 #include "render/tip/projection.h"
+#include "render/view/render_view.h"
 #include "render/volume/volume.h"
 
 namespace unveil::assist_bench {
@@ -47,6 +50,12 @@ struct GeneratorSettings {
   std::filesystem::path spec;      // the packing the variants start from (examples/packs/real-items-bag.json)
   std::filesystem::path dataRoot;  // empty: the description's own
   int threads = 0;
+  // The default view: where given, a hidden threat must also be hidden on screen (the share of its pixels seen
+  // without the lens, docs/tip.md "Measurement", below kMostlyHiddenSeenShare, or none seen when wholly hidden),
+  // and every threat bag's label says how much of it is seen.
+  std::optional<RenderView> view;
+  // A mostly hidden threat shows less than this share of itself, by the placement's rays and on screen.
+  static constexpr float kMostlyHiddenShare = 0.2f;
 };
 
 // Items every bag holds besides the packed scans: plates and a flask of the threats' materials, so that an item
@@ -58,6 +67,13 @@ struct Decoy {
   Vec3f normal;          // the plate's thin axis
   Vec3f halfSizeMm;      // along u, v (in its plane) and the normal
   bool occluder = false; // put in front of the threat to hide it (painted only inside the suitcase)
+};
+
+// A thing of the bag (a packed scan, a clutter box or rod, a mug, the scattered small items), its box in mm: what
+// the bench names a candidate by.
+struct Content {
+  std::string name;
+  Vec3f boxMinMm, boxMaxMm;
 };
 
 // One bag's label: what is in it and where (everything a measurement needs to score a candidate against it).
@@ -83,8 +99,11 @@ struct BagLabel {
   // Share of its voxels neither hidden behind its own density nor behind anything opaque, from the default view:
   // at most 1 - max(hiddenShare, occludedShare) (the placement's two shares; their union is not kept).
   float visibleShare = 0.f;
+  // The share of its pixels seen from the default view without the lens (rendered; -1: not measured).
+  float seenShare = -1.f;
   std::uint32_t projectionSeed = 0;
   std::vector<Decoy> decoys;
+  std::vector<Content> contents;
 };
 
 nlohmann::json labelJson(const BagLabel& label);
@@ -120,6 +139,7 @@ class BagGenerator {
   std::optional<GeneratedBag> makeLayout(const BagSetInfo& set, std::uint32_t seed, int layout, const std::string* threat,
                                          Hiding hiding, std::string& tried) const;
   GeneratorSettings settings_;
+  std::shared_ptr<RenderBackend> backend_;
   nlohmann::json baseSpec_;
   std::vector<PlacedItem> baseItems_;
   Vec3f interiorMinMm_, interiorMaxMm_;

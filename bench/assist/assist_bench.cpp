@@ -1,6 +1,7 @@
 // unveil_assist_bench: the candidate finder on labelled bags never used for fitting. The share of threat bags with
 // the threat among the top 3 candidates, machine alarms per clean bag, findCandidates' time per bag at 256^3 and
-// 512^3, with the built-in weights and with weights fitted on the fit set, and the lens tour's share of the threat.
+// 512^3, with the built-in weights and with weights fitted on the fit set, and the share of the threat seen in the
+// lens of the server's tour (a session on the bag, lens.candidate, then an orbit).
 // Prints Markdown tables, then the figures as JSON (also written to --json).
 #include <algorithm>
 #include <chrono>
@@ -20,9 +21,11 @@
 
 #include "bench/assist/assist_bags.h"
 #include "bench/assist/fit_samples.h"
+#include "bench/assist/session_tour.h"
 #include "bench/assist/tour_share.h"
 #include "protocol/json_guard.h"
 #include "protocol/view_json.h"
+#include "render/assist/candidate_fit.h"
 #include "render/assist/candidates.h"
 #include "render/backend.h"
 #include "render/demo/bag_painter.h"
@@ -47,8 +50,9 @@ constexpr double kTop3Goal = 0.90;
 constexpr double kCleanAlarmsGoal = 2.0;
 constexpr double kTourShareGoal = 0.85;
 constexpr double kTourBagsGoal = 0.90;
-// A candidate is "the threat" when a screener's mark at its anchor would score a hit (Projection::kHitMarginMm).
 constexpr int kTopRanks = 3;
+// Naming what a candidate lies in: its anchor within this much of a decoy's or a content's box.
+constexpr float kNameToleranceMm = 5.f;
 
 struct Options {
   std::filesystem::path measure, fit, weightsIn, weightsOut, big, json;
@@ -88,14 +92,6 @@ double percentile(std::vector<double> v, double q) {
 
 nlohmann::json vec(Vec3f v) { return nlohmann::json::array({v.x, v.y, v.z}); }
 
-std::string describe(const Candidate& c) {
-  char s[160];
-  std::snprintf(s, sizeof s, "#%d %s %.2f (%.0f cm3, %.0f mm long, %.0f mm thick)", c.id, candidateClassName(c.materialClass),
-                static_cast<double>(c.score), static_cast<double>(c.features.volumeCm3), static_cast<double>(c.features.lengthMm),
-                static_cast<double>(c.features.thicknessMm));
-  return s;
-}
-
 nlohmann::json candidateJson(const Candidate& c) {
   return {{"index", c.id}, {"class", candidateClassName(c.materialClass)}, {"score", c.score}, {"centerMm", vec(c.centerMm)},
           {"anchorMm", vec(c.anchorMm)}, {"radiusMm", c.radiusMm}, {"volumeCm3", c.features.volumeCm3},
@@ -108,13 +104,64 @@ bool boxesMeet(Vec3f aLo, Vec3f aHi, Vec3f bLo, Vec3f bHi) {
 }
 
 // One weights' run over one bag.
+// A candidate is the threat when its anchor lies on the threat (within one voxel diagonal of its solid voxels) and
+// its centre inside the threat's box padded by a voxel (as labelCandidates counts it for the fit): a part of the
+// threat or all of it, not an item beside it. A screener's mark at the anchor of a candidate beside the threat may
+// still score a hit (isHit, 20 mm); that looser rank is kept too.
+bool isThreatCandidate(const Projection& threat, const BagLabel& label, const Candidate& c) {
+  const Vec3f s = threat.bagSpacingMm;
+  const float voxel = std::max(s.x, std::max(s.y, s.z));
+  const Vec3f pad{voxel, voxel, voxel};
+  return distanceToThreat(threat, c.anchorMm) <= std::sqrt(3.f) * voxel &&
+         candidateInBox(c, {label.boxMinMm - pad, label.boxMaxMm + pad});
+}
+
+// What the candidate lies in: the threat, a decoy or occluder, a mug, a clutter box or rod, the scattered small
+// items, a packed scan (by its anchor), else "other".
+std::string whatIs(const BagLabel& label, const std::optional<Projection>& threat, const Candidate& c) {
+  if (threat && isThreatCandidate(*threat, label, c)) return "THREAT";
+  if (threat && isHit(*threat, c.anchorMm)) return "beside the threat";
+  const Vec3f p = c.anchorMm;
+  for (const Decoy& d : label.decoys) {
+    const Vec3f n = d.normal;
+    const Vec3f up = std::fabs(n.z) > 0.9f ? Vec3f{1.f, 0.f, 0.f} : Vec3f{0.f, 0.f, 1.f};
+    const Vec3f u = normalize(cross(n, up)), v = cross(u, n), q = p - d.centerMm;
+    if (std::fabs(dot(q, u)) <= d.halfSizeMm.x + kNameToleranceMm && std::fabs(dot(q, v)) <= d.halfSizeMm.y + kNameToleranceMm &&
+        std::fabs(dot(q, n)) <= d.halfSizeMm.z + kNameToleranceMm) {
+      return d.occluder ? d.name + " (occluder)" : d.name;
+    }
+  }
+  const Vec3f t{kNameToleranceMm, kNameToleranceMm, kNameToleranceMm};
+  auto inside = [&](const Content& k) {
+    const Vec3f lo = k.boxMinMm - t, hi = k.boxMaxMm + t;
+    return p.x >= lo.x && p.y >= lo.y && p.z >= lo.z && p.x <= hi.x && p.y <= hi.y && p.z <= hi.z;
+  };
+  // Small things first: a mug or a rod inside a scan's box is the mug or the rod.
+  for (const char* kind : {"mug", "rod", "box", "scattered"}) {
+    for (const Content& k : label.contents) {
+      if (k.name.rfind(kind, 0) == 0 && inside(k)) return k.name;
+    }
+  }
+  for (const Content& k : label.contents) {
+    if (inside(k)) return k.name;
+  }
+  return "other";
+}
+
 struct Run {
   int rank = 0;                 // 1-based rank of the first candidate that is the threat; 0: none
+  int hitRank = 0;              // of the first whose anchor a mark would score a hit at (isHit)
+  std::vector<std::string> names;  // whatIs per candidate
   int alarms = 0;               // candidates at or above the alarm score
   double wallMs = 0.0, cpuMs = 0.0, elapsedMs = 0.0;
   bool budgetExceeded = false;
   std::vector<Candidate> candidates;
   std::optional<Candidate> meeting;  // threat bags without a hit: the best candidate whose box meets the threat's
+};
+
+struct TourShares {
+  TourShare noLens, atDefault, afterOrbit;
+  std::string error;
 };
 
 struct BagResult {
@@ -138,7 +185,9 @@ Run runFinder(const Volume& bag, const MaterialCalibration& calibration, const C
   for (std::size_t i = 0; i < r.candidates.size(); ++i) {
     const Candidate& c = r.candidates[i];
     if (c.score >= settings.alarmScore) ++r.alarms;
-    if (threat && r.rank == 0 && isHit(*threat, c.anchorMm)) r.rank = static_cast<int>(i) + 1;
+    if (threat && r.rank == 0 && isThreatCandidate(*threat, label, c)) r.rank = static_cast<int>(i) + 1;
+    if (threat && r.hitRank == 0 && isHit(*threat, c.anchorMm)) r.hitRank = static_cast<int>(i) + 1;
+    r.names.push_back(whatIs(label, threat, c));
   }
   if (threat && r.rank == 0) {
     for (const Candidate& c : r.candidates) {
@@ -252,23 +301,28 @@ int main(int argc, char** argv) {
         settings.weights = w;
         br.runs.push_back(runFinder(bag.volume, bag.calibration, settings, threat, label));
       }
-      // The tour opens on the threat's best-ranked candidate (under the last weights); every threat bag's share
-      // without the lens says what its hiding looks like on screen.
-      const Run& last = br.runs.back();
+      // Every threat bag's share without the lens says what its hiding looks like on screen; the tour, in a session
+      // with the server's candidate cache under the last weights, opens on the threat's first candidate there.
       if (o.tour && threat) {
-        std::optional<TourTarget> target;
-        if (last.rank > 0) {
-          const Candidate& c = last.candidates[static_cast<std::size_t>(last.rank - 1)];
-          target = TourTarget{c.anchorMm, c.radiusMm};
-          br.tourCandidate = last.rank;
-        }
         Volume withVolume = std::move(bag.volume);
         Volume withoutVolume = loadVolume(measure.folder / label.withoutFile);
         // Rendered on the packer's whole scale, as packed, so that the bags with and without the threat map alike.
         withVolume.setValueRange(0.f, kBagValueScale);
         withoutVolume.setValueRange(0.f, kBagValueScale);
-        const LoadedVolume withV("with", std::move(withVolume)), withoutV("without", std::move(withoutVolume));
-        br.tour = measureTourShares(*backend, withV, withoutV, *threat, view, target, o.threads);
+        const LoadedVolume withoutV("without", std::move(withoutVolume));
+        TourShares t;
+        {
+          const LoadedVolume withV("with", Volume(withVolume));
+          t.noLens = seenWithoutLens(*backend, withV, withoutV, *threat, view, o.threads);
+        }
+        const SessionTour tour = measureSessionTour(
+            *backend, std::move(withVolume), withoutV, *threat, view, weights.back().second,
+            [&](const Candidate& c) { return isThreatCandidate(*threat, label, c); }, o.threads);
+        t.atDefault = tour.atDefault;
+        t.afterOrbit = tour.afterOrbit;
+        t.error = tour.error;
+        br.tourCandidate = tour.index;
+        br.tour = t;
       }
       std::fprintf(stderr, "%s: %s %s, rank", label.file.c_str(), label.hasThreat ? label.threat.c_str() : "clean",
                    label.hasThreat ? hidingName(label.hiding) : "");
@@ -317,12 +371,12 @@ int main(int argc, char** argv) {
     nlohmann::json out{{"command", command}, {"loadAverageAtStart", loadAtStart}, {"measureSet", measure.header},
                        {"fit", fitJson}, {"alarmScore", CandidateSettings{}.alarmScore}};
     std::printf("## Candidates on %zu bags of the measure set\n\n", results.size());
-    std::printf("| weights | threat in top 3 | top 1 | a candidate at all | alarms per clean bag, mean (max) | alarms per threat bag | "
+    std::printf("| weights | threat in top 3 | top 1 | a candidate at all | a mark at one of the top 3 hits | alarms per clean bag, mean (max) | alarms per threat bag | "
                 "ms per 256^3 bag p50 / p99 (CPU ms p50) | over budget | ms per 512^3 bag p50 / p99 (CPU ms p50) |\n");
-    std::printf("|---|---|---|---|---|---|---|---|---|\n");
+    std::printf("|---|---|---|---|---|---|---|---|---|---|\n");
     nlohmann::json perWeights = nlohmann::json::object();
     for (std::size_t w = 0; w < weights.size(); ++w) {
-      int threatBags = 0, top3 = 0, top1 = 0, found = 0, cleanBags = 0, cleanAlarms = 0, maxCleanAlarms = 0, threatAlarms = 0, over = 0;
+      int threatBags = 0, top3 = 0, top3Hit = 0, top1 = 0, found = 0, cleanBags = 0, cleanAlarms = 0, maxCleanAlarms = 0, threatAlarms = 0, over = 0;
       std::vector<double> wall, cpu;
       std::map<std::string, std::pair<int, int>> byKind, byHiding;  // bags, top 3
       for (const BagResult& b : results) {
@@ -335,6 +389,7 @@ int main(int argc, char** argv) {
           threatAlarms += r.alarms;
           const bool in3 = r.rank > 0 && r.rank <= kTopRanks;
           top3 += in3;
+          top3Hit += r.hitRank > 0 && r.hitRank <= kTopRanks;
           top1 += r.rank == 1;
           found += r.rank > 0;
           auto& k = byKind[b.label.threat];
@@ -354,15 +409,15 @@ int main(int argc, char** argv) {
         std::snprintf(big, sizeof big, "%.0f / %.0f (%.0f)", percentile(bigWall[w], 0.5), percentile(bigWall[w], 0.99),
                       percentile(bigCpu[w], 0.5));
       }
-      std::printf("| %s | %d of %d (%.0f %%) | %d | %d | %.2f (%d) | %.2f | %.0f / %.0f (%.0f) | %d of %zu | %s |\n",
-                  weights[w].first.c_str(), top3, threatBags, 100.0 * top3Share, top1, found, meanClean, maxCleanAlarms,
+      std::printf("| %s | %d of %d (%.0f %%) | %d | %d | %d | %.2f (%d) | %.2f | %.0f / %.0f (%.0f) | %d of %zu | %s |\n",
+                  weights[w].first.c_str(), top3, threatBags, 100.0 * top3Share, top1, found, top3Hit, meanClean, maxCleanAlarms,
                   threatBags ? static_cast<double>(threatAlarms) / threatBags : 0.0, percentile(wall, 0.5),
                   percentile(wall, 0.99), percentile(cpu, 0.5), over, results.size(), big);
       nlohmann::json kinds = nlohmann::json::object(), hidings = nlohmann::json::object();
       for (const auto& [k, v] : byKind) kinds[k] = {{"bags", v.first}, {"top3", v.second}};
       for (const auto& [k, v] : byHiding) hidings[k] = {{"bags", v.first}, {"top3", v.second}};
       nlohmann::json wj{{"weights", nlohmann::json::parse(candidateWeightsJson(weights[w].second))},
-                        {"threatBags", threatBags}, {"top3", top3}, {"top3Share", top3Share}, {"top1", top1},
+                        {"threatBags", threatBags}, {"top3", top3}, {"top3Share", top3Share}, {"top3ByHit", top3Hit}, {"top1", top1},
                         {"candidate", found}, {"cleanBags", cleanBags}, {"meanAlarmsClean", meanClean},
                         {"maxAlarmsClean", maxCleanAlarms}, {"meanAlarmsThreatBags", threatBags ? static_cast<double>(threatAlarms) / threatBags : 0.0},
                         {"ms256", {{"p50", percentile(wall, 0.5)}, {"p99", percentile(wall, 0.99)}, {"max", percentile(wall, 1.0)},
@@ -400,32 +455,80 @@ int main(int argc, char** argv) {
       std::printf(" |\n");
     }
 
+    // What the candidates are: alarms on clean bags, and what ranks above the threat where it is not in the top 3.
+    nlohmann::json whatJson = nlohmann::json::object();
+    for (std::size_t w = 0; w < weights.size(); ++w) {
+      std::map<std::string, int> cleanAlarmsBy, aboveThreatBy, topOneBy;
+      int cleanBags = 0;
+      for (const BagResult& b : results) {
+        const Run& r = b.runs[w];
+        if (!r.names.empty()) ++topOneBy[r.names.front()];
+        if (!b.label.hasThreat) {
+          ++cleanBags;
+          for (std::size_t i = 0; i < r.candidates.size(); ++i) {
+            if (r.candidates[i].score >= CandidateSettings{}.alarmScore) ++cleanAlarmsBy[r.names[i]];
+          }
+        } else if (r.rank == 0 || r.rank > kTopRanks) {
+          const std::size_t above = r.rank == 0 ? std::min<std::size_t>(r.candidates.size(), kTopRanks) : static_cast<std::size_t>(r.rank - 1);
+          for (std::size_t i = 0; i < above; ++i) ++aboveThreatBy[r.names[i]];
+        }
+      }
+      auto list = [](const std::map<std::string, int>& m, double per) {
+        std::vector<std::pair<int, std::string>> v;
+        for (const auto& [k, n] : m) v.push_back({n, k});
+        std::sort(v.rbegin(), v.rend());
+        std::string text;
+        nlohmann::json j = nlohmann::json::object();
+        for (const auto& [n, k] : v) {
+          char e[160];
+          if (per > 0) std::snprintf(e, sizeof e, "%s%s %.2f", text.empty() ? "" : ", ", k.c_str(), n / per);
+          else std::snprintf(e, sizeof e, "%s%s %d", text.empty() ? "" : ", ", k.c_str(), n);
+          text += e;
+          j[k] = n;
+        }
+        return std::make_pair(text, j);
+      };
+      const auto cleanList = list(cleanAlarmsBy, cleanBags), aboveList = list(aboveThreatBy, 0), topList = list(topOneBy, 0);
+      std::printf("\n%s weights. Alarms per clean bag by what they are: %s.\nWhere the threat is not in the top 3, the "
+                  "candidates above it (or the top 3 where it is none): %s.\nThe top candidate of each bag: %s.\n",
+                  weights[w].first.c_str(), cleanList.first.empty() ? "none" : cleanList.first.c_str(),
+                  aboveList.first.empty() ? "none" : aboveList.first.c_str(), topList.first.c_str());
+      whatJson[weights[w].first] = {{"cleanAlarmsBy", cleanList.second}, {"aboveThreatBy", aboveList.second}, {"topOneBy", topList.second}};
+    }
+    out["whatTheCandidatesAre"] = whatJson;
+
     // Every bag.
     std::printf("\n| bag | threat | hiding | visible (placement) | seen, no lens | rank (");
     for (std::size_t w = 0; w < weights.size(); ++w) std::printf("%s%s", w ? " / " : "", weights[w].first.c_str());
-    std::printf(") | alarms | top candidate | tour: seen in lens, default / orbit | tour: lens takes in | tour path |\n");
-    std::printf("|---|---|---|---|---|---|---|---|---|---|---|\n");
+    std::printf(") | a mark at the anchor hits, rank | alarms | top 3 candidates are | tour: seen in lens, default / orbit | "
+                "tour: lens takes in | tour path |\n");
+    std::printf("|---|---|---|---|---|---|---|---|---|---|---|---|\n");
     nlohmann::json bagsJson = nlohmann::json::array();
     int tourBags = 0, tourDefaultOk = 0, tourOrbitOk = 0, tourBothOk = 0;
     std::map<std::string, std::pair<int, int>> tourByHiding;  // bags, both at or above the goal
     for (const BagResult& b : results) {
-      std::string ranks, alarms;
+      std::string ranks, hitRanks, alarms, tops;
       nlohmann::json runs = nlohmann::json::array();
       for (std::size_t w = 0; w < weights.size(); ++w) {
         const Run& r = b.runs[w];
         ranks += (w ? " / " : "") + (r.rank ? std::to_string(r.rank) : std::string("-"));
+        hitRanks += (w ? " / " : "") + (r.hitRank ? std::to_string(r.hitRank) : std::string("-"));
         alarms += (w ? " / " : "") + std::to_string(r.alarms);
+        tops += w ? " / " : "";
         nlohmann::json top = nlohmann::json::array();
-        for (std::size_t i = 0; i < r.candidates.size() && i < 3; ++i) top.push_back(candidateJson(r.candidates[i]));
-        nlohmann::json rj{{"weights", weights[w].first}, {"rank", r.rank}, {"alarms", r.alarms}, {"wallMs", r.wallMs},
+        for (std::size_t i = 0; i < r.candidates.size() && i < 3; ++i) {
+          nlohmann::json cj = candidateJson(r.candidates[i]);
+          cj["is"] = r.names[i];
+          top.push_back(cj);
+          tops += (i ? ", " : "") + r.names[i];
+        }
+        nlohmann::json rj{{"weights", weights[w].first}, {"rank", r.rank}, {"hitRank", r.hitRank}, {"alarms", r.alarms}, {"wallMs", r.wallMs},
                           {"cpuMs", r.cpuMs}, {"elapsedMs", r.elapsedMs}, {"budgetExceeded", r.budgetExceeded},
                           {"candidates", r.candidates.size()}, {"top3", top}};
         if (r.rank > 0) rj["threatCandidate"] = candidateJson(r.candidates[static_cast<std::size_t>(r.rank - 1)]);
         if (r.meeting) rj["meetingThreatBox"] = candidateJson(*r.meeting);
         runs.push_back(rj);
       }
-      const Run& last = b.runs.back();
-      const std::string top = last.candidates.empty() ? "none" : describe(last.candidates.front());
       std::string tourText, takenIn, path;
       nlohmann::json bj = labelJson(b.label);
       bj["runs"] = runs;
@@ -462,19 +565,19 @@ int main(int argc, char** argv) {
       }
       char visible[16] = "";
       if (b.label.hasThreat) std::snprintf(visible, sizeof visible, "%.2f", static_cast<double>(b.label.visibleShare));
-      std::printf("| %u | %s | %s | %s | %s | %s | %s | %s | %s | %s | %s |\n", b.label.seed,
+      std::printf("| %u | %s | %s | %s | %s | %s | %s | %s | %s | %s | %s | %s |\n", b.label.seed,
                   b.label.hasThreat ? b.label.threat.c_str() : "clean", b.label.hasThreat ? hidingName(b.label.hiding) : "",
-                  visible, noLens.c_str(), b.label.hasThreat ? ranks.c_str() : "", alarms.c_str(), top.c_str(),
-                  tourText.c_str(), takenIn.c_str(), path.c_str());
+                  visible, noLens.c_str(), b.label.hasThreat ? ranks.c_str() : "", b.label.hasThreat ? hitRanks.c_str() : "",
+                  alarms.c_str(), tops.c_str(), tourText.c_str(), takenIn.c_str(), path.c_str());
       bagsJson.push_back(bj);
     }
     out["bags"] = bagsJson;
     if (o.tour) {
       auto share = [&](int n) { return tourBags ? static_cast<double>(n) / tourBags : 0.0; };
-      std::printf("\nThe tour (lens on the threat's candidate, under the %s weights): seen share >= %.2f in %d of %d bags at "
+      std::printf("\nThe tour (a session's lens.candidate on the threat's first candidate in its list, under the %s weights): seen share >= %.2f in %d of %d bags at "
                   "the default view, %d after a %.0f-degree orbit, %d at both (goal: %.0f %% of them).\n",
                   weights.back().first.c_str(), kTourShareGoal, tourDefaultOk, tourBags, tourOrbitOk,
-                  static_cast<double>(TourLensSettings::kOrbitYawDegrees), tourBothOk, 100.0 * kTourBagsGoal);
+                  static_cast<double>(SessionTourSettings::kOrbitYawDegrees), tourBothOk, 100.0 * kTourBagsGoal);
       nlohmann::json hidings = nlohmann::json::object();
       for (const auto& [k, v] : tourByHiding) hidings[k] = {{"bags", v.first}, {"both", v.second}};
       out["tour"] = {{"weights", weights.back().first}, {"bags", tourBags}, {"atDefault", tourDefaultOk}, {"afterOrbit", tourOrbitOk},

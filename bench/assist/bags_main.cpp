@@ -3,11 +3,15 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <iterator>
 #include <string>
 
 #include <nlohmann/json.hpp>
 
 #include "bench/assist/assist_bags.h"
+#include "protocol/json_guard.h"
+#include "protocol/view_json.h"
+#include "session/view_conversion.h"
 #include "vector/nrrd_writer.h"
 
 using namespace unveil;
@@ -17,7 +21,7 @@ namespace {
 
 constexpr const char* kUsage =
     "usage: unveil_assist_bags --set fit|measure --out DIR [--threat-bags N] [--clean-bags M] [--first K]\n"
-    "                          [--dims 256] [--spec PACKING.json] [--data-root DIR] [--threads N]\n"
+    "                          [--dims 256] [--spec PACKING.json] [--data-root DIR] [--view VIEW.json] [--threads N]\n"
     "Threat bag i of a set has seed first + i, clean bag j first + 500 + j (fit: 1000-1999, measure: 5000-5999).\n"
     "--first K starts at threat bag K and clean bag K. Writes DIR/SET-SEED.nrrd (the bag), DIR/SET-SEED-without.nrrd\n"
     "(a threat bag without its threat), DIR/labels.json and DIR/fit-bags.json (the list `unveil assist fit` takes).\n";
@@ -54,6 +58,8 @@ int main(int argc, char** argv) {
     std::filesystem::path out;
     int threatBags = 40, cleanBags = 20, first = 0;
     std::string command = "unveil_assist_bags";
+    // The default view a hidden threat hides from, on screen as by the placement's rays.
+    std::filesystem::path view = UNVEIL_SOURCE_DIR "/examples/packs/real-items-default.json";
     for (int i = 1; i < argc; ++i) {
       const std::string a = argv[i];
       command += " " + a;
@@ -74,6 +80,7 @@ int main(int argc, char** argv) {
       else if (a == "--spec") settings.spec = next();
       else if (a == "--data-root") settings.dataRoot = next();
       else if (a == "--threads") settings.threads = std::stoi(next());
+      else if (a == "--view") view = next();
       else {
         std::fputs(kUsage, stderr);
         return 2;
@@ -86,12 +93,19 @@ int main(int argc, char** argv) {
     if (first < 0 || threatBags < 0 || cleanBags < 0 || first + threatBags > kMaxBagsPerKind || first + cleanBags > kMaxBagsPerKind) {
       throw std::runtime_error("bag indices must lie in [0, " + std::to_string(kMaxBagsPerKind) + ")");
     }
+    {
+      std::ifstream in(view, std::ios::binary);
+      if (!in) throw std::runtime_error("cannot read " + view.string());
+      const std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+      const protocol::ProtocolLimits limits;
+      settings.view = session::toRender(protocol::parseViewDescription(protocol::parseJsonLimited(text, limits), limits));
+    }
     std::filesystem::create_directories(out);
     const BagGenerator generator(settings);
     const nlohmann::json header{{"command", command}, {"set", set->name}, {"firstSeed", set->firstSeed},
                                 {"lastSeed", set->lastSeed}, {"dims", settings.dims},
                                 {"spacingMm", GeneratorSettings::kGridEdgeMm / static_cast<float>(settings.dims)},
-                                {"spec", settings.spec.filename().string()}};
+                                {"spec", settings.spec.filename().string()}, {"view", view.filename().string()}};
     nlohmann::json bags = nlohmann::json::array();
     auto write = [&](GeneratedBag& bag) {
       const std::string stem = std::string(set->name) + "-" + std::to_string(bag.label.seed);
@@ -111,10 +125,10 @@ int main(int argc, char** argv) {
       const auto t0 = std::chrono::steady_clock::now();
       GeneratedBag bag = generator.threatBag(*set, i);
       write(bag);
-      std::fprintf(stderr, "threat bag %d (seed %u): %s %s, visible %.3f (hidden %.3f, occluded %.3f), %.1f s\n", i,
-                   bag.label.seed, bag.label.threat.c_str(), hidingName(bag.label.hiding),
+      std::fprintf(stderr, "threat bag %d (seed %u, layout %d): %s %s, visible %.3f (hidden %.3f, occluded %.3f), seen %.3f, %.1f s\n",
+                   i, bag.label.seed, bag.label.layout, bag.label.threat.c_str(), hidingName(bag.label.hiding),
                    static_cast<double>(bag.label.visibleShare), static_cast<double>(bag.label.hiddenShare),
-                   static_cast<double>(bag.label.occludedShare),
+                   static_cast<double>(bag.label.occludedShare), static_cast<double>(bag.label.seenShare),
                    std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
     }
     for (int i = first; i < first + cleanBags; ++i) {

@@ -1,10 +1,10 @@
-// The lens tour's share, measured with the renderer directly: the lens opened on a candidate's anchor as the tour
-// opens it (centre at the anchor's projection, radius from the candidate's sphere, standoff, field of view and
-// path automatic), and the share of the threat seen inside it (docs/tip.md, "Measurement"), from the default
-// view and after an orbit.
+// How much of a projected threat is seen, rendered on the CPU (docs/tip.md, "Measurement"): of the pixels where the
+// threat alone shows (inside the lens disk when the view has a lens), those where the picture changes with the
+// threat as projected or painted in the bag's densest value (so that a threat of the colour of what lies behind it
+// counts as seen).
 #pragma once
 
-#include <optional>
+#include <cstddef>
 #include <string>
 
 #include "render/backend.h"
@@ -14,46 +14,31 @@
 
 namespace unveil::assist_bench {
 
-struct TourLensSettings {
-  // The lens takes in the candidate's sphere as it projects, times this, at least kMinRadiusPx (as the TIP
-  // reveal sizes it, web/js/tip_reveal.js), within the renderer's clamp.
-  static constexpr float kRadiusMargin = 1.1f;
-  static constexpr float kMinRadiusPx = 40.f;
-  static constexpr float kOrbitYawDegrees = 20.f;
-};
-
 struct TourShare {
-  // Of the pixels inside the lens disk where the threat alone shows: those where it is seen (the picture changes
-  // with the threat as projected or painted in the densest value) and those where the picture differs.
   std::size_t threatPixels = 0, seenPixels = 0, differsPixels = 0;
-  // Of the threat's pixels in the whole lens picture, those inside the disk (does the lens take all of it in).
+  // Of the threat's pixels in the whole picture, those inside the disk (does the lens take all of it in).
   std::size_t allThreatPixels = 0;
   float radiusPx = 0.f, standoffMm = 0.f, fovDegrees = 0.f;
-  std::string path;  // the automatic path's kind
+  std::string path;  // the lens path's kind, where a session chose one
   int waypoints = 0;
   double seen() const { return threatPixels ? static_cast<double>(seenPixels) / static_cast<double>(threatPixels) : 0.0; }
   double differs() const { return threatPixels ? static_cast<double>(differsPixels) / static_cast<double>(threatPixels) : 0.0; }
   double takenIn() const { return allThreatPixels ? static_cast<double>(threatPixels) / static_cast<double>(allThreatPixels) : 0.0; }
 };
 
-struct TourShares {
-  // Without the lens, from the default view: of all the threat's pixels, those seen (what the label's hiding
-  // means on screen).
-  TourShare noLens;
-  TourShare atDefault, afterOrbit;
-  std::string error;  // non-empty: the lens could not be opened (why)
+// The threat alone, and the bag with the threat in the bag's densest value.
+struct ThreatRenders {
+  ThreatRenders(const LoadedVolume& without, const Projection& projection, int threads);
+  LoadedVolume alone, marked;
 };
 
-// Where the tour opens the lens: a candidate's anchor and bounding sphere radius.
-struct TourTarget {
-  Vec3f anchorMm;
-  float radiusMm = 0.f;
-};
+// The share in `view` (its lens, when it has one, fully resolved: the disk counts). `with` the bag with the threat,
+// `without` the same bag without it; the four pictures share the view.
+TourShare shareInView(RenderBackend& backend, const LoadedVolume& with, const LoadedVolume& without,
+                      const ThreatRenders& threat, const RenderView& view);
 
-// `with` the bag with its threat, `without` the same bag without it; the threat is `projection`. The share
-// without the lens always; the lens's when `target` is given.
-TourShares measureTourShares(RenderBackend& backend, const LoadedVolume& with, const LoadedVolume& without,
-                             const Projection& projection, const RenderView& defaultView,
-                             const std::optional<TourTarget>& target, int threads);
+// The share without a lens (the view's lens dropped).
+TourShare seenWithoutLens(RenderBackend& backend, const LoadedVolume& with, const LoadedVolume& without,
+                          const Projection& projection, const RenderView& view, int threads);
 
 }  // namespace unveil::assist_bench
