@@ -62,6 +62,13 @@ class ScreeningStore {
   // user did not decide at level 1 (four eyes), leased for leaseMs; nullopt when there is none. Returns expired
   // leases to the queue first. Audit: lease.expired for each, bag.assigned.
   virtual std::optional<Claim> claimNext(const Actor& actor, int level, std::int64_t leaseMs, TimeMs nowMs) = 0;
+  // That bag, leased for leaseMs, when it waits at this level (2 only: level-1 bags go out in queue order) and the
+  // user did not decide it at level 1; the bag the user holds already comes back resumed (same lease). Refused with
+  // kAlreadyHolding (the user holds another bag), kUnknownBag, kAlreadyDecided, kBagRejected, kBagUnavailable (held
+  // by someone else on a live lease, or queued at another level) and kNotPermitted (level 1, the role, four eyes).
+  // An expired lease on it is returned first. Atomic as claimNext: of two claims of one bag, one gets it.
+  // Audit: lease.expired for each, bag.assigned with byId true.
+  virtual Claim claimBag(BagId id, const Actor& actor, int level, std::int64_t leaseMs, TimeMs nowMs) = 0;
   // Extends the holder's lease to nowMs + leaseMs. Audit: lease.renewed.
   virtual Lease renewLease(BagId id, const Actor& actor, std::string_view leaseToken, std::int64_t leaseMs,
                            TimeMs nowMs) = 0;

@@ -311,6 +311,16 @@ void requireHolder(const Bag& bag, const std::string& storedToken, const Actor& 
   }
 }
 
+// An assigned bag whose lease ran out goes back to its queue, in its old place. Audit: lease.expired (user and role:
+// the former holder's).
+void requeueExpired(SqlTx& tx, const Bag& bag, TimeMs nowMs, std::vector<PendingAudit>& audit) {
+  tx.execute(std::string("UPDATE bags SET status = 'queued', ") + kClearHolder + " WHERE id = $1", {bag.id});
+  audit.push_back(pending(
+      {bag.holder->user, bag.holder->role}, bag.id, kActionLeaseExpired,
+      {{"level", bag.level}, {"assignedMs", bag.holder->assignedMs}, {"leaseExpiresMs", bag.holder->leaseExpiresMs}},
+      nowMs));
+}
+
 // Returns expired leases to their queue (at most kMaxLeasesSweptPerCall); rows other transactions hold are left
 // to them.
 int expireLeases(SqlTx& tx, const Dialect& dialect, TimeMs nowMs, std::vector<PendingAudit>& audit) {
@@ -319,15 +329,22 @@ int expireLeases(SqlTx& tx, const Dialect& dialect, TimeMs nowMs, std::vector<Pe
                    " FROM bags WHERE status = 'assigned' AND lease_expires_ms <= $1 ORDER BY id LIMIT $2" +
                    dialect.lockRowSkipLocked(),
                {nowMs, std::int64_t{kMaxLeasesSweptPerCall}});
-  for (const SqlRow& row : rows) {
-    const Bag bag = rowToBag(row);
-    tx.execute(std::string("UPDATE bags SET status = 'queued', ") + kClearHolder + " WHERE id = $1", {bag.id});
-    audit.push_back(pending(
-        {bag.holder->user, bag.holder->role}, bag.id, kActionLeaseExpired,
-        {{"level", bag.level}, {"assignedMs", bag.holder->assignedMs}, {"leaseExpiresMs", bag.holder->leaseExpiresMs}},
-        nowMs));
-  }
+  for (const SqlRow& row : rows) requeueExpired(tx, rowToBag(row), nowMs, audit);
   return static_cast<int>(rows.size());
+}
+
+// The bag the user holds on a live lease (locked), with its token. The user's own lease that ran out goes back to
+// its queue first (it is locked here, so the sweep would skip it).
+std::optional<std::pair<Bag, std::string>> liveHolding(SqlTx& tx, const Dialect& dialect, const Actor& actor,
+                                                       TimeMs nowMs, std::vector<PendingAudit>& audit) {
+  const auto held = tx.query(std::string("SELECT ") + kBagColumns +
+                                 " FROM bags WHERE status = 'assigned' AND holder = $1" + dialect.lockRow(),
+                             {actor.user});
+  if (held.empty()) return std::nullopt;
+  const Bag bag = rowToBag(held[0]);
+  if (bag.holder->leaseExpiresMs > nowMs) return std::pair{bag, held[0].getText(kLeaseTokenColumn)};
+  requeueExpired(tx, bag, nowMs, audit);
+  return std::nullopt;
 }
 
 std::vector<Decision> selectDecisions(SqlTx& tx, const std::string& sql, const SqlParams& params) {
@@ -604,27 +621,15 @@ std::optional<Claim> SqlScreeningStore::claimNext(const Actor& actor, int level,
     claim.reset();
     std::vector<PendingAudit> audit;
     dialect.lockUser(tx, actor.user);
-    const auto held = tx.query(std::string("SELECT ") + kBagColumns +
-                                   " FROM bags WHERE status = 'assigned' AND holder = $1" + dialect.lockRow(),
-                               {actor.user});
-    if (!held.empty()) {
-      const Bag bag = rowToBag(held[0]);
-      if (bag.holder->leaseExpiresMs > nowMs) {
-        if (bag.level != level) {
-          throw StoreError(StoreErrorCode::kAlreadyHolding,
-                           "you hold bag " + std::to_string(bag.id) + " at level " + std::to_string(bag.level) +
-                               "; decide or release it before taking a level-" + std::to_string(level) + " bag");
-        }
-        claim = Claim{bag, {bag.id, held[0].getText(kLeaseTokenColumn), bag.holder->leaseExpiresMs}, true};
-        return;
+    if (const auto held = liveHolding(tx, dialect, actor, nowMs, audit)) {
+      const Bag& bag = held->first;
+      if (bag.level != level) {
+        throw StoreError(StoreErrorCode::kAlreadyHolding,
+                         "you hold bag " + std::to_string(bag.id) + " at level " + std::to_string(bag.level) +
+                             "; decide or release it before taking a level-" + std::to_string(level) + " bag");
       }
-      // The user's own lease ran out: it goes back first (it is locked here, so the sweep below would skip it).
-      tx.execute(std::string("UPDATE bags SET status = 'queued', ") + kClearHolder + " WHERE id = $1", {bag.id});
-      audit.push_back(pending({bag.holder->user, bag.holder->role}, bag.id, kActionLeaseExpired,
-                              {{"level", bag.level},
-                               {"assignedMs", bag.holder->assignedMs},
-                               {"leaseExpiresMs", bag.holder->leaseExpiresMs}},
-                              nowMs));
+      claim = Claim{bag, {bag.id, held->second, bag.holder->leaseExpiresMs}, true};
+      return;
     }
     expireLeases(tx, dialect, nowMs, audit);
     const auto candidates =
@@ -646,6 +651,78 @@ std::optional<Claim> SqlScreeningStore::claimNext(const Actor& actor, int level,
       audit.push_back(pending(actor, id, kActionBagAssigned, {{"level", level}, {"leaseExpiresMs", expiresMs}}, nowMs));
       claim = Claim{rowToBag(assigned[0]), {id, token, expiresMs}, false};
     }
+    appendChained(tx, dialect, audit);
+  });
+  return claim;
+}
+
+Claim SqlScreeningStore::claimBag(BagId id, const Actor& actor, int level, std::int64_t leaseMs, TimeMs nowMs) {
+  detail::checkActor(actor);
+  detail::checkLevel(level);
+  detail::checkLeaseMs(leaseMs);
+  detail::checkTime(nowMs, "time");
+  if (id <= 0) throw StoreError(StoreErrorCode::kInvalidInput, "bagId must be a positive integer");
+  if (!mayScreenLevel(actor.role, level)) {
+    throw StoreError(StoreErrorCode::kNotPermitted, "the role " + std::string(toString(actor.role)) +
+                                                        " may not screen level " + std::to_string(level));
+  }
+  if (level != 2) {
+    // Level-1 bags go out in queue order only: no screener picks which bags they screen (or skip).
+    throw StoreError(StoreErrorCode::kNotPermitted, "only a level-2 bag is taken by its id; level 1 goes in queue order");
+  }
+  const Dialect dialect(backend_->dialect());
+  const std::string name = "bag " + std::to_string(id);
+  Claim claim;
+  write([&](SqlTx& tx) {
+    std::vector<PendingAudit> audit;
+    dialect.lockUser(tx, actor.user);
+    // Waits for a claim of the same bag in flight (never skips it): the second of two claims sees it taken.
+    auto [bag, token] = lockBag(tx, dialect, id);
+    if (bag.status == BagStatus::kAssigned && bag.holder->leaseExpiresMs <= nowMs) {
+      requeueExpired(tx, bag, nowMs, audit);
+      bag.status = BagStatus::kQueued;
+      bag.holder.reset();
+    }
+    if (bag.status == BagStatus::kAssigned && bag.holder->user == actor.user && bag.level == level) {
+      claim = Claim{bag, {bag.id, token, bag.holder->leaseExpiresMs}, true};
+      return;
+    }
+    if (bag.status == BagStatus::kDecided) {
+      throw StoreError(StoreErrorCode::kAlreadyDecided,
+                       name + " is already decided (" + std::string(toString(*bag.finalVerdict)) + ")");
+    }
+    if (bag.status == BagStatus::kRejected) {
+      throw StoreError(StoreErrorCode::kBagRejected, name + " was rejected by the loader: " + bag.rejectReason.value_or(""));
+    }
+    if (const auto held = liveHolding(tx, dialect, actor, nowMs, audit)) {
+      throw StoreError(StoreErrorCode::kAlreadyHolding,
+                       "you hold bag " + std::to_string(held->first.id) + " at level " +
+                           std::to_string(held->first.level) + "; decide or release it before taking " + name);
+    }
+    if (bag.status == BagStatus::kAssigned) {
+      throw StoreError(StoreErrorCode::kBagUnavailable,
+                       name + " is held by " + bag.holder->user + " until " + formatUtcMs(bag.holder->leaseExpiresMs));
+    }
+    if (bag.level != level) {
+      throw StoreError(StoreErrorCode::kBagUnavailable, name + " waits at level " + std::to_string(bag.level) +
+                                                            ", not level " + std::to_string(level));
+    }
+    if (!tx.query("SELECT 1 FROM decisions WHERE bag_id = $1 AND user_name = $2", {id, actor.user}).empty()) {
+      throw StoreError(StoreErrorCode::kNotPermitted,
+                       "you decided " + name + " at level 1; another screener decides it at level 2");
+    }
+    expireLeases(tx, dialect, nowMs, audit);
+    const std::string newToken = newLeaseToken();
+    const TimeMs expiresMs = nowMs + leaseMs;
+    const auto assigned = tx.query(
+        std::string("UPDATE bags SET status = 'assigned', holder = $2, holder_role = $3, lease_token = $4, "
+                    "assigned_ms = $5, lease_expires_ms = $6 WHERE id = $1 AND status = 'queued' RETURNING ") +
+            kBagColumns,
+        {id, actor.user, std::string(toString(actor.role)), newToken, nowMs, expiresMs});
+    if (assigned.size() != 1) throw SqlError(SqlErrorKind::kRetryable, "the named bag changed under the claim");
+    audit.push_back(pending(actor, id, kActionBagAssigned,
+                            {{"level", level}, {"leaseExpiresMs", expiresMs}, {"byId", true}}, nowMs));
+    claim = Claim{rowToBag(assigned[0]), {id, newToken, expiresMs}, false};
     appendChained(tx, dialect, audit);
   });
   return claim;

@@ -29,6 +29,7 @@ class SqlScreeningStore : public ScreeningStore {
   BagPage listBags(const BagFilter& filter) override;
 
   std::optional<Claim> claimNext(const Actor& actor, int level, std::int64_t leaseMs, TimeMs nowMs) override;
+  Claim claimBag(BagId id, const Actor& actor, int level, std::int64_t leaseMs, TimeMs nowMs) override;
   Lease renewLease(BagId id, const Actor& actor, std::string_view leaseToken, std::int64_t leaseMs,
                    TimeMs nowMs) override;
   void release(BagId id, const Actor& actor, std::string_view leaseToken, TimeMs nowMs) override;

@@ -39,6 +39,7 @@ constexpr std::pair<StoreErrorCode, std::string_view> kErrorNames[] = {
     {StoreErrorCode::kBagRejected, "bag_rejected"},
     {StoreErrorCode::kNotPermitted, "not_permitted"},
     {StoreErrorCode::kAlreadyHolding, "already_holding"},
+    {StoreErrorCode::kBagUnavailable, "bag_unavailable"},
     {StoreErrorCode::kStoreMissing, "store_missing"},
     {StoreErrorCode::kNotAStore, "not_a_store"},
     {StoreErrorCode::kStoreCorrupt, "store_corrupt"},

@@ -307,6 +307,7 @@ enum class StoreErrorCode {
   kBagRejected,     // the bag was rejected by the loader
   kNotPermitted,    // the role may not do this (screen that level, reject bags, decide a bag twice)
   kAlreadyHolding,  // the user holds a bag of another level; decide or release it first
+  kBagUnavailable,  // the bag named in a claim is not waiting at that level (held by someone else, another level)
   kStoreMissing,    // no store where asked, and creating one was not allowed
   kNotAStore,       // the file or database is something else
   kStoreCorrupt,    // truncated or damaged

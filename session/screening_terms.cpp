@@ -30,6 +30,7 @@ int statusFor(StoreErrorCode code) {
     case StoreErrorCode::kAlreadyDecided:
     case StoreErrorCode::kBagRejected:
     case StoreErrorCode::kAlreadyHolding:
+    case StoreErrorCode::kBagUnavailable:
       return 409;
     case StoreErrorCode::kUnavailable:
       return 503;

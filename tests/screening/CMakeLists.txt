@@ -11,7 +11,7 @@ target_link_libraries(unveil_temp_postgres PUBLIC PostgreSQL::PostgreSQL PRIVATE
 unveil_add_test(unveil_screening_tests
   SOURCES audit_chain_test.cpp store_test_util.cpp store_bags_test.cpp store_lease_test.cpp store_decision_test.cpp
           store_audit_test.cpp store_audit_tables_test.cpp audit_tables_test.cpp store_open_test.cpp
-          store_concurrency_test.cpp store_crash_test.cpp
+          store_concurrency_test.cpp store_crash_test.cpp store_claim_bag_test.cpp
   LIBS unveil_screening unveil_temp_postgres SQLite::SQLite3)
 
 # The audit commands through the built executable.
