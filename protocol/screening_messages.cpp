@@ -95,8 +95,24 @@ CandidateOutcomeRequest parseCandidateOutcomeRequest(const json& j) {
 NextBagRequest parseNextBagRequest(const json& j) {
   NextBagRequest request;
   if (j.is_null()) return request;
-  expectObject(j, "", {"level"});
+  expectObject(j, "", {"level", "bagId"});
   if (const json* level = find(j, "level"); level != nullptr) request.level = readInteger(*level, "level", 1, 2);
+  if (const json* bag = find(j, "bagId"); bag != nullptr && !bag->is_null()) {
+    const std::string range = "[1, " + std::to_string(kMaxSafeInteger) + "]";
+    if (!bag->is_number_integer()) {
+      const std::string got = bag->is_number() ? json(bag->get<double>()).dump() : std::string(bag->type_name());
+      fail(ec::kWrongType, "bagId", "must be an integer in " + range + ", got " + got);
+    }
+    // Parsed text gives a non-negative integer as unsigned, a value built in memory may be signed.
+    const bool inRange = bag->is_number_unsigned()
+                             ? bag->get<std::uint64_t>() >= 1 && bag->get<std::uint64_t>() <= kMaxSafeInteger
+                             : bag->get<std::int64_t>() >= 1 &&
+                                   static_cast<std::uint64_t>(bag->get<std::int64_t>()) <= kMaxSafeInteger;
+    if (!inRange) fail(ec::kOutOfRange, "bagId", "must be in " + range + ", got " + bag->dump());
+    request.bagId = bag->get<std::int64_t>();
+    // Level-1 bags go out in queue order only, so that no screener picks the bags they screen.
+    if (request.level != 2) fail(ec::kInvalidField, "bagId", "names a bag at level 2 only: send \"level\": 2 with it");
+  }
   return request;
 }
 
@@ -136,6 +152,7 @@ json toJson(const BagCommand& command) {
   if (const auto* next = std::get_if<NextBagRequest>(&command.body)) {
     out["type"] = kBagNextType;
     out["level"] = next->level;
+    if (next->bagId) out["bagId"] = *next->bagId;
   } else if (const auto* alarm = std::get_if<AlarmAnswerRequest>(&command.body)) {
     out["type"] = kBagAlarmType;
     out["alarm"] = alarm->alarm;
@@ -171,7 +188,11 @@ json toJson(const DecisionRequest& request) {
   return out;
 }
 
-json toJson(const NextBagRequest& request) { return json{{"level", request.level}}; }
+json toJson(const NextBagRequest& request) {
+  json out{{"level", request.level}};
+  if (request.bagId) out["bagId"] = *request.bagId;
+  return out;
+}
 
 json toJson(const LeaseRenewalRequest& request) { return json{{"leaseToken", request.leaseToken}}; }
 
@@ -764,7 +785,8 @@ json toJson(const AlarmMessage& a) {
               {"probability", a.probability ? json(*a.probability) : json(nullptr)},
               {"boxMinMm", json::array({a.boxMinMm[0], a.boxMinMm[1], a.boxMinMm[2]})},
               {"boxMaxMm", json::array({a.boxMaxMm[0], a.boxMaxMm[1], a.boxMaxMm[2]})},
-              {"answer", a.answer ? toJson(*a.answer) : json(nullptr)}};
+              {"answer", a.answer ? toJson(*a.answer) : json(nullptr)},
+              {"source", a.source}};
 }
 
 AlarmMessage parseAlarmMessage(const json& j, const std::string& path) {
@@ -785,6 +807,7 @@ AlarmMessage parseAlarmMessage(const json& j, const std::string& path) {
                                   requireText(*answer, at, "user"), requireLevel(*answer, at),
                                   requireInt64(*answer, at, "timeMs")};
   }
+  if (const auto source = optionalText(j, path, "source")) a.source = *source;
   return a;
 }
 
@@ -795,7 +818,8 @@ json toJson(const ScannerReportMessage& r) {
               {"alarmDecision", r.alarmDecision},
               {"threats", r.threats},
               {"alarms", r.alarms},
-              {"error", r.error ? json(*r.error) : json(nullptr)}};
+              {"error", r.error ? json(*r.error) : json(nullptr)},
+              {"source", r.source}};
 }
 
 json toJson(const BagAlarmsReply& reply) {
@@ -811,7 +835,8 @@ BagAlarmsReply parseBagAlarmsReply(const json& j) {
     return ScannerReportMessage{requireText(r, path, "fileName"),        requireText(r, path, "sopInstanceUid"),
                                 requireText(r, path, "algorithm"),
                                 requireText(r, path, "alarmDecision"), requireInt64(r, path, "threats"),
-                                requireInt64(r, path, "alarms"),     optionalText(r, path, "error")};
+                                requireInt64(r, path, "alarms"),     optionalText(r, path, "error"),
+                                optionalText(r, path, "source").value_or("scanner")};
   });
   reply.alarms = requireArray<AlarmMessage>(j, "", "alarms", parseAlarmMessage);
   reply.open = requireInt64(j, "", "open");

@@ -34,9 +34,11 @@ struct DecisionRequest {
   bool operator==(const DecisionRequest&) const = default;
 };
 
-// POST /api/v1/bags/next and the session command bag.next.
+// POST /api/v1/bags/next and the session command bag.next. bagId names the bag wanted (a supervisor following a
+// link to one suspect bag): level 2 only, 1 to kMaxSafeInteger; without it the oldest waiting bag of the level.
 struct NextBagRequest {
   int level = 1;
+  std::optional<std::int64_t> bagId;
   bool operator==(const NextBagRequest&) const = default;
 };
 
@@ -220,6 +222,9 @@ struct AlarmMessage {
   std::array<double, 3> boxMinMm{0, 0, 0};
   std::array<double, 3> boxMaxMm{0, 0, 0};
   std::optional<AlarmAnswerMessage> answer;
+  // "scanner": a threat object of a scanner's report; "machine": a candidate of the server's own search at or above
+  // the alarm score (report then names the search, pto the candidate's index).
+  std::string source = "scanner";
   bool operator==(const AlarmMessage&) const = default;
 };
 
@@ -232,6 +237,7 @@ struct ScannerReportMessage {
   std::int64_t threats = 0;   // threat objects the report holds
   std::int64_t alarms = 0;    // of them, shown as alarms (kMaxAlarmsPerBag a bag, none the scanner cleared)
   std::optional<std::string> error;  // why the report could not be read (then it shows no alarm)
+  std::string source = "scanner";    // "machine": the server's candidate search (no file, no SOP instance)
   bool operator==(const ScannerReportMessage&) const = default;
 };
 

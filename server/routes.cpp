@@ -778,12 +778,28 @@ json describeNextBag() {
                                    {"queues", ref("QueueCounts")}}}})},
                  {"400", errorResponse("Bad body")}};
   responses.update(kScreeningErrors);
-  return {{"summary", "Take the next bag of a level (or the one the caller holds): a lease for --lease-s"},
+  responses["403"] =
+      errorResponse("not_permitted: the role may not screen the level, or the caller decided the named bag at level 1");
+  responses["404"] = errorResponse("unknown_bag: no bag with the bagId asked for");
+  responses["409"] = errorResponse("The bag named by bagId cannot be had: already_decided, bag_rejected, bag_unavailable "
+                                   "(someone else holds it, or it waits at another level), already_holding (the caller "
+                                   "holds another bag); or the lease is lost or expired");
+  return {{"summary", "Take the next bag of a level (or the one the caller holds), or at level 2 the bag named by bagId: "
+                      "a lease for --lease-s"},
           {"requestBody",
            {{"required", false},
             {"content",
              {{"application/json",
-               {{"schema", {{"type", "object"}, {"properties", {{"level", {{"type", "integer"}, {"enum", {1, 2}}}}}}}}}}}}}},
+               {{"schema",
+                 {{"type", "object"},
+                  {"properties",
+                   {{"level", {{"type", "integer"}, {"enum", {1, 2}}}},
+                    {"bagId",
+                     {{"type", "integer"},
+                      {"minimum", 1},
+                      {"maximum", 9007199254740991},
+                      {"description", "the bag wanted, at level 2 only (with level 2): that bag or a refusal, never "
+                                      "another; level-1 bags go out in queue order"}}}}}}}}}}}}},
           {"responses", responses}};
 }
 

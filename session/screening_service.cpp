@@ -159,7 +159,11 @@ protocol::NextBagReply ScreeningService::nextBag(const Identity& caller, const p
   const screening::Actor actor = storeActor(caller);
   try {
     for (int attempt = 0; attempt < ScreeningSettings::kMaxLoadAttemptsPerClaim; ++attempt) {
-      const auto claim = store_->claimNext(actor, request.level, settings_.leaseMs, screeningNowMs());
+      // A named bag (PROTOCOL.md 6.3) is that bag or a refusal, never another one.
+      const auto claim = request.bagId
+                             ? std::optional(store_->claimBag(*request.bagId, actor, request.level, settings_.leaseMs,
+                                                              screeningNowMs()))
+                             : store_->claimNext(actor, request.level, settings_.leaseMs, screeningNowMs());
       if (!claim) {
         protocol::NextBagReply none;
         none.queues = toMessage(store_->queueCounts());
@@ -186,6 +190,10 @@ protocol::NextBagReply ScreeningService::nextBag(const Identity& caller, const p
         const std::string reason = rejectReason(std::string("the scan no longer loads: ") + e.what());
         store_->rejectBag(claim->bag.id, reason, systemActor(), screeningNowMs());
         spdlog::warn("bag {} rejected at assignment: {}", claim->bag.id, reason);
+        if (request.bagId) {
+          throw ApiError(409, screening::toString(StoreErrorCode::kBagRejected),
+                         "bag " + std::to_string(claim->bag.id) + " was rejected: " + reason);
+        }
         continue;
       }
       // A slow load (a large scan, a busy decoder) used up part of the lease before the screener saw the bag:

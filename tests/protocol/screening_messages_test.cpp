@@ -270,7 +270,27 @@ TEST(ScreeningMessages, DecisionRequestWritesWhatItParses) {
   request.verdict = ScreeningVerdict::kSuspect;
   request.marks = suspectDecision().marks;
   EXPECT_EQ(parseDecisionRequest(toJson(request), true), request);
-  EXPECT_EQ(parseNextBagRequest(toJson(NextBagRequest{2})), NextBagRequest{2});
+  EXPECT_EQ(parseNextBagRequest(toJson(NextBagRequest{2, std::nullopt})), (NextBagRequest{2, std::nullopt}));
+}
+
+TEST(ScreeningMessages, ANamedBagIsALevel2BagIdInRange) {
+  const NextBagRequest named{2, 9'007'199'254'740'991};
+  EXPECT_EQ(parseNextBagRequest(toJson(named)), named);
+  EXPECT_EQ(toJson(named)["bagId"], 9'007'199'254'740'991);
+  EXPECT_FALSE(toJson(NextBagRequest{2, std::nullopt}).contains("bagId"));
+  EXPECT_EQ(parseNextBagRequest({{"level", 2}, {"bagId", nullptr}}), (NextBagRequest{2, std::nullopt}));
+  const BagCommand command{7, named};
+  EXPECT_EQ(std::get<NextBagRequest>(parseBagCommand(toJson(command))->body), named);
+  expectRefused([] { parseNextBagRequest({{"level", 2}, {"bagId", 0}}); }, "bagId", error_code::kOutOfRange);
+  expectRefused([] { parseNextBagRequest({{"level", 2}, {"bagId", -1}}); }, "bagId", error_code::kOutOfRange);
+  expectRefused([] { parseNextBagRequest({{"level", 2}, {"bagId", 9'007'199'254'740'992}}); }, "bagId",
+                error_code::kOutOfRange);
+  expectRefused([] { parseNextBagRequest({{"level", 2}, {"bagId", "3"}}); }, "bagId", error_code::kWrongType);
+  expectRefused([] { parseNextBagRequest({{"level", 2}, {"bagId", 3.5}}); }, "bagId", error_code::kWrongType);
+  expectRefused([] { parseNextBagRequest({{"level", 2}, {"bagId", true}}); }, "bagId", error_code::kWrongType);
+  expectRefused([] { parseNextBagRequest({{"bagId", 3}}); }, "bagId", error_code::kInvalidField);
+  expectRefused([] { parseNextBagRequest({{"level", 1}, {"bagId", 3}}); }, "bagId", error_code::kInvalidField);
+  expectRefused([] { parseNextBagRequest({{"level", 2}, {"bag", 3}}); }, "bag", error_code::kUnknownField);
 }
 
 TEST(ScreeningVocabulary, EverySpellingReadsBackAndOthersDoNot) {

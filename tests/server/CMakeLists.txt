@@ -29,7 +29,7 @@ unveil_add_test(unveil_server_data_tests SOURCES data_dir_test.cpp LIBS unveil_s
 find_package(SQLite3 REQUIRED)
 unveil_add_test(unveil_screening_server_tests
   SOURCES screening_integration_test.cpp screening_audit_test.cpp screening_session_test.cpp operations_test.cpp
-          candidate_tour_server_test.cpp
+          candidate_tour_server_test.cpp screening_named_claim_test.cpp
   LIBS unveil_server_test_support unveil_temp_postgres SQLite::SQLite3)
 target_compile_definitions(unveil_screening_server_tests PRIVATE UNVEIL_EXECUTABLE="$<TARGET_FILE:unveil>")
 add_dependencies(unveil_screening_server_tests unveil)
