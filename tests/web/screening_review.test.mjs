@@ -2,7 +2,7 @@
 // reviewed at level 2 with the screener's marks on the bag and confirmed there; a screener cannot switch away from
 // the bag they hold, nor clear it from a view that never showed it; bags open with the luggage palette of their
 // calibration, framed, with their scan's metadata, a chosen preset is kept for the next bag, and an empty queue
-// leaves an empty view.
+// leaves an empty view; the supervisor page's link opens the suspect bag clicked, or says why it cannot be had.
 import assert from "node:assert/strict";
 import { spawnSync } from "node:child_process";
 import { mkdirSync, rmSync } from "node:fs";
@@ -333,5 +333,69 @@ describe(`a screening team in ${browserName}`, { skip: skipReason ?? false, time
     await screenshot(page, "review-06-empty-queue.png");
     assert.deepEqual(problems, []);
     await page.close();
+  });
+
+  test("the supervisor page's link opens the suspect bag clicked, and says so when a bag cannot be had", async () => {
+    const problems = [];
+    const first = await uploadBag(server, supervisorToken, { scanner: "CT-2", flight: "OS77", scanTime: "2026-12-14T12:00:00Z" });
+    const second = await uploadBag(server, supervisorToken, { scanner: "CT-2", flight: "OS78", scanTime: "2026-12-14T12:01:00Z" });
+    // The screener sends both to level 2, the first with a knife, the second with a liquid.
+    const screener = await signedInPage(screenerBrowser, server, "/?mode=screener", problems);
+    assert.equal((await waitForBag(screener)).id, first.id);
+    await markCentre(screener, "knife");
+    await press(screener, "s");
+    await screener.waitForFunction(() => window.unveil.screener.decisions === 1, null, { timeout: 15000 });
+    assert.equal((await waitForBag(screener)).id, second.id);
+    await markCentre(screener, "liquid");
+    await press(screener, "s");
+    await screener.waitForFunction(() => window.unveil.screener.decisions === 2, null, { timeout: 15000 });
+    await screener.close();
+
+    // Both are linked; the supervisor clicks the second, and the view opens exactly that one, though the first has
+    // waited longer.
+    const supervisor = await signedInPage(supervisorBrowser, server, "/supervisor.html", problems);
+    const firstLink = supervisor.locator(`#decisions-table a[data-review-bag='${first.id}']`);
+    const secondLink = supervisor.locator(`#decisions-table a[data-review-bag='${second.id}']`);
+    await firstLink.waitFor({ timeout: 15000 });
+    await secondLink.waitFor({ timeout: 15000 });
+    assert.match(await secondLink.getAttribute("href"), new RegExp(`[?&]bag=${second.id}$`));
+    await secondLink.click();
+    await supervisor.waitForURL(/mode=screener&level=2/, { timeout: 15000 });
+    const review = await waitForBag(supervisor, { level: 2 });
+    assert.equal(review.id, second.id);
+    await supervisor.waitForFunction(() => window.unveil.screener.review?.marks.length === 1, null, { timeout: 15000 });
+    assert.equal((await supervisor.evaluate(() => window.unveil.screener.review.marks))[0].label, "liquid");
+    const held = await api(server, supervisorToken, "/bags?status=assigned");
+    assert.deepEqual(held.bags.map((b) => [b.id, b.holder.user]), [[second.id, "pat"]]);
+    // The link is followed once: the address forgets the bag, so that a reload goes on with the queue.
+    assert.equal(await supervisor.evaluate(() => new URL(location.href).searchParams.get("bag")), null);
+    const assigned = (await api(server, supervisorToken, `/bags/${second.id}`)).audit.filter((r) => r.action === "bag.assigned");
+    assert.equal(assigned.at(-1).payload.byId, true);
+    await screenshot(supervisor, "review-07-linked-bag.png");
+
+    // Confirmed; the queue's next (the first) comes by itself.
+    await markCentre(supervisor, "liquid");
+    await press(supervisor, "s");
+    await supervisor.waitForFunction(() => window.unveil.screener.decisions === 1, null, { timeout: 15000 });
+    assert.equal((await waitForBag(supervisor, { level: 2 })).id, first.id);
+    await supervisor.close();
+
+    // A link to a bag decided meanwhile: said on screen, and the next bag offered, not taken unasked.
+    const stale = await signedInPage(supervisorBrowser, server, `/?mode=screener&level=2&bag=${second.id}`, problems);
+    await stale.waitForFunction(() => window.unveil?.screener?.offersNext, null, { timeout: 30000 });
+    assert.match(await stale.locator("#screening-status").textContent(),
+                 new RegExp(`Bag #${second.id} cannot be reviewed: it is decided already`));
+    assert.equal(await stale.evaluate(() => window.unveil.screener.bag), null);
+    assert.equal(await stale.evaluate(() => window.unveil.screener.wantedBag), null);
+    await screenshot(stale, "review-08-linked-bag-decided.png");
+    await stale.click("#bag-take-next");
+    assert.equal((await waitForBag(stale, { level: 2 })).id, first.id);
+    assert.equal(await stale.locator("#bag-take-next").isHidden(), true);
+    assert.equal(await stale.locator("#screening-status").isHidden(), true);
+    await press(stale, "c");
+    await stale.waitForFunction(() => window.unveil.screener.decisions === 1, null, { timeout: 15000 });
+    assert.equal((await api(server, supervisorToken, `/bags/${first.id}`)).bag.finalVerdict, "clear");
+    assert.deepEqual(problems, []);
+    await stale.close();
   });
 });

@@ -1,6 +1,7 @@
 // Screener mode (?mode=screener): the queue, the current bag and its timer, marks placed with shift + double-click
 // and drawn at their projected position, C to clear, S to mark suspect; the next bag opens by itself.
-// ?mode=screener&level=2 reviews level-2 bags, with the earlier decisions' marks (level2_review.js).
+// ?mode=screener&level=2 reviews level-2 bags, with the earlier decisions' marks (level2_review.js); &bag=ID (the
+// supervisor page's link to one suspect bag) asks for that bag first, and says so when it cannot be had.
 import { AlarmPanel } from "./alarms.js";
 import { Level2Review } from "./level2_review.js";
 import { bagMetadataText, PresetMemory } from "./luggage_defaults.js";
@@ -14,6 +15,27 @@ const SVG_NS = "http://www.w3.org/2000/svg";
 function byId(id) {
   return document.getElementById(id);
 }
+
+// The bag a level-2 link names (&bag=ID): a positive integer a JavaScript number holds exactly, else null.
+function linkedBag(search) {
+  const text = new URLSearchParams(search).get("bag");
+  if (!text || !/^[1-9][0-9]{0,15}$/.test(text)) return null;
+  const id = Number(text);
+  return Number.isSafeInteger(id) ? id : null;
+}
+
+// Why a named bag cannot be had, in the supervisor's words (the store's codes, PROTOCOL.md 6.8).
+const UNAVAILABLE_REASONS = {
+  bag_unavailable: "someone else holds it, or it no longer waits at level 2",
+  already_decided: "it is decided already",
+  bag_rejected: "its scan was rejected",
+  unknown_bag: "there is no such bag",
+  already_holding: "you hold another bag; decide it first",
+  not_permitted: "you may not review it",
+};
+
+// Refusals that pass: the same request is sent again later.
+const TRANSIENT_CODES = new Set(["busy", "store_unavailable", "rate_limited"]);
 
 function formatDuration(ms) {
   const seconds = Math.max(0, Math.floor(ms / 1000));
@@ -35,6 +57,14 @@ export class ScreenerMode {
     this.level = new URLSearchParams(location.search).get("level") === "2" ? 2 : 1;
     this.presets = new PresetMemory();
     this.review = this.level === 2 ? new Level2Review(client, { onMarks: () => this.drawMarks() }) : null;
+    this.wantedBag = this.level === 2 ? linkedBag(location.search) : null; // asked for before the queue's next
+    this.wantedId = 0; // the id of the bag.next that names it
+    this.takeNext = byId("bag-take-next");
+    this.takeNext.addEventListener("click", () => {
+      this.takeNext.hidden = true;
+      this.say(null);
+      this.requestNext();
+    });
     this.status = byId("screening-status");
     this.panel = byId("screening-panel");
     this.panel.hidden = false;
@@ -84,6 +114,11 @@ export class ScreenerMode {
     if (message.type === "error" && message.id === this.pendingId && this.pendingId !== 0) {
       this.pendingId = 0;
       const code = message.error?.code;
+      // A refusal of the linked bag itself; a passing one (busy, the store unreachable) is retried as any other.
+      if (message.id === this.wantedId && !TRANSIENT_CODES.has(code)) {
+        this.refusedWanted(code, message.error?.message);
+        return true;
+      }
       if (code === "not_seen") {
         this.say(`Not decided: bag #${this.bag?.id} has not been shown in this view yet. Look at it, then decide.`);
       } else {
@@ -98,7 +133,32 @@ export class ScreenerMode {
   requestNext() {
     clearTimeout(this.retryTimer);
     if (!this.client.connection.isOpen) return;
-    this.pendingId = this.client.connection.send("bag.next", this.level === 2 ? { level: 2 } : {}) ?? 0;
+    const fields = this.level === 2 ? { level: 2 } : {};
+    if (this.wantedBag) fields.bagId = this.wantedBag;
+    this.pendingId = this.client.connection.send("bag.next", fields) ?? 0;
+    this.wantedId = this.wantedBag ? this.pendingId : 0;
+  }
+
+  // The linked bag cannot be had: said on screen, and the next bag of the queue offered instead (not taken by
+  // itself, so that the supervisor reads why first).
+  refusedWanted(code, serverMessage) {
+    const wanted = this.wantedBag;
+    this.forgetWanted();
+    const reason = UNAVAILABLE_REASONS[code] ?? "the server refused it";
+    this.say(`Bag #${wanted} cannot be reviewed: ${reason} (${serverMessage ?? code}).`);
+    this.takeNext.hidden = false;
+    this.show();
+  }
+
+  // The link's bag is asked for once: taken or refused, a reload or reconnection goes on with the queue.
+  forgetWanted() {
+    this.wantedBag = null;
+    this.wantedId = 0;
+    const url = new URL(location.href);
+    if (url.searchParams.has("bag")) {
+      url.searchParams.delete("bag");
+      history.replaceState(history.state, "", url);
+    }
   }
 
   retryLater() {
@@ -108,6 +168,8 @@ export class ScreenerMode {
 
   onBag(message) {
     this.pendingId = 0;
+    if (this.wantedId !== 0 && message.id === this.wantedId) this.forgetWanted();
+    this.takeNext.hidden = true;
     this.queues = message.queues;
     this.alarms.setBag(message);
     this.review?.load(message.bag);
@@ -327,6 +389,8 @@ export class ScreenerMode {
       get level() { return mode.level; },
       get review() { return mode.review?.inspection() ?? null; },
       get status() { return mode.status.hidden ? null : mode.status.textContent; },
+      get wantedBag() { return mode.wantedBag; },
+      get offersNext() { return !mode.takeNext.hidden; },
     };
   }
 }

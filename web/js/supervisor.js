@@ -270,7 +270,7 @@ class SupervisorPage {
       const cell = document.createElement("td");
       cell.append(replay);
       if (d.level === 1 && d.verdict === "suspect" && !reviewed.has(d.bag)) {
-        // The level-2 view of the screener page, which takes the level-2 queue's oldest bag.
+        // The level-2 view of the screener page on this bag (&bag=ID: it asks for the bag by its id, PROTOCOL.md 6.4).
         const review = document.createElement("a");
         review.href = `./?mode=screener&level=2&bag=${encodeURIComponent(d.bag)}`;
         review.textContent = "Review at level 2";
