@@ -80,6 +80,8 @@ export class CandidateTour {
     this.retryTimer = 0;
     this.outcomeCommands = new Map(); // bag.candidate id -> { index, outcome }
     this.panel = byId("candidate-panel");
+    // Beside the lens's own panel; a screener finds it under the bag's.
+    if (client.screener) byId("screening-panel").after(this.panel);
     this.summary = byId("candidate-summary");
     this.list = byId("candidate-list");
     this.svg = byId("candidate-overlay");
