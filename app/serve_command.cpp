@@ -126,6 +126,9 @@ Assisted screening (docs/assist.md, PROTOCOL.md 5.2): every volume with a materi
   --candidate-weights FILE the score's weights, JSON as `unveil assist fit` writes them (default: the built-in
                        ones)
   --candidate-alarm-score S candidates scoring at least S (0 to 1) are offered as machine alarms (default 0.5)
+  --machine-alarms     in screening, a bag's candidates at or above the alarm score are alarms of the bag, answered
+                       like a scanner's before it is decided, and GET /api/v1/bags/{id}/tdr?type=machine exports
+                       them (PROTOCOL.md 6.10; default off: the candidates are the tour's only)
 
 Access (docs in the README's deployment section):
   --auth MODE          none | tokens | proxy. Bound to anything but loopback the server refuses to start
@@ -310,6 +313,7 @@ void readScreeningOptions(const CliArgs& args, server::ServerConfig& config) {
 
 void readCandidateOptions(const CliArgs& args, server::ServerConfig& config) {
   session::CandidateCacheSettings& candidates = config.candidates;
+  candidates.machineAlarms = args.has("--machine-alarms");
   candidates.search.budgetMs =
       args.getInt("--candidate-budget-ms", static_cast<int>(CandidateSettings::kDefaultBudgetMs),
                   static_cast<int>(session::CandidateCacheSettings::kMinBudgetMs),
@@ -410,7 +414,7 @@ int runServeCommand(int argc, char** argv) {
                         {"--report-wait-s", 1}, {"--upload-max-files", 1}, {"--upload-max-expanded-mb", 1},
                         {"--shutdown-grace-s", 1}, {"--candidate-budget-ms", 1}, {"--candidate-weights", 1},
                         {"--candidate-alarm-score", 1}},
-                       {"--decode-in-process", "--allow-broken-audit", "--allow-copies"});
+                       {"--decode-in-process", "--allow-broken-audit", "--allow-copies", "--machine-alarms"});
     config.bindAddress = args.get("--bind").value_or(config.bindAddress);
     config.port = static_cast<std::uint16_t>(args.getInt("--port", server::ServerConfig::kDefaultPort, 0, 65535));
     config.ioThreads = args.getInt("--io-threads", config.ioThreads, 1, 256);

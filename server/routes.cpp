@@ -392,10 +392,17 @@ HttpResponse postBagAlarm(const RouteCall& call) {
 
 HttpResponse getBagTdr(const RouteCall& call) {
   const screening::BagId id = readId(call.param, "id", INT64_MAX);
-  const std::string report = screening(call).operatorReport(id);
+  // type=operator (the default): the final decision; type=machine: the server's own alarms.
+  const std::string type = queryParameter(call.query, "type").value_or("operator");
+  if (type != "operator" && type != "machine") {
+    throw ApiError(400, ec::kInvalidField, "type must be operator or machine", "type");
+  }
+  const bool machine = type == "machine";
+  const std::string report = machine ? screening(call).machineReport(id) : screening(call).operatorReport(id);
   HttpResponse res{http::status::ok, call.request.version()};
   res.set(http::field::content_type, "application/dicom");
-  res.set(http::field::content_disposition, "attachment; filename=\"bag-" + std::to_string(id) + "-tdr.dcs\"");
+  res.set(http::field::content_disposition, "attachment; filename=\"bag-" + std::to_string(id) +
+                                                (machine ? "-machine-tdr.dcs\"" : "-tdr.dcs\""));
   res.set(http::field::cache_control, "no-store");
   res.keep_alive(call.request.keep_alive());
   res.body() = report;
@@ -737,14 +744,21 @@ json describePostBagAlarm() {
 }
 
 json describeGetBagTdr() {
-  return {{"summary", "The final decision on a DICOS bag as an operator Threat Detection Report (DICOS TDR; "
-                      "docs/tip.md lists every attribute written)"},
-          {"parameters", bagIdParameter()},
+  json parameters = bagIdParameter();
+  parameters.push_back(queryDescription("type", {{"type", "string"}, {"enum", json::array({"operator", "machine"})}},
+                                        "operator (default): the final decision; machine: the server's own alarms "
+                                        "(TDR Type MACHINE)"));
+  return {{"summary", "The final decision on a DICOS bag as an operator Threat Detection Report, or (type=machine) "
+                      "the server's machine alarms on a bag as a MACHINE one (DICOS TDR; docs/tip.md lists every "
+                      "attribute written)"},
+          {"parameters", parameters},
           {"responses",
            {{"200", {{"description", "The report"},
                      {"content", {{"application/dicom", {{"schema", {{"type", "string"}, {"format", "binary"}}}}}}}}},
             {"404", errorResponse("Unknown bag")},
-            {"409", errorResponse("The bag has no final verdict yet (not_decided), or its scan is not DICOS (not_dicos)")}}}};
+            {"400", errorResponse("type is neither operator nor machine")},
+            {"409", errorResponse("The bag has no final verdict yet (not_decided), or its scan is not DICOS (not_dicos); "
+                                  "type=machine: no machine report was recorded (no_machine_report)")}}}};
 }
 
 json describeGetBags() {

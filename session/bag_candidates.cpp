@@ -103,6 +103,10 @@ CandidateAnswer CandidateCache::answerLocked(const std::string& id) const {
   const auto it = entries_.find(id);
   if (it == entries_.end()) return answer;
   const Entry& entry = it->second;
+  if (entry.volume) {
+    answer.dims = entry.volume->loaded.volume.dims();
+    answer.spacingMm = entry.volume->loaded.volume.spacingMm();
+  }
   if (entry.calibration) answer.calibrationSource = entry.calibration->source();
   if (!entry.calibration) {
     answer.status = CandidateAnswer::Status::kNoCalibration;

@@ -38,6 +38,9 @@ struct CandidateCacheSettings {
 
   CandidateSettings search;
   std::string weightsSource = "built-in";  // the weights file, as the log names it
+  // --machine-alarms: a screening bag's candidates at or above search.alarmScore are alarms of the bag (PROTOCOL.md
+  // 6.10). Off, the candidates serve the tour only and no decision waits for them.
+  bool machineAlarms = false;
 
   // How long lens.candidates, lens.candidate and bag.candidate wait for a volume's search: twice the budget plus
   // kWaitSlackMs. Past it they answer candidates_pending.
@@ -61,6 +64,9 @@ struct CandidateAnswer {
   std::shared_ptr<const CandidateSearch> search;
   std::string calibrationSource;  // MaterialCalibration::source() of a calibrated volume
   std::string whyNot;
+  // The searched volume's grid (a known volume): what a machine report's regions count in.
+  Vec3i dims{0, 0, 0};
+  Vec3f spacingMm{0.f, 0.f, 0.f};
 };
 
 class CandidateCache {

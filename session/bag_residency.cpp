@@ -217,6 +217,12 @@ std::size_t BagResidency::activeTips() const {
   return tips_.size();
 }
 
+std::shared_ptr<const Projection> BagResidency::projectedInto(screening::BagId id) const {
+  std::lock_guard lock(tipMutex_);
+  const auto it = tips_.find(id);
+  return it == tips_.end() ? nullptr : it->second.projection;
+}
+
 void BagResidency::makeResident(const screening::Bag& bag, const screening::Actor* projectFor, bool replace) {
   const std::string volumeId = volumeIdOfBag(bag.id);
   {

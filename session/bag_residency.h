@@ -66,6 +66,8 @@ class BagResidency {
   void decided(screening::BagId id);
   // The threats projected into volumes now resident.
   std::size_t activeTips() const;
+  // The threat projected into the bag's resident volume, revealed or not; null when there is none.
+  std::shared_ptr<const Projection> projectedInto(screening::BagId id) const;
 
  private:
   void projectInto(const screening::Bag& bag, Volume& volume, const screening::Actor* projectFor);

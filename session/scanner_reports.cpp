@@ -11,6 +11,7 @@
 #include <ctime>
 #include <fstream>
 #include <sstream>
+#include <set>
 #include <tuple>
 
 #include <spdlog/spdlog.h>
@@ -43,6 +44,13 @@ constexpr std::size_t kMaxAlgorithmBytes = 128;
 constexpr std::size_t kMaxReasonBytes = 400;
 // A decision's own marks are written as cubes of this half size (a mark is a point).
 constexpr float kMarkHalfSizeMm = 10.f;
+constexpr std::string_view kSourceScanner = "scanner";
+constexpr std::string_view kSourceMachine = "machine";
+// A machine alarm is the same as an earlier one when its class and box agree to this step (a search of the same
+// scan finds the same boxes; a neighbour of a projected threat may move by a voxel's rounding).
+constexpr float kMachineKeyStepMm = 0.5f;
+// Threat Detection Algorithm and Version is a DICOM LO: 64 characters.
+constexpr std::size_t kMaxDicomLoBytes = 64;
 
 // A DICOM UID: digits and dots, at most 64 characters; anything else is no UID and is not kept.
 std::string uidOrEmpty(const std::string& text) {
@@ -131,6 +139,43 @@ std::string seconds(std::int64_t ms) {
   char text[32];
   std::snprintf(text, sizeof text, "%g", static_cast<double>(ms) / 1000.0);
   return text;
+}
+
+// A machine alarm's identity: its class and its box, rounded.
+std::string machineKey(CandidateClass materialClass, Vec3f lo, Vec3f hi) {
+  std::string key = candidateClassName(materialClass);
+  for (const float v : {lo.x, lo.y, lo.z, hi.x, hi.y, hi.z}) {
+    key += ':' + std::to_string(static_cast<long long>(std::lround(std::isfinite(v) ? v / kMachineKeyStepMm : 0.f)));
+  }
+  return key;
+}
+
+bool meetsSphere(Vec3f lo, Vec3f hi, Vec3f center, float radiusMm) {
+  const Vec3f nearest = minVec(maxVec(center, lo), hi);
+  return length(nearest - center) <= radiusMm;
+}
+
+// The TDR's bytes, written through a file of the temporary folder (GDCM writes files).
+std::string reportBytes(BagId bag, const ScreenerDecision& decision, const DicosScanGeometry& scan) {
+  static std::atomic<unsigned> counter{0};
+  const fs::path file = fs::temp_directory_path() /
+                        ("unveil-tdr-" + std::to_string(::getpid()) + "-" + std::to_string(counter++) + "-" +
+                         std::to_string(bag) + ".dcs");
+  try {
+    writeThreatDetectionReport(file, decision, scan);
+  } catch (const VolumeError& e) {
+    std::error_code error;
+    fs::remove(file, error);
+    throw ApiError(500, protocol::error_code::kInternal,
+                   "cannot write the " + std::string(decision.tdrType == "MACHINE" ? "machine" : "operator") +
+                       " report: " + e.what());
+  }
+  std::ifstream in(file, std::ios::binary);
+  std::ostringstream bytes;
+  bytes << in.rdbuf();
+  std::error_code error;
+  fs::remove(file, error);
+  return bytes.str();
 }
 
 json viewingJson(const std::optional<screening::Viewing>& viewing) {
@@ -305,6 +350,8 @@ protocol::BagAlarmsReply ScannerReports::alarms(BagId bag) {
       m.threats = intOf(report, "threats");
       m.alarms = intOf(report, "alarms");
       if (const std::string error = textOf(report, "error"); !error.empty()) m.error = error;
+      const bool machine = textOf(report, "source") == kSourceMachine;
+      m.source = std::string(machine ? kSourceMachine : kSourceScanner);
       reply.reports.push_back(m);
       for (const json& a : payload.value("alarms", json::array())) {
         protocol::AlarmMessage alarm;
@@ -318,6 +365,7 @@ protocol::BagAlarmsReply ScannerReports::alarms(BagId bag) {
         if (alarm.id < 1 || !lo || !hi) continue;
         alarm.boxMinMm = *lo;
         alarm.boxMaxMm = *hi;
+        alarm.source = m.source;
         reply.alarms.push_back(alarm);
       }
     } else if (r.action == kActionConfirmed || r.action == kActionRejected) {
@@ -358,6 +406,7 @@ bool ScannerReports::attach(BagId bag, const DicosScanGeometry& scan, const fs::
   // A report comes once: the same SOP instance (or, without one, the same file) again is not attached again.
   const protocol::BagAlarmsReply before = alarms(bag);
   for (const auto& earlier : before.reports) {
+    if (earlier.source != kSourceScanner) continue;
     if (sop.empty() ? earlier.sopInstanceUid.empty() && earlier.fileName == file : earlier.sopInstanceUid == sop) return false;
   }
   reportJson["sopInstanceUid"] = sop;
@@ -536,13 +585,16 @@ void ScannerReports::checkDecision(BagId bag, screening::Verdict verdict) {
   const protocol::BagAlarmsReply now = alarms(bag);
   std::string open, confirmed;
   for (const auto& a : now.alarms) {
-    const std::string name = "alarm " + std::to_string(a.id) + (a.category.empty() ? "" : " (" + a.category + ")");
+    // The server's own alarms say so; a scanner's name its category alone.
+    const std::string what = (a.source == kSourceMachine ? std::string("machine") : std::string()) +
+                             (a.source == kSourceMachine && !a.category.empty() ? ", " : "") + a.category;
+    const std::string name = "alarm " + std::to_string(a.id) + (what.empty() ? "" : " (" + what + ")");
     if (!a.answer) open += (open.empty() ? "" : ", ") + name;
     if (a.answer && a.answer->answer == protocol::AlarmAnswer::kConfirmed) confirmed += (confirmed.empty() ? "" : ", ") + name;
   }
   if (!open.empty()) {
     throw ApiError(409, "alarms_open",
-                   "bag " + std::to_string(bag) + " has " + std::to_string(now.open) + " scanner alarm(s) without an answer (" +
+                   "bag " + std::to_string(bag) + " has " + std::to_string(now.open) + " alarm(s) without an answer (" +
                        open + "); confirm or reject each before deciding");
   }
   if (verdict == screening::Verdict::kClear && !confirmed.empty()) {
@@ -568,10 +620,18 @@ std::string ScannerReports::operatorReport(const screening::Bag& bag, const std:
   decision.screener = final.user;
   decision.decisionDateTime = dicomDateTime(final.decidedMs);
   const protocol::BagAlarmsReply answered = alarms(bag.id);
-  if (!answered.reports.empty()) decision.machineReportUid = answered.reports.front().sopInstanceUid;
+  for (const auto& r : answered.reports) {
+    if (r.source == kSourceScanner && !r.sopInstanceUid.empty()) {
+      decision.machineReportUid = r.sopInstanceUid;
+      break;
+    }
+  }
+  // Scanner alarms keep their report's PTO ids; the server's own alarms and the marks are numbered after them.
   std::int64_t nextPto = 0;
   for (const auto& a : answered.alarms) {
-    nextPto = std::max(nextPto, a.pto + 1);
+    if (a.source == kSourceScanner) nextPto = std::max(nextPto, a.pto + 1);
+  }
+  for (const auto& a : answered.alarms) {
     if (!a.answer) continue;
     ScreenerMark m;
     const Vec3f lo{static_cast<float>(a.boxMinMm[0]), static_cast<float>(a.boxMinMm[1]), static_cast<float>(a.boxMinMm[2])};
@@ -582,7 +642,8 @@ std::string ScannerReports::operatorReport(const screening::Bag& bag, const std:
     m.threat = a.answer->answer == protocol::AlarmAnswer::kConfirmed;
     m.category = a.category.empty() ? "ANOMALY" : a.category;
     m.description = a.description;
-    m.scannerThreatId = static_cast<int>(a.pto);
+    m.scannerThreatId = static_cast<int>(
+        a.source == kSourceScanner ? a.pto : std::min<std::int64_t>(nextPto++, 0xffff));
     decision.marks.push_back(m);
   }
   for (const screening::Mark& mark : final.marks) {
@@ -600,23 +661,137 @@ std::string ScannerReports::operatorReport(const screening::Bag& bag, const std:
     m.scannerThreatId = static_cast<int>(std::min<std::int64_t>(nextPto++, 0xffff));
     decision.marks.push_back(m);
   }
-  static std::atomic<unsigned> counter{0};
-  const fs::path file = fs::temp_directory_path() /
-                        ("unveil-tdr-" + std::to_string(::getpid()) + "-" + std::to_string(counter++) + "-" +
-                         std::to_string(bag.id) + ".dcs");
-  try {
-    writeThreatDetectionReport(file, decision, *scan);
-  } catch (const VolumeError& e) {
-    std::error_code error;
-    fs::remove(file, error);
-    throw ApiError(500, protocol::error_code::kInternal, std::string("cannot write the operator report: ") + e.what());
+  return reportBytes(bag.id, decision, *scan);
+}
+
+bool ScannerReports::machineReported(BagId bag) {
+  const protocol::BagAlarmsReply now = alarms(bag);
+  return std::any_of(now.reports.begin(), now.reports.end(), [](const auto& r) { return r.source == kSourceMachine; });
+}
+
+bool ScannerReports::attachMachine(BagId bag, const MachineFindings& findings, const screening::Actor& actor) {
+  if (!findings.search) return false;
+  std::lock_guard lock(recordMutex_);
+  const std::vector<screening::AuditRecord> records = alarmRecords(bag);
+  if (records.size() >= ScreeningSettings::kMaxAlarmRecords) return false;
+  // The machine's alarms the bag has had, by key, and the ids taken.
+  std::set<std::string> had;
+  bool reported = false;
+  std::int64_t next = 1;
+  std::size_t alarmCount = 0;
+  for (const screening::AuditRecord& r : records) {
+    if (r.action != kActionReported) continue;
+    const json payload = json::parse(r.payload, nullptr, false);
+    if (!payload.is_object()) continue;
+    const bool machine = textOf(payload.value("report", json::object()), "source") == kSourceMachine;
+    reported = reported || machine;
+    for (const json& a : payload.value("alarms", json::array())) {
+      next = std::max(next, intOf(a, "id") + 1);
+      ++alarmCount;
+      if (machine) had.insert(textOf(a, "key"));
+    }
   }
-  std::ifstream in(file, std::ios::binary);
-  std::ostringstream bytes;
-  bytes << in.rdbuf();
-  std::error_code error;
-  fs::remove(file, error);
-  return bytes.str();
+  json alarmList = json::array();
+  std::int64_t above = 0;
+  for (const Candidate& c : findings.search->candidates) {
+    if (!(c.score >= findings.alarmScore)) continue;
+    if (findings.projectedSphereMm &&
+        meetsSphere(c.boundsMinMm, c.boundsMaxMm, findings.projectedSphereMm->first, findings.projectedSphereMm->second)) {
+      continue;
+    }
+    ++above;
+    const std::string key = machineKey(c.materialClass, c.boundsMinMm, c.boundsMaxMm);
+    if (!had.insert(key).second) continue;
+    if (alarmCount >= protocol::kMaxAlarmsPerBag) break;
+    ++alarmCount;
+    const std::string name = candidateClassName(c.materialClass);
+    alarmList.push_back(json{{"id", next},
+                             {"pto", next},
+                             {"candidate", c.id},
+                             {"key", key},
+                             {"category", "ANOMALY"},
+                             {"description", cut(name + ": " + c.why, kMaxDescriptionBytes)},
+                             {"probability", std::clamp(static_cast<double>(c.score), 0.0, 1.0)},
+                             {"boxMinMm", vec(c.boundsMinMm)},
+                             {"boxMaxMm", vec(c.boundsMaxMm)}});
+    ++next;
+  }
+  if (reported && alarmList.empty()) return false;
+  json report{{"source", kSourceMachine},
+              {"file", ""},
+              {"sopInstanceUid", ""},
+              {"tdrType", "MACHINE"},
+              {"algorithm", cut(findings.algorithm, kMaxDicomLoBytes)},
+              {"alarmDecision", above > 0 ? "ALARM" : "CLEAR"},
+              {"calibration", cut(findings.calibration, kMaxAlgorithmBytes)},
+              {"alarmScore", findings.alarmScore},
+              {"budgetExceeded", findings.search->budgetExceeded || findings.search->runsLimited},
+              {"grid", json{{"dims", json::array({findings.dims.x, findings.dims.y, findings.dims.z})},
+                            {"spacingMm", vec(findings.spacingMm)}}},
+              {"threats", findings.search->candidates.size()},
+              {"alarms", alarmList.size()}};
+  store_.appendAudit(screening::AuditEntry{actor, bag, std::string(kActionReported),
+                                           json{{"report", report}, {"alarms", alarmList}}},
+                     screeningNowMs());
+  spdlog::info("bag {}: {} machine alarm(s) from its candidates ({} at or above {})", bag, alarmList.size(), above,
+               findings.alarmScore);
+  return true;
+}
+
+std::string ScannerReports::machineReport(const screening::Bag& bag) {
+  json last;
+  TimeMs lastMs = 0;
+  for (const screening::AuditRecord& r : alarmRecords(bag.id)) {
+    if (r.action != kActionReported) continue;
+    const json payload = json::parse(r.payload, nullptr, false);
+    if (!payload.is_object()) continue;
+    const json report = payload.value("report", json::object());
+    if (textOf(report, "source") != kSourceMachine) continue;
+    last = report;
+    lastMs = r.timeMs;
+  }
+  if (last.is_null()) {
+    throw ApiError(409, "no_machine_report",
+                   "bag " + std::to_string(bag.id) +
+                       " has no machine report: its candidate search has not finished while the bag was resident, or "
+                       "its scan has no material calibration (serve --material-scale)");
+  }
+  // A DICOS scan's own grid and UIDs; any other scan's grid as the search saw it.
+  std::optional<DicosScanGeometry> scan = dicosScanOf(bag);
+  if (!scan) {
+    const json grid = last.value("grid", json::object());
+    const auto dims = readVec(grid, "dims");
+    const auto spacing = readVec(grid, "spacingMm");
+    if (!dims || !spacing || !((*dims)[0] >= 1 && (*dims)[1] >= 1 && (*dims)[2] >= 1) ||
+        !((*spacing)[0] > 0 && (*spacing)[1] > 0 && (*spacing)[2] > 0)) {
+      throw ApiError(409, "no_machine_report", "bag " + std::to_string(bag.id) + "'s machine report has no grid");
+    }
+    scan.emplace();
+    scan->dims = {static_cast<int>((*dims)[0]), static_cast<int>((*dims)[1]), static_cast<int>((*dims)[2])};
+    scan->spacingMm = {static_cast<float>((*spacing)[0]), static_cast<float>((*spacing)[1]),
+                       static_cast<float>((*spacing)[2])};
+  }
+  ScreenerDecision report;
+  report.tdrType = "MACHINE";
+  report.algorithm = textOf(last, "algorithm");
+  report.decisionDateTime = dicomDateTime(lastMs);
+  for (const auto& a : alarms(bag.id).alarms) {
+    if (a.source != kSourceMachine) continue;
+    ScreenerMark m;
+    const Vec3f lo{static_cast<float>(a.boxMinMm[0]), static_cast<float>(a.boxMinMm[1]), static_cast<float>(a.boxMinMm[2])};
+    const Vec3f hi{static_cast<float>(a.boxMaxMm[0]), static_cast<float>(a.boxMaxMm[1]), static_cast<float>(a.boxMaxMm[2])};
+    m.centerMm = (lo + hi) * 0.5f;
+    m.radiusMm = 0.5f * length(hi - lo);
+    m.boxMm = std::pair{lo, hi};
+    m.threat = true;
+    m.category = a.category.empty() ? "ANOMALY" : a.category;
+    m.description = a.description;
+    m.probability = static_cast<float>(a.probability.value_or(1.0));
+    m.scannerThreatId = static_cast<int>(std::min<std::int64_t>(a.pto, 0xffff));
+    report.marks.push_back(m);
+  }
+  report.alarm = !report.marks.empty();
+  return reportBytes(bag.id, report, *scan);
 }
 
 }  // namespace unveil::session

@@ -9,6 +9,7 @@
 #include <deque>
 #include <filesystem>
 #include <map>
+#include <memory>
 #include <mutex>
 #include <optional>
 #include <string>
@@ -17,6 +18,7 @@
 #include <nlohmann/json.hpp>
 
 #include "protocol/screening_messages.h"
+#include "render/assist/candidates.h"
 #include "render/io/dicos.h"
 #include "screening/screening_store.h"
 #include "session/screening_settings.h"
@@ -83,6 +85,30 @@ class ScannerReports {
   // The operator report of a decided DICOS bag (the bytes of a DICOS TDR file): its final verdict, each answered
   // alarm as its PTO with the machine's box, and the final decision's marks. ApiError 409 not_decided, not_dicos.
   std::string operatorReport(const screening::Bag& bag, const std::vector<screening::Decision>& decisions);
+
+  // The server's own search of a bag (render/assist/candidates.h) as a machine report: the candidates scoring at
+  // least alarmScore are alarms of the bag with source "machine", answered like a scanner's.
+  struct MachineFindings {
+    std::string algorithm;  // "unveil candidates <weights source>"
+    std::string calibration;
+    std::shared_ptr<const CandidateSearch> search;
+    float alarmScore = 0.5f;
+    Vec3i dims{0, 0, 0};  // the searched volume's grid: what the report's regions count in
+    Vec3f spacingMm{0.f, 0.f, 0.f};
+    // A threat projected into the searched volume (threat image projection, its sphere): the machine screens the
+    // scan as it was scanned, so a candidate whose box meets the sphere is left out.
+    std::optional<std::pair<Vec3f, float>> projectedSphereMm;
+  };
+  // Records the findings as an alarm.reported record (report source "machine") when they bring an alarm the bag has
+  // not had from the machine (one keyed by the candidate's class and box: a volume searched again, made resident
+  // again or at level 2, adds nothing), or when the machine never reported on the bag (a first search that found
+  // nothing above the score is recorded too, with no alarm). Returns whether it appended a record.
+  bool attachMachine(screening::BagId bag, const MachineFindings& findings, const screening::Actor& actor);
+  // Whether the machine reported on the bag already.
+  bool machineReported(screening::BagId bag);
+  // The bag's machine alarms as a DICOS TDR of type MACHINE (PROTOCOL.md 6.10): each alarm a threat object with
+  // its box and score, ALARM when there is one, else CLEAR. ApiError 409 no_machine_report.
+  std::string machineReport(const screening::Bag& bag);
 
  private:
   struct Waiting {

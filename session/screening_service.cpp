@@ -17,6 +17,7 @@
 #include "render/tip/threat_model.h"
 #include "screening/store_factory.h"
 #include "session/api_services.h"
+#include "session/bag_candidates.h"
 #include "session/screening_conversion.h"
 #include "session/services.h"
 #include "session/tip_score.h"
@@ -215,7 +216,11 @@ protocol::NextBagReply ScreeningService::nextBag(const Identity& caller, const p
       reply.lease = protocol::LeaseMessage{claim->lease.token, expiresMs};
       reply.resumed = claim->resumed;
       reply.queues = toMessage(store_->queueCounts());
-      if (dicosScanOf(claim->bag)) reply.alarms = scannerReports_.alarms(claim->bag.id).alarms;
+      // The machine's alarms come with the bag: its search is waited for within its bound (a bag handed out before
+      // it ends cannot be decided until it has: decide's alarms_pending).
+      const CandidateCache* cache = services_.candidates();
+      settleMachineAlarms(claim->bag.id, cache ? cache->settings().waitBound() : std::chrono::milliseconds(0));
+      reply.alarms = scannerReports_.alarms(claim->bag.id).alarms;
       return reply;
     }
     throw ApiError(503, ec::kBusy, "the next bags in the queue do not load; they were rejected, retry");
@@ -232,7 +237,14 @@ protocol::DecisionReply ScreeningService::decide(BagId id, const Identity& calle
   // A scanner's alarms are answered before any verdict (a projected threat's scoring included: the screener is not
   // told which bags carry one). Only the holder learns of them; anyone else gets the store's own refusal.
   try {
-    if (const auto bag = store_->getBag(id); bag && dicosScanOf(*bag) && bag->holder && bag->holder->user == actor.user) {
+    if (const auto bag = store_->getBag(id); bag && bag->holder && bag->holder->user == actor.user) {
+      // The machine's alarms are answered like a scanner's: none may still be on its way.
+      if (settleMachineAlarms(id, std::chrono::milliseconds(0))) {
+        throw ApiError(409, "alarms_pending",
+                       "the server's candidate search of bag " + std::to_string(id) +
+                           " has not finished; its machine alarms may still come: ask for the bag's alarms again "
+                           "shortly, answer them, then decide");
+      }
       scannerReports_.checkDecision(id, verdict);
     }
   } catch (const StoreError& e) {
@@ -321,6 +333,7 @@ protocol::BagAlarmsReply ScreeningService::bagAlarms(BagId id, const Identity& c
       throw ApiError(403, ec::kForbidden,
                      "the alarms of bag " + std::to_string(id) + " are for the screener holding it and supervisors");
     }
+    settleMachineAlarms(id, std::chrono::milliseconds(0));
     return scannerReports_.alarms(id);
   } catch (const StoreError& e) {
     throwApiError(e);
@@ -352,6 +365,40 @@ std::string ScreeningService::operatorReport(BagId id) {
   } catch (const StoreError& e) {
     throwApiError(e);
   }
+}
+
+std::string ScreeningService::machineReport(BagId id) {
+  try {
+    const std::optional<screening::Bag> bag = store_->getBag(id);
+    if (!bag) throw ApiError(404, "unknown_bag", "no bag " + std::to_string(id));
+    settleMachineAlarms(id, std::chrono::milliseconds(0));
+    return scannerReports_.machineReport(*bag);
+  } catch (const StoreError& e) {
+    throwApiError(e);
+  }
+}
+
+bool ScreeningService::settleMachineAlarms(BagId id, std::chrono::milliseconds wait) {
+  CandidateCache* cache = services_.candidates();
+  if (cache == nullptr || !cache->settings().machineAlarms || readOnly()) return false;
+  const std::string volume = volumeIdFor(id);
+  const CandidateAnswer answer = wait.count() > 0 ? cache->wait(volume, wait) : cache->find(volume);
+  if (answer.status == CandidateAnswer::Status::kPending) return true;
+  // No calibration, a failed search, a volume not resident: no machine alarms (the search says why in the log and
+  // in lens.candidates).
+  if (answer.status != CandidateAnswer::Status::kReady) return false;
+  ScannerReports::MachineFindings findings;
+  findings.algorithm = "unveil candidates " + cache->settings().weightsSource;
+  findings.calibration = answer.calibrationSource;
+  findings.search = answer.search;
+  findings.alarmScore = cache->settings().search.alarmScore;
+  findings.dims = answer.dims;
+  findings.spacingMm = answer.spacingMm;
+  if (const auto projection = residency_.projectedInto(id)) {
+    findings.projectedSphereMm = std::pair{projection->sphereCenterMm, projection->sphereRadiusMm};
+  }
+  scannerReports_.attachMachine(id, findings, systemActor());
+  return false;
 }
 
 // Residency.

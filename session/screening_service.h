@@ -76,6 +76,9 @@ class ScreeningService {
                                          const std::optional<screening::Viewing>& viewing);
   // GET /api/v1/bags/{id}/tdr: the final decision on a DICOS bag as an operator Threat Detection Report.
   std::string operatorReport(screening::BagId id);
+  // GET /api/v1/bags/{id}/tdr?type=machine: the server's own alarms on the bag as a MACHINE Threat Detection Report
+  // (ApiError 409 no_machine_report before its candidate search was recorded).
+  std::string machineReport(screening::BagId id);
   // GET /api/v1/bags: the counts per queue, and a page of bags (optionally of one status).
   nlohmann::json queueSummary(std::optional<screening::BagStatus> status, std::optional<screening::BagId> afterId,
                               int limit);
@@ -153,6 +156,9 @@ class ScreeningService {
   void run();
   // Wakes the watcher thread for a prefetch round (the queue's head moved or grew).
   void wantPrefetch();
+  // The candidate search of the bag's resident volume (Services::candidates), waited for at most `wait`, recorded
+  // as the bag's machine alarms once it is done (ScannerReports::attachMachine). True while it has not finished.
+  bool settleMachineAlarms(screening::BagId id, std::chrono::milliseconds wait);
 
   ScreeningSettings settings_;
   Services& services_;

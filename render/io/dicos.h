@@ -113,6 +113,8 @@ struct ScreenerMark {
   std::optional<int> scannerThreatId;  // the machine's PTO this answers
   // The region written instead of the cube centre +- radius (a machine threat's own box, answered).
   std::optional<std::pair<Vec3f, Vec3f>> boxMm;
+  // ATD Assessment Probability written (a machine's score); without it 1 for a threat, 0 for none.
+  std::optional<float> probability;
 };
 
 struct ScreenerDecision {
@@ -121,9 +123,14 @@ struct ScreenerDecision {
   std::string decisionDateTime;  // DICOM DT (YYYYMMDDHHMMSS); empty: now (UTC)
   std::vector<ScreenerMark> marks;
   std::string machineReportUid;  // the TDR the decision answers, if any
+  // MACHINE: the report is a machine's own findings (TDR Type MACHINE, `algorithm` written as the Threat Detection
+  // Algorithm and Version); anything else writes an OPERATOR report of the screener's.
+  std::string tdrType = "OPERATOR";
+  std::string algorithm;
 };
 
-// Writes the decision as an OPERATOR TDR referencing the scan (and the machine's TDR); returns its SOP Instance UID.
+// Writes the decision as a TDR (OPERATOR, or MACHINE) referencing the scan (and the machine's TDR); returns its SOP
+// Instance UID.
 std::string writeThreatDetectionReport(const std::filesystem::path& path, const ScreenerDecision& decision,
                                        const DicosScanGeometry& scan);
 

@@ -318,10 +318,11 @@ std::string writeThreatDetectionReport(const std::filesystem::path& path, const 
   if (!scan.studyInstanceUid.empty()) detail::putText(ds, kStudyInstanceUid, gdcm::VR::UI, scan.studyInstanceUid);
   detail::putText(ds, kSeriesInstanceUid, gdcm::VR::UI, uids.Generate());
   if (!scan.frameOfReferenceUid.empty()) detail::putText(ds, kFrameOfReferenceUid, gdcm::VR::UI, scan.frameOfReferenceUid);
-  detail::putText(ds, kTdrType, gdcm::VR::CS, "OPERATOR");
+  const bool machine = decision.tdrType == "MACHINE";
+  detail::putText(ds, kTdrType, gdcm::VR::CS, machine ? "MACHINE" : "OPERATOR");
   detail::putText(ds, kAlarmDecision, gdcm::VR::CS, decision.alarm ? "ALARM" : "CLEAR");
   detail::putText(ds, kAlarmDecisionTime, gdcm::VR::DT, when);
-  detail::putText(ds, kThreatDetectionAlgorithm, gdcm::VR::LO, "screener:" + decision.screener);
+  detail::putText(ds, kThreatDetectionAlgorithm, gdcm::VR::LO, machine ? decision.algorithm : "screener:" + decision.screener);
   std::uint16_t alarms = 0;
   std::vector<gdcm::DataSet> threatItems;
   for (std::size_t i = 0; i < decision.marks.size(); ++i) {
@@ -359,7 +360,10 @@ std::string writeThreatDetectionReport(const std::filesystem::path& path, const 
     detail::putText(assessment, kThreatCategory, gdcm::VR::CS, m.category);
     if (!m.description.empty()) detail::putText(assessment, kThreatCategoryDescription, gdcm::VR::LT, m.description);
     detail::putText(assessment, kAtdAssessmentFlag, gdcm::VR::CS, m.threat ? "THREAT" : "NO_THREAT");
-    detail::putFloats(assessment, kAtdAssessmentProbability, {m.threat ? 1.f : 0.f});
+    if (m.probability && !(*m.probability >= 0.f && *m.probability <= 1.f)) {
+      throw VolumeError("mark " + std::to_string(i) + " has a probability outside [0, 1]");
+    }
+    detail::putFloats(assessment, kAtdAssessmentProbability, {m.probability.value_or(m.threat ? 1.f : 0.f)});
     detail::putSequence(item, kAtdAssessmentSequence, {assessment});
     threatItems.push_back(item);
   }

@@ -50,3 +50,7 @@ unveil_add_test(unveil_screening_dicos_tests SOURCES screening_dicos_test.cpp
   LIBS unveil_server_test_support gdcmMSFF ZLIB::ZLIB)
 target_compile_definitions(unveil_screening_dicos_tests PRIVATE UNVEIL_EXECUTABLE="$<TARGET_FILE:unveil>")
 add_dependencies(unveil_screening_dicos_tests unveil)
+# Machine alarms: a packed bag's candidates above the alarm score answered like a scanner's, exported as a MACHINE TDR.
+unveil_add_test(unveil_machine_alarms_tests SOURCES machine_alarms_test.cpp LIBS unveil_server_test_support)
+target_compile_definitions(unveil_machine_alarms_tests PRIVATE UNVEIL_EXECUTABLE="$<TARGET_FILE:unveil>")
+add_dependencies(unveil_machine_alarms_tests unveil)

@@ -261,6 +261,7 @@ TEST_F(ScreeningDicosTest, AReportWithItsScanBecomesAlarmsTheHolderAnswersBefore
   const json alarms = call("GET", path + "/alarms", kSam);
   EXPECT_EQ(alarms["open"], 2);
   ASSERT_EQ(alarms["reports"].size(), 1u);
+  EXPECT_EQ(alarms["reports"][0]["source"], "scanner");
   EXPECT_EQ(alarms["reports"][0]["threats"], 3);
   EXPECT_EQ(alarms["reports"][0]["alarms"], 2);
   EXPECT_EQ(alarms["reports"][0]["algorithm"], "test-atr 1.0");

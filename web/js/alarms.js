@@ -1,13 +1,17 @@
-// Scanner alarms in screener mode (PROTOCOL.md 6.10): the threat objects of the Threat Detection Reports that came
-// with the bag's scan, drawn as boxes over the bag and listed with Confirm and Reject; each answer is a bag.alarm
-// command, recorded in the audit trail. Every alarm needs an answer before the bag is decided; a confirmed alarm
-// makes the bag suspect and goes into the decision as a mark at its centre.
+// Alarms in screener mode (PROTOCOL.md 6.10): the threat objects of the Threat Detection Reports that came with the
+// bag's scan, and the machine alarms of the server's own candidate search (source "machine", marked as the
+// machine's), drawn as boxes over the bag and listed with Confirm and Reject; each answer is a bag.alarm command,
+// recorded in the audit trail. Every alarm needs an answer before the bag is decided; a confirmed alarm makes the bag
+// suspect and goes into the decision as a mark at its centre.
 import { cameraFrame, projectToScreen } from "./vec3.js";
 
 const API_ROOT = "/api/v1";
 const SVG_NS = "http://www.w3.org/2000/svg";
 // A report may come after its scan: the held bag's alarms are asked for again this often.
 const ALARM_POLL_MS = 5000;
+// A bag that is no DICOS scan gets no scanner report, only the machine's: its alarms are asked for until the
+// machine's report is listed, at most this many times (a scan without calibration never gets one).
+const MACHINE_POLLS = 12;
 
 function element(tag, attributes = {}, text = "") {
   const node = document.createElement(tag);
@@ -28,10 +32,15 @@ function centre(alarm) {
   return [0, 1, 2].map((a) => (alarm.boxMinMm[a] + alarm.boxMaxMm[a]) / 2);
 }
 
+function isMachine(alarm) {
+  return alarm.source === "machine";
+}
+
 function describe(alarm) {
   const probability = alarm.probability === null || alarm.probability === undefined ? "" : ` ${Math.round(alarm.probability * 100)} %`;
   const detail = alarm.description ? ` (${alarm.description})` : "";
-  return `${alarm.category || "alarm"}${detail}${probability}`;
+  const who = isMachine(alarm) ? "machine: " : "";
+  return `${who}${alarm.category || "alarm"}${detail}${probability}`;
 }
 
 export class AlarmPanel {
@@ -46,7 +55,7 @@ export class AlarmPanel {
     this.pollTimer = 0;
     this.section = element("div", { id: "alarm-panel", class: "alarm-panel" });
     this.section.hidden = true;
-    this.heading = element("h3", { id: "alarm-heading" }, "Scanner alarms");
+    this.heading = element("h3", { id: "alarm-heading" }, "Alarms");
     this.list = element("ul", { id: "alarm-list", class: "alarm-list" });
     this.note = element("p", { id: "alarm-note", class: "detail" });
     this.section.append(this.heading, this.list, this.note);
@@ -63,7 +72,9 @@ export class AlarmPanel {
     this.bagId = bag ? bag.id : null;
     this.alarms = message?.alarms ?? [];
     this.reports = [];
-    if (bag?.metadata?.extra?.dicos) {
+    this.machinePolls = 0;
+    this.dicos = Boolean(bag?.metadata?.extra?.dicos);
+    if (bag) {
       this.pollTimer = setInterval(() => this.refresh(), ALARM_POLL_MS);
       this.refresh();
     }
@@ -81,6 +92,9 @@ export class AlarmPanel {
       if (id !== this.bagId) return;
       this.alarms = body.alarms;
       this.reports = body.reports;
+      // Scanner reports may come at any time; the machine's comes once.
+      const machineListed = this.reports.some((r) => r.source === "machine");
+      if (!this.dicos && (machineListed || ++this.machinePolls >= MACHINE_POLLS)) clearInterval(this.pollTimer);
       this.render();
       this.mode.drawMarks();
     } catch {
@@ -129,7 +143,8 @@ export class AlarmPanel {
     this.list.replaceChildren();
     const waiting = new Set(this.pending.values());
     for (const alarm of this.alarms) {
-      const item = element("li", { "data-alarm": String(alarm.id), "data-answer": alarm.answer?.answer ?? "open" });
+      const item = element("li", { "data-alarm": String(alarm.id), "data-answer": alarm.answer?.answer ?? "open",
+                                   "data-source": isMachine(alarm) ? "machine" : "scanner" });
       // Named as its box is labelled on the bag.
       const text = element("span", { class: "alarm-text" }, `A${alarm.id} ${describe(alarm)}`);
       const state = element("span", { class: "alarm-state" },
@@ -167,6 +182,7 @@ export class AlarmPanel {
       group.setAttribute("class", "alarm-box");
       group.dataset.alarm = String(alarm.id);
       group.dataset.answer = answer;
+      group.dataset.source = isMachine(alarm) ? "machine" : "scanner";
       group.dataset.rect = [x0, y0, x1, y1].map((v) => v.toFixed(1)).join(",");
       const rect = document.createElementNS(SVG_NS, "rect");
       rect.setAttribute("x", x0.toFixed(2));
@@ -183,7 +199,7 @@ export class AlarmPanel {
       text.setAttribute("y", Math.max(y0 - 4, 10).toFixed(2));
       text.setAttribute("fill", colour);
       text.setAttribute("font-size", "12");
-      text.textContent = `A${alarm.id} ${alarm.category || ""}`.trim();
+      text.textContent = `A${alarm.id} ${isMachine(alarm) ? "machine" : alarm.category || ""}`.trim();
       group.append(rect, text);
       svg.append(group);
     }
