@@ -18,6 +18,7 @@
 #include <vector>
 
 #include <nlohmann/json.hpp>
+#include <spdlog/spdlog.h>
 
 #include "bench/assist/assist_bags.h"
 #include "bench/assist/fit_samples.h"
@@ -254,6 +255,8 @@ int main(int argc, char** argv) {
       std::fputs(kUsage, stderr);
       return 2;
     }
+    // The session's candidate cache logs each search; the tables say what matters.
+    spdlog::set_level(spdlog::level::warn);
     const std::string loadAtStart = loadAverage();
     const LabelFile measure = readLabels(o.measure / "labels.json");
     checkSet(measure, kMeasureSet);
