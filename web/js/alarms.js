@@ -10,8 +10,9 @@ const SVG_NS = "http://www.w3.org/2000/svg";
 // A report may come after its scan: the held bag's alarms are asked for again this often.
 const ALARM_POLL_MS = 5000;
 // A bag that is no DICOS scan gets no scanner report, only the machine's: its alarms are asked for until the
-// machine's report is listed, at most this many times (a scan without calibration never gets one).
-const MACHINE_POLLS = 12;
+// machine's report is listed, at most this many times (a scan without calibration, or a server without machine
+// alarms, never lists one; a search past its bound is done well within them).
+const MACHINE_POLLS = 3;
 
 function element(tag, attributes = {}, text = "") {
   const node = document.createElement(tag);
