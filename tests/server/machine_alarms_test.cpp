@@ -1,7 +1,8 @@
 // Machine alarms through a real server on loopback: a packed bag with a steel blade gets an alarm of source machine
 // from its candidate search, handed out with the bag; the decision is refused until it is answered, a confirmed one
 // makes the bag suspect, and the bag's machine alarms export as a DICOS TDR of type MACHINE that reads back. A clean
-// bag has no candidate above the alarm score: no alarm, and a CLEAR machine report.
+// bag has no candidate above the alarm score: no alarm, and a CLEAR machine report. A decision while the search has
+// not finished is refused as alarms_pending.
 #include <gtest/gtest.h>
 
 #include <algorithm>
@@ -17,6 +18,7 @@
 #include "render/io/dicos.h"
 #include "server/server.h"
 #include "server_test_util.h"
+#include "session/bag_candidates.h"
 #include "session/screening_service.h"
 #include "test_client.h"
 
@@ -53,8 +55,10 @@ std::string packedBagNrrd(bool blade) {
 
 class MachineAlarms : public ::testing::Test {
  protected:
-  MachineAlarms() : dir_("machine-alarms") {
+  MachineAlarms() : dir_("machine-alarms") {}
+  void start(double budgetMs = CandidateSettings::kDefaultBudgetMs) {
     ServerConfig c = testing::smallServerConfig();
+    c.candidates.search.budgetMs = budgetMs;
     c.demoSize = 0;
     c.access.mode = AuthMode::kProxy;
     c.access.trustedProxies = {parseNetwork("127.0.0.0/8")};
@@ -115,6 +119,7 @@ class MachineAlarms : public ::testing::Test {
 };
 
 TEST_F(MachineAlarms, ABladeIsAMachineAlarmAnsweredBeforeTheDecisionAndExportedAsAMachineReport) {
+  start();
   const Headers sam = as("sam", "screener");
   const std::int64_t id = upload(true);
   const std::string path = "/api/v1/bags/" + std::to_string(id);
@@ -200,6 +205,7 @@ TEST_F(MachineAlarms, ABladeIsAMachineAlarmAnsweredBeforeTheDecisionAndExportedA
 }
 
 TEST_F(MachineAlarms, ACleanBagHasNoMachineAlarmAndAClearMachineReport) {
+  start();
   const Headers sam = as("sam", "screener");
   const std::int64_t id = upload(false);
   const json next = call("POST", "/api/v1/bags/next", sam);
@@ -216,6 +222,26 @@ TEST_F(MachineAlarms, ACleanBagHasNoMachineAlarmAndAClearMachineReport) {
   EXPECT_EQ(r.tdrType, "MACHINE");
   EXPECT_EQ(r.alarmDecision, "CLEAR");
   EXPECT_TRUE(r.threats.empty());
+}
+
+// A search that has not finished: the bag is handed out at the wait's bound, and its decision is refused saying the
+// machine's alarms may still come (the search thread is stopped, so the blade's search never runs).
+TEST_F(MachineAlarms, ADecisionWhileTheSearchRunsIsRefusedAsPending) {
+  start(session::CandidateCacheSettings::kMinBudgetMs);
+  server_->candidates().stop();
+  const Headers sam = as("sam", "screener");
+  const std::int64_t id = upload(true);
+  const json next = call("POST", "/api/v1/bags/next", sam);
+  ASSERT_EQ(next["bag"]["id"], id);
+  EXPECT_FALSE(next.contains("alarms")) << next.dump();
+  look(id, sam);
+  const json refused = call("POST", "/api/v1/bags/" + std::to_string(id) + "/decision", sam,
+                            json{{"leaseToken", next["lease"]["token"]}, {"verdict", "clear"}}.dump(), 409);
+  EXPECT_EQ(refused["error"]["code"], "alarms_pending");
+  EXPECT_TRUE(records(id, "alarm.reported").empty());
+  EXPECT_EQ(call("GET", "/api/v1/bags/" + std::to_string(id) + "/tdr?type=machine", as("sue", "supervisor"), {}, 409)
+                ["error"]["code"],
+            "no_machine_report");
 }
 
 }  // namespace
