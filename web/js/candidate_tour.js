@@ -2,7 +2,7 @@
 // opens; N opens the lens on the next (Shift + N the one before), the candidate's box drawn over the frame with its
 // number and class; with a bag held, M marks it (the mark goes with the decision) and X skips it and goes on.
 import { isTextEntry } from "./input_bindings.js";
-import { BOX_EDGES } from "./tip_reveal.js";
+import { drawBoxOutline } from "./tip_reveal.js";
 import { cameraFrame, projectToScreen } from "./vec3.js";
 
 const SVG_NS = "http://www.w3.org/2000/svg";
@@ -356,27 +356,7 @@ export class CandidateTour {
     const group = document.createElementNS(SVG_NS, "g");
     group.setAttribute("class", "candidate-outline");
     group.dataset.index = String(this.current.index);
-    let drawn = 0;
-    for (const [a, b] of BOX_EDGES) {
-      if (!corners[a] || !corners[b]) continue; // behind the eye
-      const line = document.createElementNS(SVG_NS, "line");
-      line.setAttribute("x1", corners[a][0].toFixed(2));
-      line.setAttribute("y1", corners[a][1].toFixed(2));
-      line.setAttribute("x2", corners[b][0].toFixed(2));
-      line.setAttribute("y2", corners[b][1].toFixed(2));
-      line.dataset.corners = `${a},${b}`;
-      group.append(line);
-      drawn++;
-    }
-    group.dataset.edges = String(drawn);
-    const top = corners.filter(Boolean).sort((p, q) => p[1] - q[1])[0];
-    if (top) {
-      const label = document.createElementNS(SVG_NS, "text");
-      label.setAttribute("x", top[0].toFixed(2));
-      label.setAttribute("y", Math.max(top[1] - 6, 12).toFixed(2));
-      label.textContent = candidateName(this.current);
-      group.append(label);
-    }
+    drawBoxOutline(group, corners, candidateName(this.current), 12);
     this.svg.append(group);
   }
 

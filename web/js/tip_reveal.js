@@ -21,6 +21,34 @@ for (let i = 0; i < 8; i++) {
   for (let bit = 1; bit < 8; bit <<= 1) if (!(i & bit)) BOX_EDGES.push([i, i | bit]);
 }
 
+// Draws a box into `group`: a line for each of its edges whose two corners are on screen (`corners` in BOX_EDGES'
+// order, null behind the eye), each line naming its corners, and `labelText` above the highest corner, no higher
+// than `minLabelY`. Sets the group's edge count (the tests read it) and returns it.
+export function drawBoxOutline(group, corners, labelText, minLabelY = -Infinity) {
+  let drawn = 0;
+  for (const [a, b] of BOX_EDGES) {
+    if (!corners[a] || !corners[b]) continue; // behind the eye
+    const line = document.createElementNS(SVG_NS, "line");
+    line.setAttribute("x1", corners[a][0].toFixed(2));
+    line.setAttribute("y1", corners[a][1].toFixed(2));
+    line.setAttribute("x2", corners[b][0].toFixed(2));
+    line.setAttribute("y2", corners[b][1].toFixed(2));
+    line.dataset.corners = `${a},${b}`;
+    group.append(line);
+    drawn++;
+  }
+  group.dataset.edges = String(drawn);
+  const top = corners.filter(Boolean).sort((p, q) => p[1] - q[1])[0];
+  if (top) {
+    const label = document.createElementNS(SVG_NS, "text");
+    label.setAttribute("x", top[0].toFixed(2));
+    label.setAttribute("y", Math.max(top[1] - 6, minLabelY).toFixed(2));
+    label.textContent = labelText;
+    group.append(label);
+  }
+  return drawn;
+}
+
 const lerp = (a, b, t) => a.map((v, i) => v + (b[i] - v) * t);
 const ease = (t) => (t < 0.5 ? 2 * t * t : 1 - 2 * (1 - t) * (1 - t));
 const sleep = (ms) => new Promise((resolve) => setTimeout(resolve, ms));
@@ -138,26 +166,7 @@ export class TipReveal {
     const group = document.createElementNS(SVG_NS, "g");
     group.setAttribute("class", "tip-outline");
     group.dataset.hit = String(this.tip.hit);
-    let drawn = 0;
-    for (const [a, b] of BOX_EDGES) {
-      if (!corners[a] || !corners[b]) continue; // behind the eye
-      const line = document.createElementNS(SVG_NS, "line");
-      line.setAttribute("x1", corners[a][0].toFixed(2));
-      line.setAttribute("y1", corners[a][1].toFixed(2));
-      line.setAttribute("x2", corners[b][0].toFixed(2));
-      line.setAttribute("y2", corners[b][1].toFixed(2));
-      group.append(line);
-      drawn++;
-    }
-    group.dataset.edges = String(drawn);
-    const top = corners.filter(Boolean).sort((p, q) => p[1] - q[1])[0];
-    if (top) {
-      const label = document.createElementNS(SVG_NS, "text");
-      label.setAttribute("x", top[0].toFixed(2));
-      label.setAttribute("y", (top[1] - 6).toFixed(2));
-      label.textContent = `TIP: ${this.tip.title} (${this.tip.hit ? "found" : "missed"})`;
-      group.append(label);
-    }
+    drawBoxOutline(group, corners, `TIP: ${this.tip.title} (${this.tip.hit ? "found" : "missed"})`);
     svg.append(group);
   }
 
