@@ -84,15 +84,7 @@ class CandidateTourServer : public ::testing::Test {
   CandidateTourServer() : dir_("candidate-tour") {}
   // A server with TIP on every level-1 bag, on that store (SQLite in the test's folder by default).
   void start(const std::string& storeSpec = {}) {
-    ServerConfig c = testing::smallServerConfig();
-    c.demoSize = 0;
-    c.access.mode = AuthMode::kProxy;
-    c.access.trustedProxies = {parseNetwork("127.0.0.0/8")};
-    c.screening.storeSpec =
-        storeSpec.empty() ? "sqlite:" + (dir_.path() / "state" / "screening.db").string() : storeSpec;
-    c.screening.uploadDir = dir_.path() / "state" / "bags";
-    c.screening.inboxPoll = std::chrono::hours(1);
-    c.screening.sweepInterval = std::chrono::hours(1);
+    ServerConfig c = testing::screeningServerConfig(dir_.path() / "state", storeSpec);
     c.screening.tipRate = 1.0;
     c.screening.tipSeed = 5;
     server_ = std::make_unique<Server>(std::move(c));

@@ -57,15 +57,8 @@ class MachineAlarms : public ::testing::Test {
  protected:
   MachineAlarms() : dir_("machine-alarms") {}
   void start(double budgetMs = CandidateSettings::kDefaultBudgetMs) {
-    ServerConfig c = testing::smallServerConfig();
+    ServerConfig c = testing::screeningServerConfig(dir_.path() / "state");
     c.candidates.search.budgetMs = budgetMs;
-    c.demoSize = 0;
-    c.access.mode = AuthMode::kProxy;
-    c.access.trustedProxies = {parseNetwork("127.0.0.0/8")};
-    c.screening.storeSpec = "sqlite:" + (dir_.path() / "state" / "screening.db").string();
-    c.screening.uploadDir = dir_.path() / "state" / "bags";
-    c.screening.inboxPoll = std::chrono::hours(1);
-    c.screening.sweepInterval = std::chrono::hours(1);
     c.candidates.machineAlarms = true;
     server_ = std::make_unique<Server>(std::move(c));
     server_->start();

@@ -71,15 +71,7 @@ class ScreeningDicosTest : public ::testing::Test {
   ScreeningDicosTest() : dir_("screening-dicos") { fs::create_directories(scratch()); }
 
   ServerConfig config() {
-    ServerConfig c = testing::smallServerConfig();
-    c.demoSize = 0;
-    c.access.mode = AuthMode::kProxy;
-    c.access.trustedProxies = {parseNetwork("127.0.0.0/8")};
-    c.screening.storeSpec = "sqlite:" + (dir_.path() / "state" / "screening.db").string();
-    c.screening.uploadDir = dir_.path() / "state" / "bags";
-    c.screening.inboxPoll = std::chrono::hours(1);
-    c.screening.sweepInterval = std::chrono::hours(1);
-    return c;
+    return testing::screeningServerConfig(dir_.path() / "state");
   }
   void start(ServerConfig c) {
     server_ = std::make_unique<Server>(std::move(c));

@@ -63,16 +63,8 @@ class ScreeningTest : public ::testing::Test {
   ScreeningTest() : dir_("screening") {}
 
   ServerConfig config(const std::string& storeSpec = {}) {
-    ServerConfig c = testing::smallServerConfig();
-    c.demoSize = 0;
-    c.access.mode = AuthMode::kProxy;
-    c.access.trustedProxies = {parseNetwork("127.0.0.0/8")};
-    c.screening.storeSpec = storeSpec.empty() ? "sqlite:" + (dir_.path() / "state" / "screening.db").string() : storeSpec;
-    c.screening.uploadDir = dir_.path() / "state" / "bags";
     // The tests drive the inbox listings themselves (scanInbox), so the watcher thread only lists once at start.
-    c.screening.inboxPoll = std::chrono::hours(1);
-    c.screening.sweepInterval = std::chrono::hours(1);
-    return c;
+    return testing::screeningServerConfig(dir_.path() / "state", storeSpec);
   }
   void start(ServerConfig c) {
     server_ = std::make_unique<Server>(std::move(c));

@@ -14,6 +14,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include "server/access_guard.h"
 #include "session/access.h"
 
 namespace unveil::server::testing {
@@ -63,6 +64,18 @@ std::string makeNrrdBytes(int n) {
     }
   }
   return text;
+}
+
+ServerConfig screeningServerConfig(const std::filesystem::path& stateDir, const std::string& storeSpec) {
+  ServerConfig c = smallServerConfig();
+  c.demoSize = 0;
+  c.access.mode = AuthMode::kProxy;
+  c.access.trustedProxies = {parseNetwork("127.0.0.0/8")};
+  c.screening.storeSpec = storeSpec.empty() ? "sqlite:" + (stateDir / "screening.db").string() : storeSpec;
+  c.screening.uploadDir = stateDir / "bags";
+  c.screening.inboxPoll = std::chrono::hours(1);
+  c.screening.sweepInterval = std::chrono::hours(1);
+  return c;
 }
 
 void writeFile(const std::filesystem::path& path, const std::string& bytes) {

@@ -34,6 +34,11 @@ class TempDir {
   std::filesystem::path path_;
 };
 
+// A screening server's configuration over `stateDir` (its store there, SQLite unless storeSpec names another, and
+// the uploaded bags): no demo bag, users named by a proxy on loopback, the inbox listed and leases swept only when
+// the test asks (scanInbox, sweep).
+ServerConfig screeningServerConfig(const std::filesystem::path& stateDir, const std::string& storeSpec = {});
+
 // A minimal attached NRRD volume (uint8, n^3, a ramp) for loading tests.
 std::string makeNrrdBytes(int n);
 void writeFile(const std::filesystem::path& path, const std::string& bytes);
