@@ -8,6 +8,8 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <filesystem>
+#include <fstream>
 #include <memory>
 #include <optional>
 #include <string>
@@ -422,6 +424,42 @@ TEST(CandidateCacheLife, CandidatesGoWithTheirVolumeAndComeBackWithIt) {
   EXPECT_NE(second.search, first.search);
   EXPECT_EQ(cache.searchesRun(), 2u);
   EXPECT_LT(second.search->candidates.size(), first.search->candidates.size()) << "the disc went with the volume";
+}
+
+// The operator's weights file (--candidate-weights) is hostile like any input: each refusal names the file and why.
+TEST(CandidateWeightsFile, ABadFileIsRefusedNamingItAndAGoodOneIsRead) {
+  const std::filesystem::path dir = std::filesystem::temp_directory_path() / "unveil-candidate-weights-test";
+  std::filesystem::remove_all(dir);
+  std::filesystem::create_directories(dir);
+  const auto write = [&](const std::string& name, const std::string& text) {
+    std::ofstream(dir / name, std::ios::binary) << text;
+    return dir / name;
+  };
+  const auto refusal = [](const std::filesystem::path& file) {
+    try {
+      (void)readCandidateWeightsFile(file);
+    } catch (const std::runtime_error& e) {
+      return std::string(e.what());
+    }
+    return std::string("read");
+  };
+  CandidateWeights fitted = CandidateWeights::builtIn();
+  fitted.bias = -3.25f;
+  const std::string good = candidateWeightsJson(fitted);
+  EXPECT_FLOAT_EQ(readCandidateWeightsFile(write("good.json", good)).bias, -3.25f);
+  EXPECT_NE(refusal(dir / "missing.json").find("cannot be read"), std::string::npos);
+  EXPECT_NE(refusal(dir).find(dir.string()), std::string::npos) << "a folder is no weights file";
+  const std::string huge(CandidateCacheSettings::kMaxWeightsFileBytes + 1, ' ');
+  EXPECT_NE(refusal(write("huge.json", huge)).find("larger than"), std::string::npos);
+  // Exactly at the bound it is read as JSON (and refused as such, being blank).
+  EXPECT_EQ(refusal(write("blank.json", std::string(CandidateCacheSettings::kMaxWeightsFileBytes, ' '))).find("larger"),
+            std::string::npos);
+  EXPECT_NE(refusal(write("nan.json", std::string(good).replace(good.find("-3.25"), 5, "NaN"))), "read");
+  EXPECT_NE(refusal(write("truncated.json", good.substr(0, good.size() / 2))), "read");
+  EXPECT_NE(refusal(write("binary.json", std::string("\xff\x00\x7f{", 4))), "read");
+  std::filesystem::create_symlink(dir / "huge.json", dir / "link.json");
+  EXPECT_NE(refusal(dir / "link.json").find("larger than"), std::string::npos) << "a link is read as its target";
+  std::filesystem::remove_all(dir);
 }
 
 }  // namespace
