@@ -90,6 +90,18 @@ describe(`a sign-in that ends, in ${browserName}`, { skip: skipReason ?? false, 
     while ((await sessionsOpen()) !== count && Date.now() < until) await new Promise((r) => setTimeout(r, 100));
     assert.equal(await sessionsOpen(), count, "open sessions");
   }
+  // A screener signed in with `token` on a new page of `browser`, at work: a bag on screen, a mark placed on it
+  // through the REST API, the page's session open.
+  async function screenerAtWork(browser, token) {
+    const page = await browser.context.newPage();
+    await signInAsScreener(page, server.url, token);
+    const bag = await page.evaluate(() => window.unveil.screener.bag);
+    await markMiddle(page);
+    await page.waitForFunction(() => window.unveil.screener.marks.length === 1, null, { timeout: 15000 });
+    await waitForSessions(1);
+    return { page, bag };
+  }
+
   // The bag as the supervisor sees it: its status and decisions.
   const bagRecord = async (id) => (await asSupervisor(`/api/v1/bags/${id}`)).json();
 
@@ -117,13 +129,7 @@ describe(`a sign-in that ends, in ${browserName}`, { skip: skipReason ?? false, 
   test("a token revoked through the API: the session closes at once, the next REST call is refused", async () => {
     const browser = await launchBrowser(VIEWPORT);
     try {
-      const page = await browser.context.newPage();
-      await signInAsScreener(page, server.url, sam.token);
-      const bag = await page.evaluate(() => window.unveil.screener.bag);
-      // The screener works: a mark placed through the REST API.
-      await markMiddle(page);
-      await page.waitForFunction(() => window.unveil.screener.marks.length === 1, null, { timeout: 15000 });
-      await waitForSessions(1);
+      const { page, bag } = await screenerAtWork(browser, sam.token);
       const cookie = (await browser.context.cookies(server.url)).find((c) => c.name === "unveil_session");
 
       const revoked = await asSupervisor(`/api/v1/tokens/${sam.id}`, { method: "DELETE" });
@@ -190,12 +196,7 @@ describe(`a sign-in that ends, in ${browserName}`, { skip: skipReason ?? false, 
   test("a token taken out of the tokens file: refused from the next reload of the file on", async () => {
     const browser = await launchBrowser(VIEWPORT);
     try {
-      const page = await browser.context.newPage();
-      await signInAsScreener(page, server.url, kim.token);
-      const bag = await page.evaluate(() => window.unveil.screener.bag);
-      await markMiddle(page);
-      await page.waitForFunction(() => window.unveil.screener.marks.length === 1, null, { timeout: 15000 });
-      await waitForSessions(1);
+      const { page, bag } = await screenerAtWork(browser, kim.token);
 
       // The administrator's edit: the file without kim's entry, written beside it and renamed into place.
       const contents = JSON.parse(readFileSync(tokensFile, "utf8"));
