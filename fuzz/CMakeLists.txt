@@ -39,7 +39,9 @@ unveil_fuzz_library(unveil_fuzz_http
   SOURCES ${PROJECT_SOURCE_DIR}/server/net_impl.cpp ${PROJECT_SOURCE_DIR}/server/access_guard.cpp
           ${PROJECT_SOURCE_DIR}/server/router.cpp ${PROJECT_SOURCE_DIR}/server/routes.cpp
           ${PROJECT_SOURCE_DIR}/server/openapi.cpp ${PROJECT_SOURCE_DIR}/server/static_files.cpp
-          ${PROJECT_SOURCE_DIR}/session/access.cpp ${PROJECT_SOURCE_DIR}/screening/audit_chain.cpp
+          ${PROJECT_SOURCE_DIR}/session/access.cpp ${PROJECT_SOURCE_DIR}/session/token_file.cpp
+          ${PROJECT_SOURCE_DIR}/session/screening_terms.cpp
+          ${PROJECT_SOURCE_DIR}/screening/audit_chain.cpp
           ${PROJECT_SOURCE_DIR}/screening/types.cpp
   LIBS unveil_fuzz_protocol Boost::headers Boost::system OpenSSL::SSL OpenSSL::Crypto spdlog::spdlog PkgConfig::sodium
        Threads::Threads)
