@@ -1,17 +1,26 @@
-// Renderer benchmark: median frame time, fps and samples/s per variant (lens, shading, skipping), one JSON line
-// each, plus the card's trilinear fetch ceiling on CUDA. Variants are compared as ratios within one run.
+// Renderer benchmark: median frame time, fps, samples/s and CPU time per variant (lens, shading, skipping), one
+// JSON line each, plus the card's trilinear fetch ceiling on CUDA. Variants are compared as ratios within one run.
+#include <sys/resource.h>
+
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
 #include <cstring>
+#include <fstream>
+#include <optional>
+#include <sstream>
+#include <stdexcept>
 #include <string>
 #include <vector>
 
 #include <nlohmann/json.hpp>
 
 #include "app/volume_source.h"
+#include "protocol/json_guard.h"
+#include "protocol/view_json.h"
 #include "render/backend.h"
 #include "render/demo/demo_bag.h"
+#include "session/view_conversion.h"
 #if defined(UNVEIL_HAVE_CUDA)
 #include "render/cuda/cuda_benchmarks.h"
 #endif
@@ -32,7 +41,25 @@ struct Options {
   std::string gradients;              // central | precomputed; empty: the backend's default
   bool jpeg = false;                  // also time render + JPEG encode + bytes on the host
   int jpegQuality = 85;
+  std::string view;                   // a view description file: its camera, transfer function, shading, step
 };
+
+// Processor time of every thread of this process so far (user + system), in ms.
+double processCpuMs() {
+  rusage usage{};
+  getrusage(RUSAGE_SELF, &usage);
+  const auto us = [](const timeval& t) { return static_cast<double>(t.tv_sec) * 1e6 + static_cast<double>(t.tv_usec); };
+  return (us(usage.ru_utime) + us(usage.ru_stime)) * 1e-3;
+}
+
+RenderView readView(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw std::runtime_error("cannot open view file '" + path + "'");
+  std::ostringstream text;
+  text << in.rdbuf();
+  const protocol::ProtocolLimits limits;
+  return session::toRender(protocol::parseViewDescription(protocol::parseJsonLimited(text.str(), limits), limits));
+}
 
 std::vector<bool> choices(const std::string& v) {
   if (v == "on") return {true};
@@ -50,7 +77,11 @@ double median(std::vector<double> v) {
 constexpr const char* kUsage = R"(usage: unveil_render_bench [--backend cpu|cuda] [--gpu N] [--volume demo:256|FILE]
        [--sizes 1280x720,1920x1080] [--frames N] [--lens on|off|both] [--shading on|off|both]
        [--skipping on|off|both] [--gradients central|precomputed] [--jpeg on|off] [--jpeg-quality Q]
-Prints one JSON line per variant: median ms per frame, fps, samples and fetches per second.
+       [--view VIEW.json]
+Prints one JSON line per variant: median ms per frame, fps, samples and fetches per second, and the process's
+CPU time (all threads) per timed frame. --view takes the camera, transfer function, shading parameters, step and
+background from a view description (as `unveil render --view`); --sizes and --shading still choose size and
+shading on or off.
 )";
 
 int main(int argc, char** argv) {
@@ -77,6 +108,7 @@ int main(int argc, char** argv) {
     else if (k == "--gradients") o.gradients = v;
     else if (k == "--jpeg") o.jpeg = v == "on";
     else if (k == "--jpeg-quality") o.jpegQuality = std::stoi(v);
+    else if (k == "--view") o.view = v;
     else if (k == "--sizes") {
       o.sizes.clear();
       std::size_t pos = 0;
@@ -119,7 +151,9 @@ int main(int argc, char** argv) {
                             .c_str());
   }
 #endif
-  const CameraSettings camera = volume.volume.provenance.format == "demo"
+  const std::optional<RenderView> fileView = o.view.empty() ? std::nullopt : std::optional(readView(o.view));
+  const CameraSettings camera = fileView ? fileView->camera
+                              : volume.volume.provenance.format == "demo"
                                     ? demoBagDefaultCamera()
                                     : CameraSettings{volume.volume.extentMm() * 0.5f +
                                                          normalize(Vec3f{0.4f, -1.f, 0.5f}) * (1.9f * length(volume.volume.extentMm())),
@@ -128,12 +162,13 @@ int main(int argc, char** argv) {
     for (bool lens : choices(o.lens))
       for (bool shading : choices(o.shading))
         for (bool skipping : choices(o.skipping)) {
-          RenderView view;
+          RenderView view = fileView.value_or(RenderView{});
           view.width = w;
           view.height = h;
           view.camera = camera;
           view.shading.enabled = shading ? 1 : 0;
           view.emptySpaceSkipping = skipping;
+          view.lens.reset();
           if (lens) {
             // The demo bag's lens: on the visible tip of the shuriken, radius a quarter of the height.
             LensSettings l;
@@ -151,17 +186,19 @@ int main(int argc, char** argv) {
           std::vector<double> ms;
           RenderStats last;
           const auto wallStart = std::chrono::steady_clock::now();
+          const double cpuStart = processCpuMs();
           for (int i = 0; i < o.frames; ++i) {
             last = backend->render(volume, frame, image);
             ms.push_back(last.renderMs);
           }
+          const double cpuMs = (processCpuMs() - cpuStart) / o.frames;
           const double wallMs =
               std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - wallStart).count() / o.frames;
           const double med = median(ms);
           nlohmann::json j{{"kind", "frame"}, {"backend", backend->name()}, {"gradientMode", o.gradients},
                            {"width", w}, {"height", h},
                            {"lens", lens}, {"shading", shading}, {"skipping", skipping}, {"medianMs", med},
-                           {"wallMsPerFrame", wallMs}, {"fps", 1000.0 / med}, {"samples", last.samples},
+                           {"wallMsPerFrame", wallMs}, {"cpuMsPerFrame", cpuMs}, {"fps", 1000.0 / med}, {"samples", last.samples},
                            {"gradients", last.gradients}, {"fetches", last.fetches()},
                            {"gsamplesPerSecond", static_cast<double>(last.samples) / (med * 1e6)},
                            {"gfetchesPerSecond", static_cast<double>(last.fetches()) / (med * 1e6)}};
