@@ -2,6 +2,7 @@
 #include "bench/assist/tour_share.h"
 
 #include <algorithm>
+#include <chrono>
 #include <cmath>
 #include <cstdlib>
 
@@ -56,10 +57,14 @@ ThreatRenders::ThreatRenders(const LoadedVolume& without, const Projection& proj
       marked("marked", markedVolume(without.volume, projection, threads)) {}
 
 TourShare shareInView(RenderBackend& backend, const LoadedVolume& with, const LoadedVolume& without,
-                      const ThreatRenders& threat, const RenderView& view) {
-  const ImageRgba8 w = render(backend, with, view), wo = render(backend, without, view), a = render(backend, threat.alone, view),
+                      const ThreatRenders& threat, const RenderView& view, std::vector<Vec2f>* differsPx) {
+  const auto t0 = std::chrono::steady_clock::now();
+  const ImageRgba8 w = render(backend, with, view);
+  const double renderMs = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+  const ImageRgba8 wo = render(backend, without, view), a = render(backend, threat.alone, view),
                    m = render(backend, threat.marked, view);
   TourShare share;
+  share.renderMs = renderMs;
   if (view.lens) {
     share.radiusPx = view.lens->radiusPx;
     share.standoffMm = view.lens->standoffMm.value_or(0.f);
@@ -77,7 +82,10 @@ TourShare shareInView(RenderBackend& backend, const LoadedVolume& with, const Lo
       }
       ++share.threatPixels;
       const bool differs = channelDifference(w, wo, i) > kDifferentLevels;
-      if (differs) ++share.differsPixels;
+      if (differs) {
+        ++share.differsPixels;
+        if (differsPx) differsPx->push_back(Vec2f{static_cast<float>(x) + 0.5f, static_cast<float>(y) + 0.5f});
+      }
       if (differs || channelDifference(m, wo, i) > kDifferentLevels) ++share.seenPixels;
     }
   return share;

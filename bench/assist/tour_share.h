@@ -6,6 +6,7 @@
 
 #include <cstddef>
 #include <string>
+#include <vector>
 
 #include "render/backend.h"
 #include "render/tip/projection.h"
@@ -21,6 +22,7 @@ struct TourShare {
   float radiusPx = 0.f, standoffMm = 0.f, fovDegrees = 0.f;
   std::string path;  // the lens path's kind, where a session chose one
   int waypoints = 0;
+  double renderMs = 0.0;  // the bag's own picture at the view (prepareFrame and render), wall clock
   double seen() const { return threatPixels ? static_cast<double>(seenPixels) / static_cast<double>(threatPixels) : 0.0; }
   double differs() const { return threatPixels ? static_cast<double>(differsPixels) / static_cast<double>(threatPixels) : 0.0; }
   double takenIn() const { return allThreatPixels ? static_cast<double>(threatPixels) / static_cast<double>(allThreatPixels) : 0.0; }
@@ -33,9 +35,10 @@ struct ThreatRenders {
 };
 
 // The share in `view` (its lens, when it has one, fully resolved: the disk counts). `with` the bag with the threat,
-// `without` the same bag without it; the four pictures share the view.
+// `without` the same bag without it; the four pictures share the view. `differsPx`, where given, gets the centre
+// of every pixel (of those counted) where the picture changes with the threat as projected.
 TourShare shareInView(RenderBackend& backend, const LoadedVolume& with, const LoadedVolume& without,
-                      const ThreatRenders& threat, const RenderView& view);
+                      const ThreatRenders& threat, const RenderView& view, std::vector<Vec2f>* differsPx = nullptr);
 
 // The share without a lens (the view's lens dropped).
 TourShare seenWithoutLens(RenderBackend& backend, const LoadedVolume& with, const LoadedVolume& without,
