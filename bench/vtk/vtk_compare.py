@@ -168,7 +168,15 @@ def make_scene(reader, header, shading, width, height, threads, scene):
     renderer = vtk.vtkRenderer()
     renderer.SetBackground(*scene["background"])
     renderer.AddVolume(volume)
-    # The default head light: at the camera, white, intensity 1, like unveil's.
+    # A head light: at the camera, white, intensity 1, like unveil's. VTK's shading takes the ambient term from the
+    # lights' ambient colour, black in the light VTK makes by itself (no ambient light at all); unveil's ambient
+    # coefficient lights the sample's own colour.
+    light = vtk.vtkLight()
+    light.SetLightTypeToHeadlight()
+    light.SetColor(1.0, 1.0, 1.0)
+    light.SetAmbientColor(1.0, 1.0, 1.0)
+    light.SetIntensity(1.0)
+    renderer.AddLight(light)
     renderer.SetTwoSidedLighting(True)
     camera = renderer.GetActiveCamera()
     camera.SetPosition(*scene["eye"])
