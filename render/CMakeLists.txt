@@ -24,9 +24,9 @@ set_source_files_properties(${CMAKE_CURRENT_SOURCE_DIR}/lens/lens_path_grid.cpp 
 # is then not taken (no traps); neither changes a value (render/volume/normal_volume.cpp).
 set_source_files_properties(${CMAKE_CURRENT_SOURCE_DIR}/volume/normal_volume.cpp PROPERTIES COMPILE_OPTIONS
                             "-fno-math-errno;-fno-trapping-math")
-# The CPU backend's tile code is where a CPU frame spends its time: -O3 unswitches the ray marcher's loops on the
-# frame's constants (shading, opacity correction, the shininess's squarings) and unrolls its inner blends, which
-# -O2 (RelWithDebInfo) leaves to every sample. It changes no value (bench/RESULTS.md, "real scans").
+# The CPU backend's tile code is where a CPU frame spends its time: at -O3 it takes 5 to 7 % fewer instructions
+# than at -O2 (RelWithDebInfo) on the real scans, and gives the same images bit for bit (bench/RESULTS.md, "real
+# scans").
 set_source_files_properties(${CMAKE_CURRENT_SOURCE_DIR}/cpu/cpu_renderer.cpp PROPERTIES COMPILE_OPTIONS -O3)
 # GDCM reads DICOM series (io/dicom_loader.cpp).
 find_package(GDCM REQUIRED)
