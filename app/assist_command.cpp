@@ -78,6 +78,7 @@ nlohmann::ordered_json candidateJson(const Candidate& c) {
           {"voxels", f.voxels},
           {"elongation", f.elongation},
           {"flatness", f.flatness},
+          {"solidity", f.solidity},
           {"meanValue", f.meanValue},
           {"wiresAndPower", f.wiresAndPower},
           {"batteryLike", f.batteryLike},

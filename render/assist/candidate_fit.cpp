@@ -91,8 +91,13 @@ bool candidateInBox(const Candidate& c, const std::array<Vec3f, 2>& box) {
 std::vector<LabelledCandidate> labelCandidates(const CandidateSearch& search,
                                                const std::optional<std::array<Vec3f, 2>>& threatBoxMm) {
   std::vector<LabelledCandidate> out;
+  int positives = 0;
   for (const Candidate& c : search.candidates) {
-    out.push_back({c.materialClass, c.features, threatBoxMm && candidateInBox(c, *threatBoxMm)});
+    out.push_back({c.materialClass, c.features, threatBoxMm && candidateInBox(c, *threatBoxMm), 1.0});
+    positives += out.back().positive ? 1 : 0;
+  }
+  for (LabelledCandidate& l : out) {
+    if (l.positive) l.bagShare = 1.0 / positives;
   }
   return out;
 }
@@ -114,8 +119,16 @@ CandidateFit fitCandidateWeights(const std::vector<LabelledCandidate>& samples, 
   constexpr int kF = kCandidateFeatureCount;
   const std::size_t n = samples.size();
   std::vector<std::array<double, kF>> x(n);
-  std::vector<double> y(n);
+  std::vector<double> y(n), weight(n, 1.0);
+  double shares = 0.0;
+  for (const LabelledCandidate& s : samples) {
+    if (s.positive && std::isfinite(s.bagShare) && s.bagShare > 0.0) shares += s.bagShare;
+  }
   for (std::size_t i = 0; i < n; ++i) {
+    if (samples[i].positive) {
+      const double share = samples[i].bagShare;
+      weight[i] = shares > 0.0 && std::isfinite(share) && share > 0.0 ? share * fit.positives / shares : 0.0;
+    }
     const auto f = candidateFeatureVector(samples[i].materialClass, samples[i].features);
     for (int k = 0; k < kF; ++k) x[i][static_cast<std::size_t>(k)] = f[static_cast<std::size_t>(k)];
     y[i] = samples[i].positive ? 1.0 : 0.0;
@@ -145,7 +158,7 @@ CandidateFit fitCandidateWeights(const std::vector<LabelledCandidate>& samples, 
     for (std::size_t i = 0; i < n; ++i) {
       double z = b;
       for (int k = 0; k < kF; ++k) z += w[static_cast<std::size_t>(k)] * x[i][static_cast<std::size_t>(k)];
-      const double r = logistic(z) - y[i];
+      const double r = (logistic(z) - y[i]) * weight[i];
       gb += r;
       for (int k = 0; k < kF; ++k) g[static_cast<std::size_t>(k)] += r * x[i][static_cast<std::size_t>(k)];
     }
@@ -178,6 +191,9 @@ CandidateFit fitCandidateWeights(const std::vector<LabelledCandidate>& samples, 
   out.elongation = bounded(raw[k++]);
   out.flatness = bounded(raw[k++]);
   out.wiresAndPower = bounded(raw[k++]);
+  out.solidity = bounded(raw[k++]);
+  out.points = bounded(raw[k++]);
+  out.logVolumeSquared = bounded(raw[k++]);
   // The loss of the weights as returned (rounded to float, bounded), on the raw features.
   double loss = 0.0;
   for (const LabelledCandidate& s : samples) {

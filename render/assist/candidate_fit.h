@@ -40,8 +40,12 @@ struct LabelledCandidate {
   CandidateClass materialClass = CandidateClass::kMetal;
   CandidateFeatures features;
   bool positive = false;
+  // A positive's share of its bag: 1 over the bag's positives (labelCandidates sets it), so that a threat found in
+  // many parts counts as much as one found whole. Negatives ignore it.
+  double bagShare = 1.0;
 };
-// Every candidate of a search, labelled by the bag's threat box (all negatives without one).
+// Every candidate of a search, labelled by the bag's threat box (all negatives without one), each positive's
+// bagShare 1 over the positives of the search.
 std::vector<LabelledCandidate> labelCandidates(const CandidateSearch& search,
                                                const std::optional<std::array<Vec3f, 2>>& threatBoxMm);
 
@@ -63,8 +67,10 @@ struct CandidateFit {
   int iterations = 0;
 };
 
-// Full-batch gradient descent on the mean log loss, from zero weights, on features standardised to zero mean and
-// unit spread (weights returned on the raw features, within kMaxCandidateWeightMagnitude). Throws
+// Full-batch gradient descent on the weighted mean log loss, from zero weights, on features standardised to zero mean
+// and unit spread (weights returned on the raw features, within kMaxCandidateWeightMagnitude). Each negative weighs
+// 1; each positive its bagShare times the positives' count over the sum of their shares, so that the positives weigh
+// as many as they are and every threat bag weighs alike. The loss reported is the plain mean. Throws
 // std::invalid_argument without both positives and negatives, or with settings out of range.
 CandidateFit fitCandidateWeights(const std::vector<LabelledCandidate>& samples, const CandidateFitSettings& settings = {});
 

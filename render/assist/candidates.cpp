@@ -187,6 +187,11 @@ std::array<float, kCandidateFeatureCount> candidateFeatureVector(CandidateClass 
   x[i++] = ratio(f.elongation);
   x[i++] = ratio(f.flatness);
   x[i++] = f.wiresAndPower ? 1.f : 0.f;
+  const float solidity = std::clamp(finite(f.solidity), 0.f, 1.f);
+  x[i++] = solidity;
+  x[i++] = (1.f - solidity) * ratio(f.flatness) / std::log(CandidateSettings::kFeatureRatioCap);
+  const float logVolume = std::log(std::clamp(finite(f.volumeCm3), kMinScoreVolumeCm3, kMaxScoreVolumeCm3));
+  x[i++] = logVolume * logVolume;
   return x;
 }
 
@@ -194,7 +199,8 @@ float candidateScore(const CandidateWeights& w, CandidateClass materialClass, co
   const auto x = candidateFeatureVector(materialClass, features);
   const float weights[kCandidateFeatureCount] = {w.classWeight[0], w.classWeight[1], w.classWeight[2], w.classWeight[3],
                                                  w.logMassG,       w.logLengthMm,    w.thinness,       w.elongation,
-                                                 w.flatness,       w.wiresAndPower};
+                                                 w.flatness,       w.wiresAndPower,  w.solidity,       w.points,
+                                                 w.logVolumeSquared};
   double z = w.bias;
   for (int i = 0; i < kCandidateFeatureCount; ++i) z += static_cast<double>(weights[i]) * x[static_cast<std::size_t>(i)];
   if (!std::isfinite(z)) return z > 0.0 ? 1.f : 0.f;
@@ -203,8 +209,9 @@ float candidateScore(const CandidateWeights& w, CandidateClass materialClass, co
 
 namespace {
 
-const char* const kWeightKeys[] = {"bias",      "classWeight", "logMassG",   "logLengthMm",
-                                   "thinness",  "elongation",  "flatness",   "wiresAndPower"};
+const char* const kWeightKeys[] = {"bias",      "classWeight", "logMassG",      "logLengthMm", "thinness",
+                                   "elongation", "flatness",   "wiresAndPower", "solidity",    "points",
+                                   "logVolumeSquared"};
 
 float weightValue(const nlohmann::json& value, const std::string& field) {
   if (!value.is_number()) throw std::runtime_error("candidate weights: '" + field + "' must be a number");
@@ -287,6 +294,9 @@ CandidateWeights parseCandidateWeights(std::string_view text) {
   w.elongation = weightValue(root["elongation"], "elongation");
   w.flatness = weightValue(root["flatness"], "flatness");
   w.wiresAndPower = weightValue(root["wiresAndPower"], "wiresAndPower");
+  w.solidity = weightValue(root["solidity"], "solidity");
+  w.points = weightValue(root["points"], "points");
+  w.logVolumeSquared = weightValue(root["logVolumeSquared"], "logVolumeSquared");
   return w;
 }
 
@@ -304,6 +314,9 @@ std::string candidateWeightsJson(const CandidateWeights& w) {
   j["elongation"] = w.elongation;
   j["flatness"] = w.flatness;
   j["wiresAndPower"] = w.wiresAndPower;
+  j["solidity"] = w.solidity;
+  j["points"] = w.points;
+  j["logVolumeSquared"] = w.logVolumeSquared;
   return j.dump(2);
 }
 
@@ -1050,6 +1063,8 @@ class Search {
     f.elongation = e[0] / e[1];
     f.flatness = e[1] / e[2];
     f.thicknessMm = r.thicknessMm >= 0.f ? std::min(r.thicknessMm, e[0]) : e[2];
+    const double slabMm3 = static_cast<double>(e[0]) * e[1] * f.thicknessMm;
+    f.solidity = slabMm3 > 0.0 ? finite(std::min(1.0, volumeMm3 / slabMm3)) : 0.f;
     f.meanValue = finite(m.value / std::max(m.n, 1.0));
     centerMm = Vec3f{static_cast<float>((m.sx / m.n + 0.5) * spacing_.x), static_cast<float>((m.sy / m.n + 0.5) * spacing_.y),
                      static_cast<float>((m.sz / m.n + 0.5) * spacing_.z)};
@@ -1089,6 +1104,9 @@ class Search {
     return a.region->spans.size() <= b.region->spans.size() ? near(a, b, reachMm) : near(b, a, reachMm);
   }
 
+  // A flat item filling less of its box than this is said to be pointed (a star fills about a third, a disc 0.79).
+  static constexpr float kPointedSolidity = 0.5f;
+
   std::string why(const Candidate& c, std::uint8_t tier) const {
     const CandidateFeatures& f = c.features;
     const char* what = "metal";
@@ -1101,9 +1119,10 @@ class Search {
       default: what = "dense metal"; break;
     }
     char text[320];
-    std::snprintf(text, sizeof text, "%s, %.0f mm long, %.1f mm thick, %.0f g%s%s%s%s", what, static_cast<double>(f.lengthMm),
+    std::snprintf(text, sizeof text, "%s, %.0f mm long, %.1f mm thick, %.0f g%s%s%s%s%s", what, static_cast<double>(f.lengthMm),
                   static_cast<double>(f.thicknessMm), static_cast<double>(f.massG),
                   f.elongation >= 3.f ? ", elongated" : "", f.flatness >= 3.f ? ", flat" : "",
+                  f.flatness >= 3.f && f.solidity < kPointedSolidity ? ", pointed" : "",
                   f.batteryLike ? ", battery-like" : "", f.wiresAndPower ? ", wires and a power source together" : "");
     return text;
   }

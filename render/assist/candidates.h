@@ -37,6 +37,9 @@ struct CandidateFeatures {
   float thicknessMm = 0.f;
   float elongation = 0.f;         // longest extent over the second (1 for a ball, large for a blade or a pipe)
   float flatness = 0.f;           // second extent over the third (1 for a ball or a mug, large for a blade or a coin)
+  // The share of its principal box a slab of its thickness would fill: volume over (length x second extent x
+  // thickness), at most 1. A plate or a blade near 1, a disc pi/4, a four-pointed star about a third.
+  float solidity = 0.f;
   float meanValue = 0.f;          // in the bag's own value scale
   bool wiresAndPower = false;     // thin metal (wires) touching or within kWireReachMm of a battery-like mass
   bool batteryLike = false;       // metal of a battery's value and size (docs/assist.md)
@@ -67,6 +70,9 @@ struct CandidateWeights {
   float elongation = 0.f;         // ln of the elongation, capped at CandidateSettings::kFeatureRatioCap
   float flatness = 0.f;           // ln of the flatness, capped likewise
   float wiresAndPower = 0.f;
+  float solidity = 0.f;
+  float points = 0.f;             // (1 - solidity) times the flat share: a flat item that fills little of its box
+  float logVolumeSquared = 0.f;   // ln(volume in cm3) squared: with logMassG, a preference for a size
   static CandidateWeights builtIn();
 };
 inline constexpr std::size_t kMaxCandidateWeightsJsonBytes = 64 * 1024;
@@ -78,8 +84,11 @@ std::string candidateWeightsJson(const CandidateWeights& weights);
 
 // The features the score is a weighted sum of, in the order of CandidateWeights (without the bias): the class as
 // one-hot, ln(1 + massG), ln(1 + lengthMm), 1 - thickness / length, ln elongation and ln flatness (capped),
-// wiresAndPower as 0 or 1.
-inline constexpr int kCandidateFeatureCount = kCandidateClassCount + 6;
+// wiresAndPower as 0 or 1, solidity, points = (1 - solidity) ln flatness / ln cap (flatness capped), and
+// (ln volumeCm3)^2 (the volume within [kMinScoreVolumeCm3, kMaxScoreVolumeCm3]).
+inline constexpr int kCandidateFeatureCount = kCandidateClassCount + 9;
+inline constexpr float kMinScoreVolumeCm3 = 1e-3f;
+inline constexpr float kMaxScoreVolumeCm3 = 1e6f;
 std::array<float, kCandidateFeatureCount> candidateFeatureVector(CandidateClass materialClass,
                                                                  const CandidateFeatures& features);
 // 1 / (1 + exp(-(bias + weights . features))).

@@ -70,6 +70,9 @@ TEST(AssistCommand, FindPrintsTheCandidatesBestFirstThenASummary) {
   EXPECT_NEAR(first["centerMm"][2].get<double>(), 25.0, 1.0);
   EXPECT_EQ(first["outlineMm"].size(), 8u);
   EXPECT_TRUE(first["why"].is_string());
+  // A box-shaped blade fills its principal box.
+  EXPECT_GT(first["solidity"].get<double>(), 0.7);
+  EXPECT_LE(first["solidity"].get<double>(), 1.0);
   const nlohmann::json& summary = lines.back()["summary"];
   EXPECT_EQ(summary["candidates"].get<std::size_t>(), lines.size() - 1);
   EXPECT_FALSE(summary["budgetExceeded"].get<bool>());

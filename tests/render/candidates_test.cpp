@@ -227,6 +227,9 @@ TEST(Candidates, CeramicDiscBehindCeramicMugsIsItsOwnCandidate) {
     EXPECT_NEAR(disc->features.volumeCm3, discVolumeCm3, 0.2f * discVolumeCm3);
     EXPECT_NEAR(disc->features.thicknessMm, kDiscThicknessMm, 1.5f);
     EXPECT_GT(disc->features.flatness, 4.f);
+    // A disc fills pi/4 of its square.
+    EXPECT_NEAR(disc->features.solidity, kPi / 4.f, 0.08f);
+    EXPECT_EQ(disc->why.find("pointed"), std::string::npos) << disc->why;
     // The mug in front is a candidate of its own, not merged into the disc.
     const Candidate* mug = candidateNear(s, {100, 50, 52}, 12.f);
     ASSERT_NE(mug, nullptr);
@@ -240,6 +243,63 @@ TEST(Candidates, CeramicDiscBehindCeramicMugsIsItsOwnCandidate) {
       }
     }
   }
+}
+
+// A ceramic four-pointed star (the library's shuriken: 100 mm across, inner radius 0.3 R, 8 mm thick, a 12 mm hole)
+// lying flat, and a ceramic disc of the same thickness and area beside it.
+constexpr float kStarRadiusMm = 50.f;
+const Vec3f kStarCenter{70.f, 70.f, 30.f};
+const Vec3f kStarDiscCenter{190.f, 70.f, 30.f};
+
+Volume starBag() {
+  Volume v = packBag({260, 140, 60});
+  BagWriter w(v);
+  paintFabric(w, {5, 5, 2}, {255, 135, 12}, 3, M::kFabric);
+  ShurikenShape star;
+  star.center = kStarCenter;
+  star.normal = {0, 0, 1};
+  star.right = normalize(Vec3f{1.f, 0.3f, 0.f});
+  star.up = cross(star.normal, star.right);
+  star.radiusMm = kStarRadiusMm;
+  star.thicknessMm = 8.f;
+  paintShuriken(w, star, M::kCeramic);
+  // The star's area: eight triangles of the outer and inner radii 45 degrees apart, less the hole.
+  const float starAreaMm2 = 8.f * 0.5f * kStarRadiusMm * 0.3f * kStarRadiusMm * std::sin(kPi / 4.f) -
+                            kPi * std::pow(0.12f * kStarRadiusMm, 2.f);
+  const float discRadiusMm = std::sqrt(starAreaMm2 / kPi);
+  paintCylinder(w, kStarDiscCenter - Vec3f{0, 0, 4.f}, kStarDiscCenter + Vec3f{0, 0, 4.f}, discRadiusMm, M::kCeramic);
+  return v;
+}
+
+TEST(Candidates, AStarFillsLittleOfItsBoxAndADiscPiOverFour) {
+  const CandidateSearch s = findCandidates(starBag(), packCalibration());
+  const Candidate* star = candidateNear(s, kStarCenter, 4.f);
+  const Candidate* disc = candidateNear(s, kStarDiscCenter, 4.f);
+  ASSERT_NE(star, nullptr);
+  ASSERT_NE(disc, nullptr);
+  EXPECT_GT(star->features.lengthMm, 1.3f * kStarRadiusMm);
+  EXPECT_LT(star->features.lengthMm, 2.1f * kStarRadiusMm);
+  EXPECT_GT(star->features.flatness, 6.f);
+  // The same volume and thickness: what tells them apart is the share of the box they fill. The star's principal
+  // axes are any two in its plane (it has four-fold symmetry): its box is from 71 to 100 mm a side, a fill of 0.2 to
+  // 0.4 of it.
+  EXPECT_NEAR(star->features.volumeCm3, disc->features.volumeCm3, 0.2f * disc->features.volumeCm3);
+  EXPECT_NEAR(disc->features.solidity, kPi / 4.f, 0.08f);
+  EXPECT_GT(star->features.solidity, 0.15f);
+  EXPECT_LT(star->features.solidity, 0.45f);
+  EXPECT_NE(star->why.find("pointed"), std::string::npos) << star->why;
+  EXPECT_EQ(disc->why.find("pointed"), std::string::npos) << disc->why;
+  // The points feature: (1 - solidity) times the flat share (ln flatness over ln of its cap, at most 1); weighted
+  // alone, it ranks the star well above the disc.
+  const auto x = candidateFeatureVector(star->materialClass, star->features);
+  const float flatShare = std::min(1.f, std::log(star->features.flatness) / std::log(CandidateSettings::kFeatureRatioCap));
+  EXPECT_NEAR(x[kCandidateClassCount + 7], (1.f - star->features.solidity) * flatShare, 1e-5f);
+  EXPECT_GT(x[kCandidateClassCount + 7], 0.5f);
+  CandidateWeights pointsOnly;
+  pointsOnly.bias = -2.f;
+  pointsOnly.points = 4.f;
+  EXPECT_GT(candidateScore(pointsOnly, star->materialClass, star->features),
+            candidateScore(pointsOnly, disc->materialClass, disc->features) + 0.25f);
 }
 
 // A capped steel pipe full of organic filler, along x; with `device`, a battery strapped on top and two copper wires
@@ -417,6 +477,9 @@ TEST(CandidateWeights, JsonRoundTripsAndRefusesWhatIsNotTheFormat) {
   CandidateWeights w = CandidateWeights::builtIn();
   w.flatness = 0.125f;
   w.classWeight[2] = -3.5f;
+  w.solidity = -1.75f;
+  w.points = 2.5f;
+  w.logVolumeSquared = 0.0625f;
   const CandidateWeights back = parseCandidateWeights(candidateWeightsJson(w));
   EXPECT_EQ(back.bias, w.bias);
   EXPECT_EQ(back.classWeight, w.classWeight);
@@ -426,6 +489,9 @@ TEST(CandidateWeights, JsonRoundTripsAndRefusesWhatIsNotTheFormat) {
   EXPECT_EQ(back.elongation, w.elongation);
   EXPECT_EQ(back.flatness, w.flatness);
   EXPECT_EQ(back.wiresAndPower, w.wiresAndPower);
+  EXPECT_EQ(back.solidity, w.solidity);
+  EXPECT_EQ(back.points, w.points);
+  EXPECT_EQ(back.logVolumeSquared, w.logVolumeSquared);
 
   const std::string good = candidateWeightsJson(CandidateWeights::builtIn());
   const auto refusal = [](const std::string& text) {
@@ -452,6 +518,16 @@ TEST(CandidateWeights, JsonRoundTripsAndRefusesWhatIsNotTheFormat) {
   const std::size_t line = noFlatness.rfind('\n', noFlatness.find("\"flatness\"")) + 1;
   noFlatness.erase(line, noFlatness.find('\n', line) + 1 - line);
   EXPECT_NE(refusal(noFlatness).find("'flatness' is missing"), std::string::npos) << noFlatness;
+  for (const char* key : {"solidity", "points", "logVolumeSquared"}) {
+    std::string without = good;
+    const std::size_t at = without.rfind('\n', without.find(std::string("\"") + key + "\"")) + 1;
+    const std::size_t end = without.find('\n', at);
+    // The last key has no comma after it: drop the one before it instead.
+    if (without[end - 1] == ',') without.erase(at, end + 1 - at);
+    else without.erase(without.rfind(',', at), end - without.rfind(',', at));
+    EXPECT_NE(refusal(without).find(std::string("'") + key + "' is missing"), std::string::npos) << without;
+    EXPECT_NE(refusal(with(key, "\"1\"")).find(std::string("'") + key + "'"), std::string::npos);
+  }
   std::string badClass = good;
   badClass.replace(badClass.find("\"liquid\""), 8, "\"water\"");
   EXPECT_NE(refusal(badClass).find("'classWeight.water'"), std::string::npos);
@@ -469,6 +545,8 @@ TEST(CandidateWeights, TheScoreIsTheLogisticOfTheWeightedFeatures) {
   f.elongation = 100.f;  // capped
   f.flatness = 2.f;
   f.wiresAndPower = true;
+  f.solidity = 0.25f;
+  f.volumeCm3 = std::exp(1.5f);
   CandidateWeights w;
   w.bias = -1.f;
   w.classWeight = {0.5f, 0.f, 0.f, 0.f};
@@ -477,7 +555,12 @@ TEST(CandidateWeights, TheScoreIsTheLogisticOfTheWeightedFeatures) {
   w.elongation = 1.f;
   w.flatness = 1.f;
   w.wiresAndPower = 0.25f;
-  const double z = -1.0 + 0.5 + 2.0 + 2.0 * 0.75 + std::log(CandidateSettings::kFeatureRatioCap) + std::log(2.0) + 0.25;
+  w.solidity = -2.f;
+  w.points = 3.f;
+  w.logVolumeSquared = -0.5f;
+  const double points = 0.75 * std::log(2.0) / std::log(CandidateSettings::kFeatureRatioCap);
+  const double z = -1.0 + 0.5 + 2.0 + 2.0 * 0.75 + std::log(CandidateSettings::kFeatureRatioCap) + std::log(2.0) + 0.25 -
+                   2.0 * 0.25 + 3.0 * points - 0.5 * 1.5 * 1.5;
   EXPECT_NEAR(candidateScore(w, CandidateClass::kMetal, f), 1.0 / (1.0 + std::exp(-z)), 1e-5);
   EXPECT_NEAR(candidateScore(w, CandidateClass::kLiquid, f), 1.0 / (1.0 + std::exp(-(z - 0.5))), 1e-5);
 }
@@ -526,6 +609,43 @@ TEST(CandidateFit, LogisticRegressionSeparatesThreatsAndIsDeterministic) {
   EXPECT_GT(fitCandidateWeights(samples, brief).logLoss, fit.logLoss);
 }
 
+// A threat found in nine parts in one bag and one found whole in another, the whole one just like three other
+// candidates: with each positive weighing its share of its bag, the whole one counts as much as the nine together
+// and scores higher than when every positive weighs 1 (near 5 / 8 against 1 / 4).
+TEST(CandidateFit, EveryThreatBagWeighsAlikeWhateverItsParts) {
+  std::vector<LabelledCandidate> samples;
+  const auto add = [&](CandidateClass c, float massG, float flatness, bool positive, double share) {
+    LabelledCandidate s;
+    s.materialClass = c;
+    s.features.massG = massG;
+    s.features.lengthMm = 100.f;
+    s.features.thicknessMm = 5.f;
+    s.features.elongation = 2.f;
+    s.features.flatness = flatness;
+    s.positive = positive;
+    s.bagShare = share;
+    samples.push_back(s);
+  };
+  for (int i = 0; i < 9; ++i) add(CandidateClass::kMetal, 200.f + 5.f * static_cast<float>(i), 1.5f, true, 1.0 / 9.0);
+  add(CandidateClass::kCeramicGlass, 30.f, 8.f, true, 1.0);
+  // Three other candidates just like the whole one: its score is a share of the four, which the weights decide.
+  for (int i = 0; i < 3; ++i) add(CandidateClass::kCeramicGlass, 30.f, 8.f, false, 1.0);
+  for (int i = 0; i < 60; ++i) {
+    add(static_cast<CandidateClass>(i % kCandidateClassCount), 20.f + 7.f * static_cast<float>(i % 13), 1.f + 0.05f * static_cast<float>(i % 7),
+        false, 1.0);
+  }
+  const CandidateFit shared = fitCandidateWeights(samples);
+  std::vector<LabelledCandidate> plain = samples;
+  for (LabelledCandidate& s : plain) s.bagShare = 1.0;
+  const CandidateFit counted = fitCandidateWeights(plain);
+  const LabelledCandidate& whole = samples[9];
+  EXPECT_GT(candidateScore(shared.weights, whole.materialClass, whole.features), 0.5f);
+  EXPECT_LT(candidateScore(counted.weights, whole.materialClass, whole.features), 0.35f);
+  // Shares only weigh positives against each other: all of them 1 is the plain fit, all of them 0.5 too.
+  for (LabelledCandidate& s : plain) s.bagShare = 0.5;
+  EXPECT_EQ(candidateWeightsJson(fitCandidateWeights(plain).weights), candidateWeightsJson(counted.weights));
+}
+
 TEST(CandidateFit, RefusesSamplesOfOneKindAndSettingsOutOfRange) {
   auto samples = separableSamples();
   std::vector<LabelledCandidate> negatives;
@@ -544,15 +664,20 @@ TEST(CandidateFit, RefusesSamplesOfOneKindAndSettingsOutOfRange) {
 
 TEST(CandidateFit, LabelsCandidatesByTheThreatsBox) {
   CandidateSearch search;
-  Candidate inside, outside;
+  Candidate inside, outside, alsoInside;
   inside.centerMm = {10, 20, 30};
   outside.centerMm = {10, 20, 41};
-  search.candidates = {inside, outside};
+  alsoInside.centerMm = {19, 39, 39};
+  search.candidates = {inside, outside, alsoInside};
   const std::array<Vec3f, 2> box{Vec3f{0, 0, 0}, Vec3f{20, 40, 40}};
   const auto labelled = labelCandidates(search, box);
-  ASSERT_EQ(labelled.size(), 2u);
+  ASSERT_EQ(labelled.size(), 3u);
   EXPECT_TRUE(labelled[0].positive);
   EXPECT_FALSE(labelled[1].positive);
+  EXPECT_TRUE(labelled[2].positive);
+  // The bag's two positives share it.
+  EXPECT_DOUBLE_EQ(labelled[0].bagShare, 0.5);
+  EXPECT_DOUBLE_EQ(labelled[2].bagShare, 0.5);
   for (const auto& l : labelCandidates(search, std::nullopt)) EXPECT_FALSE(l.positive);
 }
 
