@@ -1,12 +1,12 @@
 # The real-scan scenes of the VTK comparison: which volume, and the view (camera, transfer function) of each.
 """Usage: real_views.py list
-       real_views.py write SCENE TF HEADER.json VIEW.json
+       real_views.py write SCENE TF HEADER.json VIEW.json [--unshaded]
 
 `list` prints one line per scene: NAME SOURCE, where SOURCE is what unveil_export_raw and --volume read (PACK
 stands for the bag that run_real.sh packs from examples/packs/real-items-bag.json). `write` writes the unveil view
 description (1280x720, shading on, step 0.5 voxel, black background) of scene SCENE with transfer function TF
 (opaque or translucent) for the volume described by HEADER.json (unveil_export_raw's), for `unveil render --view`,
-`unveil_render_bench --view` and `vtk_compare.py --view` alike.
+`unveil_render_bench --view` and `vtk_compare.py --view` alike; --unshaded turns shading off in it.
 
 Transfer functions are points over the volume's normalised value range (unveil's valueMin to valueMax, which the
 export writes as valueRange): `opaque` rises to opacity 0.8 or more shortly above the first visible value, as
@@ -82,14 +82,16 @@ def main():
         for name, source, _, _ in SCENES:
             print(name, source)
         return
-    if len(sys.argv) != 6 or sys.argv[1] != "write" or sys.argv[3] not in ("opaque", "translucent"):
+    unshaded = sys.argv[6:] == ["--unshaded"]
+    if len(sys.argv) != 6 + unshaded or sys.argv[1] != "write" or sys.argv[3] not in ("opaque", "translucent"):
         sys.exit(__doc__)
-    name, tf, header_path, out = sys.argv[2:]
+    name, tf, header_path, out = sys.argv[2:6]
     scene = {s[0]: s for s in SCENES}.get(name) or sys.exit("unknown scene " + name)
     with open(header_path) as f:
         header = json.load(f)
     view = {"width": 1280, "height": 720, "camera": camera(name, header),
-            "transferFunction": {"points": points(name, tf, scene[2], scene[3])}, "shading": SHADING,
+            "transferFunction": {"points": points(name, tf, scene[2], scene[3])},
+            "shading": dict(SHADING, enabled=not unshaded),
             "stepVoxels": 0.5, "background": [0, 0, 0]}
     with open(out, "w") as f:
         json.dump(view, f, indent=2)

@@ -8,7 +8,7 @@
 # folder. Environment: SCENES (default: every scene of real_views.py: demo engine chest head pack), TFS (default
 # "opaque translucent"), FRAMES (timed frames per variant, default 3), ROUNDS (rounds, default 2; in each round
 # every renderer renders every scene, unveil's and VTK's runs alternating), OUT (default /tmp/unveil-vtk-real),
-# DATA (the scans, default ../shared/data beside the repository).
+# DATA (the scans, default ../shared/data beside the repository), SHADING (on, the default, or off).
 # Each renderer reports wall-clock time and CPU time (all threads) per frame from inside its process; the images
 # (unveil render --view, VTK's warm-up frame) are compared per scene. summarize.py --real OUT prints the table.
 # Needs Debian's python3-vtk9, python3-numpy and xvfb.
@@ -21,6 +21,7 @@ TFS=${TFS:-opaque translucent}
 FRAMES=${FRAMES:-3}
 ROUNDS=${ROUNDS:-2}
 OUT=${OUT:-/tmp/unveil-vtk-real}
+SHADING=${SHADING:-on}
 DATA=${DATA:-$(cd .. && pwd)/shared/data}
 PY=/usr/bin/python3
 HERE=bench/vtk
@@ -37,7 +38,7 @@ EXPORT=${BUILDS[0]}/bench/vtk/unveil_export_raw
 command -v xvfb-run >/dev/null || { echo "xvfb-run missing: apt-get install -y xvfb" >&2; exit 1; }
 $PY -c 'import vtk, numpy' 2>/dev/null || { echo "apt-get install -y python3-vtk9 python3-numpy" >&2; exit 1; }
 
-vtk_run() { xvfb-run -a -s "-screen 0 1920x1080x24" $PY $HERE/vtk_compare.py --shading on "$@"; }
+vtk_run() { xvfb-run -a -s "-screen 0 1920x1080x24" $PY $HERE/vtk_compare.py --shading "$SHADING" "$@"; }
 name_of() { basename "$(cd "$1" && pwd)"; }
 
 echo "== volumes, views and images ($OUT)"
@@ -54,7 +55,8 @@ for scene in $SCENES; do
   echo "$source" >"$OUT/$scene.source"
   "$EXPORT" "$OUT/$scene" "$source" >/dev/null
   for tf in $TFS; do
-    $PY $HERE/real_views.py write "$scene" "$tf" "$OUT/$scene.json" "$OUT/$scene-$tf.view.json"
+    $PY $HERE/real_views.py write "$scene" "$tf" "$OUT/$scene.json" "$OUT/$scene-$tf.view.json" \
+      $([[ $SHADING == off ]] && echo --unshaded)
     vtk_run --volume "$OUT/$scene" --view "$OUT/$scene-$tf.view.json" --frames 1 --png "$OUT/vtk-$scene-$tf.png" \
       >/dev/null
     for b in "${BUILDS[@]}"; do
@@ -80,7 +82,7 @@ for round in $(seq "$ROUNDS"); do
       echo "== round $round/$ROUNDS $scene $tf (load: $(cut -d' ' -f1-3 /proc/loadavg))"
       for b in "${BUILDS[@]}"; do
         "$b/bench/render/unveil_render_bench" --backend cpu --volume "$source" --view "$OUT/$scene-$tf.view.json" \
-          --sizes 1280x720 --frames "$FRAMES" --lens off --shading on --skipping on | grep '"kind":"frame"' |
+          --sizes 1280x720 --frames "$FRAMES" --lens off --shading "$SHADING" --skipping on | grep '"kind":"frame"' |
           sed "s/^{/{\"scene\":\"$scene\",\"tf\":\"$tf\",\"renderer\":\"$(name_of "$b")\",\"round\":$round,\"load\":\"$(cut -d' ' -f1 /proc/loadavg)\",/" |
           tee -a "$OUT/frames.jsonl"
       done
