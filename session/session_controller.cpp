@@ -268,7 +268,8 @@ void SessionController::applyLensCandidate(std::uint64_t id, const protocol::Len
   }
   const Candidate& candidate = search->candidates[static_cast<std::size_t>(index) - 1];
 
-  // Where the anchor projects in the current camera (kept inside the image), and the candidate's sphere there.
+  // Where the anchor projects in the current camera (kept inside the image), and the candidate's sphere there, never
+  // narrower than a double-click's lens.
   const CameraSettings& camera = view_.camera;
   const CameraFrame frame =
       makeCameraFrame(camera.eye, camera.center, camera.up, camera.fovYDegrees, view_.width, view_.height);
@@ -281,6 +282,7 @@ void SessionController::applyLensCandidate(std::uint64_t id, const protocol::Len
       depthMm > 0.f ? 0.5f * h / (depthMm * std::tan(0.5f * camera.fovYDegrees * 3.14159265f / 180.f)) : 0.f;
   float radiusPx = candidate.radiusMm * pixelsPerMm * kCandidateLensMargin;
   if (!std::isfinite(radiusPx) || radiusPx <= 0.f) radiusPx = LensSettings::kDefaultRadiusPx;
+  radiusPx = std::max(radiusPx, kCandidateMinLensRadiusPx);
 
   // The user's own choices stay (attraction, falloff, focus transfer function and shading); the rest is automatic:
   // field of view, standoff, and the path through free space, which reaches a target no part of which shows.

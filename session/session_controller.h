@@ -91,8 +91,13 @@ class SessionController {
   static constexpr std::size_t kMaxWaitingCandidateCommands = 8;
   // While one waits, the session looks at the search this often.
   static constexpr std::chrono::milliseconds kCandidatePollInterval{20};
-  // lens.candidate's lens is this much wider than the candidate's bounding sphere where the anchor lies.
+  // lens.candidate's lens is this much wider than the candidate's bounding sphere where the anchor lies, and at
+  // least kCandidateMinLensRadiusPx (both within the lens's radius range).
   static constexpr float kCandidateLensMargin = 1.25f;
+  // A thin item is often found in parts, the rest of it too faint to be a candidate at all (a blade's rim at
+  // coarse voxels): a lens sized by the part that ranked leaves the rest of the item outside, where the occluder
+  // in front still hides it (bench/RESULTS.md, the tour). The lens opens at least as wide as a double-click's.
+  static constexpr float kCandidateMinLensRadiusPx = LensSettings::kDefaultRadiusPx;
 
   // Not thread-safe with itself (the render service never runs a client twice at once). `solverFor` is called
   // only when a lens path search may run in the call (in the frame, or the still frame's own), `groupFor` when a

@@ -5,6 +5,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <map>
@@ -36,11 +37,12 @@ using nlohmann::json;
 namespace {
 
 constexpr const char* kUsage =
-    "usage: unveil_screener_cost --measure DIR [--weights FILE] [--only SEED,SEED,...] [--tour-share] [--json FILE]\n"
-    "                            [--view VIEW.json] [--threads N]\n"
+    "usage: unveil_screener_cost --measure DIR [--weights FILE] [--only SEED,SEED,...] [--tour-share | --share-only]\n"
+    "                            [--json FILE] [--view VIEW.json] [--threads N]\n"
     "DIR holds labels.json and the bags of unveil_assist_bags (the measure set). --weights: the candidate score's\n"
     "weights (default bench/assist/fitted_weights.json). --tour-share: also the tour's share at the threat's\n"
-    "candidate, from the default view and after a 20-degree orbit, as unveil_assist_bench measures it.\n";
+    "candidate, from the default view and after a 20-degree orbit, as unveil_assist_bench measures it; --share-only:\n"
+    "that alone.\n";
 
 // "On screen": docs/tip.md's seen share of the threat, inside the lens when one is open, else in the whole frame,
 // at least this, over at least kMinThreatPixels of the threat's pixels (a lens that holds a few of them shows
@@ -76,6 +78,7 @@ struct Options {
   std::filesystem::path view = UNVEIL_SOURCE_DIR "/examples/packs/real-items-default.json";
   std::set<std::uint32_t> only;
   bool tourShare = false;
+  bool cost = true;
   int threads = 0;
 };
 
@@ -256,6 +259,7 @@ int main(int argc, char** argv) {
         std::stringstream list(next());
         for (std::string seed; std::getline(list, seed, ',');) o.only.insert(static_cast<std::uint32_t>(std::stoul(seed)));
       } else if (a == "--tour-share") o.tourShare = true;
+      else if (a == "--share-only") o.tourShare = true, o.cost = false;
       else if (a == "--json") o.json = next();
       else if (a == "--view") o.view = next();
       else if (a == "--threads") o.threads = std::stoi(next());
@@ -310,10 +314,21 @@ int main(int argc, char** argv) {
       for (std::size_t i = 0; i < bag.candidates.search->candidates.size() && r.threatIndex == 0; ++i) {
         if (isThreatCandidate(threat, label, bag.candidates.search->candidates[i])) r.threatIndex = static_cast<int>(i) + 1;
       }
+      if (std::getenv("UNVEIL_COST_VERBOSE")) {
+        std::fprintf(stderr, "threat box [%.0f %.0f %.0f]-[%.0f %.0f %.0f]\n", label.boxMinMm.x, label.boxMinMm.y,
+                     label.boxMinMm.z, label.boxMaxMm.x, label.boxMaxMm.y, label.boxMaxMm.z);
+        for (const Candidate& c : bag.candidates.search->candidates) {
+          std::fprintf(stderr, "  %d %s%s r %.0f [%.0f %.0f %.0f]-[%.0f %.0f %.0f] %s\n", c.id, candidateClassName(c.materialClass),
+                       isThreatCandidate(threat, label, c) ? " THREAT" : "", c.radiusMm, c.boundsMinMm.x, c.boundsMinMm.y,
+                       c.boundsMinMm.z, c.boundsMaxMm.x, c.boundsMaxMm.y, c.boundsMaxMm.z, c.why.c_str());
+        }
+      }
       bag.without = std::make_unique<LoadedVolume>("without", std::move(withoutVolume));
       bag.renders = std::make_unique<ThreatRenders>(*bag.without, threat, o.threads);
-      r.tour = withTour(*backend, bag, view);
-      r.search = withoutTour(*backend, bag, view);
+      if (o.cost) {
+        r.tour = withTour(*backend, bag, view);
+        r.search = withoutTour(*backend, bag, view);
+      }
       std::fprintf(stderr, "%u %s %s: threat candidate %d; tour %s, %d inputs, %.1f s + %.2f s; search %s, %d inputs, %.1f s + %.2f s",
                    label.seed, label.threat.c_str(), hidingName(label.hiding), r.threatIndex, r.tour.how.c_str(),
                    r.tour.inputs, r.tour.humanS, r.tour.serverS(), r.search.how.c_str(), r.search.inputs,

@@ -144,12 +144,48 @@ TargetRegion growTargetRegion(const Volume& volume, const std::vector<Vec4f>& lu
   return region;
 }
 
+float freeAxisMm(const Volume& volume, const std::vector<Vec4f>& lut, Vec3f targetMm, Vec3f axis, float maxMm) {
+  const Vec3f box = volume.extentMm();
+  maxMm = std::min(maxMm, length(box));  // bounds the walk by the box, however far away the target is
+  if (!(maxMm > 0.f)) return std::max(maxMm, 0.f);
+  const float stepMm = 0.5f * minComponent(volume.spacingMm());
+  const float marginMm = LensAutoLimits::kFreeAxisMarginVoxels * minComponent(volume.spacingMm());
+  return withHostSampler(volume, [&](const auto& sampler) {
+    auto opaque = [&](Vec3f p) {
+      if (p.x < 0 || p.y < 0 || p.z < 0 || p.x >= box.x || p.y >= box.y || p.z >= box.z) return false;
+      return opacityAt(lut, sampler.sample(p / volume.spacingMm())) > LensAutoLimits::kOccluderOpacity;
+    };
+    bool ownMatter = true;  // the target's own, up to its front
+    // At most a few samples per voxel of the box's edges (a very anisotropic spacing would ask for more): a walk cut
+    // there answers what it found free so far. Clamped as a float before the conversion.
+    const Vec3i d = volume.dims();
+    const float maxSteps = 4.f * (static_cast<float>(d.x) + static_cast<float>(d.y) + static_cast<float>(d.z)) + 4.f;
+    const float wanted = std::ceil((maxMm + marginMm) / stepMm);
+    const int steps = static_cast<int>(std::min(wanted, maxSteps));
+    for (int i = 0; i <= steps; ++i) {
+      const float t = static_cast<float>(i) * stepMm;
+      const bool here = opaque(targetMm - axis * t);
+      if (ownMatter) {
+        ownMatter = here;
+        continue;
+      }
+      if (here) return std::clamp(t - marginMm, 0.f, maxMm);
+    }
+    return wanted <= maxSteps ? maxMm : std::clamp(static_cast<float>(steps) * stepMm - marginMm, 0.f, maxMm);
+  });
+}
+
 float autoStandoffMm(const Volume& volume, const std::vector<Vec4f>& lut, const TargetRegion& region, Vec3f targetMm,
                      Vec3f axis, float halfFovRadians, float minMm, float maxMm, float fallbackMm) {
   const Vec3f box = volume.extentMm();
   // No standoff beyond the box's diagonal: that cone would start outside the volume. It also bounds the walk along
   // the cone below by the box (maxConeSteps), however far away the target is.
   maxMm = std::min(maxMm, length(box));
+  // The stop point in free space: no farther than the first matter in front of the target's own.
+  const float freeMm = freeAxisMm(volume, lut, targetMm, axis, std::max(maxMm, fallbackMm));
+  if (freeMm < minMm) return minMm;
+  maxMm = std::min(maxMm, freeMm);
+  fallbackMm = std::min(fallbackMm, freeMm);
   if (!(maxMm > minMm)) return fallbackMm;
   const float voxelMm = minComponent(volume.spacingMm());
   const float tanHalf =

@@ -21,6 +21,8 @@ struct LensAutoLimits {
   // between the thirds.
   static constexpr float kConeInnerRingSpacingVoxels = 2.f;
   static constexpr int kConeInnerRings = 8;
+  // The stop point keeps this far from matter in front of the target (trilinear samples reach a voxel around).
+  static constexpr float kFreeAxisMarginVoxels = 1.f;
 };
 
 // The connected voxels of the picked object (same material as the seed), inside a bounded box.
@@ -38,8 +40,17 @@ struct TargetRegion {
 TargetRegion growTargetRegion(const Volume& volume, const std::vector<Vec4f>& lut, Vec3f targetMm, Vec3f axis);
 bool regionContainsVoxel(const TargetRegion& region, int x, int y, int z);
 
+// How far the stop point may lie in front of the target along -axis and still be in free space: past the target's
+// own matter (the samples above kOccluderOpacity that run on from the target), the distance to the first sample
+// above it again, less kFreeAxisMarginVoxels; maxMm when none comes within maxMm. Every sample counts, whether the
+// grown region holds it or not: an item of the target's material that touches it elsewhere (a flask whose wall a
+// bottle leans on) is grown into the region, and the eye must not sit inside it.
+float freeAxisMm(const Volume& volume, const std::vector<Vec4f>& lut, Vec3f targetMm, Vec3f axis, float maxMm);
+
 // Largest standoff in [minMm, maxMm] whose cone (apex target - standoff * axis, half-angle halfFov) up to the
-// target's front holds no occluder outside the region; fallbackMm when even the smallest is blocked.
+// target's front holds no occluder outside the region and whose stop point lies in free space (freeAxisMm);
+// fallbackMm, within that free space, when even the smallest cone is blocked; minMm when the free space in front of
+// the target is shorter than minMm (the matter in front touches it: no free place exists).
 float autoStandoffMm(const Volume& volume, const std::vector<Vec4f>& lut, const TargetRegion& region, Vec3f targetMm,
                      Vec3f axis, float halfFovRadians, float minMm, float maxMm, float fallbackMm);
 

@@ -6,6 +6,7 @@
 #include <cmath>
 
 #include "render/demo/demo_bag.h"
+#include "render/volume/host_sampler.h"
 #include "render_test_util.h"
 
 namespace unveil {
@@ -79,6 +80,49 @@ TEST(AnalyticRender, EmptyVolumeGivesTheBackgroundExactly) {
         ASSERT_EQ(img.at(x, y)[1], 102);
         ASSERT_EQ(img.at(x, y)[2], 153);
       }
+  }
+}
+
+TEST(AnalyticRender, PixelsAroundTheBoxOnScreenAreThoseOfTheirRays) {
+  // The CPU renderer gives the pixels outside the box's projected corners the background without casting their
+  // rays: every pixel must still be what its own ray gives, up to the last pixel at the box's silhouette, with the
+  // box in the middle, cut by the image's edges, seen along a diagonal, and with the eye inside it.
+  const Volume volume = makeFieldVolume(16, [](Vec3f) { return 1.f; });
+  struct Case {
+    const char* name;
+    Vec3f eye, center;
+  };
+  const Case cases[] = {{"middle", {8, -40, 8}, {8, 8, 8}},
+                        {"cut by the edges", {30, -30, 20}, {-2, 10, 0}},
+                        {"diagonal", {-25, -30, 40}, {8, 8, 8}},
+                        {"eye inside", {8, 8, 8}, {20, 30, 10}}};
+  for (const Case& c : cases) {
+    RenderView view = frontView(16.f, 40.f, 97, 61);
+    view.camera = CameraSettings{c.eye, c.center, Vec3f{0, 0, 1}, 35.f};
+    view.transferFunction = constantTransferFunction(Vec4f{1, 0.5f, 0.25f, 0.7f});
+    view.background = {0.2f, 0.4f, 0.6f};
+    view.emptySpaceSkipping = false;
+    const PreparedFrame frame = prepareFrame(volume, nullptr, view);
+    ImageRgba8 image;
+    CpuRenderer(2, CpuCodePath::kPortable).render(volume, frame, image);
+    int background = 0;
+    withHostSampler(volume, [&](const auto& sampler) {
+      for (int y = 0; y < image.height; ++y)
+        for (int x = 0; x < image.width; ++x) {
+          const Vec4f expected = renderPixel(frame.params, sampler, x, y, nullptr);
+          const float rgba[4] = {expected.x, expected.y, expected.z, expected.w};
+          for (int k = 0; k < 4; ++k) {
+            ASSERT_EQ(image.at(x, y)[k], static_cast<std::uint8_t>(std::clamp(rgba[k], 0.f, 1.f) * 255.f + 0.5f))
+                << c.name << " at " << x << ", " << y << " channel " << k;
+          }
+          background += image.at(x, y)[2] == 153 ? 1 : 0;
+        }
+    });
+    // Both the box and the background are on screen, but for the eye inside the box.
+    if (std::string(c.name) != "eye inside") {
+      EXPECT_GT(background, 0) << c.name;
+      EXPECT_LT(background, image.width * image.height) << c.name;
+    }
   }
 }
 

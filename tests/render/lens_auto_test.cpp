@@ -4,6 +4,7 @@
 #include <cmath>
 
 #include "render/lens/lens_auto.h"
+#include "render/view/transfer_function_points.h"
 #include "render_test_util.h"
 
 namespace unveil {
@@ -113,6 +114,55 @@ TEST(LensAuto, StandoffKeepsTheFishEyeConeClearOfOccluders) {
   EXPECT_LT(*blocked.settings.standoffMm, 15.5f);
   const ResolvedLens open = resolveLens(wallBehindHole(false), view);
   EXPECT_GT(*open.settings.standoffMm, 25.f) << "nothing in front: as far back as the box allows";
+}
+
+// Target slab at y in [30, 34]; a wall of its own value at y in [20, 24] across the whole box, joined to it by a
+// bridge at the box's edge, so that the grown region takes the wall in (as a bottle leaning on a flask's wall).
+Volume wallJoinedToTarget() {
+  return makeFieldVolume(48, [](Vec3f p) {
+    if (p.y > 30.f && p.y < 34.f) return 0.9f;
+    if (p.y > 20.f && p.y < 24.f) return 0.9f;
+    if (p.x > 44.f && p.y > 20.f && p.y < 34.f) return 0.9f;
+    return 0.f;
+  });
+}
+
+TEST(LensAuto, TheStopPointLiesInFreeSpaceThoughTheRegionTakesInTheMatterInFront) {
+  const Volume volume = wallJoinedToTarget();
+  RenderView view = frontView(48.f, 140.f, 128, 128, 30.f);
+  view.transferFunction = test::stepTransferFunction(0.3f, Vec4f{1, 1, 1, 1});
+  LensSettings lens;
+  lens.centerPx = {64, 64};
+  lens.radiusPx = 40.f;
+  lens.fovDegrees = 90.f;
+  lens.target = Vec3f{24.f, 30.5f, 24.f};  // on the slab's front, behind the wall
+  view.lens = lens;
+  const std::vector<Vec4f> lut = bakeTransferFunction(view.transferFunction);
+  const Vec3f axis = normalize(*lens.target - view.camera.eye);
+  const TargetRegion region = growTargetRegion(volume, lut, *lens.target, axis);
+  ASSERT_TRUE(regionContainsVoxel(region, 24, 22, 24)) << "the wall is grown into the target's region";
+
+  // Free space from the slab's front (y = 30) back to the wall's (y = 24), less the margin.
+  const float free = freeAxisMm(volume, lut, *lens.target, axis, 100.f);
+  EXPECT_GT(free, 3.f);
+  EXPECT_LT(free, 6.5f) << "the wall at y = 24 ends the free space";
+  EXPECT_NEAR(freeAxisMm(volume, lut, Vec3f{24.f, 30.5f, 24.f}, Vec3f{0, 1, 0}, 2.f), 2.f, 1e-4f)
+      << "no matter within the bound: the bound";
+
+  const ResolvedLens resolved = resolveLens(volume, view);
+  const float standoff = *resolved.settings.standoffMm;
+  EXPECT_GT(standoff, 0.f);
+  EXPECT_LE(standoff, free + 1e-3f);
+  // Every sample from the stop point to the target's front is clear: the fish-eye's eye is in free space.
+  const Vec3f pStop = *lens.target - axis * standoff;
+  for (float t = 0.f; t <= standoff - 1.f; t += 0.25f) {
+    const Vec3f p = pStop + axis * t;
+    const float value = volume.normalizedAt(static_cast<int>(p.x), static_cast<int>(p.y), static_cast<int>(p.z));
+    EXPECT_LT(value, 0.3f) << "matter at " << p.x << ", " << p.y << ", " << p.z << " (standoff " << standoff << ")";
+  }
+  // Without the wall the stop point goes as far back as the box allows.
+  const Volume open = makeFieldVolume(48, [](Vec3f p) { return p.y > 30.f && p.y < 34.f ? 0.9f : 0.f; });
+  EXPECT_GT(*resolveLens(open, view).settings.standoffMm, 25.f);
 }
 
 TEST(LensAuto, FieldOfViewFramesThePickedObject) {

@@ -325,6 +325,32 @@ TEST_F(CandidateTour, NextAndPreviousWrapAroundAndABadIndexIsRefused) {
   EXPECT_EQ(session.controller().lensCandidate(), count - 1) << "a refused command leaves the lens as it was";
 }
 
+TEST_F(CandidateTour, TheLensIsNeverNarrowerThanADoubleClicksWhereTheImageAllows) {
+  ASSERT_TRUE(search_);
+  const int index = targetIndex();
+  ASSERT_GT(index, 0);
+  const Candidate& target = search_->candidates[static_cast<std::size_t>(index) - 1];
+  for (const int sizePx : {kSizePx, 480}) {
+    TourSession session(volume_, cache_.get());
+    session.send({{"type", "open"}, {"volume", volume_->id}, {"width", sizePx}, {"height", sizePx}});
+    session.settle();
+    const std::uint64_t open = session.send({{"type", "lens.candidate"}, {"index", index}});
+    session.settle();
+    const auto reply = session.replyTo(open);
+    ASSERT_TRUE(reply && (*reply)["type"] == "candidate");
+    const float radiusPx = (*reply)["lens"]["radiusPx"].get<float>();
+    // The disc's sphere with its margin, at the anchor's depth in the first view (about 490 mm away at 30 degrees).
+    const RenderView first = defaultView(*volume_, sizePx, sizePx);
+    const float depthMm = length(target.anchorMm - first.camera.eye);
+    const float sphereRadiusPx = target.radiusMm * SessionController::kCandidateLensMargin * 0.5f *
+                                 static_cast<float>(sizePx) /
+                                 (depthMm * std::tan(radiansFromDegrees(0.5f * first.camera.fovYDegrees)));
+    ASSERT_LT(sphereRadiusPx, SessionController::kCandidateMinLensRadiusPx) << "the disc alone would want a small lens";
+    EXPECT_NEAR(radiusPx, std::min(SessionController::kCandidateMinLensRadiusPx, 0.5f * static_cast<float>(sizePx)), 1e-3)
+        << "at " << sizePx << " px";
+  }
+}
+
 TEST(CandidateTourRefusals, AVolumeWithoutCalibrationNamesTheMaterialScaleAndAProfileGivesOne) {
   Volume raw(VoxelType::kUint16, Vec3i{24, 24, 24}, Vec3f{1, 1, 1});
   raw.provenance.format = "raw";
