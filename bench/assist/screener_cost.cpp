@@ -5,7 +5,6 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
-#include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <map>
@@ -314,25 +313,19 @@ int main(int argc, char** argv) {
       for (std::size_t i = 0; i < bag.candidates.search->candidates.size() && r.threatIndex == 0; ++i) {
         if (isThreatCandidate(threat, label, bag.candidates.search->candidates[i])) r.threatIndex = static_cast<int>(i) + 1;
       }
-      if (std::getenv("UNVEIL_COST_VERBOSE")) {
-        std::fprintf(stderr, "threat box [%.0f %.0f %.0f]-[%.0f %.0f %.0f]\n", label.boxMinMm.x, label.boxMinMm.y,
-                     label.boxMinMm.z, label.boxMaxMm.x, label.boxMaxMm.y, label.boxMaxMm.z);
-        for (const Candidate& c : bag.candidates.search->candidates) {
-          std::fprintf(stderr, "  %d %s%s r %.0f [%.0f %.0f %.0f]-[%.0f %.0f %.0f] %s\n", c.id, candidateClassName(c.materialClass),
-                       isThreatCandidate(threat, label, c) ? " THREAT" : "", c.radiusMm, c.boundsMinMm.x, c.boundsMinMm.y,
-                       c.boundsMinMm.z, c.boundsMaxMm.x, c.boundsMaxMm.y, c.boundsMaxMm.z, c.why.c_str());
-        }
-      }
       bag.without = std::make_unique<LoadedVolume>("without", std::move(withoutVolume));
       bag.renders = std::make_unique<ThreatRenders>(*bag.without, threat, o.threads);
       if (o.cost) {
         r.tour = withTour(*backend, bag, view);
         r.search = withoutTour(*backend, bag, view);
       }
-      std::fprintf(stderr, "%u %s %s: threat candidate %d; tour %s, %d inputs, %.1f s + %.2f s; search %s, %d inputs, %.1f s + %.2f s",
-                   label.seed, label.threat.c_str(), hidingName(label.hiding), r.threatIndex, r.tour.how.c_str(),
-                   r.tour.inputs, r.tour.humanS, r.tour.serverS(), r.search.how.c_str(), r.search.inputs,
-                   r.search.humanS, r.search.serverS());
+      std::fprintf(stderr, "%u %s %s: threat candidate %d", label.seed, label.threat.c_str(), hidingName(label.hiding),
+                   r.threatIndex);
+      if (o.cost) {
+        std::fprintf(stderr, "; tour %s, %d inputs, %.1f s + %.2f s; search %s, %d inputs, %.1f s + %.2f s",
+                     r.tour.how.c_str(), r.tour.inputs, r.tour.humanS, r.tour.serverS(), r.search.how.c_str(),
+                     r.search.inputs, r.search.humanS, r.search.serverS());
+      }
       if (o.tourShare && r.share.index > 0) {
         std::fprintf(stderr, "; tour share %.2f / %.2f (taken in %.2f / %.2f, radius %.0f px, standoff %.1f mm)%s%s",
                      r.share.atDefault.seen(), r.share.afterOrbit.seen(), r.share.atDefault.takenIn(),
@@ -355,10 +348,11 @@ int main(int argc, char** argv) {
       }
       out["bags"].push_back(b);
     }
-    std::printf("| hiding | bags | strategy | found | inputs p50 / p90 | human s p50 / p90 | server s p50 / p90 (session + render) | total s p50 / p90 |\n");
-    std::printf("|---|---|---|---|---|---|---|---|\n");
+    if (o.cost) std::printf("| hiding | bags | strategy | found | inputs p50 / p90 | human s p50 / p90 | server s p50 / p90 (session + render) | total s p50 / p90 |\n");
+    if (o.cost) std::printf("|---|---|---|---|---|---|---|---|\n");
     json summary = json::object();
     for (const char* hiding : {"placed", "mostly-hidden", "wholly-hidden", "all"}) {
+      if (!o.cost) break;
       for (const char* strategy : {"tour", "search"}) {
         std::vector<double> inputs, human, server, total;
         int bags = 0, found = 0;
