@@ -1,5 +1,6 @@
-// Renderer benchmark: median frame time, fps, samples/s and CPU time per variant (lens, shading, skipping), one
-// JSON line each, plus the card's trilinear fetch ceiling on CUDA. Variants are compared as ratios within one run.
+// Renderer benchmark: median frame time, fps, samples/s and CPU time per variant (lens, shading, skipping) and, on
+// CUDA, per launch shape of the kernel, one JSON line each, plus the card's trilinear fetch ceiling on CUDA.
+// Variants are compared as ratios within one run.
 #include <sys/resource.h>
 
 #include <algorithm>
@@ -19,6 +20,7 @@
 #include "protocol/json_guard.h"
 #include "protocol/view_json.h"
 #include "render/backend.h"
+#include "render/cuda/cuda_launch_shape.h"
 #include "render/demo/demo_bag.h"
 #include "session/view_conversion.h"
 #if defined(UNVEIL_HAVE_CUDA)
@@ -42,6 +44,7 @@ struct Options {
   bool jpeg = false;                  // also time render + JPEG encode + bytes on the host
   int jpegQuality = 85;
   std::string view;                   // a view description file: its camera, transfer function, shading, step
+  std::vector<CudaLaunchShape> launchShapes;  // --cuda-launch: each timed in turn; empty: the backend's default
 };
 
 // Processor time of every thread of this process so far (user + system), in ms.
@@ -77,11 +80,17 @@ double median(std::vector<double> v) {
 constexpr const char* kUsage = R"(usage: unveil_render_bench [--backend cpu|cuda] [--gpu N] [--volume demo:256|FILE]
        [--sizes 1280x720,1920x1080] [--frames N] [--lens on|off|both] [--shading on|off|both]
        [--skipping on|off|both] [--gradients central|precomputed] [--jpeg on|off] [--jpeg-quality Q]
-       [--view VIEW.json]
+       [--view VIEW.json] [--cuda-launch 16x8:6,8x8:8,32x4:6:tile,...]
 Prints one JSON line per variant: median ms per frame, fps, samples and fetches per second, and the process's
 CPU time (all threads) per timed frame. --view takes the camera, transfer function, shading parameters, step and
 background from a view description (as `unveil render --view`); --sizes and --shading still choose size and
 shading on or off.
+On CUDA, "fractionOfCeiling" is the frame's texture fetches per second (a sample one, a gradient six) over the
+trilinear fetch ceiling measured first at 1920x1080, "samplesFractionOfCeiling" its samples per second over it.
+--cuda-launch times every variant with each listed launch shape of the render kernel in turn, BXxBY:MINBLOCKS
+(block of BX x BY threads, __launch_bounds__'s minimum blocks per SM; BX x BY x MINBLOCKS one of 512, 768, 1024)
+with ":tile" for warps of 8x4 pixels; each line names its shape ("launch"), the kernel's registers, spilled bytes
+and resident blocks per SM, and whether its image equals the default 16x8:6's byte for byte ("sameImageAsDefault").
 )";
 
 int main(int argc, char** argv) {
@@ -109,6 +118,14 @@ int main(int argc, char** argv) {
     else if (k == "--jpeg") o.jpeg = v == "on";
     else if (k == "--jpeg-quality") o.jpegQuality = std::stoi(v);
     else if (k == "--view") o.view = v;
+    else if (k == "--cuda-launch") {
+      try {
+        o.launchShapes = parseCudaLaunchShapes(v);
+      } catch (const std::invalid_argument& e) {
+        std::fprintf(stderr, "--cuda-launch: %s\n", e.what());
+        return 2;
+      }
+    }
     else if (k == "--sizes") {
       o.sizes.clear();
       std::size_t pos = 0;
@@ -124,6 +141,16 @@ int main(int argc, char** argv) {
       return 2;
     }
   }
+  if (!o.launchShapes.empty() && o.backend != "cuda") {
+    std::fputs("--cuda-launch needs --backend cuda\n", stderr);
+    return 2;
+  }
+#if !defined(UNVEIL_HAVE_CUDA)
+  if (!o.launchShapes.empty()) {
+    std::fputs("--cuda-launch: this build has no CUDA backend\n", stderr);
+    return 2;
+  }
+#endif
   const auto loadStart = std::chrono::steady_clock::now();
   LoadedVolume volume("bench", openVolumeSource(o.volume));
   const double loadMs = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - loadStart).count();
@@ -181,47 +208,77 @@ int main(int argc, char** argv) {
             view.lens = l;
           }
           const PreparedFrame frame = prepareFrame(volume.volume, &volume.ranges, view);
-          ImageRgba8 image;
-          for (int i = 0; i < 2; ++i) backend->render(volume, frame, image);  // warm-up
-          std::vector<double> ms;
-          RenderStats last;
-          const auto wallStart = std::chrono::steady_clock::now();
-          const double cpuStart = processCpuMs();
-          for (int i = 0; i < o.frames; ++i) {
-            last = backend->render(volume, frame, image);
-            ms.push_back(last.renderMs);
+          // The default shape's image, which every listed shape must reproduce byte for byte.
+          ImageRgba8 reference;
+#if defined(UNVEIL_HAVE_CUDA)
+          if (!o.launchShapes.empty()) {
+            setCudaLaunchShape(*backend, CudaLaunchShape{});
+            backend->render(volume, frame, reference);
           }
-          const double cpuMs = (processCpuMs() - cpuStart) / o.frames;
-          const double wallMs =
-              std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - wallStart).count() / o.frames;
-          const double med = median(ms);
-          nlohmann::json j{{"kind", "frame"}, {"backend", backend->name()}, {"gradientMode", o.gradients},
-                           {"width", w}, {"height", h},
-                           {"lens", lens}, {"shading", shading}, {"skipping", skipping}, {"medianMs", med},
-                           {"wallMsPerFrame", wallMs}, {"cpuMsPerFrame", cpuMs}, {"fps", 1000.0 / med}, {"samples", last.samples},
-                           {"gradients", last.gradients}, {"fetches", last.fetches()},
-                           {"gsamplesPerSecond", static_cast<double>(last.samples) / (med * 1e6)},
-                           {"gfetchesPerSecond", static_cast<double>(last.fetches()) / (med * 1e6)}};
-          if (ceiling > 0) j["fractionOfCeiling"] = static_cast<double>(last.fetches()) / (med * 1e-3) / ceiling;
-          if (o.jpeg) {
-            JpegEncoder cpuEncoder;
-            JpegSettings settings;
-            settings.quality = o.jpegQuality;
-            ImageRgba8 scratch;
-            backend->renderJpeg(volume, frame, settings, cpuEncoder, scratch);  // warm-up (encoder set-up)
-            std::vector<double> endToEnd, encode;
-            EncodedImage encoded;
-            for (int i = 0; i < o.frames; ++i) {
-              const auto t0 = std::chrono::steady_clock::now();
-              encoded = backend->renderJpeg(volume, frame, settings, cpuEncoder, scratch);
-              endToEnd.push_back(std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count());
-              encode.push_back(encoded.encodeMs);
+#endif
+          // One pass without --cuda-launch: the backend's own shape, never set.
+          const std::vector<std::optional<CudaLaunchShape>> shapes =
+              o.launchShapes.empty() ? std::vector<std::optional<CudaLaunchShape>>{std::nullopt}
+                                     : std::vector<std::optional<CudaLaunchShape>>(o.launchShapes.begin(), o.launchShapes.end());
+          for (const std::optional<CudaLaunchShape>& shape : shapes) {
+            nlohmann::json kernelInfo;
+#if defined(UNVEIL_HAVE_CUDA)
+            if (shape) {
+              const CudaKernelInfo info = setCudaLaunchShape(*backend, *shape);
+              kernelInfo = {{"launch", cudaLaunchShapeName(*shape)}, {"registers", info.registers},
+                            {"localBytes", info.localBytes}, {"activeBlocksPerSm", info.activeBlocksPerSm}};
             }
-            j["jpeg"] = {{"encoder", encoded.encoder}, {"quality", o.jpegQuality}, {"bytes", encoded.bytes.size()},
-                         {"encodeMedianMs", median(encode)}, {"endToEndMedianMs", median(endToEnd)}};
+#endif
+            ImageRgba8 image;
+            for (int i = 0; i < 2; ++i) backend->render(volume, frame, image);  // warm-up
+            std::vector<double> ms;
+            RenderStats last;
+            const auto wallStart = std::chrono::steady_clock::now();
+            const double cpuStart = processCpuMs();
+            for (int i = 0; i < o.frames; ++i) {
+              last = backend->render(volume, frame, image);
+              ms.push_back(last.renderMs);
+            }
+            const double cpuMs = (processCpuMs() - cpuStart) / o.frames;
+            const double wallMs =
+                std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - wallStart).count() / o.frames;
+            const double med = median(ms);
+            nlohmann::json j{{"kind", "frame"}, {"backend", backend->name()}, {"gradientMode", o.gradients},
+                             {"width", w}, {"height", h},
+                             {"lens", lens}, {"shading", shading}, {"skipping", skipping}, {"medianMs", med},
+                             {"wallMsPerFrame", wallMs}, {"cpuMsPerFrame", cpuMs}, {"fps", 1000.0 / med}, {"samples", last.samples},
+                             {"gradients", last.gradients}, {"fetches", last.fetches()},
+                             {"gsamplesPerSecond", static_cast<double>(last.samples) / (med * 1e6)},
+                             {"gfetchesPerSecond", static_cast<double>(last.fetches()) / (med * 1e6)}};
+            if (ceiling > 0) {
+              j["fractionOfCeiling"] = static_cast<double>(last.fetches()) / (med * 1e-3) / ceiling;
+              j["samplesFractionOfCeiling"] = static_cast<double>(last.samples) / (med * 1e-3) / ceiling;
+            }
+            if (shape) {
+              j.update(kernelInfo);
+              j["sameImageAsDefault"] = image.width == reference.width && image.height == reference.height &&
+                                        image.pixels == reference.pixels;
+            }
+            if (o.jpeg) {
+              JpegEncoder cpuEncoder;
+              JpegSettings settings;
+              settings.quality = o.jpegQuality;
+              ImageRgba8 scratch;
+              backend->renderJpeg(volume, frame, settings, cpuEncoder, scratch);  // warm-up (encoder set-up)
+              std::vector<double> endToEnd, encode;
+              EncodedImage encoded;
+              for (int i = 0; i < o.frames; ++i) {
+                const auto t0 = std::chrono::steady_clock::now();
+                encoded = backend->renderJpeg(volume, frame, settings, cpuEncoder, scratch);
+                endToEnd.push_back(std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count());
+                encode.push_back(encoded.encodeMs);
+              }
+              j["jpeg"] = {{"encoder", encoded.encoder}, {"quality", o.jpegQuality}, {"bytes", encoded.bytes.size()},
+                           {"encodeMedianMs", median(encode)}, {"endToEndMedianMs", median(endToEnd)}};
+            }
+            std::printf("%s\n", j.dump().c_str());
+            std::fflush(stdout);
           }
-          std::printf("%s\n", j.dump().c_str());
-          std::fflush(stdout);
         }
   }
   return 0;

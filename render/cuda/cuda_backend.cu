@@ -12,6 +12,7 @@
 #include "render/core/ray_march.h"
 #include "render/cuda/cuda_benchmarks.h"
 #include "render/cuda/cuda_check.h"
+#include "render/cuda/cuda_launch_shape.h"
 #include "render/cuda/cuda_sampler.h"
 #include "render/cuda/lens_path_cuda.h"
 #include "render/cuda/nvjpeg_api.h"
@@ -22,6 +23,7 @@ namespace unveil {
 
 namespace {
 
+// The default launch shape (CudaLaunchShape{}), also used by the small kernels beside the render.
 constexpr int kBlockX = 16;
 constexpr int kBlockY = 8;
 // Memory kept free on the card when admitting a volume, for frame buffers and other sessions' work.
@@ -38,14 +40,30 @@ __device__ __forceinline__ unsigned char toByte(float v) {
 // The texture-fetch latency of the march loop hides behind the other warps, so occupancy is worth more than
 // the few registers the compiler would otherwise use.
 constexpr int kMinBlocksPerSm = 6;
+static_assert(CudaLaunchShape{}.blockX == kBlockX && CudaLaunchShape{}.blockY == kBlockY &&
+                  CudaLaunchShape{}.minBlocksPerSm == kMinBlocksPerSm && !CudaLaunchShape{}.warpTile,
+              "the default launch shape is the one the kernel is tuned for");
 
 // Renders the rows [rowBegin, rowEnd) of the frame (one slice), each pixel as in a launch over the whole frame.
-template <class Sampler>
-__global__ void __launch_bounds__(kBlockX * kBlockY, kMinBlocksPerSm)
+// Any block of at most MaxThreads threads (a multiple of 32) may launch it. WarpTile maps each warp's 32 threads
+// onto an 8x4 pixel tile of the block (the block a multiple of 8x4) instead of a row strip: the same pixels, each
+// rendered by the same code, in another order.
+template <class Sampler, int MaxThreads, int MinBlocks, bool WarpTile>
+__global__ void __launch_bounds__(MaxThreads, MinBlocks)
     renderKernel(const __grid_constant__ RenderParams params, Sampler sampler, uchar4* out,
                              unsigned long long* counters, int rowBegin, int rowEnd) {
-  const int x = static_cast<int>(blockIdx.x * blockDim.x + threadIdx.x);
-  const int y = static_cast<int>(blockIdx.y * blockDim.y + threadIdx.y) + rowBegin;
+  int x, y;
+  if constexpr (WarpTile) {
+    const unsigned thread = threadIdx.x + threadIdx.y * blockDim.x;
+    const unsigned warp = thread / 32, lane = thread % 32;
+    const unsigned warpsPerRow = blockDim.x / kCudaWarpTileX;
+    x = static_cast<int>(blockIdx.x * blockDim.x + (warp % warpsPerRow) * kCudaWarpTileX + lane % kCudaWarpTileX);
+    y = static_cast<int>(blockIdx.y * blockDim.y + (warp / warpsPerRow) * kCudaWarpTileY + lane / kCudaWarpTileX) +
+        rowBegin;
+  } else {
+    x = static_cast<int>(blockIdx.x * blockDim.x + threadIdx.x);
+    y = static_cast<int>(blockIdx.y * blockDim.y + threadIdx.y) + rowBegin;
+  }
   std::uint32_t samples = 0, gradients = 0;
   if (x < params.camera.width && y < rowEnd) {
     const Vec4f c = renderPixel(params, sampler, x, y, &samples, &gradients);
@@ -58,6 +76,34 @@ __global__ void __launch_bounds__(kBlockX * kBlockY, kMinBlocksPerSm)
     if (warpSamples) atomicAdd(&counters[0], warpSamples);
     if (warpGradients) atomicAdd(&counters[1], warpGradients);
   }
+}
+
+template <class Sampler>
+using RenderKernelFn = void (*)(const RenderParams, Sampler, uchar4*, unsigned long long*, int, int);
+
+// The kernel of the default shape: the one the server uses, for both gradient modes.
+template <class Sampler>
+RenderKernelFn<Sampler> defaultRenderKernel() {
+  return renderKernel<Sampler, kBlockX * kBlockY, kMinBlocksPerSm, false>;
+}
+
+// The kernel a shape launches (central differences). Other shapes than the default are built only with their
+// register budget (resident threads per SM, MaxThreads x 1): __launch_bounds__(T, B) and (T x B, 1) give ptxas
+// the same register limit, and one instantiation per budget keeps the build time.
+template <int Resident>
+RenderKernelFn<CudaTextureSampler> residentKernel(bool warpTile) {
+  return warpTile ? renderKernel<CudaTextureSampler, Resident, 1, true> : renderKernel<CudaTextureSampler, Resident, 1, false>;
+}
+RenderKernelFn<CudaTextureSampler> centralKernelFor(const CudaLaunchShape& shape) {
+  if (shape == CudaLaunchShape{}) return defaultRenderKernel<CudaTextureSampler>();
+  static_assert(sizeof(kCudaResidentThreadChoices) / sizeof(int) == 3, "one case below per register budget");
+  switch (shape.residentThreads()) {
+    case 512: return residentKernel<512>(shape.warpTile);
+    case 768: return residentKernel<768>(shape.warpTile);
+    case 1024: return residentKernel<1024>(shape.warpTile);
+    default: break;
+  }
+  throw BackendError(cudaLaunchShapeProblem(shape));
 }
 
 // nvJPEG takes interleaved RGB: drop the alpha byte on the device.
@@ -306,6 +352,7 @@ class DeviceVolumeStore {
   }
 
   int device() const { return device_; }
+  GradientMode gradientMode() const { return gradientMode_; }
 
  private:
   // Call with mutex_ held.
@@ -499,6 +546,26 @@ class CudaBackend final : public RenderBackend {
   }
   CudaPathTiming lastLensPathTiming() const { return lensPath_ ? lensPath_->lastTiming() : CudaPathTiming{}; }
 
+  CudaKernelInfo setLaunchShape(const CudaLaunchShape& shape) {
+    if (const std::string problem = cudaLaunchShapeProblem(shape); !problem.empty()) throw BackendError(problem);
+    if (store_->gradientMode() == GradientMode::kPrecomputed && !(shape == CudaLaunchShape{})) {
+      throw BackendError("launch shape " + cudaLaunchShapeName(shape) + ": with precomputed gradients only the default " +
+                         cudaLaunchShapeName(CudaLaunchShape{}) + " is built");
+    }
+    UNVEIL_CUDA_CHECK(cudaSetDevice(device_));
+    const void* kernel = store_->gradientMode() == GradientMode::kPrecomputed
+                             ? reinterpret_cast<const void*>(defaultRenderKernel<CudaPrecomputedGradientSampler>())
+                             : reinterpret_cast<const void*>(centralKernelFor(shape));
+    cudaFuncAttributes attributes{};
+    UNVEIL_CUDA_CHECK(cudaFuncGetAttributes(&attributes, kernel));
+    CudaKernelInfo info;
+    info.registers = attributes.numRegs;
+    info.localBytes = static_cast<int>(attributes.localSizeBytes);
+    UNVEIL_CUDA_CHECK(cudaOccupancyMaxActiveBlocksPerMultiprocessor(&info.activeBlocksPerSm, kernel, shape.threads(), 0));
+    shape_ = shape;
+    return info;
+  }
+
  private:
   // Launches the rows `band` of the frame in slices, looking at `control` before each launch; the RGBA result
   // lands in the returned device buffer (the frame's size, the band's rows written). The last slices may still be
@@ -528,15 +595,18 @@ class CudaBackend final : public RenderBackend {
     const int w = params.camera.width, h = params.camera.height;
     uchar4* dOut = output_.ensure(static_cast<std::size_t>(w) * h);
     UNVEIL_CUDA_CHECK(cudaMemsetAsync(sampleCount_, 0, 2 * sizeof(unsigned long long), stream_));
-    const dim3 block(kBlockX, kBlockY);
+    const CudaLaunchShape shape = shape_;
+    const dim3 block(static_cast<unsigned>(shape.blockX), static_cast<unsigned>(shape.blockY));
+    // setLaunchShape admits only the default shape with precomputed gradients.
+    const RenderKernelFn<CudaTextureSampler> central = dv.gradientTexture ? nullptr : centralKernelFor(shape);
     auto launch = [&](RowBand slice) {
-      const dim3 grid(static_cast<unsigned>((w + kBlockX - 1) / kBlockX),
-                      static_cast<unsigned>((slice.rows() + kBlockY - 1) / kBlockY));
+      const dim3 grid(static_cast<unsigned>((w + shape.blockX - 1) / shape.blockX),
+                      static_cast<unsigned>((slice.rows() + shape.blockY - 1) / shape.blockY));
       if (dv.gradientTexture) {
-        renderKernel<<<grid, block, 0, stream_>>>(params, CudaPrecomputedGradientSampler{sampler, dv.gradientTexture},
-                                                  dOut, sampleCount_, slice.y0, slice.y1);
+        defaultRenderKernel<CudaPrecomputedGradientSampler>()<<<grid, block, 0, stream_>>>(
+            params, CudaPrecomputedGradientSampler{sampler, dv.gradientTexture}, dOut, sampleCount_, slice.y0, slice.y1);
       } else {
-        renderKernel<<<grid, block, 0, stream_>>>(params, sampler, dOut, sampleCount_, slice.y0, slice.y1);
+        central<<<grid, block, 0, stream_>>>(params, sampler, dOut, sampleCount_, slice.y0, slice.y1);
       }
       UNVEIL_CUDA_CHECK(cudaGetLastError());
     };
@@ -545,7 +615,7 @@ class CudaBackend final : public RenderBackend {
     if (band.rows() > 0) {
       slices = quickSampleBound(frame, v) <= kCudaSliceSampleBound
                    ? std::vector<RowBand>{band}
-                   : splitRowsByWork(frame, v, band, kCudaSliceSampleBound, kBlockY);
+                   : splitRowsByWork(frame, v, band, kCudaSliceSampleBound, shape.blockY);
     }
     framePixels_ = 0;
     UNVEIL_CUDA_CHECK(cudaEventRecord(start_, stream_));
@@ -610,6 +680,7 @@ class CudaBackend final : public RenderBackend {
   std::shared_ptr<DeviceVolumeStore> store_;
   int device_;
   std::shared_ptr<const DeviceVolume> inFlight_;  // the volume of the frame on the stream
+  CudaLaunchShape shape_;  // the render kernel's; the default but where a benchmark sets another
   cudaStream_t stream_ = nullptr;
   cudaEvent_t start_ = nullptr, stop_ = nullptr;
   cudaEvent_t sliceDone_[kSlicesInFlight] = {};
@@ -687,6 +758,12 @@ TextureFetchRate measureTextureFetchRate(const LoadedVolume& volume, int device,
   r.milliseconds = ms / kRepeats;
   r.fetchesPerSecond = r.fetches / (ms * 1e-3);
   return r;
+}
+
+CudaKernelInfo setCudaLaunchShape(RenderBackend& backend, const CudaLaunchShape& shape) {
+  CudaBackend* cuda = dynamic_cast<CudaBackend*>(&backend);
+  if (!cuda) throw BackendError("launch shapes apply to the CUDA backend only, not " + backend.name());
+  return cuda->setLaunchShape(shape);
 }
 
 std::vector<CudaPathTiming> timeLensPathGrid(const LoadedVolume& volume, int device, const LensPathGridProblem& problem,

@@ -1,9 +1,11 @@
-// Measurements of the card itself, for the benchmarks: the trilinear texture-fetch ceiling, the lens path grid.
+// Measurements of the card itself, for the benchmarks: the trilinear texture-fetch ceiling, the lens path grid, the
+// render kernel's launch shapes.
 #pragma once
 
 #include <vector>
 
 #include "render/backend.h"
+#include "render/cuda/cuda_launch_shape.h"
 #include "render/cuda/lens_path_cuda.h"
 
 namespace unveil {
@@ -17,6 +19,18 @@ struct TextureFetchRate {
 // Trilinear fetches per second from the volume's texture on `device`, with coherent access (each thread walks
 // a short ray, neighbouring threads neighbouring rays), as a ray marcher reads.
 TextureFetchRate measureTextureFetchRate(const LoadedVolume& volume, int device, int width, int height, int stepsPerRay);
+
+// What the compiler and the card made of the render kernel of one launch shape.
+struct CudaKernelInfo {
+  int registers = 0;          // per thread
+  int localBytes = 0;         // local memory per thread: registers spilled
+  int activeBlocksPerSm = 0;  // blocks of the shape resident per SM, by the occupancy calculator
+};
+
+// Renders the frames of `backend` (a CUDA backend, else BackendError) with `shape` from now on; the server never
+// calls it, so its frames keep the default CudaLaunchShape{}. Throws BackendError for a shape the kernel is not
+// built for (cudaLaunchShapeProblem), and for any but the default with precomputed gradients.
+CudaKernelInfo setCudaLaunchShape(RenderBackend& backend, const CudaLaunchShape& shape);
 
 // Solves one lens path grid `repeats` times on `device` (the volume made resident first) and reports the card's
 // time of each solve; `field` receives the last solve's field.
