@@ -8,10 +8,18 @@
 #                the frame (--lens-path-workers 0) against on the path workers (the default), one server each
 #                (bench/loadgen/run_lens_paths.sh; LENS_SESSIONS, LENS_SECONDS)
 #   render       the renderer at 1080p, 720p and 8K, with and without the lens, shading and skipping on
+#   launch       the render kernel's launch shapes (LAUNCH_SHAPES, `unveil_render_bench --cuda-launch`; BXxBY:MINBLOCKS
+#                with :tile for 8x4-pixel warps) on the 512^3 demo bag at 1920x1080 and 1280x720, the lens off and on,
+#                shading on, skipping on and off: each shape's kernel median, registers, spills, resident blocks per SM
+#                and whether its image equals the default 16x8:6's byte for byte; and the share of the texture-fetch
+#                ceiling without skipping at 1080p (fetches and samples per second over the ceiling, the lines'
+#                fractionOfCeiling and samplesFractionOfCeiling; alone: unveil_render_bench --backend cuda --volume
+#                demo:512 --sizes 1920x1080 --lens both --shading on --skipping off). Summary by
+#                bench/gpu/launch_summary.py, JSON in $OUT/launch. About 60 to 120 s
 #   hostile      a signed-in session beside 64 unauthenticated 500 MiB uploads, and a client's requests beside a
 #                flood of wrong secrets (bench/loadgen/run_hostile.sh on the card)
 #   screening, server, stalled, soak, ab   the parts of bench/gpu/all_session.sh of those names
-# usage: PARTS="tests lens-paths render" bash bench/gpu/call.sh
+# usage: PARTS="tests lens-paths render" bash bench/gpu/call.sh   (the launch shapes alone: PARTS=launch)
 set -uo pipefail
 call=${CALL_SECONDS:-570}
 parts=${PARTS:-tests lens-paths render hostile}
@@ -53,13 +61,22 @@ for name in $parts; do
         --backend cuda --demo-size 512 --io-threads 4 --max-sessions-per-client 64 ;;
     render)
       part render 60 150 env PART=bench bash bench/gpu/all_session.sh ;;
+    launch)
+      mkdir -p "$out/launch"
+      part launch 60 180 bash -c 'timeout 170 bash "$1/run" unveil_render_bench --backend cuda --volume demo:512 \
+          --sizes 1920x1080,1280x720 --frames 30 --lens both --shading on --skipping both --jpeg off \
+          --cuda-launch "$2" > "$3/launch/launch.jsonl" 2> "$3/launch/launch.err"; echo "unveil_render_bench rc $?"
+        tail -3 "$3/launch/launch.err"
+        python3 bench/gpu/launch_summary.py "$3/launch/launch.jsonl"' _ "$gpu" \
+        "${LAUNCH_SHAPES:-16x8:6,16x8:6:tile,8x16:6,32x4:6,32x4:6:tile,8x8:8,8x8:12,8x8:16,16x8:4,16x8:8,16x16:3,16x16:4,32x8:3,32x8:3:tile}" \
+        "$out" ;;
     hostile)
       mkdir -p "$out/hostile"
       part hostile 150 240 bash bench/loadgen/run_hostile.sh "$bin" "$out/hostile" cuda 30 64 512 ;;
     screening | server | stalled | soak | ab)
       part "$name" 60 300 env PART="$name" bash bench/gpu/all_session.sh ;;
     *)
-      echo "== unknown part $name (parts: tests lens-paths render hostile screening server stalled soak ab)" ;;
+      echo "== unknown part $name (parts: tests lens-paths render launch hostile screening server stalled soak ab)" ;;
   esac
 done
 # The fuzz runs end on their own 40 s before the call's end; collect waits for them.
