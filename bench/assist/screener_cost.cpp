@@ -327,9 +327,10 @@ int main(int argc, char** argv) {
                      r.search.inputs, r.search.humanS, r.search.serverS());
       }
       if (o.tourShare && r.share.index > 0) {
-        std::fprintf(stderr, "; tour share %.2f / %.2f (taken in %.2f / %.2f, radius %.0f px, standoff %.1f mm)%s%s",
+        std::fprintf(stderr, "; tour share %.2f / %.2f (taken in %.2f / %.2f, radius %.0f px, standoff %.1f mm, fov %.0f, path %s %d)%s%s",
                      r.share.atDefault.seen(), r.share.afterOrbit.seen(), r.share.atDefault.takenIn(),
                      r.share.afterOrbit.takenIn(), r.share.atDefault.radiusPx, r.share.atDefault.standoffMm,
+                     r.share.atDefault.fovDegrees, r.share.atDefault.path.c_str(), r.share.atDefault.waypoints,
                      r.share.error.empty() ? "" : " error: ", r.share.error.c_str());
       }
       std::fputc('\n', stderr);
