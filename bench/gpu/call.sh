@@ -16,6 +16,9 @@
 #                fractionOfCeiling and samplesFractionOfCeiling; alone: unveil_render_bench --backend cuda --volume
 #                demo:512 --sizes 1920x1080 --lens both --shading on --skipping off). Summary by
 #                bench/gpu/launch_summary.py, JSON in $OUT/launch. About 60 to 120 s
+#   bandwidth    one session's bytes per frame and Mbit/s at 1280x720 and 1920x1080, full and slow-link, interacting
+#                and pausing, on the 512^3 demo bag (bench/loadgen/run_bandwidth.sh; BANDWIDTH_SECONDS a run, default
+#                10: about 100 s)
 #   hostile      a signed-in session beside 64 unauthenticated 500 MiB uploads, and a client's requests beside a
 #                flood of wrong secrets (bench/loadgen/run_hostile.sh on the card)
 #   screening, server, stalled, soak, ab   the parts of bench/gpu/all_session.sh of those names
@@ -70,13 +73,16 @@ for name in $parts; do
         python3 bench/gpu/launch_summary.py "$3/launch/launch.jsonl"' _ "$gpu" \
         "${LAUNCH_SHAPES:-16x8:6,16x8:6:tile,8x16:6,32x4:6,32x4:6:tile,8x8:8,8x8:12,8x8:16,16x8:4,16x8:8,16x16:3,16x16:4,32x8:3,32x8:3:tile}" \
         "$out" ;;
+    bandwidth)
+      part bandwidth 60 150 bash bench/loadgen/run_bandwidth.sh "$bin" "$out/bandwidth" "${BANDWIDTH_SECONDS:-10}" \
+        18090 --backend cuda --demo-size 512 ;;
     hostile)
       mkdir -p "$out/hostile"
       part hostile 150 240 bash bench/loadgen/run_hostile.sh "$bin" "$out/hostile" cuda 30 64 512 ;;
     screening | server | stalled | soak | ab)
       part "$name" 60 300 env PART="$name" bash bench/gpu/all_session.sh ;;
     *)
-      echo "== unknown part $name (parts: tests lens-paths render launch hostile screening server stalled soak ab)" ;;
+      echo "== unknown part $name (parts: tests lens-paths render launch bandwidth hostile screening server stalled soak ab)" ;;
   esac
 done
 # The fuzz runs end on their own 40 s before the call's end; collect waits for them.
