@@ -70,6 +70,15 @@ std::vector<bool> choices(const std::string& v) {
   return {false, true};
 }
 
+// FNV-1a over the frame's bytes, in hex: two builds' images compared without keeping them.
+std::string imageDigest(const ImageRgba8& image) {
+  std::uint64_t h = 14695981039346656037ull;
+  for (const std::uint8_t b : image.pixels) h = (h ^ b) * 1099511628211ull;
+  char text[17];
+  std::snprintf(text, sizeof text, "%016llx", static_cast<unsigned long long>(h));
+  return text;
+}
+
 double median(std::vector<double> v) {
   std::sort(v.begin(), v.end());
   return v[v.size() / 2];
@@ -91,6 +100,7 @@ trilinear fetch ceiling measured first at 1920x1080, "samplesFractionOfCeiling" 
 (block of BX x BY threads, __launch_bounds__'s minimum blocks per SM; BX x BY x MINBLOCKS one of 512, 768, 1024)
 with ":tile" for warps of 8x4 pixels; each line names its shape ("launch"), the kernel's registers, spilled bytes
 and resident blocks per SM, and whether its image equals the default 16x8:6's byte for byte ("sameImageAsDefault").
+Every line carries its last frame's FNV-1a digest ("imageFnv1a64"), to compare two builds' images.
 )";
 
 int main(int argc, char** argv) {
@@ -250,6 +260,7 @@ int main(int argc, char** argv) {
                              {"gradients", last.gradients}, {"fetches", last.fetches()},
                              {"gsamplesPerSecond", static_cast<double>(last.samples) / (med * 1e6)},
                              {"gfetchesPerSecond", static_cast<double>(last.fetches()) / (med * 1e6)}};
+            j["imageFnv1a64"] = imageDigest(image);
             if (ceiling > 0) {
               j["fractionOfCeiling"] = static_cast<double>(last.fetches()) / (med * 1e-3) / ceiling;
               j["samplesFractionOfCeiling"] = static_cast<double>(last.samples) / (med * 1e-3) / ceiling;
