@@ -55,7 +55,7 @@ if [ "$part" = ab ]; then
     for variant in before head; do
       program=unveil_render_bench
       [ "$variant" = before ] && program=unveil_render_bench_before
-      timeout 120 bash "$gpu/run" "$program" --backend cuda --volume demo:512 --sizes 1920x1080,7680x4320 \
+      timeout 120 bash "$gpu/run" "$program" --backend cuda --volume demo:512 --sizes "${AB_SIZES:-1920x1080,1280x720,7680x4320}" \
         --frames 10 --lens both --shading on --skipping on --jpeg off > "$out/ab-$variant-$round.jsonl" 2> /dev/null
       python3 - "$out/ab-$variant-$round.jsonl" "$variant" "$round" <<'PY'
 import json, sys
@@ -63,7 +63,7 @@ for line in open(sys.argv[1]):
     r = json.loads(line)
     if r.get("kind") == "frame":
         print(sys.argv[2], sys.argv[3], f'{r["width"]}x{r["height"]}', "lens" if r["lens"] else "-",
-              f'{r["medianMs"]:.3f} ms kernel median')
+              f'{r["medianMs"]:.3f} ms kernel median', f'samples {r["samples"]}', f'image {r.get("imageFnv1a64", "-")}')
 PY
     done
   done
