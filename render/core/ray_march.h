@@ -229,13 +229,6 @@ UNVEIL_HD MarchResult marchPath(const RenderParams& p, const Sampler& sampler, c
         minf(kJumpSafety / (step * maxf(fabsf(voxelVelocity.x), maxf(fabsf(voxelVelocity.y), fabsf(voxelVelocity.z)))),
              kMaxSlotsPerVoxel);
     const float toBrick = 1.f / skip.brickVoxels;
-    // A sampler that fetches ahead (the card) issues the next slot's value and brick lookup as soon as this slot's
-    // value is in, so that they travel while this sample is classified and shaded; a ray's fetches otherwise wait
-    // for each other one by one, and the longest rays set the frame's time. Taken only where the march arrives at
-    // exactly that slot (a jump discards them), so every sample's value is the one its own fetch gives.
-    bool aheadValid = false;
-    float aheadK = 0.f, aheadValue = 0.f;
-    int aheadRadius = 0;
     float k = ceilf(sLo / step - 0.5f);
     for (float s = (k + 0.5f) * step; s < sHi; s = (k + 0.5f) * step) {
       float sRunEnd = sHi;  // the samples of this run, from s up to here, need no lookup
@@ -243,8 +236,7 @@ UNVEIL_HD MarchResult marchPath(const RenderParams& p, const Sampler& sampler, c
         const Vec3f voxel = voxelOrigin + voxelVelocity * s;
         const int bx = floorToInt(voxel.x * toBrick), by = floorToInt(voxel.y * toBrick),
                   bz = floorToInt(voxel.z * toBrick);
-        const int radius = Sampler::kFetchesAhead && aheadValid && aheadK == k ? aheadRadius
-                                                                                : brickEmptyRadius(skip, bx, by, bz);
+        const int radius = brickEmptyRadius(skip, bx, by, bz);
         if (radius > 0) {
           const float kNext = ceilf(blockExit(line, bx, by, bz, radius) / step - 0.5f);
           k = kNext > k ? kNext : k + 1.f;
@@ -259,27 +251,7 @@ UNVEIL_HD MarchResult marchPath(const RenderParams& p, const Sampler& sampler, c
         float value;
         // A sampler that knows the sample to be clear skips the fetch (clear values add nothing), and at a
         // distance d from anything visible the samples up to d - 1 voxels on, in the axis the line moves fastest.
-        int clearDistance = 0;
-        if (Sampler::kFetchesAhead && aheadValid && aheadK == k) {
-          value = aheadValue;
-        } else {
-          clearDistance = sampler.sampleOrClearDistance(voxel, cellDistance, value);
-        }
-        aheadValid = false;
-        if constexpr (Sampler::kFetchesAhead) {
-          const float kAhead = k + 1.f;
-          const float sAhead = (kAhead + 0.5f) * step;
-          if (clearDistance == 0 && sAhead < sHi) {
-            const Vec3f voxelAhead = voxelOrigin + voxelVelocity * sAhead;
-            aheadValue = sampler.sample(voxelAhead);
-            if (walkBricks) {
-              aheadRadius = brickEmptyRadius(skip, floorToInt(voxelAhead.x * toBrick), floorToInt(voxelAhead.y * toBrick),
-                                             floorToInt(voxelAhead.z * toBrick));
-            }
-            aheadK = kAhead;
-            aheadValid = true;
-          }
-        }
+        const int clearDistance = sampler.sampleOrClearDistance(voxel, cellDistance, value);
         if (clearDistance > 0) {
           const int ahead = static_cast<int>(static_cast<float>(clearDistance - 1) * slotsPerVoxel);  // >= 0
           k += ahead > 1 ? static_cast<float>(ahead) : 1.f;

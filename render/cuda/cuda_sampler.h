@@ -10,7 +10,6 @@ namespace unveil {
 
 struct CudaTextureSampler {
   static constexpr bool kLooksUpEverySample = true;  // marchPath: a brick lookup per sample keeps warps in step
-  static constexpr bool kFetchesAhead = true;        // marchPath: the next slot's fetches overlap this sample's work
   cudaTextureObject_t texture = 0;
   float scale = 1.f;   // normalised = fetched * scale + offset (fetched is raw / typeMax for integer textures)
   float offset = 0.f;
@@ -34,7 +33,6 @@ struct CudaTextureSampler {
 // instead of six); compared with central differences by the benchmark.
 struct CudaPrecomputedGradientSampler {
   static constexpr bool kLooksUpEverySample = true;
-  static constexpr bool kFetchesAhead = true;
   CudaTextureSampler values;
   cudaTextureObject_t gradients = 0;
 
