@@ -1104,7 +1104,7 @@ class Search {
     return a.region->spans.size() <= b.region->spans.size() ? near(a, b, reachMm) : near(b, a, reachMm);
   }
 
-  // A flat item filling less of its box than this is said to be pointed (a star fills about a third, a disc 0.79).
+  // A flat item filling less of its box than this is said to be pointed (a star fills 0.15 to 0.4, a disc 0.79).
   static constexpr float kPointedSolidity = 0.5f;
 
   std::string why(const Candidate& c, std::uint8_t tier) const {

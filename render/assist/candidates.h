@@ -38,7 +38,8 @@ struct CandidateFeatures {
   float elongation = 0.f;         // longest extent over the second (1 for a ball, large for a blade or a pipe)
   float flatness = 0.f;           // second extent over the third (1 for a ball or a mug, large for a blade or a coin)
   // The share of its principal box a slab of its thickness would fill: volume over (length x second extent x
-  // thickness), at most 1. A plate or a blade near 1, a disc pi/4, a four-pointed star about a third.
+  // thickness), at most 1. A plate or a blade near 1, a disc pi/4, a four-pointed star 0.2 to 0.4 (0.15 to 0.26
+  // as found at 2.5 mm voxels).
   float solidity = 0.f;
   float meanValue = 0.f;          // in the bag's own value scale
   bool wiresAndPower = false;     // thin metal (wires) touching or within kWireReachMm of a battery-like mass
