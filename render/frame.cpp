@@ -242,7 +242,7 @@ ResolvedLens resolveLensWith(const Volume& volume, const RenderView& view, const
   const bool autoStandoff = !s.standoffMm;
   const bool autoFov = !s.fovDegrees;
   TargetRegion region;
-  if (autoStandoff || autoFov) region = growTargetRegion(volume, lut, target, axis);
+  if (autoStandoff || autoFov) region = growTargetRegion(volume, lut, target, axis, s.targetBoundsMm);
   float fov = std::clamp(s.fovDegrees.value_or(120.f), resolved.alpha0Degrees, 180.f);
   auto standoffFor = [&](float fovDegrees) {
     const SlabHit back = intersectBox(target, -axis, Vec3f{0, 0, 0}, box);
@@ -254,7 +254,7 @@ ResolvedLens resolveLensWith(const Volume& volume, const RenderView& view, const
     const float maxMm = std::min({toBoxBorder, kMaxStandoffFractionOfEyeDistance * length(target - legStart),
                                   length(box)});
     return autoStandoffMm(volume, lut, region, target, axis, 0.5f * radiansFromDegrees(fovDegrees), voxelMm, maxMm,
-                          std::min(fallbackStandoff, std::max(maxMm, voxelMm)));
+                          std::min(fallbackStandoff, std::max(maxMm, voxelMm)), s.targetBoundsMm);
   };
   float standoff = autoStandoff ? standoffFor(fov) : *s.standoffMm;
   if (autoFov && !autoStandoff) {

@@ -16,6 +16,11 @@ bool same(float a, float b) { return bits(a) == bits(b); }
 bool same(Vec3f a, Vec3f b) { return same(a.x, b.x) && same(a.y, b.y) && same(a.z, b.z); }
 bool same(Vec4f a, Vec4f b) { return same(a.x, b.x) && same(a.y, b.y) && same(a.z, b.z) && same(a.w, b.w); }
 
+bool same(const std::optional<BoxMm>& a, const std::optional<BoxMm>& b) {
+  if (a.has_value() != b.has_value()) return false;
+  return !a || (same(a->minMm, b->minMm) && same(a->maxMm, b->maxMm));
+}
+
 bool same(const LensGap& a, const LensGap& b) {
   return a.found == b.found && a.axisBlocked == b.axisBlocked && same(a.targetMm, b.targetMm) &&
          same(a.axis, b.axis) && same(a.narrowestMm, b.narrowestMm) &&
@@ -44,8 +49,8 @@ struct Hasher {
 }  // namespace
 
 bool LensPathKey::sameLensAs(const LensPathKey& o) const {
-  return volume == o.volume && same(targetMm, o.targetMm) && same(transferFunction, o.transferFunction) &&
-         same(gap, o.gap);
+  return volume == o.volume && same(targetMm, o.targetMm) && same(targetBoundsMm, o.targetBoundsMm) &&
+         same(transferFunction, o.transferFunction) && same(gap, o.gap);
 }
 
 bool LensPathKey::operator==(const LensPathKey& o) const {
@@ -57,6 +62,10 @@ std::size_t LensPathKeyHash::operator()(const LensPathKey& key) const {
   h.add(static_cast<std::uint64_t>(reinterpret_cast<std::uintptr_t>(key.volume)));
   h.add(key.eyeMm);
   h.add(key.targetMm);
+  if (key.targetBoundsMm) {
+    h.add(key.targetBoundsMm->minMm);
+    h.add(key.targetBoundsMm->maxMm);
+  }
   for (const TransferFunctionPoint& p : key.transferFunction) {
     h.add(p.value);
     h.add(p.rgba.w);
@@ -92,6 +101,7 @@ LensPath computeLensPath(const LensPathJob& job, const LensPathGridSolver& solve
   LensPathRequest request;
   request.eyeMm = job.key.eyeMm;
   request.targetMm = job.key.targetMm;
+  request.targetBoundsMm = job.key.targetBoundsMm;
   request.gap = job.key.gap;
   request.allowSearch = job.key.allowSearch;
   TransferFunction transferFunction;

@@ -41,6 +41,7 @@ struct LensPathKey {
   const VolumeRecord* volume = nullptr;  // compared by address; an entry keeps a weak reference to check it
   Vec3f eyeMm;                           // rounded (lensPathEye) for interactive requests, exact for the still frame
   Vec3f targetMm;
+  std::optional<BoxMm> targetBoundsMm;  // the lens's (LensSettings::targetBoundsMm)
   std::vector<TransferFunctionPoint> transferFunction;
   LensGap gap;
   bool allowSearch = true;

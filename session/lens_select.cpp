@@ -14,6 +14,7 @@ LensSelection selectLens(const Volume& volume, const BrickRanges* ranges, const 
   LensSettings lens = choices;
   lens.centerPx = px;
   lens.target = pick.point;
+  lens.targetBoundsMm.reset();  // a picked target is as far as its material runs on
   lens.yawDegrees = 0.f;
   lens.pitchDegrees = 0.f;
   lens.path.clear();

@@ -128,7 +128,8 @@ std::optional<LensPathKind> SessionController::lensPathKind() const {
 void SessionController::rememberGap() {
   if (!lens_ || !volume_ || !lens_->settings.target) return;
   try {
-    lens_->path.gap = findLensGap(volume_->loaded, view_.transferFunction, view_.camera.eye, *lens_->settings.target);
+    lens_->path.gap = findLensGap(volume_->loaded, view_.transferFunction, view_.camera.eye, *lens_->settings.target,
+                                  lens_->settings.targetBoundsMm);
   } catch (const LensPathError&) {
     lens_->path.gap = LensGap{};  // a target outside the volume keeps no gap; the choice then reports the error
   }
@@ -290,6 +291,12 @@ void SessionController::applyLensCandidate(std::uint64_t id, const protocol::Len
   lens.centerPx = px;
   lens.radiusPx = clampLensRadiusPx(radiusPx, view_.width, view_.height);
   lens.target = candidate.anchorMm;
+  // The candidate's own matter only: an item of its material that it touches (a plate it leans on) is an occluder
+  // to see past, not part of the target to stand in. Padded by a voxel: the finder leaves out the partial-volume
+  // rim, and the lens's samples reach a voxel around.
+  const float padMm = maxComponent(volume_->loaded.volume.spacingMm());
+  lens.targetBoundsMm = BoxMm{candidate.boundsMinMm - Vec3f{padMm, padMm, padMm},
+                              candidate.boundsMaxMm + Vec3f{padMm, padMm, padMm}};
   lens.fovDegrees.reset();
   lens.standoffMm.reset();
   lens.yawDegrees = 0.f;
@@ -339,6 +346,7 @@ std::optional<LensPathJob> SessionController::lensPathJob(bool exactEye, bool al
   key.volume = volume_.get();
   key.eyeMm = exactEye ? view_.camera.eye : lensPathEye(volume_->loaded.volume, view_.camera.eye);
   key.targetMm = *lens_->settings.target;
+  key.targetBoundsMm = lens_->settings.targetBoundsMm;
   key.transferFunction = view_.transferFunction.points;
   key.gap = lens_->path.gap;
   key.allowSearch = allowSearch;
@@ -594,6 +602,7 @@ void SessionController::apply(const protocol::SessionCommand& command, Clock::ti
             const float limit = f(limits_.maxWorldCoordinate);
             lens.settings.target = Vec3f{std::clamp(moved.x, -limit, limit), std::clamp(moved.y, -limit, limit),
                                          std::clamp(moved.z, -limit, limit)};
+            lens.settings.targetBoundsMm.reset();
             // An explicit target: its own gap, seen from here; no longer the candidate's.
             lens.candidate.reset();
             rememberGap();

@@ -101,6 +101,15 @@ UNVEIL_HD Vec3f rotateAbout(Vec3f v, Vec3f k, float angleRadians) {
   return v * c + cross(k, v) * s + k * (dot(k, v) * (1.f - c));
 }
 
+// An axis-aligned box of world millimetres, its faces included.
+struct BoxMm {
+  Vec3f minMm;
+  Vec3f maxMm;
+  UNVEIL_HD bool contains(Vec3f p) const {
+    return p.x >= minMm.x && p.y >= minMm.y && p.z >= minMm.z && p.x <= maxMm.x && p.y <= maxMm.y && p.z <= maxMm.z;
+  }
+};
+
 // Entry and exit distances of the line origin + t * dir through the box [lo, hi]; empty when tNear > tFar.
 struct SlabHit {
   float tNear;

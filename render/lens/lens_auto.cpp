@@ -29,6 +29,11 @@ Vec3i voxelOf(const Volume& volume, Vec3f mm) {
   return {static_cast<int>(x), static_cast<int>(y), static_cast<int>(z)};
 }
 
+Vec3f voxelCenterMm(const Volume& volume, Vec3i v) {
+  return Vec3f{static_cast<float>(v.x) + 0.5f, static_cast<float>(v.y) + 0.5f, static_cast<float>(v.z) + 0.5f} *
+         volume.spacingMm();
+}
+
 bool inVolume(const Volume& volume, Vec3i v) {
   const Vec3i d = volume.dims();
   return v.x >= 0 && v.y >= 0 && v.z >= 0 && v.x < d.x && v.y < d.y && v.z < d.z;
@@ -41,7 +46,8 @@ bool regionContainsVoxel(const TargetRegion& r, int x, int y, int z) {
   return r.inside[(static_cast<std::size_t>(lz) * r.size.y + ly) * r.size.x + lx] != 0;
 }
 
-TargetRegion growTargetRegion(const Volume& volume, const std::vector<Vec4f>& lut, Vec3f targetMm, Vec3f axis) {
+TargetRegion growTargetRegion(const Volume& volume, const std::vector<Vec4f>& lut, Vec3f targetMm, Vec3f axis,
+                              const std::optional<BoxMm>& ownWithin) {
   TargetRegion region;
   const float voxelMm = minComponent(volume.spacingMm());
   // The pick point lies where opacity accumulated to the threshold, often on the surface: the seed is the first
@@ -103,6 +109,7 @@ TargetRegion growTargetRegion(const Volume& volume, const std::vector<Vec4f>& lu
       const float value = volume.normalizedAt(n.x, n.y, n.z);
       if (std::fabs(value - seedValue) > LensAutoLimits::kRegionValueTolerance) continue;
       if (opacityAt(lut, value) <= LensAutoLimits::kRegionOpacity) continue;
+      if (ownWithin && !ownWithin->contains(voxelCenterMm(volume, n))) continue;
       grown[local(n)] = 1;
       queue.push_back(n);
       members.push_back(n);
@@ -144,7 +151,8 @@ TargetRegion growTargetRegion(const Volume& volume, const std::vector<Vec4f>& lu
   return region;
 }
 
-float freeAxisMm(const Volume& volume, const std::vector<Vec4f>& lut, Vec3f targetMm, Vec3f axis, float maxMm) {
+float freeAxisMm(const Volume& volume, const std::vector<Vec4f>& lut, Vec3f targetMm, Vec3f axis, float maxMm,
+                 const std::optional<BoxMm>& ownWithin) {
   const Vec3f box = volume.extentMm();
   maxMm = std::min(maxMm, length(box));  // bounds the walk by the box, however far away the target is
   if (!(maxMm > 0.f)) return std::max(maxMm, 0.f);
@@ -164,9 +172,10 @@ float freeAxisMm(const Volume& volume, const std::vector<Vec4f>& lut, Vec3f targ
     const int steps = static_cast<int>(std::min(wanted, maxSteps));
     for (int i = 0; i <= steps; ++i) {
       const float t = static_cast<float>(i) * stepMm;
-      const bool here = opaque(targetMm - axis * t);
+      const Vec3f p = targetMm - axis * t;
+      const bool here = opaque(p);
       if (ownMatter) {
-        ownMatter = here;
+        ownMatter = here && (!ownWithin || ownWithin->contains(p));  // past the box, matter is in front
         continue;
       }
       if (here) return std::clamp(t - marginMm, 0.f, maxMm);
@@ -176,13 +185,14 @@ float freeAxisMm(const Volume& volume, const std::vector<Vec4f>& lut, Vec3f targ
 }
 
 float autoStandoffMm(const Volume& volume, const std::vector<Vec4f>& lut, const TargetRegion& region, Vec3f targetMm,
-                     Vec3f axis, float halfFovRadians, float minMm, float maxMm, float fallbackMm) {
+                     Vec3f axis, float halfFovRadians, float minMm, float maxMm, float fallbackMm,
+                     const std::optional<BoxMm>& ownWithin) {
   const Vec3f box = volume.extentMm();
   // No standoff beyond the box's diagonal: that cone would start outside the volume. It also bounds the walk along
   // the cone below by the box (maxConeSteps), however far away the target is.
   maxMm = std::min(maxMm, length(box));
   // The stop point in free space: no farther than the first matter in front of the target's own.
-  const float freeMm = freeAxisMm(volume, lut, targetMm, axis, std::max(maxMm, fallbackMm));
+  const float freeMm = freeAxisMm(volume, lut, targetMm, axis, std::max(maxMm, fallbackMm), ownWithin);
   if (freeMm < minMm) return minMm;
   maxMm = std::min(maxMm, freeMm);
   fallbackMm = std::min(fallbackMm, freeMm);

@@ -2,6 +2,7 @@
 #pragma once
 
 #include <cstdint>
+#include <optional>
 #include <vector>
 
 #include "render/core/vec_math.h"
@@ -37,22 +38,27 @@ struct TargetRegion {
   float radiusMm = 0.f;
 };
 
-TargetRegion growTargetRegion(const Volume& volume, const std::vector<Vec4f>& lut, Vec3f targetMm, Vec3f axis);
+// `ownWithin`, when set, keeps the region inside that box (LensSettings::targetBoundsMm).
+TargetRegion growTargetRegion(const Volume& volume, const std::vector<Vec4f>& lut, Vec3f targetMm, Vec3f axis,
+                              const std::optional<BoxMm>& ownWithin = std::nullopt);
 bool regionContainsVoxel(const TargetRegion& region, int x, int y, int z);
 
 // How far the stop point may lie in front of the target along -axis and still be in free space: past the target's
 // own matter (the samples above kOccluderOpacity that run on from the target), the distance to the first sample
 // above it again, less kFreeAxisMarginVoxels; maxMm when none comes within maxMm. Every sample counts, whether the
 // grown region holds it or not: an item of the target's material that touches it elsewhere (a flask whose wall a
-// bottle leans on) is grown into the region, and the eye must not sit inside it.
-float freeAxisMm(const Volume& volume, const std::vector<Vec4f>& lut, Vec3f targetMm, Vec3f axis, float maxMm);
+// bottle leans on) is grown into the region, and the eye must not sit inside it. With `ownWithin`, the target's own
+// matter ends at that box: matter that runs on past it is matter in front.
+float freeAxisMm(const Volume& volume, const std::vector<Vec4f>& lut, Vec3f targetMm, Vec3f axis, float maxMm,
+                 const std::optional<BoxMm>& ownWithin = std::nullopt);
 
 // Largest standoff in [minMm, maxMm] whose cone (apex target - standoff * axis, half-angle halfFov) up to the
 // target's front holds no occluder outside the region and whose stop point lies in free space (freeAxisMm);
 // fallbackMm, within that free space, when even the smallest cone is blocked; minMm when the free space in front of
 // the target is shorter than minMm (the matter in front touches it: no free place exists).
 float autoStandoffMm(const Volume& volume, const std::vector<Vec4f>& lut, const TargetRegion& region, Vec3f targetMm,
-                     Vec3f axis, float halfFovRadians, float minMm, float maxMm, float fallbackMm);
+                     Vec3f axis, float halfFovRadians, float minMm, float maxMm, float fallbackMm,
+                     const std::optional<BoxMm>& ownWithin = std::nullopt);
 
 // Field of view (degrees) under which the region's bounding sphere fills the fish-eye from pStop.
 float autoFovDegrees(const TargetRegion& region, Vec3f pStop, Vec3f axis, float minDegrees, float fallbackDegrees);

@@ -97,14 +97,15 @@ float centreLineOpacity(const LensPathProbe& probe, Vec3f eyeMm, const std::vect
   return gathered;
 }
 
-LensGap findLensGap(const Volume& volume, const TransferFunction& transferFunction, Vec3f eyeMm, Vec3f targetMm) {
+LensGap findLensGap(const Volume& volume, const TransferFunction& transferFunction, Vec3f eyeMm, Vec3f targetMm,
+                    const std::optional<BoxMm>& ownWithin) {
   checkPositions(volume, eyeMm, targetMm);
   using L = LensPathLimits;
   LensGap gap;
   gap.targetMm = targetMm;
   gap.axis = normalize(targetMm - eyeMm);
   const std::vector<Vec4f> lut = bakeTransferFunction(transferFunction);
-  const TargetRegion region = growTargetRegion(volume, lut, targetMm, gap.axis);
+  const TargetRegion region = growTargetRegion(volume, lut, targetMm, gap.axis, ownWithin);
   const float voxelMm = minComponent(volume.spacingMm());
   const Vec3f extent = volume.extentMm();
   const Vec3f toVoxel = Vec3f{1, 1, 1} / volume.spacingMm();
@@ -330,7 +331,8 @@ LensPath chooseLensPath(const Volume& volume, const BrickRanges* ranges, const T
   const bool useGap = gapServes(request.gap, request.targetMm, voxelMm);
   const Vec3f axisHint = useGap ? request.gap.axis : normalize(request.targetMm - request.eyeMm);
   const LensPathProbe probe =
-      makeLensPathProbe(volume, ranges, bakeTransferFunction(transferFunction), request.targetMm, axisHint);
+      makeLensPathProbe(volume, ranges, bakeTransferFunction(transferFunction), request.targetMm, axisHint,
+                        request.targetBoundsMm);
   LensPath result;
   if (!request.userPath.empty()) {
     result.kind = LensPathKind::kUser;
@@ -373,8 +375,9 @@ LensPath chooseLensPath(const LoadedVolume& volume, const TransferFunction& tran
   return chooseLensPath(volume.volume, &volume.ranges, transferFunction, request, solver);
 }
 
-LensGap findLensGap(const LoadedVolume& volume, const TransferFunction& transferFunction, Vec3f eyeMm, Vec3f targetMm) {
-  return findLensGap(volume.volume, transferFunction, eyeMm, targetMm);
+LensGap findLensGap(const LoadedVolume& volume, const TransferFunction& transferFunction, Vec3f eyeMm, Vec3f targetMm,
+                    const std::optional<BoxMm>& ownWithin) {
+  return findLensGap(volume.volume, transferFunction, eyeMm, targetMm, ownWithin);
 }
 
 std::vector<Vec3f> blendLensPaths(Vec3f eyeMm, Vec3f targetMm, const std::vector<Vec3f>& from,

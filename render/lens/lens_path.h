@@ -5,6 +5,7 @@
 
 #include <cstdint>
 #include <functional>
+#include <optional>
 #include <vector>
 
 #include "render/core/vec_math.h"
@@ -60,13 +61,17 @@ struct LensGap {
   Vec3f mouthMm;             // eye-side end of the passage: the last axis point before free space narrows
 };
 
-// The gap memory of a lens opened on `targetMm` seen from `eyeMm`. Throws LensPathError for hostile positions.
-LensGap findLensGap(const Volume& volume, const TransferFunction& transferFunction, Vec3f eyeMm, Vec3f targetMm);
-LensGap findLensGap(const LoadedVolume& volume, const TransferFunction& transferFunction, Vec3f eyeMm, Vec3f targetMm);
+// The gap memory of a lens opened on `targetMm` seen from `eyeMm` (the target's region bounded by `ownWithin`,
+// LensSettings::targetBoundsMm). Throws LensPathError for hostile positions.
+LensGap findLensGap(const Volume& volume, const TransferFunction& transferFunction, Vec3f eyeMm, Vec3f targetMm,
+                    const std::optional<BoxMm>& ownWithin = std::nullopt);
+LensGap findLensGap(const LoadedVolume& volume, const TransferFunction& transferFunction, Vec3f eyeMm, Vec3f targetMm,
+                    const std::optional<BoxMm>& ownWithin = std::nullopt);
 
 struct LensPathRequest {
   Vec3f eyeMm;
   Vec3f targetMm;
+  std::optional<BoxMm> targetBoundsMm;  // LensSettings::targetBoundsMm
   LensGap gap;                      // findLensGap at opening; ignored when it belongs to another target
   std::vector<Vec3f> userPath;      // the user's lens.path: wins when not empty
   std::vector<Vec3f> lastFreePath;  // waypoints of the last free choice, kept when nothing is free now

@@ -5,6 +5,7 @@
 #include <array>
 #include <cstdint>
 #include <memory>
+#include <optional>
 #include <stdexcept>
 #include <vector>
 
@@ -58,8 +59,9 @@ struct LensPathProbe {
   Vec3i bricks;
   int brickVoxels = 8;
 };
+// `ownWithin` bounds the target's region (LensSettings::targetBoundsMm).
 LensPathProbe makeLensPathProbe(const Volume& volume, const BrickRanges* ranges, const std::vector<Vec4f>& lut,
-                                Vec3f targetMm, Vec3f axis);
+                                Vec3f targetMm, Vec3f axis, const std::optional<BoxMm>& ownWithin = std::nullopt);
 
 // What a straight segment crosses, sampled every kTraceStepVoxels as the renderer samples, the target's region
 // left out and empty bricks skipped.

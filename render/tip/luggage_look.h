@@ -40,11 +40,6 @@ std::optional<LuggageLook> luggageLook(const Volume& volume, const std::optional
 inline constexpr float kLuggagePointGap = 1e-3f;
 TransferFunction luggageTransferFunction(const MaterialCalibration& calibration, float valueMin, float valueMax);
 
-struct BoxMm {
-  Vec3f minMm;
-  Vec3f maxMm;
-};
-
 // The box of the bricks whose highest normalised value reaches `threshold` (each brick's whole extent, within the
 // volume's world box [0, dims * spacing]); nullopt when no brick does.
 std::optional<BoxMm> occupiedBox(const Volume& volume, const BrickRanges& ranges, float threshold);

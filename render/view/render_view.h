@@ -24,6 +24,9 @@ struct LensSettings {
   Vec2f centerPx;
   float radiusPx = kDefaultRadiusPx;
   std::optional<Vec3f> target;       // empty: picked at centerPx
+  // Where the target's own matter may lie (the tour's candidate, padded): matter of its material that touches it
+  // beyond this box is an occluder like any other. Empty: the target is as far as its material runs on.
+  std::optional<BoxMm> targetBoundsMm;
   float attraction = 1.f;
   std::optional<float> fovDegrees = 120.f;  // empty: auto field of view
   float yawDegrees = 0.f;

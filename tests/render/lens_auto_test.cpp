@@ -165,6 +165,51 @@ TEST(LensAuto, TheStopPointLiesInFreeSpaceThoughTheRegionTakesInTheMatterInFront
   EXPECT_GT(*resolveLens(open, view).settings.standoffMm, 25.f);
 }
 
+// A block at x, z in (18, 30), y in (30, 34), and in front of it, touching its face, a plate of the same value
+// across the whole box (y in (22, 30]): one run of matter, as a knife lying on a ceramic plate of its density.
+Volume blockOnPlate() {
+  return makeFieldVolume(48, [](Vec3f p) {
+    const bool block = p.x > 18.f && p.x < 30.f && p.z > 18.f && p.z < 30.f && p.y > 30.f && p.y < 34.f;
+    return block || (p.y > 22.f && p.y <= 30.f) ? 0.9f : 0.f;
+  });
+}
+
+TEST(LensAuto, TargetBoundsKeepAnItemOfItsMaterialThatItTouchesOutOfTheTarget) {
+  const Volume volume = blockOnPlate();
+  RenderView view = frontView(48.f, 140.f, 128, 128, 30.f);
+  view.transferFunction = test::stepTransferFunction(0.3f, Vec4f{1, 1, 1, 1});
+  const std::vector<Vec4f> lut = bakeTransferFunction(view.transferFunction);
+  const Vec3f target{24.f, 32.f, 24.f};
+  const Vec3f axis{0.f, 1.f, 0.f};
+  const BoxMm block{{17.f, 29.f, 17.f}, {31.f, 35.f, 31.f}};  // the block padded by a voxel
+
+  const TargetRegion unbounded = growTargetRegion(volume, lut, target, axis);
+  ASSERT_TRUE(regionContainsVoxel(unbounded, 8, 25, 8)) << "unbounded, the plate is grown into the target";
+  const TargetRegion bounded = growTargetRegion(volume, lut, target, axis, block);
+  EXPECT_TRUE(regionContainsVoxel(bounded, 24, 32, 24));
+  EXPECT_FALSE(regionContainsVoxel(bounded, 8, 25, 8)) << "bounded, the plate is not the target";
+
+  // Unbounded, the target's own matter runs on through the plate to y = 22 and the free space beyond it reaches the
+  // box's face; bounded, the plate is matter in front from the box's face at y = 29, 3 mm from the target (within
+  // a sample step and the margin).
+  EXPECT_GT(freeAxisMm(volume, lut, target, axis, 100.f), 20.f);
+  const float free = freeAxisMm(volume, lut, target, axis, 100.f, block);
+  EXPECT_GT(free, 1.f);
+  EXPECT_LE(free, 3.5f);
+
+  LensSettings lens;
+  lens.centerPx = {64, 64};
+  lens.radiusPx = 40.f;
+  lens.fovDegrees = 90.f;
+  lens.target = target;
+  view.lens = lens;
+  const float standoffUnbounded = *resolveLens(volume, view).settings.standoffMm;
+  EXPECT_GT(standoffUnbounded, 8.f) << "unbounded, the stop point may stand in the plate";
+  view.lens->targetBoundsMm = block;
+  const float standoff = *resolveLens(volume, view).settings.standoffMm;
+  EXPECT_LE(standoff, free + 1e-3f) << "bounded, the stop point stays in front of the plate's face";
+}
+
 TEST(LensAuto, FieldOfViewFramesThePickedObject) {
   const Volume volume = makeFieldVolume(48, [](Vec3f p) { return length(p - Vec3f{24, 24, 24}) < 5.f ? 0.9f : 0.f; });
   RenderView view = frontView(48.f, 140.f, 128, 128, 30.f);
