@@ -2,7 +2,8 @@
 # alarm, time and lens-tour figures on them (unveil_assist_bench), and a screener's cost with and without the tour
 # (unveil_screener_cost).
 add_library(unveil_assist_bags_lib STATIC assist_bags.cpp tour_share.cpp)
-target_link_libraries(unveil_assist_bags_lib PUBLIC unveil_render nlohmann_json::nlohmann_json PRIVATE unveil_warnings)
+target_link_libraries(unveil_assist_bags_lib PUBLIC unveil_render unveil_session unveil_protocol nlohmann_json::nlohmann_json
+                      PRIVATE unveil_warnings)
 add_executable(unveil_assist_bags bags_main.cpp)
 target_link_libraries(unveil_assist_bags PRIVATE unveil_assist_bags_lib unveil_session unveil_protocol unveil_vector
                       unveil_warnings)

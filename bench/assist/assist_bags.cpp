@@ -18,6 +18,9 @@
 #include "render/tip/tip_composite.h"
 #include "render/volume/loaded_volume.h"
 #include "bench/assist/tour_share.h"
+#include "protocol/json_guard.h"
+#include "protocol/view_json.h"
+#include "session/view_conversion.h"
 
 namespace unveil::assist_bench {
 
@@ -256,15 +259,30 @@ Vec3f vecOf(const nlohmann::json& j, const char* key) {
   return {a[0].get<float>(), a[1].get<float>(), a[2].get<float>()};
 }
 
-std::string readText(const std::filesystem::path& p) {
-  std::ifstream in(p, std::ios::binary);
-  if (!in) throw std::runtime_error("cannot read " + p.string());
+}  // namespace
+
+std::string readText(const std::filesystem::path& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw std::runtime_error("cannot read " + path.string());
   std::ostringstream s;
   s << in.rdbuf();
   return s.str();
 }
 
-}  // namespace
+RenderView readViewFile(const std::filesystem::path& path) {
+  const protocol::ProtocolLimits limits;
+  return session::toRender(protocol::parseViewDescription(protocol::parseJsonLimited(readText(path), limits), limits));
+}
+
+void checkBagSet(const LabelFile& labels, const BagSetInfo& set) {
+  for (const BagLabel& b : labels.bags) {
+    if (b.set != set.name || b.seed < set.firstSeed || b.seed > set.lastSeed) {
+      throw std::runtime_error("bag " + b.file + " (seed " + std::to_string(b.seed) + ", set " + b.set +
+                               ") is not of the " + set.name + " set's seeds " + std::to_string(set.firstSeed) + "-" +
+                               std::to_string(set.lastSeed));
+    }
+  }
+}
 
 const BagSetInfo* bagSetByName(const std::string& name) {
   if (name == kFitSet.name) return &kFitSet;

@@ -116,6 +116,13 @@ struct LabelFile {
 };
 // Throws std::runtime_error naming what is wrong.
 LabelFile readLabels(const std::filesystem::path& labelsJson);
+// Throws std::runtime_error unless every bag of `labels` is of `set`: its name and its seed range.
+void checkBagSet(const LabelFile& labels, const BagSetInfo& set);
+
+// A file's whole text; std::runtime_error naming it when it cannot be read.
+std::string readText(const std::filesystem::path& path);
+// A view description (`unveil render --view`'s), parsed within the protocol's limits.
+RenderView readViewFile(const std::filesystem::path& path);
 
 // A generated bag: the volume with its threat (or clean), the same bag without it, the projection, the label.
 struct GeneratedBag {

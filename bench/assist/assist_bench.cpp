@@ -24,15 +24,12 @@
 #include "bench/assist/fit_samples.h"
 #include "bench/assist/session_tour.h"
 #include "bench/assist/tour_share.h"
-#include "protocol/json_guard.h"
-#include "protocol/view_json.h"
 #include "render/assist/candidate_fit.h"
 #include "render/assist/candidates.h"
 #include "render/backend.h"
 #include "render/demo/bag_painter.h"
 #include "render/io/volume_loader.h"
 #include "render/tip/material_calibration.h"
-#include "session/view_conversion.h"
 
 using namespace unveil;
 using namespace unveil::assist_bench;
@@ -62,14 +59,6 @@ struct Options {
   bool tour = true;
   int threads = 0;
 };
-
-std::string readText(const std::filesystem::path& p) {
-  std::ifstream in(p, std::ios::binary);
-  if (!in) throw std::runtime_error("cannot read " + p.string());
-  std::ostringstream s;
-  s << in.rdbuf();
-  return s.str();
-}
 
 double cpuSeconds() {
   timespec t{};
@@ -212,16 +201,6 @@ Loaded load(const std::filesystem::path& file) {
   return {std::move(v), std::move(c)};
 }
 
-void checkSet(const LabelFile& f, const BagSetInfo& set) {
-  for (const BagLabel& b : f.bags) {
-    if (b.set != set.name || b.seed < set.firstSeed || b.seed > set.lastSeed) {
-      throw std::runtime_error("bag " + b.file + " (seed " + std::to_string(b.seed) + ", set " + b.set +
-                               ") is not of the " + set.name + " set's seeds " + std::to_string(set.firstSeed) + "-" +
-                               std::to_string(set.lastSeed));
-    }
-  }
-}
-
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -259,7 +238,7 @@ int main(int argc, char** argv) {
     spdlog::set_level(spdlog::level::warn);
     const std::string loadAtStart = loadAverage();
     const LabelFile measure = readLabels(o.measure / "labels.json");
-    checkSet(measure, kMeasureSet);
+    checkBagSet(measure, kMeasureSet);
 
     // The weights: built in, and fitted on the fit set (never a bag of the measure set: the seed ranges differ,
     // and each bag's seed is checked against its set's).
@@ -267,7 +246,7 @@ int main(int argc, char** argv) {
     nlohmann::json fitJson;
     if (!o.fit.empty()) {
       const LabelFile fit = readLabels(o.fit / "labels.json");
-      checkSet(fit, kFitSet);
+      checkBagSet(fit, kFitSet);
       std::set<std::uint32_t> measureSeeds;
       for (const BagLabel& b : measure.bags) measureSeeds.insert(b.seed);
       for (const BagLabel& b : fit.bags) {
@@ -288,8 +267,7 @@ int main(int argc, char** argv) {
       fitJson = {{"weightsFile", o.weightsIn.string()}};
     }
 
-    const protocol::ProtocolLimits limits;
-    const RenderView view = session::toRender(protocol::parseViewDescription(protocol::parseJsonLimited(readText(o.view), limits), limits));
+    const RenderView view = readViewFile(o.view);
     const auto backend = makeCpuBackend(o.threads);
 
     std::vector<BagResult> results;
@@ -347,7 +325,7 @@ int main(int argc, char** argv) {
     nlohmann::json bigJson;
     if (!o.big.empty()) {
       const LabelFile big = readLabels(o.big / "labels.json");
-      checkSet(big, kMeasureSet);
+      checkBagSet(big, kMeasureSet);
       if (big.bags.empty()) throw std::runtime_error(o.big.string() + " holds no bag");
       const BagLabel& label = big.bags.front();
       Loaded bag = load(big.folder / label.file);

@@ -9,9 +9,6 @@
 #include <nlohmann/json.hpp>
 
 #include "bench/assist/assist_bags.h"
-#include "protocol/json_guard.h"
-#include "protocol/view_json.h"
-#include "session/view_conversion.h"
 #include "vector/nrrd_writer.h"
 
 using namespace unveil;
@@ -93,13 +90,7 @@ int main(int argc, char** argv) {
     if (first < 0 || threatBags < 0 || cleanBags < 0 || first + threatBags > kMaxBagsPerKind || first + cleanBags > kMaxBagsPerKind) {
       throw std::runtime_error("bag indices must lie in [0, " + std::to_string(kMaxBagsPerKind) + ")");
     }
-    {
-      std::ifstream in(view, std::ios::binary);
-      if (!in) throw std::runtime_error("cannot read " + view.string());
-      const std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
-      const protocol::ProtocolLimits limits;
-      settings.view = session::toRender(protocol::parseViewDescription(protocol::parseJsonLimited(text, limits), limits));
-    }
+    settings.view = readViewFile(view);
     std::filesystem::create_directories(out);
     const BagGenerator generator(settings);
     const nlohmann::json header{{"command", command}, {"set", set->name}, {"firstSeed", set->firstSeed},

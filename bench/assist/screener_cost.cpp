@@ -19,15 +19,12 @@
 #include "bench/assist/assist_bags.h"
 #include "bench/assist/session_tour.h"
 #include "bench/assist/tour_share.h"
-#include "protocol/json_guard.h"
 #include "protocol/session_messages.h"
-#include "protocol/view_json.h"
 #include "render/assist/candidate_fit.h"
 #include "render/assist/candidates.h"
 #include "render/backend.h"
 #include "render/demo/bag_painter.h"
 #include "render/io/volume_loader.h"
-#include "session/view_conversion.h"
 
 using namespace unveil;
 using namespace unveil::assist_bench;
@@ -80,14 +77,6 @@ struct Options {
   bool cost = true;
   int threads = 0;
 };
-
-std::string readText(const std::filesystem::path& p) {
-  std::ifstream in(p, std::ios::binary);
-  if (!in) throw std::runtime_error("cannot read " + p.string());
-  std::ostringstream s;
-  s << in.rdbuf();
-  return s.str();
-}
 
 double percentile(std::vector<double> v, double q) {
   if (v.empty()) return 0.0;
@@ -273,15 +262,9 @@ int main(int argc, char** argv) {
     }
     spdlog::set_level(spdlog::level::warn);
     const LabelFile measure = readLabels(o.measure / "labels.json");
-    for (const BagLabel& b : measure.bags) {
-      if (b.set != kMeasureSet.name || b.seed < kMeasureSet.firstSeed || b.seed > kMeasureSet.lastSeed) {
-        throw std::runtime_error("bag " + b.file + " is not of the measure set");
-      }
-    }
+    checkBagSet(measure, kMeasureSet);
     const CandidateWeights weights = parseCandidateWeights(readText(o.weights));
-    const protocol::ProtocolLimits limits;
-    const RenderView view =
-        session::toRender(protocol::parseViewDescription(protocol::parseJsonLimited(readText(o.view), limits), limits));
+    const RenderView view = readViewFile(o.view);
     const auto backend = makeCpuBackend(o.threads);
 
     struct Result {
