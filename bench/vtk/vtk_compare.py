@@ -23,28 +23,15 @@ import time
 
 import vtk
 
-# unveil's "baggage" preset (render/transfer_function.cpp): normalised value, r, g, b, opacity per voxel step.
-BAGGAGE = [
-    (0.00, 0.00, 0.00, 0.00, 0.000),
-    (0.08, 0.00, 0.00, 0.00, 0.000),
-    (0.12, 0.95, 0.55, 0.15, 0.010),
-    (0.30, 1.00, 0.60, 0.10, 0.030),
-    (0.40, 0.90, 0.70, 0.20, 0.040),
-    (0.46, 0.35, 0.95, 0.35, 0.550),
-    (0.62, 0.30, 1.00, 0.40, 0.650),
-    (0.72, 0.25, 0.60, 1.00, 0.800),
-    (1.00, 0.20, 0.45, 1.00, 0.950),
-]
+# The scenes' constants are real_views.py's (it needs no VTK): unveil's "baggage" preset, default shading and
+# demoBagDefaultCamera().
+from real_views import BAGGAGE, DEMO_CAMERA, FOV_Y_DEGREES, SHADING
 
-# unveil's default shading (render/core/transfer_function.h).
-AMBIENT, DIFFUSE, SPECULAR, SHININESS = 0.25, 0.7, 0.3, 32.0
-
-# demoBagDefaultCamera() in render/demo/demo_bag.cpp.
-CENTER = (300.0, 300.0, 290.0)
-VIEW_DIRECTION = (0.3, -1.0, 0.55)
-EYE_DISTANCE_MM = 1150.0
+AMBIENT, DIFFUSE, SPECULAR, SHININESS = (SHADING[k] for k in ("ambient", "diffuse", "specular", "shininess"))
+CENTER = DEMO_CAMERA["center"]
+VIEW_DIRECTION = DEMO_CAMERA["direction"]
+EYE_DISTANCE_MM = DEMO_CAMERA["distanceMm"]
 UP = (0.0, 0.0, 1.0)
-FOV_Y_DEGREES = 40.0
 STEP_VOXELS = 0.5
 
 
