@@ -2,6 +2,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <optional>
 
 #include "render/lens/lens_auto.h"
 #include "render/view/transfer_function_points.h"
@@ -98,14 +99,22 @@ Volume wallBehindHole(bool withOccluder) {
   });
 }
 
-TEST(LensAuto, StandoffKeepsTheFishEyeConeClearOfOccluders) {
+// The standoff tests' view: 128 x 128 from the front, matter from 0.3 opaque, and a 90-degree lens of radius 40 px
+// at its middle with the standoff automatic; `target` empty: picked at the lens's centre.
+RenderView standoffView(std::optional<Vec3f> target = std::nullopt) {
   RenderView view = frontView(48.f, 140.f, 128, 128, 30.f);
   view.transferFunction = test::stepTransferFunction(0.3f, Vec4f{1, 1, 1, 1});
   LensSettings lens;
   lens.centerPx = {64, 64};
   lens.radiusPx = 40.f;
   lens.fovDegrees = 90.f;
-  view.lens = lens;  // standoff auto, target picked through the hole
+  lens.target = target;
+  view.lens = lens;
+  return view;
+}
+
+TEST(LensAuto, StandoffKeepsTheFishEyeConeClearOfOccluders) {
+  const RenderView view = standoffView();  // target picked through the hole
   const ResolvedLens blocked = resolveLens(wallBehindHole(true), view);
   EXPECT_NEAR(blocked.settings.target->y, 30.f, 0.6f);
   // The cone (half-angle 45 deg) from apex y = 30 - d reaches radius d - 10 at the occluder's back face: it
@@ -129,14 +138,8 @@ Volume wallJoinedToTarget() {
 
 TEST(LensAuto, TheStopPointLiesInFreeSpaceThoughTheRegionTakesInTheMatterInFront) {
   const Volume volume = wallJoinedToTarget();
-  RenderView view = frontView(48.f, 140.f, 128, 128, 30.f);
-  view.transferFunction = test::stepTransferFunction(0.3f, Vec4f{1, 1, 1, 1});
-  LensSettings lens;
-  lens.centerPx = {64, 64};
-  lens.radiusPx = 40.f;
-  lens.fovDegrees = 90.f;
-  lens.target = Vec3f{24.f, 30.5f, 24.f};  // on the slab's front, behind the wall
-  view.lens = lens;
+  const RenderView view = standoffView(Vec3f{24.f, 30.5f, 24.f});  // on the slab's front, behind the wall
+  const LensSettings& lens = *view.lens;
   const std::vector<Vec4f> lut = bakeTransferFunction(view.transferFunction);
   const Vec3f axis = normalize(*lens.target - view.camera.eye);
   const TargetRegion region = growTargetRegion(volume, lut, *lens.target, axis);
@@ -176,10 +179,9 @@ Volume blockOnPlate() {
 
 TEST(LensAuto, TargetBoundsKeepAnItemOfItsMaterialThatItTouchesOutOfTheTarget) {
   const Volume volume = blockOnPlate();
-  RenderView view = frontView(48.f, 140.f, 128, 128, 30.f);
-  view.transferFunction = test::stepTransferFunction(0.3f, Vec4f{1, 1, 1, 1});
-  const std::vector<Vec4f> lut = bakeTransferFunction(view.transferFunction);
   const Vec3f target{24.f, 32.f, 24.f};
+  RenderView view = standoffView(target);
+  const std::vector<Vec4f> lut = bakeTransferFunction(view.transferFunction);
   const Vec3f axis{0.f, 1.f, 0.f};
   const BoxMm block{{17.f, 29.f, 17.f}, {31.f, 35.f, 31.f}};  // the block padded by a voxel
 
@@ -197,12 +199,6 @@ TEST(LensAuto, TargetBoundsKeepAnItemOfItsMaterialThatItTouchesOutOfTheTarget) {
   EXPECT_GT(free, 1.f);
   EXPECT_LE(free, 3.5f);
 
-  LensSettings lens;
-  lens.centerPx = {64, 64};
-  lens.radiusPx = 40.f;
-  lens.fovDegrees = 90.f;
-  lens.target = target;
-  view.lens = lens;
   const float standoffUnbounded = *resolveLens(volume, view).settings.standoffMm;
   EXPECT_GT(standoffUnbounded, 8.f) << "unbounded, the stop point may stand in the plate";
   view.lens->targetBoundsMm = block;
