@@ -341,9 +341,10 @@ TEST_F(ScreeningDicosTest, AReportWithItsScanBecomesAlarmsTheHolderAnswersBefore
             "not_decided");
 }
 
-TEST_F(ScreeningDicosTest, AReportAloneWaitsForItsScanOrAttachesToItAndIsGivenUpInTime) {
+TEST_F(ScreeningDicosTest, AReportAloneWaitsForItsScanOrAttachesToIt) {
   ServerConfig c = config();
-  c.screening.reportWaitMs = 300;
+  // Long enough that a slow machine's scan upload still comes within it; the giving up is the next test's.
+  c.screening.reportWaitMs = 60000;
   c.screening.sweepInterval = 50ms;
   start(c);
   // Another library's layout: a report that comes before its scan waits (202), then attaches when the scan comes.
@@ -379,6 +380,17 @@ TEST_F(ScreeningDicosTest, AReportAloneWaitsForItsScanOrAttachesToItAndIsGivenUp
   EXPECT_EQ(both["alarms"].size(), 2u);
   EXPECT_EQ(both["alarms"][1]["id"], 2);
   EXPECT_EQ(both["reports"].size(), 2u);
+  EXPECT_TRUE(records("report.unmatched").empty());
+  EXPECT_TRUE(screening().store().verifyAudit().ok);
+}
+
+TEST_F(ScreeningDicosTest, AReportWhoseScanNeverComesIsGivenUpInTimeAndADamagedOneIsARejectedScan) {
+  ServerConfig c = config();
+  c.screening.reportWaitMs = 300;
+  c.screening.sweepInterval = 50ms;
+  start(c);
+  test::OtherLibraryThreat knife;
+  knife.category = "WEAPON";
   // A report whose scan never comes is not a bag: it is given up after --report-wait-s, recorded.
   test::OtherLibraryCt stranger;
   stranger.study = "1.2.826.0.1.3680043.10.1001.99";
@@ -391,7 +403,8 @@ TEST_F(ScreeningDicosTest, AReportAloneWaitsForItsScanOrAttachesToItAndIsGivenUp
   EXPECT_NE(given["reason"].get<std::string>().find("--report-wait-s"), std::string::npos);
   EXPECT_EQ(call("GET", "/api/v1/bags", kSue)["queues"]["rejected"], 0);
   // A damaged file tells nothing of being a report: it is a scan that does not load, kept as rejected.
-  const json broken = call("POST", "/api/v1/bags?format=dicos", kScanner, secondReport.substr(0, secondReport.size() - 7),
+  const std::string report = test::otherLibraryReport(stranger, {knife}, "1.2.826.0.1.3680043.10.1001.80").part10();
+  const json broken = call("POST", "/api/v1/bags?format=dicos", kScanner, report.substr(0, report.size() - 7),
                            400, "application/octet-stream");
   EXPECT_EQ(broken["error"]["code"], "invalid_volume");
   EXPECT_TRUE(screening().store().verifyAudit().ok);
