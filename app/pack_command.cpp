@@ -1,5 +1,6 @@
 // `unveil pack`: a packing description (JSON) -> a luggage volume of real scanned items, written as NRRD.
 #include <chrono>
+#include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <optional>
@@ -14,7 +15,8 @@ namespace unveil {
 
 namespace {
 
-constexpr const char* kPackHelp = R"(usage: unveil pack PACKING.json --out BAG.nrrd [--data-root DIR] [--encoding raw|gzip] [--quiet]
+constexpr const char* kPackHelp = R"(usage: unveil pack PACKING.json --out BAG.nrrd [--data-root DIR] [--encoding raw|gzip]
+                   [--dims X,Y,Z] [--max-voxels N] [--quiet]
 
 Builds a luggage volume: scanned items (any format `unveil render` reads) placed into a suitcase with clutter,
 plus the demo bag's threat, a ceramic shuriken hidden among mugs of the same density. The output is uint16 in the
@@ -26,6 +28,10 @@ from which file. docs/packing.md documents the description.
   --data-root DIR  resolves relative item files (default: the description's "dataRoot", relative to its folder,
                    else its folder)
   --encoding E     raw or gzip (default gzip)
+  --dims X,Y,Z     the description's world box in these many voxels instead of its grid's (a finer or coarser
+                   scan of the same bag: the spacing is the box over the voxels per axis)
+  --max-voxels N   the output's voxel limit (default 134217728 = 2^27, at most 1073741824 = 2^30: 2 GiB of
+                   output, about three times that held while packing)
   --quiet          no summary on stderr
 )";
 
@@ -44,7 +50,7 @@ int runPackCommand(int argc, char** argv) {
   try {
     for (int i = 2; i < argc; ++i) {
       const std::string a = argv[i];
-      if (a == "--out" || a == "--data-root" || a == "--encoding") {
+      if (a == "--out" || a == "--data-root" || a == "--encoding" || a == "--dims" || a == "--max-voxels") {
         optionArgv.push_back(argv[i]);
         if (i + 1 < argc) optionArgv.push_back(argv[++i]);
       } else if (a.rfind("--", 0) == 0) {
@@ -56,7 +62,8 @@ int runPackCommand(int argc, char** argv) {
       }
     }
     const CliArgs args(static_cast<int>(optionArgv.size()), optionArgv.data(), 2,
-                       {{"--out", 1}, {"--data-root", 1}, {"--encoding", 1}}, {"--quiet"});
+                       {{"--out", 1}, {"--data-root", 1}, {"--encoding", 1}, {"--dims", 1}, {"--max-voxels", 1}},
+                       {"--quiet"});
     if (!specPath) throw UsageError("no PACKING.json given");
     const std::filesystem::path out = args.require("--out");
     const std::string encoding = args.get("--encoding").value_or("gzip");
@@ -65,7 +72,27 @@ int runPackCommand(int argc, char** argv) {
     if (const auto root = args.get("--data-root")) dataRoot = *root;
 
     const auto start = std::chrono::steady_clock::now();
-    const PackSpec spec = loadPackSpec(*specPath, dataRoot);
+    PackLimits limits;
+    if (const auto max = args.get("--max-voxels")) {
+      const double v = args.toDouble("--max-voxels", *max);
+      if (!(v >= 8.0 * 8.0 * 8.0 && v <= static_cast<double>(PackLimits::kMaxVoxelsCeiling)) || v != std::floor(v)) {
+        throw UsageError("--max-voxels must be a whole number in [512, " + std::to_string(PackLimits::kMaxVoxelsCeiling) +
+                         "]");
+      }
+      limits.maxVoxels = static_cast<std::uint64_t>(v);
+    }
+    std::optional<Vec3i> dims;
+    if (const auto text = args.get("--dims")) {
+      int x = 0, y = 0, z = 0;
+      char tail = 0;
+      if (std::sscanf(text->c_str(), "%d,%d,%d%c", &x, &y, &z, &tail) != 3) {
+        throw UsageError("--dims must be three whole numbers X,Y,Z, not '" + *text + "'");
+      }
+      dims = Vec3i{x, y, z};
+    }
+    // The description's own grid is checked against the raised limit too, then replaced.
+    PackSpec spec = loadPackSpec(*specPath, dataRoot, limits);
+    if (dims) regridPackSpec(spec, *dims, limits);
     const PackedBag bag = packBag(spec);
     vector::NrrdWriteOptions options;
     options.gzip = encoding == "gzip";

@@ -37,9 +37,10 @@ using namespace unveil::assist_bench;
 namespace {
 
 constexpr const char* kUsage =
-    "usage: unveil_assist_bench --measure DIR [--fit DIR | --weights FILE] [--write-weights FILE] [--big DIR]\n"
+    "usage: unveil_assist_bench --measure DIR [--fit DIR... | --weights FILE] [--write-weights FILE] [--big DIR]\n"
     "                           [--big-repeats N] [--no-tour] [--json FILE] [--view VIEW.json] [--threads N]\n"
-    "DIR holds labels.json and the bags of unveil_assist_bags. --fit fits the weights on that set (fitCandidateWeights)\n"
+    "DIR holds labels.json and the bags of unveil_assist_bags. --fit fits the weights on that set (fitCandidateWeights;\n"
+    "given again, on the sets together: bags of other voxel sizes)\n"
     "and --write-weights writes them; --weights reads fitted weights instead. --big: a set whose first threat bag is\n"
     "timed (a 512^3 bag), --big-repeats times (default 7).\n";
 
@@ -53,7 +54,8 @@ constexpr int kTopRanks = 3;
 constexpr float kNameToleranceMm = 5.f;
 
 struct Options {
-  std::filesystem::path measure, fit, weightsIn, weightsOut, big, json;
+  std::filesystem::path measure, weightsIn, weightsOut, big, json;
+  std::vector<std::filesystem::path> fit;  // fit sets, fitted together
   std::filesystem::path view = UNVEIL_SOURCE_DIR "/examples/packs/real-items-default.json";
   int bigRepeats = 7;
   bool tour = true;
@@ -216,7 +218,7 @@ int main(int argc, char** argv) {
         return argv[++i];
       };
       if (a == "--measure") o.measure = next();
-      else if (a == "--fit") o.fit = next();
+      else if (a == "--fit") o.fit.push_back(next());
       else if (a == "--weights") o.weightsIn = next();
       else if (a == "--write-weights") o.weightsOut = next();
       else if (a == "--big") o.big = next();
@@ -245,15 +247,18 @@ int main(int argc, char** argv) {
     std::vector<std::pair<std::string, CandidateWeights>> weights{{"built-in", CandidateWeights::builtIn()}};
     nlohmann::json fitJson;
     if (!o.fit.empty()) {
-      const LabelFile fit = readLabels(o.fit / "labels.json");
-      checkBagSet(fit, kFitSet);
       std::set<std::uint32_t> measureSeeds;
       for (const BagLabel& b : measure.bags) measureSeeds.insert(b.seed);
-      for (const BagLabel& b : fit.bags) {
-        if (measureSeeds.count(b.seed)) throw std::runtime_error("seed " + std::to_string(b.seed) + " is in both sets");
+      std::vector<LabelFile> fit;
+      for (const std::filesystem::path& dir : o.fit) {
+        fit.push_back(readLabels(dir / "labels.json"));
+        checkBagSet(fit.back(), kFitSet);
+        for (const BagLabel& b : fit.back().bags) {
+          if (measureSeeds.count(b.seed)) throw std::runtime_error("seed " + std::to_string(b.seed) + " is in both sets");
+        }
       }
       const auto t0 = std::chrono::steady_clock::now();
-      FitOutcome fitted = fitOnSet(fit, o.threads);
+      FitOutcome fitted = fitOnSets(fit, o.threads);
       fitJson = fitted.report;
       fitJson["seconds"] = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
       weights.push_back({"fitted", fitted.weights});

@@ -15,36 +15,42 @@
 
 namespace unveil::assist_bench {
 
-FitOutcome fitOnSet(const LabelFile& fit, int /*threads*/) {
+FitOutcome fitOnSets(const std::vector<LabelFile>& sets, int /*threads*/) {
   CandidateSettings settings;
   settings.maxCandidates = kFitMaxCandidates;
   settings.budgetMs = kFitBudgetMs;
   std::vector<LabelledCandidate> samples;
   int threatBags = 0, threatsFound = 0, stopped = 0;
   double searchMs = 0.0;
-  for (const BagLabel& label : fit.bags) {
-    const Volume volume = loadVolume(fit.folder / label.file);
-    const CandidateSearch search = findCandidates(volume, calibrationFor(volume), settings);
-    searchMs += search.elapsedMs;
-    stopped += search.budgetExceeded || search.runsLimited ? 1 : 0;
-    std::optional<std::array<Vec3f, 2>> box;
-    if (label.hasThreat) box = std::array<Vec3f, 2>{label.boxMinMm, label.boxMaxMm};
-    const std::vector<LabelledCandidate> labelled = labelCandidates(search, box);
-    bool found = false;
-    for (const LabelledCandidate& l : labelled) found = found || l.positive;
-    threatBags += label.hasThreat ? 1 : 0;
-    threatsFound += found ? 1 : 0;
-    samples.insert(samples.end(), labelled.begin(), labelled.end());
-    std::fprintf(stderr, "fit %s: %zu candidates%s\n", label.file.c_str(), labelled.size(),
-                 label.hasThreat ? (found ? ", the threat among them" : ", the threat not among them") : "");
+  std::size_t bags = 0;
+  nlohmann::json headers = nlohmann::json::array();
+  for (const LabelFile& fit : sets) {
+    headers.push_back(fit.header);
+    bags += fit.bags.size();
+    for (const BagLabel& label : fit.bags) {
+      const Volume volume = loadVolume(fit.folder / label.file);
+      const CandidateSearch search = findCandidates(volume, calibrationFor(volume), settings);
+      searchMs += search.elapsedMs;
+      stopped += search.budgetExceeded || search.runsLimited ? 1 : 0;
+      std::optional<std::array<Vec3f, 2>> box;
+      if (label.hasThreat) box = std::array<Vec3f, 2>{label.boxMinMm, label.boxMaxMm};
+      const std::vector<LabelledCandidate> labelled = labelCandidates(search, box);
+      bool found = false;
+      for (const LabelledCandidate& l : labelled) found = found || l.positive;
+      threatBags += label.hasThreat ? 1 : 0;
+      threatsFound += found ? 1 : 0;
+      samples.insert(samples.end(), labelled.begin(), labelled.end());
+      std::fprintf(stderr, "fit %s: %zu candidates%s\n", label.file.c_str(), labelled.size(),
+                   label.hasThreat ? (found ? ", the threat among them" : ", the threat not among them") : "");
+    }
   }
   const CandidateFit f = fitCandidateWeights(samples);
   FitOutcome out;
   out.weights = f.weights;
-  out.report = {{"bags", fit.bags.size()}, {"threatBags", threatBags}, {"threatBagsWithAPositive", threatsFound},
+  out.report = {{"bags", bags}, {"threatBags", threatBags}, {"threatBagsWithAPositive", threatsFound},
                 {"searchesStopped", stopped}, {"searchMs", searchMs}, {"positives", f.positives},
                 {"negatives", f.negatives}, {"iterations", f.iterations}, {"logLoss", f.logLoss},
-                {"fitSet", fit.header}};
+                {"fitSets", headers}};
   return out;
 }
 

@@ -2,6 +2,8 @@
 // centre inside the threat's box (labelCandidates), given to the fit function (render/assist/candidate_fit.h).
 #pragma once
 
+#include <vector>
+
 #include <nlohmann/json.hpp>
 
 #include "bench/assist/assist_bags.h"
@@ -19,6 +21,7 @@ struct FitOutcome {
   nlohmann::json report;  // samples, positives, bags without a threat candidate, what the fit says of itself
 };
 
-FitOutcome fitOnSet(const LabelFile& fit, int threads);
+// Every bag of every set, fitted together (sets of several voxel sizes: one set of weights for all of them).
+FitOutcome fitOnSets(const std::vector<LabelFile>& sets, int threads);
 
 }  // namespace unveil::assist_bench

@@ -19,6 +19,9 @@
 #   bandwidth    one session's bytes per frame and Mbit/s at 1280x720 and 1920x1080, full and slow-link, interacting
 #                and pausing, on the 512^3 demo bag (bench/loadgen/run_bandwidth.sh; BANDWIDTH_SECONDS a run, default
 #                10: about 100 s)
+#   packed       the still frame with encoding (JPEG quality 90, the session's still frame) of a bag packed from real
+#                scans in 800 x 512 x 512 voxels (bench/gpu/prepare_all.sh packs it), its default view, at 1280x720 and
+#                1920x1080, the lens off and on, shading on (`unveil_render_bench --jpeg on`'s endToEndMedianMs)
 #   hostile      a signed-in session beside 64 unauthenticated 500 MiB uploads, and a client's requests beside a
 #                flood of wrong secrets (bench/loadgen/run_hostile.sh on the card)
 #   screening, server, stalled, soak, ab   the parts of bench/gpu/all_session.sh of those names
@@ -76,13 +79,27 @@ for name in $parts; do
     bandwidth)
       part bandwidth 60 150 bash bench/loadgen/run_bandwidth.sh "$bin" "$out/bandwidth" "${BANDWIDTH_SECONDS:-10}" \
         18090 --backend cuda --demo-size 512 ;;
+    packed)
+      mkdir -p "$out/packed"
+      part packed 40 150 bash -c 'timeout 140 bash "$1/run" unveil_render_bench --backend cuda \
+          --volume "$1/data/packed/real-items-800.nrrd" --view examples/packs/real-items-default.json \
+          --sizes 1280x720,1920x1080 --frames 20 --lens both --shading on --jpeg on --jpeg-quality 90 \
+          > "$2/packed/packed.jsonl" 2> "$2/packed/packed.err"; echo "unveil_render_bench rc $?"
+        tail -3 "$2/packed/packed.err"
+        python3 -c "import json,sys
+for l in open(sys.argv[1]):
+    j = json.loads(l)
+    if j.get(\"kind\") == \"frame\":
+        print(j[\"width\"], j[\"height\"], \"lens\", j[\"lens\"], \"skipping\", j[\"skipping\"], \"render\", round(j[\"medianMs\"], 3), \"ms, with JPEG\",
+              round(j[\"jpeg\"][\"endToEndMedianMs\"], 3), \"ms,\", j[\"jpeg\"][\"bytes\"], \"bytes\", j[\"jpeg\"][\"encoder\"])" \
+          "$2/packed/packed.jsonl"' _ "$gpu" "$out" ;;
     hostile)
       mkdir -p "$out/hostile"
       part hostile 150 240 bash bench/loadgen/run_hostile.sh "$bin" "$out/hostile" cuda 30 64 512 ;;
     screening | server | stalled | soak | ab)
       part "$name" 60 300 env PART="$name" bash bench/gpu/all_session.sh ;;
     *)
-      echo "== unknown part $name (parts: tests lens-paths render launch bandwidth hostile screening server stalled soak ab)" ;;
+      echo "== unknown part $name (parts: tests lens-paths render launch bandwidth packed hostile screening server stalled soak ab)" ;;
   esac
 done
 # The fuzz runs end on their own 40 s before the call's end; collect waits for them.

@@ -40,3 +40,11 @@ echo "commit $(git rev-parse --short HEAD)$(git diff --quiet HEAD -- . ':!bench'
   > "$dir/commit.txt"
 mkdir -p "$dir/data/ct/vtk-js-datasets"
 cp ../shared/data/ct/vtk-js-datasets/tooth.nrrd "$dir/data/ct/vtk-js-datasets/"
+# The `packed` part's bag: the shipped packing description of real scans as 800 x 512 x 512 voxels (0.8 x 1.0 x
+# 0.69 mm, about 19 MB gzipped); PACKED=0 leaves it out when the carry's 64 MiB are needed for something else.
+if [ "${PACKED:-1}" != 0 ]; then
+  mkdir -p "$dir/data/packed"
+  "$build/app/unveil" pack examples/packs/real-items-bag.json --out "$dir/data/packed/real-items-800.nrrd" \
+    --dims 800,512,512 --max-voxels 209715200 --quiet
+fi
+du -sh "$dir"

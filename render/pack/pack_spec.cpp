@@ -1,6 +1,7 @@
 // Reading a packing description: a strict reader that knows each object's fields and names the one at fault.
 #include "render/pack/pack_spec.h"
 
+#include <array>
 #include <cmath>
 #include <fstream>
 #include <map>
@@ -385,6 +386,31 @@ PackSpec parsePackSpec(const std::string& jsonText, const fs::path& baseDir,
   }
   f.finish();
   return spec;
+}
+
+void regridPackSpec(PackSpec& spec, Vec3i dims, const PackLimits& limits) {
+  const std::array<int, 3> newDims{dims.x, dims.y, dims.z}, oldDims{spec.dims.x, spec.dims.y, spec.dims.z};
+  const std::array<float, 3> oldSpacing{spec.spacingMm.x, spec.spacingMm.y, spec.spacingMm.z};
+  std::array<float, 3> spacing{};
+  std::uint64_t voxels = 1;
+  for (int a = 0; a < 3; ++a) {
+    if (newDims[a] < 8 || newDims[a] > PackLimits::kMaxAxisVoxels) {
+      throw PackError("grid dims must lie in [8, " + std::to_string(PackLimits::kMaxAxisVoxels) + "] per axis, not " +
+                      std::to_string(newDims[a]));
+    }
+    voxels *= static_cast<std::uint64_t>(newDims[a]);
+    spacing[a] = static_cast<float>(oldDims[a]) * oldSpacing[a] / static_cast<float>(newDims[a]);
+    if (!(spacing[a] >= PackLimits::kMinSpacingMm && spacing[a] <= PackLimits::kMaxSpacingMm)) {
+      throw PackError("grid dims: a spacing of " + std::to_string(spacing[a]) + " mm leaves [" +
+                      std::to_string(PackLimits::kMinSpacingMm) + ", " + std::to_string(PackLimits::kMaxSpacingMm) + "]");
+    }
+  }
+  if (voxels > limits.maxVoxels) {
+    throw PackError("grid dims: " + std::to_string(voxels) + " voxels exceed the limit of " +
+                    std::to_string(limits.maxVoxels));
+  }
+  spec.dims = dims;
+  spec.spacingMm = Vec3f{spacing[0], spacing[1], spacing[2]};
 }
 
 PackSpec loadPackSpec(const fs::path& file, const std::optional<fs::path>& dataRootOverride, const PackLimits& limits) {

@@ -24,6 +24,8 @@ struct PackLimits {
   // Output grid: voxels per axis and in all (uint16, two bytes each).
   static constexpr int kMaxAxisVoxels = 2048;
   static constexpr std::uint64_t kDefaultMaxVoxels = std::uint64_t{1} << 27;
+  // What `unveil pack --max-voxels` may raise the limit to (2 GiB of output; the packer holds about three times it).
+  static constexpr std::uint64_t kMaxVoxelsCeiling = std::uint64_t{1} << 30;
   std::uint64_t maxVoxels = kDefaultMaxVoxels;
   static constexpr float kMinSpacingMm = 0.05f;
   static constexpr float kMaxSpacingMm = 50.f;
@@ -133,6 +135,11 @@ PackSpec parsePackSpec(const std::string& jsonText, const std::filesystem::path&
 PackSpec loadPackSpec(const std::filesystem::path& file,
                       const std::optional<std::filesystem::path>& dataRootOverride = std::nullopt,
                       const PackLimits& limits = {});
+
+// The same world box divided into `dims` voxels (a finer or coarser scan of the same bag): the spacing becomes the
+// box over dims per axis. Throws PackError when an axis leaves [8, kMaxAxisVoxels], the voxels exceed
+// limits.maxVoxels or a spacing leaves [kMinSpacingMm, kMaxSpacingMm].
+void regridPackSpec(PackSpec& spec, Vec3i dims, const PackLimits& limits = {});
 
 // The material names a description may use instead of numbers, and their normalised densities, densest last.
 const std::vector<std::pair<std::string, float>>& namedMaterials();

@@ -56,6 +56,21 @@ TEST(PackCommand, WritesABagThatReadsBack) {
   EXPECT_EQ(bag.type(), VoxelType::kUint16);
   EXPECT_GT(bag.rawAt(16, 16, 16), 0.f) << "the item at the centre";
   ASSERT_EQ(run({description.string(), "--out", out.string(), "--encoding", "raw", "--quiet"}), 0);
+  // The same world box in other voxel counts: the spacing follows, the item stays at the centre.
+  ASSERT_EQ(run({description.string(), "--out", out.string(), "--dims", "48,40,16", "--quiet"}), 0);
+  const Volume finer = loadVolume(out);
+  EXPECT_EQ(finer.dims().x, 48);
+  EXPECT_EQ(finer.dims().y, 40);
+  EXPECT_EQ(finer.dims().z, 16);
+  EXPECT_NEAR(finer.spacingMm().x, 64.f / 48.f, 1e-5f);
+  EXPECT_NEAR(finer.spacingMm().y, 1.6f, 1e-5f);
+  EXPECT_NEAR(finer.spacingMm().z, 4.f, 1e-5f);
+  EXPECT_NEAR(finer.extentMm().x, 64.f, 1e-3f);
+  EXPECT_GT(finer.rawAt(24, 20, 8), 0.f) << "the item at the centre";
+  // More voxels than the limit are refused unless --max-voxels raises it.
+  EXPECT_EQ(run({description.string(), "--out", out.string(), "--dims", "64,64,64", "--max-voxels", "200000", "--quiet"}), 1);
+  EXPECT_EQ(run({description.string(), "--out", out.string(), "--dims", "64,64,64", "--max-voxels", "262144", "--quiet"}), 0);
+  EXPECT_EQ(loadVolume(out).dims().z, 64);
 }
 
 TEST(PackCommand, ExitCodes) {
@@ -64,9 +79,32 @@ TEST(PackCommand, ExitCodes) {
   EXPECT_EQ(run({tempPath("none.json").string()}), 2) << "no --out";
   EXPECT_EQ(run({tempPath("none.json").string(), "--out", tempPath("x.nrrd").string(), "--encoding", "zip"}), 2);
   EXPECT_EQ(run({tempPath("none.json").string(), "--out", tempPath("x.nrrd").string()}), 1) << "missing file";
+  const std::string out = tempPath("x.nrrd").string();
+  EXPECT_EQ(run({tempPath("none.json").string(), "--out", out, "--dims", "64,64"}), 2) << "two numbers";
+  EXPECT_EQ(run({tempPath("none.json").string(), "--out", out, "--dims", "64,64,64,1"}), 2) << "four numbers";
+  EXPECT_EQ(run({tempPath("none.json").string(), "--out", out, "--max-voxels", "2e9"}), 2) << "beyond the ceiling";
+  EXPECT_EQ(run({tempPath("none.json").string(), "--out", out, "--max-voxels", "1000.5"}), 2) << "not whole";
   const fs::path bad = tempPath("bad.json");
   std::ofstream(bad) << R"({"grid": {"dims": [32, 32, 32], "spacingMm": [2, 2, 2]}, "suitcase": {}})";
   EXPECT_EQ(run({bad.string(), "--out", tempPath("x.nrrd").string()}), 1);
+}
+
+TEST(PackCommand, RegridRefusesAxesAndSpacingsOutOfRange) {
+  PackSpec spec;
+  spec.dims = Vec3i{32, 32, 32};
+  spec.spacingMm = Vec3f{2, 2, 2};
+  EXPECT_THROW(regridPackSpec(spec, Vec3i{4, 32, 32}), PackError) << "fewer than 8 voxels on an axis";
+  EXPECT_THROW(regridPackSpec(spec, Vec3i{32, 32, PackLimits::kMaxAxisVoxels + 1}), PackError);
+  spec.spacingMm = Vec3f{0.06f, 2, 2};
+  EXPECT_THROW(regridPackSpec(spec, Vec3i{64, 32, 32}), PackError) << "0.03 mm voxels";
+  EXPECT_EQ(spec.dims.x, 32) << "a refusal leaves the grid as it was";
+  PackLimits roomy;
+  roomy.maxVoxels = PackLimits::kMaxVoxelsCeiling;
+  spec.spacingMm = Vec3f{2, 2, 2};
+  regridPackSpec(spec, Vec3i{512, 512, 800}, roomy);
+  EXPECT_EQ(spec.dims.z, 800);
+  EXPECT_NEAR(spec.spacingMm.z, 0.08f, 1e-6f);
+  EXPECT_THROW(regridPackSpec(spec, Vec3i{1024, 1024, 1025}, roomy), PackError) << "past 2^30 voxels";
 }
 
 }  // namespace
