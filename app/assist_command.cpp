@@ -22,7 +22,7 @@ namespace unveil {
 
 namespace {
 
-constexpr const char* kAssistHelp = R"(usage: unveil assist find VOLUME [--material-scale PROFILE] [--weights W.json] [--budget-ms MS]
+constexpr const char* kAssistHelp = R"(usage: unveil assist find VOLUME [--material-scale PROFILE] [--weights W] [--budget-ms MS]
                           [--max-candidates N] [--min-volume-cm3 V]
        unveil assist fit --bags LIST.json --out W.json [--budget-ms MS] [--iterations N]
 
@@ -32,8 +32,9 @@ Threat-like candidates in a calibrated bag (docs/assist.md).
          why), then a line {"summary": ...} with the time taken, whether the budget stopped the search and the
          calibrated bands. VOLUME is a file, "demo" or "demo:SIZE". Packed bags and DICOM/DICOS CT say their value
          scale; for other volumes give --material-scale air=V,organic=V,water=V,aluminium=V,steel=V.
-         --weights reads a fitted set (default: the built-in weights); --budget-ms bounds the search (default
-         2000); --max-candidates (default 16, at most 256) and --min-volume-cm3 (default 0.5) bound the list.
+         --weights: "built-in" (the default), "hand-chosen" or a file of weights; --budget-ms bounds the
+         search (default 2000); --max-candidates (default 16, at most 256) and --min-volume-cm3 (default 0.5)
+         bound the list.
   fit    fits the score's weights by logistic regression on labelled candidates and writes them to --out:
          LIST.json names the bags, {"bags": [{"file": "bag.nrrd", "threatBoxMm": [[x,y,z],[x,y,z]]},
          {"file": "clean.nrrd"}]} (files relative to the list; a bag without a box is clean). A candidate is
@@ -110,11 +111,15 @@ int findInBag(int argc, char** argv) {
                      {});
   CandidateSettings settings;
   if (const auto path = args.get("--weights")) {
-    const std::string text = readFile(*path, kMaxCandidateWeightsJsonBytes, "weights file");
-    try {
-      settings.weights = parseCandidateWeights(text);
-    } catch (const std::runtime_error& e) {
-      throw UsageError(*path + ": " + e.what());
+    if (const auto named = namedCandidateWeights(*path)) {
+      settings.weights = *named;
+    } else {
+      const std::string text = readFile(*path, kMaxCandidateWeightsJsonBytes, "weights file");
+      try {
+        settings.weights = parseCandidateWeights(text);
+      } catch (const std::runtime_error& e) {
+        throw UsageError(*path + ": " + e.what());
+      }
     }
   }
   settings.budgetMs = budgetArg(args, CandidateSettings::kDefaultBudgetMs);

@@ -1,6 +1,6 @@
 // unveil_assist_bench: the candidate finder on labelled bags never used for fitting. The share of threat bags with
 // the threat among the top 3 candidates, machine alarms per clean bag, findCandidates' time per bag at 256^3 and
-// 512^3, with the built-in weights and with weights fitted on the fit set, and the share of the threat seen in the
+// 512^3, with the hand-chosen, the built-in and freshly fitted weights, and the share of the threat seen in the
 // lens of the server's tour (a session on the bag, lens.candidate, then an orbit).
 // Prints Markdown tables, then the figures as JSON (also written to --json).
 #include <algorithm>
@@ -39,9 +39,13 @@ namespace {
 constexpr const char* kUsage =
     "usage: unveil_assist_bench --measure DIR [--fit DIR... | --weights FILE] [--write-weights FILE] [--big DIR]\n"
     "                           [--big-repeats N] [--no-tour] [--json FILE] [--view VIEW.json] [--threads N]\n"
-    "DIR holds labels.json and the bags of unveil_assist_bags. --fit fits the weights on that set (fitCandidateWeights;\n"
-    "given again, on the sets together: bags of other voxel sizes)\n"
-    "and --write-weights writes them; --weights reads fitted weights instead. --big: a set whose first threat bag is\n"
+    "                           [--fit-l2 L2,...] [--fit-prior built-in|hand-chosen]\n"
+    "DIR holds labels.json and the bags of unveil_assist_bags. --fit fits the weights on that set\n"
+    "(fitCandidateWeights; given again, on the sets together: bags of other voxel sizes) and --write-weights writes\n"
+    "them (the last fit's); --fit-l2 fits once per ridge strength (default 0.001), each measured; --fit-prior\n"
+    "NAME pulls the fit towards those weights instead of zero; --weights reads fitted weights instead. The\n"
+    "hand-chosen and the built-in weights are measured first.\n"
+    "--big: a set whose first threat bag is\n"
     "timed (a 512^3 bag), --big-repeats times (default 7).\n";
 
 // The goals, said beside the figures.
@@ -56,6 +60,9 @@ constexpr float kNameToleranceMm = 5.f;
 struct Options {
   std::filesystem::path measure, weightsIn, weightsOut, big, json;
   std::vector<std::filesystem::path> fit;  // fit sets, fitted together
+  std::vector<double> fitL2{CandidateFitSettings::kDefaultL2};  // one fit each
+  std::optional<CandidateWeights> fitPrior;  // the ridge pulls towards these weights instead of zero
+  std::string fitPriorName;
   std::filesystem::path view = UNVEIL_SOURCE_DIR "/examples/packs/real-items-default.json";
   int bigRepeats = 7;
   bool tour = true;
@@ -219,7 +226,16 @@ int main(int argc, char** argv) {
       };
       if (a == "--measure") o.measure = next();
       else if (a == "--fit") o.fit.push_back(next());
-      else if (a == "--weights") o.weightsIn = next();
+      else if (a == "--fit-l2") {
+        o.fitL2.clear();
+        std::stringstream list(next());
+        for (std::string item; std::getline(list, item, ',');) o.fitL2.push_back(std::stod(item));
+        if (o.fitL2.empty()) throw std::runtime_error("--fit-l2 needs at least one value");
+      } else if (a == "--fit-prior") {
+        o.fitPriorName = next();
+        o.fitPrior = namedCandidateWeights(o.fitPriorName);
+        if (!o.fitPrior) throw std::runtime_error("--fit-prior must be built-in or hand-chosen");
+      } else if (a == "--weights") o.weightsIn = next();
       else if (a == "--write-weights") o.weightsOut = next();
       else if (a == "--big") o.big = next();
       else if (a == "--big-repeats") o.bigRepeats = std::stoi(next());
@@ -244,7 +260,8 @@ int main(int argc, char** argv) {
 
     // The weights: built in, and fitted on the fit set (never a bag of the measure set: the seed ranges differ,
     // and each bag's seed is checked against its set's).
-    std::vector<std::pair<std::string, CandidateWeights>> weights{{"built-in", CandidateWeights::builtIn()}};
+    std::vector<std::pair<std::string, CandidateWeights>> weights{{"hand-chosen", CandidateWeights::handChosen()},
+                                                                  {"built-in", CandidateWeights::builtIn()}};
     nlohmann::json fitJson;
     if (!o.fit.empty()) {
       std::set<std::uint32_t> measureSeeds;
@@ -258,13 +275,27 @@ int main(int argc, char** argv) {
         }
       }
       const auto t0 = std::chrono::steady_clock::now();
-      FitOutcome fitted = fitOnSets(fit, o.threads);
-      fitJson = fitted.report;
-      fitJson["seconds"] = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-      weights.push_back({"fitted", fitted.weights});
+      const FitSamples samples = fitSamplesOf(fit);
+      // One fit a ridge; named by it where there are several, the last one's weights written and toured.
+      fitJson = nlohmann::json::array();
+      for (const double l2 : o.fitL2) {
+        CandidateFitSettings fitSettings;
+        fitSettings.l2 = l2;
+        fitSettings.prior = o.fitPrior;
+        FitOutcome fitted = fitOnSamples(samples, fitSettings);
+        fitJson.push_back(fitted.report);
+        std::string name = "fitted";
+        if (o.fitL2.size() > 1 || o.fitPrior) {
+          char buf[64];
+          std::snprintf(buf, sizeof buf, " (l2 %g", l2);
+          name += buf + (o.fitPrior ? ", towards " + o.fitPriorName : std::string()) + ")";
+        }
+        weights.push_back({name, fitted.weights});
+      }
+      fitJson.back()["seconds"] = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
       if (!o.weightsOut.empty()) {
         std::ofstream f(o.weightsOut, std::ios::binary);
-        f << candidateWeightsJson(fitted.weights);
+        f << candidateWeightsJson(weights.back().second);
         if (!f) throw std::runtime_error("cannot write " + o.weightsOut.string());
       }
     } else if (!o.weightsIn.empty()) {
@@ -420,7 +451,7 @@ int main(int argc, char** argv) {
     out["results"] = perWeights;
     if (!bigJson.is_null()) out["bag512"] = bigJson;
 
-    // Per kind and hiding, threat in the top 3 (built-in / fitted).
+    // Per kind and hiding, threat in the top 3 under each set of weights.
     std::printf("\nThreat in the top 3 by kind and hiding (");
     for (std::size_t w = 0; w < weights.size(); ++w) std::printf("%s%s", w ? " / " : "", weights[w].first.c_str());
     std::printf("):\n\n| kind | placed | mostly hidden | wholly hidden |\n|---|---|---|---|\n");

@@ -9,13 +9,12 @@
 #include <stdexcept>
 #include <vector>
 
-#include "render/assist/candidate_fit.h"
 #include "render/io/volume_loader.h"
 #include "render/tip/material_calibration.h"
 
 namespace unveil::assist_bench {
 
-FitOutcome fitOnSets(const std::vector<LabelFile>& sets, int /*threads*/) {
+FitSamples fitSamplesOf(const std::vector<LabelFile>& sets) {
   CandidateSettings settings;
   settings.maxCandidates = kFitMaxCandidates;
   settings.budgetMs = kFitBudgetMs;
@@ -44,13 +43,20 @@ FitOutcome fitOnSets(const std::vector<LabelFile>& sets, int /*threads*/) {
                    label.hasThreat ? (found ? ", the threat among them" : ", the threat not among them") : "");
     }
   }
-  const CandidateFit f = fitCandidateWeights(samples);
+  FitSamples out;
+  out.samples = std::move(samples);
+  out.report = {{"bags", bags}, {"threatBags", threatBags}, {"threatBagsWithAPositive", threatsFound},
+                {"searchesStopped", stopped}, {"searchMs", searchMs}, {"fitSets", headers}};
+  return out;
+}
+
+FitOutcome fitOnSamples(const FitSamples& samples, const CandidateFitSettings& settings) {
+  const CandidateFit f = fitCandidateWeights(samples.samples, settings);
   FitOutcome out;
   out.weights = f.weights;
-  out.report = {{"bags", bags}, {"threatBags", threatBags}, {"threatBagsWithAPositive", threatsFound},
-                {"searchesStopped", stopped}, {"searchMs", searchMs}, {"positives", f.positives},
-                {"negatives", f.negatives}, {"iterations", f.iterations}, {"logLoss", f.logLoss},
-                {"fitSets", headers}};
+  out.report = samples.report;
+  out.report.update({{"positives", f.positives}, {"negatives", f.negatives}, {"iterations", f.iterations},
+                     {"logLoss", f.logLoss}, {"l2", settings.l2}, {"prior", settings.prior ? candidateWeightsJson(*settings.prior) : "none"}});
   return out;
 }
 

@@ -7,6 +7,7 @@
 #include <nlohmann/json.hpp>
 
 #include "bench/assist/assist_bags.h"
+#include "render/assist/candidate_fit.h"
 #include "render/assist/candidates.h"
 
 namespace unveil::assist_bench {
@@ -16,12 +17,18 @@ namespace unveil::assist_bench {
 inline constexpr int kFitMaxCandidates = 256;
 inline constexpr double kFitBudgetMs = 60000.0;
 
-struct FitOutcome {
-  CandidateWeights weights;
-  nlohmann::json report;  // samples, positives, bags without a threat candidate, what the fit says of itself
+struct FitSamples {
+  std::vector<LabelledCandidate> samples;
+  nlohmann::json report;  // bags, threat bags without a threat candidate, the searches' time, the sets' headers
 };
 
-// Every bag of every set, fitted together (sets of several voxel sizes: one set of weights for all of them).
-FitOutcome fitOnSets(const std::vector<LabelFile>& sets, int threads);
+// Every bag of every set searched and labelled together (sets of several voxel sizes: one set of weights for all).
+FitSamples fitSamplesOf(const std::vector<LabelFile>& sets);
+
+struct FitOutcome {
+  CandidateWeights weights;
+  nlohmann::json report;  // the samples' report, and what the fit says of itself
+};
+FitOutcome fitOnSamples(const FitSamples& samples, const CandidateFitSettings& settings);
 
 }  // namespace unveil::assist_bench

@@ -110,6 +110,10 @@ CandidateFit fitCandidateWeights(const std::vector<LabelledCandidate>& samples, 
     throw std::invalid_argument("the learning rate must be within (0, 10]");
   }
   if (!(settings.l2 >= 0.0 && settings.l2 <= 100.0)) throw std::invalid_argument("l2 must be within [0, 100]");
+  // Each step shrinks a weight's distance to the prior by learningRate * l2: at 2 or more it grows instead.
+  if (settings.learningRate * settings.l2 >= 1.0) {
+    throw std::invalid_argument("the learning rate times l2 must stay below 1 (the descent diverges)");
+  }
   CandidateFit fit;
   for (const LabelledCandidate& s : samples) (s.positive ? fit.positives : fit.negatives)++;
   if (fit.positives == 0 || fit.negatives == 0) {
@@ -149,8 +153,19 @@ CandidateFit fitCandidateWeights(const std::vector<LabelledCandidate>& samples, 
       v = spread[static_cast<std::size_t>(k)] > 1e-12 ? (v - mean[static_cast<std::size_t>(k)]) / spread[static_cast<std::size_t>(k)] : 0.0;
     }
   }
-  std::array<double, kF> w{};
-  double b = 0.0;
+  // The prior on the standardised features (zero without one), and the descent's start.
+  std::array<double, kF> w0{};
+  double b0 = 0.0;
+  if (settings.prior) {
+    const std::array<float, kF> p = candidateWeightVector(*settings.prior);
+    b0 = settings.prior->bias;
+    for (std::size_t k = 0; k < static_cast<std::size_t>(kF); ++k) {
+      w0[k] = spread[k] > 1e-12 ? static_cast<double>(p[k]) * spread[k] : 0.0;
+      b0 += static_cast<double>(p[k]) * mean[k];
+    }
+  }
+  std::array<double, kF> w = w0;
+  double b = b0;
   const auto logistic = [](double z) { return 1.0 / (1.0 + std::exp(-z)); };
   for (int it = 0; it < settings.iterations; ++it) {
     std::array<double, kF> g{};
@@ -165,7 +180,8 @@ CandidateFit fitCandidateWeights(const std::vector<LabelledCandidate>& samples, 
     b -= settings.learningRate * gb / static_cast<double>(n);
     for (int k = 0; k < kF; ++k) {
       w[static_cast<std::size_t>(k)] -= settings.learningRate *
-                                        (g[static_cast<std::size_t>(k)] / static_cast<double>(n) + settings.l2 * w[static_cast<std::size_t>(k)]);
+                                        (g[static_cast<std::size_t>(k)] / static_cast<double>(n) +
+                                         settings.l2 * (w[static_cast<std::size_t>(k)] - w0[static_cast<std::size_t>(k)]));
     }
   }
   fit.iterations = settings.iterations;
@@ -174,7 +190,9 @@ CandidateFit fitCandidateWeights(const std::vector<LabelledCandidate>& samples, 
   double bias = b;
   for (int k = 0; k < kF; ++k) {
     const double s = spread[static_cast<std::size_t>(k)];
-    raw[static_cast<std::size_t>(k)] = s > 1e-12 ? w[static_cast<std::size_t>(k)] / s : 0.0;
+    // A feature the samples hold constant keeps the prior's weight (the bias absorbed its product with the mean).
+    const double kept = settings.prior ? static_cast<double>(candidateWeightVector(*settings.prior)[static_cast<std::size_t>(k)]) : 0.0;
+    raw[static_cast<std::size_t>(k)] = s > 1e-12 ? w[static_cast<std::size_t>(k)] / s : kept;
     bias -= raw[static_cast<std::size_t>(k)] * mean[static_cast<std::size_t>(k)];
   }
   const auto bounded = [](double v) {

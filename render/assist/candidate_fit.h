@@ -57,6 +57,10 @@ struct CandidateFitSettings {
   int iterations = kDefaultIterations;
   double learningRate = kDefaultLearningRate;
   double l2 = kDefaultL2;
+  // Without a prior the ridge pulls the standardised weights towards zero; with one, towards the prior's (its raw
+  // weights times each feature's spread), and the descent starts there: what the bags do not tell apart keeps the
+  // prior's weight. The bias is fitted either way.
+  std::optional<CandidateWeights> prior;
 };
 
 struct CandidateFit {
@@ -67,7 +71,7 @@ struct CandidateFit {
   int iterations = 0;
 };
 
-// Full-batch gradient descent on the weighted mean log loss, from zero weights, on features standardised to zero mean
+// Full-batch gradient descent on the weighted mean log loss, from zero weights (or the prior's), on features standardised to zero mean
 // and unit spread (weights returned on the raw features, within kMaxCandidateWeightMagnitude). Each negative weighs
 // 1; each positive its bagShare times the positives' count over the sum of their shares, so that the positives weigh
 // as many as they are and every threat bag weighs alike. The loss reported is the plain mean. Throws

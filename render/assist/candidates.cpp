@@ -156,7 +156,29 @@ CandidateBands candidateBands(const MaterialCalibration& calibration) {
 // Weights and the score.
 
 CandidateWeights CandidateWeights::builtIn() {
-  // Chosen by hand on the features of the threat library and of common luggage (docs/assist.md, "Built-in weights").
+  // Fitted on the bench's 180 fit bags at 2.5 and 1.25 mm voxels, never the bags it is measured on (docs/assist.md,
+  // "Built-in weights"); bench/assist/fitted_weights.json holds the same numbers and a test keeps them equal.
+  CandidateWeights w;
+  w.bias = -6.40381f;
+  w.classWeight[static_cast<int>(CandidateClass::kMetal)] = 0.633239f;
+  w.classWeight[static_cast<int>(CandidateClass::kCeramicGlass)] = 0.665019f;
+  w.classWeight[static_cast<int>(CandidateClass::kLiquid)] = -2.34861f;
+  w.classWeight[static_cast<int>(CandidateClass::kDenseOrganic)] = 0.815686f;
+  w.logMassG = -0.295857f;
+  w.logLengthMm = 0.179857f;
+  w.thinness = 2.06059f;
+  w.elongation = 2.14576f;
+  w.flatness = -0.528678f;
+  w.wiresAndPower = -0.183954f;
+  w.solidity = -1.93995f;
+  w.points = 4.89824f;
+  w.logVolumeSquared = 0.117777f;
+  return w;
+}
+
+CandidateWeights CandidateWeights::handChosen() {
+  // Chosen by hand on the features of the threat library and of common luggage (docs/assist.md, "Hand-chosen
+  // weights").
   CandidateWeights w;
   w.bias = -8.4f;
   w.classWeight[static_cast<int>(CandidateClass::kMetal)] = 0.5f;
@@ -170,6 +192,12 @@ CandidateWeights CandidateWeights::builtIn() {
   w.flatness = 1.4f;
   w.wiresAndPower = 3.0f;
   return w;
+}
+
+std::optional<CandidateWeights> namedCandidateWeights(std::string_view name) {
+  if (name == kBuiltInWeightsName) return CandidateWeights::builtIn();
+  if (name == kHandChosenWeightsName) return CandidateWeights::handChosen();
+  return std::nullopt;
 }
 
 std::array<float, kCandidateFeatureCount> candidateFeatureVector(CandidateClass materialClass,
@@ -195,14 +223,17 @@ std::array<float, kCandidateFeatureCount> candidateFeatureVector(CandidateClass 
   return x;
 }
 
+std::array<float, kCandidateFeatureCount> candidateWeightVector(const CandidateWeights& w) {
+  return {w.classWeight[0], w.classWeight[1], w.classWeight[2], w.classWeight[3], w.logMassG,
+          w.logLengthMm,    w.thinness,       w.elongation,     w.flatness,       w.wiresAndPower,
+          w.solidity,       w.points,         w.logVolumeSquared};
+}
+
 float candidateScore(const CandidateWeights& w, CandidateClass materialClass, const CandidateFeatures& features) {
   const auto x = candidateFeatureVector(materialClass, features);
-  const float weights[kCandidateFeatureCount] = {w.classWeight[0], w.classWeight[1], w.classWeight[2], w.classWeight[3],
-                                                 w.logMassG,       w.logLengthMm,    w.thinness,       w.elongation,
-                                                 w.flatness,       w.wiresAndPower,  w.solidity,       w.points,
-                                                 w.logVolumeSquared};
+  const auto weights = candidateWeightVector(w);
   double z = w.bias;
-  for (int i = 0; i < kCandidateFeatureCount; ++i) z += static_cast<double>(weights[i]) * x[static_cast<std::size_t>(i)];
+  for (std::size_t i = 0; i < weights.size(); ++i) z += static_cast<double>(weights[i]) * x[i];
   if (!std::isfinite(z)) return z > 0.0 ? 1.f : 0.f;
   return static_cast<float>(1.0 / (1.0 + std::exp(-z)));
 }

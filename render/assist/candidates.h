@@ -60,8 +60,9 @@ struct Candidate {
   std::string why;                // one line: what made it score ("steel, 180 mm long, 2 mm thick, elongated")
 };
 
-// The score's weights: a logistic model over the features (docs/assist.md). Defaults are built in; a fitted set is
-// read from JSON (`unveil assist fit` writes it).
+// The score's weights: a logistic model over the features (docs/assist.md). The built-in set is fitted on the
+// bench's bags; the hand-chosen one is the starting point the fit replaced; others are read from JSON (`unveil
+// assist fit` writes them).
 struct CandidateWeights {
   float bias = -4.f;
   std::array<float, kCandidateClassCount> classWeight{};  // per class
@@ -75,7 +76,12 @@ struct CandidateWeights {
   float points = 0.f;             // (1 - solidity) times the flat share: a flat item that fills little of its box
   float logVolumeSquared = 0.f;   // ln(volume in cm3) squared: with logMassG, a preference for a size
   static CandidateWeights builtIn();
+  static CandidateWeights handChosen();
 };
+// The sets a setting may name instead of a file ("built-in", "hand-chosen"); none for any other name.
+inline constexpr std::string_view kBuiltInWeightsName = "built-in";
+inline constexpr std::string_view kHandChosenWeightsName = "hand-chosen";
+std::optional<CandidateWeights> namedCandidateWeights(std::string_view name);
 inline constexpr std::size_t kMaxCandidateWeightsJsonBytes = 64 * 1024;
 inline constexpr float kMaxCandidateWeightMagnitude = 1000.f;  // a weight or bias beyond it is refused
 // Strict: every key of candidateWeightsJson required, no other; finite numbers within kMaxCandidateWeightMagnitude.
@@ -92,6 +98,8 @@ inline constexpr float kMinScoreVolumeCm3 = 1e-3f;
 inline constexpr float kMaxScoreVolumeCm3 = 1e6f;
 std::array<float, kCandidateFeatureCount> candidateFeatureVector(CandidateClass materialClass,
                                                                  const CandidateFeatures& features);
+// The weights in the order of candidateFeatureVector (without the bias).
+std::array<float, kCandidateFeatureCount> candidateWeightVector(const CandidateWeights& weights);
 // 1 / (1 + exp(-(bias + weights . features))).
 float candidateScore(const CandidateWeights& weights, CandidateClass materialClass, const CandidateFeatures& features);
 

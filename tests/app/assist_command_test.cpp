@@ -101,6 +101,21 @@ TEST(AssistCommand, FindReadsWeightsAndRefusesBadOnes) {
   const auto lines = jsonLines(::testing::internal::GetCapturedStdout());
   ASSERT_GE(lines.size(), 2u);
   EXPECT_NEAR(lines[0]["score"].get<double>(), 0.5, 1e-6);
+  // The two sets in code by name: the same candidates, the blade first, each scored as its set says (the scores of
+  // the default run are the built-in set's).
+  ::testing::internal::CaptureStdout();
+  ASSERT_EQ(run({"find", bag.string()}), 0);
+  const auto byDefault = jsonLines(::testing::internal::GetCapturedStdout());
+  for (const std::string name : {"hand-chosen", "built-in"}) {
+    ::testing::internal::CaptureStdout();
+    ASSERT_EQ(run({"find", bag.string(), "--weights", name}), 0);
+    const auto named = jsonLines(::testing::internal::GetCapturedStdout());
+    ASSERT_EQ(named.size(), lines.size()) << name;
+    EXPECT_EQ(named[0]["class"], "metal") << name;
+    EXPECT_NEAR(named[0]["lengthMm"].get<double>(), 80.0, 2.0) << name;
+    if (name == "built-in") EXPECT_EQ(named[0]["score"], byDefault[0]["score"]);
+    else EXPECT_NE(named[0]["score"], byDefault[0]["score"]);
+  }
 
   const auto bad = tempPath("bad.json");
   writeText(bad, R"({"bias": 1})");

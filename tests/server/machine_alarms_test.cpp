@@ -60,6 +60,10 @@ class MachineAlarms : public ::testing::Test {
     ServerConfig c = testing::screeningServerConfig(dir_.path() / "state");
     c.candidates.search.budgetMs = budgetMs;
     c.candidates.machineAlarms = true;
+    // The flow, not the score, is under test: the hand-chosen weights make the lone blade an alarm (the built-in,
+    // fitted ones score a lone flat steel strip below 0.5; tests/render/candidates_test.cpp).
+    c.candidates.search.weights = CandidateWeights::handChosen();
+    c.candidates.weightsSource = "hand-chosen";
     server_ = std::make_unique<Server>(std::move(c));
     server_->start();
   }
@@ -142,7 +146,7 @@ TEST_F(MachineAlarms, ABladeIsAMachineAlarmAnsweredBeforeTheDecisionAndExportedA
   ASSERT_EQ(listed["reports"].size(), 1u);
   EXPECT_EQ(listed["reports"][0]["source"], "machine");
   EXPECT_EQ(listed["reports"][0]["alarmDecision"], "ALARM");
-  EXPECT_EQ(listed["reports"][0]["algorithm"], "unveil candidates built-in");
+  EXPECT_EQ(listed["reports"][0]["algorithm"], "unveil candidates hand-chosen");
 
   // Recorded once, as alarm.reported of source machine: asking again, or taking the bag again, adds nothing.
   EXPECT_EQ(call("POST", "/api/v1/bags/next", sam)["bag"]["id"], id);
@@ -183,7 +187,7 @@ TEST_F(MachineAlarms, ABladeIsAMachineAlarmAnsweredBeforeTheDecisionAndExportedA
   const ThreatDetectionReport r = machineReport(id);
   EXPECT_EQ(r.tdrType, "MACHINE");
   EXPECT_EQ(r.alarmDecision, "ALARM");
-  EXPECT_EQ(r.algorithm, "unveil candidates built-in");
+  EXPECT_EQ(r.algorithm, "unveil candidates hand-chosen");
   ASSERT_EQ(r.threats.size(), static_cast<std::size_t>(alarmCount));
   const auto it = std::find_if(r.threats.begin(), r.threats.end(), [&](const ScannerThreat& t) { return t.id == blade["pto"]; });
   ASSERT_NE(it, r.threats.end());

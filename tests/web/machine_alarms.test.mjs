@@ -45,7 +45,10 @@ describe(`machine alarms in ${browserName}`, { skip: skipReason ?? false, timeou
   before(async () => {
     const root = artifactPath("machine-alarms");
     rmSync(root, { recursive: true, force: true });
-    server = await startServer({ demoSize: 0, extraArgs: ["--state-dir", join(root, "state"), "--machine-alarms"] });
+    // The hand-chosen weights make the lone blade an alarm (the built-in, fitted ones score a lone flat steel strip
+    // below the alarm score); the flow is what this test is about.
+    server = await startServer({ demoSize: 0, extraArgs: ["--state-dir", join(root, "state"), "--machine-alarms",
+                                                          "--candidate-weights", "hand-chosen"] });
     browser = await launchBrowser(VIEWPORT);
   });
 
