@@ -22,6 +22,9 @@
 #   packed       the still frame with encoding (JPEG quality 90, the session's still frame) of a bag packed from real
 #                scans in 800 x 512 x 512 voxels (bench/gpu/prepare_all.sh packs it), its default view, at 1280x720 and
 #                1920x1080, the lens off and on, shading on (`unveil_render_bench --jpeg on`'s endToEndMedianMs)
+#   wsclient     a client on no project code (bench/loadgen/ws_lens_client.py, Python's websockets from .gpu/pylib)
+#                as the 64th session at 1280x720 beside 63 of the load generator's lens-orbit sessions, the lens open
+#                and the automatic path on, on the 512^3 demo bag (bench/loadgen/run_ws_client.sh)
 #   hostile      a signed-in session beside 64 unauthenticated 500 MiB uploads, and a client's requests beside a
 #                flood of wrong secrets (bench/loadgen/run_hostile.sh on the card)
 #   screening, server, stalled, soak, ab   the parts of bench/gpu/all_session.sh of those names
@@ -93,13 +96,16 @@ for l in open(sys.argv[1]):
         print(j[\"width\"], j[\"height\"], \"lens\", j[\"lens\"], \"skipping\", j[\"skipping\"], \"render\", round(j[\"medianMs\"], 3), \"ms, with JPEG\",
               round(j[\"jpeg\"][\"endToEndMedianMs\"], 3), \"ms,\", j[\"jpeg\"][\"bytes\"], \"bytes\", j[\"jpeg\"][\"encoder\"])" \
           "$2/packed/packed.jsonl"' _ "$gpu" "$out" ;;
+    wsclient)
+      part wsclient 60 120 env PYTHONPATH="$PWD/$gpu/pylib" bash bench/loadgen/run_ws_client.sh "$bin" "$out/wsclient" \
+        63 25 --backend cuda --io-threads 4 ;;
     hostile)
       mkdir -p "$out/hostile"
       part hostile 150 240 bash bench/loadgen/run_hostile.sh "$bin" "$out/hostile" cuda 30 64 512 ;;
     screening | server | stalled | soak | ab)
       part "$name" 60 300 env PART="$name" bash bench/gpu/all_session.sh ;;
     *)
-      echo "== unknown part $name (parts: tests lens-paths render launch bandwidth packed hostile screening server stalled soak ab)" ;;
+      echo "== unknown part $name (parts: tests lens-paths render launch bandwidth packed wsclient hostile screening server stalled soak ab)" ;;
   esac
 done
 # The fuzz runs end on their own 40 s before the call's end; collect waits for them.

@@ -47,4 +47,12 @@ if [ "${PACKED:-1}" != 0 ]; then
   "$build/app/unveil" pack examples/packs/real-items-bag.json --out "$dir/data/packed/real-items-800.nrrd" \
     --dims 800,512,512 --max-voxels 209715200 --quiet
 fi
+# The wsclient part's WebSocket library: Debian's python3-websockets, pure Python, for a machine that has none.
+if [ -d /usr/lib/python3/dist-packages/websockets ]; then
+  mkdir -p "$dir/pylib"
+  cp -r /usr/lib/python3/dist-packages/websockets "$dir/pylib/"
+  rm -rf "$dir/pylib/websockets/__pycache__"
+else
+  echo "prepare_all: no python3-websockets here (apt-get install python3-websockets); the wsclient part will fail" >&2
+fi
 du -sh "$dir"
