@@ -76,8 +76,8 @@ int runPackCommand(int argc, char** argv) {
     if (const auto max = args.get("--max-voxels")) {
       const double v = args.toDouble("--max-voxels", *max);
       if (!(v >= 8.0 * 8.0 * 8.0 && v <= static_cast<double>(PackLimits::kMaxVoxelsCeiling)) || v != std::floor(v)) {
-        throw UsageError("--max-voxels must be a whole number in [512, " + std::to_string(PackLimits::kMaxVoxelsCeiling) +
-                         "]");
+        throw UsageError("--max-voxels must be a whole number in [512, " +
+                         std::to_string(PackLimits::kMaxVoxelsCeiling) + "]");
       }
       limits.maxVoxels = static_cast<std::uint64_t>(v);
     }

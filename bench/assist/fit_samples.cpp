@@ -56,7 +56,8 @@ FitOutcome fitOnSamples(const FitSamples& samples, const CandidateFitSettings& s
   out.weights = f.weights;
   out.report = samples.report;
   out.report.update({{"positives", f.positives}, {"negatives", f.negatives}, {"iterations", f.iterations},
-                     {"logLoss", f.logLoss}, {"l2", settings.l2}, {"prior", settings.prior ? candidateWeightsJson(*settings.prior) : "none"}});
+                     {"logLoss", f.logLoss}, {"l2", settings.l2}});
+  out.report["prior"] = settings.prior ? nlohmann::json::parse(candidateWeightsJson(*settings.prior)) : nlohmann::json();
   return out;
 }
 

@@ -156,12 +156,13 @@ CandidateFit fitCandidateWeights(const std::vector<LabelledCandidate>& samples, 
   // The prior on the standardised features (zero without one), and the descent's start.
   std::array<double, kF> w0{};
   double b0 = 0.0;
+  std::array<float, kF> priorRaw{};
   if (settings.prior) {
-    const std::array<float, kF> p = candidateWeightVector(*settings.prior);
+    priorRaw = candidateWeightVector(*settings.prior);
     b0 = settings.prior->bias;
     for (std::size_t k = 0; k < static_cast<std::size_t>(kF); ++k) {
-      w0[k] = spread[k] > 1e-12 ? static_cast<double>(p[k]) * spread[k] : 0.0;
-      b0 += static_cast<double>(p[k]) * mean[k];
+      w0[k] = spread[k] > 1e-12 ? static_cast<double>(priorRaw[k]) * spread[k] : 0.0;
+      b0 += static_cast<double>(priorRaw[k]) * mean[k];
     }
   }
   std::array<double, kF> w = w0;
@@ -191,7 +192,7 @@ CandidateFit fitCandidateWeights(const std::vector<LabelledCandidate>& samples, 
   for (int k = 0; k < kF; ++k) {
     const double s = spread[static_cast<std::size_t>(k)];
     // A feature the samples hold constant keeps the prior's weight (the bias absorbed its product with the mean).
-    const double kept = settings.prior ? static_cast<double>(candidateWeightVector(*settings.prior)[static_cast<std::size_t>(k)]) : 0.0;
+    const double kept = priorRaw[static_cast<std::size_t>(k)];
     raw[static_cast<std::size_t>(k)] = s > 1e-12 ? w[static_cast<std::size_t>(k)] / s : kept;
     bias -= raw[static_cast<std::size_t>(k)] * mean[static_cast<std::size_t>(k)];
   }

@@ -71,11 +71,12 @@ struct CandidateFit {
   int iterations = 0;
 };
 
-// Full-batch gradient descent on the weighted mean log loss, from zero weights (or the prior's), on features standardised to zero mean
-// and unit spread (weights returned on the raw features, within kMaxCandidateWeightMagnitude). Each negative weighs
-// 1; each positive its bagShare times the positives' count over the sum of their shares, so that the positives weigh
-// as many as they are and every threat bag weighs alike. The loss reported is the plain mean. Throws
-// std::invalid_argument without both positives and negatives, or with settings out of range.
+// Full-batch gradient descent on the weighted mean log loss, from zero weights (or the prior's), on features
+// standardised to zero mean and unit spread (weights returned on the raw features, within
+// kMaxCandidateWeightMagnitude). Each negative weighs 1; each positive its bagShare times the positives' count over
+// the sum of their shares, so that the positives weigh as many as they are and every threat bag weighs alike. The
+// loss reported is the plain mean. Throws std::invalid_argument without both positives and negatives, or with
+// settings out of range (the learning rate times l2 at 1 or more among them).
 CandidateFit fitCandidateWeights(const std::vector<LabelledCandidate>& samples, const CandidateFitSettings& settings = {});
 
 }  // namespace unveil

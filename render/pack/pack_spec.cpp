@@ -402,7 +402,8 @@ void regridPackSpec(PackSpec& spec, Vec3i dims, const PackLimits& limits) {
     spacing[a] = static_cast<float>(oldDims[a]) * oldSpacing[a] / static_cast<float>(newDims[a]);
     if (!(spacing[a] >= PackLimits::kMinSpacingMm && spacing[a] <= PackLimits::kMaxSpacingMm)) {
       throw PackError("grid dims: a spacing of " + std::to_string(spacing[a]) + " mm leaves [" +
-                      std::to_string(PackLimits::kMinSpacingMm) + ", " + std::to_string(PackLimits::kMaxSpacingMm) + "]");
+                      std::to_string(PackLimits::kMinSpacingMm) + ", " + std::to_string(PackLimits::kMaxSpacingMm) +
+                      "]");
     }
   }
   if (voxels > limits.maxVoxels) {
