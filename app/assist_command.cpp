@@ -17,6 +17,7 @@
 #include "render/assist/candidate_fit.h"
 #include "render/assist/candidates.h"
 #include "render/tip/material_calibration.h"
+#include "session/bag_candidates.h"
 
 namespace unveil {
 
@@ -111,15 +112,10 @@ int findInBag(int argc, char** argv) {
                      {});
   CandidateSettings settings;
   if (const auto path = args.get("--weights")) {
-    if (const auto named = namedCandidateWeights(*path)) {
-      settings.weights = *named;
-    } else {
-      const std::string text = readFile(*path, kMaxCandidateWeightsJsonBytes, "weights file");
-      try {
-        settings.weights = parseCandidateWeights(text);
-      } catch (const std::runtime_error& e) {
-        throw UsageError(*path + ": " + e.what());
-      }
+    try {
+      settings.weights = session::candidateWeightsSetting(*path, "--weights");
+    } catch (const std::runtime_error& e) {
+      throw UsageError(e.what());
     }
   }
   settings.budgetMs = budgetArg(args, CandidateSettings::kDefaultBudgetMs);

@@ -124,7 +124,8 @@ Assisted screening (docs/assist.md, PROTOCOL.md 5.2): every volume with a materi
   --candidate-budget-ms N  the search of one volume stops after N ms and keeps what it found (default 2000, 10 to
                        600000); a session waits for a search at most twice this plus 250 ms
   --candidate-weights W    the score's weights: "built-in" (the default, fitted on the bench's bags), "hand-chosen"
-                       (docs/assist.md), or a file, JSON as `unveil assist fit` writes it
+                       (docs/assist.md), or a file, JSON as `unveil assist fit` writes it (./built-in for a file
+                       of that name)
   --candidate-alarm-score S candidates scoring at least S (0 to 1) are offered as machine alarms (default 0.5)
   --machine-alarms     in screening, a bag's candidates at or above the alarm score are alarms of the bag, answered
                        like a scanner's before it is decided, and GET /api/v1/bags/{id}/tdr?type=machine exports
@@ -325,14 +326,10 @@ void readCandidateOptions(const CliArgs& args, server::ServerConfig& config) {
     }
   }
   if (const auto file = args.get("--candidate-weights")) {
-    if (const auto named = namedCandidateWeights(*file)) {
-      candidates.search.weights = *named;
-    } else {
-      try {
-        candidates.search.weights = session::readCandidateWeightsFile(*file);
-      } catch (const std::runtime_error& e) {
-        throw UsageError(e.what());
-      }
+    try {
+      candidates.search.weights = session::candidateWeightsSetting(*file);
+    } catch (const std::runtime_error& e) {
+      throw UsageError(e.what());
     }
     candidates.weightsSource = *file;
   }

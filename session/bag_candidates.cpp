@@ -16,23 +16,28 @@ std::chrono::milliseconds CandidateCacheSettings::waitBound() const {
   return std::chrono::milliseconds(static_cast<std::int64_t>(2.0 * search.budgetMs + kWaitSlackMs));
 }
 
-CandidateWeights readCandidateWeightsFile(const std::filesystem::path& file) {
+CandidateWeights readCandidateWeightsFile(const std::filesystem::path& file, std::string_view option) {
+  const std::string named = std::string(option) + " " + file.string() + ": ";
   std::ifstream in(file, std::ios::binary);
-  if (!in) throw std::runtime_error("--candidate-weights " + file.string() + ": cannot be read");
+  if (!in) throw std::runtime_error(named + "cannot be read");
   std::string text;
   text.resize(CandidateCacheSettings::kMaxWeightsFileBytes + 1);
   in.read(text.data(), static_cast<std::streamsize>(text.size()));
   text.resize(static_cast<std::size_t>(in.gcount()));
   if (text.size() > CandidateCacheSettings::kMaxWeightsFileBytes) {
-    throw std::runtime_error("--candidate-weights " + file.string() + ": larger than " +
-                             std::to_string(CandidateCacheSettings::kMaxWeightsFileBytes) +
+    throw std::runtime_error(named + "larger than " + std::to_string(CandidateCacheSettings::kMaxWeightsFileBytes) +
                              " bytes, which no weights file is");
   }
   try {
     return parseCandidateWeights(text);
   } catch (const std::exception& e) {
-    throw std::runtime_error("--candidate-weights " + file.string() + ": " + e.what());
+    throw std::runtime_error(named + e.what());
   }
+}
+
+CandidateWeights candidateWeightsSetting(const std::string& nameOrFile, std::string_view option) {
+  if (const auto named = namedCandidateWeights(nameOrFile)) return *named;
+  return readCandidateWeightsFile(nameOrFile, option);
 }
 
 namespace {

@@ -48,8 +48,12 @@ struct CandidateCacheSettings {
 };
 
 // Reads a weights file (--candidate-weights): at most kMaxWeightsFileBytes of JSON, parseCandidateWeights' form.
-// Throws std::runtime_error naming the file and what is wrong with it.
-CandidateWeights readCandidateWeightsFile(const std::filesystem::path& file);
+// Throws std::runtime_error naming the option, the file and what is wrong with it.
+CandidateWeights readCandidateWeightsFile(const std::filesystem::path& file,
+                                          std::string_view option = "--candidate-weights");
+// A weights setting: a set's name (namedCandidateWeights: "built-in", "hand-chosen") or else a weights file, read
+// as readCandidateWeightsFile does ("./built-in" for a file of that name).
+CandidateWeights candidateWeightsSetting(const std::string& nameOrFile, std::string_view option = "--candidate-weights");
 
 // What the cache knows of one volume's candidates.
 struct CandidateAnswer {

@@ -485,6 +485,19 @@ TEST(CandidateWeightsFile, ABadFileIsRefusedNamingItAndAGoodOneIsRead) {
   EXPECT_NE(refusal(write("binary.json", std::string("\xff\x00\x7f{", 4))), "read");
   std::filesystem::create_symlink(dir / "huge.json", dir / "link.json");
   EXPECT_NE(refusal(dir / "link.json").find("larger than"), std::string::npos) << "a link is read as its target";
+  // A setting names a set in code or a file; a file named like a set is read by its path; anything else is a file
+  // that cannot be read, and the refusal names the option it came from.
+  EXPECT_EQ(candidateWeightsJson(candidateWeightsSetting("hand-chosen")),
+            candidateWeightsJson(CandidateWeights::handChosen()));
+  EXPECT_EQ(candidateWeightsJson(candidateWeightsSetting("built-in")),
+            candidateWeightsJson(CandidateWeights::builtIn()));
+  EXPECT_FLOAT_EQ(candidateWeightsSetting(write("built-in", good).string()).bias, -3.25f);
+  try {
+    (void)candidateWeightsSetting("Hand-Chosen", "--weights");
+    ADD_FAILURE() << "a name in other letters is no set";
+  } catch (const std::runtime_error& e) {
+    EXPECT_EQ(std::string(e.what()).rfind("--weights Hand-Chosen: cannot be read", 0), 0u) << e.what();
+  }
   std::filesystem::remove_all(dir);
 }
 
