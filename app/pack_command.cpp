@@ -1,4 +1,6 @@
 // `unveil pack`: a packing description (JSON) -> a luggage volume of real scanned items, written as NRRD.
+#include <algorithm>
+#include <array>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -83,12 +85,20 @@ int runPackCommand(int argc, char** argv) {
     }
     std::optional<Vec3i> dims;
     if (const auto text = args.get("--dims")) {
-      int x = 0, y = 0, z = 0;
-      char tail = 0;
-      if (std::sscanf(text->c_str(), "%d,%d,%d%c", &x, &y, &z, &tail) != 3) {
-        throw UsageError("--dims must be three whole numbers X,Y,Z, not '" + *text + "'");
+      // Three whole numbers; their range is regridPackSpec's to check (a count beyond int is beyond the axis limit).
+      std::array<int, 3> n{};
+      std::size_t from = 0;
+      for (std::size_t a = 0; a < 3; ++a) {
+        const std::size_t comma = a < 2 ? text->find(',', from) : text->size();
+        if (comma == std::string::npos || (a == 2 && text->find(',', from) != std::string::npos)) {
+          throw UsageError("--dims must be three whole numbers X,Y,Z, not '" + *text + "'");
+        }
+        const double v = args.toDouble("--dims", text->substr(from, comma - from));
+        if (v != std::floor(v)) throw UsageError("--dims must be three whole numbers X,Y,Z, not '" + *text + "'");
+        n[a] = static_cast<int>(std::clamp(v, -1.0, static_cast<double>(PackLimits::kMaxAxisVoxels) + 1.0));
+        from = comma + 1;
       }
-      dims = Vec3i{x, y, z};
+      dims = Vec3i{n[0], n[1], n[2]};
     }
     // The description's own grid is checked against the raised limit too, then replaced.
     PackSpec spec = loadPackSpec(*specPath, dataRoot, limits);

@@ -70,6 +70,10 @@ TEST(PackCommand, WritesABagThatReadsBack) {
   // More voxels than the limit are refused unless --max-voxels raises it.
   EXPECT_EQ(run({description.string(), "--out", out.string(), "--dims", "64,64,64", "--max-voxels", "200000", "--quiet"}), 1);
   EXPECT_EQ(run({description.string(), "--out", out.string(), "--dims", "64,64,64", "--max-voxels", "262144", "--quiet"}), 0);
+  // Counts far beyond any axis, or below one, are refused by the axis limit, not wrapped into range.
+  EXPECT_EQ(run({description.string(), "--out", out.string(), "--dims", "99999999999,64,64", "--quiet"}), 1);
+  EXPECT_EQ(run({description.string(), "--out", out.string(), "--dims", "-4294967232,64,64", "--quiet"}), 1);
+  EXPECT_EQ(run({description.string(), "--out", out.string(), "--dims", "1e300,64,64", "--quiet"}), 1);
   EXPECT_EQ(loadVolume(out).dims().z, 64);
 }
 
@@ -82,6 +86,9 @@ TEST(PackCommand, ExitCodes) {
   const std::string out = tempPath("x.nrrd").string();
   EXPECT_EQ(run({tempPath("none.json").string(), "--out", out, "--dims", "64,64"}), 2) << "two numbers";
   EXPECT_EQ(run({tempPath("none.json").string(), "--out", out, "--dims", "64,64,64,1"}), 2) << "four numbers";
+  EXPECT_EQ(run({tempPath("none.json").string(), "--out", out, "--dims", "64,nan,64"}), 2) << "not a number";
+  EXPECT_EQ(run({tempPath("none.json").string(), "--out", out, "--dims", "64,64.5,64"}), 2) << "not whole";
+  EXPECT_EQ(run({tempPath("none.json").string(), "--out", out, "--dims", "64,,64"}), 2) << "an empty number";
   EXPECT_EQ(run({tempPath("none.json").string(), "--out", out, "--max-voxels", "2e9"}), 2) << "beyond the ceiling";
   EXPECT_EQ(run({tempPath("none.json").string(), "--out", out, "--max-voxels", "1000.5"}), 2) << "not whole";
   const fs::path bad = tempPath("bad.json");
