@@ -133,8 +133,7 @@ TargetRegion growTargetRegion(const Volume& volume, const std::vector<Vec4f>& lu
                           static_cast<float>(sum[2] / count)} * s;
   const float halfVoxelDiagonal = 0.5f * length(s);
   for (const Vec3i& v : members) {
-    const Vec3f c = Vec3f{static_cast<float>(v.x) + 0.5f, static_cast<float>(v.y) + 0.5f, static_cast<float>(v.z) + 0.5f} * s;
-    region.radiusMm = std::max(region.radiusMm, length(c - region.centerMm) + halfVoxelDiagonal);
+    region.radiusMm = std::max(region.radiusMm, length(voxelCenterMm(volume, v) - region.centerMm) + halfVoxelDiagonal);
   }
   // Dilate by one voxel: trilinear samples just outside the object still see its material.
   region.inside.assign(grown.size(), 0);
