@@ -7,6 +7,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <ctime>
 #include <filesystem>
 #include <fstream>
@@ -61,8 +62,7 @@ struct Options {
   std::filesystem::path measure, weightsIn, weightsOut, big, json;
   std::vector<std::filesystem::path> fit;  // fit sets, fitted together
   std::vector<double> fitL2{CandidateFitSettings::kDefaultL2};  // one fit each
-  std::optional<CandidateWeights> fitPrior;  // the ridge pulls towards these weights instead of zero
-  std::string fitPriorName;
+  std::string fitPrior;  // a set's name (namedCandidateWeights): the ridge pulls towards it instead of zero
   std::filesystem::path view = UNVEIL_SOURCE_DIR "/examples/packs/real-items-default.json";
   int bigRepeats = 7;
   bool tour = true;
@@ -227,14 +227,19 @@ int main(int argc, char** argv) {
       if (a == "--measure") o.measure = next();
       else if (a == "--fit") o.fit.push_back(next());
       else if (a == "--fit-l2") {
+        // Each value's range is the fit's to refuse, naming it; here only what is no number.
         o.fitL2.clear();
         std::stringstream list(next());
-        for (std::string item; std::getline(list, item, ',');) o.fitL2.push_back(std::stod(item));
+        for (std::string item; std::getline(list, item, ',');) {
+          char* end = nullptr;
+          const double v = std::strtod(item.c_str(), &end);
+          if (item.empty() || *end != '\0') throw std::runtime_error("--fit-l2: '" + item + "' is not a number");
+          o.fitL2.push_back(v);
+        }
         if (o.fitL2.empty()) throw std::runtime_error("--fit-l2 needs at least one value");
       } else if (a == "--fit-prior") {
-        o.fitPriorName = next();
-        o.fitPrior = namedCandidateWeights(o.fitPriorName);
-        if (!o.fitPrior) throw std::runtime_error("--fit-prior must be built-in or hand-chosen");
+        o.fitPrior = next();
+        if (!namedCandidateWeights(o.fitPrior)) throw std::runtime_error("--fit-prior must be built-in or hand-chosen");
       } else if (a == "--weights") o.weightsIn = next();
       else if (a == "--write-weights") o.weightsOut = next();
       else if (a == "--big") o.big = next();
@@ -281,14 +286,14 @@ int main(int argc, char** argv) {
       for (const double l2 : o.fitL2) {
         CandidateFitSettings fitSettings;
         fitSettings.l2 = l2;
-        fitSettings.prior = o.fitPrior;
+        if (!o.fitPrior.empty()) fitSettings.prior = namedCandidateWeights(o.fitPrior);
         FitOutcome fitted = fitOnSamples(samples, fitSettings);
         fitJson.push_back(fitted.report);
         std::string name = "fitted";
-        if (o.fitL2.size() > 1 || o.fitPrior) {
-          char buf[64];
-          std::snprintf(buf, sizeof buf, " (l2 %g", l2);
-          name += buf + (o.fitPrior ? ", towards " + o.fitPriorName : std::string()) + ")";
+        if (o.fitL2.size() > 1 || !o.fitPrior.empty()) {
+          char l2Text[32];
+          std::snprintf(l2Text, sizeof l2Text, "%g", l2);
+          name += std::string(" (l2 ") + l2Text + (o.fitPrior.empty() ? "" : ", towards " + o.fitPrior) + ")";
         }
         weights.push_back({name, fitted.weights});
       }

@@ -36,6 +36,10 @@ sleep 3
   --duration "$((duration > 8 ? duration - 6 : duration))" > "$out/ws-client.json"
 [ -n "$loadgen" ] && wait "$loadgen"
 echo "ws client: $(cat "$out/ws-client.json")"
+# What the server said (warnings and errors), and the machine's load: a slow run says here why, where the folder
+# does not come back.
+echo "load $(cut -d' ' -f1-3 /proc/loadavg); the server's log, last lines:"
+tail -5 "$out/serve.log"
 if [ -n "$loadgen" ]; then
   python3 - "$out/lens-orbit.json" <<'PY'
 import json, sys
