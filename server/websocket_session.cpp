@@ -74,6 +74,8 @@ WebSocketSession<Stream>::WebSocketSession(Stream&& stream, ServerContext& conte
 
 template <class Stream>
 WebSocketSession<Stream>::~WebSocketSession() {
+  // The client's share goes first: once the server counts one session fewer, that client may open another.
+  clientShare_ = session::ClientQuota::Ticket{};
   if (hubSlotHeld_) context_.sessions.release(this);
 }
 
