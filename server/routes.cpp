@@ -148,7 +148,8 @@ HttpResponse getMetrics(const RouteCall& call) {
   res.keep_alive(call.request.keep_alive());
   res.body() = call.services.metricsText();
   if (call.screening != nullptr) {
-    res.body() += session::screeningGaugesText(call.screening->store(), session::screeningNowMs());
+    res.body() += session::screeningGaugesText(call.screening->store(), call.screening->inboxListings(),
+                                               session::screeningNowMs());
   }
   res.prepare_payload();
   return res;

@@ -104,8 +104,11 @@ void countScreeningEvents(screening::ScreeningStore& store, ScreeningCounters& c
   counters.enable();
 }
 
-std::string screeningGaugesText(screening::ScreeningStore& store, screening::TimeMs nowMs) {
-  std::string out = "# HELP unveil_screening_store_up Whether the screening store answered this scrape.\n"
+std::string screeningGaugesText(screening::ScreeningStore& store, std::uint64_t inboxListings, screening::TimeMs nowMs) {
+  std::string out;
+  counter(out, "unveil_screening_inbox_listings_total", "Listings of the inbox folder (0 while none is watched).",
+          inboxListings);
+  out += "# HELP unveil_screening_store_up Whether the screening store answered this scrape.\n"
                     "# TYPE unveil_screening_store_up gauge\n";
   screening::QueueCounts counts;
   try {

@@ -61,8 +61,9 @@ void countScreeningEvents(screening::ScreeningStore& store, ScreeningCounters& c
 
 // Screening's gauges, read from the store at the scrape (one query, ScreeningStore::queueCounts): bags queued and
 // held per level, how long the oldest queued bag of each level has waited, and the store's decided and rejected
-// bags; unveil_screening_store_up 0 (and no gauges) when the store does not answer.
-std::string screeningGaugesText(screening::ScreeningStore& store, screening::TimeMs nowMs);
+// bags; unveil_screening_store_up 0 (and no gauges) when the store does not answer. With them the counter of inbox
+// listings, which needs no store.
+std::string screeningGaugesText(screening::ScreeningStore& store, std::uint64_t inboxListings, screening::TimeMs nowMs);
 
 struct Metrics {
   std::atomic<std::uint64_t> sessionFrames{0};

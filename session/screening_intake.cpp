@@ -167,6 +167,7 @@ int ScreeningIntake::scanInbox() {
     spdlog::warn("inbox {}: {}", inboxRoot_.string(), error.message());
     return 0;
   }
+  ++inboxListings_;
   std::map<std::string, InboxFile> seen;
   std::vector<fs::path> ready;
   std::size_t entries = 0;

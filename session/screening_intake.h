@@ -45,6 +45,9 @@ class ScreeningIntake {
   // One listing of the inbox: files that stopped growing are loaded once and queued, or kept as rejected with
   // the loader's reason. Returns how many bags it added (queued or rejected).
   int scanInbox();
+  // Listings of the inbox since the server started, the watcher's and any other (unveil_screening_inbox_listings_total:
+  // an operator sees that the inbox is watched).
+  std::uint64_t inboxListings() const { return inboxListings_.load(); }
   // POST /api/v1/bags: the scan's bytes, its upload format name (uploadFormatNames()), and its metadata (ApiError
   // for what is refused). A DICOS or DICOM file, or a zip of them, is kept as a folder of its own, as a series.
   UploadReply uploadBag(std::string_view bytes, const std::string& format, const screening::BagMetadata& metadata,
@@ -97,6 +100,7 @@ class ScreeningIntake {
   std::atomic<bool> stopped_{false};
 
   std::mutex inboxMutex_;  // one listing at a time
+  std::atomic<std::uint64_t> inboxListings_{0};
   std::map<std::string, InboxFile> inboxSeen_;
   std::map<std::string, bool> inboxTaken_;  // files already in the store, while they stay in the inbox
 };

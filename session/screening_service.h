@@ -57,6 +57,7 @@ class ScreeningService {
   // One listing of the inbox: files that stopped growing are loaded once and queued, or kept as rejected with
   // the loader's reason. Returns how many bags it added (queued or rejected).
   int scanInbox();
+  std::uint64_t inboxListings() const { return intake_.inboxListings(); }
 
   // Every call below throws ApiError (the store's errors with their HTTP status, PROTOCOL.md section 6).
   // POST /api/v1/bags: the scan's bytes, its upload format name, and its metadata; or (uploadBagFiles) the files of

@@ -170,7 +170,7 @@ TEST(ScreeningMetrics, QueueFiguresAndEventCountsFollowTheWork) {
         "unveil_screening_decisions_total{level=\"2\",verdict=\"clear\"}",
         "unveil_screening_scans_rejected_total{stage=\"intake\"}", "unveil_screening_tip_decisions_total{result=\"hit\"}",
         "unveil_screening_tip_decisions_total{result=\"miss\"}", "unveil_screening_lease_expiries_total",
-        "unveil_screening_bags_added_total{source=\"upload\"}"}) {
+        "unveil_screening_bags_added_total{source=\"upload\"}", "unveil_screening_inbox_listings_total"}) {
     EXPECT_EQ(sample(before, series), 0) << series << " in\n" << before;
   }
   EXPECT_EQ(sample(before, "unveil_screening_store_up"), 1);

@@ -87,6 +87,12 @@ class ScreeningTest : public ::testing::Test {
     const auto shown = httpRequest(port(), "POST", "/api/v1/render", body.dump(), "application/json", who);
     EXPECT_EQ(shown.status, 200u) << "render of bag " << bagId << ": " << shown.body;
   }
+  // The server's watcher lists the inbox once at start (its next listing is an hour away): the listings after this
+  // returns are the test's own.
+  void watcherListed() {
+    ASSERT_TRUE(testing::waitUntil([&] { return screening().inboxListings() >= 1; }, 10s));
+  }
+
   std::int64_t countAudit(const std::string& action) {
     std::int64_t n = 0;
     screening::AuditFilter filter;
@@ -105,15 +111,16 @@ TEST_F(ScreeningTest, InboxQueuesAGoodScanAndRejectsABrokenOneOnceWithTheLoaders
   ServerConfig c = config();
   c.screening.inboxDir = inbox;
   start(c);
+  watcherListed();
   testing::writeFile(inbox / "good.nrrd", testing::makeNrrdBytes(8));
   testing::writeFile(inbox / "broken.nrrd", kBrokenNrrd);
   testing::writeFile(inbox / ".partial.nrrd", testing::makeNrrdBytes(8));  // still being written under a dot name
   testing::writeFile(inbox / "notes.txt", "not a scan");
-  // Only a file unchanged on the next listing has stopped growing. The server's own watcher lists the inbox too,
-  // so the two scans here and its own take the two files between them, each once.
-  int taken = screening().scanInbox();
-  taken += screening().scanInbox();
-  EXPECT_LE(taken, 2);
+  // Only a file unchanged on the next listing has stopped growing: the first listing takes nothing.
+  const std::uint64_t listings = screening().inboxListings();
+  EXPECT_EQ(screening().scanInbox(), 0);
+  EXPECT_EQ(screening().scanInbox(), 2);
+  EXPECT_EQ(screening().inboxListings(), listings + 2);
   json summary;
   ASSERT_TRUE(testing::waitUntil(
       [&] {
@@ -139,6 +146,7 @@ TEST_F(ScreeningTest, InboxQueuesAGoodScanAndRejectsABrokenOneOnceWithTheLoaders
   // A restarted server (same store) does not take the files again either.
   server_.reset();
   start(c);
+  watcherListed();
   EXPECT_EQ(screening().scanInbox(), 0);
   EXPECT_EQ(screening().scanInbox(), 0);
   EXPECT_EQ(countAudit("bag.added"), 2);
@@ -199,6 +207,7 @@ TEST_F(ScreeningTest, InboxNamesThatCannotBeBagPathsAreRejectedOnceUnderTheirEsc
   EXPECT_EQ(countAudit("bag.rejected"), 4);
   server_.reset();
   start(c);
+  watcherListed();
   EXPECT_EQ(screening().scanInbox(), 0);
   EXPECT_EQ(screening().scanInbox(), 0);
   EXPECT_EQ(countAudit("bag.rejected"), 4);
