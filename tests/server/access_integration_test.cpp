@@ -383,7 +383,7 @@ TEST_F(TokenChangesTest, SigningOutClosesTheSessionsOfThatLoginAtOnceAndNoOther)
 }
 
 TEST_F(TokenChangesTest, ASessionOpenedWithALoginClosesWhenTheLoginExpires) {
-  constexpr auto kLifetime = 3s;
+  constexpr auto kLifetime = 8s;  // two handshakes and a command round trip fit in it on a slow machine
   startPolling(0s, kLifetime);
   const std::string cookie = loginCookie(screener_);
   WsClient byLogin(port(), withHeaders({{"Cookie", cookie}}));

@@ -56,7 +56,9 @@ std::string packedBagNrrd(bool blade) {
 class MachineAlarms : public ::testing::Test {
  protected:
   MachineAlarms() : dir_("machine-alarms") {}
-  void start(double budgetMs = CandidateSettings::kDefaultBudgetMs) {
+  // A budget far above the search's time, however slow the machine: the claim's wait for candidates (twice the
+  // budget) is not what the tests here are about.
+  void start(double budgetMs = 30'000.0) {
     ServerConfig c = testing::screeningServerConfig(dir_.path() / "state");
     c.candidates.search.budgetMs = budgetMs;
     c.candidates.machineAlarms = true;

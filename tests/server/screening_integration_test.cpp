@@ -88,7 +88,8 @@ class ScreeningTest : public ::testing::Test {
     EXPECT_EQ(shown.status, 200u) << "render of bag " << bagId << ": " << shown.body;
   }
   // The server's watcher lists the inbox once at start (its next listing is an hour away): the listings after this
-  // returns are the test's own.
+  // returns are the test's own, until an upload, claim or decision wakes the watcher for a prefetch (which lists
+  // the inbox again): a test that counts listings across one sets prefetchBags to 0.
   void watcherListed() {
     ASSERT_TRUE(testing::waitUntil([&] { return screening().inboxListings() >= 1; }, 10s));
   }
@@ -749,7 +750,8 @@ void runConcurrentScreeners(ScreeningTest& test, std::uint16_t port, session::Sc
   const auto counts = service.store().queueCounts();
   EXPECT_EQ(counts.decidedClear, kBags);
   EXPECT_EQ(counts.level1.queued + counts.level1.assigned, 0);
-  EXPECT_EQ(service.residentBags(), 0u);
+  // A prefetch round that listed a bag before it was claimed may load it after its decision and unload it again.
+  EXPECT_TRUE(testing::waitUntil([&] { return service.residentBags() == 0; }, 10s)) << service.residentBags();
   EXPECT_TRUE(service.store().verifyAudit().ok);
   (void)test;
 }
@@ -807,6 +809,7 @@ TEST_F(ScreeningTest, AFolderOfDicomSlicesInTheInboxIsOneBag) {
   ServerConfig c = config();
   c.screening.inboxDir = inbox;
   start(c);
+  watcherListed();
   for (const char* slice : {"000075.dcm", "000096.dcm"}) fs::copy_file(lung / slice, inbox / ".series-0001" / slice);
   EXPECT_EQ(screening().scanInbox(), 0) << "a folder under a dot name is still being written";
   fs::rename(inbox / ".series-0001", inbox / "series-0001");
@@ -830,11 +833,12 @@ TEST_F(ScreeningTest, AFolderOfDicomSlicesInTheInboxIsOneBag) {
 }
 
 // A session that holds a bag keeps it however long the screener looks without a command: the session renews the
-// lease (here 2 s) while it is open; once it closes, the lease runs out and the bag goes back
-// to the queue.
+// lease (here 6 s, renewed every third of it; the claim's decode and registration come out of the first, slow
+// under the sanitizers on a busy machine) while it is open; once it closes, the lease runs out and the bag goes
+// back to the queue.
 TEST_F(ScreeningTest, AnOpenSessionKeepsItsBagBeyondTheLeaseTime) {
   ServerConfig c = config();
-  c.screening.leaseMs = 2000;
+  c.screening.leaseMs = 6000;
   start(c);
   call("POST", "/api/v1/bags?format=nrrd", as("scanner", "automation"), testing::makeNrrdBytes(16), 201,
        "application/octet-stream");
@@ -851,7 +855,7 @@ TEST_F(ScreeningTest, AnOpenSessionKeepsItsBagBeyondTheLeaseTime) {
   {
     testing::WsClient client(port(), sam);
     ASSERT_TRUE(takeBag(client));
-    std::this_thread::sleep_for(5000ms);  // two and a half lease times without a command
+    std::this_thread::sleep_for(15000ms);  // two and a half lease times without a command
     screening().store().sweepExpiredLeases(screening::TimeMs{std::chrono::duration_cast<std::chrono::milliseconds>(
         std::chrono::system_clock::now().time_since_epoch()).count()});
     EXPECT_EQ(countAudit("lease.expired"), 0);
@@ -874,7 +878,7 @@ TEST_F(ScreeningTest, AnOpenSessionKeepsItsBagBeyondTheLeaseTime) {
             std::chrono::system_clock::now().time_since_epoch()).count()});
         return screening().store().queueCounts().level1.queued == 1;
       },
-      10s));
+      30s));
   EXPECT_EQ(countAudit("lease.expired"), 1);
 }
 

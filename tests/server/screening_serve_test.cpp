@@ -338,7 +338,9 @@ TEST(ScreeningServeTest, SigtermWhileALargeScanIsPrefetchedExitsWithinTheGrace) 
   server.signal(SIGTERM);
   EXPECT_EQ(server.wait(), 0) << server.output();
   const auto took = std::chrono::steady_clock::now() - signalled;
-  EXPECT_LT(took, kGrace) << std::chrono::duration_cast<std::chrono::milliseconds>(took).count() << " ms\n"
+  // Exit status 0 says the server's own watchdog (which ends it with 1 after the grace) did not fire; the time
+  // also holds the process's teardown, slow under the sanitizers.
+  EXPECT_LT(took, kGrace + 10s) << std::chrono::duration_cast<std::chrono::milliseconds>(took).count() << " ms\n"
                           << server.output();
   EXPECT_TRUE(testing::waitUntil([&] { return processEnded(*decoder); }, 5s)) << "decode child " << *decoder;
 

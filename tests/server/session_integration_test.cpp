@@ -113,7 +113,10 @@ TEST_F(SessionIntegrationTest, OpenSendsStateAndFrames) {
 }
 
 TEST_F(SessionIntegrationTest, LensSelectPicksAnimatesThenStops) {
-  start();
+  // The animation runs on the clock: long enough for three frames of it however slowly each is made.
+  ServerConfig config = testing::smallServerConfig();
+  config.timing.lensOpenDuration = std::chrono::seconds(2);
+  start(config);
   WsClient client(port());
   openAndSettle(client);
   const int px = static_cast<int>(std::lround(kWidth * testing::kBatteryX));
@@ -220,6 +223,8 @@ TEST_F(SessionIntegrationTest, ClientThatStopsReadingIsBoundedThenClosed) {
   ServerConfig config = testing::smallServerConfig();
   config.limits.writeStallTimeout = 300ms;
   config.limits.socketSendBufferBytes = 4096;
+  // Commands come as fast as the test can send them: the write stall, not the command rate, is to close it.
+  config.limits.maxCommandsPerSecond = 1'000'000;
   start(config);
   WsClient client(port(), smallReceiveBuffer());
   openThenStopReading(client);

@@ -125,6 +125,11 @@ TEST(RenderService, LongestBusyIsTheCurrentTurnsAge) {
   EXPECT_GE(service.longestBusy().count(), 30);
   gate->open();
   service.runNow([](WorkerContext&) {});  // after the gate's turn
+  // runNow's caller is answered just before its worker counts itself idle.
+  const auto giveUpAt = std::chrono::steady_clock::now() + std::chrono::seconds(10);
+  while (service.longestBusy().count() >= 30 && std::chrono::steady_clock::now() < giveUpAt) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(1));
+  }
   EXPECT_LT(service.longestBusy().count(), 30);
 }
 
