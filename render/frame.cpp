@@ -219,7 +219,7 @@ namespace {
 
 // resolveLens with the frame's camera and its transfer function already baked (not corrected for the step).
 ResolvedLens resolveLensWith(const Volume& volume, const RenderView& view, const CameraFrame& camera,
-                             const std::vector<Vec4f>& lut) {
+                             const std::vector<Vec4f>& lut, TargetRegionCache* regions = nullptr) {
   ++resolveCount;
   ResolvedLens resolved = completeLens(*view.lens, camera);
   LensSettings& s = resolved.settings;
@@ -242,7 +242,7 @@ ResolvedLens resolveLensWith(const Volume& volume, const RenderView& view, const
   const bool autoStandoff = !s.standoffMm;
   const bool autoFov = !s.fovDegrees;
   TargetRegion region;
-  if (autoStandoff || autoFov) region = growTargetRegion(volume, lut, target, axis, s.targetBoundsMm);
+  if (autoStandoff || autoFov) region = growTargetRegion(volume, lut, target, axis, s.targetBoundsMm, regions);
   float fov = std::clamp(s.fovDegrees.value_or(120.f), resolved.alpha0Degrees, 180.f);
   auto standoffFor = [&](float fovDegrees) {
     const SlabHit back = intersectBox(target, -axis, Vec3f{0, 0, 0}, box);
@@ -281,9 +281,9 @@ ResolvedLens resolveLensWith(const Volume& volume, const RenderView& view, const
 
 }  // namespace
 
-ResolvedLens resolveLens(const Volume& volume, const RenderView& view) {
+ResolvedLens resolveLens(const Volume& volume, const RenderView& view, TargetRegionCache* regions) {
   if (!view.lens) throw FrameError("the view has no lens");
-  return resolveLensWith(volume, view, cameraFrameFor(view), bakeTransferFunction(view.transferFunction));
+  return resolveLensWith(volume, view, cameraFrameFor(view), bakeTransferFunction(view.transferFunction), regions);
 }
 
 PreparedFrame prepareFrame(const Volume& volume, const BrickRanges* ranges, const RenderView& view) {

@@ -4,7 +4,7 @@
 namespace unveil::session {
 
 LensSelection selectLens(const Volume& volume, const BrickRanges* ranges, const RenderView& view, Vec2f px,
-                         const LensSettings& choices) {
+                         const LensSettings& choices, TargetRegionCache* regions) {
   const PreparedFrame frame = prepareFrame(volume, ranges, view);
   const PickResult pick = pickAt(volume, frame, px);
   LensSelection selection;
@@ -21,7 +21,7 @@ LensSelection selectLens(const Volume& volume, const BrickRanges* ranges, const 
   lens.progress = 1.f;
   RenderView opened = view;
   opened.lens = lens;
-  selection.lens = resolveLens(volume, opened);
+  selection.lens = resolveLens(volume, opened, regions);
   return selection;
 }
 

@@ -20,8 +20,9 @@ struct LensSelection {
 // point where opacity reaches the pick threshold. The new lens keeps the user's choices of `choices` (radius,
 // attraction, field of view or "auto", standoff or "auto", falloff, focus transfer function and shading) but not
 // the steering that belonged to the previous target (rotation and path). `ranges` may be null (no skipping; the
-// pick is the same either way). Throws FrameError for a view that cannot be rendered.
+// pick is the same either way); `regions` (may be null) the volume's cache of grown regions, which keeps the new
+// target's for the lens's next resolves. Throws FrameError for a view that cannot be rendered.
 LensSelection selectLens(const Volume& volume, const BrickRanges* ranges, const RenderView& view, Vec2f px,
-                         const LensSettings& choices);
+                         const LensSettings& choices, TargetRegionCache* regions = nullptr);
 
 }  // namespace unveil::session

@@ -104,7 +104,7 @@ void SessionController::resolveLensNow(Clock::time_point now) {
   RenderView v = fullView(false);
   v.lens = lensChoices();
   v.lens->progress = 1.f;
-  lens_->settings = resolveLens(volume_->loaded.volume, v).settings;
+  lens_->settings = resolveLens(volume_->loaded.volume, v, &volume_->loaded.targetRegions()).settings;
 }
 
 // Keeps the lens on its object when the camera moves: its centre goes where the target now projects.
@@ -305,7 +305,7 @@ void SessionController::applyLensCandidate(std::uint64_t id, const protocol::Len
   lens.progress = 1.f;
   RenderView opened = fullView(false);
   opened.lens = lens;
-  const ResolvedLens resolved = resolveLens(volume_->loaded.volume, opened);
+  const ResolvedLens resolved = resolveLens(volume_->loaded.volume, opened, &volume_->loaded.targetRegions());
 
   lens_ = LensState{resolved.settings, true, false, {}, index};
   rememberGap();
@@ -512,7 +512,8 @@ void SessionController::applyLensSelect(std::uint64_t id, const protocol::LensSe
   requireOpen();
   if (lensNeedsResolve_) resolveLensNow(now);
   const LensSelection selection = selectLens(volume_->loaded.volume, &volume_->loaded.ranges, fullView(true),
-                                             Vec2f{f(c.px[0]), f(c.px[1])}, lensChoices());
+                                             Vec2f{f(c.px[0]), f(c.px[1])}, lensChoices(),
+                                             &volume_->loaded.targetRegions());
   protocol::PickedMessage picked;
   picked.id = id;
   picked.hit = selection.hit;

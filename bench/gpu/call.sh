@@ -7,6 +7,8 @@
 #   lens-paths   64 sessions at 1280x720 orbiting with the lens open on the 512^3 demo bag, the automatic path in
 #                the frame (--lens-path-workers 0) against on the path workers (the default), one server each
 #                (bench/loadgen/run_lens_paths.sh; LENS_SESSIONS, LENS_SECONDS)
+#   lens-resolve the lens's automatic standoff and fov on the host's CPU, on the 512^3 demo bag where the load
+#                generator opens the lens, without and with the volume's cache of regions (unveil_lens_bench resolve)
 #   render       the renderer at 1080p, 720p and 8K, with and without the lens, shading and skipping on
 #   launch       the render kernel's launch shapes (LAUNCH_SHAPES, `unveil_render_bench --cuda-launch`; BXxBY:MINBLOCKS
 #                with :tile for 8x4-pixel warps) on the 512^3 demo bag at 1920x1080 and 1280x720, the lens off and on,
@@ -68,6 +70,8 @@ for name in $parts; do
       part lens-paths 120 300 env WIDTH=1280 HEIGHT=720 LOADGEN_THREADS=8 \
         bash bench/loadgen/run_lens_paths.sh "$bin" "$out/lens-paths" "${LENS_SESSIONS:-64}" "${LENS_SECONDS:-25}" \
         --backend cuda --demo-size 512 --io-threads 4 --max-sessions-per-client 64 ;;
+    lens-resolve)
+      part lens-resolve 20 60 bash "$gpu/run" unveil_lens_bench resolve --size 512 --repeats 5 ;;
     render)
       part render 60 150 env PART=bench bash bench/gpu/all_session.sh ;;
     launch)
@@ -105,7 +109,7 @@ for l in open(sys.argv[1]):
     screening | server | stalled | soak | ab)
       part "$name" 60 300 env PART="$name" bash bench/gpu/all_session.sh ;;
     *)
-      echo "== unknown part $name (parts: tests lens-paths render launch bandwidth packed wsclient hostile screening server stalled soak ab)" ;;
+      echo "== unknown part $name (parts: tests lens-paths lens-resolve render launch bandwidth packed wsclient hostile screening server stalled soak ab)" ;;
   esac
 done
 # The fuzz runs end on their own 40 s before the call's end; collect waits for them.

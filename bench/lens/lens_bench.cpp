@@ -5,6 +5,7 @@
 
 #include <algorithm>
 #include <chrono>
+#include <cmath>
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
@@ -16,6 +17,7 @@
 #include "render/demo/gap_scenes.h"
 #include "render/frame.h"
 #include "render/image/image.h"
+#include "render/lens/lens_auto.h"
 #include "render/lens/lens_path.h"
 #include "render/lens/lens_path_grid.h"
 #include "render/cpu/cpu_renderer.h"
@@ -30,6 +32,7 @@ namespace {
 constexpr const char* kUsage = R"(usage: unveil_lens_bench table [--size N] [--image PX] [--radius PX]
        unveil_lens_bench search [--repeats N]
        unveil_lens_bench gpu [--device N] [--repeats N]
+       unveil_lens_bench resolve [--size N] [--width PX] [--height PX] [--repeats N]
        unveil_lens_bench images DIR
 table:  visible share per orbit step (automatic path / straight axis) for every scene kind, 1-3 layers and
         three views; defaults 96 voxels, 192 px images, a lens of 54 px.
@@ -37,6 +40,11 @@ search: the search's cost on the CPU (wall clock and this thread's CPU time, med
         offset holes and the demo bag at 1920x1080, 20 degrees of yaw after the pick, the kept gap ignored; and
         chooseLensPath's with the gap kept (what a session pays per camera change).
 gpu:    the same grids solved on the card: its time per solve and whether the fields equal the CPU's.
+resolve: the lens's automatic standoff and field of view (resolveLens, what a session pays on the CPU at most
+        every lensResolveInterval while the camera moves) on the demo bag (default 512^3, 1280x720), the lens
+        opened where the load generator opens it (battery, shuriken tip), then orbited: CPU ms (median), without
+        and with the volume's cache of grown regions (what a session has), the region's own cost, the standoff
+        and the fov found (equal either way, or the bench fails).
 images: before/after pictures (at the pick, then 15 degrees of yaw: straight axis, automatic path).
 )";
 
@@ -235,6 +243,72 @@ int search(int argc, char** argv) {
   return 0;
 }
 
+// Where the load generator's scripts pick (bench/loadgen/loadgen_session.cpp): a share of a 4:3 picture's
+// width and the height, centred in wider pictures.
+struct ScreenTarget {
+  const char* name;
+  double x, y;
+};
+constexpr ScreenTarget kScreenTargets[] = {{"battery", 0.66, 0.533}, {"shuriken", 475.0 / 800.0, 319.0 / 600.0}};
+
+int resolve(int argc, char** argv) {
+  const int size = argInt(argc, argv, "--size", 512);
+  const int width = argInt(argc, argv, "--width", 1280);
+  const int height = argInt(argc, argv, "--height", 720);
+  const int repeats = std::max(1, argInt(argc, argv, "--repeats", 5));
+  const Volume bag = makeDemoBag(size);
+  TargetRegionCache regions;
+  std::printf("resolveLens on the demo bag, %d^3, %dx%d (CPU ms, median of %d)\n\n", size, width, height, repeats);
+  std::printf("| target | orbit | resolve ms (CPU) | of which the region, ms | resolve ms, region kept | region box, voxels | truncated | standoff mm | fov degrees |\n");
+  std::printf("|---|---:|---:|---:|---:|---|---|---:|---:|\n");
+  for (const ScreenTarget& t : kScreenTargets) {
+    RenderView view;
+    view.width = width;
+    view.height = height;
+    view.camera = demoBagDefaultCamera();
+    LensSettings lens;
+    lens.centerPx = {static_cast<float>(std::round(0.5 * width + (t.x - 0.5) * (4.0 / 3.0) * height)),
+                     static_cast<float>(std::round(height * t.y))};
+    view.lens = lens;
+    const Vec3f target = *resolveLens(bag, view).settings.target;
+    for (float orbit : {0.f, 10.f, 20.f, 40.f}) {
+      RenderView turned = view;
+      turned.camera = orbitAboutCenter(view.camera, orbit, 0.f);
+      turned.lens->target = target;
+      std::vector<double> cpu, cachedCpu;
+      ResolvedLens resolved;
+      for (int r = 0; r < repeats; ++r) {
+        double c0 = cpuMs();
+        resolved = resolveLens(bag, turned);
+        cpu.push_back(cpuMs() - c0);
+        // As a session resolves: the volume's cache holds the region since the pick (or the orbit before).
+        c0 = cpuMs();
+        const ResolvedLens cached = resolveLens(bag, turned, &regions);
+        cachedCpu.push_back(cpuMs() - c0);
+        if (*cached.settings.standoffMm != *resolved.settings.standoffMm ||
+            *cached.settings.fovDegrees != *resolved.settings.fovDegrees) {
+          std::fprintf(stderr, "the cached region gave another lens\n");
+          return 1;
+        }
+      }
+      const std::vector<Vec4f> lut = bakeTransferFunction(view.transferFunction);
+      std::vector<double> regionCpu;
+      TargetRegion region;
+      for (int r = 0; r < repeats; ++r) {
+        const double c0 = cpuMs();
+        region = growTargetRegion(bag, lut, target, normalize(target - turned.camera.eye));
+        regionCpu.push_back(cpuMs() - c0);
+      }
+      std::printf("| %s | %.0f | %.2f | %.2f | %.2f | %dx%dx%d | %s | %.1f | %.1f |\n", t.name, orbit, median(cpu),
+                  median(regionCpu), median(cachedCpu), region.size.x,
+                  region.size.y, region.size.z, region.truncated ? "yes" : "no", *resolved.settings.standoffMm,
+                  *resolved.settings.fovDegrees);
+      std::fflush(stdout);
+    }
+  }
+  return 0;
+}
+
 int gpu(int argc, char** argv) {
 #if defined(UNVEIL_HAVE_CUDA)
   if (!cudaBackendAvailable()) {
@@ -343,6 +417,7 @@ int main(int argc, char** argv) {
     if (mode == "table") return table(argc, argv);
     if (mode == "search") return search(argc, argv);
     if (mode == "gpu") return gpu(argc, argv);
+    if (mode == "resolve") return resolve(argc, argv);
     if (mode == "images") return images(argc, argv);
   } catch (const std::exception& e) {
     std::fprintf(stderr, "unveil_lens_bench: %s\n", e.what());

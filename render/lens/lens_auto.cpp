@@ -46,12 +46,53 @@ bool regionContainsVoxel(const TargetRegion& r, int x, int y, int z) {
   return r.inside[(static_cast<std::size_t>(lz) * r.size.y + ly) * r.size.x + lx] != 0;
 }
 
-TargetRegion growTargetRegion(const Volume& volume, const std::vector<Vec4f>& lut, Vec3f targetMm, Vec3f axis,
-                              const std::optional<BoxMm>& ownWithin) {
-  TargetRegion region;
+bool TargetRegionCache::Key::operator==(const Key& other) const {
+  const auto sameBox = [](const std::optional<BoxMm>& a, const std::optional<BoxMm>& b) {
+    if (a.has_value() != b.has_value()) return false;
+    return !a || (a->minMm.x == b->minMm.x && a->minMm.y == b->minMm.y && a->minMm.z == b->minMm.z &&
+                  a->maxMm.x == b->maxMm.x && a->maxMm.y == b->maxMm.y && a->maxMm.z == b->maxMm.z);
+  };
+  if (!(seed.x == other.seed.x && seed.y == other.seed.y && seed.z == other.seed.z)) return false;
+  if (!sameBox(ownWithin, other.ownWithin) || lut.size() != other.lut.size()) return false;
+  for (std::size_t i = 0; i < lut.size(); ++i) {
+    const Vec4f& a = lut[i];
+    const Vec4f& b = other.lut[i];
+    if (!(a.x == b.x && a.y == b.y && a.z == b.z && a.w == b.w)) return false;
+  }
+  return true;
+}
+
+std::shared_ptr<const TargetRegion> TargetRegionCache::find(const Key& key) const {
+  std::lock_guard lock(mutex_);
+  for (const auto& [k, region] : entries_) {
+    if (k == key) return region;
+  }
+  return nullptr;
+}
+
+void TargetRegionCache::keep(Key key, std::shared_ptr<const TargetRegion> region) {
+  std::lock_guard lock(mutex_);
+  for (auto it = entries_.begin(); it != entries_.end(); ++it) {
+    if (it->first == key) {
+      entries_.erase(it);
+      break;
+    }
+  }
+  entries_.emplace_front(std::move(key), std::move(region));
+  while (entries_.size() > kEntries) entries_.pop_back();
+}
+
+std::size_t TargetRegionCache::size() const {
+  std::lock_guard lock(mutex_);
+  return entries_.size();
+}
+
+namespace {
+
+// The pick point lies where opacity accumulated to the threshold, often on the surface: the seed is the first
+// voxel at or just behind it that belongs to visible material; (-1, -1, -1) when there is none.
+Vec3i regionSeed(const Volume& volume, const std::vector<Vec4f>& lut, Vec3f targetMm, Vec3f axis) {
   const float voxelMm = minComponent(volume.spacingMm());
-  // The pick point lies where opacity accumulated to the threshold, often on the surface: the seed is the first
-  // voxel at or just behind it that belongs to visible material.
   Vec3i seed{-1, -1, -1};
   for (int i = 0; i <= 6 && seed.x < 0; ++i) {
     const Vec3i v = voxelOf(volume, targetMm + axis * (static_cast<float>(i) * 0.5f * voxelMm));
@@ -76,7 +117,12 @@ TargetRegion growTargetRegion(const Volume& volume, const std::vector<Vec4f>& lu
           }
         }
   }
-  if (seed.x < 0) return region;
+  return seed;
+}
+
+TargetRegion growFromSeed(const Volume& volume, const std::vector<Vec4f>& lut, Vec3i seed,
+                          const std::optional<BoxMm>& ownWithin) {
+  TargetRegion region;
   const int h = LensAutoLimits::kRegionHalfExtentVoxels;
   const Vec3i d = volume.dims();
   region.origin = {std::max(seed.x - h, 0), std::max(seed.y - h, 0), std::max(seed.z - h, 0)};
@@ -148,6 +194,20 @@ TargetRegion growTargetRegion(const Volume& volume, const std::vector<Vec4f>& lu
         }
   }
   return region;
+}
+
+}  // namespace
+
+TargetRegion growTargetRegion(const Volume& volume, const std::vector<Vec4f>& lut, Vec3f targetMm, Vec3f axis,
+                              const std::optional<BoxMm>& ownWithin, TargetRegionCache* regions) {
+  const Vec3i seed = regionSeed(volume, lut, targetMm, axis);
+  if (seed.x < 0) return TargetRegion{};
+  if (regions == nullptr) return growFromSeed(volume, lut, seed, ownWithin);
+  TargetRegionCache::Key key{seed, lut, ownWithin};
+  if (const std::shared_ptr<const TargetRegion> kept = regions->find(key)) return *kept;
+  auto grown = std::make_shared<const TargetRegion>(growFromSeed(volume, lut, seed, ownWithin));
+  regions->keep(std::move(key), grown);
+  return *grown;
 }
 
 float freeAxisMm(const Volume& volume, const std::vector<Vec4f>& lut, Vec3f targetMm, Vec3f axis, float maxMm,

@@ -2,6 +2,9 @@
 #pragma once
 
 #include <cstdint>
+#include <list>
+#include <memory>
+#include <mutex>
 #include <optional>
 #include <vector>
 
@@ -38,9 +41,35 @@ struct TargetRegion {
   float radiusMm = 0.f;
 };
 
-// `ownWithin`, when set, keeps the region inside that box (LensSettings::targetBoundsMm).
+// The regions grown in one volume, kept for the next ask of the same seed voxel, transfer function and bounds: the
+// region depends on nothing else, so a kept one is the one growTargetRegion would grow. Sessions and path workers
+// that ask again for one target (every camera move of an open lens) grow it once; one of the demo bag's battery at
+// 512^3 costs about 16 ms of CPU. Thread-safe; the kEntries most recent are kept. One per volume
+// (LoadedVolume::targetRegions): a region of one volume must never answer for another.
+class TargetRegionCache {
+ public:
+  static constexpr std::size_t kEntries = 8;
+
+  struct Key {
+    Vec3i seed;
+    std::vector<Vec4f> lut;
+    std::optional<BoxMm> ownWithin;
+    bool operator==(const Key& other) const;
+  };
+  std::shared_ptr<const TargetRegion> find(const Key& key) const;
+  void keep(Key key, std::shared_ptr<const TargetRegion> region);
+  std::size_t size() const;
+
+ private:
+  mutable std::mutex mutex_;
+  std::list<std::pair<Key, std::shared_ptr<const TargetRegion>>> entries_;  // most recent first
+};
+
+// `ownWithin`, when set, keeps the region inside that box (LensSettings::targetBoundsMm). With `regions` (the
+// volume's own cache), a region grown before for the same seed is taken from it, and a new one is kept there.
 TargetRegion growTargetRegion(const Volume& volume, const std::vector<Vec4f>& lut, Vec3f targetMm, Vec3f axis,
-                              const std::optional<BoxMm>& ownWithin = std::nullopt);
+                              const std::optional<BoxMm>& ownWithin = std::nullopt,
+                              TargetRegionCache* regions = nullptr);
 bool regionContainsVoxel(const TargetRegion& region, int x, int y, int z);
 
 // How far the stop point may lie in front of the target along -axis and still be in free space: past the target's

@@ -98,14 +98,14 @@ float centreLineOpacity(const LensPathProbe& probe, Vec3f eyeMm, const std::vect
 }
 
 LensGap findLensGap(const Volume& volume, const TransferFunction& transferFunction, Vec3f eyeMm, Vec3f targetMm,
-                    const std::optional<BoxMm>& ownWithin) {
+                    const std::optional<BoxMm>& ownWithin, TargetRegionCache* regions) {
   checkPositions(volume, eyeMm, targetMm);
   using L = LensPathLimits;
   LensGap gap;
   gap.targetMm = targetMm;
   gap.axis = normalize(targetMm - eyeMm);
   const std::vector<Vec4f> lut = bakeTransferFunction(transferFunction);
-  const TargetRegion region = growTargetRegion(volume, lut, targetMm, gap.axis, ownWithin);
+  const TargetRegion region = growTargetRegion(volume, lut, targetMm, gap.axis, ownWithin, regions);
   const float voxelMm = minComponent(volume.spacingMm());
   const Vec3f extent = volume.extentMm();
   const Vec3f toVoxel = Vec3f{1, 1, 1} / volume.spacingMm();
@@ -321,7 +321,8 @@ LensPath searchLensPath(const LensPathProbe& probe, Vec3f eyeMm, Vec3f targetMm,
 }
 
 LensPath chooseLensPath(const Volume& volume, const BrickRanges* ranges, const TransferFunction& transferFunction,
-                        const LensPathRequest& request, const LensPathGridSolver& solver) {
+                        const LensPathRequest& request, const LensPathGridSolver& solver,
+                        TargetRegionCache* regions) {
   using L = LensPathLimits;
   checkPositions(volume, request.eyeMm, request.targetMm);
   if (request.userPath.size() > static_cast<std::size_t>(kMaxLensWaypoints)) {
@@ -332,7 +333,7 @@ LensPath chooseLensPath(const Volume& volume, const BrickRanges* ranges, const T
   const Vec3f axisHint = useGap ? request.gap.axis : normalize(request.targetMm - request.eyeMm);
   const LensPathProbe probe =
       makeLensPathProbe(volume, ranges, bakeTransferFunction(transferFunction), request.targetMm, axisHint,
-                        request.targetBoundsMm);
+                        request.targetBoundsMm, regions);
   LensPath result;
   if (!request.userPath.empty()) {
     result.kind = LensPathKind::kUser;
@@ -372,12 +373,12 @@ LensPath chooseLensPath(const Volume& volume, const BrickRanges* ranges, const T
 
 LensPath chooseLensPath(const LoadedVolume& volume, const TransferFunction& transferFunction,
                         const LensPathRequest& request, const LensPathGridSolver& solver) {
-  return chooseLensPath(volume.volume, &volume.ranges, transferFunction, request, solver);
+  return chooseLensPath(volume.volume, &volume.ranges, transferFunction, request, solver, &volume.targetRegions());
 }
 
 LensGap findLensGap(const LoadedVolume& volume, const TransferFunction& transferFunction, Vec3f eyeMm, Vec3f targetMm,
                     const std::optional<BoxMm>& ownWithin) {
-  return findLensGap(volume.volume, transferFunction, eyeMm, targetMm, ownWithin);
+  return findLensGap(volume.volume, transferFunction, eyeMm, targetMm, ownWithin, &volume.targetRegions());
 }
 
 std::vector<Vec3f> blendLensPaths(Vec3f eyeMm, Vec3f targetMm, const std::vector<Vec3f>& from,

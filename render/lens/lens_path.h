@@ -64,7 +64,8 @@ struct LensGap {
 // The gap memory of a lens opened on `targetMm` seen from `eyeMm` (the target's region bounded by `ownWithin`,
 // LensSettings::targetBoundsMm). Throws LensPathError for hostile positions.
 LensGap findLensGap(const Volume& volume, const TransferFunction& transferFunction, Vec3f eyeMm, Vec3f targetMm,
-                    const std::optional<BoxMm>& ownWithin = std::nullopt);
+                    const std::optional<BoxMm>& ownWithin = std::nullopt, TargetRegionCache* regions = nullptr);
+// With the volume's cache of grown regions (LoadedVolume::targetRegions).
 LensGap findLensGap(const LoadedVolume& volume, const TransferFunction& transferFunction, Vec3f eyeMm, Vec3f targetMm,
                     const std::optional<BoxMm>& ownWithin = std::nullopt);
 
@@ -107,7 +108,9 @@ LensPathGridSolver cpuLensPathGridSolver(const Volume& volume);
 // the line traces skip empty bricks. Throws LensPathError for hostile positions (not finite, the target outside
 // the volume, the eye on the target). An empty solver means the CPU's.
 LensPath chooseLensPath(const Volume& volume, const BrickRanges* ranges, const TransferFunction& transferFunction,
-                        const LensPathRequest& request, const LensPathGridSolver& solver = {});
+                        const LensPathRequest& request, const LensPathGridSolver& solver = {},
+                        TargetRegionCache* regions = nullptr);
+// With the volume's brick ranges and cache of grown regions.
 LensPath chooseLensPath(const LoadedVolume& volume, const TransferFunction& transferFunction,
                         const LensPathRequest& request, const LensPathGridSolver& solver = {});
 

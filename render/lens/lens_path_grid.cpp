@@ -258,11 +258,12 @@ void classifyCells(const Volume& volume, const LensPathGridProblem& p, std::vect
 }  // namespace
 
 LensPathProbe makeLensPathProbe(const Volume& volume, const BrickRanges* ranges, const std::vector<Vec4f>& lut,
-                                Vec3f targetMm, Vec3f axis, const std::optional<BoxMm>& ownWithin) {
+                                Vec3f targetMm, Vec3f axis, const std::optional<BoxMm>& ownWithin,
+                                TargetRegionCache* regions) {
   LensPathProbe probe;
   probe.volume = &volume;
   probe.lut = lut;
-  probe.region = growTargetRegion(volume, lut, targetMm, axis, ownWithin);
+  probe.region = growTargetRegion(volume, lut, targetMm, axis, ownWithin, regions);
   if (ranges != nullptr && ranges->minValue.size() == std::size_t(ranges->bricks.x) * ranges->bricks.y * ranges->bricks.z) {
     std::vector<std::uint32_t> visibleUpTo(lut.size() + 1, 0);
     for (std::size_t i = 0; i < lut.size(); ++i) visibleUpTo[i + 1] = visibleUpTo[i] + (lut[i].w > 0.f ? 1u : 0u);

@@ -60,8 +60,10 @@ struct LensPathProbe {
   int brickVoxels = 8;
 };
 // `ownWithin` bounds the target's region (LensSettings::targetBoundsMm).
+// `regions` (may be null): the volume's cache of grown regions (growTargetRegion).
 LensPathProbe makeLensPathProbe(const Volume& volume, const BrickRanges* ranges, const std::vector<Vec4f>& lut,
-                                Vec3f targetMm, Vec3f axis, const std::optional<BoxMm>& ownWithin = std::nullopt);
+                                Vec3f targetMm, Vec3f axis, const std::optional<BoxMm>& ownWithin = std::nullopt,
+                                TargetRegionCache* regions = nullptr);
 
 // What a straight segment crosses, sampled every kTraceStepVoxels as the renderer samples, the target's region
 // left out and empty bricks skipped.

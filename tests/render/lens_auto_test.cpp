@@ -206,6 +206,59 @@ TEST(LensAuto, TargetBoundsKeepAnItemOfItsMaterialThatItTouchesOutOfTheTarget) {
   EXPECT_LE(standoff, free + 1e-3f) << "bounded, the stop point stays in front of the plate's face";
 }
 
+bool sameRegion(const TargetRegion& a, const TargetRegion& b) {
+  return a.empty == b.empty && a.truncated == b.truncated && a.inside == b.inside && a.origin.x == b.origin.x &&
+         a.origin.y == b.origin.y && a.origin.z == b.origin.z && a.size.x == b.size.x && a.size.y == b.size.y &&
+         a.size.z == b.size.z && a.centerMm.x == b.centerMm.x && a.centerMm.y == b.centerMm.y &&
+         a.centerMm.z == b.centerMm.z && a.radiusMm == b.radiusMm;
+}
+
+// A region kept by the volume's cache is the one that would be grown: for the same seed, transfer function and
+// bounds it answers, for any of them changed it grows anew. The cache keeps its bound of entries, and a resolve through it gives the lens
+// a resolve without it gives.
+TEST(LensAuto, TheVolumesCacheOfRegionsAnswersOnlyForTheSameSeedTransferFunctionAndBounds) {
+  const Volume volume = blockOnPlate();
+  const Vec3f target{24.f, 32.f, 24.f};
+  RenderView view = standoffView(target);
+  const std::vector<Vec4f> lut = bakeTransferFunction(view.transferFunction);
+  const Vec3f axis{0.f, 1.f, 0.f};
+  const BoxMm block{{17.f, 29.f, 17.f}, {31.f, 35.f, 31.f}};
+  TargetRegionCache regions;
+
+  const TargetRegion grown = growTargetRegion(volume, lut, target, axis);
+  const TargetRegion first = growTargetRegion(volume, lut, target, axis, std::nullopt, &regions);
+  EXPECT_TRUE(sameRegion(first, grown));
+  EXPECT_EQ(regions.size(), 1u);
+  const TargetRegion again = growTargetRegion(volume, lut, target, axis, std::nullopt, &regions);
+  EXPECT_TRUE(sameRegion(again, grown));
+  EXPECT_EQ(regions.size(), 1u) << "the second ask is answered from the cache";
+
+  // Bounds change the region (the plate is left out): a kept unbounded one must not answer.
+  const TargetRegion bounded = growTargetRegion(volume, lut, target, axis, block, &regions);
+  EXPECT_TRUE(sameRegion(bounded, growTargetRegion(volume, lut, target, axis, block)));
+  EXPECT_FALSE(sameRegion(bounded, grown));
+  EXPECT_EQ(regions.size(), 2u);
+
+  // Another transfer function (here another threshold and colour) is another key, grown anew.
+  const std::vector<Vec4f> blockOnly = bakeTransferFunction(test::stepTransferFunction(0.5f, Vec4f{1, 0, 0, 1}));
+  const TargetRegion other = growTargetRegion(volume, blockOnly, target, axis, std::nullopt, &regions);
+  EXPECT_TRUE(sameRegion(other, growTargetRegion(volume, blockOnly, target, axis)));
+  EXPECT_EQ(regions.size(), 3u);
+
+  // A resolve through the cache gives the lens a resolve without it gives.
+  const ResolvedLens plain = resolveLens(volume, view);
+  const ResolvedLens cached = resolveLens(volume, view, &regions);
+  EXPECT_EQ(*cached.settings.standoffMm, *plain.settings.standoffMm);
+  EXPECT_EQ(*cached.settings.fovDegrees, *plain.settings.fovDegrees);
+
+  // Bounded: the oldest entries go.
+  for (int i = 0; i < static_cast<int>(TargetRegionCache::kEntries) + 2; ++i) {
+    const BoxMm box{{17.f - static_cast<float>(i), 29.f, 17.f}, {31.f, 35.f, 31.f}};
+    growTargetRegion(volume, lut, target, axis, box, &regions);
+  }
+  EXPECT_EQ(regions.size(), TargetRegionCache::kEntries);
+}
+
 TEST(LensAuto, FieldOfViewFramesThePickedObject) {
   const Volume volume = makeFieldVolume(48, [](Vec3f p) { return length(p - Vec3f{24, 24, 24}) < 5.f ? 0.9f : 0.f; });
   RenderView view = frontView(48.f, 140.f, 128, 128, 30.f);
