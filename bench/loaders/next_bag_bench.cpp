@@ -2,7 +2,7 @@
 // registered as the server does (a VolumeRecord: the LoadedVolume's brick ranges and the histogram), added to the
 // backend and rendered once at the session's default view, each step timed.
 // Usage: unveil_next_bag_bench [--decoder PATH] [--bags N] [--edge N] [--folder DIR] [--backend cpu|cuda]
-//                              [--width W] [--height H] [--threads N] [--in-process]
+//                              [--width W] [--height H] [--threads N] [--in-process] [--huge-pages on|off]
 //   --decoder PATH  the unveil executable that decodes (default: the build's, else the `unveil` beside this
 //                   program, as in a GPU bundle)
 //   --bags N        scans, each loaded once (default 12); p50 and p99 are over them
@@ -12,6 +12,8 @@
 //   --width W, --height H  the first frame's size (default 640x480, as the screening load script's)
 //   --threads N     the CPU backend's render threads (default: the machine's cores)
 //   --in-process    decode in this process (loadVolume) instead of the child
+//   --huge-pages on|off  whether new tables and voxel arrays are advised to huge pages (render/volume/huge_pages.h;
+//                   default on, as in the server)
 // The scans are boxes of random density in air, as the screening load script's inbox; they are written once and
 // read from the page cache after (the server decodes a bag at intake, so a claim finds it cached too).
 #include <algorithm>
@@ -30,6 +32,7 @@
 #include "render/backend.h"
 #include "render/frame.h"
 #include "render/io/decode_process.h"
+#include "render/volume/huge_pages.h"
 #include "render/io/volume_loader.h"
 #include "session/view_conversion.h"
 #include "session/volume_registry.h"
@@ -92,10 +95,12 @@ int main(int argc, char** argv) {
       threads = std::atoi(argv[++i]);
     } else if (a == "--in-process") {
       inProcess = true;
+    } else if (a == "--huge-pages" && hasValue && (std::string(argv[i + 1]) == "on" || std::string(argv[i + 1]) == "off")) {
+      unveil::setHugePageAdvice(std::string(argv[++i]) == "on");
     } else {
       std::fprintf(stderr,
                    "usage: unveil_next_bag_bench [--decoder PATH] [--bags N] [--edge N] [--folder DIR] "
-                   "[--backend cpu|cuda] [--width W] [--height H] [--threads N] [--in-process]\n");
+                   "[--backend cpu|cuda] [--width W] [--height H] [--threads N] [--in-process] [--huge-pages on|off]\n");
       return 2;
     }
   }
@@ -148,6 +153,7 @@ int main(int argc, char** argv) {
     backend->removeVolume(bag);
   }
   nlohmann::json out{{"bags", bags}, {"edge", edge}, {"backend", backend->name()}, {"inProcess", inProcess},
+                     {"hugePages", unveil::hugePageAdvice()},
                      {"width", width}, {"height", height}};
   for (const auto& [name, values] : {std::pair{"decodeMs", &decode}, {"registerMs", &registered},
                                      {"addVolumeMs", &added}, {"firstFrameMs", &frame}, {"totalMs", &total}}) {

@@ -19,6 +19,7 @@
 #include "app/volume_source.h"
 #include "protocol/json_guard.h"
 #include "protocol/view_json.h"
+#include "render/volume/huge_pages.h"
 #include "render/backend.h"
 #include "render/cuda/cuda_launch_shape.h"
 #include "render/demo/demo_bag.h"
@@ -89,7 +90,7 @@ double median(std::vector<double> v) {
 constexpr const char* kUsage = R"(usage: unveil_render_bench [--backend cpu|cuda] [--gpu N] [--volume demo:256|FILE]
        [--sizes 1280x720,1920x1080] [--frames N] [--lens on|off|both] [--shading on|off|both]
        [--skipping on|off|both] [--gradients central|precomputed] [--jpeg on|off] [--jpeg-quality Q]
-       [--view VIEW.json] [--cuda-launch 16x8:6,8x8:8,32x4:6:tile,...]
+       [--view VIEW.json] [--cuda-launch 16x8:6,8x8:8,32x4:6:tile,...] [--huge-pages on|off]
 Prints one JSON line per variant: median ms per frame, fps, samples and fetches per second, and the process's
 CPU time (all threads) per timed frame. --view takes the camera, transfer function, shading parameters, step and
 background from a view description (as `unveil render --view`); --sizes and --shading still choose size and
@@ -100,6 +101,8 @@ trilinear fetch ceiling measured first at 1920x1080, "samplesFractionOfCeiling" 
 (block of BX x BY threads, __launch_bounds__'s minimum blocks per SM; BX x BY x MINBLOCKS one of 512, 768, 1024)
 with ":tile" for warps of 8x4 pixels; each line names its shape ("launch"), the kernel's registers, spilled bytes
 and resident blocks per SM, and whether its image equals the default 16x8:6's byte for byte ("sameImageAsDefault").
+--huge-pages off loads the volume and builds the CPU's tables without asking for huge pages (default on, as in
+the server; render/volume/huge_pages.h): the two in one run say what the advice gives.
 Every line carries its last frame's FNV-1a digest ("imageFnv1a64"), to compare two builds' images.
 )";
 
@@ -128,6 +131,7 @@ int main(int argc, char** argv) {
     else if (k == "--jpeg") o.jpeg = v == "on";
     else if (k == "--jpeg-quality") o.jpegQuality = std::stoi(v);
     else if (k == "--view") o.view = v;
+    else if (k == "--huge-pages") setHugePageAdvice(v == "on");
     else if (k == "--cuda-launch") {
       try {
         o.launchShapes = parseCudaLaunchShapes(v);

@@ -10,6 +10,8 @@
 #include <new>
 #include <vector>
 
+#include "render/volume/huge_pages.h"
+
 namespace unveil {
 
 // At most this many bytes of tables are kept for the next volume; a table given back beyond it is freed.
@@ -52,6 +54,11 @@ std::vector<T> takeTableMemory(std::size_t count) {
       spare.tables.erase(best);
       detail::spareTableBytes() -= table.capacity() * sizeof(T);
     }
+  }
+  if (table.capacity() < count) {
+    // New memory: advised before resize zeroes (and so faults in) every page of it.
+    table.reserve(count);
+    adviseHugePages(table.data(), count * sizeof(T));
   }
   table.resize(count);
   return table;

@@ -9,11 +9,16 @@
 #include <stdexcept>
 #include <type_traits>
 
+#include "render/volume/huge_pages.h"
 #include "render/volume/parallel_ranges.h"
 
 namespace unveil {
 
-VoxelStorage::VoxelStorage(std::size_t bytes) : data_(bytes > 0 ? new std::byte[bytes]() : nullptr), size_(bytes) {}
+VoxelStorage::VoxelStorage(std::size_t bytes) : data_(bytes > 0 ? new std::byte[bytes] : nullptr), size_(bytes) {
+  // Advised before the zeroing touches it: the voxels are faulted in as huge pages where the system has them.
+  adviseHugePages(data_, size_);
+  if (size_ > 0) std::memset(data_, 0, size_);
+}
 
 VoxelStorage VoxelStorage::adopt(std::byte* data, std::size_t bytes, Release release) {
   VoxelStorage storage;
@@ -25,6 +30,7 @@ VoxelStorage VoxelStorage::adopt(std::byte* data, std::size_t bytes, Release rel
 
 VoxelStorage::VoxelStorage(const VoxelStorage& other)
     : data_(other.size_ > 0 ? new std::byte[other.size_] : nullptr), size_(other.size_) {
+  adviseHugePages(data_, size_);
   if (size_ > 0) std::memcpy(data_, other.data_, size_);
 }
 

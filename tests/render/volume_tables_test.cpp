@@ -11,6 +11,7 @@
 #include <random>
 #include <thread>
 
+#include "render/volume/huge_pages.h"
 #include "render/volume/loaded_volume.h"
 #include "render/volume/normal_volume.h"
 #include "render/volume/parallel_ranges.h"
@@ -251,6 +252,29 @@ TEST(VoxelStorage, HandedOverBytesAreGivenBackOnceAndCopiesHaveTheirOwn) {
   Volume own(VoxelType::kFloat32, Vec3i{3, 1, 2}, Vec3f{1, 1, 1});
   EXPECT_FALSE(own.adoptedStorage());
   EXPECT_TRUE(std::all_of(own.bytes().begin(), own.bytes().end(), [](std::byte b) { return b == std::byte{0}; }));
+}
+
+// The huge-page advice changes no byte: zeroed voxels stay zeroed, filled memory keeps its contents over an
+// unaligned range, and null, small or empty ranges are let be; with the advice off the same.
+TEST(HugePages, AdviceChangesNoContents) {
+  for (const bool on : {true, false}) {
+    setHugePageAdvice(on);
+    const std::size_t bytes = (std::size_t{32} << 20) + 12345;
+    const VoxelStorage zeroed(bytes);
+    EXPECT_EQ(std::count(zeroed.data(), zeroed.data() + zeroed.size(), std::byte{0}), static_cast<std::ptrdiff_t>(bytes));
+    std::vector<std::uint8_t> filled(bytes);
+    for (std::size_t i = 0; i < filled.size(); ++i) filled[i] = static_cast<std::uint8_t>(i * 131u + 7u);
+    const std::vector<std::uint8_t> before = filled;
+    adviseHugePages(filled.data() + 3, filled.size() - 5);
+    EXPECT_TRUE(filled == before);
+    adviseHugePages(nullptr, bytes);
+    adviseHugePages(filled.data(), 0);
+    adviseHugePages(filled.data(), kMinHugePageAdviceBytes - 1);
+    EXPECT_TRUE(filled == before);
+    const std::vector<std::uint8_t> table = takeTableMemory<std::uint8_t>(bytes);
+    EXPECT_EQ(table.size(), bytes);
+  }
+  setHugePageAdvice(true);
 }
 
 }  // namespace
