@@ -177,13 +177,19 @@ Volume blockOnPlate() {
   });
 }
 
-TEST(LensAuto, TargetBoundsKeepAnItemOfItsMaterialThatItTouchesOutOfTheTarget) {
-  const Volume volume = blockOnPlate();
-  const Vec3f target{24.f, 32.f, 24.f};
+// The block on its plate seen from the front, the lens on the block.
+struct BlockOnPlateLens {
+  Volume volume = blockOnPlate();
+  Vec3f target{24.f, 32.f, 24.f};
   RenderView view = standoffView(target);
-  const std::vector<Vec4f> lut = bakeTransferFunction(view.transferFunction);
-  const Vec3f axis{0.f, 1.f, 0.f};
-  const BoxMm block{{17.f, 29.f, 17.f}, {31.f, 35.f, 31.f}};  // the block padded by a voxel
+  std::vector<Vec4f> lut = bakeTransferFunction(view.transferFunction);
+  Vec3f axis{0.f, 1.f, 0.f};
+  BoxMm block{{17.f, 29.f, 17.f}, {31.f, 35.f, 31.f}};  // the block padded by a voxel
+};
+
+TEST(LensAuto, TargetBoundsKeepAnItemOfItsMaterialThatItTouchesOutOfTheTarget) {
+  BlockOnPlateLens scene;
+  auto& [volume, target, view, lut, axis, block] = scene;
 
   const TargetRegion unbounded = growTargetRegion(volume, lut, target, axis);
   ASSERT_TRUE(regionContainsVoxel(unbounded, 8, 25, 8)) << "unbounded, the plate is grown into the target";
@@ -214,15 +220,11 @@ bool sameRegion(const TargetRegion& a, const TargetRegion& b) {
 }
 
 // A region kept by the volume's cache is the one that would be grown: for the same seed, transfer function and
-// bounds it answers, for any of them changed it grows anew. The cache keeps its bound of entries, and a resolve through it gives the lens
-// a resolve without it gives.
+// bounds it answers, for any of them changed it grows anew. The cache keeps its bound of entries, and a resolve
+// through it gives the lens a resolve without it gives.
 TEST(LensAuto, TheVolumesCacheOfRegionsAnswersOnlyForTheSameSeedTransferFunctionAndBounds) {
-  const Volume volume = blockOnPlate();
-  const Vec3f target{24.f, 32.f, 24.f};
-  RenderView view = standoffView(target);
-  const std::vector<Vec4f> lut = bakeTransferFunction(view.transferFunction);
-  const Vec3f axis{0.f, 1.f, 0.f};
-  const BoxMm block{{17.f, 29.f, 17.f}, {31.f, 35.f, 31.f}};
+  const BlockOnPlateLens scene;
+  const auto& [volume, target, view, lut, axis, block] = scene;
   TargetRegionCache regions;
 
   const TargetRegion grown = growTargetRegion(volume, lut, target, axis);
