@@ -64,7 +64,7 @@ class TargetRegionCache;  // render/lens/lens_auto.h
 // Resolves the lens of `view` (which must have one): picks its target when it has none and searches the
 // automatic standoff and field of view. The search reads the volume (milliseconds on the CPU); callers that
 // render many frames of one lens resolve it once and render with the result, and pass the volume's cache of
-// grown regions (LoadedVolume::targetRegions), which holds the target's region from one resolve to the next.
+// grown regions (TargetRegionCache), which holds the target's region from one resolve to the next.
 ResolvedLens resolveLens(const Volume& volume, const RenderView& view, TargetRegionCache* regions = nullptr);
 // How many times resolveLens has run in this process (for tests that check a lens is resolved once).
 std::uint64_t lensResolveCount();

@@ -106,7 +106,8 @@ LensPath computeLensPath(const LensPathJob& job, const LensPathGridSolver& solve
   request.allowSearch = job.key.allowSearch;
   TransferFunction transferFunction;
   transferFunction.points = job.key.transferFunction;
-  return chooseLensPath(job.volume->loaded, transferFunction, request, solver);
+  const LoadedVolume& loaded = job.volume->loaded;
+  return chooseLensPath(loaded.volume, &loaded.ranges, transferFunction, request, solver, &job.volume->targetRegions);
 }
 
 // One computation of a key, under way or done; the slots that wait on it, each with its request's number.

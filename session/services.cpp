@@ -501,7 +501,7 @@ json Services::pick(const protocol::PickRequest& request, const CallContext& cal
   try {
     const LensSelection selection = render_.runNow([&](WorkerContext&) {
       return selectLens(volume->loaded.volume, &volume->loaded.ranges, view, px,
-                        view.lens ? *view.lens : LensSettings{}, &volume->loaded.targetRegions());
+                        view.lens ? *view.lens : LensSettings{}, &volume->targetRegions);
     });
     json out{{"hit", selection.hit}};
     if (selection.hit) {

@@ -104,7 +104,7 @@ void SessionController::resolveLensNow(Clock::time_point now) {
   RenderView v = fullView(false);
   v.lens = lensChoices();
   v.lens->progress = 1.f;
-  lens_->settings = resolveLens(volume_->loaded.volume, v, &volume_->loaded.targetRegions()).settings;
+  lens_->settings = resolveLens(volume_->loaded.volume, v, &volume_->targetRegions).settings;
 }
 
 // Keeps the lens on its object when the camera moves: its centre goes where the target now projects.
@@ -128,8 +128,8 @@ std::optional<LensPathKind> SessionController::lensPathKind() const {
 void SessionController::rememberGap() {
   if (!lens_ || !volume_ || !lens_->settings.target) return;
   try {
-    lens_->path.gap = findLensGap(volume_->loaded, view_.transferFunction, view_.camera.eye, *lens_->settings.target,
-                                  lens_->settings.targetBoundsMm);
+    lens_->path.gap = findLensGap(volume_->loaded.volume, view_.transferFunction, view_.camera.eye,
+                                  *lens_->settings.target, lens_->settings.targetBoundsMm, &volume_->targetRegions);
   } catch (const LensPathError&) {
     lens_->path.gap = LensGap{};  // a target outside the volume keeps no gap; the choice then reports the error
   }
@@ -305,7 +305,7 @@ void SessionController::applyLensCandidate(std::uint64_t id, const protocol::Len
   lens.progress = 1.f;
   RenderView opened = fullView(false);
   opened.lens = lens;
-  const ResolvedLens resolved = resolveLens(volume_->loaded.volume, opened, &volume_->loaded.targetRegions());
+  const ResolvedLens resolved = resolveLens(volume_->loaded.volume, opened, &volume_->targetRegions);
 
   lens_ = LensState{resolved.settings, true, false, {}, index};
   rememberGap();
@@ -513,7 +513,7 @@ void SessionController::applyLensSelect(std::uint64_t id, const protocol::LensSe
   if (lensNeedsResolve_) resolveLensNow(now);
   const LensSelection selection = selectLens(volume_->loaded.volume, &volume_->loaded.ranges, fullView(true),
                                              Vec2f{f(c.px[0]), f(c.px[1])}, lensChoices(),
-                                             &volume_->loaded.targetRegions());
+                                             &volume_->targetRegions);
   protocol::PickedMessage picked;
   picked.id = id;
   picked.hit = selection.hit;

@@ -36,6 +36,8 @@ struct VolumeRecord {
   std::atomic<std::uint64_t> residentBytes{0};
   // Its share of the host memory budget, given back when the record is freed.
   std::shared_ptr<VolumeMemory::Reservation> memory;
+  // The lens targets' regions grown in this volume, for every session and path worker (render/lens/lens_auto.h).
+  mutable TargetRegionCache targetRegions;
 };
 
 using VolumeHandle = std::shared_ptr<const VolumeRecord>;

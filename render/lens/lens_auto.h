@@ -44,8 +44,8 @@ struct TargetRegion {
 // The regions grown in one volume, kept for the next ask of the same seed voxel, transfer function and bounds: the
 // region depends on nothing else, so a kept one is the one growTargetRegion would grow. Sessions and path workers
 // that ask again for one target (every camera move of an open lens) grow it once; one of the demo bag's battery at
-// 512^3 costs about 16 ms of CPU. Thread-safe; the kEntries most recent are kept. One per volume
-// (LoadedVolume::targetRegions): a region of one volume must never answer for another.
+// 512^3 costs about 16 ms of CPU. Thread-safe; the kEntries most recent are kept. One per volume (the server's
+// session::VolumeRecord::targetRegions): a region of one volume must never answer for another.
 class TargetRegionCache {
  public:
   static constexpr std::size_t kEntries = 8;

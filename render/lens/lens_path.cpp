@@ -373,12 +373,12 @@ LensPath chooseLensPath(const Volume& volume, const BrickRanges* ranges, const T
 
 LensPath chooseLensPath(const LoadedVolume& volume, const TransferFunction& transferFunction,
                         const LensPathRequest& request, const LensPathGridSolver& solver) {
-  return chooseLensPath(volume.volume, &volume.ranges, transferFunction, request, solver, &volume.targetRegions());
+  return chooseLensPath(volume.volume, &volume.ranges, transferFunction, request, solver);
 }
 
 LensGap findLensGap(const LoadedVolume& volume, const TransferFunction& transferFunction, Vec3f eyeMm, Vec3f targetMm,
                     const std::optional<BoxMm>& ownWithin) {
-  return findLensGap(volume.volume, transferFunction, eyeMm, targetMm, ownWithin, &volume.targetRegions());
+  return findLensGap(volume.volume, transferFunction, eyeMm, targetMm, ownWithin);
 }
 
 std::vector<Vec3f> blendLensPaths(Vec3f eyeMm, Vec3f targetMm, const std::vector<Vec3f>& from,

@@ -65,7 +65,6 @@ struct LensGap {
 // LensSettings::targetBoundsMm). Throws LensPathError for hostile positions.
 LensGap findLensGap(const Volume& volume, const TransferFunction& transferFunction, Vec3f eyeMm, Vec3f targetMm,
                     const std::optional<BoxMm>& ownWithin = std::nullopt, TargetRegionCache* regions = nullptr);
-// With the volume's cache of grown regions (LoadedVolume::targetRegions).
 LensGap findLensGap(const LoadedVolume& volume, const TransferFunction& transferFunction, Vec3f eyeMm, Vec3f targetMm,
                     const std::optional<BoxMm>& ownWithin = std::nullopt);
 
@@ -109,8 +108,8 @@ LensPathGridSolver cpuLensPathGridSolver(const Volume& volume);
 // the volume, the eye on the target). An empty solver means the CPU's.
 LensPath chooseLensPath(const Volume& volume, const BrickRanges* ranges, const TransferFunction& transferFunction,
                         const LensPathRequest& request, const LensPathGridSolver& solver = {},
-                        TargetRegionCache* regions = nullptr);
-// With the volume's brick ranges and cache of grown regions.
+                        TargetRegionCache* regions = nullptr);  // regions: the volume's cache (growTargetRegion)
+// With the volume's brick ranges.
 LensPath chooseLensPath(const LoadedVolume& volume, const TransferFunction& transferFunction,
                         const LensPathRequest& request, const LensPathGridSolver& solver = {});
 

@@ -9,7 +9,6 @@
 #include <utility>
 #include <vector>
 
-#include "render/lens/lens_auto.h"
 #include "render/volume/normal_volume.h"
 #include "render/volume/recent_values.h"
 #include "render/volume/skip_grid.h"
@@ -57,8 +56,6 @@ struct LoadedVolume {
     const auto table = distances_.get(clearLevel, [&] { return SpareOnRelease{clearCellDistances(cells, clearLevel)}; });
     return {table, &table->bytes};
   }
-  // The lens targets' regions grown in this volume (render/lens/lens_auto.h), for every session and path worker.
-  TargetRegionCache& targetRegions() const { return targetRegions_; }
   // Unit normals, where the CPU shades with precomputed normals: four bytes per voxel.
   const std::vector<PackedNormal>& unitNormals() const {
     std::call_once(normalsOnce_, [this] { normals_ = computeUnitNormals(volume); });
@@ -78,7 +75,6 @@ struct LoadedVolume {
   mutable std::once_flag cellsOnce_;
   mutable CellMaxima cells_;
   mutable RecentValues<int, SpareOnRelease> distances_{kClearDistanceCacheSize};
-  mutable TargetRegionCache targetRegions_;
   mutable std::once_flag normalsOnce_;
   mutable std::vector<PackedNormal> normals_;
 };
