@@ -22,6 +22,7 @@ endfunction()
 file(GLOB UNVEIL_FUZZ_IO_SOURCES CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/render/io/*.cpp)
 unveil_fuzz_library(unveil_fuzz_io
   SOURCES ${UNVEIL_FUZZ_IO_SOURCES} ${PROJECT_SOURCE_DIR}/render/volume/volume.cpp
+          ${PROJECT_SOURCE_DIR}/render/volume/huge_pages.cpp
   LIBS Threads::Threads ZLIB::ZLIB OpenVDB::openvdb nlohmann_json::nlohmann_json gdcmMSFF)
 file(GLOB UNVEIL_FUZZ_PROTOCOL_SOURCES CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/protocol/*.cpp)
 unveil_fuzz_library(unveil_fuzz_protocol SOURCES ${UNVEIL_FUZZ_PROTOCOL_SOURCES} LIBS nlohmann_json::nlohmann_json)
