@@ -87,6 +87,8 @@ class CandidateTourServer : public ::testing::Test {
     ServerConfig c = testing::screeningServerConfig(dir_.path() / "state", storeSpec);
     c.screening.tipRate = 1.0;
     c.screening.tipSeed = 5;
+    // The tour, not the search's budget, is under test: a budget no machine reaches (commands wait twice it).
+    c.candidates.search.budgetMs = 30'000.0;
     server_ = std::make_unique<Server>(std::move(c));
     server_->start();
   }

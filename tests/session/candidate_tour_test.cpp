@@ -30,6 +30,14 @@
 namespace unveil::session {
 namespace {
 
+// A search budget no machine reaches: the tests here are about the tour and the cache, not the budget's cut.
+CandidateCacheSettings unhurried() {
+  CandidateCacheSettings settings;
+  settings.search.budgetMs = 30'000.0;
+  return settings;
+}
+
+
 using nlohmann::json;
 using namespace std::chrono_literals;
 
@@ -204,7 +212,7 @@ class CandidateTour : public ::testing::Test {
   static void SetUpTestSuite() {
     bag_ = std::make_unique<TourBag>(makeTourBag());
     volume_ = std::make_shared<VolumeRecord>("tour-bag", bag_->withTarget);
-    cache_ = std::make_unique<CandidateCache>(CandidateCacheSettings{});
+    cache_ = std::make_unique<CandidateCache>(unhurried());
     cache_->volumeAdded(volume_);
     search_ = cache_->wait(volume_->id, 60s).search;
   }
@@ -356,7 +364,7 @@ TEST(CandidateTourRefusals, AVolumeWithoutCalibrationNamesTheMaterialScaleAndAPr
   raw.provenance.format = "raw";
   raw.computeValueRange();
   const auto volume = std::make_shared<VolumeRecord>("raw-scan", raw);
-  CandidateCache plain(CandidateCacheSettings{});
+  CandidateCache plain(unhurried());
   plain.volumeAdded(volume);
   EXPECT_EQ(plain.find("raw-scan").status, CandidateAnswer::Status::kNoCalibration);
   TourSession session(volume, &plain);
@@ -371,7 +379,7 @@ TEST(CandidateTourRefusals, AVolumeWithoutCalibrationNamesTheMaterialScaleAndAPr
   EXPECT_FALSE(session.controller().lensOpen());
 
   // serve's --material-scale calibrates it, as it does for threat image projection.
-  CandidateCache profiled(CandidateCacheSettings{}, "air=0,water=1000,steel=20000");
+  CandidateCache profiled(unhurried(), "air=0,water=1000,steel=20000");
   profiled.volumeAdded(volume);
   const CandidateAnswer answer = profiled.wait("raw-scan", 60s);
   EXPECT_EQ(answer.status, CandidateAnswer::Status::kReady);
@@ -418,7 +426,7 @@ TEST(CandidateTourWaiting, ACommandWaitsForItsSearchWithoutHoldingUpTheView) {
 // A search under way: the answer is the list once it is done, never an empty one meaning "none".
 TEST(CandidateTourWaiting, ACommandSentAsTheVolumeLoadsGetsTheList) {
   const auto volume = std::make_shared<VolumeRecord>("tour-bag", makeTourBag().withTarget);
-  CandidateCache cache(CandidateCacheSettings{});
+  CandidateCache cache(unhurried());
   TourSession session(volume, &cache, true);
   session.open();
   cache.volumeAdded(volume);
@@ -434,7 +442,7 @@ TEST(CandidateTourWaiting, ACommandSentAsTheVolumeLoadsGetsTheList) {
 // is searched again.
 TEST(CandidateCacheLife, CandidatesGoWithTheirVolumeAndComeBackWithIt) {
   const auto volume = std::make_shared<VolumeRecord>("tour-bag", makeTourBag().withTarget);
-  CandidateCache cache(CandidateCacheSettings{});
+  CandidateCache cache(unhurried());
   EXPECT_EQ(cache.find("tour-bag").status, CandidateAnswer::Status::kUnknownVolume);
   cache.volumeAdded(volume);
   const CandidateAnswer first = cache.wait("tour-bag", 60s);
