@@ -6,7 +6,9 @@
 #   tests        every GPU test program (GPU_TESTS, GPU_TEST_FILTER as in all_session.sh)
 #   lens-paths   64 sessions at 1280x720 orbiting with the lens open on the 512^3 demo bag, the automatic path in
 #                the frame (--lens-path-workers 0) against on the path workers (the default), one server each
-#                (bench/loadgen/run_lens_paths.sh; LENS_SESSIONS, LENS_SECONDS)
+#                (bench/loadgen/run_lens_paths.sh; LENS_SESSIONS, LENS_SECONDS, VARIANTS), for each of LENS_TARGETS
+#                in turn (default "battery shuriken": the load generator's default target, whose automatic standoff
+#                costs the most, and the shuriken's tip behind the mugs, whose path goes through the gap)
 #   lens-resolve the lens's automatic standoff and fov on the host's CPU, on the 512^3 demo bag where the load
 #                generator opens the lens, without and with the volume's cache of regions (unveil_lens_bench resolve)
 #   render       the renderer at 1080p, 720p and 8K, with and without the lens, shading and skipping on
@@ -66,10 +68,13 @@ for name in $parts; do
     tests)
       part tests 60 200 env PART=tests bash bench/gpu/all_session.sh ;;
     lens-paths)
-      mkdir -p "$out/lens-paths"
-      part lens-paths 120 300 env WIDTH=1280 HEIGHT=720 LOADGEN_THREADS=8 \
-        bash bench/loadgen/run_lens_paths.sh "$bin" "$out/lens-paths" "${LENS_SESSIONS:-64}" "${LENS_SECONDS:-25}" \
-        --backend cuda --demo-size 512 --io-threads 4 --max-sessions-per-client 64 ;;
+      for target in ${LENS_TARGETS:-battery shuriken}; do
+        mkdir -p "$out/lens-paths/$target"
+        echo "lens target: $target"
+        part lens-paths 120 300 env WIDTH=1280 HEIGHT=720 LOADGEN_THREADS=8 LENS_TARGET="$target" \
+          bash bench/loadgen/run_lens_paths.sh "$bin" "$out/lens-paths/$target" "${LENS_SESSIONS:-64}" \
+          "${LENS_SECONDS:-25}" --backend cuda --demo-size 512 --io-threads 4 --max-sessions-per-client 64
+      done ;;
     lens-resolve)
       part lens-resolve 20 60 bash "$gpu/run" unveil_lens_bench resolve --size 512 --repeats 5 ;;
     render)
