@@ -42,7 +42,7 @@ struct Identity {
   Role role = Role::kScreener;
   // The id of the API token the caller signed in with (by its Bearer header or through the login it made); empty
   // for a proxy's user and without authentication. Revoking that token ends what it signed in.
-  std::string tokenId;
+  std::string tokenId = {};
   // The login whose cookie the caller came with; empty for any other sign-in. Ending that login (a sign-out, its
   // expiry) ends what it signed in.
   std::optional<LoginRef> login = std::nullopt;

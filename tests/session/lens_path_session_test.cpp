@@ -609,7 +609,9 @@ TEST(LensPathSessionSearch, PathWorkersKeepTheSearchInterval) {
   for (int i = 0; i < 10; ++i) {
     session.send({{"type", "camera"}, {"id", session.nextId()}, {"orbit", {0.5, 0}}});
     ASSERT_TRUE(session.step().frame.has_value()) << "every move renders a frame";
-    if (i == 0) ASSERT_TRUE(paths.waitStarted(before + 1));
+    if (i == 0) {
+      ASSERT_TRUE(paths.waitStarted(before + 1));
+    }
     session.advance(20ms);
   }
   paths.open();
