@@ -131,7 +131,13 @@ int main(int argc, char** argv) {
     else if (k == "--jpeg") o.jpeg = v == "on";
     else if (k == "--jpeg-quality") o.jpegQuality = std::stoi(v);
     else if (k == "--view") o.view = v;
-    else if (k == "--huge-pages") setHugePageAdvice(v == "on");
+    else if (k == "--huge-pages") {
+      if (v != "on" && v != "off") {
+        std::fprintf(stderr, "--huge-pages: on or off, not \"%s\"\n", v.c_str());
+        return 2;
+      }
+      setHugePageAdvice(v == "on");
+    }
     else if (k == "--cuda-launch") {
       try {
         o.launchShapes = parseCudaLaunchShapes(v);
