@@ -152,7 +152,7 @@ struct Run {
   int hitRank = 0;              // of the first whose anchor a mark would score a hit at (isHit)
   std::vector<std::string> names;  // whatIs per candidate
   int alarms = 0;               // candidates at or above the alarm score
-  double wallMs = 0.0, cpuMs = 0.0, elapsedMs = 0.0;
+  double wallMs = 0.0, cpuMs = 0.0, elapsedMs = 0.0, labelMs = 0.0;
   bool budgetExceeded = false;
   std::vector<Candidate> candidates;
   std::optional<Candidate> meeting;  // threat bags without a hit: the best candidate whose box meets the threat's
@@ -179,6 +179,7 @@ Run runFinder(const Volume& bag, const MaterialCalibration& calibration, const C
   r.wallMs = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
   r.cpuMs = 1000.0 * (cpuSeconds() - c0);
   r.elapsedMs = search.elapsedMs;
+  r.labelMs = search.labelMs;
   r.budgetExceeded = search.budgetExceeded;
   r.candidates = std::move(search.candidates);
   for (std::size_t i = 0; i < r.candidates.size(); ++i) {
@@ -361,7 +362,7 @@ int main(int argc, char** argv) {
     }
 
     // The 512^3 bag, timed alone.
-    std::vector<std::vector<double>> bigWall(weights.size()), bigCpu(weights.size());
+    std::vector<std::vector<double>> bigWall(weights.size()), bigCpu(weights.size()), bigLabel(weights.size());
     std::vector<int> bigRank(weights.size(), 0), bigAlarms(weights.size(), 0), bigOverBudget(weights.size(), 0);
     nlohmann::json bigJson;
     if (!o.big.empty()) {
@@ -379,6 +380,7 @@ int main(int argc, char** argv) {
           const Run r = runFinder(bag.volume, bag.calibration, settings, threat, label);
           bigWall[w].push_back(r.wallMs);
           bigCpu[w].push_back(r.cpuMs);
+          bigLabel[w].push_back(r.labelMs);
           bigRank[w] = r.rank;
           bigAlarms[w] = r.alarms;
           if (r.budgetExceeded) ++bigOverBudget[w];
@@ -394,7 +396,7 @@ int main(int argc, char** argv) {
                        {"fit", fitJson}, {"alarmScore", CandidateSettings{}.alarmScore}};
     std::printf("## Candidates on %zu bags of the measure set\n\n", results.size());
     std::printf("| weights | threat in top 3 | top 1 | a candidate at all | a mark at one of the top 3 hits | alarms per clean bag, mean (max) | alarms per threat bag | "
-                "ms per 256^3 bag p50 / p99 (CPU ms p50) | over budget | ms per 512^3 bag p50 / p99 (CPU ms p50) |\n");
+                "ms per 256^3 bag p50 / p99 (CPU ms p50) | over budget | ms per 512^3 bag p50 / p99 (CPU ms p50; labelling ms p50) |\n");
     std::printf("|---|---|---|---|---|---|---|---|---|---|\n");
     nlohmann::json perWeights = nlohmann::json::object();
     for (std::size_t w = 0; w < weights.size(); ++w) {
@@ -428,8 +430,8 @@ int main(int argc, char** argv) {
       const double meanClean = cleanBags ? static_cast<double>(cleanAlarms) / cleanBags : 0.0;
       char big[128] = "not measured";
       if (!bigWall[w].empty()) {
-        std::snprintf(big, sizeof big, "%.0f / %.0f (%.0f)", percentile(bigWall[w], 0.5), percentile(bigWall[w], 0.99),
-                      percentile(bigCpu[w], 0.5));
+        std::snprintf(big, sizeof big, "%.0f / %.0f (%.0f; labelling %.0f)", percentile(bigWall[w], 0.5),
+                      percentile(bigWall[w], 0.99), percentile(bigCpu[w], 0.5), percentile(bigLabel[w], 0.5));
       }
       std::printf("| %s | %d of %d (%.0f %%) | %d | %d | %d | %.2f (%d) | %.2f | %.0f / %.0f (%.0f) | %d of %zu | %s |\n",
                   weights[w].first.c_str(), top3, threatBags, 100.0 * top3Share, top1, found, top3Hit, meanClean, maxCleanAlarms,
@@ -449,6 +451,7 @@ int main(int argc, char** argv) {
       if (!bigWall[w].empty()) {
         wj["ms512"] = {{"p50", percentile(bigWall[w], 0.5)}, {"p99", percentile(bigWall[w], 0.99)},
                        {"cpuP50", percentile(bigCpu[w], 0.5)}, {"cpuP99", percentile(bigCpu[w], 0.99)},
+                       {"labelP50", percentile(bigLabel[w], 0.5)},
                        {"overBudget", bigOverBudget[w]}, {"threatRank", bigRank[w]}, {"alarms", bigAlarms[w]}};
       }
       perWeights[weights[w].first] = wj;

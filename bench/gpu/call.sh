@@ -20,6 +20,11 @@
 #                fractionOfCeiling and samplesFractionOfCeiling; alone: unveil_render_bench --backend cuda --volume
 #                demo:512 --sizes 1920x1080 --lens both --shading on --skipping off). Summary by
 #                bench/gpu/launch_summary.py, JSON in $OUT/launch. About 60 to 120 s
+#   order        the render kernel's blocks in row order against dearest first (`:longest`, render/tile_order.h) for
+#                ORDER_SHAPES (default 16x8:6 and 8x8:12, each both ways) on the 512^3 demo bag at 1920x1080, 1280x720
+#                and 7680x4320, the lens off and on, shading and skipping on, ORDER_ROUNDS times (default 2); each line
+#                with how the card scheduled one frame's blocks (--cuda-block-times: span, longest block and when it
+#                started, the tail while half the SMs stood idle). JSON in $OUT/order. About 60 s
 #   bandwidth    one session's bytes per frame and Mbit/s at 1280x720 and 1920x1080, full and slow-link, interacting
 #                and pausing, on the 512^3 demo bag (bench/loadgen/run_bandwidth.sh; BANDWIDTH_SECONDS a run, default
 #                10: about 100 s)
@@ -88,6 +93,16 @@ for name in $parts; do
         python3 bench/gpu/launch_summary.py "$3/launch/launch.jsonl"' _ "$gpu" \
         "${LAUNCH_SHAPES:-16x8:6,16x8:6:tile,8x16:6,32x4:6,32x4:6:tile,8x8:8,8x8:12,8x8:16,16x8:4,16x8:8,16x16:3,16x16:4,32x8:3,32x8:3:tile}" \
         "$out" ;;
+    order)
+      mkdir -p "$out/order"
+      part order 40 150 bash -c 'for round in $(seq "$4"); do
+          timeout 70 bash "$1/run" unveil_render_bench --backend cuda --volume demo:512 \
+            --sizes 1920x1080,1280x720,7680x4320 --frames 30 --lens both --shading on --skipping on --jpeg off \
+            --cuda-launch "$2" --cuda-block-times on > "$3/order/order-$round.jsonl" 2> "$3/order/order-$round.err"
+          echo "round $round: unveil_render_bench rc $?"
+          tail -3 "$3/order/order-$round.err"
+          python3 bench/gpu/launch_summary.py "$3/order/order-$round.jsonl"
+        done' _ "$gpu" "${ORDER_SHAPES:-16x8:6,16x8:6:longest,8x8:12,8x8:12:longest}" "$out" "${ORDER_ROUNDS:-2}" ;;
     bandwidth)
       part bandwidth 60 150 bash bench/loadgen/run_bandwidth.sh "$bin" "$out/bandwidth" "${BANDWIDTH_SECONDS:-10}" \
         18090 --backend cuda --demo-size 512 ;;
@@ -114,7 +129,7 @@ for l in open(sys.argv[1]):
     screening | server | stalled | soak | ab)
       part "$name" 60 300 env PART="$name" bash bench/gpu/all_session.sh ;;
     *)
-      echo "== unknown part $name (parts: tests lens-paths lens-resolve render launch bandwidth packed wsclient hostile screening server stalled soak ab)" ;;
+      echo "== unknown part $name (parts: tests lens-paths lens-resolve render launch order bandwidth packed wsclient hostile screening server stalled soak ab)" ;;
   esac
 done
 # The fuzz runs end on their own 40 s before the call's end; collect waits for them.

@@ -1,7 +1,8 @@
 #!/usr/bin/env python3
-"""Summary of `unveil_render_bench --cuda-launch` JSON lines (call.sh's launch part): per variant, every shape's
-kernel median against the default 16x8:6's, its registers, spills, resident blocks and image identity; then the
-share of the texture-fetch ceiling without skipping at 1920x1080."""
+"""Summary of `unveil_render_bench --cuda-launch` JSON lines (call.sh's launch and order parts): per variant, every
+shape's kernel median against the default 16x8:6's, its registers, spills, resident blocks and image identity, and
+with --cuda-block-times how the card scheduled its blocks; then the share of the texture-fetch ceiling without
+skipping at 1920x1080."""
 import json
 import sys
 
@@ -40,6 +41,14 @@ def main(path):
                   f"regs {s.get('registers', '?'):>3} spill {s.get('localBytes', '?'):>3} B "
                   f"blocks/SM {s.get('activeBlocksPerSm', '?'):>2}  ceiling {s.get('fractionOfCeiling', 0) * 100:5.1f} % "
                   f"(samples {s.get('samplesFractionOfCeiling', 0) * 100:5.1f} %)  same image {same}")
+            b = s.get("blocks")
+            if b:
+                top = b["longest"][0] if b.get("longest") else {}
+                print(f"  {'':>14} blocks {b['count']} on {b['sms']} SMs: span {b['spanMs']:.3f} ms, mean block "
+                      f"{b['meanBlockMs']:.3f} ms, longest {top.get('ms', 0):.3f} ms (tile {top.get('tileX')},"
+                      f"{top.get('tileY')} started at {top.get('startMs', 0):.3f} ms), latest start "
+                      f"{b['latestStartMs']:.3f} ms, first SM done {b['firstSmDoneMs']:.3f} ms, half the SMs done "
+                      f"{b['halfSmsDoneMs']:.3f} ms, tail {b['tailMs']:.3f} ms")
     print("-- share of the texture-fetch ceiling without skipping, 1920x1080, shading on (goal >= 70 %):")
     for (w, h, lens, shading, skipping), shapes in variants.items():
         if (w, h) != (1920, 1080) or skipping:

@@ -8,6 +8,7 @@
 #include <cstdio>
 #include <cstring>
 #include <fstream>
+#include <map>
 #include <optional>
 #include <sstream>
 #include <stdexcept>
@@ -46,6 +47,7 @@ struct Options {
   int jpegQuality = 85;
   std::string view;                   // a view description file: its camera, transfer function, shading, step
   std::vector<CudaLaunchShape> launchShapes;  // --cuda-launch: each timed in turn; empty: the backend's default
+  bool blockTimes = false;                    // --cuda-block-times on: one more frame a line with its blocks' times
 };
 
 // Processor time of every thread of this process so far (user + system), in ms.
@@ -99,12 +101,55 @@ On CUDA, "fractionOfCeiling" is the frame's texture fetches per second (a sample
 trilinear fetch ceiling measured first at 1920x1080, "samplesFractionOfCeiling" its samples per second over it.
 --cuda-launch times every variant with each listed launch shape of the render kernel in turn, BXxBY:MINBLOCKS
 (block of BX x BY threads, __launch_bounds__'s minimum blocks per SM; BX x BY x MINBLOCKS one of 512, 768, 1024)
-with ":tile" for warps of 8x4 pixels; each line names its shape ("launch"), the kernel's registers, spilled bytes
+with ":tile" for warps of 8x4 pixels and ":longest" for the blocks handed out dearest first (render/tile_order.h)
+instead of in row order; each line names its shape ("launch"), the kernel's registers, spilled bytes
 and resident blocks per SM, and whether its image equals the default 16x8:6's byte for byte ("sameImageAsDefault").
+--cuda-block-times on renders one more frame a line with every block's start, end and SM recorded (a barrier and
+two timer reads a block, so not in the timed frames) and adds "blocks": the span from the first start to the last
+end, the longest block and where it started, when half the SMs had ended their last block and the tail after it.
 --huge-pages off loads the volume and builds the CPU's tables without asking for huge pages (default on, as in
 the server; render/volume/huge_pages.h): the two in one run say what the advice gives.
 Every line carries its last frame's FNV-1a digest ("imageFnv1a64"), to compare two builds' images.
 )";
+
+#if defined(UNVEIL_HAVE_CUDA)
+// How the card scheduled one frame's blocks: times in ms from the first block's start.
+nlohmann::json blockSummary(const std::vector<CudaBlockTime>& blocks) {
+  if (blocks.empty()) return nlohmann::json::object();
+  unsigned long long first = blocks.front().startNs, last = blocks.front().endNs;
+  for (const CudaBlockTime& b : blocks) {
+    first = std::min(first, b.startNs);
+    last = std::max(last, b.endNs);
+  }
+  const auto ms = [&](unsigned long long ns) { return static_cast<double>(ns - first) * 1e-6; };
+  std::map<int, unsigned long long> smLastEnd;
+  double sumMs = 0.0, latestStartMs = 0.0;
+  for (const CudaBlockTime& b : blocks) {
+    smLastEnd[b.sm] = std::max(smLastEnd[b.sm], b.endNs);
+    sumMs += static_cast<double>(b.endNs - b.startNs) * 1e-6;
+    latestStartMs = std::max(latestStartMs, ms(b.startNs));
+  }
+  std::vector<unsigned long long> ends;
+  for (const auto& [sm, end] : smLastEnd) ends.push_back(end);
+  std::sort(ends.begin(), ends.end());
+  const double halfSmsDoneMs = ms(ends[(ends.size() - 1) / 2]);
+  std::vector<std::size_t> byLength(blocks.size());
+  for (std::size_t i = 0; i < byLength.size(); ++i) byLength[i] = i;
+  std::sort(byLength.begin(), byLength.end(), [&](std::size_t a, std::size_t b) {
+    return blocks[a].endNs - blocks[a].startNs > blocks[b].endNs - blocks[b].startNs;
+  });
+  nlohmann::json longest = nlohmann::json::array();
+  for (std::size_t k = 0; k < std::min<std::size_t>(8, byLength.size()); ++k) {
+    const CudaBlockTime& b = blocks[byLength[k]];
+    longest.push_back({{"ms", static_cast<double>(b.endNs - b.startNs) * 1e-6}, {"startMs", ms(b.startNs)},
+                       {"launchIndex", byLength[k]}, {"slice", b.slice}, {"tileX", b.tileX}, {"tileY", b.tileY}});
+  }
+  return {{"count", blocks.size()}, {"sms", smLastEnd.size()}, {"spanMs", ms(last)},
+          {"meanBlockMs", sumMs / static_cast<double>(blocks.size())}, {"latestStartMs", latestStartMs},
+          {"halfSmsDoneMs", halfSmsDoneMs}, {"tailMs", ms(last) - halfSmsDoneMs},
+          {"firstSmDoneMs", ms(ends.front())}, {"longest", longest}};
+}
+#endif
 
 int main(int argc, char** argv) {
   Options o;
@@ -138,6 +183,13 @@ int main(int argc, char** argv) {
       }
       setHugePageAdvice(v == "on");
     }
+    else if (k == "--cuda-block-times") {
+      if (v != "on" && v != "off") {
+        std::fprintf(stderr, "--cuda-block-times: on or off, not \"%s\"\n", v.c_str());
+        return 2;
+      }
+      o.blockTimes = v == "on";
+    }
     else if (k == "--cuda-launch") {
       try {
         o.launchShapes = parseCudaLaunchShapes(v);
@@ -161,13 +213,13 @@ int main(int argc, char** argv) {
       return 2;
     }
   }
-  if (!o.launchShapes.empty() && o.backend != "cuda") {
-    std::fputs("--cuda-launch needs --backend cuda\n", stderr);
+  if ((!o.launchShapes.empty() || o.blockTimes) && o.backend != "cuda") {
+    std::fputs("--cuda-launch and --cuda-block-times need --backend cuda\n", stderr);
     return 2;
   }
 #if !defined(UNVEIL_HAVE_CUDA)
-  if (!o.launchShapes.empty()) {
-    std::fputs("--cuda-launch: this build has no CUDA backend\n", stderr);
+  if (!o.launchShapes.empty() || o.blockTimes) {
+    std::fputs("--cuda-launch and --cuda-block-times: this build has no CUDA backend\n", stderr);
     return 2;
   }
 #endif
@@ -280,6 +332,14 @@ int main(int argc, char** argv) {
               j["sameImageAsDefault"] = image.width == reference.width && image.height == reference.height &&
                                         image.pixels == reference.pixels;
             }
+#if defined(UNVEIL_HAVE_CUDA)
+            if (o.blockTimes) {
+              recordCudaBlockTimes(*backend, true);
+              backend->render(volume, frame, image);
+              recordCudaBlockTimes(*backend, false);
+              j["blocks"] = blockSummary(lastCudaBlockTimes(*backend));
+            }
+#endif
             if (o.jpeg) {
               JpegEncoder cpuEncoder;
               JpegSettings settings;

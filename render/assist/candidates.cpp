@@ -536,6 +536,7 @@ class Search {
 
   CandidateSearch run() {
     if (dims_.x > 0 && dims_.y > 0 && dims_.z > 0 && !overBudget() && label()) {
+      result_.labelMs = elapsedMs();
       splitAndMeasure();
       rank();
     }

@@ -147,6 +147,7 @@ struct CandidateSettings {
 struct CandidateSearch {
   std::vector<Candidate> candidates;  // best first, at most maxCandidates
   double elapsedMs = 0.0;
+  double labelMs = 0.0;           // of elapsedMs, classifying every voxel and labelling the regions
   bool budgetExceeded = false;    // the search stopped at the budget: candidates are those found so far
   bool runsLimited = false;       // the bag held more than kMaxRuns runs: the search stopped there, as at the budget
   CandidateBands bands;

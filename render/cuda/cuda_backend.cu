@@ -16,6 +16,7 @@
 #include "render/cuda/cuda_sampler.h"
 #include "render/cuda/lens_path_cuda.h"
 #include "render/cuda/nvjpeg_api.h"
+#include "render/tile_order.h"
 #include "render/volume/normal_volume.h"
 #include "render/work_estimate.h"
 
@@ -47,22 +48,39 @@ static_assert(CudaLaunchShape{}.blockX == kBlockX && CudaLaunchShape{}.blockY ==
 // Renders the rows [rowBegin, rowEnd) of the frame (one slice), each pixel as in a launch over the whole frame.
 // Any block of at most MaxThreads threads (a multiple of 32) may launch it. WarpTile maps each warp's 32 threads
 // onto an 8x4 pixel tile of the block (the block a multiple of 8x4) instead of a row strip: the same pixels, each
-// rendered by the same code, in another order.
+// rendered by the same code, in another order. With `tileOrder` (a one-dimensional grid) block i renders the tile
+// tileOrder[i] names (render/tile_order.h: column | row << 16, rows counted from rowBegin) instead of the tile at
+// its own grid position. With `blockTimes` each block writes when it started and ended on the card's global timer
+// (ns) and its SM, three words at its grid index: for the benchmarks' view of how the blocks were scheduled.
 template <class Sampler, int MaxThreads, int MinBlocks, bool WarpTile>
 __global__ void __launch_bounds__(MaxThreads, MinBlocks)
     renderKernel(const __grid_constant__ RenderParams params, Sampler sampler, uchar4* out,
-                             unsigned long long* counters, int rowBegin, int rowEnd) {
+                             unsigned long long* counters, int rowBegin, int rowEnd, const std::uint32_t* tileOrder,
+                             unsigned long long* blockTimes) {
+  const unsigned thread = threadIdx.x + threadIdx.y * blockDim.x;
+  // In shared memory, not a register held through the march: the kernel's registers are at their budget.
+  __shared__ unsigned long long blockStartNs;
+  if (blockTimes != nullptr && thread == 0) {
+    unsigned long long now;
+    asm volatile("mov.u64 %0, %%globaltimer;" : "=l"(now));
+    blockStartNs = now;
+  }
+  unsigned tileX = blockIdx.x, tileY = blockIdx.y;
+  if (tileOrder != nullptr) {
+    const std::uint32_t code = tileOrder[blockIdx.x];
+    tileX = code & 0xffffu;
+    tileY = code >> 16;
+  }
   int x, y;
   if constexpr (WarpTile) {
-    const unsigned thread = threadIdx.x + threadIdx.y * blockDim.x;
     const unsigned warp = thread / 32, lane = thread % 32;
     const unsigned warpsPerRow = blockDim.x / kCudaWarpTileX;
-    x = static_cast<int>(blockIdx.x * blockDim.x + (warp % warpsPerRow) * kCudaWarpTileX + lane % kCudaWarpTileX);
-    y = static_cast<int>(blockIdx.y * blockDim.y + (warp / warpsPerRow) * kCudaWarpTileY + lane / kCudaWarpTileX) +
+    x = static_cast<int>(tileX * blockDim.x + (warp % warpsPerRow) * kCudaWarpTileX + lane % kCudaWarpTileX);
+    y = static_cast<int>(tileY * blockDim.y + (warp / warpsPerRow) * kCudaWarpTileY + lane / kCudaWarpTileX) +
         rowBegin;
   } else {
-    x = static_cast<int>(blockIdx.x * blockDim.x + threadIdx.x);
-    y = static_cast<int>(blockIdx.y * blockDim.y + threadIdx.y) + rowBegin;
+    x = static_cast<int>(tileX * blockDim.x + threadIdx.x);
+    y = static_cast<int>(tileY * blockDim.y + threadIdx.y) + rowBegin;
   }
   std::uint32_t samples = 0, gradients = 0;
   if (x < params.camera.width && y < rowEnd) {
@@ -72,14 +90,28 @@ __global__ void __launch_bounds__(MaxThreads, MinBlocks)
   // One atomic per warp and counter keeps the bookkeeping off the critical path.
   const unsigned warpSamples = __reduce_add_sync(0xffffffffu, samples);
   const unsigned warpGradients = __reduce_add_sync(0xffffffffu, gradients);
-  if ((threadIdx.x + threadIdx.y * blockDim.x) % 32 == 0) {
+  if (thread % 32 == 0) {
     if (warpSamples) atomicAdd(&counters[0], warpSamples);
     if (warpGradients) atomicAdd(&counters[1], warpGradients);
+  }
+  if (blockTimes != nullptr) {  // the same for every thread of the block, so all of them reach the barrier
+    __syncthreads();
+    if (thread == 0) {
+      unsigned long long endNs = 0;
+      unsigned sm = 0;
+      asm volatile("mov.u64 %0, %%globaltimer;" : "=l"(endNs));
+      asm volatile("mov.u32 %0, %%smid;" : "=r"(sm));
+      const std::size_t i = 3 * (static_cast<std::size_t>(blockIdx.y) * gridDim.x + blockIdx.x);
+      blockTimes[i] = blockStartNs;
+      blockTimes[i + 1] = endNs;
+      blockTimes[i + 2] = sm;
+    }
   }
 }
 
 template <class Sampler>
-using RenderKernelFn = void (*)(const RenderParams, Sampler, uchar4*, unsigned long long*, int, int);
+using RenderKernelFn = void (*)(const RenderParams, Sampler, uchar4*, unsigned long long*, int, int,
+                                const std::uint32_t*, unsigned long long*);
 
 // The kernel of the default shape: the one the server uses, for both gradient modes.
 template <class Sampler>
@@ -95,7 +127,7 @@ RenderKernelFn<CudaTextureSampler> residentKernel(bool warpTile) {
   return warpTile ? renderKernel<CudaTextureSampler, Resident, 1, true> : renderKernel<CudaTextureSampler, Resident, 1, false>;
 }
 RenderKernelFn<CudaTextureSampler> centralKernelFor(const CudaLaunchShape& shape) {
-  if (shape == CudaLaunchShape{}) return defaultRenderKernel<CudaTextureSampler>();
+  if (cudaKernelShape(shape) == CudaLaunchShape{}) return defaultRenderKernel<CudaTextureSampler>();
   static_assert(sizeof(kCudaResidentThreadChoices) / sizeof(int) == 3, "one case below per register budget");
   switch (shape.residentThreads()) {
     case 512: return residentKernel<512>(shape.warpTile);
@@ -548,7 +580,7 @@ class CudaBackend final : public RenderBackend {
 
   CudaKernelInfo setLaunchShape(const CudaLaunchShape& shape) {
     if (const std::string problem = cudaLaunchShapeProblem(shape); !problem.empty()) throw BackendError(problem);
-    if (store_->gradientMode() == GradientMode::kPrecomputed && !(shape == CudaLaunchShape{})) {
+    if (store_->gradientMode() == GradientMode::kPrecomputed && !(cudaKernelShape(shape) == CudaLaunchShape{})) {
       throw BackendError("launch shape " + cudaLaunchShapeName(shape) + ": with precomputed gradients only the default " +
                          cudaLaunchShapeName(CudaLaunchShape{}) + " is built");
     }
@@ -565,6 +597,9 @@ class CudaBackend final : public RenderBackend {
     shape_ = shape;
     return info;
   }
+
+  void recordBlockTimes(bool on) { recordBlockTimes_ = on; }
+  std::vector<CudaBlockTime> lastBlockTimes() const { return blockTimes_; }
 
  private:
   // Launches the rows `band` of the frame in slices, looking at `control` before each launch; the RGBA result
@@ -599,17 +634,6 @@ class CudaBackend final : public RenderBackend {
     const dim3 block(static_cast<unsigned>(shape.blockX), static_cast<unsigned>(shape.blockY));
     // setLaunchShape admits only the default shape with precomputed gradients.
     const RenderKernelFn<CudaTextureSampler> central = dv.gradientTexture ? nullptr : centralKernelFor(shape);
-    auto launch = [&](RowBand slice) {
-      const dim3 grid(static_cast<unsigned>((w + shape.blockX - 1) / shape.blockX),
-                      static_cast<unsigned>((slice.rows() + shape.blockY - 1) / shape.blockY));
-      if (dv.gradientTexture) {
-        defaultRenderKernel<CudaPrecomputedGradientSampler>()<<<grid, block, 0, stream_>>>(
-            params, CudaPrecomputedGradientSampler{sampler, dv.gradientTexture}, dOut, sampleCount_, slice.y0, slice.y1);
-      } else {
-        central<<<grid, block, 0, stream_>>>(params, sampler, dOut, sampleCount_, slice.y0, slice.y1);
-      }
-      UNVEIL_CUDA_CHECK(cudaGetLastError());
-    };
     // Most frames fit one slice, which the quick bound tells without a pass over the rows.
     std::vector<RowBand> slices;
     if (band.rows() > 0) {
@@ -617,6 +641,47 @@ class CudaBackend final : public RenderBackend {
                    ? std::vector<RowBand>{band}
                    : splitRowsByWork(frame, v, band, kCudaSliceSampleBound, shape.blockY);
     }
+    // Each slice's blocks, as the grid holds them: with longestFirst, its tiles in order and one copy for the frame.
+    const auto tilesOf = [&](RowBand slice) {
+      return static_cast<std::size_t>((w + shape.blockX - 1) / shape.blockX) *
+             static_cast<std::size_t>((slice.rows() + shape.blockY - 1) / shape.blockY);
+    };
+    std::vector<std::size_t> firstTile(slices.size() + 1, 0);
+    for (std::size_t i = 0; i < slices.size(); ++i) firstTile[i + 1] = firstTile[i] + tilesOf(slices[i]);
+    const std::uint32_t* dOrder = nullptr;
+    if (shape.longestFirst && firstTile.back() > 0) {
+      // The pinned copy is free: the frame before this one ended with the stream's synchronisation.
+      std::uint32_t* hostOrder = tileOrderHost_.ensure(firstTile.back());
+      for (std::size_t i = 0; i < slices.size(); ++i) {
+        const std::vector<std::uint32_t> order = tilesLongestFirst(params, slices[i], shape.blockX, shape.blockY);
+        std::memcpy(hostOrder + firstTile[i], order.data(), order.size() * sizeof(std::uint32_t));
+      }
+      std::uint32_t* d = tileOrder_.ensure(firstTile.back());
+      UNVEIL_CUDA_CHECK(cudaMemcpyAsync(d, hostOrder, firstTile.back() * sizeof(std::uint32_t), cudaMemcpyHostToDevice,
+                                        stream_));
+      dOrder = d;
+    }
+    unsigned long long* dTimes = recordBlockTimes_ ? blockTimesDevice_.ensure(3 * std::max<std::size_t>(firstTile.back(), 1))
+                                                   : nullptr;
+    blockTimes_.clear();
+    blockRecord_ = BlockRecord{};
+    if (dTimes != nullptr) blockRecord_ = BlockRecord{firstTile, dOrder != nullptr, (w + shape.blockX - 1) / shape.blockX, 0};
+    auto launch = [&](std::size_t i) {
+      const RowBand slice = slices[i];
+      const dim3 grid = dOrder != nullptr ? dim3(static_cast<unsigned>(tilesOf(slice)))
+                                          : dim3(static_cast<unsigned>((w + shape.blockX - 1) / shape.blockX),
+                                                 static_cast<unsigned>((slice.rows() + shape.blockY - 1) / shape.blockY));
+      const std::uint32_t* order = dOrder != nullptr ? dOrder + firstTile[i] : nullptr;
+      unsigned long long* times = dTimes != nullptr ? dTimes + 3 * firstTile[i] : nullptr;
+      if (dv.gradientTexture) {
+        defaultRenderKernel<CudaPrecomputedGradientSampler>()<<<grid, block, 0, stream_>>>(
+            params, CudaPrecomputedGradientSampler{sampler, dv.gradientTexture}, dOut, sampleCount_, slice.y0, slice.y1,
+            order, times);
+      } else {
+        central<<<grid, block, 0, stream_>>>(params, sampler, dOut, sampleCount_, slice.y0, slice.y1, order, times);
+      }
+      UNVEIL_CUDA_CHECK(cudaGetLastError());
+    };
     framePixels_ = 0;
     UNVEIL_CUDA_CHECK(cudaEventRecord(start_, stream_));
     for (std::size_t i = 0; i < slices.size(); ++i) {
@@ -625,7 +690,8 @@ class CudaBackend final : public RenderBackend {
         UNVEIL_CUDA_CHECK(cudaEventRecord(stop_, stream_));
         throw RenderCancelled(reason, finishFrame());
       }
-      launch(slices[i]);
+      launch(i);
+      ++blockRecord_.slicesLaunched;
       UNVEIL_CUDA_CHECK(cudaEventRecord(sliceDone_[i % kSlicesInFlight], stream_));
       framePixels_ += static_cast<std::uint64_t>(w) * slices[i].rows();
     }
@@ -639,6 +705,7 @@ class CudaBackend final : public RenderBackend {
     UNVEIL_CUDA_CHECK(cudaMemcpyAsync(counts, sampleCount_, 2 * sizeof(unsigned long long), cudaMemcpyDeviceToHost, stream_));
     UNVEIL_CUDA_CHECK(cudaStreamSynchronize(stream_));
     inFlight_.reset();
+    readBlockTimes();
     float kernelMs = 0.f;
     UNVEIL_CUDA_CHECK(cudaEventElapsedTime(&kernelMs, start_, stop_));
     RenderStats stats;
@@ -647,6 +714,29 @@ class CudaBackend final : public RenderBackend {
     stats.gradients = counts[1];
     stats.pixels = framePixels_;
     return stats;
+  }
+
+  // The block times of the slices launched (recordBlockTimes), once the stream is done with them.
+  void readBlockTimes() {
+    const BlockRecord& r = blockRecord_;
+    if (r.firstTile.empty() || r.slicesLaunched == 0) return;
+    const std::size_t blocks = r.firstTile[r.slicesLaunched];
+    std::vector<unsigned long long> raw(3 * blocks);
+    UNVEIL_CUDA_CHECK(cudaMemcpy(raw.data(), blockTimesDevice_.get(), raw.size() * sizeof(unsigned long long),
+                                 cudaMemcpyDeviceToHost));
+    blockTimes_.reserve(blocks);
+    for (std::size_t slice = 0; slice < r.slicesLaunched; ++slice) {
+      for (std::size_t b = r.firstTile[slice]; b < r.firstTile[slice + 1]; ++b) {
+        const std::size_t local = b - r.firstTile[slice];
+        const std::uint32_t tile =
+            r.ordered ? tileOrderHost_.get()[b]
+                      : tileCode(static_cast<std::uint32_t>(local % static_cast<std::size_t>(r.tilesX)),
+                                 static_cast<std::uint32_t>(local / static_cast<std::size_t>(r.tilesX)));
+        blockTimes_.push_back(CudaBlockTime{raw[3 * b], raw[3 * b + 1], static_cast<int>(raw[3 * b + 2]),
+                                            static_cast<int>(slice), static_cast<int>(tile & 0xffffu),
+                                            static_cast<int>(tile >> 16)});
+      }
+    }
   }
 
   // nvJPEG on first use; a failure to load or initialise is recorded once and the CPU encoder used instead.
@@ -681,6 +771,20 @@ class CudaBackend final : public RenderBackend {
   int device_;
   std::shared_ptr<const DeviceVolume> inFlight_;  // the volume of the frame on the stream
   CudaLaunchShape shape_;  // the render kernel's; the default but where a benchmark sets another
+  // The frame's tiles in order (longestFirst), the host's copy and the card's.
+  PinnedBuffer<std::uint32_t> tileOrderHost_;
+  DeviceBuffer<std::uint32_t> tileOrder_;
+  // Block times (a benchmark's recordBlockTimes): where the launched slices' blocks are in the buffer.
+  struct BlockRecord {
+    std::vector<std::size_t> firstTile;  // slice i's blocks are [firstTile[i], firstTile[i + 1])
+    bool ordered = false;
+    int tilesX = 0;
+    std::size_t slicesLaunched = 0;
+  };
+  bool recordBlockTimes_ = false;
+  BlockRecord blockRecord_;
+  DeviceBuffer<unsigned long long> blockTimesDevice_;
+  std::vector<CudaBlockTime> blockTimes_;
   cudaStream_t stream_ = nullptr;
   cudaEvent_t start_ = nullptr, stop_ = nullptr;
   cudaEvent_t sliceDone_[kSlicesInFlight] = {};
@@ -764,6 +868,18 @@ CudaKernelInfo setCudaLaunchShape(RenderBackend& backend, const CudaLaunchShape&
   CudaBackend* cuda = dynamic_cast<CudaBackend*>(&backend);
   if (!cuda) throw BackendError("launch shapes apply to the CUDA backend only, not " + backend.name());
   return cuda->setLaunchShape(shape);
+}
+
+void recordCudaBlockTimes(RenderBackend& backend, bool on) {
+  CudaBackend* cuda = dynamic_cast<CudaBackend*>(&backend);
+  if (!cuda) throw BackendError("block times apply to the CUDA backend only, not " + backend.name());
+  cuda->recordBlockTimes(on);
+}
+
+std::vector<CudaBlockTime> lastCudaBlockTimes(const RenderBackend& backend) {
+  const CudaBackend* cuda = dynamic_cast<const CudaBackend*>(&backend);
+  if (!cuda) throw BackendError("block times apply to the CUDA backend only, not " + backend.name());
+  return cuda->lastBlockTimes();
 }
 
 std::vector<CudaPathTiming> timeLensPathGrid(const LoadedVolume& volume, int device, const LensPathGridProblem& problem,

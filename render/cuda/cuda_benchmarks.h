@@ -32,6 +32,20 @@ struct CudaKernelInfo {
 // built for (cudaLaunchShapeProblem), and for any but the default with precomputed gradients.
 CudaKernelInfo setCudaLaunchShape(RenderBackend& backend, const CudaLaunchShape& shape);
 
+// One block of the render kernel as the card ran it: when it started and ended on the card's global timer (ns), on
+// which SM, and the tile it rendered (its slice of the frame, its column and row of tiles within the slice).
+struct CudaBlockTime {
+  unsigned long long startNs = 0, endNs = 0;
+  int sm = 0;
+  int slice = 0;
+  int tileX = 0, tileY = 0;
+};
+
+// With `on`, every later frame of `backend` (a CUDA backend, else BackendError) records its blocks' times, which
+// lastCudaBlockTimes returns in launch order: a barrier and two timer reads a block, for the benchmarks only.
+void recordCudaBlockTimes(RenderBackend& backend, bool on);
+std::vector<CudaBlockTime> lastCudaBlockTimes(const RenderBackend& backend);
+
 // Solves one lens path grid `repeats` times on `device` (the volume made resident first) and reports the card's
 // time of each solve; `field` receives the last solve's field.
 std::vector<CudaPathTiming> timeLensPathGrid(const LoadedVolume& volume, int device, const LensPathGridProblem& problem,

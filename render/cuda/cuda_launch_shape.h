@@ -1,4 +1,5 @@
-// The CUDA render kernel's launch shape (block size, the register budget, the warp's pixel tile) and its text form.
+// The CUDA render kernel's launch shape (block size, the register budget, the warp's pixel tile, the blocks' order)
+// and its text form.
 #pragma once
 
 #include <charconv>
@@ -31,15 +32,24 @@ struct CudaLaunchShape {
   int blockY = 8;
   int minBlocksPerSm = 6;  // __launch_bounds__'s minimum blocks per SM: the registers a thread may use follow
   bool warpTile = false;   // each warp renders an 8x4 pixel tile of its block (better 2-D texture locality)
+  // Blocks handed out dearest first (render/tile_order.h) instead of in row order: a run-time choice of the same
+  // kernel, so any shape may take it.
+  bool longestFirst = false;
   int threads() const { return blockX * blockY; }
   int residentThreads() const { return threads() * minBlocksPerSm; }
   bool operator==(const CudaLaunchShape&) const = default;
 };
 
-// "16x8:6", with ":tile" appended for warpTile: the form parseCudaLaunchShape reads.
+// The shape of the kernel a launch runs: the block, its register budget and the warp's tile, without the order.
+inline CudaLaunchShape cudaKernelShape(CudaLaunchShape s) {
+  s.longestFirst = false;
+  return s;
+}
+
+// "16x8:6", with ":tile" appended for warpTile and ":longest" for longestFirst: the form parseCudaLaunchShape reads.
 inline std::string cudaLaunchShapeName(const CudaLaunchShape& s) {
   return std::to_string(s.blockX) + "x" + std::to_string(s.blockY) + ":" + std::to_string(s.minBlocksPerSm) +
-         (s.warpTile ? ":tile" : "");
+         (s.warpTile ? ":tile" : "") + (s.longestFirst ? ":longest" : "");
 }
 
 // Why the kernel cannot be launched with `s`, or empty when it can.
@@ -79,31 +89,39 @@ inline int parseLaunchNumber(std::string_view text, std::string_view whole) {
   const auto [end, ec] = std::from_chars(text.data(), text.data() + text.size(), v);
   if (text.empty() || ec != std::errc{} || end != text.data() + text.size()) {
     throw std::invalid_argument("launch shape '" + std::string(whole) + "': '" + std::string(text) +
-                                "' is not a whole number (form: BXxBY:MINBLOCKS[:tile], e.g. 16x8:6)");
+                                "' is not a whole number (form: BXxBY:MINBLOCKS[:tile][:longest], e.g. 16x8:6)");
   }
   return v;
 }
 }  // namespace detail
 
-// One shape, "BXxBY:MINBLOCKS" or "BXxBY:MINBLOCKS:tile"; throws std::invalid_argument saying what is wrong.
+// One shape, "BXxBY:MINBLOCKS" followed by ":tile", ":longest", both or neither (each once, in any order); throws
+// std::invalid_argument saying what is wrong.
 inline CudaLaunchShape parseCudaLaunchShape(std::string_view text) {
   const std::size_t x = text.find('x');
   const std::size_t colon = text.find(':');
   if (x == std::string_view::npos || colon == std::string_view::npos || colon < x) {
     throw std::invalid_argument("launch shape '" + std::string(text) +
-                                "': the form is BXxBY:MINBLOCKS[:tile], e.g. 16x8:6 or 32x4:6:tile");
+                                "': the form is BXxBY:MINBLOCKS[:tile][:longest], e.g. 16x8:6 or 32x4:6:tile");
   }
   CudaLaunchShape s;
   s.blockX = detail::parseLaunchNumber(text.substr(0, x), text);
   s.blockY = detail::parseLaunchNumber(text.substr(x + 1, colon - x - 1), text);
   std::string_view rest = text.substr(colon + 1);
   const std::size_t second = rest.find(':');
-  if (second != std::string_view::npos) {
-    if (rest.substr(second + 1) != "tile") {
-      throw std::invalid_argument("launch shape '" + std::string(text) + "': only ':tile' may follow the blocks per SM");
+  std::string_view flags = second == std::string_view::npos ? std::string_view{} : rest.substr(second + 1);
+  if (second != std::string_view::npos) rest = rest.substr(0, second);
+  while (second != std::string_view::npos) {
+    const std::size_t next = flags.find(':');
+    const std::string_view flag = flags.substr(0, next);
+    bool& on = flag == "tile" ? s.warpTile : s.longestFirst;
+    if ((flag != "tile" && flag != "longest") || on) {
+      throw std::invalid_argument("launch shape '" + std::string(text) +
+                                  "': only ':tile' and ':longest', each once, may follow the blocks per SM");
     }
-    s.warpTile = true;
-    rest = rest.substr(0, second);
+    on = true;
+    if (next == std::string_view::npos) break;
+    flags = flags.substr(next + 1);
   }
   s.minBlocksPerSm = detail::parseLaunchNumber(rest, text);
   if (const std::string problem = cudaLaunchShapeProblem(s); !problem.empty()) throw std::invalid_argument(problem);

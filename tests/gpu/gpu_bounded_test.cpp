@@ -4,10 +4,14 @@
 #include <gtest/gtest.h>
 
 #include <chrono>
+#include <set>
+#include <tuple>
 #include <cstring>
 #include <thread>
 
 #include "render/backend.h"
+#include "render/cuda/cuda_benchmarks.h"
+#include "render/cuda/cuda_launch_shape.h"
 #include "render/demo/demo_bag.h"
 #include "render/work_estimate.h"
 #include "tests/common/bounded_frames.h"
@@ -144,6 +148,57 @@ TEST_F(GpuBounded, SlicingChangesNoPixel) {
   expectRowsEqual(whole, banded, 0, 2160, "sliced against banded");
   EXPECT_EQ(sum.samples, wholeStats.samples);
   std::printf("%zu slices: %.2f ms whole, %.2f ms in bands of 37 rows\n", slices, wholeStats.renderMs, sum.renderMs);
+}
+
+// Blocks handed out dearest first render the same pixels and count the same samples as in row order, in a frame of
+// one slice with the lens, a sliced one and a band; and the block times name every tile of each slice once.
+TEST_F(GpuBounded, TheLongestFirstOrderChangesNoPixel) {
+  RenderView sliced = heavyView();
+  sliced.width = 1920;
+  sliced.height = 1080;
+  sliced.lens->radiusPx = 300.f;
+  struct Case {
+    std::string name;
+    RenderView view;
+    RowBand band;
+  };
+  const std::vector<Case> cases{{"one slice with the lens", test::tipLensView(1280, 720), RowBand{}},
+                                {"a band", test::tipLensView(1280, 720), RowBand{101, 555}},
+                                {"sliced", sliced, RowBand{}}};
+  CudaLaunchShape ordered;
+  ordered.longestFirst = true;
+  for (const Case& c : cases) {
+    const PreparedFrame frame = prepareFrame(bag().volume, &bag().ranges, c.view);
+    const RowBand band = c.band.within(c.view.height);
+    ImageRgba8 rows(c.view.width, c.view.height), longest(c.view.width, c.view.height);
+    setCudaLaunchShape(*cuda_, CudaLaunchShape{});
+    const RenderStats a = finishesInTime(c.name, [&] { return cuda_->renderRows(bag(), frame, band, rows, RenderControl::none()); });
+    setCudaLaunchShape(*cuda_, ordered);
+    recordCudaBlockTimes(*cuda_, true);
+    const RenderStats b =
+        finishesInTime(c.name, [&] { return cuda_->renderRows(bag(), frame, band, longest, RenderControl::none()); });
+    recordCudaBlockTimes(*cuda_, false);
+    setCudaLaunchShape(*cuda_, CudaLaunchShape{});
+    expectRowsEqual(rows, longest, band.y0, band.y1, c.name);
+    EXPECT_EQ(a.samples, b.samples) << c.name;
+    EXPECT_EQ(a.gradients, b.gradients) << c.name;
+    const std::vector<CudaBlockTime> blocks = lastCudaBlockTimes(*cuda_);
+    std::set<std::tuple<int, int, int>> tiles;
+    int slices = 0;
+    for (const CudaBlockTime& t : blocks) {
+      EXPECT_LE(t.startNs, t.endNs) << c.name;
+      tiles.insert({t.slice, t.tileX, t.tileY});
+      slices = std::max(slices, t.slice + 1);
+    }
+    EXPECT_EQ(tiles.size(), blocks.size()) << c.name << ": a tile rendered twice";
+    const int tilesX = (c.view.width + 15) / 16;
+    if (slices == 1) {
+      EXPECT_EQ(blocks.size(), static_cast<std::size_t>(tilesX * ((band.rows() + 7) / 8))) << c.name;
+    }
+    if (c.name == "sliced") {
+      EXPECT_GT(slices, 1) << "the frame should need several slices";
+    }
+  }
 }
 
 TEST_F(GpuBounded, ACancelledRenderLaunchesNothing) {

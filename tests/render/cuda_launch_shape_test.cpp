@@ -45,6 +45,23 @@ TEST(CudaLaunchShape, AListKeepsItsOrderAndItsTiles) {
   EXPECT_EQ(shapes[2].residentThreads(), 1024);
 }
 
+TEST(CudaLaunchShape, TheOrderFollowsTheShapeAndChangesNotItsKernel) {
+  for (const char* text : {"16x8:6:longest", "32x4:6:tile:longest", "32x4:6:longest:tile"}) {
+    const CudaLaunchShape s = parseCudaLaunchShape(text);
+    EXPECT_TRUE(s.longestFirst) << text;
+    EXPECT_EQ(parseCudaLaunchShape(cudaLaunchShapeName(s)), s) << text;
+    EXPECT_FALSE(cudaKernelShape(s).longestFirst);
+    EXPECT_EQ(cudaKernelShape(s).warpTile, s.warpTile);
+  }
+  EXPECT_EQ(cudaLaunchShapeName(parseCudaLaunchShape("32x4:6:longest:tile")), "32x4:6:tile:longest");
+  EXPECT_EQ(cudaKernelShape(parseCudaLaunchShape("16x8:6:longest")), CudaLaunchShape{});
+  EXPECT_FALSE(parseCudaLaunchShape("16x8:6").longestFirst);
+  EXPECT_EQ(refusal("16x8:6,16x8:6:longest"), "");  // the order makes it another shape to time
+  for (const char* text : {"16x8:6:longest:longest", "16x8:6:tile:longest:tile", "16x8:6:longest:", "16x8:6::tile"}) {
+    EXPECT_TRUE(mentions(refusal(text), "each once")) << text;
+  }
+}
+
 TEST(CudaLaunchShape, ZeroSidesAndBlocksAreRefused) {
   EXPECT_TRUE(mentions(refusal("0x8:6"), "at least 1"));
   EXPECT_TRUE(mentions(refusal("16x0:6"), "at least 1"));
