@@ -1,4 +1,4 @@
-// Large voxel arrays and tables backed by huge pages where the system offers them.
+// Large voxel arrays and tables backed by huge pages where the system offers them, and faulted in by several threads.
 #pragma once
 
 #include <cstddef>
@@ -15,7 +15,21 @@ constexpr std::size_t kMinHugePageAdviceBytes = std::size_t{8} << 20;
 // where the system has no huge pages, or while setHugePageAdvice(false) holds; the contents are never changed.
 void adviseHugePages(void* data, std::size_t bytes) noexcept;
 
-// On by default; off, adviseHugePages does nothing (benchmarks compare the two in one run).
+// Arrays at least this large are faulted in by several threads at once; below it one thread is as quick.
+constexpr std::size_t kMinParallelFaultBytes = std::size_t{64} << 20;
+// Each thread faults in at least this much.
+constexpr std::size_t kParallelFaultBytesPerThread = std::size_t{32} << 20;
+
+// Has the kernel fault in (and zero) every page of [data, data + bytes), split among up to `threads` threads (0: one
+// per hardware thread), before the memory is first written: a new table's first write would otherwise fault its
+// pages in one at a time on the one thread that zeroes it (on a virtual machine about as long as building a 512^3
+// bag's tables takes), where the faults of several threads run side by side. Linux's MADV_POPULATE_WRITE; nothing
+// happens below kMinParallelFaultBytes, on a kernel without it (before 5.14), or while setHugePageAdvice(false)
+// holds (the benchmarks' run without either). The contents are never changed: the pages read as zeros, as new
+// memory does. Call adviseHugePages first, so that the pages faulted in are huge ones.
+void faultInMemory(void* data, std::size_t bytes, int threads = 0) noexcept;
+
+// On by default; off, adviseHugePages and faultInMemory do nothing (benchmarks compare the two in one run).
 void setHugePageAdvice(bool on) noexcept;
 bool hugePageAdvice() noexcept;
 

@@ -56,9 +56,10 @@ std::vector<T> takeTableMemory(std::size_t count) {
     }
   }
   if (table.capacity() < count) {
-    // New memory: advised before resize zeroes (and so faults in) every page of it.
+    // New memory: advised, and faulted in by several threads, before resize zeroes every page of it on this one.
     table.reserve(count);
     adviseHugePages(table.data(), count * sizeof(T));
+    faultInMemory(table.data(), count * sizeof(T));
   }
   table.resize(count);
   return table;

@@ -3,8 +3,11 @@
 // choice only for big volumes; tables built in the memory of a volume that is gone; voxel storage of its own and
 // handed over.
 #include <gtest/gtest.h>
+#include <sys/mman.h>
+#include <unistd.h>
 
 #include <algorithm>
+#include <cstdio>
 #include <cmath>
 #include <cstring>
 #include <limits>
@@ -275,6 +278,56 @@ TEST(HugePages, AdviceChangesNoContents) {
     EXPECT_EQ(table.size(), bytes);
   }
   setHugePageAdvice(true);
+}
+
+// Pages of this process resident in memory (/proc/self/statm), or -1 where the system does not say.
+long residentPages() {
+  std::FILE* f = std::fopen("/proc/self/statm", "r");
+  if (f == nullptr) return -1;
+  long size = 0, resident = -1;
+  if (std::fscanf(f, "%ld %ld", &size, &resident) != 2) resident = -1;
+  std::fclose(f);
+  return resident;
+}
+
+// Faulting memory in keeps what it holds, takes the pages in before the first write where the kernel can (new
+// memory resident at once, and a table from takeTableMemory zeroed as before), and does nothing below its threshold
+// or with the advice off.
+TEST(HugePages, FaultingInChangesNoContentsAndTakesThePagesIn) {
+  const std::size_t bytes = kMinParallelFaultBytes + (std::size_t{3} << 20) + 4321;
+  std::vector<std::uint8_t> filled(bytes);
+  for (std::size_t i = 0; i < filled.size(); ++i) filled[i] = static_cast<std::uint8_t>(i * 29u + 3u);
+  const std::vector<std::uint8_t> before = filled;
+  faultInMemory(filled.data() + 1, filled.size() - 2);
+  faultInMemory(filled.data(), filled.size(), 1);
+  faultInMemory(nullptr, bytes);
+  EXPECT_TRUE(filled == before);
+
+  const long page = sysconf(_SC_PAGESIZE);
+  for (const bool on : {false, true}) {
+    setHugePageAdvice(on);
+    void* p = mmap(nullptr, bytes, PROT_READ | PROT_WRITE, MAP_PRIVATE | MAP_ANONYMOUS, -1, 0);
+    ASSERT_NE(p, MAP_FAILED);
+    const long r0 = residentPages();
+    faultInMemory(p, bytes, 4);
+    const long r1 = residentPages();
+    const bool kernelPopulates = madvise(p, static_cast<std::size_t>(page), 23 /* MADV_POPULATE_WRITE */) == 0;
+    if (r0 >= 0 && kernelPopulates) {
+      const long pages = static_cast<long>(bytes) / page;
+      if (on) {
+        EXPECT_GE(r1 - r0, pages - 2) << "faulted in " << r1 - r0 << " of " << pages << " pages";
+      } else {
+        EXPECT_LT(r1 - r0, pages / 2) << "faulted in with the advice off";
+      }
+    }
+    const auto* bytesOf = static_cast<const unsigned char*>(p);
+    EXPECT_EQ(std::count(bytesOf, bytesOf + bytes, 0), static_cast<std::ptrdiff_t>(bytes));
+    munmap(p, bytes);
+  }
+  setHugePageAdvice(true);
+  releaseSpareTables<std::uint8_t>();
+  const std::vector<std::uint8_t> table = takeTableMemory<std::uint8_t>(bytes);
+  EXPECT_EQ(std::count(table.begin(), table.end(), 0), static_cast<std::ptrdiff_t>(bytes));
 }
 
 }  // namespace
