@@ -127,6 +127,8 @@ Assisted screening (docs/assist.md, PROTOCOL.md 5.2): every volume with a materi
                        (docs/assist.md), or a file, JSON as `unveil assist fit` writes it (./built-in for a file
                        of that name)
   --candidate-alarm-score S candidates scoring at least S (0 to 1) are offered as machine alarms (default 0.5)
+  --candidate-threads N   threads that split and measure one volume's regions (default 0: one per core where each
+                       has a quarter of a million of their voxels; 1 to 256: that many); the candidates are the same
   --machine-alarms     in screening, a bag's candidates at or above the alarm score are alarms of the bag, answered
                        like a scanner's before it is decided, and GET /api/v1/bags/{id}/tdr?type=machine exports
                        them (PROTOCOL.md 6.10; default off: the candidates are the tour's only)
@@ -315,6 +317,7 @@ void readScreeningOptions(const CliArgs& args, server::ServerConfig& config) {
 void readCandidateOptions(const CliArgs& args, server::ServerConfig& config) {
   session::CandidateCacheSettings& candidates = config.candidates;
   candidates.machineAlarms = args.has("--machine-alarms");
+  candidates.search.threads = args.getInt("--candidate-threads", 0, 0, CandidateSettings::kMaxThreads);
   candidates.search.budgetMs =
       args.getInt("--candidate-budget-ms", static_cast<int>(CandidateSettings::kDefaultBudgetMs),
                   static_cast<int>(session::CandidateCacheSettings::kMinBudgetMs),
@@ -414,7 +417,7 @@ int runServeCommand(int argc, char** argv) {
                         {"--lease-s", 1}, {"--max-resident-bags", 1}, {"--prefetch-bags", 1}, {"--tip-rate", 1}, {"--tip-seed", 1}, {"--material-scale", 1},
                         {"--report-wait-s", 1}, {"--upload-max-files", 1}, {"--upload-max-expanded-mb", 1},
                         {"--shutdown-grace-s", 1}, {"--candidate-budget-ms", 1}, {"--candidate-weights", 1},
-                        {"--candidate-alarm-score", 1}},
+                        {"--candidate-alarm-score", 1}, {"--candidate-threads", 1}},
                        {"--decode-in-process", "--allow-broken-audit", "--allow-copies", "--machine-alarms"});
     config.bindAddress = args.get("--bind").value_or(config.bindAddress);
     config.port = static_cast<std::uint16_t>(args.getInt("--port", server::ServerConfig::kDefaultPort, 0, 65535));

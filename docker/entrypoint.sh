@@ -28,7 +28,7 @@ for pair in BIND:--bind PORT:--port IO_THREADS:--io-threads BACKEND:--backend GP
   MAX_RESIDENT_BAGS:--max-resident-bags PREFETCH_BAGS:--prefetch-bags TIP_RATE:--tip-rate TIP_SEED:--tip-seed \
   MATERIAL_SCALE:--material-scale REPORT_WAIT_S:--report-wait-s TOKENS_POLL_S:--tokens-poll-s \
   UPLOAD_MAX_FILES:--upload-max-files UPLOAD_MAX_EXPANDED_MB:--upload-max-expanded-mb \
-  CANDIDATE_BUDGET_MS:--candidate-budget-ms CANDIDATE_WEIGHTS:--candidate-weights \
+  CANDIDATE_BUDGET_MS:--candidate-budget-ms CANDIDATE_THREADS:--candidate-threads CANDIDATE_WEIGHTS:--candidate-weights \
   CANDIDATE_ALARM_SCORE:--candidate-alarm-score; do
   eval "value=\${UNVEIL_${pair%%:*}:-}"
   if [ -n "$value" ]; then

@@ -40,14 +40,16 @@ namespace {
 constexpr const char* kUsage =
     "usage: unveil_assist_bench --measure DIR [--fit DIR... | --weights FILE] [--write-weights FILE] [--big DIR]\n"
     "                           [--big-repeats N] [--no-tour] [--json FILE] [--view VIEW.json] [--threads N]\n"
-    "                           [--fit-l2 L2,...] [--fit-prior built-in|hand-chosen]\n"
+    "                           [--fit-l2 L2,...] [--fit-prior built-in|hand-chosen] [--search-threads N,...]\n"
     "DIR holds labels.json and the bags of unveil_assist_bags. --fit fits the weights on that set\n"
     "(fitCandidateWeights; given again, on the sets together: bags of other voxel sizes) and --write-weights writes\n"
     "them (the last fit's); --fit-l2 fits once per ridge strength (default 0.001), each measured; --fit-prior\n"
     "NAME pulls the fit towards those weights instead of zero; --weights reads fitted weights instead. The\n"
     "hand-chosen and the built-in weights are measured first.\n"
     "--big: a set whose first threat bag is\n"
-    "timed (a 512^3 bag), --big-repeats times (default 7).\n";
+    "timed (a 512^3 bag), --big-repeats times (default 7); with --search-threads, also with the built-in weights\n"
+    "and each listed count of search threads (CandidateSettings::threads; 0 one per hardware thread) in turn,\n"
+    "each checked to find the same candidates as the first. Every other search runs with the default (0).\n";
 
 // The goals, said beside the figures.
 constexpr double kTop3Goal = 0.90;
@@ -65,6 +67,7 @@ struct Options {
   std::string fitPrior;  // a set's name (namedCandidateWeights): the ridge pulls towards it instead of zero
   std::filesystem::path view = UNVEIL_SOURCE_DIR "/examples/packs/real-items-default.json";
   int bigRepeats = 7;
+  std::vector<int> searchThreads;  // --search-threads
   bool tour = true;
   int threads = 0;
 };
@@ -249,6 +252,11 @@ int main(int argc, char** argv) {
       else if (a == "--json") o.json = next();
       else if (a == "--view") o.view = next();
       else if (a == "--threads") o.threads = std::stoi(next());
+      else if (a == "--search-threads") {
+        std::stringstream list(next());
+        for (std::string item; std::getline(list, item, ',');) o.searchThreads.push_back(std::stoi(item));
+        if (o.searchThreads.empty()) throw std::runtime_error("--search-threads needs at least one count");
+      }
       else {
         std::fputs(kUsage, stderr);
         return 2;
@@ -389,6 +397,40 @@ int main(int argc, char** argv) {
       const Vec3i d = bag.volume.dims();
       bigJson = {{"file", label.file}, {"dims", {d.x, d.y, d.z}}, {"threat", label.threat}, {"hiding", hidingName(label.hiding)},
                  {"repeats", o.bigRepeats}};
+      // The search threads, in turn within each repeat, so that the machine's drift falls on every count alike.
+      if (!o.searchThreads.empty()) {
+        std::vector<std::vector<double>> wall(o.searchThreads.size()), cpu(o.searchThreads.size());
+        std::vector<Candidate> first;
+        bool same = true;
+        for (int k = 0; k < o.bigRepeats; ++k) {
+          for (std::size_t t = 0; t < o.searchThreads.size(); ++t) {
+            CandidateSettings settings;
+            settings.threads = o.searchThreads[t];
+            const Run r = runFinder(bag.volume, bag.calibration, settings, threat, label);
+            wall[t].push_back(r.wallMs);
+            cpu[t].push_back(r.cpuMs);
+            if (k == 0 && t == 0) first = r.candidates;
+            same = same && r.candidates.size() == first.size();
+            for (std::size_t i = 0; same && i < first.size(); ++i) {
+              same = r.candidates[i].score == first[i].score && r.candidates[i].features.voxels == first[i].features.voxels &&
+                     r.candidates[i].centerMm.x == first[i].centerMm.x &&
+                     r.candidates[i].centerMm.y == first[i].centerMm.y && r.candidates[i].centerMm.z == first[i].centerMm.z && r.candidates[i].why == first[i].why;
+            }
+          }
+        }
+        nlohmann::json rows = nlohmann::json::array();
+        std::printf("## The 512^3 bag's search by search threads (built-in weights, %d repeats)\n\n", o.bigRepeats);
+        std::printf("| search threads | ms p50 / p99 | CPU ms p50 |\n|---|---|---|\n");
+        for (std::size_t t = 0; t < o.searchThreads.size(); ++t) {
+          std::printf("| %d | %.0f / %.0f | %.0f |\n", o.searchThreads[t], percentile(wall[t], 0.5), percentile(wall[t], 0.99),
+                      percentile(cpu[t], 0.5));
+          rows.push_back({{"threads", o.searchThreads[t]}, {"p50", percentile(wall[t], 0.5)},
+                          {"p99", percentile(wall[t], 0.99)}, {"cpuP50", percentile(cpu[t], 0.5)}});
+        }
+        std::printf("\nthe same candidates for every count: %s\n\n", same ? "yes" : "NO");
+        bigJson["bySearchThreads"] = rows;
+        bigJson["sameCandidatesForEveryThreadCount"] = same;
+      }
     }
 
     // Figures.

@@ -2,6 +2,7 @@
 #include "render/assist/candidates.h"
 
 #include <algorithm>
+#include <atomic>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -11,6 +12,8 @@
 #include <stdexcept>
 
 #include <nlohmann/json.hpp>
+
+#include "render/volume/parallel_ranges.h"
 
 namespace unveil {
 
@@ -546,8 +549,9 @@ class Search {
 
  private:
   double elapsedMs() const { return std::chrono::duration<double, std::milli>(Clock::now() - start_).count(); }
+  bool pastBudget() const { return !(settings_.budgetMs > 0.0) || elapsedMs() > settings_.budgetMs; }
   bool overBudget() {
-    if (!(settings_.budgetMs > 0.0) || elapsedMs() > settings_.budgetMs) result_.budgetExceeded = true;
+    if (pastBudget()) result_.budgetExceeded = true;
     return result_.budgetExceeded;
   }
 
@@ -812,7 +816,7 @@ class Search {
 
   // Thickness by the distance transform of the region's box; where the box is small enough, also the neck split.
   // Appends the parts to `out` (the region itself when it is not split).
-  void splitRegion(Region region, std::vector<Region>& out) {
+  void splitRegion(Region region, std::vector<Region>& out) const {
     Box box;
     box.origin = Vec3i{region.moments.lo.x - 1, region.moments.lo.y - 1, region.moments.lo.z - 1};
     box.size = Vec3i{region.moments.hi.x - region.moments.lo.x + 3, region.moments.hi.y - region.moments.lo.y + 3,
@@ -1064,15 +1068,33 @@ class Search {
     return thicknessOf(maxSquared, minComponent(s));
   }
 
-  // Largest regions first, so that a search stopped at the budget has measured the items that matter most.
+  // Largest regions first, so that a search stopped at the budget has measured the items that matter most. The
+  // regions are independent: workers take the next one in that order, and their parts join in it, so the result is
+  // the same for any number of workers (but for where a budget stops it).
   void splitAndMeasure() {
     std::vector<std::size_t> order(regions_.size());
     for (std::size_t i = 0; i < order.size(); ++i) order[i] = i;
     std::stable_sort(order.begin(), order.end(),
                      [&](std::size_t a, std::size_t b) { return regions_[a].moments.n > regions_[b].moments.n; });
-    for (const std::size_t i : order) {
-      if (overBudget()) break;
-      splitRegion(std::move(regions_[i]), measured_);
+    std::int64_t voxels = 0;
+    for (const Region& r : regions_) voxels += static_cast<std::int64_t>(r.moments.n);
+    std::vector<std::vector<Region>> parts(order.size());
+    std::atomic<std::size_t> next{0};
+    std::atomic<bool> stopped{false};
+    const int workers = passThreads(settings_.threads, static_cast<std::int64_t>(order.size()), voxels,
+                                    CandidateSettings::kVoxelsPerWorker);
+    runWorkers(workers, [&](int, int) {
+      for (std::size_t k = next.fetch_add(1); k < order.size(); k = next.fetch_add(1)) {
+        if (pastBudget()) {
+          stopped.store(true);
+          return;
+        }
+        splitRegion(std::move(regions_[order[k]]), parts[k]);
+      }
+    });
+    if (stopped.load()) result_.budgetExceeded = true;
+    for (std::vector<Region>& p : parts) {
+      for (Region& r : p) measured_.push_back(std::move(r));
     }
     regions_ = {};
   }

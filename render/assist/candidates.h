@@ -137,10 +137,16 @@ struct CandidateSettings {
   static constexpr int kDefaultMaxCandidates = 16;
   static constexpr float kDefaultMinVolumeCm3 = 0.5f;
   static constexpr double kDefaultBudgetMs = 2000.0;  // per bag; past it the search stops and says so
+  // Regions are split and measured by several threads where each has at least this many of their voxels to take.
+  static constexpr std::int64_t kVoxelsPerWorker = std::int64_t{1} << 18;
   int maxCandidates = kDefaultMaxCandidates;
   float minVolumeCm3 = kDefaultMinVolumeCm3;
   double budgetMs = kDefaultBudgetMs;
   float alarmScore = 0.5f;        // candidates at or above it are offered as machine alarms
+  // Threads that split and measure the regions (the labelling is one pass on one): 0, one per hardware thread where
+  // the regions hold kVoxelsPerWorker voxels a thread. The candidates are the same for any count.
+  static constexpr int kMaxThreads = 256;
+  int threads = 0;
   CandidateWeights weights = CandidateWeights::builtIn();
 };
 

@@ -423,6 +423,36 @@ TEST(Candidates, EmptyBagsGiveNothing) {
   EXPECT_TRUE(findCandidates(Volume(), packCalibration()).candidates.empty());
 }
 
+// The regions are split and measured by as many threads as asked: the candidates are the same, field for field.
+TEST(Candidates, EveryThreadCountFindsTheSameCandidates) {
+  for (const Volume& bag : {mugsBag(true), pipeBag(true), starBag()}) {
+    CandidateSettings one;
+    one.threads = 1;
+    const CandidateSearch a = findCandidates(bag, packCalibration(), one);
+    ASSERT_FALSE(a.candidates.empty());
+    for (const int threads : {2, 3, 8, 0}) {
+      CandidateSettings many;
+      many.threads = threads;
+      const CandidateSearch b = findCandidates(bag, packCalibration(), many);
+      ASSERT_EQ(b.candidates.size(), a.candidates.size()) << threads << " threads";
+      for (std::size_t i = 0; i < a.candidates.size(); ++i) {
+        const Candidate &x = a.candidates[i], &y = b.candidates[i];
+        EXPECT_EQ(x.id, y.id);
+        EXPECT_EQ(x.materialClass, y.materialClass);
+        EXPECT_EQ(x.features.voxels, y.features.voxels);
+        EXPECT_EQ(x.features.thicknessMm, y.features.thicknessMm);
+        EXPECT_EQ(x.features.lengthMm, y.features.lengthMm);
+        EXPECT_EQ(x.features.wiresAndPower, y.features.wiresAndPower);
+        EXPECT_EQ(x.score, y.score);
+        EXPECT_EQ(x.why, y.why);
+        EXPECT_EQ(x.anchorMm.x, y.anchorMm.x);
+        EXPECT_EQ(x.anchorMm.y, y.anchorMm.y);
+        EXPECT_EQ(x.anchorMm.z, y.anchorMm.z);
+      }
+    }
+  }
+}
+
 TEST(Candidates, BudgetStopsTheSearchAndSaysSo) {
   const Volume bag = bladeBag(true);
   CandidateSettings settings;
