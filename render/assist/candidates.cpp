@@ -578,64 +578,75 @@ class Search {
     }
   }
 
-  void unite(std::uint32_t a, std::uint32_t b) {
-    a = find(a);
-    b = find(b);
-    if (a == b) return;
-    // The smaller index is the root, so a run's root never comes after it (relabelling relies on it).
-    if (a < b) parent_[b] = a;
-    else parent_[a] = b;
-  }
-  std::uint32_t find(std::uint32_t a) {
-    while (parent_[a] != a) {
-      parent_[a] = parent_[parent_[a]];
-      a = parent_[a];
+  // Union-find over runs: the smaller index is the root, so a run's root never comes after it (relabelling relies on
+  // it), and every component's root is its first run whatever order the unions came in.
+  static std::uint32_t find(std::vector<std::uint32_t>& parent, std::uint32_t a) {
+    while (parent[a] != a) {
+      parent[a] = parent[parent[a]];
+      a = parent[a];
     }
     return a;
   }
+  static void unite(std::vector<std::uint32_t>& parent, std::uint32_t a, std::uint32_t b) {
+    a = find(parent, a);
+    b = find(parent, b);
+    if (a == b) return;
+    if (a < b) parent[b] = a;
+    else parent[a] = b;
+  }
 
   // Runs of rows a = [a0, a1) and b = [b0, b1) that touch (26-connected, x-overlap widened by one) and share a tier.
-  void connectRows(std::uint32_t a0, std::uint32_t a1, std::uint32_t b0, std::uint32_t b1) {
+  static void connectRows(const std::vector<Run>& runs, std::vector<std::uint32_t>& parent, std::uint32_t a0,
+                          std::uint32_t a1, std::uint32_t b0, std::uint32_t b1) {
     while (a0 < a1 && b0 < b1) {
-      const Run& a = runs_[a0];
-      const Run& b = runs_[b0];
+      const Run& a = runs[a0];
+      const Run& b = runs[b0];
       if (a.x1 + 1 < b.x0) {
         ++a0;
       } else if (b.x1 + 1 < a.x0) {
         ++b0;
       } else {
-        if (a.tier == b.tier) unite(a0, b0);
+        if (a.tier == b.tier) unite(parent, a0, b0);
         if (a.x1 < b.x1) ++a0;
         else ++b0;
       }
     }
   }
 
-  // Classifies every voxel, drops the partial-volume rims of denser items, and labels 26-connected runs of one
-  // tier with a union-find over runs. False when the budget or the run limit stopped it.
-  bool label() {
-    if (volume_.type() == VoxelType::kUint8) {
-      lut8_.resize(256);
-      for (int i = 0; i < 256; ++i) lut8_[static_cast<std::size_t>(i)] = edges_.code(static_cast<float>(i));
-    } else if (volume_.type() == VoxelType::kUint16) {
-      lut16_.resize(65536);
-      for (int i = 0; i < 65536; ++i) lut16_[static_cast<std::size_t>(i)] = edges_.code(static_cast<float>(i));
-    }
+  // The runs of the planes [z0, z1), labelled among themselves; the planes beside the slab are read for the rims.
+  struct Slab {
+    std::vector<Run> runs;
+    std::vector<float> values;
+    std::vector<std::uint32_t> parent;  // indices within the slab
+    std::vector<std::uint32_t> firstRows, lastRows;  // where each row of its first and last plane starts (dy + 1)
+  };
+  enum class SlabStop : int { kNone = 0, kBudget, kRuns };
+
+  // Classifies the slab's voxels, drops the partial-volume rims of denser items, and labels 26-connected runs of one
+  // tier; stops early once `stop` is set (by itself or another slab) at the budget or the run limit.
+  void labelSlab(int z0, int z1, Slab& slab, std::atomic<std::int64_t>& totalRuns, std::atomic<int>& stop) const {
     const int dx = dims_.x, dy = dims_.y, dz = dims_.z;
     const std::size_t planeVoxels = static_cast<std::size_t>(dx) * static_cast<std::size_t>(dy);
     // Three planes of codes (z - 1, z, z + 1), a byte a voxel, with 8 bytes of slack for the word-wise skip.
     std::vector<std::uint8_t> planes(3 * planeVoxels + 8, 0);
     const auto plane = [&](int z) { return planes.data() + static_cast<std::size_t>(z % 3) * planeVoxels; };
     std::vector<std::uint32_t> rowStart(static_cast<std::size_t>(dy) + 1), prevRowStart(static_cast<std::size_t>(dy) + 1, 0);
-    planeCodes(0, plane(0));
-    for (int z = 0; z < dz; ++z) {
-      if (overBudget()) return false;
+    std::vector<Run>& runs = slab.runs;
+    std::vector<std::uint32_t>& parent = slab.parent;
+    if (z0 > 0) planeCodes(z0 - 1, plane(z0 - 1));
+    planeCodes(z0, plane(z0));
+    for (int z = z0; z < z1; ++z) {
+      if (stop.load(std::memory_order_relaxed) != 0) return;
+      if (pastBudget()) {
+        stop.store(static_cast<int>(SlabStop::kBudget));
+        return;
+      }
       if (z + 1 < dz) planeCodes(z + 1, plane(z + 1));
       const std::uint8_t* here = plane(z);
       const std::uint8_t* below = z > 0 ? plane(z - 1) : nullptr;
       const std::uint8_t* above = z + 1 < dz ? plane(z + 1) : nullptr;
       for (int y = 0; y < dy; ++y) {
-        rowStart[static_cast<std::size_t>(y)] = static_cast<std::uint32_t>(runs_.size());
+        rowStart[static_cast<std::size_t>(y)] = static_cast<std::uint32_t>(runs.size());
         const std::size_t rowOffset = static_cast<std::size_t>(y) * static_cast<std::size_t>(dx);
         const std::uint8_t* c = here + rowOffset;
         const std::uint8_t* cym = y > 0 ? c - dx : nullptr;
@@ -649,11 +660,13 @@ class Search {
         double runValue = 0;
         const auto closeRun = [&](int endX) {
           if (runTier != kNone) {
-            runs_.push_back(Run{row, runStart, endX, runTier});
-            runValues_.push_back(static_cast<float>(runValue));
+            runs.push_back(Run{row, runStart, endX, runTier});
+            slab.values.push_back(static_cast<float>(runValue));
             runTier = kNone;
           }
         };
+        const std::int64_t runsBefore = static_cast<std::int64_t>(runs.size());
+        const std::int64_t othersRuns = totalRuns.load(std::memory_order_relaxed);
         int x = 0;
         while (x < dx) {
           // Most of a bag is air and clothes: skip eight of them at a time.
@@ -683,9 +696,10 @@ class Search {
           if (tier != runTier) {
             closeRun(x - 1);
             if (tier != kNone) {
-              if (static_cast<std::int64_t>(runs_.size()) >= CandidateSettings::kMaxRuns) {
-                result_.runsLimited = true;
-                return false;
+              // Every slab's runs count against one limit: those the others had at this row's start, and its own.
+              if (othersRuns + static_cast<std::int64_t>(runs.size()) - runsBefore >= CandidateSettings::kMaxRuns) {
+                stop.store(static_cast<int>(SlabStop::kRuns));
+                return;
               }
               runTier = tier;
               runStart = x;
@@ -696,24 +710,85 @@ class Search {
           ++x;
         }
         closeRun(dx - 1);
-        const std::uint32_t end = static_cast<std::uint32_t>(runs_.size());
+        const std::uint32_t end = static_cast<std::uint32_t>(runs.size());
+        totalRuns.fetch_add(static_cast<std::int64_t>(end) - runsBefore, std::memory_order_relaxed);
         const std::uint32_t begin = rowStart[static_cast<std::size_t>(y)];
-        for (std::uint32_t i = static_cast<std::uint32_t>(parent_.size()); i < end; ++i) parent_.push_back(i);
+        for (std::uint32_t i = static_cast<std::uint32_t>(parent.size()); i < end; ++i) parent.push_back(i);
         if (begin == end) continue;
-        if (y > 0) connectRows(begin, end, rowStart[static_cast<std::size_t>(y) - 1], begin);
-        if (z > 0) {
+        if (y > 0) connectRows(runs, parent, begin, end, rowStart[static_cast<std::size_t>(y) - 1], begin);
+        if (z > z0) {
           for (int ny = std::max(0, y - 1); ny <= std::min(dy - 1, y + 1); ++ny) {
-            connectRows(begin, end, prevRowStart[static_cast<std::size_t>(ny)], prevRowStart[static_cast<std::size_t>(ny) + 1]);
+            connectRows(runs, parent, begin, end, prevRowStart[static_cast<std::size_t>(ny)],
+                        prevRowStart[static_cast<std::size_t>(ny) + 1]);
           }
         }
       }
-      rowStart[static_cast<std::size_t>(dy)] = static_cast<std::uint32_t>(runs_.size());
+      rowStart[static_cast<std::size_t>(dy)] = static_cast<std::uint32_t>(runs.size());
+      if (z == z0) slab.firstRows = rowStart;
       std::swap(rowStart, prevRowStart);
     }
-    if (overBudget()) return false;
+    slab.lastRows = prevRowStart;
+  }
+
+  // Labels the whole volume in slabs of planes, one a worker, then joins the slabs where they meet: the same runs
+  // and regions, in the same order, for any number of slabs. False when the budget or the run limit stopped it.
+  bool label() {
+    if (volume_.type() == VoxelType::kUint8) {
+      lut8_.resize(256);
+      for (int i = 0; i < 256; ++i) lut8_[static_cast<std::size_t>(i)] = edges_.code(static_cast<float>(i));
+    } else if (volume_.type() == VoxelType::kUint16) {
+      lut16_.resize(65536);
+      for (int i = 0; i < 65536; ++i) lut16_[static_cast<std::size_t>(i)] = edges_.code(static_cast<float>(i));
+    }
+    const int dy = dims_.y, dz = dims_.z;
+    const std::int64_t voxels = static_cast<std::int64_t>(dims_.x) * dy * dz;
+    const int wanted = passThreads(settings_.threads, dz, voxels, kVoxelsPerPassWorker);
+    std::vector<Slab> slabs(static_cast<std::size_t>(wanted));
+    std::vector<std::pair<int, int>> planesOf(static_cast<std::size_t>(wanted), {0, 0});
+    std::atomic<std::int64_t> totalRuns{0};
+    std::atomic<int> stop{0};
+    runWorkers(wanted, [&](int worker, int workers) {
+      const auto [z0, z1] = rangeOf(dz, workers, worker);
+      planesOf[static_cast<std::size_t>(worker)] = {static_cast<int>(z0), static_cast<int>(z1)};
+      if (z1 > z0) labelSlab(static_cast<int>(z0), static_cast<int>(z1), slabs[static_cast<std::size_t>(worker)], totalRuns, stop);
+    });
+    if (stop.load() == static_cast<int>(SlabStop::kRuns)) result_.runsLimited = true;
+    if (stop.load() != 0 || overBudget()) {
+      if (!result_.runsLimited) result_.budgetExceeded = true;
+      return false;
+    }
+    // The slabs' runs in order; each slab's indices move by the runs before it.
+    std::vector<std::uint32_t> offset(slabs.size() + 1, 0);
+    for (std::size_t k = 0; k < slabs.size(); ++k) offset[k + 1] = offset[k] + static_cast<std::uint32_t>(slabs[k].runs.size());
+    runs_.reserve(offset.back());
+    runValues_.reserve(offset.back());
+    parent_.reserve(offset.back());
+    for (std::size_t k = 0; k < slabs.size(); ++k) {
+      Slab& slab = slabs[k];
+      runs_.insert(runs_.end(), slab.runs.begin(), slab.runs.end());
+      runValues_.insert(runValues_.end(), slab.values.begin(), slab.values.end());
+      for (const std::uint32_t p : slab.parent) parent_.push_back(p + offset[k]);
+      slab.runs = {};
+      slab.values = {};
+      slab.parent = {};
+    }
+    // Where two slabs meet, the first plane of the later one touches the last plane of the one before.
+    for (std::size_t k = 1; k < slabs.size(); ++k) {
+      const Slab &before = slabs[k - 1], &after = slabs[k];
+      if (planesOf[k].second <= planesOf[k].first || before.lastRows.empty() || after.firstRows.empty()) continue;
+      for (int y = 0; y < dy; ++y) {
+        const std::uint32_t a0 = after.firstRows[static_cast<std::size_t>(y)] + offset[k];
+        const std::uint32_t a1 = after.firstRows[static_cast<std::size_t>(y) + 1] + offset[k];
+        if (a0 == a1) continue;
+        for (int ny = std::max(0, y - 1); ny <= std::min(dy - 1, y + 1); ++ny) {
+          connectRows(runs_, parent_, a0, a1, before.lastRows[static_cast<std::size_t>(ny)] + offset[k - 1],
+                      before.lastRows[static_cast<std::size_t>(ny) + 1] + offset[k - 1]);
+        }
+      }
+    }
 
     // Every run points at its root, which comes before it; then, in order, parent_ becomes each run's region.
-    for (std::uint32_t i = 0; i < parent_.size(); ++i) parent_[i] = find(i);
+    for (std::uint32_t i = 0; i < parent_.size(); ++i) parent_[i] = find(parent_, i);
     std::vector<Moments> moments;
     std::vector<std::uint8_t> tiers;
     for (std::uint32_t i = 0; i < parent_.size(); ++i) {

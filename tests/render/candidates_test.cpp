@@ -521,6 +521,34 @@ TEST(Candidates, HostileVolumesNeverBreakTheSearch) {
   }
 }
 
+// A volume of more runs than the labelling keeps (every other voxel along x dense, the rest air: a run per voxel)
+// stops the search with runsLimited, however many slabs share the labelling, and one of an eighth of the runs does
+// not.
+TEST(Candidates, TheRunLimitHoldsForEverySlabCount) {
+  const int dx = 512, dy = 256;
+  const int overPlanes = static_cast<int>(CandidateSettings::kMaxRuns / (dx / 2 * dy)) + 2;
+  const auto steel = static_cast<std::uint16_t>(std::lround(M::kMetal * kBagValueScale));
+  Volume v = packBag({dx, dy, overPlanes});
+  std::uint16_t* p = v.voxels<std::uint16_t>();
+  for (std::uint64_t i = 0; i < v.voxelCount(); i += 2) p[i] = steel;
+  for (const int threads : {1, 4}) {
+    CandidateSettings settings;
+    settings.threads = threads;
+    settings.budgetMs = 1e9;
+    const CandidateSearch s = findCandidates(v, packCalibration(), settings);
+    EXPECT_TRUE(s.runsLimited) << threads << " threads";
+    EXPECT_FALSE(s.budgetExceeded) << threads << " threads";
+    EXPECT_TRUE(s.candidates.empty());
+  }
+  Volume under = packBag({dx, dy, overPlanes / 8});
+  std::uint16_t* q = under.voxels<std::uint16_t>();
+  for (std::uint64_t i = 0; i < under.voxelCount(); i += 2) q[i] = steel;
+  CandidateSettings four;
+  four.threads = 4;
+  four.budgetMs = 1e9;
+  EXPECT_FALSE(findCandidates(under, packCalibration(), four).runsLimited);
+}
+
 TEST(CandidateWeights, JsonRoundTripsAndRefusesWhatIsNotTheFormat) {
   CandidateWeights w = CandidateWeights::builtIn();
   w.flatness = 0.125f;
