@@ -100,7 +100,8 @@ Screening (README "Screening", docs/screening-store.md):
   --lease-s N          how long a screener holds a bag without renewing it (default 120)
   --max-resident-bags N bags whose volume stays loaded at once (default 8); decided bags leave at once
   --prefetch-bags N    the first N queued level-1 bags are loaded before anyone asks, into free room only
-                       (default 2; 0: off), so that the next bag opens without waiting for its scan
+                       (default 2; 0: off), with the CPU's tables of their default view, so that the next
+                       bag opens without waiting for its scan
   --tip-rate R         threat image projection: the share of level-1 assignments that get a threat (default 0, off)
   --tip-seed N         seed of those draws, for a drill that can be repeated (default 0: from the clock)
   --material-scale PROFILE  the values of the threats' materials in scans that carry no calibration of their

@@ -67,6 +67,12 @@ void BagResidency::prefetch(const std::function<bool()>& stopRequested) {
         unload(bag.id);
         continue;
       }
+      // Its first frame then waits for no table of the CPU's (a claim of a bag not loaded ahead builds them there).
+      try {
+        services_.prepareTables(volumeIdOfBag(bag.id));
+      } catch (const std::exception& e) {
+        spdlog::info("bag {} prefetched, its tables not built ahead: {}", bag.id, e.what());
+      }
       spdlog::debug("bag {} prefetched", bag.id);
     } catch (const VolumeMemoryError&) {
       return;  // the budget is for the bags being screened

@@ -286,6 +286,18 @@ void RenderService::addVolume(const LoadedVolume& volume) {
   residentOn_[&volume] = std::move(holders);
 }
 
+void RenderService::prepareTables(const LoadedVolume& volume, const PreparedFrame& frame) {
+  std::vector<bool> holders;
+  {
+    const std::lock_guard lock(mutex_);
+    holders = holdersLocked(volume);
+  }
+  // Not under the backend's lock: the tables are the volume's, built once and safe beside its renders.
+  for (std::size_t i = 0; i < groups_.size(); ++i) {
+    if (i < holders.size() && holders[i]) groups_[i].workers.front()->backend->prepareTables(volume, frame);
+  }
+}
+
 void RenderService::removeVolume(const LoadedVolume& volume) {
   std::vector<bool> holders;
   {

@@ -98,6 +98,9 @@ class RenderService {
   // On every device group where it fits; throws BackendError when it fits on none (the first group's reason).
   void addVolume(const LoadedVolume& volume);
   void removeVolume(const LoadedVolume& volume);
+  // On the calling thread, every group holding the volume builds the tables `frame` renders with
+  // (RenderBackend::prepareTables): for a volume loaded ahead of its user, so that its first frame does not wait.
+  void prepareTables(const LoadedVolume& volume, const PreparedFrame& frame);
   // Summed over the groups holding the volume.
   std::uint64_t residentBytes(const LoadedVolume& volume);
   std::vector<DeviceGroupStatus> groupStatus() const;

@@ -58,8 +58,9 @@ struct ScreeningSettings {
   // Bags whose volume stays loaded at once (--max-resident-bags); a decided bag leaves at once, the others when a
   // new bag needs the room.
   int maxResidentBags = kDefaultMaxResidentBags;
-  // The first queued level-1 bags made resident before anyone asks (--prefetch-bags), so that the next screener's
-  // bag opens without waiting for its scan; only into free room (one place stays free for a claim), never
+  // The first queued level-1 bags made resident before anyone asks (--prefetch-bags), with the CPU's tables of their
+  // default view (RenderBackend::prepareTables), so that the next screener's bag opens without waiting for its scan
+  // or its tables; only into free room (one place stays free for a claim), never
   // evicting, never past the memory budget. 0 is off; at most maxResidentBags - 1.
   int prefetchBags = kDefaultPrefetchBags;
   // Bags whose prefetch failed (their claim loads them again and rejects them) are remembered, up to this many.

@@ -30,6 +30,10 @@ using nlohmann::json;
 
 namespace {
 
+// The frame whose tables prepareTables builds: any size gives the same tables.
+constexpr int kPrepareTablesWidthPx = 64;
+constexpr int kPrepareTablesHeightPx = 48;
+
 constexpr int kMaxScanDepth = 4;
 constexpr int kMaxScanFiles = 10'000;
 
@@ -319,6 +323,15 @@ std::shared_ptr<VolumeRecord> Services::registerVolume(const std::string& prefer
                voxelTypeName(record->loaded.volume.type()), record->loaded.volume.provenance.source,
                record->loaded.volume.provenance.format);
   return record;
+}
+
+bool Services::prepareTables(const std::string& volumeId) {
+  const VolumeHandle record = volumes_.find(volumeId);
+  if (!record) return false;
+  // The tables depend on the transfer function and the shading, not on the frame's size.
+  const RenderView view = defaultView(*record, kPrepareTablesWidthPx, kPrepareTablesHeightPx);
+  render_.prepareTables(record->loaded, prepareFrame(record->loaded.volume, &record->loaded.ranges, view));
+  return true;
 }
 
 int Services::loadDirectory(const fs::path& dir) {

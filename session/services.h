@@ -66,6 +66,9 @@ class Services final : public ApiServices {
   // (pass it to registerVolume); throws VolumeError, VolumeMemoryError when the budget refuses it.
   Volume decodeFile(const std::filesystem::path& path, const std::filesystem::path& confineTo,
                     std::shared_ptr<VolumeMemory::Reservation>& reservation);
+  // Builds, on this thread, the tables the volume's default view renders with (RenderService::prepareTables): for
+  // a bag loaded ahead of its screener. False when no volume has the id.
+  bool prepareTables(const std::string& volumeId);
   // Loads every volume file under dir (a bad file is logged and skipped). Returns how many were added.
   int loadDirectory(const std::filesystem::path& dir);
   VolumeRegistry& volumes() { return volumes_; }

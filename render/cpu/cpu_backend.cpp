@@ -15,21 +15,32 @@ class CpuBackend final : public RenderBackend {
   std::uint64_t residentBytes(const LoadedVolume&) const override { return 0; }
   RenderStats renderRows(const LoadedVolume& volume, const PreparedFrame& frame, RowBand rows, ImageRgba8& out,
                          const RenderControl& control) override {
+    const FrameTables t = tablesOf(volume, frame);
+    return renderer_.render(volume.volume, frame, out, t.tables, rows, control);
+  }
+
+  void prepareTables(const LoadedVolume& volume, const PreparedFrame& frame) override { (void)tablesOf(volume, frame); }
+
+ private:
+  // The tables a frame renders with, built where they are not yet; the distance tables held while the frame is.
+  struct FrameTables {
     CpuVolumeTables tables;
     std::shared_ptr<const std::vector<std::uint8_t>> distances, focusDistances;
+  };
+  FrameTables tablesOf(const LoadedVolume& volume, const PreparedFrame& frame) const {
+    FrameTables t;
     const RenderParams& p = frame.params;
     if (p.skip.enabled) {
       // A lens without a transfer function of its own has the frame's level, and so the same cached table.
-      distances = volume.clearDistances(clearCellLevel(p.transferFunction.visibleFrom));
-      focusDistances = volume.clearDistances(clearCellLevel(p.focusTransferFunction.visibleFrom));
-      tables.clearDistances = distances.get();
-      tables.focusClearDistances = focusDistances.get();
+      t.distances = volume.clearDistances(clearCellLevel(p.transferFunction.visibleFrom));
+      t.focusDistances = volume.clearDistances(clearCellLevel(p.focusTransferFunction.visibleFrom));
+      t.tables.clearDistances = t.distances.get();
+      t.tables.focusClearDistances = t.focusDistances.get();
     }
-    if (gradients_ == GradientMode::kPrecomputed && frameShades(frame.params)) tables.normals = &volume.unitNormals();
-    return renderer_.render(volume.volume, frame, out, tables, rows, control);
+    if (gradients_ == GradientMode::kPrecomputed && frameShades(frame.params)) t.tables.normals = &volume.unitNormals();
+    return t;
   }
 
- private:
   static bool frameShades(const RenderParams& p) {
     return p.shading.enabled != 0 || (p.lens.enabled != 0 && p.lens.useFocusShading != 0 && p.focusShading.enabled != 0);
   }

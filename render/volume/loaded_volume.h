@@ -58,9 +58,15 @@ struct LoadedVolume {
   }
   // Unit normals, where the CPU shades with precomputed normals: four bytes per voxel.
   const std::vector<PackedNormal>& unitNormals() const {
-    std::call_once(normalsOnce_, [this] { normals_ = computeUnitNormals(volume); });
+    std::call_once(normalsOnce_, [this] {
+      normals_ = computeUnitNormals(volume);
+      normalsBuilt_.store(true, std::memory_order_release);
+    });
     return normals_;
   }
+  // Whether those tables are built already (a first frame would not wait for them).
+  bool unitNormalsBuilt() const { return normalsBuilt_.load(std::memory_order_acquire); }
+  bool clearDistancesBuilt(int clearLevel) const { return distances_.contains(clearLevel); }
 
  private:
   // A distance table whose memory goes to the next table once no frame holds it.
@@ -77,6 +83,7 @@ struct LoadedVolume {
   mutable RecentValues<int, SpareOnRelease> distances_{kClearDistanceCacheSize};
   mutable std::once_flag normalsOnce_;
   mutable std::vector<PackedNormal> normals_;
+  mutable std::atomic<bool> normalsBuilt_{false};
 };
 
 }  // namespace unveil

@@ -35,9 +35,17 @@ class RecentValues {
     return value;
   }
 
+  bool contains(const Key& key) const {
+    std::lock_guard lock(mutex_);
+    for (const auto& entry : entries_) {
+      if (entry.first == key) return true;
+    }
+    return false;
+  }
+
  private:
   std::size_t capacity_;
-  std::mutex mutex_;
+  mutable std::mutex mutex_;
   std::vector<std::pair<Key, std::shared_ptr<const Value>>> entries_;
 };
 

@@ -14,6 +14,9 @@
 #include <random>
 #include <thread>
 
+#include "render/backend.h"
+#include "render/demo/demo_bag.h"
+#include "render/frame.h"
 #include "render/volume/huge_pages.h"
 #include "render/volume/loaded_volume.h"
 #include "render/volume/normal_volume.h"
@@ -185,6 +188,37 @@ TEST(VolumeTables, HistogramCountsEveryFiniteVoxelInItsBin) {
           }
       EXPECT_EQ(volumeHistogram(v, binCount), expected) << binCount << " bins";
     }
+  }
+}
+
+// The CPU backend builds a frame's tables when asked ahead of the frame (a bag loaded before its screener asks): the
+// normals when the frame shades, the distances of its transfer function's level, and the frame then renders the
+// same image; without shading no normals.
+TEST(PrepareTables, TheCpuBuildsWhatItsFirstFrameWouldBuild) {
+  const auto cpu = makeCpuBackend(2);
+  for (const bool shading : {false, true}) {
+    const LoadedVolume volume("demo", makeDemoBag(48));
+    RenderView view;
+    view.width = 96;
+    view.height = 72;
+    view.camera.center = volume.volume.extentMm() * 0.5f;
+    view.camera.eye = view.camera.center + Vec3f{0.f, -2.f, 0.5f} * length(volume.volume.extentMm());
+    view.shading.enabled = shading ? 1 : 0;
+    const PreparedFrame frame = prepareFrame(volume.volume, &volume.ranges, view);
+    const int level = clearCellLevel(frame.params.transferFunction.visibleFrom);
+    ASSERT_FALSE(volume.clearDistancesBuilt(level));
+    ASSERT_FALSE(volume.unitNormalsBuilt());
+    ImageRgba8 fresh;
+    {
+      const LoadedVolume other("demo", makeDemoBag(48));
+      cpu->render(other, frame, fresh);
+    }
+    cpu->prepareTables(volume, frame);
+    EXPECT_TRUE(volume.clearDistancesBuilt(level));
+    EXPECT_EQ(volume.unitNormalsBuilt(), shading);
+    ImageRgba8 image;
+    cpu->render(volume, frame, image);
+    EXPECT_TRUE(image.pixels == fresh.pixels) << (shading ? "shaded" : "unshaded");
   }
 }
 

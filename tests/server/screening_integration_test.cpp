@@ -15,11 +15,14 @@
 
 #include "render/demo/bag_painter.h"
 #include "render/demo/demo_bag.h"
+#include "render/frame.h"
+#include "render/volume/skip_grid.h"
 #include "screening/audit_chain.h"
 #include "server/server.h"
 #include "server_test_util.h"
 #include "session/screening_service.h"
 #include "session/services.h"
+#include "session/view_conversion.h"
 #include "test_client.h"
 #include "tests/screening/temp_postgres.h"
 
@@ -509,6 +512,16 @@ TEST_F(ScreeningTest, TheFirstQueuedBagsAreLoadedAheadIntoFreeRoomOnly) {
   };
   using Ids = std::set<std::string>;
   ASSERT_TRUE(testing::waitUntil([&] { return resident() == Ids{"bag-1", "bag-2"}; }, 20s)) << ::testing::PrintToString(resident());
+  // Loaded ahead with the CPU's tables of their default view, so that their first frame waits for none.
+  const auto tablesBuilt = [&](const std::string& id) {
+    const session::VolumeHandle handle = server_->services().volumes().find(id);
+    if (!handle) return false;
+    const PreparedFrame frame =
+        prepareFrame(handle->loaded.volume, &handle->loaded.ranges, session::defaultView(*handle, 64, 48));
+    return handle->loaded.unitNormalsBuilt() &&
+           handle->loaded.clearDistancesBuilt(clearCellLevel(frame.params.transferFunction.visibleFrom));
+  };
+  EXPECT_TRUE(testing::waitUntil([&] { return tablesBuilt("bag-1") && tablesBuilt("bag-2"); }, 20s));
   // Claimed, the first is held; the head moved on, and the next two are loaded: four in all would leave no place
   // for a claim, so only bag 3 comes.
   const json first = call("POST", "/api/v1/bags/next", as("a", "screener"));
