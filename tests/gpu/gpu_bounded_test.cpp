@@ -10,8 +10,10 @@
 #include <thread>
 
 #include "render/backend.h"
+#if defined(UNVEIL_HAVE_CUDA)
 #include "render/cuda/cuda_benchmarks.h"
 #include "render/cuda/cuda_launch_shape.h"
+#endif
 #include "render/demo/demo_bag.h"
 #include "render/work_estimate.h"
 #include "tests/common/bounded_frames.h"
@@ -150,6 +152,7 @@ TEST_F(GpuBounded, SlicingChangesNoPixel) {
   std::printf("%zu slices: %.2f ms whole, %.2f ms in bands of 37 rows\n", slices, wholeStats.renderMs, sum.renderMs);
 }
 
+#if defined(UNVEIL_HAVE_CUDA)
 // Blocks handed out dearest first render the same pixels and count the same samples as in row order, in a frame of
 // one slice with the lens, a sliced one and a band; and the block times name every tile of each slice once.
 TEST_F(GpuBounded, TheLongestFirstOrderChangesNoPixel) {
@@ -200,6 +203,7 @@ TEST_F(GpuBounded, TheLongestFirstOrderChangesNoPixel) {
     }
   }
 }
+#endif  // the launch shapes and block times exist only where the CUDA backend is built
 
 TEST_F(GpuBounded, ACancelledRenderLaunchesNothing) {
   const PreparedFrame frame = prepareFrame(bag().volume, &bag().ranges, test::tipLensView(320, 240));
