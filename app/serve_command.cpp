@@ -128,8 +128,8 @@ Assisted screening (docs/assist.md, PROTOCOL.md 5.2): every volume with a materi
                        (docs/assist.md), or a file, JSON as `unveil assist fit` writes it (./built-in for a file
                        of that name)
   --candidate-alarm-score S candidates scoring at least S (0 to 1) are offered as machine alarms (default 0.5)
-  --candidate-threads N   threads that split and measure one volume's regions (default 0: one per core where each
-                       has a quarter of a million of their voxels; 1 to 256: that many); the candidates are the same
+  --candidate-threads N   threads of one volume's search, labelling and measuring its regions (default 0: one per
+                       core where each has enough voxels; 1 to 256: that many); the candidates are the same
   --machine-alarms     in screening, a bag's candidates at or above the alarm score are alarms of the bag, answered
                        like a scanner's before it is decided, and GET /api/v1/bags/{id}/tdr?type=machine exports
                        them (PROTOCOL.md 6.10; default off: the candidates are the tour's only)

@@ -143,8 +143,9 @@ struct CandidateSettings {
   float minVolumeCm3 = kDefaultMinVolumeCm3;
   double budgetMs = kDefaultBudgetMs;
   float alarmScore = 0.5f;        // candidates at or above it are offered as machine alarms
-  // Threads that split and measure the regions (the labelling is one pass on one): 0, one per hardware thread where
-  // the regions hold kVoxelsPerWorker voxels a thread. The candidates are the same for any count.
+  // Threads of the search: the labelling in slabs of planes (0: one per hardware thread where each slab holds
+  // kVoxelsPerPassWorker voxels), then the regions' splitting and measuring (0: one per hardware thread where the
+  // regions hold kVoxelsPerWorker voxels a thread). The candidates are the same for any count.
   static constexpr int kMaxThreads = 256;
   int threads = 0;
   CandidateWeights weights = CandidateWeights::builtIn();
