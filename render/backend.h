@@ -130,7 +130,6 @@ class RenderBackend {
                           const RenderControl& control = RenderControl::none()) {
     return renderJpegFrame(volume, frame, settings, cpuEncoder, scratch, control);
   }
-  // The encoder renderJpeg uses, and why it is not the GPU's when it is not (empty otherwise).
   // Builds now what a render of `frame` would build on its first use (the CPU's tables of the volume: normals, cell
   // distances for the frame's transfer function), so that the first frame does not wait for them: for a volume
   // loaded ahead of its user. Safe beside renders of the volume on any thread; nothing on a backend without such
@@ -139,6 +138,7 @@ class RenderBackend {
     (void)volume;
     (void)frame;
   }
+  // The encoder renderJpeg uses, and why it is not the GPU's when it is not (empty otherwise).
   virtual std::string jpegEncoderName() const { return "turbojpeg"; }
   virtual std::string jpegFallbackReason() const { return "the CPU backend encodes with TurboJPEG"; }
   // Solves the lens path search's grid (render/lens/lens_path_grid.h) where the volume is resident: on the host

@@ -15,7 +15,7 @@ inline constexpr std::uint32_t tileCode(std::uint32_t tileX, std::uint32_t tileY
 // Bands of more tiles a side than this cannot be coded (2^16 - 1 columns of at least one pixel).
 inline constexpr int kMaxOrderedTilesPerSide = 0xffff;
 // Keys fall into this many classes; within a class the tiles keep their row order (a counting sort, linear in the
-// tiles, where a comparison sort of 16,000 keys would cost a frame a millisecond of CPU).
+// tiles: it runs on the host for every frame).
 inline constexpr int kTileOrderClasses = 64;
 
 // The tiles (tileW x tileH pixels) of `band` of the frame `params` draws, each once, dearest first: the tiles that

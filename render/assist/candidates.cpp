@@ -696,7 +696,7 @@ class Search {
           if (tier != runTier) {
             closeRun(x - 1);
             if (tier != kNone) {
-              // Every slab's runs count against one limit: those the others had at this row's start, and its own.
+              // Every slab's runs count against one limit: all of theirs at this row's start, and this row's.
               if (othersRuns + static_cast<std::int64_t>(runs.size()) - runsBefore >= CandidateSettings::kMaxRuns) {
                 stop.store(static_cast<int>(SlabStop::kRuns));
                 return;
