@@ -338,6 +338,16 @@ TEST(ServeCommand, RejectsAPrefetchCountOutOfItsRange) {
   }
 }
 
+// The candidate search's threads are 0 (one per core) to 256: negative, more, not a number or a fraction is refused
+// with the option named.
+TEST(ServeCommand, RejectsACandidateThreadCountOutOfItsRange) {
+  for (const char* count : {"-1", "257", "99999999999", "four", "1.5", ""}) {
+    ServeProcess serve({"--candidate-threads", count});
+    EXPECT_EQ(serve.stop(0, 10s), 2) << count;
+    EXPECT_NE(serve.stderrText().find("--candidate-threads"), std::string::npos) << count << ": " << serve.stderrText();
+  }
+}
+
 // The shutdown grace is 1 s to an hour: zero, negative, longer or not a number is refused; the help names it.
 TEST(ServeCommand, RejectsAShutdownGraceOutOfItsRangeAndDocumentsIt) {
   for (const char* grace : {"0", "-5", "3601", "soon", ""}) {
