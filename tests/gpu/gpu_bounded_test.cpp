@@ -157,9 +157,9 @@ TEST_F(GpuBounded, SlicingChangesNoPixel) {
 // one slice with the lens, a sliced one and a band; and the block times name every tile of each slice once.
 TEST_F(GpuBounded, TheLongestFirstOrderChangesNoPixel) {
   RenderView sliced = heavyView();
-  sliced.width = 1920;
-  sliced.height = 1080;
-  sliced.lens->radiusPx = 300.f;
+  sliced.width = 3840;
+  sliced.height = 2160;
+  sliced.lens->radiusPx = 600.f;
   struct Case {
     std::string name;
     RenderView view;
@@ -173,6 +173,10 @@ TEST_F(GpuBounded, TheLongestFirstOrderChangesNoPixel) {
   for (const Case& c : cases) {
     const PreparedFrame frame = prepareFrame(bag().volume, &bag().ranges, c.view);
     const RowBand band = c.band.within(c.view.height);
+    if (c.name == "sliced") {
+      ASSERT_GT(splitRowsByWork(frame, bag().volume, band, kCudaSliceSampleBound, 8).size(), 1u)
+          << "the frame should need several slices";
+    }
     ImageRgba8 rows(c.view.width, c.view.height), longest(c.view.width, c.view.height);
     setCudaLaunchShape(*cuda_, CudaLaunchShape{});
     const RenderStats a = finishesInTime(c.name, [&] { return cuda_->renderRows(bag(), frame, band, rows, RenderControl::none()); });
