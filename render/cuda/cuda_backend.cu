@@ -14,6 +14,7 @@
 #include "render/cuda/cuda_check.h"
 #include "render/cuda/cuda_launch_shape.h"
 #include "render/cuda/cuda_sampler.h"
+#include "render/cuda/cuda_tile_order.h"
 #include "render/cuda/lens_path_cuda.h"
 #include "render/cuda/nvjpeg_api.h"
 #include "render/tile_order.h"
@@ -126,6 +127,16 @@ template <int Resident>
 RenderKernelFn<CudaTextureSampler> residentKernel(bool warpTile) {
   return warpTile ? renderKernel<CudaTextureSampler, Resident, 1, true> : renderKernel<CudaTextureSampler, Resident, 1, false>;
 }
+// The fetching-ahead kernel (CudaLaunchShape::fetchAhead): one register budget, the default's, without warpTile.
+RenderKernelFn<CudaFetchAheadSampler> fetchAheadKernelFor(const CudaLaunchShape& shape) {
+  if (!shape.fetchAhead || shape.warpTile || shape.residentThreads() != kCudaFetchAheadResidentThreads) {
+    throw BackendError("launch shape " + cudaLaunchShapeName(shape) + ": no fetching-ahead kernel is built for it");
+  }
+  static_assert(kCudaFetchAheadResidentThreads == kBlockX * kBlockY * kMinBlocksPerSm, "the default's budget");
+  return shape.blockX == kBlockX && shape.blockY == kBlockY ? defaultRenderKernel<CudaFetchAheadSampler>()
+                                                            : renderKernel<CudaFetchAheadSampler, kCudaFetchAheadResidentThreads, 1, false>;
+}
+
 RenderKernelFn<CudaTextureSampler> centralKernelFor(const CudaLaunchShape& shape) {
   if (cudaKernelShape(shape) == CudaLaunchShape{}) return defaultRenderKernel<CudaTextureSampler>();
   static_assert(sizeof(kCudaResidentThreadChoices) / sizeof(int) == 3, "one case below per register budget");
@@ -587,7 +598,8 @@ class CudaBackend final : public RenderBackend {
     UNVEIL_CUDA_CHECK(cudaSetDevice(device_));
     const void* kernel = store_->gradientMode() == GradientMode::kPrecomputed
                              ? reinterpret_cast<const void*>(defaultRenderKernel<CudaPrecomputedGradientSampler>())
-                             : reinterpret_cast<const void*>(centralKernelFor(shape));
+                         : shape.fetchAhead ? reinterpret_cast<const void*>(fetchAheadKernelFor(shape))
+                                            : reinterpret_cast<const void*>(centralKernelFor(shape));
     cudaFuncAttributes attributes{};
     UNVEIL_CUDA_CHECK(cudaFuncGetAttributes(&attributes, kernel));
     CudaKernelInfo info;
@@ -633,7 +645,10 @@ class CudaBackend final : public RenderBackend {
     const CudaLaunchShape shape = shape_;
     const dim3 block(static_cast<unsigned>(shape.blockX), static_cast<unsigned>(shape.blockY));
     // setLaunchShape admits only the default shape with precomputed gradients.
-    const RenderKernelFn<CudaTextureSampler> central = dv.gradientTexture ? nullptr : centralKernelFor(shape);
+    const RenderKernelFn<CudaTextureSampler> central =
+        dv.gradientTexture || shape.fetchAhead ? nullptr : centralKernelFor(shape);
+    const RenderKernelFn<CudaFetchAheadSampler> ahead =
+        !dv.gradientTexture && shape.fetchAhead ? fetchAheadKernelFor(shape) : nullptr;
     // Most frames fit one slice, which the quick bound tells without a pass over the rows.
     std::vector<RowBand> slices;
     if (band.rows() > 0) {
@@ -648,17 +663,15 @@ class CudaBackend final : public RenderBackend {
     };
     std::vector<std::size_t> firstTile(slices.size() + 1, 0);
     for (std::size_t i = 0; i < slices.size(); ++i) firstTile[i + 1] = firstTile[i] + tilesOf(slices[i]);
+    // The frame's time on the card starts before its tiles are ordered: the order is part of the frame's cost.
+    UNVEIL_CUDA_CHECK(cudaEventRecord(start_, stream_));
     const std::uint32_t* dOrder = nullptr;
     if (shape.longestFirst && firstTile.back() > 0) {
-      // The pinned copy is free: the frame before this one ended with the stream's synchronisation.
-      std::uint32_t* hostOrder = tileOrderHost_.ensure(firstTile.back());
-      for (std::size_t i = 0; i < slices.size(); ++i) {
-        const std::vector<std::uint32_t> order = tilesLongestFirst(params, slices[i], shape.blockX, shape.blockY);
-        std::memcpy(hostOrder + firstTile[i], order.data(), order.size() * sizeof(std::uint32_t));
-      }
+      // Ordered on the card, ahead of the slices on the same stream: no host work and no copy.
       std::uint32_t* d = tileOrder_.ensure(firstTile.back());
-      UNVEIL_CUDA_CHECK(cudaMemcpyAsync(d, hostOrder, firstTile.back() * sizeof(std::uint32_t), cudaMemcpyHostToDevice,
-                                        stream_));
+      for (std::size_t i = 0; i < slices.size(); ++i) {
+        tileOrderer_.orderTiles(params, slices[i], shape.blockX, shape.blockY, d + firstTile[i], stream_);
+      }
       dOrder = d;
     }
     unsigned long long* dTimes = recordBlockTimes_ ? blockTimesDevice_.ensure(3 * std::max<std::size_t>(firstTile.back(), 1))
@@ -677,13 +690,15 @@ class CudaBackend final : public RenderBackend {
         defaultRenderKernel<CudaPrecomputedGradientSampler>()<<<grid, block, 0, stream_>>>(
             params, CudaPrecomputedGradientSampler{sampler, dv.gradientTexture}, dOut, sampleCount_, slice.y0, slice.y1,
             order, times);
+      } else if (ahead != nullptr) {
+        ahead<<<grid, block, 0, stream_>>>(params, CudaFetchAheadSampler{sampler}, dOut, sampleCount_, slice.y0,
+                                           slice.y1, order, times);
       } else {
         central<<<grid, block, 0, stream_>>>(params, sampler, dOut, sampleCount_, slice.y0, slice.y1, order, times);
       }
       UNVEIL_CUDA_CHECK(cudaGetLastError());
     };
     framePixels_ = 0;
-    UNVEIL_CUDA_CHECK(cudaEventRecord(start_, stream_));
     for (std::size_t i = 0; i < slices.size(); ++i) {
       if (i >= kSlicesInFlight) UNVEIL_CUDA_CHECK(cudaEventSynchronize(sliceDone_[i % kSlicesInFlight]));
       if (const RenderStop reason = control.stopReason(); reason != RenderStop::kNone) {
@@ -724,12 +739,16 @@ class CudaBackend final : public RenderBackend {
     std::vector<unsigned long long> raw(3 * blocks);
     UNVEIL_CUDA_CHECK(cudaMemcpy(raw.data(), blockTimesDevice_.get(), raw.size() * sizeof(unsigned long long),
                                  cudaMemcpyDeviceToHost));
+    std::vector<std::uint32_t> order(r.ordered ? blocks : 0);
+    if (r.ordered) {
+      UNVEIL_CUDA_CHECK(cudaMemcpy(order.data(), tileOrder_.get(), blocks * sizeof(std::uint32_t), cudaMemcpyDeviceToHost));
+    }
     blockTimes_.reserve(blocks);
     for (std::size_t slice = 0; slice < r.slicesLaunched; ++slice) {
       for (std::size_t b = r.firstTile[slice]; b < r.firstTile[slice + 1]; ++b) {
         const std::size_t local = b - r.firstTile[slice];
         const std::uint32_t tile =
-            r.ordered ? tileOrderHost_.get()[b]
+            r.ordered ? order[b]
                       : tileCode(static_cast<std::uint32_t>(local % static_cast<std::size_t>(r.tilesX)),
                                  static_cast<std::uint32_t>(local / static_cast<std::size_t>(r.tilesX)));
         blockTimes_.push_back(CudaBlockTime{raw[3 * b], raw[3 * b + 1], static_cast<int>(raw[3 * b + 2]),
@@ -771,8 +790,8 @@ class CudaBackend final : public RenderBackend {
   int device_;
   std::shared_ptr<const DeviceVolume> inFlight_;  // the volume of the frame on the stream
   CudaLaunchShape shape_;  // the render kernel's; the default but where a benchmark sets another
-  // The frame's tiles in order (longestFirst), the host's copy and the card's.
-  PinnedBuffer<std::uint32_t> tileOrderHost_;
+  // The frame's tiles in order (longestFirst), made on the card.
+  CudaTileOrder tileOrderer_;
   DeviceBuffer<std::uint32_t> tileOrder_;
   // Block times (a benchmark's recordBlockTimes): where the launched slices' blocks are in the buffer.
   struct BlockRecord {

@@ -4,6 +4,7 @@
 #include <gtest/gtest.h>
 
 #include <chrono>
+#include <map>
 #include <set>
 #include <tuple>
 #include <cstring>
@@ -15,6 +16,7 @@
 #include "render/cuda/cuda_launch_shape.h"
 #endif
 #include "render/demo/demo_bag.h"
+#include "render/tile_order.h"
 #include "render/work_estimate.h"
 #include "tests/common/bounded_frames.h"
 #include "tests/common/watchdog.h"
@@ -153,9 +155,10 @@ TEST_F(GpuBounded, SlicingChangesNoPixel) {
 }
 
 #if defined(UNVEIL_HAVE_CUDA)
-// Blocks handed out dearest first render the same pixels and count the same samples as in row order, in a frame of
-// one slice with the lens, a sliced one and a band; and the block times name every tile of each slice once.
-TEST_F(GpuBounded, TheLongestFirstOrderChangesNoPixel) {
+// Blocks handed out dearest first, and samples fetched ahead, render the same pixels and count the same samples as
+// the default kernel in row order, in a frame of one slice with the lens, a sliced one and a band; and the block
+// times name every tile of each slice once.
+TEST_F(GpuBounded, TheOrderAndFetchingAheadChangeNoPixel) {
   RenderView sliced = heavyView();
   sliced.width = 3840;
   sliced.height = 2160;
@@ -168,42 +171,95 @@ TEST_F(GpuBounded, TheLongestFirstOrderChangesNoPixel) {
   const std::vector<Case> cases{{"one slice with the lens", test::tipLensView(1280, 720), RowBand{}},
                                 {"a band", test::tipLensView(1280, 720), RowBand{101, 555}},
                                 {"sliced", sliced, RowBand{}}};
-  CudaLaunchShape ordered;
-  ordered.longestFirst = true;
-  for (const Case& c : cases) {
-    const PreparedFrame frame = prepareFrame(bag().volume, &bag().ranges, c.view);
-    const RowBand band = c.band.within(c.view.height);
-    if (c.name == "sliced") {
-      ASSERT_GT(splitRowsByWork(frame, bag().volume, band, kCudaSliceSampleBound, 8).size(), 1u)
-          << "the frame should need several slices";
+  for (const char* shapeName : {"16x8:6:longest", "16x8:6:ahead", "8x8:12:ahead:longest", "8x8:12:ahead"}) {
+    const CudaLaunchShape shape = parseCudaLaunchShape(shapeName);
+    for (const Case& c : cases) {
+      const std::string what = std::string(shapeName) + ", " + c.name;
+      const PreparedFrame frame = prepareFrame(bag().volume, &bag().ranges, c.view);
+      const RowBand band = c.band.within(c.view.height);
+      if (c.name == "sliced") {
+        ASSERT_GT(splitRowsByWork(frame, bag().volume, band, kCudaSliceSampleBound, shape.blockY).size(), 1u)
+            << "the frame should need several slices";
+      }
+      ImageRgba8 rows(c.view.width, c.view.height), other(c.view.width, c.view.height);
+      setCudaLaunchShape(*cuda_, CudaLaunchShape{});
+      const RenderStats a = finishesInTime(what, [&] { return cuda_->renderRows(bag(), frame, band, rows, RenderControl::none()); });
+      setCudaLaunchShape(*cuda_, shape);
+      recordCudaBlockTimes(*cuda_, true);
+      const RenderStats b =
+          finishesInTime(what, [&] { return cuda_->renderRows(bag(), frame, band, other, RenderControl::none()); });
+      recordCudaBlockTimes(*cuda_, false);
+      setCudaLaunchShape(*cuda_, CudaLaunchShape{});
+      expectRowsEqual(rows, other, band.y0, band.y1, what);
+      EXPECT_EQ(a.samples, b.samples) << what;
+      EXPECT_EQ(a.gradients, b.gradients) << what;
+      const std::vector<CudaBlockTime> blocks = lastCudaBlockTimes(*cuda_);
+      std::set<std::tuple<int, int, int>> tiles;
+      int slices = 0;
+      for (const CudaBlockTime& t : blocks) {
+        EXPECT_LE(t.startNs, t.endNs) << what;
+        tiles.insert({t.slice, t.tileX, t.tileY});
+        slices = std::max(slices, t.slice + 1);
+      }
+      EXPECT_EQ(tiles.size(), blocks.size()) << what << ": a tile rendered twice";
+      const int tilesX = (c.view.width + shape.blockX - 1) / shape.blockX;
+      if (slices == 1) {
+        EXPECT_EQ(blocks.size(), static_cast<std::size_t>(tilesX * ((band.rows() + shape.blockY - 1) / shape.blockY)))
+            << what;
+      }
+      if (c.name == "sliced") {
+        EXPECT_GT(slices, 1) << what << ": the frame should have gone out in several slices";
+      }
     }
-    ImageRgba8 rows(c.view.width, c.view.height), longest(c.view.width, c.view.height);
-    setCudaLaunchShape(*cuda_, CudaLaunchShape{});
-    const RenderStats a = finishesInTime(c.name, [&] { return cuda_->renderRows(bag(), frame, band, rows, RenderControl::none()); });
-    setCudaLaunchShape(*cuda_, ordered);
-    recordCudaBlockTimes(*cuda_, true);
-    const RenderStats b =
-        finishesInTime(c.name, [&] { return cuda_->renderRows(bag(), frame, band, longest, RenderControl::none()); });
-    recordCudaBlockTimes(*cuda_, false);
-    setCudaLaunchShape(*cuda_, CudaLaunchShape{});
-    expectRowsEqual(rows, longest, band.y0, band.y1, c.name);
-    EXPECT_EQ(a.samples, b.samples) << c.name;
-    EXPECT_EQ(a.gradients, b.gradients) << c.name;
-    const std::vector<CudaBlockTime> blocks = lastCudaBlockTimes(*cuda_);
-    std::set<std::tuple<int, int, int>> tiles;
-    int slices = 0;
-    for (const CudaBlockTime& t : blocks) {
-      EXPECT_LE(t.startNs, t.endNs) << c.name;
-      tiles.insert({t.slice, t.tileX, t.tileY});
-      slices = std::max(slices, t.slice + 1);
-    }
-    EXPECT_EQ(tiles.size(), blocks.size()) << c.name << ": a tile rendered twice";
-    const int tilesX = (c.view.width + 15) / 16;
-    if (slices == 1) {
-      EXPECT_EQ(blocks.size(), static_cast<std::size_t>(tilesX * ((band.rows() + 7) / 8))) << c.name;
-    }
-    if (c.name == "sliced") {
-      EXPECT_GT(slices, 1) << "the frame should need several slices";
+  }
+}
+
+// The card orders the tiles as tilesLongestFirst does on the host: every tile once, and the host's classes along the
+// card's order never going back (a tile near a class boundary may round into the next one on either side: at most
+// one in a hundred), within a class row order.
+TEST_F(GpuBounded, TheCardOrdersTheTilesAsTheHostDoes) {
+  for (const char* shapeName : {"16x8:6:longest", "8x8:12:longest"}) {
+    const CudaLaunchShape shape = parseCudaLaunchShape(shapeName);
+    for (const auto& [w, h, lens] : {std::tuple{1280, 720, true}, std::tuple{1920, 1080, false}, std::tuple{333, 203, true}}) {
+      const std::string what = std::string(shapeName) + " " + std::to_string(w) + "x" + std::to_string(h);
+      RenderView view = test::tipLensView(w, h);
+      if (!lens) view.lens.reset();
+      const PreparedFrame frame = prepareFrame(bag().volume, &bag().ranges, view);
+      ImageRgba8 image(w, h);
+      setCudaLaunchShape(*cuda_, shape);
+      recordCudaBlockTimes(*cuda_, true);
+      cuda_->renderRows(bag(), frame, RowBand{0, h}, image, RenderControl::none());
+      recordCudaBlockTimes(*cuda_, false);
+      setCudaLaunchShape(*cuda_, CudaLaunchShape{});
+      const std::vector<CudaBlockTime> blocks = lastCudaBlockTimes(*cuda_);
+      const std::vector<std::uint32_t> host = tilesLongestFirst(frame.params, RowBand{0, h}, shape.blockX, shape.blockY);
+      ASSERT_EQ(blocks.size(), host.size()) << what;
+      std::vector<std::uint32_t> card;
+      for (const CudaBlockTime& t : blocks) {
+        ASSERT_EQ(t.slice, 0) << what;
+        card.push_back(tileCode(static_cast<std::uint32_t>(t.tileX), static_cast<std::uint32_t>(t.tileY)));
+      }
+      EXPECT_EQ(std::set<std::uint32_t>(card.begin(), card.end()).size(), card.size()) << what << ": a tile twice";
+      EXPECT_EQ(std::set<std::uint32_t>(card.begin(), card.end()), std::set<std::uint32_t>(host.begin(), host.end()))
+          << what;
+      // The host's class of every tile, by the host's own order (classes in order, then row order within one).
+      std::map<std::uint32_t, int> hostClass;
+      {
+        int cls = 0;
+        for (std::size_t i = 0; i < host.size(); ++i) {
+          const auto rowOrder = [](std::uint32_t c) { return std::pair{c >> 16, c & 0xffffu}; };
+          if (i > 0 && rowOrder(host[i]) < rowOrder(host[i - 1])) ++cls;  // a new class starts where row order breaks
+          hostClass[host[i]] = cls;
+        }
+      }
+      std::size_t same = 0, backwards = 0;
+      for (std::size_t i = 0; i < card.size(); ++i) {
+        same += card[i] == host[i];
+        if (i > 0 && hostClass[card[i]] < hostClass[card[i - 1]]) ++backwards;
+      }
+      std::printf("%s: %zu of %zu tiles where the host has them, %zu steps back\n", what.c_str(), same, card.size(), backwards);
+      EXPECT_LE(backwards * 100, card.size()) << what;
+      EXPECT_GE(same * 10, card.size() * 9) << what;
     }
   }
 }

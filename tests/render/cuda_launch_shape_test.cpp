@@ -62,6 +62,25 @@ TEST(CudaLaunchShape, TheOrderFollowsTheShapeAndChangesNotItsKernel) {
   }
 }
 
+// Fetching ahead is another kernel, built for the default's register budget only and without the warp's tile.
+TEST(CudaLaunchShape, FetchingAheadIsItsOwnKernelForOneBudget) {
+  for (const char* text : {"16x8:6:ahead", "8x8:12:ahead:longest", "8x8:12:longest:ahead", "32x8:3:ahead"}) {
+    const CudaLaunchShape s = parseCudaLaunchShape(text);
+    EXPECT_TRUE(s.fetchAhead) << text;
+    EXPECT_EQ(parseCudaLaunchShape(cudaLaunchShapeName(s)), s) << text;
+    EXPECT_TRUE(cudaKernelShape(s).fetchAhead) << text;  // unlike the order, it changes the kernel
+  }
+  EXPECT_EQ(cudaLaunchShapeName(parseCudaLaunchShape("8x8:12:longest:ahead")), "8x8:12:ahead:longest");
+  EXPECT_FALSE(cudaKernelShape(parseCudaLaunchShape("16x8:6:ahead")) == CudaLaunchShape{});
+  EXPECT_FALSE(parseCudaLaunchShape("16x8:6:longest").fetchAhead);
+  EXPECT_EQ(refusal("16x8:6,16x8:6:ahead,16x8:6:ahead:longest"), "");
+  for (const char* text : {"16x8:4:ahead", "16x8:8:ahead", "32x4:6:tile:ahead"}) {
+    EXPECT_TRUE(mentions(refusal(text), "with :ahead the kernel is built for 768")) << text;
+  }
+  EXPECT_TRUE(mentions(refusal("16x8:6:ahead:ahead"), "each once"));
+  EXPECT_TRUE(mentions(refusal("16x8:6:later"), "each once"));
+}
+
 TEST(CudaLaunchShape, ZeroSidesAndBlocksAreRefused) {
   EXPECT_TRUE(mentions(refusal("0x8:6"), "at least 1"));
   EXPECT_TRUE(mentions(refusal("16x0:6"), "at least 1"));
