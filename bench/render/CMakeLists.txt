@@ -4,5 +4,6 @@ target_link_libraries(unveil_render_bench PRIVATE unveil_app unveil_render unvei
 # unveil_march_cost: one view on the CPU backend, for callgrind instruction counts and bit-for-bit image comparisons.
 add_executable(unveil_march_cost march_cost.cpp)
 target_link_libraries(unveil_march_cost PRIVATE unveil_render unveil_warnings)
-add_executable(unveil_ray_cost_probe ray_cost_probe.cpp)
-target_link_libraries(unveil_ray_cost_probe PRIVATE unveil_app unveil_render unveil_warnings)
+# unveil_tile_cost: where a frame's work is, tile by tile, as the card marches it (or with the CPU's cell distances).
+add_executable(unveil_tile_cost tile_cost.cpp)
+target_link_libraries(unveil_tile_cost PRIVATE unveil_app unveil_render unveil_warnings nlohmann_json::nlohmann_json)

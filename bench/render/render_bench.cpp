@@ -102,8 +102,9 @@ trilinear fetch ceiling measured first at 1920x1080, "samplesFractionOfCeiling" 
 --cuda-launch times every variant with each listed launch shape of the render kernel in turn, BXxBY:MINBLOCKS
 (block of BX x BY threads, __launch_bounds__'s minimum blocks per SM; BX x BY x MINBLOCKS one of 512, 768, 1024)
 with ":tile" for warps of 8x4 pixels, ":ahead" for each sample's brick and value fetched while the sample before
-it is composited (768 resident threads, no :tile) and ":longest" for the blocks handed out dearest first
-(render/tile_order.h) instead of in row order; each line names its shape ("launch"), the kernel's registers, spilled bytes
+it is composited (768 resident threads, no :tile), ":cells" for clear cells skipped by the CPU's cell distances
+(the same budget; the tables built on the host and kept on the card) and ":longest" for the blocks handed out
+dearest first (render/tile_order.h, ordered on the card) instead of in row order; each line names its shape ("launch"), the kernel's registers, spilled bytes
 and resident blocks per SM, and whether its image equals the default 16x8:6's byte for byte ("sameImageAsDefault").
 --cuda-block-times on renders one more frame a line with every block's start, end and SM recorded (a barrier and
 two timer reads a block, so not in the timed frames) and adds "blocks": the span from the first start to the last

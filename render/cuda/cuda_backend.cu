@@ -19,6 +19,7 @@
 #include "render/cuda/nvjpeg_api.h"
 #include "render/tile_order.h"
 #include "render/volume/normal_volume.h"
+#include "render/volume/skip_grid.h"
 #include "render/work_estimate.h"
 
 namespace unveil {
@@ -135,6 +136,16 @@ RenderKernelFn<CudaFetchAheadSampler> fetchAheadKernelFor(const CudaLaunchShape&
   static_assert(kCudaFetchAheadResidentThreads == kBlockX * kBlockY * kMinBlocksPerSm, "the default's budget");
   return shape.blockX == kBlockX && shape.blockY == kBlockY ? defaultRenderKernel<CudaFetchAheadSampler>()
                                                             : renderKernel<CudaFetchAheadSampler, kCudaFetchAheadResidentThreads, 1, false>;
+}
+
+// The cell distances' kernel (CudaLaunchShape::cellDistances), built as the fetching-ahead one.
+RenderKernelFn<CudaCellDistanceSampler> cellDistanceKernelFor(const CudaLaunchShape& shape) {
+  if (!shape.cellDistances || shape.fetchAhead || shape.warpTile || shape.residentThreads() != kCudaFetchAheadResidentThreads) {
+    throw BackendError("launch shape " + cudaLaunchShapeName(shape) + ": no cell-distance kernel is built for it");
+  }
+  return shape.blockX == kBlockX && shape.blockY == kBlockY
+             ? defaultRenderKernel<CudaCellDistanceSampler>()
+             : renderKernel<CudaCellDistanceSampler, kCudaFetchAheadResidentThreads, 1, false>;
 }
 
 RenderKernelFn<CudaTextureSampler> centralKernelFor(const CudaLaunchShape& shape) {
@@ -322,6 +333,26 @@ template <typename T>
 using DeviceBuffer = GrowingBuffer<T, DeviceMemory>;
 template <typename T>
 using PinnedBuffer = GrowingBuffer<T, PinnedHostMemory>;
+
+// A host table of clear-cell distances (LoadedVolume::clearDistances) on the device, uploaded when the frame's table
+// is another one; the host table is held while its copy is in use, so that it is never another table at the same
+// address.
+class DeviceCellDistances {
+ public:
+  const std::uint8_t* sync(std::shared_ptr<const std::vector<std::uint8_t>> host, cudaStream_t stream) {
+    if (host != held_) {
+      std::uint8_t* d = device_.ensure(host->size());
+      UNVEIL_CUDA_CHECK(cudaMemcpyAsync(d, host->data(), host->size(), cudaMemcpyHostToDevice, stream));
+      UNVEIL_CUDA_CHECK(cudaStreamSynchronize(stream));
+      held_ = std::move(host);
+    }
+    return device_.get();
+  }
+
+ private:
+  std::shared_ptr<const std::vector<std::uint8_t>> held_;
+  DeviceBuffer<std::uint8_t> device_;
+};
 
 // A host vector mirrored on the device, re-uploaded only when its content changes.
 template <typename T>
@@ -598,8 +629,9 @@ class CudaBackend final : public RenderBackend {
     UNVEIL_CUDA_CHECK(cudaSetDevice(device_));
     const void* kernel = store_->gradientMode() == GradientMode::kPrecomputed
                              ? reinterpret_cast<const void*>(defaultRenderKernel<CudaPrecomputedGradientSampler>())
-                         : shape.fetchAhead ? reinterpret_cast<const void*>(fetchAheadKernelFor(shape))
-                                            : reinterpret_cast<const void*>(centralKernelFor(shape));
+                         : shape.fetchAhead    ? reinterpret_cast<const void*>(fetchAheadKernelFor(shape))
+                         : shape.cellDistances ? reinterpret_cast<const void*>(cellDistanceKernelFor(shape))
+                                               : reinterpret_cast<const void*>(centralKernelFor(shape));
     cudaFuncAttributes attributes{};
     UNVEIL_CUDA_CHECK(cudaFuncGetAttributes(&attributes, kernel));
     CudaKernelInfo info;
@@ -646,9 +678,28 @@ class CudaBackend final : public RenderBackend {
     const dim3 block(static_cast<unsigned>(shape.blockX), static_cast<unsigned>(shape.blockY));
     // setLaunchShape admits only the default shape with precomputed gradients.
     const RenderKernelFn<CudaTextureSampler> central =
-        dv.gradientTexture || shape.fetchAhead ? nullptr : centralKernelFor(shape);
+        dv.gradientTexture || shape.fetchAhead || shape.cellDistances ? nullptr : centralKernelFor(shape);
     const RenderKernelFn<CudaFetchAheadSampler> ahead =
         !dv.gradientTexture && shape.fetchAhead ? fetchAheadKernelFor(shape) : nullptr;
+    const RenderKernelFn<CudaCellDistanceSampler> cells =
+        !dv.gradientTexture && shape.cellDistances ? cellDistanceKernelFor(shape) : nullptr;
+    CudaCellDistanceSampler cellSampler;
+    if (cells != nullptr) {
+      static_cast<CudaTextureSampler&>(cellSampler) = sampler;
+      cellSampler.nx = v.dims().x;
+      cellSampler.ny = v.dims().y;
+      cellSampler.nz = v.dims().z;
+      // The CPU's tables for the frame's transfer functions, built on the host on first use and kept on the card
+      // while frames use them; only this kernel reads them.
+      if (params.skip.enabled) {
+        params.skip.cellDistance =
+            cellDistances_.sync(volume.clearDistances(clearCellLevel(params.transferFunction.visibleFrom)), stream_);
+      }
+      if (params.focusSkip.enabled) {
+        params.focusSkip.cellDistance = focusCellDistances_.sync(
+            volume.clearDistances(clearCellLevel(params.focusTransferFunction.visibleFrom)), stream_);
+      }
+    }
     // Most frames fit one slice, which the quick bound tells without a pass over the rows.
     std::vector<RowBand> slices;
     if (band.rows() > 0) {
@@ -690,6 +741,8 @@ class CudaBackend final : public RenderBackend {
         defaultRenderKernel<CudaPrecomputedGradientSampler>()<<<grid, block, 0, stream_>>>(
             params, CudaPrecomputedGradientSampler{sampler, dv.gradientTexture}, dOut, sampleCount_, slice.y0, slice.y1,
             order, times);
+      } else if (cells != nullptr) {
+        cells<<<grid, block, 0, stream_>>>(params, cellSampler, dOut, sampleCount_, slice.y0, slice.y1, order, times);
       } else if (ahead != nullptr) {
         ahead<<<grid, block, 0, stream_>>>(params, CudaFetchAheadSampler{sampler}, dOut, sampleCount_, slice.y0,
                                            slice.y1, order, times);
@@ -790,6 +843,8 @@ class CudaBackend final : public RenderBackend {
   int device_;
   std::shared_ptr<const DeviceVolume> inFlight_;  // the volume of the frame on the stream
   CudaLaunchShape shape_;  // the render kernel's; the default but where a benchmark sets another
+  // The clear-cell distances of the cellDistances kernel's frames, for the transfer function and the lens's focus one.
+  DeviceCellDistances cellDistances_, focusCellDistances_;
   // The frame's tiles in order (longestFirst), made on the card.
   CudaTileOrder tileOrderer_;
   DeviceBuffer<std::uint32_t> tileOrder_;

@@ -3,6 +3,8 @@
 
 #include <cuda_runtime.h>
 
+#include <cstdint>
+
 #include "render/core/ray_march.h"
 #include "render/core/vec_math.h"
 
@@ -36,6 +38,26 @@ struct CudaTextureSampler {
 // the same samples, so the same pixels.
 struct CudaFetchAheadSampler : CudaTextureSampler {
   static constexpr bool kFetchesAhead = true;
+};
+
+// The same sampler reading the CPU's clear-cell distances (clearCellDistances, one byte per voxel in device memory,
+// RenderParams' SkipGridView::cellDistance) as HostSampler does: a sample in an interior cell whose distance d is not
+// 0 is clear, and so is every sample less than d - 1 voxels on; the march then skips them and fetches nothing.
+struct CudaCellDistanceSampler : CudaTextureSampler {
+  int nx = 0, ny = 0, nz = 0;  // the volume's voxels a side, for the cell's index
+  UNVEIL_HD int sampleOrClearDistance(Vec3f v, const std::uint8_t* distances, float& value) const {
+    // HostSampler::interiorCell: the cell of voxels ix..ix + 1 whose trilinear footprint holds v.
+    const int ix = static_cast<int>(v.x + 0.5f) - 1, iy = static_cast<int>(v.y + 0.5f) - 1,
+              iz = static_cast<int>(v.z + 0.5f) - 1;
+    if (distances != nullptr && static_cast<unsigned>(ix) < static_cast<unsigned>(nx - 1) &&
+        static_cast<unsigned>(iy) < static_cast<unsigned>(ny - 1) && static_cast<unsigned>(iz) < static_cast<unsigned>(nz - 1)) {
+      const std::uint8_t d =
+          distances[(static_cast<std::int64_t>(iz) * ny + iy) * static_cast<std::int64_t>(nx) + ix];
+      if (d != 0) return d;
+    }
+    value = sample(v);
+    return 0;
+  }
 };
 
 struct CudaPrecomputedGradientSampler {

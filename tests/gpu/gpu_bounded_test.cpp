@@ -155,9 +155,10 @@ TEST_F(GpuBounded, SlicingChangesNoPixel) {
 }
 
 #if defined(UNVEIL_HAVE_CUDA)
-// Blocks handed out dearest first, and samples fetched ahead, render the same pixels and count the same samples as
-// the default kernel in row order, in a frame of one slice with the lens, a sliced one and a band; and the block
-// times name every tile of each slice once.
+// Blocks handed out dearest first, samples fetched ahead and clear cells skipped by the CPU's distances render the
+// same pixels and shade the same samples as the default kernel in row order (the same samples but where clear
+// cells are skipped), in a frame of one slice with the lens, a sliced one and a band; and the block times name
+// every tile of each slice once.
 TEST_F(GpuBounded, TheOrderAndFetchingAheadChangeNoPixel) {
   RenderView sliced = heavyView();
   sliced.width = 3840;
@@ -171,7 +172,8 @@ TEST_F(GpuBounded, TheOrderAndFetchingAheadChangeNoPixel) {
   const std::vector<Case> cases{{"one slice with the lens", test::tipLensView(1280, 720), RowBand{}},
                                 {"a band", test::tipLensView(1280, 720), RowBand{101, 555}},
                                 {"sliced", sliced, RowBand{}}};
-  for (const char* shapeName : {"16x8:6:longest", "16x8:6:ahead", "8x8:12:ahead:longest", "8x8:12:ahead"}) {
+  for (const char* shapeName :
+       {"16x8:6:longest", "16x8:6:ahead", "8x8:12:ahead:longest", "8x8:12:ahead", "16x8:6:cells", "8x8:12:cells:longest"}) {
     const CudaLaunchShape shape = parseCudaLaunchShape(shapeName);
     for (const Case& c : cases) {
       const std::string what = std::string(shapeName) + ", " + c.name;
@@ -191,7 +193,14 @@ TEST_F(GpuBounded, TheOrderAndFetchingAheadChangeNoPixel) {
       recordCudaBlockTimes(*cuda_, false);
       setCudaLaunchShape(*cuda_, CudaLaunchShape{});
       expectRowsEqual(rows, other, band.y0, band.y1, what);
-      EXPECT_EQ(a.samples, b.samples) << what;
+      if (shape.cellDistances) {
+        // The clear cells' samples are skipped, and only they: fewer samples, the same shaded ones.
+        EXPECT_LT(b.samples, a.samples) << what;
+        std::printf("%s: %llu samples with cell distances, %llu with bricks\n", what.c_str(),
+                    static_cast<unsigned long long>(b.samples), static_cast<unsigned long long>(a.samples));
+      } else {
+        EXPECT_EQ(a.samples, b.samples) << what;
+      }
       EXPECT_EQ(a.gradients, b.gradients) << what;
       const std::vector<CudaBlockTime> blocks = lastCudaBlockTimes(*cuda_);
       std::set<std::tuple<int, int, int>> tiles;

@@ -75,10 +75,26 @@ TEST(CudaLaunchShape, FetchingAheadIsItsOwnKernelForOneBudget) {
   EXPECT_FALSE(parseCudaLaunchShape("16x8:6:longest").fetchAhead);
   EXPECT_EQ(refusal("16x8:6,16x8:6:ahead,16x8:6:ahead:longest"), "");
   for (const char* text : {"16x8:4:ahead", "16x8:8:ahead", "32x4:6:tile:ahead"}) {
-    EXPECT_TRUE(mentions(refusal(text), "with :ahead the kernel is built for 768")) << text;
+    EXPECT_TRUE(mentions(refusal(text), "with :ahead or :cells the kernel is built for 768")) << text;
   }
   EXPECT_TRUE(mentions(refusal("16x8:6:ahead:ahead"), "each once"));
   EXPECT_TRUE(mentions(refusal("16x8:6:later"), "each once"));
+}
+
+// The cell distances' kernel is another one too, for the same budget, and not the fetching-ahead one.
+TEST(CudaLaunchShape, CellDistancesAreTheirOwnKernel) {
+  for (const char* text : {"16x8:6:cells", "8x8:12:cells:longest", "8x8:12:longest:cells"}) {
+    const CudaLaunchShape s = parseCudaLaunchShape(text);
+    EXPECT_TRUE(s.cellDistances) << text;
+    EXPECT_FALSE(s.fetchAhead) << text;
+    EXPECT_EQ(parseCudaLaunchShape(cudaLaunchShapeName(s)), s) << text;
+    EXPECT_TRUE(cudaKernelShape(s).cellDistances) << text;
+  }
+  EXPECT_EQ(cudaLaunchShapeName(parseCudaLaunchShape("8x8:12:longest:cells")), "8x8:12:cells:longest");
+  EXPECT_TRUE(mentions(refusal("16x8:6:ahead:cells"), "two kernels"));
+  EXPECT_TRUE(mentions(refusal("16x8:4:cells"), "with :ahead or :cells the kernel is built for 768"));
+  EXPECT_TRUE(mentions(refusal("32x4:6:tile:cells"), "with :ahead or :cells the kernel is built for 768"));
+  EXPECT_TRUE(mentions(refusal("16x8:6:cells:cells"), "each once"));
 }
 
 TEST(CudaLaunchShape, ZeroSidesAndBlocksAreRefused) {
