@@ -21,12 +21,11 @@
 #                demo:512 --sizes 1920x1080 --lens both --shading on --skipping off). Summary by
 #                bench/gpu/launch_summary.py, JSON in $OUT/launch. About 60 to 120 s
 #   order        the render kernel's blocks in row order against dearest first (`:longest`, render/tile_order.h),
-#                each sample fetched in turn against ahead (`:ahead`, CudaFetchAheadSampler), and clear cells skipped
-#                by the CPU's cell distances (`:cells`, CudaCellDistanceSampler), for ORDER_SHAPES (default 16x8:6
-#                and 8x8:12 in those combinations) on the 512^3 demo bag at 1920x1080, 1280x720
-#                and 7680x4320, the lens off and on, shading and skipping on, ORDER_ROUNDS times (default 2); each line
+#                and empty space skipped by bricks alone against by the CPU's clear-cell distances too (`:cells`,
+#                CudaCellDistanceSampler), for ORDER_SHAPES (default 16x8:6 and 8x8:12 in those combinations) on the
+#                512^3 demo bag at 1920x1080, 1280x720 and 7680x4320, the lens off and on, shading and skipping on, ORDER_ROUNDS times (default 2); each line
 #                with how the card scheduled one frame's blocks (--cuda-block-times: span, longest block and when it
-#                started, the tail while half the SMs stood idle). JSON in $OUT/order. About 100 s
+#                started, the tail while half the SMs stood idle). JSON in $OUT/order. About 80 s
 #   bandwidth    one session's bytes per frame and Mbit/s at 1280x720 and 1920x1080, full and slow-link, interacting
 #                and pausing, on the 512^3 demo bag (bench/loadgen/run_bandwidth.sh; BANDWIDTH_SECONDS a run, default
 #                10: about 100 s)
@@ -104,7 +103,7 @@ for name in $parts; do
           echo "round $round: unveil_render_bench rc $?"
           tail -3 "$3/order/order-$round.err"
           python3 bench/gpu/launch_summary.py "$3/order/order-$round.jsonl"
-        done' _ "$gpu" "${ORDER_SHAPES:-16x8:6,16x8:6:ahead,16x8:6:cells,16x8:6:longest,16x8:6:ahead:longest,16x8:6:cells:longest,8x8:12:longest,8x8:12:ahead:longest,8x8:12:cells:longest}" "$out" "${ORDER_ROUNDS:-2}" ;;
+        done' _ "$gpu" "${ORDER_SHAPES:-16x8:6,16x8:6:cells,16x8:6:longest,16x8:6:cells:longest,8x8:12:longest,8x8:12:cells:longest}" "$out" "${ORDER_ROUNDS:-2}" ;;
     bandwidth)
       part bandwidth 60 150 bash bench/loadgen/run_bandwidth.sh "$bin" "$out/bandwidth" "${BANDWIDTH_SECONDS:-10}" \
         18090 --backend cuda --demo-size 512 ;;

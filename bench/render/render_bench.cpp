@@ -92,7 +92,7 @@ double median(std::vector<double> v) {
 constexpr const char* kUsage = R"(usage: unveil_render_bench [--backend cpu|cuda] [--gpu N] [--volume demo:256|FILE]
        [--sizes 1280x720,1920x1080] [--frames N] [--lens on|off|both] [--shading on|off|both]
        [--skipping on|off|both] [--gradients central|precomputed] [--jpeg on|off] [--jpeg-quality Q]
-       [--view VIEW.json] [--cuda-launch 16x8:6,8x8:8,32x4:6:tile,16x8:6:ahead,...] [--huge-pages on|off]
+       [--view VIEW.json] [--cuda-launch 16x8:6,8x8:8,32x4:6:tile,16x8:6:cells,...] [--huge-pages on|off]
 Prints one JSON line per variant: median ms per frame, fps, samples and fetches per second, and the process's
 CPU time (all threads) per timed frame. --view takes the camera, transfer function, shading parameters, step and
 background from a view description (as `unveil render --view`); --sizes and --shading still choose size and
@@ -101,9 +101,8 @@ On CUDA, "fractionOfCeiling" is the frame's texture fetches per second (a sample
 trilinear fetch ceiling measured first at 1920x1080, "samplesFractionOfCeiling" its samples per second over it.
 --cuda-launch times every variant with each listed launch shape of the render kernel in turn, BXxBY:MINBLOCKS
 (block of BX x BY threads, __launch_bounds__'s minimum blocks per SM; BX x BY x MINBLOCKS one of 512, 768, 1024)
-with ":tile" for warps of 8x4 pixels, ":ahead" for each sample's brick and value fetched while the sample before
-it is composited (768 resident threads, no :tile), ":cells" for clear cells skipped by the CPU's cell distances
-(the same budget; the tables built on the host and kept on the card) and ":longest" for the blocks handed out
+with ":tile" for warps of 8x4 pixels, ":cells" for clear cells skipped by the CPU's cell distances (768 resident
+threads, no :tile; the tables built on the host and kept on the card) and ":longest" for the blocks handed out
 dearest first (render/tile_order.h, ordered on the card) instead of in row order; each line names its shape ("launch"), the kernel's registers, spilled bytes
 and resident blocks per SM, and whether its image equals the default 16x8:6's byte for byte ("sameImageAsDefault").
 --cuda-block-times on renders one more frame a line with every block's start, end and SM recorded (a barrier and

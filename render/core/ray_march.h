@@ -229,78 +229,7 @@ UNVEIL_HD MarchResult marchPath(const RenderParams& p, const Sampler& sampler, c
         minf(kJumpSafety / (step * maxf(fabsf(voxelVelocity.x), maxf(fabsf(voxelVelocity.y), fabsf(voxelVelocity.z)))),
              kMaxSlotsPerVoxel);
     const float toBrick = 1.f / skip.brickVoxels;
-    // One sample's value at `voxel` composited; true when the ray is done (the threshold reached).
-    const auto composite = [&](float value, Vec3f voxel) {
-      ++result.samples;
-      // Most samples that skipping cannot avoid are clear space next to an object: no table lookup for them.
-      const Vec4f rgba = value < tf.visibleFrom ? Vec4f{} : lookupTransferFunction(tf, value);
-      if (rgba.w > 0.f) {
-        const float alpha =
-            correctOpacity ? 1.f - exp2f(log2f(1.f - minf(rgba.w, kMaxSampleOpacity)) * lengthRatio) : rgba.w;
-        const float weight = (1.f - result.alpha) * alpha;
-        if (kMode == MarchMode::kRender) {
-          Vec3f rgb{rgba.x, rgba.y, rgba.z};
-          if (shading.enabled) {
-            ++result.gradients;
-            rgb = shadeSample(shading, rgb, sampler.gradient(voxel, p.spacingMm), viewDir);
-          }
-          result.color += rgb * weight;
-        }
-        result.alpha += weight;
-        if (result.alpha >= threshold) {
-          result.hit = 1;
-          result.hitPoint = voxel * p.spacingMm;
-          return true;
-        }
-      }
-      return false;
-    };
     float k = ceilf(sLo / step - 0.5f);
-    if constexpr (Sampler::kFetchesAhead) {
-      // The same samples in the same order, each sample's brick lookup and value fetched while the one before it
-      // is composited: one ray's fetch latency then overlaps its table lookup and gradient instead of following
-      // them. For samplers without cell distances that look up every sample's brick (the GPU's).
-      static_assert(Sampler::kLooksUpEverySample, "fetching ahead walks the bricks sample by sample");
-      const auto brickOf = [&](Vec3f voxel) {
-        return Vec3i{floorToInt(voxel.x * toBrick), floorToInt(voxel.y * toBrick), floorToInt(voxel.z * toBrick)};
-      };
-      // The empty radius of the sample's brick (0 without skipping) and, where that is 0, its value.
-      const auto fetch = [&](float sAt, int& radius, float& value) {
-        const Vec3f voxel = voxelOrigin + voxelVelocity * sAt;
-        radius = 0;
-        if (walkBricks) {
-          const Vec3i b = brickOf(voxel);
-          radius = brickEmptyRadius(skip, b.x, b.y, b.z);
-        }
-        value = radius == 0 ? sampler.sample(voxel) : 0.f;
-      };
-      float s = (k + 0.5f) * step;
-      int radius = 0;
-      float value = 0.f;
-      if (s < sHi) fetch(s, radius, value);
-      while (s < sHi) {
-        const Vec3f voxel = voxelOrigin + voxelVelocity * s;
-        if (radius > 0) {
-          const Vec3i b = brickOf(voxel);
-          const float kNext = ceilf(blockExit(line, b.x, b.y, b.z, radius) / step - 0.5f);
-          k = kNext > k ? kNext : k + 1.f;
-          s = (k + 0.5f) * step;
-          if (s < sHi) fetch(s, radius, value);
-          continue;
-        }
-        const float kAhead = k + 1.f;
-        const float sAhead = (kAhead + 0.5f) * step;
-        int radiusAhead = 0;
-        float valueAhead = 0.f;
-        if (sAhead < sHi) fetch(sAhead, radiusAhead, valueAhead);
-        if (composite(value, voxel)) return result;
-        k = kAhead;
-        s = sAhead;
-        radius = radiusAhead;
-        value = valueAhead;
-      }
-      continue;
-    }
     for (float s = (k + 0.5f) * step; s < sHi; s = (k + 0.5f) * step) {
       float sRunEnd = sHi;  // the samples of this run, from s up to here, need no lookup
       if (walkBricks) {
@@ -329,7 +258,28 @@ UNVEIL_HD MarchResult marchPath(const RenderParams& p, const Sampler& sampler, c
           s = (k + 0.5f) * step;
           continue;
         }
-        if (composite(value, voxel)) return result;
+        ++result.samples;
+        // Most samples that skipping cannot avoid are clear space next to an object: no table lookup for them.
+        const Vec4f rgba = value < tf.visibleFrom ? Vec4f{} : lookupTransferFunction(tf, value);
+        if (rgba.w > 0.f) {
+          const float alpha =
+              correctOpacity ? 1.f - exp2f(log2f(1.f - minf(rgba.w, kMaxSampleOpacity)) * lengthRatio) : rgba.w;
+          const float weight = (1.f - result.alpha) * alpha;
+          if (kMode == MarchMode::kRender) {
+            Vec3f rgb{rgba.x, rgba.y, rgba.z};
+            if (shading.enabled) {
+              ++result.gradients;
+              rgb = shadeSample(shading, rgb, sampler.gradient(voxel, p.spacingMm), viewDir);
+            }
+            result.color += rgb * weight;
+          }
+          result.alpha += weight;
+          if (result.alpha >= threshold) {
+            result.hit = 1;
+            result.hitPoint = voxel * p.spacingMm;
+            return result;
+          }
+        }
         k += 1.f;
         s = (k + 0.5f) * step;
       } while (s < sRunEnd);

@@ -128,24 +128,15 @@ template <int Resident>
 RenderKernelFn<CudaTextureSampler> residentKernel(bool warpTile) {
   return warpTile ? renderKernel<CudaTextureSampler, Resident, 1, true> : renderKernel<CudaTextureSampler, Resident, 1, false>;
 }
-// The fetching-ahead kernel (CudaLaunchShape::fetchAhead): one register budget, the default's, without warpTile.
-RenderKernelFn<CudaFetchAheadSampler> fetchAheadKernelFor(const CudaLaunchShape& shape) {
-  if (!shape.fetchAhead || shape.warpTile || shape.residentThreads() != kCudaFetchAheadResidentThreads) {
-    throw BackendError("launch shape " + cudaLaunchShapeName(shape) + ": no fetching-ahead kernel is built for it");
-  }
-  static_assert(kCudaFetchAheadResidentThreads == kBlockX * kBlockY * kMinBlocksPerSm, "the default's budget");
-  return shape.blockX == kBlockX && shape.blockY == kBlockY ? defaultRenderKernel<CudaFetchAheadSampler>()
-                                                            : renderKernel<CudaFetchAheadSampler, kCudaFetchAheadResidentThreads, 1, false>;
-}
-
-// The cell distances' kernel (CudaLaunchShape::cellDistances), built as the fetching-ahead one.
+// The cell distances' kernel (CudaLaunchShape::cellDistances): one register budget, the default's, without warpTile.
 RenderKernelFn<CudaCellDistanceSampler> cellDistanceKernelFor(const CudaLaunchShape& shape) {
-  if (!shape.cellDistances || shape.fetchAhead || shape.warpTile || shape.residentThreads() != kCudaFetchAheadResidentThreads) {
+  if (!shape.cellDistances || shape.warpTile || shape.residentThreads() != kCudaCellDistanceResidentThreads) {
     throw BackendError("launch shape " + cudaLaunchShapeName(shape) + ": no cell-distance kernel is built for it");
   }
+  static_assert(kCudaCellDistanceResidentThreads == kBlockX * kBlockY * kMinBlocksPerSm, "the default's budget");
   return shape.blockX == kBlockX && shape.blockY == kBlockY
              ? defaultRenderKernel<CudaCellDistanceSampler>()
-             : renderKernel<CudaCellDistanceSampler, kCudaFetchAheadResidentThreads, 1, false>;
+             : renderKernel<CudaCellDistanceSampler, kCudaCellDistanceResidentThreads, 1, false>;
 }
 
 RenderKernelFn<CudaTextureSampler> centralKernelFor(const CudaLaunchShape& shape) {
@@ -629,7 +620,6 @@ class CudaBackend final : public RenderBackend {
     UNVEIL_CUDA_CHECK(cudaSetDevice(device_));
     const void* kernel = store_->gradientMode() == GradientMode::kPrecomputed
                              ? reinterpret_cast<const void*>(defaultRenderKernel<CudaPrecomputedGradientSampler>())
-                         : shape.fetchAhead    ? reinterpret_cast<const void*>(fetchAheadKernelFor(shape))
                          : shape.cellDistances ? reinterpret_cast<const void*>(cellDistanceKernelFor(shape))
                                                : reinterpret_cast<const void*>(centralKernelFor(shape));
     cudaFuncAttributes attributes{};
@@ -678,9 +668,7 @@ class CudaBackend final : public RenderBackend {
     const dim3 block(static_cast<unsigned>(shape.blockX), static_cast<unsigned>(shape.blockY));
     // setLaunchShape admits only the default shape with precomputed gradients.
     const RenderKernelFn<CudaTextureSampler> central =
-        dv.gradientTexture || shape.fetchAhead || shape.cellDistances ? nullptr : centralKernelFor(shape);
-    const RenderKernelFn<CudaFetchAheadSampler> ahead =
-        !dv.gradientTexture && shape.fetchAhead ? fetchAheadKernelFor(shape) : nullptr;
+        dv.gradientTexture || shape.cellDistances ? nullptr : centralKernelFor(shape);
     const RenderKernelFn<CudaCellDistanceSampler> cells =
         !dv.gradientTexture && shape.cellDistances ? cellDistanceKernelFor(shape) : nullptr;
     CudaCellDistanceSampler cellSampler;
@@ -743,9 +731,6 @@ class CudaBackend final : public RenderBackend {
             order, times);
       } else if (cells != nullptr) {
         cells<<<grid, block, 0, stream_>>>(params, cellSampler, dOut, sampleCount_, slice.y0, slice.y1, order, times);
-      } else if (ahead != nullptr) {
-        ahead<<<grid, block, 0, stream_>>>(params, CudaFetchAheadSampler{sampler}, dOut, sampleCount_, slice.y0,
-                                           slice.y1, order, times);
       } else {
         central<<<grid, block, 0, stream_>>>(params, sampler, dOut, sampleCount_, slice.y0, slice.y1, order, times);
       }

@@ -35,11 +35,9 @@ struct CudaLaunchShape {
   // Blocks handed out dearest first (render/tile_order.h's order, made on the card: cuda_tile_order.h) instead of in
   // row order: a run-time choice of the same kernel, so any shape may take it.
   bool longestFirst = false;
-  // Each sample's brick and value fetched while the one before it is composited (CudaFetchAheadSampler): another
-  // kernel, built for kCudaFetchAheadResidentThreads without warpTile.
-  bool fetchAhead = false;
   // Samples in clear cells skipped by the CPU's clear-cell distances (CudaCellDistanceSampler; the backend uploads
-  // the frame's tables) instead of by bricks alone: another kernel, built as fetchAhead's, never with it.
+  // the frame's tables) instead of by bricks alone: another kernel, built for kCudaCellDistanceResidentThreads
+  // without warpTile.
   bool cellDistances = false;
   int threads() const { return blockX * blockY; }
   int residentThreads() const { return threads() * minBlocksPerSm; }
@@ -52,15 +50,14 @@ inline CudaLaunchShape cudaKernelShape(CudaLaunchShape s) {
   return s;
 }
 
-// The register budget the fetching-ahead kernel is built for (the default's: 80 registers a thread).
-inline constexpr int kCudaFetchAheadResidentThreads = 768;
+// The register budget the cell distances' kernel is built for (the default's: 80 registers a thread).
+inline constexpr int kCudaCellDistanceResidentThreads = 768;
 
-// "16x8:6", with ":tile" appended for warpTile, ":ahead" for fetchAhead, ":cells" for cellDistances and
-// ":longest" for longestFirst: the form parseCudaLaunchShape reads.
+// "16x8:6", with ":tile" appended for warpTile, ":cells" for cellDistances and ":longest" for longestFirst: the
+// form parseCudaLaunchShape reads.
 inline std::string cudaLaunchShapeName(const CudaLaunchShape& s) {
   return std::to_string(s.blockX) + "x" + std::to_string(s.blockY) + ":" + std::to_string(s.minBlocksPerSm) +
-         (s.warpTile ? ":tile" : "") + (s.fetchAhead ? ":ahead" : "") + (s.cellDistances ? ":cells" : "") +
-         (s.longestFirst ? ":longest" : "");
+         (s.warpTile ? ":tile" : "") + (s.cellDistances ? ":cells" : "") + (s.longestFirst ? ":longest" : "");
 }
 
 // Why the kernel cannot be launched with `s`, or empty when it can.
@@ -81,11 +78,10 @@ inline std::string cudaLaunchShapeProblem(const CudaLaunchShape& s) {
     return "launch shape " + name + ": with :tile the block must be a multiple of " + std::to_string(kCudaWarpTileX) +
            "x" + std::to_string(kCudaWarpTileY);
   }
-  if ((s.fetchAhead || s.cellDistances) && (s.warpTile || s.residentThreads() != kCudaFetchAheadResidentThreads)) {
-    return "launch shape " + name + ": with :ahead or :cells the kernel is built for " +
-           std::to_string(kCudaFetchAheadResidentThreads) + " resident threads (e.g. 16x8:6 or 8x8:12), without :tile";
+  if (s.cellDistances && (s.warpTile || s.residentThreads() != kCudaCellDistanceResidentThreads)) {
+    return "launch shape " + name + ": with :cells the kernel is built for " +
+           std::to_string(kCudaCellDistanceResidentThreads) + " resident threads (e.g. 16x8:6 or 8x8:12), without :tile";
   }
-  if (s.fetchAhead && s.cellDistances) return "launch shape " + name + ": :ahead and :cells are two kernels, not one";
   bool built = false;
   std::string choices;
   for (const int r : kCudaResidentThreadChoices) {
@@ -105,20 +101,20 @@ inline int parseLaunchNumber(std::string_view text, std::string_view whole) {
   const auto [end, ec] = std::from_chars(text.data(), text.data() + text.size(), v);
   if (text.empty() || ec != std::errc{} || end != text.data() + text.size()) {
     throw std::invalid_argument("launch shape '" + std::string(whole) + "': '" + std::string(text) +
-                                "' is not a whole number (form: BXxBY:MINBLOCKS[:tile][:ahead][:cells][:longest], e.g. 16x8:6)");
+                                "' is not a whole number (form: BXxBY:MINBLOCKS[:tile][:cells][:longest], e.g. 16x8:6)");
   }
   return v;
 }
 }  // namespace detail
 
-// One shape, "BXxBY:MINBLOCKS" followed by any of ":tile", ":ahead", ":cells" and ":longest" (each once, in any order); throws
+// One shape, "BXxBY:MINBLOCKS" followed by any of ":tile", ":cells" and ":longest" (each once, in any order); throws
 // std::invalid_argument saying what is wrong.
 inline CudaLaunchShape parseCudaLaunchShape(std::string_view text) {
   const std::size_t x = text.find('x');
   const std::size_t colon = text.find(':');
   if (x == std::string_view::npos || colon == std::string_view::npos || colon < x) {
     throw std::invalid_argument("launch shape '" + std::string(text) +
-                                "': the form is BXxBY:MINBLOCKS[:tile][:ahead][:cells][:longest], e.g. 16x8:6 or 32x4:6:tile");
+                                "': the form is BXxBY:MINBLOCKS[:tile][:cells][:longest], e.g. 16x8:6 or 32x4:6:tile");
   }
   CudaLaunchShape s;
   s.blockX = detail::parseLaunchNumber(text.substr(0, x), text);
@@ -130,10 +126,10 @@ inline CudaLaunchShape parseCudaLaunchShape(std::string_view text) {
   while (second != std::string_view::npos) {
     const std::size_t next = flags.find(':');
     const std::string_view flag = flags.substr(0, next);
-    bool& on = flag == "tile" ? s.warpTile : flag == "ahead" ? s.fetchAhead : flag == "cells" ? s.cellDistances : s.longestFirst;
-    if ((flag != "tile" && flag != "ahead" && flag != "cells" && flag != "longest") || on) {
+    bool& on = flag == "tile" ? s.warpTile : flag == "cells" ? s.cellDistances : s.longestFirst;
+    if ((flag != "tile" && flag != "cells" && flag != "longest") || on) {
       throw std::invalid_argument("launch shape '" + std::string(text) +
-                                  "': only ':tile', ':ahead', ':cells' and ':longest', each once, may follow the blocks per SM");
+                                  "': only ':tile', ':cells' and ':longest', each once, may follow the blocks per SM");
     }
     on = true;
     if (next == std::string_view::npos) break;

@@ -12,7 +12,6 @@ namespace unveil {
 
 struct CudaTextureSampler {
   static constexpr bool kLooksUpEverySample = true;  // marchPath: a brick lookup per sample keeps warps in step
-  static constexpr bool kFetchesAhead = false;       // marchPath: each sample fetched when its turn comes
   cudaTextureObject_t texture = 0;
   float scale = 1.f;   // normalised = fetched * scale + offset (fetched is raw / typeMax for integer textures)
   float offset = 0.f;
@@ -34,12 +33,6 @@ struct CudaTextureSampler {
 
 // The same volume with gradients read from a precomputed texture of unit normals (signed 8-bit, one fetch
 // instead of six); compared with central differences by the benchmark.
-// The same sampler, each sample's brick and value fetched while the sample before it is composited (marchPath):
-// the same samples, so the same pixels.
-struct CudaFetchAheadSampler : CudaTextureSampler {
-  static constexpr bool kFetchesAhead = true;
-};
-
 // The same sampler reading the CPU's clear-cell distances (clearCellDistances, one byte per voxel in device memory,
 // RenderParams' SkipGridView::cellDistance) as HostSampler does: a sample in an interior cell whose distance d is not
 // 0 is clear, and so is every sample less than d - 1 voxels on; the march then skips them and fetches nothing.
@@ -62,7 +55,6 @@ struct CudaCellDistanceSampler : CudaTextureSampler {
 
 struct CudaPrecomputedGradientSampler {
   static constexpr bool kLooksUpEverySample = true;
-  static constexpr bool kFetchesAhead = false;
   CudaTextureSampler values;
   cudaTextureObject_t gradients = 0;
 

@@ -22,7 +22,6 @@ namespace unveil {
 template <typename T>
 struct HostSampler {
   static constexpr bool kLooksUpEverySample = false;  // marchPath: runs of samples between brick lookups
-  static constexpr bool kFetchesAhead = false;        // marchPath: the CPU fetches ahead by itself
   const T* data = nullptr;
   int nx = 0, ny = 0, nz = 0;
   float scale = 1.f;   // normalised = raw * scale + offset

@@ -155,11 +155,10 @@ TEST_F(GpuBounded, SlicingChangesNoPixel) {
 }
 
 #if defined(UNVEIL_HAVE_CUDA)
-// Blocks handed out dearest first, samples fetched ahead and clear cells skipped by the CPU's distances render the
-// same pixels and shade the same samples as the default kernel in row order (the same samples but where clear
-// cells are skipped), in a frame of one slice with the lens, a sliced one and a band; and the block times name
-// every tile of each slice once.
-TEST_F(GpuBounded, TheOrderAndFetchingAheadChangeNoPixel) {
+// Blocks handed out dearest first and clear cells skipped by the CPU's distances render the same pixels and shade
+// the same samples as the default kernel in row order (the same samples but where clear cells are skipped), in a
+// frame of one slice with the lens, a sliced one and a band; and the block times name every tile of each slice once.
+TEST_F(GpuBounded, TheOrderAndTheCellDistancesChangeNoPixel) {
   RenderView sliced = heavyView();
   sliced.width = 3840;
   sliced.height = 2160;
@@ -172,8 +171,7 @@ TEST_F(GpuBounded, TheOrderAndFetchingAheadChangeNoPixel) {
   const std::vector<Case> cases{{"one slice with the lens", test::tipLensView(1280, 720), RowBand{}},
                                 {"a band", test::tipLensView(1280, 720), RowBand{101, 555}},
                                 {"sliced", sliced, RowBand{}}};
-  for (const char* shapeName :
-       {"16x8:6:longest", "16x8:6:ahead", "8x8:12:ahead:longest", "8x8:12:ahead", "16x8:6:cells", "8x8:12:cells:longest"}) {
+  for (const char* shapeName : {"16x8:6:longest", "8x8:12:longest", "16x8:6:cells", "8x8:12:cells:longest"}) {
     const CudaLaunchShape shape = parseCudaLaunchShape(shapeName);
     for (const Case& c : cases) {
       const std::string what = std::string(shapeName) + ", " + c.name;
@@ -194,8 +192,13 @@ TEST_F(GpuBounded, TheOrderAndFetchingAheadChangeNoPixel) {
       setCudaLaunchShape(*cuda_, CudaLaunchShape{});
       expectRowsEqual(rows, other, band.y0, band.y1, what);
       if (shape.cellDistances) {
-        // The clear cells' samples are skipped, and only they: fewer samples, the same shaded ones.
-        EXPECT_LT(b.samples, a.samples) << what;
+        // The clear cells' samples are skipped, and only they: fewer samples where skipping is on, the same
+        // shaded ones.
+        if (c.view.emptySpaceSkipping) {
+          EXPECT_LT(b.samples, a.samples) << what;
+        } else {
+          EXPECT_EQ(b.samples, a.samples) << what;
+        }
         std::printf("%s: %llu samples with cell distances, %llu with bricks\n", what.c_str(),
                     static_cast<unsigned long long>(b.samples), static_cast<unsigned long long>(a.samples));
       } else {

@@ -62,39 +62,24 @@ TEST(CudaLaunchShape, TheOrderFollowsTheShapeAndChangesNotItsKernel) {
   }
 }
 
-// Fetching ahead is another kernel, built for the default's register budget only and without the warp's tile.
-TEST(CudaLaunchShape, FetchingAheadIsItsOwnKernelForOneBudget) {
-  for (const char* text : {"16x8:6:ahead", "8x8:12:ahead:longest", "8x8:12:longest:ahead", "32x8:3:ahead"}) {
-    const CudaLaunchShape s = parseCudaLaunchShape(text);
-    EXPECT_TRUE(s.fetchAhead) << text;
-    EXPECT_EQ(parseCudaLaunchShape(cudaLaunchShapeName(s)), s) << text;
-    EXPECT_TRUE(cudaKernelShape(s).fetchAhead) << text;  // unlike the order, it changes the kernel
-  }
-  EXPECT_EQ(cudaLaunchShapeName(parseCudaLaunchShape("8x8:12:longest:ahead")), "8x8:12:ahead:longest");
-  EXPECT_FALSE(cudaKernelShape(parseCudaLaunchShape("16x8:6:ahead")) == CudaLaunchShape{});
-  EXPECT_FALSE(parseCudaLaunchShape("16x8:6:longest").fetchAhead);
-  EXPECT_EQ(refusal("16x8:6,16x8:6:ahead,16x8:6:ahead:longest"), "");
-  for (const char* text : {"16x8:4:ahead", "16x8:8:ahead", "32x4:6:tile:ahead"}) {
-    EXPECT_TRUE(mentions(refusal(text), "with :ahead or :cells the kernel is built for 768")) << text;
-  }
-  EXPECT_TRUE(mentions(refusal("16x8:6:ahead:ahead"), "each once"));
-  EXPECT_TRUE(mentions(refusal("16x8:6:later"), "each once"));
-}
-
-// The cell distances' kernel is another one too, for the same budget, and not the fetching-ahead one.
-TEST(CudaLaunchShape, CellDistancesAreTheirOwnKernel) {
-  for (const char* text : {"16x8:6:cells", "8x8:12:cells:longest", "8x8:12:longest:cells"}) {
+// Skipping clear cells by their distances is another kernel, built for the default's register budget only and
+// without the warp's tile.
+TEST(CudaLaunchShape, CellDistancesAreTheirOwnKernelForOneBudget) {
+  for (const char* text : {"16x8:6:cells", "8x8:12:cells:longest", "8x8:12:longest:cells", "32x8:3:cells"}) {
     const CudaLaunchShape s = parseCudaLaunchShape(text);
     EXPECT_TRUE(s.cellDistances) << text;
-    EXPECT_FALSE(s.fetchAhead) << text;
     EXPECT_EQ(parseCudaLaunchShape(cudaLaunchShapeName(s)), s) << text;
-    EXPECT_TRUE(cudaKernelShape(s).cellDistances) << text;
+    EXPECT_TRUE(cudaKernelShape(s).cellDistances) << text;  // unlike the order, it changes the kernel
   }
   EXPECT_EQ(cudaLaunchShapeName(parseCudaLaunchShape("8x8:12:longest:cells")), "8x8:12:cells:longest");
-  EXPECT_TRUE(mentions(refusal("16x8:6:ahead:cells"), "two kernels"));
-  EXPECT_TRUE(mentions(refusal("16x8:4:cells"), "with :ahead or :cells the kernel is built for 768"));
-  EXPECT_TRUE(mentions(refusal("32x4:6:tile:cells"), "with :ahead or :cells the kernel is built for 768"));
+  EXPECT_FALSE(cudaKernelShape(parseCudaLaunchShape("16x8:6:cells")) == CudaLaunchShape{});
+  EXPECT_FALSE(parseCudaLaunchShape("16x8:6:longest").cellDistances);
+  EXPECT_EQ(refusal("16x8:6,16x8:6:cells,16x8:6:cells:longest"), "");
+  for (const char* text : {"16x8:4:cells", "16x8:8:cells", "32x4:6:tile:cells"}) {
+    EXPECT_TRUE(mentions(refusal(text), "with :cells the kernel is built for 768")) << text;
+  }
   EXPECT_TRUE(mentions(refusal("16x8:6:cells:cells"), "each once"));
+  EXPECT_TRUE(mentions(refusal("16x8:6:ahead"), "each once"));
 }
 
 TEST(CudaLaunchShape, ZeroSidesAndBlocksAreRefused) {
