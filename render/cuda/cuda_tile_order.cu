@@ -15,6 +15,8 @@ constexpr int kOrderBlockTiles = 1024;
 constexpr int kOrderWarps = kOrderBlockTiles / 32;
 // Threads per class of the one block that turns the blocks' counts into starts, each over a run of blocks.
 constexpr int kStartRuns = 16;
+// Tiles one band may have: an int indexes each, and so does the place after the last.
+constexpr long long kMaxOrderedTiles = (1ll << 30);
 
 struct TileGrid {
   int width = 0, rows = 0, y0 = 0;
@@ -165,7 +167,13 @@ void CudaTileOrder::orderTiles(const RenderParams& params, RowBand band, int til
     throw std::invalid_argument("tile order: " + std::to_string(g.tilesX) + " x " + std::to_string(g.tilesY) +
                                 " tiles; at most " + std::to_string(kMaxOrderedTilesPerSide) + " a side");
   }
-  g.count = g.tilesX * g.tilesY;
+  // The kernels index tiles with int; a band of more tiles than a grid of blocks holds is refused.
+  const long long count = static_cast<long long>(g.tilesX) * g.tilesY;
+  if (count > kMaxOrderedTiles) {
+    throw std::invalid_argument("tile order: " + std::to_string(count) + " tiles; at most " +
+                                std::to_string(kMaxOrderedTiles) + " on the card");
+  }
+  g.count = static_cast<int>(count);
   if (g.count == 0) return;
   const int blocks = (g.count + kOrderBlockTiles - 1) / kOrderBlockTiles;
   ensure(static_cast<std::size_t>(g.count), static_cast<std::size_t>(blocks));
