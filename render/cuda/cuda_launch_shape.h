@@ -37,7 +37,8 @@ struct CudaLaunchShape {
   bool longestFirst = false;
   // Samples in clear cells skipped by the CPU's clear-cell distances (CudaCellDistanceSampler; the backend uploads
   // the frame's tables) instead of by bricks alone: another kernel, built for kCudaCellDistanceResidentThreads
-  // without warpTile.
+  // without warpTile. A benchmark's choice for now: the tables are built on the host when a frame first needs
+  // them, and their card memory (a byte a voxel, two tables) is outside the volumes' budget.
   bool cellDistances = false;
   int threads() const { return blockX * blockY; }
   int residentThreads() const { return threads() * minBlocksPerSm; }
