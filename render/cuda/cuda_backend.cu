@@ -6,6 +6,7 @@
 #include <map>
 #include <memory>
 #include <mutex>
+#include <optional>
 #include <vector>
 
 #include "render/backend.h"
@@ -628,10 +629,11 @@ class CudaBackend final : public RenderBackend {
     info.registers = attributes.numRegs;
     info.localBytes = static_cast<int>(attributes.localSizeBytes);
     UNVEIL_CUDA_CHECK(cudaOccupancyMaxActiveBlocksPerMultiprocessor(&info.activeBlocksPerSm, kernel, shape.threads(), 0));
-    shape_ = shape;
+    chosenShape_ = shape;
     return info;
   }
 
+  void clearLaunchShape() { chosenShape_.reset(); }
   void recordBlockTimes(bool on) { recordBlockTimes_ = on; }
   std::vector<CudaBlockTime> lastBlockTimes() const { return blockTimes_; }
 
@@ -664,7 +666,12 @@ class CudaBackend final : public RenderBackend {
     const int w = params.camera.width, h = params.camera.height;
     uchar4* dOut = output_.ensure(static_cast<std::size_t>(w) * h);
     UNVEIL_CUDA_CHECK(cudaMemsetAsync(sampleCount_, 0, 2 * sizeof(unsigned long long), stream_));
-    const CudaLaunchShape shape = shape_;
+    // A benchmark's shape, else the one for the frame's size (the precomputed gradients' kernel is built for the
+    // default only).
+    const CudaLaunchShape shape = chosenShape_   ? *chosenShape_
+                                  : dv.gradientTexture ? CudaLaunchShape{}
+                                                       : cudaShapeForFrame(static_cast<long long>(params.camera.width) *
+                                                                           params.camera.height);
     const dim3 block(static_cast<unsigned>(shape.blockX), static_cast<unsigned>(shape.blockY));
     // setLaunchShape admits only the default shape with precomputed gradients.
     const RenderKernelFn<CudaTextureSampler> central =
@@ -827,7 +834,8 @@ class CudaBackend final : public RenderBackend {
   std::shared_ptr<DeviceVolumeStore> store_;
   int device_;
   std::shared_ptr<const DeviceVolume> inFlight_;  // the volume of the frame on the stream
-  CudaLaunchShape shape_;  // the render kernel's; the default but where a benchmark sets another
+  // The render kernel's shape where a benchmark set one (setLaunchShape); otherwise cudaShapeForFrame's.
+  std::optional<CudaLaunchShape> chosenShape_;
   // The clear-cell distances of the cellDistances kernel's frames, for the transfer function and the lens's focus one.
   DeviceCellDistances cellDistances_, focusCellDistances_;
   // The frame's tiles in order (longestFirst), made on the card.
@@ -927,6 +935,12 @@ CudaKernelInfo setCudaLaunchShape(RenderBackend& backend, const CudaLaunchShape&
   CudaBackend* cuda = dynamic_cast<CudaBackend*>(&backend);
   if (!cuda) throw BackendError("launch shapes apply to the CUDA backend only, not " + backend.name());
   return cuda->setLaunchShape(shape);
+}
+
+void clearCudaLaunchShape(RenderBackend& backend) {
+  CudaBackend* cuda = dynamic_cast<CudaBackend*>(&backend);
+  if (!cuda) throw BackendError("launch shapes apply to the CUDA backend only, not " + backend.name());
+  cuda->clearLaunchShape();
 }
 
 void recordCudaBlockTimes(RenderBackend& backend, bool on) {

@@ -27,10 +27,13 @@ struct CudaKernelInfo {
   int activeBlocksPerSm = 0;  // blocks of the shape resident per SM, by the occupancy calculator
 };
 
-// Renders the frames of `backend` (a CUDA backend, else BackendError) with `shape` from now on; the server never
-// calls it, so its frames keep the default CudaLaunchShape{}. Throws BackendError for a shape the kernel is not
-// built for (cudaLaunchShapeProblem), and for any but the default with precomputed gradients.
+// Renders the frames of `backend` (a CUDA backend, else BackendError) with `shape` from now on, whatever their size;
+// the server never calls it, so its frames keep the shape for their size (cudaShapeForFrame). Throws BackendError
+// for a shape the kernel is not built for (cudaLaunchShapeProblem), and for any but the default with precomputed
+// gradients.
 CudaKernelInfo setCudaLaunchShape(RenderBackend& backend, const CudaLaunchShape& shape);
+// Gives `backend`'s frames the shape for their size again, as in the server.
+void clearCudaLaunchShape(RenderBackend& backend);
 
 // One block of the render kernel as the card ran it: when it started and ended on the card's global timer (ns), on
 // which SM, and the tile it rendered (its slice of the frame, its column and row of tiles within the slice).

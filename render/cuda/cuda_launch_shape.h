@@ -45,6 +45,24 @@ struct CudaLaunchShape {
   bool operator==(const CudaLaunchShape&) const = default;
 };
 
+// The shape a frame of `pixels` pixels (the whole frame's, whatever band of it is rendered) gets where no benchmark
+// chose one: from kCudaLargeFramePixels on, 8x8 blocks of the default's register budget handed out dearest first,
+// 0.88x to 0.92x of the default's time at 1920x1080 and 0.73x to 0.95x at 7680x4320 on an H200, the same pixels
+// (bench/RESULTS.md, the GPU calls of 2026-12-25); below it the default, since at 1280x720 with the lens the order
+// costs more than it gains (1.04x).
+inline constexpr long long kCudaLargeFramePixels = 1920LL * 1080;
+inline CudaLaunchShape cudaLargeFrameShape() {
+  CudaLaunchShape s;
+  s.blockX = 8;
+  s.blockY = 8;
+  s.minBlocksPerSm = 12;
+  s.longestFirst = true;
+  return s;
+}
+inline CudaLaunchShape cudaShapeForFrame(long long pixels) {
+  return pixels >= kCudaLargeFramePixels ? cudaLargeFrameShape() : CudaLaunchShape{};
+}
+
 // The shape of the kernel a launch runs: the block, its register budget and the warp's tile, without the order.
 inline CudaLaunchShape cudaKernelShape(CudaLaunchShape s) {
   s.longestFirst = false;

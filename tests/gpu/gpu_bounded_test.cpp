@@ -275,6 +275,31 @@ TEST_F(GpuBounded, TheCardOrdersTheTilesAsTheHostDoes) {
     }
   }
 }
+
+// Without a benchmark's shape, a frame gets the one for its size: 8x8 blocks dearest first from 1920x1080 on, the
+// default below; either way the default's pixels.
+TEST_F(GpuBounded, EachFrameSizeGetsItsShapeAndTheDefaultsPixels) {
+  for (const auto& [w, h] : {std::pair{1920, 1080}, std::pair{1280, 720}}) {
+    const std::string what = std::to_string(w) + "x" + std::to_string(h);
+    const PreparedFrame frame = prepareFrame(bag().volume, &bag().ranges, test::tipLensView(w, h));
+    ImageRgba8 reference(w, h), sized(w, h);
+    setCudaLaunchShape(*cuda_, CudaLaunchShape{});
+    const RenderStats a = cuda_->renderRows(bag(), frame, RowBand{0, h}, reference, RenderControl::none());
+    clearCudaLaunchShape(*cuda_);
+    recordCudaBlockTimes(*cuda_, true);
+    const RenderStats b = cuda_->renderRows(bag(), frame, RowBand{0, h}, sized, RenderControl::none());
+    recordCudaBlockTimes(*cuda_, false);
+    const std::vector<CudaBlockTime> blocks = lastCudaBlockTimes(*cuda_);
+    setCudaLaunchShape(*cuda_, CudaLaunchShape{});
+    expectRowsEqual(reference, sized, 0, h, what);
+    EXPECT_EQ(a.samples, b.samples) << what;
+    const CudaLaunchShape shape = cudaShapeForFrame(static_cast<long long>(w) * h);
+    EXPECT_EQ(shape.blockX, w >= 1920 ? 8 : 16) << what;
+    EXPECT_EQ(blocks.size(), static_cast<std::size_t>(((w + shape.blockX - 1) / shape.blockX) *
+                                                      ((h + shape.blockY - 1) / shape.blockY)))
+        << what << ": the blocks of the frame's shape";
+  }
+}
 #endif  // the launch shapes and block times exist only where the CUDA backend is built
 
 TEST_F(GpuBounded, ACancelledRenderLaunchesNothing) {

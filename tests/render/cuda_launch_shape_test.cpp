@@ -82,6 +82,17 @@ TEST(CudaLaunchShape, CellDistancesAreTheirOwnKernelForOneBudget) {
   EXPECT_TRUE(mentions(refusal("16x8:6:ahead"), "each once"));
 }
 
+// Frames from 1920x1080 on get 8x8 blocks of the default's budget dearest first, smaller ones the default: both
+// shapes the kernel is built for.
+TEST(CudaLaunchShape, EachFrameSizeGetsABuiltShape) {
+  EXPECT_EQ(cudaShapeForFrame(1280LL * 720), CudaLaunchShape{});
+  EXPECT_EQ(cudaShapeForFrame(1920LL * 1080 - 1), CudaLaunchShape{});
+  EXPECT_EQ(cudaLaunchShapeName(cudaShapeForFrame(1920LL * 1080)), "8x8:12:longest");
+  EXPECT_EQ(cudaLaunchShapeName(cudaShapeForFrame(7680LL * 4320)), "8x8:12:longest");
+  EXPECT_EQ(cudaLaunchShapeProblem(cudaShapeForFrame(7680LL * 4320)), "");
+  EXPECT_EQ(cudaShapeForFrame(7680LL * 4320).residentThreads(), CudaLaunchShape{}.residentThreads());
+}
+
 TEST(CudaLaunchShape, ZeroSidesAndBlocksAreRefused) {
   EXPECT_TRUE(mentions(refusal("0x8:6"), "at least 1"));
   EXPECT_TRUE(mentions(refusal("16x0:6"), "at least 1"));
