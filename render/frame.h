@@ -46,6 +46,10 @@ struct PreparedFrame {
   std::shared_ptr<const std::vector<std::uint8_t>> occupied;       // skipTable: brick flags, then empty radii
   std::shared_ptr<const std::vector<std::uint8_t>> focusOccupied;  // null: the lens uses the frame's
   std::optional<ResolvedLens> lens;
+  // False: the backend renders with those of its per-volume tables that are built already and builds none (the
+  // CPU: bricks for the cell distances, which changes no pixel, and central differences for the normals), so that
+  // an interactive frame of a bag just opened does not wait for them; a frame that waits builds them.
+  bool waitsForTables = true;
 
   PreparedFrame() = default;
   PreparedFrame(PreparedFrame&&) = default;

@@ -40,6 +40,7 @@ RenderedFrame renderFrame(FrameSteps& steps, const LoadedVolume& volume, const R
   steps.checkpoint();
   steps.run([&](FrameTools&) {
     frame = prepareFrame(volume.volume, &volume.ranges, view);
+    frame.waitsForTables = options.waitsForTables;
     checkWork(frame, volume, options.budget);
     if (options.bandSamples != 0) bands = splitRowsByWork(frame, volume.volume, RowBand{}, options.bandSamples);
   });
@@ -97,6 +98,9 @@ SessionFrame renderSessionFrame(FrameTools& tools, const FramePlan& plan, const 
   options.jpegQuality = plan.jpegQuality;
   options.budget = budget;
   options.hashPixels = plan.hashPixels;
+  // An interactive frame (a bag just opened, the input moving) renders with the tables there are; the still frame
+  // that follows waits for them, so that the picture a screener settles on is the same either way.
+  options.waitsForTables = (plan.flags & protocol::FrameHeader::kStill) != 0;
   RenderControl control;
   RenderedFrame frame = renderFrame(steps, plan.volume->loaded, plan.view, options, control);
   const EncodedImage& image = frame.image;

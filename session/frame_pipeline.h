@@ -54,6 +54,9 @@ struct FrameOptions {
   // own, and encoded on the calling thread with an encoder of their own; a frame that fits one band is rendered
   // whole. 0: always whole.
   std::uint64_t bandSamples = 0;
+  // False: rendered with the backend's per-volume tables built already, none built for it
+  // (PreparedFrame::waitsForTables): a session's interactive frames.
+  bool waitsForTables = true;
 };
 
 // Where a frame's steps run: the preparation (a lens with automatic values is resolved there, a bounded search),

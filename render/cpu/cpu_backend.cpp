@@ -22,7 +22,8 @@ class CpuBackend final : public RenderBackend {
   void prepareTables(const LoadedVolume& volume, const PreparedFrame& frame) override { (void)tablesOf(volume, frame); }
 
  private:
-  // The tables a frame renders with, built where they are not yet; the distance tables held while the frame is.
+  // The tables a frame renders with, built where they are not yet (only those built already for a frame that does
+  // not wait for them); the distance tables held while the frame is.
   struct FrameTables {
     CpuVolumeTables tables;
     std::shared_ptr<const std::vector<std::uint8_t>> distances, focusDistances;
@@ -30,14 +31,21 @@ class CpuBackend final : public RenderBackend {
   FrameTables tablesOf(const LoadedVolume& volume, const PreparedFrame& frame) const {
     FrameTables t;
     const RenderParams& p = frame.params;
-    if (p.skip.enabled) {
+    const int level = clearCellLevel(p.transferFunction.visibleFrom);
+    const int focusLevel = clearCellLevel(p.focusTransferFunction.visibleFrom);
+    const bool distancesReady =
+        frame.waitsForTables || (volume.clearDistancesBuilt(level) && volume.clearDistancesBuilt(focusLevel));
+    if (p.skip.enabled && distancesReady) {
       // A lens without a transfer function of its own has the frame's level, and so the same cached table.
-      t.distances = volume.clearDistances(clearCellLevel(p.transferFunction.visibleFrom));
-      t.focusDistances = volume.clearDistances(clearCellLevel(p.focusTransferFunction.visibleFrom));
+      t.distances = volume.clearDistances(level);
+      t.focusDistances = volume.clearDistances(focusLevel);
       t.tables.clearDistances = t.distances.get();
       t.tables.focusClearDistances = t.focusDistances.get();
     }
-    if (gradients_ == GradientMode::kPrecomputed && frameShades(frame.params)) t.tables.normals = &volume.unitNormals();
+    if (gradients_ == GradientMode::kPrecomputed && frameShades(frame.params) &&
+        (frame.waitsForTables || volume.unitNormalsBuilt())) {
+      t.tables.normals = &volume.unitNormals();
+    }
     return t;
   }
 

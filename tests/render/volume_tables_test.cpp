@@ -222,6 +222,45 @@ TEST(PrepareTables, TheCpuBuildsWhatItsFirstFrameWouldBuild) {
   }
 }
 
+// A frame that does not wait for the tables (a session's interactive frame) renders with those built already and
+// builds none: on a volume just loaded, bricks and central differences (the image of a backend without precomputed
+// normals); once a frame that waits has built them, the tables' image.
+TEST(PrepareTables, AFrameThatDoesNotWaitBuildsNoneAndUsesThoseBuilt) {
+  const auto cpu = makeCpuBackend(2);
+  const auto central = makeCpuBackend(2, GradientMode::kCentralDifferences);
+  const LoadedVolume volume("demo", makeDemoBag(48));
+  RenderView view;
+  view.width = 96;
+  view.height = 72;
+  view.camera.center = volume.volume.extentMm() * 0.5f;
+  view.camera.eye = view.camera.center + Vec3f{0.f, -2.f, 0.5f} * length(volume.volume.extentMm());
+  view.shading.enabled = 1;
+  const PreparedFrame waiting = prepareFrame(volume.volume, &volume.ranges, view);
+  PreparedFrame quick = prepareFrame(volume.volume, &volume.ranges, view);
+  quick.waitsForTables = false;
+  const int level = clearCellLevel(waiting.params.transferFunction.visibleFrom);
+
+  ImageRgba8 early;
+  cpu->render(volume, quick, early);
+  EXPECT_FALSE(volume.clearDistancesBuilt(level));
+  EXPECT_FALSE(volume.unitNormalsBuilt());
+  ImageRgba8 byDifferences;
+  {
+    const LoadedVolume other("demo", makeDemoBag(48));
+    central->render(other, waiting, byDifferences);
+  }
+  EXPECT_TRUE(early.pixels == byDifferences.pixels) << "without tables: central differences, bricks";
+
+  ImageRgba8 settled;
+  cpu->render(volume, waiting, settled);
+  EXPECT_TRUE(volume.clearDistancesBuilt(level));
+  EXPECT_TRUE(volume.unitNormalsBuilt());
+  EXPECT_FALSE(settled.pixels == early.pixels) << "the normals shade otherwise than the differences";
+  ImageRgba8 later;
+  cpu->render(volume, quick, later);
+  EXPECT_TRUE(later.pixels == settled.pixels) << "with the tables built, the frame that does not wait uses them";
+}
+
 TEST(TableMemory, TablesBuiltInTheMemoryOfAVolumeThatIsGoneAreTheFreshOnes) {
   releaseSpareTables<std::uint8_t>();
   releaseSpareTables<PackedNormal>();

@@ -1,12 +1,17 @@
 // WebSocket sessions against the real server on loopback: frames and their header, the lens animation, errors that
-// keep the session, limits that close it, a client that stops reading, many sessions at once, volume deletion.
+// keep the session, limits that close it, a client that stops reading, many sessions at once, volume deletion, the
+// first frame of a volume that waits for none of the CPU's tables.
 #include <gtest/gtest.h>
 
 #include <cmath>
 #include <thread>
 
+#include "render/frame.h"
 #include "render/image/image.h"
+#include "render/volume/skip_grid.h"
 #include "server/server.h"
+#include "session/services.h"
+#include "session/view_conversion.h"
 #include "server_test_util.h"
 #include "test_client.h"
 
@@ -110,6 +115,34 @@ TEST_F(SessionIntegrationTest, OpenSendsStateAndFrames) {
   EXPECT_EQ(still->header().jpegQuality, protocol::QualitySettings::kDefaultStillJpegQuality);
   // An idle session renders nothing.
   EXPECT_FALSE(client.nextFrame(400ms));
+}
+
+// The first frame of a volume just opened is interactive and waits for none of the CPU backend's tables (normals,
+// cell distances); the still frame that follows builds them.
+TEST_F(SessionIntegrationTest, TheFirstFrameWaitsForNoTablesAndTheStillFrameBuildsThem) {
+  ServerConfig config = testing::smallServerConfig();
+  config.timing.stillDelay = 1500ms;  // long enough that the still frame cannot come before the checks
+  start(config);
+  const session::VolumeHandle demo = server_->services().volumes().find("demo-bag");
+  ASSERT_TRUE(demo);
+  const RenderView view = session::defaultView(*demo, kWidth, kHeight);
+  ASSERT_TRUE(view.shading.enabled) << "the default view shades, so a still frame needs the normals";
+  const PreparedFrame frame = prepareFrame(demo->loaded.volume, &demo->loaded.ranges, view);
+  const int level = clearCellLevel(frame.params.transferFunction.visibleFrom);
+  ASSERT_FALSE(demo->loaded.unitNormalsBuilt());
+  WsClient client(port());
+  ASSERT_TRUE(client.nextOfType("hello", 5s));
+  client.send(openCommand());
+  const auto first = client.nextFrame(10s);
+  ASSERT_TRUE(first);
+  EXPECT_TRUE(first->header().flags & FrameHeader::kInteractive);
+  EXPECT_FALSE(demo->loaded.unitNormalsBuilt());
+  EXPECT_FALSE(demo->loaded.clearDistancesBuilt(level));
+  const auto still = client.nextFrame(10s);
+  ASSERT_TRUE(still);
+  EXPECT_TRUE(still->header().flags & FrameHeader::kStill);
+  EXPECT_TRUE(demo->loaded.unitNormalsBuilt());
+  EXPECT_TRUE(demo->loaded.clearDistancesBuilt(level));
 }
 
 TEST_F(SessionIntegrationTest, LensSelectPicksAnimatesThenStops) {
