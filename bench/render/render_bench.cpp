@@ -48,6 +48,7 @@ struct Options {
   std::string view;                   // a view description file: its camera, transfer function, shading, step
   std::vector<CudaLaunchShape> launchShapes;  // --cuda-launch: each timed in turn; empty: the backend's default
   bool blockTimes = false;                    // --cuda-block-times on: one more frame a line with its blocks' times
+  bool waitForTables = true;  // --wait-for-tables off: every frame renders with none of the CPU's tables built
 };
 
 // Processor time of every thread of this process so far (user + system), in ms.
@@ -92,7 +93,7 @@ double median(std::vector<double> v) {
 constexpr const char* kUsage = R"(usage: unveil_render_bench [--backend cpu|cuda] [--gpu N] [--volume demo:256|FILE]
        [--sizes 1280x720,1920x1080] [--frames N] [--lens on|off|both] [--shading on|off|both]
        [--skipping on|off|both] [--gradients central|precomputed] [--jpeg on|off] [--jpeg-quality Q]
-       [--view VIEW.json] [--cuda-launch 16x8:6,8x8:8,32x4:6:tile,16x8:6:cells,...] [--huge-pages on|off]
+       [--view VIEW.json] [--cuda-launch 16x8:6,8x8:8,32x4:6:tile,16x8:6:cells,...] [--huge-pages on|off] [--wait-for-tables on|off]
 Prints one JSON line per variant: median ms per frame, fps, samples and fetches per second, and the process's
 CPU time (all threads) per timed frame. --view takes the camera, transfer function, shading parameters, step and
 background from a view description (as `unveil render --view`); --sizes and --shading still choose size and
@@ -108,6 +109,8 @@ and resident blocks per SM, and whether its image equals the default 16x8:6's by
 --cuda-block-times on renders one more frame a line with every block's start, end and SM recorded (a barrier and
 two timer reads a block, so not in the timed frames) and adds "blocks": the span from the first start to the last
 end, the longest block and where it started, when half the SMs had ended their last block and the tail after it.
+--wait-for-tables off renders every frame as a session's interactive frame of a bag just opened: with none of the
+CPU backend's tables (PreparedFrame::waitsForTables; the volume's are never built), bricks and central differences.
 --huge-pages off loads the volume and builds the CPU's tables without asking for huge pages (default on, as in
 the server; render/volume/huge_pages.h): the two in one run say what the advice gives.
 Every line carries its last frame's FNV-1a digest ("imageFnv1a64"), to compare two builds' images.
@@ -177,6 +180,13 @@ int main(int argc, char** argv) {
     else if (k == "--jpeg") o.jpeg = v == "on";
     else if (k == "--jpeg-quality") o.jpegQuality = std::stoi(v);
     else if (k == "--view") o.view = v;
+    else if (k == "--wait-for-tables") {
+      if (v != "on" && v != "off") {
+        std::fprintf(stderr, "--wait-for-tables: on or off, not \"%s\"\n", v.c_str());
+        return 2;
+      }
+      o.waitForTables = v == "on";
+    }
     else if (k == "--huge-pages") {
       if (v != "on" && v != "off") {
         std::fprintf(stderr, "--huge-pages: on or off, not \"%s\"\n", v.c_str());
@@ -280,7 +290,8 @@ int main(int argc, char** argv) {
             l.target = target;
             view.lens = l;
           }
-          const PreparedFrame frame = prepareFrame(volume.volume, &volume.ranges, view);
+          PreparedFrame frame = prepareFrame(volume.volume, &volume.ranges, view);
+          frame.waitsForTables = o.waitForTables;
           // The default shape's image, which every listed shape must reproduce byte for byte.
           ImageRgba8 reference;
 #if defined(UNVEIL_HAVE_CUDA)
@@ -318,7 +329,8 @@ int main(int argc, char** argv) {
             const double med = median(ms);
             nlohmann::json j{{"kind", "frame"}, {"backend", backend->name()}, {"gradientMode", o.gradients},
                              {"width", w}, {"height", h},
-                             {"lens", lens}, {"shading", shading}, {"skipping", skipping}, {"medianMs", med},
+                             {"lens", lens}, {"shading", shading}, {"skipping", skipping},
+                             {"waitsForTables", o.waitForTables}, {"medianMs", med},
                              {"wallMsPerFrame", wallMs}, {"cpuMsPerFrame", cpuMs}, {"fps", 1000.0 / med}, {"samples", last.samples},
                              {"gradients", last.gradients}, {"fetches", last.fetches()},
                              {"gsamplesPerSecond", static_cast<double>(last.samples) / (med * 1e6)},
