@@ -98,9 +98,7 @@ SessionFrame renderSessionFrame(FrameTools& tools, const FramePlan& plan, const 
   options.jpegQuality = plan.jpegQuality;
   options.budget = budget;
   options.hashPixels = plan.hashPixels;
-  // An interactive frame (a bag just opened, the input moving) renders with the tables there are; the still frame
-  // that follows waits for them, so that the picture a screener settles on is the same either way.
-  options.waitsForTables = (plan.flags & protocol::FrameHeader::kStill) != 0;
+  options.waitsForTables = plan.waitsForTables;
   RenderControl control;
   RenderedFrame frame = renderFrame(steps, plan.volume->loaded, plan.view, options, control);
   const EncodedImage& image = frame.image;

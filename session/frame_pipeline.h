@@ -55,7 +55,7 @@ struct FrameOptions {
   // whole. 0: always whole.
   std::uint64_t bandSamples = 0;
   // False: rendered with the backend's per-volume tables built already, none built for it
-  // (PreparedFrame::waitsForTables): a session's interactive frames.
+  // (PreparedFrame::waitsForTables): the first frame of a session's volume just opened (FramePlan::waitsForTables).
   bool waitsForTables = true;
 };
 

@@ -543,6 +543,7 @@ void SessionController::apply(const protocol::SessionCommand& command, Clock::ti
             VolumeHandle handle = lookup_(c.volume);
             if (!handle) throw ProtocolError(ec::kUnknownVolume, "no volume " + c.volume + " on this server", "volume");
             volume_ = std::move(handle);
+            volumeJustOpened_ = true;
             view_ = defaultView(*volume_, c.width, c.height);
             lens_.reset();
             animation_ = {};
@@ -727,6 +728,10 @@ FramePlan SessionController::plan(bool interactive, Clock::time_point now) {
   p.viewHeight = view_.height;
   p.oldestInputAt = oldestUnshownInput_;
   oldestUnshownInput_.reset();
+  // The first frame of a volume just opened (an interactive one) shows the bag without waiting for its tables; a
+  // still frame always waits, so that the picture settled on is the same either way.
+  p.waitsForTables = !(interactive && volumeJustOpened_);
+  volumeJustOpened_ = false;
   (void)now;
   return p;
 }

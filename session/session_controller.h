@@ -39,6 +39,9 @@ struct FramePlan {
   std::optional<Clock::time_point> oldestInputAt;  // the earliest command this frame is the first to show
   // Also hash the frame's pixels (SHA-256 of the RGBA bytes before encoding), for the audit trail of a bag.
   bool hashPixels = false;
+  // False for the first frame after a volume opens: it renders with the backend's per-volume tables built already
+  // (PreparedFrame::waitsForTables), so that the bag shows at once; the frames after it build them.
+  bool waitsForTables = true;
 };
 
 struct StepOutput {
@@ -235,6 +238,7 @@ class SessionController {
   protocol::QualitySettings quality_;
   bool dirty_ = false;
   bool stillPending_ = false;
+  bool volumeJustOpened_ = false;  // the next frame is the first of the volume opened: it waits for no table
   bool sendState_ = false;
   std::uint64_t lastCommandId_ = 0;
   std::uint64_t frameId_ = 0;

@@ -118,8 +118,8 @@ TEST_F(SessionIntegrationTest, OpenSendsStateAndFrames) {
 }
 
 // The first frame of a volume just opened is interactive and waits for none of the CPU backend's tables (normals,
-// cell distances); the still frame that follows builds them.
-TEST_F(SessionIntegrationTest, TheFirstFrameWaitsForNoTablesAndTheStillFrameBuildsThem) {
+// cell distances); the next frame builds them, interactive or still.
+TEST_F(SessionIntegrationTest, TheFirstFrameWaitsForNoTablesAndTheNextBuildsThem) {
   ServerConfig config = testing::smallServerConfig();
   config.timing.stillDelay = 1500ms;  // long enough that the still frame cannot come before the checks
   start(config);
@@ -138,11 +138,18 @@ TEST_F(SessionIntegrationTest, TheFirstFrameWaitsForNoTablesAndTheStillFrameBuil
   EXPECT_TRUE(first->header().flags & FrameHeader::kInteractive);
   EXPECT_FALSE(demo->loaded.unitNormalsBuilt());
   EXPECT_FALSE(demo->loaded.clearDistancesBuilt(level));
+  // The input goes on: the next frame is interactive too, and it waits for the tables (a screener who never pauses
+  // gets them all the same).
+  client.send(R"({"type": "camera", "id": 2, "orbit": [1, 0]})");
+  const auto second = client.nextFrame(10s);
+  ASSERT_TRUE(second);
+  EXPECT_TRUE(second->header().flags & FrameHeader::kInteractive);
+  EXPECT_EQ(second->header().lastCommandId, 2u);
+  EXPECT_TRUE(demo->loaded.unitNormalsBuilt());
+  EXPECT_TRUE(demo->loaded.clearDistancesBuilt(level));
   const auto still = client.nextFrame(10s);
   ASSERT_TRUE(still);
   EXPECT_TRUE(still->header().flags & FrameHeader::kStill);
-  EXPECT_TRUE(demo->loaded.unitNormalsBuilt());
-  EXPECT_TRUE(demo->loaded.clearDistancesBuilt(level));
 }
 
 TEST_F(SessionIntegrationTest, LensSelectPicksAnimatesThenStops) {
