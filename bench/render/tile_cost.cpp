@@ -1,6 +1,7 @@
 // Where a frame's work is: each tile's dearest ray (samples and gradients) on the host, marched as the card marches
 // it (a brick lookup a sample) or with the CPU's cell distances, for the render benchmark's view of a volume.
 #include <algorithm>
+#include <charconv>
 #include <cstdio>
 #include <cstdlib>
 #include <string>
@@ -30,6 +31,9 @@ each with that ray's samples and gradients and the tile's mean. Without cell dis
 are those the CUDA kernel takes (every sample of an occupied brick); with them, the CPU backend's.
 )";
 
+constexpr int kMaxTop = 1000000;  // tiles listed at most
+constexpr int kMaxThreads = 256;
+
 struct Options {
   std::string volume = "demo:512";
   int width = 1280, height = 720;
@@ -39,6 +43,15 @@ struct Options {
   int top = 12;
   int threads = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
 };
+
+// A whole number in [lo, hi], the whole text of it.
+bool parseCount(const std::string& text, int lo, int hi, int& out) {
+  int v = 0;
+  const auto [end, ec] = std::from_chars(text.data(), text.data() + text.size(), v);
+  if (text.empty() || ec != std::errc{} || end != text.data() + text.size() || v < lo || v > hi) return false;
+  out = v;
+  return true;
+}
 
 bool parseSize(const std::string& text, int& w, int& h) {
   return std::sscanf(text.c_str(), "%dx%d", &w, &h) == 2 && w > 0 && h > 0 && w <= 16384 && h <= 16384;
@@ -65,8 +78,8 @@ int main(int argc, char** argv) {
     else if (k == "--tile") ok = parseSize(v, o.tileW, o.tileH);
     else if (k == "--lens") ok = (v == "on" || v == "off") && ((o.lens = v == "on"), true);
     else if (k == "--cell-distances") ok = (v == "on" || v == "off") && ((o.cellDistances = v == "on"), true);
-    else if (k == "--top") ok = (o.top = std::atoi(v.c_str())) >= 0 && o.top <= 1000000;
-    else if (k == "--threads") ok = (o.threads = std::atoi(v.c_str())) >= 1 && o.threads <= 256;
+    else if (k == "--top") ok = parseCount(v, 0, kMaxTop, o.top);
+    else if (k == "--threads") ok = parseCount(v, 1, kMaxThreads, o.threads);
     else ok = false;
     if (!ok) {
       std::fprintf(stderr, "bad option %s %s\n%s", k.c_str(), v.c_str(), kUsage);

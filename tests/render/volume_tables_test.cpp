@@ -191,6 +191,17 @@ TEST(VolumeTables, HistogramCountsEveryFiniteVoxelInItsBin) {
   }
 }
 
+// A small view of the whole demo bag, shaded or not: the frames whose tables the PrepareTables tests follow.
+RenderView demoTablesView(const LoadedVolume& volume, bool shading) {
+  RenderView view;
+  view.width = 96;
+  view.height = 72;
+  view.camera.center = volume.volume.extentMm() * 0.5f;
+  view.camera.eye = view.camera.center + Vec3f{0.f, -2.f, 0.5f} * length(volume.volume.extentMm());
+  view.shading.enabled = shading ? 1 : 0;
+  return view;
+}
+
 // The CPU backend builds a frame's tables when asked ahead of the frame (a bag loaded before its screener asks): the
 // normals when the frame shades, the distances of its transfer function's level, and the frame then renders the
 // same image; without shading no normals.
@@ -198,12 +209,7 @@ TEST(PrepareTables, TheCpuBuildsWhatItsFirstFrameWouldBuild) {
   const auto cpu = makeCpuBackend(2);
   for (const bool shading : {false, true}) {
     const LoadedVolume volume("demo", makeDemoBag(48));
-    RenderView view;
-    view.width = 96;
-    view.height = 72;
-    view.camera.center = volume.volume.extentMm() * 0.5f;
-    view.camera.eye = view.camera.center + Vec3f{0.f, -2.f, 0.5f} * length(volume.volume.extentMm());
-    view.shading.enabled = shading ? 1 : 0;
+    const RenderView view = demoTablesView(volume, shading);
     const PreparedFrame frame = prepareFrame(volume.volume, &volume.ranges, view);
     const int level = clearCellLevel(frame.params.transferFunction.visibleFrom);
     ASSERT_FALSE(volume.clearDistancesBuilt(level));
@@ -229,12 +235,7 @@ TEST(PrepareTables, AFrameThatDoesNotWaitBuildsNoneAndUsesThoseBuilt) {
   const auto cpu = makeCpuBackend(2);
   const auto central = makeCpuBackend(2, GradientMode::kCentralDifferences);
   const LoadedVolume volume("demo", makeDemoBag(48));
-  RenderView view;
-  view.width = 96;
-  view.height = 72;
-  view.camera.center = volume.volume.extentMm() * 0.5f;
-  view.camera.eye = view.camera.center + Vec3f{0.f, -2.f, 0.5f} * length(volume.volume.extentMm());
-  view.shading.enabled = 1;
+  const RenderView view = demoTablesView(volume, true);
   const PreparedFrame waiting = prepareFrame(volume.volume, &volume.ranges, view);
   PreparedFrame quick = prepareFrame(volume.volume, &volume.ranges, view);
   quick.waitsForTables = false;
